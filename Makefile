@@ -1,0 +1,27 @@
+# Both quick-start targets create .venv from pyproject.toml on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+SCENARIO := diagrams/scenarios/kyriakopoulos1993.yaml
+OUT := out/kyriakopoulos1993
+
+.PHONY: demo test bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -e '.[test]'
+	touch $@
+
+demo: $(BIN)/.installed
+	MPLBACKEND=Agg $(BIN)/pfs-drake profile $(SCENARIO) --out $(OUT)
+
+test: $(BIN)/.installed
+	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+bench: $(BIN)/.installed
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
+
+clean:
+	rm -rf $(VENV) out
