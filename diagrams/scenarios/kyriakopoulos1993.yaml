@@ -1,0 +1,51 @@
+# The case study of Kyriakopoulos & Saridis (Automatica 29(2), 1993), Section 4.
+#
+# Paper data (spec section 4): footprints, obstacle motion, mass, inertia, U1, U2,
+# V_max, eta, boundary speeds, nominal final time 12.1753 s.
+# RECONSTRUCTED (not legible or not given in the paper; see README):
+#   - the path shape (Fig. 7 is not legible): five waypoints from A = (0.5, 0.5)
+#     to B = (12.51, 7.71), length 14.600 m, curved so that v_skid binds, and
+#     crossed by the obstacle while the nominal plan passes (the paper's premise);
+#   - the wheel layout: four driven, steered wheels at (+-0.20, +-0.12) m;
+#   - the per-wheel limits (35 N / 15 N, so that U1 = 140 N, U2 = 60 N by (25)-(26)),
+#     the CoG height l = 0.15 m and the wheel radius 0.05 m.
+name: kyriakopoulos1993
+description: >-
+  Paper's case study: a 60 kg robot (0.52 m x 0.30 m) on a 14.60 m path from A to B,
+  one 0.28 m square obstacle moving with constant acceleration across it.
+path:
+  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]
+  end_curvature: zero
+  terrain:
+    type: flat
+robot:
+  mass: 60.0
+  inertia_zz: 32.0
+  footprint: [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], [-0.26, 0.15]]
+  wheels:
+    - {position: [0.20, 0.12]}
+    - {position: [0.20, -0.12]}
+    - {position: [-0.20, 0.12]}
+    - {position: [-0.20, -0.12]}
+  cog_height: 0.15
+  friction: 0.12
+  wheel_force_max: 35.0
+  wheel_brake_max: 15.0
+  U1: 140.0
+  U2: 60.0
+  top_speed: 8.0
+plan:
+  grid_points: 1000
+  v_start: 0.0
+  v_goal: 0.0
+  nominal_final_time: 12.1753
+  skid_solver: clarabel
+  v_max_mode: controllable
+obstacles:
+  - name: obstacle
+    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]
+    position: [4.0, 7.0]
+    velocity: [0.04, -0.075]
+    acceleration: [0.094, -0.041]
+    yaw: 0.0
+    yaw_rate: 0.0

@@ -1,0 +1,175 @@
+"""The `pfs-drake` command line.
+
+    pfs-drake profile SCENARIO --out DIR    off-line stage: v_skid, band, nominal plan
+
+Exit codes: 0 success, 2 bad input (nothing is written to DIR), 1 other failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+from importlib import metadata
+
+import numpy as np
+
+PROFILE_COLUMNS = ["s", "x", "y", "z", "heading", "curvature", "f", "M", "a", "v_skid",
+                   "v_max", "v_min", "v_nominal", "t_nominal"]
+
+
+def versions() -> dict:
+    """Versions of this package, Python and the numerical dependencies."""
+    out = {"python": platform.python_version()}
+    for dist in ("pfs-drake", "drake", "numpy", "scipy", "matplotlib"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def write_csv(filename: str, columns: list[str], rows: np.ndarray) -> None:
+    """Write `rows` (n, len(columns)) with a header, full float precision."""
+    with open(filename, "w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([repr(float(v)) for v in row])
+
+
+class OutputDir:
+    """Write into a temporary sibling folder; publish into `out` only on success,
+    so a failed run leaves no half-written output behind."""
+
+    def __init__(self, out: str):
+        self.out = os.path.abspath(out)
+        parent = os.path.dirname(self.out)
+        os.makedirs(parent, exist_ok=True)
+        self.tmp = tempfile.mkdtemp(prefix=".pfs-drake-", dir=parent)
+
+    def path(self, *parts: str) -> str:
+        p = os.path.join(self.tmp, *parts)
+        os.makedirs(os.path.dirname(p), exist_ok=True)
+        return p
+
+    def publish(self) -> None:
+        for root, _, files in os.walk(self.tmp):
+            rel = os.path.relpath(root, self.tmp)
+            target = os.path.normpath(os.path.join(self.out, rel))
+            os.makedirs(target, exist_ok=True)
+            for name in files:
+                os.replace(os.path.join(root, name), os.path.join(target, name))
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def discard(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def profile_rows(offline) -> np.ndarray:
+    """The rows of profiles.csv for an `OfflinePlan`, columns `PROFILE_COLUMNS`."""
+    path, profile, band, nominal = offline.path, offline.profile, offline.band, offline.nominal
+    s = profile.s
+    p = path.position(s)
+    return np.column_stack([
+        s, p[:, 0], p[:, 1], p[:, 2], path.heading(s), path.curvature(s), path.f(s),
+        profile.M, profile.a, profile.v_skid, band.v_max, band.v_min,
+        nominal.v_of_s(s), nominal.t_of_s(s),
+    ])
+
+
+def write_profile_outputs(out: OutputDir, scenario, offline) -> dict:
+    """profiles.csv, the profile part of the summary, and the two figures."""
+    from pfs_drake import plots
+    from pfs_drake.scenario import build_obstacle_polygon
+    from pfs_drake.obstacle import ObstacleMotion
+
+    write_csv(out.path("profiles.csv"), PROFILE_COLUMNS, profile_rows(offline))
+    obstacles = [
+        (ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate),
+         build_obstacle_polygon(o))
+        for o in scenario.obstacles
+    ]
+    figures = out.path("figures", "x")
+    figures = os.path.dirname(figures)
+    plots.save(plots.path_figure(offline, obstacles,
+                                 f"{scenario.name}: path and nominal motion"),
+               figures, "path")
+    plots.save(plots.velocity_band_figure(offline, f"{scenario.name}: feasible velocity band"),
+               figures, "velocity_band")
+    cap = offline.band.cap_active
+    return {
+        "scenario": scenario.name,
+        "path_length": offline.path.length,
+        "time_optimal_final_time": offline.optimal.final_time,
+        "nominal_final_time": offline.nominal.final_time,
+        "grid_points": int(len(offline.profile.s)),
+        "v_skid_min": float(offline.profile.v_skid.min()),
+        "v_skid_binds_in_time_optimal": bool(np.any(
+            np.isclose(offline.optimal.v_grid, offline.profile.v_skid, rtol=1e-9)
+            & (offline.profile.v_skid < offline.robot.top_speed))),
+        "skid_cap_active_points": int(np.count_nonzero(cap)),
+        "skid_profile_time_s": offline.skid_time_s,
+        "U1": offline.robot.U1,
+        "U2": offline.robot.U2,
+        "versions": versions(),
+    }
+
+
+def cmd_profile(args) -> int:
+    from pfs_drake.offline import plan_offline
+    from pfs_drake.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        offline = plan_offline(scenario)
+    except (ScenarioError, ValueError) as e:
+        print(f"pfs-drake profile: error: {e}", file=sys.stderr)
+        return 2
+    out = OutputDir(args.out)
+    try:
+        summary = write_profile_outputs(out, scenario, offline)
+        with open(out.path("summary.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+        out.publish()
+    except BaseException:
+        out.discard()
+        raise
+    print(f"{scenario.name}: path length {summary['path_length']:.3f} m, "
+          f"T_opt {summary['time_optimal_final_time']:.4f} s, nominal T "
+          f"{summary['nominal_final_time']:.4f} s, v_skid profile "
+          f"{summary['skid_profile_time_s'] * 1e3:.1f} ms for {summary['grid_points']} points")
+    print(f"wrote {args.out}/profiles.csv, summary.json, figures/path.png, "
+          "figures/velocity_band.png")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pfs-drake", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("profile", help="off-line stage: skid bound, velocity band, nominal plan")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_profile)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the `pfs-drake` console script."""
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+def console_main() -> None:
+    """Console-script wrapper: exit with `main`'s code."""
+    sys.exit(main())

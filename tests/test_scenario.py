@@ -1,0 +1,59 @@
+import os
+
+import numpy as np
+import pytest
+
+from pfs_drake.scenario import ScenarioError, load_scenario
+
+CASE_STUDY = os.path.join(os.path.dirname(__file__), "..", "diagrams", "scenarios",
+                          "kyriakopoulos1993.yaml")
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    return str(p)
+
+
+def _case_study_with(replace: str, by: str) -> str:
+    text = open(CASE_STUDY).read()
+    assert replace in text, replace
+    return text.replace(replace, by, 1)
+
+
+def test_case_study_loads():
+    dut = load_scenario(CASE_STUDY)
+    assert dut.robot.mass == 60.0 and dut.robot.U1 == 140.0 and dut.robot.U2 == 60.0
+    assert dut.plan.nominal_final_time == 12.1753
+    np.testing.assert_allclose(dut.obstacles[0].position, [4.0, 7.0])
+    np.testing.assert_allclose(dut.obstacles[0].acceleration, [0.094, -0.041])
+
+
+@pytest.mark.parametrize("replace, by, message", [
+    ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
+    ("  mass: 60.0", "  mass: heavy", "wrong type for 'robot.mass'"),
+    ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"\['colour'\] were unknown"),
+    ("    - {position: [0.20, 0.12]}", "    - {position: [0.20, oops]}",
+     r"wrong type for 'robot.wheels\[0\].position\[1\]'"),
+    ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+     "  waypoints: [[0.5, 0.5]]", "at least 2 waypoints"),
+    ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+     "  waypoints: [[0.5, 0.5], [2.9, 2.3], [2.9, 2.3], [12.51, 7.71]]", "repeated"),
+    ("    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
+     "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]",
+     r"obstacles\[0\].footprint: non-convex"),
+    ("  grid_points: 1000", "  grid_points: 3", "plan.grid_points"),
+    ("  skid_solver: clarabel", "  skid_solver: mosek", "plan.skid_solver"),
+])
+def test_bad_scenarios_name_the_field(tmp_path, replace, by, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(_write(tmp_path, _case_study_with(replace, by)))
+
+
+def test_missing_and_malformed(tmp_path):
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(str(tmp_path / "nope.yaml"))
+    with pytest.raises(ScenarioError, match="malformed YAML"):
+        load_scenario(_write(tmp_path, "path: [unclosed\n"))
+    with pytest.raises(ScenarioError, match="mapping"):
+        load_scenario(_write(tmp_path, "- 1\n- 2\n"))
