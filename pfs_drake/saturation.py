@@ -1,0 +1,136 @@
+"""Saturation of the PFS command to the actuator range and the band (spec (80)).
+
+The inputs that ride exactly on the band edges are, with sigma = v^2,
+
+    u_edge_max(s) = M(s) sigma_max'(s) / 2 + a(s) sigma_max(s) + m g z'(s)
+    u_edge_min(s) = M(s) sigma_min'(s) / 2 + a(s) sigma_min(s) + m g z'(s)
+
+(v v' = sigma'/2; the spec's (80) written for terrain). Two readings of (80)
+are offered as `SaturationMode`:
+
+* "near_edge" (default, spec [choice]): the edge inputs bound u only when the
+  state is within `margin` of the edge (v >= v_max - margin, resp.
+  v <= v_min + margin); elsewhere only the actuator range -U2 <= u <= U1 applies.
+  This does not brake while far below v_max, and with v_min = 0 (v_f = 0) it
+  still lets the robot brake.
+* "paper": the edge inputs bound u everywhere, u <= min(U1, u_edge_max) and
+  u >= max(-U2, u_edge_min). With v_f = 0, v_min = 0 and u_edge_min = m g z', so
+  on flat ground this reading forbids braking entirely.
+
+One LeafSystem does the limits and the clamp: pydrake binds Drake's
+`Saturation` only with fixed limits (the variable-limit constructor is not in
+the Python bindings), so a variable-limit clamp has to be written here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pfs_drake.band import VelocityBand
+from pfs_drake.dynamics import path_coefficients
+from pfs_drake.path import Path
+from pfs_drake.robot import Robot
+
+SATURATION_MODES = ("near_edge", "paper")
+
+
+class BandLimits:
+    """Input limits [u_lo, u_hi] [N] at a state (s [m], v [m/s]) (spec (80)).
+
+    sigma_max' and sigma_min' are the slopes of the band's sigma on each grid
+    interval (the band is linear in sigma between grid points).
+    """
+
+    def __init__(self, path: Path, robot: Robot, band: VelocityBand, mode: str = "near_edge",
+                 margin: float = 0.05):
+        if mode not in SATURATION_MODES:
+            raise ValueError(
+                f"saturation.mode must be one of {SATURATION_MODES}, got {mode!r}")
+        if not np.isfinite(margin) or margin < 0:
+            raise ValueError(f"saturation.margin must be >= 0 [m/s], got {margin}")
+        self.mode, self.margin = mode, margin
+        self.U1, self.U2 = robot.U1, robot.U2
+        s = band.s
+        self._s = s
+        mid = 0.5 * (s[1:] + s[:-1])
+        M, a, gz = path_coefficients(path, robot, mid)
+        h = np.diff(s)
+        edges = {}
+        for name, v in (("max", band.v_max), ("min", band.v_min)):
+            sigma = v**2
+            slope = np.diff(sigma) / h
+            sigma_mid = 0.5 * (sigma[1:] + sigma[:-1])
+            edges[name] = 0.5 * M * slope + a * sigma_mid + gz
+        self._u_edge_max, self._u_edge_min = edges["max"], edges["min"]
+        self._v_max, self._v_min = band.v_max, band.v_min
+
+    def _interval(self, s: float) -> int:
+        return int(np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2))
+
+    def edge_inputs(self, s: float) -> tuple[float, float]:
+        """(u_edge_min, u_edge_max) [N] at arc length s [m]."""
+        i = self._interval(s)
+        return float(self._u_edge_min[i]), float(self._u_edge_max[i])
+
+    def band_at(self, s: float) -> tuple[float, float]:
+        """(v_min, v_max) [m/s] at s, sigma interpolated linearly."""
+        sc = float(np.clip(s, self._s[0], self._s[-1]))
+        return (float(np.sqrt(np.interp(sc, self._s, self._v_min**2))),
+                float(np.sqrt(np.interp(sc, self._s, self._v_max**2))))
+
+    def limits(self, s: float, v: float) -> tuple[float, float]:
+        """[u_lo, u_hi] [N] at (s, v)."""
+        lo, hi = -self.U2, self.U1
+        e_min, e_max = self.edge_inputs(s)
+        if self.mode == "paper":
+            return max(lo, e_min), min(hi, e_max)
+        v_min, v_max = self.band_at(s)
+        if v >= v_max - self.margin:
+            hi = min(hi, e_max)
+        if v <= v_min + self.margin and v_min > 0.0:
+            lo = max(lo, e_min)
+        if s >= self._s[-1]:
+            # Past the goal the band is undefined: keep the actuator range.
+            lo, hi = -self.U2, self.U1
+        return lo, max(lo, hi)
+
+
+class BandSaturation(LeafSystem):
+    """Clamp `u_cmd` to the actuator range and the band edges (spec (80)).
+
+    Input ports:
+        u_cmd: the unsaturated command [N].
+        state: [s (m), v (m/s), ...] the controller's sampled state, so the
+            limits (and hence the applied input) are constant between ticks.
+    Output ports:
+        u: the saturated generalized force [N].
+        limits: [u_lo, u_hi] [N].
+        saturated: 1 if u != u_cmd else 0.
+    """
+
+    def __init__(self, limits: BandLimits, state_size: int = 3):
+        super().__init__()
+        self.band_limits = limits
+        self._u_cmd = self.DeclareVectorInputPort("u_cmd", 1)
+        self._state = self.DeclareVectorInputPort("state", state_size)
+        self.DeclareVectorOutputPort("u", 1, self.CalcU)
+        self.DeclareVectorOutputPort("limits", 2, self.CalcLimits)
+        self.DeclareVectorOutputPort("saturated", 1, self.CalcSaturated)
+
+    def _clamp(self, context):
+        x = self._state.Eval(context)
+        lo, hi = self.band_limits.limits(float(x[0]), float(x[1]))
+        u_cmd = float(self._u_cmd.Eval(context)[0])
+        return u_cmd, float(np.clip(u_cmd, lo, hi)), lo, hi
+
+    def CalcU(self, context, output: BasicVector):
+        output.SetAtIndex(0, self._clamp(context)[1])
+
+    def CalcLimits(self, context, output: BasicVector):
+        _, _, lo, hi = self._clamp(context)
+        output.SetFromVector([lo, hi])
+
+    def CalcSaturated(self, context, output: BasicVector):
+        u_cmd, u, _, _ = self._clamp(context)
+        output.SetAtIndex(0, float(u != u_cmd))
