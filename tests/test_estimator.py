@@ -386,9 +386,10 @@ def test_velocity_error_after_settling_with_2cm_noise(nominal_log):
     claimed_rms = np.sqrt(np.mean(np.trace(P_v, axis1=1, axis2=2)))
     assert 0.05 < claimed_rms < 0.07
     # Measured over seeds 0..29: RMS 0.035..0.046 m/s, max 0.072..0.115 m/s
-    # (seed 3: RMS 0.040, max 0.110). The true jerk is zero, so the filter with its jerk
-    # noise must be consistent or conservative: RMS <= its claim, and the worst
-    # tick within 3 claimed sigmas (0.18 m/s, ~15% of the 1.2 m/s final speed).
+    # (seed 3: RMS 0.040, max 0.110). The true jerk is zero, so the filter with
+    # its jerk noise must be consistent or conservative: RMS <= its claim, and the
+    # worst tick within 3 claimed sigmas (0.18 m/s, ~15% of the 1.2 m/s final
+    # speed).
     assert rms <= claimed_rms, (rms, claimed_rms)
     assert worst <= 3 * claimed_rms, (worst, claimed_rms)
     # Normalised estimation error squared of (vx, vy): mean <= 2 (its dof) for a
