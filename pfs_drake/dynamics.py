@@ -21,6 +21,11 @@ def path_coefficients(path: Path, robot: Robot, s) -> tuple[np.ndarray, np.ndarr
         a: a(s) = M'(s)/2 = I_c f f' [kg/m] (I_c' = 0, see `Robot.I_c`).
         gravity_force: m g z'(s) [N].
     """
+    if np.ndim(s) == 0:
+        # Scalar fast path: the integrator calls this many times per step.
+        q = path.point(float(s))
+        M = robot.mass + robot.I_c * q.f**2
+        return M, robot.I_c * q.f * q.f_prime, robot.mass * robot.gravity * q.z_prime
     s = np.asarray(s, dtype=float)
     f, df = path.f(s), path.f_prime(s)
     I_c = robot.I_c
@@ -66,5 +71,5 @@ class PathDynamics(LeafSystem):
 
     def CalcPose(self, context, output: BasicVector):
         x = PathState(context.get_continuous_state_vector().CopyToVector())
-        px, py, theta = self._path.pose_2d(x.s)
-        output.SetFromVector([float(px), float(py), float(theta)])
+        q = self._path.point(x.s)
+        output.SetFromVector([q.x, q.y, q.theta])

@@ -17,12 +17,34 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BSpline, RectBivariateSpline, make_interp_spline
+import bisect
+import math
+from typing import NamedTuple
+
+from scipy.interpolate import BSpline, PPoly, RectBivariateSpline, make_interp_spline
 
 # Arc-length resampling step [m]; with quintic interpolation the speed error
 # | |r'(s)| - 1 | is below 1e-9 for paths with curvature radii above ~0.1 m.
 _RESAMPLE_STEP = 0.005
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
+
+
+class PathPoint(NamedTuple):
+    """Scalar path quantities at one s, for per-tick code (see `Path.point`).
+
+    x, y, z [m]; tx, ty: horizontal components of the unit tangent [-];
+    theta: body yaw [rad]; f = theta' [rad/m]; f_prime [rad/m^2]; z_prime [-].
+    """
+
+    x: float
+    y: float
+    z: float
+    tx: float
+    ty: float
+    theta: float
+    f: float
+    f_prime: float
+    z_prime: float
 
 
 class Terrain:
@@ -209,10 +231,61 @@ class Path:
         self._d1 = self._spline.derivative(1)
         self._d2 = self._spline.derivative(2)
         self._d3 = self._spline.derivative(3)
+        # Piecewise-polynomial copy of the spline for scalar queries in pure
+        # Python (a per-tick cost: scipy's vectorised calls cost ~5 us each).
+        pieces = [PPoly.from_spline(BSpline(self._spline.t, self._spline.c[:, i], 5))
+                  for i in range(3)]
+        self._pp_x = pieces[0].x.tolist()
+        self._pp_c = np.stack([pp.c for pp in pieces], axis=-1).transpose(1, 0, 2).tolist()
         knots = np.linspace(0.0, self.length, max(int(self.length / 0.01), 50) + 1)
         t = self._d1(knots)
         self._heading_knots = knots
         self._heading_table = np.unwrap(np.arctan2(t[:, 1], t[:, 0]))
+        self._heading_list = knots.tolist()
+        self._heading_values = self._heading_table.tolist()
+
+    def point(self, s: float) -> PathPoint:
+        """All scalar quantities at one arc length `s` [m] (fast, pure Python).
+
+        Same values as the vectorised queries (to rounding), including the
+        straight continuation outside [0, length].
+        """
+        s = float(s)
+        c = min(max(s, 0.0), self.length)
+        over = s - c
+        i = min(max(bisect.bisect_right(self._pp_x, c) - 1, 0), len(self._pp_c) - 1)
+        h = c - self._pp_x[i]
+        r = [0.0, 0.0, 0.0]
+        d1 = [0.0, 0.0, 0.0]
+        d2 = [0.0, 0.0, 0.0]
+        d3 = [0.0, 0.0, 0.0]
+        for row in self._pp_c[i]:
+            # Horner for the value and three derivatives, highest power first.
+            for k in range(3):
+                d3[k] = d3[k] * h + d2[k]
+                d2[k] = d2[k] * h + d1[k]
+                d1[k] = d1[k] * h + r[k]
+                r[k] = r[k] * h + row[k]
+        d2 = [2.0 * d2[0], 2.0 * d2[1], 2.0 * d2[2]]
+        d3 = [6.0 * d3[0], 6.0 * d3[1], 6.0 * d3[2]]
+        if over != 0.0:
+            r = [r[k] + over * d1[k] for k in range(3)]
+            d2 = [0.0, 0.0, 0.0]
+            d3 = [0.0, 0.0, 0.0]
+        den = d1[0] ** 2 + d1[1] ** 2
+        num = d1[0] * d2[1] - d1[1] * d2[0]
+        dnum = d1[0] * d3[1] - d1[1] * d3[0]
+        dden = 2.0 * (d1[0] * d2[0] + d1[1] * d2[1])
+        norm = math.sqrt(den + d1[2] ** 2)
+        raw = math.atan2(d1[1], d1[0])
+        j = min(max(bisect.bisect_right(self._heading_list, c) - 1, 0),
+                len(self._heading_list) - 2)
+        w = (c - self._heading_list[j]) / (self._heading_list[j + 1] - self._heading_list[j])
+        ref = (1.0 - w) * self._heading_values[j] + w * self._heading_values[j + 1]
+        heading = raw + 2.0 * math.pi * round((ref - raw) / (2.0 * math.pi))
+        return PathPoint(r[0], r[1], r[2], d1[0] / norm, d1[1] / norm,
+                         heading + self.theta_offset, num / den,
+                         (dnum * den - num * dden) / den**2, d1[2])
 
     # -- raw derivatives, with the straight-line continuation outside [0, L] --
     def _split(self, s):

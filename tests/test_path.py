@@ -130,3 +130,16 @@ def test_angular_rate_terrain_matches_flat_on_plane():
 def test_bad_paths(kwargs, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         Path(**kwargs)
+
+
+def test_scalar_point_matches_vectorised():
+    for dut in (Path([[0, 0], [3, 2], [6, -1], [9, 0]]),
+                Path([[0, 0], [3, 2], [6, -1], [9, 0]], terrain=PlaneTerrain(0.1, 0.05),
+                     theta_offset=0.3)):
+        for s in [-0.3, 0.0, 1.234, 5.0, dut.length, dut.length + 0.5]:
+            q = dut.point(s)
+            p, t = dut.position(s), dut.tangent(s)
+            expected = [p[0], p[1], p[2], t[0], t[1], dut.theta(s), dut.f(s), dut.f_prime(s),
+                        dut.z_prime(s)]
+            # Both evaluate the same polynomial pieces: agreement to rounding.
+            np.testing.assert_allclose(list(q), np.array(expected, float), rtol=1e-9, atol=1e-12)
