@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.common.containers import namedview
-from pydrake.symbolic import Variable, if_then_else
+
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.estimators import DiscreteTimeSteadyStateKalmanFilter
 from pydrake.systems.framework import (
@@ -48,7 +48,6 @@ from pydrake.systems.primitives import (
     LogVectorOutput,
     Multiplexer,
     RandomSource,
-    SymbolicVectorSystem,
     TrajectorySource,
     WrapToSystem,
     ZeroOrderHold,
@@ -527,6 +526,29 @@ def _piecewise_constant(
     return PiecewisePolynomial.ZeroOrderHold(breaks, samples)
 
 
+class _ValidFlag(LeafSystem):
+    """valid = schedule * [draw >= drop_probability], input [schedule, draw]."""
+
+    def __init__(self, drop_probability: float):
+        super().__init__()
+        self._p = float(drop_probability)
+        self._in = self.DeclareVectorInputPort("u0", 2)
+        self.DeclareVectorOutputPort("y0", 1, self._calc)
+
+    def _calc(self, context, output):
+        flag, draw = self._in.Eval(context)
+        output.SetAtIndex(0, float(flag) * (1.0 if draw >= self._p else 0.0))
+
+
+class _Clock(LeafSystem):
+    """Outputs the time [s]."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort("y0", 1, lambda context, output: output.SetAtIndex(
+            0, context.get_time()), prerequisites_of_calc={self.time_ticket()})
+
+
 def AddObstacleSensor(
     builder: DiagramBuilder,
     motion: ObstacleMotion,
@@ -603,23 +625,16 @@ def AddObstacleSensor(
     drop_draw = inner.AddNamedSystem(
         "drop_draw", RandomSource(RandomDistribution.kUniform, 1, period)
     )
-    flag, draw = Variable("schedule"), Variable("draw")
-    valid = inner.AddNamedSystem(
-        "valid",
-        SymbolicVectorSystem(
-            input=[flag, draw],
-            output=[flag * if_then_else(draw >= params.drop_probability, 1.0, 0.0)],
-        ),
-    )
+    # Small LeafSystems rather than SymbolicVectorSystem: Drake's
+    # SymbolicVectorSystem without state aborts in CalcTimeDerivatives once the
+    # enclosing diagram has continuous state (the path dynamics).
+    valid = inner.AddNamedSystem("valid", _ValidFlag(params.drop_probability))
     valid_in = inner.AddNamedSystem("valid_inputs", Multiplexer([1, 1]))
     inner.Connect(schedule.get_output_port(), valid_in.get_input_port(0))
     inner.Connect(drop_draw.get_output_port(0), valid_in.get_input_port(1))
     inner.Connect(valid_in.get_output_port(0), valid.get_input_port())
 
-    time = Variable("t")
-    clock = inner.AddNamedSystem(
-        "clock", SymbolicVectorSystem(time=time, output=[time])
-    )
+    clock = inner.AddNamedSystem("clock", _Clock())
 
     mux = inner.AddNamedSystem("mux", Multiplexer([NUM_MEASURED, 1, 1]))
     inner.Connect(wrap.get_output_port(), mux.get_input_port(0))

@@ -112,6 +112,51 @@ class ObstacleConfig:
 
 
 @dataclass
+class SensorConfig:
+    """Obstacle sensor (spec [choice]: the paper gives no sensor model)."""
+
+    rate_hz: float = 20.0       # sampling rate [Hz]
+    sigma_xy: float = 0.02      # position noise std [m]
+    sigma_yaw: float = 0.02     # yaw noise std [rad]
+    seed: int = 0               # noise seed
+    dropouts: list[list[float]] = field(default_factory=list)  # [t_start, t_end) [s]
+    drop_probability: float = 0.0
+
+
+@dataclass
+class ControllerConfig:
+    """PFS gains (spec 3.2-3.3) and the control loop."""
+
+    K_p: float = 10.0            # [N/m]
+    K_v: float = 20.0            # [N s/m]
+    c: float = 0.5               # [1/s]
+    k_G: float = 50.0            # [N]
+    D: float = 1.5               # [m]
+    d_0: float = 0.1             # [m]
+    safety_distance: float = 0.05  # d^0 [m]
+    period: float = 0.01         # control period [s]
+    lambda_alarm: float = 4.0    # [s]
+    mu_alarm: float = 4.0        # [s]
+    alarm_mode: str = "paper"    # "paper" | "time_consistent"
+    alarm_method: str = "closed_form"   # "closed_form" | "program"
+    derivatives: str = "exact"   # "exact" | "numerical"
+    saturation: str = "near_edge"  # "near_edge" | "paper"
+    saturation_margin: float = 0.05  # [m/s]
+
+
+@dataclass
+class SimulatorConfig:
+    """Drake Simulator settings and end conditions."""
+
+    integrator: str = "runge_kutta3"  # see pydrake.systems.analysis.ResetIntegratorFromFlags
+    accuracy: float = 1e-6
+    max_step: float = 0.01       # [s]
+    time_limit: float = 30.0     # [s]
+    arrival_tolerance_s: float = 0.02  # |s - s_f| [m]
+    arrival_tolerance_v: float = 0.02  # |v| [m/s]
+
+
+@dataclass
 class Scenario:
     """One complete experiment."""
 
@@ -121,6 +166,9 @@ class Scenario:
     robot: RobotConfig = field(default_factory=RobotConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
     obstacles: list[ObstacleConfig] = field(default_factory=list)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
 
 
 def load_scenario(filename: str) -> Scenario:
@@ -174,6 +222,20 @@ def check_scenario(scenario: Scenario) -> None:
     if plan.v_max_mode not in ("controllable", "paper"):
         raise ValueError(
             f"plan.v_max_mode must be 'controllable' or 'paper', got {plan.v_max_mode!r}")
+    build_gains(scenario.controller)
+    build_alarm_params(scenario.controller)
+    c = scenario.controller
+    if c.saturation not in ("near_edge", "paper"):
+        raise ValueError(f"controller.saturation must be 'near_edge' or 'paper', got {c.saturation!r}")
+    for name in ("period", "saturation_margin"):
+        if not np.isfinite(getattr(c, name)) or getattr(c, name) < (0 if name != "period" else 1e-9):
+            raise ValueError(f"controller.{name} must be positive, got {getattr(c, name)}")
+    sim = scenario.simulator
+    for name in ("accuracy", "max_step", "time_limit", "arrival_tolerance_s",
+                 "arrival_tolerance_v"):
+        if not np.isfinite(getattr(sim, name)) or getattr(sim, name) <= 0:
+            raise ValueError(f"simulator.{name} must be positive, got {getattr(sim, name)}")
+    build_sensor_params(scenario.sensor)
     for j, obstacle in enumerate(scenario.obstacles):
         build_obstacle_polygon(obstacle, f"obstacles[{j}]")
         for name in ("position", "velocity", "acceleration"):
@@ -277,3 +339,33 @@ def _find_type_error(schema, data, prefix: str) -> str | None:
     if schema is str:
         return None if isinstance(data, str) else prefix
     return None
+
+
+def build_gains(config: ControllerConfig, mode: str = "pfs"):
+    """The `PfsGains` of a `ControllerConfig` (ValueError names the field)."""
+    from pfs_drake.controller import PfsGains
+    return PfsGains(K_p=config.K_p, K_v=config.K_v, c=config.c, k_G=config.k_G, D=config.D,
+                    d_0=config.d_0, safety_distance=config.safety_distance, mode=mode)
+
+
+def build_alarm_params(config: ControllerConfig):
+    """The `AlarmParams` of a `ControllerConfig`."""
+    from pfs_drake.alarm import AlarmParams
+    try:
+        return AlarmParams(lambda_alarm=config.lambda_alarm, mu_alarm=config.mu_alarm,
+                           mode=config.alarm_mode, method=config.alarm_method,
+                           derivatives=config.derivatives)
+    except ValueError as e:
+        raise ValueError(f"controller: {e}") from None
+
+
+def build_sensor_params(config: SensorConfig):
+    """The `SensorParams` of a `SensorConfig`."""
+    from pfs_drake.estimator import SensorParams
+    try:
+        return SensorParams(rate_hz=config.rate_hz, sigma_x=config.sigma_xy,
+                            sigma_y=config.sigma_xy, sigma_yaw=config.sigma_yaw,
+                            dropouts=tuple(tuple(d) for d in config.dropouts),
+                            drop_probability=config.drop_probability)
+    except ValueError as e:
+        raise ValueError(f"sensor: {e}") from None
