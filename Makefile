@@ -14,7 +14,8 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 demo: $(BIN)/.installed
-	MPLBACKEND=Agg $(BIN)/pfs-drake profile $(SCENARIO) --out $(OUT)
+	MPLBACKEND=Agg $(BIN)/pfs-drake simulate $(SCENARIO) --controller pfs --out $(OUT)
+	MPLBACKEND=Agg $(BIN)/pfs-drake simulate $(SCENARIO) --controller nominal --out $(OUT)-nominal
 
 test: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python -m pytest

@@ -1,6 +1,8 @@
 """The `pfs-drake` command line.
 
     pfs-drake profile SCENARIO --out DIR    off-line stage: v_skid, band, nominal plan
+    pfs-drake simulate SCENARIO [--controller pfs|nominal] --out DIR
+                                            the PFS diagram in Drake's Simulator
 
 Exit codes: 0 success, 2 bad input (nothing is written to DIR), 1 other failure.
 """
@@ -149,6 +151,74 @@ def cmd_profile(args) -> int:
     return 0
 
 
+def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
+    """diagram.dot, and diagram.svg if Graphviz's `dot` is installed; returns a
+    note when it is not (said once per run)."""
+    import subprocess
+
+    dot_file = out.path("diagram.dot")
+    with open(dot_file, "w", encoding="utf-8") as f:
+        f.write(diagram.GetGraphvizString(max_depth=1))
+    dot = shutil.which("dot")
+    if dot is None:
+        return ("note: Graphviz 'dot' is not installed (Debian package 'graphviz'); "
+                "wrote diagram.dot only")
+    subprocess.run([dot, "-Tsvg", dot_file, "-o", out.path("diagram.svg")], check=True)
+    return None
+
+
+def cmd_simulate(args) -> int:
+    from pfs_drake import plots
+    from pfs_drake.obstacle import ObstacleMotion
+    from pfs_drake.offline import plan_offline
+    from pfs_drake.scenario import ScenarioError, build_obstacle_polygon, load_scenario
+    from pfs_drake.simulate import simulate
+
+    try:
+        scenario = load_scenario(args.scenario)
+        offline = plan_offline(scenario)
+    except (ScenarioError, ValueError) as e:
+        print(f"pfs-drake simulate: error: {e}", file=sys.stderr)
+        return 2
+    result = simulate(scenario, controller=args.controller, offline=offline)
+    out = OutputDir(args.out)
+    try:
+        write_csv(out.path("log.csv"), result.columns, result.log)
+        profile_summary = write_profile_outputs(out, scenario, offline)
+        summary = dict(result.summary)
+        summary["versions"] = versions()
+        summary["profile"] = {k: v for k, v in profile_summary.items() if k != "versions"}
+        with open(out.path("summary.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+        note = write_diagram_graphviz(out, result.diagram)
+        obstacles = [
+            (ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate),
+             build_obstacle_polygon(o)) for o in scenario.obstacles]
+        figures = os.path.dirname(out.path("figures", "x"))
+        name = f"{scenario.name} ({args.controller})"
+        plots.save(plots.fig7(result, obstacles, f"{name}: paths and footprints (Fig. 7)"),
+                   figures, "fig7_paths")
+        plots.save(plots.fig8(result, f"{name}: velocity profile (Fig. 8)"), figures,
+                   "fig8_velocity")
+        plots.save(plots.fig9(result, f"{name}: time functions (Fig. 9)"), figures, "fig9_time")
+        plots.save(plots.traces(result, f"{name}: distance, alarm, input, Lyapunov function"),
+                   figures, "traces")
+        out.publish()
+    except BaseException:
+        out.discard()
+        raise
+    if note:
+        print(note)
+    s = result.summary
+    print(f"{scenario.name} [{args.controller}]: arrived={s['arrived']} at "
+          f"{s['final_time']:.4f} s (nominal {s['nominal_final_time']:.4f} s), "
+          f"collided={s['collided']}, min distance {s['min_distance']:.4f} m, "
+          f"alarm ticks {s['alarm_ticks']}, saturated ticks {s['saturated_ticks']}, "
+          f"wall {s['sim_wall_time_s']:.2f} s")
+    print(f"wrote {args.out}/log.csv, profiles.csv, summary.json, diagram.dot, figures/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pfs-drake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -157,6 +227,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=cmd_profile)
+    p = sub.add_parser("simulate", help="simulate the PFS diagram (or the nominal baseline)")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--controller", choices=["pfs", "nominal"], default="pfs",
+                   help="pfs: switch on the alarm; nominal: tracking law only (baseline)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_simulate)
     return parser
 
 

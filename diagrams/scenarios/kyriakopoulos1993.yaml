@@ -49,3 +49,34 @@ obstacles:
     acceleration: [0.094, -0.041]
     yaw: 0.0
     yaw_rate: 0.0
+# Sensor, gains and simulator settings are not in the paper ([choice]); the gains
+# were picked from analysis/gain_sweep.py (see README): a strong goal attraction
+# K_p makes the robot pass in front of the obstacle and arrive before the nominal T.
+sensor:
+  rate_hz: 20.0
+  sigma_xy: 0.02
+  sigma_yaw: 0.02
+  seed: 0
+controller:
+  K_p: 80.0
+  K_v: 20.0
+  c: 0.5
+  k_G: 50.0
+  D: 1.5
+  d_0: 0.1
+  safety_distance: 0.05
+  period: 0.01
+  lambda_alarm: 4.0
+  mu_alarm: 4.0
+  alarm_mode: paper
+  alarm_method: closed_form
+  derivatives: exact
+  saturation: near_edge
+  saturation_margin: 0.05
+simulator:
+  integrator: runge_kutta3
+  accuracy: 1.0e-6
+  max_step: 0.01
+  time_limit: 30.0
+  arrival_tolerance_s: 0.02
+  arrival_tolerance_v: 0.02
