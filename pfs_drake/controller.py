@@ -22,7 +22,7 @@ from pfs_drake.robot import Robot
 # Per-obstacle layout of the alarm classifier's `obstacles` output.
 ObstacleAlarm = namedview("ObstacleAlarm", ["F_a", "lambda_max", "mu_max", "d", "dd_ds", "dd_dt"])
 ControllerState = namedview(
-    "ControllerState", ["u_cmd", "mode", "V", "Vdot", "s", "v", "t"])
+    "ControllerState", ["u_cmd", "mode", "V", "Vdot", "s", "v", "t", "tau"])
 NominalInput = namedview("NominalInput", ["s_n", "v_n", "vdot_n"])
 
 TRACKING, ALARMING = 0, 1
@@ -43,6 +43,12 @@ class PfsGains:
             (used by monitors and reports; the laws themselves use D, d_0).
         mode: "pfs" (switch on the alarm) or "nominal" (tracking law only,
             alarms ignored: the paper's baseline).
+        resume: what the tracking law tracks after an alarm ends.
+            "nominal" (the paper): the original plan s_n(t), so a robot that
+            got ahead brakes back to it. "retime" (beyond the paper): the plan
+            is shifted in time to where the robot is, s_n(t - tau) with
+            tau = t - t_nom(s) at the end of the alarm, so the time gained (or
+            lost) while alarming is kept.
     """
 
     K_p: float = 10.0
@@ -53,6 +59,7 @@ class PfsGains:
     d_0: float = 0.1
     safety_distance: float = 0.05
     mode: str = "pfs"
+    resume: str = "nominal"
 
     def __post_init__(self):
         for name in ("K_p", "K_v", "c", "k_G", "D", "d_0"):
@@ -64,6 +71,9 @@ class PfsGains:
                 f"controller.safety_distance must be >= 0, got {self.safety_distance}")
         if self.mode not in ("pfs", "nominal"):
             raise ValueError(f"controller.mode must be 'pfs' or 'nominal', got {self.mode!r}")
+        if self.resume not in ("nominal", "retime"):
+            raise ValueError(
+                f"controller.resume must be 'nominal' or 'retime', got {self.resume!r}")
 
 
 def c_upper_bound(K_p: float, K_v: float, M_bar: float) -> float:
@@ -132,6 +142,8 @@ class PfsController(LeafSystem):
             derivative predicted by (58) or (66) at the unsaturated law.
         sampled_state: [s, v, t] the tick's sample (the saturation uses it, so
             the applied input is constant between ticks).
+        time_shift: [tau] (s), the plan's time shift (non-zero only with
+            `resume="retime"` after an alarm).
 
     Args:
         path, robot: the path and robot (for M, a, m g z').
@@ -139,10 +151,12 @@ class PfsController(LeafSystem):
             the path, else ValueError with the bound.
         num_obstacles: number of obstacles (>= 0).
         period: control period [s].
+        plan: the nominal plan (a `NominalPlan`); required with
+            `gains.resume == "retime"`, which evaluates it at shifted times.
     """
 
     def __init__(self, path: Path, robot: Robot, gains: PfsGains, num_obstacles: int,
-                 period: float = 0.01):
+                 period: float = 0.01, plan=None):
         super().__init__()
         if not np.isfinite(period) or period <= 0:
             raise ValueError(f"controller.period must be positive, got {period}")
@@ -157,7 +171,10 @@ class PfsController(LeafSystem):
                 f"controller.c = {gains.c} violates the positive-definiteness bound (61): "
                 f"need 0 < c < 2 (K_v + sqrt(K_v^2 + M_bar K_p)) / M_bar = {self.c_max:.6g} "
                 f"1/s (K_p = {gains.K_p}, K_v = {gains.K_v}, M_bar = {self.M_bar:.6g} kg)")
+        if gains.resume == "retime" and plan is None:
+            raise ValueError("controller.resume 'retime' needs the nominal plan (plan=...)")
         self._path, self._robot, self.gains = path, robot, gains
+        self._plan = plan
         self.num_obstacles = num_obstacles
         self.period = period
         self._state = self.DeclareVectorInputPort("state", 2)
@@ -170,7 +187,8 @@ class PfsController(LeafSystem):
         # Outputs read only the discrete state: no direct feedthrough.
         for name, size, fields in (("u_cmd", 1, ["u_cmd"]), ("mode", 1, ["mode"]),
                                    ("lyapunov", 2, ["V", "Vdot"]),
-                                   ("sampled_state", 3, ["s", "v", "t"])):
+                                   ("sampled_state", 3, ["s", "v", "t"]),
+                                   ("time_shift", 1, ["tau"])):
             self.DeclareVectorOutputPort(name, size, self._make_output(fields),
                                          prerequisites_of_calc={self.xd_ticket()})
 
@@ -180,9 +198,15 @@ class PfsController(LeafSystem):
             output.SetFromVector([getattr(x, f) for f in fields])
         return calc
 
-    def compute(self, t: float, state, nominal, obstacles) -> ControllerState:
-        """The tick's outputs for given inputs (also used by the Lyapunov checks)."""
+    def compute(self, t: float, state, nominal, obstacles, previous=None) -> ControllerState:
+        """The tick's outputs for given inputs (also used by the Lyapunov checks).
+
+        `previous` is the last tick's `ControllerState` (its mode and tau
+        matter only for `resume="retime"`); None means a first tick.
+        """
         s, v = float(state[0]), float(state[1])
+        prev_mode = TRACKING if previous is None else int(previous.mode)
+        tau = 0.0 if previous is None else float(previous.tau)
         nom = NominalInput(np.asarray(nominal, float))
         M, a, gz = (float(x) for x in path_coefficients(self._path, self._robot, s))
         alarms = [ObstacleAlarm(np.asarray(obstacles[6 * j: 6 * j + 6], float))
@@ -195,12 +219,24 @@ class PfsController(LeafSystem):
                 self.gains)
             mode = ALARMING
         else:
+            if self.gains.resume == "retime":
+                if prev_mode == ALARMING:
+                    # Resume the plan from where the robot is: t_nom(s) = t - tau.
+                    s_clip = min(max(s, 0.0), self._path.length)
+                    tau = t - float(self._plan.t_of_s(s_clip))
+                if tau != 0.0:
+                    t_plan = max(t - tau, 0.0)
+                    nom = NominalInput([float(self._plan.s_n(t_plan)),
+                                        float(self._plan.v_n(t_plan)),
+                                        float(self._plan.vdot_n(t_plan))])
             u, V, Vdot = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, self.gains)
             mode = TRACKING
-        return ControllerState([u, mode, V, Vdot, s, v, t])
+        return ControllerState([u, mode, V, Vdot, s, v, t, tau])
 
     def Update(self, context, discrete_state):
+        previous = ControllerState(context.get_discrete_state(self._xd).get_value())
         x = self.compute(context.get_time(), self._state.Eval(context),
                          self._nominal.Eval(context),
-                         self._obstacles.Eval(context) if self.num_obstacles else [])
+                         self._obstacles.Eval(context) if self.num_obstacles else [],
+                         previous=previous)
         discrete_state.get_mutable_vector(self._xd).SetFromVector(x[:])

@@ -123,7 +123,8 @@ def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
     alarm = builder.AddNamedSystem("alarm_classifier", AlarmClassifier(
         path, robot.footprint_polygon, polygons, build_alarm_params(cfg), use_status=True))
     ctrl = builder.AddNamedSystem("pfs_controller", PfsController(
-        path, robot, build_gains(cfg, mode=controller), len(polygons), period=period))
+        path, robot, build_gains(cfg, mode=controller), len(polygons), period=period,
+        plan=offline.nominal))
     limits = BandLimits(path, robot, offline.band, mode=cfg.saturation,
                         margin=cfg.saturation_margin)
     sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
@@ -159,6 +160,7 @@ def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
     log("nominal", nominal.get_output_port())
     log("sampled_state", ctrl.GetOutputPort("sampled_state"))
     log("u_cmd", ctrl.GetOutputPort("u_cmd"))
+    log("time_shift", ctrl.GetOutputPort("time_shift"))
     log("mode", ctrl.GetOutputPort("mode"))
     log("lyapunov", ctrl.GetOutputPort("lyapunov"))
     log("u", sat.GetOutputPort("u"))

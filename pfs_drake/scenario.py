@@ -142,6 +142,7 @@ class ControllerConfig:
     derivatives: str = "exact"   # "exact" | "numerical"
     saturation: str = "near_edge"  # "near_edge" | "paper"
     saturation_margin: float = 0.05  # [m/s]
+    resume: str = "nominal"      # after an alarm: "nominal" (paper) | "retime"
 
 
 @dataclass
@@ -345,7 +346,8 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
     """The `PfsGains` of a `ControllerConfig` (ValueError names the field)."""
     from pfs_drake.controller import PfsGains
     return PfsGains(K_p=config.K_p, K_v=config.K_v, c=config.c, k_G=config.k_G, D=config.D,
-                    d_0=config.d_0, safety_distance=config.safety_distance, mode=mode)
+                    d_0=config.d_0, safety_distance=config.safety_distance, mode=mode,
+                    resume=config.resume)
 
 
 def build_alarm_params(config: ControllerConfig):

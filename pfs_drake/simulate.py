@@ -22,7 +22,7 @@ from pfs_drake.scenario import Scenario
 
 BASE_COLUMNS = ["t", "s", "v", "s_n", "v_n", "vdot_n", "u_cmd", "u", "u_lo", "u_hi",
                 "saturated", "mode", "F_a", "lambda_max", "mu_max", "d", "dd_ds", "dd_dt",
-                "d_est", "V", "Vdot", "x", "y", "heading"]
+                "d_est", "V", "Vdot", "x", "y", "heading", "tau"]
 
 
 def log_columns(num_obstacles: int) -> list[str]:
@@ -136,11 +136,11 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
     cols = [times, state[0], state[1], nominal[0], nominal[1], nominal[2], held("u_cmd")[0],
             held("u")[0], limits[0], limits[1], held("saturated")[0], held("mode")[0], F_a,
             lam, mu, true_d[0], dd_ds, dd_dt, d_est, lyapunov[0], lyapunov[1],
-            pose[0], pose[1], pose[2]]
+            pose[0], pose[1], pose[2], held("time_shift")[0]]
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
     cx, cy = _centre(pose[0], pose[1], pose[2], h.offline.robot.footprint_polygon.centroid)
-    cols[-3:-1] = [cx, cy]
+    cols[-4:-2] = [cx, cy]
     for j in range(num_obstacles):
         truth, est = data(f"truth_{j}"), data(f"estimate_{j}")
         ox, oy = _centre(truth[0], truth[1], truth[2], h.obstacle_polygons[j].centroid)

@@ -138,3 +138,34 @@ def test_c_bound_rejected_with_message():
 def test_bad_gains(field, value):
     with pytest.raises(ValueError, match=f"controller.{field}"):
         PfsGains(**{field: value})
+
+
+def test_retime_resumes_plan_from_current_position():
+    from pfs_drake.offline import plan_offline
+    from pfs_drake.scenario import load_scenario
+
+    from test_scenario import CASE_STUDY
+
+    offline = plan_offline(load_scenario(CASE_STUDY))
+    plan = offline.nominal
+    gains = PfsGains(K_p=80.0, resume="retime")
+    dut = PfsController(offline.path, offline.robot, gains, 1, plan=plan)
+    alarming = ControllerState([0, ALARMING, 0, 0, 0, 0, 4.9, 0.0])
+    t, s, v = 5.0, 8.5, 2.0          # ahead of the plan: t_nom(8.5 m) > 5 s
+    x = dut.compute(t, [s, v], [plan.s_n(t), plan.v_n(t), plan.vdot_n(t)], _no_alarm(1),
+                    previous=alarming)
+    tau = t - plan.t_of_s(s)
+    # Ahead of the plan: the plan is advanced, tau = t - t_nom(s) < 0.
+    assert x.mode == TRACKING and x.tau == pytest.approx(tau) and tau < 0
+    # The tracked reference is the plan at t - tau, i.e. at the robot's position.
+    M, a, gz = (float(q) for q in path_coefficients(offline.path, offline.robot, s))
+    v_ref, vdot_ref = plan.v_n(t - tau), plan.vdot_n(t - tau)
+    expected = -80.0 * (s - plan.s_n(t - tau)) - 20.0 * (v - v_ref) + a * v * v_ref + M * vdot_ref
+    assert x.u_cmd == pytest.approx(expected, rel=1e-9)
+    # The paper's reading keeps tracking s_n(t) and brakes back to it.
+    paper = PfsController(offline.path, offline.robot, PfsGains(K_p=80.0), 1)
+    y = paper.compute(t, [s, v], [plan.s_n(t), plan.v_n(t), plan.vdot_n(t)], _no_alarm(1),
+                      previous=alarming)
+    assert y.tau == 0.0 and y.u_cmd < x.u_cmd
+    with pytest.raises(ValueError, match="needs the nominal plan"):
+        PfsController(offline.path, offline.robot, gains, 1)

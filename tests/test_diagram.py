@@ -99,3 +99,13 @@ def test_simulate_bad_input_writes_nothing(tmp_path, capsys, replace, by, messag
     assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_retime_keeps_the_time_gained(case):
+    scenario, offline = case
+    sc = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller,
+                                                                      resume="retime"))
+    s = simulate(sc, controller="pfs", offline=offline).summary
+    assert s["arrived"] and not s["collided"]
+    # Passing in front and not falling back: earlier than the nominal T.
+    assert s["final_time"] < offline.nominal.final_time - 0.5

@@ -73,6 +73,7 @@ controller:
   derivatives: exact
   saturation: near_edge
   saturation_margin: 0.05
+  resume: nominal
 simulator:
   integrator: runge_kutta3
   accuracy: 1.0e-6
