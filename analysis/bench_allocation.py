@@ -1,0 +1,180 @@
+"""Benchmark: per-call cost of the wheel-force allocation formulations (spec 3.6).
+
+Workload: the case-study scenario's nominal plan (the time-optimal plan
+stretched to the paper's T = 12.1753 s), or with `--plan optimal` the
+time-optimal plan itself (with its U1 = 140 N full-thrust and U2 braking
+phases), sampled at the control period (10 ms by default). At each tick the
+state is the plan's (s_n, v_n) and the generalized force the one that
+realises it, u = M(s) vdot_n + a(s) v_n^2 + m g z'(s) (what the tracking law
+(57) commands on the plan), clamped to [-U2, U1] as the saturation (80) does:
+the plan's interpolated vdot_n overshoots the limits by up to ~0.01 N, beyond
+what four 35 N wheels can produce on a straight (the allocation would rightly
+call those ticks infeasible). The ticks are solved in order, so the NLP is
+warm-started from the previous tick as in a simulation.
+
+Formulations timed, each on its own `AllocationProgram` (built once, updated
+per call):
+
+* socp/clarabel, the convex surrogate;
+* nlp/snopt and nlp/ipopt, the paper's program (82), warm-started (the
+  default: a negative warm-started optimum is re-solved from the static
+  guess, `retry_cold`), warm-started without that retry, and started cold at
+  every call, to show what the warm start and the retry cost;
+* the balance assembly `ContactModel.balance(s)` alone (shared by all), and
+  one `WheelAllocation` tick (forced discrete update) for the system overhead.
+
+Reported per formulation: median, 90th percentile and largest wall time per
+call, the number of infeasible and skidding ticks and the smallest margin. The
+effect on a simulation's real-time factor is estimated, not measured, as
+(cost per tick) x (ticks per simulated second): at a 10 ms period 100 ticks
+per simulated second, so a 1 ms call adds 0.1 s of wall time per simulated
+second. Writes `bench_allocation.json` to `out_dir`.
+"""
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from pfs_drake.allocation import AllocationProgram, WheelAllocation
+from pfs_drake.bounds import ContactModel
+from pfs_drake.dynamics import path_coefficients
+from pfs_drake.offline import plan_offline
+from pfs_drake.scenario import load_scenario
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
+
+# (formulation, solver, warm start from the previous tick, retry_cold)
+VARIANTS = [("socp", "clarabel", True, True),
+            ("nlp", "snopt", True, True), ("nlp", "snopt", True, False),
+            ("nlp", "snopt", False, True),
+            ("nlp", "ipopt", True, True), ("nlp", "ipopt", True, False),
+            ("nlp", "ipopt", False, True)]
+
+
+def plan_ticks(scenario: str, period: float, stride: int, which: str = "nominal"):
+    """(s, v, u) at every `stride`-th control tick of the scenario's plan
+    (`which`: "nominal" or "optimal")."""
+    offline = plan_offline(load_scenario(scenario))
+    path, robot = offline.path, offline.robot
+    plan = offline.nominal if which == "nominal" else offline.optimal
+    t = np.arange(0.0, plan.final_time, period)[::stride]
+    s, v, vdot = plan.s_n(t), plan.v_n(t), plan.vdot_n(t)
+    M, a, gz = path_coefficients(path, robot, s)
+    u = np.clip(M * vdot + a * v**2 + gz, -robot.U2, robot.U1)
+    return path, robot, np.column_stack([s, v, u])
+
+
+def _stats(times: list[float]) -> dict:
+    ts = np.array(times)
+    return {"median_us": float(np.median(ts) * 1e6),
+            "p90_us": float(np.percentile(ts, 90) * 1e6),
+            "max_us": float(ts.max() * 1e6), "calls": len(ts)}
+
+
+def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
+        plan: str = "nominal", out_dir: str | None = None) -> dict:
+    """Time every variant on the plan's ticks; returns (and writes) the table."""
+    if plan not in ("nominal", "optimal"):
+        raise ValueError(f"plan must be 'nominal' or 'optimal', got {plan!r}")
+    if stride < 1 or period <= 0:
+        raise ValueError(f"stride must be >= 1 and period > 0, got {stride}, {period}")
+    path, robot, ticks = plan_ticks(scenario, period, stride, plan)
+    ticks_per_second = 1.0 / period
+    result = {"scenario": os.path.basename(scenario), "plan": plan, "period_s": period,
+              "stride": stride, "ticks": len(ticks), "variants": {}}
+
+    model = ContactModel(path, robot)
+    times = []
+    for s, _, _ in ticks:
+        start = time.perf_counter()
+        model.balance(float(s))
+        times.append(time.perf_counter() - start)
+    result["balance_only"] = _stats(times)
+
+    for formulation, solver, warm, retry in VARIANTS:
+        program = AllocationProgram(path, robot, formulation, solver, retry_cold=retry)
+        times, margins, infeasible, skids, solves, errors = [], [], 0, 0, 0, []
+        for s, v, u in ticks:
+            start = time.perf_counter()
+            try:
+                r = program.solve(float(s), float(v), float(u), warm_start=warm)
+            except RuntimeError as e:   # AllocationError: count it, keep timing
+                times.append(time.perf_counter() - start)
+                errors.append(str(e))
+                continue
+            times.append(time.perf_counter() - start)
+            solves += r.solves
+            if not r.feasible:
+                infeasible += 1
+                continue
+            skids += r.skids
+            margins.append(r.margin_min)
+        name = f"{formulation}/{solver}" + (
+            "" if formulation == "socp" else   # Clarabel does not warm start
+            "/cold" if not warm else "/warm" if retry else "/warm-noretry")
+        entry = _stats(times)
+        entry.update({
+            "infeasible_ticks": infeasible, "skidding_ticks": int(skids),
+            "solver_errors": len(errors), "first_error": errors[0] if errors else "",
+            "solver_calls": solves,
+            "margin_min": float(min(margins)) if margins else float("nan"),
+            "margin_mean": float(np.mean(margins)) if margins else float("nan"),
+            "margin_unit": "N^2" if formulation == "nlp" else "N",
+            "added_wall_s_per_sim_s": entry["median_us"] * 1e-6 * ticks_per_second,
+        })
+        result["variants"][name] = entry
+
+    system = WheelAllocation(path, robot, period=period)
+    context = system.CreateDefaultContext()
+    times = []
+    for s, v, u in ticks:
+        system.GetInputPort("state").FixValue(context, [s, v])
+        system.GetInputPort("u").FixValue(context, [u])
+        start = time.perf_counter()
+        system.CalcForcedDiscreteVariableUpdate(context, context.get_mutable_discrete_state())
+        times.append(time.perf_counter() - start)
+    result["system_tick_socp"] = _stats(times)
+
+    if out_dir:
+        os.makedirs(out_dir, exist_ok=True)
+        with open(os.path.join(out_dir, "bench_allocation.json"), "w") as f:
+            json.dump(result, f, indent=2)
+    return result
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default=CASE_STUDY)
+    parser.add_argument("--period", type=float, default=0.01, help="control period [s]")
+    parser.add_argument("--stride", type=int, default=1, help="use every n-th tick")
+    parser.add_argument("--plan", choices=["nominal", "optimal"], default="nominal")
+    parser.add_argument("--out", default="out/bench")
+    args = parser.parse_args()
+    r = run(scenario=args.scenario, period=args.period, stride=args.stride, plan=args.plan,
+            out_dir=args.out)
+    print(f"allocation per call on {r['scenario']}'s {r['plan']} plan, {r['ticks']} ticks "
+          f"at {r['period_s'] * 1e3:g} ms (median / p90 / max, us):")
+    b = r["balance_only"]
+    print(f"  {'balance (11)-(12) assembly only':34s} {b['median_us']:8.0f} {b['p90_us']:8.0f} "
+          f"{b['max_us']:8.0f}")
+    for name, e in r["variants"].items():
+        print(f"  {name:34s} {e['median_us']:8.0f} {e['p90_us']:8.0f} {e['max_us']:8.0f}"
+              f"   +{e['added_wall_s_per_sim_s']:.3f} s wall per sim s; "
+              f"{e['infeasible_ticks']} infeasible, {e['skidding_ticks']} skidding, "
+              f"{e['solver_errors']} errors, margin min {e['margin_min']:.4g} / mean "
+              f"{e['margin_mean']:.4g} {e['margin_unit']}")
+    t = r["system_tick_socp"]
+    print(f"  {'WheelAllocation tick (socp)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
+          f"{t['max_us']:8.0f}")
+    print("Real-time factor effect (estimate, not measured): cost per tick x "
+          f"{1 / r['period_s']:g} ticks per simulated second = added wall seconds per "
+          "simulated second.")
+
+
+if __name__ == "__main__":
+    main()
