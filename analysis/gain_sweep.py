@@ -23,7 +23,7 @@ from pfs_drake.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
-COLUMNS = ["k_G", "K_p", "K_v", "D", "d_0", "c", "arrived", "final_time", "min_distance",
+COLUMNS = ["k_G", "K_p", "K_v", "D", "d_0", "c", "resume", "arrived", "final_time", "min_distance",
            "collided", "kept_safety_distance", "passes", "alarm_ticks", "saturated_ticks"]
 
 
@@ -70,7 +70,7 @@ def run(*, grid: dict, scenario: str = CASE_STUDY, out_dir: str | None = None) -
             continue
         s = result.summary
         rows.append({"k_G": cfg.k_G, "K_p": cfg.K_p, "K_v": cfg.K_v, "D": cfg.D,
-                     "d_0": cfg.d_0, "c": cfg.c, "arrived": s["arrived"],
+                     "d_0": cfg.d_0, "c": cfg.c, "resume": cfg.resume, "arrived": s["arrived"],
                      "final_time": s["final_time"], "min_distance": s["min_distance"],
                      "collided": s["collided"], "kept_safety_distance": s["kept_safety_distance"],
                      "passes": passes(result, s_cross, t_obstacle),
@@ -96,6 +96,7 @@ def main():
     parser.add_argument("--K-v", type=float, nargs="+", default=[10, 20, 40])
     parser.add_argument("--D", type=float, nargs="+", default=None)
     parser.add_argument("--d-0", type=float, nargs="+", default=None)
+    parser.add_argument("--resume", nargs="+", default=None, choices=["nominal", "retime"])
     parser.add_argument("--out", default="out/gain_sweep")
     args = parser.parse_args()
     grid = {"k_G": args.k_G, "K_p": args.K_p, "K_v": args.K_v}
@@ -103,6 +104,8 @@ def main():
         grid["D"] = args.D
     if args.d_0:
         grid["d_0"] = args.d_0
+    if args.resume:
+        grid["resume"] = args.resume
     run(grid=grid, out_dir=args.out)
 
 

@@ -13,9 +13,12 @@ are offered as `SaturationMode`:
   v <= v_min + margin); elsewhere only the actuator range -U2 <= u <= U1 applies.
   This does not brake while far below v_max, and with v_min = 0 (v_f = 0) it
   still lets the robot brake.
-* "paper": the edge inputs bound u everywhere, u <= min(U1, u_edge_max) and
-  u >= max(-U2, u_edge_min). With v_f = 0, v_min = 0 and u_edge_min = m g z', so
-  on flat ground this reading forbids braking entirely.
+* "paper": (80) as printed, by the sign of the command: u >= 0 becomes
+  min(U1, u, u_edge_max), u <= 0 becomes max(-U2, u, u_edge_min), at any state.
+  Where v_max(s) falls (a braking arc), u_edge_max < 0, so a positive command
+  turns into braking even far below v_max; with v_f = 0, v_min = 0 and
+  u_edge_min = m g z' = 0 on flat ground, so a negative command is cut to 0.
+  On the case study this drives the robot backwards from rest (see README).
 
 One LeafSystem does the limits and the clamp: pydrake binds Drake's
 `Saturation` only with fixed limits (the variable-limit constructor is not in
@@ -79,8 +82,20 @@ class BandLimits:
         return (float(np.sqrt(np.interp(sc, self._s, self._v_min**2))),
                 float(np.sqrt(np.interp(sc, self._s, self._v_max**2))))
 
+    def apply(self, u_cmd: float, s: float, v: float) -> tuple[float, float, float]:
+        """(u, u_lo, u_hi) [N]: the saturated input and the limits at (s, v)."""
+        lo, hi = self.limits(s, v)
+        if self.mode == "paper":
+            e_min, e_max = self.edge_inputs(s)
+            if u_cmd >= 0:
+                return min(self.U1, u_cmd, e_max), lo, hi
+            return max(-self.U2, u_cmd, e_min), lo, hi
+        return float(np.clip(u_cmd, lo, hi)), lo, hi
+
     def limits(self, s: float, v: float) -> tuple[float, float]:
-        """[u_lo, u_hi] [N] at (s, v)."""
+        """[u_lo, u_hi] [N] at (s, v). In "paper" mode these are
+        max(-U2, u_edge_min) and min(U1, u_edge_max), which may cross (lo > hi):
+        (80) then acts by the sign of the command, see `apply`."""
         lo, hi = -self.U2, self.U1
         e_min, e_max = self.edge_inputs(s)
         if self.mode == "paper":
@@ -120,9 +135,9 @@ class BandSaturation(LeafSystem):
 
     def _clamp(self, context):
         x = self._state.Eval(context)
-        lo, hi = self.band_limits.limits(float(x[0]), float(x[1]))
         u_cmd = float(self._u_cmd.Eval(context)[0])
-        return u_cmd, float(np.clip(u_cmd, lo, hi)), lo, hi
+        u, lo, hi = self.band_limits.apply(u_cmd, float(x[0]), float(x[1]))
+        return u_cmd, u, lo, hi
 
     def CalcU(self, context, output: BasicVector):
         output.SetAtIndex(0, self._clamp(context)[1])

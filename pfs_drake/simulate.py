@@ -161,6 +161,11 @@ def summarize(log, columns, h: PfsHandles, scenario: Scenario, controller: str,
     collided = bool(np.any(d < 0.0))
     first = float(col["t"][np.argmax(d < 0.0)]) if collided else None
     safety = scenario.controller.safety_distance
+    band = h.offline.band
+    inside = col["s"] <= band.s[-1]
+    s_in = np.clip(col["s"], 0.0, band.s[-1])
+    excess = np.where(inside, col["v"] - band.v_max_at(s_in), 0.0)
+    below = np.where(inside, band.v_min_at(s_in) - col["v"], 0.0)
     return {
         "scenario": scenario.name,
         "controller": controller,
@@ -178,6 +183,9 @@ def summarize(log, columns, h: PfsHandles, scenario: Scenario, controller: str,
         "saturated_ticks": int(np.count_nonzero(col["saturated"] > 0.5)),
         "ticks": int(len(d)),
         "mode_switches": int(np.count_nonzero(np.diff(col["mode"]) != 0)),
+        # Band (38): ticks with v above v_max(s) or below v_min(s), and by how much.
+        "band_violation_ticks": int(np.count_nonzero((excess > 1e-9) | (below > 1e-9))),
+        "max_band_excess": float(max(excess.max(), below.max(), 0.0)),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
         "seed": scenario.sensor.seed,

@@ -71,6 +71,17 @@ def test_paper_reading_forbids_braking_with_zero_v_min(offline):
     assert limits[0] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_paper_reading_by_sign_of_command(offline):
+    # At s = 0 v_max(s) is a braking arc, so u_edge_max < 0: (80) as printed
+    # turns a positive command into that (negative) edge input.
+    limits = BandLimits(offline.path, offline.robot, offline.band, mode="paper")
+    e_min, e_max = limits.edge_inputs(0.0)
+    assert e_max < 0
+    dut = BandSaturation(limits)
+    u, _, sat = _eval(dut, 50.0, 0.0, 0.0)
+    assert u == pytest.approx(max(e_max, -60.0)) and sat == 1.0
+
+
 def test_bad_options(offline):
     with pytest.raises(ValueError, match="saturation.mode"):
         BandLimits(offline.path, offline.robot, offline.band, mode="clip")
