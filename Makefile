@@ -23,6 +23,8 @@ test: $(BIN)/.installed
 bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py
 
 clean:
 	rm -rf $(VENV) out

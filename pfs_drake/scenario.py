@@ -206,8 +206,8 @@ def load_scenario(filename: str) -> Scenario:
 
 def check_scenario(scenario: Scenario) -> None:
     """Build everything that can be built cheaply, so bad values fail early."""
-    build_path(scenario.path)
-    build_robot(scenario.robot)
+    path = build_path(scenario.path)
+    robot = build_robot(scenario.robot)
     plan = scenario.plan
     if plan.grid_points < 10:
         raise ValueError(f"plan.grid_points must be >= 10, got {plan.grid_points}")
@@ -223,8 +223,9 @@ def check_scenario(scenario: Scenario) -> None:
     if plan.v_max_mode not in ("controllable", "paper"):
         raise ValueError(
             f"plan.v_max_mode must be 'controllable' or 'paper', got {plan.v_max_mode!r}")
-    build_gains(scenario.controller)
+    gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
+    _check_c_bound(path, robot, gains)
     c = scenario.controller
     if c.saturation not in ("near_edge", "paper"):
         raise ValueError(f"controller.saturation must be 'near_edge' or 'paper', got {c.saturation!r}")
@@ -340,6 +341,20 @@ def _find_type_error(schema, data, prefix: str) -> str | None:
     if schema is str:
         return None if isinstance(data, str) else prefix
     return None
+
+
+def _check_c_bound(path: Path, robot: Robot, gains) -> None:
+    """(61) up front, with the same message as the controller's constructor."""
+    from pfs_drake.controller import c_upper_bound
+    from pfs_drake.dynamics import path_coefficients
+
+    M_bar = float(path_coefficients(path, robot, np.linspace(0.0, path.length, 2001))[0].max())
+    bound = c_upper_bound(gains.K_p, gains.K_v, M_bar)
+    if not gains.c < bound:
+        raise ValueError(
+            f"controller.c = {gains.c} violates the positive-definiteness bound (61): "
+            f"need 0 < c < 2 (K_v + sqrt(K_v^2 + M_bar K_p)) / M_bar = {bound:.6g} 1/s "
+            f"(K_p = {gains.K_p}, K_v = {gains.K_v}, M_bar = {M_bar:.6g} kg)")
 
 
 def build_gains(config: ControllerConfig, mode: str = "pfs"):

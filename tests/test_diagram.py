@@ -90,6 +90,7 @@ def test_simulate_cli_writes_outputs(tmp_path):
 
 @pytest.mark.parametrize("replace, by, message", [
     ("  friction: 0.12", "  friction: 0.12\n  colour: red", "unknown"),
+    ("  c: 0.5", "  c: 50.0", "violates the positive-definiteness bound (61)"),
     ("    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
      "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]", "non-convex"),
 ])
