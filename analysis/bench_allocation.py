@@ -23,15 +23,29 @@ per call):
 * the balance assembly `ContactModel.balance(s)` alone (shared by all), and
   one `WheelAllocation` tick (forced discrete update) for the system overhead.
 
+Also timed: the friction limits of `saturation: friction`
+(`FrictionLimits.limits`, two SOCPs per call) on the same ticks.
+
 Reported per formulation: median, 90th percentile and largest wall time per
 call, the number of infeasible and skidding ticks and the smallest margin. The
-effect on a simulation's real-time factor is estimated, not measured, as
-(cost per tick) x (ticks per simulated second): at a 10 ms period 100 ticks
-per simulated second, so a 1 ms call adds 0.1 s of wall time per simulated
-second. Writes `bench_allocation.json` to `out_dir`.
+effect on a simulation's real-time factor is estimated as (cost per tick) x
+(ticks per simulated second): at a 10 ms period 100 ticks per simulated
+second, so a 1 ms call adds 0.1 s of wall time per simulated second.
+
+It is also measured (`--rtf-runs`, default 3; 0 skips it): `simulate` on the
+scenario (PFS controller) with `allocation_formulation` none / socp / nlp
+(SNOPT) / nlp (IPOPT), under the default saturation and under
+`saturation: friction`, each run `--rtf-runs` times; reported are the median
+wall time, the real-time factor (simulated / wall seconds) and the added wall
+time per control tick against the same saturation without allocation. The
+off-line plan is computed once and shared, so only the simulation is timed.
+Timings depend on the machine's load (the cores may be shared).
+
+Writes `bench_allocation.json` to `out_dir`.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -42,7 +56,9 @@ from pfs_drake.allocation import AllocationProgram, WheelAllocation
 from pfs_drake.bounds import ContactModel
 from pfs_drake.dynamics import path_coefficients
 from pfs_drake.offline import plan_offline
+from pfs_drake.saturation import FrictionLimits
 from pfs_drake.scenario import load_scenario
+from pfs_drake.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
@@ -53,6 +69,12 @@ VARIANTS = [("socp", "clarabel", True, True),
             ("nlp", "snopt", False, True),
             ("nlp", "ipopt", True, True), ("nlp", "ipopt", True, False),
             ("nlp", "ipopt", False, True)]
+
+# (saturation, allocation_formulation, allocation_solver) simulated for the
+# measured real-time factor.
+SIM_VARIANTS = [("near_edge", "none", None), ("near_edge", "socp", None),
+                ("near_edge", "nlp", "snopt"), ("near_edge", "nlp", "ipopt"),
+                ("friction", "none", None), ("friction", "socp", None)]
 
 
 def plan_ticks(scenario: str, period: float, stride: int, which: str = "nominal"):
@@ -75,13 +97,55 @@ def _stats(times: list[float]) -> dict:
             "max_us": float(ts.max() * 1e6), "calls": len(ts)}
 
 
+def simulation_rtf(scenario: str, runs: int, time_limit: float | None = None,
+                   variants=tuple(SIM_VARIANTS)) -> dict:
+    """Measured wall time and real-time factor of `simulate` per variant
+    (`SIM_VARIANTS` layout; median of `runs`); `time_limit` [s] shortens the
+    runs (tests). Each saturation needs its "none" variant as the reference."""
+    base = load_scenario(scenario)
+    if time_limit is not None:
+        base = dataclasses.replace(base, simulator=dataclasses.replace(
+            base.simulator, time_limit=time_limit))
+    offline = plan_offline(base)
+    table = {}
+    for saturation, formulation, solver in variants:
+        sc = dataclasses.replace(base, controller=dataclasses.replace(
+            base.controller, saturation=saturation, allocation_formulation=formulation,
+            allocation_solver=solver))
+        walls, summary = [], None
+        for _ in range(runs):
+            summary = simulate(sc, controller="pfs", offline=offline).summary
+            walls.append(summary["sim_wall_time_s"])
+        wall = float(np.median(walls))
+        name = f"{saturation}/{formulation}" + (f"/{solver}" if solver else "")
+        table[name] = {
+            "saturation": saturation, "allocation": formulation, "solver": solver,
+            "runs": runs, "wall_s": wall, "wall_s_all": walls,
+            "sim_time_s": summary["final_time"], "ticks": summary["ticks"],
+            "real_time_factor": summary["final_time"] / wall,
+            "allocation_ticks": summary["allocation_ticks"],
+            "allocation_failed_ticks": summary["allocation_failed_ticks"],
+            "min_friction_margin": summary["min_friction_margin"],
+            "skid_ticks": summary["skid_ticks"], "final_time": summary["final_time"],
+        }
+    for entry in table.values():
+        ref = table[f"{entry['saturation']}/none"]
+        entry["added_us_per_tick"] = (entry["wall_s"] - ref["wall_s"]) / entry["ticks"] * 1e6
+    return table
+
+
 def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
-        plan: str = "nominal", out_dir: str | None = None) -> dict:
-    """Time every variant on the plan's ticks; returns (and writes) the table."""
+        plan: str = "nominal", out_dir: str | None = None, rtf_runs: int = 0,
+        rtf_time_limit: float | None = None, rtf_variants=tuple(SIM_VARIANTS)) -> dict:
+    """Time every variant on the plan's ticks, and with `rtf_runs` > 0 measure
+    the simulation's real-time factor (`simulation_rtf`); returns (and
+    writes) the table."""
     if plan not in ("nominal", "optimal"):
         raise ValueError(f"plan must be 'nominal' or 'optimal', got {plan!r}")
     if stride < 1 or period <= 0:
         raise ValueError(f"stride must be >= 1 and period > 0, got {stride}, {period}")
+    if rtf_runs < 0:
+        raise ValueError(f"rtf_runs must be >= 0, got {rtf_runs}")
     path, robot, ticks = plan_ticks(scenario, period, stride, plan)
     ticks_per_second = 1.0 / period
     result = {"scenario": os.path.basename(scenario), "plan": plan, "period_s": period,
@@ -139,6 +203,18 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
         times.append(time.perf_counter() - start)
     result["system_tick_socp"] = _stats(times)
 
+    friction = FrictionLimits(path, robot)
+    times = []
+    for s, v, _ in ticks:
+        start = time.perf_counter()
+        friction.limits(float(s), float(v))
+        times.append(time.perf_counter() - start)
+    result["friction_limits"] = _stats(times)
+
+    if rtf_runs:
+        result["simulation"] = simulation_rtf(scenario, rtf_runs, rtf_time_limit,
+                                              rtf_variants)
+
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
         with open(os.path.join(out_dir, "bench_allocation.json"), "w") as f:
@@ -154,9 +230,12 @@ def main():
     parser.add_argument("--stride", type=int, default=1, help="use every n-th tick")
     parser.add_argument("--plan", choices=["nominal", "optimal"], default="nominal")
     parser.add_argument("--out", default="out/bench")
+    parser.add_argument("--rtf-runs", type=int, default=3,
+                        help="simulations per variant for the measured real-time factor "
+                             "(median; 0 skips)")
     args = parser.parse_args()
     r = run(scenario=args.scenario, period=args.period, stride=args.stride, plan=args.plan,
-            out_dir=args.out)
+            out_dir=args.out, rtf_runs=args.rtf_runs)
     print(f"allocation per call on {r['scenario']}'s {r['plan']} plan, {r['ticks']} ticks "
           f"at {r['period_s'] * 1e3:g} ms (median / p90 / max, us):")
     b = r["balance_only"]
@@ -171,9 +250,22 @@ def main():
     t = r["system_tick_socp"]
     print(f"  {'WheelAllocation tick (socp)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
           f"{t['max_us']:8.0f}")
-    print("Real-time factor effect (estimate, not measured): cost per tick x "
+    t = r["friction_limits"]
+    print(f"  {'friction limits (2 SOCPs)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
+          f"{t['max_us']:8.0f}")
+    print("Real-time factor effect (estimate): cost per tick x "
           f"{1 / r['period_s']:g} ticks per simulated second = added wall seconds per "
           "simulated second.")
+    if "simulation" in r:
+        print("Measured: simulate (pfs) on the scenario, median wall time of "
+              f"{next(iter(r['simulation'].values()))['runs']} runs:")
+        for name, e in r["simulation"].items():
+            margin = e["min_friction_margin"]
+            print(f"  {name:28s} wall {e['wall_s']:6.2f} s for {e['sim_time_s']:.3f} s: "
+                  f"real-time factor {e['real_time_factor']:5.2f}, "
+                  f"+{e['added_us_per_tick']:6.0f} us per tick vs no allocation; "
+                  f"min margin {'-' if margin is None else f'{margin:.3f} N'}, "
+                  f"{e['skid_ticks']} skid ticks, {e['allocation_failed_ticks']} solver failures")
 
 
 if __name__ == "__main__":

@@ -162,6 +162,9 @@ _SOLVERS = {"nlp": {"ipopt": IpoptSolver, "snopt": SnoptSolver},
 # point, where SNOPT did not fail. IPOPT stays selectable (`solver="ipopt"`)
 # and is tested too.
 _DEFAULT_SOLVER = {"nlp": "snopt", "socp": "clarabel"}
+# Public views for configuration checks (scenario.py).
+SOLVERS = {f: tuple(sorted(names)) for f, names in _SOLVERS.items()}
+DEFAULT_SOLVER = dict(_DEFAULT_SOLVER)
 # Results that mean "no wheel forces satisfy the linear constraints": reported.
 _INFEASIBLE = (SolutionResult.kInfeasibleConstraints, SolutionResult.kInfeasibleOrUnbounded)
 
@@ -290,6 +293,22 @@ class AllocationResult:
         return bool(self.feasible and self.margin_min < 0.0)
 
 
+def generalized_force_row(path: Path, robot: Robot, s: float, A_f: np.ndarray,
+                          A_sdd: np.ndarray) -> np.ndarray:
+    """g(s), (3 n_w,) [-], with g^T X the generalized force of the contact forces (23') [N].
+
+    Formed as the combination [t; Omega]^T A_f of the balance rows at s
+    (`A_f`, `A_sdd` from `ContactModel.balance(s)`), so that (23') and the
+    balance share one construction (see the module notes). t is read back
+    from the balance's inertial column, A_sdd[:3] = -m t, so that it is
+    exactly the balance's tangent. Shared with `saturation.FrictionLimits`,
+    which bounds g^T X over the friction-feasible wheel forces.
+    """
+    t = -A_sdd[:3] / robot.mass
+    Omega, _ = path.angular_rate(s)
+    return t @ A_f[:3] + Omega @ A_f[3:]
+
+
 class AllocationProgram:
     """The wheel-force allocation (81)-(82), one `MathematicalProgram` built once.
 
@@ -402,17 +421,8 @@ class AllocationProgram:
         self._last_X = None
 
     def generalized_force_row(self, s: float, A_f: np.ndarray, A_sdd: np.ndarray) -> np.ndarray:
-        """g(s), (3 n_w,) [-], with g^T X the generalized force of the contact forces (23') [N].
-
-        Formed as the combination [t; Omega]^T A_f of the balance rows at s
-        (`A_f`, `A_sdd` from `ContactModel.balance(s)`), so that (23') and the
-        balance share one construction (see the module notes). t is read back
-        from the balance's inertial column, A_sdd[:3] = -m t, so that it is
-        exactly the balance's tangent.
-        """
-        t = -A_sdd[:3] / self.robot.mass
-        Omega, _ = self.path.angular_rate(s)
-        return t @ A_f[:3] + Omega @ A_f[3:]
+        """g(s), (3 n_w,) [-]: see the module function `generalized_force_row`."""
+        return generalized_force_row(self.path, self.robot, s, A_f, A_sdd)
 
     def cold_guess(self, s: float, u: float, rolling: np.ndarray | None = None) -> np.ndarray:
         """A static initial guess X [N]: the weight shared equally, u shared
@@ -557,12 +567,13 @@ def allocation_state_fields(n_w: int) -> list[str]:
 
     Layout: u_0..u_{n-1} [N], F_0.. [N], margin_0.. (the chosen measure),
     margin_min, feasible (1/0), sdd [m/s^2], closest (wheel index, -1 if
-    infeasible), then X_0..X_{3n-1} [N] (the solution, kept for the next
+    infeasible), t_sample (time stamp of the inputs [s], NaN before the
+    first tick), then X_0..X_{3n-1} [N] (the solution, kept for the next
     tick's warm start).
     """
     return ([f"u_{i}" for i in range(n_w)] + [f"F_{i}" for i in range(n_w)]
             + [f"margin_{i}" for i in range(n_w)]
-            + ["margin_min", "feasible", "sdd", "closest"]
+            + ["margin_min", "feasible", "sdd", "closest", "t_sample"]
             + [f"X_{i}" for i in range(3 * n_w)])
 
 
@@ -578,7 +589,10 @@ class WheelAllocation(LeafSystem):
     outputs are for logging and analysis: nothing feeds back.
 
     Input ports:
-        state: [s (m), v (m/s)].
+        state: [s (m), v (m/s)], or with `state_size=3` [s, v, t_sample (s)]
+            where t_sample is the time the state was sampled (e.g. the
+            controller's `sampled_state`, with which the saturated u is
+            consistent).
         u: [u] the applied generalized force [N] (after saturation).
         vdot: [vdot] [m/s^2], only with `vdot_input=True`; else the program's
             own acceleration under u is used (equal to (21)'s on flat ground).
@@ -589,25 +603,54 @@ class WheelAllocation(LeafSystem):
             margin_measure="force", eta^2 F_i^2 - |f_i|^2 [N^2] with "squared".
         margin_min: [min_i margin_i], same unit; negative when u makes a
             wheel slide.
-        status: [feasible (1 or 0), sdd (m/s^2), closest wheel index (-1 if
-            infeasible)].
+        status: [feasible (1; 0 infeasible; -1 solver failure, only with
+            on_failure="report"), sdd (m/s^2), closest wheel index (-1 if
+            not feasible)].
+        sample_time: [t_sample] [s], the time stamp of the inputs the held
+            allocation was computed from: the state's third entry with
+            `state_size=3`, else the tick's time (NaN before the first tick).
+            Fed from a discrete controller, the held allocation lags the
+            sample it belongs to, so logs are aligned by this stamp.
 
     Args:
         path, robot: the path and the robot.
         period: tick period [s], > 0 (the control period or slower).
+        offset: time of the first periodic tick [s], >= 0. In a diagram fed
+            by a discrete controller of period T, offset = T / 2 makes every
+            tick read the controller's latest sample unambiguously (at an
+            instant shared with the controller's tick a simultaneous update
+            sees the controller's previous state, and whether two event
+            times coincide depends on their rounding), and the first tick
+            read its t = 0 sample rather than its default state.
         formulation, solver, max_iterations: passed to `AllocationProgram`.
         margin_measure: "force" (default, N, for either formulation) or
             "squared" (N^2).
         vdot_input: declare the `vdot` input port.
+        state_size: 2 ([s, v]) or 3 ([s, v, t_sample]).
+        on_failure: "raise" (default): a solver failure other than
+            infeasibility raises `AllocationError` (stopping a simulation);
+            "report": the tick holds NaN forces and status -1 instead, for a
+            diagram where the allocation is only logged (the message of the
+            last failure is kept in `last_failure`).
     """
 
     def __init__(self, path: Path, robot: Robot, period: float = 0.01,
                  formulation: str = "socp", solver: str | None = None,
                  max_iterations: int = 1000, margin_measure: str = "force",
-                 vdot_input: bool = False):
+                 vdot_input: bool = False, offset: float = 0.0, state_size: int = 2,
+                 on_failure: str = "raise"):
         super().__init__()
+        if on_failure not in ("raise", "report"):
+            raise ValueError(
+                f"allocation.on_failure must be 'raise' or 'report', got {on_failure!r}")
+        self.on_failure = on_failure
+        self.last_failure = ""
         if not np.isfinite(period) or period <= 0:
             raise ValueError(f"allocation.period must be positive [s], got {period}")
+        if not np.isfinite(offset) or offset < 0:
+            raise ValueError(f"allocation.offset must be >= 0 [s], got {offset}")
+        if state_size not in (2, 3):
+            raise ValueError(f"allocation.state_size must be 2 or 3, got {state_size}")
         if margin_measure not in MARGIN_MEASURES:
             raise ValueError(
                 f"allocation.margin_measure must be one of {MARGIN_MEASURES}, "
@@ -617,20 +660,21 @@ class WheelAllocation(LeafSystem):
         n = robot.num_wheels
         self.n_w = n
         self.StateView = namedview("AllocationState", allocation_state_fields(n))
-        self._state = self.DeclareVectorInputPort("state", 2)
+        self._state = self.DeclareVectorInputPort("state", state_size)
         self._u = self.DeclareVectorInputPort("u", 1)
         self._vdot = self.DeclareVectorInputPort("vdot", 1) if vdot_input else None
         initial = self.StateView(np.full(len(allocation_state_fields(n)), np.nan))
         initial.feasible, initial.closest = 0.0, -1.0
         self._xd = self.DeclareDiscreteState(initial[:])
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self.Update)
         # So that the outputs at t = 0 are already the t = 0 allocation.
         self.DeclareInitializationDiscreteUpdateEvent(self.Update)
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
         ticket = {self.xd_ticket()}
         slices = {"wheel_u": slice(0, n), "wheel_F": slice(n, 2 * n),
                   "margin": slice(2 * n, 3 * n), "margin_min": slice(3 * n, 3 * n + 1),
-                  "status": slice(3 * n + 1, 3 * n + 4)}
+                  "status": slice(3 * n + 1, 3 * n + 4),
+                  "sample_time": slice(3 * n + 4, 3 * n + 5)}
         for name, sl in slices.items():
             self.DeclareVectorOutputPort(name, sl.stop - sl.start, self._make_output(sl),
                                          prerequisites_of_calc=ticket)
@@ -641,7 +685,9 @@ class WheelAllocation(LeafSystem):
         return calc
 
     def Update(self, context, discrete_state):
-        x = PathState(self._state.Eval(context))
+        state = self._state.Eval(context)
+        x = PathState(state[:2])
+        t_sample = float(state[2]) if len(state) == 3 else context.get_time()
         u = float(self._u.Eval(context)[0])
         vdot = float(self._vdot.Eval(context)[0]) if self._vdot is not None else None
         previous = self.StateView(context.get_discrete_state(self._xd).get_value())
@@ -649,13 +695,23 @@ class WheelAllocation(LeafSystem):
         # Warm start from this context's previous tick (not from the program
         # object's memory, which other contexts share).
         guess = X_prev if previous.feasible > 0.5 and np.all(np.isfinite(X_prev)) else None
-        result = self.program.solve(float(x.s), float(x.v), u, vdot=vdot,
-                                    initial_guess=guess, warm_start=False)
+        try:
+            result = self.program.solve(float(x.s), float(x.v), u, vdot=vdot,
+                                        initial_guess=guess, warm_start=False)
+        except AllocationError as e:
+            if self.on_failure == "raise":
+                raise
+            self.last_failure = str(e)
+            n = self.n_w
+            failed = self.StateView(np.full(len(allocation_state_fields(n)), np.nan))
+            failed.feasible, failed.closest, failed.t_sample = -1.0, -1.0, t_sample
+            discrete_state.get_mutable_vector(self._xd).SetFromVector(failed[:])
+            return
         margin = result.margin_force if self.margin_measure == "force" else result.margin_squared
         margin_min = float(np.min(margin)) if result.feasible else np.nan
         # Layout of `allocation_state_fields`; an infeasible tick stores NaN
         # forces and X, so the next tick starts cold.
         new = np.concatenate([result.u_wheel, result.F, margin,
                               [margin_min, float(result.feasible), result.sdd,
-                               float(result.closest_wheel)], result.X])
+                               float(result.closest_wheel), t_sample], result.X])
         discrete_state.get_mutable_vector(self._xd).SetFromVector(new)

@@ -203,6 +203,10 @@ def cmd_simulate(args) -> int:
         plots.save(plots.fig9(result, f"{name}: time functions (Fig. 9)"), figures, "fig9_time")
         plots.save(plots.traces(result, f"{name}: distance, alarm, input, Lyapunov function"),
                    figures, "traces")
+        plots.save(plots.wheels(result, f"{name}: wheel forces and friction margins\n"
+                                f"({scenario.controller.allocation_formulation} allocation, "
+                                f"{scenario.controller.saturation} saturation)"),
+                   figures, "wheels")
         out.publish()
     except BaseException:
         out.discard()

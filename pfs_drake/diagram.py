@@ -7,6 +7,9 @@
           |                        +-------> PFS controller <-----+
           +-- u -- saturation <-- u_cmd, sampled state
     ground-truth collision monitor: true obstacle poses vs the robot's pose
+    outputs only (nothing feeds back):
+      saturated u, sampled state -> wheel allocation (81)-(82) -> wheel u_i, F_i, margins
+      path state -> wheel kinematics (Appendix A) -> spin rates, steering angles
 """
 
 from __future__ import annotations
@@ -18,15 +21,17 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
 from pfs_drake.alarm import AlarmClassifier
+from pfs_drake.allocation import WheelAllocation
 from pfs_drake.controller import PfsController
 from pfs_drake.distance import polygon_distance
 from pfs_drake.dynamics import PathDynamics
 from pfs_drake.estimator import AddObstacleSensor, EstimatorParams, ObstacleEstimator
 from pfs_drake.geometry import ConvexPolygon
+from pfs_drake.kinematics import WheelKinematics
 from pfs_drake.obstacle import ObstacleMotion
 from pfs_drake.offline import OfflinePlan, plan_offline
 from pfs_drake.saturation import BandLimits, BandSaturation
-from pfs_drake.scenario import (Scenario, build_alarm_params, build_gains,
+from pfs_drake.scenario import (Scenario, allocation_period, build_alarm_params, build_gains,
                                 build_obstacle_polygon, build_sensor_params)
 
 
@@ -73,6 +78,8 @@ class PfsHandles:
     monitor: CollisionMonitor
     loggers: dict
     t_end: float
+    kinematics: WheelKinematics | None = None
+    allocation: WheelAllocation | None = None   # None with allocation_formulation "none"
 
 
 def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
@@ -128,6 +135,27 @@ def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
     limits = BandLimits(path, robot, offline.band, mode=cfg.saturation,
                         margin=cfg.saturation_margin)
     sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
+    kinematics = builder.AddNamedSystem("wheel_kinematics", WheelKinematics(path, robot))
+    allocation = None
+    if cfg.allocation_formulation != "none":
+        # Fed by the saturated u and the controller's sampled state [s, v, t]
+        # it was computed from (a consistent pair, and its time stamp). It
+        # ticks half a control period after the controller, as a downstream
+        # stage of the same tick: it then reads that tick's sample and u
+        # unambiguously (at coinciding instants it would see the previous
+        # tick's, and k * allocation_period need not round to the same float
+        # as a controller tick), the first tick reads the t = 0 sample, not
+        # the controller's default state, and the log (simulate._collect)
+        # re-aligns it by the sample's stamp. Being only logged, a solver
+        # failure is reported per tick (status -1) rather than stopping the
+        # simulation. Its ticks also end integrator
+        # steps: the trajectory agrees to the integrator's accuracy, but the
+        # arrival monitor (checked at step ends) may stop up to half a
+        # period earlier (case study: 12.035 s instead of 12.040 s).
+        allocation = builder.AddNamedSystem("wheel_allocation", WheelAllocation(
+            path, robot, period=allocation_period(cfg), formulation=cfg.allocation_formulation,
+            solver=cfg.allocation_solver, offset=0.5 * period, state_size=3,
+            on_failure="report"))
     monitor = builder.AddNamedSystem("collision_monitor", CollisionMonitor(
         robot.footprint_polygon, polygons))
 
@@ -143,6 +171,10 @@ def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
     builder.Connect(ctrl.GetOutputPort("sampled_state"), sat.GetInputPort("state"))
     builder.Connect(sat.GetOutputPort("u"), plant.GetInputPort("u"))
     builder.Connect(plant.GetOutputPort("pose"), monitor.GetInputPort("robot_pose"))
+    builder.Connect(plant.GetOutputPort("state"), kinematics.GetInputPort("state"))
+    if allocation is not None:
+        builder.Connect(sat.GetOutputPort("u"), allocation.GetInputPort("u"))
+        builder.Connect(ctrl.GetOutputPort("sampled_state"), allocation.GetInputPort("state"))
 
     builder.ExportOutput(plant.GetOutputPort("state"), "state")
     builder.ExportOutput(sat.GetOutputPort("u"), "u")
@@ -171,8 +203,14 @@ def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
     for j in range(len(polygons)):
         log(f"truth_{j}", truths[j].get_output_port())
         log(f"estimate_{j}", estimators[j].GetOutputPort("estimate"))
+    log("wheel_spin", kinematics.GetOutputPort("spin"))
+    log("wheel_steer", kinematics.GetOutputPort("steer"))
+    if allocation is not None:
+        for name in ("wheel_u", "wheel_F", "margin", "margin_min", "status", "sample_time"):
+            log(f"allocation_{name}", allocation.GetOutputPort(name))
 
     diagram = builder.Build()
     diagram.set_name(f"pfs_{controller}")
     return diagram, PfsHandles(offline, plant, ctrl, sat, alarm, estimators, sensors, truths,
-                               motions, polygons, monitor, loggers, t_end)
+                               motions, polygons, monitor, loggers, t_end,
+                               kinematics=kinematics, allocation=allocation)

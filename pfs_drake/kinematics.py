@@ -34,7 +34,8 @@ ground, gets an angle beyond +-pi/2 rather than a reversed spin).
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from pfs_drake.dynamics import PathState
 from pfs_drake.path import Path
@@ -91,10 +92,31 @@ def wheel_kinematics(path: Path, robot: Robot, s, v) -> tuple[np.ndarray, np.nda
     # Components along the body x and y axes (both in the contact plane).
     wx = np.einsum("...wa,...a->...w", w, R_body[..., :, 0])
     wy = np.einsum("...wa,...a->...w", w, R_body[..., :, 1])
+    return _spin_steer(robot, path.theta_offset, v, wx, wy)
+
+
+def _flat_body_velocities(path: Path, robot: Robot, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(wx, wy), (n_w,) each: w_i (A.1) in body axes at one s [m] on flat ground.
+
+    There Omega = f e_z, the -l k part of rho_i does not move, and the
+    tangent in body axes is (cos, -sin)(theta_offset), so
+    w_i^B = (cos(theta_offset) - f y_i, -sin(theta_offset) + f x_i) with f
+    from the scalar `Path.point` (~10 us instead of ~0.35 ms for the
+    vectorised general form).
+    """
+    f = path.point(s).f
+    xy = robot.wheel_positions
+    return (np.cos(path.theta_offset) - f * xy[:, 1],
+            -np.sin(path.theta_offset) + f * xy[:, 0])
+
+
+def _spin_steer(robot: Robot, theta_offset: float, v, wx, wy) -> tuple[np.ndarray, np.ndarray]:
+    """Spin rates [rad/s] and steering angles [rad] from the body-axes contact
+    velocities per unit speed (wx, wy) (..., n_w) and the speed v [m/s] (...)."""
     steer = np.arctan2(wy, wx)
     speed = np.hypot(wx, wy)
     # At the instantaneous centre: the tangent's direction in the body frame.
-    steer = np.where(speed > _AT_CENTRE, steer, -path.theta_offset)
+    steer = np.where(speed > _AT_CENTRE, steer, -theta_offset)
     rolling = speed.copy()
     fixed = np.array([not wheel.steerable for wheel in robot.wheels])
     if fixed.any():
@@ -111,7 +133,11 @@ def wheel_kinematics(path: Path, robot: Robot, s, v) -> tuple[np.ndarray, np.nda
 class WheelKinematics(LeafSystem):
     """Wheel spin rates and steering angles from the path state (Appendix A).
 
-    Stateless, direct feedthrough from `state`.
+    Stateless, direct feedthrough from `state`. Both outputs read one cache
+    entry, so a state is evaluated once however many ports are read; on flat
+    ground by the scalar closed form of `_flat_body_velocities` (same values
+    as `wheel_kinematics` to rounding, tested), elsewhere by
+    `wheel_kinematics`.
 
     Input port:
         state: [s (m), v (m/s)].
@@ -130,16 +156,29 @@ class WheelKinematics(LeafSystem):
         self._path, self._robot = path, robot
         n = robot.num_wheels
         self._state = self.DeclareVectorInputPort("state", 2)
-        ticket = {self._state.ticket()}
+        # (2, n_w): spin [rad/s] and steer [rad] rows.
+        self._kinematics = self.DeclareCacheEntry(
+            "wheel spin and steer", ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((2, n))).Clone, calc=self._calc_kinematics),
+            prerequisites_of_calc={self._state.ticket()})
+        ticket = {self._kinematics.ticket()}
         self.DeclareVectorOutputPort("spin", n, self.CalcSpin, prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("steer", n, self.CalcSteer, prerequisites_of_calc=ticket)
 
-    def _evaluate(self, context):
+    def _calc_kinematics(self, context, value):
         x = PathState(self._state.Eval(context))
-        return wheel_kinematics(self._path, self._robot, float(x.s), float(x.v))
+        s, v = float(x.s), float(x.v)
+        if self._path.terrain.is_flat:
+            if not (np.isfinite(s) and np.isfinite(v)):
+                raise ValueError(f"wheel kinematics: state must be finite, got {[s, v]}")
+            wx, wy = _flat_body_velocities(self._path, self._robot, s)
+            spin, steer = _spin_steer(self._robot, self._path.theta_offset, np.asarray(v), wx, wy)
+        else:
+            spin, steer = wheel_kinematics(self._path, self._robot, s, v)
+        value.set_value(np.vstack([spin, steer]))
 
     def CalcSpin(self, context, output: BasicVector):
-        output.SetFromVector(self._evaluate(context)[0])
+        output.SetFromVector(self._kinematics.Eval(context)[0])
 
     def CalcSteer(self, context, output: BasicVector):
-        output.SetFromVector(self._evaluate(context)[1])
+        output.SetFromVector(self._kinematics.Eval(context)[1])

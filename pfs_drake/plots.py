@@ -240,3 +240,50 @@ def traces(result, title: str):
         ax.legend(fontsize=7, loc="upper right")
     axes[0].set_title(title)
     return fig
+
+
+def wheels(result, title: str):
+    """Wheel actuator forces u_i, normal forces F_i and friction margins
+    eta F_i - |f_i| against t (the allocation (81) of the applied u), with
+    the actuator bounds, the static load m g / n_w, and the ticks where some
+    margin is negative (u would make a wheel slide) shaded."""
+    col = result.column
+    t = col("t")
+    robot = result.handles.offline.robot
+    n_w = robot.num_wheels
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i in range(n_w):
+        x, y = robot.wheel_positions[i]
+        label = f"wheel {i} ({x:+.2f}, {y:+.2f}) m"
+        c = colours[i % len(colours)]
+        # Wheel labels once (top panel); the others label their references.
+        axes[0].step(t, col(f"w{i}_u"), where="post", color=c, lw=1, label=label)
+        axes[1].step(t, col(f"w{i}_F"), where="post", color=c, lw=1)
+        axes[2].step(t, col(f"w{i}_margin"), where="post", color=c, lw=1)
+    axes[0].axhline(robot.wheel_force_max, color="0.4", ls="--", lw=0.8,
+                    label=r"actuator bounds $\bar U_1$, $-\bar U_2$")
+    axes[0].axhline(-robot.wheel_brake_max, color="0.4", ls="--", lw=0.8)
+    axes[0].set_ylabel("actuator force $u_i$ [N]")
+    axes[1].axhline(robot.mass * robot.gravity / n_w, color="0.4", ls=":", lw=0.8,
+                    label=r"static load $m g / n_w$")
+    axes[1].set_ylabel("normal force $F_i$ [N]")
+    axes[2].axhline(0.0, color="k", lw=0.8, label="sliding threshold")
+    axes[2].set_ylabel(r"margin $\eta F_i - |f_i|$ [N]")
+    axes[2].set_xlabel("time t [s]")
+    summary = result.summary
+    skid = np.nan_to_num(col("margin_min"), nan=0.0) < -summary.get("skid_tolerance", 0.0)
+    if np.any(skid):
+        for ax in axes:
+            ax.fill_between(t, 0, 1, where=skid, step="post", color="tab:red", alpha=0.12,
+                            transform=ax.get_xaxis_transform(), lw=0)
+        axes[2].plot([], [], color="tab:red", alpha=0.3, lw=6,
+                     label=f"skidding ticks ({int(np.count_nonzero(skid))})")
+    if not np.any(np.isfinite(col("alloc_status"))):
+        axes[0].text(0.5, 0.5, "allocation disabled (allocation_formulation: none)",
+                     transform=axes[0].transAxes, ha="center", va="center")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[0].set_title(title)
+    return fig

@@ -140,9 +140,13 @@ class ControllerConfig:
     alarm_mode: str = "paper"    # "paper" | "time_consistent"
     alarm_method: str = "closed_form"   # "closed_form" | "program"
     derivatives: str = "exact"   # "exact" | "numerical"
-    saturation: str = "near_edge"  # "near_edge" | "paper"
+    saturation: str = "near_edge"  # "near_edge" | "paper" | "friction" (near_edge + friction)
     saturation_margin: float = 0.05  # [m/s]
     resume: str = "nominal"      # after an alarm: "nominal" (paper) | "retime"
+    # Wheel-force allocation (81)-(82) and wheel kinematics, logged only (no feedback).
+    allocation_period: typing.Optional[float] = None  # [s], a multiple of period; None: period
+    allocation_formulation: str = "socp"  # "socp" | "nlp" | "none" (no allocation)
+    allocation_solver: typing.Optional[str] = None  # socp: "clarabel"; nlp: "snopt" | "ipopt"
 
 
 @dataclass
@@ -227,11 +231,13 @@ def check_scenario(scenario: Scenario) -> None:
     build_alarm_params(scenario.controller)
     _check_c_bound(path, robot, gains)
     c = scenario.controller
-    if c.saturation not in ("near_edge", "paper"):
-        raise ValueError(f"controller.saturation must be 'near_edge' or 'paper', got {c.saturation!r}")
+    if c.saturation not in ("near_edge", "paper", "friction"):
+        raise ValueError("controller.saturation must be 'near_edge', 'paper' or 'friction', "
+                         f"got {c.saturation!r}")
     for name in ("period", "saturation_margin"):
         if not np.isfinite(getattr(c, name)) or getattr(c, name) < (0 if name != "period" else 1e-9):
             raise ValueError(f"controller.{name} must be positive, got {getattr(c, name)}")
+    _check_allocation(c)
     sim = scenario.simulator
     for name in ("accuracy", "max_step", "time_limit", "arrival_tolerance_s",
                  "arrival_tolerance_v"):
@@ -341,6 +347,36 @@ def _find_type_error(schema, data, prefix: str) -> str | None:
     if schema is str:
         return None if isinstance(data, str) else prefix
     return None
+
+
+def _check_allocation(c: ControllerConfig) -> None:
+    """The allocation fields of the controller section (ValueError names the field)."""
+    from pfs_drake.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
+
+    if c.allocation_formulation not in FORMULATIONS + ("none",):
+        raise ValueError(f"controller.allocation_formulation must be one of "
+                         f"{FORMULATIONS + ('none',)}, got {c.allocation_formulation!r}")
+    if c.allocation_solver is not None:
+        allowed = list(SOLVERS.get(c.allocation_formulation, ()))
+        if c.allocation_solver not in allowed:
+            raise ValueError(
+                f"controller.allocation_solver for allocation_formulation "
+                f"{c.allocation_formulation!r} must be one of {allowed} (or omitted: "
+                f"{DEFAULT_SOLVER.get(c.allocation_formulation)}), got {c.allocation_solver!r}")
+    P = c.allocation_period
+    if P is not None:
+        # A whole number of control periods, so that every allocation tick
+        # reads one controller sample and log rows line up (simulate._collect).
+        ratio = P / c.period if np.isfinite(P) else np.nan
+        if not (np.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+            raise ValueError(
+                f"controller.allocation_period must be a positive whole multiple of "
+                f"controller.period = {c.period} s, got {P}")
+
+
+def allocation_period(c: ControllerConfig) -> float:
+    """The allocation's tick period [s]: `allocation_period`, or the control period."""
+    return c.period if c.allocation_period is None else float(c.allocation_period)
 
 
 def _check_c_bound(path: Path, robot: Robot, gains) -> None:

@@ -3,7 +3,21 @@
 `simulate(scenario, controller=...)` builds `MakePfsDiagram`, seeds the sensors,
 runs until arrival (|s - s_f| and |v| within the scenario's tolerances) or the
 time limit, and returns a `SimulationResult` whose `log` has one row per control
-tick (columns `log_columns(n_obstacles)`).
+tick (columns `log_columns(n_obstacles, n_wheels)`).
+
+Wheel columns (after the obstacle columns): `margin_min`, the smallest friction
+margin eta F_i - |f_i| [N] of the allocation (81) of the row's applied u at
+the row's sampled (s, v) (negative: no allocation realises u without a wheel
+sliding); per wheel i, `w{i}_u` (actuator force u_i [N]), `w{i}_F` (normal
+force [N]), `w{i}_margin` [N], `w{i}_spin` (spin rate [rad/s]) and
+`w{i}_steer` (steering angle [rad]) from the wheel kinematics of the row's
+state; `alloc_status` (1 allocated; 0 infeasible: no wheel forces within
+the actuators produce u; -1 the solver failed) and `alloc_t`, the sample
+time [s] of the allocation shown. The allocation columns are NaN with
+`allocation_formulation: none`, and on a row with no allocation of a sample
+at or within one allocation period before it (only if the simulation stops
+less than half a control period after the row's tick, before the
+allocation's tick).
 """
 
 from __future__ import annotations
@@ -25,13 +39,27 @@ BASE_COLUMNS = ["t", "s", "v", "s_n", "v_n", "vdot_n", "u_cmd", "u", "u_lo", "u_
                 "d_est", "V", "Vdot", "x", "y", "heading", "tau"]
 
 
-def log_columns(num_obstacles: int) -> list[str]:
-    """Column names of `log.csv` for `num_obstacles` obstacles."""
+# A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
+# [N]. Not 0: where the friction saturation applies u = u_fric_max the optimum
+# margin is exactly 0, and the SOCP's tie-breaking cost (allocation.TIE_BREAK)
+# trades margin for less friction effort: on the case study with
+# `saturation: friction` it returned margins down to -5.0e-3 N at such ticks,
+# where the same program without the tie-break gives |margin| < 1e-7 N.
+# 1e-2 N is twice that, and 0.06 % of a wheel's friction force (~17 N).
+SKID_TOLERANCE = 1e-2
+
+
+def log_columns(num_obstacles: int, num_wheels: int = 4) -> list[str]:
+    """Column names of `log.csv` for `num_obstacles` obstacles and
+    `num_wheels` wheels (default 4, the case-study robot's)."""
     cols = list(BASE_COLUMNS)
     for j in range(num_obstacles):
         cols += [f"obs{j}_x", f"obs{j}_y", f"obs{j}_yaw", f"obs{j}_x_est", f"obs{j}_y_est",
                  f"obs{j}_vx_est", f"obs{j}_vy_est", f"obs{j}_d", f"obs{j}_F_a"]
-    return cols
+    cols.append("margin_min")
+    for i in range(num_wheels):
+        cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
+    return cols + ["alloc_status", "alloc_t"]
 
 
 @dataclass
@@ -131,7 +159,8 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
         d_est, dd_ds, dd_dt = pick(3), pick(4), pick(5)
     else:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
-    columns = log_columns(num_obstacles)
+    n_w = h.offline.robot.num_wheels
+    columns = log_columns(num_obstacles, n_w)
     lyapunov = held("lyapunov")
     cols = [times, state[0], state[1], nominal[0], nominal[1], nominal[2], held("u_cmd")[0],
             held("u")[0], limits[0], limits[1], held("saturated")[0], held("mode")[0], F_a,
@@ -145,7 +174,56 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
         truth, est = data(f"truth_{j}"), data(f"estimate_{j}")
         ox, oy = _centre(truth[0], truth[1], truth[2], h.obstacle_polygons[j].centroid)
         cols += [ox, oy, truth[2], est[0], est[1], est[2], est[3], true_d[1 + j], alarm[j, 0]]
+    # Wheel kinematics are of the plant's state at the row's time: unshifted.
+    spin, steer = data("wheel_spin"), data("wheel_steer")
+    alloc = _allocation_rows(h, context, times)
+    cols.append(alloc["margin_min"])
+    for i in range(n_w):
+        cols += [alloc["wheel_u"][i], alloc["wheel_F"][i], alloc["margin"][i], spin[i], steer[i]]
+    cols += [alloc["status"], alloc["t_sample"]]
     return np.column_stack(cols), columns
+
+
+def _allocation_rows(h: PfsHandles, context, times: np.ndarray) -> dict:
+    """The allocation's logged outputs re-aligned to the rows at `times` [s].
+
+    The allocation ticks half a control period after the controller
+    (`MakePfsDiagram`) and reads its held sample (s, v, t_k) and the
+    saturated u of that sample, so sample t_k's allocation is logged from
+    t_{k+1} on. Its `sample_time` output carries t_k: row k gets the
+    allocation of the latest sample at or before t_k, held for one
+    allocation period (zero-order hold for a slower allocation). For each
+    stamp the last logged entry is used: the entry logged at t = 0 comes
+    from the initialization event, which sees the controller's default
+    state, also stamped t = 0.
+    """
+    n_w, n = h.offline.robot.num_wheels, len(times)
+    out = {"wheel_u": np.full((n_w, n), np.nan), "wheel_F": np.full((n_w, n), np.nan),
+           "margin": np.full((n_w, n), np.nan), "margin_min": np.full(n, np.nan),
+           "status": np.full(n, np.nan), "t_sample": np.full(n, np.nan)}
+    if h.allocation is None:
+        return out
+    logs = {name: h.loggers[f"allocation_{name}"].FindLog(context).data()
+            for name in ("wheel_u", "wheel_F", "margin", "margin_min", "status", "sample_time")}
+    last = {}
+    for i, t in enumerate(logs["sample_time"][0]):
+        if np.isfinite(t):
+            last[round(t / 1e-9)] = i
+    if not last:
+        return out
+    keys = sorted(last)
+    stamps = np.array(keys) * 1e-9
+    entry = np.array([last[k] for k in keys])
+    # Stamps are rounded to whole ns (the keys above): compare with 1 ns slack.
+    j = np.searchsorted(stamps, times + 1e-9, side="right") - 1
+    ok = (j >= 0) & (times < stamps[np.maximum(j, 0)] + h.allocation.period - 1e-9)
+    rows, src = np.flatnonzero(ok), entry[j[ok]]
+    for name in ("wheel_u", "wheel_F", "margin"):
+        out[name][:, rows] = logs[name][:, src]
+    out["margin_min"][rows] = logs["margin_min"][0, src]
+    out["status"][rows] = logs["status"][0, src]
+    out["t_sample"][rows] = stamps[j[ok]]
+    return out
 
 
 def _centre(x, y, yaw, centroid):
@@ -186,7 +264,33 @@ def summarize(log, columns, h: PfsHandles, scenario: Scenario, controller: str,
         # Band (38): ticks with v above v_max(s) or below v_min(s), and by how much.
         "band_violation_ticks": int(np.count_nonzero((excess > 1e-9) | (below > 1e-9))),
         "max_band_excess": float(max(excess.max(), below.max(), 0.0)),
+        # Friction (allocation (81) of the applied u; margins eta F_i - |f_i| [N]).
+        # Counted over rows (control ticks); rows without an allocation are not counted.
+        **_friction_summary(col, scenario, h),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
         "seed": scenario.sensor.seed,
+    }
+
+
+def _friction_summary(col: dict, scenario: Scenario, h: PfsHandles) -> dict:
+    """Summary fields of the wheel-force allocation columns."""
+    status = col["alloc_status"]
+    computed = np.isfinite(status)
+    feasible = computed & (status > 0.5)
+    margin = col["margin_min"]
+    skid = feasible & (margin < -SKID_TOLERANCE)
+    any_ok = bool(np.any(feasible))
+    worst = int(np.argmin(np.where(feasible, margin, np.inf))) if any_ok else None
+    return {
+        "saturation": scenario.controller.saturation,
+        "allocation_formulation": scenario.controller.allocation_formulation,
+        "allocation_ticks": int(np.count_nonzero(computed)),
+        "allocation_infeasible_ticks": int(np.count_nonzero(computed & (status == 0.0))),
+        "allocation_failed_ticks": int(np.count_nonzero(computed & (status < -0.5))),
+        "allocation_last_failure": h.allocation.last_failure if h.allocation else "",
+        "min_friction_margin": float(margin[worst]) if any_ok else None,
+        "min_friction_margin_time": float(col["t"][worst]) if any_ok else None,
+        "skid_ticks": int(np.count_nonzero(skid)),
+        "skid_tolerance": SKID_TOLERANCE,
     }

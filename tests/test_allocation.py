@@ -409,6 +409,51 @@ def test_wheel_allocation_initialization_and_periodic_ticks():
     np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), -5.0, atol=FORCE_ATOL)
 
 
+def test_wheel_allocation_stamps_its_sample():
+    # With state_size=3 the state's third entry is the sample's time stamp,
+    # held with the allocation; otherwise the tick's time. The periodic ticks
+    # start at `offset`.
+    robot = make_robot()
+    dut = WheelAllocation(STRAIGHT, robot, period=0.02, offset=0.005, state_size=3)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.GetInputPort("state").FixValue(context, [5.0, 1.0, 7.25])
+    dut.GetInputPort("u").FixValue(context, [40.0])
+    simulator.Initialize()
+    assert dut.GetOutputPort("sample_time").Eval(context)[0] == 7.25
+    dut.GetInputPort("state").FixValue(context, [5.0, 1.0, 8.5])
+    dut.GetInputPort("u").FixValue(context, [-20.0])
+    simulator.AdvanceTo(0.004)     # before the first periodic tick: still held
+    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL)
+    simulator.AdvanceTo(0.006)
+    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), -5.0, atol=FORCE_ATOL)
+    assert dut.GetOutputPort("sample_time").Eval(context)[0] == 8.5
+    plain = WheelAllocation(STRAIGHT, robot, period=0.02)
+    simulator = Simulator(plain)
+    context = simulator.get_mutable_context()
+    plain.GetInputPort("state").FixValue(context, [5.0, 1.0])
+    plain.GetInputPort("u").FixValue(context, [40.0])
+    simulator.AdvanceTo(0.05)
+    assert plain.GetOutputPort("sample_time").Eval(context)[0] == pytest.approx(0.04, abs=1e-12)
+
+
+def test_wheel_allocation_reports_solver_failures_on_request():
+    # IPOPT capped at one iteration fails (kIterationLimit, not infeasible).
+    robot = make_robot()
+    raising = WheelAllocation(CURVE, robot, formulation="nlp", solver="ipopt", max_iterations=1)
+    with pytest.raises(AllocationError, match="kIterationLimit"):
+        _system_tick(raising, [4.0, 0.5], 10.0)
+    dut = WheelAllocation(CURVE, robot, formulation="nlp", solver="ipopt", max_iterations=1,
+                          on_failure="report", state_size=3)
+    context = _system_tick(dut, [4.0, 0.5, 2.5], 10.0)
+    assert np.all(np.isnan(dut.GetOutputPort("wheel_u").Eval(context)))
+    assert np.isnan(dut.GetOutputPort("margin_min").Eval(context)[0])
+    status = dut.GetOutputPort("status").Eval(context)
+    assert status[0] == -1.0 and status[2] == -1.0
+    assert dut.GetOutputPort("sample_time").Eval(context)[0] == 2.5
+    assert "kIterationLimit" in dut.last_failure
+
+
 def test_wheel_allocation_bad_arguments():
     with pytest.raises(ValueError, match="period"):
         WheelAllocation(STRAIGHT, make_robot(), period=0.0)
@@ -416,7 +461,13 @@ def test_wheel_allocation_bad_arguments():
         WheelAllocation(STRAIGHT, make_robot(), margin_measure="ratio")
     with pytest.raises(ValueError, match="formulation"):
         WheelAllocation(STRAIGHT, make_robot(), formulation="qp")
-    assert len(allocation_state_fields(4)) == 4 * 3 + 4 + 12
+    with pytest.raises(ValueError, match="offset"):
+        WheelAllocation(STRAIGHT, make_robot(), offset=-0.01)
+    with pytest.raises(ValueError, match="state_size"):
+        WheelAllocation(STRAIGHT, make_robot(), state_size=4)
+    with pytest.raises(ValueError, match="on_failure"):
+        WheelAllocation(STRAIGHT, make_robot(), on_failure="ignore")
+    assert len(allocation_state_fields(4)) == 4 * 3 + 5 + 12
 
 
 def test_benchmark_script_runs(tmp_path):
@@ -443,5 +494,18 @@ def test_benchmark_script_runs(tmp_path):
         if name.startswith("nlp"):
             nlp_margins.add(round(e["margin_min"], 3))
     assert len(nlp_margins) == 1 and min(nlp_margins) > 0
+    assert r["friction_limits"]["calls"] == 9 and "simulation" not in r
     with pytest.raises(ValueError, match="plan"):
         bench.run(plan="fastest")
+    # The measured real-time factor: short simulations with the allocation off
+    # and on (the "on" run allocates every tick); the added cost per tick is
+    # against the run without allocation. (No timing inequalities: the cores
+    # may be shared.)
+    r = bench.run(stride=150, rtf_runs=1, rtf_time_limit=0.5,
+                  rtf_variants=[("near_edge", "none", None), ("near_edge", "socp", None)])
+    off, on = r["simulation"]["near_edge/none"], r["simulation"]["near_edge/socp"]
+    assert (off["allocation_ticks"], on["allocation_ticks"]) == (0, on["ticks"])
+    assert on["ticks"] == off["ticks"] == 50
+    assert on["real_time_factor"] == pytest.approx(on["sim_time_s"] / on["wall_s"])
+    assert off["added_us_per_tick"] == 0.0
+    assert on["added_us_per_tick"] == pytest.approx((on["wall_s"] - off["wall_s"]) / 50 * 1e6)

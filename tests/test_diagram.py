@@ -7,9 +7,10 @@ import pytest
 
 from pfs_drake.cli import main
 from pfs_drake.diagram import MakePfsDiagram
+from pfs_drake.kinematics import contact_velocities, wheel_kinematics
 from pfs_drake.offline import plan_offline
 from pfs_drake.scenario import ObstacleConfig, load_scenario
-from pfs_drake.simulate import log_columns, simulate
+from pfs_drake.simulate import SKID_TOLERANCE, log_columns, simulate
 
 from test_scenario import CASE_STUDY, _case_study_with
 
@@ -32,7 +33,8 @@ def test_diagram_builds_with_named_systems(case, num_obstacles):
     diagram, handles = MakePfsDiagram(sc, offline=offline)
     names = {s.get_name() for s in diagram.GetSystems()}
     for name in ["path_dynamics", "nominal_plan", "alarm_classifier", "pfs_controller",
-                 "saturation", "collision_monitor"] + [f"estimator_{j}" for j in range(num_obstacles)]:
+                 "saturation", "collision_monitor", "wheel_allocation", "wheel_kinematics"] + [
+                     f"estimator_{j}" for j in range(num_obstacles)]:
         assert name in names
     assert handles.controller.num_obstacles == num_obstacles
     for port in ["state", "u", "mode", "true_distance"]:
@@ -78,11 +80,13 @@ def test_simulate_cli_writes_outputs(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     for key in ["arrived", "final_time", "nominal_final_time", "collided", "first_collision_time",
                 "min_distance", "alarm_ticks", "saturated_ticks", "sim_wall_time_s", "seed",
-                "controller", "versions"]:
+                "controller", "versions", "min_friction_margin", "skid_ticks",
+                "allocation_infeasible_ticks"]:
         assert key in summary
     header = (out / "log.csv").read_text().splitlines()[0].split(",")
     assert header == log_columns(1)
-    for name in ["fig7_paths", "fig8_velocity", "fig9_time", "traces", "path", "velocity_band"]:
+    for name in ["fig7_paths", "fig8_velocity", "fig9_time", "traces", "path", "velocity_band",
+                 "wheels"]:
         assert os.path.getsize(out / "figures" / f"{name}.png") > 10_000
     assert (out / "diagram.dot").read_text().startswith("digraph")
     assert (out / "profiles.csv").exists()
@@ -110,3 +114,111 @@ def test_retime_keeps_the_time_gained(case):
     assert s["arrived"] and not s["collided"]
     # Passing in front and not falling back: earlier than the nominal T.
     assert s["final_time"] < offline.nominal.final_time - 0.5
+
+
+WHEEL_FIELDS = ("u", "F", "margin", "spin", "steer")
+ALLOCATION_COLUMNS = ["margin_min", "alloc_status", "alloc_t"] + [
+    f"w{i}_{q}" for i in range(4) for q in ("u", "F", "margin")]
+
+
+def _wheels(result, field):
+    """(n_rows, n_w) of one per-wheel column."""
+    return np.column_stack([result.column(f"w{i}_{field}") for i in range(4)])
+
+
+def _contact_speeds(offline, s):
+    """c_i(s) = |w_i(s)|, the coefficient of u_i in (23') for steered wheels
+    on flat ground (where the normal forces do no work)."""
+    return np.linalg.norm(contact_velocities(offline.path, offline.robot, s), axis=-1)
+
+
+def test_wheel_columns_logged_and_aligned(case, runs):
+    _, offline = case
+    r = runs["pfs"]
+    col = r.column
+    for name in ALLOCATION_COLUMNS + [f"w{i}_{q}" for i in range(4) for q in ("spin", "steer")]:
+        assert np.all(np.isfinite(col(name))), name
+    # Every row shows the allocation of its own sample ...
+    np.testing.assert_allclose(col("alloc_t"), col("t"), atol=1e-9)
+    assert np.all(col("alloc_status") == 1.0)
+    # ... so the wheel forces produce the row's applied u through (23'). The
+    # residual is the SOCP's equality accuracy (measured 3e-8 N on ~100 N).
+    c = _contact_speeds(offline, col("s"))
+    U = _wheels(r, "u")
+    np.testing.assert_allclose(np.sum(c * U, axis=1), col("u"), atol=1e-5)
+    # The check has teeth: shifted by one tick it fails by far.
+    assert np.max(np.abs(np.sum(c[1:] * U[:-1], axis=1) - col("u")[1:])) > 1.0
+    # The normal forces carry the weight on flat ground (balance (11)).
+    m_g = offline.robot.mass * offline.robot.gravity
+    np.testing.assert_allclose(_wheels(r, "F").sum(axis=1), m_g, rtol=1e-6)
+    np.testing.assert_array_equal(col("margin_min"), _wheels(r, "margin").min(axis=1))
+    # Kinematics are of the row's state.
+    spin, steer = wheel_kinematics(offline.path, offline.robot, col("s"), col("v"))
+    np.testing.assert_allclose(_wheels(r, "spin"), spin, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(_wheels(r, "steer"), steer, atol=1e-9)
+    s = r.summary
+    assert s["allocation_ticks"] == s["ticks"] and s["allocation_infeasible_ticks"] == 0
+    assert s["skid_ticks"] == np.count_nonzero(col("margin_min") < -SKID_TOLERANCE)
+    assert s["min_friction_margin"] == col("margin_min").min()
+
+
+@pytest.fixture(scope="module")
+def friction_run(case):
+    scenario, offline = case
+    sc = dataclasses.replace(scenario, controller=dataclasses.replace(
+        scenario.controller, saturation="friction"))
+    return simulate(sc, controller="pfs", offline=offline)
+
+
+def test_case_study_friction(case, runs, friction_run):
+    # The paper's saturation (80) lets u up to U1 = 140 N, twice eta m g =
+    # 70.6 N: the alarm's full-thrust command and braking on the curves ask
+    # for more than friction gives. The friction-derived limits do not.
+    _, offline = case
+    paper = runs["pfs"].summary
+    assert paper["skid_ticks"] > 100 and paper["min_friction_margin"] < -10.0
+    s = friction_run.summary
+    assert s["skid_ticks"] == 0 and s["min_friction_margin"] >= -SKID_TOLERANCE
+    assert s["allocation_infeasible_ticks"] == 0
+    assert s["arrived"] and not s["collided"] and s["min_distance"] >= s["safety_distance"]
+    col = friction_run.column
+    eta_m_g = offline.robot.friction * offline.robot.mass * offline.robot.gravity
+    assert np.max(col("u")) < offline.robot.U1 and np.max(col("u_hi")) < eta_m_g + 1e-6
+
+
+def test_slower_allocation_is_held_between_its_ticks(case):
+    scenario, offline = case
+    period = 0.03
+    sc = dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, allocation_period=period),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=1.5))
+    r = simulate(sc, offline=offline)
+    col = r.column
+    t, stamp = col("t"), col("alloc_t")
+    assert np.all(np.isfinite(stamp))
+    # Samples at multiples of the allocation period, each held for one period.
+    np.testing.assert_allclose(stamp / period, np.round(stamp / period), atol=1e-6)
+    assert np.all((stamp <= t + 1e-9) & (t < stamp + period - 1e-9))
+    own = np.abs(stamp - t) < 1e-9
+    assert np.count_nonzero(own) == len(t) // 3
+    U = _wheels(r, "u")
+    np.testing.assert_allclose(np.sum(_contact_speeds(offline, col("s")) * U, axis=1)[own],
+                               col("u")[own], atol=1e-5)
+    source = np.searchsorted(t, stamp - 1e-9)
+    np.testing.assert_array_equal(U, U[source])
+
+
+def test_allocation_none(case):
+    scenario, offline = case
+    sc = dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller,
+                                                 allocation_formulation="none"),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=1.0))
+    r = simulate(sc, offline=offline)
+    assert "wheel_allocation" not in {s.get_name() for s in r.diagram.GetSystems()}
+    assert r.columns == log_columns(1)
+    for name in ALLOCATION_COLUMNS:
+        assert np.all(np.isnan(r.column(name))), name
+    assert np.all(np.isfinite(_wheels(r, "spin")))
+    s = r.summary
+    assert (s["allocation_ticks"], s["skid_ticks"], s["min_friction_margin"]) == (0, 0, None)

@@ -182,6 +182,31 @@ def test_wheel_kinematics_system():
     assert dut.HasDirectFeedthrough(0, 0) and dut.HasDirectFeedthrough(0, 1)
 
 
+@pytest.mark.parametrize("case", ["offset", "fixed_wheels", "beyond_end", "terrain"])
+def test_wheel_kinematics_system_matches_the_function(case):
+    # The system's flat-ground closed form (scalar Path.point) against the
+    # vectorised general form, where they could part: a body offset, fixed
+    # wheels, the straight continuation past s_f, and (general branch) terrain.
+    robot = make_robot(wheels=[Wheel((0.2, 0.12)), Wheel((0.2, -0.12)),
+                               Wheel((-0.2, 0.12), steerable=False, steer_angle=0.1),
+                               Wheel((-0.2, -0.12), steerable=False)]) \
+        if case == "fixed_wheels" else make_robot(cog_height=0.2)
+    path = {"offset": Path(CURVE.waypoints, theta_offset=0.4),
+            "fixed_wheels": CURVE, "beyond_end": CURVE,
+            "terrain": Path(CURVE.waypoints, terrain=PlaneTerrain(0.05, -0.03))}[case]
+    dut = WheelKinematics(path, robot)
+    context = dut.CreateDefaultContext()
+    for s, v in ([1.3, 0.8], [4.0, -1.2], [path.length + 0.5, 0.6]) \
+            if case == "beyond_end" else ([1.3, 0.8], [4.0, -1.2], [6.6, 2.0]):
+        dut.GetInputPort("state").FixValue(context, [s, v])
+        spin, steer = wheel_kinematics(path, robot, s, v)
+        # Rounding only: the two forms evaluate the same spline differently.
+        np.testing.assert_allclose(dut.GetOutputPort("spin").Eval(context), spin,
+                                   rtol=1e-10, atol=1e-10, err_msg=f"{case} s={s}")
+        np.testing.assert_allclose(dut.GetOutputPort("steer").Eval(context), steer,
+                                   rtol=0, atol=1e-10, err_msg=f"{case} s={s}")
+
+
 @pytest.mark.parametrize("s, v, field", [(np.nan, 1.0, "s"), (1.0, np.inf, "v")])
 def test_bad_inputs(s, v, field):
     with pytest.raises(ValueError, match=rf"wheel kinematics: {field} must be finite"):

@@ -2,12 +2,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from pfs_drake.allocation import AllocationProgram
 from pfs_drake.dynamics import path_acceleration
 from pfs_drake.offline import plan_offline
-from pfs_drake.saturation import BandLimits, BandSaturation
+from pfs_drake.path import Path
+from pfs_drake.saturation import BandLimits, BandSaturation, FrictionLimits
 from pfs_drake.scenario import load_scenario
 
+from conftest import circle_path, make_robot
 from test_scenario import CASE_STUDY
+
+# Clarabel solves the friction-limit SOCP to ~1e-8 relative (measured error
+# of the closed forms below: <= 6e-8 N on 60-140 N).
+FRICTION_RTOL = 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -87,3 +94,89 @@ def test_bad_options(offline):
         BandLimits(offline.path, offline.robot, offline.band, mode="clip")
     with pytest.raises(ValueError, match="saturation.margin"):
         BandLimits(offline.path, offline.robot, offline.band, margin=-1.0)
+
+
+@pytest.mark.parametrize("cog_height", [0.0, 0.15])
+@pytest.mark.parametrize("friction", [0.12, 1.0])
+def test_friction_limits_straight_closed_form(cog_height, friction):
+    # Straight flat path: the balance gives sum F_i = m g and sum f_it = u
+    # (any load transfer from l > 0 keeps the total normal force), and each
+    # wheel's |f_it| <= eta F_i and its actuator bound, so the producible u
+    # is [-min(4 Ubar2, eta m g), min(4 Ubar1, eta m g)]. With the paper's
+    # eta = 0.12 friction binds above (eta m g = 70.6 N < U1 = 140 N), not
+    # below (U2 = 60 N); with eta = 1 the actuators bind both ways.
+    robot = make_robot(cog_height=cog_height, friction=friction)
+    dut = FrictionLimits(Path([[0, 0], [10, 0]]), robot)
+    eta_m_g = friction * robot.mass * robot.gravity
+    expected = (-min(robot.U2, eta_m_g), min(robot.U1, eta_m_g))
+    for v in (0.0, 1.0, 3.0):
+        np.testing.assert_allclose(dut.limits(5.0, v), expected, rtol=FRICTION_RTOL,
+                                   err_msg=f"v = {v}")
+
+
+def test_friction_limits_are_where_the_allocation_margin_vanishes():
+    # Second oracle: the allocation (81) at fixed u (max margin t, a different
+    # program) has margin ~0 at u_fric_max, positive just below, negative
+    # just above. No tie-break, so its optimum is exactly the margin.
+    robot = make_robot(cog_height=0.2)
+    path = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
+    dut = FrictionLimits(path, robot)
+    allocation = AllocationProgram(path, robot, "socp", tie_break=0.0)
+    for s, v in ((4.0, 0.5), (1.0, 1.5), (7.0, 1.0)):
+        lo, hi = dut.limits(s, v)
+        # eta m g = 70.6 N: friction, not the actuators (4 x 35 N), binds.
+        assert lo < 0.0 < hi < 0.9 * robot.U1
+        # 1e-3 N either side moves the optimum margin by ~1e-4 N (measured),
+        # far above the solvers' ~1e-7 N.
+        assert abs(allocation.solve(s, v, hi).margin_min) < 1e-6
+        assert allocation.solve(s, v, hi - 1e-3).margin_min > 1e-5
+        assert allocation.solve(s, v, hi + 1e-3).margin_min < -1e-5
+
+
+def test_friction_limits_undefined_beyond_the_maximum_velocity():
+    # On a 3 m circle at 10 m/s the centripetal force m v^2 / R = 2000 N is
+    # far beyond eta m g: no wheel forces hold the path, whatever u.
+    dut = FrictionLimits(circle_path(3.0), make_robot())
+    assert np.all(np.isnan(dut.limits(2.0, 10.0)))
+
+
+def test_friction_mode_clamps_to_what_friction_allows(offline):
+    # Far below the band edge near_edge leaves [-U2, U1]; friction mode cuts
+    # the command to the friction limits at the sampled state.
+    dut = BandSaturation(BandLimits(offline.path, offline.robot, offline.band, mode="friction"))
+    friction = FrictionLimits(offline.path, offline.robot)
+    for s in (1.0, 7.0, 12.0):
+        v = 0.5 * dut.band_limits.band_at(s)[1]
+        f_lo, f_hi = friction.limits(s, v)
+        u, limits, sat = _eval(dut, 500.0, s, v)
+        assert u == pytest.approx(min(140.0, f_hi), rel=1e-9) and sat == 1.0
+        assert u < 140.0   # the paper's U1 exceeds what friction gives
+        u, _, _ = _eval(dut, -500.0, s, v)
+        assert u == pytest.approx(max(-60.0, f_lo), rel=1e-9)
+
+
+def test_friction_mode_limits_stay_within_friction(offline, rng):
+    # Anywhere in the band (also near its edges, where near_edge applies the
+    # edge inputs) the limits lie inside [u_fric_min, u_fric_max] and inside
+    # near_edge's own limits wherever the two ranges overlap.
+    friction = BandLimits(offline.path, offline.robot, offline.band, mode="friction")
+    near_edge = BandLimits(offline.path, offline.robot, offline.band, mode="near_edge")
+    for _ in range(40):
+        s = rng.uniform(0.0, offline.path.length)
+        v_min, v_max = near_edge.band_at(s)
+        v = rng.choice([v_max, v_max - 0.02, rng.uniform(v_min, v_max)])
+        lo, hi = friction.limits(s, v)
+        f_lo, f_hi = friction.friction.limits(s, v)
+        b_lo, b_hi = near_edge.limits(s, v)
+        if np.isnan(f_lo):
+            # Only on the upper edge: the band, linear in sigma between grid
+            # points, overshoots v_skid(s) there by up to ~2e-5 m/s (seen at
+            # s = 1.80 m), beyond what friction holds even with sdd free. The
+            # band limits then stay.
+            assert v >= v_max - 1e-3, (s, v)
+            assert (lo, hi) == (b_lo, b_hi)
+            continue
+        assert f_lo - 1e-9 <= lo <= hi <= f_hi + 1e-9, (s, v)
+        if max(b_lo, f_lo) <= min(b_hi, f_hi):
+            np.testing.assert_allclose([lo, hi], [max(b_lo, f_lo), min(b_hi, f_hi)],
+                                       atol=1e-9, err_msg=f"s = {s}, v = {v}")

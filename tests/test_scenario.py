@@ -21,6 +21,11 @@ def _case_study_with(replace: str, by: str) -> str:
     return text.replace(replace, by, 1)
 
 
+def _case_study_with_text(text: str, replace: str, by: str) -> str:
+    assert replace in text, replace
+    return text.replace(replace, by, 1)
+
+
 def test_case_study_loads():
     dut = load_scenario(CASE_STUDY)
     assert dut.robot.mass == 60.0 and dut.robot.U1 == 140.0 and dut.robot.U2 == 60.0
@@ -44,10 +49,40 @@ def test_case_study_loads():
      r"obstacles\[0\].footprint: non-convex"),
     ("  grid_points: 1000", "  grid_points: 3", "plan.grid_points"),
     ("  skid_solver: clarabel", "  skid_solver: mosek", "plan.skid_solver"),
+    ("  saturation: near_edge", "  saturation: grip", "controller.saturation"),
+    ("  allocation_formulation: socp", "  allocation_formulation: qp",
+     "controller.allocation_formulation"),
+    ("  allocation_formulation: socp",
+     "  allocation_formulation: socp\n  allocation_solver: ipopt", "controller.allocation_solver"),
+    ("  allocation_formulation: socp",
+     "  allocation_formulation: none\n  allocation_solver: snopt", "controller.allocation_solver"),
+    ("  allocation_period: 0.01", "  allocation_period: -0.01", "controller.allocation_period"),
+    ("  allocation_period: 0.01", "  allocation_period: 0.005", "controller.allocation_period"),
+    ("  allocation_period: 0.01", "  allocation_period: 0.025", "controller.allocation_period"),
+    ("  allocation_period: 0.01", "  allocation_period: fast",
+     "wrong type for 'controller.allocation_period'"),
 ])
 def test_bad_scenarios_name_the_field(tmp_path, replace, by, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(_write(tmp_path, _case_study_with(replace, by)))
+
+
+@pytest.mark.parametrize("lines, period, formulation, solver", [
+    ("  allocation_formulation: socp", None, "socp", None),
+    ("  allocation_period: 0.03\n  allocation_formulation: nlp\n  allocation_solver: ipopt",
+     0.03, "nlp", "ipopt"),
+    ("  allocation_formulation: none", None, "none", None),
+])
+def test_allocation_options_load(tmp_path, lines, period, formulation, solver):
+    from pfs_drake.scenario import allocation_period
+
+    text = _case_study_with("  saturation: near_edge", "  saturation: friction")
+    text = _case_study_with_text(text, "  allocation_formulation: socp\n  allocation_period: 0.01",
+                                 lines)
+    dut = load_scenario(_write(tmp_path, text)).controller
+    assert (dut.saturation, dut.allocation_period, dut.allocation_formulation,
+            dut.allocation_solver) == ("friction", period, formulation, solver)
+    assert allocation_period(dut) == (period or dut.period)
 
 
 def test_missing_and_malformed(tmp_path):

@@ -74,6 +74,9 @@ controller:
   saturation: near_edge
   saturation_margin: 0.05
   resume: nominal
+  # Wheel-force allocation (81)-(82), logged only: the convex surrogate at the control rate.
+  allocation_formulation: socp
+  allocation_period: 0.01
 simulator:
   integrator: runge_kutta3
   accuracy: 1.0e-6
