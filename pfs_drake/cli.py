@@ -3,6 +3,8 @@
     pfs-drake profile SCENARIO --out DIR    off-line stage: v_skid, band, nominal plan
     pfs-drake simulate SCENARIO [--controller pfs|nominal] --out DIR
                                             the PFS diagram in Drake's Simulator
+    pfs-drake verify SCENARIO --out DIR     the paper's Lyapunov claims, checked
+                                            numerically (exit 1 when one fails)
 
 Exit codes: 0 success, 2 bad input (nothing is written to DIR), 1 other failure.
 """
@@ -223,6 +225,46 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_verify(args) -> int:
+    from pfs_drake import lyapunov
+    from pfs_drake.offline import plan_offline
+    from pfs_drake.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        options = lyapunov.VerifyOptions(
+            map_time=args.map_time, chatter_rate=args.chatter_rate, strict=args.strict,
+            stationary_duration=args.stationary_duration)
+        if args.map_time is not None and args.map_time > scenario.simulator.time_limit:
+            raise ValueError(f"--map-time {args.map_time} s is after simulator.time_limit = "
+                             f"{scenario.simulator.time_limit} s")
+        offline = plan_offline(scenario)
+        # A map time inside the time limit but after the arrival is found
+        # only by the run: still a bad input, and still nothing is written.
+        report = lyapunov.verify(scenario, offline, options)
+    except (ScenarioError, ValueError) as e:
+        print(f"pfs-drake verify: error: {e}", file=sys.stderr)
+        return 2
+    out = OutputDir(args.out)
+    try:
+        doc = report.to_json()
+        doc["versions"] = versions()
+        with open(out.path("lyapunov.json"), "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=2)
+        for series in report.artifacts.get("series", []):
+            name = "pfs" if series.record.label.endswith("diagram") else "forced_alarming"
+            write_csv(out.path(f"derivatives_{name}.csv"), lyapunov.TICK_COLUMNS,
+                      lyapunov.tick_table(series))
+        lyapunov.write_figures(report, os.path.dirname(out.path("figures", "x")))
+        out.publish()
+    except BaseException:
+        out.discard()
+        raise
+    print(lyapunov.format_summary(report))
+    print(f"wrote {args.out}/lyapunov.json, derivatives_*.csv, figures/")
+    return 0 if report.status == lyapunov.PASS else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pfs-drake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -237,6 +279,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pfs: switch on the alarm; nominal: tracking law only (baseline)")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("verify", help="check the paper's Lyapunov claims numerically "
+                       "(exit 0: all hold, 1: one fails, 2: bad input)")
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--map-time", type=float, default=None,
+                   help="time of the frozen obstacle pose for the decrease maps [s] "
+                        "(default: the alarming tick nearest the obstacle)")
+    p.add_argument("--chatter-rate", type=float, default=5.0,
+                   help="more mode switches than this in any 1 s window is chattering [1/s]")
+    p.add_argument("--stationary-duration", type=float, default=40.0,
+                   help="length of the stationary-obstacle runs [s]")
+    p.add_argument("--strict", action="store_true",
+                   help="also fail when the derived decrease conditions do not cover "
+                        "every alarming state of the run")
+    p.set_defaults(func=cmd_verify)
     return parser
 
 
