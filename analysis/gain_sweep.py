@@ -18,7 +18,7 @@ import numpy as np
 
 from pfs_drake.obstacle import ObstacleMotion
 from pfs_drake.offline import plan_offline
-from pfs_drake.scenario import load_scenario
+from pfs_drake.scenario import build_obstacle_motion, load_scenario
 from pfs_drake.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -56,7 +56,7 @@ def run(*, grid: dict, scenario: str = CASE_STUDY, out_dir: str | None = None) -
     base = load_scenario(scenario)
     offline = plan_offline(base)
     o = base.obstacles[0]
-    motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate)
+    motion = build_obstacle_motion(o)
     s_cross, t_obstacle = crossing(offline, motion, base.simulator.time_limit)
     names = list(grid)
     rows = []

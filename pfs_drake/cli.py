@@ -74,6 +74,16 @@ class OutputDir:
     def discard(self) -> None:
         shutil.rmtree(self.tmp, ignore_errors=True)
 
+    def __enter__(self) -> "OutputDir":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        # Publish only what a run finished writing; anything else is dropped.
+        if exc_type is None:
+            self.publish()
+        else:
+            self.discard()
+
 
 def profile_rows(offline) -> np.ndarray:
     """The rows of profiles.csv for an `OfflinePlan`, columns `PROFILE_COLUMNS`."""
@@ -90,17 +100,11 @@ def profile_rows(offline) -> np.ndarray:
 def write_profile_outputs(out: OutputDir, scenario, offline) -> dict:
     """profiles.csv, the profile part of the summary, and the two figures."""
     from pfs_drake import plots
-    from pfs_drake.scenario import build_obstacle_polygon
-    from pfs_drake.obstacle import ObstacleMotion
+    from pfs_drake.scenario import build_obstacles
 
     write_csv(out.path("profiles.csv"), PROFILE_COLUMNS, profile_rows(offline))
-    obstacles = [
-        (ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate),
-         build_obstacle_polygon(o))
-        for o in scenario.obstacles
-    ]
-    figures = out.path("figures", "x")
-    figures = os.path.dirname(figures)
+    obstacles = build_obstacles(scenario)
+    figures = os.path.dirname(out.path("figures", "x"))
     plots.save(plots.path_figure(offline, obstacles,
                                  f"{scenario.name}: path and nominal motion"),
                figures, "path")
@@ -135,15 +139,10 @@ def cmd_profile(args) -> int:
     except (ScenarioError, ValueError) as e:
         print(f"pfs-drake profile: error: {e}", file=sys.stderr)
         return 2
-    out = OutputDir(args.out)
-    try:
+    with OutputDir(args.out) as out:
         summary = write_profile_outputs(out, scenario, offline)
         with open(out.path("summary.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
-        out.publish()
-    except BaseException:
-        out.discard()
-        raise
     print(f"{scenario.name}: path length {summary['path_length']:.3f} m, "
           f"T_opt {summary['time_optimal_final_time']:.4f} s, nominal T "
           f"{summary['nominal_final_time']:.4f} s, v_skid profile "
@@ -171,9 +170,8 @@ def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
 
 def cmd_simulate(args) -> int:
     from pfs_drake import plots
-    from pfs_drake.obstacle import ObstacleMotion
     from pfs_drake.offline import plan_offline
-    from pfs_drake.scenario import ScenarioError, build_obstacle_polygon, load_scenario
+    from pfs_drake.scenario import ScenarioError, build_obstacles, load_scenario
     from pfs_drake.simulate import simulate
 
     try:
@@ -183,8 +181,7 @@ def cmd_simulate(args) -> int:
         print(f"pfs-drake simulate: error: {e}", file=sys.stderr)
         return 2
     result = simulate(scenario, controller=args.controller, offline=offline)
-    out = OutputDir(args.out)
-    try:
+    with OutputDir(args.out) as out:
         write_csv(out.path("log.csv"), result.columns, result.log)
         profile_summary = write_profile_outputs(out, scenario, offline)
         summary = dict(result.summary)
@@ -193,9 +190,7 @@ def cmd_simulate(args) -> int:
         with open(out.path("summary.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
         note = write_diagram_graphviz(out, result.diagram)
-        obstacles = [
-            (ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate),
-             build_obstacle_polygon(o)) for o in scenario.obstacles]
+        obstacles = build_obstacles(scenario)
         figures = os.path.dirname(out.path("figures", "x"))
         name = f"{scenario.name} ({args.controller})"
         plots.save(plots.fig7(result, obstacles, f"{name}: paths and footprints (Fig. 7)"),
@@ -209,10 +204,6 @@ def cmd_simulate(args) -> int:
                                 f"({scenario.controller.allocation_formulation} allocation, "
                                 f"{scenario.controller.saturation} saturation)"),
                    figures, "wheels")
-        out.publish()
-    except BaseException:
-        out.discard()
-        raise
     if note:
         print(note)
     s = result.summary
@@ -245,8 +236,7 @@ def cmd_verify(args) -> int:
     except (ScenarioError, ValueError) as e:
         print(f"pfs-drake verify: error: {e}", file=sys.stderr)
         return 2
-    out = OutputDir(args.out)
-    try:
+    with OutputDir(args.out) as out:
         doc = report.to_json()
         doc["versions"] = versions()
         with open(out.path("lyapunov.json"), "w", encoding="utf-8") as f:
@@ -256,10 +246,6 @@ def cmd_verify(args) -> int:
             write_csv(out.path(f"derivatives_{name}.csv"), lyapunov.TICK_COLUMNS,
                       lyapunov.tick_table(series))
         lyapunov.write_figures(report, os.path.dirname(out.path("figures", "x")))
-        out.publish()
-    except BaseException:
-        out.discard()
-        raise
     print(lyapunov.format_summary(report))
     print(f"wrote {args.out}/lyapunov.json, derivatives_*.csv, figures/")
     return 0 if report.status == lyapunov.PASS else 1

@@ -28,11 +28,11 @@ from pfs_drake.dynamics import PathDynamics
 from pfs_drake.estimator import AddObstacleSensor, EstimatorParams, ObstacleEstimator
 from pfs_drake.geometry import ConvexPolygon
 from pfs_drake.kinematics import WheelKinematics
-from pfs_drake.obstacle import ObstacleMotion
 from pfs_drake.offline import OfflinePlan, plan_offline
 from pfs_drake.saturation import BandLimits, BandSaturation
 from pfs_drake.scenario import (Scenario, allocation_period, build_alarm_params, build_gains,
-                                build_obstacle_polygon, build_sensor_params)
+                                build_obstacle_motion, build_obstacle_polygon,
+                                build_sensor_params)
 
 
 class CollisionMonitor(LeafSystem):
@@ -116,7 +116,7 @@ def MakePfsDiagram(scenario: Scenario, controller: str = "pfs",
                                  sigma_y=max(scenario.sensor.sigma_xy, 1e-4),
                                  sigma_yaw=max(scenario.sensor.sigma_yaw, 1e-4))
     for j, o in enumerate(scenario.obstacles):
-        motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate)
+        motion = build_obstacle_motion(o)
         polygons.append(build_obstacle_polygon(o, f"obstacles[{j}]"))
         motions.append(motion)
         port = AddObstacleSensor(builder, motion, sensor_params, f"sensor_{j}", t_end=t_end)

@@ -41,20 +41,21 @@ from pydrake.common import Parallelism
 from pydrake.math import log as ad_log
 from pydrake.systems.analysis import (BatchEvalTimeDerivatives, ResetIntegratorFromFlags,
                                       Simulator)
-from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 from scipy.optimize import brentq
 
 from pfs_drake.alarm import AlarmClassifier
 from pfs_drake.controller import (ALARMING, TRACKING, PfsController, PfsGains, c_upper_bound,
                                   potential, potential_gradient)
-from pfs_drake.diagram import MakePfsDiagram
 from pfs_drake.distance import polygon_distance
 from pfs_drake.dynamics import PathDynamics, path_coefficients
-from pfs_drake.estimator import SeedObstacleSensor, transition_matrix, wrap_angle
+from pfs_drake.estimator import transition_matrix, wrap_angle
 from pfs_drake.obstacle import ObstacleMotion
 from pfs_drake.offline import OfflinePlan, plan_offline
-from pfs_drake.scenario import Scenario, build_alarm_params, build_gains, build_obstacle_polygon
+from pfs_drake.scenario import (Scenario, build_alarm_params, build_gains,
+                                build_obstacle_motion, build_obstacle_polygon)
+from pfs_drake.simulate import simulate
 
 MODE_NAMES = {TRACKING: "tracking", ALARMING: "alarming"}
 CHECK_NAMES = ("trajectory_derivatives", "decrease_maps", "gain_conditions",
@@ -341,26 +342,8 @@ def simulate_pfs(scenario: Scenario, offline: OfflinePlan, controller: str = "pf
     t_k: the state sampled then, the alarm rows and nominal the controller read,
     its outputs, and the input applied on [t_k, t_k+1).
     """
-    sim_cfg = scenario.simulator
-    diagram, h = MakePfsDiagram(scenario, controller=controller, offline=offline)
-    simulator = Simulator(diagram)
-    ResetIntegratorFromFlags(simulator, sim_cfg.integrator, sim_cfg.max_step)
-    simulator.get_mutable_integrator().set_target_accuracy(sim_cfg.accuracy)
-    context = simulator.get_mutable_context()
-    for port in h.sensors:
-        SeedObstacleSensor(port, context, scenario.sensor.seed)
-    s_f = offline.path.length
-
-    def monitor(root_context):
-        x = h.plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
-        if (abs(x.GetAtIndex(0) - s_f) <= sim_cfg.arrival_tolerance_s
-                and abs(x.GetAtIndex(1)) <= sim_cfg.arrival_tolerance_v):
-            return EventStatus.ReachedTermination(diagram, "arrived at the goal")
-        return EventStatus.DidNothing()
-
-    simulator.set_monitor(monitor)
-    simulator.Initialize()
-    simulator.AdvanceTo(sim_cfg.time_limit)
+    result = simulate(scenario, controller=controller, offline=offline)
+    h, simulator = result.handles, result.simulator
     root = simulator.get_context()
 
     def log(name):
@@ -464,7 +447,7 @@ def run_forced_law(scenario: Scenario, offline: OfflinePlan, *, mode: str, s0: f
     t0 [s] to t_end [s], with the scenario's obstacles (or `motions`)."""
     cfg = scenario.controller
     period = cfg.period
-    motions = ([ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate)
+    motions = ([build_obstacle_motion(o)
                 for o in scenario.obstacles] if motions is None else motions)
     polygons = [build_obstacle_polygon(o, f"obstacles[{j}]")
                 for j, o in enumerate(scenario.obstacles)]
@@ -875,7 +858,7 @@ def speed_bound(scenario: Scenario, horizon: float) -> float:
     which bounds |dd/dt| = |n . (v_o + omega_o k x (y* - c_o))| for |n| = 1."""
     bound = 0.0
     for j, o in enumerate(scenario.obstacles):
-        motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate)
+        motion = build_obstacle_motion(o)
         # |v0 + a t| is convex in t: its maximum is at an end of the horizon.
         speed = max(np.linalg.norm(motion.velocity_at(x)) for x in (0.0, horizon))
         rho = float(np.max(np.linalg.norm(build_obstacle_polygon(o).vertices, axis=1)))
@@ -1043,7 +1026,7 @@ def stationary_obstacle_position(scenario: Scenario, offline: OfflinePlan) -> np
     """Where the first obstacle is when the robot on the nominal plan comes
     closest to it [m] (the default position of check 4's stationary obstacle)."""
     o = scenario.obstacles[0]
-    motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate)
+    motion = build_obstacle_motion(o)
     polygon = build_obstacle_polygon(o)
     robot = offline.robot.footprint_polygon
     best = (np.inf, 0.0)

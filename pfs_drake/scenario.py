@@ -303,6 +303,19 @@ def build_obstacle_polygon(config: ObstacleConfig, where: str = "obstacle") -> C
     return ConvexPolygon.from_vertices(config.footprint, name=f"{where}.footprint")
 
 
+def build_obstacle_motion(config: ObstacleConfig):
+    """The true `ObstacleMotion` of an `ObstacleConfig`."""
+    from pfs_drake.obstacle import ObstacleMotion
+    return ObstacleMotion(config.position, config.velocity, config.acceleration, config.yaw,
+                          config.yaw_rate)
+
+
+def build_obstacles(scenario: Scenario) -> list:
+    """[(ObstacleMotion, footprint ConvexPolygon)] for every obstacle of `scenario`."""
+    return [(build_obstacle_motion(o), build_obstacle_polygon(o, f"obstacles[{j}]"))
+            for j, o in enumerate(scenario.obstacles)]
+
+
 def _find_type_error(schema, data, prefix: str) -> str | None:
     """The dotted key of the first value in `data` that does not fit `schema`."""
     origin = typing.get_origin(schema)

@@ -72,6 +72,8 @@ class SimulationResult:
         summary: scalar results (see `summarize`).
         diagram: the simulated Drake diagram (for its Graphviz).
         handles: the diagram's named pieces.
+        simulator: the Drake `Simulator` after the run; its context holds the
+            loggers (`handles.loggers[name].FindLog(simulator.get_context())`).
     """
 
     log: np.ndarray
@@ -79,6 +81,7 @@ class SimulationResult:
     summary: dict
     diagram: object
     handles: PfsHandles
+    simulator: object = None
 
     def column(self, name: str) -> np.ndarray:
         """One log column by name."""
@@ -122,7 +125,7 @@ def simulate(scenario: Scenario, controller: str = "pfs",
     log, columns = _collect(h, simulator.get_context())
     summary = summarize(log, columns, h, scenario, controller, arrived["value"],
                         simulator.get_context().get_time(), wall)
-    return SimulationResult(log, columns, summary, diagram, h)
+    return SimulationResult(log, columns, summary, diagram, h, simulator)
 
 
 def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:

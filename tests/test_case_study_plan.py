@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from pfs_drake.distance import polygon_distance
-from pfs_drake.obstacle import ObstacleMotion
 from pfs_drake.offline import plan_offline
-from pfs_drake.scenario import build_obstacle_polygon, load_scenario
+from pfs_drake.scenario import build_obstacle_motion, build_obstacle_polygon, load_scenario
 
 from test_scenario import CASE_STUDY
 
@@ -20,7 +19,7 @@ def case():
 def test_nominal_plan_collides_with_true_obstacle(case):
     scenario, offline = case
     o = scenario.obstacles[0]
-    motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw, o.yaw_rate)
+    motion = build_obstacle_motion(o)
     polygon = build_obstacle_polygon(o)
     robot = offline.robot.footprint_polygon
     times = np.arange(0.0, offline.nominal.final_time, 0.01)
