@@ -68,8 +68,47 @@ class ContactModel:
 
     def balance(self, s: float) -> Balance:
         """The balance (11)-(12) at arc length `s` [m]."""
+        if self.path.terrain.is_flat:
+            return self._balance_flat(float(s))
         batch = self.balances(np.array([float(s)]))
         return Balance(*(field[0] for field in batch))
+
+    def _balance_flat(self, s: float) -> Balance:
+        """`balance` on flat ground from scalar path queries (`Path.point`).
+
+        The per-tick callers (allocation, friction limits) need one point at a
+        time; the vectorised `balances` costs ~0.4 ms for a single point. Flat
+        ground makes the frame explicit: k = e_z, j = k x t, r'' = f j
+        (f = curvature, theta = heading + offset), Omega = f e_z,
+        Omega' = f' e_z.
+        """
+        q = self.path.point(s)
+        robot, n = self.robot, self.n_w
+        t = np.array([q.tx, q.ty, 0.0])
+        t /= np.linalg.norm(t)
+        j = np.array([-t[1], t[0], 0.0])
+        k = np.array([0.0, 0.0, 1.0])
+        c, sn = np.cos(q.theta), np.sin(q.theta)
+        R_body = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+        rho = self._x_body @ R_body.T
+        rho[:, 2] = -robot.cog_height
+        A_f = np.empty((6, 3 * n))
+        for col0, axis in ((0, t), (1, j)):
+            A_f[:3, col0:2 * n:2] = axis[:, None]
+            A_f[3:, col0:2 * n:2] = _cross(rho, axis).T
+        A_f[:3, 2 * n:] = k[:, None]
+        A_f[3:, 2 * n:] = _cross(rho, k).T
+        J_world = R_body @ robot.inertia @ R_body.T
+        Omega, dOmega = q.f * k, q.f_prime * k
+        J_Omega = J_world @ Omega
+        A_sigma = -np.concatenate([robot.mass * q.f * j,
+                                   J_world @ dOmega + _cross(Omega, J_Omega)])
+        A_sdd = -np.concatenate([robot.mass * t, J_Omega])
+        b = np.zeros(6)
+        b[2] = robot.mass * robot.gravity
+        R = np.column_stack([t, j, k])
+        rolling = self._rolling(R[None], Omega[None], rho[None])[0]
+        return Balance(A_f, A_sigma, A_sdd, b, rolling)
 
     def balances(self, s) -> tuple[np.ndarray, ...]:
         """The balance at every point of `s` [m], vectorised over the grid.

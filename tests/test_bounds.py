@@ -102,3 +102,22 @@ def test_rolling_compatibility():
 def test_bad_solver_name():
     with pytest.raises(ValueError, match="solver"):
         SkidBoundProgram(Path([[0, 0], [1, 0]]), make_robot(), solver="gurobi")
+
+
+@pytest.mark.parametrize("kwargs", [dict(), dict(cog_height=0.3)])
+def test_scalar_flat_balance_matches_vectorised(kwargs):
+    from pfs_drake.robot import Wheel
+    path = Path([[0, 0], [3, 2], [6, -1], [9, 0]], theta_offset=0.2)
+    wheels = [Wheel((0.2, 0.12)), Wheel((0.2, -0.12), steerable=False, steer_angle=0.1),
+              Wheel((-0.2, 0.12), driven=False), Wheel((-0.2, -0.12))]
+    robot = make_robot(inertia=[[3, 0.1, 0], [0.1, 4, 0.2], [0, 0.2, 32]], wheels=wheels,
+                       **kwargs)
+    dut = ContactModel(path, robot)
+    for s in [0.0, 1.3, 4.4, 8.0]:
+        fast = dut.balance(s)
+        slow = [field[0] for field in dut.balances(np.array([s]))]
+        # Same formulas from the same spline: agreement to rounding (r'' = f j
+        # holds to the arc-length parametrisation's ~1e-9).
+        for name, a, b in zip(["A_f", "A_sigma", "A_sdd", "b", "rolling"],
+                              [fast.A_f, fast.A_sigma, fast.A_sdd, fast.b, fast.rolling], slow):
+            np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-7, err_msg=name)
