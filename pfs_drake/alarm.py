@@ -16,12 +16,13 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pfs_drake.controller import ObstacleAlarm
 from pfs_drake.distance import (DistanceProgram, distance_derivatives,
                                 numerical_distance_derivatives, polygon_distance)
+from pfs_drake.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.geometry import ConvexPolygon
 from pfs_drake.path import Path
 from pfs_drake.prediction import AlarmLp, AlarmMode, alarm
 
-ESTIMATE_SIZE = 8  # [x, y, vx, vy, ax, ay, yaw, yaw_rate], see estimator.ObstacleEstimate
-SUMMARY_FIELDS = ["F_a", "lambda_max", "mu_max", "d", "dd_ds", "dd_dt"]
+ESTIMATE_SIZE = len(ObstacleEstimate.get_fields())  # [x, y, vx, vy, ax, ay, yaw, yaw_rate]
+STATUS_SIZE = len(EstimatorStatus.get_fields())
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,9 @@ class AlarmParams:
             value = getattr(self, name)
             if not (value > 0):
                 raise ValueError(f"alarm.{name} must be positive, got {value}")
-        AlarmMode(self.mode)  # raises ValueError for an unknown mode
+        if self.mode not in [m.value for m in AlarmMode]:
+            raise ValueError(f"alarm.mode must be one of {[m.value for m in AlarmMode]}, "
+                             f"got {self.mode!r}")
         if self.method not in ("closed_form", "program"):
             raise ValueError(
                 f"alarm.method must be 'closed_form' or 'program', got {self.method!r}")
@@ -93,7 +96,7 @@ class AlarmClassifier(LeafSystem):
         self._estimates = [self.DeclareVectorInputPort(f"obstacle_{j}", ESTIMATE_SIZE)
                            for j in range(len(self._obstacle_polygons))]
         n = len(self._obstacle_polygons)
-        self._status = ([self.DeclareVectorInputPort(f"obstacle_{j}_status", 7)
+        self._status = ([self.DeclareVectorInputPort(f"obstacle_{j}_status", STATUS_SIZE)
                          for j in range(n)] if use_status else [])
         if params.method == "program":
             self._lps = [AlarmLp(robot_footprint.num_vertices, p.num_vertices)
@@ -118,9 +121,9 @@ class AlarmClassifier(LeafSystem):
     def evaluate(self, s: float, v: float, estimates, t: float = 0.0) -> np.ndarray:
         """(n, 6) rows of `ObstacleAlarm` for state (s, v) and the estimates."""
         robot, r_xy, tangent, f = self.robot_pose(s)
-        # Horizontal world velocity of the robot (the prediction's V_r).
-        horizontal = tangent / max(np.linalg.norm(tangent), 1e-12)
-        V_r = v * horizontal
+        # dr_xy/ds: the horizontal part of the unit 3-D tangent (shorter than 1
+        # on a grade), so v * tangent is the robot's horizontal world velocity.
+        V_r = v * tangent
         rows = np.empty((self.num_obstacles, 6))
         for j, (polygon, est) in enumerate(zip(self._obstacle_polygons, estimates)):
             est = np.asarray(est, dtype=float)
@@ -138,7 +141,7 @@ class AlarmClassifier(LeafSystem):
                 dist = polygon_distance(robot, obstacle)
             if self.params.derivatives == "exact":
                 der = distance_derivatives(
-                    dist, path_point=r_xy, path_tangent=horizontal, yaw_per_length=f,
+                    dist, path_point=r_xy, path_tangent=tangent, yaw_per_length=f,
                     obstacle_velocity=V_o, obstacle_yaw_rate=float(est[7]),
                     obstacle_center=centre)
             else:

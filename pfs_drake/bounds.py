@@ -237,7 +237,6 @@ class SkidBoundProgram:
             A[2, 2 * i + 1] = 1.0
             prog.AddLorentzConeConstraint(A, np.zeros(3), self._X)
         all_vars = np.concatenate([self._X, self._sigma, self._sdd])
-        self._all = all_vars
         self._balance = prog.AddLinearEqualityConstraint(
             np.zeros((6, 3 * n + 2)), np.zeros(6), all_vars)
         lb, ub = self.model.actuator_bounds()

@@ -62,7 +62,7 @@ def plan_offline(scenario: Scenario) -> OfflinePlan:
         nominal = optimal
     else:
         try:
-            nominal = time_optimal_plan(profile, final_time=cfg.nominal_final_time)
+            nominal = optimal.stretched(cfg.nominal_final_time)
         except ValueError as e:
             raise ValueError(f"plan.nominal_final_time: {e}") from None
     return OfflinePlan(path, robot, profile, band, optimal, nominal, skid_time)

@@ -407,14 +407,26 @@ class Path:
             ez[..., 2] = 1.0
             return self.f(s)[..., None] * ez, self.f_prime(s)[..., None] * ez
 
+        L = self.length
+
+        def stencil(x):
+            # Keep the difference inside [0, L]: beyond the ends the path is a
+            # straight continuation whose frame does not turn, and a stencil
+            # across an end would halve the rate there.
+            lo, hi = np.clip(x - step, 0.0, L), np.clip(x + step, 0.0, L)
+            return lo, hi, (hi - lo)[..., None]
+
         def omega(x):
             R = self.frame(x)
-            dR = (self.frame(x + step) - self.frame(x - step)) / (2.0 * step)
+            lo, hi, span = stencil(x)
+            dR = (self.frame(lo) - self.frame(hi)) / (-span[..., None])
             W = dR @ np.swapaxes(R, -1, -2)
             return np.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], axis=-1)
 
-        Omega = omega(s)
-        dOmega = (omega(s + step) - omega(s - step)) / (2.0 * step)
+        x = np.clip(s, 0.0, L)
+        Omega = omega(x)
+        lo, hi, span = stencil(x)
+        dOmega = (omega(hi) - omega(lo)) / span
         return Omega, dOmega
 
     def pose_2d(self, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

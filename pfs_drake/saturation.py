@@ -200,7 +200,7 @@ class BandLimits:
     def apply(self, u_cmd: float, s: float, v: float) -> tuple[float, float, float]:
         """(u, u_lo, u_hi) [N]: the saturated input and the limits at (s, v)."""
         lo, hi = self.limits(s, v)
-        if self.mode == "paper":
+        if self.mode == "paper" and s < self._s[-1]:
             e_min, e_max = self.edge_inputs(s)
             if u_cmd >= 0:
                 return min(self.U1, u_cmd, e_max), lo, hi
@@ -214,6 +214,9 @@ class BandLimits:
         mode both lie in [u_fric_min, u_fric_max] wherever that is defined."""
         lo, hi = -self.U2, self.U1
         e_min, e_max = self.edge_inputs(s)
+        if s >= self._s[-1]:
+            # Past the goal the band is undefined: keep the actuator range.
+            return lo, hi
         if self.mode == "paper":
             return max(lo, e_min), min(hi, e_max)
         v_min, v_max = self.band_at(s)
@@ -221,9 +224,6 @@ class BandLimits:
             hi = min(hi, e_max)
         if v <= v_min + self.margin and v_min > 0.0:
             lo = max(lo, e_min)
-        if s >= self._s[-1]:
-            # Past the goal the band is undefined: keep the actuator range.
-            lo, hi = -self.U2, self.U1
         hi = max(lo, hi)
         if self.friction is not None:
             f_lo, f_hi = self.friction.limits(s, v)

@@ -14,6 +14,7 @@ the field; `load_scenario` runs them all up front and raises `ScenarioError`.
 
 import dataclasses
 import os
+import re
 import typing
 from dataclasses import dataclass, field
 
@@ -239,6 +240,10 @@ def check_scenario(scenario: Scenario) -> None:
             raise ValueError(f"controller.{name} must be positive, got {getattr(c, name)}")
     _check_allocation(c)
     sim = scenario.simulator
+    from pydrake.systems.analysis import GetIntegrationSchemes
+    if sim.integrator not in GetIntegrationSchemes():
+        raise ValueError(f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
+                         f"got {sim.integrator!r}")
     for name in ("accuracy", "max_step", "time_limit", "arrival_tolerance_s",
                  "arrival_tolerance_v"):
         if not np.isfinite(getattr(sim, name)) or getattr(sim, name) <= 0:
@@ -253,6 +258,14 @@ def check_scenario(scenario: Scenario) -> None:
         for name in ("yaw", "yaw_rate"):
             if not np.isfinite(getattr(obstacle, name)):
                 raise ValueError(f"obstacles[{j}].{name} must be finite")
+
+
+def _array(value, field_name: str, expected: str) -> np.ndarray:
+    """`value` as a float array, or a ValueError naming the field (ragged lists)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (ValueError, TypeError):
+        raise ValueError(f"{field_name} must be {expected}, got {value!r}") from None
 
 
 def build_terrain(config: TerrainConfig) -> Terrain:
@@ -272,7 +285,7 @@ def build_terrain(config: TerrainConfig) -> Terrain:
 
 def build_path(config: PathConfig) -> Path:
     """The `Path` of a `PathConfig`."""
-    waypoints = np.asarray(config.waypoints, dtype=float)
+    waypoints = _array(config.waypoints, "path.waypoints", "a list of [x, y] pairs")
     return Path(waypoints, start_heading=config.start_heading,
                 end_heading=config.end_heading, terrain=build_terrain(config.terrain),
                 theta_offset=config.theta_offset, end_curvature=config.end_curvature)
@@ -280,7 +293,9 @@ def build_path(config: PathConfig) -> Path:
 
 def build_robot(config: RobotConfig) -> Robot:
     """The `Robot` of a `RobotConfig`."""
-    inertia = config.inertia if config.inertia else config.inertia_zz
+    inertia = (_array(config.inertia, "robot.inertia", "a 3x3 matrix") if config.inertia
+               else config.inertia_zz)
+    _array(config.footprint, "robot.footprint", "a list of [x, y] vertices")
     if not config.footprint:
         raise ValueError("robot.footprint is required (CCW vertices in the body frame)")
     wheels = []
@@ -300,6 +315,7 @@ def build_obstacle_polygon(config: ObstacleConfig, where: str = "obstacle") -> C
     """The obstacle's footprint polygon in its own frame."""
     if not config.footprint:
         raise ValueError(f"{where}.footprint is required (vertices in its frame)")
+    _array(config.footprint, f"{where}.footprint", "a list of [x, y] vertices")
     return ConvexPolygon.from_vertices(config.footprint, name=f"{where}.footprint")
 
 
@@ -422,7 +438,10 @@ def build_alarm_params(config: ControllerConfig):
                            mode=config.alarm_mode, method=config.alarm_method,
                            derivatives=config.derivatives)
     except ValueError as e:
-        raise ValueError(f"controller: {e}") from None
+        # AlarmParams names its fields alarm.*; in a scenario they live in controller.
+        message = str(e).replace("alarm.mode", "controller.alarm_mode").replace(
+            "alarm.method", "controller.alarm_method").replace("alarm.", "controller.")
+        raise ValueError(message) from None
 
 
 def build_sensor_params(config: SensorConfig):
@@ -434,4 +453,6 @@ def build_sensor_params(config: SensorConfig):
                             dropouts=tuple(tuple(d) for d in config.dropouts),
                             drop_probability=config.drop_probability)
     except ValueError as e:
-        raise ValueError(f"sensor: {e}") from None
+        # SensorParams has one sigma per axis; the scenario has sigma_xy for both.
+        message = re.sub(r"\bsigma_[xy]\b", "sigma_xy", str(e))
+        raise ValueError(f"sensor.{message}") from None

@@ -256,8 +256,10 @@ def summarize(log, columns, h: PfsHandles, scenario: Scenario, controller: str,
         "time_optimal_final_time": h.offline.optimal.final_time,
         "collided": collided,
         "first_collision_time": first,
-        "min_distance": float(np.min(d)) if len(d) else None,
-        "min_distance_time": float(col["t"][np.argmin(d)]) if len(d) else None,
+        # JSON has no infinity: with no obstacle the distance is reported as null.
+        "min_distance": float(np.min(d)) if len(d) and np.isfinite(np.min(d)) else None,
+        "min_distance_time": (float(col["t"][np.argmin(d)])
+                              if len(d) and np.isfinite(np.min(d)) else None),
         "safety_distance": safety,
         "kept_safety_distance": bool(np.min(d) >= safety) if len(d) else None,
         "alarm_ticks": int(np.count_nonzero(col["mode"] > 0.5)),

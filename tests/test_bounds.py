@@ -121,3 +121,14 @@ def test_scalar_flat_balance_matches_vectorised(kwargs):
         for name, a, b in zip(["A_f", "A_sigma", "A_sdd", "b", "rolling"],
                               [fast.A_f, fast.A_sigma, fast.A_sdd, fast.b, fast.rolling], slow):
             np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-7, err_msg=name)
+
+
+def test_terrain_skid_bound_at_the_path_ends():
+    # On terrain the angular rate comes from finite differences; a stencil
+    # reaching past the ends would halve it there and collapse v_skid.
+    # v_skid varies around a circle on a slope, but continuously: the value at
+    # each end must match its neighbour 1 cm inside (it collapsed ~100x before).
+    path = circle_path(3.0, terrain=PlaneTerrain(slope_x=0.05))
+    L = path.length
+    v = skid_bound_profile(path, make_robot(), [0.0, 0.01, L - 0.01, L])
+    np.testing.assert_allclose(v[[0, 3]], v[[1, 2]], rtol=0.02)

@@ -60,6 +60,8 @@ def test_pfs_avoids_and_arrives(runs):
     assert not s["collided"], s
     assert s["min_distance"] >= s["safety_distance"], s
     assert s["alarm_ticks"] > 0
+    # Spec claim 3: PFS arrives near or before the nominal T.
+    assert s["final_time"] <= s["nominal_final_time"] + 0.5, s
 
 
 def test_log_columns_and_tracking_vdot(runs):

@@ -105,13 +105,19 @@ def test_angular_rate_flat_equals_f():
 
 
 def test_angular_rate_terrain_matches_flat_on_plane():
-    # On an inclined plane that the path does not climb (it runs along the
-    # contour), the frame turns about the plane's normal at rate f.
+    # A zero-slope PlaneTerrain is not `is_flat`, so it takes the numerical
+    # (finite-difference) branch; it must match the analytic flat rates,
+    # including at the ends where the stencil is one-sided. Tolerances: the
+    # central difference (step 1e-4) is O(step^2 f''') ~1e-8; one-sided at the
+    # ends O(step f'') ~1e-5.
     slope = 0.2
     flat = Path([[0, 0], [3, 1], [6, -1], [9, 0]])
     tilted = Path([[0, 0], [3, 1], [6, -1], [9, 0]], terrain=PlaneTerrain(slope_y=0.0, slope_x=0.0))
     s = np.linspace(1, 8, 5)
-    np.testing.assert_allclose(tilted.angular_rate(s)[0], flat.angular_rate(s)[0], atol=1e-12)
+    np.testing.assert_allclose(tilted.angular_rate(s)[0], flat.angular_rate(s)[0], atol=1e-7)
+    np.testing.assert_allclose(tilted.angular_rate(s)[1], flat.angular_rate(s)[1], atol=1e-5)
+    ends = np.array([0.0, flat.length])
+    np.testing.assert_allclose(tilted.angular_rate(ends)[0], flat.angular_rate(ends)[0], atol=1e-4)
     cone = CallableTerrain(lambda x, y: slope * (np.hypot(x, y) - 3.0),
                            lambda x, y: (slope * x / np.hypot(x, y), slope * y / np.hypot(x, y)))
     banked = circle_path(3.0, terrain=cone)

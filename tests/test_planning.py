@@ -108,8 +108,10 @@ def test_minimum_time_matches_toppra(kind):
     # Both solve the same discretised problem on the same grid; they differ in the
     # within-interval model (toppra: constraints at interpolated gridpoints, ours:
     # exact integration with frozen coefficients), an O(h) effect concentrated at
-    # the switch points. Observed < 5e-5 relative; the brief allows 0.2 %.
-    assert dut.final_time == pytest.approx(expected, rel=2e-3)
+    # the switch points. Observed < 5e-5 relative; the brief allows 0.2 %, but
+    # 2e-4 is used so that a wrong a(s) or M(s) (which move the minimum time by
+    # ~1e-3 here) cannot pass.
+    assert dut.final_time == pytest.approx(expected, rel=2e-4)
 
 
 @pytest.mark.parametrize("v_0, v_f, v_max", [

@@ -180,3 +180,13 @@ def test_friction_mode_limits_stay_within_friction(offline, rng):
         if max(b_lo, f_lo) <= min(b_hi, f_hi):
             np.testing.assert_allclose([lo, hi], [max(b_lo, f_lo), min(b_hi, f_hi)],
                                        atol=1e-9, err_msg=f"s = {s}, v = {v}")
+
+
+@pytest.mark.parametrize("mode", ["near_edge", "paper"])
+def test_past_the_goal_keeps_the_actuator_range(offline, mode):
+    # Beyond s_f the band is undefined; both readings let the robot drive back.
+    limits = BandLimits(offline.path, offline.robot, offline.band, mode=mode)
+    s = offline.path.length + 0.1
+    assert limits.limits(s, 0.0) == (-60.0, 140.0)
+    assert limits.apply(-30.0, s, 0.0)[0] == -30.0
+    assert limits.apply(30.0, s, 0.0)[0] == 30.0
