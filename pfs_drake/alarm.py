@@ -119,7 +119,9 @@ class AlarmClassifier(LeafSystem):
         return self._robot.posed(q.theta, xy), xy, np.array([q.tx, q.ty]), q.f
 
     def evaluate(self, s: float, v: float, estimates, t: float = 0.0) -> np.ndarray:
-        """(n, 6) rows of `ObstacleAlarm` for state (s, v) and the estimates."""
+        """(n, 6) rows of `ObstacleAlarm` for the state (s [m], v [m/s]), the
+        obstacle estimates (8-vectors, SI) and the time t [s] (used only by the
+        numerical derivatives)."""
         robot, r_xy, tangent, f = self.robot_pose(s)
         # dr_xy/ds: the horizontal part of the unit 3-D tangent (shorter than 1
         # on a grade), so v * tangent is the robot's horizontal world velocity.

@@ -58,11 +58,13 @@ class OutputDir:
         self.tmp = tempfile.mkdtemp(prefix=".pfs-drake-", dir=parent)
 
     def path(self, *parts: str) -> str:
+        """A file path inside the staging folder (its folders are created)."""
         p = os.path.join(self.tmp, *parts)
         os.makedirs(os.path.dirname(p), exist_ok=True)
         return p
 
     def publish(self) -> None:
+        """Move every staged file into `out` (replacing same-named files)."""
         for root, _, files in os.walk(self.tmp):
             rel = os.path.relpath(root, self.tmp)
             target = os.path.normpath(os.path.join(self.out, rel))
@@ -72,6 +74,7 @@ class OutputDir:
         shutil.rmtree(self.tmp, ignore_errors=True)
 
     def discard(self) -> None:
+        """Delete the staging folder; `out` is left as it was."""
         shutil.rmtree(self.tmp, ignore_errors=True)
 
     def __enter__(self) -> "OutputDir":
@@ -130,6 +133,7 @@ def write_profile_outputs(out: OutputDir, scenario, offline) -> dict:
 
 
 def cmd_profile(args) -> int:
+    """`pfs-drake profile`: the off-line stage; returns the exit code."""
     from pfs_drake.offline import plan_offline
     from pfs_drake.scenario import ScenarioError, load_scenario
 
@@ -169,6 +173,7 @@ def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
 
 
 def cmd_simulate(args) -> int:
+    """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
     from pfs_drake import plots
     from pfs_drake.offline import plan_offline
     from pfs_drake.scenario import ScenarioError, build_obstacles, load_scenario
@@ -217,6 +222,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_verify(args) -> int:
+    """`pfs-drake verify`: the Lyapunov checks; returns the exit code (0, 1 or 2)."""
     from pfs_drake import lyapunov
     from pfs_drake.offline import plan_offline
     from pfs_drake.scenario import ScenarioError, load_scenario
@@ -252,6 +258,7 @@ def cmd_verify(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `pfs-drake` command and its subcommands."""
     parser = argparse.ArgumentParser(prog="pfs-drake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)

@@ -99,6 +99,8 @@ def potential_gradient(d, gains: PfsGains):
 def tracking_law(M, a, gravity_force, s, v, s_n, v_n, vdot_n, gains: PfsGains):
     """Law (57) and its Lyapunov pair (54), (58).
 
+    Args: M [kg], a [kg/m], gravity_force m g z' [N], s [m], v [m/s], the
+    nominal s_n [m], v_n [m/s], vdot_n [m/s^2], and the gains.
     Returns (u [N], V [J], Vdot [W]). On terrain the gravity force m g z' is
     added to u so that (58) still holds exactly.
     """
@@ -112,6 +114,7 @@ def tracking_law(M, a, gravity_force, s, v, s_n, v_n, vdot_n, gains: PfsGains):
 def alarming_law(M, a, gravity_force, s, v, s_f, d, dd_ds, dd_dt, gains: PfsGains):
     """Law (65) with potentials summed over alarming obstacles, and (60), (66).
 
+    M [kg], a [kg/m], gravity_force [N], s [m], v [m/s], s_f [m];
     `d`, `dd_ds`, `dd_dt` are arrays over the alarming obstacles [m, -, m/s].
     Returns (u [N], V [J], Vdot [W]).
     """
@@ -200,6 +203,9 @@ class PfsController(LeafSystem):
 
     def compute(self, t: float, state, nominal, obstacles, previous=None) -> ControllerState:
         """The tick's outputs for given inputs (also used by the Lyapunov checks).
+
+        t [s]; state [s (m), v (m/s)]; nominal [s_n (m), v_n (m/s), vdot_n
+        (m/s^2)]; obstacles: 6 per obstacle in the `ObstacleAlarm` layout.
 
         `previous` is the last tick's `ControllerState` (its mode and tau
         matter only for `resume="retime"`); None means a first tick.

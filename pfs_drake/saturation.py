@@ -153,6 +153,13 @@ class FrictionLimits:
 class BandLimits:
     """Input limits [u_lo, u_hi] [N] at a state (s [m], v [m/s]) (spec (80)).
 
+    Args:
+        path, robot: the path and robot (M, a, m g z' of the edge inputs).
+        band: the `VelocityBand` whose edges bound the motion.
+        mode: "near_edge", "paper" or "friction" (see the module docstring).
+        margin: how close to an edge (m/s) the edge input starts to apply
+            in "near_edge".
+
     sigma_max' and sigma_min' are the slopes of the band's sigma on each grid
     interval (the band is linear in sigma between grid points). With
     mode="friction" the "near_edge" limits are clipped into the friction
