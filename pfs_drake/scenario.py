@@ -198,6 +198,9 @@ def load_scenario(filename: str) -> Scenario:
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except RuntimeError as e:
+        unknown = _find_unknown_keys(Scenario, raw, "")
+        if unknown:
+            raise ScenarioError(f"{filename}: unknown key(s) {', '.join(unknown)}") from None
         raise ScenarioError(f"{filename}: {e}") from None
     except (ValueError, TypeError) as e:
         where = _find_type_error(Scenario, raw, "") or "?"
@@ -330,6 +333,28 @@ def build_obstacles(scenario: Scenario) -> list:
     """[(ObstacleMotion, footprint ConvexPolygon)] for every obstacle of `scenario`."""
     return [(build_obstacle_motion(o), build_obstacle_polygon(o, f"obstacles[{j}]"))
             for j, o in enumerate(scenario.obstacles)]
+
+
+def _find_unknown_keys(schema, data, prefix: str) -> list[str]:
+    """Dotted names of the keys in `data` that `schema` does not have."""
+    origin, args = typing.get_origin(schema), typing.get_args(schema)
+    if origin is typing.Union:
+        inner = [a for a in args if a is not type(None)]
+        return _find_unknown_keys(inner[0], data, prefix) if data is not None else []
+    if dataclasses.is_dataclass(schema) and isinstance(data, dict):
+        hints = typing.get_type_hints(schema)
+        found = []
+        for key, value in data.items():
+            name = f"{prefix}.{key}" if prefix else str(key)
+            if key not in hints:
+                found.append(name)
+            else:
+                found += _find_unknown_keys(hints[key], value, name)
+        return found
+    if origin is list and isinstance(data, list):
+        return [k for i, item in enumerate(data)
+                for k in _find_unknown_keys(args[0], item, f"{prefix}[{i}]")]
+    return []
 
 
 def _find_type_error(schema, data, prefix: str) -> str | None:

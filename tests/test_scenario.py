@@ -37,7 +37,9 @@ def test_case_study_loads():
 @pytest.mark.parametrize("replace, by, message", [
     ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
     ("  mass: 60.0", "  mass: heavy", "wrong type for 'robot.mass'"),
-    ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"\['colour'\] were unknown"),
+    ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"unknown key\(s\) robot.colour"),
+    ("    - {position: [0.20, 0.12]}", "    - {position: [0.20, 0.12], size: 1}",
+     r"unknown key\(s\) robot.wheels\[0\].size"),
     ("    - {position: [0.20, 0.12]}", "    - {position: [0.20, oops]}",
      r"wrong type for 'robot.wheels\[0\].position\[1\]'"),
     ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
