@@ -130,6 +130,20 @@ def alarming_law(M, a, gravity_force, s, v, s_f, d, dd_ds, dd_dt, gains: PfsGain
     return float(u), float(V), float(Vdot)
 
 
+def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, float]:
+    """(M_bar [kg], c_max [1/s]) of (61) on `path`; ValueError giving the bound
+    if `gains.c` violates it. M_bar is the largest M(s) on a 2,001-point grid."""
+    M_grid, _, _ = path_coefficients(path, robot, np.linspace(0.0, path.length, 2001))
+    M_bar = float(M_grid.max())
+    c_max = c_upper_bound(gains.K_p, gains.K_v, M_bar)
+    if not gains.c < c_max:
+        raise ValueError(
+            f"controller.c = {gains.c} violates the positive-definiteness bound (61): "
+            f"need 0 < c < 2 (K_v + sqrt(K_v^2 + M_bar K_p)) / M_bar = {c_max:.6g} "
+            f"1/s (K_p = {gains.K_p}, K_v = {gains.K_v}, M_bar = {M_bar:.6g} kg)")
+    return M_bar, c_max
+
+
 class PfsController(LeafSystem):
     """The Potential Fields Strategy controller (spec 3.4), discrete-time.
 
@@ -165,15 +179,7 @@ class PfsController(LeafSystem):
             raise ValueError(f"controller.period must be positive, got {period}")
         if num_obstacles < 0:
             raise ValueError("num_obstacles must be >= 0")
-        s_grid = np.linspace(0.0, path.length, 2001)
-        M_grid, _, _ = path_coefficients(path, robot, s_grid)
-        self.M_bar = float(M_grid.max())
-        self.c_max = c_upper_bound(gains.K_p, gains.K_v, self.M_bar)
-        if not gains.c < self.c_max:
-            raise ValueError(
-                f"controller.c = {gains.c} violates the positive-definiteness bound (61): "
-                f"need 0 < c < 2 (K_v + sqrt(K_v^2 + M_bar K_p)) / M_bar = {self.c_max:.6g} "
-                f"1/s (K_p = {gains.K_p}, K_v = {gains.K_v}, M_bar = {self.M_bar:.6g} kg)")
+        self.M_bar, self.c_max = check_c_bound(path, robot, gains)
         if gains.resume == "retime" and plan is None:
             raise ValueError("controller.resume 'retime' needs the nominal plan (plan=...)")
         self._path, self._robot, self.gains = path, robot, gains

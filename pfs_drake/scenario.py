@@ -233,7 +233,8 @@ def check_scenario(scenario: Scenario) -> None:
             f"plan.v_max_mode must be 'controllable' or 'paper', got {plan.v_max_mode!r}")
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
-    _check_c_bound(path, robot, gains)
+    from pfs_drake.controller import check_c_bound
+    check_c_bound(path, robot, gains)
     c = scenario.controller
     if c.saturation not in ("near_edge", "paper", "friction"):
         raise ValueError("controller.saturation must be 'near_edge', 'paper' or 'friction', "
@@ -431,20 +432,6 @@ def _check_allocation(c: ControllerConfig) -> None:
 def allocation_period(c: ControllerConfig) -> float:
     """The allocation's tick period [s]: `allocation_period`, or the control period."""
     return c.period if c.allocation_period is None else float(c.allocation_period)
-
-
-def _check_c_bound(path: Path, robot: Robot, gains) -> None:
-    """(61) up front, with the same message as the controller's constructor."""
-    from pfs_drake.controller import c_upper_bound
-    from pfs_drake.dynamics import path_coefficients
-
-    M_bar = float(path_coefficients(path, robot, np.linspace(0.0, path.length, 2001))[0].max())
-    bound = c_upper_bound(gains.K_p, gains.K_v, M_bar)
-    if not gains.c < bound:
-        raise ValueError(
-            f"controller.c = {gains.c} violates the positive-definiteness bound (61): "
-            f"need 0 < c < 2 (K_v + sqrt(K_v^2 + M_bar K_p)) / M_bar = {bound:.6g} 1/s "
-            f"(K_p = {gains.K_p}, K_v = {gains.K_v}, M_bar = {M_bar:.6g} kg)")
 
 
 def build_gains(config: ControllerConfig, mode: str = "pfs"):
