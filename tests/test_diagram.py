@@ -224,3 +224,16 @@ def test_allocation_none(case):
     assert np.all(np.isfinite(_wheels(r, "spin")))
     s = r.summary
     assert (s["allocation_ticks"], s["skid_ticks"], s["min_friction_margin"]) == (0, 0, None)
+
+
+def test_same_seed_same_log_different_seed_differs(case):
+    scenario, offline = case
+    fast = dataclasses.replace(scenario, controller=dataclasses.replace(
+        scenario.controller, allocation_formulation="none"),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=4.0))
+    other = dataclasses.replace(fast, sensor=dataclasses.replace(fast.sensor, seed=7))
+    a, b = (simulate(fast, offline=offline) for _ in range(2))
+    c = simulate(other, offline=offline)
+    np.testing.assert_array_equal(a.log, b.log)
+    est = a.columns.index("obs0_x_est")
+    assert not np.array_equal(a.log[:, est], c.log[:, est])
