@@ -26,59 +26,16 @@ import numpy as np
 
 from pfs_drake.band import PathProfile
 from pfs_drake.planning import time_optimal_plan
-
-MASS, INERTIA, ETA, G = 60.0, 32.0, 0.12, 9.81  # kg, kg m^2, -, m/s^2
-U1, U2, V_MAX, LENGTH = 140.0, 60.0, 8.0, 14.6  # N, N, m/s, m
-KAPPA = 0.5  # peak curvature [1/m]
-N_GRID = 1000
-
-
-def s_curve(s):
-    """(M [kg], a [kg/m], m g z' [N], v_skid [m/s]) of the flat S-curve at s [m]."""
-    s = np.asarray(s, dtype=float)
-    w = 2.0 * np.pi / LENGTH
-    f, f_prime = KAPPA * np.sin(w * s), KAPPA * w * np.cos(w * s)
-    with np.errstate(divide="ignore", over="ignore"):  # f = 0: only V_max limits
-        v_skid = np.minimum(V_MAX, np.sqrt(ETA * G / np.abs(f)))
-    return MASS + INERTIA * f**2, INERTIA * f * f_prime, np.zeros_like(s), v_skid
-
+from pfs_drake.testing import N_GRID, make_profile, toppra_duration
 
 def s_curve_profile(n: int = N_GRID) -> PathProfile:
-    """The S-curve sampled on an n-point uniform grid."""
-    s = np.linspace(0.0, LENGTH, n)
-    M, a, gz, v_skid = s_curve(s)
-    return PathProfile(s=s, M=M, a=a, gravity_force=gz, v_skid=v_skid, U1=U1, U2=U2)
+    """The flat S-curve test profile sampled on an n-point uniform grid."""
+    return make_profile("s_curve", n=n)
 
 
 def toppra_minimum_time(gridpoints: np.ndarray) -> float:
     """Minimum time [s] by toppra on the S-curve with the given gridpoints [m]."""
-    import toppra
-    import toppra.algorithm
-    import toppra.constraint
-
-    path = toppra.SplineInterpolator([0.0, LENGTH], [[0.0], [LENGTH]])
-
-    def inv_dyn(q, qd, qdd):
-        M, a, gz, _ = s_curve(q)
-        return M * qdd + a * qd**2 + gz
-
-    def velocity_limit(q):
-        v = float(s_curve(np.atleast_1d(q))[3][0])
-        return np.array([[-v, v]])
-
-    constraints = [
-        toppra.constraint.JointTorqueConstraint(
-            inv_dyn, [[-U2, U1]], [0.0],
-            discretization_scheme=toppra.constraint.DiscretizationType.Interpolation),
-        toppra.constraint.JointVelocityConstraintVarying(velocity_limit),
-    ]
-    instance = toppra.algorithm.TOPPRA(constraints, path, gridpoints=gridpoints,
-                                       parametrizer="ParametrizeConstAccel")
-    instance.compute_parameterization(0.0, 0.0)
-    sd = instance.problem_data.sd_vec
-    if sd is None:
-        raise RuntimeError(f"toppra failed: {instance.problem_data.return_code}")
-    return float(np.sum(2.0 * np.diff(gridpoints) / (sd[:-1] + sd[1:])))
+    return toppra_duration("s_curve", gridpoints)
 
 
 def run(*, repeats: int, out_dir: Path) -> dict:
@@ -131,7 +88,7 @@ def main():
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=20,
                         help="timed runs per planner")
-    parser.add_argument("--out-dir", type=Path, default=Path("analysis/out"),
+    parser.add_argument("--out-dir", type=Path, default=Path("out/bench"),
                         help="directory for bench_planner.json")
     args = parser.parse_args()
     run(repeats=args.repeats, out_dir=args.out_dir)
