@@ -132,17 +132,26 @@ def write_profile_outputs(out: OutputDir, scenario, offline) -> dict:
     }
 
 
-def cmd_profile(args) -> int:
-    """`pfs-drake profile`: the off-line stage; returns the exit code."""
+def load_and_plan(args, command: str):
+    """(scenario, offline plan) of `args.scenario`, or None after printing one
+    error line for bad input (the caller then exits with code 2)."""
     from pfs_drake.offline import plan_offline
     from pfs_drake.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
-        offline = plan_offline(scenario)
+        return scenario, plan_offline(scenario)
     except (ScenarioError, ValueError) as e:
-        print(f"pfs-drake profile: error: {e}", file=sys.stderr)
+        print(f"pfs-drake {command}: error: {e}", file=sys.stderr)
+        return None
+
+
+def cmd_profile(args) -> int:
+    """`pfs-drake profile`: the off-line stage; returns the exit code."""
+    loaded = load_and_plan(args, "profile")
+    if loaded is None:
         return 2
+    scenario, offline = loaded
     with OutputDir(args.out) as out:
         summary = write_profile_outputs(out, scenario, offline)
         with open(out.path("summary.json"), "w", encoding="utf-8") as f:
@@ -175,16 +184,13 @@ def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
 def cmd_simulate(args) -> int:
     """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
     from pfs_drake import plots
-    from pfs_drake.offline import plan_offline
-    from pfs_drake.scenario import ScenarioError, build_obstacles, load_scenario
+    from pfs_drake.scenario import build_obstacles
     from pfs_drake.simulate import simulate
 
-    try:
-        scenario = load_scenario(args.scenario)
-        offline = plan_offline(scenario)
-    except (ScenarioError, ValueError) as e:
-        print(f"pfs-drake simulate: error: {e}", file=sys.stderr)
+    loaded = load_and_plan(args, "simulate")
+    if loaded is None:
         return 2
+    scenario, offline = loaded
     result = simulate(scenario, controller=args.controller, offline=offline)
     with OutputDir(args.out) as out:
         write_csv(out.path("log.csv"), result.columns, result.log)
