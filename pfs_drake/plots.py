@@ -25,6 +25,15 @@ def save(fig, out_dir: str, name: str) -> list[str]:
     return paths
 
 
+def _finish(ax, title: str, xlabel: str, ylabel: str, **legend):
+    """Axis labels (with units), title, light grid and legend of a one-axes figure."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(**legend)
+
+
 def draw_polygon(ax, polygon: ConvexPolygon, **kwargs):
     """Draw a closed polygon outline (or filled patch with `fill=True`)."""
     v = np.vstack([polygon.vertices, polygon.vertices[:1]])
@@ -66,11 +75,7 @@ def path_figure(offline, obstacles, title: str, times=None):
             ax.annotate(f"{t:.1f} s", (px, py), color="tab:red", fontsize=7,
                         textcoords="offset points", xytext=(4, 4))
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    _finish(ax, title, "x [m]", "y [m]", fontsize=8, loc="best")
     return fig
 
 
@@ -90,11 +95,7 @@ def velocity_band_figure(offline, title: str):
               profile.v_skid.max() * 1.05)
     ax.set_ylim(0, top)
     ax.set_xlim(0, s[-1])
-    ax.set_xlabel("arc length s [m]")
-    ax.set_ylabel("speed v [m/s]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
+    _finish(ax, title, "arc length s [m]", "speed v [m/s]", fontsize=8, loc="upper right")
     return fig
 
 
@@ -160,11 +161,7 @@ def fig7(result, obstacles, title: str, num_snapshots: int = 6):
                      label=f"nominal plan: contact from {t_first:.2f} s, deepest at {tc:.2f} s")
         draw_polygon(ax, polygon.posed(yaw, [px, py]), fill=True, color="tab:red", alpha=0.4)
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    _finish(ax, title, "x [m]", "y [m]", fontsize=8, loc="upper left")
     return fig
 
 
@@ -181,13 +178,9 @@ def fig8(result, title: str):
     if np.any(alarm):
         ax.plot(result.column("s")[alarm], result.column("v")[alarm], ".", color="tab:red",
                 ms=2, label="alarming ticks")
-    ax.set_xlabel("arc length s [m]")
-    ax.set_ylabel("speed v [m/s]")
     ax.set_xlim(0, s_grid[-1] * 1.02)
     ax.set_ylim(0, max(offline.band.v_max.max(), result.column("v").max()) * 1.1)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    _finish(ax, title, "arc length s [m]", "speed v [m/s]", fontsize=8)
     return fig
 
 
@@ -199,11 +192,7 @@ def fig9(result, title: str):
     ax.plot(result.column("s"), result.column("t"), "k-", lw=1.6,
             label=f"$t_{{{result.summary['controller']}}}(s)$ (simulated)")
     ax.plot(s_grid, offline.nominal.t_of_s(s_grid), "k:", lw=1.4, label=r"$t_{nom}(s)$")
-    ax.set_xlabel("arc length s [m]")
-    ax.set_ylabel("time t [s]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    _finish(ax, title, "arc length s [m]", "time t [s]", fontsize=8)
     return fig
 
 

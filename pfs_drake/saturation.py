@@ -188,7 +188,8 @@ class BandLimits:
             sigma_mid = 0.5 * (sigma[1:] + sigma[:-1])
             edges[name] = 0.5 * M * slope + a * sigma_mid + gz
         self._u_edge_max, self._u_edge_min = edges["max"], edges["min"]
-        self._v_max, self._v_min = band.v_max, band.v_min
+        # Squared once: band_at runs every control tick.
+        self._sigma_max, self._sigma_min = band.v_max**2, band.v_min**2
 
     def _interval(self, s: float) -> int:
         return int(np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2))
@@ -201,8 +202,8 @@ class BandLimits:
     def band_at(self, s: float) -> tuple[float, float]:
         """(v_min, v_max) [m/s] at s, sigma interpolated linearly."""
         sc = float(np.clip(s, self._s[0], self._s[-1]))
-        return (float(np.sqrt(np.interp(sc, self._s, self._v_min**2))),
-                float(np.sqrt(np.interp(sc, self._s, self._v_max**2))))
+        return (float(np.sqrt(np.interp(sc, self._s, self._sigma_min))),
+                float(np.sqrt(np.interp(sc, self._s, self._sigma_max))))
 
     def apply(self, u_cmd: float, s: float, v: float) -> tuple[float, float, float]:
         """(u, u_lo, u_hi) [N]: the saturated input and the limits at (s, v)."""

@@ -29,6 +29,7 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import EventStatus
 
+from pfs_drake.alarm import summarize as summarize_alarms
 from pfs_drake.diagram import MakePfsDiagram, PfsHandles
 from pfs_drake.estimator import SeedObstacleSensor
 from pfs_drake.offline import OfflinePlan
@@ -155,24 +156,21 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
     true_d = data("true_distance")
     limits = held("limits")
     if num_obstacles:
-        F_a = alarm[:, 0, :].max(axis=0)
-        nearest = np.argmin(alarm[:, 3, :], axis=0)
-        pick = lambda k: alarm[nearest, k, np.arange(n)]
-        lam, mu = alarm[:, 1, :].min(axis=0), alarm[:, 2, :].min(axis=0)
-        d_est, dd_ds, dd_dt = pick(3), pick(4), pick(5)
+        # The classifier's own reduction over obstacles, tick by tick.
+        F_a, lam, mu, d_est, dd_ds, dd_dt = np.array(
+            [summarize_alarms(alarm[:, :, k]) for k in range(n)]).T
     else:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
     n_w = h.offline.robot.num_wheels
     columns = log_columns(num_obstacles, n_w)
     lyapunov = held("lyapunov")
-    cols = [times, state[0], state[1], nominal[0], nominal[1], nominal[2], held("u_cmd")[0],
-            held("u")[0], limits[0], limits[1], held("saturated")[0], held("mode")[0], F_a,
-            lam, mu, true_d[0], dd_ds, dd_dt, d_est, lyapunov[0], lyapunov[1],
-            pose[0], pose[1], pose[2], held("time_shift")[0]]
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
     cx, cy = _centre(pose[0], pose[1], pose[2], h.offline.robot.footprint_polygon.centroid)
-    cols[-4:-2] = [cx, cy]
+    cols = [times, state[0], state[1], nominal[0], nominal[1], nominal[2], held("u_cmd")[0],
+            held("u")[0], limits[0], limits[1], held("saturated")[0], held("mode")[0], F_a,
+            lam, mu, true_d[0], dd_ds, dd_dt, d_est, lyapunov[0], lyapunov[1],
+            cx, cy, pose[2], held("time_shift")[0]]
     for j in range(num_obstacles):
         truth, est = data(f"truth_{j}"), data(f"estimate_{j}")
         ox, oy = _centre(truth[0], truth[1], truth[2], h.obstacle_polygons[j].centroid)

@@ -59,8 +59,13 @@ def test_matches_library_call_on_curved_path():
     assert rows[0, 1] == pytest.approx(expected.lambda_max)
 
 
-def test_exact_and_numerical_derivatives_agree():
-    path = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
+@pytest.mark.parametrize("slope", [0.0, 0.4])
+def test_exact_and_numerical_derivatives_agree(slope):
+    # On a grade (slope 0.4) the horizontal tangent is shorter than 1: the exact
+    # dd/ds must use dr_xy/ds, as the numerical derivative of d(s, t) does.
+    from pfs_drake.path import PlaneTerrain
+    terrain = PlaneTerrain(slope_x=slope) if slope else None
+    path = Path([[0, 0], [3, 2], [6, -1], [9, 0]], terrain=terrain)
     est = [4.5, 3.0, 0.3, -0.5, 0, 0, 0.2, 0.3]
     exact = AlarmClassifier(path, ROBOT, [SQUARE], AlarmParams(derivatives="exact"))
     numeric = AlarmClassifier(path, ROBOT, [SQUARE], AlarmParams(derivatives="numerical",
@@ -81,16 +86,3 @@ def test_bad_params(kwargs, message):
     with pytest.raises(ValueError, match=message):
         AlarmParams(**kwargs)
 
-
-def test_terrain_exact_derivatives_match_numerical():
-    # On a grade the horizontal tangent is shorter than 1: the exact dd/ds must
-    # use dr_xy/ds, as the numerical derivative of d(s, t) does implicitly.
-    from pfs_drake.path import PlaneTerrain
-    path = Path([[0, 0], [3, 2], [6, -1], [9, 0]], terrain=PlaneTerrain(slope_x=0.4))
-    est = [4.5, 3.0, 0.3, -0.5, 0, 0, 0.2, 0.3]
-    exact = AlarmClassifier(path, ROBOT, [SQUARE], AlarmParams(derivatives="exact"))
-    numeric = AlarmClassifier(path, ROBOT, [SQUARE], AlarmParams(derivatives="numerical",
-                                                                 fd_step_s=1e-5, fd_step_t=1e-5))
-    r1, _ = _eval(exact, [3.0, 1.0], [est])
-    r2, _ = _eval(numeric, [3.0, 1.0], [est])
-    np.testing.assert_allclose(r1[0, 4:], r2[0, 4:], atol=1e-6)
