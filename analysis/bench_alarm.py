@@ -10,8 +10,8 @@ import timeit
 
 import numpy as np
 
-from pfs_drake.geometry import ConvexPolygon
-from pfs_drake.prediction import (
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.prediction.alarm_function import (
     AlarmLp,
     AlarmMode,
     alarm,

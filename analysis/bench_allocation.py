@@ -52,29 +52,38 @@ import time
 
 import numpy as np
 
-from pfs_drake.allocation import AllocationProgram, WheelAllocation
-from pfs_drake.bounds import ContactModel
-from pfs_drake.dynamics import path_coefficients
-from pfs_drake.offline import plan_offline
-from pfs_drake.saturation import FrictionLimits
+from pfs_drake.control.allocation import AllocationProgram, WheelAllocation
+from pfs_drake.control.saturation import FrictionLimits
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.offline.skid import ContactModel
 from pfs_drake.scenario import load_scenario
-from pfs_drake.simulate import simulate
+from pfs_drake.sim.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
 
 # (formulation, solver, warm start from the previous tick, retry_cold)
-VARIANTS = [("socp", "clarabel", True, True),
-            ("nlp", "snopt", True, True), ("nlp", "snopt", True, False),
-            ("nlp", "snopt", False, True),
-            ("nlp", "ipopt", True, True), ("nlp", "ipopt", True, False),
-            ("nlp", "ipopt", False, True)]
+VARIANTS = [
+    ("socp", "clarabel", True, True),
+    ("nlp", "snopt", True, True),
+    ("nlp", "snopt", True, False),
+    ("nlp", "snopt", False, True),
+    ("nlp", "ipopt", True, True),
+    ("nlp", "ipopt", True, False),
+    ("nlp", "ipopt", False, True),
+]
 
 # (saturation, allocation_formulation, allocation_solver) simulated for the
 # measured real-time factor.
-SIM_VARIANTS = [("near_edge", "none", None), ("near_edge", "socp", None),
-                ("near_edge", "nlp", "snopt"), ("near_edge", "nlp", "ipopt"),
-                ("friction", "none", None), ("friction", "socp", None)]
+SIM_VARIANTS = [
+    ("near_edge", "none", None),
+    ("near_edge", "socp", None),
+    ("near_edge", "nlp", "snopt"),
+    ("near_edge", "nlp", "ipopt"),
+    ("friction", "none", None),
+    ("friction", "socp", None),
+]
 
 
 def plan_ticks(scenario: str, period: float, stride: int, which: str = "nominal"):
@@ -92,26 +101,40 @@ def plan_ticks(scenario: str, period: float, stride: int, which: str = "nominal"
 
 def _stats(times: list[float]) -> dict:
     ts = np.array(times)
-    return {"median_us": float(np.median(ts) * 1e6),
-            "p90_us": float(np.percentile(ts, 90) * 1e6),
-            "max_us": float(ts.max() * 1e6), "calls": len(ts)}
+    return {
+        "median_us": float(np.median(ts) * 1e6),
+        "p90_us": float(np.percentile(ts, 90) * 1e6),
+        "max_us": float(ts.max() * 1e6),
+        "calls": len(ts),
+    }
 
 
-def simulation_rtf(scenario: str, runs: int, time_limit: float | None = None,
-                   variants=tuple(SIM_VARIANTS)) -> dict:
+def simulation_rtf(
+    scenario: str,
+    runs: int,
+    time_limit: float | None = None,
+    variants=tuple(SIM_VARIANTS),
+) -> dict:
     """Measured wall time and real-time factor of `simulate` per variant
     (`SIM_VARIANTS` layout; median of `runs`); `time_limit` [s] shortens the
     runs (tests). Each saturation needs its "none" variant as the reference."""
     base = load_scenario(scenario)
     if time_limit is not None:
-        base = dataclasses.replace(base, simulator=dataclasses.replace(
-            base.simulator, time_limit=time_limit))
+        base = dataclasses.replace(
+            base, simulator=dataclasses.replace(base.simulator, time_limit=time_limit)
+        )
     offline = plan_offline(base)
     table = {}
     for saturation, formulation, solver in variants:
-        sc = dataclasses.replace(base, controller=dataclasses.replace(
-            base.controller, saturation=saturation, allocation_formulation=formulation,
-            allocation_solver=solver))
+        sc = dataclasses.replace(
+            base,
+            controller=dataclasses.replace(
+                base.controller,
+                saturation=saturation,
+                allocation_formulation=formulation,
+                allocation_solver=solver,
+            ),
+        )
         walls, summary = [], None
         for _ in range(runs):
             summary = simulate(sc, controller="pfs", offline=offline).summary
@@ -119,24 +142,40 @@ def simulation_rtf(scenario: str, runs: int, time_limit: float | None = None,
         wall = float(np.median(walls))
         name = f"{saturation}/{formulation}" + (f"/{solver}" if solver else "")
         table[name] = {
-            "saturation": saturation, "allocation": formulation, "solver": solver,
-            "runs": runs, "wall_s": wall, "wall_s_all": walls,
-            "sim_time_s": summary["final_time"], "ticks": summary["ticks"],
+            "saturation": saturation,
+            "allocation": formulation,
+            "solver": solver,
+            "runs": runs,
+            "wall_s": wall,
+            "wall_s_all": walls,
+            "sim_time_s": summary["final_time"],
+            "ticks": summary["ticks"],
             "real_time_factor": summary["final_time"] / wall,
             "allocation_ticks": summary["allocation_ticks"],
             "allocation_failed_ticks": summary["allocation_failed_ticks"],
             "min_friction_margin": summary["min_friction_margin"],
-            "skid_ticks": summary["skid_ticks"], "final_time": summary["final_time"],
+            "skid_ticks": summary["skid_ticks"],
+            "final_time": summary["final_time"],
         }
     for entry in table.values():
         ref = table[f"{entry['saturation']}/none"]
-        entry["added_us_per_tick"] = (entry["wall_s"] - ref["wall_s"]) / entry["ticks"] * 1e6
+        entry["added_us_per_tick"] = (
+            (entry["wall_s"] - ref["wall_s"]) / entry["ticks"] * 1e6
+        )
     return table
 
 
-def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
-        plan: str = "nominal", out_dir: str | None = None, rtf_runs: int = 0,
-        rtf_time_limit: float | None = None, rtf_variants=tuple(SIM_VARIANTS)) -> dict:
+def run(
+    *,
+    scenario: str = CASE_STUDY,
+    period: float = 0.01,
+    stride: int = 1,
+    plan: str = "nominal",
+    out_dir: str | None = None,
+    rtf_runs: int = 0,
+    rtf_time_limit: float | None = None,
+    rtf_variants=tuple(SIM_VARIANTS),
+) -> dict:
     """Time every variant on the plan's ticks, and with `rtf_runs` > 0 measure
     the simulation's real-time factor (`simulation_rtf`); returns (and
     writes) the table."""
@@ -148,8 +187,14 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
         raise ValueError(f"rtf_runs must be >= 0, got {rtf_runs}")
     path, robot, ticks = plan_ticks(scenario, period, stride, plan)
     ticks_per_second = 1.0 / period
-    result = {"scenario": os.path.basename(scenario), "plan": plan, "period_s": period,
-              "stride": stride, "ticks": len(ticks), "variants": {}}
+    result = {
+        "scenario": os.path.basename(scenario),
+        "plan": plan,
+        "period_s": period,
+        "stride": stride,
+        "ticks": len(ticks),
+        "variants": {},
+    }
 
     model = ContactModel(path, robot)
     times = []
@@ -166,7 +211,7 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
             start = time.perf_counter()
             try:
                 r = program.solve(float(s), float(v), float(u), warm_start=warm)
-            except RuntimeError as e:   # AllocationError: count it, keep timing
+            except RuntimeError as e:  # AllocationError: count it, keep timing
                 times.append(time.perf_counter() - start)
                 errors.append(str(e))
                 continue
@@ -178,18 +223,29 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
             skids += r.skids
             margins.append(r.margin_min)
         name = f"{formulation}/{solver}" + (
-            "" if formulation == "socp" else   # Clarabel does not warm start
-            "/cold" if not warm else "/warm" if retry else "/warm-noretry")
+            ""
+            if formulation == "socp"
+            # Clarabel does not warm start
+            else "/cold"
+            if not warm
+            else "/warm"
+            if retry
+            else "/warm-noretry"
+        )
         entry = _stats(times)
-        entry.update({
-            "infeasible_ticks": infeasible, "skidding_ticks": int(skids),
-            "solver_errors": len(errors), "first_error": errors[0] if errors else "",
-            "solver_calls": solves,
-            "margin_min": float(min(margins)) if margins else float("nan"),
-            "margin_mean": float(np.mean(margins)) if margins else float("nan"),
-            "margin_unit": "N^2" if formulation == "nlp" else "N",
-            "added_wall_s_per_sim_s": entry["median_us"] * 1e-6 * ticks_per_second,
-        })
+        entry.update(
+            {
+                "infeasible_ticks": infeasible,
+                "skidding_ticks": int(skids),
+                "solver_errors": len(errors),
+                "first_error": errors[0] if errors else "",
+                "solver_calls": solves,
+                "margin_min": float(min(margins)) if margins else float("nan"),
+                "margin_mean": float(np.mean(margins)) if margins else float("nan"),
+                "margin_unit": "N^2" if formulation == "nlp" else "N",
+                "added_wall_s_per_sim_s": entry["median_us"] * 1e-6 * ticks_per_second,
+            }
+        )
         result["variants"][name] = entry
 
     system = WheelAllocation(path, robot, period=period)
@@ -199,7 +255,9 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
         system.GetInputPort("state").FixValue(context, [s, v])
         system.GetInputPort("u").FixValue(context, [u])
         start = time.perf_counter()
-        system.CalcForcedDiscreteVariableUpdate(context, context.get_mutable_discrete_state())
+        system.CalcForcedDiscreteVariableUpdate(
+            context, context.get_mutable_discrete_state()
+        )
         times.append(time.perf_counter() - start)
     result["system_tick_socp"] = _stats(times)
 
@@ -212,8 +270,9 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
     result["friction_limits"] = _stats(times)
 
     if rtf_runs:
-        result["simulation"] = simulation_rtf(scenario, rtf_runs, rtf_time_limit,
-                                              rtf_variants)
+        result["simulation"] = simulation_rtf(
+            scenario, rtf_runs, rtf_time_limit, rtf_variants
+        )
 
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
@@ -223,49 +282,76 @@ def run(*, scenario: str = CASE_STUDY, period: float = 0.01, stride: int = 1,
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--scenario", default=CASE_STUDY)
     parser.add_argument("--period", type=float, default=0.01, help="control period [s]")
     parser.add_argument("--stride", type=int, default=1, help="use every n-th tick")
     parser.add_argument("--plan", choices=["nominal", "optimal"], default="nominal")
     parser.add_argument("--out", default="out/bench")
-    parser.add_argument("--rtf-runs", type=int, default=3,
-                        help="simulations per variant for the measured real-time factor "
-                             "(median; 0 skips)")
+    parser.add_argument(
+        "--rtf-runs",
+        type=int,
+        default=3,
+        help="simulations per variant for the measured real-time factor "
+        "(median; 0 skips)",
+    )
     args = parser.parse_args()
-    r = run(scenario=args.scenario, period=args.period, stride=args.stride, plan=args.plan,
-            out_dir=args.out, rtf_runs=args.rtf_runs)
-    print(f"allocation per call on {r['scenario']}'s {r['plan']} plan, {r['ticks']} ticks "
-          f"at {r['period_s'] * 1e3:g} ms (median / p90 / max, us):")
+    r = run(
+        scenario=args.scenario,
+        period=args.period,
+        stride=args.stride,
+        plan=args.plan,
+        out_dir=args.out,
+        rtf_runs=args.rtf_runs,
+    )
+    print(
+        f"allocation per call on {r['scenario']}'s {r['plan']} plan, {r['ticks']} ticks "
+        f"at {r['period_s'] * 1e3:g} ms (median / p90 / max, us):"
+    )
     b = r["balance_only"]
-    print(f"  {'balance (11)-(12) assembly only':34s} {b['median_us']:8.0f} {b['p90_us']:8.0f} "
-          f"{b['max_us']:8.0f}")
+    print(
+        f"  {'balance (11)-(12) assembly only':34s} {b['median_us']:8.0f} {b['p90_us']:8.0f} "
+        f"{b['max_us']:8.0f}"
+    )
     for name, e in r["variants"].items():
-        print(f"  {name:34s} {e['median_us']:8.0f} {e['p90_us']:8.0f} {e['max_us']:8.0f}"
-              f"   +{e['added_wall_s_per_sim_s']:.3f} s wall per sim s; "
-              f"{e['infeasible_ticks']} infeasible, {e['skidding_ticks']} skidding, "
-              f"{e['solver_errors']} errors, margin min {e['margin_min']:.4g} / mean "
-              f"{e['margin_mean']:.4g} {e['margin_unit']}")
+        print(
+            f"  {name:34s} {e['median_us']:8.0f} {e['p90_us']:8.0f} {e['max_us']:8.0f}"
+            f"   +{e['added_wall_s_per_sim_s']:.3f} s wall per sim s; "
+            f"{e['infeasible_ticks']} infeasible, {e['skidding_ticks']} skidding, "
+            f"{e['solver_errors']} errors, margin min {e['margin_min']:.4g} / mean "
+            f"{e['margin_mean']:.4g} {e['margin_unit']}"
+        )
     t = r["system_tick_socp"]
-    print(f"  {'WheelAllocation tick (socp)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
-          f"{t['max_us']:8.0f}")
+    print(
+        f"  {'WheelAllocation tick (socp)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
+        f"{t['max_us']:8.0f}"
+    )
     t = r["friction_limits"]
-    print(f"  {'friction limits (2 SOCPs)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
-          f"{t['max_us']:8.0f}")
-    print("Real-time factor effect (estimate): cost per tick x "
-          f"{1 / r['period_s']:g} ticks per simulated second = added wall seconds per "
-          "simulated second.")
+    print(
+        f"  {'friction limits (2 SOCPs)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
+        f"{t['max_us']:8.0f}"
+    )
+    print(
+        "Real-time factor effect (estimate): cost per tick x "
+        f"{1 / r['period_s']:g} ticks per simulated second = added wall seconds per "
+        "simulated second."
+    )
     if "simulation" in r:
-        print("Measured: simulate (pfs) on the scenario, median wall time of "
-              f"{next(iter(r['simulation'].values()))['runs']} runs:")
+        print(
+            "Measured: simulate (pfs) on the scenario, median wall time of "
+            f"{next(iter(r['simulation'].values()))['runs']} runs:"
+        )
         for name, e in r["simulation"].items():
             margin = e["min_friction_margin"]
-            print(f"  {name:28s} wall {e['wall_s']:6.2f} s for {e['sim_time_s']:.3f} s: "
-                  f"real-time factor {e['real_time_factor']:5.2f}, "
-                  f"+{e['added_us_per_tick']:6.0f} us per tick vs no allocation; "
-                  f"min margin {'-' if margin is None else f'{margin:.3f} N'}, "
-                  f"{e['skid_ticks']} skid ticks, {e['allocation_failed_ticks']} solver failures")
+            print(
+                f"  {name:28s} wall {e['wall_s']:6.2f} s for {e['sim_time_s']:.3f} s: "
+                f"real-time factor {e['real_time_factor']:5.2f}, "
+                f"+{e['added_us_per_tick']:6.0f} us per tick vs no allocation; "
+                f"min margin {'-' if margin is None else f'{margin:.3f} N'}, "
+                f"{e['skid_ticks']} skid ticks, {e['allocation_failed_ticks']} solver failures"
+            )
 
 
 if __name__ == "__main__":

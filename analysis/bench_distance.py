@@ -1,4 +1,4 @@
-"""Timing of the distance kernels of pfs_drake.distance (spec 2.4).
+"""Timing of the distance kernels of pfs_drake.prediction.distance (spec 2.4).
 
 Reports the median time per call (timeit, microseconds) of the closed-form
 fast path `polygon_distance` on quadrilaterals (apart and overlapping), of
@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pfs_drake.distance import (
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.prediction.distance import (
     DistanceProgram,
     _sat_numpy,
     _sat_python,
     distance_derivatives,
     polygon_distance,
 )
-from pfs_drake.geometry import ConvexPolygon
 
 
 def _median_us(function, number: int, repeat: int = 7) -> float:

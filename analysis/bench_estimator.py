@@ -10,18 +10,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from pfs_drake.estimator import (
+from pfs_drake.estimation.estimator import (
     EstimatorParams,
     ObstacleEstimator,
     SensorParams,
     SimulateObstacleTracking,
 )
-from pfs_drake.obstacle import PAPER_OBSTACLE_MOTION
+
+# The test suite's fixtures are shared with this benchmark.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from paper_case import PAPER_OBSTACLE_MOTION
 
 
 def _velocity_stats(log, settling_time: float) -> dict:

@@ -8,7 +8,7 @@ the medians and their ratio, and a JSON with the same numbers is written to
 `out_dir/bench_planner.json`.
 
 What is timed, from the sampled problem to the minimum time:
-* ours: `pfs_drake.planning.time_optimal_plan` (band, forward pass, times, and
+* ours: `pfs_drake.offline.planner.time_optimal_plan` (band, forward pass, times, and
   the Drake PiecewisePolynomial);
 * toppra: building the two constraints and the TOPPRA instance on the
   1-dof path q(s) = s, then `compute_parameterization(0, 0)` and the
@@ -19,14 +19,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from pfs_drake.band import PathProfile
-from pfs_drake.planning import time_optimal_plan
-from pfs_drake.testing import N_GRID, make_profile, toppra_duration
+from pfs_drake.offline.band import PathProfile
+from pfs_drake.offline.planner import time_optimal_plan
+
+# The test suite's fixtures are shared with this benchmark.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from profile_oracles import N_GRID, make_profile, toppra_duration
+
 
 def s_curve_profile(n: int = N_GRID) -> PathProfile:
     """The flat S-curve test profile sampled on an n-point uniform grid."""
@@ -78,18 +83,26 @@ def run(*, repeats: int, out_dir: Path) -> dict:
     print(f"{'ours':<10} {1e3 * summary['ours_median_s']:>12.3f} {ours_time:>12.6f}")
     theirs_ms = 1e3 * summary["toppra_median_s"]
     print(f"{'toppra':<10} {theirs_ms:>12.3f} {toppra_time:>12.6f}")
-    print(f"ratio ours / toppra: {summary['ratio_ours_over_toppra']:.4f}; "
-          f"minimum times differ by {summary['minimum_time_relative_difference']:.2e}")
+    print(
+        f"ratio ours / toppra: {summary['ratio_ours_over_toppra']:.4f}; "
+        f"minimum times differ by {summary['minimum_time_relative_difference']:.2e}"
+    )
     return summary
 
 
 def main():
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=20,
-                        help="timed runs per planner")
-    parser.add_argument("--out-dir", type=Path, default=Path("out/bench"),
-                        help="directory for bench_planner.json")
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=20, help="timed runs per planner"
+    )
+    parser.add_argument(
+        "--out-dir",
+        type=Path,
+        default=Path("out/bench"),
+        help="directory for bench_planner.json",
+    )
     args = parser.parse_args()
     run(repeats=args.repeats, out_dir=args.out_dir)
 

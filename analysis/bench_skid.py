@@ -14,15 +14,21 @@ import time
 
 import numpy as np
 
-from pfs_drake.bounds import SkidBoundProgram
+from pfs_drake.offline.skid import SkidBoundProgram
 from pfs_drake.scenario import build_path, build_robot, load_scenario
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
 
 
-def run(*, scenario: str = CASE_STUDY, grid_points: int = 1000, repeats: int = 7,
-        baseline_points: int = 100, out_dir: str | None = None) -> dict:
+def run(
+    *,
+    scenario: str = CASE_STUDY,
+    grid_points: int = 1000,
+    repeats: int = 7,
+    baseline_points: int = 100,
+    out_dir: str | None = None,
+) -> dict:
     """Time the profile; the baseline runs on `baseline_points` points and is
     scaled per point (it is ~linear in the number of points)."""
     sc = load_scenario(scenario)
@@ -37,11 +43,14 @@ def run(*, scenario: str = CASE_STUDY, grid_points: int = 1000, repeats: int = 7
     rebuilt = []
     for _ in range(repeats):
         start = time.perf_counter()
-        v_rebuilt = np.array([SkidBoundProgram(path, robot).solve(float(x))[0] for x in s_small])
+        v_rebuilt = np.array(
+            [SkidBoundProgram(path, robot).solve(float(x))[0] for x in s_small]
+        )
         rebuilt.append((time.perf_counter() - start) * grid_points / baseline_points)
     # Same answers either way (Clarabel's tolerance ~1e-8 on sigma).
-    np.testing.assert_allclose(v_rebuilt, SkidBoundProgram(path, robot).profile(s_small),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        v_rebuilt, SkidBoundProgram(path, robot).profile(s_small), rtol=1e-6
+    )
     result = {
         "grid_points": grid_points,
         "repeats": repeats,
@@ -65,12 +74,20 @@ def main():
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--out", default="out/bench")
     args = parser.parse_args()
-    r = run(scenario=args.scenario, grid_points=args.grid_points, repeats=args.repeats,
-            out_dir=args.out)
+    r = run(
+        scenario=args.scenario,
+        grid_points=args.grid_points,
+        repeats=args.repeats,
+        out_dir=args.out,
+    )
     print(f"v_skid profile, {r['grid_points']} points, median of {r['repeats']}:")
-    print(f"  built once, updated per point: {r['updated_median_s'] * 1e3:8.1f} ms "
-          f"({r['per_point_us']:.0f} us/point)")
-    print(f"  rebuilt per point (baseline):  {r['rebuilt_median_s_scaled'] * 1e3:8.1f} ms")
+    print(
+        f"  built once, updated per point: {r['updated_median_s'] * 1e3:8.1f} ms "
+        f"({r['per_point_us']:.0f} us/point)"
+    )
+    print(
+        f"  rebuilt per point (baseline):  {r['rebuilt_median_s_scaled'] * 1e3:8.1f} ms"
+    )
     print(f"  speedup: {r['speedup']:.2f}x")
 
 

@@ -16,15 +16,30 @@ import os
 
 import numpy as np
 
-from pfs_drake.obstacle import ObstacleMotion
-from pfs_drake.offline import plan_offline
+from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.offline.plan import plan_offline
 from pfs_drake.scenario import build_obstacle_motion, load_scenario
-from pfs_drake.simulate import simulate
+from pfs_drake.sim.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
-COLUMNS = ["k_G", "K_p", "K_v", "D", "d_0", "c", "resume", "arrived", "final_time", "min_distance",
-           "collided", "kept_safety_distance", "passes", "alarm_ticks", "saturated_ticks"]
+COLUMNS = [
+    "k_G",
+    "K_p",
+    "K_v",
+    "D",
+    "d_0",
+    "c",
+    "resume",
+    "arrived",
+    "final_time",
+    "min_distance",
+    "collided",
+    "kept_safety_distance",
+    "passes",
+    "alarm_ticks",
+    "saturated_ticks",
+]
 
 
 def crossing(offline, motion: ObstacleMotion, t_max: float):
@@ -51,7 +66,9 @@ def passes(result, s_cross: float, t_obstacle: float) -> str:
     return "front" if t_robot < t_obstacle else "behind"
 
 
-def run(*, grid: dict, scenario: str = CASE_STUDY, out_dir: str | None = None) -> list[dict]:
+def run(
+    *, grid: dict, scenario: str = CASE_STUDY, out_dir: str | None = None
+) -> list[dict]:
     """Simulate every combination of `grid` (name -> values of controller fields)."""
     base = load_scenario(scenario)
     offline = plan_offline(base)
@@ -65,18 +82,36 @@ def run(*, grid: dict, scenario: str = CASE_STUDY, out_dir: str | None = None) -
         sc = dataclasses.replace(base, controller=cfg)
         try:
             result = simulate(sc, controller="pfs", offline=offline)
-        except ValueError as e:   # e.g. c violating (61) for these K_p, K_v
+        except ValueError as e:  # e.g. c violating (61) for these K_p, K_v
             print(f"skipped {dict(zip(names, values))}: {e}")
             continue
         s = result.summary
-        rows.append({"k_G": cfg.k_G, "K_p": cfg.K_p, "K_v": cfg.K_v, "D": cfg.D,
-                     "d_0": cfg.d_0, "c": cfg.c, "resume": cfg.resume, "arrived": s["arrived"],
-                     "final_time": s["final_time"], "min_distance": s["min_distance"],
-                     "collided": s["collided"], "kept_safety_distance": s["kept_safety_distance"],
-                     "passes": passes(result, s_cross, t_obstacle),
-                     "alarm_ticks": s["alarm_ticks"], "saturated_ticks": s["saturated_ticks"]})
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                       for k, v in rows[-1].items()), flush=True)
+        rows.append(
+            {
+                "k_G": cfg.k_G,
+                "K_p": cfg.K_p,
+                "K_v": cfg.K_v,
+                "D": cfg.D,
+                "d_0": cfg.d_0,
+                "c": cfg.c,
+                "resume": cfg.resume,
+                "arrived": s["arrived"],
+                "final_time": s["final_time"],
+                "min_distance": s["min_distance"],
+                "collided": s["collided"],
+                "kept_safety_distance": s["kept_safety_distance"],
+                "passes": passes(result, s_cross, t_obstacle),
+                "alarm_ticks": s["alarm_ticks"],
+                "saturated_ticks": s["saturated_ticks"],
+            }
+        )
+        print(
+            " ".join(
+                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                for k, v in rows[-1].items()
+            ),
+            flush=True,
+        )
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
         with open(os.path.join(out_dir, "gain_sweep.csv"), "w", newline="") as f:
@@ -84,8 +119,11 @@ def run(*, grid: dict, scenario: str = CASE_STUDY, out_dir: str | None = None) -
             writer.writeheader()
             writer.writerows(rows)
         with open(os.path.join(out_dir, "gain_sweep.json"), "w") as f:
-            json.dump({"s_cross": s_cross, "t_obstacle_crossing": t_obstacle, "rows": rows},
-                      f, indent=2)
+            json.dump(
+                {"s_cross": s_cross, "t_obstacle_crossing": t_obstacle, "rows": rows},
+                f,
+                indent=2,
+            )
     return rows
 
 
@@ -96,7 +134,9 @@ def main():
     parser.add_argument("--K-v", type=float, nargs="+", default=[10, 20, 40])
     parser.add_argument("--D", type=float, nargs="+", default=None)
     parser.add_argument("--d-0", type=float, nargs="+", default=None)
-    parser.add_argument("--resume", nargs="+", default=None, choices=["nominal", "retime"])
+    parser.add_argument(
+        "--resume", nargs="+", default=None, choices=["nominal", "retime"]
+    )
     parser.add_argument("--out", default="out/gain_sweep")
     args = parser.parse_args()
     grid = {"k_G": args.k_G, "K_p": args.K_p, "K_v": args.K_v}

@@ -1,18 +1,21 @@
 """pfs-drake: the Kyriakopoulos & Saridis (1993) Potential Fields Strategy in pydrake.
 
-Modules follow the paper's concepts:
+Subpackages follow the paper's concepts:
 
-* off-line: `path` (r(s)), `robot`, `dynamics` (path dynamics LeafSystem),
-  `bounds` (skid bound SOCP and the shared Newton-Euler contact model), `band`
-  (feasible velocity band), `planning` (time-optimal nominal plan), `offline`;
-* prediction: `geometry` (convex polygons), `distance` (d(s, t) and its
-  derivatives), `prediction` (the alarm function's LPs and closed form),
-  `obstacle` (true motion), `estimator` (sensor chain and Kalman filter),
-  `alarm` (the alarm classifier LeafSystem);
-* control: `controller` (PFS laws), `saturation` (band limits (80)),
-  `allocation` (wheel forces), `kinematics` (wheel spin and steering);
-* the diagram and its use: `diagram` (`MakePfsDiagram`), `simulate`, `scenario`
-  (typed YAML), `plots`, `cli` (the `pfs-drake` command).
+* `model`: `geometry` (convex polygons), `path` (r(s), terrain), `robot`,
+  `obstacle` (true motion), `dynamics` (the path dynamics LeafSystem (21));
+* `offline`: `skid` (the skid bound SOCP (16) and the Newton-Euler contact
+  model), `band` (the feasible velocity band (34)-(38)), `planner` (the
+  time-optimal nominal plan), `plan` (`plan_offline`);
+* `prediction`: `distance` (d(s, t) and its derivatives), `alarm_function`
+  (F_a by LPs and closed form), `classifier` (the alarm classifier LeafSystem);
+* `estimation`: `estimator` (sensor chain and Kalman filter);
+* `control`: `controller` (the PFS laws), `saturation` (band limits (80)),
+  `allocation` (wheel forces (81)-(82)), `wheels` (wheel spin and steering);
+* `sim`: `diagram` (`MakePfsDiagram`), `simulate`;
+* `verification`: `lyapunov` (`pfs-drake verify`);
+* `app`: `cli` (the `pfs-drake` command), `plots`;
+* `scenario`: typed YAML scenarios.
 """
 
 __version__ = "0.1.0"

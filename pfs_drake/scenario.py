@@ -11,10 +11,10 @@ waypoints, ...) happen when the objects are built, with `ValueError`s that name
 the field; `load_scenario` runs them all up front and raises `ScenarioError`.
 """
 
-
 import dataclasses
 import os
 import re
+import types
 import typing
 from dataclasses import dataclass, field
 
@@ -22,9 +22,9 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from pfs_drake.geometry import ConvexPolygon
-from pfs_drake.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
-from pfs_drake.robot import Robot, Wheel
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
+from pfs_drake.model.robot import Robot, Wheel
 
 
 class ScenarioError(ValueError):
@@ -35,12 +35,12 @@ class ScenarioError(ValueError):
 class TerrainConfig:
     """The surface under the path."""
 
-    type: str = "flat"          # "flat" | "plane" | "grid"
-    slope_x: float = 0.0        # plane: dz/dx [-]
-    slope_y: float = 0.0        # plane: dz/dy [-]
-    z0: float = 0.0             # plane: height at the origin [m]
-    grid_x: list[float] = field(default_factory=list)   # grid abscissae [m]
-    grid_y: list[float] = field(default_factory=list)   # grid ordinates [m]
+    type: str = "flat"  # "flat" | "plane" | "grid"
+    slope_x: float = 0.0  # plane: dz/dx [-]
+    slope_y: float = 0.0  # plane: dz/dy [-]
+    z0: float = 0.0  # plane: height at the origin [m]
+    grid_x: list[float] = field(default_factory=list)  # grid abscissae [m]
+    grid_y: list[float] = field(default_factory=list)  # grid ordinates [m]
     grid_z: list[list[float]] = field(default_factory=list)  # heights [m], (nx, ny)
 
 
@@ -49,10 +49,10 @@ class PathConfig:
     """The off-line planned path r(s), from planar waypoints."""
 
     waypoints: list[list[float]] = field(default_factory=list)  # (n, 2) [m]
-    start_heading: typing.Optional[float] = None   # [rad]
-    end_heading: typing.Optional[float] = None     # [rad]
-    end_curvature: str = "zero"                    # "zero" | "free"
-    theta_offset: float = 0.0                      # body yaw relative to heading [rad]
+    start_heading: float | None = None  # [rad]
+    end_heading: float | None = None  # [rad]
+    end_curvature: str = "zero"  # "zero" | "free"
+    theta_offset: float = 0.0  # body yaw relative to heading [rad]
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
 
 
@@ -61,42 +61,44 @@ class WheelConfig:
     """One wheel in the body frame (x forward, y left)."""
 
     position: list[float] = field(default_factory=lambda: [0.0, 0.0])  # [m]
-    radius: float = 0.05        # r_w [m]
+    radius: float = 0.05  # r_w [m]
     driven: bool = True
     steerable: bool = True
-    steer_angle: float = 0.0    # fixed steering angle if not steerable [rad]
+    steer_angle: float = 0.0  # fixed steering angle if not steerable [rad]
 
 
 @dataclass
 class RobotConfig:
     """The robot (spec section 2)."""
 
-    mass: float = 60.0                 # m [kg]
-    inertia_zz: float = 32.0           # I_zz [kg m^2]
-    inertia: list[list[float]] = field(default_factory=list)  # full J [kg m^2]; overrides inertia_zz
+    mass: float = 60.0  # m [kg]
+    inertia_zz: float = 32.0  # I_zz [kg m^2]
+    inertia: list[list[float]] = field(
+        default_factory=list
+    )  # full J [kg m^2]; overrides inertia_zz
     footprint: list[list[float]] = field(default_factory=list)  # CCW vertices [m]
     wheels: list[WheelConfig] = field(default_factory=list)
-    cog_height: float = 0.0            # l [m]
-    friction: float = 0.12             # eta [-]
-    wheel_force_max: float = 35.0      # Ubar1 [N]
-    wheel_brake_max: float = 15.0      # Ubar2 [N]
-    U1: typing.Optional[float] = None  # [N]; None: c1 n_w Ubar1 (25)
-    U2: typing.Optional[float] = None  # [N]; None: c1 n_w Ubar2 (26)
-    c1: float = 1.0                    # lower bound of |sin phi_i| (24)
-    top_speed: float = 8.0             # V_max [m/s]
+    cog_height: float = 0.0  # l [m]
+    friction: float = 0.12  # eta [-]
+    wheel_force_max: float = 35.0  # Ubar1 [N]
+    wheel_brake_max: float = 15.0  # Ubar2 [N]
+    U1: float | None = None  # [N]; None: c1 n_w Ubar1 (25)
+    U2: float | None = None  # [N]; None: c1 n_w Ubar2 (26)
+    c1: float = 1.0  # lower bound of |sin phi_i| (24)
+    top_speed: float = 8.0  # V_max [m/s]
 
 
 @dataclass
 class PlanConfig:
     """Off-line planning: grid, skid program, band and nominal plan."""
 
-    grid_points: int = 1000                       # arc-length grid size
-    v_start: float = 0.0                          # v_A [m/s]
-    v_goal: float = 0.0                           # v_B [m/s]
-    nominal_final_time: typing.Optional[float] = None  # T [s]; None: time-optimal
-    skid_solver: str = "clarabel"                 # "clarabel" | "scs"
-    skid_sdd_free: bool = False                   # True: TOPP max-velocity curve
-    v_max_mode: str = "controllable"              # "controllable" | "paper"
+    grid_points: int = 1000  # arc-length grid size
+    v_start: float = 0.0  # v_A [m/s]
+    v_goal: float = 0.0  # v_B [m/s]
+    nominal_final_time: float | None = None  # T [s]; None: time-optimal
+    skid_solver: str = "clarabel"  # "clarabel" | "scs"
+    skid_sdd_free: bool = False  # True: TOPP max-velocity curve
+    v_max_mode: str = "controllable"  # "controllable" | "paper"
 
 
 @dataclass
@@ -104,22 +106,24 @@ class ObstacleConfig:
     """A moving convex obstacle (constant acceleration, constant yaw rate)."""
 
     name: str = "obstacle"
-    footprint: list[list[float]] = field(default_factory=list)  # vertices in its frame [m]
-    position: list[float] = field(default_factory=lambda: [0.0, 0.0])      # at t=0 [m]
-    velocity: list[float] = field(default_factory=lambda: [0.0, 0.0])      # at t=0 [m/s]
+    footprint: list[list[float]] = field(
+        default_factory=list
+    )  # vertices in its frame [m]
+    position: list[float] = field(default_factory=lambda: [0.0, 0.0])  # at t=0 [m]
+    velocity: list[float] = field(default_factory=lambda: [0.0, 0.0])  # at t=0 [m/s]
     acceleration: list[float] = field(default_factory=lambda: [0.0, 0.0])  # [m/s^2]
-    yaw: float = 0.0            # [rad]
-    yaw_rate: float = 0.0       # [rad/s]
+    yaw: float = 0.0  # [rad]
+    yaw_rate: float = 0.0  # [rad/s]
 
 
 @dataclass
 class SensorConfig:
     """Obstacle sensor (spec [choice]: the paper gives no sensor model)."""
 
-    rate_hz: float = 20.0       # sampling rate [Hz]
-    sigma_xy: float = 0.02      # position noise std [m]
-    sigma_yaw: float = 0.02     # yaw noise std [rad]
-    seed: int = 0               # noise seed
+    rate_hz: float = 20.0  # sampling rate [Hz]
+    sigma_xy: float = 0.02  # position noise std [m]
+    sigma_yaw: float = 0.02  # yaw noise std [rad]
+    seed: int = 0  # noise seed
     dropouts: list[list[float]] = field(default_factory=list)  # [t_start, t_end) [s]
     drop_probability: float = 0.0
 
@@ -128,36 +132,40 @@ class SensorConfig:
 class ControllerConfig:
     """PFS gains (spec 3.2-3.3) and the control loop."""
 
-    K_p: float = 10.0            # [N/m]
-    K_v: float = 20.0            # [N s/m]
-    c: float = 0.5               # [1/s]
-    k_G: float = 50.0            # [N]
-    D: float = 1.5               # [m]
-    d_0: float = 0.1             # [m]
+    K_p: float = 10.0  # [N/m]
+    K_v: float = 20.0  # [N s/m]
+    c: float = 0.5  # [1/s]
+    k_G: float = 50.0  # [N]
+    D: float = 1.5  # [m]
+    d_0: float = 0.1  # [m]
     safety_distance: float = 0.05  # d^0 [m]
-    period: float = 0.01         # control period [s]
-    lambda_alarm: float = 4.0    # [s]
-    mu_alarm: float = 4.0        # [s]
-    alarm_mode: str = "paper"    # "paper" | "time_consistent"
-    alarm_method: str = "closed_form"   # "closed_form" | "program"
-    derivatives: str = "exact"   # "exact" | "numerical"
-    saturation: str = "near_edge"  # "near_edge" | "paper" | "friction" (near_edge + friction)
+    period: float = 0.01  # control period [s]
+    lambda_alarm: float = 4.0  # [s]
+    mu_alarm: float = 4.0  # [s]
+    alarm_mode: str = "paper"  # "paper" | "time_consistent"
+    alarm_method: str = "closed_form"  # "closed_form" | "program"
+    derivatives: str = "exact"  # "exact" | "numerical"
+    saturation: str = (
+        "near_edge"  # "near_edge" | "paper" | "friction" (near_edge + friction)
+    )
     saturation_margin: float = 0.05  # [m/s]
-    resume: str = "nominal"      # after an alarm: "nominal" (paper) | "retime"
+    resume: str = "nominal"  # after an alarm: "nominal" (paper) | "retime"
     # Wheel-force allocation (81)-(82) and wheel kinematics, logged only (no feedback).
-    allocation_period: typing.Optional[float] = None  # [s], a multiple of period; None: period
+    allocation_period: float | None = None  # [s], a multiple of period; None: period
     allocation_formulation: str = "socp"  # "socp" | "nlp" | "none" (no allocation)
-    allocation_solver: typing.Optional[str] = None  # socp: "clarabel"; nlp: "snopt" | "ipopt"
+    allocation_solver: str | None = None  # socp: "clarabel"; nlp: "snopt" | "ipopt"
 
 
 @dataclass
 class SimulatorConfig:
     """Drake Simulator settings and end conditions."""
 
-    integrator: str = "runge_kutta3"  # see pydrake.systems.analysis.ResetIntegratorFromFlags
+    integrator: str = (
+        "runge_kutta3"  # see pydrake.systems.analysis.ResetIntegratorFromFlags
+    )
     accuracy: float = 1e-6
-    max_step: float = 0.01       # [s]
-    time_limit: float = 30.0     # [s]
+    max_step: float = 0.01  # [s]
+    time_limit: float = 30.0  # [s]
     arrival_tolerance_s: float = 0.02  # |s - s_f| [m]
     arrival_tolerance_v: float = 0.02  # |v| [m/s]
 
@@ -200,7 +208,9 @@ def load_scenario(filename: str) -> Scenario:
     except RuntimeError as e:
         unknown = _find_unknown_keys(Scenario, raw, "")
         if unknown:
-            raise ScenarioError(f"{filename}: unknown key(s) {', '.join(unknown)}") from None
+            raise ScenarioError(
+                f"{filename}: unknown key(s) {', '.join(unknown)}"
+            ) from None
         raise ScenarioError(f"{filename}: {e}") from None
     except (ValueError, TypeError) as e:
         where = _find_type_error(Scenario, raw, "") or "?"
@@ -227,31 +237,51 @@ def check_scenario(scenario: Scenario) -> None:
     if T is not None and (not np.isfinite(T) or T <= 0):
         raise ValueError(f"plan.nominal_final_time must be positive, got {T}")
     if plan.skid_solver not in ("clarabel", "scs"):
-        raise ValueError(f"plan.skid_solver must be 'clarabel' or 'scs', got {plan.skid_solver!r}")
+        raise ValueError(
+            f"plan.skid_solver must be 'clarabel' or 'scs', got {plan.skid_solver!r}"
+        )
     if plan.v_max_mode not in ("controllable", "paper"):
         raise ValueError(
-            f"plan.v_max_mode must be 'controllable' or 'paper', got {plan.v_max_mode!r}")
+            f"plan.v_max_mode must be 'controllable' or 'paper', got {plan.v_max_mode!r}"
+        )
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
-    from pfs_drake.controller import check_c_bound
+    from pfs_drake.control.controller import check_c_bound
+
     check_c_bound(path, robot, gains)
     c = scenario.controller
     if c.saturation not in ("near_edge", "paper", "friction"):
-        raise ValueError("controller.saturation must be 'near_edge', 'paper' or 'friction', "
-                         f"got {c.saturation!r}")
+        raise ValueError(
+            "controller.saturation must be 'near_edge', 'paper' or 'friction', "
+            f"got {c.saturation!r}"
+        )
     for name in ("period", "saturation_margin"):
-        if not np.isfinite(getattr(c, name)) or getattr(c, name) < (0 if name != "period" else 1e-9):
-            raise ValueError(f"controller.{name} must be positive, got {getattr(c, name)}")
+        if not np.isfinite(getattr(c, name)) or getattr(c, name) < (
+            0 if name != "period" else 1e-9
+        ):
+            raise ValueError(
+                f"controller.{name} must be positive, got {getattr(c, name)}"
+            )
     _check_allocation(c)
     sim = scenario.simulator
     from pydrake.systems.analysis import GetIntegrationSchemes
+
     if sim.integrator not in GetIntegrationSchemes():
-        raise ValueError(f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
-                         f"got {sim.integrator!r}")
-    for name in ("accuracy", "max_step", "time_limit", "arrival_tolerance_s",
-                 "arrival_tolerance_v"):
+        raise ValueError(
+            f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
+            f"got {sim.integrator!r}"
+        )
+    for name in (
+        "accuracy",
+        "max_step",
+        "time_limit",
+        "arrival_tolerance_s",
+        "arrival_tolerance_v",
+    ):
         if not np.isfinite(getattr(sim, name)) or getattr(sim, name) <= 0:
-            raise ValueError(f"simulator.{name} must be positive, got {getattr(sim, name)}")
+            raise ValueError(
+                f"simulator.{name} must be positive, got {getattr(sim, name)}"
+            )
     build_sensor_params(scenario.sensor)
     for j, obstacle in enumerate(scenario.obstacles):
         build_obstacle_polygon(obstacle, f"obstacles[{j}]")
@@ -284,21 +314,30 @@ def build_terrain(config: TerrainConfig) -> Terrain:
         except ValueError as e:
             raise ValueError(f"path.terrain: {e}") from None
     raise ValueError(
-        f"path.terrain.type must be 'flat', 'plane' or 'grid', got {config.type!r}")
+        f"path.terrain.type must be 'flat', 'plane' or 'grid', got {config.type!r}"
+    )
 
 
 def build_path(config: PathConfig) -> Path:
     """The `Path` of a `PathConfig`."""
     waypoints = _array(config.waypoints, "path.waypoints", "a list of [x, y] pairs")
-    return Path(waypoints, start_heading=config.start_heading,
-                end_heading=config.end_heading, terrain=build_terrain(config.terrain),
-                theta_offset=config.theta_offset, end_curvature=config.end_curvature)
+    return Path(
+        waypoints,
+        start_heading=config.start_heading,
+        end_heading=config.end_heading,
+        terrain=build_terrain(config.terrain),
+        theta_offset=config.theta_offset,
+        end_curvature=config.end_curvature,
+    )
 
 
 def build_robot(config: RobotConfig) -> Robot:
     """The `Robot` of a `RobotConfig`."""
-    inertia = (_array(config.inertia, "robot.inertia", "a 3x3 matrix") if config.inertia
-               else config.inertia_zz)
+    inertia = (
+        _array(config.inertia, "robot.inertia", "a 3x3 matrix")
+        if config.inertia
+        else config.inertia_zz
+    )
     _array(config.footprint, "robot.footprint", "a list of [x, y] vertices")
     if not config.footprint:
         raise ValueError("robot.footprint is required (CCW vertices in the body frame)")
@@ -306,16 +345,28 @@ def build_robot(config: RobotConfig) -> Robot:
     for i, w in enumerate(config.wheels):
         if len(w.position) != 2:
             raise ValueError(f"robot.wheels[{i}].position must be two numbers")
-        wheels.append(Wheel(tuple(w.position), w.radius, w.driven, w.steerable, w.steer_angle))
+        wheels.append(
+            Wheel(tuple(w.position), w.radius, w.driven, w.steerable, w.steer_angle)
+        )
     return Robot(
-        mass=config.mass, inertia=inertia, footprint=config.footprint, wheels=wheels,
-        cog_height=config.cog_height, friction=config.friction,
-        wheel_force_max=config.wheel_force_max, wheel_brake_max=config.wheel_brake_max,
-        U1=config.U1, U2=config.U2, c1=config.c1, top_speed=config.top_speed,
+        mass=config.mass,
+        inertia=inertia,
+        footprint=config.footprint,
+        wheels=wheels,
+        cog_height=config.cog_height,
+        friction=config.friction,
+        wheel_force_max=config.wheel_force_max,
+        wheel_brake_max=config.wheel_brake_max,
+        U1=config.U1,
+        U2=config.U2,
+        c1=config.c1,
+        top_speed=config.top_speed,
     )
 
 
-def build_obstacle_polygon(config: ObstacleConfig, where: str = "obstacle") -> ConvexPolygon:
+def build_obstacle_polygon(
+    config: ObstacleConfig, where: str = "obstacle"
+) -> ConvexPolygon:
     """The obstacle's footprint polygon in its own frame."""
     if not config.footprint:
         raise ValueError(f"{where}.footprint is required (vertices in its frame)")
@@ -325,21 +376,29 @@ def build_obstacle_polygon(config: ObstacleConfig, where: str = "obstacle") -> C
 
 def build_obstacle_motion(config: ObstacleConfig):
     """The true `ObstacleMotion` of an `ObstacleConfig`."""
-    from pfs_drake.obstacle import ObstacleMotion
-    return ObstacleMotion(config.position, config.velocity, config.acceleration, config.yaw,
-                          config.yaw_rate)
+    from pfs_drake.model.obstacle import ObstacleMotion
+
+    return ObstacleMotion(
+        config.position,
+        config.velocity,
+        config.acceleration,
+        config.yaw,
+        config.yaw_rate,
+    )
 
 
 def build_obstacles(scenario: Scenario) -> list:
     """[(ObstacleMotion, footprint ConvexPolygon)] for every obstacle of `scenario`."""
-    return [(build_obstacle_motion(o), build_obstacle_polygon(o, f"obstacles[{j}]"))
-            for j, o in enumerate(scenario.obstacles)]
+    return [
+        (build_obstacle_motion(o), build_obstacle_polygon(o, f"obstacles[{j}]"))
+        for j, o in enumerate(scenario.obstacles)
+    ]
 
 
 def _find_unknown_keys(schema, data, prefix: str) -> list[str]:
     """Dotted names of the keys in `data` that `schema` does not have."""
     origin, args = typing.get_origin(schema), typing.get_args(schema)
-    if origin is typing.Union:
+    if origin in (typing.Union, types.UnionType):
         inner = [a for a in args if a is not type(None)]
         return _find_unknown_keys(inner[0], data, prefix) if data is not None else []
     if dataclasses.is_dataclass(schema) and isinstance(data, dict):
@@ -353,8 +412,11 @@ def _find_unknown_keys(schema, data, prefix: str) -> list[str]:
                 found += _find_unknown_keys(hints[key], value, name)
         return found
     if origin is list and isinstance(data, list):
-        return [k for i, item in enumerate(data)
-                for k in _find_unknown_keys(args[0], item, f"{prefix}[{i}]")]
+        return [
+            k
+            for i, item in enumerate(data)
+            for k in _find_unknown_keys(args[0], item, f"{prefix}[{i}]")
+        ]
     return []
 
 
@@ -362,7 +424,7 @@ def _find_type_error(schema, data, prefix: str) -> str | None:
     """The dotted key of the first value in `data` that does not fit `schema`."""
     origin = typing.get_origin(schema)
     args = typing.get_args(schema)
-    if origin is typing.Union:
+    if origin in (typing.Union, types.UnionType):
         if data is None:
             return None
         inner = [a for a in args if a is not type(None)]
@@ -406,27 +468,35 @@ def _find_type_error(schema, data, prefix: str) -> str | None:
 
 def _check_allocation(c: ControllerConfig) -> None:
     """The allocation fields of the controller section (ValueError names the field)."""
-    from pfs_drake.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
+    from pfs_drake.control.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
 
     if c.allocation_formulation not in FORMULATIONS + ("none",):
-        raise ValueError(f"controller.allocation_formulation must be one of "
-                         f"{FORMULATIONS + ('none',)}, got {c.allocation_formulation!r}")
+        raise ValueError(
+            f"controller.allocation_formulation must be one of "
+            f"{FORMULATIONS + ('none',)}, got {c.allocation_formulation!r}"
+        )
     if c.allocation_solver is not None:
         allowed = list(SOLVERS.get(c.allocation_formulation, ()))
         if c.allocation_solver not in allowed:
             raise ValueError(
                 f"controller.allocation_solver for allocation_formulation "
                 f"{c.allocation_formulation!r} must be one of {allowed} (or omitted: "
-                f"{DEFAULT_SOLVER.get(c.allocation_formulation)}), got {c.allocation_solver!r}")
+                f"{DEFAULT_SOLVER.get(c.allocation_formulation)}), got {c.allocation_solver!r}"
+            )
     P = c.allocation_period
     if P is not None:
         # A whole number of control periods, so that every allocation tick
         # reads one controller sample and log rows line up (simulate._collect).
         ratio = P / c.period if np.isfinite(P) else np.nan
-        if not (np.isfinite(ratio) and ratio >= 1.0 - 1e-9 and abs(ratio - round(ratio)) < 1e-6):
+        if not (
+            np.isfinite(ratio)
+            and ratio >= 1.0 - 1e-9
+            and abs(ratio - round(ratio)) < 1e-6
+        ):
             raise ValueError(
                 f"controller.allocation_period must be a positive whole multiple of "
-                f"controller.period = {c.period} s, got {P}")
+                f"controller.period = {c.period} s, got {P}"
+            )
 
 
 def allocation_period(c: ControllerConfig) -> float:
@@ -436,34 +506,57 @@ def allocation_period(c: ControllerConfig) -> float:
 
 def build_gains(config: ControllerConfig, mode: str = "pfs"):
     """The `PfsGains` of a `ControllerConfig` (ValueError names the field)."""
-    from pfs_drake.controller import PfsGains
-    return PfsGains(K_p=config.K_p, K_v=config.K_v, c=config.c, k_G=config.k_G, D=config.D,
-                    d_0=config.d_0, safety_distance=config.safety_distance, mode=mode,
-                    resume=config.resume)
+    from pfs_drake.control.controller import PfsGains
+
+    return PfsGains(
+        K_p=config.K_p,
+        K_v=config.K_v,
+        c=config.c,
+        k_G=config.k_G,
+        D=config.D,
+        d_0=config.d_0,
+        safety_distance=config.safety_distance,
+        mode=mode,
+        resume=config.resume,
+    )
 
 
 def build_alarm_params(config: ControllerConfig):
     """The `AlarmParams` of a `ControllerConfig`."""
-    from pfs_drake.alarm import AlarmParams
+    from pfs_drake.prediction.classifier import AlarmParams
+
     try:
-        return AlarmParams(lambda_alarm=config.lambda_alarm, mu_alarm=config.mu_alarm,
-                           mode=config.alarm_mode, method=config.alarm_method,
-                           derivatives=config.derivatives)
+        return AlarmParams(
+            lambda_alarm=config.lambda_alarm,
+            mu_alarm=config.mu_alarm,
+            mode=config.alarm_mode,
+            method=config.alarm_method,
+            derivatives=config.derivatives,
+        )
     except ValueError as e:
         # AlarmParams names its fields alarm.*; in a scenario they live in controller.
-        message = str(e).replace("alarm.mode", "controller.alarm_mode").replace(
-            "alarm.method", "controller.alarm_method").replace("alarm.", "controller.")
+        message = (
+            str(e)
+            .replace("alarm.mode", "controller.alarm_mode")
+            .replace("alarm.method", "controller.alarm_method")
+            .replace("alarm.", "controller.")
+        )
         raise ValueError(message) from None
 
 
 def build_sensor_params(config: SensorConfig):
     """The `SensorParams` of a `SensorConfig`."""
-    from pfs_drake.estimator import SensorParams
+    from pfs_drake.estimation.estimator import SensorParams
+
     try:
-        return SensorParams(rate_hz=config.rate_hz, sigma_x=config.sigma_xy,
-                            sigma_y=config.sigma_xy, sigma_yaw=config.sigma_yaw,
-                            dropouts=tuple(tuple(d) for d in config.dropouts),
-                            drop_probability=config.drop_probability)
+        return SensorParams(
+            rate_hz=config.rate_hz,
+            sigma_x=config.sigma_xy,
+            sigma_y=config.sigma_xy,
+            sigma_yaw=config.sigma_yaw,
+            dropouts=tuple(tuple(d) for d in config.dropouts),
+            drop_probability=config.drop_probability,
+        )
     except ValueError as e:
         # SensorParams has one sigma per axis; the scenario has sigma_xy for both.
         message = re.sub(r"\bsigma_[xy]\b", "sigma_xy", str(e))

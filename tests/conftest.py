@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pfs_drake.path import Path
-from pfs_drake.robot import Robot, Wheel
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot, Wheel
 
 BOX = [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], [-0.26, 0.15]]
 
@@ -12,20 +12,30 @@ BOX = [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], [-0.26, 0.15]]
 def make_robot(**overrides) -> Robot:
     """The case-study robot (spec section 4) with a reconstructed 4-wheel layout."""
     params = dict(
-        mass=60.0, inertia=32.0, footprint=BOX,
+        mass=60.0,
+        inertia=32.0,
+        footprint=BOX,
         wheels=[Wheel((x, y)) for x in (0.2, -0.2) for y in (0.12, -0.12)],
-        cog_height=0.0, friction=0.12, wheel_force_max=35.0, wheel_brake_max=15.0,
+        cog_height=0.0,
+        friction=0.12,
+        wheel_force_max=35.0,
+        wheel_brake_max=15.0,
         top_speed=8.0,
     )
     params.update(overrides)
     return Robot(**params)
 
 
-def circle_path(R: float, sweep: float = 1.5 * np.pi, n: int = 49, terrain=None) -> Path:
+def circle_path(
+    R: float, sweep: float = 1.5 * np.pi, n: int = 49, terrain=None
+) -> Path:
     """A circular arc of radius R [m] through n waypoints, not-a-knot ends."""
     th = np.linspace(0.0, sweep, n)
-    return Path(np.column_stack([R * np.cos(th), R * np.sin(th)]),
-                end_curvature="free", terrain=terrain)
+    return Path(
+        np.column_stack([R * np.cos(th), R * np.sin(th)]),
+        end_curvature="free",
+        terrain=terrain,
+    )
 
 
 @pytest.fixture

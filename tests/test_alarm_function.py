@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.prediction: the alarm function, spec section 3.1 (39)-(51).
+"""Tests for pfs_drake.prediction.alarm_function: the alarm function, spec section 3.1 (39)-(51).
 
 Oracles: hand-computed cases (unit squares and cubes on crossing lines), the LP
 (`AlarmLp`, Clp and Clarabel) against the closed form on seeded random cases
@@ -12,13 +12,12 @@ import math
 import numpy as np
 import pytest
 import shapely
+from pydrake.solvers import MathematicalProgramResult, SolutionResult
 from scipy.spatial import ConvexHull
 
-from pydrake.solvers import MathematicalProgramResult, SolutionResult
-
-from pfs_drake import prediction
-from pfs_drake.geometry import ConvexPolygon
-from pfs_drake.prediction import (
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.prediction import alarm_function as prediction
+from pfs_drake.prediction.alarm_function import (
     AlarmLp,
     AlarmMode,
     AlarmResult,
@@ -163,8 +162,15 @@ def test_crossing_unit_squares(method, lps):
     np.testing.assert_allclose([c.t_enter, c.t_exit], [2.0, 3.0], atol=1e-9)
 
     def fa(lambda_alarm, mu_alarm, mode="paper"):
-        return dut(robot, vr, obstacle, vo, lambda_alarm=lambda_alarm,
-                   mu_alarm=mu_alarm, mode=mode)
+        return dut(
+            robot,
+            vr,
+            obstacle,
+            vo,
+            lambda_alarm=lambda_alarm,
+            mu_alarm=mu_alarm,
+            mode=mode,
+        )
 
     assert fa(5.0, 5.0).alarm == 1
     assert fa(3.9, 5.0).alarm == 0  # lambda_max = 4 beyond the robot's horizon
@@ -279,30 +285,60 @@ def test_unit_step_convention():
     """u_s(0) = 0 in the positivity factors (46)-(47), 1 in the horizon factors
     (48)-(49). Exact in floating point for these axis-aligned squares."""
     robot, vr, vo = unit_square(), np.array([1.0, 0.0]), np.array([0.0, 1.0])
-    at_horizon = alarm(robot, vr, unit_square((3.0, -2.0)), vo,
-                       lambda_alarm=4.0, mu_alarm=3.0)
+    at_horizon = alarm(
+        robot, vr, unit_square((3.0, -2.0)), vo, lambda_alarm=4.0, mu_alarm=3.0
+    )
     assert (at_horizon.lambda_max, at_horizon.mu_max) == (4.0, 3.0)
     assert at_horizon.alarm == 1
     # Obstacle at (3, 1): it covers y in [mu + 0.5, mu + 1.5], touching y = 0.5
     # at mu = 0.
-    at_zero = alarm(robot, vr, unit_square((3.0, 1.0)), vo,
-                    lambda_alarm=10.0, mu_alarm=10.0)
+    at_zero = alarm(
+        robot, vr, unit_square((3.0, 1.0)), vo, lambda_alarm=10.0, mu_alarm=10.0
+    )
     assert at_zero.mu_max == 0.0
     assert at_zero.alarm == 0
     # Robot at (4, 0): its left edge leaves x = 3.5 (the shared square's right edge)
     # at lambda = 0.
-    lam_zero = alarm(unit_square((4.0, 0.0)), vr, unit_square((3.0, -2.0)), vo,
-                     lambda_alarm=10.0, mu_alarm=10.0)
+    lam_zero = alarm(
+        unit_square((4.0, 0.0)),
+        vr,
+        unit_square((3.0, -2.0)),
+        vo,
+        lambda_alarm=10.0,
+        mu_alarm=10.0,
+    )
     assert (lam_zero.lambda_max, lam_zero.mu_max) == (0.0, 3.0)
     assert lam_zero.alarm == 0
     # A zero horizon never alarms (0 < lambda_max <= 0 is impossible).
-    assert alarm(robot, vr, unit_square((3.0, -2.0)), vo,
-                 lambda_alarm=0.0, mu_alarm=10.0).alarm == 0
+    assert (
+        alarm(
+            robot, vr, unit_square((3.0, -2.0)), vo, lambda_alarm=0.0, mu_alarm=10.0
+        ).alarm
+        == 0
+    )
     # An infinite horizon is "no horizon", but an unbounded maximum still gives 0.
-    assert alarm(robot, vr, unit_square((3.0, -2.0)), vo,
-                 lambda_alarm=math.inf, mu_alarm=math.inf).alarm == 1
-    assert alarm(robot, vr, unit_square((3.0, 0.0)), 2 * vr,
-                 lambda_alarm=math.inf, mu_alarm=math.inf).alarm == 0
+    assert (
+        alarm(
+            robot,
+            vr,
+            unit_square((3.0, -2.0)),
+            vo,
+            lambda_alarm=math.inf,
+            mu_alarm=math.inf,
+        ).alarm
+        == 1
+    )
+    assert (
+        alarm(
+            robot,
+            vr,
+            unit_square((3.0, 0.0)),
+            2 * vr,
+            lambda_alarm=math.inf,
+            mu_alarm=math.inf,
+        ).alarm
+        == 0
+    )
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -312,15 +348,29 @@ def test_time_consistent_touching_and_separating(method, lps):
     t_exit = 0 exactly; the LPs land within their tolerance of it (Clp: 1e-12 s),
     so the strict test at exactly 0 is checked on the closed form only."""
     _, _, dut = _closed_form_or_lp(method, lps)
-    result = dut(unit_square(), [-1.0, 0.0], unit_square((1.0, 0.0)), [0.0, 0.0],
-                 lambda_alarm=5.0, mu_alarm=5.0, mode="time_consistent")
+    result = dut(
+        unit_square(),
+        [-1.0, 0.0],
+        unit_square((1.0, 0.0)),
+        [0.0, 0.0],
+        lambda_alarm=5.0,
+        mu_alarm=5.0,
+        mode="time_consistent",
+    )
     np.testing.assert_allclose([result.t_enter, result.t_exit], [-2.0, 0.0], atol=1e-9)
     if method == "closed_form":
         assert result.t_exit == 0.0
         assert result.alarm == 0 and result.time_to_collision == math.inf
     # Moving towards each other instead: touching now is a collision at t = 0.
-    result = dut(unit_square(), [1.0, 0.0], unit_square((1.0, 0.0)), [0.0, 0.0],
-                 lambda_alarm=5.0, mu_alarm=5.0, mode="time_consistent")
+    result = dut(
+        unit_square(),
+        [1.0, 0.0],
+        unit_square((1.0, 0.0)),
+        [0.0, 0.0],
+        lambda_alarm=5.0,
+        mu_alarm=5.0,
+        mode="time_consistent",
+    )
     np.testing.assert_allclose([result.t_enter, result.t_exit], [0.0, 2.0], atol=1e-9)
     assert result.alarm == 1
     np.testing.assert_allclose(result.time_to_collision, 0.0, atol=1e-9)
@@ -344,8 +394,9 @@ def test_parallel_tolerance(lps):
     m = swept_maxima(robot, vr, obstacle, vo)
     assert m.status is LpStatus.OPTIMAL and min(m.lambda_max, m.mu_max) > 1e5
     by_lp = lp.maxima(robot.A, robot.b, vr, obstacle.A, obstacle.b, vo)
-    np.testing.assert_allclose([by_lp.lambda_max, by_lp.mu_max],
-                               [m.lambda_max, m.mu_max], rtol=1e-9)
+    np.testing.assert_allclose(
+        [by_lp.lambda_max, by_lp.mu_max], [m.lambda_max, m.mu_max], rtol=1e-9
+    )
     assert alarm(robot, vr, obstacle, vo, lambda_alarm=1e4, mu_alarm=1e4).alarm == 0
 
 
@@ -373,9 +424,11 @@ def test_lp_classification_does_not_trust_the_solver():
     missing = (unit_square((3.0, 3.0)), [2.0, 0.0])  # S empty
     dut = AlarmLp(4, 4)
     real = dut._solver
-    for code in (SolutionResult.kSolverSpecificError,
-                 SolutionResult.kInfeasibleConstraints,
-                 SolutionResult.kDualInfeasible):
+    for code in (
+        SolutionResult.kSolverSpecificError,
+        SolutionResult.kInfeasibleConstraints,
+        SolutionResult.kDualInfeasible,
+    ):
         dut._solver = _FailingSolver(real, code)
         m = dut.maxima(robot.A, robot.b, vr, along[0].A, along[0].b, along[1])
         assert m.status is LpStatus.UNBOUNDED and m.lambda_max == m.mu_max == math.inf
@@ -388,8 +441,14 @@ def test_lp_classification_does_not_trust_the_solver():
 # ---------------------------------------------------------------------------
 # LP vs closed form on seeded random cases.
 
-KINDS = ["general", "parallel", "same_velocity", "robot_at_rest", "obstacle_at_rest",
-         "both_at_rest"]
+KINDS = [
+    "general",
+    "parallel",
+    "same_velocity",
+    "robot_at_rest",
+    "obstacle_at_rest",
+    "both_at_rest",
+]
 
 
 def _random_case(rng, kind):
@@ -408,8 +467,9 @@ def _assert_same(a, b, fields, context):
             assert x == y, f"{context}: {field} {x} vs {y}"
         else:
             errors.append(abs(x - y))
-            np.testing.assert_allclose(x, y, rtol=0, atol=AGREEMENT_TOL,
-                                       err_msg=context)
+            np.testing.assert_allclose(
+                x, y, rtol=0, atol=AGREEMENT_TOL, err_msg=context
+            )
     return max(errors, default=0.0)
 
 
@@ -418,8 +478,14 @@ def test_lp_agrees_with_closed_form(solver, lps, rng):
     worst = 0.0
     statuses = {kind: set() for kind in KINDS}
     alarm_values = set()
-    cases_per_kind = {"general": 120, "parallel": 40, "same_velocity": 20,
-                      "robot_at_rest": 25, "obstacle_at_rest": 25, "both_at_rest": 20}
+    cases_per_kind = {
+        "general": 120,
+        "parallel": 40,
+        "same_velocity": 20,
+        "robot_at_rest": 25,
+        "obstacle_at_rest": 25,
+        "both_at_rest": 20,
+    }
     for kind, count in cases_per_kind.items():
         for i in range(count):
             robot, vr, obstacle, vo = _random_case(rng, kind)
@@ -427,18 +493,24 @@ def test_lp_agrees_with_closed_form(solver, lps, rng):
             context = f"{solver} {kind} case {i}"
             expected = swept_maxima(robot, vr, obstacle, vo)
             got = dut.maxima(robot.A, robot.b, vr, obstacle.A, obstacle.b, vo)
-            worst = max(worst, _assert_same(got, expected, ("lambda_max", "mu_max"),
-                                            context))
+            worst = max(
+                worst, _assert_same(got, expected, ("lambda_max", "mu_max"), context)
+            )
             statuses[kind].add(expected.status)
             expected = collision_interval(robot, vr, obstacle, vo)
-            got = dut.collision_interval(robot.A, robot.b, vr, obstacle.A, obstacle.b,
-                                         vo)
-            worst = max(worst, _assert_same(got, expected, ("t_enter", "t_exit"),
-                                            context))
+            got = dut.collision_interval(
+                robot.A, robot.b, vr, obstacle.A, obstacle.b, vo
+            )
+            worst = max(
+                worst, _assert_same(got, expected, ("t_enter", "t_exit"), context)
+            )
             statuses[kind].add(expected.status)
             for mode in AlarmMode:
-                kw = dict(lambda_alarm=rng.uniform(0.5, 8.0),
-                          mu_alarm=rng.uniform(0.5, 8.0), mode=mode)
+                kw = dict(
+                    lambda_alarm=rng.uniform(0.5, 8.0),
+                    mu_alarm=rng.uniform(0.5, 8.0),
+                    mode=mode,
+                )
                 a = alarm(robot, vr, obstacle, vo, **kw)
                 b = dut.alarm(robot, vr, obstacle, vo, **kw)
                 borderline = any(
@@ -479,14 +551,18 @@ def test_lp_program_is_built_once(rng):
     values = set()
     for _ in range(20):
         robot = ConvexPolygon.from_box(*rng.uniform(0.5, 2.0, 2)).posed(
-            rng.uniform(-3, 3), rng.uniform(-1, 1, 2))
+            rng.uniform(-3, 3), rng.uniform(-1, 1, 2)
+        )
         obstacle = ConvexPolygon.from_box(*rng.uniform(0.5, 2.0, 2)).posed(
-            rng.uniform(-3, 3), rng.uniform(-3, 3, 2))
+            rng.uniform(-3, 3), rng.uniform(-3, 3, 2)
+        )
         vr, vo = velocity_pairs(rng, "general")
         got = dut.maxima(robot.A, robot.b, vr, obstacle.A, obstacle.b, vo)
         np.testing.assert_allclose(
-            got.lambda_max, swept_maxima(robot, vr, obstacle, vo).lambda_max,
-            atol=AGREEMENT_TOL)
+            got.lambda_max,
+            swept_maxima(robot, vr, obstacle, vo).lambda_max,
+            atol=AGREEMENT_TOL,
+        )
         dut.collision_interval(robot.A, robot.b, vr, obstacle.A, obstacle.b, vo)
         values.add(round(got.lambda_max, 6))
     assert len(values) == 20  # the updates took effect
@@ -551,10 +627,12 @@ def test_paper_maxima_against_sampling(rng):
     checked = alarms_checked = 0
     outcomes = set()
     while checked < 6:
-        robot = random_polygon(rng, rng.uniform(-1.0, 1.0, 2), rng.uniform(0.4, 0.9),
-                               True)
-        obstacle = random_polygon(rng, rng.uniform(-2.0, 2.0, 2), rng.uniform(0.4, 0.9),
-                                  True)
+        robot = random_polygon(
+            rng, rng.uniform(-1.0, 1.0, 2), rng.uniform(0.4, 0.9), True
+        )
+        obstacle = random_polygon(
+            rng, rng.uniform(-2.0, 2.0, 2), rng.uniform(0.4, 0.9), True
+        )
         vr = random_velocity(rng, (0.8, 1.5))
         vo = random_velocity(rng, (0.8, 1.5))
         if abs(sine(vr, vo)) < math.sin(math.radians(60)):
@@ -568,8 +646,12 @@ def test_paper_maxima_against_sampling(rng):
         bound = d_max / sigma_min
         grid = np.arange(-bound - step, bound + 2 * step, step)
         lam_s, mu_s, feasible = sampled_maxima(rng, robot, vr, obstacle, vo, grid, grid)
-        assert not (feasible[0].any() or feasible[-1].any()
-                    or feasible[:, 0].any() or feasible[:, -1].any()), "grid too small"
+        assert not (
+            feasible[0].any()
+            or feasible[-1].any()
+            or feasible[:, 0].any()
+            or feasible[:, -1].any()
+        ), "grid too small"
 
         dut = swept_maxima(robot, vr, obstacle, vo)
         assert dut.status is LpStatus.OPTIMAL
@@ -580,12 +662,16 @@ def test_paper_maxima_against_sampling(rng):
 
         for lambda_alarm, mu_alarm in [(2.0, 2.0), (4.0, 1.5), (1.0, 5.0), (6.0, 6.0)]:
             values = (lam_s, mu_s, dut.lambda_max, dut.mu_max)
-            if any(abs(v - limit) < resolution for v in values
-                   for limit in (0.0, lambda_alarm, mu_alarm)):
+            if any(
+                abs(v - limit) < resolution
+                for v in values
+                for limit in (0.0, lambda_alarm, mu_alarm)
+            ):
                 continue  # borderline within the sampling resolution
             sampled = int(0 < lam_s <= lambda_alarm and 0 < mu_s <= mu_alarm)
-            got = alarm(robot, vr, obstacle, vo, lambda_alarm=lambda_alarm,
-                        mu_alarm=mu_alarm).alarm
+            got = alarm(
+                robot, vr, obstacle, vo, lambda_alarm=lambda_alarm, mu_alarm=mu_alarm
+            ).alarm
             assert got == sampled, (lambda_alarm, mu_alarm, values)
             alarms_checked += 1
             outcomes.add(got)
@@ -612,8 +698,9 @@ def test_degenerate_maxima_against_sampling(kind, rng):
         robot = random_polygon(rng, c_r, rng.uniform(0.4, 0.9), True)
         obstacle = random_polygon(rng, c_o, rng.uniform(0.4, 0.9), True)
         dut = swept_maxima(robot, vr, obstacle, vo)
-        lam_l, mu_l, feasible = sampled_maxima(rng, robot, vr, obstacle, vo, large,
-                                               large)
+        lam_l, mu_l, feasible = sampled_maxima(
+            rng, robot, vr, obstacle, vo, large, large
+        )
         if lateral:
             assert dut.status is LpStatus.INFEASIBLE
             assert not feasible.any()
@@ -665,8 +752,15 @@ def test_collision_interval_against_shapely(rng):
             inner = (times >= dut.t_enter + 1e-9) & (times <= dut.t_exit - 1e-9)
             assert np.all(hit[inner])
         horizon = 4.0
-        result = alarm(robot, vr, obstacle, vo, lambda_alarm=horizon, mu_alarm=9.0,
-                       mode=AlarmMode.TIME_CONSISTENT)
+        result = alarm(
+            robot,
+            vr,
+            obstacle,
+            vo,
+            lambda_alarm=horizon,
+            mu_alarm=9.0,
+            mode=AlarmMode.TIME_CONSISTENT,
+        )
         future = times[hit & (times > 0)]
         if future.size and abs(max(future.min(), 0) - horizon) < 2 * step:
             continue
@@ -690,8 +784,9 @@ def test_python_and_numpy_support_paths_agree(rng, monkeypatch):
         assert a.status is b.status
         statuses.add(a.status)
         if a.status is LpStatus.OPTIMAL:
-            np.testing.assert_allclose([a.t_enter, a.t_exit], [b.t_enter, b.t_exit],
-                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                [a.t_enter, a.t_exit], [b.t_enter, b.t_exit], rtol=1e-12, atol=1e-12
+            )
     assert {LpStatus.OPTIMAL, LpStatus.INFEASIBLE} <= statuses
 
 
@@ -703,8 +798,8 @@ def test_python_and_numpy_support_paths_agree(rng, monkeypatch):
 def test_alarms_per_obstacle(mode, rng, lps):
     robot, vr = unit_square(), np.array([1.0, 0.0])
     obstacles = [
-        (unit_square((3.0, -2.0)), np.array([0.0, 1.0])),    # alarming
-        (unit_square((3.0, -2.0)), np.array([0.0, -1.0])),   # Fig. 5(b)
+        (unit_square((3.0, -2.0)), np.array([0.0, 1.0])),  # alarming
+        (unit_square((3.0, -2.0)), np.array([0.0, -1.0])),  # Fig. 5(b)
         (random_polygon(rng, (2.0, 2.0), 0.7), random_velocity(rng)),
         (random_polygon(rng, (-2.0, 1.0), 0.7), random_velocity(rng)),
     ]
@@ -720,8 +815,9 @@ def test_alarms_per_obstacle(mode, rng, lps):
     by_lp = alarms(robot, vr, squares, lp=lps("clp", 4, 4), **kw)
     for a, b in zip(by_lp, results[:2]):
         assert a.alarm == b.alarm and a.status is b.status
-        np.testing.assert_allclose([a.lambda_max, a.mu_max], [b.lambda_max, b.mu_max],
-                                   atol=AGREEMENT_TOL)
+        np.testing.assert_allclose(
+            [a.lambda_max, a.mu_max], [b.lambda_max, b.mu_max], atol=AGREEMENT_TOL
+        )
     assert alarms(robot, vr, [], **kw) == []
 
 

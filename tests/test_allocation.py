@@ -9,20 +9,19 @@ speeds of a circle for the generalized-force coefficients of (23').
 
 import numpy as np
 import pytest
+from conftest import circle_path, make_robot
 from pydrake.systems.analysis import Simulator
 from scipy.optimize import brentq
 
-from pfs_drake.allocation import (
+from pfs_drake.control.allocation import (
     AllocationError,
     AllocationProgram,
     WheelAllocation,
     allocation_state_fields,
 )
-from pfs_drake.bounds import SkidBoundProgram
-from pfs_drake.dynamics import path_acceleration, path_coefficients
-from pfs_drake.path import Path, PlaneTerrain
-
-from conftest import circle_path, make_robot
+from pfs_drake.model.dynamics import path_acceleration, path_coefficients
+from pfs_drake.model.path import Path, PlaneTerrain
+from pfs_drake.offline.skid import SkidBoundProgram
 
 G = 9.81
 STRAIGHT = Path([[0, 0], [10, 0]])
@@ -35,11 +34,11 @@ FORMULATIONS = [("socp", None), ("nlp", "snopt"), ("nlp", "ipopt")]
 # Tolerances. Clarabel and SNOPT/IPOPT converge to ~1e-8 relative; the
 # least-effort tie-break pins the point on an optimal face to ~4e-6 N
 # (module TIE_BREAK notes), so per-wheel forces are checked to 1e-4 N.
-FORCE_ATOL = 1e-4        # N
+FORCE_ATOL = 1e-4  # N
 # The tie-break's bias on the optimum (measured ~6e-4 N and ~2e-8 N^2; the
 # NLP bound also covers SNOPT's ~1e-6 relative optimality tolerance on w ~
 # 300 N^2), checked in test_tie_break_bias_is_small.
-BIAS = {"socp": 2e-3, "nlp": 1e-2}   # N, N^2
+BIAS = {"socp": 2e-3, "nlp": 1e-2}  # N, N^2
 
 
 def _curve_states(robot, count=None):
@@ -48,7 +47,11 @@ def _curve_states(robot, count=None):
     states = []
     for s in (1.0, 2.5, 4.0, 5.5, 7.0):
         v_skid, _ = skid.solve(s)
-        states += [(s, 0.5 * v_skid, 10.0), (s, 0.8 * v_skid, -20.0), (s, 0.6 * v_skid, 30.0)]
+        states += [
+            (s, 0.5 * v_skid, 10.0),
+            (s, 0.8 * v_skid, -20.0),
+            (s, 0.6 * v_skid, 30.0),
+        ]
     return states[:count]
 
 
@@ -66,8 +69,11 @@ def test_straight_flat_equal_split(formulation, solver):
     np.testing.assert_allclose(r.F, m * G / 4, atol=FORCE_ATOL)
     np.testing.assert_allclose(r.f[:, 1], 0.0, atol=FORCE_ATOL)
     np.testing.assert_allclose(r.margin_force, eta * m * G / 4 - u / 4, atol=FORCE_ATOL)
-    np.testing.assert_allclose(r.margin_squared, (eta * m * G / 4) ** 2 - (u / 4) ** 2,
-                               atol=FORCE_ATOL * 2 * eta * m * G / 4)
+    np.testing.assert_allclose(
+        r.margin_squared,
+        (eta * m * G / 4) ** 2 - (u / 4) ** 2,
+        atol=FORCE_ATOL * 2 * eta * m * G / 4,
+    )
     assert r.sdd == pytest.approx(u / m, rel=1e-7)
     np.testing.assert_allclose(r.gen_coeff, 1.0, rtol=1e-9)
     assert not r.skids
@@ -92,10 +98,12 @@ def test_load_transfer_with_cog_height(formulation, solver, u):
     vdot = u / m
     F_rear = (a * m * G + l * m * vdot) / (a + b)
     F_front = (b * m * G - l * m * vdot) / (a + b)
-    assert r.F[REAR].sum() - r.F[FRONT].sum() == pytest.approx(2 * m * vdot * l / (a + b),
-                                                               abs=FORCE_ATOL)
-    np.testing.assert_allclose([r.F[FRONT].sum(), r.F[REAR].sum()], [F_front, F_rear],
-                               atol=FORCE_ATOL)
+    assert r.F[REAR].sum() - r.F[FRONT].sum() == pytest.approx(
+        2 * m * vdot * l / (a + b), abs=FORCE_ATOL
+    )
+    np.testing.assert_allclose(
+        [r.F[FRONT].sum(), r.F[REAR].sum()], [F_front, F_rear], atol=FORCE_ATOL
+    )
     # With all margins equalised and no side force the split follows in
     # closed form: SOCP |u_i| = eta F_i - t with t = (eta m g - |u|) / 4; NLP
     # |u_i| = sqrt(eta^2 F_i^2 - w) with w the root of sum_i |u_i| = |u|.
@@ -104,8 +112,11 @@ def test_load_transfer_with_cog_height(formulation, solver, u):
         t = (eta * m * G - abs(u)) / 4
         expected = eta * Fw - t
     else:
-        w = brentq(lambda w: np.sum(np.sqrt(eta**2 * Fw**2 - w)) - abs(u),
-                   -1e4, (eta * Fw.min()) ** 2)
+        w = brentq(
+            lambda w: np.sum(np.sqrt(eta**2 * Fw**2 - w)) - abs(u),
+            -1e4,
+            (eta * Fw.min()) ** 2,
+        )
         expected = np.sqrt(eta**2 * Fw**2 - w)
     np.testing.assert_allclose(r.u_wheel, np.sign(u) * expected, atol=FORCE_ATOL)
     # The loaded axle takes the larger share of u.
@@ -124,11 +135,13 @@ def test_slope_closed_form():
     r = AllocationProgram(path, robot, "socp").solve(5.0, 1.0, 40.0)
     m, eta = robot.mass, robot.friction
     assert r.sdd == pytest.approx((40.0 - m * G * np.sin(alpha)) / m, rel=1e-6)
-    assert r.sdd == pytest.approx(float(path_acceleration(path, robot, 5.0, 1.0, 40.0)),
-                                  rel=1e-6)
+    assert r.sdd == pytest.approx(
+        float(path_acceleration(path, robot, 5.0, 1.0, 40.0)), rel=1e-6
+    )
     np.testing.assert_allclose(r.F, m * G * np.cos(alpha) / 4, atol=FORCE_ATOL)
-    assert r.objective == pytest.approx((eta * m * G * np.cos(alpha) - 40.0) / 4,
-                                        abs=FORCE_ATOL)
+    assert r.objective == pytest.approx(
+        (eta * m * G * np.cos(alpha) - 40.0) / 4, abs=FORCE_ATOL
+    )
 
 
 @pytest.mark.parametrize("formulation, solver", [("socp", None), ("nlp", "snopt")])
@@ -146,11 +159,14 @@ def test_acceleration_is_the_path_dynamics(formulation, solver):
         assert free.vdot_path == pytest.approx(vdot, rel=1e-12)
         given = dut.solve(s, v, u, vdot=vdot)
         assert given.feasible
-        assert given.objective == pytest.approx(free.objective, abs=1e-6 * max(
-            1.0, abs(free.objective)))
+        assert given.objective == pytest.approx(
+            free.objective, abs=1e-6 * max(1.0, abs(free.objective))
+        )
     bad = dut.solve(4.0, 0.5, 10.0, vdot=1.0)
     assert not bad.feasible
-    assert "given vdot = 1 m/s^2" in bad.reason and "kInfeasibleConstraints" in bad.reason
+    assert (
+        "given vdot = 1 m/s^2" in bad.reason and "kInfeasibleConstraints" in bad.reason
+    )
 
 
 @pytest.mark.parametrize("cog_height", [0.0, 0.2])
@@ -202,7 +218,9 @@ def test_tie_break_bias_is_small(formulation, solver):
     plain = AllocationProgram(CURVE, robot, formulation, solver, tie_break=0.0)
     for s, v, u in _curve_states(robot, count=9):
         biased, exact = dut.solve(s, v, u), plain.solve(s, v, u)
-        assert 0.0 <= exact.objective - biased.objective + 1e-6 <= BIAS[formulation] + 1e-6
+        assert (
+            0.0 <= exact.objective - biased.objective + 1e-6 <= BIAS[formulation] + 1e-6
+        )
 
 
 @pytest.mark.parametrize("formulation, solver", [("socp", None), ("nlp", "snopt")])
@@ -221,7 +239,7 @@ def test_margin_vanishes_at_skid_speed(formulation, solver, path_name):
     tol = {"socp": 1e-5, "nlp": 1e-3}[formulation]
     for s in np.linspace(0.3, 0.7, 3) * path.length:
         v_skid, _ = skid.solve(s)
-        assert v_skid < robot.top_speed   # the friction bound, not V_max, binds
+        assert v_skid < robot.top_speed  # the friction bound, not V_max, binds
         M, a, gz = (float(q) for q in path_coefficients(path, robot, s))
         if path_name == "circle":
             assert abs(a * v_skid**2) < 1e-3
@@ -275,7 +293,10 @@ def test_command_beyond_actuators_is_reported(formulation, solver):
     assert r.feasible and r.skids
     # Exactly at the actuators' sum (the saturation's U1 = 4 Ubar1, U2 = 4
     # Ubar2): a single feasible point, every wheel at its bound.
-    for u, bound in ((robot.U1, robot.wheel_force_max), (-robot.U2, -robot.wheel_brake_max)):
+    for u, bound in (
+        (robot.U1, robot.wheel_force_max),
+        (-robot.U2, -robot.wheel_brake_max),
+    ):
         r = dut.solve(5.0, 1.0, u, warm_start=False)
         assert r.feasible, r.reason
         np.testing.assert_allclose(r.u_wheel, bound, atol=1e-5)
@@ -296,7 +317,8 @@ def test_nlp_recovers_after_a_skidding_tick():
     assert skidding.skids
     safe = dut.solve(s, 0.99 * v_skid, a * (0.99 * v_skid) ** 2 + gz)
     cold = AllocationProgram(path, robot, "nlp").solve(
-        s, 0.99 * v_skid, a * (0.99 * v_skid) ** 2 + gz)
+        s, 0.99 * v_skid, a * (0.99 * v_skid) ** 2 + gz
+    )
     assert cold.objective > 0
     assert safe.objective == pytest.approx(cold.objective, abs=1e-4)
 
@@ -307,23 +329,32 @@ def test_solver_failure_raises_with_solver_and_result():
         dut.solve(4.0, 0.5, 10.0, warm_start=False)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(formulation="lp"), "formulation"),
-    (dict(formulation="socp", solver="ipopt"), "solver"),
-    (dict(formulation="nlp", solver="clarabel"), "solver"),
-    (dict(max_iterations=0), "max_iterations"),
-    (dict(max_iterations=2.5), "max_iterations"),
-    (dict(tie_break=-1.0), "tie_break"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(formulation="lp"), "formulation"),
+        (dict(formulation="socp", solver="ipopt"), "solver"),
+        (dict(formulation="nlp", solver="clarabel"), "solver"),
+        (dict(max_iterations=0), "max_iterations"),
+        (dict(max_iterations=2.5), "max_iterations"),
+        (dict(tie_break=-1.0), "tie_break"),
+    ],
+)
 def test_bad_program_arguments(kwargs, field):
     with pytest.raises(ValueError, match=field):
         AllocationProgram(CURVE, make_robot(), **kwargs)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(s=np.nan), "s"), (dict(v=np.inf), "v"), (dict(u=np.nan), "u"),
-    (dict(vdot=np.nan), "vdot"), (dict(initial_guess=np.zeros(5)), "initial_guess"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(s=np.nan), "s"),
+        (dict(v=np.inf), "v"),
+        (dict(u=np.nan), "u"),
+        (dict(vdot=np.nan), "vdot"),
+        (dict(initial_guess=np.zeros(5)), "initial_guess"),
+    ],
+)
 def test_bad_solve_arguments(kwargs, field):
     dut = AllocationProgram(CURVE, make_robot(), "nlp")
     args = dict(s=2.0, v=0.5, u=5.0) | kwargs
@@ -342,11 +373,14 @@ def _system_tick(dut, state, u, vdot=None, context=None):
     return context
 
 
-@pytest.mark.parametrize("formulation, measure", [("socp", "force"), ("nlp", "squared")])
+@pytest.mark.parametrize(
+    "formulation, measure", [("socp", "force"), ("nlp", "squared")]
+)
 def test_wheel_allocation_system(formulation, measure):
     robot = make_robot(cog_height=0.2)
-    dut = WheelAllocation(CURVE, robot, period=0.02, formulation=formulation,
-                          margin_measure=measure)
+    dut = WheelAllocation(
+        CURVE, robot, period=0.02, formulation=formulation, margin_measure=measure
+    )
     s, v, u = 4.0, 0.4, 25.0
     context = _system_tick(dut, [s, v], u)
     expected = AllocationProgram(CURVE, robot, formulation).solve(s, v, u)
@@ -354,25 +388,33 @@ def test_wheel_allocation_system(formulation, measure):
     # Same program, same inputs: the outputs are the program's result (the
     # NLP here starts cold in both).
     atol = 1e-6 if formulation == "socp" else 1e-4
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), expected.u_wheel,
-                               atol=atol)
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_F").Eval(context), expected.F,
-                               atol=atol)
-    np.testing.assert_allclose(dut.GetOutputPort("margin").Eval(context), margin, atol=atol)
-    np.testing.assert_allclose(dut.GetOutputPort("margin_min").Eval(context), [margin.min()],
-                               atol=atol)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), expected.u_wheel, atol=atol
+    )
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_F").Eval(context), expected.F, atol=atol
+    )
+    np.testing.assert_allclose(
+        dut.GetOutputPort("margin").Eval(context), margin, atol=atol
+    )
+    np.testing.assert_allclose(
+        dut.GetOutputPort("margin_min").Eval(context), [margin.min()], atol=atol
+    )
     feasible, sdd, closest = dut.GetOutputPort("status").Eval(context)
     assert feasible == 1.0 and closest == expected.closest_wheel
-    assert sdd == pytest.approx(float(path_acceleration(CURVE, robot, s, v, u)), rel=1e-7)
+    assert sdd == pytest.approx(
+        float(path_acceleration(CURVE, robot, s, v, u)), rel=1e-7
+    )
     # Outputs are held: they depend on the discrete state only, not on the
     # inputs, until the next tick.
     dut.GetInputPort("u").FixValue(context, [0.0])
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), expected.u_wheel,
-                               atol=atol)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), expected.u_wheel, atol=atol
+    )
     assert dut.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.02
     # The next tick is warm-started from this context's stored solution.
     x = dut.StateView(context.get_discrete_state(0).get_value())
-    np.testing.assert_allclose(x[:][-3 * robot.num_wheels:], expected.X, atol=atol)
+    np.testing.assert_allclose(x[:][-3 * robot.num_wheels :], expected.X, atol=atol)
 
 
 def test_wheel_allocation_system_vdot_input_and_infeasible_tick():
@@ -380,17 +422,26 @@ def test_wheel_allocation_system_vdot_input_and_infeasible_tick():
     dut = WheelAllocation(STRAIGHT, robot, vdot_input=True)
     assert dut.num_input_ports() == 3
     context = _system_tick(dut, [5.0, 1.0], 40.0, vdot=40.0 / robot.mass)
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL
+    )
     # A command beyond the actuators: NaN forces, feasible = 0, closest = -1.
-    _system_tick(dut, [5.0, 1.0], robot.U1 + 5.0, vdot=(robot.U1 + 5.0) / robot.mass,
-                 context=context)
+    _system_tick(
+        dut,
+        [5.0, 1.0],
+        robot.U1 + 5.0,
+        vdot=(robot.U1 + 5.0) / robot.mass,
+        context=context,
+    )
     assert np.all(np.isnan(dut.GetOutputPort("wheel_F").Eval(context)))
     assert np.isnan(dut.GetOutputPort("margin_min").Eval(context)[0])
     status = dut.GetOutputPort("status").Eval(context)
     assert status[0] == 0.0 and np.isnan(status[1]) and status[2] == -1.0
     # Recovers (cold) on the next feasible tick.
     _system_tick(dut, [5.0, 1.0], 20.0, vdot=20.0 / robot.mass, context=context)
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), 5.0, atol=FORCE_ATOL)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), 5.0, atol=FORCE_ATOL
+    )
 
 
 def test_wheel_allocation_initialization_and_periodic_ticks():
@@ -403,10 +454,14 @@ def test_wheel_allocation_initialization_and_periodic_ticks():
     dut.GetInputPort("state").FixValue(context, [5.0, 1.0])
     dut.GetInputPort("u").FixValue(context, [40.0])
     simulator.Initialize()
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL
+    )
     dut.GetInputPort("u").FixValue(context, [-20.0])
     simulator.AdvanceTo(0.025)
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), -5.0, atol=FORCE_ATOL)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), -5.0, atol=FORCE_ATOL
+    )
 
 
 def test_wheel_allocation_stamps_its_sample():
@@ -423,10 +478,14 @@ def test_wheel_allocation_stamps_its_sample():
     assert dut.GetOutputPort("sample_time").Eval(context)[0] == 7.25
     dut.GetInputPort("state").FixValue(context, [5.0, 1.0, 8.5])
     dut.GetInputPort("u").FixValue(context, [-20.0])
-    simulator.AdvanceTo(0.004)     # before the first periodic tick: still held
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL)
+    simulator.AdvanceTo(0.004)  # before the first periodic tick: still held
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), 10.0, atol=FORCE_ATOL
+    )
     simulator.AdvanceTo(0.006)
-    np.testing.assert_allclose(dut.GetOutputPort("wheel_u").Eval(context), -5.0, atol=FORCE_ATOL)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("wheel_u").Eval(context), -5.0, atol=FORCE_ATOL
+    )
     assert dut.GetOutputPort("sample_time").Eval(context)[0] == 8.5
     plain = WheelAllocation(STRAIGHT, robot, period=0.02)
     simulator = Simulator(plain)
@@ -434,17 +493,28 @@ def test_wheel_allocation_stamps_its_sample():
     plain.GetInputPort("state").FixValue(context, [5.0, 1.0])
     plain.GetInputPort("u").FixValue(context, [40.0])
     simulator.AdvanceTo(0.05)
-    assert plain.GetOutputPort("sample_time").Eval(context)[0] == pytest.approx(0.04, abs=1e-12)
+    assert plain.GetOutputPort("sample_time").Eval(context)[0] == pytest.approx(
+        0.04, abs=1e-12
+    )
 
 
 def test_wheel_allocation_reports_solver_failures_on_request():
     # IPOPT capped at one iteration fails (kIterationLimit, not infeasible).
     robot = make_robot()
-    raising = WheelAllocation(CURVE, robot, formulation="nlp", solver="ipopt", max_iterations=1)
+    raising = WheelAllocation(
+        CURVE, robot, formulation="nlp", solver="ipopt", max_iterations=1
+    )
     with pytest.raises(AllocationError, match="kIterationLimit"):
         _system_tick(raising, [4.0, 0.5], 10.0)
-    dut = WheelAllocation(CURVE, robot, formulation="nlp", solver="ipopt", max_iterations=1,
-                          on_failure="report", state_size=3)
+    dut = WheelAllocation(
+        CURVE,
+        robot,
+        formulation="nlp",
+        solver="ipopt",
+        max_iterations=1,
+        on_failure="report",
+        state_size=3,
+    )
     context = _system_tick(dut, [4.0, 0.5, 2.5], 10.0)
     assert np.all(np.isnan(dut.GetOutputPort("wheel_u").Eval(context)))
     assert np.isnan(dut.GetOutputPort("margin_min").Eval(context)[0])
@@ -489,7 +559,9 @@ def test_benchmark_script_runs(tmp_path):
     assert json.loads((tmp_path / "bench_allocation.json").read_text())["ticks"] == 9
     nlp_margins = set()
     for name, e in r["variants"].items():
-        assert e["calls"] == 9 and e["infeasible_ticks"] == 0 and e["solver_errors"] == 0, name
+        assert (
+            e["calls"] == 9 and e["infeasible_ticks"] == 0 and e["solver_errors"] == 0
+        ), name
         assert e["added_wall_s_per_sim_s"] == pytest.approx(e["median_us"] * 1e-6 * 100)
         if name.startswith("nlp"):
             nlp_margins.add(round(e["margin_min"], 3))
@@ -501,11 +573,17 @@ def test_benchmark_script_runs(tmp_path):
     # and on (the "on" run allocates every tick); the added cost per tick is
     # against the run without allocation. (No timing inequalities: the cores
     # may be shared.)
-    r = bench.run(stride=150, rtf_runs=1, rtf_time_limit=0.5,
-                  rtf_variants=[("near_edge", "none", None), ("near_edge", "socp", None)])
+    r = bench.run(
+        stride=150,
+        rtf_runs=1,
+        rtf_time_limit=0.5,
+        rtf_variants=[("near_edge", "none", None), ("near_edge", "socp", None)],
+    )
     off, on = r["simulation"]["near_edge/none"], r["simulation"]["near_edge/socp"]
     assert (off["allocation_ticks"], on["allocation_ticks"]) == (0, on["ticks"])
     assert on["ticks"] == off["ticks"] == 50
     assert on["real_time_factor"] == pytest.approx(on["sim_time_s"] / on["wall_s"])
     assert off["added_us_per_tick"] == 0.0
-    assert on["added_us_per_tick"] == pytest.approx((on["wall_s"] - off["wall_s"]) / 50 * 1e6)
+    assert on["added_us_per_tick"] == pytest.approx(
+        (on["wall_s"] - off["wall_s"]) / 50 * 1e6
+    )

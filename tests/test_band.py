@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.band: the exact sigma steps and the feasible velocity band.
+"""Tests for pfs_drake.offline.band: the exact sigma steps and the feasible velocity band.
 
 The path profiles are built analytically here (no path module): a curvature
 bump f(s) on a gentle hill, M = m + I f^2, a = I f f', m g z'(s), and the
@@ -7,10 +7,11 @@ point-mass skid bound min(V_max, sqrt(eta g / |f|)).
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from pfs_drake.band import PathProfile, integrate_sigma, velocity_band
+from pfs_drake.offline.band import PathProfile, integrate_sigma, velocity_band
 
 MASS, INERTIA, ETA, G = 60.0, 32.0, 0.12, 9.81  # kg, kg m^2, -, m/s^2
 U1, U2, V_MAX, LENGTH = 140.0, 60.0, 8.0, 14.6  # N, N, m/s, m
@@ -44,15 +45,32 @@ def coefficients(s):
 def bump_profile(n=1000, v_f=0.0, v_0=0.0) -> PathProfile:
     s = np.linspace(0.0, LENGTH, n)
     M, a, gz = coefficients(s)
-    return PathProfile(s=s, M=M, a=a, gravity_force=gz, v_skid=skid_bound(s),
-                       U1=U1, U2=U2, v_0=v_0, v_f=v_f)
+    return PathProfile(
+        s=s,
+        M=M,
+        a=a,
+        gravity_force=gz,
+        v_skid=skid_bound(s),
+        U1=U1,
+        U2=U2,
+        v_0=v_0,
+        v_f=v_f,
+    )
 
 
 def constant_profile(n, M, a, gz, v_skid=V_MAX, v_f=0.0, length=LENGTH) -> PathProfile:
     s = np.linspace(0.0, length, n)
     one = np.ones(n)
-    return PathProfile(s=s, M=M * one, a=a * one, gravity_force=gz * one,
-                       v_skid=v_skid * one, U1=U1, U2=U2, v_f=v_f)
+    return PathProfile(
+        s=s,
+        M=M * one,
+        a=a * one,
+        gravity_force=gz * one,
+        v_skid=v_skid * one,
+        U1=U1,
+        U2=U2,
+        v_f=v_f,
+    )
 
 
 # ---------------------------------------------------------------- validation
@@ -60,25 +78,37 @@ def constant_profile(n, M, a, gz, v_skid=V_MAX, v_f=0.0, length=LENGTH) -> PathP
 
 def _good_fields():
     s = np.linspace(0.0, 1.0, 5)
-    return dict(s=s, M=np.full(5, 60.0), a=np.zeros(5), gravity_force=np.zeros(5),
-                v_skid=np.full(5, 2.0), U1=U1, U2=U2, v_0=0.0, v_f=0.0)
+    return dict(
+        s=s,
+        M=np.full(5, 60.0),
+        a=np.zeros(5),
+        gravity_force=np.zeros(5),
+        v_skid=np.full(5, 2.0),
+        U1=U1,
+        U2=U2,
+        v_0=0.0,
+        v_f=0.0,
+    )
 
 
-@pytest.mark.parametrize("field, value, named", [
-    ("s", [0.0, 0.5, 0.5, 0.7, 1.0], "s"),        # not strictly increasing
-    ("s", [0.1, 0.3, 0.5, 0.7, 1.0], "s"),        # does not start at 0
-    ("s", [0.0, 1.0], "M"),                       # the first array that disagrees
-    ("s", [0.0], "s"),                            # a single point is no grid
-    ("M", [60.0, 60.0, 0.0, 60.0, 60.0], "M"),    # non-positive mass
-    ("M", [60.0] * 4, "M"),                       # wrong length
-    ("a", [0.0, np.nan, 0.0, 0.0, 0.0], "a"),     # not finite
-    ("v_skid", [2.0, 2.0, -0.1, 2.0, 2.0], "v_skid"),
-    ("gravity_force", np.zeros((5, 1)), "gravity_force"),  # not 1-D
-    ("U1", 0.0, "U1"),
-    ("U2", -60.0, "U2"),
-    ("v_0", -1.0, "v_0"),
-    ("v_f", 2.5, "v_f"),                          # above v_skid at s_f
-])
+@pytest.mark.parametrize(
+    "field, value, named",
+    [
+        ("s", [0.0, 0.5, 0.5, 0.7, 1.0], "s"),  # not strictly increasing
+        ("s", [0.1, 0.3, 0.5, 0.7, 1.0], "s"),  # does not start at 0
+        ("s", [0.0, 1.0], "M"),  # the first array that disagrees
+        ("s", [0.0], "s"),  # a single point is no grid
+        ("M", [60.0, 60.0, 0.0, 60.0, 60.0], "M"),  # non-positive mass
+        ("M", [60.0] * 4, "M"),  # wrong length
+        ("a", [0.0, np.nan, 0.0, 0.0, 0.0], "a"),  # not finite
+        ("v_skid", [2.0, 2.0, -0.1, 2.0, 2.0], "v_skid"),
+        ("gravity_force", np.zeros((5, 1)), "gravity_force"),  # not 1-D
+        ("U1", 0.0, "U1"),
+        ("U2", -60.0, "U2"),
+        ("v_0", -1.0, "v_0"),
+        ("v_f", 2.5, "v_f"),  # above v_skid at s_f
+    ],
+)
 def test_profile_validation_names_the_field(field, value, named):
     fields = _good_fields()
     fields[field] = value
@@ -128,11 +158,17 @@ def test_sigma_steps_are_exact_for_constant_coefficients(a, u):
     d = LENGTH - dut.s  # backwards: the same ODE with s -> -s, i.e. A, B -> -A, -B
     backward = sigma0 * np.exp(B * d) - A * d * _decay_factor(-B * d)
     np.testing.assert_allclose(
-        integrate_sigma(dut, u, sigma0, direction="forward"), forward,
-        rtol=1e-11, atol=1e-11)
+        integrate_sigma(dut, u, sigma0, direction="forward"),
+        forward,
+        rtol=1e-11,
+        atol=1e-11,
+    )
     np.testing.assert_allclose(
-        integrate_sigma(dut, u, sigma0, direction="backward"), backward,
-        rtol=1e-11, atol=1e-11)
+        integrate_sigma(dut, u, sigma0, direction="backward"),
+        backward,
+        rtol=1e-11,
+        atol=1e-11,
+    )
 
 
 def test_forward_and_backward_steps_are_inverse():
@@ -144,11 +180,20 @@ def test_forward_and_backward_steps_are_inverse():
 
 def _continuous_arc(u, sigma_end, s_eval):
     """sigma(s) of the continuous model, integrated backwards from s_f (reference)."""
+
     def rhs(s, sigma):
         M, a, gz = coefficients(s)
         return 2.0 * (u - gz) / M - 2.0 * a / M * sigma
-    sol = solve_ivp(rhs, [LENGTH, 0.0], [sigma_end], method="DOP853",
-                    rtol=1e-12, atol=1e-12, dense_output=True)
+
+    sol = solve_ivp(
+        rhs,
+        [LENGTH, 0.0],
+        [sigma_end],
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-12,
+        dense_output=True,
+    )
     return sol.sol(s_eval)[0]
 
 
@@ -175,8 +220,9 @@ def test_sigma_arc_converges_at_second_order_to_the_continuous_model():
 def test_straight_flat_band_matches_closed_form(mode):
     # M = m, a = 0, no gravity: constant decelerations U2/m and U1/m.
     v_f = 1.5
-    dut = velocity_band(constant_profile(500, M=MASS, a=0.0, gz=0.0, v_f=v_f),
-                        v_max_mode=mode)
+    dut = velocity_band(
+        constant_profile(500, M=MASS, a=0.0, gz=0.0, v_f=v_f), v_max_mode=mode
+    )
     to_go = LENGTH - dut.s
     v_max = np.minimum(V_MAX, np.sqrt(v_f**2 + 2.0 * U2 / MASS * to_go))
     v_min = np.sqrt(np.maximum(v_f**2 - 2.0 * U1 / MASS * to_go, 0.0))
@@ -191,8 +237,9 @@ def test_v_min_rises_again_on_a_grade_too_steep_to_climb():
     # m g z' = 200 N > U1: v^2 must drop by 2 (gz - U1)/m per metre even at full
     # thrust, so v_min^2 = v_f^2 + 2 (gz - U1)/m (s_f - s) grows backwards.
     gz, v_f = 200.0, 0.5
-    dut = velocity_band(constant_profile(200, M=MASS, a=0.0, gz=gz, v_skid=20.0,
-                                         v_f=v_f, length=3.0))
+    dut = velocity_band(
+        constant_profile(200, M=MASS, a=0.0, gz=gz, v_skid=20.0, v_f=v_f, length=3.0)
+    )
     expected = np.sqrt(v_f**2 + 2.0 * (gz - U1) / MASS * (3.0 - dut.s))
     np.testing.assert_allclose(dut.v_min, expected, rtol=1e-12)
 
@@ -233,7 +280,8 @@ def test_band_interpolation_is_linear_in_sigma_and_checks_range():
     dut = velocity_band(bump_profile(200, v_f=1.0))
     mid = 0.5 * (dut.s[10] + dut.s[11])
     assert dut.v_max_at(mid) == pytest.approx(
-        np.sqrt(0.5 * (dut.v_max[10] ** 2 + dut.v_max[11] ** 2)), rel=1e-14)
+        np.sqrt(0.5 * (dut.v_max[10] ** 2 + dut.v_max[11] ** 2)), rel=1e-14
+    )
     with pytest.raises(ValueError, match="^s:"):
         dut.v_min_at(LENGTH + 0.1)
 
@@ -243,19 +291,30 @@ def test_band_interpolation_is_linear_in_sigma_and_checks_range():
 
 def _brake(s0, v0):
     """Continuous braking at -U2 from (s0, v0) until rest or s_f (reference)."""
+
     def rhs(t, x):
         M, a, gz = coefficients(x[0])
         return [x[1], (-U2 - a * x[1] ** 2 - gz) / M]
 
     def stopped(t, x):
         return x[1]
+
     stopped.terminal, stopped.direction = True, -1
 
     def arrived(t, x):
         return x[0] - LENGTH
+
     arrived.terminal = True
-    sol = solve_ivp(rhs, [0.0, 100.0], [s0, v0], method="DOP853", rtol=1e-10,
-                    atol=1e-12, events=[stopped, arrived], dense_output=True)
+    sol = solve_ivp(
+        rhs,
+        [0.0, 100.0],
+        [s0, v0],
+        method="DOP853",
+        rtol=1e-10,
+        atol=1e-12,
+        events=[stopped, arrived],
+        dense_output=True,
+    )
     assert sol.status == 1, sol.message
     # Resample on a dense s grid: the time steps are far coarser than the dip.
     s_dense = np.linspace(s0, min(sol.y[0, -1], LENGTH), 1500)
@@ -274,8 +333,11 @@ BANDS = {v_f: velocity_band(bump_profile(1000, v_f=v_f)) for v_f in (0.0, 1.0)}
 
 
 @settings(max_examples=150, deadline=None, derandomize=True)
-@given(s_fraction=st.floats(0.0, 0.995), v_fraction=st.floats(0.05, 1.0),
-       v_f=st.sampled_from([0.0, 1.0]))
+@given(
+    s_fraction=st.floats(0.0, 0.995),
+    v_fraction=st.floats(0.05, 1.0),
+    v_f=st.sampled_from([0.0, 1.0]),
+)
 def test_braking_from_inside_the_band_never_skids(s_fraction, v_fraction, v_f):
     dut = BANDS[v_f]
     s0 = s_fraction * LENGTH

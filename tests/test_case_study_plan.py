@@ -2,12 +2,15 @@
 
 import numpy as np
 import pytest
-
-from pfs_drake.distance import polygon_distance
-from pfs_drake.offline import plan_offline
-from pfs_drake.scenario import build_obstacle_motion, build_obstacle_polygon, load_scenario
-
 from test_scenario import CASE_STUDY
+
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.scenario import (
+    build_obstacle_motion,
+    build_obstacle_polygon,
+    load_scenario,
+)
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +30,12 @@ def test_nominal_plan_collides_with_true_obstacle(case):
     for t in times:
         x, y, theta = offline.path.pose_2d(float(offline.nominal.s_n(t)))
         px, py, yaw = motion.pose_at(t)
-        d.append(polygon_distance(robot.posed(float(theta), [float(x), float(y)]),
-                                  polygon.posed(float(yaw), [px, py])).signed_distance)
+        d.append(
+            polygon_distance(
+                robot.posed(float(theta), [float(x), float(y)]),
+                polygon.posed(float(yaw), [px, py]),
+            ).signed_distance
+        )
     d = np.array(d)
     overlap = times[d < 0]
     # The footprints overlap for a stretch of time (not a grazing touch).

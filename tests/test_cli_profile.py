@@ -4,10 +4,9 @@ import os
 
 import numpy as np
 import pytest
-
-from pfs_drake.cli import PROFILE_COLUMNS, main
-
 from test_scenario import CASE_STUDY, _case_study_with
+
+from pfs_drake.app.cli import PROFILE_COLUMNS, main
 
 
 @pytest.fixture(scope="module")
@@ -41,12 +40,18 @@ def test_profile_outputs(case_study_out):
         assert os.path.getsize(out / "figures" / f"{name}.png") > 10_000
 
 
-@pytest.mark.parametrize("replace, by, message", [
-    ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
-    ("  nominal_final_time: 12.1753", "  nominal_final_time: 5.0", "5.000 s"),
-    ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
-     "  waypoints: [[0.5, 0.5]]", "waypoints"),
-])
+@pytest.mark.parametrize(
+    "replace, by, message",
+    [
+        ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
+        ("  nominal_final_time: 12.1753", "  nominal_final_time: 5.0", "5.000 s"),
+        (
+            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            "  waypoints: [[0.5, 0.5]]",
+            "waypoints",
+        ),
+    ],
+)
 def test_bad_input_writes_nothing(tmp_path, capsys, replace, by, message):
     scenario = tmp_path / "bad.yaml"
     scenario.write_text(_case_study_with(replace, by))
@@ -59,5 +64,8 @@ def test_bad_input_writes_nothing(tmp_path, capsys, replace, by, message):
 
 
 def test_missing_file(tmp_path, capsys):
-    assert main(["profile", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        main(["profile", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o")])
+        == 2
+    )
     assert "not found" in capsys.readouterr().err

@@ -1,13 +1,21 @@
 import numpy as np
 import pytest
+from conftest import make_robot
 from scipy.integrate import quad
 
-from pfs_drake.controller import (ALARMING, TRACKING, ControllerState, PfsController, PfsGains,
-                                  alarming_law, c_upper_bound, potential, potential_gradient)
-from pfs_drake.dynamics import path_coefficients
-from pfs_drake.path import Path
-
-from conftest import make_robot
+from pfs_drake.control.controller import (
+    ALARMING,
+    TRACKING,
+    ControllerState,
+    PfsController,
+    PfsGains,
+    alarming_law,
+    c_upper_bound,
+    potential,
+    potential_gradient,
+)
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.path import Path
 
 PATH = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
 ROBOT = make_robot()
@@ -32,13 +40,15 @@ def test_tracking_law_and_vdot():
     s, v, s_n, v_n, vdot_n = 3.0, 1.2, 3.4, 1.0, 0.3
     x, context = _tick(dut, [s, v], [s_n, v_n, vdot_n], _no_alarm(2))
     M, a, _ = (float(q) for q in path_coefficients(PATH, ROBOT, s))
-    expected = -12.0 * (s - s_n) - 25.0 * (v - v_n) + a * v * v_n + M * vdot_n   # (57)
+    expected = -12.0 * (s - s_n) - 25.0 * (v - v_n) + a * v * v_n + M * vdot_n  # (57)
     assert x.mode == TRACKING
     assert x.u_cmd == pytest.approx(expected, rel=1e-12)
-    assert x.Vdot == pytest.approx(-25.0 * (v - v_n) ** 2, rel=1e-12)              # (58)
+    assert x.Vdot == pytest.approx(-25.0 * (v - v_n) ** 2, rel=1e-12)  # (58)
     assert x.V == pytest.approx(0.5 * M * (v - v_n) ** 2 + 6.0 * (s - s_n) ** 2)
     np.testing.assert_allclose(dut.GetOutputPort("u_cmd").Eval(context), [x.u_cmd])
-    np.testing.assert_allclose(dut.GetOutputPort("lyapunov").Eval(context), [x.V, x.Vdot])
+    np.testing.assert_allclose(
+        dut.GetOutputPort("lyapunov").Eval(context), [x.V, x.Vdot]
+    )
 
 
 def test_tracking_vdot_matches_time_derivative():
@@ -65,42 +75,67 @@ def test_tracking_vdot_matches_time_derivative():
 def test_alarming_law_and_vdot_against_time_derivative():
     gains = PfsGains(K_p=10.0, K_v=20.0, c=0.4, k_G=80.0, D=1.5, d_0=0.1)
     s, v = 5.0, 1.1
-    d0, dds, ddt = 0.6, -0.8, -0.3   # distance model d(s, t) = d0 + dds (s - s0) + ddt t
+    d0, dds, ddt = 0.6, -0.8, -0.3  # distance model d(s, t) = d0 + dds (s - s0) + ddt t
     M, a, gz = (float(q) for q in path_coefficients(PATH, ROBOT, s))
     u, V, Vdot = alarming_law(M, a, gz, s, v, PATH.length, [d0], [dds], [ddt], gains)
     Gp = float(potential_gradient(d0, gains))
-    assert u == pytest.approx(-a * v**2 - 10.0 * (s - PATH.length) - 40.0 * v - Gp * dds)  # (65)
+    assert u == pytest.approx(
+        -a * v**2 - 10.0 * (s - PATH.length) - 40.0 * v - Gp * dds
+    )  # (65)
 
     def V_of(s_, v_, t_):
         M_, _, _ = (float(q) for q in path_coefficients(PATH, ROBOT, s_))
         ds = s_ - PATH.length
-        return (0.5 * M_ * v_**2 + 0.5 * (10.0 + 0.4 * 20.0) * ds**2 + 0.2 * M_ * ds * v_
-                + float(potential(d0 + dds * (s_ - s) + ddt * t_, gains)))
+        return (
+            0.5 * M_ * v_**2
+            + 0.5 * (10.0 + 0.4 * 20.0) * ds**2
+            + 0.2 * M_ * ds * v_
+            + float(potential(d0 + dds * (s_ - s) + ddt * t_, gains))
+        )
 
     vdot = (u - a * v**2 - gz) / M
     h = 1e-6
-    fd = (V_of(s + h * v, v + h * vdot, h) - V_of(s - h * v, v - h * vdot, -h)) / (2 * h)
-    assert fd == pytest.approx(Vdot, rel=1e-6)                                            # (66)
+    fd = (V_of(s + h * v, v + h * vdot, h) - V_of(s - h * v, v - h * vdot, -h)) / (
+        2 * h
+    )
+    assert fd == pytest.approx(Vdot, rel=1e-6)  # (66)
     assert V == pytest.approx(V_of(s, v, 0.0))
 
 
 def test_mode_switch_and_nominal_baseline():
     obstacles = _no_alarm(2)
-    obstacles[6:12] = [1.0, 2.0, 2.5, 0.4, -0.9, -0.2]     # obstacle 1 alarms
-    x, _ = _tick(PfsController(PATH, ROBOT, PfsGains(), 2), [2.0, 1.0], [2.0, 1.0, 0.0], obstacles)
+    obstacles[6:12] = [1.0, 2.0, 2.5, 0.4, -0.9, -0.2]  # obstacle 1 alarms
+    x, _ = _tick(
+        PfsController(PATH, ROBOT, PfsGains(), 2),
+        [2.0, 1.0],
+        [2.0, 1.0, 0.0],
+        obstacles,
+    )
     assert x.mode == ALARMING
-    x, _ = _tick(PfsController(PATH, ROBOT, PfsGains(mode="nominal"), 2), [2.0, 1.0],
-                 [2.0, 1.0, 0.0], obstacles)
+    x, _ = _tick(
+        PfsController(PATH, ROBOT, PfsGains(mode="nominal"), 2),
+        [2.0, 1.0],
+        [2.0, 1.0, 0.0],
+        obstacles,
+    )
     assert x.mode == TRACKING
 
 
 def test_two_alarming_obstacles_add():
     gains = PfsGains()
     M, a, gz = (float(q) for q in path_coefficients(PATH, ROBOT, 2.0))
-    u2, V2, _ = alarming_law(M, a, gz, 2.0, 1.0, PATH.length, [0.3, 0.7], [-1.0, 0.5], [0, 0], gains)
-    u_a, V_a, _ = alarming_law(M, a, gz, 2.0, 1.0, PATH.length, [0.3], [-1.0], [0], gains)
-    u_b, V_b, _ = alarming_law(M, a, gz, 2.0, 1.0, PATH.length, [0.7], [0.5], [0], gains)
-    u_0, V_0, _ = alarming_law(M, a, gz, 2.0, 1.0, PATH.length, [5.0], [0.0], [0], gains)
+    u2, V2, _ = alarming_law(
+        M, a, gz, 2.0, 1.0, PATH.length, [0.3, 0.7], [-1.0, 0.5], [0, 0], gains
+    )
+    u_a, V_a, _ = alarming_law(
+        M, a, gz, 2.0, 1.0, PATH.length, [0.3], [-1.0], [0], gains
+    )
+    u_b, V_b, _ = alarming_law(
+        M, a, gz, 2.0, 1.0, PATH.length, [0.7], [0.5], [0], gains
+    )
+    u_0, V_0, _ = alarming_law(
+        M, a, gz, 2.0, 1.0, PATH.length, [5.0], [0.0], [0], gains
+    )
     assert u2 - u_0 == pytest.approx((u_a - u_0) + (u_b - u_0))
     assert V2 - V_0 == pytest.approx((V_a - V_0) + (V_b - V_0))
 
@@ -119,53 +154,85 @@ def test_potential_properties():
 
 
 def test_c_bound_rejected_with_message():
-    M_bar = float(path_coefficients(PATH, ROBOT, np.linspace(0, PATH.length, 2001))[0].max())
+    M_bar = float(
+        path_coefficients(PATH, ROBOT, np.linspace(0, PATH.length, 2001))[0].max()
+    )
     bound = c_upper_bound(10.0, 20.0, M_bar)
-    with pytest.raises(ValueError, match=r"violates the positive-definiteness bound \(61\).*"
-                       + f"{bound:.6g}"):
+    with pytest.raises(
+        ValueError,
+        match=r"violates the positive-definiteness bound \(61\).*" + f"{bound:.6g}",
+    ):
         PfsController(PATH, ROBOT, PfsGains(K_p=10.0, K_v=20.0, c=bound * 1.01), 1)
     # Just below the bound, V_alarm's quadratic part is positive definite at M_bar.
     c = bound * 0.999
     Q = np.array([[10.0 + c * 20.0, 0.5 * c * M_bar], [0.5 * c * M_bar, M_bar]])
     assert np.linalg.eigvalsh(Q).min() > 0
-    Q_bad = np.array([[10.0 + bound * 1.01 * 20.0, 0.5 * bound * 1.01 * M_bar],
-                      [0.5 * bound * 1.01 * M_bar, M_bar]])
+    Q_bad = np.array(
+        [
+            [10.0 + bound * 1.01 * 20.0, 0.5 * bound * 1.01 * M_bar],
+            [0.5 * bound * 1.01 * M_bar, M_bar],
+        ]
+    )
     assert np.linalg.eigvalsh(Q_bad).min() < 0
 
 
-@pytest.mark.parametrize("field, value", [("K_p", 0.0), ("K_v", -1.0), ("k_G", np.nan),
-                                          ("D", 0.0), ("d_0", -0.1), ("mode", "fast")])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("K_p", 0.0),
+        ("K_v", -1.0),
+        ("k_G", np.nan),
+        ("D", 0.0),
+        ("d_0", -0.1),
+        ("mode", "fast"),
+    ],
+)
 def test_bad_gains(field, value):
     with pytest.raises(ValueError, match=f"controller.{field}"):
         PfsGains(**{field: value})
 
 
 def test_retime_resumes_plan_from_current_position():
-    from pfs_drake.offline import plan_offline
-    from pfs_drake.scenario import load_scenario
-
     from test_scenario import CASE_STUDY
+
+    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import load_scenario
 
     offline = plan_offline(load_scenario(CASE_STUDY))
     plan = offline.nominal
     gains = PfsGains(K_p=80.0, resume="retime")
     dut = PfsController(offline.path, offline.robot, gains, 1, plan=plan)
     alarming = ControllerState([0, ALARMING, 0, 0, 0, 0, 4.9, 0.0])
-    t, s, v = 5.0, 8.5, 2.0          # ahead of the plan: t_nom(8.5 m) > 5 s
-    x = dut.compute(t, [s, v], [plan.s_n(t), plan.v_n(t), plan.vdot_n(t)], _no_alarm(1),
-                    previous=alarming)
+    t, s, v = 5.0, 8.5, 2.0  # ahead of the plan: t_nom(8.5 m) > 5 s
+    x = dut.compute(
+        t,
+        [s, v],
+        [plan.s_n(t), plan.v_n(t), plan.vdot_n(t)],
+        _no_alarm(1),
+        previous=alarming,
+    )
     tau = t - plan.t_of_s(s)
     # Ahead of the plan: the plan is advanced, tau = t - t_nom(s) < 0.
     assert x.mode == TRACKING and x.tau == pytest.approx(tau) and tau < 0
     # The tracked reference is the plan at t - tau, i.e. at the robot's position.
     M, a, gz = (float(q) for q in path_coefficients(offline.path, offline.robot, s))
     v_ref, vdot_ref = plan.v_n(t - tau), plan.vdot_n(t - tau)
-    expected = -80.0 * (s - plan.s_n(t - tau)) - 20.0 * (v - v_ref) + a * v * v_ref + M * vdot_ref
+    expected = (
+        -80.0 * (s - plan.s_n(t - tau))
+        - 20.0 * (v - v_ref)
+        + a * v * v_ref
+        + M * vdot_ref
+    )
     assert x.u_cmd == pytest.approx(expected, rel=1e-9)
     # The paper's reading keeps tracking s_n(t) and brakes back to it.
     paper = PfsController(offline.path, offline.robot, PfsGains(K_p=80.0), 1)
-    y = paper.compute(t, [s, v], [plan.s_n(t), plan.v_n(t), plan.vdot_n(t)], _no_alarm(1),
-                      previous=alarming)
+    y = paper.compute(
+        t,
+        [s, v],
+        [plan.s_n(t), plan.v_n(t), plan.vdot_n(t)],
+        _no_alarm(1),
+        previous=alarming,
+    )
     assert y.tau == 0.0 and y.u_cmd < x.u_cmd
     with pytest.raises(ValueError, match="needs the nominal plan"):
         PfsController(offline.path, offline.robot, gains, 1)

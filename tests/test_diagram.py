@@ -4,15 +4,14 @@ import os
 
 import numpy as np
 import pytest
-
-from pfs_drake.cli import main
-from pfs_drake.diagram import MakePfsDiagram
-from pfs_drake.kinematics import contact_velocities, wheel_kinematics
-from pfs_drake.offline import plan_offline
-from pfs_drake.scenario import ObstacleConfig, load_scenario
-from pfs_drake.simulate import SKID_TOLERANCE, log_columns, simulate
-
 from test_scenario import CASE_STUDY, _case_study_with
+
+from pfs_drake.app.cli import main
+from pfs_drake.control.wheels import contact_velocities, wheel_kinematics
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.scenario import ObstacleConfig, load_scenario
+from pfs_drake.sim.diagram import MakePfsDiagram
+from pfs_drake.sim.simulate import SKID_TOLERANCE, log_columns, simulate
 
 
 @pytest.fixture(scope="module")
@@ -26,15 +25,27 @@ def test_diagram_builds_with_named_systems(case, num_obstacles):
     scenario, offline = case
     obstacles = list(scenario.obstacles)
     if num_obstacles == 2:
-        obstacles.append(ObstacleConfig(name="second", footprint=[[-0.2, -0.2], [0.2, -0.2],
-                                                                   [0.2, 0.2], [-0.2, 0.2]],
-                                        position=[8.0, 2.0], velocity=[0.0, 0.3]))
+        obstacles.append(
+            ObstacleConfig(
+                name="second",
+                footprint=[[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]],
+                position=[8.0, 2.0],
+                velocity=[0.0, 0.3],
+            )
+        )
     sc = dataclasses.replace(scenario, obstacles=obstacles)
     diagram, handles = MakePfsDiagram(sc, offline=offline)
     names = {s.get_name() for s in diagram.GetSystems()}
-    for name in ["path_dynamics", "nominal_plan", "alarm_classifier", "pfs_controller",
-                 "saturation", "collision_monitor", "wheel_allocation", "wheel_kinematics"] + [
-                     f"estimator_{j}" for j in range(num_obstacles)]:
+    for name in [
+        "path_dynamics",
+        "nominal_plan",
+        "alarm_classifier",
+        "pfs_controller",
+        "saturation",
+        "collision_monitor",
+        "wheel_allocation",
+        "wheel_kinematics",
+    ] + [f"estimator_{j}" for j in range(num_obstacles)]:
         assert name in names
     assert handles.controller.num_obstacles == num_obstacles
     for port in ["state", "u", "mode", "true_distance"]:
@@ -45,7 +56,9 @@ def test_diagram_builds_with_named_systems(case, num_obstacles):
 @pytest.fixture(scope="module")
 def runs(case):
     scenario, offline = case
-    return {c: simulate(scenario, controller=c, offline=offline) for c in ("nominal", "pfs")}
+    return {
+        c: simulate(scenario, controller=c, offline=offline) for c in ("nominal", "pfs")
+    }
 
 
 def test_nominal_collides(runs):
@@ -69,37 +82,70 @@ def test_log_columns_and_tracking_vdot(runs):
     assert r.columns == log_columns(1)
     col = r.column
     # Tracking mode: Vdot = -K_v (v - v_n)^2 at every tick (58).
-    np.testing.assert_allclose(col("Vdot"), -20.0 * (col("v") - col("v_n")) ** 2, atol=1e-9)
+    np.testing.assert_allclose(
+        col("Vdot"), -20.0 * (col("v") - col("v_n")) ** 2, atol=1e-9
+    )
     # u is the clamp of u_cmd to the logged limits.
-    np.testing.assert_allclose(col("u"), np.clip(col("u_cmd"), col("u_lo"), col("u_hi")))
+    np.testing.assert_allclose(
+        col("u"), np.clip(col("u_cmd"), col("u_lo"), col("u_hi"))
+    )
     # One row per control tick.
     np.testing.assert_allclose(np.diff(col("t")), 0.01, atol=1e-9)
 
 
 def test_simulate_cli_writes_outputs(tmp_path):
     out = tmp_path / "run"
-    assert main(["simulate", CASE_STUDY, "--controller", "nominal", "--out", str(out)]) == 0
+    assert (
+        main(["simulate", CASE_STUDY, "--controller", "nominal", "--out", str(out)])
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
-    for key in ["arrived", "final_time", "nominal_final_time", "collided", "first_collision_time",
-                "min_distance", "alarm_ticks", "saturated_ticks", "sim_wall_time_s", "seed",
-                "controller", "versions", "min_friction_margin", "skid_ticks",
-                "allocation_infeasible_ticks"]:
+    for key in [
+        "arrived",
+        "final_time",
+        "nominal_final_time",
+        "collided",
+        "first_collision_time",
+        "min_distance",
+        "alarm_ticks",
+        "saturated_ticks",
+        "sim_wall_time_s",
+        "seed",
+        "controller",
+        "versions",
+        "min_friction_margin",
+        "skid_ticks",
+        "allocation_infeasible_ticks",
+    ]:
         assert key in summary
     header = (out / "log.csv").read_text().splitlines()[0].split(",")
     assert header == log_columns(1)
-    for name in ["fig7_paths", "fig8_velocity", "fig9_time", "traces", "path", "velocity_band",
-                 "wheels"]:
+    for name in [
+        "fig7_paths",
+        "fig8_velocity",
+        "fig9_time",
+        "traces",
+        "path",
+        "velocity_band",
+        "wheels",
+    ]:
         assert os.path.getsize(out / "figures" / f"{name}.png") > 10_000
     assert (out / "diagram.dot").read_text().startswith("digraph")
     assert (out / "profiles.csv").exists()
 
 
-@pytest.mark.parametrize("replace, by, message", [
-    ("  friction: 0.12", "  friction: 0.12\n  colour: red", "unknown"),
-    ("  c: 0.5", "  c: 50.0", "violates the positive-definiteness bound (61)"),
-    ("    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
-     "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]", "non-convex"),
-])
+@pytest.mark.parametrize(
+    "replace, by, message",
+    [
+        ("  friction: 0.12", "  friction: 0.12\n  colour: red", "unknown"),
+        ("  c: 0.5", "  c: 50.0", "violates the positive-definiteness bound (61)"),
+        (
+            "    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
+            "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]",
+            "non-convex",
+        ),
+    ],
+)
 def test_simulate_bad_input_writes_nothing(tmp_path, capsys, replace, by, message):
     bad = tmp_path / "bad.yaml"
     bad.write_text(_case_study_with(replace, by))
@@ -110,8 +156,9 @@ def test_simulate_bad_input_writes_nothing(tmp_path, capsys, replace, by, messag
 
 def test_retime_keeps_the_time_gained(case):
     scenario, offline = case
-    sc = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller,
-                                                                      resume="retime"))
+    sc = dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, resume="retime")
+    )
     s = simulate(sc, controller="pfs", offline=offline).summary
     assert s["arrived"] and not s["collided"]
     # Passing in front and not falling back: earlier than the nominal T.
@@ -120,7 +167,8 @@ def test_retime_keeps_the_time_gained(case):
 
 WHEEL_FIELDS = ("u", "F", "margin", "spin", "steer")
 ALLOCATION_COLUMNS = ["margin_min", "alloc_status", "alloc_t"] + [
-    f"w{i}_{q}" for i in range(4) for q in ("u", "F", "margin")]
+    f"w{i}_{q}" for i in range(4) for q in ("u", "F", "margin")
+]
 
 
 def _wheels(result, field):
@@ -138,7 +186,9 @@ def test_wheel_columns_logged_and_aligned(case, runs):
     _, offline = case
     r = runs["pfs"]
     col = r.column
-    for name in ALLOCATION_COLUMNS + [f"w{i}_{q}" for i in range(4) for q in ("spin", "steer")]:
+    for name in ALLOCATION_COLUMNS + [
+        f"w{i}_{q}" for i in range(4) for q in ("spin", "steer")
+    ]:
         assert np.all(np.isfinite(col(name))), name
     # Every row shows the allocation of its own sample ...
     np.testing.assert_allclose(col("alloc_t"), col("t"), atol=1e-9)
@@ -167,8 +217,10 @@ def test_wheel_columns_logged_and_aligned(case, runs):
 @pytest.fixture(scope="module")
 def friction_run(case):
     scenario, offline = case
-    sc = dataclasses.replace(scenario, controller=dataclasses.replace(
-        scenario.controller, saturation="friction"))
+    sc = dataclasses.replace(
+        scenario,
+        controller=dataclasses.replace(scenario.controller, saturation="friction"),
+    )
     return simulate(sc, controller="pfs", offline=offline)
 
 
@@ -182,7 +234,9 @@ def test_case_study_friction(case, runs, friction_run):
     s = friction_run.summary
     assert s["skid_ticks"] == 0 and s["min_friction_margin"] >= -SKID_TOLERANCE
     assert s["allocation_infeasible_ticks"] == 0
-    assert s["arrived"] and not s["collided"] and s["min_distance"] >= s["safety_distance"]
+    assert (
+        s["arrived"] and not s["collided"] and s["min_distance"] >= s["safety_distance"]
+    )
     col = friction_run.column
     eta_m_g = offline.robot.friction * offline.robot.mass * offline.robot.gravity
     assert np.max(col("u")) < offline.robot.U1 and np.max(col("u_hi")) < eta_m_g + 1e-6
@@ -192,8 +246,10 @@ def test_slower_allocation_is_held_between_its_ticks(case):
     scenario, offline = case
     period = 0.03
     sc = dataclasses.replace(
-        scenario, controller=dataclasses.replace(scenario.controller, allocation_period=period),
-        simulator=dataclasses.replace(scenario.simulator, time_limit=1.5))
+        scenario,
+        controller=dataclasses.replace(scenario.controller, allocation_period=period),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=1.5),
+    )
     r = simulate(sc, offline=offline)
     col = r.column
     t, stamp = col("t"), col("alloc_t")
@@ -204,8 +260,11 @@ def test_slower_allocation_is_held_between_its_ticks(case):
     own = np.abs(stamp - t) < 1e-9
     assert np.count_nonzero(own) == len(t) // 3
     U = _wheels(r, "u")
-    np.testing.assert_allclose(np.sum(_contact_speeds(offline, col("s")) * U, axis=1)[own],
-                               col("u")[own], atol=1e-5)
+    np.testing.assert_allclose(
+        np.sum(_contact_speeds(offline, col("s")) * U, axis=1)[own],
+        col("u")[own],
+        atol=1e-5,
+    )
     source = np.searchsorted(t, stamp - 1e-9)
     np.testing.assert_array_equal(U, U[source])
 
@@ -213,9 +272,12 @@ def test_slower_allocation_is_held_between_its_ticks(case):
 def test_allocation_none(case):
     scenario, offline = case
     sc = dataclasses.replace(
-        scenario, controller=dataclasses.replace(scenario.controller,
-                                                 allocation_formulation="none"),
-        simulator=dataclasses.replace(scenario.simulator, time_limit=1.0))
+        scenario,
+        controller=dataclasses.replace(
+            scenario.controller, allocation_formulation="none"
+        ),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=1.0),
+    )
     r = simulate(sc, offline=offline)
     assert "wheel_allocation" not in {s.get_name() for s in r.diagram.GetSystems()}
     assert r.columns == log_columns(1)
@@ -223,14 +285,22 @@ def test_allocation_none(case):
         assert np.all(np.isnan(r.column(name))), name
     assert np.all(np.isfinite(_wheels(r, "spin")))
     s = r.summary
-    assert (s["allocation_ticks"], s["skid_ticks"], s["min_friction_margin"]) == (0, 0, None)
+    assert (s["allocation_ticks"], s["skid_ticks"], s["min_friction_margin"]) == (
+        0,
+        0,
+        None,
+    )
 
 
 def test_same_seed_same_log_different_seed_differs(case):
     scenario, offline = case
-    fast = dataclasses.replace(scenario, controller=dataclasses.replace(
-        scenario.controller, allocation_formulation="none"),
-        simulator=dataclasses.replace(scenario.simulator, time_limit=4.0))
+    fast = dataclasses.replace(
+        scenario,
+        controller=dataclasses.replace(
+            scenario.controller, allocation_formulation="none"
+        ),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=4.0),
+    )
     other = dataclasses.replace(fast, sensor=dataclasses.replace(fast.sensor, seed=7))
     a, b = (simulate(fast, offline=offline) for _ in range(2))
     c = simulate(other, offline=offline)

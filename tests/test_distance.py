@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.distance: d(s, t) of spec (27)-(30) and its derivatives.
+"""Tests for pfs_drake.prediction.distance: d(s, t) of spec (27)-(30) and its derivatives.
 
 Oracles: shapely's Polygon.distance (2-norm), scipy's HiGHS LP solver (1- and
 inf-norm), closed forms for axis-aligned boxes, the reference
@@ -17,11 +17,12 @@ from pydrake.solvers import ClarabelSolver, SolverOptions
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
-from pfs_drake.distance import (
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.prediction.distance import (
+    _NUMPY_SAT_MIN_PAIRS,
     DistanceDerivatives,
     DistanceProgram,
     DistanceResult,
-    _NUMPY_SAT_MIN_PAIRS,
     _sat_numpy,
     _sat_python,
     distance_derivatives,
@@ -29,7 +30,6 @@ from pfs_drake.distance import (
     parse_norm,
     polygon_distance,
 )
-from pfs_drake.geometry import ConvexPolygon
 
 
 @pytest.fixture
@@ -156,12 +156,8 @@ def test_fast_path_large_polygons_use_numpy_sat(rng):
 
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(
-    st.lists(
-        st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=3, max_size=7
-    ),
-    st.lists(
-        st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=3, max_size=7
-    ),
+    st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=3, max_size=7),
+    st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=3, max_size=7),
     st.floats(-np.pi, np.pi),
     st.tuples(st.floats(-4, 4), st.floats(-4, 4)),
 )

@@ -1,13 +1,12 @@
 import numpy as np
 import pytest
+from conftest import make_robot
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from pfs_drake.dynamics import PathDynamics, path_coefficients
-from pfs_drake.path import Path, PlaneTerrain
-
-from conftest import make_robot
+from pfs_drake.model.dynamics import PathDynamics, path_coefficients
+from pfs_drake.model.path import Path, PlaneTerrain
 
 
 def test_time_derivatives_on_curved_path():
@@ -21,7 +20,7 @@ def test_time_derivatives_on_curved_path():
         xdot = dut.EvalTimeDerivatives(context).CopyToVector()
         f, df = path.f(s), path.f_prime(s)
         M = robot.mass + robot.I_zz * f**2
-        a = robot.I_zz * f * df          # (21) with I_c' = 0
+        a = robot.I_zz * f * df  # (21) with I_c' = 0
         np.testing.assert_allclose(xdot, [v, (u - a * v**2) / M], rtol=1e-12)
         # a = M'/2: check against a finite difference of M.
         h = 1e-5
@@ -46,7 +45,11 @@ def test_energy_balance_on_slope():
     simulator = Simulator(diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-10)
     simulator.AdvanceTo(2.0)
-    s, v = plant.GetMyContextFromRoot(simulator.get_context()).get_continuous_state_vector().CopyToVector()
+    s, v = (
+        plant.GetMyContextFromRoot(simulator.get_context())
+        .get_continuous_state_vector()
+        .CopyToVector()
+    )
     dz = path.z(s) - path.z(0.0)
     assert v**2 == pytest.approx(9.0 - 2 * robot.gravity * dz, rel=1e-7)
     # Closed form: constant deceleration g sin(alpha).

@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.estimator: the sensor chain and the obstacle Kalman filter.
+"""Tests for pfs_drake.estimation.estimator: the sensor chain and the obstacle Kalman filter.
 
 Closed-loop tests run the paper's obstacle (spec section 4) through
 `AddObstacleSensor` -> `ObstacleEstimator` at 20 Hz with 2 cm / 0.02 rad noise.
@@ -16,7 +16,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from pfs_drake.estimator import (
+from paper_case import PAPER_OBSTACLE_MOTION
+from pfs_drake.estimation.estimator import (
     GATE_CHI2_3DOF_9999,
     AddObstacleSensor,
     EstimatorParams,
@@ -32,7 +33,7 @@ from pfs_drake.estimator import (
     transition_matrix,
     wrap_angle,
 )
-from pfs_drake.obstacle import PAPER_OBSTACLE_MOTION, ObstacleMotion
+from pfs_drake.model.obstacle import ObstacleMotion
 
 T_END = 15.0  # s; a little past the paper's 12.2 s nominal plan
 SEED = 3

@@ -2,13 +2,15 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, Polygon
 
-from pfs_drake.geometry import ConvexPolygon
+from pfs_drake.model.geometry import ConvexPolygon
 
 
 def test_from_vertices_any_order_and_duplicates(rng):
     square = [[0, 0], [1, 0], [1, 1], [0, 1]]
     for _ in range(5):
-        points = np.array(square + [square[2], [0.5, 0.0]])   # a repeat and an edge point
+        points = np.array(
+            square + [square[2], [0.5, 0.0]]
+        )  # a repeat and an edge point
         dut = ConvexPolygon.from_vertices(points[rng.permutation(len(points))])
         assert dut.num_vertices == 4
         assert dut.area == pytest.approx(1.0)
@@ -23,7 +25,8 @@ def test_half_planes_agree_with_shapely(rng):
     for _ in range(20):
         dut = ConvexPolygon.from_vertices(
             np.array([[0, 0], [2, 0], [2, 1], [0, 1]]) @ np.diag(rng.uniform(0.5, 2, 2))
-            + rng.normal(size=2)).posed(rng.uniform(-3, 3), rng.normal(size=2))
+            + rng.normal(size=2)
+        ).posed(rng.uniform(-3, 3), rng.normal(size=2))
         ref = Polygon(dut.vertices)
         assert dut.area == pytest.approx(ref.area, rel=1e-12)
         for p in rng.normal(size=(50, 2)) * 2:
@@ -41,13 +44,16 @@ def test_box_and_pose():
     assert posed.contains([1.0, 2.0]) and not posed.contains([1.2, 2.0])
 
 
-@pytest.mark.parametrize("vertices, message", [
-    ([[0, 0], [1, 1], [2, 2]], "degenerate"),
-    ([[0, 0], [1, 0], [0, 0]], "at least 3 distinct"),
-    ([[0, 0], [2, 0], [2, 2], [1, 0.5], [0, 2]], "non-convex"),
-    ([[0, 0], [1, np.inf], [0, 1]], "finite"),
-    ([0, 1, 2], r"\(n, 2\)"),
-])
+@pytest.mark.parametrize(
+    "vertices, message",
+    [
+        ([[0, 0], [1, 1], [2, 2]], "degenerate"),
+        ([[0, 0], [1, 0], [0, 0]], "at least 3 distinct"),
+        ([[0, 0], [2, 0], [2, 2], [1, 0.5], [0, 2]], "non-convex"),
+        ([[0, 0], [1, np.inf], [0, 1]], "finite"),
+        ([0, 1, 2], r"\(n, 2\)"),
+    ],
+)
 def test_bad_polygons(vertices, message):
     with pytest.raises(ValueError, match=message):
         ConvexPolygon.from_vertices(vertices, name="footprint")

@@ -1,9 +1,9 @@
-"""Tests of the Lyapunov verification (pfs_drake.lyapunov, `pfs-drake verify`).
+"""Tests of the Lyapunov verification (pfs_drake.verification.lyapunov, `pfs-drake verify`).
 
 Oracles: central finite differences of V along the exact ODE (for the AutoDiff
 chain rule and the applied-input correction), a closed-form equilibrium on a
 straight path (for the roots of (73)), the production laws in
-`pfs_drake.controller` (for the vectorised (66) and the derived decrease
+`pfs_drake.control.controller` (for the vectorised (66) and the derived decrease
 conditions), and `simulate.simulate` (for the verification's own PFS run).
 Mutated laws (monkeypatched into the controller module, which the diagram's
 `PfsController.compute` calls) show that check 1 fails when a law is wrong.
@@ -18,21 +18,20 @@ import os
 
 import numpy as np
 import pytest
-
-from pfs_drake import controller as ctl
-from pfs_drake import lyapunov as L
-from pfs_drake.alarm import AlarmClassifier, AlarmParams
-from pfs_drake.cli import main
-from pfs_drake.controller import ALARMING, TRACKING, PfsGains
-from pfs_drake.dynamics import path_coefficients
-from pfs_drake.geometry import ConvexPolygon
-from pfs_drake.obstacle import ObstacleMotion
-from pfs_drake.offline import plan_offline
-from pfs_drake.path import Path
-from pfs_drake.scenario import build_gains, load_scenario
-
 from conftest import make_robot
 from test_scenario import CASE_STUDY, _case_study_with
+
+from pfs_drake.app.cli import main
+from pfs_drake.control import controller as ctl
+from pfs_drake.control.controller import ALARMING, TRACKING, PfsGains
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.model.path import Path
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.prediction.classifier import AlarmClassifier, AlarmParams
+from pfs_drake.scenario import build_gains, load_scenario
+from pfs_drake.verification import lyapunov as L
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +48,12 @@ def verified(tmp_path_factory):
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         code = main(["verify", CASE_STUDY, "--out", str(out)])
-    return code, out, json.loads((out / "lyapunov.json").read_text()), printed.getvalue()
+    return (
+        code,
+        out,
+        json.loads((out / "lyapunov.json").read_text()),
+        printed.getvalue(),
+    )
 
 
 # -- the derivative machinery ------------------------------------------------------
@@ -65,7 +69,7 @@ def test_mass_derivative_matches_finite_difference(case_study):
         Mm, _, _ = path_coefficients(offline.path, offline.robot, s - h)
         # Central difference error h^2 M'''/6 ~ 1e-10 kg/m on this quintic path.
         assert dM == pytest.approx((Mp - Mm) / (2 * h), abs=1e-8)
-        assert a == pytest.approx(0.5 * dM, rel=1e-9, abs=1e-12)   # (21): a = M'/2
+        assert a == pytest.approx(0.5 * dM, rel=1e-9, abs=1e-12)  # (21): a = M'/2
 
 
 @pytest.mark.parametrize("mode", [TRACKING, ALARMING])
@@ -78,7 +82,11 @@ def test_autodiff_rate_matches_finite_difference_along_the_ode(case_study, rng, 
     s_f = offline.path.length
     for _ in range(10):
         s, v, t = rng.uniform(1.0, 13.0), rng.uniform(0.2, 2.5), rng.uniform(0.0, 10.0)
-        s_n, v_n, vdot_n = s + rng.uniform(-0.5, 0.5), rng.uniform(0.5, 2.0), rng.uniform(-1, 1)
+        s_n, v_n, vdot_n = (
+            s + rng.uniform(-0.5, 0.5),
+            rng.uniform(0.5, 2.0),
+            rng.uniform(-1, 1),
+        )
         d0, dds, ddt = rng.uniform(0.1, 1.2), rng.uniform(-1, 1), rng.uniform(-0.5, 0.5)
         row = np.array([[1.0, 1.0, 1.0, d0, dds, ddt]])
         u = rng.uniform(-60.0, 140.0)
@@ -90,8 +98,14 @@ def test_autodiff_rate_matches_finite_difference_along_the_ode(case_study, rng, 
             s_h, v_h = s + h * xdot2[0], v + h * xdot2[1]
             M, _, _ = path_coefficients(offline.path, offline.robot, s_h)
             if mode == TRACKING:
-                return L.tracking_lyapunov(M, s_h, v_h, s_n + v_n * h + 0.5 * vdot_n * h * h,
-                                           v_n + vdot_n * h, gains)
+                return L.tracking_lyapunov(
+                    M,
+                    s_h,
+                    v_h,
+                    s_n + v_n * h + 0.5 * vdot_n * h * h,
+                    v_n + vdot_n * h,
+                    gains,
+                )
             d = d0 + dds * (s_h - s) + ddt * h
             return L.alarming_lyapunov(M, s_h, v_h, s_f, np.array([d]), gains)
 
@@ -114,14 +128,25 @@ def test_analytic_rate_and_applied_input_correction(case_study, rng, mode):
     for _ in range(20):
         s, v = rng.uniform(0.5, 14.0), rng.uniform(-0.5, 3.0)
         nominal = [s + rng.uniform(-1, 1), rng.uniform(0, 2), rng.uniform(-2, 2)]
-        row = np.array([[1.0, 1, 1, rng.uniform(0.0, 1.6), rng.uniform(-1.1, 1.1),
-                         rng.uniform(-1, 1)]])
+        row = np.array(
+            [
+                [
+                    1.0,
+                    1,
+                    1,
+                    rng.uniform(0.0, 1.6),
+                    rng.uniform(-1.1, 1.1),
+                    rng.uniform(-1, 1),
+                ]
+            ]
+        )
         M, a, gz = (float(x) for x in path_coefficients(offline.path, offline.robot, s))
         if mode == TRACKING:
             u_law, _, _ = ctl.tracking_law(M, a, gz, s, v, *nominal, gains)
         else:
-            u_law, _, _ = ctl.alarming_law(M, a, gz, s, v, s_f, row[:, 3], row[:, 4],
-                                           row[:, 5], gains)
+            u_law, _, _ = ctl.alarming_law(
+                M, a, gz, s, v, s_f, row[:, 3], row[:, 4], row[:, 5], gains
+            )
         analytic, _ = dut.analytic(mode, s, v, nominal, row)
         rate, scale, _ = dut.rate(mode, s, v, u_law, nominal, row)
         assert abs(rate - analytic) <= 1e-12 * scale
@@ -132,18 +157,29 @@ def test_analytic_rate_and_applied_input_correction(case_study, rng, mode):
 
 
 def test_verification_run_matches_simulate(case_study):
-    from pfs_drake.simulate import simulate
+    from pfs_drake.sim.simulate import simulate
 
     scenario, offline = case_study
     record, _ = L.simulate_pfs(scenario, offline)
     result = simulate(scenario, controller="pfs", offline=offline)
-    for mine, theirs in (("t", "t"), ("s", "s"), ("v", "v"), ("u", "u"), ("u_cmd", "u_cmd"),
-                         ("V", "V"), ("Vdot", "Vdot"), ("true_distance", "d")):
-        np.testing.assert_array_equal(getattr(record, mine), result.column(theirs),
-                                      err_msg=mine)
+    for mine, theirs in (
+        ("t", "t"),
+        ("s", "s"),
+        ("v", "v"),
+        ("u", "u"),
+        ("u_cmd", "u_cmd"),
+        ("V", "V"),
+        ("Vdot", "Vdot"),
+        ("true_distance", "d"),
+    ):
+        np.testing.assert_array_equal(
+            getattr(record, mine), result.column(theirs), err_msg=mine
+        )
     np.testing.assert_array_equal(record.mode, result.column("mode"))
-    np.testing.assert_array_equal(record.nominal, np.column_stack(
-        [result.column(c) for c in ("s_n", "v_n", "vdot_n")]))
+    np.testing.assert_array_equal(
+        record.nominal,
+        np.column_stack([result.column(c) for c in ("s_n", "v_n", "vdot_n")]),
+    )
     # One obstacle: its row is the log's nearest-obstacle columns.
     np.testing.assert_array_equal(record.rows[:, 0, 3], result.column("d_est"))
     np.testing.assert_array_equal(record.rows[:, 0, 5], result.column("dd_dt"))
@@ -154,18 +190,18 @@ def test_verification_run_matches_simulate(case_study):
 
 def _wrong_a_term_tracking(M, a, gz, s, v, s_n, v_n, vdot_n, gains):
     u, V, Vdot = ORIGINAL_TRACKING(M, a, gz, s, v, s_n, v_n, vdot_n, gains)
-    return u - 2.0 * a * v * v_n, V, Vdot         # a(s) v v_n with the wrong sign
+    return u - 2.0 * a * v * v_n, V, Vdot  # a(s) v v_n with the wrong sign
 
 
 def _wrong_sign_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains):
     u, V, Vdot = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains)
     Gp = ctl.potential_gradient(np.atleast_1d(d), gains)
-    return u + 2.0 * float(np.sum(Gp * np.atleast_1d(dd_ds))), V, Vdot   # + G' dd/ds
+    return u + 2.0 * float(np.sum(Gp * np.atleast_1d(dd_ds))), V, Vdot  # + G' dd/ds
 
 
 def _wrong_a_term_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains):
     u, V, Vdot = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains)
-    return u + a * v**2, V, Vdot                   # the -a(s) v^2 term dropped
+    return u + a * v**2, V, Vdot  # the -a(s) v^2 term dropped
 
 
 ORIGINAL_TRACKING, ORIGINAL_ALARMING = ctl.tracking_law, ctl.alarming_law
@@ -173,8 +209,9 @@ ORIGINAL_TRACKING, ORIGINAL_ALARMING = ctl.tracking_law, ctl.alarming_law
 
 def _check1(record, offline, gains):
     rates = L.LyapunovRates(offline, gains)
-    return L.summarize_derivatives(L.derivative_series(record, rates, offline.nominal),
-                                   L.VerifyOptions())
+    return L.summarize_derivatives(
+        L.derivative_series(record, rates, offline.nominal), L.VerifyOptions()
+    )
 
 
 def test_wrong_a_term_in_tracking_law_fails_check1(case_study, monkeypatch):
@@ -195,14 +232,17 @@ def test_wrong_a_term_in_tracking_law_fails_check1(case_study, monkeypatch):
     assert tracking["unsaturated"]["fd"]["holds"]
 
 
-@pytest.mark.parametrize("mutation", [None, _wrong_sign_alarming, _wrong_a_term_alarming])
+@pytest.mark.parametrize(
+    "mutation", [None, _wrong_sign_alarming, _wrong_a_term_alarming]
+)
 def test_wrong_alarming_law_fails_check1(case_study, monkeypatch, mutation):
     scenario, offline = case_study
     if mutation is not None:
         monkeypatch.setattr(ctl, "alarming_law", mutation)
     # The unsaturated alarming law from the case study's first alarm state.
-    record = L.run_forced_law(scenario, offline, mode="alarming", s0=3.91, v0=1.52, t0=3.28,
-                              t_end=4.3)
+    record = L.run_forced_law(
+        scenario, offline, mode="alarming", s0=3.91, v0=1.52, t0=3.28, t_end=4.3
+    )
     out = _check1(record, offline, build_gains(scenario.controller))
     alarming = out["modes"]["alarming"]
     assert alarming["unsaturated_ticks"] == len(record) > 90
@@ -219,10 +259,13 @@ def test_wrong_alarming_law_fails_check1(case_study, monkeypatch, mutation):
 def test_finite_difference_check_fails_for_a_wrong_logged_V(case_study):
     # (c) is the check on the logged V: a V output off by 1% in one segment.
     scenario, offline = case_study
-    record = L.run_forced_law(scenario, offline, mode="alarming", s0=3.91, v0=1.52, t0=3.28,
-                              t_end=3.8)
+    record = L.run_forced_law(
+        scenario, offline, mode="alarming", s0=3.91, v0=1.52, t0=3.28, t_end=3.8
+    )
     gains = build_gains(scenario.controller)
-    assert _check1(record, offline, gains)["modes"]["alarming"]["unsaturated"]["fd"]["holds"]
+    assert _check1(record, offline, gains)["modes"]["alarming"]["unsaturated"]["fd"][
+        "holds"
+    ]
     bad = dataclasses.replace(record, V=record.V * np.linspace(1.0, 1.01, len(record)))
     out = _check1(bad, offline, gains)
     assert not out["modes"]["alarming"]["unsaturated"]["fd"]["holds"]
@@ -235,13 +278,19 @@ def test_finite_difference_check_fails_for_a_wrong_logged_V(case_study):
 def test_gains_violating_61_fail_check3_and_skip_the_rest(case_study):
     scenario, offline = case_study
     b, _ = L.analysis_bounds(scenario, offline, build_gains(scenario.controller), 12.0)
-    c = 1.01 * ctl.c_upper_bound(scenario.controller.K_p, scenario.controller.K_v, b.M_bar)
-    bad = dataclasses.replace(scenario, controller=dataclasses.replace(scenario.controller, c=c))
+    c = 1.01 * ctl.c_upper_bound(
+        scenario.controller.K_p, scenario.controller.K_v, b.M_bar
+    )
+    bad = dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, c=c)
+    )
     report = L.verify(bad, offline)
     assert report.failed == ["gain_conditions"]
     check = report.checks["gain_conditions"]
     assert any(f.startswith("(61)") for f in check.failures)
-    assert {c.status for n, c in report.checks.items() if n != "gain_conditions"} == {L.SKIPPED}
+    assert {c.status for n, c in report.checks.items() if n != "gain_conditions"} == {
+        L.SKIPPED
+    }
     assert "(61)" in L.format_summary(report)
 
 
@@ -261,20 +310,34 @@ def test_gains_violating_67_exit_1_naming_the_check(tmp_path, capsys):
     scenario = tmp_path / "c2.yaml"
     scenario.write_text(_case_study_with("  c: 0.5", "  c: 2.0"))
     out = tmp_path / "out"
-    assert main(["verify", str(scenario), "--out", str(out), "--stationary-duration", "5"]) == 1
+    assert (
+        main(["verify", str(scenario), "--out", str(out), "--stationary-duration", "5"])
+        == 1
+    )
     text = capsys.readouterr().out
     assert "failed:" in text and "gain_conditions" in text.splitlines()[-2]
     doc = json.loads((out / "lyapunov.json").read_text())
     assert doc["status"] == "fail" and "gain_conditions" in doc["failed_checks"]
-    conditions = {c["name"].split()[0]: c for c in doc["checks"]["gain_conditions"]["conditions"]}
+    conditions = {
+        c["name"].split()[0]: c for c in doc["checks"]["gain_conditions"]["conditions"]
+    }
     assert conditions["(61)"]["holds"] and not conditions["(67)"]["holds"]
     # Neither derivation guarantees a decrease: (67) and kappa_v > 0 both fail.
     assert doc["checks"]["gain_conditions"]["decrease_radii"]["radius"] is None
 
 
 def _bounds(**kw):
-    base = dict(M_min=60.0, M_bar=61.06, a_0=0.58, S_0=1.11, Vbar=0.3, V_max=3.05, g0=150.0,
-                n=1, s_f=14.6)
+    base = dict(
+        M_min=60.0,
+        M_bar=61.06,
+        a_0=0.58,
+        S_0=1.11,
+        Vbar=0.3,
+        V_max=3.05,
+        g0=150.0,
+        n=1,
+        s_f=14.6,
+    )
     base.update(kw)
     return L.AnalysisBounds(**base)
 
@@ -295,8 +358,9 @@ def test_derived_decrease_conditions_hold_where_claimed(rng):
             d = rng.uniform(0.0, 2.0) if rng.random() < 0.5 else 0.0
             dds = rng.uniform(-b.S_0, b.S_0)
             ddt = rng.uniform(-b.Vbar, b.Vbar)
-            _, _, Vdot = ctl.alarming_law(M, a, 0.0, b.s_f + ds, v, b.s_f, [d], [dds], [ddt],
-                                          gains)
+            _, _, Vdot = ctl.alarming_law(
+                M, a, 0.0, b.s_f + ds, v, b.s_f, [d], [dds], [ddt], gains
+            )
             assert Vdot < 0, (variant, ds, v, d, dds, ddt)
         samples = L.sample_decrease(gains, b, r, 5000, rng, variant)
         assert samples["holds"] and samples["max_Vdot"] < 0
@@ -309,15 +373,25 @@ def test_sharp_decrease_radius_is_tight():
     b = _bounds(g0=gains.k_G * gains.D / gains.d_0)
     r = L.decrease_radii(gains, b)["sharp"]
     for factor, sign in ((1 - 1e-3, 1), (1 + 1e-3, -1)):
-        _, _, Vdot = ctl.alarming_law(b.M_bar, 0.0, 0.0, b.s_f - factor * r, 0.0, b.s_f, [0.0],
-                                      [-b.S_0], [-b.Vbar], gains)
+        _, _, Vdot = ctl.alarming_law(
+            b.M_bar,
+            0.0,
+            0.0,
+            b.s_f - factor * r,
+            0.0,
+            b.s_f,
+            [0.0],
+            [-b.S_0],
+            [-b.Vbar],
+            gains,
+        )
         assert np.sign(Vdot) == sign
 
 
 def test_decrease_radii_premises():
     gains = PfsGains(K_p=80.0, K_v=20.0, c=2.0, k_G=50.0, D=1.5, d_0=0.1)
     radii = L.decrease_radii(gains, _bounds())
-    assert radii["paper"] is None              # (67): c > 4 K_v / M_bar
+    assert radii["paper"] is None  # (67): c > 4 K_v / M_bar
     assert radii["sharp"] is None and radii["kappa_v"] < 0
     assert radii["radius"] is None
 
@@ -349,25 +423,28 @@ def test_equilibrium_on_a_straight_path_matches_closed_form():
     roots = [e for e in found if e["kind"] == "root"]
     # K_p (s_f - 6.6 + d)(d + d_0) - k_G (D - d) = 0
     A = s_f - 6.6
-    coeffs = [gains.K_p, gains.K_p * (A + gains.d_0) + gains.k_G,
-              gains.K_p * A * gains.d_0 - gains.k_G * gains.D]
+    coeffs = [
+        gains.K_p,
+        gains.K_p * (A + gains.d_0) + gains.k_G,
+        gains.K_p * A * gains.d_0 - gains.k_G * gains.D,
+    ]
     d = max(np.roots(coeffs).real)
     assert 0 < d < gains.D
     # The arc-length parametrisation is exact to ~1e-9 m (Path's speed error).
     assert any(abs(e["s"] - (6.6 - d)) < 1e-6 and e["stable"] for e in roots), roots
-    assert any(abs(e["s"] - s_f) < 1e-9 for e in roots)   # the goal, beyond D
+    assert any(abs(e["s"] - s_f) < 1e-9 for e in roots)  # the goal, beyond D
 
 
 def test_equilibrium_basin_of_a_double_well():
     s = np.linspace(0.0, 4.0, 4001)
-    F = (s - 1.0) * (s - 2.0) * (s - 3.0)           # P has minima at 1 and 3
+    F = (s - 1.0) * (s - 2.0) * (s - 3.0)  # P has minima at 1 and 3
     lo, hi = L.equilibrium_basin(s, F, 1.0)
     # P(s) - P(1) = (s-1)^2 (s^2 - 6 s + 7)/4 - ... : the barrier is at s = 2,
     # P(2) - P(1) = 1/4; the well's left edge solves P(s) = P(2) below 1.
     P = lambda x: x**4 / 4 - 2 * x**3 + 11 * x**2 / 2 - 6 * x
     assert hi == pytest.approx(2.0, abs=2e-3)
     assert P(lo) == pytest.approx(P(2.0), abs=5e-3) and lo < 1.0
-    assert L.equilibrium_basin(s, F, 2.0) is None    # a maximum
+    assert L.equilibrium_basin(s, F, 2.0) is None  # a maximum
 
 
 # -- check 5 ----------------------------------------------------------------------
@@ -379,10 +456,20 @@ def _toy_record(modes, dt=0.01):
     rows = np.tile([[1.0, 1.0, 1.0, 0.5, -0.8, -0.1]], (n, 1, 1))
     rows[:, 0, 0] = np.asarray(modes, float)
     return L.TrajectoryRecord(
-        label="toy", t=t, s=np.linspace(1.0, 2.0, n), v=np.full(n, 1.0),
-        nominal=np.tile([1.5, 1.0, 0.0], (n, 1)), u_cmd=np.zeros(n), u=np.zeros(n),
-        mode=np.asarray(modes, int), V=np.zeros(n), Vdot=np.zeros(n), rows=rows,
-        jump=np.zeros(n - 1, bool), true_distance=np.full(n, 0.5))
+        label="toy",
+        t=t,
+        s=np.linspace(1.0, 2.0, n),
+        v=np.full(n, 1.0),
+        nominal=np.tile([1.5, 1.0, 0.0], (n, 1)),
+        u_cmd=np.zeros(n),
+        u=np.zeros(n),
+        mode=np.asarray(modes, int),
+        V=np.zeros(n),
+        Vdot=np.zeros(n),
+        rows=rows,
+        jump=np.zeros(n - 1, bool),
+        true_distance=np.full(n, 0.5),
+    )
 
 
 def test_switching_report_counts_jumps_and_chattering(case_study):
@@ -391,14 +478,21 @@ def test_switching_report_counts_jumps_and_chattering(case_study):
     rates = L.LyapunovRates(offline, gains)
     calm = [0] * 100 + [1] * 150 + [0] * 100
     out = L.switching_report(_toy_record(calm), rates, chatter_rate=5.0)
-    assert out["count"] == 2 and not out["chattering"] and out["max_switches_in_1s"] == 1
+    assert (
+        out["count"] == 2 and not out["chattering"] and out["max_switches_in_1s"] == 1
+    )
     first = out["switches"][0]
-    M, _, _ = path_coefficients(offline.path, offline.robot, float(np.linspace(1, 2, 350)[100]))
+    M, _, _ = path_coefficients(
+        offline.path, offline.robot, float(np.linspace(1, 2, 350)[100])
+    )
     s = float(np.linspace(1.0, 2.0, 350)[100])
     assert first["V_old_mode"] == pytest.approx(
-        L.tracking_lyapunov(M, s, 1.0, 1.5, 1.0, gains), rel=1e-12)
+        L.tracking_lyapunov(M, s, 1.0, 1.5, 1.0, gains), rel=1e-12
+    )
     assert first["V_new_mode"] == pytest.approx(
-        L.alarming_lyapunov(M, s, 1.0, offline.path.length, np.array([0.5]), gains), rel=1e-12)
+        L.alarming_lyapunov(M, s, 1.0, offline.path.length, np.array([0.5]), gains),
+        rel=1e-12,
+    )
     assert first["jump"] == pytest.approx(first["V_new_mode"] - first["V_old_mode"])
     # 8 switches within 1 s: chattering at 5 per second, not at 10.
     chatter = ([0] * 10 + [1] * 10) * 4 + [0] * 50
@@ -431,13 +525,22 @@ def test_case_study_verifies(verified):
     assert maps["alarming"]["max_rel_chain_rule_vs_formula"] < 1e-9
     gains = {c["name"].split()[0]: c for c in checks["gain_conditions"]["conditions"]}
     assert gains["(61)"]["holds"] and gains["(67)"]["holds"]
-    assert checks["gain_conditions"]["bounds"]["M_bar"] == pytest.approx(61.06, abs=0.01)
+    assert checks["gain_conditions"]["bounds"]["M_bar"] == pytest.approx(
+        61.06, abs=0.01
+    )
     runs = checks["stationary_equilibria"]["runs"]
     assert all(r["converged"] for r in runs) and len(runs) == 2
     assert checks["switching"]["count"] == 2 and not checks["switching"]["chattering"]
-    for name in ("lyapunov_pfs_tracking", "lyapunov_pfs_alarming", "lyapunov_forced_alarming",
-                 "decrease_map_tracking", "decrease_map_alarming", "gain_conditions",
-                 "stationary_equilibria", "switching"):
+    for name in (
+        "lyapunov_pfs_tracking",
+        "lyapunov_pfs_alarming",
+        "lyapunov_forced_alarming",
+        "decrease_map_tracking",
+        "decrease_map_alarming",
+        "gain_conditions",
+        "stationary_equilibria",
+        "switching",
+    ):
         assert os.path.getsize(out / "figures" / f"{name}.png") > 10_000, name
     with open(out / "derivatives_pfs.csv") as f:
         rows = list(csv.reader(f))
@@ -456,11 +559,14 @@ def test_case_study_summary_is_printed(verified):
     assert lines[-1].startswith(f"wrote {out}/lyapunov.json")
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--map-time", "100"], "--map-time"),
-    (["--chatter-rate", "0"], "verify.chatter_rate"),
-    (["--stationary-duration", "-1"], "verify.stationary_duration"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--map-time", "100"], "--map-time"),
+        (["--chatter-rate", "0"], "verify.chatter_rate"),
+        (["--stationary-duration", "-1"], "verify.stationary_duration"),
+    ],
+)
 def test_bad_options_write_nothing(tmp_path, capsys, args, message):
     out = tmp_path / "out"
     assert main(["verify", CASE_STUDY, "--out", str(out), *args]) == 2
@@ -479,11 +585,13 @@ def test_bad_scenario_writes_nothing(tmp_path, capsys):
 
 
 def test_options_validation():
-    for kw, field in ((dict(exact_rtol=0.0), "exact_rtol"),
-                      (dict(map_points=(3, 50)), "map_points"),
-                      (dict(decrease_samples=10), "decrease_samples"),
-                      (dict(stationary_position=(1.0,)), "stationary_position"),
-                      (dict(convergence_v=-1.0), "convergence_v")):
+    for kw, field in (
+        (dict(exact_rtol=0.0), "exact_rtol"),
+        (dict(map_points=(3, 50)), "map_points"),
+        (dict(decrease_samples=10), "decrease_samples"),
+        (dict(stationary_position=(1.0,)), "stationary_position"),
+        (dict(convergence_v=-1.0), "convergence_v"),
+    ):
         with pytest.raises(ValueError, match=field):
             L.VerifyOptions(**kw)
 
@@ -493,7 +601,8 @@ def test_retimed_nominal_is_the_one_checked(case_study):
     # the alarm, not the nominal input port: check 1 must use the same.
     scenario, offline = case_study
     retime = dataclasses.replace(
-        scenario, controller=dataclasses.replace(scenario.controller, resume="retime"))
+        scenario, controller=dataclasses.replace(scenario.controller, resume="retime")
+    )
     record, _ = L.simulate_pfs(retime, offline)
     assert np.any(record.tau != 0.0)
     out = _check1(record, offline, build_gains(retime.controller))
@@ -510,7 +619,11 @@ def test_strict_fails_when_the_guarantee_misses_alarming_states(case_study):
     gains = build_gains(scenario.controller)
     record = _toy_record([1] * 50)
     relaxed = L.check_gains(scenario, offline, gains, 12.0, L.VerifyOptions(), record)
-    strict = L.check_gains(scenario, offline, gains, 12.0, L.VerifyOptions(strict=True), record)
+    strict = L.check_gains(
+        scenario, offline, gains, 12.0, L.VerifyOptions(strict=True), record
+    )
     assert relaxed.data["alarm_ticks_with_guaranteed_decrease"] == 0.0
     assert relaxed.status == L.PASS
-    assert strict.status == L.FAIL and any(f.startswith("strict") for f in strict.failures)
+    assert strict.status == L.FAIL and any(
+        f.startswith("strict") for f in strict.failures
+    )

@@ -1,16 +1,16 @@
-"""Tests for pfs_drake.obstacle: the true obstacle motion."""
+"""Tests for pfs_drake.model.obstacle: the true obstacle motion."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pfs_drake.obstacle import (
+from paper_case import (
     PAPER_OBSTACLE_MOTION,
     PAPER_OBSTACLE_SIDE,
-    ObstacleMotion,
     paper_obstacle_footprint,
 )
+from pfs_drake.model.obstacle import ObstacleMotion
 
 finite = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False)
 

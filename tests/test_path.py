@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
+from conftest import circle_path
 from scipy.integrate import quad
 
-from pfs_drake.path import CallableTerrain, GridTerrain, Path, PlaneTerrain
-
-from conftest import circle_path
+from pfs_drake.model.path import CallableTerrain, GridTerrain, Path, PlaneTerrain
 
 
 def test_circle_curvature_and_length():
@@ -25,8 +24,9 @@ def test_straight_line():
     # Not exactly 0: the arc-length resampling leaves ~1e-12 m position noise,
     # which the second derivative of a 5 mm-knot spline amplifies to ~1e-9 /m.
     np.testing.assert_allclose(dut.curvature(s), 0.0, atol=1e-8)
-    np.testing.assert_allclose(dut.position(s)[:, :2],
-                               np.array([1, 2]) + np.outer(s / 5, [3, 4]), atol=1e-9)
+    np.testing.assert_allclose(
+        dut.position(s)[:, :2], np.array([1, 2]) + np.outer(s / 5, [3, 4]), atol=1e-9
+    )
     np.testing.assert_allclose(dut.heading(s), np.arctan2(4, 3), atol=1e-10)
 
 
@@ -35,14 +35,16 @@ def test_arc_length_against_quadrature():
     # quadrature (independent of our Gauss-Legendre + Newton resampling).
     wp = [[0, 0], [2, 1], [4, -1], [6, 0.5], [8, 0]]
     dut = Path(wp)
-    from pfs_drake.path import _fit_planar
+    from pfs_drake.model.path import _fit_planar
 
     chords = np.linalg.norm(np.diff(np.asarray(wp, float), axis=0), axis=1)
     planar = _fit_planar(np.asarray(wp, float), chords, None, None, "zero")
     d = planar.derivative(1)
     knots = planar.t[5:-5]
-    total = sum(quad(lambda u: np.linalg.norm(d(u)), a, b, epsabs=1e-13)[0]
-                for a, b in zip(knots[:-1], knots[1:]))
+    total = sum(
+        quad(lambda u: np.linalg.norm(d(u)), a, b, epsabs=1e-13)[0]
+        for a, b in zip(knots[:-1], knots[1:])
+    )
     assert dut.length == pytest.approx(total, rel=1e-10)
     assert dut.max_speed_error() < 1e-6
     # Waypoints lie on the re-parametrised path.
@@ -64,12 +66,16 @@ def test_f_prime_against_finite_differences():
 
 
 def test_headings_and_extension():
-    dut = Path([[0, 0], [5, 5], [10, 0]], start_heading=np.pi / 2, end_heading=-np.pi / 2)
+    dut = Path(
+        [[0, 0], [5, 5], [10, 0]], start_heading=np.pi / 2, end_heading=-np.pi / 2
+    )
     assert dut.heading(0.0) == pytest.approx(np.pi / 2, abs=1e-8)
     assert dut.heading(dut.length) == pytest.approx(-np.pi / 2, abs=1e-8)
     # Beyond the end the path continues straight along the end tangent.
     end = dut.position(dut.length)
-    np.testing.assert_allclose(dut.position(dut.length + 2.0), end + [0, -2.0, 0], atol=1e-8)
+    np.testing.assert_allclose(
+        dut.position(dut.length + 2.0), end + [0, -2.0, 0], atol=1e-8
+    )
 
 
 def test_terrain_plane():
@@ -77,8 +83,9 @@ def test_terrain_plane():
     assert dut.length == pytest.approx(np.sqrt(101.0), rel=1e-10)
     s = np.linspace(0, dut.length, 7)
     np.testing.assert_allclose(dut.z_prime(s), 0.1 / np.sqrt(1.01), rtol=1e-9)
-    np.testing.assert_allclose(dut.normal(s), np.tile([-0.1, 0, 1] / np.sqrt(1.01), (7, 1)),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        dut.normal(s), np.tile([-0.1, 0, 1] / np.sqrt(1.01), (7, 1)), atol=1e-12
+    )
 
 
 def test_terrain_grid_follows_heights():
@@ -112,40 +119,72 @@ def test_angular_rate_terrain_matches_flat_on_plane():
     # ends O(step f'') ~1e-5.
     slope = 0.2
     flat = Path([[0, 0], [3, 1], [6, -1], [9, 0]])
-    tilted = Path([[0, 0], [3, 1], [6, -1], [9, 0]], terrain=PlaneTerrain(slope_y=0.0, slope_x=0.0))
+    tilted = Path(
+        [[0, 0], [3, 1], [6, -1], [9, 0]],
+        terrain=PlaneTerrain(slope_y=0.0, slope_x=0.0),
+    )
     s = np.linspace(1, 8, 5)
-    np.testing.assert_allclose(tilted.angular_rate(s)[0], flat.angular_rate(s)[0], atol=1e-7)
-    np.testing.assert_allclose(tilted.angular_rate(s)[1], flat.angular_rate(s)[1], atol=1e-5)
+    np.testing.assert_allclose(
+        tilted.angular_rate(s)[0], flat.angular_rate(s)[0], atol=1e-7
+    )
+    np.testing.assert_allclose(
+        tilted.angular_rate(s)[1], flat.angular_rate(s)[1], atol=1e-5
+    )
     ends = np.array([0.0, flat.length])
-    np.testing.assert_allclose(tilted.angular_rate(ends)[0], flat.angular_rate(ends)[0], atol=1e-4)
-    cone = CallableTerrain(lambda x, y: slope * (np.hypot(x, y) - 3.0),
-                           lambda x, y: (slope * x / np.hypot(x, y), slope * y / np.hypot(x, y)))
+    np.testing.assert_allclose(
+        tilted.angular_rate(ends)[0], flat.angular_rate(ends)[0], atol=1e-4
+    )
+    cone = CallableTerrain(
+        lambda x, y: slope * (np.hypot(x, y) - 3.0),
+        lambda x, y: (slope * x / np.hypot(x, y), slope * y / np.hypot(x, y)),
+    )
     banked = circle_path(3.0, terrain=cone)
     Omega, _ = banked.angular_rate(np.array([5.0]))
     # A horizontal circle of radius R: the frame turns about the vertical at 1/R.
     np.testing.assert_allclose(Omega[0], [0, 0, 1 / 3.0], atol=1e-6)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(waypoints=[[0, 0]]), "at least 2 waypoints"),
-    (dict(waypoints=[[0, 0], [1, 1], [1, 1]]), "repeated"),
-    (dict(waypoints=[[0, 0], [np.nan, 1]]), "finite"),
-    (dict(waypoints=[0, 1, 2]), "(n, 2)"),
-    (dict(waypoints=[[0, 0], [1, 0]], end_curvature="sharp"), "end_curvature"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(waypoints=[[0, 0]]), "at least 2 waypoints"),
+        (dict(waypoints=[[0, 0], [1, 1], [1, 1]]), "repeated"),
+        (dict(waypoints=[[0, 0], [np.nan, 1]]), "finite"),
+        (dict(waypoints=[0, 1, 2]), "(n, 2)"),
+        (dict(waypoints=[[0, 0], [1, 0]], end_curvature="sharp"), "end_curvature"),
+    ],
+)
 def test_bad_paths(kwargs, message):
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(
+        ValueError, match=message.replace("(", r"\(").replace(")", r"\)")
+    ):
         Path(**kwargs)
 
 
 def test_scalar_point_matches_vectorised():
-    for dut in (Path([[0, 0], [3, 2], [6, -1], [9, 0]]),
-                Path([[0, 0], [3, 2], [6, -1], [9, 0]], terrain=PlaneTerrain(0.1, 0.05),
-                     theta_offset=0.3)):
+    for dut in (
+        Path([[0, 0], [3, 2], [6, -1], [9, 0]]),
+        Path(
+            [[0, 0], [3, 2], [6, -1], [9, 0]],
+            terrain=PlaneTerrain(0.1, 0.05),
+            theta_offset=0.3,
+        ),
+    ):
         for s in [-0.3, 0.0, 1.234, 5.0, dut.length, dut.length + 0.5]:
             q = dut.point(s)
             p, t = dut.position(s), dut.tangent(s)
-            expected = [p[0], p[1], p[2], t[0], t[1], dut.theta(s), dut.f(s), dut.f_prime(s),
-                        dut.z_prime(s)]
+            expected = [
+                p[0],
+                p[1],
+                p[2],
+                t[0],
+                t[1],
+                dut.theta(s),
+                dut.f(s),
+                dut.f_prime(s),
+                dut.z_prime(s),
+            ]
             # Both evaluate the same polynomial pieces: agreement to rounding.
-            np.testing.assert_allclose(list(q), np.array(expected, float), rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(
+                list(q), np.array(expected, float), rtol=1e-9, atol=1e-12
+            )

@@ -1,16 +1,15 @@
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
-from pfs_drake.allocation import AllocationProgram
-from pfs_drake.dynamics import path_acceleration
-from pfs_drake.offline import plan_offline
-from pfs_drake.path import Path
-from pfs_drake.saturation import BandLimits, BandSaturation, FrictionLimits
-from pfs_drake.scenario import load_scenario
-
 from conftest import circle_path, make_robot
+from scipy.integrate import solve_ivp
 from test_scenario import CASE_STUDY
+
+from pfs_drake.control.allocation import AllocationProgram
+from pfs_drake.control.saturation import BandLimits, BandSaturation, FrictionLimits
+from pfs_drake.model.dynamics import path_acceleration
+from pfs_drake.model.path import Path
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.scenario import load_scenario
 
 # Clarabel solves the friction-limit SOCP to ~1e-8 relative (measured error
 # of the closed forms below: <= 6e-8 N on 60-140 N).
@@ -26,8 +25,11 @@ def _eval(dut, u_cmd, s, v):
     context = dut.CreateDefaultContext()
     dut.GetInputPort("u_cmd").FixValue(context, [u_cmd])
     dut.GetInputPort("state").FixValue(context, [s, v, 0.0])
-    return (dut.GetOutputPort("u").Eval(context)[0], dut.GetOutputPort("limits").Eval(context),
-            dut.GetOutputPort("saturated").Eval(context)[0])
+    return (
+        dut.GetOutputPort("u").Eval(context)[0],
+        dut.GetOutputPort("limits").Eval(context),
+        dut.GetOutputPort("saturated").Eval(context)[0],
+    )
 
 
 def test_far_below_edge_only_actuator_range(offline):
@@ -50,11 +52,16 @@ def test_edge_input_rides_the_edge(offline):
     v0 = limits.band_at(s0)[1]
 
     def rhs(t, x):
-        return [x[1], path_acceleration(path, robot, x[0], x[1], limits.edge_inputs(x[0])[1])]
+        return [
+            x[1],
+            path_acceleration(path, robot, x[0], x[1], limits.edge_inputs(x[0])[1]),
+        ]
 
     stop = lambda t, x: x[0] - s1
     stop.terminal = True
-    sol = solve_ivp(rhs, [0, 10], [s0, v0], events=stop, max_step=0.01, rtol=1e-9, atol=1e-9)
+    sol = solve_ivp(
+        rhs, [0, 10], [s0, v0], events=stop, max_step=0.01, rtol=1e-9, atol=1e-9
+    )
     v_max = np.array([limits.band_at(s)[1] for s in sol.y[0]])
     # The band is piecewise linear in sigma on a 14.6 mm grid while M, a vary
     # inside an interval: the ride error is second order in the grid step.
@@ -62,7 +69,9 @@ def test_edge_input_rides_the_edge(offline):
 
 
 def test_near_edge_applies_edge_input(offline):
-    dut = BandSaturation(BandLimits(offline.path, offline.robot, offline.band, margin=0.05))
+    dut = BandSaturation(
+        BandLimits(offline.path, offline.robot, offline.band, margin=0.05)
+    )
     s = 7.0
     _, v_max = dut.band_limits.band_at(s)
     e_min, e_max = dut.band_limits.edge_inputs(s)
@@ -72,7 +81,9 @@ def test_near_edge_applies_edge_input(offline):
 
 def test_paper_reading_forbids_braking_with_zero_v_min(offline):
     # v_f = 0 makes v_min = 0 and u_edge_min = m g z' = 0 on flat ground.
-    dut = BandSaturation(BandLimits(offline.path, offline.robot, offline.band, mode="paper"))
+    dut = BandSaturation(
+        BandLimits(offline.path, offline.robot, offline.band, mode="paper")
+    )
     u, limits, _ = _eval(dut, -30.0, 7.0, 1.0)
     assert u == pytest.approx(0.0, abs=1e-9)
     assert limits[0] == pytest.approx(0.0, abs=1e-9)
@@ -110,8 +121,9 @@ def test_friction_limits_straight_closed_form(cog_height, friction):
     eta_m_g = friction * robot.mass * robot.gravity
     expected = (-min(robot.U2, eta_m_g), min(robot.U1, eta_m_g))
     for v in (0.0, 1.0, 3.0):
-        np.testing.assert_allclose(dut.limits(5.0, v), expected, rtol=FRICTION_RTOL,
-                                   err_msg=f"v = {v}")
+        np.testing.assert_allclose(
+            dut.limits(5.0, v), expected, rtol=FRICTION_RTOL, err_msg=f"v = {v}"
+        )
 
 
 def test_friction_limits_are_where_the_allocation_margin_vanishes():
@@ -143,14 +155,16 @@ def test_friction_limits_undefined_beyond_the_maximum_velocity():
 def test_friction_mode_clamps_to_what_friction_allows(offline):
     # Far below the band edge near_edge leaves [-U2, U1]; friction mode cuts
     # the command to the friction limits at the sampled state.
-    dut = BandSaturation(BandLimits(offline.path, offline.robot, offline.band, mode="friction"))
+    dut = BandSaturation(
+        BandLimits(offline.path, offline.robot, offline.band, mode="friction")
+    )
     friction = FrictionLimits(offline.path, offline.robot)
     for s in (1.0, 7.0, 12.0):
         v = 0.5 * dut.band_limits.band_at(s)[1]
         f_lo, f_hi = friction.limits(s, v)
         u, limits, sat = _eval(dut, 500.0, s, v)
         assert u == pytest.approx(min(140.0, f_hi), rel=1e-9) and sat == 1.0
-        assert u < 140.0   # the paper's U1 exceeds what friction gives
+        assert u < 140.0  # the paper's U1 exceeds what friction gives
         u, _, _ = _eval(dut, -500.0, s, v)
         assert u == pytest.approx(max(-60.0, f_lo), rel=1e-9)
 
@@ -178,8 +192,12 @@ def test_friction_mode_limits_stay_within_friction(offline, rng):
             continue
         assert f_lo - 1e-9 <= lo <= hi <= f_hi + 1e-9, (s, v)
         if max(b_lo, f_lo) <= min(b_hi, f_hi):
-            np.testing.assert_allclose([lo, hi], [max(b_lo, f_lo), min(b_hi, f_hi)],
-                                       atol=1e-9, err_msg=f"s = {s}, v = {v}")
+            np.testing.assert_allclose(
+                [lo, hi],
+                [max(b_lo, f_lo), min(b_hi, f_hi)],
+                atol=1e-9,
+                err_msg=f"s = {s}, v = {v}",
+            )
 
 
 @pytest.mark.parametrize("mode", ["near_edge", "paper"])

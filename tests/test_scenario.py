@@ -5,8 +5,9 @@ import pytest
 
 from pfs_drake.scenario import ScenarioError, load_scenario
 
-CASE_STUDY = os.path.join(os.path.dirname(__file__), "..", "diagrams", "scenarios",
-                          "kyriakopoulos1993.yaml")
+CASE_STUDY = os.path.join(
+    os.path.dirname(__file__), "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml"
+)
 
 
 def _write(tmp_path, text):
@@ -34,62 +35,122 @@ def test_case_study_loads():
     np.testing.assert_allclose(dut.obstacles[0].acceleration, [0.094, -0.041])
 
 
-@pytest.mark.parametrize("replace, by, message", [
-    ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
-    ("  mass: 60.0", "  mass: heavy", "wrong type for 'robot.mass'"),
-    ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"unknown key\(s\) robot.colour"),
-    ("    - {position: [0.20, 0.12]}", "    - {position: [0.20, 0.12], size: 1}",
-     r"unknown key\(s\) robot.wheels\[0\].size"),
-    ("    - {position: [0.20, 0.12]}", "    - {position: [0.20, oops]}",
-     r"wrong type for 'robot.wheels\[0\].position\[1\]'"),
-    ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
-     "  waypoints: [[0.5, 0.5]]", "at least 2 waypoints"),
-    ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
-     "  waypoints: [[0.5, 0.5], [2.9, 2.3], [2.9, 2.3], [12.51, 7.71]]", "repeated"),
-    ("    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
-     "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]",
-     r"obstacles\[0\].footprint: non-convex"),
-    ("  grid_points: 1000", "  grid_points: 3", "plan.grid_points"),
-    ("  skid_solver: clarabel", "  skid_solver: mosek", "plan.skid_solver"),
-    ("  integrator: runge_kutta3", "  integrator: rk99", "simulator.integrator"),
-    ("  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
-     "  waypoints: [[0.5, 0.5], [2.9], [5.3, 5.3]]", "path.waypoints must be a list of"),
-    ("  alarm_mode: paper", "  alarm_mode: eager", "controller.alarm_mode"),
-    ("  lambda_alarm: 4.0", "  lambda_alarm: -1.0", "controller.lambda_alarm"),
-    ("  sigma_xy: 0.02", "  sigma_xy: -0.02", "sensor.sigma_xy"),
-    ("  saturation: near_edge", "  saturation: grip", "controller.saturation"),
-    ("  allocation_formulation: socp", "  allocation_formulation: qp",
-     "controller.allocation_formulation"),
-    ("  allocation_formulation: socp",
-     "  allocation_formulation: socp\n  allocation_solver: ipopt", "controller.allocation_solver"),
-    ("  allocation_formulation: socp",
-     "  allocation_formulation: none\n  allocation_solver: snopt", "controller.allocation_solver"),
-    ("  allocation_period: 0.01", "  allocation_period: -0.01", "controller.allocation_period"),
-    ("  allocation_period: 0.01", "  allocation_period: 0.005", "controller.allocation_period"),
-    ("  allocation_period: 0.01", "  allocation_period: 0.025", "controller.allocation_period"),
-    ("  allocation_period: 0.01", "  allocation_period: fast",
-     "wrong type for 'controller.allocation_period'"),
-])
+@pytest.mark.parametrize(
+    "replace, by, message",
+    [
+        ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
+        ("  mass: 60.0", "  mass: heavy", "wrong type for 'robot.mass'"),
+        (
+            "  friction: 0.12",
+            "  friction: 0.12\n  colour: red",
+            r"unknown key\(s\) robot.colour",
+        ),
+        (
+            "    - {position: [0.20, 0.12]}",
+            "    - {position: [0.20, 0.12], size: 1}",
+            r"unknown key\(s\) robot.wheels\[0\].size",
+        ),
+        (
+            "    - {position: [0.20, 0.12]}",
+            "    - {position: [0.20, oops]}",
+            r"wrong type for 'robot.wheels\[0\].position\[1\]'",
+        ),
+        (
+            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            "  waypoints: [[0.5, 0.5]]",
+            "at least 2 waypoints",
+        ),
+        (
+            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [2.9, 2.3], [12.51, 7.71]]",
+            "repeated",
+        ),
+        (
+            "    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
+            "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]",
+            r"obstacles\[0\].footprint: non-convex",
+        ),
+        ("  grid_points: 1000", "  grid_points: 3", "plan.grid_points"),
+        ("  skid_solver: clarabel", "  skid_solver: mosek", "plan.skid_solver"),
+        ("  integrator: runge_kutta3", "  integrator: rk99", "simulator.integrator"),
+        (
+            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            "  waypoints: [[0.5, 0.5], [2.9], [5.3, 5.3]]",
+            "path.waypoints must be a list of",
+        ),
+        ("  alarm_mode: paper", "  alarm_mode: eager", "controller.alarm_mode"),
+        ("  lambda_alarm: 4.0", "  lambda_alarm: -1.0", "controller.lambda_alarm"),
+        ("  sigma_xy: 0.02", "  sigma_xy: -0.02", "sensor.sigma_xy"),
+        ("  saturation: near_edge", "  saturation: grip", "controller.saturation"),
+        (
+            "  allocation_formulation: socp",
+            "  allocation_formulation: qp",
+            "controller.allocation_formulation",
+        ),
+        (
+            "  allocation_formulation: socp",
+            "  allocation_formulation: socp\n  allocation_solver: ipopt",
+            "controller.allocation_solver",
+        ),
+        (
+            "  allocation_formulation: socp",
+            "  allocation_formulation: none\n  allocation_solver: snopt",
+            "controller.allocation_solver",
+        ),
+        (
+            "  allocation_period: 0.01",
+            "  allocation_period: -0.01",
+            "controller.allocation_period",
+        ),
+        (
+            "  allocation_period: 0.01",
+            "  allocation_period: 0.005",
+            "controller.allocation_period",
+        ),
+        (
+            "  allocation_period: 0.01",
+            "  allocation_period: 0.025",
+            "controller.allocation_period",
+        ),
+        (
+            "  allocation_period: 0.01",
+            "  allocation_period: fast",
+            "wrong type for 'controller.allocation_period'",
+        ),
+    ],
+)
 def test_bad_scenarios_name_the_field(tmp_path, replace, by, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(_write(tmp_path, _case_study_with(replace, by)))
 
 
-@pytest.mark.parametrize("lines, period, formulation, solver", [
-    ("  allocation_formulation: socp", None, "socp", None),
-    ("  allocation_period: 0.03\n  allocation_formulation: nlp\n  allocation_solver: ipopt",
-     0.03, "nlp", "ipopt"),
-    ("  allocation_formulation: none", None, "none", None),
-])
+@pytest.mark.parametrize(
+    "lines, period, formulation, solver",
+    [
+        ("  allocation_formulation: socp", None, "socp", None),
+        (
+            "  allocation_period: 0.03\n  allocation_formulation: nlp\n  allocation_solver: ipopt",
+            0.03,
+            "nlp",
+            "ipopt",
+        ),
+        ("  allocation_formulation: none", None, "none", None),
+    ],
+)
 def test_allocation_options_load(tmp_path, lines, period, formulation, solver):
     from pfs_drake.scenario import allocation_period
 
     text = _case_study_with("  saturation: near_edge", "  saturation: friction")
-    text = _case_study_with_text(text, "  allocation_formulation: socp\n  allocation_period: 0.01",
-                                 lines)
+    text = _case_study_with_text(
+        text, "  allocation_formulation: socp\n  allocation_period: 0.01", lines
+    )
     dut = load_scenario(_write(tmp_path, text)).controller
-    assert (dut.saturation, dut.allocation_period, dut.allocation_formulation,
-            dut.allocation_solver) == ("friction", period, formulation, solver)
+    assert (
+        dut.saturation,
+        dut.allocation_period,
+        dut.allocation_formulation,
+        dut.allocation_solver,
+    ) == ("friction", period, formulation, solver)
     assert allocation_period(dut) == (period or dut.period)
 
 

@@ -1,0 +1,1 @@
+"""The `pfs-drake` command line, its output folders and figures."""

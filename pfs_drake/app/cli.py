@@ -1,0 +1,421 @@
+"""The `pfs-drake` command line.
+
+    pfs-drake profile SCENARIO --out DIR    off-line stage: v_skid, band, nominal plan
+    pfs-drake simulate SCENARIO [--controller pfs|nominal] --out DIR
+                                            the PFS diagram in Drake's Simulator
+    pfs-drake verify SCENARIO --out DIR     the paper's Lyapunov claims, checked
+                                            numerically (exit 1 when one fails)
+
+Exit codes: 0 success, 2 bad input (nothing is written to DIR), 1 other failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+from importlib import metadata
+
+import numpy as np
+
+PROFILE_COLUMNS = [
+    "s",
+    "x",
+    "y",
+    "z",
+    "heading",
+    "curvature",
+    "f",
+    "M",
+    "a",
+    "v_skid",
+    "v_max",
+    "v_min",
+    "v_nominal",
+    "t_nominal",
+]
+
+
+def versions() -> dict:
+    """Versions of this package, Python and the numerical dependencies."""
+    out = {"python": platform.python_version()}
+    for dist in ("pfs-drake", "drake", "numpy", "scipy", "matplotlib"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def write_csv(filename: str, columns: list[str], rows: np.ndarray) -> None:
+    """Write `rows` (n, len(columns)) with a header, full float precision."""
+    with open(filename, "w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([repr(float(v)) for v in row])
+
+
+class OutputDir:
+    """Write into a temporary sibling folder; publish into `out` only on success,
+    so a failed run leaves no half-written output behind."""
+
+    def __init__(self, out: str):
+        self.out = os.path.abspath(out)
+        parent = os.path.dirname(self.out)
+        os.makedirs(parent, exist_ok=True)
+        self.tmp = tempfile.mkdtemp(prefix=".pfs-drake-", dir=parent)
+
+    def path(self, *parts: str) -> str:
+        """A file path inside the staging folder (its folders are created)."""
+        p = os.path.join(self.tmp, *parts)
+        os.makedirs(os.path.dirname(p), exist_ok=True)
+        return p
+
+    def publish(self) -> None:
+        """Move every staged file into `out` (replacing same-named files)."""
+        for root, _, files in os.walk(self.tmp):
+            rel = os.path.relpath(root, self.tmp)
+            target = os.path.normpath(os.path.join(self.out, rel))
+            os.makedirs(target, exist_ok=True)
+            for name in files:
+                os.replace(os.path.join(root, name), os.path.join(target, name))
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def discard(self) -> None:
+        """Delete the staging folder; `out` is left as it was."""
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def __enter__(self) -> OutputDir:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        # Publish only what a run finished writing; anything else is dropped.
+        if exc_type is None:
+            self.publish()
+        else:
+            self.discard()
+
+
+def profile_rows(offline) -> np.ndarray:
+    """The rows of profiles.csv for an `OfflinePlan`, columns `PROFILE_COLUMNS`."""
+    path, profile, band, nominal = (
+        offline.path,
+        offline.profile,
+        offline.band,
+        offline.nominal,
+    )
+    s = profile.s
+    p = path.position(s)
+    return np.column_stack(
+        [
+            s,
+            p[:, 0],
+            p[:, 1],
+            p[:, 2],
+            path.heading(s),
+            path.curvature(s),
+            path.f(s),
+            profile.M,
+            profile.a,
+            profile.v_skid,
+            band.v_max,
+            band.v_min,
+            nominal.v_of_s(s),
+            nominal.t_of_s(s),
+        ]
+    )
+
+
+def write_profile_outputs(out: OutputDir, scenario, offline) -> dict:
+    """profiles.csv, the profile part of the summary, and the two figures."""
+    from pfs_drake.app import plots
+    from pfs_drake.scenario import build_obstacles
+
+    write_csv(out.path("profiles.csv"), PROFILE_COLUMNS, profile_rows(offline))
+    obstacles = build_obstacles(scenario)
+    figures = os.path.dirname(out.path("figures", "x"))
+    plots.save(
+        plots.path_figure(
+            offline, obstacles, f"{scenario.name}: path and nominal motion"
+        ),
+        figures,
+        "path",
+    )
+    plots.save(
+        plots.velocity_band_figure(offline, f"{scenario.name}: feasible velocity band"),
+        figures,
+        "velocity_band",
+    )
+    cap = offline.band.cap_active
+    return {
+        "scenario": scenario.name,
+        "path_length": offline.path.length,
+        "time_optimal_final_time": offline.optimal.final_time,
+        "nominal_final_time": offline.nominal.final_time,
+        "grid_points": int(len(offline.profile.s)),
+        "v_skid_min": float(offline.profile.v_skid.min()),
+        "v_skid_binds_in_time_optimal": bool(
+            np.any(
+                np.isclose(offline.optimal.v_grid, offline.profile.v_skid, rtol=1e-9)
+                & (offline.profile.v_skid < offline.robot.top_speed)
+            )
+        ),
+        "skid_cap_active_points": int(np.count_nonzero(cap)),
+        "skid_profile_time_s": offline.skid_time_s,
+        "U1": offline.robot.U1,
+        "U2": offline.robot.U2,
+        "versions": versions(),
+    }
+
+
+def load_and_plan(args, command: str):
+    """(scenario, offline plan) of `args.scenario`, or None after printing one
+    error line for bad input (the caller then exits with code 2)."""
+    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        return scenario, plan_offline(scenario)
+    except (ScenarioError, ValueError) as e:
+        print(f"pfs-drake {command}: error: {e}", file=sys.stderr)
+        return None
+
+
+def cmd_profile(args) -> int:
+    """`pfs-drake profile`: the off-line stage; returns the exit code."""
+    loaded = load_and_plan(args, "profile")
+    if loaded is None:
+        return 2
+    scenario, offline = loaded
+    with OutputDir(args.out) as out:
+        summary = write_profile_outputs(out, scenario, offline)
+        with open(out.path("summary.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+    print(
+        f"{scenario.name}: path length {summary['path_length']:.3f} m, "
+        f"T_opt {summary['time_optimal_final_time']:.4f} s, nominal T "
+        f"{summary['nominal_final_time']:.4f} s, v_skid profile "
+        f"{summary['skid_profile_time_s'] * 1e3:.1f} ms for {summary['grid_points']} points"
+    )
+    print(
+        f"wrote {args.out}/profiles.csv, summary.json, figures/path.png, "
+        "figures/velocity_band.png"
+    )
+    return 0
+
+
+def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
+    """diagram.dot, and diagram.svg if Graphviz's `dot` is installed; returns a
+    note when it is not (said once per run)."""
+    import subprocess
+
+    dot_file = out.path("diagram.dot")
+    with open(dot_file, "w", encoding="utf-8") as f:
+        f.write(diagram.GetGraphvizString(max_depth=1))
+    dot = shutil.which("dot")
+    if dot is None:
+        return (
+            "note: Graphviz 'dot' is not installed (Debian package 'graphviz'); "
+            "wrote diagram.dot only"
+        )
+    subprocess.run([dot, "-Tsvg", dot_file, "-o", out.path("diagram.svg")], check=True)
+    return None
+
+
+def cmd_simulate(args) -> int:
+    """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
+    from pfs_drake.app import plots
+    from pfs_drake.scenario import build_obstacles
+    from pfs_drake.sim.simulate import simulate
+
+    loaded = load_and_plan(args, "simulate")
+    if loaded is None:
+        return 2
+    scenario, offline = loaded
+    result = simulate(scenario, controller=args.controller, offline=offline)
+    with OutputDir(args.out) as out:
+        write_csv(out.path("log.csv"), result.columns, result.log)
+        profile_summary = write_profile_outputs(out, scenario, offline)
+        summary = dict(result.summary)
+        summary["versions"] = versions()
+        summary["profile"] = {
+            k: v for k, v in profile_summary.items() if k != "versions"
+        }
+        with open(out.path("summary.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+        note = write_diagram_graphviz(out, result.diagram)
+        obstacles = build_obstacles(scenario)
+        figures = os.path.dirname(out.path("figures", "x"))
+        name = f"{scenario.name} ({args.controller})"
+        plots.save(
+            plots.fig7(result, obstacles, f"{name}: paths and footprints (Fig. 7)"),
+            figures,
+            "fig7_paths",
+        )
+        plots.save(
+            plots.fig8(result, f"{name}: velocity profile (Fig. 8)"),
+            figures,
+            "fig8_velocity",
+        )
+        plots.save(
+            plots.fig9(result, f"{name}: time functions (Fig. 9)"), figures, "fig9_time"
+        )
+        plots.save(
+            plots.traces(result, f"{name}: distance, alarm, input, Lyapunov function"),
+            figures,
+            "traces",
+        )
+        plots.save(
+            plots.wheels(
+                result,
+                f"{name}: wheel forces and friction margins\n"
+                f"({scenario.controller.allocation_formulation} allocation, "
+                f"{scenario.controller.saturation} saturation)",
+            ),
+            figures,
+            "wheels",
+        )
+    if note:
+        print(note)
+    s = result.summary
+    print(
+        f"{scenario.name} [{args.controller}]: arrived={s['arrived']} at "
+        f"{s['final_time']:.4f} s (nominal {s['nominal_final_time']:.4f} s), "
+        f"collided={s['collided']}, min distance {s['min_distance']:.4f} m, "
+        f"alarm ticks {s['alarm_ticks']}, saturated ticks {s['saturated_ticks']}, "
+        f"wall {s['sim_wall_time_s']:.2f} s"
+    )
+    print(
+        f"wrote {args.out}/log.csv, profiles.csv, summary.json, diagram.dot, figures/"
+    )
+    return 0
+
+
+def cmd_verify(args) -> int:
+    """`pfs-drake verify`: the Lyapunov checks; returns the exit code (0, 1 or 2)."""
+    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import ScenarioError, load_scenario
+    from pfs_drake.verification import lyapunov
+
+    try:
+        scenario = load_scenario(args.scenario)
+        options = lyapunov.VerifyOptions(
+            map_time=args.map_time,
+            chatter_rate=args.chatter_rate,
+            strict=args.strict,
+            stationary_duration=args.stationary_duration,
+        )
+        if args.map_time is not None and args.map_time > scenario.simulator.time_limit:
+            raise ValueError(
+                f"--map-time {args.map_time} s is after simulator.time_limit = "
+                f"{scenario.simulator.time_limit} s"
+            )
+        offline = plan_offline(scenario)
+        # A map time inside the time limit but after the arrival is found
+        # only by the run: still a bad input, and still nothing is written.
+        report = lyapunov.verify(scenario, offline, options)
+    except (ScenarioError, ValueError) as e:
+        print(f"pfs-drake verify: error: {e}", file=sys.stderr)
+        return 2
+    with OutputDir(args.out) as out:
+        doc = report.to_json()
+        doc["versions"] = versions()
+        with open(out.path("lyapunov.json"), "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=2)
+        for series in report.artifacts.get("series", []):
+            name = (
+                "pfs" if series.record.label.endswith("diagram") else "forced_alarming"
+            )
+            write_csv(
+                out.path(f"derivatives_{name}.csv"),
+                lyapunov.TICK_COLUMNS,
+                lyapunov.tick_table(series),
+            )
+        lyapunov.write_figures(report, os.path.dirname(out.path("figures", "x")))
+    print(lyapunov.format_summary(report))
+    print(f"wrote {args.out}/lyapunov.json, derivatives_*.csv, figures/")
+    return 0 if report.status == lyapunov.PASS else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `pfs-drake` command and its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="pfs-drake",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser(
+        "profile", help="off-line stage: skid bound, velocity band, nominal plan"
+    )
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_profile)
+    p = sub.add_parser(
+        "simulate", help="simulate the PFS diagram (or the nominal baseline)"
+    )
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument(
+        "--controller",
+        choices=["pfs", "nominal"],
+        default="pfs",
+        help="pfs: switch on the alarm; nominal: tracking law only (baseline)",
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser(
+        "verify",
+        help="check the paper's Lyapunov claims numerically "
+        "(exit 0: all hold, 1: one fails, 2: bad input)",
+    )
+    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--map-time",
+        type=float,
+        default=None,
+        help="time of the frozen obstacle pose for the decrease maps [s] "
+        "(default: the alarming tick nearest the obstacle)",
+    )
+    p.add_argument(
+        "--chatter-rate",
+        type=float,
+        default=5.0,
+        help="more mode switches than this in any 1 s window is chattering [1/s]",
+    )
+    p.add_argument(
+        "--stationary-duration",
+        type=float,
+        default=40.0,
+        help="length of the stationary-obstacle runs [s]",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="also fail when the derived decrease conditions do not cover "
+        "every alarming state of the run",
+    )
+    p.set_defaults(func=cmd_verify)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the `pfs-drake` console script."""
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+def console_main() -> None:
+    """Console-script wrapper: exit with `main`'s code."""
+    sys.exit(main())

@@ -1,0 +1,853 @@
+"""Inverse dynamics: allocate the generalized force u to the wheels (spec 3.6, (81)-(82)).
+
+Given the path state (s, v) and the applied generalized force u (after the
+saturation (80)), find the wheel friction forces f_i (in the contact plane)
+and normal forces F_i that realise the motion, respect the actuators, and keep
+every wheel as far from sliding as possible.
+
+Constraints (shared by both formulations, built once per (path, robot))
+-----------------------------------------------------------------------
+* The full Newton-Euler balance (11)-(12) exactly as the skid program writes
+  it, `bounds.ContactModel.balance(s)`:
+  `A_f X + A_sigma sigma + A_sdd sdd = b`, with sigma = v^2 and the path
+  acceleration sdd, X = [f_1t, f_1j, ..., f_nt, f_nj, F_1, ..., F_n] [N].
+* Actuator bounds (15) `-Ubar2 <= u_i = f_i . e_i <= Ubar1` (0 for undriven
+  wheels), e_i the rolling direction (`ContactModel.actuator_rows`).
+* F_i >= 0 (14).
+* The generalized-force constraint (23), `sum_i u_i sin(phi_i) = u`, written
+  exactly as below.
+
+What "sin(phi_i)" is here: the generalized force of the contact forces
+-----------------------------------------------------------------------
+The robot is one rigid body whose contact point i moves with velocity
+`v w_i`, `w_i = t + Omega x rho_i` (`kinematics.contact_velocities`, A.1). The
+power of the contact forces is `sum_i (f_i + F_i k) . w_i v`, so their
+generalized force along the path (the u of the Lagrangian model (21)) is
+
+    u = g(s)^T X = sum_i (f_i + F_i k) . w_i.                               (23')
+
+For a steered wheel rolling ideally, e_i = w_i / |w_i|, so f_i . w_i =
+|w_i| u_i: the lateral friction does no work and (23') reads
+`sum_i c_i u_i = u` with **c_i = e_i . w_i = |w_i|, the wheel's contact speed
+per unit path speed**. That is what the paper's sin(phi_i) stands for in this
+model. It is not bounded by 1: on a left turn the outer wheels move faster
+than the path point (c_i = sqrt((1 - f y_i)^2 + (f x_i)^2) on flat ground),
+so the paper's U1 = c_1 n_w Ubar1 (25) is only an approximation of the largest
+producible u (slightly exceeded on curves). The paper's reading, the
+projection e_i . t of the rolling direction on the tangent, is c_i for a
+wheel at G (rho_i = 0). A fixed wheel whose axis does not pass through the
+instantaneous centre also does work through its side force (side slip), and
+on terrain the normal forces do work when the body pitches or rolls; both are
+included in (23') because g is formed from the balance itself (below), and
+neither is in the sum over c_i u_i.
+
+(23') is implied by the balance, up to the acceleration
+---------------------------------------------------------
+g is a fixed linear combination of the balance rows: with the row weights
+lambda = [t; Omega] (t-component of the force balance (11), Omega-component
+of the moment balance (12)), `lambda^T A_f = g^T` because each column of A_f
+is [axis; rho_i x axis] and `t . axis + Omega . (rho_i x axis) = axis . w_i`.
+The same combination of the inertial terms gives
+`lambda^T A_sdd = -(m + Omega^T J Omega)`, `lambda^T A_sigma = -Omega^T J Omega'`
+(t . r'' = 0 and Omega . (Omega x J Omega) = 0), `lambda^T b = m g z'`. So the
+balance implies
+
+    g^T X = M_NE(s) sdd + a_NE(s) sigma + m g z'(s),
+    M_NE = m + Omega^T J Omega,   a_NE = Omega^T J Omega'.
+
+On flat ground Omega = f k and k^T J k = I_zz, so M_NE = m + I_zz f^2 = M(s)
+and a_NE = I_zz f f' = a(s): this *is* the path dynamics (21). Hence:
+
+* if sdd is fixed to the path dynamics' vdot = (u - a v^2 - m g z')/M, the
+  constraint (23') is redundant (implied by the balance) but harmless; it is
+  kept (`solve(..., vdot=...)`, tested to give the same optimum), and a vdot
+  that disagrees with u makes the program infeasible, which is reported. On
+  terrain, where (21) and the balance differ slightly, a vdot from (21) can
+  therefore be infeasible: use the default there;
+* by default sdd is left free and (23') determines it: the program then
+  finds the acceleration the wheel forces produce under u by the Newton-Euler
+  model itself, which on flat ground equals (21)'s vdot (tested) and on
+  terrain differs only by what (21) neglects (pitch and roll rates in
+  Omega). The program's sdd is reported (`AllocationResult.sdd`) next to
+  (21)'s (`AllocationResult.vdot_path`).
+
+In the default mode the seven equality rows are linearly independent (the
+sdd column separates (23') from the balance combination), which suits
+interior-point solvers; with a given vdot they are not, which Clarabel,
+SNOPT and IPOPT tolerate.
+
+Objectives and margins
+----------------------
+* "nlp", the paper's program (82): `max w  s.t.  w <= eta^2 F_i^2 - |f_i|^2`
+  for every wheel. The constraint is a difference of convex quadratics (a
+  nonconvex program), solved by SNOPT (default) or IPOPT, warm-started from
+  the previous call's solution. Its margin, eta^2 F_i^2 - |f_i|^2, is in N^2.
+  Where the margins are non-negative the wheelwise functions are
+  quasi-concave (their superlevel sets {eta F_i >= sqrt(|f_i|^2 + w)} are
+  convex), so a local optimum with w >= 0 is global. Local optima with w < 0
+  exist, though, even when the global optimum is positive (seen when warm
+  starting from a skidding tick's load distribution): a warm-started solve
+  that ends negative is therefore repeated from the static guess and the
+  better result kept (`retry_cold`). For genuinely negative optima the
+  result is a local optimum.
+* "socp", the convex surrogate: `max t  s.t.  |f_i| + t <= eta F_i`, i.e.
+  [eta F_i - t, f_i] in a Lorentz cone, solved by Clarabel. Its margin,
+  eta F_i - |f_i|, is in N: the spare friction force before wheel i slides.
+
+The two margins have the same sign (eta^2 F^2 - |f|^2 = (eta F - |f|)(eta F +
+|f|) with F >= 0), but different optima: equal squared margins mean smaller
+force margins on heavily loaded wheels (the factor eta F + |f| is larger
+there), so the NLP spreads the load more evenly, while the SOCP tends to leave
+lightly loaded wheels idle. Both measures are reported for both solutions. The margin is
+**not** constrained to be non-negative: a negative optimum means that no
+allocation can realise u without some wheel sliding; it is returned, with
+`skids = True`, instead of failing. Such an allocation is a diagnostic, not
+a realisable force set: a negative margin lets a wheel carry friction in
+excess of eta F_i (even with F_i = 0), so read it as "the least violation in
+this measure".
+
+Two properties of (81) worth knowing when reading the numbers. (i) With four
+wheels on a rigid chassis the normal forces are statically indeterminate (for
+four wheels at the corners of a rectangle one "warp" mode, F_FL - F_FR - F_RL
++ F_RR, is free), and (81) treats them as decision variables, so the optimizer
+chooses the load distribution; it may load one diagonal pair heavily. (ii) The
+max-min optimum usually equalises the margins of all wheels and is then a
+face, not a point: a tiny least-effort cost on the friction forces, tie_break
+sum_i |f_i|^2 (`TIE_BREAK`), picks one point of it reproducibly, so symmetric
+problems get symmetric answers. Because the margins tie,
+`AllocationResult.closest_wheel` ranks wheels by friction utilisation |f_i| /
+(eta F_i) instead.
+
+Infeasibility
+-------------
+Both objectives are free variables, so a formulation is infeasible exactly
+when the linear constraints are: u (or the acceleration) beyond what any
+wheel forces within the actuator bounds can produce. Then the result has
+`feasible = False`, NaN forces, and the solver's result in `status` and
+`reason`; any other solver failure raises `AllocationError` naming the solver
+and its result. On a straight path the saturation's u = U1 = 4 Ubar1 (and
+-U2) is a single feasible point (every wheel at its bound): it is feasible,
+but a u interpolated a hair beyond it is not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.solvers import (
+    ClarabelSolver,
+    IpoptSolver,
+    MathematicalProgram,
+    QuadraticConstraint,
+    SnoptSolver,
+    SolutionResult,
+    SolverOptions,
+)
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pfs_drake.model.dynamics import PathState, path_acceleration
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
+from pfs_drake.offline.skid import ContactModel
+
+FORMULATIONS = ("nlp", "socp")
+_SOLVERS = {
+    "nlp": {"ipopt": IpoptSolver, "snopt": SnoptSolver},
+    "socp": {"clarabel": ClarabelSolver},
+}
+# SNOPT for the NLP: on the case-study plan (analysis/bench_allocation.py) it
+# is about 5x faster per call than IPOPT (IPOPT works with a limited-memory
+# Hessian through Drake), and IPOPT hit its 1000-iteration cap (~0.5 s) on a
+# few ticks where u is at the actuator limit and the feasible set is nearly a
+# point, where SNOPT did not fail. IPOPT stays selectable (`solver="ipopt"`)
+# and is tested too.
+_DEFAULT_SOLVER = {"nlp": "snopt", "socp": "clarabel"}
+# Public views for configuration checks (scenario.py).
+SOLVERS = {f: tuple(sorted(names)) for f, names in _SOLVERS.items()}
+DEFAULT_SOLVER = dict(_DEFAULT_SOLVER)
+# Results that mean "no wheel forces satisfy the linear constraints": reported.
+_INFEASIBLE = (
+    SolutionResult.kInfeasibleConstraints,
+    SolutionResult.kInfeasibleOrUnbounded,
+)
+
+
+# Default tie-breaking weights (see `AllocationProgram`). The max-min optimum
+# is often a face, not a point (statically indeterminate normal forces, and
+# equalised margins), and the solvers return different points of it depending
+# on redundancy and warm starts: a tiny least-effort cost picks one. Measured
+# on the case-study robot (l = 0.2 m, curved path): with 1e-5 the SOCP's
+# optimum t drops by at most ~6e-4 N (margins are ~1-15 N) and the point on
+# the face is pinned to ~4e-6 N (1e-6 left it free to ~1e-3 N); the NLP's w
+# drops by ~2e-8 N^2. The tests bound both.
+TIE_BREAK = {"socp": 1e-5, "nlp": 1e-5}
+
+
+class AllocationError(RuntimeError):
+    """An allocation program failed for a reason other than infeasibility."""
+
+
+@dataclass(frozen=True)
+class AllocationResult:
+    """One wheel-force allocation at a state (s, v) under a generalized force u.
+
+    Per-wheel arrays follow the order of `robot.wheels`; they are NaN when
+    `feasible` is False.
+
+    Attributes:
+        formulation: "nlp" (82) or "socp" (the convex surrogate).
+        solver: the solver's name ("ipopt", "snopt", "clarabel").
+        feasible: False when no wheel forces satisfy the balance, (15) and (23').
+        status: the solver's `SolutionResult` name, e.g. "kSolutionFound".
+        reason: empty when feasible, else why not (with the solver's result).
+        s: arc length [m]; v: speed [m/s]; u: generalized force [N].
+        sdd: the path acceleration in the balance [m/s^2] (the program's, or
+            the given vdot).
+        vdot_path: the path dynamics' (21) acceleration under u [m/s^2].
+        X: the solution in `ContactModel` layout [N] (for warm starts).
+        u_wheel: (n_w,) actuator forces u_i = f_i . e_i [N].
+        F: (n_w,) normal forces [N].
+        f: (n_w, 2) friction forces in the path frame's (t, j) axes [N].
+        gen_coeff: (n_w,) c_i, the coefficient of u_i in (23') (the paper's
+            sin phi_i): wheel contact speed per unit path speed [-].
+        margin_force: (n_w,) eta F_i - |f_i| [N] (the SOCP's measure).
+        margin_squared: (n_w,) eta^2 F_i^2 - |f_i|^2 [N^2] (the NLP's measure).
+        objective: the optimum of the formulation's own variable (w [N^2] or
+            t [N]); equals min of its margin up to solver tolerance and the
+            tie-breaking cost's bias.
+        eta: the friction coefficient used [-].
+        solves: solver calls made (2 when the NLP retried from the static
+            guess, see `AllocationProgram`).
+    """
+
+    formulation: str
+    solver: str
+    feasible: bool
+    status: str
+    reason: str
+    s: float
+    v: float
+    u: float
+    sdd: float
+    vdot_path: float
+    X: np.ndarray
+    u_wheel: np.ndarray
+    F: np.ndarray
+    f: np.ndarray
+    gen_coeff: np.ndarray
+    margin_force: np.ndarray
+    margin_squared: np.ndarray
+    objective: float
+    eta: float
+    solves: int = 1
+
+    @property
+    def margin(self) -> np.ndarray:
+        """(n_w,) the formulation's own margin: N^2 for "nlp", N for "socp"."""
+        return self.margin_squared if self.formulation == "nlp" else self.margin_force
+
+    @property
+    def margin_min(self) -> float:
+        """Smallest margin over the wheels in the formulation's measure (NaN if infeasible)."""
+        return float(np.min(self.margin)) if self.feasible else float("nan")
+
+    @property
+    def margin_force_min(self) -> float:
+        """min_i eta F_i - |f_i| [N] (NaN if infeasible)."""
+        return float(np.min(self.margin_force)) if self.feasible else float("nan")
+
+    @property
+    def margin_squared_min(self) -> float:
+        """min_i eta^2 F_i^2 - |f_i|^2 [N^2] (NaN if infeasible)."""
+        return float(np.min(self.margin_squared)) if self.feasible else float("nan")
+
+    @property
+    def closest_wheel(self) -> int:
+        """Index of the wheel closest to sliding (-1 if infeasible).
+
+        The wheel using the largest fraction of its friction cone,
+        |f_i| / (eta F_i). At a max-min optimum several wheels usually tie in
+        the formulation's margin (the optimum equalises them), so the raw
+        argmin of the margin is decided by rounding; the utilisation breaks
+        the tie physically (for equal spare force the lighter-loaded wheel is
+        nearer to sliding).
+        """
+        if not self.feasible:
+            return -1
+        return int(np.argmax(self.utilisation))
+
+    @property
+    def utilisation(self) -> np.ndarray:
+        """(n_w,) |f_i| / (eta F_i) [-]: 1 on the friction cone, > 1 sliding.
+
+        A wheel carrying no friction force counts 0 (also unloaded), one with
+        friction but no load inf (only at negative margins). Forces below
+        1e-5 N count as zero: the solvers' tolerances (~1e-8 relative on
+        forces of ~100 N) leave noise of that order.
+        """
+        eta_F, norm_f = self.eta * self.F, np.linalg.norm(self.f, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(eta_F > 1e-5, norm_f / eta_F, np.inf)
+        return np.where(norm_f < 1e-5, 0.0, ratio)
+
+    @property
+    def skids(self) -> bool:
+        """True when the optimum margin is negative: u makes some wheel slide."""
+        return bool(self.feasible and self.margin_min < 0.0)
+
+
+def generalized_force_row(
+    path: Path, robot: Robot, s: float, A_f: np.ndarray, A_sdd: np.ndarray
+) -> np.ndarray:
+    """g(s), (3 n_w,) [-], with g^T X the generalized force of the contact forces (23') [N].
+
+    Formed as the combination [t; Omega]^T A_f of the balance rows at s
+    (`A_f`, `A_sdd` from `ContactModel.balance(s)`), so that (23') and the
+    balance share one construction (see the module notes). t is read back
+    from the balance's inertial column, A_sdd[:3] = -m t, so that it is
+    exactly the balance's tangent. Shared with `saturation.FrictionLimits`,
+    which bounds g^T X over the friction-feasible wheel forces.
+    """
+    t = -A_sdd[:3] / robot.mass
+    Omega, _ = path.angular_rate(s)
+    return t @ A_f[:3] + Omega @ A_f[3:]
+
+
+class AllocationProgram:
+    """The wheel-force allocation (81)-(82), one `MathematicalProgram` built once.
+
+    Per call only the coefficients that depend on s (balance, actuator rows,
+    the generalized-force row) and the right-hand sides (sigma, u, vdot) are
+    updated.
+
+    Args:
+        path, robot: the path and the robot.
+        formulation: "socp" (default; convex, Clarabel) or "nlp" (the paper's
+            (82); SNOPT or IPOPT).
+        solver: the solver's name; None picks "clarabel" for "socp" and
+            "snopt" for "nlp" (see `_DEFAULT_SOLVER` for why).
+        max_iterations: iteration cap of the NLP solver (IPOPT max_iter, SNOPT
+            major iterations); reaching it raises `AllocationError`.
+        tie_break: weight of the tie-breaking cost `tie_break sum_i |f_i|^2`
+            added to -w or -t, in objective units per N^2 (so 1/N for "socp",
+            dimensionless for "nlp"); None picks the default for the
+            formulation, 0 disables it. See `TIE_BREAK`.
+        retry_cold: "nlp" only: when a warm-started solve ends with a negative
+            optimum, solve again from the static guess (`cold_guess`) and keep
+            the better result (the program is nonconvex exactly there).
+
+    Raises:
+        ValueError naming `formulation`, `solver`, `max_iterations` or
+        `tie_break` if invalid.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        robot: Robot,
+        formulation: str = "socp",
+        solver: str | None = None,
+        max_iterations: int = 1000,
+        tie_break: float | None = None,
+        retry_cold: bool = True,
+    ):
+        if formulation not in FORMULATIONS:
+            raise ValueError(
+                f"allocation.formulation must be one of {FORMULATIONS}, got {formulation!r}"
+            )
+        solver = _DEFAULT_SOLVER[formulation] if solver is None else solver
+        if solver not in _SOLVERS[formulation]:
+            raise ValueError(
+                f"allocation.solver for {formulation!r} must be one of "
+                f"{sorted(_SOLVERS[formulation])}, got {solver!r}"
+            )
+        if not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+            raise ValueError(
+                f"allocation.max_iterations must be a positive integer, got {max_iterations}"
+            )
+        tie_break = TIE_BREAK[formulation] if tie_break is None else tie_break
+        if not np.isfinite(tie_break) or tie_break < 0:
+            raise ValueError(
+                f"allocation.tie_break must be >= 0 and finite, got {tie_break}"
+            )
+        self.tie_break = float(tie_break)
+        self.retry_cold = bool(retry_cold)
+        self.path, self.robot = path, robot
+        self.formulation, self.solver_name = formulation, solver
+        self.model = ContactModel(path, robot)
+        self._solver = _SOLVERS[formulation][solver]()
+        self._options = SolverOptions()
+        solver_id = self._solver.solver_id()
+        if solver == "ipopt":
+            self._options.SetOption(solver_id, "print_level", 0)
+            self._options.SetOption(solver_id, "max_iter", int(max_iterations))
+        elif solver == "snopt":
+            self._options.SetOption(
+                solver_id, "Major iterations limit", int(max_iterations)
+            )
+        n = self.model.n_w
+        self.n_w = n
+        eta = robot.friction
+        self._eta = eta
+
+        prog = MathematicalProgram()
+        self._X = prog.NewContinuousVariables(3 * n, "X")
+        self._sdd = prog.NewContinuousVariables(1, "sdd")
+        # The objective variable: w [N^2] (nlp) or t [N] (socp). Free: a
+        # negative optimum is a result, not an infeasibility.
+        self._obj = prog.NewContinuousVariables(1, "w" if formulation == "nlp" else "t")
+        prog.AddBoundingBoxConstraint(0.0, np.inf, self._X[2 * n :])  # (14)
+        self._sdd_box = prog.AddBoundingBoxConstraint(-np.inf, np.inf, self._sdd)
+        # Balance (11)-(12) (6 rows) and (23') (1 row) on [X, sdd]; the sigma
+        # term is moved to the right-hand side.
+        self._equality = prog.AddLinearEqualityConstraint(
+            np.zeros((7, 3 * n + 1)), np.zeros(7), np.concatenate([self._X, self._sdd])
+        )
+        lb, ub = self.model.actuator_bounds()
+        self._lb, self._ub = lb, ub
+        self._actuator = prog.AddLinearConstraint(
+            np.zeros((n, 3 * n)), lb, ub, self._X
+        )  # (15)
+        if formulation == "nlp":
+            # w - eta^2 F_i^2 + f_it^2 + f_ij^2 <= 0 as 0.5 x^T Q x + b^T x on
+            # x = [f_it, f_ij, F_i, w]: indefinite Hessian (the nonconvexity).
+            Q = np.diag([2.0, 2.0, -2.0 * eta**2, 0.0])
+            q = np.array([0.0, 0.0, 0.0, 1.0])
+            for i in range(n):
+                prog.AddQuadraticConstraint(
+                    Q,
+                    q,
+                    -np.inf,
+                    0.0,
+                    np.array(
+                        [
+                            self._X[2 * i],
+                            self._X[2 * i + 1],
+                            self._X[2 * n + i],
+                            self._obj[0],
+                        ]
+                    ),
+                    QuadraticConstraint.HessianType.kIndefinite,
+                )
+        else:
+            for i in range(n):
+                # [eta F_i - t, f_it, f_ij] in the Lorentz cone.
+                A = np.zeros((3, 3 * n + 1))
+                A[0, 2 * n + i], A[0, 3 * n] = eta, -1.0
+                A[1, 2 * i] = 1.0
+                A[2, 2 * i + 1] = 1.0
+                prog.AddLorentzConeConstraint(
+                    A, np.zeros(3), np.concatenate([self._X, self._obj])
+                )
+        prog.AddLinearCost(-1.0 * self._obj[0])
+        if self.tie_break > 0:
+            # Among (nearly) optimal allocations pick the least friction
+            # effort; this makes the answer unique and history-independent.
+            prog.AddQuadraticCost(
+                2.0 * self.tie_break * np.eye(2 * n),
+                np.zeros(2 * n),
+                self._X[: 2 * n],
+                is_convex=True,
+            )
+        self.prog = prog
+        self._last_X: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous solution (the next NLP solve starts cold)."""
+        self._last_X = None
+
+    def generalized_force_row(
+        self, s: float, A_f: np.ndarray, A_sdd: np.ndarray
+    ) -> np.ndarray:
+        """g(s), (3 n_w,) [-]: see the module function `generalized_force_row`."""
+        return generalized_force_row(self.path, self.robot, s, A_f, A_sdd)
+
+    def cold_guess(
+        self, s: float, u: float, rolling: np.ndarray | None = None
+    ) -> np.ndarray:
+        """A static initial guess X [N]: the weight shared equally, u shared
+        equally by the driven wheels along their rolling directions
+        (`rolling`, (n_w, 2), else computed at s [m])."""
+        n = self.n_w
+        X = np.zeros(3 * n)
+        if rolling is None:
+            rolling = self.model.rolling_directions(s)
+        driven = self.robot.driven_mask
+        share = u / max(int(driven.sum()), 1)
+        for i in np.flatnonzero(driven):
+            X[2 * i : 2 * i + 2] = share * rolling[i]
+        X[2 * n :] = self.robot.mass * self.robot.gravity / n
+        return X
+
+    def _nlp_guess(self, X0: np.ndarray, sdd0: float) -> np.ndarray:
+        """[X, sdd, w] to start the NLP, with w at X0's own smallest margin so
+        that the quadratic constraints hold at the start."""
+        n = self.n_w
+        f0, F0 = X0[: 2 * n].reshape(n, 2), X0[2 * n :]
+        w0 = float(np.min(self._eta**2 * F0**2 - np.sum(f0**2, axis=1)))
+        return np.concatenate([X0, [sdd0], [w0]])
+
+    def solve(
+        self,
+        s: float,
+        v: float,
+        u: float,
+        vdot: float | None = None,
+        initial_guess: np.ndarray | None = None,
+        warm_start: bool = True,
+    ) -> AllocationResult:
+        """Allocate u at state (s, v).
+
+        Args:
+            s: arc length [m]; v: speed [m/s]; u: generalized force [N].
+            vdot: None (default): the path acceleration is a free variable
+                fixed by (23'), the Newton-Euler model's own vdot (equal to
+                (21)'s on flat ground). A number [m/s^2]: sdd is fixed to it
+                and (23') is then redundant when vdot is (21)'s under u;
+                an inconsistent vdot is reported infeasible.
+            initial_guess: X [N] in `ContactModel` layout to start the NLP
+                from (ignored by the SOCP, whose solver does not warm start).
+            warm_start: when `initial_guess` is None, start the NLP from the
+                previous feasible solution of this program (else cold).
+
+        Returns:
+            An `AllocationResult` (feasible or not).
+
+        Raises:
+            ValueError naming `s`, `v`, `u`, `vdot` or `initial_guess` if not
+            finite (or of the wrong shape).
+            AllocationError naming the solver and its result on any failure
+            other than infeasibility.
+        """
+        for name, value in (("s", s), ("v", v), ("u", u)):
+            if not np.isfinite(value):
+                raise ValueError(f"allocation: {name} must be finite, got {value}")
+        if vdot is not None and not np.isfinite(vdot):
+            raise ValueError(f"allocation: vdot must be finite or None, got {vdot}")
+        s, v, u = float(s), float(v), float(u)
+        n = self.n_w
+        bal = self.model.balance(s)
+        g = self.generalized_force_row(s, bal.A_f, bal.A_sdd)
+        A = np.zeros((7, 3 * n + 1))
+        A[:6, : 3 * n], A[:6, 3 * n] = bal.A_f, bal.A_sdd
+        A[6, : 3 * n] = g
+        rhs = np.concatenate([bal.b - bal.A_sigma * v**2, [u]])
+        self._equality.evaluator().UpdateCoefficients(A, rhs)
+        rows = self.model.actuator_rows(bal.rolling)
+        self._actuator.evaluator().UpdateCoefficients(rows, self._lb, self._ub)
+        vdot_path = float(path_acceleration(self.path, self.robot, s, v, u))
+        if vdot is None:
+            self._sdd_box.evaluator().set_bounds([-np.inf], [np.inf])
+        else:
+            self._sdd_box.evaluator().set_bounds([float(vdot)], [float(vdot)])
+
+        sdd0 = vdot_path if vdot is None else float(vdot)
+        solves = 1
+        if self.formulation == "nlp":
+            cold = False
+            if initial_guess is not None:
+                X0 = np.asarray(initial_guess, dtype=float)
+                if X0.shape != (3 * n,) or not np.all(np.isfinite(X0)):
+                    raise ValueError(
+                        f"allocation: initial_guess must be {3 * n} finite numbers "
+                        f"(ContactModel layout), got shape {X0.shape}"
+                    )
+            elif warm_start and self._last_X is not None:
+                X0 = self._last_X
+            else:
+                X0, cold = self.cold_guess(s, u, bal.rolling), True
+            result = self._solver.Solve(
+                self.prog, self._nlp_guess(X0, sdd0), self._options
+            )
+            if (
+                self.retry_cold
+                and not cold
+                and result.is_success()
+                and result.GetSolution(self._obj)[0] < 0.0
+            ):
+                # A negative optimum from a warm start may be a spurious local
+                # optimum of the nonconvex program (e.g. the load distribution
+                # of a previous skidding tick): try the static guess, keep the
+                # better.
+                retry = self._solver.Solve(
+                    self.prog,
+                    self._nlp_guess(self.cold_guess(s, u, bal.rolling), sdd0),
+                    self._options,
+                )
+                solves = 2
+                if retry.is_success() and (
+                    retry.GetSolution(self._obj)[0] > result.GetSolution(self._obj)[0]
+                ):
+                    result = retry
+        else:
+            result = self._solver.Solve(self.prog, None, self._options)
+        status = result.get_solution_result()
+        # Strip the enum's class prefix: "kSolutionFound".
+        status_name = str(status).split(".")[-1]
+        c = np.einsum("wa,wa->w", bal.rolling, g[: 2 * n].reshape(n, 2))
+        common = dict(
+            formulation=self.formulation,
+            solver=self.solver_name,
+            status=status_name,
+            s=s,
+            v=v,
+            u=u,
+            vdot_path=vdot_path,
+            gen_coeff=c,
+            eta=self._eta,
+            solves=solves,
+        )
+        if status in _INFEASIBLE:
+            nan = np.full(n, np.nan)
+            what = (
+                "the path dynamics' acceleration"
+                if vdot is None
+                else f"the given vdot = {float(vdot):.6g} m/s^2"
+            )
+            reason = (
+                f"no wheel forces satisfy the balance (11)-(12), the actuator bounds (15) "
+                f"[-{self.robot.wheel_brake_max:g}, {self.robot.wheel_force_max:g}] N and "
+                f"sum c_i u_i = u = {u:.6g} N with {what} at s = {s:.6g} m, v = {v:.6g} m/s "
+                f"(solver {self.solver_name} returned {status_name})"
+            )
+            return AllocationResult(
+                feasible=False,
+                reason=reason,
+                sdd=float("nan"),
+                X=np.full(3 * n, np.nan),
+                u_wheel=nan,
+                F=nan.copy(),
+                f=np.full((n, 2), np.nan),
+                margin_force=nan.copy(),
+                margin_squared=nan.copy(),
+                objective=float("nan"),
+                **common,
+            )
+        if not result.is_success():
+            raise AllocationError(
+                f"allocation ({self.formulation}) failed at s = {s:.6g} m, v = {v:.6g} m/s, "
+                f"u = {u:.6g} N: solver {self.solver_name} returned {status_name}"
+            )
+        X = result.GetSolution(self._X)
+        self._last_X = X.copy()
+        f, F = X[: 2 * n].reshape(n, 2), X[2 * n :]
+        norm_f = np.linalg.norm(f, axis=1)
+        return AllocationResult(
+            feasible=True,
+            reason="",
+            sdd=float(result.GetSolution(self._sdd)[0]),
+            X=X,
+            u_wheel=rows @ X,
+            F=F.copy(),
+            f=f.copy(),
+            margin_force=self._eta * F - norm_f,
+            margin_squared=self._eta**2 * F**2 - norm_f**2,
+            objective=float(result.GetSolution(self._obj)[0]),
+            **common,
+        )
+
+
+def allocation_state_fields(n_w: int) -> list[str]:
+    """Field names of `WheelAllocation`'s discrete state for n_w wheels.
+
+    Layout: u_0..u_{n-1} [N], F_0.. [N], margin_0.. (the chosen measure),
+    margin_min, feasible (1/0), sdd [m/s^2], closest (wheel index, -1 if
+    infeasible), t_sample (time stamp of the inputs [s], NaN before the
+    first tick), then X_0..X_{3n-1} [N] (the solution, kept for the next
+    tick's warm start).
+    """
+    return (
+        [f"u_{i}" for i in range(n_w)]
+        + [f"F_{i}" for i in range(n_w)]
+        + [f"margin_{i}" for i in range(n_w)]
+        + ["margin_min", "feasible", "sdd", "closest", "t_sample"]
+        + [f"X_{i}" for i in range(3 * n_w)]
+    )
+
+
+MARGIN_MEASURES = ("force", "squared")
+
+
+class WheelAllocation(LeafSystem):
+    """Wheel-force allocation (81)-(82) as a discrete-time system.
+
+    At every tick (periodic at `period`, also at initialization and on a
+    forced update) it reads the path state and the applied generalized force,
+    solves the allocation and holds the result until the next tick. The
+    outputs are for logging and analysis: nothing feeds back.
+
+    Input ports:
+        state: [s (m), v (m/s)], or with `state_size=3` [s, v, t_sample (s)]
+            where t_sample is the time the state was sampled (e.g. the
+            controller's `sampled_state`, with which the saturated u is
+            consistent).
+        u: [u] the applied generalized force [N] (after saturation).
+        vdot: [vdot] [m/s^2], only with `vdot_input=True`; else the program's
+            own acceleration under u is used (equal to (21)'s on flat ground).
+    Output ports (held between ticks; NaN while the allocation is infeasible):
+        wheel_u: (n_w,) actuator forces u_i [N].
+        wheel_F: (n_w,) normal forces F_i [N].
+        margin: (n_w,) friction margins, eta F_i - |f_i| [N] with
+            margin_measure="force", eta^2 F_i^2 - |f_i|^2 [N^2] with "squared".
+        margin_min: [min_i margin_i], same unit; negative when u makes a
+            wheel slide.
+        status: [feasible (1; 0 infeasible; -1 solver failure, only with
+            on_failure="report"), sdd (m/s^2), closest wheel index (-1 if
+            not feasible)].
+        sample_time: [t_sample] [s], the time stamp of the inputs the held
+            allocation was computed from: the state's third entry with
+            `state_size=3`, else the tick's time (NaN before the first tick).
+            Fed from a discrete controller, the held allocation lags the
+            sample it belongs to, so logs are aligned by this stamp.
+
+    Args:
+        path, robot: the path and the robot.
+        period: tick period [s], > 0 (the control period or slower).
+        offset: time of the first periodic tick [s], >= 0. In a diagram fed
+            by a discrete controller of period T, offset = T / 2 makes every
+            tick read the controller's latest sample unambiguously (at an
+            instant shared with the controller's tick a simultaneous update
+            sees the controller's previous state, and whether two event
+            times coincide depends on their rounding), and the first tick
+            read its t = 0 sample rather than its default state.
+        formulation, solver, max_iterations: passed to `AllocationProgram`.
+        margin_measure: "force" (default, N, for either formulation) or
+            "squared" (N^2).
+        vdot_input: declare the `vdot` input port.
+        state_size: 2 ([s, v]) or 3 ([s, v, t_sample]).
+        on_failure: "raise" (default): a solver failure other than
+            infeasibility raises `AllocationError` (stopping a simulation);
+            "report": the tick holds NaN forces and status -1 instead, for a
+            diagram where the allocation is only logged (the message of the
+            last failure is kept in `last_failure`).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        robot: Robot,
+        period: float = 0.01,
+        formulation: str = "socp",
+        solver: str | None = None,
+        max_iterations: int = 1000,
+        margin_measure: str = "force",
+        vdot_input: bool = False,
+        offset: float = 0.0,
+        state_size: int = 2,
+        on_failure: str = "raise",
+    ):
+        super().__init__()
+        if on_failure not in ("raise", "report"):
+            raise ValueError(
+                f"allocation.on_failure must be 'raise' or 'report', got {on_failure!r}"
+            )
+        self.on_failure = on_failure
+        self.last_failure = ""
+        if not np.isfinite(period) or period <= 0:
+            raise ValueError(f"allocation.period must be positive [s], got {period}")
+        if not np.isfinite(offset) or offset < 0:
+            raise ValueError(f"allocation.offset must be >= 0 [s], got {offset}")
+        if state_size not in (2, 3):
+            raise ValueError(f"allocation.state_size must be 2 or 3, got {state_size}")
+        if margin_measure not in MARGIN_MEASURES:
+            raise ValueError(
+                f"allocation.margin_measure must be one of {MARGIN_MEASURES}, "
+                f"got {margin_measure!r}"
+            )
+        self.program = AllocationProgram(
+            path, robot, formulation, solver, max_iterations
+        )
+        self.period, self.margin_measure = period, margin_measure
+        n = robot.num_wheels
+        self.n_w = n
+        self.StateView = namedview("AllocationState", allocation_state_fields(n))
+        self._state = self.DeclareVectorInputPort("state", state_size)
+        self._u = self.DeclareVectorInputPort("u", 1)
+        self._vdot = self.DeclareVectorInputPort("vdot", 1) if vdot_input else None
+        initial = self.StateView(np.full(len(allocation_state_fields(n)), np.nan))
+        initial.feasible, initial.closest = 0.0, -1.0
+        self._xd = self.DeclareDiscreteState(initial[:])
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self.Update)
+        # So that the outputs at t = 0 are already the t = 0 allocation.
+        self.DeclareInitializationDiscreteUpdateEvent(self.Update)
+        self.DeclareForcedDiscreteUpdateEvent(self.Update)
+        ticket = {self.xd_ticket()}
+        slices = {
+            "wheel_u": slice(0, n),
+            "wheel_F": slice(n, 2 * n),
+            "margin": slice(2 * n, 3 * n),
+            "margin_min": slice(3 * n, 3 * n + 1),
+            "status": slice(3 * n + 1, 3 * n + 4),
+            "sample_time": slice(3 * n + 4, 3 * n + 5),
+        }
+        for name, sl in slices.items():
+            self.DeclareVectorOutputPort(
+                name,
+                sl.stop - sl.start,
+                self._make_output(sl),
+                prerequisites_of_calc=ticket,
+            )
+
+    def _make_output(self, sl: slice):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(context.get_discrete_state(self._xd).get_value()[sl])
+
+        return calc
+
+    def Update(self, context, discrete_state):
+        state = self._state.Eval(context)
+        x = PathState(state[:2])
+        t_sample = float(state[2]) if len(state) == 3 else context.get_time()
+        u = float(self._u.Eval(context)[0])
+        vdot = float(self._vdot.Eval(context)[0]) if self._vdot is not None else None
+        previous = self.StateView(context.get_discrete_state(self._xd).get_value())
+        X_prev = previous[:][-3 * self.n_w :]
+        # Warm start from this context's previous tick (not from the program
+        # object's memory, which other contexts share).
+        guess = (
+            X_prev if previous.feasible > 0.5 and np.all(np.isfinite(X_prev)) else None
+        )
+        try:
+            result = self.program.solve(
+                float(x.s),
+                float(x.v),
+                u,
+                vdot=vdot,
+                initial_guess=guess,
+                warm_start=False,
+            )
+        except AllocationError as e:
+            if self.on_failure == "raise":
+                raise
+            self.last_failure = str(e)
+            n = self.n_w
+            failed = self.StateView(np.full(len(allocation_state_fields(n)), np.nan))
+            failed.feasible, failed.closest, failed.t_sample = -1.0, -1.0, t_sample
+            discrete_state.get_mutable_vector(self._xd).SetFromVector(failed[:])
+            return
+        margin = (
+            result.margin_force
+            if self.margin_measure == "force"
+            else result.margin_squared
+        )
+        margin_min = float(np.min(margin)) if result.feasible else np.nan
+        # Layout of `allocation_state_fields`; an infeasible tick stores NaN
+        # forces and X, so the next tick starts cold.
+        new = np.concatenate(
+            [
+                result.u_wheel,
+                result.F,
+                margin,
+                [
+                    margin_min,
+                    float(result.feasible),
+                    result.sdd,
+                    float(result.closest_wheel),
+                    t_sample,
+                ],
+                result.X,
+            ]
+        )
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(new)

@@ -1,0 +1,318 @@
+"""Saturation of the PFS command to the actuator range and the band (spec (80)).
+
+The inputs that ride exactly on the band edges are, with sigma = v^2,
+
+    u_edge_max(s) = M(s) sigma_max'(s) / 2 + a(s) sigma_max(s) + m g z'(s)
+    u_edge_min(s) = M(s) sigma_min'(s) / 2 + a(s) sigma_min(s) + m g z'(s)
+
+(v v' = sigma'/2; the spec's (80) written for terrain). Two readings of (80)
+are offered as `SaturationMode`:
+
+* "near_edge" (default, spec [choice]): the edge inputs bound u only when the
+  state is within `margin` of the edge (v >= v_max - margin, resp.
+  v <= v_min + margin); elsewhere only the actuator range -U2 <= u <= U1 applies.
+  This does not brake while far below v_max, and with v_min = 0 (v_f = 0) it
+  still lets the robot brake.
+* "paper": (80) as printed, by the sign of the command: u >= 0 becomes
+  min(U1, u, u_edge_max), u <= 0 becomes max(-U2, u, u_edge_min), at any state.
+  Where v_max(s) falls (a braking arc), u_edge_max < 0, so a positive command
+  turns into braking even far below v_max; with v_f = 0, v_min = 0 and
+  u_edge_min = m g z' = 0 on flat ground, so a negative command is cut to 0.
+  On the case study this drives the robot backwards from rest (see README).
+
+A third mode, "friction" (beyond the paper), makes the scheme
+friction-consistent. (80) bounds u by the actuator range U1, U2 (25)-(26) and
+the band, whose upper edge keeps steady cornering within friction (the skid
+bound (16) has sdd = 0), but nothing bounds the *tangential* force by
+friction: the case study's U1 = 140 N is twice eta m g = 70.6 N. "friction"
+is "near_edge" with the limits further clipped to the generalized forces a
+friction-feasible wheel-force set can produce at the sampled (s, v),
+[u_fric_min, u_fric_max] (`FrictionLimits`): every applied u then has an
+allocation (81) with a non-negative margin.
+
+One LeafSystem does the limits and the clamp: pydrake binds Drake's
+`Saturation` only with fixed limits (the variable-limit constructor is not in
+the Python bindings), so a variable-limit clamp has to be written here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    SolutionResult,
+    SolverOptions,
+)
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pfs_drake.control.allocation import generalized_force_row
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
+from pfs_drake.offline.band import VelocityBand
+from pfs_drake.offline.skid import ContactModel
+
+SATURATION_MODES = ("near_edge", "paper", "friction")
+
+
+class FrictionLimitsError(RuntimeError):
+    """The friction-limit program failed for a reason other than infeasibility."""
+
+
+class FrictionLimits:
+    """The generalized forces friction allows at a state: [u_fric_min, u_fric_max] [N].
+
+        u_fric_max(s, v) = max g(s)^T X   s.t.  balance (11)-(12) at sigma = v^2,
+                                                sdd free, |f_i| <= eta F_i (13),
+                                                F_i >= 0 (14), -Ubar2 <= u_i <= Ubar1 (15)
+
+    and u_fric_min the min, with g(s)^T X the generalized force of the
+    contact forces (23') (`allocation.generalized_force_row`). These are the
+    largest and smallest u for which the allocation (81) has a margin >= 0:
+    the same constraints with the margin t fixed to 0 and u free. sdd is
+    free because u decides the acceleration (the balance with (23') gives
+    (21)'s vdot on flat ground). One SOCP (Clarabel) built once from the
+    shared `ContactModel`; per call the balance and actuator rows at s and
+    the sign of the linear cost are updated, and two solves run.
+
+    On a straight flat path with l = 0 the balance gives sum F_i = m g and
+    sum f_it = u, so u_fric_max = min(sum of Ubar1 over driven wheels,
+    eta m g) and u_fric_min = -min(sum of Ubar2, eta m g) (tested).
+
+    The last (s, v) and its limits are memoised: `BandSaturation`'s three
+    outputs each evaluate the limits, at the same sampled state for a whole
+    control tick.
+
+    Args:
+        path, robot: the path and the robot.
+    """
+
+    def __init__(self, path: Path, robot: Robot):
+        self.path, self.robot = path, robot
+        self.model = ContactModel(path, robot)
+        n = self.model.n_w
+        self.n_w = n
+        prog = MathematicalProgram()
+        self._X = prog.NewContinuousVariables(3 * n, "X")
+        sdd = prog.NewContinuousVariables(1, "sdd")
+        prog.AddBoundingBoxConstraint(0.0, np.inf, self._X[2 * n :])  # (14)
+        for i in range(n):
+            # (13): [eta F_i, f_it, f_ij] in the Lorentz cone.
+            A = np.zeros((3, 3 * n))
+            A[0, 2 * n + i] = robot.friction
+            A[1, 2 * i] = 1.0
+            A[2, 2 * i + 1] = 1.0
+            prog.AddLorentzConeConstraint(A, np.zeros(3), self._X)
+        self._balance = prog.AddLinearEqualityConstraint(
+            np.zeros((6, 3 * n + 1)), np.zeros(6), np.concatenate([self._X, sdd])
+        )
+        self._lb, self._ub = self.model.actuator_bounds()
+        self._actuator = prog.AddLinearConstraint(
+            np.zeros((n, 3 * n)), self._lb, self._ub, self._X
+        )  # (15)
+        self._cost = prog.AddLinearCost(np.zeros(3 * n), 0.0, self._X)
+        self.prog = prog
+        self._solver = ClarabelSolver()
+        self._options = SolverOptions()
+        self._memo: tuple | None = None
+
+    def limits(self, s: float, v: float) -> tuple[float, float]:
+        """(u_fric_min, u_fric_max) [N] at arc length s [m] and speed v [m/s].
+
+        Returns (nan, nan) when no wheel forces within friction hold the path
+        at this speed (v beyond the maximum-velocity curve with sdd free): the
+        robot slides whatever u is.
+
+        Raises:
+            FrictionLimitsError naming the state and the solver's result on
+            any other failure.
+        """
+        key = (float(s), float(v))
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
+        s, v = key
+        bal = self.model.balance(s)
+        self._balance.evaluator().UpdateCoefficients(
+            np.column_stack([bal.A_f, bal.A_sdd]), bal.b - bal.A_sigma * v**2
+        )
+        self._actuator.evaluator().UpdateCoefficients(
+            self.model.actuator_rows(bal.rolling), self._lb, self._ub
+        )
+        g = generalized_force_row(self.path, self.robot, s, bal.A_f, bal.A_sdd)
+        out = []
+        for sign in (1.0, -1.0):  # min g^T X, then max g^T X
+            self._cost.evaluator().UpdateCoefficients(sign * g, 0.0)
+            result = self._solver.Solve(self.prog, None, self._options)
+            status = result.get_solution_result()
+            if status in (
+                SolutionResult.kInfeasibleConstraints,
+                SolutionResult.kInfeasibleOrUnbounded,
+            ):
+                out = [np.nan, np.nan]
+                break
+            if not result.is_success():
+                raise FrictionLimitsError(
+                    f"friction limits failed at s = {s:.6g} m, v = {v:.6g} m/s: solver "
+                    f"clarabel returned {status}"
+                )
+            out.append(float(g @ result.GetSolution(self._X)))
+        value = (out[0], out[1])
+        self._memo = (key, value)
+        return value
+
+
+class BandLimits:
+    """Input limits [u_lo, u_hi] [N] at a state (s [m], v [m/s]) (spec (80)).
+
+    Args:
+        path, robot: the path and robot (M, a, m g z' of the edge inputs).
+        band: the `VelocityBand` whose edges bound the motion.
+        mode: "near_edge", "paper" or "friction" (see the module docstring).
+        margin: how close to an edge (m/s) the edge input starts to apply
+            in "near_edge".
+
+    sigma_max' and sigma_min' are the slopes of the band's sigma on each grid
+    interval (the band is linear in sigma between grid points). With
+    mode="friction" the "near_edge" limits are clipped into the friction
+    limits `friction.limits(s, v)` (a `FrictionLimits`, also an attribute).
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        robot: Robot,
+        band: VelocityBand,
+        mode: str = "near_edge",
+        margin: float = 0.05,
+    ):
+        if mode not in SATURATION_MODES:
+            raise ValueError(
+                f"saturation.mode must be one of {SATURATION_MODES}, got {mode!r}"
+            )
+        if not np.isfinite(margin) or margin < 0:
+            raise ValueError(f"saturation.margin must be >= 0 [m/s], got {margin}")
+        self.mode, self.margin = mode, margin
+        self.U1, self.U2 = robot.U1, robot.U2
+        self.friction = FrictionLimits(path, robot) if mode == "friction" else None
+        s = band.s
+        self._s = s
+        mid = 0.5 * (s[1:] + s[:-1])
+        M, a, gz = path_coefficients(path, robot, mid)
+        h = np.diff(s)
+        edges = {}
+        for name, v in (("max", band.v_max), ("min", band.v_min)):
+            sigma = v**2
+            slope = np.diff(sigma) / h
+            sigma_mid = 0.5 * (sigma[1:] + sigma[:-1])
+            edges[name] = 0.5 * M * slope + a * sigma_mid + gz
+        self._u_edge_max, self._u_edge_min = edges["max"], edges["min"]
+        # Squared once: band_at runs every control tick.
+        self._sigma_max, self._sigma_min = band.v_max**2, band.v_min**2
+
+    def _interval(self, s: float) -> int:
+        return int(
+            np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2)
+        )
+
+    def edge_inputs(self, s: float) -> tuple[float, float]:
+        """(u_edge_min, u_edge_max) [N] at arc length s [m]."""
+        i = self._interval(s)
+        return float(self._u_edge_min[i]), float(self._u_edge_max[i])
+
+    def band_at(self, s: float) -> tuple[float, float]:
+        """(v_min, v_max) [m/s] at s, sigma interpolated linearly."""
+        sc = float(np.clip(s, self._s[0], self._s[-1]))
+        return (
+            float(np.sqrt(np.interp(sc, self._s, self._sigma_min))),
+            float(np.sqrt(np.interp(sc, self._s, self._sigma_max))),
+        )
+
+    def apply(self, u_cmd: float, s: float, v: float) -> tuple[float, float, float]:
+        """(u, u_lo, u_hi) [N]: the saturated input and the limits at (s, v)."""
+        lo, hi = self.limits(s, v)
+        if self.mode == "paper" and s < self._s[-1]:
+            e_min, e_max = self.edge_inputs(s)
+            if u_cmd >= 0:
+                return min(self.U1, u_cmd, e_max), lo, hi
+            return max(-self.U2, u_cmd, e_min), lo, hi
+        return float(np.clip(u_cmd, lo, hi)), lo, hi
+
+    def limits(self, s: float, v: float) -> tuple[float, float]:
+        """[u_lo, u_hi] [N] at (s, v). In "paper" mode these are
+        max(-U2, u_edge_min) and min(U1, u_edge_max), which may cross (lo > hi):
+        (80) then acts by the sign of the command, see `apply`. In "friction"
+        mode both lie in [u_fric_min, u_fric_max] wherever that is defined."""
+        lo, hi = -self.U2, self.U1
+        e_min, e_max = self.edge_inputs(s)
+        if s >= self._s[-1]:
+            # Past the goal the band is undefined: keep the actuator range.
+            return lo, hi
+        if self.mode == "paper":
+            return max(lo, e_min), min(hi, e_max)
+        v_min, v_max = self.band_at(s)
+        if v >= v_max - self.margin:
+            hi = min(hi, e_max)
+        if v <= v_min + self.margin and v_min > 0.0:
+            lo = max(lo, e_min)
+        hi = max(lo, hi)
+        if self.friction is not None:
+            f_lo, f_hi = self.friction.limits(s, v)
+            if np.isfinite(f_lo):
+                # Clip into the friction range rather than intersect: where
+                # the band's edge input lies beyond what friction allows (e.g.
+                # braking harder than eta F permits) the nearest producible
+                # force is applied, and u never exceeds friction. Where
+                # friction cannot hold the path at v at all (nan), the band
+                # limits stay (the allocation then reports the skid).
+                lo, hi = min(max(lo, f_lo), f_hi), min(max(hi, f_lo), f_hi)
+        return lo, hi
+
+
+class BandSaturation(LeafSystem):
+    """Clamp `u_cmd` to the actuator range and the band edges (spec (80)),
+    and with mode "friction" to the friction limits.
+
+    Input ports:
+        u_cmd: the unsaturated command [N].
+        state: [s (m), v (m/s), ...] the controller's sampled state, so the
+            limits (and hence the applied input) are constant between ticks.
+    Output ports:
+        u: the saturated generalized force [N].
+        limits: [u_lo, u_hi] [N].
+        saturated: 1 if u != u_cmd else 0.
+    """
+
+    def __init__(self, limits: BandLimits, state_size: int = 3):
+        super().__init__()
+        self.band_limits = limits
+        self._u_cmd = self.DeclareVectorInputPort("u_cmd", 1)
+        self._state = self.DeclareVectorInputPort("state", state_size)
+        # The outputs are functions of the inputs only (held controller
+        # outputs in the diagram): narrowing the prerequisites keeps Drake
+        # from recomputing them at every integrator stage.
+        inputs = {self.all_input_ports_ticket()}
+        self.DeclareVectorOutputPort("u", 1, self.CalcU, prerequisites_of_calc=inputs)
+        self.DeclareVectorOutputPort(
+            "limits", 2, self.CalcLimits, prerequisites_of_calc=inputs
+        )
+        self.DeclareVectorOutputPort(
+            "saturated", 1, self.CalcSaturated, prerequisites_of_calc=inputs
+        )
+
+    def _clamp(self, context):
+        x = self._state.Eval(context)
+        u_cmd = float(self._u_cmd.Eval(context)[0])
+        u, lo, hi = self.band_limits.apply(u_cmd, float(x[0]), float(x[1]))
+        return u_cmd, u, lo, hi
+
+    def CalcU(self, context, output: BasicVector):
+        output.SetAtIndex(0, self._clamp(context)[1])
+
+    def CalcLimits(self, context, output: BasicVector):
+        _, _, lo, hi = self._clamp(context)
+        output.SetFromVector([lo, hi])
+
+    def CalcSaturated(self, context, output: BasicVector):
+        u_cmd, u, _, _ = self._clamp(context)
+        output.SetAtIndex(0, float(u != u_cmd))

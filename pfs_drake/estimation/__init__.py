@@ -1,0 +1,1 @@
+"""Obstacle sensing and estimation: the seeded sensor chain and the Kalman filter."""

@@ -1,0 +1,79 @@
+"""Path dynamics M(s) vdot + a(s) v^2 + m g z'(s) = u (spec (21), (31)-(33))."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
+
+PathState = namedview("PathState", ["s", "v"])
+Pose2d = namedview("Pose2d", ["x", "y", "theta"])
+
+
+def path_coefficients(
+    path: Path, robot: Robot, s
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Coefficients of the path dynamics at arc length(s) `s` [m].
+
+    Returns:
+        M: generalized mass M(s) = m + I_c f(s)^2 [kg].
+        a: a(s) = M'(s)/2 = I_c f f' [kg/m] (I_c' = 0, see `Robot.I_c`).
+        gravity_force: m g z'(s) [N].
+    """
+    if np.ndim(s) == 0:
+        # Scalar fast path: the integrator calls this many times per step.
+        q = path.point(float(s))
+        M = robot.mass + robot.I_c * q.f**2
+        return M, robot.I_c * q.f * q.f_prime, robot.mass * robot.gravity * q.z_prime
+    s = np.asarray(s, dtype=float)
+    f, df = path.f(s), path.f_prime(s)
+    I_c = robot.I_c
+    M = robot.mass + I_c * f**2
+    a = I_c * f * df
+    gravity_force = robot.mass * robot.gravity * path.z_prime(s)
+    return M, a, gravity_force
+
+
+def path_acceleration(path: Path, robot: Robot, s, v, u) -> np.ndarray:
+    """vdot = (u - a(s) v^2 - m g z'(s)) / M(s) [m/s^2] for state (s [m], v [m/s]), u [N]."""
+    M, a, gz = path_coefficients(path, robot, s)
+    return (np.asarray(u, float) - a * np.asarray(v, float) ** 2 - gz) / M
+
+
+class PathDynamics(LeafSystem):
+    """The robot's motion along the fixed path, spec (31)-(33).
+
+    Continuous state [s (m), v (m/s)]. Input port `u`: generalized force along
+    the path [N]. Output ports `state` ([s, v]) and `pose` ([x (m), y (m),
+    theta (rad)], the body origin r(s) and body yaw in the world).
+    """
+
+    def __init__(self, path: Path, robot: Robot, s0: float = 0.0, v0: float = 0.0):
+        super().__init__()
+        for name, value in (("s0", s0), ("v0", v0)):
+            if not np.isfinite(value):
+                raise ValueError(f"PathDynamics: {name} must be finite, got {value}")
+        self._path, self._robot = path, robot
+        self._u = self.DeclareVectorInputPort("u", 1)
+        index = self.DeclareContinuousState(BasicVector([s0, v0]), 1, 1, 0)
+        self.DeclareStateOutputPort("state", index)
+        self.DeclareVectorOutputPort(
+            "pose",
+            3,
+            self.CalcPose,
+            prerequisites_of_calc={self.xc_ticket()},
+        )
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = PathState(context.get_continuous_state_vector().CopyToVector())
+        u = self._u.Eval(context)[0]
+        vdot = float(path_acceleration(self._path, self._robot, x.s, x.v, u))
+        derivatives.get_mutable_vector().SetFromVector([x.v, vdot])
+
+    def CalcPose(self, context, output: BasicVector):
+        x = PathState(context.get_continuous_state_vector().CopyToVector())
+        q = self._path.point(x.s)
+        output.SetFromVector([q.x, q.y, q.theta])

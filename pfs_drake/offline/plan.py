@@ -1,0 +1,78 @@
+"""The off-line stage for a scenario: path, skid bound, band and nominal plan."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
+from pfs_drake.offline.band import PathProfile, VelocityBand, velocity_band
+from pfs_drake.offline.planner import NominalPlan, time_optimal_plan
+from pfs_drake.offline.skid import skid_bound_profile
+from pfs_drake.scenario import Scenario, build_path, build_robot
+
+
+@dataclass(frozen=True, eq=False)
+class OfflinePlan:
+    """Everything the on-line stage needs from planning (spec section 1).
+
+    Attributes:
+        path, robot: the built path and robot.
+        profile: the path dynamics and v_skid sampled on the grid.
+        band: the feasible velocity band (scenario's `v_max_mode`).
+        optimal: the time-optimal plan (final time T_opt).
+        nominal: the nominal plan: `optimal` stretched to the scenario's
+            nominal final time, or `optimal` itself if none is given.
+        skid_time_s: wall time of the v_skid profile [s].
+    """
+
+    path: Path
+    robot: Robot
+    profile: PathProfile
+    band: VelocityBand
+    optimal: NominalPlan
+    nominal: NominalPlan
+    skid_time_s: float
+
+
+def plan_offline(scenario: Scenario) -> OfflinePlan:
+    """Run the off-line stage of `scenario`.
+
+    Raises ValueError (from the planner) if the requested nominal final time
+    is below the time-optimal one, stating both.
+    """
+    path = build_path(scenario.path)
+    robot = build_robot(scenario.robot)
+    cfg = scenario.plan
+    s = np.linspace(0.0, path.length, cfg.grid_points)
+    M, a, gravity_force = path_coefficients(path, robot, s)
+    start = time.perf_counter()
+    v_skid = skid_bound_profile(
+        path, robot, s, solver=cfg.skid_solver, sdd_free=cfg.skid_sdd_free
+    )
+    skid_time = time.perf_counter() - start
+    profile = PathProfile(
+        s=s,
+        M=M,
+        a=a,
+        gravity_force=gravity_force,
+        v_skid=v_skid,
+        U1=robot.U1,
+        U2=robot.U2,
+        v_0=cfg.v_start,
+        v_f=cfg.v_goal,
+    )
+    band = velocity_band(profile, v_max_mode=cfg.v_max_mode)
+    optimal = time_optimal_plan(profile)
+    if cfg.nominal_final_time is None:
+        nominal = optimal
+    else:
+        try:
+            nominal = optimal.stretched(cfg.nominal_final_time)
+        except ValueError as e:
+            raise ValueError(f"plan.nominal_final_time: {e}") from None
+    return OfflinePlan(path, robot, profile, band, optimal, nominal, skid_time)

@@ -1,0 +1,251 @@
+"""The alarm classifier LeafSystem (spec 3.1 and 2.4): per obstacle F_a, the
+swept-region maxima, the distance and its derivatives.
+
+The robot's footprint is posed at r(s) with yaw theta(s) and moves, for the
+prediction, with the world velocity v t(s). Each obstacle is posed from its
+estimate [x, y, vx, vy, ax, ay, yaw, yaw_rate] and moves with (vx, vy).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pfs_drake.control.controller import ObstacleAlarm
+from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import Path
+from pfs_drake.prediction.alarm_function import AlarmLp, AlarmMode, alarm
+from pfs_drake.prediction.distance import (
+    DistanceProgram,
+    distance_derivatives,
+    numerical_distance_derivatives,
+    polygon_distance,
+)
+
+ESTIMATE_SIZE = len(
+    ObstacleEstimate.get_fields()
+)  # [x, y, vx, vy, ax, ay, yaw, yaw_rate]
+STATUS_SIZE = len(EstimatorStatus.get_fields())
+
+
+@dataclass(frozen=True)
+class AlarmParams:
+    """Options of the collision prediction.
+
+    Attributes:
+        lambda_alarm: robot horizon [s] (51).
+        mu_alarm: obstacle horizon [s] (51).
+        mode: "paper" (46)-(51) or "time_consistent" (the swept regions are
+            reached at the same time, lambda = mu).
+        method: "closed_form" (fast path) or "program" (the paper's LPs and the
+            distance QP with `MathematicalProgram`, the reference).
+        derivatives: "exact" (spec 2.4 default, from the witness points) or
+            "numerical" (the paper's reading: central differences of d(s, t)).
+        fd_step_s: arc-length step of the numerical derivative [m].
+        fd_step_t: time step of the numerical derivative [s].
+    """
+
+    lambda_alarm: float = 4.0
+    mu_alarm: float = 4.0
+    mode: str = "paper"
+    method: str = "closed_form"
+    derivatives: str = "exact"
+    fd_step_s: float = 1e-3
+    fd_step_t: float = 1e-3
+
+    def __post_init__(self):
+        for name in ("lambda_alarm", "mu_alarm", "fd_step_s", "fd_step_t"):
+            value = getattr(self, name)
+            if not (value > 0):
+                raise ValueError(f"alarm.{name} must be positive, got {value}")
+        if self.mode not in [m.value for m in AlarmMode]:
+            raise ValueError(
+                f"alarm.mode must be one of {[m.value for m in AlarmMode]}, "
+                f"got {self.mode!r}"
+            )
+        if self.method not in ("closed_form", "program"):
+            raise ValueError(
+                f"alarm.method must be 'closed_form' or 'program', got {self.method!r}"
+            )
+        if self.derivatives not in ("exact", "numerical"):
+            raise ValueError(
+                f"alarm.derivatives must be 'exact' or 'numerical', got {self.derivatives!r}"
+            )
+
+
+class AlarmClassifier(LeafSystem):
+    """Collision prediction and distance for each obstacle (spec 3.4 step 1-2).
+
+    Input ports:
+        state: [s (m), v (m/s)].
+        obstacle_{j}: the estimate of obstacle j, 8-vector
+            [x, y (m), vx, vy (m/s), ax, ay (m/s^2), yaw (rad), yaw_rate (rad/s)].
+        obstacle_{j}_status (only with `use_status=True`): the estimator's
+            status vector; while its first entry (initialized) is 0 the
+            obstacle is unknown: F_a = 0, d = +inf.
+    Output ports:
+        obstacles: 6 per obstacle, `ObstacleAlarm` layout
+            [F_a, lambda_max (s), mu_max (s), d (m), dd/ds (-), dd/dt (m/s)];
+            lambda_max, mu_max are +inf when unbounded, -inf when S is empty.
+        summary: the same six over all obstacles: F_a = max, lambda_max and
+            mu_max = min, and d, dd/ds, dd/dt of the nearest obstacle.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        robot_footprint: ConvexPolygon,
+        obstacle_footprints: list[ConvexPolygon],
+        params: AlarmParams,
+        use_status: bool = False,
+    ):
+        super().__init__()
+        self._path, self.params = path, params
+        self._robot = robot_footprint
+        self._obstacle_polygons = list(obstacle_footprints)
+        self._mode = AlarmMode(params.mode)
+        self._state = self.DeclareVectorInputPort("state", 2)
+        self._estimates = [
+            self.DeclareVectorInputPort(f"obstacle_{j}", ESTIMATE_SIZE)
+            for j in range(len(self._obstacle_polygons))
+        ]
+        n = len(self._obstacle_polygons)
+        self._status = (
+            [
+                self.DeclareVectorInputPort(f"obstacle_{j}_status", STATUS_SIZE)
+                for j in range(n)
+            ]
+            if use_status
+            else []
+        )
+        if params.method == "program":
+            self._lps = [
+                AlarmLp(robot_footprint.num_vertices, p.num_vertices)
+                for p in self._obstacle_polygons
+            ]
+            self._distance_programs = [
+                DistanceProgram(robot_footprint.num_vertices, p.num_vertices, norm=2)
+                for p in self._obstacle_polygons
+            ]
+        self.DeclareVectorOutputPort("obstacles", 6 * n, self.CalcObstacles)
+        self.DeclareVectorOutputPort("summary", 6, self.CalcSummary)
+
+    @property
+    def num_obstacles(self) -> int:
+        """Number of obstacles."""
+        return len(self._obstacle_polygons)
+
+    def robot_pose(self, s: float):
+        """(posed robot polygon, r(s) xy, unit tangent xy, f(s)) at arc length s [m]."""
+        q = self._path.point(s)
+        xy = np.array([q.x, q.y])
+        return self._robot.posed(q.theta, xy), xy, np.array([q.tx, q.ty]), q.f
+
+    def evaluate(self, s: float, v: float, estimates, t: float = 0.0) -> np.ndarray:
+        """(n, 6) rows of `ObstacleAlarm` for the state (s [m], v [m/s]), the
+        obstacle estimates (8-vectors, SI) and the time t [s] (used only by the
+        numerical derivatives)."""
+        robot, r_xy, tangent, f = self.robot_pose(s)
+        # dr_xy/ds: the horizontal part of the unit 3-D tangent (shorter than 1
+        # on a grade), so v * tangent is the robot's horizontal world velocity.
+        V_r = v * tangent
+        rows = np.empty((self.num_obstacles, 6))
+        for j, (polygon, est) in enumerate(zip(self._obstacle_polygons, estimates)):
+            est = np.asarray(est, dtype=float)
+            centre = est[0:2]
+            V_o = est[2:4]
+            obstacle = polygon.posed(float(est[6]), centre)
+            if self.params.method == "program":
+                res = self._lps[j].alarm(
+                    robot,
+                    V_r,
+                    obstacle,
+                    V_o,
+                    lambda_alarm=self.params.lambda_alarm,
+                    mu_alarm=self.params.mu_alarm,
+                    mode=self._mode,
+                )
+                dist = self._distance_programs[j].Solve(robot, obstacle)
+            else:
+                res = alarm(
+                    robot,
+                    V_r,
+                    obstacle,
+                    V_o,
+                    lambda_alarm=self.params.lambda_alarm,
+                    mu_alarm=self.params.mu_alarm,
+                    mode=self._mode,
+                )
+                dist = polygon_distance(robot, obstacle)
+            if self.params.derivatives == "exact":
+                der = distance_derivatives(
+                    dist,
+                    path_point=r_xy,
+                    path_tangent=tangent,
+                    yaw_per_length=f,
+                    obstacle_velocity=V_o,
+                    obstacle_yaw_rate=float(est[7]),
+                    obstacle_center=centre,
+                )
+            else:
+                der = numerical_distance_derivatives(
+                    lambda s_, t_, j=j, est=est: self._distance_at(j, est, s_, t_ - t),
+                    s,
+                    t,
+                    step_s=self.params.fd_step_s,
+                    step_t=self.params.fd_step_t,
+                )
+            rows[j] = [
+                float(res.alarm),
+                res.lambda_max,
+                res.mu_max,
+                dist.distance,
+                der.dd_ds,
+                der.dd_dt,
+            ]
+        return rows
+
+    def _distance_at(self, j: int, est: np.ndarray, s: float, dt: float) -> float:
+        """d with the robot at s and obstacle j extrapolated by dt [s] (constant velocity)."""
+        robot, _, _, _ = self.robot_pose(s)
+        centre = est[0:2] + est[2:4] * dt
+        obstacle = self._obstacle_polygons[j].posed(float(est[6] + est[7] * dt), centre)
+        return polygon_distance(robot, obstacle).distance
+
+    def _rows(self, context) -> np.ndarray:
+        x = self._state.Eval(context)
+        estimates = [port.Eval(context) for port in self._estimates]
+        rows = self.evaluate(float(x[0]), float(x[1]), estimates, context.get_time())
+        for j, port in enumerate(self._status):
+            if port.Eval(context)[0] < 0.5:
+                rows[j] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
+        return rows
+
+    def CalcObstacles(self, context, output: BasicVector):
+        output.SetFromVector(self._rows(context).reshape(-1))
+
+    def CalcSummary(self, context, output: BasicVector):
+        output.SetFromVector(summarize(self._rows(context)))
+
+
+def summarize(rows: np.ndarray) -> np.ndarray:
+    """The `summary` vector of per-obstacle rows (n, 6): see `AlarmClassifier`."""
+    if len(rows) == 0:
+        return np.array([0.0, np.inf, np.inf, np.inf, 0.0, 0.0])
+    nearest = int(np.argmin(rows[:, 3]))
+    return np.array(
+        [
+            rows[:, 0].max(),
+            rows[:, 1].min(),
+            rows[:, 2].min(),
+            rows[nearest, 3],
+            rows[nearest, 4],
+            rows[nearest, 5],
+        ]
+    )
+
+
+__all__ = ["AlarmClassifier", "AlarmParams", "ObstacleAlarm", "summarize"]

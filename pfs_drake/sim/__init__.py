@@ -1,0 +1,1 @@
+"""The full Drake diagram (`MakePfsDiagram`), its simulation and logs."""

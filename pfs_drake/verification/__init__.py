@@ -1,0 +1,1 @@
+"""Numerical verification of the paper's Lyapunov claims (`pfs-drake verify`)."""
