@@ -102,6 +102,34 @@ class PfsHandles:
     allocation: WheelAllocation | None = None  # None with allocation_formulation "none"
 
 
+def _pfs_controller(mode: str):
+    def make(
+        scenario: Scenario, offline: OfflinePlan, num_obstacles: int
+    ) -> LeafSystem:
+        return PfsController(
+            offline.path,
+            offline.robot,
+            build_gains(scenario.controller, mode=mode),
+            num_obstacles,
+            period=scenario.controller.period,
+            plan=offline.nominal,
+        )
+
+    return make
+
+
+# The controllers a diagram can hold, by name: factory(scenario, offline plan,
+# number of obstacles) -> LeafSystem. Every controller has the ports of
+# `PfsController`: inputs `state` [s, v], `nominal` [s_n, v_n, vdot_n],
+# `obstacles` (the alarm classifier's 6 values per obstacle); outputs `u_cmd`
+# [N], `mode`, `lyapunov` [V, Vdot], `sampled_state` [s, v, t] and `time_shift`
+# [tau], held between its ticks at the control period.
+CONTROLLERS = {
+    "pfs": _pfs_controller("pfs"),
+    "nominal": _pfs_controller("nominal"),
+}
+
+
 def MakePfsDiagram(
     scenario: Scenario, controller: str = "pfs", offline: OfflinePlan | None = None
 ):
@@ -109,14 +137,17 @@ def MakePfsDiagram(
 
     Args:
         scenario: a loaded scenario.
-        controller: "pfs" (switching on the alarm) or "nominal" (tracking law
-            only, alarms ignored: the paper's baseline).
+        controller: a name in `CONTROLLERS`: "pfs" (switching on the alarm)
+            or "nominal" (tracking law only, alarms ignored: the paper's
+            baseline), and the others registered there.
         offline: a precomputed off-line plan (else planned here).
     Returns:
         (diagram, PfsHandles).
     """
-    if controller not in ("pfs", "nominal"):
-        raise ValueError(f"controller must be 'pfs' or 'nominal', got {controller!r}")
+    if controller not in CONTROLLERS:
+        raise ValueError(
+            f"controller must be one of {sorted(CONTROLLERS)}, got {controller!r}"
+        )
     offline = offline or plan_offline(scenario)
     cfg = scenario.controller
     t_end = scenario.simulator.time_limit + 1.0
@@ -171,15 +202,7 @@ def MakePfsDiagram(
         ),
     )
     ctrl = builder.AddNamedSystem(
-        "pfs_controller",
-        PfsController(
-            path,
-            robot,
-            build_gains(cfg, mode=controller),
-            len(polygons),
-            period=period,
-            plan=offline.nominal,
-        ),
+        "pfs_controller", CONTROLLERS[controller](scenario, offline, len(polygons))
     )
     limits = BandLimits(
         path, robot, offline.band, mode=cfg.saturation, margin=cfg.saturation_margin
