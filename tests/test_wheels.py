@@ -16,9 +16,9 @@ from pfs_drake.control.wheels import (
     contact_velocities,
     wheel_kinematics,
 )
+from pfs_drake.model.contact import ContactModel
 from pfs_drake.model.path import Path, PlaneTerrain
 from pfs_drake.model.robot import Wheel
-from pfs_drake.offline.skid import ContactModel
 
 CURVE = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
 

@@ -8,7 +8,7 @@ every wheel as far from sliding as possible.
 Constraints (shared by both formulations, built once per (path, robot))
 -----------------------------------------------------------------------
 * The full Newton-Euler balance (11)-(12) exactly as the skid program writes
-  it, `bounds.ContactModel.balance(s)`:
+  it, `contact.ContactModel.balance(s)`:
   `A_f X + A_sigma sigma + A_sdd sdd = b`, with sigma = v^2 and the path
   acceleration sdd, X = [f_1t, f_1j, ..., f_nt, f_nj, F_1, ..., F_n] [N].
 * Actuator bounds (15) `-Ubar2 <= u_i = f_i . e_i <= Ubar1` (0 for undriven
@@ -147,10 +147,14 @@ from pydrake.solvers import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from pfs_drake.model.contact import (
+    ContactModel,
+    add_friction_cones,
+    generalized_force_row,
+)
 from pfs_drake.model.dynamics import PathState, path_acceleration
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
-from pfs_drake.offline.skid import ContactModel
 
 FORMULATIONS = ("nlp", "socp")
 _SOLVERS = {
@@ -298,23 +302,6 @@ class AllocationResult:
         return bool(self.feasible and self.margin_min < 0.0)
 
 
-def generalized_force_row(
-    path: Path, robot: Robot, s: float, A_f: np.ndarray, A_sdd: np.ndarray
-) -> np.ndarray:
-    """g(s), (3 n_w,) [-], with g^T X the generalized force of the contact forces (23') [N].
-
-    Formed as the combination [t; Omega]^T A_f of the balance rows at s
-    (`A_f`, `A_sdd` from `ContactModel.balance(s)`), so that (23') and the
-    balance share one construction (see the module notes). t is read back
-    from the balance's inertial column, A_sdd[:3] = -m t, so that it is
-    exactly the balance's tangent. Shared with `saturation.FrictionLimits`,
-    which bounds g^T X over the friction-feasible wheel forces.
-    """
-    t = -A_sdd[:3] / robot.mass
-    Omega, _ = path.angular_rate(s)
-    return t @ A_f[:3] + Omega @ A_f[3:]
-
-
 class AllocationProgram:
     """The wheel-force allocation (81)-(82), one `MathematicalProgram` built once.
 
@@ -432,15 +419,8 @@ class AllocationProgram:
                     QuadraticConstraint.HessianType.kIndefinite,
                 )
         else:
-            for i in range(n):
-                # [eta F_i - t, f_it, f_ij] in the Lorentz cone.
-                A = np.zeros((3, 3 * n + 1))
-                A[0, 2 * n + i], A[0, 3 * n] = eta, -1.0
-                A[1, 2 * i] = 1.0
-                A[2, 2 * i + 1] = 1.0
-                prog.AddLorentzConeConstraint(
-                    A, np.zeros(3), np.concatenate([self._X, self._obj])
-                )
+            # [eta F_i - t, f_it, f_ij] in the Lorentz cone.
+            add_friction_cones(prog, self._X, eta, margin=self._obj[0])
         prog.AddLinearCost(-1.0 * self._obj[0])
         if self.tie_break > 0:
             # Among (nearly) optimal allocations pick the least friction

@@ -38,128 +38,16 @@ the Python bindings), so a variable-limit clamp has to be written here.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.solvers import (
-    ClarabelSolver,
-    MathematicalProgram,
-    SolutionResult,
-    SolverOptions,
-)
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from pfs_drake.control.allocation import generalized_force_row
+from pfs_drake.model.contact import FrictionLimits
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
-from pfs_drake.offline.skid import ContactModel
 
 SATURATION_MODES = ("near_edge", "paper", "friction")
-
-
-class FrictionLimitsError(RuntimeError):
-    """The friction-limit program failed for a reason other than infeasibility."""
-
-
-class FrictionLimits:
-    """The generalized forces friction allows at a state: [u_fric_min, u_fric_max] [N].
-
-        u_fric_max(s, v) = max g(s)^T X   s.t.  balance (11)-(12) at sigma = v^2,
-                                                sdd free, |f_i| <= eta F_i (13),
-                                                F_i >= 0 (14), -Ubar2 <= u_i <= Ubar1 (15)
-
-    and u_fric_min the min, with g(s)^T X the generalized force of the
-    contact forces (23') (`allocation.generalized_force_row`). These are the
-    largest and smallest u for which the allocation (81) has a margin >= 0:
-    the same constraints with the margin t fixed to 0 and u free. sdd is
-    free because u decides the acceleration (the balance with (23') gives
-    (21)'s vdot on flat ground). One SOCP (Clarabel) built once from the
-    shared `ContactModel`; per call the balance and actuator rows at s and
-    the sign of the linear cost are updated, and two solves run.
-
-    On a straight flat path with l = 0 the balance gives sum F_i = m g and
-    sum f_it = u, so u_fric_max = min(sum of Ubar1 over driven wheels,
-    eta m g) and u_fric_min = -min(sum of Ubar2, eta m g) (tested).
-
-    The last (s, v) and its limits are memoised: `BandSaturation`'s three
-    outputs each evaluate the limits, at the same sampled state for a whole
-    control tick.
-
-    Args:
-        path, robot: the path and the robot.
-    """
-
-    def __init__(self, path: Path, robot: Robot):
-        self.path, self.robot = path, robot
-        self.model = ContactModel(path, robot)
-        n = self.model.n_w
-        self.n_w = n
-        prog = MathematicalProgram()
-        self._X = prog.NewContinuousVariables(3 * n, "X")
-        sdd = prog.NewContinuousVariables(1, "sdd")
-        prog.AddBoundingBoxConstraint(0.0, np.inf, self._X[2 * n :])  # (14)
-        for i in range(n):
-            # (13): [eta F_i, f_it, f_ij] in the Lorentz cone.
-            A = np.zeros((3, 3 * n))
-            A[0, 2 * n + i] = robot.friction
-            A[1, 2 * i] = 1.0
-            A[2, 2 * i + 1] = 1.0
-            prog.AddLorentzConeConstraint(A, np.zeros(3), self._X)
-        self._balance = prog.AddLinearEqualityConstraint(
-            np.zeros((6, 3 * n + 1)), np.zeros(6), np.concatenate([self._X, sdd])
-        )
-        self._lb, self._ub = self.model.actuator_bounds()
-        self._actuator = prog.AddLinearConstraint(
-            np.zeros((n, 3 * n)), self._lb, self._ub, self._X
-        )  # (15)
-        self._cost = prog.AddLinearCost(np.zeros(3 * n), 0.0, self._X)
-        self.prog = prog
-        self._solver = ClarabelSolver()
-        self._options = SolverOptions()
-        self._memo: tuple | None = None
-
-    def limits(self, s: float, v: float) -> tuple[float, float]:
-        """(u_fric_min, u_fric_max) [N] at arc length s [m] and speed v [m/s].
-
-        Returns (nan, nan) when no wheel forces within friction hold the path
-        at this speed (v beyond the maximum-velocity curve with sdd free): the
-        robot slides whatever u is.
-
-        Raises:
-            FrictionLimitsError naming the state and the solver's result on
-            any other failure.
-        """
-        key = (float(s), float(v))
-        if self._memo is not None and self._memo[0] == key:
-            return self._memo[1]
-        s, v = key
-        bal = self.model.balance(s)
-        self._balance.evaluator().UpdateCoefficients(
-            np.column_stack([bal.A_f, bal.A_sdd]), bal.b - bal.A_sigma * v**2
-        )
-        self._actuator.evaluator().UpdateCoefficients(
-            self.model.actuator_rows(bal.rolling), self._lb, self._ub
-        )
-        g = generalized_force_row(self.path, self.robot, s, bal.A_f, bal.A_sdd)
-        out = []
-        for sign in (1.0, -1.0):  # min g^T X, then max g^T X
-            self._cost.evaluator().UpdateCoefficients(sign * g, 0.0)
-            result = self._solver.Solve(self.prog, None, self._options)
-            status = result.get_solution_result()
-            if status in (
-                SolutionResult.kInfeasibleConstraints,
-                SolutionResult.kInfeasibleOrUnbounded,
-            ):
-                out = [np.nan, np.nan]
-                break
-            if not result.is_success():
-                raise FrictionLimitsError(
-                    f"friction limits failed at s = {s:.6g} m, v = {v:.6g} m/s: solver "
-                    f"clarabel returned {status}"
-                )
-            out.append(float(g @ result.GetSolution(self._X)))
-        value = (out[0], out[1])
-        self._memo = (key, value)
-        return value
 
 
 class BandLimits:
@@ -290,21 +178,35 @@ class BandSaturation(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", state_size)
         # The outputs are functions of the inputs only (held controller
         # outputs in the diagram): narrowing the prerequisites keeps Drake
-        # from recomputing them at every integrator stage.
+        # from recomputing them at every integrator stage. The clamp runs
+        # once per input change, in a cache entry that all three outputs read
+        # (with mode "friction" it solves two SOCPs).
         inputs = {self.all_input_ports_ticket()}
-        self.DeclareVectorOutputPort("u", 1, self.CalcU, prerequisites_of_calc=inputs)
+        self._clamp_cache = self.DeclareCacheEntry(
+            "clamp: (u_cmd, u, u_lo, u_hi)",
+            ValueProducer(
+                allocate=AbstractValue.Make((0.0, 0.0, 0.0, 0.0)).Clone,
+                calc=self._calc_clamp,
+            ),
+            prerequisites_of_calc=inputs,
+        )
+        clamp = {self._clamp_cache.ticket()}
+        self.DeclareVectorOutputPort("u", 1, self.CalcU, prerequisites_of_calc=clamp)
         self.DeclareVectorOutputPort(
-            "limits", 2, self.CalcLimits, prerequisites_of_calc=inputs
+            "limits", 2, self.CalcLimits, prerequisites_of_calc=clamp
         )
         self.DeclareVectorOutputPort(
-            "saturated", 1, self.CalcSaturated, prerequisites_of_calc=inputs
+            "saturated", 1, self.CalcSaturated, prerequisites_of_calc=clamp
         )
 
-    def _clamp(self, context):
+    def _calc_clamp(self, context, value):
         x = self._state.Eval(context)
         u_cmd = float(self._u_cmd.Eval(context)[0])
         u, lo, hi = self.band_limits.apply(u_cmd, float(x[0]), float(x[1]))
-        return u_cmd, u, lo, hi
+        value.set_value((u_cmd, u, lo, hi))
+
+    def _clamp(self, context):
+        return self._clamp_cache.Eval(context)
 
     def CalcU(self, context, output: BasicVector):
         output.SetAtIndex(0, self._clamp(context)[1])

@@ -24,7 +24,7 @@ divided by v). Then, for each wheel:
   not rolling-compatible for that wheel). A steerable wheel exactly at the
   instantaneous centre (`w_i = 0`) is given the path tangent's direction.
 
-These are the same rolling directions e_i that `bounds.ContactModel` uses for
+These are the same rolling directions e_i that `contact.ContactModel` uses for
 the actuator forces u_i = f_i . e_i, so a positive u_i in `allocation` pushes
 the wheel along its spin direction for v > 0; the steering angle is reported
 in (-pi, pi] (a wheel beyond the instantaneous centre, f y_i > 1 on flat
@@ -43,7 +43,7 @@ from pfs_drake.model.robot import Robot
 
 # Below this contact speed per unit path speed [-] a steerable wheel is taken
 # to sit at the instantaneous centre (its direction is then undefined); the
-# same threshold as `bounds.ContactModel`.
+# same threshold as `contact.ContactModel`.
 _AT_CENTRE = 1e-12
 
 
