@@ -1,0 +1,275 @@
+"""Path occupancy on the s-t grid: robot-obstacle signed distance for every
+(prediction time, arc length) pair, vectorised (issue 12, item 1).
+
+The robot footprint is posed at each arc length s the way the rest of the
+project poses it (`AlarmClassifier.robot_pose`): body origin at r(s) (x, y),
+yaw theta(s). The obstacle footprint is posed at each [x, y, yaw] row of
+`poses` (one row per prediction time). `path_distance_grid` returns the signed
+distance (the distance when apart, minus the penetration depth when the
+footprints overlap) of every pair, with the same closed form as
+`pfs_drake.prediction.distance.polygon_distance`:
+
+* the separating-axis gap, the largest over all edge normals a_i of both
+  polygons of `min_j a_i . q_j - b_i`, is the signed distance when it is <= 0
+  (the penetration depth is the least overlap over the edge normals of the
+  Minkowski difference, whose normals are those of the two polygons);
+* when the gap is positive the polygons are apart and their distance is the
+  smallest vertex-to-edge distance (in 2-D one of the two closest points is a
+  vertex of one polygon).
+
+Both are evaluated for the whole (n_t, n_s) grid at once with numpy; the only
+Python loops are over the polygons' edges and vertices (a few x a few).
+
+`occupancy` thresholds it: occupied where `distance < clearance +
+inflation[t]`. It first discards the cells where even the enclosing discs of
+the two footprints are farther apart than the threshold (a cheap lower bound
+on the distance) and evaluates the closed form only on the rest, which is what
+makes it cheap enough to run every replan.
+
+Units: metres, radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import Path
+
+__all__ = [
+    "PosedFootprints",
+    "path_distance_grid",
+    "occupancy",
+    "pose_footprints",
+    "signed_distance_pairs",
+]
+
+
+class PosedFootprints:
+    """One convex footprint posed at n poses, as arrays.
+
+    Attributes:
+        vertices: (n, k, 2) world vertices [m], counter-clockwise.
+        normals: (n, k, 2) unit outward edge normals (edge i from vertex i
+            to vertex i+1).
+        offsets: (n, k) half-plane offsets [m]: the polygon is
+            `normals[p] @ x <= offsets[p]`.
+        centres: (n, 2) the body origins [m].
+        radius: largest distance from the body origin to a vertex [m] (the
+            enclosing disc used for culling).
+    """
+
+    __slots__ = ("vertices", "normals", "offsets", "centres", "radius")
+
+    def __init__(self, vertices, normals, offsets, centres, radius):
+        self.vertices = vertices
+        self.normals = normals
+        self.offsets = offsets
+        self.centres = centres
+        self.radius = radius
+
+    def __len__(self) -> int:
+        return len(self.centres)
+
+    def take(self, index) -> PosedFootprints:
+        """The footprints at the poses `index` (an integer index array)."""
+        return PosedFootprints(
+            self.vertices[index],
+            self.normals[index],
+            self.offsets[index],
+            self.centres[index],
+            self.radius,
+        )
+
+
+def pose_footprints(polygon: ConvexPolygon, x, y, yaw) -> PosedFootprints:
+    """`polygon` (body frame) rotated by yaw [rad] about its origin and moved
+    to (x, y) [m], for arrays x, y, yaw of equal length n."""
+    if not isinstance(polygon, ConvexPolygon):
+        raise ValueError(
+            f"footprint must be a ConvexPolygon, got {type(polygon).__name__}"
+        )
+    x, y, yaw = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, yaw))
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    V, A = polygon.vertices, polygon.A
+    vx = c * V[:, 0] - s * V[:, 1] + x[:, None]
+    vy = s * V[:, 0] + c * V[:, 1] + y[:, None]
+    ax = c * A[:, 0] - s * A[:, 1]
+    ay = s * A[:, 0] + c * A[:, 1]
+    offsets = polygon.b + ax * x[:, None] + ay * y[:, None]
+    return PosedFootprints(
+        vertices=np.stack([vx, vy], axis=-1),
+        normals=np.stack([ax, ay], axis=-1),
+        offsets=offsets,
+        centres=np.column_stack([x, y]),
+        radius=float(np.sqrt((V**2).sum(axis=1)).max()),
+    )
+
+
+def _robot_on_path(path: Path, robot_footprint: ConvexPolygon, s) -> PosedFootprints:
+    s = np.asarray(s, dtype=float)
+    if s.ndim != 1 or len(s) == 0:
+        raise ValueError(
+            f"s must be a non-empty 1-D array of arc lengths, got {s.shape}"
+        )
+    if not np.all(np.isfinite(s)):
+        raise ValueError("s must be finite")
+    x, y, theta = path.pose_2d(s)
+    return pose_footprints(robot_footprint, x, y, theta)
+
+
+def _obstacle_poses(obstacle_footprint: ConvexPolygon, poses) -> PosedFootprints:
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 2 or poses.shape[1] != 3 or len(poses) == 0:
+        raise ValueError(
+            f"poses must be an (n_t, 3) array of [x, y, yaw] rows, got {poses.shape}"
+        )
+    if not np.all(np.isfinite(poses)):
+        raise ValueError("poses must be finite")
+    return pose_footprints(obstacle_footprint, poses[:, 0], poses[:, 1], poses[:, 2])
+
+
+def _gap(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
+    """max over P's edges i of min over Q's vertices j of a_i . q_j - b_i."""
+    pn, pb = P.normals[p_index], P.offsets[p_index]
+    qv = Q.vertices[q_index]
+    qx, qy = qv[..., 0], qv[..., 1]
+    best = None
+    for i in range(pn.shape[-2]):
+        ax, ay = pn[..., i, 0], pn[..., i, 1]
+        m = ax[..., None] * qx + ay[..., None] * qy  # (..., k_q)
+        g = m.min(axis=-1) - pb[..., i]
+        best = g if best is None else np.maximum(best, g)
+    return best
+
+
+def _vertex_edge_d2(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
+    """Smallest squared distance from P's vertices to Q's edges."""
+    pv = P.vertices[p_index]
+    qv = Q.vertices[q_index]
+    k_q = qv.shape[-2]
+    best = None
+    for j in range(k_q):
+        a = qv[..., j, :]
+        b = qv[..., (j + 1) % k_q, :]
+        ex, ey = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+        # |e|^2 is the same at every pose (rigid motion), but computing it
+        # here keeps the function valid for any posed arrays.
+        inv_ee = 1.0 / (ex * ex + ey * ey)
+        for i in range(pv.shape[-2]):
+            px = pv[..., i, 0] - a[..., 0]
+            py = pv[..., i, 1] - a[..., 1]
+            u = np.clip((px * ex + py * ey) * inv_ee, 0.0, 1.0)
+            dx = px - u * ex
+            dy = py - u * ey
+            d2 = dx * dx + dy * dy
+            best = d2 if best is None else np.minimum(best, d2)
+    return best
+
+
+def signed_distance_pairs(
+    robot: PosedFootprints, obstacle: PosedFootprints, robot_index, obstacle_index
+) -> np.ndarray:
+    """Signed distance [m] between robot pose `robot_index[k]` and obstacle pose
+    `obstacle_index[k]` for broadcast-compatible integer index arrays (the
+    result has their broadcast shape). Same closed form as `polygon_distance`."""
+    gap = np.maximum(
+        _gap(robot, obstacle, robot_index, obstacle_index),
+        _gap(obstacle, robot, obstacle_index, robot_index),
+    )
+    d2 = np.minimum(
+        _vertex_edge_d2(robot, obstacle, robot_index, obstacle_index),
+        _vertex_edge_d2(obstacle, robot, obstacle_index, robot_index),
+    )
+    return np.where(gap > 0.0, np.sqrt(d2), gap)
+
+
+def path_distance_grid(
+    path: Path,
+    robot_footprint: ConvexPolygon,
+    obstacle_footprint: ConvexPolygon,
+    poses,
+    s,
+) -> np.ndarray:
+    """Signed robot-obstacle distance on the s-t grid, shape (n_t, n_s) [m].
+
+    Args:
+        path: the path; the robot footprint is posed at r(s) with yaw theta(s).
+        robot_footprint: the robot's footprint in its body frame.
+        obstacle_footprint: the obstacle's footprint in its body frame.
+        poses: (n_t, 3) obstacle poses [x (m), y (m), yaw (rad)], one per row
+            (prediction time) of the result.
+        s: (n_s,) arc lengths [m], one per column.
+
+    Returns:
+        d[k, i]: the distance between the robot at s[i] and the obstacle at
+        poses[k] when apart, minus the penetration depth when they overlap
+        (negative), as `polygon_distance(...).signed_distance`.
+
+    Raises ValueError for wrong shapes, non-finite values or non-polygons.
+    """
+    robot = _robot_on_path(path, robot_footprint, s)
+    obstacle = _obstacle_poses(obstacle_footprint, poses)
+    t_index = np.arange(len(obstacle))[:, None]
+    s_index = np.arange(len(robot))[None, :]
+    return signed_distance_pairs(robot, obstacle, s_index, t_index)
+
+
+def occupancy_from_posed(
+    robot: PosedFootprints, obstacle: PosedFootprints, threshold
+) -> np.ndarray:
+    """Occupied cells `distance < threshold[t]` for posed footprints, (n_t, n_s).
+
+    `threshold` is a scalar or an (n_t,) array [m], >= 0. Cells whose
+    enclosing discs are at least `threshold` apart are free without further
+    work (the disc gap is a lower bound on the polygons' distance when it is
+    positive); the closed form runs only on the others.
+    """
+    n_t, n_s = len(obstacle), len(robot)
+    threshold = np.broadcast_to(np.asarray(threshold, dtype=float), (n_t,))
+    diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
+    centre_gap = np.sqrt((diff**2).sum(axis=-1)) - (robot.radius + obstacle.radius)
+    candidate = centre_gap < threshold[:, None]
+    result = np.zeros((n_t, n_s), dtype=bool)
+    t_idx, s_idx = np.nonzero(candidate)
+    if len(t_idx):
+        d = signed_distance_pairs(robot, obstacle, s_idx, t_idx)
+        result[t_idx, s_idx] = d < threshold[t_idx]
+    return result
+
+
+def occupancy(
+    path: Path,
+    robot_footprint: ConvexPolygon,
+    obstacle_footprint: ConvexPolygon,
+    poses,
+    s,
+    clearance: float,
+    inflation,
+) -> np.ndarray:
+    """The occupied cells of the s-t grid, bool (n_t, n_s).
+
+    Occupied where `path_distance_grid(...) < clearance + inflation[t]`.
+
+    Args:
+        path, robot_footprint, obstacle_footprint, poses, s: as in
+            `path_distance_grid`.
+        clearance: the required clearance [m], >= 0 (e.g. the scenario's
+            safety distance).
+        inflation: scalar or (n_t,) extra margin per prediction time [m],
+            >= 0 (e.g. k sigma(t) of the predicted position).
+    """
+    clearance = float(clearance)
+    if not (np.isfinite(clearance) and clearance >= 0.0):
+        raise ValueError(f"clearance must be finite and >= 0, got {clearance}")
+    robot = _robot_on_path(path, robot_footprint, s)
+    obstacle = _obstacle_poses(obstacle_footprint, poses)
+    inflation = np.asarray(inflation, dtype=float)
+    if inflation.ndim > 1 or (inflation.ndim == 1 and len(inflation) != len(obstacle)):
+        raise ValueError(
+            f"inflation must be a scalar or have one entry per pose ({len(obstacle)}), "
+            f"got shape {inflation.shape}"
+        )
+    if not (np.all(np.isfinite(inflation)) and np.all(inflation >= 0.0)):
+        raise ValueError("inflation must be finite and >= 0")
+    return occupancy_from_posed(robot, obstacle, clearance + inflation)

@@ -1,0 +1,122 @@
+"""Tests for pfs_drake.prediction.occupancy: the signed distance on the s-t grid.
+
+Oracles: shapely (Polygon.distance for separated pairs, and the distance from
+the origin to the boundary of the Minkowski difference R - O, built as shapely's
+convex hull of the vertex differences, for the signed distance including the
+penetration depth), and the project's closed form `polygon_distance`.
+"""
+
+import numpy as np
+import pytest
+import shapely
+from scipy.spatial import ConvexHull
+
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import Path
+from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.prediction.occupancy import occupancy, path_distance_grid
+
+# Both sides are double-precision closed forms of the same quantity (shapely's
+# GEOS distance and the hull's boundary distance); 1e-9 m is far above their
+# rounding (~1e-14 m on metre-sized polygons) and far below any clearance.
+TOL = 1e-9
+
+
+def random_body(rng, size=0.4) -> ConvexPolygon:
+    n = int(rng.integers(3, 8))
+    points = size * rng.normal(size=(n, 2))
+    return ConvexPolygon.from_vertices(points[ConvexHull(points).vertices])
+
+
+def random_path(rng) -> Path:
+    points = np.cumsum(rng.uniform(1.0, 3.0, size=(4, 2)), axis=0)
+    return Path(points)
+
+
+def shapely_signed(robot: ConvexPolygon, obstacle: ConvexPolygon) -> float:
+    """Signed distance from the Minkowski difference R - O (shapely)."""
+    diff = (robot.vertices[:, None, :] - obstacle.vertices[None, :, :]).reshape(-1, 2)
+    hull = shapely.MultiPoint(diff).convex_hull
+    origin = shapely.Point(0.0, 0.0)
+    depth = hull.exterior.distance(origin)
+    return -depth if hull.contains(origin) else depth
+
+
+def posed_robot(path, body, s):
+    q = path.point(s)
+    return body.posed(q.theta, (q.x, q.y))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_grid_matches_shapely_and_polygon_distance(seed):
+    rng = np.random.default_rng(seed)
+    path = random_path(rng)
+    robot_body, obstacle_body = random_body(rng), random_body(rng)
+    s = np.linspace(0.0, path.length, 23)
+    # Obstacle poses scattered around the path so that about a third overlap.
+    centres = path.position(rng.uniform(0.0, path.length, 17))[:, :2]
+    poses = np.column_stack(
+        [centres + rng.normal(scale=0.5, size=centres.shape), rng.uniform(-4, 4, 17)]
+    )
+    d = path_distance_grid(path, robot_body, obstacle_body, poses, s)
+    assert d.shape == (17, 23)
+    n_overlap = 0
+    for k in range(len(poses)):
+        obstacle = obstacle_body.posed(poses[k, 2], poses[k, :2])
+        for i in range(len(s)):
+            robot = posed_robot(path, robot_body, s[i])
+            expected = shapely_signed(robot, obstacle)
+            assert d[k, i] == pytest.approx(expected, abs=TOL)
+            R, O = shapely.Polygon(robot.vertices), shapely.Polygon(obstacle.vertices)
+            # Penetration sign: negative exactly where shapely sees an overlap
+            # (touching pairs, distance 0, do not occur with random poses).
+            assert (d[k, i] < 0) == R.intersects(O)
+            if d[k, i] > 0:
+                assert d[k, i] == pytest.approx(R.distance(O), abs=TOL)
+            else:
+                n_overlap += 1
+            assert d[k, i] == pytest.approx(
+                polygon_distance(robot, obstacle).signed_distance, abs=TOL
+            )
+    assert 0 < n_overlap < d.size  # both branches exercised
+
+
+def test_occupancy_is_the_thresholded_grid():
+    rng = np.random.default_rng(7)
+    path = random_path(rng)
+    robot_body, obstacle_body = random_body(rng), random_body(rng)
+    s = np.linspace(0.0, path.length, 61)
+    centres = path.position(rng.uniform(0.0, path.length, 31))[:, :2]
+    poses = np.column_stack(
+        [centres + rng.normal(scale=1.0, size=centres.shape), rng.uniform(-4, 4, 31)]
+    )
+    inflation = np.linspace(0.0, 0.5, 31)
+    d = path_distance_grid(path, robot_body, obstacle_body, poses, s)
+    occ = occupancy(path, robot_body, obstacle_body, poses, s, 0.2, inflation)
+    expected = d < 0.2 + inflation[:, None]
+    np.testing.assert_array_equal(occ, expected)
+    assert 0 < occ.sum() < occ.size
+    # A scalar inflation broadcasts over the rows.
+    np.testing.assert_array_equal(
+        occupancy(path, robot_body, obstacle_body, poses, s, 0.0, 0.1), d < 0.1
+    )
+
+
+def test_bad_input_names_the_argument():
+    rng = np.random.default_rng(1)
+    path = random_path(rng)
+    body = random_body(rng)
+    s = np.linspace(0.0, path.length, 5)
+    poses = np.zeros((3, 3))
+    with pytest.raises(ValueError, match="poses"):
+        path_distance_grid(path, body, body, np.zeros((3, 2)), s)
+    with pytest.raises(ValueError, match="s must"):
+        path_distance_grid(path, body, body, poses, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="footprint"):
+        path_distance_grid(path, body.vertices, body, poses, s)
+    with pytest.raises(ValueError, match="inflation"):
+        occupancy(path, body, body, poses, s, 0.1, np.zeros(4))
+    with pytest.raises(ValueError, match="inflation"):
+        occupancy(path, body, body, poses, s, 0.1, -np.ones(3))
+    with pytest.raises(ValueError, match="clearance"):
+        occupancy(path, body, body, poses, s, -0.1, 0.0)
