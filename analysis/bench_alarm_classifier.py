@@ -115,7 +115,8 @@ def main():
     args = parser.parse_args()
     r = run(calls=args.calls, repeats=args.repeats, out_dir=args.out)
     print(
-        "alarm classifier per tick, median [us]   1 obstacle   4 obstacles   per obstacle"
+        "alarm classifier per tick, median [us]   1 obstacle   4 obstacles"
+        "   per obstacle"
     )
     for method in ("closed_form", "program", "rebuilt"):
         print(
@@ -123,7 +124,8 @@ def main():
             f"{r[method + '_4']:11.1f}   {r[method + '_per_obstacle_us']:12.1f}"
         )
     print(
-        f"  per-tick robot pose overhead (fast path): {r['closed_form_per_tick_overhead_us']:.1f} us"
+        "  per-tick robot pose overhead (fast path): "
+        f"{r['closed_form_per_tick_overhead_us']:.1f} us"
     )
     print(f"  LeafSystem output Eval, 1 obstacle: {r['leafsystem_eval_1_us']:.1f} us")
     print(

@@ -306,12 +306,14 @@ def main():
         rtf_runs=args.rtf_runs,
     )
     print(
-        f"allocation per call on {r['scenario']}'s {r['plan']} plan, {r['ticks']} ticks "
+        f"allocation per call on {r['scenario']}'s {r['plan']} plan, "
+        f"{r['ticks']} ticks "
         f"at {r['period_s'] * 1e3:g} ms (median / p90 / max, us):"
     )
     b = r["balance_only"]
     print(
-        f"  {'balance (11)-(12) assembly only':34s} {b['median_us']:8.0f} {b['p90_us']:8.0f} "
+        f"  {'balance (11)-(12) assembly only':34s} {b['median_us']:8.0f} "
+        f"{b['p90_us']:8.0f} "
         f"{b['max_us']:8.0f}"
     )
     for name, e in r["variants"].items():
@@ -324,7 +326,8 @@ def main():
         )
     t = r["system_tick_socp"]
     print(
-        f"  {'WheelAllocation tick (socp)':34s} {t['median_us']:8.0f} {t['p90_us']:8.0f} "
+        f"  {'WheelAllocation tick (socp)':34s} {t['median_us']:8.0f} "
+        f"{t['p90_us']:8.0f} "
         f"{t['max_us']:8.0f}"
     )
     t = r["friction_limits"]
@@ -349,7 +352,8 @@ def main():
                 f"real-time factor {e['real_time_factor']:5.2f}, "
                 f"+{e['added_us_per_tick']:6.0f} us per tick vs no allocation; "
                 f"min margin {'-' if margin is None else f'{margin:.3f} N'}, "
-                f"{e['skid_ticks']} skid ticks, {e['allocation_failed_ticks']} solver failures"
+                f"{e['skid_ticks']} skid ticks, "
+                f"{e['allocation_failed_ticks']} solver failures"
             )
 
 

@@ -21,10 +21,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes
 
+from pfs_drake.control.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
+from pfs_drake.control.controller import PfsGains, check_c_bound
+from pfs_drake.estimation.estimator import SensorParams
 from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
+from pfs_drake.prediction.classifier import AlarmParams
 
 
 class ScenarioError(ValueError):
@@ -242,12 +248,11 @@ def check_scenario(scenario: Scenario) -> None:
         )
     if plan.v_max_mode not in ("controllable", "paper"):
         raise ValueError(
-            f"plan.v_max_mode must be 'controllable' or 'paper', got {plan.v_max_mode!r}"
+            "plan.v_max_mode must be 'controllable' or 'paper', "
+            f"got {plan.v_max_mode!r}"
         )
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
-    from pfs_drake.control.controller import check_c_bound
-
     check_c_bound(path, robot, gains)
     c = scenario.controller
     if c.saturation not in ("near_edge", "paper", "friction"):
@@ -264,8 +269,6 @@ def check_scenario(scenario: Scenario) -> None:
             )
     _check_allocation(c)
     sim = scenario.simulator
-    from pydrake.systems.analysis import GetIntegrationSchemes
-
     if sim.integrator not in GetIntegrationSchemes():
         raise ValueError(
             f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
@@ -376,8 +379,6 @@ def build_obstacle_polygon(
 
 def build_obstacle_motion(config: ObstacleConfig):
     """The true `ObstacleMotion` of an `ObstacleConfig`."""
-    from pfs_drake.model.obstacle import ObstacleMotion
-
     return ObstacleMotion(
         config.position,
         config.velocity,
@@ -468,8 +469,6 @@ def _find_type_error(schema, data, prefix: str) -> str | None:
 
 def _check_allocation(c: ControllerConfig) -> None:
     """The allocation fields of the controller section (ValueError names the field)."""
-    from pfs_drake.control.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
-
     if c.allocation_formulation not in FORMULATIONS + ("none",):
         raise ValueError(
             f"controller.allocation_formulation must be one of "
@@ -481,7 +480,8 @@ def _check_allocation(c: ControllerConfig) -> None:
             raise ValueError(
                 f"controller.allocation_solver for allocation_formulation "
                 f"{c.allocation_formulation!r} must be one of {allowed} (or omitted: "
-                f"{DEFAULT_SOLVER.get(c.allocation_formulation)}), got {c.allocation_solver!r}"
+                f"{DEFAULT_SOLVER.get(c.allocation_formulation)}), "
+                f"got {c.allocation_solver!r}"
             )
     P = c.allocation_period
     if P is not None:
@@ -506,8 +506,6 @@ def allocation_period(c: ControllerConfig) -> float:
 
 def build_gains(config: ControllerConfig, mode: str = "pfs"):
     """The `PfsGains` of a `ControllerConfig` (ValueError names the field)."""
-    from pfs_drake.control.controller import PfsGains
-
     return PfsGains(
         K_p=config.K_p,
         K_v=config.K_v,
@@ -523,8 +521,6 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
 
 def build_alarm_params(config: ControllerConfig):
     """The `AlarmParams` of a `ControllerConfig`."""
-    from pfs_drake.prediction.classifier import AlarmParams
-
     try:
         return AlarmParams(
             lambda_alarm=config.lambda_alarm,
@@ -546,8 +542,6 @@ def build_alarm_params(config: ControllerConfig):
 
 def build_sensor_params(config: SensorConfig):
     """The `SensorParams` of a `SensorConfig`."""
-    from pfs_drake.estimation.estimator import SensorParams
-
     try:
         return SensorParams(
             rate_hz=config.rate_hz,

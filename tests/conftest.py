@@ -1,10 +1,19 @@
-"""Shared fixtures: a seeded RNG and the robots and paths the tests reuse."""
+"""Shared fixtures: a seeded RNG, the case study, and the robots and paths the
+tests reuse."""
+
+import os
 
 import numpy as np
 import pytest
 
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot, Wheel
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.scenario import load_scenario
+
+CASE_STUDY = os.path.join(
+    os.path.dirname(__file__), "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml"
+)
 
 BOX = [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], [-0.26, 0.15]]
 
@@ -36,6 +45,17 @@ def circle_path(
         end_curvature="free",
         terrain=terrain,
     )
+
+
+@pytest.fixture(scope="session")
+def case_study():
+    """(Scenario, OfflinePlan) of the case study, planned once per test session.
+
+    Shared by every module: tests must not mutate it (use
+    `dataclasses.replace` for variants, as they do).
+    """
+    scenario = load_scenario(CASE_STUDY)
+    return scenario, plan_offline(scenario)
 
 
 @pytest.fixture

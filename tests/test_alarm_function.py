@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.prediction.alarm_function: the alarm function, spec section 3.1 (39)-(51).
+"""Tests for pfs_drake.prediction.alarm_function: the alarm function, 3.1 (39)-(51).
 
 Oracles: hand-computed cases (unit squares and cubes on crossing lines), the LP
 (`AlarmLp`, Clp and Clarabel) against the closed form on seeded random cases

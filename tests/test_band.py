@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.offline.band: the exact sigma steps and the feasible velocity band.
+"""Tests for pfs_drake.offline.band: exact sigma steps and the feasible velocity band.
 
 The path profiles are built analytically here (no path module): a curvature
 bump f(s) on a gentle hill, M = m + I f^2, a = I f f', m g z'(s), and the

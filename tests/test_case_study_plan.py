@@ -2,21 +2,17 @@
 
 import numpy as np
 import pytest
-from test_scenario import CASE_STUDY
 
-from pfs_drake.offline.plan import plan_offline
 from pfs_drake.prediction.distance import polygon_distance
 from pfs_drake.scenario import (
     build_obstacle_motion,
     build_obstacle_polygon,
-    load_scenario,
 )
 
 
-@pytest.fixture(scope="module")
-def case():
-    scenario = load_scenario(CASE_STUDY)
-    return scenario, plan_offline(scenario)
+@pytest.fixture
+def case(case_study):
+    return case_study
 
 
 def test_nominal_plan_collides_with_true_obstacle(case):

@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 import pytest
-from test_scenario import CASE_STUDY, _case_study_with
+from test_scenario import CASE_STUDY, WAYPOINTS, _case_study_with
 
 from pfs_drake.app.cli import PROFILE_COLUMNS, main
 
@@ -46,7 +46,7 @@ def test_profile_outputs(case_study_out):
         ("  mass: 60.0", "  mass: -60.0", "robot.mass"),
         ("  nominal_final_time: 12.1753", "  nominal_final_time: 5.0", "5.000 s"),
         (
-            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            WAYPOINTS,
             "  waypoints: [[0.5, 0.5]]",
             "waypoints",
         ),

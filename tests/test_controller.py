@@ -56,8 +56,13 @@ def test_tracking_vdot_matches_time_derivative():
     # V(t) = 1/2 M(s)(v - v_n(t))^2 + 1/2 K_p (s - s_n(t))^2 with the law (57).
     gains = PfsGains()
     s, v, t = 4.0, 1.3, 0.0
-    s_n = lambda t: 4.2 + 1.1 * t + 0.15 * t**2
-    v_n = lambda t: 1.1 + 0.3 * t
+
+    def s_n(t):
+        return 4.2 + 1.1 * t + 0.15 * t**2
+
+    def v_n(t):
+        return 1.1 + 0.3 * t
+
     dut = PfsController(PATH, ROBOT, gains, num_obstacles=0)
 
     def V_and_rates(s, v, t):
@@ -143,7 +148,7 @@ def test_two_alarming_obstacles_add():
 def test_potential_properties():
     gains = PfsGains(k_G=7.0, D=1.2, d_0=0.2)
     d = np.linspace(0.0, 2.0, 401)
-    G, Gp = potential(d, gains), potential_gradient(d, gains)
+    G = potential(d, gains)
     assert np.all(G >= 0) and np.all(np.diff(G) <= 1e-15)
     assert potential(1.2, gains) == pytest.approx(0.0, abs=1e-14)
     assert potential_gradient(0.0, gains) == pytest.approx(-7.0 * 1.2 / 0.2)
@@ -192,13 +197,8 @@ def test_bad_gains(field, value):
         PfsGains(**{field: value})
 
 
-def test_retime_resumes_plan_from_current_position():
-    from test_scenario import CASE_STUDY
-
-    from pfs_drake.offline.plan import plan_offline
-    from pfs_drake.scenario import load_scenario
-
-    offline = plan_offline(load_scenario(CASE_STUDY))
+def test_retime_resumes_plan_from_current_position(case_study):
+    _, offline = case_study
     plan = offline.nominal
     gains = PfsGains(K_p=80.0, resume="retime")
     dut = PfsController(offline.path, offline.robot, gains, 1, plan=plan)

@@ -4,20 +4,18 @@ import os
 
 import numpy as np
 import pytest
-from test_scenario import CASE_STUDY, _case_study_with
+from test_scenario import CASE_STUDY, OBSTACLE_FOOTPRINT, _case_study_with
 
 from pfs_drake.app.cli import main
 from pfs_drake.control.wheels import contact_velocities, wheel_kinematics
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import ObstacleConfig, load_scenario
+from pfs_drake.scenario import ObstacleConfig
 from pfs_drake.sim.diagram import MakePfsDiagram
 from pfs_drake.sim.simulate import SKID_TOLERANCE, log_columns, simulate
 
 
-@pytest.fixture(scope="module")
-def case():
-    scenario = load_scenario(CASE_STUDY)
-    return scenario, plan_offline(scenario)
+@pytest.fixture
+def case(case_study):
+    return case_study
 
 
 @pytest.mark.parametrize("num_obstacles", [1, 2])
@@ -140,7 +138,7 @@ def test_simulate_cli_writes_outputs(tmp_path):
         ("  friction: 0.12", "  friction: 0.12\n  colour: red", "unknown"),
         ("  c: 0.5", "  c: 50.0", "violates the positive-definiteness bound (61)"),
         (
-            "    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
+            OBSTACLE_FOOTPRINT,
             "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]",
             "non-convex",
         ),

@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.prediction.distance: d(s, t) of spec (27)-(30) and its derivatives.
+"""Tests for pfs_drake.prediction.distance: d(s, t) of (27)-(30) and its derivatives.
 
 Oracles: shapely's Polygon.distance (2-norm), scipy's HiGHS LP solver (1- and
 inf-norm), closed forms for axis-aligned boxes, the reference
@@ -267,9 +267,9 @@ def test_signed_distance_is_minimal_translation(rng):
 
 def test_fast_path_bad_inputs():
     square = unit_square([0.0, 0.0])
-    with pytest.raises(ValueError, match="robot must be a ConvexPolygon"):
+    with pytest.raises(TypeError, match="robot: expected a ConvexPolygon"):
         polygon_distance(square.vertices, square)
-    with pytest.raises(ValueError, match="obstacle must be a ConvexPolygon"):
+    with pytest.raises(TypeError, match="obstacle: expected a ConvexPolygon"):
         polygon_distance(square, None)
     with pytest.raises(ValueError, match="finite"):
         polygon_distance(square, square.posed(0.0, [np.nan, 0.0]))
@@ -427,7 +427,7 @@ def test_program_bad_inputs():
         DistanceProgram(4, 4.0)
     with pytest.raises(ValueError, match="obstacle has 3 half-planes .* built for 4"):
         DistanceProgram(4, 4).Solve(square, triangle)
-    with pytest.raises(ValueError, match="robot must be a ConvexPolygon"):
+    with pytest.raises(TypeError, match="robot: expected a ConvexPolygon"):
         DistanceProgram(4, 4).Solve("square", square)
 
 

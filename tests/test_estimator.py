@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.estimation.estimator: the sensor chain and the obstacle Kalman filter.
+"""Tests for pfs_drake.estimation.estimator: sensor chain and obstacle Kalman filter.
 
 Closed-loop tests run the paper's obstacle (spec section 4) through
 `AddObstacleSensor` -> `ObstacleEstimator` at 20 Hz with 2 cm / 0.02 rad noise.

@@ -1,4 +1,4 @@
-"""Tests of the Lyapunov verification (pfs_drake.verification.lyapunov, `pfs-drake verify`).
+"""Tests of the Lyapunov verification (verification.lyapunov, `pfs-drake verify`).
 
 Oracles: central finite differences of V along the exact ODE (for the AutoDiff
 chain rule and the applied-input correction), a closed-form equilibrium on a
@@ -28,16 +28,9 @@ from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import Path
-from pfs_drake.offline.plan import plan_offline
 from pfs_drake.prediction.classifier import AlarmClassifier, AlarmParams
 from pfs_drake.scenario import build_gains, load_scenario
 from pfs_drake.verification import lyapunov as L
-
-
-@pytest.fixture(scope="module")
-def case_study():
-    scenario = load_scenario(CASE_STUDY)
-    return scenario, plan_offline(scenario)
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +74,8 @@ def test_autodiff_rate_matches_finite_difference_along_the_ode(case_study, rng, 
     dut = L.LyapunovRates(offline, gains)
     s_f = offline.path.length
     for _ in range(10):
-        s, v, t = rng.uniform(1.0, 13.0), rng.uniform(0.2, 2.5), rng.uniform(0.0, 10.0)
+        # The third draw (a time) is unused but kept: it fixes the rng sequence.
+        s, v, _ = rng.uniform(1.0, 13.0), rng.uniform(0.2, 2.5), rng.uniform(0.0, 10.0)
         s_n, v_n, vdot_n = (
             s + rng.uniform(-0.5, 0.5),
             rng.uniform(0.5, 2.0),
@@ -441,7 +435,10 @@ def test_equilibrium_basin_of_a_double_well():
     lo, hi = L.equilibrium_basin(s, F, 1.0)
     # P(s) - P(1) = (s-1)^2 (s^2 - 6 s + 7)/4 - ... : the barrier is at s = 2,
     # P(2) - P(1) = 1/4; the well's left edge solves P(s) = P(2) below 1.
-    P = lambda x: x**4 / 4 - 2 * x**3 + 11 * x**2 / 2 - 6 * x
+
+    def P(x):
+        return x**4 / 4 - 2 * x**3 + 11 * x**2 / 2 - 6 * x
+
     assert hi == pytest.approx(2.0, abs=2e-3)
     assert P(lo) == pytest.approx(P(2.0), abs=5e-3) and lo < 1.0
     assert L.equilibrium_basin(s, F, 2.0) is None  # a maximum

@@ -1,4 +1,4 @@
-"""Tests for pfs_drake.offline.planner: the time-optimal nominal plan and its stretching.
+"""Tests for pfs_drake.offline.planner: time-optimal nominal plan and its stretching.
 
 Oracles: toppra (test-only) on the same 1-D dynamics, the bang-bang closed form
 on a straight flat path, and the dynamics recomputed from the returned Drake

@@ -24,8 +24,6 @@ import numpy as np
 import pytest
 
 from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
 from pfs_drake.sim.simulate import simulate
 from pfs_drake.verification import lyapunov
 
@@ -84,14 +82,14 @@ def assert_json_close(value, ref, where="$"):
         assert value == pytest.approx(ref, rel=RTOL, abs=ATOL, nan_ok=True), where
 
 
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(str(SCENARIO))
+@pytest.fixture
+def scenario(case_study):
+    return case_study[0]
 
 
-@pytest.fixture(scope="module")
-def offline(scenario):
-    return plan_offline(scenario)
+@pytest.fixture
+def offline(case_study):
+    return case_study[1]
 
 
 @pytest.mark.parametrize("controller", ["pfs", "nominal"])

@@ -2,23 +2,20 @@ import numpy as np
 import pytest
 from conftest import circle_path, make_robot
 from scipy.integrate import solve_ivp
-from test_scenario import CASE_STUDY
 
 from pfs_drake.control.allocation import AllocationProgram
 from pfs_drake.control.saturation import BandLimits, BandSaturation, FrictionLimits
 from pfs_drake.model.dynamics import path_acceleration
 from pfs_drake.model.path import Path
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
 
 # Clarabel solves the friction-limit SOCP to ~1e-8 relative (measured error
 # of the closed forms below: <= 6e-8 N on 60-140 N).
 FRICTION_RTOL = 1e-6
 
 
-@pytest.fixture(scope="module")
-def offline():
-    return plan_offline(load_scenario(CASE_STUDY))
+@pytest.fixture
+def offline(case_study):
+    return case_study[1]
 
 
 def _eval(dut, u_cmd, s, v):
@@ -57,7 +54,9 @@ def test_edge_input_rides_the_edge(offline):
             path_acceleration(path, robot, x[0], x[1], limits.edge_inputs(x[0])[1]),
         ]
 
-    stop = lambda t, x: x[0] - s1
+    def stop(t, x):
+        return x[0] - s1
+
     stop.terminal = True
     sol = solve_ivp(
         rhs, [0, 10], [s0, v0], events=stop, max_step=0.01, rtol=1e-9, atol=1e-9

@@ -10,6 +10,15 @@ CASE_STUDY = os.path.join(
 )
 
 
+# Lines of the case-study file that the bad-input tests replace.
+WAYPOINTS = (
+    "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]"
+)
+OBSTACLE_FOOTPRINT = (
+    "    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]"
+)
+
+
 def _write(tmp_path, text):
     p = tmp_path / "s.yaml"
     p.write_text(text)
@@ -56,17 +65,17 @@ def test_case_study_loads():
             r"wrong type for 'robot.wheels\[0\].position\[1\]'",
         ),
         (
-            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            WAYPOINTS,
             "  waypoints: [[0.5, 0.5]]",
             "at least 2 waypoints",
         ),
         (
-            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            WAYPOINTS,
             "  waypoints: [[0.5, 0.5], [2.9, 2.3], [2.9, 2.3], [12.51, 7.71]]",
             "repeated",
         ),
         (
-            "    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], [-0.14, 0.14]]",
+            OBSTACLE_FOOTPRINT,
             "    footprint: [[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]",
             r"obstacles\[0\].footprint: non-convex",
         ),
@@ -74,7 +83,7 @@ def test_case_study_loads():
         ("  skid_solver: clarabel", "  skid_solver: mosek", "plan.skid_solver"),
         ("  integrator: runge_kutta3", "  integrator: rk99", "simulator.integrator"),
         (
-            "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]",
+            WAYPOINTS,
             "  waypoints: [[0.5, 0.5], [2.9], [5.3, 5.3]]",
             "path.waypoints must be a list of",
         ),
@@ -129,7 +138,8 @@ def test_bad_scenarios_name_the_field(tmp_path, replace, by, message):
     [
         ("  allocation_formulation: socp", None, "socp", None),
         (
-            "  allocation_period: 0.03\n  allocation_formulation: nlp\n  allocation_solver: ipopt",
+            "  allocation_period: 0.03\n  allocation_formulation: nlp\n"
+            "  allocation_solver: ipopt",
             0.03,
             "nlp",
             "ipopt",

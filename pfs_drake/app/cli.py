@@ -6,7 +6,9 @@
     pfs-drake verify SCENARIO --out DIR     the paper's Lyapunov claims, checked
                                             numerically (exit 1 when one fails)
 
-Exit codes: 0 success, 2 bad input (nothing is written to DIR), 1 other failure.
+Exit codes: 0 success, 2 bad input (one line naming the field or option;
+nothing is written to DIR), 1 other failure (one line; rerun with --debug
+for the traceback).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import platform
 import shutil
 import sys
 import tempfile
+import traceback
 from importlib import metadata
 
 import numpy as np
@@ -61,15 +64,59 @@ def write_csv(filename: str, columns: list[str], rows: np.ndarray) -> None:
             writer.writerow([repr(float(v)) for v in row])
 
 
+class BadOutput(Exception):
+    """The `--out` folder cannot receive the outputs (exit 2, before any work)."""
+
+
+def _existing_ancestor(path: str) -> str:
+    """The nearest existing ancestor of the absolute `path` (itself if it exists)."""
+    while not os.path.lexists(path):
+        parent = os.path.dirname(path)
+        if parent == path:
+            break
+        path = parent
+    return path
+
+
+def check_output_dir(out: str) -> None:
+    """Raise `BadOutput` unless the outputs can later be published into `out`.
+
+    Called before any work: `out` must be non-empty; if it exists it must be a
+    folder we can write in; otherwise its nearest existing ancestor must be a
+    writable folder. Writability is probed by creating (and at once removing)
+    a temporary folder, which also catches read-only file systems and /proc.
+    Nothing is left behind.
+    """
+    if not out or not out.strip():
+        raise BadOutput("--out: the output folder name is empty")
+    path = os.path.abspath(out)
+    ancestor = _existing_ancestor(path)
+    if ancestor == path and not os.path.isdir(path):
+        raise BadOutput(f"--out {out}: exists and is not a folder")
+    if not os.path.isdir(ancestor):
+        raise BadOutput(f"--out {out}: {ancestor} is a file, not a folder")
+    try:
+        probe = tempfile.mkdtemp(prefix=".pfs-drake-probe-", dir=ancestor)
+        os.rmdir(probe)
+    except OSError as e:
+        raise BadOutput(f"--out {out}: cannot write in {ancestor}: {e.strerror}")
+
+
 class OutputDir:
-    """Write into a temporary sibling folder; publish into `out` only on success,
-    so a failed run leaves no half-written output behind."""
+    """Write into a temporary folder; publish into `out` only on success, so a
+    failed run leaves neither `out` nor the staging folder behind.
+
+    The staging folder lives in the nearest existing ancestor of `out` (so the
+    final moves stay on one file system and no folder is created before the
+    run succeeded).
+    """
 
     def __init__(self, out: str):
+        check_output_dir(out)
         self.out = os.path.abspath(out)
-        parent = os.path.dirname(self.out)
-        os.makedirs(parent, exist_ok=True)
-        self.tmp = tempfile.mkdtemp(prefix=".pfs-drake-", dir=parent)
+        self.tmp = tempfile.mkdtemp(
+            prefix=".pfs-drake-", dir=_existing_ancestor(self.out)
+        )
 
     def path(self, *parts: str) -> str:
         """A file path inside the staging folder (its folders are created)."""
@@ -78,14 +125,17 @@ class OutputDir:
         return p
 
     def publish(self) -> None:
-        """Move every staged file into `out` (replacing same-named files)."""
-        for root, _, files in os.walk(self.tmp):
-            rel = os.path.relpath(root, self.tmp)
-            target = os.path.normpath(os.path.join(self.out, rel))
-            os.makedirs(target, exist_ok=True)
-            for name in files:
-                os.replace(os.path.join(root, name), os.path.join(target, name))
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        """Move every staged file into `out` (replacing same-named files); the
+        staging folder is removed even if a move fails."""
+        try:
+            for root, _, files in os.walk(self.tmp):
+                rel = os.path.relpath(root, self.tmp)
+                target = os.path.normpath(os.path.join(self.out, rel))
+                os.makedirs(target, exist_ok=True)
+                for name in files:
+                    os.replace(os.path.join(root, name), os.path.join(target, name))
+        finally:
+            shutil.rmtree(self.tmp, ignore_errors=True)
 
     def discard(self) -> None:
         """Delete the staging folder; `out` is left as it was."""
@@ -175,25 +225,26 @@ def write_profile_outputs(out: OutputDir, scenario, offline) -> dict:
 
 
 def load_and_plan(args, command: str):
-    """(scenario, offline plan) of `args.scenario`, or None after printing one
-    error line for bad input (the caller then exits with code 2)."""
+    """(scenario, offline plan) of `args.scenario`.
+
+    Raises `ScenarioError` for bad input (`main` prints it on one line and
+    exits with code 2): the scenario's own errors, and the off-line stage's
+    `ValueError`s, which are about the scenario's values (a requested final
+    time below the time-optimal one, a plan that stalls).
+    """
     from pfs_drake.offline.plan import plan_offline
     from pfs_drake.scenario import ScenarioError, load_scenario
 
+    scenario = load_scenario(args.scenario)
     try:
-        scenario = load_scenario(args.scenario)
         return scenario, plan_offline(scenario)
-    except (ScenarioError, ValueError) as e:
-        print(f"pfs-drake {command}: error: {e}", file=sys.stderr)
-        return None
+    except ValueError as e:
+        raise ScenarioError(f"{args.scenario}: {e}") from None
 
 
 def cmd_profile(args) -> int:
     """`pfs-drake profile`: the off-line stage; returns the exit code."""
-    loaded = load_and_plan(args, "profile")
-    if loaded is None:
-        return 2
-    scenario, offline = loaded
+    scenario, offline = load_and_plan(args, "profile")
     with OutputDir(args.out) as out:
         summary = write_profile_outputs(out, scenario, offline)
         with open(out.path("summary.json"), "w", encoding="utf-8") as f:
@@ -202,7 +253,8 @@ def cmd_profile(args) -> int:
         f"{scenario.name}: path length {summary['path_length']:.3f} m, "
         f"T_opt {summary['time_optimal_final_time']:.4f} s, nominal T "
         f"{summary['nominal_final_time']:.4f} s, v_skid profile "
-        f"{summary['skid_profile_time_s'] * 1e3:.1f} ms for {summary['grid_points']} points"
+        f"{summary['skid_profile_time_s'] * 1e3:.1f} ms for "
+        f"{summary['grid_points']} points"
     )
     print(
         f"wrote {args.out}/profiles.csv, summary.json, figures/path.png, "
@@ -235,10 +287,7 @@ def cmd_simulate(args) -> int:
     from pfs_drake.scenario import build_obstacles
     from pfs_drake.sim.simulate import simulate
 
-    loaded = load_and_plan(args, "simulate")
-    if loaded is None:
-        return 2
-    scenario, offline = loaded
+    scenario, offline = load_and_plan(args, "simulate")
     result = simulate(scenario, controller=args.controller, offline=offline)
     with OutputDir(args.out) as out:
         write_csv(out.path("log.csv"), result.columns, result.log)
@@ -288,7 +337,7 @@ def cmd_simulate(args) -> int:
     print(
         f"{scenario.name} [{args.controller}]: arrived={s['arrived']} at "
         f"{s['final_time']:.4f} s (nominal {s['nominal_final_time']:.4f} s), "
-        f"collided={s['collided']}, min distance {s['min_distance']:.4f} m, "
+        f"collided={s['collided']}, min distance {_number(s['min_distance'], 'm')}, "
         f"alarm ticks {s['alarm_ticks']}, saturated ticks {s['saturated_ticks']}, "
         f"wall {s['sim_wall_time_s']:.2f} s"
     )
@@ -344,12 +393,23 @@ def cmd_verify(args) -> int:
     return 0 if report.status == lyapunov.PASS else 1
 
 
+def _number(value, unit: str) -> str:
+    """`value` with 4 decimals and its unit, or "n/a" (None: e.g. no obstacles)."""
+    return "n/a" if value is None else f"{value:.4f} {unit}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pfs-drake` command and its subcommands."""
     parser = argparse.ArgumentParser(
         prog="pfs-drake",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="print the Python traceback of an internal error (may also be "
+        "given after the subcommand)",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser(
@@ -406,10 +466,48 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    """`text` on one line (multi-line messages joined with "; ")."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 def main(argv=None) -> int:
-    """Entry point of the `pfs-drake` console script."""
+    """Entry point of the `pfs-drake` console script; returns the exit code.
+
+    Every failure ends here as one line on stderr: bad input (a
+    `ScenarioError` naming the field, or an unusable `--out`) is exit 2 and
+    is detected before any work; anything else is an internal error, exit 1,
+    with the traceback printed only under `--debug`. Nothing is written to
+    `--out` unless the command succeeds (`OutputDir`).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # `--debug` anywhere on the line (argparse would accept it only before
+    # the subcommand).
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    prefix = f"pfs-drake {args.command}"
+    from pfs_drake.scenario import ScenarioError
+
+    try:
+        if hasattr(args, "out"):
+            check_output_dir(args.out)
+        return args.func(args)
+    except (ScenarioError, BadOutput) as e:
+        print(f"{prefix}: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prefix}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # every other failure is internal
+        if debug:
+            traceback.print_exc()
+        hint = "" if debug else " (rerun with --debug for the traceback)"
+        print(
+            f"{prefix}: internal error: {type(e).__name__}: {_one_line(e)}{hint}",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Inverse dynamics: allocate the generalized force u to the wheels (spec 3.6, (81)-(82)).
+"""Inverse dynamics: allocate the generalized force u to the wheels (3.6, (81)-(82)).
 
 Given the path state (s, v) and the applied generalized force u (after the
 saturation (80)), find the wheel friction forces f_i (in the contact plane)
@@ -254,7 +254,10 @@ class AllocationResult:
 
     @property
     def margin_min(self) -> float:
-        """Smallest margin over the wheels in the formulation's measure (NaN if infeasible)."""
+        """Smallest margin over the wheels in the formulation's measure.
+
+        NaN if infeasible.
+        """
         return float(np.min(self.margin)) if self.feasible else float("nan")
 
     @property
@@ -342,7 +345,8 @@ class AllocationProgram:
     ):
         if formulation not in FORMULATIONS:
             raise ValueError(
-                f"allocation.formulation must be one of {FORMULATIONS}, got {formulation!r}"
+                f"allocation.formulation must be one of {FORMULATIONS}, "
+                f"got {formulation!r}"
             )
         solver = _DEFAULT_SOLVER[formulation] if solver is None else solver
         if solver not in _SOLVERS[formulation]:
@@ -352,7 +356,8 @@ class AllocationProgram:
             )
         if not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ValueError(
-                f"allocation.max_iterations must be a positive integer, got {max_iterations}"
+                "allocation.max_iterations must be a positive integer, "
+                f"got {max_iterations}"
             )
         tie_break = TIE_BREAK[formulation] if tie_break is None else tie_break
         if not np.isfinite(tie_break) or tie_break < 0:
@@ -587,9 +592,10 @@ class AllocationProgram:
                 else f"the given vdot = {float(vdot):.6g} m/s^2"
             )
             reason = (
-                f"no wheel forces satisfy the balance (11)-(12), the actuator bounds (15) "
-                f"[-{self.robot.wheel_brake_max:g}, {self.robot.wheel_force_max:g}] N and "
-                f"sum c_i u_i = u = {u:.6g} N with {what} at s = {s:.6g} m, v = {v:.6g} m/s "
+                "no wheel forces satisfy the balance (11)-(12), the actuator bounds "
+                f"(15) [-{self.robot.wheel_brake_max:g}, "
+                f"{self.robot.wheel_force_max:g}] N and sum c_i u_i = u = {u:.6g} N "
+                f"with {what} at s = {s:.6g} m, v = {v:.6g} m/s "
                 f"(solver {self.solver_name} returned {status_name})"
             )
             return AllocationResult(
@@ -607,7 +613,8 @@ class AllocationProgram:
             )
         if not result.is_success():
             raise AllocationError(
-                f"allocation ({self.formulation}) failed at s = {s:.6g} m, v = {v:.6g} m/s, "
+                f"allocation ({self.formulation}) failed at s = {s:.6g} m, "
+                f"v = {v:.6g} m/s, "
                 f"u = {u:.6g} N: solver {self.solver_name} returned {status_name}"
             )
         X = result.GetSolution(self._X)

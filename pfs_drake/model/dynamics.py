@@ -38,7 +38,10 @@ def path_coefficients(
 
 
 def path_acceleration(path: Path, robot: Robot, s, v, u) -> np.ndarray:
-    """vdot = (u - a(s) v^2 - m g z'(s)) / M(s) [m/s^2] for state (s [m], v [m/s]), u [N]."""
+    """vdot = (u - a(s) v^2 - m g z'(s)) / M(s) [m/s^2].
+
+    State (s [m], v [m/s]), input u [N].
+    """
     M, a, gz = path_coefficients(path, robot, s)
     return (np.asarray(u, float) - a * np.asarray(v, float) ** 2 - gz) / M
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 # Vertices closer than this (m) are the same vertex; far below any footprint size.
 _DUPLICATE_TOL = 1e-12
@@ -140,25 +141,21 @@ def _signed_area(vertices: np.ndarray) -> float:
 
 
 def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """Andrew's monotone chain; counter-clockwise, collinear points dropped."""
-    order = np.lexsort((points[:, 1], points[:, 0]))
-    pts = points[order]
+    """The hull vertices, counter-clockwise, collinear points dropped; empty
+    when the points are collinear (Qhull cannot build a 2-D hull).
 
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    scale = max(np.ptp(points, axis=0).max(), 1.0)
-    eps = 1e-12 * scale**2
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= eps:
-            lower.pop()
-        lower.append(p)
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= eps:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    Qhull (`scipy.spatial.ConvexHull`) lists a 2-D hull counter-clockwise from
+    an arbitrary vertex; the list is rotated to start at the lexicographically
+    smallest vertex (least x, then least y) so that the half-plane order, and
+    with it every downstream number, does not depend on Qhull's choice.
+    """
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        return np.empty((0, 2))
+    vertices = points[hull.vertices]
+    first = np.lexsort((vertices[:, 1], vertices[:, 0]))[0]
+    return np.roll(vertices, -first, axis=0)
 
 
 def _half_planes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

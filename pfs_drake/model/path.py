@@ -220,11 +220,13 @@ class Path:
             start_heading is not None or end_heading is not None
         ):
             raise ValueError(
-                "path.end_curvature 'free' cannot be combined with start_heading/end_heading"
+                "path.end_curvature 'free' cannot be combined with "
+                "start_heading/end_heading"
             )
         if end_curvature == "free" and len(points) < 6:
             raise ValueError(
-                f"path.end_curvature 'free' needs at least 6 waypoints, got {len(points)}"
+                "path.end_curvature 'free' needs at least 6 waypoints, "
+                f"got {len(points)}"
             )
         if not np.isfinite(theta_offset):
             raise ValueError("path.theta_offset must be finite")
@@ -419,7 +421,9 @@ class Path:
         return R @ Rz
 
     def angular_rate(self, s, step: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
-        """Body angular velocity per unit speed Omega(s) [rad/m] and Omega'(s) [rad/m^2].
+        """Body angular velocity per unit speed Omega(s) [rad/m], and Omega'(s).
+
+        Omega' is in [rad/m^2].
 
         The body's angular velocity is omega = Omega(s) v and its angular
         acceleration Omega(s) sdd + Omega'(s) v^2 (spec (4)-(6)). On flat ground

@@ -85,6 +85,7 @@ from pydrake.solvers import (
 )
 
 from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.validation import check_nonnegative, check_polygon, check_vector
 
 # Velocities whose relative cross product |V_r x V_o| / (|V_r| |V_o|) (the sine of
 # the angle between them) is at most this are treated as parallel. A rounding of the
@@ -208,27 +209,11 @@ def _check_mode(mode) -> AlarmMode:
 
 
 def _check_horizon(value, name: str) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: horizon must be a number [s], got {value!r}")
-    if math.isnan(value) or value < 0.0:
-        raise ValueError(f"{name}: horizon must be non-negative [s], got {value}")
-    return value
+    return check_nonnegative(value, name, "horizon", "s")
 
 
 def _check_velocity(v, name: str, dim: int) -> np.ndarray:
-    try:
-        arr = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: velocity must be a {dim}-vector [m/s], got {v!r}")
-    if arr.shape != (dim,):
-        raise ValueError(
-            f"{name}: velocity must have shape ({dim},) [m/s], got shape {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: velocity must be finite [m/s], got {arr.tolist()}")
-    return arr
+    return check_vector(v, name, dim, "velocity", "m/s")
 
 
 def _velocity_2d(v, name: str) -> tuple[float, float]:
@@ -242,14 +227,6 @@ def _velocity_2d(v, name: str) -> tuple[float, float]:
     if not (math.isfinite(vx) and math.isfinite(vy)):
         raise ValueError(f"{name}: velocity must be finite [m/s], got {[vx, vy]}")
     return vx, vy
-
-
-def _check_polygon(polygon, name: str) -> ConvexPolygon:
-    if not isinstance(polygon, ConvexPolygon):
-        raise TypeError(
-            f"{name}: expected a ConvexPolygon, got {type(polygon).__name__}"
-        )
-    return polygon
 
 
 # ---------------------------------------------------------------------------
@@ -376,8 +353,8 @@ def swept_maxima(
     maximum that has no bound (a maximum stays finite only for the moving body when
     the other is at rest). Raises ValueError naming a non-finite velocity.
     """
-    _check_polygon(robot, "robot")
-    _check_polygon(obstacle, "obstacle")
+    check_polygon(robot, "robot")
+    check_polygon(obstacle, "obstacle")
     rx, ry = _velocity_2d(v_robot, "v_robot")
     ox, oy = _velocity_2d(v_obstacle, "v_obstacle")
     cross = rx * oy - ry * ox
@@ -434,8 +411,8 @@ def collision_interval(
     all reals, so `t_enter < 0` means the bodies already overlapped in the past
     extrapolation. This is the max/min of `lambda` over `S` with `lambda = mu`.
     """
-    _check_polygon(robot, "robot")
-    _check_polygon(obstacle, "obstacle")
+    check_polygon(robot, "robot")
+    check_polygon(obstacle, "obstacle")
     rx, ry = _velocity_2d(v_robot, "v_robot")
     ox, oy = _velocity_2d(v_obstacle, "v_obstacle")
     interval = _overlap_times(robot, obstacle, rx - ox, ry - oy)
@@ -804,7 +781,7 @@ class AlarmLp:
             ("robot", robot, self._m_r),
             ("obstacle", obstacle, self._m_o),
         ):
-            _check_polygon(polygon, name)
+            check_polygon(polygon, name)
             if polygon.A.shape != (faces, self._n):
                 raise ValueError(
                     f"{name}: this AlarmLp was built for {faces} faces in {self._n}-D, "
@@ -843,7 +820,7 @@ def alarms(
     mode = _check_mode(mode)
     lambda_alarm = _check_horizon(lambda_alarm, "lambda_alarm")
     mu_alarm = _check_horizon(mu_alarm, "mu_alarm")
-    _check_polygon(robot, "robot")
+    check_polygon(robot, "robot")
     _velocity_2d(v_robot, "v_robot")
     evaluate = alarm if lp is None else lp.alarm
     results = []

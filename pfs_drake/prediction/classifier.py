@@ -72,7 +72,8 @@ class AlarmParams:
             )
         if self.derivatives not in ("exact", "numerical"):
             raise ValueError(
-                f"alarm.derivatives must be 'exact' or 'numerical', got {self.derivatives!r}"
+                "alarm.derivatives must be 'exact' or 'numerical', "
+                f"got {self.derivatives!r}"
             )
 
 
@@ -209,7 +210,10 @@ class AlarmClassifier(LeafSystem):
         return rows
 
     def _distance_at(self, j: int, est: np.ndarray, s: float, dt: float) -> float:
-        """d with the robot at s and obstacle j extrapolated by dt [s] (constant velocity)."""
+        """d with the robot at s and obstacle j extrapolated by dt [s].
+
+        The extrapolation is at constant velocity.
+        """
         robot, _, _, _ = self.robot_pose(s)
         centre = est[0:2] + est[2:4] * dt
         obstacle = self._obstacle_polygons[j].posed(float(est[6] + est[7] * dt), centre)

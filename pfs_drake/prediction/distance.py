@@ -36,6 +36,7 @@ from pydrake.solvers import (
 )
 
 from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.validation import check_polygon
 
 __all__ = [
     "DistanceResult",
@@ -131,13 +132,6 @@ class DistanceDerivatives:
 
     dd_ds: float
     dd_dt: float
-
-
-def _check_polygon(polygon, name: str) -> None:
-    if not isinstance(polygon, ConvexPolygon):
-        raise ValueError(
-            f"{name} must be a ConvexPolygon, got {type(polygon).__name__}"
-        )
 
 
 # --------------------------------------------------------------------------
@@ -267,8 +261,8 @@ class DistanceProgram:
         half-planes differs from the constructor's, and RuntimeError (with the
         solver's name and SolutionResult) when the solver fails.
         """
-        _check_polygon(robot, "robot")
-        _check_polygon(obstacle, "obstacle")
+        check_polygon(robot, "robot")
+        check_polygon(obstacle, "obstacle")
         for name, polygon, expected in (
             ("robot", robot, self._num_robot_faces),
             ("obstacle", obstacle, self._num_obstacle_faces),
@@ -530,8 +524,8 @@ def polygon_distance(robot: ConvexPolygon, obstacle: ConvexPolygon) -> DistanceR
     deepest vertex and the other witness lies on the supporting line of the
     penetrated edge. Raises ValueError for non-polygons or non-finite poses.
     """
-    _check_polygon(robot, "robot")
-    _check_polygon(obstacle, "obstacle")
+    check_polygon(robot, "robot")
+    check_polygon(obstacle, "obstacle")
     rv = robot.vertices.tolist()
     ov = obstacle.vertices.tolist()
     if len(rv) * len(ov) >= _NUMPY_SAT_MIN_PAIRS:

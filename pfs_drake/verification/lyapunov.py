@@ -897,7 +897,8 @@ def summarize_derivatives(series: DerivativeSeries, options: VerifyOptions) -> d
             }
             if not block["holds"]:
                 failures.append(
-                    f"{r.label}/{name}: ({'58' if m == TRACKING else '66'}) differs from "
+                    f"{r.label}/{name}: ({'58' if m == TRACKING else '66'}) "
+                    "differs from "
                     f"dV/dt (AutoDiff) by {worst:.3g} (relative) at t = {worst_t:.2f} s"
                 )
             if block["fd"].get("holds") is False:
@@ -922,8 +923,9 @@ def summarize_derivatives(series: DerivativeSeries, options: VerifyOptions) -> d
             }
             if not block["holds"]:
                 failures.append(
-                    f"{r.label}/{name} (saturated ticks): (58)/(66) + (V_v/M)(u - u_cmd) "
-                    f"differs from dV/dt by {worst:.3g} at t = {worst_t:.2f} s: u_cmd is "
+                    f"{r.label}/{name} (saturated ticks): (58)/(66) + "
+                    f"(V_v/M)(u - u_cmd) differs from dV/dt by {worst:.3g} at "
+                    f"t = {worst_t:.2f} s: u_cmd is "
                     "not the law"
                 )
             if block["fd"].get("holds") is False:
@@ -966,7 +968,10 @@ def tick_table(series: DerivativeSeries) -> np.ndarray:
     """Check 1's per-tick numbers as rows of `TICK_COLUMNS` (the last tick has
     no forward difference: nan; fd_reason 0: compared, else `FD_EXCLUDED`)."""
     r = series.record
-    pad = lambda x: np.append(np.asarray(x, float), np.nan)
+
+    def pad(x):
+        return np.append(np.asarray(x, float), np.nan)
+
     return np.column_stack(
         [
             r.t,
@@ -2103,7 +2108,8 @@ def check_stationary(
             )
         )
         text = (
-            f"from s = {s0:.2f} m: {'converged to ' + where if converged else 'NOT converged'}"
+            f"from s = {s0:.2f} m: "
+            f"{'converged to ' + where if converged else 'NOT converged'}"
             f" (|v| = {abs(v_end):.1e} m/s at {options.stationary_duration:g} s"
             + (", overlapping the obstacle on the way" if entry["collides"] else "")
             + ")"
@@ -2232,7 +2238,10 @@ def _derivative_figure(series: DerivativeSeries, mode: int, title: str):
     r = series.record
     on = r.mode == mode
     sat = r.saturated
-    mask = lambda x, m: np.where(m, x, np.nan)
+
+    def mask(x, m):
+        return np.where(m, x, np.nan)
+
     fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     ax0.plot(r.t, mask(r.V, on), "k-", lw=1.2, label="V (logged)")
     if np.any(on & sat):
@@ -2393,7 +2402,9 @@ def _map_figure(
             offline.path.length - radius,
             color="tab:green",
             lw=1.2,
-            label=f"decrease guaranteed left of s = {offline.path.length - radius:.2f} m",
+            label=(
+                f"decrease guaranteed left of s = {offline.path.length - radius:.2f} m"
+            ),
         )
     ax.set_xlabel("arc length s [m]")
     ax.set_ylabel("speed v [m/s]")

@@ -1,0 +1,93 @@
+"""The CLI's failure paths: exit codes, one-line messages, nothing written."""
+
+import os
+
+import pytest
+from test_scenario import CASE_STUDY
+
+from pfs_drake.app import cli
+from pfs_drake.app.cli import main
+
+# A short, cheap variant of the case study (no wheel allocation, 1 s).
+SHORT = {
+    "  allocation_formulation: socp": "  allocation_formulation: none",
+    "  allocation_period: 0.01\n": "",
+    "  time_limit: 30.0": "  time_limit: 1.0",
+}
+
+
+def _short_case(tmp_path, **extra) -> str:
+    text = open(CASE_STUDY).read()
+    for a, b in {**SHORT, **extra}.items():
+        assert a in text, a
+        text = text.replace(a, b, 1)
+    p = tmp_path / "short.yaml"
+    p.write_text(text)
+    return str(p)
+
+
+def _leftovers(folder) -> list[str]:
+    return [n for n in os.listdir(folder) if n.startswith(".pfs-drake-")]
+
+
+def test_no_obstacles_runs_and_reports_no_distance(tmp_path, capsys):
+    scenario = _short_case(tmp_path)
+    body = open(scenario).read()
+    open(scenario, "w").write(
+        body[: body.index("obstacles:\n")]
+        + "obstacles: []\n"
+        + body[body.index("# Sensor, gains") :]
+    )
+    out = tmp_path / "out"
+    assert main(["simulate", scenario, "--out", str(out)]) == 0
+    assert "min distance n/a" in capsys.readouterr().out
+    assert (out / "log.csv").exists() and not _leftovers(tmp_path)
+
+
+@pytest.mark.parametrize("kind", ["file", "under_file", "empty"])
+def test_unusable_out_is_exit_2_before_work(tmp_path, capsys, monkeypatch, kind):
+    scenario = _short_case(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    out = {"file": "afile", "under_file": "afile/sub", "empty": ""}[kind]
+    monkeypatch.chdir(tmp_path)
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started before --out was checked")
+
+    monkeypatch.setattr(cli, "load_and_plan", no_work)
+    assert main(["simulate", scenario, "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and err.count("\n") == 1, err
+    assert sorted(os.listdir(tmp_path)) == ["afile", "short.yaml"]
+
+
+def test_internal_error_is_exit_1_one_line_with_hint(tmp_path, capsys, monkeypatch):
+    import pfs_drake.sim.simulate as sim
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("solver exploded\nsecond line")
+
+    monkeypatch.setattr(sim, "simulate", broken)
+    scenario, out = _short_case(tmp_path), tmp_path / "out"
+    assert main(["simulate", scenario, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert "internal error: RuntimeError: solver exploded; second line" in err
+    assert "--debug" in err
+    assert not out.exists() and not _leftovers(tmp_path)
+    # --debug (anywhere on the line) prints the traceback.
+    assert main(["simulate", scenario, "--out", str(out), "--debug"]) == 1
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
+    from pfs_drake.app import plots
+
+    def broken(*args, **kwargs):
+        raise ValueError("cannot plot")
+
+    monkeypatch.setattr(plots, "fig9", broken)
+    scenario, out = _short_case(tmp_path), tmp_path / "out"
+    assert main(["simulate", scenario, "--out", str(out)]) == 1
+    assert "internal error: ValueError: cannot plot" in capsys.readouterr().err
+    assert not out.exists() and not _leftovers(tmp_path)
