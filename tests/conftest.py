@@ -1,6 +1,9 @@
 """Shared fixtures: a seeded RNG, the case study, and the robots and paths the
 tests reuse."""
 
+import contextlib
+import io
+import json
 import os
 
 import numpy as np
@@ -56,6 +59,25 @@ def case_study():
     """
     scenario = load_scenario(CASE_STUDY)
     return scenario, plan_offline(scenario)
+
+
+@pytest.fixture(scope="session")
+def case_study_verified(tmp_path_factory):
+    """One `pfs-drake verify` run of the case study (the expensive part),
+    shared by the verification tests and the reference-output test:
+    (exit code, output folder, lyapunov.json, printed text)."""
+    from pfs_drake.app.cli import main
+
+    out = tmp_path_factory.mktemp("verify") / "k93"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(["verify", CASE_STUDY, "--out", str(out)])
+    return (
+        code,
+        out,
+        json.loads((out / "lyapunov.json").read_text()),
+        printed.getvalue(),
+    )
 
 
 @pytest.fixture

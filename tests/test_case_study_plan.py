@@ -10,7 +10,7 @@ from pfs_drake.scenario import (
 )
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def case(case_study):
     return case_study
 

@@ -13,7 +13,7 @@ from pfs_drake.sim.diagram import MakePfsDiagram
 from pfs_drake.sim.simulate import SKID_TOLERANCE, log_columns, simulate
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def case(case_study):
     return case_study
 

@@ -9,10 +9,8 @@ Mutated laws (monkeypatched into the controller module, which the diagram's
 `PfsController.compute` calls) show that check 1 fails when a law is wrong.
 """
 
-import contextlib
 import csv
 import dataclasses
-import io
 import json
 import os
 
@@ -34,19 +32,8 @@ from pfs_drake.verification import lyapunov as L
 
 
 @pytest.fixture(scope="module")
-def verified(tmp_path_factory):
-    """One `pfs-drake verify` run of the case study (the expensive part):
-    (exit code, output folder, lyapunov.json, printed text)."""
-    out = tmp_path_factory.mktemp("verify") / "k93"
-    printed = io.StringIO()
-    with contextlib.redirect_stdout(printed):
-        code = main(["verify", CASE_STUDY, "--out", str(out)])
-    return (
-        code,
-        out,
-        json.loads((out / "lyapunov.json").read_text()),
-        printed.getvalue(),
-    )
+def verified(case_study_verified):
+    return case_study_verified
 
 
 # -- the derivative machinery ------------------------------------------------------

@@ -25,7 +25,6 @@ import pytest
 
 from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
 from pfs_drake.sim.simulate import simulate
-from pfs_drake.verification import lyapunov
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = Path(__file__).resolve().parent / "reference"
@@ -82,12 +81,12 @@ def assert_json_close(value, ref, where="$"):
         assert value == pytest.approx(ref, rel=RTOL, abs=ATOL, nan_ok=True), where
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def scenario(case_study):
     return case_study[0]
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def offline(case_study):
     return case_study[1]
 
@@ -130,8 +129,10 @@ def test_profile_matches_reference(offline):
     )
 
 
-def test_verify_report_matches_reference(scenario, offline):
-    report = lyapunov.verify(scenario, offline, lyapunov.VerifyOptions())
-    doc = json.loads(json.dumps(report.to_json()))
+def test_verify_report_matches_reference(case_study_verified):
+    # The report of `pfs-drake verify` (lyapunov.verify's to_json plus the
+    # package versions, which are not part of the behaviour).
+    _, _, doc, _ = case_study_verified
+    doc = {k: v for k, v in doc.items() if k != "versions"}
     ref = json.loads((REFERENCE / "k93_lyapunov.json").read_text())
     assert_json_close(doc, ref)

@@ -13,7 +13,7 @@ from pfs_drake.model.path import Path
 FRICTION_RTOL = 1e-6
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def offline(case_study):
     return case_study[1]
 
