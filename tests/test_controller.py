@@ -3,11 +3,10 @@ import pytest
 from conftest import make_robot
 from scipy.integrate import quad
 
-from pfs_drake.control.controller import (
+from pfs_drake.control.controller import ControllerState, PfsController
+from pfs_drake.control.laws import (
     ALARMING,
     TRACKING,
-    ControllerState,
-    PfsController,
     PfsGains,
     alarming_law,
     c_upper_bound,
@@ -82,7 +81,9 @@ def test_alarming_law_and_vdot_against_time_derivative():
     s, v = 5.0, 1.1
     d0, dds, ddt = 0.6, -0.8, -0.3  # distance model d(s, t) = d0 + dds (s - s0) + ddt t
     M, a, gz = (float(q) for q in path_coefficients(PATH, ROBOT, s))
-    u, V, Vdot = alarming_law(M, a, gz, s, v, PATH.length, [d0], [dds], [ddt], gains)
+    u, V, Vdot, *_ = alarming_law(
+        M, a, gz, s, v, PATH.length, [d0], [dds], [ddt], gains
+    )
     Gp = float(potential_gradient(d0, gains))
     assert u == pytest.approx(
         -a * v**2 - 10.0 * (s - PATH.length) - 40.0 * v - Gp * dds
@@ -129,16 +130,16 @@ def test_mode_switch_and_nominal_baseline():
 def test_two_alarming_obstacles_add():
     gains = PfsGains()
     M, a, gz = (float(q) for q in path_coefficients(PATH, ROBOT, 2.0))
-    u2, V2, _ = alarming_law(
+    u2, V2, *_ = alarming_law(
         M, a, gz, 2.0, 1.0, PATH.length, [0.3, 0.7], [-1.0, 0.5], [0, 0], gains
     )
-    u_a, V_a, _ = alarming_law(
+    u_a, V_a, *_ = alarming_law(
         M, a, gz, 2.0, 1.0, PATH.length, [0.3], [-1.0], [0], gains
     )
-    u_b, V_b, _ = alarming_law(
+    u_b, V_b, *_ = alarming_law(
         M, a, gz, 2.0, 1.0, PATH.length, [0.7], [0.5], [0], gains
     )
-    u_0, V_0, _ = alarming_law(
+    u_0, V_0, *_ = alarming_law(
         M, a, gz, 2.0, 1.0, PATH.length, [5.0], [0.0], [0], gains
     )
     assert u2 - u_0 == pytest.approx((u_a - u_0) + (u_b - u_0))

@@ -3,10 +3,11 @@
 Oracles: central finite differences of V along the exact ODE (for the AutoDiff
 chain rule and the applied-input correction), a closed-form equilibrium on a
 straight path (for the roots of (73)), the production laws in
-`pfs_drake.control.controller` (for the vectorised (66) and the derived decrease
-conditions), and `simulate.simulate` (for the verification's own PFS run).
-Mutated laws (monkeypatched into the controller module, which the diagram's
-`PfsController.compute` calls) show that check 1 fails when a law is wrong.
+`pfs_drake.control.laws` (for the derived decrease conditions), and
+`simulate.simulate` (for the verification's own PFS run). Mutated laws,
+monkeypatched into `pfs_drake.control.laws` (which the diagram's controller and
+every check call), show which checks fail when a law is wrong
+(`test_mutated_law_fails_every_dependent_check`).
 """
 
 import csv
@@ -20,14 +21,20 @@ from conftest import make_robot
 from test_scenario import CASE_STUDY, _case_study_with
 
 from pfs_drake.app.cli import main
-from pfs_drake.control import controller as ctl
-from pfs_drake.control.controller import ALARMING, TRACKING, PfsGains
+from pfs_drake.control import laws
+from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import Path
 from pfs_drake.prediction.classifier import AlarmClassifier, AlarmParams
-from pfs_drake.scenario import build_gains, load_scenario
+from pfs_drake.scenario import (
+    build_alarm_params,
+    build_gains,
+    build_obstacle_motion,
+    build_obstacle_polygon,
+    load_scenario,
+)
 from pfs_drake.verification import lyapunov as L
 
 
@@ -79,16 +86,19 @@ def test_autodiff_rate_matches_finite_difference_along_the_ode(case_study, rng, 
             s_h, v_h = s + h * xdot2[0], v + h * xdot2[1]
             M, _, _ = path_coefficients(offline.path, offline.robot, s_h)
             if mode == TRACKING:
-                return L.tracking_lyapunov(
+                return laws.tracking_law(
                     M,
+                    0.0,
+                    0.0,
                     s_h,
                     v_h,
                     s_n + v_n * h + 0.5 * vdot_n * h * h,
                     v_n + vdot_n * h,
+                    vdot_n,
                     gains,
-                )
+                ).V
             d = d0 + dds * (s_h - s) + ddt * h
-            return L.alarming_lyapunov(M, s_h, v_h, s_f, np.array([d]), gains)
+            return laws.alarming_lyapunov(M, s_h, v_h, s_f, np.array([d]), gains)
 
         rate, scale, V = dut.rate(mode, s, v, u, [s_n, v_n, vdot_n], row)
         h = 1e-5
@@ -123,17 +133,20 @@ def test_analytic_rate_and_applied_input_correction(case_study, rng, mode):
         )
         M, a, gz = (float(x) for x in path_coefficients(offline.path, offline.robot, s))
         if mode == TRACKING:
-            u_law, _, _ = ctl.tracking_law(M, a, gz, s, v, *nominal, gains)
+            u_law = laws.tracking_law(M, a, gz, s, v, *nominal, gains).u
         else:
-            u_law, _, _ = ctl.alarming_law(
+            u_law = laws.alarming_law(
                 M, a, gz, s, v, s_f, row[:, 3], row[:, 4], row[:, 5], gains
-            )
+            ).u
         analytic, _ = dut.analytic(mode, s, v, nominal, row)
         rate, scale, _ = dut.rate(mode, s, v, u_law, nominal, row)
         assert abs(rate - analytic) <= 1e-12 * scale
         u = u_law + rng.uniform(-100, 100)
         rate, scale, _ = dut.rate(mode, s, v, u, nominal, row)
-        slope = L.input_sensitivity(mode, s, v, nominal[1], s_f, gains)
+        slope = dut.input_sensitivity(mode, s, v, nominal, row)
+        # V_v / M: (v - v_n) for (54), v + c (s - s_f) / 2 for (60).
+        expected = v - nominal[1] if mode == TRACKING else v + 0.5 * gains.c * (s - s_f)
+        assert slope == pytest.approx(expected, rel=1e-14, abs=1e-14)
         assert abs(rate - (analytic + slope * (u - u_law))) <= 1e-12 * scale
 
 
@@ -169,35 +182,162 @@ def test_verification_run_matches_simulate(case_study):
 # -- check 1 can fail -------------------------------------------------------------
 
 
-def _wrong_a_term_tracking(M, a, gz, s, v, s_n, v_n, vdot_n, gains):
-    u, V, Vdot = ORIGINAL_TRACKING(M, a, gz, s, v, s_n, v_n, vdot_n, gains)
-    return u - 2.0 * a * v * v_n, V, Vdot  # a(s) v v_n with the wrong sign
+ORIGINAL_TRACKING, ORIGINAL_ALARMING = laws.tracking_law, laws.alarming_law
+ORIGINAL_POTENTIAL = laws.alarming_potential
 
 
-def _wrong_sign_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains):
-    u, V, Vdot = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains)
-    Gp = ctl.potential_gradient(np.atleast_1d(d), gains)
-    return u + 2.0 * float(np.sum(Gp * np.atleast_1d(dd_ds))), V, Vdot  # + G' dd/ds
+def _wrong_a_term_tracking(M, a, gz, s, v, s_n, v_n, vdot_n, gains, M_s=None):
+    law = ORIGINAL_TRACKING(M, a, gz, s, v, s_n, v_n, vdot_n, gains, M_s)
+    return law._replace(u=law.u - 2.0 * a * v * v_n)  # a(s) v v_n, wrong sign
 
 
-def _wrong_a_term_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains):
-    u, V, Vdot = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains)
-    return u + a * v**2, V, Vdot  # the -a(s) v^2 term dropped
+def _wrong_rate_tracking(M, a, gz, s, v, s_n, v_n, vdot_n, gains, M_s=None):
+    law = ORIGINAL_TRACKING(M, a, gz, s, v, s_n, v_n, vdot_n, gains, M_s)
+    return law._replace(Vdot=0.5 * law.Vdot)  # (58) with K_v / 2
 
 
-ORIGINAL_TRACKING, ORIGINAL_ALARMING = ctl.tracking_law, ctl.alarming_law
+def _wrong_sign_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s=None):
+    law = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s)
+    Gp = laws.potential_gradient(laws._values(d), gains)
+    return law._replace(u=law.u + 2.0 * np.sum(Gp * dd_ds, axis=-1))  # + G' dd/ds
 
 
-def _check1(record, offline, gains):
-    rates = L.LyapunovRates(offline, gains)
-    return L.summarize_derivatives(
-        L.derivative_series(record, rates, offline.nominal), L.VerifyOptions()
+def _wrong_a_term_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s=None):
+    law = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s)
+    return law._replace(u=law.u + a * v**2)  # the -a(s) v^2 term dropped
+
+
+def _wrong_cross_rate_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s=None):
+    law = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s)
+    Gp = laws.potential_gradient(laws._values(d), gains)
+    cross = (gains.c / 2.0) * np.sum(Gp * dd_ds, axis=-1) * (s - s_f)
+    return law._replace(Vdot=law.Vdot - cross)  # (66) with c for c/2 in the cross term
+
+
+def _wrong_cross_V_alarming(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s=None):
+    law = ORIGINAL_ALARMING(M, a, gz, s, v, s_f, d, dd_ds, dd_dt, gains, M_s)
+    return law._replace(V=law.V + 0.5 * gains.c * M * (s - s_f) * v)  # (60): c M ds v
+
+
+def _wrong_sign_potential(s, s_f, d, dd_ds, gains):
+    P, P_s = ORIGINAL_POTENTIAL(s, s_f, d, dd_ds, gains)
+    repulsion = P_s - gains.K_p * (s - s_f)
+    return P, P_s - 2.0 * repulsion  # (73) with - G' dd/ds
+
+
+# mutation -> (the function of control.laws it replaces, the checks that must
+# fail). The list is the dependency of each check on each law: check 4's runs
+# start or end at rest, where the a(s) v^2 term vanishes, so dropping it moves
+# no equilibrium; the decrease maps use the law's partials V_s, V_v, V_t, not V
+# itself, so a wrong V (with right partials) is caught by check 1 only (and
+# tests/test_laws.py checks the partials against AutoDiff of V).
+MUTATIONS = {
+    "tracking u: +a v v_n sign": (
+        "tracking_law",
+        _wrong_a_term_tracking,
+        {"trajectory_derivatives", "decrease_maps"},
+    ),
+    "tracking (58): K_v/2": (
+        "tracking_law",
+        _wrong_rate_tracking,
+        {"trajectory_derivatives", "decrease_maps"},
+    ),
+    "alarming u: +G' dd/ds": (
+        "alarming_law",
+        _wrong_sign_alarming,
+        {"trajectory_derivatives", "decrease_maps", "stationary_equilibria"},
+    ),
+    "alarming u: no -a v^2": (
+        "alarming_law",
+        _wrong_a_term_alarming,
+        {"trajectory_derivatives", "decrease_maps"},
+    ),
+    "alarming (66): c for c/2": (
+        "alarming_law",
+        _wrong_cross_rate_alarming,
+        {"trajectory_derivatives", "decrease_maps", "gain_conditions"},
+    ),
+    "alarming (60): c M ds v": (
+        "alarming_law",
+        _wrong_cross_V_alarming,
+        {"trajectory_derivatives"},
+    ),
+    "(73): -G' dd/ds": (
+        "alarming_potential",
+        _wrong_sign_potential,
+        {"stationary_equilibria"},
+    ),
+}
+
+
+def _dependent_checks(scenario, offline, stationary: bool = True) -> dict:
+    """Checks 1-4 on lean inputs: the tracking law from rest for 1.5 s and the
+    alarming law from the case study's first alarm state for 1 s (both
+    unsaturated, true obstacle motion), 21 x 15 decrease maps at t = 3.5 s, the
+    gain conditions with that alarming run, and check 4 as `verify` runs it
+    (the expensive one: two 40 s runs; left out with `stationary=False`).
+    Returns {check name: CheckResult}."""
+    gains = build_gains(scenario.controller)
+    options = L.VerifyOptions()
+    tracking = L.run_forced_law(
+        scenario, offline, mode="tracking", s0=0.0, v0=0.0, t0=0.0, t_end=1.5
     )
+    alarming = L.run_forced_law(
+        scenario, offline, mode="alarming", s0=3.91, v0=1.52, t0=3.28, t_end=4.3
+    )
+    rates = L.LyapunovRates(offline, gains)
+    out = {}
+    out["trajectory_derivatives"], _ = L.check_trajectories(
+        [tracking, alarming], rates, offline, options
+    )
+    b, _ = L.analysis_bounds(scenario, offline, gains, 12.0)
+    radius = L.decrease_radii(gains, b)["radius"]
+    motions = [build_obstacle_motion(o) for o in scenario.obstacles]
+    alarm = AlarmClassifier(
+        offline.path,
+        offline.robot.footprint_polygon,
+        [build_obstacle_polygon(o) for o in scenario.obstacles],
+        build_alarm_params(scenario.controller),
+    )
+    out["decrease_maps"], _ = L.check_decrease_maps(
+        offline,
+        gains,
+        3.5,
+        motions,
+        alarm,
+        radius,
+        dataclasses.replace(options, map_points=(21, 15)),
+    )
+    out["gain_conditions"] = L.check_gains(
+        scenario, offline, gains, 12.0, options, forced=alarming
+    )
+    if stationary:
+        out["stationary_equilibria"] = L.check_stationary(
+            scenario, offline, gains, options, {}
+        )
+    return out
 
 
-def test_wrong_a_term_in_tracking_law_fails_check1(case_study, monkeypatch):
+@pytest.mark.parametrize("mutation", [None, *MUTATIONS])
+def test_mutated_law_fails_every_dependent_check(case_study, monkeypatch, mutation):
     scenario, offline = case_study
-    monkeypatch.setattr(ctl, "tracking_law", _wrong_a_term_tracking)
+    expected, name = set(), None
+    if mutation is not None:
+        name, replacement, expected = MUTATIONS[mutation]
+        monkeypatch.setattr(laws, name, replacement)
+    # Check 4 runs the alarming law only (forced on): a tracking-law mutation
+    # cannot reach it, so its two 40 s runs are spared there.
+    checks = _dependent_checks(scenario, offline, stationary=name != "tracking_law")
+    failing = {name for name, c in checks.items() if c.status == L.FAIL}
+    assert failing == expected, {n: c.failures for n, c in checks.items()}
+    if mutation is None:
+        assert all(c.status == L.PASS for c in checks.values())
+
+
+def test_mutated_tracking_law_fails_on_the_pfs_run(case_study, monkeypatch):
+    # The diagram's controller calls control.laws: the PFS run itself shows it.
+    scenario, offline = case_study
+    monkeypatch.setattr(laws, "tracking_law", _wrong_a_term_tracking)
     record, _ = L.simulate_pfs(scenario, offline)
     out = _check1(record, offline, build_gains(scenario.controller))
     tracking = out["modes"]["tracking"]
@@ -213,28 +353,11 @@ def test_wrong_a_term_in_tracking_law_fails_check1(case_study, monkeypatch):
     assert tracking["unsaturated"]["fd"]["holds"]
 
 
-@pytest.mark.parametrize(
-    "mutation", [None, _wrong_sign_alarming, _wrong_a_term_alarming]
-)
-def test_wrong_alarming_law_fails_check1(case_study, monkeypatch, mutation):
-    scenario, offline = case_study
-    if mutation is not None:
-        monkeypatch.setattr(ctl, "alarming_law", mutation)
-    # The unsaturated alarming law from the case study's first alarm state.
-    record = L.run_forced_law(
-        scenario, offline, mode="alarming", s0=3.91, v0=1.52, t0=3.28, t_end=4.3
+def _check1(record, offline, gains):
+    rates = L.LyapunovRates(offline, gains)
+    return L.summarize_derivatives(
+        L.derivative_series(record, rates, offline.nominal), L.VerifyOptions()
     )
-    out = _check1(record, offline, build_gains(scenario.controller))
-    alarming = out["modes"]["alarming"]
-    assert alarming["unsaturated_ticks"] == len(record) > 90
-    if mutation is None:
-        assert alarming["status"] == L.PASS and not out["failures"]
-        assert alarming["unsaturated"]["max_rel_analytic_vs_autodiff"] < 1e-12
-        assert alarming["unsaturated"]["fd"]["holds"]
-    else:
-        assert alarming["status"] == L.FAIL
-        assert alarming["unsaturated"]["max_rel_analytic_vs_autodiff"] > 1e3 * 1e-9
-        assert any("(66) differs" in f for f in out["failures"])
 
 
 def test_finite_difference_check_fails_for_a_wrong_logged_V(case_study):
@@ -259,7 +382,7 @@ def test_finite_difference_check_fails_for_a_wrong_logged_V(case_study):
 def test_gains_violating_61_fail_check3_and_skip_the_rest(case_study):
     scenario, offline = case_study
     b, _ = L.analysis_bounds(scenario, offline, build_gains(scenario.controller), 12.0)
-    c = 1.01 * ctl.c_upper_bound(
+    c = 1.01 * laws.c_upper_bound(
         scenario.controller.K_p, scenario.controller.K_v, b.M_bar
     )
     bad = dataclasses.replace(
@@ -339,9 +462,9 @@ def test_derived_decrease_conditions_hold_where_claimed(rng):
             d = rng.uniform(0.0, 2.0) if rng.random() < 0.5 else 0.0
             dds = rng.uniform(-b.S_0, b.S_0)
             ddt = rng.uniform(-b.Vbar, b.Vbar)
-            _, _, Vdot = ctl.alarming_law(
+            Vdot = laws.alarming_law(
                 M, a, 0.0, b.s_f + ds, v, b.s_f, [d], [dds], [ddt], gains
-            )
+            ).Vdot
             assert Vdot < 0, (variant, ds, v, d, dds, ddt)
         samples = L.sample_decrease(gains, b, r, 5000, rng, variant)
         assert samples["holds"] and samples["max_Vdot"] < 0
@@ -354,7 +477,7 @@ def test_sharp_decrease_radius_is_tight():
     b = _bounds(g0=gains.k_G * gains.D / gains.d_0)
     r = L.decrease_radii(gains, b)["sharp"]
     for factor, sign in ((1 - 1e-3, 1), (1 + 1e-3, -1)):
-        _, _, Vdot = ctl.alarming_law(
+        Vdot = laws.alarming_law(
             b.M_bar,
             0.0,
             0.0,
@@ -365,7 +488,7 @@ def test_sharp_decrease_radius_is_tight():
             [-b.S_0],
             [-b.Vbar],
             gains,
-        )
+        ).Vdot
         assert np.sign(Vdot) == sign
 
 
@@ -470,11 +593,18 @@ def test_switching_report_counts_jumps_and_chattering(case_study):
         offline.path, offline.robot, float(np.linspace(1, 2, 350)[100])
     )
     s = float(np.linspace(1.0, 2.0, 350)[100])
+    # (54) and (60) typed out: 1/2 M (v - v_n)^2 + 1/2 K_p (s - s_n)^2, and
+    # 1/2 M v^2 + 1/2 (K_p + c K_v) ds^2 + 1/2 c M ds v + G(d).
     assert first["V_old_mode"] == pytest.approx(
-        L.tracking_lyapunov(M, s, 1.0, 1.5, 1.0, gains), rel=1e-12
+        0.5 * gains.K_p * (s - 1.5) ** 2, rel=1e-12
     )
+    ds = s - offline.path.length
+    G = float(laws.potential(0.5, gains))
     assert first["V_new_mode"] == pytest.approx(
-        L.alarming_lyapunov(M, s, 1.0, offline.path.length, np.array([0.5]), gains),
+        0.5 * M
+        + 0.5 * (gains.K_p + gains.c * gains.K_v) * ds**2
+        + 0.5 * gains.c * M * ds
+        + G,
         rel=1e-12,
     )
     assert first["jump"] == pytest.approx(first["V_new_mode"] - first["V_old_mode"])

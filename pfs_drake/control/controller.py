@@ -5,147 +5,28 @@ at each tick it reads the path state, the nominal plan and the alarm
 classifier's per-obstacle outputs, picks the mode and computes the
 unsaturated command `u_cmd`, the active Lyapunov function `V` and its
 predicted derivative (58) or (66). Everything is held between ticks.
+
+The laws themselves are in `pfs_drake.control.laws`, called from there by
+attribute, so that the verification checks the code that runs.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.control import laws
+from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains, c_upper_bound
+from pfs_drake.model.dynamics import PathState, path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
+from pfs_drake.prediction.classifier import ALARM_SIZE, ObstacleAlarm
 
-# Per-obstacle layout of the alarm classifier's `obstacles` output.
-ObstacleAlarm = namedview(
-    "ObstacleAlarm", ["F_a", "lambda_max", "mu_max", "d", "dd_ds", "dd_dt"]
-)
 ControllerState = namedview(
     "ControllerState", ["u_cmd", "mode", "V", "Vdot", "s", "v", "t", "tau"]
 )
 NominalInput = namedview("NominalInput", ["s_n", "v_n", "vdot_n"])
-
-TRACKING, ALARMING = 0, 1
-
-
-@dataclass(frozen=True)
-class PfsGains:
-    """Gains of the two PFS laws and the repulsive potential (spec (54)-(65)).
-
-    Attributes:
-        K_p: position gain [N/m], > 0.
-        K_v: velocity gain [N s/m], > 0.
-        c: cross-term weight of V_alarm (60) [1/s], 0 < c < c_max (61).
-        k_G: potential gain [N], > 0 (spec [choice]: not legible in the print).
-        D: largest distance of concern [m], > 0; G = 0 beyond it.
-        d_0: potential offset [m], > 0 (G'(0) = -k_G D / d_0).
-        safety_distance: d^0, the distance the scheme must keep [m], >= 0
-            (used by monitors and reports; the laws themselves use D, d_0).
-        mode: "pfs" (switch on the alarm) or "nominal" (tracking law only,
-            alarms ignored: the paper's baseline).
-        resume: what the tracking law tracks after an alarm ends.
-            "nominal" (the paper): the original plan s_n(t), so a robot that
-            got ahead brakes back to it. "retime" (beyond the paper): the plan
-            is shifted in time to where the robot is, s_n(t - tau) with
-            tau = t - t_nom(s) at the end of the alarm, so the time gained (or
-            lost) while alarming is kept.
-    """
-
-    K_p: float = 10.0
-    K_v: float = 20.0
-    c: float = 0.5
-    k_G: float = 50.0
-    D: float = 1.5
-    d_0: float = 0.1
-    safety_distance: float = 0.05
-    mode: str = "pfs"
-    resume: str = "nominal"
-
-    def __post_init__(self):
-        for name in ("K_p", "K_v", "c", "k_G", "D", "d_0"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(
-                    f"controller.{name} must be positive and finite, got {value}"
-                )
-        if not np.isfinite(self.safety_distance) or self.safety_distance < 0:
-            raise ValueError(
-                f"controller.safety_distance must be >= 0, got {self.safety_distance}"
-            )
-        if self.mode not in ("pfs", "nominal"):
-            raise ValueError(
-                f"controller.mode must be 'pfs' or 'nominal', got {self.mode!r}"
-            )
-        if self.resume not in ("nominal", "retime"):
-            raise ValueError(
-                f"controller.resume must be 'nominal' or 'retime', got {self.resume!r}"
-            )
-
-
-def c_upper_bound(K_p: float, K_v: float, M_bar: float) -> float:
-    """The bound (61): V_alarm is positive definite for all M in [M_0, M_bar]
-    iff 0 < c < 2 (K_v + sqrt(K_v^2 + M_bar K_p)) / M_bar  [1/s]."""
-    return 2.0 * (K_v + np.sqrt(K_v**2 + M_bar * K_p)) / M_bar
-
-
-def potential(d, gains: PfsGains):
-    """Repulsive potential G(d) (62) [J] for distance(s) d [m] (d < 0 treated as 0)."""
-    d = np.maximum(np.asarray(d, dtype=float), 0.0)
-    D, d0 = gains.D, gains.d_0
-    G = gains.k_G * ((d - D) + (D + d0) * np.log((D + d0) / (d + d0)))
-    return np.where(d <= D, G, 0.0)
-
-
-def potential_gradient(d, gains: PfsGains):
-    """G'(d) = k_G (d - D) / (d + d_0) for d <= D, else 0 (63) [N]."""
-    d = np.maximum(np.asarray(d, dtype=float), 0.0)
-    return np.where(d <= gains.D, gains.k_G * (d - gains.D) / (d + gains.d_0), 0.0)
-
-
-def tracking_law(M, a, gravity_force, s, v, s_n, v_n, vdot_n, gains: PfsGains):
-    """Law (57) and its Lyapunov pair (54), (58).
-
-    Args: M [kg], a [kg/m], gravity_force m g z' [N], s [m], v [m/s], the
-    nominal s_n [m], v_n [m/s], vdot_n [m/s^2], and the gains.
-    Returns (u [N], V [J], Vdot [W]). On terrain the gravity force m g z' is
-    added to u so that (58) still holds exactly.
-    """
-    e, ev = s - s_n, v - v_n
-    u = -gains.K_p * e - gains.K_v * ev + a * v * v_n + M * vdot_n + gravity_force
-    V = 0.5 * M * ev**2 + 0.5 * gains.K_p * e**2
-    Vdot = -gains.K_v * ev**2
-    return u, V, Vdot
-
-
-def alarming_law(M, a, gravity_force, s, v, s_f, d, dd_ds, dd_dt, gains: PfsGains):
-    """Law (65) with potentials summed over alarming obstacles, and (60), (66).
-
-    M [kg], a [kg/m], gravity_force [N], s [m], v [m/s], s_f [m];
-    `d`, `dd_ds`, `dd_dt` are arrays over the alarming obstacles [m, -, m/s].
-    Returns (u [N], V [J], Vdot [W]).
-    """
-    d, dd_ds, dd_dt = (np.atleast_1d(np.asarray(x, float)) for x in (d, dd_ds, dd_dt))
-    Gp = potential_gradient(d, gains)
-    ds = s - s_f
-    K_p, K_v, c = gains.K_p, gains.K_v, gains.c
-    u = -a * v**2 - K_p * ds - 2.0 * K_v * v - np.sum(Gp * dd_ds) + gravity_force
-    V = (
-        0.5 * M * v**2
-        + 0.5 * (K_p + c * K_v) * ds**2
-        + 0.5 * c * M * ds * v
-        + np.sum(potential(d, gains))
-    )
-    Vdot = (
-        -(c * K_p / 2.0) * ds**2
-        - (2.0 * K_v - c * M / 2.0) * v**2
-        - (c / 2.0) * np.sum(Gp * dd_ds) * ds
-        - a * v**3
-        + np.sum(Gp * dd_dt)
-    )
-    return float(u), float(V), float(Vdot)
 
 
 def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, float]:
@@ -214,9 +95,13 @@ class PfsController(LeafSystem):
         self._plan = plan
         self.num_obstacles = num_obstacles
         self.period = period
-        self._state = self.DeclareVectorInputPort("state", 2)
-        self._nominal = self.DeclareVectorInputPort("nominal", 3)
-        self._obstacles = self.DeclareVectorInputPort("obstacles", 6 * num_obstacles)
+        self._state = self.DeclareVectorInputPort("state", len(PathState.get_fields()))
+        self._nominal = self.DeclareVectorInputPort(
+            "nominal", len(NominalInput.get_fields())
+        )
+        self._obstacles = self.DeclareVectorInputPort(
+            "obstacles", ALARM_SIZE * num_obstacles
+        )
         self._xd = self.DeclareDiscreteState(len(ControllerState.get_fields()))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
@@ -260,12 +145,14 @@ class PfsController(LeafSystem):
         nom = NominalInput(np.asarray(nominal, float))
         M, a, gz = (float(x) for x in path_coefficients(self._path, self._robot, s))
         alarms = [
-            ObstacleAlarm(np.asarray(obstacles[6 * j : 6 * j + 6], float))
+            ObstacleAlarm(
+                np.asarray(obstacles[ALARM_SIZE * j : ALARM_SIZE * (j + 1)], float)
+            )
             for j in range(self.num_obstacles)
         ]
         active = [o for o in alarms if o.F_a > 0.5]
         if self.gains.mode == "pfs" and active:
-            u, V, Vdot = alarming_law(
+            u, V, Vdot, *_ = laws.alarming_law(
                 M,
                 a,
                 gz,
@@ -293,11 +180,11 @@ class PfsController(LeafSystem):
                             float(self._plan.vdot_n(t_plan)),
                         ]
                     )
-            u, V, Vdot = tracking_law(
+            u, V, Vdot, *_ = laws.tracking_law(
                 M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, self.gains
             )
             mode = TRACKING
-        return ControllerState([u, mode, V, Vdot, s, v, t, tau])
+        return ControllerState([float(u), mode, float(V), float(Vdot), s, v, t, tau])
 
     def Update(self, context, discrete_state):
         previous = ControllerState(context.get_discrete_state(self._xd).get_value())

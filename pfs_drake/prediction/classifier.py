@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from pfs_drake.control.controller import ObstacleAlarm
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
@@ -25,6 +25,11 @@ from pfs_drake.prediction.distance import (
     polygon_distance,
 )
 
+# Per-obstacle layout of the `obstacles` output (the controller reads it).
+ObstacleAlarm = namedview(
+    "ObstacleAlarm", ["F_a", "lambda_max", "mu_max", "d", "dd_ds", "dd_dt"]
+)
+ALARM_SIZE = len(ObstacleAlarm.get_fields())
 ESTIMATE_SIZE = len(
     ObstacleEstimate.get_fields()
 )  # [x, y, vx, vy, ax, ay, yaw, yaw_rate]
@@ -131,8 +136,8 @@ class AlarmClassifier(LeafSystem):
                 DistanceProgram(robot_footprint.num_vertices, p.num_vertices, norm=2)
                 for p in self._obstacle_polygons
             ]
-        self.DeclareVectorOutputPort("obstacles", 6 * n, self.CalcObstacles)
-        self.DeclareVectorOutputPort("summary", 6, self.CalcSummary)
+        self.DeclareVectorOutputPort("obstacles", ALARM_SIZE * n, self.CalcObstacles)
+        self.DeclareVectorOutputPort("summary", ALARM_SIZE, self.CalcSummary)
 
     @property
     def num_obstacles(self) -> int:

@@ -38,7 +38,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common import Parallelism
-from pydrake.math import log as ad_log
 from pydrake.systems.analysis import (
     BatchEvalTimeDerivatives,
     ResetIntegratorFromFlags,
@@ -48,15 +47,9 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 from scipy.optimize import brentq
 
-from pfs_drake.control.controller import (
-    ALARMING,
-    TRACKING,
-    PfsController,
-    PfsGains,
-    c_upper_bound,
-    potential,
-    potential_gradient,
-)
+from pfs_drake.control import laws
+from pfs_drake.control.controller import PfsController
+from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains, c_upper_bound
 from pfs_drake.estimation.estimator import transition_matrix, wrap_angle
 from pfs_drake.model.dynamics import PathDynamics, path_coefficients
 from pfs_drake.model.obstacle import ObstacleMotion
@@ -181,65 +174,8 @@ def active_rows(rows: np.ndarray) -> np.ndarray:
     return rows[rows[:, 0] > 0.5]
 
 
-def tracking_lyapunov(M, s, v, s_n, v_n, gains: PfsGains):
-    """V_track (54) [J] (numpy broadcasting)."""
-    return 0.5 * M * (v - v_n) ** 2 + 0.5 * gains.K_p * (s - s_n) ** 2
-
-
-def tracking_rate(v, v_n, gains: PfsGains):
-    """dV_track/dt under the law (57), spec (58) [W]."""
-    return -gains.K_v * (v - v_n) ** 2
-
-
-def alarming_lyapunov(M, s, v, s_f, d, gains: PfsGains):
-    """V_alarm (60) [J]; `d` [m] has the alarming obstacles on its last axis."""
-    ds = s - s_f
-    G = np.sum(potential(d, gains), axis=-1) if np.size(d) else 0.0
-    return (
-        0.5 * M * v**2
-        + 0.5 * (gains.K_p + gains.c * gains.K_v) * ds**2
-        + 0.5 * gains.c * M * ds * v
-        + G
-    )
-
-
-def alarming_rate(M, a, s, v, s_f, d, dd_ds, dd_dt, gains: PfsGains):
-    """dV_alarm/dt under the law (65), spec (66) [W]; obstacles on the last axis
-    of d [m], dd_ds [-], dd_dt [m/s]."""
-    ds = s - s_f
-    Gp = potential_gradient(d, gains)
-    cross = np.sum(Gp * dd_ds, axis=-1) if np.size(d) else 0.0
-    moving = np.sum(Gp * dd_dt, axis=-1) if np.size(d) else 0.0
-    return (
-        -(gains.c * gains.K_p / 2.0) * ds**2
-        - (2.0 * gains.K_v - gains.c * M / 2.0) * v**2
-        - (gains.c / 2.0) * cross * ds
-        - a * v**3
-        + moving
-    )
-
-
-def input_sensitivity(mode: int, s, v, v_n, s_f, gains: PfsGains):
-    """d(dV/dt)/du = V_v / M [m/s]: (v - v_n) for (54), v + c (s - s_f)/2 for (60).
-
-    dV/dt is affine in the input (V_v vdot, vdot = (u - a v^2 - m g z')/M), so
-    at an applied input u != u_cmd the derivative is (58)/(66) + (V_v/M)(u - u_cmd).
-    """
-    return (v - v_n) if mode == TRACKING else (v + 0.5 * gains.c * (s - s_f))
-
-
 def _lift(value: float, gradient) -> AutoDiffXd:
     return AutoDiffXd(float(value), np.asarray(gradient, dtype=float))
-
-
-def _potential_ad(d: AutoDiffXd, gains: PfsGains) -> AutoDiffXd:
-    """G(d) (62) on AutoDiffXd; distances below 0 are 0 (as `potential`)."""
-    if d.value() > gains.D:
-        return AutoDiffXd(0.0, np.zeros(d.derivatives().size))
-    if d.value() < 0.0:
-        d = AutoDiffXd(0.0, d.derivatives())
-    D, d0 = gains.D, gains.d_0
-    return gains.k_G * ((d - D) + (D + d0) * ad_log((D + d0) / (d + d0)))
 
 
 class LyapunovRates:
@@ -267,24 +203,28 @@ class LyapunovRates:
         return float(M), 2.0 * I_c * q.f * q.f_prime, float(a)
 
     def lyapunov_ad(self, mode: int, s: float, v: float, nominal, rows) -> AutoDiffXd:
-        """The active V at (s, v, t) as AutoDiffXd with gradient [V_s, V_v, V_t]."""
-        g = self.gains
-        M, dM, _ = self.coefficients(s)
+        """The active V at (s, v, t) as AutoDiffXd with gradient [V_s, V_v, V_t]:
+        the law's own V (`control.laws`) evaluated on AutoDiffXd inputs."""
+        M, dM, a = self.coefficients(s)
         S, Vel, Mad = _lift(s, [1, 0, 0]), _lift(v, [0, 1, 0]), _lift(M, [dM, 0, 0])
         if mode == TRACKING:
             s_n, v_n, vdot_n = (float(x) for x in nominal)
-            e = S - _lift(s_n, [0, 0, v_n])
-            ev = Vel - _lift(v_n, [0, 0, vdot_n])
-            return 0.5 * Mad * ev * ev + 0.5 * g.K_p * e * e
-        ds = S - self.s_f
-        V = (
-            0.5 * Mad * Vel * Vel
-            + 0.5 * (g.K_p + g.c * g.K_v) * ds * ds
-            + 0.5 * g.c * Mad * ds * Vel
-        )
-        for row in active_rows(rows):
-            V = V + _potential_ad(_lift(row[3], [row[4], 0, row[5]]), g)
-        return V
+            return laws.tracking_law(
+                Mad,
+                a,
+                0.0,
+                S,
+                Vel,
+                _lift(s_n, [0, 0, v_n]),
+                _lift(v_n, [0, 0, vdot_n]),
+                vdot_n,
+                self.gains,
+            ).V
+        act = active_rows(rows)
+        d = np.array([_lift(r[3], [r[4], 0, r[5]]) for r in act], dtype=object)
+        return laws.alarming_law(
+            Mad, a, 0.0, S, Vel, self.s_f, d, act[:, 4], act[:, 5], self.gains
+        ).V
 
     def state_rate(self, s: float, v: float, u: float) -> np.ndarray:
         """[sdot, vdot] of the plant at (s, v) and input u [N]."""
@@ -303,26 +243,42 @@ class LyapunovRates:
         terms = np.array([grad[0] * xdot[0], grad[1] * xdot[1], grad[2]])
         return float(terms.sum()), float(np.abs(terms).sum()), V.value()
 
+    def law(self, mode: int, s: float, v: float, nominal, rows) -> laws.LawValues:
+        """The mode's law (`control.laws`) at the state (s [m], v [m/s]), the
+        nominal [s_n, v_n, vdot_n] and the alarm rows (F_a > 1/2 alarming)."""
+        M, dM, a = self.coefficients(s)
+        gz = float(path_coefficients(self.path, self.robot, s)[2])
+        if mode == TRACKING:
+            s_n, v_n, vdot_n = (float(x) for x in nominal)
+            return laws.tracking_law(
+                M, a, gz, s, v, s_n, v_n, vdot_n, self.gains, M_s=dM
+            )
+        act = active_rows(rows)
+        return laws.alarming_law(
+            M,
+            a,
+            gz,
+            s,
+            v,
+            self.s_f,
+            act[:, 3],
+            act[:, 4],
+            act[:, 5],
+            self.gains,
+            M_s=dM,
+        )
+
     def analytic(
         self, mode: int, s: float, v: float, nominal, rows
     ) -> tuple[float, float]:
         """((58) or (66) [W], V [J]) at the state (the law assumed applied)."""
-        M, _, a = self.coefficients(s)
-        if mode == TRACKING:
-            s_n, v_n, _ = (float(x) for x in nominal)
-            return (
-                float(tracking_rate(v, v_n, self.gains)),
-                float(tracking_lyapunov(M, s, v, s_n, v_n, self.gains)),
-            )
-        act = active_rows(rows)
-        return (
-            float(
-                alarming_rate(
-                    M, a, s, v, self.s_f, act[:, 3], act[:, 4], act[:, 5], self.gains
-                )
-            ),
-            float(alarming_lyapunov(M, s, v, self.s_f, act[:, 3], self.gains)),
-        )
+        law = self.law(mode, s, v, nominal, rows)
+        return float(law.Vdot), float(law.V)
+
+    def input_sensitivity(self, mode: int, s: float, v: float, nominal, rows):
+        """d(dV/dt)/du = V_v / M [m/s] at the state (`laws.input_sensitivity`)."""
+        M = self.coefficients(s)[0]
+        return float(laws.input_sensitivity(self.law(mode, s, v, nominal, rows), M))
 
 
 # ---------------------------------------------------------------------------
@@ -702,14 +658,14 @@ def derivative_series(
     its acceleration is piecewise constant and may change inside a hold
     interval, which moves V_track's derivative by M (v - v_n) times that change.
     """
-    n, g, s_f = len(record), rates.gains, rates.s_f
+    n = len(record)
     analytic, corrected, autodiff, scale, V_re, sens = (np.zeros(n) for _ in range(6))
     for k in range(n):
         m, s, v = int(record.mode[k]), float(record.s[k]), float(record.v[k])
         analytic[k], V_re[k] = rates.analytic(
             m, s, v, record.nominal[k], record.rows[k]
         )
-        sens[k] = input_sensitivity(m, s, v, record.nominal[k][1], s_f, g)
+        sens[k] = rates.input_sensitivity(m, s, v, record.nominal[k], record.rows[k])
         corrected[k] = analytic[k] + sens[k] * (record.u[k] - record.u_cmd[k])
         autodiff[k], scale[k], _ = rates.rate(
             m, s, v, record.u[k], record.nominal[k], record.rows[k]
@@ -739,7 +695,9 @@ def derivative_series(
         end[k], _, _ = rates.rate(
             m, s, v, record.u[k], record.nominal[k + 1], record.rows[k + 1]
         )
-        sens_end[k] = input_sensitivity(m, s, v, record.nominal[k + 1][1], s_f, g)
+        sens_end[k] = rates.input_sensitivity(
+            m, s, v, record.nominal[k + 1], record.rows[k + 1]
+        )
     switch = record.mode[1:] != record.mode[:-1]
     near_switch = switch.copy()
     near_switch[1:] |= switch[:-1]
@@ -1047,7 +1005,6 @@ def decrease_map(
     M, a, gz = path_coefficients(path, robot, s)
     dM = 2.0 * robot.I_c * path.f(s) * path.f_prime(s)
     M, a, gz, dM = (np.broadcast_to(x, S.shape) for x in (M, a, gz, dM))
-    g = gains
     poses = np.array([m.pose_at(t) for m in motions]).reshape(-1, 3)
     distance = None
     if mode == TRACKING:
@@ -1056,11 +1013,7 @@ def decrease_map(
             float(offline.nominal.v_n(t)),
             float(offline.nominal.vdot_n(t)),
         )
-        e, ev = S - s_n, Vel - v_n
-        u = -g.K_p * e - g.K_v * ev + a * Vel * v_n + M * vdot_n + gz
-        V_s, V_v = 0.5 * dM * ev**2 + g.K_p * e, M * ev
-        V_t = -M * ev * vdot_n - g.K_p * e * v_n
-        formula = tracking_rate(Vel, v_n, g)
+        law = laws.tracking_law(M, a, gz, S, Vel, s_n, v_n, vdot_n, gains, M_s=dM)
     else:
         # d(s) with the obstacles frozen at t: one distance per grid abscissa.
         states = [m.state_at(t) for m in motions]
@@ -1072,19 +1025,8 @@ def decrease_map(
             for k in (3, 4, 5)
         )
         distance = np.min(rows[:, :, 3], axis=1)
-        Gp = potential_gradient(d, g)
-        ds = S - s_f
-        u = -a * Vel**2 - g.K_p * ds - 2 * g.K_v * Vel - np.sum(Gp * dds, axis=-1) + gz
-        V_s = (
-            0.5 * dM * Vel**2
-            + (g.K_p + g.c * g.K_v) * ds
-            + 0.5 * g.c * dM * ds * Vel
-            + 0.5 * g.c * M * Vel
-            + np.sum(Gp * dds, axis=-1)
-        )
-        V_v = M * Vel + 0.5 * g.c * M * ds
-        V_t = np.sum(Gp * ddt, axis=-1)
-        formula = alarming_rate(M, a, S, Vel, s_f, d, dds, ddt, g)
+        law = laws.alarming_law(M, a, gz, S, Vel, s_f, d, dds, ddt, gains, M_s=dM)
+    u, V_s, V_v, V_t, formula = law.u, law.V_s, law.V_v, law.V_t, law.Vdot
     plant = PathDynamics(path, robot)
     context = plant.CreateDefaultContext()
     states = np.asfortranarray(np.vstack([S.ravel(), Vel.ravel()]))
@@ -1228,7 +1170,7 @@ def sample_decrease(
     M[worst] = b.M_bar
     if variant == "sharp":
         v[num // 4 : 3 * num // 8] = 0.0  # the sharp bound is tight at v = 0
-    Vdot = alarming_rate(M, a, ds + b.s_f, v, b.s_f, d, dds, ddt, gains)
+    Vdot = laws.alarming_law(M, a, 0.0, ds + b.s_f, v, b.s_f, d, dds, ddt, gains).Vdot
     i = int(np.argmax(Vdot))
     return {
         "samples": int(num),
@@ -1246,13 +1188,30 @@ def equilibrium_residual(
     s, alarm: AlarmClassifier, states, gains: PfsGains, s_f: float
 ):
     """F(s) = K_p (s - s_f) + sum_j G'(d_j(s)) dd_j/ds [N]: zero at the equilibria
-    (73); F = dP/ds of P(s) = K_p (s - s_f)^2 / 2 + sum_j G(d_j(s)), so a root
-    where F increases is a local minimum of P (a stable equilibrium)."""
+    (73); F = dP/ds of P(s) = K_p (s - s_f)^2 / 2 + sum_j G(d_j(s))
+    (`laws.alarming_potential`), so a root where F increases is a local minimum
+    of P (a stable equilibrium). The runs of check 4 apply the law's u: they
+    converge to a root of F only if u = -F at rest."""
     rows = alarm.evaluate(float(s), 0.0, states, 0.0)
-    return float(
-        gains.K_p * (s - s_f)
-        + np.sum(potential_gradient(rows[:, 3], gains) * rows[:, 4])
-    )
+    return float(laws.alarming_potential(s, s_f, rows[:, 3], rows[:, 4], gains)[1])
+
+
+def rest_input_mismatch(
+    s: np.ndarray, alarm: AlarmClassifier, states, gains: PfsGains, s_f: float
+) -> np.ndarray:
+    """|F(s) + u(s, v = 0)| [N] on the grid s [m]: (73) is the alarming law (65)
+    at rest on flat ground, so its roots are the closed loop's rest points only
+    if the law's u at v = 0 is -F (u at rest depends on neither M nor a(s), and
+    the gravity force m g z' it adds is balanced by gravity: left out)."""
+    out = np.empty(len(s))
+    for i, x in enumerate(s):
+        rows = alarm.evaluate(float(x), 0.0, states, 0.0)
+        F = laws.alarming_potential(x, s_f, rows[:, 3], rows[:, 4], gains)[1]
+        u = laws.alarming_law(
+            1.0, 0.0, 0.0, x, 0.0, s_f, rows[:, 3], rows[:, 4], rows[:, 5], gains
+        ).u
+        out[i] = abs(float(F) + float(u))
+    return out
 
 
 def find_equilibria(
@@ -2005,7 +1964,8 @@ def check_stationary(
     Two starts: the path start (or `options.stationary_start`), and, if there is
     a stable equilibrium where the potential acts (d <= D), rest inside its
     well (`equilibrium_basin`): the first start may carry enough energy to cross
-    the bounded potential G(d) <= G(0).
+    the bounded potential G(d) <= G(0), so it passes at any root of (73); the
+    second must end at the equilibrium of its well.
     """
     name = "stationary_equilibria"
     if not scenario.obstacles:
@@ -2041,18 +2001,32 @@ def check_stationary(
     roots = [e for e in equilibria if e["kind"] == "root"]
     tol_s = options.convergence_s or scenario.simulator.arrival_tolerance_s
     tol_v = options.convergence_v or scenario.simulator.arrival_tolerance_v
+    # (s0, v0, the equilibrium the run must end at or None for the nearest).
     starts = [
-        tuple(options.stationary_start)
+        (*options.stationary_start, None)
         if options.stationary_start is not None
-        else (0.0, scenario.plan.v_start)
+        else (0.0, scenario.plan.v_start, None)
     ]
     held = [e for e in roots if e["stable"] and e["d"] <= gains.D]
     basin = equilibrium_basin(grid, F, held[0]["s"]) if held else None
     if basin is not None:
         # Rest halfway between the basin's left edge and s_e: inside the well.
-        starts.append((0.5 * (basin[0] + held[0]["s"]), 0.0))
+        # From rest in the well the energy cannot climb out (dE/dt <= 0): the
+        # run must end at this equilibrium, not merely at some root.
+        starts.append((0.5 * (basin[0] + held[0]["s"]), 0.0, held[0]))
     runs, summaries, failures = [], [], []
-    for s0, v0 in starts:
+    mismatch = rest_input_mismatch(grid[::10], alarm, states, gains, s_f)
+    rest = {
+        "max_abs_F_plus_u_at_rest": float(np.max(mismatch)),
+        "tolerance": options.exact_rtol * gains.K_p * s_f,
+        "grid_points": int(len(mismatch)),
+    }
+    if rest["max_abs_F_plus_u_at_rest"] > rest["tolerance"]:
+        failures.append(
+            f"the alarming law at rest is not -(73): |F + u| = "
+            f"{rest['max_abs_F_plus_u_at_rest']:.3g} N on the grid"
+        )
+    for s0, v0, expected in starts:
         run = run_forced_law(
             one,
             offline,
@@ -2068,6 +2042,7 @@ def check_stationary(
         nearest = min(roots, key=lambda e: abs(e["s"] - s_end)) if roots else None
         converged = bool(
             nearest is not None
+            and (expected is None or nearest is expected)
             and abs(nearest["s"] - s_end) <= tol_s
             and abs(v_end) <= tol_v
         )
@@ -2078,11 +2053,10 @@ def check_stationary(
         # -(2 K_v + a v) v^2 for a stationary obstacle: the function LaSalle's
         # argument can use (V_alarm's cross term makes (71) indefinite).
         M, _, _ = path_coefficients(offline.path, offline.robot, run.s)
-        energy = (
-            0.5 * M * run.v**2
-            + 0.5 * gains.K_p * (run.s - s_f) ** 2
-            + np.sum(potential(run.rows[:, :, 3], gains), axis=1)
+        P, _ = laws.alarming_potential(
+            run.s, s_f, run.rows[:, :, 3], run.rows[:, :, 4], gains
         )
+        energy = 0.5 * M * run.v**2 + P
         entry = {
             "start": {"s": float(s0), "v": float(v0)},
             "final": {"s": s_end, "v": v_end},
@@ -2130,6 +2104,7 @@ def check_stationary(
         "duration": options.stationary_duration,
         "tolerances": {"s": tol_s, "v": tol_v},
         "runs": [r[2] for r in runs],
+        "rest_input": rest,
     }
     summary = f"{len(roots)} equilibria of (73); " + "; ".join(summaries)
     return CheckResult(name, FAIL if failures else PASS, summary, failures, data)
