@@ -2,7 +2,10 @@
 
     pfs-drake profile SCENARIO --out DIR    off-line stage: v_skid, band, nominal plan
     pfs-drake simulate SCENARIO [--controller pfs|nominal] --out DIR
+                       [--replay] [--meshcat] [--animate]
                                             the PFS diagram in Drake's Simulator
+    pfs-drake replay RUN_DIR                replay.html (Meshcat recording) of a
+                                            simulate output folder
     pfs-drake verify SCENARIO --out DIR     the paper's Lyapunov claims, checked
                                             numerically (exit 1 when one fails)
 
@@ -284,11 +287,35 @@ def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
 def cmd_simulate(args) -> int:
     """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
     from pfs_drake.app import plots
-    from pfs_drake.scenario import build_obstacles
+    from pfs_drake.scenario import ScenarioError, build_obstacles
     from pfs_drake.sim.simulate import simulate
 
+    if not (args.replay_rate > 0 and np.isfinite(args.replay_rate)):
+        raise ScenarioError(f"--replay-rate must be positive, got {args.replay_rate}")
+    if not (args.realtime_rate >= 0 and np.isfinite(args.realtime_rate)):
+        raise ScenarioError(f"--realtime-rate must be >= 0, got {args.realtime_rate}")
     scenario, offline = load_and_plan(args, "simulate")
-    result = simulate(scenario, controller=args.controller, offline=offline)
+    meshcat, period = None, None
+    if args.meshcat:
+        from pfs_drake.sim.meshcat_view import publish_period, start_meshcat
+
+        meshcat = start_meshcat()
+        period = publish_period(args.replay_rate, scenario.controller.period)
+        print(
+            f"pfs-drake simulate: Meshcat live at {meshcat.web_url()} "
+            f"(published every {period:g} s, real-time rate {args.realtime_rate:g})",
+            flush=True,
+        )
+        if sys.stdin.isatty():
+            input("open it in a browser, then press Enter to start ")
+    result = simulate(
+        scenario,
+        controller=args.controller,
+        offline=offline,
+        meshcat=meshcat,
+        meshcat_period=period or 0.04,
+        realtime_rate=args.realtime_rate if meshcat is not None else 0.0,
+    )
     with OutputDir(args.out) as out:
         write_csv(out.path("log.csv"), result.columns, result.log)
         profile_summary = write_profile_outputs(out, scenario, offline)
@@ -331,6 +358,7 @@ def cmd_simulate(args) -> int:
             figures,
             "wheels",
         )
+        write_run_views(out, args, scenario, result, name, meshcat)
     if note:
         print(note)
     s = result.summary
@@ -341,9 +369,90 @@ def cmd_simulate(args) -> int:
         f"alarm ticks {s['alarm_ticks']}, saturated ticks {s['saturated_ticks']}, "
         f"wall {s['sim_wall_time_s']:.2f} s"
     )
-    print(
-        f"wrote {args.out}/log.csv, profiles.csv, summary.json, diagram.dot, figures/"
+    extra = "".join(
+        [
+            ", replay.html" if args.replay else "",
+            ", figures/fig7.gif" if args.animate else "",
+        ]
     )
+    print(
+        f"wrote {args.out}/log.csv, profiles.csv, summary.json, diagram.dot, "
+        f"figures/ (with st_graph){extra}"
+    )
+    if meshcat is not None and sys.stdin.isatty():
+        input(f"the recording plays at {meshcat.web_url()}; press Enter to quit ")
+    return 0
+
+
+def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
+    """The s-t figure (every run), replay.html (`--replay`) and the animation
+    (`--animate`) of a simulation, into the staging folder `out`."""
+    from pfs_drake.app import replay, st_graph
+
+    figures = os.path.dirname(out.path("figures", "x"))
+    st_graph.write_st_graph(
+        figures,
+        scenario,
+        result.columns,
+        result.log,
+        f"{name}: s-t graph (path occupancy of the obstacles)",
+    )
+    if args.replay:
+        title = f"pfs-drake replay: {name}"
+        if meshcat is not None:
+            # The diagram's visualizer recorded the run: save that recording.
+            with open(out.path("replay.html"), "w", encoding="utf-8") as f:
+                f.write(replay.static_html(meshcat, title))
+        else:
+            replay.write_replay(
+                out.path("replay.html"),
+                scenario,
+                result.columns,
+                result.log,
+                rate=args.replay_rate,
+                title=title,
+            )
+    if args.animate:
+        from pfs_drake.app import animation
+
+        animation.write_fig7_gif(
+            out.path("figures", "fig7.gif"),
+            scenario,
+            result.columns,
+            result.log,
+            f"{name} (Fig. 7 over time)",
+        )
+
+
+def cmd_replay(args) -> int:
+    """`pfs-drake replay RUN_DIR`: replay.html of a simulate output folder."""
+    from pfs_drake.app import replay
+    from pfs_drake.scenario import ScenarioError
+
+    if not (args.rate > 0 and np.isfinite(args.rate)):
+        raise ScenarioError(f"--rate must be positive, got {args.rate}")
+    try:
+        scenario, columns, rows = replay.load_run(args.run_dir)
+    except (FileNotFoundError, ValueError) as e:
+        # Bad input (exit 2): a missing file, an unreadable log.
+        raise ScenarioError(str(e)) from None
+    target = os.path.join(args.run_dir, "replay.html")
+    # Written beside and renamed: no half-written replay.html on a failure.
+    tmp = target + ".tmp"
+    try:
+        frames = replay.write_replay(
+            tmp,
+            scenario,
+            columns,
+            rows,
+            rate=args.rate,
+            title=f"pfs-drake replay: {scenario.name} ({args.run_dir})",
+        )
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    print(f"wrote {target} ({frames} frames at {args.rate:g} Hz)")
     return 0
 
 
@@ -429,7 +538,46 @@ def build_parser() -> argparse.ArgumentParser:
         help="pfs: switch on the alarm; nominal: tracking law only (baseline)",
     )
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--replay",
+        action="store_true",
+        help="also write replay.html: the run recorded with Meshcat, one "
+        "self-contained file that plays offline in a browser",
+    )
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="serve the run live in Meshcat on a local port (URL printed); "
+        "the diagram gets a Meshcat visualizer system",
+    )
+    p.add_argument(
+        "--replay-rate",
+        type=float,
+        default=25.0,
+        help="frames per second of replay.html and of the live view [Hz] "
+        "(the live view publishes every whole number of control periods)",
+    )
+    p.add_argument(
+        "--realtime-rate",
+        type=float,
+        default=1.0,
+        help="with --meshcat: pace the simulation (1 = real time, 0 = flat out)",
+    )
+    p.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write figures/fig7.gif (Fig. 7 over time, with the "
+        "distance and alarm traces)",
+    )
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser(
+        "replay",
+        help="write RUN_DIR/replay.html from a simulate output folder "
+        "(reads RUN_DIR/log.csv and RUN_DIR/scenario.yaml)",
+    )
+    p.add_argument("run_dir", help="output folder of pfs-drake simulate")
+    p.add_argument("--rate", type=float, default=25.0, help="frames per second [Hz]")
+    p.set_defaults(func=cmd_replay)
     p = sub.add_parser(
         "verify",
         help="check the paper's Lyapunov claims numerically "

@@ -100,6 +100,7 @@ class PfsHandles:
     t_end: float
     kinematics: WheelKinematics | None = None
     allocation: WheelAllocation | None = None  # None with allocation_formulation "none"
+    visualizer: LeafSystem | None = None  # PfsMeshcatVisualizer, only when asked
 
 
 def _pfs_controller(mode: str):
@@ -131,7 +132,11 @@ CONTROLLERS = {
 
 
 def MakePfsDiagram(
-    scenario: Scenario, controller: str = "pfs", offline: OfflinePlan | None = None
+    scenario: Scenario,
+    controller: str = "pfs",
+    offline: OfflinePlan | None = None,
+    meshcat=None,
+    meshcat_period: float = 0.04,
 ):
     """Build the PFS diagram of `scenario`.
 
@@ -141,6 +146,9 @@ def MakePfsDiagram(
             or "nominal" (tracking law only, alarms ignored: the paper's
             baseline), and the others registered there.
         offline: a precomputed off-line plan (else planned here).
+        meshcat: a pydrake `Meshcat`: adds a `PfsMeshcatVisualizer` that
+            draws (and records) the run every `meshcat_period` [s]. None (the
+            default) builds the diagram without it.
     Returns:
         (diagram, PfsHandles).
     """
@@ -269,6 +277,23 @@ def MakePfsDiagram(
             ctrl.GetOutputPort("sampled_state"), allocation.GetInputPort("state")
         )
 
+    visualizer = None
+    if meshcat is not None:
+        visualizer = _add_visualizer(
+            builder,
+            meshcat,
+            meshcat_period,
+            scenario,
+            offline,
+            polygons,
+            motions,
+            plant,
+            ctrl,
+            alarm,
+            estimators,
+            truths,
+        )
+
     builder.ExportOutput(plant.GetOutputPort("state"), "state")
     builder.ExportOutput(sat.GetOutputPort("u"), "u")
     builder.ExportOutput(ctrl.GetOutputPort("mode"), "mode")
@@ -329,4 +354,53 @@ def MakePfsDiagram(
         t_end,
         kinematics=kinematics,
         allocation=allocation,
+        visualizer=visualizer,
     )
+
+
+def _add_visualizer(
+    builder,
+    meshcat,
+    period,
+    scenario,
+    offline,
+    polygons,
+    motions,
+    plant,
+    ctrl,
+    alarm,
+    estimators,
+    truths,
+):
+    """A `PfsMeshcatVisualizer` fed by the diagram's true and estimated state."""
+    from pfs_drake.sim.meshcat_view import PfsMeshcatVisualizer, SceneGeometry
+
+    # The view must show the obstacles while the nominal plan runs.
+    t_view = np.linspace(0.0, offline.nominal.final_time, 50)
+    extent = [m.pose_at(t_view)[:, :2] for m in motions]
+    geometry = SceneGeometry(
+        path=offline.path,
+        robot_footprint=offline.robot.footprint_polygon,
+        obstacle_footprints=polygons,
+        lambda_alarm=scenario.controller.lambda_alarm,
+        mu_alarm=scenario.controller.mu_alarm,
+        extent=np.vstack(extent) if extent else None,
+    )
+    vis = builder.AddNamedSystem(
+        "meshcat_visualizer", PfsMeshcatVisualizer(meshcat, geometry, period)
+    )
+    builder.Connect(plant.GetOutputPort("state"), vis.GetInputPort("state"))
+    builder.Connect(plant.GetOutputPort("pose"), vis.GetInputPort("robot_pose"))
+    builder.Connect(ctrl.GetOutputPort("mode"), vis.GetInputPort("mode"))
+    builder.Connect(alarm.GetOutputPort("obstacles"), vis.GetInputPort("alarm"))
+    for j, est in enumerate(estimators):
+        builder.Connect(
+            truths[j].get_output_port(), vis.GetInputPort(f"obstacle_{j}_pose")
+        )
+        builder.Connect(
+            est.GetOutputPort("estimate"), vis.GetInputPort(f"obstacle_{j}_estimate")
+        )
+        builder.Connect(
+            est.GetOutputPort("status"), vis.GetInputPort(f"obstacle_{j}_status")
+        )
+    return vis

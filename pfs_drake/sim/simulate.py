@@ -127,9 +127,19 @@ class SimulationResult:
 
 
 def simulate(
-    scenario: Scenario, controller: str = "pfs", offline: OfflinePlan | None = None
+    scenario: Scenario,
+    controller: str = "pfs",
+    offline: OfflinePlan | None = None,
+    meshcat=None,
+    meshcat_period: float = 0.04,
+    realtime_rate: float = 0.0,
 ) -> SimulationResult:
     """Run the scenario's diagram; see the module docstring.
+
+    With a `meshcat` (pydrake `Meshcat`) the diagram also holds a
+    `PfsMeshcatVisualizer` publishing every `meshcat_period` [s]; its
+    recording is published to `meshcat` at the end. `realtime_rate` > 0 paces
+    the simulation (1: real time, to watch it live); 0 runs it flat out.
 
     Raises ValueError for an unknown integrator or controller name.
     """
@@ -139,8 +149,16 @@ def simulate(
             f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
             f"got {sim_cfg.integrator!r}"
         )
-    diagram, h = MakePfsDiagram(scenario, controller=controller, offline=offline)
+    diagram, h = MakePfsDiagram(
+        scenario,
+        controller=controller,
+        offline=offline,
+        meshcat=meshcat,
+        meshcat_period=meshcat_period,
+    )
     simulator = Simulator(diagram)
+    if realtime_rate > 0:
+        simulator.set_target_realtime_rate(realtime_rate)
     ResetIntegratorFromFlags(simulator, sim_cfg.integrator, sim_cfg.max_step)
     # Error-controlled schemes use the accuracy; fixed-step ones ignore it.
     simulator.get_mutable_integrator().set_target_accuracy(sim_cfg.accuracy)
@@ -165,6 +183,8 @@ def simulate(
     simulator.Initialize()
     simulator.AdvanceTo(sim_cfg.time_limit)
     wall = time.perf_counter() - start
+    if h.visualizer is not None:
+        h.visualizer.finish()
     log, columns = _collect(h, simulator.get_context())
     summary = summarize(
         log,

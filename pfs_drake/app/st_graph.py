@@ -1,0 +1,321 @@
+"""The s-t graph of a run (`figures/st_graph.png/.svg`).
+
+In the (t, s) plane, the path occupancy of obstacle j is the set of (t, s)
+where the robot, posed at r(s) with yaw theta(s), would touch obstacle j at
+its pose at time t: signed distance < 0 (`pfs_drake.prediction.occupancy`).
+The figure shows, per obstacle,
+
+* the true occupancy (the logged true poses),
+* the occupancy predicted at each alarm onset: the obstacle extrapolated from
+  the estimate the controller had at that tick with the estimated velocity
+  (the alarm's motion model, spec (41)-(42)) over [t_on, t_on + mu_alarm],
+* the nominal plan s_n(t) and the simulated s(t), and the alarm intervals
+  (controller mode alarming) shaded.
+
+A curve crosses an occupancy region where that motion collides; passing
+below a region is passing behind the obstacle, above it in front.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import Path
+from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
+
+# Grid steps of the figure's occupancy: 0.02 s (a fifth of the sensor period,
+# 2 control ticks) by 0.02 m (1/26 of the robot's length): the boundary drawn
+# by the zero contour of the signed distance is interpolated within a cell.
+ST_DT = 0.02
+ST_DS = 0.02
+
+# Cells whose enclosing discs are farther apart than this [m] are not
+# evaluated exactly: the disc gap (a lower bound of the distance) is stored.
+# Only the sign matters to the figure; 0.25 m keeps the exact values in a
+# band around every occupancy region.
+NEAR = 0.25
+
+
+def distance_grid_near(
+    path: Path,
+    robot_footprint: ConvexPolygon,
+    obstacle_footprint: ConvexPolygon,
+    poses,
+    s,
+    near: float = NEAR,
+) -> np.ndarray:
+    """`occupancy.path_distance_grid` (n_t, n_s) [m], evaluated exactly only
+    where the footprints' enclosing discs are less than `near` [m] apart;
+    elsewhere the disc gap, a lower bound > `near` (same sign as the
+    distance). The full grid costs ~3 s on the case study, this ~0.1 s."""
+    s = np.asarray(s, dtype=float)
+    poses = np.asarray(poses, dtype=float)
+    x, y, theta = path.pose_2d(s)
+    robot = pose_footprints(robot_footprint, x, y, theta)
+    obstacle = pose_footprints(
+        obstacle_footprint, poses[:, 0], poses[:, 1], poses[:, 2]
+    )
+    diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
+    gap = np.sqrt((diff**2).sum(axis=-1)) - (robot.radius + obstacle.radius)
+    t_idx, s_idx = np.nonzero(gap < near)
+    if len(t_idx):
+        gap[t_idx, s_idx] = signed_distance_pairs(robot, obstacle, s_idx, t_idx)
+    return gap
+
+
+@dataclass
+class PredictedOccupancy:
+    """The occupancy predicted at one alarm onset.
+
+    Attributes:
+        obstacle: index j.
+        t_onset: the onset tick [s].
+        t: (n_t,) prediction times [s], t_onset .. t_onset + mu_alarm.
+        poses: (n_t, 3) predicted obstacle poses [x, y, yaw].
+        distance: (n_t, n_s) signed distance on `StGraphData.s` [m]
+            (`distance_grid_near`).
+    """
+
+    obstacle: int
+    t_onset: float
+    t: np.ndarray
+    poses: np.ndarray
+    distance: np.ndarray
+
+
+@dataclass
+class StGraphData:
+    """Everything the s-t figure draws.
+
+    Attributes:
+        t: (n_t,) grid times [s]; s: (n_s,) grid arc lengths [m].
+        true_poses: per obstacle (n_t, 3) true poses [x, y, yaw] on `t`.
+        true_distance: per obstacle (n_t, n_s) signed distance [m]
+            (`distance_grid_near`: exact within `NEAR` of contact); the true
+            occupancy is `true_distance < 0`.
+        predicted: the `PredictedOccupancy` of every alarm onset.
+        run_t, run_s, run_s_n: the log's t, s and s_n [s, m, m].
+        alarm_intervals: [(t_start, t_end)] of the alarming mode [s].
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    true_poses: list
+    true_distance: list
+    predicted: list = field(default_factory=list)
+    run_t: np.ndarray | None = None
+    run_s: np.ndarray | None = None
+    run_s_n: np.ndarray | None = None
+    alarm_intervals: list = field(default_factory=list)
+
+
+def _origin(cx, cy, yaw, centroid):
+    """Body origins [m] of footprints whose centroids are at (cx, cy)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return cx - (c * centroid[0] - s * centroid[1]), cy - (
+        s * centroid[0] + c * centroid[1]
+    )
+
+
+def _intervals(t: np.ndarray, on: np.ndarray, dt: float) -> list:
+    """[(start, end)] of the runs of `on` over the rows at times `t` [s]; a
+    row counts for [t_k, t_k + dt)."""
+    out, start = [], None
+    for k, flag in enumerate(on):
+        if flag and start is None:
+            start = t[k]
+        if not flag and start is not None:
+            out.append((float(start), float(t[k])))
+            start = None
+    if start is not None:
+        out.append((float(start), float(t[-1] + dt)))
+    return out
+
+
+def st_graph_data(
+    columns,
+    log,
+    path: Path,
+    robot_footprint: ConvexPolygon,
+    obstacle_footprints: list,
+    mu_alarm: float,
+    dt: float = ST_DT,
+    ds: float = ST_DS,
+) -> StGraphData:
+    """The s-t data of a run from its `log.csv` (columns, rows).
+
+    The true poses on the grid are the log's (interpolated linearly between
+    its ticks); the log records footprint centroids, turned back into body
+    origins here. The log has no estimated yaw: predictions hold the true yaw
+    of the onset tick (constant, as the alarm's model has no rotation).
+    """
+    col = {name: np.asarray(log)[:, i] for i, name in enumerate(columns)}
+    run_t = col["t"]
+    t = np.arange(0.0, run_t[-1] + 0.5 * dt, dt)
+    s = np.linspace(0.0, path.length, int(round(path.length / ds)) + 1)
+    tick = float(np.median(np.diff(run_t))) if len(run_t) > 1 else dt
+    alarming = col["mode"] > 0.5
+    data = StGraphData(
+        t=t,
+        s=s,
+        true_poses=[],
+        true_distance=[],
+        run_t=run_t,
+        run_s=col["s"],
+        run_s_n=col["s_n"],
+        alarm_intervals=_intervals(run_t, alarming, tick),
+    )
+    onsets = np.flatnonzero(alarming & ~np.concatenate([[False], alarming[:-1]]))
+    for j, polygon in enumerate(obstacle_footprints):
+        yaw = np.interp(t, run_t, col[f"obs{j}_yaw"])
+        cx = np.interp(t, run_t, col[f"obs{j}_x"])
+        cy = np.interp(t, run_t, col[f"obs{j}_y"])
+        x, y = _origin(cx, cy, yaw, polygon.centroid)
+        poses = np.column_stack([x, y, yaw])
+        data.true_poses.append(poses)
+        data.true_distance.append(
+            distance_grid_near(path, robot_footprint, polygon, poses, s)
+        )
+        for k in onsets:
+            if col[f"obs{j}_F_a"][k] < 0.5:
+                continue
+            est = np.array(
+                [col[f"obs{j}_x_est"][k], col[f"obs{j}_y_est"][k]], dtype=float
+            )
+            vel = np.array(
+                [col[f"obs{j}_vx_est"][k], col[f"obs{j}_vy_est"][k]], dtype=float
+            )
+            if not (np.all(np.isfinite(est)) and np.all(np.isfinite(vel))):
+                continue
+            tp = run_t[k] + np.arange(0.0, mu_alarm + 0.5 * dt, dt)
+            xy = est + (tp - run_t[k])[:, None] * vel
+            yaw_k = np.full(len(tp), col[f"obs{j}_yaw"][k])
+            pred = np.column_stack([xy, yaw_k])
+            data.predicted.append(
+                PredictedOccupancy(
+                    obstacle=j,
+                    t_onset=float(run_t[k]),
+                    t=tp,
+                    poses=pred,
+                    distance=distance_grid_near(
+                        path, robot_footprint, polygon, pred, s
+                    ),
+                )
+            )
+    return data
+
+
+def curve_distance(
+    path: Path,
+    robot_footprint: ConvexPolygon,
+    obstacle_footprint: ConvexPolygon,
+    poses,
+    s_curve,
+) -> np.ndarray:
+    """Signed distance [m] along a curve (t_k, s_k) of the s-t plane: the
+    robot at `s_curve[k]` against the obstacle at `poses[k]` (n, 3)."""
+    s_curve = np.asarray(s_curve, dtype=float)
+    x, y, theta = path.pose_2d(s_curve)
+    robot = pose_footprints(robot_footprint, x, y, theta)
+    poses = np.asarray(poses, dtype=float)
+    obstacle = pose_footprints(
+        obstacle_footprint, poses[:, 0], poses[:, 1], poses[:, 2]
+    )
+    k = np.arange(len(s_curve))
+    return signed_distance_pairs(robot, obstacle, k, k)
+
+
+def st_figure(data: StGraphData, title: str):
+    """The s-t figure of `data` (matplotlib Figure)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    fig, ax = plt.subplots(figsize=(8.0, 5.5))
+    handles = []
+    for k, (t0, t1) in enumerate(data.alarm_intervals):
+        ax.axvspan(t0, t1, color="tab:red", alpha=0.10, lw=0)
+    if data.alarm_intervals:
+        handles.append(Patch(color="tab:red", alpha=0.15, label="alarming mode"))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    purples = ["#7b2f9e", "#2f6b9e", "#9e6b2f", "#2f9e5a"]
+    for j, d in enumerate(data.true_distance):
+        c = purples[j % len(purples)]
+        if np.any(d < 0):
+            ax.contourf(data.t, data.s, d.T, levels=[-1e9, 0.0], colors=[c], alpha=0.55)
+            ax.contour(data.t, data.s, d.T, levels=[0.0], colors=[c], linewidths=1.0)
+        handles.append(
+            Patch(color=c, alpha=0.55, label=f"obstacle {j}: true occupancy")
+        )
+    for k, p in enumerate(data.predicted):
+        c = purples[p.obstacle % len(purples)]
+        if np.any(p.distance < 0):
+            ax.contourf(
+                p.t,
+                data.s,
+                p.distance.T,
+                levels=[-1e9, 0.0],
+                colors="none",
+                hatches=["///"],
+            )
+            ax.contour(
+                p.t, data.s, p.distance.T, levels=[0.0], colors=[c], linestyles="--"
+            )
+        ax.axvline(p.t_onset, color=c, ls=":", lw=0.8)
+    if data.predicted:
+        handles.append(
+            Patch(
+                facecolor="none",
+                edgecolor="0.2",
+                hatch="///",
+                label="occupancy predicted at alarm onset\n"
+                "(estimate, constant velocity)",
+            )
+        )
+    (nominal,) = ax.plot(
+        data.run_t, data.run_s_n, "k:", lw=1.5, label=r"nominal plan $s_n(t)$"
+    )
+    (run,) = ax.plot(
+        data.run_t, data.run_s, "-", color=colours[0], lw=1.8, label="simulated s(t)"
+    )
+    handles = [nominal, run] + handles
+    ax.set_xlim(data.t[0], data.t[-1])
+    ax.set_ylim(0.0, data.s[-1] * 1.02)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("arc length s [m]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(handles=handles, fontsize=8, loc="upper left")
+    return fig
+
+
+def write_st_graph(out_dir: str, scenario, columns, log, title: str) -> StGraphData:
+    """Compute the data of a run and save `st_graph.png/.svg` in `out_dir`."""
+    from pfs_drake.app import plots
+    from pfs_drake.scenario import build_obstacle_polygon, build_path, build_robot
+
+    data = st_graph_data(
+        columns,
+        log,
+        build_path(scenario.path),
+        build_robot(scenario.robot).footprint_polygon,
+        [
+            build_obstacle_polygon(o, f"obstacles[{j}]")
+            for j, o in enumerate(scenario.obstacles)
+        ],
+        scenario.controller.mu_alarm,
+    )
+    plots.save(st_figure(data, title), out_dir, "st_graph")
+    return data
+
+
+__all__ = [
+    "PredictedOccupancy",
+    "StGraphData",
+    "curve_distance",
+    "st_figure",
+    "st_graph_data",
+    "write_st_graph",
+]
