@@ -13,9 +13,12 @@ $(BIN)/.installed: pyproject.toml
 	$(BIN)/python -m pip install -e '.[test]'
 	touch $@
 
+# `make demo DEMO_FLAGS=--animate` also writes figures/fig7.gif (slower).
+DEMO_FLAGS ?=
+
 demo: $(BIN)/.installed
-	MPLBACKEND=Agg $(BIN)/pfs-drake simulate $(SCENARIO) --controller pfs --out $(OUT)
-	MPLBACKEND=Agg $(BIN)/pfs-drake simulate $(SCENARIO) --controller nominal --out $(OUT)-nominal
+	MPLBACKEND=Agg $(BIN)/pfs-drake simulate $(SCENARIO) --controller pfs --out $(OUT) --replay $(DEMO_FLAGS)
+	MPLBACKEND=Agg $(BIN)/pfs-drake simulate $(SCENARIO) --controller nominal --out $(OUT)-nominal --replay $(DEMO_FLAGS)
 
 test: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python -m pytest

@@ -446,7 +446,7 @@ def cmd_replay(args) -> int:
             columns,
             rows,
             rate=args.rate,
-            title=f"pfs-drake replay: {scenario.name} ({args.run_dir})",
+            title=f"pfs-drake replay: {scenario.name}",
         )
         os.replace(tmp, target)
     finally:

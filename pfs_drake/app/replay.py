@@ -83,7 +83,7 @@ def _overlay(title: str) -> str:
         for c, label in items
     )
     return f"""
-<div id="pfs-overlay" style="position:fixed;left:8px;top:8px;z-index:10;
+<div id="pfs-overlay" style="position:fixed;right:8px;bottom:8px;z-index:10;
   font:13px sans-serif;background:rgba(255,255,255,0.85);padding:4px 8px;
   border-radius:4px;pointer-events:none">
   <div style="font-weight:bold">{title}</div>

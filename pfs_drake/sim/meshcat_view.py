@@ -349,13 +349,16 @@ def frames_from_log(
 
     The log records the footprints' centres (`x, y`, `obs{j}_x, obs{j}_y`);
     the frames hold body origins. The log has no estimated yaw, so the
-    estimated obstacle is drawn with its true yaw.
+    estimated obstacle is drawn with its true yaw, and an estimate that is
+    exactly zero (the estimator's state before its first measurement) is
+    taken as not yet known.
     """
     if not rate > 0:
         raise ValueError(f"rate must be positive, got {rate}")
     col = {name: log[:, i] for i, name in enumerate(columns)}
     t = col["t"]
-    times = np.arange(0.0, t[-1] + 0.5 / rate, 1.0 / rate)
+    # Frame times up to the last row (1e-9 s: the ticks' rounding).
+    times = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate)
     rows = np.clip(np.searchsorted(t, times + 1e-9, side="right") - 1, 0, len(t) - 1)
     n = len(geometry.obstacle_footprints)
     frames = []
@@ -372,13 +375,16 @@ def frames_from_log(
                 col[f"obs{j}_x"][i], col[f"obs{j}_y"][i], yaw, polygon.centroid
             )
             poses[j] = [ox, oy, yaw]
-            estimates[j] = [
+            est = [
                 col[f"obs{j}_x_est"][i],
                 col[f"obs{j}_y_est"][i],
                 col[f"obs{j}_vx_est"][i],
                 col[f"obs{j}_vy_est"][i],
-                yaw,
             ]
+            # Before its first measurement the estimator outputs its default
+            # state, exactly zero (the log has no status column): not drawn.
+            if any(e != 0.0 for e in est):
+                estimates[j] = est + [yaw]
             alarms[j] = col[f"obs{j}_F_a"][i]
         frames.append(
             SceneFrame(
