@@ -4,18 +4,15 @@
 the dataclass field types at run time and needs them as real types.)
 
 A scenario holds the path, the robot, the planning options and the obstacles.
-It is loaded with `pydrake.common.yaml.yaml_load_typed`, which rejects unknown
-keys; wrong types are reported with the key's dotted name (the bare loader
-does not name it). Semantic checks (positive mass, convex footprint, enough
-waypoints, ...) happen when the objects are built, with `ValueError`s that name
-the field; `load_scenario` runs them all up front and raises `ScenarioError`.
+`load_scenario` checks it completely before any work and raises one
+`ScenarioError` naming the file and the field: the file and its YAML
+(`pfs_drake.scenario_yaml`), the schema and each field's declared envelope
+(type, unit, range: `pfs_drake.envelope`), the relations between fields, a
+resource budget (`check_budget`) and everything that can be built cheaply.
+The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 """
 
-import dataclasses
-import os
 import re
-import types
-import typing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,12 +22,15 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 
 from pfs_drake.control.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
 from pfs_drake.control.controller import PfsGains, check_c_bound
+from pfs_drake.envelope import FieldError, check_document, check_values
 from pfs_drake.estimation.estimator import SensorParams
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
 from pfs_drake.prediction.classifier import AlarmParams
+from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.scenario_yaml import ScenarioFileError, read_document
 
 
 class ScenarioError(ValueError):
@@ -192,35 +192,38 @@ class Scenario:
 
 
 def load_scenario(filename: str) -> Scenario:
-    """Load and check a scenario YAML file.
+    """Load and check a scenario YAML file, before any work is done.
+
+    Order: the file itself (`scenario_yaml.read_document`: exists, is a file,
+    size, UTF-8, nesting, alias expansion, duplicate keys), the document
+    against the schema (`envelope.check_document`: unknown or `_` keys, wrong
+    types, quoted numbers, with full dotted paths), the typed loader, then
+    `check_scenario` (every value inside its declared envelope, the fields'
+    consistency, the resource budget, and everything that can be built
+    cheaply).
 
     Raises:
-        ScenarioError with one clear message: a missing file, malformed YAML,
-        an unknown key, a wrong type (with the key's dotted name) or an
-        inconsistent value (from building the path, robot and obstacles).
+        ScenarioError with one line that names the file and the field.
     """
-    if not os.path.isfile(filename):
-        raise ScenarioError(f"scenario file not found: {filename}")
-    with open(filename, encoding="utf-8") as f:
-        text = f.read()
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"{filename}: malformed YAML: {e}") from None
+        raw = read_document(filename)
+    except ScenarioFileError as e:
+        raise ScenarioError(str(e)) from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
-    except RuntimeError as e:
-        unknown = _find_unknown_keys(Scenario, raw, "")
-        if unknown:
-            raise ScenarioError(
-                f"{filename}: unknown key(s) {', '.join(unknown)}"
-            ) from None
+        data = check_document(Scenario, raw)
+    except FieldError as e:
         raise ScenarioError(f"{filename}: {e}") from None
-    except (ValueError, TypeError) as e:
-        where = _find_type_error(Scenario, raw, "") or "?"
-        raise ScenarioError(f"{filename}: wrong type for '{where}': {e}") from None
+    try:
+        # The checked, normalised data (plain types only) goes through
+        # Drake's typed loader, which fills in the defaults.
+        scenario = yaml_load_typed(
+            schema=Scenario, data=yaml.safe_dump(data), defaults=Scenario()
+        )
+    except (RuntimeError, ValueError, TypeError) as e:
+        message = " ".join(str(e).split())
+        raise ScenarioError(f"{filename}: {message}") from None
     try:
         check_scenario(scenario)
     except ValueError as e:
@@ -228,10 +231,206 @@ def load_scenario(filename: str) -> Scenario:
     return scenario
 
 
+# The resource budget, checked before any work (see `check_budget`). The case
+# study uses 3,000 ticks, 6,000 obstacle-ticks, 1,200 sensor events and 1,000
+# grid points; a 12 s simulation of it takes ~2 s.
+MAX_TICKS = 100_000
+MAX_OBSTACLE_TICKS = 500_000
+MAX_SENSOR_EVENTS = 200_000
+MAX_GRID_OBSTACLES = 2_000_000
+# The path is resampled every 5 mm (model.path): 1 km is 200,000 samples.
+MAX_PATH_LENGTH = 1000.0  # [m], along the waypoint polyline
+MIN_PATH_LENGTH = 0.1  # [m]
+# Waypoints closer than this bend the quintic spline into loops that lengthen
+# the path (1e-6 m apart: 14.60 m became 15.26 m).
+MIN_WAYPOINT_SPACING = 0.01  # [m]
+# A grid terrain steeper than this between neighbouring nodes (63 degrees).
+MAX_GRID_SLOPE = 2.0
+# A turn tighter than a 2 cm radius is a cusp of the spline (waypoints that
+# double back), not a path a robot follows; the case study's sharpest is 5.5 m.
+MAX_CURVATURE = 50.0  # [1/m]
+# U/m above 10 g is not a mobile robot: a unit mistake in the mass or forces.
+MAX_ACCELERATION = 100.0  # [m/s^2]
+
+
+def check_budget(scenario: Scenario) -> None:
+    """ValueError, naming the fields to change, if the run would exceed the
+    resource budget (control ticks, obstacle-ticks, sensor events, grid
+    points x obstacles)."""
+    sim, c = scenario.simulator, scenario.controller
+    n_obs = len(scenario.obstacles)
+    ticks = sim.time_limit / c.period
+    items = [
+        (
+            ticks,
+            MAX_TICKS,
+            "control ticks (simulator.time_limit / controller.period)",
+            "raise controller.period or lower simulator.time_limit",
+        ),
+        (
+            ticks * max(n_obs, 1),
+            MAX_OBSTACLE_TICKS,
+            "obstacle-ticks (simulator.time_limit / controller.period x "
+            "the number of obstacles)",
+            "use fewer obstacles, raise controller.period or lower "
+            "simulator.time_limit",
+        ),
+        (
+            sim.time_limit * scenario.sensor.rate_hz * max(n_obs, 1),
+            MAX_SENSOR_EVENTS,
+            "sensor events (simulator.time_limit x sensor.rate_hz x the "
+            "number of obstacles)",
+            "lower sensor.rate_hz or simulator.time_limit, or use fewer obstacles",
+        ),
+        (
+            scenario.plan.grid_points * max(n_obs, 1),
+            MAX_GRID_OBSTACLES,
+            "grid points x obstacles (plan.grid_points x the number of obstacles)",
+            "lower plan.grid_points or use fewer obstacles",
+        ),
+    ]
+    for value, limit, what, fix in items:
+        if value > limit:
+            raise ValueError(
+                f"resource budget: {value:.4g} {what}, more than {limit}: {fix}"
+            )
+
+
+def _check_path_shape(config: PathConfig) -> None:
+    """The waypoint polyline's length and spacing, and the grid terrain's
+    slopes, before the (length-proportional) path construction."""
+    points = np.asarray(config.waypoints, dtype=float)
+    gaps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    for i, gap in enumerate(gaps):
+        if gap == 0.0:
+            raise ValueError(
+                f"path.waypoints[{i + 1}] repeats path.waypoints[{i}] (repeated "
+                "waypoint)"
+            )
+        if gap < MIN_WAYPOINT_SPACING:
+            raise ValueError(
+                f"path.waypoints[{i + 1}]: {gap:.3g} m from path.waypoints[{i}], "
+                f"closer than {MIN_WAYPOINT_SPACING:g} m"
+            )
+    length = float(gaps.sum())
+    if not MIN_PATH_LENGTH <= length <= MAX_PATH_LENGTH:
+        raise ValueError(
+            f"path.waypoints: the polyline through them is {length:.4g} m long, "
+            f"outside [{MIN_PATH_LENGTH:g}, {MAX_PATH_LENGTH:g}] m"
+        )
+    terrain = config.terrain
+    if terrain.type == "grid" and terrain.grid_z:
+        x, y = np.asarray(terrain.grid_x, float), np.asarray(terrain.grid_y, float)
+        try:
+            z = np.asarray(terrain.grid_z, dtype=float)
+        except ValueError:
+            raise ValueError(
+                "path.terrain.grid_z must be a rectangular table"
+            ) from None
+        if z.shape == (len(x), len(y)) and len(x) > 1 and len(y) > 1:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sx = np.abs(np.diff(z, axis=0) / np.diff(x)[:, None])
+                sy = np.abs(np.diff(z, axis=1) / np.diff(y)[None, :])
+            steepest = float(np.nanmax([sx.max(), sy.max()]))
+            if not steepest <= MAX_GRID_SLOPE:
+                raise ValueError(
+                    f"path.terrain.grid_z: a slope of {steepest:.3g} between "
+                    f"neighbouring nodes, steeper than {MAX_GRID_SLOPE:g}"
+                )
+
+
+def _check_path_curvature(path: Path, config: PathConfig) -> None:
+    """No cusp: |curvature| <= MAX_CURVATURE, sampled every 5 mm (the path's
+    own resampling step) or finer; names the waypoint nearest the worst turn."""
+    n = int(min(200_001, max(2001, path.length / 0.005)))
+    s = np.linspace(0.0, path.length, n)
+    kappa = np.abs(path.curvature(s))
+    i = int(np.argmax(kappa))
+    if not kappa[i] <= MAX_CURVATURE:
+        xy = path.position(s[i])[:2]
+        points = np.asarray(config.waypoints, dtype=float)
+        k = int(np.argmin(np.linalg.norm(points - xy, axis=1)))
+        raise ValueError(
+            f"path.waypoints[{k}]: the path turns with curvature {kappa[i]:.3g} 1/m "
+            f"at s = {s[i]:.3f} m, near this waypoint (a cusp: the waypoints "
+            f"double back); at most {MAX_CURVATURE:g} 1/m"
+        )
+
+
+def _check_consistency(scenario: Scenario) -> None:
+    """Relations between fields (each message names both)."""
+    sim, c, plan = scenario.simulator, scenario.controller, scenario.plan
+    if c.period > sim.time_limit:
+        raise ValueError(
+            f"controller.period = {c.period:g} s is longer than "
+            f"simulator.time_limit = {sim.time_limit:g} s"
+        )
+    if c.allocation_period is not None and c.allocation_period > sim.time_limit:
+        raise ValueError(
+            f"controller.allocation_period = {c.allocation_period:g} s is longer "
+            f"than simulator.time_limit = {sim.time_limit:g} s"
+        )
+    T = plan.nominal_final_time
+    if T is not None and T > sim.time_limit:
+        raise ValueError(
+            f"plan.nominal_final_time = {T:g} s is after simulator.time_limit = "
+            f"{sim.time_limit:g} s: the run would stop before the plan ends"
+        )
+    for name in ("v_start", "v_goal"):
+        v = getattr(plan, name)
+        if v > scenario.robot.top_speed:
+            raise ValueError(
+                f"plan.{name} = {v:g} m/s is above robot.top_speed = "
+                f"{scenario.robot.top_speed:g} m/s"
+            )
+    for i, (t0, t1) in enumerate(scenario.sensor.dropouts):
+        if not t0 < t1:
+            raise ValueError(
+                f"sensor.dropouts[{i}]: [{t0:g}, {t1:g}) s is empty (start >= end)"
+            )
+
+
+def _check_robot_plausible(robot: Robot) -> None:
+    """The actuator forces over the mass: a path acceleration a mobile robot has."""
+    accel = max(robot.U1, robot.U2) / robot.mass
+    if not accel <= MAX_ACCELERATION:
+        raise ValueError(
+            f"robot.mass: {robot.mass:g} kg with robot.U1 = {robot.U1:g} N and "
+            f"robot.U2 = {robot.U2:g} N gives accelerations up to {accel:.3g} "
+            f"m/s^2, more than {MAX_ACCELERATION:g} m/s^2"
+        )
+
+
+def _check_start_clear(scenario: Scenario, path: Path, robot: Robot) -> None:
+    """No obstacle overlaps the robot's footprint at the start pose at t = 0."""
+    start = robot.footprint_polygon.posed(
+        float(path.theta(0.0)), path.position(0.0)[:2]
+    )
+    for j, o in enumerate(scenario.obstacles):
+        polygon = build_obstacle_polygon(o, f"obstacles[{j}]").posed(o.yaw, o.position)
+        if polygon_distance(start, polygon).signed_distance <= 0.0:
+            raise ValueError(
+                f"obstacles[{j}].position: the obstacle at ({o.position[0]:g}, "
+                f"{o.position[1]:g}) m overlaps the robot at its start pose at t = 0"
+            )
+
+
 def check_scenario(scenario: Scenario) -> None:
-    """Build everything that can be built cheaply, so bad values fail early."""
+    """Check a loaded `Scenario` before any work; ValueError naming the field.
+
+    Every value against its declared envelope (`pfs_drake.envelope`), the
+    relations between fields, the resource budget, and everything that can
+    be built cheaply (path, robot, gains, obstacles), so bad values fail
+    here rather than deep inside a solver.
+    """
+    check_values(scenario)
+    _check_consistency(scenario)
+    check_budget(scenario)
+    _check_path_shape(scenario.path)
     path = build_path(scenario.path)
+    _check_path_curvature(path, scenario.path)
     robot = build_robot(scenario.robot)
+    _check_robot_plausible(robot)
     plan = scenario.plan
     if plan.grid_points < 10:
         raise ValueError(f"plan.grid_points must be >= 10, got {plan.grid_points}")
@@ -286,6 +485,7 @@ def check_scenario(scenario: Scenario) -> None:
                 f"simulator.{name} must be positive, got {getattr(sim, name)}"
             )
     build_sensor_params(scenario.sensor)
+    _check_start_clear(scenario, path, robot)
     for j, obstacle in enumerate(scenario.obstacles):
         build_obstacle_polygon(obstacle, f"obstacles[{j}]")
         for name in ("position", "velocity", "acceleration"):
@@ -394,77 +594,6 @@ def build_obstacles(scenario: Scenario) -> list:
         (build_obstacle_motion(o), build_obstacle_polygon(o, f"obstacles[{j}]"))
         for j, o in enumerate(scenario.obstacles)
     ]
-
-
-def _find_unknown_keys(schema, data, prefix: str) -> list[str]:
-    """Dotted names of the keys in `data` that `schema` does not have."""
-    origin, args = typing.get_origin(schema), typing.get_args(schema)
-    if origin in (typing.Union, types.UnionType):
-        inner = [a for a in args if a is not type(None)]
-        return _find_unknown_keys(inner[0], data, prefix) if data is not None else []
-    if dataclasses.is_dataclass(schema) and isinstance(data, dict):
-        hints = typing.get_type_hints(schema)
-        found = []
-        for key, value in data.items():
-            name = f"{prefix}.{key}" if prefix else str(key)
-            if key not in hints:
-                found.append(name)
-            else:
-                found += _find_unknown_keys(hints[key], value, name)
-        return found
-    if origin is list and isinstance(data, list):
-        return [
-            k
-            for i, item in enumerate(data)
-            for k in _find_unknown_keys(args[0], item, f"{prefix}[{i}]")
-        ]
-    return []
-
-
-def _find_type_error(schema, data, prefix: str) -> str | None:
-    """The dotted key of the first value in `data` that does not fit `schema`."""
-    origin = typing.get_origin(schema)
-    args = typing.get_args(schema)
-    if origin in (typing.Union, types.UnionType):
-        if data is None:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        return _find_type_error(inner[0], data, prefix)
-    if dataclasses.is_dataclass(schema):
-        if not isinstance(data, dict):
-            return prefix or "<top>"
-        hints = typing.get_type_hints(schema)
-        for f in dataclasses.fields(schema):
-            if f.name in data:
-                key = f"{prefix}.{f.name}" if prefix else f.name
-                found = _find_type_error(hints[f.name], data[f.name], key)
-                if found:
-                    return found
-        return None
-    if origin is list:
-        if not isinstance(data, list):
-            return prefix
-        for i, item in enumerate(data):
-            found = _find_type_error(args[0], item, f"{prefix}[{i}]")
-            if found:
-                return found
-        return None
-    if schema is float:
-        ok = isinstance(data, (int, float)) and not isinstance(data, bool)
-        if not ok and isinstance(data, str):
-            try:
-                float(data)
-                ok = True
-            except ValueError:
-                ok = False
-        return None if ok else prefix
-    if schema is int:
-        return None if isinstance(data, int) and not isinstance(data, bool) else prefix
-    if schema is bool:
-        return None if isinstance(data, bool) else prefix
-    if schema is str:
-        return None if isinstance(data, str) else prefix
-    return None
 
 
 def _check_allocation(c: ControllerConfig) -> None:

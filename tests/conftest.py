@@ -50,6 +50,32 @@ def circle_path(
     )
 
 
+# A small, fast variant of the case study for end-to-end CLI runs: a 2.3 m
+# path, the time-optimal plan (~2 s), 200 grid points, no wheel allocation.
+SHORT_CASE_EDITS = {
+    "  waypoints: [[0.5, 0.5], [2.9, 2.3], [5.3, 5.3], [8.91, 7.11], [12.51, 7.71]]": (
+        "  waypoints: [[0.5, 0.5], [1.5, 1.0], [2.6, 1.3]]"
+    ),
+    "  grid_points: 1000": "  grid_points: 200",
+    "  nominal_final_time: 12.1753\n": "",
+    "    position: [4.0, 7.0]": "    position: [1.6, 2.2]",
+    "    velocity: [0.04, -0.075]": "    velocity: [0.0, -0.3]",
+    "    acceleration: [0.094, -0.041]": "    acceleration: [0.0, 0.0]",
+    "  allocation_formulation: socp": "  allocation_formulation: none",
+    "  allocation_period: 0.01\n": "",
+    "  time_limit: 30.0": "  time_limit: 5.0",
+}
+
+
+def short_case_text() -> str:
+    """The text of the small case-study variant (see SHORT_CASE_EDITS)."""
+    text = open(CASE_STUDY).read()
+    for a, b in SHORT_CASE_EDITS.items():
+        assert a in text, a
+        text = text.replace(a, b, 1)
+    return text
+
+
 @pytest.fixture(scope="session")
 def case_study():
     """(Scenario, OfflinePlan) of the case study, planned once per test session.

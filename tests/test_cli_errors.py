@@ -3,26 +3,15 @@
 import os
 
 import pytest
-from test_scenario import CASE_STUDY
+from conftest import short_case_text
 
 from pfs_drake.app import cli
 from pfs_drake.app.cli import main
 
-# A short, cheap variant of the case study (no wheel allocation, 1 s).
-SHORT = {
-    "  allocation_formulation: socp": "  allocation_formulation: none",
-    "  allocation_period: 0.01\n": "",
-    "  time_limit: 30.0": "  time_limit: 1.0",
-}
 
-
-def _short_case(tmp_path, **extra) -> str:
-    text = open(CASE_STUDY).read()
-    for a, b in {**SHORT, **extra}.items():
-        assert a in text, a
-        text = text.replace(a, b, 1)
+def _short_case(tmp_path) -> str:
     p = tmp_path / "short.yaml"
-    p.write_text(text)
+    p.write_text(short_case_text())
     return str(p)
 
 

@@ -85,7 +85,7 @@ def test_case_study_loads():
         (
             WAYPOINTS,
             "  waypoints: [[0.5, 0.5], [2.9], [5.3, 5.3]]",
-            "path.waypoints must be a list of",
+            r"path.waypoints\[1\]: needs exactly 2 coordinates, has 1",
         ),
         ("  alarm_mode: paper", "  alarm_mode: eager", "controller.alarm_mode"),
         ("  lambda_alarm: 4.0", "  lambda_alarm: -1.0", "controller.lambda_alarm"),
@@ -171,3 +171,52 @@ def test_missing_and_malformed(tmp_path):
         load_scenario(_write(tmp_path, "path: [unclosed\n"))
     with pytest.raises(ScenarioError, match="mapping"):
         load_scenario(_write(tmp_path, "- 1\n- 2\n"))
+
+
+def test_every_field_has_a_declared_envelope():
+    from pfs_drake.envelope import ENVELOPE, field_patterns
+    from pfs_drake.scenario import Scenario
+
+    patterns = field_patterns(Scenario)
+    missing = [p for p in patterns if p not in ENVELOPE]
+    assert not missing, f"add these fields to pfs_drake.envelope.ENVELOPE: {missing}"
+    stale = [p for p in ENVELOPE if p not in patterns]
+    assert not stale, f"ENVELOPE entries for fields that do not exist: {stale}"
+
+
+def test_defaults_and_case_study_are_inside_the_envelope():
+    from pfs_drake.envelope import check_values
+    from pfs_drake.scenario import Scenario
+
+    case = load_scenario(CASE_STUDY)
+    check_values(case)
+    # The defaults, given the two fields that have none (waypoints, footprint).
+    defaults = Scenario()
+    defaults.path.waypoints = case.path.waypoints
+    defaults.robot.footprint = case.robot.footprint
+    check_values(defaults)
+
+
+@pytest.mark.parametrize(
+    "replace, by, message",
+    [
+        ("  mass: 60.0", "  mass: 1e308", r"robot.mass: 1e\+308 kg is outside \(0, "),
+        ("  mass: 60.0", '  mass: "60"', "got the quoted string '60'"),
+        ("  mass: 60.0", "  mass: 60.0\n  mass: 61.0", "duplicate key 'mass'"),
+        ("[2.9, 2.3]", "[2.9, 2.3, 1.0]", r"path.waypoints\[1\]: needs exactly 2"),
+        ("  seed: 0", "  seed: 4294967296", "sensor.seed: 4294967296 is outside"),
+    ],
+)
+def test_envelope_messages(tmp_path, replace, by, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(_write(tmp_path, _case_study_with(replace, by)))
+
+
+def test_yaml_12_numbers_and_integral_floats_load(tmp_path):
+    # 1e3 is a float in YAML 1.2 (and in Drake's loader), a string in PyYAML's
+    # YAML 1.1; 1e3 for an integer field is the integer 1000.
+    text = _case_study_with("  grid_points: 1000", "  grid_points: 1e3")
+    text = _case_study_with_text(text, "  accuracy: 1.0e-6", "  accuracy: 1e-6")
+    dut = load_scenario(_write(tmp_path, text))
+    assert dut.plan.grid_points == 1000 and isinstance(dut.plan.grid_points, int)
+    assert dut.simulator.accuracy == 1e-6
