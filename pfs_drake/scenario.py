@@ -246,6 +246,9 @@ MIN_PATH_LENGTH = 0.1  # [m]
 MIN_WAYPOINT_SPACING = 0.01  # [m]
 # A grid terrain steeper than this between neighbouring nodes (63 degrees).
 MAX_GRID_SLOPE = 2.0
+# A time limit shorter than the plan is a truncated run (tests and quick looks
+# use them); shorter than a tenth of it is a unit or typing mistake.
+MIN_TIME_LIMIT_FRACTION = 0.1
 # A turn tighter than a 2 cm radius is a cusp of the spline (waypoints that
 # double back), not a path a robot follows; the case study's sharpest is 5.5 m.
 MAX_CURVATURE = 50.0  # [1/m]
@@ -371,10 +374,11 @@ def _check_consistency(scenario: Scenario) -> None:
             f"than simulator.time_limit = {sim.time_limit:g} s"
         )
     T = plan.nominal_final_time
-    if T is not None and T > sim.time_limit:
+    if T is not None and sim.time_limit < MIN_TIME_LIMIT_FRACTION * T:
         raise ValueError(
-            f"plan.nominal_final_time = {T:g} s is after simulator.time_limit = "
-            f"{sim.time_limit:g} s: the run would stop before the plan ends"
+            f"plan.nominal_final_time = {T:g} s is more than "
+            f"{1 / MIN_TIME_LIMIT_FRACTION:g} times simulator.time_limit = "
+            f"{sim.time_limit:g} s: the run would stop before a tenth of the plan"
         )
     for name in ("v_start", "v_goal"):
         v = getattr(plan, name)

@@ -434,7 +434,7 @@ CASES = [
     Case(
         "nominal_T_beyond_time_limit",
         NONSENSE,
-        "plan.nominal_final_time = 1000 s is after simulator.time_limit",
+        "plan.nominal_final_time = 1000 s is more than 10 times simulator.time_limit",
         sub("  nominal_final_time: 12.1753", "  nominal_final_time: 1000.0"),
     ),
     Case(
