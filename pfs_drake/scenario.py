@@ -156,6 +156,9 @@ class ControllerConfig:
     )
     saturation_margin: float = 0.05  # [m/s]
     resume: str = "nominal"  # after an alarm: "nominal" (paper) | "retime"
+    # The cbf_filter baseline's higher-order barrier rates alpha_1, alpha_2 [1/s].
+    cbf_alpha_1: float = 1.0
+    cbf_alpha_2: float = 1.0
     # Wheel-force allocation (81)-(82) and wheel kinematics, logged only (no feedback).
     allocation_period: float | None = None  # [s], a multiple of period; None: period
     allocation_formulation: str = "socp"  # "socp" | "nlp" | "none" (no allocation)
@@ -471,6 +474,11 @@ def check_scenario(scenario: Scenario) -> None:
                 f"controller.{name} must be positive, got {getattr(c, name)}"
             )
     _check_allocation(c)
+    for name in ("cbf_alpha_1", "cbf_alpha_2"):
+        if not np.isfinite(getattr(c, name)) or getattr(c, name) <= 0:
+            raise ValueError(
+                f"controller.{name} must be positive, got {getattr(c, name)}"
+            )
     sim = scenario.simulator
     if sim.integrator not in GetIntegrationSchemes():
         raise ValueError(

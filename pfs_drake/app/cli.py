@@ -8,6 +8,10 @@
                                             simulate output folder
     pfs-drake verify SCENARIO --out DIR     the paper's Lyapunov claims, checked
                                             numerically (exit 1 when one fails)
+    pfs-drake campaign SPEC --out DIR [--workers N] [--dask ADDRESS | --dask-local N]
+                       [--keep-runs] [--resume]
+                                            scenario families x controllers with
+                                            the optimal reference
 
 Exit codes: 0 success, 2 bad input (one line naming the field or option;
 nothing is written to DIR), 1 other failure (one line; rerun with --debug
@@ -28,6 +32,10 @@ import traceback
 from importlib import metadata
 
 import numpy as np
+
+# The names of `sim.diagram.CONTROLLERS`, spelled out here so that `--help`
+# does not import pydrake (tests/test_campaign.py checks they agree).
+CONTROLLER_NAMES = ["pfs", "nominal", "pfs_retime", "stop_and_go", "cbf_filter"]
 
 PROFILE_COLUMNS = [
     "s",
@@ -507,6 +515,74 @@ def _number(value, unit: str) -> str:
     return "n/a" if value is None else f"{value:.4f} {unit}"
 
 
+def cmd_campaign(args) -> int:
+    """`pfs-drake campaign`: many generated scenarios x controllers; exit code
+    0 (done), 2 (bad input: nothing written), 130 (interrupted: results.csv
+    holds the finished scenarios; rerun with --resume)."""
+    from pfs_drake.campaign import report, runner
+    from pfs_drake.campaign.spec import load_campaign, spec_digest
+    from pfs_drake.scenario import ScenarioError
+
+    def bad(message: str) -> int:
+        print(f"pfs-drake campaign: error: {message}", file=sys.stderr)
+        return 2
+
+    try:
+        spec = load_campaign(args.spec)
+    except ScenarioError as e:
+        return bad(str(e))
+    if args.workers is not None and args.workers < 1:
+        return bad(f"--workers must be >= 1, got {args.workers}")
+    if args.dask_local is not None and args.dask_local < 1:
+        return bad(f"--dask-local must be >= 1, got {args.dask_local}")
+    out = args.out
+    if not out:
+        return bad("--out must name a folder")
+    if os.path.exists(out) and not os.path.isdir(out):
+        return bad(f"--out {out} exists and is not a folder")
+    meta = os.path.join(out, "campaign.json")
+    if args.resume and os.path.isfile(meta):
+        with open(meta, encoding="utf-8") as f:
+            old = json.load(f).get("spec_digest")
+        if old != spec_digest(spec):
+            return bad(
+                f"--resume: {out} holds another campaign (spec digest {old}, this "
+                f"spec {spec_digest(spec)}); use a new --out"
+            )
+    if not args.resume:
+        for name in ("results.csv", "summary.json", "summary.md", "campaign.json"):
+            if os.path.isfile(os.path.join(out, name)):
+                os.remove(os.path.join(out, name))
+    workers = args.workers or os.cpu_count() or 1
+    try:
+        result = runner.run_campaign(
+            spec,
+            out,
+            workers=workers,
+            dask_address=args.dask,
+            dask_local=args.dask_local,
+            keep_runs=args.keep_runs,
+            resume=args.resume,
+        )
+    except KeyboardInterrupt:
+        rows = runner.read_results(os.path.join(out, "results.csv"))
+        print(
+            f"\npfs-drake campaign: interrupted; {out}/results.csv holds {len(rows)} "
+            "rows of finished scenarios; rerun with --resume to complete it",
+            file=sys.stderr,
+        )
+        return 130
+    rows = result["rows"]
+    summary = report.write_summary(out, rows, spec)
+    figures = report.write_figures(out, rows, spec)
+    print(report.summary_markdown(summary).split("\n## Nominal")[0].strip())
+    print(
+        f"wrote {out}/results.csv ({len(rows)} rows), summary.json, summary.md, "
+        f"figures/ ({', '.join(figures)})" + (", runs/" if args.keep_runs else "")
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pfs-drake` command and its subcommands."""
     parser = argparse.ArgumentParser(
@@ -533,9 +609,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario YAML file")
     p.add_argument(
         "--controller",
-        choices=["pfs", "nominal"],
+        choices=CONTROLLER_NAMES,
         default="pfs",
-        help="pfs: switch on the alarm; nominal: tracking law only (baseline)",
+        help="pfs: switch on the alarm; nominal: tracking law only (baseline); "
+        "pfs_retime: pfs with resume: retime; stop_and_go: brake to rest on alarm; "
+        "cbf_filter: tracking law through a control-barrier-function filter",
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(
@@ -611,6 +689,42 @@ def build_parser() -> argparse.ArgumentParser:
         "every alarming state of the run",
     )
     p.set_defaults(func=cmd_verify)
+    p = sub.add_parser(
+        "campaign",
+        help="generated scenario families x controllers, with the optimal "
+        "reference (results.csv, summary.json, summary.md, figures/)",
+    )
+    p.add_argument("spec", help="campaign spec YAML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: the number of cores; 1 runs "
+        "in this process)",
+    )
+    where = p.add_mutually_exclusive_group()
+    where.add_argument(
+        "--dask", metavar="ADDRESS", help="submit to this Dask scheduler"
+    )
+    where.add_argument(
+        "--dask-local",
+        type=int,
+        metavar="N",
+        help="start a Dask LocalCluster of N single-threaded workers",
+    )
+    p.add_argument(
+        "--keep-runs",
+        action="store_true",
+        help="write each scenario file and its runs' log.csv/summary.json "
+        "under DIR/runs/",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the rows already in DIR/results.csv and run the rest",
+    )
+    p.set_defaults(func=cmd_campaign)
     return parser
 
 

@@ -14,6 +14,7 @@ outputs only (nothing feeds back):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 
 from pfs_drake.control.allocation import WheelAllocation
+from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
 from pfs_drake.control.controller import PfsController
 from pfs_drake.control.saturation import BandLimits, BandSaturation
 from pfs_drake.control.wheels import WheelKinematics
@@ -103,20 +105,49 @@ class PfsHandles:
     visualizer: LeafSystem | None = None  # PfsMeshcatVisualizer, only when asked
 
 
-def _pfs_controller(mode: str):
+def _pfs_controller(mode: str, resume: str | None = None):
     def make(
         scenario: Scenario, offline: OfflinePlan, num_obstacles: int
     ) -> LeafSystem:
+        gains = build_gains(scenario.controller, mode=mode)
+        if resume is not None:
+            gains = dataclasses.replace(gains, resume=resume)
         return PfsController(
             offline.path,
             offline.robot,
-            build_gains(scenario.controller, mode=mode),
+            gains,
             num_obstacles,
             period=scenario.controller.period,
             plan=offline.nominal,
         )
 
     return make
+
+
+def _stop_and_go(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
+    return StopAndGoController(
+        offline.path,
+        offline.robot,
+        build_gains(scenario.controller),
+        num_obstacles,
+        period=scenario.controller.period,
+        plan=offline.nominal,
+    )
+
+
+def _cbf_filter(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
+    cfg = scenario.controller
+    return CbfFilterController(
+        offline.path,
+        offline.robot,
+        build_gains(cfg),
+        num_obstacles,
+        band=offline.band,
+        alpha_1=cfg.cbf_alpha_1,
+        alpha_2=cfg.cbf_alpha_2,
+        period=cfg.period,
+        plan=offline.nominal,
+    )
 
 
 # The controllers a diagram can hold, by name: factory(scenario, offline plan,
@@ -128,6 +159,11 @@ def _pfs_controller(mode: str):
 CONTROLLERS = {
     "pfs": _pfs_controller("pfs"),
     "nominal": _pfs_controller("nominal"),
+    # Baselines (control/baselines.py): PFS re-timing its plan after an alarm
+    # whatever the scenario's `resume`, brake-and-wait, and a CBF safety filter.
+    "pfs_retime": _pfs_controller("pfs", resume="retime"),
+    "stop_and_go": _stop_and_go,
+    "cbf_filter": _cbf_filter,
 }
 
 

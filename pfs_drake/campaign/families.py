@@ -1,0 +1,310 @@
+"""Scenario families: random paths, nominal plans and obstacles that meet them.
+
+Every generated scenario is an ordinary `Scenario` (the campaign's base with a
+generated path, nominal final time, obstacles, sensor seed and time limit),
+drawn from a `numpy.random.Generator` seeded by `scenario_seed(master, family
+index, k)`, so scenario k of a family does not depend on the other families,
+the counts of the others or the worker that runs it.
+
+Path: `segments` equal straight segments of total length L (drawn in
+`path.length`), the heading turning at each waypoint by a uniform angle in
+[-max_turn, max_turn], from the origin with a uniform initial heading; the
+scenario's quintic spline interpolates the waypoints.
+
+Nominal: the time-optimal plan stretched by a factor of `nominal_stretch`
+(cycled over the family: scenario k uses factor k mod len), T = factor T_opt.
+
+Obstacles (footprint: a box with sides drawn in `size`, or with `shape:
+polygon` a random convex polygon of `polygon_vertices` vertices inscribed in
+an ellipse with axes drawn in `size`; `shape: mixed` draws either, with equal
+probability, per obstacle). Let t_c be drawn as a fraction of T
+(`t_c_fraction`), s_c = s_n(t_c) and p_c = r(s_c), the robot's nominal
+position then, with the path's heading theta_c:
+
+* `crossing`: moves along a straight line at an angle in `angle_deg` to the
+  path's direction at p_c (either side), with speed `speed` at t_c and
+  constant acceleration `acceleration` along its line, and is at p_c at t_c:
+  the nominal plan's footprint contains the obstacle's centre then, so the
+  nominal plan collides by construction.
+* `two_crossings`: two such obstacles, the first meeting at t_c drawn in the
+  lower half of the `t_c_fraction` range, the second in the upper half.
+* `head_on`: moves along the path's tangent at p_c towards the robot (speed
+  `speed`, no acceleration) and is at p_c at t_c.
+* `slower_ahead`: moves along the tangent at p_c in the robot's direction at
+  a speed of `speed_fraction` times the robot's mean nominal speed s_c / t_c,
+  starting ahead of it; the nominal plan catches up with it at t_c.
+* `stationary`: at rest at p_c (no arrival is possible; the right outcome is
+  to stop short of it without contact).
+* `near_miss`: a crossing whose meeting time is shifted by a time drawn in
+  `time_offset` (either sign), redrawn (up to 50 times) until the nominal
+  plan keeps `min_nominal_clearance` from it: the right outcome is no
+  slow-down.
+
+Any obstacle overlapping the robot's start footprint (or, for near_miss,
+too close to the nominal plan) is redrawn from the same generator.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from pfs_drake.campaign.spec import CampaignSpec, FamilyConfig
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.offline.plan import OfflinePlan, plan_offline
+from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
+from pfs_drake.scenario import ObstacleConfig, Scenario, build_obstacles
+
+# Conflict families: the nominal plan collides by construction.
+CONFLICT_FAMILIES = (
+    "crossing",
+    "two_crossings",
+    "head_on",
+    "slower_ahead",
+    "stationary",
+)
+MAX_DRAWS = 50
+
+
+@dataclass
+class GeneratedScenario:
+    """One generated scenario and its off-line plan.
+
+    Attributes:
+        scenario_id: "<family>-<k:03d>" (k counts within the family).
+        index: position in the campaign's scenario list.
+        family: the family name.
+        seed: the scenario's seed (its generator's and its sensor's).
+        nominal_stretch: T / T_opt of its nominal plan.
+        scenario: the `Scenario` (nominal_final_time and time_limit set).
+        offline: its `OfflinePlan` (planned once, shared by all controllers).
+        nominal_clearance: the nominal plan's smallest signed distance to the
+            true obstacles [m], on a 10 ms time grid.
+        draws: how many obstacle draws it took (near_miss redraws).
+    """
+
+    scenario_id: str
+    index: int
+    family: str
+    seed: int
+    nominal_stretch: float
+    scenario: Scenario
+    offline: OfflinePlan
+    nominal_clearance: float
+    draws: int
+
+
+def scenario_seed(master: int, family_index: int, k: int) -> int:
+    """The seed of scenario k of family `family_index` (a 31-bit integer, so it
+    is also a valid sensor seed)."""
+    state = np.random.SeedSequence([int(master), int(family_index), int(k)])
+    return int(state.generate_state(1, dtype=np.uint32)[0] >> 1)
+
+
+def scenario_list(spec: CampaignSpec) -> list[tuple[int, int, str]]:
+    """[(family index, k, scenario_id)] in campaign order."""
+    out = []
+    for fi, fam in enumerate(spec.families):
+        for k in range(fam.count):
+            out.append((fi, k, f"{fam.family}-{k:03d}" if _unique(spec, fi) else None))
+    # Two entries of the same family name get an index suffix to stay unique.
+    return [
+        (fi, k, sid if sid else f"{spec.families[fi].family}{fi}-{k:03d}")
+        for fi, k, sid in out
+    ]
+
+
+def _unique(spec: CampaignSpec, fi: int) -> bool:
+    name = spec.families[fi].family
+    return sum(f.family == name for f in spec.families) == 1
+
+
+def random_waypoints(rng: np.random.Generator, length, segments: int, max_turn_deg):
+    """(segments + 1, 2) waypoints [m]: equal segments of total length drawn in
+    `length` [m], heading turning by at most `max_turn_deg` at each waypoint."""
+    L = rng.uniform(*length)
+    heading = rng.uniform(-np.pi, np.pi)
+    step = L / segments
+    points = [np.zeros(2)]
+    for i in range(segments):
+        if i > 0:
+            heading += np.deg2rad(rng.uniform(-max_turn_deg, max_turn_deg))
+        points.append(points[-1] + step * np.array([np.cos(heading), np.sin(heading)]))
+    return np.array(points)
+
+
+def random_footprint(rng: np.random.Generator, fam: FamilyConfig) -> list[list[float]]:
+    """Vertices [m] (counter-clockwise, centred) of a random box or convex polygon."""
+    shape = fam.shape
+    if shape == "mixed":
+        shape = "box" if rng.uniform() < 0.5 else "polygon"
+    if shape == "box":
+        a, b = rng.uniform(*fam.size, size=2) / 2.0
+        return [[-a, -b], [a, -b], [a, b], [-a, b]]
+    n = int(rng.integers(fam.polygon_vertices[0], fam.polygon_vertices[1] + 1))
+    a, b = rng.uniform(*fam.size, size=2) / 2.0
+    # Points on an ellipse are in convex position; a minimum angular gap keeps
+    # the polygon from having near-duplicate vertices.
+    while True:
+        angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, size=n))
+        gaps = np.diff(np.append(angles, angles[0] + 2.0 * np.pi))
+        if gaps.min() > 0.2 * (2.0 * np.pi / n):
+            break
+    vertices = np.column_stack([a * np.cos(angles), b * np.sin(angles)])
+    vertices -= ConvexPolygon.from_vertices(vertices).centroid
+    return vertices.tolist()
+
+
+def _line_obstacle(name, footprint, p_c, direction, t_c, speed, acc) -> ObstacleConfig:
+    """An obstacle on a straight line through p_c [m] at t_c [s] with speed
+    `speed` [m/s] then and acceleration `acc` [m/s^2] along unit `direction`."""
+    u = np.asarray(direction, float)
+    offset = -speed * t_c + 0.5 * acc * t_c**2
+    return ObstacleConfig(
+        name=name,
+        footprint=footprint,
+        position=(np.asarray(p_c) + offset * u).tolist(),
+        velocity=((speed - acc * t_c) * u).tolist(),
+        acceleration=(acc * u).tolist(),
+        yaw=float(np.arctan2(u[1], u[0])),
+        yaw_rate=0.0,
+    )
+
+
+def _unit(angle: float) -> np.ndarray:
+    return np.array([np.cos(angle), np.sin(angle)])
+
+
+def draw_obstacles(
+    rng: np.random.Generator, fam: FamilyConfig, offline: OfflinePlan
+) -> list[ObstacleConfig]:
+    """One draw of the family's obstacles for the nominal plan of `offline`."""
+    path, nominal = offline.path, offline.nominal
+    T = nominal.final_time
+    lo, hi = fam.t_c_fraction
+
+    def meeting(fraction):
+        t_c = fraction * T
+        s_c = float(nominal.s_n(t_c))
+        return t_c, s_c, path.position(s_c)[:2], float(path.heading(s_c))
+
+    def crossing(name, fraction, shift=0.0):
+        t_c, _, p_c, theta = meeting(fraction)
+        side = rng.choice([-1.0, 1.0])
+        angle = np.deg2rad(rng.uniform(*fam.angle_deg))
+        footprint = random_footprint(rng, fam)
+        return _line_obstacle(
+            name,
+            footprint,
+            p_c,
+            _unit(theta + side * angle),
+            t_c + shift,
+            rng.uniform(*fam.speed),
+            rng.uniform(*fam.acceleration),
+        )
+
+    kind = fam.family
+    if kind == "crossing":
+        return [crossing("crossing", rng.uniform(lo, hi))]
+    if kind == "two_crossings":
+        mid = 0.5 * (lo + hi)
+        return [
+            crossing("first", rng.uniform(lo, mid)),
+            crossing("second", rng.uniform(mid, hi)),
+        ]
+    if kind == "near_miss":
+        shift = rng.uniform(*fam.time_offset) * rng.choice([-1.0, 1.0])
+        return [crossing("near_miss", rng.uniform(lo, hi), shift)]
+    t_c, s_c, p_c, theta = meeting(rng.uniform(lo, hi))
+    footprint = random_footprint(rng, fam)
+    if kind == "head_on":
+        speed = rng.uniform(*fam.speed)
+        return [
+            _line_obstacle("head_on", footprint, p_c, -_unit(theta), t_c, speed, 0.0)
+        ]
+    if kind == "slower_ahead":
+        speed = rng.uniform(*fam.speed_fraction) * s_c / t_c
+        return [_line_obstacle("ahead", footprint, p_c, _unit(theta), t_c, speed, 0.0)]
+    if kind == "stationary":
+        return [
+            _line_obstacle("stationary", footprint, p_c, _unit(theta), t_c, 0.0, 0.0)
+        ]
+    raise ValueError(f"unknown family {kind!r}")
+
+
+def plan_clearance(offline: OfflinePlan, obstacles, dt: float = 0.01):
+    """(t [s], signed distance [m]) of the nominal plan's footprint to the
+    nearest of `obstacles` ([(ObstacleMotion, ConvexPolygon)]) on a `dt` grid
+    over [0, T]."""
+    t = np.arange(0.0, offline.nominal.final_time + 0.5 * dt, dt)
+    s = offline.nominal.s_n(t)
+    x, y, theta = offline.path.pose_2d(s)
+    robot = pose_footprints(offline.robot.footprint_polygon, x, y, theta)
+    d = np.full(len(t), np.inf)
+    k = np.arange(len(t))
+    for motion, polygon in obstacles:
+        pose = motion.pose_at(t)
+        obstacle = pose_footprints(polygon, pose[:, 0], pose[:, 1], pose[:, 2])
+        d = np.minimum(d, signed_distance_pairs(robot, obstacle, k, k))
+    return t, d
+
+
+def _start_distance(offline: OfflinePlan, obstacles) -> float:
+    x, y, theta = offline.path.pose_2d(np.zeros(1))
+    robot = pose_footprints(offline.robot.footprint_polygon, x, y, theta)
+    zero = np.zeros(1, dtype=int)
+    d = np.inf
+    for motion, polygon in obstacles:
+        pose = motion.pose_at(np.zeros(1))
+        obstacle = pose_footprints(polygon, pose[:, 0], pose[:, 1], pose[:, 2])
+        d = min(d, float(signed_distance_pairs(robot, obstacle, zero, zero)[0]))
+    return d
+
+
+def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str):
+    """Scenario k of family `family_index` as a `GeneratedScenario`.
+
+    Raises ValueError when the path cannot be planned or no valid obstacle
+    draw is found (the campaign records it as an error row)."""
+    fam = spec.families[family_index]
+    seed = scenario_seed(spec.seed, family_index, k)
+    rng = np.random.default_rng(seed)
+    scenario = copy.deepcopy(spec.base)
+    scenario.name = f"{spec.name}-{sid}"
+    scenario.description = (
+        f"Generated by campaign {spec.name!r}: family {fam.family}, scenario {k}, "
+        f"seed {seed}."
+    )
+    waypoints = random_waypoints(
+        rng, spec.path.length, spec.path.segments, spec.path.max_turn_deg
+    )
+    scenario.path.waypoints = waypoints.tolist()
+    scenario.sensor.seed = seed
+    stretch = float(fam.nominal_stretch[k % len(fam.nominal_stretch)])
+    offline = plan_offline(scenario)
+    if stretch > 1.0:
+        T = stretch * offline.optimal.final_time
+        scenario.plan.nominal_final_time = T
+        offline = dataclasses.replace(offline, nominal=offline.optimal.stretched(T))
+    T = offline.nominal.final_time
+    scenario.simulator.time_limit = spec.time_limit_factor * T + spec.time_limit_margin
+    robot_size = offline.robot.footprint_polygon.diameter
+    for draw in range(1, MAX_DRAWS + 1):
+        scenario.obstacles = draw_obstacles(rng, fam, offline)
+        obstacles = build_obstacles(scenario)
+        if _start_distance(offline, obstacles) < 0.5 * robot_size:
+            continue
+        _, d = plan_clearance(offline, obstacles)
+        clearance = float(d.min())
+        if fam.family == "near_miss" and clearance < fam.min_nominal_clearance:
+            continue
+        return GeneratedScenario(
+            sid, index, fam.family, seed, stretch, scenario, offline, clearance, draw
+        )
+    raise ValueError(
+        f"{sid}: no valid obstacle draw in {MAX_DRAWS} tries (start overlap or, "
+        f"for near_miss, nominal clearance < {fam.min_nominal_clearance} m)"
+    )

@@ -1,0 +1,436 @@
+"""Run a campaign: every scenario x controller, in-process per scenario, in
+parallel over scenarios (a local process pool, or Dask), into `results.csv`.
+
+One task per scenario: generate it (`families.generate`), plan off-line once,
+search the optimal reference once, then simulate each controller in the same
+process with the shared off-line plan. Every task is self-contained and
+seeded, so the rows do not depend on the scheduler or the worker count.
+
+`results.csv` is rewritten (to a temporary file, then renamed) after each
+finished scenario, sorted by scenario index and the spec's controller order:
+it is a valid, complete-rows file at any moment (Ctrl-C included), and
+`--resume` skips the (scenario, controller) rows it already holds. A run
+that raises is a row with its `error`; the campaign goes on.
+
+Columns: `RESULT_COLUMNS`. Values are written as text once (floats with
+`repr`, booleans True/False, missing values empty) and carried as text, so a
+resumed file keeps its earlier rows byte for byte. The wall-time columns
+(`WALL_COLUMNS`) are the only ones that differ between two runs of a spec.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import signal
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+import numpy as np
+
+from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
+
+RESULT_COLUMNS = [
+    # The issue's contract, in its order.
+    "index",
+    "scenario_id",
+    "family",
+    "seed",
+    "controller",
+    "collided",
+    "min_clearance",
+    "arrived",
+    "final_time",
+    "T_nominal",
+    "T_opt",
+    "T_star",
+    "unavoidable",
+    "alarm_ticks",
+    "max_penetration",
+    "skid_ticks",
+    "sim_wall_time_s",
+    "error",
+    # More.
+    "nominal_stretch",
+    "path_length",
+    "num_obstacles",
+    "nominal_clearance",
+    "reference_arrived",
+    "first_collision_time",
+    "saturated_ticks",
+    "band_violation_ticks",
+    "cbf_infeasible_ticks",
+    "ticks",
+    "plan_wall_time_s",
+    "reference_wall_time_s",
+]
+WALL_COLUMNS = ("sim_wall_time_s", "plan_wall_time_s", "reference_wall_time_s")
+
+
+def fmt(value) -> str:
+    """A value as results.csv text (see the module docstring)."""
+    if value is None:
+        return ""
+    if isinstance(value, (bool, np.bool_)):
+        return "True" if value else "False"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value)) if np.isfinite(value) else ""
+    return str(value).replace("\n", " ")
+
+
+def _error_text(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}".replace("\n", " ")[:500]
+
+
+def run_scenario(
+    spec: CampaignSpec, index: int, controllers: list[str], runs_dir: str | None
+) -> dict:
+    """Generate scenario `index` of `spec`, search its reference and simulate
+    `controllers`. Never raises for a failing run: returns
+    {"index", "rows": [dict of column -> text], "timing": {...}}."""
+    from pfs_drake.campaign.families import generate, scenario_list
+    from pfs_drake.campaign.reference import optimal_reference
+    from pfs_drake.scenario import build_obstacles
+
+    fi, k, sid = scenario_list(spec)[index]
+    family = spec.families[fi].family
+    base = {"index": fmt(index), "scenario_id": sid, "family": family}
+    timing = {"plan": np.nan, "reference": np.nan, "sim": {}}
+
+    def error_rows(message):
+        return [
+            {**base, "controller": c, "error": message, **_blank()} for c in controllers
+        ]
+
+    start = time.perf_counter()
+    try:
+        g = generate(spec, fi, k, index, sid)
+    except Exception as e:  # a generation failure is a row, not a crash
+        return {"index": index, "rows": error_rows(_error_text(e)), "timing": timing}
+    timing["plan"] = time.perf_counter() - start
+    scenario, offline = g.scenario, g.offline
+    base["seed"] = fmt(g.seed)
+    obstacles = build_obstacles(scenario)
+    common = {
+        "nominal_stretch": fmt(g.nominal_stretch),
+        "path_length": fmt(offline.path.length),
+        "num_obstacles": fmt(len(obstacles)),
+        "nominal_clearance": fmt(g.nominal_clearance),
+        "T_nominal": fmt(offline.nominal.final_time),
+        "T_opt": fmt(offline.optimal.final_time),
+        "plan_wall_time_s": fmt(timing["plan"]),
+    }
+    ref_error = ""
+    start = time.perf_counter()
+    try:
+        ref = optimal_reference(
+            offline,
+            obstacles,
+            scenario.simulator.time_limit,
+            spec.reference,
+            arrival_tolerance_s=scenario.simulator.arrival_tolerance_s,
+            arrival_tolerance_v=scenario.simulator.arrival_tolerance_v,
+            v_start=scenario.plan.v_start,
+        )
+        common.update(
+            T_star=fmt(ref.T_star),
+            unavoidable=fmt(ref.unavoidable),
+            reference_arrived=fmt(ref.arrived),
+        )
+    except Exception as e:
+        ref_error = "reference: " + _error_text(e)
+    timing["reference"] = time.perf_counter() - start
+    common["reference_wall_time_s"] = fmt(timing["reference"])
+    if runs_dir is not None:
+        folder = os.path.join(runs_dir, sid)
+        os.makedirs(folder, exist_ok=True)
+        _write_text(os.path.join(folder, "scenario.yaml"), dump_scenario(scenario))
+    rows = []
+    for c in controllers:
+        row = {**_blank(), **base, **common, "controller": c, "error": ref_error}
+        start = time.perf_counter()
+        try:
+            row.update(_simulate_row(scenario, offline, c, runs_dir, sid))
+        except Exception as e:
+            row["error"] = "; ".join(x for x in (ref_error, _error_text(e)) if x)
+        timing["sim"][c] = time.perf_counter() - start
+        rows.append(row)
+    return {"index": index, "rows": rows, "timing": timing}
+
+
+def _blank() -> dict:
+    return {c: "" for c in RESULT_COLUMNS}
+
+
+def _write_text(filename: str, text: str) -> None:
+    tmp = filename + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, filename)
+
+
+def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
+    from pfs_drake.control.baselines import CBF_INFEASIBLE
+    from pfs_drake.sim.simulate import simulate
+
+    result = simulate(scenario, controller=controller, offline=offline)
+    s = result.summary
+    d = result.column("d")
+    mode = result.column("mode")
+    min_d = float(np.min(d)) if len(d) else np.nan
+    if runs_dir is not None:
+        from pfs_drake.app.cli import versions, write_csv
+
+        folder = os.path.join(runs_dir, sid, controller)
+        os.makedirs(folder, exist_ok=True)
+        write_csv(os.path.join(folder, "log.csv"), result.columns, result.log)
+        _write_text(
+            os.path.join(folder, "summary.json"),
+            json.dumps({**s, "versions": versions()}, indent=2),
+        )
+    return {
+        "collided": fmt(s["collided"]),
+        "min_clearance": fmt(min_d),
+        "arrived": fmt(s["arrived"]),
+        "final_time": fmt(s["final_time"]),
+        "alarm_ticks": fmt(s["alarm_ticks"]),
+        "max_penetration": fmt(max(0.0, -min_d) if np.isfinite(min_d) else np.nan),
+        "skid_ticks": fmt(s["skid_ticks"]) if s["allocation_ticks"] else "",
+        "sim_wall_time_s": fmt(s["sim_wall_time_s"]),
+        "first_collision_time": fmt(s["first_collision_time"]),
+        "saturated_ticks": fmt(s["saturated_ticks"]),
+        "band_violation_ticks": fmt(s["band_violation_ticks"]),
+        "cbf_infeasible_ticks": fmt(int(np.count_nonzero(mode == CBF_INFEASIBLE))),
+        "ticks": fmt(s["ticks"]),
+    }
+
+
+def read_results(filename: str) -> list[dict]:
+    """The rows of a results.csv (text values)."""
+    with open(filename, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def write_results(filename: str, rows: list[dict], controllers: list[str]) -> None:
+    """Write `rows` sorted by (index, controller order), atomically."""
+    order = {c: i for i, c in enumerate(controllers)}
+    rows = sorted(
+        rows, key=lambda r: (int(r["index"]), order.get(r["controller"], 1 << 30))
+    )
+    tmp = filename + ".tmp"
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=RESULT_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({c: r.get(c, "") for c in RESULT_COLUMNS})
+    os.replace(tmp, filename)
+
+
+class Progress:
+    """A tqdm bar with ETA on a terminal, else a plain line per ~5 %."""
+
+    def __init__(self, total: int, initial: int = 0, stream=None):
+        self.stream = stream or sys.stderr
+        self.total, self.done, self.initial = total, initial, initial
+        self.start = time.perf_counter()
+        self.bar = None
+        self._last_line = -1
+        if self.stream.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=total, initial=initial, unit="scenario", file=self.stream
+            )
+
+    def update(self, note: str = "") -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.set_postfix_str(note, refresh=False)
+            self.bar.update(1)
+            return
+        step = max(1, self.total // 20)
+        if self.done == self.total or self.done // step != self._last_line:
+            self._last_line = self.done // step
+            elapsed = time.perf_counter() - self.start
+            rate = (self.done - self.initial) / elapsed if elapsed > 0 else 0
+            eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+            print(
+                f"campaign: {self.done}/{self.total} scenarios, {elapsed:.0f} s "
+                f"elapsed, ETA {eta:.0f} s {note}".rstrip(),
+                file=self.stream,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _ignore_sigint():
+    # Ctrl-C is the main process's to handle (it writes the partial results).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _local_pool(spec, tasks, workers, runs_dir):
+    """Yield task results from a spawn-context process pool (or in-process)."""
+    if workers <= 1:
+        for index, controllers in tasks:
+            yield run_scenario(spec, index, controllers, runs_dir)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
+    )
+    try:
+        futures = {
+            pool.submit(run_scenario, spec, index, controllers, runs_dir): (
+                index,
+                controllers,
+            )
+            for index, controllers in tasks
+        }
+        for fut in as_completed(futures):
+            index, controllers = futures[fut]
+            try:
+                yield fut.result()
+            except Exception as e:  # a crashed worker process
+                yield _crash(spec, index, controllers, e)
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in list((getattr(pool, "_processes", None) or {}).values()):
+            p.terminate()  # our own workers; a running task is not waited for
+
+
+def _dask(spec, tasks, runs_dir, address=None, local_workers=None):
+    """Yield task results from a Dask scheduler at `address`, or from a
+    LocalCluster of `local_workers` single-threaded worker processes."""
+    try:
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
+    except ImportError:
+        raise RuntimeError("Dask is not installed: pip install -e '.[dask]'") from None
+    cluster = None
+    if address is None:
+        cluster = LocalCluster(
+            n_workers=local_workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    else:
+        client = Client(address)
+    try:
+        futures, what = [], {}
+        for index, controllers in tasks:
+            fut = client.submit(
+                run_scenario, spec, index, controllers, runs_dir, pure=False
+            )
+            futures.append(fut)
+            what[fut.key] = (index, controllers)
+        for fut in dask_completed(futures):
+            index, controllers = what[fut.key]
+            try:
+                yield fut.result()
+            except Exception as e:
+                yield _crash(spec, index, controllers, e)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _crash(spec, index, controllers, e) -> dict:
+    from pfs_drake.campaign.families import scenario_list
+
+    fi, _, sid = scenario_list(spec)[index]
+    base = {
+        "index": fmt(index),
+        "scenario_id": sid,
+        "family": spec.families[fi].family,
+    }
+    rows = [
+        {**_blank(), **base, "controller": c, "error": "worker: " + _error_text(e)}
+        for c in controllers
+    ]
+    return {"index": index, "rows": rows, "timing": {}}
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    out: str,
+    *,
+    workers: int = 1,
+    dask_address: str | None = None,
+    dask_local: int | None = None,
+    keep_runs: bool = False,
+    resume: bool = False,
+    progress: bool = True,
+    stream=None,
+) -> dict:
+    """Run `spec` into the folder `out`; returns {"rows", "timings", "interrupted"}.
+
+    The caller has validated the spec and `out` (see `prepare_out`).
+    KeyboardInterrupt: the finished scenarios' rows are in results.csv, then
+    the interrupt propagates.
+    """
+    from pfs_drake.campaign.families import scenario_list
+
+    os.makedirs(out, exist_ok=True)
+    results = os.path.join(out, "results.csv")
+    rows = read_results(results) if resume and os.path.isfile(results) else []
+    done = {(int(r["index"]), r["controller"]) for r in rows}
+    _write_text(
+        os.path.join(out, "campaign.json"),
+        json.dumps(
+            {
+                "name": spec.name,
+                "spec_digest": spec_digest(spec),
+                "controllers": spec.controllers,
+                "scenarios": len(scenario_list(spec)),
+            },
+            indent=2,
+        ),
+    )
+    tasks = []
+    n = len(scenario_list(spec))
+    for index in range(n):
+        missing = [c for c in spec.controllers if (index, c) not in done]
+        if missing:
+            tasks.append((index, missing))
+    runs_dir = os.path.join(out, "runs") if keep_runs else None
+    write_results(results, rows, spec.controllers)
+    bar = Progress(n, n - len(tasks), stream=stream) if progress else None
+    if dask_address is not None or dask_local is not None:
+        source = _dask(spec, tasks, runs_dir, dask_address, dask_local)
+    else:
+        source = _local_pool(spec, tasks, workers, runs_dir)
+    timings = []
+    try:
+        for res in source:
+            rows.extend(res["rows"])
+            timings.append(res["timing"])
+            write_results(results, rows, spec.controllers)
+            if bar:
+                errors = sum(1 for r in res["rows"] if r["error"])
+                bar.update(
+                    f"{res['rows'][0]['scenario_id']}"
+                    + (f" ({errors} errors)" if errors else "")
+                )
+    finally:
+        if hasattr(source, "close"):
+            source.close()
+        if bar:
+            bar.close()
+    return {"rows": rows, "timings": timings}
+
+
+def format_traceback() -> str:
+    """The current exception's traceback (for --debug style reporting)."""
+    return traceback.format_exc()

@@ -1,0 +1,500 @@
+"""Campaigns: family generators, the optimal reference, the runner and the CLI.
+
+Oracles: shapely for every collision claim (generators and the reference's
+replayed profile), the planner's T_opt and hand-solvable cases for the
+reference, a closed-form 1-D projection for the CBF filter's QP, and the
+campaign itself under other schedulers (process pool, Dask) and resumed.
+Campaigns here are tiny (short paths, coarse grids, two controllers).
+"""
+
+import copy
+import csv
+import os
+
+import numpy as np
+import pytest
+import shapely
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+from shapely.affinity import rotate, translate
+
+from pfs_drake.app.cli import CONTROLLER_NAMES, main
+from pfs_drake.campaign import runner
+from pfs_drake.campaign.families import CONFLICT_FAMILIES, generate, scenario_list
+from pfs_drake.campaign.reference import optimal_reference
+from pfs_drake.campaign.spec import (
+    CampaignSpec,
+    FamilyConfig,
+    PathGenConfig,
+    ReferenceConfig,
+    load_campaign,
+)
+from pfs_drake.control.baselines import CBF_INFEASIBLE, CbfFilterController
+from pfs_drake.control.controller import ObstacleAlarm
+from pfs_drake.model.dynamics import PathDynamics, path_coefficients
+from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.scenario import (
+    ObstacleConfig,
+    Scenario,
+    build_obstacles,
+    build_path,
+    load_scenario,
+)
+from pfs_drake.sim.diagram import CONTROLLERS
+from pfs_drake.sim.simulate import simulate
+
+SHIPPED = os.path.join(
+    os.path.dirname(__file__), "..", "diagrams", "campaigns", "crossings.yaml"
+)
+BOX = [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], [-0.26, 0.15]]
+WHEELS = [[0.2, 0.12], [0.2, -0.12], [-0.2, 0.12], [-0.2, -0.12]]
+
+
+def small_base() -> Scenario:
+    """The case-study robot with a coarse grid and no wheel allocation (fast)."""
+    spec = load_campaign(SHIPPED)
+    base = copy.deepcopy(spec.base)
+    base.plan.grid_points = 150
+    base.controller.allocation_formulation = "none"
+    base.controller.allocation_period = None
+    return base
+
+
+def small_spec(families, controllers=("nominal", "pfs"), seed=3) -> CampaignSpec:
+    return CampaignSpec(
+        name="tiny",
+        seed=seed,
+        controllers=list(controllers),
+        base=small_base(),
+        path=PathGenConfig(length=[5.0, 6.0], segments=3, max_turn_deg=20.0),
+        families=families,
+        time_limit_factor=1.5,
+        time_limit_margin=3.0,
+    )
+
+
+def shapely_polygon(vertices, x, y, yaw):
+    p = shapely.Polygon(vertices)
+    return translate(rotate(p, yaw, origin=(0, 0), use_radians=True), x, y)
+
+
+def shapely_plan_distance(offline, scenario, t):
+    """min over obstacles of the shapely distance (0 when they intersect) of the
+    robot on the nominal plan at times t."""
+    s = offline.nominal.s_n(t)
+    x, y, th = offline.path.pose_2d(s)
+    d = np.full(len(t), np.inf)
+    for o in scenario.obstacles:
+        motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw)
+        pose = motion.pose_at(t)
+        for k in range(len(t)):
+            robot = shapely_polygon(BOX, x[k], y[k], th[k])
+            obs = shapely_polygon(o.footprint, *pose[k])
+            d[k] = min(d[k], robot.distance(obs))
+    return d
+
+
+def test_cli_lists_every_registered_controller():
+    assert sorted(CONTROLLER_NAMES) == sorted(CONTROLLERS)
+
+
+def test_shipped_campaign_loads_with_all_families_and_controllers():
+    spec = load_campaign(SHIPPED)
+    assert len(scenario_list(spec)) >= 200
+    assert {f.family for f in spec.families} == {
+        "crossing",
+        "two_crossings",
+        "head_on",
+        "slower_ahead",
+        "stationary",
+        "near_miss",
+    }
+    assert set(spec.controllers) >= {
+        "nominal",
+        "pfs",
+        "pfs_retime",
+        "stop_and_go",
+        "cbf_filter",
+    }
+
+
+@pytest.mark.parametrize("family", list(CONFLICT_FAMILIES) + ["near_miss"])
+@pytest.mark.parametrize("shape", ["box", "polygon"])
+def test_family_generators_do_what_they_claim(family, shape):
+    fam = FamilyConfig(family=family, count=2, nominal_stretch=[1.0, 1.6], shape=shape)
+    spec = small_spec([fam])
+    for k in range(2):
+        g = generate(spec, 0, k, k, f"{family}-{k:03d}")
+        assert g.nominal_stretch == [1.0, 1.6][k]
+        T = g.offline.nominal.final_time
+        assert T == pytest.approx(g.nominal_stretch * g.offline.optimal.final_time)
+        t = np.arange(0.0, T, 0.02)
+        d = shapely_plan_distance(g.offline, g.scenario, t)
+        if family == "near_miss":
+            # shapely's distance is unsigned: the nominal plan never touches it,
+            # and keeps the requested clearance (1 mm: the 20 ms shapely grid is
+            # coarser than the generator's 10 ms one).
+            assert d.min() >= fam.min_nominal_clearance - 1e-3
+        else:
+            assert d.min() == 0.0  # they intersect: the nominal plan collides
+        for o in g.scenario.obstacles:
+            p = shapely.Polygon(o.footprint)
+            assert p.is_valid and p.convex_hull.area == pytest.approx(p.area)
+            assert len(o.footprint) == 4 if shape == "box" else len(o.footprint) >= 4
+        if family == "stationary":
+            assert not np.any(g.scenario.obstacles[0].velocity)
+        if family == "two_crossings":
+            assert len(g.scenario.obstacles) == 2
+
+
+def test_generation_is_deterministic_and_independent_of_other_families():
+    a = small_spec([FamilyConfig(family="crossing", count=2)])
+    b = small_spec(
+        [
+            FamilyConfig(family="crossing", count=3),
+            FamilyConfig(family="stationary", count=1),
+        ]
+    )
+    ga, gb = generate(a, 0, 1, 1, "x"), generate(b, 0, 1, 1, "x")
+    assert ga.seed == gb.seed
+    assert ga.scenario.obstacles == gb.scenario.obstacles
+    assert ga.scenario.path.waypoints == gb.scenario.path.waypoints
+
+
+def straight_case(obstacles, length=6.0):
+    """A straight path along x with the base robot, and its off-line plan."""
+    sc = small_base()
+    sc.plan.grid_points = 200
+    sc.path.waypoints = [[0.0, 0.0], [length / 2, 0.0], [length, 0.0]]
+    sc.obstacles = obstacles
+    return sc, plan_offline(sc)
+
+
+def test_reference_without_obstacles_reproduces_the_planners_T_opt():
+    spec = small_spec([FamilyConfig(family="crossing", count=1)])
+    g = generate(spec, 0, 0, 0, "c")
+    cfg = ReferenceConfig()
+    ref = optimal_reference(g.offline, [], 30.0, cfg)
+    h = cfg.layer_dt / cfg.substeps
+    M_max = float(g.offline.profile.M.max())
+    # The stated bound (reference.py): stopping at v <= 0.02 m/s instead of 0
+    # saves at most tol_v M_max / U2; the sub-step integration adds O(h).
+    bound = 2 * h + 0.02 * M_max / g.offline.robot.U2
+    assert not ref.unavoidable and ref.arrived
+    assert abs(ref.T_star - g.offline.optimal.final_time) <= bound
+
+
+def replay(offline, ref, dt=0.002):
+    """The reference's inputs replayed through PathDynamics in a Drake
+    Simulator: the constant input of each sub-step that gives its speed change."""
+    t, s, v = ref.t, ref.s, ref.v
+    h = np.diff(t)
+    M, a, gz = path_coefficients(offline.path, offline.robot, s[:-1])
+    u = M * np.diff(v) / h + a * v[:-1] ** 2 + gz
+    # Within the actuator range up to the search's frozen coefficients: it
+    # takes M, a at the nearest 2 cm grid point (M varies by < 1 % there on
+    # these paths) and rides the band's edge between sub-steps. The last
+    # layer (5 sub-steps) of an arrival is excluded: it ends on s_f, where
+    # the clamp to v_max(s) = sqrt(2 b (s_f - s)) brakes up to ~40 % harder
+    # than U2 over a sub-step (reference.py; it shortens T* by less than a
+    # sub-step, inside the stated T_opt bound).
+    inner = u[:-5] if ref.arrived else u
+    assert np.all(inner <= offline.robot.U1 * 1.01)
+    assert np.all(inner >= -offline.robot.U2 * 1.01)
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(PathDynamics(offline.path, offline.robot))
+    source = builder.AddSystem(
+        TrajectorySource(
+            PiecewisePolynomial.ZeroOrderHold(t, np.append(u, u[-1])[None, :])
+        )
+    )
+    builder.Connect(source.get_output_port(), plant.GetInputPort("u"))
+    logger = LogVectorOutput(plant.GetOutputPort("state"), builder, dt)
+    sim = Simulator(builder.Build())
+    sim.get_mutable_integrator().set_maximum_step_size(1e-3)
+    sim.AdvanceTo(t[-1])
+    log = logger.FindLog(sim.get_context())
+    return log.sample_times(), log.data()[0]
+
+
+def min_shapely_distance(offline, scenario, t, s):
+    x, y, th = offline.path.pose_2d(np.clip(s, 0.0, offline.path.length))
+    best = np.inf
+    for o in scenario.obstacles:
+        motion = ObstacleMotion(o.position, o.velocity, o.acceleration, o.yaw)
+        pose = motion.pose_at(t)
+        for k in range(len(t)):
+            robot = shapely_polygon(BOX, x[k], y[k], th[k])
+            obs = shapely_polygon(o.footprint, *pose[k])
+            best = min(best, robot.distance(obs))
+    return best
+
+
+def test_reference_profile_replayed_is_collision_free():
+    spec = small_spec([FamilyConfig(family="crossing", count=1)])
+    g = generate(spec, 0, 0, 0, "c")
+    ref = optimal_reference(g.offline, build_obstacles(g.scenario), 20.0)
+    assert ref.arrived and ref.T_star > g.offline.optimal.final_time
+    t, s = replay(g.offline, ref)
+    # The replay follows the search's own integration to a few mm ...
+    assert np.max(np.abs(s - np.interp(t, ref.t, ref.s))) < 5e-3
+    # ... and never touches the obstacle (shapely: distance 0 when touching).
+    assert min_shapely_distance(g.offline, g.scenario, t, s) > 0.0
+
+
+def test_reference_stops_before_a_stationary_obstacle():
+    box = [[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]]
+    sc, offline = straight_case([ObstacleConfig(footprint=box, position=[3.0, 0.0])])
+    obstacles = build_obstacles(sc)
+    for keep in (False, True):  # the static shortcut and the full search agree
+        ref = optimal_reference(offline, obstacles, 12.0, keep_table=keep)
+        assert not ref.arrived and not ref.unavoidable
+    # The search's furthest state at rest is short of the obstacle: the
+    # robot's front (0.26 m ahead of its origin) behind its rear face at 2.8 m.
+    assert ref.s.max() < 3.0 - 0.2 - 0.26
+    assert ref.s.max() > 1.5  # it does approach it
+    assert ref.v[-1] <= 1e-6
+
+
+def test_reference_waits_for_a_crossing_only_a_stop_avoids():
+    # A wide box crosses the path at x = 1.2 m from the side, entering the
+    # robot's lane (|y| < 0.15 + 0.3) at 0.25 s, long before the robot could
+    # pass, and leaving it at 9.25 s: the robot must hold its front behind
+    # x = 0.9 m for 9 s, then go.
+    box = [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]
+    obstacle = ObstacleConfig(footprint=box, position=[1.2, -0.5], velocity=[0, 0.1])
+    sc, offline = straight_case([obstacle])
+    ref = optimal_reference(offline, build_obstacles(sc), 25.0)
+    t_enter, t_leave = (-0.45 + 0.5) / 0.1, (0.45 + 0.5) / 0.1
+    assert ref.arrived and not ref.unavoidable
+    inside = (ref.t >= t_enter) & (ref.t <= t_leave)
+    assert ref.s[inside].max() < 1.2 - 0.3 - 0.26
+    assert ref.v[inside].min() <= 0.2  # it comes (nearly) to rest
+    # Bounds: not before the lane is free; and no later than resting, then
+    # the time-optimal run from ~0.6 m (at most T_opt) plus a layer.
+    assert t_leave < ref.T_star <= t_leave + offline.optimal.final_time + 0.05
+    t, s = replay(offline, ref)
+    assert min_shapely_distance(offline, sc, t[::5], s[::5]) > 0.0
+
+
+def test_reference_unavoidable_when_hit_at_rest():
+    # An obstacle driving at the robot along the path from ahead, faster than
+    # the robot can flee (it cannot reverse): every profile is hit.
+    box = [[-0.2, -0.2], [0.2, -0.2], [0.2, 0.2], [-0.2, 0.2]]
+    obstacle = ObstacleConfig(footprint=box, position=[2.0, 0.0], velocity=[-1.0, 0])
+    sc, offline = straight_case([obstacle], length=8.0)
+    ref = optimal_reference(offline, build_obstacles(sc), 10.0)
+    assert ref.unavoidable and not ref.arrived
+
+
+def test_cbf_filter_qp_matches_the_closed_form_projection():
+    sc, offline = straight_case([])
+    ctrl = CbfFilterController(
+        offline.path,
+        offline.robot,
+        __import__("pfs_drake.scenario", fromlist=["x"]).build_gains(sc.controller),
+        1,
+        band=offline.band,
+        alpha_1=1.0,
+        alpha_2=2.0,
+        period=0.01,
+        plan=offline.nominal,
+    )
+    M, a, gz = (float(x) for x in path_coefficients(offline.path, offline.robot, 1.0))
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        s, v = 1.0, rng.uniform(0.2, 1.0)
+        d, dd_ds, dd_dt = rng.uniform(0.1, 1.5), -rng.uniform(0.2, 1.0), 0.0
+        u_track = rng.uniform(-60, 140)
+        alarm = ObstacleAlarm([0, 0, 0, d, dd_ds, dd_dt])
+        u, mode = ctrl.filter(s, v, u_track, [alarm])
+        # Closed form: the barrier row is an upper bound on u (dd/ds < 0).
+        h, hdot = d - sc.controller.safety_distance, dd_ds * v + dd_dt
+        rhs = dd_ds * (a * v * v + gz) / M - 3.0 * hdot - 2.0 * h
+        u_bar = rhs * M / dd_ds
+        v_hi = float(offline.band.v_max_at(s))
+        lo = max(-60.0, M * (0.0 - v) / 0.01 + a * v * v + gz)
+        hi = min(140.0, M * (v_hi - v) / 0.01 + a * v * v + gz, u_bar)
+        if lo <= hi:
+            # Clarabel's interior point: 1e-5 N relative to inputs of ~100 N.
+            assert mode != CBF_INFEASIBLE
+            assert u == pytest.approx(np.clip(u_track, lo, hi), abs=1e-4)
+        else:
+            assert mode == CBF_INFEASIBLE and u == pytest.approx(lo)
+
+
+def tiny_campaign_spec():
+    return small_spec(
+        [
+            FamilyConfig(family="crossing", count=2, nominal_stretch=[1.0, 1.6]),
+            FamilyConfig(family="near_miss", count=1),
+        ]
+    )
+
+
+def strip_wall(rows):
+    return [{k: v for k, v in r.items() if k not in runner.WALL_COLUMNS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("serial"))
+    runner.run_campaign(tiny_campaign_spec(), out, workers=1, progress=False)
+    return out, runner.read_results(os.path.join(out, "results.csv"))
+
+
+def test_results_have_the_contract_columns_and_one_row_per_run(serial_run):
+    out, rows = serial_run
+    with open(os.path.join(out, "results.csv")) as f:
+        header = next(csv.reader(f))
+    contract = (
+        "scenario_id family seed controller collided min_clearance arrived "
+        "final_time T_nominal T_opt T_star unavoidable alarm_ticks "
+        "max_penetration skid_ticks sim_wall_time_s error"
+    ).split()
+    assert set(contract) <= set(header)
+    assert len(rows) == 3 * 2 and not any(r["error"] for r in rows)
+    nominal = [r for r in rows if r["controller"] == "nominal"]
+    # Crossing scenarios collide under the nominal controller, the near miss not.
+    assert [r["collided"] for r in nominal] == ["True", "True", "False"]
+
+
+def test_same_rows_with_a_process_pool_and_with_dask(serial_run, tmp_path):
+    _, rows = serial_run
+    spec = tiny_campaign_spec()
+    runner.run_campaign(spec, str(tmp_path / "pool"), workers=2, progress=False)
+    pool = runner.read_results(str(tmp_path / "pool" / "results.csv"))
+    assert strip_wall(pool) == strip_wall(rows)
+    runner.run_campaign(spec, str(tmp_path / "dask"), dask_local=2, progress=False)
+    dask = runner.read_results(str(tmp_path / "dask" / "results.csv"))
+    assert strip_wall(dask) == strip_wall(rows)
+
+
+def test_resume_runs_only_the_missing_rows(serial_run, tmp_path, monkeypatch):
+    out, rows = serial_run
+    spec = tiny_campaign_spec()
+    partial = rows[:3]  # scenario 0 complete, scenario 1 missing "pfs"
+    runner.write_results(str(tmp_path / "results.csv"), partial, spec.controllers)
+    calls = []
+    real = runner.run_scenario
+
+    def counting(spec, index, controllers, runs_dir):
+        calls.append((index, list(controllers)))
+        return real(spec, index, controllers, runs_dir)
+
+    monkeypatch.setattr(runner, "run_scenario", counting)
+    runner.run_campaign(spec, str(tmp_path), workers=1, resume=True, progress=False)
+    assert calls == [(1, ["pfs"]), (2, ["nominal", "pfs"])]
+    resumed = runner.read_results(str(tmp_path / "results.csv"))
+    assert resumed[:3] == partial  # kept byte for byte, wall times included
+    assert strip_wall(resumed) == strip_wall(rows)
+
+
+def test_failing_run_is_a_row_and_interrupt_leaves_valid_results(tmp_path, monkeypatch):
+    spec = tiny_campaign_spec()
+    real = runner._simulate_row
+
+    def flaky(scenario, offline, controller, runs_dir, sid):
+        if controller == "pfs":
+            raise RuntimeError("solver exploded")
+        return real(scenario, offline, controller, runs_dir, sid)
+
+    monkeypatch.setattr(runner, "_simulate_row", flaky)
+    real_scenario = runner.run_scenario
+
+    def interrupted(spec, index, controllers, runs_dir):
+        if index == 1:
+            raise KeyboardInterrupt
+        return real_scenario(spec, index, controllers, runs_dir)
+
+    monkeypatch.setattr(runner, "run_scenario", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_campaign(spec, str(tmp_path), workers=1, progress=False)
+    rows = runner.read_results(str(tmp_path / "results.csv"))
+    assert [(r["index"], r["controller"]) for r in rows] == [
+        ("0", "nominal"),
+        ("0", "pfs"),
+    ]
+    assert rows[0]["error"] == "" and rows[0]["final_time"]
+    assert rows[1]["error"] == "RuntimeError: solver exploded"
+
+
+def test_keep_runs_writes_scenarios_that_simulate_reproduces(tmp_path):
+    spec = small_spec([FamilyConfig(family="crossing", count=1)], ("pfs",))
+    runner.run_campaign(spec, str(tmp_path), workers=1, keep_runs=True, progress=False)
+    row = runner.read_results(str(tmp_path / "results.csv"))[0]
+    folder = tmp_path / "runs" / row["scenario_id"]
+    scenario = load_scenario(str(folder / "scenario.yaml"))
+    assert (folder / "pfs" / "log.csv").is_file()
+    assert (folder / "pfs" / "summary.json").is_file()
+    again = simulate(scenario, "pfs").summary
+    assert repr(again["final_time"]) == row["final_time"]
+    assert build_path(scenario.path).length == float(row["path_length"])
+
+
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (("families[0].family", "zigzag"), "families[0].family"),
+        (("controllers", "[pfs, teleport]"), "controllers[1]"),
+        (("families[0].count", "0"), "families[0].count"),
+        (("families[0].speed", "[1.0, 0.5]"), "families[0].speed"),
+        (("base.robot.mass", "-1.0"), "mass"),
+    ],
+)
+def test_bad_spec_exits_2_naming_the_field_and_writes_nothing(
+    tmp_path, capsys, edit, field
+):
+    import yaml
+
+    with open(SHIPPED) as f:
+        doc = yaml.safe_load(f)
+    key, value = edit
+    target, parts = doc, key.replace("]", "").replace("[", ".").split(".")
+    for p in parts[:-1]:
+        target = target[int(p)] if p.isdigit() else target[p]
+    target[parts[-1]] = yaml.safe_load(value)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    assert main(["campaign", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert field in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_campaign_cli_writes_summary_and_figures(tmp_path, capsys):
+    import yaml
+
+    spec = {
+        "name": "cli",
+        "seed": 5,
+        "controllers": ["nominal", "cbf_filter"],
+        "path": {"length": [5.0, 6.0], "segments": 3, "max_turn_deg": 20.0},
+        "families": [{"family": "crossing", "count": 1}],
+        "time_limit_factor": 1.5,
+        "time_limit_margin": 3.0,
+        "base": {
+            "robot": {
+                "footprint": BOX,
+                "wheels": [{"position": p} for p in WHEELS],
+                "U1": 140.0,
+                "U2": 60.0,
+            },
+            "plan": {"grid_points": 150},
+            "controller": {"K_p": 80.0, "allocation_formulation": "none"},
+        },
+    }
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "1"]) == 0
+    for name in ("results.csv", "summary.json", "summary.md"):
+        assert (out / name).is_file()
+    for name in ("ecdf_T_star", "clearance_histogram", "collision_rates"):
+        assert (out / "figures" / f"{name}.png").is_file()
+    assert (out / "figures" / "st_worst_nominal.png").is_file()
+    assert "| nominal |" in (out / "summary.md").read_text()
