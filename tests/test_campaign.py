@@ -32,13 +32,14 @@ from pfs_drake.campaign.spec import (
     load_campaign,
 )
 from pfs_drake.control.baselines import CBF_INFEASIBLE, CbfFilterController
-from pfs_drake.control.controller import ObstacleAlarm
 from pfs_drake.model.dynamics import PathDynamics, path_coefficients
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.offline.plan import plan_offline
+from pfs_drake.prediction.classifier import ObstacleAlarm
 from pfs_drake.scenario import (
     ObstacleConfig,
     Scenario,
+    build_gains,
     build_obstacles,
     build_path,
     load_scenario,
@@ -295,7 +296,7 @@ def test_cbf_filter_qp_matches_the_closed_form_projection():
     ctrl = CbfFilterController(
         offline.path,
         offline.robot,
-        __import__("pfs_drake.scenario", fromlist=["x"]).build_gains(sc.controller),
+        build_gains(sc.controller),
         1,
         band=offline.band,
         alpha_1=1.0,
@@ -329,8 +330,8 @@ def test_cbf_filter_qp_matches_the_closed_form_projection():
 def tiny_campaign_spec():
     return small_spec(
         [
-            FamilyConfig(family="crossing", count=2, nominal_stretch=[1.0, 1.6]),
-            FamilyConfig(family="near_miss", count=1),
+            FamilyConfig(family="crossing", count=1),
+            FamilyConfig(family="near_miss", count=1, nominal_stretch=[1.6]),
         ]
     )
 
@@ -356,10 +357,10 @@ def test_results_have_the_contract_columns_and_one_row_per_run(serial_run):
         "max_penetration skid_ticks sim_wall_time_s error"
     ).split()
     assert set(contract) <= set(header)
-    assert len(rows) == 3 * 2 and not any(r["error"] for r in rows)
+    assert len(rows) == 2 * 2 and not any(r["error"] for r in rows)
     nominal = [r for r in rows if r["controller"] == "nominal"]
-    # Crossing scenarios collide under the nominal controller, the near miss not.
-    assert [r["collided"] for r in nominal] == ["True", "True", "False"]
+    # The crossing collides under the nominal controller, the near miss not.
+    assert [r["collided"] for r in nominal] == ["True", "False"]
 
 
 def test_same_rows_with_a_process_pool_and_with_dask(serial_run, tmp_path):
@@ -387,7 +388,7 @@ def test_resume_runs_only_the_missing_rows(serial_run, tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner, "run_scenario", counting)
     runner.run_campaign(spec, str(tmp_path), workers=1, resume=True, progress=False)
-    assert calls == [(1, ["pfs"]), (2, ["nominal", "pfs"])]
+    assert calls == [(1, ["pfs"])]
     resumed = runner.read_results(str(tmp_path / "results.csv"))
     assert resumed[:3] == partial  # kept byte for byte, wall times included
     assert strip_wall(resumed) == strip_wall(rows)

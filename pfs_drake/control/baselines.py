@@ -23,18 +23,13 @@ import dataclasses
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from pfs_drake.control.controller import (
-    ALARMING,
-    TRACKING,
-    ControllerState,
-    ObstacleAlarm,
-    PfsController,
-    PfsGains,
-)
+from pfs_drake.control.controller import ControllerState, PfsController
+from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
+from pfs_drake.prediction.classifier import ObstacleAlarm
 
 # `mode` value of a cbf_filter tick whose QP was infeasible (fallback braking).
 CBF_INFEASIBLE = 2
