@@ -247,6 +247,9 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "controller.saturation": Choice(SATURATION_MODES),
     "controller.saturation_margin": Range("m/s", 0.0, 10.0),
     "controller.resume": Choice(("nominal", "retime")),
+    # The cbf_filter baseline's barrier rates (control.baselines).
+    "controller.cbf_alpha_1": Range("1/s", 0.0, 1e3, lo_open=True),
+    "controller.cbf_alpha_2": Range("1/s", 0.0, 1e3, lo_open=True),
     "controller.allocation_period": Range("s", 1e-4, 10.0),
     "controller.allocation_formulation": Choice(FORMULATIONS + ("none",)),
     "controller.allocation_solver": Text(32),  # checked per formulation

@@ -14,20 +14,15 @@ reference. `load_campaign` checks it all before any work and raises
 import copy
 import dataclasses
 import hashlib
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from pfs_drake.scenario import (
-    Scenario,
-    ScenarioError,
-    _find_type_error,
-    _find_unknown_keys,
-    check_scenario,
-)
+from pfs_drake.envelope import FieldError, check_document
+from pfs_drake.scenario import Scenario, ScenarioError, check_scenario
+from pfs_drake.scenario_yaml import ScenarioFileError, read_document
 
 FAMILIES = (
     "crossing",
@@ -225,29 +220,29 @@ def check_campaign(spec: CampaignSpec) -> None:
 
 
 def load_campaign(filename: str) -> CampaignSpec:
-    """Load and check a campaign spec (ScenarioError naming the field)."""
-    if not os.path.isfile(filename):
-        raise ScenarioError(f"campaign spec not found: {filename}")
-    with open(filename, encoding="utf-8") as f:
-        text = f.read()
+    """Load and check a campaign spec (ScenarioError naming the field).
+
+    The same path as scenarios: the file (`scenario_yaml.read_document`), the
+    document against the schema (`envelope.check_document`, full dotted
+    paths), the typed loader, then `check_campaign` (which checks the base
+    scenario with `check_scenario`)."""
     try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"{filename}: malformed YAML: {e}") from None
+        raw = read_document(filename)
+    except ScenarioFileError as e:
+        raise ScenarioError(str(e)) from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
     try:
-        spec = yaml_load_typed(schema=CampaignSpec, data=text, defaults=CampaignSpec())
-    except RuntimeError as e:
-        unknown = _find_unknown_keys(CampaignSpec, raw, "")
-        if unknown:
-            raise ScenarioError(
-                f"{filename}: unknown key(s) {', '.join(unknown)}"
-            ) from None
+        data = check_document(CampaignSpec, raw)
+    except FieldError as e:
         raise ScenarioError(f"{filename}: {e}") from None
-    except (ValueError, TypeError) as e:
-        where = _find_type_error(CampaignSpec, raw, "") or "?"
-        raise ScenarioError(f"{filename}: wrong type for '{where}': {e}") from None
+    try:
+        spec = yaml_load_typed(
+            schema=CampaignSpec, data=yaml.safe_dump(data), defaults=CampaignSpec()
+        )
+    except (RuntimeError, ValueError, TypeError) as e:
+        message = " ".join(str(e).split())
+        raise ScenarioError(f"{filename}: {message}") from None
     try:
         check_campaign(spec)
     except ValueError as e:
