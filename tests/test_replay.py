@@ -108,6 +108,27 @@ def test_visualizer_in_the_diagram_leaves_the_log_identical(short_case):
     assert html.count("data:application/octet-binary;base64,") > 10
 
 
+def test_swept_polygon_is_the_hull_of_the_sweep():
+    """The drawn swept region: the convex hull of the footprint and its
+    translate (shapely's hull of the union as the oracle)."""
+    from shapely.ops import unary_union
+
+    from pfs_drake.model.geometry import ConvexPolygon
+    from pfs_drake.sim.meshcat_view import swept_polygon
+
+    box = ConvexPolygon.from_box(0.52, 0.30).posed(0.7, [1.0, 2.0])
+    for v, horizon in (([0.3, -0.2], 4.0), ([0.0, 1.0], 2.5), ([1e-12, 0.0], 4.0)):
+        dut = swept_polygon(box, v, horizon)
+        a = Polygon(box.vertices)
+        b = translate(a, horizon * v[0], horizon * v[1])
+        oracle = unary_union([a, b]).convex_hull
+        # Areas ~1 m^2: rounding ~1e-15 m^2; a sweep under 1e-9 m is drawn
+        # as the footprint itself, off by at most shift x diameter (2.4e-12
+        # m^2 for the third case).
+        assert dut.area == pytest.approx(oracle.area, abs=1e-11)
+        assert Polygon(dut.vertices).symmetric_difference(oracle).area < 1e-11
+
+
 def test_simulate_replay_writes_html_and_st_graph(short_run_dir):
     out, _ = short_run_dir
     html = (out / "replay.html").read_text()
@@ -118,10 +139,12 @@ def test_simulate_replay_writes_html_and_st_graph(short_run_dir):
     assert (out / "figures" / "st_graph.svg").exists()
 
 
-def test_simulate_meshcat_serves_live_and_saves_its_recording(
-    short_run_dir, tmp_path, capsys
-):
-    _, scenario_file = short_run_dir
+def test_simulate_meshcat_serves_live_and_saves_its_recording(tmp_path, capsys):
+    # 0.5 s of the case study: the glue of the CLI, not the physics.
+    doc = yaml.safe_load(CASE_STUDY.read_text())
+    doc["simulator"]["time_limit"] = 0.5
+    scenario_file = tmp_path / "k93_half_second.yaml"
+    scenario_file.write_text(yaml.safe_dump(doc))
     out = tmp_path / "live"
     args = ["simulate", str(scenario_file), "--out", str(out), "--meshcat"]
     assert main(args + ["--replay", "--realtime-rate", "0"]) == 0
@@ -217,10 +240,11 @@ def _near_colour(image: np.ndarray, px, py, rgb, radius=6, tol=40) -> float:
 
 
 def test_replay_in_headless_chromium(short_run_dir, tmp_path):
-    """Open replay.html at slider times (`#t=`), wait for the recording to
-    load and seek, screenshot: the canvas is not blank, and the robot's mode
-    colour (tracking blue at 2.0 s, alarming red at 3.6 s) is where the log
-    puts the robot, the obstacle's colour where it puts the obstacle."""
+    """Open replay.html at a slider time (`#t=3.6`), wait for the recording to
+    load and seek, screenshot (one browser launch): the canvas is not blank,
+    the robot's alarming colour is where the log puts the robot at 3.6 s
+    (and not its tracking colour), nothing robot-coloured is left where it
+    was at 2.0 s, and the obstacle's colour is where the log puts it."""
     from pfs_drake.scenario import load_scenario
     from pfs_drake.sim.meshcat_view import OBSTACLE_COLOUR
 
@@ -233,35 +257,41 @@ def test_replay_in_headless_chromium(short_run_dir, tmp_path):
     )
     bounds = geometry.bounds()
     size = _window(bounds)
-    window = f"--window-size={size[0]},{size[1]}"
-    page = out / "replay.html"
-    # 1. Waiting for the scene: the page marks itself once the recording is
-    # loaded and paused at the requested time.
-    dom = _browser([window, "--dump-dom"], f"file://{page}#t=3.6")
-    assert dom.returncode == 0, dom.stderr[-2000:]
-    assert f'{replay.READY_ATTRIBUTE}="3.6"' in dom.stdout
-    # 2. Screenshots at two slider times.
-    for t_view, mode in ((2.0, 0), (3.6, 1)):
-        shot = tmp_path / f"replay_t{t_view:.2f}.png"
-        res = _browser([window, f"--screenshot={shot}"], f"file://{page}#t={t_view}")
-        assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
-        for folder in (out, SCREENSHOTS):
-            folder.mkdir(parents=True, exist_ok=True)
-            shutil.copy(shot, folder / shot.name)
-        image = np.asarray(Image.open(shot).convert("RGB"))
-        assert image.shape[:2] == (size[1], size[0])
-        # Not blank: a white page with one line has a grey-level variance of
-        # ~30; the drawn scene (path, bodies, legend) has > 300.
-        assert image.mean(axis=-1).var() > 150.0, t_view
-        k = int(np.searchsorted(col["t"], t_view + 1e-9) - 1)
-        assert int(col["mode"][k]) == mode
-        px, py = _pixel(bounds, size, col["x"][k], col["y"][k])
-        # The robot (0.52 m x 0.30 m, ~40 x 23 px here) in its mode's colour
-        # at the logged pose (within 6 px); the other mode's colour is not.
-        assert _near_colour(image, px, py, MODE_COLOURS[mode]) > 0.5, t_view
-        assert _near_colour(image, px, py, MODE_COLOURS[1 - mode]) < 0.05, t_view
-        ox, oy = _pixel(bounds, size, col["obs0_x"][k], col["obs0_y"][k])
-        assert _near_colour(image, ox, oy, OBSTACLE_COLOUR, radius=4) > 0.4, t_view
+    t_view = 3.6
+    shot = tmp_path / f"replay_t{t_view:.2f}.png"
+    res = _browser(
+        [f"--window-size={size[0]},{size[1]}", "--dump-dom", f"--screenshot={shot}"],
+        f"file://{out / 'replay.html'}#t={t_view}",
+    )
+    assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
+    # Waiting for the scene: the page marks itself once the recording is
+    # loaded and paused at the requested time (the DOM is dumped after it).
+    assert f'{replay.READY_ATTRIBUTE}="{t_view:g}"' in res.stdout
+    for folder in (out, SCREENSHOTS):
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copy(shot, folder / shot.name)
+    image = np.asarray(Image.open(shot).convert("RGB"))
+    assert image.shape[:2] == (size[1], size[0])
+    # Not blank: a white page with one line has a grey-level variance of
+    # ~30; the drawn scene (path, bodies, legend) has > 300.
+    assert image.mean(axis=-1).var() > 150.0
+
+    def at(t):
+        k = int(np.searchsorted(col["t"], t + 1e-9) - 1)
+        return k, _pixel(bounds, size, col["x"][k], col["y"][k])
+
+    k, (px, py) = at(t_view)
+    assert int(col["mode"][k]) == 1  # alarming from 3.28 s
+    # The robot (0.52 m x 0.30 m, ~40 x 23 px here) in the alarming colour
+    # at the logged pose (within 6 px); not in the tracking colour.
+    assert _near_colour(image, px, py, MODE_COLOURS[1]) > 0.5
+    assert _near_colour(image, px, py, MODE_COLOURS[0]) < 0.05
+    # Seeking moved it: at its pose of 2.0 s (1.2 m back) no robot colour.
+    _, (qx, qy) = at(2.0)
+    for mode in (0, 1):
+        assert _near_colour(image, qx, qy, MODE_COLOURS[mode]) < 0.05
+    ox, oy = _pixel(bounds, size, col["obs0_x"][k], col["obs0_y"][k])
+    assert _near_colour(image, ox, oy, OBSTACLE_COLOUR, radius=4) > 0.4
 
 
 # ----------------------------------------------------------------------------

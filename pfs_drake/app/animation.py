@@ -101,7 +101,8 @@ def write_fig7_gif(
     )
     ax_d.axhline(0.0, color="0.5", lw=0.6)
     finite = d[np.isfinite(d)]
-    top = min(float(finite.max()) if len(finite) else 1.0, 6.0)
+    # Capped at 2.5 m: the approach, not the start far away, is of interest.
+    top = min(float(finite.max()) if len(finite) else 1.0, 2.5)
     ax_d.set_ylim(min(-0.1, float(finite.min()) * 1.1 if len(finite) else 0.0), top)
     ax_d.set_ylabel("d [m]", fontsize=8)
     ax_d.legend(fontsize=6, loc="upper right")

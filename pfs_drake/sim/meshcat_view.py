@@ -405,7 +405,7 @@ def record_frames(
     meshcat: Meshcat, geometry: SceneGeometry, frames: list[SceneFrame], rate: float
 ) -> None:
     """Record `frames` into `meshcat`'s animation at `rate` [frames/s] and
-    publish it (the animation starts paused at t = 0... see `static_html`)."""
+    publish it (a page opening it plays it once)."""
     painter = MeshcatPainter(meshcat, geometry)
     painter.setup()
     meshcat.StartRecording(rate, False)
@@ -432,7 +432,12 @@ class PfsMeshcatVisualizer(LeafSystem):
     `obstacle_{j}_estimate` (the estimator's 8-vector) and
     `obstacle_{j}_status` (its first entry 0 until the first estimate), and
     `alarm` (the classifier's 6 values per obstacle, F_a first).
-    Publishes every `publish_period` [s] from t = 0, and at initialization.
+    Publishes every `publish_period` [s] from t = 0 (choose a whole number
+    of control periods, `publish_period()`, so that its events add no
+    integrator steps); initialization sets up the scene and starts the
+    recording. Drake publishes before a tick's discrete update, so the mode
+    shown at a controller tick is the previous tick's (the log's rows are
+    re-aligned; `frames_from_log` shows the tick's own).
     """
 
     def __init__(
