@@ -1,10 +1,11 @@
 """Seeing a run: the Meshcat replay (opened in headless Chromium), the live
 visualizer system, the s-t graph's occupancy (against shapely) and the GIF.
 
-The browser and CLI tests use the case study cut at 4 s (the alarm fires at
-3.28 s), so that a recording and two page loads take a few seconds; the s-t
-tests use the stored case-study logs of tests/reference/ (which
-test_reference_outputs.py proves the current code reproduces).
+The browser test opens the case study's replay.html (one `pfs-drake simulate
+--replay`, shared); the visualizer test runs the case study cut at 4 s (the
+alarm fires at 3.28 s) twice; the s-t tests use the stored case-study logs of
+tests/reference/ (which test_reference_outputs.py proves the current code
+reproduces).
 """
 
 from __future__ import annotations
@@ -56,17 +57,12 @@ def short_case(case_study):
 
 
 @pytest.fixture(scope="module")
-def short_run_dir(tmp_path_factory):
-    """`pfs-drake simulate --replay` of the cut case study (via the CLI)."""
-    folder = tmp_path_factory.mktemp("replay")
-    doc = yaml.safe_load(CASE_STUDY.read_text())
-    doc["simulator"]["time_limit"] = SHORT_T
-    scenario_file = folder / "k93_short.yaml"
-    scenario_file.write_text(yaml.safe_dump(doc))
-    out = folder / "run"
-    code = main(["simulate", str(scenario_file), "--out", str(out), "--replay"])
+def run_dir(tmp_path_factory):
+    """`pfs-drake simulate --replay` of the case study (via the CLI)."""
+    out = tmp_path_factory.mktemp("replay") / "run"
+    code = main(["simulate", str(CASE_STUDY), "--out", str(out), "--replay"])
     assert code == 0
-    return out, scenario_file
+    return out, CASE_STUDY
 
 
 def test_visualizer_in_the_diagram_leaves_the_log_identical(short_case):
@@ -129,8 +125,8 @@ def test_swept_polygon_is_the_hull_of_the_sweep():
         assert Polygon(dut.vertices).symmetric_difference(oracle).area < 1e-11
 
 
-def test_simulate_replay_writes_html_and_st_graph(short_run_dir):
-    out, _ = short_run_dir
+def test_simulate_replay_writes_html_and_st_graph(run_dir):
+    out, _ = run_dir
     html = (out / "replay.html").read_text()
     # Self-contained: meshcat's script inlined, no network reference.
     assert "MeshCat.Viewer" in html and 'src="http' not in html
@@ -140,9 +136,12 @@ def test_simulate_replay_writes_html_and_st_graph(short_run_dir):
 
 
 def test_simulate_meshcat_serves_live_and_saves_its_recording(tmp_path, capsys):
-    # 0.5 s of the case study: the glue of the CLI, not the physics.
+    # 0.5 s of the case study: the glue of the CLI, not the physics (the
+    # time-optimal plan: a nominal final time after the time limit is an
+    # error).
     doc = yaml.safe_load(CASE_STUDY.read_text())
     doc["simulator"]["time_limit"] = 0.5
+    doc["plan"]["nominal_final_time"] = None
     scenario_file = tmp_path / "k93_half_second.yaml"
     scenario_file.write_text(yaml.safe_dump(doc))
     out = tmp_path / "live"
@@ -155,8 +154,10 @@ def test_simulate_meshcat_serves_live_and_saves_its_recording(tmp_path, capsys):
     assert "MeshCat.Viewer" in html and replay.READY_ATTRIBUTE in html
 
 
-def test_replay_command_needs_scenario_yaml(short_run_dir, capsys):
-    out, scenario_file = short_run_dir
+def test_replay_command_needs_scenario_yaml(run_dir, tmp_path, capsys):
+    source, scenario_file = run_dir
+    out = tmp_path / "run"  # a copy: the shared folder stays as simulate wrote it
+    shutil.copytree(source, out)
     target = out / "scenario.yaml"
     saved = target.read_bytes() if target.exists() else scenario_file.read_bytes()
     target.unlink(missing_ok=True)
@@ -239,7 +240,7 @@ def _near_colour(image: np.ndarray, px, py, rgb, radius=6, tol=40) -> float:
     return float(close.mean())
 
 
-def test_replay_in_headless_chromium(short_run_dir, tmp_path):
+def test_replay_in_headless_chromium(run_dir, tmp_path):
     """Open replay.html at a slider time (`#t=3.6`), wait for the recording to
     load and seek, screenshot (one browser launch): the canvas is not blank,
     the robot's alarming colour is where the log puts the robot at 3.6 s
@@ -248,7 +249,7 @@ def test_replay_in_headless_chromium(short_run_dir, tmp_path):
     from pfs_drake.scenario import load_scenario
     from pfs_drake.sim.meshcat_view import OBSTACLE_COLOUR
 
-    out, scenario_file = short_run_dir
+    out, scenario_file = run_dir
     scenario = load_scenario(str(scenario_file))
     columns, rows = replay.read_log(str(out / "log.csv"))
     col = {name: rows[:, i] for i, name in enumerate(columns)}
@@ -385,11 +386,11 @@ def test_st_graph_pfs_run_passes_in_front(geometry_k93):
     assert s_run[k] > data.s[s_occ[t_occ == k]].max()  # in front
 
 
-def test_animation_gif(short_run_dir, tmp_path):
+def test_animation_gif(run_dir, tmp_path):
     from pfs_drake.app.animation import GIF_FPS, write_fig7_gif
     from pfs_drake.scenario import load_scenario
 
-    out, scenario_file = short_run_dir
+    out, scenario_file = run_dir
     scenario = load_scenario(str(scenario_file))
     columns, rows = replay.read_log(str(out / "log.csv"))
     cut = rows[rows[:, 0] <= 0.5]
