@@ -203,7 +203,7 @@ def test_retime_resumes_plan_from_current_position(case_study):
     plan = offline.nominal
     gains = PfsGains(K_p=80.0, resume="retime")
     dut = PfsController(offline.path, offline.robot, gains, 1, plan=plan)
-    alarming = ControllerState([0, ALARMING, 0, 0, 0, 0, 4.9, 0.0])
+    alarming = ControllerState([0, ALARMING, 0, 0, 0, 0, 4.9, 0.0, 0, 0, 0])
     t, s, v = 5.0, 8.5, 2.0  # ahead of the plan: t_nom(8.5 m) > 5 s
     x = dut.compute(
         t,

@@ -9,7 +9,7 @@ from test_scenario import CASE_STUDY, OBSTACLE_FOOTPRINT, _case_study_with
 from pfs_drake.app.cli import main
 from pfs_drake.control.wheels import contact_velocities, wheel_kinematics
 from pfs_drake.scenario import ObstacleConfig
-from pfs_drake.sim.diagram import MakePfsDiagram
+from pfs_drake.sim.diagram import DiagramOptions, MakePfsDiagram
 from pfs_drake.sim.simulate import SKID_TOLERANCE, log_columns, simulate
 
 
@@ -45,10 +45,42 @@ def test_diagram_builds_with_named_systems(case, num_obstacles):
         "wheel_kinematics",
     ] + [f"estimator_{j}" for j in range(num_obstacles)]:
         assert name in names
-    assert handles.controller.num_obstacles == num_obstacles
-    for port in ["state", "u", "mode", "true_distance"]:
+    assert diagram.GetSubsystemByName("pfs_controller").num_obstacles == num_obstacles
+    assert len(handles.obstacle_polygons) == num_obstacles
+    for port in ["state", "u", "mode", "true_distance", "tick", "pose", "alarm"]:
         assert diagram.HasOutputPort(port)
+    for j in range(num_obstacles):
+        assert diagram.HasOutputPort(f"estimate_{j}")
+    # The loggers are simulate's: the PFS diagram holds none.
+    assert not any(n.startswith("log_") for n in names)
     assert "pfs_controller" in diagram.GetGraphvizString(max_depth=1)
+
+
+def test_verification_variant_of_the_diagram(case):
+    # DiagramOptions: true obstacle states, no saturation, a forced mode, no
+    # wheels: the same named systems minus the sensor chain, saturation and
+    # wheels; the plant is fed the controller's u_cmd.
+    scenario, offline = case
+    options = DiagramOptions(
+        true_obstacles=True,
+        saturation=False,
+        forced_mode="alarming",
+        wheels=False,
+        initial_state=(1.0, 0.5),
+    )
+    diagram, _ = MakePfsDiagram(scenario, offline=offline, options=options)
+    names = {s.get_name() for s in diagram.GetSystems()}
+    assert {"obstacle_state_0", "pfs_controller", "alarm_classifier"} <= names
+    assert not names & {"saturation", "estimator_0", "sensor_0", "wheel_allocation"}
+    assert diagram.GetSubsystemByName("pfs_controller").forced_mode == "alarming"
+    context = diagram.CreateDefaultContext()
+    plant = diagram.GetSubsystemByName("path_dynamics")
+    x = plant.GetMyContextFromRoot(context).get_continuous_state_vector()
+    assert x.CopyToVector().tolist() == [1.0, 0.5]
+    with pytest.raises(ValueError, match="forced_mode"):
+        MakePfsDiagram(
+            scenario, offline=offline, options=DiagramOptions(forced_mode="x")
+        )
 
 
 @pytest.fixture(scope="module")

@@ -23,9 +23,13 @@ from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.prediction.classifier import ALARM_SIZE, ObstacleAlarm
 
+# The held tick: its outputs, the sample (s, v, t) that stamps it, the plan's
+# time shift and the nominal the law used (the input, or the retimed plan).
 ControllerState = namedview(
-    "ControllerState", ["u_cmd", "mode", "V", "Vdot", "s", "v", "t", "tau"]
+    "ControllerState",
+    ["u_cmd", "mode", "V", "Vdot", "s", "v", "t", "tau", "s_n", "v_n", "vdot_n"],
 )
+FORCED_MODES = (None, "tracking", "alarming")
 NominalInput = namedview("NominalInput", ["s_n", "v_n", "vdot_n"])
 
 
@@ -61,6 +65,11 @@ class PfsController(LeafSystem):
             the applied input is constant between ticks).
         time_shift: [tau] (s), the plan's time shift (non-zero only with
             `resume="retime"` after an alarm).
+        tick: the whole tick, stamped by its sample time t: the
+            `ControllerState` fields, then the alarm rows the law used
+            (`ObstacleAlarm` layout, F_a as the law read it: 1 or 0 for every
+            obstacle in a forced mode). One logger of this port gives
+            everything a tick computed, aligned by `sim.logs.align_by_stamp`.
 
     Args:
         path, robot: the path and robot (for M, a, m g z').
@@ -70,6 +79,9 @@ class PfsController(LeafSystem):
         period: control period [s].
         plan: the nominal plan (a `NominalPlan`); required with
             `gains.resume == "retime"`, which evaluates it at shifted times.
+        forced_mode: None (the PFS switching rule), or "tracking" / "alarming"
+            to apply that law at every tick, the latter with every obstacle
+            alarming (the Lyapunov checks' runs of one law).
     """
 
     def __init__(
@@ -80,8 +92,14 @@ class PfsController(LeafSystem):
         num_obstacles: int,
         period: float = 0.01,
         plan=None,
+        forced_mode: str | None = None,
     ):
         super().__init__()
+        if forced_mode not in FORCED_MODES:
+            raise ValueError(
+                f"forced_mode must be one of {FORCED_MODES}, got {forced_mode!r}"
+            )
+        self.forced_mode = forced_mode
         if not np.isfinite(period) or period <= 0:
             raise ValueError(f"controller.period must be positive, got {period}")
         if num_obstacles < 0:
@@ -103,6 +121,7 @@ class PfsController(LeafSystem):
             "obstacles", ALARM_SIZE * num_obstacles
         )
         self._xd = self.DeclareDiscreteState(len(ControllerState.get_fields()))
+        self._rows = self.DeclareDiscreteState(ALARM_SIZE * num_obstacles)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
@@ -120,6 +139,30 @@ class PfsController(LeafSystem):
                 self._make_output(fields),
                 prerequisites_of_calc={self.xd_ticket()},
             )
+        self.DeclareVectorOutputPort(
+            "tick",
+            len(ControllerState.get_fields()) + ALARM_SIZE * num_obstacles,
+            self.CalcTick,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    def CalcTick(self, context, output: BasicVector):
+        output.SetFromVector(
+            np.concatenate(
+                [
+                    context.get_discrete_state(self._xd).get_value(),
+                    context.get_discrete_state(self._rows).get_value(),
+                ]
+            )
+        )
+
+    def used_rows(self, obstacles) -> np.ndarray:
+        """The alarm rows (n, 6) as the law reads them: F_a forced to 1 (or 0)
+        for every obstacle in a forced mode."""
+        rows = np.array(obstacles, float).reshape(self.num_obstacles, ALARM_SIZE)
+        if self.forced_mode is not None:
+            rows[:, 0] = 1.0 if self.forced_mode == "alarming" else 0.0
+        return rows
 
     def _make_output(self, fields):
         def calc(context, output: BasicVector):
@@ -144,14 +187,11 @@ class PfsController(LeafSystem):
         tau = 0.0 if previous is None else float(previous.tau)
         nom = NominalInput(np.asarray(nominal, float))
         M, a, gz = (float(x) for x in path_coefficients(self._path, self._robot, s))
-        alarms = [
-            ObstacleAlarm(
-                np.asarray(obstacles[ALARM_SIZE * j : ALARM_SIZE * (j + 1)], float)
-            )
-            for j in range(self.num_obstacles)
-        ]
+        alarms = [ObstacleAlarm(row) for row in self.used_rows(obstacles)]
         active = [o for o in alarms if o.F_a > 0.5]
-        if self.gains.mode == "pfs" and active:
+        if self.forced_mode == "alarming" or (
+            self.forced_mode is None and self.gains.mode == "pfs" and active
+        ):
             u, V, Vdot, *_ = laws.alarming_law(
                 M,
                 a,
@@ -184,7 +224,9 @@ class PfsController(LeafSystem):
                 M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, self.gains
             )
             mode = TRACKING
-        return ControllerState([float(u), mode, float(V), float(Vdot), s, v, t, tau])
+        return ControllerState(
+            [float(u), mode, float(V), float(Vdot), s, v, t, tau, *nom[:]]
+        )
 
     def Update(self, context, discrete_state):
         previous = ControllerState(context.get_discrete_state(self._xd).get_value())
@@ -196,3 +238,7 @@ class PfsController(LeafSystem):
             previous=previous,
         )
         discrete_state.get_mutable_vector(self._xd).SetFromVector(x[:])
+        if self.num_obstacles:
+            discrete_state.get_mutable_vector(self._rows).SetFromVector(
+                self.used_rows(self._obstacles.Eval(context)).reshape(-1)
+            )

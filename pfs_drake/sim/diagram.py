@@ -18,8 +18,8 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import TrajectorySource
 
 from pfs_drake.control.allocation import WheelAllocation
 from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
@@ -32,10 +32,8 @@ from pfs_drake.estimation.estimator import (
     ObstacleEstimator,
 )
 from pfs_drake.model.dynamics import PathDynamics
-from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.offline.plan import OfflinePlan, plan_offline
 from pfs_drake.prediction.classifier import AlarmClassifier
-from pfs_drake.prediction.distance import polygon_distance
 from pfs_drake.scenario import (
     Scenario,
     allocation_period,
@@ -45,69 +43,58 @@ from pfs_drake.scenario import (
     build_obstacle_polygon,
     build_sensor_params,
 )
+from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
 
 
-class CollisionMonitor(LeafSystem):
-    """Ground truth: the true robot-obstacle distances from true poses.
+@dataclass(frozen=True)
+class DiagramOptions:
+    """Variants of the PFS diagram (the defaults build the scenario's diagram).
 
-    Input ports: `robot_pose` [x, y, theta] and `obstacle_{j}_pose` [x, y, yaw].
-    Output port `distance`: [d_min, d_0, ..., d_{n-1}] signed distances [m]
-    (negative: penetration depth, i.e. a collision).
+    The Lyapunov checks run one law on this same diagram with:
+        true_obstacles: the alarm classifier reads each obstacle's true state
+            (`ObstacleTruth`) instead of the estimator's (no sensor, no
+            estimator, no obstacle status).
+        saturation: False feeds the controller's u_cmd to the plant (no band
+            saturation; the exported `u` is then u_cmd).
+        forced_mode: None (the PFS rule), "tracking" or "alarming" (that law at
+            every tick, every obstacle alarming; `PfsController.forced_mode`).
+        wheels: False leaves out the wheel allocation and kinematics (logged
+            only; the allocation's ticks would also end integrator steps).
+        initial_state: (s0 [m], v0 [m/s]) of the path dynamics; None: (0, the
+            plan's start speed).
+        horizon: the time [s] the trajectory sources must cover; None: the
+            scenario's time limit + 1 s.
     """
 
-    def __init__(
-        self, robot_footprint: ConvexPolygon, obstacle_footprints: list[ConvexPolygon]
-    ):
-        super().__init__()
-        self._robot, self._obstacles = robot_footprint, list(obstacle_footprints)
-        self._pose = self.DeclareVectorInputPort("robot_pose", 3)
-        self._obstacle_poses = [
-            self.DeclareVectorInputPort(f"obstacle_{j}_pose", 3)
-            for j in range(len(self._obstacles))
-        ]
-        self.DeclareVectorOutputPort(
-            "distance", 1 + len(self._obstacles), self.CalcDistance
-        )
-
-    def CalcDistance(self, context, output: BasicVector):
-        x, y, theta = self._pose.Eval(context)
-        robot = self._robot.posed(float(theta), [x, y])
-        d = []
-        for polygon, port in zip(self._obstacles, self._obstacle_poses):
-            ox, oy, yaw = port.Eval(context)
-            d.append(
-                polygon_distance(
-                    robot, polygon.posed(float(yaw), [ox, oy])
-                ).signed_distance
-            )
-        output.SetFromVector([min(d) if d else np.inf] + d)
+    true_obstacles: bool = False
+    saturation: bool = True
+    forced_mode: str | None = None
+    wheels: bool = True
+    initial_state: tuple | None = None
+    horizon: float | None = None
 
 
 @dataclass
 class PfsHandles:
-    """Named pieces of the built diagram, for simulation and logging."""
+    """What the built diagram was made of (its systems are found by name:
+    `diagram.GetSubsystemByName("path_dynamics")`, ...; its ports by name:
+    `diagram.GetOutputPort("tick")`, see `MakePfsDiagram`)."""
 
     offline: OfflinePlan
-    plant: PathDynamics
-    controller: PfsController
-    saturation: BandSaturation
-    alarm: AlarmClassifier
-    estimators: list
-    sensors: list  # measurement output ports (for seeding)
-    truths: list  # true obstacle pose sources
     motions: list
     obstacle_polygons: list
-    monitor: CollisionMonitor
-    loggers: dict
     t_end: float
-    kinematics: WheelKinematics | None = None
-    allocation: WheelAllocation | None = None  # None with allocation_formulation "none"
+    options: DiagramOptions
+    sensors: list  # measurement output ports (for seeding); [] with true obstacles
     visualizer: LeafSystem | None = None  # PfsMeshcatVisualizer, only when asked
 
 
 def _pfs_controller(mode: str, resume: str | None = None):
     def make(
-        scenario: Scenario, offline: OfflinePlan, num_obstacles: int
+        scenario: Scenario,
+        offline: OfflinePlan,
+        num_obstacles: int,
+        forced_mode: str | None = None,
     ) -> LeafSystem:
         gains = build_gains(scenario.controller, mode=mode)
         if resume is not None:
@@ -119,6 +106,7 @@ def _pfs_controller(mode: str, resume: str | None = None):
             num_obstacles,
             period=scenario.controller.period,
             plan=offline.nominal,
+            forced_mode=forced_mode,
         )
 
     return make
@@ -167,10 +155,21 @@ CONTROLLERS = {
 }
 
 
+ALLOCATION_OUTPUTS = (
+    "wheel_u",
+    "wheel_F",
+    "margin",
+    "margin_min",
+    "status",
+    "sample_time",
+)
+
+
 def MakePfsDiagram(
     scenario: Scenario,
     controller: str = "pfs",
     offline: OfflinePlan | None = None,
+    options: DiagramOptions = DiagramOptions(),
     meshcat=None,
     meshcat_period: float = 0.04,
 ):
@@ -182,11 +181,21 @@ def MakePfsDiagram(
             or "nominal" (tracking law only, alarms ignored: the paper's
             baseline), and the others registered there.
         offline: a precomputed off-line plan (else planned here).
+        options: `DiagramOptions` (the verification's variants).
         meshcat: a pydrake `Meshcat`: adds a `PfsMeshcatVisualizer` that
             draws (and records) the run every `meshcat_period` [s]. None (the
-            default) builds the diagram without it.
+            default) builds the diagram without it (estimated obstacles only).
     Returns:
-        (diagram, PfsHandles).
+        (diagram, PfsHandles). Subsystems are named (`path_dynamics`,
+        `nominal_plan`, `alarm_classifier`, `pfs_controller`, `saturation`,
+        `collision_monitor`, `obstacle_truth_{j}`, `sensor_{j}`,
+        `estimator_{j}` or `obstacle_state_{j}`, `wheel_kinematics`,
+        `wheel_allocation`) and every output the logs need is exported by
+        name: `state`, `pose`, `nominal`, `tick` (the controller's stamped
+        tick), `u_cmd`, `u`, `mode`, `alarm`, `true_distance`, `truth_{j}`,
+        `estimate_{j}` (estimated obstacles), `limits` and `saturated` (with
+        saturation), `wheel_spin`, `wheel_steer` and `allocation_{name}` (with
+        wheels). `simulate` adds the loggers.
     """
     if controller not in CONTROLLERS:
         raise ValueError(
@@ -194,13 +203,18 @@ def MakePfsDiagram(
         )
     offline = offline or plan_offline(scenario)
     cfg = scenario.controller
-    t_end = scenario.simulator.time_limit + 1.0
+    t_end = (
+        scenario.simulator.time_limit + 1.0
+        if options.horizon is None
+        else options.horizon
+    )
     period = cfg.period
     builder = DiagramBuilder()
     path, robot = offline.path, offline.robot
+    s0, v0 = options.initial_state or (0.0, scenario.plan.v_start)
 
     plant = builder.AddNamedSystem(
-        "path_dynamics", PathDynamics(path, robot, s0=0.0, v0=scenario.plan.v_start)
+        "path_dynamics", PathDynamics(path, robot, s0=s0, v0=v0)
     )
     t_hold = max(t_end, offline.nominal.final_time + 1.0)
     nominal = builder.AddNamedSystem(
@@ -210,7 +224,14 @@ def MakePfsDiagram(
         ),
     )
 
-    polygons, motions, estimators, sensors, truths = [], [], [], [], []
+    polygons, motions, obstacle_states, statuses, sensors, truths = (
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+    )
     sensor_params = build_sensor_params(scenario.sensor)
     est_params = EstimatorParams(
         rate_hz=scenario.sensor.rate_hz,
@@ -222,13 +243,22 @@ def MakePfsDiagram(
         motion = build_obstacle_motion(o)
         polygons.append(build_obstacle_polygon(o, f"obstacles[{j}]"))
         motions.append(motion)
-        port = AddObstacleSensor(
-            builder, motion, sensor_params, f"sensor_{j}", t_end=t_end
-        )
-        sensors.append(port)
-        est = builder.AddNamedSystem(f"estimator_{j}", ObstacleEstimator(est_params))
-        builder.Connect(port, est.GetInputPort("measurement"))
-        estimators.append(est)
+        if options.true_obstacles:
+            state = builder.AddNamedSystem(
+                f"obstacle_state_{j}", ObstacleTruth(motion)
+            ).GetOutputPort("state")
+        else:
+            port = AddObstacleSensor(
+                builder, motion, sensor_params, f"sensor_{j}", t_end=t_end
+            )
+            sensors.append(port)
+            est = builder.AddNamedSystem(
+                f"estimator_{j}", ObstacleEstimator(est_params)
+            )
+            builder.Connect(port, est.GetInputPort("measurement"))
+            state = est.GetOutputPort("estimate")
+            statuses.append(est.GetOutputPort("status"))
+        obstacle_states.append(state)
         truths.append(
             builder.AddNamedSystem(
                 f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
@@ -242,21 +272,44 @@ def MakePfsDiagram(
             robot.footprint_polygon,
             polygons,
             build_alarm_params(cfg),
-            use_status=True,
+            use_status=not options.true_obstacles,
         ),
     )
-    ctrl = builder.AddNamedSystem(
-        "pfs_controller", CONTROLLERS[controller](scenario, offline, len(polygons))
+    factory = CONTROLLERS[controller]
+    if options.forced_mode is None:
+        law = factory(scenario, offline, len(polygons))
+    else:
+        try:
+            law = factory(
+                scenario, offline, len(polygons), forced_mode=options.forced_mode
+            )
+        except TypeError:
+            raise ValueError(f"controller {controller!r} has no forced mode") from None
+    ctrl = builder.AddNamedSystem("pfs_controller", law)
+    if options.saturation:
+        limits = BandLimits(
+            path, robot, offline.band, mode=cfg.saturation, margin=cfg.saturation_margin
+        )
+        sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
+        builder.Connect(ctrl.GetOutputPort("u_cmd"), sat.GetInputPort("u_cmd"))
+        builder.Connect(ctrl.GetOutputPort("sampled_state"), sat.GetInputPort("state"))
+        u = sat.GetOutputPort("u")
+        builder.ExportOutput(sat.GetOutputPort("limits"), "limits")
+        builder.ExportOutput(sat.GetOutputPort("saturated"), "saturated")
+    else:
+        u = ctrl.GetOutputPort("u_cmd")
+    builder.Connect(u, plant.GetInputPort("u"))
+    monitor = builder.AddNamedSystem(
+        "collision_monitor", CollisionMonitor(robot.footprint_polygon, polygons)
     )
-    limits = BandLimits(
-        path, robot, offline.band, mode=cfg.saturation, margin=cfg.saturation_margin
-    )
-    sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
-    kinematics = builder.AddNamedSystem(
-        "wheel_kinematics", WheelKinematics(path, robot)
-    )
-    allocation = None
-    if cfg.allocation_formulation != "none":
+    if options.wheels:
+        kinematics = builder.AddNamedSystem(
+            "wheel_kinematics", WheelKinematics(path, robot)
+        )
+        builder.Connect(plant.GetOutputPort("state"), kinematics.GetInputPort("state"))
+        builder.ExportOutput(kinematics.GetOutputPort("spin"), "wheel_spin")
+        builder.ExportOutput(kinematics.GetOutputPort("steer"), "wheel_steer")
+    if options.wheels and cfg.allocation_formulation != "none":
         # Fed by the saturated u and the controller's sampled state [s, v, t]
         # it was computed from (a consistent pair, and its time stamp). It
         # ticks half a control period after the controller, as a downstream
@@ -284,37 +337,32 @@ def MakePfsDiagram(
                 on_failure="report",
             ),
         )
-    monitor = builder.AddNamedSystem(
-        "collision_monitor", CollisionMonitor(robot.footprint_polygon, polygons)
-    )
-
-    builder.Connect(plant.GetOutputPort("state"), alarm.GetInputPort("state"))
-    for j, est in enumerate(estimators):
-        builder.Connect(
-            est.GetOutputPort("estimate"), alarm.GetInputPort(f"obstacle_{j}")
-        )
-        builder.Connect(
-            est.GetOutputPort("status"), alarm.GetInputPort(f"obstacle_{j}_status")
-        )
-        builder.Connect(
-            truths[j].get_output_port(), monitor.GetInputPort(f"obstacle_{j}_pose")
-        )
-    builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
-    builder.Connect(nominal.get_output_port(), ctrl.GetInputPort("nominal"))
-    builder.Connect(alarm.GetOutputPort("obstacles"), ctrl.GetInputPort("obstacles"))
-    builder.Connect(ctrl.GetOutputPort("u_cmd"), sat.GetInputPort("u_cmd"))
-    builder.Connect(ctrl.GetOutputPort("sampled_state"), sat.GetInputPort("state"))
-    builder.Connect(sat.GetOutputPort("u"), plant.GetInputPort("u"))
-    builder.Connect(plant.GetOutputPort("pose"), monitor.GetInputPort("robot_pose"))
-    builder.Connect(plant.GetOutputPort("state"), kinematics.GetInputPort("state"))
-    if allocation is not None:
-        builder.Connect(sat.GetOutputPort("u"), allocation.GetInputPort("u"))
+        builder.Connect(u, allocation.GetInputPort("u"))
         builder.Connect(
             ctrl.GetOutputPort("sampled_state"), allocation.GetInputPort("state")
         )
+        for name in ALLOCATION_OUTPUTS:
+            builder.ExportOutput(allocation.GetOutputPort(name), f"allocation_{name}")
+
+    builder.Connect(plant.GetOutputPort("state"), alarm.GetInputPort("state"))
+    for j, state in enumerate(obstacle_states):
+        builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
+        if statuses:
+            builder.Connect(statuses[j], alarm.GetInputPort(f"obstacle_{j}_status"))
+            builder.ExportOutput(state, f"estimate_{j}")
+        builder.Connect(
+            truths[j].get_output_port(), monitor.GetInputPort(f"obstacle_{j}_pose")
+        )
+        builder.ExportOutput(truths[j].get_output_port(), f"truth_{j}")
+    builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
+    builder.Connect(nominal.get_output_port(), ctrl.GetInputPort("nominal"))
+    builder.Connect(alarm.GetOutputPort("obstacles"), ctrl.GetInputPort("obstacles"))
+    builder.Connect(plant.GetOutputPort("pose"), monitor.GetInputPort("robot_pose"))
 
     visualizer = None
     if meshcat is not None:
+        if options.true_obstacles:
+            raise ValueError("meshcat: the visualizer needs estimated obstacles")
         visualizer = _add_visualizer(
             builder,
             meshcat,
@@ -326,71 +374,24 @@ def MakePfsDiagram(
             plant,
             ctrl,
             alarm,
-            estimators,
+            obstacle_states,
+            statuses,
             truths,
         )
 
     builder.ExportOutput(plant.GetOutputPort("state"), "state")
-    builder.ExportOutput(sat.GetOutputPort("u"), "u")
-    builder.ExportOutput(ctrl.GetOutputPort("mode"), "mode")
+    builder.ExportOutput(plant.GetOutputPort("pose"), "pose")
+    builder.ExportOutput(nominal.get_output_port(), "nominal")
+    builder.ExportOutput(u, "u")
+    for name in ("tick", "u_cmd", "mode", "lyapunov", "sampled_state", "time_shift"):
+        builder.ExportOutput(ctrl.GetOutputPort(name), name)
+    builder.ExportOutput(alarm.GetOutputPort("obstacles"), "alarm")
     builder.ExportOutput(monitor.GetOutputPort("distance"), "true_distance")
-
-    loggers = {}
-
-    def log(name, port):
-        loggers[name] = LogVectorOutput(
-            src=port, builder=builder, publish_period=period
-        )
-        loggers[name].set_name(f"log_{name}")
-
-    log("state", plant.GetOutputPort("state"))
-    log("pose", plant.GetOutputPort("pose"))
-    log("nominal", nominal.get_output_port())
-    log("sampled_state", ctrl.GetOutputPort("sampled_state"))
-    log("u_cmd", ctrl.GetOutputPort("u_cmd"))
-    log("time_shift", ctrl.GetOutputPort("time_shift"))
-    log("mode", ctrl.GetOutputPort("mode"))
-    log("lyapunov", ctrl.GetOutputPort("lyapunov"))
-    log("u", sat.GetOutputPort("u"))
-    log("limits", sat.GetOutputPort("limits"))
-    log("saturated", sat.GetOutputPort("saturated"))
-    log("alarm", alarm.GetOutputPort("obstacles"))
-    log("true_distance", monitor.GetOutputPort("distance"))
-    for j in range(len(polygons)):
-        log(f"truth_{j}", truths[j].get_output_port())
-        log(f"estimate_{j}", estimators[j].GetOutputPort("estimate"))
-    log("wheel_spin", kinematics.GetOutputPort("spin"))
-    log("wheel_steer", kinematics.GetOutputPort("steer"))
-    if allocation is not None:
-        for name in (
-            "wheel_u",
-            "wheel_F",
-            "margin",
-            "margin_min",
-            "status",
-            "sample_time",
-        ):
-            log(f"allocation_{name}", allocation.GetOutputPort(name))
 
     diagram = builder.Build()
     diagram.set_name(f"pfs_{controller}")
     return diagram, PfsHandles(
-        offline,
-        plant,
-        ctrl,
-        sat,
-        alarm,
-        estimators,
-        sensors,
-        truths,
-        motions,
-        polygons,
-        monitor,
-        loggers,
-        t_end,
-        kinematics=kinematics,
-        allocation=allocation,
-        visualizer=visualizer,
+        offline, motions, polygons, t_end, options, sensors, visualizer
     )
 
 
@@ -405,10 +406,12 @@ def _add_visualizer(
     plant,
     ctrl,
     alarm,
-    estimators,
+    estimates,
+    statuses,
     truths,
 ):
-    """A `PfsMeshcatVisualizer` fed by the diagram's true and estimated state."""
+    """A `PfsMeshcatVisualizer` fed by the diagram's true and estimated state
+    (`estimates`, `statuses`: the estimators' output ports)."""
     from pfs_drake.sim.meshcat_view import PfsMeshcatVisualizer, SceneGeometry
 
     # The view must show the obstacles while the nominal plan runs.
@@ -429,14 +432,10 @@ def _add_visualizer(
     builder.Connect(plant.GetOutputPort("pose"), vis.GetInputPort("robot_pose"))
     builder.Connect(ctrl.GetOutputPort("mode"), vis.GetInputPort("mode"))
     builder.Connect(alarm.GetOutputPort("obstacles"), vis.GetInputPort("alarm"))
-    for j, est in enumerate(estimators):
+    for j, (estimate, status) in enumerate(zip(estimates, statuses)):
         builder.Connect(
             truths[j].get_output_port(), vis.GetInputPort(f"obstacle_{j}_pose")
         )
-        builder.Connect(
-            est.GetOutputPort("estimate"), vis.GetInputPort(f"obstacle_{j}_estimate")
-        )
-        builder.Connect(
-            est.GetOutputPort("status"), vis.GetInputPort(f"obstacle_{j}_status")
-        )
+        builder.Connect(estimate, vis.GetInputPort(f"obstacle_{j}_estimate"))
+        builder.Connect(status, vis.GetInputPort(f"obstacle_{j}_status"))
     return vis

@@ -31,13 +31,22 @@ from pydrake.systems.analysis import (
     ResetIntegratorFromFlags,
     Simulator,
 )
-from pydrake.systems.framework import EventStatus
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 
+from pfs_drake.control.controller import ControllerState
 from pfs_drake.estimation.estimator import SeedObstacleSensor
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import summarize as summarize_alarms
 from pfs_drake.scenario import Scenario
-from pfs_drake.sim.diagram import MakePfsDiagram, PfsHandles
+from pfs_drake.sim.diagram import (
+    ALLOCATION_OUTPUTS,
+    DiagramOptions,
+    MakePfsDiagram,
+    PfsHandles,
+)
+from pfs_drake.sim.logs import align_by_stamp
+from pfs_drake.sim.monitors import ArrivalMonitor
 
 BASE_COLUMNS = [
     "t",
@@ -101,40 +110,54 @@ def log_columns(num_obstacles: int, num_wheels: int = 4) -> list[str]:
 
 
 @dataclass
-class SimulationResult:
-    """What one simulation produced.
+class DiagramRun:
+    """One simulation of a PFS diagram with its loggers.
 
     Attributes:
-        log: (n_ticks, n_columns) array, columns `columns`, one row per tick.
-        columns: the column names.
-        summary: scalar results (see `summarize`).
-        diagram: the simulated Drake diagram (for its Graphviz).
-        handles: the diagram's named pieces.
-        simulator: the Drake `Simulator` after the run; its context holds the
-            loggers (`handles.loggers[name].FindLog(simulator.get_context())`).
+        diagram: the simulated diagram: the PFS diagram (subsystem "pfs") and
+            one logger per exported output of it (subsystem "log_<port>").
+        pfs: the PFS diagram itself (`MakePfsDiagram`).
+        handles: what it was built from.
+        simulator: the Drake `Simulator` after the run.
+        arrived: whether the arrival monitor stopped it.
+        wall: wall-clock time of the run [s].
     """
 
-    log: np.ndarray
-    columns: list
-    summary: dict
     diagram: object
+    pfs: object
     handles: PfsHandles
-    simulator: object = None
+    simulator: object
+    arrived: bool
+    wall: float
 
-    def column(self, name: str) -> np.ndarray:
-        """One log column by name."""
-        return self.log[:, self.columns.index(name)]
+    def log(self, name: str):
+        """(sample times [s], data (size, n)) of the logger of output `name`."""
+        found = self.diagram.GetSubsystemByName(f"log_{name}").FindLog(
+            self.simulator.get_context()
+        )
+        return found.sample_times(), found.data()
+
+    def has_log(self, name: str) -> bool:
+        return self.diagram.HasSubsystemNamed(f"log_{name}")
 
 
-def simulate(
+def run_diagram(
     scenario: Scenario,
     controller: str = "pfs",
     offline: OfflinePlan | None = None,
+    options: DiagramOptions = DiagramOptions(),
+    *,
+    t0: float = 0.0,
+    t_end: float | None = None,
+    stop_at_goal: bool = True,
     meshcat=None,
     meshcat_period: float = 0.04,
     realtime_rate: float = 0.0,
-) -> SimulationResult:
-    """Run the scenario's diagram; see the module docstring.
+) -> DiagramRun:
+    """Build `MakePfsDiagram(scenario, controller, offline, options)`, log every
+    exported output at the control period, seed the sensors, and simulate from
+    time t0 [s] to t_end [s] (None: the scenario's time limit), stopping at
+    the goal (the scenario's arrival tolerances) if `stop_at_goal`.
 
     With a `meshcat` (pydrake `Meshcat`) the diagram also holds a
     `PfsMeshcatVisualizer` publishing every `meshcat_period` [s]; its
@@ -149,13 +172,24 @@ def simulate(
             f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
             f"got {sim_cfg.integrator!r}"
         )
-    diagram, h = MakePfsDiagram(
+    pfs, h = MakePfsDiagram(
         scenario,
         controller=controller,
         offline=offline,
+        options=options,
         meshcat=meshcat,
         meshcat_period=meshcat_period,
     )
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("pfs", pfs)
+    for i in range(pfs.num_output_ports()):
+        port = pfs.get_output_port(i)
+        logger = LogVectorOutput(
+            src=port, builder=builder, publish_period=scenario.controller.period
+        )
+        logger.set_name(f"log_{port.get_name()}")
+    diagram = builder.Build()
+    diagram.set_name(pfs.get_name())
     simulator = Simulator(diagram)
     if realtime_rate > 0:
         simulator.set_target_realtime_rate(realtime_rate)
@@ -163,62 +197,121 @@ def simulate(
     # Error-controlled schemes use the accuracy; fixed-step ones ignore it.
     simulator.get_mutable_integrator().set_target_accuracy(sim_cfg.accuracy)
     context = simulator.get_mutable_context()
+    context.SetTime(t0)
     for port in h.sensors:
         SeedObstacleSensor(port, context, scenario.sensor.seed)
-    s_f = h.offline.path.length
-    arrived = {"value": False}
 
-    def monitor(root_context):
-        x = h.plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
-        if (
-            abs(x.GetAtIndex(0) - s_f) <= sim_cfg.arrival_tolerance_s
-            and abs(x.GetAtIndex(1)) <= sim_cfg.arrival_tolerance_v
-        ):
-            arrived["value"] = True
-            return EventStatus.ReachedTermination(diagram, "arrived at the goal")
-        return EventStatus.DidNothing()
+    def arrived() -> bool:
+        return False
 
-    simulator.set_monitor(monitor)
+    if stop_at_goal:
+        monitor, arrived = ArrivalMonitor(
+            diagram,
+            pfs.GetSubsystemByName("path_dynamics"),
+            h.offline.path.length,
+            sim_cfg.arrival_tolerance_s,
+            sim_cfg.arrival_tolerance_v,
+        )
+        simulator.set_monitor(monitor)
     start = time.perf_counter()
     simulator.Initialize()
-    simulator.AdvanceTo(sim_cfg.time_limit)
+    simulator.AdvanceTo(sim_cfg.time_limit if t_end is None else t_end)
     wall = time.perf_counter() - start
     if h.visualizer is not None:
         h.visualizer.finish()
-    log, columns = _collect(h, simulator.get_context())
+    return DiagramRun(diagram, pfs, h, simulator, arrived(), wall)
+
+
+@dataclass
+class SimulationResult:
+    """What one simulation produced.
+
+    Attributes:
+        log: (n_ticks, n_columns) array, columns `columns`, one row per tick.
+        columns: the column names.
+        summary: scalar results (see `summarize`).
+        diagram: the simulated Drake diagram (for its Graphviz).
+        handles: the diagram's named pieces.
+        simulator: the Drake `Simulator` after the run.
+        run: the `DiagramRun` (its loggers: `run.log(name)`).
+    """
+
+    log: np.ndarray
+    columns: list
+    summary: dict
+    diagram: object
+    handles: PfsHandles
+    simulator: object = None
+    run: DiagramRun | None = None
+
+    def column(self, name: str) -> np.ndarray:
+        """One log column by name."""
+        return self.log[:, self.columns.index(name)]
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str = "pfs",
+    offline: OfflinePlan | None = None,
+    meshcat=None,
+    meshcat_period: float = 0.04,
+    realtime_rate: float = 0.0,
+) -> SimulationResult:
+    """Run the scenario's diagram; see the module docstring and `run_diagram`
+    (for `meshcat`, `meshcat_period`, `realtime_rate`).
+
+    Raises ValueError for an unknown integrator or controller name.
+    """
+    run = run_diagram(
+        scenario,
+        controller=controller,
+        offline=offline,
+        meshcat=meshcat,
+        meshcat_period=meshcat_period,
+        realtime_rate=realtime_rate,
+    )
+    log, columns = _collect(run)
     summary = summarize(
         log,
         columns,
-        h,
+        run,
         scenario,
         controller,
-        arrived["value"],
-        simulator.get_context().get_time(),
-        wall,
+        run.arrived,
+        run.simulator.get_context().get_time(),
+        run.wall,
     )
-    return SimulationResult(log, columns, summary, diagram, h, simulator)
+    return SimulationResult(
+        log, columns, summary, run.diagram, run.handles, run.simulator, run
+    )
 
 
-def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
-    def data(name):
-        return h.loggers[name].FindLog(context).data()[:, keep]
+def tick_rows(run: DiagramRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, inputs, held): the control ticks whose held outputs were logged.
 
-    # Drake publishes a tick's log before it runs that tick's discrete update,
-    # so the controller's held outputs logged at t_k were computed at t_{k-1}.
-    # Re-align them by the tick time the controller stored (sampled_state[2]):
-    # row k then holds everything as of t_k, and u is the input applied on
-    # [t_k, t_{k+1}). The last logged row has no controller update yet: dropped.
-    times_all = h.loggers["state"].FindLog(context).sample_times()
-    tick_time = h.loggers["sampled_state"].FindLog(context).data()[2]
-    lookup = {round(t / 1e-9): i for i, t in enumerate(tick_time)}
-    held_row = np.array([lookup.get(round(t / 1e-9), -1) for t in times_all])
-    keep = held_row >= 0
-    held_row = held_row[keep]
-    times = times_all[keep]
+    Row k is the tick at t[k]: the input-side loggers' column inputs[k] holds
+    what the controller read then, the held outputs' column held[k] what it
+    computed (stamped t[k] in its `tick` output, logged at the next tick). The
+    last logged row has no controller update yet: dropped.
+    """
+    times, _ = run.log("state")
+    _, tick = run.log("tick")
+    stamp = tick[ControllerState.get_fields().index("t")]
+    held = align_by_stamp(times, stamp)
+    keep = held >= 0
+    return times[keep], np.flatnonzero(keep), held[keep]
+
+
+def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
+    h = run.handles
+    times, keep, held_row = tick_rows(run)
     n = len(times)
 
+    def data(name):
+        return run.log(name)[1][:, keep]
+
     def held(name):
-        return h.loggers[name].FindLog(context).data()[:, held_row]
+        return run.log(name)[1][:, held_row]
 
     num_obstacles = len(h.obstacle_polygons)
     state, nominal, pose = data("state"), data("nominal"), data("pose")
@@ -238,7 +331,7 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
     n_w = h.offline.robot.num_wheels
     columns = log_columns(num_obstacles, n_w)
-    lyapunov = held("lyapunov")
+    tick = ControllerState(held("tick")[: len(ControllerState.get_fields())])
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
     cx, cy = _centre(
@@ -251,12 +344,12 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
         nominal[0],
         nominal[1],
         nominal[2],
-        held("u_cmd")[0],
+        tick.u_cmd,
         held("u")[0],
         limits[0],
         limits[1],
         held("saturated")[0],
-        held("mode")[0],
+        tick.mode,
         F_a,
         lam,
         mu,
@@ -264,12 +357,12 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
         dd_ds,
         dd_dt,
         d_est,
-        lyapunov[0],
-        lyapunov[1],
+        tick.V,
+        tick.Vdot,
         cx,
         cy,
         pose[2],
-        held("time_shift")[0],
+        tick.tau,
     ]
     for j in range(num_obstacles):
         truth, est = data(f"truth_{j}"), data(f"estimate_{j}")
@@ -287,7 +380,7 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
         ]
     # Wheel kinematics are of the plant's state at the row's time: unshifted.
     spin, steer = data("wheel_spin"), data("wheel_steer")
-    alloc = _allocation_rows(h, context, times)
+    alloc = _allocation_rows(run, times)
     cols.append(alloc["margin_min"])
     for i in range(n_w):
         cols += [
@@ -301,7 +394,7 @@ def _collect(h: PfsHandles, context) -> tuple[np.ndarray, list]:
     return np.column_stack(cols), columns
 
 
-def _allocation_rows(h: PfsHandles, context, times: np.ndarray) -> dict:
+def _allocation_rows(run: DiagramRun, times: np.ndarray) -> dict:
     """The allocation's logged outputs re-aligned to the rows at `times` [s].
 
     The allocation ticks half a control period after the controller
@@ -309,12 +402,12 @@ def _allocation_rows(h: PfsHandles, context, times: np.ndarray) -> dict:
     saturated u of that sample, so sample t_k's allocation is logged from
     t_{k+1} on. Its `sample_time` output carries t_k: row k gets the
     allocation of the latest sample at or before t_k, held for one
-    allocation period (zero-order hold for a slower allocation). For each
-    stamp the last logged entry is used: the entry logged at t = 0 comes
-    from the initialization event, which sees the controller's default
-    state, also stamped t = 0.
+    allocation period (zero-order hold for a slower allocation;
+    `logs.align_by_stamp`). For each stamp the last logged entry is used: the
+    entry logged at t = 0 comes from the initialization event, which sees
+    the controller's default state, also stamped t = 0.
     """
-    n_w, n = h.offline.robot.num_wheels, len(times)
+    n_w, n = run.handles.offline.robot.num_wheels, len(times)
     out = {
         "wheel_u": np.full((n_w, n), np.nan),
         "wheel_F": np.full((n_w, n), np.nan),
@@ -323,37 +416,19 @@ def _allocation_rows(h: PfsHandles, context, times: np.ndarray) -> dict:
         "status": np.full(n, np.nan),
         "t_sample": np.full(n, np.nan),
     }
-    if h.allocation is None:
+    if not run.pfs.HasSubsystemNamed("wheel_allocation"):
         return out
-    logs = {
-        name: h.loggers[f"allocation_{name}"].FindLog(context).data()
-        for name in (
-            "wheel_u",
-            "wheel_F",
-            "margin",
-            "margin_min",
-            "status",
-            "sample_time",
-        )
-    }
-    last = {}
-    for i, t in enumerate(logs["sample_time"][0]):
-        if np.isfinite(t):
-            last[round(t / 1e-9)] = i
-    if not last:
-        return out
-    keys = sorted(last)
-    stamps = np.array(keys) * 1e-9
-    entry = np.array([last[k] for k in keys])
-    # Stamps are rounded to whole ns (the keys above): compare with 1 ns slack.
-    j = np.searchsorted(stamps, times + 1e-9, side="right") - 1
-    ok = (j >= 0) & (times < stamps[np.maximum(j, 0)] + h.allocation.period - 1e-9)
-    rows, src = np.flatnonzero(ok), entry[j[ok]]
+    allocation = run.pfs.GetSubsystemByName("wheel_allocation")
+    logs = {name: run.log(f"allocation_{name}")[1] for name in ALLOCATION_OUTPUTS}
+    stamps = logs["sample_time"][0]
+    src = align_by_stamp(times, stamps, hold=allocation.period)
+    rows = np.flatnonzero(src >= 0)
+    src = src[rows]
     for name in ("wheel_u", "wheel_F", "margin"):
         out[name][:, rows] = logs[name][:, src]
     out["margin_min"][rows] = logs["margin_min"][0, src]
     out["status"][rows] = logs["status"][0, src]
-    out["t_sample"][rows] = stamps[j[ok]]
+    out["t_sample"][rows] = stamps[src]
     return out
 
 
@@ -365,7 +440,7 @@ def _centre(x, y, yaw, centroid):
 def summarize(
     log,
     columns,
-    h: PfsHandles,
+    run: DiagramRun,
     scenario: Scenario,
     controller: str,
     arrived: bool,
@@ -373,6 +448,7 @@ def summarize(
     wall: float,
 ) -> dict:
     """The `summary.json` fields of one run."""
+    h = run.handles
     col = {name: log[:, i] for i, name in enumerate(columns)}
     d = col["d"]
     collided = bool(np.any(d < 0.0))
@@ -408,14 +484,14 @@ def summarize(
         "max_band_excess": float(max(excess.max(), below.max(), 0.0)),
         # Friction (allocation (81) of the applied u; margins eta F_i - |f_i| [N]).
         # Counted over rows (control ticks); rows without an allocation are not counted.
-        **_friction_summary(col, scenario, h),
+        **_friction_summary(col, scenario, run),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
         "seed": scenario.sensor.seed,
     }
 
 
-def _friction_summary(col: dict, scenario: Scenario, h: PfsHandles) -> dict:
+def _friction_summary(col: dict, scenario: Scenario, run: DiagramRun) -> dict:
     """Summary fields of the wheel-force allocation columns."""
     status = col["alloc_status"]
     computed = np.isfinite(status)
@@ -432,7 +508,11 @@ def _friction_summary(col: dict, scenario: Scenario, h: PfsHandles) -> dict:
             np.count_nonzero(computed & (status == 0.0))
         ),
         "allocation_failed_ticks": int(np.count_nonzero(computed & (status < -0.5))),
-        "allocation_last_failure": h.allocation.last_failure if h.allocation else "",
+        "allocation_last_failure": (
+            run.pfs.GetSubsystemByName("wheel_allocation").last_failure
+            if run.pfs.HasSubsystemNamed("wheel_allocation")
+            else ""
+        ),
         "min_friction_margin": float(margin[worst]) if any_ok else None,
         "min_friction_margin_time": float(col["t"][worst]) if any_ok else None,
         "skid_ticks": int(np.count_nonzero(skid)),

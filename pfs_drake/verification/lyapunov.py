@@ -40,15 +40,11 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common import Parallelism
 from pydrake.systems.analysis import (
     BatchEvalTimeDerivatives,
-    ResetIntegratorFromFlags,
-    Simulator,
 )
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput
 from scipy.optimize import brentq
 
 from pfs_drake.control import laws
-from pfs_drake.control.controller import PfsController
+from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains, c_upper_bound
 from pfs_drake.estimation.estimator import transition_matrix, wrap_angle
 from pfs_drake.model.dynamics import PathDynamics, path_coefficients
@@ -63,7 +59,8 @@ from pfs_drake.scenario import (
     build_obstacle_motion,
     build_obstacle_polygon,
 )
-from pfs_drake.sim.simulate import simulate
+from pfs_drake.sim.diagram import DiagramOptions
+from pfs_drake.sim.simulate import DiagramRun, run_diagram, simulate, tick_rows
 
 MODE_NAMES = {TRACKING: "tracking", ALARMING: "alarming"}
 CHECK_NAMES = (
@@ -346,147 +343,55 @@ def _estimate_jumps(estimates: list[np.ndarray], t: np.ndarray) -> np.ndarray:
     return jump
 
 
+def trajectory_record(run: DiagramRun, label: str) -> TrajectoryRecord:
+    """The ticks of a `DiagramRun` as a `TrajectoryRecord` (row k: the tick at
+    t_k), from the controller's stamped `tick` output (`sim.logs`): its
+    sample, the nominal and the alarm rows the law used (F_a as forced), its
+    outputs; the input applied on [t_k, t_k+1) (`u`, logged at t_k+1); and, at
+    t_k, the estimates (for `jump`) and the true distance. With true obstacles
+    (`DiagramOptions.true_obstacles`) the true distance is the one the law
+    read (the classifier's, clipped at 0)."""
+    t, inputs, held = tick_rows(run)
+    n, n_obs = len(t), len(run.handles.obstacle_polygons)
+    width = len(ControllerState.get_fields())
+    tick = run.log("tick")[1][:, held]
+    x = ControllerState(tick[:width])
+    rows = tick[width:].T.reshape(n, n_obs, 6)
+    active = rows[:, :, 0] > 0.5
+    jump = np.any(active[1:] != active[:-1], axis=1)
+    if run.handles.options.true_obstacles:
+        true_d = np.min(rows[:, :, 3], axis=1) if n_obs else np.full(n, np.nan)
+    else:
+        estimates = [run.log(f"estimate_{j}")[1][:, inputs].T for j in range(n_obs)]
+        jump |= _estimate_jumps(estimates, t)
+        true_d = run.log("true_distance")[1][0, inputs]
+    return TrajectoryRecord(
+        label=label,
+        t=t,
+        s=x.s,
+        v=x.v,
+        nominal=np.column_stack([x.s_n, x.v_n, x.vdot_n]),
+        u_cmd=x.u_cmd,
+        u=run.log("u")[1][0, held],
+        mode=np.rint(x.mode).astype(int),
+        V=x.V,
+        Vdot=x.Vdot,
+        rows=rows,
+        jump=jump,
+        true_distance=true_d,
+        tau=x.tau,
+    )
+
+
 def simulate_pfs(scenario: Scenario, offline: OfflinePlan, controller: str = "pfs"):
     """Run the scenario's PFS diagram as `simulate.simulate` does (same seeds,
     integrator, arrival monitor), keeping what the controller read per
     obstacle (the CSV log keeps the nearest obstacle only).
 
-    Returns (TrajectoryRecord, PfsHandles). Row k of the record is the tick at
-    t_k: the state sampled then, the alarm rows and nominal the controller read,
-    its outputs, and the input applied on [t_k, t_k+1).
+    Returns (TrajectoryRecord, PfsHandles).
     """
     result = simulate(scenario, controller=controller, offline=offline)
-    h, simulator = result.handles, result.simulator
-    root = simulator.get_context()
-
-    def log(name):
-        found = h.loggers[name].FindLog(root)
-        return found.sample_times(), found.data()
-
-    # Loggers publish before the tick's discrete update, so a held controller
-    # output logged at t_j was computed at the tick stamped in sampled_state[2].
-    # Inputs (state, nominal, alarm rows, estimates) logged at t_k are what the
-    # controller read at t_k. Keep the ticks whose held outputs were logged.
-    times, _ = log("state")
-    _, stamps = log("sampled_state")
-    held_at = {round(x / 1e-9): i for i, x in enumerate(stamps[2])}
-    index = {round(x / 1e-9): i for i, x in enumerate(times)}
-    t = np.array([x for x in times if round(x / 1e-9) in held_at])
-    inputs = [index[round(x / 1e-9)] for x in t]
-    held = [held_at[round(x / 1e-9)] for x in t]
-
-    def aligned(name, rows_index):
-        found_times, data = log(name)
-        assert np.array_equal(found_times, times), name
-        return data[:, rows_index].T
-
-    n_obs = len(h.obstacle_polygons)
-    state, nominal = aligned("state", inputs), aligned("nominal", inputs)
-    rows = (
-        aligned("alarm", inputs).reshape(len(t), n_obs, 6)
-        if n_obs
-        else np.zeros((len(t), 0, 6))
-    )
-    estimates = [aligned(f"estimate_{j}", inputs) for j in range(n_obs)]
-    active = rows[:, :, 0] > 0.5
-    jump = _estimate_jumps(estimates, t) | np.any(active[1:] != active[:-1], axis=1)
-    lyapunov = aligned("lyapunov", held)
-    mode = np.rint(aligned("mode", held)[:, 0]).astype(int)
-    # With `resume: retime` the tracking law tracks the plan at t - tau, not the
-    # nominal input: use what the law used (PfsController.compute).
-    tau = (
-        aligned("time_shift", held)[:, 0]
-        if "time_shift" in h.loggers
-        else np.zeros(len(t))
-    )
-    for k in np.flatnonzero((tau != 0.0) & (mode == TRACKING)):
-        t_plan = max(t[k] - tau[k], 0.0)
-        plan = offline.nominal
-        nominal[k] = [plan.s_n(t_plan), plan.v_n(t_plan), plan.vdot_n(t_plan)]
-    record = TrajectoryRecord(
-        label=f"{controller} diagram",
-        t=t,
-        s=state[:, 0],
-        v=state[:, 1],
-        nominal=nominal,
-        u_cmd=aligned("u_cmd", held)[:, 0],
-        u=aligned("u", held)[:, 0],
-        mode=mode,
-        V=lyapunov[:, 0],
-        Vdot=lyapunov[:, 1],
-        rows=rows,
-        jump=jump,
-        true_distance=aligned("true_distance", inputs)[:, 0],
-        tau=tau,
-    )
-    return record, h
-
-
-class ForcedModeController(LeafSystem):
-    """A `PfsController`'s law in one forced mode, unsaturated, zero-order hold.
-
-    Every `period` it evaluates the alarm rows from the TRUE obstacle motions
-    (no sensor, no estimator), forces F_a = 1 for "alarming" (or 0 for
-    "tracking"), calls `PfsController.compute` and holds u = u_cmd.
-
-    Input port `state`: [s (m), v (m/s)]. Output ports: `u` [N] (held) and
-    `tick`: [valid, t, s, v, s_n, v_n, vdot_n, u_cmd, u, mode, V, Vdot,
-    rows (6 per obstacle)] of the last tick.
-    """
-
-    def __init__(
-        self,
-        controller: PfsController,
-        alarm: AlarmClassifier,
-        motions: list[ObstacleMotion],
-        nominal,
-        mode: str,
-        period: float,
-    ):
-        super().__init__()
-        if mode not in ("alarming", "tracking"):
-            raise ValueError(f"mode must be 'alarming' or 'tracking', got {mode!r}")
-        self._controller, self._alarm, self._motions = controller, alarm, list(motions)
-        self._nominal, self._force = nominal, 1.0 if mode == "alarming" else 0.0
-        self.tick_size = 12 + 6 * len(self._motions)
-        self._state = self.DeclareVectorInputPort("state", 2)
-        self._xd = self.DeclareDiscreteState(self.tick_size)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
-        self.DeclareVectorOutputPort(
-            "u", 1, self.CalcU, prerequisites_of_calc={self.xd_ticket()}
-        )
-        self.DeclareStateOutputPort("tick", self._xd)
-
-    def tick(self, t: float, state) -> np.ndarray:
-        """The tick vector at time t [s] and state [s, v]."""
-        s, v = float(state[0]), float(state[1])
-        if self._motions:
-            rows = self._alarm.evaluate(s, v, [m.state_at(t) for m in self._motions], t)
-            rows[:, 0] = self._force
-        else:
-            rows = np.zeros((0, 6))
-        nominal = [
-            float(self._nominal.s_n(t)),
-            float(self._nominal.v_n(t)),
-            float(self._nominal.vdot_n(t)),
-        ]
-        x = self._controller.compute(t, [s, v], nominal, rows.ravel())
-        return np.concatenate(
-            [
-                [1.0, t, s, v],
-                nominal,
-                [x.u_cmd, x.u_cmd, x.mode, x.V, x.Vdot],
-                rows.ravel(),
-            ]
-        )
-
-    def Update(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(
-            self.tick(context.get_time(), self._state.Eval(context))
-        )
-
-    def CalcU(self, context, output: BasicVector):
-        output.SetAtIndex(0, context.get_discrete_state(self._xd).GetAtIndex(8))
+    return trajectory_record(result.run, f"{controller} diagram"), result.handles
 
 
 def run_forced_law(
@@ -498,85 +403,27 @@ def run_forced_law(
     v0: float,
     t0: float,
     t_end: float,
-    motions: list[ObstacleMotion] | None = None,
     label: str = "",
 ) -> TrajectoryRecord:
-    """Simulate one PFS law (forced mode, unsaturated) from (s0 [m], v0 [m/s]) at
-    t0 [s] to t_end [s], with the scenario's obstacles (or `motions`)."""
-    cfg = scenario.controller
-    period = cfg.period
-    motions = (
-        [build_obstacle_motion(o) for o in scenario.obstacles]
-        if motions is None
-        else motions
+    """Simulate one PFS law on the scenario's diagram (`MakePfsDiagram` with
+    `DiagramOptions`: forced `mode`, no saturation, true obstacle states, no
+    wheels) from (s0 [m], v0 [m/s]) at t0 [s] (rounded to a control tick) to
+    t_end [s], without the arrival stop."""
+    period = scenario.controller.period
+    t0 = round(t0 / period) * period  # ticks land on multiples of the period
+    options = DiagramOptions(
+        true_obstacles=True,
+        saturation=False,
+        forced_mode=mode,
+        wheels=False,
+        initial_state=(s0, v0),
+        horizon=t_end + 1.0,
     )
-    polygons = [
-        build_obstacle_polygon(o, f"obstacles[{j}]")
-        for j, o in enumerate(scenario.obstacles)
-    ]
-    path, robot = offline.path, offline.robot
-    # Ticks land on multiples of the period; start on one.
-    t0 = round(t0 / period) * period
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem(
-        "path_dynamics", PathDynamics(path, robot, s0=s0, v0=v0)
+    run = run_diagram(
+        scenario, "pfs", offline, options, t0=t0, t_end=t_end, stop_at_goal=False
     )
-    ctrl = builder.AddNamedSystem(
-        "forced_law",
-        ForcedModeController(
-            PfsController(
-                path,
-                robot,
-                build_gains(cfg),
-                len(polygons),
-                period=period,
-                plan=offline.nominal,
-            ),
-            AlarmClassifier(
-                path, robot.footprint_polygon, polygons, build_alarm_params(cfg)
-            ),
-            motions,
-            offline.nominal,
-            mode,
-            period,
-        ),
-    )
-    builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
-    builder.Connect(ctrl.GetOutputPort("u"), plant.GetInputPort("u"))
-    logger = LogVectorOutput(
-        src=ctrl.GetOutputPort("tick"), builder=builder, publish_period=period
-    )
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ResetIntegratorFromFlags(
-        simulator, scenario.simulator.integrator, scenario.simulator.max_step
-    )
-    simulator.get_mutable_integrator().set_target_accuracy(scenario.simulator.accuracy)
-    simulator.get_mutable_context().SetTime(t0)
-    simulator.Initialize()
-    simulator.AdvanceTo(t_end)
-    data = logger.FindLog(simulator.get_context()).data().T
-    # A tick's vector is published at the next tick; keep each computed tick once.
-    data = data[data[:, 0] > 0.5]
-    _, first = np.unique(np.round(data[:, 1] / 1e-9), return_index=True)
-    data = data[np.sort(first)]
-    n_obs = len(motions)
-    rows = data[:, 12:].reshape(len(data), n_obs, 6)
-    true_d = np.min(rows[:, :, 3], axis=1) if n_obs else np.full(len(data), np.nan)
-    return TrajectoryRecord(
-        label=label or f"{mode} law (unsaturated, true obstacle motion)",
-        t=data[:, 1],
-        s=data[:, 2],
-        v=data[:, 3],
-        nominal=data[:, 4:7],
-        u_cmd=data[:, 7],
-        u=data[:, 8],
-        mode=np.rint(data[:, 9]).astype(int),
-        V=data[:, 10],
-        Vdot=data[:, 11],
-        rows=rows,
-        jump=np.zeros(max(len(data) - 1, 0), bool),
-        true_distance=true_d,
+    return trajectory_record(
+        run, label or f"{mode} law (unsaturated, true obstacle motion)"
     )
 
 
@@ -1911,8 +1758,14 @@ def verify(
     radius = decrease_radii(
         gains, analysis_bounds(scenario, offline, gains, horizon)[0]
     )["radius"]
+    alarm = AlarmClassifier(
+        offline.path,
+        offline.robot.footprint_polygon,
+        h.obstacle_polygons,
+        build_alarm_params(scenario.controller),
+    )
     checks["decrease_maps"], artifacts["maps"] = check_decrease_maps(
-        offline, gains, t_map, h.motions, h.alarm, radius, options
+        offline, gains, t_map, h.motions, alarm, radius, options
     )
     # 3. Gain conditions.
     checks["gain_conditions"] = check_gains(
@@ -2035,7 +1888,6 @@ def check_stationary(
             v0=float(v0),
             t0=0.0,
             t_end=options.stationary_duration,
-            motions=[motion],
             label=f"alarming law, stationary obstacle, start s = {s0:.2f} m",
         )
         s_end, v_end = float(run.s[-1]), float(run.v[-1])

@@ -1,0 +1,88 @@
+"""Ground-truth monitors of the PFS diagram: collision (true poses) and arrival."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from pfs_drake.estimation.estimator import ObstacleEstimate
+from pfs_drake.model.dynamics import Pose2d
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.prediction.distance import polygon_distance
+
+
+class CollisionMonitor(LeafSystem):
+    """Ground truth: the true robot-obstacle distances from true poses.
+
+    Input ports: `robot_pose` [x, y, theta] and `obstacle_{j}_pose` [x, y, yaw].
+    Output port `distance`: [d_min, d_0, ..., d_{n-1}] signed distances [m]
+    (negative: penetration depth, i.e. a collision).
+    """
+
+    def __init__(
+        self, robot_footprint: ConvexPolygon, obstacle_footprints: list[ConvexPolygon]
+    ):
+        super().__init__()
+        self._robot, self._obstacles = robot_footprint, list(obstacle_footprints)
+        self._pose = self.DeclareVectorInputPort("robot_pose", len(Pose2d.get_fields()))
+        self._obstacle_poses = [
+            self.DeclareVectorInputPort(f"obstacle_{j}_pose", len(Pose2d.get_fields()))
+            for j in range(len(self._obstacles))
+        ]
+        self.DeclareVectorOutputPort(
+            "distance", 1 + len(self._obstacles), self.CalcDistance
+        )
+
+    def CalcDistance(self, context, output: BasicVector):
+        x, y, theta = self._pose.Eval(context)
+        robot = self._robot.posed(float(theta), [x, y])
+        d = []
+        for polygon, port in zip(self._obstacles, self._obstacle_poses):
+            ox, oy, yaw = port.Eval(context)
+            d.append(
+                polygon_distance(
+                    robot, polygon.posed(float(yaw), [ox, oy])
+                ).signed_distance
+            )
+        output.SetFromVector([min(d) if d else np.inf] + d)
+
+
+def ArrivalMonitor(diagram, plant, s_f: float, tolerance_s: float, tolerance_v: float):
+    """A `Simulator` monitor that stops the simulation when the path state of
+    `plant` (a `PathDynamics` inside `diagram`) is within the arrival
+    tolerances of the goal: |s - s_f| <= tolerance_s [m], |v| <= tolerance_v
+    [m/s]. Returns (monitor, arrived) where arrived() tells whether it fired."""
+    arrived = {"value": False}
+
+    def monitor(root_context):
+        x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
+        if (
+            abs(x.GetAtIndex(0) - s_f) <= tolerance_s
+            and abs(x.GetAtIndex(1)) <= tolerance_v
+        ):
+            arrived["value"] = True
+            return EventStatus.ReachedTermination(diagram, "arrived at the goal")
+        return EventStatus.DidNothing()
+
+    return monitor, lambda: arrived["value"]
+
+
+class ObstacleTruth(LeafSystem):
+    """The true state of one obstacle in the estimator's layout, from its
+    motion: output port `state` = `ObstacleMotion.state_at(t)`
+    [x, y (m), vx, vy (m/s), ax, ay (m/s^2), yaw (rad), yaw_rate (rad/s)]. The
+    alarm classifier reads it instead of an estimate in the diagram the
+    Lyapunov checks run (`DiagramOptions(true_obstacles=True)`)."""
+
+    def __init__(self, motion):
+        super().__init__()
+        self._motion = motion
+        self.DeclareVectorOutputPort(
+            "state",
+            len(ObstacleEstimate.get_fields()),
+            self.CalcState,
+            prerequisites_of_calc={self.time_ticket()},
+        )
+
+    def CalcState(self, context, output: BasicVector):
+        output.SetFromVector(self._motion.state_at(context.get_time()))
