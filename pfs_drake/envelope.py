@@ -226,6 +226,7 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "sensor.sigma_xy": Range("m", 0.0, 1.0),
     "sensor.sigma_yaw": Range("rad", 0.0, 1.0),
     "sensor.seed": Range("", 0, 2**32 - 1),  # Drake's RandomGenerator seed
+    "random_seed": Range("", 0, 2**32 - 1),  # the same, for the whole diagram
     "sensor.dropouts": Size(0, 1000, "intervals"),
     "sensor.dropouts[]": Size(2, 2, "times"),
     "sensor.dropouts[][]": Range("s", 0.0, 3600.0),

@@ -192,6 +192,17 @@ class Scenario:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
+    # The seed of every random source of the diagram (sensor noise and drops),
+    # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
+    random_seed: int | None = None
+
+
+def effective_random_seed(scenario: Scenario) -> int:
+    """The seed of the run's `SetRandomContext`: `random_seed`, or the older
+    `sensor.seed` when `random_seed` is not given."""
+    if scenario.random_seed is not None:
+        return int(scenario.random_seed)
+    return int(scenario.sensor.seed)
 
 
 def load_scenario(filename: str) -> Scenario:
@@ -430,6 +441,15 @@ def check_scenario(scenario: Scenario) -> None:
     be built cheaply (path, robot, gains, obstacles), so bad values fail
     here rather than deep inside a solver.
     """
+    if (
+        scenario.random_seed is not None
+        and scenario.sensor.seed not in (0, scenario.random_seed)
+    ):
+        raise ValueError(
+            f"random_seed = {scenario.random_seed} and sensor.seed = "
+            f"{scenario.sensor.seed} disagree: sensor.seed is the old name of the "
+            "top-level random_seed; set only random_seed"
+        )
     check_values(scenario)
     _check_consistency(scenario)
     check_budget(scenario)

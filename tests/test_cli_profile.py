@@ -7,6 +7,7 @@ import pytest
 from test_scenario import CASE_STUDY, WAYPOINTS, _case_study_with
 
 from pfs_drake.app.cli import PROFILE_COLUMNS, main
+from pfs_drake.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +39,8 @@ def test_profile_outputs(case_study_out):
     assert np.all(np.diff(col["t_nominal"]) > 0)
     for name in ("path", "velocity_band"):
         assert os.path.getsize(out / "figures" / f"{name}.png") > 10_000
+    # The effective scenario, loadable as it is.
+    assert load_scenario(str(out / "scenario.yaml")).name == "kyriakopoulos1993"
 
 
 @pytest.mark.parametrize(

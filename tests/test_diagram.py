@@ -162,6 +162,14 @@ def test_simulate_cli_writes_outputs(tmp_path):
         assert os.path.getsize(out / "figures" / f"{name}.png") > 10_000
     assert (out / "diagram.dot").read_text().startswith("digraph")
     assert (out / "profiles.csv").exists()
+    # The folder alone repeats the run: its scenario.yaml (the effective
+    # scenario, yaml_dump_typed) gives the same log.csv, byte for byte.
+    again = tmp_path / "again"
+    scenario_file = str(out / "scenario.yaml")
+    argv = ["simulate", scenario_file, "--controller", "nominal", "--out", str(again)]
+    assert main(argv) == 0
+    assert (again / "log.csv").read_bytes() == (out / "log.csv").read_bytes()
+    assert (again / "scenario.yaml").read_text() == (out / "scenario.yaml").read_text()
 
 
 @pytest.mark.parametrize(
@@ -331,9 +339,12 @@ def test_same_seed_same_log_different_seed_differs(case):
         ),
         simulator=dataclasses.replace(scenario.simulator, time_limit=4.0),
     )
-    other = dataclasses.replace(fast, sensor=dataclasses.replace(fast.sensor, seed=7))
-    a, b = (simulate(fast, offline=offline) for _ in range(2))
-    c = simulate(other, offline=offline)
+    # The top-level random_seed; sensor.seed is its old name (same seed, same
+    # log: the first run uses sensor.seed = 0, the second random_seed = 0).
+    a = simulate(fast, offline=offline)
+    b = simulate(dataclasses.replace(fast, random_seed=0), offline=offline)
+    c = simulate(dataclasses.replace(fast, random_seed=7), offline=offline)
     np.testing.assert_array_equal(a.log, b.log)
     est = a.columns.index("obs0_x_est")
     assert not np.array_equal(a.log[:, est], c.log[:, est])
+    assert c.summary["seed"] == 7

@@ -3,7 +3,7 @@ import os
 import numpy as np
 import pytest
 
-from pfs_drake.scenario import ScenarioError, load_scenario
+from pfs_drake.scenario import ScenarioError, effective_random_seed, load_scenario
 
 CASE_STUDY = os.path.join(
     os.path.dirname(__file__), "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml"
@@ -220,3 +220,14 @@ def test_yaml_12_numbers_and_integral_floats_load(tmp_path):
     dut = load_scenario(_write(tmp_path, text))
     assert dut.plan.grid_points == 1000 and isinstance(dut.plan.grid_points, int)
     assert dut.simulator.accuracy == 1e-6
+
+
+def test_random_seed_and_its_old_name(tmp_path):
+    # random_seed is the diagram's seed; sensor.seed (its old name) is used
+    # when it is absent, and the two must not disagree.
+    seeded = _case_study_with("  seed: 0", "  seed: 3")
+    assert effective_random_seed(load_scenario(_write(tmp_path, seeded))) == 3
+    both = seeded + "\nrandom_seed: 3\n"
+    assert effective_random_seed(load_scenario(_write(tmp_path, both))) == 3
+    with pytest.raises(ScenarioError, match="random_seed = 4 and sensor.seed = 3"):
+        load_scenario(_write(tmp_path, seeded + "\nrandom_seed: 4\n"))

@@ -163,6 +163,16 @@ class OutputDir:
             self.discard()
 
 
+def write_scenario(out: OutputDir, scenario) -> None:
+    """scenario.yaml: the effective scenario (defaults filled in) by Drake's
+    `yaml_dump_typed`, so that a run can be repeated from its folder alone
+    (`pfs-drake simulate OUT/scenario.yaml` gives the same log.csv)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    with open(out.path("scenario.yaml"), "w", encoding="utf-8") as f:
+        f.write(yaml_dump_typed(scenario))
+
+
 def profile_rows(offline) -> np.ndarray:
     """The rows of profiles.csv for an `OfflinePlan`, columns `PROFILE_COLUMNS`."""
     path, profile, band, nominal = (
@@ -257,6 +267,7 @@ def cmd_profile(args) -> int:
     """`pfs-drake profile`: the off-line stage; returns the exit code."""
     scenario, offline = load_and_plan(args, "profile")
     with OutputDir(args.out) as out:
+        write_scenario(out, scenario)
         summary = write_profile_outputs(out, scenario, offline)
         with open(out.path("summary.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
@@ -325,6 +336,7 @@ def cmd_simulate(args) -> int:
         realtime_rate=args.realtime_rate if meshcat is not None else 0.0,
     )
     with OutputDir(args.out) as out:
+        write_scenario(out, scenario)
         write_csv(out.path("log.csv"), result.columns, result.log)
         profile_summary = write_profile_outputs(out, scenario, offline)
         summary = dict(result.summary)
@@ -491,6 +503,7 @@ def cmd_verify(args) -> int:
         print(f"pfs-drake verify: error: {e}", file=sys.stderr)
         return 2
     with OutputDir(args.out) as out:
+        write_scenario(out, scenario)
         doc = report.to_json()
         doc["versions"] = versions()
         with open(out.path("lyapunov.json"), "w", encoding="utf-8") as f:

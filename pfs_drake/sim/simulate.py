@@ -1,9 +1,10 @@
 """Simulate a scenario's PFS diagram with the Drake `Simulator`, and collect its log.
 
-`simulate(scenario, controller=...)` builds `MakePfsDiagram`, seeds the sensors,
-runs until arrival (|s - s_f| and |v| within the scenario's tolerances) or the
-time limit, and returns a `SimulationResult` whose `log` has one row per control
-tick (columns `log_columns(n_obstacles, n_wheels)`).
+`simulate(scenario, controller=...)` builds `MakePfsDiagram`, seeds its random
+sources (`random_seed`), runs until arrival (|s - s_f| and |v| within the
+scenario's tolerances) or the time limit, and returns a `SimulationResult`
+whose `log` has one row per control tick (columns `log_columns(n_obstacles,
+n_wheels)`).
 
 Wheel columns (after the obstacle columns): `margin_min`, the smallest friction
 margin eta F_i - |f_i| [N] of the allocation (81) of the row's applied u at
@@ -26,19 +27,20 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import (
+    ApplySimulatorConfig,
     GetIntegrationSchemes,
-    ResetIntegratorFromFlags,
     Simulator,
+    SimulatorConfig,
 )
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from pfs_drake.control.controller import ControllerState
-from pfs_drake.estimation.estimator import SeedObstacleSensor
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import summarize as summarize_alarms
-from pfs_drake.scenario import Scenario
+from pfs_drake.scenario import Scenario, effective_random_seed
 from pfs_drake.sim.diagram import (
     ALLOCATION_OUTPUTS,
     DiagramOptions,
@@ -141,6 +143,21 @@ class DiagramRun:
         return self.diagram.HasSubsystemNamed(f"log_{name}")
 
 
+def simulator_config(scenario: Scenario, realtime_rate: float = 0.0) -> SimulatorConfig:
+    """Drake's `SimulatorConfig` of the scenario's `simulator:` keys:
+    integrator -> integration_scheme, max_step [s] -> max_step_size, accuracy
+    (used by the error-controlled schemes; fixed-step ones ignore it), and
+    `realtime_rate` (0: as fast as possible)."""
+    sim = scenario.simulator
+    return SimulatorConfig(
+        integration_scheme=sim.integrator,
+        max_step_size=sim.max_step,
+        accuracy=sim.accuracy,
+        use_error_control=True,
+        target_realtime_rate=realtime_rate,
+    )
+
+
 def run_diagram(
     scenario: Scenario,
     controller: str = "pfs",
@@ -155,7 +172,8 @@ def run_diagram(
     realtime_rate: float = 0.0,
 ) -> DiagramRun:
     """Build `MakePfsDiagram(scenario, controller, offline, options)`, log every
-    exported output at the control period, seed the sensors, and simulate from
+    exported output at the control period, seed its random sources with the
+    scenario's `random_seed` (`SetRandomContext`), and simulate from
     time t0 [s] to t_end [s] (None: the scenario's time limit), stopping at
     the goal (the scenario's arrival tolerances) if `stop_at_goal`.
 
@@ -191,15 +209,13 @@ def run_diagram(
     diagram = builder.Build()
     diagram.set_name(pfs.get_name())
     simulator = Simulator(diagram)
-    if realtime_rate > 0:
-        simulator.set_target_realtime_rate(realtime_rate)
-    ResetIntegratorFromFlags(simulator, sim_cfg.integrator, sim_cfg.max_step)
-    # Error-controlled schemes use the accuracy; fixed-step ones ignore it.
-    simulator.get_mutable_integrator().set_target_accuracy(sim_cfg.accuracy)
+    ApplySimulatorConfig(simulator_config(scenario, realtime_rate), simulator)
     context = simulator.get_mutable_context()
+    # Every random source (sensor noise, drops) from one seed. The sensors are
+    # the first systems that draw from the generator, so with one obstacle its
+    # sensor sees the same numbers as when it was seeded on its own.
+    diagram.SetRandomContext(context, RandomGenerator(effective_random_seed(scenario)))
     context.SetTime(t0)
-    for port in h.sensors:
-        SeedObstacleSensor(port, context, scenario.sensor.seed)
 
     def arrived() -> bool:
         return False
@@ -487,7 +503,7 @@ def summarize(
         **_friction_summary(col, scenario, run),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
-        "seed": scenario.sensor.seed,
+        "seed": effective_random_seed(scenario),
     }
 
 
