@@ -441,9 +441,9 @@ def check_scenario(scenario: Scenario) -> None:
     be built cheaply (path, robot, gains, obstacles), so bad values fail
     here rather than deep inside a solver.
     """
-    if (
-        scenario.random_seed is not None
-        and scenario.sensor.seed not in (0, scenario.random_seed)
+    if scenario.random_seed is not None and scenario.sensor.seed not in (
+        0,
+        scenario.random_seed,
     ):
         raise ValueError(
             f"random_seed = {scenario.random_seed} and sensor.seed = "

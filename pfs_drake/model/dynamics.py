@@ -65,7 +65,7 @@ class PathDynamics(LeafSystem):
         self.DeclareStateOutputPort("state", index)
         self.DeclareVectorOutputPort(
             "pose",
-            3,
+            len(Pose2d.get_fields()),
             self.CalcPose,
             prerequisites_of_calc={self.xc_ticket()},
         )
