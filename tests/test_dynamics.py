@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from conftest import make_robot
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
@@ -60,3 +61,42 @@ def test_energy_balance_on_slope():
 def test_bad_initial_state():
     with pytest.raises(ValueError, match="v0"):
         PathDynamics(Path([[0, 0], [1, 0]]), make_robot(), v0=np.nan)
+
+
+def test_autodiff_plant_is_the_float_plant_differentiated():
+    # PathDynamics is a TemplateSystem: ToAutoDiffXd gives the same values,
+    # and d(sdot, vdot)/d(s, v) and the pose's d/ds against central
+    # differences of the float plant, on a curved path over a plane.
+    path = Path(
+        [[0, 0], [3, 2], [6, -1], [9, 0]], terrain=PlaneTerrain(0.05, -0.03, 0.0)
+    )
+    robot = make_robot()
+    dut = PathDynamics(path, robot, s0=1.0, v0=0.5)
+    ad = dut.ToAutoDiffXd()
+    assert ad.CreateDefaultContext().get_continuous_state_vector()[0].value() == 1.0
+    ctx, ad_ctx = dut.CreateDefaultContext(), ad.CreateDefaultContext()
+
+    def xdot(s, v, u):
+        ctx.SetContinuousState([s, v])
+        dut.get_input_port(0).FixValue(ctx, [u])
+        return dut.EvalTimeDerivatives(ctx).CopyToVector()
+
+    def pose(s):
+        ctx.SetContinuousState([s, 0.0])
+        return dut.GetOutputPort("pose").Eval(ctx)
+
+    for s, v, u in [(2.0, 1.5, 30.0), (5.5, 0.7, -20.0), (8.0, 2.0, 0.0)]:
+        ad_ctx.SetContinuousState([AutoDiffXd(s, [1, 0]), AutoDiffXd(v, [0, 1])])
+        ad.get_input_port(0).FixValue(ad_ctx, [AutoDiffXd(u, [0, 0])])
+        got = ad.EvalTimeDerivatives(ad_ctx).CopyToVector()
+        np.testing.assert_array_equal([x.value() for x in got], xdot(s, v, u))
+        h = 1e-6
+        d_ds = (xdot(s + h, v, u) - xdot(s - h, v, u)) / (2 * h)
+        d_dv = (xdot(s, v + h, u) - xdot(s, v - h, u)) / (2 * h)
+        jac = np.array([x.derivatives() for x in got])
+        # Central differences: O(h^2) ~ 1e-12 plus rounding 1e-16 / 1e-6.
+        np.testing.assert_allclose(jac, np.column_stack([d_ds, d_dv]), atol=1e-8)
+        q = ad.GetOutputPort("pose").Eval(ad_ctx)
+        dpose = (pose(s + h) - pose(s - h)) / (2 * h)
+        np.testing.assert_allclose([x.value() for x in q], pose(s), rtol=1e-15)
+        np.testing.assert_allclose([x.derivatives()[0] for x in q], dpose, atol=1e-8)

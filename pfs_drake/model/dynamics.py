@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
@@ -23,6 +25,11 @@ def path_coefficients(
         a: a(s) = M'(s)/2 = I_c f f' [kg/m] (I_c' = 0, see `Robot.I_c`).
         gravity_force: m g z'(s) [N].
     """
+    if isinstance(s, AutoDiffXd):
+        # AutoDiffXd arc length: M, a, m g z' carry their exact d/ds.
+        q = path.point_autodiff(s)
+        M = robot.mass + robot.I_c * q.f**2
+        return M, robot.I_c * q.f * q.f_prime, robot.mass * robot.gravity * q.z_prime
     if np.ndim(s) == 0:
         # Scalar fast path: the integrator calls this many times per step.
         q = path.point(float(s))
@@ -46,37 +53,72 @@ def path_acceleration(path: Path, robot: Robot, s, v, u) -> np.ndarray:
     return (np.asarray(u, float) - a * np.asarray(v, float) ** 2 - gz) / M
 
 
-class PathDynamics(LeafSystem):
-    """The robot's motion along the fixed path, spec (31)-(33).
+@TemplateSystem.define("PathDynamics_")
+def PathDynamics_(T):
+    """The robot's motion along the fixed path, spec (31)-(33), for the scalar
+    type T (float, or AutoDiffXd: `PathDynamics(...).ToAutoDiffXd()`, through
+    which the Lyapunov checks differentiate this system).
 
     Continuous state [s (m), v (m/s)]. Input port `u`: generalized force along
     the path [N]. Output ports `state` ([s, v]) and `pose` ([x (m), y (m),
-    theta (rad)], the body origin r(s) and body yaw in the world).
+    theta (rad)], the body origin r(s) and body yaw in the world). With
+    AutoDiffXd the path quantities are evaluated in AutoDiffXd arithmetic
+    (`Path.point_autodiff`), so their derivatives along s are exact.
     """
 
-    def __init__(self, path: Path, robot: Robot, s0: float = 0.0, v0: float = 0.0):
-        super().__init__()
-        for name, value in (("s0", s0), ("v0", v0)):
-            if not np.isfinite(value):
-                raise ValueError(f"PathDynamics: {name} must be finite, got {value}")
-        self._path, self._robot = path, robot
-        self._u = self.DeclareVectorInputPort("u", 1)
-        index = self.DeclareContinuousState(BasicVector([s0, v0]), 1, 1, 0)
-        self.DeclareStateOutputPort("state", index)
-        self.DeclareVectorOutputPort(
-            "pose",
-            len(Pose2d.get_fields()),
-            self.CalcPose,
-            prerequisites_of_calc={self.xc_ticket()},
-        )
+    class Impl(LeafSystem_[T]):
+        def _construct(
+            self,
+            path: Path,
+            robot: Robot,
+            s0: float = 0.0,
+            v0: float = 0.0,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            for name, value in (("s0", s0), ("v0", v0)):
+                if not np.isfinite(value):
+                    raise ValueError(
+                        f"PathDynamics: {name} must be finite, got {value}"
+                    )
+            self._path, self._robot, self._s0, self._v0 = path, robot, s0, v0
+            self._u = self.DeclareVectorInputPort("u", 1)
+            index = self.DeclareContinuousState(
+                BasicVector_[T]([T(s0), T(v0)]), 1, 1, 0
+            )
+            self.DeclareStateOutputPort("state", index)
+            self.DeclareVectorOutputPort(
+                "pose",
+                len(Pose2d.get_fields()),
+                self.CalcPose,
+                prerequisites_of_calc={self.xc_ticket()},
+            )
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        x = PathState(context.get_continuous_state_vector().CopyToVector())
-        u = self._u.Eval(context)[0]
-        vdot = float(path_acceleration(self._path, self._robot, x.s, x.v, u))
-        derivatives.get_mutable_vector().SetFromVector([x.v, vdot])
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self, other._path, other._robot, other._s0, other._v0, converter
+            )
 
-    def CalcPose(self, context, output: BasicVector):
-        x = PathState(context.get_continuous_state_vector().CopyToVector())
-        q = self._path.point(x.s)
-        output.SetFromVector([q.x, q.y, q.theta])
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = PathState(context.get_continuous_state_vector().CopyToVector())
+            u = self._u.Eval(context)[0]
+            if T is float:
+                vdot = float(path_acceleration(self._path, self._robot, x.s, x.v, u))
+            else:
+                M, a, gz = path_coefficients(self._path, self._robot, x.s)
+                vdot = (u - a * x.v * x.v - gz) / M
+            derivatives.get_mutable_vector().SetFromVector([x.v, vdot])
+
+        def CalcPose(self, context, output):
+            x = PathState(context.get_continuous_state_vector().CopyToVector())
+            if T is float:
+                q = self._path.point(x.s)
+            else:
+                q = self._path.point_autodiff(x.s)
+            output.SetFromVector([q.x, q.y, q.theta])
+
+    return Impl
+
+
+# The float instantiation, PathDynamics(path, robot, s0=..., v0=...).
+PathDynamics = PathDynamics_[None]

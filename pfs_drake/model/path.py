@@ -311,6 +311,66 @@ class Path:
             d1[2],
         )
 
+    def point_autodiff(self, s) -> PathPoint:
+        """`point` for an AutoDiffXd arc length `s`: every field an AutoDiffXd
+        carrying d/ds times the derivatives of `s` (the spline is evaluated in
+        AutoDiffXd arithmetic, so f carries f', f' carries f'' and z' carries
+        z'', exactly). Values equal `point(s.value())` to rounding; the
+        interval, the clipping and the heading's 2 pi unwrapping are chosen by
+        the value."""
+        from pydrake.math import atan2 as ad_atan2
+        from pydrake.math import sqrt as ad_sqrt
+
+        value = float(s.value())
+        c_value = min(max(value, 0.0), self.length)
+        # Outside [0, L] the path continues straight: c is the clipped end.
+        c = s if c_value == value else s * 0.0 + c_value
+        over = s - c
+        i = min(
+            max(bisect.bisect_right(self._pp_x, c_value) - 1, 0), len(self._pp_c) - 1
+        )
+        h = c - self._pp_x[i]
+        zero = h * 0.0
+        r, d1, d2, d3 = ([zero, zero, zero] for _ in range(4))
+        for row in self._pp_c[i]:
+            for k in range(3):
+                d3[k] = d3[k] * h + d2[k]
+                d2[k] = d2[k] * h + d1[k]
+                d1[k] = d1[k] * h + r[k]
+                r[k] = r[k] * h + row[k]
+        d2 = [2.0 * x for x in d2]
+        d3 = [6.0 * x for x in d3]
+        if value != c_value:
+            r = [r[k] + over * d1[k] for k in range(3)]
+            d2 = [zero, zero, zero]
+            d3 = [zero, zero, zero]
+        den = d1[0] ** 2 + d1[1] ** 2
+        num = d1[0] * d2[1] - d1[1] * d2[0]
+        dnum = d1[0] * d3[1] - d1[1] * d3[0]
+        dden = 2.0 * (d1[0] * d2[0] + d1[1] * d2[1])
+        norm = ad_sqrt(den + d1[2] ** 2)
+        raw = ad_atan2(d1[1], d1[0])
+        j = min(
+            max(bisect.bisect_right(self._heading_list, c_value) - 1, 0),
+            len(self._heading_list) - 2,
+        )
+        w = (c_value - self._heading_list[j]) / (
+            self._heading_list[j + 1] - self._heading_list[j]
+        )
+        ref = (1.0 - w) * self._heading_values[j] + w * self._heading_values[j + 1]
+        heading = raw + 2.0 * math.pi * round((ref - raw.value()) / (2.0 * math.pi))
+        return PathPoint(
+            r[0],
+            r[1],
+            r[2],
+            d1[0] / norm,
+            d1[1] / norm,
+            heading + self.theta_offset,
+            num / den,
+            (dnum * den - num * dden) / den**2,
+            d1[2],
+        )
+
     # -- raw derivatives, with the straight-line continuation outside [0, L] --
     def _split(self, s):
         s = np.asarray(s, dtype=float)

@@ -26,26 +26,36 @@ def _lift(value: float, gradient) -> AutoDiffXd:
 class LyapunovRates:
     """V, (58)/(66) and dV/dt by AutoDiffXd with the plant's EvalTimeDerivatives.
 
-    The AutoDiff variables are (s, v, t). M(s) = m + I_c f(s)^2 enters with its
-    path derivative M'(s) = 2 I_c f f' (from `Path.point`, I_c' = 0), the
-    nominal with ds_n/dt = v_n and dv_n/dt = vdot_n, each alarming distance with
-    (dd/ds, dd/dt); (sdot, vdot) come from `PathDynamics.EvalTimeDerivatives`
-    at the given input, so the rate is the true one for that input.
+    The AutoDiff variables are (s, v, t). The system differentiated is the
+    diagram's own `PathDynamics`, converted with `ToAutoDiffXd`: its state is
+    seeded with (s, v), so (sdot, vdot) from its `EvalTimeDerivatives` at the
+    given input carry their state derivatives, and M(s) enters V through the
+    same `path_coefficients` the plant evaluates (in AutoDiffXd arithmetic along
+    the spline: M'(s) exact). The nominal enters with ds_n/dt = v_n and
+    dv_n/dt = vdot_n, each alarming distance with (dd/ds, dd/dt). The rate is
+    then the true one for that input.
     """
 
     def __init__(self, offline: OfflinePlan, gains: PfsGains):
         self.path, self.robot, self.gains = offline.path, offline.robot, gains
         self.s_f = offline.path.length
-        self.plant = PathDynamics(offline.path, offline.robot)
+        self.plant = PathDynamics(offline.path, offline.robot).ToAutoDiffXd()
         self.context = self.plant.CreateDefaultContext()
         self._u = self.plant.get_input_port(0)
 
     def coefficients(self, s: float) -> tuple[float, float, float]:
-        """(M [kg], M' [kg/m], a [kg/m]) at s [m]."""
-        q = self.path.point(s)
-        I_c = self.robot.I_c
-        M, a, _ = path_coefficients(self.path, self.robot, s)
-        return float(M), 2.0 * I_c * q.f * q.f_prime, float(a)
+        """(M [kg], M' [kg/m], a [kg/m]) at s [m], M' by AutoDiffXd through
+        the plant's `path_coefficients`."""
+        M, a, _ = path_coefficients(self.path, self.robot, _lift(s, [1.0]))
+        return M.value(), float(M.derivatives()[0]), a.value()
+
+    def state_derivatives(self, s: float, v: float, u: float) -> np.ndarray:
+        """[sdot, vdot] of the AutoDiffXd plant at (s, v) seeded as its
+        variables and the input u [N]: AutoDiffXd entries whose derivatives are
+        the rows of d(sdot, vdot)/d(s, v)."""
+        self.context.SetContinuousState([_lift(s, [1, 0]), _lift(v, [0, 1])])
+        self._u.FixValue(self.context, [_lift(u, [0, 0])])
+        return self.plant.EvalTimeDerivatives(self.context).CopyToVector()
 
     def lyapunov_ad(self, mode: int, s: float, v: float, nominal, rows) -> AutoDiffXd:
         """The active V at (s, v, t) as AutoDiffXd with gradient [V_s, V_v, V_t]:
@@ -72,10 +82,8 @@ class LyapunovRates:
         ).V
 
     def state_rate(self, s: float, v: float, u: float) -> np.ndarray:
-        """[sdot, vdot] of the plant at (s, v) and input u [N]."""
-        self.context.SetContinuousState([s, v])
-        self._u.FixValue(self.context, [float(u)])
-        return self.plant.EvalTimeDerivatives(self.context).CopyToVector()
+        """[sdot, vdot] of the plant at (s, v) and input u [N] (values)."""
+        return np.array([x.value() for x in self.state_derivatives(s, v, u)])
 
     def rate(self, mode: int, s: float, v: float, u: float, nominal, rows):
         """(dV/dt [W], sum of |chain-rule terms| [W], V [J]) at input u.
