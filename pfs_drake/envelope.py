@@ -221,6 +221,9 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "obstacles[].acceleration[]": Range("m/s^2", -100.0, 100.0),
     "obstacles[].yaw": ANGLE,
     "obstacles[].yaw_rate": Range("rad/s", -100.0, 100.0),
+    "obstacles[].acceleration_change_time": Range("s", 0.0, 3600.0),
+    "obstacles[].acceleration_after": Size(0, 2, "components (none or [ax, ay])"),
+    "obstacles[].acceleration_after[]": Range("m/s^2", -100.0, 100.0),
     # sensor
     "sensor.rate_hz": Range("Hz", 0.0, 1000.0, lo_open=True),
     "sensor.sigma_xy": Range("m", 0.0, 1.0),
@@ -231,6 +234,12 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "sensor.dropouts[]": Size(2, 2, "times"),
     "sensor.dropouts[][]": Range("s", 0.0, 3600.0),
     "sensor.drop_probability": Range("", 0.0, 1.0),
+    "sensor.outlier_rate_hz": Range("1/s", 0.0, 1000.0),
+    # Outliers of 3 to 1000 standard deviations (below 3 they are noise).
+    "sensor.outlier_sigmas": Range("", 3.0, 1000.0),
+    "sensor.stalls": Size(0, 1000, "intervals"),
+    "sensor.stalls[]": Size(2, 2, "times"),
+    "sensor.stalls[][]": Range("s", 0.0, 3600.0),
     # controller
     "controller.K_p": Range("N/m", 0.0, 1e5, lo_open=True),
     "controller.K_v": Range("N s/m", 0.0, 1e5, lo_open=True),

@@ -120,6 +120,10 @@ class ObstacleConfig:
     acceleration: list[float] = field(default_factory=lambda: [0.0, 0.0])  # [m/s^2]
     yaw: float = 0.0  # [rad]
     yaw_rate: float = 0.0  # [rad/s]
+    # Model-mismatch fault: at this time [s] the acceleration becomes
+    # `acceleration_after` [m/s^2] (the estimator assumes it constant).
+    acceleration_change_time: float | None = None
+    acceleration_after: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -132,6 +136,11 @@ class SensorConfig:
     seed: int = 0  # noise seed
     dropouts: list[list[float]] = field(default_factory=list)  # [t_start, t_end) [s]
     drop_probability: float = 0.0
+    # Faults: random outliers (mean rate [1/s], size in noise sigmas) and
+    # stalls (intervals [t_start, t_end) [s] repeating the last sample).
+    outlier_rate_hz: float = 0.0
+    outlier_sigmas: float = 10.0
+    stalls: list[list[float]] = field(default_factory=list)
 
 
 @dataclass
@@ -401,11 +410,25 @@ def _check_consistency(scenario: Scenario) -> None:
                 f"plan.{name} = {v:g} m/s is above robot.top_speed = "
                 f"{scenario.robot.top_speed:g} m/s"
             )
-    for i, (t0, t1) in enumerate(scenario.sensor.dropouts):
-        if not t0 < t1:
+    for key in ("dropouts", "stalls"):
+        for i, (t0, t1) in enumerate(getattr(scenario.sensor, key)):
+            if not t0 < t1:
+                raise ValueError(
+                    f"sensor.{key}[{i}]: [{t0:g}, {t1:g}) s is empty (start >= end)"
+                )
+    first = 1.0 / scenario.sensor.rate_hz
+    for i, (t0, _) in enumerate(scenario.sensor.stalls):
+        if t0 < first:
             raise ValueError(
-                f"sensor.dropouts[{i}]: [{t0:g}, {t1:g}) s is empty (start >= end)"
+                f"sensor.stalls[{i}]: starts at {t0:g} s, before the first sample "
+                f"after t = 0 ({first:g} s): a stall repeats an earlier sample"
             )
+    if scenario.sensor.outlier_rate_hz > scenario.sensor.rate_hz:
+        raise ValueError(
+            f"sensor.outlier_rate_hz = {scenario.sensor.outlier_rate_hz:g} 1/s is "
+            f"above sensor.rate_hz = {scenario.sensor.rate_hz:g} Hz (at most one "
+            "outlier per sample)"
+        )
 
 
 def _check_robot_plausible(robot: Robot) -> None:
@@ -527,6 +550,18 @@ def check_scenario(scenario: Scenario) -> None:
         for name in ("yaw", "yaw_rate"):
             if not np.isfinite(getattr(obstacle, name)):
                 raise ValueError(f"obstacles[{j}].{name} must be finite")
+        changes = obstacle.acceleration_change_time is not None
+        if changes != bool(obstacle.acceleration_after):
+            raise ValueError(
+                f"obstacles[{j}].acceleration_after and "
+                f"obstacles[{j}].acceleration_change_time go together: set both "
+                "or neither"
+            )
+        if changes and len(obstacle.acceleration_after) != 2:
+            raise ValueError(
+                f"obstacles[{j}].acceleration_after must be [ax, ay] in m/s^2, got "
+                f"{obstacle.acceleration_after}"
+            )
 
 
 def _array(value, field_name: str, expected: str) -> np.ndarray:
@@ -611,12 +646,15 @@ def build_obstacle_polygon(
 
 def build_obstacle_motion(config: ObstacleConfig):
     """The true `ObstacleMotion` of an `ObstacleConfig`."""
+    changes = config.acceleration_change_time is not None
     return ObstacleMotion(
         config.position,
         config.velocity,
         config.acceleration,
         config.yaw,
         config.yaw_rate,
+        switch_time=config.acceleration_change_time,
+        acceleration_after=config.acceleration_after if changes else None,
     )
 
 
@@ -711,6 +749,9 @@ def build_sensor_params(config: SensorConfig):
             sigma_yaw=config.sigma_yaw,
             dropouts=tuple(tuple(d) for d in config.dropouts),
             drop_probability=config.drop_probability,
+            outlier_rate_hz=config.outlier_rate_hz,
+            outlier_sigmas=config.outlier_sigmas,
+            stalls=tuple(tuple(d) for d in config.stalls),
         )
     except ValueError as e:
         # SensorParams has one sigma per axis; the scenario has sigma_xy for both.

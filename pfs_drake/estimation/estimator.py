@@ -8,9 +8,15 @@ Two parts:
   channel by a `Gain`, one-sample outliers, all summed by an `Adder`, the yaw wrapped
   to [-pi, pi) like a real sensor would report it, a validity flag (dropout schedule
   and seeded Bernoulli drops), a time stamp, and a `ZeroOrderHold` at the sensor rate.
+  Faults (each added to the chain only when set, so a fault-free sensor is the
+  same diagram with the same random streams): outliers at a rate (seeded jumps of
+  `outlier_sigmas` standard deviations), and stalls (intervals in which the sensor
+  repeats its last sample's values, bit for bit, with fresh stamps and valid = 1,
+  as a hung driver re-publishing its buffer does).
 * `ObstacleEstimator` is a discrete Kalman filter (constant acceleration in x and y,
   constant rate in yaw) with dropped-measurement prediction, chi-square innovation
-  gating and re-initialization after a run of gated measurements.
+  gating, re-initialization after a run of gated measurements, and rejection of
+  bit-identical repeats (a stalled sensor: noisy measurements never repeat).
 
 Measurement layout (`ObstacleMeasurement`, 5-vector):
     [x [m], y [m], yaw [rad], valid [1 = measured, 0 = dropped], time [s]]
@@ -74,6 +80,7 @@ EstimatorStatus = namedview(
         "dropped",  # measurements flagged invalid (or non-finite) after init
         "reinitialized",  # re-starts after max_consecutive_gated rejections
         "consecutive_gated",  # current run of gated measurements
+        "stale",  # valid measurements rejected as bit-identical repeats (stall)
     ],
 )
 
@@ -112,6 +119,22 @@ def _non_negative(params, field: str) -> None:
     _require(np.isfinite(value) and value >= 0, field, "must be finite and >= 0", value)
 
 
+def _check_intervals(intervals, field: str, first: float = 0.0) -> None:
+    """[t_start, t_end) intervals: finite, sorted, disjoint, t_start >= first."""
+    previous_end = first
+    for interval in intervals:
+        array = np.asarray(interval, dtype=float)
+        _require(array.shape == (2,), field, "each must be [t_start, t_end]", interval)
+        _require(np.all(np.isfinite(array)), field, "must be finite", interval)
+        _require(
+            previous_end <= array[0] < array[1],
+            field,
+            f"must be sorted, disjoint, t_start >= {first:g} and t_start < t_end",
+            intervals,
+        )
+        previous_end = array[1]
+
+
 @dataclass(frozen=True)
 class SensorParams:
     """The obstacle sensor [choice: the paper gives no sensor model].
@@ -127,6 +150,15 @@ class SensorParams:
             per sample (seeded with the noise) [-].
         outliers: (t [s], dx [m], dy [m], dyaw [rad]) offsets added to the one
             sample nearest t (within half a period), to model spurious detections.
+        outlier_rate_hz: mean number of random outliers per second [1/s]; each
+            sample is an outlier with probability outlier_rate_hz / rate_hz
+            (seeded with the noise), its position jumped by outlier_sigmas x
+            sigma_x/sigma_y in a uniformly random direction and its yaw by
+            outlier_sigmas x sigma_yaw with a random sign.
+        outlier_sigmas: size of a random outlier in noise standard deviations.
+        stalls: intervals [t_start, t_end) [s], sorted and disjoint, each
+            starting after the first sample (t_start >= one period), in which
+            the sensor repeats the values of its last sample before t_start.
     """
 
     rate_hz: float = 20.0
@@ -136,32 +168,29 @@ class SensorParams:
     dropouts: tuple[tuple[float, float], ...] = ()
     drop_probability: float = 0.0
     outliers: tuple[tuple[float, float, float, float], ...] = ()
+    outlier_rate_hz: float = 0.0
+    outlier_sigmas: float = 10.0
+    stalls: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self):
         _positive(self, "rate_hz")
+        _non_negative(self, "outlier_rate_hz")
+        _positive(self, "outlier_sigmas")
+        rate = self.outlier_rate_hz
+        _require(
+            rate <= self.rate_hz,
+            "outlier_rate_hz",
+            f"must be <= rate_hz = {self.rate_hz:g} (at most every sample)",
+            rate,
+        )
+        _check_intervals(self.stalls, "stalls", first=self.period)
         for field in ("sigma_x", "sigma_y", "sigma_yaw"):
             _non_negative(self, field)
         p = self.drop_probability
         _require(
             np.isfinite(p) and 0 <= p <= 1, "drop_probability", "must be in [0, 1]", p
         )
-        previous_end = 0.0
-        for interval in self.dropouts:
-            array = np.asarray(interval, dtype=float)
-            _require(
-                array.shape == (2,),
-                "dropouts",
-                "each must be [t_start, t_end]",
-                interval,
-            )
-            _require(np.all(np.isfinite(array)), "dropouts", "must be finite", interval)
-            _require(
-                previous_end <= array[0] < array[1],
-                "dropouts",
-                "must be sorted, disjoint, t_start >= 0 and t_start < t_end",
-                self.dropouts,
-            )
-            previous_end = array[1]
+        _check_intervals(self.dropouts, "dropouts")
         for outlier in self.outliers:
             array = np.asarray(outlier, dtype=float)
             _require(
@@ -201,6 +230,12 @@ class EstimatorParams:
             initialization [m/s].
         initial_acceleration_sigma: prior standard deviation of ax, ay [m/s^2].
         initial_yaw_rate_sigma: prior standard deviation of the yaw rate [rad/s].
+        reject_repeats: treat a valid measurement whose (x, y, yaw) equal the
+            previous valid one bit for bit as stale (predict only, counted as
+            `stale`): a sensor with noise never repeats itself, a stalled one
+            does. Off by default (a noise-free sensor, or hand-fed samples,
+            legitimately repeat); `MakePfsDiagram` turns it on when the
+            scenario's sensor has noise.
     """
 
     rate_hz: float = 20.0
@@ -214,6 +249,7 @@ class EstimatorParams:
     initial_velocity_sigma: float = 1.0
     initial_acceleration_sigma: float = 0.5
     initial_yaw_rate_sigma: float = 1.0
+    reject_repeats: bool = False
 
     def __post_init__(self):
         for field in (
@@ -347,6 +383,8 @@ class ObstacleEstimator(LeafSystem):
         velocity, acceleration and yaw rate, covariance `initial_covariance`);
         invalid samples are ignored, there is nothing to predict yet;
       * valid = 0 (or a non-finite sample): predict only, covariance grows;
+      * with `reject_repeats`, a valid sample bit-identical to the previous
+        valid one: predict only, counted as `stale` (a stalled sensor);
       * innovation d^2 = nu^T S^-1 nu > gate_chi2: predict only, counted as gated;
         after `max_consecutive_gated` of these in a row, re-initialize from it;
       * otherwise the Kalman update (Joseph form).
@@ -372,6 +410,8 @@ class ObstacleEstimator(LeafSystem):
         self._status_index = self.DeclareDiscreteState(
             len(EstimatorStatus.get_fields())
         )
+        # The previous valid measurement (x, y, yaw), for the stall check.
+        self._last_index = self.DeclareDiscreteState(np.full(NUM_MEASURED, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=params.period, offset_sec=0.0, update=self._Update
         )
@@ -441,12 +481,15 @@ class ObstacleEstimator(LeafSystem):
         mean, covariance, status = self._read_state(context)
         z = np.array([m.x, m.y, m.yaw])
         valid = m.valid > 0.5 and np.all(np.isfinite(z))
+        last = context.get_discrete_state(self._last_index).CopyToVector()
+        stale = bool(valid and self._params.reject_repeats and np.all(z == last))
 
         if status.initialized < 0.5:
             if not valid:
                 return EventStatus.DidNothing()
             mean, covariance = self._initialize(z)
             status.initialized, status.time = 1.0, m.time
+            discrete_state.set_value(self._last_index, z)
         elif m.time <= status.time:
             return EventStatus.DidNothing()  # the held sample, already used
         else:
@@ -454,7 +497,10 @@ class ObstacleEstimator(LeafSystem):
             status.time = m.time
             if not valid:
                 status.dropped += 1
+            elif stale:
+                status.stale += 1
             else:
+                discrete_state.set_value(self._last_index, z)
                 innovation = z - self._H @ mean
                 # The sensor wraps yaw; the innovation must be the short way round.
                 innovation[2] = wrap_angle(innovation[2])
@@ -539,6 +585,68 @@ class _ValidFlag(LeafSystem):
         output.SetAtIndex(0, float(flag) * (1.0 if draw >= self._p else 0.0))
 
 
+class _RandomOutliers(LeafSystem):
+    """Random outlier offsets [dx, dy, dyaw] from a uniform draw [u0, u1, u2]:
+    an outlier when u0 < outlier_rate_hz / rate_hz, then a jump of
+    outlier_sigmas x (sigma_x cos(2 pi u1), sigma_y sin(2 pi u1)) and
+    outlier_sigmas x sigma_yaw x sign(u2 - 1/2); zero otherwise."""
+
+    def __init__(self, params: SensorParams):
+        super().__init__()
+        self._p = params.outlier_rate_hz / params.rate_hz
+        k = params.outlier_sigmas
+        self._scale = k * np.array([params.sigma_x, params.sigma_y, params.sigma_yaw])
+        self._in = self.DeclareVectorInputPort("u0", NUM_MEASURED)
+        self.DeclareVectorOutputPort("y0", NUM_MEASURED, self._calc)
+
+    def _calc(self, context, output):
+        u = self._in.Eval(context)
+        if u[0] >= self._p:
+            output.SetFromVector(np.zeros(NUM_MEASURED))
+            return
+        angle = 2.0 * np.pi * u[1]
+        direction = np.array([np.cos(angle), np.sin(angle), np.sign(u[2] - 0.5)])
+        output.SetFromVector(self._scale * direction)
+
+
+class _Stall(LeafSystem):
+    """Passes its input through, except in the stall intervals, where it
+    outputs the input it saw at the last sample before the interval.
+
+    Its periodic update runs at the sensor's sample times, in the same step as
+    the sensor's hold, so the value it keeps is the one the hold sampled."""
+
+    def __init__(self, stalls, period: float):
+        super().__init__()
+        self._stalls = [tuple(map(float, interval)) for interval in stalls]
+        self._in = self.DeclareVectorInputPort("u0", NUM_MEASURED)
+        self._held = self.DeclareDiscreteState(NUM_MEASURED)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "y0",
+            NUM_MEASURED,
+            self._calc,
+            prerequisites_of_calc={
+                self.xd_ticket(),
+                self.time_ticket(),
+                self._in.ticket(),
+            },
+        )
+
+    def _stalled(self, t: float) -> bool:
+        return any(start <= t < end for start, end in self._stalls)
+
+    def _update(self, context, discrete_state):
+        if not self._stalled(context.get_time()):
+            discrete_state.set_value(self._held, self._in.Eval(context))
+
+    def _calc(self, context, output):
+        if self._stalled(context.get_time()):
+            output.SetFromVector(context.get_discrete_state(self._held).CopyToVector())
+        else:
+            output.SetFromVector(self._in.Eval(context))
+
+
 class _Clock(LeafSystem):
     """Outputs the time [s]."""
 
@@ -604,14 +712,29 @@ def AddObstacleSensor(
             )
         ),
     )
-    total = inner.AddNamedSystem("sum", Adder(3, NUM_MEASURED))
+    terms = [truth.get_output_port(), scale.get_output_port()]
+    terms.append(outliers.get_output_port())
+    if params.outlier_rate_hz > 0:
+        # Added only when on: a fault-free sensor keeps its random streams.
+        draw = inner.AddNamedSystem(
+            "outlier_draw",
+            RandomSource(RandomDistribution.kUniform, NUM_MEASURED, period),
+        )
+        jump = inner.AddNamedSystem("random_outliers", _RandomOutliers(params))
+        inner.Connect(draw.get_output_port(0), jump.get_input_port())
+        terms.append(jump.get_output_port())
+    total = inner.AddNamedSystem("sum", Adder(len(terms), NUM_MEASURED))
     wrap = inner.AddNamedSystem("wrap", WrapToSystem(NUM_MEASURED))
     wrap.set_interval(2, -np.pi, np.pi)
     inner.Connect(noise.get_output_port(0), scale.get_input_port())
-    inner.Connect(truth.get_output_port(), total.get_input_port(0))
-    inner.Connect(scale.get_output_port(), total.get_input_port(1))
-    inner.Connect(outliers.get_output_port(), total.get_input_port(2))
+    for i, port in enumerate(terms):
+        inner.Connect(port, total.get_input_port(i))
     inner.Connect(total.get_output_port(), wrap.get_input_port())
+    values = wrap.get_output_port()
+    if params.stalls:
+        stall = inner.AddNamedSystem("stall", _Stall(params.stalls, period))
+        inner.Connect(values, stall.get_input_port())
+        values = stall.get_output_port()
 
     # Sensor on in the gaps between dropouts, and off after t_end (no truth there).
     on, gap_start = [], 0.0
@@ -640,7 +763,7 @@ def AddObstacleSensor(
     clock = inner.AddNamedSystem("clock", _Clock())
 
     mux = inner.AddNamedSystem("mux", Multiplexer([NUM_MEASURED, 1, 1]))
-    inner.Connect(wrap.get_output_port(), mux.get_input_port(0))
+    inner.Connect(values, mux.get_input_port(0))
     inner.Connect(valid.get_output_port(), mux.get_input_port(1))
     inner.Connect(clock.get_output_port(), mux.get_input_port(2))
     # The hold starts at zero, which reads as "invalid": nothing before t = 0.

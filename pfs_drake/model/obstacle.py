@@ -9,6 +9,12 @@ the estimator's yaw channel) can be exercised as well:
 
 Lengths are in metres, times in seconds, angles in radians. The yaw is not
 wrapped: it is the continuous angle, so that its trajectory stays polynomial.
+
+A model-mismatch fault (the estimator assumes constant acceleration): with
+`switch_time` t_s set, the acceleration changes at t_s to `acceleration_after`
+a_2, the motion staying C1 (position and velocity continuous):
+
+    p(t) = p(t_s) + v(t_s) (t - t_s) + a_2 (t - t_s)^2 / 2    for t > t_s
 """
 
 from __future__ import annotations
@@ -49,6 +55,10 @@ class ObstacleMotion:
         acceleration: (2,) constant acceleration [m/s^2].
         yaw: orientation at t = 0 [rad].
         yaw_rate: constant yaw rate [rad/s].
+        switch_time: time t_s at which the acceleration changes [s], or None
+            (constant acceleration throughout).
+        acceleration_after: (2,) acceleration after t_s [m/s^2] (required with
+            switch_time).
 
     Raises ValueError naming the field for a wrong shape or a non-finite value.
     """
@@ -58,25 +68,58 @@ class ObstacleMotion:
     acceleration: np.ndarray = (0.0, 0.0)
     yaw: float = 0.0
     yaw_rate: float = 0.0
+    switch_time: float | None = None
+    acceleration_after: np.ndarray | None = None
 
     def __post_init__(self):
         for field in ("position", "velocity", "acceleration"):
             object.__setattr__(self, field, _vector2(getattr(self, field), field))
         for field in ("yaw", "yaw_rate"):
             object.__setattr__(self, field, _scalar(getattr(self, field), field))
+        if self.switch_time is None:
+            if self.acceleration_after is not None:
+                raise ValueError("acceleration_after: needs switch_time")
+            return
+        t_s = _scalar(self.switch_time, "switch_time")
+        if t_s < 0.0:
+            raise ValueError(f"switch_time: must be >= 0, got {t_s}")
+        object.__setattr__(self, "switch_time", t_s)
+        if self.acceleration_after is None:
+            raise ValueError("acceleration_after: required with switch_time")
+        object.__setattr__(
+            self,
+            "acceleration_after",
+            _vector2(self.acceleration_after, "acceleration_after"),
+        )
+
+    def _translation(self, t: np.ndarray):
+        """(position (..., 2), velocity (..., 2), acceleration (..., 2)) at t."""
+        tt = t[..., None]
+        p = self.position + self.velocity * tt + 0.5 * self.acceleration * tt**2
+        v = self.velocity + self.acceleration * tt
+        a = np.broadcast_to(self.acceleration, v.shape)
+        if self.switch_time is None:
+            return p, v, a
+        t_s, a2 = self.switch_time, self.acceleration_after
+        p_s = self.position + self.velocity * t_s + 0.5 * self.acceleration * t_s**2
+        v_s = self.velocity + self.acceleration * t_s
+        tau = np.maximum(tt - t_s, 0.0)
+        after = tt > t_s
+        p = np.where(after, p_s + v_s * tau + 0.5 * a2 * tau**2, p)
+        v = np.where(after, v_s + a2 * tau, v)
+        a = np.where(after, np.broadcast_to(a2, v.shape), a)
+        return p, v, a
 
     def pose_at(self, t) -> np.ndarray:
         """[x, y, yaw] at time(s) `t` [s]: shape (3,) for scalar t, (n, 3) for (n,)."""
         t = np.asarray(t, dtype=float)
-        tt = t[..., None]
-        xy = self.position + self.velocity * tt + 0.5 * self.acceleration * tt**2
+        xy = self._translation(t)[0]
         yaw = self.yaw + self.yaw_rate * t
         return np.concatenate([xy, yaw[..., None]], axis=-1)
 
     def velocity_at(self, t) -> np.ndarray:
         """[vx, vy] at time(s) `t` [s] in m/s: shape (2,) or (n, 2)."""
-        tt = np.asarray(t, dtype=float)[..., None]
-        return self.velocity + self.acceleration * tt
+        return self._translation(np.asarray(t, dtype=float))[1]
 
     def state_at(self, t) -> np.ndarray:
         """The estimator's layout [x, y, vx, vy, ax, ay, yaw, yaw_rate] at `t` [s].
@@ -86,15 +129,15 @@ class ObstacleMotion:
         """
         t = np.asarray(t, dtype=float)
         pose = self.pose_at(t)
-        velocity = self.velocity_at(t)
-        acceleration = np.broadcast_to(self.acceleration, velocity.shape)
+        _, velocity, acceleration = self._translation(t)
         yaw_rate = np.full(t.shape + (1,), self.yaw_rate)
         return np.concatenate(
             [pose[..., :2], velocity, acceleration, pose[..., 2:], yaw_rate], axis=-1
         )
 
     def trajectory(self, t_end: float) -> PiecewisePolynomial:
-        """The exact pose [x, y, yaw] (3x1) as one quadratic segment over [0, t_end].
+        """The exact pose [x, y, yaw] (3x1) as one quadratic segment over [0, t_end]
+        (two, split at switch_time, when the acceleration changes before t_end).
 
         Drake's `PiecewisePolynomial` holds its end values outside [0, t_end]
         (it does not extrapolate), so choose `t_end` to cover the simulation.
@@ -109,4 +152,21 @@ class ObstacleMotion:
             [self.yaw, self.yaw_rate],
         ]
         matrix = np.array([[Polynomial(np.array(c))] for c in coefficients])
-        return PiecewisePolynomial([matrix], [0.0, t_end])
+        t_s = self.switch_time
+        if t_s is None or t_s >= t_end:
+            return PiecewisePolynomial([matrix], [0.0, t_end])
+        if t_s <= 0.0:
+            first = []
+        else:
+            first = [matrix]
+        p_s, v_s, _ = self._translation(np.asarray(t_s))
+        a2 = self.acceleration_after
+        yaw_s = self.yaw + self.yaw_rate * t_s
+        after = [
+            [p_s[0], v_s[0], 0.5 * a2[0]],
+            [p_s[1], v_s[1], 0.5 * a2[1]],
+            [yaw_s, self.yaw_rate],
+        ]
+        second = np.array([[Polynomial(np.array(c))] for c in after])
+        breaks = [0.0, t_s, t_end] if first else [0.0, t_end]
+        return PiecewisePolynomial(first + [second], breaks)

@@ -238,6 +238,9 @@ def MakePfsDiagram(
         sigma_x=max(scenario.sensor.sigma_xy, 1e-4),
         sigma_y=max(scenario.sensor.sigma_xy, 1e-4),
         sigma_yaw=max(scenario.sensor.sigma_yaw, 1e-4),
+        # Noisy samples never repeat bit for bit; without noise a resting
+        # obstacle does, so the stall check is off then.
+        reject_repeats=scenario.sensor.sigma_xy > 0,
     )
     for j, o in enumerate(scenario.obstacles):
         motion = build_obstacle_motion(o)

@@ -1,0 +1,148 @@
+"""Sensor and model faults: how they are put into a scenario, and how the
+estimator's behaviour under them is measured.
+
+Faults (scenario fields, declared in `pfs_drake.envelope`):
+
+* `dropout`: `sensor.dropouts` (intervals without samples) or
+  `sensor.drop_probability` (independent drops);
+* `outliers`: `sensor.outlier_rate_hz` random jumps of `sensor.outlier_sigmas`
+  (default 10) noise standard deviations, gated by the estimator's chi-square
+  innovation gate;
+* `stall`: `sensor.stalls`, intervals in which the sensor repeats its last
+  sample bit for bit (with fresh stamps), rejected by the estimator as stale;
+* `acceleration_change`: `obstacles[].acceleration_change_time` and
+  `acceleration_after` (model mismatch: the estimator assumes a constant
+  acceleration, driven by white jerk, and has to re-converge);
+* `noise`: `sensor.sigma_xy` up to 10 cm (the estimator assumes the sensor's
+  sigma).
+
+`apply_fault` writes one of them into a copy of a scenario, with times
+relative to the scenario's nominal final time so that the same fault means
+the same thing on the case study and on generated scenarios.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+
+# name -> (kind, level): the fault table of the README and analysis/fault_study.py.
+FAULTS = {
+    "none": ("none", 0.0),
+    "dropout_1s": ("dropout", 1.0),  # one 1 s dropout starting at 0.25 T [s]
+    "dropout_2s": ("dropout", 2.0),
+    "drop_p0.5": ("drop_probability", 0.5),  # half the samples lost [-]
+    "outliers_1hz": ("outliers", 1.0),  # 10-sigma outliers, 1 per second [1/s]
+    "outliers_5hz": ("outliers", 5.0),
+    "stall_1s": ("stall", 1.0),  # one 1 s stall starting at 0.25 T [s]
+    "stall_2s": ("stall", 2.0),
+    "accel_+0.3": ("acceleration_change", 0.3),  # along the motion, at 0.25 T
+    "accel_-0.3": ("acceleration_change", -0.3),  # [m/s^2]
+    "noise_5cm": ("noise", 0.05),  # sensor.sigma_xy [m]
+    "noise_10cm": ("noise", 0.10),
+}
+FAULT_START_FRACTION = 0.25  # of the nominal final time T
+
+
+def apply_fault(scenario, fault: str, T: float):
+    """A copy of `scenario` with the fault `fault` (a key of `FAULTS`); times
+    are placed at FAULT_START_FRACTION x T, T the nominal final time [s].
+
+    `acceleration_change` adds `level` m/s^2 to each obstacle's acceleration
+    along its direction of motion at the change time (its yaw direction if it
+    is at rest then)."""
+    if fault not in FAULTS:
+        raise ValueError(f"fault: unknown {fault!r}; one of {sorted(FAULTS)}")
+    kind, level = FAULTS[fault]
+    out = copy.deepcopy(scenario)
+    t0 = round(FAULT_START_FRACTION * T, 3) + 0.001  # off the sample grid
+    sensor = out.sensor
+    if kind == "dropout":
+        sensor.dropouts = [[t0, t0 + level]]
+    elif kind == "drop_probability":
+        sensor.drop_probability = level
+    elif kind == "outliers":
+        sensor.outlier_rate_hz = level
+    elif kind == "stall":
+        sensor.stalls = [[t0, t0 + level]]
+    elif kind == "noise":
+        sensor.sigma_xy = level
+    elif kind == "acceleration_change":
+        from pfs_drake.scenario import build_obstacle_motion
+
+        for o in out.obstacles:
+            motion = build_obstacle_motion(o)
+            v = motion.velocity_at(t0)
+            speed = float(np.linalg.norm(v))
+            u = v / speed if speed > 1e-9 else np.array([np.cos(o.yaw), np.sin(o.yaw)])
+            o.acceleration_change_time = t0
+            o.acceleration_after = (np.asarray(o.acceleration) + level * u).tolist()
+    return out
+
+
+@dataclass(frozen=True)
+class TrackingErrors:
+    """Per-tick errors of a `TrackingLog` (times after `settle` only).
+
+    Attributes:
+        times: (n,) [s].
+        position: (n,) |p_est - p_true| [m].
+        velocity: (n,) |v_est - v_true| [m/s].
+        nees: (n,) squared Mahalanobis distance of the position error under
+            the estimator's own position covariance (its stated bound) [-].
+    """
+
+    times: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    nees: np.ndarray
+
+
+def tracking_errors(log, settle: float = 1.0) -> TrackingErrors:
+    """The errors of `log` (an `estimation.estimator.TrackingLog`) after
+    `settle` seconds (the filter's start-up from one sample)."""
+    keep = log.times >= settle
+    e = (log.estimate[:, :2] - log.truth[:, :2])[keep]
+    ev = (log.estimate[:, 2:4] - log.truth[:, 2:4])[keep]
+    P = log.covariance[keep][:, :2, :2]
+    nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(P), e)
+    return TrackingErrors(
+        log.times[keep], np.linalg.norm(e, axis=1), np.linalg.norm(ev, axis=1), nees
+    )
+
+
+def reconvergence_time(log, clean_log, t_switch: float, settle: float = 1.0):
+    """Seconds after `t_switch` until the model mismatch no longer shows.
+
+    `log` is the run with the acceleration change and `clean_log` the same
+    run (same sensor seed, so the same noise) of the obstacle without it,
+    each error taken against its own run's truth: the filter is linear, so, as
+    long as the gate does not intervene, the difference between the two
+    runs' errors is the mismatch's own effect, free of noise. Re-converged:
+    from then on, the excess position error and excess velocity error (the
+    norms of the differences of the two runs' error vectors) stay below one
+    steady-state standard deviation of the clean run (the median of
+    sqrt(P_xx) and of sqrt(P_vxvx) after `settle`, the estimator's stated
+    accuracy). Returns (time [s] or nan if not by the end of the log,
+    largest excess position error [m], largest excess velocity error [m/s]).
+    """
+    keep = log.times >= settle
+    e = (log.estimate - log.truth)[keep]
+    e_clean = (clean_log.estimate - clean_log.truth)[keep]
+    P = clean_log.covariance[keep]
+    sigma_p = float(np.median(np.sqrt(P[:, 0, 0])))
+    sigma_v = float(np.median(np.sqrt(P[:, 2, 2])))
+    dp = np.linalg.norm(e[:, :2] - e_clean[:, :2], axis=1)
+    dv = np.linalg.norm(e[:, 2:4] - e_clean[:, 2:4], axis=1)
+    times = log.times[keep]
+    after = times >= t_switch
+    bad = after & ((dp > sigma_p) | (dv > sigma_v))
+    peak_p, peak_v = float(dp[after].max()), float(dv[after].max())
+    if not np.any(bad):
+        return 0.0, peak_p, peak_v
+    last = np.nonzero(bad)[0][-1]
+    if last + 1 >= len(times):
+        return float("nan"), peak_p, peak_v
+    return float(times[last + 1] - t_switch), peak_p, peak_v
