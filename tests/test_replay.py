@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
+import json
 import os
 import shutil
 import subprocess
@@ -131,6 +132,9 @@ def test_simulate_replay_writes_html_and_st_graph(run_dir):
     # Self-contained: meshcat's script inlined, no network reference.
     assert "MeshCat.Viewer" in html and 'src="http' not in html
     assert replay.READY_ATTRIBUTE in html
+    # The legend names the pfs controller's modes (and no other's).
+    assert "robot: tracking" in html and "robot: alarming" in html
+    assert "robot: planner" not in html
     assert (out / "figures" / "st_graph.png").stat().st_size > 10_000
     assert (out / "figures" / "st_graph.svg").exists()
 
@@ -167,8 +171,13 @@ def test_replay_command_needs_scenario_yaml(run_dir, tmp_path, capsys):
     assert "scenario.yaml" in err and "not found" in err
     assert not (out / "replay.html").exists()
     target.write_bytes(saved)
+    # The controller (its mode names) comes from summary.json.
+    summary = json.loads((out / "summary.json").read_text())
+    summary["controller"] = "cbf_filter"
+    (out / "summary.json").write_text(json.dumps(summary))
     assert main(["replay", str(out), "--rate", "10"]) == 0
-    assert (out / "replay.html").stat().st_size > 1_000_000
+    html = (out / "replay.html").read_text()
+    assert len(html) > 1_000_000 and "robot: filtering" in html
     assert main(["replay", str(out), "--rate", "0"]) == 2
     assert "--rate" in capsys.readouterr().err
 
@@ -285,11 +294,11 @@ def test_replay_in_headless_chromium(run_dir, tmp_path):
     assert int(col["mode"][k]) == 1  # alarming from 3.28 s
     # The robot (0.52 m x 0.30 m, ~40 x 23 px here) in the alarming colour
     # at the logged pose (within 6 px); not in the tracking colour.
-    assert _near_colour(image, px, py, MODE_COLOURS[1]) > 0.5
-    assert _near_colour(image, px, py, MODE_COLOURS[0]) < 0.05
+    assert _near_colour(image, px, py, MODE_COLOURS["alarming"]) > 0.5
+    assert _near_colour(image, px, py, MODE_COLOURS["tracking"]) < 0.05
     # Seeking moved it: at its pose of 2.0 s (1.2 m back) no robot colour.
     _, (qx, qy) = at(2.0)
-    for mode in (0, 1):
+    for mode in ("tracking", "alarming"):
         assert _near_colour(image, qx, qy, MODE_COLOURS[mode]) < 0.05
     ox, oy = _pixel(bounds, size, col["obs0_x"][k], col["obs0_y"][k])
     assert _near_colour(image, ox, oy, OBSTACLE_COLOUR, radius=4) > 0.4

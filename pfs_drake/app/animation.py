@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfs_drake.sim.meshcat_view import MODE_COLOURS, MODE_NAMES, OBSTACLE_COLOUR
+from pfs_drake.sim.meshcat_view import MODE_COLOURS, OBSTACLE_COLOUR, mode_names
 
 GIF_FPS = 10.0  # frames per second of fig7.gif [Hz], = 1 frame per 0.1 s simulated
 GIF_DPI = 90  # 6.4 x 6.4 in -> 576 x 576 px; the case study's GIF is ~1 MB (< 5 MB)
@@ -21,10 +21,16 @@ def _closed(vertices: np.ndarray) -> np.ndarray:
 
 
 def write_fig7_gif(
-    filename: str, scenario, columns, log, title: str, fps: float = GIF_FPS
+    filename: str,
+    scenario,
+    columns,
+    log,
+    title: str,
+    fps: float = GIF_FPS,
+    controller: str | None = None,
 ) -> int:
-    """Animate the run (`log.csv` columns and rows) into `filename`; returns
-    the number of frames."""
+    """Animate the run (`log.csv` columns and rows) of `controller` (its mode
+    names colour the robot) into `filename`; returns the number of frames."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -66,9 +72,10 @@ def write_fig7_gif(
         (body,) = ax.fill([], [], color=OBSTACLE_COLOUR, alpha=0.8)
         tracks.append(body)
     (trail,) = ax.plot([], [], "-", color="0.5", lw=2.0, alpha=0.6, label="robot")
-    (robot_patch,) = ax.fill([], [], color=MODE_COLOURS[0])
-    for k, name in MODE_NAMES.items():
-        ax.fill([], [], color=MODE_COLOURS[k], label=f"robot: {name}")
+    modes = mode_names(controller)
+    (robot_patch,) = ax.fill([], [], color=MODE_COLOURS[modes[0]])
+    for name in modes:
+        ax.fill([], [], color=MODE_COLOURS[name], label=f"robot: {name}")
     ax.set_aspect("equal")
     ax.set_xlim(
         *_padded(
@@ -127,7 +134,8 @@ def write_fig7_gif(
         pts = v @ np.array([[c, s], [-s, c]]) + [col["x"][i], col["y"][i]]
         robot_patch.set_xy(_closed(pts))
         mode = int(round(col["mode"][i]))
-        robot_patch.set_color(MODE_COLOURS.get(mode, (0.5, 0.5, 0.5)))
+        name = modes[mode] if 0 <= mode < len(modes) else f"mode {mode}"
+        robot_patch.set_color(MODE_COLOURS.get(name, (0.0, 0.0, 0.0)))
         trail.set_data(col["x"][: i + 1], col["y"][: i + 1])
         for j, polygon in enumerate(polygons):
             yaw = col[f"obs{j}_yaw"][i]
@@ -144,10 +152,7 @@ def write_fig7_gif(
         mode_now.set_data(t[: i + 1], col["mode"][: i + 1])
         for line in cursor:
             line.set_xdata([t[i], t[i]])
-        heading.set_text(
-            f"{title}\nt = {times[k]:5.2f} s, "
-            f"{MODE_NAMES.get(mode, str(mode))}, d = {d[i]:.3f} m"
-        )
+        heading.set_text(f"{title}\nt = {times[k]:5.2f} s, {name}, d = {d[i]:.3f} m")
         return []
 
     anim = FuncAnimation(fig, draw, frames=len(times), blit=False)

@@ -421,8 +421,9 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
         title = f"pfs-drake replay: {name}"
         if meshcat is not None:
             # The diagram's visualizer recorded the run: save that recording.
+            modes = result.handles.visualizer.geometry.modes
             with open(out.path("replay.html"), "w", encoding="utf-8") as f:
-                f.write(replay.static_html(meshcat, title))
+                f.write(replay.static_html(meshcat, title, modes))
         else:
             replay.write_replay(
                 out.path("replay.html"),
@@ -431,6 +432,7 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
                 result.log,
                 rate=args.replay_rate,
                 title=title,
+                controller=args.controller,
             )
     if args.animate:
         from pfs_drake.app import animation
@@ -441,6 +443,7 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
             result.columns,
             result.log,
             f"{name} (Fig. 7 over time)",
+            controller=args.controller,
         )
 
 
@@ -467,6 +470,7 @@ def cmd_replay(args) -> int:
             rows,
             rate=args.rate,
             title=f"pfs-drake replay: {scenario.name}",
+            controller=replay.run_controller(args.run_dir),
         )
         os.replace(tmp, target)
     finally:

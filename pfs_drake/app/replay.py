@@ -12,19 +12,21 @@ page, the time is on the "Animations" slider of "Open Controls").
 from __future__ import annotations
 
 import csv
+import json
 import os
 
 import numpy as np
 
 from pfs_drake.sim.meshcat_view import (
+    DEFAULT_MODES,
     DEFAULT_RATE,
     ESTIMATE_COLOUR,
     MODE_COLOURS,
-    MODE_NAMES,
     OBSTACLE_COLOUR,
     SEGMENT_COLOUR,
     SceneGeometry,
     frames_from_log,
+    mode_names,
     record_frames,
     start_meshcat,
 )
@@ -35,9 +37,10 @@ REPLAY_RATE = DEFAULT_RATE  # frames per second of replay.html [Hz]
 READY_ATTRIBUTE = "data-pfs-ready"
 
 
-def scene_geometry(scenario, extent=None) -> SceneGeometry:
-    """The `SceneGeometry` of a scenario (path, footprints, alarm horizons);
-    `extent` (k, 2) adds points [m] the view must show."""
+def scene_geometry(scenario, extent=None, controller=None) -> SceneGeometry:
+    """The `SceneGeometry` of a scenario (path, footprints, alarm horizons)
+    and a controller (its mode names); `extent` (k, 2) adds points [m] the
+    view must show."""
     from pfs_drake.scenario import build_obstacle_polygon, build_path, build_robot
 
     return SceneGeometry(
@@ -50,6 +53,7 @@ def scene_geometry(scenario, extent=None) -> SceneGeometry:
         lambda_alarm=scenario.controller.lambda_alarm,
         mu_alarm=scenario.controller.mu_alarm,
         extent=extent,
+        modes=mode_names(controller),
     )
 
 
@@ -68,9 +72,9 @@ def _css(rgb) -> str:
     return "rgb({}, {}, {})".format(*(int(round(255 * c)) for c in rgb))
 
 
-def _overlay(title: str) -> str:
+def _overlay(title: str, modes) -> str:
     """HTML+JS added to Drake's page: clock, legend, `#t=` seeking."""
-    items = [(MODE_COLOURS[k], f"robot: {MODE_NAMES[k]}") for k in MODE_NAMES]
+    items = [(MODE_COLOURS[name], f"robot: {name}") for name in modes]
     items += [
         (OBSTACLE_COLOUR, "obstacle (true pose)"),
         (ESTIMATE_COLOUR, "obstacle (estimate, wire frame)"),
@@ -118,28 +122,39 @@ def _overlay(title: str) -> str:
 """
 
 
-def static_html(meshcat, title: str) -> str:
-    """`meshcat.StaticHtml()` with the overlay and the page title `title`."""
+def static_html(meshcat, title: str, modes=DEFAULT_MODES) -> str:
+    """`meshcat.StaticHtml()` with the overlay (legend of the robot's `modes`)
+    and the page title `title`."""
     html = meshcat.StaticHtml()
     html = html.replace("<title>Drake MeshCat</title>", f"<title>{title}</title>", 1)
     # Drake's page shows "No connection to server" only when one is expected.
     head, sep, tail = html.rpartition("</body>")
     if not sep:
         raise RuntimeError("Meshcat.StaticHtml() returned no </body>")
-    return head + _overlay(title) + sep + tail
+    return head + _overlay(title, modes) + sep + tail
 
 
 def write_replay(
-    filename: str, scenario, columns, log, rate: float = REPLAY_RATE, title=None
+    filename: str,
+    scenario,
+    columns,
+    log,
+    rate: float = REPLAY_RATE,
+    title=None,
+    controller=None,
 ) -> int:
-    """Record the run (`log.csv` columns and rows) at `rate` [frames/s] and
-    write `filename`; returns the number of frames."""
-    geometry = scene_geometry(scenario, extent=_obstacle_extent(columns, log))
+    """Record the run (`log.csv` columns and rows) of `controller` at `rate`
+    [frames/s] and write `filename`; returns the number of frames."""
+    geometry = scene_geometry(
+        scenario, extent=_obstacle_extent(columns, log), controller=controller
+    )
     frames = frames_from_log(list(columns), np.asarray(log), geometry, rate)
     # Meshcat always serves; nothing connects to this one, the file is kept.
     meshcat = start_meshcat()
     record_frames(meshcat, geometry, frames, rate)
-    html = static_html(meshcat, title or f"pfs-drake replay: {scenario.name}")
+    html = static_html(
+        meshcat, title or f"pfs-drake replay: {scenario.name}", geometry.modes
+    )
     with open(filename, "w", encoding="utf-8") as f:
         f.write(html)
     return len(frames)
@@ -154,6 +169,15 @@ def read_log(filename: str) -> tuple[list[str], np.ndarray]:
     if not rows:
         raise ValueError(f"{filename}: no rows")
     return columns, np.array(rows)
+
+
+def run_controller(run_dir: str) -> str | None:
+    """The controller of a run folder (its summary.json), None if unknown."""
+    try:
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as f:
+            return json.load(f).get("controller")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def load_run(run_dir: str):

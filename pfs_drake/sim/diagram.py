@@ -368,6 +368,7 @@ def MakePfsDiagram(
             raise ValueError("meshcat: the visualizer needs estimated obstacles")
         visualizer = _add_visualizer(
             builder,
+            controller,
             meshcat,
             meshcat_period,
             scenario,
@@ -400,6 +401,7 @@ def MakePfsDiagram(
 
 def _add_visualizer(
     builder,
+    controller,
     meshcat,
     period,
     scenario,
@@ -415,7 +417,11 @@ def _add_visualizer(
 ):
     """A `PfsMeshcatVisualizer` fed by the diagram's true and estimated state
     (`estimates`, `statuses`: the estimators' output ports)."""
-    from pfs_drake.sim.meshcat_view import PfsMeshcatVisualizer, SceneGeometry
+    from pfs_drake.sim.meshcat_view import (
+        PfsMeshcatVisualizer,
+        SceneGeometry,
+        mode_names,
+    )
 
     # The view must show the obstacles while the nominal plan runs.
     t_view = np.linspace(0.0, offline.nominal.final_time, 50)
@@ -427,6 +433,7 @@ def _add_visualizer(
         lambda_alarm=scenario.controller.lambda_alarm,
         mu_alarm=scenario.controller.mu_alarm,
         extent=np.vstack(extent) if extent else None,
+        modes=mode_names(controller),
     )
     vis = builder.AddNamedSystem(
         "meshcat_visualizer", PfsMeshcatVisualizer(meshcat, geometry, period)

@@ -12,7 +12,7 @@ What is drawn (top view, Drake's z-up world; lengths in metres):
 * the path r(s) as a thin ribbon (a line: WebGL ignores line widths);
 * the robot's footprint at its true pose as a thin prism, coloured by the
   controller's mode (`MODE_COLOURS`: tracking blue, alarming red, planner
-  green);
+  green; `mode_names` says what each controller's mode values are);
 * each obstacle's footprint at its true pose as a thin prism, and at the
   pose the controller saw (the estimator's) as a wire frame;
 * while obstacle j's alarm F_a is on: the swept regions of the prediction
@@ -61,13 +61,30 @@ def publish_period(rate: float, control_period: float) -> float:
     return k * control_period
 
 
-# Controller modes (the `mode` output / log column) and their colours.
-MODE_NAMES = {0: "tracking", 1: "alarming", 2: "planner"}
+# Colours of the robot by the name of the controller's mode.
 MODE_COLOURS = {
-    0: (0.10, 0.35, 0.95),  # tracking: blue
-    1: (0.95, 0.15, 0.10),  # alarming: red
-    2: (0.10, 0.75, 0.25),  # planner: green
+    "tracking": (0.10, 0.35, 0.95),  # blue
+    "alarming": (0.95, 0.15, 0.10),  # red
+    "planner": (0.10, 0.75, 0.25),  # green
+    "filtering": (0.95, 0.60, 0.05),  # orange
+    "fallback": (0.35, 0.35, 0.35),  # grey
 }
+# What the `mode` output (log column) means, per registered controller
+# (sim/diagram.py CONTROLLERS; control/baselines.py, control/st_controller.py):
+# index = mode value. Any other controller: `DEFAULT_MODES`.
+DEFAULT_MODES = ("tracking", "alarming")
+CONTROLLER_MODES = {
+    "cbf_filter": ("tracking", "filtering", "fallback"),
+    "st_planner": ("tracking", "planner"),
+}
+
+
+def mode_names(controller: str | None) -> tuple:
+    """The mode names of `controller`'s `mode` values 0, 1, ... (see
+    `CONTROLLER_MODES`)."""
+    return CONTROLLER_MODES.get(controller, DEFAULT_MODES)
+
+
 OBSTACLE_COLOUR = (0.55, 0.20, 0.70)  # true obstacle: purple
 ESTIMATE_COLOUR = (0.15, 0.15, 0.15)  # estimated obstacle: dark wire frame
 PATH_COLOUR = (0.2, 0.2, 0.2)
@@ -92,6 +109,8 @@ class SceneGeometry:
         lambda_alarm, mu_alarm: the alarm horizons [s] (the swept lengths).
         extent: (k, 2) more points [m] the top view must show (e.g. the
             obstacles' true positions over the run), besides the path.
+        modes: the names of the controller's mode values 0, 1, ...
+            (`mode_names`).
     """
 
     path: Path
@@ -100,6 +119,7 @@ class SceneGeometry:
     lambda_alarm: float
     mu_alarm: float
     extent: np.ndarray | None = None
+    modes: tuple = DEFAULT_MODES
 
     def bounds(self, margin: float = 0.8) -> tuple[float, float, float, float]:
         """(xmin, xmax, ymin, ymax) [m] of the path and `extent`, with `margin`
@@ -119,7 +139,7 @@ class SceneFrame:
         t: time [s].
         s, v: the robot's arc length [m] and speed [m/s].
         robot_pose: [x, y, theta] of the robot's body origin r(s) [m, rad].
-        mode: controller mode (`MODE_NAMES`).
+        mode: controller mode (an index of `SceneGeometry.modes`).
         obstacle_poses: (n, 3) true [x, y, yaw] of each obstacle's origin.
         estimates: (n, 5) the controller's view [x, y, vx, vy, yaw] (m, m/s,
             rad); rows of NaN while an obstacle is not yet estimated.
@@ -245,9 +265,9 @@ class MeshcatPainter:
             _rgba(PATH_COLOUR),
         )
         verts, faces = _prism(g.robot_footprint, _Z_BODY, _THICKNESS)
-        for mode, colour in MODE_COLOURS.items():
+        for k, name in enumerate(g.modes):
             m.SetTriangleMesh(
-                f"{p}/robot/{MODE_NAMES[mode]}", verts, faces, _rgba(colour)
+                f"{p}/robot/mode_{k}", verts, faces, _rgba(MODE_COLOURS[name])
             )
         for j, polygon in enumerate(g.obstacle_footprints):
             name = self._names[j]
@@ -274,8 +294,9 @@ class MeshcatPainter:
         x, y, theta = (float(c) for c in frame.robot_pose)
         m.SetTransform(f"{p}/robot", _pose(x, y, theta), t)
         mode = int(round(frame.mode)) if np.isfinite(frame.mode) else -1
-        for k, name in MODE_NAMES.items():
-            m.SetProperty(f"{p}/robot/{name}", "visible", mode == k, t)
+        # A mode value the controller does not name shows no robot body.
+        for k in range(len(g.modes)):
+            m.SetProperty(f"{p}/robot/mode_{k}", "visible", mode == k, t)
         robot = g.robot_footprint.posed(theta, [x, y])
         q = g.path.point(frame.s)
         v_robot = frame.v * np.array([q.tx, q.ty])
@@ -318,7 +339,7 @@ class MeshcatPainter:
         k = self._frame_index
         name = self._names[j]
         for who, polygon, velocity, horizon, colour in (
-            ("robot", robot, v_robot, g.lambda_alarm, MODE_COLOURS[1]),
+            ("robot", robot, v_robot, g.lambda_alarm, MODE_COLOURS["alarming"]),
             ("obstacle", obstacle, v_obstacle, g.mu_alarm, OBSTACLE_COLOUR),
         ):
             swept = swept_polygon(polygon, velocity, horizon)
