@@ -75,7 +75,7 @@ class WheelConfig:
 
 @dataclass
 class RobotConfig:
-    """The robot (spec section 2)."""
+    """The robot (docs/equations.md section 2)."""
 
     mass: float = 60.0  # m [kg]
     inertia_zz: float = 32.0  # I_zz [kg m^2]
@@ -128,7 +128,7 @@ class ObstacleConfig:
 
 @dataclass
 class SensorConfig:
-    """Obstacle sensor (spec [choice]: the paper gives no sensor model)."""
+    """Obstacle sensor (docs/equations.md [choice]: the paper gives no sensor model)."""
 
     rate_hz: float = 20.0  # sampling rate [Hz]
     sigma_xy: float = 0.02  # position noise std [m]
@@ -145,7 +145,7 @@ class SensorConfig:
 
 @dataclass
 class ControllerConfig:
-    """PFS gains (spec 3.2-3.3) and the control loop."""
+    """PFS gains (docs/equations.md 3.2-3.3) and the control loop."""
 
     K_p: float = 10.0  # [N/m]
     K_v: float = 20.0  # [N s/m]

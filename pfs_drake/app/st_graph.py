@@ -8,7 +8,7 @@ The figure shows, per obstacle,
 * the true occupancy (the logged true poses),
 * the occupancy predicted at each alarm onset: the obstacle extrapolated from
   the estimate the controller had at that tick with the estimated velocity
-  (the alarm's motion model, spec (41)-(42)) over [t_on, t_on + mu_alarm],
+  (the alarm's motion model, docs/equations.md (41)-(42)) over [t_on, t_on + mu_alarm],
 * the nominal plan s_n(t) and the simulated s(t), and the alarm intervals
   (controller mode alarming) shaded.
 

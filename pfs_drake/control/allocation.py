@@ -1,133 +1,18 @@
 """Inverse dynamics: allocate the generalized force u to the wheels (3.6, (81)-(82)).
 
 Given the path state (s, v) and the applied generalized force u (after the
-saturation (80)), find the wheel friction forces f_i (in the contact plane)
-and normal forces F_i that realise the motion, respect the actuators, and keep
-every wheel as far from sliding as possible.
+saturation (80)), find the wheel friction forces f_i and normal forces F_i
+[N] that satisfy the Newton-Euler balance (11)-(12), the actuator bounds (15),
+F_i >= 0 (14) and the generalized-force constraint (23'), keeping every wheel
+as far from sliding as possible: "nlp" is the paper's program (82) (SNOPT or
+IPOPT, margin eta^2 F_i^2 - |f_i|^2 in N^2), "socp" its convex surrogate
+(Clarabel, margin eta F_i - |f_i| in N). A negative optimum is returned with
+`skids = True`; infeasible linear constraints give `feasible = False`; any
+other solver failure raises `AllocationError`.
 
-Constraints (shared by both formulations, built once per (path, robot))
------------------------------------------------------------------------
-* The full Newton-Euler balance (11)-(12) exactly as the skid program writes
-  it, `contact.ContactModel.balance(s)`:
-  `A_f X + A_sigma sigma + A_sdd sdd = b`, with sigma = v^2 and the path
-  acceleration sdd, X = [f_1t, f_1j, ..., f_nt, f_nj, F_1, ..., F_n] [N].
-* Actuator bounds (15) `-Ubar2 <= u_i = f_i . e_i <= Ubar1` (0 for undriven
-  wheels), e_i the rolling direction (`ContactModel.actuator_rows`).
-* F_i >= 0 (14).
-* The generalized-force constraint (23), `sum_i u_i sin(phi_i) = u`, written
-  exactly as below.
-
-What "sin(phi_i)" is here: the generalized force of the contact forces
------------------------------------------------------------------------
-The robot is one rigid body whose contact point i moves with velocity
-`v w_i`, `w_i = t + Omega x rho_i` (`kinematics.contact_velocities`, A.1). The
-power of the contact forces is `sum_i (f_i + F_i k) . w_i v`, so their
-generalized force along the path (the u of the Lagrangian model (21)) is
-
-    u = g(s)^T X = sum_i (f_i + F_i k) . w_i.                               (23')
-
-For a steered wheel rolling ideally, e_i = w_i / |w_i|, so f_i . w_i =
-|w_i| u_i: the lateral friction does no work and (23') reads
-`sum_i c_i u_i = u` with **c_i = e_i . w_i = |w_i|, the wheel's contact speed
-per unit path speed**. That is what the paper's sin(phi_i) stands for in this
-model. It is not bounded by 1: on a left turn the outer wheels move faster
-than the path point (c_i = sqrt((1 - f y_i)^2 + (f x_i)^2) on flat ground),
-so the paper's U1 = c_1 n_w Ubar1 (25) is only an approximation of the largest
-producible u (slightly exceeded on curves). The paper's reading, the
-projection e_i . t of the rolling direction on the tangent, is c_i for a
-wheel at G (rho_i = 0). A fixed wheel whose axis does not pass through the
-instantaneous centre also does work through its side force (side slip), and
-on terrain the normal forces do work when the body pitches or rolls; both are
-included in (23') because g is formed from the balance itself (below), and
-neither is in the sum over c_i u_i.
-
-(23') is implied by the balance, up to the acceleration
----------------------------------------------------------
-g is a fixed linear combination of the balance rows: with the row weights
-lambda = [t; Omega] (t-component of the force balance (11), Omega-component
-of the moment balance (12)), `lambda^T A_f = g^T` because each column of A_f
-is [axis; rho_i x axis] and `t . axis + Omega . (rho_i x axis) = axis . w_i`.
-The same combination of the inertial terms gives
-`lambda^T A_sdd = -(m + Omega^T J Omega)`, `lambda^T A_sigma = -Omega^T J Omega'`
-(t . r'' = 0 and Omega . (Omega x J Omega) = 0), `lambda^T b = m g z'`. So the
-balance implies
-
-    g^T X = M_NE(s) sdd + a_NE(s) sigma + m g z'(s),
-    M_NE = m + Omega^T J Omega,   a_NE = Omega^T J Omega'.
-
-On flat ground Omega = f k and k^T J k = I_zz, so M_NE = m + I_zz f^2 = M(s)
-and a_NE = I_zz f f' = a(s): this *is* the path dynamics (21). Hence:
-
-* if sdd is fixed to the path dynamics' vdot = (u - a v^2 - m g z')/M, the
-  constraint (23') is redundant (implied by the balance) but harmless; it is
-  kept (`solve(..., vdot=...)`, tested to give the same optimum), and a vdot
-  that disagrees with u makes the program infeasible, which is reported. On
-  terrain, where (21) and the balance differ slightly, a vdot from (21) can
-  therefore be infeasible: use the default there;
-* by default sdd is left free and (23') determines it: the program then
-  finds the acceleration the wheel forces produce under u by the Newton-Euler
-  model itself, which on flat ground equals (21)'s vdot (tested) and on
-  terrain differs only by what (21) neglects (pitch and roll rates in
-  Omega). The program's sdd is reported (`AllocationResult.sdd`) next to
-  (21)'s (`AllocationResult.vdot_path`).
-
-In the default mode the seven equality rows are linearly independent (the
-sdd column separates (23') from the balance combination), which suits
-interior-point solvers; with a given vdot they are not, which Clarabel,
-SNOPT and IPOPT tolerate.
-
-Objectives and margins
-----------------------
-* "nlp", the paper's program (82): `max w  s.t.  w <= eta^2 F_i^2 - |f_i|^2`
-  for every wheel. The constraint is a difference of convex quadratics (a
-  nonconvex program), solved by SNOPT (default) or IPOPT, warm-started from
-  the previous call's solution. Its margin, eta^2 F_i^2 - |f_i|^2, is in N^2.
-  Where the margins are non-negative the wheelwise functions are
-  quasi-concave (their superlevel sets {eta F_i >= sqrt(|f_i|^2 + w)} are
-  convex), so a local optimum with w >= 0 is global. Local optima with w < 0
-  exist, though, even when the global optimum is positive (seen when warm
-  starting from a skidding tick's load distribution): a warm-started solve
-  that ends negative is therefore repeated from the static guess and the
-  better result kept (`retry_cold`). For genuinely negative optima the
-  result is a local optimum.
-* "socp", the convex surrogate: `max t  s.t.  |f_i| + t <= eta F_i`, i.e.
-  [eta F_i - t, f_i] in a Lorentz cone, solved by Clarabel. Its margin,
-  eta F_i - |f_i|, is in N: the spare friction force before wheel i slides.
-
-The two margins have the same sign (eta^2 F^2 - |f|^2 = (eta F - |f|)(eta F +
-|f|) with F >= 0), but different optima: equal squared margins mean smaller
-force margins on heavily loaded wheels (the factor eta F + |f| is larger
-there), so the NLP spreads the load more evenly, while the SOCP tends to leave
-lightly loaded wheels idle. Both measures are reported for both solutions. The margin is
-**not** constrained to be non-negative: a negative optimum means that no
-allocation can realise u without some wheel sliding; it is returned, with
-`skids = True`, instead of failing. Such an allocation is a diagnostic, not
-a realisable force set: a negative margin lets a wheel carry friction in
-excess of eta F_i (even with F_i = 0), so read it as "the least violation in
-this measure".
-
-Two properties of (81) worth knowing when reading the numbers. (i) With four
-wheels on a rigid chassis the normal forces are statically indeterminate (for
-four wheels at the corners of a rectangle one "warp" mode, F_FL - F_FR - F_RL
-+ F_RR, is free), and (81) treats them as decision variables, so the optimizer
-chooses the load distribution; it may load one diagonal pair heavily. (ii) The
-max-min optimum usually equalises the margins of all wheels and is then a
-face, not a point: a tiny least-effort cost on the friction forces, tie_break
-sum_i |f_i|^2 (`TIE_BREAK`), picks one point of it reproducibly, so symmetric
-problems get symmetric answers. Because the margins tie,
-`AllocationResult.closest_wheel` ranks wheels by friction utilisation |f_i| /
-(eta F_i) instead.
-
-Infeasibility
--------------
-Both objectives are free variables, so a formulation is infeasible exactly
-when the linear constraints are: u (or the acceleration) beyond what any
-wheel forces within the actuator bounds can produce. Then the result has
-`feasible = False`, NaN forces, and the solver's result in `status` and
-`reason`; any other solver failure raises `AllocationError` naming the solver
-and its result. On a straight path the saturation's u = U1 = 4 Ubar1 (and
--U2) is a single feasible point (every wheel at its bound): it is feasible,
-but a u interpolated a hair beyond it is not.
+Why (23') is the paper's sum of sin(phi_i) u_i in this model, how it follows
+from the balance, how the two margins differ, and what the numbers mean:
+docs/allocation.md. The equations: docs/equations.md.
 """
 
 from __future__ import annotations

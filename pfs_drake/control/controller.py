@@ -1,4 +1,4 @@
-"""The PFS controller: tracking law (57) or alarming law (65) (spec section 3).
+"""The PFS controller: tracking law (57) or alarming law (65) (docs/equations.md 3).
 
 `PfsController` is a discrete-time LeafSystem, periodic at the control period:
 at each tick it reads the path state, the nominal plan and the alarm
@@ -49,7 +49,7 @@ def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, flo
 
 
 class PfsController(LeafSystem):
-    """The Potential Fields Strategy controller (spec 3.4), discrete-time.
+    """The Potential Fields Strategy controller (docs/equations.md 3.4), discrete-time.
 
     Input ports:
         state: [s (m), v (m/s)] of the path dynamics.

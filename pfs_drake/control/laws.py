@@ -1,5 +1,5 @@
 """The two PFS laws, their Lyapunov functions and predicted rates: the one source
-of truth (spec 3.2-3.3, equations (54)-(66)).
+of truth (docs/equations.md 3.2-3.3, equations (54)-(66)).
 
 `PfsController` and every Lyapunov check (`pfs_drake.verification`) call the
 functions of this module, by attribute (`laws.tracking_law(...)`), so that a
@@ -33,13 +33,15 @@ TRACKING, ALARMING = 0, 1
 
 @dataclass(frozen=True)
 class PfsGains:
-    """Gains of the two PFS laws and the repulsive potential (spec (54)-(65)).
+    """Gains of the two PFS laws and the repulsive potential ((54)-(65) in
+    docs/equations.md).
 
     Attributes:
         K_p: position gain [N/m], > 0.
         K_v: velocity gain [N s/m], > 0.
         c: cross-term weight of V_alarm (60) [1/s], 0 < c < c_max (61).
-        k_G: potential gain [N], > 0 (spec [choice]: not legible in the print).
+        k_G: potential gain [N], > 0 (a [choice] of docs/equations.md: not legible
+            in the print).
         D: largest distance of concern [m], > 0; G = 0 beyond it.
         d_0: potential offset [m], > 0 (G'(0) = -k_G D / d_0).
         safety_distance: d^0, the distance the scheme must keep [m], >= 0

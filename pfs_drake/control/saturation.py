@@ -1,15 +1,16 @@
-"""Saturation of the PFS command to the actuator range and the band (spec (80)).
+"""Saturation of the PFS command to the actuator range and the band (80)
+(docs/equations.md 3.5).
 
 The inputs that ride exactly on the band edges are, with sigma = v^2,
 
     u_edge_max(s) = M(s) sigma_max'(s) / 2 + a(s) sigma_max(s) + m g z'(s)
     u_edge_min(s) = M(s) sigma_min'(s) / 2 + a(s) sigma_min(s) + m g z'(s)
 
-(v v' = sigma'/2; the spec's (80) written for terrain). Two readings of (80)
+(v v' = sigma'/2; equations.md's (80) written for terrain). Two readings of (80)
 are offered as `SaturationMode`:
 
-* "near_edge" (default, spec [choice]): the edge inputs bound u only when the
-  state is within `margin` of the edge (v >= v_max - margin, resp.
+* "near_edge" (default, a [choice] of docs/equations.md): the edge inputs bound
+  u only when the state is within `margin` of the edge (v >= v_max - margin, resp.
   v <= v_min + margin); elsewhere only the actuator range -U2 <= u <= U1 applies.
   This does not brake while far below v_max, and with v_min = 0 (v_f = 0) it
   still lets the robot brake.
@@ -51,7 +52,7 @@ SATURATION_MODES = ("near_edge", "paper", "friction")
 
 
 class BandLimits:
-    """Input limits [u_lo, u_hi] [N] at a state (s [m], v [m/s]) (spec (80)).
+    """Input limits [u_lo, u_hi] [N] at a state (s [m], v [m/s]) ((80)).
 
     Args:
         path, robot: the path and robot (M, a, m g z' of the edge inputs).
@@ -158,7 +159,7 @@ class BandLimits:
 
 
 class BandSaturation(LeafSystem):
-    """Clamp `u_cmd` to the actuator range and the band edges (spec (80)),
+    """Clamp `u_cmd` to the actuator range and the band edges (docs/equations.md (80)),
     and with mode "friction" to the friction limits.
 
     Input ports:

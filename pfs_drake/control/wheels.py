@@ -1,4 +1,4 @@
-"""Inverse kinematics of the wheels along the path (spec 2.1, Appendix A).
+"""Inverse kinematics of the wheels along the path (docs/equations.md 2.1, Appendix A).
 
 Under ideal rolling (1) every wheel's contact point moves with the rigid
 body. Its velocity is `v w_i(s)` with the contact-point velocity per unit
@@ -7,7 +7,7 @@ path speed
     w_i(s) = t(s) + Omega(s) x rho_i(s),   rho_i = R(s) x_i^B - l k(s)     (A.1)
 
 (`Omega(s) v` the body's angular velocity, `Omega = f(s) k` on flat ground,
-so that `w_i = t + f k x R(theta) x_i^B`: the spec's `v t + omega k x R x_i^B`
+so that `w_i = t + f k x R(theta) x_i^B`: equations.md's `v t + omega k x R x_i^B`
 divided by v). Then, for each wheel:
 
 * spin rate `v |w_i| / r_w` [rad/s] (A.1): the wheel rolls without slipping

@@ -1,5 +1,6 @@
-"""Obstacle sensing and estimation (spec section 2.4: "the obstacle's pose is not
-known and is estimated from sensing"; the sensor model is a [choice], section 4).
+"""Obstacle sensing and estimation (docs/equations.md 2.4: "the obstacle's pose
+is not known and is estimated from sensing"; the sensor model is a [choice],
+docs/equations.md 4).
 
 Two parts:
 

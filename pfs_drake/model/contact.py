@@ -1,4 +1,5 @@
-"""The contact model: the robot's wheel contacts on the path (spec (11)-(15), (23')).
+"""The contact model: the robot's wheel contacts on the path ((11)-(15), (23')
+in docs/equations.md).
 
 One module for everything the skid bound (16), the wheel-force allocation
 (81)-(82) and the friction saturation share:

@@ -1,4 +1,7 @@
-"""Path dynamics M(s) vdot + a(s) v^2 + m g z'(s) = u (spec (21), (31)-(33))."""
+"""Path dynamics M(s) vdot + a(s) v^2 + m g z'(s) = u ((21), (31)-(33)).
+
+Equations: docs/equations.md 2.3.
+"""
 
 from __future__ import annotations
 
@@ -55,7 +58,7 @@ def path_acceleration(path: Path, robot: Robot, s, v, u) -> np.ndarray:
 
 @TemplateSystem.define("PathDynamics_")
 def PathDynamics_(T):
-    """The robot's motion along the fixed path, spec (31)-(33), for the scalar
+    """The robot's motion along the fixed path, (31)-(33), for the scalar
     type T (float, or AutoDiffXd: `PathDynamics(...).ToAutoDiffXd()`, through
     which the Lyapunov checks differentiate this system).
 

@@ -1,4 +1,4 @@
-"""Convex polygons for robot and obstacle footprints (spec section 2.4).
+"""Convex polygons for robot and obstacle footprints (docs/equations.md section 2.4).
 
 A `ConvexPolygon` holds both descriptions the paper uses: its vertices
 (counter-clockwise) and its half-planes `A x <= b` (unit outward normals in the
@@ -118,7 +118,7 @@ class ConvexPolygon:
 
     @property
     def diameter(self) -> float:
-        """Largest distance between two vertices [m] (delta_r of spec (69))."""
+        """Largest distance between two vertices [m] (delta_r of (69))."""
         diff = self.vertices[:, None, :] - self.vertices[None, :, :]
         return float(np.sqrt((diff**2).sum(axis=2)).max())
 

@@ -1,4 +1,4 @@
-"""True motion of a moving obstacle (spec section 4).
+"""True motion of a moving obstacle (docs/equations.md section 4).
 
 The paper's obstacle translates with constant acceleration; the model here adds
 a constant yaw rate so that orientation-dependent code (the footprint's pose,

@@ -1,4 +1,4 @@
-"""The fixed path r(s), parametrised by arc length (spec section 2).
+"""The fixed path r(s), parametrised by arc length (docs/equations.md section 2).
 
 A path is built from planar waypoints as a quintic (C4) interpolating spline,
 lifted onto a terrain `z = h(x, y)` (flat by default), and re-parametrised by its
@@ -167,7 +167,7 @@ class Path:
         end_heading: optional heading at the last waypoint [rad].
         terrain: the surface the path lies on (default flat, z = 0).
         theta_offset: body orientation relative to the heading [rad]; the
-            spec's default [choice] is 0 (body x-axis along the tangent).
+            equations.md's default [choice] is 0 (body x-axis along the tangent).
         end_curvature: "zero" (default) makes the curvature vanish at both ends,
             so that a robot starting and stopping at rest sees no sudden turn;
             "free" uses not-a-knot end conditions (headings cannot be given then),
@@ -486,7 +486,8 @@ class Path:
         Omega' is in [rad/m^2].
 
         The body's angular velocity is omega = Omega(s) v and its angular
-        acceleration Omega(s) sdd + Omega'(s) v^2 (spec (4)-(6)). On flat ground
+        acceleration Omega(s) sdd + Omega'(s) v^2 ((4)-(6) in docs/equations.md).
+        On flat ground
         Omega = f(s) e_z exactly; on terrain it is the vee of R' R^T, with R'
         and Omega' from central differences of step `step` [m] (truncation
         error O(step^2), ~1e-8 relative for curvature radii above 1 m).

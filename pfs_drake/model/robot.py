@@ -1,4 +1,4 @@
-"""The robot's physical parameters (spec section 2), with units and validation."""
+"""The robot's physical parameters (docs/equations.md 2), with units and validation."""
 
 from __future__ import annotations
 

@@ -1,14 +1,14 @@
-"""The feasible velocity band along the path (spec 2.5, paper (34)-(38), Fig. 4).
+"""The feasible velocity band along the path ((34)-(38), Fig. 4; docs/equations.md 2.5).
 
 Everything here works on arrays sampled on an arc-length grid, so the module does
 not depend on how the path, the robot or the skid bound were computed. A
 `PathProfile` bundles the samples; `velocity_band` returns the band
 `0 <= v_min(s) <= v <= v_max(s)`.
 
-With `sigma = v^2` the path dynamics (spec 21/31) `M vdot + a v^2 + m g z' = u`
+With `sigma = v^2` the path dynamics (21)/(31) `M vdot + a v^2 + m g z' = u`
 become, for a constant force `u`,
 
-    sigma' = 2 (u - m g z') / M - (2 a / M) sigma                         (spec 2.5)
+    sigma' = 2 (u - m g z') / M - (2 a / M) sigma           (docs/equations.md 2.5)
 
 which is LINEAR in sigma. On each grid interval the coefficients are frozen at
 the interval mean (the midpoint value to second order) and the linear ODE is
@@ -251,7 +251,7 @@ def _capped_backward_sweep(
 
 @dataclass(frozen=True, eq=False)
 class VelocityBand:
-    """The feasible velocity band 0 <= v_min(s) <= v <= v_max(s) (spec (38)).
+    """The feasible velocity band 0 <= v_min(s) <= v <= v_max(s) (38).
 
     Attributes:
         s: (N,) grid [m].
@@ -297,13 +297,13 @@ class VelocityBand:
 def velocity_band(
     profile: PathProfile, *, v_max_mode: VMaxMode = "controllable"
 ) -> VelocityBand:
-    """The feasible velocity band of `profile` [m/s] (spec 2.5, Fig. 4).
+    """The feasible velocity band of `profile` [m/s] (docs/equations.md 2.5, Fig. 4).
 
-    v_max, `v_max_mode="controllable"` (default, spec [choice]): a backward sweep
-    from (s_f, v_f) braking at u = -U2, capped by v_skid, with the braking curve
-    re-started from the cap wherever it binds. This is the upper boundary of the
-    controllable set: from any v <= v_max(s), braking at -U2 keeps v <= v_skid all
-    the way and reaches s_f with v <= v_f.
+    v_max, `v_max_mode="controllable"` (default, a [choice] of docs/equations.md):
+    a backward sweep from (s_f, v_f) braking at u = -U2, capped by v_skid, with
+    the braking curve re-started from the cap wherever it binds. This is the
+    upper boundary of the controllable set: from any v <= v_max(s), braking at
+    -U2 keeps v <= v_skid all the way and reaches s_f with v <= v_f.
 
     v_max, `v_max_mode="paper"`: the paper's Fig. 4 reading, the single braking arc
     from (s_f, v_f) capped pointwise by v_skid. It is NOT controllable: braking
@@ -311,7 +311,8 @@ def velocity_band(
 
     v_min (both modes): a backward sweep from (s_f, v_f) accelerating at u = +U1,
     clipped at zero. Where m g z' <= U1 (the robot can start uphill) this is the
-    spec's "until v = 0, zero before that"; on a grade too steep to climb from rest
+    "until v = 0, zero before that" of docs/equations.md 2.5; on a grade too
+    steep to climb from rest
     the sweep correctly rises again, since the robot then needs speed to get over.
     It is not capped by v_skid: where v_min > v_max the band is empty
     (`VelocityBand.is_empty_somewhere`).

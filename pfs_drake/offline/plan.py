@@ -18,7 +18,7 @@ from pfs_drake.scenario import Scenario, build_path, build_robot
 
 @dataclass(frozen=True, eq=False)
 class OfflinePlan:
-    """Everything the on-line stage needs from planning (spec section 1).
+    """Everything the on-line stage needs from planning (docs/equations.md section 1).
 
     Attributes:
         path, robot: the built path and robot.

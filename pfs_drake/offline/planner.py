@@ -1,8 +1,8 @@
-"""The time-optimal nominal motion s_n(t) along the path (spec sections 1 and 2.5).
+"""The time-optimal nominal motion s_n(t) along the path (docs/equations.md 1, 2.5).
 
 `time_optimal_plan` is the classic time-optimal path parametrization in
 sigma = v^2 for the 1-D model `M vdot + a v^2 + m g z' = u`, -U2 <= u <= U1
-(spec 21/31), inside the feasible band of `pfs_drake.offline.band`:
+(docs/equations.md 21/31), inside the feasible band of `pfs_drake.offline.band`:
 
 * backward pass: the controllable upper boundary v_max(s) (brake at -U2 from
   (s_f, v_f), capped by v_skid and re-started where the cap binds);
@@ -161,7 +161,7 @@ class NominalPlan:
         return result if s_array.ndim else float(result)
 
     def held_trajectory(self, t_hold: float) -> PiecewisePolynomial:
-        """s_n(t) [m] on [0, t_hold] [s], resting at s_f from T on (spec (59)).
+        """s_n(t) [m] on [0, t_hold] [s], resting at s_f from T on (59).
 
         For a `TrajectorySource(held, output_derivative_order=2)`, whose output is
         then [s_n, v_n, vdot_n] = [s_f, 0, 0] for T <= t <= t_hold. Requires

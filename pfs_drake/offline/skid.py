@@ -1,4 +1,6 @@
-"""The skid bound v_skid(s): a friction-cone program per grid point (spec (11)-(17)).
+"""The skid bound v_skid(s): a friction-cone program per grid point ((11)-(17)).
+
+Equations: docs/equations.md 2.2.
 
 The balance (11)-(12) and the friction cones (13) come from the contact model
 (`pfs_drake.model.contact`), shared with the wheel-force allocation and the
@@ -30,12 +32,13 @@ _SOLVERS = {"clarabel": ClarabelSolver, "scs": ScsSolver}
 
 
 class SkidBoundProgram:
-    """v_skid(s)^2 = max sigma s.t. (11)-(15) (spec (16)), one SOCP built once.
+    """v_skid(s)^2 = max sigma s.t. (11)-(15) (16), one SOCP built once.
 
     Args:
         path, robot: the path and the robot.
         solver: "clarabel" (default, interior point, accurate to ~1e-8) or "scs".
-        sdd_free: False (spec [choice], default): steady cornering, sdd = 0.
+        sdd_free: False (default, a [choice] of docs/equations.md): steady
+            cornering, sdd = 0.
             True: sdd is a free variable too, giving the TOPP maximum-velocity
             curve (the largest sigma for which some acceleration is feasible).
     """

@@ -1,71 +1,23 @@
-"""Fast collision prediction: the alarm function F_a (spec section 3.1, eqs. (39)-(51)).
+"""Fast collision prediction: the alarm function F_a (3.1, (39)-(51)).
 
 The robot footprint `P_r = {x : A_r x <= B_r}` and an obstacle
-`P_o = {x : A_o x <= B_o}` are posed in the world at the current instant and
-translate with world velocities `V_r`, `V_o` [m/s]. Their swept regions along the
-lines of motion meet in (43)-(45)
-
-    S = { X = [x, lambda, mu] : A_r (x - lambda V_r) <= B_r,
-                                A_o (x - mu V_o) <= B_o },
-
-and the paper's alarm is (46)-(51) with `lambda_max = max lambda`, `mu_max = max mu`
-over `S` (times in seconds). Two ways to get the maxima, tested against each other:
-
-* `AlarmLp`: the paper's two linear programs, built once with pydrake's
-  `MathematicalProgram` and updated per call (the reference; any dimension `n`).
-* `swept_maxima` / `collision_interval` / `alarm`: an exact closed form for 2-D
-  polygons (the fast path used per control tick).
-
-Reading of the sign conventions (the spec's and the paper's S, kept as written)
--------------------------------------------------------------------------------
-`lambda` and `mu` are NOT sign-constrained in `S`: (41)-(42) sweep each polygon along
-its whole line of motion ("along their instantaneous translational motion lines"), so
-the "shaded area" of Fig. 5 is the intersection of two infinite strips, bounded
-whenever the velocities are not parallel. The sign test comes afterwards: with
-`lambda_max > 0` part of the shared region is reached by the robot in the future, with
-`mu_max > 0` part of it is reached by the obstacle in the future; Fig. 5(b) is
-non-alarming because the shared region lies on the negative side of `V_o`
-(`mu_max <= 0`), which only makes sense if `S` contains backward sweeps. Constraining
-`lambda, mu >= 0` in `S` would make (46)-(47) nearly vacuous.
-
-Consequence (why `AlarmMode.TIME_CONSISTENT` exists): the two maxima may be attained
-at different points of `S`, and nothing compares WHEN each body reaches the shared
-region. The paper's alarm can fire for bodies whose straight-line extrapolations never
-touch (the robot passes long before the obstacle arrives), and it never fires for a
-robot at rest (unbounded `lambda`), even if an obstacle drives into it.
-
-Unit-step convention. (50) multiplies `u_s(lambda_max) u_s(lambda_alarm - lambda_max)`
-and the same for `mu`. The paper's text fixes the equality cases differently for the
-two factors: (46)-(47) require `lambda_max > 0` strictly, while (48)-(49) exclude only
-`lambda_max > lambda_alarm`. We implement these inequalities, i.e.
+`P_o = {x : A_o x <= B_o}`, posed at the current instant, translate with world
+velocities `V_r`, `V_o` [m/s]; their swept regions meet in
+`S = {[x, lambda, mu] : A_r (x - lambda V_r) <= B_r, A_o (x - mu V_o) <= B_o}`
+(43)-(45), and the alarm (46)-(51) is
 
     F_a = 1  iff  0 < lambda_max <= lambda_alarm  and  0 < mu_max <= mu_alarm,
 
-which is `u_s(0) = 0` in the positivity factors and `u_s(0) = 1` in the horizon
-factors. Both equalities are measure-zero events. `S` empty (`max` over the empty
-set is reported as `-inf`) gives `F_a = 0`; an unbounded maximum is reported as `+inf`
-and gives `F_a = 0` (spec [choice]), also when the other maximum is finite.
+with `lambda_max`, `mu_max` the maxima over `S` [s]. Two ways to get them,
+tested against each other: `AlarmLp`, the paper's two LPs (pydrake
+`MathematicalProgram`, built once; the reference), and `swept_maxima` /
+`collision_interval` / `alarm`, an exact closed form for 2-D polygons (the
+per-tick fast path). `AlarmMode.TIME_CONSISTENT` adds `lambda = mu`.
 
-Time-consistent alarm. With the extra constraint `lambda = mu = t` the set is
-`{t : (P_r + t V_r) intersects (P_o + t V_o)} = [t_enter, t_exit]`, the times at which
-the straight-line extrapolations overlap. The alarm fires iff `t_exit > 0` (a future
-overlap; touching only at `t = 0` while separating is not one) and the predicted
-time to collision `max(t_enter, 0) <= min(lambda_alarm, mu_alarm)` (`t` must respect
-both horizons). An unbounded interval (zero relative velocity while overlapping now)
-is a collision at `t = 0`, so here "unbounded" alarms, unlike the paper's mode.
-
-Closed form (2-D). `x - lambda V_r in P_r` and `x - mu V_o in P_o` with a common `x`
-hold iff `lambda V_r - mu V_o = (x - mu V_o) - (x - lambda V_r)` lies in the Minkowski
-difference `D = P_o (+) (-P_r)`. So `S` projects onto `(lambda, mu)` as the preimage
-`Q = M^{-1} D` of `D` under `M = [V_r, -V_o]`; when `M` is invertible (velocities not
-parallel) `Q` is a bounded polygon, never empty, and the maximum of `lambda = c . d`
-(`c` the first row of `M^{-1}`) over `D` is the support function
-`h_D(c) = max_i c . o_i - min_j c . r_j` over the polygons' vertices, with no hull to
-build. With parallel or zero velocities `Q` is a strip, the whole plane (both at
-rest, overlapping now) or empty; we classify it exactly as the LP does. For the
-time-consistent mode the line `lambda = mu = t` meets `Q` where `t (V_r - V_o) in D`;
-`D`'s half-planes are those of `P_o` and of `-P_r` (in 2-D a Minkowski sum's edge
-normals are the union of the summands'), with offsets from support functions.
+The sign conventions of `S` (lambda, mu free), the unit-step convention at
+the equality cases, empty and unbounded maxima, the time-consistent rule and
+the derivation of the closed form: docs/alarm_function.md. The equations:
+docs/equations.md.
 """
 
 from __future__ import annotations
@@ -339,7 +291,7 @@ def _face_rows_numpy(robot, obstacle, wx, wy) -> list[tuple[float, float]]:
 def swept_maxima(
     robot: ConvexPolygon, v_robot, obstacle: ConvexPolygon, v_obstacle
 ) -> SweptMaxima:
-    """Closed-form `lambda_max`, `mu_max` [s] of spec (46)-(47) for 2-D polygons.
+    """Closed-form `lambda_max`, `mu_max` [s] of (46)-(47) for 2-D polygons.
 
     Args:
         robot: robot footprint posed in the world now [m].
@@ -434,7 +386,7 @@ def alarm(
     mu_alarm: float,
     mode: AlarmMode | str = AlarmMode.PAPER,
 ) -> AlarmResult:
-    """The alarm function F_a (spec (48)-(51)) by the closed form, for one obstacle.
+    """The alarm function F_a ((48)-(51)) by the closed form, for one obstacle.
 
     Args:
         robot: robot footprint posed in the world now [m].

@@ -1,5 +1,5 @@
-"""The alarm classifier LeafSystem (spec 3.1 and 2.4): per obstacle F_a, the
-swept-region maxima, the distance and its derivatives.
+"""The alarm classifier LeafSystem (docs/equations.md 3.1 and 2.4): per obstacle
+F_a, the swept-region maxima, the distance and its derivatives.
 
 The robot's footprint is posed at r(s) with yaw theta(s) and moves, for the
 prediction, with the world velocity v t(s). Each obstacle is posed from its
@@ -47,7 +47,7 @@ class AlarmParams:
             reached at the same time, lambda = mu).
         method: "closed_form" (fast path) or "program" (the paper's LPs and the
             distance QP with `MathematicalProgram`, the reference).
-        derivatives: "exact" (spec 2.4 default, from the witness points) or
+        derivatives: "exact" (docs/equations.md 2.4 default, from the witness points) or
             "numerical" (the paper's reading: central differences of d(s, t)).
         fd_step_s: arc-length step of the numerical derivative [m].
         fd_step_t: time step of the numerical derivative [s].
@@ -83,7 +83,8 @@ class AlarmParams:
 
 
 class AlarmClassifier(LeafSystem):
-    """Collision prediction and distance for each obstacle (spec 3.4 step 1-2).
+    """Collision prediction and distance for each obstacle (docs/equations.md 3.4,
+    steps 1-2).
 
     Input ports:
         state: [s (m), v (m/s)].

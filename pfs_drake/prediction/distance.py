@@ -1,4 +1,6 @@
-"""Robot-obstacle distance d(s, t) and its derivatives (spec section 2.4, (27)-(30)).
+"""Robot-obstacle distance d(s, t) and its derivatives ((27)-(30)).
+
+Equations: docs/equations.md 2.4.
 
 The distance between the robot footprint `A_r x <= b_r` and an obstacle
 `A_o y <= b_o` (both `ConvexPolygon`s already posed in the world frame) is
@@ -14,7 +16,7 @@ Two implementations are kept and tested against each other:
   difference `R - O` and a handful of vertex-edge distances. It also gives the
   signed distance (minus the penetration depth) of overlapping polygons.
 
-`distance_derivatives` evaluates the exact derivatives of spec 2.4 from the
+`distance_derivatives` evaluates the exact derivatives of docs/equations.md 2.4 from the
 witness points; `numerical_distance_derivatives` is the paper's reading
 (central differences of a user-given d(s, t)).
 
@@ -602,7 +604,7 @@ def distance_derivatives(
     obstacle_yaw_rate: float,
     obstacle_center,
 ) -> DistanceDerivatives:
-    """Exact partial derivatives of d(s, t) from the witnesses (spec 2.4, default).
+    """Exact partial derivatives of d(s, t) from the witnesses (docs/equations.md 2.4).
 
         dd/ds = n . ( t(s) + f(s) k x (x* - r(s)) )
         dd/dt = - n . ( v_o + omega_o k x (y* - c_o) )

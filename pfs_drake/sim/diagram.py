@@ -1,4 +1,4 @@
-"""The full PFS Drake diagram of a scenario (spec 3.4), and its simulation.
+"""The full PFS Drake diagram of a scenario (docs/equations.md 3.4), and its simulation.
 
 nominal plan (TrajectorySource) ------------------------------+
 true obstacle motion -> sensor (noise, hold) -> estimator -+  |

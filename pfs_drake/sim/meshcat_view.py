@@ -16,7 +16,7 @@ What is drawn (top view, Drake's z-up world; lengths in metres):
 * each obstacle's footprint at its true pose as a thin prism, and at the
   pose the controller saw (the estimator's) as a wire frame;
 * while obstacle j's alarm F_a is on: the swept regions of the prediction
-  (spec (41)-(42)): the robot's footprint swept along its world velocity
+  (docs/equations.md (41)-(42)): the robot's footprint swept along its world velocity
   v t(s) over [0, lambda_alarm], the estimated obstacle's swept along its
   estimated velocity over [0, mu_alarm] (the paper sweeps whole lines; the
   horizons bound the part the alarm can fire on, (48)-(49));
@@ -158,7 +158,7 @@ class SceneFrame:
 
 def swept_polygon(polygon: ConvexPolygon, velocity, horizon: float) -> ConvexPolygon:
     """`polygon` swept along `velocity` [m/s] for `horizon` [s]: the convex hull
-    of it and its translate by `horizon * velocity` (spec (41)-(42) limited to
+    of it and its translate by `horizon * velocity` ((41)-(42) limited to
     [0, horizon]); the polygon itself for a zero sweep."""
     shift = horizon * np.asarray(velocity, dtype=float)
     if not np.all(np.isfinite(shift)) or np.hypot(*shift) < 1e-9:

@@ -171,7 +171,7 @@ def check_stationary(
     runs of the unsaturated alarming law converging to one of them.
 
     The alarm is forced on: the paper's alarm never fires for an obstacle at
-    rest (V_o = 0 makes the LP unbounded, hence F_a = 0 by the spec's choice).
+    rest (V_o = 0 makes the LP unbounded, hence F_a = 0 by equations.md's choice).
     Two starts: the path start (or `options.stationary_start`), and, if there is
     a stable equilibrium where the potential acts (d <= D), rest inside its
     well (`equilibrium_basin`): the first start may carry enough energy to cross

@@ -1,4 +1,5 @@
-"""Numerical verification of the paper's Lyapunov claims (spec 3.2, 3.3, 5; issue 6).
+"""Numerical verification of the paper's Lyapunov claims (docs/equations.md 3.2,
+3.3; issue 6).
 
 This module gathers the public names of the verification package, one module
 per check (`derivatives`, `decrease_maps`, `gains`, `equilibria`,

@@ -1,5 +1,5 @@
 """V and dV/dt by AutoDiffXd with the plant's EvalTimeDerivatives, and the laws'
-(58)/(66) at a state: `LyapunovRates` (spec (54)-(66); the laws are
+(58)/(66) at a state: `LyapunovRates` (docs/equations.md (54)-(66); the laws are
 `pfs_drake.control.laws`)."""
 
 from __future__ import annotations
