@@ -274,8 +274,8 @@ def _dependent_checks(scenario, offline, stationary: bool = True) -> dict:
     """Checks 1-4 on lean inputs: the tracking law from rest for 1.5 s and the
     alarming law from the case study's first alarm state for 1 s (both
     unsaturated, true obstacle motion), 21 x 15 decrease maps at t = 3.5 s, the
-    gain conditions with that alarming run, and check 4 as `verify` runs it
-    (the expensive one: two 40 s runs; left out with `stationary=False`).
+    gain conditions with that alarming run, and check 4 with 20 s runs (the
+    expensive one; left out with `stationary=False`).
     Returns {check name: CheckResult}."""
     gains = build_gains(scenario.controller)
     options = L.VerifyOptions()
@@ -312,8 +312,15 @@ def _dependent_checks(scenario, offline, stationary: bool = True) -> dict:
         scenario, offline, gains, 12.0, options, forced=alarming
     )
     if stationary:
+        # Runs of 20 s instead of verify's 40 s, ending within 5 cm and
+        # 0.1 m/s of an equilibrium (the case study's are at 2.0 cm and
+        # 0.045 m/s by then): half the cost, the same pass/fail for every
+        # mutation here (those that fail it also fail the law-at-rest test).
+        short = dataclasses.replace(
+            options, stationary_duration=20.0, convergence_s=0.05, convergence_v=0.1
+        )
         out["stationary_equilibria"] = L.check_stationary(
-            scenario, offline, gains, options, {}
+            scenario, offline, gains, short, {}
         )
     return out
 

@@ -85,7 +85,7 @@ class PfsHandles:
     obstacle_polygons: list
     t_end: float
     options: DiagramOptions
-    sensors: list  # measurement output ports (for seeding); [] with true obstacles
+    sensors: list  # the sensors' measurement output ports; [] with true obstacles
     visualizer: LeafSystem | None = None  # PfsMeshcatVisualizer, only when asked
 
 
