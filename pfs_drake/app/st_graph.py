@@ -97,7 +97,8 @@ class StGraphData:
             (`distance_grid_near`: exact within `NEAR` of contact); the true
             occupancy is `true_distance < 0`.
         predicted: the `PredictedOccupancy` of every alarm onset.
-        run_t, run_s, run_s_n: the log's t, s and s_n [s, m, m].
+        run_t, run_s, run_s_n, run_d: the log's t, s, s_n and the true
+            distance d [s, m, m, m].
         alarm_intervals: [(t_start, t_end)] of the alarming mode [s].
     """
 
@@ -109,6 +110,7 @@ class StGraphData:
     run_t: np.ndarray | None = None
     run_s: np.ndarray | None = None
     run_s_n: np.ndarray | None = None
+    run_d: np.ndarray | None = None
     alarm_intervals: list = field(default_factory=list)
 
 
@@ -166,6 +168,7 @@ def st_graph_data(
         run_t=run_t,
         run_s=col["s"],
         run_s_n=col["s_n"],
+        run_d=col["d"],
         alarm_intervals=_intervals(run_t, alarming, tick),
     )
     onsets = np.flatnonzero(alarming & ~np.concatenate([[False], alarming[:-1]]))
@@ -274,13 +277,38 @@ def st_figure(data: StGraphData, title: str):
                 "(estimate, constant velocity)",
             )
         )
+    # The plan on top: a tracking run lies on it.
     (nominal,) = ax.plot(
-        data.run_t, data.run_s_n, "k:", lw=1.5, label=r"nominal plan $s_n(t)$"
+        data.run_t,
+        data.run_s_n,
+        "k:",
+        lw=1.5,
+        zorder=4,
+        label=r"nominal plan $s_n(t)$",
     )
     (run,) = ax.plot(
-        data.run_t, data.run_s, "-", color=colours[0], lw=1.8, label="simulated s(t)"
+        data.run_t,
+        data.run_s,
+        "-",
+        color=colours[0],
+        lw=2.4,
+        zorder=3,
+        label="simulated s(t)",
     )
     handles = [nominal, run] + handles
+    if data.run_d is not None and np.any(data.run_d < 0):
+        contact = np.where(data.run_d < 0, data.run_s, np.nan)
+        first = data.run_t[np.argmax(data.run_d < 0)]
+        (hit,) = ax.plot(
+            data.run_t,
+            contact,
+            "-",
+            color="tab:red",
+            lw=3.0,
+            zorder=3.5,
+            label=f"simulated: in contact (from {first:.2f} s)",
+        )
+        handles.append(hit)
     ax.set_xlim(data.t[0], data.t[-1])
     ax.set_ylim(0.0, data.s[-1] * 1.02)
     ax.set_xlabel("time t [s]")
