@@ -81,7 +81,9 @@ class StopAndGoController(PfsController):
         # + a v^3 = v (u - m g z') is the power of the net force along the path).
         V = 0.5 * M * v * v
         Vdot = v * (u - a * v * v - gz) + a * v**3
-        return ControllerState([u, ALARMING, V, Vdot, s, v, t, tau])
+        # The row also carries the nominal the law was given (s_n, v_n, vdot_n).
+        nominal = np.asarray(nominal, dtype=float)[:3]
+        return ControllerState([u, ALARMING, V, Vdot, s, v, t, tau, *nominal])
 
 
 class CbfFilterController(PfsController):
@@ -138,7 +140,7 @@ class CbfFilterController(PfsController):
             np.array([[2.0]]), np.zeros(1), 0.0, self._u, is_convex=True
         )
         n = max(num_obstacles, 1)
-        self._rows = prog.AddLinearConstraint(
+        self._barrier_rows = prog.AddLinearConstraint(
             np.zeros((n, 1)), np.full(n, -np.inf), np.full(n, np.inf), self._u
         )
         self._box = prog.AddBoundingBoxConstraint(-robot.U2, robot.U1, self._u)
@@ -171,7 +173,7 @@ class CbfFilterController(PfsController):
                 - (self.alpha_1 + self.alpha_2) * hdot
                 - self.alpha_1 * self.alpha_2 * h
             )
-        self._rows.evaluator().UpdateCoefficients(A, lb, np.full(n, np.inf))
+        self._barrier_rows.evaluator().UpdateCoefficients(A, lb, np.full(n, np.inf))
         # The band can ask for less than -U2 (above v_max): the actuator wins.
         self._box.evaluator().set_bounds([lo], [max(lo, hi)])
         self._cost.evaluator().UpdateCoefficients(np.array([[2.0]]), [-2.0 * u_track])

@@ -47,6 +47,13 @@ from pfs_drake.validation import check_nonnegative, check_polygon, check_vector
 # F_a = 0 either way, only the reported status depends on this choice.
 PARALLEL_SINE_TOL = 1e-12
 
+# Speeds below this [m/s] are rest. Without it a robot braked to a subnormal
+# speed (1e-321 m/s, seen in a soak run of the cbf_filter baseline) passes the
+# parallel test while `PARALLEL_SINE_TOL * speed_r * speed_o` underflows to 0,
+# and 1 / cross overflows to inf: lambda_max came out NaN. 1e-12 m/s moves a
+# footprint 3e-5 m in a year.
+REST_SPEED = 1e-12
+
 # Slack [m] in the half-plane tests of the Minkowski difference, so that exactly
 # touching footprints (a measure-zero case) are not declared disjoint by rounding.
 # Matches geometry's duplicate-vertex tolerance; far below any footprint size.
@@ -309,9 +316,13 @@ def swept_maxima(
     check_polygon(obstacle, "obstacle")
     rx, ry = _velocity_2d(v_robot, "v_robot")
     ox, oy = _velocity_2d(v_obstacle, "v_obstacle")
-    cross = rx * oy - ry * ox
     speed_r = math.hypot(rx, ry)
     speed_o = math.hypot(ox, oy)
+    if speed_r < REST_SPEED:
+        rx = ry = speed_r = 0.0
+    if speed_o < REST_SPEED:
+        ox = oy = speed_o = 0.0
+    cross = rx * oy - ry * ox
     if abs(cross) > PARALLEL_SINE_TOL * speed_r * speed_o:
         # (lambda, mu) = M^{-1} d with M = [V_r, -V_o], det M = -cross; the rows of
         # M^{-1} are c_lambda = (-oy, ox) / det and c_mu = (-ry, rx) / det. Then

@@ -1,0 +1,91 @@
+"""The soak (issue 14 item 5) in small: 30 generated scenarios, five of each
+family, on short paths (2.5-4 m, two segments, 100 grid points, a time limit
+of 1.2 T + 0.5 s, no wheel allocation) to keep the suite fast. The scenarios
+take the five controllers in turn (scenario i runs controller i mod 5), so
+every controller runs on six scenarios and meets every family at least once
+(30 runs in all rather than 150: the full cross product took ~110 s here).
+The 1,000-scenario soak with every controller on every scenario is
+analysis/soak.py on diagrams/campaigns/soak.yaml (README)."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from pfs_drake.campaign.soak import allocation_columns, check_log, run_soak
+from pfs_drake.campaign.spec import PathGenConfig, check_campaign, load_campaign
+
+SHIPPED = "diagrams/campaigns/crossings.yaml"
+
+
+@pytest.fixture(scope="module")
+def soak_totals():
+    spec = copy.deepcopy(load_campaign(SHIPPED))
+    spec.seed = 14
+    spec.path = PathGenConfig(length=[2.5, 4.0], segments=2, max_turn_deg=30.0)
+    for f in spec.families:
+        f.count = 5
+    spec.base.plan.grid_points = 100
+    spec.base.controller.allocation_formulation = "none"
+    spec.base.controller.allocation_period = None
+    spec.time_limit_factor = 1.2
+    spec.time_limit_margin = 0.5
+    check_campaign(spec)
+    assert len(spec.controllers) == 5
+    return run_soak(spec, round_robin=True)
+
+
+def test_soak_30_scenarios_no_exception_no_nan_within_budget(soak_totals):
+    t = soak_totals
+    assert t["scenarios"] == 30 and t["runs"] == 30
+    assert t["controllers"] == sorted(
+        ["nominal", "pfs", "pfs_retime", "stop_and_go", "cbf_filter"]
+    )
+    assert len(t["families"]) == 6
+    assert t["problems"] == []
+    assert (t["exceptions"], t["runs_with_nan"], t["runs_over_budget"]) == (0, 0, 0)
+    assert t["runs_with_nonfinite"] == 0
+    # The conflict families collide under the nominal controller by construction.
+    assert t["collisions"] >= 1
+
+
+def test_check_log_counts_what_it_claims():
+    columns = ["t", "d_est", "lambda_max", "w0_u", "margin_min", "u"]
+    log = np.zeros((3, len(columns)))
+    assert check_log(columns, log) == (0, 0)
+    log[0, 1] = np.inf  # d_est before the first measurement: allowed
+    log[1, 2] = -np.inf  # lambda_max of an empty swept set: allowed
+    assert check_log(columns, log) == (0, 0)
+    log[2, 5] = np.inf
+    assert check_log(columns, log) == (0, 1)
+    log[:, 3:5] = np.nan  # allocation columns: counted unless allocation is off
+    assert check_log(columns, log) == (6, 1)
+    assert check_log(columns, log, allocation=False) == (0, 1)
+    log[0, 0] = np.nan
+    assert check_log(columns, log, allocation=False) == (1, 1)
+    assert allocation_columns(columns) == ["w0_u", "margin_min"]
+
+
+def test_subnormal_robot_speed_is_rest_in_the_alarm_function():
+    """The soak's find: a robot braked to 1e-321 m/s gave lambda_max = NaN
+    (the parallel test's bound underflowed to 0, 1 / cross overflowed)."""
+    from pfs_drake.model.geometry import ConvexPolygon
+    from pfs_drake.prediction.alarm_function import swept_maxima
+
+    robot = ConvexPolygon.from_vertices(
+        [[0.72, -1.28], [0.97, -1.74], [1.23, -1.60], [0.98, -1.14]]
+    )
+    obstacle = ConvexPolygon.from_vertices(
+        [[2.25, -1.76], [1.87, -1.78], [1.89, -2.20], [2.27, -2.18]]
+    )
+    v_obstacle = np.array([-0.543, -0.0216])
+    tiny = swept_maxima(
+        robot, np.array([-5.781e-322, 1.057e-321]), obstacle, v_obstacle
+    )
+    rest = swept_maxima(robot, np.zeros(2), obstacle, v_obstacle)
+    assert not np.isnan([tiny.lambda_max, tiny.mu_max]).any()
+    assert (tiny.lambda_max, tiny.mu_max, tiny.status) == (
+        rest.lambda_max,
+        rest.mu_max,
+        rest.status,
+    )
