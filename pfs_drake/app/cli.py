@@ -12,6 +12,10 @@
                        [--keep-runs] [--resume]
                                             scenario families x controllers with
                                             the optimal reference
+    pfs-drake falsify SPEC --controller C --budget N --out DIR [--family F]
+                                            search a family's envelope for the
+                                            smallest STL robustness of
+                                            "always d >= safety_distance"
 
 Exit codes: 0 success, 2 bad input (one line naming the field or option;
 nothing is written to DIR), 1 other failure (one line; rerun with --debug
@@ -600,6 +604,66 @@ def cmd_campaign(args) -> int:
     return 0
 
 
+def cmd_falsify(args) -> int:
+    """`pfs-drake falsify`: the worst obstacle of a family for one controller
+    (DIR/falsify.json, DIR/worst.yaml that `pfs-drake simulate` reruns,
+    DIR/history.csv)."""
+    from pfs_drake.campaign.falsify import falsify
+    from pfs_drake.campaign.spec import dump_scenario, load_campaign
+    from pfs_drake.scenario import ScenarioError
+
+    spec = load_campaign(args.spec)
+    if args.controller not in CONTROLLER_NAMES:
+        raise ScenarioError(
+            f"--controller: unknown {args.controller!r}; one of {CONTROLLER_NAMES}"
+        )
+    if args.budget < 1:
+        raise ScenarioError(f"--budget must be >= 1, got {args.budget}")
+    names = [f.family for f in spec.families]
+    if args.family is not None and args.family not in names:
+        raise ScenarioError(
+            f"--family: {args.family!r} is not in the spec's families {names}"
+        )
+    family = args.family or names[0]
+    count = spec.families[names.index(family)].count
+    if not 0 <= args.scenario < count:
+        raise ScenarioError(
+            f"--scenario must be in [0, {count}) (the family's count), got "
+            f"{args.scenario}"
+        )
+    with OutputDir(args.out) as out:
+        result = falsify(
+            spec,
+            args.controller,
+            args.budget,
+            family=family,
+            scenario_index=args.scenario,
+            seed=args.seed,
+        )
+        summary = {**result.summary(), "versions": versions()}
+        with open(out.path("falsify.json"), "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+        with open(out.path("worst.yaml"), "w", encoding="utf-8") as f:
+            f.write(dump_scenario(result.scenario))
+        with open(out.path("history.csv"), "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(["evaluation", "robustness"])
+            w.writerows((k, repr(rho)) for k, rho in result.history)
+        out.publish()
+    avoidable = {True: "avoidable", False: "unavoidable", None: "avoidability unknown"}[
+        summary["avoidable"]
+    ]
+    print(
+        f"falsify {args.controller} on {family}: worst robustness "
+        f"{result.robustness:+.4f} m ({result.method}) after {result.evaluations} "
+        f"simulations; min distance {result.min_distance:.4f} m, "
+        f"{'collided' if result.collided else 'no contact'}, {avoidable} "
+        f"(optimal reference)"
+    )
+    print(f"wrote {args.out}/falsify.json, worst.yaml, history.csv")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pfs-drake` command and its subcommands."""
     parser = argparse.ArgumentParser(
@@ -742,6 +806,30 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep the rows already in DIR/results.csv and run the rest",
     )
     p.set_defaults(func=cmd_campaign)
+    p = sub.add_parser(
+        "falsify",
+        help="search a family's declared obstacle envelope for the smallest STL "
+        "robustness of 'always d >= safety_distance' (differential evolution)",
+    )
+    p.add_argument("spec", help="campaign spec YAML file (families, base scenario)")
+    p.add_argument("--controller", required=True, help="controller to falsify")
+    p.add_argument(
+        "--budget", type=int, required=True, help="at most this many simulations"
+    )
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--family", default=None, help="family to search (default: the first)"
+    )
+    p.add_argument(
+        "--scenario",
+        type=int,
+        default=0,
+        help="which generated scenario of the family gives the path and plan",
+    )
+    p.add_argument(
+        "--seed", type=int, default=None, help="optimiser seed (default: spec seed)"
+    )
+    p.set_defaults(func=cmd_falsify)
     return parser
 
 
