@@ -207,6 +207,7 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "plan.skid_solver": Choice(("clarabel", "scs")),
     "plan.skid_sdd_free": Flag(),
     "plan.v_max_mode": Choice(("controllable", "paper")),
+    "plan.band_limits": Choice(("actuator", "friction")),
     # obstacles
     "obstacles": Size(0, 64, "obstacles"),
     "obstacles[].name": Text(200),
@@ -263,6 +264,26 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "controller.allocation_period": Range("s", 1e-4, 10.0),
     "controller.allocation_formulation": Choice(FORMULATIONS + ("none",)),
     "controller.allocation_solver": Text(32),  # checked per formulation
+    # s-t planner (controller st_planner); the planner checks the
+    # combinations (horizon a multiple of dt_plan, odd num_accelerations).
+    "st_planner.horizon": Range("s", 0.0, 60.0, lo_open=True),
+    "st_planner.dt_plan": Range("s", 0.01, 1.0),
+    "st_planner.replan_period": Range("s", 1e-3, 10.0),
+    "st_planner.ds": Range("m", 1e-3, 10.0),
+    "st_planner.dv": Range("m/s", 1e-3, 10.0),
+    "st_planner.dp_substeps": Range("", 1, 100),
+    "st_planner.num_accelerations": Range("", 3, 101),
+    "st_planner.clearance": Range("m", 0.0, 100.0),
+    "st_planner.k_sigma": Range("", 0.0, 100.0),
+    "st_planner.inflation_max": Range("m", 0.0, 100.0, lo_open=True),
+    "st_planner.w_time": Range("", 0.0, 1e6, lo_open=True),
+    "st_planner.w_nominal": Range("1/m", 0.0, 1e6),
+    "st_planner.w_acc": Range("s^3/m^2", 0.0, 1e6),
+    "st_planner.w_jerk": Range("s^5/m^2", 0.0, 1e6),
+    "st_planner.w_keep": Range("1/s", 0.0, 1e6),
+    "st_planner.resume_speed_tol": Range("m/s", 0.0, 10.0, lo_open=True),
+    "st_planner.qp_jerk_max": Range("m/s^3", 0.0, 1e6, lo_open=True),
+    "st_planner.qp_solver": Choice(("clarabel", "osqp")),
     # simulator
     "simulator.integrator": Text(64),  # checked against GetIntegrationSchemes
     "simulator.accuracy": Range("", 0.0, 1.0, lo_open=True, hi_open=True),

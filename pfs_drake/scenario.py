@@ -13,7 +13,7 @@ The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 """
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import yaml
@@ -105,6 +105,10 @@ class PlanConfig:
     skid_solver: str = "clarabel"  # "clarabel" | "scs"
     skid_sdd_free: bool = False  # True: TOPP max-velocity curve
     v_max_mode: str = "controllable"  # "controllable" | "paper"
+    # Force limits the band's edges are built with: "actuator" (U1, U2: the
+    # paper) or "friction" (what friction cones and wheel actuators deliver
+    # at each (s, v)); the s-t planner uses the same limits.
+    band_limits: str = "actuator"
 
 
 @dataclass
@@ -175,6 +179,31 @@ class ControllerConfig:
 
 
 @dataclass
+class StPlannerConfig:
+    """The s-t speed planner (controller `st_planner`); see
+    `pfs_drake.control.st_planner.StPlannerParams` for each option."""
+
+    horizon: float = 8.0  # [s]
+    dt_plan: float = 0.1  # [s]
+    replan_period: float = 0.1  # [s]
+    ds: float = 0.1  # [m]
+    dv: float = 0.15  # [m/s]
+    dp_substeps: int = 2
+    num_accelerations: int = 7
+    clearance: float | None = None  # [m]; None: controller.safety_distance
+    k_sigma: float = 2.0  # [-]
+    inflation_max: float = 0.5  # [m]
+    w_time: float = 1.0
+    w_nominal: float = 1.0  # [1/m]
+    w_acc: float = 0.05
+    w_jerk: float = 0.002
+    w_keep: float = 2.0  # [1/s]
+    resume_speed_tol: float = 0.1  # [m/s]
+    qp_jerk_max: float = 30.0  # [m/s^3]
+    qp_solver: str = "clarabel"  # "clarabel" | "osqp"
+
+
+@dataclass
 class SimulatorConfig:
     """Drake Simulator settings and end conditions."""
 
@@ -200,6 +229,7 @@ class Scenario:
     obstacles: list[ObstacleConfig] = field(default_factory=list)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    st_planner: StPlannerConfig = field(default_factory=StPlannerConfig)
     simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
     # The seed of every random source of the diagram (sensor noise and drops),
     # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
@@ -500,6 +530,12 @@ def check_scenario(scenario: Scenario) -> None:
             "plan.v_max_mode must be 'controllable' or 'paper', "
             f"got {plan.v_max_mode!r}"
         )
+    if plan.band_limits not in ("actuator", "friction"):
+        raise ValueError(
+            "plan.band_limits must be 'actuator' or 'friction', "
+            f"got {plan.band_limits!r}"
+        )
+    build_st_planner_params(scenario.st_planner)
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
     check_c_bound(path, robot, gains)
@@ -716,6 +752,13 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
         mode=mode,
         resume=config.resume,
     )
+
+
+def build_st_planner_params(config: StPlannerConfig):
+    """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the field)."""
+    from pfs_drake.control.st_planner import StPlannerParams
+
+    return StPlannerParams(**asdict(config))
 
 
 def build_alarm_params(config: ControllerConfig):

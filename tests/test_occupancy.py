@@ -112,7 +112,7 @@ def test_bad_input_names_the_argument():
         path_distance_grid(path, body, body, np.zeros((3, 2)), s)
     with pytest.raises(ValueError, match="s must"):
         path_distance_grid(path, body, body, poses, np.zeros((2, 2)))
-    with pytest.raises(ValueError, match="footprint"):
+    with pytest.raises(TypeError, match="footprint"):
         path_distance_grid(path, body.vertices, body, poses, s)
     with pytest.raises(ValueError, match="inflation"):
         occupancy(path, body, body, poses, s, 0.1, np.zeros(4))

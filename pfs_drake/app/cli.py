@@ -39,7 +39,14 @@ import numpy as np
 
 # The names of `sim.diagram.CONTROLLERS`, spelled out here so that `--help`
 # does not import pydrake (tests/test_campaign.py checks they agree).
-CONTROLLER_NAMES = ["pfs", "nominal", "pfs_retime", "stop_and_go", "cbf_filter"]
+CONTROLLER_NAMES = [
+    "pfs",
+    "nominal",
+    "pfs_retime",
+    "stop_and_go",
+    "cbf_filter",
+    "st_planner",
+]
 
 PROFILE_COLUMNS = [
     "s",
@@ -383,6 +390,16 @@ def cmd_simulate(args) -> int:
             "wheels",
         )
         write_run_views(out, args, scenario, result, name, meshcat)
+        if args.controller == "st_planner":
+            plots.save(
+                plots.st_planner_figure(
+                    result,
+                    list(zip(result.handles.obstacle_polygons, result.handles.motions)),
+                    f"{name}: s-t plane (occupancy, corridors, replans, s(t))",
+                ),
+                figures,
+                "st_planner",
+            )
     if note:
         print(note)
     s = result.summary
@@ -694,7 +711,8 @@ def build_parser() -> argparse.ArgumentParser:
         default="pfs",
         help="pfs: switch on the alarm; nominal: tracking law only (baseline); "
         "pfs_retime: pfs with resume: retime; stop_and_go: brake to rest on alarm; "
-        "cbf_filter: tracking law through a control-barrier-function filter",
+        "cbf_filter: tracking law through a control-barrier-function filter; "
+        "st_planner: the predictive s-t speed planner (writes figures/st_planner)",
     )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument(

@@ -416,3 +416,84 @@ def wheels(result, title: str):
         ax.legend(fontsize=7, loc="upper right")
     axes[0].set_title(title)
     return fig
+
+
+def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
+    """The s-t figure of an `st_planner` run: each obstacle's true occupancy
+    of the path (robot footprint within the safety distance, and in contact),
+    the replans' profiles (coloured by status) and some of their corridors,
+    the nominal plan and the simulated s(t)."""
+    from pfs_drake.control.st_planner import PLAN_STATUS_NAMES
+    from pfs_drake.prediction.occupancy import path_distance_grid
+
+    h = result.handles
+    offline = h.offline
+    path = offline.path
+    t_run = result.column("t")
+    t_end = float(t_run[-1]) if len(t_run) else 1.0
+    times = np.arange(0.0, t_end + 1.0, 0.05)
+    s_grid = np.linspace(0.0, path.length, 300)
+    safety = result.summary.get("safety_distance", 0.05)
+    fig, ax = plt.subplots(figsize=(8.0, 5.5))
+    robot = offline.robot.footprint_polygon
+    for j, (polygon, motion) in enumerate(obstacles):
+        d = path_distance_grid(path, robot, polygon, motion.pose_at(times), s_grid)
+        ax.contourf(
+            times,
+            s_grid,
+            (d < safety).T.astype(float),
+            levels=[0.5, 1.5],
+            colors=["tab:red"],
+            alpha=0.25,
+        )
+        ax.contourf(
+            times,
+            s_grid,
+            (d < 0).T.astype(float),
+            levels=[0.5, 1.5],
+            colors=["darkred"],
+        )
+        ax.plot(
+            [], [], color="tab:red", alpha=0.4, lw=6, label=f"obstacle {j}: d < d^0"
+        )
+    ax.plot([], [], color="darkred", lw=6, label="contact (d < 0)")
+    colors = {1: "tab:blue", 2: "tab:orange", 3: "tab:purple"}
+    run = result.run
+    if run is not None and run.has_log("plan"):
+        _, data = run.log("plan")
+        n_k = (data.shape[0] - 2) // 5
+        tau = run.pfs.GetSubsystemByName("pfs_controller").planner.tau
+        t0 = data[0]
+        _, first = np.unique(t0, return_index=True)
+        planned = [i for i in sorted(first) if np.isfinite(t0[i]) and data[1, i] > 0]
+        shown = set()
+        corridor_rows = (
+            planned[:: max(1, len(planned) // max_corridors)] if planned else []
+        )
+        for i in planned:
+            status = int(data[1, i])
+            s = data[2 : 2 + n_k, i]
+            label = None
+            if status not in shown:
+                shown.add(status)
+                label = f"replans: {PLAN_STATUS_NAMES[status]}"
+            ax.plot(
+                t0[i] + tau, s, color=colors[status], lw=0.6, alpha=0.5, label=label
+            )
+        for k, i in enumerate(corridor_rows):
+            lo = data[2 + 3 * n_k : 2 + 4 * n_k, i]
+            hi = data[2 + 4 * n_k : 2 + 5 * n_k, i]
+            ax.fill_between(
+                t0[i] + tau,
+                lo,
+                hi,
+                color="tab:green",
+                alpha=0.08,
+                label="corridors (some replans)" if k == 0 else None,
+            )
+    ax.plot(times, offline.nominal.s_n(times), "k:", lw=1.3, label=r"nominal $s_n(t)$")
+    ax.plot(t_run, result.column("s"), "k-", lw=2.0, label="simulated s(t)")
+    ax.set_xlim(0.0, t_end + 0.5)
+    ax.set_ylim(0.0, path.length * 1.02)
+    _finish(ax, title, "time t [s]", "arc length s [m]", fontsize=7, loc="lower right")
+    return fig

@@ -23,7 +23,8 @@ class OfflinePlan:
     Attributes:
         path, robot: the built path and robot.
         profile: the path dynamics and v_skid sampled on the grid.
-        band: the feasible velocity band (scenario's `v_max_mode`).
+        band: the feasible velocity band (scenario's `v_max_mode`; with
+            `plan.band_limits: friction` the friction-consistent band).
         optimal: the time-optimal plan (final time T_opt).
         nominal: the nominal plan: `optimal` stretched to the scenario's
             nominal final time, or `optimal` itself if none is given.
@@ -66,8 +67,21 @@ def plan_offline(scenario: Scenario) -> OfflinePlan:
         v_0=cfg.v_start,
         v_f=cfg.v_goal,
     )
-    band = velocity_band(profile, v_max_mode=cfg.v_max_mode)
-    optimal = time_optimal_plan(profile)
+    if cfg.band_limits == "friction":
+        # Beyond the paper: edges and the time-optimal plan with the forces
+        # friction and the wheel actuators deliver at each (s, v).
+        from pfs_drake.offline.friction_band import (
+            friction_force_limits,
+            friction_time_optimal_plan,
+            friction_velocity_band,
+        )
+
+        limits = friction_force_limits(path, robot)
+        band = friction_velocity_band(profile, limits)
+        optimal = friction_time_optimal_plan(profile, band, limits)
+    else:
+        band = velocity_band(profile, v_max_mode=cfg.v_max_mode)
+        optimal = time_optimal_plan(profile)
     if cfg.nominal_final_time is None:
         nominal = optimal
     else:

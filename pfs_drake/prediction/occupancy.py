@@ -35,9 +35,12 @@ import numpy as np
 
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
+from pfs_drake.validation import check_polygon
 
 __all__ = [
     "PosedFootprints",
+    "predict_poses",
+    "occupancy_from_posed",
     "path_distance_grid",
     "occupancy",
     "pose_footprints",
@@ -85,10 +88,7 @@ class PosedFootprints:
 def pose_footprints(polygon: ConvexPolygon, x, y, yaw) -> PosedFootprints:
     """`polygon` (body frame) rotated by yaw [rad] about its origin and moved
     to (x, y) [m], for arrays x, y, yaw of equal length n."""
-    if not isinstance(polygon, ConvexPolygon):
-        raise ValueError(
-            f"footprint must be a ConvexPolygon, got {type(polygon).__name__}"
-        )
+    check_polygon(polygon, "footprint")
     x, y, yaw = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, yaw))
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     V, A = polygon.vertices, polygon.A
@@ -273,3 +273,51 @@ def occupancy(
     if not (np.all(np.isfinite(inflation)) and np.all(inflation >= 0.0)):
         raise ValueError("inflation must be finite and >= 0")
     return occupancy_from_posed(robot, obstacle, clearance + inflation)
+
+
+def predict_poses(estimate, covariance, times) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-acceleration prediction of an obstacle and its position spread.
+
+    Args:
+        estimate: the estimator's 8-vector [x, y (m), vx, vy (m/s), ax, ay
+            (m/s^2), yaw (rad), yaw_rate (rad/s)] at the prediction's start.
+        covariance: its 8x8 covariance (SI units squared), or a 64-vector
+            row-major (the estimator's `covariance` port).
+        times: (n_t,) prediction times from the estimate's instant [s], >= 0.
+
+    Returns:
+        poses: (n_t, 3) [x, y, yaw] with p(t) = p + v t + a t^2 / 2 and
+            yaw(t) = yaw + yaw_rate t.
+        sigma: (n_t,) the position standard deviation along the worst axis
+            [m]: sqrt of the largest eigenvalue of the 2x2 position block of
+            F(t) P F(t)^T, F(t) the constant-acceleration transition. It is
+            the spread of the extrapolated estimate (no process noise added:
+            the filter's jerk noise integrated over seconds would claim
+            metres of spread that the obstacles' motions do not show; the
+            replanning period, not the inflation, absorbs model changes).
+    """
+    m = np.asarray(estimate, dtype=float).reshape(8)
+    P = np.asarray(covariance, dtype=float).reshape(8, 8)
+    t = np.atleast_1d(np.asarray(times, dtype=float))
+    half = 0.5 * t * t
+    poses = np.column_stack(
+        [
+            m[0] + m[2] * t + m[4] * half,
+            m[1] + m[3] * t + m[5] * half,
+            m[6] + m[7] * t,
+        ]
+    )
+    # Rows of F(t) for x and y: coefficients on (p, v, a) of that axis.
+    F = np.zeros((len(t), 2, 8))
+    F[:, 0, 0] = F[:, 1, 1] = 1.0
+    F[:, 0, 2] = F[:, 1, 3] = t
+    F[:, 0, 4] = F[:, 1, 5] = half
+    if np.all(np.isfinite(P)):
+        S = F @ P @ F.transpose(0, 2, 1)
+        tr = 0.5 * (S[:, 0, 0] + S[:, 1, 1])
+        det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
+        lam = tr + np.sqrt(np.maximum(tr * tr - det, 0.0))
+        sigma = np.sqrt(np.maximum(lam, 0.0))
+    else:
+        sigma = np.full(len(t), np.inf)
+    return poses, sigma

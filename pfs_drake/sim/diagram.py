@@ -42,6 +42,7 @@ from pfs_drake.scenario import (
     build_obstacle_motion,
     build_obstacle_polygon,
     build_sensor_params,
+    build_st_planner_params,
 )
 from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
 
@@ -138,6 +139,33 @@ def _cbf_filter(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
     )
 
 
+def _st_planner(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
+    # Imported here: the planner pulls in scipy.sparse and its QP.
+    from pfs_drake.control.st_controller import StPlannerController
+    from pfs_drake.control.st_planner import StPlanner
+
+    planner = StPlanner(
+        offline.path,
+        offline.robot,
+        offline.band,
+        offline.optimal,
+        offline.nominal,
+        [
+            build_obstacle_polygon(o, f"obstacles[{j}]")
+            for j, o in enumerate(scenario.obstacles)
+        ],
+        build_st_planner_params(scenario.st_planner),
+        clearance=scenario.controller.safety_distance,
+        limits=scenario.plan.band_limits,
+    )
+    return StPlannerController(
+        planner,
+        build_gains(scenario.controller, mode="nominal"),
+        num_obstacles,
+        period=scenario.controller.period,
+    )
+
+
 # The controllers a diagram can hold, by name: factory(scenario, offline plan,
 # number of obstacles) -> LeafSystem. Every controller has the ports of
 # `PfsController`: inputs `state` [s, v], `nominal` [s_n, v_n, vdot_n],
@@ -152,7 +180,13 @@ CONTROLLERS = {
     "pfs_retime": _pfs_controller("pfs", resume="retime"),
     "stop_and_go": _stop_and_go,
     "cbf_filter": _cbf_filter,
+    # The predictive s-t speed planner (control/st_planner.py, st_controller.py).
+    "st_planner": _st_planner,
 }
+# A controller may also declare, per obstacle j, the inputs
+# `obstacle_{j}_estimate`, `obstacle_{j}_covariance` and `obstacle_{j}_status`
+# (the estimator's outputs), and the outputs `plan_info` and `plan`;
+# MakePfsDiagram connects and exports whichever it declares.
 
 
 ALLOCATION_OUTPUTS = (
@@ -232,6 +266,7 @@ def MakePfsDiagram(
         [],
         [],
     )
+    covariances = []
     sensor_params = build_sensor_params(scenario.sensor)
     est_params = EstimatorParams(
         rate_hz=scenario.sensor.rate_hz,
@@ -261,6 +296,7 @@ def MakePfsDiagram(
             builder.Connect(port, est.GetInputPort("measurement"))
             state = est.GetOutputPort("estimate")
             statuses.append(est.GetOutputPort("status"))
+            covariances.append(est.GetOutputPort("covariance"))
         obstacle_states.append(state)
         truths.append(
             builder.AddNamedSystem(
@@ -357,6 +393,18 @@ def MakePfsDiagram(
             truths[j].get_output_port(), monitor.GetInputPort(f"obstacle_{j}_pose")
         )
         builder.ExportOutput(truths[j].get_output_port(), f"truth_{j}")
+    for j, state in enumerate(obstacle_states):
+        for suffix, ports in (
+            ("estimate", obstacle_states),
+            ("covariance", covariances),
+            ("status", statuses),
+        ):
+            if ctrl.HasInputPort(f"obstacle_{j}_{suffix}"):
+                if options.true_obstacles:
+                    raise ValueError(
+                        f"controller {controller!r} needs the estimator's outputs"
+                    )
+                builder.Connect(ports[j], ctrl.GetInputPort(f"obstacle_{j}_{suffix}"))
     builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
     builder.Connect(nominal.get_output_port(), ctrl.GetInputPort("nominal"))
     builder.Connect(alarm.GetOutputPort("obstacles"), ctrl.GetInputPort("obstacles"))
@@ -389,6 +437,9 @@ def MakePfsDiagram(
     builder.ExportOutput(u, "u")
     for name in ("tick", "u_cmd", "mode", "lyapunov", "sampled_state", "time_shift"):
         builder.ExportOutput(ctrl.GetOutputPort(name), name)
+    for name in ("plan_info", "plan"):
+        if ctrl.HasOutputPort(name):
+            builder.ExportOutput(ctrl.GetOutputPort(name), name)
     builder.ExportOutput(alarm.GetOutputPort("obstacles"), "alarm")
     builder.ExportOutput(monitor.GetOutputPort("distance"), "true_distance")
 

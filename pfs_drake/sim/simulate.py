@@ -89,7 +89,20 @@ BASE_COLUMNS = [
 SKID_TOLERANCE = 1e-2
 
 
-def log_columns(num_obstacles: int, num_wheels: int = 4) -> list[str]:
+PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
+
+
+def plan_columns(num_obstacles: int) -> list[str]:
+    """The s-t planner's extra log columns (controller `st_planner` only):
+    `plan_status` (0 nominal, 1 qp, 2 dp fallback, 3 braking fallback),
+    `plan_cost` [s], `plan_solve_ms` [ms] of the latest replan, and
+    `obs{j}_plan_decision` (1 pass, -1 yield, 0 none)."""
+    return PLAN_COLUMNS + [f"obs{j}_plan_decision" for j in range(num_obstacles)]
+
+
+def log_columns(
+    num_obstacles: int, num_wheels: int = 4, planner: bool = False
+) -> list[str]:
     """Column names of `log.csv` for `num_obstacles` obstacles and
     `num_wheels` wheels (default 4, the case-study robot's)."""
     cols = list(BASE_COLUMNS)
@@ -108,7 +121,8 @@ def log_columns(num_obstacles: int, num_wheels: int = 4) -> list[str]:
     cols.append("margin_min")
     for i in range(num_wheels):
         cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
-    return cols + ["alloc_status", "alloc_t"]
+    cols += ["alloc_status", "alloc_t"]
+    return cols + (plan_columns(num_obstacles) if planner else [])
 
 
 @dataclass
@@ -346,7 +360,8 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
     else:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
     n_w = h.offline.robot.num_wheels
-    columns = log_columns(num_obstacles, n_w)
+    planner = run.has_log("plan_info")
+    columns = log_columns(num_obstacles, n_w, planner=planner)
     tick = ControllerState(held("tick")[: len(ControllerState.get_fields())])
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
@@ -407,6 +422,10 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
             steer[i],
         ]
     cols += [alloc["status"], alloc["t_sample"]]
+    if planner:
+        info = held("plan_info")
+        cols += [info[0], info[1], info[2]]
+        cols += [info[4 + j] for j in range(num_obstacles)]
     return np.column_stack(cols), columns
 
 
@@ -501,9 +520,39 @@ def summarize(
         # Friction (allocation (81) of the applied u; margins eta F_i - |f_i| [N]).
         # Counted over rows (control ticks); rows without an allocation are not counted.
         **_friction_summary(col, scenario, run),
+        **(_plan_summary(run) if run.has_log("plan_info") else {}),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
         "seed": effective_random_seed(scenario),
+    }
+
+
+def _plan_summary(run: DiagramRun) -> dict:
+    """Summary fields of the s-t planner: replans by status and their times."""
+    from pfs_drake.control.st_planner import PLAN_STATUS_NAMES
+
+    _, info = run.log("plan_info")
+    replan_t = info[3]
+    keep = np.flatnonzero(np.isfinite(replan_t))
+    # One entry per replan (the outputs are held: keep the last row of each).
+    _, last = np.unique(replan_t[keep][::-1], return_index=True)
+    rows = keep[::-1][last]
+    status = info[0, rows]
+    solve_ms = info[2, rows]
+    counts = {
+        name: int(np.count_nonzero(status == code))
+        for code, name in PLAN_STATUS_NAMES.items()
+    }
+    planned = status != 0
+    return {
+        "plan_replans": int(len(rows)),
+        "plan_status_counts": counts,
+        "plan_fallbacks": counts["dp"] + counts["brake"],
+        "plan_solve_ms_median": float(np.median(solve_ms)) if len(rows) else None,
+        "plan_solve_ms_p99": float(np.percentile(solve_ms, 99)) if len(rows) else None,
+        "plan_solve_ms_median_planned": (
+            float(np.median(solve_ms[planned])) if np.any(planned) else None
+        ),
     }
 
 

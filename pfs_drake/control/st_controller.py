@@ -1,0 +1,266 @@
+"""`StPlannerController`: the s-t speed planner in the PFS diagram (issue 12).
+
+A discrete LeafSystem with the ports of `PfsController` (inputs `state`,
+`nominal`, `obstacles`; outputs `u_cmd`, `mode`, `lyapunov`,
+`sampled_state`, `time_shift`) plus, per obstacle j, the estimator's
+`obstacle_{j}_estimate` (8), `obstacle_{j}_covariance` (64) and
+`obstacle_{j}_status` (7) inputs, which `MakePfsDiagram` connects when a
+controller declares them.
+
+Every control tick it tracks a reference with the tracking law (57)
+(whose `M vdot_n` term is the reference's acceleration as feed-forward):
+
+* the nominal plan re-timed, s_n(t - tau), while the last replan found it
+  clear of every predicted occupancy (status `nominal`; mode 0);
+* otherwise the last replan's profile (QP, DP or braking; mode 1).
+
+It replans every `replan_period` and at every alarm onset (an obstacle's
+F_a of the alarm classifier rising to 1). When a plan ends because the
+re-timed nominal is clear again, tau is re-set to `t - t_nom(s)` (the plan
+resumes from where the robot is, as `resume: retime` does for PFS).
+
+Extra outputs: `plan_info` [status, cost (s), solve time (ms), replan time
+(s), decision per obstacle] and `plan` [t0, status, s, v, a, corridor lo,
+corridor hi at the N+1 knots] for logs and the s-t figure.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pfs_drake.control.controller import ControllerState, NominalInput
+from pfs_drake.control.laws import PfsGains, tracking_law
+from pfs_drake.control.st_planner import (
+    PLAN_NOMINAL,
+    StPlanner,
+    evaluate_profile,
+)
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.prediction.classifier import ALARM_SIZE
+
+_CTRL = len(ControllerState.get_fields())
+# Bookkeeping after the ControllerState: last replan time [s], previous
+# alarm flag, plan start time [s], jerk-form flag, the nominal's re-timing
+# (t0 [s], sigma0 [s], k [-]) and whether it was re-timed.
+_BOOK = 8
+
+
+class StPlannerController(LeafSystem):
+    """The s-t planner controller; see the module docstring.
+
+    Args:
+        planner: a `StPlanner` for the scenario.
+        gains: `PfsGains` (K_p, K_v of the tracking law (57)).
+        num_obstacles: number of obstacles (the planner's footprints).
+        period: control period [s].
+    """
+
+    def __init__(
+        self, planner: StPlanner, gains: PfsGains, num_obstacles: int, period: float
+    ):
+        super().__init__()
+        if not np.isfinite(period) or period <= 0:
+            raise ValueError(f"controller.period must be positive, got {period}")
+        if num_obstacles != len(planner.obstacles):
+            raise ValueError(
+                f"num_obstacles ({num_obstacles}) differs from the planner's "
+                f"{len(planner.obstacles)} obstacle footprints"
+            )
+        self.planner, self.gains = planner, gains
+        self._path, self._robot = planner.path, planner.robot
+        self._nominal_plan = planner.nominal
+        self.num_obstacles, self.period = num_obstacles, period
+        self.replan_period = planner.params.replan_period
+        n_k = planner.N + 1
+        self._n_k = n_k
+        self._info_size = 4 + num_obstacles
+        self._state = self.DeclareVectorInputPort("state", 2)
+        self._nominal = self.DeclareVectorInputPort("nominal", 3)
+        self._obstacles = self.DeclareVectorInputPort("obstacles", 6 * num_obstacles)
+        self._estimates, self._covariances, self._statuses = [], [], []
+        for j in range(num_obstacles):
+            self._estimates.append(
+                self.DeclareVectorInputPort(f"obstacle_{j}_estimate", 8)
+            )
+            self._covariances.append(
+                self.DeclareVectorInputPort(f"obstacle_{j}_covariance", 64)
+            )
+            self._statuses.append(
+                self.DeclareVectorInputPort(f"obstacle_{j}_status", 7)
+            )
+        # Layout: ControllerState | alarm rows | bookkeeping | plan_info |
+        # s | v | a | lo | hi.
+        self._o_rows = _CTRL
+        self._o_book = _CTRL + ALARM_SIZE * num_obstacles
+        self._o_info = self._o_book + _BOOK
+        self._o_prof = self._o_info + self._info_size
+        size = self._o_prof + 5 * n_k
+        initial = np.zeros(size)
+        initial[self._o_book] = -np.inf  # never replanned
+        initial[self._o_book + 4 : self._o_book + 7] = planner.initial_retiming()
+        initial[self._o_info] = PLAN_NOMINAL
+        initial[self._o_info + 1 : self._o_info + 4] = np.nan
+        self._xd = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
+        self.DeclareForcedDiscreteUpdateEvent(self.Update)
+        tickets = {self.xd_ticket()}
+        for name, size_, fields in (
+            ("u_cmd", 1, ["u_cmd"]),
+            ("mode", 1, ["mode"]),
+            ("lyapunov", 2, ["V", "Vdot"]),
+            ("sampled_state", 3, ["s", "v", "t"]),
+            ("time_shift", 1, ["tau"]),
+        ):
+            self.DeclareVectorOutputPort(
+                name, size_, self._make_output(fields), prerequisites_of_calc=tickets
+            )
+        self.DeclareVectorOutputPort(
+            "tick",
+            _CTRL + ALARM_SIZE * num_obstacles,
+            self.CalcTick,
+            prerequisites_of_calc=tickets,
+        )
+        self.DeclareVectorOutputPort(
+            "plan_info",
+            self._info_size,
+            self.CalcPlanInfo,
+            prerequisites_of_calc=tickets,
+        )
+        self.DeclareVectorOutputPort(
+            "plan", 2 + 5 * n_k, self.CalcPlan, prerequisites_of_calc=tickets
+        )
+
+    # ----------------------------------------------------------- outputs
+    def _make_output(self, fields):
+        def calc(context, output: BasicVector):
+            x = ControllerState(
+                context.get_discrete_state(self._xd).get_value()[:_CTRL]
+            )
+            output.SetFromVector([getattr(x, f) for f in fields])
+
+        return calc
+
+    def CalcTick(self, context, output: BasicVector):
+        x = context.get_discrete_state(self._xd).get_value()
+        output.SetFromVector(x[: self._o_book])
+
+    def CalcPlanInfo(self, context, output: BasicVector):
+        x = context.get_discrete_state(self._xd).get_value()
+        output.SetFromVector(x[self._o_info : self._o_info + self._info_size])
+
+    def CalcPlan(self, context, output: BasicVector):
+        x = context.get_discrete_state(self._xd).get_value()
+        t0 = x[self._o_book + 2]
+        status = x[self._o_info]
+        output.SetFromVector(np.concatenate([[t0, status], x[self._o_prof :]]))
+
+    # ------------------------------------------------------------ update
+    def _profile(self, x):
+        n = self._n_k
+        o = self._o_prof
+        return x[o : o + n], x[o + n : o + 2 * n], x[o + 2 * n : o + 3 * n]
+
+    def _reference(self, x, t, nominal_in):
+        """(s_ref, v_ref, a_ref) being tracked at t under the state x."""
+        status = x[self._o_info]
+        ob = self._o_book
+        if status == PLAN_NOMINAL:
+            if x[ob + 7] < 0.5:
+                return tuple(float(c) for c in nominal_in)
+            s, v, a = self.planner.reference_at(x[ob + 4 : ob + 7], t)
+            return float(s), float(v), float(a)
+        s, v, a = self._profile(x)
+        return evaluate_profile(
+            self.planner.tau,
+            s,
+            v,
+            a,
+            bool(x[self._o_book + 3] > 0.5),
+            t - x[self._o_book + 2],
+        )
+
+    def compute(
+        self, t: float, state, nominal, obstacles, estimates, previous
+    ) -> np.ndarray:
+        """The new discrete state for inputs at time t [s] and the previous
+        state vector (see the class for the layout)."""
+        x = np.array(previous, dtype=float)
+        s, v = float(state[0]), float(state[1])
+        alarm = any(obstacles[6 * j] > 0.5 for j in range(self.num_obstacles))
+        ob = self._o_book
+        last_replan = x[ob]
+        onset = alarm and x[ob + 1] < 0.5
+        due = t - last_replan >= self.replan_period - 1e-9
+        if due or onset:
+            _, _, a_now = self._reference(x, t, nominal)
+            was_nominal = x[self._o_info] == PLAN_NOMINAL
+            retiming = (
+                tuple(x[ob + 4 : ob + 7])
+                if was_nominal
+                else self.planner.retiming_from(t, s)
+            )
+            ests, covs = [], []
+            for est, cov, status in estimates:
+                known = status[0] > 0.5 and np.all(np.isfinite(cov))
+                ests.append(np.asarray(est) if known else None)
+                covs.append(np.asarray(cov) if known else None)
+            previous_decisions = x[
+                self._o_info + 4 : self._o_info + 4 + self.num_obstacles
+            ].astype(int)
+            plan = self.planner.plan(
+                t,
+                s,
+                v,
+                a_now,
+                ests,
+                covs,
+                retiming=retiming,
+                previous_decisions=previous_decisions,
+                resuming=not was_nominal,
+            )
+            if plan.status == PLAN_NOMINAL and not was_nominal:
+                x[ob + 4 : ob + 7] = retiming
+                x[ob + 7] = 1.0
+            x[ob] = t
+            x[ob + 2] = t
+            x[ob + 3] = 1.0 if plan.jerk_form else 0.0
+            oi = self._o_info
+            x[oi : oi + 4] = [plan.status, plan.cost, plan.solve_ms, t]
+            x[oi + 4 : oi + 4 + self.num_obstacles] = plan.decisions
+            n = self._n_k
+            o = self._o_prof
+            x[o : o + n] = plan.s
+            x[o + n : o + 2 * n] = plan.v
+            x[o + 2 * n : o + 3 * n] = plan.a
+            x[o + 3 * n : o + 4 * n] = plan.corridor_lo
+            x[o + 4 * n : o + 5 * n] = plan.corridor_hi
+        x[ob + 1] = 1.0 if alarm else 0.0
+        s_r, v_r, a_r = self._reference(x, t, nominal)
+        M, a, gz = (float(c) for c in path_coefficients(self._path, self._robot, s))
+        nom = NominalInput([s_r, v_r, a_r])
+        law = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, self.gains)
+        u, V, Vdot = float(law.u), float(law.V), float(law.Vdot)
+        mode = 0.0 if x[self._o_info] == PLAN_NOMINAL else 1.0
+        # tau: how far the tracked reference lags the nominal plan [s].
+        s_ref = min(max(s_r, 0.0), self._path.length)
+        tau = 0.0 if x[ob + 7] < 0.5 else t - float(self._nominal_plan.t_of_s(s_ref))
+        x[:_CTRL] = [u, mode, V, Vdot, s, v, t, tau, s_r, v_r, a_r]
+        x[self._o_rows : self._o_book] = np.asarray(obstacles, float)
+        return x
+
+    def Update(self, context, discrete_state):
+        previous = context.get_discrete_state(self._xd).get_value()
+        estimates = [
+            (e.Eval(context), c.Eval(context), st.Eval(context))
+            for e, c, st in zip(self._estimates, self._covariances, self._statuses)
+        ]
+        x = self.compute(
+            context.get_time(),
+            self._state.Eval(context),
+            self._nominal.Eval(context),
+            self._obstacles.Eval(context) if self.num_obstacles else [],
+            estimates,
+            previous,
+        )
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)

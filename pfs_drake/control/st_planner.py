@@ -1,0 +1,1088 @@
+"""A predictive speed planner on the s-t graph (beyond the paper; issue 12).
+
+The robot's path is fixed; only s(t) is free. Every replan:
+
+1. **Occupancy.** Each obstacle's estimate is extrapolated with constant
+   acceleration over `horizon` at `dt_plan` (`predict_poses`), and the s-t
+   cells where the robot footprint at s would be closer than
+   `clearance + inflation(t)` to the predicted footprint are marked
+   (`occupancy_from_posed`). The inflation is `k_sigma * sigma(t)` (capped
+   at `inflation_max`), sigma(t) the position standard deviation of the
+   extrapolated estimate, growing with the prediction time.
+2. **Nominal check.** If the nominal plan, re-timed to the controller's
+   time shift, runs clear of every occupied cell over the horizon, nothing
+   is planned (status `nominal`): the robot keeps its plan, which is what a
+   near miss needs (no slow-down).
+3. **Decision by dynamic programming** over states (t_k, s, v) on a grid
+   (layers every `dp_substeps * dt_plan`; s every `ds`; v every `dv`), with
+   the path dynamics `M vdot + a v^2 + m g z' = u`, the actuator (or
+   friction) limits on u at each (s, v), and `v <= v_max(s)` of the band.
+   From each state `num_accelerations` accelerations between the state's
+   braking and accelerating limits (including 0) are tried. Stage cost per
+   second: `w_time` while not arrived + `w_nominal * |s - s_ref(t)|` (the
+   nominal's progress, the paper's criterion of closeness to T) +
+   `w_acc * a^2`; terminal cost: the time-optimal time to go. A transition
+   is blocked when its end cell, or its start position at a later fine time,
+   or its end position at an earlier fine time, is occupied (so a passage
+   cannot slip between two time layers; occupied blobs are longer in s than
+   one layer's travel). The backward recursion is vectorised (one sparse
+   interpolation matrix, built once); the forward pass from the exact
+   current state adds the jerk term `w_jerk * jdot^2` when choosing
+   actions. The profile fixes per obstacle: pass (the obstacle's cells lie
+   behind the profile at most of its times), yield (ahead) or none (no
+   cell), and the corridor: at each time the free s-interval containing it.
+4. **Smoothing by a piecewise-jerk QP** (`PiecewiseJerkQp`, one
+   MathematicalProgram built once, coefficients updated) inside the
+   corridor, with `v <= v_max(s)` and the force limits linearised about the
+   DP profile, from the current (s, v, acceleration).
+5. **Fallbacks.** QP infeasible (or its solution outside the corridor):
+   the DP profile (status `dp`); DP blocked (no collision-free profile on
+   its grid): maximum braking (status `brake`).
+
+Units: m, s, kg, N.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    OsqpSolver,
+    SolverOptions,
+)
+
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
+from pfs_drake.offline.band import VelocityBand
+from pfs_drake.prediction.occupancy import (
+    occupancy_from_posed,
+    pose_footprints,
+    predict_poses,
+)
+
+PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE = 0, 1, 2, 3
+PLAN_STATUS_NAMES = {
+    PLAN_NOMINAL: "nominal",
+    PLAN_QP: "qp",
+    PLAN_DP: "dp",
+    PLAN_BRAKE: "brake",
+}
+PASS, YIELD, NONE = 1, -1, 0
+
+# A blocked (occupied) cell costs this much [s-equivalent]: far above any
+# real cost (horizon 8 s, deviations of metres), so any profile that avoids
+# every occupied cell beats any that does not.
+_BLOCKED = 1.0e6
+# Relative tolerance on v <= v_max(s) for a DP successor [m/s].
+_BAND_TOL = 1e-9
+# The QP's solution may leave its bounds by the solver's tolerance (OSQP
+# eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
+_QP_CHECK_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class StPlannerParams:
+    """Options of the s-t speed planner (see the module docstring).
+
+    Attributes:
+        horizon: prediction and planning horizon [s].
+        dt_plan: time step of the occupancy and the QP knots [s].
+        replan_period: replanning period of the controller [s].
+        ds: arc-length step of the occupancy / DP grid [m].
+        dv: speed step of the DP grid [m/s].
+        dp_substeps: DP layers every dp_substeps * dt_plan [-] (occupancy is
+            still checked at every dt_plan in between).
+        num_accelerations: accelerations tried per DP state (odd, >= 3).
+        clearance: required distance [m]; None: the scenario's
+            safety_distance.
+        k_sigma: inflation per standard deviation of the predicted position [-].
+        inflation_max: cap on the inflation [m].
+        w_time: weight of the time not yet arrived [-].
+        w_nominal: weight of |s - s_ref(t)| [1/m].
+        w_acc: weight of a^2 [s^4/m^2].
+        w_jerk: weight of the jerk^2 in the DP's forward pass [s^6/m^2].
+        w_keep: decision hysteresis: cost rate [1/s] of being on the other
+            side of an obstacle than the last replan decided.
+        resume_speed_tol: how close [m/s] the robot's speed must be to the
+            re-timed nominal's before the nominal is resumed.
+        qp_w_s, qp_w_v, qp_w_a, qp_w_jerk: QP weights of (s - s_dp)^2,
+            (v - v_dp)^2, a^2 and jerk^2.
+        qp_jerk_max: bound on the QP profile's |jerk| [m/s^3].
+        qp_solver: "osqp" or "clarabel".
+    """
+
+    horizon: float = 8.0
+    dt_plan: float = 0.1
+    replan_period: float = 0.1
+    ds: float = 0.1
+    dv: float = 0.15
+    dp_substeps: int = 2
+    num_accelerations: int = 7
+    clearance: float | None = None
+    k_sigma: float = 2.0
+    inflation_max: float = 0.5
+    w_time: float = 1.0
+    w_nominal: float = 1.0
+    w_acc: float = 0.05
+    w_jerk: float = 0.002
+    w_keep: float = 2.0
+    resume_speed_tol: float = 0.1
+    qp_w_s: float = 1.0
+    qp_w_v: float = 0.5
+    qp_w_a: float = 0.05
+    qp_w_jerk: float = 0.005
+    qp_jerk_max: float = 30.0
+    qp_solver: str = "clarabel"
+
+    def __post_init__(self):
+        for name in (
+            "horizon",
+            "dt_plan",
+            "replan_period",
+            "ds",
+            "dv",
+            "inflation_max",
+            "w_time",
+            "resume_speed_tol",
+            "qp_jerk_max",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"st_planner.{name} must be positive, got {value}")
+        for name in (
+            "k_sigma",
+            "w_nominal",
+            "w_acc",
+            "w_jerk",
+            "w_keep",
+            "qp_w_s",
+            "qp_w_v",
+            "qp_w_a",
+            "qp_w_jerk",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"st_planner.{name} must be >= 0, got {value}")
+        if self.clearance is not None and not (
+            np.isfinite(self.clearance) and self.clearance >= 0
+        ):
+            raise ValueError(f"st_planner.clearance must be >= 0, got {self.clearance}")
+        n = self.horizon / self.dt_plan
+        if abs(n - round(n)) > 1e-9 or round(n) < 2:
+            raise ValueError(
+                f"st_planner.horizon ({self.horizon} s) must be a multiple (>= 2) of "
+                f"dt_plan ({self.dt_plan} s)"
+            )
+        if (
+            isinstance(self.dp_substeps, bool)
+            or int(self.dp_substeps) != self.dp_substeps
+            or self.dp_substeps < 1
+            or round(n) % int(self.dp_substeps)
+        ):
+            raise ValueError(
+                f"st_planner.dp_substeps must be a positive integer dividing "
+                f"horizon / dt_plan = {round(n)}, got {self.dp_substeps}"
+            )
+        k = self.num_accelerations
+        if isinstance(k, bool) or int(k) != k or k < 3 or k % 2 == 0:
+            raise ValueError(
+                f"st_planner.num_accelerations must be an odd integer >= 3, got {k}"
+            )
+        if self.qp_solver not in ("osqp", "clarabel"):
+            raise ValueError(
+                "st_planner.qp_solver must be 'osqp' or 'clarabel', "
+                f"got {self.qp_solver!r}"
+            )
+
+    @property
+    def num_intervals(self) -> int:
+        """Number of dt_plan intervals over the horizon."""
+        return int(round(self.horizon / self.dt_plan))
+
+
+class ForceLimits:
+    """Generalized-force limits [u_lo(s, v), u_hi(s, v)] [N] on an (s, v) grid.
+
+    `actuator`: the paper's -U2 <= u <= U1 everywhere. `friction`: the same
+    intersected with the range friction cones and wheel actuators deliver at
+    each grid state (`pfs_drake.model.contact.FrictionLimits`, two SOCPs per
+    state, computed once here); NaN where no wheel forces hold the path at
+    that speed. Bilinear interpolation in between.
+    """
+
+    def __init__(self, s_grid, v_grid, lo, hi):
+        self.s_grid = np.asarray(s_grid, float)
+        self.v_grid = np.asarray(v_grid, float)
+        self.lo = np.asarray(lo, float)
+        self.hi = np.asarray(hi, float)
+        self._ds = self.s_grid[1] - self.s_grid[0]
+        self._dv = self.v_grid[1] - self.v_grid[0]
+
+    @staticmethod
+    def actuator(robot: Robot, s_grid, v_grid) -> ForceLimits:
+        """The constant actuator range [-U2, U1]."""
+        shape = (len(s_grid), len(v_grid))
+        return ForceLimits(
+            s_grid, v_grid, np.full(shape, -robot.U2), np.full(shape, robot.U1)
+        )
+
+    @staticmethod
+    def friction(path: Path, robot: Robot, s_grid, v_grid) -> ForceLimits:
+        """Actuator range clipped by what friction allows at each grid state."""
+        from pfs_drake.offline.friction_band import friction_force_limits
+
+        limits = friction_force_limits(path, robot)
+        lo = np.full((len(s_grid), len(v_grid)), np.nan)
+        hi = np.full_like(lo, np.nan)
+        for i, s in enumerate(s_grid):
+            for m, v in enumerate(v_grid):
+                f_lo, f_hi = limits(float(s), float(v))
+                if np.isnan(f_lo):
+                    break  # faster speeds cannot be held either
+                lo[i, m], hi[i, m] = f_lo, f_hi
+        return ForceLimits(s_grid, v_grid, lo, hi)
+
+    def at_array(self, s, v) -> tuple[np.ndarray, np.ndarray]:
+        """`at` for arrays of states."""
+        fi = np.clip(np.asarray(s, float) / self._ds, 0.0, len(self.s_grid) - 1.000001)
+        fj = np.clip(np.asarray(v, float) / self._dv, 0.0, len(self.v_grid) - 1.000001)
+        i, j = fi.astype(int), fj.astype(int)
+        ws, wv = fi - i, fj - j
+        out = []
+        for table in (self.lo, self.hi):
+            out.append(
+                (1 - ws) * ((1 - wv) * table[i, j] + wv * table[i, j + 1])
+                + ws * ((1 - wv) * table[i + 1, j] + wv * table[i + 1, j + 1])
+            )
+        return out[0], out[1]
+
+    def at(self, s: float, v: float) -> tuple[float, float]:
+        """(u_lo, u_hi) [N] at (s, v), bilinear; NaN beyond the friction limit."""
+        fi = min(max(s / self._ds, 0.0), len(self.s_grid) - 1.000001)
+        fj = min(max(v / self._dv, 0.0), len(self.v_grid) - 1.000001)
+        i, j = int(fi), int(fj)
+        ws, wv = fi - i, fj - j
+        out = []
+        for table in (self.lo, self.hi):
+            out.append(
+                (1 - ws) * ((1 - wv) * table[i, j] + wv * table[i, j + 1])
+                + ws * ((1 - wv) * table[i + 1, j] + wv * table[i + 1, j + 1])
+            )
+        return out[0], out[1]
+
+
+@dataclass
+class Plan:
+    """One replan's result.
+
+    Attributes:
+        status: PLAN_NOMINAL, PLAN_QP, PLAN_DP or PLAN_BRAKE.
+        t0: the replan's time [s]; the profile's times are t0 + tau.
+        tau: (N+1,) knot times from t0 [s].
+        s, v, a: (N+1,) the profile at the knots [m, m/s, m/s^2].
+        jerk_form: True for the QP's piecewise-jerk profile (a linear
+            between knots), False for piecewise-constant acceleration.
+        decisions: per obstacle PASS (1), YIELD (-1) or NONE (0).
+        cost: the DP's cost-to-go of the profile [s]; NaN when nothing
+            was planned (status nominal).
+        solve_ms: wall time of the replan [ms].
+        corridor_lo, corridor_hi: (N+1,) the s-t corridor [m] (NaN when
+            not planned).
+        occupied: (N+1, n_s) union occupancy of the replan (for figures).
+        qp_result: the QP solver's SolutionResult name, "" if not run.
+        timings: wall time per phase [ms]: "occupancy", "dp_backward",
+            "dp_forward", "qp" (the phases that ran).
+    """
+
+    status: int
+    t0: float
+    tau: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    jerk_form: bool
+    decisions: np.ndarray
+    cost: float
+    solve_ms: float
+    corridor_lo: np.ndarray
+    corridor_hi: np.ndarray
+    occupied: np.ndarray | None = None
+    qp_result: str = ""
+    timings: dict | None = None
+
+
+def evaluate_profile(tau_knots, s, v, a, jerk_form: bool, tau: float):
+    """(s, v, a) of a knot profile at time tau [s] from its start.
+
+    Piecewise jerk (a linear between knots) or piecewise constant
+    acceleration (stopping at v = 0 instead of reversing); held after the
+    last knot.
+    """
+    dt = tau_knots[1] - tau_knots[0]
+    n = len(tau_knots) - 1
+    if tau >= tau_knots[-1]:
+        return float(s[-1]), float(v[-1]), 0.0
+    k = min(max(int(tau / dt), 0), n - 1)
+    h = tau - k * dt
+    if jerk_form:
+        j = (a[k + 1] - a[k]) / dt
+        return (
+            float(s[k] + v[k] * h + a[k] * h * h / 2 + j * h**3 / 6),
+            float(v[k] + a[k] * h + j * h * h / 2),
+            float(a[k] + j * h),
+        )
+    vk, ak = float(v[k]), float(a[k])
+    if ak < 0 and vk + ak * h < 0:
+        return float(s[k] + vk * vk / (-2 * ak)), 0.0, 0.0
+    return float(s[k] + vk * h + ak * h * h / 2), vk + ak * h, ak
+
+
+def _step(s, v, a, dt, s_f):
+    """Constant-acceleration step from (s, v), stopping at v = 0 (arrays or floats)."""
+    v1 = v + a * dt
+    stop = v1 < 0.0
+    safe_a = np.where(stop, a, -1.0)
+    s_stop = s + v * v / (-2.0 * safe_a)
+    s1 = np.where(stop, s_stop, s + 0.5 * (v + v1) * dt)
+    return np.minimum(s1, s_f), np.maximum(v1, 0.0)
+
+
+class PiecewiseJerkQp:
+    """The smoothing QP over N intervals of length dt, built once.
+
+    Variables x = [s_0..s_N, v_0..v_N, a_0..a_N]; the jerk is constant on
+    each interval, so (exactly)
+
+        s_{k+1} = s_k + v_k dt + a_k dt^2 / 3 + a_{k+1} dt^2 / 6
+        v_{k+1} = v_k + (a_k + a_{k+1}) dt / 2.
+
+    Cost: sum w_s (s_k - s_ref_k)^2 + w_v (v_k - v_ref_k)^2 + w_a a_k^2 +
+    w_j ((a_{k+1} - a_k) / dt)^2. Per solve only the bounds (corridor,
+    initial state, speed and acceleration boxes), the linearised band and
+    force rows and the cost's linear term change (UpdateCoefficients).
+    """
+
+    def __init__(self, N: int, dt: float, params: StPlannerParams):
+        self.N, self.dt = N, dt
+        n = N + 1
+        self.n = n
+        prog = MathematicalProgram()
+        x = prog.NewContinuousVariables(3 * n, "x")
+        self._x = x
+        Aeq = np.zeros((2 * N, 3 * n))
+        for k in range(N):
+            # s row
+            Aeq[2 * k, k + 1] = 1.0
+            Aeq[2 * k, k] = -1.0
+            Aeq[2 * k, n + k] = -dt
+            Aeq[2 * k, 2 * n + k] = -dt * dt / 3.0
+            Aeq[2 * k, 2 * n + k + 1] = -dt * dt / 6.0
+            # v row
+            Aeq[2 * k + 1, n + k + 1] = 1.0
+            Aeq[2 * k + 1, n + k] = -1.0
+            Aeq[2 * k + 1, 2 * n + k] = -dt / 2.0
+            Aeq[2 * k + 1, 2 * n + k + 1] = -dt / 2.0
+        prog.AddLinearEqualityConstraint(Aeq, np.zeros(2 * N), x)
+        self._bounds = prog.AddBoundingBoxConstraint(
+            np.full(3 * n, -np.inf), np.full(3 * n, np.inf), x
+        )
+        # Rows 0..n-1: v_k - slope_k s_k <= c_k (band); rows n..2n-1: force.
+        self._rows = prog.AddLinearConstraint(
+            np.zeros((2 * n, 3 * n)), np.full(2 * n, -np.inf), np.full(2 * n, np.inf), x
+        )
+        D = (np.eye(n, k=1)[:N] - np.eye(n)[:N]) / dt  # jerk of each interval
+        # |jerk| <= qp_jerk_max on every interval.
+        A_jerk = np.zeros((N, 3 * n))
+        A_jerk[:, 2 * n :] = D
+        prog.AddLinearConstraint(
+            A_jerk, np.full(N, -params.qp_jerk_max), np.full(N, params.qp_jerk_max), x
+        )
+        H = np.zeros((3 * n, 3 * n))
+        H[:n, :n] = 2.0 * params.qp_w_s * np.eye(n)
+        H[n : 2 * n, n : 2 * n] = 2.0 * params.qp_w_v * np.eye(n)
+        H[2 * n :, 2 * n :] = 2.0 * (
+            params.qp_w_a * np.eye(n) + params.qp_w_jerk * D.T @ D
+        )
+        self._H = H
+        self._w = (params.qp_w_s, params.qp_w_v)
+        self._cost = prog.AddQuadraticCost(H, np.zeros(3 * n), x, is_convex=True)
+        self.prog = prog
+        self._idx = np.arange(n)
+        if params.qp_solver == "osqp":
+            self._solver = OsqpSolver()
+            self._options = SolverOptions()
+            for key, value in (
+                ("eps_abs", 1e-6),
+                ("eps_rel", 1e-6),
+                ("polishing", 1),
+                ("max_iter", 20000),
+            ):
+                self._options.SetOption(OsqpSolver.id(), key, value)
+        else:
+            self._solver = ClarabelSolver()
+            self._options = SolverOptions()
+
+    def solve(
+        self,
+        s_ref,
+        v_ref,
+        lo,
+        hi,
+        v_top: float,
+        a_box: tuple[float, float],
+        initial: tuple[float, float, float],
+        band_rows: tuple[np.ndarray, np.ndarray],
+        force_rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ):
+        """Solve with the given data; returns (ok, s, v, a, result name).
+
+        band_rows = (slope, c): v_k - slope_k s_k <= c_k.
+        force_rows = (cv, ca, lo, hi): lo_k <= cv_k v_k + ca_k a_k <= hi_k.
+        Row 0 of both is relaxed (the initial state is given).
+        """
+        n = self.n
+        lb = np.concatenate([lo, np.zeros(n), np.full(n, a_box[0])])
+        ub = np.concatenate([hi, np.full(n, v_top), np.full(n, a_box[1])])
+        s0, v0, a0 = initial
+        lb[0] = ub[0] = s0
+        lb[n] = ub[n] = v0
+        lb[2 * n] = ub[2 * n] = a0
+        self._bounds.evaluator().UpdateLowerBound(lb)
+        self._bounds.evaluator().UpdateUpperBound(ub)
+        slope, c = band_rows
+        cv, ca, f_lo, f_hi = force_rows
+        i = self._idx
+        A = np.zeros((2 * n, 3 * n))
+        A[i, n + i] = 1.0
+        A[i, i] = -slope
+        A[n + i, n + i] = cv
+        A[n + i, 2 * n + i] = ca
+        rlo = np.concatenate([np.full(n, -np.inf), f_lo])
+        rhi = np.concatenate([c, f_hi])
+        rlo[0] = rlo[n] = -np.inf
+        rhi[0] = rhi[n] = np.inf
+        self._rows.evaluator().UpdateCoefficients(A, rlo, rhi)
+        w_s, w_v = self._w
+        b = np.concatenate(
+            [
+                -2.0 * w_s * np.asarray(s_ref),
+                -2.0 * w_v * np.asarray(v_ref),
+                np.zeros(n),
+            ]
+        )
+        self._cost.evaluator().UpdateCoefficients(self._H, b)
+        # The DP profile as the initial guess (OSQP warm-starts from it).
+        guess = np.concatenate(
+            [np.clip(s_ref, lo, hi), np.maximum(v_ref, 0.0), np.zeros(n)]
+        )
+        result = self._solver.Solve(self.prog, guess, self._options)
+        name = result.get_solution_result().name
+        if not result.is_success():
+            return False, None, None, None, name
+        x = result.GetSolution(self._x)
+        s, v, a = x[:n], x[n : 2 * n], x[2 * n :]
+        tol = _QP_CHECK_TOL
+        inside = (
+            np.all(s >= lo - tol)
+            and np.all(s <= hi + tol)
+            and np.all(v >= -tol)
+            and np.all(v[1:] - slope[1:] * s[1:] <= c[1:] + tol)
+            and np.all(cv[1:] * v[1:] + ca[1:] * a[1:] >= f_lo[1:] - tol * 10)
+            and np.all(cv[1:] * v[1:] + ca[1:] * a[1:] <= f_hi[1:] + tol * 10)
+        )
+        if not inside:
+            return False, None, None, None, name + " (outside its constraints)"
+        return True, s, v, a, name
+
+
+class StPlanner:
+    """The s-t planner of one scenario (see the module docstring).
+
+    Args:
+        path, robot: the path and the robot.
+        band: the velocity band whose v_max(s) bounds the plans.
+        optimal: the time-optimal `NominalPlan` (terminal cost: time to go).
+        nominal: the nominal `NominalPlan` (the reference progress s_n(t)).
+        obstacle_footprints: one `ConvexPolygon` per obstacle (body frame).
+        params: `StPlannerParams`.
+        clearance: required distance [m] when params.clearance is None.
+        limits: "actuator" or "friction" (the force limits on u), or a
+            prepared `ForceLimits` on this planner's grid.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        robot: Robot,
+        band: VelocityBand,
+        optimal,
+        nominal,
+        obstacle_footprints: list[ConvexPolygon],
+        params: StPlannerParams,
+        clearance: float = 0.05,
+        limits="actuator",
+    ):
+        self.path, self.robot, self.band = path, robot, band
+        self.optimal, self.nominal = optimal, nominal
+        self.params = params
+        self.clearance = float(
+            params.clearance if params.clearance is not None else clearance
+        )
+        self.s_f = float(path.length)
+        n_s = max(int(math.ceil(self.s_f / params.ds)) + 1, 3)
+        self.s_grid = np.linspace(0.0, self.s_f, n_s)
+        self._ds = self.s_grid[1]
+        v_top = float(np.max(band.v_max))
+        n_v = max(int(math.ceil(v_top / params.dv)) + 2, 3)
+        self.v_grid = np.arange(n_v) * params.dv
+        self.v_top = v_top
+        self.M, self.a_coef, self.gz = path_coefficients(path, robot, self.s_grid)
+        self.v_max_grid = band.v_max_at(self.s_grid)
+        if isinstance(limits, ForceLimits):
+            self.limits = limits
+        elif limits == "actuator":
+            self.limits = ForceLimits.actuator(robot, self.s_grid, self.v_grid)
+        elif limits == "friction":
+            self.limits = ForceLimits.friction(path, robot, self.s_grid, self.v_grid)
+        else:
+            raise ValueError(f"limits must be 'actuator' or 'friction', got {limits!r}")
+        x, y, theta = path.pose_2d(self.s_grid)
+        self.robot_grid = pose_footprints(robot.footprint_polygon, x, y, theta)
+        self.obstacles = list(obstacle_footprints)
+        self.N = params.num_intervals
+        self.tau = np.arange(self.N + 1) * params.dt_plan
+        self._build_dp()
+        self.qp = PiecewiseJerkQp(self.N, params.dt_plan, params)
+
+    # ------------------------------------------------------------------ DP
+    def _fractions(self) -> np.ndarray:
+        h = self.params.num_accelerations // 2
+        return np.concatenate(
+            [-np.arange(h, 0, -1) / h, [0.0], np.arange(1, h + 1) / h]
+        )
+
+    def _accel_range(self, s_idx_or_s, v, lo, hi, M, a, gz):
+        a_lo = (lo - a * v * v - gz) / M
+        a_hi = (hi - a * v * v - gz) / M
+        return a_lo, a_hi
+
+    def _actions(self, a_lo, a_hi):
+        """The tried accelerations (..., n_a): fractions of the braking and
+        accelerating limits, with 0 (clipped into [a_lo, a_hi])."""
+        f = self._fractions()
+        a_lo, a_hi = np.asarray(a_lo)[..., None], np.asarray(a_hi)[..., None]
+        acc = np.where(f < 0, -f * a_lo, f * a_hi)
+        return np.clip(acc, a_lo, np.maximum(a_lo, a_hi))
+
+    def _build_dp(self):
+        p = self.params
+        ns, nv = len(self.s_grid), len(self.v_grid)
+        self.dp_dt = p.dp_substeps * p.dt_plan
+        dt = self.dp_dt
+        S = np.repeat(self.s_grid, nv)
+        V = np.tile(self.v_grid, ns)
+        i_of = np.repeat(np.arange(ns), nv)
+        lo, hi = self.limits.lo.ravel(), self.limits.hi.ravel()
+        a_lo, a_hi = self._accel_range(
+            None, V, lo, hi, self.M[i_of], self.a_coef[i_of], self.gz[i_of]
+        )
+        finite = np.isfinite(a_lo) & np.isfinite(a_hi)
+        a_lo, a_hi = np.where(finite, a_lo, 0.0), np.where(finite, a_hi, 0.0)
+        acc = self._actions(a_lo, a_hi)  # (n_states, n_a)
+        n_a = acc.shape[1]
+        s1, v1 = _step(S[:, None], V[:, None], acc, dt, self.s_f)
+        ok = finite[:, None] & (
+            v1 <= np.interp(s1, self.s_grid, self.v_max_grid) + _BAND_TOL
+        )
+        self._C = dt * p.w_acc * acc**2 + _BLOCKED * ~ok
+        self._C_T = np.ascontiguousarray(self._C.T)
+        fi = s1 / self._ds
+        i0 = np.clip(np.floor(fi).astype(int), 0, ns - 2)
+        ws = np.clip(fi - i0, 0.0, 1.0)
+        fj = v1 / p.dv
+        m0 = np.clip(np.floor(fj).astype(int), 0, nv - 2)
+        wv = np.clip(fj - m0, 0.0, 1.0)
+        # Rows action-major (row j * n_states + q): the min over actions is
+        # then a reduction over the outer axis of a (n_a, n_states) array.
+        rows = np.arange(n_a)[None, :] * len(S) + np.arange(len(S))[:, None]
+        cols = [
+            i0 * nv + m0,
+            (i0 + 1) * nv + m0,
+            i0 * nv + m0 + 1,
+            (i0 + 1) * nv + m0 + 1,
+        ]
+        weights = [(1 - ws) * (1 - wv), ws * (1 - wv), (1 - ws) * wv, ws * wv]
+        self._P = scipy.sparse.csr_matrix(
+            (
+                np.concatenate([w.ravel() for w in weights]),
+                (np.tile(rows.ravel(), 4), np.concatenate([c.ravel() for c in cols])),
+            ),
+            shape=(len(S) * n_a, len(S)),
+        )
+        self._n_a = n_a
+        self._S, self._V, self._i_of = S, V, i_of
+        arrived = i_of == ns - 1
+        self._stage_time = dt * p.w_time * ~arrived
+        togo = self.optimal.final_time - self.optimal.t_of_s(self.s_grid)
+        self._terminal = p.w_time * togo[i_of]
+        self.num_states = len(S)
+
+    def dp_backward(
+        self, occupied: np.ndarray, s_ref_layers: np.ndarray, penalty=None
+    ) -> list:
+        """The backward recursion; returns W_k (cost-to-go at layer k+1 with
+        the transition k -> k+1's blocked cells added) for k = 0..K-1.
+
+        occupied: (N+1, n_s) union occupancy; s_ref_layers: (K+1,) the
+        reference progress at the DP layers [m]; penalty: optional (N+1,
+        n_s) extra cost rate [1/s] per knot and cell (`_keep_penalty`).
+        """
+        p = self.params
+        sub, K = p.dp_substeps, self.N // p.dp_substeps
+        i_of = self._i_of
+        n_s = occupied.shape[1]
+        # Blocked cells of every transition at once: (K, sub + 1, n_s) windows
+        # of the knots k*sub .. (k+1)*sub.
+        windows = np.lib.stride_tricks.sliding_window_view(
+            occupied[: K * sub + 1], sub + 1, axis=0
+        )[::sub]  # (K, n_s, sub + 1)
+        block_end = windows.any(axis=2)  # end cell at any knot of the step
+        block_stay = windows[:, :, 1:].any(axis=2)  # start cell at later knots
+        end_cost = (_BLOCKED * block_end)[:, i_of]  # (K, n_states)
+        stage = (
+            self._stage_time
+            + self.dp_dt * p.w_nominal * np.abs(self._S - s_ref_layers[:K, None])
+            + (_BLOCKED * block_stay)[:, i_of]
+        )
+        if penalty is not None:
+            stage += self.dp_dt * penalty[: K * sub : sub][:, i_of]
+        del n_s
+        V = self._terminal.copy()
+        W_layers = [None] * K
+        P, C_T, n_a = self._P, self._C_T, self._n_a
+        for k in range(K - 1, -1, -1):
+            W = V + end_cost[k]
+            W_layers[k] = W
+            V = (P @ W).reshape(n_a, -1)
+            V += C_T
+            V = V.min(axis=0) + stage[k]
+        return W_layers
+
+    def dp_backward_loops(self, occupied: np.ndarray, s_ref_layers: np.ndarray) -> list:
+        """The same recursion as `dp_backward`, state by state and action by
+        action in plain Python (the benchmark's unvectorised baseline)."""
+        p = self.params
+        sub, K = p.dp_substeps, self.N // p.dp_substeps
+        i_of = self._i_of.tolist()
+        S = self._S.tolist()
+        P = self._P.tocsr()
+        indptr, indices, data = P.indptr.tolist(), P.indices.tolist(), P.data.tolist()
+        C = self._C.tolist()
+        stage = self._stage_time.tolist()
+        dev = self.dp_dt * p.w_nominal
+        n_a = self._n_a
+        V = self._terminal.tolist()
+        W_layers = [None] * K
+        for k in range(K - 1, -1, -1):
+            f = k * sub
+            block_end = occupied[f : f + sub + 1].any(axis=0).tolist()
+            block_stay = occupied[f + 1 : f + sub + 1].any(axis=0).tolist()
+            W = [
+                V[q] + (_BLOCKED if block_end[i_of[q]] else 0.0) for q in range(len(V))
+            ]
+            W_layers[k] = np.array(W)
+            V_new = [0.0] * len(V)
+            for q in range(len(V)):
+                best = math.inf
+                for j in range(n_a):
+                    r = j * len(V) + q
+                    val = C[q][j]
+                    for z in range(indptr[r], indptr[r + 1]):
+                        val += data[z] * W[indices[z]]
+                    if val < best:
+                        best = val
+                V_new[q] = (
+                    best
+                    + stage[q]
+                    + dev * abs(S[q] - s_ref_layers[k])
+                    + (_BLOCKED if block_stay[i_of[q]] else 0.0)
+                )
+            V = V_new
+        return W_layers
+
+    def _interp_state(self, W: np.ndarray, s: float, v: float) -> float:
+        nv = len(self.v_grid)
+        fi = min(max(s / self._ds, 0.0), len(self.s_grid) - 1.000001)
+        fj = min(max(v / self.params.dv, 0.0), nv - 1.000001)
+        i, j = int(fi), int(fj)
+        ws, wv = fi - i, fj - j
+        q = i * nv + j
+        return float(
+            (1 - ws) * ((1 - wv) * W[q] + wv * W[q + 1])
+            + ws * ((1 - wv) * W[q + nv] + wv * W[q + nv + 1])
+        )
+
+    def _lists(self):
+        """Plain-Python copies of the grid data for the scalar forward pass."""
+        if not hasattr(self, "_py"):
+            self._py = (
+                self.M.tolist(),
+                self.a_coef.tolist(),
+                self.gz.tolist(),
+                self.v_max_grid.tolist(),
+                self._fractions().tolist(),
+            )
+        return self._py
+
+    def _uniform(self, values: list, x: float) -> float:
+        fi = min(max(x / self._ds, 0.0), len(values) - 1.000001)
+        i = int(fi)
+        w = fi - i
+        return (1.0 - w) * values[i] + w * values[i + 1]
+
+    def _state_accel_range(self, s: float, v: float) -> tuple[float, float]:
+        lo, hi = self.limits.at(s, v)
+        M_l, a_l, gz_l, _, _ = self._lists()
+        M, a, gz = self._uniform(M_l, s), self._uniform(a_l, s), self._uniform(gz_l, s)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            # Beyond the friction limit at this speed: brake as the actuators allow.
+            lo, hi = -self.robot.U2, -self.robot.U2
+        return (lo - a * v * v - gz) / M, (hi - a * v * v - gz) / M
+
+    def dp_forward(self, W_layers, s0: float, v0: float, a0: float):
+        """Forward pass from the exact state; returns (s, v, a) at the DP
+        layers (a per layer interval) and the cost-to-go [s] of the first
+        choice (>= the blocked cost when no profile avoids the occupancy).
+
+        Scalar Python (7 candidates per layer): cheaper than numpy calls on
+        such short arrays."""
+        p = self.params
+        dt = self.dp_dt
+        s_f = self.s_f
+        w_acc, w_jerk = dt * p.w_acc, dt * p.w_jerk
+        _, _, _, vmax_l, fractions = self._lists()
+        s_out, v_out, a_out = [s0], [v0], []
+        s, v, a_prev = s0, v0, a0
+        cost0 = None
+        for W in W_layers:
+            a_lo, a_hi = self._state_accel_range(s, v)
+            top = max(a_lo, a_hi)
+            best, best_step = math.inf, None
+            for f in fractions:
+                acc = -f * a_lo if f < 0 else f * a_hi
+                acc = min(max(acc, a_lo), top)
+                v1 = v + acc * dt
+                if v1 < 0.0:
+                    s1, v1 = s + v * v / (-2.0 * acc), 0.0
+                else:
+                    s1 = s + 0.5 * (v + v1) * dt
+                s1 = min(s1, s_f)
+                if v1 > self._uniform(vmax_l, s1) + 1e-6:
+                    continue
+                jerk = (acc - a_prev) / dt
+                val = (
+                    w_acc * acc * acc
+                    + w_jerk * jerk * jerk
+                    + self._interp_state(W, s1, v1)
+                )
+                if val < best:
+                    best, best_step = val, (acc, s1, v1)
+            if best_step is None:
+                # Above the band already: brake hardest.
+                acc = a_lo
+                s1, v1 = _step(s, v, acc, dt, s_f)
+                best, best_step = _BLOCKED, (acc, float(s1), float(v1))
+            if cost0 is None:
+                cost0 = best
+            acc, s, v = best_step
+            a_out.append(acc)
+            s_out.append(s)
+            v_out.append(v)
+            a_prev = acc
+        return np.array(s_out), np.array(v_out), np.array(a_out), float(cost0)
+
+    def _fine_profile(self, s_l, v_l, a_l):
+        """The DP layers' constant-acceleration profile at the dt_plan knots."""
+        p = self.params
+        sub = p.dp_substeps
+        k = np.arange(self.N + 1) // sub
+        k = np.minimum(k, len(a_l) - 1)
+        h = self.tau - k * self.dp_dt
+        a = a_l[k]
+        s, v = _step(s_l[k], v_l[k], a, h, self.s_f)
+        # Stopped within the interval: acceleration 0 from there on.
+        a = np.where((v <= 0.0) & (a < 0.0), 0.0, a)
+        s[-1], v[-1] = s_l[-1], v_l[-1]
+        return s, v, a
+
+    def brake_profile(self, s0: float, v0: float):
+        """Maximum braking from (s0, v0) at the dt_plan knots, then rest."""
+        dt = self.params.dt_plan
+        s, v = [s0], [v0]
+        a = []
+        for _ in range(self.N):
+            a_lo, _ = self._state_accel_range(s[-1], v[-1])
+            acc = min(a_lo, 0.0) if v[-1] > 0 else 0.0
+            s1, v1 = _step(s[-1], v[-1], acc, dt, self.s_f)
+            a.append(acc)
+            s.append(float(s1))
+            v.append(float(v1))
+        a.append(0.0)
+        return np.array(s), np.array(v), np.array(a)
+
+    # ------------------------------------------------------------ occupancy
+    def occupancy(self, estimates, covariances) -> list:
+        """Per obstacle (N+1, n_s) occupancy from the estimates (None for an
+        unknown obstacle: no cells)."""
+        p = self.params
+        out = []
+        for polygon, est, cov in zip(self.obstacles, estimates, covariances):
+            if est is None:
+                out.append(np.zeros((self.N + 1, len(self.s_grid)), dtype=bool))
+                continue
+            poses, sigma = predict_poses(est, cov, self.tau)
+            inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
+            posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
+            out.append(
+                occupancy_from_posed(self.robot_grid, posed, self.clearance + inflation)
+            )
+        return out
+
+    def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:
+        """Whether a profile at the knots touches an occupied cell (the
+        cells bracketing s_k at knots k and k+1, and s_{k+1} at knot k)."""
+        fi = np.clip(s_prof / self._ds, 0.0, len(self.s_grid) - 1.000001)
+        i0 = fi.astype(int)
+        k = np.arange(len(s_prof))
+        occ = occupied
+        here = occ[k, i0] | occ[k, i0 + 1]
+        later = occ[k[1:], i0[:-1]] | occ[k[1:], i0[:-1] + 1]
+        earlier = occ[k[:-1], i0[1:]] | occ[k[:-1], i0[1:] + 1]
+        return bool(here[1:].any() or later.any() or earlier.any())
+
+    def decisions(self, occupancies, s_prof) -> np.ndarray:
+        """Per obstacle PASS / YIELD / NONE for a profile at the knots."""
+        out = np.zeros(len(occupancies), dtype=int)
+        s = self.s_grid
+        for j, occ in enumerate(occupancies):
+            rows = np.flatnonzero(occ.any(axis=1))
+            if len(rows) == 0:
+                continue
+            front = behind = 0
+            for k in rows:
+                cells = s[occ[k]]
+                if cells.max() <= s_prof[k]:
+                    front += 1
+                elif cells.min() >= s_prof[k]:
+                    behind += 1
+            out[j] = PASS if front > behind else YIELD
+        return out
+
+    def corridor(self, occupied: np.ndarray, s_prof: np.ndarray):
+        """At each knot, the free s-interval containing the profile [m],
+        tightened between knots (the robot moves forward, so the lower bound
+        of knot k+1 and the upper bound of knot k-1 also hold at knot k)."""
+        ns = len(self.s_grid)
+        idx = np.arange(ns)
+        last = np.maximum.accumulate(np.where(occupied, idx, -1), axis=1)
+        first = np.minimum.accumulate(np.where(occupied, idx, ns)[:, ::-1], axis=1)[
+            :, ::-1
+        ]
+        i0 = np.clip((s_prof / self._ds).astype(int), 0, ns - 2)
+        k = np.arange(len(s_prof))
+        lo_i = last[k, i0]
+        hi_i = first[k, i0 + 1]
+        lo = np.where(lo_i < 0, 0.0, self.s_grid[np.minimum(lo_i + 1, ns - 1)])
+        hi = np.where(hi_i >= ns, self.s_f, self.s_grid[np.maximum(hi_i - 1, 0)])
+        lo_t = lo.copy()
+        lo_t[:-1] = np.maximum(lo[:-1], lo[1:])
+        hi_t = hi.copy()
+        hi_t[1:] = np.minimum(hi[1:], hi[:-1])
+        lo_t = np.minimum(lo_t, s_prof)
+        hi_t = np.maximum(hi_t, s_prof)
+        return lo_t, hi_t
+
+    # ------------------------------------------------------------------ QP
+    def smooth(self, s_dp, v_dp, lo, hi, s0, v0, a0):
+        """The QP about the DP profile; returns (ok, s, v, a, result name)."""
+        ds = 1e-3
+        s_bar = np.clip(s_dp, 0.0, self.s_f)
+        vm = self.band.v_max_at(s_bar)
+        vm_plus = self.band.v_max_at(np.clip(s_bar + ds, 0.0, self.s_f))
+        vm_minus = self.band.v_max_at(np.clip(s_bar - ds, 0.0, self.s_f))
+        span = np.clip(s_bar + ds, 0.0, self.s_f) - np.clip(s_bar - ds, 0.0, self.s_f)
+        slope = np.clip((vm_plus - vm_minus) / np.maximum(span, 1e-9), -20.0, 20.0)
+        c = vm - slope * s_bar
+        M = np.interp(s_bar, self.s_grid, self.M)
+        acoef = np.interp(s_bar, self.s_grid, self.a_coef)
+        gz = np.interp(s_bar, self.s_grid, self.gz)
+        v_bar = np.maximum(v_dp, 0.0)
+        lim_lo, lim_hi = self.limits.at_array(s_bar, v_bar)
+        f_lo = np.where(np.isfinite(lim_lo), lim_lo, -self.robot.U2)
+        f_hi = np.where(np.isfinite(lim_hi), lim_hi, -self.robot.U2)
+        f_hi = np.maximum(f_hi, f_lo)
+        # u ~ M a + acoef (2 v_bar v - v_bar^2) + gz about the DP profile.
+        cv = 2.0 * acoef * v_bar
+        rlo = f_lo - gz + acoef * v_bar**2
+        rhi = f_hi - gz + acoef * v_bar**2
+        a_box = (
+            -self.robot.U2 / float(np.min(self.M)) * 2.0,
+            self.robot.U1 / float(np.min(self.M)) * 2.0,
+        )
+        a0 = float(
+            np.clip(
+                a0, rlo[0] / M[0] - cv[0] * v0 / M[0], rhi[0] / M[0] - cv[0] * v0 / M[0]
+            )
+        )
+        return self.qp.solve(
+            s_bar,
+            v_dp,
+            lo,
+            hi,
+            self.v_top,
+            a_box,
+            (s0, v0, a0),
+            (slope, c),
+            (cv, M, rlo, rhi),
+        )
+
+    # ---------------------------------------------------------------- plan
+    def initial_retiming(self) -> tuple[float, float, float]:
+        """The re-timing (t0, sigma0, k) that reproduces the nominal plan."""
+        return 0.0, 0.0, self.optimal.final_time / self.nominal.final_time
+
+    def retiming_from(self, t: float, s: float) -> tuple[float, float, float]:
+        """The nominal re-timed from (t [s], s [m]) to arrive at the nominal
+        final time T if the time-optimal remainder allows, else as early as
+        it allows: (t0, sigma0, k) with reference s_opt(sigma0 + k (t' - t0))."""
+        sigma0 = float(self.optimal.t_of_s(min(max(s, 0.0), self.s_f)))
+        remaining_opt = self.optimal.final_time - sigma0
+        remaining_nom = self.nominal.final_time - t
+        k = 1.0 if remaining_nom <= remaining_opt else remaining_opt / remaining_nom
+        return float(t), sigma0, float(max(k, 1e-3))
+
+    def reference_at(self, retiming, times):
+        """(s, v, a) of the re-timed nominal at absolute times [s]:
+        s_opt(sigma0 + k (t - t0)), k s_opt', k^2 s_opt''."""
+        t0, sigma0, k = retiming
+        sig = np.maximum(sigma0 + k * (np.asarray(times, float) - t0), 0.0)
+        opt = self.optimal
+        return (
+            np.asarray(opt.s_n(sig), float),
+            k * np.asarray(opt.v_n(sig), float),
+            k * k * np.asarray(opt.vdot_n(sig), float),
+        )
+
+    def reference(self, t: float, retiming):
+        """The re-timed nominal at the knots t + tau: (s, v, a)."""
+        return self.reference_at(retiming, t + self.tau)
+
+    def _keep_penalty(self, occs, previous) -> np.ndarray | None:
+        """Per knot and cell, w_keep for being on the other side of an obstacle
+        than the previous replan decided (decision hysteresis)."""
+        w = self.params.w_keep
+        if previous is None or w == 0:
+            return None
+        pen = np.zeros((self.N + 1, len(self.s_grid)))
+        s = self.s_grid
+        for occ, dec in zip(occs, previous):
+            if dec == NONE:
+                continue
+            rows = np.flatnonzero(occ.any(axis=1))
+            for k in rows:
+                cells = s[occ[k]]
+                if dec == PASS:
+                    pen[k, s < cells.min()] += w
+                else:
+                    pen[k, s > cells.max()] += w
+        return pen
+
+    def plan(
+        self,
+        t: float,
+        s0: float,
+        v0: float,
+        a0: float,
+        estimates,
+        covariances,
+        retiming=None,
+        keep_occupancy: bool = False,
+        previous_decisions=None,
+        resuming: bool = False,
+    ) -> Plan:
+        """Replan at time t [s] from (s0 [m], v0 [m/s], a0 [m/s^2]).
+
+        estimates / covariances: per obstacle the estimator's 8-vector and
+        8x8 covariance (None for an unknown obstacle). retiming: the
+        reference (t0, sigma0, k) (`retiming_from`; None: the nominal plan).
+        previous_decisions: the last replan's decisions, kept unless the
+        other side is better by more than `w_keep` per second on it.
+        resuming: the robot follows a plan and `retiming` starts at its
+            position: the nominal is resumed only once the speeds agree
+            within `resume_speed_tol` (before that the DP plans towards it),
+            so that the tracking law does not start with a speed step.
+        """
+        if retiming is None:
+            retiming = self.initial_retiming()
+        start = time.perf_counter()
+        timings = {}
+        occs = self.occupancy(estimates, covariances)
+        timings["occupancy"] = (time.perf_counter() - start) * 1e3
+        n_s = len(self.s_grid)
+        union = np.zeros((self.N + 1, n_s), dtype=bool)
+        for occ in occs:
+            union |= occ
+        s_ref, v_ref, a_ref = self.reference(t, retiming)
+        nan = np.full(self.N + 1, np.nan)
+
+        def finish(status, s, v, a, jerk_form, cost, lo, hi, qp_result=""):
+            return Plan(
+                status=status,
+                t0=t,
+                tau=self.tau,
+                s=s,
+                v=v,
+                a=a,
+                jerk_form=jerk_form,
+                decisions=self.decisions(occs, s),
+                cost=cost,
+                solve_ms=(time.perf_counter() - start) * 1e3,
+                corridor_lo=lo,
+                corridor_hi=hi,
+                occupied=union if keep_occupancy else None,
+                qp_result=qp_result,
+                timings=timings,
+            )
+
+        close = not resuming or abs(v0 - v_ref[0]) <= self.params.resume_speed_tol
+        if close and not self.profile_blocked(union, s_ref):
+            return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, np.nan, nan, nan)
+        sub = self.params.dp_substeps
+        t1 = time.perf_counter()
+        W = self.dp_backward(
+            union, s_ref[::sub], self._keep_penalty(occs, previous_decisions)
+        )
+        t2 = time.perf_counter()
+        s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
+        t3 = time.perf_counter()
+        timings["dp_backward"] = (t2 - t1) * 1e3
+        timings["dp_forward"] = (t3 - t2) * 1e3
+        s_dp, v_dp, a_dp = self._fine_profile(s_l, v_l, a_l)
+        if cost >= 0.5 * _BLOCKED or self.profile_blocked(union, s_dp):
+            s_b, v_b, a_b = self.brake_profile(s0, v0)
+            return finish(PLAN_BRAKE, s_b, v_b, a_b, False, cost, nan, nan)
+        lo, hi = self.corridor(union, s_dp)
+        t4 = time.perf_counter()
+        ok, s_q, v_q, a_q, name = self.smooth(s_dp, v_dp, lo, hi, s0, v0, a0)
+        timings["qp"] = (time.perf_counter() - t4) * 1e3
+        if ok:
+            return finish(PLAN_QP, s_q, v_q, a_q, True, cost, lo, hi, name)
+        return finish(PLAN_DP, s_dp, v_dp, a_dp, False, cost, lo, hi, name)

@@ -1,0 +1,325 @@
+"""Tests for the s-t speed planner (pfs_drake.control.st_planner) and its controller.
+
+Oracles: hand-solvable situations on a straight path (a stationary obstacle
+must be stopped short of; a crossing that only yielding avoids; a crossing
+that only passing in front avoids), the project's closed-form polygon
+distance on the true obstacle motion along each returned profile (so the
+planner's own occupancy grid is not the judge of its plans), Monte Carlo
+sampling for the prediction's spread, and the path dynamics for the QP's
+limits. Grids are coarse and horizons short to keep the tests fast.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pfs_drake.control.st_planner import (
+    PASS,
+    PLAN_BRAKE,
+    PLAN_DP,
+    PLAN_NOMINAL,
+    PLAN_QP,
+    YIELD,
+    StPlanner,
+    StPlannerParams,
+    evaluate_profile,
+)
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.offline.plan import plan_offline
+from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.prediction.occupancy import predict_poses
+from pfs_drake.scenario import (
+    ObstacleConfig,
+    PathConfig,
+    ScenarioError,
+    load_scenario,
+)
+
+CASE = "diagrams/scenarios/kyriakopoulos1993.yaml"
+BOX = ConvexPolygon.from_box(0.28, 0.28)
+CLEARANCE = 0.05
+# A perfectly known obstacle: the covariance of a converged filter with no
+# noise (tiny, so the inflation is negligible).
+EXACT = np.eye(8) * 1e-12
+PARAMS = StPlannerParams(horizon=5.0, dt_plan=0.1, ds=0.1, dv=0.2)
+
+
+@pytest.fixture(scope="module")
+def straight():
+    """The case-study robot on a straight 12 m path, time-optimal nominal."""
+    scenario = load_scenario(CASE)
+    scenario = dataclasses.replace(
+        scenario,
+        path=PathConfig(waypoints=[[0.0, 0.0], [12.0, 0.0]]),
+        plan=dataclasses.replace(
+            scenario.plan, grid_points=200, nominal_final_time=None
+        ),
+        obstacles=[],
+    )
+    return scenario, plan_offline(scenario)
+
+
+def make_planner(offline, params=PARAMS, n_obstacles=1):
+    return StPlanner(
+        offline.path,
+        offline.robot,
+        offline.band,
+        offline.optimal,
+        offline.nominal,
+        [BOX] * n_obstacles,
+        params,
+        clearance=CLEARANCE,
+    )
+
+
+def true_min_distance(offline, plan, motions):
+    """Smallest distance along the profile (knots and mid-knots) to the true
+    obstacles, by the closed form polygon_distance (independent of the grid)."""
+    path, robot = offline.path, offline.robot.footprint_polygon
+    taus = np.concatenate([plan.tau, plan.tau[:-1] + 0.5 * (plan.tau[1] - plan.tau[0])])
+    worst = np.inf
+    for tau in taus:
+        s, _, _ = evaluate_profile(
+            plan.tau, plan.s, plan.v, plan.a, plan.jerk_form, tau
+        )
+        q = path.point(min(max(s, 0.0), path.length))
+        posed = robot.posed(q.theta, (q.x, q.y))
+        for motion in motions:
+            x, y, yaw = motion.pose_at(plan.t0 + tau)
+            d = polygon_distance(posed, BOX.posed(yaw, (x, y))).signed_distance
+            worst = min(worst, d)
+    return worst
+
+
+def plan_for(planner, motions, t, s0, v0, a0=0.0, **kw):
+    return planner.plan(
+        t,
+        s0,
+        v0,
+        a0,
+        [m.state_at(t) for m in motions],
+        [EXACT] * len(motions),
+        **kw,
+    )
+
+
+def test_prediction_matches_motion_and_monte_carlo():
+    motion = ObstacleMotion(
+        position=(1.0, 2.0),
+        velocity=(0.3, -0.1),
+        acceleration=(0.05, 0.02),
+        yaw_rate=0.1,
+    )
+    times = np.linspace(0.0, 4.0, 9)
+    poses, _ = predict_poses(motion.state_at(0.0), EXACT, times)
+    np.testing.assert_allclose(poses, motion.pose_at(times), atol=1e-12)
+    # Spread: the largest standard deviation of the sampled extrapolations.
+    rng = np.random.default_rng(3)
+    L = rng.normal(size=(8, 8)) * 0.05
+    P = L @ L.T
+    _, sigma = predict_poses(motion.state_at(0.0), P, times)
+    samples = rng.multivariate_normal(motion.state_at(0.0), P, size=40000)
+    for k, t in enumerate(times):
+        xy = samples[:, 0:2] + samples[:, 2:4] * t + 0.5 * samples[:, 4:6] * t * t
+        worst = np.sqrt(np.linalg.eigvalsh(np.cov(xy.T)).max())
+        # 40,000 samples: the relative standard error of a std is ~0.4 %.
+        assert sigma[k] == pytest.approx(worst, rel=0.02)
+
+
+def test_stationary_obstacle_stop_before_it(straight):
+    _, offline = straight
+    planner = make_planner(offline)
+    obstacle = ObstacleMotion(position=(6.0, 0.0), velocity=(0.0, 0.0))
+    plan = plan_for(planner, [obstacle], 0.0, 2.0, 1.5)
+    assert plan.status in (PLAN_QP, PLAN_DP)
+    assert plan.decisions.tolist() == [YIELD]
+    # Robot half length 0.26 m, obstacle half size 0.14 m, clearance 0.05 m.
+    assert plan.s.max() <= 6.0 - 0.26 - 0.14 - CLEARANCE + 1e-6
+    assert plan.v[-1] == pytest.approx(0.0, abs=0.05)
+    assert true_min_distance(offline, plan, [obstacle]) >= CLEARANCE - 1e-6
+
+
+def crossing(s_c: float, t_c: float, speed: float = 0.5):
+    """A box crossing the straight path perpendicularly at x = s_c, centred on
+    it at time t_c [s]."""
+    return ObstacleMotion(position=(s_c, -speed * t_c), velocity=(0.0, speed))
+
+
+def test_crossing_only_yielding_avoids(straight):
+    # The robot at 2 m and 1 m/s cannot reach x = 3.2 m ahead of the box: the
+    # box occupies the path from t ~ 0.3 s to ~1.7 s, it would need to cover
+    # 1.9 m (its rear past the box) in 0.3 s.
+    _, offline = straight
+    planner = make_planner(offline)
+    obstacle = crossing(3.2, 1.0)
+    plan = plan_for(planner, [obstacle], 0.0, 2.0, 1.0)
+    assert plan.status in (PLAN_QP, PLAN_DP)
+    assert plan.decisions.tolist() == [YIELD]
+    assert true_min_distance(offline, plan, [obstacle]) > 0.0
+    # And it is not the nominal: tracking the time-optimal plan would collide.
+    nominal = planner.reference(0.0, planner.retiming_from(0.0, 2.0))[0]
+    assert planner.profile_blocked(
+        planner.occupancy([obstacle.state_at(0.0)], [EXACT])[0], nominal
+    )
+
+
+def test_crossing_only_passing_in_front_avoids(straight):
+    # The box crosses at x = 2.2 m, reaching the path at ~1.2 s; the robot is at
+    # 1.4 m with 1 m/s: braking at -U2/M = -1 m/s^2 stops it by 1.9 m, its
+    # front at 2.16 m inside the box's strip; accelerating clears the strip.
+    _, offline = straight
+    planner = make_planner(offline)
+    obstacle = crossing(2.2, 2.0)
+    plan = plan_for(planner, [obstacle], 0.0, 1.4, 1.0)
+    assert plan.status in (PLAN_QP, PLAN_DP)
+    assert plan.decisions.tolist() == [PASS]
+    assert true_min_distance(offline, plan, [obstacle]) > 0.0
+    # Within the band.
+    band = offline.band
+    assert np.all(plan.v <= band.v_max_at(np.clip(plan.s, 0, band.s[-1])) + 0.02)
+    # Braking would not have avoided it.
+    brake = planner.brake_profile(1.4, 1.0)
+    stopped = dataclasses.replace(
+        plan, s=brake[0], v=brake[1], a=brake[2], jerk_form=False
+    )
+    assert true_min_distance(offline, stopped, [obstacle]) < 0.0
+
+
+def test_qp_stays_in_corridor_and_limits(straight):
+    _, offline = straight
+    planner = make_planner(offline)
+    obstacle = crossing(3.2, 1.0)
+    plan = plan_for(planner, [obstacle], 0.0, 2.0, 1.0, a0=0.3)
+    assert plan.status == PLAN_QP
+    # Solver tolerance: Clarabel's 1e-8 gaps; the check allows 1e-6.
+    tol = 1e-6
+    assert np.all(plan.s >= plan.corridor_lo - tol)
+    assert np.all(plan.s <= plan.corridor_hi + tol)
+    assert (plan.s[0], plan.v[0], plan.a[0]) == pytest.approx((2.0, 1.0, 0.3), abs=tol)
+    # Piecewise jerk: the knots satisfy the exact integration.
+    dt = plan.tau[1]
+    s, v, a = plan.s, plan.v, plan.a
+    np.testing.assert_allclose(
+        s[1:], s[:-1] + v[:-1] * dt + a[:-1] * dt**2 / 3 + a[1:] * dt**2 / 6, atol=1e-6
+    )
+    # Limits: the band (linearised about the DP profile, so allow the
+    # curvature of v_max over the QP's deviation from it: 0.05 m/s) and the
+    # force range through the path dynamics (linearised in v^2: a(s) = 0 on a
+    # straight path, so exact up to the solver).
+    band = offline.band
+    assert np.all(v >= -tol)
+    assert np.all(v <= band.v_max_at(np.clip(s, 0, band.s[-1])) + 0.05)
+    M, acoef, gz = path_coefficients(offline.path, offline.robot, np.clip(s, 0, 12))
+    u = M * a + acoef * v**2 + gz
+    robot = offline.robot
+    assert np.all(u[1:] <= robot.U1 + 1e-4) and np.all(u[1:] >= -robot.U2 - 1e-4)
+    assert np.all(np.abs(np.diff(a)) / dt <= planner.params.qp_jerk_max + 1e-4)
+
+
+def test_fallbacks(straight):
+    _, offline = straight
+    # QP infeasible: a jerk bound far too small to brake in time for the
+    # crossing -> the DP profile is used.
+    strict = make_planner(offline, dataclasses.replace(PARAMS, qp_jerk_max=0.05))
+    obstacle = crossing(3.2, 1.0)
+    plan = plan_for(strict, [obstacle], 0.0, 2.0, 1.0)
+    assert plan.status == PLAN_DP
+    assert plan.qp_result != "kSolutionFound"
+    assert true_min_distance(offline, plan, [obstacle]) > 0.0
+    # No collision-free profile (a box driving head-on at the robot along the
+    # path): maximum braking.
+    planner = make_planner(offline)
+    head_on = ObstacleMotion(position=(5.0, 0.0), velocity=(-2.0, 0.0))
+    plan = plan_for(planner, [head_on], 0.0, 2.0, 1.0)
+    assert plan.status == PLAN_BRAKE
+    brake = planner.brake_profile(2.0, 1.0)
+    np.testing.assert_allclose(plan.s, brake[0])
+    # Braking at -U2 on a straight flat path: a = -U2 / m until rest.
+    assert plan.a[0] == pytest.approx(-offline.robot.U2 / offline.robot.mass)
+    assert plan.v[-1] == 0.0
+
+
+def test_clear_nominal_is_kept(straight):
+    _, offline = straight
+    planner = make_planner(offline)
+    # Far off the path: nothing is occupied, the nominal is tracked.
+    far = ObstacleMotion(position=(6.0, 5.0), velocity=(0.0, 0.1))
+    plan = plan_for(planner, [far], 1.0, float(offline.nominal.s_n(1.0)), 1.0)
+    assert plan.status == PLAN_NOMINAL
+    assert plan.decisions.tolist() == [0]
+    np.testing.assert_allclose(plan.s, offline.nominal.s_n(1.0 + plan.tau))
+
+
+def test_vectorised_dp_equals_loops(straight):
+    _, offline = straight
+    planner = make_planner(offline, dataclasses.replace(PARAMS, horizon=1.0))
+    occ = planner.occupancy([crossing(3.2, 0.5).state_at(0.0)], [EXACT])[0]
+    s_ref = planner.reference(0.0, planner.initial_retiming())[0][:: PARAMS.dp_substeps]
+    fast = planner.dp_backward(occ, s_ref)
+    slow = planner.dp_backward_loops(occ, s_ref)
+    for a, b in zip(fast, slow):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+
+
+def test_bad_st_planner_options_name_the_field(tmp_path):
+    text = open(CASE).read()
+    for extra, field in (
+        ("st_planner:\n  horizon: 0.55\n", "st_planner.horizon"),
+        ("st_planner:\n  num_accelerations: 4\n", "st_planner.num_accelerations"),
+        ("st_planner:\n  qp_solver: gurobi\n", "st_planner.qp_solver"),
+    ):
+        f = tmp_path / "bad.yaml"
+        f.write_text(text + extra)
+        with pytest.raises(ScenarioError, match=field):
+            load_scenario(str(f))
+    f = tmp_path / "bad_band.yaml"
+    f.write_text(
+        text.replace(
+            "v_max_mode: controllable", "v_max_mode: controllable\n  band_limits: grip"
+        )
+    )
+    with pytest.raises(ScenarioError, match="plan.band_limits"):
+        load_scenario(str(f))
+
+
+def test_st_planner_in_the_diagram(straight):
+    from pfs_drake.sim.simulate import simulate
+
+    scenario, offline = straight
+    # A box reaching the path at 4 s where the nominal robot then is.
+    x_meet = float(offline.nominal.s_n(4.0))
+    scenario = dataclasses.replace(
+        scenario,
+        obstacles=[
+            ObstacleConfig(
+                footprint=BOX.vertices.tolist(),
+                position=[x_meet, -2.0],
+                velocity=[0.0, 0.5],
+            )
+        ],
+        st_planner=dataclasses.replace(scenario.st_planner, horizon=4.0, dv=0.2),
+        simulator=dataclasses.replace(scenario.simulator, time_limit=12.0),
+        controller=dataclasses.replace(
+            scenario.controller, allocation_formulation="none"
+        ),
+    )
+    result = simulate(scenario, controller="st_planner", offline=offline)
+    nominal = simulate(scenario, controller="nominal", offline=offline)
+    # The nominal (time-optimal) run collides with this crossing; the planner's not.
+    assert nominal.summary["collided"]
+    assert not result.summary["collided"]
+    assert result.summary["arrived"]
+    for name in ("plan_status", "plan_cost", "plan_solve_ms", "obs0_plan_decision"):
+        assert name in result.columns
+        assert name not in nominal.columns
+    status = result.column("plan_status")
+    assert set(np.unique(status)) <= {0.0, 1.0, 2.0, 3.0}
+    assert np.any(status == PLAN_QP)
+    assert result.summary["plan_replans"] > 0
+    assert (
+        sum(result.summary["plan_status_counts"].values())
+        == result.summary["plan_replans"]
+    )
