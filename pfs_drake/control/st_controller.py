@@ -36,10 +36,13 @@ from pfs_drake.control.st_planner import (
     StPlanner,
     evaluate_profile,
 )
+from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.prediction.classifier import ALARM_SIZE
 
 _CTRL = len(ControllerState.get_fields())
+_EST = len(ObstacleEstimate.get_fields())
+_STATUS = len(EstimatorStatus.get_fields())
 # Bookkeeping after the ControllerState: last replan time [s], previous
 # alarm flag, plan start time [s], jerk-form flag, the nominal's re-timing
 # (t0 [s], sigma0 [s], k [-]) and whether it was re-timed.
@@ -81,13 +84,13 @@ class StPlannerController(LeafSystem):
         self._estimates, self._covariances, self._statuses = [], [], []
         for j in range(num_obstacles):
             self._estimates.append(
-                self.DeclareVectorInputPort(f"obstacle_{j}_estimate", 8)
+                self.DeclareVectorInputPort(f"obstacle_{j}_estimate", _EST)
             )
             self._covariances.append(
-                self.DeclareVectorInputPort(f"obstacle_{j}_covariance", 64)
+                self.DeclareVectorInputPort(f"obstacle_{j}_covariance", _EST * _EST)
             )
             self._statuses.append(
-                self.DeclareVectorInputPort(f"obstacle_{j}_status", 7)
+                self.DeclareVectorInputPort(f"obstacle_{j}_status", _STATUS)
             )
         # Layout: ControllerState | alarm rows | bookkeeping | plan_info |
         # s | v | a | lo | hi.
