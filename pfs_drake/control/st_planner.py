@@ -769,6 +769,8 @@ class StPlanner:
         s_f = self.s_f
         w_acc, w_jerk = dt * p.w_acc, dt * p.w_jerk
         _, _, _, vmax_l, fractions = self._lists()
+        # A robot rolling back by the tracking law's overshoot plans from rest.
+        v0 = max(v0, 0.0)
         s_out, v_out, a_out = [s0], [v0], []
         s, v, a_prev = s0, v0, a0
         cost0 = None
@@ -781,6 +783,7 @@ class StPlanner:
                 acc = min(max(acc, a_lo), top)
                 v1 = v + acc * dt
                 if v1 < 0.0:
+                    # Stops within the layer (acc < 0 here: v >= 0).
                     s1, v1 = s + v * v / (-2.0 * acc), 0.0
                 else:
                     s1 = s + 0.5 * (v + v1) * dt
