@@ -1035,6 +1035,9 @@ class StPlanner:
         """
         if retiming is None:
             retiming = self.initial_retiming()
+        # The profiles never reverse: a robot rolling back (the tracking law's
+        # overshoot) is planned from rest.
+        v0 = max(float(v0), 0.0)
         start = time.perf_counter()
         timings = {}
         occs = self.occupancy(estimates, covariances)
