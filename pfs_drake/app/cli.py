@@ -875,7 +875,7 @@ def main(argv=None) -> int:
     from pfs_drake.scenario import ScenarioError
 
     try:
-        if hasattr(args, "out"):
+        if getattr(args, "out", None) is not None:
             check_output_dir(args.out)
         return args.func(args)
     except (ScenarioError, BadOutput) as e:
