@@ -352,6 +352,24 @@ def check_budget(scenario: Scenario) -> None:
             )
 
 
+# Above this many obstacle-ticks a run is legal but slow (the case study's
+# 1,200 ticks with one obstacle take ~2 s; 50 obstacles over 3,000 ticks ~75 s).
+SLOW_OBSTACLE_TICKS = 50_000
+
+
+def budget_note(scenario: Scenario) -> str | None:
+    """A one-line note when a run within the budget will still be slow."""
+    ticks = scenario.simulator.time_limit / scenario.controller.period
+    work = ticks * len(scenario.obstacles)
+    if work <= SLOW_OBSTACLE_TICKS:
+        return None
+    return (
+        f"note: {len(scenario.obstacles)} obstacles x {ticks:.0f} control ticks = "
+        f"{work:.0f} obstacle-ticks: a slow run (the case study has 3,000); "
+        "fewer obstacles or a shorter simulator.time_limit run faster"
+    )
+
+
 def _check_path_shape(config: PathConfig) -> None:
     """The waypoint polyline's length and spacing, and the grid terrain's
     slopes, before the (length-proportional) path construction."""

@@ -1,3 +1,4 @@
+import dataclasses
 import os
 
 import numpy as np
@@ -231,3 +232,12 @@ def test_random_seed_and_its_old_name(tmp_path):
     assert effective_random_seed(load_scenario(_write(tmp_path, both))) == 3
     with pytest.raises(ScenarioError, match="random_seed = 4 and sensor.seed = 3"):
         load_scenario(_write(tmp_path, seeded + "\nrandom_seed: 4\n"))
+
+
+def test_a_slow_run_within_the_budget_is_announced():
+    from pfs_drake.scenario import budget_note
+
+    case = load_scenario(CASE_STUDY)
+    assert budget_note(case) is None
+    many = dataclasses.replace(case, obstacles=case.obstacles * 50)
+    assert "50 obstacles x 3000 control ticks" in budget_note(many)

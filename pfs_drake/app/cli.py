@@ -317,7 +317,7 @@ def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
 def cmd_simulate(args) -> int:
     """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
     from pfs_drake.app import plots
-    from pfs_drake.scenario import ScenarioError, build_obstacles
+    from pfs_drake.scenario import ScenarioError, budget_note, build_obstacles
     from pfs_drake.sim.simulate import simulate
 
     if not (args.replay_rate > 0 and np.isfinite(args.replay_rate)):
@@ -325,6 +325,9 @@ def cmd_simulate(args) -> int:
     if not (args.realtime_rate >= 0 and np.isfinite(args.realtime_rate)):
         raise ScenarioError(f"--realtime-rate must be >= 0, got {args.realtime_rate}")
     scenario, offline = load_and_plan(args, "simulate")
+    note = budget_note(scenario)
+    if note:
+        print(note, flush=True)
     meshcat, period = None, None
     if args.meshcat:
         from pfs_drake.sim.meshcat_view import publish_period, start_meshcat
