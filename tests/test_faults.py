@@ -97,7 +97,7 @@ def test_acceleration_change_reconverges():
     log, reference = _run(SensorParams(), changed), _run(SensorParams(), clean)
     time, peak_p, peak_v = reconvergence_time(log, reference, t_s)
     # Measured 1.55 s (peak excess errors 6 cm, 0.30 m/s) at this jerk PSD; the
-    # white-jerk model has no faster mode for a step of 0.74 m/s^2.
+    # white-jerk model has no faster mode for a step of 0.80 m/s^2.
     assert 0.5 < time < 3.0
     assert 0.02 < peak_p < 0.2 and 0.1 < peak_v < 0.6
     # A stiffer model (jerk PSD 100x) re-converges faster: the measure tracks it.

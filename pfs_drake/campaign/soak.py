@@ -246,14 +246,18 @@ def run_soak(
 
     if out:
         os.makedirs(out, exist_ok=True)
+    # Families interleaved (scenario k of every family, then k + 1, ...), so
+    # that a soak stopped early has covered every family evenly.
+    listing = scenario_list(spec)
+    order = sorted(range(n), key=lambda i: (listing[i][1], listing[i][0]))
     if workers <= 1:
-        for i in range(n):
-            collect(soak_scenario(spec, i, controllers(i)), i + 1)
+        for done, i in enumerate(order, 1):
+            collect(soak_scenario(spec, i, controllers(i)), done)
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             futures = {
-                pool.submit(soak_scenario, spec, i, controllers(i)): i for i in range(n)
+                pool.submit(soak_scenario, spec, i, controllers(i)): i for i in order
             }
             for done, fut in enumerate(as_completed(futures), 1):
                 try:
