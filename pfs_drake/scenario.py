@@ -211,7 +211,8 @@ class SimulatorConfig:
         "runge_kutta3"  # see pydrake.systems.analysis.ResetIntegratorFromFlags
     )
     accuracy: float = 1e-6
-    max_step: float = 0.01  # [s]
+    # [s]; steps end at every control tick anyway (see the case-study YAML).
+    max_step: float = 0.1
     time_limit: float = 30.0  # [s]
     arrival_tolerance_s: float = 0.02  # |s - s_f| [m]
     arrival_tolerance_v: float = 0.02  # |v| [m/s]

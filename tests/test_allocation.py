@@ -521,7 +521,11 @@ def test_wheel_allocation_reports_solver_failures_on_request():
     status = dut.GetOutputPort("status").Eval(context)
     assert status[0] == -1.0 and status[2] == -1.0
     assert dut.GetOutputPort("sample_time").Eval(context)[0] == 2.5
-    assert "kIterationLimit" in dut.last_failure
+    message = dut.failure_message(context)
+    assert "kIterationLimit" in message and "s = 4 m" in message
+    assert message == str(
+        pytest.raises(AllocationError, _system_tick, raising, [4.0, 0.5], 10.0).value
+    )
 
 
 def test_wheel_allocation_bad_arguments():
@@ -537,7 +541,7 @@ def test_wheel_allocation_bad_arguments():
         WheelAllocation(STRAIGHT, make_robot(), state_size=4)
     with pytest.raises(ValueError, match="on_failure"):
         WheelAllocation(STRAIGHT, make_robot(), on_failure="ignore")
-    assert len(allocation_state_fields(4)) == 4 * 3 + 5 + 12
+    assert len(allocation_state_fields(4)) == 4 * 3 + 5 + 4 + 12
 
 
 def test_benchmark_script_runs(tmp_path):

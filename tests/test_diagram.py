@@ -42,9 +42,10 @@ def test_diagram_builds_with_named_systems(case, num_obstacles):
         "saturation",
         "collision_monitor",
         "wheel_allocation",
-        "wheel_kinematics",
     ] + [f"estimator_{j}" for j in range(num_obstacles)]:
         assert name in names
+    # Nothing in the diagram reads the wheel kinematics: built only on request.
+    assert "wheel_kinematics" not in names
     assert diagram.GetSubsystemByName("pfs_controller").num_obstacles == num_obstacles
     assert len(handles.obstacle_polygons) == num_obstacles
     for port in ["state", "u", "mode", "true_distance", "tick", "pose", "alarm"]:

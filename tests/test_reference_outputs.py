@@ -13,11 +13,22 @@ allows 1e-12 relative plus 1e-12 absolute (a few ulps of the largest values,
 ~100 m or ~5e3 J) so that a reordering of floating-point sums does not fail it,
 while any change of a law, a limit or an integrator setting (which moves the
 trajectory by far more) does. Wall times and library versions are not compared.
+
+The references were written with the simulator settings the scenario had then
+(`runge_kutta3`, accuracy 1e-6, `max_step` 0.01 s, `REFERENCE_SIMULATOR`); the
+exact comparisons run with those settings explicitly, so that they keep
+checking that the code computes the same thing. The scenario's default
+`max_step` is now 0.1 s (issue 11: the steps end at every 10 ms tick anyway,
+and 0.01 split steps by rounding), which legitimately moves the trajectory by
+integrator round-off; `test_log_with_default_simulator_settings` compares that
+run with its own, stated tolerance.
 """
 
+import dataclasses
 import gzip
 import io
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -25,11 +36,15 @@ import pytest
 
 from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
 from pfs_drake.sim.simulate import simulate
+from pfs_drake.verification import lyapunov
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = Path(__file__).resolve().parent / "reference"
 SCENARIO = ROOT / "diagrams" / "scenarios" / "kyriakopoulos1993.yaml"
 RTOL = ATOL = 1e-12
+_NUMBER = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
+# The simulator settings the references were written with.
+REFERENCE_SIMULATOR = dict(integrator="runge_kutta3", accuracy=1e-6, max_step=0.01)
 # Keys whose values are measured, not computed: wall times, speeds, versions.
 VOLATILE = {
     "sim_wall_time_s",
@@ -64,39 +79,59 @@ def assert_table_equal(columns, rows, ref_columns, ref_rows, what):
         )
 
 
-def assert_json_close(value, ref, where="$"):
+def assert_json_close(value, ref, where="$", rtol=RTOL, atol=ATOL, skip=()):
     if isinstance(ref, dict):
         assert isinstance(value, dict), where
-        keys = set(ref) - VOLATILE
+        keys = set(ref) - VOLATILE - set(skip)
         assert keys <= set(value), f"{where}: missing {sorted(keys - set(value))}"
         for key in keys:
-            assert_json_close(value[key], ref[key], f"{where}.{key}")
+            assert_json_close(value[key], ref[key], f"{where}.{key}", rtol, atol, skip)
     elif isinstance(ref, list):
         assert isinstance(value, list) and len(value) == len(ref), where
         for i, (a, b) in enumerate(zip(value, ref)):
-            assert_json_close(a, b, f"{where}[{i}]")
+            assert_json_close(a, b, f"{where}[{i}]", rtol, atol, skip)
+    elif isinstance(ref, str) and rtol > RTOL:
+        # With a tolerance, numbers printed in a text (e.g. "3.0e-16") may
+        # differ in their last digits: compare the text around them.
+        assert _NUMBER.sub("#", value) == _NUMBER.sub("#", ref), where
     elif isinstance(ref, bool) or ref is None or isinstance(ref, str):
         assert value == ref, f"{where}: {value!r} != {ref!r}"
     else:
-        assert value == pytest.approx(ref, rel=RTOL, abs=ATOL, nan_ok=True), where
+        assert value == pytest.approx(ref, rel=rtol, abs=atol, nan_ok=True), where
 
 
 @pytest.fixture(scope="module")
-def scenario(case_study):
+def default_scenario(case_study):
     return case_study[0]
 
 
 @pytest.fixture(scope="module")
+def scenario(default_scenario):
+    """The case study with the simulator settings of the references."""
+    return dataclasses.replace(
+        default_scenario,
+        simulator=dataclasses.replace(
+            default_scenario.simulator, **REFERENCE_SIMULATOR
+        ),
+    )
+
+
+@pytest.fixture(scope="module")
 def offline(case_study):
+    # The off-line stage does not depend on the simulator settings.
     return case_study[1]
+
+
+def read_log(controller):
+    return read_csv(
+        gzip.decompress((REFERENCE / f"k93_{controller}_log.csv.gz").read_bytes())
+    )
 
 
 @pytest.mark.parametrize("controller", ["pfs", "nominal"])
 def test_log_matches_reference(scenario, offline, controller):
     dut = simulate(scenario, controller=controller, offline=offline)
-    ref_columns, ref_rows = read_csv(
-        gzip.decompress((REFERENCE / f"k93_{controller}_log.csv.gz").read_bytes())
-    )
+    ref_columns, ref_rows = read_log(controller)
     assert_table_equal(
         dut.columns, dut.log, ref_columns, ref_rows, f"{controller} log.csv"
     )
@@ -115,6 +150,35 @@ def test_log_matches_reference(scenario, offline, controller):
             assert_json_close(doc[key], ref[key], key)
 
 
+def test_log_with_default_simulator_settings(default_scenario, offline):
+    """The scenario's own settings (max_step 0.1 s) against the reference log.
+
+    With the wheel allocation on (the scenario's default) the integrator's
+    steps end at every allocation tick, half a control period after each
+    control tick, so `max_step` never binds and the trajectory is the same up
+    to round-off: measured 1.2e-12 relative on s, v, u and the Lyapunov
+    columns. The wheel forces differ by up to 3.0e-10 N (1.2e-12 relative):
+    the allocation's statically indeterminate normal forces pass the
+    round-off through the solver's tie-break. Tolerance: 1e-10 relative plus
+    1e-8 absolute (N, m, J), ~30x those, far below any change of a law or a
+    limit (>= 1e-3 here). That the new settings are as accurate as the old is
+    tests/test_integrator.py's job (against accuracy 1e-10).
+    """
+    dut = simulate(default_scenario, controller="pfs", offline=offline)
+    ref_columns, ref_rows = read_log("pfs")
+    assert list(dut.columns) == ref_columns
+    assert dut.log.shape == ref_rows.shape
+    for k, name in enumerate(ref_columns):
+        np.testing.assert_allclose(
+            dut.log[:, k],
+            ref_rows[:, k],
+            rtol=1e-10,
+            atol=1e-8,
+            equal_nan=True,
+            err_msg=f"pfs log.csv, default settings: column {name}",
+        )
+
+
 def test_profile_matches_reference(offline):
     rows = profile_rows(offline)
     ref_columns, ref_rows = read_csv(
@@ -129,10 +193,28 @@ def test_profile_matches_reference(offline):
     )
 
 
-def test_verify_report_matches_reference(case_study_verified):
-    # The report of `pfs-drake verify` (lyapunov.verify's to_json plus the
-    # package versions, which are not part of the behaviour).
+def test_verify_report_matches_reference(scenario, offline):
+    """lyapunov.verify's report with the references' simulator settings: exact."""
+    report = lyapunov.verify(scenario, offline, lyapunov.VerifyOptions())
+    doc = json.loads(json.dumps(report.to_json()))
+    ref = json.loads((REFERENCE / "k93_lyapunov.json").read_text())
+    assert_json_close(doc, ref)
+
+
+def test_verify_command_matches_reference(case_study_verified):
+    """The report of `pfs-drake verify` on the scenario as shipped.
+
+    Its runs without the wheel allocation (the forced-mode and stationary
+    runs) take one integrator step per tick with the default max_step 0.1 s,
+    which moves their numbers by round-off of the step: measured 1.5e-11
+    relative on Vbar of (76) and 3.2e-9 on the finite-difference ratio
+    `max_zoh_ratio` (a quotient of two small differences). Tolerance 1e-8
+    relative plus 1e-9 absolute. Not compared: `at_t`, the time of the
+    largest relative error of the derivative check, which is round-off
+    (3.0e-16 vs 4.1e-16) and moves with any round-off. The exact comparison
+    is the test above. Package versions are not behaviour.
+    """
     _, _, doc, _ = case_study_verified
     doc = {k: v for k, v in doc.items() if k != "versions"}
     ref = json.loads((REFERENCE / "k93_lyapunov.json").read_text())
-    assert_json_close(doc, ref)
+    assert_json_close(doc, ref, rtol=1e-8, atol=1e-9, skip={"at_t"})

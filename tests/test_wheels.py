@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from pfs_drake.control.wheels import (
     WheelKinematics,
     contact_velocities,
+    logged_wheel_kinematics,
     wheel_kinematics,
 )
 from pfs_drake.model.contact import ContactModel
@@ -278,3 +279,27 @@ def test_wheel_kinematics_system_matches_the_function(case):
 def test_bad_inputs(s, v, field):
     with pytest.raises(ValueError, match=rf"wheel kinematics: {field} must be finite"):
         wheel_kinematics(CURVE, make_robot(), s, v)
+
+
+@pytest.mark.parametrize("terrain", [None, PlaneTerrain(0.05, -0.03)])
+def test_logged_wheel_kinematics_equal_the_system(terrain):
+    # The log's wheel columns are computed after the run from the logged state
+    # (the diagram carries no kinematics system): they must be what the system
+    # outputs, to the bit on flat ground (same scalar closed form per row) and
+    # to rounding on terrain (the vectorised form over rows vs one row).
+    robot = make_robot(cog_height=0.2)
+    path = Path(CURVE.waypoints, terrain=terrain)
+    s = np.array([0.0, 1.3, 4.0, 6.6, path.length, path.length + 0.5])
+    v = np.array([0.0, 0.8, -1.2, 2.0, 0.3, 0.6])
+    spin, steer = logged_wheel_kinematics(path, robot, s, v)
+    dut = WheelKinematics(path, robot)
+    context = dut.CreateDefaultContext()
+    for k in range(len(s)):
+        dut.GetInputPort("state").FixValue(context, [s[k], v[k]])
+        rtol = 0.0 if terrain is None else 1e-13
+        np.testing.assert_allclose(
+            spin[:, k], dut.GetOutputPort("spin").Eval(context), rtol=rtol, atol=0
+        )
+        np.testing.assert_allclose(
+            steer[:, k], dut.GetOutputPort("steer").Eval(context), rtol=rtol, atol=0
+        )

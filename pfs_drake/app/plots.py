@@ -14,12 +14,22 @@ from pfs_drake.model.geometry import ConvexPolygon  # noqa: E402
 
 
 def save(fig, out_dir: str, name: str) -> list[str]:
-    """Save `fig` as PNG and SVG in `out_dir`; return the paths written."""
+    """Save `fig` as PNG and SVG in `out_dir`; return the paths written.
+
+    The tight bounding box (what bbox_inches="tight" computes, padded by
+    savefig.pad_inches) is computed once for both formats: each "tight"
+    save lays the figure out an extra time, about a quarter of the cost of
+    `pfs-drake profile`'s figures; the PNG files are byte-identical.
+    """
     os.makedirs(out_dir, exist_ok=True)
+    fig.set_dpi(150)
+    bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(
+        matplotlib.rcParams["savefig.pad_inches"]
+    )
     paths = []
     for ext in ("png", "svg"):
         p = os.path.join(out_dir, f"{name}.{ext}")
-        fig.savefig(p, dpi=150, bbox_inches="tight")
+        fig.savefig(p, dpi=150, bbox_inches=bbox)
         paths.append(p)
     plt.close(fig)
     return paths

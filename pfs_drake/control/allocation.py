@@ -75,7 +75,13 @@ TIE_BREAK = {"socp": 1e-5, "nlp": 1e-5}
 
 
 class AllocationError(RuntimeError):
-    """An allocation program failed for a reason other than infeasibility."""
+    """An allocation program failed for a reason other than infeasibility.
+
+    `status` is the solver's `SolutionResult` (None if not from a solve)."""
+
+    def __init__(self, message: str, status=None):
+        super().__init__(message)
+        self.status = status
 
 
 @dataclass(frozen=True)
@@ -498,12 +504,15 @@ class AllocationProgram:
             )
         if not result.is_success():
             raise AllocationError(
-                f"allocation ({self.formulation}) failed at s = {s:.6g} m, "
-                f"v = {v:.6g} m/s, "
-                f"u = {u:.6g} N: solver {self.solver_name} returned {status_name}"
+                failure_message(self.formulation, self.solver_name, s, v, u, status),
+                status,
             )
         X = result.GetSolution(self._X)
-        self._last_X = X.copy()
+        if warm_start:
+            # Only for callers that asked for this program's memory; the
+            # system passes its context's previous solution instead and
+            # leaves the program stateless (shared by every context).
+            self._last_X = X.copy()
         f, F = X[: 2 * n].reshape(n, 2), X[2 * n :]
         norm_f = np.linalg.norm(f, axis=1)
         return AllocationResult(
@@ -521,20 +530,34 @@ class AllocationProgram:
         )
 
 
+def failure_message(
+    formulation: str, solver: str, s: float, v: float, u: float, status
+) -> str:
+    """The text of `AllocationError` for a failed solve at (s [m], v [m/s], u [N])
+    with the solver's `SolutionResult` `status` (or its integer code)."""
+    name = str(SolutionResult(int(status))).split(".")[-1]
+    return (
+        f"allocation ({formulation}) failed at s = {s:.6g} m, v = {v:.6g} m/s, "
+        f"u = {u:.6g} N: solver {solver} returned {name}"
+    )
+
+
 def allocation_state_fields(n_w: int) -> list[str]:
     """Field names of `WheelAllocation`'s discrete state for n_w wheels.
 
     Layout: u_0..u_{n-1} [N], F_0.. [N], margin_0.. (the chosen measure),
-    margin_min, feasible (1/0), sdd [m/s^2], closest (wheel index, -1 if
+    margin_min, feasible (1/0/-1), sdd [m/s^2], closest (wheel index, -1 if
     infeasible), t_sample (time stamp of the inputs [s], NaN before the
-    first tick), then X_0..X_{3n-1} [N] (the solution, kept for the next
-    tick's warm start).
+    first tick), failure (the solver's `SolutionResult` code of a failed
+    tick, NaN otherwise), s_in, v_in, u_in (the tick's inputs [m, m/s, N]),
+    then X_0..X_{3n-1} [N] (the solution, kept for the next tick's warm start).
     """
     return (
         [f"u_{i}" for i in range(n_w)]
         + [f"F_{i}" for i in range(n_w)]
         + [f"margin_{i}" for i in range(n_w)]
         + ["margin_min", "feasible", "sdd", "closest", "t_sample"]
+        + ["failure", "s_in", "v_in", "u_in"]
         + [f"X_{i}" for i in range(3 * n_w)]
     )
 
@@ -573,6 +596,9 @@ class WheelAllocation(LeafSystem):
             `state_size=3`, else the tick's time (NaN before the first tick).
             Fed from a discrete controller, the held allocation lags the
             sample it belongs to, so logs are aligned by this stamp.
+        failure: [code, s, v, u]: the solver's `SolutionResult` code of a
+            failed tick (NaN otherwise) and the tick's inputs [m, m/s, N]
+            (`failure_message` turns them into the error's text).
 
     Args:
         path, robot: the path and the robot.
@@ -592,8 +618,8 @@ class WheelAllocation(LeafSystem):
         on_failure: "raise" (default): a solver failure other than
             infeasibility raises `AllocationError` (stopping a simulation);
             "report": the tick holds NaN forces and status -1 instead, for a
-            diagram where the allocation is only logged (the message of the
-            last failure is kept in `last_failure`).
+            diagram where the allocation is only logged (the failure's
+            solver result and inputs are held too: `failure_message`).
     """
 
     def __init__(
@@ -616,7 +642,6 @@ class WheelAllocation(LeafSystem):
                 f"allocation.on_failure must be 'raise' or 'report', got {on_failure!r}"
             )
         self.on_failure = on_failure
-        self.last_failure = ""
         if not np.isfinite(period) or period <= 0:
             raise ValueError(f"allocation.period must be positive [s], got {period}")
         if not np.isfinite(offset) or offset < 0:
@@ -653,6 +678,7 @@ class WheelAllocation(LeafSystem):
             "margin_min": slice(3 * n, 3 * n + 1),
             "status": slice(3 * n + 1, 3 * n + 4),
             "sample_time": slice(3 * n + 4, 3 * n + 5),
+            "failure": slice(3 * n + 5, 3 * n + 9),
         }
         for name, sl in slices.items():
             self.DeclareVectorOutputPort(
@@ -661,6 +687,20 @@ class WheelAllocation(LeafSystem):
                 self._make_output(sl),
                 prerequisites_of_calc=ticket,
             )
+
+    def failure_message(self, context) -> str:
+        """The error text of the held tick if it failed (status -1), else ""."""
+        x = self.StateView(context.get_discrete_state(self._xd).get_value())
+        if not x.feasible < -0.5:
+            return ""
+        return failure_message(
+            self.program.formulation,
+            self.program.solver_name,
+            x.s_in,
+            x.v_in,
+            x.u_in,
+            int(x.failure),
+        )
 
     def _make_output(self, sl: slice):
         def calc(context, output: BasicVector):
@@ -690,13 +730,14 @@ class WheelAllocation(LeafSystem):
                 initial_guess=guess,
                 warm_start=False,
             )
-        except AllocationError as e:
+        except AllocationError as error:
             if self.on_failure == "raise":
                 raise
-            self.last_failure = str(e)
             n = self.n_w
             failed = self.StateView(np.full(len(allocation_state_fields(n)), np.nan))
             failed.feasible, failed.closest, failed.t_sample = -1.0, -1.0, t_sample
+            failed.failure = float(int(error.status))
+            failed.s_in, failed.v_in, failed.u_in = float(x.s), float(x.v), u
             discrete_state.get_mutable_vector(self._xd).SetFromVector(failed[:])
             return
         margin = (
@@ -718,6 +759,10 @@ class WheelAllocation(LeafSystem):
                     result.sdd,
                     float(result.closest_wheel),
                     t_sample,
+                    np.nan,
+                    float(x.s),
+                    float(x.v),
+                    u,
                 ],
                 result.X,
             ]

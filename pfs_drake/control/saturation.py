@@ -38,6 +38,9 @@ the Python bindings), so a variable-limit clamp has to be written here.
 
 from __future__ import annotations
 
+import bisect
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
@@ -98,34 +101,47 @@ class BandLimits:
         self._u_edge_max, self._u_edge_min = edges["max"], edges["min"]
         # Squared once: band_at runs every control tick.
         self._sigma_max, self._sigma_min = band.v_max**2, band.v_min**2
+        # Python lists for the per-tick lookups (bisect and float arithmetic
+        # instead of numpy calls on scalars, ~1 us each). `band_at` repeats
+        # np.interp's arithmetic, slope * (s - s_j) + sigma_j, so the values
+        # are the same to the bit (tested).
+        self._s_list = s.tolist()
+        self._edge_list = list(zip(edges["min"].tolist(), edges["max"].tolist()))
+        self._sigma_list = list(zip(self._sigma_min.tolist(), self._sigma_max.tolist()))
+        self._s_end = self._s_list[-1]
 
     def _interval(self, s: float) -> int:
-        return int(
-            np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2)
-        )
+        return min(max(bisect.bisect_right(self._s_list, s) - 1, 0), len(self._s) - 2)
 
     def edge_inputs(self, s: float) -> tuple[float, float]:
         """(u_edge_min, u_edge_max) [N] at arc length s [m]."""
-        i = self._interval(s)
-        return float(self._u_edge_min[i]), float(self._u_edge_max[i])
+        return self._edge_list[self._interval(s)]
 
     def band_at(self, s: float) -> tuple[float, float]:
         """(v_min, v_max) [m/s] at s, sigma interpolated linearly."""
-        sc = float(np.clip(s, self._s[0], self._s[-1]))
+        xs = self._s_list
+        sc = min(max(float(s), xs[0]), self._s_end)
+        if sc >= self._s_end:
+            lo, hi = self._sigma_list[-1]
+            return math.sqrt(lo), math.sqrt(hi)
+        j = bisect.bisect_right(xs, sc) - 1
+        x0, x1 = xs[j], xs[j + 1]
+        (lo0, hi0), (lo1, hi1) = self._sigma_list[j], self._sigma_list[j + 1]
+        dx = sc - x0
         return (
-            float(np.sqrt(np.interp(sc, self._s, self._sigma_min))),
-            float(np.sqrt(np.interp(sc, self._s, self._sigma_max))),
+            math.sqrt((lo1 - lo0) / (x1 - x0) * dx + lo0),
+            math.sqrt((hi1 - hi0) / (x1 - x0) * dx + hi0),
         )
 
     def apply(self, u_cmd: float, s: float, v: float) -> tuple[float, float, float]:
         """(u, u_lo, u_hi) [N]: the saturated input and the limits at (s, v)."""
         lo, hi = self.limits(s, v)
-        if self.mode == "paper" and s < self._s[-1]:
+        if self.mode == "paper" and s < self._s_end:
             e_min, e_max = self.edge_inputs(s)
             if u_cmd >= 0:
                 return min(self.U1, u_cmd, e_max), lo, hi
             return max(-self.U2, u_cmd, e_min), lo, hi
-        return float(np.clip(u_cmd, lo, hi)), lo, hi
+        return min(max(u_cmd, lo), hi), lo, hi
 
     def limits(self, s: float, v: float) -> tuple[float, float]:
         """[u_lo, u_hi] [N] at (s, v). In "paper" mode these are
@@ -134,7 +150,7 @@ class BandLimits:
         mode both lie in [u_fric_min, u_fric_max] wherever that is defined."""
         lo, hi = -self.U2, self.U1
         e_min, e_max = self.edge_inputs(s)
-        if s >= self._s[-1]:
+        if s >= self._s_end:
             # Past the goal the band is undefined: keep the actuator range.
             return lo, hi
         if self.mode == "paper":

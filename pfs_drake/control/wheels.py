@@ -141,6 +141,39 @@ def _spin_steer(
     return spin, steer
 
 
+def logged_wheel_kinematics(
+    path: Path, robot: Robot, s, v
+) -> tuple[np.ndarray, np.ndarray]:
+    """What `WheelKinematics` outputs at each state (s[k], v[k]), for logs.
+
+    The simulation's log computes the wheel columns from the logged path
+    state after the run (nothing in the diagram reads them, so the diagram
+    does not carry the system): on flat ground by the same scalar closed form
+    per row as the system, so the values are the same to the bit.
+
+    Args:
+        s, v: (n,) arc lengths [m] and speeds [m/s].
+    Returns:
+        (spin, steer), each (n_w, n): [rad/s] and [rad].
+    """
+    s = np.asarray(s, dtype=float).reshape(-1)
+    v = np.asarray(v, dtype=float).reshape(-1)
+    n = robot.num_wheels
+    if len(s) == 0:
+        return np.zeros((n, 0)), np.zeros((n, 0))
+    if path.terrain.is_flat:
+        if not (np.all(np.isfinite(s)) and np.all(np.isfinite(v))):
+            raise ValueError("wheel kinematics: state must be finite")
+        wx, wy = (
+            np.array(rows)
+            for rows in zip(*(_flat_body_velocities(path, robot, x) for x in s))
+        )
+        spin, steer = _spin_steer(robot, path.theta_offset, v, wx, wy)
+    else:
+        spin, steer = wheel_kinematics(path, robot, s, v)
+    return spin.T, steer.T
+
+
 class WheelKinematics(LeafSystem):
     """Wheel spin rates and steering angles from the path state (Appendix A).
 

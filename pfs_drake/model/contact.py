@@ -200,6 +200,14 @@ class ContactModel:
             A[i, 2 * i : 2 * i + 2] = rolling[i]
         return A
 
+    def actuator_rows_batch(self, rolling: np.ndarray) -> np.ndarray:
+        """(N, n_w, 3 n_w): `actuator_rows` of each of N rolling arrays (N, n_w, 2)."""
+        n = self.n_w
+        A = np.zeros((len(rolling), n, 3 * n))
+        for i in range(n):
+            A[:, i, 2 * i : 2 * i + 2] = rolling[:, i]
+        return A
+
     def actuator_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds on u_i [N]: [-Ubar2, Ubar1] driven, 0 otherwise."""
         lb = np.where(self._driven, -self.robot.wheel_brake_max, 0.0)

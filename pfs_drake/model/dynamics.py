@@ -53,6 +53,11 @@ def path_acceleration(path: Path, robot: Robot, s, v, u) -> np.ndarray:
     State (s [m], v [m/s]), input u [N].
     """
     M, a, gz = path_coefficients(path, robot, s)
+    if np.ndim(s) == 0 and np.ndim(v) == 0 and np.ndim(u) == 0:
+        # Scalar fast path (every integrator stage): the same operations on
+        # floats (v * v is what numpy's ** 2 computes).
+        v = float(v)
+        return (float(u) - a * (v * v) - gz) / M
     return (np.asarray(u, float) - a * np.asarray(v, float) ** 2 - gz) / M
 
 

@@ -26,6 +26,7 @@ from scipy.interpolate import BSpline, PPoly, RectBivariateSpline, make_interp_s
 # | |r'(s)| - 1 | is below 1e-9 for paths with curvature radii above ~0.1 m.
 _RESAMPLE_STEP = 0.005
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
+_TWO_PI = 2.0 * math.pi
 
 
 class PathPoint(NamedTuple):
@@ -246,9 +247,13 @@ class Path:
             for i in range(3)
         ]
         self._pp_x = pieces[0].x.tolist()
-        self._pp_c = (
-            np.stack([pp.c for pp in pieces], axis=-1).transpose(1, 0, 2).tolist()
-        )
+        self._pp_rows = [
+            tuple(tuple(row) for row in interval)
+            for interval in np.stack([pp.c for pp in pieces], axis=-1)
+            .transpose(1, 0, 2)
+            .tolist()
+        ]
+        self._pp_last = len(self._pp_rows) - 1
         knots = np.linspace(0.0, self.length, max(int(self.length / 0.01), 50) + 1)
         t = self._d1(knots)
         self._heading_knots = knots
@@ -265,50 +270,52 @@ class Path:
         s = float(s)
         c = min(max(s, 0.0), self.length)
         over = s - c
-        i = min(max(bisect.bisect_right(self._pp_x, c) - 1, 0), len(self._pp_c) - 1)
+        i = min(max(bisect.bisect_right(self._pp_x, c) - 1, 0), self._pp_last)
         h = c - self._pp_x[i]
-        r = [0.0, 0.0, 0.0]
-        d1 = [0.0, 0.0, 0.0]
-        d2 = [0.0, 0.0, 0.0]
-        d3 = [0.0, 0.0, 0.0]
-        for row in self._pp_c[i]:
-            # Horner for the value and three derivatives, highest power first.
-            for k in range(3):
-                d3[k] = d3[k] * h + d2[k]
-                d2[k] = d2[k] * h + d1[k]
-                d1[k] = d1[k] * h + r[k]
-                r[k] = r[k] * h + row[k]
-        d2 = [2.0 * d2[0], 2.0 * d2[1], 2.0 * d2[2]]
-        d3 = [6.0 * d3[0], 6.0 * d3[1], 6.0 * d3[2]]
+        # Horner for the value and three derivatives, highest power first,
+        # unrolled over the three components (the same floating-point
+        # operations, in the same order, as the vectorised evaluation's
+        # reference loop; the first row only sets the value).
+        rows = self._pp_rows[i]
+        x, y, z = rows[0]
+        x1 = y1 = z1 = x2 = y2 = x3 = y3 = 0.0
+        for cx, cy, cz in rows[1:]:
+            x3 = x3 * h + x2
+            x2 = x2 * h + x1
+            x1 = x1 * h + x
+            x = x * h + cx
+            y3 = y3 * h + y2
+            y2 = y2 * h + y1
+            y1 = y1 * h + y
+            y = y * h + cy
+            z1 = z1 * h + z
+            z = z * h + cz
+        x2, y2, x3, y3 = 2.0 * x2, 2.0 * y2, 6.0 * x3, 6.0 * y3
         if over != 0.0:
-            r = [r[k] + over * d1[k] for k in range(3)]
-            d2 = [0.0, 0.0, 0.0]
-            d3 = [0.0, 0.0, 0.0]
-        den = d1[0] ** 2 + d1[1] ** 2
-        num = d1[0] * d2[1] - d1[1] * d2[0]
-        dnum = d1[0] * d3[1] - d1[1] * d3[0]
-        dden = 2.0 * (d1[0] * d2[0] + d1[1] * d2[1])
-        norm = math.sqrt(den + d1[2] ** 2)
-        raw = math.atan2(d1[1], d1[0])
-        j = min(
-            max(bisect.bisect_right(self._heading_list, c) - 1, 0),
-            len(self._heading_list) - 2,
-        )
-        w = (c - self._heading_list[j]) / (
-            self._heading_list[j + 1] - self._heading_list[j]
-        )
+            x, y, z = x + over * x1, y + over * y1, z + over * z1
+            x2 = y2 = x3 = y3 = 0.0
+        # Powers as ** (C pow), not x * x: bit-identical to the vectorised form.
+        den = x1**2 + y1**2
+        num = x1 * y2 - y1 * x2
+        dnum = x1 * y3 - y1 * x3
+        dden = 2.0 * (x1 * x2 + y1 * y2)
+        norm = math.sqrt(den + z1**2)
+        raw = math.atan2(y1, x1)
+        knots = self._heading_list
+        j = min(max(bisect.bisect_right(knots, c) - 1, 0), len(knots) - 2)
+        w = (c - knots[j]) / (knots[j + 1] - knots[j])
         ref = (1.0 - w) * self._heading_values[j] + w * self._heading_values[j + 1]
-        heading = raw + 2.0 * math.pi * round((ref - raw) / (2.0 * math.pi))
+        heading = raw + _TWO_PI * round((ref - raw) / _TWO_PI)
         return PathPoint(
-            r[0],
-            r[1],
-            r[2],
-            d1[0] / norm,
-            d1[1] / norm,
+            x,
+            y,
+            z,
+            x1 / norm,
+            y1 / norm,
             heading + self.theta_offset,
             num / den,
             (dnum * den - num * dden) / den**2,
-            d1[2],
+            z1,
         )
 
     def point_autodiff(self, s) -> PathPoint:

@@ -110,15 +110,30 @@ class SkidBoundProgram:
     def profile(self, s_grid) -> np.ndarray:
         """v_skid on a grid of arc lengths [m] -> [m/s], capped by V_max."""
         s_grid = np.asarray(s_grid, dtype=float).reshape(-1)
-        # The geometry is evaluated for the whole grid at once; only the
-        # coefficient update and the solve are per point.
-        batch = self.model.balances(s_grid)
-        return np.array(
-            [
-                self._solve_with(float(s), *(field[i] for field in batch))[0]
-                for i, s in enumerate(s_grid)
-            ]
-        )
+        # The geometry and the programs' coefficient matrices are formed for
+        # the whole grid at once (the same values `_solve_with` forms per
+        # point, so the same programs are solved); only the coefficient
+        # update and the solve are per point (the solve is ~90 us of Clarabel
+        # and Drake, the rest was Python per point).
+        A_f, A_sigma, A_sdd, b, rolling = self.model.balances(s_grid)
+        A = np.concatenate([A_f, A_sigma[..., None], A_sdd[..., None]], axis=2)
+        rows = self.model.actuator_rows_batch(rolling)
+        balance = self._balance.evaluator()
+        actuator = self._actuator.evaluator()
+        solver, prog, options = self._solver, self.prog, self._options
+        lb, ub, sigma_var = self._lb, self._ub, self._sigma[0]
+        out = np.empty(len(s_grid))
+        for k in range(len(s_grid)):
+            balance.UpdateCoefficients(A[k], b[k])
+            actuator.UpdateCoefficients(rows[k], lb, ub)
+            result = solver.Solve(prog, None, options)
+            if not result.is_success():
+                raise SkidBoundError(
+                    f"skid bound program failed at s = {s_grid[k]:.6g} m: solver "
+                    f"{self.solver_name} returned {result.get_solution_result()}"
+                )
+            out[k] = max(result.GetSolution(sigma_var), 0.0)
+        return np.sqrt(out)
 
 
 def skid_bound_profile(

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.geometry import ConvexPolygon
@@ -137,8 +138,27 @@ class AlarmClassifier(LeafSystem):
                 DistanceProgram(robot_footprint.num_vertices, p.num_vertices, norm=2)
                 for p in self._obstacle_polygons
             ]
-        self.DeclareVectorOutputPort("obstacles", ALARM_SIZE * n, self.CalcObstacles)
-        self.DeclareVectorOutputPort("summary", ALARM_SIZE, self.CalcSummary)
+        # Both outputs read one cache entry: the per-obstacle rows are computed
+        # once per change of the inputs (and the clock, which the numerical
+        # derivatives use), however many outputs are read.
+        self._rows_cache = self.DeclareCacheEntry(
+            "per-obstacle alarm rows (n, 6)",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((n, ALARM_SIZE))).Clone,
+                calc=self._calc_rows,
+            ),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()},
+        )
+        rows = {self._rows_cache.ticket()}
+        self.DeclareVectorOutputPort(
+            "obstacles",
+            ALARM_SIZE * n,
+            self.CalcObstacles,
+            prerequisites_of_calc=rows,
+        )
+        self.DeclareVectorOutputPort(
+            "summary", ALARM_SIZE, self.CalcSummary, prerequisites_of_calc=rows
+        )
 
     @property
     def num_obstacles(self) -> int:
@@ -234,11 +254,14 @@ class AlarmClassifier(LeafSystem):
                 rows[j] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
         return rows
 
+    def _calc_rows(self, context, value) -> None:
+        value.set_value(self._rows(context))
+
     def CalcObstacles(self, context, output: BasicVector):
-        output.SetFromVector(self._rows(context).reshape(-1))
+        output.SetFromVector(self._rows_cache.Eval(context).reshape(-1))
 
     def CalcSummary(self, context, output: BasicVector):
-        output.SetFromVector(summarize(self._rows(context)))
+        output.SetFromVector(summarize(self._rows_cache.Eval(context)))
 
 
 def summarize(rows: np.ndarray) -> np.ndarray:

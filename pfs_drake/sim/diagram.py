@@ -9,7 +9,9 @@ path dynamics --state--> alarm classifier <----------------+  |
 ground-truth collision monitor: true obstacle poses vs the robot's pose
 outputs only (nothing feeds back):
   saturated u, sampled state -> wheel allocation (81)-(82) -> wheel u_i, F_i, margins
-  path state -> wheel kinematics (Appendix A) -> spin rates, steering angles
+  (the wheel kinematics (Appendix A) of the logged path state are computed by
+  `simulate` after the run, `wheels.logged_wheel_kinematics`; MakePfsDiagram
+  adds the WheelKinematics system only with `wheel_kinematics=True`)
 """
 
 from __future__ import annotations
@@ -196,6 +198,7 @@ ALLOCATION_OUTPUTS = (
     "margin_min",
     "status",
     "sample_time",
+    "failure",
 )
 
 
@@ -206,6 +209,7 @@ def MakePfsDiagram(
     options: DiagramOptions = DiagramOptions(),
     meshcat=None,
     meshcat_period: float = 0.04,
+    wheel_kinematics: bool = False,
 ):
     """Build the PFS diagram of `scenario`.
 
@@ -219,6 +223,11 @@ def MakePfsDiagram(
         meshcat: a pydrake `Meshcat`: adds a `PfsMeshcatVisualizer` that
             draws (and records) the run every `meshcat_period` [s]. None (the
             default) builds the diagram without it (estimated obstacles only).
+        wheel_kinematics: with `options.wheels`, also add the
+            `WheelKinematics` system and export `wheel_spin`, `wheel_steer`.
+            Off by default: nothing in the diagram reads them, and `simulate`
+            computes the log's wheel columns from the logged state
+            (`wheels.logged_wheel_kinematics`, bit-identical).
     Returns:
         (diagram, PfsHandles). Subsystems are named (`path_dynamics`,
         `nominal_plan`, `alarm_classifier`, `pfs_controller`, `saturation`,
@@ -228,8 +237,8 @@ def MakePfsDiagram(
         name: `state`, `pose`, `nominal`, `tick` (the controller's stamped
         tick), `u_cmd`, `u`, `mode`, `alarm`, `true_distance`, `truth_{j}`,
         `estimate_{j}` (estimated obstacles), `limits` and `saturated` (with
-        saturation), `wheel_spin`, `wheel_steer` and `allocation_{name}` (with
-        wheels). `simulate` adds the loggers.
+        saturation), `wheel_spin`, `wheel_steer` (with `wheel_kinematics`)
+        and `allocation_{name}` (with wheels). `simulate` adds the loggers.
     """
     if controller not in CONTROLLERS:
         raise ValueError(
@@ -341,7 +350,7 @@ def MakePfsDiagram(
     monitor = builder.AddNamedSystem(
         "collision_monitor", CollisionMonitor(robot.footprint_polygon, polygons)
     )
-    if options.wheels:
+    if options.wheels and wheel_kinematics:
         kinematics = builder.AddNamedSystem(
             "wheel_kinematics", WheelKinematics(path, robot)
         )

@@ -37,7 +37,9 @@ from pydrake.systems.analysis import (
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from pfs_drake.control.allocation import failure_message
 from pfs_drake.control.controller import ControllerState
+from pfs_drake.control.wheels import logged_wheel_kinematics
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import summarize as summarize_alarms
 from pfs_drake.scenario import Scenario, effective_random_seed
@@ -410,7 +412,14 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
             alarm[j, 0],
         ]
     # Wheel kinematics are of the plant's state at the row's time: unshifted.
-    spin, steer = data("wheel_spin"), data("wheel_steer")
+    if run.has_log("wheel_spin"):
+        spin, steer = data("wheel_spin"), data("wheel_steer")
+    else:
+        # The diagram carries no kinematics system (nothing reads it): the
+        # same closed form from the logged state, bit-identical.
+        spin, steer = logged_wheel_kinematics(
+            h.offline.path, h.offline.robot, state[0], state[1]
+        )
     alloc = _allocation_rows(run, times)
     cols.append(alloc["margin_min"])
     for i in range(n_w):
@@ -481,6 +490,7 @@ def summarize(
     arrived: bool,
     final_time: float,
     wall: float,
+    context=None,
 ) -> dict:
     """The `summary.json` fields of one run."""
     h = run.handles
@@ -556,6 +566,20 @@ def _plan_summary(run: DiagramRun) -> dict:
     }
 
 
+def _last_failure(run: DiagramRun) -> str:
+    """The error text of the run's last failed allocation tick ("" if none),
+    from the allocation's logged `failure` output (code and inputs)."""
+    if not run.has_log("allocation_failure"):
+        return ""
+    failure = run.log("allocation_failure")[1]
+    failed = np.flatnonzero(np.isfinite(failure[0]))
+    if not len(failed):
+        return ""
+    code, s, v, u = failure[:, failed[-1]]
+    program = run.pfs.GetSubsystemByName("wheel_allocation").program
+    return failure_message(program.formulation, program.solver_name, s, v, u, int(code))
+
+
 def _friction_summary(col: dict, scenario: Scenario, run: DiagramRun) -> dict:
     """Summary fields of the wheel-force allocation columns."""
     status = col["alloc_status"]
@@ -573,11 +597,7 @@ def _friction_summary(col: dict, scenario: Scenario, run: DiagramRun) -> dict:
             np.count_nonzero(computed & (status == 0.0))
         ),
         "allocation_failed_ticks": int(np.count_nonzero(computed & (status < -0.5))),
-        "allocation_last_failure": (
-            run.pfs.GetSubsystemByName("wheel_allocation").last_failure
-            if run.pfs.HasSubsystemNamed("wheel_allocation")
-            else ""
-        ),
+        "allocation_last_failure": _last_failure(run),
         "min_friction_margin": float(margin[worst]) if any_ok else None,
         "min_friction_margin_time": float(col["t"][worst]) if any_ok else None,
         "skid_ticks": int(np.count_nonzero(skid)),

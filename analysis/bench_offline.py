@@ -1,0 +1,135 @@
+"""Benchmark: the off-line stage and the `pfs-drake` commands (issue 11, items 3-4).
+
+* `plan_offline` on the case study (1,000 grid points), in-process, median of
+  repeated runs, and the skid-bound profile's part of it;
+* `pfs-drake profile diagrams/scenarios/kyriakopoulos1993.yaml --out DIR` as a
+  command (a fresh interpreter: imports, planning, profiles.csv, summary.json,
+  the two figures in PNG and SVG), wall time;
+* `pfs-drake --help`, wall time.
+
+"before" is the same measurement of commit `_baseline.BASELINE` (the code
+before the performance work) in the same run, alternating with "now" round by
+round; commands are started the same way for both (`python -c` calling the
+tree's `console_main`, with the tree first on `sys.path`). Targets:
+plan_offline <= 0.15 s, the profile command <= 2.0 s, --help < 0.5 s.
+
+    python analysis/bench_offline.py [--rounds 3] [--repeats 3] [--before REV]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+import _baseline  # noqa: E402
+
+SCENARIO = os.path.join("diagrams", "scenarios", "kyriakopoulos1993.yaml")
+LAUNCH = (
+    "import sys; from pfs_drake.app.cli import console_main; "
+    "sys.argv[0] = 'pfs-drake'; console_main()"
+)
+
+
+def _command_s(tree: str, args: list[str]) -> float:
+    env = dict(os.environ, PYTHONPATH=tree, MPLBACKEND="Agg")
+    start = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-c", LAUNCH, *args],
+        check=True,
+        capture_output=True,
+        env=env,
+        cwd=tree,
+    )
+    return time.perf_counter() - start
+
+
+def worker(tree: str, repeats: int) -> dict:
+    """One round in the current tree."""
+    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import load_scenario
+
+    scenario = load_scenario(SCENARIO)
+    plan_offline(scenario)  # warm: first-call costs are the command's
+    plan, skid = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        offline = plan_offline(scenario)
+        plan.append(time.perf_counter() - start)
+        skid.append(offline.skid_time_s)
+    profile, help_ = [], []
+    with tempfile.TemporaryDirectory() as folder:
+        for k in range(repeats):
+            out = os.path.join(folder, f"run{k}")
+            profile.append(_command_s(tree, ["profile", SCENARIO, "--out", out]))
+            help_.append(_command_s(tree, ["--help"]))
+    return {
+        "plan_offline_s": plan,
+        "skid_s": skid,
+        "profile_s": profile,
+        "help_s": help_,
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--before", default=_baseline.BASELINE)
+    parser.add_argument("--no-before", action="store_true")
+    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.measure:
+        print(json.dumps(worker(args.tree, args.repeats)))
+        return 0
+    trees = {"now": _baseline.ROOT}
+    if not args.no_before:
+        trees["before"] = _baseline.export_tree(args.before)
+    load_start = _baseline.load_average()
+    raw = _baseline.interleaved(
+        trees, os.path.abspath(__file__), ["--repeats", str(args.repeats)], args.rounds
+    )
+    result = {
+        name: {
+            key: statistics.median([x for r in rounds for x in r[key]])
+            for key in rounds[0]
+        }
+        for name, rounds in raw.items()
+    }
+    result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
+    result["before_commit"] = None if args.no_before else args.before
+    now, before = result["now"], result.get("before")
+
+    def row(figure, key, target):
+        b = f"{before[key]:.3f} s" if before else "-"
+        return (figure, f"{now[key]:.3f} s", b, target)
+
+    rows = [
+        row("plan_offline (case study, 1,000 points)", "plan_offline_s", "<= 0.15 s"),
+        row("  of which the v_skid profile (1,000 SOCPs)", "skid_s", "-"),
+        row("pfs-drake profile (command, figures included)", "profile_s", "<= 2.0 s"),
+        row("pfs-drake --help (command)", "help_s", "< 0.5 s"),
+    ]
+    print(
+        f"medians of {args.rounds} rounds x {args.repeats} repeats, now and before "
+        f"({args.before}) alternating; {result['load']}"
+    )
+    print(_baseline.table(rows))
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "bench_offline.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

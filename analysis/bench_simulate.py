@@ -1,0 +1,243 @@
+"""Benchmark: the case study's real-time factor, full diagram against a bare one.
+
+For every controller of `pfs_drake.sim.diagram.CONTROLLERS` and the wheel
+allocation off (`allocation_formulation: none`) and on (`socp`, at the control
+rate), the real-time factor of `simulate()` on
+diagrams/scenarios/kyriakopoulos1993.yaml (simulated time / wall time of
+`Simulator.Initialize` + `AdvanceTo`, as `summary.json`'s `real_time_factor`),
+next to a bare diagram measured in the same process: the path dynamics
+(`PathDynamics`) and a 100 Hz discrete tracking law, nothing else, with the
+scenario's integrator settings, over the same simulated time. The bare
+diagram is the floor of a Python diagram on this machine.
+
+"before" is the same measurement of commit `_baseline.BASELINE` (the code
+before the performance work), run alternately with "now" round by round so
+that the load of other processes falls on both; each figure is the median
+over rounds and repeats. Targets (issue 11): >= 50x real time without
+allocation, >= 15x with the SOCP allocation, full diagram (allocation none)
+within 3x of the bare one.
+
+    python analysis/bench_simulate.py [--rounds 3] [--repeats 2] [--before REV]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+import _baseline  # noqa: E402
+
+SCENARIO = os.path.join("diagrams", "scenarios", "kyriakopoulos1993.yaml")
+ALLOCATIONS = ("none", "socp")
+
+
+def _bare_diagram(offline, scenario):
+    """Path dynamics + a discrete tracking law (57) at the control period."""
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    from pfs_drake.model.dynamics import PathDynamics, path_coefficients
+
+    path, robot, plan = offline.path, offline.robot, offline.nominal
+    K_p, K_v = scenario.controller.K_p, scenario.controller.K_v
+
+    class TrackingLaw(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._x = self.DeclareVectorInputPort("state", 2)
+            self._u = self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                scenario.controller.period, 0.0, self.Update
+            )
+            self.DeclareStateOutputPort("u", self._u)
+
+        def Update(self, context, discrete_state):
+            s, v = self._x.Eval(context)
+            t = context.get_time()
+            s_n, v_n, vdot_n = plan.s_n(t), plan.v_n(t), plan.vdot_n(t)
+            M, a, gz = path_coefficients(path, robot, float(s))
+            u = -K_p * (s - s_n) - K_v * (v - v_n) + a * v * v_n + M * vdot_n + gz
+            discrete_state.get_mutable_vector(self._u).SetAtIndex(0, float(u))
+
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(
+        PathDynamics(path, robot, s0=0.0, v0=scenario.plan.v_start)
+    )
+    law = builder.AddSystem(TrackingLaw())
+    builder.Connect(plant.GetOutputPort("state"), law.get_input_port(0))
+    builder.Connect(law.get_output_port(0), plant.GetInputPort("u"))
+    return builder.Build()
+
+
+def _simulate_bare(offline, scenario, t_final: float) -> float:
+    """Wall time [s] of Initialize + AdvanceTo(t_final) of the bare diagram."""
+    from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+
+    cfg = scenario.simulator
+    simulator = Simulator(_bare_diagram(offline, scenario))
+    ResetIntegratorFromFlags(simulator, cfg.integrator, cfg.max_step)
+    simulator.get_mutable_integrator().set_target_accuracy(cfg.accuracy)
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(t_final)
+    return time.perf_counter() - start
+
+
+def worker(repeats: int) -> dict:
+    """One round in the current tree: wall times of every configuration."""
+    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import load_scenario
+    from pfs_drake.sim.diagram import CONTROLLERS
+    from pfs_drake.sim.simulate import simulate
+
+    base = load_scenario(SCENARIO)
+    offline = plan_offline(base)
+    out = {"runs": {}, "bare": []}
+    t_final = None
+    for allocation in ALLOCATIONS:
+        scenario = dataclasses.replace(
+            base,
+            controller=dataclasses.replace(
+                base.controller, allocation_formulation=allocation
+            ),
+        )
+        for controller in CONTROLLERS:
+            walls, totals = [], []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                result = simulate(scenario, controller=controller, offline=offline)
+                totals.append(time.perf_counter() - start)
+                walls.append(result.summary["sim_wall_time_s"])
+            final = result.summary["final_time"]
+            if controller == "pfs" and allocation == "none":
+                t_final = final
+            out["runs"][f"{controller}/{allocation}"] = {
+                "final_time": final,
+                "sim_wall_s": walls,
+                "simulate_call_s": totals,
+            }
+    for _ in range(repeats):
+        out["bare"].append(_simulate_bare(offline, base, t_final))
+    out["bare_final_time"] = t_final
+    sim = base.simulator
+    out["integrator"] = f"{sim.integrator}, accuracy {sim.accuracy:g}, " + (
+        f"max_step {sim.max_step:g} s"
+    )
+    return out
+
+
+def _rtf(final_time: float, walls: list[float]) -> float:
+    return final_time / statistics.median(walls)
+
+
+def summarize(rounds: list[dict]) -> dict:
+    """Medians over rounds and repeats -> real-time factors."""
+    runs = {}
+    for key in rounds[0]["runs"]:
+        walls = [w for r in rounds for w in r["runs"][key]["sim_wall_s"]]
+        calls = [w for r in rounds for w in r["runs"][key]["simulate_call_s"]]
+        final = rounds[0]["runs"][key]["final_time"]
+        runs[key] = {
+            "final_time_s": final,
+            "sim_wall_median_s": statistics.median(walls),
+            "simulate_call_median_s": statistics.median(calls),
+            "real_time_factor": _rtf(final, walls),
+        }
+    bare = [w for r in rounds for w in r["bare"]]
+    final = rounds[0]["bare_final_time"]
+    return {
+        "runs": runs,
+        "bare_wall_median_s": statistics.median(bare),
+        "bare_real_time_factor": _rtf(final, bare),
+        "integrator": rounds[0]["integrator"],
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--before", default=_baseline.BASELINE)
+    parser.add_argument("--no-before", action="store_true")
+    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.measure:
+        print(json.dumps(worker(args.repeats)))
+        return 0
+    trees = {"now": _baseline.ROOT}
+    if not args.no_before:
+        trees["before"] = _baseline.export_tree(args.before)
+    load_before = _baseline.load_average()
+    raw = _baseline.interleaved(
+        trees, os.path.abspath(__file__), ["--repeats", str(args.repeats)], args.rounds
+    )
+    result = {name: summarize(r) for name, r in raw.items()}
+    result["load"] = f"{load_before} at start, {_baseline.load_average()} at end"
+    result["before_commit"] = None if args.no_before else args.before
+    now, before = result["now"], result.get("before")
+
+    def fmt(x, unit="x"):
+        return f"{x:.1f}{unit}"
+
+    rows = [
+        (
+            "bare diagram real-time factor",
+            fmt(now["bare_real_time_factor"]),
+            fmt(before["bare_real_time_factor"]) if before else "-",
+            "(floor)",
+        )
+    ]
+    for key, run in now["runs"].items():
+        controller, allocation = key.split("/")
+        target = ">= 50x" if allocation == "none" else ">= 15x"
+        rows.append(
+            (
+                f"{controller}, allocation {allocation}: real-time factor",
+                fmt(run["real_time_factor"]),
+                fmt(before["runs"][key]["real_time_factor"]) if before else "-",
+                target,
+            )
+        )
+    for key, run in now["runs"].items():
+        if key.endswith("/none"):
+            ratio = run["sim_wall_median_s"] / now["bare_wall_median_s"]
+            ratio_before = (
+                before["runs"][key]["sim_wall_median_s"] / before["bare_wall_median_s"]
+                if before
+                else None
+            )
+            rows.append(
+                (
+                    f"{key.split('/')[0]}, allocation none: wall / bare wall",
+                    fmt(ratio),
+                    fmt(ratio_before) if before else "-",
+                    "<= 3x",
+                )
+            )
+    print(
+        f"case study, {now['runs']['pfs/none']['final_time_s']:.2f} s simulated; "
+        f"now: {now['integrator']}"
+        + (f"; before ({args.before}): {before['integrator']}" if before else "")
+    )
+    print(
+        f"medians of {args.rounds} rounds x {args.repeats} repeats, now and before "
+        f"alternating; {result['load']}"
+    )
+    print(_baseline.table(rows))
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "bench_simulate.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
