@@ -15,12 +15,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 
-from pfs_drake.estimation.estimator import SeedObstacleSensor
 from pfs_drake.offline.plan import plan_offline
 from pfs_drake.scenario import load_scenario
 from pfs_drake.sim.diagram import MakePfsDiagram
+from pfs_drake.sim.simulate import simulator_config
 
 SCENARIO = (
     Path(__file__).resolve().parents[1]
@@ -41,44 +44,50 @@ def diagram():
             base.controller, allocation_formulation="nlp", saturation="friction"
         ),
     )
-    return scenario, MakePfsDiagram(scenario, offline=plan_offline(scenario))
+    pfs, _ = MakePfsDiagram(scenario, offline=plan_offline(scenario))
+    # Every exported output logged at the control period, as `simulate` does.
+    builder = DiagramBuilder()
+    builder.AddSystem(pfs)
+    loggers = {}
+    for i in range(pfs.num_output_ports()):
+        port = pfs.get_output_port(i)
+        loggers[port.get_name()] = LogVectorOutput(
+            port, builder, publish_period=scenario.controller.period
+        )
+    return scenario, builder.Build(), loggers
 
 
-def _simulator(scenario, diagram, handles, seed):
+def _simulator(scenario, diagram, seed):
     simulator = Simulator(diagram)
-    cfg = scenario.simulator
-    ResetIntegratorFromFlags(simulator, cfg.integrator, cfg.max_step)
-    simulator.get_mutable_integrator().set_target_accuracy(cfg.accuracy)
-    for port in handles.sensors:
-        SeedObstacleSensor(port, simulator.get_mutable_context(), seed)
+    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    diagram.SetRandomContext(simulator.get_mutable_context(), RandomGenerator(seed))
     simulator.Initialize()
     return simulator
 
 
-def _logs(handles, simulator):
+def _logs(loggers, simulator):
     context = simulator.get_context()
     return {
-        name: logger.FindLog(context).data().copy()
-        for name, logger in handles.loggers.items()
+        name: logger.FindLog(context).data().copy() for name, logger in loggers.items()
     }
 
 
 def test_two_contexts_interleaved_equal_separate_runs(diagram):
-    scenario, (dut, handles) = diagram
+    scenario, dut, loggers = diagram
     # Both ways advance through the same times (AdvanceTo ends an integrator
     # step), so they differ only in the interleaving.
     stops = [CHUNK * k for k in range(1, round(T_END / CHUNK) + 1)]
     separate = []
     for seed in SEEDS:
-        simulator = _simulator(scenario, dut, handles, seed)
+        simulator = _simulator(scenario, dut, seed)
         for t in stops:
             simulator.AdvanceTo(t)
-        separate.append(_logs(handles, simulator))
-    simulators = [_simulator(scenario, dut, handles, seed) for seed in SEEDS]
+        separate.append(_logs(loggers, simulator))
+    simulators = [_simulator(scenario, dut, seed) for seed in SEEDS]
     for t in stops:
         for simulator in simulators:
             simulator.AdvanceTo(t)
-    interleaved = [_logs(handles, simulator) for simulator in simulators]
+    interleaved = [_logs(loggers, simulator) for simulator in simulators]
     # The seeds give different runs (else the test could not see a leak) ...
     assert not np.array_equal(separate[0]["estimate_0"], separate[1]["estimate_0"])
     assert np.any(separate[0]["mode"] > 0.5), "the run must reach the alarm"

@@ -333,13 +333,11 @@ class Path:
         # Outside [0, L] the path continues straight: c is the clipped end.
         c = s if c_value == value else s * 0.0 + c_value
         over = s - c
-        i = min(
-            max(bisect.bisect_right(self._pp_x, c_value) - 1, 0), len(self._pp_c) - 1
-        )
+        i = min(max(bisect.bisect_right(self._pp_x, c_value) - 1, 0), self._pp_last)
         h = c - self._pp_x[i]
         zero = h * 0.0
         r, d1, d2, d3 = ([zero, zero, zero] for _ in range(4))
-        for row in self._pp_c[i]:
+        for row in self._pp_rows[i]:
             for k in range(3):
                 d3[k] = d3[k] * h + d2[k]
                 d2[k] = d2[k] * h + d1[k]
