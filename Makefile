@@ -23,7 +23,12 @@ demo: $(BIN)/.installed
 test: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
+# The issue-11 benchmarks (bench_simulate, bench_offline, bench_alarm_classifier)
+# measure "before" (analysis/_baseline.py's commit) in the same run: they need
+# the git history (git archive).
 bench: $(BIN)/.installed
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py

@@ -1,34 +1,39 @@
-"""Benchmark: per-tick cost of the alarm classifier (issue 3).
+"""Benchmark: per-tick cost of the alarm classifier (issue 11, item 2).
 
-In one run, on the case-study path and obstacle footprints, median of many
-calls of `AlarmClassifier.evaluate` (alarm + distance + derivatives for every
-obstacle) for:
-  * the fast path (closed forms),
-  * the program path (the paper's LPs and the distance QP, built once, updated),
-  * the program path rebuilt every tick (new `AlarmLp` and `DistanceProgram`),
-with 1 and 4 obstacles, so that the per-obstacle cost (slope) is separated from
-the per-tick robot-pose cost (intercept). Also the cost of evaluating the
-`obstacles` output port of the LeafSystem (Drake overhead included).
+On the case-study path and obstacle footprint, the median cost of
+`AlarmClassifier.evaluate` (alarm + distance + derivatives for every obstacle)
+with 1, 4 and 16 obstacles, for the fast path (closed forms) and, with 1 and
+4 obstacles, for the paper's programs (LPs and distance QP, built once and
+updated), the reference. A least-squares line through the fast path's three
+points separates the per-obstacle cost (slope) from the per-tick cost of the
+robot pose (intercept). Also the cost of evaluating the classifier's
+`obstacles` output port (Drake's overhead included).
+
+"before" is the same measurement of commit `_baseline.BASELINE`, alternating
+with "now" round by round. Targets: <= 10 us per obstacle per tick and
+<= 10 us per tick for the robot pose.
+
+    python analysis/bench_alarm_classifier.py [--rounds 3] [--calls 300]
 """
+
+from __future__ import annotations
 
 import argparse
 import json
 import os
 import statistics
+import sys
 import time
 
 import numpy as np
 
-from pfs_drake.prediction.classifier import AlarmClassifier, AlarmParams
-from pfs_drake.scenario import (
-    build_obstacle_polygon,
-    build_path,
-    build_robot,
-    load_scenario,
-)
-
 HERE = os.path.dirname(os.path.abspath(__file__))
-CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
+sys.path.insert(0, HERE)
+
+import _baseline  # noqa: E402
+
+SCENARIO = os.path.join("diagrams", "scenarios", "kyriakopoulos1993.yaml")
+COUNTS = (1, 4, 16)
 
 
 def _median_us(fn, calls: int, repeats: int) -> float:
@@ -41,98 +46,125 @@ def _median_us(fn, calls: int, repeats: int) -> float:
     return statistics.median(samples)
 
 
-def run(*, calls: int = 300, repeats: int = 9, out_dir: str | None = None) -> dict:
-    """Medians in microseconds per tick; see the module docstring."""
-    sc = load_scenario(CASE_STUDY)
+def worker(calls: int, repeats: int) -> dict:
+    """Medians [us per tick] in the current tree."""
+    from pfs_drake.prediction.classifier import AlarmClassifier, AlarmParams
+    from pfs_drake.scenario import (
+        build_obstacle_polygon,
+        build_path,
+        build_robot,
+        load_scenario,
+    )
+
+    sc = load_scenario(SCENARIO)
     path, robot = build_path(sc.path), build_robot(sc.robot)
     square = build_obstacle_polygon(sc.obstacles[0])
     rng = np.random.default_rng(1)
     states = [(float(s), 1.5) for s in rng.uniform(1.0, path.length - 1.0, 64)]
     estimates = [
-        [float(x), float(y), 0.1, -0.1, 0, 0, 0.0, 0.0]
-        for x, y in rng.uniform([2, 2], [10, 7], (4, 2))
+        [float(x), float(y), 0.1, -0.1, 0.0, 0.0, 0.0, 0.0]
+        for x, y in rng.uniform([2, 2], [10, 7], (max(COUNTS), 2))
     ]
-    result = {}
-    for n in (1, 4):
+    out = {}
+    for n in COUNTS:
         for method in ("closed_form", "program"):
+            if method == "program" and n > 4:
+                continue
             dut = AlarmClassifier(
                 path, robot.footprint_polygon, [square] * n, AlarmParams(method=method)
             )
             k = iter(range(10**9))
 
-            def tick():
+            def tick(dut=dut, n=n, k=k):
                 s, v = states[next(k) % 64]
                 dut.evaluate(s, v, estimates[:n])
 
-            result[f"{method}_{n}"] = _median_us(tick, calls, repeats)
-
-        def rebuilt():
-            # What a naive controller would do: new programs every tick.
-            dut = AlarmClassifier(
-                path,
-                robot.footprint_polygon,
-                [square] * n,
-                AlarmParams(method="program"),
-            )
-            dut.evaluate(*states[0], estimates[:n])
-
-        result[f"rebuilt_{n}"] = _median_us(rebuilt, max(calls // 10, 10), repeats)
-    for method in ("closed_form", "program", "rebuilt"):
-        result[f"{method}_per_obstacle_us"] = (
-            result[f"{method}_4"] - result[f"{method}_1"]
-        ) / 3
-        result[f"{method}_per_tick_overhead_us"] = (
-            result[f"{method}_1"] - result[f"{method}_per_obstacle_us"]
-        )
+            reps = calls if method == "closed_form" else max(calls // 10, 10)
+            out[f"{method}_{n}"] = _median_us(tick, reps, repeats)
     dut = AlarmClassifier(path, robot.footprint_polygon, [square], AlarmParams())
     context = dut.CreateDefaultContext()
     dut.GetInputPort("obstacle_0").FixValue(context, estimates[0])
-    port = dut.GetOutputPort("obstacles")
-    state_port = dut.GetInputPort("state")
+    port, state_port = dut.GetOutputPort("obstacles"), dut.GetInputPort("state")
     k = iter(range(10**9))
 
     def port_eval():
         state_port.FixValue(context, states[next(k) % 64])
         port.Eval(context)
 
-    result["leafsystem_eval_1_us"] = _median_us(port_eval, calls, repeats)
-    result["speedup_vs_rebuilt_1"] = result["rebuilt_1"] / result["closed_form_1"]
-    result["speedup_vs_program_1"] = result["program_1"] / result["closed_form_1"]
-    if out_dir:
-        os.makedirs(out_dir, exist_ok=True)
-        with open(os.path.join(out_dir, "bench_alarm_classifier.json"), "w") as f:
-            json.dump(result, f, indent=2)
-    return result
+    out["leafsystem_eval_1"] = _median_us(port_eval, calls, repeats)
+    return out
 
 
-def main():
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+def _fit(medians: dict) -> tuple[float, float]:
+    """(per-tick intercept, per-obstacle slope) [us] of the fast path."""
+    slope, intercept = np.polyfit(
+        COUNTS, [medians[f"closed_form_{n}"] for n in COUNTS], 1
     )
+    return float(intercept), float(slope)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--calls", type=int, default=300)
-    parser.add_argument("--repeats", type=int, default=9)
-    parser.add_argument("--out", default="out/bench")
-    args = parser.parse_args()
-    r = run(calls=args.calls, repeats=args.repeats, out_dir=args.out)
-    print(
-        "alarm classifier per tick, median [us]   1 obstacle   4 obstacles"
-        "   per obstacle"
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--before", default=_baseline.BASELINE)
+    parser.add_argument("--no-before", action="store_true")
+    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.measure:
+        print(json.dumps(worker(args.calls, args.repeats)))
+        return 0
+    trees = {"now": _baseline.ROOT}
+    if not args.no_before:
+        trees["before"] = _baseline.export_tree(args.before)
+    load_start = _baseline.load_average()
+    raw = _baseline.interleaved(
+        trees,
+        os.path.abspath(__file__),
+        ["--calls", str(args.calls), "--repeats", str(args.repeats)],
+        args.rounds,
     )
-    for method in ("closed_form", "program", "rebuilt"):
-        print(
-            f"  {method:12s}                          {r[method + '_1']:9.1f}   "
-            f"{r[method + '_4']:11.1f}   {r[method + '_per_obstacle_us']:12.1f}"
-        )
+    result = {
+        name: {key: statistics.median([r[key] for r in rounds]) for key in rounds[0]}
+        for name, rounds in raw.items()
+    }
+    for name in result:
+        result[name]["pose_us"], result[name]["per_obstacle_us"] = _fit(result[name])
+    result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
+    result["before_commit"] = None if args.no_before else args.before
+    now, before = result["now"], result.get("before")
+
+    def row(figure, key, target):
+        b = f"{before[key]:.1f} us" if before else "-"
+        return (figure, f"{now[key]:.1f} us", b, target)
+
+    rows = [
+        row("fast path, per obstacle per tick (slope)", "per_obstacle_us", "<= 10"),
+        row("fast path, per tick: robot pose (intercept)", "pose_us", "<= 10"),
+    ]
+    rows += [
+        row(f"fast path, {n} obstacle(s), per tick", f"closed_form_{n}", "-")
+        for n in COUNTS
+    ]
+    rows += [
+        row(f"programs (reference), {n} obstacle(s)", f"program_{n}", "-")
+        for n in (1, 4)
+    ]
+    rows.append(row("LeafSystem output Eval, 1 obstacle", "leafsystem_eval_1", "-"))
     print(
-        "  per-tick robot pose overhead (fast path): "
-        f"{r['closed_form_per_tick_overhead_us']:.1f} us"
+        f"alarm classifier, medians of {args.rounds} rounds (now and before "
+        f"({args.before}) alternating) of {args.repeats} x {args.calls} calls; "
+        f"{result['load']}"
     )
-    print(f"  LeafSystem output Eval, 1 obstacle: {r['leafsystem_eval_1_us']:.1f} us")
-    print(
-        f"  fast path vs rebuilt programs: {r['speedup_vs_rebuilt_1']:.1f}x; "
-        f"vs built-once programs: {r['speedup_vs_program_1']:.1f}x"
-    )
+    print(_baseline.table(rows))
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "bench_alarm_classifier.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -203,7 +203,9 @@ def main(argv=None) -> int:
             (
                 f"{controller}, allocation {allocation}: real-time factor",
                 fmt(run["real_time_factor"]),
-                fmt(before["runs"][key]["real_time_factor"]) if before else "-",
+                fmt(before["runs"][key]["real_time_factor"])
+                if before and key in before["runs"]
+                else "-",
                 target,
             )
         )
@@ -212,14 +214,14 @@ def main(argv=None) -> int:
             ratio = run["sim_wall_median_s"] / now["bare_wall_median_s"]
             ratio_before = (
                 before["runs"][key]["sim_wall_median_s"] / before["bare_wall_median_s"]
-                if before
+                if before and key in before["runs"]
                 else None
             )
             rows.append(
                 (
                     f"{key.split('/')[0]}, allocation none: wall / bare wall",
                     fmt(ratio),
-                    fmt(ratio_before) if before else "-",
+                    fmt(ratio_before) if ratio_before else "-",
                     "<= 3x",
                 )
             )

@@ -16,7 +16,7 @@ from pydrake.solvers import MathematicalProgramResult, SolutionResult
 from scipy.spatial import ConvexHull
 
 from pfs_drake.model.geometry import ConvexPolygon
-from pfs_drake.prediction import alarm_function as prediction
+from pfs_drake.prediction import alarm_closed_form
 from pfs_drake.prediction.alarm_function import (
     AlarmLp,
     AlarmMode,
@@ -777,7 +777,7 @@ def test_python_and_numpy_support_paths_agree(rng, monkeypatch):
     cases = [_random_case(rng, kind) for kind in ("general", "parallel") * 20]
     results = {}
     for name, threshold in (("python", 10**6), ("numpy", 0)):
-        monkeypatch.setattr(prediction, "_SMALL_PAIRS", threshold)
+        monkeypatch.setattr(alarm_closed_form, "_SMALL_PAIRS", threshold)
         results[name] = [collision_interval(*case) for case in cases]
     statuses = set()
     for a, b in zip(results["python"], results["numpy"]):
