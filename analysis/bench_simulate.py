@@ -99,7 +99,7 @@ def worker(repeats: int) -> dict:
 
     base = load_scenario(SCENARIO)
     offline = plan_offline(base)
-    out = {"runs": {}, "bare": []}
+    out = {"runs": {}, "bare": [], "failed": {}}
     t_final = None
     for allocation in ALLOCATIONS:
         scenario = dataclasses.replace(
@@ -110,11 +110,17 @@ def worker(repeats: int) -> dict:
         )
         for controller in CONTROLLERS:
             walls, totals = [], []
-            for _ in range(repeats):
-                start = time.perf_counter()
-                result = simulate(scenario, controller=controller, offline=offline)
-                totals.append(time.perf_counter() - start)
-                walls.append(result.summary["sim_wall_time_s"])
+            try:
+                for _ in range(repeats):
+                    start = time.perf_counter()
+                    result = simulate(scenario, controller=controller, offline=offline)
+                    totals.append(time.perf_counter() - start)
+                    walls.append(result.summary["sim_wall_time_s"])
+            except Exception as error:  # a controller's failure is a result
+                out["failed"][f"{controller}/{allocation}"] = (
+                    f"{type(error).__name__}: {error}"
+                )
+                continue
             final = result.summary["final_time"]
             if controller == "pfs" and allocation == "none":
                 t_final = final
@@ -154,6 +160,7 @@ def summarize(rounds: list[dict]) -> dict:
     final = rounds[0]["bare_final_time"]
     return {
         "runs": runs,
+        "failed": rounds[0].get("failed", {}),
         "bare_wall_median_s": statistics.median(bare),
         "bare_real_time_factor": _rtf(final, bare),
         "integrator": rounds[0]["integrator"],
@@ -235,6 +242,8 @@ def main(argv=None) -> int:
         f"alternating; {result['load']}"
     )
     print(_baseline.table(rows))
+    for key, error in now["failed"].items():
+        print(f"now, {key}: the simulation failed ({error})")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_simulate.json"), "w") as f:
         json.dump(result, f, indent=2)
