@@ -29,6 +29,7 @@ test: $(BIN)/.installed
 bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py
