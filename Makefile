@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 SCENARIO := diagrams/scenarios/kyriakopoulos1993.yaml
 OUT := out/kyriakopoulos1993
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench campaign clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,12 @@ bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py
+
+# The shipped campaign (README "Beyond the case study"): 200 scenarios x all
+# controllers + the optimal reference, on every core; add RESUME=--resume to
+# continue an interrupted run.
+campaign: $(BIN)/.installed
+	MPLBACKEND=Agg $(BIN)/pfs-drake campaign diagrams/campaigns/crossings.yaml --out out/campaign $(RESUME)
 
 clean:
 	rm -rf $(VENV) out

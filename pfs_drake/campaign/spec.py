@@ -251,8 +251,13 @@ def load_campaign(filename: str) -> CampaignSpec:
 
 
 def spec_digest(spec: CampaignSpec) -> str:
-    """A hash of the spec's content (resume refuses a different spec)."""
-    text = yaml_dump_typed(spec, schema=CampaignSpec)
+    """A hash of what the scenarios and their rows depend on: the spec without
+    its name, description and controller list (resume refuses a different
+    digest; adding a controller and resuming runs only its rows)."""
+    scenarios = dataclasses.replace(
+        copy.deepcopy(spec), name="", description="", controllers=[]
+    )
+    text = yaml_dump_typed(scenarios, schema=CampaignSpec)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
