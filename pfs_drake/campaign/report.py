@@ -3,11 +3,12 @@
 Per family and controller (and over all families, and per nominal kind):
 collision rate over the avoidable scenarios (the reference found a
 contact-free profile) with a 95 % Wilson interval, arrival rate, median and
-90th percentile of final_time / T_star (runs that arrived, scenarios with a
-finite T_star) and of final_time / T_nominal, and quantiles of the minimum
-clearance. Figures: ECDF of final_time / T_star per controller, histogram of
-the minimum clearance, collision rate per family with intervals, and the s-t
-figure of each controller's worst run (re-simulated: every run is seeded).
+90th percentile of final_time / T_star (runs that arrived without a
+collision, scenarios with a finite T_star) and of final_time / T_nominal
+(same runs), and quantiles of the minimum clearance. Figures: ECDF of
+final_time / T_star per controller, histogram of the minimum clearance,
+collision rate per family with intervals, and the s-t figure of each
+controller's worst run (re-simulated: every run is seeded).
 """
 
 from __future__ import annotations
@@ -86,10 +87,13 @@ def group_stats(rows: list[dict]) -> dict:
     collided = sum(1 for r in avoidable if r["collided"])
     lo, hi = wilson_interval(collided, len(avoidable))
     arrived = [r for r in ok if r["arrived"]]
+    # Time ratios over the runs that arrived without a collision: a run that
+    # drove through an obstacle is not an arrival to compare with T*.
+    clean = [r for r in arrived if not r["collided"]]
     ratio_star = [
-        r["final_time"] / r["T_star"] for r in arrived if np.isfinite(r["T_star"])
+        r["final_time"] / r["T_star"] for r in clean if np.isfinite(r["T_star"])
     ]
-    ratio_nom = [r["final_time"] / r["T_nominal"] for r in arrived]
+    ratio_nom = [r["final_time"] / r["T_nominal"] for r in clean]
     clearance = [r["min_clearance"] for r in ok]
     return {
         "runs": len(rows),
@@ -202,7 +206,8 @@ def summary_markdown(summary: dict) -> str:
         f"{summary['errors']} errors. Optimal reference: {ref['avoidable']} avoidable "
         f"({ref['no_arrival']} of them without any collision-free arrival), "
         f"{ref['unavoidable']} unavoidable. Collision rates are over the avoidable "
-        "scenarios; T* is the reference's earliest collision-free arrival.",
+        "scenarios; T* is the reference's earliest collision-free arrival; time "
+        "ratios are over the runs that arrived without a collision.",
         "",
         "## All families",
         "",
@@ -269,6 +274,7 @@ def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
                 if r["controller"] == c
                 and r["ok"]
                 and r["arrived"]
+                and not r["collided"]
                 and np.isfinite(r["T_star"])
                 and r["unavoidable"] is False
             ]
@@ -282,7 +288,7 @@ def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
             ax.step(x, np.arange(1, len(x) + 1) / n_all, where="post", label=c)
     ax.axvline(1.0, color="k", lw=0.8)
     ax.set(
-        xlabel="final_time / T* (runs that arrived)",
+        xlabel="final_time / T* (runs that arrived without a collision)",
         ylabel="fraction of scenarios with a finite T*",
         title=f"{spec.name}: arrival time against the optimal reference",
     )
