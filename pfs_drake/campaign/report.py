@@ -336,8 +336,9 @@ def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
             rate = g["collision_rate"]
             lo, hi = g["collision_rate_ci95"]
             rates.append(rate if np.isfinite(rate) else 0.0)
-            los.append(rate - lo if np.isfinite(rate) else 0.0)
-            his.append(hi - rate if np.isfinite(rate) else 0.0)
+            # max(0, .): the interval holds the rate up to rounding.
+            los.append(max(0.0, rate - lo) if np.isfinite(rate) else 0.0)
+            his.append(max(0.0, hi - rate) if np.isfinite(rate) else 0.0)
         x = np.arange(len(families)) + (i - (len(controllers) - 1) / 2) * width
         ax.bar(x, rates, width, yerr=[los, his], capsize=2, label=c)
     ax.set_xticks(np.arange(len(families)), families)
