@@ -499,3 +499,32 @@ def test_campaign_cli_writes_summary_and_figures(tmp_path, capsys):
         assert (out / "figures" / f"{name}.png").is_file()
     assert (out / "figures" / "st_worst_nominal.png").is_file()
     assert "| nominal |" in (out / "summary.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def crossing_case():
+    spec = small_spec([FamilyConfig(family="crossing", count=1)])
+    g = generate(spec, 0, 0, 0, "c")
+    return g.scenario, g.offline
+
+
+@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+def test_every_registered_controller_runs_in_the_diagram(crossing_case, controller):
+    scenario, offline = crossing_case
+    result = simulate(scenario, controller, offline)
+    mode = result.column("mode")
+    assert result.summary["arrived"] and np.all(np.isfinite(result.column("u")))
+    if controller == "nominal":
+        assert result.summary["collided"] and not np.any(mode > 0.5)
+    if controller in ("stop_and_go", "cbf_filter"):
+        # The crossing is avoided (the nominal run collides, above), and the
+        # baseline acted on some ticks.
+        assert not result.summary["collided"] and np.any(mode > 0.5)
+    if controller == "stop_and_go":
+        # While alarming it brakes (at -U2 until the last tick before rest)
+        # and never reverses.
+        u_cmd, v = result.column("u_cmd"), result.column("v")
+        alarming = mode > 0.5
+        assert np.all(u_cmd[alarming] <= 1e-9)
+        assert np.any(u_cmd[alarming] == -offline.robot.U2)
+        assert np.all(v >= -1e-6)
