@@ -302,9 +302,12 @@ def _local_pool(spec, tasks, workers, runs_dir):
             except Exception as e:  # a crashed worker process
                 yield _crash(spec, index, controllers, e)
     finally:
+        # Our own workers: a running task is not waited for (Ctrl-C). The
+        # process list is taken first: shutdown() forgets it.
+        workers = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
-        for p in list((getattr(pool, "_processes", None) or {}).values()):
-            p.terminate()  # our own workers; a running task is not waited for
+        for p in workers:
+            p.terminate()
 
 
 def _dask(spec, tasks, runs_dir, address=None, local_workers=None):
