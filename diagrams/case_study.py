@@ -36,10 +36,11 @@ SCENARIO = Path(__file__).resolve().parent / "scenarios" / "kyriakopoulos1993.ya
 
 def run(*, scenario: Scenario, out_dir: str, controller: str = "pfs") -> dict:
     """Simulate `scenario` under `controller` until it arrives or reaches its
-    time limit, and write `out_dir/run.png` (v(s) [m/s] against the nominal v_n(s), and the true
-    distance d(t) [m] per obstacle). Returns t [s], s [m], v [m/s] and the
-    distances [m] (rows: the smallest, then one per obstacle) at the control
-    ticks, the smallest distance over the run [m], whether it arrived and when [s]."""
+    time limit, and write `out_dir/run.png` (v(s) [m/s] against the nominal
+    v_n(s), and the true distance d(t) [m] per obstacle). Returns t [s], s [m],
+    v [m/s] and the distances [m] (rows: the smallest, then one per obstacle)
+    at the control ticks, the smallest distance over the run [m], whether it
+    arrived and when [s]."""
     offline = plan_offline(scenario)
     pfs, _ = MakePfsDiagram(scenario, controller=controller, offline=offline)
     # The PFS diagram is a subsystem of a diagram that also holds the loggers.
