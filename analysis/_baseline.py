@@ -12,6 +12,7 @@ of other processes over both.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -23,6 +24,26 @@ ROOT = os.path.dirname(HERE)
 # main before the performance work of issue 11 (the contact model had landed;
 # nothing else of it).
 BASELINE = "12944d8"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options every now-vs-before benchmark takes: --rounds, --before,
+    --no-before, --out, and the hidden --measure/--tree of the child runs."""
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--before", default=BASELINE)
+    parser.add_argument("--no-before", action="store_true")
+    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--tree", help=argparse.SUPPRESS)
+
+
+def trees(args: argparse.Namespace) -> dict:
+    """{"now": this tree} plus {"before": the exported --before commit} unless
+    --no-before."""
+    out = {"now": ROOT}
+    if not args.no_before:
+        out["before"] = export_tree(args.before)
+    return out
 
 
 def export_tree(rev: str = BASELINE) -> str:

@@ -81,20 +81,13 @@ def worker(tree: str, repeats: int) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--before", default=_baseline.BASELINE)
-    parser.add_argument("--no-before", action="store_true")
-    parser.add_argument("--out", default=os.path.join("out", "bench"))
-    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
-    parser.add_argument("--tree", help=argparse.SUPPRESS)
+    _baseline.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.measure:
         print(json.dumps(worker(args.tree, args.repeats)))
         return 0
-    trees = {"now": _baseline.ROOT}
-    if not args.no_before:
-        trees["before"] = _baseline.export_tree(args.before)
+    trees = _baseline.trees(args)
     load_start = _baseline.load_average()
     raw = _baseline.interleaved(
         trees, os.path.abspath(__file__), ["--repeats", str(args.repeats)], args.rounds

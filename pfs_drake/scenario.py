@@ -259,6 +259,17 @@ def load_scenario(filename: str) -> Scenario:
     Raises:
         ScenarioError with one line that names the file and the field.
     """
+    return load_typed_document(filename, Scenario, check_scenario)
+
+
+def load_typed_document(filename: str, schema, check):
+    """Read `filename` as a `schema` dataclass and run `check` on it, each
+    failure a ScenarioError of one line naming the file and the field.
+
+    The steps of `load_scenario`, shared with the other typed documents
+    (campaign specs): `scenario_yaml.read_document`, `envelope.check_document`,
+    Drake's typed loader (defaults from `schema()`), then `check(value)`, whose
+    ValueError becomes a ScenarioError."""
     try:
         raw = read_document(filename)
     except ScenarioFileError as e:
@@ -266,23 +277,23 @@ def load_scenario(filename: str) -> Scenario:
     if not isinstance(raw, dict):
         raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
     try:
-        data = check_document(Scenario, raw)
+        data = check_document(schema, raw)
     except FieldError as e:
         raise ScenarioError(f"{filename}: {e}") from None
     try:
         # The checked, normalised data (plain types only) goes through
         # Drake's typed loader, which fills in the defaults.
-        scenario = yaml_load_typed(
-            schema=Scenario, data=yaml.safe_dump(data), defaults=Scenario()
+        value = yaml_load_typed(
+            schema=schema, data=yaml.safe_dump(data), defaults=schema()
         )
     except (RuntimeError, ValueError, TypeError) as e:
         message = " ".join(str(e).split())
         raise ScenarioError(f"{filename}: {message}") from None
     try:
-        check_scenario(scenario)
+        check(value)
     except ValueError as e:
         raise ScenarioError(f"{filename}: {e}") from None
-    return scenario
+    return value
 
 
 # The resource budget, checked before any work (see `check_budget`). The case

@@ -53,6 +53,41 @@ def draw_polygon(ax, polygon: ConvexPolygon, **kwargs):
         ax.plot(v[:, 0], v[:, 1], **kwargs)
 
 
+def draw_obstacle_snapshots(
+    ax, obstacles, track_times, snapshot_times, track_label, lw, offset
+):
+    """Each obstacle's track over `track_times` [s] (dashed) and its footprint
+    at `snapshot_times` [s], labelled with the time; `obstacles` are
+    (ObstacleMotion, ConvexPolygon) pairs, `offset` the label offset [points]."""
+    for j, (motion, polygon) in enumerate(obstacles):
+        track = motion.pose_at(track_times)
+        ax.plot(
+            track[:, 0],
+            track[:, 1],
+            "--",
+            color="tab:red",
+            lw=1,
+            label=track_label if j == 0 else None,
+        )
+        for k, t in enumerate(snapshot_times):
+            px, py, yaw = motion.pose_at(t)
+            draw_polygon(
+                ax,
+                polygon.posed(yaw, [px, py]),
+                color="tab:red",
+                lw=lw,
+                label="obstacle" if (j == 0 and k == 0) else None,
+            )
+            ax.annotate(
+                f"{t:.1f} s",
+                (px, py),
+                color="tab:red",
+                fontsize=7,
+                textcoords="offset points",
+                xytext=offset,
+            )
+
+
 def path_figure(offline, obstacles, title: str, times=None):
     """The path with A and B, the robot on the nominal plan at `times` [s] and
     the obstacles' true motion over the nominal duration."""
@@ -84,34 +119,9 @@ def path_figure(offline, obstacles, title: str, times=None):
             textcoords="offset points",
             xytext=(4, -10),
         )
-    tt = np.linspace(0, T, 200)
-    for j, (motion, polygon) in enumerate(obstacles):
-        track = motion.pose_at(tt)
-        ax.plot(
-            track[:, 0],
-            track[:, 1],
-            "--",
-            color="tab:red",
-            lw=1,
-            label="obstacle track" if j == 0 else None,
-        )
-        for k, t in enumerate(times):
-            px, py, yaw = motion.pose_at(t)
-            draw_polygon(
-                ax,
-                polygon.posed(yaw, [px, py]),
-                color="tab:red",
-                lw=1.0,
-                label="obstacle" if (j == 0 and k == 0) else None,
-            )
-            ax.annotate(
-                f"{t:.1f} s",
-                (px, py),
-                color="tab:red",
-                fontsize=7,
-                textcoords="offset points",
-                xytext=(4, 4),
-            )
+    draw_obstacle_snapshots(
+        ax, obstacles, np.linspace(0, T, 200), times, "obstacle track", 1.0, (4, 4)
+    )
     ax.set_aspect("equal")
     _finish(ax, title, "x [m]", "y [m]", fontsize=8, loc="best")
     return fig
@@ -210,33 +220,9 @@ def fig7(result, obstacles, title: str, num_snapshots: int = 6):
             textcoords="offset points",
             xytext=(5, -10),
         )
-    for j, (motion, polygon) in enumerate(obstacles):
-        track = motion.pose_at(t)
-        ax.plot(
-            track[:, 0],
-            track[:, 1],
-            "--",
-            color="tab:red",
-            lw=1,
-            label="obstacle path" if j == 0 else None,
-        )
-        for k, i in enumerate(snaps):
-            px, py, yaw = motion.pose_at(t[i])
-            draw_polygon(
-                ax,
-                polygon.posed(yaw, [px, py]),
-                color="tab:red",
-                lw=1.2,
-                label="obstacle" if (j == 0 and k == 0) else None,
-            )
-            ax.annotate(
-                f"{t[i]:.1f} s",
-                (px, py),
-                color="tab:red",
-                fontsize=7,
-                textcoords="offset points",
-                xytext=(5, 4),
-            )
+    draw_obstacle_snapshots(
+        ax, obstacles, t, [t[i] for i in snaps], "obstacle path", 1.2, (5, 4)
+    )
     hit = nominal_collision(offline, obstacles)
     if hit is not None:
         t_first, tc, j = hit

@@ -17,12 +17,9 @@ import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 
-from pfs_drake.envelope import FieldError, check_document
-from pfs_drake.scenario import Scenario, ScenarioError, check_scenario
-from pfs_drake.scenario_yaml import ScenarioFileError, read_document
+from pfs_drake.scenario import Scenario, check_scenario, load_typed_document
 
 FAMILIES = (
     "crossing",
@@ -226,28 +223,7 @@ def load_campaign(filename: str) -> CampaignSpec:
     document against the schema (`envelope.check_document`, full dotted
     paths), the typed loader, then `check_campaign` (which checks the base
     scenario with `check_scenario`)."""
-    try:
-        raw = read_document(filename)
-    except ScenarioFileError as e:
-        raise ScenarioError(str(e)) from None
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
-    try:
-        data = check_document(CampaignSpec, raw)
-    except FieldError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    try:
-        spec = yaml_load_typed(
-            schema=CampaignSpec, data=yaml.safe_dump(data), defaults=CampaignSpec()
-        )
-    except (RuntimeError, ValueError, TypeError) as e:
-        message = " ".join(str(e).split())
-        raise ScenarioError(f"{filename}: {message}") from None
-    try:
-        check_campaign(spec)
-    except ValueError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    return spec
+    return load_typed_document(filename, CampaignSpec, check_campaign)
 
 
 def spec_digest(spec: CampaignSpec) -> str:
