@@ -26,7 +26,7 @@ def _tick(dut, state, nominal, obstacles):
     dut.GetInputPort("nominal").FixValue(context, nominal)
     dut.GetInputPort("obstacles").FixValue(context, obstacles)
     dut.CalcForcedDiscreteVariableUpdate(context, context.get_mutable_discrete_state())
-    return ControllerState(context.get_discrete_state(0).get_value()), context
+    return dut.held_state(context), context
 
 
 def _no_alarm(n):

@@ -161,6 +161,23 @@ def test_bad_paths(kwargs, message):
         Path(**kwargs)
 
 
+def test_curvature_terms_are_the_points_fields_bit_for_bit():
+    # The path dynamics integrate with `curvature_terms`; the log and the
+    # controller read `point`: the two must be the same floats, not just close,
+    # for the logs to stay identical (same operations in the same order).
+    rng = np.random.default_rng(7)
+    for dut in (
+        Path([[0, 0], [3, 2], [6, -1], [9, 0]]),
+        Path([[0, 0], [3, 2], [6, -1], [9, 0]], terrain=PlaneTerrain(0.1, 0.05)),
+    ):
+        grid = np.concatenate(
+            [rng.uniform(-1.0, dut.length + 1.0, 500), [0.0, dut.length]]
+        )
+        for s in grid:
+            q = dut.point(s)
+            assert dut.curvature_terms(s) == (q.f, q.f_prime, q.z_prime)
+
+
 def test_scalar_point_matches_vectorised():
     for dut in (
         Path([[0, 0], [3, 2], [6, -1], [9, 0]]),

@@ -120,8 +120,13 @@ class PfsController(LeafSystem):
         self._obstacles = self.DeclareVectorInputPort(
             "obstacles", ALARM_SIZE * num_obstacles
         )
-        self._xd = self.DeclareDiscreteState(len(ControllerState.get_fields()))
-        self._rows = self.DeclareDiscreteState(ALARM_SIZE * num_obstacles)
+        # One discrete state group: the held `ControllerState`, then the alarm
+        # rows the law used. The `tick` output is that group itself, a state
+        # output port (computed in C++, no Python call per evaluation).
+        self._num_fields = len(ControllerState.get_fields())
+        self._xd = self.DeclareDiscreteState(
+            self._num_fields + ALARM_SIZE * num_obstacles
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
@@ -139,22 +144,13 @@ class PfsController(LeafSystem):
                 self._make_output(fields),
                 prerequisites_of_calc={self.xd_ticket()},
             )
-        self.DeclareVectorOutputPort(
-            "tick",
-            len(ControllerState.get_fields()) + ALARM_SIZE * num_obstacles,
-            self.CalcTick,
-            prerequisites_of_calc={self.xd_ticket()},
-        )
+        self.DeclareStateOutputPort("tick", self._xd)
 
-    def CalcTick(self, context, output: BasicVector):
-        output.SetFromVector(
-            np.concatenate(
-                [
-                    context.get_discrete_state(self._xd).get_value(),
-                    context.get_discrete_state(self._rows).get_value(),
-                ]
-            )
-        )
+    def held_state(self, context) -> ControllerState:
+        """The held tick's `ControllerState` in this system's `context` (a
+        copy; the alarm rows follow it in the same discrete state group)."""
+        held = context.get_discrete_state(self._xd).get_value()
+        return ControllerState(held[: self._num_fields].copy())
 
     def used_rows(self, obstacles) -> np.ndarray:
         """The alarm rows (n, 6) as the law reads them: F_a forced to 1 (or 0)
@@ -165,9 +161,12 @@ class PfsController(LeafSystem):
         return rows
 
     def _make_output(self, fields):
+        index = [ControllerState.get_fields().index(f) for f in fields]
+
         def calc(context, output: BasicVector):
-            x = ControllerState(context.get_discrete_state(self._xd).get_value())
-            output.SetFromVector([getattr(x, f) for f in fields])
+            output.SetFromVector(
+                context.get_discrete_state(self._xd).get_value()[index]
+            )
 
         return calc
 
@@ -229,16 +228,18 @@ class PfsController(LeafSystem):
         )
 
     def Update(self, context, discrete_state):
-        previous = ControllerState(context.get_discrete_state(self._xd).get_value())
+        held = context.get_discrete_state(self._xd).get_value()
+        previous = ControllerState(held[: self._num_fields])
+        obstacles = self._obstacles.Eval(context) if self.num_obstacles else []
         x = self.compute(
             context.get_time(),
             self._state.Eval(context),
             self._nominal.Eval(context),
-            self._obstacles.Eval(context) if self.num_obstacles else [],
+            obstacles,
             previous=previous,
         )
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(x[:])
         if self.num_obstacles:
-            discrete_state.get_mutable_vector(self._rows).SetFromVector(
-                self.used_rows(self._obstacles.Eval(context)).reshape(-1)
-            )
+            x = np.concatenate([x[:], self.used_rows(obstacles).reshape(-1)])
+        else:
+            x = x[:]
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)

@@ -164,10 +164,12 @@ def logged_wheel_kinematics(
     if path.terrain.is_flat:
         if not (np.all(np.isfinite(s)) and np.all(np.isfinite(v))):
             raise ValueError("wheel kinematics: state must be finite")
-        wx, wy = (
-            np.array(rows)
-            for rows in zip(*(_flat_body_velocities(path, robot, x) for x in s))
-        )
+        # `_flat_body_velocities` row by row, with f of every row first (the
+        # same elementwise operations, so the same floats).
+        f = np.array([path.curvature_terms(x)[0] for x in s])[:, None]
+        xy = robot.wheel_positions
+        wx = np.cos(path.theta_offset) - f * xy[:, 1]
+        wy = -np.sin(path.theta_offset) + f * xy[:, 0]
         spin, steer = _spin_steer(robot, path.theta_offset, v, wx, wy)
     else:
         spin, steer = wheel_kinematics(path, robot, s, v)

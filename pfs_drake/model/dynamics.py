@@ -33,11 +33,12 @@ def path_coefficients(
         q = path.point_autodiff(s)
         M = robot.mass + robot.I_c * q.f**2
         return M, robot.I_c * q.f * q.f_prime, robot.mass * robot.gravity * q.z_prime
-    if np.ndim(s) == 0:
+    if isinstance(s, float) or np.ndim(s) == 0:
         # Scalar fast path: the integrator calls this many times per step.
-        q = path.point(float(s))
-        M = robot.mass + robot.I_c * q.f**2
-        return M, robot.I_c * q.f * q.f_prime, robot.mass * robot.gravity * q.z_prime
+        f, f_prime, z_prime = path.curvature_terms(s)
+        I_c = robot.I_c
+        M = robot.mass + I_c * f**2
+        return M, I_c * f * f_prime, robot.mass * robot.gravity * z_prime
     s = np.asarray(s, dtype=float)
     f, df = path.f(s), path.f_prime(s)
     I_c = robot.I_c
@@ -90,6 +91,7 @@ def PathDynamics_(T):
                         f"PathDynamics: {name} must be finite, got {value}"
                     )
             self._path, self._robot, self._s0, self._v0 = path, robot, s0, v0
+            self._mass, self._I_c, self._gravity = robot.mass, robot.I_c, robot.gravity
             self._u = self.DeclareVectorInputPort("u", 1)
             index = self.DeclareContinuousState(
                 BasicVector_[T]([T(s0), T(v0)]), 1, 1, 0
@@ -108,13 +110,23 @@ def PathDynamics_(T):
             )
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if T is float:
+                # Inlined `path_acceleration` (same operations, so the same
+                # floats): this runs at every integrator stage.
+                s, v = context.get_continuous_state_vector().CopyToVector()
+                f, f_prime, z_prime = self._path.curvature_terms(s)
+                u = float(self._u.Eval(context)[0])
+                M = self._mass + self._I_c * f**2
+                a = self._I_c * f * f_prime
+                gz = self._mass * self._gravity * z_prime
+                derivatives.get_mutable_vector().SetFromVector(
+                    [v, (u - a * (v * v) - gz) / M]
+                )
+                return
             x = PathState(context.get_continuous_state_vector().CopyToVector())
             u = self._u.Eval(context)[0]
-            if T is float:
-                vdot = float(path_acceleration(self._path, self._robot, x.s, x.v, u))
-            else:
-                M, a, gz = path_coefficients(self._path, self._robot, x.s)
-                vdot = (u - a * x.v * x.v - gz) / M
+            M, a, gz = path_coefficients(self._path, self._robot, x.s)
+            vdot = (u - a * x.v * x.v - gz) / M
             derivatives.get_mutable_vector().SetFromVector([x.v, vdot])
 
         def CalcPose(self, context, output):

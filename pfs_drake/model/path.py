@@ -318,6 +318,41 @@ class Path:
             z1,
         )
 
+    def curvature_terms(self, s: float) -> tuple[float, float, float]:
+        """(f [rad/m], f' [rad/m^2], z' [-]) at one arc length `s` [m]: the
+        three fields of `point(s)` that the path dynamics need, by the same
+        floating-point operations (so bit-identical to them), without the
+        position, tangent and heading (the integrator calls this at every
+        stage)."""
+        s = float(s)
+        c = min(max(s, 0.0), self.length)
+        i = min(max(bisect.bisect_right(self._pp_x, c) - 1, 0), self._pp_last)
+        h = c - self._pp_x[i]
+        rows = self._pp_rows[i]
+        x, y, z = rows[0]
+        x1 = y1 = z1 = x2 = y2 = x3 = y3 = 0.0
+        for cx, cy, cz in rows[1:]:
+            x3 = x3 * h + x2
+            x2 = x2 * h + x1
+            x1 = x1 * h + x
+            x = x * h + cx
+            y3 = y3 * h + y2
+            y2 = y2 * h + y1
+            y1 = y1 * h + y
+            y = y * h + cy
+            z1 = z1 * h + z
+            z = z * h + cz
+        if s != c:
+            # The straight continuation: no curvature.
+            x2 = y2 = x3 = y3 = 0.0
+        else:
+            x2, y2, x3, y3 = 2.0 * x2, 2.0 * y2, 6.0 * x3, 6.0 * y3
+        den = x1**2 + y1**2
+        num = x1 * y2 - y1 * x2
+        dnum = x1 * y3 - y1 * x3
+        dden = 2.0 * (x1 * x2 + y1 * y2)
+        return num / den, (dnum * den - num * dden) / den**2, z1
+
     def point_autodiff(self, s) -> PathPoint:
         """`point` for an AutoDiffXd arc length `s`: every field an AutoDiffXd
         carrying d/ds times the derivatives of `s` (the spline is evaluated in

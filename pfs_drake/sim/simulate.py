@@ -41,7 +41,6 @@ from pfs_drake.control.allocation import failure_message
 from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
 from pfs_drake.offline.plan import OfflinePlan
-from pfs_drake.prediction.classifier import summarize as summarize_alarms
 from pfs_drake.scenario import Scenario, effective_random_seed
 from pfs_drake.sim.diagram import (
     ALLOCATION_OUTPUTS,
@@ -92,6 +91,14 @@ SKID_TOLERANCE = 1e-2
 
 
 PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
+
+
+# Exported outputs that `simulate` does not log: each is a slice of the
+# controller's `tick` output, which is logged (a logger costs a publish event,
+# and for a Python output a call, at every control tick).
+UNLOGGED_OUTPUTS = frozenset(
+    {"u_cmd", "mode", "lyapunov", "sampled_state", "time_shift"}
+)
 
 
 def plan_columns(num_obstacles: int) -> list[str]:
@@ -188,8 +195,9 @@ def run_diagram(
     realtime_rate: float = 0.0,
 ) -> DiagramRun:
     """Build `MakePfsDiagram(scenario, controller, offline, options)`, log every
-    exported output at the control period, seed its random sources with the
-    scenario's `random_seed` (`SetRandomContext`), and simulate from
+    exported output except `UNLOGGED_OUTPUTS` at the control period, seed its
+    random sources with the scenario's `random_seed` (`SetRandomContext`), and
+    simulate from
     time t0 [s] to t_end [s] (None: the scenario's time limit), stopping at
     the goal (the scenario's arrival tolerances) if `stop_at_goal`.
 
@@ -218,6 +226,8 @@ def run_diagram(
     builder.AddNamedSystem("pfs", pfs)
     for i in range(pfs.num_output_ports()):
         port = pfs.get_output_port(i)
+        if port.get_name() in UNLOGGED_OUTPUTS:
+            continue
         logger = LogVectorOutput(
             src=port, builder=builder, publish_period=scenario.controller.period
         )
@@ -355,10 +365,15 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
     true_d = data("true_distance")
     limits = held("limits")
     if num_obstacles:
-        # The classifier's own reduction over obstacles, tick by tick.
-        F_a, lam, mu, d_est, dd_ds, dd_dt = np.array(
-            [summarize_alarms(alarm[:, :, k]) for k in range(n)]
-        ).T
+        # The classifier's reduction over obstacles (`classifier.summarize`),
+        # for all ticks at once: max F_a, min lambda_max and mu_max, and d and
+        # its partials of the nearest obstacle (the first on ties, as argmin).
+        nearest = np.argmin(alarm[:, 3, :], axis=0)
+        ticks = np.arange(n)
+        F_a = alarm[:, 0, :].max(axis=0)
+        lam = alarm[:, 1, :].min(axis=0)
+        mu = alarm[:, 2, :].min(axis=0)
+        d_est, dd_ds, dd_dt = (alarm[nearest, i, ticks] for i in (3, 4, 5))
     else:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
     n_w = h.offline.robot.num_wheels
