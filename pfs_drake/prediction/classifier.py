@@ -18,6 +18,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
+from pfs_drake.prediction.alarm_batch import ObstacleGroup, RobotPose
+from pfs_drake.prediction.alarm_batch import robot_pose as _robot_pose
 from pfs_drake.prediction.alarm_function import AlarmLp, AlarmMode, alarm
 from pfs_drake.prediction.distance import (
     DistanceProgram,
@@ -35,6 +37,12 @@ ESTIMATE_SIZE = len(
     ObstacleEstimate.get_fields()
 )  # [x, y, vx, vy, ax, ay, yaw, yaw_rate]
 STATUS_SIZE = len(EstimatorStatus.get_fields())
+# From this many obstacles on, the fast path runs vectorised over obstacles
+# (`alarm_batch`); below it obstacle by obstacle. The vectorised path has a
+# fixed cost of ~50 small numpy operations; measured with
+# analysis/bench_alarm_classifier.py it is slower than the scalar path for one
+# obstacle and faster from two on.
+BATCH_MIN_OBSTACLES = 2
 
 
 @dataclass(frozen=True)
@@ -47,7 +55,10 @@ class AlarmParams:
         mode: "paper" (46)-(51) or "time_consistent" (the swept regions are
             reached at the same time, lambda = mu).
         method: "closed_form" (fast path) or "program" (the paper's LPs and the
-            distance QP with `MathematicalProgram`, the reference).
+            distance QP with `MathematicalProgram`, the reference). With
+            "closed_form", exact derivatives and at least
+            `BATCH_MIN_OBSTACLES` obstacles the fast path runs vectorised
+            over the obstacles (`pfs_drake.prediction.alarm_batch`).
         derivatives: "exact" (docs/equations.md 2.4 default, from the witness points) or
             "numerical" (the paper's reading: central differences of d(s, t)).
         fd_step_s: arc-length step of the numerical derivative [m].
@@ -138,6 +149,36 @@ class AlarmClassifier(LeafSystem):
                 DistanceProgram(robot_footprint.num_vertices, p.num_vertices, norm=2)
                 for p in self._obstacle_polygons
             ]
+        # Obstacles of equal vertex count are evaluated together (one group
+        # in practice); (indices, ObstacleGroup) per vertex count.
+        self._groups = []
+        if (
+            params.method == "closed_form"
+            and params.derivatives == "exact"
+            and n >= BATCH_MIN_OBSTACLES
+        ):
+            by_count = {}
+            for j, p in enumerate(self._obstacle_polygons):
+                by_count.setdefault(p.num_vertices, []).append(j)
+            self._groups = [
+                (
+                    np.array(idx),
+                    ObstacleGroup(
+                        robot_footprint, [obstacle_footprints[j] for j in idx]
+                    ),
+                )
+                for idx in by_count.values()
+            ]
+        # The robot's pose depends on s only: computed once per change of the
+        # state, however many obstacles and outputs read it.
+        self._pose_cache = self.DeclareCacheEntry(
+            "robot pose at r(s)",
+            ValueProducer(
+                allocate=AbstractValue.Make(self._pose(0.0)).Clone,
+                calc=self._calc_pose,
+            ),
+            prerequisites_of_calc={self.input_port_ticket(self._state.get_index())},
+        )
         # Both outputs read one cache entry: the per-obstacle rows are computed
         # once per change of the inputs (and the clock, which the numerical
         # derivatives use), however many outputs are read.
@@ -167,15 +208,56 @@ class AlarmClassifier(LeafSystem):
 
     def robot_pose(self, s: float):
         """(posed robot polygon, r(s) xy, unit tangent xy, f(s)) at arc length s [m]."""
-        q = self._path.point(s)
-        xy = np.array([q.x, q.y])
-        return self._robot.posed(q.theta, xy), xy, np.array([q.tx, q.ty]), q.f
+        pose = self._pose(s)
+        xy, t = pose.xyc, pose.tc
+        return (
+            pose.polygon,
+            np.array([xy.real, xy.imag]),
+            np.array([t.real, t.imag]),
+            pose.f,
+        )
 
-    def evaluate(self, s: float, v: float, estimates, t: float = 0.0) -> np.ndarray:
+    def _pose(self, s: float) -> RobotPose:
+        return _robot_pose(self._path, self._robot, float(s))
+
+    def _calc_pose(self, context, value) -> None:
+        value.set_value(self._pose(self._state.Eval(context)[0]))
+
+    def evaluate(
+        self, s: float, v: float, estimates, t: float = 0.0, pose: RobotPose = None
+    ) -> np.ndarray:
         """(n, 6) rows of `ObstacleAlarm` for the state (s [m], v [m/s]), the
         obstacle estimates (8-vectors, SI) and the time t [s] (used only by the
-        numerical derivatives)."""
-        robot, r_xy, tangent, f = self.robot_pose(s)
+        numerical derivatives). `pose`: the robot's pose at s if already known."""
+        if pose is None:
+            pose = self._pose(s)
+        if self._groups:
+            E = np.array(estimates, dtype=float).reshape(
+                self.num_obstacles, ESTIMATE_SIZE
+            )
+            # Non-finite estimates go to the scalar path, which names them.
+            if np.isfinite(E).all():
+                return self._evaluate_batch(pose, float(v), E)
+        return self._evaluate_scalar(pose, s, v, estimates, t)
+
+    def _evaluate_batch(self, pose: RobotPose, v: float, E: np.ndarray) -> np.ndarray:
+        p = self.params
+        tc = self._mode is AlarmMode.TIME_CONSISTENT
+        if len(self._groups) == 1:
+            return self._groups[0][1].evaluate(
+                pose, v, E, p.lambda_alarm, p.mu_alarm, tc
+            )
+        rows = np.empty((self.num_obstacles, ALARM_SIZE))
+        for idx, group in self._groups:
+            rows[idx] = group.evaluate(
+                pose, v, np.ascontiguousarray(E[idx]), p.lambda_alarm, p.mu_alarm, tc
+            )
+        return rows
+
+    def _evaluate_scalar(self, pose: RobotPose, s, v, estimates, t) -> np.ndarray:
+        robot, f = pose.polygon, pose.f
+        r_xy = np.array([pose.xyc.real, pose.xyc.imag])
+        tangent = np.array([pose.tc.real, pose.tc.imag])
         # dr_xy/ds: the horizontal part of the unit 3-D tangent (shorter than 1
         # on a grade), so v * tangent is the robot's horizontal world velocity.
         V_r = v * tangent
@@ -248,7 +330,13 @@ class AlarmClassifier(LeafSystem):
     def _rows(self, context) -> np.ndarray:
         x = self._state.Eval(context)
         estimates = [port.Eval(context) for port in self._estimates]
-        rows = self.evaluate(float(x[0]), float(x[1]), estimates, context.get_time())
+        rows = self.evaluate(
+            float(x[0]),
+            float(x[1]),
+            estimates,
+            context.get_time(),
+            pose=self._pose_cache.Eval(context),
+        )
         for j, port in enumerate(self._status):
             if port.Eval(context)[0] < 0.5:
                 rows[j] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
