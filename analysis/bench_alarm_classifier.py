@@ -5,9 +5,12 @@ On the case-study path and obstacle footprint, the median cost of
 with 1, 4 and 16 obstacles, for the fast path (closed forms) and, with 1 and
 4 obstacles, for the paper's programs (LPs and distance QP, built once and
 updated), the reference. A least-squares line through the fast path's three
-points separates the per-obstacle cost (slope) from the per-tick cost of the
-robot pose (intercept). Also the cost of evaluating the classifier's
-`obstacles` output port (Drake's overhead included).
+points separates the per-obstacle cost (slope) from the fixed per-tick cost
+(intercept: the robot pose plus, from 2 obstacles on where the fast path is
+vectorised over obstacles, numpy's per-call overhead); the robot pose, which
+the LeafSystem computes once per tick in a cache entry, is also timed alone.
+Also the cost of evaluating the classifier's `obstacles` output port (Drake's
+overhead included).
 
 "before" is the same measurement of commit `_baseline.BASELINE`, alternating
 with "now" round by round. Targets: <= 10 us per obstacle per tick and
@@ -82,6 +85,10 @@ def worker(calls: int, repeats: int) -> dict:
             reps = calls if method == "closed_form" else max(calls // 10, 10)
             out[f"{method}_{n}"] = _median_us(tick, reps, repeats)
     dut = AlarmClassifier(path, robot.footprint_polygon, [square], AlarmParams())
+    k = iter(range(10**9))
+    out["robot_pose"] = _median_us(
+        lambda: dut.robot_pose(states[next(k) % 64][0]), calls, repeats
+    )
     context = dut.CreateDefaultContext()
     dut.GetInputPort("obstacle_0").FixValue(context, estimates[0])
     port, state_port = dut.GetOutputPort("obstacles"), dut.GetInputPort("state")
@@ -136,7 +143,8 @@ def main(argv=None) -> int:
 
     rows = [
         row("fast path, per obstacle per tick (slope)", "per_obstacle_us", "<= 10"),
-        row("fast path, per tick: robot pose (intercept)", "pose_us", "<= 10"),
+        row("fast path, per tick: fit intercept", "pose_us", "-"),
+        row("robot pose (Path.point + posing), per tick", "robot_pose", "<= 10"),
     ]
     rows += [
         row(f"fast path, {n} obstacle(s), per tick", f"closed_form_{n}", "-")
