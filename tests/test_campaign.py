@@ -23,7 +23,8 @@ from shapely.affinity import rotate, translate
 from pfs_drake.app.cli import CONTROLLER_NAMES, main
 from pfs_drake.campaign import runner
 from pfs_drake.campaign.families import CONFLICT_FAMILIES, generate, scenario_list
-from pfs_drake.campaign.reference import optimal_reference
+from pfs_drake.campaign.reference import _cell_leaders, _Dynamics, optimal_reference
+from pfs_drake.campaign.report import error_bar, wilson_interval
 from pfs_drake.campaign.spec import (
     CampaignSpec,
     FamilyConfig,
@@ -113,13 +114,8 @@ def test_shipped_campaign_loads_with_all_families_and_controllers():
         "stationary",
         "near_miss",
     }
-    assert set(spec.controllers) >= {
-        "nominal",
-        "pfs",
-        "pfs_retime",
-        "stop_and_go",
-        "cbf_filter",
-    }
+    # Every registered controller (the six, st_planner included).
+    assert sorted(spec.controllers) == sorted(CONTROLLERS)
 
 
 @pytest.mark.parametrize("family", list(CONFLICT_FAMILIES) + ["near_miss"])
@@ -289,6 +285,70 @@ def test_reference_unavoidable_when_hit_at_rest():
     sc, offline = straight_case([obstacle], length=8.0)
     ref = optimal_reference(offline, build_obstacles(sc), 10.0)
     assert ref.unavoidable and not ref.arrived
+
+
+def test_reference_cell_merge_equals_the_lexsort_definition():
+    # The merge's definition, with numpy's lexsort (as the search first did):
+    # per cell the first state by (-s, -v, index) and by (v, -s, index).
+    rng = np.random.default_rng(7)
+    for n, small in ((1, True), (300, True), (5000, True), (5000, False)):
+        cell = rng.integers(0, 40 if n > 1 else 1, n)
+        # Few distinct values, so that ties in s, in v and in both are common.
+        s = rng.integers(0, 6, n) * 0.1
+        v = rng.integers(0, 4, n) * 0.2
+        order = np.lexsort((-v, -s, cell))
+        _, first = np.unique(cell[order], return_index=True)
+        slow = np.lexsort((-s, v, cell))
+        _, first_slow = np.unique(cell[slow], return_index=True)
+        expected = np.union1d(order[first], slow[first_slow])
+        np.testing.assert_array_equal(_cell_leaders(cell, s, v, small), expected)
+
+
+def test_reference_step_zero_floor_shortcut_equals_the_general_band():
+    # v_min = 0 on the campaign's bands: the shortcut must give the general
+    # path's numbers bit for bit (it only skips 0 = sqrt(0) and max(x, 0)).
+    spec = small_spec([FamilyConfig(family="crossing", count=1)])
+    g = generate(spec, 0, 0, 0, "c")
+    L = g.offline.path.length
+    fast = _Dynamics(g.offline, np.linspace(0.0, L, 301))
+    general = _Dynamics(g.offline, np.linspace(0.0, L, 301))
+    assert fast.zero_floor
+    general.zero_floor = False
+    rng = np.random.default_rng(1)
+    s = rng.uniform(0.0, L, 2000)
+    v = rng.uniform(0.0, 1.2, 2000) * fast.v_hi(s)  # some above the band
+    u = rng.choice([-60.0, 140.0, 40.0], 2000)
+    a, b = fast.step(s, v, u, 0.01), general.step(s, v, u, 0.01)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert a[2] is None and np.all(b[2])
+
+
+def test_collision_rate_error_bars_are_never_negative():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # k = 0 of 3 and k = n = 10: the Wilson interval misses the rate by
+    # one rounding step, so raw extents are negative and matplotlib refuses
+    # them ("'yerr' must not contain negative values"), the campaign's crash.
+    cases = [(0, 3), (10, 10), (3, 7)]
+    raw = []
+    for k, n in cases:
+        lo, hi = wilson_interval(k, n)
+        raw.append((k / n - lo, hi - k / n))
+    assert min(min(r) for r in raw) < 0.0
+    fig, ax = plt.subplots()
+    with pytest.raises(ValueError, match="negative"):
+        ax.bar(range(3), [k / n for k, n in cases], yerr=np.array(raw).T)
+    bars = [error_bar(k / n, *wilson_interval(k, n)) for k, n in cases]
+    assert all(below >= 0.0 and above >= 0.0 for _, below, above in bars)
+    assert bars[2][1] > 0.1 and bars[2][2] > 0.1  # a real interval is kept
+    assert error_bar(float("nan"), float("nan"), float("nan")) == (0.0, 0.0, 0.0)
+    rates, below, above = zip(*bars)
+    ax.bar(range(3), rates, yerr=[below, above])  # does not raise
+    plt.close(fig)
 
 
 def test_cbf_filter_qp_matches_the_closed_form_projection():

@@ -10,7 +10,7 @@ description: >-
   Six scenario families (crossing, two crossings, head-on, slower ahead,
   stationary, near miss) on random paths with boxes and random convex polygons.
 seed: 19930201
-controllers: [nominal, pfs, pfs_retime, stop_and_go, cbf_filter]
+controllers: [nominal, pfs, pfs_retime, stop_and_go, cbf_filter, st_planner]
 time_limit_factor: 2.0
 time_limit_margin: 5.0
 path:

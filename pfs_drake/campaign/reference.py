@@ -169,7 +169,14 @@ class ReferenceResult:
 
 
 class _Dynamics:
-    """Path coefficients and band on a uniform s grid (index lookups)."""
+    """Path coefficients and band on a uniform s grid (index lookups).
+
+    The hot loop of the search: every array operation here runs on all the
+    candidate states of a layer (~20,000), five times per layer. The
+    arithmetic is written once and evaluated on subsets where only a subset
+    can change (the band clamp's fixed point), so the results do not depend
+    on how much of it is skipped.
+    """
 
     def __init__(self, offline: OfflinePlan, s: np.ndarray):
         self.ds = s[1] - s[0]
@@ -181,43 +188,107 @@ class _Dynamics:
         self.sigma_max = offline.band.v_max_at(s) ** 2
         self.sigma_min = offline.band.v_min_at(s) ** 2
         self.v_max = np.sqrt(self.sigma_max)
+        # v_min = 0 everywhere (the usual band): the lower edge is 0 exactly,
+        # so its interpolation, the feasibility test and the clamp to it are
+        # skipped (they would give 0, True and the speed itself).
+        self.zero_floor = not np.any(self.sigma_min)
 
     def index(self, s):
         # s is in [0, L]: rounding half up by truncation of s / ds + 0.5.
         return np.minimum((s * self.inv_ds + 0.5).astype(np.int64), self.n - 1)
 
-    def band(self, s):
-        """(v_min, v_max) at s [m/s], linear in sigma = v^2 between grid points
-        (exact on the band's constant-force arcs)."""
+    def _weights(self, s):
         x = s * self.inv_ds
         i = np.minimum(x.astype(np.int64), self.n - 2)
-        w = np.minimum(x - i, 1.0)
-        hi = (1 - w) * self.sigma_max[i] + w * self.sigma_max[i + 1]
-        lo = (1 - w) * self.sigma_min[i] + w * self.sigma_min[i + 1]
-        return np.sqrt(lo), np.sqrt(hi)
+        return i, np.minimum(x - i, 1.0)
 
-    def step(self, s, v, u, h):
+    def v_hi(self, s):
+        """v_max at s [m/s], linear in sigma = v^2 between grid points (exact
+        on the band's constant-force arcs)."""
+        i, w = self._weights(s)
+        return np.sqrt((1 - w) * self.sigma_max[i] + w * self.sigma_max[i + 1])
+
+    def v_lo(self, s):
+        """v_min at s [m/s], interpolated like `v_hi`."""
+        if self.zero_floor:
+            return np.zeros_like(s)
+        i, w = self._weights(s)
+        return np.sqrt((1 - w) * self.sigma_min[i] + w * self.sigma_min[i + 1])
+
+    def band(self, s):
+        """(v_min, v_max) at s [m/s] (see `v_hi`)."""
+        return self.v_lo(s), self.v_hi(s)
+
+    def step(self, s, v, u, h, i=None):
         """One sub-step at constant acceleration from (s, v) under u; the speed
-        is clamped into [max(v_min, 0), v_max] at the new position."""
-        i = self.index(s)
+        is clamped into [max(v_min, 0), v_max] at the new position. `i`:
+        `index(s)` if the caller has it. Returns (s_new, v_new, ok): ok is
+        False where the clamped speed is below v_min (no feasible speed)."""
+        if i is None:
+            i = self.index(s)
         acc = (u - self.a[i] * v * v - self.gz[i]) / self.M[i]
         v_new = np.maximum(v + acc * h, 0.0)
         s_new = np.minimum(s + 0.5 * (v + v_new) * h, self.L)
-        v_lo, v_hi = self.band(s_new)
-        clamped = np.minimum(v_new, v_hi)
+        clamped = np.minimum(v_new, self.v_hi(s_new))
         # The band's edge input brakes onto v_max: the position advances with
         # the clamped speed, and the clamp is re-evaluated there (a fixed
         # point, two iterations: near s_f, where v_max = sqrt(2 b (s_f - s)),
-        # one would brake harder than the edge does).
+        # one would brake harder than the edge does). Only the entries still
+        # clamped can change, so only they are re-evaluated.
+        sub = np.flatnonzero(clamped < v_new)
         for _ in range(2):
-            over = clamped < v_new
-            s_new = np.where(
-                over, np.minimum(s + 0.5 * (v + clamped) * h, self.L), s_new
-            )
-            v_lo, v_hi = self.band(s_new)
-            clamped = np.minimum(v_new, v_hi)
+            if not len(sub):
+                break
+            s_sub = np.minimum(s[sub] + 0.5 * (v[sub] + clamped[sub]) * h, self.L)
+            c_sub = np.minimum(v_new[sub], self.v_hi(s_sub))
+            s_new[sub] = s_sub
+            clamped[sub] = c_sub
+            sub = sub[c_sub < v_new[sub]]
+        if self.zero_floor:
+            # clamped >= 0 = v_min: always feasible, and max(clamped, 0) is it.
+            return s_new, clamped, None
+        v_lo = self.v_lo(s_new)
         ok = clamped >= v_lo - 1e-9
         return s_new, np.maximum(clamped, v_lo), ok
+
+
+def _cell_leaders(cell, s, v, small: bool):
+    """Indices (sorted) of the states kept by the cell merge: per cell, the
+    furthest along the path (ties: the fastest, then the lowest index) and
+    the slowest (ties: the furthest, then the lowest index).
+
+    Equal to the union of the first entries per cell of
+    `np.lexsort((-v, -s, cell))` and `np.lexsort((-s, v, cell))`, computed
+    with one stable sort of the integer cells (a radix sort when they fit in
+    16 bits, `small`) and segment reductions (tests/test_campaign.py checks
+    it against the lexsorts)."""
+    order = np.argsort(cell.astype(np.int16) if small else cell, kind="stable")
+    c = cell[order]
+    new = np.empty(len(c), dtype=bool)
+    new[0] = True
+    np.not_equal(c[1:], c[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    seg = np.cumsum(new) - 1
+    so, vo = s[order], v[order]
+    keep = np.zeros(len(c), dtype=bool)
+
+    def first(pick):
+        # The first picked entry of each segment (stable order: lowest index).
+        pos = np.flatnonzero(pick)
+        head = np.empty(len(pos), dtype=bool)
+        head[0] = True
+        np.not_equal(seg[pos[1:]], seg[pos[:-1]], out=head[1:])
+        keep[order[pos[head]]] = True
+
+    s_max = np.maximum.reduceat(so, starts)[seg]
+    far = so == s_max
+    v_far = np.maximum.reduceat(np.where(far, vo, -np.inf), starts)[seg]
+    first(far & (vo == v_far))
+    v_min = np.minimum.reduceat(vo, starts)[seg]
+    slow = vo == v_min
+    s_slow = np.maximum.reduceat(np.where(slow, so, -np.inf), starts)[seg]
+    first(slow & (so == s_slow))
+    return np.flatnonzero(keep)
 
 
 def optimal_reference(
@@ -261,9 +332,11 @@ def optimal_reference(
     )
 
     def clear(m, s, v):
+        """(clear, index(s)): the Lipschitz-margin clearance test at fine time
+        m (module docstring), and the grid index of s (the next step's)."""
         i = dyn.index(s)
         margin = (table.L_t[m] + table.L_s * (v + 0.5 * a_max * h)) * 0.5 * h
-        return table.d[m, i] - table.L_s * np.abs(s - s_grid[i]) - margin > 0.0
+        return table.d[m, i] - table.L_s * np.abs(s - s_grid[i]) - margin > 0.0, i
 
     if static and obstacles and not keep_table:
         # Time-invariant occupancy: if some s is blocked for ever, no arrival
@@ -273,7 +346,7 @@ def optimal_reference(
         if np.any(d0 <= 0.0):
             return ReferenceResult(
                 T_star=np.nan,
-                unavoidable=bool(not clear(0, np.zeros(1), np.zeros(1))[0]),
+                unavoidable=bool(not clear(0, np.zeros(1), np.zeros(1))[0][0]),
                 arrived=False,
                 t=np.zeros(1),
                 s=np.zeros(1),
@@ -288,44 +361,58 @@ def optimal_reference(
     states = [(S, V)]
     T_star, arrived_at, unavoidable = np.nan, None, False
     max_states = 1
-    if not clear(0, S, V)[0]:
+    if not clear(0, S, V)[0][0]:
         unavoidable = True
     layers = 0
     block = 20 * cfg.substeps  # distance rows per fill: one second of layers
     table.fill(1)
+    n_c = len(controls)
+    # The merge's cells fit in 16 bits (a radix sort) for the usual specs.
+    small = (int(np.floor(L / cfg.ds)) + 1) * (n_v + 2) <= np.iinfo(np.int16).max
+    # Candidates with s below this cannot pass the arrival test (a superset
+    # test, cheap; the exact one runs on the few above it).
+    near_goal = L - 2.0 * arrival_tolerance_s - 1e-9
     while not unavoidable and layers < n_layers:
         if (layers + 1) * cfg.substeps >= table.filled:
             table.fill(table.filled + block)
-        n = len(S)
-        parent = np.repeat(np.arange(n), len(controls))
-        control = np.tile(np.arange(len(controls)), n)
-        s, v, u = S[parent], V[parent], controls[control]
+        # Candidate c is state c // n_c under control c % n_c.
+        s, v = np.repeat(S, n_c), np.repeat(V, n_c)
+        u = np.tile(controls, len(S))
+        i = dyn.index(s)
         alive = np.ones(len(s), dtype=bool)
-        arrival_sub = np.full(len(s), -1)
+        arrival = None
         for q in range(1, cfg.substeps + 1):
-            s, v, ok = dyn.step(s, v, u, h)
+            s, v, ok = dyn.step(s, v, u, h, i)
             m = layers * cfg.substeps + q
-            alive &= ok & clear(m, s, v)
-            at_goal = (
-                alive
-                & (np.abs(s - L) <= arrival_tolerance_s)
-                & (v <= arrival_tolerance_v)
-                & (arrival_sub < 0)
-            )
-            arrival_sub[at_goal] = q
+            free, i = clear(m, s, v)
+            alive &= free if ok is None else ok & free
+            near = np.flatnonzero(s >= near_goal)
+            if len(near):
+                sn, vn = s[near], v[near]
+                at_goal = (
+                    alive[near]
+                    & (np.abs(sn - L) <= arrival_tolerance_s)
+                    & (vn <= arrival_tolerance_v)
+                )
+                if np.any(at_goal):
+                    # The first sub-step with an arrival decides the layer:
+                    # T* is its time, the lowest-numbered arriving candidate
+                    # its profile.
+                    arrival = (int(near[np.flatnonzero(at_goal)[0]]), q)
+                    break
         layers += 1
-        if np.any(arrival_sub > 0):
-            q_best = int(arrival_sub[arrival_sub > 0].min())
-            k = int(np.flatnonzero(arrival_sub == q_best)[0])
+        if arrival is not None:
+            k, q_best = arrival
             T_star = float(t_fine[(layers - 1) * cfg.substeps + q_best])
-            history.append((parent[k : k + 1], control[k : k + 1]))
+            history.append((np.array([k // n_c]), np.array([k % n_c])))
             states.append((s[k : k + 1], v[k : k + 1]))
             arrived_at = (0, q_best)
             break
         if not np.any(alive):
             unavoidable = True
             break
-        s, v, parent, control = s[alive], v[alive], parent[alive], control[alive]
+        cand = np.flatnonzero(alive)
+        s, v = s[cand], v[cand]
         # At most two states per (ds, dv) cell: the furthest along the path
         # (then fastest), and the slowest (then furthest). With only the first,
         # a braking state always loses to its coasting sibling in the same
@@ -335,12 +422,10 @@ def optimal_reference(
             v > V_REST, 1 + np.minimum(np.floor(v / cfg.dv).astype(np.int64), n_v), 0
         )
         cell = (np.floor(s / cfg.ds).astype(np.int64)) * (n_v + 2) + v_cell
-        order = np.lexsort((-v, -s, cell))
-        _, first = np.unique(cell[order], return_index=True)
-        slow = np.lexsort((-s, v, cell))
-        _, first_slow = np.unique(cell[slow], return_index=True)
-        keep = np.union1d(order[first], slow[first_slow])
+        keep = _cell_leaders(cell, s, v, small)
         new_S, new_V = s[keep], v[keep]
+        kept = cand[keep]
+        parents, ctrls = kept // n_c, kept % n_c
         if (
             static
             and len(new_S) == len(S)
@@ -349,11 +434,11 @@ def optimal_reference(
         ):
             # Nothing moves any more and the obstacles are static: the next
             # layers would repeat this one, so no arrival will ever be found.
-            history.append((parent[keep], control[keep]))
+            history.append((parents, ctrls))
             states.append((new_S, new_V))
             break
         S, V = new_S, new_V
-        history.append((parent[keep], control[keep]))
+        history.append((parents, ctrls))
         states.append((S, V))
         max_states = max(max_states, len(S))
 

@@ -33,6 +33,21 @@ def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def error_bar(rate: float, lo: float, hi: float) -> tuple[float, float, float]:
+    """(bar height, extent below, extent above) of a rate with its interval
+    [lo, hi], for matplotlib's `yerr` (which refuses negative extents).
+
+    The Wilson interval holds the rate only up to rounding: at k = n its upper
+    end is 1 - 1 ulp for some n, at k = 0 its lower end may exceed 0 by as
+    much, so the extents are clipped at 0. A group without avoidable
+    scenarios (rate NaN) is a bar of height 0 without extents."""
+    if not np.isfinite(rate):
+        return 0.0, 0.0, 0.0
+    below = rate - lo if np.isfinite(lo) else 0.0
+    above = hi - rate if np.isfinite(hi) else 0.0
+    return float(rate), max(0.0, below), max(0.0, above)
+
+
 def _float(x: str) -> float:
     return float(x) if x not in ("", None) else math.nan
 
@@ -333,12 +348,12 @@ def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
             g = group_stats(
                 [r for r in rows if r["controller"] == c and r["family"] == fam]
             )
-            rate = g["collision_rate"]
-            lo, hi = g["collision_rate_ci95"]
-            rates.append(rate if np.isfinite(rate) else 0.0)
-            # max(0, .): the interval holds the rate up to rounding.
-            los.append(max(0.0, rate - lo) if np.isfinite(rate) else 0.0)
-            his.append(max(0.0, hi - rate) if np.isfinite(rate) else 0.0)
+            rate, below, above = error_bar(
+                g["collision_rate"], *g["collision_rate_ci95"]
+            )
+            rates.append(rate)
+            los.append(below)
+            his.append(above)
         x = np.arange(len(families)) + (i - (len(controllers) - 1) / 2) * width
         ax.bar(x, rates, width, yerr=[los, his], capsize=2, label=c)
     ax.set_xticks(np.arange(len(families)), families)
