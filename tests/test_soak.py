@@ -22,6 +22,10 @@ SHIPPED = "diagrams/campaigns/crossings.yaml"
 def soak_totals():
     spec = copy.deepcopy(load_campaign(SHIPPED))
     spec.seed = 14
+    # The five controllers this soak was sized for (st_planner, also in the
+    # shipped spec, is soaked by analysis/soak.py; its own tests are
+    # tests/test_st_planner.py).
+    spec.controllers = ["nominal", "pfs", "pfs_retime", "stop_and_go", "cbf_filter"]
     spec.path = PathGenConfig(length=[2.5, 4.0], segments=2, max_turn_deg=30.0)
     for f in spec.families:
         f.count = 5
