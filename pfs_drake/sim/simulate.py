@@ -49,7 +49,7 @@ from pfs_drake.sim.diagram import (
     PfsHandles,
 )
 from pfs_drake.sim.logs import align_by_stamp
-from pfs_drake.sim.monitors import ArrivalMonitor
+from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
 
 BASE_COLUMNS = [
     "t",
@@ -97,8 +97,20 @@ PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
 # controller's `tick` output, which is logged (a logger costs a publish event,
 # and for a Python output a call, at every control tick).
 UNLOGGED_OUTPUTS = frozenset(
-    {"u_cmd", "mode", "lyapunov", "sampled_state", "time_shift"}
+    {
+        "u_cmd",
+        "mode",
+        "lyapunov",
+        "sampled_state",
+        "time_shift",
+        "pose",
+        "true_distance",
+    }
 )
+# `pose` and `true_distance` are functions of logged quantities (the path state
+# and the obstacles' true poses): `logged_pose` and `logged_true_distances`
+# compute them for the whole log after the run, with the same values, instead
+# of a Python call per tick (and the collision monitor then never runs).
 
 
 def plan_columns(num_obstacles: int) -> list[str]:
@@ -328,6 +340,31 @@ def simulate(
     )
 
 
+def logged_pose(path, s) -> np.ndarray:
+    """What the path dynamics' `pose` output is at each arc length s[k] [m]:
+    (3, n) rows x, y [m], theta [rad] (the same scalar `Path.point`, so the
+    same floats)."""
+    points = [path.point(x) for x in np.asarray(s, dtype=float).reshape(-1)]
+    return np.array([[q.x, q.y, q.theta] for q in points]).reshape(-1, 3).T
+
+
+def logged_true_distances(run: DiagramRun, rows: np.ndarray) -> np.ndarray:
+    """What `CollisionMonitor`'s `distance` output is at the logged rows
+    `rows` (indices into the loggers' samples): (1 + n_obs, n) signed
+    distances [m], the least first (inf without obstacles), from the logged
+    state and the obstacles' logged true poses (`monitors.signed_distances`,
+    equal to the monitor's to rounding)."""
+    h = run.handles
+    pose = logged_pose(h.offline.path, run.log("state")[1][0, rows]).T
+    robot = h.offline.robot.footprint_polygon
+    d = [
+        signed_distances(robot, polygon, pose, run.log(f"truth_{j}")[1][:3, rows].T)
+        for j, polygon in enumerate(h.obstacle_polygons)
+    ]
+    d_min = np.min(d, axis=0) if d else np.full(len(pose), np.inf)
+    return np.vstack([d_min, *d]) if d else d_min[None, :]
+
+
 def tick_rows(run: DiagramRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, inputs, held): the control ticks whose held outputs were logged.
 
@@ -356,13 +393,14 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
         return run.log(name)[1][:, held_row]
 
     num_obstacles = len(h.obstacle_polygons)
-    state, nominal, pose = data("state"), data("nominal"), data("pose")
+    state, nominal = data("state"), data("nominal")
+    pose = logged_pose(h.offline.path, state[0])
     alarm = (
         data("alarm").reshape(num_obstacles, 6, n)
         if num_obstacles
         else np.zeros((0, 6, n))
     )
-    true_d = data("true_distance")
+    true_d = logged_true_distances(run, keep)
     limits = held("limits")
     if num_obstacles:
         # The classifier's reduction over obstacles (`classifier.summarize`),

@@ -16,7 +16,13 @@ from pfs_drake.scenario import (
     Scenario,
 )
 from pfs_drake.sim.diagram import DiagramOptions
-from pfs_drake.sim.simulate import DiagramRun, run_diagram, simulate, tick_rows
+from pfs_drake.sim.simulate import (
+    DiagramRun,
+    logged_true_distances,
+    run_diagram,
+    simulate,
+    tick_rows,
+)
 
 
 @dataclass
@@ -101,7 +107,7 @@ def trajectory_record(run: DiagramRun, label: str) -> TrajectoryRecord:
     else:
         estimates = [run.log(f"estimate_{j}")[1][:, inputs].T for j in range(n_obs)]
         jump |= _estimate_jumps(estimates, t)
-        true_d = run.log("true_distance")[1][0, inputs]
+        true_d = logged_true_distances(run, inputs)[0]
     return TrajectoryRecord(
         label=label,
         t=t,
