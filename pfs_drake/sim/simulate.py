@@ -348,14 +348,19 @@ def logged_pose(path, s) -> np.ndarray:
     return np.array([[q.x, q.y, q.theta] for q in points]).reshape(-1, 3).T
 
 
-def logged_true_distances(run: DiagramRun, rows: np.ndarray) -> np.ndarray:
+def logged_true_distances(
+    run: DiagramRun, rows: np.ndarray, pose: np.ndarray | None = None
+) -> np.ndarray:
     """What `CollisionMonitor`'s `distance` output is at the logged rows
     `rows` (indices into the loggers' samples): (1 + n_obs, n) signed
     distances [m], the least first (inf without obstacles), from the logged
     state and the obstacles' logged true poses (`monitors.signed_distances`,
-    equal to the monitor's to rounding)."""
+    equal to the monitor's to rounding). `pose`: the rows' `logged_pose`
+    (3, n), if already computed."""
     h = run.handles
-    pose = logged_pose(h.offline.path, run.log("state")[1][0, rows]).T
+    if pose is None:
+        pose = logged_pose(h.offline.path, run.log("state")[1][0, rows])
+    pose = pose.T
     robot = h.offline.robot.footprint_polygon
     d = [
         signed_distances(robot, polygon, pose, run.log(f"truth_{j}")[1][:3, rows].T)
@@ -400,7 +405,7 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
         if num_obstacles
         else np.zeros((0, 6, n))
     )
-    true_d = logged_true_distances(run, keep)
+    true_d = logged_true_distances(run, keep, pose)
     limits = held("limits")
     if num_obstacles:
         # The classifier's reduction over obstacles (`classifier.summarize`),
