@@ -1,15 +1,37 @@
-"""Benchmark: campaign throughput (issue 11, item 5).
+"""Benchmark: campaign throughput and where its time goes (issues 10, 11 item 5).
 
-Runs `pfs-drake campaign` on a copy of diagrams/campaigns/crossings.yaml with
-`allocation_formulation: none` and its family counts scaled down to about
-`--scenarios` scenarios (same families, same seed; every controller of the
-spec), on `--workers` local processes, and reports scenario-controller runs
-per minute of wall time, the whole command included (imports, generation,
-planning, the spec's reference computations, results). No "before": the
-campaign command is new. Target: >= 400 runs per minute on this 2-core
-machine.
+    python analysis/bench_campaign.py [--scenarios 14] [--workers 2] [--rounds 1]
+        [--shipped-per-family 1] [--before REV | --no-before] [--out out/bench]
 
-    python analysis/bench_campaign.py [--scenarios 20] [--workers 2]
+Two measurements, each of this tree ("now") and of commit `--before` ("before",
+by default `BASELINE`, main before the campaign pipeline work of this
+benchmark) in the same run, alternating round by round (`_baseline`):
+
+1. **Throughput** (issue 11, target 5: >= 400 scenario-controller runs per
+   minute on 2 cores with `allocation_formulation: none`):
+   diagrams/campaigns/crossings.yaml with the allocation off and its family
+   counts scaled to about `--scenarios` (same families, same seed, every
+   controller of the spec), run by `runner.run_campaign` on `--workers`
+   local processes, then its summary and figures (`report`), in a fresh
+   interpreter. Runs per minute of the whole (imports, worker start-up,
+   campaign, report), and per controller.
+2. **The shipped campaign's projection** (issue 10: <= 5 min for the 200
+   scenarios with all controllers and the reference): `--shipped-per-family`
+   scenarios of each family with the spec exactly as shipped (the SOCP
+   allocation every 10th tick), timed by part; the projection is the fixed
+   costs (imports, worker start-up, report) plus each family's mean scenario
+   cost x its full count / workers.
+
+The breakdown comes from the tasks' own timers (`run_scenario`'s timing and
+the rows' wall-time columns): off-line plan (generation and `plan_offline`,
+once per scenario), reference search (once per scenario), simulation (the
+Simulator's `AdvanceTo`, `sim_wall_time_s`), per-run overhead (diagram
+build, log collection, row: the run's task time minus its simulation), and
+the campaign's overhead (workers x wall minus the tasks' time: imports and
+start-up of the workers, pickling, results writing, idle workers at the
+tail). Medians per run or per scenario; runs per minute from the means (a
+throughput is a sum). The machine may be shared: the load average is
+printed; compare "now" with "before" of the same run.
 """
 
 from __future__ import annotations
@@ -17,7 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
+import statistics
 import sys
 import tempfile
 import time
@@ -30,88 +52,320 @@ sys.path.insert(0, HERE)
 import _baseline  # noqa: E402
 
 SPEC = os.path.join(_baseline.ROOT, "diagrams", "campaigns", "crossings.yaml")
-LAUNCH = (
-    "import sys; from pfs_drake.app.cli import console_main; "
-    "sys.argv[0] = 'pfs-drake'; console_main()"
-)
+# main before this benchmark's campaign-pipeline work (the reference search's
+# merge, the figures' shared computations): the campaign did not exist at
+# _baseline.BASELINE.
+BASELINE = "bbe8ea1"
+TARGET_RUNS_PER_MINUTE = 400.0
+TARGET_SHIPPED_S = 300.0
 
 
-def scaled_spec(scenarios: int) -> dict:
-    """crossings.yaml with the allocation off and about `scenarios` scenarios."""
+def scaled_spec(scenarios: int | None, per_family: int | None, allocation: bool):
+    """crossings.yaml as a dict: with `allocation` False the allocation off;
+    family counts scaled to about `scenarios` in total, or `per_family` each."""
     with open(SPEC, encoding="utf-8") as f:
         spec = yaml.safe_load(f)
-    spec["base"]["controller"]["allocation_formulation"] = "none"
-    spec["base"]["controller"].pop("allocation_period", None)
+    if not allocation:
+        spec["base"]["controller"]["allocation_formulation"] = "none"
+        spec["base"]["controller"].pop("allocation_period", None)
     total = sum(family["count"] for family in spec["families"])
     for family in spec["families"]:
-        family["count"] = max(1, round(family["count"] * scenarios / total))
+        family["full_count"] = family["count"]
+        if per_family is not None:
+            family["count"] = min(family["count"], per_family)
+        else:
+            family["count"] = max(1, round(family["count"] * scenarios / total))
     spec["name"] = f"{spec['name']}_bench"
     return spec
 
 
+def measure(spec_file: str, workers: int, report: bool) -> dict:
+    """Run the campaign of `spec_file` with this interpreter's pfs_drake (the
+    tree first on sys.path); its timers as JSON-able lists."""
+    start = time.perf_counter()
+    from pfs_drake.campaign import report as campaign_report
+    from pfs_drake.campaign import runner
+    from pfs_drake.campaign.families import scenario_list
+    from pfs_drake.campaign.spec import load_campaign
+
+    spec = load_campaign(spec_file)
+    imports = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        result = runner.run_campaign(spec, out, workers=workers, progress=False)
+        wall = time.perf_counter() - start
+        start = time.perf_counter()
+        if report:
+            campaign_report.write_summary(out, result["rows"], spec)
+            campaign_report.write_figures(out, result["rows"], spec)
+        report_s = time.perf_counter() - start
+    families = {
+        i: spec.families[fi].family for i, (fi, _, _) in enumerate(scenario_list(spec))
+    }
+    sim = {}
+    for r in result["rows"]:
+        if r["sim_wall_time_s"]:
+            sim.setdefault(r["controller"], {})[r["index"]] = float(
+                r["sim_wall_time_s"]
+            )
+    scenarios = []
+    for t, first in zip(result["timings"], _first_rows(result["rows"])):
+        if not t or not all(k in t for k in ("plan", "reference", "sim")):
+            continue  # a crashed worker: no timers
+        index = int(first["index"])
+        scenarios.append(
+            {
+                "family": families[index],
+                "plan": t["plan"],
+                "reference": t["reference"],
+                "task": {c: x for c, x in t["sim"].items()},
+                "sim": {c: sim.get(c, {}).get(first["index"]) for c in t["sim"]},
+            }
+        )
+    errors = [r["error"] for r in result["rows"] if r["error"]]
+    return {
+        "controllers": spec.controllers,
+        "workers": workers,
+        "imports_s": imports,
+        "campaign_s": wall,
+        "report_s": report_s,
+        "scenarios": scenarios,
+        "errors": errors[:5],
+        "error_count": len(errors),
+    }
+
+
+def _first_rows(rows):
+    # run_campaign's timings are in completion order, one per scenario, like
+    # its rows (one block of rows per finished scenario).
+    seen = []
+    for r in rows:
+        if not seen or seen[-1]["index"] != r["index"]:
+            seen.append(r)
+    return seen
+
+
+def breakdown(m: dict) -> dict:
+    """Medians and throughputs of one measurement (see the module docstring)."""
+    controllers, workers = m["controllers"], m["workers"]
+    scen = m["scenarios"]
+    runs = sum(len(s["task"]) for s in scen)
+    task_total = sum(s["plan"] + s["reference"] + sum(s["task"].values()) for s in scen)
+    campaign_overhead = max(0.0, workers * m["campaign_s"] - task_total)
+    per_controller = {}
+    for c in controllers:
+        task = [s["task"][c] for s in scen if c in s["task"]]
+        sim = [s["sim"][c] for s in scen if s["sim"].get(c) is not None]
+        over = [
+            s["task"][c] - s["sim"][c]
+            for s in scen
+            if c in s["task"] and s["sim"].get(c) is not None
+        ]
+        per_controller[c] = {
+            "simulation_median_s": statistics.median(sim) if sim else None,
+            "overhead_median_s": statistics.median(over) if over else None,
+            # This controller's runs alone, its task time only (the plan and
+            # the reference are shared by the controllers of a scenario).
+            "runs_per_minute": 60.0 * workers / statistics.mean(task) if task else None,
+        }
+    whole = m["imports_s"] + m["campaign_s"] + m["report_s"]
+    sims = [x for s in scen for x in s["sim"].values() if x is not None]
+    return {
+        "scenarios": len(scen),
+        "runs": runs,
+        "runs_per_minute": runs / whole * 60.0,
+        "runs_per_minute_campaign_only": runs / m["campaign_s"] * 60.0,
+        "whole_s": whole,
+        "plan_median_s": statistics.median(s["plan"] for s in scen),
+        "reference_median_s": statistics.median(s["reference"] for s in scen),
+        "simulation_median_s": statistics.median(sims) if sims else None,
+        "shares": {
+            "plan": sum(s["plan"] for s in scen) / (workers * m["campaign_s"]),
+            "reference": sum(s["reference"] for s in scen)
+            / (workers * m["campaign_s"]),
+            "simulation": sum(sims) / (workers * m["campaign_s"]),
+            "per_run_overhead": sum(
+                s["task"][c] - s["sim"][c]
+                for s in scen
+                for c in s["task"]
+                if s["sim"].get(c) is not None
+            )
+            / (workers * m["campaign_s"]),
+            "campaign_overhead": campaign_overhead / (workers * m["campaign_s"]),
+        },
+        "imports_s": m["imports_s"],
+        "report_s": m["report_s"],
+        "per_controller": per_controller,
+        "errors": m["error_count"],
+    }
+
+
+def projection(m: dict, spec: dict) -> float:
+    """The shipped campaign's wall time [s] from a sample of its scenarios:
+    fixed costs plus each family's mean scenario cost x its full count over
+    the workers (the campaign's own overhead scaled per scenario)."""
+    workers, scen = m["workers"], m["scenarios"]
+    task_total = sum(s["plan"] + s["reference"] + sum(s["task"].values()) for s in scen)
+    idle = max(0.0, workers * m["campaign_s"] - task_total) / len(scen)
+    work = 0.0
+    for family in spec["families"]:
+        costs = [
+            s["plan"] + s["reference"] + sum(s["task"].values())
+            for s in scen
+            if s["family"] == family["family"]
+        ]
+        if costs:
+            work += family["full_count"] * statistics.mean(costs)
+    n_full = sum(f["full_count"] for f in spec["families"])
+    return m["imports_s"] + m["report_s"] + (work + idle * n_full) / workers
+
+
+def _write_spec(folder: str, name: str, spec: dict) -> str:
+    path = os.path.join(folder, name)
+    clean = {
+        **spec,
+        "families": [
+            {k: v for k, v in f.items() if k != "full_count"} for f in spec["families"]
+        ],
+    }
+    with open(path, "w", encoding="utf-8") as f:
+        yaml.safe_dump(clean, f, sort_keys=False)
+    return path
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenarios", type=int, default=20)
+    parser.add_argument("--scenarios", type=int, default=14)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--shipped-per-family", type=int, default=1)
+    parser.add_argument("--spec-file", help=argparse.SUPPRESS)
+    parser.add_argument("--no-report", action="store_true", help=argparse.SUPPRESS)
+    _baseline.add_arguments(parser)
+    parser.set_defaults(rounds=1, before=BASELINE)
     args = parser.parse_args(argv)
-    spec = scaled_spec(args.scenarios)
-    n_scenarios = sum(family["count"] for family in spec["families"])
-    n_runs = n_scenarios * len(spec["controllers"])
+    if args.measure:
+        print(json.dumps(measure(args.spec_file, args.workers, not args.no_report)))
+        return 0
+    trees = _baseline.trees(args)
     load_start = _baseline.load_average()
+    script = os.path.abspath(__file__)
+    throughput_spec = scaled_spec(args.scenarios, None, allocation=False)
+    shipped_spec = scaled_spec(None, args.shipped_per_family, allocation=True)
+    results = {name: {"throughput": [], "shipped": []} for name in trees}
     with tempfile.TemporaryDirectory() as folder:
-        spec_file = os.path.join(folder, "spec.yaml")
-        with open(spec_file, "w", encoding="utf-8") as f:
-            yaml.safe_dump(spec, f, sort_keys=False)
-        env = dict(os.environ, PYTHONPATH=_baseline.ROOT, MPLBACKEND="Agg")
-        start = time.perf_counter()
-        subprocess.run(
-            [
-                sys.executable,
-                "-c",
-                LAUNCH,
-                "campaign",
-                spec_file,
-                "--out",
-                os.path.join(folder, "out"),
-                "--workers",
-                str(args.workers),
-            ],
-            check=True,
-            capture_output=True,
-            env=env,
-            cwd=_baseline.ROOT,
-        )
-        wall = time.perf_counter() - start
-    per_minute = n_runs / wall * 60.0
-    result = {
-        "scenarios": n_scenarios,
-        "controllers": spec["controllers"],
-        "runs": n_runs,
-        "workers": args.workers,
-        "wall_s": wall,
-        "runs_per_minute": per_minute,
-        "load": f"{load_start} at start, {_baseline.load_average()} at end",
-    }
+        specs = {
+            "throughput": _write_spec(folder, "throughput.yaml", throughput_spec),
+            "shipped": _write_spec(folder, "shipped.yaml", shipped_spec),
+        }
+        for r in range(args.rounds):
+            for kind in ("throughput", "shipped"):
+                if kind == "shipped" and r > 0:
+                    continue  # one sample of the shipped spec per tree
+                for name, tree in trees.items():
+                    extra = ["--workers", str(args.workers), "--spec-file", specs[kind]]
+                    try:
+                        results[name][kind].append(
+                            _baseline.measure(tree, script, extra)
+                        )
+                    except Exception as e:  # e.g. a spec the older tree cannot read
+                        print(f"{name} {kind}: failed ({e})", file=sys.stderr)
+    load = f"{load_start} at start, {_baseline.load_average()} at end"
+    summary = {"load": load, "before_commit": None if args.no_before else args.before}
+    for name in trees:
+        rounds = [breakdown(m) for m in results[name]["throughput"]]
+        shipped = [projection(m, shipped_spec) for m in results[name]["shipped"]]
+        summary[name] = {
+            "throughput_rounds": rounds,
+            "runs_per_minute": statistics.median(x["runs_per_minute"] for x in rounds)
+            if rounds
+            else None,
+            "shipped_projection_s": shipped[0] if shipped else None,
+            "shipped_breakdown": breakdown(results[name]["shipped"][0])
+            if results[name]["shipped"]
+            else None,
+        }
+    now, before = summary["now"], summary.get("before")
+    n_ctrl = len(throughput_spec["controllers"])
+    n_scen = sum(f["count"] for f in throughput_spec["families"])
     print(
-        f"pfs-drake campaign, {n_scenarios} scenarios x {len(spec['controllers'])} "
-        f"controllers, allocation none, {args.workers} workers; {result['load']}"
+        f"campaign benchmark: {n_scen} scenarios x {n_ctrl} controllers "
+        f"(allocation none), {args.workers} workers, {args.rounds} round(s); "
+        f"before = {args.before}; {load}"
     )
-    print(
-        _baseline.table(
-            [
-                (
-                    "campaign throughput (whole command)",
-                    f"{per_minute:.0f} runs/min ({n_runs} runs in {wall:.1f} s)",
-                    "- (new)",
-                    ">= 400 runs/min",
-                )
-            ]
+
+    def fmt(d, key, unit, digits=0, scale=1.0):
+        if not d or d.get(key) is None:
+            return "-"
+        return f"{d[key] * scale:.{digits}f}{unit}"
+
+    def first(d):
+        return d["throughput_rounds"][0] if d and d["throughput_rounds"] else None
+
+    rows = [
+        (
+            "runs/min, allocation none (whole: imports, campaign, report)",
+            fmt(now, "runs_per_minute", ""),
+            fmt(before, "runs_per_minute", ""),
+            f">= {TARGET_RUNS_PER_MINUTE:.0f}",
+        ),
+        (
+            "shipped campaign (200 scenarios, as shipped), projected",
+            fmt(now, "shipped_projection_s", " min", 1, 1 / 60),
+            fmt(before, "shipped_projection_s", " min", 1, 1 / 60),
+            f"<= {TARGET_SHIPPED_S / 60:.0f} min",
+        ),
+    ]
+    bn, bb = first(now), first(before)
+    for key, label in (
+        ("plan_median_s", "off-line plan per scenario (median)"),
+        ("reference_median_s", "reference search per scenario (median)"),
+        ("simulation_median_s", "simulation per run (median)"),
+        ("report_s", "summary + figures"),
+        ("imports_s", "imports (main process)"),
+    ):
+        rows.append((label, fmt(bn, key, " s", 3), fmt(bb, key, " s", 3), "-"))
+    for part in (
+        "plan",
+        "reference",
+        "simulation",
+        "per_run_overhead",
+        "campaign_overhead",
+    ):
+        rows.append(
+            (
+                f"share of worker time: {part.replace('_', ' ')}",
+                fmt(bn and bn["shares"], part, " %", 1, 100),
+                fmt(bb and bb["shares"], part, " %", 1, 100),
+                "-",
+            )
         )
-    )
+    for c in throughput_spec["controllers"]:
+        pn = bn["per_controller"].get(c) if bn else None
+        pb = bb["per_controller"].get(c) if bb else None
+        rows.append(
+            (
+                f"{c}: runs/min (its runs alone) | sim median | overhead median",
+                " | ".join(
+                    (
+                        fmt(pn, "runs_per_minute", ""),
+                        fmt(pn, "simulation_median_s", " s", 3),
+                        fmt(pn, "overhead_median_s", " s", 3),
+                    )
+                ),
+                " | ".join(
+                    (
+                        fmt(pb, "runs_per_minute", ""),
+                        fmt(pb, "simulation_median_s", " s", 3),
+                        fmt(pb, "overhead_median_s", " s", 3),
+                    )
+                ),
+                "-",
+            )
+        )
+    print(_baseline.table(rows))
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_campaign.json"), "w") as f:
-        json.dump(result, f, indent=2)
+        json.dump(summary, f, indent=2)
     return 0
 
 

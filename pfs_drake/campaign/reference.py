@@ -152,7 +152,8 @@ class ReferenceResult:
             band clamp).
         layers: time layers searched; max_states: most states in a layer.
         wall_time_s: search time including the distance table [s].
-        table: the `DistanceTable` (for figures).
+        table: the `DistanceTable` (for figures), with `keep_table`: filled
+            as far as the search needed (`table.fill(n)` computes rows to n).
     """
 
     T_star: float
@@ -310,7 +311,8 @@ def optimal_reference(
         config: a `ReferenceConfig` (layers, sub-steps, cells, inputs).
         arrival_tolerance_s, arrival_tolerance_v: the arrival test [m, m/s].
         v_start: initial speed [m/s].
-        keep_table: return the distance table (for the s-t figure).
+        keep_table: return the distance table (for the s-t figure; not
+            filled beyond the rows the search read).
     """
     cfg = config or ReferenceConfig()
     start = time.perf_counter()
@@ -478,10 +480,5 @@ def optimal_reference(
         layers=layers,
         max_states=max_states,
         wall_time_s=time.perf_counter() - start,
-        table=_filled(table) if keep_table else None,
+        table=table if keep_table else None,
     )
-
-
-def _filled(table: DistanceTable) -> DistanceTable:
-    table.fill(len(table.t))
-    return table

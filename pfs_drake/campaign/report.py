@@ -367,44 +367,63 @@ def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
     save(fig, folder, "collision_rates")
     names.append("collision_rates")
 
+    # One generation, plan and reference per scenario, shared by the
+    # controllers whose worst run it is.
+    prepared = {}
     for c, r in worst_runs(rows, controllers).items():
-        fig = st_figure(spec, r["index"], c)
+        if r["index"] not in prepared:
+            prepared[r["index"]] = st_prepare(spec, r["index"])
+        fig = st_figure(spec, r["index"], c, prepared[r["index"]])
         name = f"st_worst_{c}"
         save(fig, folder, name)
         names.append(name)
     return names
 
 
-def st_figure(spec, index: int, controller: str):
-    """The s-t figure of scenario `index` under `controller`: the obstacles'
-    occupancy (contact, and closer than the safety distance), the nominal
-    plan, the optimal reference and the simulated s(t)."""
-    import matplotlib.pyplot as plt
-
+def st_prepare(spec, index: int) -> dict:
+    """What the s-t figures of scenario `index` share whatever the
+    controller: the generated scenario, its obstacles and its optimal
+    reference with the distance table (filled by the figure as far as it
+    draws)."""
     from pfs_drake.campaign.families import generate, scenario_list
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.scenario import build_obstacles
-    from pfs_drake.sim.simulate import simulate
 
     fi, k, sid = scenario_list(spec)[index]
     g = generate(spec, fi, k, index, sid)
-    scenario, offline = g.scenario, g.offline
-    obstacles = build_obstacles(scenario)
+    obstacles = build_obstacles(g.scenario)
     ref = optimal_reference(
-        offline,
+        g.offline,
         obstacles,
-        scenario.simulator.time_limit,
+        g.scenario.simulator.time_limit,
         spec.reference,
-        arrival_tolerance_s=scenario.simulator.arrival_tolerance_s,
-        arrival_tolerance_v=scenario.simulator.arrival_tolerance_v,
+        arrival_tolerance_s=g.scenario.simulator.arrival_tolerance_s,
+        arrival_tolerance_v=g.scenario.simulator.arrival_tolerance_v,
+        v_start=g.scenario.plan.v_start,
         keep_table=True,
     )
+    return {"sid": sid, "generated": g, "reference": ref}
+
+
+def st_figure(spec, index: int, controller: str, prepared: dict | None = None):
+    """The s-t figure of scenario `index` under `controller`: the obstacles'
+    occupancy (contact, and closer than the safety distance), the nominal
+    plan, the optimal reference and the simulated s(t). `prepared`:
+    `st_prepare(spec, index)` if the caller has it."""
+    import matplotlib.pyplot as plt
+
+    from pfs_drake.sim.simulate import simulate
+
+    prepared = prepared or st_prepare(spec, index)
+    sid, g, ref = prepared["sid"], prepared["generated"], prepared["reference"]
+    scenario, offline = g.scenario, g.offline
     result = simulate(scenario, controller=controller, offline=offline)
     t, s = result.column("t"), result.column("s")
     d = result.column("d")
     table = ref.table
     t_end = max(float(t[-1]), ref.t[-1], offline.nominal.final_time) + 1.0
-    rows = table.t <= t_end
+    rows = slice(0, int(np.searchsorted(table.t, t_end, side="right")))
+    table.fill(rows.stop)  # the rows drawn (the search filled fewer or more)
     fig, ax = plt.subplots(figsize=(8, 5))
     safety = scenario.controller.safety_distance
     ax.contourf(
