@@ -220,6 +220,25 @@ def projection(m: dict, spec: dict) -> float:
     return m["imports_s"] + m["report_s"] + (work + idle * n_full) / workers
 
 
+PER_CONTROLLER_HEADER = (
+    "controller",
+    "runs/min now",
+    "before",
+    "simulation now",
+    "before",
+    "overhead now",
+    "before",
+)
+
+
+def _text_table(header, rows) -> str:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = ["  ".join(str(c).ljust(w) for c, w in zip(header, widths))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines += ["  ".join(str(c).ljust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines)
+
+
 def _write_spec(folder: str, name: str, spec: dict) -> str:
     path = os.path.join(folder, name)
     clean = {
@@ -339,30 +358,28 @@ def main(argv=None) -> int:
                 "-",
             )
         )
+    per_controller = []
     for c in throughput_spec["controllers"]:
         pn = bn["per_controller"].get(c) if bn else None
         pb = bb["per_controller"].get(c) if bb else None
-        rows.append(
+        per_controller.append(
             (
-                f"{c}: runs/min (its runs alone) | sim median | overhead median",
-                " | ".join(
-                    (
-                        fmt(pn, "runs_per_minute", ""),
-                        fmt(pn, "simulation_median_s", " s", 3),
-                        fmt(pn, "overhead_median_s", " s", 3),
-                    )
-                ),
-                " | ".join(
-                    (
-                        fmt(pb, "runs_per_minute", ""),
-                        fmt(pb, "simulation_median_s", " s", 3),
-                        fmt(pb, "overhead_median_s", " s", 3),
-                    )
-                ),
-                "-",
+                c,
+                fmt(pn, "runs_per_minute", ""),
+                fmt(pb, "runs_per_minute", ""),
+                fmt(pn, "simulation_median_s", " s", 3),
+                fmt(pb, "simulation_median_s", " s", 3),
+                fmt(pn, "overhead_median_s", " s", 3),
+                fmt(pb, "overhead_median_s", " s", 3),
             )
         )
     print(_baseline.table(rows))
+    print(
+        "\nper controller: runs/min of its runs alone on the workers (task time: "
+        "build, simulation, log, row; the plan and the reference are shared), "
+        "median simulation (AdvanceTo) and median per-run overhead"
+    )
+    print(_text_table(PER_CONTROLLER_HEADER, per_controller))
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_campaign.json"), "w") as f:
         json.dump(summary, f, indent=2)

@@ -6,9 +6,11 @@ search the optimal reference once, then simulate each controller in the same
 process with the shared off-line plan. Every task is self-contained and
 seeded, so the rows do not depend on the scheduler or the worker count.
 
-`results.csv` is rewritten (to a temporary file, then renamed) after each
-finished scenario, sorted by scenario index and the spec's controller order:
-it is a valid, complete-rows file at any moment (Ctrl-C included), and
+`results.csv` is rewritten (to a temporary file, then renamed) as scenarios
+finish (at most once a second, and at least 20 rewrite durations apart once
+it is large) and at the end, sorted by scenario index and the spec's
+controller order: it is a valid, complete-rows file at any moment, holds
+every finished scenario after Ctrl-C, and
 `--resume` skips the (scenario, controller) rows it already holds. A run
 that raises is a row with its `error`; the campaign goes on.
 
@@ -415,11 +417,20 @@ def run_campaign(
     else:
         source = _local_pool(spec, tasks, workers, runs_dir)
     timings = []
+    # results.csv is rewritten whole (sorted, atomically); with many rows a
+    # rewrite costs tens of ms of a core the workers need, so it waits at
+    # least 20 times its last duration (and 1 s). The `finally` writes the
+    # last rows, Ctrl-C included.
+    last_write, write_cost, written = time.perf_counter(), 0.0, len(rows)
     try:
         for res in source:
             rows.extend(res["rows"])
             timings.append(res["timing"])
-            write_results(results, rows, spec.controllers)
+            now = time.perf_counter()
+            if now - last_write >= max(1.0, 20.0 * write_cost):
+                write_results(results, rows, spec.controllers)
+                last_write = time.perf_counter()
+                write_cost, written = last_write - now, len(rows)
             if bar:
                 errors = sum(1 for r in res["rows"] if r["error"])
                 bar.update(
@@ -429,6 +440,8 @@ def run_campaign(
     finally:
         if hasattr(source, "close"):
             source.close()
+        if len(rows) != written:
+            write_results(results, rows, spec.controllers)
         if bar:
             bar.close()
     return {"rows": rows, "timings": timings}
