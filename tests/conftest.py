@@ -1,5 +1,7 @@
 """Shared fixtures: a seeded RNG, the case study, and the robots and paths the
-tests reuse."""
+tests reuse; and the grouping that lets pytest-xdist run the suite on every
+core without computing a shared fixture twice (`pytest_collection_modifyitems`).
+"""
 
 import contextlib
 import io
@@ -88,6 +90,20 @@ def case_study():
 
 
 @pytest.fixture(scope="session")
+def case_study_runs(case_study):
+    """{controller: SimulationResult} of `simulate` on the case study as
+    shipped, for "nominal" and "pfs", run once per session and shared by the
+    diagram tests, the verification's own-run test and the reference-log test
+    (read only: nothing may mutate a result)."""
+    from pfs_drake.sim.simulate import simulate
+
+    scenario, offline = case_study
+    return {
+        c: simulate(scenario, controller=c, offline=offline) for c in ("nominal", "pfs")
+    }
+
+
+@pytest.fixture(scope="session")
 def case_study_verified(tmp_path_factory):
     """One `pfs-drake verify` run of the case study (the expensive part),
     shared by the verification tests and the reference-output test:
@@ -104,6 +120,98 @@ def case_study_verified(tmp_path_factory):
         json.loads((out / "lyapunov.json").read_text()),
         printed.getvalue(),
     )
+
+
+# -- running on several cores (pytest-xdist, `--dist loadgroup`) -------------------
+
+# Module- and session-scoped fixtures that cost seconds each, heaviest first.
+# xdist runs each worker as its own session, so a fixture used by tests on two
+# workers is computed twice. Every test using one of these (directly or through
+# another fixture) is put in one `xdist_group` with every other test using it
+# (or using a fixture of another test of the group), so the group runs on one
+# worker and the fixture is computed once. Cheap shared fixtures
+# (`case_study`: the off-line plan, ~0.3 s) are left out: they are computed
+# once per worker, and the tests using them spread over the workers.
+SHARED_FIXTURES = (
+    "case_study_verified",
+    "soak_totals",
+    "run_dir",
+    "case_study_runs",
+    "runs",
+    "friction_run",
+    "serial_run",
+    "crossing_case",
+    "diagram",
+    "case_study_out",
+    "case_bands",
+    "plain",
+    "nominal_log",
+    "straight",
+)
+
+
+def _shared_fixtures(item) -> list[str]:
+    """The SHARED_FIXTURES `item` uses, as `module::name` (two modules may
+    each have a module fixture of one name: those are different values)."""
+    defs = getattr(item, "_fixtureinfo", None)
+    if defs is None:
+        return []
+    found = []
+    for name in item.fixturenames:
+        if name in SHARED_FIXTURES and name in defs.name2fixturedefs:
+            fixturedef = defs.name2fixturedefs[name][-1]
+            if fixturedef.scope in ("module", "session", "package"):
+                where = fixturedef.baseid if fixturedef.scope != "session" else ""
+                found.append(f"{where}::{name}")
+    return found
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests sharing an expensive fixture with one `xdist_group`
+    (connected components: tests sharing any such fixture, transitively) and
+    move those groups to the front, heaviest first.
+
+    xdist hands work units (a group, or one ungrouped test) to the workers in
+    collection order as they free up: the long groups started first leave
+    the many short tests to fill the gaps at the end, instead of one worker
+    finishing a long group while the other is idle. Without xdist (`-p
+    no:xdist`, `-n 0`) the markers are inert and only the order changes.
+    """
+    parent: dict[str, str] = {}
+
+    def find(x: str) -> str:
+        while parent.setdefault(x, x) != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    uses = {id(item): _shared_fixtures(item) for item in items}
+    for keys in uses.values():
+        for other in keys[1:]:
+            parent[find(other)] = find(keys[0])
+
+    def rank(key: str) -> int:
+        return SHARED_FIXTURES.index(key.rsplit("::", 1)[1])
+
+    # A group's rank is that of its heaviest fixture.
+    group_rank: dict[str, int] = {}
+    for keys in uses.values():
+        for key in keys:
+            root = find(key)
+            group_rank[root] = min(
+                group_rank.get(root, len(SHARED_FIXTURES)), rank(key)
+            )
+    order = {}
+    for position, item in enumerate(items):
+        keys = uses[id(item)]
+        if keys:
+            root = find(keys[0])
+            item.add_marker(pytest.mark.xdist_group(root))
+            order[id(item)] = (0, group_rank[root], position)
+        else:
+            order[id(item)] = (1, 0, position)
+    items.sort(key=lambda item: order[id(item)])
 
 
 @pytest.fixture

@@ -85,11 +85,8 @@ def test_verification_variant_of_the_diagram(case):
 
 
 @pytest.fixture(scope="module")
-def runs(case):
-    scenario, offline = case
-    return {
-        c: simulate(scenario, controller=c, offline=offline) for c in ("nominal", "pfs")
-    }
+def runs(case_study_runs):
+    return case_study_runs
 
 
 def test_nominal_collides(runs):

@@ -29,15 +29,23 @@ def base(case_study):
     return case_study[0]
 
 
-def test_case_study_example_matches_simulate(base, tmp_path):
-    dut = case_study_example.run(scenario=base, out_dir=str(tmp_path))
+@pytest.fixture(scope="module")
+def plain(base, tmp_path_factory):
+    """The case-study example's run and its output folder (computed once: the
+    dropout test compares against the same run)."""
+    out = tmp_path_factory.mktemp("case_study_example")
+    return case_study_example.run(scenario=base, out_dir=str(out)), out
+
+
+def test_case_study_example_matches_simulate(plain):
+    dut, out = plain
     ref = json.loads(
         (ROOT / "tests" / "reference" / "k93_pfs_summary.json").read_text()
     )
     assert dut["arrived"] == ref["arrived"]
     assert dut["min_distance"] == pytest.approx(ref["min_distance"], abs=1e-9)
     assert dut["final_time"] == pytest.approx(ref["final_time"], abs=1e-9)
-    assert (tmp_path / "run.png").stat().st_size > 10_000
+    assert (out / "run.png").stat().st_size > 10_000
 
 
 def test_two_obstacles_example(base, tmp_path):
@@ -53,11 +61,11 @@ def test_two_obstacles_example(base, tmp_path):
     assert (tmp_path / "run.png").exists()
 
 
-def test_sensor_dropout_example_changes_the_run(base, tmp_path):
+def test_sensor_dropout_example_changes_the_run(base, plain, tmp_path):
     scenario = sensor_dropout.with_dropout(base, 2.5, 4.0)
     assert scenario.sensor.dropouts[-1] == [2.5, 4.0]
     dut = sensor_dropout.run(scenario=scenario, out_dir=str(tmp_path))
-    plain = case_study_example.run(scenario=base, out_dir=str(tmp_path / "plain"))
+    plain, _ = plain
     # Before the dropout the runs coincide; the dropout covers the alarm
     # onset, so afterwards the estimates and hence the trajectory differ.
     before = dut["t"] < 2.5

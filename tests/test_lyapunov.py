@@ -17,7 +17,7 @@ import os
 
 import numpy as np
 import pytest
-from conftest import make_robot
+from conftest import make_robot, short_case_text
 from test_scenario import CASE_STUDY, _case_study_with
 
 from pfs_drake.app.cli import main
@@ -150,12 +150,11 @@ def test_analytic_rate_and_applied_input_correction(case_study, rng, mode):
         assert abs(rate - (analytic + slope * (u - u_law))) <= 1e-12 * scale
 
 
-def test_verification_run_matches_simulate(case_study):
-    from pfs_drake.sim.simulate import simulate
-
+def test_verification_run_matches_simulate(case_study, case_study_runs):
     scenario, offline = case_study
     record, _ = L.simulate_pfs(scenario, offline)
-    result = simulate(scenario, controller="pfs", offline=offline)
+    # `simulate(scenario, controller="pfs", offline=offline)`, run once.
+    result = case_study_runs["pfs"]
     for mine, theirs in (
         ("t", "t"),
         ("s", "s"),
@@ -417,9 +416,14 @@ def test_gains_violating_61_are_bad_input_on_the_command_line(tmp_path, capsys):
 
 
 def test_gains_violating_67_exit_1_naming_the_check(tmp_path, capsys):
-    # c = 2 1/s: (61) holds (c_max = 3.04), (67) fails (4 K_v / M_bar = 1.31).
+    # c = 2 1/s: (61) holds (c_max ~ 3), (67) fails (4 K_v / M_bar = 1.29).
+    # On the small case-study variant (conftest.SHORT_CASE_EDITS: the same
+    # robot and gains on a 2.3 m path, 5 s): (61) and (67) depend on the
+    # gains and the robot's M_bar only (61.06 kg on the case study, 62.0 kg
+    # here), so the verdict is the case study's, and the whole command (runs,
+    # maps, report, exit code) is exercised at a quarter of the cost.
     scenario = tmp_path / "c2.yaml"
-    scenario.write_text(_case_study_with("  c: 0.5", "  c: 2.0"))
+    scenario.write_text(short_case_text().replace("  c: 0.5", "  c: 2.0", 1))
     out = tmp_path / "out"
     assert (
         main(["verify", str(scenario), "--out", str(out), "--stationary-duration", "5"])

@@ -150,7 +150,7 @@ def test_log_matches_reference(scenario, offline, controller):
             assert_json_close(doc[key], ref[key], key)
 
 
-def test_log_with_default_simulator_settings(default_scenario, offline):
+def test_log_with_default_simulator_settings(case_study_runs):
     """The scenario's own settings (max_step 0.1 s) against the reference log.
 
     With the wheel allocation on (the scenario's default) the integrator's
@@ -164,7 +164,9 @@ def test_log_with_default_simulator_settings(default_scenario, offline):
     limit (>= 1e-3 here). That the new settings are as accurate as the old is
     tests/test_integrator.py's job (against accuracy 1e-10).
     """
-    dut = simulate(default_scenario, controller="pfs", offline=offline)
+    # `simulate(default_scenario, controller="pfs", offline=offline)`, run
+    # once per session (conftest.case_study_runs).
+    dut = case_study_runs["pfs"]
     ref_columns, ref_rows = read_log("pfs")
     assert list(dut.columns) == ref_columns
     assert dut.log.shape == ref_rows.shape
