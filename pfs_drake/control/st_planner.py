@@ -63,7 +63,7 @@ from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
 from pfs_drake.prediction.occupancy import (
-    occupancy_from_posed,
+    occupancy_levels_from_posed,
     pose_footprints,
     predict_poses,
 )
@@ -81,8 +81,13 @@ PASS, YIELD, NONE = 1, -1, 0
 # real cost (horizon 8 s, deviations of metres), so any profile that avoids
 # every occupied cell beats any that does not.
 _BLOCKED = 1.0e6
-# Relative tolerance on v <= v_max(s) for a DP successor [m/s].
-_BAND_TOL = 1e-9
+# A transition touching a cell occupied only through the inflation (closer
+# than clearance + k_sigma sigma(t), not closer than the clearance to the
+# predicted footprint) costs this much: above any real cost, far below
+# _BLOCKED, so the DP leaves the inflation ring only when no profile avoids
+# it, and then for as few transitions as it can, instead of braking where
+# the obstacle will be (measured on head-on crossings).
+_SOFT = 1.0e3
 # The QP's solution may leave its bounds by the solver's tolerance (OSQP
 # eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
 _QP_CHECK_TOL = 1e-3
@@ -345,6 +350,15 @@ def evaluate_profile(tau_knots, s, v, a, jerk_form: bool, tau: float):
     return float(s[k] + vk * h + ak * h * h / 2), vk + ak * h, ak
 
 
+def _cell_cost(occupied) -> np.ndarray:
+    """Cost [s-equivalent] of a transition touching each cell: a bool
+    occupancy costs _BLOCKED where occupied; a float array is taken as is."""
+    occupied = np.asarray(occupied)
+    if occupied.dtype == bool:
+        return _BLOCKED * occupied
+    return occupied.astype(float, copy=False)
+
+
 def _step(s, v, a, dt, s_f):
     """Constant-acceleration step from (s, v), stopping at v = 0 (arrays or floats)."""
     v1 = v + a * dt
@@ -582,6 +596,26 @@ class StPlanner:
         acc = np.where(f < 0, -f * a_lo, f * a_hi)
         return np.clip(acc, a_lo, np.maximum(a_lo, a_hi))
 
+    def _band_step(self, s, v, acc, dt):
+        """A constant-acceleration step (`_step`) whose end speed is capped
+        at v_max(s1): an action that would leave the band is the one that
+        rides its edge instead (what the controller's saturation does, and
+        the band is controllable: its edge can be followed from below).
+        Returns (s1, v1, effective acceleration).
+
+        Why not block such actions: a state one grid cell below the edge
+        would then interpolate the blocked value of its neighbour above the
+        edge, so the DP kept a cell (dv) away from v_max(s) and crept to the
+        goal, where v_max falls to 0 (measured: ~4 s lost on a 7 s
+        time-optimal nominal)."""
+        s1, v1 = _step(s, v, acc, dt, self.s_f)
+        cap = np.interp(s1, self.s_grid, self.v_max_grid)
+        over = v1 > cap
+        v1c = np.where(over, cap, v1)
+        s1c = np.where(over, np.minimum(s + 0.5 * (v + v1c) * dt, self.s_f), s1)
+        a_eff = np.where(over, (v1c - v) / dt, acc)
+        return s1c, v1c, a_eff
+
     def _build_dp(self):
         p = self.params
         ns, nv = len(self.s_grid), len(self.v_grid)
@@ -598,10 +632,8 @@ class StPlanner:
         a_lo, a_hi = np.where(finite, a_lo, 0.0), np.where(finite, a_hi, 0.0)
         acc = self._actions(a_lo, a_hi)  # (n_states, n_a)
         n_a = acc.shape[1]
-        s1, v1 = _step(S[:, None], V[:, None], acc, dt, self.s_f)
-        ok = finite[:, None] & (
-            v1 <= np.interp(s1, self.s_grid, self.v_max_grid) + _BAND_TOL
-        )
+        s1, v1, acc = self._band_step(S[:, None], V[:, None], acc, dt)
+        ok = np.broadcast_to(finite[:, None], acc.shape)
         self._C = dt * p.w_acc * acc**2 + _BLOCKED * ~ok
         self._C_T = np.ascontiguousarray(self._C.T)
         fi = s1 / self._ds
@@ -641,30 +673,31 @@ class StPlanner:
         """The backward recursion; returns W_k (cost-to-go at layer k+1 with
         the transition k -> k+1's blocked cells added) for k = 0..K-1.
 
-        occupied: (N+1, n_s) union occupancy; s_ref_layers: (K+1,) the
-        reference progress at the DP layers [m]; penalty: optional (N+1,
-        n_s) extra cost rate [1/s] per knot and cell (`_keep_penalty`).
+        occupied: (N+1, n_s) union occupancy (bool: occupied cells cost
+        _BLOCKED) or the cost of touching each cell [s-equivalent]
+        (`_cell_cost`); s_ref_layers: (K+1,) the reference progress at the
+        DP layers [m]; penalty: optional (N+1, n_s) extra cost rate [1/s]
+        per knot and cell (`_keep_penalty`).
         """
         p = self.params
         sub, K = p.dp_substeps, self.N // p.dp_substeps
         i_of = self._i_of
-        n_s = occupied.shape[1]
+        cost = _cell_cost(occupied)
         # Blocked cells of every transition at once: (K, sub + 1, n_s) windows
         # of the knots k*sub .. (k+1)*sub.
         windows = np.lib.stride_tricks.sliding_window_view(
-            occupied[: K * sub + 1], sub + 1, axis=0
+            cost[: K * sub + 1], sub + 1, axis=0
         )[::sub]  # (K, n_s, sub + 1)
-        block_end = windows.any(axis=2)  # end cell at any knot of the step
-        block_stay = windows[:, :, 1:].any(axis=2)  # start cell at later knots
-        end_cost = (_BLOCKED * block_end)[:, i_of]  # (K, n_states)
+        block_end = windows.max(axis=2)  # end cell at any knot of the step
+        block_stay = windows[:, :, 1:].max(axis=2)  # start cell at later knots
+        end_cost = block_end[:, i_of]  # (K, n_states)
         stage = (
             self._stage_time
             + self.dp_dt * p.w_nominal * np.abs(self._S - s_ref_layers[:K, None])
-            + (_BLOCKED * block_stay)[:, i_of]
+            + block_stay[:, i_of]
         )
         if penalty is not None:
             stage += self.dp_dt * penalty[: K * sub : sub][:, i_of]
-        del n_s
         V = self._terminal.copy()
         W_layers = [None] * K
         P, C_T, n_a = self._P, self._C_T, self._n_a
@@ -691,13 +724,12 @@ class StPlanner:
         n_a = self._n_a
         V = self._terminal.tolist()
         W_layers = [None] * K
+        cost = _cell_cost(occupied)
         for k in range(K - 1, -1, -1):
             f = k * sub
-            block_end = occupied[f : f + sub + 1].any(axis=0).tolist()
-            block_stay = occupied[f + 1 : f + sub + 1].any(axis=0).tolist()
-            W = [
-                V[q] + (_BLOCKED if block_end[i_of[q]] else 0.0) for q in range(len(V))
-            ]
+            block_end = cost[f : f + sub + 1].max(axis=0).tolist()
+            block_stay = cost[f + 1 : f + sub + 1].max(axis=0).tolist()
+            W = [V[q] + block_end[i_of[q]] for q in range(len(V))]
             W_layers[k] = np.array(W)
             V_new = [0.0] * len(V)
             for q in range(len(V)):
@@ -713,7 +745,7 @@ class StPlanner:
                     best
                     + stage[q]
                     + dev * abs(S[q] - s_ref_layers[k])
-                    + (_BLOCKED if block_stay[i_of[q]] else 0.0)
+                    + block_stay[i_of[q]]
                 )
             V = V_new
         return W_layers
@@ -788,8 +820,12 @@ class StPlanner:
                 else:
                     s1 = s + 0.5 * (v + v1) * dt
                 s1 = min(s1, s_f)
-                if v1 > self._uniform(vmax_l, s1) + 1e-6:
-                    continue
+                cap = self._uniform(vmax_l, s1)
+                if v1 > cap:
+                    # Ride the band's edge (`_band_step`).
+                    v1 = cap
+                    s1 = min(s + 0.5 * (v + v1) * dt, s_f)
+                    acc = (v1 - v) / dt
                 jerk = (acc - a_prev) / dt
                 val = (
                     w_acc * acc * acc
@@ -844,20 +880,29 @@ class StPlanner:
     # ------------------------------------------------------------ occupancy
     def occupancy(self, estimates, covariances) -> list:
         """Per obstacle (N+1, n_s) occupancy from the estimates (None for an
-        unknown obstacle: no cells)."""
+        unknown obstacle: no cells), inflation included."""
+        return self.occupancy_levels(estimates, covariances)[0]
+
+    def occupancy_levels(self, estimates, covariances) -> tuple[list, list]:
+        """Per obstacle the (N+1, n_s) occupancies (inflated, hard): closer
+        than `clearance + min(k_sigma sigma(t), inflation_max)`, and closer
+        than `clearance`, to the predicted footprint."""
         p = self.params
-        out = []
+        soft, hard = [], []
         for polygon, est, cov in zip(self.obstacles, estimates, covariances):
             if est is None:
-                out.append(np.zeros((self.N + 1, len(self.s_grid)), dtype=bool))
+                soft.append(np.zeros((self.N + 1, len(self.s_grid)), dtype=bool))
+                hard.append(soft[-1])
                 continue
             poses, sigma = predict_poses(est, cov, self.tau)
             inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
             posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
-            out.append(
-                occupancy_from_posed(self.robot_grid, posed, self.clearance + inflation)
+            h, s = occupancy_levels_from_posed(
+                self.robot_grid, posed, self.clearance, self.clearance + inflation
             )
-        return out
+            hard.append(h)
+            soft.append(s)
+        return soft, hard
 
     def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:
         """Whether a profile at the knots touches an occupied cell (the
@@ -1040,12 +1085,14 @@ class StPlanner:
         v0 = max(float(v0), 0.0)
         start = time.perf_counter()
         timings = {}
-        occs = self.occupancy(estimates, covariances)
+        occs, hards = self.occupancy_levels(estimates, covariances)
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
         n_s = len(self.s_grid)
         union = np.zeros((self.N + 1, n_s), dtype=bool)
-        for occ in occs:
+        hard = np.zeros((self.N + 1, n_s), dtype=bool)
+        for occ, h in zip(occs, hards):
             union |= occ
+            hard |= h
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
 
@@ -1073,8 +1120,10 @@ class StPlanner:
             return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, np.nan, nan, nan)
         sub = self.params.dp_substeps
         t1 = time.perf_counter()
+        cell_cost = _SOFT * union
+        cell_cost[hard] = _BLOCKED
         W = self.dp_backward(
-            union, s_ref[::sub], self._keep_penalty(occs, previous_decisions)
+            cell_cost, s_ref[::sub], self._keep_penalty(occs, previous_decisions)
         )
         t2 = time.perf_counter()
         s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
@@ -1082,10 +1131,13 @@ class StPlanner:
         timings["dp_backward"] = (t2 - t1) * 1e3
         timings["dp_forward"] = (t3 - t2) * 1e3
         s_dp, v_dp, a_dp = self._fine_profile(s_l, v_l, a_l)
-        if cost >= 0.5 * _BLOCKED or self.profile_blocked(union, s_dp):
+        if cost >= 0.5 * _BLOCKED or self.profile_blocked(hard, s_dp):
             s_b, v_b, a_b = self.brake_profile(s0, v0)
             return finish(PLAN_BRAKE, s_b, v_b, a_b, False, cost, nan, nan)
-        lo, hi = self.corridor(union, s_dp)
+        # No profile clears the inflation: keep the corridor out of the hard
+        # occupancy only (the DP crossed as few inflated cells as it could).
+        avoid = union if not self.profile_blocked(union, s_dp) else hard
+        lo, hi = self.corridor(avoid, s_dp)
         t4 = time.perf_counter()
         ok, s_q, v_q, a_q, name = self.smooth(s_dp, v_dp, lo, hi, s0, v0, a0)
         timings["qp"] = (time.perf_counter() - t4) * 1e3

@@ -41,6 +41,7 @@ __all__ = [
     "PosedFootprints",
     "predict_poses",
     "occupancy_from_posed",
+    "occupancy_levels_from_posed",
     "path_distance_grid",
     "occupancy",
     "pose_footprints",
@@ -236,6 +237,30 @@ def occupancy_from_posed(
         d = signed_distance_pairs(robot, obstacle, s_idx, t_idx)
         result[t_idx, s_idx] = d < threshold[t_idx]
     return result
+
+
+def occupancy_levels_from_posed(
+    robot: PosedFootprints, obstacle: PosedFootprints, inner, outer
+) -> tuple[np.ndarray, np.ndarray]:
+    """Two nested occupancies at once, bool (n_t, n_s) each: `distance <
+    inner[t]` and `distance < outer[t]` (scalars or (n_t,) arrays [m],
+    0 <= inner <= outer), with one disc culling and one closed-form
+    evaluation (`occupancy_from_posed` for each threshold, at the cost of one)."""
+    n_t, n_s = len(obstacle), len(robot)
+    inner = np.broadcast_to(np.asarray(inner, dtype=float), (n_t,))
+    outer = np.broadcast_to(np.asarray(outer, dtype=float), (n_t,))
+    if np.any(inner > outer):
+        raise ValueError("inner thresholds must not exceed the outer ones")
+    diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
+    centre_gap = np.sqrt((diff**2).sum(axis=-1)) - (robot.radius + obstacle.radius)
+    t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
+    hard = np.zeros((n_t, n_s), dtype=bool)
+    soft = np.zeros((n_t, n_s), dtype=bool)
+    if len(t_idx):
+        d = signed_distance_pairs(robot, obstacle, s_idx, t_idx)
+        hard[t_idx, s_idx] = d < inner[t_idx]
+        soft[t_idx, s_idx] = d < outer[t_idx]
+    return hard, soft
 
 
 def occupancy(
