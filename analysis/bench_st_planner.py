@@ -108,7 +108,7 @@ def run(replans: int, baseline_replans: int, repeats: int) -> dict:
                 phases.setdefault(k, []).append(v)
             start = time.perf_counter()
             planner.qp = PiecewiseJerkQp(
-                planner.N, planner.params.dt_plan, planner.params
+                original_qp.N, original_qp.dt, planner.params, original_qp.sub
             )
             planner.plan(*args)
             rebuilt_ms.append((time.perf_counter() - start) * 1e3)
@@ -119,8 +119,8 @@ def run(replans: int, baseline_replans: int, repeats: int) -> dict:
     for args in inputs[:: max(1, len(inputs) // baseline_replans)][:baseline_replans]:
         ms, _ = timed_plan(planner, args)
         vector_ms.append(ms)
-        planner.dp_backward = lambda occ, ref, pen=None: planner.dp_backward_loops(
-            occ, ref
+        planner.dp_backward = lambda occ, ref, pen=None, s_min=0.0: (
+            planner.dp_backward_loops(occ, ref, s_min)
         )
         ms, _ = timed_plan(planner, args)
         loops_ms.append(ms)

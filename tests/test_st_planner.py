@@ -264,6 +264,27 @@ def test_vectorised_dp_equals_loops(straight):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
 
 
+def test_dp_from_s_min_equals_full_dp(straight):
+    # The backward recursion restricted to the states from s_min on gives the
+    # full recursion's values there (nothing below is ever read).
+    _, offline = straight
+    planner = make_planner(offline, dataclasses.replace(PARAMS, horizon=2.0))
+    occ = planner.occupancy([crossing(5.2, 1.0).state_at(0.0)], [EXACT])[0]
+    s_ref = planner.reference(0.0, planner.initial_retiming())[0][:: PARAMS.dp_substeps]
+    s_min = 3.37
+    q_lo = int(s_min / planner.s_grid[1]) * len(planner.v_grid)
+    full = planner.dp_backward(occ, s_ref)
+    part = planner.dp_backward(occ, s_ref, s_min=s_min)
+    for a, b in zip(full, part):
+        np.testing.assert_allclose(b[q_lo:], a[q_lo:], rtol=1e-12, atol=1e-9)
+        assert np.all(np.isinf(b[:q_lo]))
+    # And the forward pass from s_min reads the same values.
+    f_full = planner.dp_forward(full, s_min, 1.0, 0.0)
+    f_part = planner.dp_forward(part, s_min, 1.0, 0.0)
+    for a, b in zip(f_full, f_part):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+
+
 def test_bad_st_planner_options_name_the_field(tmp_path):
     text = open(CASE).read()
     for extra, field in (

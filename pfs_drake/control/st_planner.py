@@ -372,22 +372,28 @@ def _step(s, v, a, dt, s_f):
 class PiecewiseJerkQp:
     """The smoothing QP over N intervals of length dt, built once.
 
-    Variables x = [s_0..s_N, v_0..v_N, a_0..a_N]; the jerk is constant on
-    each interval, so (exactly)
+    Variables x = [s_0..s_N, v_0..v_N, a_0..a_N] at the knots; the jerk is
+    constant on each interval, so (exactly)
 
         s_{k+1} = s_k + v_k dt + a_k dt^2 / 3 + a_{k+1} dt^2 / 6
         v_{k+1} = v_k + (a_k + a_{k+1}) dt / 2.
 
-    Cost: sum w_s (s_k - s_ref_k)^2 + w_v (v_k - v_ref_k)^2 + w_a a_k^2 +
-    w_j ((a_{k+1} - a_k) / dt)^2. Per solve only the bounds (corridor,
-    initial state, speed and acceleration boxes), the linearised band and
-    force rows and the cost's linear term change (UpdateCoefficients).
+    The constraints are imposed at `sub` evaluation points per interval
+    (the knots and, for sub > 1, the points h = i dt / sub in between, where
+    s, v and a are linear in x): the corridor lo <= s <= hi, 0 <= v <= v_top,
+    the linearised band v - slope s <= c and force rows lo <= cv v + ca a <=
+    hi; plus |jerk| <= qp_jerk_max and a box on a. Cost: sum over the knots
+    w_s (s_k - s_ref_k)^2 + w_v (v_k - v_ref_k)^2 + w_a a_k^2 + w_j ((a_{k+1}
+    - a_k) / dt)^2. Per solve only the bounds, the rows' coefficients and the
+    cost's linear term change (UpdateCoefficients).
     """
 
-    def __init__(self, N: int, dt: float, params: StPlannerParams):
-        self.N, self.dt = N, dt
+    def __init__(self, N: int, dt: float, params: StPlannerParams, sub: int = 1):
+        self.N, self.dt, self.sub = N, dt, int(sub)
         n = N + 1
         self.n = n
+        m = N * self.sub + 1  # evaluation points
+        self.m = m
         prog = MathematicalProgram()
         x = prog.NewContinuousVariables(3 * n, "x")
         self._x = x
@@ -405,12 +411,29 @@ class PiecewiseJerkQp:
             Aeq[2 * k + 1, 2 * n + k] = -dt / 2.0
             Aeq[2 * k + 1, 2 * n + k + 1] = -dt / 2.0
         prog.AddLinearEqualityConstraint(Aeq, np.zeros(2 * N), x)
+        # (s, v, a) at the evaluation points as linear maps of x.
+        E = np.zeros((3, m, 3 * n))
+        for p in range(m):
+            k = min(p // self.sub, N - 1)
+            h = (p - k * self.sub) * dt / self.sub
+            w1 = h * h / (2 * dt)  # weight of a_{k+1} - a_k in v
+            w2 = h**3 / (6 * dt)  # in s
+            E[0, p, k] = 1.0
+            E[0, p, n + k] = h
+            E[0, p, 2 * n + k] = h * h / 2 - w2
+            E[0, p, 2 * n + k + 1] = w2
+            E[1, p, n + k] = 1.0
+            E[1, p, 2 * n + k] = h - w1
+            E[1, p, 2 * n + k + 1] = w1
+            E[2, p, 2 * n + k] = 1.0 - h / dt
+            E[2, p, 2 * n + k + 1] = h / dt
+        self.E = E
         self._bounds = prog.AddBoundingBoxConstraint(
             np.full(3 * n, -np.inf), np.full(3 * n, np.inf), x
         )
-        # Rows 0..n-1: v_k - slope_k s_k <= c_k (band); rows n..2n-1: force.
+        # Rows at the evaluation points: corridor, speed, band, force.
         self._rows = prog.AddLinearConstraint(
-            np.zeros((2 * n, 3 * n)), np.full(2 * n, -np.inf), np.full(2 * n, np.inf), x
+            np.zeros((4 * m, 3 * n)), np.full(4 * m, -np.inf), np.full(4 * m, np.inf), x
         )
         D = (np.eye(n, k=1)[:N] - np.eye(n)[:N]) / dt  # jerk of each interval
         # |jerk| <= qp_jerk_max on every interval.
@@ -429,7 +452,6 @@ class PiecewiseJerkQp:
         self._w = (params.qp_w_s, params.qp_w_v)
         self._cost = prog.AddQuadraticCost(H, np.zeros(3 * n), x, is_convex=True)
         self.prog = prog
-        self._idx = np.arange(n)
         if params.qp_solver == "osqp":
             self._solver = OsqpSolver()
             self._options = SolverOptions()
@@ -456,15 +478,17 @@ class PiecewiseJerkQp:
         band_rows: tuple[np.ndarray, np.ndarray],
         force_rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     ):
-        """Solve with the given data; returns (ok, s, v, a, result name).
+        """Solve with the given data; returns (ok, s, v, a, result name) with
+        (s, v, a) at the evaluation points.
 
-        band_rows = (slope, c): v_k - slope_k s_k <= c_k.
-        force_rows = (cv, ca, lo, hi): lo_k <= cv_k v_k + ca_k a_k <= hi_k.
-        Row 0 of both is relaxed (the initial state is given).
+        s_ref, v_ref: (n,) at the knots; lo, hi and the rows: (m,) at the
+        evaluation points. band_rows = (slope, c): v - slope s <= c.
+        force_rows = (cv, ca, lo, hi): lo <= cv v + ca a <= hi. Point 0 of
+        the rows is relaxed (the initial state is given).
         """
-        n = self.n
-        lb = np.concatenate([lo, np.zeros(n), np.full(n, a_box[0])])
-        ub = np.concatenate([hi, np.full(n, v_top), np.full(n, a_box[1])])
+        n, m = self.n, self.m
+        lb = np.concatenate([np.full(2 * n, -np.inf), np.full(n, a_box[0])])
+        ub = np.concatenate([np.full(2 * n, np.inf), np.full(n, a_box[1])])
         s0, v0, a0 = initial
         lb[0] = ub[0] = s0
         lb[n] = ub[n] = v0
@@ -473,16 +497,14 @@ class PiecewiseJerkQp:
         self._bounds.evaluator().UpdateUpperBound(ub)
         slope, c = band_rows
         cv, ca, f_lo, f_hi = force_rows
-        i = self._idx
-        A = np.zeros((2 * n, 3 * n))
-        A[i, n + i] = 1.0
-        A[i, i] = -slope
-        A[n + i, n + i] = cv
-        A[n + i, 2 * n + i] = ca
-        rlo = np.concatenate([np.full(n, -np.inf), f_lo])
-        rhi = np.concatenate([c, f_hi])
-        rlo[0] = rlo[n] = -np.inf
-        rhi[0] = rhi[n] = np.inf
+        Es, Ev, Ea = self.E
+        A = np.concatenate(
+            [Es, Ev, Ev - slope[:, None] * Es, cv[:, None] * Ev + ca[:, None] * Ea]
+        )
+        rlo = np.concatenate([lo, np.zeros(m), np.full(m, -np.inf), f_lo])
+        rhi = np.concatenate([hi, np.full(m, v_top), c, f_hi])
+        for r in (0, m, 2 * m, 3 * m):
+            rlo[r], rhi[r] = -np.inf, np.inf
         self._rows.evaluator().UpdateCoefficients(A, rlo, rhi)
         w_s, w_v = self._w
         b = np.concatenate(
@@ -494,15 +516,13 @@ class PiecewiseJerkQp:
         )
         self._cost.evaluator().UpdateCoefficients(self._H, b)
         # The DP profile as the initial guess (OSQP warm-starts from it).
-        guess = np.concatenate(
-            [np.clip(s_ref, lo, hi), np.maximum(v_ref, 0.0), np.zeros(n)]
-        )
+        guess = np.concatenate([s_ref, np.maximum(v_ref, 0.0), np.zeros(n)])
         result = self._solver.Solve(self.prog, guess, self._options)
         name = result.get_solution_result().name
         if not result.is_success():
             return False, None, None, None, name
         x = result.GetSolution(self._x)
-        s, v, a = x[:n], x[n : 2 * n], x[2 * n :]
+        s, v, a = Es @ x, Ev @ x, Ea @ x
         tol = _QP_CHECK_TOL
         inside = (
             np.all(s >= lo - tol)
@@ -574,7 +594,13 @@ class StPlanner:
         self.N = params.num_intervals
         self.tau = np.arange(self.N + 1) * params.dt_plan
         self._build_dp()
-        self.qp = PiecewiseJerkQp(self.N, params.dt_plan, params)
+        # The QP's knots are the DP's layers (every dp_substeps * dt_plan),
+        # its constraints hold at every dt_plan knot (where s, v, a are
+        # linear in the knot values): half the variables of a QP with a knot
+        # per dt_plan, the same constraints.
+        self.qp = PiecewiseJerkQp(
+            self.N // params.dp_substeps, self.dp_dt, params, params.dp_substeps
+        )
 
     # ------------------------------------------------------------------ DP
     def _fractions(self) -> np.ndarray:
@@ -637,13 +663,17 @@ class StPlanner:
         self._C = dt * p.w_acc * acc**2 + _BLOCKED * ~ok
         self._C_T = np.ascontiguousarray(self._C.T)
         fi = s1 / self._ds
-        i0 = np.clip(np.floor(fi).astype(int), 0, ns - 2)
+        # s1 >= s: the successor's cell is never before the state's (also
+        # where s1 / ds rounds below an exact grid value).
+        i0 = np.clip(np.floor(fi).astype(int), i_of[:, None], ns - 2)
         ws = np.clip(fi - i0, 0.0, 1.0)
         fj = v1 / p.dv
         m0 = np.clip(np.floor(fj).astype(int), 0, nv - 2)
         wv = np.clip(fj - m0, 0.0, 1.0)
         # Rows action-major (row j * n_states + q): the min over actions is
-        # then a reduction over the outer axis of a (n_a, n_states) array.
+        # then a reduction over the outer axis of a (n_a, n_states) array
+        # (measured 1.5x faster than state-major rows and a min over the
+        # inner axis).
         rows = np.arange(n_a)[None, :] * len(S) + np.arange(len(S))[:, None]
         cols = [
             i0 * nv + m0,
@@ -663,15 +693,25 @@ class StPlanner:
         self._S, self._V, self._i_of = S, V, i_of
         arrived = i_of == ns - 1
         self._stage_time = dt * p.w_time * ~arrived
+        self._stage_time_cell = dt * p.w_time * (np.arange(ns) != ns - 1)
         togo = self.optimal.final_time - self.optimal.t_of_s(self.s_grid)
         self._terminal = p.w_time * togo[i_of]
         self.num_states = len(S)
 
     def dp_backward(
-        self, occupied: np.ndarray, s_ref_layers: np.ndarray, penalty=None
+        self,
+        occupied: np.ndarray,
+        s_ref_layers: np.ndarray,
+        penalty=None,
+        s_min: float = 0.0,
     ) -> list:
         """The backward recursion; returns W_k (cost-to-go at layer k+1 with
         the transition k -> k+1's blocked cells added) for k = 0..K-1.
+
+        Only the states from the grid cell holding s_min [m] on are computed
+        (the others are +inf in W_k): the profiles start at s0 >= s_min and
+        never go back, and a successor's interpolation cell starts at or
+        after its predecessor's, so nothing below that cell is ever read.
 
         occupied: (N+1, n_s) union occupancy (bool: occupied cells cost
         _BLOCKED) or the cost of touching each cell [s-equivalent]
@@ -681,38 +721,57 @@ class StPlanner:
         """
         p = self.params
         sub, K = p.dp_substeps, self.N // p.dp_substeps
-        i_of = self._i_of
+        nv, n_a = len(self.v_grid), self._n_a
+        i_lo = min(max(int(s_min / self._ds), 0), len(self.s_grid) - 2)
+        q_lo = i_lo * nv
+        ns = len(self.s_grid)
         cost = _cell_cost(occupied)
         # Blocked cells of every transition at once: (K, sub + 1, n_s) windows
-        # of the knots k*sub .. (k+1)*sub.
+        # of the knots k*sub .. (k+1)*sub. Everything but the transition
+        # costs depends on the cell only: per cell, broadcast over the speeds.
         windows = np.lib.stride_tricks.sliding_window_view(
             cost[: K * sub + 1], sub + 1, axis=0
         )[::sub]  # (K, n_s, sub + 1)
-        block_end = windows.max(axis=2)  # end cell at any knot of the step
+        end_cost = windows.max(axis=2)[:, i_lo:, None]  # end cell, any knot
         block_stay = windows[:, :, 1:].max(axis=2)  # start cell at later knots
-        end_cost = block_end[:, i_of]  # (K, n_states)
+        s_cells = self.s_grid[i_lo:]
         stage = (
-            self._stage_time
-            + self.dp_dt * p.w_nominal * np.abs(self._S - s_ref_layers[:K, None])
-            + block_stay[:, i_of]
+            self._stage_time_cell[i_lo:]
+            + self.dp_dt * p.w_nominal * np.abs(s_cells - s_ref_layers[:K, None])
+            + block_stay[:, i_lo:]
         )
         if penalty is not None:
-            stage += self.dp_dt * penalty[: K * sub : sub][:, i_of]
-        V = self._terminal.copy()
+            stage += self.dp_dt * penalty[: K * sub : sub][:, i_lo:]
+        stage = stage[:, :, None]  # (K, cells, 1)
+        P, C_T = self._P, self._C_T[:, q_lo:]
+        if q_lo:
+            # The rows of the states from q_lo on, for every action (one copy
+            # per replan; the columns stay global, all >= q_lo).
+            n = self.num_states
+            rows = (np.arange(n_a)[:, None] * n + np.arange(q_lo, n)[None, :]).ravel()
+            P = P[rows]
+        n_cells = ns - i_lo
+        V = self._terminal[q_lo:].reshape(n_cells, nv)
         W_layers = [None] * K
-        P, C_T, n_a = self._P, self._C_T, self._n_a
         for k in range(K - 1, -1, -1):
-            W = V + end_cost[k]
+            W = np.empty(self.num_states)
+            W[:q_lo] = np.inf
+            np.add(V, end_cost[k], out=W[q_lo:].reshape(n_cells, nv))
             W_layers[k] = W
             V = (P @ W).reshape(n_a, -1)
             V += C_T
-            V = V.min(axis=0) + stage[k]
+            V = V.min(axis=0).reshape(n_cells, nv) + stage[k]
         return W_layers
 
-    def dp_backward_loops(self, occupied: np.ndarray, s_ref_layers: np.ndarray) -> list:
-        """The same recursion as `dp_backward`, state by state and action by
-        action in plain Python (the benchmark's unvectorised baseline)."""
+    def dp_backward_loops(
+        self, occupied: np.ndarray, s_ref_layers: np.ndarray, s_min: float = 0.0
+    ) -> list:
+        """The same recursion as `dp_backward` (without its penalty),
+        state by state and action by action in plain Python (the benchmark's
+        unvectorised baseline)."""
         p = self.params
+        i_lo = min(max(int(s_min / self._ds), 0), len(self.s_grid) - 2)
+        q_lo = i_lo * len(self.v_grid)
         sub, K = p.dp_substeps, self.N // p.dp_substeps
         i_of = self._i_of.tolist()
         S = self._S.tolist()
@@ -729,10 +788,12 @@ class StPlanner:
             f = k * sub
             block_end = cost[f : f + sub + 1].max(axis=0).tolist()
             block_stay = cost[f + 1 : f + sub + 1].max(axis=0).tolist()
-            W = [V[q] + block_end[i_of[q]] for q in range(len(V))]
+            W = [math.inf] * q_lo + [
+                V[q] + block_end[i_of[q]] for q in range(q_lo, len(V))
+            ]
             W_layers[k] = np.array(W)
             V_new = [0.0] * len(V)
-            for q in range(len(V)):
+            for q in range(q_lo, len(V)):
                 best = math.inf
                 for j in range(n_a):
                     r = j * len(V) + q
@@ -990,9 +1051,10 @@ class StPlanner:
                 a0, rlo[0] / M[0] - cv[0] * v0 / M[0], rhi[0] / M[0] - cv[0] * v0 / M[0]
             )
         )
+        sub = self.params.dp_substeps
         return self.qp.solve(
-            s_bar,
-            v_dp,
+            s_bar[::sub],
+            v_dp[::sub],
             lo,
             hi,
             self.v_top,
@@ -1123,7 +1185,10 @@ class StPlanner:
         cell_cost = _SOFT * union
         cell_cost[hard] = _BLOCKED
         W = self.dp_backward(
-            cell_cost, s_ref[::sub], self._keep_penalty(occs, previous_decisions)
+            cell_cost,
+            s_ref[::sub],
+            self._keep_penalty(occs, previous_decisions),
+            s_min=s0,
         )
         t2 = time.perf_counter()
         s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
