@@ -45,8 +45,9 @@ _EST = len(ObstacleEstimate.get_fields())
 _STATUS = len(EstimatorStatus.get_fields())
 # Bookkeeping after the ControllerState: last replan time [s], previous
 # alarm flag, plan start time [s], jerk-form flag, the nominal's re-timing
-# (t0 [s], sigma0 [s], k [-]) and whether it was re-timed.
-_BOOK = 8
+# (t0 [s], sigma0 [s], k [-]), whether it was re-timed, and when the tracked
+# plan's DP and QP ran [s] (a kept plan keeps it).
+_BOOK = 9
 
 
 class StPlannerController(LeafSystem):
@@ -211,6 +212,17 @@ class StPlannerController(LeafSystem):
             previous_decisions = x[
                 self._o_info + 4 : self._o_info + 4 + self.num_obstacles
             ].astype(int)
+            s_p, v_p, a_p = self._profile(x)
+            previous = (
+                x[ob + 2],
+                int(x[self._o_info]),
+                s_p,
+                v_p,
+                a_p,
+                bool(x[ob + 3] > 0.5),
+                x[self._o_info + 1],
+                x[ob + 8],
+            )
             plan = self.planner.plan(
                 t,
                 s,
@@ -221,12 +233,14 @@ class StPlannerController(LeafSystem):
                 retiming=retiming,
                 previous_decisions=previous_decisions,
                 resuming=not was_nominal,
+                previous=previous,
             )
             if plan.status == PLAN_NOMINAL and not was_nominal:
                 x[ob + 4 : ob + 7] = retiming
                 x[ob + 7] = 1.0
             x[ob] = t
             x[ob + 2] = t
+            x[ob + 8] = plan.made_at
             x[ob + 3] = 1.0 if plan.jerk_form else 0.0
             oi = self._o_info
             x[oi : oi + 4] = [plan.status, plan.cost, plan.solve_ms, t]

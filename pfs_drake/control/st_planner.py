@@ -81,6 +81,18 @@ PASS, YIELD, NONE = 1, -1, 0
 # real cost (horizon 8 s, deviations of metres), so any profile that avoids
 # every occupied cell beats any that does not.
 _BLOCKED = 1.0e6
+# Beyond the horizon the occupancy is checked at these times for the DP's
+# terminal states [s after the horizon]: a slow state (below 2 dv) at the
+# horizon's end in a cell some obstacle will occupy later costs _SOFT. Without
+# it an obstacle slow enough to reach the robot's waiting spot after the
+# horizon (a head-on one at 0.5 m/s) was met at rest (measured).
+_LOOKAHEAD = np.arange(1, 41) * 0.2
+# A QP/DP plan is kept for at most _KEEP_AGE [s] while it clears the new
+# occupancy and the robot is within _KEEP_DS [m] and _KEEP_DV [m/s] of it
+# (`StPlanner.plan`'s `previous`).
+_KEEP_AGE = 0.5
+_KEEP_DS = 0.05
+_KEEP_DV = 0.1
 # A transition touching a cell occupied only through the inflation (closer
 # than clearance + k_sigma sigma(t), not closer than the clearance to the
 # predicted footprint) costs this much: above any real cost, far below
@@ -305,6 +317,8 @@ class Plan:
         qp_result: the QP solver's SolutionResult name, "" if not run.
         timings: wall time per phase [ms]: "occupancy", "dp_backward",
             "dp_forward", "qp" (the phases that ran).
+        made_at: when its DP and QP ran [s] (t0, or earlier for a kept
+            plan).
     """
 
     status: int
@@ -322,6 +336,7 @@ class Plan:
     occupied: np.ndarray | None = None
     qp_result: str = ""
     timings: dict | None = None
+    made_at: float = math.nan
 
 
 def evaluate_profile(tau_knots, s, v, a, jerk_form: bool, tau: float):
@@ -694,6 +709,7 @@ class StPlanner:
         arrived = i_of == ns - 1
         self._stage_time = dt * p.w_time * ~arrived
         self._stage_time_cell = dt * p.w_time * (np.arange(ns) != ns - 1)
+        self._slow = self.v_grid < 2 * p.dv - 1e-9
         togo = self.optimal.final_time - self.optimal.t_of_s(self.s_grid)
         self._terminal = p.w_time * togo[i_of]
         self.num_states = len(S)
@@ -704,6 +720,7 @@ class StPlanner:
         s_ref_layers: np.ndarray,
         penalty=None,
         s_min: float = 0.0,
+        later=None,
     ) -> list:
         """The backward recursion; returns W_k (cost-to-go at layer k+1 with
         the transition k -> k+1's blocked cells added) for k = 0..K-1.
@@ -717,7 +734,8 @@ class StPlanner:
         _BLOCKED) or the cost of touching each cell [s-equivalent]
         (`_cell_cost`); s_ref_layers: (K+1,) the reference progress at the
         DP layers [m]; penalty: optional (N+1, n_s) extra cost rate [1/s]
-        per knot and cell (`_keep_penalty`).
+        per knot and cell (`_keep_penalty`); later: optional (n_s,) bool,
+        the cells occupied after the horizon (`_LOOKAHEAD`).
         """
         p = self.params
         sub, K = p.dp_substeps, self.N // p.dp_substeps
@@ -752,6 +770,8 @@ class StPlanner:
             P = P[rows]
         n_cells = ns - i_lo
         V = self._terminal[q_lo:].reshape(n_cells, nv)
+        if later is not None and np.any(later[i_lo:]):
+            V = V + _SOFT * (later[i_lo:, None] & self._slow[None, :])
         W_layers = [None] * K
         for k in range(K - 1, -1, -1):
             W = np.empty(self.num_states)
@@ -944,18 +964,20 @@ class StPlanner:
         unknown obstacle: no cells), inflation included."""
         return self.occupancy_levels(estimates, covariances)[0]
 
-    def occupancy_levels(self, estimates, covariances) -> tuple[list, list]:
-        """Per obstacle the (N+1, n_s) occupancies (inflated, hard): closer
+    def occupancy_levels(self, estimates, covariances, times=None) -> tuple[list, list]:
+        """Per obstacle the (n_t, n_s) occupancies (inflated, hard): closer
         than `clearance + min(k_sigma sigma(t), inflation_max)`, and closer
-        than `clearance`, to the predicted footprint."""
+        than `clearance`, to the predicted footprint, at `times` [s] from now
+        (default the N+1 knots)."""
         p = self.params
+        times = self.tau if times is None else np.asarray(times, float)
         soft, hard = [], []
         for polygon, est, cov in zip(self.obstacles, estimates, covariances):
             if est is None:
-                soft.append(np.zeros((self.N + 1, len(self.s_grid)), dtype=bool))
+                soft.append(np.zeros((len(times), len(self.s_grid)), dtype=bool))
                 hard.append(soft[-1])
                 continue
-            poses, sigma = predict_poses(est, cov, self.tau)
+            poses, sigma = predict_poses(est, cov, times)
             inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
             posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
             h, s = occupancy_levels_from_posed(
@@ -1065,6 +1087,36 @@ class StPlanner:
         )
 
     # ---------------------------------------------------------------- plan
+    def _kept(self, t, s0, v0, previous, union, hard):
+        """The previous QP/DP plan shifted to t if it may be kept (see
+        `plan`), as (status, s, v, a, jerk_form, cost); else None."""
+        if previous is None:
+            return None
+        t_p, status, s_p, v_p, a_p, jerk_form, cost, made_at = previous
+        if status not in (PLAN_QP, PLAN_DP) or not np.isfinite(cost):
+            return None
+        dt = self.params.dt_plan
+        m = int(round((t - t_p) / dt))
+        if t - made_at > _KEEP_AGE + 1e-9:
+            return None
+        if m < 1 or abs(t - t_p - m * dt) > 1e-6 or m > self.N // 2:
+            return None
+        s_p, v_p, a_p = (np.asarray(x, float) for x in (s_p, v_p, a_p))
+        if abs(s_p[m] - s0) > _KEEP_DS or abs(v_p[m] - v0) > _KEEP_DV:
+            return None
+        # Shifted by m knots (the replans fall on the knots), the tail
+        # continued at the last speed (replaced by a new plan before use).
+        tail = np.arange(1, m + 1) * dt
+        s = np.concatenate([s_p[m:], np.minimum(s_p[-1] + v_p[-1] * tail, self.s_f)])
+        v = np.concatenate([v_p[m:], np.full(m, v_p[-1])])
+        a = np.concatenate([a_p[m:], np.zeros(m)])
+        # A plan that had to cross the inflation ring is checked against the
+        # hard occupancy, as it was made.
+        avoid = hard if cost >= 0.5 * _SOFT else union
+        if self.profile_blocked(avoid[: self.N + 1 - m], s[: self.N + 1 - m]):
+            return None
+        return status, s, v, a, bool(jerk_form), float(cost), float(made_at)
+
     def initial_retiming(self) -> tuple[float, float, float]:
         """The re-timing (t0, sigma0, k) that reproduces the nominal plan."""
         return 0.0, 0.0, self.optimal.final_time / self.nominal.final_time
@@ -1127,6 +1179,7 @@ class StPlanner:
         keep_occupancy: bool = False,
         previous_decisions=None,
         resuming: bool = False,
+        previous=None,
     ) -> Plan:
         """Replan at time t [s] from (s0 [m], v0 [m/s], a0 [m/s^2]).
 
@@ -1139,6 +1192,16 @@ class StPlanner:
             position: the nominal is resumed only once the speeds agree
             within `resume_speed_tol` (before that the DP plans towards it),
             so that the tracking law does not start with a speed step.
+        previous: the plan being tracked, (t0 [s], status, s, v, a,
+            jerk_form, cost [s], made_at [s]) with the profile at its N+1
+            knots from t0, or None. A QP or DP plan made at most `_KEEP_AGE`
+            ago is kept
+            (shifted to t, status and cost unchanged, qp_result "kept")
+            when the nominal cannot be resumed, the robot is within
+            (`_KEEP_DS`, `_KEEP_DV`) of it and it still clears the new
+            occupancy: the DP and the QP then run every `_KEEP_AGE` instead
+            of every replan while the predictions agree, the occupancy
+            check still every replan.
         """
         if retiming is None:
             retiming = self.initial_retiming()
@@ -1158,7 +1221,7 @@ class StPlanner:
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
 
-        def finish(status, s, v, a, jerk_form, cost, lo, hi, qp_result=""):
+        def finish(status, s, v, a, jerk_form, cost, lo, hi, qp_result="", made_at=t):
             return Plan(
                 status=status,
                 t0=t,
@@ -1175,20 +1238,34 @@ class StPlanner:
                 occupied=union if keep_occupancy else None,
                 qp_result=qp_result,
                 timings=timings,
+                made_at=made_at,
             )
 
         close = not resuming or abs(v0 - v_ref[0]) <= self.params.resume_speed_tol
         if close and not self.profile_blocked(union, s_ref):
             return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, np.nan, nan, nan)
+        kept = self._kept(t, s0, v0, previous, union, hard)
+        if kept is not None:
+            status, s_k, v_k, a_k, jerk_k, cost_k, made_at = kept
+            return finish(
+                status, s_k, v_k, a_k, jerk_k, cost_k, nan, nan, "kept", made_at
+            )
         sub = self.params.dp_substeps
         t1 = time.perf_counter()
         cell_cost = _SOFT * union
         cell_cost[hard] = _BLOCKED
+        later_soft, _ = self.occupancy_levels(
+            estimates, covariances, self.tau[-1] + _LOOKAHEAD
+        )
+        later = np.zeros(n_s, dtype=bool)
+        for occ in later_soft:
+            later |= occ.any(axis=0)
         W = self.dp_backward(
             cell_cost,
             s_ref[::sub],
             self._keep_penalty(occs, previous_decisions),
             s_min=s0,
+            later=later,
         )
         t2 = time.perf_counter()
         s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
