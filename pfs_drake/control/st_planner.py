@@ -86,7 +86,10 @@ _BLOCKED = 1.0e6
 # horizon's end in a cell some obstacle will occupy later costs _SOFT. Without
 # it an obstacle slow enough to reach the robot's waiting spot after the
 # horizon (a head-on one at 0.5 m/s) was met at rest (measured).
-_LOOKAHEAD = np.arange(1, 41) * 0.2
+# Every 0.4 s: an obstacle at up to 1.2 m/s moves 0.48 m, less than the
+# s-extent of its occupancy (robot length + obstacle size + 2 clearances,
+# >= 0.8 m in the campaign), so consecutive samples leave no gap in s.
+_LOOKAHEAD = np.arange(1, 21) * 0.4
 # A QP/DP plan is kept for at most _KEEP_AGE [s] while it clears the new
 # occupancy and the robot is within _KEEP_DS [m] and _KEEP_DV [m/s] of it
 # (`StPlanner.plan`'s `previous`).
@@ -315,8 +318,8 @@ class Plan:
             not planned).
         occupied: (N+1, n_s) union occupancy of the replan (for figures).
         qp_result: the QP solver's SolutionResult name, "" if not run.
-        timings: wall time per phase [ms]: "occupancy", "dp_backward",
-            "dp_forward", "qp" (the phases that ran).
+        timings: wall time per phase [ms]: "occupancy", "lookahead",
+            "dp_backward", "dp_forward", "qp" (the phases that ran).
         made_at: when its DP and QP ran [s] (t0, or earlier for a kept
             plan).
     """
@@ -393,11 +396,11 @@ class PiecewiseJerkQp:
         s_{k+1} = s_k + v_k dt + a_k dt^2 / 3 + a_{k+1} dt^2 / 6
         v_{k+1} = v_k + (a_k + a_{k+1}) dt / 2.
 
-    The constraints are imposed at `sub` evaluation points per interval
-    (the knots and, for sub > 1, the points h = i dt / sub in between, where
-    s, v and a are linear in x): the corridor lo <= s <= hi, 0 <= v <= v_top,
-    the linearised band v - slope s <= c and force rows lo <= cv v + ca a <=
-    hi; plus |jerk| <= qp_jerk_max and a box on a. Cost: sum over the knots
+    The corridor lo <= s <= hi and 0 <= v <= v_top are imposed at `sub`
+    evaluation points per interval (the knots and, for sub > 1, the points
+    h = i dt / sub in between, where s, v and a are linear in x), the
+    linearised band v - slope s <= c and force rows lo <= cv v + ca a <= hi
+    at the knots; plus |jerk| <= qp_jerk_max and a box on a. Cost: sum over the knots
     w_s (s_k - s_ref_k)^2 + w_v (v_k - v_ref_k)^2 + w_a a_k^2 + w_j ((a_{k+1}
     - a_k) / dt)^2. Per solve only the bounds, the rows' coefficients and the
     cost's linear term change (UpdateCoefficients).
@@ -446,9 +449,12 @@ class PiecewiseJerkQp:
         self._bounds = prog.AddBoundingBoxConstraint(
             np.full(3 * n, -np.inf), np.full(3 * n, np.inf), x
         )
-        # Rows at the evaluation points: corridor, speed, band, force.
+        # Rows: corridor and speed at the evaluation points (what keeps the
+        # profile out of the occupancy), band and force at the knots (both
+        # linearised anyway, and the controller saturates; half the rows).
+        r = 2 * m + 2 * n
         self._rows = prog.AddLinearConstraint(
-            np.zeros((4 * m, 3 * n)), np.full(4 * m, -np.inf), np.full(4 * m, np.inf), x
+            np.zeros((r, 3 * n)), np.full(r, -np.inf), np.full(r, np.inf), x
         )
         D = (np.eye(n, k=1)[:N] - np.eye(n)[:N]) / dt  # jerk of each interval
         # |jerk| <= qp_jerk_max on every interval.
@@ -497,7 +503,8 @@ class PiecewiseJerkQp:
         (s, v, a) at the evaluation points.
 
         s_ref, v_ref: (n,) at the knots; lo, hi and the rows: (m,) at the
-        evaluation points. band_rows = (slope, c): v - slope s <= c.
+        evaluation points (the rows are used at the knots only).
+        band_rows = (slope, c): v - slope s <= c.
         force_rows = (cv, ca, lo, hi): lo <= cv v + ca a <= hi. Point 0 of
         the rows is relaxed (the initial state is given).
         """
@@ -510,15 +517,22 @@ class PiecewiseJerkQp:
         lb[2 * n] = ub[2 * n] = a0
         self._bounds.evaluator().UpdateLowerBound(lb)
         self._bounds.evaluator().UpdateUpperBound(ub)
-        slope, c = band_rows
-        cv, ca, f_lo, f_hi = force_rows
         Es, Ev, Ea = self.E
+        knots = slice(0, m, self.sub)
+        slope, c = (np.asarray(r)[knots] for r in band_rows)
+        cv, ca, f_lo, f_hi = (np.asarray(r)[knots] for r in force_rows)
+        Ek_s, Ek_v, Ek_a = Es[knots], Ev[knots], Ea[knots]
         A = np.concatenate(
-            [Es, Ev, Ev - slope[:, None] * Es, cv[:, None] * Ev + ca[:, None] * Ea]
+            [
+                Es,
+                Ev,
+                Ek_v - slope[:, None] * Ek_s,
+                cv[:, None] * Ek_v + ca[:, None] * Ek_a,
+            ]
         )
-        rlo = np.concatenate([lo, np.zeros(m), np.full(m, -np.inf), f_lo])
+        rlo = np.concatenate([lo, np.zeros(m), np.full(n, -np.inf), f_lo])
         rhi = np.concatenate([hi, np.full(m, v_top), c, f_hi])
-        for r in (0, m, 2 * m, 3 * m):
+        for r in (0, m, 2 * m, 2 * m + n):
             rlo[r], rhi[r] = -np.inf, np.inf
         self._rows.evaluator().UpdateCoefficients(A, rlo, rhi)
         w_s, w_v = self._w
@@ -538,14 +552,15 @@ class PiecewiseJerkQp:
             return False, None, None, None, name
         x = result.GetSolution(self._x)
         s, v, a = Es @ x, Ev @ x, Ea @ x
+        sk, vk, ak = s[knots][1:], v[knots][1:], a[knots][1:]
         tol = _QP_CHECK_TOL
         inside = (
             np.all(s >= lo - tol)
             and np.all(s <= hi + tol)
             and np.all(v >= -tol)
-            and np.all(v[1:] - slope[1:] * s[1:] <= c[1:] + tol)
-            and np.all(cv[1:] * v[1:] + ca[1:] * a[1:] >= f_lo[1:] - tol * 10)
-            and np.all(cv[1:] * v[1:] + ca[1:] * a[1:] <= f_hi[1:] + tol * 10)
+            and np.all(vk - slope[1:] * sk <= c[1:] + tol)
+            and np.all(cv[1:] * vk + ca[1:] * ak >= f_lo[1:] - tol * 10)
+            and np.all(cv[1:] * vk + ca[1:] * ak <= f_hi[1:] + tol * 10)
         )
         if not inside:
             return False, None, None, None, name + " (outside its constraints)"
@@ -613,6 +628,8 @@ class StPlanner:
         # its constraints hold at every dt_plan knot (where s, v, a are
         # linear in the knot values): half the variables of a QP with a knot
         # per dt_plan, the same constraints.
+        # (made_at, union occupancy) of the last DP run (`_kept`).
+        self._memo = None
         self.qp = PiecewiseJerkQp(
             self.N // params.dp_substeps, self.dp_dt, params, params.dp_substeps
         )
@@ -1099,6 +1116,22 @@ class StPlanner:
         m = int(round((t - t_p) / dt))
         if t - made_at > _KEEP_AGE + 1e-9:
             return None
+        # Only while no predicted cell was freed since the plan was made:
+        # then it is still (up to the horizon's new end) the best plan, while
+        # a plan made with a wider occupancy (larger inflation before the
+        # obstacle came closer) would keep the robot waiting for nothing
+        # (measured: T/T* 1.13 -> 1.20 on a crossing when kept regardless).
+        memo = self._memo
+        if memo is None or abs(memo[0] - made_at) > 1e-9:
+            return None
+        # Cells freed next to still occupied ones (the estimate's jitter,
+        # +-1 cell) do not count.
+        age = int(round((t - made_at) / self.params.dt_plan))
+        near = union[: self.N + 1 - age].copy()
+        near[:, 1:] |= union[: self.N + 1 - age, :-1]
+        near[:, :-1] |= union[: self.N + 1 - age, 1:]
+        if np.any(memo[1][age:] & ~near):
+            return None
         if m < 1 or abs(t - t_p - m * dt) > 1e-6 or m > self.N // 2:
             return None
         s_p, v_p, a_p = (np.asarray(x, float) for x in (s_p, v_p, a_p))
@@ -1252,14 +1285,16 @@ class StPlanner:
             )
         sub = self.params.dp_substeps
         t1 = time.perf_counter()
-        cell_cost = _SOFT * union
-        cell_cost[hard] = _BLOCKED
         later_soft, _ = self.occupancy_levels(
             estimates, covariances, self.tau[-1] + _LOOKAHEAD
         )
         later = np.zeros(n_s, dtype=bool)
         for occ in later_soft:
             later |= occ.any(axis=0)
+        timings["lookahead"] = (time.perf_counter() - t1) * 1e3
+        t1 = time.perf_counter()
+        cell_cost = _SOFT * union
+        cell_cost[hard] = _BLOCKED
         W = self.dp_backward(
             cell_cost,
             s_ref[::sub],
@@ -1279,6 +1314,7 @@ class StPlanner:
         # No profile clears the inflation: keep the corridor out of the hard
         # occupancy only (the DP crossed as few inflated cells as it could).
         avoid = union if not self.profile_blocked(union, s_dp) else hard
+        self._memo = (t, union)
         lo, hi = self.corridor(avoid, s_dp)
         t4 = time.perf_counter()
         ok, s_q, v_q, a_q, name = self.smooth(s_dp, v_dp, lo, hi, s0, v0, a0)
