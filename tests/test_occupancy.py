@@ -14,7 +14,12 @@ from scipy.spatial import ConvexHull
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
 from pfs_drake.prediction.distance import polygon_distance
-from pfs_drake.prediction.occupancy import occupancy, path_distance_grid
+from pfs_drake.prediction.occupancy import (
+    occupancy,
+    occupancy_levels_from_posed,
+    path_distance_grid,
+    pose_footprints,
+)
 
 # Both sides are double-precision closed forms of the same quantity (shapely's
 # GEOS distance and the hull's boundary distance); 1e-9 m is far above their
@@ -100,6 +105,28 @@ def test_occupancy_is_the_thresholded_grid():
     np.testing.assert_array_equal(
         occupancy(path, robot_body, obstacle_body, poses, s, 0.0, 0.1), d < 0.1
     )
+
+
+def test_two_levels_are_the_two_thresholded_grids():
+    rng = np.random.default_rng(11)
+    path = random_path(rng)
+    robot_body, obstacle_body = random_body(rng), random_body(rng)
+    s = np.linspace(0.0, path.length, 61)
+    centres = path.position(rng.uniform(0.0, path.length, 31))[:, :2]
+    poses = np.column_stack(
+        [centres + rng.normal(scale=1.0, size=centres.shape), rng.uniform(-4, 4, 31)]
+    )
+    inflation = np.linspace(0.0, 0.6, 31)
+    d = path_distance_grid(path, robot_body, obstacle_body, poses, s)
+    x, y, theta = path.pose_2d(s)
+    robot = pose_footprints(robot_body, x, y, theta)
+    obstacle = pose_footprints(obstacle_body, poses[:, 0], poses[:, 1], poses[:, 2])
+    hard, soft = occupancy_levels_from_posed(robot, obstacle, 0.1, 0.1 + inflation)
+    np.testing.assert_array_equal(hard, d < 0.1)
+    np.testing.assert_array_equal(soft, d < 0.1 + inflation[:, None])
+    assert 0 < hard.sum() < soft.sum() < soft.size
+    with pytest.raises(ValueError, match="inner"):
+        occupancy_levels_from_posed(robot, obstacle, 0.3, 0.2)
 
 
 def test_bad_input_names_the_argument():

@@ -344,3 +344,118 @@ def test_st_planner_in_the_diagram(straight):
         sum(result.summary["plan_status_counts"].values())
         == result.summary["plan_replans"]
     )
+
+
+@pytest.fixture(scope="module")
+def curved():
+    """The case-study robot on a 12.9 m path with two bends (the band's
+    edge varies with s), time-optimal nominal."""
+    scenario = load_scenario(CASE)
+    scenario = dataclasses.replace(
+        scenario,
+        path=PathConfig(waypoints=[[0.0, 0.0], [5.0, 0.0], [9.0, 2.5], [12.0, 2.5]]),
+        plan=dataclasses.replace(
+            scenario.plan, grid_points=200, nominal_final_time=None
+        ),
+        obstacles=[],
+    )
+    return plan_offline(scenario)
+
+
+@pytest.mark.parametrize("s0", [6.0, 9.0])
+def test_dp_rides_the_band_to_the_goal(curved, s0):
+    # No obstacle: from the time-optimal state at s0 the DP must arrive
+    # about as early as the time-optimal plan. Blocking the actions that
+    # leave the band (instead of riding its edge) kept the DP a grid cell
+    # below v_max(s) and made it creep to the goal: measured, it had not
+    # arrived after the 5 s horizon from either s0 (remainders 4.6 s, 3.0 s).
+    offline = curved
+    planner = make_planner(offline)
+    opt = offline.optimal
+    t0 = float(opt.t_of_s(s0))
+    v0 = float(opt.v_n(t0))
+    empty = np.zeros((planner.N + 1, len(planner.s_grid)), dtype=bool)
+    retiming = planner.retiming_from(t0, s0)
+    s_ref = planner.reference(t0, retiming)[0][:: PARAMS.dp_substeps]
+    W = planner.dp_backward(empty, s_ref, s_min=s0)
+    s_l, v_l, _, _ = planner.dp_forward(W, s0, v0, 0.0)
+    arrived = np.flatnonzero(s_l >= planner.s_f - 0.02)
+    assert len(arrived)
+    t_arrive = arrived[0] * planner.dp_dt
+    # Bound: up to one layer (0.2 s) for the last layer, one for the grid's
+    # speeds (dv = 0.2 m/s) under the edge (measured +0.04 s and 0.0 s).
+    assert t_arrive <= opt.final_time - t0 + 0.4
+    # On the band: the DP's v_max is linear between its s grid points (ds =
+    # 0.1 m), the band's curvature there is worth ~0.01 m/s (measured).
+    v_max = offline.band.v_max_at(np.clip(s_l, 0, planner.s_f))
+    assert np.all(v_l <= v_max + 0.02)
+
+
+def test_inflation_is_soft_clearance_is_hard(straight):
+    # A box at rest on the path at 5 m with a spread so large that the
+    # inflation ring covers the robot already: no profile clears it, but
+    # stopping before the box with the clearance is possible (braking from
+    # 1 m/s at 2 m ends by ~2.5 m < 5 - 0.26 - 0.14 - 0.05 = 4.55 m). The plan
+    # must do that, not fall back to braking blindly.
+    _, offline = straight
+    params = dataclasses.replace(PARAMS, k_sigma=10.0, inflation_max=3.0)
+    planner = make_planner(offline, params)
+    box = ObstacleMotion(position=(5.0, 0.0), velocity=(0.0, 0.0))
+    spread = np.eye(8) * 0.1
+    plan = planner.plan(0.0, 2.0, 1.0, 0.0, [box.state_at(0.0)], [spread])
+    soft, hard = planner.occupancy_levels([box.state_at(0.0)], [spread])
+    assert planner.profile_blocked(soft[0], plan.s)  # nothing clears the ring
+    assert plan.status in (PLAN_QP, PLAN_DP)
+    assert not planner.profile_blocked(hard[0], plan.s)
+    assert true_min_distance(offline, plan, [box]) >= CLEARANCE - 1e-6
+
+
+def test_terminal_states_in_later_occupancy_cost_more(straight):
+    # `later` marks cells occupied after the horizon: the slow terminal
+    # states there (v < 2 dv) cost _SOFT more, the others nothing more.
+    from pfs_drake.control.st_planner import _SOFT
+
+    _, offline = straight
+    planner = make_planner(offline, dataclasses.replace(PARAMS, horizon=0.4))
+    empty = np.zeros((planner.N + 1, len(planner.s_grid)), dtype=bool)
+    s_ref = planner.reference(0.0, planner.initial_retiming())[0][:: PARAMS.dp_substeps]
+    later = np.zeros(len(planner.s_grid), dtype=bool)
+    later[50:60] = True
+    base = planner.dp_backward(empty, s_ref)[-1]
+    marked = planner.dp_backward(empty, s_ref, later=later)[-1]
+    nv = len(planner.v_grid)
+    extra = (marked - base).reshape(-1, nv)
+    slow = planner.v_grid < 2 * PARAMS.dv - 1e-9
+    np.testing.assert_allclose(extra[50:60][:, slow], _SOFT)
+    np.testing.assert_allclose(extra[50:60][:, ~slow], 0.0)
+    np.testing.assert_allclose(np.delete(extra, np.s_[50:60], axis=0), 0.0)
+
+
+def test_plan_kept_only_while_nothing_is_freed(straight):
+    _, offline = straight
+    planner = make_planner(offline)
+    box = ObstacleMotion(position=(6.0, 0.0), velocity=(0.0, 0.0))
+    first = plan_for(planner, [box], 0.0, 2.0, 1.5)
+    assert first.status == PLAN_QP
+    previous = (
+        first.t0,
+        first.status,
+        first.s,
+        first.v,
+        first.a,
+        first.jerk_form,
+        first.cost,
+        first.made_at,
+    )
+    s1, v1 = first.s[1], first.v[1]
+    # Same occupancy: kept, shifted by one knot.
+    kept = plan_for(planner, [box], 0.1, s1, v1, a0=first.a[1], previous=previous)
+    assert kept.qp_result == "kept" and kept.made_at == first.made_at
+    np.testing.assert_allclose(kept.s[:-1], first.s[1:])
+    # The box moved 0.5 m further: cells were freed, so it is replanned.
+    moved = ObstacleMotion(position=(6.5, 0.0), velocity=(0.0, 0.0))
+    new = plan_for(planner, [moved], 0.1, s1, v1, a0=first.a[1], previous=previous)
+    assert new.qp_result != "kept" and new.made_at == 0.1
+    # Off the plan: replanned.
+    off = plan_for(planner, [box], 0.1, s1 + 0.2, v1, previous=previous)
+    assert off.qp_result != "kept"
