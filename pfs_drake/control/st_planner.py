@@ -981,25 +981,37 @@ class StPlanner:
         unknown obstacle: no cells), inflation included."""
         return self.occupancy_levels(estimates, covariances)[0]
 
-    def occupancy_levels(self, estimates, covariances, times=None) -> tuple[list, list]:
+    def occupancy_levels(
+        self, estimates, covariances, times=None, s_min: float = 0.0
+    ) -> tuple[list, list]:
         """Per obstacle the (n_t, n_s) occupancies (inflated, hard): closer
         than `clearance + min(k_sigma sigma(t), inflation_max)`, and closer
         than `clearance`, to the predicted footprint, at `times` [s] from now
-        (default the N+1 knots)."""
+        (default the N+1 knots). Only the cells from the one holding s_min
+        [m] on are evaluated (the others are left free): a robot at s_min
+        never goes back."""
         p = self.params
         times = self.tau if times is None else np.asarray(times, float)
+        n_s = len(self.s_grid)
+        i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
+        robot = self.robot_grid
+        if i_lo:
+            robot = robot.take(np.arange(i_lo, n_s))
         soft, hard = [], []
         for polygon, est, cov in zip(self.obstacles, estimates, covariances):
             if est is None:
-                soft.append(np.zeros((len(times), len(self.s_grid)), dtype=bool))
+                soft.append(np.zeros((len(times), n_s), dtype=bool))
                 hard.append(soft[-1])
                 continue
             poses, sigma = predict_poses(est, cov, times)
             inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
             posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
             h, s = occupancy_levels_from_posed(
-                self.robot_grid, posed, self.clearance, self.clearance + inflation
+                robot, posed, self.clearance, self.clearance + inflation
             )
+            if i_lo:
+                h = np.concatenate([np.zeros((len(times), i_lo), bool), h], axis=1)
+                s = np.concatenate([np.zeros((len(times), i_lo), bool), s], axis=1)
             hard.append(h)
             soft.append(s)
         return soft, hard
@@ -1243,7 +1255,7 @@ class StPlanner:
         v0 = max(float(v0), 0.0)
         start = time.perf_counter()
         timings = {}
-        occs, hards = self.occupancy_levels(estimates, covariances)
+        occs, hards = self.occupancy_levels(estimates, covariances, s_min=s0)
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
         n_s = len(self.s_grid)
         union = np.zeros((self.N + 1, n_s), dtype=bool)
@@ -1286,7 +1298,7 @@ class StPlanner:
         sub = self.params.dp_substeps
         t1 = time.perf_counter()
         later_soft, _ = self.occupancy_levels(
-            estimates, covariances, self.tau[-1] + _LOOKAHEAD
+            estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
         )
         later = np.zeros(n_s, dtype=bool)
         for occ in later_soft:

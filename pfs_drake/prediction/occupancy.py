@@ -257,7 +257,23 @@ def occupancy_levels_from_posed(
     hard = np.zeros((n_t, n_s), dtype=bool)
     soft = np.zeros((n_t, n_s), dtype=bool)
     if len(t_idx):
-        d = signed_distance_pairs(robot, obstacle, s_idx, t_idx)
+        # The separating-axis gap is a lower bound on the distance (and the
+        # signed distance where it is <= 0): cells with a gap of at least
+        # the outer threshold are free, and only those with 0 < gap < outer
+        # need the vertex-edge distances.
+        gap = np.maximum(
+            _gap(robot, obstacle, s_idx, t_idx), _gap(obstacle, robot, t_idx, s_idx)
+        )
+        near = (gap > 0.0) & (gap < outer[t_idx])
+        d = gap.copy()
+        if np.any(near):
+            ts, ss = t_idx[near], s_idx[near]
+            d[near] = np.sqrt(
+                np.minimum(
+                    _vertex_edge_d2(robot, obstacle, ss, ts),
+                    _vertex_edge_d2(obstacle, robot, ts, ss),
+                )
+            )
         hard[t_idx, s_idx] = d < inner[t_idx]
         soft[t_idx, s_idx] = d < outer[t_idx]
     return hard, soft
