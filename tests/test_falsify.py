@@ -11,6 +11,7 @@ import json
 
 import numpy as np
 import pytest
+import shapely.geometry
 from pydrake.common.yaml import yaml_dump_typed
 
 from pfs_drake.app.cli import main
@@ -69,10 +70,12 @@ def small_spec():
     "family",
     ["crossing", "two_crossings", "head_on", "slower_ahead", "stationary", "near_miss"],
 )
-def test_searched_obstacles_meet_the_nominal_plan_as_the_family_says(family):
-    spec = load_campaign(SHIPPED)
+@pytest.mark.parametrize("offset", [[0.0, 0.0], [0.1, 0.4]])
+def test_searched_obstacles_meet_the_nominal_plan_as_the_family_says(family, offset):
+    spec = copy.deepcopy(load_campaign(SHIPPED))
     fi = [f.family for f in spec.families].index(family)
     fam = spec.families[fi]
+    fam.offset = offset
     index = next(i for i, (f, k, _) in enumerate(scenario_list(spec)) if f == fi)
     g = generate(spec, fi, 0, index, "x")
     params = parameters(fam)
@@ -84,14 +87,32 @@ def test_searched_obstacles_meet_the_nominal_plan_as_the_family_says(family):
     prefix = "first_" if family == "two_crossings" else ""
     t_c = named[f"{prefix}t_c_fraction"] * T
     if family == "near_miss":
-        t_c += (1 if named["offset_sign"] >= 0 else -1) * named["time_offset"]
-    p_c = g.offline.path.position(
-        float(g.offline.nominal.s_n(named[f"{prefix}t_c_fraction"] * T))
-    )[:2]
+        t_c += (1 if named["offset_sign_t"] >= 0 else -1) * named["time_offset"]
+    s_c = float(g.offline.nominal.s_n(named[f"{prefix}t_c_fraction"] * T))
+    p_c = g.offline.path.position(s_c)[:2]
     motion = build_obstacle_motion(obstacles[0])
     # At t_c the obstacle's centre is at the robot's nominal position then
-    # (to rounding: positions are sums of terms of ~10 m).
-    np.testing.assert_allclose(motion.pose_at(t_c)[:2], p_c, atol=1e-9)
+    # (to rounding: positions are sums of terms of ~10 m), moved by the offset
+    # along the path's normal.
+    theta = float(g.offline.path.heading(s_c))
+    normal = np.array([-np.sin(theta), np.cos(theta)])
+    delta = 0.0
+    if offset[1] > 0:
+        sign = 1 if named[f"{prefix}offset_sign"] >= 0 else -1
+        delta = sign * named[f"{prefix}offset"]
+        assert offset[0] <= abs(delta) <= offset[1]
+    np.testing.assert_allclose(motion.pose_at(t_c)[:2], p_c + delta * normal, atol=1e-9)
+    # Every footprint the search proposes is one the generator can draw: a
+    # box or a convex polygon of the declared vertex count inside the size.
+    for o in obstacles:
+        poly = shapely.geometry.Polygon(o.footprint)
+        assert poly.is_valid and poly.convex_hull.area == pytest.approx(poly.area)
+        assert poly.exterior.is_ccw
+        n = len(o.footprint)
+        assert n == 4 or fam.polygon_vertices[0] <= n <= fam.polygon_vertices[1]
+        extent = np.ptp(np.array(o.footprint), axis=0)
+        assert np.all(extent <= fam.size[1] + 1e-12)
+        np.testing.assert_allclose(poly.centroid.coords[0], [0.0, 0.0], atol=1e-12)
     for p, v in zip(params, x):
         assert p.lo <= v <= p.hi
     speed = np.linalg.norm(motion.velocity_at(t_c))
@@ -99,6 +120,36 @@ def test_searched_obstacles_meet_the_nominal_plan_as_the_family_says(family):
         assert speed == pytest.approx(named["speed"])
     if family == "stationary":
         assert speed == 0.0
+
+
+def test_polygon_search_covers_every_vertex_count_and_the_generator_offset():
+    """The polygon parameters give every vertex count of the range as a valid
+    convex counter-clockwise polygon; the generator's `offset` moves the
+    obstacle's whole motion sideways by a distance in range, the other draws
+    unchanged (it is drawn last)."""
+    from pfs_drake.campaign.falsify import polygon_footprint
+
+    for n in range(3, 9):
+        for gaps in ([0.0] * 8, [1.0] + [0.0] * 7, list(np.linspace(0, 1, 8))):
+            v = np.array(polygon_footprint(n, 0.5, 0.3, 17.0, gaps))
+            poly = shapely.geometry.Polygon(v)
+            assert len(v) == n and poly.is_valid and poly.exterior.is_ccw
+            assert poly.convex_hull.area == pytest.approx(poly.area)
+    spec = copy.deepcopy(load_campaign(SHIPPED))
+    fi = [f.family for f in spec.families].index("head_on")
+    shifted = copy.deepcopy(spec)
+    shifted.families[fi].offset = [0.2, 0.3]
+    index = next(i for i, (f, k, _) in enumerate(scenario_list(spec)) if f == fi)
+    for k in range(3):
+        g0 = generate(spec, fi, k, index + k, "x")
+        g1 = generate(shifted, fi, k, index + k, "x")
+        assert g0.draws == g1.draws == 1
+        (o0,), (o1,) = g0.scenario.obstacles, g1.scenario.obstacles
+        assert o0.velocity == o1.velocity and o0.footprint == o1.footprint
+        shift = np.subtract(o1.position, o0.position)
+        assert 0.2 <= np.linalg.norm(shift) <= 0.3
+        # head_on moves along the path's tangent at p_c: the shift is normal.
+        assert abs(np.dot(shift, o0.velocity)) < 1e-9
 
 
 def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path):

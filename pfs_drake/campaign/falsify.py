@@ -19,18 +19,28 @@ Search: scipy's `differential_evolution` (seeded, deterministic, no
 polishing) minimises rho over the obstacle parameters of one family, each
 inside the family's ranges of the campaign spec (its declared envelope):
 
-* `crossing`, `near_miss`: t_c (as a fraction of T), the crossing angle and
-  side, the speed at t_c, the acceleration along the line, the box's two
-  sides (and for `near_miss` the time shift, either sign);
+* `crossing`, `near_miss`: t_c (as a fraction of T: with the path it
+  fixes the meeting point p_c, hence the obstacle's position), the crossing
+  angle and side and the speed at t_c (its velocity), the acceleration along
+  the line, the obstacle's size (and for `near_miss` the time shift, either
+  sign);
 * `two_crossings`: those of two obstacles (t_c in the lower and upper halves
   of the range);
-* `head_on`: t_c, speed, sides; `slower_ahead`: t_c, speed fraction, sides;
-  `stationary`: t_c, sides.
+* `head_on`: t_c, speed, size; `slower_ahead`: t_c, speed fraction, size;
+  `stationary`: t_c, size (these families have no acceleration: the
+  generator gives them none).
+
+Size: the two sides of a box, or the two axes of the ellipse a polygon's
+vertices lie on (`size`); with `shape: polygon` the polygon's vertex count
+(an integer in `polygon_vertices`, searched as such), rotation and angular
+gaps, with `shape: mixed` also the choice box or polygon
+(`polygon_footprint`: every proposal is a polygon the generator can draw).
+Position off the path: with a declared `offset` range (`families`), its
+distance and side. A range of one value is held at that value.
 
 The obstacle's position and velocity at t = 0 follow from those exactly as
-in `campaign.families` (the obstacle is at the robot's nominal position at
-t_c). Boxes only: the random convex polygons of `shape: polygon` have a
-discrete vertex count and are not searched. The path, nominal plan, robot,
+in `campaign.families` (at t_c the obstacle is at the robot's nominal
+position, moved by the offset if any). The path, nominal plan, robot,
 gains and sensor are those of scenario k of the family (`families.generate`).
 A draw whose obstacle overlaps the robot at its start pose (the generator
 redraws those) is infeasible and scores +1 m without a simulation.
@@ -112,14 +122,34 @@ class Parameter:
     unit: str
     lo: float
     hi: float
+    integer: bool = False  # searched on the integers of [lo, hi]
+
+
+def _obstacle_parameters(fam, prefix: str) -> list[Parameter]:
+    """The footprint and offset parameters of one obstacle of family `fam`:
+    the sides (a box's, or the axes of a polygon's ellipse, as in
+    `families.random_footprint`); with `shape: polygon` or `mixed` the
+    polygon's vertex count, rotation and angular gaps (and for `mixed` the
+    choice box / polygon); with a declared `offset` its size and side."""
+    out = [
+        Parameter(f"{prefix}side_x", "m", *fam.size),
+        Parameter(f"{prefix}side_y", "m", *fam.size),
+    ]
+    if fam.shape == "mixed":
+        out.append(Parameter(f"{prefix}polygon", "", -1.0, 1.0))  # >= 0: polygon
+    if fam.shape in ("polygon", "mixed"):
+        n_lo, n_hi = (int(v) for v in fam.polygon_vertices)
+        out.append(Parameter(f"{prefix}vertices", "", n_lo, n_hi, integer=True))
+        out.append(Parameter(f"{prefix}rotation_deg", "deg", 0.0, 360.0))
+        out += [Parameter(f"{prefix}gap_{i}", "", 0.0, 1.0) for i in range(n_hi)]
+    if fam.offset[1] > 0:
+        out.append(Parameter(f"{prefix}offset", "m", *fam.offset))
+        out.append(Parameter(f"{prefix}offset_sign", "", -1.0, 1.0))
+    return out
 
 
 def parameters(fam) -> list[Parameter]:
     """The searched parameters of family config `fam` (see the module doc)."""
-    size = [
-        Parameter("side_x", "m", *fam.size),
-        Parameter("side_y", "m", *fam.size),
-    ]
     lo, hi = fam.t_c_fraction
     mid = 0.5 * (lo + hi)
 
@@ -130,9 +160,7 @@ def parameters(fam) -> list[Parameter]:
             Parameter(f"{prefix}side", "", -1.0, 1.0),  # sign: which side
             Parameter(f"{prefix}speed", "m/s", *fam.speed),
             Parameter(f"{prefix}acceleration", "m/s^2", *fam.acceleration),
-            Parameter(f"{prefix}side_x", "m", *fam.size),
-            Parameter(f"{prefix}side_y", "m", *fam.size),
-        ]
+        ] + _obstacle_parameters(fam, prefix)
 
     kind = fam.family
     if kind == "crossing":
@@ -140,22 +168,62 @@ def parameters(fam) -> list[Parameter]:
     if kind == "near_miss":
         return crossing("", lo, hi) + [
             Parameter("time_offset", "s", *fam.time_offset),
-            Parameter("offset_sign", "", -1.0, 1.0),
+            Parameter("offset_sign_t", "", -1.0, 1.0),
         ]
     if kind == "two_crossings":
         return crossing("first_", lo, mid) + crossing("second_", mid, hi)
     t_c = [Parameter("t_c_fraction", "", lo, hi)]
+    shape = _obstacle_parameters(fam, "")
     if kind == "head_on":
-        return t_c + [Parameter("speed", "m/s", *fam.speed)] + size
+        return t_c + [Parameter("speed", "m/s", *fam.speed)] + shape
     if kind == "slower_ahead":
-        return t_c + [Parameter("speed_fraction", "", *fam.speed_fraction)] + size
+        return t_c + [Parameter("speed_fraction", "", *fam.speed_fraction)] + shape
     if kind == "stationary":
-        return t_c + size
+        return t_c + shape
     raise ValueError(f"family: {kind!r} cannot be searched; one of {SEARCHABLE}")
 
 
 def _box(a: float, b: float) -> list[list[float]]:
     return [[-a / 2, -b / 2], [a / 2, -b / 2], [a / 2, b / 2], [-a / 2, b / 2]]
+
+
+def polygon_footprint(n: int, a: float, b: float, rotation_deg: float, gaps):
+    """Vertices [m] (counter-clockwise, centred on the centroid) of the convex
+    polygon of `n` points on the ellipse of axes a, b [m] at the angles
+    rotation + the cumulated gaps: gap i is 0.2 (2 pi / n) (the smallest
+    gap `families.random_footprint` accepts) plus the share (0.05 +
+    gaps[i]) / sum of the rest of the circle, so every polygon the search
+    proposes is one the generator can draw."""
+    from pfs_drake.model.geometry import ConvexPolygon
+
+    g0 = 0.2 * 2.0 * math.pi / n
+    w = 0.05 + np.asarray(gaps[:n], dtype=float)
+    steps = g0 + (2.0 * math.pi - n * g0) * w / w.sum()
+    angles = math.radians(rotation_deg) + np.concatenate([[0.0], np.cumsum(steps[:-1])])
+    vertices = np.column_stack([a / 2 * np.cos(angles), b / 2 * np.sin(angles)])
+    vertices -= ConvexPolygon.from_vertices(vertices).centroid
+    return vertices.tolist()
+
+
+def _footprint(fam, p: dict, prefix: str):
+    a, b = p[f"{prefix}side_x"], p[f"{prefix}side_y"]
+    polygon = fam.shape == "polygon" or (
+        fam.shape == "mixed" and p[f"{prefix}polygon"] >= 0
+    )
+    if not polygon:
+        return _box(a, b)
+    n = int(round(p[f"{prefix}vertices"]))
+    gaps = [p[f"{prefix}gap_{i}"] for i in range(int(fam.polygon_vertices[1]))]
+    return polygon_footprint(n, a, b, p[f"{prefix}rotation_deg"], gaps)
+
+
+def _offset(fam, p: dict, prefix: str, theta: float) -> np.ndarray:
+    """The displacement [m] of an obstacle's motion off the path (see
+    `families` `offset`), zero unless the family declares one."""
+    if fam.offset[1] <= 0:
+        return np.zeros(2)
+    sign = 1.0 if p[f"{prefix}offset_sign"] >= 0 else -1.0
+    return sign * p[f"{prefix}offset"] * np.array([-math.sin(theta), math.cos(theta)])
 
 
 def _line(name, footprint, p_c, u, t_c, speed, acc) -> ObstacleConfig:
@@ -195,8 +263,8 @@ def obstacles_of(fam, offline, x) -> list[ObstacleConfig]:
         angle = math.radians(p[f"{prefix}angle_deg"])
         return _line(
             name,
-            _box(p[f"{prefix}side_x"], p[f"{prefix}side_y"]),
-            p_c,
+            _footprint(fam, p, prefix),
+            p_c + _offset(fam, p, prefix, theta),
             unit(theta + side * angle),
             t_c + shift,
             p[f"{prefix}speed"],
@@ -207,18 +275,19 @@ def obstacles_of(fam, offline, x) -> list[ObstacleConfig]:
     if kind == "crossing":
         return [crossing("crossing", "")]
     if kind == "near_miss":
-        sign = 1.0 if p["offset_sign"] >= 0 else -1.0
+        sign = 1.0 if p["offset_sign_t"] >= 0 else -1.0
         return [crossing("near_miss", "", sign * p["time_offset"])]
     if kind == "two_crossings":
         return [crossing("first", "first_"), crossing("second", "second_")]
     t_c, s_c, p_c, theta = meeting(p["t_c_fraction"])
-    box = _box(p["side_x"], p["side_y"])
+    shape = _footprint(fam, p, "")
+    p_c = p_c + _offset(fam, p, "", theta)
     if kind == "head_on":
-        return [_line("head_on", box, p_c, -unit(theta), t_c, p["speed"], 0.0)]
+        return [_line("head_on", shape, p_c, -unit(theta), t_c, p["speed"], 0.0)]
     if kind == "slower_ahead":
         speed = p["speed_fraction"] * s_c / t_c
-        return [_line("ahead", box, p_c, unit(theta), t_c, speed, 0.0)]
-    return [_line("stationary", box, p_c, unit(theta), t_c, 0.0, 0.0)]
+        return [_line("ahead", shape, p_c, unit(theta), t_c, speed, 0.0)]
+    return [_line("stationary", shape, p_c, unit(theta), t_c, 0.0, 0.0)]
 
 
 @dataclass
@@ -374,14 +443,28 @@ def falsify(
             )
         return rho
 
-    dim = len(params)
+    # A range of one value (lo == hi) is that value, not a search dimension.
+    free = [i for i, q in enumerate(params) if q.hi > q.lo]
+    fixed = np.array([q.lo for q in params], dtype=float)
+
+    def full(z):
+        x = fixed.copy()
+        x[free] = z
+        return x
+
+    dim = len(free)
+    if dim == 0:
+        raise ValueError(
+            f"families[{fi}]: every searched range is a single value: nothing to search"
+        )
     # Population 5 x dim (scipy's popsize multiplier 5), fewer for small budgets;
     # generations as many as the budget allows.
     popsize = max(1, min(5, budget // (2 * dim)))
     maxiter = max(0, budget // (popsize * dim) - 1)
     differential_evolution(
-        objective,
-        [(p.lo, p.hi) for p in params],
+        lambda z: objective(full(z)),
+        [(params[i].lo, params[i].hi) for i in free],
+        integrality=[params[i].integer for i in free],
         seed=spec.seed if seed is None else seed,
         popsize=popsize,
         maxiter=maxiter,

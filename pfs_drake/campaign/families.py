@@ -40,6 +40,10 @@ position then, with the path's heading theta_c:
   plan keeps `min_nominal_clearance` from it: the right outcome is no
   slow-down.
 
+With `offset` [lo, hi] (default [0, 0]: off), every obstacle's whole motion
+is then moved by a distance drawn in it along the path's normal at its p_c
+(either side): at t_c it is beside the robot's nominal position, not on it.
+
 Any obstacle overlapping the robot's start footprint (or, for near_miss,
 too close to the nominal plan) is redrawn from the same generator.
 """
@@ -84,6 +88,7 @@ class GeneratedScenario:
         nominal_clearance: the nominal plan's smallest signed distance to the
             true obstacles [m], on a 10 ms time grid.
         draws: how many obstacle draws it took (near_miss redraws).
+        fault: the name of the spec fault put into it ("" for none).
     """
 
     scenario_id: str
@@ -95,6 +100,7 @@ class GeneratedScenario:
     offline: OfflinePlan
     nominal_clearance: float
     draws: int
+    fault: str = ""
 
 
 def scenario_seed(master: int, family_index: int, k: int) -> int:
@@ -105,16 +111,38 @@ def scenario_seed(master: int, family_index: int, k: int) -> int:
 
 
 def scenario_list(spec: CampaignSpec) -> list[tuple[int, int, str]]:
-    """[(family index, k, scenario_id)] in campaign order."""
+    """[(family index, k, scenario_id)] in campaign order.
+
+    With `spec.faults`, every scenario appears once per fault, the faults
+    varying fastest (entry `index` has fault `index % len(faults)`, see
+    `scenario_fault`) and its id suffixed with "+<fault name>": the
+    scenario (path, obstacles, sensor seed) is the same for every fault."""
     out = []
     for fi, fam in enumerate(spec.families):
         for k in range(fam.count):
             out.append((fi, k, f"{fam.family}-{k:03d}" if _unique(spec, fi) else None))
     # Two entries of the same family name get an index suffix to stay unique.
-    return [
+    out = [
         (fi, k, sid if sid else f"{spec.families[fi].family}{fi}-{k:03d}")
         for fi, k, sid in out
     ]
+    if not spec.faults:
+        return out
+    return [(fi, k, f"{sid}+{f.name}") for fi, k, sid in out for f in spec.faults]
+
+
+def scenario_fault(spec: CampaignSpec, index: int):
+    """The `FaultConfig` of entry `index` of `scenario_list(spec)`, or None
+    for a spec without faults."""
+    if not spec.faults:
+        return None
+    return spec.faults[index % len(spec.faults)]
+
+
+def fault_name(spec: CampaignSpec, index: int) -> str:
+    """The results.csv `fault` of entry `index` ("" without faults)."""
+    fault = scenario_fault(spec, index)
+    return "" if fault is None else fault.name
 
 
 def _unique(spec: CampaignSpec, fi: int) -> bool:
@@ -184,7 +212,6 @@ def draw_obstacles(
     """One draw of the family's obstacles for the nominal plan of `offline`."""
     path, nominal = offline.path, offline.nominal
     T = nominal.final_time
-    lo, hi = fam.t_c_fraction
 
     def meeting(fraction):
         t_c = fraction * T
@@ -196,7 +223,7 @@ def draw_obstacles(
         side = rng.choice([-1.0, 1.0])
         angle = np.deg2rad(rng.uniform(*fam.angle_deg))
         footprint = random_footprint(rng, fam)
-        return _line_obstacle(
+        obstacle = _line_obstacle(
             name,
             footprint,
             p_c,
@@ -205,7 +232,25 @@ def draw_obstacles(
             rng.uniform(*fam.speed),
             rng.uniform(*fam.acceleration),
         )
+        return obstacle, theta
 
+    placed = _family_obstacles(rng, fam, meeting, crossing)
+    if fam.offset[1] > 0:
+        # Drawn last, so a spec without `offset` draws what it drew before.
+        for o, theta in placed:
+            delta = rng.uniform(*fam.offset) * rng.choice([-1.0, 1.0])
+            o.position = (np.asarray(o.position) + delta * normal_at(theta)).tolist()
+    return [o for o, _ in placed]
+
+
+def normal_at(theta: float) -> np.ndarray:
+    """The path's left unit normal for heading `theta` [rad]."""
+    return np.array([-np.sin(theta), np.cos(theta)])
+
+
+def _family_obstacles(rng, fam, meeting, crossing) -> list:
+    """[(ObstacleConfig, path heading at its meeting point [rad])]."""
+    lo, hi = fam.t_c_fraction
     kind = fam.family
     if kind == "crossing":
         return [crossing("crossing", rng.uniform(lo, hi))]
@@ -222,16 +267,15 @@ def draw_obstacles(
     footprint = random_footprint(rng, fam)
     if kind == "head_on":
         speed = rng.uniform(*fam.speed)
-        return [
-            _line_obstacle("head_on", footprint, p_c, -_unit(theta), t_c, speed, 0.0)
-        ]
+        o = _line_obstacle("head_on", footprint, p_c, -_unit(theta), t_c, speed, 0.0)
+        return [(o, theta)]
     if kind == "slower_ahead":
         speed = rng.uniform(*fam.speed_fraction) * s_c / t_c
-        return [_line_obstacle("ahead", footprint, p_c, _unit(theta), t_c, speed, 0.0)]
+        o = _line_obstacle("ahead", footprint, p_c, _unit(theta), t_c, speed, 0.0)
+        return [(o, theta)]
     if kind == "stationary":
-        return [
-            _line_obstacle("stationary", footprint, p_c, _unit(theta), t_c, 0.0, 0.0)
-        ]
+        o = _line_obstacle("stationary", footprint, p_c, _unit(theta), t_c, 0.0, 0.0)
+        return [(o, theta)]
     raise ValueError(f"unknown family {kind!r}")
 
 
@@ -267,6 +311,11 @@ def _start_distance(offline: OfflinePlan, obstacles) -> float:
 def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str):
     """Scenario k of family `family_index` as a `GeneratedScenario`.
 
+    With `spec.faults`, the fault of entry `index` (`scenario_fault`) is put
+    into the scenario after the obstacle draw is accepted on the fault-free
+    obstacles (so every fault gets the same draw); `nominal_clearance` is
+    then against the faulted truth (an acceleration change moves it).
+
     Raises ValueError when the path cannot be planned or no valid obstacle
     draw is found (the campaign records it as an error row)."""
     fam = spec.families[family_index]
@@ -301,8 +350,25 @@ def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str
         clearance = float(d.min())
         if fam.family == "near_miss" and clearance < fam.min_nominal_clearance:
             continue
+        fault = scenario_fault(spec, index)
+        if fault is not None:
+            from pfs_drake.verification.faults import apply_fault_config
+
+            scenario = apply_fault_config(scenario, fault, T)
+            if fault.acceleration_change != 0:
+                _, d = plan_clearance(offline, build_obstacles(scenario))
+                clearance = float(d.min())
         return GeneratedScenario(
-            sid, index, fam.family, seed, stretch, scenario, offline, clearance, draw
+            sid,
+            index,
+            fam.family,
+            seed,
+            stretch,
+            scenario,
+            offline,
+            clearance,
+            draw,
+            "" if fault is None else fault.name,
         )
     raise ValueError(
         f"{sid}: no valid obstacle draw in {MAX_DRAWS} tries (start overlap or, "

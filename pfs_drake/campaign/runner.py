@@ -57,6 +57,7 @@ RESULT_COLUMNS = [
     "sim_wall_time_s",
     "error",
     # More.
+    "fault",  # the spec's fault put into the scenario ("" without faults)
     "nominal_stretch",
     "path_length",
     "num_obstacles",
@@ -96,13 +97,14 @@ def run_scenario(
     """Generate scenario `index` of `spec`, search its reference and simulate
     `controllers`. Never raises for a failing run: returns
     {"index", "rows": [dict of column -> text], "timing": {...}}."""
-    from pfs_drake.campaign.families import generate, scenario_list
+    from pfs_drake.campaign.families import fault_name, generate, scenario_list
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.scenario import build_obstacles
 
     fi, k, sid = scenario_list(spec)[index]
     family = spec.families[fi].family
     base = {"index": fmt(index), "scenario_id": sid, "family": family}
+    base["fault"] = fault_name(spec, index)
     timing = {"plan": np.nan, "reference": np.nan, "sim": {}}
 
     def error_rows(message):
@@ -352,13 +354,14 @@ def _dask(spec, tasks, runs_dir, address=None, local_workers=None):
 
 
 def _crash(spec, index, controllers, e) -> dict:
-    from pfs_drake.campaign.families import scenario_list
+    from pfs_drake.campaign.families import fault_name, scenario_list
 
     fi, _, sid = scenario_list(spec)[index]
     base = {
         "index": fmt(index),
         "scenario_id": sid,
         "family": spec.families[fi].family,
+        "fault": fault_name(spec, index),
     }
     rows = [
         {**_blank(), **base, "controller": c, "error": "worker: " + _error_text(e)}

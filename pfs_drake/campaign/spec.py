@@ -14,6 +14,7 @@ reference. `load_campaign` checks it all before any work and raises
 import copy
 import dataclasses
 import hashlib
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,6 +70,32 @@ class FamilyConfig:
     time_offset: list[float] = field(default_factory=lambda: [1.0, 3.0])  # [s]
     # ... and redrawn until the nominal plan keeps at least this clearance [m].
     min_nominal_clearance: float = 0.3
+    # Every family: the obstacle's position at its meeting time is moved off the
+    # robot's nominal position by this distance along the path's normal there
+    # (random side) [m]; [0, 0] (default): through it.
+    offset: list[float] = field(default_factory=lambda: [0.0, 0.0])
+
+
+@dataclass
+class FaultConfig:
+    """One fault put into every generated scenario (`verification.faults`).
+
+    Every generated scenario is run once per listed fault (a fault with no
+    field set is the fault-free run); times start at `start_fraction` x T,
+    T the scenario's nominal final time. Fields combine.
+    """
+
+    name: str = ""  # the results.csv `fault` column: unique, [A-Za-z0-9_.+-]
+    start_fraction: float = 0.25  # fault start, fraction of T, in (0, 1)
+    dropout: float = 0.0  # one sensor dropout of this length from the start [s]
+    drop_probability: float = 0.0  # independent sample drops, [0, 1)
+    outlier_rate_hz: float = 0.0  # outlier jumps per second (whole run) [1/s]
+    outlier_sigmas: float = 10.0  # their size in noise sigmas, [3, 1000]
+    stall: float = 0.0  # one stalled-sensor interval from the start [s]
+    sigma_xy: float | None = None  # sensor noise override, (0, 0.10] [m]
+    # Model mismatch: added along each obstacle's direction of motion at the
+    # start time (its acceleration steps; position and velocity continuous).
+    acceleration_change: float = 0.0  # [m/s^2], |.| <= 5
 
 
 @dataclass
@@ -95,6 +122,9 @@ class CampaignSpec:
     path: PathGenConfig = field(default_factory=PathGenConfig)
     families: list[FamilyConfig] = field(default_factory=list)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    # Faults: empty, one run per scenario x controller; else one per scenario x
+    # fault x controller (results.csv column `fault`).
+    faults: list[FaultConfig] = field(default_factory=list)
     # simulator.time_limit of each scenario: factor x its nominal T + margin [s].
     time_limit_factor: float = 2.0
     time_limit_margin: float = 5.0
@@ -112,6 +142,51 @@ def _range(value, where: str, positive=False, integer=False, lo_bound=None):
         raise ValueError(f"{where} must be positive, got {value}")
     if lo_bound is not None and lo < lo_bound:
         raise ValueError(f"{where} must be >= {lo_bound}, got {value}")
+
+
+FAULT_NAME = re.compile(r"^[A-Za-z0-9_.+-]{1,64}$")
+
+
+def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
+    """Every `faults[j]` field inside its range (ValueError naming it);
+    `rate_hz` is the sensor's sample rate [1/s] (outliers are at most one per
+    sample)."""
+    names = set()
+    for j, f in enumerate(faults):
+        w = f"faults[{j}]"
+        if not FAULT_NAME.match(f.name):
+            raise ValueError(
+                f"{w}.name must be 1-64 characters of [A-Za-z0-9_.+-], got {f.name!r}"
+            )
+        if f.name in names:
+            raise ValueError(f"{w}.name: duplicate fault name {f.name!r}")
+        names.add(f.name)
+
+        def bounded(key, lo, hi, lo_open=False, hi_open=False, unit=""):
+            x = getattr(f, key)
+            ok = np.isfinite(x) and (lo < x if lo_open else lo <= x)
+            ok = ok and (x < hi if hi_open else x <= hi)
+            if not ok:
+                interval = (
+                    f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+                )
+                raise ValueError(f"{w}.{key}: {x:g} {unit}is outside {interval}")
+
+        bounded("start_fraction", 0.0, 1.0, lo_open=True, hi_open=True)
+        bounded("dropout", 0.0, 3600.0, unit="s ")
+        bounded("drop_probability", 0.0, 1.0, hi_open=True)
+        bounded("outlier_rate_hz", 0.0, 1000.0, unit="1/s ")
+        bounded("outlier_sigmas", 3.0, 1000.0)
+        bounded("stall", 0.0, 3600.0, unit="s ")
+        if f.sigma_xy is not None:
+            bounded("sigma_xy", 0.0, 0.10, lo_open=True, unit="m ")
+        bounded("acceleration_change", -5.0, 5.0, unit="m/s^2 ")
+        if f.outlier_rate_hz > rate_hz:
+            raise ValueError(
+                f"{w}.outlier_rate_hz: {f.outlier_rate_hz:g} 1/s is above "
+                f"base.sensor.rate_hz = {rate_hz:g} 1/s (at most one outlier per "
+                "sample)"
+            )
 
 
 def check_campaign(spec: CampaignSpec) -> None:
@@ -176,10 +251,14 @@ def check_campaign(spec: CampaignSpec) -> None:
                 f"got {f.speed_fraction}"
             )
         _range(f.time_offset, f"{w}.time_offset", positive=True)
+        _range(f.offset, f"{w}.offset", lo_bound=0.0)
+        if f.offset[1] > 10.0:
+            raise ValueError(f"{w}.offset must lie in [0, 10] m, got {f.offset}")
         if not (np.isfinite(f.min_nominal_clearance) and f.min_nominal_clearance >= 0):
             raise ValueError(
                 f"{w}.min_nominal_clearance must be >= 0, got {f.min_nominal_clearance}"
             )
+    check_faults(spec.faults, spec.base.sensor.rate_hz)
     r = spec.reference
     if not 0 < r.layer_dt <= 0.05:
         raise ValueError(f"reference.layer_dt must be in (0, 0.05] s, got {r.layer_dt}")
@@ -234,6 +313,10 @@ def spec_digest(spec: CampaignSpec) -> str:
         copy.deepcopy(spec), name="", description="", controllers=[]
     )
     text = yaml_dump_typed(scenarios, schema=CampaignSpec)
+    if not spec.faults:
+        # A spec without faults keeps the digest it had before `faults` existed
+        # (its earlier outputs stay resumable).
+        text = "".join(line for line in text.splitlines(True) if line != "faults: []\n")
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -28,7 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# name -> (kind, level): the fault table of the README and analysis/fault_study.py.
+# name -> (kind, level): the fault table of the README, analysis/fault_study.py
+# and diagrams/campaigns/faults.yaml (`fault_configs()` gives them as the
+# campaign spec's `faults` entries).
 FAULTS = {
     "none": ("none", 0.0),
     "dropout_1s": ("dropout", 1.0),  # one 1 s dropout starting at 0.25 T [s]
@@ -44,41 +46,76 @@ FAULTS = {
     "noise_10cm": ("noise", 0.10),
 }
 FAULT_START_FRACTION = 0.25  # of the nominal final time T
+_KIND_FIELD = {
+    "dropout": "dropout",
+    "drop_probability": "drop_probability",
+    "outliers": "outlier_rate_hz",
+    "stall": "stall",
+    "noise": "sigma_xy",
+    "acceleration_change": "acceleration_change",
+}
+
+
+def fault_configs(names=None) -> list:
+    """`FAULTS` (or the listed names) as campaign `FaultConfig` entries."""
+    from pfs_drake.campaign.spec import FaultConfig
+
+    out = []
+    for name in FAULTS if names is None else names:
+        if name not in FAULTS:
+            raise ValueError(f"fault: unknown {name!r}; one of {sorted(FAULTS)}")
+        kind, level = FAULTS[name]
+        config = FaultConfig(name=name, start_fraction=FAULT_START_FRACTION)
+        if kind != "none":
+            setattr(config, _KIND_FIELD[kind], level)
+        out.append(config)
+    return out
 
 
 def apply_fault(scenario, fault: str, T: float):
     """A copy of `scenario` with the fault `fault` (a key of `FAULTS`); times
-    are placed at FAULT_START_FRACTION x T, T the nominal final time [s].
+    are placed at FAULT_START_FRACTION x T, T the nominal final time [s]."""
+    (config,) = fault_configs([fault])
+    return apply_fault_config(scenario, config, T)
 
-    `acceleration_change` adds `level` m/s^2 to each obstacle's acceleration
-    along its direction of motion at the change time (its yaw direction if it
-    is at rest then)."""
-    if fault not in FAULTS:
-        raise ValueError(f"fault: unknown {fault!r}; one of {sorted(FAULTS)}")
-    kind, level = FAULTS[fault]
+
+def apply_fault_config(scenario, config, T: float):
+    """A copy of `scenario` with the faults of `config` (a campaign
+    `FaultConfig`), starting at `config.start_fraction` x T, T the nominal
+    final time [s] (rounded to 1 ms, plus 1 ms: off the 50 ms sample grid).
+
+    `acceleration_change` adds that many m/s^2 to each obstacle's
+    acceleration along its direction of motion at the start time (its yaw
+    direction if it is at rest then); an obstacle that already changes its
+    acceleration keeps its own change."""
     out = copy.deepcopy(scenario)
-    t0 = round(FAULT_START_FRACTION * T, 3) + 0.001  # off the sample grid
+    t0 = round(config.start_fraction * T, 3) + 0.001
     sensor = out.sensor
-    if kind == "dropout":
-        sensor.dropouts = [[t0, t0 + level]]
-    elif kind == "drop_probability":
-        sensor.drop_probability = level
-    elif kind == "outliers":
-        sensor.outlier_rate_hz = level
-    elif kind == "stall":
-        sensor.stalls = [[t0, t0 + level]]
-    elif kind == "noise":
-        sensor.sigma_xy = level
-    elif kind == "acceleration_change":
+    if config.dropout > 0:
+        sensor.dropouts = sorted([*sensor.dropouts, [t0, t0 + config.dropout]])
+    if config.drop_probability > 0:
+        sensor.drop_probability = config.drop_probability
+    if config.outlier_rate_hz > 0:
+        sensor.outlier_rate_hz = config.outlier_rate_hz
+        sensor.outlier_sigmas = config.outlier_sigmas
+    if config.stall > 0:
+        sensor.stalls = sorted([*sensor.stalls, [t0, t0 + config.stall]])
+    if config.sigma_xy is not None:
+        sensor.sigma_xy = config.sigma_xy
+    if config.acceleration_change != 0:
         from pfs_drake.scenario import build_obstacle_motion
 
         for o in out.obstacles:
+            if o.acceleration_change_time is not None:
+                continue
             motion = build_obstacle_motion(o)
             v = motion.velocity_at(t0)
             speed = float(np.linalg.norm(v))
             u = v / speed if speed > 1e-9 else np.array([np.cos(o.yaw), np.sin(o.yaw)])
             o.acceleration_change_time = t0
-            o.acceleration_after = (np.asarray(o.acceleration) + level * u).tolist()
+            o.acceleration_after = (
+                np.asarray(o.acceleration) + config.acceleration_change * u
+            ).tolist()
     return out
 
 
