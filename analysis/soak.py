@@ -3,10 +3,17 @@ each log checked for NaN / non-finite values, each scenario against the
 resource budget, exceptions counted (pfs_drake.campaign.soak).
 
     .venv/bin/python analysis/soak.py diagrams/campaigns/soak.yaml \
-        --out out/soak --workers 2 [--count N]
+        --out out/soak --workers 2 --resume [--limit N] [--count N]
 
-`--count N` keeps the first N scenarios of each family in proportion (a
-smaller soak, stated as such in its soak.json). Prints the totals.
+The full soak is that command without `--limit` (1,000 scenarios x 5
+controllers). `--resume` keeps the rows of an earlier run into the same
+folder (same spec) and runs only what is missing, so an interrupted soak, or
+a `--limit 100` slice, is continued by the same command. `--limit N` runs
+the first N scenarios of the soak order (the families interleaved).
+`--count N` rescales the families' counts to N in all, in proportion (a
+smaller spec: a different digest, not resumable into the full one). Prints
+the totals; the exit status is 1 if any run had an exception, a NaN, a
+non-finite value or exceeded the budget.
 """
 
 import argparse
@@ -24,6 +31,8 @@ def main(argv=None):
     parser.add_argument("spec")
     parser.add_argument("--out", required=True)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--limit", type=int, default=None)
+    parser.add_argument("--resume", action="store_true")
     parser.add_argument("--count", type=int, default=None)
     args = parser.parse_args(argv)
     spec = load_campaign(args.spec)
@@ -37,12 +46,21 @@ def main(argv=None):
         spec,
         args.out,
         workers=args.workers,
+        limit=args.limit,
+        resume=args.resume,
         log=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(json.dumps({k: v for k, v in totals.items() if k != "problems"}, indent=2))
     for p in totals["problems"][:20]:
         print(p)
+    bad = (
+        totals["exceptions"]
+        + totals["runs_with_nan"]
+        + totals["runs_with_nonfinite"]
+        + totals["runs_over_budget"]
+    )
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

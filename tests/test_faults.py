@@ -12,6 +12,7 @@ each test can fail.
 
 import copy
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from pfs_drake.estimation.estimator import (
     SimulateObstacleTracking,
 )
 from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.scenario import build_obstacle_motion
 from pfs_drake.verification.faults import (
     FAULTS,
     apply_fault,
@@ -198,3 +200,162 @@ def test_faults_in_the_full_diagram(case_study):
     ey = result.column("obs0_y_est") - result.column("obs0_y")
     t = result.column("t")
     assert np.max(np.hypot(ex, ey)[t > 1.0]) < 0.2
+
+
+# ---------------------------------------------------------------------------
+# Faults in campaigns: the spec's `faults` section.
+
+FAULT_SPEC = "diagrams/campaigns/faults.yaml"
+
+
+def test_shipped_fault_campaign_is_the_fault_table_on_every_family():
+    from pfs_drake.campaign.families import fault_name, scenario_list
+    from pfs_drake.campaign.spec import load_campaign
+    from pfs_drake.verification.faults import fault_configs
+
+    spec = load_campaign(FAULT_SPEC)
+    assert spec.faults == fault_configs()  # the README table, same levels
+    assert len(spec.controllers) == 5
+    listing = scenario_list(spec)
+    assert len(listing) == len(FAULTS) * sum(f.count for f in spec.families)
+    assert {spec.families[fi].family for fi, _, _ in listing} == {
+        "crossing",
+        "two_crossings",
+        "head_on",
+        "slower_ahead",
+        "stationary",
+        "near_miss",
+    }
+    # The faults vary fastest; every (family, k) gets each fault once.
+    names = list(FAULTS)
+    for i, (fi, k, sid) in enumerate(listing):
+        assert fault_name(spec, i) == names[i % len(names)]
+        assert sid.endswith("+" + names[i % len(names)])
+
+
+def test_campaign_fault_puts_each_fault_into_the_same_generated_scenario():
+    from pfs_drake.campaign.families import generate, scenario_list
+    from pfs_drake.campaign.spec import load_campaign
+
+    spec = load_campaign(FAULT_SPEC)
+    spec.families = spec.families[:1]  # crossing, k = 0 and 1
+    listing = scenario_list(spec)
+    by_fault = {}
+    for i, (fi, k, sid) in enumerate(listing[: len(FAULTS)]):
+        g = generate(spec, fi, k, i, sid)
+        assert g.fault == sid.split("+", 1)[1]
+        by_fault[g.fault] = g
+    clean = by_fault["none"].scenario
+    T = by_fault["none"].offline.nominal.final_time
+    t0 = round(0.25 * T, 3) + 0.001
+    for name, g in by_fault.items():
+        sc = g.scenario
+        # The same path, plan, seed and obstacle draw for every fault ...
+        assert sc.path == clean.path and sc.sensor.seed == clean.sensor.seed
+        assert [o.position for o in sc.obstacles] == [
+            o.position for o in clean.obstacles
+        ]
+        # ... and the fault's own fields, at 0.25 T.
+        kind, level = FAULTS[name]
+        if kind == "dropout":
+            assert sc.sensor.dropouts == [[t0, t0 + level]]
+        elif kind == "stall":
+            assert sc.sensor.stalls == [[t0, t0 + level]]
+        elif kind == "outliers":
+            assert (sc.sensor.outlier_rate_hz, sc.sensor.outlier_sigmas) == (
+                level,
+                10.0,
+            )
+        elif kind == "noise":
+            assert sc.sensor.sigma_xy == level
+        elif kind == "drop_probability":
+            assert sc.sensor.drop_probability == level
+        elif kind == "acceleration_change":
+            (o,) = sc.obstacles
+            assert o.acceleration_change_time == t0
+            step = np.subtract(o.acceleration_after, o.acceleration)
+            motion = build_obstacle_motion(clean.obstacles[0])
+            v = motion.velocity_at(t0)
+            np.testing.assert_allclose(step, level * v / np.linalg.norm(v))
+            # The nominal clearance is against the faulted truth.
+            assert g.nominal_clearance != by_fault["none"].nominal_clearance
+        else:
+            assert sc == clean
+        if kind != "acceleration_change":
+            assert g.nominal_clearance == by_fault["none"].nominal_clearance
+
+
+@pytest.mark.parametrize(
+    "entry, field",
+    [
+        ({"name": ""}, "faults[0].name"),
+        ({"name": "a b"}, "faults[0].name"),
+        ({"name": "x", "start_fraction": 1.0}, "faults[0].start_fraction"),
+        ({"name": "x", "drop_probability": 1.0}, "faults[0].drop_probability"),
+        ({"name": "x", "outlier_sigmas": 2.0}, "faults[0].outlier_sigmas"),
+        ({"name": "x", "outlier_rate_hz": 50.0}, "faults[0].outlier_rate_hz"),
+        ({"name": "x", "sigma_xy": 0.2}, "faults[0].sigma_xy"),
+        ({"name": "x", "sigma_xy": 0.0}, "faults[0].sigma_xy"),
+        ({"name": "x", "dropout": -1.0}, "faults[0].dropout"),
+        ({"name": "x", "stall": 1e308}, "faults[0].stall"),
+        ({"name": "x", "acceleration_change": 6.0}, "faults[0].acceleration_change"),
+        ({"name": "x", "magic": 1.0}, "faults[0].magic"),
+        ({"name": "x", "dropout": "1"}, "faults[0].dropout"),
+    ],
+)
+def test_bad_campaign_fault_names_the_field(tmp_path, entry, field):
+    import yaml
+
+    from pfs_drake.campaign.spec import load_campaign
+    from pfs_drake.scenario import ScenarioError
+
+    doc = yaml.safe_load(open(FAULT_SPEC))
+    doc["faults"] = [entry]
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ScenarioError, match=re.escape(field)):
+        load_campaign(str(path))
+
+
+def test_duplicate_campaign_fault_names_are_refused(tmp_path):
+    import yaml
+
+    from pfs_drake.campaign.spec import load_campaign
+    from pfs_drake.scenario import ScenarioError
+
+    doc = yaml.safe_load(open(FAULT_SPEC))
+    doc["faults"] = [{"name": "a"}, {"name": "a", "stall": 1.0}]
+    path = tmp_path / "dup.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ScenarioError, match=r"faults\[1\]\.name: duplicate"):
+        load_campaign(str(path))
+
+
+def test_fault_campaign_rows_carry_the_fault(tmp_path):
+    """A tiny fault campaign end to end: one short crossing, two faults, one
+    controller; results.csv has a row per fault with its name and the faulted
+    run (the acceleration change moves the obstacle, so the clearance
+    changes; the reference sees the faulted truth)."""
+    from pfs_drake.campaign import runner
+    from pfs_drake.campaign.spec import PathGenConfig, check_campaign, load_campaign
+
+    spec = load_campaign(FAULT_SPEC)
+    spec.families = spec.families[:1]
+    spec.families[0].count = 1
+    spec.families[0].nominal_stretch = [1.6]
+    spec.controllers = ["pfs"]
+    spec.faults = [f for f in spec.faults if f.name in ("none", "accel_+0.3")]
+    spec.path = PathGenConfig(length=[3.0, 4.0], segments=2, max_turn_deg=20.0)
+    spec.base.plan.grid_points = 100
+    spec.time_limit_factor, spec.time_limit_margin = 1.2, 0.5
+    check_campaign(spec)
+    runner.run_campaign(spec, str(tmp_path), workers=1, progress=False)
+    rows = runner.read_results(str(tmp_path / "results.csv"))
+    assert [r["fault"] for r in rows] == ["none", "accel_+0.3"]
+    assert [r["scenario_id"] for r in rows] == [
+        "crossing-000+none",
+        "crossing-000+accel_+0.3",
+    ]
+    assert all(r["error"] == "" for r in rows), rows
+    assert rows[0]["seed"] == rows[1]["seed"]
+    assert rows[0]["nominal_clearance"] != rows[1]["nominal_clearance"]

@@ -8,18 +8,24 @@ The 1,000-scenario soak with every controller on every scenario is
 analysis/soak.py on diagrams/campaigns/soak.yaml (README)."""
 
 import copy
+import os
 
 import numpy as np
 import pytest
 
-from pfs_drake.campaign.soak import allocation_columns, check_log, run_soak
+from pfs_drake.campaign.soak import (
+    allocation_columns,
+    check_log,
+    read_soak_csv,
+    run_soak,
+)
 from pfs_drake.campaign.spec import PathGenConfig, check_campaign, load_campaign
 
 SHIPPED = "diagrams/campaigns/crossings.yaml"
 
 
 @pytest.fixture(scope="module")
-def soak_totals():
+def soak_totals(tmp_path_factory):
     spec = copy.deepcopy(load_campaign(SHIPPED))
     spec.seed = 14
     # The five controllers this soak was sized for (st_planner, also in the
@@ -36,7 +42,23 @@ def soak_totals():
     spec.time_limit_margin = 0.5
     check_campaign(spec)
     assert len(spec.controllers) == 5
-    return run_soak(spec, round_robin=True)
+    # Run as a 12-scenario slice, then resumed: the resumed soak runs only
+    # the 18 missing scenarios and keeps the slice's rows as they were.
+    out = str(tmp_path_factory.mktemp("soak"))
+    first = run_soak(spec, out, round_robin=True, limit=12)
+    assert (first["scenarios"], first["runs"]) == (12, 12)
+    slice_rows = read_soak_csv(os.path.join(out, "soak.csv"))
+    totals = run_soak(spec, out, round_robin=True, resume=True)
+    rows = read_soak_csv(os.path.join(out, "soak.csv"))
+    kept = {(r["index"], r["controller"]): r for r in rows}
+    assert all(kept[(r["index"], r["controller"])] == r for r in slice_rows)
+    assert totals["spec_digest"] == first["spec_digest"]
+    # Another spec is refused, not mixed in.
+    other = copy.deepcopy(spec)
+    other.seed += 1
+    with pytest.raises(ValueError, match="another spec"):
+        run_soak(other, out, resume=True, limit=0)
+    return totals
 
 
 def test_soak_30_scenarios_no_exception_no_nan_within_budget(soak_totals):

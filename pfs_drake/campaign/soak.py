@@ -208,76 +208,152 @@ def _write_csv(filename: str, rows: list[dict]) -> None:
     os.replace(tmp, filename)
 
 
+_INT_COLUMNS = ("index", "nan_values", "nonfinite_values", "ticks", "tick_budget")
+_BOOL_COLUMNS = ("over_budget", "collided", "arrived")
+_FLOAT_COLUMNS = ("min_clearance", "sim_wall_time_s")
+
+
+def read_soak_csv(filename: str) -> list[dict]:
+    """The rows of a soak.csv with their types back (ints, booleans, floats;
+    empty cells absent), as `soak_scenario` returned them."""
+    rows = []
+    with open(filename, newline="", encoding="utf-8") as f:
+        for raw in csv.DictReader(f):
+            row = {}
+            for key, text in raw.items():
+                if text == "" and key != "error":
+                    continue
+                if key in _INT_COLUMNS:
+                    row[key] = int(text)
+                elif key in _BOOL_COLUMNS:
+                    row[key] = text == "True"
+                elif key in _FLOAT_COLUMNS:
+                    row[key] = float(text)
+                else:
+                    row[key] = text
+            rows.append(row)
+    return rows
+
+
+def soak_order(spec) -> list[int]:
+    """Scenario indices in soak order: the families interleaved (scenario k
+    of every family, then k + 1, ...), so that a soak stopped early, or
+    limited to its first N, covers every family evenly."""
+    from pfs_drake.campaign.families import scenario_list
+
+    listing = scenario_list(spec)
+    return sorted(range(len(listing)), key=lambda i: (listing[i][1], listing[i][0]))
+
+
 def run_soak(
     spec,
     out: str | None = None,
     *,
     workers: int = 1,
     round_robin: bool = False,
+    limit: int | None = None,
+    resume: bool = False,
     log=None,
 ) -> dict:
-    """Soak every scenario of `spec` with all its controllers (with
+    """Soak the scenarios of `spec` with all its controllers (with
     `round_robin`, scenario i with controller i mod len(controllers) only: a
     quick soak that still runs every controller and family); returns the
     totals (see the module docstring) and writes DIR/soak.csv and soak.json
-    when `out` is given. `log(text)` receives a progress line per ~5 %."""
-    from pfs_drake.campaign.families import scenario_list
+    when `out` is given.
 
-    n = len(scenario_list(spec))
+    `limit`: only the first `limit` scenarios of `soak_order`. `resume`:
+    keep the rows of an existing DIR/soak.csv (written by a run of the same
+    spec: DIR/soak.json's `spec_digest` must match) and run only the
+    (scenario, controller) pairs it lacks; the totals count all rows.
+    soak.csv is rewritten at least every 10 s, at the end and on Ctrl-C, so
+    an interrupted soak resumes where it stopped. `log(text)` receives a
+    progress line per ~5 %."""
+    from pfs_drake.campaign.spec import spec_digest
+
+    order = soak_order(spec)
+    if limit is not None:
+        order = order[:limit]
     names = list(spec.controllers)
+    digest = spec_digest(spec)
 
     def controllers(i):
         return [names[i % len(names)]] if round_robin else names
 
     rows: list[dict] = []
+    if out:
+        os.makedirs(out, exist_ok=True)
+        csv_file = os.path.join(out, "soak.csv")
+        json_file = os.path.join(out, "soak.json")
+        if resume and os.path.isfile(csv_file):
+            if os.path.isfile(json_file):
+                with open(json_file, encoding="utf-8") as f:
+                    earlier = json.load(f).get("spec_digest")
+                if earlier != digest:
+                    raise ValueError(
+                        f"--resume: {json_file} is of another spec (digest "
+                        f"{earlier}, this spec's {digest})"
+                    )
+            rows = read_soak_csv(csv_file)
+    done_pairs = {(r["index"], r["controller"]) for r in rows}
+    tasks = []
+    for i in order:
+        missing = [c for c in controllers(i) if (i, c) not in done_pairs]
+        if missing:
+            tasks.append((i, missing))
+    n = len(tasks)
     start = time.perf_counter()
     step = max(1, n // 20)
+    last_write = [time.perf_counter()]
+
+    def save():
+        if out:
+            _write_csv(csv_file, rows)
+            last_write[0] = time.perf_counter()
 
     def collect(result, done):
         rows.extend(result)
         if log and (done % step == 0 or done == n):
             bad = sum(1 for r in rows if r.get("error"))
+            elapsed = time.perf_counter() - start
             log(
-                f"soak: {done}/{n} scenarios, {time.perf_counter() - start:.0f} s, "
-                f"{bad} runs with errors"
+                f"soak: {done}/{n} scenarios to run, {elapsed:.0f} s, ETA "
+                f"{elapsed / done * (n - done):.0f} s, {bad} runs with errors"
             )
-        if out and (done % step == 0 or done == n):
-            _write_csv(os.path.join(out, "soak.csv"), rows)
+        if time.perf_counter() - last_write[0] > 10.0:
+            save()
 
-    if out:
-        os.makedirs(out, exist_ok=True)
-    # Families interleaved (scenario k of every family, then k + 1, ...), so
-    # that a soak stopped early has covered every family evenly.
-    listing = scenario_list(spec)
-    order = sorted(range(n), key=lambda i: (listing[i][1], listing[i][0]))
-    if workers <= 1:
-        for done, i in enumerate(order, 1):
-            collect(soak_scenario(spec, i, controllers(i)), done)
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = {
-                pool.submit(soak_scenario, spec, i, controllers(i)): i for i in order
-            }
-            for done, fut in enumerate(as_completed(futures), 1):
-                try:
-                    result = fut.result()
-                except Exception as e:  # a crashed worker is a result too
-                    i = futures[fut]
-                    result = [
-                        {
-                            "index": i,
-                            "scenario_id": str(i),
-                            "family": "",
-                            "controller": c,
-                            "error": _error_text("worker", e),
-                        }
-                        for c in controllers(i)
-                    ]
-                collect(result, done)
+    try:
+        if workers <= 1:
+            for done, (i, cs) in enumerate(tasks, 1):
+                collect(soak_scenario(spec, i, cs), done)
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = {
+                    pool.submit(soak_scenario, spec, i, cs): (i, cs) for i, cs in tasks
+                }
+                for done, fut in enumerate(as_completed(futures), 1):
+                    try:
+                        result = fut.result()
+                    except Exception as e:  # a crashed worker is a result too
+                        i, cs = futures[fut]
+                        result = [
+                            {
+                                "index": i,
+                                "scenario_id": str(i),
+                                "family": "",
+                                "controller": c,
+                                "error": _error_text("worker", e),
+                            }
+                            for c in cs
+                        ]
+                    collect(result, done)
+    finally:
+        save()
     totals = _totals(rows, time.perf_counter() - start)
+    totals["spec_digest"] = digest
+    totals["spec_scenarios"] = len(soak_order(spec))
     if out:
-        _write_csv(os.path.join(out, "soak.csv"), rows)
-        with open(os.path.join(out, "soak.json"), "w", encoding="utf-8") as f:
+        with open(json_file, "w", encoding="utf-8") as f:
             json.dump(totals, f, indent=2)
     return totals
