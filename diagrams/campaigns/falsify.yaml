@@ -95,10 +95,9 @@ base:
     resume: nominal
     cbf_alpha_1: 1.0
     cbf_alpha_2: 1.0
-    # Skidding is counted from the wheel allocation; every 10th tick keeps its
-    # cost small (the case study allocates every tick).
-    allocation_formulation: socp
-    allocation_period: 0.1
+    # The wheel allocation is logged only and does not change a run: off, to
+    # spend the search's budget on simulations.
+    allocation_formulation: none
   simulator:
     integrator: runge_kutta3
     accuracy: 1.0e-6

@@ -458,9 +458,10 @@ def falsify(
             f"families[{fi}]: every searched range is a single value: nothing to search"
         )
     # Population 5 x dim (scipy's popsize multiplier 5), fewer for small budgets;
-    # generations as many as the budget allows.
+    # generations as many as the budget allows (the last one cut short by the
+    # budget: its trials past the budget score +inf and replace nothing).
     popsize = max(1, min(5, budget // (2 * dim)))
-    maxiter = max(0, budget // (popsize * dim) - 1)
+    maxiter = max(0, math.ceil(budget / (popsize * dim)) - 1)
     differential_evolution(
         lambda z: objective(full(z)),
         [(params[i].lo, params[i].hi) for i in free],
