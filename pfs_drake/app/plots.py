@@ -19,7 +19,9 @@ def save(fig, out_dir: str, name: str) -> list[str]:
     The tight bounding box (what bbox_inches="tight" computes, padded by
     savefig.pad_inches) is computed once for both formats: each "tight"
     save lays the figure out an extra time, about a quarter of the cost of
-    `pfs-drake profile`'s figures; the PNG files are byte-identical.
+    `pfs-drake profile`'s figures. The PNG is written with zlib level 1:
+    the same pixels (PNG is lossless), files ~4% larger, a third of the
+    encoding time (~10 ms per figure).
     """
     os.makedirs(out_dir, exist_ok=True)
     fig.set_dpi(150)
@@ -27,9 +29,9 @@ def save(fig, out_dir: str, name: str) -> list[str]:
         matplotlib.rcParams["savefig.pad_inches"]
     )
     paths = []
-    for ext in ("png", "svg"):
+    for ext, extra in (("png", {"pil_kwargs": {"compress_level": 1}}), ("svg", {})):
         p = os.path.join(out_dir, f"{name}.{ext}")
-        fig.savefig(p, dpi=150, bbox_inches=bbox)
+        fig.savefig(p, dpi=150, bbox_inches=bbox, **extra)
         paths.append(p)
     plt.close(fig)
     return paths
@@ -128,7 +130,13 @@ def path_figure(offline, obstacles, title: str, times=None):
 
 
 def velocity_band_figure(offline, title: str):
-    """The paper's Fig. 4 for this path: v_skid, v_max, v_min, plans against s."""
+    """The paper's Fig. 4 for this path: v_skid, v_max, v_min, plans against s.
+
+    The labels are plain text named like profiles.csv's columns (v_skid,
+    v_max, v_min), not mathtext: the first mathtext string of a process
+    builds matplotlib's TeX-subset parser and each is parsed again per
+    output format, ~0.1 s of `pfs-drake profile` (analysis/bench_offline.py).
+    """
     band, profile = offline.band, offline.profile
     s = profile.s
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
@@ -137,23 +145,23 @@ def velocity_band_figure(offline, title: str):
         profile.v_skid,
         color="0.5",
         lw=1.2,
-        label=r"$v_{skid}(s)$ (skid bound, capped by $V_{max}$)",
+        label="v_skid(s) (skid bound, capped by V_max)",
     )
-    ax.plot(s, band.v_max, "r--", lw=1.5, label=r"$v_{max}(s)$ (band upper edge)")
-    ax.plot(s, band.v_min, "b--", lw=1.5, label=r"$v_{min}(s)$ (band lower edge)")
+    ax.plot(s, band.v_max, "r--", lw=1.5, label="v_max(s) (band upper edge)")
+    ax.plot(s, band.v_min, "b--", lw=1.5, label="v_min(s) (band lower edge)")
     ax.plot(
         s,
         offline.optimal.v_of_s(s),
         "g-",
         lw=1.0,
-        label=f"time-optimal plan ($T_{{opt}}$ = {offline.optimal.final_time:.3f} s)",
+        label=f"time-optimal plan (T_opt = {offline.optimal.final_time:.3f} s)",
     )
     ax.plot(
         s,
         offline.nominal.v_of_s(s),
         "k-",
         lw=1.5,
-        label=f"nominal plan $v_n(s)$ (T = {offline.nominal.final_time:.3f} s)",
+        label=f"nominal plan v_n(s) (T = {offline.nominal.final_time:.3f} s)",
     )
     top = min(
         max(band.v_max.max(), offline.optimal.v_grid.max()) * 1.15,
