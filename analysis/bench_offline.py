@@ -1,11 +1,16 @@
 """Benchmark: the off-line stage and the `pfs-drake` commands (issue 11, items 3-4).
 
 * `plan_offline` on the case study (1,000 grid points), in-process, median of
-  repeated runs, and the skid-bound profile's part of it;
+  repeated runs, and the skid-bound profile's part of it; also its first call
+  in a fresh interpreter (imports done, so this is first-call overhead: the
+  solver's and numpy's first uses);
 * `pfs-drake profile diagrams/scenarios/kyriakopoulos1993.yaml --out DIR` as a
   command (a fresh interpreter: imports, planning, profiles.csv, summary.json,
   the two figures in PNG and SVG), wall time;
 * `pfs-drake --help`, wall time.
+
+The commands are also timed in CPU seconds (user + system of the child), which
+other processes on a shared machine disturb less than the wall time.
 
 "before" is the same measurement of commit `_baseline.BASELINE` (the code
 before the performance work) in the same run, alternating with "now" round by
@@ -21,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -39,8 +45,15 @@ LAUNCH = (
 )
 
 
-def _command_s(tree: str, args: list[str]) -> float:
+def _cpu_children() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _command_s(tree: str, args: list[str]) -> tuple[float, float]:
+    """(wall, CPU) seconds of one command."""
     env = dict(os.environ, PYTHONPATH=tree, MPLBACKEND="Agg")
+    cpu = _cpu_children()
     start = time.perf_counter()
     subprocess.run(
         [sys.executable, "-c", LAUNCH, *args],
@@ -49,7 +62,7 @@ def _command_s(tree: str, args: list[str]) -> float:
         env=env,
         cwd=tree,
     )
-    return time.perf_counter() - start
+    return time.perf_counter() - start, _cpu_children() - cpu
 
 
 def worker(tree: str, repeats: int) -> dict:
@@ -58,7 +71,9 @@ def worker(tree: str, repeats: int) -> dict:
     from pfs_drake.scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)
-    plan_offline(scenario)  # warm: first-call costs are the command's
+    start = time.perf_counter()
+    plan_offline(scenario)  # first call; the repeats below are warm
+    first = time.perf_counter() - start
     plan, skid = [], []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -72,10 +87,13 @@ def worker(tree: str, repeats: int) -> dict:
             profile.append(_command_s(tree, ["profile", SCENARIO, "--out", out]))
             help_.append(_command_s(tree, ["--help"]))
     return {
+        "plan_offline_first_s": [first],
         "plan_offline_s": plan,
         "skid_s": skid,
-        "profile_s": profile,
-        "help_s": help_,
+        "profile_s": [w for w, _ in profile],
+        "profile_cpu_s": [c for _, c in profile],
+        "help_s": [w for w, _ in help_],
+        "help_cpu_s": [c for _, c in help_],
     }
 
 
@@ -110,9 +128,18 @@ def main(argv=None) -> int:
     rows = [
         row("plan_offline (case study, 1,000 points)", "plan_offline_s", "<= 0.15 s"),
         row("  of which the v_skid profile (1,000 SOCPs)", "skid_s", "-"),
+        row("plan_offline, first call in a process", "plan_offline_first_s", "-"),
         row("pfs-drake profile (command, figures included)", "profile_s", "<= 2.0 s"),
+        row("  the same, CPU time", "profile_cpu_s", "-"),
         row("pfs-drake --help (command)", "help_s", "< 0.5 s"),
+        row("  the same, CPU time", "help_cpu_s", "-"),
     ]
+    ratio = [
+        (f"now / before, {key}", f"{now[key] / before[key]:.2f}", "-", "-")
+        for key in ("plan_offline_s", "profile_s", "profile_cpu_s", "help_s")
+        if before
+    ]
+    rows += ratio
     print(
         f"medians of {args.rounds} rounds x {args.repeats} repeats, now and before "
         f"({args.before}) alternating; {result['load']}"

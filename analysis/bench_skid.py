@@ -1,39 +1,44 @@
 """Benchmark: the v_skid profile (one SOCP per grid point) on the case-study path.
 
-Measures, in one run, the wall time of the whole 1,000-point profile with the
-program built once and updated per point (what `pfs-drake profile` does)
-against a baseline that builds a fresh `MathematicalProgram` at every point.
-Reports medians over repeated runs and their ratio; writes a JSON.
+Measures the wall time of the whole 1,000-point profile with the program built
+once and updated per point (what `plan_offline` does), its cost per point, and,
+for scale, a profile that builds a fresh `MathematicalProgram` at every point
+(timed on 100 points and scaled). "before" is the same measurement of commit
+`_baseline.BASELINE` in the same run, alternating with "now" round by round;
+medians over rounds and repeats. Prints the table (figure, now, before,
+target) and writes out/bench/bench_skid.json.
+
+    python analysis/bench_skid.py [--rounds 3] [--repeats 5] [--before REV]
 """
+
+from __future__ import annotations
 
 import argparse
 import json
 import os
 import statistics
+import sys
 import time
 
 import numpy as np
 
-from pfs_drake.offline.skid import SkidBoundProgram
-from pfs_drake.scenario import build_path, build_robot, load_scenario
-
 HERE = os.path.dirname(os.path.abspath(__file__))
-CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
+sys.path.insert(0, HERE)
+
+import _baseline  # noqa: E402
+
+SCENARIO = os.path.join("diagrams", "scenarios", "kyriakopoulos1993.yaml")
 
 
-def run(
-    *,
-    scenario: str = CASE_STUDY,
-    grid_points: int = 1000,
-    repeats: int = 7,
-    baseline_points: int = 100,
-    out_dir: str | None = None,
-) -> dict:
-    """Time the profile; the baseline runs on `baseline_points` points and is
-    scaled per point (it is ~linear in the number of points)."""
-    sc = load_scenario(scenario)
+def worker(grid_points: int, repeats: int, baseline_points: int) -> dict:
+    """One round in the current tree: lists of seconds."""
+    from pfs_drake.offline.skid import SkidBoundProgram
+    from pfs_drake.scenario import build_path, build_robot, load_scenario
+
+    sc = load_scenario(SCENARIO)
     path, robot = build_path(sc.path), build_robot(sc.robot)
     s = np.linspace(0.0, path.length, grid_points)
+    SkidBoundProgram(path, robot).profile(s[:10])  # first use of the solver
     updated = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -47,49 +52,74 @@ def run(
             [SkidBoundProgram(path, robot).solve(float(x))[0] for x in s_small]
         )
         rebuilt.append((time.perf_counter() - start) * grid_points / baseline_points)
-    # Same answers either way (Clarabel's tolerance ~1e-8 on sigma).
+    # Same answers either way to Clarabel's tolerance (the two programs hold
+    # the same data in a different order: measured 1.2e-7 relative).
     np.testing.assert_allclose(
         v_rebuilt, SkidBoundProgram(path, robot).profile(s_small), rtol=1e-6
     )
-    result = {
-        "grid_points": grid_points,
-        "repeats": repeats,
-        "updated_median_s": statistics.median(updated),
-        "rebuilt_median_s_scaled": statistics.median(rebuilt),
-        "speedup": statistics.median(rebuilt) / statistics.median(updated),
-        "per_point_us": statistics.median(updated) / grid_points * 1e6,
-        "v_skid_min": float(v.min()),
+    return {
+        "updated_s": updated,
+        "per_point_us": [t / grid_points * 1e6 for t in updated],
+        "rebuilt_s": rebuilt,
+        "v_skid_min": [float(v.min())],
     }
-    if out_dir:
-        os.makedirs(out_dir, exist_ok=True)
-        with open(os.path.join(out_dir, "bench_skid.json"), "w") as f:
-            json.dump(result, f, indent=2)
-    return result
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--scenario", default=CASE_STUDY)
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grid-points", type=int, default=1000)
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--out", default="out/bench")
-    args = parser.parse_args()
-    r = run(
-        scenario=args.scenario,
-        grid_points=args.grid_points,
-        repeats=args.repeats,
-        out_dir=args.out,
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--baseline-points", type=int, default=100)
+    _baseline.add_arguments(parser)
+    args = parser.parse_args(argv)
+    if args.measure:
+        print(json.dumps(worker(args.grid_points, args.repeats, args.baseline_points)))
+        return 0
+    trees = _baseline.trees(args)
+    load_start = _baseline.load_average()
+    child_args = [
+        "--grid-points",
+        str(args.grid_points),
+        "--repeats",
+        str(args.repeats),
+        "--baseline-points",
+        str(args.baseline_points),
+    ]
+    raw = _baseline.interleaved(
+        trees, os.path.abspath(__file__), child_args, args.rounds
     )
-    print(f"v_skid profile, {r['grid_points']} points, median of {r['repeats']}:")
+    result = {
+        name: {
+            key: statistics.median([x for r in rounds for x in r[key]])
+            for key in rounds[0]
+        }
+        for name, rounds in raw.items()
+    }
+    result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
+    result["before_commit"] = None if args.no_before else args.before
+    now, before = result["now"], result.get("before")
+
+    def row(figure, key, fmt, target="-"):
+        b = fmt(before[key]) if before else "-"
+        return (figure, fmt(now[key]), b, target)
+
+    ms = lambda x: f"{x * 1e3:.1f} ms"  # noqa: E731
+    us = lambda x: f"{x:.0f} us"  # noqa: E731
+    rows = [
+        row(f"v_skid profile, {args.grid_points} points, built once", "updated_s", ms),
+        row("  per grid point", "per_point_us", us),
+        row("  rebuilt at every point (scaled)", "rebuilt_s", ms),
+    ]
     print(
-        f"  built once, updated per point: {r['updated_median_s'] * 1e3:8.1f} ms "
-        f"({r['per_point_us']:.0f} us/point)"
+        f"v_skid profile, medians of {args.rounds} rounds x {args.repeats} repeats, "
+        f"now and before ({args.before}) alternating; {result['load']}"
     )
-    print(
-        f"  rebuilt per point (baseline):  {r['rebuilt_median_s_scaled'] * 1e3:8.1f} ms"
-    )
-    print(f"  speedup: {r['speedup']:.2f}x")
+    print(_baseline.table(rows))
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "bench_skid.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -19,7 +19,6 @@ Units: lengths in metres, times in seconds, velocities in m/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,43 +30,63 @@ _min = np.minimum.reduce
 _max = np.maximum.reduce
 
 
-@dataclass(frozen=True)
 class RobotPose:
     """The robot footprint posed at r(s): what every obstacle's evaluation
     shares, computed once per tick.
 
     Attributes:
-        Vc: (m_r,) posed vertices x + iy [m].
-        Ac_bar: (m_r,) unit outward edge normals, conjugated (complex).
-        b: (m_r,) edge offsets [m].
-        xyc: r(s) [m] (complex).
-        tc: dr_xy/ds, the horizontal part of the unit tangent [-] (complex).
+        polygon: the posed `ConvexPolygon` [m].
+        xy: r(s), (2,) [m].
+        tangent: dr_xy/ds, the horizontal part of the unit tangent, (2,) [-].
         f: body yaw per metre of path [rad/m].
-        polygon: the posed `ConvexPolygon` (for the scalar and program paths).
+        Vc, Ac_bar, b: for the vectorised path, the posed vertices x + iy
+            [m], the conjugated unit edge normals and the offsets [m] (formed
+            on first use: the scalar path does not need them).
     """
 
-    Vc: np.ndarray
-    Ac_bar: np.ndarray
-    b: np.ndarray
-    xyc: complex
-    tc: complex
-    f: float
-    polygon: ConvexPolygon
+    __slots__ = ("polygon", "xy", "tangent", "f", "_complex")
+
+    def __init__(self, polygon: ConvexPolygon, xy, tangent, f: float):
+        self.polygon, self.xy, self.tangent, self.f = polygon, xy, tangent, f
+        self._complex = None
+
+    def _forms(self):
+        if self._complex is None:
+            p = self.polygon
+            self._complex = (
+                _c(p.vertices),
+                _c(p.A).conj(),
+                complex(self.xy[0], self.xy[1]),
+                complex(self.tangent[0], self.tangent[1]),
+            )
+        return self._complex
+
+    @property
+    def Vc(self) -> np.ndarray:
+        return self._forms()[0]
+
+    @property
+    def Ac_bar(self) -> np.ndarray:
+        return self._forms()[1]
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.polygon.b
+
+    @property
+    def xyc(self) -> complex:
+        return self._forms()[2]
+
+    @property
+    def tc(self) -> complex:
+        return self._forms()[3]
 
 
 def robot_pose(path, footprint: ConvexPolygon, s: float) -> RobotPose:
     """The `RobotPose` of `footprint` at arc length `s` [m] of `path`."""
     q = path.point(s)
-    polygon = footprint.posed(q.theta, (q.x, q.y))
-    return RobotPose(
-        Vc=_c(polygon.vertices),
-        Ac_bar=_c(polygon.A).conj(),
-        b=polygon.b,
-        xyc=complex(q.x, q.y),
-        tc=complex(q.tx, q.ty),
-        f=q.f,
-        polygon=polygon,
-    )
+    xy = np.array([q.x, q.y])
+    return RobotPose(footprint.posed(q.theta, xy), xy, np.array([q.tx, q.ty]), q.f)
 
 
 class ObstacleGroup:

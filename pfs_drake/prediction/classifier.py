@@ -209,13 +209,7 @@ class AlarmClassifier(LeafSystem):
     def robot_pose(self, s: float):
         """(posed robot polygon, r(s) xy, unit tangent xy, f(s)) at arc length s [m]."""
         pose = self._pose(s)
-        xy, t = pose.xyc, pose.tc
-        return (
-            pose.polygon,
-            np.array([xy.real, xy.imag]),
-            np.array([t.real, t.imag]),
-            pose.f,
-        )
+        return pose.polygon, pose.xy, pose.tangent, pose.f
 
     def _pose(self, s: float) -> RobotPose:
         return _robot_pose(self._path, self._robot, float(s))
@@ -255,9 +249,7 @@ class AlarmClassifier(LeafSystem):
         return rows
 
     def _evaluate_scalar(self, pose: RobotPose, s, v, estimates, t) -> np.ndarray:
-        robot, f = pose.polygon, pose.f
-        r_xy = np.array([pose.xyc.real, pose.xyc.imag])
-        tangent = np.array([pose.tc.real, pose.tc.imag])
+        robot, r_xy, tangent, f = pose.polygon, pose.xy, pose.tangent, pose.f
         # dr_xy/ds: the horizontal part of the unit 3-D tangent (shorter than 1
         # on a grade), so v * tangent is the robot's horizontal world velocity.
         V_r = v * tangent
