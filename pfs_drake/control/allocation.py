@@ -562,6 +562,23 @@ def allocation_state_fields(n_w: int) -> list[str]:
     )
 
 
+def allocation_output_slices(n_w: int) -> dict:
+    """Name -> slice of the `allocation_state_fields` layout for each vector
+    output of `WheelAllocation` with n_w wheels: wheel_u [N], wheel_F [N],
+    margin, margin_min, status [feasible, sdd (m/s^2), closest],
+    sample_time [s], failure [code, s_in (m), v_in (m/s), u_in (N)]."""
+    n = n_w
+    return {
+        "wheel_u": slice(0, n),
+        "wheel_F": slice(n, 2 * n),
+        "margin": slice(2 * n, 3 * n),
+        "margin_min": slice(3 * n, 3 * n + 1),
+        "status": slice(3 * n + 1, 3 * n + 4),
+        "sample_time": slice(3 * n + 4, 3 * n + 5),
+        "failure": slice(3 * n + 5, 3 * n + 9),
+    }
+
+
 MARGIN_MEASURES = ("force", "squared")
 
 
@@ -671,22 +688,17 @@ class WheelAllocation(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self.Update)
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
         ticket = {self.xd_ticket()}
-        slices = {
-            "wheel_u": slice(0, n),
-            "wheel_F": slice(n, 2 * n),
-            "margin": slice(2 * n, 3 * n),
-            "margin_min": slice(3 * n, 3 * n + 1),
-            "status": slice(3 * n + 1, 3 * n + 4),
-            "sample_time": slice(3 * n + 4, 3 * n + 5),
-            "failure": slice(3 * n + 5, 3 * n + 9),
-        }
-        for name, sl in slices.items():
+        for name, sl in allocation_output_slices(n).items():
             self.DeclareVectorOutputPort(
                 name,
                 sl.stop - sl.start,
                 self._make_output(sl),
                 prerequisites_of_calc=ticket,
             )
+        # The whole held tick (`allocation_state_fields` layout) as a state
+        # output port (no Python call when evaluated): the simulation logs
+        # this one port and slices it (`allocation_output_slices`).
+        self.DeclareStateOutputPort("record", self._xd)
 
     def failure_message(self, context) -> str:
         """The error text of the held tick if it failed (status -1), else ""."""

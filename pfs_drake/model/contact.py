@@ -87,41 +87,77 @@ class ContactModel:
         return Balance(*(field[0] for field in batch))
 
     def _balance_flat(self, s: float) -> Balance:
-        """`balance` on flat ground from scalar path queries (`Path.point`).
+        """`balance` on flat ground from one scalar path query (`Path.point`).
 
         The per-tick callers (allocation, friction limits) need one point at a
         time; the vectorised `balances` costs ~0.4 ms for a single point. Flat
         ground makes the frame explicit: k = e_z, j = k x t, r'' = f j
         (f = curvature, theta = heading + offset), Omega = f e_z,
-        Omega' = f' e_z.
+        Omega' = f' e_z, so every cross product has a closed form in the
+        wheels' planar offsets (written out below: this runs at every tick).
         """
         q = self.path.point(s)
         robot, n = self.robot, self.n_w
-        t = np.array([q.tx, q.ty, 0.0])
-        t /= np.linalg.norm(t)
-        j = np.array([-t[1], t[0], 0.0])
-        k = np.array([0.0, 0.0, 1.0])
+        norm = float(np.hypot(q.tx, q.ty))
+        tx, ty = q.tx / norm, q.ty / norm
         c, sn = np.cos(q.theta), np.sin(q.theta)
-        R_body = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-        rho = self._x_body @ R_body.T
-        rho[:, 2] = -robot.cog_height
-        A_f = np.empty((6, 3 * n))
-        for col0, axis in ((0, t), (1, j)):
-            A_f[:3, col0 : 2 * n : 2] = axis[:, None]
-            A_f[3:, col0 : 2 * n : 2] = _cross(rho, axis).T
-        A_f[:3, 2 * n :] = k[:, None]
-        A_f[3:, 2 * n :] = _cross(rho, k).T
-        J_world = R_body @ robot.inertia @ R_body.T
-        Omega, dOmega = q.f * k, q.f_prime * k
-        J_Omega = J_world @ Omega
-        A_sigma = -np.concatenate(
-            [robot.mass * q.f * j, J_world @ dOmega + _cross(Omega, J_Omega)]
+        # rho_i = R_body x_i^B - h k: planar part (px, py), height -h.
+        xb, yb = self._x_body[:, 0], self._x_body[:, 1]
+        px, py = c * xb - sn * yb, sn * xb + c * yb
+        h = robot.cog_height
+        A_f = np.zeros((6, 3 * n))
+        # Friction along t: force t, moment rho x t = (h ty, -h tx, px ty - py tx).
+        A_f[0, 0 : 2 * n : 2], A_f[1, 0 : 2 * n : 2] = tx, ty
+        A_f[3, 0 : 2 * n : 2] = h * ty
+        A_f[4, 0 : 2 * n : 2] = -h * tx
+        A_f[5, 0 : 2 * n : 2] = px * ty - py * tx
+        # Friction along j = (-ty, tx, 0): moment (h tx, h ty, px tx + py ty).
+        A_f[0, 1 : 2 * n : 2], A_f[1, 1 : 2 * n : 2] = -ty, tx
+        A_f[3, 1 : 2 * n : 2] = h * tx
+        A_f[4, 1 : 2 * n : 2] = h * ty
+        A_f[5, 1 : 2 * n : 2] = px * tx + py * ty
+        # Normal force along k: moment rho x k = (py, -px, 0).
+        A_f[2, 2 * n :] = 1.0
+        A_f[3, 2 * n :] = py
+        A_f[4, 2 * n :] = -px
+        # J_world = R_body J R_body^T; only its third column enters (Omega = f k).
+        J = robot.inertia
+        Jc = np.array(
+            [
+                c * J[0, 2] - sn * J[1, 2],
+                sn * J[0, 2] + c * J[1, 2],
+                J[2, 2],
+            ]
         )
-        A_sdd = -np.concatenate([robot.mass * t, J_Omega])
+        m, f, fp = robot.mass, q.f, q.f_prime
+        J_Omega = f * Jc
+        # Omega x J Omega = f^2 (e_z x Jc) = f^2 (-Jc_y, Jc_x, 0).
+        A_sigma = -np.array(
+            [
+                -m * f * ty,
+                m * f * tx,
+                0.0,
+                fp * Jc[0] - f * f * Jc[1],
+                fp * Jc[1] + f * f * Jc[0],
+                fp * Jc[2],
+            ]
+        )
+        A_sdd = -np.array([m * tx, m * ty, 0.0, J_Omega[0], J_Omega[1], J_Omega[2]])
         b = np.zeros(6)
-        b[2] = robot.mass * robot.gravity
-        R = np.column_stack([t, j, k])
-        rolling = self._rolling(R[None], Omega[None], rho[None])[0]
+        b[2] = m * robot.gravity
+        # Rolling: w_i = t + Omega x rho_i = t + f (-py, px, 0); in (t, j) axes.
+        wt = 1.0 + f * (-py * tx + px * ty)
+        wj = f * (py * ty + px * tx)
+        rn = np.hypot(wt, wj)
+        ok = rn > 1e-12
+        safe = np.where(ok, rn, 1.0)
+        rolling = np.column_stack(
+            [np.where(ok, wt / safe, 1.0), np.where(ok, wj / safe, 0.0)]
+        )
+        fixed = ~np.isnan(self._fixed_angle)
+        if fixed.any():
+            angle = self.path.theta_offset + self._fixed_angle[fixed]
+            rolling[fixed] = np.column_stack([np.cos(angle), np.sin(angle)])
         return Balance(A_f, A_sigma, A_sdd, b, rolling)
 
     def balances(self, s) -> tuple[np.ndarray, ...]:
@@ -277,6 +313,10 @@ def generalized_force_row(
     `FrictionLimits`, which bounds g^T X over the friction-feasible wheel forces.
     """
     t = -A_sdd[:3] / robot.mass
+    if path.terrain.is_flat and np.ndim(s) == 0:
+        # Omega = f e_z (`Path.angular_rate` on flat ground), f from the same
+        # scalar query as the flat balance: a per-tick cost.
+        return t @ A_f[:3] + path.curvature_terms(float(s))[0] * A_f[5]
     Omega, _ = path.angular_rate(s)
     return t @ A_f[:3] + Omega @ A_f[3:]
 

@@ -391,6 +391,7 @@ def MakePfsDiagram(
         )
         for name in ALLOCATION_OUTPUTS:
             builder.ExportOutput(allocation.GetOutputPort(name), f"allocation_{name}")
+        builder.ExportOutput(allocation.GetOutputPort("record"), "allocation_record")
 
     builder.Connect(plant.GetOutputPort("state"), alarm.GetInputPort("state"))
     for j, state in enumerate(obstacle_states):

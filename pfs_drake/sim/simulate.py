@@ -37,7 +37,7 @@ from pydrake.systems.analysis import (
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from pfs_drake.control.allocation import failure_message
+from pfs_drake.control.allocation import allocation_output_slices, failure_message
 from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
 from pfs_drake.offline.plan import OfflinePlan
@@ -107,6 +107,8 @@ UNLOGGED_OUTPUTS = frozenset(
         "true_distance",
     }
 )
+# The allocation's outputs are slices of its `record`, which is logged instead.
+UNLOGGED_OUTPUTS |= {f"allocation_{name}" for name in ALLOCATION_OUTPUTS}
 # `pose` and `true_distance` are functions of logged quantities (the path state
 # and the obstacles' true poses): `logged_pose` and `logged_true_distances`
 # compute them for the whole log after the run, with the same values, instead
@@ -521,7 +523,7 @@ def _allocation_rows(run: DiagramRun, times: np.ndarray) -> dict:
     if not run.pfs.HasSubsystemNamed("wheel_allocation"):
         return out
     allocation = run.pfs.GetSubsystemByName("wheel_allocation")
-    logs = {name: run.log(f"allocation_{name}")[1] for name in ALLOCATION_OUTPUTS}
+    logs = _allocation_logs(run)
     stamps = logs["sample_time"][0]
     src = align_by_stamp(times, stamps, hold=allocation.period)
     rows = np.flatnonzero(src >= 0)
@@ -624,12 +626,20 @@ def _plan_summary(run: DiagramRun) -> dict:
     }
 
 
+def _allocation_logs(run: DiagramRun) -> dict:
+    """The allocation's vector outputs (name -> (size, n_samples)), sliced
+    from its logged `record`."""
+    _, record = run.log("allocation_record")
+    n_w = run.handles.offline.robot.num_wheels
+    return {name: record[sl] for name, sl in allocation_output_slices(n_w).items()}
+
+
 def _last_failure(run: DiagramRun) -> str:
     """The error text of the run's last failed allocation tick ("" if none),
     from the allocation's logged `failure` output (code and inputs)."""
-    if not run.has_log("allocation_failure"):
+    if not run.has_log("allocation_record"):
         return ""
-    failure = run.log("allocation_failure")[1]
+    failure = _allocation_logs(run)["failure"]
     failed = np.flatnonzero(np.isfinite(failure[0]))
     if not len(failed):
         return ""
