@@ -63,7 +63,24 @@ def read_csv(data: bytes) -> tuple[list[str], np.ndarray]:
     return header, np.atleast_2d(body)
 
 
-def assert_table_equal(columns, rows, ref_columns, ref_rows, what):
+# The wheel allocation's solution columns. The SOCP's optimum (the least
+# friction margin, `margin_min`) and the balance are determined to solver
+# tolerance, but the split of the forces among four wheels (statically
+# indeterminate) is decided inside the optimal face by the small tie-break
+# cost, which Clarabel resolves only to its tolerances: since the flat-ground
+# balance is formed in closed form (rounding-level changes of its
+# coefficients, <= 1.4e-14), the per-wheel forces moved by up to 0.12 N
+# (median 2e-7 N), the margins by up to 2.9e-3 N, margin_min by 4.6e-6 N,
+# while the sum of the normal forces (an equality) moved by 5e-13 N and
+# nothing else in the log moved by more than 3e-15. Tolerances ~4x those.
+ALLOCATION_ATOL = {"margin_min": 2e-5}
+for _i in range(4):
+    ALLOCATION_ATOL |= {f"w{_i}_u": 0.5, f"w{_i}_F": 0.5, f"w{_i}_margin": 0.01}
+
+
+def assert_table_equal(columns, rows, ref_columns, ref_rows, what, atol=None):
+    """Column by column at RTOL/ATOL, or at `atol[name]` [column units]."""
+    atol = atol or {}
     assert list(columns) == ref_columns, f"{what}: columns differ"
     assert rows.shape == ref_rows.shape, (
         f"{what}: {rows.shape} rows vs {ref_rows.shape}"
@@ -72,10 +89,22 @@ def assert_table_equal(columns, rows, ref_columns, ref_rows, what):
         np.testing.assert_allclose(
             rows[:, k],
             ref_rows[:, k],
-            rtol=RTOL,
-            atol=ATOL,
+            rtol=RTOL if name not in atol else 0.0,
+            atol=atol.get(name, ATOL),
             equal_nan=True,
             err_msg=f"{what}: column {name}",
+        )
+    normal = [ref_columns.index(f"w{i}_F") for i in range(4) if f"w{i}_F" in atol]
+    if normal:
+        # What the balance fixes: the sum of the normal forces (the weight and
+        # the load transfer), to rounding of ~1e3 N.
+        np.testing.assert_allclose(
+            rows[:, normal].sum(axis=1),
+            ref_rows[:, normal].sum(axis=1),
+            rtol=0.0,
+            atol=1e-9,
+            equal_nan=True,
+            err_msg=f"{what}: sum of the normal forces",
         )
 
 
@@ -133,7 +162,12 @@ def test_log_matches_reference(scenario, offline, controller):
     dut = simulate(scenario, controller=controller, offline=offline)
     ref_columns, ref_rows = read_log(controller)
     assert_table_equal(
-        dut.columns, dut.log, ref_columns, ref_rows, f"{controller} log.csv"
+        dut.columns,
+        dut.log,
+        ref_columns,
+        ref_rows,
+        f"{controller} log.csv",
+        atol=ALLOCATION_ATOL,
     )
     if controller == "pfs":
         ref = json.loads((REFERENCE / "k93_pfs_summary.json").read_text())
@@ -157,10 +191,8 @@ def test_log_with_default_simulator_settings(case_study_runs):
     steps end at every allocation tick, half a control period after each
     control tick, so `max_step` never binds and the trajectory is the same up
     to round-off: measured 1.2e-12 relative on s, v, u and the Lyapunov
-    columns. The wheel forces differ by up to 3.0e-10 N (1.2e-12 relative):
-    the allocation's statically indeterminate normal forces pass the
-    round-off through the solver's tie-break. Tolerance: 1e-10 relative plus
-    1e-8 absolute (N, m, J), ~30x those, far below any change of a law or a
+    columns. Tolerance: 1e-10 relative plus 1e-8 absolute (N, m, J), ~30x
+    those (the allocation's solution columns: `ALLOCATION_ATOL`), far below any change of a law or a
     limit (>= 1e-3 here). That the new settings are as accurate as the old is
     tests/test_integrator.py's job (against accuracy 1e-10).
     """
@@ -174,8 +206,8 @@ def test_log_with_default_simulator_settings(case_study_runs):
         np.testing.assert_allclose(
             dut.log[:, k],
             ref_rows[:, k],
-            rtol=1e-10,
-            atol=1e-8,
+            rtol=1e-10 if name not in ALLOCATION_ATOL else 0.0,
+            atol=ALLOCATION_ATOL.get(name, 1e-8),
             equal_nan=True,
             err_msg=f"pfs log.csv, default settings: column {name}",
         )
