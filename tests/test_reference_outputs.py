@@ -192,9 +192,10 @@ def test_log_with_default_simulator_settings(case_study_runs):
     control tick, so `max_step` never binds and the trajectory is the same up
     to round-off: measured 1.2e-12 relative on s, v, u and the Lyapunov
     columns. Tolerance: 1e-10 relative plus 1e-8 absolute (N, m, J), ~30x
-    those (the allocation's solution columns: `ALLOCATION_ATOL`), far below any change of a law or a
-    limit (>= 1e-3 here). That the new settings are as accurate as the old is
-    tests/test_integrator.py's job (against accuracy 1e-10).
+    those (the allocation's solution columns: `ALLOCATION_ATOL`), far below
+    any change of a law or a limit (>= 1e-3 here). That the new settings are
+    as accurate as the old is tests/test_integrator.py's job (against
+    accuracy 1e-10).
     """
     # `simulate(default_scenario, controller="pfs", offline=offline)`, run
     # once per session (conftest.case_study_runs).
