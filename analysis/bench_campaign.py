@@ -37,6 +37,7 @@ printed; compare "now" with "before" of the same run.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import statistics
@@ -97,7 +98,10 @@ def measure(spec_file: str, workers: int, report: bool) -> dict:
         start = time.perf_counter()
         if report:
             campaign_report.write_summary(out, result["rows"], spec)
-            campaign_report.write_figures(out, result["rows"], spec)
+            kwargs = {}
+            if "traces" in inspect.signature(campaign_report.write_figures).parameters:
+                kwargs["traces"] = result.get("traces")  # as the command does
+            campaign_report.write_figures(out, result["rows"], spec, **kwargs)
         report_s = time.perf_counter() - start
     families = {
         i: spec.families[fi].family for i, (fi, _, _) in enumerate(scenario_list(spec))

@@ -11,8 +11,12 @@ import copy
 import csv
 import os
 
+import matplotlib
 import numpy as np
 import pytest
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 import shapely
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -24,7 +28,13 @@ from pfs_drake.app.cli import CONTROLLER_NAMES, main
 from pfs_drake.campaign import runner
 from pfs_drake.campaign.families import CONFLICT_FAMILIES, generate, scenario_list
 from pfs_drake.campaign.reference import _cell_leaders, _Dynamics, optimal_reference
-from pfs_drake.campaign.report import error_bar, wilson_interval
+from pfs_drake.campaign.report import (
+    error_bar,
+    st_figure,
+    typed,
+    wilson_interval,
+    worst_runs,
+)
 from pfs_drake.campaign.spec import (
     CampaignSpec,
     FamilyConfig,
@@ -403,12 +413,12 @@ def strip_wall(rows):
 @pytest.fixture(scope="module")
 def serial_run(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("serial"))
-    runner.run_campaign(tiny_campaign_spec(), out, workers=1, progress=False)
-    return out, runner.read_results(os.path.join(out, "results.csv"))
+    result = runner.run_campaign(tiny_campaign_spec(), out, workers=1, progress=False)
+    return out, runner.read_results(os.path.join(out, "results.csv")), result
 
 
 def test_results_have_the_contract_columns_and_one_row_per_run(serial_run):
-    out, rows = serial_run
+    out, rows, _ = serial_run
     with open(os.path.join(out, "results.csv")) as f:
         header = next(csv.reader(f))
     contract = (
@@ -424,7 +434,7 @@ def test_results_have_the_contract_columns_and_one_row_per_run(serial_run):
 
 
 def test_same_rows_with_a_process_pool_and_with_dask(serial_run, tmp_path):
-    _, rows = serial_run
+    _, rows, _ = serial_run
     spec = tiny_campaign_spec()
     runner.run_campaign(spec, str(tmp_path / "pool"), workers=2, progress=False)
     pool = runner.read_results(str(tmp_path / "pool" / "results.csv"))
@@ -435,7 +445,7 @@ def test_same_rows_with_a_process_pool_and_with_dask(serial_run, tmp_path):
 
 
 def test_resume_runs_only_the_missing_rows(serial_run, tmp_path, monkeypatch):
-    out, rows = serial_run
+    out, rows, _ = serial_run
     spec = tiny_campaign_spec()
     partial = rows[:3]  # scenario 0 complete, scenario 1 missing "pfs"
     runner.write_results(str(tmp_path / "results.csv"), partial, spec.controllers)
@@ -452,6 +462,29 @@ def test_resume_runs_only_the_missing_rows(serial_run, tmp_path, monkeypatch):
     resumed = runner.read_results(str(tmp_path / "results.csv"))
     assert resumed[:3] == partial  # kept byte for byte, wall times included
     assert strip_wall(resumed) == strip_wall(rows)
+
+
+def test_worst_run_figures_from_the_campaigns_traces_equal_a_rerun(serial_run):
+    # The s-t figure of each controller's worst run drawn from the traces
+    # the campaign kept equals the one that simulates and searches again.
+    _, rows, result = serial_run
+    spec = tiny_campaign_spec()
+    worst = worst_runs(typed(rows), spec.controllers)
+    assert set(result["traces"]) == set(worst) == set(spec.controllers)
+    for c, r in worst.items():
+        trace = result["traces"][c]
+        assert trace["index"] == r["index"]
+        drawn = st_figure(spec, r["index"], c, trace=trace)
+        again = st_figure(spec, r["index"], c)
+        a, b = drawn.axes[0], again.axes[0]
+        assert a.get_title() == b.get_title()
+        assert [line.get_label() for line in a.lines] == [
+            line.get_label() for line in b.lines
+        ]
+        for la, lb in zip(a.lines, b.lines):
+            np.testing.assert_array_equal(la.get_xydata(), lb.get_xydata())
+        plt.close(drawn)
+        plt.close(again)
 
 
 def test_failing_run_is_a_row_and_interrupt_leaves_valid_results(tmp_path, monkeypatch):

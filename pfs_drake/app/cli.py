@@ -615,7 +615,7 @@ def cmd_campaign(args) -> int:
         return 130
     rows = result["rows"]
     summary = report.write_summary(out, rows, spec)
-    figures = report.write_figures(out, rows, spec)
+    figures = report.write_figures(out, rows, spec, traces=result.get("traces"))
     print(report.summary_markdown(summary).split("\n## Nominal")[0].strip())
     print(
         f"wrote {out}/results.csv ({len(rows)} rows), summary.json, summary.md, "

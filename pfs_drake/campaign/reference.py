@@ -136,6 +136,20 @@ def distance_table(offline: OfflinePlan, obstacles, t: np.ndarray, s: np.ndarray
     return table
 
 
+def reference_table(
+    offline: OfflinePlan, obstacles, horizon: float, config: ReferenceConfig
+) -> DistanceTable:
+    """The search's `DistanceTable` (unfilled) of `obstacles` for a horizon
+    [s]: times every layer_dt / substeps, arc lengths every <= occupancy_ds
+    (for a figure that draws the occupancy without searching again)."""
+    h = config.layer_dt / config.substeps
+    n_layers = int(np.ceil(horizon / config.layer_dt))
+    t_fine = np.arange(n_layers * config.substeps + 1) * h
+    L = offline.path.length
+    n_s = max(int(np.ceil(L / config.occupancy_ds)), 2) + 1
+    return DistanceTable(offline, obstacles, t_fine, np.linspace(0.0, L, n_s))
+
+
 @dataclass
 class ReferenceResult:
     """What the reference search found.
@@ -318,11 +332,9 @@ def optimal_reference(
     start = time.perf_counter()
     h = cfg.layer_dt / cfg.substeps
     n_layers = int(np.ceil(horizon / cfg.layer_dt))
-    t_fine = np.arange(n_layers * cfg.substeps + 1) * h
     L = offline.path.length
-    n_s = max(int(np.ceil(L / cfg.occupancy_ds)), 2) + 1
-    s_grid = np.linspace(0.0, L, n_s)
-    table = DistanceTable(offline, obstacles, t_fine, s_grid)
+    table = reference_table(offline, obstacles, horizon, cfg)
+    t_fine, s_grid = table.t, table.s
     dyn = _Dynamics(offline, s_grid)
     robot = offline.robot
     controls = np.linspace(-robot.U2, robot.U1, cfg.controls)

@@ -265,8 +265,14 @@ def worst_runs(rows: list[dict], controllers) -> dict:
     return worst
 
 
-def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
-    """The campaign figures into out/figures/ (PNG and SVG); returns their names."""
+def write_figures(
+    out: str, rows_text: list[dict], spec, traces: dict | None = None
+) -> list[str]:
+    """The campaign figures into out/figures/ (PNG and SVG); returns their names.
+
+    `traces`: `runner.run_campaign`'s worst-run traces; an s-t figure whose
+    worst run is there is drawn from it (no new simulation or search), the
+    others (e.g. rows of a resumed campaign) simulate the run again."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -371,27 +377,42 @@ def write_figures(out: str, rows_text: list[dict], spec) -> list[str]:
     # controllers whose worst run it is.
     prepared = {}
     for c, r in worst_runs(rows, controllers).items():
-        if r["index"] not in prepared:
-            prepared[r["index"]] = st_prepare(spec, r["index"])
-        fig = st_figure(spec, r["index"], c, prepared[r["index"]])
+        trace = (traces or {}).get(c)
+        # The trace of another run (resumed rows), or a reference without a
+        # profile (the static shortcut: the figure draws the search's wait).
+        if trace is not None and (
+            trace["index"] != r["index"]
+            or trace.get("reference") is None
+            or len(trace["reference"]["t"]) < 2
+        ):
+            trace = None
+        key = (r["index"], trace is None)
+        if key not in prepared:
+            prepared[key] = st_prepare(spec, r["index"], search=trace is None)
+        fig = st_figure(spec, r["index"], c, prepared[key], trace)
         name = f"st_worst_{c}"
         save(fig, folder, name)
         names.append(name)
     return names
 
 
-def st_prepare(spec, index: int) -> dict:
+def st_prepare(spec, index: int, search: bool = True) -> dict:
     """What the s-t figures of scenario `index` share whatever the
-    controller: the generated scenario, its obstacles and its optimal
-    reference with the distance table (filled by the figure as far as it
-    draws)."""
+    controller: the generated scenario, and the distance table of its
+    obstacles (filled by the figure as far as it draws) with, if `search`,
+    the optimal reference that computed it."""
     from pfs_drake.campaign.families import generate, scenario_list
-    from pfs_drake.campaign.reference import optimal_reference
+    from pfs_drake.campaign.reference import optimal_reference, reference_table
     from pfs_drake.scenario import build_obstacles
 
     fi, k, sid = scenario_list(spec)[index]
     g = generate(spec, fi, k, index, sid)
     obstacles = build_obstacles(g.scenario)
+    if not search:
+        table = reference_table(
+            g.offline, obstacles, g.scenario.simulator.time_limit, spec.reference
+        )
+        return {"sid": sid, "generated": g, "reference": None, "table": table}
     ref = optimal_reference(
         g.offline,
         obstacles,
@@ -402,26 +423,40 @@ def st_prepare(spec, index: int) -> dict:
         v_start=g.scenario.plan.v_start,
         keep_table=True,
     )
-    return {"sid": sid, "generated": g, "reference": ref}
+    trace = {"t": ref.t, "s": ref.s, "T_star": ref.T_star, "arrived": ref.arrived}
+    return {"sid": sid, "generated": g, "reference": trace, "table": ref.table}
 
 
-def st_figure(spec, index: int, controller: str, prepared: dict | None = None):
+def st_figure(
+    spec,
+    index: int,
+    controller: str,
+    prepared: dict | None = None,
+    trace: dict | None = None,
+):
     """The s-t figure of scenario `index` under `controller`: the obstacles'
     occupancy (contact, and closer than the safety distance), the nominal
     plan, the optimal reference and the simulated s(t). `prepared`:
-    `st_prepare(spec, index)` if the caller has it."""
+    `st_prepare(spec, index)` if the caller has it (with `search=False` when
+    `trace` gives the reference); `trace`: the run's log and reference traces
+    from the campaign (`runner.run_campaign`), else the run is simulated."""
     import matplotlib.pyplot as plt
 
     from pfs_drake.sim.simulate import simulate
 
-    prepared = prepared or st_prepare(spec, index)
-    sid, g, ref = prepared["sid"], prepared["generated"], prepared["reference"]
+    prepared = prepared or st_prepare(spec, index, search=trace is None)
+    sid, g = prepared["sid"], prepared["generated"]
     scenario, offline = g.scenario, g.offline
-    result = simulate(scenario, controller=controller, offline=offline)
-    t, s = result.column("t"), result.column("s")
-    d = result.column("d")
-    table = ref.table
-    t_end = max(float(t[-1]), ref.t[-1], offline.nominal.final_time) + 1.0
+    if trace is not None:
+        run, ref = trace["run"], trace["reference"]
+        t, s, d = run["t"], run["s"], run["d"]
+    else:
+        result = simulate(scenario, controller=controller, offline=offline)
+        t, s = result.column("t"), result.column("s")
+        d = result.column("d")
+        ref = prepared["reference"]
+    table = prepared["table"]
+    t_end = max(float(t[-1]), ref["t"][-1], offline.nominal.final_time) + 1.0
     rows = slice(0, int(np.searchsorted(table.t, t_end, side="right")))
     table.fill(rows.stop)  # the rows drawn (the search filled fewer or more)
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -436,13 +471,13 @@ def st_figure(spec, index: int, controller: str, prepared: dict | None = None):
     )
     tn = np.linspace(0.0, offline.nominal.final_time, 400)
     ax.plot(tn, offline.nominal.s_n(tn), "k--", lw=1, label="nominal plan s_n(t)")
-    if len(ref.t) > 1:
+    if len(ref["t"]) > 1:
         label = (
-            f"optimal reference (T* = {ref.T_star:.2f} s)"
-            if ref.arrived
+            f"optimal reference (T* = {ref['T_star']:.2f} s)"
+            if ref["arrived"]
             else "optimal reference (no collision-free arrival)"
         )
-        ax.plot(ref.t, ref.s, "g-", lw=1.2, label=label)
+        ax.plot(ref["t"], ref["s"], "g-", lw=1.2, label=label)
     ax.plot(t, s, "b-", lw=1.5, label=f"{controller} s(t)")
     hit = d < 0
     if np.any(hit):

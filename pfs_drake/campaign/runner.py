@@ -72,6 +72,9 @@ RESULT_COLUMNS = [
     "reference_wall_time_s",
 ]
 WALL_COLUMNS = ("sim_wall_time_s", "plan_wall_time_s", "reference_wall_time_s")
+# The key of a run's (t, s, d) log trace in `_simulate_row`'s dict (taken out
+# of the row by `run_scenario`; not a column).
+TRACE_KEY = "_trace"
 
 
 def fmt(value) -> str:
@@ -96,7 +99,10 @@ def run_scenario(
 ) -> dict:
     """Generate scenario `index` of `spec`, search its reference and simulate
     `controllers`. Never raises for a failing run: returns
-    {"index", "rows": [dict of column -> text], "timing": {...}}."""
+    {"index", "rows": [dict of column -> text], "timing": {...}, "traces":
+    {controller: {"t", "s", "d"} of its log}, "reference_trace": {"t", "s",
+    "T_star", "arrived"} or None} (the traces draw the s-t figures of the
+    worst runs without simulating them again)."""
     from pfs_drake.campaign.families import fault_name, generate, scenario_list
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.scenario import build_obstacles
@@ -106,6 +112,7 @@ def run_scenario(
     base = {"index": fmt(index), "scenario_id": sid, "family": family}
     base["fault"] = fault_name(spec, index)
     timing = {"plan": np.nan, "reference": np.nan, "sim": {}}
+    traces, ref_trace = {}, None
 
     def error_rows(message):
         return [
@@ -116,7 +123,13 @@ def run_scenario(
     try:
         g = generate(spec, fi, k, index, sid)
     except Exception as e:  # a generation failure is a row, not a crash
-        return {"index": index, "rows": error_rows(_error_text(e)), "timing": timing}
+        return {
+            "index": index,
+            "rows": error_rows(_error_text(e)),
+            "timing": timing,
+            "traces": traces,
+            "reference_trace": None,
+        }
     timing["plan"] = time.perf_counter() - start
     scenario, offline = g.scenario, g.offline
     base["seed"] = fmt(g.seed)
@@ -147,6 +160,8 @@ def run_scenario(
             unavoidable=fmt(ref.unavoidable),
             reference_arrived=fmt(ref.arrived),
         )
+        ref_trace = {"t": ref.t, "s": ref.s, "T_star": ref.T_star}
+        ref_trace["arrived"] = ref.arrived
     except Exception as e:
         ref_error = "reference: " + _error_text(e)
     timing["reference"] = time.perf_counter() - start
@@ -161,11 +176,20 @@ def run_scenario(
         start = time.perf_counter()
         try:
             row.update(_simulate_row(scenario, offline, c, runs_dir, sid))
+            trace = row.pop(TRACE_KEY, None)
+            if trace is not None:
+                traces[c] = trace
         except Exception as e:
             row["error"] = "; ".join(x for x in (ref_error, _error_text(e)) if x)
         timing["sim"][c] = time.perf_counter() - start
         rows.append(row)
-    return {"index": index, "rows": rows, "timing": timing}
+    return {
+        "index": index,
+        "rows": rows,
+        "timing": timing,
+        "traces": traces,
+        "reference_trace": ref_trace,
+    }
 
 
 def _blank() -> dict:
@@ -199,6 +223,7 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
             json.dumps({**s, "versions": versions()}, indent=2),
         )
     return {
+        TRACE_KEY: {"t": result.column("t"), "s": result.column("s"), "d": d},
         "collided": fmt(s["collided"]),
         "min_clearance": fmt(min_d),
         "arrived": fmt(s["arrived"]),
@@ -367,7 +392,7 @@ def _crash(spec, index, controllers, e) -> dict:
         {**_blank(), **base, "controller": c, "error": "worker: " + _error_text(e)}
         for c in controllers
     ]
-    return {"index": index, "rows": rows, "timing": {}}
+    return {"index": index, "rows": rows, "timing": {}, "traces": {}}
 
 
 def run_campaign(
@@ -382,7 +407,9 @@ def run_campaign(
     progress: bool = True,
     stream=None,
 ) -> dict:
-    """Run `spec` into the folder `out`; returns {"rows", "timings", "interrupted"}.
+    """Run `spec` into the folder `out`; returns {"rows", "timings", "traces"}
+    ("traces": per controller, the log and reference traces of its worst run
+    among the runs of this call, for `report.write_figures`).
 
     The caller has validated the spec and `out` (see `prepare_out`).
     KeyboardInterrupt: the finished scenarios' rows are in results.csv, then
@@ -420,6 +447,7 @@ def run_campaign(
     else:
         source = _local_pool(spec, tasks, workers, runs_dir)
     timings = []
+    worst = {}
     # results.csv is rewritten whole (sorted, atomically); with many rows a
     # rewrite costs tens of ms of a core the workers need, so it waits at
     # least 20 times its last duration (and 1 s). The `finally` writes the
@@ -429,6 +457,7 @@ def run_campaign(
         for res in source:
             rows.extend(res["rows"])
             timings.append(res["timing"])
+            _keep_worst(worst, res)
             now = time.perf_counter()
             if now - last_write >= max(1.0, 20.0 * write_cost):
                 write_results(results, rows, spec.controllers)
@@ -447,7 +476,35 @@ def run_campaign(
             write_results(results, rows, spec.controllers)
         if bar:
             bar.close()
-    return {"rows": rows, "timings": timings}
+    return {
+        "rows": rows,
+        "timings": timings,
+        "traces": {c: w for c, (_, w) in worst.items()},
+    }
+
+
+def _keep_worst(worst: dict, res: dict) -> None:
+    """Keep in `worst` (controller -> (key, trace)) the traces of each
+    controller's worst run so far, chosen as `report.worst_runs` chooses from
+    the rows: an avoidable run without error with the smallest finite
+    min_clearance, ties to the lowest index."""
+    for row in res["rows"]:
+        trace = res.get("traces", {}).get(row["controller"])
+        if trace is None or row["error"] or row["unavoidable"] != "False":
+            continue
+        if not row["min_clearance"]:  # not finite (no obstacle)
+            continue
+        key = (float(row["min_clearance"]), int(row["index"]))
+        c = row["controller"]
+        if c not in worst or key < worst[c][0]:
+            worst[c] = (
+                key,
+                {
+                    "index": key[1],
+                    "run": trace,
+                    "reference": res.get("reference_trace"),
+                },
+            )
 
 
 def format_traceback() -> str:
