@@ -121,7 +121,7 @@ def test_log_columns_and_tracking_vdot(runs):
     np.testing.assert_allclose(np.diff(col("t")), 0.01, atol=1e-9)
 
 
-def test_simulate_cli_writes_outputs(tmp_path):
+def test_simulate_cli_writes_outputs(tmp_path, monkeypatch):
     out = tmp_path / "run"
     assert (
         main(["simulate", CASE_STUDY, "--controller", "nominal", "--out", str(out)])
@@ -162,6 +162,12 @@ def test_simulate_cli_writes_outputs(tmp_path):
     assert (out / "profiles.csv").exists()
     # The folder alone repeats the run: its scenario.yaml (the effective
     # scenario, yaml_dump_typed) gives the same log.csv, byte for byte.
+    # The second run is for its log.csv and scenario.yaml: its figures (the
+    # first run's are checked above) are closed undrawn; rendering them is
+    # most of the command's time here.
+    from pfs_drake.app import plots
+
+    monkeypatch.setattr(plots, "save", lambda fig, *_: plots.plt.close(fig))
     again = tmp_path / "again"
     scenario_file = str(out / "scenario.yaml")
     argv = ["simulate", scenario_file, "--controller", "nominal", "--out", str(again)]

@@ -152,7 +152,7 @@ def test_polygon_search_covers_every_vertex_count_and_the_generator_offset():
         assert abs(np.dot(shift, o0.velocity)) < 1e-9
 
 
-def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path):
+def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monkeypatch):
     spec_file = tmp_path / "small.yaml"
     spec_file.write_text(yaml_dump_typed(small_spec, schema=CampaignSpec))
     out = tmp_path / "falsify"
@@ -180,6 +180,11 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path):
     history = list(csv.DictReader(open(out / "history.csv")))
     assert min(float(r["robustness"]) for r in history) == summary["robustness_m"]
     # worst.yaml reruns with `pfs-drake simulate` to the same robustness.
+    # Only its log.csv is read: its figures (tested by tests/test_diagram.py)
+    # are closed undrawn, rendering them is most of the command's time.
+    from pfs_drake.app import plots
+
+    monkeypatch.setattr(plots, "save", lambda fig, *_: plots.plt.close(fig))
     rerun = tmp_path / "rerun"
     with contextlib.redirect_stdout(io.StringIO()):
         assert (

@@ -340,11 +340,26 @@ def test_mutated_law_fails_every_dependent_check(case_study, monkeypatch, mutati
         assert all(c.status == L.PASS for c in checks.values())
 
 
+def _until(scenario, time_limit: float):
+    """`scenario` with its run stopped at `time_limit` [s]."""
+    sim = dataclasses.replace(scenario.simulator, time_limit=time_limit)
+    return dataclasses.replace(scenario, simulator=sim)
+
+
+# The case study alarms from 3.28 s to 5.27 s (tests/reference/k93_pfs_log):
+# a run stopped at 6.5 s has tracking ticks before the alarm (unsaturated)
+# and after it (the first ~0.1 s saturated, then 1 s of tracking the
+# retimed plan), i.e. every kind of tracking tick that the full 12 s run
+# has, at half its cost.
+AFTER_THE_ALARM = 6.5  # [s]
+
+
 def test_mutated_tracking_law_fails_on_the_pfs_run(case_study, monkeypatch):
     # The diagram's controller calls control.laws: the PFS run itself shows it.
     scenario, offline = case_study
     monkeypatch.setattr(laws, "tracking_law", _wrong_a_term_tracking)
-    record, _ = L.simulate_pfs(scenario, offline)
+    record, _ = L.simulate_pfs(_until(scenario, AFTER_THE_ALARM), offline)
+    assert record.t[-1] >= AFTER_THE_ALARM - 0.02 and np.any(record.mode == 1)
     out = _check1(record, offline, build_gains(scenario.controller))
     tracking = out["modes"]["tracking"]
     assert tracking["status"] == L.FAIL
@@ -729,8 +744,9 @@ def test_retimed_nominal_is_the_one_checked(case_study):
     retime = dataclasses.replace(
         scenario, controller=dataclasses.replace(scenario.controller, resume="retime")
     )
-    record, _ = L.simulate_pfs(retime, offline)
-    assert np.any(record.tau != 0.0)
+    record, _ = L.simulate_pfs(_until(retime, AFTER_THE_ALARM), offline)
+    # About 1 s of tracking the retimed plan after the alarm.
+    assert np.count_nonzero((record.tau != 0.0) & (record.mode == 0)) > 50
     out = _check1(record, offline, build_gains(retime.controller))
     assert not out["failures"], out["failures"]
     tracking = out["modes"]["tracking"]
