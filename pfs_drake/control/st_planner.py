@@ -86,10 +86,10 @@ _BLOCKED = 1.0e6
 # horizon's end in a cell some obstacle will occupy later costs _SOFT. Without
 # it an obstacle slow enough to reach the robot's waiting spot after the
 # horizon (a head-on one at 0.5 m/s) was met at rest (measured).
-# Every 0.4 s: an obstacle at up to 1.2 m/s moves 0.48 m, less than the
-# s-extent of its occupancy (robot length + obstacle size + 2 clearances,
-# >= 0.8 m in the campaign), so consecutive samples leave no gap in s.
-_LOOKAHEAD = np.arange(1, 21) * 0.4
+# Every 0.2 s (the DP's layers): an obstacle grazing the path occupies a
+# cell for a few tenths of a second only; sampled every 0.4 s the look-ahead
+# missed such passes and three head-on scenarios of a subset collided again.
+_LOOKAHEAD = np.arange(1, 41) * 0.2
 # A QP/DP plan is kept for at most _KEEP_AGE [s] while it clears the new
 # occupancy and the robot is within _KEEP_DS [m] and _KEEP_DV [m/s] of it
 # (`StPlanner.plan`'s `previous`).
