@@ -403,7 +403,7 @@ def test_inflation_is_soft_clearance_is_hard(straight):
     box = ObstacleMotion(position=(5.0, 0.0), velocity=(0.0, 0.0))
     spread = np.eye(8) * 0.1
     plan = planner.plan(0.0, 2.0, 1.0, 0.0, [box.state_at(0.0)], [spread])
-    soft, hard = planner.occupancy_levels([box.state_at(0.0)], [spread])
+    soft, hard, _ = planner.occupancy_levels([box.state_at(0.0)], [spread])
     assert planner.profile_blocked(soft[0], plan.s)  # nothing clears the ring
     assert plan.status in (PLAN_QP, PLAN_DP)
     assert not planner.profile_blocked(hard[0], plan.s)

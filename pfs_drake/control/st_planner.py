@@ -80,7 +80,14 @@ PASS, YIELD, NONE = 1, -1, 0
 # A blocked (occupied) cell costs this much [s-equivalent]: far above any
 # real cost (horizon 8 s, deviations of metres), so any profile that avoids
 # every occupied cell beats any that does not.
-_BLOCKED = 1.0e6
+_BLOCKED = 1.0e8
+# A transition touching a cell closer than the clearance (but not in contact)
+# costs this much: above any number of inflation-ring transitions (at most
+# 2 per layer x 40 layers x _SOFT), far below _BLOCKED, so without a profile
+# keeping the clearance the DP still avoids contact (on head-on obstacles
+# grazing the path the clearance could not be kept; braking then stopped
+# the robot where the obstacle came through, 0.37 m deep: measured).
+_CLEAR = 1.0e5
 # Beyond the horizon the occupancy is checked at these times for the DP's
 # terminal states [s after the horizon]: a slow state (below 2 dv) at the
 # horizon's end in a cell some obstacle will occupy later costs _SOFT. Without
@@ -983,10 +990,11 @@ class StPlanner:
 
     def occupancy_levels(
         self, estimates, covariances, times=None, s_min: float = 0.0
-    ) -> tuple[list, list]:
-        """Per obstacle the (n_t, n_s) occupancies (inflated, hard): closer
-        than `clearance + min(k_sigma sigma(t), inflation_max)`, and closer
-        than `clearance`, to the predicted footprint, at `times` [s] from now
+    ) -> tuple[list, list, list]:
+        """Per obstacle the (n_t, n_s) occupancies (inflated, hard, contact):
+        closer than `clearance + min(k_sigma sigma(t), inflation_max)`, closer
+        than `clearance`, and overlapping, to the predicted footprint, at
+        `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
         never goes back."""
@@ -997,24 +1005,26 @@ class StPlanner:
         robot = self.robot_grid
         if i_lo:
             robot = robot.take(np.arange(i_lo, n_s))
-        soft, hard = [], []
+        soft, hard, contact = [], [], []
         for polygon, est, cov in zip(self.obstacles, estimates, covariances):
             if est is None:
                 soft.append(np.zeros((len(times), n_s), dtype=bool))
                 hard.append(soft[-1])
+                contact.append(soft[-1])
                 continue
             poses, sigma = predict_poses(est, cov, times)
             inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
             posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
-            h, s = occupancy_levels_from_posed(
-                robot, posed, self.clearance, self.clearance + inflation
+            c, h, s = occupancy_levels_from_posed(
+                robot, posed, self.clearance, self.clearance + inflation, core=0.0
             )
             if i_lo:
-                h = np.concatenate([np.zeros((len(times), i_lo), bool), h], axis=1)
-                s = np.concatenate([np.zeros((len(times), i_lo), bool), s], axis=1)
+                pad = np.zeros((len(times), i_lo), bool)
+                c, h, s = (np.concatenate([pad, x], axis=1) for x in (c, h, s))
+            contact.append(c)
             hard.append(h)
             soft.append(s)
-        return soft, hard
+        return soft, hard, contact
 
     def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:
         """Whether a profile at the knots touches an occupied cell (the
@@ -1116,7 +1126,7 @@ class StPlanner:
         )
 
     # ---------------------------------------------------------------- plan
-    def _kept(self, t, s0, v0, previous, union, hard):
+    def _kept(self, t, s0, v0, previous, union, hard, contact):
         """The previous QP/DP plan shifted to t if it may be kept (see
         `plan`), as (status, s, v, a, jerk_form, cost); else None."""
         if previous is None:
@@ -1157,7 +1167,11 @@ class StPlanner:
         a = np.concatenate([a_p[m:], np.zeros(m)])
         # A plan that had to cross the inflation ring is checked against the
         # hard occupancy, as it was made.
-        avoid = hard if cost >= 0.5 * _SOFT else union
+        avoid = union
+        if cost >= 0.5 * _CLEAR:
+            avoid = contact
+        elif cost >= 0.5 * _SOFT:
+            avoid = hard
         if self.profile_blocked(avoid[: self.N + 1 - m], s[: self.N + 1 - m]):
             return None
         return status, s, v, a, bool(jerk_form), float(cost), float(made_at)
@@ -1255,14 +1269,16 @@ class StPlanner:
         v0 = max(float(v0), 0.0)
         start = time.perf_counter()
         timings = {}
-        occs, hards = self.occupancy_levels(estimates, covariances, s_min=s0)
+        occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
         n_s = len(self.s_grid)
         union = np.zeros((self.N + 1, n_s), dtype=bool)
         hard = np.zeros((self.N + 1, n_s), dtype=bool)
-        for occ, h in zip(occs, hards):
+        contact = np.zeros((self.N + 1, n_s), dtype=bool)
+        for occ, h, c in zip(occs, hards, contacts):
             union |= occ
             hard |= h
+            contact |= c
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
 
@@ -1289,7 +1305,7 @@ class StPlanner:
         close = not resuming or abs(v0 - v_ref[0]) <= self.params.resume_speed_tol
         if close and not self.profile_blocked(union, s_ref):
             return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, np.nan, nan, nan)
-        kept = self._kept(t, s0, v0, previous, union, hard)
+        kept = self._kept(t, s0, v0, previous, union, hard, contact)
         if kept is not None:
             status, s_k, v_k, a_k, jerk_k, cost_k, made_at = kept
             return finish(
@@ -1297,7 +1313,7 @@ class StPlanner:
             )
         sub = self.params.dp_substeps
         t1 = time.perf_counter()
-        later_soft, _ = self.occupancy_levels(
+        later_soft, _, _ = self.occupancy_levels(
             estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
         )
         later = np.zeros(n_s, dtype=bool)
@@ -1306,7 +1322,8 @@ class StPlanner:
         timings["lookahead"] = (time.perf_counter() - t1) * 1e3
         t1 = time.perf_counter()
         cell_cost = _SOFT * union
-        cell_cost[hard] = _BLOCKED
+        cell_cost[hard] = _CLEAR
+        cell_cost[contact] = _BLOCKED
         W = self.dp_backward(
             cell_cost,
             s_ref[::sub],
@@ -1320,12 +1337,14 @@ class StPlanner:
         timings["dp_backward"] = (t2 - t1) * 1e3
         timings["dp_forward"] = (t3 - t2) * 1e3
         s_dp, v_dp, a_dp = self._fine_profile(s_l, v_l, a_l)
-        if cost >= 0.5 * _BLOCKED or self.profile_blocked(hard, s_dp):
+        if cost >= 0.5 * _BLOCKED or self.profile_blocked(contact, s_dp):
             s_b, v_b, a_b = self.brake_profile(s0, v0)
             return finish(PLAN_BRAKE, s_b, v_b, a_b, False, cost, nan, nan)
         # No profile clears the inflation: keep the corridor out of the hard
         # occupancy only (the DP crossed as few inflated cells as it could).
-        avoid = union if not self.profile_blocked(union, s_dp) else hard
+        avoid = union
+        if self.profile_blocked(avoid, s_dp):
+            avoid = hard if not self.profile_blocked(hard, s_dp) else contact
         self._memo = (t, union)
         lo, hi = self.corridor(avoid, s_dp)
         t4 = time.perf_counter()

@@ -240,12 +240,14 @@ def occupancy_from_posed(
 
 
 def occupancy_levels_from_posed(
-    robot: PosedFootprints, obstacle: PosedFootprints, inner, outer
-) -> tuple[np.ndarray, np.ndarray]:
+    robot: PosedFootprints, obstacle: PosedFootprints, inner, outer, core=None
+) -> tuple[np.ndarray, ...]:
     """Two nested occupancies at once, bool (n_t, n_s) each: `distance <
     inner[t]` and `distance < outer[t]` (scalars or (n_t,) arrays [m],
     0 <= inner <= outer), with one disc culling and one closed-form
-    evaluation (`occupancy_from_posed` for each threshold, at the cost of one)."""
+    evaluation (`occupancy_from_posed` for each threshold, at the cost of one).
+    With `core` (a scalar [m] <= inner), returns (distance < core, inner
+    mask, outer mask) instead."""
     n_t, n_s = len(obstacle), len(robot)
     inner = np.broadcast_to(np.asarray(inner, dtype=float), (n_t,))
     outer = np.broadcast_to(np.asarray(outer, dtype=float), (n_t,))
@@ -256,6 +258,7 @@ def occupancy_levels_from_posed(
     t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
     hard = np.zeros((n_t, n_s), dtype=bool)
     soft = np.zeros((n_t, n_s), dtype=bool)
+    inside = np.zeros((n_t, n_s), dtype=bool)
     if len(t_idx):
         # The separating-axis gap is a lower bound on the distance (and the
         # signed distance where it is <= 0): cells with a gap of at least
@@ -276,6 +279,10 @@ def occupancy_levels_from_posed(
             )
         hard[t_idx, s_idx] = d < inner[t_idx]
         soft[t_idx, s_idx] = d < outer[t_idx]
+        if core is not None:
+            inside[t_idx, s_idx] = d < core
+    if core is not None:
+        return inside, hard, soft
     return hard, soft
 
 
