@@ -204,7 +204,7 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "plan.v_start": SPEED,
     "plan.v_goal": SPEED,
     "plan.nominal_final_time": TIME,
-    "plan.skid_solver": Choice(("clarabel", "scs")),
+    "plan.skid_solver": Choice(("clarabel", "scs", "active_set")),
     "plan.skid_sdd_free": Flag(),
     "plan.v_max_mode": Choice(("controllable", "paper")),
     "plan.band_limits": Choice(("actuator", "friction")),

@@ -102,7 +102,10 @@ class PlanConfig:
     v_start: float = 0.0  # v_A [m/s]
     v_goal: float = 0.0  # v_B [m/s]
     nominal_final_time: float | None = None  # T [s]; None: time-optimal
-    skid_solver: str = "clarabel"  # "clarabel" | "scs"
+    # "clarabel" | "scs": one program per grid point; "active_set": Clarabel
+    # at every 16th point, the programs' KKT conditions elsewhere (same v_skid
+    # to the programs' tolerance, pfs_drake/offline/skid_active_set.py).
+    skid_solver: str = "clarabel"
     skid_sdd_free: bool = False  # True: TOPP max-velocity curve
     v_max_mode: str = "controllable"  # "controllable" | "paper"
     # Force limits the band's edges are built with: "actuator" (U1, U2: the
@@ -551,9 +554,10 @@ def check_scenario(scenario: Scenario) -> None:
     T = plan.nominal_final_time
     if T is not None and (not np.isfinite(T) or T <= 0):
         raise ValueError(f"plan.nominal_final_time must be positive, got {T}")
-    if plan.skid_solver not in ("clarabel", "scs"):
+    if plan.skid_solver not in ("clarabel", "scs", "active_set"):
         raise ValueError(
-            f"plan.skid_solver must be 'clarabel' or 'scs', got {plan.skid_solver!r}"
+            "plan.skid_solver must be 'clarabel', 'scs' or 'active_set', "
+            f"got {plan.skid_solver!r}"
         )
     if plan.v_max_mode not in ("controllable", "paper"):
         raise ValueError(

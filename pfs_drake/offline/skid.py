@@ -109,6 +109,11 @@ class SkidBoundProgram:
 
     def profile(self, s_grid) -> np.ndarray:
         """v_skid on a grid of arc lengths [m] -> [m/s], capped by V_max."""
+        return self.profile_with_forces(s_grid)[0]
+
+    def profile_with_forces(self, s_grid) -> tuple[np.ndarray, np.ndarray]:
+        """(v_skid (N,) [m/s] capped by V_max, the optimal wheel forces X
+        (N, 3 n_w) [N]) on a grid of arc lengths [m]."""
         s_grid = np.asarray(s_grid, dtype=float).reshape(-1)
         # The geometry and the programs' coefficient matrices are formed for
         # the whole grid at once (the same values `_solve_with` forms per
@@ -123,6 +128,8 @@ class SkidBoundProgram:
         solver, prog, options = self._solver, self.prog, self._options
         lb, ub, sigma_var = self._lb, self._ub, self._sigma[0]
         out = np.empty(len(s_grid))
+        forces = np.empty((len(s_grid), self.model.num_forces))
+        X_var = self._X
         for k in range(len(s_grid)):
             balance.UpdateCoefficients(A[k], b[k])
             actuator.UpdateCoefficients(rows[k], lb, ub)
@@ -133,13 +140,27 @@ class SkidBoundProgram:
                     f"{self.solver_name} returned {result.get_solution_result()}"
                 )
             out[k] = max(result.GetSolution(sigma_var), 0.0)
-        return np.sqrt(out)
+            forces[k] = result.GetSolution(X_var)
+        return np.sqrt(out), forces
 
 
 def skid_bound_profile(
     path: Path, robot: Robot, s_grid, solver: str = "clarabel", sdd_free: bool = False
 ) -> np.ndarray:
-    """v_skid(s) [m/s] on `s_grid` [m]: one program built, updated per point."""
+    """v_skid(s) [m/s] on `s_grid` [m].
+
+    solver "clarabel" or "scs": one program built, updated and solved per
+    point. "active_set": the same Clarabel program at every 16th point and its
+    optimality conditions in between (`skid_active_set`), the programs where
+    those do not certify a point and everywhere with `sdd_free`.
+    """
+    if solver == "active_set":
+        program = SkidBoundProgram(path, robot, solver="clarabel", sdd_free=sdd_free)
+        if sdd_free:
+            return program.profile(s_grid)
+        from pfs_drake.offline.skid_active_set import skid_profile_active_set
+
+        return skid_profile_active_set(program, s_grid)
     return SkidBoundProgram(path, robot, solver=solver, sdd_free=sdd_free).profile(
         s_grid
     )
