@@ -7,7 +7,10 @@
 * `pfs-drake profile diagrams/scenarios/kyriakopoulos1993.yaml --out DIR` as a
   command (a fresh interpreter: imports, planning, profiles.csv, summary.json,
   the two figures in PNG and SVG), wall time;
-* `pfs-drake --help`, wall time.
+* `pfs-drake --help`, wall time;
+* the first two again with `plan.skid_solver: active_set` (the programs at
+  every 16th point, their optimality conditions elsewhere), in the trees
+  that have it.
 
 The commands are also timed in CPU seconds (user + system of the child), which
 other processes on a shared machine disturb less than the wall time.
@@ -24,6 +27,7 @@ plan_offline <= 0.15 s, the profile command <= 2.0 s, --help < 0.5 s.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import resource
@@ -80,12 +84,45 @@ def worker(tree: str, repeats: int) -> dict:
         offline = plan_offline(scenario)
         plan.append(time.perf_counter() - start)
         skid.append(offline.skid_time_s)
+    # The same with `plan.skid_solver: active_set` where the tree has it.
+    fast_plan, fast_skid, fast_profile = [], [], []
+    fast_yaml = None
+    try:
+        fast = dataclasses.replace(
+            scenario, plan=dataclasses.replace(scenario.plan, skid_solver="active_set")
+        )
+        plan_offline(fast)
+    except ValueError:
+        fast = None
+    if fast is not None:
+        for _ in range(repeats):
+            start = time.perf_counter()
+            offline = plan_offline(fast)
+            fast_plan.append(time.perf_counter() - start)
+            fast_skid.append(offline.skid_time_s)
+        with open(os.path.join(tree, SCENARIO), encoding="utf-8") as f:
+            text = f.read()
+        assert "skid_solver: clarabel" in text
+        fast_yaml = tempfile.NamedTemporaryFile(
+            "w", suffix=".yaml", delete=False, encoding="utf-8"
+        )
+        fast_yaml.write(
+            text.replace("skid_solver: clarabel", "skid_solver: active_set")
+        )
+        fast_yaml.close()
     profile, help_ = [], []
     with tempfile.TemporaryDirectory() as folder:
         for k in range(repeats):
             out = os.path.join(folder, f"run{k}")
             profile.append(_command_s(tree, ["profile", SCENARIO, "--out", out]))
             help_.append(_command_s(tree, ["--help"]))
+            if fast_yaml is not None:
+                fast_out = os.path.join(folder, f"fast{k}")
+                fast_profile.append(
+                    _command_s(tree, ["profile", fast_yaml.name, "--out", fast_out])
+                )
+    if fast_yaml is not None:
+        os.unlink(fast_yaml.name)
     return {
         "plan_offline_first_s": [first],
         "plan_offline_s": plan,
@@ -94,6 +131,10 @@ def worker(tree: str, repeats: int) -> dict:
         "profile_cpu_s": [c for _, c in profile],
         "help_s": [w for w, _ in help_],
         "help_cpu_s": [c for _, c in help_],
+        "active_set_plan_offline_s": fast_plan,
+        "active_set_skid_s": fast_skid,
+        "active_set_profile_s": [w for w, _ in fast_profile],
+        "active_set_profile_cpu_s": [c for _, c in fast_profile],
     }
 
 
@@ -112,7 +153,11 @@ def main(argv=None) -> int:
     )
     result = {
         name: {
-            key: statistics.median([x for r in rounds for x in r[key]])
+            key: (
+                statistics.median(values)
+                if (values := [x for r in rounds for x in r[key]])
+                else None
+            )
             for key in rounds[0]
         }
         for name, rounds in raw.items()
@@ -121,9 +166,16 @@ def main(argv=None) -> int:
     result["before_commit"] = None if args.no_before else args.before
     now, before = result["now"], result.get("before")
 
+    def fmt(value):
+        return "-" if value is None else f"{value:.3f} s"
+
     def row(figure, key, target):
-        b = f"{before[key]:.3f} s" if before else "-"
-        return (figure, f"{now[key]:.3f} s", b, target)
+        return (
+            figure,
+            fmt(now.get(key)),
+            fmt(before.get(key)) if before else "-",
+            target,
+        )
 
     rows = [
         row("plan_offline (case study, 1,000 points)", "plan_offline_s", "<= 0.15 s"),
@@ -133,6 +185,18 @@ def main(argv=None) -> int:
         row("  the same, CPU time", "profile_cpu_s", "-"),
         row("pfs-drake --help (command)", "help_s", "< 0.5 s"),
         row("  the same, CPU time", "help_cpu_s", "-"),
+        row(
+            "plan_offline, skid_solver: active_set",
+            "active_set_plan_offline_s",
+            "<= 0.15 s",
+        ),
+        row("  of which the v_skid profile", "active_set_skid_s", "-"),
+        row(
+            "pfs-drake profile, skid_solver: active_set",
+            "active_set_profile_s",
+            "<= 2.0 s",
+        ),
+        row("  the same, CPU time", "active_set_profile_cpu_s", "-"),
     ]
     ratio = [
         (f"now / before, {key}", f"{now[key] / before[key]:.2f}", "-", "-")
