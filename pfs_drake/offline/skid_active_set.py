@@ -272,7 +272,11 @@ def _newton(grid: _Grid, k, x, nu, lam, active):
         J[:, nx + 6 :, :nx] = G
         J[:, nx:, nx:] -= _DELTA * np.eye(6 + m)
         rhs = -np.concatenate([r1, r2, g], axis=1)
-        step = np.linalg.solve(J, rhs[..., None])[..., 0]
+        try:
+            step = np.linalg.solve(J, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a singular system: the programs decide
+            merit[live] = np.inf
+            break
         # Damped where the full step does not reduce the scaled residual (a
         # neighbour's solution may be far when v_skid changes fast).
         t = np.ones(L)
@@ -332,7 +336,10 @@ def _cap_feasible(grid: _Grid, k, x0):
     A = grid.A[k]
     r = np.einsum("kri,ki->kr", A, x) - grid.b[k]
     A_X = A[:, :, :-1]
-    y = np.linalg.solve(A_X @ np.swapaxes(A_X, 1, 2), r[..., None])
+    try:
+        y = np.linalg.solve(A_X @ np.swapaxes(A_X, 1, 2), r[..., None])
+    except np.linalg.LinAlgError:  # dependent balance rows: the programs decide
+        return np.zeros(len(k), dtype=bool)
     x[:, :-1] -= (np.swapaxes(A_X, 1, 2) @ y)[..., 0]
     ok = np.abs(np.einsum("kri,ki->kr", A, x) - grid.b[k]).max(axis=1) <= (
         _RESIDUAL * grid.scale
