@@ -103,69 +103,68 @@ class _Grid:
         )
 
 
-def _rows(grid: _Grid, k, x, active, lam=None):
-    """Values g (m,), gradients G (m, nx) of the active constraints (and the
-    fixed-wheel equalities) at the points k, and the Hessian of sum lam_j g_j.
-
-    Returns (g (K, m), G (K, m, nx), W (K, nx, nx) or None)."""
+def _linear_rows(grid: _Grid, k, active):
+    """The active constraints that are linear in x, at points k: (L (K, m_l,
+    nx), l0 (m_l,)) with values L x - l0: per wheel the fixed-wheel equality
+    or the active actuator bounds, then the cap, then each lifted wheel's
+    F_i = f_it = f_ij = 0 (whose multipliers w must have -w in the dual
+    cone, `_lifted_ok`). Formed once per Newton solve."""
     n, nx = grid.n, grid.nx
     K = len(k)
-    f = x[:, : 2 * n].reshape(K, n, 2)
-    F = x[:, 2 * n : 3 * n]
     e = grid.e[k]
-    norm = np.hypot(f[..., 0], f[..., 1])
-    g_list, G_list, cone_rows = [], [], []
+    rows, offsets = [], []
+
+    def row(cols, values, offset):
+        L = np.zeros((K, nx))
+        L[:, cols] = values
+        rows.append(L)
+        offsets.append(offset)
+
     for i in range(n):
-        if active[i]:
-            G = np.zeros((K, nx))
-            G[:, 2 * i : 2 * i + 2] = f[:, i] / norm[:, i, None]
-            G[:, 2 * n + i] = -grid.eta
-            g_list.append(norm[:, i] - grid.eta * F[:, i])
-            G_list.append(G)
-            cone_rows.append(i)
-    for i in range(n):
-        u = e[:, i, 0] * f[:, i, 0] + e[:, i, 1] * f[:, i, 1]
+        cols = slice(2 * i, 2 * i + 2)
         if grid.fixed[i]:
-            G = np.zeros((K, nx))
-            G[:, 2 * i : 2 * i + 2] = e[:, i]
-            g_list.append(u - grid.lb[i])
-            G_list.append(G)
+            row(cols, e[:, i], grid.lb[i])
             continue
         if active[n + i]:
-            G = np.zeros((K, nx))
-            G[:, 2 * i : 2 * i + 2] = e[:, i]
-            g_list.append(u - grid.ub[i])
-            G_list.append(G)
+            row(cols, e[:, i], grid.ub[i])
         if active[2 * n + i]:
-            G = np.zeros((K, nx))
-            G[:, 2 * i : 2 * i + 2] = -e[:, i]
-            g_list.append(grid.lb[i] - u)
-            G_list.append(G)
+            row(cols, -e[:, i], -grid.lb[i])
     if active[3 * n]:
-        G = np.zeros((K, nx))
-        G[:, 3 * n] = 1.0
-        g_list.append(x[:, 3 * n] - grid.cap)
-        G_list.append(G)
-    # A lifted wheel (the cone's apex, F_i = 0, f_i = 0): three equalities
-    # whose multipliers w must satisfy -w in the dual cone (`_lifted_ok`).
+        row(3 * n, 1.0, grid.cap)
     for i in range(n):
         if active[3 * n + 1 + i]:
             for col in (2 * n + i, 2 * i, 2 * i + 1):
-                G = np.zeros((K, nx))
-                G[:, col] = 1.0
-                g_list.append(x[:, col])
-                G_list.append(G)
-    g = np.stack(g_list, axis=1) if g_list else np.zeros((K, 0))
-    G = np.stack(G_list, axis=1) if G_list else np.zeros((K, 0, nx))
+                row(col, 1.0, 0.0)
+    if not rows:
+        return np.zeros((K, 0, nx)), np.zeros(0)
+    return np.stack(rows, axis=1), np.array(offsets)
+
+
+def _rows(grid: _Grid, k, x, active, lam, lin, hessian: bool):
+    """Values g (K, m), gradients G (K, m, nx) of the active constraints at
+    points k (the smooth cones first, then `lin`'s rows) and, with `hessian`,
+    W (K, nx, nx), the Hessian of sum lam_j g_j (the cones' only)."""
+    n, nx = grid.n, grid.nx
+    K = len(k)
+    cones = np.flatnonzero(active[:n])
+    f = x[:, : 2 * n].reshape(K, n, 2)[:, cones]
+    norm = np.hypot(f[..., 0], f[..., 1])
+    u = f / norm[..., None]
+    Gc = np.zeros((K, len(cones), nx))
+    for j, i in enumerate(cones):
+        Gc[:, j, 2 * i : 2 * i + 2] = u[:, j]
+        Gc[:, j, 2 * n + i] = -grid.eta
+    gc = norm - grid.eta * x[:, 2 * n + cones]
+    L, l0 = lin
+    g = np.concatenate([gc, np.einsum("kri,ki->kr", L, x) - l0], axis=1)
+    G = np.concatenate([Gc, L], axis=1)
     W = None
-    if lam is not None:
+    if hessian:
         W = np.zeros((K, nx, nx))
-        for row, i in enumerate(cone_rows):
-            u = f[:, i] / norm[:, i, None]
-            block = (np.eye(2) - u[:, :, None] * u[:, None, :]) / norm[:, i, None, None]
-            W[:, 2 * i : 2 * i + 2, 2 * i : 2 * i + 2] += (
-                lam[:, row, None, None] * block
-            )
+        eye = np.eye(2)
+        for j, i in enumerate(cones):
+            block = (eye - u[:, j, :, None] * u[:, j, None, :]) / norm[:, j, None, None]
+            W[:, 2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = lam[:, j, None, None] * block
     return g, G, W
 
 
@@ -202,7 +201,7 @@ def _lifted_ok(grid: _Grid, lam, active) -> np.ndarray:
 def _multipliers(grid: _Grid, k, x, active):
     """Least-squares (nu, lam) of the stationarity c + A^T nu + G^T lam = 0 at
     points k (the start of Newton's method)."""
-    _, G, _ = _rows(grid, k, x, active)
+    _, G, _ = _rows(grid, k, x, active, None, _linear_rows(grid, k, active), False)
     M = np.concatenate([grid.A[k], G], axis=1)  # (K, 6 + m, nx)
     c = np.zeros((len(k), grid.nx))
     c[:, -1] = -1.0
@@ -212,10 +211,10 @@ def _multipliers(grid: _Grid, k, x, active):
     return sol[:, :6], sol[:, 6:]
 
 
-def _kkt_residuals(grid: _Grid, k, x, nu, lam, active):
+def _kkt_residuals(grid: _Grid, k, x, nu, lam, active, lin, hessian=True):
     """Stationarity (K, nx), balance (K, 6) and active-constraint (K, m)
     residuals, with the active rows' values, gradients and Hessian."""
-    g, G, W = _rows(grid, k, x, active, lam)
+    g, G, W = _rows(grid, k, x, active, lam, lin, hessian)
     A = grid.A[k]
     r1 = np.einsum("kri,kr->ki", A, nu) + np.einsum("kri,kr->ki", G, lam)
     r1[:, -1] -= 1.0  # the gradient of the objective -sigma
@@ -249,7 +248,10 @@ def _newton(grid: _Grid, k, x, nu, lam, active):
     K = len(k)
     size = nx + 6 + m
     x, nu, lam = x.copy(), nu.copy(), lam.copy()
-    r1, r2, g, G, W = _kkt_residuals(grid, k, x, nu, lam, active)
+    L_all, l0 = _linear_rows(grid, k, active)
+    r1, r2, g, _, _ = _kkt_residuals(
+        grid, k, x, nu, lam, active, (L_all, l0), hessian=False
+    )
     merit = _merit(grid, r1, r2, g)
     # Iterate only on the points not yet converged (merit: residual over its
     # tolerance) and still making progress.
@@ -258,10 +260,10 @@ def _newton(grid: _Grid, k, x, nu, lam, active):
         if len(live) == 0:
             break
         kl = k[live]
-        if len(live) < K:
-            r1, r2, g, G, W = _kkt_residuals(
-                grid, kl, x[live], nu[live], lam[live], active
-            )
+        lin = (L_all[live], l0)
+        r1, r2, g, G, W = _kkt_residuals(
+            grid, kl, x[live], nu[live], lam[live], active, lin
+        )
         A = grid.A[kl]
         L = len(live)
         J = np.zeros((L, size, size))
@@ -284,12 +286,11 @@ def _newton(grid: _Grid, k, x, nu, lam, active):
         new_merit = np.full(L, np.inf)
         xs, nus, lams = x[live], nu[live], lam[live]
         xt, nut, lamt = xs.copy(), nus.copy(), lams.copy()
-        res = None
         for _ in range(_HALVINGS):
             xt[pending] = xs[pending] + t[pending, None] * step[pending, :nx]
             nut[pending] = nus[pending] + t[pending, None] * step[pending, nx : nx + 6]
             lamt[pending] = lams[pending] + t[pending, None] * step[pending, nx + 6 :]
-            res = _kkt_residuals(grid, kl, xt, nut, lamt, active)
+            res = _kkt_residuals(grid, kl, xt, nut, lamt, active, lin, hessian=False)
             new_merit = _merit(grid, *res[:3])
             pending = ~(new_merit < merit[live])
             if not pending.any():
@@ -299,10 +300,7 @@ def _newton(grid: _Grid, k, x, nu, lam, active):
         idx = live[moved]
         x[idx], nu[idx], lam[idx] = xt[moved], nut[moved], lamt[moved]
         merit[idx] = new_merit[moved]
-        keep = moved & (new_merit > 1e-3)
-        if keep.all():
-            r1, r2, g, G, W = res
-        live = live[keep]
+        live = live[moved & (new_merit > 1e-3)]
     best = (x, nu, lam, merit)
     x, nu, lam, merit = best
     n = grid.n
