@@ -31,7 +31,7 @@ import types
 import typing
 from dataclasses import dataclass
 
-from pfs_drake.control.allocation import FORMULATIONS
+from pfs_drake.control.allocation import ALLOCATION_TIMINGS, FORMULATIONS
 from pfs_drake.control.saturation import SATURATION_MODES
 from pfs_drake.prediction.alarm_function import AlarmMode
 from pfs_drake.scenario_yaml import QuotedStr
@@ -263,6 +263,7 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "controller.cbf_alpha_2": Range("1/s", 0.0, 1e3, lo_open=True),
     "controller.allocation_period": Range("s", 1e-4, 10.0),
     "controller.allocation_formulation": Choice(FORMULATIONS + ("none",)),
+    "controller.allocation_timing": Choice(ALLOCATION_TIMINGS),
     "controller.allocation_solver": Text(32),  # checked per formulation
     # s-t planner (controller st_planner); the planner checks the
     # combinations (horizon a multiple of dt_plan, odd num_accelerations).

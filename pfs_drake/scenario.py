@@ -20,7 +20,12 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes
 
-from pfs_drake.control.allocation import DEFAULT_SOLVER, FORMULATIONS, SOLVERS
+from pfs_drake.control.allocation import (
+    ALLOCATION_TIMINGS,
+    DEFAULT_SOLVER,
+    FORMULATIONS,
+    SOLVERS,
+)
 from pfs_drake.control.controller import PfsGains, check_c_bound
 from pfs_drake.envelope import FieldError, check_document, check_values
 from pfs_drake.estimation.estimator import SensorParams
@@ -179,6 +184,11 @@ class ControllerConfig:
     allocation_period: float | None = None  # [s], a multiple of period; None: period
     allocation_formulation: str = "socp"  # "socp" | "nlp" | "none" (no allocation)
     allocation_solver: str | None = None  # socp: "clarabel"; nlp: "snopt" | "ipopt"
+    # When the allocation of control tick k runs: "with_tick" (at the next
+    # control tick, from the held sample k: no extra integrator steps, the
+    # trajectory is the one without allocation) or "after_tick" (half a
+    # control period after tick k: every tick splits an integrator step).
+    allocation_timing: str = "with_tick"
 
 
 @dataclass
@@ -742,6 +752,11 @@ def _check_allocation(c: ControllerConfig) -> None:
         raise ValueError(
             f"controller.allocation_formulation must be one of "
             f"{FORMULATIONS + ('none',)}, got {c.allocation_formulation!r}"
+        )
+    if c.allocation_timing not in ALLOCATION_TIMINGS:
+        raise ValueError(
+            f"controller.allocation_timing must be one of {list(ALLOCATION_TIMINGS)}, "
+            f"got {c.allocation_timing!r}"
         )
     if c.allocation_solver is not None:
         allowed = list(SOLVERS.get(c.allocation_formulation, ()))

@@ -107,13 +107,29 @@ def case_study_runs(case_study):
 def case_study_verified(tmp_path_factory):
     """One `pfs-drake verify` run of the case study (the expensive part),
     shared by the verification tests and the reference-output test:
-    (exit code, output folder, lyapunov.json, printed text)."""
+    (exit code, output folder, lyapunov.json, printed text).
+
+    The scenario file is the shipped one with the allocation timing of the
+    stored references (`controller.allocation_timing: after_tick`): the
+    shipped timing (with_tick) ends the run 5 ms later (12.040 s instead of
+    12.035 s, see MakePfsDiagram), which moves the report's samples of the
+    run; everything else is the shipped file, byte for byte."""
     from pfs_drake.app.cli import main
 
-    out = tmp_path_factory.mktemp("verify") / "k93"
+    with open(CASE_STUDY) as f:
+        text = f.read()
+    assert "\ncontroller:\n" in text and "allocation_timing" not in text
+    root = tmp_path_factory.mktemp("verify")
+    variant = root / "kyriakopoulos1993.yaml"
+    variant.write_text(
+        text.replace(
+            "\ncontroller:\n", "\ncontroller:\n  allocation_timing: after_tick\n"
+        )
+    )
+    out = root / "k93"
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        code = main(["verify", CASE_STUDY, "--out", str(out)])
+        code = main(["verify", str(variant), "--out", str(out)])
     return (
         code,
         out,

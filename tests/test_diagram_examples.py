@@ -1,15 +1,15 @@
 """The example scripts in diagrams/: each builds `MakePfsDiagram` by hand,
 simulates it with Drake's `Simulator` and plots; each is run here.
 
-Oracle for the case study: the stored reference summary of `pfs-drake
-simulate` (tests/reference/k93_pfs_summary.json). The example logs a different
-set of outputs and adds the loggers itself, but it is the same diagram, seed and
-simulator configuration, so the arrival time and the smallest true distance must
-agree to 1e-9 (a few ulps of a distance sampled at the same ticks, allowing for
-loggers that end integrator steps differently; nothing else may differ).
+Oracle for the case study: the summary of `simulate` on the same scenario
+(conftest.case_study_runs, what `pfs-drake simulate` writes). The example
+logs a different set of outputs and adds the loggers itself, but it is the
+same diagram, seed and simulator configuration, so the arrival time and the
+smallest true distance must agree to 1e-9 (a few ulps of a distance sampled
+at the same ticks, allowing for loggers that end integrator steps
+differently; nothing else may differ).
 """
 
-import json
 import sys
 from pathlib import Path
 
@@ -37,11 +37,9 @@ def plain(base, tmp_path_factory):
     return case_study_example.run(scenario=base, out_dir=str(out)), out
 
 
-def test_case_study_example_matches_simulate(plain):
+def test_case_study_example_matches_simulate(plain, case_study_runs):
     dut, out = plain
-    ref = json.loads(
-        (ROOT / "tests" / "reference" / "k93_pfs_summary.json").read_text()
-    )
+    ref = case_study_runs["pfs"].summary
     assert dut["arrived"] == ref["arrived"]
     assert dut["min_distance"] == pytest.approx(ref["min_distance"], abs=1e-9)
     assert dut["final_time"] == pytest.approx(ref["final_time"], abs=1e-9)

@@ -35,6 +35,7 @@ import numpy as np
 import pytest
 
 from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
+from pfs_drake.control.allocation import AllocationProgram
 from pfs_drake.sim.simulate import simulate
 from pfs_drake.verification import lyapunov
 
@@ -136,11 +137,16 @@ def default_scenario(case_study):
 
 @pytest.fixture(scope="module")
 def scenario(default_scenario):
-    """The case study with the simulator settings of the references."""
+    """The case study with the simulator settings and the allocation timing
+    of the references (the allocation half a period after each control tick,
+    `allocation_timing: after_tick`)."""
     return dataclasses.replace(
         default_scenario,
         simulator=dataclasses.replace(
             default_scenario.simulator, **REFERENCE_SIMULATOR
+        ),
+        controller=dataclasses.replace(
+            default_scenario.controller, allocation_timing="after_tick"
         ),
     )
 
@@ -184,22 +190,29 @@ def test_log_matches_reference(scenario, offline, controller):
             assert_json_close(doc[key], ref[key], key)
 
 
-def test_log_with_default_simulator_settings(case_study_runs):
-    """The scenario's own settings (max_step 0.1 s) against the reference log.
+def test_log_with_default_max_step(default_scenario, offline):
+    """The scenario's own integrator settings (max_step 0.1 s), with the
+    references' allocation timing, against the reference log.
 
-    With the wheel allocation on (the scenario's default) the integrator's
-    steps end at every allocation tick, half a control period after each
-    control tick, so `max_step` never binds and the trajectory is the same up
-    to round-off: measured 1.2e-12 relative on s, v, u and the Lyapunov
-    columns. Tolerance: 1e-10 relative plus 1e-8 absolute (N, m, J), ~30x
-    those (the allocation's solution columns: `ALLOCATION_ATOL`), far below
-    any change of a law or a limit (>= 1e-3 here). That the new settings are
-    as accurate as the old is tests/test_integrator.py's job (against
-    accuracy 1e-10).
+    With `allocation_timing: after_tick` the integrator's steps end at every
+    allocation tick, half a control period after each control tick, so
+    `max_step` never binds and the trajectory is the same up to round-off:
+    measured 1.2e-12 relative on s, v, u and the Lyapunov columns. Tolerance:
+    1e-10 relative plus 1e-8 absolute (N, m, J), ~30x those (the allocation's
+    solution columns: `ALLOCATION_ATOL`), far below any change of a law or a
+    limit (>= 1e-3 here). That the new settings are as accurate as the old is
+    tests/test_integrator.py's job (against accuracy 1e-10).
     """
-    # `simulate(default_scenario, controller="pfs", offline=offline)`, run
-    # once per session (conftest.case_study_runs).
-    dut = case_study_runs["pfs"]
+    dut = simulate(
+        dataclasses.replace(
+            default_scenario,
+            controller=dataclasses.replace(
+                default_scenario.controller, allocation_timing="after_tick"
+            ),
+        ),
+        controller="pfs",
+        offline=offline,
+    )
     ref_columns, ref_rows = read_log("pfs")
     assert list(dut.columns) == ref_columns
     assert dut.log.shape == ref_rows.shape
@@ -210,8 +223,49 @@ def test_log_with_default_simulator_settings(case_study_runs):
             rtol=1e-10 if name not in ALLOCATION_ATOL else 0.0,
             atol=ALLOCATION_ATOL.get(name, 1e-8),
             equal_nan=True,
-            err_msg=f"pfs log.csv, default settings: column {name}",
+            err_msg=f"pfs log.csv, default max_step: column {name}",
         )
+
+
+def test_allocation_with_the_tick_leaves_the_trajectory_alone(
+    case_study_runs, default_scenario, offline
+):
+    """The shipped timing (`allocation_timing: with_tick`): the allocation's
+    events coincide with the controller's, so the run with the wheel
+    allocation is the run without it, bit for bit, in every column the
+    allocation does not write; and every row carries the allocation of its
+    own sample: the program solved at the row's (s, v, u) gives the logged
+    wheel forces exactly (same program, same inputs, a deterministic solver),
+    the last row included (allocated after the run)."""
+    dut = case_study_runs["pfs"]
+    bare = simulate(
+        dataclasses.replace(
+            default_scenario,
+            controller=dataclasses.replace(
+                default_scenario.controller, allocation_formulation="none"
+            ),
+        ),
+        controller="pfs",
+        offline=offline,
+    )
+    assert dut.columns == bare.columns
+    assert dut.log.shape == bare.log.shape
+    allocation = {"margin_min", "alloc_status", "alloc_t"} | {
+        f"w{i}_{f}" for i in range(4) for f in ("u", "F", "margin")
+    }
+    for k, name in enumerate(dut.columns):
+        if name not in allocation:
+            np.testing.assert_array_equal(dut.log[:, k], bare.log[:, k], err_msg=name)
+    col = {name: dut.column(name) for name in dut.columns}
+    assert np.all(col["alloc_status"] == 1.0)
+    np.testing.assert_array_equal(col["alloc_t"], col["t"])
+    program = AllocationProgram(offline.path, offline.robot, formulation="socp")
+    rows = np.unique(np.r_[np.linspace(0, len(col["t"]) - 1, 12).astype(int), -1])
+    for k in rows:
+        expected = program.solve(col["s"][k], col["v"][k], col["u"][k])
+        for i in range(4):
+            assert col[f"w{i}_u"][k] == expected.u_wheel[i], (k, i)
+            assert col[f"w{i}_F"][k] == expected.F[i], (k, i)
 
 
 def test_profile_matches_reference(offline):

@@ -580,6 +580,9 @@ def allocation_output_slices(n_w: int) -> dict:
 
 
 MARGIN_MEASURES = ("force", "squared")
+# When a diagram's allocation of control tick k runs (`ControllerConfig.
+# allocation_timing`): at tick k + 1 from the held sample k, or at k + 1/2.
+ALLOCATION_TIMINGS = ("with_tick", "after_tick")
 
 
 class WheelAllocation(LeafSystem):

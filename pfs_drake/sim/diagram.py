@@ -359,19 +359,22 @@ def MakePfsDiagram(
         builder.ExportOutput(kinematics.GetOutputPort("steer"), "wheel_steer")
     if options.wheels and cfg.allocation_formulation != "none":
         # Fed by the saturated u and the controller's sampled state [s, v, t]
-        # it was computed from (a consistent pair, and its time stamp). It
-        # ticks half a control period after the controller, as a downstream
-        # stage of the same tick: it then reads that tick's sample and u
-        # unambiguously (at coinciding instants it would see the previous
-        # tick's, and k * allocation_period need not round to the same float
-        # as a controller tick), the first tick reads the t = 0 sample, not
-        # the controller's default state, and the log (simulate._collect)
-        # re-aligns it by the sample's stamp. Being only logged, a solver
-        # failure is reported per tick (status -1) rather than stopping the
-        # simulation. Its ticks also end integrator
-        # steps: the trajectory agrees to the integrator's accuracy, but the
-        # arrival monitor (checked at step ends) may stop up to half a
-        # period earlier (case study: 12.035 s instead of 12.040 s).
+        # it was computed from (a consistent pair, and its time stamp); the
+        # log (simulate._collect) aligns its results by that stamp. Being
+        # only logged, a solver failure is reported per tick (status -1)
+        # rather than stopping the simulation. `allocation_timing`:
+        # "with_tick" ticks with the controller: at coinciding instants every
+        # update reads the state before any update, so tick k + 1 allocates
+        # the held sample k (the last sample is allocated after the run,
+        # `simulate.run_diagram`); its events coincide with the controller's,
+        # so the integrator's steps and the trajectory are those of the
+        # diagram without allocation. "after_tick" ticks half a control period
+        # after the controller, as a downstream stage of the same tick (it
+        # reads that tick's sample, the first one the t = 0 sample); its ticks
+        # end integrator steps, which moves the trajectory by the
+        # integrator's round-off, and the arrival monitor (checked at step
+        # ends) may stop up to half a period earlier (case study: 12.035 s
+        # instead of 12.040 s).
         allocation = builder.AddNamedSystem(
             "wheel_allocation",
             WheelAllocation(
@@ -380,7 +383,7 @@ def MakePfsDiagram(
                 period=allocation_period(cfg),
                 formulation=cfg.allocation_formulation,
                 solver=cfg.allocation_solver,
-                offset=0.5 * period,
+                offset=0.0 if cfg.allocation_timing == "with_tick" else 0.5 * period,
                 state_size=3,
                 on_failure="report",
             ),

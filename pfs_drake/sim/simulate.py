@@ -160,6 +160,9 @@ class DiagramRun:
         simulator: the Drake `Simulator` after the run.
         arrived: whether the arrival monitor stopped it.
         wall: wall-clock time of the run [s].
+        final_allocation: with `allocation_timing: with_tick`, the
+            allocation's record of the last held sample (no tick after the
+            run's end computes it), else None.
     """
 
     diagram: object
@@ -168,6 +171,7 @@ class DiagramRun:
     simulator: object
     arrived: bool
     wall: float
+    final_allocation: np.ndarray | None = None
 
     def log(self, name: str):
         """(sample times [s], data (size, n)) of the logger of output `name`."""
@@ -275,7 +279,19 @@ def run_diagram(
     wall = time.perf_counter() - start
     if h.visualizer is not None:
         h.visualizer.finish()
-    return DiagramRun(diagram, pfs, h, simulator, arrived(), wall)
+    final = None
+    if pfs.HasSubsystemNamed("wheel_allocation") and (
+        scenario.controller.allocation_timing == "with_tick"
+    ):
+        # The allocation of the controller's last held sample, which the next
+        # tick would have computed (the same Update, on a copy of the state).
+        allocation = pfs.GetSubsystemByName("wheel_allocation")
+        values = allocation.AllocateDiscreteVariables()
+        allocation.CalcForcedDiscreteVariableUpdate(
+            allocation.GetMyContextFromRoot(simulator.get_context()), values
+        )
+        final = values.get_vector(0).CopyToVector()
+    return DiagramRun(diagram, pfs, h, simulator, arrived(), wall, final)
 
 
 @dataclass
@@ -501,10 +517,11 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
 def _allocation_rows(run: DiagramRun, times: np.ndarray) -> dict:
     """The allocation's logged outputs re-aligned to the rows at `times` [s].
 
-    The allocation ticks half a control period after the controller
-    (`MakePfsDiagram`) and reads its held sample (s, v, t_k) and the
-    saturated u of that sample, so sample t_k's allocation is logged from
-    t_{k+1} on. Its `sample_time` output carries t_k: row k gets the
+    The allocation reads the controller's held sample (s, v, t_k) and the
+    saturated u of that sample, at the next control tick or half a period
+    after t_k (`allocation_timing`, `MakePfsDiagram`), so sample t_k's
+    allocation is logged from t_{k+2} or t_{k+1} on (the last sample's is
+    `run.final_allocation`). Its `sample_time` output carries t_k: row k gets the
     allocation of the latest sample at or before t_k, held for one
     allocation period (zero-order hold for a slower allocation;
     `logs.align_by_stamp`). For each stamp the last logged entry is used: the
@@ -630,6 +647,8 @@ def _allocation_logs(run: DiagramRun) -> dict:
     """The allocation's vector outputs (name -> (size, n_samples)), sliced
     from its logged `record`."""
     _, record = run.log("allocation_record")
+    if run.final_allocation is not None:
+        record = np.column_stack([record, run.final_allocation])
     n_w = run.handles.offline.robot.num_wheels
     return {name: record[sl] for name, sl in allocation_output_slices(n_w).items()}
 
