@@ -284,12 +284,15 @@ def test_case_study_friction(case, runs, friction_run):
     assert np.max(col("u")) < offline.robot.U1 and np.max(col("u_hi")) < eta_m_g + 1e-6
 
 
-def test_slower_allocation_is_held_between_its_ticks(case):
+@pytest.mark.parametrize("timing", ["with_tick", "after_tick"])
+def test_slower_allocation_is_held_between_its_ticks(case, timing):
     scenario, offline = case
     period = 0.03
     sc = dataclasses.replace(
         scenario,
-        controller=dataclasses.replace(scenario.controller, allocation_period=period),
+        controller=dataclasses.replace(
+            scenario.controller, allocation_period=period, allocation_timing=timing
+        ),
         simulator=dataclasses.replace(scenario.simulator, time_limit=1.5),
     )
     r = simulate(sc, offline=offline)

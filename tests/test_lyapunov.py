@@ -646,7 +646,14 @@ def test_switching_report_counts_jumps_and_chattering(case_study):
 def test_case_study_verifies(verified):
     code, out, doc, _ = verified
     assert code == 0 and doc["status"] == "pass" and doc["failed_checks"] == []
-    assert load_scenario(str(out / "scenario.yaml")) == load_scenario(CASE_STUDY)
+    # The fixture's file: the shipped one with the references' allocation timing.
+    shipped = load_scenario(CASE_STUDY)
+    assert load_scenario(str(out / "scenario.yaml")) == dataclasses.replace(
+        shipped,
+        controller=dataclasses.replace(
+            shipped.controller, allocation_timing="after_tick"
+        ),
+    )
     checks = doc["checks"]
     assert set(checks) == set(L.CHECK_NAMES)
     assert all(c["status"] in ("pass", "not_applicable") for c in checks.values())

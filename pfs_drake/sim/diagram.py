@@ -202,6 +202,21 @@ ALLOCATION_OUTPUTS = (
 )
 
 
+def _allocation_offset(cfg) -> float:
+    """The allocation's first tick [s] (see the comment in `MakePfsDiagram`).
+
+    "after_tick": half a control period. "with_tick": 0 at the control rate
+    (its ticks are the controller's, the same floats); for a slower
+    allocation (a multiple m of the period) one control period, so that its
+    ticks P + n m P allocate the samples at multiples of m P (at t = 0 a
+    tick could only see the controller's default state). Those ticks may
+    differ from a controller tick by rounding, which only adds a tiny
+    integrator step."""
+    if cfg.allocation_timing == "after_tick":
+        return 0.5 * cfg.period
+    return 0.0 if allocation_period(cfg) == cfg.period else cfg.period
+
+
 def MakePfsDiagram(
     scenario: Scenario,
     controller: str = "pfs",
@@ -251,7 +266,6 @@ def MakePfsDiagram(
         if options.horizon is None
         else options.horizon
     )
-    period = cfg.period
     builder = DiagramBuilder()
     path, robot = offline.path, offline.robot
     s0, v0 = options.initial_state or (0.0, scenario.plan.v_start)
@@ -383,7 +397,7 @@ def MakePfsDiagram(
                 period=allocation_period(cfg),
                 formulation=cfg.allocation_formulation,
                 solver=cfg.allocation_solver,
-                offset=0.0 if cfg.allocation_timing == "with_tick" else 0.5 * period,
+                offset=_allocation_offset(cfg),
                 state_size=3,
                 on_failure="report",
             ),

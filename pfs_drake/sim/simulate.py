@@ -41,7 +41,7 @@ from pfs_drake.control.allocation import allocation_output_slices, failure_messa
 from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
 from pfs_drake.offline.plan import OfflinePlan
-from pfs_drake.scenario import Scenario, effective_random_seed
+from pfs_drake.scenario import Scenario, allocation_period, effective_random_seed
 from pfs_drake.sim.diagram import (
     ALLOCATION_OUTPUTS,
     DiagramOptions,
@@ -160,9 +160,9 @@ class DiagramRun:
         simulator: the Drake `Simulator` after the run.
         arrived: whether the arrival monitor stopped it.
         wall: wall-clock time of the run [s].
-        final_allocation: with `allocation_timing: with_tick`, the
-            allocation's record of the last held sample (no tick after the
-            run's end computes it), else None.
+        final_allocation: with `allocation_timing: with_tick` at the control
+            rate, the allocation's record of the last held sample (no tick
+            after the run's end computes it), else None.
     """
 
     diagram: object
@@ -280,11 +280,16 @@ def run_diagram(
     if h.visualizer is not None:
         h.visualizer.finish()
     final = None
-    if pfs.HasSubsystemNamed("wheel_allocation") and (
-        scenario.controller.allocation_timing == "with_tick"
+    cfg = scenario.controller
+    if (
+        pfs.HasSubsystemNamed("wheel_allocation")
+        and cfg.allocation_timing == "with_tick"
+        and allocation_period(cfg) == cfg.period
     ):
         # The allocation of the controller's last held sample, which the next
         # tick would have computed (the same Update, on a copy of the state).
+        # A slower allocation allocates the samples at multiples of its
+        # period one tick later, within the run (`diagram._allocation_offset`).
         allocation = pfs.GetSubsystemByName("wheel_allocation")
         values = allocation.AllocateDiscreteVariables()
         allocation.CalcForcedDiscreteVariableUpdate(
