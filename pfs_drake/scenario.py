@@ -186,7 +186,8 @@ class ControllerConfig:
     allocation_solver: str | None = None  # socp: "clarabel"; nlp: "snopt" | "ipopt"
     # When the allocation of control tick k runs: "with_tick" (at the next
     # control tick, from the held sample k: no extra integrator steps, the
-    # trajectory is the one without allocation) or "after_tick" (half a
+    # trajectory is the one without allocation; at the control rate only, a
+    # slower allocation ticks as "after_tick") or "after_tick" (half a
     # control period after tick k: every tick splits an integrator step).
     allocation_timing: str = "with_tick"
 

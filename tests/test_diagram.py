@@ -285,9 +285,13 @@ def test_case_study_friction(case, runs, friction_run):
 
 
 @pytest.mark.parametrize("timing", ["with_tick", "after_tick"])
-def test_slower_allocation_is_held_between_its_ticks(case, timing):
+@pytest.mark.parametrize("period", [0.03, 0.1])
+def test_slower_allocation_is_held_between_its_ticks(case, timing, period):
+    # 0.1 s: n * 0.1 and 0.01 + n * 0.1 do not all round to a controller
+    # tick k * 0.01 (e.g. 0.01 + 2 * 0.1 is an ulp above 21 * 0.01), which a
+    # slower allocation must not depend on (a tick an ulp late reads the
+    # next sample and leaves a row unallocated).
     scenario, offline = case
-    period = 0.03
     sc = dataclasses.replace(
         scenario,
         controller=dataclasses.replace(
@@ -303,7 +307,7 @@ def test_slower_allocation_is_held_between_its_ticks(case, timing):
     np.testing.assert_allclose(stamp / period, np.round(stamp / period), atol=1e-6)
     assert np.all((stamp <= t + 1e-9) & (t < stamp + period - 1e-9))
     own = np.abs(stamp - t) < 1e-9
-    assert np.count_nonzero(own) == len(t) // 3
+    assert np.count_nonzero(own) == -(-len(t) // round(period / 0.01))
     U = _wheels(r, "u")
     np.testing.assert_allclose(
         np.sum(_contact_speeds(offline, col("s")) * U, axis=1)[own],

@@ -205,16 +205,15 @@ ALLOCATION_OUTPUTS = (
 def _allocation_offset(cfg) -> float:
     """The allocation's first tick [s] (see the comment in `MakePfsDiagram`).
 
-    "after_tick": half a control period. "with_tick": 0 at the control rate
-    (its ticks are the controller's, the same floats); for a slower
-    allocation (a multiple m of the period) one control period, so that its
-    ticks P + n m P allocate the samples at multiples of m P (at t = 0 a
-    tick could only see the controller's default state). Those ticks may
-    differ from a controller tick by rounding, which only adds a tiny
-    integrator step."""
-    if cfg.allocation_timing == "after_tick":
-        return 0.5 * cfg.period
-    return 0.0 if allocation_period(cfg) == cfg.period else cfg.period
+    "with_tick" at the control rate: 0 (its ticks are the controller's, the
+    same floats). Otherwise (and for "after_tick") half a control period:
+    a slower allocation (a multiple m of the period) ticking with the
+    controller would tick at n m P, which need not round to the controller's
+    k P, and a tick an ulp late reads the next sample instead of the held
+    one."""
+    if cfg.allocation_timing == "with_tick" and allocation_period(cfg) == cfg.period:
+        return 0.0
+    return 0.5 * cfg.period
 
 
 def MakePfsDiagram(

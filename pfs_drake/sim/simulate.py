@@ -288,8 +288,8 @@ def run_diagram(
     ):
         # The allocation of the controller's last held sample, which the next
         # tick would have computed (the same Update, on a copy of the state).
-        # A slower allocation allocates the samples at multiples of its
-        # period one tick later, within the run (`diagram._allocation_offset`).
+        # A slower allocation ticks half a period after its samples
+        # (`diagram._allocation_offset`), within the run.
         allocation = pfs.GetSubsystemByName("wheel_allocation")
         values = allocation.AllocateDiscreteVariables()
         allocation.CalcForcedDiscreteVariableUpdate(
