@@ -177,6 +177,39 @@ def reconvergence_sweep(case, T, steps, seeds=(0, 1, 2)):
     return rows
 
 
+def campaign_lines(args):
+    """The fault campaign table of `args.campaign` (markdown lines)."""
+    table = campaign_table(args.campaign, args.controllers)
+    _write_csv(os.path.join(args.out, "campaign.csv"), table)
+    n = table[0]["runs"] if table else 0
+    lines = [
+        f"Fault campaign ({args.campaign}, {n} scenarios per fault): "
+        "collisions (of them avoidable by the optimal reference), smallest / "
+        "median clearance [m]:",
+        "",
+        "| fault | " + " | ".join(f"`{c}`" for c in args.controllers) + " |",
+        "|" + "---|" * (1 + len(args.controllers)),
+    ]
+    for fault in FAULTS:
+        cells = []
+        for c in args.controllers:
+            r = next(
+                (r for r in table if r["fault"] == fault and r["controller"] == c),
+                None,
+            )
+            if r is None:
+                cells.append("")
+                continue
+            err = f", {r['errors']} errors" if r["errors"] else ""
+            cells.append(
+                f"{r['collisions']} ({r['avoidable']}), "
+                f"{r['min_clearance']:.3f} / {r['median_clearance']:.3f}{err}"
+            )
+        if any(cells):
+            lines.append(f"| {fault} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _write_csv(filename, rows):
     columns = []
     for r in rows:
@@ -193,8 +226,19 @@ def main():
     ap.add_argument("--campaign", default=None, help="a fault campaign's results.csv")
     ap.add_argument("--controllers", nargs="+", default=CONTROLLERS)
     ap.add_argument("--steps", nargs="+", type=float, default=[-0.9, -0.3, 0.3, 0.9])
+    ap.add_argument(
+        "--campaign-only",
+        action="store_true",
+        help="only the campaign table (DIR/campaign.csv, DIR/campaign.md)",
+    )
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    if args.campaign_only:
+        text = "\n".join(campaign_lines(args)) + "\n"
+        with open(os.path.join(args.out, "campaign.md"), "w") as f:
+            f.write(text)
+        print(text)
+        return
     case = load_scenario(CASE_STUDY)
     case_offline = plan_offline(case)
     T_case = case_offline.nominal.final_time
@@ -258,35 +302,7 @@ def main():
             + f"{' / '.join(str(r['reinitialized']) for r in sub)} |"
         )
     if args.campaign:
-        table = campaign_table(args.campaign, args.controllers)
-        _write_csv(os.path.join(args.out, "campaign.csv"), table)
-        n = table[0]["runs"] if table else 0
-        lines += [
-            "",
-            f"Fault campaign ({args.campaign}, {n} scenarios per fault): "
-            "collisions (of them avoidable by the optimal reference), smallest / "
-            "median clearance [m]:",
-            "",
-            "| fault | " + " | ".join(f"`{c}`" for c in args.controllers) + " |",
-            "|" + "---|" * (1 + len(args.controllers)),
-        ]
-        for fault in FAULTS:
-            cells = []
-            for c in args.controllers:
-                r = next(
-                    (r for r in table if r["fault"] == fault and r["controller"] == c),
-                    None,
-                )
-                if r is None:
-                    cells.append("")
-                    continue
-                err = f", {r['errors']} errors" if r["errors"] else ""
-                cells.append(
-                    f"{r['collisions']} ({r['avoidable']}), "
-                    f"{r['min_clearance']:.3f} / {r['median_clearance']:.3f}{err}"
-                )
-            if any(cells):
-                lines.append(f"| {fault} | " + " | ".join(cells) + " |")
+        lines += [""] + campaign_lines(args)
     text = "\n".join(lines) + "\n"
     with open(os.path.join(args.out, "faults.md"), "w") as f:
         f.write(text)

@@ -328,7 +328,8 @@ def run_soak(
                 collect(soak_scenario(spec, i, cs), done)
         else:
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+            try:
                 futures = {
                     pool.submit(soak_scenario, spec, i, cs): (i, cs) for i, cs in tasks
                 }
@@ -348,6 +349,15 @@ def run_soak(
                             for c in cs
                         ]
                     collect(result, done)
+            finally:
+                # On Ctrl-C, not waiting for the queued scenarios (a pool's
+                # context manager would run them all): the running ones are
+                # stopped, --resume runs them again. The process list is taken
+                # first: shutdown() forgets it.
+                procs = list((getattr(pool, "_processes", None) or {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                for proc in procs:
+                    proc.terminate()
     finally:
         save()
     totals = _totals(rows, time.perf_counter() - start)
