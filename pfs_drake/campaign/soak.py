@@ -31,6 +31,7 @@ import json
 import math
 import multiprocessing
 import os
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -245,6 +246,12 @@ def soak_order(spec) -> list[int]:
     return sorted(range(len(listing)), key=lambda i: (listing[i][1], listing[i][0]))
 
 
+def _ignore_sigint():
+    # Ctrl-C is the main process's to handle (it saves soak.csv and stops the
+    # workers); a worker interrupted mid-scenario would look like a crash.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_soak(
     spec,
     out: str | None = None,
@@ -328,7 +335,9 @@ def run_soak(
                 collect(soak_scenario(spec, i, cs), done)
         else:
             ctx = multiprocessing.get_context("spawn")
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+            pool = ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
+            )
             try:
                 futures = {
                     pool.submit(soak_scenario, spec, i, cs): (i, cs) for i, cs in tasks
