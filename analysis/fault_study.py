@@ -52,7 +52,14 @@ from pfs_drake.verification.faults import (
 )
 
 CASE_STUDY = "diagrams/scenarios/kyriakopoulos1993.yaml"
-CONTROLLERS = ["nominal", "pfs", "pfs_retime", "stop_and_go", "cbf_filter"]
+CONTROLLERS = [
+    "nominal",
+    "pfs",
+    "pfs_retime",
+    "stop_and_go",
+    "cbf_filter",
+    "st_planner",
+]
 BOUND = scipy.stats.chi2.ppf(0.9999, df=2)
 
 

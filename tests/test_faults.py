@@ -215,7 +215,7 @@ def test_shipped_fault_campaign_is_the_fault_table_on_every_family():
 
     spec = load_campaign(FAULT_SPEC)
     assert spec.faults == fault_configs()  # the README table, same levels
-    assert len(spec.controllers) == 5
+    assert len(spec.controllers) == 6
     listing = scenario_list(spec)
     assert len(listing) == len(FAULTS) * sum(f.count for f in spec.families)
     assert {spec.families[fi].family for fi, _, _ in listing} == {

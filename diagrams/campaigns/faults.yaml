@@ -3,7 +3,9 @@
 # twelve faults of the README's fault table (pfs_drake/verification/faults.py
 # FAULTS: the same names and levels), all starting at 0.25 T. Two scenarios
 # per family (k = 0 with the time-optimal nominal, k = 1 stretched by 1.6):
-# 12 scenarios x 12 faults x 5 controllers = 720 runs. The wheel allocation is
+# 12 scenarios x 12 faults x 6 controllers = 864 runs (the README's table has
+# the first five: st_planner was added to the campaign after; `--resume` into
+# the same folder runs only its rows). The wheel allocation is
 # off: it is logged only and does not change a run (skid_ticks stay empty).
 # Run by `pfs-drake campaign diagrams/campaigns/faults.yaml --out out/faults`;
 # analysis/fault_study.py --campaign out/faults/results.csv tabulates it per
@@ -14,7 +16,7 @@ description: >-
   outliers, stalls, 5 and 10 cm noise) and obstacle model mismatch (an
   acceleration step of +-0.3 m/s^2 mid-run).
 seed: 19930201
-controllers: [nominal, pfs, pfs_retime, stop_and_go, cbf_filter]
+controllers: [nominal, pfs, pfs_retime, stop_and_go, cbf_filter, st_planner]
 faults:
   - {name: none}
   - {name: dropout_1s, dropout: 1.0}

@@ -1,13 +1,15 @@
 # The soak (issue 14 item 5): the shipped campaign's families, base scenario and
 # controllers on 1,000 scenarios (5x the counts of crossings.yaml, another
 # master seed). Run by analysis/soak.py: every run's log is checked for NaN and
-# non-finite values, every scenario against the resource budget.
+# non-finite values, every scenario against the resource budget:
+#   .venv/bin/python analysis/soak.py diagrams/campaigns/soak.yaml \
+#       --out out/soak --workers 2 --resume
 name: soak
 description: >-
   Six scenario families (crossing, two crossings, head-on, slower ahead,
   stationary, near miss) on random paths with boxes and random convex polygons.
 seed: 20261215
-controllers: [nominal, pfs, pfs_retime, stop_and_go, cbf_filter]
+controllers: [nominal, pfs, pfs_retime, stop_and_go, cbf_filter, st_planner]
 time_limit_factor: 2.0
 time_limit_margin: 5.0
 path:
