@@ -339,6 +339,11 @@ def test_st_planner_in_the_diagram(straight):
     status = result.column("plan_status")
     assert set(np.unique(status)) <= {0.0, 1.0, 2.0, 3.0}
     assert np.any(status == PLAN_QP)
+    # Nominal ticks included (cost 0): the planner's columns are never NaN.
+    assert np.any(status == 0.0)
+    for name in ("plan_status", "plan_cost", "plan_solve_ms", "obs0_plan_decision"):
+        assert np.all(np.isfinite(result.column(name))), name
+    np.testing.assert_array_equal(result.column("plan_cost")[status == 0.0], 0.0)
     assert result.summary["plan_replans"] > 0
     assert (
         sum(result.summary["plan_status_counts"].values())

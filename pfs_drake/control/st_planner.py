@@ -318,7 +318,7 @@ class Plan:
         jerk_form: True for the QP's piecewise-jerk profile (a linear
             between knots), False for piecewise-constant acceleration.
         decisions: per obstacle PASS (1), YIELD (-1) or NONE (0).
-        cost: the DP's cost-to-go of the profile [s]; NaN when nothing
+        cost: the DP's cost-to-go of the profile [s]; 0 when nothing
             was planned (status nominal).
         solve_ms: wall time of the replan [ms].
         corridor_lo, corridor_hi: (N+1,) the s-t corridor [m] (NaN when
@@ -1304,7 +1304,9 @@ class StPlanner:
 
         close = not resuming or abs(v0 - v_ref[0]) <= self.params.resume_speed_tol
         if close and not self.profile_blocked(union, s_ref):
-            return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, np.nan, nan, nan)
+            # Nothing planned: cost 0 (a defined value for the log; status 0
+            # says the reference is the nominal).
+            return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
         kept = self._kept(t, s0, v0, previous, union, hard, contact)
         if kept is not None:
             status, s_k, v_k, a_k, jerk_k, cost_k, made_at = kept
