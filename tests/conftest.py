@@ -109,23 +109,28 @@ def case_study_verified(tmp_path_factory):
     shared by the verification tests and the reference-output test:
     (exit code, output folder, lyapunov.json, printed text).
 
-    The scenario file is the shipped one with the allocation timing of the
-    stored references (`controller.allocation_timing: after_tick`): the
-    shipped timing (with_tick) ends the run 5 ms later (12.040 s instead of
-    12.035 s, see MakePfsDiagram), which moves the report's samples of the
-    run; everything else is the shipped file, byte for byte."""
+    The scenario file is the shipped one with the settings the stored
+    reference report was written with (`controller.allocation_timing:
+    after_tick`, `simulator.max_step: 0.01`), so that the command's report
+    is compared with it exactly (tests/test_reference_outputs.py); everything
+    else is the shipped file, byte for byte. The shipped timing (with_tick)
+    ends the run 5 ms later (12.040 s instead of 12.035 s, MakePfsDiagram),
+    which moves the report's samples of the run; max_step 0.1 s moves its
+    numbers by integrator round-off (tests/test_integrator.py)."""
     from pfs_drake.app.cli import main
 
     with open(CASE_STUDY) as f:
         text = f.read()
-    assert "\ncontroller:\n" in text and "allocation_timing" not in text
+    for old, new in (
+        ("\ncontroller:\n", "\ncontroller:\n  allocation_timing: after_tick\n"),
+        ("\n  max_step: 0.1\n", "\n  max_step: 0.01\n"),
+    ):
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    assert text.count("allocation_timing") == 1
     root = tmp_path_factory.mktemp("verify")
     variant = root / "kyriakopoulos1993.yaml"
-    variant.write_text(
-        text.replace(
-            "\ncontroller:\n", "\ncontroller:\n  allocation_timing: after_tick\n"
-        )
-    )
+    variant.write_text(text)
     out = root / "k93"
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):

@@ -646,13 +646,15 @@ def test_switching_report_counts_jumps_and_chattering(case_study):
 def test_case_study_verifies(verified):
     code, out, doc, _ = verified
     assert code == 0 and doc["status"] == "pass" and doc["failed_checks"] == []
-    # The fixture's file: the shipped one with the references' allocation timing.
+    # The fixture's file: the shipped one with the references' allocation
+    # timing and max_step.
     shipped = load_scenario(CASE_STUDY)
     assert load_scenario(str(out / "scenario.yaml")) == dataclasses.replace(
         shipped,
         controller=dataclasses.replace(
             shipped.controller, allocation_timing="after_tick"
         ),
+        simulator=dataclasses.replace(shipped.simulator, max_step=0.01),
     )
     checks = doc["checks"]
     assert set(checks) == set(L.CHECK_NAMES)

@@ -37,7 +37,6 @@ import pytest
 from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
 from pfs_drake.control.allocation import AllocationProgram
 from pfs_drake.sim.simulate import simulate
-from pfs_drake.verification import lyapunov
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = Path(__file__).resolve().parent / "reference"
@@ -282,28 +281,13 @@ def test_profile_matches_reference(offline):
     )
 
 
-def test_verify_report_matches_reference(scenario, offline):
-    """lyapunov.verify's report with the references' simulator settings: exact."""
-    report = lyapunov.verify(scenario, offline, lyapunov.VerifyOptions())
-    doc = json.loads(json.dumps(report.to_json()))
-    ref = json.loads((REFERENCE / "k93_lyapunov.json").read_text())
-    assert_json_close(doc, ref)
-
-
 def test_verify_command_matches_reference(case_study_verified):
-    """The report of `pfs-drake verify` on the scenario as shipped.
-
-    Its runs without the wheel allocation (the forced-mode and stationary
-    runs) take one integrator step per tick with the default max_step 0.1 s,
-    which moves their numbers by round-off of the step: measured 1.5e-11
-    relative on Vbar of (76) and 3.2e-9 on the finite-difference ratio
-    `max_zoh_ratio` (a quotient of two small differences). Tolerance 1e-8
-    relative plus 1e-9 absolute. Not compared: `at_t`, the time of the
-    largest relative error of the derivative check, which is round-off
-    (3.0e-16 vs 4.1e-16) and moves with any round-off. The exact comparison
-    is the test above. Package versions are not behaviour.
-    """
+    """The report of `pfs-drake verify` (conftest.case_study_verified: the
+    shipped scenario with the references' simulator settings and allocation
+    timing) against the stored reference: exact (1e-12). The command runs
+    `lyapunov.verify`, so this is also the in-process check. Package
+    versions are not behaviour."""
     _, _, doc, _ = case_study_verified
     doc = {k: v for k, v in doc.items() if k != "versions"}
     ref = json.loads((REFERENCE / "k93_lyapunov.json").read_text())
-    assert_json_close(doc, ref, rtol=1e-8, atol=1e-9, skip={"at_t"})
+    assert_json_close(doc, ref)
