@@ -261,12 +261,12 @@ class Path:
         self._heading_list = knots.tolist()
         self._heading_values = self._heading_table.tolist()
 
-    def point(self, s: float) -> PathPoint:
-        """All scalar quantities at one arc length `s` [m] (fast, pure Python).
-
-        Same values as the vectorised queries (to rounding), including the
-        straight continuation outside [0, length].
-        """
+    def _horner(self, s: float):
+        """(c, x, y, z, x1, y1, z1, x2, y2, x3, y3) at arc length s [m]: c
+        = s clipped to [0, length], the position and its first three
+        derivatives (the third only for x, y); beyond the ends the path
+        continues straight (second and third derivatives 0, the position
+        moved along the end tangent)."""
         s = float(s)
         c = min(max(s, 0.0), self.length)
         over = s - c
@@ -294,6 +294,15 @@ class Path:
         if over != 0.0:
             x, y, z = x + over * x1, y + over * y1, z + over * z1
             x2 = y2 = x3 = y3 = 0.0
+        return c, x, y, z, x1, y1, z1, x2, y2, x3, y3
+
+    def point(self, s: float) -> PathPoint:
+        """All scalar quantities at one arc length `s` [m] (fast, pure Python).
+
+        Same values as the vectorised queries (to rounding), including the
+        straight continuation outside [0, length].
+        """
+        c, x, y, z, x1, y1, z1, x2, y2, x3, y3 = self._horner(s)
         # Powers as ** (C pow), not x * x: bit-identical to the vectorised form.
         den = x1**2 + y1**2
         num = x1 * y2 - y1 * x2
@@ -322,31 +331,8 @@ class Path:
         """(f [rad/m], f' [rad/m^2], z' [-]) at one arc length `s` [m]: the
         three fields of `point(s)` that the path dynamics need, by the same
         floating-point operations (so bit-identical to them), without the
-        position, tangent and heading (the integrator calls this at every
-        stage)."""
-        s = float(s)
-        c = min(max(s, 0.0), self.length)
-        i = min(max(bisect.bisect_right(self._pp_x, c) - 1, 0), self._pp_last)
-        h = c - self._pp_x[i]
-        rows = self._pp_rows[i]
-        x, y, z = rows[0]
-        x1 = y1 = z1 = x2 = y2 = x3 = y3 = 0.0
-        for cx, cy, cz in rows[1:]:
-            x3 = x3 * h + x2
-            x2 = x2 * h + x1
-            x1 = x1 * h + x
-            x = x * h + cx
-            y3 = y3 * h + y2
-            y2 = y2 * h + y1
-            y1 = y1 * h + y
-            y = y * h + cy
-            z1 = z1 * h + z
-            z = z * h + cz
-        if s != c:
-            # The straight continuation: no curvature.
-            x2 = y2 = x3 = y3 = 0.0
-        else:
-            x2, y2, x3, y3 = 2.0 * x2, 2.0 * y2, 6.0 * x3, 6.0 * y3
+        tangent and heading (the integrator calls this at every stage)."""
+        _, _, _, _, x1, y1, z1, x2, y2, x3, y3 = self._horner(s)
         den = x1**2 + y1**2
         num = x1 * y2 - y1 * x2
         dnum = x1 * y3 - y1 * x3
