@@ -9,6 +9,7 @@ from pfs_drake.estimation.estimator import ObstacleEstimate
 from pfs_drake.model.dynamics import Pose2d
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
 
 
 class CollisionMonitor(LeafSystem):
@@ -47,35 +48,6 @@ class CollisionMonitor(LeafSystem):
         output.SetFromVector([min(d) if d else np.inf] + d)
 
 
-def _posed_batch(polygon: ConvexPolygon, pose: np.ndarray):
-    """`polygon.posed(yaw_k, (x_k, y_k))` for every row k of `pose` (n, 3):
-    (vertices (n, m, 2), A (n, m, 2), b (n, m))."""
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    # rows of R(yaw) = [[c, -s], [s, c]]; X R^T = [x c - y s, x s + y c].
-    R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
-    p = pose[:, None, :2]
-    vertices = np.einsum("mj,nij->nmi", polygon.vertices, R) + p
-    A = np.einsum("mj,nij->nmi", polygon.A, R)
-    b = polygon.b[None, :] + np.einsum("nmi,ni->nm", A, pose[:, :2])
-    return vertices, A, b
-
-
-def _segment_d2(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Squared distances (n, kp, kq) from the points P (n, kp, 2) to the
-    edges Q_j -> Q_{j+1} of the polygons Q (n, kq, 2), by
-    `distance._point_segment`'s formula (the ends exactly at u <= 0, u >= 1)."""
-    px, py = P[:, :, None, 0], P[:, :, None, 1]
-    ax, ay = Q[:, None, :, 0], Q[:, None, :, 1]
-    Q1 = np.roll(Q, -1, axis=1)
-    bx, by = Q1[:, None, :, 0], Q1[:, None, :, 1]
-    ex, ey = bx - ax, by - ay
-    u = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
-    cx = np.where(u <= 0.0, ax, np.where(u >= 1.0, bx, ax + u * ex))
-    cy = np.where(u <= 0.0, ay, np.where(u >= 1.0, by, ay + u * ey))
-    dx, dy = px - cx, py - cy
-    return dx * dx + dy * dy
-
-
 def signed_distances(
     robot: ConvexPolygon,
     obstacle: ConvexPolygon,
@@ -84,31 +56,23 @@ def signed_distances(
 ) -> np.ndarray:
     """`polygon_distance(robot posed, obstacle posed).signed_distance` [m] for
     every row k of the poses (n, 3) [x (m), y (m), yaw (rad)], vectorised over
-    the rows: what `CollisionMonitor` outputs, for a whole log at once.
-
-    The separating-axis gap is the monitor's (max over both polygons' edge
-    normals of the least support); where it is positive the distance is the
-    least vertex-edge distance over every pair (the closest pair of two convex
-    polygons apart is a vertex of one against an edge of the other; the
-    monitor searches a subset that contains it). Equal to the monitor's value
-    to rounding (tested).
-    """
+    the rows: what `CollisionMonitor` outputs, for a whole log at once. The
+    closed form is the s-t occupancy's (`occupancy.signed_distance_pairs`:
+    the separating-axis gap, and where it is positive the least vertex-edge
+    distance), equal to the monitor's value to rounding (tested)."""
     robot_pose = np.asarray(robot_pose, dtype=float).reshape(-1, 3)
     obstacle_pose = np.asarray(obstacle_pose, dtype=float).reshape(-1, 3)
     if len(robot_pose) == 0:
         return np.zeros(0)
     if not (np.isfinite(robot_pose).all() and np.isfinite(obstacle_pose).all()):
         raise ValueError("robot and obstacle polygons must have finite poses")
-    rv, ra, rb = _posed_batch(robot, robot_pose)
-    ov, oa, ob = _posed_batch(obstacle, obstacle_pose)
-    # gap of robot edge i: min_j a_i . o_j - b_i; and with the roles swapped.
-    gap_r = np.einsum("nid,njd->nij", ra, ov).min(axis=2) - rb
-    gap_o = np.einsum("nid,njd->nij", oa, rv).min(axis=2) - ob
-    gap = np.maximum(gap_r.max(axis=1), gap_o.max(axis=1))
-    d2 = np.minimum(
-        _segment_d2(ov, rv).min(axis=(1, 2)), _segment_d2(rv, ov).min(axis=(1, 2))
+    rows = np.arange(len(robot_pose))
+    return signed_distance_pairs(
+        pose_footprints(robot, *robot_pose.T),
+        pose_footprints(obstacle, *obstacle_pose.T),
+        rows,
+        rows,
     )
-    return np.where(gap > 0.0, np.sqrt(d2), gap)
 
 
 def ArrivalMonitor(diagram, plant, s_f: float, tolerance_s: float, tolerance_v: float):
