@@ -13,6 +13,7 @@ The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 """
 
 import re
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -670,9 +671,19 @@ def build_terrain(config: TerrainConfig) -> Terrain:
 
 
 def build_path(config: PathConfig) -> Path:
-    """The `Path` of a `PathConfig`."""
+    """The `Path` of a `PathConfig`.
+
+    A `Path` is immutable once built, so equal configurations share one
+    (`_path_key`; the last `_PATH_CACHE_SIZE` kept): `check_scenario` and
+    `plan_offline` both build the scenario's path, and a campaign or a test
+    session builds the same one many times (~30 ms each for the case study)."""
     waypoints = _array(config.waypoints, "path.waypoints", "a list of [x, y] pairs")
-    return Path(
+    key = _path_key(config, waypoints)
+    path = _PATH_CACHE.get(key) if key is not None else None
+    if path is not None:
+        _PATH_CACHE.move_to_end(key)
+        return path
+    path = Path(
         waypoints,
         start_heading=config.start_heading,
         end_heading=config.end_heading,
@@ -680,6 +691,43 @@ def build_path(config: PathConfig) -> Path:
         theta_offset=config.theta_offset,
         end_curvature=config.end_curvature,
     )
+    if key is not None:
+        _PATH_CACHE[key] = path
+        while len(_PATH_CACHE) > _PATH_CACHE_SIZE:
+            _PATH_CACHE.popitem(last=False)
+    return path
+
+
+_PATH_CACHE_SIZE = 16
+_PATH_CACHE: OrderedDict = OrderedDict()
+
+
+def _path_key(config: PathConfig, waypoints: np.ndarray):
+    """Every input of `Path` as exact bytes and values, or None (not cached)
+    when a field is not plain numbers (the constructor then reports it)."""
+    try:
+        terrain = config.terrain
+        grids = tuple(
+            np.asarray(g, dtype=float).tobytes()
+            for g in (terrain.grid_x, terrain.grid_y, terrain.grid_z)
+        )
+        waypoints = np.asarray(waypoints, dtype=float)
+        return (
+            waypoints.shape,
+            waypoints.tobytes(),
+            None if config.start_heading is None else float(config.start_heading),
+            None if config.end_heading is None else float(config.end_heading),
+            str(config.end_curvature),
+            float(config.theta_offset),
+            str(terrain.type),
+            float(terrain.slope_x),
+            float(terrain.slope_y),
+            float(terrain.z0),
+            np.shape(terrain.grid_z),
+            grids,
+        )
+    except (TypeError, ValueError, AttributeError):
+        return None
 
 
 def build_robot(config: RobotConfig) -> Robot:

@@ -1,3 +1,4 @@
+import copy
 import dataclasses
 import os
 
@@ -241,3 +242,26 @@ def test_a_slow_run_within_the_budget_is_announced():
     assert budget_note(case) is None
     many = dataclasses.replace(case, obstacles=case.obstacles * 50)
     assert "50 obstacles x 3000 control ticks" in budget_note(many)
+
+
+def test_equal_path_configs_share_one_path_and_any_change_builds_another():
+    # build_path caches by the exact inputs (a Path is immutable): equal
+    # configurations give the same object, a waypoint moved by 1e-12 m or
+    # another terrain a new one, and the cache stays bounded.
+    from pfs_drake.scenario import _PATH_CACHE, _PATH_CACHE_SIZE, build_path
+
+    config = load_scenario(CASE_STUDY).path
+    first = build_path(config)
+    assert build_path(copy.deepcopy(config)) is first
+    moved = copy.deepcopy(config)
+    moved.waypoints[1][0] += 1e-12
+    other = build_path(moved)
+    assert other is not first and other.length != first.length
+    sloped = copy.deepcopy(config)
+    sloped.terrain.type, sloped.terrain.slope_x = "plane", 0.01
+    assert build_path(sloped) is not first
+    for k in range(_PATH_CACHE_SIZE + 3):
+        c = copy.deepcopy(config)
+        c.waypoints[-1][1] += 1e-3 * (k + 1)
+        build_path(c)
+    assert len(_PATH_CACHE) == _PATH_CACHE_SIZE

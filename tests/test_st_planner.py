@@ -415,25 +415,60 @@ def test_inflation_is_soft_clearance_is_hard(straight):
     assert true_min_distance(offline, plan, [box]) >= CLEARANCE - 1e-6
 
 
-def test_terminal_states_in_later_occupancy_cost_more(straight):
-    # `later` marks cells occupied after the horizon: the slow terminal
-    # states there (v < 2 dv) cost _SOFT more, the others nothing more.
-    from pfs_drake.control.st_planner import _SOFT
+def test_terminal_states_doomed_by_later_occupancy_cost_more(straight):
+    # `later` is the occupancy at the look-ahead times after the horizon: a
+    # terminal state costs _SOFT more exactly when braking, coasting and
+    # accelerating all run into it (`doomed_states`), whatever its speed.
+    from pfs_drake.control.st_planner import _LOOKAHEAD, _SOFT
 
     _, offline = straight
     planner = make_planner(offline, dataclasses.replace(PARAMS, horizon=0.4))
-    empty = np.zeros((planner.N + 1, len(planner.s_grid)), dtype=bool)
+    n_s, nv = len(planner.s_grid), len(planner.v_grid)
+    s, v = planner._S.reshape(n_s, nv), planner._V.reshape(n_s, nv)
+    empty = np.zeros((planner.N + 1, n_s), dtype=bool)
     s_ref = planner.reference(0.0, planner.initial_retiming())[0][:: PARAMS.dp_substeps]
-    later = np.zeros(len(planner.s_grid), dtype=bool)
-    later[50:60] = True
     base = planner.dp_backward(empty, s_ref)[-1]
-    marked = planner.dp_backward(empty, s_ref, later=later)[-1]
-    nv = len(planner.v_grid)
-    extra = (marked - base).reshape(-1, nv)
-    slow = planner.v_grid < 2 * PARAMS.dv - 1e-9
-    np.testing.assert_allclose(extra[50:60][:, slow], _SOFT)
-    np.testing.assert_allclose(extra[50:60][:, ~slow], 0.0)
-    np.testing.assert_allclose(np.delete(extra, np.s_[50:60], axis=0), 0.0)
+
+    def extra(later):
+        marked = planner.dp_backward(empty, s_ref, later=later)[-1]
+        return (marked - base).reshape(n_s, nv)
+
+    # Nothing occupied later: nothing doomed, no extra cost.
+    nothing = np.zeros((len(_LOOKAHEAD), n_s), dtype=bool)
+    assert not planner.doomed_states(nothing).any()
+    np.testing.assert_allclose(extra(nothing), 0.0)
+
+    # A head-on obstacle sweeping the path down at 0.5 m/s, +-0.4 m, from
+    # s = 9.9 m (0.2 s after the horizon) to 5.9 m (8 s after).
+    centre = 10.0 - 0.5 * _LOOKAHEAD
+    sweep = np.abs(planner.s_grid[None, :] - centre[:, None]) <= 0.4
+    cost = extra(sweep)
+    doomed = planner.doomed_states(sweep).reshape(n_s, nv)
+    np.testing.assert_allclose(cost, _SOFT * doomed)
+    # Anywhere in the swept stretch, at any speed: nothing escapes (it
+    # cannot pass a head-on obstacle, and stopping waits for it).
+    inside = (s >= 6.0) & (s <= 9.5)
+    assert doomed[inside].all()
+    # At rest well below the sweep's lower end (5.5 m): it waits there.
+    assert not doomed[(s <= 4.5) & (v == 0.0)].any()
+    # Moving below it but unable to stop before it: doomed although not in
+    # the swept stretch (braking at U2 / m on the straight path).
+    stop = s + v**2 / (2.0 * offline.robot.U2 / offline.robot.mass)
+    late = (s < 5.0) & (stop >= 5.9) & (stop <= 9.0)
+    assert late.any() and doomed[late].all()
+
+    # A crossing occupying 5.0-6.0 m from 2 s to 3 s after the horizon: at
+    # rest inside that stretch, accelerating away in time escapes (the
+    # earlier rule penalised every slow state there); at rest before it,
+    # waiting does.
+    crossing = np.zeros((len(_LOOKAHEAD), n_s), dtype=bool)
+    when = (_LOOKAHEAD >= 2.0) & (_LOOKAHEAD <= 3.0)
+    crossing[np.ix_(when, (planner.s_grid >= 5.0) & (planner.s_grid <= 6.0))] = True
+    doomed = planner.doomed_states(crossing).reshape(n_s, nv)
+    np.testing.assert_allclose(extra(crossing), _SOFT * doomed)
+    at_rest = v == 0.0
+    assert not doomed[(s >= 5.2) & (s <= 5.8) & at_rest].any()
+    assert not doomed[(s <= 4.0) & at_rest].any()
 
 
 def test_plan_kept_only_while_nothing_is_freed(straight):

@@ -89,10 +89,15 @@ _BLOCKED = 1.0e8
 # the robot where the obstacle came through, 0.37 m deep: measured).
 _CLEAR = 1.0e5
 # Beyond the horizon the occupancy is checked at these times for the DP's
-# terminal states [s after the horizon]: a slow state (below 2 dv) at the
-# horizon's end in a cell some obstacle will occupy later costs _SOFT. Without
-# it an obstacle slow enough to reach the robot's waiting spot after the
-# horizon (a head-on one at 0.5 m/s) was met at rest (measured).
+# terminal states [s after the horizon]: a state at the horizon's end from
+# which braking, coasting and accelerating all run into it costs _SOFT
+# (`StPlanner.doomed_states`). Without it an obstacle slow enough to reach
+# the robot's waiting spot after the horizon (a head-on one at 0.5 m/s) was
+# met at rest (measured). The first version priced only slow states (below
+# 2 dv) in cells occupied later: a robot still moving at the horizon's end
+# into a head-on obstacle's future sweep was free, and stopped inside it
+# when the horizon showed the obstacle (5 head-on collisions of the shipped
+# campaign with perfect sensing, all avoided with the escape check).
 # Every 0.2 s (the DP's layers): an obstacle grazing the path occupies a
 # cell for a few tenths of a second only; sampled every 0.4 s the look-ahead
 # missed such passes and three head-on scenarios of a subset collided again.
@@ -695,6 +700,7 @@ class StPlanner:
         )
         finite = np.isfinite(a_lo) & np.isfinite(a_hi)
         a_lo, a_hi = np.where(finite, a_lo, 0.0), np.where(finite, a_hi, 0.0)
+        self._state_a_range = (a_lo, a_hi)
         acc = self._actions(a_lo, a_hi)  # (n_states, n_a)
         n_a = acc.shape[1]
         s1, v1, acc = self._band_step(S[:, None], V[:, None], acc, dt)
@@ -733,10 +739,56 @@ class StPlanner:
         arrived = i_of == ns - 1
         self._stage_time = dt * p.w_time * ~arrived
         self._stage_time_cell = dt * p.w_time * (np.arange(ns) != ns - 1)
-        self._slow = self.v_grid < 2 * p.dv - 1e-9
         togo = self.optimal.final_time - self.optimal.t_of_s(self.s_grid)
         self._terminal = p.w_time * togo[i_of]
         self.num_states = len(S)
+        self._escapes = self._escape_cells()
+
+    def _escape_cells(self) -> np.ndarray:
+        """(n_states, 3, n_look) flat indices into an (n_look, n_s + 1)
+        look-ahead occupancy of the grid cells of the three escape profiles
+        of every DP state (`doomed_states`): full braking, coasting (a = 0)
+        and full acceleration (riding the band's edge, as `_band_step`),
+        stepped every look-ahead interval with the acceleration limits of
+        the grid state nearest to the state reached. Cell i is the lower of
+        the two cells bracketing the position (the DP's interpolation cells;
+        `doomed_states` marks i when i or i + 1 is occupied); n_s, a free
+        column, once the profile has reached the goal."""
+        ns, nv = len(self.s_grid), len(self.v_grid)
+        a_lo, a_hi = self._state_a_range
+        steps = np.diff(np.concatenate([[0.0], _LOOKAHEAD]))
+        flat = np.empty((self.num_states, 3, len(_LOOKAHEAD)), dtype=np.intp)
+        for c, fraction in enumerate((-1.0, 0.0, 1.0)):
+            s, v = self._S.copy(), self._V.copy()
+            for j, dt in enumerate(steps):
+                q = np.clip(np.rint(s / self._ds), 0, ns - 1).astype(int) * nv + (
+                    np.clip(np.rint(v / self.params.dv), 0, nv - 1).astype(int)
+                )
+                acc = np.where(fraction < 0, -fraction * a_lo[q], fraction * a_hi[q])
+                s, v, _ = self._band_step(s, v, acc, dt)
+                i0 = np.clip(np.floor(s / self._ds).astype(int), 0, ns - 2)
+                flat[:, c, j] = j * (ns + 1) + np.where(s >= self.s_f - 1e-9, ns, i0)
+        return flat
+
+    def doomed_states(self, later_occ: np.ndarray, q_lo: int = 0) -> np.ndarray:
+        """(n_states - q_lo,) bool: the DP states from q_lo on from which none
+        of the three escape profiles (`_escape_cells`) keeps out of
+        `later_occ` ((n_look, n_s) bool, the occupancy at the look-ahead
+        times after the horizon) until the look-ahead's end.
+
+        The horizon's terminal cost: a state at the horizon's end that will
+        be run into after it, whatever it does (a head-on obstacle sweeping
+        the path down to below it, or one crossing where it must stop), is
+        not a place to end the horizon in. Speed alone does not tell (the
+        earlier rule penalised only slow states): a robot still moving into
+        a head-on obstacle's future sweep is as lost as one waiting in it."""
+        n_look, ns = later_occ.shape
+        pad = np.zeros((n_look, ns + 1), dtype=bool)
+        # Cell i is touched when the position lies in [s_i, s_{i+1}].
+        pad[:, :ns] = later_occ
+        pad[:, : ns - 1] |= later_occ[:, 1:]
+        hit = pad.ravel().take(self._escapes[q_lo:]).any(axis=2)  # (n, 3)
+        return hit.all(axis=1)
 
     def dp_backward(
         self,
@@ -758,8 +810,9 @@ class StPlanner:
         _BLOCKED) or the cost of touching each cell [s-equivalent]
         (`_cell_cost`); s_ref_layers: (K+1,) the reference progress at the
         DP layers [m]; penalty: optional (N+1, n_s) extra cost rate [1/s]
-        per knot and cell (`_keep_penalty`); later: optional (n_s,) bool,
-        the cells occupied after the horizon (`_LOOKAHEAD`).
+        per knot and cell (`_keep_penalty`); later: optional (n_look, n_s)
+        bool, the occupancy at the look-ahead times after the horizon
+        (`_LOOKAHEAD`): doomed terminal states (`doomed_states`) cost _SOFT.
         """
         p = self.params
         sub, K = p.dp_substeps, self.N // p.dp_substeps
@@ -794,8 +847,8 @@ class StPlanner:
             P = P[rows]
         n_cells = ns - i_lo
         V = self._terminal[q_lo:].reshape(n_cells, nv)
-        if later is not None and np.any(later[i_lo:]):
-            V = V + _SOFT * (later[i_lo:, None] & self._slow[None, :])
+        if later is not None and np.any(later[:, i_lo:]):
+            V = V + _SOFT * self.doomed_states(later, q_lo).reshape(n_cells, nv)
         W_layers = [None] * K
         for k in range(K - 1, -1, -1):
             W = np.empty(self.num_states)
@@ -1318,9 +1371,9 @@ class StPlanner:
         later_soft, _, _ = self.occupancy_levels(
             estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
         )
-        later = np.zeros(n_s, dtype=bool)
+        later = np.zeros((len(_LOOKAHEAD), n_s), dtype=bool)
         for occ in later_soft:
-            later |= occ.any(axis=0)
+            later |= occ
         timings["lookahead"] = (time.perf_counter() - t1) * 1e3
         t1 = time.perf_counter()
         cell_cost = _SOFT * union

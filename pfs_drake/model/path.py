@@ -247,12 +247,11 @@ class Path:
             for i in range(3)
         ]
         self._pp_x = pieces[0].x.tolist()
-        self._pp_rows = [
-            tuple(tuple(row) for row in interval)
-            for interval in np.stack([pp.c for pp in pieces], axis=-1)
-            .transpose(1, 0, 2)
-            .tolist()
-        ]
+        # Nested lists [interval][power][component] (built by one tolist():
+        # converting them to tuples took half of the path's construction).
+        self._pp_rows = (
+            np.stack([pp.c for pp in pieces], axis=-1).transpose(1, 0, 2).tolist()
+        )
         self._pp_last = len(self._pp_rows) - 1
         knots = np.linspace(0.0, self.length, max(int(self.length / 0.01), 50) + 1)
         t = self._d1(knots)
