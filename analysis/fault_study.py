@@ -275,7 +275,7 @@ def main():
         "/ re-init | re-convergence [s] | "
         + " | ".join(f"`{c}`: collided, min d [m]" for c in args.controllers)
         + " |",
-        "|" + "---|" * (2 + len(args.controllers)),
+        "|" + "---|" * (3 + len(args.controllers)),
     ]
     for fault in FAULTS:
         sub = [r for r in rows if r["fault"] == fault]
