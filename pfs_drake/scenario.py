@@ -13,6 +13,7 @@ The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 """
 
 import re
+import threading
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 
@@ -679,10 +680,12 @@ def build_path(config: PathConfig) -> Path:
     session builds the same one many times (~30 ms each for the case study)."""
     waypoints = _array(config.waypoints, "path.waypoints", "a list of [x, y] pairs")
     key = _path_key(config, waypoints)
-    path = _PATH_CACHE.get(key) if key is not None else None
-    if path is not None:
-        _PATH_CACHE.move_to_end(key)
-        return path
+    if key is not None:
+        with _PATH_CACHE_LOCK:
+            path = _PATH_CACHE.get(key)
+            if path is not None:
+                _PATH_CACHE.move_to_end(key)
+                return path
     path = Path(
         waypoints,
         start_heading=config.start_heading,
@@ -692,14 +695,17 @@ def build_path(config: PathConfig) -> Path:
         end_curvature=config.end_curvature,
     )
     if key is not None:
-        _PATH_CACHE[key] = path
-        while len(_PATH_CACHE) > _PATH_CACHE_SIZE:
-            _PATH_CACHE.popitem(last=False)
+        with _PATH_CACHE_LOCK:
+            _PATH_CACHE[key] = path
+            while len(_PATH_CACHE) > _PATH_CACHE_SIZE:
+                _PATH_CACHE.popitem(last=False)
     return path
 
 
 _PATH_CACHE_SIZE = 16
 _PATH_CACHE: OrderedDict = OrderedDict()
+# Campaign workers may run scenarios in threads (a Dask worker with several).
+_PATH_CACHE_LOCK = threading.Lock()
 
 
 def _path_key(config: PathConfig, waypoints: np.ndarray):

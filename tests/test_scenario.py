@@ -265,3 +265,21 @@ def test_equal_path_configs_share_one_path_and_any_change_builds_another():
         c.waypoints[-1][1] += 1e-3 * (k + 1)
         build_path(c)
     assert len(_PATH_CACHE) == _PATH_CACHE_SIZE
+
+
+def test_path_cache_is_safe_across_threads():
+    # Several threads building and evicting (more configs than the cache
+    # holds) at once: no error, and every path equals a fresh build.
+    from concurrent.futures import ThreadPoolExecutor
+
+    from pfs_drake.model.path import Path
+    from pfs_drake.scenario import _PATH_CACHE_SIZE, PathConfig, build_path
+
+    configs = [
+        PathConfig(waypoints=[[0.0, 0.0], [1.0 + 0.1 * (k % 24), 0.5]])
+        for k in range(4 * _PATH_CACHE_SIZE)
+    ]
+    with ThreadPoolExecutor(max_workers=8) as pool:
+        paths = list(pool.map(build_path, configs))
+    for config, path in zip(configs, paths):
+        assert path.length == Path(np.asarray(config.waypoints)).length
