@@ -134,18 +134,22 @@ def default_scenario(case_study):
     return case_study[0]
 
 
+def with_controller(scenario, **fields):
+    """`scenario` with these `controller` fields replaced."""
+    return dataclasses.replace(
+        scenario, controller=dataclasses.replace(scenario.controller, **fields)
+    )
+
+
 @pytest.fixture(scope="module")
 def scenario(default_scenario):
     """The case study with the simulator settings and the allocation timing
     of the references (the allocation half a period after each control tick,
     `allocation_timing: after_tick`)."""
     return dataclasses.replace(
-        default_scenario,
+        with_controller(default_scenario, allocation_timing="after_tick"),
         simulator=dataclasses.replace(
             default_scenario.simulator, **REFERENCE_SIMULATOR
-        ),
-        controller=dataclasses.replace(
-            default_scenario.controller, allocation_timing="after_tick"
         ),
     )
 
@@ -203,12 +207,7 @@ def test_log_with_default_max_step(default_scenario, offline):
     tests/test_integrator.py's job (against accuracy 1e-10).
     """
     dut = simulate(
-        dataclasses.replace(
-            default_scenario,
-            controller=dataclasses.replace(
-                default_scenario.controller, allocation_timing="after_tick"
-            ),
-        ),
+        with_controller(default_scenario, allocation_timing="after_tick"),
         controller="pfs",
         offline=offline,
     )
@@ -238,12 +237,7 @@ def test_allocation_with_the_tick_leaves_the_trajectory_alone(
     the last row included (allocated after the run)."""
     dut = case_study_runs["pfs"]
     bare = simulate(
-        dataclasses.replace(
-            default_scenario,
-            controller=dataclasses.replace(
-                default_scenario.controller, allocation_formulation="none"
-            ),
-        ),
+        with_controller(default_scenario, allocation_formulation="none"),
         controller="pfs",
         offline=offline,
     )
