@@ -202,18 +202,23 @@ ALLOCATION_OUTPUTS = (
 )
 
 
+def allocation_ticks_with_controller(cfg) -> bool:
+    """Whether the wheel allocation ticks at the controller's instants
+    (`allocation_timing: with_tick` at the control rate): tick k + 1 then
+    allocates the held sample k, and the last sample is allocated after the
+    run (`simulate.run_diagram`)."""
+    return cfg.allocation_timing == "with_tick" and allocation_period(cfg) == cfg.period
+
+
 def _allocation_offset(cfg) -> float:
     """The allocation's first tick [s] (see the comment in `MakePfsDiagram`).
 
-    "with_tick" at the control rate: 0 (its ticks are the controller's, the
-    same floats). Otherwise (and for "after_tick") half a control period:
-    a slower allocation (a multiple m of the period) ticking with the
-    controller would tick at n m P, which need not round to the controller's
-    k P, and a tick an ulp late reads the next sample instead of the held
-    one."""
-    if cfg.allocation_timing == "with_tick" and allocation_period(cfg) == cfg.period:
-        return 0.0
-    return 0.5 * cfg.period
+    Ticking with the controller: 0 (its ticks are the controller's, the same
+    floats). Otherwise (and for "after_tick") half a control period: a slower
+    allocation (a multiple m of the period) ticking with the controller
+    would tick at n m P, which need not round to the controller's k P, and a
+    tick an ulp late reads the next sample instead of the held one."""
+    return 0.0 if allocation_ticks_with_controller(cfg) else 0.5 * cfg.period
 
 
 def MakePfsDiagram(

@@ -41,12 +41,13 @@ from pfs_drake.control.allocation import allocation_output_slices, failure_messa
 from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
 from pfs_drake.offline.plan import OfflinePlan
-from pfs_drake.scenario import Scenario, allocation_period, effective_random_seed
+from pfs_drake.scenario import Scenario, effective_random_seed
 from pfs_drake.sim.diagram import (
     ALLOCATION_OUTPUTS,
     DiagramOptions,
     MakePfsDiagram,
     PfsHandles,
+    allocation_ticks_with_controller,
 )
 from pfs_drake.sim.logs import align_by_stamp
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
@@ -280,11 +281,8 @@ def run_diagram(
     if h.visualizer is not None:
         h.visualizer.finish()
     final = None
-    cfg = scenario.controller
-    if (
-        pfs.HasSubsystemNamed("wheel_allocation")
-        and cfg.allocation_timing == "with_tick"
-        and allocation_period(cfg) == cfg.period
+    if pfs.HasSubsystemNamed("wheel_allocation") and allocation_ticks_with_controller(
+        scenario.controller
     ):
         # The allocation of the controller's last held sample, which the next
         # tick would have computed (the same Update, on a copy of the state).
