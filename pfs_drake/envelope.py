@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 from pfs_drake.control.allocation import ALLOCATION_TIMINGS, FORMULATIONS
 from pfs_drake.control.saturation import SATURATION_MODES
+from pfs_drake.offline.skid import SKID_SOLVERS
 from pfs_drake.prediction.alarm_function import AlarmMode
 from pfs_drake.scenario_yaml import QuotedStr
 
@@ -204,7 +205,7 @@ ENVELOPE: dict[str, Range | Size | Choice | Text | Flag] = {
     "plan.v_start": SPEED,
     "plan.v_goal": SPEED,
     "plan.nominal_final_time": TIME,
-    "plan.skid_solver": Choice(("clarabel", "scs", "active_set")),
+    "plan.skid_solver": Choice(SKID_SOLVERS),
     "plan.skid_sdd_free": Flag(),
     "plan.v_max_mode": Choice(("controllable", "paper")),
     "plan.band_limits": Choice(("actuator", "friction")),

@@ -35,6 +35,7 @@ from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
+from pfs_drake.offline.skid import SKID_SOLVERS
 from pfs_drake.prediction.classifier import AlarmParams
 from pfs_drake.prediction.distance import polygon_distance
 from pfs_drake.scenario_yaml import ScenarioFileError, read_document
@@ -567,9 +568,10 @@ def check_scenario(scenario: Scenario) -> None:
     T = plan.nominal_final_time
     if T is not None and (not np.isfinite(T) or T <= 0):
         raise ValueError(f"plan.nominal_final_time must be positive, got {T}")
-    if plan.skid_solver not in ("clarabel", "scs", "active_set"):
+    if plan.skid_solver not in SKID_SOLVERS:
+        names = ", ".join(repr(n) for n in SKID_SOLVERS[:-1])
         raise ValueError(
-            "plan.skid_solver must be 'clarabel', 'scs' or 'active_set', "
+            f"plan.skid_solver must be {names} or {SKID_SOLVERS[-1]!r}, "
             f"got {plan.skid_solver!r}"
         )
     if plan.v_max_mode not in ("controllable", "paper"):

@@ -23,6 +23,10 @@ from pfs_drake.model.contact import ContactModel, add_friction_cones
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 
+# `plan.skid_solver`: one program per grid point (Clarabel or SCS), or
+# Clarabel at every 16th point and the KKT conditions in between.
+SKID_SOLVERS = ("clarabel", "scs", "active_set")
+
 
 class SkidBoundError(RuntimeError):
     """A skid-bound program failed at a grid point."""
