@@ -289,6 +289,23 @@ def test_band_interpolation_is_linear_in_sigma_and_checks_range():
 # --------------------------------------------- property: braking from the band
 
 
+def test_scalar_lookup_equals_the_array_lookups_to_the_bit():
+    # `at` is the per-tick path of the controllers; the oracle is np.interp
+    # (v_min_at / v_max_at) on the same point: equal floats, not close ones,
+    # so switching a caller between the two cannot change a log.
+    dut = velocity_band(bump_profile(200, v_f=1.0))
+    rng = np.random.default_rng(7)
+    points = np.concatenate(
+        [rng.uniform(0.0, LENGTH, 300), dut.s, [0.0, LENGTH, np.nextafter(LENGTH, 0)]]
+    )
+    for s in points:
+        v_min, v_max = dut.at(s)
+        assert v_min == float(dut.v_min_at(s)) and v_max == float(dut.v_max_at(s)), s
+    for bad in (-1e-9, LENGTH + 1e-9, np.nan):
+        with pytest.raises(ValueError, match="^s:"):
+            dut.at(bad)
+
+
 def _brake(s0, v0):
     """Continuous braking at -U2 from (s0, v0) until rest or s_f (reference)."""
 

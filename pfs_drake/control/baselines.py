@@ -155,8 +155,7 @@ class CbfFilterController(PfsController):
         T = self.period
         drift = a * v * v + gz
         s_in = min(max(s, 0.0), self._band.s[-1])
-        v_hi = float(self._band.v_max_at(s_in))
-        v_lo = float(self._band.v_min_at(s_in))
+        v_lo, v_hi = self._band.at(s_in)
         lo = max(-self._robot.U2, M * (v_lo - v) / T + drift)
         hi = min(self._robot.U1, M * (v_hi - v) / T + drift)
         n = max(self.num_obstacles, 1)

@@ -39,7 +39,6 @@ the Python bindings), so a variable-limit clamp has to be written here.
 from __future__ import annotations
 
 import bisect
-import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -88,7 +87,7 @@ class BandLimits:
         self.U1, self.U2 = robot.U1, robot.U2
         self.friction = FrictionLimits(path, robot) if mode == "friction" else None
         s = band.s
-        self._s = s
+        self._s, self._band = s, band
         mid = 0.5 * (s[1:] + s[:-1])
         M, a, gz = path_coefficients(path, robot, mid)
         h = np.diff(s)
@@ -99,15 +98,11 @@ class BandLimits:
             sigma_mid = 0.5 * (sigma[1:] + sigma[:-1])
             edges[name] = 0.5 * M * slope + a * sigma_mid + gz
         self._u_edge_max, self._u_edge_min = edges["max"], edges["min"]
-        # Squared once: band_at runs every control tick.
-        self._sigma_max, self._sigma_min = band.v_max**2, band.v_min**2
         # Python lists for the per-tick lookups (bisect and float arithmetic
-        # instead of numpy calls on scalars, ~1 us each). `band_at` repeats
-        # np.interp's arithmetic, slope * (s - s_j) + sigma_j, so the values
-        # are the same to the bit (tested).
+        # instead of numpy calls on scalars, ~1 us each; the band's own are
+        # in `VelocityBand.at`).
         self._s_list = s.tolist()
         self._edge_list = list(zip(edges["min"].tolist(), edges["max"].tolist()))
-        self._sigma_list = list(zip(self._sigma_min.tolist(), self._sigma_max.tolist()))
         self._s_end = self._s_list[-1]
 
     def _interval(self, s: float) -> int:
@@ -118,20 +113,9 @@ class BandLimits:
         return self._edge_list[self._interval(s)]
 
     def band_at(self, s: float) -> tuple[float, float]:
-        """(v_min, v_max) [m/s] at s, sigma interpolated linearly."""
-        xs = self._s_list
-        sc = min(max(float(s), xs[0]), self._s_end)
-        if sc >= self._s_end:
-            lo, hi = self._sigma_list[-1]
-            return math.sqrt(lo), math.sqrt(hi)
-        j = bisect.bisect_right(xs, sc) - 1
-        x0, x1 = xs[j], xs[j + 1]
-        (lo0, hi0), (lo1, hi1) = self._sigma_list[j], self._sigma_list[j + 1]
-        dx = sc - x0
-        return (
-            math.sqrt((lo1 - lo0) / (x1 - x0) * dx + lo0),
-            math.sqrt((hi1 - hi0) / (x1 - x0) * dx + hi0),
-        )
+        """(v_min, v_max) [m/s] at s clamped into [0, s_f], sigma interpolated
+        linearly (`VelocityBand.at`)."""
+        return self._band.at(min(max(float(s), self._s_list[0]), self._s_end))
 
     def apply(self, u_cmd: float, s: float, v: float) -> tuple[float, float, float]:
         """(u, u_lo, u_hi) [N]: the saturated input and the limits at (s, v)."""

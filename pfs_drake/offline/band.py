@@ -18,7 +18,10 @@ kilograms, newtons; sigma in m^2/s^2.
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -292,6 +295,37 @@ class VelocityBand:
     def v_min_at(self, s) -> np.ndarray:
         """v_min at arbitrary s [m] in [0, s_f], sigma interpolated linearly [m/s]."""
         return self._interp_sigma(s, self.v_min)
+
+    @cached_property
+    def _scalar_tables(self):
+        # Python lists for `at` (bisect and float arithmetic instead of numpy
+        # calls on scalars, ~1 us each; the controllers look the band up every
+        # control tick).
+        return (
+            self.s.tolist(),
+            list(zip((self.v_min**2).tolist(), (self.v_max**2).tolist())),
+        )
+
+    def at(self, s: float) -> tuple[float, float]:
+        """(v_min, v_max) [m/s] at one arc length s [m] in [0, s_f]: the
+        values of `v_min_at` and `v_max_at` to the bit (np.interp's arithmetic
+        slope * (s - s_j) + sigma_j repeated on floats; tested), ~10x faster
+        for a scalar."""
+        xs, sigma = self._scalar_tables
+        s = float(s)
+        if not xs[0] <= s <= xs[-1]:
+            raise ValueError(f"s: must lie in [0, {xs[-1]}] m, got {s}")
+        if s == xs[-1]:
+            lo, hi = sigma[-1]
+            return math.sqrt(lo), math.sqrt(hi)
+        j = bisect.bisect_right(xs, s) - 1
+        x0, x1 = xs[j], xs[j + 1]
+        (lo0, hi0), (lo1, hi1) = sigma[j], sigma[j + 1]
+        dx = s - x0
+        return (
+            math.sqrt((lo1 - lo0) / (x1 - x0) * dx + lo0),
+            math.sqrt((hi1 - hi0) / (x1 - x0) * dx + hi0),
+        )
 
 
 def velocity_band(
