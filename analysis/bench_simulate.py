@@ -15,7 +15,9 @@ before the performance work), run alternately with "now" round by round so
 that the load of other processes falls on both; each figure is the median
 over rounds and repeats. Targets (issue 11): >= 50x real time without
 allocation, >= 15x with the SOCP allocation, full diagram (allocation none)
-within 3x of the bare one.
+within 3x of the bare one. One more row: `pfs` without allocation with the
+fixed-step midpoint rule at the tick (`integrator: runge_kutta2`, `max_step`
+= the control period), the faster integrator a scenario may choose.
 
     python analysis/bench_simulate.py [--rounds 3] [--repeats 2] [--before REV]
 """
@@ -129,7 +131,19 @@ def worker(repeats: int) -> dict:
                 "sim_wall_s": walls,
                 "simulate_call_s": totals,
             }
+    # The faster integrator a scenario may choose (tests/test_integrator.py
+    # bounds its error): the fixed-step midpoint rule, one step per tick.
+    midpoint = dataclasses.replace(
+        base,
+        controller=dataclasses.replace(base.controller, allocation_formulation="none"),
+        simulator=dataclasses.replace(
+            base.simulator, integrator="runge_kutta2", max_step=base.controller.period
+        ),
+    )
+    out["midpoint"] = []
     for _ in range(repeats):
+        result = simulate(midpoint, controller="pfs", offline=offline)
+        out["midpoint"].append(result.summary["sim_wall_time_s"])
         out["bare"].append(_simulate_bare(offline, base, t_final))
     out["bare_final_time"] = t_final
     sim = base.simulator
@@ -158,8 +172,10 @@ def summarize(rounds: list[dict]) -> dict:
         }
     bare = [w for r in rounds for w in r["bare"]]
     final = rounds[0]["bare_final_time"]
+    midpoint = [w for r in rounds for w in r.get("midpoint", [])]
     return {
         "runs": runs,
+        "midpoint_real_time_factor": _rtf(final, midpoint) if midpoint else None,
         "failed": rounds[0].get("failed", {}),
         "bare_wall_median_s": statistics.median(bare),
         "bare_real_time_factor": _rtf(final, bare),
@@ -225,6 +241,17 @@ def main(argv=None) -> int:
                     "<= 3x",
                 )
             )
+    if now["midpoint_real_time_factor"]:
+        rows.append(
+            (
+                "pfs, allocation none, runge_kutta2 at the tick: real-time factor",
+                fmt(now["midpoint_real_time_factor"]),
+                fmt(before["midpoint_real_time_factor"])
+                if before and before.get("midpoint_real_time_factor")
+                else "-",
+                ">= 50x",
+            )
+        )
     print(
         f"case study, {now['runs']['pfs/none']['final_time_s']:.2f} s simulated; "
         f"now: {now['integrator']}"
