@@ -67,15 +67,21 @@ def runs(case):
     )
 
 
-def test_default_integrator_matches_accuracy_1e_10(runs):
-    dut, ref = runs
+def assert_close_run(dut, ref, **bounds):
+    """The columns in `bounds` within their bound of the reference run's on
+    every row, and the same discrete decisions and arrival row."""
     assert dut.log.shape == ref.log.shape
-    for name, bound in (("s", 1e-7), ("v", 1e-7), ("u", 1e-5), ("u_cmd", 1e-5)):
+    for name, bound in bounds.items():
         err = np.max(np.abs(dut.column(name) - ref.column(name)))
         assert err <= bound, f"{name}: {err:.3g} > {bound:g}"
     for name in ("mode", "saturated"):
         np.testing.assert_array_equal(dut.column(name), ref.column(name))
     assert dut.summary["final_time"] == ref.summary["final_time"]
+
+
+def test_default_integrator_matches_accuracy_1e_10(runs):
+    dut, ref = runs
+    assert_close_run(dut, ref, s=1e-7, v=1e-7, u=1e-5, u_cmd=1e-5)
 
 
 def test_fixed_step_midpoint_at_the_tick_matches_accuracy_1e_10(case, runs):
@@ -88,10 +94,4 @@ def test_fixed_step_midpoint_at_the_tick_matches_accuracy_1e_10(case, runs):
         ),
     )
     dut = simulate(midpoint, controller="pfs", offline=offline)
-    assert dut.log.shape == ref.log.shape
-    for name, bound in (("s", 5e-6), ("v", 5e-6), ("u", 1e-3), ("u_cmd", 1e-2)):
-        err = np.max(np.abs(dut.column(name) - ref.column(name)))
-        assert err <= bound, f"{name}: {err:.3g} > {bound:g}"
-    for name in ("mode", "saturated"):
-        np.testing.assert_array_equal(dut.column(name), ref.column(name))
-    assert dut.summary["final_time"] == ref.summary["final_time"]
+    assert_close_run(dut, ref, s=5e-6, v=5e-6, u=1e-3, u_cmd=1e-2)
