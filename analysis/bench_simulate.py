@@ -142,8 +142,13 @@ def worker(repeats: int) -> dict:
     )
     out["midpoint"] = []
     for _ in range(repeats):
-        result = simulate(midpoint, controller="pfs", offline=offline)
-        out["midpoint"].append(result.summary["sim_wall_time_s"])
+        try:
+            result = simulate(midpoint, controller="pfs", offline=offline)
+            out["midpoint"].append(result.summary["sim_wall_time_s"])
+        except RuntimeError as error:
+            # The baseline's simulate() asks every integrator for error
+            # control, which the fixed-step ones refuse.
+            out["failed"]["pfs/none, runge_kutta2"] = f"RuntimeError: {error}"
         out["bare"].append(_simulate_bare(offline, base, t_final))
     out["bare_final_time"] = t_final
     sim = base.simulator

@@ -188,7 +188,11 @@ class StPlannerController(LeafSystem):
         self, t: float, state, nominal, obstacles, estimates, previous
     ) -> np.ndarray:
         """The new discrete state for inputs at time t [s] and the previous
-        state vector (see the class for the layout)."""
+        state vector (see the class for the layout). `estimates`: per
+        obstacle (estimate 8-vector, covariance 64-vector, status), or a
+        callable returning that list, called only when a replan is due (the
+        covariance's prediction is then computed once per replan, not at
+        every tick)."""
         x = np.array(previous, dtype=float)
         s, v = float(state[0]), float(state[1])
         alarm = any(obstacles[6 * j] > 0.5 for j in range(self.num_obstacles))
@@ -205,7 +209,7 @@ class StPlannerController(LeafSystem):
                 else self.planner.retiming_from(t, s)
             )
             ests, covs = [], []
-            for est, cov, status in estimates:
+            for est, cov, status in estimates() if callable(estimates) else estimates:
                 known = status[0] > 0.5 and np.all(np.isfinite(cov))
                 ests.append(np.asarray(est) if known else None)
                 covs.append(np.asarray(cov) if known else None)
@@ -268,10 +272,13 @@ class StPlannerController(LeafSystem):
 
     def Update(self, context, discrete_state):
         previous = context.get_discrete_state(self._xd).get_value()
-        estimates = [
-            (e.Eval(context), c.Eval(context), st.Eval(context))
-            for e, c, st in zip(self._estimates, self._covariances, self._statuses)
-        ]
+
+        def estimates():
+            return [
+                (e.Eval(context), c.Eval(context), st.Eval(context))
+                for e, c, st in zip(self._estimates, self._covariances, self._statuses)
+            ]
+
         x = self.compute(
             context.get_time(),
             self._state.Eval(context),
