@@ -44,6 +44,34 @@ def test_box_and_pose():
     assert posed.contains([1.0, 2.0]) and not posed.contains([1.2, 2.0])
 
 
+def test_posing_equals_the_separate_products_to_the_bit():
+    # `posed` rotates vertices and normals in one stacked product; the oracle
+    # is the two separate products of the definition (R v + p, R a, b + (R a).p).
+    # Equal floats, not close ones: the logs of every reference run depend
+    # on them.
+    from pfs_drake.model.geometry import rotation_2d
+
+    rng = np.random.default_rng(11)
+    for n in (3, 4, 5, 8, 12):
+        base = ConvexPolygon.from_vertices(
+            np.column_stack(
+                [
+                    np.cos(np.linspace(0, 2 * np.pi, n, endpoint=False)),
+                    np.sin(np.linspace(0, 2 * np.pi, n, endpoint=False)),
+                ]
+            )
+            * rng.uniform(0.1, 2.0, 2)
+        )
+        for _ in range(200):
+            yaw, p = rng.uniform(-7, 7), rng.normal(size=2) * 10
+            dut = base.posed(yaw, p)
+            R = rotation_2d(yaw)
+            A = base.A @ R.T
+            np.testing.assert_array_equal(dut.vertices, base.vertices @ R.T + p)
+            np.testing.assert_array_equal(dut.A, A)
+            np.testing.assert_array_equal(dut.b, base.b + A @ p)
+
+
 @pytest.mark.parametrize(
     "vertices, message",
     [
