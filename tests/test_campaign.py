@@ -7,9 +7,12 @@ campaign itself under other schedulers (process pool, Dask) and resumed.
 Campaigns here are tiny (short paths, coarse grids, two controllers).
 """
 
+import concurrent.futures
 import copy
 import csv
+import dataclasses
 import os
+import shutil
 
 import matplotlib
 import numpy as np
@@ -25,7 +28,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from shapely.affinity import rotate, translate
 
 from pfs_drake.app.cli import CONTROLLER_NAMES, main
-from pfs_drake.campaign import runner
+from pfs_drake.campaign import families, report, runner
 from pfs_drake.campaign.families import CONFLICT_FAMILIES, generate, scenario_list
 from pfs_drake.campaign.reference import _cell_leaders, _Dynamics, optimal_reference
 from pfs_drake.campaign.report import (
@@ -40,6 +43,7 @@ from pfs_drake.campaign.spec import (
     FamilyConfig,
     PathGenConfig,
     ReferenceConfig,
+    check_campaign,
     load_campaign,
 )
 from pfs_drake.control.baselines import CBF_INFEASIBLE, CbfFilterController
@@ -449,6 +453,7 @@ def test_resume_runs_only_the_missing_rows(serial_run, tmp_path, monkeypatch):
     spec = tiny_campaign_spec()
     partial = rows[:3]  # scenario 0 complete, scenario 1 missing "pfs"
     runner.write_results(str(tmp_path / "results.csv"), partial, spec.controllers)
+    shutil.copy(os.path.join(out, "campaign.json"), tmp_path / "campaign.json")
     calls = []
     real = runner.run_scenario
 
@@ -516,6 +521,84 @@ def test_failing_run_is_a_row_and_interrupt_leaves_valid_results(tmp_path, monke
     assert rows[1]["error"] == "RuntimeError: solver exploded"
 
 
+def test_a_scenario_that_cannot_be_generated_is_error_rows_not_a_crash(tmp_path):
+    # No draw keeps 50 m from a 5-6 m path: the near_miss scenario fails to
+    # generate; its rows carry the error, the crossing's are complete, and the
+    # summary is written over both.
+    spec = small_spec(
+        [
+            FamilyConfig(family="crossing", count=1),
+            FamilyConfig(family="near_miss", count=1, min_nominal_clearance=50.0),
+        ]
+    )
+    result = runner.run_campaign(spec, str(tmp_path), workers=1, progress=False)
+    rows = runner.read_results(str(tmp_path / "results.csv"))
+    assert [(r["index"], r["scenario_id"], r["controller"]) for r in rows] == [
+        ("0", "crossing-000", "nominal"),
+        ("0", "crossing-000", "pfs"),
+        ("1", "near_miss-000", "nominal"),
+        ("1", "near_miss-000", "pfs"),
+    ]
+    assert not rows[0]["error"] and rows[0]["final_time"]
+    for r in rows[2:]:
+        assert r["family"] == "near_miss" and r["final_time"] == ""
+        assert "no valid obstacle draw" in r["error"]
+    summary = report.write_summary(str(tmp_path), result["rows"], spec)
+    assert summary is not None and (tmp_path / "summary.md").is_file()
+
+
+def test_a_generated_scenario_beyond_the_budget_is_an_error_row(tmp_path):
+    # time_limit = 500 T + 3 s is more control ticks than `simulate` allows:
+    # refused as `pfs-drake simulate` would refuse its kept file.
+    spec = dataclasses.replace(
+        small_spec([FamilyConfig(family="crossing", count=1)], ("nominal",)),
+        time_limit_factor=500.0,
+    )
+    check_campaign(spec)  # the spec itself is valid: T is known only once planned
+    runner.run_campaign(spec, str(tmp_path), workers=1, progress=False)
+    (row,) = runner.read_results(str(tmp_path / "results.csv"))
+    assert "fails its checks" in row["error"] and "resource budget" in row["error"]
+
+
+def test_scenario_entry_equals_the_campaign_list():
+    # The per-task lookup against the list it replaces: family order, repeated
+    # family names (suffixed with their index) and faults varying fastest.
+    from pfs_drake.campaign.spec import FaultConfig
+
+    spec = small_spec(
+        [
+            FamilyConfig(family="crossing", count=3),
+            FamilyConfig(family="head_on", count=2),
+            FamilyConfig(family="crossing", count=2),
+        ]
+    )
+    faulted = dataclasses.replace(
+        spec, faults=[FaultConfig(name="none"), FaultConfig(name="d", dropout=0.5)]
+    )
+    for s in (spec, faulted):
+        entries = scenario_list(s)
+        assert [families.scenario_entry(s, i) for i in range(len(entries))] == entries
+        with pytest.raises(IndexError):
+            families.scenario_entry(s, len(entries))
+
+
+def test_polygon_draws_are_bounded():
+    # The spec caps the vertex count; the sampler itself gives up after
+    # MAX_POLYGON_DRAWS instead of looping (200 vertices: ~1e-19 per draw).
+    with pytest.raises(ValueError, match="polygon_vertices must be at most 16"):
+        check_campaign(
+            small_spec(
+                [FamilyConfig(family="crossing", count=1, polygon_vertices=[4, 17])]
+            )
+        )
+    fam = FamilyConfig(family="crossing", count=1, shape="polygon")
+    fam.polygon_vertices = [200, 200]
+    with pytest.raises(ValueError, match="no 200-vertex polygon"):
+        families.random_footprint(np.random.default_rng(0), fam)
+    fam.polygon_vertices = [16, 16]
+    assert len(families.random_footprint(np.random.default_rng(0), fam)) == 16
+
+
 def test_keep_runs_writes_scenarios_that_simulate_reproduces(tmp_path):
     spec = small_spec([FamilyConfig(family="crossing", count=1)], ("pfs",))
     runner.run_campaign(spec, str(tmp_path), workers=1, keep_runs=True, progress=False)
@@ -560,7 +643,8 @@ def test_bad_spec_exits_2_naming_the_field_and_writes_nothing(
     assert not out.exists()
 
 
-def test_campaign_cli_writes_summary_and_figures(tmp_path, capsys):
+def write_cli_spec(path):
+    """A one-scenario campaign spec file (nominal and cbf_filter) at `path`."""
     import yaml
 
     spec = {
@@ -582,8 +666,12 @@ def test_campaign_cli_writes_summary_and_figures(tmp_path, capsys):
             "controller": {"K_p": 80.0, "allocation_formulation": "none"},
         },
     }
-    path = tmp_path / "spec.yaml"
     path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def test_campaign_cli_writes_summary_and_figures(tmp_path, capsys):
+    path = write_cli_spec(tmp_path / "spec.yaml")
     out = tmp_path / "out"
     assert main(["campaign", str(path), "--out", str(out), "--workers", "1"]) == 0
     for name in ("results.csv", "summary.json", "summary.md"):
@@ -592,6 +680,128 @@ def test_campaign_cli_writes_summary_and_figures(tmp_path, capsys):
         assert (out / "figures" / f"{name}.png").is_file()
     assert (out / "figures" / "st_worst_nominal.png").is_file()
     assert "| nominal |" in (out / "summary.md").read_text()
+
+
+def test_resume_refuses_a_folder_it_cannot_match_and_writes_nothing(
+    serial_run, tmp_path
+):
+    out, rows, _ = serial_run
+    spec = tiny_campaign_spec()
+    results = tmp_path / "results.csv"
+    runner.write_results(str(results), rows[:3], spec.controllers)
+    before = results.read_bytes()
+    # No campaign.json: a results.csv of unknown origin is not adopted.
+    with pytest.raises(runner.CampaignSetupError, match="no campaign.json"):
+        runner.run_campaign(spec, str(tmp_path), resume=True, progress=False)
+    shutil.copy(os.path.join(out, "campaign.json"), tmp_path / "campaign.json")
+    bad_rows = [
+        ({**rows[0], "index": "7"}, "index 7 is not a scenario of this spec"),
+        ({**rows[0], "index": "x"}, "index 'x' is not an integer"),
+        ({**rows[0], "controller": "st_planner"}, "controller 'st_planner' is not"),
+    ]
+    for row, message in bad_rows:
+        with open(results, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=list(row))
+            w.writeheader()
+            w.writerow(row)
+        with pytest.raises(runner.CampaignSetupError, match=message):
+            runner.run_campaign(spec, str(tmp_path), resume=True, progress=False)
+    results.write_bytes(b"\xff\xfe not utf-8 \x80")
+    with pytest.raises(runner.CampaignSetupError, match="unreadable"):
+        runner.run_campaign(spec, str(tmp_path), resume=True, progress=False)
+    results.write_text("scenario_id,controller\ncrossing-000,nominal\n")
+    with pytest.raises(runner.CampaignSetupError, match="no index column"):
+        runner.run_campaign(spec, str(tmp_path), resume=True, progress=False)
+    # Each refusal left the folder as it was: only what the test wrote.
+    assert sorted(os.listdir(tmp_path)) == ["campaign.json", "results.csv"]
+    runner.write_results(str(results), rows[:3], spec.controllers)
+    assert results.read_bytes() == before
+
+
+def test_unreachable_dask_scheduler_is_exit_2_and_keeps_the_old_results(
+    serial_run, tmp_path, capsys
+):
+    # A finished campaign's folder; a rerun with a malformed scheduler address
+    # must fail before it removes or truncates anything.
+    out, _, _ = serial_run
+    folder = tmp_path / "done"
+    shutil.copytree(out, folder)
+    before = {p: (folder / p).read_bytes() for p in ("results.csv", "campaign.json")}
+    spec = write_cli_spec(tmp_path / "spec.yaml")
+    code = main(["campaign", str(spec), "--out", str(folder), "--dask", "not a url"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "--dask not a url: cannot connect" in err
+    for name, data in before.items():
+        assert (folder / name).read_bytes() == data
+    code = main(["campaign", str(spec), "--out", str(tmp_path / "new"), "--dask", "x"])
+    assert code == 2 and not (tmp_path / "new").exists()
+
+
+def test_usage_errors_are_one_line(capsys):
+    for argv in (
+        ["campaign", "s.yaml", "--out", "o", "--dask", "a", "--dask-local", "1"],
+        ["campaign", "s.yaml", "--out", "o", "--workers", "two"],
+        ["campaign", "s.yaml"],
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        err = capsys.readouterr().err.strip()
+        assert exit_.value.code == 2 and len(err.splitlines()) == 1, err
+        assert err.startswith("pfs-drake campaign: error: ")
+
+
+class _FakePool:
+    """A stand-in ProcessPoolExecutor running tasks in-process: the first
+    `breaks` pools let only their first task finish and fail every other with
+    BrokenProcessPool (a worker killed under them)."""
+
+    made = 0
+
+    def __init__(self, breaks, **_):
+        self.broken = _FakePool.made < breaks
+        _FakePool.made += 1
+        self.submitted = 0
+
+    def submit(self, fn, *args):
+        fut = concurrent.futures.Future()
+        self.submitted += 1
+        if self.broken and self.submitted > 1:
+            fut.set_exception(runner.BrokenProcessPool("a worker died"))
+        else:
+            fut.set_result(fn(*args))
+        return fut
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        pass
+
+
+@pytest.mark.parametrize("breaks", [2, runner.MAX_POOL_RESTARTS + 1])
+def test_a_broken_worker_pool_is_restarted_not_turned_into_error_rows(
+    monkeypatch, breaks
+):
+    _FakePool.made = 0
+    monkeypatch.setattr(
+        runner, "ProcessPoolExecutor", lambda **kw: _FakePool(breaks, **kw)
+    )
+
+    def fake_run(spec, index, controllers, runs_dir):
+        return {"index": index, "rows": [{"index": str(index)}]}
+
+    monkeypatch.setattr(runner, "run_scenario", fake_run)
+    tasks = [(i, ["nominal"]) for i in range(5)]
+    got = []
+    source = runner._local_pool(None, tasks, 2, None)
+    if breaks <= runner.MAX_POOL_RESTARTS:
+        got = [r["index"] for r in source]
+        # One task per broken pool, then the rest: each exactly once, no
+        # error rows for the tasks the broken pools took down.
+        assert sorted(got) == list(range(5)) and _FakePool.made == breaks + 1
+    else:
+        with pytest.raises(runner.WorkerPoolError, match="were not run"):
+            for r in source:
+                got.append(r["index"])
+        assert got == list(range(breaks)) and _FakePool.made == breaks
 
 
 @pytest.fixture(scope="module")

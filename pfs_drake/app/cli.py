@@ -558,10 +558,11 @@ def _number(value, unit: str) -> str:
 
 def cmd_campaign(args) -> int:
     """`pfs-drake campaign`: many generated scenarios x controllers; exit code
-    0 (done), 2 (bad input: nothing written), 130 (interrupted: results.csv
-    holds the finished scenarios; rerun with --resume)."""
+    0 (done), 2 (bad input: nothing written), 1 (worker processes kept
+    dying), 130 (interrupted; in both, results.csv holds the finished
+    scenarios: rerun with --resume)."""
     from pfs_drake.campaign import report, runner
-    from pfs_drake.campaign.spec import load_campaign, spec_digest
+    from pfs_drake.campaign.spec import load_campaign
     from pfs_drake.scenario import ScenarioError
 
     def bad(message: str) -> int:
@@ -581,19 +582,6 @@ def cmd_campaign(args) -> int:
         return bad("--out must name a folder")
     if os.path.exists(out) and not os.path.isdir(out):
         return bad(f"--out {out} exists and is not a folder")
-    meta = os.path.join(out, "campaign.json")
-    if args.resume and os.path.isfile(meta):
-        with open(meta, encoding="utf-8") as f:
-            old = json.load(f).get("spec_digest")
-        if old != spec_digest(spec):
-            return bad(
-                f"--resume: {out} holds another campaign (spec digest {old}, this "
-                f"spec {spec_digest(spec)}); use a new --out"
-            )
-    if not args.resume:
-        for name in ("results.csv", "summary.json", "summary.md", "campaign.json"):
-            if os.path.isfile(os.path.join(out, name)):
-                os.remove(os.path.join(out, name))
     workers = args.workers or os.cpu_count() or 1
     try:
         result = runner.run_campaign(
@@ -605,6 +593,11 @@ def cmd_campaign(args) -> int:
             keep_runs=args.keep_runs,
             resume=args.resume,
         )
+    except runner.CampaignSetupError as e:
+        return bad(str(e))
+    except runner.WorkerPoolError as e:
+        print(f"pfs-drake campaign: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         rows = runner.read_results(os.path.join(out, "results.csv"))
         print(
@@ -684,9 +677,17 @@ def cmd_falsify(args) -> int:
     return 0
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr (exit 2),
+    as every other error of the command: the usage is one `--help` away."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pfs-drake` command and its subcommands."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="pfs-drake",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -364,7 +364,7 @@ def falsify(
     `budget` simulations; `seed` (default the spec's) seeds the optimiser."""
     from scipy.optimize import differential_evolution
 
-    from pfs_drake.campaign.families import generate, scenario_list
+    from pfs_drake.campaign.families import generate, scenario_entry, scenario_list
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.prediction.distance import polygon_distance
     from pfs_drake.scenario import build_obstacle_polygon, build_obstacles
@@ -395,7 +395,7 @@ def falsify(
         for i, (f, k, _) in enumerate(scenario_list(spec))
         if f == fi and k == scenario_index
     )
-    sid = scenario_list(spec)[index][2]
+    sid = scenario_entry(spec, index)[2]
     g = generate(spec, fi, scenario_index, index, sid)
     base, offline = g.scenario, g.offline
     d0 = base.controller.safety_distance

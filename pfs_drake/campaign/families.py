@@ -60,7 +60,12 @@ from pfs_drake.campaign.spec import CampaignSpec, FamilyConfig
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.offline.plan import OfflinePlan, plan_offline
 from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
-from pfs_drake.scenario import ObstacleConfig, Scenario, build_obstacles
+from pfs_drake.scenario import (
+    ObstacleConfig,
+    Scenario,
+    build_obstacles,
+    check_scenario,
+)
 
 # Conflict families: the nominal plan collides by construction.
 CONFLICT_FAMILIES = (
@@ -71,6 +76,9 @@ CONFLICT_FAMILIES = (
     "stationary",
 )
 MAX_DRAWS = 50
+# Accepting a polygon takes ~0.8^-(n-1) draws (28 at the spec's limit of 16
+# vertices): 10,000 fail with probability e^-350 there.
+MAX_POLYGON_DRAWS = 10_000
 
 
 @dataclass
@@ -131,6 +139,26 @@ def scenario_list(spec: CampaignSpec) -> list[tuple[int, int, str]]:
     return [(fi, k, f"{sid}+{f.name}") for fi, k, sid in out for f in spec.faults]
 
 
+def scenario_entry(spec: CampaignSpec, index: int) -> tuple[int, int, str]:
+    """Entry `index` of `scenario_list(spec)`, computed from the counts
+    without building the list (a task of a million-scenario campaign would
+    otherwise spend a second on it). IndexError outside the campaign."""
+    n_faults = max(len(spec.faults), 1)
+    total = sum(f.count for f in spec.families) * n_faults
+    if not 0 <= index < total:
+        raise IndexError(f"scenario index {index} outside [0, {total})")
+    plain, fault = divmod(index, n_faults)
+    for fi, fam in enumerate(spec.families):
+        if plain < fam.count:
+            break
+        plain -= fam.count
+    name = fam.family if _unique(spec, fi) else f"{fam.family}{fi}"
+    sid = f"{name}-{plain:03d}"
+    if spec.faults:
+        sid = f"{sid}+{spec.faults[fault].name}"
+    return fi, plain, sid
+
+
 def scenario_fault(spec: CampaignSpec, index: int):
     """The `FaultConfig` of entry `index` of `scenario_list(spec)`, or None
     for a spec without faults."""
@@ -176,11 +204,16 @@ def random_footprint(rng: np.random.Generator, fam: FamilyConfig) -> list[list[f
     a, b = rng.uniform(*fam.size, size=2) / 2.0
     # Points on an ellipse are in convex position; a minimum angular gap keeps
     # the polygon from having near-duplicate vertices.
-    while True:
+    for _ in range(MAX_POLYGON_DRAWS):
         angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, size=n))
         gaps = np.diff(np.append(angles, angles[0] + 2.0 * np.pi))
         if gaps.min() > 0.2 * (2.0 * np.pi / n):
             break
+    else:
+        raise ValueError(
+            f"no {n}-vertex polygon with well-spread vertices in "
+            f"{MAX_POLYGON_DRAWS} draws (use fewer polygon_vertices)"
+        )
     vertices = np.column_stack([a * np.cos(angles), b * np.sin(angles)])
     vertices -= ConvexPolygon.from_vertices(vertices).centroid
     return vertices.tolist()
@@ -316,8 +349,9 @@ def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str
     obstacles (so every fault gets the same draw); `nominal_clearance` is
     then against the faulted truth (an acceleration change moves it).
 
-    Raises ValueError when the path cannot be planned or no valid obstacle
-    draw is found (the campaign records it as an error row)."""
+    Raises ValueError when the path cannot be planned, no valid obstacle
+    draw is found or the scenario fails `check_scenario` (e.g. a time limit
+    beyond the resource budget): the campaign records it as error rows."""
     fam = spec.families[family_index]
     seed = scenario_seed(spec.seed, family_index, k)
     rng = np.random.default_rng(seed)
@@ -358,6 +392,14 @@ def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str
             if fault.acceleration_change != 0:
                 _, d = plan_clearance(offline, build_obstacles(scenario))
                 clearance = float(d.min())
+        # What `pfs-drake simulate` checks, so that a kept scenario file can
+        # be rerun (e.g. the time limit against the resource budget).
+        try:
+            check_scenario(scenario)
+        except ValueError as e:
+            raise ValueError(
+                f"{sid}: the generated scenario fails its checks: {e}"
+            ) from None
         return GeneratedScenario(
             sid,
             index,

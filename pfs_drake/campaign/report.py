@@ -401,11 +401,11 @@ def st_prepare(spec, index: int, search: bool = True) -> dict:
     controller: the generated scenario, and the distance table of its
     obstacles (filled by the figure as far as it draws) with, if `search`,
     the optimal reference that computed it."""
-    from pfs_drake.campaign.families import generate, scenario_list
+    from pfs_drake.campaign.families import generate, scenario_entry
     from pfs_drake.campaign.reference import optimal_reference, reference_table
     from pfs_drake.scenario import build_obstacles
 
-    fi, k, sid = scenario_list(spec)[index]
+    fi, k, sid = scenario_entry(spec, index)
     g = generate(spec, fi, k, index, sid)
     obstacles = build_obstacles(g.scenario)
     if not search:

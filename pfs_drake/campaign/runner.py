@@ -31,6 +31,7 @@ import sys
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
@@ -103,20 +104,28 @@ def run_scenario(
     {controller: {"t", "s", "d"} of its log}, "reference_trace": {"t", "s",
     "T_star", "arrived"} or None} (the traces draw the s-t figures of the
     worst runs without simulating them again)."""
-    from pfs_drake.campaign.families import fault_name, generate, scenario_list
+    from pfs_drake.campaign.families import (
+        fault_name,
+        generate,
+        scenario_entry,
+        scenario_seed,
+    )
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.scenario import build_obstacles
 
-    fi, k, sid = scenario_list(spec)[index]
+    fi, k, sid = scenario_entry(spec, index)
     family = spec.families[fi].family
     base = {"index": fmt(index), "scenario_id": sid, "family": family}
     base["fault"] = fault_name(spec, index)
+    # Known before generation, so that a scenario that fails to generate can
+    # be looked into (`generate` draws from this seed).
+    base["seed"] = fmt(scenario_seed(spec.seed, fi, k))
     timing = {"plan": np.nan, "reference": np.nan, "sim": {}}
     traces, ref_trace = {}, None
 
     def error_rows(message):
         return [
-            {**base, "controller": c, "error": message, **_blank()} for c in controllers
+            {**_blank(), **base, "controller": c, "error": message} for c in controllers
         ]
 
     start = time.perf_counter()
@@ -132,7 +141,6 @@ def run_scenario(
         }
     timing["plan"] = time.perf_counter() - start
     scenario, offline = g.scenario, g.offline
-    base["seed"] = fmt(g.seed)
     obstacles = build_obstacles(scenario)
     common = {
         "nominal_stretch": fmt(g.nominal_stretch),
@@ -306,48 +314,87 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class WorkerPoolError(RuntimeError):
+    """Worker processes kept dying (`MAX_POOL_RESTARTS` pools broken): the
+    finished scenarios' rows are in results.csv, the others are not run."""
+
+
 def _local_pool(spec, tasks, workers, runs_dir):
-    """Yield task results from a spawn-context process pool (or in-process)."""
+    """Yield task results from a spawn-context process pool (or in-process).
+
+    A worker process that dies (killed, out of memory, a crash in native
+    code) breaks the whole pool: every unfinished task then fails with
+    BrokenProcessPool, whatever its own scenario. Those tasks are not error
+    rows: a new pool runs them again, up to MAX_POOL_RESTARTS times, then
+    WorkerPoolError (results.csv keeps the finished rows; --resume runs the
+    rest)."""
     if workers <= 1:
         for index, controllers in tasks:
             yield run_scenario(spec, index, controllers, runs_dir)
         return
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
-    )
-    try:
-        futures = {
-            pool.submit(run_scenario, spec, index, controllers, runs_dir): (
-                index,
-                controllers,
-            )
-            for index, controllers in tasks
-        }
-        for fut in as_completed(futures):
-            index, controllers = futures[fut]
-            try:
-                yield fut.result()
-            except Exception as e:  # a crashed worker process
-                yield _crash(spec, index, controllers, e)
-    finally:
-        # Our own workers: a running task is not waited for (Ctrl-C). The
-        # process list is taken first: shutdown() forgets it.
-        workers = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in workers:
-            p.terminate()
+    pending = dict(tasks)  # index -> controllers, in campaign order
+    restarts = 0
+    while pending:
+        pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
+        )
+        broken = None
+        try:
+            futures = {
+                pool.submit(run_scenario, spec, index, controllers, runs_dir): index
+                for index, controllers in pending.items()
+            }
+            for fut in as_completed(futures):
+                index = futures[fut]
+                try:
+                    res = fut.result()
+                except BrokenProcessPool as e:
+                    broken = e
+                    break
+                except Exception as e:  # pickling and the like: this task's
+                    res = _crash(spec, index, pending[index], e)
+                del pending[index]
+                yield res
+            if broken is not None:
+                # Tasks that finished before the pool broke keep their results.
+                for fut, index in futures.items():
+                    if index in pending and fut.done() and fut.exception() is None:
+                        del pending[index]
+                        yield fut.result()
+        finally:
+            # Our own workers: a running task is not waited for (Ctrl-C). The
+            # process list is taken first: shutdown() forgets it.
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+        if broken is not None:
+            restarts += 1
+            if restarts > MAX_POOL_RESTARTS:
+                raise WorkerPoolError(
+                    f"worker processes died {restarts} times (last: "
+                    f"{_error_text(broken)}); {len(pending)} scenarios were not run "
+                    "and have no rows; rerun with --resume (with --workers 1 a "
+                    "scenario that kills its process shows its traceback)"
+                )
 
 
-def _dask(spec, tasks, runs_dir, address=None, local_workers=None):
-    """Yield task results from a Dask scheduler at `address`, or from a
-    LocalCluster of `local_workers` single-threaded worker processes."""
+class CampaignSetupError(ValueError):
+    """The campaign cannot start (a Dask scheduler that cannot be reached, a
+    results.csv that --resume cannot use): nothing has been written."""
+
+
+def _dask_client(address=None, local_workers=None):
+    """(client, cluster or None): connected to the scheduler at `address`, or
+    to a new LocalCluster of `local_workers` single-threaded processes.
+    CampaignSetupError if Dask is missing or the scheduler cannot be reached."""
     try:
         from dask.distributed import Client, LocalCluster
-        from dask.distributed import as_completed as dask_completed
     except ImportError:
-        raise RuntimeError("Dask is not installed: pip install -e '.[dask]'") from None
-    cluster = None
+        raise CampaignSetupError(
+            "--dask: Dask is not installed: pip install -e '.[dask]'"
+        ) from None
     if address is None:
         cluster = LocalCluster(
             n_workers=local_workers,
@@ -355,9 +402,21 @@ def _dask(spec, tasks, runs_dir, address=None, local_workers=None):
             processes=True,
             dashboard_address=None,
         )
-        client = Client(cluster)
-    else:
-        client = Client(address)
+        return Client(cluster), cluster
+    try:
+        return Client(address, timeout=DASK_CONNECT_TIMEOUT), None
+    except (OSError, ValueError, TypeError) as e:  # also asyncio's TimeoutError
+        raise CampaignSetupError(
+            f"--dask {address}: cannot connect to a scheduler there "
+            f"({type(e).__name__}: {e})"
+        ) from None
+
+
+def _dask(spec, tasks, runs_dir, client, cluster=None):
+    """Yield task results from the Dask `client` (closed at the end, and
+    `cluster` with it)."""
+    from dask.distributed import as_completed as dask_completed
+
     try:
         futures, what = [], {}
         for index, controllers in tasks:
@@ -379,9 +438,9 @@ def _dask(spec, tasks, runs_dir, address=None, local_workers=None):
 
 
 def _crash(spec, index, controllers, e) -> dict:
-    from pfs_drake.campaign.families import fault_name, scenario_list
+    from pfs_drake.campaign.families import fault_name, scenario_entry
 
-    fi, _, sid = scenario_list(spec)[index]
+    fi, _, sid = scenario_entry(spec, index)
     base = {
         "index": fmt(index),
         "scenario_id": sid,
@@ -417,10 +476,17 @@ def run_campaign(
     """
     from pfs_drake.campaign.families import scenario_list
 
-    os.makedirs(out, exist_ok=True)
     results = os.path.join(out, "results.csv")
-    rows = read_results(results) if resume and os.path.isfile(results) else []
+    rows = resumable_rows(spec, out) if resume else []
     done = {(int(r["index"]), r["controller"]) for r in rows}
+    # Connect before writing anything: an unreachable scheduler leaves the
+    # folder as it was (an earlier campaign's results included).
+    dask = None
+    if dask_address is not None or dask_local is not None:
+        dask = _dask_client(dask_address, dask_local)
+    os.makedirs(out, exist_ok=True)
+    if not resume:
+        _remove_outputs(out)
     _write_text(
         os.path.join(out, "campaign.json"),
         json.dumps(
@@ -442,8 +508,8 @@ def run_campaign(
     runs_dir = os.path.join(out, "runs") if keep_runs else None
     write_results(results, rows, spec.controllers)
     bar = Progress(n, n - len(tasks), stream=stream) if progress else None
-    if dask_address is not None or dask_local is not None:
-        source = _dask(spec, tasks, runs_dir, dask_address, dask_local)
+    if dask is not None:
+        source = _dask(spec, tasks, runs_dir, *dask)
     else:
         source = _local_pool(spec, tasks, workers, runs_dir)
     timings = []
@@ -472,6 +538,10 @@ def run_campaign(
     finally:
         if hasattr(source, "close"):
             source.close()
+        if dask is not None:  # also when the generator never started
+            dask[0].close()
+            if dask[1] is not None:
+                dask[1].close()
         if len(rows) != written:
             write_results(results, rows, spec.controllers)
         if bar:
@@ -481,6 +551,80 @@ def run_campaign(
         "timings": timings,
         "traces": {c: w for c, (_, w) in worst.items()},
     }
+
+
+DASK_CONNECT_TIMEOUT = "20s"
+MAX_POOL_RESTARTS = 3
+# What a campaign writes into its folder (besides runs/ with --keep-runs).
+OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")
+
+
+def _remove_outputs(out: str) -> None:
+    """Remove an earlier campaign's files from `out`: its results and summary,
+    and its figures (an earlier campaign's s-t figures of controllers this one
+    does not run would otherwise stay beside the new ones)."""
+    for name in OUTPUT_FILES:
+        if os.path.isfile(os.path.join(out, name)):
+            os.remove(os.path.join(out, name))
+    figures = os.path.join(out, "figures")
+    if os.path.isdir(figures):
+        for name in os.listdir(figures):
+            if name.endswith((".png", ".svg")):
+                os.remove(os.path.join(figures, name))
+
+
+def resumable_rows(spec: CampaignSpec, out: str) -> list[dict]:
+    """The rows of `out`/results.csv that --resume keeps (none if there is no
+    results.csv). CampaignSetupError, naming the problem, if the folder is not
+    this spec's campaign (its campaign.json missing or of another spec) or a
+    row is not one of this spec's runs; nothing is written."""
+    from pfs_drake.campaign.families import scenario_list
+
+    results = os.path.join(out, "results.csv")
+    if not os.path.isfile(results):
+        return []
+    meta = os.path.join(out, "campaign.json")
+    if not os.path.isfile(meta):
+        raise CampaignSetupError(
+            f"--resume: {results} has no campaign.json beside it, so it cannot be "
+            "matched to this spec; use a new --out (or drop --resume)"
+        )
+    try:
+        with open(meta, encoding="utf-8") as f:
+            old = json.load(f).get("spec_digest")
+    except (OSError, ValueError, AttributeError) as e:
+        raise CampaignSetupError(f"--resume: {meta} is unreadable ({e})") from None
+    if old != spec_digest(spec):
+        raise CampaignSetupError(
+            f"--resume: {out} holds another campaign (spec digest {old}, this "
+            f"spec {spec_digest(spec)}); use a new --out"
+        )
+    try:
+        rows = read_results(results)
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise CampaignSetupError(f"--resume: {results} is unreadable ({e})") from None
+    n = len(scenario_list(spec))
+    for k, r in enumerate(rows, start=2):  # line 1 is the header
+        where = f"--resume: {results} line {k}"
+        missing = [c for c in ("index", "controller", "scenario_id") if c not in r]
+        if missing:
+            raise CampaignSetupError(f"{where}: no {missing[0]} column")
+        try:
+            index = int(r["index"])
+        except (TypeError, ValueError):
+            raise CampaignSetupError(
+                f"{where}: index {r['index']!r} is not an integer"
+            ) from None
+        if not 0 <= index < n:
+            raise CampaignSetupError(
+                f"{where}: index {index} is not a scenario of this spec (0..{n - 1})"
+            )
+        if r["controller"] not in spec.controllers:
+            raise CampaignSetupError(
+                f"{where}: controller {r['controller']!r} is not in this spec's "
+                f"controllers {spec.controllers}"
+            )
+    return rows
 
 
 def _keep_worst(worst: dict, res: dict) -> None:

@@ -84,12 +84,12 @@ def check_log(columns, log: np.ndarray, allocation: bool = True) -> tuple[int, i
 
 def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
     """The soak rows of scenario `index` of `spec` (never raises)."""
-    from pfs_drake.campaign.families import generate, scenario_list
+    from pfs_drake.campaign.families import generate, scenario_entry
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.scenario import build_obstacles, check_budget, check_scenario
     from pfs_drake.sim.simulate import simulate
 
-    fi, k, sid = scenario_list(spec)[index]
+    fi, k, sid = scenario_entry(spec, index)
     base = {"index": index, "scenario_id": sid, "family": spec.families[fi].family}
     try:
         g = generate(spec, fi, k, index, sid)

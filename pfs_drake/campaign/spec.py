@@ -20,7 +20,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 
-from pfs_drake.scenario import Scenario, check_scenario, load_typed_document
+from pfs_drake.scenario import (
+    MAX_PATH_LENGTH,
+    Scenario,
+    check_scenario,
+    load_typed_document,
+)
 
 FAMILIES = (
     "crossing",
@@ -144,6 +149,13 @@ def _range(value, where: str, positive=False, integer=False, lo_bound=None):
         raise ValueError(f"{where} must be >= {lo_bound}, got {value}")
 
 
+# Scenarios per family: a million runs is days on a workstation; more is a typo.
+MAX_COUNT = 1_000_000
+# The random polygon's vertices are drawn on an ellipse and redrawn until no
+# two are closer than a fifth of the mean angular gap: accepted with
+# probability ~0.8^(n-1) (3.5 % at 16 vertices, 0.1 % at 32).
+MAX_POLYGON_VERTICES = 16
+
 FAULT_NAME = re.compile(r"^[A-Za-z0-9_.+-]{1,64}$")
 
 
@@ -206,6 +218,11 @@ def check_campaign(spec: CampaignSpec) -> None:
     if not 0 <= spec.seed < 2**63:
         raise ValueError(f"seed must be in [0, 2**63), got {spec.seed}")
     _range(spec.path.length, "path.length", positive=True)
+    if spec.path.length[1] > MAX_PATH_LENGTH:
+        raise ValueError(
+            f"path.length must be at most {MAX_PATH_LENGTH:g} m (a scenario's "
+            f"limit), got {spec.path.length}"
+        )
     if spec.path.segments < 1:
         raise ValueError(f"path.segments must be >= 1, got {spec.path.segments}")
     if not 0 <= spec.path.max_turn_deg < 90:
@@ -222,6 +239,8 @@ def check_campaign(spec: CampaignSpec) -> None:
             )
         if f.count <= 0:
             raise ValueError(f"{w}.count must be > 0, got {f.count}")
+        if f.count > MAX_COUNT:
+            raise ValueError(f"{w}.count must be at most {MAX_COUNT}, got {f.count}")
         if not f.nominal_stretch or any(
             not np.isfinite(x) or x < 1.0 for x in f.nominal_stretch
         ):
@@ -234,6 +253,11 @@ def check_campaign(spec: CampaignSpec) -> None:
             )
         _range(f.size, f"{w}.size", positive=True)
         _range(f.polygon_vertices, f"{w}.polygon_vertices", lo_bound=3)
+        if f.polygon_vertices[1] > MAX_POLYGON_VERTICES:
+            raise ValueError(
+                f"{w}.polygon_vertices must be at most {MAX_POLYGON_VERTICES}, "
+                f"got {f.polygon_vertices}"
+            )
         _range(f.t_c_fraction, f"{w}.t_c_fraction", positive=True)
         if f.t_c_fraction[1] >= 1.0:
             raise ValueError(
