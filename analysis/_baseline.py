@@ -13,8 +13,12 @@ of other processes over both.
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
+import re
+import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -26,13 +30,48 @@ ROOT = os.path.dirname(HERE)
 BASELINE = "12944d8"
 
 
+# Where every benchmark writes its JSON by default: the repository's
+# out/bench, wherever the script is started from.
+OUT = os.path.join(ROOT, "out", "bench")
+
+
+def _int_at_least(lo: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {value}")
+        return value
+
+    return parse
+
+
+# argparse types: a count of rounds, repeats, calls (>= 1); a count where 0
+# skips the measurement (>= 0).
+positive_int = _int_at_least(1)
+non_negative_int = _int_at_least(0)
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (a period in seconds)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options every now-vs-before benchmark takes: --rounds, --before,
     --no-before, --out, and the hidden --measure/--tree of the child runs."""
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rounds", type=positive_int, default=3)
     parser.add_argument("--before", default=BASELINE)
     parser.add_argument("--no-before", action="store_true")
-    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--out", default=OUT)
     parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--tree", help=argparse.SUPPRESS)
 
@@ -46,19 +85,40 @@ def trees(args: argparse.Namespace) -> dict:
     return out
 
 
+def fail(message: str, code: int = 2):
+    """Exit with one line on stderr (the script's name, then `message`)."""
+    print(f"{os.path.basename(sys.argv[0])}: error: {message}", file=sys.stderr)
+    raise SystemExit(code)
+
+
+def _exit_on_sigterm(signum, frame):
+    # SIGTERM (a CI cancel, `timeout`) as an exit, so that atexit removes the
+    # exported trees as it does after a normal run or Ctrl-C.
+    raise SystemExit(128 + signum)
+
+
 def export_tree(rev: str = BASELINE) -> str:
-    """The files of commit `rev` in a temporary folder (removed at exit)."""
-    folder = tempfile.mkdtemp(prefix=f"pfs_drake_{rev}_")
+    """The files of commit `rev` in a temporary folder (removed at exit, also
+    on SIGTERM). Exits with one line (code 2) if `rev` is not a commit."""
+    found = subprocess.run(
+        ["git", "-C", ROOT, "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"],
+        capture_output=True,
+        text=True,
+    )
+    if found.returncode != 0:
+        fail(f"--before {rev}: not a commit of this repository")
+    commit = found.stdout.strip()
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", rev)[:40]
+    folder = tempfile.mkdtemp(prefix=f"pfs_drake_{name}_")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
     archive = subprocess.run(
-        ["git", "-C", ROOT, "archive", "--format=tar", rev],
+        ["git", "-C", ROOT, "archive", "--format=tar", commit],
         check=True,
         capture_output=True,
     ).stdout
     subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True)
-    import atexit
-    import shutil
-
-    atexit.register(shutil.rmtree, folder, ignore_errors=True)
     return folder
 
 
@@ -66,15 +126,23 @@ def measure(tree: str, script: str, args: list[str]) -> dict:
     """Run `python script --measure ... args` with `tree` importable first;
     returns the JSON object printed on its last stdout line."""
     env = dict(os.environ, PYTHONPATH=tree, MPLBACKEND="Agg")
-    out = subprocess.run(
+    run = subprocess.run(
         [sys.executable, script, "--measure", "--tree", tree, *args],
-        check=True,
         capture_output=True,
         text=True,
         env=env,
         cwd=tree,
-    ).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    )
+    if run.returncode != 0:
+        # The child's own last line says why (its traceback is on stderr).
+        lines = [x for x in run.stderr.strip().splitlines() if x.strip()]
+        side = "now" if os.path.samefile(tree, ROOT) else f"the tree {tree}"
+        fail(
+            f"the measurement of {side} failed (exit {run.returncode}): "
+            + (lines[-1] if lines else "no output"),
+            code=1,
+        )
+    return json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def interleaved(trees: dict, script: str, args: list[str], rounds: int) -> dict:

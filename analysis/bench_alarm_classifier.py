@@ -112,8 +112,8 @@ def _fit(medians: dict) -> tuple[float, float]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calls", type=int, default=300)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--calls", type=_baseline.positive_int, default=300)
+    parser.add_argument("--repeats", type=_baseline.positive_int, default=5)
     _baseline.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.measure:

@@ -48,6 +48,7 @@ import argparse
 import dataclasses
 import json
 import os
+import sys
 import time
 
 import numpy as np
@@ -60,6 +61,9 @@ from pfs_drake.scenario import load_scenario
 from pfs_drake.sim.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import _baseline  # noqa: E402
+
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
 
 # (formulation, solver, warm start from the previous tick, retry_cold)
@@ -285,18 +289,31 @@ def main():
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--scenario", default=CASE_STUDY)
-    parser.add_argument("--period", type=float, default=0.01, help="control period [s]")
-    parser.add_argument("--stride", type=int, default=1, help="use every n-th tick")
+    parser.add_argument(
+        "--period",
+        type=_baseline.positive_float,
+        default=0.01,
+        help="control period [s]",
+    )
+    parser.add_argument(
+        "--stride", type=_baseline.positive_int, default=1, help="use every n-th tick"
+    )
     parser.add_argument("--plan", choices=["nominal", "optimal"], default="nominal")
-    parser.add_argument("--out", default="out/bench")
+    parser.add_argument("--out", default=_baseline.OUT)
     parser.add_argument(
         "--rtf-runs",
-        type=int,
+        type=_baseline.non_negative_int,
         default=3,
         help="simulations per variant for the measured real-time factor "
         "(median; 0 skips)",
     )
     args = parser.parse_args()
+    from pfs_drake.scenario import ScenarioError
+
+    try:
+        load_scenario(args.scenario)
+    except (OSError, ScenarioError) as e:
+        _baseline.fail(f"--scenario: {e}")
     r = run(
         scenario=args.scenario,
         period=args.period,

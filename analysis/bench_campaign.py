@@ -258,9 +258,14 @@ def _write_spec(folder: str, name: str, spec: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenarios", type=int, default=14)
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--shipped-per-family", type=int, default=1)
+    parser.add_argument("--scenarios", type=_baseline.positive_int, default=14)
+    parser.add_argument("--workers", type=_baseline.positive_int, default=2)
+    parser.add_argument(
+        "--shipped-per-family",
+        type=_baseline.non_negative_int,
+        default=1,
+        help="scenarios per family for the shipped campaign's projection (0 skips)",
+    )
     parser.add_argument("--spec-file", help=argparse.SUPPRESS)
     parser.add_argument("--no-report", action="store_true", help=argparse.SUPPRESS)
     _baseline.add_arguments(parser)

@@ -140,7 +140,7 @@ def worker(tree: str, repeats: int) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=_baseline.positive_int, default=3)
     _baseline.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.measure:

@@ -30,6 +30,9 @@ from pfs_drake.offline.planner import time_optimal_plan
 
 # The test suite's fixtures are shared with this benchmark.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _baseline  # noqa: E402
+
 from profile_oracles import N_GRID, make_profile, toppra_duration
 
 
@@ -95,12 +98,15 @@ def main():
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--repeats", type=int, default=20, help="timed runs per planner"
+        "--repeats",
+        type=_baseline.positive_int,
+        default=20,
+        help="timed runs per planner",
     )
     parser.add_argument(
         "--out-dir",
         type=Path,
-        default=Path("out/bench"),
+        default=Path(_baseline.OUT),
         help="directory for bench_planner.json",
     )
     args = parser.parse_args()

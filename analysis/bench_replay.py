@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import statistics
+import sys
 import tempfile
 import time
 
@@ -27,6 +28,9 @@ from pfs_drake.sim.meshcat_view import start_meshcat
 from pfs_drake.sim.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import _baseline  # noqa: E402
+
 CASE_STUDY = os.path.join(HERE, "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml")
 
 
@@ -47,37 +51,39 @@ def run(*, scenario=CASE_STUDY, repeats=3, gif=False, out_dir=None) -> dict:
     path = build_path(sc.path)
     robot = build_robot(sc.robot).footprint_polygon
     polygons = [build_obstacle_polygon(o) for o in sc.obstacles]
-    tmp = tempfile.mkdtemp(prefix="bench-replay-")
-    meshcat = start_meshcat()
-    out = {
-        "repeats": repeats,
-        "simulate_s": _median(lambda: simulate(sc, offline=offline), repeats),
-        "simulate_with_meshcat_s": _median(
-            lambda: simulate(sc, offline=offline, meshcat=meshcat), repeats
-        ),
-        "replay_html_s": _median(
-            lambda: replay.write_replay(os.path.join(tmp, "r.html"), sc, cols, log),
-            repeats,
-        ),
-        "st_data_s": _median(
-            lambda: st_graph.st_graph_data(
-                cols, log, path, robot, polygons, sc.controller.mu_alarm
+    # The written files are only timed and measured: removed at the end,
+    # whatever happens.
+    with tempfile.TemporaryDirectory(prefix="bench-replay-") as tmp:
+        meshcat = start_meshcat()
+        out = {
+            "repeats": repeats,
+            "simulate_s": _median(lambda: simulate(sc, offline=offline), repeats),
+            "simulate_with_meshcat_s": _median(
+                lambda: simulate(sc, offline=offline, meshcat=meshcat), repeats
             ),
-            repeats,
-        ),
-        "st_figure_s": _median(
-            lambda: st_graph.write_st_graph(tmp, sc, cols, log, "bench"), repeats
-        ),
-        "replay_html_bytes": os.path.getsize(os.path.join(tmp, "r.html")),
-    }
-    if gif:
-        from pfs_drake.app.animation import write_fig7_gif
+            "replay_html_s": _median(
+                lambda: replay.write_replay(os.path.join(tmp, "r.html"), sc, cols, log),
+                repeats,
+            ),
+            "st_data_s": _median(
+                lambda: st_graph.st_graph_data(
+                    cols, log, path, robot, polygons, sc.controller.mu_alarm
+                ),
+                repeats,
+            ),
+            "st_figure_s": _median(
+                lambda: st_graph.write_st_graph(tmp, sc, cols, log, "bench"), repeats
+            ),
+            "replay_html_bytes": os.path.getsize(os.path.join(tmp, "r.html")),
+        }
+        if gif:
+            from pfs_drake.app.animation import write_fig7_gif
 
-        gif_file = os.path.join(tmp, "fig7.gif")
-        out["gif_s"] = _median(
-            lambda: write_fig7_gif(gif_file, sc, cols, log, "bench"), 1
-        )
-        out["gif_bytes"] = os.path.getsize(gif_file)
+            gif_file = os.path.join(tmp, "fig7.gif")
+            out["gif_s"] = _median(
+                lambda: write_fig7_gif(gif_file, sc, cols, log, "bench"), 1
+            )
+            out["gif_bytes"] = os.path.getsize(gif_file)
     base = out["simulate_s"]
     for key in [k for k in out if k.endswith("_s")]:
         out[key.replace("_s", "_ratio_to_simulate")] = out[key] / base
@@ -91,9 +97,9 @@ def run(*, scenario=CASE_STUDY, repeats=3, gif=False, out_dir=None) -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--scenario", default=CASE_STUDY)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=_baseline.positive_int, default=3)
     parser.add_argument("--gif", action="store_true", help="also time the GIF")
-    parser.add_argument("--out", default=os.path.join("out", "bench"))
+    parser.add_argument("--out", default=_baseline.OUT)
     args = parser.parse_args()
     res = run(
         scenario=args.scenario, repeats=args.repeats, gif=args.gif, out_dir=args.out

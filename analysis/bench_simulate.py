@@ -190,7 +190,7 @@ def summarize(rounds: list[dict]) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--repeats", type=_baseline.positive_int, default=2)
     _baseline.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.measure:

@@ -67,9 +67,9 @@ def worker(grid_points: int, repeats: int, baseline_points: int) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--grid-points", type=int, default=1000)
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--baseline-points", type=int, default=100)
+    parser.add_argument("--grid-points", type=_baseline.positive_int, default=1000)
+    parser.add_argument("--repeats", type=_baseline.positive_int, default=5)
+    parser.add_argument("--baseline-points", type=_baseline.positive_int, default=100)
     _baseline.add_arguments(parser)
     args = parser.parse_args(argv)
     if args.measure:

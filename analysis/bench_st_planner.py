@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -42,6 +44,8 @@ from pfs_drake.scenario import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _baseline  # noqa: E402
 
 
 def setup():
@@ -167,14 +171,20 @@ def run(replans: int, baseline_replans: int, repeats: int) -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument(
-        "--replans", type=int, default=60, help="replan states (0.1 s apart)"
+        "--replans",
+        type=_baseline.positive_int,
+        default=60,
+        help="replan states (0.1 s apart)",
     )
     parser.add_argument(
-        "--repeats", type=int, default=3, help="passes over the replans"
+        "--repeats",
+        type=_baseline.positive_int,
+        default=3,
+        help="passes over the replans",
     )
     parser.add_argument(
         "--baseline-replans",
-        type=int,
+        type=_baseline.positive_int,
         default=3,
         help="replans for the DP-loops baseline",
     )

@@ -338,6 +338,16 @@ MAX_CURVATURE = 50.0  # [1/m]
 MAX_ACCELERATION = 100.0  # [m/s^2]
 
 
+# Drake's schemes that cannot run the PFS diagram (`ResetIntegratorFromFlags`
+# accepts them; the simulation would fail once built).
+UNUSABLE_INTEGRATORS = {
+    "cenic": "it needs a MultibodyPlant subsystem named 'plant'",
+}
+# A max_step this much below the time limit is a unit or typing mistake (1e-9 s
+# took hours: every step ends at the latest after max_step).
+MAX_INTEGRATOR_STEPS = 1_000_000
+
+
 def check_budget(scenario: Scenario) -> None:
     """ValueError, naming the fields to change, if the run would exceed the
     resource budget (control ticks, obstacle-ticks, sensor events, grid
@@ -366,6 +376,13 @@ def check_budget(scenario: Scenario) -> None:
             "sensor events (simulator.time_limit x sensor.rate_hz x the "
             "number of obstacles)",
             "lower sensor.rate_hz or simulator.time_limit, or use fewer obstacles",
+        ),
+        (
+            sim.time_limit / sim.max_step,
+            MAX_INTEGRATOR_STEPS,
+            "integrator steps at least (simulator.time_limit / simulator.max_step)",
+            "raise simulator.max_step (the control ticks end steps anyway) or "
+            "lower simulator.time_limit",
         ),
         (
             scenario.plan.grid_points * max(n_obs, 1),
@@ -608,10 +625,15 @@ def check_scenario(scenario: Scenario) -> None:
                 f"controller.{name} must be positive, got {getattr(c, name)}"
             )
     sim = scenario.simulator
-    if sim.integrator not in GetIntegrationSchemes():
+    schemes = [s for s in GetIntegrationSchemes() if s not in UNUSABLE_INTEGRATORS]
+    if sim.integrator in UNUSABLE_INTEGRATORS:
         raise ValueError(
-            f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
-            f"got {sim.integrator!r}"
+            f"simulator.integrator {sim.integrator!r} cannot integrate this diagram "
+            f"({UNUSABLE_INTEGRATORS[sim.integrator]}); one of {schemes}"
+        )
+    if sim.integrator not in schemes:
+        raise ValueError(
+            f"simulator.integrator must be one of {schemes}, got {sim.integrator!r}"
         )
     for name in (
         "accuracy",

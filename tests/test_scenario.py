@@ -128,6 +128,18 @@ def test_case_study_loads():
             "  allocation_period: fast",
             "wrong type for 'controller.allocation_period'",
         ),
+        # Every step ends after max_step at the latest: 3e10 steps.
+        (
+            "  max_step: 0.1",
+            "  max_step: 1.0e-9",
+            "integrator steps.*simulator.max_step",
+        ),
+        # Drake lists CENIC, which needs a MultibodyPlant named "plant".
+        (
+            "  integrator: runge_kutta3",
+            "  integrator: cenic",
+            "simulator.integrator 'cenic' cannot integrate this diagram",
+        ),
     ],
 )
 def test_bad_scenarios_name_the_field(tmp_path, replace, by, message):
