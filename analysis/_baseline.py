@@ -85,6 +85,13 @@ def trees(args: argparse.Namespace) -> dict:
     return out
 
 
+def sides(args: argparse.Namespace) -> str:
+    """How the report's header names the measured trees."""
+    if args.no_before:
+        return "now only (--no-before)"
+    return f"now and before ({args.before}) alternating"
+
+
 def fail(message: str, code: int = 2):
     """Exit with one line on stderr (the script's name, then `message`)."""
     print(f"{os.path.basename(sys.argv[0])}: error: {message}", file=sys.stderr)

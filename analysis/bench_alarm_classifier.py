@@ -156,8 +156,8 @@ def main(argv=None) -> int:
     ]
     rows.append(row("LeafSystem output Eval, 1 obstacle", "leafsystem_eval_1", "-"))
     print(
-        f"alarm classifier, medians of {args.rounds} rounds (now and before "
-        f"({args.before}) alternating) of {args.repeats} x {args.calls} calls; "
+        f"alarm classifier, medians of {args.rounds} rounds ({_baseline.sides(args)})"
+        f" of {args.repeats} x {args.calls} calls; "
         f"{result['load']}"
     )
     print(_baseline.table(rows))

@@ -318,7 +318,7 @@ def main(argv=None) -> int:
     print(
         f"campaign benchmark: {n_scen} scenarios x {n_ctrl} controllers "
         f"(allocation none), {args.workers} workers, {args.rounds} round(s); "
-        f"before = {args.before}; {load}"
+        f"{_baseline.sides(args)}; {load}"
     )
 
     def fmt(d, key, unit, digits=0, scale=1.0):

@@ -205,8 +205,8 @@ def main(argv=None) -> int:
     ]
     rows += ratio
     print(
-        f"medians of {args.rounds} rounds x {args.repeats} repeats, now and before "
-        f"({args.before}) alternating; {result['load']}"
+        f"medians of {args.rounds} rounds x {args.repeats} repeats, "
+        f"{_baseline.sides(args)}; {result['load']}"
     )
     print(_baseline.table(rows))
     os.makedirs(args.out, exist_ok=True)

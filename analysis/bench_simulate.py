@@ -263,8 +263,8 @@ def main(argv=None) -> int:
         + (f"; before ({args.before}): {before['integrator']}" if before else "")
     )
     print(
-        f"medians of {args.rounds} rounds x {args.repeats} repeats, now and before "
-        f"alternating; {result['load']}"
+        f"medians of {args.rounds} rounds x {args.repeats} repeats, "
+        f"{_baseline.sides(args)}; {result['load']}"
     )
     print(_baseline.table(rows))
     for key, error in now["failed"].items():

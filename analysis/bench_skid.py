@@ -112,7 +112,7 @@ def main(argv=None) -> int:
     ]
     print(
         f"v_skid profile, medians of {args.rounds} rounds x {args.repeats} repeats, "
-        f"now and before ({args.before}) alternating; {result['load']}"
+        f"{_baseline.sides(args)}; {result['load']}"
     )
     print(_baseline.table(rows))
     os.makedirs(args.out, exist_ok=True)
