@@ -10,8 +10,11 @@ controllers). `--resume` keeps the rows of an earlier run into the same
 folder (same spec) and runs only what is missing, so an interrupted soak, or
 a `--limit 100` slice, is continued by the same command. `--limit N` runs
 the first N scenarios of the soak order (the families interleaved).
-`--count N` rescales the families' counts to N in all, in proportion (a
-smaller spec: a different digest, not resumable into the full one). Prints
+`--count N` rescales the families' counts to about N in all, in proportion,
+rounded down but at least one per family (a smaller spec: a different
+digest, not resumable into the full one). Bad input (a spec that fails its
+checks, a --resume into another spec's folder, --out a file, counts below
+1) is one line and exit 2; Ctrl-C saves soak.csv and exits 130. Prints
 the totals; the exit status is 1 if any run had an exception, a NaN, a
 non-finite value or exceeded the budget.
 """
@@ -20,36 +23,58 @@ import argparse
 import copy
 import json
 import math
+import os
 import sys
 
 from pfs_drake.campaign.soak import run_soak
 from pfs_drake.campaign.spec import check_campaign, load_campaign
+from pfs_drake.scenario import ScenarioError
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _baseline  # noqa: E402
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("spec")
     parser.add_argument("--out", required=True)
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--limit", type=int, default=None)
+    parser.add_argument("--workers", type=_baseline.positive_int, default=2)
+    parser.add_argument("--limit", type=_baseline.positive_int, default=None)
     parser.add_argument("--resume", action="store_true")
-    parser.add_argument("--count", type=int, default=None)
+    parser.add_argument("--count", type=_baseline.positive_int, default=None)
     args = parser.parse_args(argv)
-    spec = load_campaign(args.spec)
-    if args.count is not None:
-        total = sum(f.count for f in spec.families)
-        spec = copy.deepcopy(spec)
-        for f in spec.families:
-            f.count = max(1, math.floor(f.count * args.count / total))
-        check_campaign(spec)
-    totals = run_soak(
-        spec,
-        args.out,
-        workers=args.workers,
-        limit=args.limit,
-        resume=args.resume,
-        log=lambda line: print(line, file=sys.stderr, flush=True),
-    )
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        _baseline.fail(f"--out {args.out} exists and is not a folder")
+    try:
+        spec = load_campaign(args.spec)
+        if args.count is not None:
+            total = sum(f.count for f in spec.families)
+            spec = copy.deepcopy(spec)
+            for f in spec.families:
+                f.count = max(1, math.floor(f.count * args.count / total))
+            check_campaign(spec)
+    except (ScenarioError, ValueError) as e:
+        _baseline.fail(str(e))
+    try:
+        totals = run_soak(
+            spec,
+            args.out,
+            workers=args.workers,
+            limit=args.limit,
+            resume=args.resume,
+            log=lambda line: print(line, file=sys.stderr, flush=True),
+        )
+    except ValueError as e:  # --resume into a folder it cannot match
+        if str(e).startswith("--resume"):
+            _baseline.fail(str(e))
+        raise
+    except KeyboardInterrupt:
+        print(
+            f"soak.py: interrupted; {args.out}/soak.csv holds the finished runs; "
+            "rerun with --resume to complete it",
+            file=sys.stderr,
+        )
+        return 130
     print(json.dumps({k: v for k, v in totals.items() if k != "problems"}, indent=2))
     for p in totals["problems"][:20]:
         print(p)

@@ -173,6 +173,9 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
     assert code == 0, printed.getvalue()
     summary = json.loads((out / "falsify.json").read_text())
     assert summary["evaluations"] <= 4 and summary["budget"] == 4
+    # The search is reproducible from its own record.
+    assert summary["command"]["budget"] == 4 and "seed" in summary["command"]
+    assert summary["command"]["controller"] == "nominal"
     assert summary["robustness_method"] == "rtamt"
     # The nominal controller rides into a crossing built to meet it.
     assert summary["collided"] and summary["robustness_m"] < 0
@@ -214,6 +217,9 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
         (["--controller", "magic", "--budget", "3"], "--controller"),
         (["--controller", "pfs", "--budget", "0"], "--budget"),
         (["--controller", "pfs", "--budget", "3", "--family", "zig"], "--family"),
+        (["--controller", "pfs", "--budget", "100000000000"], "--budget"),
+        (["--controller", "pfs", "--budget", "3", "--seed", "-1"], "--seed"),
+        (["--controller", "pfs", "--budget", "3", "--seed", "4294967296"], "--seed"),
     ],
 )
 def test_falsify_bad_options_exit_2_before_work(small_spec, tmp_path, flags, field):

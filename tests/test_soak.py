@@ -115,3 +115,45 @@ def test_subnormal_robot_speed_is_rest_in_the_alarm_function():
         rest.mu_max,
         rest.status,
     )
+
+
+def test_an_interrupted_soak_keeps_its_digest_and_refuses_another_spec(
+    tmp_path, monkeypatch
+):
+    # soak.json (the spec's digest) is written before any run: a soak stopped
+    # by Ctrl-C can be resumed by its own spec only; a soak.csv without a
+    # soak.json beside it is not adopted.
+    from pfs_drake.campaign import soak
+
+    spec = copy.deepcopy(load_campaign(SHIPPED))
+    calls = []
+
+    def stub(spec_, index, controllers):
+        calls.append(index)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return [
+            {
+                "index": index,
+                "scenario_id": f"s{index}",
+                "family": "crossing",
+                "controller": c,
+                "error": "",
+            }
+            for c in controllers
+        ]
+
+    monkeypatch.setattr(soak, "soak_scenario", stub)
+    out = str(tmp_path / "soak")
+    with pytest.raises(KeyboardInterrupt):
+        run_soak(spec, out, round_robin=True, limit=5)
+    assert len(read_soak_csv(os.path.join(out, "soak.csv"))) == 2
+    other = copy.deepcopy(spec)
+    other.seed += 1
+    with pytest.raises(ValueError, match="another spec"):
+        run_soak(other, out, round_robin=True, resume=True, limit=5)
+    resumed = run_soak(spec, out, round_robin=True, resume=True, limit=5)
+    assert resumed["runs"] == 5 and resumed["complete"]
+    os.remove(os.path.join(out, "soak.json"))
+    with pytest.raises(ValueError, match="no soak.json beside it"):
+        run_soak(spec, out, round_robin=True, resume=True, limit=5)

@@ -617,6 +617,10 @@ def cmd_campaign(args) -> int:
     return 0
 
 
+# A simulation per evaluation (~0.5-2 s each): 100,000 is a day on 2 cores.
+MAX_FALSIFY_BUDGET = 100_000
+
+
 def cmd_falsify(args) -> int:
     """`pfs-drake falsify`: the worst obstacle of a family for one controller
     (DIR/falsify.json, DIR/worst.yaml that `pfs-drake simulate` reruns,
@@ -630,8 +634,13 @@ def cmd_falsify(args) -> int:
         raise ScenarioError(
             f"--controller: unknown {args.controller!r}; one of {CONTROLLER_NAMES}"
         )
-    if args.budget < 1:
-        raise ScenarioError(f"--budget must be >= 1, got {args.budget}")
+    if not 1 <= args.budget <= MAX_FALSIFY_BUDGET:
+        raise ScenarioError(
+            f"--budget must be in [1, {MAX_FALSIFY_BUDGET}] simulations, got "
+            f"{args.budget}"
+        )
+    if args.seed is not None and not 0 <= args.seed < 2**32:
+        raise ScenarioError(f"--seed must be in [0, 2**32), got {args.seed}")
     names = [f.family for f in spec.families]
     if args.family is not None and args.family not in names:
         raise ScenarioError(
@@ -645,15 +654,32 @@ def cmd_falsify(args) -> int:
             f"{args.scenario}"
         )
     with OutputDir(args.out) as out:
-        result = falsify(
-            spec,
-            args.controller,
-            args.budget,
-            family=family,
-            scenario_index=args.scenario,
-            seed=args.seed,
-        )
-        summary = {**result.summary(), "versions": versions()}
+        try:
+            result = falsify(
+                spec,
+                args.controller,
+                args.budget,
+                family=family,
+                scenario_index=args.scenario,
+                seed=args.seed,
+            )
+        except ValueError as e:
+            # The spec's family cannot be searched (every range a single
+            # value) or its scenario cannot be drawn: bad input, not a bug.
+            raise ScenarioError(f"{args.spec}: {e}") from None
+        summary = {
+            **result.summary(),
+            # What reproduces this search: the same spec file and these.
+            "command": {
+                "spec": os.path.abspath(args.spec),
+                "controller": args.controller,
+                "family": family,
+                "scenario": args.scenario,
+                "budget": args.budget,
+                "seed": args.seed,
+            },
+            "versions": versions(),
+        }
         with open(out.path("falsify.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
         with open(out.path("worst.yaml"), "w", encoding="utf-8") as f:

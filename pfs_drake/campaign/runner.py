@@ -320,20 +320,33 @@ class WorkerPoolError(RuntimeError):
 
 
 def _local_pool(spec, tasks, workers, runs_dir):
-    """Yield task results from a spawn-context process pool (or in-process).
-
-    A worker process that dies (killed, out of memory, a crash in native
-    code) breaks the whole pool: every unfinished task then fails with
-    BrokenProcessPool, whatever its own scenario. Those tasks are not error
-    rows: a new pool runs them again, up to MAX_POOL_RESTARTS times, then
-    WorkerPoolError (results.csv keeps the finished rows; --resume runs the
-    rest)."""
+    """Yield task results from a spawn-context process pool (or in-process)."""
     if workers <= 1:
         for index, controllers in tasks:
             yield run_scenario(spec, index, controllers, runs_dir)
         return
+    yield from restarting_pool(
+        run_scenario,
+        {index: (spec, index, controllers, runs_dir) for index, controllers in tasks},
+        workers,
+        lambda index, e: _crash(spec, index, dict(tasks)[index], e),
+    )
+
+
+def restarting_pool(fn, tasks: dict, workers: int, on_error):
+    """Yield fn(*args) for each {key: args} of `tasks` from a spawn-context
+    process pool of `workers` processes, in completion order; a task's own
+    exception yields on_error(key, exception) instead.
+
+    A worker process that dies (killed, out of memory, a crash in native
+    code) breaks the whole pool: every unfinished task then fails with
+    BrokenProcessPool, whatever its own work. Those tasks are not errors: a
+    new pool runs them again, up to MAX_POOL_RESTARTS times, then
+    WorkerPoolError (the caller keeps what was yielded; a resume runs the
+    rest). On Ctrl-C (or the consumer closing the generator) the running
+    tasks are stopped, not waited for."""
     ctx = multiprocessing.get_context("spawn")
-    pending = dict(tasks)  # index -> controllers, in campaign order
+    pending = dict(tasks)  # in submission order
     restarts = 0
     while pending:
         pool = ProcessPoolExecutor(
@@ -341,26 +354,23 @@ def _local_pool(spec, tasks, workers, runs_dir):
         )
         broken = None
         try:
-            futures = {
-                pool.submit(run_scenario, spec, index, controllers, runs_dir): index
-                for index, controllers in pending.items()
-            }
+            futures = {pool.submit(fn, *args): key for key, args in pending.items()}
             for fut in as_completed(futures):
-                index = futures[fut]
+                key = futures[fut]
                 try:
                     res = fut.result()
                 except BrokenProcessPool as e:
                     broken = e
                     break
                 except Exception as e:  # pickling and the like: this task's
-                    res = _crash(spec, index, pending[index], e)
-                del pending[index]
+                    res = on_error(key, e)
+                del pending[key]
                 yield res
             if broken is not None:
                 # Tasks that finished before the pool broke keep their results.
-                for fut, index in futures.items():
-                    if index in pending and fut.done() and fut.exception() is None:
-                        del pending[index]
+                for fut, key in futures.items():
+                    if key in pending and fut.done() and fut.exception() is None:
+                        del pending[key]
                         yield fut.result()
         finally:
             # Our own workers: a running task is not waited for (Ctrl-C). The
@@ -374,9 +384,9 @@ def _local_pool(spec, tasks, workers, runs_dir):
             if restarts > MAX_POOL_RESTARTS:
                 raise WorkerPoolError(
                     f"worker processes died {restarts} times (last: "
-                    f"{_error_text(broken)}); {len(pending)} scenarios were not run "
+                    f"{_error_text(broken)}); {len(pending)} tasks were not run "
                     "and have no rows; rerun with --resume (with --workers 1 a "
-                    "scenario that kills its process shows its traceback)"
+                    "task that kills its process shows its traceback)"
                 )
 
 

@@ -29,11 +29,8 @@ from __future__ import annotations
 import csv
 import json
 import math
-import multiprocessing
 import os
-import signal
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
@@ -150,6 +147,24 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
     return rows
 
 
+def _crash_rows(spec, index: int, controllers: list[str], e: BaseException):
+    """The rows of a scenario whose task raised outside `soak_scenario`'s own
+    handling (e.g. its result could not be returned)."""
+    from pfs_drake.campaign.families import scenario_entry
+
+    fi, _, sid = scenario_entry(spec, index)
+    return [
+        {
+            "index": index,
+            "scenario_id": sid,
+            "family": spec.families[fi].family,
+            "controller": c,
+            "error": _error_text("worker", e),
+        }
+        for c in controllers
+    ]
+
+
 def _totals(rows: list[dict], wall_s: float) -> dict:
     def count(key):
         return int(sum(bool(r.get(key)) for r in rows))
@@ -167,7 +182,7 @@ def _totals(rows: list[dict], wall_s: float) -> dict:
         "scenarios": len({r["index"] for r in rows}),
         "runs": len(rows),
         "controllers": sorted({r["controller"] for r in rows}),
-        "families": sorted({r["family"] for r in rows}),
+        "families": sorted({r.get("family", "") for r in rows} - {""}),
         "exceptions": count("error"),
         "runs_with_nan": count("nan_values"),
         "nan_values": int(sum(r.get("nan_values") or 0 for r in rows)),
@@ -246,12 +261,6 @@ def soak_order(spec) -> list[int]:
     return sorted(range(len(listing)), key=lambda i: (listing[i][1], listing[i][0]))
 
 
-def _ignore_sigint():
-    # Ctrl-C is the main process's to handle (it saves soak.csv and stops the
-    # workers); a worker interrupted mid-scenario would look like a crash.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run_soak(
     spec,
     out: str | None = None,
@@ -292,15 +301,23 @@ def run_soak(
         csv_file = os.path.join(out, "soak.csv")
         json_file = os.path.join(out, "soak.json")
         if resume and os.path.isfile(csv_file):
-            if os.path.isfile(json_file):
-                with open(json_file, encoding="utf-8") as f:
-                    earlier = json.load(f).get("spec_digest")
-                if earlier != digest:
-                    raise ValueError(
-                        f"--resume: {json_file} is of another spec (digest "
-                        f"{earlier}, this spec's {digest})"
-                    )
+            # soak.json is written first (the digest), so an interrupted soak
+            # has it too; a soak.csv without it is of unknown origin.
+            if not os.path.isfile(json_file):
+                raise ValueError(
+                    f"--resume: {csv_file} has no soak.json beside it, so it cannot "
+                    "be matched to this spec; use a new --out (or drop --resume)"
+                )
+            with open(json_file, encoding="utf-8") as f:
+                earlier = json.load(f).get("spec_digest")
+            if earlier != digest:
+                raise ValueError(
+                    f"--resume: {json_file} is of another spec (digest "
+                    f"{earlier}, this spec's {digest}); use a new --out"
+                )
             rows = read_soak_csv(csv_file)
+        with open(json_file, "w", encoding="utf-8") as f:
+            json.dump({"spec_digest": digest, "complete": False}, f, indent=2)
     done_pairs = {(r["index"], r["controller"]) for r in rows}
     tasks = []
     for i in order:
@@ -334,44 +351,24 @@ def run_soak(
             for done, (i, cs) in enumerate(tasks, 1):
                 collect(soak_scenario(spec, i, cs), done)
         else:
-            ctx = multiprocessing.get_context("spawn")
-            pool = ProcessPoolExecutor(
-                max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
-            )
-            try:
-                futures = {
-                    pool.submit(soak_scenario, spec, i, cs): (i, cs) for i, cs in tasks
-                }
-                for done, fut in enumerate(as_completed(futures), 1):
-                    try:
-                        result = fut.result()
-                    except Exception as e:  # a crashed worker is a result too
-                        i, cs = futures[fut]
-                        result = [
-                            {
-                                "index": i,
-                                "scenario_id": str(i),
-                                "family": "",
-                                "controller": c,
-                                "error": _error_text("worker", e),
-                            }
-                            for c in cs
-                        ]
-                    collect(result, done)
-            finally:
-                # On Ctrl-C, not waiting for the queued scenarios (a pool's
-                # context manager would run them all): the running ones are
-                # stopped, --resume runs them again. The process list is taken
-                # first: shutdown() forgets it.
-                procs = list((getattr(pool, "_processes", None) or {}).values())
-                pool.shutdown(wait=False, cancel_futures=True)
-                for proc in procs:
-                    proc.terminate()
+            from pfs_drake.campaign.runner import restarting_pool
+
+            for done, result in enumerate(
+                restarting_pool(
+                    soak_scenario,
+                    {i: (spec, i, cs) for i, cs in tasks},
+                    workers,
+                    lambda i, e: _crash_rows(spec, i, dict(tasks)[i], e),
+                ),
+                1,
+            ):
+                collect(result, done)
     finally:
         save()
     totals = _totals(rows, time.perf_counter() - start)
     totals["spec_digest"] = digest
     totals["spec_scenarios"] = len(soak_order(spec))
+    totals["complete"] = True
     if out:
         with open(json_file, "w", encoding="utf-8") as f:
             json.dump(totals, f, indent=2)
