@@ -33,6 +33,7 @@ import argparse
 import copy
 import csv
 import os
+import sys
 import time
 
 import numpy as np
@@ -125,6 +126,13 @@ def run_row(scenario, offline, controller):
     }
 
 
+def campaign_faults(rows) -> list[str]:
+    """The fault names of a campaign's rows: the built-in FAULTS first, in
+    their order, then a spec's own names as they first appear."""
+    present = list(dict.fromkeys(r["fault"] for r in rows))
+    return [f for f in FAULTS if f in present] + [f for f in present if f not in FAULTS]
+
+
 def campaign_table(results_csv, controllers):
     """[{fault, controller, runs, collisions, avoidable, arrived, errors,
     min_clearance, median_clearance}] from a fault campaign's results.csv, in
@@ -132,8 +140,7 @@ def campaign_table(results_csv, controllers):
     with open(results_csv, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     out = []
-    faults = [f for f in FAULTS if any(r["fault"] == f for r in rows)]
-    for fault in faults:
+    for fault in campaign_faults(rows):
         for c in controllers:
             sub = [r for r in rows if r["fault"] == fault and r["controller"] == c]
             if not sub:
@@ -197,7 +204,7 @@ def campaign_lines(args):
         "| fault | " + " | ".join(f"`{c}`" for c in args.controllers) + " |",
         "|" + "---|" * (1 + len(args.controllers)),
     ]
-    for fault in FAULTS:
+    for fault in list(dict.fromkeys(r["fault"] for r in table)):
         cells = []
         for c in args.controllers:
             r = next(
@@ -239,6 +246,29 @@ def main():
         help="only the campaign table (DIR/campaign.csv, DIR/campaign.md)",
     )
     args = ap.parse_args()
+    from pfs_drake.sim.diagram import CONTROLLERS as REGISTERED
+
+    def fail(message):
+        print(f"fault_study.py: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+    unknown = [c for c in args.controllers if c not in REGISTERED]
+    if unknown:
+        fail(f"--controllers: unknown {unknown}; registered: {sorted(REGISTERED)}")
+    if args.campaign_only and args.campaign is None:
+        fail("--campaign-only needs --campaign (a fault campaign's results.csv)")
+    if args.campaign is not None:
+        try:
+            with open(args.campaign, newline="", encoding="utf-8") as f:
+                header = next(csv.reader(f), [])
+        except (OSError, UnicodeDecodeError) as e:
+            fail(f"--campaign: cannot read {args.campaign} ({e})")
+        missing = [c for c in ("fault", "controller", "collided") if c not in header]
+        if missing:
+            fail(
+                f"--campaign: {args.campaign} is not a campaign's results.csv "
+                f"(no {missing[0]} column)"
+            )
     os.makedirs(args.out, exist_ok=True)
     if args.campaign_only:
         text = "\n".join(campaign_lines(args)) + "\n"

@@ -359,3 +359,43 @@ def test_fault_campaign_rows_carry_the_fault(tmp_path):
     assert all(r["error"] == "" for r in rows), rows
     assert rows[0]["seed"] == rows[1]["seed"]
     assert rows[0]["nominal_clearance"] != rows[1]["nominal_clearance"]
+
+
+def test_fault_study_tables_every_fault_of_a_campaign_and_refuses_bad_input(tmp_path):
+    # analysis/fault_study.py --campaign-only on a hand-made results.csv: a
+    # spec's own fault name is tabulated after the built-in ones (it was
+    # dropped), and unusable input is one line, exit 2, nothing written.
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "analysis" / "fault_study.py"
+    results = tmp_path / "results.csv"
+    columns = "fault,controller,collided,unavoidable,arrived,min_clearance,error"
+    results.write_text(
+        columns
+        + "\nmy_fault,pfs,True,False,True,-0.2,\nnone,pfs,False,False,True,0.3,\n"
+    )
+
+    def run(*flags):
+        return subprocess.run(
+            [sys.executable, str(script), *flags],
+            capture_output=True,
+            text=True,
+            cwd=script.parents[1],
+        )
+
+    out = tmp_path / "table"
+    done = run("--campaign", str(results), "--campaign-only", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    table = (out / "campaign.md").read_text()
+    assert table.index("| none |") < table.index("| my_fault |")
+    for flags, message in (
+        (["--campaign-only"], "--campaign-only needs --campaign"),
+        (["--campaign", str(tmp_path / "no.csv"), "--campaign-only"], "cannot read"),
+        (["--controllers", "bogus", "--campaign", str(results)], "unknown ['bogus']"),
+    ):
+        bad = run(*flags, "--out", str(tmp_path / "never"))
+        assert bad.returncode == 2 and message in bad.stderr
+        assert len(bad.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "never").exists()
