@@ -301,6 +301,11 @@ def test_campaign_fault_puts_each_fault_into_the_same_generated_scenario():
         ({"name": "x", "acceleration_change": 6.0}, "faults[0].acceleration_change"),
         ({"name": "x", "magic": 1.0}, "faults[0].magic"),
         ({"name": "x", "dropout": "1"}, "faults[0].dropout"),
+        # A built-in name is reserved for the built-in fault (the study's
+        # tables read it so): not a stall, not another dropout length.
+        ({"name": "none", "stall": 2.0}, "faults[0].name: 'none' is a built-in"),
+        ({"name": "dropout_2s"}, "faults[0].name: 'dropout_2s' is a built-in"),
+        ({"name": "dropout_2s", "dropout": 1.0}, "faults[0].name"),
     ],
 )
 def test_bad_campaign_fault_names_the_field(tmp_path, entry, field):

@@ -163,6 +163,8 @@ def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
     """Every `faults[j]` field inside its range (ValueError naming it);
     `rate_hz` is the sensor's sample rate [1/s] (outliers are at most one per
     sample)."""
+    from pfs_drake.verification.faults import FAULTS, fault_configs
+
     names = set()
     for j, f in enumerate(faults):
         w = f"faults[{j}]"
@@ -173,6 +175,16 @@ def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
         if f.name in names:
             raise ValueError(f"{w}.name: duplicate fault name {f.name!r}")
         names.add(f.name)
+        if f.name in FAULTS:
+            # The fault study and the README's tables read a built-in name as
+            # its built-in fault: another fault under that name would be
+            # reported as something it is not.
+            (builtin,) = fault_configs([f.name])
+            if f != builtin:
+                raise ValueError(
+                    f"{w}.name: {f.name!r} is a built-in fault's name, reserved "
+                    f"for its settings ({builtin}); give this fault another name"
+                )
 
         def bounded(key, lo, hi, lo_open=False, hi_open=False, unit=""):
             x = getattr(f, key)
