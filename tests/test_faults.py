@@ -366,15 +366,20 @@ def test_fault_campaign_rows_carry_the_fault(tmp_path):
     assert rows[0]["nominal_clearance"] != rows[1]["nominal_clearance"]
 
 
-def test_fault_study_tables_every_fault_of_a_campaign_and_refuses_bad_input(tmp_path):
+def test_fault_study_tables_every_fault_of_a_campaign_and_refuses_bad_input(
+    tmp_path, monkeypatch, capsys
+):
     # analysis/fault_study.py --campaign-only on a hand-made results.csv: a
     # spec's own fault name is tabulated after the built-in ones (it was
     # dropped), and unusable input is one line, exit 2, nothing written.
-    import subprocess
+    import importlib.util
     import sys
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "analysis" / "fault_study.py"
+    spec = importlib.util.spec_from_file_location("fault_study", script)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
     results = tmp_path / "results.csv"
     columns = "fault,controller,collided,unavoidable,arrived,min_clearance,error"
     results.write_text(
@@ -383,24 +388,24 @@ def test_fault_study_tables_every_fault_of_a_campaign_and_refuses_bad_input(tmp_
     )
 
     def run(*flags):
-        return subprocess.run(
-            [sys.executable, str(script), *flags],
-            capture_output=True,
-            text=True,
-            cwd=script.parents[1],
-        )
+        monkeypatch.setattr(sys, "argv", ["fault_study.py", *flags])
+        try:
+            study.main()
+        except SystemExit as e:
+            return e.code
+        return 0
 
     out = tmp_path / "table"
-    done = run("--campaign", str(results), "--campaign-only", "--out", str(out))
-    assert done.returncode == 0, done.stderr
+    assert run("--campaign", str(results), "--campaign-only", "--out", str(out)) == 0
     table = (out / "campaign.md").read_text()
     assert table.index("| none |") < table.index("| my_fault |")
+    capsys.readouterr()
     for flags, message in (
         (["--campaign-only"], "--campaign-only needs --campaign"),
         (["--campaign", str(tmp_path / "no.csv"), "--campaign-only"], "cannot read"),
         (["--controllers", "bogus", "--campaign", str(results)], "unknown ['bogus']"),
     ):
-        bad = run(*flags, "--out", str(tmp_path / "never"))
-        assert bad.returncode == 2 and message in bad.stderr
-        assert len(bad.stderr.strip().splitlines()) == 1
+        assert run(*flags, "--out", str(tmp_path / "never")) == 2
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1
         assert not (tmp_path / "never").exists()
