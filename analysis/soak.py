@@ -26,6 +26,7 @@ import math
 import os
 import sys
 
+from pfs_drake.campaign.runner import CampaignSetupError
 from pfs_drake.campaign.soak import run_soak
 from pfs_drake.campaign.spec import check_campaign, load_campaign
 from pfs_drake.scenario import ScenarioError
@@ -64,10 +65,8 @@ def main(argv=None):
             resume=args.resume,
             log=lambda line: print(line, file=sys.stderr, flush=True),
         )
-    except ValueError as e:  # --resume into a folder it cannot match
-        if str(e).startswith("--resume"):
-            _baseline.fail(str(e))
-        raise
+    except CampaignSetupError as e:  # --resume into a folder it cannot match
+        _baseline.fail(str(e))
     except KeyboardInterrupt:
         print(
             f"soak.py: interrupted; {args.out}/soak.csv holds the finished runs; "

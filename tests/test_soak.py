@@ -157,3 +157,16 @@ def test_an_interrupted_soak_keeps_its_digest_and_refuses_another_spec(
     os.remove(os.path.join(out, "soak.json"))
     with pytest.raises(ValueError, match="no soak.json beside it"):
         run_soak(spec, out, round_robin=True, resume=True, limit=5)
+
+
+def test_a_generated_scenario_over_the_budget_is_counted_as_over_budget():
+    # generate() refuses it (check_scenario); the soak still counts it under
+    # runs_over_budget, not only as an exception.
+    from pfs_drake.campaign.soak import _totals, soak_scenario
+
+    spec = copy.deepcopy(load_campaign(SHIPPED))
+    spec.time_limit_factor = 500.0
+    rows = soak_scenario(spec, 0, ["nominal"])
+    assert rows[0]["over_budget"] and "resource budget" in rows[0]["error"]
+    totals = _totals(rows, 0.0)
+    assert totals["runs_over_budget"] == 1 and totals["exceptions"] == 1

@@ -64,6 +64,7 @@ from pfs_drake.scenario import (
     ObstacleConfig,
     Scenario,
     build_obstacles,
+    check_budget,
     check_scenario,
 )
 
@@ -79,6 +80,15 @@ MAX_DRAWS = 50
 # Accepting a polygon takes ~0.8^-(n-1) draws (28 at the spec's limit of 16
 # vertices): 10,000 fail with probability e^-350 there.
 MAX_POLYGON_DRAWS = 10_000
+
+
+class GeneratedScenarioError(ValueError):
+    """A generated scenario that fails `check_scenario`; `over_budget`: the
+    failure is the resource budget (`check_budget`), which the soak counts."""
+
+    def __init__(self, message: str, over_budget: bool = False):
+        super().__init__(message)
+        self.over_budget = over_budget
 
 
 @dataclass
@@ -139,12 +149,17 @@ def scenario_list(spec: CampaignSpec) -> list[tuple[int, int, str]]:
     return [(fi, k, f"{sid}+{f.name}") for fi, k, sid in out for f in spec.faults]
 
 
+def scenario_count(spec: CampaignSpec) -> int:
+    """len(scenario_list(spec)), without building the list."""
+    return sum(f.count for f in spec.families) * max(len(spec.faults), 1)
+
+
 def scenario_entry(spec: CampaignSpec, index: int) -> tuple[int, int, str]:
     """Entry `index` of `scenario_list(spec)`, computed from the counts
     without building the list (a task of a million-scenario campaign would
     otherwise spend a second on it). IndexError outside the campaign."""
     n_faults = max(len(spec.faults), 1)
-    total = sum(f.count for f in spec.families) * n_faults
+    total = scenario_count(spec)
     if not 0 <= index < total:
         raise IndexError(f"scenario index {index} outside [0, {total})")
     plain, fault = divmod(index, n_faults)
@@ -394,12 +409,14 @@ def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str
                 clearance = float(d.min())
         # What `pfs-drake simulate` checks, so that a kept scenario file can
         # be rerun (e.g. the time limit against the resource budget).
-        try:
-            check_scenario(scenario)
-        except ValueError as e:
-            raise ValueError(
-                f"{sid}: the generated scenario fails its checks: {e}"
-            ) from None
+        for check, over_budget in ((check_budget, True), (check_scenario, False)):
+            try:
+                check(scenario)
+            except ValueError as e:
+                raise GeneratedScenarioError(
+                    f"{sid}: the generated scenario fails its checks: {e}",
+                    over_budget=over_budget,
+                ) from None
         return GeneratedScenario(
             sid,
             index,

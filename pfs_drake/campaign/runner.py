@@ -325,11 +325,12 @@ def _local_pool(spec, tasks, workers, runs_dir):
         for index, controllers in tasks:
             yield run_scenario(spec, index, controllers, runs_dir)
         return
+    by_index = dict(tasks)
     yield from restarting_pool(
         run_scenario,
-        {index: (spec, index, controllers, runs_dir) for index, controllers in tasks},
+        {index: (spec, index, cs, runs_dir) for index, cs in by_index.items()},
         workers,
-        lambda index, e: _crash(spec, index, dict(tasks)[index], e),
+        lambda index, e: _crash(spec, index, by_index[index], e),
     )
 
 
@@ -422,29 +423,24 @@ def _dask_client(address=None, local_workers=None):
         ) from None
 
 
-def _dask(spec, tasks, runs_dir, client, cluster=None):
-    """Yield task results from the Dask `client` (closed at the end, and
-    `cluster` with it)."""
+def _dask(spec, tasks, runs_dir, client):
+    """Yield task results from the Dask `client` (the caller, who connected
+    it, closes it)."""
     from dask.distributed import as_completed as dask_completed
 
-    try:
-        futures, what = [], {}
-        for index, controllers in tasks:
-            fut = client.submit(
-                run_scenario, spec, index, controllers, runs_dir, pure=False
-            )
-            futures.append(fut)
-            what[fut.key] = (index, controllers)
-        for fut in dask_completed(futures):
-            index, controllers = what[fut.key]
-            try:
-                yield fut.result()
-            except Exception as e:
-                yield _crash(spec, index, controllers, e)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    futures, what = [], {}
+    for index, controllers in tasks:
+        fut = client.submit(
+            run_scenario, spec, index, controllers, runs_dir, pure=False
+        )
+        futures.append(fut)
+        what[fut.key] = (index, controllers)
+    for fut in dask_completed(futures):
+        index, controllers = what[fut.key]
+        try:
+            yield fut.result()
+        except Exception as e:
+            yield _crash(spec, index, controllers, e)
 
 
 def _crash(spec, index, controllers, e) -> dict:
@@ -484,7 +480,7 @@ def run_campaign(
     KeyboardInterrupt: the finished scenarios' rows are in results.csv, then
     the interrupt propagates.
     """
-    from pfs_drake.campaign.families import scenario_list
+    from pfs_drake.campaign.families import scenario_count
 
     results = os.path.join(out, "results.csv")
     rows = resumable_rows(spec, out) if resume else []
@@ -504,13 +500,13 @@ def run_campaign(
                 "name": spec.name,
                 "spec_digest": spec_digest(spec),
                 "controllers": spec.controllers,
-                "scenarios": len(scenario_list(spec)),
+                "scenarios": scenario_count(spec),
             },
             indent=2,
         ),
     )
     tasks = []
-    n = len(scenario_list(spec))
+    n = scenario_count(spec)
     for index in range(n):
         missing = [c for c in spec.controllers if (index, c) not in done]
         if missing:
@@ -519,7 +515,7 @@ def run_campaign(
     write_results(results, rows, spec.controllers)
     bar = Progress(n, n - len(tasks), stream=stream) if progress else None
     if dask is not None:
-        source = _dask(spec, tasks, runs_dir, *dask)
+        source = _dask(spec, tasks, runs_dir, dask[0])
     else:
         source = _local_pool(spec, tasks, workers, runs_dir)
     timings = []
@@ -548,7 +544,7 @@ def run_campaign(
     finally:
         if hasattr(source, "close"):
             source.close()
-        if dask is not None:  # also when the generator never started
+        if dask is not None:  # the one owner of the client and the cluster
             dask[0].close()
             if dask[1] is not None:
                 dask[1].close()
@@ -583,37 +579,45 @@ def _remove_outputs(out: str) -> None:
                 os.remove(os.path.join(figures, name))
 
 
+def check_resume_digest(data_file: str, meta_file: str, spec: CampaignSpec) -> None:
+    """CampaignSetupError unless `meta_file` (written before the first run
+    into `data_file`'s folder) records `spec`'s digest: a --resume keeps only
+    rows of the same spec, and rows without that record are of unknown
+    origin. Shared by the campaign (campaign.json) and the soak (soak.json)."""
+    name = os.path.basename(meta_file)
+    if not os.path.isfile(meta_file):
+        raise CampaignSetupError(
+            f"--resume: {data_file} has no {name} beside it, so it cannot be "
+            "matched to this spec; use a new --out (or drop --resume)"
+        )
+    try:
+        with open(meta_file, encoding="utf-8") as f:
+            old = json.load(f).get("spec_digest")
+    except (OSError, ValueError, AttributeError) as e:
+        raise CampaignSetupError(f"--resume: {meta_file} is unreadable ({e})") from None
+    if old != spec_digest(spec):
+        raise CampaignSetupError(
+            f"--resume: {os.path.dirname(meta_file) or '.'} holds another spec's "
+            f"run (spec digest {old}, this spec {spec_digest(spec)}); use a new --out"
+        )
+
+
 def resumable_rows(spec: CampaignSpec, out: str) -> list[dict]:
     """The rows of `out`/results.csv that --resume keeps (none if there is no
     results.csv). CampaignSetupError, naming the problem, if the folder is not
     this spec's campaign (its campaign.json missing or of another spec) or a
     row is not one of this spec's runs; nothing is written."""
-    from pfs_drake.campaign.families import scenario_list
+    from pfs_drake.campaign.families import scenario_count
 
     results = os.path.join(out, "results.csv")
     if not os.path.isfile(results):
         return []
-    meta = os.path.join(out, "campaign.json")
-    if not os.path.isfile(meta):
-        raise CampaignSetupError(
-            f"--resume: {results} has no campaign.json beside it, so it cannot be "
-            "matched to this spec; use a new --out (or drop --resume)"
-        )
-    try:
-        with open(meta, encoding="utf-8") as f:
-            old = json.load(f).get("spec_digest")
-    except (OSError, ValueError, AttributeError) as e:
-        raise CampaignSetupError(f"--resume: {meta} is unreadable ({e})") from None
-    if old != spec_digest(spec):
-        raise CampaignSetupError(
-            f"--resume: {out} holds another campaign (spec digest {old}, this "
-            f"spec {spec_digest(spec)}); use a new --out"
-        )
+    check_resume_digest(results, os.path.join(out, "campaign.json"), spec)
     try:
         rows = read_results(results)
     except (OSError, UnicodeDecodeError, csv.Error) as e:
         raise CampaignSetupError(f"--resume: {results} is unreadable ({e})") from None
-    n = len(scenario_list(spec))
+    n = scenario_count(spec)
     for k, r in enumerate(rows, start=2):  # line 1 is the header
         where = f"--resume: {results} line {k}"
         missing = [c for c in ("index", "controller", "scenario_id") if c not in r]

@@ -83,29 +83,27 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
     """The soak rows of scenario `index` of `spec` (never raises)."""
     from pfs_drake.campaign.families import generate, scenario_entry
     from pfs_drake.campaign.reference import optimal_reference
-    from pfs_drake.scenario import build_obstacles, check_budget, check_scenario
+    from pfs_drake.scenario import build_obstacles
     from pfs_drake.sim.simulate import simulate
 
     fi, k, sid = scenario_entry(spec, index)
     base = {"index": index, "scenario_id": sid, "family": spec.families[fi].family}
     try:
+        # `generate` runs check_scenario (the budget included) on the result.
         g = generate(spec, fi, k, index, sid)
     except Exception as e:
+        over = bool(getattr(e, "over_budget", False))
         return [
-            {**base, "controller": c, "error": _error_text("generate", e)}
+            {
+                **base,
+                "controller": c,
+                "over_budget": over,
+                "error": _error_text("budget" if over else "generate", e),
+            }
             for c in controllers
         ]
     scenario, offline = g.scenario, g.offline
     problems, over = [], False
-    try:
-        check_budget(scenario)
-    except ValueError as e:
-        over = True
-        problems.append(_error_text("budget", e))
-    try:
-        check_scenario(scenario)
-    except ValueError as e:
-        problems.append(_error_text("check_scenario", e))
     try:
         optimal_reference(
             offline,
@@ -284,6 +282,7 @@ def run_soak(
     soak.csv is rewritten at least every 10 s, at the end and on Ctrl-C, so
     an interrupted soak resumes where it stopped. `log(text)` receives a
     progress line per ~5 %."""
+    from pfs_drake.campaign.runner import check_resume_digest, restarting_pool
     from pfs_drake.campaign.spec import spec_digest
 
     order = soak_order(spec)
@@ -302,19 +301,8 @@ def run_soak(
         json_file = os.path.join(out, "soak.json")
         if resume and os.path.isfile(csv_file):
             # soak.json is written first (the digest), so an interrupted soak
-            # has it too; a soak.csv without it is of unknown origin.
-            if not os.path.isfile(json_file):
-                raise ValueError(
-                    f"--resume: {csv_file} has no soak.json beside it, so it cannot "
-                    "be matched to this spec; use a new --out (or drop --resume)"
-                )
-            with open(json_file, encoding="utf-8") as f:
-                earlier = json.load(f).get("spec_digest")
-            if earlier != digest:
-                raise ValueError(
-                    f"--resume: {json_file} is of another spec (digest "
-                    f"{earlier}, this spec's {digest}); use a new --out"
-                )
+            # has it too.
+            check_resume_digest(csv_file, json_file, spec)
             rows = read_soak_csv(csv_file)
         with open(json_file, "w", encoding="utf-8") as f:
             json.dump({"spec_digest": digest, "complete": False}, f, indent=2)
@@ -351,14 +339,13 @@ def run_soak(
             for done, (i, cs) in enumerate(tasks, 1):
                 collect(soak_scenario(spec, i, cs), done)
         else:
-            from pfs_drake.campaign.runner import restarting_pool
-
+            by_index = dict(tasks)
             for done, result in enumerate(
                 restarting_pool(
                     soak_scenario,
-                    {i: (spec, i, cs) for i, cs in tasks},
+                    {i: (spec, i, cs) for i, cs in by_index.items()},
                     workers,
-                    lambda i, e: _crash_rows(spec, i, dict(tasks)[i], e),
+                    lambda i, e: _crash_rows(spec, i, by_index[i], e),
                 ),
                 1,
             ):
