@@ -188,11 +188,10 @@ class StPlannerController(LeafSystem):
         self, t: float, state, nominal, obstacles, estimates, previous
     ) -> np.ndarray:
         """The new discrete state for inputs at time t [s] and the previous
-        state vector (see the class for the layout). `estimates`: per
-        obstacle (estimate 8-vector, covariance 64-vector, status), or a
-        callable returning that list, called only when a replan is due (the
-        covariance's prediction is then computed once per replan, not at
-        every tick)."""
+        state vector (see the class for the layout). `estimates`: a callable
+        returning per obstacle (estimate 8-vector, covariance 64-vector,
+        status), called only when a replan is due (the covariance's
+        prediction is then computed once per replan, not at every tick)."""
         x = np.array(previous, dtype=float)
         s, v = float(state[0]), float(state[1])
         alarm = any(obstacles[6 * j] > 0.5 for j in range(self.num_obstacles))
@@ -209,7 +208,7 @@ class StPlannerController(LeafSystem):
                 else self.planner.retiming_from(t, s)
             )
             ests, covs = [], []
-            for est, cov, status in estimates() if callable(estimates) else estimates:
+            for est, cov, status in estimates():
                 known = status[0] > 0.5 and np.all(np.isfinite(cov))
                 ests.append(np.asarray(est) if known else None)
                 covs.append(np.asarray(cov) if known else None)
