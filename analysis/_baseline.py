@@ -35,6 +35,16 @@ BASELINE = "12944d8"
 OUT = os.path.join(ROOT, "out", "bench")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr (exit 2).
+    The same as `pfs_drake.app.cli.OneLineParser`, kept here because these
+    scripts also run against an exported older tree (--before), whose
+    package may not have it."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _int_at_least(lo: int):
     def parse(text: str) -> int:
         try:

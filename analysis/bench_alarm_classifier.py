@@ -21,7 +21,6 @@ with "now" round by round. Targets: <= 10 us per obstacle per tick and
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -111,7 +110,7 @@ def _fit(medians: dict) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=_baseline.positive_int, default=300)
     parser.add_argument("--repeats", type=_baseline.positive_int, default=5)
     _baseline.add_arguments(parser)

@@ -285,7 +285,7 @@ def run(
 
 
 def main():
-    parser = argparse.ArgumentParser(
+    parser = _baseline.OneLineParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--scenario", default=CASE_STUDY)

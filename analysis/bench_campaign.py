@@ -257,7 +257,7 @@ def _write_spec(folder: str, name: str, spec: dict) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", type=_baseline.positive_int, default=14)
     parser.add_argument("--workers", type=_baseline.positive_int, default=2)
     parser.add_argument(

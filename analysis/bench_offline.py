@@ -26,7 +26,6 @@ plan_offline <= 0.15 s, the profile command <= 2.0 s, --help < 0.5 s.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -139,7 +138,7 @@ def worker(tree: str, repeats: int) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=_baseline.positive_int, default=3)
     _baseline.add_arguments(parser)
     args = parser.parse_args(argv)

@@ -94,7 +94,7 @@ def run(*, repeats: int, out_dir: Path) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(
+    parser = _baseline.OneLineParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(

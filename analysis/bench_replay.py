@@ -8,7 +8,6 @@ animation (`write_fig7_gif`, once: it is slow). Medians over `--repeats`
 runs and their ratios to the simulation; writes out/bench/replay.json.
 """
 
-import argparse
 import json
 import os
 import statistics
@@ -95,7 +94,7 @@ def run(*, scenario=CASE_STUDY, repeats=3, gif=False, out_dir=None) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = _baseline.OneLineParser(description=__doc__)
     parser.add_argument("--scenario", default=CASE_STUDY)
     parser.add_argument("--repeats", type=_baseline.positive_int, default=3)
     parser.add_argument("--gif", action="store_true", help="also time the GIF")

@@ -24,7 +24,6 @@ fixed-step midpoint rule at the tick (`integrator: runge_kutta2`, `max_step`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -189,7 +188,7 @@ def summarize(rounds: list[dict]) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=_baseline.positive_int, default=2)
     _baseline.add_arguments(parser)
     args = parser.parse_args(argv)

@@ -13,7 +13,6 @@ target) and writes out/bench/bench_skid.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -66,7 +65,7 @@ def worker(grid_points: int, repeats: int, baseline_points: int) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grid-points", type=_baseline.positive_int, default=1000)
     parser.add_argument("--repeats", type=_baseline.positive_int, default=5)
     parser.add_argument("--baseline-points", type=_baseline.positive_int, default=100)

@@ -24,7 +24,6 @@ and the per-phase medians of the planner.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -169,7 +168,7 @@ def run(replans: int, baseline_replans: int, repeats: int) -> dict:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = _baseline.OneLineParser(description=__doc__.split("\n")[0])
     parser.add_argument(
         "--replans",
         type=_baseline.positive_int,

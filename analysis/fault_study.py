@@ -29,7 +29,6 @@ Writes DIR/faults.csv (estimator and case-study rows), DIR/campaign.csv (per
 fault x controller), DIR/reconvergence.csv and DIR/faults.md (the tables).
 """
 
-import argparse
 import copy
 import csv
 import os
@@ -51,6 +50,9 @@ from pfs_drake.verification.faults import (
     reconvergence_time,
     tracking_errors,
 )
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _baseline  # noqa: E402
 
 CASE_STUDY = "diagrams/scenarios/kyriakopoulos1993.yaml"
 CONTROLLERS = [
@@ -235,7 +237,7 @@ def _write_csv(filename, rows):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/fault_study")
     ap.add_argument("--campaign", default=None, help="a fault campaign's results.csv")
     ap.add_argument("--controllers", nargs="+", default=CONTROLLERS)
@@ -248,24 +250,24 @@ def main():
     args = ap.parse_args()
     from pfs_drake.sim.diagram import CONTROLLERS as REGISTERED
 
-    def fail(message):
-        print(f"fault_study.py: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
     unknown = [c for c in args.controllers if c not in REGISTERED]
     if unknown:
-        fail(f"--controllers: unknown {unknown}; registered: {sorted(REGISTERED)}")
+        _baseline.fail(
+            f"--controllers: unknown {unknown}; registered: {sorted(REGISTERED)}"
+        )
     if args.campaign_only and args.campaign is None:
-        fail("--campaign-only needs --campaign (a fault campaign's results.csv)")
+        _baseline.fail(
+            "--campaign-only needs --campaign (a fault campaign's results.csv)"
+        )
     if args.campaign is not None:
         try:
             with open(args.campaign, newline="", encoding="utf-8") as f:
                 header = next(csv.reader(f), [])
         except (OSError, UnicodeDecodeError) as e:
-            fail(f"--campaign: cannot read {args.campaign} ({e})")
+            _baseline.fail(f"--campaign: cannot read {args.campaign} ({e})")
         missing = [c for c in ("fault", "controller", "collided") if c not in header]
         if missing:
-            fail(
+            _baseline.fail(
                 f"--campaign: {args.campaign} is not a campaign's results.csv "
                 f"(no {missing[0]} column)"
             )

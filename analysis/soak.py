@@ -19,7 +19,6 @@ the totals; the exit status is 1 if any run had an exception, a NaN, a
 non-finite value or exceeded the budget.
 """
 
-import argparse
 import copy
 import json
 import math
@@ -36,7 +35,7 @@ import _baseline  # noqa: E402
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("spec")
     parser.add_argument("--out", required=True)
     parser.add_argument("--workers", type=_baseline.positive_int, default=2)

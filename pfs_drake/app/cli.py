@@ -703,7 +703,7 @@ def cmd_falsify(args) -> int:
     return 0
 
 
-class _OneLineParser(argparse.ArgumentParser):
+class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose usage errors are one line on stderr (exit 2),
     as every other error of the command: the usage is one `--help` away."""
 
@@ -713,7 +713,7 @@ class _OneLineParser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pfs-drake` command and its subcommands."""
-    parser = _OneLineParser(
+    parser = OneLineParser(
         prog="pfs-drake",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

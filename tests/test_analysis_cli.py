@@ -1,0 +1,77 @@
+"""Bad input of the analysis scripts' command lines (analysis/_baseline.py's
+argument types and --before check, analysis/soak.py): one line naming the
+option, exit 2, nothing written."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
+
+
+def load(name):
+    sys.path.insert(0, str(ANALYSIS))
+    try:
+        spec = importlib.util.spec_from_file_location(name, ANALYSIS / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    finally:
+        sys.path.remove(str(ANALYSIS))
+
+
+def test_benchmark_argument_types_and_before_name_the_problem(capsys):
+    import argparse
+
+    baseline = load("_baseline")
+    assert baseline.positive_int("3") == 3 and baseline.non_negative_int("0") == 0
+    for parse, text, message in (
+        (baseline.positive_int, "0", "must be >= 1, got 0"),
+        (baseline.positive_int, "two", "'two' is not an integer"),
+        (baseline.non_negative_int, "-1", "must be >= 0, got -1"),
+        (baseline.positive_float, "-0.01", "must be a finite number > 0"),
+        (baseline.positive_float, "nan", "must be a finite number > 0"),
+    ):
+        with pytest.raises(argparse.ArgumentTypeError, match=message):
+            parse(text)
+    with pytest.raises(SystemExit) as exit_:
+        baseline.export_tree("notacommit")
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and len(err.splitlines()) == 1
+    assert "--before notacommit: not a commit of this repository" in err
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["/no/such/spec.yaml"], "scenario file not found: /no/such/spec.yaml"),
+        (["SPEC", "--workers", "0"], "argument --workers: must be >= 1, got 0"),
+        (["SPEC", "--limit", "0"], "argument --limit: must be >= 1, got 0"),
+    ],
+)
+def test_soak_bad_input_is_one_line_exit_2_and_writes_nothing(
+    tmp_path, capsys, flags, message
+):
+    soak = load("soak")
+    spec = str(ANALYSIS.parent / "diagrams" / "campaigns" / "soak.yaml")
+    out = tmp_path / "never"
+    argv = [spec if f == "SPEC" else f for f in flags] + ["--out", str(out)]
+    with pytest.raises(SystemExit) as exit_:
+        soak.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and message in err
+    assert len(err.splitlines()) == 1 and not out.exists()
+
+
+def test_soak_out_that_is_a_file_is_refused(tmp_path, capsys):
+    soak = load("soak")
+    spec = str(ANALYSIS.parent / "diagrams" / "campaigns" / "soak.yaml")
+    taken = tmp_path / "file"
+    taken.write_text("mine")
+    with pytest.raises(SystemExit) as exit_:
+        soak.main([spec, "--out", str(taken)])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and "exists and is not a folder" in err
+    assert taken.read_text() == "mine"
