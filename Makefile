@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 SCENARIO := diagrams/scenarios/kyriakopoulos1993.yaml
 OUT := out/kyriakopoulos1993
 
-.PHONY: demo test bench campaign clean
+.PHONY: demo test test-matrix bench campaign clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,10 @@ demo: $(BIN)/.installed
 
 test: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+# The reference tests under forced CPU kernels and perturbed inputs (.ci/run).
+test-matrix: $(BIN)/.installed
+	MPLBACKEND=Agg $(BIN)/python tests/run_reference_matrix.py
 
 # The issue-11 benchmarks (bench_simulate, bench_offline, bench_alarm_classifier)
 # measure "before" (analysis/_baseline.py's commit) in the same run: they need

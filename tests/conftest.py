@@ -69,6 +69,39 @@ SHORT_CASE_EDITS = {
 }
 
 
+# The reference tests' round-off check (.ci/run): with PFS_TEST_PERTURB_INPUTS
+# set to "REL:SEED" (e.g. "1e-15:1"), the case study's physical inputs are
+# scaled by 1 +- REL (pfs_drake.verification.sensitivity.perturb_scenario), so
+# that every kernel takes another rounding path; the references must still
+# match within their stated tolerances (tests/test_reference_outputs.py).
+PERTURB_ENV = "PFS_TEST_PERTURB_INPUTS"
+
+
+def case_study_perturbation() -> tuple[float, int] | None:
+    """(rel, seed) from PFS_TEST_PERTURB_INPUTS, or None when it is unset."""
+    text = os.environ.get(PERTURB_ENV, "").strip()
+    if not text:
+        return None
+    try:
+        rel, seed = text.split(":")
+        return float(rel), int(seed)
+    except ValueError:
+        raise pytest.UsageError(
+            f"{PERTURB_ENV}={text!r}: expected REL:SEED, e.g. 1e-15:1"
+        ) from None
+
+
+def load_case_study():
+    """The case study's Scenario, perturbed when PFS_TEST_PERTURB_INPUTS asks."""
+    scenario = load_scenario(CASE_STUDY)
+    perturbation = case_study_perturbation()
+    if perturbation is not None:
+        from pfs_drake.verification.sensitivity import perturb_scenario
+
+        scenario = perturb_scenario(scenario, *perturbation)
+    return scenario
+
+
 def short_case_text() -> str:
     """The text of the small case-study variant (see SHORT_CASE_EDITS)."""
     text = open(CASE_STUDY).read()
@@ -85,7 +118,7 @@ def case_study():
     Shared by every module: tests must not mutate it (use
     `dataclasses.replace` for variants, as they do).
     """
-    scenario = load_scenario(CASE_STUDY)
+    scenario = load_case_study()
     return scenario, plan_offline(scenario)
 
 
@@ -131,6 +164,15 @@ def case_study_verified(tmp_path_factory):
     root = tmp_path_factory.mktemp("verify")
     variant = root / "kyriakopoulos1993.yaml"
     variant.write_text(text)
+    if case_study_perturbation() is not None:
+        from pfs_drake.campaign.spec import dump_scenario
+        from pfs_drake.verification.sensitivity import perturb_scenario
+
+        variant.write_text(
+            dump_scenario(
+                perturb_scenario(load_scenario(variant), *case_study_perturbation())
+            )
+        )
     out = root / "k93"
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):

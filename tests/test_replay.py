@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import gzip
 import json
+import logging
 import os
 import shutil
 import subprocess
@@ -103,6 +104,22 @@ def test_visualizer_in_the_diagram_leaves_the_log_identical(short_case):
     # animation (base64 msgpack in the page).
     html = replay.static_html(meshcat, "live")
     assert html.count("data:application/octet-binary;base64,") > 10
+
+
+def test_a_recorded_replay_announces_no_server(case_study, tmp_path, caplog):
+    """`--replay` (and `pfs-drake replay`) write a file: Drake's "Meshcat
+    listening for connections at http://localhost:..." line is not logged
+    for it (nothing is served to anyone), while a live Meshcat still says
+    where it listens (the control that shows the capture sees the line)."""
+    scenario, _ = case_study
+    columns, log = _read_log("k93_pfs_log.csv.gz")
+    with caplog.at_level(logging.INFO, logger="drake"):
+        replay.write_replay(str(tmp_path / "replay.html"), scenario, columns, log[:40])
+        recorded = caplog.text
+        start_meshcat()
+    assert (tmp_path / "replay.html").stat().st_size > 0
+    assert "listening" not in recorded, recorded
+    assert "Meshcat listening for connections" in caplog.text
 
 
 def test_swept_polygon_is_the_hull_of_the_sweep():

@@ -150,7 +150,7 @@ def write_replay(
     )
     frames = frames_from_log(list(columns), np.asarray(log), geometry, rate)
     # Meshcat always serves; nothing connects to this one, the file is kept.
-    meshcat = start_meshcat()
+    meshcat = start_meshcat(quiet=True)
     record_frames(meshcat, geometry, frames, rate)
     html = static_html(
         meshcat, title or f"pfs-drake replay: {scenario.name}", geometry.modes

@@ -32,6 +32,7 @@ property.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -436,12 +437,28 @@ def record_frames(
     meshcat.PublishRecording()
 
 
-def start_meshcat() -> Meshcat:
+def start_meshcat(quiet: bool = False) -> Meshcat:
     """A Meshcat server on the loopback interface (localhost only), on the
-    first free port from 7000 (Drake's `StartMeshcat` serves all interfaces)."""
+    first free port from 7000 (Drake's `StartMeshcat` serves all interfaces).
+
+    Args:
+        quiet: do not log Drake's "Meshcat listening for connections at ..."
+            line. Meshcat always serves, but a recording written to a file
+            (`--replay`, `pfs-drake replay`) is never served to anyone, and
+            the line reads as a server the user must open.
+    """
     params = MeshcatParams()
     params.host = "localhost"
-    return Meshcat(params)
+    if not quiet:
+        return Meshcat(params)
+    # pydrake routes Drake's spdlog through the Python logger "drake".
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        return Meshcat(params)
+    finally:
+        logger.setLevel(level)
 
 
 class PfsMeshcatVisualizer(LeafSystem):
