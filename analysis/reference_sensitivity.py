@@ -184,20 +184,45 @@ def run_config(name, args) -> dict:
     return result
 
 
-def worst(results, quantity, relative=False):
+def worst(results, quantity):
     """Per column, the largest deviation over every configuration and seed,
-    and over the perturbed seeds alone."""
-    cols: dict[str, list[float]] = {}
-    pert: dict[str, list[float]] = {}
+    over the unperturbed inputs (the kernels alone), and over the perturbed
+    seeds."""
+    table: dict[str, list[float]] = {}
     for result in results.values():
         for run in result["runs"]:
             for k, v in run["deviation"].get(quantity, {}).items():
                 if isinstance(v, list):
                     raise SystemExit(f"{quantity}: rows differ: {v}")
-                cols.setdefault(k, []).append(v)
-                if run["seed"] is not None:
-                    pert.setdefault(k, []).append(v)
-    return {k: (max(v), max(pert.get(k, [0.0]))) for k, v in cols.items()}
+                row = table.setdefault(k, [0.0, 0.0, 0.0])
+                row[0] = max(row[0], v)
+                row[1 if run["seed"] is None else 2] = max(
+                    row[1 if run["seed"] is None else 2], v
+                )
+    return table
+
+
+def stated_tolerance(quantity, column) -> tuple[float, float]:
+    """(atol, rtol) that tests/test_reference_outputs.py states for a column."""
+    from test_reference_outputs import LOG_TOLERANCE, PROFILE_TOLERANCE
+
+    table = PROFILE_TOLERANCE if quantity == "profile" else LOG_TOLERANCE
+    return table.get(column, (1e-12, 1e-12))
+
+
+def rows_beyond(results, quantity, column) -> str:
+    """The most rows of one run whose deviation exceeds the column's stated
+    absolute tolerance (of the TOP_ROWS recorded; "" for the profile). With
+    a relative part the count is an upper bound."""
+    if quantity == "profile":
+        return ""
+    atol = stated_tolerance(quantity, column)[0]
+    most = 0
+    for result in results.values():
+        for run in result["runs"]:
+            top = run["top"].get(quantity, {}).get(column, [])
+            most = max(most, sum(1 for v in top if v > atol))
+    return f">= {most}" if most == TOP_ROWS else str(most)
 
 
 def markdown(results, args) -> str:
@@ -207,6 +232,13 @@ def markdown(results, args) -> str:
         f"`python analysis/reference_sensitivity.py --seeds {args.seeds}"
         + (" --verify" if args.verify else "")
         + f"` (inputs perturbed at {args.rel:g} relative).",
+        "",
+        'Deviations are from the stored references (tests/reference/). "Rows'
+        ' beyond it" counts, in the worst single run, the rows whose deviation'
+        f" exceeds the stated absolute tolerance (of the {TOP_ROWS} largest"
+        " recorded; an upper bound where a relative part is stated): the"
+        " tests let the input-following columns exceed it on at most"
+        " FLIP_ROWS = 8 rows of a pfs run, none of a nominal run.",
         "",
         "| configuration | OpenBLAS core | numpy dispatch | wall time [s] |",
         "| --- | --- | --- | --- |",
@@ -220,24 +252,27 @@ def markdown(results, args) -> str:
         table = worst(results, quantity)
         if not table:
             continue
+        verify = quantity == "verify"
         lines += [
             "",
             f"## {quantity}: largest deviation from the reference"
-            + (
-                " (absolute, the value's units)"
-                if quantity == "verify"
-                else " [column units]"
-            ),
+            + (" (absolute, the value's units)" if verify else " [column units]"),
             "",
-            "| column | all configurations and seeds | perturbed inputs only |",
-            "| --- | --- | --- |",
+            "| column | all runs | kernels alone | perturbed inputs |"
+            + ("" if verify else " stated tolerance | rows beyond it, one run |"),
+            "| --- | --- | --- | --- |" + ("" if verify else " --- | --- |"),
         ]
         rows = sorted(table.items(), key=lambda kv: -kv[1][0])
-        if quantity == "verify":
+        if verify:
             rows = rows[:15]
-        for k, (a, p) in rows:
+        for k, (a, kern, p) in rows:
             if a > 0.0:
-                lines.append(f"| `{k}` | {a:.3g} | {p:.3g} |")
+                tol = ""
+                if not verify:
+                    atol, rtol = stated_tolerance(quantity, k)
+                    tol = f" {atol:g}" + (f" + {rtol:g} rel" if rtol else "")
+                    tol += f" | {rows_beyond(results, quantity, k)} |"
+                lines.append(f"| `{k}` | {a:.3g} | {kern:.3g} | {p:.3g} |{tol}")
     lines += ["", "## Discrete outcomes", ""]
     lines += [
         "| configuration | seed | run | switch rows | alarm ticks | saturated ticks"
