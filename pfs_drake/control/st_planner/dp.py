@@ -1,0 +1,376 @@
+"""The decision by dynamic programming over (t_k, s, v) (package docstring,
+step 3): the grid's transitions and their sparse interpolation matrix, the
+look-ahead's escape check, the vectorised backward recursion, the scalar
+forward pass from the exact state, and the braking profile.
+
+`_DynamicProgram` is a mixin of `StPlanner`: its methods read the grids and
+parameters `StPlanner.__init__` sets (s_grid, v_grid, M, a_coef, gz,
+v_max_grid, limits, optimal, params, N, tau) and `_build_dp` adds the DP's
+own tables.
+
+Units: m, s, kg, N.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse
+
+from pfs_drake.control.st_planner.params import _BLOCKED, _LOOKAHEAD, _SOFT
+from pfs_drake.control.st_planner.profile import _step
+
+
+def _cell_cost(occupied) -> np.ndarray:
+    """Cost [s-equivalent] of a transition touching each cell: a bool
+    occupancy costs _BLOCKED where occupied; a float array is taken as is."""
+    occupied = np.asarray(occupied)
+    if occupied.dtype == bool:
+        return _BLOCKED * occupied
+    return occupied.astype(float, copy=False)
+
+
+class _DynamicProgram:
+    """The DP of `StPlanner` (see the module docstring)."""
+
+    # ------------------------------------------------------------------ DP
+    def _fractions(self) -> np.ndarray:
+        h = self.params.num_accelerations // 2
+        return np.concatenate(
+            [-np.arange(h, 0, -1) / h, [0.0], np.arange(1, h + 1) / h]
+        )
+
+    def _accel_range(self, s_idx_or_s, v, lo, hi, M, a, gz):
+        a_lo = (lo - a * v * v - gz) / M
+        a_hi = (hi - a * v * v - gz) / M
+        return a_lo, a_hi
+
+    def _actions(self, a_lo, a_hi):
+        """The tried accelerations (..., n_a): fractions of the braking and
+        accelerating limits, with 0 (clipped into [a_lo, a_hi])."""
+        f = self._fractions()
+        a_lo, a_hi = np.asarray(a_lo)[..., None], np.asarray(a_hi)[..., None]
+        acc = np.where(f < 0, -f * a_lo, f * a_hi)
+        return np.clip(acc, a_lo, np.maximum(a_lo, a_hi))
+
+    def _band_step(self, s, v, acc, dt):
+        """A constant-acceleration step (`_step`) whose end speed is capped
+        at v_max(s1): an action that would leave the band is the one that
+        rides its edge instead (what the controller's saturation does, and
+        the band is controllable: its edge can be followed from below).
+        Returns (s1, v1, effective acceleration).
+
+        Why not block such actions: a state one grid cell below the edge
+        would then interpolate the blocked value of its neighbour above the
+        edge, so the DP kept a cell (dv) away from v_max(s) and crept to the
+        goal, where v_max falls to 0 (measured: ~4 s lost on a 7 s
+        time-optimal nominal)."""
+        s1, v1 = _step(s, v, acc, dt, self.s_f)
+        cap = np.interp(s1, self.s_grid, self.v_max_grid)
+        over = v1 > cap
+        v1c = np.where(over, cap, v1)
+        s1c = np.where(over, np.minimum(s + 0.5 * (v + v1c) * dt, self.s_f), s1)
+        a_eff = np.where(over, (v1c - v) / dt, acc)
+        return s1c, v1c, a_eff
+
+    def _build_dp(self):
+        p = self.params
+        ns, nv = len(self.s_grid), len(self.v_grid)
+        self.dp_dt = p.dp_substeps * p.dt_plan
+        dt = self.dp_dt
+        S = np.repeat(self.s_grid, nv)
+        V = np.tile(self.v_grid, ns)
+        i_of = np.repeat(np.arange(ns), nv)
+        lo, hi = self.limits.lo.ravel(), self.limits.hi.ravel()
+        a_lo, a_hi = self._accel_range(
+            None, V, lo, hi, self.M[i_of], self.a_coef[i_of], self.gz[i_of]
+        )
+        finite = np.isfinite(a_lo) & np.isfinite(a_hi)
+        a_lo, a_hi = np.where(finite, a_lo, 0.0), np.where(finite, a_hi, 0.0)
+        self._state_a_range = (a_lo, a_hi)
+        acc = self._actions(a_lo, a_hi)  # (n_states, n_a)
+        n_a = acc.shape[1]
+        s1, v1, acc = self._band_step(S[:, None], V[:, None], acc, dt)
+        ok = np.broadcast_to(finite[:, None], acc.shape)
+        self._C = dt * p.w_acc * acc**2 + _BLOCKED * ~ok
+        self._C_T = np.ascontiguousarray(self._C.T)
+        fi = s1 / self._ds
+        # s1 >= s: the successor's cell is never before the state's (also
+        # where s1 / ds rounds below an exact grid value).
+        i0 = np.clip(np.floor(fi).astype(int), i_of[:, None], ns - 2)
+        ws = np.clip(fi - i0, 0.0, 1.0)
+        fj = v1 / p.dv
+        m0 = np.clip(np.floor(fj).astype(int), 0, nv - 2)
+        wv = np.clip(fj - m0, 0.0, 1.0)
+        # Rows action-major (row j * n_states + q): the min over actions is
+        # then a reduction over the outer axis of a (n_a, n_states) array
+        # (measured 1.5x faster than state-major rows and a min over the
+        # inner axis).
+        rows = np.arange(n_a)[None, :] * len(S) + np.arange(len(S))[:, None]
+        cols = [
+            i0 * nv + m0,
+            (i0 + 1) * nv + m0,
+            i0 * nv + m0 + 1,
+            (i0 + 1) * nv + m0 + 1,
+        ]
+        weights = [(1 - ws) * (1 - wv), ws * (1 - wv), (1 - ws) * wv, ws * wv]
+        self._P = scipy.sparse.csr_matrix(
+            (
+                np.concatenate([w.ravel() for w in weights]),
+                (np.tile(rows.ravel(), 4), np.concatenate([c.ravel() for c in cols])),
+            ),
+            shape=(len(S) * n_a, len(S)),
+        )
+        self._n_a = n_a
+        self._S, self._V, self._i_of = S, V, i_of
+        arrived = i_of == ns - 1
+        self._stage_time = dt * p.w_time * ~arrived
+        self._stage_time_cell = dt * p.w_time * (np.arange(ns) != ns - 1)
+        togo = self.optimal.final_time - self.optimal.t_of_s(self.s_grid)
+        self._terminal = p.w_time * togo[i_of]
+        self.num_states = len(S)
+        self._escapes = self._escape_cells()
+
+    def _escape_cells(self) -> np.ndarray:
+        """(n_states, 3, n_look) flat indices into an (n_look, n_s + 1)
+        look-ahead occupancy of the grid cells of the three escape profiles
+        of every DP state (`doomed_states`): full braking, coasting (a = 0)
+        and full acceleration (riding the band's edge, as `_band_step`),
+        stepped every look-ahead interval with the acceleration limits of
+        the grid state nearest to the state reached. Cell i is the lower of
+        the two cells bracketing the position (the DP's interpolation cells;
+        `doomed_states` marks i when i or i + 1 is occupied); n_s, a free
+        column, once the profile has reached the goal."""
+        ns, nv = len(self.s_grid), len(self.v_grid)
+        a_lo, a_hi = self._state_a_range
+        steps = np.diff(np.concatenate([[0.0], _LOOKAHEAD]))
+        flat = np.empty((self.num_states, 3, len(_LOOKAHEAD)), dtype=np.intp)
+        for c, fraction in enumerate((-1.0, 0.0, 1.0)):
+            s, v = self._S.copy(), self._V.copy()
+            for j, dt in enumerate(steps):
+                q = np.clip(np.rint(s / self._ds), 0, ns - 1).astype(int) * nv + (
+                    np.clip(np.rint(v / self.params.dv), 0, nv - 1).astype(int)
+                )
+                acc = np.where(fraction < 0, -fraction * a_lo[q], fraction * a_hi[q])
+                s, v, _ = self._band_step(s, v, acc, dt)
+                i0 = np.clip(np.floor(s / self._ds).astype(int), 0, ns - 2)
+                flat[:, c, j] = j * (ns + 1) + np.where(s >= self.s_f - 1e-9, ns, i0)
+        return flat
+
+    def doomed_states(self, later_occ: np.ndarray, q_lo: int = 0) -> np.ndarray:
+        """(n_states - q_lo,) bool: the DP states from q_lo on from which none
+        of the three escape profiles (`_escape_cells`) keeps out of
+        `later_occ` ((n_look, n_s) bool, the occupancy at the look-ahead
+        times after the horizon) until the look-ahead's end.
+
+        The horizon's terminal cost: a state at the horizon's end that will
+        be run into after it, whatever it does (a head-on obstacle sweeping
+        the path down to below it, or one crossing where it must stop), is
+        not a place to end the horizon in. Speed alone does not tell (the
+        earlier rule penalised only slow states): a robot still moving into
+        a head-on obstacle's future sweep is as lost as one waiting in it."""
+        n_look, ns = later_occ.shape
+        pad = np.zeros((n_look, ns + 1), dtype=bool)
+        # Cell i is touched when the position lies in [s_i, s_{i+1}].
+        pad[:, :ns] = later_occ
+        pad[:, : ns - 1] |= later_occ[:, 1:]
+        hit = pad.ravel().take(self._escapes[q_lo:]).any(axis=2)  # (n, 3)
+        return hit.all(axis=1)
+
+    def dp_backward(
+        self,
+        occupied: np.ndarray,
+        s_ref_layers: np.ndarray,
+        penalty=None,
+        s_min: float = 0.0,
+        later=None,
+    ) -> list:
+        """The backward recursion; returns W_k (cost-to-go at layer k+1 with
+        the transition k -> k+1's blocked cells added) for k = 0..K-1.
+
+        Only the states from the grid cell holding s_min [m] on are computed
+        (the others are +inf in W_k): the profiles start at s0 >= s_min and
+        never go back, and a successor's interpolation cell starts at or
+        after its predecessor's, so nothing below that cell is ever read.
+
+        occupied: (N+1, n_s) union occupancy (bool: occupied cells cost
+        _BLOCKED) or the cost of touching each cell [s-equivalent]
+        (`_cell_cost`); s_ref_layers: (K+1,) the reference progress at the
+        DP layers [m]; penalty: optional (N+1, n_s) extra cost rate [1/s]
+        per knot and cell (`_keep_penalty`); later: optional (n_look, n_s)
+        bool, the occupancy at the look-ahead times after the horizon
+        (`_LOOKAHEAD`): doomed terminal states (`doomed_states`) cost _SOFT.
+        """
+        p = self.params
+        sub, K = p.dp_substeps, self.N // p.dp_substeps
+        nv, n_a = len(self.v_grid), self._n_a
+        i_lo = min(max(int(s_min / self._ds), 0), len(self.s_grid) - 2)
+        q_lo = i_lo * nv
+        ns = len(self.s_grid)
+        cost = _cell_cost(occupied)
+        # Blocked cells of every transition at once: (K, sub + 1, n_s) windows
+        # of the knots k*sub .. (k+1)*sub. Everything but the transition
+        # costs depends on the cell only: per cell, broadcast over the speeds.
+        windows = np.lib.stride_tricks.sliding_window_view(
+            cost[: K * sub + 1], sub + 1, axis=0
+        )[::sub]  # (K, n_s, sub + 1)
+        end_cost = windows.max(axis=2)[:, i_lo:, None]  # end cell, any knot
+        block_stay = windows[:, :, 1:].max(axis=2)  # start cell at later knots
+        s_cells = self.s_grid[i_lo:]
+        stage = (
+            self._stage_time_cell[i_lo:]
+            + self.dp_dt * p.w_nominal * np.abs(s_cells - s_ref_layers[:K, None])
+            + block_stay[:, i_lo:]
+        )
+        if penalty is not None:
+            stage += self.dp_dt * penalty[: K * sub : sub][:, i_lo:]
+        stage = stage[:, :, None]  # (K, cells, 1)
+        P, C_T = self._P, self._C_T[:, q_lo:]
+        if q_lo:
+            # The rows of the states from q_lo on, for every action (one copy
+            # per replan; the columns stay global, all >= q_lo).
+            n = self.num_states
+            rows = (np.arange(n_a)[:, None] * n + np.arange(q_lo, n)[None, :]).ravel()
+            P = P[rows]
+        n_cells = ns - i_lo
+        V = self._terminal[q_lo:].reshape(n_cells, nv)
+        if later is not None and np.any(later[:, i_lo:]):
+            V = V + _SOFT * self.doomed_states(later, q_lo).reshape(n_cells, nv)
+        W_layers = [None] * K
+        for k in range(K - 1, -1, -1):
+            W = np.empty(self.num_states)
+            W[:q_lo] = np.inf
+            np.add(V, end_cost[k], out=W[q_lo:].reshape(n_cells, nv))
+            W_layers[k] = W
+            V = (P @ W).reshape(n_a, -1)
+            V += C_T
+            V = V.min(axis=0).reshape(n_cells, nv) + stage[k]
+        return W_layers
+
+    def _interp_state(self, W: np.ndarray, s: float, v: float) -> float:
+        nv = len(self.v_grid)
+        fi = min(max(s / self._ds, 0.0), len(self.s_grid) - 1.000001)
+        fj = min(max(v / self.params.dv, 0.0), nv - 1.000001)
+        i, j = int(fi), int(fj)
+        ws, wv = fi - i, fj - j
+        q = i * nv + j
+        return float(
+            (1 - ws) * ((1 - wv) * W[q] + wv * W[q + 1])
+            + ws * ((1 - wv) * W[q + nv] + wv * W[q + nv + 1])
+        )
+
+    def _lists(self):
+        """Plain-Python copies of the grid data for the scalar forward pass."""
+        if not hasattr(self, "_py"):
+            self._py = (
+                self.M.tolist(),
+                self.a_coef.tolist(),
+                self.gz.tolist(),
+                self.v_max_grid.tolist(),
+                self._fractions().tolist(),
+            )
+        return self._py
+
+    def _uniform(self, values: list, x: float) -> float:
+        fi = min(max(x / self._ds, 0.0), len(values) - 1.000001)
+        i = int(fi)
+        w = fi - i
+        return (1.0 - w) * values[i] + w * values[i + 1]
+
+    def _state_accel_range(self, s: float, v: float) -> tuple[float, float]:
+        lo, hi = self.limits.at(s, v)
+        M_l, a_l, gz_l, _, _ = self._lists()
+        M, a, gz = self._uniform(M_l, s), self._uniform(a_l, s), self._uniform(gz_l, s)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            # Beyond the friction limit at this speed: brake as the actuators allow.
+            lo, hi = -self.robot.U2, -self.robot.U2
+        return (lo - a * v * v - gz) / M, (hi - a * v * v - gz) / M
+
+    def dp_forward(self, W_layers, s0: float, v0: float, a0: float):
+        """Forward pass from the exact state; returns (s, v, a) at the DP
+        layers (a per layer interval) and the cost-to-go [s] of the first
+        choice (>= the blocked cost when no profile avoids the occupancy).
+
+        Scalar Python (7 candidates per layer): cheaper than numpy calls on
+        such short arrays."""
+        p = self.params
+        dt = self.dp_dt
+        s_f = self.s_f
+        w_acc, w_jerk = dt * p.w_acc, dt * p.w_jerk
+        _, _, _, vmax_l, fractions = self._lists()
+        # A robot rolling back by the tracking law's overshoot plans from rest.
+        v0 = max(v0, 0.0)
+        s_out, v_out, a_out = [s0], [v0], []
+        s, v, a_prev = s0, v0, a0
+        cost0 = None
+        for W in W_layers:
+            a_lo, a_hi = self._state_accel_range(s, v)
+            top = max(a_lo, a_hi)
+            best, best_step = math.inf, None
+            for f in fractions:
+                acc = -f * a_lo if f < 0 else f * a_hi
+                acc = min(max(acc, a_lo), top)
+                v1 = v + acc * dt
+                if v1 < 0.0:
+                    # Stops within the layer (acc < 0 here: v >= 0).
+                    s1, v1 = s + v * v / (-2.0 * acc), 0.0
+                else:
+                    s1 = s + 0.5 * (v + v1) * dt
+                s1 = min(s1, s_f)
+                cap = self._uniform(vmax_l, s1)
+                if v1 > cap:
+                    # Ride the band's edge (`_band_step`).
+                    v1 = cap
+                    s1 = min(s + 0.5 * (v + v1) * dt, s_f)
+                    acc = (v1 - v) / dt
+                jerk = (acc - a_prev) / dt
+                val = (
+                    w_acc * acc * acc
+                    + w_jerk * jerk * jerk
+                    + self._interp_state(W, s1, v1)
+                )
+                if val < best:
+                    best, best_step = val, (acc, s1, v1)
+            if best_step is None:
+                # Above the band already: brake hardest.
+                acc = a_lo
+                s1, v1 = _step(s, v, acc, dt, s_f)
+                best, best_step = _BLOCKED, (acc, float(s1), float(v1))
+            if cost0 is None:
+                cost0 = best
+            acc, s, v = best_step
+            a_out.append(acc)
+            s_out.append(s)
+            v_out.append(v)
+            a_prev = acc
+        return np.array(s_out), np.array(v_out), np.array(a_out), float(cost0)
+
+    def _fine_profile(self, s_l, v_l, a_l):
+        """The DP layers' constant-acceleration profile at the dt_plan knots."""
+        p = self.params
+        sub = p.dp_substeps
+        k = np.arange(self.N + 1) // sub
+        k = np.minimum(k, len(a_l) - 1)
+        h = self.tau - k * self.dp_dt
+        a = a_l[k]
+        s, v = _step(s_l[k], v_l[k], a, h, self.s_f)
+        # Stopped within the interval: acceleration 0 from there on.
+        a = np.where((v <= 0.0) & (a < 0.0), 0.0, a)
+        s[-1], v[-1] = s_l[-1], v_l[-1]
+        return s, v, a
+
+    def brake_profile(self, s0: float, v0: float):
+        """Maximum braking from (s0, v0) at the dt_plan knots, then rest."""
+        dt = self.params.dt_plan
+        s, v = [s0], [v0]
+        a = []
+        for _ in range(self.N):
+            a_lo, _ = self._state_accel_range(s[-1], v[-1])
+            acc = min(a_lo, 0.0) if v[-1] > 0 else 0.0
+            s1, v1 = _step(s[-1], v[-1], acc, dt, self.s_f)
+            a.append(acc)
+            s.append(float(s1))
+            v.append(float(v1))
+        a.append(0.0)
+        return np.array(s), np.array(v), np.array(a)

@@ -1,0 +1,183 @@
+"""The s-t planner's parameters (`StPlannerParams`, checked on construction),
+its status and decision codes, and the cost and keep constants the DP, the QP
+and the replan share (see the package docstring, steps 3-5).
+
+Units: m, s, kg, N.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE = 0, 1, 2, 3
+PLAN_STATUS_NAMES = {
+    PLAN_NOMINAL: "nominal",
+    PLAN_QP: "qp",
+    PLAN_DP: "dp",
+    PLAN_BRAKE: "brake",
+}
+PASS, YIELD, NONE = 1, -1, 0
+
+# A blocked (occupied) cell costs this much [s-equivalent]: far above any
+# real cost (horizon 8 s, deviations of metres), so any profile that avoids
+# every occupied cell beats any that does not.
+_BLOCKED = 1.0e8
+# A transition touching a cell closer than the clearance (but not in contact)
+# costs this much: above any number of inflation-ring transitions (at most
+# 2 per layer x 40 layers x _SOFT), far below _BLOCKED, so without a profile
+# keeping the clearance the DP still avoids contact (on head-on obstacles
+# grazing the path the clearance could not be kept; braking then stopped
+# the robot where the obstacle came through, 0.37 m deep: measured).
+_CLEAR = 1.0e5
+# Beyond the horizon the occupancy is checked at these times for the DP's
+# terminal states [s after the horizon]: a state at the horizon's end from
+# which braking, coasting and accelerating all run into it costs _SOFT
+# (`StPlanner.doomed_states`). Without it an obstacle slow enough to reach
+# the robot's waiting spot after the horizon (a head-on one at 0.5 m/s) was
+# met at rest (measured). The first version priced only slow states (below
+# 2 dv) in cells occupied later: a robot still moving at the horizon's end
+# into a head-on obstacle's future sweep was free, and stopped inside it
+# when the horizon showed the obstacle (5 head-on collisions of the shipped
+# campaign with perfect sensing, all avoided with the escape check).
+# Every 0.2 s (the DP's layers): an obstacle grazing the path occupies a
+# cell for a few tenths of a second only; sampled every 0.4 s the look-ahead
+# missed such passes and three head-on scenarios of a subset collided again.
+_LOOKAHEAD = np.arange(1, 41) * 0.2
+# A QP/DP plan is kept for at most _KEEP_AGE [s] while it clears the new
+# occupancy and the robot is within _KEEP_DS [m] and _KEEP_DV [m/s] of it
+# (`StPlanner.plan`'s `previous`).
+_KEEP_AGE = 0.5
+_KEEP_DS = 0.05
+_KEEP_DV = 0.1
+# A transition touching a cell occupied only through the inflation (closer
+# than clearance + k_sigma sigma(t), not closer than the clearance to the
+# predicted footprint) costs this much: above any real cost, far below
+# _BLOCKED, so the DP leaves the inflation ring only when no profile avoids
+# it, and then for as few transitions as it can, instead of braking where
+# the obstacle will be (measured on head-on crossings).
+_SOFT = 1.0e3
+# The QP's solution may leave its bounds by the solver's tolerance (OSQP
+# eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
+_QP_CHECK_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class StPlannerParams:
+    """Options of the s-t speed planner (see the module docstring).
+
+    Attributes:
+        horizon: prediction and planning horizon [s].
+        dt_plan: time step of the occupancy and the QP knots [s].
+        replan_period: replanning period of the controller [s].
+        ds: arc-length step of the occupancy / DP grid [m].
+        dv: speed step of the DP grid [m/s].
+        dp_substeps: DP layers every dp_substeps * dt_plan [-] (occupancy is
+            still checked at every dt_plan in between).
+        num_accelerations: accelerations tried per DP state (odd, >= 3).
+        clearance: required distance [m]; None: the scenario's
+            safety_distance.
+        k_sigma: inflation per standard deviation of the predicted position [-].
+        inflation_max: cap on the inflation [m].
+        w_time: weight of the time not yet arrived [-].
+        w_nominal: weight of |s - s_ref(t)| [1/m].
+        w_acc: weight of a^2 [s^4/m^2].
+        w_jerk: weight of the jerk^2 in the DP's forward pass [s^6/m^2].
+        w_keep: decision hysteresis: cost rate [1/s] of being on the other
+            side of an obstacle than the last replan decided.
+        resume_speed_tol: how close [m/s] the robot's speed must be to the
+            re-timed nominal's before the nominal is resumed.
+        qp_w_s, qp_w_v, qp_w_a, qp_w_jerk: QP weights of (s - s_dp)^2,
+            (v - v_dp)^2, a^2 and jerk^2.
+        qp_jerk_max: bound on the QP profile's |jerk| [m/s^3].
+        qp_solver: "osqp" or "clarabel".
+    """
+
+    horizon: float = 8.0
+    dt_plan: float = 0.1
+    replan_period: float = 0.1
+    ds: float = 0.1
+    dv: float = 0.15
+    dp_substeps: int = 2
+    num_accelerations: int = 7
+    clearance: float | None = None
+    k_sigma: float = 2.0
+    inflation_max: float = 0.5
+    w_time: float = 1.0
+    w_nominal: float = 1.0
+    w_acc: float = 0.05
+    w_jerk: float = 0.002
+    w_keep: float = 2.0
+    resume_speed_tol: float = 0.1
+    qp_w_s: float = 1.0
+    qp_w_v: float = 0.5
+    qp_w_a: float = 0.05
+    qp_w_jerk: float = 0.005
+    qp_jerk_max: float = 30.0
+    qp_solver: str = "clarabel"
+
+    def __post_init__(self):
+        for name in (
+            "horizon",
+            "dt_plan",
+            "replan_period",
+            "ds",
+            "dv",
+            "inflation_max",
+            "w_time",
+            "resume_speed_tol",
+            "qp_jerk_max",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"st_planner.{name} must be positive, got {value}")
+        for name in (
+            "k_sigma",
+            "w_nominal",
+            "w_acc",
+            "w_jerk",
+            "w_keep",
+            "qp_w_s",
+            "qp_w_v",
+            "qp_w_a",
+            "qp_w_jerk",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"st_planner.{name} must be >= 0, got {value}")
+        if self.clearance is not None and not (
+            np.isfinite(self.clearance) and self.clearance >= 0
+        ):
+            raise ValueError(f"st_planner.clearance must be >= 0, got {self.clearance}")
+        n = self.horizon / self.dt_plan
+        if abs(n - round(n)) > 1e-9 or round(n) < 2:
+            raise ValueError(
+                f"st_planner.horizon ({self.horizon} s) must be a multiple (>= 2) of "
+                f"dt_plan ({self.dt_plan} s)"
+            )
+        if (
+            isinstance(self.dp_substeps, bool)
+            or int(self.dp_substeps) != self.dp_substeps
+            or self.dp_substeps < 1
+            or round(n) % int(self.dp_substeps)
+        ):
+            raise ValueError(
+                f"st_planner.dp_substeps must be a positive integer dividing "
+                f"horizon / dt_plan = {round(n)}, got {self.dp_substeps}"
+            )
+        k = self.num_accelerations
+        if isinstance(k, bool) or int(k) != k or k < 3 or k % 2 == 0:
+            raise ValueError(
+                f"st_planner.num_accelerations must be an odd integer >= 3, got {k}"
+            )
+        if self.qp_solver not in ("osqp", "clarabel"):
+            raise ValueError(
+                "st_planner.qp_solver must be 'osqp' or 'clarabel', "
+                f"got {self.qp_solver!r}"
+            )
+
+    @property
+    def num_intervals(self) -> int:
+        """Number of dt_plan intervals over the horizon."""
+        return int(round(self.horizon / self.dt_plan))

@@ -1,0 +1,387 @@
+"""`StPlanner`, the s-t speed planner of one scenario (package docstring):
+its grids and force limits, the QP's data about the DP profile (`smooth`),
+the nominal's re-timing, keeping a recent plan, and the replan (`plan`)
+tying the occupancy, the DP, the QP and the fallbacks together.
+
+Units: m, s, kg, N.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from pfs_drake.control.st_planner.dp import _DynamicProgram
+from pfs_drake.control.st_planner.dp_loops import _DpLoops
+from pfs_drake.control.st_planner.limits import ForceLimits
+from pfs_drake.control.st_planner.occupancy import _StOccupancy
+from pfs_drake.control.st_planner.params import (
+    _BLOCKED,
+    _CLEAR,
+    _KEEP_AGE,
+    _KEEP_DS,
+    _KEEP_DV,
+    _LOOKAHEAD,
+    _SOFT,
+    NONE,
+    PASS,
+    PLAN_BRAKE,
+    PLAN_DP,
+    PLAN_NOMINAL,
+    PLAN_QP,
+    StPlannerParams,
+)
+from pfs_drake.control.st_planner.profile import Plan
+from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
+from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
+from pfs_drake.offline.band import VelocityBand
+from pfs_drake.prediction.occupancy import pose_footprints
+
+
+class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
+    """The s-t planner of one scenario (see the module docstring).
+
+    Args:
+        path, robot: the path and the robot.
+        band: the velocity band whose v_max(s) bounds the plans.
+        optimal: the time-optimal `NominalPlan` (terminal cost: time to go).
+        nominal: the nominal `NominalPlan` (the reference progress s_n(t)).
+        obstacle_footprints: one `ConvexPolygon` per obstacle (body frame).
+        params: `StPlannerParams`.
+        clearance: required distance [m] when params.clearance is None.
+        limits: "actuator" or "friction" (the force limits on u), or a
+            prepared `ForceLimits` on this planner's grid.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        robot: Robot,
+        band: VelocityBand,
+        optimal,
+        nominal,
+        obstacle_footprints: list[ConvexPolygon],
+        params: StPlannerParams,
+        clearance: float = 0.05,
+        limits="actuator",
+    ):
+        self.path, self.robot, self.band = path, robot, band
+        self.optimal, self.nominal = optimal, nominal
+        self.params = params
+        self.clearance = float(
+            params.clearance if params.clearance is not None else clearance
+        )
+        self.s_f = float(path.length)
+        n_s = max(int(math.ceil(self.s_f / params.ds)) + 1, 3)
+        self.s_grid = np.linspace(0.0, self.s_f, n_s)
+        self._ds = self.s_grid[1]
+        v_top = float(np.max(band.v_max))
+        n_v = max(int(math.ceil(v_top / params.dv)) + 2, 3)
+        self.v_grid = np.arange(n_v) * params.dv
+        self.v_top = v_top
+        self.M, self.a_coef, self.gz = path_coefficients(path, robot, self.s_grid)
+        self.v_max_grid = band.v_max_at(self.s_grid)
+        if isinstance(limits, ForceLimits):
+            self.limits = limits
+        elif limits == "actuator":
+            self.limits = ForceLimits.actuator(robot, self.s_grid, self.v_grid)
+        elif limits == "friction":
+            self.limits = ForceLimits.friction(path, robot, self.s_grid, self.v_grid)
+        else:
+            raise ValueError(f"limits must be 'actuator' or 'friction', got {limits!r}")
+        x, y, theta = path.pose_2d(self.s_grid)
+        self.robot_grid = pose_footprints(robot.footprint_polygon, x, y, theta)
+        self.obstacles = list(obstacle_footprints)
+        self.N = params.num_intervals
+        self.tau = np.arange(self.N + 1) * params.dt_plan
+        self._build_dp()
+        # The QP's knots are the DP's layers (every dp_substeps * dt_plan),
+        # its constraints hold at every dt_plan knot (where s, v, a are
+        # linear in the knot values): half the variables of a QP with a knot
+        # per dt_plan, the same constraints.
+        # (made_at, union occupancy) of the last DP run (`_kept`).
+        self._memo = None
+        self.qp = PiecewiseJerkQp(
+            self.N // params.dp_substeps, self.dp_dt, params, params.dp_substeps
+        )
+
+    # ------------------------------------------------------------------ QP
+    def smooth(self, s_dp, v_dp, lo, hi, s0, v0, a0):
+        """The QP about the DP profile; returns (ok, s, v, a, result name)."""
+        ds = 1e-3
+        s_bar = np.clip(s_dp, 0.0, self.s_f)
+        vm = self.band.v_max_at(s_bar)
+        vm_plus = self.band.v_max_at(np.clip(s_bar + ds, 0.0, self.s_f))
+        vm_minus = self.band.v_max_at(np.clip(s_bar - ds, 0.0, self.s_f))
+        span = np.clip(s_bar + ds, 0.0, self.s_f) - np.clip(s_bar - ds, 0.0, self.s_f)
+        slope = np.clip((vm_plus - vm_minus) / np.maximum(span, 1e-9), -20.0, 20.0)
+        c = vm - slope * s_bar
+        M = np.interp(s_bar, self.s_grid, self.M)
+        acoef = np.interp(s_bar, self.s_grid, self.a_coef)
+        gz = np.interp(s_bar, self.s_grid, self.gz)
+        v_bar = np.maximum(v_dp, 0.0)
+        lim_lo, lim_hi = self.limits.at_array(s_bar, v_bar)
+        f_lo = np.where(np.isfinite(lim_lo), lim_lo, -self.robot.U2)
+        f_hi = np.where(np.isfinite(lim_hi), lim_hi, -self.robot.U2)
+        f_hi = np.maximum(f_hi, f_lo)
+        # u ~ M a + acoef (2 v_bar v - v_bar^2) + gz about the DP profile.
+        cv = 2.0 * acoef * v_bar
+        rlo = f_lo - gz + acoef * v_bar**2
+        rhi = f_hi - gz + acoef * v_bar**2
+        a_box = (
+            -self.robot.U2 / float(np.min(self.M)) * 2.0,
+            self.robot.U1 / float(np.min(self.M)) * 2.0,
+        )
+        a0 = float(
+            np.clip(
+                a0, rlo[0] / M[0] - cv[0] * v0 / M[0], rhi[0] / M[0] - cv[0] * v0 / M[0]
+            )
+        )
+        sub = self.params.dp_substeps
+        return self.qp.solve(
+            s_bar[::sub],
+            v_dp[::sub],
+            lo,
+            hi,
+            self.v_top,
+            a_box,
+            (s0, v0, a0),
+            (slope, c),
+            (cv, M, rlo, rhi),
+        )
+
+    # ---------------------------------------------------------------- plan
+    def _kept(self, t, s0, v0, previous, union, hard, contact):
+        """The previous QP/DP plan shifted to t if it may be kept (see
+        `plan`), as (status, s, v, a, jerk_form, cost); else None."""
+        if previous is None:
+            return None
+        t_p, status, s_p, v_p, a_p, jerk_form, cost, made_at = previous
+        if status not in (PLAN_QP, PLAN_DP) or not np.isfinite(cost):
+            return None
+        dt = self.params.dt_plan
+        m = int(round((t - t_p) / dt))
+        if t - made_at > _KEEP_AGE + 1e-9:
+            return None
+        # Only while no predicted cell was freed since the plan was made:
+        # then it is still (up to the horizon's new end) the best plan, while
+        # a plan made with a wider occupancy (larger inflation before the
+        # obstacle came closer) would keep the robot waiting for nothing
+        # (measured: T/T* 1.13 -> 1.20 on a crossing when kept regardless).
+        memo = self._memo
+        if memo is None or abs(memo[0] - made_at) > 1e-9:
+            return None
+        # Cells freed next to still occupied ones (the estimate's jitter,
+        # +-1 cell) do not count.
+        age = int(round((t - made_at) / self.params.dt_plan))
+        near = union[: self.N + 1 - age].copy()
+        near[:, 1:] |= union[: self.N + 1 - age, :-1]
+        near[:, :-1] |= union[: self.N + 1 - age, 1:]
+        if np.any(memo[1][age:] & ~near):
+            return None
+        if m < 1 or abs(t - t_p - m * dt) > 1e-6 or m > self.N // 2:
+            return None
+        s_p, v_p, a_p = (np.asarray(x, float) for x in (s_p, v_p, a_p))
+        if abs(s_p[m] - s0) > _KEEP_DS or abs(v_p[m] - v0) > _KEEP_DV:
+            return None
+        # Shifted by m knots (the replans fall on the knots), the tail
+        # continued at the last speed (replaced by a new plan before use).
+        tail = np.arange(1, m + 1) * dt
+        s = np.concatenate([s_p[m:], np.minimum(s_p[-1] + v_p[-1] * tail, self.s_f)])
+        v = np.concatenate([v_p[m:], np.full(m, v_p[-1])])
+        a = np.concatenate([a_p[m:], np.zeros(m)])
+        # A plan that had to cross the inflation ring is checked against the
+        # hard occupancy, as it was made.
+        avoid = union
+        if cost >= 0.5 * _CLEAR:
+            avoid = contact
+        elif cost >= 0.5 * _SOFT:
+            avoid = hard
+        if self.profile_blocked(avoid[: self.N + 1 - m], s[: self.N + 1 - m]):
+            return None
+        return status, s, v, a, bool(jerk_form), float(cost), float(made_at)
+
+    def initial_retiming(self) -> tuple[float, float, float]:
+        """The re-timing (t0, sigma0, k) that reproduces the nominal plan."""
+        return 0.0, 0.0, self.optimal.final_time / self.nominal.final_time
+
+    def retiming_from(self, t: float, s: float) -> tuple[float, float, float]:
+        """The nominal re-timed from (t [s], s [m]) to arrive at the nominal
+        final time T if the time-optimal remainder allows, else as early as
+        it allows: (t0, sigma0, k) with reference s_opt(sigma0 + k (t' - t0))."""
+        sigma0 = float(self.optimal.t_of_s(min(max(s, 0.0), self.s_f)))
+        remaining_opt = self.optimal.final_time - sigma0
+        remaining_nom = self.nominal.final_time - t
+        k = 1.0 if remaining_nom <= remaining_opt else remaining_opt / remaining_nom
+        return float(t), sigma0, float(max(k, 1e-3))
+
+    def reference_at(self, retiming, times):
+        """(s, v, a) of the re-timed nominal at absolute times [s]:
+        s_opt(sigma0 + k (t - t0)), k s_opt', k^2 s_opt''."""
+        t0, sigma0, k = retiming
+        sig = np.maximum(sigma0 + k * (np.asarray(times, float) - t0), 0.0)
+        opt = self.optimal
+        return (
+            np.asarray(opt.s_n(sig), float),
+            k * np.asarray(opt.v_n(sig), float),
+            k * k * np.asarray(opt.vdot_n(sig), float),
+        )
+
+    def reference(self, t: float, retiming):
+        """The re-timed nominal at the knots t + tau: (s, v, a)."""
+        return self.reference_at(retiming, t + self.tau)
+
+    def _keep_penalty(self, occs, previous) -> np.ndarray | None:
+        """Per knot and cell, w_keep for being on the other side of an obstacle
+        than the previous replan decided (decision hysteresis)."""
+        w = self.params.w_keep
+        if previous is None or w == 0:
+            return None
+        pen = np.zeros((self.N + 1, len(self.s_grid)))
+        s = self.s_grid
+        for occ, dec in zip(occs, previous):
+            if dec == NONE:
+                continue
+            rows = np.flatnonzero(occ.any(axis=1))
+            for k in rows:
+                cells = s[occ[k]]
+                if dec == PASS:
+                    pen[k, s < cells.min()] += w
+                else:
+                    pen[k, s > cells.max()] += w
+        return pen
+
+    def plan(
+        self,
+        t: float,
+        s0: float,
+        v0: float,
+        a0: float,
+        estimates,
+        covariances,
+        retiming=None,
+        keep_occupancy: bool = False,
+        previous_decisions=None,
+        resuming: bool = False,
+        previous=None,
+    ) -> Plan:
+        """Replan at time t [s] from (s0 [m], v0 [m/s], a0 [m/s^2]).
+
+        estimates / covariances: per obstacle the estimator's 8-vector and
+        8x8 covariance (None for an unknown obstacle). retiming: the
+        reference (t0, sigma0, k) (`retiming_from`; None: the nominal plan).
+        previous_decisions: the last replan's decisions, kept unless the
+        other side is better by more than `w_keep` per second on it.
+        resuming: the robot follows a plan and `retiming` starts at its
+            position: the nominal is resumed only once the speeds agree
+            within `resume_speed_tol` (before that the DP plans towards it),
+            so that the tracking law does not start with a speed step.
+        previous: the plan being tracked, (t0 [s], status, s, v, a,
+            jerk_form, cost [s], made_at [s]) with the profile at its N+1
+            knots from t0, or None. A QP or DP plan made at most `_KEEP_AGE`
+            ago is kept
+            (shifted to t, status and cost unchanged, qp_result "kept")
+            when the nominal cannot be resumed, the robot is within
+            (`_KEEP_DS`, `_KEEP_DV`) of it and it still clears the new
+            occupancy: the DP and the QP then run every `_KEEP_AGE` instead
+            of every replan while the predictions agree, the occupancy
+            check still every replan.
+        """
+        if retiming is None:
+            retiming = self.initial_retiming()
+        # The profiles never reverse: a robot rolling back (the tracking law's
+        # overshoot) is planned from rest.
+        v0 = max(float(v0), 0.0)
+        start = time.perf_counter()
+        timings = {}
+        occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
+        timings["occupancy"] = (time.perf_counter() - start) * 1e3
+        n_s = len(self.s_grid)
+        union = np.zeros((self.N + 1, n_s), dtype=bool)
+        hard = np.zeros((self.N + 1, n_s), dtype=bool)
+        contact = np.zeros((self.N + 1, n_s), dtype=bool)
+        for occ, h, c in zip(occs, hards, contacts):
+            union |= occ
+            hard |= h
+            contact |= c
+        s_ref, v_ref, a_ref = self.reference(t, retiming)
+        nan = np.full(self.N + 1, np.nan)
+
+        def finish(status, s, v, a, jerk_form, cost, lo, hi, qp_result="", made_at=t):
+            return Plan(
+                status=status,
+                t0=t,
+                tau=self.tau,
+                s=s,
+                v=v,
+                a=a,
+                jerk_form=jerk_form,
+                decisions=self.decisions(occs, s),
+                cost=cost,
+                solve_ms=(time.perf_counter() - start) * 1e3,
+                corridor_lo=lo,
+                corridor_hi=hi,
+                occupied=union if keep_occupancy else None,
+                qp_result=qp_result,
+                timings=timings,
+                made_at=made_at,
+            )
+
+        close = not resuming or abs(v0 - v_ref[0]) <= self.params.resume_speed_tol
+        if close and not self.profile_blocked(union, s_ref):
+            # Nothing planned: cost 0 (a defined value for the log; status 0
+            # says the reference is the nominal).
+            return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
+        kept = self._kept(t, s0, v0, previous, union, hard, contact)
+        if kept is not None:
+            status, s_k, v_k, a_k, jerk_k, cost_k, made_at = kept
+            return finish(
+                status, s_k, v_k, a_k, jerk_k, cost_k, nan, nan, "kept", made_at
+            )
+        sub = self.params.dp_substeps
+        t1 = time.perf_counter()
+        later_soft, _, _ = self.occupancy_levels(
+            estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
+        )
+        later = np.zeros((len(_LOOKAHEAD), n_s), dtype=bool)
+        for occ in later_soft:
+            later |= occ
+        timings["lookahead"] = (time.perf_counter() - t1) * 1e3
+        t1 = time.perf_counter()
+        cell_cost = _SOFT * union
+        cell_cost[hard] = _CLEAR
+        cell_cost[contact] = _BLOCKED
+        W = self.dp_backward(
+            cell_cost,
+            s_ref[::sub],
+            self._keep_penalty(occs, previous_decisions),
+            s_min=s0,
+            later=later,
+        )
+        t2 = time.perf_counter()
+        s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
+        t3 = time.perf_counter()
+        timings["dp_backward"] = (t2 - t1) * 1e3
+        timings["dp_forward"] = (t3 - t2) * 1e3
+        s_dp, v_dp, a_dp = self._fine_profile(s_l, v_l, a_l)
+        if cost >= 0.5 * _BLOCKED or self.profile_blocked(contact, s_dp):
+            s_b, v_b, a_b = self.brake_profile(s0, v0)
+            return finish(PLAN_BRAKE, s_b, v_b, a_b, False, cost, nan, nan)
+        # No profile clears the inflation: keep the corridor out of the hard
+        # occupancy only (the DP crossed as few inflated cells as it could).
+        avoid = union
+        if self.profile_blocked(avoid, s_dp):
+            avoid = hard if not self.profile_blocked(hard, s_dp) else contact
+        self._memo = (t, union)
+        lo, hi = self.corridor(avoid, s_dp)
+        t4 = time.perf_counter()
+        ok, s_q, v_q, a_q, name = self.smooth(s_dp, v_dp, lo, hi, s0, v0, a0)
+        timings["qp"] = (time.perf_counter() - t4) * 1e3
+        if ok:
+            return finish(PLAN_QP, s_q, v_q, a_q, True, cost, lo, hi, name)
+        return finish(PLAN_DP, s_dp, v_dp, a_dp, False, cost, lo, hi, name)
