@@ -5,8 +5,8 @@ import os
 import pytest
 from conftest import short_case_text
 
-from pfs_drake.app import cli
 from pfs_drake.app.cli import main
+from pfs_drake.app.cli import simulate as cli
 
 
 def _short_case(tmp_path) -> str:

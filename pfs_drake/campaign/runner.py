@@ -221,7 +221,7 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
     mode = result.column("mode")
     min_d = float(np.min(d)) if len(d) else np.nan
     if runs_dir is not None:
-        from pfs_drake.app.cli import versions, write_csv
+        from pfs_drake.outputs import versions, write_csv
 
         folder = os.path.join(runs_dir, sid, controller)
         os.makedirs(folder, exist_ok=True)

@@ -1,0 +1,57 @@
+"""`pfs-drake verify`: the paper's Lyapunov claims checked numerically
+(lyapunov.json, derivatives_*.csv, figures/)."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from pfs_drake.outputs import OutputDir, versions, write_csv, write_scenario
+
+
+def cmd_verify(args) -> int:
+    """`pfs-drake verify`: the Lyapunov checks; returns the exit code (0, 1 or 2)."""
+    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import ScenarioError, load_scenario
+    from pfs_drake.verification import lyapunov
+
+    try:
+        scenario = load_scenario(args.scenario)
+        options = lyapunov.VerifyOptions(
+            map_time=args.map_time,
+            chatter_rate=args.chatter_rate,
+            strict=args.strict,
+            stationary_duration=args.stationary_duration,
+        )
+        if args.map_time is not None and args.map_time > scenario.simulator.time_limit:
+            raise ValueError(
+                f"--map-time {args.map_time} s is after simulator.time_limit = "
+                f"{scenario.simulator.time_limit} s"
+            )
+        offline = plan_offline(scenario)
+        # A map time inside the time limit but after the arrival is found
+        # only by the run: still a bad input, and still nothing is written.
+        report = lyapunov.verify(scenario, offline, options)
+    except (ScenarioError, ValueError) as e:
+        print(f"pfs-drake verify: error: {e}", file=sys.stderr)
+        return 2
+    with OutputDir(args.out) as out:
+        write_scenario(out, scenario)
+        doc = report.to_json()
+        doc["versions"] = versions()
+        with open(out.path("lyapunov.json"), "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=2)
+        for series in report.artifacts.get("series", []):
+            name = (
+                "pfs" if series.record.label.endswith("diagram") else "forced_alarming"
+            )
+            write_csv(
+                out.path(f"derivatives_{name}.csv"),
+                lyapunov.TICK_COLUMNS,
+                lyapunov.tick_table(series),
+            )
+        lyapunov.write_figures(report, os.path.dirname(out.path("figures", "x")))
+    print(lyapunov.format_summary(report))
+    print(f"wrote {args.out}/lyapunov.json, derivatives_*.csv, figures/")
+    return 0 if report.status == lyapunov.PASS else 1
