@@ -1,7 +1,9 @@
 """Baseline controllers compared with PFS in campaigns (beyond the paper).
 
 Each is a discrete-time LeafSystem with the ports of `PfsController` (it
-subclasses it), so it drops into the same diagram (`sim.diagram.CONTROLLERS`):
+subclasses it; the ports are declared by their common base,
+`pfs_drake.control.ports.ControllerPorts`), so it drops into the same diagram
+(`sim.diagram.CONTROLLERS`):
 
 * `pfs_retime` is `PfsController` with `resume="retime"` (no new class).
 * `StopAndGoController` ("stop_and_go"): the simplest baseline a practitioner

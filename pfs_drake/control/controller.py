@@ -13,24 +13,16 @@ attribute, so that the verification checks the code that runs.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.containers import namedview
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from pfs_drake.control import laws
 from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains, c_upper_bound
-from pfs_drake.model.dynamics import PathState, path_coefficients
+from pfs_drake.control.ports import ControllerPorts, ControllerState, NominalInput
+from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.prediction.classifier import ALARM_SIZE, ObstacleAlarm
 
-# The held tick: its outputs, the sample (s, v, t) that stamps it, the plan's
-# time shift and the nominal the law used (the input, or the retimed plan).
-ControllerState = namedview(
-    "ControllerState",
-    ["u_cmd", "mode", "V", "Vdot", "s", "v", "t", "tau", "s_n", "v_n", "vdot_n"],
-)
 FORCED_MODES = (None, "tracking", "alarming")
-NominalInput = namedview("NominalInput", ["s_n", "v_n", "vdot_n"])
 
 
 def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, float]:
@@ -48,7 +40,7 @@ def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, flo
     return M_bar, c_max
 
 
-class PfsController(LeafSystem):
+class PfsController(ControllerPorts):
     """The Potential Fields Strategy controller (docs/equations.md 3.4), discrete-time.
 
     Input ports:
@@ -113,13 +105,7 @@ class PfsController(LeafSystem):
         self._plan = plan
         self.num_obstacles = num_obstacles
         self.period = period
-        self._state = self.DeclareVectorInputPort("state", len(PathState.get_fields()))
-        self._nominal = self.DeclareVectorInputPort(
-            "nominal", len(NominalInput.get_fields())
-        )
-        self._obstacles = self.DeclareVectorInputPort(
-            "obstacles", ALARM_SIZE * num_obstacles
-        )
+        self.DeclareControllerInputPorts(num_obstacles)
         # One discrete state group: the held `ControllerState`, then the alarm
         # rows the law used. The `tick` output is that group itself, a state
         # output port (computed in C++, no Python call per evaluation).
@@ -130,20 +116,7 @@ class PfsController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
-        # Outputs read only the discrete state: no direct feedthrough.
-        for name, size, fields in (
-            ("u_cmd", 1, ["u_cmd"]),
-            ("mode", 1, ["mode"]),
-            ("lyapunov", 2, ["V", "Vdot"]),
-            ("sampled_state", 3, ["s", "v", "t"]),
-            ("time_shift", 1, ["tau"]),
-        ):
-            self.DeclareVectorOutputPort(
-                name,
-                size,
-                self._make_output(fields),
-                prerequisites_of_calc={self.xd_ticket()},
-            )
+        self.DeclareControllerOutputPorts()
         self.DeclareStateOutputPort("tick", self._xd)
 
     def held_state(self, context) -> ControllerState:
@@ -159,16 +132,6 @@ class PfsController(LeafSystem):
         if self.forced_mode is not None:
             rows[:, 0] = 1.0 if self.forced_mode == "alarming" else 0.0
         return rows
-
-    def _make_output(self, fields):
-        index = [ControllerState.get_fields().index(f) for f in fields]
-
-        def calc(context, output: BasicVector):
-            output.SetFromVector(
-                context.get_discrete_state(self._xd).get_value()[index]
-            )
-
-        return calc
 
     def compute(
         self, t: float, state, nominal, obstacles, previous=None

@@ -1,6 +1,7 @@
 """`StPlannerController`: the s-t speed planner in the PFS diagram (issue 12).
 
-A discrete LeafSystem with the ports of `PfsController` (inputs `state`,
+A discrete LeafSystem with the controllers' common ports
+(`pfs_drake.control.ports.ControllerPorts`, as `PfsController`: inputs `state`,
 `nominal`, `obstacles`; outputs `u_cmd`, `mode`, `lyapunov`,
 `sampled_state`, `time_shift`) plus, per obstacle j, the estimator's
 `obstacle_{j}_estimate` (8), `obstacle_{j}_covariance` (64) and
@@ -27,10 +28,10 @@ corridor hi at the N+1 knots] for logs and the s-t figure.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
-from pfs_drake.control.controller import ControllerState, NominalInput
 from pfs_drake.control.laws import PfsGains, tracking_law
+from pfs_drake.control.ports import ControllerPorts, ControllerState, NominalInput
 from pfs_drake.control.st_planner import (
     PLAN_NOMINAL,
     StPlanner,
@@ -50,7 +51,7 @@ _STATUS = len(EstimatorStatus.get_fields())
 _BOOK = 9
 
 
-class StPlannerController(LeafSystem):
+class StPlannerController(ControllerPorts):
     """The s-t planner controller; see the module docstring.
 
     Args:
@@ -79,9 +80,7 @@ class StPlannerController(LeafSystem):
         n_k = planner.N + 1
         self._n_k = n_k
         self._info_size = 4 + num_obstacles
-        self._state = self.DeclareVectorInputPort("state", 2)
-        self._nominal = self.DeclareVectorInputPort("nominal", 3)
-        self._obstacles = self.DeclareVectorInputPort("obstacles", 6 * num_obstacles)
+        self.DeclareControllerInputPorts(num_obstacles)
         self._estimates, self._covariances, self._statuses = [], [], []
         for j in range(num_obstacles):
             self._estimates.append(
@@ -108,17 +107,8 @@ class StPlannerController(LeafSystem):
         self._xd = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
+        self.DeclareControllerOutputPorts()
         tickets = {self.xd_ticket()}
-        for name, size_, fields in (
-            ("u_cmd", 1, ["u_cmd"]),
-            ("mode", 1, ["mode"]),
-            ("lyapunov", 2, ["V", "Vdot"]),
-            ("sampled_state", 3, ["s", "v", "t"]),
-            ("time_shift", 1, ["tau"]),
-        ):
-            self.DeclareVectorOutputPort(
-                name, size_, self._make_output(fields), prerequisites_of_calc=tickets
-            )
         self.DeclareVectorOutputPort(
             "tick",
             _CTRL + ALARM_SIZE * num_obstacles,
@@ -136,15 +126,6 @@ class StPlannerController(LeafSystem):
         )
 
     # ----------------------------------------------------------- outputs
-    def _make_output(self, fields):
-        def calc(context, output: BasicVector):
-            x = ControllerState(
-                context.get_discrete_state(self._xd).get_value()[:_CTRL]
-            )
-            output.SetFromVector([getattr(x, f) for f in fields])
-
-        return calc
-
     def CalcTick(self, context, output: BasicVector):
         x = context.get_discrete_state(self._xd).get_value()
         output.SetFromVector(x[: self._o_book])
