@@ -193,7 +193,9 @@ def test_every_field_has_a_declared_envelope():
 
     patterns = field_patterns(Scenario)
     missing = [p for p in patterns if p not in ENVELOPE]
-    assert not missing, f"add these fields to pfs_drake.envelope.ENVELOPE: {missing}"
+    assert not missing, (
+        f"declare these fields with pfs_drake.declarations.setting: {missing}"
+    )
     stale = [p for p in ENVELOPE if p not in patterns]
     assert not stale, f"ENVELOPE entries for fields that do not exist: {stale}"
 
@@ -295,3 +297,75 @@ def test_path_cache_is_safe_across_threads():
         paths = list(pool.map(build_path, configs))
     for config, path in zip(configs, paths):
         assert path.length == Path(np.asarray(config.waypoints)).length
+
+
+def test_every_setting_is_declared_once_with_a_doc():
+    """Each scenario field is one `setting` declaration (pfs_drake.declarations):
+    it carries its envelope (or is a section) and a one-line doc, and its
+    default lies inside its envelope."""
+    import dataclasses
+
+    from pfs_drake.declarations import declaration, walk
+    from pfs_drake.scenario import Scenario
+
+    undocumented = [
+        pattern
+        for pattern, decl, _ in walk(Scenario)
+        if not pattern.endswith("[]") and (decl is None or not decl.doc.strip())
+    ]
+    assert not undocumented, undocumented
+
+    def sections(schema):
+        for f in dataclasses.fields(schema):
+            assert declaration(f) is not None, f"{schema.__name__}.{f.name}"
+            if dataclasses.is_dataclass(f.type) and not isinstance(f.type, str):
+                yield from sections(f.type)
+        yield schema
+
+    list(sections(Scenario))
+
+
+def test_scenario_reference_is_current():
+    """docs/scenario.md is generated from the declarations; a change of a
+    declaration without regenerating it fails here (and so CI)."""
+    from pfs_drake.scenario_doc import main
+
+    assert (
+        main(
+            [
+                "--check",
+                os.path.join(
+                    os.path.dirname(CASE_STUDY), "..", "..", "docs", "scenario.md"
+                ),
+            ]
+        )
+        == 0
+    )
+
+
+def test_declared_choices_are_the_implemented_ones():
+    """The choice tuples are declared once (pfs_drake.declarations); the
+    modules that implement the options accept exactly those."""
+    from pfs_drake import declarations as d
+    from pfs_drake.control import allocation, saturation
+    from pfs_drake.offline import skid
+    from pfs_drake.prediction.alarm_common import AlarmMode
+
+    assert skid.SKID_SOLVERS == d.SKID_SOLVERS
+    assert saturation.SATURATION_MODES == d.SATURATION_MODES
+    assert allocation.FORMULATIONS == d.FORMULATIONS
+    assert allocation.ALLOCATION_TIMINGS == d.ALLOCATION_TIMINGS
+    assert tuple(m.value for m in AlarmMode) == d.ALARM_MODES
+
+
+@pytest.mark.parametrize("name", ["lambda_alarm", "mu_alarm", "k_G"])
+def test_a_zero_that_the_systems_refuse_is_refused_by_the_declaration(name):
+    """The declaration and the system agree: 0 s horizons and a 0 N gain
+    (which AlarmParams and PfsGains refuse) are outside the envelope, with
+    the envelope's message naming the field."""
+    from pfs_drake.envelope import check_values
+
+    scenario = load_scenario(CASE_STUDY)
+    scenario.controller = dataclasses.replace(scenario.controller, **{name: 0.0})
+    with pytest.raises(ValueError, match=rf"^controller\.{name}: 0 .*is outside \(0, "):
+        check_values(scenario)

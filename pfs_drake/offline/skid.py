@@ -19,13 +19,13 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
+# `plan.skid_solver` (declared in pfs_drake.declarations): one program per
+# grid point (Clarabel or SCS), or Clarabel at every 16th point and the KKT
+# conditions in between.
+from pfs_drake.declarations import SKID_SOLVERS  # noqa: F401 (re-exported)
 from pfs_drake.model.contact import ContactModel, add_friction_cones
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
-
-# `plan.skid_solver`: one program per grid point (Clarabel or SCS), or
-# Clarabel at every 16th point and the KKT conditions in between.
-SKID_SOLVERS = ("clarabel", "scs", "active_set")
 
 
 class SkidBoundError(RuntimeError):
