@@ -75,9 +75,9 @@ __all__ = [
 
 def __getattr__(name):
     # ENVELOPE is derived from the Scenario's declarations on first use
-    # (pfs_drake.scenario imports this module, so not at import time).
+    # (pfs_drake.config imports this module, so not at import time).
     if name == "ENVELOPE":
-        from pfs_drake.scenario import Scenario
+        from pfs_drake.config import Scenario
 
         return declared_envelope(Scenario)
     raise AttributeError(name)

@@ -7,12 +7,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pfs_drake.config import Scenario
 from pfs_drake.declarations import reference_markdown
-from pfs_drake.scenario import Scenario
 
 INTRO = """\
 Every field of a scenario file, generated from the declarations in
-`pfs_drake/scenario.py` (`python -m pfs_drake.scenario_doc --write
+`pfs_drake/config.py` (`python -m pfs_drake.scenario_doc --write
 docs/scenario.md`; a test fails when this page is stale). A field left out
 of a file takes its default; a value outside "allowed" is refused before
 any work with a one-line message naming the field by its dotted path.

@@ -1,0 +1,532 @@
+"""The scenario's sections as typed dataclasses: the configuration layer.
+
+(No `from __future__ import annotations` here: pydrake's typed YAML loader reads
+the dataclass field types at run time and needs them as real types.)
+
+Every field is declared once (`pfs_drake.declarations.setting`): its type,
+default, envelope (unit and range, choices, sizes) and doc; the checks
+(`pfs_drake.envelope`) and the reference `docs/scenario.md`
+(`python -m pfs_drake.scenario_doc`) derive from these declarations.
+`load_typed_document` reads any such schema from a YAML file with one-line
+errors. This module is the bottom of the package: it imports the
+declarations, the envelope checks and the YAML reader only. Loading a
+scenario with every check (relations, budget, what can be built) is
+`pfs_drake.scenario.load_scenario`.
+"""
+
+from dataclasses import dataclass
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from pfs_drake.declarations import (
+    ALARM_METHODS,
+    ALARM_MODES,
+    ALLOCATION_TIMINGS,
+    ANGLE,
+    BAND_LIMITS,
+    COORD,
+    DERIVATIVES,
+    FORMULATIONS,
+    INSTANT,
+    INTERVAL,
+    INTERVALS,
+    LOCAL,
+    POINT,
+    RESUME_MODES,
+    SATURATION_MODES,
+    SEED,
+    SKID_SOLVERS,
+    SPEED,
+    TIME,
+    V_MAX_MODES,
+    VERTICES,
+    Choice,
+    Flag,
+    Range,
+    Size,
+    Text,
+    setting,
+)
+from pfs_drake.envelope import FieldError, check_document
+from pfs_drake.scenario_yaml import ScenarioFileError, read_document
+
+
+class ScenarioError(ValueError):
+    """A scenario file is missing, malformed or inconsistent."""
+
+
+@dataclass
+class TerrainConfig:
+    """The surface under the path."""
+
+    type: str = setting(
+        "flat", Choice(("flat", "plane", "grid")), "the surface under the path"
+    )
+    # A plane steeper than 45 degrees is a wall, not a terrain.
+    slope_x: float = setting(0.0, Range("", -1.0, 1.0), "plane: dz/dx")
+    slope_y: float = setting(0.0, Range("", -1.0, 1.0), "plane: dz/dy")
+    z0: float = setting(0.0, COORD, "plane: the height at the origin")
+    grid_x: list[float] = setting(
+        list, Size(0, 1000, "abscissae"), "grid: the node abscissae", items=(COORD,)
+    )
+    grid_y: list[float] = setting(
+        list, Size(0, 1000, "ordinates"), "grid: the node ordinates", items=(COORD,)
+    )
+    grid_z: list[list[float]] = setting(
+        list,
+        Size(0, 1000, "rows"),
+        "grid: the heights, one row per abscissa (nx rows of ny)",
+        items=(Size(0, 1000, "heights"), Range("m", -1e3, 1e3)),
+    )
+
+
+@dataclass
+class PathConfig:
+    """The off-line planned path r(s), from planar waypoints."""
+
+    waypoints: list[list[float]] = setting(
+        list,
+        Size(2, 1000, "waypoints"),
+        "the planar waypoints [x, y] the quintic path passes through",
+        items=(POINT, COORD),
+        required=True,
+    )
+    start_heading: float | None = setting(
+        None, ANGLE, "the heading at the first waypoint (null: from the spline)"
+    )
+    end_heading: float | None = setting(
+        None, ANGLE, "the heading at the last waypoint (null: from the spline)"
+    )
+    end_curvature: str = setting(
+        "zero",
+        Choice(("zero", "free")),
+        "the spline's end condition: zero curvature or not-a-knot",
+    )
+    theta_offset: float = setting(0.0, ANGLE, "the body's yaw relative to the heading")
+    terrain: TerrainConfig = setting(TerrainConfig, None, "the surface under the path")
+
+
+@dataclass
+class WheelConfig:
+    """One wheel in the body frame (x forward, y left)."""
+
+    position: list[float] = setting(
+        lambda: [0.0, 0.0], POINT, "[x, y] in the body frame", items=(LOCAL,)
+    )
+    radius: float = setting(0.05, Range("m", 0.0, 10.0, lo_open=True), "r_w")
+    driven: bool = setting(True, Flag(), "an actuated wheel")
+    steerable: bool = setting(True, Flag(), "a steered wheel")
+    steer_angle: float = setting(
+        0.0, ANGLE, "the fixed steering angle of a wheel that is not steerable"
+    )
+
+
+@dataclass
+class RobotConfig:
+    """The robot (docs/equations.md section 2)."""
+
+    mass: float = setting(60.0, Range("kg", 0.0, 1e5, lo_open=True), "m")
+    inertia_zz: float = setting(
+        32.0, Range("kg m^2", 0.0, 1e6, lo_open=True), "I_zz about the vertical"
+    )
+    inertia: list[list[float]] = setting(
+        list,
+        Size(0, 3, "rows"),
+        "the full 3x3 inertia J (overrides inertia_zz; empty: not given)",
+        items=(Size(3, 3, "entries"), Range("kg m^2", -1e6, 1e6)),
+    )
+    footprint: list[list[float]] = setting(
+        list,
+        VERTICES,
+        "the body's convex footprint, counter-clockwise vertices",
+        items=(POINT, LOCAL),
+        required=True,
+    )
+    wheels: list[WheelConfig] = setting(
+        list, Size(0, 32, "wheels"), "the wheels (at least one)", required=True
+    )
+    cog_height: float = setting(
+        0.0, Range("m", 0.0, 100.0), "l: the centre of mass above the ground"
+    )
+    friction: float = setting(
+        0.12, Range("", 0.0, 10.0, lo_open=True), "eta: the tyre-ground friction"
+    )
+    wheel_force_max: float = setting(
+        35.0, Range("N", 0.0, 1e6, lo_open=True), "Ubar1: one wheel's drive force"
+    )
+    wheel_brake_max: float = setting(
+        15.0, Range("N", 0.0, 1e6, lo_open=True), "Ubar2: one wheel's brake force"
+    )
+    U1: float | None = setting(
+        None,
+        Range("N", 0.0, 1e7, lo_open=True),
+        "the largest driving force along the path (null: c1 n_w Ubar1, (25))",
+    )
+    U2: float | None = setting(
+        None,
+        Range("N", 0.0, 1e7, lo_open=True),
+        "the largest braking force along the path (null: c1 n_w Ubar2, (26))",
+    )
+    c1: float = setting(
+        1.0, Range("", 0.0, 1.0, lo_open=True), "the lower bound of |sin phi_i| (24)"
+    )
+    top_speed: float = setting(
+        8.0, Range("m/s", 0.0, 50.0, lo_open=True), "V_max: the speed limit"
+    )
+
+
+@dataclass
+class PlanConfig:
+    """Off-line planning: grid, skid program, band and nominal plan."""
+
+    grid_points: int = setting(1000, Range("", 10, 100_000), "the arc-length grid size")
+    v_start: float = setting(0.0, SPEED, "v_A: the speed at the start")
+    v_goal: float = setting(0.0, SPEED, "v_B: the speed at the goal")
+    nominal_final_time: float | None = setting(
+        None, TIME, "T: the nominal plan's final time (null: time-optimal)"
+    )
+    skid_solver: str = setting(
+        "clarabel",
+        Choice(SKID_SOLVERS),
+        "the skid programs' solver; active_set: Clarabel at every 16th point, "
+        "their KKT conditions elsewhere",
+    )
+    skid_sdd_free: bool = setting(
+        False, Flag(), "true: the TOPP maximum-velocity curve (sdd free)"
+    )
+    v_max_mode: str = setting(
+        "controllable",
+        Choice(V_MAX_MODES),
+        "the band's upper edge: the controllable speed or the paper's v_skid",
+    )
+    band_limits: str = setting(
+        "actuator",
+        Choice(BAND_LIMITS),
+        "the forces the band's edges are built with: U1, U2 (the paper) or what "
+        "friction and the wheels deliver (also the s-t planner's limits)",
+    )
+
+
+@dataclass
+class ObstacleConfig:
+    """A moving convex obstacle (constant acceleration, constant yaw rate)."""
+
+    name: str = setting("obstacle", Text(200), "a label for logs and figures")
+    footprint: list[list[float]] = setting(
+        list,
+        VERTICES,
+        "convex vertices in its own frame",
+        items=(POINT, LOCAL),
+        required=True,
+    )
+    position: list[float] = setting(
+        lambda: [0.0, 0.0], POINT, "[x, y] at t = 0", items=(COORD,)
+    )
+    velocity: list[float] = setting(
+        lambda: [0.0, 0.0],
+        POINT,
+        "[vx, vy] at t = 0",
+        items=(Range("m/s", -50.0, 50.0),),
+    )
+    acceleration: list[float] = setting(
+        lambda: [0.0, 0.0],
+        POINT,
+        "[ax, ay], constant",
+        items=(Range("m/s^2", -100.0, 100.0),),
+    )
+    yaw: float = setting(0.0, ANGLE, "the orientation at t = 0")
+    yaw_rate: float = setting(0.0, Range("rad/s", -100.0, 100.0), "constant")
+    # Model-mismatch fault: at this time the acceleration becomes
+    # `acceleration_after` (the estimator assumes it constant).
+    acceleration_change_time: float | None = setting(
+        None,
+        Range("s", 0.0, 3600.0),
+        "fault: when the acceleration becomes acceleration_after (null: never)",
+    )
+    acceleration_after: list[float] = setting(
+        list,
+        Size(0, 2, "components (none or [ax, ay])"),
+        "fault: the acceleration after acceleration_change_time",
+        items=(Range("m/s^2", -100.0, 100.0),),
+    )
+
+
+@dataclass
+class SensorConfig:
+    """Obstacle sensor (docs/equations.md [choice]: the paper gives no sensor model)."""
+
+    rate_hz: float = setting(
+        20.0, Range("Hz", 0.0, 1000.0, lo_open=True), "the sampling rate"
+    )
+    sigma_xy: float = setting(0.02, Range("m", 0.0, 1.0), "position noise std")
+    sigma_yaw: float = setting(0.02, Range("rad", 0.0, 1.0), "yaw noise std")
+    seed: int = setting(0, SEED, "the older name of the top-level random_seed")
+    dropouts: list[list[float]] = setting(
+        list,
+        INTERVALS,
+        "intervals [t_start, t_end) without measurements",
+        items=(INTERVAL, INSTANT),
+    )
+    drop_probability: float = setting(
+        0.0, Range("", 0.0, 1.0), "the chance that a sample is lost"
+    )
+    # Faults: random outliers (mean rate, size in noise sigmas) and stalls
+    # (intervals repeating the last sample).
+    outlier_rate_hz: float = setting(
+        0.0, Range("1/s", 0.0, 1000.0), "fault: the mean rate of outliers"
+    )
+    # Outliers of 3 to 1000 standard deviations (below 3 they are noise).
+    outlier_sigmas: float = setting(
+        10.0, Range("", 3.0, 1000.0), "fault: an outlier's size in noise sigmas"
+    )
+    stalls: list[list[float]] = setting(
+        list,
+        INTERVALS,
+        "fault: intervals [t_start, t_end) repeating the last sample",
+        items=(INTERVAL, INSTANT),
+    )
+
+
+@dataclass
+class ControllerConfig:
+    """PFS gains (docs/equations.md 3.2-3.3) and the control loop."""
+
+    K_p: float = setting(10.0, Range("N/m", 0.0, 1e5, lo_open=True), "position gain")
+    K_v: float = setting(20.0, Range("N s/m", 0.0, 1e5, lo_open=True), "velocity gain")
+    c: float = setting(
+        0.5,
+        Range("1/s", 0.0, 100.0, lo_open=True),
+        "the cross-term weight of V_alarm (60), below the bound (61)",
+    )
+    k_G: float = setting(
+        50.0, Range("N", 0.0, 1e5, lo_open=True), "the repulsive potential's gain"
+    )
+    D: float = setting(
+        1.5, Range("m", 0.0, 100.0, lo_open=True), "the largest distance of concern"
+    )
+    d_0: float = setting(
+        0.1, Range("m", 0.0, 100.0, lo_open=True), "the potential's offset"
+    )
+    safety_distance: float = setting(
+        0.05, Range("m", 0.0, 100.0), "d^0: the distance the scheme must keep"
+    )
+    period: float = setting(0.01, Range("s", 1e-4, 1.0), "the control period")
+    lambda_alarm: float = setting(
+        4.0, Range("s", 0.0, 100.0, lo_open=True), "the robot's horizon (51)"
+    )
+    mu_alarm: float = setting(
+        4.0, Range("s", 0.0, 100.0, lo_open=True), "the obstacle's horizon (51)"
+    )
+    alarm_mode: str = setting(
+        "paper",
+        Choice(ALARM_MODES),
+        "the paper's swept regions (46)-(51), or reached at the same time",
+    )
+    alarm_method: str = setting(
+        "closed_form",
+        Choice(ALARM_METHODS),
+        "the alarm's fast path, or the paper's LPs and the distance QP",
+    )
+    derivatives: str = setting(
+        "exact",
+        Choice(DERIVATIVES),
+        "the distance's derivatives from the witness points, or central differences",
+    )
+    saturation: str = setting(
+        "near_edge",
+        Choice(SATURATION_MODES),
+        "how the input is saturated to the band (near_edge, the paper's rule, or "
+        "near_edge within what friction delivers)",
+    )
+    saturation_margin: float = setting(
+        0.05, Range("m/s", 0.0, 10.0), "near_edge: the margin below the band's edge"
+    )
+    resume: str = setting(
+        "nominal",
+        Choice(RESUME_MODES),
+        "after an alarm: track the original plan (the paper) or the plan "
+        "shifted in time",
+    )
+    # The cbf_filter baseline's higher-order barrier rates (control.baselines).
+    cbf_alpha_1: float = setting(
+        1.0, Range("1/s", 0.0, 1e3, lo_open=True), "cbf_filter: alpha_1"
+    )
+    cbf_alpha_2: float = setting(
+        1.0, Range("1/s", 0.0, 1e3, lo_open=True), "cbf_filter: alpha_2"
+    )
+    # Wheel-force allocation (81)-(82) and wheel kinematics, logged only.
+    allocation_period: float | None = setting(
+        None,
+        Range("s", 1e-4, 10.0),
+        "the allocation's period, a multiple of period (null: period)",
+    )
+    allocation_formulation: str = setting(
+        "socp",
+        Choice(FORMULATIONS + ("none",)),
+        "the wheel-force allocation: the convex surrogate, the NLP, or none",
+    )
+    allocation_solver: str | None = setting(
+        None,
+        Text(32),
+        "socp: clarabel; nlp: snopt or ipopt (null: the formulation's default)",
+    )
+    # When the allocation of control tick k runs: "with_tick" (at the next
+    # control tick, from the held sample k: no extra integrator steps, the
+    # trajectory is the one without allocation; at the control rate only, a
+    # slower allocation ticks as "after_tick") or "after_tick" (half a
+    # control period after tick k: every tick splits an integrator step).
+    allocation_timing: str = setting(
+        "with_tick",
+        Choice(ALLOCATION_TIMINGS),
+        "when tick k's allocation runs: at the next tick, or half a period after",
+    )
+
+
+@dataclass
+class StPlannerConfig:
+    """The s-t speed planner (controller `st_planner`); see
+    `pfs_drake.control.st_planner.StPlannerParams` for each option. The
+    planner checks the combinations (horizon a multiple of dt_plan, odd
+    num_accelerations)."""
+
+    horizon: float = setting(
+        8.0, Range("s", 0.0, 60.0, lo_open=True), "the planning horizon"
+    )
+    dt_plan: float = setting(0.1, Range("s", 0.01, 1.0), "the DP's layer duration")
+    replan_period: float = setting(
+        0.1, Range("s", 1e-3, 10.0), "the time between replans"
+    )
+    ds: float = setting(0.1, Range("m", 1e-3, 10.0), "the DP's arc-length cell")
+    dv: float = setting(0.15, Range("m/s", 1e-3, 10.0), "the DP's speed cell")
+    dp_substeps: int = setting(2, Range("", 1, 100), "collision checks per DP layer")
+    num_accelerations: int = setting(
+        7, Range("", 3, 101), "the DP's accelerations per layer (odd)"
+    )
+    clearance: float | None = setting(
+        None,
+        Range("m", 0.0, 100.0),
+        "the clearance kept from the occupancy (null: controller.safety_distance)",
+    )
+    k_sigma: float = setting(
+        2.0, Range("", 0.0, 100.0), "the occupancy's inflation in estimate sigmas"
+    )
+    inflation_max: float = setting(
+        0.5, Range("m", 0.0, 100.0, lo_open=True), "the largest inflation"
+    )
+    w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
+    w_nominal: float = setting(
+        1.0, Range("1/m", 0.0, 1e6), "cost of leaving the nominal plan"
+    )
+    w_acc: float = setting(0.05, Range("s^3/m^2", 0.0, 1e6), "cost of acceleration")
+    w_jerk: float = setting(0.002, Range("s^5/m^2", 0.0, 1e6), "cost of jerk")
+    w_keep: float = setting(
+        2.0, Range("1/s", 0.0, 1e6), "cost of changing the previous plan"
+    )
+    resume_speed_tol: float = setting(
+        0.1,
+        Range("m/s", 0.0, 10.0, lo_open=True),
+        "the speed error below which the nominal plan is resumed",
+    )
+    qp_jerk_max: float = setting(
+        30.0, Range("m/s^3", 0.0, 1e6, lo_open=True), "the QP's jerk bound"
+    )
+    qp_solver: str = setting(
+        "clarabel", Choice(("clarabel", "osqp")), "the smoothing QP's solver"
+    )
+
+
+@dataclass
+class SimulatorConfig:
+    """Drake Simulator settings and end conditions."""
+
+    integrator: str = setting(
+        "runge_kutta3",
+        Text(64),
+        "one of Drake's GetIntegrationSchemes() (checked against them)",
+    )
+    accuracy: float = setting(
+        1e-6,
+        Range("", 0.0, 1.0, lo_open=True, hi_open=True),
+        "the error-controlled integrator's accuracy",
+    )
+    # Steps end at every control tick anyway (see the case-study YAML).
+    max_step: float = setting(
+        0.1, Range("s", 0.0, 1.0, lo_open=True), "the largest integrator step"
+    )
+    time_limit: float = setting(30.0, TIME, "the simulated time at most")
+    arrival_tolerance_s: float = setting(
+        0.02, Range("m", 0.0, 1.0, lo_open=True), "arrived: |s - s_f| below this"
+    )
+    arrival_tolerance_v: float = setting(
+        0.02, Range("m/s", 0.0, 1.0, lo_open=True), "arrived: |v| below this"
+    )
+
+
+@dataclass
+class Scenario:
+    """One complete experiment."""
+
+    name: str = setting("scenario", Text(200), "the scenario's name")
+    description: str = setting("", Text(10_000), "free text")
+    path: PathConfig = setting(PathConfig, None, "the path")
+    robot: RobotConfig = setting(RobotConfig, None, "the robot")
+    plan: PlanConfig = setting(PlanConfig, None, "the off-line plan")
+    obstacles: list[ObstacleConfig] = setting(
+        list, Size(0, 64, "obstacles"), "the moving obstacles"
+    )
+    sensor: SensorConfig = setting(SensorConfig, None, "the obstacle sensor")
+    controller: ControllerConfig = setting(
+        ControllerConfig, None, "the controller and the control loop"
+    )
+    st_planner: StPlannerConfig = setting(
+        StPlannerConfig, None, "the s-t planner (controller st_planner)"
+    )
+    simulator: SimulatorConfig = setting(SimulatorConfig, None, "the simulation")
+    # The seed of every random source of the diagram (sensor noise and drops),
+    # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
+    random_seed: int | None = setting(
+        None, SEED, "the seed of every random source (null: sensor.seed)"
+    )
+
+
+def effective_random_seed(scenario: Scenario) -> int:
+    """The seed of the run's `SetRandomContext`: `random_seed`, or the older
+    `sensor.seed` when `random_seed` is not given."""
+    if scenario.random_seed is not None:
+        return int(scenario.random_seed)
+    return int(scenario.sensor.seed)
+
+
+def load_typed_document(filename: str, schema, check):
+    """Read `filename` as a `schema` dataclass and run `check` on it, each
+    failure a ScenarioError of one line naming the file and the field.
+
+    The steps of `load_scenario`, shared with the other typed documents
+    (campaign specs): `scenario_yaml.read_document`, `envelope.check_document`,
+    Drake's typed loader (defaults from `schema()`), then `check(value)`, whose
+    ValueError becomes a ScenarioError."""
+    try:
+        raw = read_document(filename)
+    except ScenarioFileError as e:
+        raise ScenarioError(str(e)) from None
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
+    try:
+        data = check_document(schema, raw)
+    except FieldError as e:
+        raise ScenarioError(f"{filename}: {e}") from None
+    try:
+        # The checked, normalised data (plain types only) goes through
+        # Drake's typed loader, which fills in the defaults.
+        value = yaml_load_typed(
+            schema=schema, data=yaml.safe_dump(data), defaults=schema()
+        )
+    except (RuntimeError, ValueError, TypeError) as e:
+        message = " ".join(str(e).split())
+        raise ScenarioError(f"{filename}: {message}") from None
+    try:
+        check(value)
+    except ValueError as e:
+        raise ScenarioError(f"{filename}: {e}") from None
+    return value
