@@ -46,6 +46,7 @@ from pfs_drake.declarations import (
     Range,
     Size,
     Text,
+    declared_envelope,
     setting,
 )
 from pfs_drake.envelope import FieldError, check_document
@@ -496,6 +497,10 @@ def effective_random_seed(scenario: Scenario) -> int:
     if scenario.random_seed is not None:
         return int(scenario.random_seed)
     return int(scenario.sensor.seed)
+
+
+# {dotted pattern: envelope} of every scenario field (list elements as `[]`).
+ENVELOPE = declared_envelope(Scenario)
 
 
 def load_typed_document(filename: str, schema, check):

@@ -3,9 +3,9 @@
 Each field's envelope is declared once, with the field itself
 (`pfs_drake.declarations.setting`: a `Range` with its unit and a physically
 meaningful interval, a `Size` of a list, a `Choice`, a `Text` or a `Flag`).
-`ENVELOPE` lists them by dotted pattern (list elements as `[]`:
-`obstacles[].position[]`); a test walks the schema and fails for any field
-without a declaration, so a new field cannot skip it.
+`pfs_drake.config.ENVELOPE` lists them by dotted pattern (list elements as
+`[]`: `obstacles[].position[]`); a test walks the schema and fails for any
+field without a declaration, so a new field cannot skip it.
 
 Two checks use them, both before any work:
 
@@ -48,7 +48,6 @@ from pfs_drake.declarations import (
     _num,
     _optional_inner,
     declaration,
-    declared_envelope,
     walk,
 )
 from pfs_drake.scenario_yaml import QuotedStr
@@ -71,16 +70,6 @@ __all__ = [
     "check_values",
     "field_patterns",
 ]
-
-
-def __getattr__(name):
-    # ENVELOPE is derived from the Scenario's declarations on first use
-    # (pfs_drake.config imports this module, so not at import time).
-    if name == "ENVELOPE":
-        from pfs_drake.config import Scenario
-
-        return declared_envelope(Scenario)
-    raise AttributeError(name)
 
 
 def field_patterns(schema, prefix: str = "") -> list[str]:

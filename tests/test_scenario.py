@@ -188,8 +188,8 @@ def test_missing_and_malformed(tmp_path):
 
 
 def test_every_field_has_a_declared_envelope():
-    from pfs_drake.envelope import ENVELOPE, field_patterns
-    from pfs_drake.scenario import Scenario
+    from pfs_drake.config import ENVELOPE, Scenario
+    from pfs_drake.envelope import field_patterns
 
     patterns = field_patterns(Scenario)
     missing = [p for p in patterns if p not in ENVELOPE]

@@ -13,7 +13,8 @@ from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import PathProfile, VelocityBand, velocity_band
 from pfs_drake.offline.planner import NominalPlan, time_optimal_plan
 from pfs_drake.offline.skid import skid_bound_profile
-from pfs_drake.scenario import Scenario, build_path, build_robot
+from pfs_drake.config import PlanConfig
+from pfs_drake.scenario import build_path, build_robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,15 +41,21 @@ class OfflinePlan:
     skid_time_s: float
 
 
-def plan_offline(scenario: Scenario) -> OfflinePlan:
-    """Run the off-line stage of `scenario`.
+def plan_offline(scenario) -> OfflinePlan:
+    """Run the off-line stage of `scenario` (the built path and robot)."""
+    return plan_path(
+        build_path(scenario.path), build_robot(scenario.robot), scenario.plan
+    )
+
+
+def plan_path(path: Path, robot: Robot, cfg: PlanConfig) -> OfflinePlan:
+    """The off-line stage on a built path and robot, with the plan's settings
+    (the `plan:` section: grid, skid solver, band, boundary speeds, nominal
+    final time).
 
     Raises ValueError (from the planner) if the requested nominal final time
     is below the time-optimal one, stating both.
     """
-    path = build_path(scenario.path)
-    robot = build_robot(scenario.robot)
-    cfg = scenario.plan
     s = np.linspace(0.0, path.length, cfg.grid_points)
     M, a, gravity_force = path_coefficients(path, robot, s)
     start = time.perf_counter()
