@@ -7,13 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pfs_drake.config import PlanConfig
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import PathProfile, VelocityBand, velocity_band
 from pfs_drake.offline.planner import NominalPlan, time_optimal_plan
 from pfs_drake.offline.skid import skid_bound_profile
-from pfs_drake.config import PlanConfig
 from pfs_drake.scenario import build_path, build_robot
 
 
