@@ -41,6 +41,8 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from pfs_drake.config import SensorConfig
+from pfs_drake.declarations import default_of
 from pfs_drake.model.obstacle import ObstacleMotion
 
 ObstacleMeasurement = namedview(
@@ -106,15 +108,16 @@ class SensorParams:
             the sensor repeats the values of its last sample before t_start.
     """
 
-    rate_hz: float = 20.0
-    sigma_x: float = 0.02
-    sigma_y: float = 0.02
-    sigma_yaw: float = 0.02
+    # The scenario's declared defaults (pfs_drake.config.SensorConfig).
+    rate_hz: float = default_of(SensorConfig, "rate_hz")
+    sigma_x: float = default_of(SensorConfig, "sigma_xy")
+    sigma_y: float = default_of(SensorConfig, "sigma_xy")
+    sigma_yaw: float = default_of(SensorConfig, "sigma_yaw")
     dropouts: tuple[tuple[float, float], ...] = ()
-    drop_probability: float = 0.0
+    drop_probability: float = default_of(SensorConfig, "drop_probability")
     outliers: tuple[tuple[float, float, float, float], ...] = ()
-    outlier_rate_hz: float = 0.0
-    outlier_sigmas: float = 10.0
+    outlier_rate_hz: float = default_of(SensorConfig, "outlier_rate_hz")
+    outlier_sigmas: float = default_of(SensorConfig, "outlier_sigmas")
     stalls: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self):

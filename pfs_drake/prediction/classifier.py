@@ -15,6 +15,8 @@ from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from pfs_drake.config import ControllerConfig
+from pfs_drake.declarations import default_of
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
@@ -65,11 +67,12 @@ class AlarmParams:
         fd_step_t: time step of the numerical derivative [s].
     """
 
-    lambda_alarm: float = 4.0
-    mu_alarm: float = 4.0
-    mode: str = "paper"
-    method: str = "closed_form"
-    derivatives: str = "exact"
+    # The scenario's declared defaults (pfs_drake.config.ControllerConfig).
+    lambda_alarm: float = default_of(ControllerConfig, "lambda_alarm")
+    mu_alarm: float = default_of(ControllerConfig, "mu_alarm")
+    mode: str = default_of(ControllerConfig, "alarm_mode")
+    method: str = default_of(ControllerConfig, "alarm_method")
+    derivatives: str = default_of(ControllerConfig, "derivatives")
     fd_step_s: float = 1e-3
     fd_step_t: float = 1e-3
 
