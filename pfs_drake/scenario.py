@@ -1,9 +1,8 @@
-"""Scenario files: typed YAML loaded into dataclasses (the whole experiment).
+"""Scenario files: loaded, checked and built (the whole experiment).
 
-(No `from __future__ import annotations` here: pydrake's typed YAML loader reads
-the dataclass field types at run time and needs them as real types.)
-
-A scenario holds the path, the robot, the planning options and the obstacles.
+The sections are the dataclasses of `pfs_drake.config` (re-exported here),
+each field declared once with its envelope. A scenario holds the path, the
+robot, the planning options and the obstacles.
 `load_scenario` checks it completely before any work and raises one
 `ScenarioError` naming the file and the field: the file and its YAML
 (`pfs_drake.scenario_yaml`), the schema and each field's declared envelope
@@ -15,251 +14,37 @@ The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 import re
 import threading
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 
 import numpy as np
-import yaml
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes
 
-from pfs_drake.control.allocation import (
-    ALLOCATION_TIMINGS,
-    DEFAULT_SOLVER,
-    FORMULATIONS,
-    SOLVERS,
+from pfs_drake.config import (  # noqa: F401 (the sections, re-exported)
+    ControllerConfig,
+    ObstacleConfig,
+    PathConfig,
+    PlanConfig,
+    RobotConfig,
+    Scenario,
+    ScenarioError,
+    SensorConfig,
+    SimulatorConfig,
+    StPlannerConfig,
+    TerrainConfig,
+    WheelConfig,
+    effective_random_seed,
+    load_typed_document,
 )
+from pfs_drake.control.allocation import DEFAULT_SOLVER, SOLVERS
 from pfs_drake.control.controller import PfsGains, check_c_bound
-from pfs_drake.envelope import FieldError, check_document, check_values
+from pfs_drake.envelope import check_values
 from pfs_drake.estimation.estimator import SensorParams
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
-from pfs_drake.offline.skid import SKID_SOLVERS
 from pfs_drake.prediction.classifier import AlarmParams
 from pfs_drake.prediction.distance import polygon_distance
-from pfs_drake.scenario_yaml import ScenarioFileError, read_document
-
-
-class ScenarioError(ValueError):
-    """A scenario file is missing, malformed or inconsistent."""
-
-
-@dataclass
-class TerrainConfig:
-    """The surface under the path."""
-
-    type: str = "flat"  # "flat" | "plane" | "grid"
-    slope_x: float = 0.0  # plane: dz/dx [-]
-    slope_y: float = 0.0  # plane: dz/dy [-]
-    z0: float = 0.0  # plane: height at the origin [m]
-    grid_x: list[float] = field(default_factory=list)  # grid abscissae [m]
-    grid_y: list[float] = field(default_factory=list)  # grid ordinates [m]
-    grid_z: list[list[float]] = field(default_factory=list)  # heights [m], (nx, ny)
-
-
-@dataclass
-class PathConfig:
-    """The off-line planned path r(s), from planar waypoints."""
-
-    waypoints: list[list[float]] = field(default_factory=list)  # (n, 2) [m]
-    start_heading: float | None = None  # [rad]
-    end_heading: float | None = None  # [rad]
-    end_curvature: str = "zero"  # "zero" | "free"
-    theta_offset: float = 0.0  # body yaw relative to heading [rad]
-    terrain: TerrainConfig = field(default_factory=TerrainConfig)
-
-
-@dataclass
-class WheelConfig:
-    """One wheel in the body frame (x forward, y left)."""
-
-    position: list[float] = field(default_factory=lambda: [0.0, 0.0])  # [m]
-    radius: float = 0.05  # r_w [m]
-    driven: bool = True
-    steerable: bool = True
-    steer_angle: float = 0.0  # fixed steering angle if not steerable [rad]
-
-
-@dataclass
-class RobotConfig:
-    """The robot (docs/equations.md section 2)."""
-
-    mass: float = 60.0  # m [kg]
-    inertia_zz: float = 32.0  # I_zz [kg m^2]
-    inertia: list[list[float]] = field(
-        default_factory=list
-    )  # full J [kg m^2]; overrides inertia_zz
-    footprint: list[list[float]] = field(default_factory=list)  # CCW vertices [m]
-    wheels: list[WheelConfig] = field(default_factory=list)
-    cog_height: float = 0.0  # l [m]
-    friction: float = 0.12  # eta [-]
-    wheel_force_max: float = 35.0  # Ubar1 [N]
-    wheel_brake_max: float = 15.0  # Ubar2 [N]
-    U1: float | None = None  # [N]; None: c1 n_w Ubar1 (25)
-    U2: float | None = None  # [N]; None: c1 n_w Ubar2 (26)
-    c1: float = 1.0  # lower bound of |sin phi_i| (24)
-    top_speed: float = 8.0  # V_max [m/s]
-
-
-@dataclass
-class PlanConfig:
-    """Off-line planning: grid, skid program, band and nominal plan."""
-
-    grid_points: int = 1000  # arc-length grid size
-    v_start: float = 0.0  # v_A [m/s]
-    v_goal: float = 0.0  # v_B [m/s]
-    nominal_final_time: float | None = None  # T [s]; None: time-optimal
-    # "clarabel" | "scs": one program per grid point; "active_set": Clarabel
-    # at every 16th point, the programs' KKT conditions elsewhere (same v_skid
-    # to the programs' tolerance, pfs_drake/offline/skid_active_set.py).
-    skid_solver: str = "clarabel"
-    skid_sdd_free: bool = False  # True: TOPP max-velocity curve
-    v_max_mode: str = "controllable"  # "controllable" | "paper"
-    # Force limits the band's edges are built with: "actuator" (U1, U2: the
-    # paper) or "friction" (what friction cones and wheel actuators deliver
-    # at each (s, v)); the s-t planner uses the same limits.
-    band_limits: str = "actuator"
-
-
-@dataclass
-class ObstacleConfig:
-    """A moving convex obstacle (constant acceleration, constant yaw rate)."""
-
-    name: str = "obstacle"
-    footprint: list[list[float]] = field(
-        default_factory=list
-    )  # vertices in its frame [m]
-    position: list[float] = field(default_factory=lambda: [0.0, 0.0])  # at t=0 [m]
-    velocity: list[float] = field(default_factory=lambda: [0.0, 0.0])  # at t=0 [m/s]
-    acceleration: list[float] = field(default_factory=lambda: [0.0, 0.0])  # [m/s^2]
-    yaw: float = 0.0  # [rad]
-    yaw_rate: float = 0.0  # [rad/s]
-    # Model-mismatch fault: at this time [s] the acceleration becomes
-    # `acceleration_after` [m/s^2] (the estimator assumes it constant).
-    acceleration_change_time: float | None = None
-    acceleration_after: list[float] = field(default_factory=list)
-
-
-@dataclass
-class SensorConfig:
-    """Obstacle sensor (docs/equations.md [choice]: the paper gives no sensor model)."""
-
-    rate_hz: float = 20.0  # sampling rate [Hz]
-    sigma_xy: float = 0.02  # position noise std [m]
-    sigma_yaw: float = 0.02  # yaw noise std [rad]
-    seed: int = 0  # noise seed
-    dropouts: list[list[float]] = field(default_factory=list)  # [t_start, t_end) [s]
-    drop_probability: float = 0.0
-    # Faults: random outliers (mean rate [1/s], size in noise sigmas) and
-    # stalls (intervals [t_start, t_end) [s] repeating the last sample).
-    outlier_rate_hz: float = 0.0
-    outlier_sigmas: float = 10.0
-    stalls: list[list[float]] = field(default_factory=list)
-
-
-@dataclass
-class ControllerConfig:
-    """PFS gains (docs/equations.md 3.2-3.3) and the control loop."""
-
-    K_p: float = 10.0  # [N/m]
-    K_v: float = 20.0  # [N s/m]
-    c: float = 0.5  # [1/s]
-    k_G: float = 50.0  # [N]
-    D: float = 1.5  # [m]
-    d_0: float = 0.1  # [m]
-    safety_distance: float = 0.05  # d^0 [m]
-    period: float = 0.01  # control period [s]
-    lambda_alarm: float = 4.0  # [s]
-    mu_alarm: float = 4.0  # [s]
-    alarm_mode: str = "paper"  # "paper" | "time_consistent"
-    alarm_method: str = "closed_form"  # "closed_form" | "program"
-    derivatives: str = "exact"  # "exact" | "numerical"
-    saturation: str = (
-        "near_edge"  # "near_edge" | "paper" | "friction" (near_edge + friction)
-    )
-    saturation_margin: float = 0.05  # [m/s]
-    resume: str = "nominal"  # after an alarm: "nominal" (paper) | "retime"
-    # The cbf_filter baseline's higher-order barrier rates alpha_1, alpha_2 [1/s].
-    cbf_alpha_1: float = 1.0
-    cbf_alpha_2: float = 1.0
-    # Wheel-force allocation (81)-(82) and wheel kinematics, logged only (no feedback).
-    allocation_period: float | None = None  # [s], a multiple of period; None: period
-    allocation_formulation: str = "socp"  # "socp" | "nlp" | "none" (no allocation)
-    allocation_solver: str | None = None  # socp: "clarabel"; nlp: "snopt" | "ipopt"
-    # When the allocation of control tick k runs: "with_tick" (at the next
-    # control tick, from the held sample k: no extra integrator steps, the
-    # trajectory is the one without allocation; at the control rate only, a
-    # slower allocation ticks as "after_tick") or "after_tick" (half a
-    # control period after tick k: every tick splits an integrator step).
-    allocation_timing: str = "with_tick"
-
-
-@dataclass
-class StPlannerConfig:
-    """The s-t speed planner (controller `st_planner`); see
-    `pfs_drake.control.st_planner.StPlannerParams` for each option."""
-
-    horizon: float = 8.0  # [s]
-    dt_plan: float = 0.1  # [s]
-    replan_period: float = 0.1  # [s]
-    ds: float = 0.1  # [m]
-    dv: float = 0.15  # [m/s]
-    dp_substeps: int = 2
-    num_accelerations: int = 7
-    clearance: float | None = None  # [m]; None: controller.safety_distance
-    k_sigma: float = 2.0  # [-]
-    inflation_max: float = 0.5  # [m]
-    w_time: float = 1.0
-    w_nominal: float = 1.0  # [1/m]
-    w_acc: float = 0.05
-    w_jerk: float = 0.002
-    w_keep: float = 2.0  # [1/s]
-    resume_speed_tol: float = 0.1  # [m/s]
-    qp_jerk_max: float = 30.0  # [m/s^3]
-    qp_solver: str = "clarabel"  # "clarabel" | "osqp"
-
-
-@dataclass
-class SimulatorConfig:
-    """Drake Simulator settings and end conditions."""
-
-    integrator: str = (
-        "runge_kutta3"  # see pydrake.systems.analysis.ResetIntegratorFromFlags
-    )
-    accuracy: float = 1e-6
-    # [s]; steps end at every control tick anyway (see the case-study YAML).
-    max_step: float = 0.1
-    time_limit: float = 30.0  # [s]
-    arrival_tolerance_s: float = 0.02  # |s - s_f| [m]
-    arrival_tolerance_v: float = 0.02  # |v| [m/s]
-
-
-@dataclass
-class Scenario:
-    """One complete experiment."""
-
-    name: str = "scenario"
-    description: str = ""
-    path: PathConfig = field(default_factory=PathConfig)
-    robot: RobotConfig = field(default_factory=RobotConfig)
-    plan: PlanConfig = field(default_factory=PlanConfig)
-    obstacles: list[ObstacleConfig] = field(default_factory=list)
-    sensor: SensorConfig = field(default_factory=SensorConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
-    st_planner: StPlannerConfig = field(default_factory=StPlannerConfig)
-    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
-    # The seed of every random source of the diagram (sensor noise and drops),
-    # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
-    random_seed: int | None = None
-
-
-def effective_random_seed(scenario: Scenario) -> int:
-    """The seed of the run's `SetRandomContext`: `random_seed`, or the older
-    `sensor.seed` when `random_seed` is not given."""
-    if scenario.random_seed is not None:
-        return int(scenario.random_seed)
-    return int(scenario.sensor.seed)
 
 
 def load_scenario(filename: str) -> Scenario:
@@ -277,40 +62,6 @@ def load_scenario(filename: str) -> Scenario:
         ScenarioError with one line that names the file and the field.
     """
     return load_typed_document(filename, Scenario, check_scenario)
-
-
-def load_typed_document(filename: str, schema, check):
-    """Read `filename` as a `schema` dataclass and run `check` on it, each
-    failure a ScenarioError of one line naming the file and the field.
-
-    The steps of `load_scenario`, shared with the other typed documents
-    (campaign specs): `scenario_yaml.read_document`, `envelope.check_document`,
-    Drake's typed loader (defaults from `schema()`), then `check(value)`, whose
-    ValueError becomes a ScenarioError."""
-    try:
-        raw = read_document(filename)
-    except ScenarioFileError as e:
-        raise ScenarioError(str(e)) from None
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
-    try:
-        data = check_document(schema, raw)
-    except FieldError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    try:
-        # The checked, normalised data (plain types only) goes through
-        # Drake's typed loader, which fills in the defaults.
-        value = yaml_load_typed(
-            schema=schema, data=yaml.safe_dump(data), defaults=schema()
-        )
-    except (RuntimeError, ValueError, TypeError) as e:
-        message = " ".join(str(e).split())
-        raise ScenarioError(f"{filename}: {message}") from None
-    try:
-        check(value)
-    except ValueError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    return value
 
 
 # The resource budget, checked before any work (see `check_budget`). The case
@@ -575,55 +326,12 @@ def check_scenario(scenario: Scenario) -> None:
     _check_path_curvature(path, scenario.path)
     robot = build_robot(scenario.robot)
     _check_robot_plausible(robot)
-    plan = scenario.plan
-    if plan.grid_points < 10:
-        raise ValueError(f"plan.grid_points must be >= 10, got {plan.grid_points}")
-    for name in ("v_start", "v_goal"):
-        value = getattr(plan, name)
-        if not np.isfinite(value) or value < 0:
-            raise ValueError(f"plan.{name} must be >= 0 and finite, got {value}")
-    T = plan.nominal_final_time
-    if T is not None and (not np.isfinite(T) or T <= 0):
-        raise ValueError(f"plan.nominal_final_time must be positive, got {T}")
-    if plan.skid_solver not in SKID_SOLVERS:
-        names = ", ".join(repr(n) for n in SKID_SOLVERS[:-1])
-        raise ValueError(
-            f"plan.skid_solver must be {names} or {SKID_SOLVERS[-1]!r}, "
-            f"got {plan.skid_solver!r}"
-        )
-    if plan.v_max_mode not in ("controllable", "paper"):
-        raise ValueError(
-            "plan.v_max_mode must be 'controllable' or 'paper', "
-            f"got {plan.v_max_mode!r}"
-        )
-    if plan.band_limits not in ("actuator", "friction"):
-        raise ValueError(
-            "plan.band_limits must be 'actuator' or 'friction', "
-            f"got {plan.band_limits!r}"
-        )
     build_st_planner_params(scenario.st_planner)
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
     check_c_bound(path, robot, gains)
     c = scenario.controller
-    if c.saturation not in ("near_edge", "paper", "friction"):
-        raise ValueError(
-            "controller.saturation must be 'near_edge', 'paper' or 'friction', "
-            f"got {c.saturation!r}"
-        )
-    for name in ("period", "saturation_margin"):
-        if not np.isfinite(getattr(c, name)) or getattr(c, name) < (
-            0 if name != "period" else 1e-9
-        ):
-            raise ValueError(
-                f"controller.{name} must be positive, got {getattr(c, name)}"
-            )
     _check_allocation(c)
-    for name in ("cbf_alpha_1", "cbf_alpha_2"):
-        if not np.isfinite(getattr(c, name)) or getattr(c, name) <= 0:
-            raise ValueError(
-                f"controller.{name} must be positive, got {getattr(c, name)}"
-            )
     sim = scenario.simulator
     schemes = [s for s in GetIntegrationSchemes() if s not in UNUSABLE_INTEGRATORS]
     if sim.integrator in UNUSABLE_INTEGRATORS:
@@ -635,28 +343,10 @@ def check_scenario(scenario: Scenario) -> None:
         raise ValueError(
             f"simulator.integrator must be one of {schemes}, got {sim.integrator!r}"
         )
-    for name in (
-        "accuracy",
-        "max_step",
-        "time_limit",
-        "arrival_tolerance_s",
-        "arrival_tolerance_v",
-    ):
-        if not np.isfinite(getattr(sim, name)) or getattr(sim, name) <= 0:
-            raise ValueError(
-                f"simulator.{name} must be positive, got {getattr(sim, name)}"
-            )
     build_sensor_params(scenario.sensor)
     _check_start_clear(scenario, path, robot)
     for j, obstacle in enumerate(scenario.obstacles):
         build_obstacle_polygon(obstacle, f"obstacles[{j}]")
-        for name in ("position", "velocity", "acceleration"):
-            value = np.asarray(getattr(obstacle, name), dtype=float)
-            if value.shape != (2,) or not np.all(np.isfinite(value)):
-                raise ValueError(f"obstacles[{j}].{name} must be two finite numbers")
-        for name in ("yaw", "yaw_rate"):
-            if not np.isfinite(getattr(obstacle, name)):
-                raise ValueError(f"obstacles[{j}].{name} must be finite")
         changes = obstacle.acceleration_change_time is not None
         if changes != bool(obstacle.acceleration_after):
             raise ValueError(
@@ -826,17 +516,8 @@ def build_obstacles(scenario: Scenario) -> list:
 
 
 def _check_allocation(c: ControllerConfig) -> None:
-    """The allocation fields of the controller section (ValueError names the field)."""
-    if c.allocation_formulation not in FORMULATIONS + ("none",):
-        raise ValueError(
-            f"controller.allocation_formulation must be one of "
-            f"{FORMULATIONS + ('none',)}, got {c.allocation_formulation!r}"
-        )
-    if c.allocation_timing not in ALLOCATION_TIMINGS:
-        raise ValueError(
-            f"controller.allocation_timing must be one of {list(ALLOCATION_TIMINGS)}, "
-            f"got {c.allocation_timing!r}"
-        )
+    """The relations of the allocation fields of the controller section
+    (ValueError names the field); their values are declared."""
     if c.allocation_solver is not None:
         allowed = list(SOLVERS.get(c.allocation_formulation, ()))
         if c.allocation_solver not in allowed:
@@ -890,24 +571,15 @@ def build_st_planner_params(config: StPlannerConfig):
 
 
 def build_alarm_params(config: ControllerConfig):
-    """The `AlarmParams` of a `ControllerConfig`."""
-    try:
-        return AlarmParams(
-            lambda_alarm=config.lambda_alarm,
-            mu_alarm=config.mu_alarm,
-            mode=config.alarm_mode,
-            method=config.alarm_method,
-            derivatives=config.derivatives,
-        )
-    except ValueError as e:
-        # AlarmParams names its fields alarm.*; in a scenario they live in controller.
-        message = (
-            str(e)
-            .replace("alarm.mode", "controller.alarm_mode")
-            .replace("alarm.method", "controller.alarm_method")
-            .replace("alarm.", "controller.")
-        )
-        raise ValueError(message) from None
+    """The `AlarmParams` of a `ControllerConfig` (its values are checked
+    against their declarations first: `check_values`)."""
+    return AlarmParams(
+        lambda_alarm=config.lambda_alarm,
+        mu_alarm=config.mu_alarm,
+        mode=config.alarm_mode,
+        method=config.alarm_method,
+        derivatives=config.derivatives,
+    )
 
 
 def build_sensor_params(config: SensorConfig):
