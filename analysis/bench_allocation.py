@@ -56,8 +56,7 @@ import numpy as np
 from pfs_drake.control.allocation import AllocationProgram, WheelAllocation
 from pfs_drake.model.contact import ContactModel, FrictionLimits
 from pfs_drake.model.dynamics import path_coefficients
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
+from pfs_drake.scenario import load_scenario, plan_offline
 from pfs_drake.sim.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))

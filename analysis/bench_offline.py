@@ -70,7 +70,10 @@ def _command_s(tree: str, args: list[str]) -> tuple[float, float]:
 
 def worker(tree: str, repeats: int) -> dict:
     """One round in the current tree."""
-    from pfs_drake.offline.plan import plan_offline
+    try:
+        from pfs_drake.scenario import plan_offline
+    except ImportError:  # a tree before the build layer (_baseline.py)
+        from pfs_drake.offline.plan import plan_offline
     from pfs_drake.scenario import load_scenario
 
     scenario = load_scenario(SCENARIO)

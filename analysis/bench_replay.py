@@ -16,12 +16,12 @@ import tempfile
 import time
 
 from pfs_drake.app import replay, st_graph
-from pfs_drake.offline.plan import plan_offline
 from pfs_drake.scenario import (
     build_obstacle_polygon,
     build_path,
     build_robot,
     load_scenario,
+    plan_offline,
 )
 from pfs_drake.sim.meshcat_view import start_meshcat
 from pfs_drake.sim.simulate import simulate

@@ -93,7 +93,10 @@ def _simulate_bare(offline, scenario, t_final: float) -> float:
 
 def worker(repeats: int) -> dict:
     """One round in the current tree: wall times of every configuration."""
-    from pfs_drake.offline.plan import plan_offline
+    try:
+        from pfs_drake.scenario import plan_offline
+    except ImportError:  # a tree before the build layer (_baseline.py)
+        from pfs_drake.offline.plan import plan_offline
     from pfs_drake.scenario import load_scenario
     from pfs_drake.sim.diagram import CONTROLLERS
     from pfs_drake.sim.simulate import simulate

@@ -34,12 +34,12 @@ import numpy as np
 
 from pfs_drake.control.st_planner import PLAN_STATUS_NAMES, PiecewiseJerkQp, StPlanner
 from pfs_drake.model.obstacle import ObstacleMotion
-from pfs_drake.offline.plan import plan_offline
 from pfs_drake.scenario import (
     build_obstacle_motion,
     build_obstacle_polygon,
     build_st_planner_params,
     load_scenario,
+    plan_offline,
 )
 
 ROOT = Path(__file__).resolve().parents[1]

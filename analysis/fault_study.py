@@ -39,8 +39,12 @@ import numpy as np
 import scipy.stats
 
 from pfs_drake.estimation.estimator import EstimatorParams, SimulateObstacleTracking
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import build_obstacle_motion, build_sensor_params, load_scenario
+from pfs_drake.scenario import (
+    build_obstacle_motion,
+    build_sensor_params,
+    load_scenario,
+    plan_offline,
+)
 from pfs_drake.sim.simulate import simulate
 from pfs_drake.verification.faults import (
     FAULTS,

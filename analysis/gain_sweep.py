@@ -17,8 +17,7 @@ import os
 import numpy as np
 
 from pfs_drake.model.obstacle import ObstacleMotion
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import build_obstacle_motion, load_scenario
+from pfs_drake.scenario import build_obstacle_motion, load_scenario, plan_offline
 from pfs_drake.sim.simulate import simulate
 
 HERE = os.path.dirname(os.path.abspath(__file__))

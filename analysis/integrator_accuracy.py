@@ -15,8 +15,7 @@ import os
 
 import numpy as np
 
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
+from pfs_drake.scenario import load_scenario, plan_offline
 from pfs_drake.sim.simulate import simulate
 
 CASE_STUDY = os.path.join(

@@ -103,8 +103,7 @@ def child(seeds: int, rel: float, with_verify: bool) -> dict:
     )
 
     from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
-    from pfs_drake.offline.plan import plan_offline
-    from pfs_drake.scenario import load_scenario
+    from pfs_drake.scenario import load_scenario, plan_offline
     from pfs_drake.sim.simulate import simulate
     from pfs_drake.verification import lyapunov
     from pfs_drake.verification.sensitivity import (

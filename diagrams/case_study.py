@@ -25,8 +25,12 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator  # noqa: E4
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import LogVectorOutput  # noqa: E402
 
-from pfs_drake.offline.plan import plan_offline  # noqa: E402
-from pfs_drake.scenario import Scenario, effective_random_seed, load_scenario  # noqa: E402
+from pfs_drake.scenario import (  # noqa: E402
+    Scenario,
+    effective_random_seed,
+    load_scenario,
+    plan_offline,  # noqa: E402
+)
 from pfs_drake.sim.diagram import MakePfsDiagram  # noqa: E402
 from pfs_drake.sim.monitors import ArrivalMonitor  # noqa: E402
 from pfs_drake.sim.simulate import simulator_config  # noqa: E402

@@ -17,8 +17,13 @@ import dataclasses
 import numpy as np
 from case_study import SCENARIO, run
 
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import ObstacleConfig, Scenario, check_scenario, load_scenario
+from pfs_drake.scenario import (
+    ObstacleConfig,
+    Scenario,
+    check_scenario,
+    load_scenario,
+    plan_offline,
+)
 
 T_CROSS = 9.0  # when the second obstacle reaches the path [s]
 SPEED = 0.5  # its speed [m/s], perpendicular to the path

@@ -43,6 +43,7 @@ from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
+from pfs_drake.offline.plan import OfflinePlan, plan_path
 from pfs_drake.prediction.classifier import AlarmParams
 from pfs_drake.prediction.distance import polygon_distance
 
@@ -600,3 +601,16 @@ def build_sensor_params(config: SensorConfig):
         # SensorParams has one sigma per axis; the scenario has sigma_xy for both.
         message = re.sub(r"\bsigma_[xy]\b", "sigma_xy", str(e))
         raise ValueError(f"sensor.{message}") from None
+
+
+def plan_offline(scenario: Scenario) -> OfflinePlan:
+    """The off-line stage of `scenario`: its path and robot built once
+    (`build_path` caches equal path sections), then `plan_path` with its
+    `plan:` section.
+
+    Raises ValueError (from the planner) if the requested nominal final time
+    is below the time-optimal one, stating both.
+    """
+    return plan_path(
+        build_path(scenario.path), build_robot(scenario.robot), scenario.plan
+    )

@@ -13,8 +13,7 @@ import pytest
 
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot, Wheel
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
+from pfs_drake.scenario import load_scenario, plan_offline
 
 CASE_STUDY = os.path.join(
     os.path.dirname(__file__), "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml"

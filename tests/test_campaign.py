@@ -49,7 +49,6 @@ from pfs_drake.campaign.spec import (
 from pfs_drake.control.baselines import CBF_INFEASIBLE, CbfFilterController
 from pfs_drake.model.dynamics import PathDynamics, path_coefficients
 from pfs_drake.model.obstacle import ObstacleMotion
-from pfs_drake.offline.plan import plan_offline
 from pfs_drake.prediction.classifier import ObstacleAlarm
 from pfs_drake.scenario import (
     ObstacleConfig,
@@ -58,6 +57,7 @@ from pfs_drake.scenario import (
     build_obstacles,
     build_path,
     load_scenario,
+    plan_offline,
 )
 from pfs_drake.sim.diagram import CONTROLLERS
 from pfs_drake.sim.simulate import simulate

@@ -20,8 +20,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
+from pfs_drake.scenario import load_scenario, plan_offline
 from pfs_drake.sim.diagram import MakePfsDiagram
 from pfs_drake.sim.simulate import simulator_config
 

@@ -120,8 +120,7 @@ def test_same_scenario_and_seed_give_identical_log_bytes(tmp_path):
     # Two independent loads, plans and simulations of one file, each log
     # written as `pfs-drake simulate` writes log.csv (the figures, which do
     # not feed the log, are skipped to keep the test short).
-    from pfs_drake.offline.plan import plan_offline
-    from pfs_drake.scenario import load_scenario
+    from pfs_drake.scenario import load_scenario, plan_offline
     from pfs_drake.sim.simulate import simulate
 
     scenario_file = tmp_path / "short.yaml"

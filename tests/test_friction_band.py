@@ -13,8 +13,7 @@ import pytest
 
 from pfs_drake.model.contact import FrictionLimits
 from pfs_drake.offline.band import SigmaSteps
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import PathConfig, load_scenario
+from pfs_drake.scenario import PathConfig, load_scenario, plan_offline
 
 CASE = "diagrams/scenarios/kyriakopoulos1993.yaml"
 # The edge forces come from inverting the exact constant-force map; the

@@ -32,8 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfs_drake.offline.plan import plan_offline
-from pfs_drake.scenario import load_scenario
+from pfs_drake.scenario import load_scenario, plan_offline
 from pfs_drake.sim.simulate import simulate
 
 SCENARIO = (

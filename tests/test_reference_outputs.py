@@ -70,7 +70,7 @@ import pytest
 from pfs_drake.app.cli import PROFILE_COLUMNS, profile_rows
 from pfs_drake.control import laws
 from pfs_drake.control.allocation import AllocationProgram
-from pfs_drake.offline.plan import plan_offline
+from pfs_drake.scenario import plan_offline
 from pfs_drake.sim.simulate import simulate
 from pfs_drake.verification import lyapunov
 

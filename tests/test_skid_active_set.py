@@ -86,7 +86,7 @@ def test_sdd_free_uses_the_programs():
 def test_plan_offline_option(case_study):
     """`plan.skid_solver: active_set` in a scenario: the same plan to the
     programs' tolerance (the band and the plans follow v_skid)."""
-    from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import plan_offline
 
     scenario, offline = case_study
     fast = plan_offline(

@@ -28,7 +28,6 @@ from pfs_drake.control.st_planner import (
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion
-from pfs_drake.offline.plan import plan_offline
 from pfs_drake.prediction.distance import polygon_distance
 from pfs_drake.prediction.occupancy import predict_poses
 from pfs_drake.scenario import (
@@ -36,6 +35,7 @@ from pfs_drake.scenario import (
     PathConfig,
     ScenarioError,
     load_scenario,
+    plan_offline,
 )
 
 CASE = "diagrams/scenarios/kyriakopoulos1993.yaml"

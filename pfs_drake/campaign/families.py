@@ -58,7 +58,7 @@ import numpy as np
 
 from pfs_drake.campaign.spec import CampaignSpec, FamilyConfig
 from pfs_drake.model.geometry import ConvexPolygon
-from pfs_drake.offline.plan import OfflinePlan, plan_offline
+from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
 from pfs_drake.scenario import (
     ObstacleConfig,
@@ -66,6 +66,7 @@ from pfs_drake.scenario import (
     build_obstacles,
     check_budget,
     check_scenario,
+    plan_offline,
 )
 
 # Conflict families: the nominal plan collides by construction.

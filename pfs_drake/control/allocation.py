@@ -27,6 +27,7 @@ from pfs_drake.control.allocation_program import (
     AllocationResult,
     failure_message,
 )
+from pfs_drake.declarations import ALLOCATION_TIMINGS
 from pfs_drake.model.dynamics import PathState
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
@@ -71,8 +72,8 @@ def allocation_output_slices(n_w: int) -> dict:
 
 MARGIN_MEASURES = ("force", "squared")
 # When a diagram's allocation of control tick k runs (`ControllerConfig.
-# allocation_timing`): at tick k + 1 from the held sample k, or at k + 1/2.
-ALLOCATION_TIMINGS = ("with_tick", "after_tick")
+# allocation_timing`, declared in pfs_drake.declarations as ALLOCATION_TIMINGS):
+# at tick k + 1 from the held sample k, or at k + 1/2.
 
 
 class WheelAllocation(LeafSystem):

@@ -34,6 +34,7 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
+from pfs_drake.declarations import FORMULATIONS
 from pfs_drake.model.contact import (
     ContactModel,
     add_friction_cones,
@@ -43,7 +44,6 @@ from pfs_drake.model.dynamics import path_acceleration
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 
-FORMULATIONS = ("nlp", "socp")
 _SOLVERS = {
     "nlp": {"ipopt": IpoptSolver, "snopt": SnoptSolver},
     "socp": {"clarabel": ClarabelSolver},

@@ -28,6 +28,9 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.math import log as ad_log
 
+from pfs_drake.config import ControllerConfig
+from pfs_drake.declarations import RESUME_MODES, default_of
+
 TRACKING, ALARMING = 0, 1
 
 
@@ -56,15 +59,16 @@ class PfsGains:
             lost) while alarming is kept.
     """
 
-    K_p: float = 10.0
-    K_v: float = 20.0
-    c: float = 0.5
-    k_G: float = 50.0
-    D: float = 1.5
-    d_0: float = 0.1
-    safety_distance: float = 0.05
+    # The scenario's declared defaults (pfs_drake.config.ControllerConfig).
+    K_p: float = default_of(ControllerConfig, "K_p")
+    K_v: float = default_of(ControllerConfig, "K_v")
+    c: float = default_of(ControllerConfig, "c")
+    k_G: float = default_of(ControllerConfig, "k_G")
+    D: float = default_of(ControllerConfig, "D")
+    d_0: float = default_of(ControllerConfig, "d_0")
+    safety_distance: float = default_of(ControllerConfig, "safety_distance")
     mode: str = "pfs"
-    resume: str = "nominal"
+    resume: str = default_of(ControllerConfig, "resume")
 
     def __post_init__(self):
         for name in ("K_p", "K_v", "c", "k_G", "D", "d_0"):
@@ -81,7 +85,7 @@ class PfsGains:
             raise ValueError(
                 f"controller.mode must be 'pfs' or 'nominal', got {self.mode!r}"
             )
-        if self.resume not in ("nominal", "retime"):
+        if self.resume not in RESUME_MODES:
             raise ValueError(
                 f"controller.resume must be 'nominal' or 'retime', got {self.resume!r}"
             )

@@ -44,13 +44,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
+from pfs_drake.declarations import SATURATION_MODES
 from pfs_drake.model.contact import FrictionLimits
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
-
-SATURATION_MODES = ("near_edge", "paper", "friction")
 
 
 class BandLimits:

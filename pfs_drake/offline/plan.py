@@ -1,4 +1,5 @@
-"""The off-line stage for a scenario: path, skid bound, band and nominal plan."""
+"""The off-line stage on a built path and robot: skid bound, band and nominal
+plan (`plan_path`; `pfs_drake.scenario.plan_offline` runs it on a scenario)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import PathProfile, VelocityBand, velocity_band
 from pfs_drake.offline.planner import NominalPlan, time_optimal_plan
 from pfs_drake.offline.skid import skid_bound_profile
-from pfs_drake.scenario import build_path, build_robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,13 +39,6 @@ class OfflinePlan:
     optimal: NominalPlan
     nominal: NominalPlan
     skid_time_s: float
-
-
-def plan_offline(scenario) -> OfflinePlan:
-    """Run the off-line stage of `scenario` (the built path and robot)."""
-    return plan_path(
-        build_path(scenario.path), build_robot(scenario.robot), scenario.plan
-    )
 
 
 def plan_path(path: Path, robot: Robot, cfg: PlanConfig) -> OfflinePlan:

@@ -34,7 +34,7 @@ from pfs_drake.estimation.estimator import (
     ObstacleEstimator,
 )
 from pfs_drake.model.dynamics import PathDynamics
-from pfs_drake.offline.plan import OfflinePlan, plan_offline
+from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
 from pfs_drake.scenario import (
     Scenario,
@@ -45,6 +45,7 @@ from pfs_drake.scenario import (
     build_obstacle_polygon,
     build_sensor_params,
     build_st_planner_params,
+    plan_offline,
 )
 from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
 

@@ -8,12 +8,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pfs_drake.control.laws import ALARMING, c_upper_bound
-from pfs_drake.offline.plan import OfflinePlan, plan_offline
+from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
 from pfs_drake.scenario import (
     Scenario,
     build_alarm_params,
     build_gains,
+    plan_offline,
 )
 from pfs_drake.verification.common import (
     CHECK_NAMES,

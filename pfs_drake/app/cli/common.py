@@ -23,8 +23,7 @@ def load_and_plan(args, command: str):
     `ValueError`s, which are about the scenario's values (a requested final
     time below the time-optimal one, a plan that stalls).
     """
-    from pfs_drake.offline.plan import plan_offline
-    from pfs_drake.scenario import ScenarioError, load_scenario
+    from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
 
     scenario = load_scenario(args.scenario)
     try:

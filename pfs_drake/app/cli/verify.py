@@ -12,8 +12,7 @@ from pfs_drake.outputs import OutputDir, versions, write_csv, write_scenario
 
 def cmd_verify(args) -> int:
     """`pfs-drake verify`: the Lyapunov checks; returns the exit code (0, 1 or 2)."""
-    from pfs_drake.offline.plan import plan_offline
-    from pfs_drake.scenario import ScenarioError, load_scenario
+    from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
     from pfs_drake.verification import lyapunov
 
     try:

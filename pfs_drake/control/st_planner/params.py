@@ -11,6 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pfs_drake.config import StPlannerConfig
+from pfs_drake.declarations import default_of
+
 PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE = 0, 1, 2, 3
 PLAN_STATUS_NAMES = {
     PLAN_NOMINAL: "nominal",
@@ -94,28 +97,28 @@ class StPlannerParams:
         qp_solver: "osqp" or "clarabel".
     """
 
-    horizon: float = 8.0
-    dt_plan: float = 0.1
-    replan_period: float = 0.1
-    ds: float = 0.1
-    dv: float = 0.15
-    dp_substeps: int = 2
-    num_accelerations: int = 7
+    horizon: float = default_of(StPlannerConfig, "horizon")
+    dt_plan: float = default_of(StPlannerConfig, "dt_plan")
+    replan_period: float = default_of(StPlannerConfig, "replan_period")
+    ds: float = default_of(StPlannerConfig, "ds")
+    dv: float = default_of(StPlannerConfig, "dv")
+    dp_substeps: int = default_of(StPlannerConfig, "dp_substeps")
+    num_accelerations: int = default_of(StPlannerConfig, "num_accelerations")
     clearance: float | None = None
-    k_sigma: float = 2.0
-    inflation_max: float = 0.5
-    w_time: float = 1.0
-    w_nominal: float = 1.0
-    w_acc: float = 0.05
-    w_jerk: float = 0.002
-    w_keep: float = 2.0
-    resume_speed_tol: float = 0.1
+    k_sigma: float = default_of(StPlannerConfig, "k_sigma")
+    inflation_max: float = default_of(StPlannerConfig, "inflation_max")
+    w_time: float = default_of(StPlannerConfig, "w_time")
+    w_nominal: float = default_of(StPlannerConfig, "w_nominal")
+    w_acc: float = default_of(StPlannerConfig, "w_acc")
+    w_jerk: float = default_of(StPlannerConfig, "w_jerk")
+    w_keep: float = default_of(StPlannerConfig, "w_keep")
+    resume_speed_tol: float = default_of(StPlannerConfig, "resume_speed_tol")
     qp_w_s: float = 1.0
     qp_w_v: float = 0.5
     qp_w_a: float = 0.05
     qp_w_jerk: float = 0.005
-    qp_jerk_max: float = 30.0
-    qp_solver: str = "clarabel"
+    qp_jerk_max: float = default_of(StPlannerConfig, "qp_jerk_max")
+    qp_solver: str = default_of(StPlannerConfig, "qp_solver")
 
     def __post_init__(self):
         for name in (
