@@ -1,0 +1,44 @@
+# The documentation site: `make docs` (or `.venv/bin/mkdocs build --strict`).
+# `--strict` (in .ci/run) turns every warning into a failure: broken links
+# and anchors between the pages, and pages missing from the nav.
+site_name: pfs-drake
+site_description: >-
+  Kyriakopoulos & Saridis (1993) collision prediction and avoidance (PFS)
+  along a fixed path, as pydrake systems
+docs_dir: docs
+site_dir: out/site
+theme:
+  name: mkdocs
+markdown_extensions:
+  - toc:
+      permalink: false
+  - tables
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    absolute_links: warn
+    unrecognized_links: warn
+    anchors: warn
+nav:
+  - Home: index.md
+  - Usage: usage.md
+  - Case study: case_study.md
+  - Controllers: controllers.md
+  - Campaigns: campaigns.md
+  - Verification: verification.md
+  - Reliability: reliability.md
+  - Benchmarks: benchmarks.md
+  - Known limitations: limitations.md
+  - Dependencies and layout: dependencies.md
+  - Derivations:
+      - Equations: equations.md
+      - Wheel-force allocation: allocation.md
+      - Alarm function: alarm_function.md
+      - Lyapunov verification: lyapunov.md
+  - Numerics:
+      - Numerics: numerics.md
+      - Reference sensitivity: results/reference_sensitivity.md
