@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 SCENARIO := diagrams/scenarios/kyriakopoulos1993.yaml
 OUT := out/kyriakopoulos1993
 
-.PHONY: demo test test-matrix bench campaign clean
+.PHONY: demo test test-matrix bench campaign docs clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +44,15 @@ bench: $(BIN)/.installed
 # continue an interrupted run.
 campaign: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/pfs-drake campaign diagrams/campaigns/crossings.yaml --out out/campaign $(RESUME)
+
+# The documentation site (mkdocs.yml, docs/) into out/site; --strict fails on
+# any warning (broken links or anchors, pages missing from the nav).
+$(BIN)/.installed-docs: $(BIN)/.installed
+	$(BIN)/python -m pip install -q -e '.[docs]'
+	touch $@
+
+docs: $(BIN)/.installed-docs
+	$(BIN)/mkdocs build --strict -d out/site
 
 clean:
 	rm -rf $(VENV) out
