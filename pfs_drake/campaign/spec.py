@@ -14,12 +14,18 @@ reference. `load_campaign` checks it all before any work and raises
 import copy
 import dataclasses
 import hashlib
-import re
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 
+# The fault specification lives with the configuration (verification.faults
+# needs it too); FAULT_NAME is re-exported for the importers of this module.
+from pfs_drake.faults_config import (  # noqa: F401
+    FAULT_NAME,
+    FaultConfig,
+    check_faults,
+)
 from pfs_drake.scenario import (
     MAX_PATH_LENGTH,
     Scenario,
@@ -82,28 +88,6 @@ class FamilyConfig:
 
 
 @dataclass
-class FaultConfig:
-    """One fault put into every generated scenario (`verification.faults`).
-
-    Every generated scenario is run once per listed fault (a fault with no
-    field set is the fault-free run); times start at `start_fraction` x T,
-    T the scenario's nominal final time. Fields combine.
-    """
-
-    name: str = ""  # the results.csv `fault` column: unique, [A-Za-z0-9_.+-]
-    start_fraction: float = 0.25  # fault start, fraction of T, in (0, 1)
-    dropout: float = 0.0  # one sensor dropout of this length from the start [s]
-    drop_probability: float = 0.0  # independent sample drops, [0, 1)
-    outlier_rate_hz: float = 0.0  # outlier jumps per second (whole run) [1/s]
-    outlier_sigmas: float = 10.0  # their size in noise sigmas, [3, 1000]
-    stall: float = 0.0  # one stalled-sensor interval from the start [s]
-    sigma_xy: float | None = None  # sensor noise override, (0, 0.10] [m]
-    # Model mismatch: added along each obstacle's direction of motion at the
-    # start time (its acceleration steps; position and velocity continuous).
-    acceleration_change: float = 0.0  # [m/s^2], |.| <= 5
-
-
-@dataclass
 class ReferenceConfig:
     """The optimal reference search over the s-t graph (`campaign.reference`)."""
 
@@ -155,62 +139,6 @@ MAX_COUNT = 1_000_000
 # two are closer than a fifth of the mean angular gap: accepted with
 # probability ~0.8^(n-1) (3.5 % at 16 vertices, 0.1 % at 32).
 MAX_POLYGON_VERTICES = 16
-
-FAULT_NAME = re.compile(r"^[A-Za-z0-9_.+-]{1,64}$")
-
-
-def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
-    """Every `faults[j]` field inside its range (ValueError naming it);
-    `rate_hz` is the sensor's sample rate [1/s] (outliers are at most one per
-    sample)."""
-    from pfs_drake.verification.faults import FAULTS, fault_configs
-
-    names = set()
-    for j, f in enumerate(faults):
-        w = f"faults[{j}]"
-        if not FAULT_NAME.match(f.name):
-            raise ValueError(
-                f"{w}.name must be 1-64 characters of [A-Za-z0-9_.+-], got {f.name!r}"
-            )
-        if f.name in names:
-            raise ValueError(f"{w}.name: duplicate fault name {f.name!r}")
-        names.add(f.name)
-        if f.name in FAULTS:
-            # The fault study and the README's tables read a built-in name as
-            # its built-in fault: another fault under that name would be
-            # reported as something it is not.
-            (builtin,) = fault_configs([f.name])
-            if f != builtin:
-                raise ValueError(
-                    f"{w}.name: {f.name!r} is a built-in fault's name, reserved "
-                    f"for its settings ({builtin}); give this fault another name"
-                )
-
-        def bounded(key, lo, hi, lo_open=False, hi_open=False, unit=""):
-            x = getattr(f, key)
-            ok = np.isfinite(x) and (lo < x if lo_open else lo <= x)
-            ok = ok and (x < hi if hi_open else x <= hi)
-            if not ok:
-                interval = (
-                    f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-                )
-                raise ValueError(f"{w}.{key}: {x:g} {unit}is outside {interval}")
-
-        bounded("start_fraction", 0.0, 1.0, lo_open=True, hi_open=True)
-        bounded("dropout", 0.0, 3600.0, unit="s ")
-        bounded("drop_probability", 0.0, 1.0, hi_open=True)
-        bounded("outlier_rate_hz", 0.0, 1000.0, unit="1/s ")
-        bounded("outlier_sigmas", 3.0, 1000.0)
-        bounded("stall", 0.0, 3600.0, unit="s ")
-        if f.sigma_xy is not None:
-            bounded("sigma_xy", 0.0, 0.10, lo_open=True, unit="m ")
-        bounded("acceleration_change", -5.0, 5.0, unit="m/s^2 ")
-        if f.outlier_rate_hz > rate_hz:
-            raise ValueError(
-                f"{w}.outlier_rate_hz: {f.outlier_rate_hz:g} 1/s is above "
-                f"base.sensor.rate_hz = {rate_hz:g} 1/s (at most one outlier per "
-                "sample)"
-            )
 
 
 def check_campaign(spec: CampaignSpec) -> None:

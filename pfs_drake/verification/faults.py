@@ -28,48 +28,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# name -> (kind, level): the fault table of the README, analysis/fault_study.py
-# and diagrams/campaigns/faults.yaml (`fault_configs()` gives them as the
-# campaign spec's `faults` entries).
-FAULTS = {
-    "none": ("none", 0.0),
-    "dropout_1s": ("dropout", 1.0),  # one 1 s dropout starting at 0.25 T [s]
-    "dropout_2s": ("dropout", 2.0),
-    "drop_p0.5": ("drop_probability", 0.5),  # half the samples lost [-]
-    "outliers_1hz": ("outliers", 1.0),  # 10-sigma outliers, 1 per second [1/s]
-    "outliers_5hz": ("outliers", 5.0),
-    "stall_1s": ("stall", 1.0),  # one 1 s stall starting at 0.25 T [s]
-    "stall_2s": ("stall", 2.0),
-    "accel_+0.3": ("acceleration_change", 0.3),  # along the motion, at 0.25 T
-    "accel_-0.3": ("acceleration_change", -0.3),  # [m/s^2]
-    "noise_5cm": ("noise", 0.05),  # sensor.sigma_xy [m]
-    "noise_10cm": ("noise", 0.10),
-}
-FAULT_START_FRACTION = 0.25  # of the nominal final time T
-_KIND_FIELD = {
-    "dropout": "dropout",
-    "drop_probability": "drop_probability",
-    "outliers": "outlier_rate_hz",
-    "stall": "stall",
-    "noise": "sigma_xy",
-    "acceleration_change": "acceleration_change",
-}
-
-
-def fault_configs(names=None) -> list:
-    """`FAULTS` (or the listed names) as campaign `FaultConfig` entries."""
-    from pfs_drake.campaign.spec import FaultConfig
-
-    out = []
-    for name in FAULTS if names is None else names:
-        if name not in FAULTS:
-            raise ValueError(f"fault: unknown {name!r}; one of {sorted(FAULTS)}")
-        kind, level = FAULTS[name]
-        config = FaultConfig(name=name, start_fraction=FAULT_START_FRACTION)
-        if kind != "none":
-            setattr(config, _KIND_FIELD[kind], level)
-        out.append(config)
-    return out
+# Declared with the configuration (`campaign.spec` needs them too); re-exported
+# here, where the fault study and the tests have always imported them.
+from pfs_drake.faults_config import (  # noqa: F401
+    FAULT_START_FRACTION,
+    FAULTS,
+    FaultConfig,
+    fault_configs,
+)
 
 
 def apply_fault(scenario, fault: str, T: float):
