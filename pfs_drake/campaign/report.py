@@ -278,7 +278,7 @@ def write_figures(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pfs_drake.app.plots import save
+    from pfs_drake.sim.plots import save
 
     rows = typed(rows_text)
     folder = os.path.join(out, "figures")

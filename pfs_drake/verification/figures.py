@@ -20,7 +20,7 @@ def write_figures(report: VerificationReport, out_dir: str) -> list[str]:
     decrease_map_<mode>: sign maps over (s, v); gain_conditions: the table;
     stationary_equilibria: F(s) of (73) and the runs; switching: V at switches.
     """
-    from pfs_drake.app import plots
+    from pfs_drake.sim import plots
 
     art = report.artifacts
     name = report.scenario
