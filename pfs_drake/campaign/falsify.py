@@ -17,7 +17,9 @@ form; `robustness` says which, and the tests check that the two agree.
 
 Search: scipy's `differential_evolution` (seeded, deterministic, no
 polishing) minimises rho over the obstacle parameters of one family, each
-inside the family's ranges of the campaign spec (its declared envelope):
+inside the family's ranges of the campaign spec (its declared envelope; the
+parameters and the obstacles they make are the family's declaration in
+`campaign.registry`, the one the generator draws from):
 
 * `crossing`, `near_miss`: t_c (as a fraction of T: with the path it
   fixes the meeting point p_c, hence the obstacle's position), the crossing
@@ -65,16 +67,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pfs_drake.campaign import registry
+from pfs_drake.campaign.registry import (  # noqa: F401 (re-exported)
+    Parameter,
+    VectorValues,
+    make_obstacles,
+    polygon_footprint,
+)
 from pfs_drake.scenario import ObstacleConfig
 
-SEARCHABLE = (
-    "crossing",
-    "two_crossings",
-    "head_on",
-    "slower_ahead",
-    "stationary",
-    "near_miss",
-)
+SEARCHABLE = tuple(registry.REGISTRY)  # every registered family
 INFEASIBLE_SCORE = 1.0  # [m] robustness given to a draw overlapping the start
 
 
@@ -114,180 +116,22 @@ def robustness(t, d, safety_distance: float) -> tuple[float, str]:
     return robustness_rtamt(t, d, safety_distance), "rtamt"
 
 
-@dataclass(frozen=True)
-class Parameter:
-    """One searched parameter: its name, unit and range (the family's)."""
-
-    name: str
-    unit: str
-    lo: float
-    hi: float
-    integer: bool = False  # searched on the integers of [lo, hi]
-
-
-def _obstacle_parameters(fam, prefix: str) -> list[Parameter]:
-    """The footprint and offset parameters of one obstacle of family `fam`:
-    the sides (a box's, or the axes of a polygon's ellipse, as in
-    `families.random_footprint`); with `shape: polygon` or `mixed` the
-    polygon's vertex count, rotation and angular gaps (and for `mixed` the
-    choice box / polygon); with a declared `offset` its size and side."""
-    out = [
-        Parameter(f"{prefix}side_x", "m", *fam.size),
-        Parameter(f"{prefix}side_y", "m", *fam.size),
-    ]
-    if fam.shape == "mixed":
-        out.append(Parameter(f"{prefix}polygon", "", -1.0, 1.0))  # >= 0: polygon
-    if fam.shape in ("polygon", "mixed"):
-        n_lo, n_hi = (int(v) for v in fam.polygon_vertices)
-        out.append(Parameter(f"{prefix}vertices", "", n_lo, n_hi, integer=True))
-        out.append(Parameter(f"{prefix}rotation_deg", "deg", 0.0, 360.0))
-        out += [Parameter(f"{prefix}gap_{i}", "", 0.0, 1.0) for i in range(n_hi)]
-    if fam.offset[1] > 0:
-        out.append(Parameter(f"{prefix}offset", "m", *fam.offset))
-        out.append(Parameter(f"{prefix}offset_sign", "", -1.0, 1.0))
-    return out
-
-
 def parameters(fam) -> list[Parameter]:
-    """The searched parameters of family config `fam` (see the module doc)."""
-    lo, hi = fam.t_c_fraction
-    mid = 0.5 * (lo + hi)
-
-    def crossing(prefix, t_lo, t_hi):
-        return [
-            Parameter(f"{prefix}t_c_fraction", "", t_lo, t_hi),
-            Parameter(f"{prefix}angle_deg", "deg", *fam.angle_deg),
-            Parameter(f"{prefix}side", "", -1.0, 1.0),  # sign: which side
-            Parameter(f"{prefix}speed", "m/s", *fam.speed),
-            Parameter(f"{prefix}acceleration", "m/s^2", *fam.acceleration),
-        ] + _obstacle_parameters(fam, prefix)
-
-    kind = fam.family
-    if kind == "crossing":
-        return crossing("", lo, hi)
-    if kind == "near_miss":
-        return crossing("", lo, hi) + [
-            Parameter("time_offset", "s", *fam.time_offset),
-            Parameter("offset_sign_t", "", -1.0, 1.0),
-        ]
-    if kind == "two_crossings":
-        return crossing("first_", lo, mid) + crossing("second_", mid, hi)
-    t_c = [Parameter("t_c_fraction", "", lo, hi)]
-    shape = _obstacle_parameters(fam, "")
-    if kind == "head_on":
-        return t_c + [Parameter("speed", "m/s", *fam.speed)] + shape
-    if kind == "slower_ahead":
-        return t_c + [Parameter("speed_fraction", "", *fam.speed_fraction)] + shape
-    if kind == "stationary":
-        return t_c + shape
-    raise ValueError(f"family: {kind!r} cannot be searched; one of {SEARCHABLE}")
-
-
-def _box(a: float, b: float) -> list[list[float]]:
-    return [[-a / 2, -b / 2], [a / 2, -b / 2], [a / 2, b / 2], [-a / 2, b / 2]]
-
-
-def polygon_footprint(n: int, a: float, b: float, rotation_deg: float, gaps):
-    """Vertices [m] (counter-clockwise, centred on the centroid) of the convex
-    polygon of `n` points on the ellipse of axes a, b [m] at the angles
-    rotation + the cumulated gaps: gap i is 0.2 (2 pi / n) (the smallest
-    gap `families.random_footprint` accepts) plus the share (0.05 +
-    gaps[i]) / sum of the rest of the circle, so every polygon the search
-    proposes is one the generator can draw."""
-    from pfs_drake.model.geometry import ConvexPolygon
-
-    g0 = 0.2 * 2.0 * math.pi / n
-    w = 0.05 + np.asarray(gaps[:n], dtype=float)
-    steps = g0 + (2.0 * math.pi - n * g0) * w / w.sum()
-    angles = math.radians(rotation_deg) + np.concatenate([[0.0], np.cumsum(steps[:-1])])
-    vertices = np.column_stack([a / 2 * np.cos(angles), b / 2 * np.sin(angles)])
-    vertices -= ConvexPolygon.from_vertices(vertices).centroid
-    return vertices.tolist()
-
-
-def _footprint(fam, p: dict, prefix: str):
-    a, b = p[f"{prefix}side_x"], p[f"{prefix}side_y"]
-    polygon = fam.shape == "polygon" or (
-        fam.shape == "mixed" and p[f"{prefix}polygon"] >= 0
-    )
-    if not polygon:
-        return _box(a, b)
-    n = int(round(p[f"{prefix}vertices"]))
-    gaps = [p[f"{prefix}gap_{i}"] for i in range(int(fam.polygon_vertices[1]))]
-    return polygon_footprint(n, a, b, p[f"{prefix}rotation_deg"], gaps)
-
-
-def _offset(fam, p: dict, prefix: str, theta: float) -> np.ndarray:
-    """The displacement [m] of an obstacle's motion off the path (see
-    `families` `offset`), zero unless the family declares one."""
-    if fam.offset[1] <= 0:
-        return np.zeros(2)
-    sign = 1.0 if p[f"{prefix}offset_sign"] >= 0 else -1.0
-    return sign * p[f"{prefix}offset"] * np.array([-math.sin(theta), math.cos(theta)])
-
-
-def _line(name, footprint, p_c, u, t_c, speed, acc) -> ObstacleConfig:
-    """At p_c [m] at t_c [s], speed `speed` [m/s] then, acceleration `acc`
-    [m/s^2] along unit `u` (the construction of `campaign.families`)."""
-    u = np.asarray(u, dtype=float)
-    offset = -speed * t_c + 0.5 * acc * t_c**2
-    return ObstacleConfig(
-        name=name,
-        footprint=footprint,
-        position=(np.asarray(p_c) + offset * u).tolist(),
-        velocity=((speed - acc * t_c) * u).tolist(),
-        acceleration=(acc * u).tolist(),
-        yaw=float(math.atan2(u[1], u[0])),
-        yaw_rate=0.0,
-    )
+    """The searched parameters of family config `fam` (see the module doc):
+    its registered parameters (`campaign.registry`), in their declared order."""
+    if fam.family not in registry.REGISTRY:
+        raise ValueError(
+            f"family: {fam.family!r} cannot be searched; one of {SEARCHABLE}"
+        )
+    return registry.parameters(fam)
 
 
 def obstacles_of(fam, offline, x) -> list[ObstacleConfig]:
     """The obstacles of family `fam` for parameter vector `x` (in the order of
-    `parameters(fam)`) on the nominal plan of `offline`."""
-    p = {q.name: float(v) for q, v in zip(parameters(fam), x)}
-    path, nominal = offline.path, offline.nominal
-    T = nominal.final_time
-
-    def meeting(fraction):
-        t_c = fraction * T
-        s_c = float(nominal.s_n(t_c))
-        return t_c, s_c, path.position(s_c)[:2], float(path.heading(s_c))
-
-    def unit(angle):
-        return np.array([math.cos(angle), math.sin(angle)])
-
-    def crossing(name, prefix, shift=0.0):
-        t_c, _, p_c, theta = meeting(p[f"{prefix}t_c_fraction"])
-        side = 1.0 if p[f"{prefix}side"] >= 0 else -1.0
-        angle = math.radians(p[f"{prefix}angle_deg"])
-        return _line(
-            name,
-            _footprint(fam, p, prefix),
-            p_c + _offset(fam, p, prefix, theta),
-            unit(theta + side * angle),
-            t_c + shift,
-            p[f"{prefix}speed"],
-            p[f"{prefix}acceleration"],
-        )
-
-    kind = fam.family
-    if kind == "crossing":
-        return [crossing("crossing", "")]
-    if kind == "near_miss":
-        sign = 1.0 if p["offset_sign_t"] >= 0 else -1.0
-        return [crossing("near_miss", "", sign * p["time_offset"])]
-    if kind == "two_crossings":
-        return [crossing("first", "first_"), crossing("second", "second_")]
-    t_c, s_c, p_c, theta = meeting(p["t_c_fraction"])
-    shape = _footprint(fam, p, "")
-    p_c = p_c + _offset(fam, p, "", theta)
-    if kind == "head_on":
-        return [_line("head_on", shape, p_c, -unit(theta), t_c, p["speed"], 0.0)]
-    if kind == "slower_ahead":
-        speed = p["speed_fraction"] * s_c / t_c
-        return [_line("ahead", shape, p_c, unit(theta), t_c, speed, 0.0)]
-    return [_line("stationary", shape, p_c, unit(theta), t_c, 0.0, 0.0)]
+    `parameters(fam)`) on the nominal plan of `offline`: the family's
+    registered maker reading `x` (`VectorValues`)."""
+    parameters(fam)  # an unregistered family: the search's own error
+    return make_obstacles(fam, offline, VectorValues(fam, x))
 
 
 @dataclass

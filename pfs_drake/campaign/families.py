@@ -46,6 +46,10 @@ is then moved by a distance drawn in it along the path's normal at its p_c
 
 Any obstacle overlapping the robot's start footprint (or, for near_miss,
 too close to the nominal plan) is redrawn from the same generator.
+
+The families, their parameters and the construction of their obstacles are
+declared once, in `campaign.registry`, which `campaign.falsify` searches
+too; this module draws their parameters (`registry.DrawnValues`).
 """
 
 from __future__ import annotations
@@ -56,8 +60,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pfs_drake.campaign.registry import (  # noqa: F401 (re-exported)
+    MAX_POLYGON_DRAWS,
+    NUMPY_TRIG,
+    REGISTRY,
+    DrawnValues,
+    make_obstacles,
+    random_footprint,
+)
 from pfs_drake.campaign.spec import CampaignSpec, FamilyConfig
-from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.offline.plan import OfflinePlan, plan_offline
 from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
 from pfs_drake.scenario import (
@@ -69,17 +80,8 @@ from pfs_drake.scenario import (
 )
 
 # Conflict families: the nominal plan collides by construction.
-CONFLICT_FAMILIES = (
-    "crossing",
-    "two_crossings",
-    "head_on",
-    "slower_ahead",
-    "stationary",
-)
+CONFLICT_FAMILIES = tuple(name for name, f in REGISTRY.items() if f.conflict)
 MAX_DRAWS = 50
-# Accepting a polygon takes ~0.8^-(n-1) draws (28 at the spec's limit of 16
-# vertices): 10,000 fail with probability e^-350 there.
-MAX_POLYGON_DRAWS = 10_000
 
 
 class GeneratedScenarioError(ValueError):
@@ -207,124 +209,18 @@ def random_waypoints(rng: np.random.Generator, length, segments: int, max_turn_d
     return np.array(points)
 
 
-def random_footprint(rng: np.random.Generator, fam: FamilyConfig) -> list[list[float]]:
-    """Vertices [m] (counter-clockwise, centred) of a random box or convex polygon."""
-    shape = fam.shape
-    if shape == "mixed":
-        shape = "box" if rng.uniform() < 0.5 else "polygon"
-    if shape == "box":
-        a, b = rng.uniform(*fam.size, size=2) / 2.0
-        return [[-a, -b], [a, -b], [a, b], [-a, b]]
-    n = int(rng.integers(fam.polygon_vertices[0], fam.polygon_vertices[1] + 1))
-    a, b = rng.uniform(*fam.size, size=2) / 2.0
-    # Points on an ellipse are in convex position; a minimum angular gap keeps
-    # the polygon from having near-duplicate vertices.
-    for _ in range(MAX_POLYGON_DRAWS):
-        angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, size=n))
-        gaps = np.diff(np.append(angles, angles[0] + 2.0 * np.pi))
-        if gaps.min() > 0.2 * (2.0 * np.pi / n):
-            break
-    else:
-        raise ValueError(
-            f"no {n}-vertex polygon with well-spread vertices in "
-            f"{MAX_POLYGON_DRAWS} draws (use fewer polygon_vertices)"
-        )
-    vertices = np.column_stack([a * np.cos(angles), b * np.sin(angles)])
-    vertices -= ConvexPolygon.from_vertices(vertices).centroid
-    return vertices.tolist()
-
-
-def _line_obstacle(name, footprint, p_c, direction, t_c, speed, acc) -> ObstacleConfig:
-    """An obstacle on a straight line through p_c [m] at t_c [s] with speed
-    `speed` [m/s] then and acceleration `acc` [m/s^2] along unit `direction`."""
-    u = np.asarray(direction, float)
-    offset = -speed * t_c + 0.5 * acc * t_c**2
-    return ObstacleConfig(
-        name=name,
-        footprint=footprint,
-        position=(np.asarray(p_c) + offset * u).tolist(),
-        velocity=((speed - acc * t_c) * u).tolist(),
-        acceleration=(acc * u).tolist(),
-        yaw=float(np.arctan2(u[1], u[0])),
-        yaw_rate=0.0,
-    )
-
-
-def _unit(angle: float) -> np.ndarray:
-    return np.array([np.cos(angle), np.sin(angle)])
-
-
 def draw_obstacles(
     rng: np.random.Generator, fam: FamilyConfig, offline: OfflinePlan
 ) -> list[ObstacleConfig]:
-    """One draw of the family's obstacles for the nominal plan of `offline`."""
-    path, nominal = offline.path, offline.nominal
-    T = nominal.final_time
-
-    def meeting(fraction):
-        t_c = fraction * T
-        s_c = float(nominal.s_n(t_c))
-        return t_c, s_c, path.position(s_c)[:2], float(path.heading(s_c))
-
-    def crossing(name, fraction, shift=0.0):
-        t_c, _, p_c, theta = meeting(fraction)
-        side = rng.choice([-1.0, 1.0])
-        angle = np.deg2rad(rng.uniform(*fam.angle_deg))
-        footprint = random_footprint(rng, fam)
-        obstacle = _line_obstacle(
-            name,
-            footprint,
-            p_c,
-            _unit(theta + side * angle),
-            t_c + shift,
-            rng.uniform(*fam.speed),
-            rng.uniform(*fam.acceleration),
-        )
-        return obstacle, theta
-
-    placed = _family_obstacles(rng, fam, meeting, crossing)
-    if fam.offset[1] > 0:
-        # Drawn last, so a spec without `offset` draws what it drew before.
-        for o, theta in placed:
-            delta = rng.uniform(*fam.offset) * rng.choice([-1.0, 1.0])
-            o.position = (np.asarray(o.position) + delta * normal_at(theta)).tolist()
-    return [o for o, _ in placed]
+    """One draw of the family's obstacles for the nominal plan of `offline`:
+    the family's registered maker (`campaign.registry`) with its parameters
+    drawn from `rng` (`DrawnValues`)."""
+    return make_obstacles(fam, offline, DrawnValues(rng, fam))
 
 
 def normal_at(theta: float) -> np.ndarray:
     """The path's left unit normal for heading `theta` [rad]."""
-    return np.array([-np.sin(theta), np.cos(theta)])
-
-
-def _family_obstacles(rng, fam, meeting, crossing) -> list:
-    """[(ObstacleConfig, path heading at its meeting point [rad])]."""
-    lo, hi = fam.t_c_fraction
-    kind = fam.family
-    if kind == "crossing":
-        return [crossing("crossing", rng.uniform(lo, hi))]
-    if kind == "two_crossings":
-        mid = 0.5 * (lo + hi)
-        return [
-            crossing("first", rng.uniform(lo, mid)),
-            crossing("second", rng.uniform(mid, hi)),
-        ]
-    if kind == "near_miss":
-        shift = rng.uniform(*fam.time_offset) * rng.choice([-1.0, 1.0])
-        return [crossing("near_miss", rng.uniform(lo, hi), shift)]
-    t_c, s_c, p_c, theta = meeting(rng.uniform(lo, hi))
-    footprint = random_footprint(rng, fam)
-    if kind == "head_on":
-        speed = rng.uniform(*fam.speed)
-        o = _line_obstacle("head_on", footprint, p_c, -_unit(theta), t_c, speed, 0.0)
-        return [(o, theta)]
-    if kind == "slower_ahead":
-        speed = rng.uniform(*fam.speed_fraction) * s_c / t_c
-        o = _line_obstacle("ahead", footprint, p_c, _unit(theta), t_c, speed, 0.0)
-        return [(o, theta)]
-    if kind == "stationary":
-        o = _line_obstacle("stationary", footprint, p_c, _unit(theta), t_c, 0.0, 0.0)
-        return [(o, theta)]
-    raise ValueError(f"unknown family {kind!r}")
+    return NUMPY_TRIG.normal(theta)
 
 
 def plan_clearance(offline: OfflinePlan, obstacles, dt: float = 0.01):

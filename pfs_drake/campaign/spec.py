@@ -21,6 +21,7 @@ from pydrake.common.yaml import yaml_dump_typed
 
 # The fault specification lives with the configuration (verification.faults
 # needs it too); FAULT_NAME is re-exported for the importers of this module.
+from pfs_drake.campaign.registry import REGISTRY
 from pfs_drake.faults_config import (  # noqa: F401
     FAULT_NAME,
     FaultConfig,
@@ -33,14 +34,7 @@ from pfs_drake.scenario import (
     load_typed_document,
 )
 
-FAMILIES = (
-    "crossing",
-    "two_crossings",
-    "head_on",
-    "slower_ahead",
-    "stationary",
-    "near_miss",
-)
+FAMILIES = tuple(REGISTRY)  # the registered families (`campaign.registry`)
 SHAPES = ("box", "polygon", "mixed")
 
 
