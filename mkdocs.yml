@@ -26,6 +26,7 @@ validation:
 nav:
   - Home: index.md
   - Usage: usage.md
+  - Scenario file reference: scenario.md
   - Case study: case_study.md
   - Controllers: controllers.md
   - Campaigns: campaigns.md

@@ -43,7 +43,6 @@ LAYERS = {
     "pfs_drake.control": 5,
     "pfs_drake.scenario": 6,
     "pfs_drake.sim": 7,
-    "pfs_drake.plotting": 7,
     "pfs_drake.verification": 8,
     "pfs_drake.campaign": 8.5,  # above verification: may import it
     "pfs_drake.app": 9,
