@@ -11,14 +11,26 @@ resource budget (`check_budget`) and everything that can be built cheaply.
 The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 """
 
-import re
-import threading
-from collections import OrderedDict
-from dataclasses import asdict
-
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes
 
+from pfs_drake.build import (  # noqa: F401 (the builders, re-exported)
+    BuiltScenario,
+    allocation_period,
+    build_alarm_params,
+    build_estimator_params,
+    build_gains,
+    build_obstacle_motion,
+    build_obstacle_polygon,
+    build_obstacles,
+    build_path,
+    build_robot,
+    build_scenario,
+    build_sensor_params,
+    build_st_planner_params,
+    build_terrain,
+    plan_offline,
+)
 from pfs_drake.config import (  # noqa: F401 (the sections, re-exported)
     ControllerConfig,
     ObstacleConfig,
@@ -36,15 +48,10 @@ from pfs_drake.config import (  # noqa: F401 (the sections, re-exported)
     load_typed_document,
 )
 from pfs_drake.control.allocation import DEFAULT_SOLVER, SOLVERS
-from pfs_drake.control.controller import PfsGains, check_c_bound
+from pfs_drake.control.controller import check_c_bound
 from pfs_drake.envelope import check_values
-from pfs_drake.estimation.estimator import SensorParams
-from pfs_drake.model.geometry import ConvexPolygon
-from pfs_drake.model.obstacle import ObstacleMotion
-from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
-from pfs_drake.model.robot import Robot, Wheel
-from pfs_drake.offline.plan import OfflinePlan, plan_path
-from pfs_drake.prediction.classifier import AlarmParams
+from pfs_drake.model.path import Path
+from pfs_drake.model.robot import Robot
 from pfs_drake.prediction.distance import polygon_distance
 
 
@@ -362,160 +369,6 @@ def check_scenario(scenario: Scenario) -> None:
             )
 
 
-def _array(value, field_name: str, expected: str) -> np.ndarray:
-    """`value` as a float array, or a ValueError naming the field (ragged lists)."""
-    try:
-        return np.asarray(value, dtype=float)
-    except (ValueError, TypeError):
-        raise ValueError(f"{field_name} must be {expected}, got {value!r}") from None
-
-
-def build_terrain(config: TerrainConfig) -> Terrain:
-    """The `Terrain` of a `TerrainConfig`."""
-    if config.type == "flat":
-        return FlatTerrain()
-    if config.type == "plane":
-        return PlaneTerrain(config.slope_x, config.slope_y, config.z0)
-    if config.type == "grid":
-        try:
-            return GridTerrain(config.grid_x, config.grid_y, config.grid_z)
-        except ValueError as e:
-            raise ValueError(f"path.terrain: {e}") from None
-    raise ValueError(
-        f"path.terrain.type must be 'flat', 'plane' or 'grid', got {config.type!r}"
-    )
-
-
-def build_path(config: PathConfig) -> Path:
-    """The `Path` of a `PathConfig`.
-
-    A `Path` is immutable once built, so equal configurations share one
-    (`_path_key`; the last `_PATH_CACHE_SIZE` kept): `check_scenario` and
-    `plan_offline` both build the scenario's path, and a campaign or a test
-    session builds the same one many times (~30 ms each for the case study)."""
-    waypoints = _array(config.waypoints, "path.waypoints", "a list of [x, y] pairs")
-    key = _path_key(config, waypoints)
-    if key is not None:
-        with _PATH_CACHE_LOCK:
-            path = _PATH_CACHE.get(key)
-            if path is not None:
-                _PATH_CACHE.move_to_end(key)
-                return path
-    path = Path(
-        waypoints,
-        start_heading=config.start_heading,
-        end_heading=config.end_heading,
-        terrain=build_terrain(config.terrain),
-        theta_offset=config.theta_offset,
-        end_curvature=config.end_curvature,
-    )
-    if key is not None:
-        with _PATH_CACHE_LOCK:
-            _PATH_CACHE[key] = path
-            while len(_PATH_CACHE) > _PATH_CACHE_SIZE:
-                _PATH_CACHE.popitem(last=False)
-    return path
-
-
-_PATH_CACHE_SIZE = 16
-_PATH_CACHE: OrderedDict = OrderedDict()
-# Campaign workers may run scenarios in threads (a Dask worker with several).
-_PATH_CACHE_LOCK = threading.Lock()
-
-
-def _path_key(config: PathConfig, waypoints: np.ndarray):
-    """Every input of `Path` as exact bytes and values, or None (not cached)
-    when a field is not plain numbers (the constructor then reports it)."""
-    try:
-        terrain = config.terrain
-        grids = tuple(
-            np.asarray(g, dtype=float).tobytes()
-            for g in (terrain.grid_x, terrain.grid_y, terrain.grid_z)
-        )
-        waypoints = np.asarray(waypoints, dtype=float)
-        return (
-            waypoints.shape,
-            waypoints.tobytes(),
-            None if config.start_heading is None else float(config.start_heading),
-            None if config.end_heading is None else float(config.end_heading),
-            str(config.end_curvature),
-            float(config.theta_offset),
-            str(terrain.type),
-            float(terrain.slope_x),
-            float(terrain.slope_y),
-            float(terrain.z0),
-            np.shape(terrain.grid_z),
-            grids,
-        )
-    except (TypeError, ValueError, AttributeError):
-        return None
-
-
-def build_robot(config: RobotConfig) -> Robot:
-    """The `Robot` of a `RobotConfig`."""
-    inertia = (
-        _array(config.inertia, "robot.inertia", "a 3x3 matrix")
-        if config.inertia
-        else config.inertia_zz
-    )
-    _array(config.footprint, "robot.footprint", "a list of [x, y] vertices")
-    if not config.footprint:
-        raise ValueError("robot.footprint is required (CCW vertices in the body frame)")
-    wheels = []
-    for i, w in enumerate(config.wheels):
-        if len(w.position) != 2:
-            raise ValueError(f"robot.wheels[{i}].position must be two numbers")
-        wheels.append(
-            Wheel(tuple(w.position), w.radius, w.driven, w.steerable, w.steer_angle)
-        )
-    return Robot(
-        mass=config.mass,
-        inertia=inertia,
-        footprint=config.footprint,
-        wheels=wheels,
-        cog_height=config.cog_height,
-        friction=config.friction,
-        wheel_force_max=config.wheel_force_max,
-        wheel_brake_max=config.wheel_brake_max,
-        U1=config.U1,
-        U2=config.U2,
-        c1=config.c1,
-        top_speed=config.top_speed,
-    )
-
-
-def build_obstacle_polygon(
-    config: ObstacleConfig, where: str = "obstacle"
-) -> ConvexPolygon:
-    """The obstacle's footprint polygon in its own frame."""
-    if not config.footprint:
-        raise ValueError(f"{where}.footprint is required (vertices in its frame)")
-    _array(config.footprint, f"{where}.footprint", "a list of [x, y] vertices")
-    return ConvexPolygon.from_vertices(config.footprint, name=f"{where}.footprint")
-
-
-def build_obstacle_motion(config: ObstacleConfig):
-    """The true `ObstacleMotion` of an `ObstacleConfig`."""
-    changes = config.acceleration_change_time is not None
-    return ObstacleMotion(
-        config.position,
-        config.velocity,
-        config.acceleration,
-        config.yaw,
-        config.yaw_rate,
-        switch_time=config.acceleration_change_time,
-        acceleration_after=config.acceleration_after if changes else None,
-    )
-
-
-def build_obstacles(scenario: Scenario) -> list:
-    """[(ObstacleMotion, footprint ConvexPolygon)] for every obstacle of `scenario`."""
-    return [
-        (build_obstacle_motion(o), build_obstacle_polygon(o, f"obstacles[{j}]"))
-        for j, o in enumerate(scenario.obstacles)
-    ]
-
-
 def _check_allocation(c: ControllerConfig) -> None:
     """The relations of the allocation fields of the controller section
     (ValueError names the field); their values are declared."""
@@ -542,75 +395,3 @@ def _check_allocation(c: ControllerConfig) -> None:
                 f"controller.allocation_period must be a positive whole multiple of "
                 f"controller.period = {c.period} s, got {P}"
             )
-
-
-def allocation_period(c: ControllerConfig) -> float:
-    """The allocation's tick period [s]: `allocation_period`, or the control period."""
-    return c.period if c.allocation_period is None else float(c.allocation_period)
-
-
-def build_gains(config: ControllerConfig, mode: str = "pfs"):
-    """The `PfsGains` of a `ControllerConfig` (ValueError names the field)."""
-    return PfsGains(
-        K_p=config.K_p,
-        K_v=config.K_v,
-        c=config.c,
-        k_G=config.k_G,
-        D=config.D,
-        d_0=config.d_0,
-        safety_distance=config.safety_distance,
-        mode=mode,
-        resume=config.resume,
-    )
-
-
-def build_st_planner_params(config: StPlannerConfig):
-    """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the field)."""
-    from pfs_drake.control.st_planner import StPlannerParams
-
-    return StPlannerParams(**asdict(config))
-
-
-def build_alarm_params(config: ControllerConfig):
-    """The `AlarmParams` of a `ControllerConfig` (its values are checked
-    against their declarations first: `check_values`)."""
-    return AlarmParams(
-        lambda_alarm=config.lambda_alarm,
-        mu_alarm=config.mu_alarm,
-        mode=config.alarm_mode,
-        method=config.alarm_method,
-        derivatives=config.derivatives,
-    )
-
-
-def build_sensor_params(config: SensorConfig):
-    """The `SensorParams` of a `SensorConfig`."""
-    try:
-        return SensorParams(
-            rate_hz=config.rate_hz,
-            sigma_x=config.sigma_xy,
-            sigma_y=config.sigma_xy,
-            sigma_yaw=config.sigma_yaw,
-            dropouts=tuple(tuple(d) for d in config.dropouts),
-            drop_probability=config.drop_probability,
-            outlier_rate_hz=config.outlier_rate_hz,
-            outlier_sigmas=config.outlier_sigmas,
-            stalls=tuple(tuple(d) for d in config.stalls),
-        )
-    except ValueError as e:
-        # SensorParams has one sigma per axis; the scenario has sigma_xy for both.
-        message = re.sub(r"\bsigma_[xy]\b", "sigma_xy", str(e))
-        raise ValueError(f"sensor.{message}") from None
-
-
-def plan_offline(scenario: Scenario) -> OfflinePlan:
-    """The off-line stage of `scenario`: its path and robot built once
-    (`build_path` caches equal path sections), then `plan_path` with its
-    `plan:` section.
-
-    Raises ValueError (from the planner) if the requested nominal final time
-    is below the time-optimal one, stating both.
-    """
-    return plan_path(
-        build_path(scenario.path), build_robot(scenario.robot), scenario.plan
-    )

@@ -42,6 +42,7 @@ LAYERS = {
     "pfs_drake.prediction": 4,
     "pfs_drake.control": 5,
     "pfs_drake.scenario": 6,
+    "pfs_drake.build": 6,
     "pfs_drake.sim": 7,
     "pfs_drake.verification": 8,
     "pfs_drake.campaign": 8.5,  # above verification: may import it

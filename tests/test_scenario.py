@@ -262,7 +262,7 @@ def test_equal_path_configs_share_one_path_and_any_change_builds_another():
     # build_path caches by the exact inputs (a Path is immutable): equal
     # configurations give the same object, a waypoint moved by 1e-12 m or
     # another terrain a new one, and the cache stays bounded.
-    from pfs_drake.scenario import _PATH_CACHE, _PATH_CACHE_SIZE, build_path
+    from pfs_drake.build import _PATH_CACHE, _PATH_CACHE_SIZE, build_path
 
     config = load_scenario(CASE_STUDY).path
     first = build_path(config)
@@ -286,8 +286,8 @@ def test_path_cache_is_safe_across_threads():
     # holds) at once: no error, and every path equals a fresh build.
     from concurrent.futures import ThreadPoolExecutor
 
+    from pfs_drake.build import _PATH_CACHE_SIZE, PathConfig, build_path
     from pfs_drake.model.path import Path
-    from pfs_drake.scenario import _PATH_CACHE_SIZE, PathConfig, build_path
 
     configs = [
         PathConfig(waypoints=[[0.0, 0.0], [1.0 + 0.1 * (k % 24), 0.5]])

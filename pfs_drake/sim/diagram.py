@@ -17,7 +17,7 @@ outputs only (nothing feeds back):
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
@@ -28,24 +28,15 @@ from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
 from pfs_drake.control.controller import PfsController
 from pfs_drake.control.saturation import BandLimits, BandSaturation
 from pfs_drake.control.wheels import WheelKinematics
-from pfs_drake.estimation.estimator import (
-    AddObstacleSensor,
-    EstimatorParams,
-    ObstacleEstimator,
-)
+from pfs_drake.estimation.estimator import AddObstacleSensor, ObstacleEstimator
 from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
 from pfs_drake.scenario import (
+    BuiltScenario,
     Scenario,
     allocation_period,
-    build_alarm_params,
-    build_gains,
-    build_obstacle_motion,
-    build_obstacle_polygon,
-    build_sensor_params,
-    build_st_planner_params,
-    plan_offline,
+    build_scenario,
 )
 from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
 
@@ -95,86 +86,81 @@ class PfsHandles:
 
 def _pfs_controller(mode: str, resume: str | None = None):
     def make(
-        scenario: Scenario,
-        offline: OfflinePlan,
-        num_obstacles: int,
-        forced_mode: str | None = None,
+        built: BuiltScenario, num_obstacles: int, forced_mode: str | None = None
     ) -> LeafSystem:
-        gains = build_gains(scenario.controller, mode=mode)
+        gains = dataclasses.replace(built.gains, mode=mode)
         if resume is not None:
             gains = dataclasses.replace(gains, resume=resume)
         return PfsController(
-            offline.path,
-            offline.robot,
+            built.path,
+            built.robot,
             gains,
             num_obstacles,
-            period=scenario.controller.period,
-            plan=offline.nominal,
+            period=built.controller.period,
+            plan=built.offline.nominal,
             forced_mode=forced_mode,
         )
 
     return make
 
 
-def _stop_and_go(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
+def _stop_and_go(built: BuiltScenario, num_obstacles: int):
     return StopAndGoController(
-        offline.path,
-        offline.robot,
-        build_gains(scenario.controller),
+        built.path,
+        built.robot,
+        built.gains,
         num_obstacles,
-        period=scenario.controller.period,
-        plan=offline.nominal,
+        period=built.controller.period,
+        plan=built.offline.nominal,
     )
 
 
-def _cbf_filter(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
-    cfg = scenario.controller
+def _cbf_filter(built: BuiltScenario, num_obstacles: int):
+    cfg = built.controller
     return CbfFilterController(
-        offline.path,
-        offline.robot,
-        build_gains(cfg),
+        built.path,
+        built.robot,
+        built.gains,
         num_obstacles,
-        band=offline.band,
+        band=built.offline.band,
         alpha_1=cfg.cbf_alpha_1,
         alpha_2=cfg.cbf_alpha_2,
         period=cfg.period,
-        plan=offline.nominal,
+        plan=built.offline.nominal,
     )
 
 
-def _st_planner(scenario: Scenario, offline: OfflinePlan, num_obstacles: int):
+def _st_planner(built: BuiltScenario, num_obstacles: int):
     # Imported here: the planner pulls in scipy.sparse and its QP.
     from pfs_drake.control.st_controller import StPlannerController
     from pfs_drake.control.st_planner import StPlanner
 
+    offline = built.offline
     planner = StPlanner(
         offline.path,
         offline.robot,
         offline.band,
         offline.optimal,
         offline.nominal,
-        [
-            build_obstacle_polygon(o, f"obstacles[{j}]")
-            for j, o in enumerate(scenario.obstacles)
-        ],
-        build_st_planner_params(scenario.st_planner),
-        clearance=scenario.controller.safety_distance,
-        limits=scenario.plan.band_limits,
+        list(built.polygons),
+        built.st_planner,
+        clearance=built.controller.safety_distance,
+        limits=built.band_limits,
     )
     return StPlannerController(
         planner,
-        build_gains(scenario.controller, mode="nominal"),
+        dataclasses.replace(built.gains, mode="nominal"),
         num_obstacles,
-        period=scenario.controller.period,
+        period=built.controller.period,
     )
 
 
-# The controllers a diagram can hold, by name: factory(scenario, offline plan,
-# number of obstacles) -> LeafSystem. Every controller has the ports of
-# `PfsController`: inputs `state` [s, v], `nominal` [s_n, v_n, vdot_n],
-# `obstacles` (the alarm classifier's 6 values per obstacle); outputs `u_cmd`
-# [N], `mode`, `lyapunov` [V, Vdot], `sampled_state` [s, v, t] and `time_shift`
-# [tau], held between its ticks at the control period.
+# The controllers a diagram can hold, by name: factory(built scenario, number
+# of obstacles) -> LeafSystem. Every controller has the ports of
+# `control.ports.ControllerPorts`: inputs `state` [s, v], `nominal` [s_n, v_n,
+# vdot_n], `obstacles` (the alarm classifier's 6 values per obstacle); outputs
+# `u_cmd` [N], `mode`, `lyapunov` [V, Vdot], `sampled_state` [s, v, t] and
+# `time_shift` [tau], held between its ticks at the control period.
 CONTROLLERS = {
     "pfs": _pfs_controller("pfs"),
     "nominal": _pfs_controller("nominal"),
@@ -183,7 +169,7 @@ CONTROLLERS = {
     "pfs_retime": _pfs_controller("pfs", resume="retime"),
     "stop_and_go": _stop_and_go,
     "cbf_filter": _cbf_filter,
-    # The predictive s-t speed planner (control/st_planner.py, st_controller.py).
+    # The predictive s-t speed planner (control/st_planner/, st_controller.py).
     "st_planner": _st_planner,
 }
 # A controller may also declare, per obstacle j, the inputs
@@ -212,7 +198,7 @@ def allocation_ticks_with_controller(cfg) -> bool:
 
 
 def _allocation_offset(cfg) -> float:
-    """The allocation's first tick [s] (see the comment in `MakePfsDiagram`).
+    """The allocation's first tick [s] (see `AddWheelAllocation`).
 
     Ticking with the controller: 0 (its ticks are the controller's, the same
     floats). Otherwise (and for "after_tick") half a control period: a slower
@@ -222,8 +208,207 @@ def _allocation_offset(cfg) -> float:
     return 0.0 if allocation_ticks_with_controller(cfg) else 0.5 * cfg.period
 
 
+@dataclass
+class ObstaclePorts:
+    """The output ports of the obstacles' part of a diagram, one per obstacle:
+    `states` (the estimate, or the true state with true obstacles),
+    `statuses`, `covariances` and `sensors` (empty with true obstacles), and
+    `truths` (the true-pose sources)."""
+
+    states: list = field(default_factory=list)
+    statuses: list = field(default_factory=list)
+    covariances: list = field(default_factory=list)
+    sensors: list = field(default_factory=list)
+    truths: list = field(default_factory=list)
+
+
+def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
+    """The path dynamics (21) "path_dynamics" from (s0, v0) [m, m/s] (None:
+    (0, v_A)); returns the system."""
+    s0, v0 = initial_state or (0.0, built.v_start)
+    return builder.AddNamedSystem(
+        "path_dynamics", PathDynamics(built.path, built.robot, s0=s0, v0=v0)
+    )
+
+
+def AddNominalPlan(builder, built: BuiltScenario, t_end: float):
+    """The nominal plan's source "nominal_plan" [s_n, v_n, vdot_n], held after
+    the plan's end up to max(t_end, T + 1 s)."""
+    nominal = built.offline.nominal
+    t_hold = max(t_end, nominal.final_time + 1.0)
+    return builder.AddNamedSystem(
+        "nominal_plan",
+        TrajectorySource(nominal.held_trajectory(t_hold), output_derivative_order=2),
+    )
+
+
+def AddObstacles(
+    builder, built: BuiltScenario, t_end: float, true_obstacles: bool
+) -> ObstaclePorts:
+    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either a
+    sensor ("sensor_{j}", `AddObstacleSensor`) feeding an estimator
+    "estimator_{j}", or (`true_obstacles`) its true state "obstacle_state_{j}"."""
+    ports = ObstaclePorts()
+    for j, motion in enumerate(built.motions):
+        if true_obstacles:
+            state = builder.AddNamedSystem(
+                f"obstacle_state_{j}", ObstacleTruth(motion)
+            ).GetOutputPort("state")
+        else:
+            port = AddObstacleSensor(
+                builder, motion, built.sensor, f"sensor_{j}", t_end=t_end
+            )
+            ports.sensors.append(port)
+            est = builder.AddNamedSystem(
+                f"estimator_{j}", ObstacleEstimator(built.estimator)
+            )
+            builder.Connect(port, est.GetInputPort("measurement"))
+            state = est.GetOutputPort("estimate")
+            ports.statuses.append(est.GetOutputPort("status"))
+            ports.covariances.append(est.GetOutputPort("covariance"))
+        ports.states.append(state)
+        ports.truths.append(
+            builder.AddNamedSystem(
+                f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
+            )
+        )
+    return ports
+
+
+def AddAlarmClassifier(builder, built: BuiltScenario, true_obstacles: bool):
+    """The collision prediction "alarm_classifier" (docs/equations.md 2.3)."""
+    return builder.AddNamedSystem(
+        "alarm_classifier",
+        AlarmClassifier(
+            built.path,
+            built.robot.footprint_polygon,
+            built.polygons,
+            built.alarm,
+            use_status=not true_obstacles,
+        ),
+    )
+
+
+def AddController(builder, built: BuiltScenario, controller: str, forced_mode=None):
+    """The controller `controller` of `CONTROLLERS` as "pfs_controller"."""
+    factory = CONTROLLERS[controller]
+    n = len(built.polygons)
+    if forced_mode is None:
+        law = factory(built, n)
+    else:
+        try:
+            law = factory(built, n, forced_mode=forced_mode)
+        except TypeError:
+            raise ValueError(f"controller {controller!r} has no forced mode") from None
+    return builder.AddNamedSystem("pfs_controller", law)
+
+
+def AddSaturation(builder, built: BuiltScenario, ctrl):
+    """The band saturation "saturation" of the controller's u_cmd at its
+    sampled state; exports `limits` and `saturated`; returns the saturated
+    u's output port."""
+    cfg = built.controller
+    limits = BandLimits(
+        built.path,
+        built.robot,
+        built.offline.band,
+        mode=cfg.saturation,
+        margin=cfg.saturation_margin,
+    )
+    sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
+    builder.Connect(ctrl.GetOutputPort("u_cmd"), sat.GetInputPort("u_cmd"))
+    builder.Connect(ctrl.GetOutputPort("sampled_state"), sat.GetInputPort("state"))
+    builder.ExportOutput(sat.GetOutputPort("limits"), "limits")
+    builder.ExportOutput(sat.GetOutputPort("saturated"), "saturated")
+    return sat.GetOutputPort("u")
+
+
+def AddWheelKinematics(builder, built: BuiltScenario, plant):
+    """The wheel kinematics (Appendix A) "wheel_kinematics" of the path
+    state; exports `wheel_spin`, `wheel_steer`."""
+    kinematics = builder.AddNamedSystem(
+        "wheel_kinematics", WheelKinematics(built.path, built.robot)
+    )
+    builder.Connect(plant.GetOutputPort("state"), kinematics.GetInputPort("state"))
+    builder.ExportOutput(kinematics.GetOutputPort("spin"), "wheel_spin")
+    builder.ExportOutput(kinematics.GetOutputPort("steer"), "wheel_steer")
+    return kinematics
+
+
+def AddWheelAllocation(builder, built: BuiltScenario, u, ctrl):
+    """The wheel-force allocation (81)-(82) "wheel_allocation" of the applied
+    `u` (an output port) at the controller's sampled state; exports
+    `allocation_{name}` and `allocation_record`.
+
+    Fed by the saturated u and the controller's sampled state [s, v, t] it
+    was computed from (a consistent pair, and its time stamp); the log
+    (simulate._collect) aligns its results by that stamp. Being only logged,
+    a solver failure is reported per tick (status -1) rather than stopping
+    the simulation. `allocation_timing`: "with_tick" ticks with the
+    controller: at coinciding instants every update reads the state before
+    any update, so tick k + 1 allocates the held sample k (the last sample is
+    allocated after the run, `simulate.run_diagram`); its events coincide
+    with the controller's, so the integrator's steps and the trajectory are
+    those of the diagram without allocation. "after_tick" ticks half a
+    control period after the controller, as a downstream stage of the same
+    tick (it reads that tick's sample, the first one the t = 0 sample); its
+    ticks end integrator steps, which moves the trajectory by the
+    integrator's round-off, and the arrival monitor (checked at step ends)
+    may stop up to half a period earlier (case study: 12.035 s instead of
+    12.040 s)."""
+    cfg = built.controller
+    allocation = builder.AddNamedSystem(
+        "wheel_allocation",
+        WheelAllocation(
+            built.path,
+            built.robot,
+            period=allocation_period(cfg),
+            formulation=cfg.allocation_formulation,
+            solver=cfg.allocation_solver,
+            offset=_allocation_offset(cfg),
+            state_size=3,
+            on_failure="report",
+        ),
+    )
+    builder.Connect(u, allocation.GetInputPort("u"))
+    builder.Connect(
+        ctrl.GetOutputPort("sampled_state"), allocation.GetInputPort("state")
+    )
+    for name in ALLOCATION_OUTPUTS:
+        builder.ExportOutput(allocation.GetOutputPort(name), f"allocation_{name}")
+    builder.ExportOutput(allocation.GetOutputPort("record"), "allocation_record")
+    return allocation
+
+
+def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true):
+    """The obstacles' ports into the alarm classifier, the controller (the
+    estimator's outputs it declares) and the collision monitor."""
+    for j, state in enumerate(obstacles.states):
+        builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
+        if obstacles.statuses:
+            builder.Connect(
+                obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
+            )
+            builder.ExportOutput(state, f"estimate_{j}")
+        truth = obstacles.truths[j].get_output_port()
+        builder.Connect(truth, monitor.GetInputPort(f"obstacle_{j}_pose"))
+        builder.ExportOutput(truth, f"truth_{j}")
+    for j in range(len(obstacles.states)):
+        for suffix, ports in (
+            ("estimate", obstacles.states),
+            ("covariance", obstacles.covariances),
+            ("status", obstacles.statuses),
+        ):
+            if ctrl.HasInputPort(f"obstacle_{j}_{suffix}"):
+                if true:
+                    raise ValueError(
+                        f"controller {controller!r} needs the estimator's outputs"
+                    )
+                builder.Connect(ports[j], ctrl.GetInputPort(f"obstacle_{j}_{suffix}"))
+
+
 def MakePfsDiagram(
-    scenario: Scenario,
+    scenario: BuiltScenario | Scenario,
     controller: str = "pfs",
     offline: OfflinePlan | None = None,
     options: DiagramOptions = DiagramOptions(),
@@ -231,14 +416,16 @@ def MakePfsDiagram(
     meshcat_period: float = 0.04,
     wheel_kinematics: bool = False,
 ):
-    """Build the PFS diagram of `scenario`.
+    """Build the PFS diagram of a scenario, part by part (`Add...`).
 
     Args:
-        scenario: a loaded scenario.
+        scenario: a `BuiltScenario` (`pfs_drake.scenario.build_scenario`),
+            or a loaded `Scenario`, built here once.
         controller: a name in `CONTROLLERS`: "pfs" (switching on the alarm)
             or "nominal" (tracking law only, alarms ignored: the paper's
             baseline), and the others registered there.
-        offline: a precomputed off-line plan (else planned here).
+        offline: with a `Scenario`, a precomputed off-line plan (else planned
+            here); with a `BuiltScenario` it must be None or its own plan.
         options: `DiagramOptions` (the verification's variants).
         meshcat: a pydrake `Meshcat`: adds a `PfsMeshcatVisualizer` that
             draws (and records) the run every `meshcat_period` [s]. None (the
@@ -264,179 +451,39 @@ def MakePfsDiagram(
         raise ValueError(
             f"controller must be one of {sorted(CONTROLLERS)}, got {controller!r}"
         )
-    offline = offline or plan_offline(scenario)
-    cfg = scenario.controller
-    t_end = (
-        scenario.simulator.time_limit + 1.0
-        if options.horizon is None
-        else options.horizon
-    )
-    builder = DiagramBuilder()
-    path, robot = offline.path, offline.robot
-    s0, v0 = options.initial_state or (0.0, scenario.plan.v_start)
-
-    plant = builder.AddNamedSystem(
-        "path_dynamics", PathDynamics(path, robot, s0=s0, v0=v0)
-    )
-    t_hold = max(t_end, offline.nominal.final_time + 1.0)
-    nominal = builder.AddNamedSystem(
-        "nominal_plan",
-        TrajectorySource(
-            offline.nominal.held_trajectory(t_hold), output_derivative_order=2
-        ),
-    )
-
-    polygons, motions, obstacle_states, statuses, sensors, truths = (
-        [],
-        [],
-        [],
-        [],
-        [],
-        [],
-    )
-    covariances = []
-    sensor_params = build_sensor_params(scenario.sensor)
-    est_params = EstimatorParams(
-        rate_hz=scenario.sensor.rate_hz,
-        sigma_x=max(scenario.sensor.sigma_xy, 1e-4),
-        sigma_y=max(scenario.sensor.sigma_xy, 1e-4),
-        sigma_yaw=max(scenario.sensor.sigma_yaw, 1e-4),
-        # Noisy samples never repeat bit for bit; without noise a resting
-        # obstacle does, so the stall check is off then.
-        reject_repeats=scenario.sensor.sigma_xy > 0,
-    )
-    for j, o in enumerate(scenario.obstacles):
-        motion = build_obstacle_motion(o)
-        polygons.append(build_obstacle_polygon(o, f"obstacles[{j}]"))
-        motions.append(motion)
-        if options.true_obstacles:
-            state = builder.AddNamedSystem(
-                f"obstacle_state_{j}", ObstacleTruth(motion)
-            ).GetOutputPort("state")
-        else:
-            port = AddObstacleSensor(
-                builder, motion, sensor_params, f"sensor_{j}", t_end=t_end
-            )
-            sensors.append(port)
-            est = builder.AddNamedSystem(
-                f"estimator_{j}", ObstacleEstimator(est_params)
-            )
-            builder.Connect(port, est.GetInputPort("measurement"))
-            state = est.GetOutputPort("estimate")
-            statuses.append(est.GetOutputPort("status"))
-            covariances.append(est.GetOutputPort("covariance"))
-        obstacle_states.append(state)
-        truths.append(
-            builder.AddNamedSystem(
-                f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
-            )
-        )
-
-    alarm = builder.AddNamedSystem(
-        "alarm_classifier",
-        AlarmClassifier(
-            path,
-            robot.footprint_polygon,
-            polygons,
-            build_alarm_params(cfg),
-            use_status=not options.true_obstacles,
-        ),
-    )
-    factory = CONTROLLERS[controller]
-    if options.forced_mode is None:
-        law = factory(scenario, offline, len(polygons))
+    if isinstance(scenario, BuiltScenario):
+        if offline is not None and offline is not scenario.offline:
+            raise ValueError("offline: a BuiltScenario carries its own plan")
+        built = scenario
     else:
-        try:
-            law = factory(
-                scenario, offline, len(polygons), forced_mode=options.forced_mode
-            )
-        except TypeError:
-            raise ValueError(f"controller {controller!r} has no forced mode") from None
-    ctrl = builder.AddNamedSystem("pfs_controller", law)
+        built = build_scenario(scenario, offline)
+    cfg = built.controller
+    t_end = built.time_limit + 1.0 if options.horizon is None else options.horizon
+    true = options.true_obstacles
+    # The order of the systems is the order their random sources are seeded
+    # in (Diagram.SetRandomContext): keep it.
+    builder = DiagramBuilder()
+    plant = AddPathDynamics(builder, built, options.initial_state)
+    nominal = AddNominalPlan(builder, built, t_end)
+    obstacles = AddObstacles(builder, built, t_end, true)
+    alarm = AddAlarmClassifier(builder, built, true)
+    ctrl = AddController(builder, built, controller, options.forced_mode)
     if options.saturation:
-        limits = BandLimits(
-            path, robot, offline.band, mode=cfg.saturation, margin=cfg.saturation_margin
-        )
-        sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
-        builder.Connect(ctrl.GetOutputPort("u_cmd"), sat.GetInputPort("u_cmd"))
-        builder.Connect(ctrl.GetOutputPort("sampled_state"), sat.GetInputPort("state"))
-        u = sat.GetOutputPort("u")
-        builder.ExportOutput(sat.GetOutputPort("limits"), "limits")
-        builder.ExportOutput(sat.GetOutputPort("saturated"), "saturated")
+        u = AddSaturation(builder, built, ctrl)
     else:
         u = ctrl.GetOutputPort("u_cmd")
     builder.Connect(u, plant.GetInputPort("u"))
     monitor = builder.AddNamedSystem(
-        "collision_monitor", CollisionMonitor(robot.footprint_polygon, polygons)
+        "collision_monitor",
+        CollisionMonitor(built.robot.footprint_polygon, built.polygons),
     )
     if options.wheels and wheel_kinematics:
-        kinematics = builder.AddNamedSystem(
-            "wheel_kinematics", WheelKinematics(path, robot)
-        )
-        builder.Connect(plant.GetOutputPort("state"), kinematics.GetInputPort("state"))
-        builder.ExportOutput(kinematics.GetOutputPort("spin"), "wheel_spin")
-        builder.ExportOutput(kinematics.GetOutputPort("steer"), "wheel_steer")
+        AddWheelKinematics(builder, built, plant)
     if options.wheels and cfg.allocation_formulation != "none":
-        # Fed by the saturated u and the controller's sampled state [s, v, t]
-        # it was computed from (a consistent pair, and its time stamp); the
-        # log (simulate._collect) aligns its results by that stamp. Being
-        # only logged, a solver failure is reported per tick (status -1)
-        # rather than stopping the simulation. `allocation_timing`:
-        # "with_tick" ticks with the controller: at coinciding instants every
-        # update reads the state before any update, so tick k + 1 allocates
-        # the held sample k (the last sample is allocated after the run,
-        # `simulate.run_diagram`); its events coincide with the controller's,
-        # so the integrator's steps and the trajectory are those of the
-        # diagram without allocation. "after_tick" ticks half a control period
-        # after the controller, as a downstream stage of the same tick (it
-        # reads that tick's sample, the first one the t = 0 sample); its ticks
-        # end integrator steps, which moves the trajectory by the
-        # integrator's round-off, and the arrival monitor (checked at step
-        # ends) may stop up to half a period earlier (case study: 12.035 s
-        # instead of 12.040 s).
-        allocation = builder.AddNamedSystem(
-            "wheel_allocation",
-            WheelAllocation(
-                path,
-                robot,
-                period=allocation_period(cfg),
-                formulation=cfg.allocation_formulation,
-                solver=cfg.allocation_solver,
-                offset=_allocation_offset(cfg),
-                state_size=3,
-                on_failure="report",
-            ),
-        )
-        builder.Connect(u, allocation.GetInputPort("u"))
-        builder.Connect(
-            ctrl.GetOutputPort("sampled_state"), allocation.GetInputPort("state")
-        )
-        for name in ALLOCATION_OUTPUTS:
-            builder.ExportOutput(allocation.GetOutputPort(name), f"allocation_{name}")
-        builder.ExportOutput(allocation.GetOutputPort("record"), "allocation_record")
+        AddWheelAllocation(builder, built, u, ctrl)
 
     builder.Connect(plant.GetOutputPort("state"), alarm.GetInputPort("state"))
-    for j, state in enumerate(obstacle_states):
-        builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
-        if statuses:
-            builder.Connect(statuses[j], alarm.GetInputPort(f"obstacle_{j}_status"))
-            builder.ExportOutput(state, f"estimate_{j}")
-        builder.Connect(
-            truths[j].get_output_port(), monitor.GetInputPort(f"obstacle_{j}_pose")
-        )
-        builder.ExportOutput(truths[j].get_output_port(), f"truth_{j}")
-    for j, state in enumerate(obstacle_states):
-        for suffix, ports in (
-            ("estimate", obstacle_states),
-            ("covariance", covariances),
-            ("status", statuses),
-        ):
-            if ctrl.HasInputPort(f"obstacle_{j}_{suffix}"):
-                if options.true_obstacles:
-                    raise ValueError(
-                        f"controller {controller!r} needs the estimator's outputs"
-                    )
-                builder.Connect(ports[j], ctrl.GetInputPort(f"obstacle_{j}_{suffix}"))
+    _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true)
     builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
     builder.Connect(nominal.get_output_port(), ctrl.GetInputPort("nominal"))
     builder.Connect(alarm.GetOutputPort("obstacles"), ctrl.GetInputPort("obstacles"))
@@ -444,23 +491,18 @@ def MakePfsDiagram(
 
     visualizer = None
     if meshcat is not None:
-        if options.true_obstacles:
+        if true:
             raise ValueError("meshcat: the visualizer needs estimated obstacles")
         visualizer = _add_visualizer(
             builder,
             controller,
             meshcat,
             meshcat_period,
-            scenario,
-            offline,
-            polygons,
-            motions,
+            built,
             plant,
             ctrl,
             alarm,
-            obstacle_states,
-            statuses,
-            truths,
+            obstacles,
         )
 
     builder.ExportOutput(plant.GetOutputPort("state"), "state")
@@ -478,43 +520,37 @@ def MakePfsDiagram(
     diagram = builder.Build()
     diagram.set_name(f"pfs_{controller}")
     return diagram, PfsHandles(
-        offline, motions, polygons, t_end, options, sensors, visualizer
+        built.offline,
+        list(built.motions),
+        list(built.polygons),
+        t_end,
+        options,
+        obstacles.sensors,
+        visualizer,
     )
 
 
 def _add_visualizer(
-    builder,
-    controller,
-    meshcat,
-    period,
-    scenario,
-    offline,
-    polygons,
-    motions,
-    plant,
-    ctrl,
-    alarm,
-    estimates,
-    statuses,
-    truths,
+    builder, controller, meshcat, period, built, plant, ctrl, alarm, obstacles
 ):
     """A `PfsMeshcatVisualizer` fed by the diagram's true and estimated state
-    (`estimates`, `statuses`: the estimators' output ports)."""
+    (`obstacles`: the `ObstaclePorts` of `AddObstacles`)."""
     from pfs_drake.sim.meshcat_view import (
         PfsMeshcatVisualizer,
         SceneGeometry,
         mode_names,
     )
 
+    offline = built.offline
     # The view must show the obstacles while the nominal plan runs.
     t_view = np.linspace(0.0, offline.nominal.final_time, 50)
-    extent = [m.pose_at(t_view)[:, :2] for m in motions]
+    extent = [m.pose_at(t_view)[:, :2] for m in built.motions]
     geometry = SceneGeometry(
         path=offline.path,
         robot_footprint=offline.robot.footprint_polygon,
-        obstacle_footprints=polygons,
-        lambda_alarm=scenario.controller.lambda_alarm,
-        mu_alarm=scenario.controller.mu_alarm,
+        obstacle_footprints=built.polygons,
+        lambda_alarm=built.alarm.lambda_alarm,
+        mu_alarm=built.alarm.mu_alarm,
         extent=np.vstack(extent) if extent else None,
         modes=mode_names(controller),
     )
@@ -525,9 +561,10 @@ def _add_visualizer(
     builder.Connect(plant.GetOutputPort("pose"), vis.GetInputPort("robot_pose"))
     builder.Connect(ctrl.GetOutputPort("mode"), vis.GetInputPort("mode"))
     builder.Connect(alarm.GetOutputPort("obstacles"), vis.GetInputPort("alarm"))
-    for j, (estimate, status) in enumerate(zip(estimates, statuses)):
+    for j, (estimate, status) in enumerate(zip(obstacles.states, obstacles.statuses)):
         builder.Connect(
-            truths[j].get_output_port(), vis.GetInputPort(f"obstacle_{j}_pose")
+            obstacles.truths[j].get_output_port(),
+            vis.GetInputPort(f"obstacle_{j}_pose"),
         )
         builder.Connect(estimate, vis.GetInputPort(f"obstacle_{j}_estimate"))
         builder.Connect(status, vis.GetInputPort(f"obstacle_{j}_status"))
