@@ -27,6 +27,7 @@ nav:
   - Home: index.md
   - Usage: usage.md
   - Scenario file reference: scenario.md
+  - Campaign spec reference: campaign_spec.md
   - Case study: case_study.md
   - Controllers: controllers.md
   - Campaigns: campaigns.md

@@ -6,7 +6,7 @@ the dataclass field types at run time and needs them as real types.)
 Every field is declared once (`pfs_drake.declarations.setting`): its type,
 default, envelope (unit and range, choices, sizes) and doc; the checks
 (`pfs_drake.envelope`) and the reference `docs/scenario.md`
-(`python -m pfs_drake.scenario_doc`) derive from these declarations.
+(`python -m pfs_drake.app.reference_docs`) derive from these declarations.
 `load_typed_document` reads any such schema from a YAML file with one-line
 errors. This module is the bottom of the package: it imports the
 declarations, the envelope checks and the YAML reader only. Loading a

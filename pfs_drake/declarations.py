@@ -153,7 +153,40 @@ class Flag:
         return "`true` \\| `false`"
 
 
-Spec = Range | Size | Choice | Text | Flag
+@dataclass(frozen=True)
+class Interval:
+    """A range [lo, hi] of a drawn quantity: two finite numbers, lo <= hi,
+    both inside `bounds` (a `Range`, whose unit is the interval's)."""
+
+    bounds: Range
+
+    @property
+    def unit(self) -> str:
+        return self.bounds.unit
+
+    def check(self, path: str, value) -> None:
+        if len(value) != 2:
+            raise FieldError(path, f"{path}: needs a range [lo, hi], got {value}")
+        lo, hi = (float(x) for x in value)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+            raise FieldError(
+                path, f"{path}: {value} is no range [lo, hi] with lo <= hi"
+            )
+        for x in (lo, hi):
+            try:
+                self.bounds.check(path, x)
+            except FieldError:
+                raise FieldError(
+                    path,
+                    f"{path}: [{_num(lo)}, {_num(hi)}]{self.bounds._unit()} is "
+                    f"outside {self.bounds.interval}",
+                ) from None
+
+    def describe(self) -> str:
+        return f"[lo, hi] within {self.bounds.interval}"
+
+
+Spec = Range | Size | Choice | Text | Flag | Interval
 
 # Shared envelopes. Angles are bounded at 10 rad (more than a turn either
 # way): any larger value is a unit mistake (degrees), not an orientation.
@@ -297,9 +330,10 @@ def _default_text(value) -> str:
     return "(section)"
 
 
-def reference_markdown(schema, title: str, intro: str = "") -> str:
+def reference_markdown(schema, title: str, intro: str = "", skip=()) -> str:
     """The reference of every field of `schema` as Markdown: one table per
-    section (type, default, unit, allowed values, doc)."""
+    section (type, default, unit, allowed values, doc); fields under the
+    dotted prefixes `skip` are left out (a section documented elsewhere)."""
     lines = [f"# {title}", ""]
     if intro:
         lines += [intro.strip(), ""]
@@ -315,9 +349,11 @@ def reference_markdown(schema, title: str, intro: str = "") -> str:
         return value
 
     for pattern, decl, t in walk(schema):
+        if any(pattern == p or pattern.startswith(p + ".") for p in skip):
+            continue
         head = pattern.split(".")[0] if "." in pattern else "(top level)"
         spec = decl.spec if decl is not None else None
-        unit = spec.unit if isinstance(spec, Range) and spec.unit else ""
+        unit = spec.unit if isinstance(spec, Range | Interval) and spec.unit else ""
         allowed = spec.describe() if spec is not None else ""
         if decl is not None and decl.items and not pattern.endswith("[]"):
             parts = [d.describe() for d in decl.items if d is not None]

@@ -3,8 +3,8 @@ fault table and their range checks (the configuration layer).
 
 `campaign.spec` (the `faults` field of a spec and its checks) and
 `verification.faults` (which puts a fault into a scenario) both need these;
-kept here, below both, so that neither imports the other. Imports nothing of
-pfs_drake.
+kept here, below both, so that neither imports the other. Imports only the
+configuration layer (declarations, envelope).
 
 (No `from __future__ import annotations`: pydrake's typed YAML loader reads
 `FaultConfig`'s field types at run time.)
@@ -13,7 +13,8 @@ pfs_drake.
 import re
 from dataclasses import dataclass
 
-import numpy as np
+from pfs_drake.declarations import Range, Text, setting
+from pfs_drake.envelope import check_values
 
 
 @dataclass
@@ -25,17 +26,41 @@ class FaultConfig:
     T the scenario's nominal final time. Fields combine.
     """
 
-    name: str = ""  # the results.csv `fault` column: unique, [A-Za-z0-9_.+-]
-    start_fraction: float = 0.25  # fault start, fraction of T, in (0, 1)
-    dropout: float = 0.0  # one sensor dropout of this length from the start [s]
-    drop_probability: float = 0.0  # independent sample drops, [0, 1)
-    outlier_rate_hz: float = 0.0  # outlier jumps per second (whole run) [1/s]
-    outlier_sigmas: float = 10.0  # their size in noise sigmas, [3, 1000]
-    stall: float = 0.0  # one stalled-sensor interval from the start [s]
-    sigma_xy: float | None = None  # sensor noise override, (0, 0.10] [m]
+    name: str = setting(
+        "", Text(64), "the results.csv `fault` column: unique, [A-Za-z0-9_.+-]"
+    )
+    start_fraction: float = setting(
+        0.25,
+        Range("", 0.0, 1.0, lo_open=True, hi_open=True),
+        "the fault's start, a fraction of the nominal final time T",
+    )
+    dropout: float = setting(
+        0.0, Range("s", 0.0, 3600.0), "one sensor dropout of this length from the start"
+    )
+    drop_probability: float = setting(
+        0.0, Range("", 0.0, 1.0, hi_open=True), "independent sample drops"
+    )
+    outlier_rate_hz: float = setting(
+        0.0, Range("1/s", 0.0, 1000.0), "outlier jumps per second (whole run)"
+    )
+    outlier_sigmas: float = setting(
+        10.0, Range("", 3.0, 1000.0), "the outliers' size in noise sigmas"
+    )
+    stall: float = setting(
+        0.0, Range("s", 0.0, 3600.0), "one stalled-sensor interval from the start"
+    )
+    sigma_xy: float | None = setting(
+        None,
+        Range("m", 0.0, 0.10, lo_open=True),
+        "a sensor noise override (null: the base scenario's)",
+    )
     # Model mismatch: added along each obstacle's direction of motion at the
     # start time (its acceleration steps; position and velocity continuous).
-    acceleration_change: float = 0.0  # [m/s^2], |.| <= 5
+    acceleration_change: float = setting(
+        0.0,
+        Range("m/s^2", -5.0, 5.0),
+        "model mismatch: added along each obstacle's motion at the start time",
+    )
 
 
 # name -> (kind, level): the fault table of the README, analysis/fault_study.py
@@ -84,7 +109,8 @@ FAULT_NAME = re.compile(r"^[A-Za-z0-9_.+-]{1,64}$")
 
 
 def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
-    """Every `faults[j]` field inside its range (ValueError naming it);
+    """Every `faults[j]` field inside its declared envelope and the
+    relations between them (ValueError naming the field);
     `rate_hz` is the sensor's sample rate [1/s] (outliers are at most one per
     sample)."""
     names = set()
@@ -108,25 +134,7 @@ def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
                     f"for its settings ({builtin}); give this fault another name"
                 )
 
-        def bounded(key, lo, hi, lo_open=False, hi_open=False, unit=""):
-            x = getattr(f, key)
-            ok = np.isfinite(x) and (lo < x if lo_open else lo <= x)
-            ok = ok and (x < hi if hi_open else x <= hi)
-            if not ok:
-                interval = (
-                    f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-                )
-                raise ValueError(f"{w}.{key}: {x:g} {unit}is outside {interval}")
-
-        bounded("start_fraction", 0.0, 1.0, lo_open=True, hi_open=True)
-        bounded("dropout", 0.0, 3600.0, unit="s ")
-        bounded("drop_probability", 0.0, 1.0, hi_open=True)
-        bounded("outlier_rate_hz", 0.0, 1000.0, unit="1/s ")
-        bounded("outlier_sigmas", 3.0, 1000.0)
-        bounded("stall", 0.0, 3600.0, unit="s ")
-        if f.sigma_xy is not None:
-            bounded("sigma_xy", 0.0, 0.10, lo_open=True, unit="m ")
-        bounded("acceleration_change", -5.0, 5.0, unit="m/s^2 ")
+        check_values(f, w)
         if f.outlier_rate_hz > rate_hz:
             raise ValueError(
                 f"{w}.outlier_rate_hz: {f.outlier_rate_hz:g} 1/s is above "

@@ -585,7 +585,9 @@ def test_scenario_entry_equals_the_campaign_list():
 def test_polygon_draws_are_bounded():
     # The spec caps the vertex count; the sampler itself gives up after
     # MAX_POLYGON_DRAWS instead of looping (200 vertices: ~1e-19 per draw).
-    with pytest.raises(ValueError, match="polygon_vertices must be at most 16"):
+    with pytest.raises(
+        ValueError, match=r"polygon_vertices: \[4, 17\] is outside \[3, 16\]"
+    ):
         check_campaign(
             small_spec(
                 [FamilyConfig(family="crossing", count=1, polygon_vertices=[4, 17])]

@@ -32,7 +32,6 @@ LAYERS = {
     "pfs_drake.scenario_yaml": 0,
     "pfs_drake.envelope": 0,
     "pfs_drake.config": 0,
-    "pfs_drake.scenario_doc": 0,
     "pfs_drake.outputs": 0,
     "pfs_drake.faults_config": 0,
     "pfs_drake.model": 1,

@@ -325,22 +325,14 @@ def test_every_setting_is_declared_once_with_a_doc():
     list(sections(Scenario))
 
 
-def test_scenario_reference_is_current():
-    """docs/scenario.md is generated from the declarations; a change of a
-    declaration without regenerating it fails here (and so CI)."""
-    from pfs_drake.scenario_doc import main
+def test_reference_pages_are_current():
+    """docs/scenario.md and docs/campaign_spec.md are generated from the
+    declarations; a change of a declaration without regenerating them fails
+    here (and so CI)."""
+    from pfs_drake.app.reference_docs import main
 
-    assert (
-        main(
-            [
-                "--check",
-                os.path.join(
-                    os.path.dirname(CASE_STUDY), "..", "..", "docs", "scenario.md"
-                ),
-            ]
-        )
-        == 0
-    )
+    docs = os.path.join(os.path.dirname(CASE_STUDY), "..", "..", "docs")
+    assert main(["--check", docs]) == 0
 
 
 def test_declared_choices_are_the_implemented_ones():
