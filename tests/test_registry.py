@@ -3,7 +3,6 @@ generation and falsification, and the layering of the modules around it
 (no import cycle between the campaign spec and the faults, no plotting from
 the app layer below it)."""
 
-import ast
 import copy
 import pathlib
 
@@ -80,39 +79,4 @@ def test_generation_and_search_ask_for_the_same_declared_parameters(shape, offse
                 assert q.lo <= v <= q.hi, (name, key)
 
 
-def _imports(path: pathlib.Path) -> set[str]:
-    """Every module a file imports, at its top or inside functions."""
-    out = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            out.add(node.module)
-    return out
-
-
-@pytest.mark.parametrize(
-    "files, forbidden",
-    [
-        (["faults_config.py"], ["pfs_drake"]),
-        (["campaign/spec.py", "campaign/registry.py"], ["pfs_drake.verification"]),
-        (["verification/*.py"], ["pfs_drake.campaign", "pfs_drake.app"]),
-        (
-            ["campaign/report.py", "campaign/families.py", "campaign/falsify.py"],
-            ["pfs_drake.app"],
-        ),
-        (
-            ["sim/plots.py"],
-            ["pfs_drake.campaign", "pfs_drake.verification", "pfs_drake.app"],
-        ),
-    ],
-)
-def test_layering(files, forbidden):
-    package = ROOT / "pfs_drake"
-    paths = [p for f in files for p in sorted(package.glob(f))]
-    assert paths
-    for p in paths:
-        for module in _imports(p):
-            assert not any(
-                module == f or module.startswith(f + ".") for f in forbidden
-            ), f"{p.relative_to(ROOT)} imports {module}"
+# The layering of these modules is tests/test_layers.py's (the whole package).
