@@ -503,14 +503,15 @@ def effective_random_seed(scenario: Scenario) -> int:
 ENVELOPE = declared_envelope(Scenario)
 
 
-def load_typed_document(filename: str, schema, check):
+def load_typed_document(filename: str, schema, check, require: bool = False):
     """Read `filename` as a `schema` dataclass and run `check` on it, each
     failure a ScenarioError of one line naming the file and the field.
 
     The steps of `load_scenario`, shared with the other typed documents
     (campaign specs): `scenario_yaml.read_document`, `envelope.check_document`,
     Drake's typed loader (defaults from `schema()`), then `check(value)`, whose
-    ValueError becomes a ScenarioError."""
+    ValueError becomes a ScenarioError; `require`: missing required fields
+    and sections are named as such (`envelope.check_document`)."""
     try:
         raw = read_document(filename)
     except ScenarioFileError as e:
@@ -518,7 +519,7 @@ def load_typed_document(filename: str, schema, check):
     if not isinstance(raw, dict):
         raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
     try:
-        data = check_document(schema, raw)
+        data = check_document(schema, raw, require=require)
     except FieldError as e:
         raise ScenarioError(f"{filename}: {e}") from None
     try:

@@ -27,6 +27,7 @@ refused with its range, instead of overflowing deep inside a solver.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import typing
 
@@ -110,16 +111,55 @@ def _wrong_type(path: str, expected: str, value) -> FieldError:
     )
 
 
+def _suggestions(unknown: list[str], known: list[str]) -> str:
+    """" (did you mean 'x'?)" for the unknown keys that are close to a valid
+    one (difflib's ratio >= 0.75: a typo or a changed ending, not another
+    word), else ""."""
+    pairs = []
+    for key in unknown:
+        close = difflib.get_close_matches(key, known, n=1, cutoff=0.75)
+        if close:
+            pairs.append(f"{key!r} -> {close[0]!r}")
+    return f" (did you mean {', '.join(pairs)}?)" if pairs else ""
+
+
 def _unit_of(declared: Declared | None) -> str:
     spec = declared.spec if declared is not None else None
     return f" [{spec.unit}]" if isinstance(spec, Range) and spec.unit else ""
 
 
-def check_document(schema, data, path: str = "", declared: Declared | None = None):
+def _required_fields(schema, prefix: str) -> list[str]:
+    """The dotted names of the required fields (declared `required=True`) of
+    the dataclass `schema` and its sections (not inside lists)."""
+    out = []
+    hints = typing.get_type_hints(schema)
+    for f in dataclasses.fields(schema):
+        name = f"{prefix}.{f.name}" if prefix else f.name
+        inner, _ = _optional_inner(hints[f.name])
+        decl = declaration(f)
+        if dataclasses.is_dataclass(inner):
+            out += _required_fields(inner, name)
+        elif decl is not None and decl.required:
+            out.append(name)
+    return out
+
+
+def check_document(
+    schema,
+    data,
+    path: str = "",
+    declared: Declared | None = None,
+    require: bool = False,
+):
     """`data` (from `read_document`) checked against `schema`, normalised.
 
+    With `require`, a missing section that holds required fields, and a
+    missing required field, are errors that say so (rather than the empty
+    default's envelope message later).
+
     Raises `FieldError` naming the full dotted path of the first problem;
-    unknown keys of one mapping are reported together.
+    unknown keys of one mapping are reported together, with the closest
+    valid key where one is close.
     """
     schema, optional = _optional_inner(schema)
     if data is None:
@@ -155,14 +195,37 @@ def check_document(schema, data, path: str = "", declared: Declared | None = Non
         unknown = [k for k in data if k not in hints]
         if unknown:
             names = ", ".join(f"{path}.{k}" if path else k for k in unknown)
-            raise FieldError(path, f"unknown key(s) {names}")
+            hints_text = _suggestions(unknown, list(hints))
+            raise FieldError(path, f"unknown key(s) {names}{hints_text}")
         fields = {f.name: f for f in dataclasses.fields(schema)}
+        if require:
+            for name, f in fields.items():
+                if name in data:
+                    continue
+                where = f"{path}.{name}" if path else name
+                inner, _ = _optional_inner(hints[name])
+                needed = (
+                    _required_fields(inner, where)
+                    if dataclasses.is_dataclass(inner)
+                    else [where]
+                    if (declaration(f) is not None and declaration(f).required)
+                    else []
+                )
+                if needed and dataclasses.is_dataclass(inner):
+                    raise FieldError(
+                        where,
+                        f"section '{where}' is missing: it needs "
+                        f"{', '.join(needed)} (see docs/scenario.md)",
+                    )
+                if needed:
+                    raise FieldError(where, f"{where}: required, not given")
         return {
             key: check_document(
                 hints[key],
                 value,
                 f"{path}.{key}" if path else key,
                 declaration(fields[key]),
+                require,
             )
             for key, value in data.items()
         }

@@ -69,7 +69,7 @@ def load_scenario(filename: str) -> Scenario:
     Raises:
         ScenarioError with one line that names the file and the field.
     """
-    return load_typed_document(filename, Scenario, check_scenario)
+    return load_typed_document(filename, Scenario, check_scenario, require=True)
 
 
 # The resource budget, checked before any work (see `check_budget`). The case

@@ -361,3 +361,47 @@ def test_a_zero_that_the_systems_refuse_is_refused_by_the_declaration(name):
     scenario.controller = dataclasses.replace(scenario.controller, **{name: 0.0})
     with pytest.raises(ValueError, match=rf"^controller\.{name}: 0 .*is outside \(0, "):
         check_values(scenario)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        # A typo gets the closest valid key.
+        (
+            "  nominal_final_time: 12.1753",
+            "  nominal_final_tme: 12.1753",
+            r"unknown key\(s\) plan\.nominal_final_tme \(did you mean "
+            r"'nominal_final_tme' -> 'nominal_final_time'\?\)$",
+        ),
+        # Another word gets no guess.
+        ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"robot\.colour$"),
+        # A missing section is named as such, with what it needs.
+        (
+            "\nrobot:\n",
+            "\nrobot_removed:\n",
+            None,
+        ),
+        (
+            "  footprint: [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], "
+            "[-0.26, 0.15]]\n",
+            "",
+            r"robot\.footprint: required, not given$",
+        ),
+    ],
+)
+def test_missing_and_misspelt_keys_are_named(tmp_path, old, new, message):
+    text = open(CASE_STUDY).read()
+    assert old in text
+    if message is None:
+        # The whole robot section, away: one message naming the section.
+        start = text.index("\nrobot:\n")
+        end = text.index("\nplan:\n")
+        text = text[:start] + "\n" + text[end:]
+        message = (
+            r"section 'robot' is missing: it needs robot\.footprint, "
+            r"robot\.wheels \(see docs/scenario\.md\)$"
+        )
+    else:
+        text = text.replace(old, new, 1)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(_write(tmp_path, text))
