@@ -39,7 +39,7 @@ bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py
 
-# The shipped campaign (README "Beyond the case study"): 200 scenarios x all
+# The shipped campaign (docs/campaigns.md): 200 scenarios x all
 # controllers + the optimal reference, on every core; add RESUME=--resume to
 # continue an interrupted run.
 campaign: $(BIN)/.installed
