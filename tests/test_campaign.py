@@ -113,8 +113,13 @@ def shapely_plan_distance(offline, scenario, t):
     return d
 
 
-def test_cli_lists_every_registered_controller():
+def test_cli_lists_every_registered_controller(capsys):
+    """The CLI's names are the registry's, and `--help` lists each."""
     assert sorted(CONTROLLER_NAMES) == sorted(CONTROLLERS)
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"Controllers C (--controller): {', '.join(CONTROLLER_NAMES)}." in text
 
 
 def test_shipped_campaign_loads_with_all_families_and_controllers():

@@ -1,7 +1,7 @@
 """The `pfs-drake` command line.
 
     pfs-drake profile SCENARIO --out DIR    off-line stage: v_skid, band, nominal plan
-    pfs-drake simulate SCENARIO [--controller pfs|nominal] --out DIR
+    pfs-drake simulate SCENARIO [--controller C] --out DIR
                        [--replay] [--meshcat] [--animate]
                                             the PFS diagram in Drake's Simulator
     pfs-drake replay RUN_DIR                replay.html (Meshcat recording) of a
@@ -17,12 +17,15 @@
                                             smallest STL robustness of
                                             "always d >= safety_distance"
 
+Controllers C (--controller): {controllers}.
+
 Exit codes: 0 success, 2 bad input (one line naming the field or option;
 nothing is written to DIR), 1 other failure (one line; rerun with --debug
 for the traceback).
 """
 
-# This module's docstring is the `--help` description (`build_parser`).
+# This module's docstring is the `--help` description (`build_parser`), with
+# the controllers of the registry filled in.
 
 from __future__ import annotations
 
@@ -49,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `pfs-drake` command and its subcommands."""
     parser = OneLineParser(
         prog="pfs-drake",
-        description=__doc__,
+        description=__doc__.format(controllers=", ".join(CONTROLLER_NAMES)),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
