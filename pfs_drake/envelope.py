@@ -112,7 +112,7 @@ def _wrong_type(path: str, expected: str, value) -> FieldError:
 
 
 def _suggestions(unknown: list[str], known: list[str]) -> str:
-    """" (did you mean 'x'?)" for the unknown keys that are close to a valid
+    """ " (did you mean 'x'?)" for the unknown keys that are close to a valid
     one (difflib's ratio >= 0.75: a typo or a changed ending, not another
     word), else ""."""
     pairs = []
