@@ -1,7 +1,7 @@
-"""Accuracy of every accepted Drake integrator on the case study (README).
+"""Accuracy of every accepted Drake integrator on the case study (docs/benchmarks.md).
 
 The case study (`pfs`, allocation none) is simulated with each scheme at its
-README max_step and the scenario's accuracy 1e-6, and compared row by row
+documented max_step and the scenario's accuracy 1e-6, and compared row by row
 with the same run at RK3 accuracy 1e-10: max |s - s_ref| [m], max
 |v - v_ref| [m/s], the arrival time [s] and the minimum distance [m].
 

@@ -11,7 +11,7 @@ a `BuiltScenario`.
 import re
 import threading
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -301,16 +301,16 @@ class BuiltScenario:
 
     name: str
     offline: OfflinePlan
-    motions: list = field(default_factory=list)
-    polygons: list = field(default_factory=list)
-    sensor: SensorParams | None = None
-    estimator: EstimatorParams | None = None
-    alarm: AlarmParams | None = None
-    gains: PfsGains | None = None
-    st_planner: object = None
-    controller: ControllerConfig | None = None
-    band_limits: str = "actuator"
-    time_limit: float = 30.0
+    motions: list
+    polygons: list
+    sensor: SensorParams
+    estimator: EstimatorParams
+    alarm: AlarmParams
+    gains: PfsGains
+    st_planner: object  # StPlannerParams (control.st_planner: imported lazily)
+    controller: ControllerConfig
+    band_limits: str
+    time_limit: float
 
     @property
     def path(self) -> Path:
@@ -333,7 +333,7 @@ def build_scenario(
     `offline`: its off-line plan if already computed (else planned here)."""
     return BuiltScenario(
         name=scenario.name,
-        offline=offline or plan_offline(scenario),
+        offline=offline if offline is not None else plan_offline(scenario),
         motions=[build_obstacle_motion(o) for o in scenario.obstacles],
         polygons=[
             build_obstacle_polygon(o, f"obstacles[{j}]")

@@ -145,7 +145,7 @@ class RobotConfig:
         required=True,
     )
     wheels: list[WheelConfig] = setting(
-        list, Size(0, 32, "wheels"), "the wheels (at least one)", required=True
+        list, Size(1, 32, "wheels"), "the wheels", required=True
     )
     cog_height: float = setting(
         0.0, Range("m", 0.0, 100.0), "l: the centre of mass above the ground"

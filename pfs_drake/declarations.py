@@ -14,7 +14,7 @@ outermost first), and a one-line `doc`. Everything else derives from that:
   `[]`), the table the tests walk to prove that no field is undeclared;
 * `reference_markdown(schema)` writes the reference of every field (type,
   default, unit, range or choices, doc): `docs/scenario.md` is generated from
-  it (`python -m pfs_drake.declarations --write docs/scenario.md`) and a test
+  it (`python -m pfs_drake.app.reference_docs --write docs`) and a test
   fails when the committed file is stale;
 * `default_of(schema, name)` gives a declared default to the systems'
   parameter types, so that they do not restate it.
@@ -42,6 +42,8 @@ class FieldError(ValueError):
 
 def _num(x: float) -> str:
     """A bound or value for messages: integers in full, others with %g."""
+    if isinstance(x, int) and not isinstance(x, bool):
+        return str(x)
     x = float(x)
     if math.isfinite(x) and x.is_integer() and abs(x) < 1e15:
         return str(int(x))
@@ -70,7 +72,12 @@ class Range:
         return f" {self.unit}" if self.unit else ""
 
     def check(self, path: str, value) -> None:
-        x = float(value)
+        # Integers compare exactly (a seed near 2^63 is not rounded).
+        x = (
+            value
+            if isinstance(value, int) and not isinstance(value, bool)
+            else float(value)
+        )
         inside = math.isfinite(x) and (
             (x > self.lo if self.lo_open else x >= self.lo)
             and (x < self.hi if self.hi_open else x <= self.hi)

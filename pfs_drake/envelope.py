@@ -119,8 +119,12 @@ def _suggestions(unknown: list[str], known: list[str]) -> str:
     for key in unknown:
         close = difflib.get_close_matches(key, known, n=1, cutoff=0.75)
         if close:
-            pairs.append(f"{key!r} -> {close[0]!r}")
-    return f" (did you mean {', '.join(pairs)}?)" if pairs else ""
+            pairs.append((key, close[0]))
+    if not pairs:
+        return ""
+    if len(unknown) == 1:
+        return f" (did you mean {pairs[0][1]!r}?)"
+    return f" (did you mean {', '.join(f'{a!r} -> {b!r}' for a, b in pairs)}?)"
 
 
 def _unit_of(declared: Declared | None) -> str:
@@ -235,7 +239,7 @@ def check_document(
         (item,) = typing.get_args(schema)
         element = declared.element() if declared is not None else None
         return [
-            check_document(item, value, f"{path}[{i}]", element)
+            check_document(item, value, f"{path}[{i}]", element, require)
             for i, value in enumerate(data)
         ]
     if schema is float:

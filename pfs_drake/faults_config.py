@@ -13,7 +13,7 @@ configuration layer (declarations, envelope).
 import re
 from dataclasses import dataclass
 
-from pfs_drake.declarations import Range, Text, setting
+from pfs_drake.declarations import Range, Text, default_of, setting
 from pfs_drake.envelope import check_values
 
 
@@ -63,7 +63,7 @@ class FaultConfig:
     )
 
 
-# name -> (kind, level): the fault table of the README, analysis/fault_study.py
+# name -> (kind, level): the fault table of docs/reliability.md, analysis/fault_study.py
 # and diagrams/campaigns/faults.yaml (`fault_configs()` gives them as the
 # campaign spec's `faults` entries).
 FAULTS = {
@@ -80,7 +80,8 @@ FAULTS = {
     "noise_5cm": ("noise", 0.05),  # sensor.sigma_xy [m]
     "noise_10cm": ("noise", 0.10),
 }
-FAULT_START_FRACTION = 0.25  # of the nominal final time T
+# The built-in faults' start: FaultConfig's declared default (a fraction of T).
+FAULT_START_FRACTION = default_of(FaultConfig, "start_fraction")
 _KIND_FIELD = {
     "dropout": "dropout",
     "drop_probability": "drop_probability",
@@ -124,7 +125,7 @@ def check_faults(faults: list[FaultConfig], rate_hz: float) -> None:
             raise ValueError(f"{w}.name: duplicate fault name {f.name!r}")
         names.add(f.name)
         if f.name in FAULTS:
-            # The fault study and the README's tables read a built-in name as
+            # The fault study and the docs' tables read a built-in name as
             # its built-in fault: another fault under that name would be
             # reported as something it is not.
             (builtin,) = fault_configs([f.name])

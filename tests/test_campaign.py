@@ -840,3 +840,27 @@ def test_every_registered_controller_runs_in_the_diagram(crossing_case, controll
         assert np.all(u_cmd[alarming] <= 1e-9)
         assert np.any(u_cmd[alarming] == -offline.robot.U2)
         assert np.all(v >= -1e-6)
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (
+            {"seed": 2**63},
+            r"^seed: 9223372036854775808 is outside \[0, 9223372036854775807\]$",
+        ),
+        ({"faults": "150"}, r"^faults: has 150 faults, more than 100$"),
+    ],
+)
+def test_spec_envelopes_compare_integers_exactly_and_bound_lists(changes, message):
+    """Seeds are compared as integers (2^63 - 1 passes, 2^63 does not), and
+    a list's declared size is checked (the faults too)."""
+    from pfs_drake.campaign.spec import load_campaign, replace
+    from pfs_drake.faults_config import FaultConfig
+
+    spec = load_campaign(SHIPPED)
+    check_campaign(replace(spec, seed=2**63 - 1))
+    if changes.get("faults") == "150":
+        changes = {"faults": [FaultConfig(name=f"f{i}") for i in range(150)]}
+    with pytest.raises(ValueError, match=message):
+        check_campaign(replace(spec, **changes))

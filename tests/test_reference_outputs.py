@@ -189,7 +189,8 @@ SUMMARY_TOLERANCE = {
     "final_time": (0.01 + 1e-9, 0.0),  # one control tick [s]
     "min_distance": (1e-3, 0.0),  # as d [m]
     "saturated_ticks": (FLIP_ROWS, 0.0),
-    "band_violation_ticks": (FLIP_ROWS, 0.0),
+    # band_violation_ticks: exact (0 in all 16 runs and 5 more perturbed
+    # seeds: the near-edge toggles keep v inside the band).
 }
 
 # -- lyapunov.json: classes of numbers (relative to the value unless stated) --

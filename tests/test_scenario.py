@@ -206,10 +206,11 @@ def test_defaults_and_case_study_are_inside_the_envelope():
 
     case = load_scenario(CASE_STUDY)
     check_values(case)
-    # The defaults, given the two fields that have none (waypoints, footprint).
+    # The defaults, given the required fields (waypoints, footprint, wheels).
     defaults = Scenario()
     defaults.path.waypoints = case.path.waypoints
     defaults.robot.footprint = case.robot.footprint
+    defaults.robot.wheels = case.robot.wheels
     check_values(defaults)
 
 
@@ -300,20 +301,23 @@ def test_path_cache_is_safe_across_threads():
 
 
 def test_every_setting_is_declared_once_with_a_doc():
-    """Each scenario field is one `setting` declaration (pfs_drake.declarations):
-    it carries its envelope (or is a section) and a one-line doc, and its
-    default lies inside its envelope."""
+    """Each field of a scenario and of a campaign spec (with its faults) is
+    one `setting` declaration (pfs_drake.declarations): it carries its
+    envelope (or is a section) and a one-line doc. (The defaults inside the
+    envelope: test_defaults_and_case_study_are_inside_the_envelope.)"""
     import dataclasses
 
+    from pfs_drake.campaign.spec import CampaignSpec
     from pfs_drake.declarations import declaration, walk
     from pfs_drake.scenario import Scenario
 
-    undocumented = [
-        pattern
-        for pattern, decl, _ in walk(Scenario)
-        if not pattern.endswith("[]") and (decl is None or not decl.doc.strip())
-    ]
-    assert not undocumented, undocumented
+    for schema in (Scenario, CampaignSpec):
+        undocumented = [
+            pattern
+            for pattern, decl, _ in walk(schema)
+            if not pattern.endswith("[]") and (decl is None or not decl.doc.strip())
+        ]
+        assert not undocumented, (schema.__name__, undocumented)
 
     def sections(schema):
         for f in dataclasses.fields(schema):
@@ -323,6 +327,7 @@ def test_every_setting_is_declared_once_with_a_doc():
         yield schema
 
     list(sections(Scenario))
+    list(sections(CampaignSpec))
 
 
 def test_reference_pages_are_current():
@@ -371,7 +376,7 @@ def test_a_zero_that_the_systems_refuse_is_refused_by_the_declaration(name):
             "  nominal_final_time: 12.1753",
             "  nominal_final_tme: 12.1753",
             r"unknown key\(s\) plan\.nominal_final_tme \(did you mean "
-            r"'nominal_final_tme' -> 'nominal_final_time'\?\)$",
+            r"'nominal_final_time'\?\)$",
         ),
         # Another word gets no guess.
         ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"robot\.colour$"),

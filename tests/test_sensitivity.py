@@ -48,6 +48,16 @@ def test_perturbation_is_a_few_ulps_of_the_physical_inputs_only(case_study):
     assert dut.controller.saturation == scenario.controller.saturation
 
 
+def test_a_value_at_its_bound_is_perturbed_inwards(case_study):
+    """robot.c1 = 1 is the top of its declared range (0, 1]: every seed moves
+    it down (or keeps it), never out of its envelope."""
+    scenario, _ = case_study
+    assert scenario.robot.c1 == 1.0
+    for seed in range(20):
+        c1 = perturb_scenario(scenario, 1e-15, seed).robot.c1
+        assert 1.0 - 2e-15 <= c1 <= 1.0, (seed, c1)
+
+
 @pytest.mark.parametrize("rel", [-1e-15, 1e-3, math.nan, math.inf])
 def test_perturbation_refuses_what_is_no_round_off(case_study, rel):
     with pytest.raises(ValueError, match=r"rel: .* is outside \[0, 1e-6\]"):

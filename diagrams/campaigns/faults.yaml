@@ -1,9 +1,9 @@
 # The fault campaign (issue 14 item 4): the shipped campaign's families, base
 # scenario and controllers, every generated scenario run under each of the
-# twelve faults of the README's fault table (pfs_drake/verification/faults.py
+# twelve faults of the fault table (docs/reliability.md) (pfs_drake/verification/faults.py
 # FAULTS: the same names and levels), all starting at 0.25 T. Two scenarios
 # per family (k = 0 with the time-optimal nominal, k = 1 stretched by 1.6):
-# 12 scenarios x 12 faults x 6 controllers = 864 runs (the README's table has
+# 12 scenarios x 12 faults x 6 controllers = 864 runs (docs/reliability.md's table has
 # the first five: st_planner was added to the campaign after; `--resume` into
 # the same folder runs only its rows). The wheel allocation is
 # off: it is logged only and does not change a run (skid_ticks stay empty).

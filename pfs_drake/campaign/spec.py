@@ -200,7 +200,9 @@ class CampaignSpec:
     # Faults: empty, one run per scenario x controller; else one per scenario x
     # fault x controller (results.csv column `fault`).
     faults: list[FaultConfig] = setting(
-        list, Size(0, 100, "faults"), "faults (campaign.faults); empty: none"
+        list,
+        Size(0, 100, "faults"),
+        "faults put into every scenario (pfs_drake/faults_config.py); empty: none",
     )
     # simulator.time_limit of each scenario: factor x its nominal T + margin [s].
     time_limit_factor: float = setting(
@@ -218,7 +220,11 @@ def check_campaign(spec: CampaignSpec) -> None:
     from pfs_drake.sim.diagram import CONTROLLERS
 
     for f in dataclasses.fields(spec):
-        if f.name in ("base", "faults"):
+        if f.name == "base":
+            continue  # checked below, with check_scenario
+        if f.name == "faults":
+            # The list's size here; each fault's fields in check_faults.
+            declaration(f).spec.check("faults", spec.faults)
             continue
         value = getattr(spec, f.name)
         if dataclasses.is_dataclass(value):

@@ -19,7 +19,8 @@ are offered as `SaturationMode`:
   Where v_max(s) falls (a braking arc), u_edge_max < 0, so a positive command
   turns into braking even far below v_max; with v_f = 0, v_min = 0 and
   u_edge_min = m g z' = 0 on flat ground, so a negative command is cut to 0.
-  On the case study this drives the robot backwards from rest (see README).
+  On the case study this drives the robot backwards from rest (see
+  docs/case_study.md).
 
 A third mode, "friction" (beyond the paper), makes the scheme
 friction-consistent. (80) bounds u by the actuator range U1, U2 (25)-(26) and

@@ -28,6 +28,7 @@ import os
 
 import numpy as np
 
+from pfs_drake.declarations import FieldError, Range, declaration
 from pfs_drake.scenario import Scenario
 
 # Other floating-point paths on one x86-64 machine, as environment overrides
@@ -74,7 +75,11 @@ def openblas_core() -> str:
     )
     for path in libs:
         lib = ctypes.CDLL(path)
-        for name in ("scipy_openblas_get_corename64_", "openblas_get_corename"):
+        for name in (
+            "scipy_openblas_get_corename64_",
+            "openblas_get_corename64_",
+            "openblas_get_corename",
+        ):
             f = getattr(lib, name, None)
             if f is not None:
                 f.restype = ctypes.c_char_p
@@ -84,7 +89,10 @@ def openblas_core() -> str:
 
 def numpy_dispatch() -> list[str]:
     """numpy's SIMD dispatch targets active in this interpreter."""
-    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy < 2
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
     return [k for k in __cpu_dispatch__ if __cpu_features__.get(k)]
 
@@ -108,22 +116,31 @@ _CONTROLLER_GAINS = (
 _PLAN_VALUES = ("v_start", "v_goal", "nominal_final_time")
 
 
-def _perturb_value(value, factor):
-    """`value` with every float (nested in lists) scaled by `factor()`."""
+def _perturb_value(value, factor, spec=None):
+    """`value` with every float (nested in lists) scaled by `factor()`; a
+    scalar whose scaled value would leave its declared `Range` `spec` (a
+    value at its bound, e.g. `robot.c1 = 1`) is scaled the other way."""
     if isinstance(value, bool) or value is None or isinstance(value, int | str):
         return value
     if isinstance(value, float):
-        return float(value * factor())
+        f = factor()
+        x = float(value * f)
+        if isinstance(spec, Range):
+            try:
+                spec.check("", x)
+            except FieldError:
+                x = float(value * (2.0 - f))
+        return x
     if isinstance(value, list):
         return [_perturb_value(v, factor) for v in value]
     if dataclasses.is_dataclass(value):
-        return dataclasses.replace(
-            value,
-            **{
-                f.name: _perturb_value(getattr(value, f.name), factor)
-                for f in dataclasses.fields(value)
-            },
-        )
+        changes = {}
+        for f in dataclasses.fields(value):
+            decl = declaration(f)
+            changes[f.name] = _perturb_value(
+                getattr(value, f.name), factor, decl.spec if decl else None
+            )
+        return dataclasses.replace(value, **changes)
     return value
 
 
@@ -146,20 +163,20 @@ def perturb_scenario(scenario: Scenario, rel: float, seed: int) -> Scenario:
     def factor():
         return 1.0 + rel * (2.0 * rng.integers(0, 2) - 1.0)
 
-    controller = dataclasses.replace(
-        scenario.controller,
-        **{
-            name: _perturb_value(getattr(scenario.controller, name), factor)
-            for name in _CONTROLLER_GAINS
-        },
-    )
-    plan = dataclasses.replace(
-        scenario.plan,
-        **{
-            name: _perturb_value(getattr(scenario.plan, name), factor)
-            for name in _PLAN_VALUES
-        },
-    )
+    def section(config, names):
+        fields = {f.name: f for f in dataclasses.fields(config)}
+        return dataclasses.replace(
+            config,
+            **{
+                name: _perturb_value(
+                    getattr(config, name), factor, declaration(fields[name]).spec
+                )
+                for name in names
+            },
+        )
+
+    controller = section(scenario.controller, _CONTROLLER_GAINS)
+    plan = section(scenario.plan, _PLAN_VALUES)
     path = dataclasses.replace(
         scenario.path, waypoints=_perturb_value(scenario.path.waypoints, factor)
     )

@@ -2,7 +2,7 @@
 #
 # Paper data (spec section 4): footprints, obstacle motion, mass, inertia, U1, U2,
 # V_max, eta, boundary speeds, nominal final time 12.1753 s.
-# RECONSTRUCTED (not legible or not given in the paper; see README):
+# RECONSTRUCTED (not legible or not given in the paper; see docs/case_study.md):
 #   - the path shape (Fig. 7 is not legible): five waypoints from A = (0.5, 0.5)
 #     to B = (12.51, 7.71), length 14.600 m, curved so that v_skid binds, and
 #     crossed by the obstacle while the nominal plan passes (the paper's premise);
@@ -50,7 +50,7 @@ obstacles:
     yaw: 0.0
     yaw_rate: 0.0
 # Sensor, gains and simulator settings are not in the paper ([choice]); the gains
-# were picked from analysis/gain_sweep.py (see README): a strong goal attraction
+# were picked from analysis/gain_sweep.py (docs/case_study.md): a strong goal attraction
 # K_p makes the robot pass in front of the obstacle and arrive before the nominal T.
 sensor:
   rate_hz: 20.0
