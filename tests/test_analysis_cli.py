@@ -75,3 +75,20 @@ def test_soak_out_that_is_a_file_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert exit_.value.code == 2 and "exists and is not a folder" in err
     assert taken.read_text() == "mine"
+
+
+def test_compare_campaigns_ignores_only_the_wall_times(tmp_path, capsys):
+    """analysis/compare_campaigns.py: equal but for a wall time -> exit 0; one
+    computed cell changed -> exit 1 naming it; unreadable -> exit 2."""
+    compare = load("compare_campaigns")
+    header = "scenario,controller,final_time,sim_wall_time_s\n"
+    before = tmp_path / "before.csv"
+    before.write_text(header + "a,pfs,12.04,0.8\nb,pfs,11.0,0.9\n")
+    after = tmp_path / "after.csv"
+    after.write_text(header + "a,pfs,12.04,1.3\nb,pfs,11.0,0.1\n")
+    assert compare.main([str(before), str(after)]) == 0
+    assert "4 cells compared, 0 differing" in capsys.readouterr().out
+    after.write_text(header + "a,pfs,12.05,1.3\nb,pfs,11.0,0.1\n")
+    assert compare.main([str(before), str(after)]) == 1
+    assert "row 1, final_time: '12.04' vs '12.05'" in capsys.readouterr().out
+    assert compare.main([str(before), str(tmp_path / "missing.csv")]) == 2
