@@ -87,7 +87,9 @@ def test_compare_campaigns_ignores_only_the_wall_times(tmp_path, capsys):
     after = tmp_path / "after.csv"
     after.write_text(header + "a,pfs,12.04,1.3\nb,pfs,11.0,0.1\n")
     assert compare.main([str(before), str(after)]) == 0
-    assert "4 cells compared, 0 differing" in capsys.readouterr().out
+    assert "2 rows x 3 columns (wall times aside): 6 cells compared, 0 differing" in (
+        capsys.readouterr().out
+    )
     after.write_text(header + "a,pfs,12.05,1.3\nb,pfs,11.0,0.1\n")
     assert compare.main([str(before), str(after)]) == 1
     assert "row 1, final_time: '12.04' vs '12.05'" in capsys.readouterr().out
