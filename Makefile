@@ -44,6 +44,8 @@ bench: $(BIN)/.installed
 # continue an interrupted run.
 campaign: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/pfs-drake campaign diagrams/campaigns/crossings.yaml --out out/campaign $(RESUME)
+	# The campaign's own tables (no wall times in them) are the docs' result page.
+	cp out/campaign/summary.md docs/results/campaign_crossings.md
 
 # The documentation site (mkdocs.yml, docs/) into out/site; --strict fails on
 # any warning (broken links or anchors, pages missing from the nav).

@@ -44,3 +44,5 @@ nav:
   - Numerics:
       - Numerics: numerics.md
       - Reference sensitivity: results/reference_sensitivity.md
+  - Results:
+      - The shipped campaign: results/campaign_crossings.md
