@@ -46,3 +46,4 @@ nav:
       - Reference sensitivity: results/reference_sensitivity.md
   - Results:
       - The shipped campaign: results/campaign_crossings.md
+      - Integrator accuracy: results/integrator_accuracy.md

@@ -5,11 +5,15 @@ documented max_step and the scenario's accuracy 1e-6, and compared row by row
 with the same run at RK3 accuracy 1e-10: max |s - s_ref| [m], max
 |v - v_ref| [m/s], the arrival time [s] and the minimum distance [m].
 
-    .venv/bin/python analysis/integrator_accuracy.py
+    .venv/bin/python analysis/integrator_accuracy.py [--markdown FILE]
+
+prints the table; `--markdown docs/results/integrator_accuracy.md` also
+writes it there (the page the docs link to).
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import os
 
@@ -45,7 +49,16 @@ def with_simulator(scenario, **changes):
     )
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--markdown", metavar="FILE", help="also write the table")
+    args = parser.parse_args(argv)
+    lines = []
+
+    def emit(line: str) -> None:
+        print(line, flush=True)
+        lines.append(line)
+
     base = load_scenario(CASE_STUDY)
     base = dataclasses.replace(
         base,
@@ -53,11 +66,11 @@ def main() -> int:
     )
     offline = plan_offline(base)
     ref = simulate(with_simulator(base, accuracy=1e-10), "pfs", offline=offline)
-    print(
+    emit(
         "| `simulator.integrator` (max_step) | s [m] | v [m/s] | arrival [s] "
         "| d_min [m] |"
     )
-    print("| --- | --- | --- | --- | --- |")
+    emit("| --- | --- | --- | --- | --- |")
     for scheme, max_step in SCHEMES:
         run = simulate(
             with_simulator(base, integrator=scheme, max_step=max_step),
@@ -67,10 +80,23 @@ def main() -> int:
         n = min(len(run.log), len(ref.log))
         ds = np.max(np.abs(run.column("s")[:n] - ref.column("s")[:n]))
         dv = np.max(np.abs(run.column("v")[:n] - ref.column("v")[:n]))
-        print(
+        emit(
             f"| `{scheme}` ({max_step:g}) | {ds:.2g} | {dv:.2g} | "
             f"{run.summary['final_time']:.2f} | {np.min(run.column('d')):.4f} |"
         )
+    if args.markdown:
+        head = [
+            "# Integrator accuracy on the case study",
+            "",
+            "`python analysis/integrator_accuracy.py --markdown "
+            f"{args.markdown}`: the case study (`pfs`, allocation none) with each",
+            "scheme at the scenario's accuracy 1e-6, against the same run with RK3 at",
+            "accuracy 1e-10: max |s - s_ref|, max |v - v_ref|, the arrival time and",
+            "the minimum true distance.",
+            "",
+        ]
+        with open(args.markdown, "w", encoding="utf-8") as f:
+            f.write("\n".join(head + lines) + "\n")
     return 0
 
 
