@@ -14,6 +14,7 @@ scenario with every check (relations, budget, what can be built) is
 `pfs_drake.scenario.load_scenario`.
 """
 
+import math
 from dataclasses import dataclass
 
 import yaml
@@ -237,7 +238,10 @@ class ObstacleConfig:
         items=(Range("m/s^2", -100.0, 100.0),),
     )
     yaw: float = setting(0.0, ANGLE, "the orientation at t = 0")
-    yaw_rate: float = setting(0.0, Range("rad/s", -100.0, 100.0), "constant")
+    # One turn per second at most: a faster spin is a unit slip (deg/s).
+    yaw_rate: float = setting(
+        0.0, Range("rad/s", -2 * math.pi, 2 * math.pi), "constant (radians per second)"
+    )
     # Model-mismatch fault: at this time the acceleration becomes
     # `acceleration_after` (the estimator assumes it constant).
     acceleration_change_time: float | None = setting(

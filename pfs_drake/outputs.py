@@ -147,9 +147,20 @@ class OutputDir:
 def write_scenario(out: OutputDir, scenario) -> None:
     """scenario.yaml: the effective scenario (defaults filled in) by Drake's
     `yaml_dump_typed`, so that a run can be repeated from its folder alone
-    (`pfs-drake simulate OUT/scenario.yaml` gives the same log.csv)."""
+    (`pfs-drake simulate OUT/scenario.yaml` gives the same log.csv). The
+    seed the run used is written as `random_seed` (the dump leaves out null
+    fields, so a scenario giving only the older `sensor.seed` would not show
+    it)."""
+    import dataclasses
+
     from pydrake.common.yaml import yaml_dump_typed
 
+    from pfs_drake.config import effective_random_seed
+
+    if getattr(scenario, "random_seed", 0) is None:
+        scenario = dataclasses.replace(
+            scenario, random_seed=effective_random_seed(scenario)
+        )
     with open(out.path("scenario.yaml"), "w", encoding="utf-8") as f:
         f.write(yaml_dump_typed(scenario))
 

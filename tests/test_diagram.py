@@ -174,6 +174,9 @@ def test_simulate_cli_writes_outputs(tmp_path, monkeypatch):
     assert main(argv) == 0
     assert (again / "log.csv").read_bytes() == (out / "log.csv").read_bytes()
     assert (again / "scenario.yaml").read_text() == (out / "scenario.yaml").read_text()
+    # The seed the run used is in the file (the case study gives only the
+    # older sensor.seed = 0, and the dump leaves null fields out).
+    assert "\nrandom_seed: 0\n" in (out / "scenario.yaml").read_text()
 
 
 @pytest.mark.parametrize(

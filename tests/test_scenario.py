@@ -410,3 +410,14 @@ def test_missing_and_misspelt_keys_are_named(tmp_path, old, new, message):
         text = text.replace(old, new, 1)
     with pytest.raises(ScenarioError, match=message):
         load_scenario(_write(tmp_path, text))
+
+
+def test_a_spin_in_degrees_is_refused(tmp_path):
+    """yaw_rate is in rad/s: 10 (meant as deg/s) is more than a turn per
+    second, refused with its unit and range."""
+    text = open(CASE_STUDY).read().replace("    yaw_rate: 0.0", "    yaw_rate: 10.0", 1)
+    with pytest.raises(
+        ScenarioError,
+        match=r"obstacles\[0\]\.yaw_rate: 10 rad/s is outside \[-6\.28319, 6\.28319\]$",
+    ):
+        load_scenario(_write(tmp_path, text))
