@@ -647,7 +647,8 @@ def test_case_study_verifies(verified):
     code, out, doc, _ = verified
     assert code == 0 and doc["status"] == "pass" and doc["failed_checks"] == []
     # The fixture's file: the shipped one with the references' allocation
-    # timing and max_step.
+    # timing and max_step; the written file also names the seed the run used
+    # (random_seed, the shipped file's sensor.seed).
     shipped = load_scenario(CASE_STUDY)
     assert load_scenario(str(out / "scenario.yaml")) == dataclasses.replace(
         shipped,
@@ -655,6 +656,7 @@ def test_case_study_verifies(verified):
             shipped.controller, allocation_timing="after_tick"
         ),
         simulator=dataclasses.replace(shipped.simulator, max_step=0.01),
+        random_seed=shipped.sensor.seed,
     )
     checks = doc["checks"]
     assert set(checks) == set(L.CHECK_NAMES)
