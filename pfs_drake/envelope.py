@@ -208,20 +208,15 @@ def check_document(
                     continue
                 where = f"{path}.{name}" if path else name
                 inner, _ = _optional_inner(hints[name])
-                needed = (
-                    _required_fields(inner, where)
-                    if dataclasses.is_dataclass(inner)
-                    else [where]
-                    if (declaration(f) is not None and declaration(f).required)
-                    else []
-                )
-                if needed and dataclasses.is_dataclass(inner):
-                    raise FieldError(
-                        where,
-                        f"section '{where}' is missing: it needs "
-                        f"{', '.join(needed)} (see docs/scenario.md)",
-                    )
-                if needed:
+                if dataclasses.is_dataclass(inner):
+                    needed = _required_fields(inner, where)
+                    if needed:
+                        raise FieldError(
+                            where,
+                            f"section '{where}' is missing: it needs "
+                            f"{', '.join(needed)} (see docs/scenario.md)",
+                        )
+                elif getattr(declaration(f), "required", False):
                     raise FieldError(where, f"{where}: required, not given")
         return {
             key: check_document(

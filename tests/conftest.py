@@ -163,14 +163,13 @@ def case_study_verified(tmp_path_factory):
     root = tmp_path_factory.mktemp("verify")
     variant = root / "kyriakopoulos1993.yaml"
     variant.write_text(text)
-    if case_study_perturbation() is not None:
+    perturbation = case_study_perturbation()
+    if perturbation is not None:
         from pfs_drake.campaign.spec import dump_scenario
         from pfs_drake.verification.sensitivity import perturb_scenario
 
         variant.write_text(
-            dump_scenario(
-                perturb_scenario(load_scenario(variant), *case_study_perturbation())
-            )
+            dump_scenario(perturb_scenario(load_scenario(variant), *perturbation))
         )
     out = root / "k93"
     printed = io.StringIO()

@@ -30,14 +30,6 @@ from pfs_drake.verification.sensitivity import (  # noqa: E402
 )
 
 PERTURBATIONS = ("1e-15:1", "1e-15:2", "1e-15:3")
-# What each forced kernel must show: (OpenBLAS core, a dispatch target that
-# must be off); None: not checked.
-EXPECTED = {
-    "native": (None, None),
-    "haswell": ("Haswell", None),
-    "sandybridge-no-avx512": ("Sandybridge", "X86_V4"),
-    "sandybridge-no-avx2": ("Sandybridge", "X86_V3"),
-}
 _PROBE = (
     "from pfs_drake.verification.sensitivity import openblas_core, numpy_dispatch;"
     "print(openblas_core()); print(' '.join(numpy_dispatch()))"
@@ -77,13 +69,18 @@ def main(argv=None) -> int:
             continue
         env.setdefault("MPLBACKEND", "Agg")
         core, dispatch = probe(env)
-        want_core, off = EXPECTED.get(name, (None, None))
+        # What the configuration forces must show: OpenBLAS on that core, and
+        # none of the disabled dispatch targets active.
+        overrides = KERNEL_CONFIGS.get(name, {})
+        want_core = overrides.get("OPENBLAS_CORETYPE")
         if want_core is not None and core != want_core:
             print(f"{name}: OpenBLAS runs {core}, not {want_core}: FAILED")
             failed.append(name)
             continue
-        if off is not None and off in dispatch:
-            print(f"{name}: numpy still dispatches {off}: FAILED")
+        still = set((overrides.get("NPY_DISABLE_CPU_FEATURES") or "").split())
+        still &= set(dispatch)
+        if still:
+            print(f"{name}: numpy still dispatches {sorted(still)}: FAILED")
             failed.append(name)
             continue
         command = [

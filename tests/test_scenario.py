@@ -368,6 +368,13 @@ def test_a_zero_that_the_systems_refuse_is_refused_by_the_declaration(name):
         check_values(scenario)
 
 
+# The case study's whole `robot:` section (up to the `plan:` section).
+_CASE_TEXT = open(CASE_STUDY).read()
+_ROBOT_SECTION = _CASE_TEXT[
+    _CASE_TEXT.index("\nrobot:\n") : _CASE_TEXT.index("\nplan:\n")
+]
+
+
 @pytest.mark.parametrize(
     "old, new, message",
     [
@@ -382,9 +389,10 @@ def test_a_zero_that_the_systems_refuse_is_refused_by_the_declaration(name):
         ("  friction: 0.12", "  friction: 0.12\n  colour: red", r"robot\.colour$"),
         # A missing section is named as such, with what it needs.
         (
-            "\nrobot:\n",
-            "\nrobot_removed:\n",
-            None,
+            _ROBOT_SECTION,
+            "\n",
+            r"section 'robot' is missing: it needs robot\.footprint, "
+            r"robot\.wheels \(see docs/scenario\.md\)$",
         ),
         (
             "  footprint: [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], "
@@ -397,17 +405,7 @@ def test_a_zero_that_the_systems_refuse_is_refused_by_the_declaration(name):
 def test_missing_and_misspelt_keys_are_named(tmp_path, old, new, message):
     text = open(CASE_STUDY).read()
     assert old in text
-    if message is None:
-        # The whole robot section, away: one message naming the section.
-        start = text.index("\nrobot:\n")
-        end = text.index("\nplan:\n")
-        text = text[:start] + "\n" + text[end:]
-        message = (
-            r"section 'robot' is missing: it needs robot\.footprint, "
-            r"robot\.wheels \(see docs/scenario\.md\)$"
-        )
-    else:
-        text = text.replace(old, new, 1)
+    text = text.replace(old, new, 1)
     with pytest.raises(ScenarioError, match=message):
         load_scenario(_write(tmp_path, text))
 
