@@ -400,6 +400,13 @@ _ROBOT_SECTION = _CASE_TEXT[
             "",
             r"robot\.footprint: required, not given$",
         ),
+        # Inside a list of sections too.
+        (
+            "    footprint: [[-0.14, -0.14], [0.14, -0.14], [0.14, 0.14], "
+            "[-0.14, 0.14]]\n",
+            "",
+            r"obstacles\[0\]\.footprint: required, not given$",
+        ),
     ],
 )
 def test_missing_and_misspelt_keys_are_named(tmp_path, old, new, message):
