@@ -83,7 +83,7 @@ def _simulate_bare(offline, scenario, t_final: float) -> float:
 
     cfg = scenario.simulator
     simulator = Simulator(_bare_diagram(offline, scenario))
-    ResetIntegratorFromFlags(simulator, cfg.integrator, cfg.max_step)
+    ResetIntegratorFromFlags(simulator, cfg.integration_scheme, cfg.max_step_size)
     simulator.get_mutable_integrator().set_target_accuracy(cfg.accuracy)
     start = time.perf_counter()
     simulator.Initialize()
@@ -139,7 +139,9 @@ def worker(repeats: int) -> dict:
         base,
         controller=dataclasses.replace(base.controller, allocation_formulation="none"),
         simulator=dataclasses.replace(
-            base.simulator, integrator="runge_kutta2", max_step=base.controller.period
+            base.simulator,
+            integration_scheme="runge_kutta2",
+            max_step_size=base.controller.period,
         ),
     )
     out["midpoint"] = []
@@ -154,8 +156,8 @@ def worker(repeats: int) -> dict:
         out["bare"].append(_simulate_bare(offline, base, t_final))
     out["bare_final_time"] = t_final
     sim = base.simulator
-    out["integrator"] = f"{sim.integrator}, accuracy {sim.accuracy:g}, " + (
-        f"max_step {sim.max_step:g} s"
+    out["integrator"] = f"{sim.integration_scheme}, accuracy {sim.accuracy:g}, " + (
+        f"max_step_size {sim.max_step_size:g} s"
     )
     return out
 

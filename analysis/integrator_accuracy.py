@@ -67,13 +67,14 @@ def main(argv=None) -> int:
     offline = plan_offline(base)
     ref = simulate(with_simulator(base, accuracy=1e-10), "pfs", offline=offline)
     emit(
-        "| `simulator.integrator` (max_step) | s [m] | v [m/s] | arrival [s] "
+        "| `simulator.integration_scheme` (max_step_size) | s [m] | v [m/s] "
+        "| arrival [s] "
         "| d_min [m] |"
     )
     emit("| --- | --- | --- | --- | --- |")
     for scheme, max_step in SCHEMES:
         run = simulate(
-            with_simulator(base, integrator=scheme, max_step=max_step),
+            with_simulator(base, integration_scheme=scheme, max_step_size=max_step),
             "pfs",
             offline=offline,
         )

@@ -326,6 +326,31 @@ class BuiltScenario:
         return float(self.offline.profile.v_0)
 
 
+@dataclass(frozen=True)
+class BuiltGeometry:
+    """What a view of a run draws, built once from a `Scenario`
+    (`build_geometry`): the path, the robot's footprint and each obstacle's
+    footprint (convex polygons in their own frames, m)."""
+
+    path: Path
+    robot_footprint: ConvexPolygon
+    obstacle_footprints: list
+
+
+def build_geometry(scenario: Scenario) -> BuiltGeometry:
+    """The `BuiltGeometry` of `scenario`: its path (cached, see
+    `build_path`), robot footprint and obstacle footprints, without the
+    off-line plan (the views that need only the geometry)."""
+    return BuiltGeometry(
+        path=build_path(scenario.path),
+        robot_footprint=build_robot(scenario.robot).footprint_polygon,
+        obstacle_footprints=[
+            build_obstacle_polygon(o, f"obstacles[{j}]")
+            for j, o in enumerate(scenario.obstacles)
+        ],
+    )
+
+
 def build_scenario(
     scenario: Scenario, offline: OfflinePlan | None = None
 ) -> BuiltScenario:

@@ -14,11 +14,16 @@ scenario with every check (relations, budget, what can be built) is
 `pfs_drake.scenario.load_scenario`.
 """
 
+import dataclasses
 import math
+import sys
+import types
+import typing
 from dataclasses import dataclass
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig as DrakeSimulatorConfig
 
 from pfs_drake.declarations import (
     ALARM_METHODS,
@@ -441,23 +446,52 @@ class StPlannerConfig:
     )
 
 
+# Drake's own defaults, the ones this section does not restate.
+_DRAKE_SIMULATOR = DrakeSimulatorConfig()
+
+
 @dataclass
 class SimulatorConfig:
-    """Drake Simulator settings and end conditions."""
+    """The `simulator:` section: Drake's `SimulatorConfig`, field for field
+    under Drake's names (`drake_config()` is the Drake object;
+    `start_time` excepted: a run starts at t = 0, the obstacles' clock),
+    and the run's end conditions."""
 
-    integrator: str = setting(
-        "runge_kutta3",
+    integration_scheme: str = setting(
+        _DRAKE_SIMULATOR.integration_scheme,
         Text(64),
         "one of Drake's GetIntegrationSchemes() (checked against them)",
     )
+    # Steps end at every control tick anyway (see the case-study YAML).
+    max_step_size: float = setting(
+        _DRAKE_SIMULATOR.max_step_size,
+        Range("s", 0.0, 1.0, lo_open=True),
+        "the largest integrator step",
+    )
+    # Tighter than Drake's 1e-4: the alarm's switch times and the Lyapunov
+    # checks read the trajectory to ~1e-6 (docs/results/integrator_accuracy.md).
     accuracy: float = setting(
         1e-6,
         Range("", 0.0, 1.0, lo_open=True, hi_open=True),
         "the error-controlled integrator's accuracy",
     )
-    # Steps end at every control tick anyway (see the case-study YAML).
-    max_step: float = setting(
-        0.1, Range("s", 0.0, 1.0, lo_open=True), "the largest integrator step"
+    use_error_control: bool = setting(
+        _DRAKE_SIMULATOR.use_error_control,
+        Flag(),
+        "error control where the scheme supports it (false: fixed steps)",
+    )
+    target_realtime_rate: float = setting(
+        _DRAKE_SIMULATOR.target_realtime_rate,
+        Range("", 0.0, 1000.0),
+        "pace the run (1: real time; 0: flat out); --realtime-rate overrides",
+    )
+    # Drake's forced publish at every step would also add a row to every
+    # log at every step: the logs are one row per control tick, so only
+    # false is accepted (pfs_drake.scenario.check_scenario).
+    publish_every_time_step: bool = setting(
+        _DRAKE_SIMULATOR.publish_every_time_step,
+        Flag(),
+        "Drake's forced publish at every step (must stay false: logs are per tick)",
     )
     time_limit: float = setting(30.0, TIME, "the simulated time at most")
     arrival_tolerance_s: float = setting(
@@ -466,6 +500,25 @@ class SimulatorConfig:
     arrival_tolerance_v: float = setting(
         0.02, Range("m/s", 0.0, 1.0, lo_open=True), "arrived: |v| below this"
     )
+
+    def drake_config(self, realtime_rate: float | None = None) -> DrakeSimulatorConfig:
+        """Drake's `SimulatorConfig` of this section, every field of Drake's
+        copied by name; `realtime_rate` (if given) replaces
+        `target_realtime_rate`."""
+        config = DrakeSimulatorConfig()
+        for field in DrakeSimulatorConfig.__fields__:
+            if field.name != "start_time":
+                setattr(config, field.name, getattr(self, field.name))
+        if realtime_rate is not None:
+            config.target_realtime_rate = realtime_rate
+        return config
+
+
+# {section: {old key: new key}}: keys renamed when `simulator:` took Drake's
+# names. A file with the old spelling still loads, with a one-line notice.
+RENAMED_KEYS = {
+    SimulatorConfig: {"integrator": "integration_scheme", "max_step": "max_step_size"},
+}
 
 
 @dataclass
@@ -507,6 +560,47 @@ def effective_random_seed(scenario: Scenario) -> int:
 ENVELOPE = declared_envelope(Scenario)
 
 
+def rename_old_keys(schema, data, path: str = "") -> list[str]:
+    """Rename, in place, the keys of `data` (a document of `schema`) that
+    `RENAMED_KEYS` lists under their old spelling; returns one notice per
+    renamed key. Both spellings in one mapping are a ScenarioError."""
+    notices = []
+    schema = _inner_type(schema)
+    if dataclasses.is_dataclass(schema) and isinstance(data, dict):
+        for old, new in RENAMED_KEYS.get(schema, {}).items():
+            if old not in data:
+                continue
+            where = f"{path}." if path else ""
+            if new in data:
+                raise ScenarioError(
+                    f"{where}{old} and {where}{new} are one setting (the old and "
+                    f"the new name): give {where}{new} only"
+                )
+            data[new] = data.pop(old)
+            notices.append(
+                f"{where}{old} is now {where}{new} (Drake's SimulatorConfig "
+                "name); read as such"
+            )
+        hints = typing.get_type_hints(schema)
+        for key, value in data.items():
+            if key in hints:
+                where = f"{path}.{key}" if path else key
+                notices += rename_old_keys(hints[key], value, where)
+    elif typing.get_origin(schema) is list and isinstance(data, list):
+        (item,) = typing.get_args(schema) or (None,)
+        for i, value in enumerate(data):
+            notices += rename_old_keys(item, value, f"{path}[{i}]")
+    return notices
+
+
+def _inner_type(schema):
+    """`T` of `T | None`, else `schema`."""
+    args = [a for a in typing.get_args(schema) if a is not type(None)]
+    if typing.get_origin(schema) in (typing.Union, types.UnionType) and len(args) == 1:
+        return args[0]
+    return schema
+
+
 def load_typed_document(filename: str, schema, check, require: bool = False):
     """Read `filename` as a `schema` dataclass and run `check` on it, each
     failure a ScenarioError of one line naming the file and the field.
@@ -522,6 +616,12 @@ def load_typed_document(filename: str, schema, check, require: bool = False):
         raise ScenarioError(str(e)) from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
+    try:
+        notices = rename_old_keys(schema, raw)
+    except ScenarioError as e:
+        raise ScenarioError(f"{filename}: {e}") from None
+    for notice in notices:
+        print(f"notice: {filename}: {notice}", file=sys.stderr)
     try:
         data = check_document(schema, raw, require=require)
     except FieldError as e:

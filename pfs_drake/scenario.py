@@ -137,10 +137,11 @@ def check_budget(scenario: Scenario) -> None:
             "lower sensor.rate_hz or simulator.time_limit, or use fewer obstacles",
         ),
         (
-            sim.time_limit / sim.max_step,
+            sim.time_limit / sim.max_step_size,
             MAX_INTEGRATOR_STEPS,
-            "integrator steps at least (simulator.time_limit / simulator.max_step)",
-            "raise simulator.max_step (the control ticks end steps anyway) or "
+            "integrator steps at least (simulator.time_limit / "
+            "simulator.max_step_size)",
+            "raise simulator.max_step_size (the control ticks end steps anyway) or "
             "lower simulator.time_limit",
         ),
         (
@@ -342,14 +343,22 @@ def check_scenario(scenario: Scenario) -> None:
     _check_allocation(c)
     sim = scenario.simulator
     schemes = [s for s in GetIntegrationSchemes() if s not in UNUSABLE_INTEGRATORS]
-    if sim.integrator in UNUSABLE_INTEGRATORS:
+    if sim.integration_scheme in UNUSABLE_INTEGRATORS:
         raise ValueError(
-            f"simulator.integrator {sim.integrator!r} cannot integrate this diagram "
-            f"({UNUSABLE_INTEGRATORS[sim.integrator]}); one of {schemes}"
+            f"simulator.integration_scheme {sim.integration_scheme!r} cannot "
+            "integrate this diagram "
+            f"({UNUSABLE_INTEGRATORS[sim.integration_scheme]}); one of {schemes}"
         )
-    if sim.integrator not in schemes:
+    if sim.integration_scheme not in schemes:
         raise ValueError(
-            f"simulator.integrator must be one of {schemes}, got {sim.integrator!r}"
+            f"simulator.integration_scheme must be one of {schemes}, got "
+            f"{sim.integration_scheme!r}"
+        )
+    if sim.publish_every_time_step:
+        raise ValueError(
+            "simulator.publish_every_time_step: true would add a row to every log "
+            "at every integrator step (the logs hold one row per control tick); "
+            "leave it false"
         )
     build_sensor_params(scenario.sensor)
     _check_start_clear(scenario, path, robot)

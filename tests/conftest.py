@@ -143,11 +143,11 @@ def case_study_verified(tmp_path_factory):
 
     The scenario file is the shipped one with the settings the stored
     reference report was written with (`controller.allocation_timing:
-    after_tick`, `simulator.max_step: 0.01`), so that the command's report
+    after_tick`, `simulator.max_step_size: 0.01`), so that the command's report
     is compared with it exactly (tests/test_reference_outputs.py); everything
     else is the shipped file, byte for byte. The shipped timing (with_tick)
     ends the run 5 ms later (12.040 s instead of 12.035 s, MakePfsDiagram),
-    which moves the report's samples of the run; max_step 0.1 s moves its
+    which moves the report's samples of the run; max_step_size 0.1 s moves its
     numbers by integrator round-off (tests/test_integrator.py)."""
     from pfs_drake.app.cli import main
 
@@ -155,7 +155,7 @@ def case_study_verified(tmp_path_factory):
         text = f.read()
     for old, new in (
         ("\ncontroller:\n", "\ncontroller:\n  allocation_timing: after_tick\n"),
-        ("\n  max_step: 0.1\n", "\n  max_step: 0.01\n"),
+        ("\n  max_step_size: 0.1\n", "\n  max_step_size: 0.01\n"),
     ):
         assert text.count(old) == 1, old
         text = text.replace(old, new)

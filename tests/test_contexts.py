@@ -22,7 +22,6 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from pfs_drake.scenario import load_scenario, plan_offline
 from pfs_drake.sim.diagram import MakePfsDiagram
-from pfs_drake.sim.simulate import simulator_config
 
 SCENARIO = (
     Path(__file__).resolve().parents[1]
@@ -58,7 +57,7 @@ def diagram():
 
 def _simulator(scenario, diagram, seed):
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    ApplySimulatorConfig(scenario.simulator.drake_config(), simulator)
     diagram.SetRandomContext(simulator.get_mutable_context(), RandomGenerator(seed))
     simulator.Initialize()
     return simulator

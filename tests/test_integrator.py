@@ -89,7 +89,9 @@ def test_fixed_step_midpoint_at_the_tick_matches_accuracy_1e_10(case, runs):
     midpoint = dataclasses.replace(
         base,
         simulator=dataclasses.replace(
-            base.simulator, integrator="runge_kutta2", max_step=base.controller.period
+            base.simulator,
+            integration_scheme="runge_kutta2",
+            max_step_size=base.controller.period,
         ),
     )
     dut = simulate(midpoint, controller="pfs", offline=offline)

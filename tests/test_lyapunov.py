@@ -655,7 +655,7 @@ def test_case_study_verifies(verified):
         controller=dataclasses.replace(
             shipped.controller, allocation_timing="after_tick"
         ),
-        simulator=dataclasses.replace(shipped.simulator, max_step=0.01),
+        simulator=dataclasses.replace(shipped.simulator, max_step_size=0.01),
         random_seed=shipped.sensor.seed,
     )
     checks = doc["checks"]

@@ -82,7 +82,9 @@ SCENARIO = ROOT / "diagrams" / "scenarios" / "kyriakopoulos1993.yaml"
 RTOL = ATOL = 1e-12
 _NUMBER = re.compile(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?")
 # The simulator settings the references were written with.
-REFERENCE_SIMULATOR = dict(integrator="runge_kutta3", accuracy=1e-6, max_step=0.01)
+REFERENCE_SIMULATOR = dict(
+    integration_scheme="runge_kutta3", accuracy=1e-6, max_step_size=0.01
+)
 # Keys whose values are measured, not computed: wall times, speeds, versions.
 VOLATILE = {
     "sim_wall_time_s",

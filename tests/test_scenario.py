@@ -83,7 +83,11 @@ def test_case_study_loads():
         ),
         ("  grid_points: 1000", "  grid_points: 3", "plan.grid_points"),
         ("  skid_solver: clarabel", "  skid_solver: mosek", "plan.skid_solver"),
-        ("  integrator: runge_kutta3", "  integrator: rk99", "simulator.integrator"),
+        (
+            "  integration_scheme: runge_kutta3",
+            "  integration_scheme: rk99",
+            "simulator.integration_scheme",
+        ),
         (
             WAYPOINTS,
             "  waypoints: [[0.5, 0.5], [2.9], [5.3, 5.3]]",
@@ -130,15 +134,20 @@ def test_case_study_loads():
         ),
         # Every step ends after max_step at the latest: 3e10 steps.
         (
-            "  max_step: 0.1",
-            "  max_step: 1.0e-9",
-            "integrator steps.*simulator.max_step",
+            "  max_step_size: 0.1",
+            "  max_step_size: 1.0e-9",
+            "integrator steps.*simulator.max_step_size",
         ),
         # Drake lists CENIC, which needs a MultibodyPlant named "plant".
         (
-            "  integrator: runge_kutta3",
-            "  integrator: cenic",
-            "simulator.integrator 'cenic' cannot integrate this diagram",
+            "  arrival_tolerance_v: 0.02",
+            "  arrival_tolerance_v: 0.02\n  publish_every_time_step: true",
+            "simulator.publish_every_time_step: true would add a row to every log",
+        ),
+        (
+            "  integration_scheme: runge_kutta3",
+            "  integration_scheme: cenic",
+            "simulator.integration_scheme 'cenic' cannot integrate this diagram",
         ),
     ],
 )
@@ -426,3 +435,68 @@ def test_a_spin_in_degrees_is_refused(tmp_path):
         match=r"obstacles\[0\]\.yaw_rate: 10 rad/s is outside \[-6\.28319, 6\.28319\]$",
     ):
         load_scenario(_write(tmp_path, text))
+
+
+def test_the_simulator_section_is_drakes_simulator_config():
+    """`simulator:` holds every field of Drake's SimulatorConfig under
+    Drake's name and type (start_time excepted: runs start at t = 0), the
+    defaults it does not restate are Drake's, and `drake_config()` copies
+    each field (Drake's own typed YAML dump of it matches the section)."""
+    from pydrake.common.yaml import yaml_dump_typed
+    from pydrake.systems.analysis import SimulatorConfig as Drake
+
+    from pfs_drake.config import SimulatorConfig
+
+    ours = {f.name: f for f in dataclasses.fields(SimulatorConfig)}
+    drake_default = Drake()
+    for field in Drake.__fields__:
+        if field.name == "start_time":
+            assert field.name not in ours
+            continue
+        assert field.name in ours, field.name
+        assert ours[field.name].type is field.type, field.name
+        if field.name != "accuracy":  # the one default restated (tighter)
+            assert getattr(SimulatorConfig(), field.name) == getattr(
+                drake_default, field.name
+            ), field.name
+    section = SimulatorConfig(
+        integration_scheme="runge_kutta2",
+        max_step_size=0.005,
+        accuracy=1e-3,
+        use_error_control=False,
+        target_realtime_rate=0.5,
+        publish_every_time_step=True,
+    )
+    config = section.drake_config()
+    for field in Drake.__fields__:
+        if field.name != "start_time":
+            assert getattr(config, field.name) == getattr(section, field.name)
+    assert "integration_scheme: runge_kutta2" in yaml_dump_typed(config)
+    assert section.drake_config(realtime_rate=2.0).target_realtime_rate == 2.0
+
+
+def test_the_old_simulator_keys_load_with_a_notice(tmp_path, capsys):
+    """`simulator.integrator` and `simulator.max_step` (the names before the
+    section took Drake's) load as the new keys, with one notice line each;
+    both spellings of one setting are refused."""
+    text = open(CASE_STUDY).read()
+    old = text.replace(
+        "  integration_scheme: runge_kutta3", "  integrator: runge_kutta2"
+    )
+    old = old.replace("  max_step_size: 0.1", "  max_step: 0.01")
+    scenario = load_scenario(_write(tmp_path, old))
+    assert scenario.simulator.integration_scheme == "runge_kutta2"
+    assert scenario.simulator.max_step_size == 0.01
+    notices = capsys.readouterr().err.strip().splitlines()
+    assert len(notices) == 2
+    assert notices[0].startswith("notice: ") and notices[0].endswith(
+        "simulator.integrator is now simulator.integration_scheme (Drake's "
+        "SimulatorConfig name); read as such"
+    )
+    assert "simulator.max_step is now simulator.max_step_size" in notices[1]
+    both = text.replace("  max_step_size: 0.1", "  max_step_size: 0.1\n  max_step: 0.1")
+    with pytest.raises(
+        ScenarioError,
+        match=r"simulator\.max_step and simulator\.max_step_size are one setting",
+    ):
+        load_scenario(_write(tmp_path, both))

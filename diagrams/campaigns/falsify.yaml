@@ -99,9 +99,9 @@ base:
     # spend the search's budget on simulations.
     allocation_formulation: none
   simulator:
-    integrator: runge_kutta3
+    integration_scheme: runge_kutta3
     accuracy: 1.0e-6
-    max_step: 0.01
+    max_step_size: 0.01
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02

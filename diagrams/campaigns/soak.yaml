@@ -92,9 +92,9 @@ base:
     allocation_formulation: socp
     allocation_period: 0.1
   simulator:
-    integrator: runge_kutta3
+    integration_scheme: runge_kutta3
     accuracy: 1.0e-6
-    max_step: 0.01
+    max_step_size: 0.01
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02

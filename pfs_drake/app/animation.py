@@ -37,17 +37,14 @@ def write_fig7_gif(
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from pfs_drake.scenario import build_obstacle_polygon, build_path, build_robot
+    from pfs_drake.build import build_geometry
 
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps}")
     col = {name: np.asarray(log)[:, i] for i, name in enumerate(columns)}
-    path = build_path(scenario.path)
-    robot = build_robot(scenario.robot).footprint_polygon
-    polygons = [
-        build_obstacle_polygon(o, f"obstacles[{j}]")
-        for j, o in enumerate(scenario.obstacles)
-    ]
+    geometry = build_geometry(scenario)
+    path, robot = geometry.path, geometry.robot_footprint
+    polygons = geometry.obstacle_footprints
     t = col["t"]
     times = np.arange(0.0, t[-1] + 0.5 / fps, 1.0 / fps)
     rows = np.clip(np.searchsorted(t, times + 1e-9, side="right") - 1, 0, len(t) - 1)

@@ -7,11 +7,13 @@ page is stale (a test runs it, so CI fails then)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
+import typing
 
 from pfs_drake.campaign.spec import CampaignSpec
-from pfs_drake.config import Scenario
+from pfs_drake.config import RENAMED_KEYS, Scenario
 from pfs_drake.declarations import reference_markdown
 
 _COMMON = """\
@@ -48,9 +50,33 @@ is a complete example; see [campaigns](campaigns.md).
 """
 )
 
+
+def renamed_keys_markdown() -> str:
+    """The renamed keys (`RENAMED_KEYS`) as a Markdown section: the old
+    spellings still load, with a one-line notice."""
+    hints = typing.get_type_hints(Scenario)
+    sections = {hints[f.name]: f.name for f in dataclasses.fields(Scenario)}
+    lines = [
+        "## Renamed keys",
+        "",
+        "A file with an old spelling still loads; the loader prints a one-line",
+        "notice and reads it under the new name (both in one file: an error).",
+        "",
+        "| old key | new key |",
+        "| --- | --- |",
+    ]
+    for schema, renames in RENAMED_KEYS.items():
+        head = sections[schema]
+        for old, new in renames.items():
+            lines.append(f"| `{head}.{old}` | `{head}.{new}` |")
+    return "\n".join(lines) + "\n"
+
+
 PAGES = {
-    "scenario.md": lambda: reference_markdown(
-        Scenario, "Scenario file reference", SCENARIO_INTRO
+    "scenario.md": lambda: (
+        reference_markdown(Scenario, "Scenario file reference", SCENARIO_INTRO)
+        + "\n"
+        + renamed_keys_markdown()
     ),
     "campaign_spec.md": lambda: reference_markdown(
         CampaignSpec, "Campaign spec reference", CAMPAIGN_INTRO, skip=("base",)

@@ -41,15 +41,13 @@ def scene_geometry(scenario, extent=None, controller=None) -> SceneGeometry:
     """The `SceneGeometry` of a scenario (path, footprints, alarm horizons)
     and a controller (its mode names); `extent` (k, 2) adds points [m] the
     view must show."""
-    from pfs_drake.scenario import build_obstacle_polygon, build_path, build_robot
+    from pfs_drake.build import build_geometry
 
+    geometry = build_geometry(scenario)
     return SceneGeometry(
-        path=build_path(scenario.path),
-        robot_footprint=build_robot(scenario.robot).footprint_polygon,
-        obstacle_footprints=[
-            build_obstacle_polygon(o, f"obstacles[{j}]")
-            for j, o in enumerate(scenario.obstacles)
-        ],
+        path=geometry.path,
+        robot_footprint=geometry.robot_footprint,
+        obstacle_footprints=geometry.obstacle_footprints,
         lambda_alarm=scenario.controller.lambda_alarm,
         mu_alarm=scenario.controller.mu_alarm,
         extent=extent,

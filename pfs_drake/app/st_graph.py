@@ -322,17 +322,15 @@ def st_figure(data: StGraphData, title: str):
 def write_st_graph(out_dir: str, scenario, columns, log, title: str) -> StGraphData:
     """Compute the data of a run and save `st_graph.png/.svg` in `out_dir`."""
     from pfs_drake.app import plots
-    from pfs_drake.scenario import build_obstacle_polygon, build_path, build_robot
+    from pfs_drake.build import build_geometry
 
+    geometry = build_geometry(scenario)
     data = st_graph_data(
         columns,
         log,
-        build_path(scenario.path),
-        build_robot(scenario.robot).footprint_polygon,
-        [
-            build_obstacle_polygon(o, f"obstacles[{j}]")
-            for j, o in enumerate(scenario.obstacles)
-        ],
+        geometry.path,
+        geometry.robot_footprint,
+        geometry.obstacle_footprints,
         scenario.controller.mu_alarm,
     )
     plots.save(st_figure(data, title), out_dir, "st_graph")

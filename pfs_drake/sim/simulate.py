@@ -32,7 +32,6 @@ from pydrake.systems.analysis import (
     ApplySimulatorConfig,
     GetIntegrationSchemes,
     Simulator,
-    SimulatorConfig,
 )
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
@@ -185,21 +184,6 @@ class DiagramRun:
         return self.diagram.HasSubsystemNamed(f"log_{name}")
 
 
-def simulator_config(scenario: Scenario, realtime_rate: float = 0.0) -> SimulatorConfig:
-    """Drake's `SimulatorConfig` of the scenario's `simulator:` keys:
-    integrator -> integration_scheme, max_step [s] -> max_step_size, accuracy
-    (used by the error-controlled schemes; fixed-step ones ignore it), and
-    `realtime_rate` (0: as fast as possible)."""
-    sim = scenario.simulator
-    return SimulatorConfig(
-        integration_scheme=sim.integrator,
-        max_step_size=sim.max_step,
-        accuracy=sim.accuracy,
-        use_error_control=True,
-        target_realtime_rate=realtime_rate,
-    )
-
-
 def run_diagram(
     scenario: Scenario,
     controller: str = "pfs",
@@ -211,7 +195,7 @@ def run_diagram(
     stop_at_goal: bool = True,
     meshcat=None,
     meshcat_period: float = 0.04,
-    realtime_rate: float = 0.0,
+    realtime_rate: float | None = None,
 ) -> DiagramRun:
     """Build `MakePfsDiagram(scenario, controller, offline, options)`, log every
     exported output except `UNLOGGED_OUTPUTS` at the control period, seed its
@@ -223,15 +207,16 @@ def run_diagram(
     With a `meshcat` (pydrake `Meshcat`) the diagram also holds a
     `PfsMeshcatVisualizer` publishing every `meshcat_period` [s]; its
     recording is published to `meshcat` at the end. `realtime_rate` > 0 paces
-    the simulation (1: real time, to watch it live); 0 runs it flat out.
+    the simulation (1: real time, to watch it live); 0 runs it flat out;
+    None: the scenario's `simulator.target_realtime_rate`.
 
     Raises ValueError for an unknown integrator or controller name.
     """
     sim_cfg = scenario.simulator
-    if sim_cfg.integrator not in GetIntegrationSchemes():
+    if sim_cfg.integration_scheme not in GetIntegrationSchemes():
         raise ValueError(
-            f"simulator.integrator must be one of {GetIntegrationSchemes()}, "
-            f"got {sim_cfg.integrator!r}"
+            f"simulator.integration_scheme must be one of {GetIntegrationSchemes()}, "
+            f"got {sim_cfg.integration_scheme!r}"
         )
     pfs, h = MakePfsDiagram(
         scenario,
@@ -254,7 +239,7 @@ def run_diagram(
     diagram = builder.Build()
     diagram.set_name(pfs.get_name())
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(scenario, realtime_rate), simulator)
+    ApplySimulatorConfig(sim_cfg.drake_config(realtime_rate), simulator)
     context = simulator.get_mutable_context()
     # Every random source (sensor noise, drops) from one seed. The sensors are
     # the first systems that draw from the generator, so with one obstacle its
@@ -330,7 +315,7 @@ def simulate(
     offline: OfflinePlan | None = None,
     meshcat=None,
     meshcat_period: float = 0.04,
-    realtime_rate: float = 0.0,
+    realtime_rate: float | None = None,
 ) -> SimulationResult:
     """Run the scenario's diagram; see the module docstring and `run_diagram`
     (for `meshcat`, `meshcat_period`, `realtime_rate`).

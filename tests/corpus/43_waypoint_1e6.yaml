@@ -79,14 +79,14 @@ controller:
   allocation_period: 0.01
 # The input u is held over each 10 ms control tick and the path dynamics are
 # smooth between ticks, so the error-controlled RK3 takes one step per tick
-# (its error estimate stays far below the accuracy); max_step only bounds the
+# (its error estimate stays far below the accuracy); max_step_size only bounds the
 # step when no tick does (it was 0.01, which split steps at ticks by
 # rounding). Trajectories agree with accuracy 1e-10 to ~2e-9 m
 # (tests/test_integrator.py).
 simulator:
-  integrator: runge_kutta3
+  integration_scheme: runge_kutta3
   accuracy: 1.0e-6
-  max_step: 0.1
+  max_step_size: 0.1
   time_limit: 30.0
   arrival_tolerance_s: 0.02
   arrival_tolerance_v: 0.02

@@ -610,8 +610,8 @@ CASES = [
     Case(
         "integrator_unknown",
         BLAME,
-        "simulator.integrator",
-        sub("  integrator: runge_kutta3", "  integrator: rk99"),
+        "simulator.integration_scheme",
+        sub("  integration_scheme: runge_kutta3", "  integration_scheme: rk99"),
     ),
     Case("c_bound", BLAME, "controller.c = 50", sub("  c: 0.5", "  c: 50.0")),
     Case(

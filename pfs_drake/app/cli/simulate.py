@@ -66,7 +66,7 @@ def cmd_simulate(args) -> int:
         offline=offline,
         meshcat=meshcat,
         meshcat_period=period or 0.04,
-        realtime_rate=args.realtime_rate if meshcat is not None else 0.0,
+        realtime_rate=args.realtime_rate if meshcat is not None else None,
     )
     with OutputDir(args.out) as out:
         write_scenario(out, scenario)
