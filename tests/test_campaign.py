@@ -811,6 +811,37 @@ def test_a_broken_worker_pool_is_restarted_not_turned_into_error_rows(
         assert got == list(range(breaks)) and _FakePool.made == breaks
 
 
+def test_pools_take_at_most_workers_times_tasks_per_worker_tasks(monkeypatch):
+    """Worker recycling: 9 tasks on 2 workers at 2 tasks per worker run in
+    ceil(9 / 4) = 3 pools of at most 4 tasks, each task exactly once."""
+    pools = []
+
+    def make(**kw):
+        pools.append(_FakePool(0, **kw))
+        return pools[-1]
+
+    monkeypatch.setattr(runner, "ProcessPoolExecutor", make)
+    got = list(
+        runner.restarting_pool(
+            lambda i: i, {i: (i,) for i in range(9)}, 2, None, tasks_per_worker=2
+        )
+    )
+    assert sorted(got) == list(range(9))
+    assert [p.submitted for p in pools] == [4, 4, 1]
+    with pytest.raises(ValueError, match="tasks_per_worker must be >= 1"):
+        list(runner.restarting_pool(len, {0: ("a",)}, 1, None, tasks_per_worker=0))
+
+
+def test_a_recycled_worker_is_a_new_process():
+    """With one task per worker, two tasks run in two processes (real
+    spawn-context pools: the recycling that bounds pydrake's retained
+    diagrams)."""
+    pids = list(
+        runner.restarting_pool(os.getpid, {0: (), 1: ()}, 1, None, tasks_per_worker=1)
+    )
+    assert len(set(pids)) == 2 and os.getpid() not in pids
+
+
 @pytest.fixture(scope="module")
 def crossing_case():
     spec = small_spec([FamilyConfig(family="crossing", count=1)])

@@ -334,7 +334,9 @@ def _local_pool(spec, tasks, workers, runs_dir):
     )
 
 
-def restarting_pool(fn, tasks: dict, workers: int, on_error):
+def restarting_pool(
+    fn, tasks: dict, workers: int, on_error, tasks_per_worker: int | None = None
+):
     """Yield fn(*args) for each {key: args} of `tasks` from a spawn-context
     process pool of `workers` processes, in completion order; a task's own
     exception yields on_error(key, exception) instead.
@@ -345,17 +347,33 @@ def restarting_pool(fn, tasks: dict, workers: int, on_error):
     new pool runs them again, up to MAX_POOL_RESTARTS times, then
     WorkerPoolError (the caller keeps what was yielded; a resume runs the
     rest). On Ctrl-C (or the consumer closing the generator) the running
-    tasks are stopped, not waited for."""
+    tasks are stopped, not waited for.
+
+    Worker processes are replaced by fresh ones every `tasks_per_worker`
+    tasks per worker (default `TASKS_PER_WORKER`): each pool gets at most
+    `workers x tasks_per_worker` tasks, then a new pool takes the next ones
+    (Python 3.11's own `max_tasks_per_child` deadlocks: a pool of 2 workers
+    with 2 tasks per child hung on 20 tasks here). pydrake keeps every
+    diagram built of Python systems alive (its builder and diagram are
+    reference-cycle peers that a pybind11 keep-alive pins, so `gc` cannot
+    free them), ~22 MB per
+    scenario of the shipped campaign (pfs + st_planner + reference,
+    measured with /proc's VmRSS), so a long-lived worker grows without
+    bound; a recycled one stays below its stated peak (docs/campaigns.md)."""
     ctx = multiprocessing.get_context("spawn")
+    per_worker = TASKS_PER_WORKER if tasks_per_worker is None else tasks_per_worker
+    if per_worker < 1:
+        raise ValueError(f"tasks_per_worker must be >= 1, got {per_worker}")
     pending = dict(tasks)  # in submission order
     restarts = 0
     while pending:
         pool = ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
         )
+        batch = list(pending.items())[: workers * per_worker]
         broken = None
         try:
-            futures = {pool.submit(fn, *args): key for key, args in pending.items()}
+            futures = {pool.submit(fn, *args): key for key, args in batch}
             for fut in as_completed(futures):
                 key = futures[fut]
                 try:
@@ -561,6 +579,11 @@ def run_campaign(
 
 DASK_CONNECT_TIMEOUT = "20s"
 MAX_POOL_RESTARTS = 3
+# Tasks (scenarios) a worker process runs before a fresh one replaces it: at
+# ~22 MB retained per scenario (see `restarting_pool`) a worker peaks near
+# 180 MB + 25 x 22 MB ~ 0.75 GB; a new worker costs ~3 s of imports, ~1.5 %
+# of its 25 scenarios' time.
+TASKS_PER_WORKER = 25
 # What a campaign writes into its folder (besides runs/ with --keep-runs).
 OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")
 
