@@ -12,6 +12,8 @@ one, and the modules must form no cycle. The layers, bottom to top:
 4. prediction (alarm, classifier, distance, occupancy);
 5. control (laws, controllers, saturation, allocation, s-t planner);
 6. build: `pfs_drake.scenario` (load, check, build the objects of a run);
+   then scenes (`pfs_drake.scenes`: imports of recorded scenes, which check
+   what they write with the build stage);
 7. sim (diagram, simulation, logs, monitors, Meshcat views, plots);
 8. verification and campaign (campaign may use verification, not the
    reverse);
@@ -42,6 +44,7 @@ LAYERS = {
     "pfs_drake.control": 5,
     "pfs_drake.scenario": 6,
     "pfs_drake.build": 6,
+    "pfs_drake.scenes": 6.5,  # imports of recorded scenes: above the build stage
     "pfs_drake.sim": 7,
     "pfs_drake.verification": 8,
     "pfs_drake.campaign": 8.5,  # above verification: may import it

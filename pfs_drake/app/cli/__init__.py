@@ -1,7 +1,7 @@
 """The `pfs-drake` command line (usage: `pfs_drake.app.cli.parser`).
 
 One module per command (`profile`, `simulate`, `replay`, `verify`,
-`campaign`, `falsify`: each a `cmd_*(args) -> exit code`), `common` (the
+`campaign`, `falsify`, `import`: each a `cmd_*(args) -> exit code`), `common` (the
 controller names, `load_and_plan`), `parser` (`build_parser`) and `main`
 (`main`, `console_main`, the console script's entry point). The output
 helpers live below the app layer, in `pfs_drake.outputs`; they, and every
@@ -11,6 +11,7 @@ name this module had before it became a package, are re-exported here.
 from pfs_drake.app.cli.campaign import cmd_campaign
 from pfs_drake.app.cli.common import CONTROLLER_NAMES, load_and_plan
 from pfs_drake.app.cli.falsify import MAX_FALSIFY_BUDGET, cmd_falsify
+from pfs_drake.app.cli.import_scene import cmd_import
 from pfs_drake.app.cli.main import _one_line, console_main, main
 from pfs_drake.app.cli.parser import OneLineParser, build_parser
 from pfs_drake.app.cli.profile import cmd_profile, write_profile_outputs
@@ -45,6 +46,7 @@ __all__ = [
     "check_output_dir",
     "cmd_campaign",
     "cmd_falsify",
+    "cmd_import",
     "cmd_profile",
     "cmd_replay",
     "cmd_simulate",

@@ -16,6 +16,10 @@
                                             search a family's envelope for the
                                             smallest STL robustness of
                                             "always d >= safety_distance"
+    pfs-drake import SCENARIO.xml --out DIR [--planning-problem ID] [--vehicle 1|2|3]
+                                            a CommonRoad scene as scenario.yaml
+                                            and trajectories/*.csv (extra
+                                            .[commonroad])
 
 Controllers C (--controller): {controllers}.
 
@@ -34,6 +38,7 @@ import argparse
 from pfs_drake.app.cli.campaign import cmd_campaign
 from pfs_drake.app.cli.common import CONTROLLER_NAMES
 from pfs_drake.app.cli.falsify import cmd_falsify
+from pfs_drake.app.cli.import_scene import cmd_import
 from pfs_drake.app.cli.profile import cmd_profile
 from pfs_drake.app.cli.replay import cmd_replay
 from pfs_drake.app.cli.simulate import cmd_simulate
@@ -215,4 +220,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=None, help="optimiser seed (default: spec seed)"
     )
     p.set_defaults(func=cmd_falsify)
+    p = sub.add_parser(
+        "import",
+        help="a CommonRoad XML scene as a scenario folder: DIR/scenario.yaml and "
+        "DIR/trajectories/*.csv (needs pip install -e '.[commonroad]')",
+    )
+    p.add_argument("scenario", help="CommonRoad scenario XML file")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument(
+        "--planning-problem",
+        type=int,
+        default=None,
+        help="the planning problem's ID (required when the file has several)",
+    )
+    p.add_argument(
+        "--vehicle",
+        type=int,
+        choices=(1, 2, 3),
+        default=2,
+        help="CommonRoad vehicle parameter set: 1 Ford Escort, 2 BMW 320i "
+        "(default), 3 VW Vanagon",
+    )
+    p.set_defaults(func=cmd_import)
     return parser

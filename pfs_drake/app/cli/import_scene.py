@@ -1,0 +1,34 @@
+"""`pfs-drake import SCENARIO.xml --out DIR`: a CommonRoad scene as a
+scenario folder (scenario.yaml, trajectories/*.csv); the mapping's rules
+are in `pfs_drake.scenes.commonroad_import`."""
+
+from __future__ import annotations
+
+from pfs_drake.outputs import OutputDir
+
+
+def cmd_import(args) -> int:
+    """`pfs-drake import`: returns the exit code (0; bad input raises
+    `ScenarioError`, which `main` turns into one line and exit 2)."""
+    from pfs_drake.scenario import ScenarioError
+    from pfs_drake.scenes.commonroad_import import (
+        SceneError,
+        import_commonroad,
+        write_scene,
+    )
+
+    try:
+        scene = import_commonroad(
+            args.scenario, planning_problem=args.planning_problem, vehicle=args.vehicle
+        )
+    except SceneError as e:
+        raise ScenarioError(str(e)) from None
+    with OutputDir(args.out) as out:
+        write_scene(scene, out.path)
+    for line in scene.report.lines():
+        print(line)
+    print(
+        f"wrote {args.out}/scenario.yaml and {len(scene.trajectories)} "
+        "trajectories/*.csv"
+    )
+    return 0

@@ -1,0 +1,640 @@
+"""A CommonRoad scenario file as a pfs-drake scenario (`pfs-drake import`).
+
+`import_commonroad(xml, planning_problem, vehicle)` reads the file with
+commonroad-io and returns an `ImportedScene`: the scenario document (a
+plain dict, written as scenario.yaml), one trajectory table per recorded
+obstacle (written as trajectories/<name>.csv, columns t, x, y, yaw) and a
+report. Every rule of the mapping, in the order applied:
+
+- frame: CommonRoad's, shifted so that the ego starts at the origin (the
+  shift is in the description; map frames in UTM would leave the scenario's
+  coordinate envelope); angles unchanged;
+- time: t = 0 is the planning problem's initial time step k0, t = (k - k0) dt;
+- path: the shortest route of commonroad-route-planner (fewest lane changes)
+  from the start to the goal, its centre line cropped from the projection of
+  the ego's start to the end point below, and fitted with waypoints
+  (`geometry.fit_path`: the fit error is reported, above
+  `geometry.FIT_BOUND` the import is refused);
+- the path's end: the middle of the route's first passage through the goal
+  region (goal states with a position or goal lanelets; the earliest such
+  passage of the goal's states); a goal without a position ends where the
+  initial speed (at least 1 m/s) carries the ego by the end of the goal's
+  time interval;
+- robot: `vehicle.robot_section` of the chosen parameter set; top speed 10 %
+  above the fastest of the ego's initial speed, the goal's lowest speed and
+  the recorded traffic's speeds (at least 5 m/s), at most the set's v_max;
+- plan: v_start the ego's initial speed; v_goal the lowest speed the goal
+  admits (its velocity interval's start, 0 without one: the project's
+  arrival test is at rest); the nominal plan arrives as early as the goal
+  admits: at the start of the goal's time interval when the time-optimal
+  plan would be earlier, else it is the time-optimal plan (reported as late
+  when that ends after the interval);
+- obstacles: every dynamic obstacle with a trajectory prediction (all
+  types), its samples from k0 on (an obstacle with fewer than 2 is absent
+  for the run: dropped and counted), its shape in its own frame (rectangle:
+  its corners; circle: the 16-gon around it; polygon or shape group: the
+  convex hull, which contains it); every static obstacle as a stationary
+  one; the ego's duplicate (an obstacle at the ego's start position, within
+  `DUPLICATE_DISTANCE` and `DUPLICATE_YAW`, at k0) removed; at most 64 (the
+  schema's limit): beyond that the ones that stay furthest from the path are
+  dropped and counted; environment and phantom obstacles are not obstacles
+  of the ego's path (ignored);
+- refused: set-based predictions and states with interval or shape values
+  (uncertain positions): the project's obstacles are exact trajectories, and
+  any conversion would invent one;
+- simulator.time_limit: the end of the recording (the last sample of any
+  obstacle; without a recording the end of the goal's time interval, at
+  most `NO_RECORDING_SLACK` after the nominal arrival);
+- controller: the case study's (diagrams/scenarios/kyriakopoulos1993.yaml)
+  scaled to the vehicle: gains per unit mass (K_p, K_v, k_G x m / 60 kg),
+  distances per unit body length (D, d_0, safety_distance x l / 0.52 m);
+  the sensor samples at the recording's rate; the wheel-force allocation
+  (logged only) is off.
+
+Bad input raises `SceneError` (one line; the CLI exits 2): not CommonRoad
+XML, no or an ambiguous planning problem (the IDs listed), no route, a
+refused prediction, the extra not installed (the pip command named).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from pfs_drake.scenes import geometry
+from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
+
+PIP_COMMAND = "pip install -e '.[commonroad]'"
+EXTRA_MODULES = ("commonroad", "commonroad_route_planner", "vehiclemodels")
+# A CommonRoad file larger than this is refused before parsing [bytes]
+# (the largest of the public repositories' scenes is ~3 MB).
+MAX_XML_BYTES = 50_000_000
+# The ego's duplicate: an obstacle this close to the ego's start [m] with
+# this little heading difference [rad] at k0 (a car's half width; 20 deg).
+DUPLICATE_DISTANCE = 1.0
+DUPLICATE_YAW = math.radians(20.0)
+# The schema's limit on obstacles (config.Scenario.obstacles).
+MAX_OBSTACLES = 64
+# The goal's region is found on the route sampled this finely [m].
+GOAL_STEP = 0.1
+# The shortest path worth a run [m] (scenario.MIN_PATH_LENGTH is 0.1 m).
+MIN_PATH = 1.0
+MAX_PATH = 1000.0  # scenario.MAX_PATH_LENGTH
+MIN_TOP_SPEED = 5.0  # [m/s]
+# The top speed is this much above the fastest speed of the scene, so that the
+# initial speed lies inside the velocity band, not on its edge.
+TOP_SPEED_MARGIN = 1.1
+# A scene without a recording runs until the goal's time interval ends, at
+# most this long after the nominal arrival [s] (arrival at rest ends it).
+NO_RECORDING_SLACK = 60.0
+# The case study's robot, which the controller is scaled from.
+CASE_MASS, CASE_LENGTH = 60.0, 0.52  # [kg], [m]
+CASE_GAINS = {"K_p": 80.0, "K_v": 20.0, "k_G": 50.0}
+CASE_DISTANCES = {"D": 1.5, "d_0": 0.1, "safety_distance": 0.05}
+
+
+class SceneError(ValueError):
+    """A CommonRoad file that cannot be imported (one line)."""
+
+
+def require_extra() -> None:
+    """SceneError naming the pip command when the optional extra is missing."""
+    import importlib
+
+    for name in EXTRA_MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            raise SceneError(
+                f"the CommonRoad import needs the optional extra (module {name!r} "
+                f"is not installed): {PIP_COMMAND}"
+            ) from None
+
+
+@dataclass
+class SceneReport:
+    """What the import did, for the command's output (units in the names)."""
+
+    source: str
+    planning_problem: int
+    vehicle: str
+    route_length_m: float = 0.0
+    path_length_m: float = 0.0
+    fit_error_m: float = 0.0
+    waypoint_spacing_m: float = 0.0
+    start_offset_m: float = 0.0
+    path_end: str = ""
+    dynamic: int = 0
+    static: int = 0
+    dropped: dict = field(default_factory=dict)
+    duration_s: float = 0.0
+    optimal_time_s: float = 0.0
+    nominal: str = ""
+    v_start: float = 0.0
+    v_goal: float = 0.0
+
+    def lines(self) -> list[str]:
+        """The report as printable lines."""
+        dropped = ", ".join(f"{n} {why}" for why, n in self.dropped.items()) or "none"
+        return [
+            f"source: {self.source}, planning problem {self.planning_problem}",
+            self.vehicle,
+            f"path: route {self.route_length_m:.1f} m, cropped {self.path_length_m:.2f}"
+            f" m, fit error {self.fit_error_m:.4f} m (bound {geometry.FIT_BOUND:g} m,"
+            f" waypoints every {self.waypoint_spacing_m:g} m), ego "
+            f"{self.start_offset_m:.3f} m off the route; end: {self.path_end}",
+            f"obstacles: {self.dynamic} recorded trajectories, {self.static} "
+            f"stationary; dropped: {dropped}",
+            f"plan: v_start {self.v_start:.3f} m/s, v_goal {self.v_goal:.3f} m/s, "
+            f"time-optimal {self.optimal_time_s:.2f} s, nominal: {self.nominal}",
+            f"duration: {self.duration_s:.2f} s (simulator.time_limit)",
+        ]
+
+
+@dataclass
+class ImportedScene:
+    """scenario: the scenario document; trajectories: {csv name: (n, 4)
+    samples t [s], x [m], y [m], yaw [rad]}; report: a `SceneReport`."""
+
+    scenario: dict
+    trajectories: dict
+    report: SceneReport
+
+
+def read_commonroad(filename: str):
+    """(scenario, planning problem set) of a CommonRoad XML file; SceneError
+    for a missing, oversized or non-CommonRoad file."""
+    if not os.path.isfile(filename):
+        raise SceneError(f"{filename}: no such file")
+    size = os.path.getsize(filename)
+    if size > MAX_XML_BYTES:
+        raise SceneError(f"{filename}: {size} bytes, more than {MAX_XML_BYTES}")
+    try:
+        root = next(ET.iterparse(filename, events=("start",)))[1].tag
+    except (ET.ParseError, StopIteration, UnicodeDecodeError) as e:
+        raise SceneError(f"{filename}: not CommonRoad XML (not XML: {e})") from None
+    if root != "commonRoad":
+        raise SceneError(
+            f"{filename}: not CommonRoad XML (root element <{root}>, expected "
+            "<commonRoad>)"
+        )
+    require_extra()
+    import warnings
+
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return CommonRoadFileReader(filename).open()
+    except Exception as e:  # commonroad-io raises many kinds on bad content
+        message = " ".join(str(e).split())[:200]
+        raise SceneError(
+            f"{filename}: not a readable CommonRoad file ({type(e).__name__}: "
+            f"{message})"
+        ) from None
+
+
+def select_planning_problem(problems, wanted: int | None, filename: str):
+    """The planning problem `wanted` (or the only one); SceneError listing
+    the IDs when there is none, several without a choice, or no such ID."""
+    ids = sorted(problems.planning_problem_dict)
+    if not ids:
+        raise SceneError(f"{filename}: no planning problem (the ego has no start)")
+    if wanted is None:
+        if len(ids) > 1:
+            raise SceneError(
+                f"{filename}: {len(ids)} planning problems (IDs "
+                f"{', '.join(map(str, ids))}): choose one with --planning-problem ID"
+            )
+        wanted = ids[0]
+    if wanted not in ids:
+        raise SceneError(
+            f"{filename}: --planning-problem {wanted} is not in the file (IDs "
+            f"{', '.join(map(str, ids))})"
+        )
+    return wanted, problems.planning_problem_dict[wanted]
+
+
+def _exact(value) -> bool:
+    """A number or a 2-vector of numbers (not an Interval or a Shape)."""
+    a = np.asarray(value, dtype=object)
+    if a.shape not in ((), (2,)):
+        return False
+    return all(isinstance(v, (int, float, np.floating, np.integer)) for v in a.flat)
+
+
+def check_states(states, where: str) -> None:
+    """SceneError unless every state has an exact position and orientation."""
+    for state in states:
+        for name in ("position", "orientation"):
+            value = getattr(state, name, None)
+            if value is None or not _exact(value):
+                kind = "missing" if value is None else type(value).__name__
+                raise SceneError(
+                    f"{where}: time step {state.time_step}: {name} is {kind}, not an "
+                    "exact value (interval-valued or uncertain states are refused: "
+                    "the project's obstacles follow exact trajectories)"
+                )
+
+
+def plan_route(scenario, problem, filename: str) -> np.ndarray:
+    """The route's centre line (n, 2) [m] of commonroad-route-planner."""
+    import logging
+
+    from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
+    from commonroad_route_planner.route_planner import RoutePlanner
+
+    try:
+        planner = RoutePlanner(
+            scenario.lanelet_network, problem, logging_level=logging.CRITICAL
+        )
+        routes = planner.plan_routes()
+        reference = ReferencePathPlanner(
+            scenario.lanelet_network, problem, routes, logging_level=logging.CRITICAL
+        ).plan_shortest_reference_path()
+        line = np.asarray(reference.reference_path, dtype=float)
+    except Exception as e:  # the planner raises bare exceptions of many kinds
+        message = " ".join(str(e).split())[:200] or type(e).__name__
+        raise SceneError(
+            f"{filename}: no route from planning problem {problem.planning_problem_id}"
+            f"'s start to its goal ({message})"
+        ) from None
+    if line.ndim != 2 or len(line) < 2 or geometry.arc_lengths(line)[-1] < MIN_PATH:
+        raise SceneError(
+            f"{filename}: no route: the route planner returned no centre line"
+        )
+    return line
+
+
+def _goal_passage(region, route: np.ndarray, s0: float) -> float | None:
+    """The middle [m] of the route's first passage through `region` (a
+    CommonRoad shape) after arc length s0, or None."""
+    total = geometry.arc_lengths(route)[-1]
+    s = np.arange(s0, total, GOAL_STEP)
+    inside = [bool(region.contains_point(geometry.point_at(route, x))) for x in s]
+    if not any(inside):
+        return None
+    first = inside.index(True)
+    last = first
+    while last + 1 < len(inside) and inside[last + 1]:
+        last += 1
+    return float(0.5 * (s[first] + s[last]))
+
+
+def path_end(problem, route, s0, dt, filename) -> tuple[float, str]:
+    """(arc length of the path's end on the route [m], the rule used)."""
+    goal, k0 = problem.goal, problem.initial_state.time_step
+    ends = []
+    for i, state in enumerate(goal.state_list):
+        region = getattr(state, "position", None)
+        if region is not None:
+            s = _goal_passage(region, route, s0)
+            if s is not None:
+                ends.append(
+                    (
+                        s,
+                        f"the middle of the route's passage through goal state "
+                        f"{i}'s region",
+                    )
+                )
+    if ends:
+        return min(ends)
+    if any(getattr(st, "position", None) is not None for st in goal.state_list):
+        raise SceneError(
+            f"{filename}: no route: the route from the start never enters the goal "
+            "region"
+        )
+    v0 = max(float(problem.initial_state.velocity), 1.0)
+    t_end = (goal.state_list[0].time_step.end - k0) * dt
+    total = geometry.arc_lengths(route)[-1]
+    return min(s0 + v0 * t_end, total), (
+        f"no goal position: {max(v0, 1.0):.2f} m/s x {t_end:g} s along the route"
+    )
+
+
+def footprint(shape) -> np.ndarray:
+    """Convex counter-clockwise vertices [m] of a CommonRoad shape in the
+    obstacle's own frame (see the module docstring)."""
+    from commonroad.geometry.shape import Circle, Polygon, Rectangle, ShapeGroup
+
+    if isinstance(shape, Rectangle):
+        return geometry.rectangle_corners(
+            shape.length, shape.width, shape.center, shape.orientation
+        )
+    if isinstance(shape, Circle):
+        return geometry.circle_polygon(shape.radius, shape.center)
+    if isinstance(shape, Polygon):
+        return geometry.convex_hull(shape.vertices)
+    if isinstance(shape, ShapeGroup):
+        return geometry.convex_hull(np.vstack([footprint(s) for s in shape.shapes]))
+    raise SceneError(f"obstacle shape {type(shape).__name__} is not supported")
+
+
+def obstacle_samples(obstacle, k0: int, dt: float, origin) -> np.ndarray:
+    """(n, 4) samples t [s], x, y [m], yaw [rad] (continuous) from k0 on."""
+    states = [obstacle.initial_state] + list(obstacle.prediction.trajectory.state_list)
+    rows = [
+        (
+            (s.time_step - k0) * dt,
+            float(s.position[0]) - origin[0],
+            float(s.position[1]) - origin[1],
+            float(s.orientation),
+        )
+        for s in states
+        if s.time_step >= k0
+    ]
+    table = np.asarray(sorted(rows), dtype=float).reshape(-1, 4)
+    if len(table):
+        table[0, 3] = geometry.wrap_angle(table[0, 3])
+        table[:, 3] = np.unwrap(table[:, 3])
+    return table
+
+
+def _speed(obstacle) -> float:
+    """The fastest recorded speed of a dynamic obstacle [m/s] (0 if none)."""
+    states = [obstacle.initial_state] + list(obstacle.prediction.trajectory.state_list)
+    values = (getattr(s, "velocity", None) for s in states)
+    speeds = [abs(float(v)) for v in values if v is not None and _exact(v)]
+    return max(speeds, default=0.0)
+
+
+def _is_duplicate(samples: np.ndarray, ego_yaw: float) -> bool:
+    """An obstacle at the ego's start pose at t = 0 (the origin of the frame)."""
+    if not len(samples) or abs(samples[0, 0]) > 1e-9:
+        return False
+    distance = math.hypot(samples[0, 1], samples[0, 2])
+    turn = abs(geometry.wrap_angle(samples[0, 3] - ego_yaw))
+    return distance <= DUPLICATE_DISTANCE and turn <= DUPLICATE_YAW
+
+
+def _obstacle_name(obstacle) -> str:
+    kind = getattr(obstacle.obstacle_type, "value", str(obstacle.obstacle_type))
+    return f"{kind.replace(' ', '_')}_{obstacle.obstacle_id}"
+
+
+def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
+    """(obstacle entries of the document, {csv name: samples}, recording end
+    [s]); counts the dropped ones in `report.dropped`."""
+    from commonroad.prediction.prediction import TrajectoryPrediction
+
+    dropped: dict[str, int] = {}
+    entries, tables, reach, end = [], {}, [], 0.0
+    for obstacle in scenario.dynamic_obstacles:
+        where = f"dynamic obstacle {obstacle.obstacle_id}"
+        prediction = obstacle.prediction
+        if prediction is not None and not isinstance(prediction, TrajectoryPrediction):
+            raise SceneError(
+                f"{where}: a {type(prediction).__name__} (set-based or "
+                "occupancy-valued prediction) is refused: the project's obstacles "
+                "follow recorded trajectories"
+            )
+        if prediction is None:
+            dropped["without a trajectory"] = dropped.get("without a trajectory", 0) + 1
+            continue
+        check_states(
+            [obstacle.initial_state] + list(prediction.trajectory.state_list), where
+        )
+        samples = obstacle_samples(obstacle, k0, dt, origin)
+        if len(samples) < 2:
+            dropped["gone before t = 0"] = dropped.get("gone before t = 0", 0) + 1
+            continue
+        if _is_duplicate(samples, ego_yaw):
+            dropped["ego duplicate"] = dropped.get("ego duplicate", 0) + 1
+            continue
+        name = _obstacle_name(obstacle)
+        shape = footprint(obstacle.obstacle_shape)
+        end = max(end, float(samples[-1, 0]))
+        tables[name] = samples
+        entries.append(
+            {
+                "name": name,
+                "footprint": _rounded(shape),
+                "trajectory_file": f"trajectories/{name}.csv",
+                "trajectory_interpolation": "cubic_hermite",
+            }
+        )
+        reach.append(_closest_approach(samples[:, 1:3], shape, path_points))
+    for obstacle in scenario.static_obstacles:
+        where = f"static obstacle {obstacle.obstacle_id}"
+        check_states([obstacle.initial_state], where)
+        state = obstacle.initial_state
+        shape = footprint(obstacle.obstacle_shape)
+        position = np.asarray(state.position, float) - origin
+        entries.append(
+            {
+                "name": _obstacle_name(obstacle),
+                "footprint": _rounded(shape),
+                "position": _rounded(position),
+                "yaw": geometry.wrap_angle(float(state.orientation)),
+            }
+        )
+        reach.append(_closest_approach(position[None, :], shape, path_points))
+    if len(entries) > MAX_OBSTACLES:
+        keep = sorted(np.argsort(reach, kind="stable")[:MAX_OBSTACLES])
+        far = len(entries) - MAX_OBSTACLES
+        dropped[f"furthest from the path (over {MAX_OBSTACLES})"] = far
+        kept = [entries[i] for i in keep]
+        names = {e["name"] for e in kept}
+        tables = {n: t for n, t in tables.items() if n in names}
+        entries = kept
+    report.dropped = dropped
+    report.dynamic = sum("trajectory_file" in e for e in entries)
+    report.static = len(entries) - report.dynamic
+    return entries, tables, end
+
+
+def _closest_approach(centres, shape, path_points) -> float:
+    """A lower bound on how close the obstacle comes to the path [m]: its
+    centres' distance to the path less the footprint's radius."""
+    radius = float(np.linalg.norm(shape, axis=1).max())
+    step = max(1, len(centres) // 200)
+    d = geometry.distances_to_polyline(centres[::step], path_points)
+    return float(d.min()) - radius
+
+
+def _rounded(array) -> list:
+    """Nested lists of floats rounded to 0.1 mm (the YAML stays readable)."""
+    return np.round(np.asarray(array, float), 4).tolist()
+
+
+def _controller(mass: float, length: float, rate_hz: float) -> tuple[dict, dict]:
+    """(controller, sensor) sections: the case study's scaled to the vehicle."""
+    controller = {k: v * mass / CASE_MASS for k, v in CASE_GAINS.items()}
+    controller |= {k: v * length / CASE_LENGTH for k, v in CASE_DISTANCES.items()}
+    controller |= {"allocation_formulation": "none"}
+    return {k: _round_sig(v) for k, v in controller.items()}, {"rate_hz": rate_hz}
+
+
+def _round_sig(value):
+    return float(f"{value:.6g}") if isinstance(value, float) else value
+
+
+def import_commonroad(
+    filename: str, planning_problem: int | None = None, vehicle: int = 2
+) -> ImportedScene:
+    """Import a CommonRoad XML file (see the module docstring for every
+    rule); SceneError (one line) for bad input, before anything is written."""
+    if vehicle not in (1, 2, 3):
+        raise SceneError(f"--vehicle must be 1, 2 or 3, got {vehicle}")
+    scenario, problems = read_commonroad(filename)
+    pid, problem = select_planning_problem(problems, planning_problem, filename)
+    start = problem.initial_state
+    check_states([start], f"planning problem {pid}'s initial state")
+    dt = float(scenario.dt)
+    k0 = int(start.time_step)
+    origin = np.asarray(start.position, float)
+    route = plan_route(scenario, problem, filename)
+    s0, offset = geometry.project(route, origin)
+    s1, end_rule = path_end(problem, route, s0, dt, filename)
+    if s1 - s0 < MIN_PATH:
+        raise SceneError(
+            f"{filename}: no route: the goal is {s1 - s0:.3g} m ahead of the start "
+            f"along the route, less than {MIN_PATH:g} m"
+        )
+    if s1 - s0 > MAX_PATH:
+        raise SceneError(
+            f"{filename}: the route from the start to the goal is {s1 - s0:.1f} m "
+            f"long, more than the path's {MAX_PATH:g} m"
+        )
+    cropped = geometry.crop(route, s0, s1) - origin
+    try:
+        fit = geometry.fit_path(cropped)
+    except ValueError as e:
+        raise SceneError(f"{filename}: {e}") from None
+    params = vehicle_parameters(vehicle)
+    report = SceneReport(
+        source=os.path.basename(filename), planning_problem=pid, vehicle=""
+    )
+    entries, tables, end = collect_obstacles(
+        scenario, k0, dt, origin, float(start.orientation), cropped, report
+    )
+    goal = problem.goal.state_list[0]
+    velocity = getattr(goal, "velocity", None)
+    v_start = max(float(start.velocity), 0.0)
+    v_goal = max(float(getattr(velocity, "start", 0.0)), 0.0) if velocity else 0.0
+    traffic = max(
+        (_speed(o) for o in scenario.dynamic_obstacles if o.prediction is not None),
+        default=0.0,
+    )
+    top = TOP_SPEED_MARGIN * max(v_start, v_goal, traffic, MIN_TOP_SPEED)
+    top = min(top, float(params.longitudinal.v_max), 50.0)
+    robot = robot_section(params, top)
+    v_start, v_goal = min(v_start, robot["top_speed"]), min(v_goal, robot["top_speed"])
+    interval = problem.goal.state_list[0].time_step
+    t_first, t_last = (interval.start - k0) * dt, (interval.end - k0) * dt
+    controller, sensor = _controller(robot["mass"], float(params.l), 1.0 / dt)
+    document = {
+        "name": f"{scenario.scenario_id}",
+        "description": _description(scenario, filename, pid, origin, vehicle),
+        "path": {"waypoints": _rounded(fit.waypoints), "end_curvature": "zero"},
+        "robot": robot,
+        "plan": {"v_start": v_start, "v_goal": v_goal},
+        "obstacles": entries,
+        "sensor": sensor,
+        "controller": controller,
+        "st_planner": {"ds": 0.5, "dv": 0.5},
+        "simulator": {"time_limit": 1.0},
+        "random_seed": 0,
+    }
+    t_opt = optimal_time(document)
+    if t_opt < t_first:
+        document["plan"]["nominal_final_time"] = _round_sig(float(t_first))
+        nominal = f"arrives at {t_first:.2f} s, the start of the goal's time interval"
+    else:
+        late = f", after the goal's interval ends at {t_last:.2f} s"
+        nominal = "time-optimal" + (late if t_opt > t_last else "")
+    arrival = document["plan"].get("nominal_final_time", t_opt)
+    duration = end if tables else min(t_last, arrival + NO_RECORDING_SLACK)
+    if not duration > 0.0:
+        raise SceneError(
+            f"{filename}: the recording and the goal's time interval end at t = 0"
+        )
+    document["simulator"]["time_limit"] = _round_sig(float(duration))
+    report.vehicle = describe(vehicle, robot)
+    report.route_length_m = float(geometry.arc_lengths(route)[-1])
+    report.path_length_m = fit.length
+    report.fit_error_m = fit.error
+    report.waypoint_spacing_m = fit.spacing
+    report.start_offset_m = offset
+    report.path_end = end_rule
+    report.duration_s = float(duration)
+    report.optimal_time_s = t_opt
+    report.nominal = nominal
+    report.v_start, report.v_goal = v_start, v_goal
+    return ImportedScene(document, tables, report)
+
+
+def _description(scenario, filename, pid, origin, vehicle) -> str:
+    author = getattr(scenario, "author", "") or ""
+    source = getattr(scenario, "source", "") or ""
+    return (
+        f"Imported from CommonRoad {os.path.basename(filename)} (benchmark "
+        f"{scenario.scenario_id}, source: {source or 'not given'}, author: "
+        f"{author or 'not given'}), planning problem {pid}, vehicle parameter set "
+        f"{vehicle}; frame: CommonRoad's shifted by ({-origin[0]:.4f}, "
+        f"{-origin[1]:.4f}) m (the ego starts at the origin); t = 0 is the "
+        "planning problem's initial time step."
+    )
+
+
+def stripped(document: dict) -> dict:
+    """The document without its obstacles (what the current loader reads)."""
+    return {k: v for k, v in document.items() if k != "obstacles"}
+
+
+def optimal_time(document: dict) -> float:
+    """The time-optimal plan's final time [s] of the document's path and
+    robot, loaded and planned by the project's own loader (which checks
+    every section but the obstacles); SceneError naming the field."""
+    from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
+
+    with tempfile.TemporaryDirectory(prefix="pfs-drake-import-") as tmp:
+        name = os.path.join(tmp, "scenario.yaml")
+        with open(name, "w", encoding="utf-8") as f:
+            yaml.safe_dump(stripped(document), f, sort_keys=False)
+        try:
+            offline = plan_offline(load_scenario(name))
+        except (ScenarioError, ValueError) as e:
+            message = str(e).replace(name + ": ", "")
+            raise SceneError(f"the imported path or robot is refused: {message}")
+    return float(offline.optimal.final_time)
+
+
+class _Dumper(yaml.SafeDumper):
+    """Lists of numbers in flow style ([x, y]), everything else in blocks."""
+
+
+def _represent_list(dumper, data):
+    flow = all(isinstance(v, (int, float)) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_Dumper.add_representer(list, _represent_list)
+
+
+def write_scene(scene: ImportedScene, folder) -> list[str]:
+    """Write scenario.yaml and trajectories/*.csv under `folder` (a path
+    factory: `folder(*parts)` returns a file path, as `OutputDir.path`);
+    returns the files written."""
+    written = []
+    for name, table in scene.trajectories.items():
+        target = folder("trajectories", f"{name}.csv")
+        with open(target, "w", encoding="utf-8") as f:
+            f.write("t,x,y,yaw\n")
+            for t, x, y, yaw in table:
+                f.write(f"{t:.4f},{x:.4f},{y:.4f},{yaw:.6f}\n")
+        written.append(target)
+    target = folder("scenario.yaml")
+    header = "".join(f"# {line}\n" for line in scene.report.lines())
+    with open(target, "w", encoding="utf-8") as f:
+        f.write("# Written by pfs-drake import.\n" + header)
+        yaml.dump(scene.scenario, f, Dumper=_Dumper, sort_keys=False, width=88)
+    written.append(target)
+    return written
