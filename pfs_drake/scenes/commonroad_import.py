@@ -27,8 +27,9 @@ report. Every rule of the mapping, in the order applied:
   admits (its velocity interval's start, 0 without one: the project's
   arrival test is at rest); the nominal plan arrives as early as the goal
   admits: at the start of the goal's time interval when the time-optimal
-  plan would be earlier, else it is the time-optimal plan (reported as late
-  when that ends after the interval);
+  plan would be earlier and the plan runs from rest to rest (the project
+  stretches a plan in time only then), else it is the time-optimal plan
+  (reported as late when that ends after the interval);
 - obstacles: every dynamic obstacle with a trajectory prediction (all
   types), its samples from k0 on (an obstacle with fewer than 2 is absent
   for the run: dropped and counted), its shape in its own frame (rectangle:
@@ -544,12 +545,18 @@ def import_commonroad(
         "random_seed": 0,
     }
     t_opt = optimal_time(document)
-    if t_opt < t_first:
+    nominal = "time-optimal"
+    if t_opt > t_last:
+        nominal += f", after the goal's interval ends at {t_last:.2f} s"
+    if t_opt < t_first and v_start == 0.0 and v_goal == 0.0:
         document["plan"]["nominal_final_time"] = _round_sig(float(t_first))
         nominal = f"arrives at {t_first:.2f} s, the start of the goal's time interval"
-    else:
-        late = f", after the goal's interval ends at {t_last:.2f} s"
-        nominal = "time-optimal" + (late if t_opt > t_last else "")
+        optimal_time(document)  # the stretched plan, checked as written
+    elif t_opt < t_first:
+        nominal += (
+            f" (the goal admits arrival from {t_first:.2f} s, but the project "
+            "stretches a plan in time only from rest to rest)"
+        )
     arrival = document["plan"].get("nominal_final_time", t_opt)
     duration = end if tables else min(t_last, arrival + NO_RECORDING_SLACK)
     if not duration > 0.0:

@@ -1,0 +1,426 @@
+"""`pfs-drake import`: a CommonRoad scene as a scenario folder.
+
+The geometry of the mapping is checked against independent computations
+(rotation by complex numbers, scipy's convex hull, dense sampling for the
+projection, the raw XML read with ElementTree for the obstacles' samples and
+shapes), the bad inputs as one-line exit-2 errors, and the part of the
+written scenario the current loader reads (everything but the obstacles)
+by loading and simulating it. Tests that need the optional extra
+(`pip install -e '.[commonroad]'`) skip without it.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pfs_drake.app.cli import main
+from pfs_drake.scenes import geometry
+from pfs_drake.scenes.commonroad_import import (
+    EXTRA_MODULES,
+    PIP_COMMAND,
+    SceneError,
+    require_extra,
+)
+
+SCENES = Path(__file__).resolve().parents[1] / "diagrams" / "scenes"
+US101 = SCENES / "USA_US101-3_3_T-1.xml"  # NGSIM, 12 recorded cars, 2018b format
+TUTORIAL = SCENES / "ZAM_Tutorial-1_2_T-1.xml"  # 2 cars and a static obstacle
+
+
+def run(capsys, *argv) -> tuple[int, str]:
+    code = main(list(map(str, argv)))
+    return code, capsys.readouterr().err
+
+
+def one_line_error(capsys, *argv) -> str:
+    code, err = run(capsys, *argv)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+# --- without the extra ------------------------------------------------------
+
+
+def test_missing_extra_names_the_pip_command(monkeypatch, capsys, tmp_path):
+    # A module set to None in sys.modules fails to import, as an absent one.
+    for name in EXTRA_MODULES:
+        monkeypatch.setitem(sys.modules, name, None)
+    with pytest.raises(SceneError, match="commonroad"):
+        require_extra()
+    line = one_line_error(capsys, "import", US101, "--out", tmp_path / "out")
+    assert PIP_COMMAND in line and "optional extra" in line
+    assert not (tmp_path / "out").exists()
+
+
+def test_not_commonroad_xml_is_one_line(capsys, tmp_path):
+    other = tmp_path / "other.xml"
+    other.write_text("<osm version='0.6'><node id='1'/></osm>")
+    line = one_line_error(capsys, "import", other, "--out", tmp_path / "a")
+    assert "not CommonRoad XML" in line and "<osm>" in line
+    broken = tmp_path / "broken.xml"
+    broken.write_text("this is not xml <")
+    line = one_line_error(capsys, "import", broken, "--out", tmp_path / "b")
+    assert "not CommonRoad XML (not XML" in line
+    missing = one_line_error(
+        capsys, "import", tmp_path / "none.xml", "--out", tmp_path / "c"
+    )
+    assert "no such file" in missing
+
+
+def test_rectangle_corners_against_complex_rotation():
+    length, width, centre, yaw = 4.2, 1.7, (3.0, -2.0), 0.9
+    corners = geometry.rectangle_corners(length, width, centre, yaw)
+    turn = complex(math.cos(yaw), math.sin(yaw))
+    expected = [
+        complex(*centre) + turn * complex(sx * length / 2, sy * width / 2)
+        for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    ]
+    np.testing.assert_allclose(corners[:, 0], [z.real for z in expected], atol=1e-12)
+    np.testing.assert_allclose(corners[:, 1], [z.imag for z in expected], atol=1e-12)
+    # Counter-clockwise: positive shoelace area, equal to length x width.
+    x, y = corners[:, 0], corners[:, 1]
+    area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    assert area == pytest.approx(length * width, rel=1e-12)
+
+
+def test_circle_polygon_contains_the_circle():
+    r, sides = 0.8, geometry.CIRCLE_SIDES
+    poly = geometry.circle_polygon(r, (1.0, 2.0))
+    # Every edge is tangent: its distance to the centre is the radius.
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        edge = b - a
+        cross = edge[0] * (2.0 - a[1]) - edge[1] * (1.0 - a[0])
+        assert abs(cross) / np.linalg.norm(edge) == pytest.approx(r, rel=1e-12)
+    assert np.linalg.norm(poly - [1.0, 2.0], axis=1) == pytest.approx(
+        r / math.cos(math.pi / sides)
+    )
+
+
+def test_convex_hull_against_scipy():
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(7)
+    points = rng.normal(size=(60, 2))
+    hull = geometry.convex_hull(points)
+    expected = points[ConvexHull(points).vertices]  # counter-clockwise in 2-D
+    assert len(hull) == len(expected)
+    start = int(np.argmin(np.linalg.norm(expected - hull[0], axis=1)))
+    np.testing.assert_allclose(np.roll(expected, -start, axis=0), hull, atol=1e-12)
+
+
+def test_project_and_crop_against_dense_sampling():
+    t = np.linspace(0.0, math.pi, 40)
+    route = np.column_stack([10 * np.cos(t), 10 * np.sin(t)])  # a half circle
+    cum = geometry.arc_lengths(route)
+    dense = np.linspace(0.0, cum[-1], 200_001)
+    samples = np.column_stack(
+        [np.interp(dense, cum, route[:, 0]), np.interp(dense, cum, route[:, 1])]
+    )
+    point = np.array([3.0, 12.0])
+    s, d = geometry.project(route, point)
+    k = int(np.argmin(np.linalg.norm(samples - point, axis=1)))
+    # The dense samples are 1.6e-4 m apart: the closest is within that.
+    assert s == pytest.approx(dense[k], abs=2e-4)
+    assert d == pytest.approx(np.linalg.norm(samples[k] - point), abs=1e-6)
+    part = geometry.crop(route, 4.0, 20.0)
+    assert geometry.arc_lengths(part)[-1] == pytest.approx(16.0, abs=1e-9)
+    np.testing.assert_allclose(part[0], samples[np.searchsorted(dense, 4.0)], atol=1e-3)
+    np.testing.assert_allclose(
+        part[-1], samples[np.searchsorted(dense, 20.0)], atol=1e-3
+    )
+    assert geometry.distances_to_polyline(part, route).max() < 1e-12
+
+
+def test_fit_follows_a_route_and_refuses_a_corner():
+    t = np.linspace(0.0, math.pi / 2, 200)
+    arc = np.column_stack([30 * np.cos(t), 30 * np.sin(t)])  # radius 30 m
+    fit = geometry.fit_path(arc)
+    assert fit.error <= geometry.FIT_TOLERANCE
+    # The error is the distance to the route: the chord polyline lies inside
+    # the circle by at most R (1 - cos(dtheta / 2)) ~ 1.2e-4 m, the spline on it.
+    from pfs_drake.model.path import Path as PfsPath
+
+    path = PfsPath(fit.waypoints)
+    s = np.linspace(0.0, path.length, 2001)
+    radial = np.linalg.norm(path.position(s)[:, :2], axis=1)
+    assert np.abs(radial - 30.0).max() <= fit.error + 2e-4
+    # A right-angle corner cannot be followed within 1 cm.
+    corner = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]])
+    with pytest.raises(ValueError, match="strays .* more than the bound 0.01 m"):
+        geometry.fit_path(corner, bound=0.01)
+
+
+# --- with the extra ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def extra():
+    for name in EXTRA_MODULES:
+        pytest.importorskip(name, reason=f"the commonroad extra: {PIP_COMMAND}")
+
+
+@pytest.fixture(scope="module")
+def us101(extra, tmp_path_factory):
+    out = tmp_path_factory.mktemp("import") / "us101"
+    assert main(["import", str(US101), "--out", str(out), "--vehicle", "2"]) == 0
+    return out
+
+
+def raw_obstacles(xml: Path) -> dict:
+    """{id: (length, width, [(k, x, y, yaw)])} of the dynamic obstacles,
+    read from the XML itself (formats 2018b and 2020a)."""
+    root = ET.parse(xml).getroot()
+    found = {}
+    for o in root:
+        if not (
+            o.tag == "dynamicObstacle"
+            or (o.tag == "obstacle" and o.findtext("role") == "dynamic")
+        ):
+            continue
+        states = [o.find("initialState")] + o.findall("trajectory/state")
+        rows = [
+            (
+                int(st.findtext("time/exact")),
+                float(st.findtext("position/point/x")),
+                float(st.findtext("position/point/y")),
+                float(st.findtext("orientation/exact")),
+            )
+            for st in states
+        ]
+        rect = o.find("shape/rectangle")
+        found[o.get("id")] = (
+            float(rect.findtext("length")),
+            float(rect.findtext("width")),
+            rows,
+        )
+    return found
+
+
+def ego_start(xml: Path) -> np.ndarray:
+    node = ET.parse(xml).getroot().find("planningProblem/initialState/position/point")
+    return np.array([float(node.findtext("x")), float(node.findtext("y"))])
+
+
+def test_obstacles_are_the_recorded_samples(us101):
+    doc = yaml.safe_load((us101 / "scenario.yaml").read_text())
+    raw = raw_obstacles(US101)
+    origin = ego_start(US101)
+    assert len(doc["obstacles"]) == len(raw) == 12
+    dt = 0.1  # the file's timeStepSize
+    for entry in doc["obstacles"]:
+        oid = entry["name"].rsplit("_", 1)[1]
+        length, width, rows = raw[oid]
+        with open(us101 / entry["trajectory_file"], encoding="utf-8") as f:
+            reader = csv.reader(f)
+            assert next(reader) == ["t", "x", "y", "yaw"]
+            table = np.array([[float(v) for v in r] for r in reader])
+        expected = np.array([(k * dt, x, y, yaw) for k, x, y, yaw in rows])
+        np.testing.assert_allclose(table[:, 0], expected[:, 0], atol=1e-9)
+        np.testing.assert_allclose(table[:, 1:3], expected[:, 1:3] - origin, atol=1e-4)
+        # The yaw is unwrapped: equal modulo 2 pi, and continuous.
+        turn = np.angle(np.exp(1j * (table[:, 3] - expected[:, 3])))
+        assert np.abs(turn).max() < 1e-5
+        assert np.abs(np.diff(table[:, 3])).max() < math.pi
+        corners = np.array(entry["footprint"])
+        np.testing.assert_allclose(
+            np.abs(corners), [[length / 2, width / 2]] * 4, atol=1e-4
+        )
+        assert entry["trajectory_interpolation"] == "cubic_hermite"
+    assert doc["simulator"]["time_limit"] == pytest.approx(
+        max(r[-1][0] for _, _, r in raw.values()) * dt
+    )
+
+
+def test_path_runs_from_the_start_to_the_goal_region(us101, extra):
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    doc = yaml.safe_load((us101 / "scenario.yaml").read_text())
+    _, problems = CommonRoadFileReader(str(US101)).open()
+    problem = problems.planning_problem_dict[396]
+    origin = np.asarray(problem.initial_state.position, float)
+    waypoints = np.array(doc["path"]["waypoints"])
+    # The path starts at the ego's start projected on the route (the ego is
+    # 0.16 m off the centre line) and ends inside the goal region.
+    assert np.linalg.norm(waypoints[0]) < 0.5
+    region = problem.goal.state_list[0].position
+    assert region.contains_point(waypoints[-1] + origin)
+    assert doc["plan"]["v_start"] == pytest.approx(problem.initial_state.velocity)
+
+
+def test_robot_is_the_parameter_set(us101, extra):
+    from vehiclemodels.parameters_vehicle2 import parameters_vehicle2
+
+    p = parameters_vehicle2()
+    robot = yaml.safe_load((us101 / "scenario.yaml").read_text())["robot"]
+    fp = np.array(robot["footprint"])
+    assert np.ptp(fp[:, 0]) == pytest.approx(p.l)
+    assert np.ptp(fp[:, 1]) == pytest.approx(p.w)
+    # Centred between the axles, the body origin at the centre of mass.
+    assert fp[:, 0].mean() == pytest.approx((p.a - p.b) / 2)
+    wheels = np.array([w["position"] for w in robot["wheels"]])
+    np.testing.assert_allclose(
+        sorted(map(tuple, wheels)),
+        sorted(
+            [(p.a, p.T_f / 2), (p.a, -p.T_f / 2), (-p.b, p.T_r / 2), (-p.b, -p.T_r / 2)]
+        ),
+    )
+    assert robot["mass"] == pytest.approx(p.m)
+    assert robot["inertia_zz"] == pytest.approx(p.I_z)
+    lon = p.longitudinal
+    assert robot["U2"] / robot["mass"] == pytest.approx(lon.a_max)
+    assert robot["U1"] / robot["mass"] == pytest.approx(
+        lon.a_max * min(1.0, lon.v_switch / robot["top_speed"])
+    )
+    assert robot["friction"] * 9.81 == pytest.approx(lon.a_max)
+
+
+def test_without_obstacles_it_loads_and_simulates(us101, extra, tmp_path, capsys):
+    doc = yaml.safe_load((us101 / "scenario.yaml").read_text())
+    doc.pop("obstacles")
+    name = tmp_path / "scenario.yaml"
+    name.write_text(yaml.safe_dump(doc))
+    from pfs_drake.scenario import load_scenario
+
+    scenario = load_scenario(str(name))
+    assert scenario.robot.mass == pytest.approx(doc["robot"]["mass"])
+    code = main(
+        [
+            "simulate",
+            str(name),
+            "--controller",
+            "nominal",
+            "--out",
+            str(tmp_path / "run"),
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    assert (tmp_path / "run" / "log.csv").exists()
+
+
+def test_static_obstacle_is_stationary(extra, tmp_path):
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    scene = import_commonroad(str(TUTORIAL))
+    static = [o for o in scene.scenario["obstacles"] if "position" in o]
+    assert len(static) == 1 and "trajectory_file" not in static[0]
+    assert scene.report.static == 1 and scene.report.dynamic == 2
+
+
+def _rewrite(extra_change, tmp_path, source=TUTORIAL) -> Path:
+    """A copy of `source` changed by `extra_change(scenario, problems)`, written
+    with commonroad-io's own writer."""
+    from commonroad.common.file_reader import CommonRoadFileReader
+    from commonroad.common.file_writer import (
+        CommonRoadFileWriter,
+        OverwriteExistingFile,
+    )
+
+    scenario, problems = CommonRoadFileReader(str(source)).open()
+    extra_change(scenario, problems)
+    target = tmp_path / "changed.xml"
+    CommonRoadFileWriter(scenario, problems, "test", "test", "test").write_to_file(
+        str(target), OverwriteExistingFile.ALWAYS
+    )
+    return target
+
+
+def test_ambiguous_and_unknown_planning_problems(extra, tmp_path, capsys):
+    import copy
+
+    def add_second(scenario, problems):
+        second = copy.deepcopy(problems.planning_problem_dict[100])
+        second._planning_problem_id = 101
+        problems.add_planning_problem(second)
+
+    changed = _rewrite(add_second, tmp_path)
+    line = one_line_error(capsys, "import", changed, "--out", tmp_path / "a")
+    assert "2 planning problems (IDs 100, 101)" in line and "--planning-problem" in line
+    line = one_line_error(
+        capsys, "import", changed, "--planning-problem", 7, "--out", tmp_path / "b"
+    )
+    assert "--planning-problem 7 is not in the file (IDs 100, 101)" in line
+
+
+def test_set_based_prediction_is_refused(extra, tmp_path, capsys):
+    from commonroad.prediction.prediction import Occupancy, SetBasedPrediction
+
+    def set_based(scenario, problems):
+        o = scenario.dynamic_obstacles[0]
+        occupancies = [
+            Occupancy(s.time_step, o.occupancy_at_time(s.time_step).shape)
+            for s in o.prediction.trajectory.state_list
+        ]
+        o.prediction = SetBasedPrediction(occupancies[0].time_step, occupancies)
+
+    changed = _rewrite(set_based, tmp_path)
+    line = one_line_error(capsys, "import", changed, "--out", tmp_path / "a")
+    assert "SetBasedPrediction" in line and "refused" in line
+
+
+def test_interval_state_is_refused(extra):
+    from commonroad.common.util import Interval
+    from commonroad.scenario.state import InitialState
+
+    from pfs_drake.scenes.commonroad_import import check_states
+
+    state = InitialState(
+        time_step=3, position=np.array([0.0, 1.0]), orientation=Interval(0.1, 0.2)
+    )
+    with pytest.raises(SceneError, match="time step 3: orientation is Interval"):
+        check_states([state], "dynamic obstacle 5")
+
+
+def test_no_route_to_a_goal_off_the_map(extra, tmp_path, capsys):
+    from commonroad.geometry.shape import Rectangle
+    from commonroad.planning.goal import GoalRegion
+    from commonroad.scenario.state import CustomState
+
+    def goal_away(scenario, problems):
+        problem = problems.planning_problem_dict[100]
+        old = problem.goal.state_list[0]
+        far = Rectangle(4.0, 4.0, np.array([5000.0, 5000.0]))
+        problem.goal = GoalRegion([CustomState(time_step=old.time_step, position=far)])
+
+    changed = _rewrite(goal_away, tmp_path)
+    line = one_line_error(capsys, "import", changed, "--out", tmp_path / "a")
+    assert "no route" in line
+    assert not (tmp_path / "a").exists()
+
+
+def test_ego_duplicate_is_removed(extra, tmp_path):
+    import copy
+
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    def duplicate(scenario, problems):
+        ego = problems.planning_problem_dict[100].initial_state
+        o = copy.deepcopy(scenario.dynamic_obstacles[0])
+        o._obstacle_id = scenario.generate_object_id()
+        o.initial_state.position = np.array(ego.position) + [0.3, 0.0]
+        o.initial_state.orientation = ego.orientation
+        scenario.add_objects(o)
+
+    scene = import_commonroad(str(_rewrite(duplicate, tmp_path)))
+    assert scene.report.dropped == {"ego duplicate": 1}
+    assert scene.report.dynamic == 2
+
+
+def test_vehicle_outside_the_sets(extra, tmp_path, capsys):
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    with pytest.raises(SystemExit) as stop:
+        main(["import", str(TUTORIAL), "--vehicle", "4", "--out", str(tmp_path / "o")])
+    assert stop.value.code == 2 and not (tmp_path / "o").exists()
+    assert "--vehicle" in capsys.readouterr().err
+    with pytest.raises(SceneError, match="--vehicle must be 1, 2 or 3"):
+        import_commonroad(str(TUTORIAL), vehicle=4)
