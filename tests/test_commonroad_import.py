@@ -424,3 +424,30 @@ def test_vehicle_outside_the_sets(extra, tmp_path, capsys):
     assert "--vehicle" in capsys.readouterr().err
     with pytest.raises(SceneError, match="--vehicle must be 1, 2 or 3"):
         import_commonroad(str(TUTORIAL), vehicle=4)
+
+
+def test_over_64_obstacles_keeps_the_nearest(extra, tmp_path):
+    import copy
+
+    from pfs_drake.scenes.commonroad_import import MAX_OBSTACLES, import_commonroad
+
+    def crowd(scenario, problems):
+        # 70 copies of a recorded car, each 20 m further to the side: the
+        # furthest ones (the largest offsets) go.
+        base = scenario.dynamic_obstacles[0]
+        for k in range(70):
+            o = copy.deepcopy(base)
+            o._obstacle_id = scenario.generate_object_id()
+            shift = np.array([0.0, 40.0 + 20.0 * k])
+            for state in [o.initial_state] + o.prediction.trajectory.state_list:
+                state.position = np.asarray(state.position) + shift
+            scenario.add_objects(o)
+
+    scene = import_commonroad(str(_rewrite(crowd, tmp_path)))
+    kept = scene.scenario["obstacles"]
+    assert len(kept) == MAX_OBSTACLES
+    assert sum(scene.report.dropped.values()) == 2 + 1 + 70 - MAX_OBSTACLES
+    offsets = [
+        scene.trajectories[o["name"]][0, 2] for o in kept if "trajectory_file" in o
+    ]
+    assert max(offsets) < 40.0 + 20.0 * 70 - 20.0 * (70 + 3 - MAX_OBSTACLES) + 1e-6
