@@ -12,7 +12,9 @@ by loading and simulating it. Tests that need the optional extra
 from __future__ import annotations
 
 import csv
+import importlib
 import math
+import os
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -166,7 +168,11 @@ def test_fit_follows_a_route_and_refuses_a_corner():
 @pytest.fixture(scope="module")
 def extra():
     for name in EXTRA_MODULES:
-        pytest.importorskip(name, reason=f"the commonroad extra: {PIP_COMMAND}")
+        if os.environ.get("CI"):
+            # .ci/run installs the extra: a missing one is a failure there.
+            importlib.import_module(name)
+        else:
+            pytest.importorskip(name, reason=f"the commonroad extra: {PIP_COMMAND}")
 
 
 @pytest.fixture(scope="module")
