@@ -28,7 +28,7 @@ from pfs_drake.config import (
 from pfs_drake.control.controller import PfsGains
 from pfs_drake.estimation.estimator import EstimatorParams, SensorParams
 from pfs_drake.model.geometry import ConvexPolygon
-from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.model.obstacle import ObstacleMotion, TrajectoryMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
 from pfs_drake.offline.plan import OfflinePlan, plan_path
@@ -168,7 +168,10 @@ def build_obstacle_polygon(
 
 
 def build_obstacle_motion(config: ObstacleConfig):
-    """The true `ObstacleMotion` of an `ObstacleConfig`."""
+    """The true motion of an `ObstacleConfig`: a `TrajectoryMotion` of its
+    `trajectory` samples, else the constant-acceleration `ObstacleMotion`."""
+    if config.trajectory:
+        return TrajectoryMotion(config.trajectory, config.trajectory_interpolation)
     changes = config.acceleration_change_time is not None
     return ObstacleMotion(
         config.position,
@@ -273,6 +276,7 @@ def build_estimator_params(config: SensorConfig) -> EstimatorParams:
         # Noisy samples never repeat bit for bit; without noise a resting
         # obstacle does, so the stall check is off then.
         reject_repeats=config.sigma_xy > 0,
+        track_timeout=config.track_timeout,
     )
 
 

@@ -210,9 +210,23 @@ class PlanConfig:
     )
 
 
+# Trajectory obstacles (model.obstacle.TrajectoryMotion). Resource budget:
+# at most this many samples per obstacle (1,000 s at 10 Hz; a CommonRoad
+# recording of 20 s at 10 Hz has 200), and a trajectory file at most this big
+# (10,000 rows of ~80 characters). The total over a scenario is bounded in
+# pfs_drake.scenario (the samples are inlined into the run folder's
+# scenario.yaml, which the scenario reader must read back).
+MAX_TRAJECTORY_SAMPLES = 10_000
+MAX_TRAJECTORY_FILE_BYTES = 1_000_000
+TRAJECTORY_INTERPOLATIONS = ("cubic_hermite", "first_order_hold")
+
+
 @dataclass
 class ObstacleConfig:
-    """A moving convex obstacle (constant acceleration, constant yaw rate)."""
+    """A moving convex obstacle: constant acceleration and constant yaw rate
+    (the paper's; `position` ... `acceleration_after`), or a tabulated
+    trajectory with a lifetime (`trajectory` or `trajectory_file`); exactly
+    one of the three describes its motion."""
 
     name: str = setting("obstacle", Text(200), "a label for logs and figures")
     footprint: list[list[float]] = setting(
@@ -255,6 +269,30 @@ class ObstacleConfig:
         "fault: the acceleration after acceleration_change_time",
         items=(Range("m/s^2", -100.0, 100.0),),
     )
+    # Samples [t (s), x (m), y (m), yaw (rad)]; values within 1e4 (a 10 km
+    # square, an hour; the yaw is unwrapped, so it may exceed a turn). The
+    # times, speeds and accelerations are checked by pfs_drake.scenario.
+    trajectory: list[list[float]] = setting(
+        list,
+        Size(0, MAX_TRAJECTORY_SAMPLES, "samples"),
+        "recorded motion: samples [t, x, y, yaw] (s, m, m, rad), strictly "
+        "increasing t; the obstacle exists from the first sample's t up to the "
+        "last's (empty: constant-acceleration motion)",
+        items=(Size(4, 4, "values [t, x, y, yaw]"), Range("", -1e4, 1e4)),
+    )
+    trajectory_file: str | None = setting(
+        None,
+        Text(4096),
+        "recorded motion from a CSV file with header t,x,y,yaw (s, m, m, rad), "
+        "relative to the scenario file's folder; read when the scenario is "
+        "loaded and then held as `trajectory` (null: none)",
+    )
+    trajectory_interpolation: str = setting(
+        "cubic_hermite",
+        Choice(TRAJECTORY_INTERPOLATIONS),
+        "between samples: cubic Hermite (velocities by 3-point finite "
+        "differences, C1) or first-order hold (piecewise linear)",
+    )
 
 
 @dataclass
@@ -290,6 +328,16 @@ class SensorConfig:
         INTERVALS,
         "fault: intervals [t_start, t_end) repeating the last sample",
         items=(INTERVAL, INSTANT),
+    )
+    # Longer than the longest sensor outage the fault studies bridge (the
+    # 2 s dropouts and stalls of diagrams/campaigns/faults.yaml), so that a
+    # track of an obstacle that is still there survives them unchanged; a
+    # track of an obstacle that left is extrapolated for this long.
+    track_timeout: float | None = setting(
+        2.5,
+        Range("s", 0.0, 3600.0, lo_open=True),
+        "a track not measured for longer than this is dropped (the obstacle "
+        "is then unknown until measured again; null: never dropped)",
     )
 
 

@@ -47,13 +47,19 @@ def versions() -> dict:
     return out
 
 
-def write_csv(filename: str, columns: list[str], rows: np.ndarray) -> None:
-    """Write `rows` (n, len(columns)) with a header, full float precision."""
+def write_csv(filename: str, columns: list[str], rows: np.ndarray, empty=()) -> None:
+    """Write `rows` (n, len(columns)) with a header, full float precision;
+    in the columns named in `empty`, a NaN is written as an empty cell (a
+    value that does not exist, e.g. the distance to an absent obstacle)."""
+    empty = set(empty)
+    blank = [name in empty for name in columns]
     with open(filename, "w", newline="", encoding="utf-8") as f:
         writer = csv.writer(f)
         writer.writerow(columns)
         for row in rows:
-            writer.writerow([repr(float(v)) for v in row])
+            writer.writerow(
+                ["" if b and v != v else repr(float(v)) for v, b in zip(row, blank)]
+            )
 
 
 class BadOutput(Exception):

@@ -11,7 +11,10 @@ resource budget (`check_budget`) and everything that can be built cheaply.
 The checked document is then typed by `pydrake.common.yaml.yaml_load_typed`.
 """
 
+import os
+
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import GetIntegrationSchemes
 
 from pfs_drake.build import (  # noqa: F401 (the builders, re-exported)
@@ -49,10 +52,18 @@ from pfs_drake.config import (  # noqa: F401 (the sections, re-exported)
 )
 from pfs_drake.control.allocation import DEFAULT_SOLVER, SOLVERS
 from pfs_drake.control.controller import check_c_bound
+from pfs_drake.declarations import default_of
 from pfs_drake.envelope import check_values
+from pfs_drake.model.obstacle import TrajectorySampleError, check_trajectory_samples
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.scenario_yaml import (
+    MAX_FILE_BYTES,
+    ScenarioFileError,
+    check_shape,
+)
+from pfs_drake.trajectory_csv import read_trajectory_csv
 
 
 def load_scenario(filename: str) -> Scenario:
@@ -69,7 +80,66 @@ def load_scenario(filename: str) -> Scenario:
     Raises:
         ScenarioError with one line that names the file and the field.
     """
-    return load_typed_document(filename, Scenario, check_scenario, require=True)
+    base = os.path.dirname(os.path.abspath(filename))
+
+    def check(scenario: Scenario) -> None:
+        inlined = resolve_trajectory_files(scenario, base)
+        check_scenario(scenario)
+        if inlined:
+            _check_rerunnable(scenario)
+
+    return load_typed_document(filename, Scenario, check, require=True)
+
+
+def resolve_trajectory_files(scenario: Scenario, base_dir: str) -> bool:
+    """Read every `obstacles[j].trajectory_file` (a path relative to
+    `base_dir`, the scenario file's folder, or absolute) into
+    `obstacles[j].trajectory`, and set `trajectory_file` to None; returns
+    whether any file was read. ValueError names the field and the file.
+
+    Why inline: the effective scenario a run writes (`outputs.write_scenario`,
+    `scenario.yaml` in the run folder) then holds the samples themselves, so
+    the run folder reruns on its own (moved, the CSV edited or deleted)
+    and gives the same log.csv: YAML keeps every float exactly."""
+    read = False
+    for j, o in enumerate(scenario.obstacles):
+        if o.trajectory_file is None:
+            continue
+        where = f"obstacles[{j}].trajectory_file"
+        if o.trajectory:
+            raise ValueError(
+                f"{where} and obstacles[{j}].trajectory both give the samples: keep one"
+            )
+        path = os.path.join(base_dir, os.path.expanduser(o.trajectory_file))
+        try:
+            samples, lines = read_trajectory_csv(path)
+        except ScenarioFileError as e:
+            raise ValueError(f"{where}: {e}") from None
+        try:
+            check_trajectory_samples(samples)
+        except TrajectorySampleError as e:
+            at = "" if e.row is None else f" line {lines[e.row]}"
+            raise ValueError(f"{where}: {path}{at}: {e.detail}") from None
+        o.trajectory, o.trajectory_file = samples, None
+        read = True
+    return read
+
+
+def _check_rerunnable(scenario: Scenario) -> None:
+    """The effective scenario with its inlined trajectories must load again
+    from a run folder: within the scenario reader's size and node limits."""
+    text = yaml_dump_typed(scenario)
+    where = "obstacles[].trajectory_file"
+    if len(text.encode("utf-8")) > MAX_FILE_BYTES:
+        raise ValueError(
+            f"{where}: with the samples inlined the scenario is "
+            f"{len(text.encode('utf-8'))} bytes, more than the {MAX_FILE_BYTES} a "
+            "run folder's scenario.yaml may have: use fewer samples"
+        )
+    try:
+        check_shape(text, "the scenario with its trajectories inlined")
+    except ScenarioFileError as e:
+        raise ValueError(f"{where}: {e}: use fewer samples") from None
 
 
 # The resource budget, checked before any work (see `check_budget`). The case
@@ -79,6 +149,11 @@ MAX_TICKS = 100_000
 MAX_OBSTACLE_TICKS = 500_000
 MAX_SENSOR_EVENTS = 200_000
 MAX_GRID_OBSTACLES = 2_000_000
+# Trajectory samples over all obstacles: they are inlined into the run
+# folder's scenario.yaml (~70 bytes and 5 YAML nodes each; the reader takes
+# 1 MB and 100,000 nodes), and each costs a Hermite segment: 10,000 are
+# ~700 kB, 50,000 nodes.
+MAX_SCENARIO_TRAJECTORY_SAMPLES = 10_000
 # The path is resampled every 5 mm (model.path): 1 km is 200,000 samples.
 MAX_PATH_LENGTH = 1000.0  # [m], along the waypoint polyline
 MIN_PATH_LENGTH = 0.1  # [m]
@@ -150,6 +225,15 @@ def check_budget(scenario: Scenario) -> None:
             "lower plan.grid_points or use fewer obstacles",
         ),
     ]
+    samples = sum(len(o.trajectory) for o in scenario.obstacles)
+    items.append(
+        (
+            samples,
+            MAX_SCENARIO_TRAJECTORY_SAMPLES,
+            "trajectory samples (obstacles[].trajectory, over all obstacles)",
+            "resample the recorded trajectories more coarsely or use fewer obstacles",
+        )
+    )
     for value, limit, what, fix in items:
         if value > limit:
             raise ValueError(
@@ -301,12 +385,63 @@ def _check_start_clear(scenario: Scenario, path: Path, robot: Robot) -> None:
         float(path.theta(0.0)), path.position(0.0)[:2]
     )
     for j, o in enumerate(scenario.obstacles):
-        polygon = build_obstacle_polygon(o, f"obstacles[{j}]").posed(o.yaw, o.position)
+        motion = build_obstacle_motion(o)
+        if not motion.present_at(0.0):
+            continue
+        x, y, yaw = motion.pose_at(0.0)
+        polygon = build_obstacle_polygon(o, f"obstacles[{j}]").posed(yaw, [x, y])
         if polygon_distance(start, polygon).signed_distance <= 0.0:
+            field = "trajectory" if o.trajectory else "position"
             raise ValueError(
-                f"obstacles[{j}].position: the obstacle at ({o.position[0]:g}, "
-                f"{o.position[1]:g}) m overlaps the robot at its start pose at t = 0"
+                f"obstacles[{j}].{field}: the obstacle at ({x:g}, {y:g}) m "
+                "overlaps the robot at its start pose at t = 0"
             )
+
+
+# The fields of the constant-acceleration motion (ObstacleConfig): a
+# trajectory obstacle leaves them at their defaults.
+CONSTANT_ACCELERATION_FIELDS = (
+    "position",
+    "velocity",
+    "acceleration",
+    "yaw",
+    "yaw_rate",
+    "acceleration_change_time",
+    "acceleration_after",
+)
+
+
+def _check_obstacle_motion(j: int, o: ObstacleConfig) -> None:
+    """Exactly one of the constant-acceleration fields, `trajectory` and
+    `trajectory_file` describes obstacle j's motion; the samples are sound."""
+    where = f"obstacles[{j}]"
+    if o.trajectory_file is not None:
+        raise ValueError(
+            f"{where}.trajectory_file: not read (load_scenario reads it relative "
+            "to the scenario file; resolve_trajectory_files for a scenario "
+            "built in code)"
+        )
+    if not o.trajectory:
+        if o.trajectory_interpolation != default_of(
+            ObstacleConfig, "trajectory_interpolation"
+        ):
+            raise ValueError(
+                f"{where}.trajectory_interpolation: set, but the obstacle has no "
+                "trajectory (it moves with constant acceleration)"
+            )
+        return
+    for name in CONSTANT_ACCELERATION_FIELDS:
+        if getattr(o, name) != default_of(ObstacleConfig, name):
+            raise ValueError(
+                f"{where}.{name}: a trajectory obstacle follows its samples "
+                f"({where}.trajectory); remove {name} (constant-acceleration "
+                "motion)"
+            )
+    try:
+        check_trajectory_samples(o.trajectory)
+    except TrajectorySampleError as e:
+        at = "" if e.row is None else f"[{e.row}]"
+        raise ValueError(f"{where}.trajectory{at}: {e.detail}") from None
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -352,6 +487,8 @@ def check_scenario(scenario: Scenario) -> None:
             f"simulator.integrator must be one of {schemes}, got {sim.integrator!r}"
         )
     build_sensor_params(scenario.sensor)
+    for j, obstacle in enumerate(scenario.obstacles):
+        _check_obstacle_motion(j, obstacle)
     _check_start_clear(scenario, path, robot)
     for j, obstacle in enumerate(scenario.obstacles):
         build_obstacle_polygon(obstacle, f"obstacles[{j}]")

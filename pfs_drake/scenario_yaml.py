@@ -103,24 +103,26 @@ def _one_line_yaml_error(e: yaml.YAMLError) -> str:
     return " ".join(str(e).split())
 
 
-def read_text(filename: str) -> str:
-    """The file's text, or `ScenarioFileError` (missing, a folder, too big,
-    unreadable, not UTF-8) naming `filename`."""
+def read_text(
+    filename: str, max_bytes: int = MAX_FILE_BYTES, what: str = "scenario file"
+) -> str:
+    """The file's text, or `ScenarioFileError` (missing, a folder, more than
+    `max_bytes`, unreadable, not UTF-8) naming `filename` (a `what`)."""
     if not os.path.lexists(filename):
-        raise ScenarioFileError(f"scenario file not found: {filename}")
+        raise ScenarioFileError(f"{what} not found: {filename}")
     if os.path.isdir(filename):
-        raise ScenarioFileError(f"{filename}: is a folder, not a scenario file")
+        raise ScenarioFileError(f"{filename}: is a folder, not a {what}")
     if not os.path.isfile(filename):
         raise ScenarioFileError(f"{filename}: is not a regular file")
     try:
         size = os.path.getsize(filename)
-        if size > MAX_FILE_BYTES:
+        if size > max_bytes:
             raise ScenarioFileError(
-                f"{filename}: {size} bytes, more than the {MAX_FILE_BYTES} bytes "
-                "a scenario file may have"
+                f"{filename}: {size} bytes, more than the {max_bytes} bytes "
+                f"a {what} may have"
             )
         with open(filename, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+            data = f.read(max_bytes + 1)
     except OSError as e:
         raise ScenarioFileError(f"{filename}: cannot read: {e.strerror}") from None
     try:

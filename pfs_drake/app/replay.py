@@ -165,7 +165,9 @@ def read_log(filename: str) -> tuple[list[str], np.ndarray]:
     with open(filename, encoding="utf-8", newline="") as f:
         reader = csv.reader(f)
         columns = next(reader)
-        rows = [[float(v) for v in row] for row in reader]
+        # An empty cell is a value that does not exist (the distance to an
+        # absent obstacle): NaN.
+        rows = [[float(v) if v else np.nan for v in row] for row in reader]
     if not rows:
         raise ValueError(f"{filename}: no rows")
     return columns, np.array(rows)

@@ -213,7 +213,7 @@ def _write_text(filename: str, text: str) -> None:
 
 def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
     from pfs_drake.control.baselines import CBF_INFEASIBLE
-    from pfs_drake.sim.simulate import simulate
+    from pfs_drake.sim.simulate import empty_columns, simulate
 
     result = simulate(scenario, controller=controller, offline=offline)
     s = result.summary
@@ -225,7 +225,12 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
 
         folder = os.path.join(runs_dir, sid, controller)
         os.makedirs(folder, exist_ok=True)
-        write_csv(os.path.join(folder, "log.csv"), result.columns, result.log)
+        write_csv(
+            os.path.join(folder, "log.csv"),
+            result.columns,
+            result.log,
+            empty=empty_columns(result.columns),
+        )
         _write_text(
             os.path.join(folder, "summary.json"),
             json.dumps({**s, "versions": versions()}, indent=2),

@@ -97,6 +97,8 @@ EstimatorStatus = namedview(
         "reinitialized",  # re-starts after max_consecutive_gated rejections
         "consecutive_gated",  # current run of gated measurements
         "stale",  # valid measurements rejected as bit-identical repeats (stall)
+        "last_seen",  # s: the stamp of the last valid measurement
+        "lost",  # tracks dropped after track_timeout without a valid measurement
     ],
 )
 
@@ -125,6 +127,14 @@ class ObstacleEstimator(LeafSystem):
       * innovation d^2 = nu^T S^-1 nu > gate_chi2: predict only, counted as gated;
         after `max_consecutive_gated` of these in a row, re-initialize from it;
       * otherwise the Kalman update (Joseph form).
+    Track lifetime: a track is born at the first valid measurement (the
+    initialization above) and dropped when an invalid one comes more than
+    `params.track_timeout` after the last valid one (`last_seen`): the
+    filter is then uninitialized again (estimate zeros, covariance +inf,
+    `initialized` 0: the classifier and the controllers treat the obstacle as
+    not there), `lost` counts it, and the next valid measurement births a new
+    track. Gated and stale measurements count as seen (the sensor reported
+    the obstacle).
 
     Why not Drake's `SteadyStateKalmanFilter` / `LuenbergerObserver`: both run a
     fixed gain and keep no covariance. Dropped and gated samples change the
@@ -209,7 +219,7 @@ class ObstacleEstimator(LeafSystem):
         mean = np.asarray(mean, dtype=float).reshape(NUM_STATES)
         covariance = np.asarray(covariance, dtype=float).reshape(NUM_STATES, NUM_STATES)
         status = EstimatorStatus(np.zeros(len(EstimatorStatus.get_fields())))
-        status.initialized, status.time = 1.0, time
+        status.initialized, status.time, status.last_seen = 1.0, time, time
         context.SetDiscreteState(self._mean_index, mean)
         context.SetDiscreteState(self._covariance_index, covariance.ravel())
         context.SetDiscreteState(self._status_index, np.asarray(status[:]))
@@ -241,12 +251,27 @@ class ObstacleEstimator(LeafSystem):
                 return EventStatus.DidNothing()
             mean, covariance = self._initialize(z)
             status.initialized, status.time = 1.0, m.time
+            status.last_seen, status.consecutive_gated = m.time, 0.0
             discrete_state.set_value(self._last_index, z)
         elif m.time <= status.time:
             return EventStatus.DidNothing()  # the held sample, already used
+        elif not valid and self._timed_out(m.time, status):
+            # Unseen for longer than the timeout: the track is dropped.
+            status.initialized, status.time = 0.0, m.time
+            status.lost += 1
+            status.consecutive_gated = 0
+            discrete_state.set_value(self._mean_index, np.zeros(NUM_STATES))
+            discrete_state.set_value(
+                self._covariance_index, initial_covariance(self._params).ravel()
+            )
+            discrete_state.set_value(self._status_index, np.asarray(status[:]))
+            discrete_state.set_value(self._last_index, np.full(NUM_MEASURED, np.nan))
+            return EventStatus.Succeeded()
         else:
             mean, covariance = self._predict(mean, covariance, m.time - status.time)
             status.time = m.time
+            if valid:
+                status.last_seen = m.time
             if not valid:
                 status.dropped += 1
             elif stale:
@@ -279,6 +304,11 @@ class ObstacleEstimator(LeafSystem):
         discrete_state.set_value(self._covariance_index, covariance.ravel())
         discrete_state.set_value(self._status_index, np.asarray(status[:]))
         return EventStatus.Succeeded()
+
+    def _timed_out(self, t: float, status) -> bool:
+        """Whether a track last seen at `status.last_seen` is dropped at `t` [s]."""
+        timeout = self._params.track_timeout
+        return timeout is not None and t - status.last_seen > timeout
 
     def _predicted(self, context: Context):
         mean, covariance, status = self._read_state(context)
@@ -328,7 +358,7 @@ class TrackingLog:
         times: (n,) [s].
         truth: (n, 8) true state in the estimate layout (yaw unwrapped).
         measurement: (n, 5) the held measurement seen at each tick.
-        estimate: (n, 8) estimate output. covariance: (n, 8, 8). status: (n, 7).
+        estimate: (n, 8) estimate output. covariance: (n, 8, 8). status: (n, 10).
     """
 
     times: np.ndarray

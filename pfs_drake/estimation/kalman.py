@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.estimators import DiscreteTimeSteadyStateKalmanFilter
 
+from pfs_drake.config import SensorConfig
+from pfs_drake.declarations import default_of
 from pfs_drake.estimation.sensor import (
     NUM_MEASURED,
     _positive,
@@ -65,6 +67,10 @@ class EstimatorParams:
             does. Off by default (a noise-free sensor, or hand-fed samples,
             legitimately repeat); `MakePfsDiagram` turns it on when the
             scenario's sensor has noise.
+        track_timeout: a track without a valid measurement for longer than
+            this [s] is dropped (the estimator forgets the obstacle until it
+            is measured again, and a new track is born then); None: never
+            (the scenario's `sensor.track_timeout`).
     """
 
     rate_hz: float = 20.0
@@ -79,8 +85,11 @@ class EstimatorParams:
     initial_acceleration_sigma: float = 0.5
     initial_yaw_rate_sigma: float = 1.0
     reject_repeats: bool = False
+    track_timeout: float | None = default_of(SensorConfig, "track_timeout")
 
     def __post_init__(self):
+        if self.track_timeout is not None:
+            _positive(self, "track_timeout")
         for field in (
             "rate_hz",
             "jerk_psd",

@@ -43,7 +43,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from pfs_drake.config import SensorConfig
 from pfs_drake.declarations import default_of
-from pfs_drake.model.obstacle import ObstacleMotion
+from pfs_drake.model.obstacle import ObstacleMotion, TrajectoryMotion
 
 ObstacleMeasurement = namedview(
     "ObstacleMeasurement", ["x", "y", "yaw", "valid", "time"]
@@ -265,7 +265,7 @@ class _Clock(LeafSystem):
 
 def AddObstacleSensor(
     builder: DiagramBuilder,
-    motion: ObstacleMotion,
+    motion: ObstacleMotion | TrajectoryMotion,
     params: SensorParams,
     name: str = "obstacle_sensor",
     *,
@@ -277,7 +277,8 @@ def AddObstacleSensor(
     The chain is a sub-diagram named `name`: `truth` (TrajectorySource of the
     exact pose over [0, t_end]) + `noise_scale`(`noise`) (Gain of a Gaussian
     RandomSource) + `outliers` (TrajectorySource), summed by `sum`, yaw wrapped by
-    `wrap`; `valid` = `schedule` (TrajectorySource, 0 in dropouts and after t_end)
+    `wrap`; `valid` = `schedule` (TrajectorySource, 0 in dropouts, after t_end
+    and outside the obstacle's lifetime `motion.lifetime`, if it has one)
     times [`drop_draw` >= drop_probability] (uniform RandomSource); `clock` gives
     the stamp; `mux` stacks them and `sample` (ZeroOrderHold at params.rate_hz)
     holds them. Samples are taken at k / rate_hz [s].
@@ -347,6 +348,11 @@ def AddObstacleSensor(
         gap_start = max(gap_start, end)
     if gap_start < t_end:
         on.append((gap_start, t_end))
+    if motion.lifetime is not None:
+        # No measurement of an absent obstacle: on only within [t_0, t_N).
+        t_0, t_n = motion.lifetime
+        on = [(max(a, t_0), min(b, t_n)) for a, b in on]
+        on = [(a, b) for a, b in on if a < b]
     schedule = inner.AddNamedSystem(
         "schedule",
         TrajectorySource(_piecewise_constant(on, [1.0] * len(on), 1, t_end)),

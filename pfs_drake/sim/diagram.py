@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 
 from pfs_drake.control.allocation import WheelAllocation
 from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
@@ -212,14 +212,19 @@ def _allocation_offset(cfg) -> float:
 class ObstaclePorts:
     """The output ports of the obstacles' part of a diagram, one per obstacle:
     `states` (the estimate, or the true state with true obstacles),
-    `statuses`, `covariances` and `sensors` (empty with true obstacles), and
-    `truths` (the true-pose sources)."""
+    `statuses`, `covariances` and `sensors` (with true obstacles: `statuses`
+    the true presences' `ObstacleTruth.status` when an obstacle has a
+    lifetime, else empty like the others), `truths` (the true-pose sources)
+    and `presences`."""
 
     states: list = field(default_factory=list)
     statuses: list = field(default_factory=list)
     covariances: list = field(default_factory=list)
     sensors: list = field(default_factory=list)
     truths: list = field(default_factory=list)
+    # Per obstacle, its presence source's port (1 present, 0 absent), or None
+    # for an obstacle that is always there (constant acceleration).
+    presences: list = field(default_factory=list)
 
 
 def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
@@ -249,11 +254,13 @@ def AddObstacles(
     sensor ("sensor_{j}", `AddObstacleSensor`) feeding an estimator
     "estimator_{j}", or (`true_obstacles`) its true state "obstacle_state_{j}"."""
     ports = ObstaclePorts()
+    lifetimes = any_lifetime(built)
     for j, motion in enumerate(built.motions):
         if true_obstacles:
-            state = builder.AddNamedSystem(
-                f"obstacle_state_{j}", ObstacleTruth(motion)
-            ).GetOutputPort("state")
+            truth = builder.AddNamedSystem(f"obstacle_state_{j}", ObstacleTruth(motion))
+            state = truth.GetOutputPort("state")
+            if lifetimes:
+                ports.statuses.append(truth.GetOutputPort("status"))
         else:
             port = AddObstacleSensor(
                 builder, motion, built.sensor, f"sensor_{j}", t_end=t_end
@@ -272,7 +279,21 @@ def AddObstacles(
                 f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
             )
         )
+        presence = motion.presence(t_end)
+        ports.presences.append(
+            None
+            if presence is None
+            else builder.AddNamedSystem(
+                f"obstacle_presence_{j}", TrajectorySource(presence)
+            ).get_output_port()
+        )
     return ports
+
+
+def any_lifetime(built: BuiltScenario) -> bool:
+    """Whether an obstacle of `built` has a lifetime (a recorded trajectory):
+    then the diagram carries presence signals and the log `obs{j}_present`."""
+    return any(m.lifetime is not None for m in built.motions)
 
 
 def AddAlarmClassifier(builder, built: BuiltScenario, true_obstacles: bool):
@@ -284,7 +305,7 @@ def AddAlarmClassifier(builder, built: BuiltScenario, true_obstacles: bool):
             built.robot.footprint_polygon,
             built.polygons,
             built.alarm,
-            use_status=not true_obstacles,
+            use_status=not true_obstacles or any_lifetime(built),
         ),
     )
 
@@ -389,10 +410,20 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
             builder.Connect(
                 obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
             )
+        if obstacles.statuses and not true:
             builder.ExportOutput(state, f"estimate_{j}")
         truth = obstacles.truths[j].get_output_port()
         builder.Connect(truth, monitor.GetInputPort(f"obstacle_{j}_pose"))
         builder.ExportOutput(truth, f"truth_{j}")
+        if any(p is not None for p in obstacles.presences):
+            present = obstacles.presences[j]
+            if present is None:  # always there: a constant 1
+                present = builder.AddNamedSystem(
+                    f"obstacle_presence_{j}", ConstantVectorSource([1.0])
+                ).get_output_port()
+            else:
+                builder.Connect(present, monitor.GetInputPort(f"obstacle_{j}_present"))
+            builder.ExportOutput(present, f"present_{j}")
     for j in range(len(obstacles.states)):
         for suffix, ports in (
             ("estimate", obstacles.states),
@@ -475,7 +506,11 @@ def MakePfsDiagram(
     builder.Connect(u, plant.GetInputPort("u"))
     monitor = builder.AddNamedSystem(
         "collision_monitor",
-        CollisionMonitor(built.robot.footprint_polygon, built.polygons),
+        CollisionMonitor(
+            built.robot.footprint_polygon,
+            built.polygons,
+            [m.lifetime is not None for m in built.motions],
+        ),
     )
     if options.wheels and wheel_kinematics:
         AddWheelKinematics(builder, built, plant)

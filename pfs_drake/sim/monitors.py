@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from pfs_drake.estimation.estimator import ObstacleEstimate
+from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.dynamics import Pose2d
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.prediction.distance import polygon_distance
@@ -15,13 +15,19 @@ from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pair
 class CollisionMonitor(LeafSystem):
     """Ground truth: the true robot-obstacle distances from true poses.
 
-    Input ports: `robot_pose` [x, y, theta] and `obstacle_{j}_pose` [x, y, yaw].
+    Input ports: `robot_pose` [x, y, theta] and `obstacle_{j}_pose` [x, y, yaw],
+    and `obstacle_{j}_present` [1 present, 0 absent] for the obstacles with a
+    lifetime (`has_lifetime[j]`).
     Output port `distance`: [d_min, d_0, ..., d_{n-1}] signed distances [m]
-    (negative: penetration depth, i.e. a collision).
+    (negative: penetration depth, i.e. a collision; +inf to an absent
+    obstacle).
     """
 
     def __init__(
-        self, robot_footprint: ConvexPolygon, obstacle_footprints: list[ConvexPolygon]
+        self,
+        robot_footprint: ConvexPolygon,
+        obstacle_footprints: list[ConvexPolygon],
+        has_lifetime: list[bool] | None = None,
     ):
         super().__init__()
         self._robot, self._obstacles = robot_footprint, list(obstacle_footprints)
@@ -29,6 +35,11 @@ class CollisionMonitor(LeafSystem):
         self._obstacle_poses = [
             self.DeclareVectorInputPort(f"obstacle_{j}_pose", len(Pose2d.get_fields()))
             for j in range(len(self._obstacles))
+        ]
+        lifetimes = has_lifetime or [False] * len(self._obstacles)
+        self._present = [
+            self.DeclareVectorInputPort(f"obstacle_{j}_present", 1) if flag else None
+            for j, flag in enumerate(lifetimes)
         ]
         self.DeclareVectorOutputPort(
             "distance", 1 + len(self._obstacles), self.CalcDistance
@@ -38,7 +49,12 @@ class CollisionMonitor(LeafSystem):
         x, y, theta = self._pose.Eval(context)
         robot = self._robot.posed(float(theta), [x, y])
         d = []
-        for polygon, port in zip(self._obstacles, self._obstacle_poses):
+        for polygon, port, present in zip(
+            self._obstacles, self._obstacle_poses, self._present
+        ):
+            if present is not None and present.Eval(context)[0] < 0.5:
+                d.append(np.inf)
+                continue
             ox, oy, yaw = port.Eval(context)
             d.append(
                 polygon_distance(
@@ -100,7 +116,12 @@ class ObstacleTruth(LeafSystem):
     motion: output port `state` = `ObstacleMotion.state_at(t)`
     [x, y (m), vx, vy (m/s), ax, ay (m/s^2), yaw (rad), yaw_rate (rad/s)]. The
     alarm classifier reads it instead of an estimate in the diagram the
-    Lyapunov checks run (`DiagramOptions(true_obstacles=True)`)."""
+    Lyapunov checks run (`DiagramOptions(true_obstacles=True)`).
+
+    Output port `status`: the estimator's `EstimatorStatus` layout with
+    `initialized` = whether the obstacle is present (`motion.present_at`),
+    `time` = `last_seen` = t, the counters 0: the classifier reads it for
+    obstacles with a lifetime (an absent obstacle is not there)."""
 
     def __init__(self, motion):
         super().__init__()
@@ -111,6 +132,19 @@ class ObstacleTruth(LeafSystem):
             self.CalcState,
             prerequisites_of_calc={self.time_ticket()},
         )
+        self.DeclareVectorOutputPort(
+            "status",
+            len(EstimatorStatus.get_fields()),
+            self.CalcStatus,
+            prerequisites_of_calc={self.time_ticket()},
+        )
 
     def CalcState(self, context, output: BasicVector):
         output.SetFromVector(self._motion.state_at(context.get_time()))
+
+    def CalcStatus(self, context, output: BasicVector):
+        t = context.get_time()
+        status = EstimatorStatus(np.zeros(len(EstimatorStatus.get_fields())))
+        status.initialized = float(self._motion.present_at(t))
+        status.time = status.last_seen = t
+        output.SetFromVector(np.asarray(status[:]))

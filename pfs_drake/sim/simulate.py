@@ -125,10 +125,15 @@ def plan_columns(num_obstacles: int) -> list[str]:
 
 
 def log_columns(
-    num_obstacles: int, num_wheels: int = 4, planner: bool = False
+    num_obstacles: int,
+    num_wheels: int = 4,
+    planner: bool = False,
+    presence: bool = False,
 ) -> list[str]:
     """Column names of `log.csv` for `num_obstacles` obstacles and
-    `num_wheels` wheels (default 4, the case-study robot's)."""
+    `num_wheels` wheels (default 4, the case-study robot's); with `presence`
+    (a scenario with a recorded obstacle, which has a lifetime) each
+    obstacle's block ends with `obs{j}_present` (1 present, 0 absent)."""
     cols = list(BASE_COLUMNS)
     for j in range(num_obstacles):
         cols += [
@@ -141,7 +146,7 @@ def log_columns(
             f"obs{j}_vy_est",
             f"obs{j}_d",
             f"obs{j}_F_a",
-        ]
+        ] + ([f"obs{j}_present"] if presence else [])
     cols.append("margin_min")
     for i in range(num_wheels):
         cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
@@ -387,8 +392,31 @@ def logged_true_distances(
         signed_distances(robot, polygon, pose, run.log(f"truth_{j}")[1][:3, rows].T)
         for j, polygon in enumerate(h.obstacle_polygons)
     ]
+    if run.has_log("present_0"):
+        # The distance to an absent obstacle is +inf (the monitor's rule).
+        d = [
+            np.where(run.log(f"present_{j}")[1][0, rows] > 0.5, dj, np.inf)
+            for j, dj in enumerate(d)
+        ]
     d_min = np.min(d, axis=0) if d else np.full(len(pose), np.inf)
     return np.vstack([d_min, *d]) if d else d_min[None, :]
+
+
+# The columns of obstacle j that are empty while it is absent (its true pose
+# and distance: there is no obstacle to measure them on); NaN in the log
+# array, an empty cell in log.csv (`empty_columns`).
+ABSENT_EMPTY = ("x", "y", "yaw", "d")
+
+
+def empty_columns(columns: list[str]) -> list[str]:
+    """The columns of `columns` whose NaN cells log.csv writes empty: each
+    obstacle's `ABSENT_EMPTY` columns, in a log with `obs{j}_present`."""
+    out = []
+    for name in columns:
+        if name.endswith("_present") and name.startswith("obs"):
+            j = name[3 : -len("_present")]
+            out += [f"obs{j}_{q}" for q in ABSENT_EMPTY]
+    return out
 
 
 def tick_rows(run: DiagramRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -442,7 +470,8 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
     n_w = h.offline.robot.num_wheels
     planner = run.has_log("plan_info")
-    columns = log_columns(num_obstacles, n_w, planner=planner)
+    presence = run.has_log("present_0")
+    columns = log_columns(num_obstacles, n_w, planner=planner, presence=presence)
     tick = ControllerState(held("tick")[: len(ControllerState.get_fields())])
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
@@ -479,17 +508,13 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
     for j in range(num_obstacles):
         truth, est = data(f"truth_{j}"), data(f"estimate_{j}")
         ox, oy = _centre(truth[0], truth[1], truth[2], h.obstacle_polygons[j].centroid)
-        cols += [
-            ox,
-            oy,
-            truth[2],
-            est[0],
-            est[1],
-            est[2],
-            est[3],
-            true_d[1 + j],
-            alarm[j, 0],
-        ]
+        yaw, d_j = truth[2], true_d[1 + j]
+        if presence:
+            here = data(f"present_{j}")[0] > 0.5
+            ox, oy, yaw, d_j = (np.where(here, c, np.nan) for c in (ox, oy, yaw, d_j))
+        cols += [ox, oy, yaw, est[0], est[1], est[2], est[3], d_j, alarm[j, 0]]
+        if presence:
+            cols.append(here.astype(float))
     # Wheel kinematics are of the plant's state at the row's time: unshifted.
     if run.has_log("wheel_spin"):
         spin, steer = data("wheel_spin"), data("wheel_steer")

@@ -37,7 +37,7 @@ def cmd_simulate(args) -> int:
     """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
     from pfs_drake.app import plots
     from pfs_drake.scenario import ScenarioError, budget_note, build_obstacles
-    from pfs_drake.sim.simulate import simulate
+    from pfs_drake.sim.simulate import empty_columns, simulate
 
     if not (args.replay_rate > 0 and np.isfinite(args.replay_rate)):
         raise ScenarioError(f"--replay-rate must be positive, got {args.replay_rate}")
@@ -70,7 +70,12 @@ def cmd_simulate(args) -> int:
     )
     with OutputDir(args.out) as out:
         write_scenario(out, scenario)
-        write_csv(out.path("log.csv"), result.columns, result.log)
+        write_csv(
+            out.path("log.csv"),
+            result.columns,
+            result.log,
+            empty=empty_columns(result.columns),
+        )
         profile_summary = write_profile_outputs(out, scenario, offline)
         summary = dict(result.summary)
         summary["versions"] = versions()
