@@ -422,6 +422,17 @@ def _check_obstacle_motion(j: int, o: ObstacleConfig) -> None:
             "built in code)"
         )
     if not o.trajectory:
+        changes = o.acceleration_change_time is not None
+        if changes != bool(o.acceleration_after):
+            raise ValueError(
+                f"{where}.acceleration_after and {where}.acceleration_change_time "
+                "go together: set both or neither"
+            )
+        if changes and len(o.acceleration_after) != 2:
+            raise ValueError(
+                f"{where}.acceleration_after must be [ax, ay] in m/s^2, got "
+                f"{o.acceleration_after}"
+            )
         if o.trajectory_interpolation != default_of(
             ObstacleConfig, "trajectory_interpolation"
         ):
@@ -488,22 +499,9 @@ def check_scenario(scenario: Scenario) -> None:
         )
     build_sensor_params(scenario.sensor)
     for j, obstacle in enumerate(scenario.obstacles):
+        build_obstacle_polygon(obstacle, f"obstacles[{j}]")
         _check_obstacle_motion(j, obstacle)
     _check_start_clear(scenario, path, robot)
-    for j, obstacle in enumerate(scenario.obstacles):
-        build_obstacle_polygon(obstacle, f"obstacles[{j}]")
-        changes = obstacle.acceleration_change_time is not None
-        if changes != bool(obstacle.acceleration_after):
-            raise ValueError(
-                f"obstacles[{j}].acceleration_after and "
-                f"obstacles[{j}].acceleration_change_time go together: set both "
-                "or neither"
-            )
-        if changes and len(obstacle.acceleration_after) != 2:
-            raise ValueError(
-                f"obstacles[{j}].acceleration_after must be [ax, ay] in m/s^2, got "
-                f"{obstacle.acceleration_after}"
-            )
 
 
 def _check_allocation(c: ControllerConfig) -> None:

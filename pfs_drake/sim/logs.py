@@ -7,6 +7,9 @@ system stamps its held outputs with its sample time (the controller's `tick`
 output carries t, the allocation's `sample_time`); `align_by_stamp` maps each
 row time to the logged entry with that stamp. Inputs the controller read at t_k
 (state, nominal, alarm rows, estimates) are logged at t_k itself: no shift.
+
+Also the columns of `log.csv` (`log_columns`) and which of them are written
+as empty cells where a value does not exist (`empty_columns`).
 """
 
 from __future__ import annotations
@@ -45,4 +48,91 @@ def align_by_stamp(times, stamps, hold: float = 0.0) -> np.ndarray:
     else:
         ok &= keys[np.maximum(j, 0)] == t_keys
     out[ok] = entry[j[ok]]
+    return out
+
+
+BASE_COLUMNS = [
+    "t",
+    "s",
+    "v",
+    "s_n",
+    "v_n",
+    "vdot_n",
+    "u_cmd",
+    "u",
+    "u_lo",
+    "u_hi",
+    "saturated",
+    "mode",
+    "F_a",
+    "lambda_max",
+    "mu_max",
+    "d",
+    "dd_ds",
+    "dd_dt",
+    "d_est",
+    "V",
+    "Vdot",
+    "x",
+    "y",
+    "heading",
+    "tau",
+]
+
+
+PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
+
+
+def plan_columns(num_obstacles: int) -> list[str]:
+    """The s-t planner's extra log columns (controller `st_planner` only):
+    `plan_status` (0 nominal, 1 qp, 2 dp fallback, 3 braking fallback),
+    `plan_cost` [s], `plan_solve_ms` [ms] of the latest replan, and
+    `obs{j}_plan_decision` (1 pass, -1 yield, 0 none)."""
+    return PLAN_COLUMNS + [f"obs{j}_plan_decision" for j in range(num_obstacles)]
+
+
+def log_columns(
+    num_obstacles: int,
+    num_wheels: int = 4,
+    planner: bool = False,
+    presence: bool = False,
+) -> list[str]:
+    """Column names of `log.csv` for `num_obstacles` obstacles and
+    `num_wheels` wheels (default 4, the case-study robot's); with `presence`
+    (a scenario with a recorded obstacle, which has a lifetime) each
+    obstacle's block ends with `obs{j}_present` (1 present, 0 absent)."""
+    cols = list(BASE_COLUMNS)
+    for j in range(num_obstacles):
+        cols += [
+            f"obs{j}_x",
+            f"obs{j}_y",
+            f"obs{j}_yaw",
+            f"obs{j}_x_est",
+            f"obs{j}_y_est",
+            f"obs{j}_vx_est",
+            f"obs{j}_vy_est",
+            f"obs{j}_d",
+            f"obs{j}_F_a",
+        ] + ([f"obs{j}_present"] if presence else [])
+    cols.append("margin_min")
+    for i in range(num_wheels):
+        cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
+    cols += ["alloc_status", "alloc_t"]
+    return cols + (plan_columns(num_obstacles) if planner else [])
+
+
+# The columns of obstacle j that are empty while it is absent (its true pose
+# and distance: there is no obstacle to measure them on); NaN in the log
+# array, an empty cell in log.csv (`empty_columns`).
+ABSENT_EMPTY = ("x", "y", "yaw", "d")
+
+
+def empty_columns(columns: list[str]) -> list[str]:
+    """The columns of `columns` whose NaN cells log.csv writes empty: each
+    obstacle's `ABSENT_EMPTY` columns, in a log with `obs{j}_present`."""
+    out = []
+    for name in columns:
+        if name.endswith("_present") and name.startswith("obs"):
+            j = name[3 : -len("_present")]
+            out += [f"obs{j}_{q}" for q in ABSENT_EMPTY]
     return out

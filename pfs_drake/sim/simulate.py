@@ -49,37 +49,16 @@ from pfs_drake.sim.diagram import (
     PfsHandles,
     allocation_ticks_with_controller,
 )
-from pfs_drake.sim.logs import align_by_stamp
+from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
+    ABSENT_EMPTY,
+    BASE_COLUMNS,
+    PLAN_COLUMNS,
+    align_by_stamp,
+    empty_columns,
+    log_columns,
+    plan_columns,
+)
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
-
-BASE_COLUMNS = [
-    "t",
-    "s",
-    "v",
-    "s_n",
-    "v_n",
-    "vdot_n",
-    "u_cmd",
-    "u",
-    "u_lo",
-    "u_hi",
-    "saturated",
-    "mode",
-    "F_a",
-    "lambda_max",
-    "mu_max",
-    "d",
-    "dd_ds",
-    "dd_dt",
-    "d_est",
-    "V",
-    "Vdot",
-    "x",
-    "y",
-    "heading",
-    "tau",
-]
-
 
 # A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
 # [N]. Not 0: where the friction saturation applies u = u_fric_max the optimum
@@ -89,9 +68,6 @@ BASE_COLUMNS = [
 # where the same program without the tie-break gives |margin| < 1e-7 N.
 # 1e-2 N is twice that, and 0.06 % of a wheel's friction force (~17 N).
 SKID_TOLERANCE = 1e-2
-
-
-PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
 
 
 # Exported outputs that `simulate` does not log: each is a slice of the
@@ -114,44 +90,6 @@ UNLOGGED_OUTPUTS |= {f"allocation_{name}" for name in ALLOCATION_OUTPUTS}
 # and the obstacles' true poses): `logged_pose` and `logged_true_distances`
 # compute them for the whole log after the run, with the same values, instead
 # of a Python call per tick (and the collision monitor then never runs).
-
-
-def plan_columns(num_obstacles: int) -> list[str]:
-    """The s-t planner's extra log columns (controller `st_planner` only):
-    `plan_status` (0 nominal, 1 qp, 2 dp fallback, 3 braking fallback),
-    `plan_cost` [s], `plan_solve_ms` [ms] of the latest replan, and
-    `obs{j}_plan_decision` (1 pass, -1 yield, 0 none)."""
-    return PLAN_COLUMNS + [f"obs{j}_plan_decision" for j in range(num_obstacles)]
-
-
-def log_columns(
-    num_obstacles: int,
-    num_wheels: int = 4,
-    planner: bool = False,
-    presence: bool = False,
-) -> list[str]:
-    """Column names of `log.csv` for `num_obstacles` obstacles and
-    `num_wheels` wheels (default 4, the case-study robot's); with `presence`
-    (a scenario with a recorded obstacle, which has a lifetime) each
-    obstacle's block ends with `obs{j}_present` (1 present, 0 absent)."""
-    cols = list(BASE_COLUMNS)
-    for j in range(num_obstacles):
-        cols += [
-            f"obs{j}_x",
-            f"obs{j}_y",
-            f"obs{j}_yaw",
-            f"obs{j}_x_est",
-            f"obs{j}_y_est",
-            f"obs{j}_vx_est",
-            f"obs{j}_vy_est",
-            f"obs{j}_d",
-            f"obs{j}_F_a",
-        ] + ([f"obs{j}_present"] if presence else [])
-    cols.append("margin_min")
-    for i in range(num_wheels):
-        cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
-    cols += ["alloc_status", "alloc_t"]
-    return cols + (plan_columns(num_obstacles) if planner else [])
 
 
 @dataclass
@@ -400,23 +338,6 @@ def logged_true_distances(
         ]
     d_min = np.min(d, axis=0) if d else np.full(len(pose), np.inf)
     return np.vstack([d_min, *d]) if d else d_min[None, :]
-
-
-# The columns of obstacle j that are empty while it is absent (its true pose
-# and distance: there is no obstacle to measure them on); NaN in the log
-# array, an empty cell in log.csv (`empty_columns`).
-ABSENT_EMPTY = ("x", "y", "yaw", "d")
-
-
-def empty_columns(columns: list[str]) -> list[str]:
-    """The columns of `columns` whose NaN cells log.csv writes empty: each
-    obstacle's `ABSENT_EMPTY` columns, in a log with `obs{j}_present`."""
-    out = []
-    for name in columns:
-        if name.endswith("_present") and name.startswith("obs"):
-            j = name[3 : -len("_present")]
-            out += [f"obs{j}_{q}" for q in ABSENT_EMPTY]
-    return out
 
 
 def tick_rows(run: DiagramRun) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
