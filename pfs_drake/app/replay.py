@@ -65,7 +65,10 @@ def _obstacle_extent(columns, log) -> np.ndarray:
     while f"obs{j}_x" in col:
         points.append(log[:, [col[f"obs{j}_x"], col[f"obs{j}_y"]]])
         j += 1
-    return np.vstack(points) if points else np.zeros((0, 2))
+    if not points:
+        return np.zeros((0, 2))
+    points = np.vstack(points)
+    return points[np.isfinite(points).all(axis=1)]  # not while absent (empty)
 
 
 def _css(rgb) -> str:

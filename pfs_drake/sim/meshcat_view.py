@@ -217,6 +217,7 @@ class MeshcatPainter:
     def __init__(self, meshcat: Meshcat, geometry: SceneGeometry, prefix="/pfs"):
         self.meshcat, self.geometry, self.prefix = meshcat, geometry, prefix
         self._swept_shown: list[str] = []
+        self._absent: set[int] = set()  # obstacles hidden (absent) now
         self._frame_index = 0
         n = len(geometry.obstacle_footprints)
         # Scene-tree names: one per obstacle, unique whatever the scenario's names.
@@ -306,9 +307,17 @@ class MeshcatPainter:
         self._swept_shown = []
         for j, polygon in enumerate(g.obstacle_footprints):
             name = self._names[j]
-            ox, oy, yaw = (float(c) for c in frame.obstacle_poses[j])
-            m.SetTransform(f"{p}/{name}", _pose(ox, oy, yaw), t)
             est = frame.estimates[j]
+            # An absent obstacle (a recorded one outside its lifetime) has no
+            # pose: hidden, with its closest-point segment, until it is back.
+            present = bool(np.all(np.isfinite(frame.obstacle_poses[j])))
+            if present == (j in self._absent):
+                for part in (name, f"{name}_closest"):
+                    m.SetProperty(f"{p}/{part}", "visible", present, t)
+                self._absent ^= {j}
+            if present:
+                ox, oy, yaw = (float(c) for c in frame.obstacle_poses[j])
+                m.SetTransform(f"{p}/{name}", _pose(ox, oy, yaw), t)
             known = bool(np.all(np.isfinite(est)))
             m.SetProperty(f"{p}/{name}_estimate", "visible", known, t)
             if known:
@@ -317,6 +326,8 @@ class MeshcatPainter:
                     _pose(est[0], est[1], est[4]),
                     t,
                 )
+            if not present:
+                continue
             self._draw_closest(
                 f"{p}/{name}_closest", robot, polygon.posed(yaw, [ox, oy]), t
             )
@@ -397,6 +408,9 @@ def frames_from_log(
                 col[f"obs{j}_x"][i], col[f"obs{j}_y"][i], yaw, polygon.centroid
             )
             poses[j] = [ox, oy, yaw]
+            # An absent obstacle's pose is NaN: its estimate (a track not yet
+            # dropped) is drawn unrotated.
+            yaw = yaw if np.isfinite(yaw) else 0.0
             est = [
                 col[f"obs{j}_x_est"][i],
                 col[f"obs{j}_y_est"][i],

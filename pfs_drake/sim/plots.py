@@ -65,9 +65,11 @@ def draw_obstacle_snapshots(
 ):
     """Each obstacle's track over `track_times` [s] (dashed) and its footprint
     at `snapshot_times` [s], labelled with the time; `obstacles` are
-    (ObstacleMotion, ConvexPolygon) pairs, `offset` the label offset [points]."""
+    (ObstacleMotion, ConvexPolygon) pairs, `offset` the label offset [points].
+    A recorded obstacle is drawn only while present (`motion.present_at`)."""
     for j, (motion, polygon) in enumerate(obstacles):
         track = motion.pose_at(track_times)
+        track = np.where(motion.present_at(track_times)[:, None], track, np.nan)
         ax.plot(
             track[:, 0],
             track[:, 1],
@@ -76,7 +78,8 @@ def draw_obstacle_snapshots(
             lw=1,
             label=track_label if j == 0 else None,
         )
-        for k, t in enumerate(snapshot_times):
+        shown = [t for t in snapshot_times if motion.present_at(t)]
+        for k, t in enumerate(shown):
             px, py, yaw = motion.pose_at(t)
             draw_polygon(
                 ax,
@@ -192,6 +195,8 @@ def nominal_collision(offline, obstacles, dt: float = 0.01):
         q = offline.path.point(float(offline.nominal.s_n(t)))
         posed = robot.posed(q.theta, [q.x, q.y])
         for j, (motion, polygon) in enumerate(obstacles):
+            if not motion.present_at(t):
+                continue
             px, py, yaw = motion.pose_at(t)
             sd = polygon_distance(posed, polygon.posed(yaw, [px, py])).signed_distance
             if sd < 0 and first is None:
@@ -447,6 +452,7 @@ def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
     robot = offline.robot.footprint_polygon
     for j, (polygon, motion) in enumerate(obstacles):
         d = path_distance_grid(path, robot, polygon, motion.pose_at(times), s_grid)
+        d = np.where(motion.present_at(times)[:, None], d, np.inf)  # absent
         ax.contourf(
             times,
             s_grid,
