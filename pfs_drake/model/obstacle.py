@@ -248,24 +248,26 @@ def check_trajectory_samples(samples) -> np.ndarray:
             "increase strictly)",
         )
     v = np.diff(array[:, 1:3], axis=0) / dt[:, None]
-    speed = np.linalg.norm(v, axis=1)
-    k = int(np.argmax(speed))
-    if speed[k] > MAX_SAMPLE_SPEED:
-        raise TrajectorySampleError(
-            k + 1,
-            f"{speed[k]:.4g} m/s from the sample before, faster than "
-            f"{MAX_SAMPLE_SPEED:g} m/s (a unit or time-stamp mistake?)",
-        )
-    if len(v) > 1:
-        mid = 0.5 * (t[:-1] + t[1:])
-        acc = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid)
-        k = int(np.argmax(acc))
-        if acc[k] > MAX_SAMPLE_ACCELERATION:
-            raise TrajectorySampleError(
-                k + 1,
-                f"an acceleration of {acc[k]:.4g} m/s^2 between the segments "
-                f"around it, more than {MAX_SAMPLE_ACCELERATION:g} m/s^2",
-            )
+    mid = 0.5 * (t[:-1] + t[1:])
+    # (per segment or segment pair, the bound, what it is), each row k + 1's.
+    bounds = [
+        (
+            np.linalg.norm(v, axis=1),
+            MAX_SAMPLE_SPEED,
+            "{:.4g} m/s from the sample before, faster than {:g} m/s (a unit "
+            "or time-stamp mistake?)",
+        ),
+        (
+            np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid),
+            MAX_SAMPLE_ACCELERATION,
+            "an acceleration of {:.4g} m/s^2 between the segments around it, "
+            "more than {:g} m/s^2",
+        ),
+    ]
+    for values, bound, message in bounds:
+        k = int(np.argmax(values)) if len(values) else 0
+        if len(values) and values[k] > bound:
+            raise TrajectorySampleError(k + 1, message.format(values[k], bound))
     return array
 
 
