@@ -63,7 +63,10 @@ def _obstacle_extent(columns, log) -> np.ndarray:
     while f"obs{j}_x" in col:
         points.append(log[:, [col[f"obs{j}_x"], col[f"obs{j}_y"]]])
         j += 1
-    return np.vstack(points) if points else np.zeros((0, 2))
+    if not points:
+        return np.zeros((0, 2))
+    points = np.vstack(points)
+    return points[np.isfinite(points).all(axis=1)]  # not while absent (empty)
 
 
 def _css(rgb) -> str:
@@ -163,7 +166,9 @@ def read_log(filename: str) -> tuple[list[str], np.ndarray]:
     with open(filename, encoding="utf-8", newline="") as f:
         reader = csv.reader(f)
         columns = next(reader)
-        rows = [[float(v) for v in row] for row in reader]
+        # An empty cell is a value that does not exist (the distance to an
+        # absent obstacle): NaN.
+        rows = [[float(v) if v else np.nan for v in row] for row in reader]
     if not rows:
         raise ValueError(f"{filename}: no rows")
     return columns, np.array(rows)

@@ -48,37 +48,16 @@ from pfs_drake.sim.diagram import (
     PfsHandles,
     allocation_ticks_with_controller,
 )
-from pfs_drake.sim.logs import align_by_stamp
+from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
+    ABSENT_EMPTY,
+    BASE_COLUMNS,
+    PLAN_COLUMNS,
+    align_by_stamp,
+    empty_columns,
+    log_columns,
+    plan_columns,
+)
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
-
-BASE_COLUMNS = [
-    "t",
-    "s",
-    "v",
-    "s_n",
-    "v_n",
-    "vdot_n",
-    "u_cmd",
-    "u",
-    "u_lo",
-    "u_hi",
-    "saturated",
-    "mode",
-    "F_a",
-    "lambda_max",
-    "mu_max",
-    "d",
-    "dd_ds",
-    "dd_dt",
-    "d_est",
-    "V",
-    "Vdot",
-    "x",
-    "y",
-    "heading",
-    "tau",
-]
-
 
 # A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
 # [N]. Not 0: where the friction saturation applies u = u_fric_max the optimum
@@ -88,9 +67,6 @@ BASE_COLUMNS = [
 # where the same program without the tie-break gives |margin| < 1e-7 N.
 # 1e-2 N is twice that, and 0.06 % of a wheel's friction force (~17 N).
 SKID_TOLERANCE = 1e-2
-
-
-PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
 
 
 # Exported outputs that `simulate` does not log: each is a slice of the
@@ -113,39 +89,6 @@ UNLOGGED_OUTPUTS |= {f"allocation_{name}" for name in ALLOCATION_OUTPUTS}
 # and the obstacles' true poses): `logged_pose` and `logged_true_distances`
 # compute them for the whole log after the run, with the same values, instead
 # of a Python call per tick (and the collision monitor then never runs).
-
-
-def plan_columns(num_obstacles: int) -> list[str]:
-    """The s-t planner's extra log columns (controller `st_planner` only):
-    `plan_status` (0 nominal, 1 qp, 2 dp fallback, 3 braking fallback),
-    `plan_cost` [s], `plan_solve_ms` [ms] of the latest replan, and
-    `obs{j}_plan_decision` (1 pass, -1 yield, 0 none)."""
-    return PLAN_COLUMNS + [f"obs{j}_plan_decision" for j in range(num_obstacles)]
-
-
-def log_columns(
-    num_obstacles: int, num_wheels: int = 4, planner: bool = False
-) -> list[str]:
-    """Column names of `log.csv` for `num_obstacles` obstacles and
-    `num_wheels` wheels (default 4, the case-study robot's)."""
-    cols = list(BASE_COLUMNS)
-    for j in range(num_obstacles):
-        cols += [
-            f"obs{j}_x",
-            f"obs{j}_y",
-            f"obs{j}_yaw",
-            f"obs{j}_x_est",
-            f"obs{j}_y_est",
-            f"obs{j}_vx_est",
-            f"obs{j}_vy_est",
-            f"obs{j}_d",
-            f"obs{j}_F_a",
-        ]
-    cols.append("margin_min")
-    for i in range(num_wheels):
-        cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
-    cols += ["alloc_status", "alloc_t"]
-    return cols + (plan_columns(num_obstacles) if planner else [])
 
 
 @dataclass
@@ -372,6 +315,12 @@ def logged_true_distances(
         signed_distances(robot, polygon, pose, run.log(f"truth_{j}")[1][:3, rows].T)
         for j, polygon in enumerate(h.obstacle_polygons)
     ]
+    if run.has_log("present_0"):
+        # The distance to an absent obstacle is +inf (the monitor's rule).
+        d = [
+            np.where(run.log(f"present_{j}")[1][0, rows] > 0.5, dj, np.inf)
+            for j, dj in enumerate(d)
+        ]
     d_min = np.min(d, axis=0) if d else np.full(len(pose), np.inf)
     return np.vstack([d_min, *d]) if d else d_min[None, :]
 
@@ -427,7 +376,8 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
         F_a = lam = mu = d_est = dd_ds = dd_dt = np.full(n, np.nan)
     n_w = h.offline.robot.num_wheels
     planner = run.has_log("plan_info")
-    columns = log_columns(num_obstacles, n_w, planner=planner)
+    presence = run.has_log("present_0")
+    columns = log_columns(num_obstacles, n_w, planner=planner, presence=presence)
     tick = ControllerState(held("tick")[: len(ControllerState.get_fields())])
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
@@ -464,17 +414,13 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
     for j in range(num_obstacles):
         truth, est = data(f"truth_{j}"), data(f"estimate_{j}")
         ox, oy = _centre(truth[0], truth[1], truth[2], h.obstacle_polygons[j].centroid)
-        cols += [
-            ox,
-            oy,
-            truth[2],
-            est[0],
-            est[1],
-            est[2],
-            est[3],
-            true_d[1 + j],
-            alarm[j, 0],
-        ]
+        yaw, d_j = truth[2], true_d[1 + j]
+        if presence:
+            here = data(f"present_{j}")[0] > 0.5
+            ox, oy, yaw, d_j = (np.where(here, c, np.nan) for c in (ox, oy, yaw, d_j))
+        cols += [ox, oy, yaw, est[0], est[1], est[2], est[3], d_j, alarm[j, 0]]
+        if presence:
+            cols.append(here.astype(float))
     # Wheel kinematics are of the plant's state at the row's time: unshifted.
     if run.has_log("wheel_spin"):
         spin, steer = data("wheel_spin"), data("wheel_steer")
