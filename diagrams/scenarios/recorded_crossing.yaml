@@ -80,9 +80,9 @@ controller:
 # rounding). Trajectories agree with accuracy 1e-10 to ~2e-9 m
 # (tests/test_integrator.py).
 simulator:
-  integrator: runge_kutta3
+  integration_scheme: runge_kutta3
   accuracy: 1.0e-6
-  max_step: 0.1
+  max_step_size: 0.1
   time_limit: 30.0
   arrival_tolerance_s: 0.02
   arrival_tolerance_v: 0.02
