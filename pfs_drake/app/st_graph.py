@@ -6,11 +6,17 @@ its pose at time t: signed distance < 0 (`pfs_drake.prediction.occupancy`).
 The figure shows, per obstacle,
 
 * the true occupancy (the logged true poses),
-* the occupancy predicted at each alarm onset: the obstacle extrapolated from
-  the estimate the controller had at that tick with the estimated velocity
-  (the alarm's motion model, docs/equations.md (41)-(42)) over [t_on, t_on + mu_alarm],
-* the nominal plan s_n(t) and the simulated s(t), and the alarm intervals
-  (controller mode alarming) shaded.
+* the occupancy predicted at each alarm onset (the obstacle's F_a rising):
+  the obstacle extrapolated from the estimate the controller had at that
+  tick with the estimated velocity (the alarm's motion model,
+  docs/equations.md (41)-(42)) over [t_on, t_on + mu_alarm],
+* the nominal plan s_n(t) and the simulated s(t), and the intervals of the
+  controller's own non-default modes shaded (PFS alarming, the CBF filter
+  active or falling back, the s-t planner's qp / dp / brake status:
+  `sim.figure_style.controller_language`).
+
+Obstacles' columns may be NaN (not present: also where a column
+`obs{j}_present` is 0); such rows occupy nothing.
 
 A curve crosses an occupancy region where that motion collides; passing
 below a region is passing behind the obstacle, above it in front.
@@ -25,6 +31,16 @@ import numpy as np
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
 from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
+from pfs_drake.sim.figure_style import (
+    CONTACT_COLOUR,
+    ROBOT_COLOUR,
+    controller_language,
+    fit_title,
+    legend_subset,
+    mode_intervals,
+    obstacle_colours,
+    place_legend,
+)
 
 # Grid steps of the figure's occupancy: 0.02 s (a fifth of the sensor period,
 # 2 control ticks) by 0.02 m (1/26 of the robot's length): the boundary drawn
@@ -99,7 +115,11 @@ class StGraphData:
         predicted: the `PredictedOccupancy` of every alarm onset.
         run_t, run_s, run_s_n, run_d: the log's t, s, s_n and the true
             distance d [s, m, m, m].
-        alarm_intervals: [(t_start, t_end)] of the alarming mode [s].
+        alarm_intervals: [(t_start, t_end)] of the log's `mode` > 0.5 [s]
+            (PFS: alarming).
+        controller: the controller's name; mode_intervals: code ->
+            [(t_start, t_end)] [s] of its mode column
+            (`ControllerLanguage.mode_column`).
     """
 
     t: np.ndarray
@@ -112,6 +132,8 @@ class StGraphData:
     run_s_n: np.ndarray | None = None
     run_d: np.ndarray | None = None
     alarm_intervals: list = field(default_factory=list)
+    controller: str = "pfs"
+    mode_intervals: dict = field(default_factory=dict)
 
 
 def _origin(cx, cy, yaw, centroid):
@@ -146,6 +168,7 @@ def st_graph_data(
     mu_alarm: float,
     dt: float = ST_DT,
     ds: float = ST_DS,
+    controller: str = "pfs",
 ) -> StGraphData:
     """The s-t data of a run from its `log.csv` (columns, rows).
 
@@ -160,6 +183,8 @@ def st_graph_data(
     s = np.linspace(0.0, path.length, int(round(path.length / ds)) + 1)
     tick = float(np.median(np.diff(run_t))) if len(run_t) > 1 else dt
     alarming = col["mode"] > 0.5
+    lang = controller_language(controller)
+    mode_column = lang.mode_column if lang.mode_column in col else "mode"
     data = StGraphData(
         t=t,
         s=s,
@@ -170,21 +195,29 @@ def st_graph_data(
         run_s_n=col["s_n"],
         run_d=col["d"],
         alarm_intervals=_intervals(run_t, alarming, tick),
+        controller=controller,
+        mode_intervals=mode_intervals(run_t, col[mode_column], tick),
     )
-    onsets = np.flatnonzero(alarming & ~np.concatenate([[False], alarming[:-1]]))
     for j, polygon in enumerate(obstacle_footprints):
-        yaw = np.interp(t, run_t, col[f"obs{j}_yaw"])
-        cx = np.interp(t, run_t, col[f"obs{j}_x"])
-        cy = np.interp(t, run_t, col[f"obs{j}_y"])
+        present = np.ones(len(run_t), dtype=bool)
+        if f"obs{j}_present" in col:
+            present = np.nan_to_num(col[f"obs{j}_present"], nan=0.0) > 0.5
+        pose_cols = [
+            np.where(present, col[f"obs{j}_{c}"], np.nan) for c in ("x", "y", "yaw")
+        ]
+        # NaN (absent) rows stay NaN on the grid: np.interp would carry
+        # them into the neighbouring cells, so interpolate the finite rows
+        # and blank the grid times nearest to an absent row.
+        cx, cy, yaw = (_interp_present(t, run_t, c) for c in pose_cols)
         x, y = _origin(cx, cy, yaw, polygon.centroid)
         poses = np.column_stack([x, y, yaw])
+        f_a = np.nan_to_num(col[f"obs{j}_F_a"], nan=0.0) > 0.5
+        onsets = np.flatnonzero(f_a & ~np.concatenate([[False], f_a[:-1]]))
         data.true_poses.append(poses)
         data.true_distance.append(
             distance_grid_near(path, robot_footprint, polygon, poses, s)
         )
         for k in onsets:
-            if col[f"obs{j}_F_a"][k] < 0.5:
-                continue
             est = np.array(
                 [col[f"obs{j}_x_est"][k], col[f"obs{j}_y_est"][k]], dtype=float
             )
@@ -211,6 +244,20 @@ def st_graph_data(
     return data
 
 
+def _interp_present(t, run_t, values) -> np.ndarray:
+    """`values` at the rows' times `run_t` [s] interpolated onto `t` [s];
+    NaN where the nearest row is NaN (an absent obstacle), and everywhere if
+    no row is finite."""
+    values = np.asarray(values, dtype=float)
+    ok = np.isfinite(values)
+    if not ok.any():
+        return np.full(len(t), np.nan)
+    out = np.interp(t, run_t[ok], values[ok])
+    nearest = np.clip(np.searchsorted(run_t, t), 0, len(run_t) - 1)
+    out[~ok[nearest]] = np.nan
+    return out
+
+
 def curve_distance(
     path: Path,
     robot_footprint: ConvexPolygon,
@@ -232,28 +279,42 @@ def curve_distance(
 
 
 def st_figure(data: StGraphData, title: str):
-    """The s-t figure of `data` (matplotlib Figure)."""
+    """The s-t figure of `data` (matplotlib Figure): the controller's own
+    modes shaded, each obstacle's occupancy in its colour (the legend names
+    the closest `MAX_LEGEND_OBSTACLES`, then "+k more")."""
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
 
+    lang = controller_language(data.controller)
     fig, ax = plt.subplots(figsize=(8.0, 5.5))
     handles = []
-    for k, (t0, t1) in enumerate(data.alarm_intervals):
-        ax.axvspan(t0, t1, color="tab:red", alpha=0.10, lw=0)
-    if data.alarm_intervals:
-        handles.append(Patch(color="tab:red", alpha=0.15, label="alarming mode"))
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    purples = ["#7b2f9e", "#2f6b9e", "#9e6b2f", "#2f9e5a"]
+    for m in lang.shaded:
+        spans = data.mode_intervals.get(m.code, [])
+        for t0, t1 in spans:
+            ax.axvspan(t0, t1, color=m.shade, alpha=0.10, lw=0, gid="background")
+        if spans:
+            handles.append(
+                Patch(color=m.shade, alpha=0.15, label=f"{lang.mode_axis}: {m.name}")
+            )
+    colours = obstacle_colours(len(data.true_distance))
+    closest = [
+        float(np.nanmin(d)) if np.any(np.isfinite(d)) else np.nan
+        for d in data.true_distance
+    ]
+    shown, more = legend_subset(closest)
     for j, d in enumerate(data.true_distance):
-        c = purples[j % len(purples)]
+        c = colours[j]
         if np.any(d < 0):
             ax.contourf(data.t, data.s, d.T, levels=[-1e9, 0.0], colors=[c], alpha=0.55)
             ax.contour(data.t, data.s, d.T, levels=[0.0], colors=[c], linewidths=1.0)
-        handles.append(
-            Patch(color=c, alpha=0.55, label=f"obstacle {j}: true occupancy")
-        )
-    for k, p in enumerate(data.predicted):
-        c = purples[p.obstacle % len(purples)]
+        if j in shown:
+            handles.append(
+                Patch(color=c, alpha=0.55, label=f"obstacle {j}: true occupancy")
+            )
+    if more:
+        handles.append(Patch(color="none", label=f"+{more} more obstacles"))
+    for p in data.predicted:
+        c = colours[p.obstacle]
         if np.any(p.distance < 0):
             ax.contourf(
                 p.t,
@@ -266,7 +327,7 @@ def st_figure(data: StGraphData, title: str):
             ax.contour(
                 p.t, data.s, p.distance.T, levels=[0.0], colors=[c], linestyles="--"
             )
-        ax.axvline(p.t_onset, color=c, ls=":", lw=0.8)
+        ax.axvline(p.t_onset, color=c, ls=":", lw=0.8, gid="background")
     if data.predicted:
         handles.append(
             Patch(
@@ -290,20 +351,21 @@ def st_figure(data: StGraphData, title: str):
         data.run_t,
         data.run_s,
         "-",
-        color=colours[0],
+        color=ROBOT_COLOUR,
         lw=2.4,
         zorder=3,
-        label="simulated s(t)",
+        label=f"simulated s(t) ({lang.controller})",
     )
     handles = [nominal, run] + handles
-    if data.run_d is not None and np.any(data.run_d < 0):
-        contact = np.where(data.run_d < 0, data.run_s, np.nan)
-        first = data.run_t[np.argmax(data.run_d < 0)]
+    hit_rows = np.nan_to_num(data.run_d, nan=1.0) < 0 if data.run_d is not None else []
+    if np.any(hit_rows):
+        contact = np.where(hit_rows, data.run_s, np.nan)
+        first = data.run_t[np.argmax(hit_rows)]
         (hit,) = ax.plot(
             data.run_t,
             contact,
             "-",
-            color="tab:red",
+            color=CONTACT_COLOUR,
             lw=3.0,
             zorder=3.5,
             label=f"simulated: in contact (from {first:.2f} s)",
@@ -313,14 +375,17 @@ def st_figure(data: StGraphData, title: str):
     ax.set_ylim(0.0, data.s[-1] * 1.02)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("arc length s [m]")
-    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(handles=handles, fontsize=8, loc="upper left")
+    place_legend(ax, handles=handles, fontsize=8)
+    fit_title(fig, ax.set_title(title))
     return fig
 
 
-def write_st_graph(out_dir: str, scenario, columns, log, title: str) -> StGraphData:
-    """Compute the data of a run and save `st_graph.png/.svg` in `out_dir`."""
+def write_st_graph(
+    out_dir: str, scenario, columns, log, title: str, controller: str = "pfs"
+) -> StGraphData:
+    """Compute the data of a run of `controller` and save `st_graph.png/.svg`
+    in `out_dir`."""
     from pfs_drake.app import plots
     from pfs_drake.scenario import build_obstacle_polygon, build_path, build_robot
 
@@ -334,6 +399,7 @@ def write_st_graph(out_dir: str, scenario, columns, log, title: str) -> StGraphD
             for j, o in enumerate(scenario.obstacles)
         ],
         scenario.controller.mu_alarm,
+        controller=controller,
     )
     plots.save(st_figure(data, title), out_dir, "st_graph")
     return data

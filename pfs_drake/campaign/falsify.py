@@ -149,6 +149,8 @@ class FalsifyResult:
         unavoidable, T_star, reference_arrived: the optimal reference on it.
         history: [(evaluation, rho)] of every simulation, in order.
         wall_time_s: the search's wall time [s].
+        worst_columns, worst_log: the worst run's log.csv columns and rows
+            (for its figures: `pfs-drake falsify` draws its s-t graph).
     """
 
     controller: str
@@ -167,6 +169,8 @@ class FalsifyResult:
     reference_arrived: bool | None
     history: list = field(default_factory=list)
     wall_time_s: float = 0.0
+    worst_columns: list = field(default_factory=list)
+    worst_log: object = None
 
     def summary(self) -> dict:
         """JSON-ready summary (falsify.json)."""
@@ -353,4 +357,6 @@ def falsify(
         reference_arrived=arrived,
         history=history,
         wall_time_s=time.perf_counter() - start,
+        worst_columns=list(best["run"].columns),
+        worst_log=best["run"].log,
     )

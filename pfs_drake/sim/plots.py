@@ -16,6 +16,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from pfs_drake.model.geometry import ConvexPolygon  # noqa: E402
+from pfs_drake.sim.figure_style import (  # noqa: E402
+    CONTACT_COLOUR,
+    ROBOT_COLOUR,
+    SHADE_COLOURS,
+    controller_language,
+    fit_title,
+    legend_subset,
+    nan_min,
+    obstacle_colours,
+    place_legend,
+)
+from pfs_drake.sim.trace_plots import traces, wheels  # noqa: E402, F401
 
 
 def save(fig, out_dir: str, name: str) -> list[str]:
@@ -42,13 +54,20 @@ def save(fig, out_dir: str, name: str) -> list[str]:
     return paths
 
 
-def _finish(ax, title: str, xlabel: str, ylabel: str, **legend):
-    """Axis labels (with units), title, light grid and legend of a one-axes figure."""
+def _finish(ax, title: str, xlabel: str, ylabel: str, loc=None, **legend):
+    """Axis labels (with units), title (fitted to the figure), light grid and
+    a legend of a one-axes figure where it covers no data (`loc` first, then
+    the other corners, else outside the axes: `figure_style.place_legend`)."""
+    from pfs_drake.sim.figure_style import INSIDE
+
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(**legend)
+    inside = (
+        INSIDE if loc in (None, "best") else (loc, *[c for c in INSIDE if c != loc])
+    )
+    place_legend(ax, inside=inside, **legend)
+    fit_title(ax.figure, ax.set_title(title))
 
 
 def draw_polygon(ax, polygon: ConvexPolygon, **kwargs):
@@ -60,39 +79,85 @@ def draw_polygon(ax, polygon: ConvexPolygon, **kwargs):
         ax.plot(v[:, 0], v[:, 1], **kwargs)
 
 
+def time_label(ax, t: float, xy, colour, offset, priority: int):
+    """A time label "t s" [s] at `xy` [m], `offset` [points] away; its
+    `priority` (0 first and last snapshot, 1 the others) is kept for
+    `declutter`."""
+    text = ax.annotate(
+        f"{t:.1f} s",
+        xy,
+        color=colour,
+        fontsize=7,
+        textcoords="offset points",
+        xytext=offset,
+    )
+    text.priority = priority
+    return text
+
+
+def declutter(ax):
+    """Hide the time labels of `ax` that overlap a label kept before them:
+    first and last snapshots (priority 0) are kept, in drawing order, then
+    the others; a hidden label is never data a legend must avoid."""
+    renderer = ax.figure.canvas.get_renderer()
+    ax.apply_aspect()
+    labels = [a for a in ax.texts if hasattr(a, "priority")]
+    kept = []
+    for a in sorted(labels, key=lambda a: a.priority):
+        box = a.get_window_extent(renderer)
+        if a.priority > 0 and any(box.overlaps(k) for k in kept):
+            a.set_visible(False)
+        else:
+            kept.append(box)
+
+
 def draw_obstacle_snapshots(
-    ax, obstacles, track_times, snapshot_times, track_label, lw, offset
+    ax,
+    obstacles,
+    track_times,
+    snapshot_times,
+    track_label,
+    lw,
+    offset,
+    labelled=None,
 ):
     """Each obstacle's track over `track_times` [s] (dashed) and its footprint
-    at `snapshot_times` [s], labelled with the time; `obstacles` are
-    (ObstacleMotion, ConvexPolygon) pairs, `offset` the label offset [points]."""
+    at `snapshot_times` [s], labelled with the time, in its own colour
+    (`figure_style.obstacle_colours`); `obstacles` are (ObstacleMotion,
+    ConvexPolygon) pairs, `offset` the label offset [points]. `labelled`:
+    the indices named in the legend and time-labelled (default all); the
+    others are drawn thinner, and one legend entry says how many."""
+    n = len(obstacles)
+    labelled = list(range(n)) if labelled is None else list(labelled)
+    colours = obstacle_colours(n)
+    last = len(snapshot_times) - 1
     for j, (motion, polygon) in enumerate(obstacles):
+        c, named = colours[j], j in labelled
         track = motion.pose_at(track_times)
         ax.plot(
             track[:, 0],
             track[:, 1],
             "--",
-            color="tab:red",
-            lw=1,
-            label=track_label if j == 0 else None,
+            color=c,
+            lw=1 if named else 0.6,
+            label=f"obstacle {j} ({track_label})" if named else None,
         )
         for k, t in enumerate(snapshot_times):
             px, py, yaw = motion.pose_at(t)
             draw_polygon(
-                ax,
-                polygon.posed(yaw, [px, py]),
-                color="tab:red",
-                lw=lw,
-                label="obstacle" if (j == 0 and k == 0) else None,
+                ax, polygon.posed(yaw, [px, py]), color=c, lw=lw if named else 0.6
             )
-            ax.annotate(
-                f"{t:.1f} s",
-                (px, py),
-                color="tab:red",
-                fontsize=7,
-                textcoords="offset points",
-                xytext=offset,
-            )
+            if named:
+                time_label(ax, t, (px, py), c, offset, 0 if k in (0, last) else 1)
+    if n > len(labelled):
+        ax.plot(
+            [],
+            [],
+            "--",
+            color="0.5",
+            lw=0.6,
+            label=f"+{n - len(labelled)} more obstacles (unlabelled)",
+        )
 
 
 def path_figure(offline, obstacles, title: str, times=None):
@@ -114,23 +179,21 @@ def path_figure(offline, obstacles, title: str, times=None):
         draw_polygon(
             ax,
             robot_poly.posed(float(th), [float(x), float(y)]),
-            color="tab:blue",
+            color=ROBOT_COLOUR,
             lw=1.0,
             label="robot (nominal)" if k == 0 else None,
         )
-        ax.annotate(
-            f"{t:.1f} s",
-            (float(x), float(y)),
-            color="tab:blue",
-            fontsize=7,
-            textcoords="offset points",
-            xytext=(4, -10),
+        edge = k in (0, len(times) - 1)
+        time_label(
+            ax, t, (float(x), float(y)), ROBOT_COLOUR, (4, -10), 0 if edge else 1
         )
     draw_obstacle_snapshots(
-        ax, obstacles, np.linspace(0, T, 200), times, "obstacle track", 1.0, (4, 4)
+        ax, obstacles, np.linspace(0, T, 200), times, "track", 1.0, (4, 4)
     )
     ax.set_aspect("equal")
-    _finish(ax, title, "x [m]", "y [m]", fontsize=8, loc="best")
+    ax.margins(0.06)
+    declutter(ax)
+    _finish(ax, title, "x [m]", "y [m]", fontsize=8)
     return fig
 
 
@@ -202,8 +265,9 @@ def nominal_collision(offline, obstacles, dt: float = 0.01):
 
 
 def fig7(result, obstacles, title: str, num_snapshots: int = 6):
-    """Paper's Fig. 7: path, obstacle path, footprints at labelled times, the
-    nominal collision."""
+    """Paper's Fig. 7: path, obstacle paths, footprints at labelled times, the
+    nominal collision. Each obstacle has its own colour; the legend names the
+    `MAX_LEGEND_OBSTACLES` closest ones (the log's obs{j}_d, NaN-tolerant)."""
     offline = result.handles.offline
     path = offline.path
     col = result.column
@@ -221,20 +285,19 @@ def fig7(result, obstacles, title: str, num_snapshots: int = 6):
         draw_polygon(
             ax,
             robot.posed(q.theta, [q.x, q.y]),
-            color="tab:blue",
+            color=ROBOT_COLOUR,
             lw=1.2,
             label=f"robot ({result.summary['controller']})" if k == 0 else None,
         )
-        ax.annotate(
-            f"{t[i]:.1f} s",
-            (q.x, q.y),
-            color="tab:blue",
-            fontsize=7,
-            textcoords="offset points",
-            xytext=(5, -10),
-        )
+        edge = k in (0, len(snaps) - 1)
+        time_label(ax, t[i], (q.x, q.y), ROBOT_COLOUR, (5, -10), 0 if edge else 1)
+    closest = [
+        nan_min(col(f"obs{j}_d")) if f"obs{j}_d" in result.columns else np.nan
+        for j in range(len(obstacles))
+    ]
+    shown, _ = legend_subset(closest)
     draw_obstacle_snapshots(
-        ax, obstacles, t, [t[i] for i in snaps], "obstacle path", 1.2, (5, 4)
+        ax, obstacles, t, [t[i] for i in snaps], "path", 1.2, (5, 4), labelled=shown
     )
     hit = nominal_collision(offline, obstacles)
     if hit is not None:
@@ -251,41 +314,53 @@ def fig7(result, obstacles, title: str, num_snapshots: int = 6):
             label=f"nominal plan: contact from {t_first:.2f} s, deepest at {tc:.2f} s",
         )
         draw_polygon(
-            ax, polygon.posed(yaw, [px, py]), fill=True, color="tab:red", alpha=0.4
+            ax,
+            polygon.posed(yaw, [px, py]),
+            fill=True,
+            color=obstacle_colours(len(obstacles))[j],
+            alpha=0.4,
         )
     ax.set_aspect("equal")
+    ax.margins(0.06)
+    declutter(ax)
     _finish(ax, title, "x [m]", "y [m]", fontsize=8, loc="upper left")
     return fig
 
 
 def fig8(result, title: str):
-    """Paper's Fig. 8: speed against s: the run, the nominal v_n(s), v_max(s)."""
+    """Paper's Fig. 8: speed against s: the run, the nominal v_n(s), v_max(s),
+    and the ticks of each of the controller's non-default modes (alarming
+    for PFS, filter active / fallback for cbf_filter, the planner status for
+    st_planner: `figure_style.controller_language`)."""
     offline = result.handles.offline
     s_grid = offline.profile.s
+    lang = controller_language(result.summary["controller"])
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    ax.plot(
-        result.column("s"),
-        result.column("v"),
-        "k-",
-        lw=1.6,
-        label=f"{result.summary['controller']} (simulated)",
-    )
+    s_run, v_run = result.column("s"), result.column("v")
+    ax.plot(s_run, v_run, "k-", lw=1.6, label=f"{lang.controller} (simulated)")
     ax.plot(
         s_grid, offline.nominal.v_of_s(s_grid), "k:", lw=1.4, label=r"nominal $v_n(s)$"
     )
     ax.plot(s_grid, offline.band.v_max, "k--", lw=1.0, label=r"$v_{max}(s)$")
-    alarm = result.column("mode") > 0.5
-    if np.any(alarm):
-        ax.plot(
-            result.column("s")[alarm],
-            result.column("v")[alarm],
-            ".",
-            color="tab:red",
-            ms=2,
-            label="alarming ticks",
-        )
+    column = lang.mode_column if lang.mode_column in result.columns else "mode"
+    codes = result.column(column)
+    for m in lang.shaded:
+        on = codes == m.code
+        if np.any(on):
+            ax.plot(
+                s_run[on],
+                v_run[on],
+                ".",
+                color=m.shade,
+                ms=2,
+                label=f"{lang.mode_axis}: {m.name} ({int(on.sum())} ticks)",
+            )
     ax.set_xlim(0, s_grid[-1] * 1.02)
-    ax.set_ylim(0, max(offline.band.v_max.max(), result.column("v").max()) * 1.1)
+    # Below 0 when the run reverses (PFS in diagrams/two_obstacles.py).
+    ax.set_ylim(
+        min(0.0, nan_min(v_run) * 1.1),
+        max(offline.band.v_max.max(), np.nanmax(v_run)) * 1.1,
+    )
     _finish(ax, title, "arc length s [m]", "speed v [m/s]", fontsize=8)
     return fig
 
@@ -307,131 +382,14 @@ def fig9(result, title: str):
     return fig
 
 
-def traces(result, title: str):
-    """d, F_a, u with its limits, and V against t."""
-    col = result.column
-    t = col("t")
-    fig, axes = plt.subplots(4, 1, figsize=(7.5, 9), sharex=True)
-    axes[0].plot(t, col("d"), "k-", label="true distance d (min over obstacles)")
-    axes[0].plot(t, col("d_est"), "b:", label="distance from estimates")
-    axes[0].axhline(
-        result.summary["safety_distance"],
-        color="tab:red",
-        ls="--",
-        lw=1,
-        label=r"safety distance $d^0$",
-    )
-    axes[0].axhline(0.0, color="0.5", lw=0.8)
-    axes[0].set_ylabel("d [m]")
-    finite = np.isfinite(col("d_est"))
-    top = np.nanmax(np.concatenate([col("d"), col("d_est")[finite]]))
-    axes[0].set_ylim(min(-0.1, col("d").min() * 1.1), min(top, 6.0))
-    axes[1].step(t, col("F_a"), "r-", where="post", label=r"$F_a$ (any obstacle)")
-    axes[1].step(t, col("mode"), "k--", where="post", lw=1, label="mode (1 = alarming)")
-    axes[1].set_ylabel("alarm [-]")
-    axes[1].set_ylim(-0.1, 1.1)
-    axes[2].step(t, col("u_cmd"), "0.6", where="post", label=r"$u_{cmd}$ (unsaturated)")
-    axes[2].step(t, col("u"), "k-", where="post", label="u (applied)")
-    axes[2].step(t, col("u_hi"), "g--", where="post", lw=0.8, label="limits")
-    axes[2].step(t, col("u_lo"), "g--", where="post", lw=0.8)
-    lo, hi = col("u_lo").min(), col("u_hi").max()
-    axes[2].set_ylim(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo))
-    axes[2].set_ylabel("u [N]")
-    axes[3].plot(t, col("V"), "k-", label="V (active Lyapunov function)")
-    axes[3].set_ylabel("V [J]")
-    axes[3].set_xlabel("time t [s]")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[0].set_title(title)
-    return fig
-
-
-def wheels(result, title: str):
-    """Wheel actuator forces u_i, normal forces F_i and friction margins
-    eta F_i - |f_i| against t (the allocation (81) of the applied u), with
-    the actuator bounds, the static load m g / n_w, and the ticks where some
-    margin is negative (u would make a wheel slide) shaded."""
-    col = result.column
-    t = col("t")
-    robot = result.handles.offline.robot
-    n_w = robot.num_wheels
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i in range(n_w):
-        x, y = robot.wheel_positions[i]
-        label = f"wheel {i} ({x:+.2f}, {y:+.2f}) m"
-        c = colours[i % len(colours)]
-        # Wheel labels once (top panel); the others label their references.
-        axes[0].step(t, col(f"w{i}_u"), where="post", color=c, lw=1, label=label)
-        axes[1].step(t, col(f"w{i}_F"), where="post", color=c, lw=1)
-        axes[2].step(t, col(f"w{i}_margin"), where="post", color=c, lw=1)
-    axes[0].axhline(
-        robot.wheel_force_max,
-        color="0.4",
-        ls="--",
-        lw=0.8,
-        label=r"actuator bounds $\bar U_1$, $-\bar U_2$",
-    )
-    axes[0].axhline(-robot.wheel_brake_max, color="0.4", ls="--", lw=0.8)
-    axes[0].set_ylabel("actuator force $u_i$ [N]")
-    axes[1].axhline(
-        robot.mass * robot.gravity / n_w,
-        color="0.4",
-        ls=":",
-        lw=0.8,
-        label=r"static load $m g / n_w$",
-    )
-    axes[1].set_ylabel("normal force $F_i$ [N]")
-    axes[2].axhline(0.0, color="k", lw=0.8, label="sliding threshold")
-    axes[2].set_ylabel(r"margin $\eta F_i - |f_i|$ [N]")
-    axes[2].set_xlabel("time t [s]")
-    summary = result.summary
-    skid = np.nan_to_num(col("margin_min"), nan=0.0) < -summary.get(
-        "skid_tolerance", 0.0
-    )
-    if np.any(skid):
-        for ax in axes:
-            ax.fill_between(
-                t,
-                0,
-                1,
-                where=skid,
-                step="post",
-                color="tab:red",
-                alpha=0.12,
-                transform=ax.get_xaxis_transform(),
-                lw=0,
-            )
-        axes[2].plot(
-            [],
-            [],
-            color="tab:red",
-            alpha=0.3,
-            lw=6,
-            label=f"skidding ticks ({int(np.count_nonzero(skid))})",
-        )
-    if not np.any(np.isfinite(col("alloc_status"))):
-        axes[0].text(
-            0.5,
-            0.5,
-            "allocation disabled (allocation_formulation: none)",
-            transform=axes[0].transAxes,
-            ha="center",
-            va="center",
-        )
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[0].set_title(title)
-    return fig
-
-
 def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
     """The s-t figure of an `st_planner` run: each obstacle's true occupancy
-    of the path (robot footprint within the safety distance, and in contact),
-    the replans' profiles (coloured by status) and some of their corridors,
-    the nominal plan and the simulated s(t)."""
+    of the path (robot footprint within the safety distance, in the
+    obstacle's colour, and in contact), the replans' profiles (by planner
+    status) and some of their corridors, the nominal plan and the simulated
+    s(t). The legend names the closest `MAX_LEGEND_OBSTACLES` obstacles."""
+    from matplotlib.patches import Patch
+
     from pfs_drake.control.st_planner import PLAN_STATUS_NAMES
     from pfs_drake.prediction.occupancy import path_distance_grid
 
@@ -445,28 +403,49 @@ def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
     safety = result.summary.get("safety_distance", 0.05)
     fig, ax = plt.subplots(figsize=(8.0, 5.5))
     robot = offline.robot.footprint_polygon
+    colours = obstacle_colours(len(obstacles))
+    closest = [
+        nan_min(result.column(f"obs{j}_d")) if f"obs{j}_d" in result.columns else np.nan
+        for j in range(len(obstacles))
+    ]
+    shown, more = legend_subset(closest)
+    handles = []
+    any_contact = False
     for j, (polygon, motion) in enumerate(obstacles):
         d = path_distance_grid(path, robot, polygon, motion.pose_at(times), s_grid)
-        ax.contourf(
-            times,
-            s_grid,
-            (d < safety).T.astype(float),
-            levels=[0.5, 1.5],
-            colors=["tab:red"],
-            alpha=0.25,
-        )
-        ax.contourf(
-            times,
-            s_grid,
-            (d < 0).T.astype(float),
-            levels=[0.5, 1.5],
-            colors=["darkred"],
-        )
-        ax.plot(
-            [], [], color="tab:red", alpha=0.4, lw=6, label=f"obstacle {j}: d < d^0"
-        )
-    ax.plot([], [], color="darkred", lw=6, label="contact (d < 0)")
-    colors = {1: "tab:blue", 2: "tab:orange", 3: "tab:purple"}
+        if np.any(d < safety):
+            ax.contourf(
+                times,
+                s_grid,
+                (d < safety).T.astype(float),
+                levels=[0.5, 1.5],
+                colors=[colours[j]],
+                alpha=0.35,
+            )
+        if np.any(d < 0):
+            any_contact = True
+            ax.contourf(
+                times,
+                s_grid,
+                (d < 0).T.astype(float),
+                levels=[0.5, 1.5],
+                colors=[CONTACT_COLOUR],
+            )
+        if j in shown:
+            handles.append(
+                Patch(color=colours[j], alpha=0.5, label=f"obstacle {j}: d < d^0")
+            )
+    if more:
+        handles.append(Patch(color="none", label=f"+{more} more obstacles"))
+    if any_contact:
+        handles.append(Patch(color=CONTACT_COLOUR, label="contact (d < 0)"))
+    # Replans by planner status: qp in the robot's blue, the fallbacks in
+    # the greys of their shading (`figure_style.LANGUAGES["st_planner"]`).
+    styles = {
+        1: (ROBOT_COLOUR, "-"),
+        2: (SHADE_COLOURS[1], "--"),
+        3: (SHADE_COLOURS[2], ":"),
+    }
     run = result.run
     if run is not None and run.has_log("plan"):
         _, data = run.log("plan")
@@ -475,20 +454,10 @@ def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
         t0 = data[0]
         _, first = np.unique(t0, return_index=True)
         planned = [i for i in sorted(first) if np.isfinite(t0[i]) and data[1, i] > 0]
-        shown = set()
+        shown_status = set()
         corridor_rows = (
             planned[:: max(1, len(planned) // max_corridors)] if planned else []
         )
-        for i in planned:
-            status = int(data[1, i])
-            s = data[2 : 2 + n_k, i]
-            label = None
-            if status not in shown:
-                shown.add(status)
-                label = f"replans: {PLAN_STATUS_NAMES[status]}"
-            ax.plot(
-                t0[i] + tau, s, color=colors[status], lw=0.6, alpha=0.5, label=label
-            )
         for k, i in enumerate(corridor_rows):
             lo = data[2 + 3 * n_k : 2 + 4 * n_k, i]
             hi = data[2 + 4 * n_k : 2 + 5 * n_k, i]
@@ -496,13 +465,36 @@ def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
                 t0[i] + tau,
                 lo,
                 hi,
-                color="tab:green",
-                alpha=0.08,
+                color="0.5",
+                alpha=0.07,
+                lw=0,
                 label="corridors (some replans)" if k == 0 else None,
+            )
+        for i in planned:
+            status = int(data[1, i])
+            c, ls = styles[status]
+            label = None
+            if status not in shown_status:
+                shown_status.add(status)
+                count = sum(int(data[1, r]) == status for r in planned)
+                label = f"replans: {PLAN_STATUS_NAMES[status]} ({count})"
+            ax.plot(
+                t0[i] + tau,
+                data[2 : 2 + n_k, i],
+                ls,
+                color=c,
+                lw=0.6,
+                alpha=0.5,
+                label=label,
             )
     ax.plot(times, offline.nominal.s_n(times), "k:", lw=1.3, label=r"nominal $s_n(t)$")
     ax.plot(t_run, result.column("s"), "k-", lw=2.0, label="simulated s(t)")
+    line_handles, _ = ax.get_legend_handles_labels()
     ax.set_xlim(0.0, t_end + 0.5)
     ax.set_ylim(0.0, path.length * 1.02)
-    _finish(ax, title, "time t [s]", "arc length s [m]", fontsize=7, loc="lower right")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("arc length s [m]")
+    ax.grid(alpha=0.3)
+    place_legend(ax, handles=handles + line_handles, fontsize=7)
+    fit_title(fig, ax.set_title(title))
     return fig

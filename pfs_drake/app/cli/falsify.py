@@ -1,5 +1,6 @@
 """`pfs-drake falsify`: the worst obstacle of a family for one controller
-(falsify.json, worst.yaml, history.csv)."""
+(falsify.json, worst.yaml, history.csv, figures/st_graph.png: the worst
+case's s-t graph)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ MAX_FALSIFY_BUDGET = 100_000
 def cmd_falsify(args) -> int:
     """`pfs-drake falsify`: the worst obstacle of a family for one controller
     (DIR/falsify.json, DIR/worst.yaml that `pfs-drake simulate` reruns,
-    DIR/history.csv)."""
+    DIR/history.csv, DIR/figures/st_graph.png/.svg: the worst run's s-t graph)."""
+    from pfs_drake.app import st_graph
     from pfs_drake.campaign.falsify import falsify
     from pfs_drake.campaign.spec import dump_scenario, load_campaign
     from pfs_drake.scenario import ScenarioError
@@ -81,6 +83,15 @@ def cmd_falsify(args) -> int:
             w = csv.writer(f)
             w.writerow(["evaluation", "robustness"])
             w.writerows((k, repr(rho)) for k, rho in result.history)
+        st_graph.write_st_graph(
+            os.path.dirname(out.path("figures", "x")),
+            result.scenario,
+            result.worst_columns,
+            result.worst_log,
+            f"falsify {args.controller} on {family}: worst case, rho = "
+            f"{result.robustness:+.3f} m (s-t graph)",
+            controller=args.controller,
+        )
         out.publish()
     avoidable = {True: "avoidable", False: "unavoidable", None: "avoidability unknown"}[
         summary["avoidable"]
@@ -92,5 +103,8 @@ def cmd_falsify(args) -> int:
         f"{'collided' if result.collided else 'no contact'}, {avoidable} "
         f"(optimal reference)"
     )
-    print(f"wrote {args.out}/falsify.json, worst.yaml, history.csv")
+    print(
+        f"wrote {args.out}/falsify.json, worst.yaml, history.csv, "
+        "figures/st_graph.png (the worst case's s-t graph)"
+    )
     return 0

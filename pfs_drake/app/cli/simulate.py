@@ -37,6 +37,7 @@ def cmd_simulate(args) -> int:
     """`pfs-drake simulate`: one run of the PFS diagram; returns the exit code."""
     from pfs_drake.app import plots
     from pfs_drake.scenario import ScenarioError, budget_note, build_obstacles
+    from pfs_drake.sim.figure_style import controller_language
     from pfs_drake.sim.simulate import simulate
 
     if not (args.replay_rate > 0 and np.isfinite(args.replay_rate)):
@@ -83,6 +84,7 @@ def cmd_simulate(args) -> int:
         obstacles = build_obstacles(scenario)
         figures = os.path.dirname(out.path("figures", "x"))
         name = f"{scenario.name} ({args.controller})"
+        language = controller_language(args.controller)
         plots.save(
             plots.fig7(result, obstacles, f"{name}: paths and footprints (Fig. 7)"),
             figures,
@@ -97,7 +99,7 @@ def cmd_simulate(args) -> int:
             plots.fig9(result, f"{name}: time functions (Fig. 9)"), figures, "fig9_time"
         )
         plots.save(
-            plots.traces(result, f"{name}: distance, alarm, input, Lyapunov function"),
+            plots.traces(result, f"{name}: {language.traces_subject()}"),
             figures,
             "traces",
         )
@@ -159,6 +161,7 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
         result.columns,
         result.log,
         f"{name}: s-t graph (path occupancy of the obstacles)",
+        controller=args.controller,
     )
     if args.replay:
         title = f"pfs-drake replay: {name}"
