@@ -180,6 +180,9 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
     # The nominal controller rides into a crossing built to meet it.
     assert summary["collided"] and summary["robustness_m"] < 0
     assert summary["avoidable"] in (True, False)
+    # The worst case's s-t graph, drawn from the worst run's log.
+    assert (out / "figures" / "st_graph.png").stat().st_size > 10_000
+    assert "figures/st_graph.png" in printed.getvalue()
     history = list(csv.DictReader(open(out / "history.csv")))
     assert min(float(r["robustness"]) for r in history) == summary["robustness_m"]
     # worst.yaml reruns with `pfs-drake simulate` to the same robustness.

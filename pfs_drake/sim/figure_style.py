@@ -43,15 +43,15 @@ SKID_COLOUR = "tab:red"
 CONTACT_COLOUR = "darkred"
 SHADE_COLOURS = ("tab:red", "0.45", "0.15")
 ROBOT_COLOUR = "tab:blue"
-# Data colours: tab10 without its red (shading) and grey (references, the
-# unsaturated command), then the light tab20 variants of those, without the
-# light pink that the red shading at low alpha looks like.
+# Data colours: tab10 without its red (shading), its brown (0.22 from the
+# 0.45 grey shading in RGB: tests/test_figure_style.py) and its grey
+# (references, the unsaturated command), then the light tab20 variants of
+# those, without the light pink that the red shading at low alpha looks like.
 _DATA = (
     "tab:blue",
     "tab:orange",
     "tab:green",
     "tab:purple",
-    "tab:brown",
     "tab:pink",
     "tab:olive",
     "tab:cyan",
@@ -345,11 +345,12 @@ def _settle(ax):
     ax.get_xlim(), ax.get_ylim()
 
 
-def place_legend(ax, handles=None, inside=INSIDE, outside: bool = True, **kw):
+def place_legend(ax, handles=None, inside=INSIDE, outside="right", **kw):
     """A legend of `ax` where it covers no data artist: the first of the
     `inside` locations that is free (measured with the figure's renderer),
-    else outside the axes, right of them, top-aligned. Returns the Legend,
-    or None if there is nothing to label."""
+    else outside the axes: `outside` "right" (top-aligned) or "below" (under
+    the x label: for axes with a colour bar on their right). Returns the
+    Legend, or None if there is nothing to label."""
     if handles is None:
         handles, _ = ax.get_legend_handles_labels()
     if not handles:
@@ -363,8 +364,17 @@ def place_legend(ax, handles=None, inside=INSIDE, outside: bool = True, **kw):
         if not overlapping(ax, box, renderer):
             return legend
         legend.remove()
-    if not outside:
-        return ax.legend(handles=handles, loc=inside[0], **kw)
+    if outside == "below":
+        # Below the tick labels and the x label, whatever their size.
+        below = ax.get_tightbbox(renderer).y0 - 4.0
+        y = ax.transAxes.inverted().transform([0.0, below])[1]
+        return ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, y),
+            ncols=2,
+            **kw,
+        )
     return ax.legend(
         handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), **kw
     )

@@ -6,6 +6,7 @@ import numpy as np
 
 from pfs_drake.control.laws import ALARMING, TRACKING
 from pfs_drake.offline.plan import OfflinePlan
+from pfs_drake.sim.figure_style import fit_title, place_legend
 from pfs_drake.verification.common import MODE_NAMES, CheckResult
 from pfs_drake.verification.decrease_maps import DecreaseMap
 from pfs_drake.verification.derivatives import DerivativeSeries
@@ -116,7 +117,7 @@ def _derivative_figure(series: DerivativeSeries, mode: int, title: str):
             label="saturated ticks (claims do not apply)",
         )
     ax0.set_ylabel("V [J]")
-    ax0.set_title(title, fontsize=10)
+    fit_title(fig, ax0.set_title(title, fontsize=10))
     law = "(58)" if mode == TRACKING else "(66)"
     if np.any(on & ~sat):
         ax1.plot(
@@ -170,7 +171,7 @@ def _derivative_figure(series: DerivativeSeries, mode: int, title: str):
     ax1.set_xlabel("time t [s]")
     for ax in (ax0, ax1):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        place_legend(ax, fontsize=7)
     return fig
 
 
@@ -189,6 +190,7 @@ def _map_figure(
     mesh = ax.pcolormesh(
         dm.s, dm.v, dm.Vdot, cmap="RdBu_r", norm=norm, shading="auto", rasterized=True
     )
+    mesh.set_gid("background")  # the map fills the axes: legends go over it
     decades = 10.0 ** np.arange(
         np.floor(np.log10(linthresh)) + 1, np.floor(np.log10(top)) + 1
     )
@@ -272,8 +274,8 @@ def _map_figure(
     ax.set_ylabel("speed v [m/s]")
     ax.set_xlim(dm.s[0], dm.s[-1])
     ax.set_ylim(dm.v[0], dm.v[-1])
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7, loc="upper left")
+    fit_title(fig, ax.set_title(title, fontsize=10))
+    place_legend(ax, outside="below", fontsize=7)
     return fig
 
 
@@ -308,7 +310,7 @@ def _gain_table_figure(check: CheckResult, title: str):
     for i, c in enumerate(conditions, start=1):
         color = "#d8f0d8" if c["holds"] else ("#f4c7c3" if c["required"] else "#fbe9c8")
         table[i, 3].set_facecolor(color)
-    ax.set_title(f"{title}: {check.status.upper()}", fontsize=10)
+    fit_title(fig, ax.set_title(f"{title}: {check.status.upper()}", fontsize=10))
     return fig
 
 
@@ -347,7 +349,7 @@ def _stationary_figure(st: dict, offline: OfflinePlan, title: str):
     ax0.set_ylabel("F [N]")
     lo, hi = np.percentile(st["F"], [1, 99])
     ax0.set_ylim(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo))
-    ax0.set_title(title, fontsize=10)
+    fit_title(fig, ax0.set_title(title, fontsize=10))
     for run, _, entry in st["runs"]:
         ax1.plot(
             run.t,
@@ -363,7 +365,7 @@ def _stationary_figure(st: dict, offline: OfflinePlan, title: str):
     ax1.set_ylabel("s [m] (dashed: equilibria)")
     for ax in (ax0, ax1):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        place_legend(ax, fontsize=7)
     return fig
 
 
@@ -391,9 +393,13 @@ def _switching_figure(record: TrajectoryRecord, sw: dict, title: str):
     ax.set_yscale("log")
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("V [J] (log)")
-    ax.set_title(
-        f"{title}: {sw['count']} switches, chattering: {sw['chattering']}", fontsize=10
+    fit_title(
+        fig,
+        ax.set_title(
+            f"{title}: {sw['count']} switches, chattering: {sw['chattering']}",
+            fontsize=10,
+        ),
     )
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    place_legend(ax, fontsize=8)
     return fig
