@@ -121,9 +121,9 @@ class ControllerLanguage:
 
     Attributes:
         controller: its name (`sim.diagram.CONTROLLERS`).
-        mode_column: the log column of its mode ("mode" or "plan_status").
         mode_axis: the label of its mode panel.
-        modes: every code of that column, the default first.
+        modes: every code of its mode column, the default first.
+        mode_column: the log column of its mode ("mode" or "plan_status").
         lyapunov: mode code -> name of the Lyapunov function active in that
             mode (the log's `V`); None: the controller has none to trace.
         extra: what the last traces panel shows instead of V: "barrier"
@@ -133,9 +133,9 @@ class ControllerLanguage:
     """
 
     controller: str
-    mode_column: str
     mode_axis: str
     modes: tuple
+    mode_column: str = "mode"
     lyapunov: dict | None = None
     extra: str | None = None
     alarm_used: bool = True
@@ -168,7 +168,6 @@ class ControllerLanguage:
 
 
 _PFS = dict(
-    mode_column="mode",
     mode_axis="PFS mode",
     modes=(
         Mode(TRACKING, "tracking (law 57)"),
@@ -181,7 +180,6 @@ LANGUAGES = {
     "pfs_retime": ControllerLanguage("pfs_retime", **_PFS),
     "nominal": ControllerLanguage(
         "nominal",
-        mode_column="mode",
         mode_axis="nominal mode",
         modes=(Mode(TRACKING, "tracking (law 57)"),),
         lyapunov={TRACKING: "V_track (54)"},
@@ -189,7 +187,6 @@ LANGUAGES = {
     ),
     "stop_and_go": ControllerLanguage(
         "stop_and_go",
-        mode_column="mode",
         mode_axis="stop-and-go mode",
         modes=(
             Mode(TRACKING, "tracking (re-timed plan)"),
@@ -199,7 +196,6 @@ LANGUAGES = {
     ),
     "cbf_filter": ControllerLanguage(
         "cbf_filter",
-        mode_column="mode",
         mode_axis="CBF filter",
         modes=(
             Mode(0, "filter inactive"),
