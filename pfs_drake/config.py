@@ -57,6 +57,7 @@ from pfs_drake.declarations import (
 )
 from pfs_drake.envelope import FieldError, check_document
 from pfs_drake.scenario_yaml import ScenarioFileError, read_document
+from pfs_drake.source_config import SourceConfig
 
 
 class ScenarioError(ValueError):
@@ -593,6 +594,9 @@ class Scenario:
     # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
     random_seed: int | None = setting(
         None, SEED, "the seed of every random source (null: sensor.seed)"
+    )
+    source: SourceConfig | None = setting(
+        None, None, "an imported scene's origin (pfs-drake import; null: none)"
     )
 
 

@@ -84,6 +84,10 @@ def load_scenario(filename: str) -> Scenario:
 
     def check(scenario: Scenario) -> None:
         inlined = resolve_trajectory_files(scenario, base)
+        if scenario.source is not None and scenario.source.file:
+            # Absolute, so that the run folder's scenario.yaml names it too.
+            file = os.path.expanduser(scenario.source.file)
+            scenario.source.file = os.path.normpath(os.path.join(base, file))
         check_scenario(scenario)
         if inlined:
             _check_rerunnable(scenario)

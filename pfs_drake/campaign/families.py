@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,6 +125,12 @@ class GeneratedScenario:
     fault: str = ""
 
 
+def scene_id(filename: str) -> str:
+    """A recorded scene's scenario_id: its file name without .xml."""
+    name = os.path.basename(filename)
+    return name[:-4] if name.lower().endswith(".xml") else name
+
+
 def scenario_seed(master: int, family_index: int, k: int) -> int:
     """The seed of scenario k of family `family_index` (a 31-bit integer, so it
     is also a valid sensor seed)."""
@@ -147,6 +154,7 @@ def scenario_list(spec: CampaignSpec) -> list[tuple[int, int, str]]:
         (fi, k, sid if sid else f"{spec.families[fi].family}{fi}-{k:03d}")
         for fi, k, sid in out
     ]
+    out += [(len(spec.families), k, scene_id(f)) for k, f in enumerate(spec.scenes)]
     if not spec.faults:
         return out
     return [(fi, k, f"{sid}+{f.name}") for fi, k, sid in out for f in spec.faults]
@@ -154,7 +162,14 @@ def scenario_list(spec: CampaignSpec) -> list[tuple[int, int, str]]:
 
 def scenario_count(spec: CampaignSpec) -> int:
     """len(scenario_list(spec)), without building the list."""
-    return sum(f.count for f in spec.families) * max(len(spec.faults), 1)
+    plain = sum(f.count for f in spec.families) + len(spec.scenes)
+    return plain * max(len(spec.faults), 1)
+
+
+def entry_family(spec: CampaignSpec, fi: int) -> str:
+    """The results.csv `family` of family index `fi` ("scene": a recorded
+    scene, index len(spec.families))."""
+    return spec.families[fi].family if fi < len(spec.families) else "scene"
 
 
 def scenario_entry(spec: CampaignSpec, index: int) -> tuple[int, int, str]:
@@ -170,6 +185,8 @@ def scenario_entry(spec: CampaignSpec, index: int) -> tuple[int, int, str]:
         if plain < fam.count:
             break
         plain -= fam.count
+    else:  # past the families: a recorded scene (no faults)
+        return len(spec.families), plain, scene_id(spec.scenes[plain])
     name = fam.family if _unique(spec, fi) else f"{fam.family}{fi}"
     sid = f"{name}-{plain:03d}"
     if spec.faults:
@@ -237,7 +254,8 @@ def plan_clearance(offline: OfflinePlan, obstacles, dt: float = 0.01):
     for motion, polygon in obstacles:
         pose = motion.pose_at(t)
         obstacle = pose_footprints(polygon, pose[:, 0], pose[:, 1], pose[:, 2])
-        d = np.minimum(d, signed_distance_pairs(robot, obstacle, k, k))
+        dj = signed_distance_pairs(robot, obstacle, k, k)
+        d = np.minimum(d, np.where(motion.present_at(t), dj, np.inf))
     return t, d
 
 
@@ -264,6 +282,10 @@ def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str
     Raises ValueError when the path cannot be planned, no valid obstacle
     draw is found or the scenario fails `check_scenario` (e.g. a time limit
     beyond the resource budget): the campaign records it as error rows."""
+    if family_index == len(spec.families):
+        from pfs_drake.campaign.scenes import generate_scene
+
+        return generate_scene(spec, k, index, sid)
     fam = spec.families[family_index]
     seed = scenario_seed(spec.seed, family_index, k)
     rng = np.random.default_rng(seed)

@@ -95,17 +95,16 @@ class DistanceTable:
         self._obstacles = []
         h = t[1] - t[0] if len(t) > 1 else 0.0
         self.L_t = np.zeros(len(t))
+        self._present = []
         for motion, polygon in obstacles:
             pose = motion.pose_at(t)
             posed = pose_footprints(polygon, pose[:, 0], pose[:, 1], pose[:, 2])
             self._obstacles.append(posed)
-            # |v_obs(t)| is convex in t (constant acceleration): its max over
-            # [t - h, t + h] is at an end.
-            speed = np.maximum(
-                np.linalg.norm(motion.velocity_at(np.maximum(t - h, 0.0)), axis=-1),
-                np.linalg.norm(motion.velocity_at(t + h), axis=-1),
+            present, speed, yaw_rate = _motion_bounds(motion, t, h)
+            self._present.append(present)
+            self.L_t = np.maximum(
+                self.L_t, np.where(present, speed + yaw_rate * posed.radius, 0.0)
             )
-            self.L_t = np.maximum(self.L_t, speed + abs(motion.yaw_rate) * posed.radius)
         self.L_s = 1.0 + float(np.abs(path.f(s)).max()) * self._robot.radius
 
     def fill(self, end: int) -> None:
@@ -115,9 +114,11 @@ class DistanceTable:
             return
         rows = slice(self.filled, end)
         robot = self._robot
-        for posed in self._obstacles:
+        for posed, present in zip(self._obstacles, self._present):
             diff = posed.centres[rows, None, :] - robot.centres[None, :, :]
             gap = np.hypot(diff[..., 0], diff[..., 1]) - (posed.radius + robot.radius)
+            if present is not None:
+                gap[~present[rows]] = np.inf  # absent: no distance to it
             t_idx, s_idx = np.nonzero(gap < EXACT_BELOW)
             block = gap.astype(np.float32)
             if len(t_idx):
@@ -126,6 +127,54 @@ class DistanceTable:
                 )
             np.minimum(self.d[rows], block, out=self.d[rows])
         self.filled = end
+
+
+def _motion_bounds(motion, t: np.ndarray, h: float):
+    """(present, speed, yaw_rate) on the fine times t [s] of step h [s]:
+    where the obstacle counts (None: always), and bounds of its speed [m/s]
+    and |yaw rate| [rad/s] over [t - h, t + h].
+
+    Constant acceleration: |v(t)| is convex in t, its max over the interval
+    is at an end; the yaw rate is constant.
+
+    A recorded obstacle (`TrajectoryMotion`, lifetime [t_0, t_N)) counts at
+    t_m when it is present anywhere in [t_m - h/2, t_m + h/2], the span the
+    clearance test at t_m covers (module docstring): at a t_m just before
+    t_0 its placeholder pose is the first sample's, which is within
+    L_t h / 2 of every pose in that span, so the Lipschitz margin still
+    holds. Its rates are bounded from the interpolant: cubic Hermite
+    segments have accelerations linear in t, so |a| and |yaw acceleration|
+    are at most their largest value at a segment's ends, A, and the rate over
+    the interval at most the rate at the clipped t plus A h; first-order
+    hold segments have constant rates that jump at the samples: the largest
+    segment rate bounds them."""
+    if getattr(motion, "lifetime", None) is None:
+        speed = np.maximum(
+            np.linalg.norm(motion.velocity_at(np.maximum(t - h, 0.0)), axis=-1),
+            np.linalg.norm(motion.velocity_at(t + h), axis=-1),
+        )
+        return None, speed, np.full(len(t), abs(motion.yaw_rate))
+    t_0, t_n = motion.lifetime
+    present = (t + 0.5 * h >= t_0) & (t - 0.5 * h < t_n)
+    samples = motion.samples
+    dt = np.diff(samples[:, 0])
+    rates = np.diff(samples[:, 1:], axis=0) / dt[:, None]
+    if motion.interpolation == "first_order_hold":
+        speed = np.full(len(t), float(np.linalg.norm(rates[:, :2], axis=1).max()))
+        return present, speed, np.full(len(t), float(np.abs(rates[:, 2]).max()))
+    pose = motion.trajectory(0.0)
+    rate, acc = pose.derivative(1), pose.derivative(2)
+    # Each segment's ends, just inside it (Drake evaluates a break point on
+    # the segment to its right).
+    inset = 1e-9 * dt
+    ends = np.concatenate([samples[:-1, 0] + inset, samples[1:, 0] - inset])
+    a = acc.vector_values(ends)
+    a_lin = float(np.linalg.norm(a[:2], axis=0).max())
+    a_yaw = float(np.abs(a[2]).max())
+    clipped = np.clip(t, t_0, t_n - inset[-1])
+    r = rate.vector_values(clipped)
+    speed = np.linalg.norm(r[:2], axis=0) + a_lin * h
+    return present, speed, np.abs(r[2]) + a_yaw * h
 
 
 def distance_table(offline: OfflinePlan, obstacles, t: np.ndarray, s: np.ndarray):
@@ -164,6 +213,10 @@ class ReferenceResult:
             none survived.
         u: (len(t) - 1,) the commanded input of each sub-step [N] (before the
             band clamp).
+        progress: the arc length reached [m]: the path's length when it
+            arrives, else the furthest surviving state of the last layer
+            searched (NaN when a time-invariant blockade ended the search
+            before it started).
         layers: time layers searched; max_states: most states in a layer.
         wall_time_s: search time including the distance table [s].
         table: the `DistanceTable` (for figures), with `keep_table`: filled
@@ -180,6 +233,7 @@ class ReferenceResult:
     layers: int
     max_states: int
     wall_time_s: float
+    progress: float = np.nan
     table: DistanceTable | None = field(default=None, repr=False)
 
 
@@ -341,7 +395,10 @@ def optimal_reference(
     a_max = robot.U1 / float(dyn.M.min())
     n_v = int(np.ceil(float(dyn.v_max.max()) / cfg.dv)) + 2
     static = all(
-        not np.any(m.velocity) and not np.any(m.acceleration) and m.yaw_rate == 0
+        getattr(m, "lifetime", None) is None
+        and not np.any(m.velocity)
+        and not np.any(m.acceleration)
+        and m.yaw_rate == 0
         for m, _ in obstacles
     )
 
@@ -485,6 +542,7 @@ def optimal_reference(
         T_star=T_star,
         unavoidable=unavoidable,
         arrived=bool(np.isfinite(T_star)),
+        progress=float(L) if arrived_at is not None else float(states[-1][0].max()),
         t=np.array(ts),
         s=np.array(ss),
         v=np.array(vs),

@@ -29,13 +29,13 @@ import os
 import signal
 import sys
 import time
-import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
 from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
+from pfs_drake.sim.scoring import SCORE_COLUMNS
 
 RESULT_COLUMNS = [
     # The issue's contract, in its order.
@@ -71,6 +71,8 @@ RESULT_COLUMNS = [
     "ticks",
     "plan_wall_time_s",
     "reference_wall_time_s",
+    *SCORE_COLUMNS,  # recorded traffic (sim/scoring.py), and the reference's:
+    "reference_progress",
 ]
 WALL_COLUMNS = ("sim_wall_time_s", "plan_wall_time_s", "reference_wall_time_s")
 # The key of a run's (t, s, d) log trace in `_simulate_row`'s dict (taken out
@@ -105,6 +107,7 @@ def run_scenario(
     "T_star", "arrived"} or None} (the traces draw the s-t figures of the
     worst runs without simulating them again)."""
     from pfs_drake.campaign.families import (
+        entry_family,
         fault_name,
         generate,
         scenario_entry,
@@ -114,7 +117,7 @@ def run_scenario(
     from pfs_drake.scenario import build_obstacles
 
     fi, k, sid = scenario_entry(spec, index)
-    family = spec.families[fi].family
+    family = entry_family(spec, fi)
     base = {"index": fmt(index), "scenario_id": sid, "family": family}
     base["fault"] = fault_name(spec, index)
     # Known before generation, so that a scenario that fails to generate can
@@ -167,6 +170,7 @@ def run_scenario(
             T_star=fmt(ref.T_star),
             unavoidable=fmt(ref.unavoidable),
             reference_arrived=fmt(ref.arrived),
+            reference_progress=fmt(ref.progress),
         )
         ref_trace = {"t": ref.t, "s": ref.s, "T_star": ref.T_star}
         ref_trace["arrived"] = ref.arrived
@@ -250,6 +254,7 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
         "band_violation_ticks": fmt(s["band_violation_ticks"]),
         "cbf_infeasible_ticks": fmt(int(np.count_nonzero(mode == CBF_INFEASIBLE))),
         "ticks": fmt(s["ticks"]),
+        **{k: fmt(s[k]) for k in SCORE_COLUMNS},
     }
 
 
@@ -467,13 +472,13 @@ def _dask(spec, tasks, runs_dir, client):
 
 
 def _crash(spec, index, controllers, e) -> dict:
-    from pfs_drake.campaign.families import fault_name, scenario_entry
+    from pfs_drake.campaign.families import entry_family, fault_name, scenario_entry
 
     fi, _, sid = scenario_entry(spec, index)
     base = {
         "index": fmt(index),
         "scenario_id": sid,
-        "family": spec.families[fi].family,
+        "family": entry_family(spec, fi),
         "fault": fault_name(spec, index),
     }
     rows = [
@@ -692,7 +697,3 @@ def _keep_worst(worst: dict, res: dict) -> None:
                 },
             )
 
-
-def format_traceback() -> str:
-    """The current exception's traceback (for --debug style reporting)."""
-    return traceback.format_exc()

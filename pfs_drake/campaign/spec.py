@@ -192,7 +192,17 @@ class CampaignSpec:
     )
     path: PathGenConfig = setting(PathGenConfig, None, "the path generator")
     families: list[FamilyConfig] = setting(
-        list, Size(1, 1000, "families"), "the families and their counts"
+        list, Size(0, 1000, "families"), "the families and their counts"
+    )
+    # Recorded scenes instead of families (campaign.scenes): each imported
+    # on the fly by pfs-drake import's rules (vehicle 2, its only planning
+    # problem); the base scenario is then unused.
+    scenes: list[str] = setting(
+        list,
+        Size(0, 1000, "scenes"),
+        "CommonRoad XML files or globs, relative to the spec's folder, instead "
+        "of families (empty: families)",
+        items=(Text(4096),),
     )
     reference: ReferenceConfig = setting(
         ReferenceConfig, None, "the optimal reference search"
@@ -239,6 +249,14 @@ def check_campaign(spec: CampaignSpec) -> None:
             )
     if len(set(spec.controllers)) != len(spec.controllers):
         raise ValueError(f"controllers has duplicates: {spec.controllers}")
+    if bool(spec.families) == bool(spec.scenes):
+        raise ValueError(
+            "families and scenes: give one (generated families or recorded scenes)"
+        )
+    if spec.scenes:
+        if spec.faults:
+            raise ValueError("faults: not supported with scenes (recorded scenes)")
+        return  # each scene brings its scenario: the base is not used
     check_faults(spec.faults, spec.base.sensor.rate_hz)
     if spec.base.obstacles:
         raise ValueError("base.obstacles must be empty (the families add obstacles)")
@@ -263,7 +281,12 @@ def load_campaign(filename: str) -> CampaignSpec:
     document against the schema (`envelope.check_document`, full dotted
     paths), the typed loader, then `check_campaign` (which checks the base
     scenario with `check_scenario`)."""
-    return load_typed_document(filename, CampaignSpec, check_campaign)
+    spec = load_typed_document(filename, CampaignSpec, check_campaign)
+    if spec.scenes:
+        from pfs_drake.campaign.scenes import expand_scenes
+
+        spec.scenes = expand_scenes(spec.scenes, filename)
+    return spec
 
 
 def spec_digest(spec: CampaignSpec) -> str:
@@ -278,6 +301,8 @@ def spec_digest(spec: CampaignSpec) -> str:
         # A spec without faults keeps the digest it had before `faults` existed
         # (its earlier outputs stay resumable).
         text = "".join(line for line in text.splitlines(True) if line != "faults: []\n")
+    # Likewise a spec without scenes keeps its digest from before `scenes`.
+    text = "".join(line for line in text.splitlines(True) if line != "scenes: []\n")
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -63,12 +63,14 @@ import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
 
 from pfs_drake.scenes import geometry
+from pfs_drake.scenes.commonroad_export import file_sha256
 from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
 
 PIP_COMMAND = "pip install -e '.[commonroad]'"
@@ -543,6 +545,19 @@ def import_commonroad(
         "st_planner": {"ds": 0.5, "dv": 0.5},
         "simulator": {"time_limit": 1.0},
         "random_seed": 0,
+        # What `pfs-drake export` needs (pfs_drake/source_config.py); the
+        # file is made relative to the output folder by `write_scene`.
+        "source": {
+            "format": "commonroad",
+            "file": os.path.abspath(filename),
+            "sha256": file_sha256(filename),
+            "benchmark_id": str(scenario.scenario_id),
+            "planning_problem": int(pid),
+            "vehicle": int(vehicle),
+            "time_step": dt,
+            "initial_time_step": k0,
+            "shift": [float(-origin[0]), float(-origin[1])],
+        },
     }
     t_opt = optimal_time(document)
     nominal = "time-optimal"
@@ -626,11 +641,17 @@ def _represent_list(dumper, data):
 _Dumper.add_representer(list, _represent_list)
 
 
-def write_scene(scene: ImportedScene, folder) -> list[str]:
+def write_scene(scene: ImportedScene, folder, final: str | None = None) -> list[str]:
     """Write scenario.yaml and trajectories/*.csv under `folder` (a path
     factory: `folder(*parts)` returns a file path, as `OutputDir.path`);
-    returns the files written."""
+    `final`: the folder they end up in (a staging folder is renamed), which
+    `source.file` is written relative to (absolute without it); returns the
+    files written."""
     written = []
+    if final is not None and "source" in scene.scenario:
+        source = dict(scene.scenario["source"])
+        source["file"] = os.path.relpath(source["file"], os.path.abspath(final))
+        scene = dataclasses.replace(scene, scenario={**scene.scenario, "source": source})
     for name, table in scene.trajectories.items():
         target = folder("trajectories", f"{name}.csv")
         with open(target, "w", encoding="utf-8") as f:

@@ -58,6 +58,7 @@ from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
     plan_columns,
 )
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
+from pfs_drake.sim.scoring import contact_summary
 
 # A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
 # [N]. Not 0: where the friction saturation applies u = u_fric_max the optimum
@@ -542,6 +543,13 @@ def summarize(
         # Counted over rows (control ticks); rows without an allocation are not counted.
         **_friction_summary(col, scenario, run),
         **(_plan_summary(run) if run.has_log("plan_info") else {}),
+        # Contacts by who drove into whom, and the progress (sim/scoring.py).
+        **contact_summary(
+            col,
+            h.offline.robot.footprint_polygon,
+            h.obstacle_polygons,
+            [o.name for o in scenario.obstacles],
+        ),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
         "seed": effective_random_seed(scenario),

@@ -24,7 +24,7 @@ def cmd_import(args) -> int:
     except SceneError as e:
         raise ScenarioError(str(e)) from None
     with OutputDir(args.out) as out:
-        write_scene(scene, out.path)
+        write_scene(scene, out.path, final=args.out)
     for line in scene.report.lines():
         print(line)
     print(

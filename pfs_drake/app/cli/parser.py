@@ -20,6 +20,9 @@
                                             a CommonRoad scene as scenario.yaml
                                             and trajectories/*.csv (extra
                                             .[commonroad])
+    pfs-drake export RUN_DIR --format commonroad --out FILE.xml
+                                            a run of an imported scene as a
+                                            CommonRoad solution
 
 Controllers C (--controller): {controllers}.
 
@@ -37,6 +40,7 @@ import argparse
 
 from pfs_drake.app.cli.campaign import cmd_campaign
 from pfs_drake.app.cli.common import CONTROLLER_NAMES
+from pfs_drake.app.cli.export import cmd_export
 from pfs_drake.app.cli.falsify import cmd_falsify
 from pfs_drake.app.cli.import_scene import cmd_import
 from pfs_drake.app.cli.profile import cmd_profile
@@ -242,4 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
         "(default), 3 VW Vanagon",
     )
     p.set_defaults(func=cmd_import)
+    p = sub.add_parser(
+        "export",
+        help="a run of an imported scene (a simulate output folder) as a "
+        "CommonRoad solution file (needs pip install -e '.[commonroad]')",
+    )
+    p.add_argument("run_dir", help="a `pfs-drake simulate` output folder")
+    p.add_argument("--format", choices=("commonroad",), required=True)
+    # dest out_file: `main` checks an `out` attribute as a folder.
+    p.add_argument("--out", dest="out_file", required=True, help="the .xml file")
+    p.set_defaults(func=cmd_export)
     return parser

@@ -1,0 +1,91 @@
+"""Recorded scenes in a campaign: the spec's `scenes:` (CommonRoad XML files
+or globs) instead of generated families.
+
+Each scene is imported on the fly, in its campaign task, by the rules of
+`pfs-drake import` (`scenes.commonroad_import`: vehicle parameter set 2,
+the file's only planning problem) into a temporary folder, loaded with the
+scenario loader and planned; its scenario is the import's as it is (robot,
+sensor, controller scaled to the car, time limit at the end of the
+recording): the spec's base scenario and time-limit settings are not used.
+Why on the fly and not pre-imported scenario folders: a run is then always
+of the XML file as listed (no stale import beside it), and the import is a
+few seconds against tens of seconds of simulation per scene.
+
+A scene that cannot be imported is a row with its `error` (as a family
+scenario that fails to generate), the campaign goes on.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import tempfile
+
+from pfs_drake.scenario import ScenarioError
+
+
+def expand_scenes(patterns: list[str], spec_file: str) -> list[str]:
+    """The absolute, sorted files of `patterns` (files or globs, relative to
+    the spec file's folder); ScenarioError naming `scenes[i]` for a pattern
+    that matches nothing, and for two scenes with one file name (their
+    scenario_id)."""
+    from pfs_drake.campaign.families import scene_id
+
+    base = os.path.dirname(os.path.abspath(spec_file))
+    files = []
+    for i, pattern in enumerate(patterns):
+        full = os.path.join(base, os.path.expanduser(pattern))
+        found = sorted(glob.glob(full)) if glob.has_magic(full) else [full]
+        found = [f for f in found if os.path.isfile(f)]
+        if not found:
+            raise ScenarioError(f"{spec_file}: scenes[{i}]: no file matches {pattern}")
+        files += [os.path.normpath(f) for f in found if os.path.normpath(f) not in files]
+    ids = [scene_id(f) for f in files]
+    for f, sid in zip(files, ids):
+        if ids.count(sid) > 1:
+            raise ScenarioError(
+                f"{spec_file}: scenes: two files named {os.path.basename(f)} (the "
+                "scenario_id is the file name)"
+            )
+    return files
+
+
+def generate_scene(spec, k: int, index: int, sid: str):
+    """Scene k of `spec.scenes` as a `families.GeneratedScenario` (family
+    "scene", nominal_stretch T / T_opt of the imported plan). ValueError (a
+    row's error) when the import refuses the file."""
+    from pfs_drake.campaign.families import GeneratedScenario, plan_clearance
+    from pfs_drake.scenario import (
+        build_obstacles,
+        check_budget,
+        load_scenario,
+        plan_offline,
+    )
+    from pfs_drake.scenes.commonroad_import import import_commonroad, write_scene
+
+    filename = spec.scenes[k]
+    scene = import_commonroad(filename)
+    with tempfile.TemporaryDirectory(prefix="pfs-drake-scene-") as tmp:
+
+        def folder(*parts):
+            path = os.path.join(tmp, *parts)
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            return path
+
+        write_scene(scene, folder)
+        scenario = load_scenario(os.path.join(tmp, "scenario.yaml"))
+    check_budget(scenario)
+    scenario.name = f"{spec.name}-{sid}"
+    offline = plan_offline(scenario)
+    _, d = plan_clearance(offline, build_obstacles(scenario))
+    return GeneratedScenario(
+        sid,
+        index,
+        "scene",
+        int(scenario.random_seed or 0),
+        offline.nominal.final_time / offline.optimal.final_time,
+        scenario,
+        offline,
+        float(d.min()) if len(d) else float("inf"),
+        1,
+    )
