@@ -136,4 +136,6 @@ def test_a_follower_is_rear_and_a_parked_car_ahead_is_at_fault():
     follower_contact = next(e for e in s["contacts"] if e["obstacle"] == "follower")
     assert follower_contact["ahead"] < 0.0 < follower_contact["t_first"]
     # Progress: the arc length of the last row (the nominal plan arrives).
-    assert s["arrived"] and s["progress"] == pytest.approx(offline.path.length, abs=0.05)
+    assert s["arrived"] and s["progress"] == pytest.approx(
+        offline.path.length, abs=0.05
+    )

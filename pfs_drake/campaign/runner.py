@@ -696,4 +696,3 @@ def _keep_worst(worst: dict, res: dict) -> None:
                     "reference": res.get("reference_trace"),
                 },
             )
-

@@ -39,7 +39,9 @@ def expand_scenes(patterns: list[str], spec_file: str) -> list[str]:
         found = [f for f in found if os.path.isfile(f)]
         if not found:
             raise ScenarioError(f"{spec_file}: scenes[{i}]: no file matches {pattern}")
-        files += [os.path.normpath(f) for f in found if os.path.normpath(f) not in files]
+        files += [
+            os.path.normpath(f) for f in found if os.path.normpath(f) not in files
+        ]
     ids = [scene_id(f) for f in files]
     for f, sid in zip(files, ids):
         if ids.count(sid) > 1:

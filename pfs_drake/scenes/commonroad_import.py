@@ -59,11 +59,11 @@ refused prediction, the extra not installed (the pip command named).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -651,7 +651,9 @@ def write_scene(scene: ImportedScene, folder, final: str | None = None) -> list[
     if final is not None and "source" in scene.scenario:
         source = dict(scene.scenario["source"])
         source["file"] = os.path.relpath(source["file"], os.path.abspath(final))
-        scene = dataclasses.replace(scene, scenario={**scene.scenario, "source": source})
+        scene = dataclasses.replace(
+            scene, scenario={**scene.scenario, "source": source}
+        )
     for name, table in scene.trajectories.items():
         target = folder("trajectories", f"{name}.csv")
         with open(target, "w", encoding="utf-8") as f:

@@ -41,37 +41,20 @@ def contact_episodes(d: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def _centre(polygon, x, y, yaw) -> np.ndarray:
-    c = polygon.centroid
-    return np.array(
-        [
-            x + np.cos(yaw) * c[0] - np.sin(yaw) * c[1],
-            y + np.sin(yaw) * c[0] + np.cos(yaw) * c[1],
-        ]
-    )
-
-
-def contact_summary(col: dict, robot_polygon, obstacle_polygons, names) -> dict:
+def contact_summary(col: dict, names) -> dict:
     """The `summary.json` fields of the module docstring, from a run's log
-    columns `col` (name -> array), the robot's and the obstacles' footprints
-    (`ConvexPolygon`, own frames) and the obstacles' names: `at_fault`,
-    `rear`, `contacts_at_start` (counts), `contacts` (one entry per episode:
+    columns `col` (name -> array: `x`, `y` and `obs{j}_x`, `obs{j}_y` are the
+    footprints' centroids) and the obstacles' names: `at_fault`, `rear`,
+    `contacts_at_start` (counts), `contacts` (one entry per episode:
     obstacle, kind, t_first [s], t_last [s], min_distance [m], ahead [m], the
-    centroid offset along the ego's heading at first contact) and
+    centroid offset along the ego's heading at first contact, at_start) and
     `progress` [m]."""
     episodes = []
-    for j, (polygon, name) in enumerate(zip(obstacle_polygons, names)):
+    for j, name in enumerate(names):
         d = col[f"obs{j}_d"]
         for first, end in contact_episodes(d):
-            ego = _centre(
-                robot_polygon, col["x"][first], col["y"][first], col["heading"][first]
-            )
-            obs = _centre(
-                polygon,
-                col[f"obs{j}_x"][first],
-                col[f"obs{j}_y"][first],
-                col[f"obs{j}_yaw"][first],
-            )
+            ego = np.array([col["x"][first], col["y"][first]])
+            obs = np.array([col[f"obs{j}_x"][first], col[f"obs{j}_y"][first]])
             heading = col["heading"][first]
             ahead = float(np.dot(obs - ego, [np.cos(heading), np.sin(heading)]))
             episodes.append(

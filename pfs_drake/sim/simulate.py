@@ -544,12 +544,7 @@ def summarize(
         **_friction_summary(col, scenario, run),
         **(_plan_summary(run) if run.has_log("plan_info") else {}),
         # Contacts by who drove into whom, and the progress (sim/scoring.py).
-        **contact_summary(
-            col,
-            h.offline.robot.footprint_polygon,
-            h.obstacle_polygons,
-            [o.name for o in scenario.obstacles],
-        ),
+        **contact_summary(col, [o.name for o in scenario.obstacles]),
         "sim_wall_time_s": wall,
         "real_time_factor": float(final_time / wall) if wall > 0 else None,
         "seed": effective_random_seed(scenario),

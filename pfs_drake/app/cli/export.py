@@ -26,7 +26,9 @@ def cmd_export(args) -> int:
     log_file = os.path.join(run, "log.csv")
     for name in (scenario_file, log_file):
         if not os.path.isfile(name):
-            raise ScenarioError(f"{run}: no {os.path.basename(name)} (not a run folder)")
+            raise ScenarioError(
+                f"{run}: no {os.path.basename(name)} (not a run folder)"
+            )
     out = args.out_file
     if not out.endswith(".xml") or os.path.isdir(out):
         raise ScenarioError(f"--out {out}: must name an .xml file")
