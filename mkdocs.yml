@@ -31,6 +31,7 @@ nav:
   - Case study: case_study.md
   - Controllers: controllers.md
   - Campaigns: campaigns.md
+  - Recorded scenes: real_scenes.md
   - Verification: verification.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
