@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +68,7 @@ from pfs_drake.campaign.registry import (  # noqa: F401 (re-exported)
     make_obstacles,
     random_footprint,
 )
+from pfs_drake.campaign.scenes import load_scene, scene_id
 from pfs_drake.campaign.spec import CampaignSpec, FamilyConfig
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.occupancy import pose_footprints, signed_distance_pairs
@@ -123,12 +123,6 @@ class GeneratedScenario:
     nominal_clearance: float
     draws: int
     fault: str = ""
-
-
-def scene_id(filename: str) -> str:
-    """A recorded scene's scenario_id: its file name without .xml."""
-    name = os.path.basename(filename)
-    return name[:-4] if name.lower().endswith(".xml") else name
 
 
 def scenario_seed(master: int, family_index: int, k: int) -> int:
@@ -282,10 +276,13 @@ def generate(spec: CampaignSpec, family_index: int, k: int, index: int, sid: str
     Raises ValueError when the path cannot be planned, no valid obstacle
     draw is found or the scenario fails `check_scenario` (e.g. a time limit
     beyond the resource budget): the campaign records it as error rows."""
-    if family_index == len(spec.families):
-        from pfs_drake.campaign.scenes import generate_scene
-
-        return generate_scene(spec, k, index, sid)
+    if family_index == len(spec.families):  # a recorded scene (campaign.scenes)
+        scenario, offline = load_scene(spec, k)
+        _, d = plan_clearance(offline, build_obstacles(scenario))
+        stretch = offline.nominal.final_time / offline.optimal.final_time
+        seed = int(scenario.random_seed or 0)
+        args = (sid, index, "scene", seed, stretch, scenario, offline)
+        return GeneratedScenario(*args, float(d.min()), 1)
     fam = spec.families[family_index]
     seed = scenario_seed(spec.seed, family_index, k)
     rng = np.random.default_rng(seed)

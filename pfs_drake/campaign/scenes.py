@@ -29,8 +29,6 @@ def expand_scenes(patterns: list[str], spec_file: str) -> list[str]:
     the spec file's folder); ScenarioError naming `scenes[i]` for a pattern
     that matches nothing, and for two scenes with one file name (their
     scenario_id)."""
-    from pfs_drake.campaign.families import scene_id
-
     base = os.path.dirname(os.path.abspath(spec_file))
     files = []
     for i, pattern in enumerate(patterns):
@@ -52,21 +50,20 @@ def expand_scenes(patterns: list[str], spec_file: str) -> list[str]:
     return files
 
 
-def generate_scene(spec, k: int, index: int, sid: str):
-    """Scene k of `spec.scenes` as a `families.GeneratedScenario` (family
-    "scene", nominal_stretch T / T_opt of the imported plan). ValueError (a
-    row's error) when the import refuses the file."""
-    from pfs_drake.campaign.families import GeneratedScenario, plan_clearance
-    from pfs_drake.scenario import (
-        build_obstacles,
-        check_budget,
-        load_scenario,
-        plan_offline,
-    )
+def scene_id(filename: str) -> str:
+    """A recorded scene's scenario_id: its file name without .xml."""
+    name = os.path.basename(filename)
+    return name[:-4] if name.lower().endswith(".xml") else name
+
+
+def load_scene(spec, k: int):
+    """(scenario, offline plan) of scene k of `spec.scenes`, imported and
+    loaded (the scenario named `<campaign>-<scene id>`). ValueError (a
+    row's error) when the import or the loader refuses the file."""
+    from pfs_drake.scenario import check_budget, load_scenario, plan_offline
     from pfs_drake.scenes.commonroad_import import import_commonroad, write_scene
 
-    filename = spec.scenes[k]
-    scene = import_commonroad(filename)
+    scene = import_commonroad(spec.scenes[k])
     with tempfile.TemporaryDirectory(prefix="pfs-drake-scene-") as tmp:
 
         def folder(*parts):
@@ -77,17 +74,5 @@ def generate_scene(spec, k: int, index: int, sid: str):
         write_scene(scene, folder)
         scenario = load_scenario(os.path.join(tmp, "scenario.yaml"))
     check_budget(scenario)
-    scenario.name = f"{spec.name}-{sid}"
-    offline = plan_offline(scenario)
-    _, d = plan_clearance(offline, build_obstacles(scenario))
-    return GeneratedScenario(
-        sid,
-        index,
-        "scene",
-        int(scenario.random_seed or 0),
-        offline.nominal.final_time / offline.optimal.final_time,
-        scenario,
-        offline,
-        float(d.min()) if len(d) else float("inf"),
-        1,
-    )
+    scenario.name = f"{spec.name}-{scene_id(spec.scenes[k])}"
+    return scenario, plan_offline(scenario)
