@@ -457,3 +457,17 @@ def test_over_64_obstacles_keeps_the_nearest(extra, tmp_path):
         scene.trajectories[o["name"]][0, 2] for o in kept if "trajectory_file" in o
     ]
     assert max(offsets) < 40.0 + 20.0 * 70 - 20.0 * (70 + 3 - MAX_OBSTACLES) + 1e-6
+
+
+def test_a_scene_whose_scenario_does_not_load_exits_2(extra, capsys, tmp_path):
+    """An import either gives a scenario that loads or exits 2 with one line:
+    NGSIM Peachtree's car_520 jumps by 48 m/s^2 between two samples (above
+    the loader's 30 m/s^2), so the import refuses and writes nothing."""
+    out = tmp_path / "peach"
+    err = one_line_error(
+        capsys, "import", str(SCENES / "USA_Peach-4_8_T-1.xml"), "--out", str(out)
+    )
+    assert "the imported scene does not load: obstacles[" in err
+    assert "trajectories/car_520.csv line 29: an acceleration of 48.25 m/s^2" in err
+    assert "pfs-drake-import-" not in err  # the scratch folder is not named
+    assert not out.exists()
