@@ -26,6 +26,7 @@ from pfs_drake.declarations import (
     ALLOCATION_TIMINGS,
     ANGLE,
     BAND_LIMITS,
+    CONTROLLER_NAMES,
     COORD,
     DERIVATIVES,
     FORMULATIONS,
@@ -474,6 +475,15 @@ class Scenario:
 
     name: str = setting("scenario", Text(200), "the scenario's name")
     description: str = setting("", Text(10_000), "free text")
+    # Which controller `pfs-drake simulate` runs: `--controller` overrides it,
+    # and the run folder's scenario.yaml records the one used, so that the
+    # folder repeats its run. None (left out of a dump): pfs, and a campaign
+    # spec's base keeps the digest it had before this field existed.
+    controller_name: str | None = setting(
+        None,
+        Choice(CONTROLLER_NAMES),
+        "the controller a run uses (null: pfs; simulate's --controller overrides it)",
+    )
     path: PathConfig = setting(PathConfig, None, "the path")
     robot: RobotConfig = setting(RobotConfig, None, "the robot")
     plan: PlanConfig = setting(PlanConfig, None, "the off-line plan")

@@ -405,3 +405,13 @@ SATURATION_MODES = ("near_edge", "paper", "friction")
 RESUME_MODES = ("nominal", "retime")
 FORMULATIONS = ("nlp", "socp")
 ALLOCATION_TIMINGS = ("with_tick", "after_tick")
+# The controllers a run can use (`sim.diagram.CONTROLLERS` builds them; a test
+# checks the two agree): the scenario's `controller_name` and `--controller`.
+CONTROLLER_NAMES = (
+    "pfs",
+    "nominal",
+    "pfs_retime",
+    "stop_and_go",
+    "cbf_filter",
+    "st_planner",
+)

@@ -56,6 +56,34 @@ def write_csv(filename: str, columns: list[str], rows: np.ndarray) -> None:
             writer.writerow([repr(float(v)) for v in row])
 
 
+# Log columns that measure the computer rather than the run (the s-t planner's
+# wall time per replan, `sim.simulate.plan_columns`): they differ between two
+# runs of one scenario, so `write_log` puts them in timing.csv and log.csv
+# repeats byte for byte.
+WALL_CLOCK_COLUMNS = ("plan_solve_ms",)
+
+
+def write_log(folder: str, columns: list[str], rows: np.ndarray) -> list[str]:
+    """log.csv of a run in `folder`, without the `WALL_CLOCK_COLUMNS`, which
+    go with the time column `t` into timing.csv (only when the log has any).
+    Returns the names of the files written."""
+    clock = [i for i, c in enumerate(columns) if c in WALL_CLOCK_COLUMNS]
+    keep = [i for i in range(len(columns)) if i not in clock]
+    rows = np.asarray(rows).reshape(-1, len(columns))
+    write_csv(
+        os.path.join(folder, "log.csv"), [columns[i] for i in keep], rows[:, keep]
+    )
+    if not clock:
+        return ["log.csv"]
+    timing = [columns.index("t"), *clock]
+    write_csv(
+        os.path.join(folder, "timing.csv"),
+        [columns[i] for i in timing],
+        rows[:, timing],
+    )
+    return ["log.csv", "timing.csv"]
+
+
 class BadOutput(Exception):
     """The `--out` folder cannot receive the outputs (exit 2, before any work)."""
 

@@ -27,6 +27,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 from shapely.affinity import rotate, translate
 
+from pfs_drake.app import plots
 from pfs_drake.app.cli import CONTROLLER_NAMES, main
 from pfs_drake.campaign import families, report, runner
 from pfs_drake.campaign.families import CONFLICT_FAMILIES, generate, scenario_list
@@ -606,7 +607,7 @@ def test_polygon_draws_are_bounded():
     assert len(families.random_footprint(np.random.default_rng(0), fam)) == 16
 
 
-def test_keep_runs_writes_scenarios_that_simulate_reproduces(tmp_path):
+def test_keep_runs_writes_scenarios_that_simulate_reproduces(tmp_path, monkeypatch):
     spec = small_spec([FamilyConfig(family="crossing", count=1)], ("pfs",))
     runner.run_campaign(spec, str(tmp_path), workers=1, keep_runs=True, progress=False)
     row = runner.read_results(str(tmp_path / "results.csv"))[0]
@@ -617,6 +618,13 @@ def test_keep_runs_writes_scenarios_that_simulate_reproduces(tmp_path):
     again = simulate(scenario, "pfs").summary
     assert repr(again["final_time"]) == row["final_time"]
     assert build_path(scenario.path).length == float(row["path_length"])
+    # The controller's folder alone repeats its log (its scenario.yaml names
+    # the controller), figures closed undrawn.
+    monkeypatch.setattr(plots, "save", lambda fig, *_: plots.plt.close(fig))
+    rerun = ["simulate", str(folder / "pfs" / "scenario.yaml"), "--out"]
+    assert main([*rerun, str(tmp_path / "again")]) == 0
+    log = (tmp_path / "again" / "log.csv").read_bytes()
+    assert log == (folder / "pfs" / "log.csv").read_bytes()
 
 
 @pytest.mark.parametrize(

@@ -648,7 +648,7 @@ def test_case_study_verifies(verified):
     assert code == 0 and doc["status"] == "pass" and doc["failed_checks"] == []
     # The fixture's file: the shipped one with the references' allocation
     # timing and max_step; the written file also names the seed the run used
-    # (random_seed, the shipped file's sensor.seed).
+    # (random_seed, the shipped file's sensor.seed) and the controller checked.
     shipped = load_scenario(CASE_STUDY)
     assert load_scenario(str(out / "scenario.yaml")) == dataclasses.replace(
         shipped,
@@ -657,6 +657,7 @@ def test_case_study_verifies(verified):
         ),
         simulator=dataclasses.replace(shipped.simulator, max_step=0.01),
         random_seed=shipped.sensor.seed,
+        controller_name="pfs",
     )
     checks = doc["checks"]
     assert set(checks) == set(L.CHECK_NAMES)

@@ -23,6 +23,7 @@ resumed file keeps its earlier rows byte for byte. The wall-time columns
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -221,11 +222,15 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
     mode = result.column("mode")
     min_d = float(np.min(d)) if len(d) else np.nan
     if runs_dir is not None:
-        from pfs_drake.outputs import versions, write_csv
+        from pfs_drake.outputs import versions, write_log
 
         folder = os.path.join(runs_dir, sid, controller)
         os.makedirs(folder, exist_ok=True)
-        write_csv(os.path.join(folder, "log.csv"), result.columns, result.log)
+        write_log(folder, result.columns, result.log)
+        # The controller's own scenario.yaml: `pfs-drake simulate` of it alone
+        # repeats this log.csv (the folder above holds the shared scenario).
+        named = dataclasses.replace(scenario, controller_name=controller)
+        _write_text(os.path.join(folder, "scenario.yaml"), dump_scenario(named))
         _write_text(
             os.path.join(folder, "summary.json"),
             json.dumps({**s, "versions": versions()}, indent=2),

@@ -242,6 +242,11 @@ def check_campaign(spec: CampaignSpec) -> None:
     check_faults(spec.faults, spec.base.sensor.rate_hz)
     if spec.base.obstacles:
         raise ValueError("base.obstacles must be empty (the families add obstacles)")
+    if spec.base.controller_name is not None:
+        raise ValueError(
+            "base.controller_name must be unset (the campaign runs the spec's "
+            "controllers)"
+        )
     if spec.base.plan.nominal_final_time is not None:
         raise ValueError(
             "base.plan.nominal_final_time must be unset (families set the nominal "

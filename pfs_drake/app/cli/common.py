@@ -3,16 +3,20 @@ a scenario with its off-line plan (`load_and_plan`)."""
 
 from __future__ import annotations
 
-# The names of `sim.diagram.CONTROLLERS`, spelled out here so that `--help`
-# does not import pydrake (tests/test_campaign.py checks they agree).
-CONTROLLER_NAMES = [
-    "pfs",
-    "nominal",
-    "pfs_retime",
-    "stop_and_go",
-    "cbf_filter",
-    "st_planner",
-]
+from pfs_drake.declarations import CONTROLLER_NAMES as _DECLARED
+
+# The names of `sim.diagram.CONTROLLERS`, declared once in
+# `pfs_drake.declarations` (which imports no pydrake, so `--help` stays fast);
+# tests/test_campaign.py checks they agree.
+CONTROLLER_NAMES = list(_DECLARED)
+# The controller of a scenario that names none and of a run without --controller.
+DEFAULT_CONTROLLER = "pfs"
+
+
+def effective_controller(flag: str | None, scenario) -> str:
+    """The controller a run uses: the `--controller` flag if given, else the
+    scenario's `controller_name`, else pfs."""
+    return flag or scenario.controller_name or DEFAULT_CONTROLLER
 
 
 def load_and_plan(args, command: str):

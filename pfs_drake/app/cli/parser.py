@@ -75,8 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controller",
         choices=CONTROLLER_NAMES,
-        default="pfs",
-        help="pfs: switch on the alarm; nominal: tracking law only (baseline); "
+        default=None,
+        help="overrides the scenario's controller_name (default: that, else "
+        "pfs; the folder's scenario.yaml records the one used); pfs: switch on "
+        "the alarm; nominal: tracking law only (baseline); "
         "pfs_retime: pfs with resume: retime; stop_and_go: brake to rest on alarm; "
         "cbf_filter: tracking law through a control-barrier-function filter; "
         "st_planner: the predictive s-t speed planner (writes figures/st_planner)",

@@ -3,6 +3,7 @@ summary.json, diagram.dot/.svg, the figures, replay.html, the animation)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -10,9 +11,9 @@ import sys
 
 import numpy as np
 
-from pfs_drake.app.cli.common import load_and_plan
+from pfs_drake.app.cli.common import effective_controller, load_and_plan
 from pfs_drake.app.cli.profile import write_profile_outputs
-from pfs_drake.outputs import OutputDir, versions, write_csv, write_scenario
+from pfs_drake.outputs import OutputDir, versions, write_log, write_scenario
 
 
 def write_diagram_graphviz(out: OutputDir, diagram) -> str | None:
@@ -44,6 +45,10 @@ def cmd_simulate(args) -> int:
     if not (args.realtime_rate >= 0 and np.isfinite(args.realtime_rate)):
         raise ScenarioError(f"--realtime-rate must be >= 0, got {args.realtime_rate}")
     scenario, offline = load_and_plan(args, "simulate")
+    # The folder's scenario.yaml records the controller used, so that it
+    # repeats this run without the flag.
+    controller = effective_controller(args.controller, scenario)
+    scenario = dataclasses.replace(scenario, controller_name=controller)
     note = budget_note(scenario)
     if note:
         print(note, flush=True)
@@ -62,7 +67,7 @@ def cmd_simulate(args) -> int:
             input("open it in a browser, then press Enter to start ")
     result = simulate(
         scenario,
-        controller=args.controller,
+        controller=controller,
         offline=offline,
         meshcat=meshcat,
         meshcat_period=period or 0.04,
@@ -70,7 +75,9 @@ def cmd_simulate(args) -> int:
     )
     with OutputDir(args.out) as out:
         write_scenario(out, scenario)
-        write_csv(out.path("log.csv"), result.columns, result.log)
+        logs = write_log(
+            os.path.dirname(out.path("log.csv")), result.columns, result.log
+        )
         profile_summary = write_profile_outputs(out, scenario, offline)
         summary = dict(result.summary)
         summary["versions"] = versions()
@@ -82,7 +89,7 @@ def cmd_simulate(args) -> int:
         note = write_diagram_graphviz(out, result.diagram)
         obstacles = build_obstacles(scenario)
         figures = os.path.dirname(out.path("figures", "x"))
-        name = f"{scenario.name} ({args.controller})"
+        name = f"{scenario.name} ({controller})"
         plots.save(
             plots.fig7(result, obstacles, f"{name}: paths and footprints (Fig. 7)"),
             figures,
@@ -112,7 +119,7 @@ def cmd_simulate(args) -> int:
             "wheels",
         )
         write_run_views(out, args, scenario, result, name, meshcat)
-        if args.controller == "st_planner":
+        if controller == "st_planner":
             plots.save(
                 plots.st_planner_figure(
                     result,
@@ -126,7 +133,7 @@ def cmd_simulate(args) -> int:
         print(note)
     s = result.summary
     print(
-        f"{scenario.name} [{args.controller}]: arrived={s['arrived']} at "
+        f"{scenario.name} [{controller}]: arrived={s['arrived']} at "
         f"{s['final_time']:.4f} s (nominal {s['nominal_final_time']:.4f} s), "
         f"collided={s['collided']}, min distance {_number(s['min_distance'], 'm')}, "
         f"alarm ticks {s['alarm_ticks']}, saturated ticks {s['saturated_ticks']}, "
@@ -139,7 +146,7 @@ def cmd_simulate(args) -> int:
         ]
     )
     print(
-        f"wrote {args.out}/log.csv, profiles.csv, summary.json, diagram.dot, "
+        f"wrote {args.out}/{', '.join(logs)}, profiles.csv, summary.json, diagram.dot, "
         f"figures/ (with st_graph){extra}"
     )
     if meshcat is not None and sys.stdin.isatty():
@@ -175,7 +182,7 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
                 result.log,
                 rate=args.replay_rate,
                 title=title,
-                controller=args.controller,
+                controller=scenario.controller_name,
             )
     if args.animate:
         from pfs_drake.app import animation
@@ -186,7 +193,7 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
             result.columns,
             result.log,
             f"{name} (Fig. 7 over time)",
-            controller=args.controller,
+            controller=scenario.controller_name,
         )
 
 

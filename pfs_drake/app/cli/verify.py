@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -17,6 +18,15 @@ def cmd_verify(args) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
+        # The checks are of the PFS controller's claims: a scenario naming
+        # another (a simulate folder's scenario.yaml) would not be what runs.
+        if scenario.controller_name not in (None, "pfs"):
+            raise ValueError(
+                f"{args.scenario}: controller_name: verify checks the pfs "
+                f"controller, the scenario "
+                f"names {scenario.controller_name!r} (remove it or set it to pfs)"
+            )
+        scenario = dataclasses.replace(scenario, controller_name="pfs")
         options = lyapunov.VerifyOptions(
             map_time=args.map_time,
             chatter_rate=args.chatter_rate,

@@ -1,0 +1,110 @@
+"""Every run folder repeats its run: `pfs-drake simulate DIR/scenario.yaml
+--out NEW`, with no other flag, writes DIR's log.csv byte for byte, for every
+controller of the registry; the scenario's `controller_name` and the
+`--controller` flag combine as documented (the flag wins, the folder records
+the one used). Also for `pfs-drake verify` folders."""
+
+import json
+
+import pytest
+from conftest import short_case_text
+
+from pfs_drake.app import plots
+from pfs_drake.app.cli import CONTROLLER_NAMES, main
+from pfs_drake.outputs import WALL_CLOCK_COLUMNS
+from pfs_drake.sim.diagram import CONTROLLERS
+from pfs_drake.sim.simulate import plan_columns
+
+# The short case-study variant cut to 3 s: long enough for the obstacle to
+# raise the alarm (it does at about 1 s) and for st_planner to replan.
+SHORT = short_case_text().replace("  time_limit: 5.0", "  time_limit: 3.0", 1)
+
+
+@pytest.fixture
+def scenario_file(tmp_path, monkeypatch):
+    """The short scenario on disk; figures closed undrawn (rendering them is
+    most of a command's time and they are not what is compared)."""
+    monkeypatch.setattr(plots, "save", lambda fig, *_: plots.plt.close(fig))
+    path = tmp_path / "short.yaml"
+    path.write_text(SHORT)
+    return path
+
+
+def _simulate(*argv) -> None:
+    assert main(["simulate", *map(str, argv)]) == 0
+
+
+def test_registry_names_every_controller():
+    assert sorted(CONTROLLER_NAMES) == sorted(CONTROLLERS)
+    # The wall-clock columns kept out of log.csv are log columns.
+    assert set(WALL_CLOCK_COLUMNS) <= set(plan_columns(1))
+
+
+@pytest.mark.parametrize("controller", CONTROLLER_NAMES)
+def test_folder_repeats_its_run(controller, scenario_file, tmp_path):
+    first, again = tmp_path / "first", tmp_path / "again"
+    _simulate(scenario_file, "--controller", controller, "--out", first)
+    written = (first / "scenario.yaml").read_text()
+    assert f"\ncontroller_name: {controller}\n" in written
+    _simulate(first / "scenario.yaml", "--out", again)
+    assert (again / "log.csv").read_bytes() == (first / "log.csv").read_bytes()
+    assert (again / "scenario.yaml").read_text() == written
+    # The planner's wall times are in timing.csv, beside the log.
+    assert (first / "timing.csv").exists() == (controller == "st_planner")
+    assert "plan_solve_ms" not in (first / "log.csv").read_text().splitlines()[0]
+    summary = json.loads((again / "summary.json").read_text())
+    assert summary["controller"] == controller
+
+
+def test_file_names_the_controller_and_the_flag_wins(scenario_file, tmp_path):
+    named = tmp_path / "named.yaml"
+    named.write_text(SHORT + "controller_name: nominal\n")
+    _simulate(named, "--out", tmp_path / "from_file")
+    _simulate(scenario_file, "--controller", "nominal", "--out", tmp_path / "flag")
+    from_file = (tmp_path / "from_file" / "log.csv").read_bytes()
+    assert from_file == (tmp_path / "flag" / "log.csv").read_bytes()
+    # The flag overrides the file, and the folder records the flag's choice.
+    _simulate(named, "--controller", "stop_and_go", "--out", tmp_path / "over")
+    over = tmp_path / "over"
+    assert json.loads((over / "summary.json").read_text())["controller"] == (
+        "stop_and_go"
+    )
+    assert "\ncontroller_name: stop_and_go\n" in (over / "scenario.yaml").read_text()
+    # A file without the key runs pfs (the default before the key existed).
+    _simulate(scenario_file, "--out", tmp_path / "plain")
+    plain = tmp_path / "plain"
+    assert json.loads((plain / "summary.json").read_text())["controller"] == "pfs"
+
+
+def test_unknown_controller_name_is_refused(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SHORT + "controller_name: pid\n")
+    assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "controller_name: 'pid' is not one of 'pfs'" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_verify_folder_repeats(tmp_path):
+    """A verify folder's scenario.yaml gives the same derivative tables."""
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(SHORT)
+    first, again = tmp_path / "first", tmp_path / "again"
+    argv = ["--stationary-duration", "2.0"]
+    assert main(["verify", str(scenario), "--out", str(first), *argv]) in (0, 1)
+    written = (first / "scenario.yaml").read_text()
+    assert "\ncontroller_name: pfs\n" in written
+    rerun = ["verify", str(first / "scenario.yaml"), "--out", str(again), *argv]
+    assert main(rerun) in (0, 1)
+    for name in ("derivatives_pfs.csv", "derivatives_forced_alarming.csv"):
+        assert (again / name).read_bytes() == (first / name).read_bytes()
+    assert (again / "scenario.yaml").read_text() == written
+
+
+def test_verify_refuses_another_controller(tmp_path, capsys):
+    named = tmp_path / "named.yaml"
+    named.write_text(SHORT + "controller_name: nominal\n")
+    assert main(["verify", str(named), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "controller_name: verify checks the pfs controller" in err
+    assert not (tmp_path / "o").exists()
