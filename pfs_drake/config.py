@@ -51,12 +51,18 @@ from pfs_drake.declarations import (
     declared_envelope,
     setting,
 )
-from pfs_drake.envelope import FieldError, check_document
+from pfs_drake.envelope import FieldError, FieldErrors, check_document
 from pfs_drake.scenario_yaml import ScenarioFileError, read_document
 
 
 class ScenarioError(ValueError):
     """A scenario file is missing, malformed or inconsistent."""
+
+
+class ScenarioErrors(ScenarioError):
+    """Several errors of one file, reported together: the text's first line
+    names the file and the count, then one line per error (the command line
+    prints them as they are, not joined into one line)."""
 
 
 @dataclass
@@ -534,6 +540,8 @@ def load_typed_document(filename: str, schema, check, require: bool = False):
         raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
     try:
         data = check_document(schema, raw, require=require)
+    except FieldErrors as e:
+        raise ScenarioErrors(f"{filename}: {e}") from None
     except FieldError as e:
         raise ScenarioError(f"{filename}: {e}") from None
     try:

@@ -63,6 +63,7 @@ __all__ = [
     "VERTICES",
     "Choice",
     "FieldError",
+    "FieldErrors",
     "Flag",
     "Range",
     "Size",
@@ -148,12 +149,62 @@ def _required_fields(schema, prefix: str) -> list[str]:
     return out
 
 
+# At most this many field errors of one document are reported together (a
+# file with many more has one mistake repeated, e.g. a list in the wrong unit;
+# the first ones show it).
+MAX_REPORTED_ERRORS = 20
+
+
+class FieldErrors(FieldError):
+    """Several field errors of one document: `errors` (at most
+    `MAX_REPORTED_ERRORS`, in document order), `truncated` when there were
+    more. Its text: a first line naming the count, then one line each."""
+
+    def __init__(self, errors: list[FieldError], truncated: bool):
+        self.errors = list(errors)
+        self.truncated = truncated
+        count = (
+            f"more than {len(errors)} errors (the first {len(errors)} shown)"
+            if truncated
+            else f"{len(errors)} errors"
+        )
+        super().__init__(
+            errors[0].path, "\n".join([count + ":", *(str(e) for e in errors)])
+        )
+
+
+class _Collected(Exception):
+    """Raised inside the walk when `MAX_REPORTED_ERRORS` errors are collected."""
+
+
+class _Errors:
+    """The field errors found so far by one `check_document` walk."""
+
+    def __init__(self, cap: int):
+        self.cap = cap
+        self.found: list[FieldError] = []
+
+    def add(self, error: FieldError) -> None:
+        self.found.append(error)
+        if len(self.found) > self.cap:
+            raise _Collected
+
+    def raise_any(self) -> None:
+        if not self.found:
+            return
+        if len(self.found) == 1:
+            raise self.found[0]
+        truncated = len(self.found) > self.cap
+        raise FieldErrors(self.found[: self.cap], truncated)
+
+
 def check_document(
     schema,
     data,
     path: str = "",
     declared: Declared | None = None,
     require: bool = False,
+    max_errors: int = MAX_REPORTED_ERRORS,
 ):
     """`data` (from `read_document`) checked against `schema`, normalised.
 
@@ -161,10 +212,23 @@ def check_document(
     missing required field, are errors that say so (rather than the empty
     default's envelope message later).
 
-    Raises `FieldError` naming the full dotted path of the first problem;
-    unknown keys of one mapping are reported together, with the closest
-    valid key where one is close.
+    Raises `FieldError` naming the full dotted path of the problem when there
+    is one, `FieldErrors` (one line each, the first line naming the count)
+    when there are several, at most `max_errors` of them; unknown keys of one
+    mapping are one error, with the closest valid key where one is close.
     """
+    errors = _Errors(max_errors)
+    try:
+        data = _check(schema, data, path, declared, require, errors)
+    except _Collected:
+        pass
+    errors.raise_any()
+    return data
+
+
+def _check(schema, data, path, declared, require, errors: _Errors):
+    """`check_document`'s walk: errors go to `errors`; returns the normalised
+    data (with None where a value was wrong)."""
     schema, optional = _optional_inner(schema)
     if data is None:
         if optional:
@@ -176,67 +240,92 @@ def check_document(
             if typing.get_origin(schema) is list
             else "a value"
         )
-        raise _wrong_type(path, kind, data)
+        return errors.add(_wrong_type(path, kind, data))
     if dataclasses.is_dataclass(schema):
         if not isinstance(data, dict):
-            raise _wrong_type(path, f"a mapping of {path or 'scenario'} keys", data)
-        hints = typing.get_type_hints(schema)
-        for key in data:
-            if not isinstance(key, str):
-                raise FieldError(
+            return errors.add(
+                _wrong_type(path, f"a mapping of {path or 'scenario'} keys", data)
+            )
+        return _check_mapping(schema, data, path, require, errors)
+    if typing.get_origin(schema) is list:
+        if not isinstance(data, list):
+            return errors.add(_wrong_type(path, "a list", data))
+        (item,) = typing.get_args(schema)
+        element = declared.element() if declared is not None else None
+        return [
+            _check(item, value, f"{path}[{i}]", element, require, errors)
+            for i, value in enumerate(data)
+        ]
+    try:
+        return _scalar(schema, data, path, declared)
+    except FieldError as e:
+        return errors.add(e)
+
+
+def _check_mapping(schema, data: dict, path: str, require: bool, errors: _Errors):
+    """The keys of one section: names, unknown keys, missing required ones,
+    then each known key's value."""
+    hints = typing.get_type_hints(schema)
+    names = [key for key in data if isinstance(key, str)]
+    for key in data:
+        if not isinstance(key, str):
+            errors.add(
+                FieldError(
                     path,
                     f"{path or 'top level'}: key {key!r} ({_describe(key)}) is not "
                     "a name",
                 )
-        hidden = [k for k in data if k.startswith("_")]
-        if hidden:
-            names = ", ".join(f"{path}.{k}" if path else k for k in hidden)
-            raise FieldError(
+            )
+    hidden = [k for k in names if k.startswith("_")]
+    if hidden:
+        listed = ", ".join(f"{path}.{k}" if path else k for k in hidden)
+        errors.add(
+            FieldError(
                 path,
-                f"key(s) {names} start with '_': not allowed (they would be "
+                f"key(s) {listed} start with '_': not allowed (they would be "
                 "silently ignored)",
             )
-        unknown = [k for k in data if k not in hints]
-        if unknown:
-            names = ", ".join(f"{path}.{k}" if path else k for k in unknown)
-            hints_text = _suggestions(unknown, list(hints))
-            raise FieldError(path, f"unknown key(s) {names}{hints_text}")
-        fields = {f.name: f for f in dataclasses.fields(schema)}
-        if require:
-            for name, f in fields.items():
-                if name in data:
-                    continue
-                where = f"{path}.{name}" if path else name
-                inner, _ = _optional_inner(hints[name])
-                if dataclasses.is_dataclass(inner):
-                    needed = _required_fields(inner, where)
-                    if needed:
-                        raise FieldError(
+        )
+    unknown = [k for k in names if k not in hints and not k.startswith("_")]
+    if unknown:
+        listed = ", ".join(f"{path}.{k}" if path else k for k in unknown)
+        hints_text = _suggestions(unknown, list(hints))
+        errors.add(FieldError(path, f"unknown key(s) {listed}{hints_text}"))
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    if require:
+        for name, f in fields.items():
+            if name in data:
+                continue
+            where = f"{path}.{name}" if path else name
+            inner, _ = _optional_inner(hints[name])
+            if dataclasses.is_dataclass(inner):
+                needed = _required_fields(inner, where)
+                if needed:
+                    errors.add(
+                        FieldError(
                             where,
                             f"section '{where}' is missing: it needs "
                             f"{', '.join(needed)} (see docs/scenario.md)",
                         )
-                elif getattr(declaration(f), "required", False):
-                    raise FieldError(where, f"{where}: required, not given")
-        return {
-            key: check_document(
-                hints[key],
-                value,
-                f"{path}.{key}" if path else key,
-                declaration(fields[key]),
-                require,
-            )
-            for key, value in data.items()
-        }
-    if typing.get_origin(schema) is list:
-        if not isinstance(data, list):
-            raise _wrong_type(path, "a list", data)
-        (item,) = typing.get_args(schema)
-        element = declared.element() if declared is not None else None
-        return [
-            check_document(item, value, f"{path}[{i}]", element, require)
-            for i, value in enumerate(data)
-        ]
+                    )
+            elif getattr(declaration(f), "required", False):
+                errors.add(FieldError(where, f"{where}: required, not given"))
+    return {
+        key: _check(
+            hints[key],
+            value,
+            f"{path}.{key}" if path else key,
+            declaration(fields[key]),
+            require,
+            errors,
+        )
+        for key, value in data.items()
+        if key in fields
+    }
+
+
+def _scalar(schema, data, path: str, declared: Declared | None):
+    """A number, integer, flag or string checked and normalised (FieldError)."""
     if schema is float:
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             raise _wrong_type(path, f"a number{_unit_of(declared)}", data)

@@ -80,3 +80,48 @@ def test_failure_while_writing_leaves_nothing(tmp_path, capsys, monkeypatch):
     assert main(["simulate", scenario, "--out", str(out)]) == 1
     assert "internal error: ValueError: cannot plot" in capsys.readouterr().err
     assert not out.exists() and not _leftovers(tmp_path)
+
+
+def test_errors_of_one_file_are_reported_together(tmp_path, capsys):
+    """Three mistakes of different kinds (a typo, a quoted number, a list
+    where a number is due) in three sections: one message, the count first,
+    one line each in document order, nothing written."""
+    text = (
+        short_case_text()
+        .replace("  grid_points: 200", "  grid_ponts: 200", 1)
+        .replace("  mass: 60.0", '  mass: "60.0"', 1)
+        .replace("  K_p: 80.0", "  K_p: [80.0]", 1)
+    )
+    scenario = tmp_path / "three.yaml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    assert main(["simulate", str(scenario), "--out", str(out)]) == 2
+    first, *rest = capsys.readouterr().err.splitlines()
+    assert first == f"pfs-drake simulate: error: {scenario}: 3 errors:"
+    assert rest == [
+        "  wrong type for 'robot.mass': expected a number [kg], got the quoted "
+        "string '60.0' (remove the quotes: numbers are not quoted)",
+        "  unknown key(s) plan.grid_ponts (did you mean 'grid_points'?)",
+        "  wrong type for 'controller.K_p': expected a number [N/m], got a list",
+    ]
+    assert not out.exists() and not _leftovers(tmp_path)
+
+
+def test_many_errors_are_capped(tmp_path, capsys):
+    """30 wrong waypoints: the first MAX_REPORTED_ERRORS, and the first line
+    says there were more."""
+    from pfs_drake.envelope import MAX_REPORTED_ERRORS
+
+    waypoints = ", ".join(f"[{i}, x{i}]" for i in range(30))
+    text = short_case_text()
+    start = text.index("  waypoints:")
+    end = text.index("\n", start)
+    scenario = tmp_path / "many.yaml"
+    scenario.write_text(text[:start] + f"  waypoints: [{waypoints}]" + text[end:])
+    assert main(["simulate", str(scenario), "--out", str(tmp_path / "o")]) == 2
+    first, *rest = capsys.readouterr().err.splitlines()
+    n = MAX_REPORTED_ERRORS
+    assert first.endswith(f": more than {n} errors (the first {n} shown):")
+    assert len(rest) == n
+    assert rest[0].startswith("  wrong type for 'path.waypoints[0][1]'")
+    assert rest[-1].startswith(f"  wrong type for 'path.waypoints[{n - 1}][1]'")

@@ -10,6 +10,7 @@ console script.
 import importlib.util
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -52,7 +53,12 @@ def test_corpus_files_match_their_generator():
 def _assert_refused(code, err, out, expected_code, expect, elapsed):
     assert code == expected_code, err
     assert "Traceback" not in err, err
-    assert err.count("\n") == 1, err
+    # One line, or for several errors of one file (envelope.FieldErrors) a
+    # first line naming their count, then one indented line each.
+    first, *rest = err.splitlines()
+    count = re.search(r": (\d+) errors:$", first)
+    assert len(rest) == (int(count.group(1)) if count else 0), err
+    assert all(line.startswith("  ") and line.strip() for line in rest), err
     assert expect in err, err
     assert not os.path.exists(out), "output folder written"
     assert elapsed < WALL_LIMIT_S

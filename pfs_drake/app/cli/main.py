@@ -31,12 +31,21 @@ def main(argv=None) -> int:
     argv = [a for a in argv if a != "--debug"]
     args = build_parser().parse_args(argv)
     prefix = f"pfs-drake {args.command}"
+    from pfs_drake.config import ScenarioErrors
     from pfs_drake.scenario import ScenarioError
 
     try:
         if getattr(args, "out", None) is not None:
             check_output_dir(args.out)
         return args.func(args)
+    except ScenarioErrors as e:
+        # Several errors of one file: the count, then one line each, so that
+        # the file is fixed in one pass.
+        first, *rest = str(e).splitlines()
+        print(f"{prefix}: error: {first}", file=sys.stderr)
+        for line in rest:
+            print(f"  {_one_line(line)}", file=sys.stderr)
+        return 2
     except (ScenarioError, BadOutput) as e:
         print(f"{prefix}: error: {_one_line(e)}", file=sys.stderr)
         return 2
