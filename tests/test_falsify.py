@@ -182,7 +182,8 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
     assert summary["avoidable"] in (True, False)
     history = list(csv.DictReader(open(out / "history.csv")))
     assert min(float(r["robustness"]) for r in history) == summary["robustness_m"]
-    # worst.yaml reruns with `pfs-drake simulate` to the same robustness.
+    # worst.yaml (which names the controller) reruns with `pfs-drake
+    # simulate` alone to the same robustness.
     # Only its log.csv is read: its figures (tested by tests/test_diagram.py)
     # are closed undrawn, rendering them is most of the command's time.
     from pfs_drake.app import plots
@@ -195,8 +196,6 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
                 [
                     "simulate",
                     str(out / "worst.yaml"),
-                    "--controller",
-                    "nominal",
                     "--out",
                     str(rerun),
                 ]

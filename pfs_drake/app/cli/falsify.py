@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 
@@ -76,7 +77,12 @@ def cmd_falsify(args) -> int:
         with open(out.path("falsify.json"), "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
         with open(out.path("worst.yaml"), "w", encoding="utf-8") as f:
-            f.write(dump_scenario(result.scenario))
+            # It names the controller searched: `pfs-drake simulate
+            # DIR/worst.yaml` alone reruns the worst case.
+            worst = dataclasses.replace(
+                result.scenario, controller_name=args.controller
+            )
+            f.write(dump_scenario(worst))
         with open(out.path("history.csv"), "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(["evaluation", "robustness"])
