@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 SCENARIO := diagrams/scenarios/kyriakopoulos1993.yaml
 OUT := out/kyriakopoulos1993
 
-.PHONY: demo test test-matrix bench campaign docs clean
+.PHONY: demo test test-matrix bench bench-quick campaign docs clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,17 +27,34 @@ test: $(BIN)/.installed
 test-matrix: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python tests/run_reference_matrix.py
 
-# The issue-11 benchmarks (bench_simulate, bench_offline, bench_alarm_classifier)
-# measure "before" (analysis/_baseline.py's commit) in the same run: they need
-# the git history (git archive).
+# The issue-11 benchmarks (bench_simulate, bench_offline, bench_alarm_classifier,
+# bench_skid, bench_campaign) measure "before" (analysis/_baseline.py's commit)
+# in the same run: they need the git history (git archive). Each writes its
+# report to docs/results/bench_*.md (--markdown). BENCH_MINUTES: the duration
+# of `make bench` measured on the 2-core development machine under load.
+BENCH_MINUTES := 12
+
 bench: $(BIN)/.installed
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py
-	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py
+	@echo "make bench: 7 benchmarks, about $(BENCH_MINUTES) min on 2 cores (make bench-quick: under 2 min)"
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py --markdown docs/results/bench_simulate.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py --markdown docs/results/bench_offline.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py --markdown docs/results/bench_campaign.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py --markdown docs/results/bench_skid.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py --markdown docs/results/bench_planner.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py --markdown docs/results/bench_alarm_classifier.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py --markdown docs/results/bench_allocation.md
+
+# Every benchmark with fewer repeats and sizes and no "before" tree (--quick):
+# a check that they run, with rough numbers; the pages go to out/bench/quick/.
+bench-quick: $(BIN)/.installed
+	@echo "make bench-quick: 7 benchmarks, about 1.5 min on 2 cores"
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py --quick --markdown out/bench/quick/bench_simulate.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py --quick --markdown out/bench/quick/bench_offline.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py --quick --markdown out/bench/quick/bench_campaign.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_skid.py --quick --markdown out/bench/quick/bench_skid.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py --quick --markdown out/bench/quick/bench_planner.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py --quick --markdown out/bench/quick/bench_alarm_classifier.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py --quick --markdown out/bench/quick/bench_allocation.md
 
 # The shipped campaign (docs/campaigns.md): 200 scenarios x all
 # controllers + the optimal reference, on every core; add RESUME=--resume to

@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import contextlib
+import datetime
+import io
 import json
 import os
 import re
@@ -84,6 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=OUT)
     parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--tree", help=argparse.SUPPRESS)
+    add_report_arguments(parser)
 
 
 def trees(args: argparse.Namespace) -> dict:
@@ -190,3 +194,103 @@ def load_average() -> str:
     except OSError:
         return "load unknown"
     return f"load average {one:.1f} on {os.cpu_count()} cores"
+
+
+def add_report_arguments(parser: argparse.ArgumentParser) -> None:
+    """`--quick` (fewer repeats and sizes: `make bench-quick`) and `--markdown
+    FILE` (also write the report as a docs page: `make bench`)."""
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="fewer rounds, repeats and sizes, and no 'before' tree: a check "
+        "that the benchmark runs, with rough numbers (labelled quick)",
+    )
+    parser.add_argument(
+        "--markdown",
+        metavar="FILE",
+        help="also write the report as a Markdown page (docs/results/bench_*.md)",
+    )
+
+
+def parse(parser: argparse.ArgumentParser, argv, quick: dict) -> argparse.Namespace:
+    """`parser.parse_args(argv)`; with `--quick`, the options in `quick`
+    ({dest: value}) left at their defaults take the quick values (an option
+    given on the command line wins)."""
+    args = parser.parse_args(argv)
+    if getattr(args, "quick", False):
+        for dest, value in quick.items():
+            if getattr(args, dest) == parser.get_default(dest):
+                setattr(args, dest, value)
+    return args
+
+
+def _commit() -> str:
+    """The short commit of this tree, with `+changes` if it has uncommitted ones."""
+    head = subprocess.run(
+        ["git", "-C", ROOT, "rev-parse", "--short", "HEAD"],
+        capture_output=True,
+        text=True,
+    )
+    if head.returncode != 0:
+        return "unknown commit"
+    dirty = subprocess.run(
+        ["git", "-C", ROOT, "status", "--porcelain", "--untracked-files=no"],
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    return head.stdout.strip() + (" +changes" if dirty else "")
+
+
+class _Tee(io.TextIOBase):
+    """Writes to the real stdout and keeps a copy."""
+
+    def __init__(self, stream):
+        self.stream, self.copy = stream, io.StringIO()
+
+    def write(self, text):
+        self.copy.write(text)
+        return self.stream.write(text)
+
+    def flush(self):
+        self.stream.flush()
+
+
+@contextlib.contextmanager
+def report(args: argparse.Namespace, name: str, title: str):
+    """Print the benchmark's report as usual and, with `--markdown FILE`,
+    also write it to FILE as a page: the title, the command, the commit, the
+    date and whether it was a quick run, then the printed report verbatim.
+    Nothing is written when the benchmark fails (the page keeps its last
+    good run)."""
+    target = getattr(args, "markdown", None)
+    if not target or getattr(args, "measure", False):
+        yield
+        return
+    commit = _commit()  # of the code measured (taken before the run)
+    tee = _Tee(sys.stdout)
+    with contextlib.redirect_stdout(tee):
+        yield
+    argv = [a for a in sys.argv[1:]]
+    command = " ".join(["python", f"analysis/{name}.py", *argv])
+    kind = (
+        "**quick run** (`--quick`: fewer repeats and sizes, no 'before' tree; "
+        "rough numbers, a check that the benchmark runs)"
+        if args.quick
+        else "full run"
+    )
+    page = [
+        f"# {title}",
+        "",
+        f"Written by `{command}` at commit {commit} on "
+        f"{datetime.date.today().isoformat()}, {os.cpu_count()} cores: {kind}. "
+        "Regenerate with `make bench` (the full runs) or this command; "
+        "what each figure measures: [Benchmarks](../benchmarks.md).",
+        "",
+        "```text",
+        tee.copy.getvalue().rstrip("\n"),
+        "```",
+        "",
+    ]
+    os.makedirs(os.path.dirname(os.path.abspath(target)), exist_ok=True)
+    with open(target, "w", encoding="utf-8") as f:
+        f.write("\n".join(page))

@@ -109,15 +109,26 @@ def _fit(medians: dict) -> tuple[float, float]:
     return float(intercept), float(slope)
 
 
+# The page `--markdown` writes, and `--quick`'s settings (make bench-quick).
+TITLE = "Benchmark: the alarm classifier"
+QUICK = {"rounds": 1, "repeats": 1, "calls": 50, "no_before": True}
+
+
 def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=_baseline.positive_int, default=300)
     parser.add_argument("--repeats", type=_baseline.positive_int, default=5)
     _baseline.add_arguments(parser)
-    args = parser.parse_args(argv)
+    args = _baseline.parse(parser, argv, QUICK)
     if args.measure:
         print(json.dumps(worker(args.calls, args.repeats)))
         return 0
+    with _baseline.report(args, "bench_alarm_classifier", TITLE):
+        return _report(args)
+
+
+def _report(args) -> int:
+    """Measure (now, and before unless --no-before) and print the report."""
     trees = _baseline.trees(args)
     load_start = _baseline.load_average()
     raw = _baseline.interleaved(

@@ -283,7 +283,13 @@ def run(
     return result
 
 
-def main():
+# The page `--markdown` writes, and `--quick`'s settings (make bench-quick):
+# every 20th tick of the plan, no simulations (the real-time factors).
+TITLE = "Benchmark: the wheel-force allocation"
+QUICK = {"stride": 20, "rtf_runs": 0}
+
+
+def main(argv=None):
     parser = _baseline.OneLineParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -306,7 +312,14 @@ def main():
         help="simulations per variant for the measured real-time factor "
         "(median; 0 skips)",
     )
-    args = parser.parse_args()
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_allocation", TITLE):
+        _report(args)
+
+
+def _report(args) -> None:
+    """Measure the allocation and print the report."""
     from pfs_drake.scenario import ScenarioError
 
     try:

@@ -256,6 +256,11 @@ def _write_spec(folder: str, name: str, spec: dict) -> str:
     return path
 
 
+# The page `--markdown` writes, and `--quick`'s settings (make bench-quick).
+TITLE = "Benchmark: campaign throughput"
+QUICK = {"scenarios": 4, "shipped_per_family": 0, "no_before": True}
+
+
 def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", type=_baseline.positive_int, default=14)
@@ -270,10 +275,16 @@ def main(argv=None) -> int:
     parser.add_argument("--no-report", action="store_true", help=argparse.SUPPRESS)
     _baseline.add_arguments(parser)
     parser.set_defaults(rounds=1, before=BASELINE)
-    args = parser.parse_args(argv)
+    args = _baseline.parse(parser, argv, QUICK)
     if args.measure:
         print(json.dumps(measure(args.spec_file, args.workers, not args.no_report)))
         return 0
+    with _baseline.report(args, "bench_campaign", TITLE):
+        return _report(args)
+
+
+def _report(args) -> int:
+    """Measure (now, and before unless --no-before) and print the report."""
     trees = _baseline.trees(args)
     load_start = _baseline.load_average()
     script = os.path.abspath(__file__)
@@ -287,8 +298,8 @@ def main(argv=None) -> int:
         }
         for r in range(args.rounds):
             for kind in ("throughput", "shipped"):
-                if kind == "shipped" and r > 0:
-                    continue  # one sample of the shipped spec per tree
+                if kind == "shipped" and (r > 0 or args.shipped_per_family == 0):
+                    continue  # one sample of the shipped spec per tree (0: none)
                 for name, tree in trees.items():
                     extra = ["--workers", str(args.workers), "--spec-file", specs[kind]]
                     try:

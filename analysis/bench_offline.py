@@ -140,14 +140,25 @@ def worker(tree: str, repeats: int) -> dict:
     }
 
 
+# The page `--markdown` writes, and `--quick`'s settings (make bench-quick).
+TITLE = "Benchmark: the off-line stage"
+QUICK = {"rounds": 1, "repeats": 1, "no_before": True}
+
+
 def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=_baseline.positive_int, default=3)
     _baseline.add_arguments(parser)
-    args = parser.parse_args(argv)
+    args = _baseline.parse(parser, argv, QUICK)
     if args.measure:
         print(json.dumps(worker(args.tree, args.repeats)))
         return 0
+    with _baseline.report(args, "bench_offline", TITLE):
+        return _report(args)
+
+
+def _report(args) -> int:
+    """Measure (now, and before unless --no-before) and print the report."""
     trees = _baseline.trees(args)
     load_start = _baseline.load_average()
     raw = _baseline.interleaved(

@@ -93,7 +93,12 @@ def run(*, repeats: int, out_dir: Path) -> dict:
     return summary
 
 
-def main():
+# The page `--markdown` writes, and `--quick`'s settings (make bench-quick).
+TITLE = "Benchmark: the nominal planner against toppra"
+QUICK = {"repeats": 3}
+
+
+def main(argv=None):
     parser = _baseline.OneLineParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -109,8 +114,10 @@ def main():
         default=Path(_baseline.OUT),
         help="directory for bench_planner.json",
     )
-    args = parser.parse_args()
-    run(repeats=args.repeats, out_dir=args.out_dir)
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_planner", TITLE):
+        run(repeats=args.repeats, out_dir=args.out_dir)
 
 
 if __name__ == "__main__":

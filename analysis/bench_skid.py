@@ -64,16 +64,33 @@ def worker(grid_points: int, repeats: int, baseline_points: int) -> dict:
     }
 
 
+# The page `--markdown` writes, and `--quick`'s settings (make bench-quick).
+TITLE = "Benchmark: the skid programs"
+QUICK = {
+    "rounds": 1,
+    "repeats": 1,
+    "grid_points": 200,
+    "baseline_points": 20,
+    "no_before": True,
+}
+
+
 def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grid-points", type=_baseline.positive_int, default=1000)
     parser.add_argument("--repeats", type=_baseline.positive_int, default=5)
     parser.add_argument("--baseline-points", type=_baseline.positive_int, default=100)
     _baseline.add_arguments(parser)
-    args = parser.parse_args(argv)
+    args = _baseline.parse(parser, argv, QUICK)
     if args.measure:
         print(json.dumps(worker(args.grid_points, args.repeats, args.baseline_points)))
         return 0
+    with _baseline.report(args, "bench_skid", TITLE):
+        return _report(args)
+
+
+def _report(args) -> int:
+    """Measure (now, and before unless --no-before) and print the report."""
     trees = _baseline.trees(args)
     load_start = _baseline.load_average()
     child_args = [
