@@ -6,6 +6,8 @@ per call, for random 4-vertex footprints (boxes) with non-parallel velocities.
 """
 
 import argparse
+import os
+import sys
 import timeit
 
 import numpy as np
@@ -18,6 +20,9 @@ from pfs_drake.prediction.alarm_function import (
     collision_interval,
     swept_maxima,
 )
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _baseline  # noqa: E402
 
 
 def _case(rng):
@@ -79,13 +84,20 @@ def run(*, number: int = 2000, repeat: int = 7, seed: int = 0) -> dict[str, floa
     return timings
 
 
-def main():
+# The page `--markdown` writes, and `--quick`'s settings.
+TITLE = "Benchmark: the alarm function"
+QUICK = {"number": 200, "repeat": 2}
+
+
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--number", type=int, default=2000, help="calls per run")
     parser.add_argument("--repeat", type=int, default=7, help="timeit runs")
     parser.add_argument("--seed", type=int, default=0, help="random case seed")
-    args = parser.parse_args()
-    run(number=args.number, repeat=args.repeat, seed=args.seed)
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_alarm", TITLE):
+        run(number=args.number, repeat=args.repeat, seed=args.seed)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import timeit
 from pathlib import Path
 
@@ -25,6 +27,9 @@ from pfs_drake.prediction.distance import (
     distance_derivatives,
     polygon_distance,
 )
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _baseline  # noqa: E402
 
 
 def _median_us(function, number: int, repeat: int = 7) -> float:
@@ -86,13 +91,20 @@ def run(*, number: int = 5000, out_dir: Path | None = None) -> dict:
     return timings
 
 
-def main():
+# The page `--markdown` writes, and `--quick`'s settings.
+TITLE = "Benchmark: the distance and its derivatives"
+QUICK = {"number": 500}
+
+
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--number", type=int, default=5000, help="calls per timing")
     parser.add_argument("--out-dir", type=Path, default=None, help="write JSON here")
-    args = parser.parse_args()
-    for name, us in run(number=args.number, out_dir=args.out_dir).items():
-        print(f"{name:40s} {us:10.2f} us")
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_distance", TITLE):
+        for name, us in run(number=args.number, out_dir=args.out_dir).items():
+            print(f"{name:40s} {us:10.2f} us")
 
 
 if __name__ == "__main__":

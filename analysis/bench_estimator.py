@@ -25,6 +25,9 @@ from pfs_drake.estimation.estimator import (
 
 # The test suite's fixtures are shared with this benchmark.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _baseline  # noqa: E402
+
 from paper_case import PAPER_OBSTACLE_MOTION
 
 
@@ -89,17 +92,24 @@ def run(
     return result
 
 
-def main() -> None:
+# The page `--markdown` writes, and `--quick`'s settings.
+TITLE = "Benchmark: the obstacle estimator"
+QUICK = {"seeds": 5}
+
+
+def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--settling-time", type=float, default=2.0, help="s")
     parser.add_argument("--out-dir", type=Path, default=None)
-    args = parser.parse_args()
-    result = run(
-        seeds=args.seeds, settling_time=args.settling_time, out_dir=args.out_dir
-    )
-    for key, value in result.items():
-        print(f"{key}: {value}")
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_estimator", TITLE):
+        result = run(
+            seeds=args.seeds, settling_time=args.settling_time, out_dir=args.out_dir
+        )
+        for key, value in result.items():
+            print(f"{key}: {value}")
 
 
 if __name__ == "__main__":

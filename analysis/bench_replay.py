@@ -93,18 +93,27 @@ def run(*, scenario=CASE_STUDY, repeats=3, gif=False, out_dir=None) -> dict:
     return out
 
 
-def main():
+# The page `--markdown` writes, and `--quick`'s settings.
+TITLE = "Benchmark: replay, s-t graph, visualizer and GIF"
+QUICK = {"repeats": 1}
+
+
+def main(argv=None):
     parser = _baseline.OneLineParser(description=__doc__)
     parser.add_argument("--scenario", default=CASE_STUDY)
     parser.add_argument("--repeats", type=_baseline.positive_int, default=3)
     parser.add_argument("--gif", action="store_true", help="also time the GIF")
     parser.add_argument("--out", default=_baseline.OUT)
-    args = parser.parse_args()
-    res = run(
-        scenario=args.scenario, repeats=args.repeats, gif=args.gif, out_dir=args.out
-    )
-    for key, value in res.items():
-        print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_replay", TITLE):
+        res = run(
+            scenario=args.scenario, repeats=args.repeats, gif=args.gif, out_dir=args.out
+        )
+        for key, value in res.items():
+            print(
+                f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}"
+            )
 
 
 if __name__ == "__main__":

@@ -167,7 +167,12 @@ def run(replans: int, baseline_replans: int, repeats: int) -> dict:
     return result
 
 
-def main():
+# The page `--markdown` writes, and `--quick`'s settings.
+TITLE = "Benchmark: the s-t planner's replan"
+QUICK = {"replans": 10, "repeats": 1, "baseline_replans": 1}
+
+
+def main(argv=None):
     parser = _baseline.OneLineParser(description=__doc__.split("\n")[0])
     parser.add_argument(
         "--replans",
@@ -187,17 +192,19 @@ def main():
         default=3,
         help="replans for the DP-loops baseline",
     )
-    args = parser.parse_args()
-    r = run(args.replans, args.baseline_replans, args.repeats)
-    print(json.dumps(r, indent=2))
-    pl, qp, dp = r["planner"], r["qp_rebuilt"], r["dp_loops"]
-    print(
-        f"planner: median {pl['median_ms']:.2f} ms, p99 {pl['p99_ms']:.2f} ms "
-        f"over {pl['n']} replans; QP rebuilt every replan: median "
-        f"{qp['median_ms']:.2f} ms (x{r['ratio_qp_rebuilt_over_planner']:.2f}); "
-        f"DP in Python loops: median {dp['median_ms']:.0f} ms "
-        f"(x{r['ratio_dp_loops_over_planner']:.0f})"
-    )
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_st_planner", TITLE):
+        r = run(args.replans, args.baseline_replans, args.repeats)
+        print(json.dumps(r, indent=2))
+        pl, qp, dp = r["planner"], r["qp_rebuilt"], r["dp_loops"]
+        print(
+            f"planner: median {pl['median_ms']:.2f} ms, p99 {pl['p99_ms']:.2f} ms "
+            f"over {pl['n']} replans; QP rebuilt every replan: median "
+            f"{qp['median_ms']:.2f} ms (x{r['ratio_qp_rebuilt_over_planner']:.2f}); "
+            f"DP in Python loops: median {dp['median_ms']:.0f} ms "
+            f"(x{r['ratio_dp_loops_over_planner']:.0f})"
+        )
 
 
 if __name__ == "__main__":
