@@ -47,3 +47,16 @@ nav:
   - Results:
       - The shipped campaign: results/campaign_crossings.md
       - Integrator accuracy: results/integrator_accuracy.md
+      - Benchmarks:
+          - Simulation speed: results/bench_simulate.md
+          - Off-line stage: results/bench_offline.md
+          - Campaign throughput: results/bench_campaign.md
+          - Skid programs: results/bench_skid.md
+          - Planner against toppra: results/bench_planner.md
+          - Alarm classifier: results/bench_alarm_classifier.md
+          - Wheel allocation: results/bench_allocation.md
+          - s-t planner replan: results/bench_st_planner.md
+          - Replay and views: results/bench_replay.md
+          - Alarm function: results/bench_alarm.md
+          - Distance kernels: results/bench_distance.md
+          - Estimator: results/bench_estimator.md

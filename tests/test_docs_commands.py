@@ -24,6 +24,7 @@ it would not be checked.
 """
 
 import glob
+import json
 import os
 import re
 import shlex
@@ -123,11 +124,12 @@ def _env() -> dict:
     return env
 
 
-# Runs a script up to its argparse `parse_args` and exits 0 there (2 from
-# argparse on bad arguments), so that a long script's arguments are checked
-# without running it.
+# Runs each script of a list up to its argparse `parse_args` and records the
+# exit code there (0, or argparse's 2 on bad arguments), so that long
+# scripts' arguments are checked without running them, all in one
+# interpreter (their imports, pydrake's among them, paid once).
 PARSE_ONLY = """
-import argparse, runpy, sys
+import argparse, json, runpy, sys
 parse, parse_known = (
     argparse.ArgumentParser.parse_args,
     argparse.ArgumentParser.parse_known_args,
@@ -135,7 +137,10 @@ parse, parse_known = (
 inside = []
 def parse_only(self, *a, **k):
     inside.append(1)
-    parse(self, *a, **k)
+    try:
+        parse(self, *a, **k)
+    finally:
+        inside.pop()
     raise SystemExit(0)
 def parse_known_only(self, *a, **k):
     result = parse_known(self, *a, **k)
@@ -144,61 +149,82 @@ def parse_known_only(self, *a, **k):
     return result
 argparse.ArgumentParser.parse_args = parse_only
 argparse.ArgumentParser.parse_known_args = parse_known_only
-target, sys.argv = sys.argv[1], sys.argv[1:]
-if target == "-m":
-    sys.argv = sys.argv[1:]
-    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
-else:
-    runpy.run_path(target, run_name="__main__")
-raise SystemExit("the script finished without parsing arguments")
+codes = []
+for argv in json.loads(sys.argv[1]):
+    sys.argv = list(argv[1:]) if argv[0] == "-m" else list(argv)
+    try:
+        if argv[0] == "-m":
+            runpy.run_module(argv[1], run_name="__main__", alter_sys=True)
+        else:
+            runpy.run_path(argv[0], run_name="__main__")
+        codes.append("finished without parsing its arguments")
+    except SystemExit as e:
+        codes.append(e.code)
+print(json.dumps(codes))
 """
 
 
-def _check_parses(command: str, cwd: str) -> None:
-    """Assert that `command`'s arguments are accepted (nothing is run)."""
+def _expand(command: str) -> list[str]:
+    """`command` itself, or for `make ...` the commands of its recipe
+    (`make -n`, which must succeed); the lines of other programs kept as they
+    are."""
     words = _words(command)
-    program = os.path.basename(words[0])
-    if program == "pfs-drake":
-        try:
-            build_parser().parse_args(words[1:])
-        except SystemExit as e:
-            assert e.code == 0, f"{command!r}: pfs-drake refuses its arguments"
-    elif program.startswith("python"):
-        if words[1] == "-m" and not words[2].startswith("pfs_drake"):
-            # Another tool's module (`make test`'s pytest): not run here.
-            return
-        if words[1] != "-m":
-            source = open(os.path.join(cwd, words[1]), encoding="utf-8").read()
-            # The wrapper stops a script at its argparse: one without would run.
-            assert re.search(r"argparse|OneLineParser", source), (
-                f"{command!r}: no argparse to check"
-            )
-        run = subprocess.run(
-            [sys.executable, "-c", PARSE_ONLY, *words[1:]],
-            cwd=cwd,
-            env=_env(),
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert run.returncode == 0, f"{command!r}: {run.stderr.strip()[-500:]}"
-    elif program == "make":
-        run = subprocess.run(
-            _make(["-n", *words[1:]]),
-            cwd=cwd,
-            env=_env(),
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert run.returncode == 0, f"{command!r}: {run.stderr.strip()}"
-        recipe = [line for line in run.stdout.splitlines() if line.strip()]
-        assert recipe, f"{command!r}: an empty recipe"
-        for line in recipe:
-            if os.path.basename(_words(line)[0]) in ("pfs-drake", "python"):
-                _check_parses(line, cwd)
-    else:
-        assert program in PROGRAMS, f"{command!r}: not a documented program"
+    if os.path.basename(words[0]) != "make":
+        return [command]
+    run = subprocess.run(
+        _make(["-n", *words[1:]]),
+        cwd=REPO,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 0, f"{command!r}: {run.stderr.strip()}"
+    recipe = [line for line in run.stdout.splitlines() if line.strip()]
+    assert recipe, f"{command!r}: an empty recipe"
+    return recipe
+
+
+def _check_parse(commands: list[str]) -> None:
+    """Assert that every command's arguments are accepted (nothing is run):
+    pfs-drake lines by the CLI's parser, python lines by the script's own
+    (all scripts in one interpreter)."""
+    scripts = {}
+    for command in commands:
+        words = _words(command)
+        if not words:
+            continue  # a recipe's comment line
+        program = os.path.basename(words[0])
+        if program == "pfs-drake":
+            try:
+                build_parser().parse_args(words[1:])
+            except SystemExit as e:
+                assert e.code == 0, f"{command!r}: pfs-drake refuses its arguments"
+        elif program.startswith("python"):
+            if words[1] == "-m" and not words[2].startswith("pfs_drake"):
+                continue  # another tool's module (`make test`'s pytest)
+            if words[1] != "-m":
+                source = open(os.path.join(REPO, words[1]), encoding="utf-8").read()
+                # The wrapper stops a script at its argparse: one without would run.
+                assert re.search(r"argparse|OneLineParser", source), (
+                    f"{command!r}: no argparse to check"
+                )
+            scripts[command] = words[1:]
+        # Other programs (a recipe's echo, cp, mkdocs) are not checked here.
+    if not scripts:
+        return
+    run = subprocess.run(
+        [sys.executable, "-c", PARSE_ONLY, json.dumps(list(scripts.values()))],
+        cwd=REPO,
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr.strip()[-2000:]
+    codes = json.loads(run.stdout.strip().splitlines()[-1])
+    failed = [(c, code) for c, code in zip(scripts, codes) if code != 0]
+    assert not failed, f"refused or unchecked: {failed}\n{run.stderr.strip()[-2000:]}"
 
 
 @pytest.fixture
@@ -266,15 +292,22 @@ def test_inline_synopses_name_real_options():
     assert spans >= 20
 
 
-@pytest.mark.parametrize(
-    "block",
-    [b for b in BLOCKS if b.skip is not None],
-    ids=lambda b: f"{b.page}:{b.line}",
-)
-def test_skipped_commands_parse(block, workspace):
-    """A block too long for the suite: its arguments are checked, not run."""
-    for command in block.commands:
-        _check_parses(command, str(workspace))
+def test_skipped_commands_parse():
+    """The blocks too long for the suite: their arguments are checked (make
+    lines through their recipes), not run."""
+    skipped = [c for b in BLOCKS if b.skip is not None for c in b.commands]
+    expanded = [line for c in dict.fromkeys(skipped) for line in _expand(c)]
+    _check_parse(list(dict.fromkeys(expanded)))
+
+
+def test_parse_check_can_fail():
+    """The check refuses a wrong option of the CLI and of a script."""
+    with pytest.raises(AssertionError, match="refuses"):
+        _check_parse(["pfs-drake simulate x.yaml --out o --no-such-flag"])
+    with pytest.raises(AssertionError, match="refused"):
+        _check_parse(["python analysis/bench_skid.py --no-such-flag"])
+    with pytest.raises(AssertionError, match="no rule|Stop"):
+        _expand("make no-such-target")
 
 
 RUN_PAGES = sorted({b.page for b in BLOCKS if b.skip is None})
