@@ -94,3 +94,47 @@ def test_compare_campaigns_ignores_only_the_wall_times(tmp_path, capsys):
     assert compare.main([str(before), str(after)]) == 1
     assert "row 1, final_time: '12.04' vs '12.05'" in capsys.readouterr().out
     assert compare.main([str(before), str(tmp_path / "missing.csv")]) == 2
+
+
+def test_quick_markdown_page_is_the_printed_report(tmp_path, capsys, monkeypatch):
+    """`--quick --markdown FILE`: the page holds the printed report verbatim,
+    names the command and says it was a quick run; the quick settings apply
+    only to options left at their defaults."""
+    skid = load("bench_skid")
+    monkeypatch.syspath_prepend(str(ANALYSIS))
+    page = tmp_path / "results" / "bench_skid.md"
+    argv = ["--quick", "--markdown", str(page), "--out", str(tmp_path / "json")]
+    monkeypatch.setattr(sys, "argv", ["bench_skid.py", *argv])
+    assert skid.main(argv) == 0
+    printed = capsys.readouterr().out.rstrip("\n")
+    assert "200 points" in printed and "now only (--no-before)" in printed
+    text = page.read_text()
+    assert text.startswith("# Benchmark: the skid programs\n")
+    assert "**quick run**" in text
+    assert f"`python analysis/bench_skid.py {' '.join(argv)}`" in text
+    assert f"```text\n{printed}\n```" in text
+    parser = skid._baseline.OneLineParser()
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true")
+    quick = {"repeats": 1}
+    assert skid._baseline.parse(parser, ["--quick"], quick).repeats == 1
+    assert (
+        skid._baseline.parse(parser, ["--quick", "--repeats", "3"], quick).repeats == 3
+    )
+    assert skid._baseline.parse(parser, [], quick).repeats == 5
+
+
+def test_every_benchmark_has_a_linked_results_page():
+    """Each analysis/bench_*.py takes --quick and --markdown, and its page
+    is linked from docs/benchmarks.md and listed in mkdocs.yml's nav."""
+    docs = ANALYSIS.parent / "docs"
+    benchmarks = (docs / "benchmarks.md").read_text()
+    nav = (ANALYSIS.parent / "mkdocs.yml").read_text()
+    scripts = sorted(ANALYSIS.glob("bench_*.py"))
+    assert len(scripts) >= 12
+    for script in scripts:
+        source = script.read_text()
+        assert "_baseline.report(" in source and "QUICK = " in source, script.name
+        page = f"results/{script.stem}.md"
+        assert f"]({page})" in benchmarks, page
+        assert f": {page}\n" in nav, page
