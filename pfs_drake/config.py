@@ -476,6 +476,36 @@ class SimulatorConfig:
 
 
 @dataclass
+class VerifyConfig:
+    """`pfs-drake verify`'s choices: its flags override them, and the output
+    folder's scenario.yaml records the ones used, so that the folder repeats
+    its checks (see `pfs_drake.verification.common.VerifyOptions`)."""
+
+    map_time: float | None = setting(
+        None,
+        Range("s", 0.0, 3600.0),
+        "the time of the frozen obstacle pose of the decrease maps (null: the "
+        "alarming tick nearest the obstacle)",
+    )
+    chatter_rate: float = setting(
+        5.0,
+        Range("1/s", 0.0, 1000.0, lo_open=True),
+        "more mode switches than this in any 1 s window is chattering",
+    )
+    stationary_duration: float = setting(
+        40.0,
+        Range("s", 0.0, 3600.0, lo_open=True),
+        "the length of the stationary-obstacle runs",
+    )
+    strict: bool = setting(
+        False,
+        Flag(),
+        "also fail when the derived decrease conditions do not cover every "
+        "alarming state of the run",
+    )
+
+
+@dataclass
 class Scenario:
     """One complete experiment."""
 
@@ -504,6 +534,12 @@ class Scenario:
         StPlannerConfig, None, "the s-t planner (controller st_planner)"
     )
     simulator: SimulatorConfig = setting(SimulatorConfig, None, "the simulation")
+    # None (left out of a dump, as controller_name): verify's defaults.
+    verify: VerifyConfig | None = setting(
+        None,
+        None,
+        "pfs-drake verify's options (null: its defaults; its flags override them)",
+    )
     # The seed of every random source of the diagram (sensor noise and drops),
     # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
     random_seed: int | None = setting(

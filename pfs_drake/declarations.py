@@ -348,10 +348,14 @@ def reference_markdown(schema, title: str, intro: str = "", skip=()) -> str:
     defaults = schema()
 
     def default_at(pattern: str):
-        value = defaults
+        value, kind = defaults, schema
         for part in pattern.split("."):
-            if "[]" in part or value is None:
+            if "[]" in part:
                 return None
+            inner, _ = _optional_inner(kind)
+            if value is None and dataclasses.is_dataclass(inner):
+                value = inner()  # an optional section left out: its own defaults
+            kind = typing.get_type_hints(inner)[part]
             value = getattr(value, part, None)
         return value
 

@@ -21,6 +21,7 @@ from conftest import make_robot, short_case_text
 from test_scenario import CASE_STUDY, _case_study_with
 
 from pfs_drake.app.cli import main
+from pfs_drake.config import VerifyConfig
 from pfs_drake.control import laws
 from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains
 from pfs_drake.model.dynamics import path_coefficients
@@ -648,7 +649,8 @@ def test_case_study_verifies(verified):
     assert code == 0 and doc["status"] == "pass" and doc["failed_checks"] == []
     # The fixture's file: the shipped one with the references' allocation
     # timing and max_step; the written file also names the seed the run used
-    # (random_seed, the shipped file's sensor.seed) and the controller checked.
+    # (random_seed, the shipped file's sensor.seed), the controller checked
+    # and the verify options used (the defaults here).
     shipped = load_scenario(CASE_STUDY)
     assert load_scenario(str(out / "scenario.yaml")) == dataclasses.replace(
         shipped,
@@ -658,6 +660,7 @@ def test_case_study_verifies(verified):
         simulator=dataclasses.replace(shipped.simulator, max_step=0.01),
         random_seed=shipped.sensor.seed,
         controller_name="pfs",
+        verify=VerifyConfig(),
     )
     checks = doc["checks"]
     assert set(checks) == set(L.CHECK_NAMES)

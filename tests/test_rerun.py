@@ -86,19 +86,51 @@ def test_unknown_controller_name_is_refused(tmp_path, capsys):
 
 
 def test_verify_folder_repeats(tmp_path):
-    """A verify folder's scenario.yaml gives the same derivative tables."""
+    """A verify folder made with flags: its scenario.yaml records the
+    options used (a `verify:` section), and verify of it alone repeats the
+    checks and the derivative tables; a flag overrides the file's value."""
     scenario = tmp_path / "short.yaml"
     scenario.write_text(SHORT)
     first, again = tmp_path / "first", tmp_path / "again"
-    argv = ["--stationary-duration", "2.0"]
-    assert main(["verify", str(scenario), "--out", str(first), *argv]) in (0, 1)
+    flags = ["--stationary-duration", "2.0", "--chatter-rate", "4.0"]
+    assert main(["verify", str(scenario), "--out", str(first), *flags]) in (0, 1)
     written = (first / "scenario.yaml").read_text()
     assert "\ncontroller_name: pfs\n" in written
-    rerun = ["verify", str(first / "scenario.yaml"), "--out", str(again), *argv]
+    assert "\nverify:\n" in written and "  stationary_duration: 2.0\n" in written
+    rerun = ["verify", str(first / "scenario.yaml"), "--out", str(again)]
     assert main(rerun) in (0, 1)
     for name in ("derivatives_pfs.csv", "derivatives_forced_alarming.csv"):
         assert (again / name).read_bytes() == (first / name).read_bytes()
     assert (again / "scenario.yaml").read_text() == written
+    doc_first = json.loads((first / "lyapunov.json").read_text())
+    doc_again = json.loads((again / "lyapunov.json").read_text())
+    for key in ("status", "failed_checks", "options", "checks"):
+        assert doc_again[key] == doc_first[key], key
+    assert doc_first["options"]["stationary_duration"] == 2.0
+    assert doc_first["options"]["chatter_rate"] == 4.0
+
+
+def test_verify_flag_overrides_the_file(tmp_path):
+    """verify.map_time in the file is checked and named as such; the flag
+    --map-time replaces it (the refusal then names the flag)."""
+    named = tmp_path / "named.yaml"
+    named.write_text(SHORT + "verify:\n  map_time: 4.0\n")
+    out = str(tmp_path / "o")
+    code, err = _verify_error(["verify", str(named), "--out", out])
+    assert code == 2 and "verify.map_time 4.0 s is after simulator.time_limit" in err
+    code, err = _verify_error(["verify", str(named), "--out", out, "--map-time", "3.5"])
+    assert code == 2 and "--map-time 3.5 s is after simulator.time_limit" in err
+    assert not (tmp_path / "o").exists()
+
+
+def _verify_error(argv):
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, err.getvalue()
 
 
 def test_verify_refuses_another_controller(tmp_path, capsys):

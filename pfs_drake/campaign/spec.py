@@ -247,6 +247,8 @@ def check_campaign(spec: CampaignSpec) -> None:
             "base.controller_name must be unset (the campaign runs the spec's "
             "controllers)"
         )
+    if spec.base.verify is not None:
+        raise ValueError("base.verify must be unset (a campaign does not verify)")
     if spec.base.plan.nominal_final_time is not None:
         raise ValueError(
             "base.plan.nominal_final_time must be unset (families set the nominal "

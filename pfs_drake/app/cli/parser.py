@@ -136,25 +136,30 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="time of the frozen obstacle pose for the decrease maps [s] "
-        "(default: the alarming tick nearest the obstacle)",
+        "(default: the scenario's verify.map_time, else the alarming tick "
+        "nearest the obstacle)",
     )
     p.add_argument(
         "--chatter-rate",
         type=float,
-        default=5.0,
-        help="more mode switches than this in any 1 s window is chattering [1/s]",
+        default=None,
+        help="more mode switches than this in any 1 s window is chattering [1/s] "
+        "(default: the scenario's verify.chatter_rate, else 5)",
     )
     p.add_argument(
         "--stationary-duration",
         type=float,
-        default=40.0,
-        help="length of the stationary-obstacle runs [s]",
+        default=None,
+        help="length of the stationary-obstacle runs [s] (default: the "
+        "scenario's verify.stationary_duration, else 40)",
     )
     p.add_argument(
         "--strict",
         action="store_true",
+        default=None,
         help="also fail when the derived decrease conditions do not cover "
-        "every alarming state of the run",
+        "every alarming state of the run (default: the scenario's "
+        "verify.strict, else not)",
     )
     p.set_defaults(func=cmd_verify)
     p = sub.add_parser(

@@ -11,8 +11,24 @@ import sys
 from pfs_drake.outputs import OutputDir, versions, write_csv, write_scenario
 
 
+def effective_options(args, file):
+    """The `VerifyConfig` a run uses: each flag given, else the file's value
+    (`file`: the scenario's verify section, or the defaults)."""
+    from pfs_drake.config import VerifyConfig
+
+    return VerifyConfig(
+        **{
+            name: getattr(file, name)
+            if getattr(args, name) is None
+            else getattr(args, name)
+            for name in ("map_time", "chatter_rate", "stationary_duration", "strict")
+        }
+    )
+
+
 def cmd_verify(args) -> int:
     """`pfs-drake verify`: the Lyapunov checks; returns the exit code (0, 1 or 2)."""
+    from pfs_drake.config import VerifyConfig
     from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
     from pfs_drake.verification import lyapunov
 
@@ -26,16 +42,23 @@ def cmd_verify(args) -> int:
                 f"controller, the scenario "
                 f"names {scenario.controller_name!r} (remove it or set it to pfs)"
             )
-        scenario = dataclasses.replace(scenario, controller_name="pfs")
+        # The flags override the file's verify section; the folder's
+        # scenario.yaml records the choices made, so that it repeats the run.
+        chosen = effective_options(args, scenario.verify or VerifyConfig())
+        scenario = dataclasses.replace(scenario, controller_name="pfs", verify=chosen)
         options = lyapunov.VerifyOptions(
-            map_time=args.map_time,
-            chatter_rate=args.chatter_rate,
-            strict=args.strict,
-            stationary_duration=args.stationary_duration,
+            map_time=chosen.map_time,
+            chatter_rate=chosen.chatter_rate,
+            strict=chosen.strict,
+            stationary_duration=chosen.stationary_duration,
         )
-        if args.map_time is not None and args.map_time > scenario.simulator.time_limit:
+        if (
+            chosen.map_time is not None
+            and chosen.map_time > scenario.simulator.time_limit
+        ):
+            name = "--map-time" if args.map_time is not None else "verify.map_time"
             raise ValueError(
-                f"--map-time {args.map_time} s is after simulator.time_limit = "
+                f"{name} {chosen.map_time} s is after simulator.time_limit = "
                 f"{scenario.simulator.time_limit} s"
             )
         offline = plan_offline(scenario)
