@@ -76,12 +76,20 @@ def test_file_names_the_controller_and_the_flag_wins(scenario_file, tmp_path):
     assert json.loads((plain / "summary.json").read_text())["controller"] == "pfs"
 
 
-def test_unknown_controller_name_is_refused(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "command, addition, message",
+    [
+        ("simulate", "controller_name: pid\n", "controller_name: 'pid' is not one of"),
+        ("verify", "controller_name: nominal\n", "verify checks the pfs controller"),
+        # SHORT's time limit is 3 s.
+        ("verify", "verify:\n  map_time: 4.0\n", "verify.map_time 4.0 s is after"),
+    ],
+)
+def test_refused_before_any_work(command, addition, message, tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(SHORT + "controller_name: pid\n")
-    assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    assert "controller_name: 'pid' is not one of 'pfs'" in err
+    bad.write_text(SHORT + addition)
+    assert main([command, str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
@@ -110,33 +118,12 @@ def test_verify_folder_repeats(tmp_path):
     assert doc_first["options"]["chatter_rate"] == 4.0
 
 
-def test_verify_flag_overrides_the_file(tmp_path):
-    """verify.map_time in the file is checked and named as such; the flag
-    --map-time replaces it (the refusal then names the flag)."""
+def test_verify_flag_overrides_the_file(tmp_path, capsys):
+    """--map-time replaces the file's verify.map_time (the refusal then names
+    the flag)."""
     named = tmp_path / "named.yaml"
-    named.write_text(SHORT + "verify:\n  map_time: 4.0\n")
-    out = str(tmp_path / "o")
-    code, err = _verify_error(["verify", str(named), "--out", out])
-    assert code == 2 and "verify.map_time 4.0 s is after simulator.time_limit" in err
-    code, err = _verify_error(["verify", str(named), "--out", out, "--map-time", "3.5"])
-    assert code == 2 and "--map-time 3.5 s is after simulator.time_limit" in err
-    assert not (tmp_path / "o").exists()
-
-
-def _verify_error(argv):
-    import contextlib
-    import io
-
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err):
-        code = main(argv)
-    return code, err.getvalue()
-
-
-def test_verify_refuses_another_controller(tmp_path, capsys):
-    named = tmp_path / "named.yaml"
-    named.write_text(SHORT + "controller_name: nominal\n")
-    assert main(["verify", str(named), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err
-    assert "controller_name: verify checks the pfs controller" in err
+    named.write_text(SHORT + "verify:\n  map_time: 1.0\n")
+    argv = ["verify", str(named), "--out", str(tmp_path / "o"), "--map-time", "3.5"]
+    assert main(argv) == 2
+    assert "--map-time 3.5 s is after simulator.time_limit" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
