@@ -31,8 +31,9 @@ test-matrix: $(BIN)/.installed
 # bench_skid, bench_campaign) measure "before" (analysis/_baseline.py's commit)
 # in the same run: they need the git history (git archive). Each writes its
 # report to docs/results/bench_*.md (--markdown). BENCH_MINUTES: the duration
-# of `make bench` measured on the 2-core development machine under load.
-BENCH_MINUTES := 12
+# of `make bench` measured on the 2-core development machine under load
+# (20 min 20 s at load average 5-9; bench_simulate ~5.5 min of it).
+BENCH_MINUTES := 20
 
 bench: $(BIN)/.installed
 	@echo "make bench: 7 benchmarks, about $(BENCH_MINUTES) min on 2 cores (make bench-quick: under 2 min)"
