@@ -7,22 +7,16 @@ Every field is declared once (`pfs_drake.declarations.setting`): its type,
 default, envelope (unit and range, choices, sizes) and doc; the checks
 (`pfs_drake.envelope`) and the reference `docs/scenario.md`
 (`python -m pfs_drake.app.reference_docs`) derive from these declarations.
-`load_typed_document` reads any such schema from a YAML file with one-line
-errors. This module is the bottom of the package: it imports the
+`pfs_drake.documents.load_typed_document` reads any such schema from a
+YAML file with one-line errors. This module is the bottom of the package: it imports the
 declarations, the envelope checks and the YAML reader only. Loading a
 scenario with every check (relations, budget, what can be built) is
 `pfs_drake.scenario.load_scenario`.
 """
 
-import dataclasses
 import math
-import sys
-import types
-import typing
 from dataclasses import dataclass
 
-import yaml
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig as DrakeSimulatorConfig
 
 from pfs_drake.declarations import (
@@ -31,6 +25,7 @@ from pfs_drake.declarations import (
     ALLOCATION_TIMINGS,
     ANGLE,
     BAND_LIMITS,
+    CONTROLLER_NAMES,
     COORD,
     DERIVATIVES,
     FORMULATIONS,
@@ -55,13 +50,17 @@ from pfs_drake.declarations import (
     declared_envelope,
     setting,
 )
-from pfs_drake.envelope import FieldError, check_document
-from pfs_drake.scenario_yaml import ScenarioFileError, read_document
 from pfs_drake.source_config import SourceConfig
 
 
 class ScenarioError(ValueError):
     """A scenario file is missing, malformed or inconsistent."""
+
+
+class ScenarioErrors(ScenarioError):
+    """Several errors of one file, reported together: the text's first line
+    names the file and the count, then one line per error (the command line
+    prints them as they are, not joined into one line)."""
 
 
 @dataclass
@@ -571,11 +570,50 @@ RENAMED_KEYS = {
 
 
 @dataclass
+class VerifyConfig:
+    """`pfs-drake verify`'s choices: its flags override them, and the output
+    folder's scenario.yaml records the ones used, so that the folder repeats
+    its checks (see `pfs_drake.verification.common.VerifyOptions`)."""
+
+    map_time: float | None = setting(
+        None,
+        Range("s", 0.0, 3600.0),
+        "the time of the frozen obstacle pose of the decrease maps (null: the "
+        "alarming tick nearest the obstacle)",
+    )
+    chatter_rate: float = setting(
+        5.0,
+        Range("1/s", 0.0, 1000.0, lo_open=True),
+        "more mode switches than this in any 1 s window is chattering",
+    )
+    stationary_duration: float = setting(
+        40.0,
+        Range("s", 0.0, 3600.0, lo_open=True),
+        "the length of the stationary-obstacle runs",
+    )
+    strict: bool = setting(
+        False,
+        Flag(),
+        "also fail when the derived decrease conditions do not cover every "
+        "alarming state of the run",
+    )
+
+
+@dataclass
 class Scenario:
     """One complete experiment."""
 
     name: str = setting("scenario", Text(200), "the scenario's name")
     description: str = setting("", Text(10_000), "free text")
+    # Which controller `pfs-drake simulate` runs: `--controller` overrides it,
+    # and the run folder's scenario.yaml records the one used, so that the
+    # folder repeats its run. None (left out of a dump): pfs, and a campaign
+    # spec's base keeps the digest it had before this field existed.
+    controller_name: str | None = setting(
+        None,
+        Choice(CONTROLLER_NAMES),
+        "the controller a run uses (null: pfs; simulate's --controller overrides it)",
+    )
     path: PathConfig = setting(PathConfig, None, "the path")
     robot: RobotConfig = setting(RobotConfig, None, "the robot")
     plan: PlanConfig = setting(PlanConfig, None, "the off-line plan")
@@ -590,6 +628,12 @@ class Scenario:
         StPlannerConfig, None, "the s-t planner (controller st_planner)"
     )
     simulator: SimulatorConfig = setting(SimulatorConfig, None, "the simulation")
+    # None (left out of a dump, as controller_name): verify's defaults.
+    verify: VerifyConfig | None = setting(
+        None,
+        None,
+        "pfs-drake verify's options (null: its defaults; its flags override them)",
+    )
     # The seed of every random source of the diagram (sensor noise and drops),
     # applied with Diagram.SetRandomContext; None: `sensor.seed` (its old name).
     random_seed: int | None = setting(
@@ -610,85 +654,3 @@ def effective_random_seed(scenario: Scenario) -> int:
 
 # {dotted pattern: envelope} of every scenario field (list elements as `[]`).
 ENVELOPE = declared_envelope(Scenario)
-
-
-def rename_old_keys(schema, data, path: str = "") -> list[str]:
-    """Rename, in place, the keys of `data` (a document of `schema`) that
-    `RENAMED_KEYS` lists under their old spelling; returns one notice per
-    renamed key. Both spellings in one mapping are a ScenarioError."""
-    notices = []
-    schema = _inner_type(schema)
-    if dataclasses.is_dataclass(schema) and isinstance(data, dict):
-        for old, new in RENAMED_KEYS.get(schema, {}).items():
-            if old not in data:
-                continue
-            where = f"{path}." if path else ""
-            if new in data:
-                raise ScenarioError(
-                    f"{where}{old} and {where}{new} are one setting (the old and "
-                    f"the new name): give {where}{new} only"
-                )
-            data[new] = data.pop(old)
-            notices.append(
-                f"{where}{old} is now {where}{new} (Drake's SimulatorConfig "
-                "name); read as such"
-            )
-        hints = typing.get_type_hints(schema)
-        for key, value in data.items():
-            if key in hints:
-                where = f"{path}.{key}" if path else key
-                notices += rename_old_keys(hints[key], value, where)
-    elif typing.get_origin(schema) is list and isinstance(data, list):
-        (item,) = typing.get_args(schema) or (None,)
-        for i, value in enumerate(data):
-            notices += rename_old_keys(item, value, f"{path}[{i}]")
-    return notices
-
-
-def _inner_type(schema):
-    """`T` of `T | None`, else `schema`."""
-    args = [a for a in typing.get_args(schema) if a is not type(None)]
-    if typing.get_origin(schema) in (typing.Union, types.UnionType) and len(args) == 1:
-        return args[0]
-    return schema
-
-
-def load_typed_document(filename: str, schema, check, require: bool = False):
-    """Read `filename` as a `schema` dataclass and run `check` on it, each
-    failure a ScenarioError of one line naming the file and the field.
-
-    The steps of `load_scenario`, shared with the other typed documents
-    (campaign specs): `scenario_yaml.read_document`, `envelope.check_document`,
-    Drake's typed loader (defaults from `schema()`), then `check(value)`, whose
-    ValueError becomes a ScenarioError; `require`: missing required fields
-    and sections are named as such (`envelope.check_document`)."""
-    try:
-        raw = read_document(filename)
-    except ScenarioFileError as e:
-        raise ScenarioError(str(e)) from None
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{filename}: the top level must be a mapping of keys")
-    try:
-        notices = rename_old_keys(schema, raw)
-    except ScenarioError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    for notice in notices:
-        print(f"notice: {filename}: {notice}", file=sys.stderr)
-    try:
-        data = check_document(schema, raw, require=require)
-    except FieldError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    try:
-        # The checked, normalised data (plain types only) goes through
-        # Drake's typed loader, which fills in the defaults.
-        value = yaml_load_typed(
-            schema=schema, data=yaml.safe_dump(data), defaults=schema()
-        )
-    except (RuntimeError, ValueError, TypeError) as e:
-        message = " ".join(str(e).split())
-        raise ScenarioError(f"{filename}: {message}") from None
-    try:
-        check(value)
-    except ValueError as e:
-        raise ScenarioError(f"{filename}: {e}") from None
-    return value

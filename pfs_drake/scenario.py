@@ -48,11 +48,11 @@ from pfs_drake.config import (  # noqa: F401 (the sections, re-exported)
     TerrainConfig,
     WheelConfig,
     effective_random_seed,
-    load_typed_document,
 )
 from pfs_drake.control.allocation import DEFAULT_SOLVER, SOLVERS
 from pfs_drake.control.controller import check_c_bound
 from pfs_drake.declarations import default_of
+from pfs_drake.documents import load_typed_document
 from pfs_drake.envelope import check_values
 from pfs_drake.model.obstacle import TrajectorySampleError, check_trajectory_samples
 from pfs_drake.model.path import Path

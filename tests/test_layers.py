@@ -34,6 +34,7 @@ LAYERS = {
     "pfs_drake.scenario_yaml": 0,
     "pfs_drake.envelope": 0,
     "pfs_drake.config": 0,
+    "pfs_drake.documents": 0,
     "pfs_drake.outputs": 0,
     "pfs_drake.faults_config": 0,
     "pfs_drake.source_config": 0,

@@ -84,8 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controller",
         choices=CONTROLLER_NAMES,
-        default="pfs",
-        help="pfs: switch on the alarm; nominal: tracking law only (baseline); "
+        default=None,
+        help="overrides the scenario's controller_name (default: that, else "
+        "pfs; the folder's scenario.yaml records the one used); pfs: switch on "
+        "the alarm; nominal: tracking law only (baseline); "
         "pfs_retime: pfs with resume: retime; stop_and_go: brake to rest on alarm; "
         "cbf_filter: tracking law through a control-barrier-function filter; "
         "st_planner: the predictive s-t speed planner (writes figures/st_planner)",
@@ -143,25 +145,30 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="time of the frozen obstacle pose for the decrease maps [s] "
-        "(default: the alarming tick nearest the obstacle)",
+        "(default: the scenario's verify.map_time, else the alarming tick "
+        "nearest the obstacle)",
     )
     p.add_argument(
         "--chatter-rate",
         type=float,
-        default=5.0,
-        help="more mode switches than this in any 1 s window is chattering [1/s]",
+        default=None,
+        help="more mode switches than this in any 1 s window is chattering [1/s] "
+        "(default: the scenario's verify.chatter_rate, else 5)",
     )
     p.add_argument(
         "--stationary-duration",
         type=float,
-        default=40.0,
-        help="length of the stationary-obstacle runs [s]",
+        default=None,
+        help="length of the stationary-obstacle runs [s] (default: the "
+        "scenario's verify.stationary_duration, else 40)",
     )
     p.add_argument(
         "--strict",
         action="store_true",
+        default=None,
         help="also fail when the derived decrease conditions do not cover "
-        "every alarming state of the run",
+        "every alarming state of the run (default: the scenario's "
+        "verify.strict, else not)",
     )
     p.set_defaults(func=cmd_verify)
     p = sub.add_parser(
