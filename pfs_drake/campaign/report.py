@@ -8,7 +8,8 @@ collision, scenarios with a finite T_star) and of final_time / T_nominal
 (same runs), and quantiles of the minimum clearance. Figures: ECDF of
 final_time / T_star per controller, histogram of the minimum clearance,
 collision rate per family with intervals, and the s-t figure of each
-controller's worst run (re-simulated: every run is seeded).
+controller's worst run (re-simulated: every run is seeded). Per controller
+also the decision-stability metrics (`pfs_drake.campaign.stability`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import math
 import os
 
 import numpy as np
+
+from pfs_drake.campaign.stability import stability_stats, stability_table
 
 Z95 = 1.959963984540054  # standard normal 97.5 % quantile
 
@@ -167,12 +170,14 @@ def summarize(rows: list[dict], spec) -> dict:
             "avoidable": sum(1 for r in scen if r["unavoidable"] is False),
         },
         "controllers": {},
+        "stability": {},
         "families": {},
         "nominal": {},
     }
     for c in controllers:
         mine = [r for r in rows if r["controller"] == c]
         out["controllers"][c] = group_stats(mine)
+        out["stability"][c] = stability_stats(mine)
         for fam in families:
             out["families"].setdefault(fam, {})[c] = group_stats(
                 [r for r in mine if r["family"] == fam]
@@ -228,6 +233,13 @@ def summary_markdown(summary: dict) -> str:
         "",
         *_table(summary["controllers"]),
     ]
+    if summary.get("stability"):
+        lines += [
+            "",
+            "## Decision stability",
+            "",
+            *stability_table(summary["stability"]),
+        ]
     for kind, groups in summary["nominal"].items():
         lines += ["", f"## Nominal: {kind}", "", *_table(groups)]
     for fam, groups in summary["families"].items():

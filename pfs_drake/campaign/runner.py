@@ -36,6 +36,7 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 
 from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
+from pfs_drake.sim.metrics import METRIC_COLUMNS
 from pfs_drake.sim.scoring import SCORE_COLUMNS
 
 RESULT_COLUMNS = [
@@ -74,6 +75,7 @@ RESULT_COLUMNS = [
     "reference_wall_time_s",
     *SCORE_COLUMNS,  # recorded traffic (sim/scoring.py), and the reference's:
     "reference_progress",
+    *METRIC_COLUMNS,  # decision stability (sim/metrics.py)
 ]
 WALL_COLUMNS = ("sim_wall_time_s", "plan_wall_time_s", "reference_wall_time_s")
 # The key of a run's (t, s, d) log trace in `_simulate_row`'s dict (taken out
@@ -256,7 +258,7 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
         "band_violation_ticks": fmt(s["band_violation_ticks"]),
         "cbf_infeasible_ticks": fmt(int(np.count_nonzero(mode == CBF_INFEASIBLE))),
         "ticks": fmt(s["ticks"]),
-        **{k: fmt(s[k]) for k in SCORE_COLUMNS},
+        **{k: fmt(s[k]) for k in (*SCORE_COLUMNS, *METRIC_COLUMNS)},
     }
 
 
@@ -550,10 +552,9 @@ def run_campaign(
         source = _local_pool(spec, tasks, workers, runs_dir)
     timings = []
     worst = {}
-    # results.csv is rewritten whole (sorted, atomically); with many rows a
-    # rewrite costs tens of ms of a core the workers need, so it waits at
-    # least 20 times its last duration (and 1 s). The `finally` writes the
-    # last rows, Ctrl-C included.
+    # results.csv is rewritten whole (sorted, atomically); with many rows a rewrite
+    # costs tens of ms of a core the workers need, so it waits at least 20 times its
+    # last duration (and 1 s). The `finally` writes the last rows, Ctrl-C included.
     last_write, write_cost, written = time.perf_counter(), 0.0, len(rows)
     try:
         for res in source:
@@ -591,10 +592,9 @@ def run_campaign(
 
 DASK_CONNECT_TIMEOUT = "20s"
 MAX_POOL_RESTARTS = 3
-# Tasks (scenarios) a worker process runs before a fresh one replaces it: at
-# ~22 MB retained per scenario (see `restarting_pool`) a worker peaks near
-# 180 MB + 25 x 22 MB ~ 0.75 GB; a new worker costs ~3 s of imports, ~1.5 %
-# of its 25 scenarios' time.
+# Tasks (scenarios) a worker process runs before a fresh one replaces it: at ~22 MB
+# retained per scenario (see `restarting_pool`) a worker peaks near 180 MB + 25 x 22 MB
+# ~ 0.75 GB; a new worker costs ~3 s of imports, ~1.5 % of its 25 scenarios' time.
 TASKS_PER_WORKER = 25
 # What a campaign writes into its folder (besides runs/ with --keep-runs).
 OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")

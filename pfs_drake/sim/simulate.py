@@ -57,6 +57,7 @@ from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
     log_columns,
     plan_columns,
 )
+from pfs_drake.sim.metrics import run_metrics
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
 from pfs_drake.sim.scoring import contact_summary
 
@@ -535,7 +536,8 @@ def summarize(
         "alarm_ticks": int(np.count_nonzero(col["mode"] > 0.5)),
         "saturated_ticks": int(np.count_nonzero(col["saturated"] > 0.5)),
         "ticks": int(len(d)),
-        "mode_switches": int(np.count_nonzero(np.diff(col["mode"]) != 0)),
+        # Mode switches, decision flips, input sign changes, jerk (sim/metrics.py).
+        **run_metrics(col),
         # Band (38): ticks with v above v_max(s) or below v_min(s), and by how much.
         "band_violation_ticks": int(np.count_nonzero((excess > 1e-9) | (below > 1e-9))),
         "max_band_excess": float(max(excess.max(), below.max(), 0.0)),
