@@ -209,6 +209,7 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
         safety_distance=config.safety_distance,
         mode=mode,
         resume=config.resume,
+        alarm_off_delay=config.alarm_off_delay,
     )
 
 

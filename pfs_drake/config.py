@@ -406,6 +406,12 @@ class ControllerConfig:
         "after an alarm: track the original plan (the paper) or the plan "
         "shifted in time",
     )
+    alarm_off_delay: float = setting(
+        0.0,
+        Range("s", 0.0, 60.0),
+        "pfs: the alarming law is entered at once and left only after the "
+        "alarm has been off this long (0: the paper's rule)",
+    )
     # The cbf_filter baseline's higher-order barrier rates (control.baselines).
     cbf_alpha_1: float = setting(
         1.0, Range("1/s", 0.0, 1e3, lo_open=True), "cbf_filter: alpha_1"

@@ -23,6 +23,11 @@ from pfs_drake.model.robot import Robot
 from pfs_drake.prediction.classifier import ALARM_SIZE, ObstacleAlarm
 
 FORCED_MODES = (None, "tracking", "alarming")
+# An alarm off for `alarm_off_delay` [s] ends its hold: tick times are
+# k * period in floating point, so the comparison gives 1 ns (far below any
+# period) to an exact multiple, which would otherwise end it a tick late or
+# early by rounding.
+_DELAY_EPS = 1e-9
 
 
 def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, float]:
@@ -60,8 +65,15 @@ class PfsController(ControllerPorts):
         tick: the whole tick, stamped by its sample time t: the
             `ControllerState` fields, then the alarm rows the law used
             (`ObstacleAlarm` layout, F_a as the law read it: 1 or 0 for every
-            obstacle in a forced mode). One logger of this port gives
+            obstacle in a forced mode, and 1 for an obstacle held by
+            `gains.alarm_off_delay`). One logger of this port gives
             everything a tick computed, aligned by `sim.logs.align_by_stamp`.
+
+    With `gains.alarm_off_delay` > 0 (and mode "pfs") an obstacle whose alarm
+    turns off stays in the alarming set until it has been off that long
+    [s]: a second discrete state group holds each obstacle's last tick time
+    with F_a on (-inf before the first). With 0 that group is never read
+    into the law: the paper's rule, bit for bit.
 
     Args:
         path, robot: the path and robot (for M, a, m g z').
@@ -113,6 +125,12 @@ class PfsController(ControllerPorts):
         self._xd = self.DeclareDiscreteState(
             self._num_fields + ALARM_SIZE * num_obstacles
         )
+        # The last tick time [s] each obstacle's alarm was on (-inf: never).
+        self._last_on = (
+            self.DeclareDiscreteState(np.full(num_obstacles, -np.inf))
+            if num_obstacles
+            else None
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
@@ -132,6 +150,19 @@ class PfsController(ControllerPorts):
         if self.forced_mode is not None:
             rows[:, 0] = 1.0 if self.forced_mode == "alarming" else 0.0
         return rows
+
+    def held_rows(self, t: float, obstacles, last_on) -> tuple[np.ndarray, np.ndarray]:
+        """(rows (n, 6), last_on (n,)) at tick time t [s]: the alarm rows with
+        F_a set to 1 for every obstacle whose alarm is off but was on less
+        than `gains.alarm_off_delay` [s] ago, and each obstacle's last time
+        [s] with F_a on, this tick included (`last_on`: the previous ones)."""
+        rows = np.array(obstacles, float).reshape(self.num_obstacles, ALARM_SIZE)
+        on = rows[:, 0] > 0.5
+        last = np.where(on, t, np.asarray(last_on, float))
+        delay = self.gains.alarm_off_delay
+        if delay > 0 and self.gains.mode == "pfs":
+            rows[~on & (t - last < delay - _DELAY_EPS), 0] = 1.0
+        return rows, last
 
     def compute(
         self, t: float, state, nominal, obstacles, previous=None
@@ -194,6 +225,11 @@ class PfsController(ControllerPorts):
         held = context.get_discrete_state(self._xd).get_value()
         previous = ControllerState(held[: self._num_fields])
         obstacles = self._obstacles.Eval(context) if self.num_obstacles else []
+        if self.num_obstacles:
+            last_on = context.get_discrete_state(self._last_on).get_value()
+            rows, last_on = self.held_rows(context.get_time(), obstacles, last_on)
+            obstacles = rows.reshape(-1)
+            discrete_state.get_mutable_vector(self._last_on).SetFromVector(last_on)
         x = self.compute(
             context.get_time(),
             self._state.Eval(context),

@@ -57,6 +57,9 @@ class PfsGains:
             is shifted in time to where the robot is, s_n(t - tau) with
             tau = t - t_nom(s) at the end of the alarm, so the time gained (or
             lost) while alarming is kept.
+        alarm_off_delay: [s], >= 0. An obstacle stays in the alarming law's
+            set until its alarm has been off this long; the alarming law is
+            entered at once (0: the paper's rule, F_a alone decides).
     """
 
     # The scenario's declared defaults (pfs_drake.config.ControllerConfig).
@@ -69,6 +72,7 @@ class PfsGains:
     safety_distance: float = default_of(ControllerConfig, "safety_distance")
     mode: str = "pfs"
     resume: str = default_of(ControllerConfig, "resume")
+    alarm_off_delay: float = default_of(ControllerConfig, "alarm_off_delay")
 
     def __post_init__(self):
         for name in ("K_p", "K_v", "c", "k_G", "D", "d_0"):
@@ -84,6 +88,10 @@ class PfsGains:
         if self.mode not in ("pfs", "nominal"):
             raise ValueError(
                 f"controller.mode must be 'pfs' or 'nominal', got {self.mode!r}"
+            )
+        if not np.isfinite(self.alarm_off_delay) or self.alarm_off_delay < 0:
+            raise ValueError(
+                f"controller.alarm_off_delay must be >= 0 s, got {self.alarm_off_delay}"
             )
         if self.resume not in RESUME_MODES:
             raise ValueError(

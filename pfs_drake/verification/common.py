@@ -18,6 +18,7 @@ CHECK_NAMES = (
     "gain_conditions",
     "stationary_equilibria",
     "switching",
+    "dwell_time",
 )
 
 

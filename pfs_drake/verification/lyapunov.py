@@ -6,7 +6,7 @@ per check (`derivatives`, `decrease_maps`, `gains`, `equilibria`,
 `switching`) plus the runs they use (`records`, `rates`), `report` (`verify`)
 and `figures`.
 
-`verify(scenario)` runs five checks and returns a `VerificationReport`
+`verify(scenario)` runs six checks and returns a `VerificationReport`
 (`pfs-drake verify SCENARIO --out DIR` writes it as `lyapunov.json` plus figures):
 
 1. `trajectory_derivatives`: along the simulated PFS run (and along a run of the
@@ -30,6 +30,8 @@ and `figures`.
 4. `stationary_equilibria`: the roots of (73) for the scenario's obstacle made
    stationary, and a run of the alarming law converging to one of them.
 5. `switching`: V at each mode switch, the number of switches, chattering.
+6. `dwell_time`: dwell times between switches and the average dwell-time
+   condition tau_a > ln(mu) / lambda of multiple Lyapunov functions.
 
 The derivations (the applied-input correction, the zero-order-hold tolerance of
 the finite difference, the decrease conditions replacing the illegible
@@ -59,6 +61,11 @@ from pfs_drake.verification.derivatives import (
     derivative_series,
     summarize_derivatives,
     tick_table,
+)
+from pfs_drake.verification.dwell import (
+    average_dwell_time,
+    check_dwell,
+    dwell_report,
 )
 from pfs_drake.verification.equilibria import (
     check_stationary,
@@ -119,6 +126,8 @@ __all__ = [
     "VerifyOptions",
     "active_rows",
     "analysis_bounds",
+    "average_dwell_time",
+    "check_dwell",
     "check_decrease_maps",
     "check_gains",
     "check_stationary",
@@ -127,6 +136,7 @@ __all__ = [
     "decrease_map",
     "decrease_radii",
     "derivative_series",
+    "dwell_report",
     "equilibrium_basin",
     "equilibrium_residual",
     "find_equilibria",

@@ -1,4 +1,4 @@
-"""`verify`: the five checks on a scenario, and their `VerificationReport`
+"""`verify`: the six checks on a scenario, and their `VerificationReport`
 (`lyapunov.json`, the printed summary)."""
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from pfs_drake.verification.common import (
 )
 from pfs_drake.verification.decrease_maps import check_decrease_maps, map_time
 from pfs_drake.verification.derivatives import check_trajectories
+from pfs_drake.verification.dwell import check_dwell
 from pfs_drake.verification.equilibria import check_stationary
 from pfs_drake.verification.gains import analysis_bounds, check_gains, decrease_radii
 from pfs_drake.verification.rates import LyapunovRates
@@ -93,7 +94,7 @@ def verify(
     offline: OfflinePlan | None = None,
     options: VerifyOptions = VerifyOptions(),
 ) -> VerificationReport:
-    """Run the five checks on `scenario` (see the module docstring).
+    """Run the six checks on `scenario` (see the module docstring).
 
     Raises ValueError for inconsistent options (e.g. a map time outside the
     run). Gains violating (61) are a finding, not an error: check 3 fails and
@@ -172,6 +173,8 @@ def verify(
     )
     # 5. Switching.
     checks["switching"] = check_switching(record, rates, options)
+    # 6. Average dwell time of the switched system.
+    checks["dwell_time"] = check_dwell(record, checks["switching"].data)
     return VerificationReport(
         scenario.name, {n: checks[n] for n in CHECK_NAMES}, options, artifacts
     )
