@@ -81,13 +81,15 @@ def dwell_report(t, mode, V, switches: list[dict]) -> dict:
     mu = max(ratios, default=1.0)
     lam = min(rates, default=np.inf)
     tau_a = average_dwell_time(times)
-    if len(times) <= CHATTER_BOUND or mu <= 1.0:
-        required, holds = 0.0, True
+    if mu <= 1.0:
+        required = 0.0  # no jump up: any dwell time will do
     elif lam <= 0 or not np.isfinite(mu):
-        required, holds = np.inf, False
+        required = np.inf
     else:
         required = float(np.log(mu) / lam)
-        holds = bool(tau_a > required)
+    # With at most N0 switches the bound holds whatever tau_a (inf).
+    few = len(times) <= CHATTER_BOUND
+    holds = bool(few or tau_a > required)
     return {
         "dwell_min": float(dwell.min()) if len(dwell) else None,
         "dwell_median": float(np.median(dwell)) if len(dwell) else None,
@@ -113,5 +115,7 @@ def check_dwell(record, switching: dict) -> CheckResult:
         f"ln(mu)/lambda {f(d['required_dwell_time'])} s "
         f"(mu {f(d['jump_ratio_mu'])}, lambda {f(d['decay_rate_lambda'])} 1/s)"
     )
+    if d["average_dwell_time"] == np.inf:
+        summary += f"; at most N0 = {CHATTER_BOUND} switches: holds for any tau_a"
     failures = [] if d["holds"] else [f"average dwell time: {summary}"]
     return CheckResult("dwell_time", PASS if d["holds"] else FAIL, summary, failures, d)
