@@ -75,6 +75,9 @@ def typed(rows: list[dict]) -> list[dict]:
             "skid_ticks",
             "alarm_ticks",
             "cbf_infeasible_ticks",
+            "reversing_ticks",
+            "v_min",
+            "final_approach_time",
         ):
             t[c] = _float(r.get(c, ""))
         for c in ("collided", "arrived", "unavoidable"):
@@ -131,6 +134,19 @@ def group_stats(rows: list[dict]) -> dict:
             np.nansum([r["cbf_infeasible_ticks"] for r in ok]) if ok else 0
         ),
         "skid_ticks_median": _quantile([r["skid_ticks"] for r in ok], 0.5),
+        # The finish: reversing ticks summed over the runs, the runs with any,
+        # the least speed, and the time over the last 0.3 m of the arrivals.
+        "reversing_ticks": int(
+            np.nansum([r["reversing_ticks"] for r in ok]) if ok else 0
+        ),
+        "reversing_runs": sum(1 for r in ok if r["reversing_ticks"] > 0),
+        "v_min": _quantile([r["v_min"] for r in ok], 0.0),
+        "final_approach_time_median": _quantile(
+            [r["final_approach_time"] for r in arrived], 0.5
+        ),
+        "final_approach_time_max": _quantile(
+            [r["final_approach_time"] for r in arrived], 1.0
+        ),
     }
 
 
@@ -195,8 +211,9 @@ def _num(x, digits=2) -> str:
 def _table(groups: dict) -> list[str]:
     lines = [
         "| controller | collisions / avoidable | rate [95 % CI] | arrived | "
-        "T/T* median (p90) | T/T_nom median (p90) | clearance p10 / median [m] |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "T/T* median (p90) | T/T_nom median (p90) | clearance p10 / median [m] | "
+        "reversing ticks (runs) | last 0.3 m median (max) [s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for c, g in groups.items():
         lo, hi = g["collision_rate_ci95"]
@@ -206,7 +223,10 @@ def _table(groups: dict) -> list[str]:
             f"{_pct(g['collision_rate'])}{ci} | {_pct(g['arrival_rate'])} | "
             f"{_num(g['ratio_T_star_median'])} ({_num(g['ratio_T_star_p90'])}) | "
             f"{_num(g['ratio_T_nominal_median'])} ({_num(g['ratio_T_nominal_p90'])}) | "
-            f"{_num(g['clearance_p10'], 3)} / {_num(g['clearance_median'], 3)} |"
+            f"{_num(g['clearance_p10'], 3)} / {_num(g['clearance_median'], 3)} | "
+            f"{g['reversing_ticks']} ({g['reversing_runs']}) | "
+            f"{_num(g['final_approach_time_median'])} "
+            f"({_num(g['final_approach_time_max'])}) |"
         )
     return lines
 

@@ -71,6 +71,11 @@ RESULT_COLUMNS = [
     "ticks",
     "plan_wall_time_s",
     "reference_wall_time_s",
+    # The finish (pfs_drake.sim.approach): ticks with v < -1e-6 m/s, the
+    # least speed [m/s], the time over the last 0.3 m [s] ("" if not arrived).
+    "reversing_ticks",
+    "v_min",
+    "final_approach_time",
 ]
 WALL_COLUMNS = ("sim_wall_time_s", "plan_wall_time_s", "reference_wall_time_s")
 # The key of a run's (t, s, d) log trace in `_simulate_row`'s dict (taken out
@@ -245,6 +250,9 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
         "band_violation_ticks": fmt(s["band_violation_ticks"]),
         "cbf_infeasible_ticks": fmt(int(np.count_nonzero(mode == CBF_INFEASIBLE))),
         "ticks": fmt(s["ticks"]),
+        "reversing_ticks": fmt(s["reversing_ticks"]),
+        "v_min": fmt(s["v_min"]),
+        "final_approach_time": fmt(s["final_approach_time"]),
     }
 
 

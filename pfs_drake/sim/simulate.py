@@ -41,6 +41,7 @@ from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.scenario import Scenario, effective_random_seed
+from pfs_drake.sim.approach import motion_summary
 from pfs_drake.sim.diagram import (
     ALLOCATION_OUTPUTS,
     DiagramOptions,
@@ -592,6 +593,10 @@ def summarize(
         # Band (38): ticks with v above v_max(s) or below v_min(s), and by how much.
         "band_violation_ticks": int(np.count_nonzero((excess > 1e-9) | (below > 1e-9))),
         "max_band_excess": float(max(excess.max(), below.max(), 0.0)),
+        # Rolling back and the finish (sim/approach.py).
+        **motion_summary(
+            col["t"], col["s"], col["v"], h.offline.path.length, arrived, final_time
+        ),
         # Friction (allocation (81) of the applied u; margins eta F_i - |f_i| [N]).
         # Counted over rows (control ticks); rows without an allocation are not counted.
         **_friction_summary(col, scenario, run),
