@@ -33,7 +33,6 @@ from pfs_drake.scenario import (  # noqa: E402
 )
 from pfs_drake.sim.diagram import MakePfsDiagram  # noqa: E402
 from pfs_drake.sim.monitors import ArrivalMonitor  # noqa: E402
-from pfs_drake.sim.simulate import simulator_config  # noqa: E402
 
 SCENARIO = Path(__file__).resolve().parent / "scenarios" / "kyriakopoulos1993.yaml"
 
@@ -56,7 +55,7 @@ def run(*, scenario: Scenario, out_dir: str, controller: str = "pfs") -> dict:
     diagram = builder.Build()
 
     simulator = Simulator(diagram)
-    ApplySimulatorConfig(simulator_config(scenario), simulator)
+    ApplySimulatorConfig(scenario.simulator.drake_config(), simulator)
     context = simulator.get_mutable_context()
     diagram.SetRandomContext(context, RandomGenerator(effective_random_seed(scenario)))
     # Stop at the goal, as `pfs-drake simulate` does (the scenario's tolerances).

@@ -441,6 +441,24 @@ class StPlannerConfig:
     qp_jerk_max: float = setting(
         30.0, Range("m/s^3", 0.0, 1e6, lo_open=True), "the QP's jerk bound"
     )
+    # Below 1 so that the arc stays inside the band (whose v_max(s) ends on
+    # the braking arc at the band's own deceleration into the goal) with a
+    # margin; 0.8 takes sqrt(1 / 0.8) = 1.12 times the band's braking time.
+    final_braking: float = setting(
+        0.8,
+        Range("", 0.0, 1.0, lo_open=True),
+        "the final braking arc's deceleration, a fraction of the band's into the goal",
+    )
+    # The tracking law's own speed loop, K_v / M = 20 / 60 = 0.33 1/s with the
+    # defaults, is slower than the arc: on its last 0.3 m (0.87 s at 0.8 m/s^2)
+    # a speed error would decay by a quarter only, and the robot crept in
+    # below the arc. 4 1/s: the error decays e-fold in 0.25 s; the step
+    # k T = 0.04 of the 10 ms period keeps the discrete loop well damped.
+    final_speed_gain: float = setting(
+        4.0,
+        Range("1/s", 0.0, 100.0, lo_open=True),
+        "the speed gain along the final braking arc (per unit of the path's mass)",
+    )
     qp_solver: str = setting(
         "clarabel", Choice(("clarabel", "osqp")), "the smoothing QP's solver"
     )

@@ -15,6 +15,22 @@ Every control tick it tracks a reference with the tracking law (57)
   clear of every predicted occupancy (status `nominal`; mode 0);
 * otherwise the last replan's profile (QP, DP or braking; mode 1).
 
+The reference's final segment is a braking arc (`FinalArc`): once the
+tracked reference is finishing (at or above the arc v_arc(s) = sqrt(2 a_b
+(s_f - s)) at its own position, or within half a DP cell of the goal), the
+law tracks the arc at the robot's position instead, s_ref = s, v_ref =
+v_arc(s), vdot_ref = v dv_arc/ds = -a_b v / v_arc (the arc's deceleration on
+it), with the speed gain K_v = `final_speed_gain` M(s). Without it the
+law's spring (K_p, K_v with the path's mass M) finished
+the approach: a reference that had reached s_f pulled a lagging robot in at
+omega = sqrt(K_p / M), damping K_v / (2 sqrt(K_p M)) (0.41 rad/s and 0.41
+with the defaults and M = 60 kg), and a time-optimal reference braking ahead
+of the robot fed its deceleration M vdot_n forward where the robot still was
+far from the goal, which stopped it short and rolled it back (issue 24;
+docs/controllers.md). Every command is then bounded below by the input that
+brings v to 0 in one period (`baselines.braking_input`, the profiles' own
+v >= 0): at rest below the goal the robot holds instead of reversing.
+
 It replans every `replan_period` and at every alarm onset (an obstacle's
 F_a of the alarm classifier rising to 1). When a plan ends because the
 re-timed nominal is clear again, tau is re-set to `t - t_nom(s)` (the plan
@@ -27,9 +43,13 @@ corridor hi at the N+1 knots] for logs and the s-t figure.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
+from pfs_drake.control.baselines import braking_input
 from pfs_drake.control.laws import PfsGains, tracking_law
 from pfs_drake.control.ports import ControllerPorts, ControllerState, NominalInput
 from pfs_drake.control.st_planner import (
@@ -49,6 +69,57 @@ _STATUS = len(EstimatorStatus.get_fields())
 # (t0 [s], sigma0 [s], k [-]), whether it was re-timed, and when the tracked
 # plan's DP and QP ran [s] (a kept plan keeps it).
 _BOOK = 9
+
+
+class FinalArc:
+    """The final braking arc to the goal of a band's path.
+
+    v_arc(s) = sqrt(v_end^2 + 2 a_b (s_f - s)) [m/s] with a_b = `fraction`
+    times the band's own deceleration into the goal, read off its last
+    interval, (v_max(s_{n-1})^2 - v_max(s_f)^2) / (2 (s_f - s_{n-1}))
+    [m/s^2] (the band ends on the braking arc the actuators allow: U2 / M on
+    flat ground), and v_end = v_max(s_f). With fraction < 1 the arc lies
+    inside the band near the goal. A band that does not fall into the goal
+    has no arc (`a_b` 0: `finishing` is always False).
+
+    Args:
+        band: the `VelocityBand`.
+        fraction: (0, 1], `st_planner.final_braking`.
+        near: a reference within this distance of s_f [m] is at the goal
+            (the DP's profiles stop up to half a speed cell's travel short).
+    """
+
+    def __init__(self, band, fraction: float, near: float):
+        s, sigma = np.asarray(band.s, float), np.asarray(band.v_max, float) ** 2
+        self.s_f = float(s[-1])
+        a_band = (sigma[-2] - sigma[-1]) / (2.0 * (s[-1] - s[-2]))
+        self.a_band = float(a_band)
+        self.a_b = float(fraction * a_band) if a_band > 0 else 0.0
+        self.sigma_end = float(sigma[-1])
+        self.near = float(near)
+
+    def speed(self, s: float) -> float:
+        """v_arc(s) [m/s] (v_end beyond the goal)."""
+        return math.sqrt(self.sigma_end + 2.0 * self.a_b * max(self.s_f - s, 0.0))
+
+    def finishing(self, s_r: float, v_r: float) -> bool:
+        """Whether a reference at (s_r [m], v_r [m/s]) is finishing: at or
+        above the arc (braking at a_b from it cannot stop before s_f), or
+        at the goal."""
+        if self.a_b <= 0.0:
+            return False
+        return s_r >= self.s_f - self.near or v_r >= self.speed(s_r)
+
+    def reference(self, s: float, v: float) -> tuple[float, float, float]:
+        """(s_ref [m], v_ref [m/s], vdot_ref [m/s^2]) of the arc for the
+        robot at (s, v): the arc at the robot's position and its rate along
+        the motion, v dv_arc/ds = -a_b v / v_arc, capped at -a_b above the
+        arc (the speed error's gain K_v does the rest) and 0 at rest, so a
+        robot below the arc is driven up to it rather than braked."""
+        v_ref = self.speed(s)
+        if s >= self.s_f or v_ref <= 0.0:
+            return min(s, self.s_f), v_ref, 0.0
+        return s, v_ref, -self.a_b * min(1.0, max(v, 0.0) / v_ref)
 
 
 class StPlannerController(ControllerPorts):
@@ -77,6 +148,10 @@ class StPlannerController(ControllerPorts):
         self._nominal_plan = planner.nominal
         self.num_obstacles, self.period = num_obstacles, period
         self.replan_period = planner.params.replan_period
+        self._final_speed_gain = planner.params.final_speed_gain
+        self.final_arc = FinalArc(
+            planner.band, planner.params.final_braking, 0.5 * planner.params.ds
+        )
         n_k = planner.N + 1
         self._n_k = n_k
         self._info_size = 4 + num_obstacles
@@ -239,9 +314,15 @@ class StPlannerController(ControllerPorts):
         x[ob + 1] = 1.0 if alarm else 0.0
         s_r, v_r, a_r = self._reference(x, t, nominal)
         M, a, gz = (float(c) for c in path_coefficients(self._path, self._robot, s))
+        gains = self.gains
+        if self.final_arc.finishing(s_r, v_r):
+            s_r, v_r, a_r = self.final_arc.reference(s, v)
+            gains = dataclasses.replace(gains, K_v=self._final_speed_gain * M)
         nom = NominalInput([s_r, v_r, a_r])
-        law = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, self.gains)
-        u, V, Vdot = float(law.u), float(law.V), float(law.Vdot)
+        law = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, gains)
+        V, Vdot = float(law.V), float(law.Vdot)
+        # Never reverse: at least the input that stops within the period.
+        u = max(float(law.u), braking_input(M, a, gz, v, self.period))
         mode = 0.0 if x[self._o_info] == PLAN_NOMINAL else 1.0
         # tau: how far the tracked reference lags the nominal plan [s].
         s_ref = min(max(s_r, 0.0), self._path.length)

@@ -94,6 +94,11 @@ class StPlannerParams:
         qp_w_s, qp_w_v, qp_w_a, qp_w_jerk: QP weights of (s - s_dp)^2,
             (v - v_dp)^2, a^2 and jerk^2.
         qp_jerk_max: bound on the QP profile's |jerk| [m/s^3].
+        final_braking: the controller's final braking arc decelerates at this
+            fraction (0, 1] of the band's own deceleration into the goal [-]
+            (`pfs_drake.control.st_controller.FinalArc`).
+        final_speed_gain: the speed gain [1/s] along the final arc: the
+            controller tracks it with K_v = final_speed_gain * M(s).
         qp_solver: "osqp" or "clarabel".
     """
 
@@ -119,6 +124,8 @@ class StPlannerParams:
     qp_w_jerk: float = 0.005
     qp_jerk_max: float = default_of(StPlannerConfig, "qp_jerk_max")
     qp_solver: str = default_of(StPlannerConfig, "qp_solver")
+    final_braking: float = default_of(StPlannerConfig, "final_braking")
+    final_speed_gain: float = default_of(StPlannerConfig, "final_speed_gain")
 
     def __post_init__(self):
         for name in (
@@ -131,6 +138,7 @@ class StPlannerParams:
             "w_time",
             "resume_speed_tol",
             "qp_jerk_max",
+            "final_speed_gain",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -149,6 +157,10 @@ class StPlannerParams:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"st_planner.{name} must be >= 0, got {value}")
+        if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
+            raise ValueError(
+                f"st_planner.final_braking must be in (0, 1], got {self.final_braking}"
+            )
         if self.clearance is not None and not (
             np.isfinite(self.clearance) and self.clearance >= 0
         ):
