@@ -23,10 +23,11 @@ import numpy as np
 # stops at v = 0 exactly within one period (`baselines.braking_input`) does so
 # with M(s), a(s) frozen over the tick, while the plant integrates them as s
 # moves; a stop landing within a tick leaves |v| of the order of the
-# integrator's accuracy (1e-6, relative) times the speed, measured below
-# 1e-8 m/s on the st_planner runs of tests/test_approach.py. 1e-6 m/s is far
-# above that and far below any real roll-back (the ones reported in issue 24
-# reach -0.24 and -0.92 m/s): 1e-6 m/s over a whole 30 s run is 30 um.
+# integrator's accuracy (1e-6, relative) times the speed: the least v of
+# st_planner's 200 runs of the shipped campaign is -1.1e-8 m/s,
+# cbf_filter's -8.6e-9 m/s (measured). 1e-6 m/s is far above that and far
+# below any real roll-back (issue 24's reach -0.24 and -0.92 m/s): 1e-6 m/s
+# over a whole 30 s run is 30 um.
 REVERSING_TOL = 1e-6
 # The final approach starts this far before the goal [m] (issue 24's measure).
 FINAL_APPROACH_DISTANCE = 0.3
