@@ -99,6 +99,14 @@ def test_final_arc_is_the_bands_braking_arc_scaled(s_two_boxes):
     assert arc.finishing(s_f - 0.5, arc.speed(s_f - 0.5))
     assert not arc.finishing(s_f - 0.5, 0.9 * arc.speed(s_f - 0.5))
     assert arc.finishing(s_f - 0.04, 0.0) and not arc.finishing(s_f - 0.06, 0.0)
+    # It takes over from a finishing reference slower than the arc at the
+    # robot (a lagging robot, a reference at rest at the goal), not from one
+    # braking harder than a_b with the robot on it.
+    assert arc.takes_over(s_f - 2.0, s_f - 1.0, arc.speed(s_f - 1.0))
+    assert arc.takes_over(s_f - 0.3, s_f, 0.0)
+    v_hard = math.sqrt(2 * arc.a_band * 1.0)  # braking at a_band > a_b
+    assert not arc.takes_over(s_f - 1.0, s_f - 1.0, v_hard)
+    assert not arc.takes_over(s_f - 2.0, s_f - 1.0, 0.9 * arc.speed(s_f - 1.0))
     # The arc's rate along the motion: -a_b on it, 0 at rest, -a_b above it.
     v_arc = arc.speed(s_f - 1.0)
     assert arc.reference(s_f - 1.0, v_arc) == pytest.approx(

@@ -17,7 +17,9 @@ Every control tick it tracks a reference with the tracking law (57)
 
 The reference's final segment is a braking arc (`FinalArc`): once the
 tracked reference is finishing (at or above the arc v_arc(s) = sqrt(2 a_b
-(s_f - s)) at its own position, or within half a DP cell of the goal), the
+(s_f - s)) at its own position, or within half a DP cell of the goal) and
+slower than the arc at the robot's position (it would hold the robot back:
+a robot tracking a reference that brakes harder than a_b keeps it), the
 law tracks the arc at the robot's position instead, s_ref = s, v_ref =
 v_arc(s), vdot_ref = v dv_arc/ds = -a_b v / v_arc (the arc's deceleration on
 it), with the speed gain K_v = `final_speed_gain` M(s). Without it the
@@ -109,6 +111,14 @@ class FinalArc:
         if self.a_b <= 0.0:
             return False
         return s_r >= self.s_f - self.near or v_r >= self.speed(s_r)
+
+    def takes_over(self, s: float, s_r: float, v_r: float) -> bool:
+        """Whether the robot at s [m] tracks the arc instead of the reference
+        (s_r [m], v_r [m/s]): the reference is finishing and slower than the
+        arc at the robot's position. A robot tracking a reference that
+        brakes harder than a_b keeps it (with the arc regardless, 9 of the
+        shipped campaign's 25 near misses arrived 1.3-3.8 % later)."""
+        return self.finishing(s_r, v_r) and self.speed(s) > v_r
 
     def reference(self, s: float, v: float) -> tuple[float, float, float]:
         """(s_ref [m], v_ref [m/s], vdot_ref [m/s^2]) of the arc for the
@@ -315,7 +325,7 @@ class StPlannerController(ControllerPorts):
         s_r, v_r, a_r = self._reference(x, t, nominal)
         M, a, gz = (float(c) for c in path_coefficients(self._path, self._robot, s))
         gains = self.gains
-        if self.final_arc.finishing(s_r, v_r):
+        if self.final_arc.takes_over(s, s_r, v_r):
             s_r, v_r, a_r = self.final_arc.reference(s, v)
             gains = dataclasses.replace(gains, K_v=self._final_speed_gain * M)
         nom = NominalInput([s_r, v_r, a_r])
