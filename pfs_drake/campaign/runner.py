@@ -36,6 +36,7 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 
 from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
+from pfs_drake.sim.approach import APPROACH_COLUMNS
 from pfs_drake.sim.metrics import METRIC_COLUMNS
 from pfs_drake.sim.scoring import SCORE_COLUMNS
 
@@ -76,6 +77,7 @@ RESULT_COLUMNS = [
     *SCORE_COLUMNS,  # recorded traffic (sim/scoring.py), and the reference's:
     "reference_progress",
     *METRIC_COLUMNS,  # decision stability (sim/metrics.py)
+    *APPROACH_COLUMNS,  # the finish (sim/approach.py)
 ]
 WALL_COLUMNS = ("sim_wall_time_s", "plan_wall_time_s", "reference_wall_time_s")
 # The key of a run's (t, s, d) log trace in `_simulate_row`'s dict (taken out
@@ -258,7 +260,7 @@ def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
         "band_violation_ticks": fmt(s["band_violation_ticks"]),
         "cbf_infeasible_ticks": fmt(int(np.count_nonzero(mode == CBF_INFEASIBLE))),
         "ticks": fmt(s["ticks"]),
-        **{k: fmt(s[k]) for k in (*SCORE_COLUMNS, *METRIC_COLUMNS)},
+        **{k: fmt(s[k]) for k in (*SCORE_COLUMNS, *METRIC_COLUMNS, *APPROACH_COLUMNS)},
     }
 
 
@@ -363,17 +365,12 @@ def restarting_pool(
     rest). On Ctrl-C (or the consumer closing the generator) the running
     tasks are stopped, not waited for.
 
-    Worker processes are replaced by fresh ones every `tasks_per_worker`
-    tasks per worker (default `TASKS_PER_WORKER`): each pool gets at most
-    `workers x tasks_per_worker` tasks, then a new pool takes the next ones
-    (Python 3.11's own `max_tasks_per_child` deadlocks: a pool of 2 workers
-    with 2 tasks per child hung on 20 tasks here). pydrake keeps every
-    diagram built of Python systems alive (its builder and diagram are
-    reference-cycle peers that a pybind11 keep-alive pins, so `gc` cannot
-    free them), ~22 MB per
-    scenario of the shipped campaign (pfs + st_planner + reference,
-    measured with /proc's VmRSS), so a long-lived worker grows without
-    bound; a recycled one stays below its stated peak (docs/campaigns.md)."""
+    A pool takes at most `workers x tasks_per_worker` tasks (default
+    `TASKS_PER_WORKER`), then a new pool of fresh processes the next ones:
+    pydrake pins every diagram of Python systems (builder and diagram are
+    ref-cycle peers held by a pybind11 keep-alive), ~22 MB per shipped
+    scenario (VmRSS), so recycled workers bound the memory
+    (docs/campaigns.md; Python 3.11's `max_tasks_per_child` deadlocked)."""
     ctx = multiprocessing.get_context("spawn")
     per_worker = TASKS_PER_WORKER if tasks_per_worker is None else tasks_per_worker
     if per_worker < 1:
