@@ -26,6 +26,7 @@ validation:
 nav:
   - Home: index.md
   - Usage: usage.md
+  - Writing a scenario: scenario_guide.md
   - Scenario file reference: scenario.md
   - Campaign spec reference: campaign_spec.md
   - Case study: case_study.md

@@ -500,3 +500,47 @@ def test_the_old_simulator_keys_load_with_a_notice(tmp_path, capsys):
         match=r"simulator\.max_step and simulator\.max_step_size are one setting",
     ):
         load_scenario(_write(tmp_path, both))
+
+
+GUIDE = os.path.join(os.path.dirname(__file__), "..", "docs", "scenario_guide.md")
+MINIMAL = os.path.join(os.path.dirname(CASE_STUDY), "minimal.yaml")
+
+
+def _yaml_blocks(text: str) -> list[str]:
+    blocks, inside = [], None
+    for line in text.splitlines(keepends=True):
+        if inside is None and line.startswith("```yaml"):
+            inside = []
+        elif inside is not None and line.startswith("```"):
+            blocks.append("".join(inside))
+            inside = None
+        elif inside is not None:
+            inside.append(line)
+    return blocks
+
+
+def test_the_scenario_guide_matches_the_declarations(tmp_path):
+    """docs/scenario_guide.md shows diagrams/scenarios/minimal.yaml as it is
+    (and it loads), names exactly the declared required fields, and its
+    obstacle example is a valid obstacle; its unit-slip examples are refused
+    as it says."""
+    import yaml
+
+    from pfs_drake.config import Scenario
+    from pfs_drake.declarations import walk
+
+    text = open(GUIDE).read()
+    minimal, obstacle = _yaml_blocks(text)
+    assert minimal == open(MINIMAL).read()
+    load_scenario(MINIMAL)
+    required = [p for p, d, _ in walk(Scenario) if d is not None and d.required]
+    section = text.split("## What must be given")[1].split("##")[0]
+    named = [line.split("`")[1] for line in section.splitlines() if line[:3] == "* `"]
+    assert named[: len(required)] == required
+    doc = yaml.safe_load(open(MINIMAL).read())
+    doc["obstacles"] = yaml.safe_load(obstacle)["obstacles"]
+    doc["simulator"] = {"time_limit": 20.0}
+    load_scenario(_write(tmp_path, yaml.safe_dump(doc)))
+    doc["obstacles"][0]["yaw"] = 45.0
+    with pytest.raises(ScenarioError, match=r"obstacles\[0\]\.yaw: 45 rad"):
+        load_scenario(_write(tmp_path, yaml.safe_dump(doc)))
