@@ -196,20 +196,28 @@ class _RandomOutliers(LeafSystem):
 
     def __init__(self, params: SensorParams):
         super().__init__()
-        self._p = params.outlier_rate_hz / params.rate_hz
-        k = params.outlier_sigmas
-        self._scale = k * np.array([params.sigma_x, params.sigma_y, params.sigma_yaw])
+        self._p, self._scale = outlier_parameters(params)
         self._in = self.DeclareVectorInputPort("u0", NUM_MEASURED)
         self.DeclareVectorOutputPort("y0", NUM_MEASURED, self._calc)
 
     def _calc(self, context, output):
-        u = self._in.Eval(context)
-        if u[0] >= self._p:
-            output.SetFromVector(np.zeros(NUM_MEASURED))
-            return
-        angle = 2.0 * np.pi * u[1]
-        direction = np.array([np.cos(angle), np.sin(angle), np.sign(u[2] - 0.5)])
-        output.SetFromVector(self._scale * direction)
+        output.SetFromVector(outlier_jump(self._in.Eval(context), self._p, self._scale))
+
+
+def outlier_parameters(params: SensorParams):
+    """(probability per sample [-], jump scale [m, m, rad]) of random outliers."""
+    k = params.outlier_sigmas
+    scale = k * np.array([params.sigma_x, params.sigma_y, params.sigma_yaw])
+    return params.outlier_rate_hz / params.rate_hz, scale
+
+
+def outlier_jump(u, p: float, scale: np.ndarray) -> np.ndarray:
+    """The offset [dx, dy, dyaw] of `_RandomOutliers` for the draw u (3)."""
+    if u[0] >= p:
+        return np.zeros(NUM_MEASURED)
+    angle = 2.0 * np.pi * u[1]
+    direction = np.array([np.cos(angle), np.sin(angle), np.sign(u[2] - 0.5)])
+    return scale * direction
 
 
 class _Stall(LeafSystem):
@@ -261,6 +269,25 @@ class _Clock(LeafSystem):
             lambda context, output: output.SetAtIndex(0, context.get_time()),
             prerequisites_of_calc={self.time_ticket()},
         )
+
+
+def sensor_schedule(motion, params: SensorParams, t_end: float) -> PiecewisePolynomial:
+    """The sensor's on/off schedule (1 on, 0 off) over [0, t_end] [s]: off in
+    the dropouts, after t_end and outside `motion.lifetime` (if it has one)."""
+    # Sensor on in the gaps between dropouts, and off after t_end (no truth there).
+    on, gap_start = [], 0.0
+    for start, end in params.dropouts:
+        if start > gap_start:
+            on.append((gap_start, min(start, t_end)))
+        gap_start = max(gap_start, end)
+    if gap_start < t_end:
+        on.append((gap_start, t_end))
+    if motion.lifetime is not None:
+        # No measurement of an absent obstacle: on only within [t_0, t_N).
+        t_0, t_n = motion.lifetime
+        on = [(max(a, t_0), min(b, t_n)) for a, b in on]
+        on = [(a, b) for a, b in on if a < b]
+    return _piecewise_constant(on, [1.0] * len(on), 1, t_end)
 
 
 def AddObstacleSensor(
@@ -340,22 +367,8 @@ def AddObstacleSensor(
         inner.Connect(values, stall.get_input_port())
         values = stall.get_output_port()
 
-    # Sensor on in the gaps between dropouts, and off after t_end (no truth there).
-    on, gap_start = [], 0.0
-    for start, end in params.dropouts:
-        if start > gap_start:
-            on.append((gap_start, min(start, t_end)))
-        gap_start = max(gap_start, end)
-    if gap_start < t_end:
-        on.append((gap_start, t_end))
-    if motion.lifetime is not None:
-        # No measurement of an absent obstacle: on only within [t_0, t_N).
-        t_0, t_n = motion.lifetime
-        on = [(max(a, t_0), min(b, t_n)) for a, b in on]
-        on = [(a, b) for a, b in on if a < b]
     schedule = inner.AddNamedSystem(
-        "schedule",
-        TrajectorySource(_piecewise_constant(on, [1.0] * len(on), 1, t_end)),
+        "schedule", TrajectorySource(sensor_schedule(motion, params, t_end))
     )
     drop_draw = inner.AddNamedSystem(
         "drop_draw", RandomSource(RandomDistribution.kUniform, 1, period)

@@ -108,6 +108,10 @@ class AlarmClassifier(LeafSystem):
         obstacle_{j}_status (only with `use_status=True`): the estimator's
             status vector; while its first entry (initialized) is 0 the
             obstacle is unknown: F_a = 0, d = +inf.
+        With `stacked=True` instead two ports for all obstacles (one Python
+        read per tick however many obstacles, as `ObstacleEstimatorBank`
+        outputs them): `obstacle_estimates` (8 per obstacle) and, with
+        `use_status`, `obstacle_statuses` (the status vectors).
     Output ports:
         obstacles: 6 per obstacle, `ObstacleAlarm` layout
             [F_a, lambda_max (s), mu_max (s), d (m), dd/ds (-), dd/dt (m/s)];
@@ -123,6 +127,7 @@ class AlarmClassifier(LeafSystem):
         obstacle_footprints: list[ConvexPolygon],
         params: AlarmParams,
         use_status: bool = False,
+        stacked: bool = False,
     ):
         super().__init__()
         self._path, self.params = path, params
@@ -130,19 +135,30 @@ class AlarmClassifier(LeafSystem):
         self._obstacle_polygons = list(obstacle_footprints)
         self._mode = AlarmMode(params.mode)
         self._state = self.DeclareVectorInputPort("state", 2)
-        self._estimates = [
-            self.DeclareVectorInputPort(f"obstacle_{j}", ESTIMATE_SIZE)
-            for j in range(len(self._obstacle_polygons))
-        ]
         n = len(self._obstacle_polygons)
-        self._status = (
-            [
-                self.DeclareVectorInputPort(f"obstacle_{j}_status", STATUS_SIZE)
+        self._stacked = stacked
+        if stacked:
+            self._estimates = self.DeclareVectorInputPort(
+                "obstacle_estimates", ESTIMATE_SIZE * n
+            )
+            self._status = (
+                self.DeclareVectorInputPort("obstacle_statuses", STATUS_SIZE * n)
+                if use_status
+                else None
+            )
+        else:
+            self._estimates = [
+                self.DeclareVectorInputPort(f"obstacle_{j}", ESTIMATE_SIZE)
                 for j in range(n)
             ]
-            if use_status
-            else []
-        )
+            self._status = (
+                [
+                    self.DeclareVectorInputPort(f"obstacle_{j}_status", STATUS_SIZE)
+                    for j in range(n)
+                ]
+                if use_status
+                else []
+            )
         if params.method == "program":
             self._lps = [
                 AlarmLp(robot_footprint.num_vertices, p.num_vertices)
@@ -324,7 +340,19 @@ class AlarmClassifier(LeafSystem):
 
     def _rows(self, context) -> np.ndarray:
         x = self._state.Eval(context)
-        estimates = [port.Eval(context) for port in self._estimates]
+        n = self.num_obstacles
+        if self._stacked:
+            estimates = self._estimates.Eval(context).reshape(n, ESTIMATE_SIZE)
+            unknown = (
+                self._status.Eval(context).reshape(n, STATUS_SIZE)[:, 0] < 0.5
+                if self._status is not None
+                else np.zeros(n, dtype=bool)
+            )
+        else:
+            estimates = [port.Eval(context) for port in self._estimates]
+            unknown = np.array(
+                [port.Eval(context)[0] < 0.5 for port in self._status], dtype=bool
+            ).reshape(-1)
         rows = self.evaluate(
             float(x[0]),
             float(x[1]),
@@ -332,9 +360,8 @@ class AlarmClassifier(LeafSystem):
             context.get_time(),
             pose=self._pose_cache.Eval(context),
         )
-        for j, port in enumerate(self._status):
-            if port.Eval(context)[0] < 0.5:
-                rows[j] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
+        if unknown.any():
+            rows[np.flatnonzero(unknown)] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
         return rows
 
     def _calc_rows(self, context, value) -> None:

@@ -21,14 +21,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    TrajectorySource,
+)
 
 from pfs_drake.control.allocation import WheelAllocation
 from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
 from pfs_drake.control.controller import PfsController
 from pfs_drake.control.saturation import BandLimits, BandSaturation
 from pfs_drake.control.wheels import WheelKinematics
-from pfs_drake.estimation.estimator import AddObstacleSensor, ObstacleEstimator
+from pfs_drake.estimation.bank import (
+    MEASUREMENT_SIZE,
+    STATUS_SIZE,
+    AddObstacleSensorBank,
+    ObstacleEstimatorBank,
+)
+from pfs_drake.estimation.kalman import NUM_STATES
 from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
@@ -225,6 +235,10 @@ class ObstaclePorts:
     # Per obstacle, its presence source's port (1 present, 0 absent), or None
     # for an obstacle that is always there (constant acceleration).
     presences: list = field(default_factory=list)
+    # The estimator bank's stacked `estimates` and `statuses` ports (the
+    # alarm classifier reads them); None with true obstacles.
+    stacked_estimates: object = None
+    stacked_statuses: object = None
 
 
 def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
@@ -250,30 +264,54 @@ def AddNominalPlan(builder, built: BuiltScenario, t_end: float):
 def AddObstacles(
     builder, built: BuiltScenario, t_end: float, true_obstacles: bool
 ) -> ObstaclePorts:
-    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either a
-    sensor ("sensor_{j}", `AddObstacleSensor`) feeding an estimator
-    "estimator_{j}", or (`true_obstacles`) its true state "obstacle_state_{j}"."""
+    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either
+    its true state "obstacle_state_{j}" (`true_obstacles`), or, for all
+    obstacles at once, the sensors "obstacle_sensors" (`AddObstacleSensorBank`)
+    feeding the filters "obstacle_estimators" (`ObstacleEstimatorBank`),
+    whose stacked outputs Demultiplexers "obstacle_{name}_split" split into
+    the per-obstacle ports of `ObstaclePorts`."""
     ports = ObstaclePorts()
     lifetimes = any_lifetime(built)
+    n = len(built.motions)
+    if not true_obstacles and n:
+        sensors = AddObstacleSensorBank(
+            builder, built.motions, built.sensor, t_end=t_end
+        )
+        bank = builder.AddNamedSystem(
+            "obstacle_estimators", ObstacleEstimatorBank(built.estimator, n)
+        )
+        builder.Connect(
+            sensors.GetOutputPort("measurements"), bank.GetInputPort("measurements")
+        )
+        ports.stacked_estimates = bank.GetOutputPort("estimates")
+        ports.stacked_statuses = bank.GetOutputPort("statuses")
+        for name, stacked, size, out in (
+            (
+                "measurements",
+                sensors.GetOutputPort("measurements"),
+                MEASUREMENT_SIZE,
+                ports.sensors,
+            ),
+            ("estimates", ports.stacked_estimates, NUM_STATES, ports.states),
+            ("statuses", ports.stacked_statuses, STATUS_SIZE, ports.statuses),
+            (
+                "covariances",
+                bank.GetOutputPort("covariances"),
+                NUM_STATES**2,
+                ports.covariances,
+            ),
+        ):
+            split = builder.AddNamedSystem(
+                f"obstacle_{name}_split", Demultiplexer(n * size, size)
+            )
+            builder.Connect(stacked, split.get_input_port(0))
+            out.extend(split.get_output_port(j) for j in range(n))
     for j, motion in enumerate(built.motions):
         if true_obstacles:
             truth = builder.AddNamedSystem(f"obstacle_state_{j}", ObstacleTruth(motion))
-            state = truth.GetOutputPort("state")
+            ports.states.append(truth.GetOutputPort("state"))
             if lifetimes:
                 ports.statuses.append(truth.GetOutputPort("status"))
-        else:
-            port = AddObstacleSensor(
-                builder, motion, built.sensor, f"sensor_{j}", t_end=t_end
-            )
-            ports.sensors.append(port)
-            est = builder.AddNamedSystem(
-                f"estimator_{j}", ObstacleEstimator(built.estimator)
-            )
-            builder.Connect(port, est.GetInputPort("measurement"))
-            state = est.GetOutputPort("estimate")
-            ports.statuses.append(est.GetOutputPort("status"))
-            ports.covariances.append(est.GetOutputPort("covariance"))
-        ports.states.append(state)
         ports.truths.append(
             builder.AddNamedSystem(
                 f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
@@ -306,6 +344,7 @@ def AddAlarmClassifier(builder, built: BuiltScenario, true_obstacles: bool):
             built.polygons,
             built.alarm,
             use_status=not true_obstacles or any_lifetime(built),
+            stacked=not true_obstacles and len(built.motions) > 0,
         ),
     )
 
@@ -404,12 +443,20 @@ def AddWheelAllocation(builder, built: BuiltScenario, u, ctrl):
 def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true):
     """The obstacles' ports into the alarm classifier, the controller (the
     estimator's outputs it declares) and the collision monitor."""
+    if obstacles.stacked_estimates is not None:
+        builder.Connect(
+            obstacles.stacked_estimates, alarm.GetInputPort("obstacle_estimates")
+        )
+        builder.Connect(
+            obstacles.stacked_statuses, alarm.GetInputPort("obstacle_statuses")
+        )
     for j, state in enumerate(obstacles.states):
-        builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
-        if obstacles.statuses:
-            builder.Connect(
-                obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
-            )
+        if obstacles.stacked_estimates is None:
+            builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
+            if obstacles.statuses:
+                builder.Connect(
+                    obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
+                )
         if obstacles.statuses and not true:
             builder.ExportOutput(state, f"estimate_{j}")
         truth = obstacles.truths[j].get_output_port()
@@ -469,8 +516,9 @@ def MakePfsDiagram(
     Returns:
         (diagram, PfsHandles). Subsystems are named (`path_dynamics`,
         `nominal_plan`, `alarm_classifier`, `pfs_controller`, `saturation`,
-        `collision_monitor`, `obstacle_truth_{j}`, `sensor_{j}`,
-        `estimator_{j}` or `obstacle_state_{j}`, `wheel_kinematics`,
+        `collision_monitor`, `obstacle_truth_{j}`, `obstacle_sensors` and
+        `obstacle_estimators` (`AddObstacles`) or `obstacle_state_{j}`,
+        `wheel_kinematics`,
         `wheel_allocation`) and every output the logs need is exported by
         name: `state`, `pose`, `nominal`, `tick` (the controller's stamped
         tick), `u_cmd`, `u`, `mode`, `alarm`, `true_distance`, `truth_{j}`,

@@ -1,0 +1,302 @@
+"""Benchmark: the cost of each obstacle, pfs and st_planner (issue 22).
+
+The case study (diagrams/scenarios/kyriakopoulos1993.yaml, allocation none)
+plus N - 1 extra 0.28 m boxes moving near the path, for N in 1, 5, 10, 20,
+50: box k starts beside the path at a uniformly drawn arc length, 0.8 to
+2.5 m to either side, and drifts at up to 0.12 m/s in a uniformly drawn
+direction (`numpy.random.default_rng(SEED)`, the same boxes for every N: the
+scene of N + 1 obstacles is the scene of N plus one). A box may cross the
+path, so the simulated time grows with N (the robot waits or detours).
+
+Per N and controller: the wall time of `Simulator.Initialize` + `AdvanceTo`
+(`summary.json`'s `sim_wall_time_s`), the simulated time, the real-time
+factor, and the wall time per control tick; the marginal cost of an obstacle
+is the least-squares slope of the wall time per tick against N [us per
+obstacle per tick]. "before" is the same measurement of commit `--before`
+(by default the code before this work), run alternately with "now" round by
+round (`_baseline.interleaved`) so that the load of other processes falls on
+both; each figure is the median over rounds and repeats. Targets (issue 22):
+slope pfs <= 10 us, st_planner <= 20 us; 50 obstacles pfs >= 20x real time,
+st_planner >= 10x.
+
+    python analysis/bench_scaling.py [--rounds 3] [--repeats 2] [--before REV]
+        [--no-before] [--quick] [--markdown docs/results/bench_scaling.md]
+
+`--quick`: N in 1, 10, 20, one round of one repeat (a smoke run, ~1 min).
+`--profile N`: instead, cProfile one run of N obstacles per controller in
+this tree and print the top functions by internal and cumulative time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+import _baseline  # noqa: E402
+
+SCENARIO = os.path.join("diagrams", "scenarios", "kyriakopoulos1993.yaml")
+CONTROLLERS = ("pfs", "st_planner")
+COUNTS = (1, 5, 10, 20, 50)
+QUICK_COUNTS = (1, 10, 20)
+SEED = 22
+# The commit this work started from (main with worker recycling and the
+# trajectory obstacles): "before" of the issue's same-run comparison.
+BEFORE = "537607b"
+TARGET_SLOPE_US = {"pfs": 10.0, "st_planner": 20.0}
+TARGET_RTF_50 = {"pfs": 20.0, "st_planner": 10.0}
+
+
+def extra_boxes(path, template, count: int, seed: int = SEED) -> list:
+    """`count` ObstacleConfig boxes beside `path` (see the module docstring);
+    `template` is the case study's obstacle (footprint, name)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(count):
+        s = rng.uniform(0.15, 0.95) * path.length
+        side = rng.choice([-1.0, 1.0])
+        offset = side * rng.uniform(0.8, 2.5)
+        speed = rng.uniform(0.0, 0.12)
+        heading = rng.uniform(0.0, 2.0 * np.pi)
+        p = path.position(s)[:2]
+        t = path.derivative(s)[:2]
+        normal = np.array([-t[1], t[0]]) / np.linalg.norm(t[:2])
+        centre = p + offset * normal
+        out.append(
+            dataclasses.replace(
+                template,
+                name=f"box_{k}",
+                position=[float(centre[0]), float(centre[1])],
+                velocity=[speed * np.cos(heading), speed * np.sin(heading)],
+                acceleration=[0.0, 0.0],
+            )
+        )
+    return out
+
+
+def scene(base, offline, n: int):
+    """The case study with allocation none and n obstacles in all."""
+    extras = extra_boxes(offline.path, base.obstacles[0], n - 1)
+    return dataclasses.replace(
+        base,
+        obstacles=[base.obstacles[0], *extras],
+        controller=dataclasses.replace(base.controller, allocation_formulation="none"),
+    )
+
+
+def _setup():
+    try:
+        from pfs_drake.scenario import plan_offline
+    except ImportError:  # a tree before the build layer (_baseline.py)
+        from pfs_drake.offline.plan import plan_offline
+    from pfs_drake.scenario import load_scenario
+
+    base = load_scenario(SCENARIO)
+    base = dataclasses.replace(
+        base,
+        controller=dataclasses.replace(base.controller, allocation_formulation="none"),
+    )
+    return base, plan_offline(base)
+
+
+def worker(counts, repeats: int) -> dict:
+    """One round in the current tree: {controller/N: run figures}."""
+    from pfs_drake.sim.simulate import simulate
+
+    base, offline = _setup()
+    out = {"runs": {}, "failed": {}, "period": base.controller.period}
+    for n in counts:
+        scenario = scene(base, offline, n)
+        for controller in CONTROLLERS:
+            walls = []
+            try:
+                for _ in range(repeats):
+                    result = simulate(scenario, controller=controller, offline=offline)
+                    walls.append(result.summary["sim_wall_time_s"])
+            except Exception as error:  # a controller's failure is a result
+                out["failed"][f"{controller}/{n}"] = f"{type(error).__name__}: {error}"
+                continue
+            out["runs"][f"{controller}/{n}"] = {
+                "final_time": result.summary["final_time"],
+                "ticks": len(result.log),
+                "sim_wall_s": walls,
+                "outcome": result.summary.get("outcome"),
+            }
+    return out
+
+
+def slope_us(points: list[tuple[int, float]]) -> float | None:
+    """Least-squares slope [us] of (N, wall per tick [s]) points."""
+    if len({n for n, _ in points}) < 2:
+        return None
+    n, w = np.array(points, dtype=float).T
+    return float(np.polyfit(n, w, 1)[0] * 1e6)
+
+
+def summarize(rounds: list[dict], counts) -> dict:
+    """Medians over rounds and repeats; slopes per controller."""
+    runs, slopes = {}, {}
+    for controller in CONTROLLERS:
+        points = []
+        for n in counts:
+            key = f"{controller}/{n}"
+            if key not in rounds[0]["runs"]:
+                continue
+            walls = [w for r in rounds for w in r["runs"][key]["sim_wall_s"]]
+            first = rounds[0]["runs"][key]
+            wall = statistics.median(walls)
+            runs[key] = {
+                "final_time_s": first["final_time"],
+                "ticks": first["ticks"],
+                "wall_median_s": wall,
+                "real_time_factor": first["final_time"] / wall,
+                "wall_per_tick_us": wall / first["ticks"] * 1e6,
+                "outcome": first["outcome"],
+            }
+            points.append((n, wall / first["ticks"]))
+        slopes[controller] = slope_us(points)
+    return {"runs": runs, "slope_us": slopes, "failed": rounds[0]["failed"]}
+
+
+def _rows(now: dict, before: dict | None, counts) -> list[tuple]:
+    rows = []
+    for controller in CONTROLLERS:
+        for n in counts:
+            key = f"{controller}/{n}"
+            run = now["runs"].get(key)
+            if run is None:
+                continue
+            other = before["runs"].get(key) if before else None
+
+            def cell(r):
+                return (
+                    f"{r['wall_median_s']:.2f} s / {r['final_time_s']:.1f} s "
+                    f"({r['real_time_factor']:.1f}x)"
+                )
+
+            target = (
+                f">= {TARGET_RTF_50[controller]:g}x"
+                if n == 50 and controller in TARGET_RTF_50
+                else ""
+            )
+            rows.append(
+                (
+                    f"{controller}, {n} obstacles: wall / simulated",
+                    cell(run),
+                    cell(other) if other else "-",
+                    target,
+                )
+            )
+        s_now = now["slope_us"][controller]
+        s_before = before["slope_us"][controller] if before else None
+        rows.append(
+            (
+                f"{controller}: per obstacle per tick",
+                f"{s_now:.1f} us" if s_now is not None else "-",
+                f"{s_before:.1f} us" if s_before is not None else "-",
+                f"<= {TARGET_SLOPE_US[controller]:g} us",
+            )
+        )
+    return rows
+
+
+def markdown(rows, header: str) -> str:
+    """The table as a Markdown document (docs/results/bench_scaling.md)."""
+    lines = [
+        "# Scaling with the number of obstacles (analysis/bench_scaling.py)",
+        "",
+        header,
+        "",
+        "| figure | now | before | target |",
+        "| --- | --- | --- | --- |",
+    ]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def profile(n: int, top: int = 25) -> None:
+    """cProfile one run of n obstacles per controller in this tree."""
+    import cProfile
+    import pstats
+
+    from pfs_drake.sim.simulate import simulate
+
+    base, offline = _setup()
+    scenario = scene(base, offline, n)
+    for controller in CONTROLLERS:
+        profiler = cProfile.Profile()
+        profiler.enable()
+        result = simulate(scenario, controller=controller, offline=offline)
+        profiler.disable()
+        print(
+            f"== {controller}, {n} obstacles: {len(result.log)} ticks, "
+            f"{result.summary['final_time']:.2f} s simulated"
+        )
+        stats = pstats.Stats(profiler).strip_dirs()
+        stats.sort_stats("tottime").print_stats(top)
+        stats.sort_stats("cumulative").print_stats(top)
+
+
+def main(argv=None) -> int:
+    parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=_baseline.positive_int, default=2)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--markdown", metavar="FILE")
+    parser.add_argument("--profile", type=_baseline.positive_int, metavar="N")
+    parser.add_argument("--counts", help=argparse.SUPPRESS)
+    _baseline.add_arguments(parser)
+    parser.set_defaults(before=BEFORE)
+    args = parser.parse_args(argv)
+    if args.profile:
+        profile(args.profile)
+        return 0
+    counts = [int(c) for c in args.counts.split(",")] if args.counts else None
+    if args.measure:
+        print(json.dumps(worker(counts, args.repeats)))
+        return 0
+    if args.quick:
+        counts = counts or list(QUICK_COUNTS)
+        args.rounds, args.repeats = 1, 1
+    counts = counts or list(COUNTS)
+    if args.markdown:  # fail on a bad path before the work
+        folder = os.path.dirname(os.path.abspath(args.markdown))
+        if not os.path.isdir(folder):
+            _baseline.fail(f"--markdown {args.markdown}: no folder {folder}")
+    trees = _baseline.trees(args)
+    load_start = _baseline.load_average()
+    child = ["--repeats", str(args.repeats), "--counts", ",".join(map(str, counts))]
+    raw = _baseline.interleaved(trees, os.path.abspath(__file__), child, args.rounds)
+    result = {name: summarize(r, counts) for name, r in raw.items()}
+    result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
+    result["before_commit"] = None if args.no_before else args.before
+    now, before = result["now"], result.get("before")
+    rows = _rows(now, before, counts)
+    header = (
+        f"case study + N - 1 boxes (seed {SEED}), allocation none; medians of "
+        f"{args.rounds} rounds x {args.repeats} repeats, {_baseline.sides(args)}; "
+        f"{result['load']}"
+    )
+    print(header)
+    print(_baseline.table(rows))
+    for side in ("now", "before"):
+        for key, error in result.get(side, {}).get("failed", {}).items():
+            print(f"{side}, {key}: the simulation failed ({error})")
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "bench_scaling.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    if args.markdown:
+        with open(args.markdown, "w") as f:
+            f.write(markdown(rows, header))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

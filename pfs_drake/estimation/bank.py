@@ -1,0 +1,410 @@
+"""All obstacles' sensors and Kalman filters as two systems (issue 22).
+
+`AddObstacleSensor` + `ObstacleEstimator` build one chain per obstacle:
+~15 systems, two Python update callbacks and a Python output per obstacle
+and tick, which made the obstacle count, not the physics, the cost of a
+scene. `AddObstacleSensorBank` and `ObstacleEstimatorBank` compute the same
+numbers for N obstacles in one sensor system and one filter system:
+
+* the sensor's random streams are kept: per obstacle the same Drake
+  `RandomSource`s (noise, outlier draw, drop draw) in the same order, so
+  `Diagram.SetRandomContext` seeds them with the same seeds as the chains;
+  Multiplexers (C++) stack them into one input each;
+* `ObstacleSensorBank` is the chain's arithmetic at the sample times k / rate
+  (its periodic update is the chain's ZeroOrderHold: it reads the random
+  sources before their update at the same instant, as the hold did): the
+  truth from the same `PiecewisePolynomial`s, noise scaled, the outliers
+  added in the Adder's order, the yaw wrapped as `WrapToSystem` does, the
+  stall hold, the validity flag and the stamp;
+* `ObstacleEstimatorBank` runs the filter of `ObstacleEstimator` on all
+  obstacles at once, with the same matrix expressions broadcast over the
+  obstacles (numpy's matmul and linalg.solve evaluate each slice of a stack
+  with the same BLAS/LAPACK call as a single matrix, tests/test_bank.py
+  checks the outputs bit for bit against the chains); the rare branches
+  (initialization, track loss, re-initialization after gating) per obstacle.
+
+Outputs are stacked per obstacle: `measurements` (5 N), `estimates` (8 N),
+`covariances` (64 N), `statuses` (10 N); `sim.diagram` splits them with
+Demultiplexers (C++) into the per-obstacle ports its users read.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiagramBuilder,
+    EventStatus,
+    LeafSystem,
+    ValueProducer,
+)
+from pydrake.systems.primitives import Multiplexer, RandomSource
+
+from pfs_drake.estimation.estimator import EstimatorStatus
+from pfs_drake.estimation.kalman import (
+    _YAW,
+    MEASUREMENT_MATRIX,
+    NUM_STATES,
+    EstimatorParams,
+    initial_covariance,
+    measurement_covariance,
+    process_noise_covariance,
+    transition_matrix,
+    wrap_angle,
+)
+from pfs_drake.estimation.sensor import (
+    NUM_MEASURED,
+    SensorParams,
+    _piecewise_constant,
+    outlier_jump,
+    outlier_parameters,
+    sensor_schedule,
+)
+
+MEASUREMENT_SIZE = 5
+STATUS_SIZE = len(EstimatorStatus.get_fields())
+_S = {name: i for i, name in enumerate(EstimatorStatus.get_fields())}
+
+
+def _wrap_to(value, low: float, high: float):
+    """Drake's `math::wrap_to` (what `WrapToSystem` computes), elementwise."""
+    span = high - low
+    return value - span * np.floor((value - low) / span)
+
+
+class ObstacleSensorBank(LeafSystem):
+    """The measurement chains of `AddObstacleSensor` for N obstacles.
+
+    Inputs: `noise` (3 N: each obstacle's standard Gaussian draw), `drop_draw`
+    (N uniform draws) and, with `outlier_rate_hz` > 0, `outlier_draw` (3 N).
+    Output `measurements` (5 N): per obstacle the held `ObstacleMeasurement`
+    [x, y, yaw, valid, time] of the last sample k / rate_hz (zeros, i.e.
+    invalid, before the first). Built by `AddObstacleSensorBank`.
+    """
+
+    def __init__(self, motions, params: SensorParams, t_end: float):
+        super().__init__()
+        n = len(motions)
+        self.num_obstacles = n
+        self._p = params
+        self._truths = [m.trajectory(t_end) for m in motions]
+        self._schedules = [sensor_schedule(m, params, t_end) for m in motions]
+        half = 0.5 * params.period
+        self._outliers = _piecewise_constant(
+            [(o[0] - half, o[0] + half) for o in params.outliers],
+            [np.asarray(o[1:], dtype=float) for o in params.outliers],
+            NUM_MEASURED,
+            t_end,
+        )
+        self._gain = np.array([params.sigma_x, params.sigma_y, params.sigma_yaw])
+        self._stalls = [tuple(map(float, s)) for s in params.stalls]
+        self._random_outliers = (
+            outlier_parameters(params) if params.outlier_rate_hz > 0 else None
+        )
+        self._noise = self.DeclareVectorInputPort("noise", NUM_MEASURED * n)
+        self._drop = self.DeclareVectorInputPort("drop_draw", n)
+        self._outlier_draw = (
+            self.DeclareVectorInputPort("outlier_draw", NUM_MEASURED * n)
+            if self._random_outliers is not None
+            else None
+        )
+        self._held = self.DeclareDiscreteState(MEASUREMENT_SIZE * n)
+        self._stall_held = self.DeclareDiscreteState(NUM_MEASURED * n)
+        self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+        self.DeclareStateOutputPort("measurements", self._held)
+
+    def _stalled(self, t: float) -> bool:
+        return any(start <= t < end for start, end in self._stalls)
+
+    def _update(self, context: Context, discrete_state) -> EventStatus:
+        t = context.get_time()
+        n = self.num_obstacles
+        truth = np.array([traj.value(t)[:, 0] for traj in self._truths])
+        noise = self._noise.Eval(context).reshape(n, NUM_MEASURED)
+        # Adder: zero, then each input in turn (truth, scaled noise, outliers).
+        total = np.zeros((n, NUM_MEASURED)) + truth
+        total = total + self._gain * noise
+        total = total + self._outliers.value(t)[:, 0]
+        if self._random_outliers is not None:
+            draws = self._outlier_draw.Eval(context).reshape(n, NUM_MEASURED)
+            rate, scale = self._random_outliers
+            jumps = np.zeros((n, NUM_MEASURED))
+            for j in np.flatnonzero(draws[:, 0] < rate):
+                jumps[j] = outlier_jump(draws[j], rate, scale)
+            total = total + jumps
+        total[:, 2] = _wrap_to(total[:, 2], -np.pi, np.pi)
+        if self._stalls:
+            if self._stalled(t):
+                total = (
+                    context.get_discrete_state(self._stall_held)
+                    .CopyToVector()
+                    .reshape(n, NUM_MEASURED)
+                )
+            else:
+                discrete_state.set_value(self._stall_held, total.reshape(-1))
+        schedule = np.array([s.value(t)[0, 0] for s in self._schedules])
+        drop = self._drop.Eval(context)
+        valid = schedule * np.where(drop >= self._p.drop_probability, 1.0, 0.0)
+        out = np.empty((n, MEASUREMENT_SIZE))
+        out[:, :NUM_MEASURED] = total
+        out[:, 3] = valid
+        out[:, 4] = t
+        discrete_state.set_value(self._held, out.reshape(-1))
+        return EventStatus.Succeeded()
+
+
+def AddObstacleSensorBank(
+    builder: DiagramBuilder, motions, params: SensorParams, *, t_end
+):
+    """Adds the N obstacles' sensors to `builder` (`ObstacleSensorBank`
+    "obstacle_sensors" and, per obstacle j, the RandomSources "sensor_{j}_noise",
+    ["sensor_{j}_outlier_draw"], "sensor_{j}_drop_draw" in the order the
+    chains of `AddObstacleSensor` hold them, so that `SetRandomContext` seeds
+    them alike); returns the bank."""
+    if not isinstance(params, SensorParams):
+        raise TypeError(f"params: expected SensorParams, got {type(params)}")
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end: must be finite and > 0, got {t_end!r}")
+    n, period = len(motions), params.period
+    bank = builder.AddNamedSystem(
+        "obstacle_sensors", ObstacleSensorBank(motions, params, t_end)
+    )
+    names = ["noise", "drop_draw"]
+    if params.outlier_rate_hz > 0:
+        names.insert(1, "outlier_draw")
+    sizes = {"noise": NUM_MEASURED, "outlier_draw": NUM_MEASURED, "drop_draw": 1}
+    kinds = {
+        "noise": RandomDistribution.kGaussian,
+        "outlier_draw": RandomDistribution.kUniform,
+        "drop_draw": RandomDistribution.kUniform,
+    }
+    sources = {name: [] for name in names}
+    for j in range(n):
+        for name in names:
+            sources[name].append(
+                builder.AddNamedSystem(
+                    f"sensor_{j}_{name}",
+                    RandomSource(kinds[name], sizes[name], period),
+                )
+            )
+    for name in names:
+        mux = builder.AddNamedSystem(
+            f"obstacle_sensors_{name}", Multiplexer([sizes[name]] * n)
+        )
+        for j, source in enumerate(sources[name]):
+            builder.Connect(source.get_output_port(0), mux.get_input_port(j))
+        builder.Connect(mux.get_output_port(0), bank.GetInputPort(name))
+    return bank
+
+
+class ObstacleEstimatorBank(LeafSystem):
+    """`ObstacleEstimator` for N obstacles (see its docstring for the filter).
+
+    Input `measurements` (5 N). Outputs, stacked per obstacle: `estimates`
+    (8 N, the means predicted to the context time, zeros before a track),
+    `covariances` (64 N, predicted; +inf diagonal before a track) and
+    `statuses` (10 N, `EstimatorStatus`).
+    """
+
+    def __init__(self, params: EstimatorParams, num_obstacles: int):
+        super().__init__()
+        if not isinstance(params, EstimatorParams):
+            raise TypeError(f"params: expected EstimatorParams, got {type(params)}")
+        n = self.num_obstacles = int(num_obstacles)
+        self._params = params
+        self._H = np.array(MEASUREMENT_MATRIX)
+        self._R = measurement_covariance(params)
+        self._P0 = initial_covariance(params)
+        self._measurements = self.DeclareVectorInputPort(
+            "measurements", MEASUREMENT_SIZE * n
+        )
+        self._mean = self.DeclareDiscreteState(NUM_STATES * n)
+        self._cov = self.DeclareDiscreteState(NUM_STATES * NUM_STATES * n)
+        self._status = self.DeclareDiscreteState(STATUS_SIZE * n)
+        self._last = self.DeclareDiscreteState(np.full(NUM_MEASURED * n, np.nan))
+        self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
+        depends = {self.xd_ticket(), self.time_ticket()}
+        self._predicted_means = self.DeclareCacheEntry(
+            "means predicted to the context time",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros(NUM_STATES * n)).Clone,
+                calc=self._calc_predicted_means,
+            ),
+            prerequisites_of_calc=depends,
+        )
+        self.DeclareVectorOutputPort(
+            "estimates",
+            NUM_STATES * n,
+            lambda context, out: out.SetFromVector(self._predicted_means.Eval(context)),
+            prerequisites_of_calc={self._predicted_means.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "covariances",
+            NUM_STATES * NUM_STATES * n,
+            self._calc_covariances,
+            prerequisites_of_calc=depends,
+        )
+        self.DeclareStateOutputPort("statuses", self._status)
+
+    def _state(self, context: Context):
+        n = self.num_obstacles
+        xd = context.get_discrete_state
+        mean = xd(self._mean).CopyToVector().reshape(n, NUM_STATES)
+        cov = xd(self._cov).CopyToVector().reshape(n, NUM_STATES, NUM_STATES)
+        status = xd(self._status).CopyToVector().reshape(n, STATUS_SIZE)
+        return mean, cov, status
+
+    def _transitions(self, dt: np.ndarray, noise: bool = True):
+        """F(dt_j) and (with `noise`) Q(dt_j) stacked, from `transition_matrix`
+        and `process_noise_covariance` once per distinct dt (usually one)."""
+        F = np.empty((len(dt), NUM_STATES, NUM_STATES))
+        Q = np.empty_like(F) if noise else None
+        for value in np.unique(dt):
+            rows = dt == value
+            F[rows] = transition_matrix(float(value))
+            if noise:
+                Q[rows] = process_noise_covariance(float(value), self._params)
+        return F, Q
+
+    def _update(self, context: Context, discrete_state) -> EventStatus:
+        p = self._params
+        m = self._measurements.Eval(context).reshape(-1, MEASUREMENT_SIZE)
+        if not np.all(np.isfinite(m[:, 4])):
+            bad = m[~np.isfinite(m[:, 4]), 4][0]
+            raise RuntimeError(f"ObstacleEstimator: non-finite measurement time {bad}")
+        mean, cov, status = self._state(context)
+        last = (
+            context.get_discrete_state(self._last)
+            .CopyToVector()
+            .reshape(-1, NUM_MEASURED)
+        )
+        z, stamp = m[:, :NUM_MEASURED].copy(), m[:, 4]
+        valid = (m[:, 3] > 0.5) & np.all(np.isfinite(z), axis=1)
+        stale = valid & p.reject_repeats & np.all(z == last, axis=1)
+        initialized = status[:, _S["initialized"]] >= 0.5
+        newer = stamp > status[:, _S["time"]]
+        timeout = p.track_timeout
+        timed_out = (
+            np.zeros_like(valid)
+            if timeout is None
+            else stamp - status[:, _S["last_seen"]] > timeout
+        )
+        born = ~initialized & valid
+        lost = initialized & newer & ~valid & timed_out
+        step = initialized & newer & ~lost
+        touched = born | step
+        for j in np.flatnonzero(born):
+            mean[j], cov[j] = self._initialize(z[j])
+            status[j, _S["initialized"]], status[j, _S["time"]] = 1.0, stamp[j]
+            status[j, _S["last_seen"]], status[j, _S["consecutive_gated"]] = (
+                stamp[j],
+                0.0,
+            )
+            last[j] = z[j]
+        for j in np.flatnonzero(lost):
+            status[j, _S["initialized"]], status[j, _S["time"]] = 0.0, stamp[j]
+            status[j, _S["lost"]] += 1
+            status[j, _S["consecutive_gated"]] = 0
+            mean[j] = 0.0
+            cov[j] = self._P0
+            last[j] = np.nan
+        idx = np.flatnonzero(step)
+        if len(idx):
+            F, Q = self._transitions(stamp[idx] - status[idx, _S["time"]])
+            mean[idx] = (F @ mean[idx][:, :, None])[:, :, 0]
+            cov[idx] = F @ cov[idx] @ np.swapaxes(F, 1, 2) + Q
+            status[idx, _S["time"]] = stamp[idx]
+            seen = idx[valid[idx]]
+            status[seen, _S["last_seen"]] = stamp[seen]
+            status[idx[~valid[idx]], _S["dropped"]] += 1
+            status[idx[valid[idx] & stale[idx]], _S["stale"]] += 1
+            self._correct(idx[valid[idx] & ~stale[idx]], z, mean, cov, status, last)
+        if touched.any():
+            t = np.flatnonzero(touched)
+            mean[t, _YAW] = wrap_angle(mean[t, _YAW])
+            cov[t] = 0.5 * (cov[t] + np.swapaxes(cov[t], 1, 2))
+        if not (touched.any() or lost.any()):
+            return EventStatus.DidNothing()
+        discrete_state.set_value(self._mean, mean.reshape(-1))
+        discrete_state.set_value(self._cov, cov.reshape(-1))
+        discrete_state.set_value(self._status, status.reshape(-1))
+        discrete_state.set_value(self._last, last.reshape(-1))
+        return EventStatus.Succeeded()
+
+    def _initialize(self, z):
+        mean = np.zeros(NUM_STATES)
+        mean[0], mean[1], mean[_YAW] = z[0], z[1], wrap_angle(z[2])
+        return mean, self._P0.copy()
+
+    def _correct(self, idx, z, mean, cov, status, last) -> None:
+        """The measurement update of the obstacles `idx` (valid, not stale),
+        with `ObstacleEstimator._Update`'s expressions broadcast over them."""
+        if len(idx) == 0:
+            return
+        p, H, R = self._params, self._H, self._R
+        last[idx] = z[idx]
+        P = cov[idx]
+        innovation = z[idx] - (H @ mean[idx][:, :, None])[:, :, 0]
+        innovation[:, 2] = wrap_angle(innovation[:, 2])
+        S = H @ P @ H.T + R
+        d2 = (innovation[:, None, :] @ np.linalg.solve(S, innovation[:, :, None]))[
+            :, 0, 0
+        ]
+        gated = d2 > p.gate_chi2
+        for j in idx[gated]:
+            status[j, _S["gated"]] += 1
+            status[j, _S["consecutive_gated"]] += 1
+            if status[j, _S["consecutive_gated"]] >= p.max_consecutive_gated:
+                mean[j], cov[j] = self._initialize(z[j])
+                status[j, _S["reinitialized"]] += 1
+                status[j, _S["consecutive_gated"]] = 0
+        keep = ~gated
+        if not keep.any():
+            return
+        k = idx[keep]
+        P, S, innovation = P[keep], S[keep], innovation[keep]
+        K = np.swapaxes(np.linalg.solve(S, H @ P), 1, 2)  # P H^T S^-1
+        mean[k] = mean[k] + (K @ innovation[:, :, None])[:, :, 0]
+        I_KH = np.eye(NUM_STATES) - K @ H
+        cov[k] = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
+        status[k, _S["accepted"]] += 1
+        status[k, _S["consecutive_gated"]] = 0
+
+    def _calc_predicted_means(self, context: Context, value) -> None:
+        n = self.num_obstacles
+        xd = context.get_discrete_state
+        status = xd(self._status).get_value().reshape(n, STATUS_SIZE)
+        out = np.zeros((n, NUM_STATES))
+        on = np.flatnonzero(status[:, _S["initialized"]] >= 0.5)
+        if len(on):
+            mean = xd(self._mean).get_value().reshape(n, NUM_STATES)[on]
+            dt = context.get_time() - status[on, _S["time"]]
+            ahead = dt > 0
+            if ahead.any():
+                F, _ = self._transitions(dt[ahead], noise=False)
+                mean[ahead] = (F @ mean[ahead][:, :, None])[:, :, 0]
+            mean[:, _YAW] = wrap_angle(mean[:, _YAW])
+            out[on] = mean
+        value.set_value(out.reshape(-1))
+
+    def _calc_covariances(self, context: Context, output: BasicVector) -> None:
+        mean, cov, status = self._state(context)
+        dt = context.get_time() - status[:, _S["time"]]
+        ahead = dt > 0
+        if ahead.any():
+            F, Q = self._transitions(dt[ahead])
+            cov[ahead] = F @ cov[ahead] @ np.swapaxes(F, 1, 2) + Q
+        cov[status[:, _S["initialized"]] < 0.5] = np.diag(np.full(NUM_STATES, np.inf))
+        output.SetFromVector(cov.reshape(-1))
+
+
+__all__ = [
+    "AddObstacleSensorBank",
+    "MEASUREMENT_SIZE",
+    "ObstacleEstimatorBank",
+    "ObstacleSensorBank",
+    "STATUS_SIZE",
+]
