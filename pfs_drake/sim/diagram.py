@@ -24,6 +24,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
+    Multiplexer,
     TrajectorySource,
 )
 
@@ -239,6 +240,9 @@ class ObstaclePorts:
     # alarm classifier reads them); None with true obstacles.
     stacked_estimates: object = None
     stacked_statuses: object = None
+    # Per obstacle the exported `present_{j}` port (a constant 1 for an
+    # obstacle without a lifetime), when any obstacle has a lifetime.
+    present_ports: list = field(default_factory=list)
 
 
 def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
@@ -471,6 +475,8 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
             else:
                 builder.Connect(present, monitor.GetInputPort(f"obstacle_{j}_present"))
             builder.ExportOutput(present, f"present_{j}")
+            obstacles.present_ports.append(present)
+    _export_stacked(builder, obstacles, true)
     for j in range(len(obstacles.states)):
         for suffix, ports in (
             ("estimate", obstacles.states),
@@ -483,6 +489,38 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
                         f"controller {controller!r} needs the estimator's outputs"
                     )
                 builder.Connect(ports[j], ctrl.GetInputPort(f"obstacle_{j}_{suffix}"))
+
+
+# The per-obstacle exports that are also exported stacked, all obstacles in
+# one port ({prefix: (stacked name, size per obstacle)}): `simulate` logs the
+# stacked port (one logger instead of one per obstacle and tick) and reads
+# `{prefix}_{j}` from it.
+STACKED_EXPORTS = {
+    "truth": ("truths", 3),
+    "estimate": ("estimates", NUM_STATES),
+    "present": ("presents", 1),
+}
+
+
+def _export_stacked(builder, obstacles: ObstaclePorts, true: bool) -> None:
+    """Exports `STACKED_EXPORTS`: "truths" and "presents" stacked by
+    Multiplexers "obstacle_truths", "obstacle_presents" (C++, from the same
+    sources as `truth_{j}`, `present_{j}`), "estimates" the estimator bank's
+    own stacked output (estimated obstacles only)."""
+    n = len(obstacles.truths)
+    if n == 0:
+        return
+    mux = builder.AddNamedSystem("obstacle_truths", Multiplexer([3] * n))
+    for j, truth in enumerate(obstacles.truths):
+        builder.Connect(truth.get_output_port(), mux.get_input_port(j))
+    builder.ExportOutput(mux.get_output_port(0), "truths")
+    if obstacles.stacked_estimates is not None:
+        builder.ExportOutput(obstacles.stacked_estimates, "estimates")
+    if any(p is not None for p in obstacles.presences):
+        mux = builder.AddNamedSystem("obstacle_presents", Multiplexer([1] * n))
+        for j, port in enumerate(obstacles.present_ports):
+            builder.Connect(port, mux.get_input_port(j))
+        builder.ExportOutput(mux.get_output_port(0), "presents")
 
 
 def MakePfsDiagram(

@@ -43,6 +43,7 @@ from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.scenario import Scenario, effective_random_seed
 from pfs_drake.sim.diagram import (
     ALLOCATION_OUTPUTS,
+    STACKED_EXPORTS,
     DiagramOptions,
     MakePfsDiagram,
     PfsHandles,
@@ -117,14 +118,36 @@ class DiagramRun:
     final_allocation: np.ndarray | None = None
 
     def log(self, name: str):
-        """(sample times [s], data (size, n)) of the logger of output `name`."""
+        """(sample times [s], data (size, n)) of the logger of output `name`
+        (`{prefix}_{j}` of `STACKED_EXPORTS`: obstacle j's rows of the
+        stacked output's log)."""
+        stacked = _stacked_source(name)
+        if stacked is not None and not self._has_logger(name):
+            stacked_name, size, j = stacked
+            times, data = self.log(stacked_name)
+            return times, data[j * size : (j + 1) * size]
         found = self.diagram.GetSubsystemByName(f"log_{name}").FindLog(
             self.simulator.get_context()
         )
         return found.sample_times(), found.data()
 
-    def has_log(self, name: str) -> bool:
+    def _has_logger(self, name: str) -> bool:
         return self.diagram.HasSubsystemNamed(f"log_{name}")
+
+    def has_log(self, name: str) -> bool:
+        if self._has_logger(name):
+            return True
+        stacked = _stacked_source(name)
+        return stacked is not None and self._has_logger(stacked[0])
+
+
+def _stacked_source(name: str):
+    """(stacked output, size per obstacle, j) of an output `{prefix}_{j}` of
+    `STACKED_EXPORTS`, else None."""
+    prefix, _, index = name.rpartition("_")
+    if prefix in STACKED_EXPORTS and index.isdigit():
+        return (*STACKED_EXPORTS[prefix], int(index))
+    return None
 
 
 def run_diagram(
@@ -173,8 +196,12 @@ def run_diagram(
     builder.AddNamedSystem("pfs", pfs)
     for i in range(pfs.num_output_ports()):
         port = pfs.get_output_port(i)
-        if port.get_name() in UNLOGGED_OUTPUTS:
+        name = port.get_name()
+        if name in UNLOGGED_OUTPUTS:
             continue
+        stacked = _stacked_source(name)
+        if stacked is not None and pfs.HasOutputPort(stacked[0]):
+            continue  # logged once for all obstacles (DiagramRun.log)
         logger = LogVectorOutput(
             src=port, builder=builder, publish_period=scenario.controller.period
         )
