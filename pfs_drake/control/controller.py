@@ -40,6 +40,12 @@ def check_c_bound(path: Path, robot: Robot, gains: PfsGains) -> tuple[float, flo
     return M_bar, c_max
 
 
+# Columns of an `ObstacleAlarm` row.
+_F_A, _D, _DD_DS, _DD_DT = (
+    ObstacleAlarm.get_fields().index(name) for name in ("F_a", "d", "dd_ds", "dd_dt")
+)
+
+
 class PfsController(ControllerPorts):
     """The Potential Fields Strategy controller (docs/equations.md 3.4), discrete-time.
 
@@ -149,10 +155,12 @@ class PfsController(ControllerPorts):
         tau = 0.0 if previous is None else float(previous.tau)
         nom = NominalInput(np.asarray(nominal, float))
         M, a, gz = (float(x) for x in path_coefficients(self._path, self._robot, s))
-        alarms = [ObstacleAlarm(row) for row in self.used_rows(obstacles)]
-        active = [o for o in alarms if o.F_a > 0.5]
+        rows = self.used_rows(obstacles)
+        # The alarming obstacles' rows (`ObstacleAlarm` layout), as arrays: a
+        # view per obstacle and tick cost more than the law.
+        active = rows[rows[:, _F_A] > 0.5]
         if self.forced_mode == "alarming" or (
-            self.forced_mode is None and self.gains.mode == "pfs" and active
+            self.forced_mode is None and self.gains.mode == "pfs" and len(active)
         ):
             u, V, Vdot, *_ = laws.alarming_law(
                 M,
@@ -161,9 +169,9 @@ class PfsController(ControllerPorts):
                 s,
                 v,
                 self._path.length,
-                [o.d for o in active],
-                [o.dd_ds for o in active],
-                [o.dd_dt for o in active],
+                active[:, _D],
+                active[:, _DD_DS],
+                active[:, _DD_DT],
                 self.gains,
             )
             mode = ALARMING

@@ -42,6 +42,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 from pydrake.systems.primitives import Multiplexer, RandomSource
+from pydrake.trajectories import PiecewisePolynomial
 
 from pfs_drake.estimation.estimator import EstimatorStatus
 from pfs_drake.estimation.kalman import (
@@ -69,6 +70,32 @@ STATUS_SIZE = len(EstimatorStatus.get_fields())
 _S = {name: i for i, name in enumerate(EstimatorStatus.get_fields())}
 
 
+def _stacked(trajectories) -> list:
+    """[(indices, PiecewisePolynomial)]: the trajectories with the same
+    breaks stacked row-wise into one (the same polynomial objects, so each
+    entry evaluates as in its own trajectory: one call per group and sample
+    instead of one per obstacle)."""
+    groups = {}
+    for j, traj in enumerate(trajectories):
+        groups.setdefault(tuple(traj.get_segment_times()), []).append(j)
+    out = []
+    for breaks, idx in groups.items():
+        segments = [
+            np.vstack([trajectories[j].getPolynomialMatrix(i) for j in idx])
+            for i in range(len(breaks) - 1)
+        ]
+        out.append((np.array(idx), PiecewisePolynomial(segments, list(breaks))))
+    return out
+
+
+def _evaluate(groups, rows: int, n: int, t: float) -> np.ndarray:
+    """(n, rows) values at t [s] of the stacked trajectories `groups`."""
+    out = np.empty((n, rows))
+    for idx, traj in groups:
+        out[idx] = traj.value(t).reshape(len(idx), rows)
+    return out
+
+
 def _wrap_to(value, low: float, high: float):
     """Drake's `math::wrap_to` (what `WrapToSystem` computes), elementwise."""
     span = high - low
@@ -90,8 +117,8 @@ class ObstacleSensorBank(LeafSystem):
         n = len(motions)
         self.num_obstacles = n
         self._p = params
-        self._truths = [m.trajectory(t_end) for m in motions]
-        self._schedules = [sensor_schedule(m, params, t_end) for m in motions]
+        self._truths = _stacked([m.trajectory(t_end) for m in motions])
+        self._schedules = _stacked([sensor_schedule(m, params, t_end) for m in motions])
         half = 0.5 * params.period
         self._outliers = _piecewise_constant(
             [(o[0] - half, o[0] + half) for o in params.outliers],
@@ -122,7 +149,7 @@ class ObstacleSensorBank(LeafSystem):
     def _update(self, context: Context, discrete_state) -> EventStatus:
         t = context.get_time()
         n = self.num_obstacles
-        truth = np.array([traj.value(t)[:, 0] for traj in self._truths])
+        truth = _evaluate(self._truths, NUM_MEASURED, n, t)
         noise = self._noise.Eval(context).reshape(n, NUM_MEASURED)
         # Adder: zero, then each input in turn (truth, scaled noise, outliers).
         total = np.zeros((n, NUM_MEASURED)) + truth
@@ -145,7 +172,7 @@ class ObstacleSensorBank(LeafSystem):
                 )
             else:
                 discrete_state.set_value(self._stall_held, total.reshape(-1))
-        schedule = np.array([s.value(t)[0, 0] for s in self._schedules])
+        schedule = _evaluate(self._schedules, 1, n, t)[:, 0]
         drop = self._drop.Eval(context)
         valid = schedule * np.where(drop >= self._p.drop_probability, 1.0, 0.0)
         out = np.empty((n, MEASUREMENT_SIZE))
@@ -260,6 +287,11 @@ class ObstacleEstimatorBank(LeafSystem):
     def _transitions(self, dt: np.ndarray, noise: bool = True):
         """F(dt_j) and (with `noise`) Q(dt_j) stacked, from `transition_matrix`
         and `process_noise_covariance` once per distinct dt (usually one)."""
+        if (dt == dt[0]).all():  # the usual case: broadcast one F (and Q)
+            value = float(dt[0])
+            F = transition_matrix(value)[None]
+            Q = process_noise_covariance(value, self._params)[None] if noise else None
+            return F, Q
         F = np.empty((len(dt), NUM_STATES, NUM_STATES))
         Q = np.empty_like(F) if noise else None
         for value in np.unique(dt):
