@@ -42,8 +42,13 @@ def test_diagram_builds_with_named_systems(case, num_obstacles):
         "saturation",
         "collision_monitor",
         "wheel_allocation",
-    ] + [f"estimator_{j}" for j in range(num_obstacles)]:
+        # One sensor and one filter system for all obstacles (issue 22),
+        # with the sensors' random sources per obstacle.
+        "obstacle_sensors",
+        "obstacle_estimators",
+    ] + [f"sensor_{j}_noise" for j in range(num_obstacles)]:
         assert name in names
+    assert not any(name.startswith("estimator_") for name in names)
     # Nothing in the diagram reads the wheel kinematics: built only on request.
     assert "wheel_kinematics" not in names
     assert diagram.GetSubsystemByName("pfs_controller").num_obstacles == num_obstacles
@@ -72,7 +77,13 @@ def test_verification_variant_of_the_diagram(case):
     diagram, _ = MakePfsDiagram(scenario, offline=offline, options=options)
     names = {s.get_name() for s in diagram.GetSystems()}
     assert {"obstacle_state_0", "pfs_controller", "alarm_classifier"} <= names
-    assert not names & {"saturation", "estimator_0", "sensor_0", "wheel_allocation"}
+    assert not names & {
+        "saturation",
+        "obstacle_estimators",
+        "obstacle_sensors",
+        "sensor_0_noise",
+        "wheel_allocation",
+    }
     assert diagram.GetSubsystemByName("pfs_controller").forced_mode == "alarming"
     context = diagram.CreateDefaultContext()
     plant = diagram.GetSubsystemByName("path_dynamics")

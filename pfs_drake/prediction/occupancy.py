@@ -240,22 +240,36 @@ def occupancy_from_posed(
 
 
 def occupancy_levels_from_posed(
-    robot: PosedFootprints, obstacle: PosedFootprints, inner, outer, core=None
+    robot: PosedFootprints,
+    obstacle: PosedFootprints,
+    inner,
+    outer,
+    core=None,
+    cells=None,
 ) -> tuple[np.ndarray, ...]:
     """Two nested occupancies at once, bool (n_t, n_s) each: `distance <
     inner[t]` and `distance < outer[t]` (scalars or (n_t,) arrays [m],
     0 <= inner <= outer), with one disc culling and one closed-form
     evaluation (`occupancy_from_posed` for each threshold, at the cost of one).
     With `core` (a scalar [m] <= inner), returns (distance < core, inner
-    mask, outer mask) instead."""
+    mask, outer mask) instead. `cells`: (t indices, s indices) of the only
+    cells that may be occupied (a caller's broad phase: every other cell's
+    disc gap is known to be >= outer), evaluated alone; None: all cells."""
     n_t, n_s = len(obstacle), len(robot)
     inner = np.broadcast_to(np.asarray(inner, dtype=float), (n_t,))
     outer = np.broadcast_to(np.asarray(outer, dtype=float), (n_t,))
     if np.any(inner > outer):
         raise ValueError("inner thresholds must not exceed the outer ones")
-    diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
-    centre_gap = np.sqrt((diff**2).sum(axis=-1)) - (robot.radius + obstacle.radius)
-    t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
+    radii = robot.radius + obstacle.radius
+    if cells is None:
+        diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
+        centre_gap = np.sqrt((diff**2).sum(axis=-1)) - radii
+        t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
+    else:
+        t_idx, s_idx = cells
+        diff = obstacle.centres[t_idx] - robot.centres[s_idx]
+        keep = np.sqrt((diff**2).sum(axis=-1)) - radii < outer[t_idx]
+        t_idx, s_idx = t_idx[keep], s_idx[keep]
     hard = np.zeros((n_t, n_s), dtype=bool)
     soft = np.zeros((n_t, n_s), dtype=bool)
     inside = np.zeros((n_t, n_s), dtype=bool)

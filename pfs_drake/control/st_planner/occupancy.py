@@ -20,6 +20,14 @@ from pfs_drake.prediction.occupancy import (
     predict_poses,
 )
 
+# Cells per block of the broad phase's robot discs: a 16-cell block of the
+# case study's grid spans ~0.2 m of path, so its disc is barely larger than
+# the footprint's own.
+_BLOCK = 16
+# Slack [m] on the broad phase's bound for the rounding of the distances
+# (~1e-15 m on metre-sized scenes; far below any clearance).
+_BROAD_MARGIN = 1e-9
+
 
 class _StOccupancy:
     """The occupancy methods of `StPlanner` (see the module docstring)."""
@@ -48,8 +56,9 @@ class _StOccupancy:
         if i_lo:
             robot = robot.take(np.arange(i_lo, n_s))
         soft, hard, contact = [], [], []
-        for polygon, est, cov in zip(self.obstacles, estimates, covariances):
-            if est is None:
+        gaps = self._block_gaps(estimates, times, i_lo)
+        for polygon, est, cov, gap in zip(self.obstacles, estimates, covariances, gaps):
+            if est is None or gap is None:
                 soft.append(np.zeros((len(times), n_s), dtype=bool))
                 hard.append(soft[-1])
                 contact.append(soft[-1])
@@ -57,8 +66,14 @@ class _StOccupancy:
             poses, sigma = predict_poses(est, cov, times)
             inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
             posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
+            outer = self.clearance + inflation
             c, h, s = occupancy_levels_from_posed(
-                robot, posed, self.clearance, self.clearance + inflation, core=0.0
+                robot,
+                posed,
+                self.clearance,
+                outer,
+                core=0.0,
+                cells=self._candidate_cells(gap, outer, i_lo, n_s),
             )
             if i_lo:
                 pad = np.zeros((len(times), i_lo), bool)
@@ -67,6 +82,74 @@ class _StOccupancy:
             hard.append(h)
             soft.append(s)
         return soft, hard, contact
+
+    def _robot_blocks(self):
+        """Bounding discs of the robot's footprints on the grid, per block of
+        `_BLOCK` consecutive cells: (first cell (n_b,), centres (n_b, 2) [m],
+        radii (n_b,) [m], each disc containing the block's footprints)."""
+        if self._blocks is None:
+            grid = self.robot_grid
+            n_s = len(grid)
+            first = np.arange(0, n_s, _BLOCK)
+            centres = np.empty((len(first), 2))
+            radii = np.empty(len(first))
+            for b, i in enumerate(first):
+                c = grid.centres[i : i + _BLOCK]
+                centres[b] = 0.5 * (c.min(axis=0) + c.max(axis=0))
+                spread = np.sqrt(((c - centres[b]) ** 2).sum(axis=1)).max()
+                radii[b] = spread + grid.radius
+            self._blocks = (first, centres, radii)
+        return self._blocks
+
+    def _block_gaps(self, estimates, times, i_lo: int) -> list:
+        """The broad phase of `occupancy_levels`, vectorised over obstacles:
+        per obstacle the (n_t, n_b) gaps [m] between its predicted
+        footprint's enclosing disc at `times` and the robot's block discs
+        (`_robot_blocks`, the blocks from the one holding cell i_lo on), or
+        None when no gap is below the largest threshold (clearance +
+        inflation_max; an unknown obstacle too): by the triangle inequality
+        a cell's own disc gap in `occupancy_levels_from_posed` is at least
+        its block's (`_BROAD_MARGIN` covers the rounding), so such an
+        obstacle occupies no cell, and of the others only the cells of
+        blocks with a gap below a knot's threshold can be occupied
+        (`_candidate_cells`): the same occupancy without evaluating the rest
+        of the grid."""
+        out = [None] * len(estimates)
+        known = [j for j, est in enumerate(estimates) if est is not None]
+        if not known:
+            return out
+        first, centres, radii = self._robot_blocks()
+        keep = first + _BLOCK > i_lo
+        centres, radii = centres[keep], radii[keep]
+        E = np.array([np.asarray(estimates[j], float).reshape(8) for j in known])
+        t = np.asarray(times, float)[None, :]
+        half = 0.5 * t * t
+        # The centres of `predict_poses`: p + v t + a t^2 / 2, (k, n_t).
+        x = E[:, 0:1] + E[:, 2:3] * t + E[:, 4:5] * half
+        y = E[:, 1:2] + E[:, 3:4] * t + E[:, 5:6] * half
+        dx = x[:, :, None] - centres[None, None, :, 0]
+        dy = y[:, :, None] - centres[None, None, :, 1]
+        radius = self._obstacle_radii[known][:, None, None]
+        gap = np.sqrt(dx * dx + dy * dy) - radii - radius - _BROAD_MARGIN
+        limit = self.clearance + self.params.inflation_max
+        # A non-finite prediction is not culled (NaN compares False).
+        near = ~(gap >= limit).reshape(len(known), -1).all(axis=1)
+        for row, j in enumerate(known):
+            if near[row]:
+                out[j] = np.where(np.isfinite(gap[row]), gap[row], -np.inf)
+        return out
+
+    def _candidate_cells(self, gap, outer, i_lo: int, n_s: int):
+        """(t, s) indices, s relative to cell i_lo, of the cells in the
+        blocks whose gap (`_block_gaps`) is below the knot's threshold
+        `outer` [m] (n_t,)."""
+        first = self._robot_blocks()[0]
+        first = first[first + _BLOCK > i_lo]
+        t_b, b = np.nonzero(~(gap >= np.asarray(outer, float)[:, None]))
+        s_idx = (first[b][:, None] + np.arange(_BLOCK)).ravel() - i_lo
+        t_idx = np.repeat(t_b, _BLOCK)
+        valid = (s_idx >= 0) & (s_idx < n_s - i_lo)
+        return t_idx[valid], s_idx[valid]
 
     def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:
         """Whether a profile at the knots touches an occupied cell (the

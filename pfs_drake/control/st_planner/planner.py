@@ -97,6 +97,12 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         x, y, theta = path.pose_2d(self.s_grid)
         self.robot_grid = pose_footprints(robot.footprint_polygon, x, y, theta)
         self.obstacles = list(obstacle_footprints)
+        # Each footprint's enclosing disc about its body origin [m] (the
+        # `PosedFootprints.radius` of the occupancy), for the broad phase.
+        self._obstacle_radii = np.array(
+            [np.sqrt((p.vertices**2).sum(axis=1)).max() for p in self.obstacles]
+        )
+        self._blocks = None
         self.N = params.num_intervals
         self.tau = np.arange(self.N + 1) * params.dt_plan
         self._build_dp()
