@@ -52,9 +52,7 @@ def _motions():
         )
     for t0, t1 in ((1.0, 4.0), (2.55, 7.0), (0.0, 3.3)):
         t = np.linspace(t0, t1, 12)
-        samples = np.column_stack(
-            [t, 1.0 + 0.3 * t, -2.0 + 0.1 * t**2, 0.4 * t]
-        )
+        samples = np.column_stack([t, 1.0 + 0.3 * t, -2.0 + 0.1 * t**2, 0.4 * t])
         motions.append(TrajectoryMotion(samples))
     return motions
 
@@ -98,7 +96,9 @@ def _run(bank: bool, motions, sensor=SENSOR, estimator=ESTIMATOR):
         for name in ("measurement", "estimate", "covariance", "status"):
             loggers[name] = []
         for j, motion in enumerate(motions):
-            port = AddObstacleSensor(builder, motion, sensor, f"sensor_{j}", t_end=T_END)
+            port = AddObstacleSensor(
+                builder, motion, sensor, f"sensor_{j}", t_end=T_END
+            )
             est = builder.AddSystem(ObstacleEstimator(estimator))
             builder.Connect(port, est.GetInputPort("measurement"))
             for name, out in (
