@@ -408,18 +408,21 @@ class ObstacleEstimatorBank(LeafSystem):
     def _calc_predicted_means(self, context: Context, value) -> None:
         n = self.num_obstacles
         xd = context.get_discrete_state
-        status = xd(self._status).get_value().reshape(n, STATUS_SIZE)
-        out = np.zeros((n, NUM_STATES))
-        on = np.flatnonzero(status[:, _S["initialized"]] >= 0.5)
-        if len(on):
-            mean = xd(self._mean).get_value().reshape(n, NUM_STATES)[on]
-            dt = context.get_time() - status[on, _S["time"]]
-            ahead = dt > 0
+        status = xd(self._status).get_value()
+        on = status[_S["initialized"] :: STATUS_SIZE] >= 0.5
+        mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
+        dt = context.get_time() - status[_S["time"] :: STATUS_SIZE]
+        ahead = on & (dt > 0)
+        if ahead.all():  # every track predicted forward (the usual case)
+            F, _ = self._transitions(dt, noise=False)
+            out = (F @ mean[:, :, None])[:, :, 0]
+        else:
+            out = mean.copy()
             if ahead.any():
                 F, _ = self._transitions(dt[ahead], noise=False)
-                mean[ahead] = (F @ mean[ahead][:, :, None])[:, :, 0]
-            mean[:, _YAW] = wrap_angle(mean[:, _YAW])
-            out[on] = mean
+                out[ahead] = (F @ mean[ahead][:, :, None])[:, :, 0]
+            out[~on] = 0.0  # no track: zeros (their wrapped yaw stays 0)
+        out[:, _YAW] = wrap_angle(out[:, _YAW])
         value.set_value(out.reshape(-1))
 
     def _calc_covariances(self, context: Context, output: BasicVector) -> None:

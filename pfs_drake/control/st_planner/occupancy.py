@@ -163,22 +163,32 @@ class _StOccupancy:
         earlier = occ[k[:-1], i0[1:]] | occ[k[:-1], i0[1:] + 1]
         return bool(here[1:].any() or later.any() or earlier.any())
 
+    @staticmethod
+    def row_extents(occ: np.ndarray):
+        """(rows, first, last): the knots k with an occupied cell and, per
+        such knot, the indices of its first and last occupied cells (the
+        grid's s increases, so s[first], s[last] are the occupied cells'
+        min and max)."""
+        rows = np.flatnonzero(occ.any(axis=1))
+        sub = occ[rows]
+        first = sub.argmax(axis=1)
+        last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
+        return rows, first, last
+
     def decisions(self, occupancies, s_prof) -> np.ndarray:
-        """Per obstacle PASS / YIELD / NONE for a profile at the knots."""
+        """Per obstacle PASS / YIELD / NONE for a profile at the knots: PASS
+        when more of its occupied knots lie wholly behind the profile (all
+        cells at or below s_k) than wholly ahead of it."""
         out = np.zeros(len(occupancies), dtype=int)
         s = self.s_grid
+        s_prof = np.asarray(s_prof, float)
         for j, occ in enumerate(occupancies):
-            rows = np.flatnonzero(occ.any(axis=1))
+            rows, first, last = self.row_extents(occ)
             if len(rows) == 0:
                 continue
-            front = behind = 0
-            for k in rows:
-                cells = s[occ[k]]
-                if cells.max() <= s_prof[k]:
-                    front += 1
-                elif cells.min() >= s_prof[k]:
-                    behind += 1
-            out[j] = PASS if front > behind else YIELD
+            front = s[last] <= s_prof[rows]
+            behind = ~front & (s[first] >= s_prof[rows])
+            out[j] = PASS if front.sum() > behind.sum() else YIELD
         return out
 
     def corridor(self, occupied: np.ndarray, s_prof: np.ndarray):

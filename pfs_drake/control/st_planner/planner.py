@@ -249,17 +249,18 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         if previous is None or w == 0:
             return None
         pen = np.zeros((self.N + 1, len(self.s_grid)))
-        s = self.s_grid
+        index = np.arange(len(self.s_grid))
         for occ, dec in zip(occs, previous):
             if dec == NONE:
                 continue
-            rows = np.flatnonzero(occ.any(axis=1))
-            for k in rows:
-                cells = s[occ[k]]
-                if dec == PASS:
-                    pen[k, s < cells.min()] += w
-                else:
-                    pen[k, s > cells.max()] += w
+            rows, first, last = self.row_extents(occ)
+            # Passed: the cells below the obstacle's (s < its least occupied
+            # s); yielded: above it (the grid's s increases).
+            if dec == PASS:
+                other_side = index[None, :] < first[:, None]
+            else:
+                other_side = index[None, :] > last[:, None]
+            pen[rows] += np.where(other_side, w, 0.0)
         return pen
 
     def plan(
