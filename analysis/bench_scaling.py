@@ -22,7 +22,8 @@ st_planner >= 10x.
     python analysis/bench_scaling.py [--rounds 3] [--repeats 2] [--before REV]
         [--no-before] [--quick] [--markdown docs/results/bench_scaling.md]
 
-`--quick`: N in 1, 10, 20, one round of one repeat (a smoke run, ~1 min).
+`--quick`: N in 1, 10, 20 (or `--counts`), one round of one repeat (a smoke
+run, ~2 min with "before").
 `--profile N`: instead, cProfile one run of N obstacles per controller in
 this tree and print the top functions by internal and cumulative time.
 """
@@ -90,6 +91,14 @@ def scene(base, offline, n: int):
         obstacles=[base.obstacles[0], *extras],
         controller=dataclasses.replace(base.controller, allocation_formulation="none"),
     )
+
+
+def _counts(text: str) -> list[int]:
+    """argparse type: obstacle counts "1,5,10", each >= 1, no repeats."""
+    values = [_baseline.positive_int(c.strip()) for c in text.split(",")]
+    if len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"repeated count in {text!r}")
+    return sorted(values)
 
 
 def _setup():
@@ -251,14 +260,18 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--markdown", metavar="FILE")
     parser.add_argument("--profile", type=_baseline.positive_int, metavar="N")
-    parser.add_argument("--counts", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--counts",
+        type=_counts,
+        help="comma-separated obstacle counts (default 1,5,10,20,50)",
+    )
     _baseline.add_arguments(parser)
     parser.set_defaults(before=BEFORE)
     args = parser.parse_args(argv)
     if args.profile:
         profile(args.profile)
         return 0
-    counts = [int(c) for c in args.counts.split(",")] if args.counts else None
+    counts = args.counts
     if args.measure:
         print(json.dumps(worker(counts, args.repeats)))
         return 0

@@ -94,3 +94,45 @@ def test_compare_campaigns_ignores_only_the_wall_times(tmp_path, capsys):
     assert compare.main([str(before), str(after)]) == 1
     assert "row 1, final_time: '12.04' vs '12.05'" in capsys.readouterr().out
     assert compare.main([str(before), str(tmp_path / "missing.csv")]) == 2
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--counts", "0,5"], "argument --counts: must be >= 1, got 0"),
+        (["--counts", "5,x"], "argument --counts: 'x' is not an integer"),
+        (["--counts", "5,5"], "argument --counts: repeated count in '5,5'"),
+        (["--repeats", "0"], "argument --repeats: must be >= 1, got 0"),
+        (["--markdown", "/no/such/dir/t.md"], "--markdown /no/such/dir/t.md"),
+    ],
+)
+def test_bench_scaling_bad_input_is_one_line_exit_2(tmp_path, capsys, flags, message):
+    bench = load("bench_scaling")
+    with pytest.raises(SystemExit) as exit_:
+        bench.main([*flags, "--no-before", "--out", str(tmp_path / "never")])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and len(err.splitlines()) == 1, err
+    assert message in err
+    assert not (tmp_path / "never").exists()
+
+
+def test_bench_scaling_slope_is_the_least_squares_slope():
+    bench = load("bench_scaling")
+    # Wall per tick 100 us + 7 us per obstacle, exactly: slope 7 us.
+    points = [(n, 100e-6 + 7e-6 * n) for n in (1, 5, 10, 20, 50)]
+    assert bench.slope_us(points) == pytest.approx(7.0, rel=1e-9)
+    # Symmetric noise about the line leaves the slope (normal equations).
+    noisy = [(1, 1.0e-4), (2, 1.2e-4), (3, 1.2e-4), (4, 1.4e-4)]
+    assert bench.slope_us(noisy) == pytest.approx(12.0, rel=1e-9)
+    assert bench.slope_us([(5, 1e-4)]) is None
+
+
+def test_bench_scaling_scene_is_seeded_and_nested(case_study):
+    bench = load("bench_scaling")
+    scenario, offline = case_study
+    a = bench.scene(scenario, offline, 5)
+    b = bench.scene(scenario, offline, 10)
+    assert len(a.obstacles) == 5 and len(b.obstacles) == 10
+    assert a.obstacles == b.obstacles[:5]  # N + 1 is N plus one box
+    assert a.obstacles[0] == scenario.obstacles[0]  # the case study's own
+    assert a.controller.allocation_formulation == "none"
