@@ -38,6 +38,7 @@ bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_scaling.py --rounds 3 --repeats 1
 
 # The shipped campaign (docs/campaigns.md): 200 scenarios x all
 # controllers + the optimal reference, on every core; add RESUME=--resume to

@@ -47,3 +47,4 @@ nav:
   - Results:
       - The shipped campaign: results/campaign_crossings.md
       - Integrator accuracy: results/integrator_accuracy.md
+      - Scaling with obstacles: results/bench_scaling.md
