@@ -172,3 +172,22 @@ def test_bank_rejects_a_non_finite_stamp():
     )
     with pytest.raises(RuntimeError, match="non-finite measurement time nan"):
         simulator.AdvanceTo(0.1)
+
+
+@pytest.mark.parametrize("max_gated", [1, 3])
+def test_bank_matches_when_every_obstacle_is_gated_at_once(max_gated):
+    """No drops: every track steps together (the bank's all-rows path), and a
+    fixed outlier gates all of them in the same update (re-initialized at
+    once with max_consecutive_gated 1, kept predicting with 3)."""
+    motions = _motions()[:5]
+    sensor = SensorParams(rate_hz=20.0, outliers=((1.0, 3.0, -2.0, 1.0),))
+    estimator = EstimatorParams(
+        rate_hz=20.0, reject_repeats=True, max_consecutive_gated=max_gated
+    )
+    chains = _run(False, motions, sensor, estimator)
+    bank = _run(True, motions, sensor, estimator)
+    for name in chains:
+        np.testing.assert_array_equal(bank[name], chains[name])
+    status = bank["status"][:, -1].reshape(-1, 10)
+    assert (status[:, 3] >= 1).all()  # every obstacle gated
+    assert (status[:, 5] >= 1).all() == (max_gated == 1)  # re-initialized

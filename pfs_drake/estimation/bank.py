@@ -70,6 +70,12 @@ STATUS_SIZE = len(EstimatorStatus.get_fields())
 _S = {name: i for i, name in enumerate(EstimatorStatus.get_fields())}
 
 
+def _select(mask: np.ndarray):
+    """The rows of `mask`: a slice of all (a view, no gather) when every row
+    is selected, else their indices."""
+    return slice(None) if mask.all() else np.flatnonzero(mask)
+
+
 def _stacked(trajectories) -> list:
     """[(indices, PiecewisePolynomial)]: the trajectories with the same
     breaks stacked row-wise into one (the same polynomial objects, so each
@@ -343,23 +349,25 @@ class ObstacleEstimatorBank(LeafSystem):
             mean[j] = 0.0
             cov[j] = self._P0
             last[j] = np.nan
-        idx = np.flatnonzero(step)
-        if len(idx):
-            F, Q = self._transitions(stamp[idx] - status[idx, _S["time"]])
-            mean[idx] = (F @ mean[idx][:, :, None])[:, :, 0]
-            cov[idx] = F @ cov[idx] @ np.swapaxes(F, 1, 2) + Q
-            status[idx, _S["time"]] = stamp[idx]
-            seen = idx[valid[idx]]
+        if step.any():
+            sel = _select(step)
+            F, Q = self._transitions(stamp[sel] - status[sel, _S["time"]])
+            mean[sel] = (F @ mean[sel][:, :, None])[:, :, 0]
+            cov[sel] = F @ cov[sel] @ np.swapaxes(F, 1, 2) + Q
+            status[sel, _S["time"]] = stamp[sel]
+            seen = step & valid
             status[seen, _S["last_seen"]] = stamp[seen]
-            status[idx[~valid[idx]], _S["dropped"]] += 1
-            status[idx[valid[idx] & stale[idx]], _S["stale"]] += 1
-            self._correct(idx[valid[idx] & ~stale[idx]], z, mean, cov, status, last)
-        if touched.any():
-            t = np.flatnonzero(touched)
-            mean[t, _YAW] = wrap_angle(mean[t, _YAW])
-            cov[t] = 0.5 * (cov[t] + np.swapaxes(cov[t], 1, 2))
+            status[step & ~valid, _S["dropped"]] += 1
+            status[seen & stale, _S["stale"]] += 1
+            measured = seen & ~stale
+            if measured.any():
+                self._correct(_select(measured), z, mean, cov, status, last)
         if not (touched.any() or lost.any()):
             return EventStatus.DidNothing()
+        if touched.any():
+            t = _select(touched)
+            mean[t, _YAW] = wrap_angle(mean[t, _YAW])
+            cov[t] = 0.5 * (cov[t] + np.swapaxes(cov[t], 1, 2))
         discrete_state.set_value(self._mean, mean.reshape(-1))
         discrete_state.set_value(self._cov, cov.reshape(-1))
         discrete_state.set_value(self._status, status.reshape(-1))
@@ -371,33 +379,37 @@ class ObstacleEstimatorBank(LeafSystem):
         mean[0], mean[1], mean[_YAW] = z[0], z[1], wrap_angle(z[2])
         return mean, self._P0.copy()
 
-    def _correct(self, idx, z, mean, cov, status, last) -> None:
-        """The measurement update of the obstacles `idx` (valid, not stale),
-        with `ObstacleEstimator._Update`'s expressions broadcast over them."""
-        if len(idx) == 0:
-            return
+    def _correct(self, sel, z, mean, cov, status, last) -> None:
+        """The measurement update of the obstacles `sel` (indices, or a slice
+        of all; valid, not stale), with `ObstacleEstimator._Update`'s
+        expressions broadcast over them."""
         p, H, R = self._params, self._H, self._R
-        last[idx] = z[idx]
-        P = cov[idx]
-        innovation = z[idx] - (H @ mean[idx][:, :, None])[:, :, 0]
+        last[sel] = z[sel]
+        P = cov[sel]
+        innovation = z[sel] - (H @ mean[sel][:, :, None])[:, :, 0]
         innovation[:, 2] = wrap_angle(innovation[:, 2])
         S = H @ P @ H.T + R
         d2 = (innovation[:, None, :] @ np.linalg.solve(S, innovation[:, :, None]))[
             :, 0, 0
         ]
         gated = d2 > p.gate_chi2
-        for j in idx[gated]:
-            status[j, _S["gated"]] += 1
-            status[j, _S["consecutive_gated"]] += 1
-            if status[j, _S["consecutive_gated"]] >= p.max_consecutive_gated:
-                mean[j], cov[j] = self._initialize(z[j])
-                status[j, _S["reinitialized"]] += 1
-                status[j, _S["consecutive_gated"]] = 0
-        keep = ~gated
-        if not keep.any():
-            return
-        k = idx[keep]
-        P, S, innovation = P[keep], S[keep], innovation[keep]
+        k = sel
+        if gated.any():
+            idx = np.arange(len(mean))[sel]
+            for j in idx[gated]:
+                status[j, _S["gated"]] += 1
+                status[j, _S["consecutive_gated"]] += 1
+                if status[j, _S["consecutive_gated"]] >= p.max_consecutive_gated:
+                    mean[j], cov[j] = self._initialize(z[j])
+                    status[j, _S["reinitialized"]] += 1
+                    status[j, _S["consecutive_gated"]] = 0
+            keep = ~gated
+            if not keep.any():
+                return
+            k = idx[keep]
+            # P is a copy when sel is an index array; with a slice it views
+            # cov, which the re-initializations above wrote: use the copy.
+            P, S, innovation = P[keep], S[keep], innovation[keep]
         K = np.swapaxes(np.linalg.solve(S, H @ P), 1, 2)  # P H^T S^-1
         mean[k] = mean[k] + (K @ innovation[:, :, None])[:, :, 0]
         I_KH = np.eye(NUM_STATES) - K @ H
