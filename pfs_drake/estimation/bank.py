@@ -70,6 +70,12 @@ STATUS_SIZE = len(EstimatorStatus.get_fields())
 _S = {name: i for i, name in enumerate(EstimatorStatus.get_fields())}
 
 
+# Transition matrices kept (`ObstacleEstimatorBank._matrices`): the sample
+# grid and the control ticks between samples give ~rate ratio + 2 distinct
+# values of dt in a run; 64 leaves room for irregular stamps.
+_CACHE_SIZE = 64
+
+
 def _select(mask: np.ndarray):
     """The rows of `mask`: a slice of all (a view, no gather) when every row
     is selected, else their indices."""
@@ -251,6 +257,7 @@ class ObstacleEstimatorBank(LeafSystem):
         self._H = np.array(MEASUREMENT_MATRIX)
         self._R = measurement_covariance(params)
         self._P0 = initial_covariance(params)
+        self._cache = {}  # dt [s] -> (F, Q), see `_matrices`
         self._measurements = self.DeclareVectorInputPort(
             "measurements", MEASUREMENT_SIZE * n
         )
@@ -290,21 +297,34 @@ class ObstacleEstimatorBank(LeafSystem):
         status = xd(self._status).CopyToVector().reshape(n, STATUS_SIZE)
         return mean, cov, status
 
+    def _matrices(self, dt: float):
+        """(F(dt), Q(dt)) of `transition_matrix` and
+        `process_noise_covariance`, cached by dt [s]: the sample and tick
+        grids make a few values recur (the cache is cleared past
+        `_CACHE_SIZE` entries)."""
+        found = self._cache.get(dt)
+        if found is None:
+            if len(self._cache) >= _CACHE_SIZE:
+                self._cache.clear()
+            found = (transition_matrix(dt), process_noise_covariance(dt, self._params))
+            for matrix in found:
+                matrix.setflags(write=False)
+            self._cache[dt] = found
+        return found
+
     def _transitions(self, dt: np.ndarray, noise: bool = True):
-        """F(dt_j) and (with `noise`) Q(dt_j) stacked, from `transition_matrix`
-        and `process_noise_covariance` once per distinct dt (usually one)."""
-        if (dt == dt[0]).all():  # the usual case: broadcast one F (and Q)
-            value = float(dt[0])
-            F = transition_matrix(value)[None]
-            Q = process_noise_covariance(value, self._params)[None] if noise else None
-            return F, Q
+        """F(dt_j) and (with `noise`) Q(dt_j), stacked (one broadcast matrix
+        when all dt_j agree, the usual case)."""
+        if (dt == dt[0]).all():
+            F, Q = self._matrices(float(dt[0]))
+            return F[None], (Q[None] if noise else None)
         F = np.empty((len(dt), NUM_STATES, NUM_STATES))
         Q = np.empty_like(F) if noise else None
         for value in np.unique(dt):
             rows = dt == value
-            F[rows] = transition_matrix(float(value))
+            F[rows], Q_value = self._matrices(float(value))
             if noise:
-                Q[rows] = process_noise_covariance(float(value), self._params)
+                Q[rows] = Q_value
         return F, Q
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
