@@ -32,11 +32,12 @@ test-matrix: $(BIN)/.installed
 # in the same run: they need the git history (git archive). Each writes its
 # report to docs/results/bench_*.md (--markdown). BENCH_MINUTES: the duration
 # of `make bench` measured on the 2-core development machine under load
-# (20 min 20 s at load average 5-9; bench_simulate ~5.5 min of it).
-BENCH_MINUTES := 20
+# (20 min 20 s at load average 5-9 before bench_scaling, ~10 min, was added;
+# bench_simulate ~5.5 min of it).
+BENCH_MINUTES := 30
 
 bench: $(BIN)/.installed
-	@echo "make bench: 7 benchmarks, about $(BENCH_MINUTES) min on 2 cores (make bench-quick: under 2 min)"
+	@echo "make bench: 8 benchmarks, about $(BENCH_MINUTES) min on 2 cores (make bench-quick: under 2 min)"
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py --markdown docs/results/bench_simulate.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py --markdown docs/results/bench_offline.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py --markdown docs/results/bench_campaign.md
@@ -44,11 +45,12 @@ bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py --markdown docs/results/bench_planner.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py --markdown docs/results/bench_alarm_classifier.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py --markdown docs/results/bench_allocation.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_scaling.py --rounds 3 --repeats 1 --markdown docs/results/bench_scaling.md
 
 # Every benchmark with fewer repeats and sizes and no "before" tree (--quick):
 # a check that they run, with rough numbers; the pages go to out/bench/quick/.
 bench-quick: $(BIN)/.installed
-	@echo "make bench-quick: 7 benchmarks, about 1.5 min on 2 cores"
+	@echo "make bench-quick: 8 benchmarks, about 1.5 min on 2 cores"
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py --quick --markdown out/bench/quick/bench_simulate.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py --quick --markdown out/bench/quick/bench_offline.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py --quick --markdown out/bench/quick/bench_campaign.md
@@ -56,6 +58,7 @@ bench-quick: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_planner.py --quick --markdown out/bench/quick/bench_planner.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py --quick --markdown out/bench/quick/bench_alarm_classifier.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py --quick --markdown out/bench/quick/bench_allocation.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_scaling.py --quick --markdown out/bench/quick/bench_scaling.md
 
 # The shipped campaign (docs/campaigns.md): 200 scenarios x all
 # controllers + the optimal reference, on every core; add RESUME=--resume to

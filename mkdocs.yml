@@ -62,3 +62,4 @@ nav:
           - Alarm function: results/bench_alarm.md
           - Distance kernels: results/bench_distance.md
           - Estimator: results/bench_estimator.md
+          - Scaling with obstacles: results/bench_scaling.md

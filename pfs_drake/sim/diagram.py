@@ -21,14 +21,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    Multiplexer,
+    TrajectorySource,
+)
 
 from pfs_drake.control.allocation import WheelAllocation
 from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
 from pfs_drake.control.controller import PfsController
 from pfs_drake.control.saturation import BandLimits, BandSaturation
 from pfs_drake.control.wheels import WheelKinematics
-from pfs_drake.estimation.estimator import AddObstacleSensor, ObstacleEstimator
+from pfs_drake.estimation.bank import (
+    MEASUREMENT_SIZE,
+    STATUS_SIZE,
+    AddObstacleSensorBank,
+    ObstacleEstimatorBank,
+)
+from pfs_drake.estimation.kalman import NUM_STATES
 from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
@@ -225,6 +236,13 @@ class ObstaclePorts:
     # Per obstacle, its presence source's port (1 present, 0 absent), or None
     # for an obstacle that is always there (constant acceleration).
     presences: list = field(default_factory=list)
+    # The estimator bank's stacked `estimates` and `statuses` ports (the
+    # alarm classifier reads them); None with true obstacles.
+    stacked_estimates: object = None
+    stacked_statuses: object = None
+    # Per obstacle the exported `present_{j}` port (a constant 1 for an
+    # obstacle without a lifetime), when any obstacle has a lifetime.
+    present_ports: list = field(default_factory=list)
 
 
 def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
@@ -250,30 +268,54 @@ def AddNominalPlan(builder, built: BuiltScenario, t_end: float):
 def AddObstacles(
     builder, built: BuiltScenario, t_end: float, true_obstacles: bool
 ) -> ObstaclePorts:
-    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either a
-    sensor ("sensor_{j}", `AddObstacleSensor`) feeding an estimator
-    "estimator_{j}", or (`true_obstacles`) its true state "obstacle_state_{j}"."""
+    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either
+    its true state "obstacle_state_{j}" (`true_obstacles`), or, for all
+    obstacles at once, the sensors "obstacle_sensors" (`AddObstacleSensorBank`)
+    feeding the filters "obstacle_estimators" (`ObstacleEstimatorBank`),
+    whose stacked outputs Demultiplexers "obstacle_{name}_split" split into
+    the per-obstacle ports of `ObstaclePorts`."""
     ports = ObstaclePorts()
     lifetimes = any_lifetime(built)
+    n = len(built.motions)
+    if not true_obstacles and n:
+        sensors = AddObstacleSensorBank(
+            builder, built.motions, built.sensor, t_end=t_end
+        )
+        bank = builder.AddNamedSystem(
+            "obstacle_estimators", ObstacleEstimatorBank(built.estimator, n)
+        )
+        builder.Connect(
+            sensors.GetOutputPort("measurements"), bank.GetInputPort("measurements")
+        )
+        ports.stacked_estimates = bank.GetOutputPort("estimates")
+        ports.stacked_statuses = bank.GetOutputPort("statuses")
+        for name, stacked, size, out in (
+            (
+                "measurements",
+                sensors.GetOutputPort("measurements"),
+                MEASUREMENT_SIZE,
+                ports.sensors,
+            ),
+            ("estimates", ports.stacked_estimates, NUM_STATES, ports.states),
+            ("statuses", ports.stacked_statuses, STATUS_SIZE, ports.statuses),
+            (
+                "covariances",
+                bank.GetOutputPort("covariances"),
+                NUM_STATES**2,
+                ports.covariances,
+            ),
+        ):
+            split = builder.AddNamedSystem(
+                f"obstacle_{name}_split", Demultiplexer(n * size, size)
+            )
+            builder.Connect(stacked, split.get_input_port(0))
+            out.extend(split.get_output_port(j) for j in range(n))
     for j, motion in enumerate(built.motions):
         if true_obstacles:
             truth = builder.AddNamedSystem(f"obstacle_state_{j}", ObstacleTruth(motion))
-            state = truth.GetOutputPort("state")
+            ports.states.append(truth.GetOutputPort("state"))
             if lifetimes:
                 ports.statuses.append(truth.GetOutputPort("status"))
-        else:
-            port = AddObstacleSensor(
-                builder, motion, built.sensor, f"sensor_{j}", t_end=t_end
-            )
-            ports.sensors.append(port)
-            est = builder.AddNamedSystem(
-                f"estimator_{j}", ObstacleEstimator(built.estimator)
-            )
-            builder.Connect(port, est.GetInputPort("measurement"))
-            state = est.GetOutputPort("estimate")
-            ports.statuses.append(est.GetOutputPort("status"))
-            ports.covariances.append(est.GetOutputPort("covariance"))
-        ports.states.append(state)
         ports.truths.append(
             builder.AddNamedSystem(
                 f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
@@ -306,6 +348,7 @@ def AddAlarmClassifier(builder, built: BuiltScenario, true_obstacles: bool):
             built.polygons,
             built.alarm,
             use_status=not true_obstacles or any_lifetime(built),
+            stacked=not true_obstacles and len(built.motions) > 0,
         ),
     )
 
@@ -404,12 +447,20 @@ def AddWheelAllocation(builder, built: BuiltScenario, u, ctrl):
 def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true):
     """The obstacles' ports into the alarm classifier, the controller (the
     estimator's outputs it declares) and the collision monitor."""
+    if obstacles.stacked_estimates is not None:
+        builder.Connect(
+            obstacles.stacked_estimates, alarm.GetInputPort("obstacle_estimates")
+        )
+        builder.Connect(
+            obstacles.stacked_statuses, alarm.GetInputPort("obstacle_statuses")
+        )
     for j, state in enumerate(obstacles.states):
-        builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
-        if obstacles.statuses:
-            builder.Connect(
-                obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
-            )
+        if obstacles.stacked_estimates is None:
+            builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
+            if obstacles.statuses:
+                builder.Connect(
+                    obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
+                )
         if obstacles.statuses and not true:
             builder.ExportOutput(state, f"estimate_{j}")
         truth = obstacles.truths[j].get_output_port()
@@ -424,6 +475,8 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
             else:
                 builder.Connect(present, monitor.GetInputPort(f"obstacle_{j}_present"))
             builder.ExportOutput(present, f"present_{j}")
+            obstacles.present_ports.append(present)
+    _export_stacked(builder, obstacles, true)
     for j in range(len(obstacles.states)):
         for suffix, ports in (
             ("estimate", obstacles.states),
@@ -436,6 +489,38 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
                         f"controller {controller!r} needs the estimator's outputs"
                     )
                 builder.Connect(ports[j], ctrl.GetInputPort(f"obstacle_{j}_{suffix}"))
+
+
+# The per-obstacle exports that are also exported stacked, all obstacles in
+# one port ({prefix: (stacked name, size per obstacle)}): `simulate` logs the
+# stacked port (one logger instead of one per obstacle and tick) and reads
+# `{prefix}_{j}` from it.
+STACKED_EXPORTS = {
+    "truth": ("truths", 3),
+    "estimate": ("estimates", NUM_STATES),
+    "present": ("presents", 1),
+}
+
+
+def _export_stacked(builder, obstacles: ObstaclePorts, true: bool) -> None:
+    """Exports `STACKED_EXPORTS`: "truths" and "presents" stacked by
+    Multiplexers "obstacle_truths", "obstacle_presents" (C++, from the same
+    sources as `truth_{j}`, `present_{j}`), "estimates" the estimator bank's
+    own stacked output (estimated obstacles only)."""
+    n = len(obstacles.truths)
+    if n == 0:
+        return
+    mux = builder.AddNamedSystem("obstacle_truths", Multiplexer([3] * n))
+    for j, truth in enumerate(obstacles.truths):
+        builder.Connect(truth.get_output_port(), mux.get_input_port(j))
+    builder.ExportOutput(mux.get_output_port(0), "truths")
+    if obstacles.stacked_estimates is not None:
+        builder.ExportOutput(obstacles.stacked_estimates, "estimates")
+    if any(p is not None for p in obstacles.presences):
+        mux = builder.AddNamedSystem("obstacle_presents", Multiplexer([1] * n))
+        for j, port in enumerate(obstacles.present_ports):
+            builder.Connect(port, mux.get_input_port(j))
+        builder.ExportOutput(mux.get_output_port(0), "presents")
 
 
 def MakePfsDiagram(
@@ -469,8 +554,9 @@ def MakePfsDiagram(
     Returns:
         (diagram, PfsHandles). Subsystems are named (`path_dynamics`,
         `nominal_plan`, `alarm_classifier`, `pfs_controller`, `saturation`,
-        `collision_monitor`, `obstacle_truth_{j}`, `sensor_{j}`,
-        `estimator_{j}` or `obstacle_state_{j}`, `wheel_kinematics`,
+        `collision_monitor`, `obstacle_truth_{j}`, `obstacle_sensors` and
+        `obstacle_estimators` (`AddObstacles`) or `obstacle_state_{j}`,
+        `wheel_kinematics`,
         `wheel_allocation`) and every output the logs need is exported by
         name: `state`, `pose`, `nominal`, `tick` (the controller's stamped
         tick), `u_cmd`, `u`, `mode`, `alarm`, `true_distance`, `truth_{j}`,

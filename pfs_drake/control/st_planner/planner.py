@@ -97,6 +97,12 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         x, y, theta = path.pose_2d(self.s_grid)
         self.robot_grid = pose_footprints(robot.footprint_polygon, x, y, theta)
         self.obstacles = list(obstacle_footprints)
+        # Each footprint's enclosing disc about its body origin [m] (the
+        # `PosedFootprints.radius` of the occupancy), for the broad phase.
+        self._obstacle_radii = np.array(
+            [np.sqrt((p.vertices**2).sum(axis=1)).max() for p in self.obstacles]
+        )
+        self._blocks = None
         self.N = params.num_intervals
         self.tau = np.arange(self.N + 1) * params.dt_plan
         self._build_dp()
@@ -243,17 +249,18 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         if previous is None or w == 0:
             return None
         pen = np.zeros((self.N + 1, len(self.s_grid)))
-        s = self.s_grid
+        index = np.arange(len(self.s_grid))
         for occ, dec in zip(occs, previous):
             if dec == NONE:
                 continue
-            rows = np.flatnonzero(occ.any(axis=1))
-            for k in rows:
-                cells = s[occ[k]]
-                if dec == PASS:
-                    pen[k, s < cells.min()] += w
-                else:
-                    pen[k, s > cells.max()] += w
+            rows, first, last = self.row_extents(occ)
+            # Passed: the cells below the obstacle's (s < its least occupied
+            # s); yielded: above it (the grid's s increases).
+            if dec == PASS:
+                other_side = index[None, :] < first[:, None]
+            else:
+                other_side = index[None, :] > last[:, None]
+            pen[rows] += np.where(other_side, w, 0.0)
         return pen
 
     def plan(
