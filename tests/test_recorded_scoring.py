@@ -139,3 +139,25 @@ def test_a_follower_is_rear_and_a_parked_car_ahead_is_at_fault():
     assert s["arrived"] and s["progress"] == pytest.approx(
         offline.path.length, abs=0.05
     )
+
+
+def test_a_moving_constant_acceleration_obstacle_bounds_the_time_lipschitz_constant(
+    free,
+):
+    """The reference's margin L_t (a bound of |dd/dt|) is at least a
+    constant-acceleration obstacle's speed at every row: an obstacle without
+    a lifetime always counts (a regression: its bound was once dropped)."""
+    from pfs_drake.campaign.reference import DistanceTable
+
+    offline, _ = free
+    box = ObstacleConfig(
+        footprint=BOX,
+        position=[3.0, -4.0],
+        velocity=[0.0, 0.5],
+        acceleration=[0.0, 0.1],
+    )
+    sc, _ = straight_case([box])
+    t = np.linspace(0.0, 10.0, 201)
+    table = DistanceTable(offline, build_obstacles(sc), t, np.linspace(0.0, 6.0, 61))
+    speed = np.hypot(0.0, 0.5 + 0.1 * t)
+    assert np.all(table.L_t >= speed - 1e-12)

@@ -102,9 +102,11 @@ class DistanceTable:
             self._obstacles.append(posed)
             present, speed, yaw_rate = _motion_bounds(motion, t, h)
             self._present.append(present)
-            self.L_t = np.maximum(
-                self.L_t, np.where(present, speed + yaw_rate * posed.radius, 0.0)
-            )
+            bound = speed + yaw_rate * posed.radius
+            # present None: always there (np.where(None, ...) would be 0).
+            if present is not None:
+                bound = np.where(present, bound, 0.0)
+            self.L_t = np.maximum(self.L_t, bound)
         self.L_s = 1.0 + float(np.abs(path.f(s)).max()) * self._robot.radius
 
     def fill(self, end: int) -> None:
