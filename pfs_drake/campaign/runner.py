@@ -368,8 +368,8 @@ def restarting_pool(
     A pool takes at most `workers x tasks_per_worker` tasks (default
     `TASKS_PER_WORKER`), then a new pool of fresh processes the next ones:
     pydrake pins every diagram of Python systems (builder and diagram are
-    ref-cycle peers held by a pybind11 keep-alive), ~22 MB per shipped
-    scenario (VmRSS), so recycled workers bound the memory
+    ref-cycle peers held by a pybind11 keep-alive), ~29 MB per scenario
+    of the shipped campaign (VmRSS), so recycled workers bound the memory
     (docs/campaigns.md; Python 3.11's `max_tasks_per_child` deadlocked)."""
     ctx = multiprocessing.get_context("spawn")
     per_worker = TASKS_PER_WORKER if tasks_per_worker is None else tasks_per_worker
@@ -589,10 +589,12 @@ def run_campaign(
 
 DASK_CONNECT_TIMEOUT = "20s"
 MAX_POOL_RESTARTS = 3
-# Tasks (scenarios) a worker process runs before a fresh one replaces it: at ~22 MB
-# retained per scenario (see `restarting_pool`) a worker peaks near 180 MB + 25 x 22 MB
-# ~ 0.75 GB; a new worker costs ~3 s of imports, ~1.5 % of its 25 scenarios' time.
-TASKS_PER_WORKER = 25
+# Tasks (scenarios) a worker process runs before a fresh one replaces it. On
+# the shipped campaign (six controllers and the reference per scenario) a
+# worker grew from ~370 MB to 1.10 GB over 25 scenarios (~29 MB retained per
+# scenario, see `restarting_pool`): 15 keep it near 0.8 GB, under the 1 GB
+# target; a new pool costs ~3 s of imports and its tail, ~5 % of 15 tasks.
+TASKS_PER_WORKER = 15
 # What a campaign writes into its folder (besides runs/ with --keep-runs).
 OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")
 
