@@ -32,12 +32,13 @@ test-matrix: $(BIN)/.installed
 # in the same run: they need the git history (git archive). Each writes its
 # report to docs/results/bench_*.md (--markdown). BENCH_MINUTES: the duration
 # of `make bench` measured on the 2-core development machine under load
-# (20 min 20 s at load average 5-9 before bench_scaling, ~10 min, was added;
+# (20 min 20 s at load average 5-9 before bench_scaling, ~10 min, and
+# bench_memory, ~7 min, were added;
 # bench_simulate ~5.5 min of it).
-BENCH_MINUTES := 30
+BENCH_MINUTES := 40
 
 bench: $(BIN)/.installed
-	@echo "make bench: 8 benchmarks, about $(BENCH_MINUTES) min on 2 cores (make bench-quick: under 2 min)"
+	@echo "make bench: 9 benchmarks, about $(BENCH_MINUTES) min on 2 cores (make bench-quick: under 2 min)"
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py --markdown docs/results/bench_simulate.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py --markdown docs/results/bench_offline.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py --markdown docs/results/bench_campaign.md
@@ -46,11 +47,12 @@ bench: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py --markdown docs/results/bench_alarm_classifier.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py --markdown docs/results/bench_allocation.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_scaling.py --rounds 3 --repeats 1 --markdown docs/results/bench_scaling.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_memory.py --markdown docs/results/bench_memory.md
 
 # Every benchmark with fewer repeats and sizes and no "before" tree (--quick):
 # a check that they run, with rough numbers; the pages go to out/bench/quick/.
 bench-quick: $(BIN)/.installed
-	@echo "make bench-quick: 8 benchmarks, about 1.5 min on 2 cores"
+	@echo "make bench-quick: 9 benchmarks, about 1.5 min on 2 cores"
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_simulate.py --quick --markdown out/bench/quick/bench_simulate.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_offline.py --quick --markdown out/bench/quick/bench_offline.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_campaign.py --quick --markdown out/bench/quick/bench_campaign.md
@@ -59,6 +61,7 @@ bench-quick: $(BIN)/.installed
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_alarm_classifier.py --quick --markdown out/bench/quick/bench_alarm_classifier.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_allocation.py --quick --markdown out/bench/quick/bench_allocation.md
 	MPLBACKEND=Agg $(BIN)/python analysis/bench_scaling.py --quick --markdown out/bench/quick/bench_scaling.md
+	MPLBACKEND=Agg $(BIN)/python analysis/bench_memory.py --quick --markdown out/bench/quick/bench_memory.md
 
 # The shipped campaign (docs/campaigns.md): 200 scenarios x all
 # controllers + the optimal reference, on every core; add RESUME=--resume to

@@ -63,3 +63,4 @@ nav:
           - Distance kernels: results/bench_distance.md
           - Estimator: results/bench_estimator.md
           - Scaling with obstacles: results/bench_scaling.md
+          - Campaign memory: results/bench_memory.md

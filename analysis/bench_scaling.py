@@ -22,7 +22,7 @@ st_planner >= 10x.
     python analysis/bench_scaling.py [--rounds 3] [--repeats 2] [--before REV]
         [--no-before] [--quick] [--markdown docs/results/bench_scaling.md]
 
-`--quick`: N in 1, 10, 20 (or `--counts`), one round of one repeat and no
+`--quick`: N in 1, 10 (or `--counts`), one round of one repeat and no
 "before" tree (a smoke run).
 `--profile N`: instead, cProfile one run of N obstacles per controller in
 this tree and print the top functions by internal and cumulative time.
@@ -47,7 +47,7 @@ import _baseline  # noqa: E402
 SCENARIO = os.path.join("diagrams", "scenarios", "kyriakopoulos1993.yaml")
 CONTROLLERS = ("pfs", "st_planner")
 COUNTS = (1, 5, 10, 20, 50)
-QUICK_COUNTS = (1, 10, 20)
+QUICK_COUNTS = (1, 10)
 SEED = 22
 # The commit this work started from (main with worker recycling and the
 # trajectory obstacles): "before" of the same-run comparison.

@@ -3,6 +3,8 @@ argument types and --before check, analysis/soak.py): one line naming the
 option, exit 2, nothing written."""
 
 import importlib.util
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -180,3 +182,27 @@ def test_bench_scaling_scene_is_seeded_and_nested(case_study):
     assert a.obstacles == b.obstacles[:5]  # N + 1 is N plus one box
     assert a.obstacles[0] == scenario.obstacles[0]  # the case study's own
     assert a.controller.allocation_formulation == "none"
+
+
+def test_bench_memory_samples_a_process_tree_and_refuses_bad_counts(capsys):
+    """bench_memory reads the resident sets of a command and its descendants
+    from /proc (a child `sleep` is found, each set is positive), and its
+    count lists are checked before any work."""
+    memory = load("bench_memory")
+    child = subprocess.Popen(["sleep", "5"])
+    try:
+        sets = memory.resident_sets(os.getpid())
+        assert os.getpid() in sets and child.pid in sets
+        assert all(mb > 0 for mb in sets.values())
+    finally:
+        child.kill()
+        child.wait()
+    for flags, message in (
+        (["--scenarios", "12,6"], "counts must increase"),
+        (["--workers", "0"], "every count must be >= 1"),
+        (["--scenarios", "a"], "'a' is not a list of integers"),
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            memory.main(flags)
+        assert exit_.value.code == 2
+        assert message in capsys.readouterr().err
