@@ -469,5 +469,5 @@ def test_a_scene_whose_scenario_does_not_load_exits_2(extra, capsys, tmp_path):
     )
     assert "the imported scene does not load: obstacles[" in err
     assert "trajectories/car_520.csv line 29: an acceleration of 48.25 m/s^2" in err
-    assert "pfs-drake-import-" not in err  # the scratch folder is not named
+    assert "pfs-drake-scene-" not in err  # the scratch folder is not named
     assert not out.exists()

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import glob
 import os
-import tempfile
 
 from pfs_drake.scenario import ScenarioError
 
@@ -60,19 +59,10 @@ def load_scene(spec, k: int):
     """(scenario, offline plan) of scene k of `spec.scenes`, imported and
     loaded (the scenario named `<campaign>-<scene id>`). ValueError (a
     row's error) when the import or the loader refuses the file."""
-    from pfs_drake.scenario import check_budget, load_scenario, plan_offline
-    from pfs_drake.scenes.commonroad_import import import_commonroad, write_scene
+    from pfs_drake.scenario import check_budget, plan_offline
+    from pfs_drake.scenes.commonroad_import import import_commonroad, load_imported
 
-    scene = import_commonroad(spec.scenes[k])
-    with tempfile.TemporaryDirectory(prefix="pfs-drake-scene-") as tmp:
-
-        def folder(*parts):
-            path = os.path.join(tmp, *parts)
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            return path
-
-        write_scene(scene, folder)
-        scenario = load_scenario(os.path.join(tmp, "scenario.yaml"))
+    scenario = load_imported(import_commonroad(spec.scenes[k]))
     check_budget(scenario)
     scenario.name = f"{spec.name}-{scene_id(spec.scenes[k])}"
     return scenario, plan_offline(scenario)

@@ -668,3 +668,24 @@ def write_scene(scene: ImportedScene, folder, final: str | None = None) -> list[
         yaml.dump(scene.scenario, f, Dumper=_Dumper, sort_keys=False, width=88)
     written.append(target)
     return written
+
+
+def load_imported(scene: ImportedScene):
+    """The `Scenario` that `scene` makes: written to a scratch folder and
+    loaded by `load_scenario` with every check. Raises its ScenarioError,
+    with the scratch folder left out of the message (the files are named as
+    they are inside a written folder: `scenario.yaml`, `trajectories/...`)."""
+    from pfs_drake.scenario import ScenarioError, load_scenario
+
+    with tempfile.TemporaryDirectory(prefix="pfs-drake-scene-") as scratch:
+
+        def folder(*parts):
+            path = os.path.join(scratch, *parts)
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            return path
+
+        write_scene(scene, folder)
+        try:
+            return load_scenario(folder("scenario.yaml"))
+        except ScenarioError as e:
+            raise ScenarioError(str(e).replace(scratch + os.sep, "")) from None

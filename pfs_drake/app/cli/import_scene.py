@@ -4,35 +4,23 @@ are in `pfs_drake.scenes.commonroad_import`."""
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 from pfs_drake.outputs import OutputDir
 
 
 def _check_loads(scene, filename: str) -> None:
-    """Write `scene` to a scratch folder and load it with every check of
-    `load_scenario`: an import either gives a scenario that runs or exits 2
-    with the loader's one line (nothing is written to --out)."""
-    from pfs_drake.scenario import ScenarioError, load_scenario
-    from pfs_drake.scenes.commonroad_import import write_scene
+    """Load `scene`'s scenario with every check of `load_scenario`: an import
+    either gives a scenario that runs or exits 2 with the loader's one line
+    (nothing is written to --out)."""
+    from pfs_drake.scenario import ScenarioError
+    from pfs_drake.scenes.commonroad_import import load_imported
 
-    with tempfile.TemporaryDirectory(prefix="pfs-drake-import-") as scratch:
-
-        def path(*parts):
-            p = os.path.join(scratch, *parts)
-            os.makedirs(os.path.dirname(p), exist_ok=True)
-            return p
-
-        write_scene(scene, path)
-        try:
-            load_scenario(path("scenario.yaml"))
-        except ScenarioError as e:
-            # The loader names the scratch file; the user knows the folder.
-            message = str(e).replace(scratch + os.sep, "").split(": ", 1)[-1]
-            raise ScenarioError(
-                f"{filename}: the imported scene does not load: {message}"
-            ) from None
+    try:
+        load_imported(scene)
+    except ScenarioError as e:
+        message = str(e).split(": ", 1)[-1]  # without "scenario.yaml: "
+        raise ScenarioError(
+            f"{filename}: the imported scene does not load: {message}"
+        ) from None
 
 
 def cmd_import(args) -> int:
