@@ -171,7 +171,7 @@ def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
         result.columns,
         result.log,
         f"{name}: s-t graph (path occupancy of the obstacles)",
-        controller=effective_controller(args.controller, scenario),
+        controller=result.summary["controller"],  # the one the run used
     )
     if args.replay:
         title = f"pfs-drake replay: {name}"
