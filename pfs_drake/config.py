@@ -51,6 +51,7 @@ from pfs_drake.declarations import (
     setting,
 )
 from pfs_drake.source_config import SourceConfig
+from pfs_drake.st_planner_config import StPlannerConfig
 
 
 class ScenarioError(ValueError):
@@ -444,77 +445,6 @@ class ControllerConfig:
         "with_tick",
         Choice(ALLOCATION_TIMINGS),
         "when tick k's allocation runs: at the next tick, or half a period after",
-    )
-
-
-@dataclass
-class StPlannerConfig:
-    """The s-t speed planner (controller `st_planner`); see
-    `pfs_drake.control.st_planner.StPlannerParams` for each option. The
-    planner checks the combinations (horizon a multiple of dt_plan, odd
-    num_accelerations)."""
-
-    horizon: float = setting(
-        8.0, Range("s", 0.0, 60.0, lo_open=True), "the planning horizon"
-    )
-    dt_plan: float = setting(0.1, Range("s", 0.01, 1.0), "the DP's layer duration")
-    replan_period: float = setting(
-        0.1, Range("s", 1e-3, 10.0), "the time between replans"
-    )
-    ds: float = setting(0.1, Range("m", 1e-3, 10.0), "the DP's arc-length cell")
-    dv: float = setting(0.15, Range("m/s", 1e-3, 10.0), "the DP's speed cell")
-    dp_substeps: int = setting(2, Range("", 1, 100), "collision checks per DP layer")
-    num_accelerations: int = setting(
-        7, Range("", 3, 101), "the DP's accelerations per layer (odd)"
-    )
-    clearance: float | None = setting(
-        None,
-        Range("m", 0.0, 100.0),
-        "the clearance kept from the occupancy (null: controller.safety_distance)",
-    )
-    k_sigma: float = setting(
-        2.0, Range("", 0.0, 100.0), "the occupancy's inflation in estimate sigmas"
-    )
-    inflation_max: float = setting(
-        0.5, Range("m", 0.0, 100.0, lo_open=True), "the largest inflation"
-    )
-    w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
-    w_nominal: float = setting(
-        1.0, Range("1/m", 0.0, 1e6), "cost of leaving the nominal plan"
-    )
-    w_acc: float = setting(0.05, Range("s^3/m^2", 0.0, 1e6), "cost of acceleration")
-    w_jerk: float = setting(0.002, Range("s^5/m^2", 0.0, 1e6), "cost of jerk")
-    w_keep: float = setting(
-        2.0, Range("1/s", 0.0, 1e6), "cost of changing the previous plan"
-    )
-    resume_speed_tol: float = setting(
-        0.1,
-        Range("m/s", 0.0, 10.0, lo_open=True),
-        "the speed error below which the nominal plan is resumed",
-    )
-    qp_jerk_max: float = setting(
-        30.0, Range("m/s^3", 0.0, 1e6, lo_open=True), "the QP's jerk bound"
-    )
-    # Below 1 so that the arc stays inside the band (whose v_max(s) ends on
-    # the braking arc at the band's own deceleration into the goal) with a
-    # margin; 0.8 takes sqrt(1 / 0.8) = 1.12 times the band's braking time.
-    final_braking: float = setting(
-        0.8,
-        Range("", 0.0, 1.0, lo_open=True),
-        "the final braking arc's deceleration, a fraction of the band's into the goal",
-    )
-    # The tracking law's own speed loop, K_v / M = 20 / 60 = 0.33 1/s with the
-    # defaults, is slower than the arc: on its last 0.3 m (0.87 s at 0.8 m/s^2)
-    # a speed error would decay by a quarter only, and the robot crept in
-    # below the arc. 4 1/s: the error decays e-fold in 0.25 s; the step
-    # k T = 0.04 of the 10 ms period keeps the discrete loop well damped.
-    final_speed_gain: float = setting(
-        4.0,
-        Range("1/s", 0.0, 100.0, lo_open=True),
-        "the speed gain along the final braking arc (per unit of the path's mass)",
-    )
-    qp_solver: str = setting(
-        "clarabel", Choice(("clarabel", "osqp")), "the smoothing QP's solver"
     )
 
 

@@ -55,15 +55,22 @@ from pfs_drake.control.baselines import braking_input
 from pfs_drake.control.laws import PfsGains, tracking_law
 from pfs_drake.control.ports import ControllerPorts, ControllerState, NominalInput
 from pfs_drake.control.st_planner import (
+    PLAN_BRAKE,
+    PLAN_FAILSAFE,
     PLAN_NOMINAL,
+    SideTimers,
     StPlanner,
     evaluate_profile,
 )
+from pfs_drake.control.st_planner.sticky import jerk_limited, stitched_start
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.prediction.classifier import ALARM_SIZE
 
 _CTRL = len(ControllerState.get_fields())
+# Where the ControllerState keeps the tracked reference's acceleration (the
+# last applied one, for the jerk limit).
+_A_REF = ControllerState.get_fields().index("vdot_n")
 _EST = len(ObstacleEstimate.get_fields())
 _STATUS = len(EstimatorStatus.get_fields())
 # Bookkeeping after the ControllerState: last replan time [s], previous
@@ -178,13 +185,17 @@ class StPlannerController(ControllerPorts):
                 self.DeclareVectorInputPort(f"obstacle_{j}_status", _STATUS)
             )
         # Layout: ControllerState | alarm rows | bookkeeping | plan_info |
-        # s | v | a | lo | hi.
+        # s | v | a | lo | hi | the side timers' challenger and since [s]
+        # per obstacle | the fail-safe's t0 [s] (NaN: none) | its s | v | a.
         self._o_rows = _CTRL
         self._o_book = _CTRL + ALARM_SIZE * num_obstacles
         self._o_info = self._o_book + _BOOK
         self._o_prof = self._o_info + self._info_size
-        size = self._o_prof + 5 * n_k
+        self._o_timers = self._o_prof + 5 * n_k
+        self._o_fs = self._o_timers + 2 * num_obstacles
+        size = self._o_fs + 1 + 3 * n_k
         initial = np.zeros(size)
+        initial[self._o_timers + num_obstacles : self._o_fs + 1] = np.nan
         initial[self._o_book] = -np.inf  # never replanned
         initial[self._o_book + 4 : self._o_book + 7] = planner.initial_retiming()
         initial[self._o_info] = PLAN_NOMINAL
@@ -223,7 +234,8 @@ class StPlannerController(ControllerPorts):
         x = context.get_discrete_state(self._xd).get_value()
         t0 = x[self._o_book + 2]
         status = x[self._o_info]
-        output.SetFromVector(np.concatenate([[t0, status], x[self._o_prof :]]))
+        profile = x[self._o_prof : self._o_timers]
+        output.SetFromVector(np.concatenate([[t0, status], profile]))
 
     # ------------------------------------------------------------ update
     def _profile(self, x):
@@ -265,8 +277,16 @@ class StPlannerController(ControllerPorts):
         last_replan = x[ob]
         onset = alarm and x[ob + 1] < 0.5
         due = t - last_replan >= self.replan_period - 1e-9
+        params = self.planner.params
         if due or onset:
-            _, _, a_now = self._reference(x, t, nominal)
+            s_now, v_now, a_now = self._reference(x, t, nominal)
+            if params.jerk_max > 0 and np.isfinite(x[_A_REF]):
+                # The reference's applied acceleration (jerk-limited).
+                a_now = float(x[_A_REF])
+            # Stitching: from the tracked profile's state where the robot is.
+            s_plan, v_plan, _ = stitched_start(
+                s, v, s_now, v_now, params.stitch_ds, params.stitch_dv
+            )
             was_nominal = x[self._o_info] == PLAN_NOMINAL
             retiming = (
                 tuple(x[ob + 4 : ob + 7])
@@ -292,10 +312,26 @@ class StPlannerController(ControllerPorts):
                 x[self._o_info + 1],
                 x[ob + 8],
             )
+            n_obs, o_t, n = self.num_obstacles, self._o_timers, self._n_k
+            timers = SideTimers(
+                params.yield_on_delay,
+                params.pass_on_delay,
+                x[o_t : o_t + n_obs],
+                x[o_t + n_obs : o_t + 2 * n_obs],
+            )
+            failsafe = None
+            if params.failsafe and np.isfinite(x[self._o_fs]):
+                f = self._o_fs + 1
+                failsafe = (
+                    x[self._o_fs],
+                    x[f : f + n],
+                    x[f + n : f + 2 * n],
+                    x[f + 2 * n : f + 3 * n],
+                )
             plan = self.planner.plan(
                 t,
-                s,
-                v,
+                s_plan,
+                v_plan,
                 a_now,
                 ests,
                 covs,
@@ -303,7 +339,16 @@ class StPlannerController(ControllerPorts):
                 previous_decisions=previous_decisions,
                 resuming=not was_nominal,
                 previous=previous,
+                timers=timers,
+                failsafe=failsafe,
             )
+            x[o_t : o_t + n_obs] = timers.challenger
+            x[o_t + n_obs : o_t + 2 * n_obs] = timers.since
+            if plan.failsafe is None:
+                x[self._o_fs :] = np.nan
+            else:
+                x[self._o_fs] = t
+                x[self._o_fs + 1 :] = np.concatenate(plan.failsafe)
             if plan.status == PLAN_NOMINAL and not was_nominal:
                 x[ob + 4 : ob + 7] = retiming
                 x[ob + 7] = 1.0
@@ -328,6 +373,11 @@ class StPlannerController(ControllerPorts):
         if self.final_arc.takes_over(s, s_r, v_r):
             s_r, v_r, a_r = self.final_arc.reference(s, v)
             gains = dataclasses.replace(gains, K_v=self._final_speed_gain * M)
+        if x[self._o_info] not in (PLAN_BRAKE, PLAN_FAILSAFE):
+            # The jerk limit: the reference's acceleration (the law's
+            # feed-forward) moves at most jerk_max x period per tick from
+            # the last applied one; braking to a stop is not smoothed.
+            a_r = jerk_limited(float(x[_A_REF]), a_r, params.jerk_max, self.period)
         nom = NominalInput([s_r, v_r, a_r])
         law = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, gains)
         V, Vdot = float(law.V), float(law.Vdot)

@@ -37,13 +37,23 @@ The robot's path is fixed; only s(t) is free. Every replan:
    DP profile, from the current (s, v, acceleration).
 5. **Fallbacks.** QP infeasible (or its solution outside the corridor):
    the DP profile (status `dp`); DP blocked (no collision-free profile on
-   its grid): maximum braking (status `brake`).
+   its grid): the last plan's fail-safe stop profile where it still fits
+   (status `failsafe`), else maximum braking (status `brake`).
+6. **Sticky decisions** (issue 23, `sticky`): a switch of an obstacle's
+   side waits until the other side has won for `yield_on_delay` /
+   `pass_on_delay` (the DP is re-run with `w_hold` on the other side
+   meanwhile), passing is kept once stopping before the obstacle is
+   impossible (`commit_pass`), every plan keeps a fail-safe stop profile
+   (`failsafe`); the controller plans from the tracked profile's state
+   (`stitch_ds`, `stitch_dv`) and bounds the tracked reference's jerk
+   (`jerk_max`).
 
 Units: m, s, kg, N.
 
 Modules (each imports its siblings, never this package): `params`
 (`StPlannerParams`, status codes, cost constants), `limits` (`ForceLimits`),
-`profile` (`Plan`, `evaluate_profile`), `occupancy` (steps 1-3's occupancy,
+`profile` (`Plan`, `evaluate_profile`), `sticky` (step 6's rules),
+`occupancy` (steps 1-3's occupancy,
 decisions, corridor), `dp` (step 3), `qp` (step 4), `planner` (`StPlanner`,
 steps 2 and 5), `dp_loops` (the DP in Python loops, a test's and the
 benchmark's baseline).
@@ -64,6 +74,7 @@ from pfs_drake.control.st_planner.params import (
     PASS,
     PLAN_BRAKE,
     PLAN_DP,
+    PLAN_FAILSAFE,
     PLAN_NOMINAL,
     PLAN_QP,
     PLAN_STATUS_NAMES,
@@ -73,12 +84,14 @@ from pfs_drake.control.st_planner.params import (
 from pfs_drake.control.st_planner.planner import StPlanner
 from pfs_drake.control.st_planner.profile import Plan, _step, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
+from pfs_drake.control.st_planner.sticky import SideTimers
 
 __all__ = [
     "NONE",
     "PASS",
     "PLAN_BRAKE",
     "PLAN_DP",
+    "PLAN_FAILSAFE",
     "PLAN_NOMINAL",
     "PLAN_QP",
     "PLAN_STATUS_NAMES",
@@ -87,6 +100,7 @@ __all__ = [
     "PiecewiseJerkQp",
     "Plan",
     "StPlanner",
+    "SideTimers",
     "StPlannerParams",
     "evaluate_profile",
     # Private, kept importable from here as before the split (tests use

@@ -360,14 +360,23 @@ class _DynamicProgram:
         s[-1], v[-1] = s_l[-1], v_l[-1]
         return s, v, a
 
-    def brake_profile(self, s0: float, v0: float):
-        """Maximum braking from (s0, v0) at the dt_plan knots, then rest."""
+    def brake_profile(self, s0: float, v0: float, n: int | None = None):
+        """Maximum braking from (s0, v0) at n + 1 dt_plan knots (default N
+        intervals), then rest."""
         dt = self.params.dt_plan
+        n = self.N if n is None else int(n)
         s, v = [s0], [v0]
         a = []
-        for _ in range(self.N):
+        for _ in range(n):
+            if v[-1] <= 0:
+                # At rest: the rest of the knots repeat it (a = 0).
+                rest = n - len(a)
+                a.extend([0.0] * rest)
+                s.extend([s[-1]] * rest)
+                v.extend([v[-1]] * rest)
+                break
             a_lo, _ = self._state_accel_range(s[-1], v[-1])
-            acc = min(a_lo, 0.0) if v[-1] > 0 else 0.0
+            acc = min(a_lo, 0.0)
             s1, v1 = _step(s[-1], v[-1], acc, dt, self.s_f)
             a.append(acc)
             s.append(float(s1))

@@ -14,12 +14,13 @@ import numpy as np
 from pfs_drake.config import StPlannerConfig
 from pfs_drake.declarations import default_of
 
-PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE = 0, 1, 2, 3
+PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE, PLAN_FAILSAFE = 0, 1, 2, 3, 4
 PLAN_STATUS_NAMES = {
     PLAN_NOMINAL: "nominal",
     PLAN_QP: "qp",
     PLAN_DP: "dp",
     PLAN_BRAKE: "brake",
+    PLAN_FAILSAFE: "failsafe",
 }
 PASS, YIELD, NONE = 1, -1, 0
 
@@ -61,6 +62,11 @@ _KEEP_DV = 0.1
 # it, and then for as few transitions as it can, instead of braking where
 # the obstacle will be (measured on head-on crossings).
 _SOFT = 1.0e3
+# The hold penalty over a whole horizon stays below a quarter of _SOFT
+# [s-equivalent]: keeping a side never outweighs keeping out of the
+# inflation ring, and a held plan's cost keeps below the 0.5 _SOFT that
+# marks a plan that crossed the ring (`StPlanner._kept`).
+_HOLD_MAX = 0.25 * _SOFT
 # The QP's solution may leave its bounds by the solver's tolerance (OSQP
 # eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
 _QP_CHECK_TOL = 1e-3
@@ -100,6 +106,20 @@ class StPlannerParams:
         final_speed_gain: the speed gain [1/s] along the final arc: the
             controller tracks it with K_v = final_speed_gain * M(s).
         qp_solver: "osqp" or "clarabel".
+        yield_on_delay, pass_on_delay: a pass -> yield (yield -> pass) switch
+            of an obstacle's side only after the other side has won on every
+            replan for this long [s] (`sticky.SideTimers`).
+        w_hold: cost rate [1/s] of the other side of an obstacle while its
+            switch waits or passing it is committed.
+        commit_pass: keep passing once stopping before the obstacle's
+            occupancy is impossible at the braking limit
+            (`sticky.must_pass`).
+        failsafe: keep a stop profile clear of the occupancy with every plan
+            (`sticky.failsafe_profile`), used when the DP finds nothing.
+        stitch_ds, stitch_dv: plan from the tracked profile's state when the
+            robot is within these [m, m/s] of it (0: from the measured state).
+        jerk_max: bound on the tracked reference's acceleration rate
+            [m/s^3] (0: none; braking and the fail-safe exempt).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -126,6 +146,14 @@ class StPlannerParams:
     qp_solver: str = default_of(StPlannerConfig, "qp_solver")
     final_braking: float = default_of(StPlannerConfig, "final_braking")
     final_speed_gain: float = default_of(StPlannerConfig, "final_speed_gain")
+    yield_on_delay: float = default_of(StPlannerConfig, "yield_on_delay")
+    pass_on_delay: float = default_of(StPlannerConfig, "pass_on_delay")
+    w_hold: float = default_of(StPlannerConfig, "w_hold")
+    commit_pass: bool = default_of(StPlannerConfig, "commit_pass")
+    failsafe: bool = default_of(StPlannerConfig, "failsafe")
+    stitch_ds: float = default_of(StPlannerConfig, "stitch_ds")
+    stitch_dv: float = default_of(StPlannerConfig, "stitch_dv")
+    jerk_max: float = default_of(StPlannerConfig, "jerk_max")
 
     def __post_init__(self):
         for name in (
@@ -153,6 +181,12 @@ class StPlannerParams:
             "qp_w_v",
             "qp_w_a",
             "qp_w_jerk",
+            "yield_on_delay",
+            "pass_on_delay",
+            "w_hold",
+            "stitch_ds",
+            "stitch_dv",
+            "jerk_max",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -185,6 +219,12 @@ class StPlannerParams:
         if isinstance(k, bool) or int(k) != k or k < 3 or k % 2 == 0:
             raise ValueError(
                 f"st_planner.num_accelerations must be an odd integer >= 3, got {k}"
+            )
+        if self.w_hold * self.horizon > _HOLD_MAX:
+            raise ValueError(
+                f"st_planner.w_hold x horizon must be <= {_HOLD_MAX:g} "
+                f"(a quarter of the inflation ring's cost), got "
+                f"{self.w_hold} x {self.horizon}"
             )
         if self.qp_solver not in ("osqp", "clarabel"):
             raise ValueError(

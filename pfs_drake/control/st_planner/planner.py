@@ -29,12 +29,19 @@ from pfs_drake.control.st_planner.params import (
     PASS,
     PLAN_BRAKE,
     PLAN_DP,
+    PLAN_FAILSAFE,
     PLAN_NOMINAL,
     PLAN_QP,
     StPlannerParams,
 )
-from pfs_drake.control.st_planner.profile import Plan
+from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
+from pfs_drake.control.st_planner.sticky import (
+    failsafe_profile,
+    hold_penalty,
+    must_pass,
+    nearest_occupied_ahead,
+)
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
@@ -263,6 +270,68 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             pen[rows] += np.where(other_side, w, 0.0)
         return pen
 
+    # ------------------------------------------------------------ sticky
+    def _level(self, s_prof, union, hard, contact) -> int:
+        """0: clear of the inflated occupancy, 1: of the hard one, 2: of the
+        contact one, 3: in contact."""
+        for level, occ in enumerate((union, hard, contact)):
+            if not self.profile_blocked(occ, s_prof):
+                return level
+        return 3
+
+    def _holds(self, t, s0, v0, occs, committed, winner, timers) -> np.ndarray:
+        """Per obstacle whether its committed side is held against the
+        replan's free choice `winner`: its timer still runs
+        (`SideTimers.hold`), or it is passed and stopping before its
+        occupancy is no longer possible (`must_pass`)."""
+        held = timers.hold(t, committed, winner)
+        if self.params.commit_pass:
+            a_lo, _ = self._state_accel_range(s0, v0)
+            for j, (occ, c, w) in enumerate(zip(occs, committed, winner)):
+                if c == PASS and w != PASS and w != NONE and not held[j]:
+                    s_occ = nearest_occupied_ahead(occ, self.s_grid, s0)
+                    held[j] = must_pass(s0, v0, -a_lo, s_occ)
+        return held
+
+    def _failsafe_of(self, s, v, a, union, hard):
+        """The fail-safe of a plan (`sticky.failsafe_profile`): clear of the
+        inflated occupancy if a branch is, else of the hard one."""
+        r = max(int(round(self.params.replan_period / self.params.dt_plan)), 1)
+        # Branches every r knots, at least every N / 16 (a few ms per replan).
+        step = max(r, self.N // 16)
+        for occ in (union, hard):
+            fs = failsafe_profile(
+                s, v, a, self.brake_profile, occ, self.profile_blocked, step
+            )
+            if fs is not None:
+                return fs
+        return None
+
+    def _failsafe_now(self, t, s0, v0, failsafe, hard, contact):
+        """The last plan's fail-safe (t_f [s], s, v, a) at the knots from t,
+        if it still fits: the robot within the stitching tolerances (or the
+        keep tolerances) of it and clear of the hard occupancy, or, when
+        plain braking would touch the contact occupancy, clear of that."""
+        t_f, s_f, v_f, a_f = failsafe
+        if not (0.0 <= t - t_f <= self.tau[-1]):
+            return None
+        prof = [
+            evaluate_profile(self.tau, s_f, v_f, a_f, False, t - t_f + h)
+            for h in self.tau
+        ]
+        s, v, a = (np.array(c) for c in zip(*prof))
+        p = self.params
+        tol_s = p.stitch_ds if p.stitch_ds > 0 else _KEEP_DS
+        tol_v = p.stitch_dv if p.stitch_dv > 0 else _KEEP_DV
+        if abs(s[0] - s0) > tol_s or abs(v[0] - v0) > tol_v:
+            return None
+        if not self.profile_blocked(hard, s):
+            return s, v, a
+        s_b, _, _ = self.brake_profile(s0, v0)
+        if self.profile_blocked(contact, s_b) and not self.profile_blocked(contact, s):
+            return s, v, a
+        return None
+
     def plan(
         self,
         t: float,
@@ -276,6 +345,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         previous_decisions=None,
         resuming: bool = False,
         previous=None,
+        timers=None,
+        failsafe=None,
     ) -> Plan:
         """Replan at time t [s] from (s0 [m], v0 [m/s], a0 [m/s^2]).
 
@@ -298,12 +369,24 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             occupancy: the DP and the QP then run every `_KEEP_AGE` instead
             of every replan while the predictions agree, the occupancy
             check still every replan.
+        timers: the obstacles' `sticky.SideTimers` (updated in place), with
+            previous_decisions the committed sides: a free choice of the
+            other side is held (the nominal not resumed, a kept plan not
+            kept, the DP re-run with `w_hold` on the other side) until it
+            has won for its delay, and a passed obstacle is kept passed once
+            stopping before it is impossible (`commit_pass`). None: no
+            timers (a switch at once, as with zero delays).
+        failsafe: the last plan's fail-safe (t0 [s], s, v, a) or None: when
+            the DP finds no collision-free profile, it is used (status
+            `failsafe`) where it still fits (`_failsafe_now`) instead of
+            maximum braking.
         """
         if retiming is None:
             retiming = self.initial_retiming()
         # The profiles never reverse: a robot rolling back (the tracking law's
         # overshoot) is planned from rest.
         v0 = max(float(v0), 0.0)
+        p = self.params
         start = time.perf_counter()
         timings = {}
         occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
@@ -318,8 +401,24 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             contact |= c
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
+        sticky = timers is not None and previous_decisions is not None
+        committed = (
+            np.asarray(previous_decisions, int)
+            if previous_decisions is not None
+            else None
+        )
+        holds = np.zeros(len(occs), dtype=bool)
 
         def finish(status, s, v, a, jerk_form, cost, lo, hi, qp_result="", made_at=t):
+            decisions = self.decisions(occs, s)
+            fs = None
+            if p.failsafe:
+                if status in (PLAN_FAILSAFE, PLAN_BRAKE):
+                    fs = (s, v, a) if not self.profile_blocked(hard, s) else None
+                else:
+                    fs = self._failsafe_of(s, v, a, union, hard)
+            if sticky:
+                timers.settle(committed, decisions)
             return Plan(
                 status=status,
                 t0=t,
@@ -328,7 +427,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
                 v=v,
                 a=a,
                 jerk_form=jerk_form,
-                decisions=self.decisions(occs, s),
+                decisions=decisions,
                 cost=cost,
                 solve_ms=(time.perf_counter() - start) * 1e3,
                 corridor_lo=lo,
@@ -337,20 +436,36 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
                 qp_result=qp_result,
                 timings=timings,
                 made_at=made_at,
+                failsafe=fs,
+                held=(holds & (decisions == committed)) if sticky else None,
             )
 
-        close = not resuming or abs(v0 - v_ref[0]) <= self.params.resume_speed_tol
-        if close and not self.profile_blocked(union, s_ref):
-            # Nothing planned: cost 0 (a defined value for the log; status 0
-            # says the reference is the nominal).
-            return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
+        close = not resuming or abs(v0 - v_ref[0]) <= p.resume_speed_tol
+        # Holds decided before the DP: the nominal is clear but takes the
+        # other side of an obstacle whose switch waits (then the DP plans
+        # with the hold at once, and the nominal is resumed only if the
+        # held plan leaves the clear occupancy level).
+        pre = None
+        nominal_clear = close and not self.profile_blocked(union, s_ref)
+        if nominal_clear:
+            if sticky:
+                d_nom = self.decisions(occs, s_ref)
+                pre = self._holds(t, s0, v0, occs, committed, d_nom, timers)
+            if pre is None or not np.any(pre):
+                # Nothing planned: cost 0 (a defined value for the log;
+                # status 0 says the reference is the nominal).
+                return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
         kept = self._kept(t, s0, v0, previous, union, hard, contact)
+        if kept is not None and sticky and pre is None:
+            d_kept = self.decisions(occs, kept[1])
+            if np.any(self._holds(t, s0, v0, occs, committed, d_kept, timers)):
+                kept = None
         if kept is not None:
             status, s_k, v_k, a_k, jerk_k, cost_k, made_at = kept
             return finish(
                 status, s_k, v_k, a_k, jerk_k, cost_k, nan, nan, "kept", made_at
             )
-        sub = self.params.dp_substeps
+        sub = p.dp_substeps
         t1 = time.perf_counter()
         later_soft, _, _ = self.occupancy_levels(
             estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
@@ -363,20 +478,50 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         cell_cost = _SOFT * union
         cell_cost[hard] = _CLEAR
         cell_cost[contact] = _BLOCKED
-        W = self.dp_backward(
-            cell_cost,
-            s_ref[::sub],
-            self._keep_penalty(occs, previous_decisions),
-            s_min=s0,
-            later=later,
-        )
+        keep = self._keep_penalty(occs, previous_decisions)
+        if pre is not None:
+            holds = pre
+            pen = hold_penalty(occs, committed, holds, p.w_hold, self.row_extents, n_s)
+            keep = pen if keep is None else keep + pen
+        W = self.dp_backward(cell_cost, s_ref[::sub], keep, s_min=s0, later=later)
         t2 = time.perf_counter()
         s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
         t3 = time.perf_counter()
         timings["dp_backward"] = (t2 - t1) * 1e3
         timings["dp_forward"] = (t3 - t2) * 1e3
         s_dp, v_dp, a_dp = self._fine_profile(s_l, v_l, a_l)
+        if pre is not None and self._level(s_dp, union, hard, contact) > 0:
+            # Holding costs clearance the nominal has: resume it.
+            holds = np.zeros(len(occs), dtype=bool)
+            return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
+        if sticky and pre is None:
+            d_free = self.decisions(occs, s_dp)
+            holds = self._holds(t, s0, v0, occs, committed, d_free, timers)
+            pen = hold_penalty(occs, committed, holds, p.w_hold, self.row_extents, n_s)
+            if pen is not None:
+                # The DP again with the other side of the held obstacles
+                # priced: its plan replaces the free one unless it runs
+                # into a worse occupancy level (a side is a preference,
+                # the occupancy is not).
+                total = pen if keep is None else keep + pen
+                W = self.dp_backward(
+                    cell_cost, s_ref[::sub], total, s_min=s0, later=later
+                )
+                held = self.dp_forward(W, s0, v0, a0)
+                fine = self._fine_profile(*held[:3])
+                if self._level(fine[0], union, hard, contact) <= self._level(
+                    s_dp, union, hard, contact
+                ):
+                    cost = held[3]
+                    s_dp, v_dp, a_dp = fine
+                else:
+                    holds = np.zeros(len(occs), dtype=bool)
+                timings["dp_hold"] = (time.perf_counter() - t3) * 1e3
         if cost >= 0.5 * _BLOCKED or self.profile_blocked(contact, s_dp):
+            if p.failsafe and failsafe is not None:
+                fs = self._failsafe_now(t, s0, v0, failsafe, hard, contact)
+                if fs is not None:
+                    return finish(PLAN_FAILSAFE, *fs, False, cost, nan, nan)
             s_b, v_b, a_b = self.brake_profile(s0, v0)
             return finish(PLAN_BRAKE, s_b, v_b, a_b, False, cost, nan, nan)
         # No profile clears the inflation: keep the corridor out of the hard

@@ -36,6 +36,13 @@ class Plan:
             "dp_backward", "dp_forward", "qp" (the phases that ran).
         made_at: when its DP and QP ran [s] (t0, or earlier for a kept
             plan).
+        failsafe: the plan's fail-safe stop profile (s, v, a) at the same
+            knots, piecewise-constant acceleration, clear of the replan's
+            occupancy (`sticky.failsafe_profile`); None if none was found or
+            `failsafe` is off.
+        held: per obstacle whether the replan held its committed side
+            against a free choice of the other (timer or pass commitment);
+            None when nothing was tracked.
     """
 
     status: int
@@ -54,6 +61,8 @@ class Plan:
     qp_result: str = ""
     timings: dict | None = None
     made_at: float = math.nan
+    failsafe: tuple | None = None
+    held: np.ndarray | None = None
 
 
 def evaluate_profile(tau_knots, s, v, a, jerk_form: bool, tau: float):

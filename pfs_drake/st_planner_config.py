@@ -1,0 +1,149 @@
+"""The `st_planner:` section of a scenario (`StPlannerConfig`), the s-t
+speed planner's options: kept out of `pfs_drake.config` (which imports it)
+so that neither module exceeds the package's size limit. The configuration
+layer: imports the declarations only.
+
+(No `from __future__ import annotations`: pydrake's typed YAML loader reads
+the dataclass field types at run time.)
+"""
+
+from dataclasses import dataclass
+
+from pfs_drake.declarations import Choice, Flag, Range, setting
+
+
+@dataclass
+class StPlannerConfig:
+    """The s-t speed planner (controller `st_planner`); see
+    `pfs_drake.control.st_planner.StPlannerParams` for each option. The
+    planner checks the combinations (horizon a multiple of dt_plan, odd
+    num_accelerations)."""
+
+    horizon: float = setting(
+        8.0, Range("s", 0.0, 60.0, lo_open=True), "the planning horizon"
+    )
+    dt_plan: float = setting(0.1, Range("s", 0.01, 1.0), "the DP's layer duration")
+    replan_period: float = setting(
+        0.1, Range("s", 1e-3, 10.0), "the time between replans"
+    )
+    ds: float = setting(0.1, Range("m", 1e-3, 10.0), "the DP's arc-length cell")
+    dv: float = setting(0.15, Range("m/s", 1e-3, 10.0), "the DP's speed cell")
+    dp_substeps: int = setting(2, Range("", 1, 100), "collision checks per DP layer")
+    num_accelerations: int = setting(
+        7, Range("", 3, 101), "the DP's accelerations per layer (odd)"
+    )
+    clearance: float | None = setting(
+        None,
+        Range("m", 0.0, 100.0),
+        "the clearance kept from the occupancy (null: controller.safety_distance)",
+    )
+    k_sigma: float = setting(
+        2.0, Range("", 0.0, 100.0), "the occupancy's inflation in estimate sigmas"
+    )
+    inflation_max: float = setting(
+        0.5, Range("m", 0.0, 100.0, lo_open=True), "the largest inflation"
+    )
+    w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
+    w_nominal: float = setting(
+        1.0, Range("1/m", 0.0, 1e6), "cost of leaving the nominal plan"
+    )
+    w_acc: float = setting(0.05, Range("s^3/m^2", 0.0, 1e6), "cost of acceleration")
+    w_jerk: float = setting(0.002, Range("s^5/m^2", 0.0, 1e6), "cost of jerk")
+    w_keep: float = setting(
+        2.0, Range("1/s", 0.0, 1e6), "cost of changing the previous plan"
+    )
+    resume_speed_tol: float = setting(
+        0.1,
+        Range("m/s", 0.0, 10.0, lo_open=True),
+        "the speed error below which the nominal plan is resumed",
+    )
+    qp_jerk_max: float = setting(
+        30.0, Range("m/s^3", 0.0, 1e6, lo_open=True), "the QP's jerk bound"
+    )
+    # Below 1 so that the arc stays inside the band (whose v_max(s) ends on
+    # the braking arc at the band's own deceleration into the goal) with a
+    # margin; 0.8 takes sqrt(1 / 0.8) = 1.12 times the band's braking time.
+    final_braking: float = setting(
+        0.8,
+        Range("", 0.0, 1.0, lo_open=True),
+        "the final braking arc's deceleration, a fraction of the band's into the goal",
+    )
+    # The tracking law's own speed loop, K_v / M = 20 / 60 = 0.33 1/s with the
+    # defaults, is slower than the arc: on its last 0.3 m (0.87 s at 0.8 m/s^2)
+    # a speed error would decay by a quarter only, and the robot crept in
+    # below the arc. 4 1/s: the error decays e-fold in 0.25 s; the step
+    # k T = 0.04 of the 10 ms period keeps the discrete loop well damped.
+    final_speed_gain: float = setting(
+        4.0,
+        Range("1/s", 0.0, 100.0, lo_open=True),
+        "the speed gain along the final braking arc (per unit of the path's mass)",
+    )
+    qp_solver: str = setting(
+        "clarabel", Choice(("clarabel", "osqp")), "the smoothing QP's solver"
+    )
+    # Sticky decisions (issue 23), Autoware's run_out module: a stop starts
+    # after 0.3 s of predicted collision and is removed after 1.0 s without
+    # one. Here: a replan's free choice of the other side of an obstacle than
+    # the one committed to must win on every replan for this long before the
+    # plan switches; meanwhile the DP is re-run with `w_hold` on the other
+    # side (a preference: the side is still left at once when it is blocked).
+    yield_on_delay: float = setting(
+        0.3,
+        Range("s", 0.0, 10.0),
+        "a switch from passing an obstacle to yielding to it only after "
+        "yielding has won for this long (0: at once)",
+    )
+    pass_on_delay: float = setting(
+        1.0,
+        Range("s", 0.0, 10.0),
+        "a switch from yielding to an obstacle to passing it only after "
+        "passing has won for this long (0: at once)",
+    )
+    # Above the time and deviation costs a side's choice turns on under
+    # noise (a few s-equivalents), below the inflation ring's: the planner
+    # checks w_hold x horizon <= 250 s-equivalents, a quarter of the ring's.
+    w_hold: float = setting(
+        20.0,
+        Range("1/s", 0.0, 1e4),
+        "cost rate of the other side of an obstacle while its switch waits "
+        "for its delay (or passing is committed)",
+    )
+    # Autoware's planners take no stop decision where stopping is no longer
+    # possible at the stated deceleration.
+    commit_pass: bool = setting(
+        True,
+        Flag(),
+        "keep passing an obstacle once stopping before its occupancy is "
+        "impossible at the braking limit",
+    )
+    # Fail-safe planning (SPOT): a verified emergency manoeuvre is kept.
+    failsafe: bool = setting(
+        True,
+        Flag(),
+        "every plan keeps a stop profile clear of the predicted occupancy; "
+        "used instead of plain braking when the DP finds nothing",
+    )
+    # Apollo's trajectory stitcher plans from the previous trajectory's
+    # point at the current time unless the vehicle has left it (there by
+    # 0.5 m laterally / 2.5 m along, a car's scale; here a tenth of the
+    # robot's 0.52 m length and two DP speed cells' worth).
+    stitch_ds: float = setting(
+        0.1,
+        Range("m", 0.0, 10.0),
+        "plan from the tracked profile's state when the robot is this close "
+        "to it along the path (0: from the measured state)",
+    )
+    stitch_dv: float = setting(
+        0.2,
+        Range("m/s", 0.0, 10.0),
+        "and this close in speed",
+    )
+    # The robot brakes at U2 / M = 1 m/s^2 and accelerates at up to 2.3
+    # m/s^2: 10 m/s^3 swings the reference from full acceleration to full
+    # braking in 0.33 s. Plain braking (status brake) and the fail-safe are
+    # exempt: an emergency is not smoothed.
+    jerk_max: float = setting(
+        10.0,
+        Range("m/s^3", 0.0, 1e6),
+        "bound on the rate of the tracked reference's acceleration (0: none)",
+    )
