@@ -340,8 +340,9 @@ def test_applied_reference_respects_the_jerk_limit(straight, jerk_max):  # noqa:
     status = np.array([x[dut._o_info] for x in states])
     # Finite differences of the applied reference's acceleration.
     jerk = np.abs(np.diff(np.concatenate([[0.0], a]))) / dut.period
-    exempt = np.isin(status, (3, 4))
-    assert not exempt.all()
+    # Exempt: the nominal plan (0), braking (3) and the fail-safe (4).
+    exempt = np.isin(status, (0, 3, 4))
+    assert np.count_nonzero(~exempt) > 100
     if jerk_max > 0:
         # 1e-9: the clip is exact up to the rounding of a_prev +- jerk_max dt.
         assert np.all(jerk[~exempt] <= jerk_max * (1 + 1e-9))

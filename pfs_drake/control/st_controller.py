@@ -373,10 +373,15 @@ class StPlannerController(ControllerPorts):
         if self.final_arc.takes_over(s, s_r, v_r):
             s_r, v_r, a_r = self.final_arc.reference(s, v)
             gains = dataclasses.replace(gains, K_v=self._final_speed_gain * M)
-        if x[self._o_info] not in (PLAN_BRAKE, PLAN_FAILSAFE):
-            # The jerk limit: the reference's acceleration (the law's
-            # feed-forward) moves at most jerk_max x period per tick from
-            # the last applied one; braking to a stop is not smoothed.
+        elif x[self._o_info] not in (PLAN_BRAKE, PLAN_FAILSAFE, PLAN_NOMINAL):
+            # The jerk limit: the planner's own profile's acceleration (the
+            # law's feed-forward) moves at most jerk_max x period per tick
+            # from the last applied one, also on the tick a plan takes over.
+            # Not on braking to a stop (an emergency), the final arc (its
+            # own speed loop) or the nominal plan, tracked as the other
+            # controllers track it: limited there too, the robot lagged the
+            # time-optimal nominal's acceleration steps and the case study
+            # arrived at 12.30 s instead of 12.11 s (measured).
             a_r = jerk_limited(float(x[_A_REF]), a_r, params.jerk_max, self.period)
         nom = NominalInput([s_r, v_r, a_r])
         law = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, gains)
