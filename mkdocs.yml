@@ -48,6 +48,7 @@ nav:
       - Reference sensitivity: results/reference_sensitivity.md
   - Results:
       - The shipped campaign: results/campaign_crossings.md
+      - "st_planner: sticky decisions": results/st_planner_sticky.md
       - Integrator accuracy: results/integrator_accuracy.md
       - Benchmarks:
           - Simulation speed: results/bench_simulate.md

@@ -34,6 +34,7 @@ from pfs_drake.control.st_planner import (
     YIELD,
     Plan,
     SideTimers,
+    StPlannerParams,
     evaluate_profile,
 )
 from pfs_drake.control.st_planner.sticky import (
@@ -349,3 +350,17 @@ def test_applied_reference_respects_the_jerk_limit(straight, jerk_max):  # noqa:
     else:
         # Without the limit the reference's acceleration steps (able to fail).
         assert np.max(jerk[~exempt]) > 10.0
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("w_hold", 100.0, "st_planner.w_hold x horizon must be <= 250"),
+        ("jerk_max", -1.0, "st_planner.jerk_max must be >= 0"),
+        ("yield_on_delay", math.nan, "st_planner.yield_on_delay must be >= 0"),
+        ("stitch_ds", -0.1, "st_planner.stitch_ds must be >= 0"),
+    ],
+)
+def test_bad_sticky_options_name_the_field(field, value, message):
+    with pytest.raises(ValueError, match=message.replace(".", r"\.")):
+        StPlannerParams(**{field: value})
