@@ -30,6 +30,7 @@ from pfs_drake.control.st_controller import _A_REF, StPlannerController
 from pfs_drake.control.st_planner import (
     NONE,
     PASS,
+    PLAN_BRAKE,
     PLAN_FAILSAFE,
     YIELD,
     Plan,
@@ -364,3 +365,30 @@ def test_applied_reference_respects_the_jerk_limit(straight, jerk_max):  # noqa:
 def test_bad_sticky_options_name_the_field(field, value, message):
     with pytest.raises(ValueError, match=message.replace(".", r"\.")):
         StPlannerParams(**{field: value})
+
+
+def test_blocked_dp_takes_the_last_failsafe_before_braking(straight, monkeypatch):  # noqa: F811
+    _, offline = straight
+    planner = make_planner(offline)
+    obstacle = crossing(6.0, 3.0)
+    first = plan_for(planner, [obstacle], 0.0, 2.0, 1.0)
+    s, v, a = first.failsafe
+    s_at, v_at, _ = evaluate_profile(first.tau, s, v, a, False, 0.3)
+    # The DP finding nothing (its cost at the blocked level), as on a grid
+    # that cannot hold the fail-safe's exact braking.
+    real = planner.dp_forward
+
+    def blocked(*args, **kw):
+        s_l, v_l, a_l, _ = real(*args, **kw)
+        return s_l, v_l, a_l, 2.0e8
+
+    monkeypatch.setattr(planner, "dp_forward", blocked)
+    plan = plan_for(planner, [obstacle], 0.3, s_at, v_at, failsafe=(0.0, s, v, a))
+    assert plan.status == PLAN_FAILSAFE
+    np.testing.assert_allclose(plan.s[0], s_at)
+    assert true_min_distance(offline, plan, [obstacle]) > 0.0
+    # Its own fail-safe is itself.
+    np.testing.assert_array_equal(plan.failsafe[0], plan.s)
+    # Without one: plain braking.
+    plan = plan_for(planner, [obstacle], 0.3, s_at, v_at)
+    assert plan.status == PLAN_BRAKE

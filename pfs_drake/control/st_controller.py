@@ -38,6 +38,15 @@ F_a of the alarm classifier rising to 1). When a plan ends because the
 re-timed nominal is clear again, tau is re-set to `t - t_nom(s)` (the plan
 resumes from where the robot is, as `resume: retime` does for PFS).
 
+Sticky decisions (issue 23; `pfs_drake.control.st_planner.sticky`): the
+state also holds each obstacle's side timer (challenger, since [s]) and the
+last plan's fail-safe stop profile, both passed to every replan; a replan
+starts from the tracked reference's state when the robot is within
+(`stitch_ds`, `stitch_dv`) of it (stitching), its acceleration the last
+applied one; and the tracked profile's acceleration moves at most
+`jerk_max` x period per tick (not on braking, the fail-safe, the final arc
+or the nominal plan).
+
 Extra outputs: `plan_info` [status, cost (s), solve time (ms), replan time
 (s), decision per obstacle] and `plan` [t0, status, s, v, a, corridor lo,
 corridor hi at the N+1 knots] for logs and the s-t figure.

@@ -85,7 +85,8 @@ PLAN_COLUMNS = ["plan_status", "plan_cost", "plan_solve_ms"]
 
 def plan_columns(num_obstacles: int) -> list[str]:
     """The s-t planner's extra log columns (controller `st_planner` only):
-    `plan_status` (0 nominal, 1 qp, 2 dp fallback, 3 braking fallback),
+    `plan_status` (0 nominal, 1 qp, 2 dp fallback, 3 braking fallback, 4
+    fail-safe stop),
     `plan_cost` [s], `plan_solve_ms` [ms] of the latest replan, and
     `obs{j}_plan_decision` (1 pass, -1 yield, 0 none)."""
     return PLAN_COLUMNS + [f"obs{j}_plan_decision" for j in range(num_obstacles)]

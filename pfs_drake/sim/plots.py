@@ -451,6 +451,7 @@ def st_planner_figure(result, obstacles, title: str, max_corridors: int = 8):
         1: (ROBOT_COLOUR, "-"),
         2: (SHADE_COLOURS[1], "--"),
         3: (SHADE_COLOURS[2], ":"),
+        4: (SHADE_COLOURS[2], "-."),  # the fail-safe stop (a stop, as 3)
     }
     run = result.run
     if run is not None and run.has_log("plan"):

@@ -605,7 +605,7 @@ def _plan_summary(run: DiagramRun) -> dict:
     return {
         "plan_replans": int(len(rows)),
         "plan_status_counts": counts,
-        "plan_fallbacks": counts["dp"] + counts["brake"],
+        "plan_fallbacks": counts["dp"] + counts["brake"] + counts["failsafe"],
         "plan_solve_ms_median": float(np.median(solve_ms)) if len(rows) else None,
         "plan_solve_ms_p99": float(np.percentile(solve_ms, 99)) if len(rows) else None,
         "plan_solve_ms_median_planned": (
