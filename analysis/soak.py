@@ -17,6 +17,18 @@ checks, a --resume into another spec's folder, --out a file, counts below
 1) is one line and exit 2; Ctrl-C saves soak.csv and exits 130. Prints
 the totals; the exit status is 1 if any run had an exception, a NaN, a
 non-finite value or exceeded the budget.
+
+Memory: the scenarios run in `--workers` processes (also for 1) replaced
+every `TASKS_PER_WORKER` scenarios (`--in-process`: in this process, not
+replaced); after each scenario its process's resident set is recorded
+(soak.csv's `worker_pid`, `worker_task`, `rss_mb`; DIR/soak_memory.csv in
+completion order), and the totals' "memory" gives the peak, the peak of
+each pool generation, their slope per 1,000 scenarios (constant memory:
+~0) and what one process retains per scenario. A 2,000-scenario soak
+(about 8 h on 2 cores with the six controllers):
+
+    .venv/bin/python analysis/soak.py diagrams/campaigns/soak.yaml \
+        --out out/soak2000 --workers 2 --count 2000 --resume
 """
 
 import copy
@@ -42,6 +54,7 @@ def main(argv=None):
     parser.add_argument("--limit", type=_baseline.positive_int, default=None)
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--count", type=_baseline.positive_int, default=None)
+    parser.add_argument("--in-process", action="store_true")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         _baseline.fail(f"--out {args.out} exists and is not a folder")
@@ -62,6 +75,7 @@ def main(argv=None):
             workers=args.workers,
             limit=args.limit,
             resume=args.resume,
+            in_process=args.in_process,
             log=lambda line: print(line, file=sys.stderr, flush=True),
         )
     except CampaignSetupError as e:  # --resume into a folder it cannot match

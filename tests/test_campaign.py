@@ -468,7 +468,9 @@ def test_resume_runs_only_the_missing_rows(serial_run, tmp_path, monkeypatch):
         return real(spec, index, controllers, runs_dir)
 
     monkeypatch.setattr(runner, "run_scenario", counting)
-    runner.run_campaign(spec, str(tmp_path), workers=1, resume=True, progress=False)
+    runner.run_campaign(
+        spec, str(tmp_path), workers=1, resume=True, progress=False, in_process=True
+    )
     assert calls == [(1, ["pfs"])]
     resumed = runner.read_results(str(tmp_path / "results.csv"))
     assert resumed[:3] == partial  # kept byte for byte, wall times included
@@ -517,7 +519,9 @@ def test_failing_run_is_a_row_and_interrupt_leaves_valid_results(tmp_path, monke
 
     monkeypatch.setattr(runner, "run_scenario", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        runner.run_campaign(spec, str(tmp_path), workers=1, progress=False)
+        runner.run_campaign(
+            spec, str(tmp_path), workers=1, progress=False, in_process=True
+        )
     rows = runner.read_results(str(tmp_path / "results.csv"))
     assert [(r["index"], r["controller"]) for r in rows] == [
         ("0", "nominal"),

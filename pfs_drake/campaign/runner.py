@@ -35,6 +35,9 @@ from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
+from pfs_drake.campaign.dask_pool import CampaignSetupError, dask_results
+from pfs_drake.campaign.dask_pool import dask_client as _dask_client
+from pfs_drake.campaign.memory import TASKS_PER_WORKER, release_systems
 from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
 from pfs_drake.sim.approach import APPROACH_COLUMNS
 from pfs_drake.sim.metrics import METRIC_COLUMNS
@@ -221,10 +224,20 @@ def _write_text(filename: str, text: str) -> None:
 
 
 def _simulate_row(scenario, offline, controller, runs_dir, sid) -> dict:
-    from pfs_drake.control.baselines import CBF_INFEASIBLE
-    from pfs_drake.sim.simulate import empty_columns, simulate
+    from pfs_drake.sim.simulate import simulate
 
     result = simulate(scenario, controller=controller, offline=offline)
+    try:
+        return _row_of(result, scenario, controller, runs_dir, sid)
+    finally:
+        # pydrake keeps the diagram alive; what its systems hold is ours.
+        release_systems(result.diagram)
+
+
+def _row_of(result, scenario, controller, runs_dir, sid) -> dict:
+    from pfs_drake.control.baselines import CBF_INFEASIBLE
+    from pfs_drake.sim.simulate import empty_columns
+
     s = result.summary
     d = result.column("d")
     mode = result.column("mode")
@@ -335,9 +348,12 @@ class WorkerPoolError(RuntimeError):
     finished scenarios' rows are in results.csv, the others are not run."""
 
 
-def _local_pool(spec, tasks, workers, runs_dir):
-    """Yield task results from a spawn-context process pool (or in-process)."""
-    if workers <= 1:
+def _local_pool(spec, tasks, workers, runs_dir, in_process=False):
+    """Yield task results from a spawn-context process pool of `workers`
+    processes (also for one: a child process replaced every
+    `TASKS_PER_WORKER` tasks bounds pydrake's leak), or in this process
+    with `in_process` (to debug: a task's traceback, pdb, monkeypatches)."""
+    if in_process:
         for index, controllers in tasks:
             yield run_scenario(spec, index, controllers, runs_dir)
         return
@@ -345,7 +361,7 @@ def _local_pool(spec, tasks, workers, runs_dir):
     yield from restarting_pool(
         run_scenario,
         {index: (spec, index, cs, runs_dir) for index, cs in by_index.items()},
-        workers,
+        max(1, workers),
         lambda index, e: _crash(spec, index, by_index[index], e),
     )
 
@@ -415,61 +431,10 @@ def restarting_pool(
                 raise WorkerPoolError(
                     f"worker processes died {restarts} times (last: "
                     f"{_error_text(broken)}); {len(pending)} tasks were not run "
-                    "and have no rows; rerun with --resume (with --workers 1 a "
-                    "task that kills its process shows its traceback)"
+                    "and have no rows; rerun with --resume (with --workers 1 "
+                    "--in-process a task that kills its process shows its "
+                    "traceback)"
                 )
-
-
-class CampaignSetupError(ValueError):
-    """The campaign cannot start (a Dask scheduler that cannot be reached, a
-    results.csv that --resume cannot use): nothing has been written."""
-
-
-def _dask_client(address=None, local_workers=None):
-    """(client, cluster or None): connected to the scheduler at `address`, or
-    to a new LocalCluster of `local_workers` single-threaded processes.
-    CampaignSetupError if Dask is missing or the scheduler cannot be reached."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:
-        raise CampaignSetupError(
-            "--dask: Dask is not installed: pip install -e '.[dask]'"
-        ) from None
-    if address is None:
-        cluster = LocalCluster(
-            n_workers=local_workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-        )
-        return Client(cluster), cluster
-    try:
-        return Client(address, timeout=DASK_CONNECT_TIMEOUT), None
-    except (OSError, ValueError, TypeError) as e:  # also asyncio's TimeoutError
-        raise CampaignSetupError(
-            f"--dask {address}: cannot connect to a scheduler there "
-            f"({type(e).__name__}: {e})"
-        ) from None
-
-
-def _dask(spec, tasks, runs_dir, client):
-    """Yield task results from the Dask `client` (the caller, who connected
-    it, closes it)."""
-    from dask.distributed import as_completed as dask_completed
-
-    futures, what = [], {}
-    for index, controllers in tasks:
-        fut = client.submit(
-            run_scenario, spec, index, controllers, runs_dir, pure=False
-        )
-        futures.append(fut)
-        what[fut.key] = (index, controllers)
-    for fut in dask_completed(futures):
-        index, controllers = what[fut.key]
-        try:
-            yield fut.result()
-        except Exception as e:
-            yield _crash(spec, index, controllers, e)
 
 
 def _crash(spec, index, controllers, e) -> dict:
@@ -500,11 +465,15 @@ def run_campaign(
     resume: bool = False,
     progress: bool = True,
     stream=None,
+    in_process: bool = False,
 ) -> dict:
     """Run `spec` into the folder `out`; returns {"rows", "timings", "traces"}
     ("traces": per controller, the log and reference traces of its worst run
     among the runs of this call, for `report.write_figures`).
 
+    The scenarios run in worker processes replaced every `TASKS_PER_WORKER`
+    tasks (`workers` of them; under Dask, its workers restarted as often),
+    or in this process with `in_process` (and `workers` 1: to debug).
     The caller has validated the spec and `out` (see `prepare_out`).
     KeyboardInterrupt: the finished scenarios' rows are in results.csv, then
     the interrupt propagates.
@@ -544,9 +513,15 @@ def run_campaign(
     write_results(results, rows, spec.controllers)
     bar = Progress(n, n - len(tasks), stream=stream) if progress else None
     if dask is not None:
-        source = _dask(spec, tasks, runs_dir, dask[0])
+        by_index = dict(tasks)
+        source = dask_results(
+            dask[0],
+            run_scenario,
+            {index: (spec, index, cs, runs_dir) for index, cs in by_index.items()},
+            lambda index, e: _crash(spec, index, by_index[index], e),
+        )
     else:
-        source = _local_pool(spec, tasks, workers, runs_dir)
+        source = _local_pool(spec, tasks, workers, runs_dir, in_process)
     timings = []
     worst = {}
     # results.csv is rewritten whole (sorted, atomically); with many rows a rewrite
@@ -587,14 +562,7 @@ def run_campaign(
     }
 
 
-DASK_CONNECT_TIMEOUT = "20s"
 MAX_POOL_RESTARTS = 3
-# Tasks (scenarios) a worker process runs before a fresh one replaces it. On
-# the shipped campaign (six controllers and the reference per scenario) a
-# worker grew from ~370 MB to 1.10 GB over 25 scenarios (~29 MB retained per
-# scenario, see `restarting_pool`): 15 keep it near 0.8 GB, under the 1 GB
-# target; a new pool costs ~3 s of imports and its tail, ~5 % of 15 tasks.
-TASKS_PER_WORKER = 15
 # What a campaign writes into its folder (besides runs/ with --keep-runs).
 OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")
 

@@ -50,6 +50,11 @@ SOAK_COLUMNS = [
     "min_clearance",
     "arrived",
     "sim_wall_time_s",
+    # The process that ran the scenario: its pid, how many scenarios it had
+    # run (this one included) and its resident set after it [MB].
+    "worker_pid",
+    "worker_task",
+    "rss_mb",
 ]
 
 
@@ -82,6 +87,7 @@ def check_log(columns, log: np.ndarray, allocation: bool = True) -> tuple[int, i
 def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
     """The soak rows of scenario `index` of `spec` (never raises)."""
     from pfs_drake.campaign.families import generate, scenario_entry
+    from pfs_drake.campaign.memory import count_task, release_systems
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.scenario import build_obstacles
     from pfs_drake.sim.simulate import simulate
@@ -93,12 +99,16 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
         g = generate(spec, fi, k, index, sid)
     except Exception as e:
         over = bool(getattr(e, "over_budget", False))
+        info = count_task()
         return [
             {
                 **base,
                 "controller": c,
                 "over_budget": over,
                 "error": _error_text("budget" if over else "generate", e),
+                "worker_pid": info["pid"],
+                "worker_task": info["task"],
+                "rss_mb": info["rss_mb"],
             }
             for c in controllers
         ]
@@ -124,6 +134,7 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
         start = time.perf_counter()
         try:
             result = simulate(scenario, controller=c, offline=offline)
+            release_systems(result.diagram)  # pydrake keeps it alive (`memory`)
             allocation = scenario.controller.allocation_formulation != "none"
             nan, nonfinite = check_log(result.columns, result.log, allocation)
             d = result.column("d")
@@ -142,6 +153,11 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
         row["sim_wall_time_s"] = time.perf_counter() - start
         row["error"] = "; ".join(errors)
         rows.append(row)
+    info = count_task()
+    for row in rows:
+        row.update(
+            worker_pid=info["pid"], worker_task=info["task"], rss_mb=info["rss_mb"]
+        )
     return rows
 
 
@@ -222,9 +238,32 @@ def _write_csv(filename: str, rows: list[dict]) -> None:
     os.replace(tmp, filename)
 
 
-_INT_COLUMNS = ("index", "nan_values", "nonfinite_values", "ticks", "tick_budget")
+# soak_memory.csv's columns (after "scenario", the count of scenarios done)
+# -> the soak.csv column each comes from.
+MEMORY_KEYS = {"pid": "worker_pid", "task": "worker_task", "rss_mb": "rss_mb"}
+
+
+def _write_memory_csv(filename: str, samples: list[dict]) -> None:
+    tmp = filename + ".tmp"
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["scenario", *MEMORY_KEYS])
+        for k, sample in enumerate(samples, 1):
+            w.writerow([k, *(sample[key] for key in MEMORY_KEYS)])
+    os.replace(tmp, filename)
+
+
+_INT_COLUMNS = (
+    "index",
+    "nan_values",
+    "nonfinite_values",
+    "ticks",
+    "tick_budget",
+    "worker_pid",
+    "worker_task",
+)
 _BOOL_COLUMNS = ("over_budget", "collided", "arrived")
-_FLOAT_COLUMNS = ("min_clearance", "sim_wall_time_s")
+_FLOAT_COLUMNS = ("min_clearance", "sim_wall_time_s", "rss_mb")
 
 
 def read_soak_csv(filename: str) -> list[dict]:
@@ -268,6 +307,7 @@ def run_soak(
     limit: int | None = None,
     resume: bool = False,
     log=None,
+    in_process: bool | None = None,
 ) -> dict:
     """Soak the scenarios of `spec` with all its controllers (with
     `round_robin`, scenario i with controller i mod len(controllers) only: a
@@ -281,7 +321,15 @@ def run_soak(
     (scenario, controller) pairs it lacks; the totals count all rows.
     soak.csv is rewritten at least every 10 s, at the end and on Ctrl-C, so
     an interrupted soak resumes where it stopped. `log(text)` receives a
-    progress line per ~5 %."""
+    progress line per ~5 %.
+
+    `in_process`: run the scenarios in this process (default: with
+    `workers` <= 1), else in `workers` processes replaced every
+    `TASKS_PER_WORKER` scenarios. totals["memory"] is the resident set of
+    the processes against the number of scenarios of this call
+    (`memory.memory_profile`); DIR/soak_memory.csv holds it per scenario
+    (in completion order)."""
+    from pfs_drake.campaign.memory import TASKS_PER_WORKER, memory_profile
     from pfs_drake.campaign.runner import check_resume_digest, restarting_pool
     from pfs_drake.campaign.spec import spec_digest
 
@@ -322,8 +370,12 @@ def run_soak(
             _write_csv(csv_file, rows)
             last_write[0] = time.perf_counter()
 
+    samples = []  # per scenario of this call, in completion order
+
     def collect(result, done):
         rows.extend(result)
+        if result and "rss_mb" in result[0]:
+            samples.append({k: result[0][c] for k, c in MEMORY_KEYS.items()})
         if log and (done % step == 0 or done == n):
             bad = sum(1 for r in rows if r.get("error"))
             elapsed = time.perf_counter() - start
@@ -335,7 +387,7 @@ def run_soak(
             save()
 
     try:
-        if workers <= 1:
+        if workers <= 1 if in_process is None else in_process:
             for done, (i, cs) in enumerate(tasks, 1):
                 collect(soak_scenario(spec, i, cs), done)
         else:
@@ -344,7 +396,7 @@ def run_soak(
                 restarting_pool(
                     soak_scenario,
                     {i: (spec, i, cs) for i, cs in by_index.items()},
-                    workers,
+                    max(1, workers),
                     lambda i, e: _crash_rows(spec, i, by_index[i], e),
                 ),
                 1,
@@ -356,7 +408,11 @@ def run_soak(
     totals["spec_digest"] = digest
     totals["spec_scenarios"] = len(soak_order(spec))
     totals["complete"] = True
+    here = workers <= 1 if in_process is None else in_process
+    window = TASKS_PER_WORKER * (1 if here else max(1, workers))
+    totals["memory"] = memory_profile(samples, window)
     if out:
+        _write_memory_csv(os.path.join(out, "soak_memory.csv"), samples)
         with open(json_file, "w", encoding="utf-8") as f:
             json.dump(totals, f, indent=2)
     return totals

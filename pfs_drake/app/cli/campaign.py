@@ -28,12 +28,16 @@ def cmd_campaign(args) -> int:
         return bad(f"--workers must be >= 1, got {args.workers}")
     if args.dask_local is not None and args.dask_local < 1:
         return bad(f"--dask-local must be >= 1, got {args.dask_local}")
+    if args.in_process and (args.workers or 1) > 1:
+        return bad(f"--in-process runs here: not with --workers {args.workers}")
+    if args.in_process and (args.dask is not None or args.dask_local is not None):
+        return bad("--in-process runs here: not with --dask/--dask-local")
     out = args.out
     if not out:
         return bad("--out must name a folder")
     if os.path.exists(out) and not os.path.isdir(out):
         return bad(f"--out {out} exists and is not a folder")
-    workers = args.workers or os.cpu_count() or 1
+    workers = 1 if args.in_process else args.workers or os.cpu_count() or 1
     try:
         result = runner.run_campaign(
             spec,
@@ -43,6 +47,7 @@ def cmd_campaign(args) -> int:
             dask_local=args.dask_local,
             keep_runs=args.keep_runs,
             resume=args.resume,
+            in_process=args.in_process,
         )
     except runner.CampaignSetupError as e:
         return bad(str(e))

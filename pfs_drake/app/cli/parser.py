@@ -9,7 +9,7 @@
     pfs-drake verify SCENARIO --out DIR     the paper's Lyapunov claims, checked
                                             numerically (exit 1 when one fails)
     pfs-drake campaign SPEC --out DIR [--workers N] [--dask ADDRESS | --dask-local N]
-                       [--keep-runs] [--resume]
+                       [--keep-runs] [--resume] [--in-process]
                                             scenario families x controllers with
                                             the optimal reference
     pfs-drake falsify SPEC --controller C --budget N --out DIR [--family F]
@@ -182,8 +182,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=None,
-        help="local worker processes (default: the number of cores; 1 runs "
-        "in this process)",
+        help="local worker processes (default: the number of cores), each "
+        "replaced by a fresh one every 15 scenarios (pydrake's memory leak)",
+    )
+    p.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run the scenarios one at a time in this process, not in a "
+        "worker (to debug: tracebacks, pdb; its memory grows with the runs)",
     )
     where = p.add_mutually_exclusive_group()
     where.add_argument(

@@ -1,0 +1,152 @@
+"""A campaign's memory: what one worker process keeps per scenario.
+
+pydrake keeps every diagram of Python systems alive after its run (drake
+issues 22515 and 23161; `pfs_drake.campaign.memory`), so a process that runs
+many scenarios grows; the campaign empties the leaked systems' Python
+attributes after each run (`release_systems`) and replaces its worker
+processes every `TASKS_PER_WORKER` scenarios. The test runs scenarios in one
+spawned worker exactly as `--workers 1` does (`runner.restarting_pool` of
+`runner.run_scenario`) and reads the worker's own VmRSS (/proc/self/status)
+after each.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+
+import pytest
+
+from pfs_drake.campaign import memory, runner
+from pfs_drake.campaign.spec import check_campaign, load_campaign
+
+SHIPPED = os.path.join(
+    os.path.dirname(__file__), "..", "diagrams", "campaigns", "crossings.yaml"
+)
+N = 10  # scenarios run by the one worker
+FIRST = 4  # growth is measured from after run FIRST (imports and first-use
+# caches of pydrake, scipy and the planner settle in the first few runs)
+# Bound on the growth from run FIRST to run N: (N - FIRST) runs x 5 MB, 1.5x
+# the ~3.3 MB per run measured with `release_systems` (the C++ diagrams and
+# contexts that pydrake keeps), plus 10 MB for glibc's arenas, which take and
+# return memory in steps of ~1-8 MB (the noise between identical runs).
+# Measured when written (VmRSS after runs 1..10): with release 194, 200, 203,
+# 205, 207, 209, 212, 218, 220, 225 MB (+20 MB from run 4); without it (the
+# leak present) 207, 219, 232, 245, 256, 268, 280, 296, 308, 322 MB (+77 MB,
+# ~12.8 MB per run), which `test_the_bound_sees_the_leak` checks.
+BOUND_MB = (N - FIRST) * 5.0 + 10.0
+
+pytestmark = pytest.mark.skipif(
+    not os.path.isfile("/proc/self/status"), reason="reads VmRSS from /proc (Linux)"
+)
+
+
+def memory_spec():
+    """crossings.yaml's families on short paths, a coarse grid, no wheel
+    allocation, controllers pfs and st_planner: N scenarios."""
+    spec = copy.deepcopy(load_campaign(SHIPPED))
+    spec.controllers = ["pfs", "st_planner"]
+    spec.base.plan.grid_points = 150
+    spec.base.controller.allocation_formulation = "none"
+    spec.base.controller.allocation_period = None
+    spec.path.length = [5.0, 6.0]
+    for f in spec.families:
+        f.count = 2
+    check_campaign(spec)
+    return spec
+
+
+def leaky_run_scenario(spec, index, controllers, runs_dir):
+    """`run_scenario` without `release_systems` (the leak as pydrake has it)."""
+    runner.release_systems = lambda diagram: 0
+    return runner.run_scenario(spec, index, controllers, runs_dir)
+
+
+def worker_resident_sets(fn) -> tuple[list[float], set[int]]:
+    """VmRSS [MB] of the one worker after each of N scenarios run by `fn`
+    in `restarting_pool` with one worker, and the worker pids seen."""
+    spec = memory_spec()
+    tasks = {i: (fn, spec, i, spec.controllers, None) for i in range(N)}
+
+    def failed(index, e):
+        raise AssertionError(f"scenario {index}: {e}")
+
+    results = list(
+        runner.restarting_pool(memory.with_count, tasks, 1, failed, tasks_per_worker=N)
+    )
+    for res, _ in results:
+        assert not any(r["error"] for r in res["rows"]), res["rows"]
+    infos = sorted((info for _, info in results), key=lambda info: info["task"])
+    assert [info["task"] for info in infos] == list(range(1, N + 1))
+    return [info["rss_mb"] for info in infos], {info["pid"] for info in infos}
+
+
+@pytest.fixture(scope="module")
+def released():
+    return worker_resident_sets(runner.run_scenario)
+
+
+def test_a_worker_keeps_little_per_scenario(released):
+    rss, pids = released
+    assert len(pids) == 1 and os.getpid() not in pids  # one spawned worker
+    growth = rss[-1] - rss[FIRST - 1]
+    assert growth < BOUND_MB, f"VmRSS after each run [MB]: {rss}"
+
+
+def test_the_bound_sees_the_leak(released):
+    # The same runs with the leaked systems' attributes kept: the bound above
+    # fails. (If this starts failing after a drake upgrade, pydrake no longer
+    # leaks diagrams of Python systems: see `memory`.)
+    rss, _ = worker_resident_sets(leaky_run_scenario)
+    growth = rss[-1] - rss[FIRST - 1]
+    assert growth > BOUND_MB, f"VmRSS after each run [MB]: {rss}"
+    assert growth > 2 * (released[0][-1] - released[0][FIRST - 1])
+
+
+def test_release_systems_empties_every_system_of_a_diagram():
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    class Payload(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.table = list(range(1000))
+            self.DeclareVectorOutputPort("y", 1, self.CalcY)
+
+        def CalcY(self, context, output):
+            output.SetAtIndex(0, len(self.table))
+
+    inner = DiagramBuilder()
+    inner.AddSystem(Payload())
+    builder = DiagramBuilder()
+    builder.AddSystem(inner.Build())
+    outer_leaf = builder.AddSystem(Payload())
+    diagram = builder.Build()
+    inner_leaf = diagram.GetSystems()[0].GetSystems()[0]
+    assert inner_leaf.table == outer_leaf.table == list(range(1000))
+    dut = memory.release_systems
+    assert dut(diagram) >= 2  # the Payloads (and what pybind11 put on diagrams)
+    for system in (diagram, inner_leaf, outer_leaf, *diagram.GetSystems()):
+        assert system.__dict__ == {}
+    assert dut(diagram) == 0  # nothing left
+
+
+def test_dask_workers_are_restarted_after_their_tasks():
+    # One single-threaded worker, one task per process: every task runs in a
+    # fresh process (its nanny restarted it), and the results all come back.
+    pytest.importorskip("dask.distributed")
+    from pfs_drake.campaign.dask_pool import dask_client, dask_results
+
+    client, cluster = dask_client(local_workers=1)
+    try:
+        tasks = {k: () for k in range(3)}
+
+        def failed(key, e):
+            raise AssertionError(f"task {key}: {e}")
+
+        dut = dask_results(client, os.getpid, tasks, failed, tasks_per_worker=1)
+        pids = list(dut)
+    finally:
+        client.close()
+        cluster.close()
+    assert len(pids) == 3 and len(set(pids)) == 3
+    assert os.getpid() not in pids
