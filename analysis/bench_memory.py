@@ -1,25 +1,30 @@
 """Benchmark: a campaign's memory against its number of scenarios (issue 22).
 
     python analysis/bench_memory.py [--scenarios 12,48] [--workers 1,2]
-        [--quick] [--markdown docs/results/bench_memory.md] [--out out/bench]
+        [--before REV | --no-before] [--quick]
+        [--markdown docs/results/bench_memory.md] [--out out/bench]
 
-For each `--workers` value and each scenario count N, `pfs-drake campaign`
-runs diagrams/campaigns/crossings.yaml with the controllers pfs and
-st_planner, the allocation off and the family counts scaled to about N
+For each configuration (`--workers` N for each value, and `--in-process`)
+and each scenario count, `pfs-drake campaign` runs
+diagrams/campaigns/crossings.yaml with the controllers pfs and st_planner,
+the allocation off and the family counts scaled to about N
 (`bench_campaign.scaled_spec`), in a fresh process; every `PERIOD` seconds the
 resident set (VmRSS, read from /proc: Linux only) of the command and of each
 of its descendants (the pool's workers) is sampled. Reported per
 configuration: the peak resident set of any one process, and the growth of
-that peak from the smallest to the largest N.
+that peak from the smallest to the largest N; "now" is this tree, "before"
+the same commands of commit `--before` (default `BEFORE`: main before the
+memory work of issue 22 item 2, where `--workers 1` ran in the calling
+process and kept every run's systems) in the same run.
 
-Why it grows: pydrake keeps every diagram built of Python systems alive after
-its run (the builder and the diagram are reference-cycle peers that a
-pybind11 keep-alive pins), ~22 MB per scenario with these two controllers
-(~29 MB with the shipped campaign's six); the
-process pool replaces its workers every `TASKS_PER_WORKER` scenarios each
-(`pfs_drake/campaign/runner.py`), `--workers 1` runs in the calling process
-and is not recycled. Targets (issue 22): peak <= 1 GB and growth from 12 to
-48 scenarios <= 150 MB, whatever `--workers`.
+Why it grows: pydrake keeps every diagram built of Python systems alive
+after its run (`pfs_drake/campaign/memory.py`). Now the campaign empties
+those systems' Python attributes after each run (what is the project's:
+~20 -> ~5.5 MB kept per scenario here) and runs every scenario in worker
+processes replaced every `TASKS_PER_WORKER` scenarios, `--workers 1`
+included; `--in-process` (debugging) keeps the calling process and so its
+growth (pydrake's own part). Targets (issue 22): peak <= 1 GB and growth
+from 12 to 48 scenarios <= 150 MB, whatever `--workers`.
 """
 
 from __future__ import annotations
@@ -48,7 +53,11 @@ CONTROLLERS = ["pfs", "st_planner"]
 
 # The page `--markdown` writes, and `--quick`'s settings (make bench-quick).
 TITLE = "Benchmark: campaign memory"
-QUICK = {"scenarios": [6], "workers": [2]}
+QUICK = {"scenarios": [6], "workers": [2], "no_before": True}
+# main before `release_systems` and the recycled --workers 1 (the commit that
+# added this benchmark): its --workers 1 is in-process, without release.
+BEFORE = "b6f5cd1"
+IN_PROCESS = 0  # the configuration `--in-process` among the worker counts
 
 
 def _counts(text: str) -> list[int]:
@@ -98,19 +107,14 @@ def resident_sets(root: int) -> dict[int, float]:
     return out
 
 
-def measure(spec_file: str, workers: int, folder: str) -> dict:
-    """Run the campaign of `spec_file` on `workers` and sample its memory:
+def measure(spec_file: str, workers: int, folder: str, tree: str) -> dict:
+    """Run the campaign of `spec_file` with the pfs_drake of `tree` on
+    `workers` (`IN_PROCESS`: --in-process) and sample its memory:
     {"peak_mb" (any one process), "processes" (seen), "wall_s"}."""
-    command = [
-        os.path.join(os.path.dirname(sys.executable), "pfs-drake"),
-        "campaign",
-        spec_file,
-        "--out",
-        folder,
-        "--workers",
-        str(workers),
-    ]
-    env = {**os.environ, "MPLBACKEND": "Agg"}
+    where = ["--in-process"] if workers == IN_PROCESS else ["--workers", str(workers)]
+    command = [sys.executable, "-m", "pfs_drake.app.cli", "campaign", spec_file]
+    command += ["--out", folder, *where]
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": tree}
     start = time.perf_counter()
     proc = subprocess.Popen(
         command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
@@ -143,6 +147,8 @@ def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", type=_counts, default=[12, 48])
     parser.add_argument("--workers", type=_counts, default=[1, 2])
+    parser.add_argument("--before", default=BEFORE)
+    parser.add_argument("--no-before", action="store_true")
     parser.add_argument("--out", default=_baseline.OUT)
     _baseline.add_report_arguments(parser)
     args = _baseline.parse(parser, argv, QUICK)
@@ -152,47 +158,72 @@ def main(argv=None) -> int:
         return _report(args)
 
 
+def _label(workers: int) -> str:
+    return "--in-process" if workers == IN_PROCESS else f"--workers {workers}"
+
+
 def _report(args) -> int:
+    trees = {"now": _baseline.ROOT}
+    if not args.no_before:
+        trees["before"] = _baseline.export_tree(args.before)
+    # --in-process is this tree's (the before tree ran --workers 1 in-process).
+    configs = [*args.workers, IN_PROCESS]
     rows, result = [], {"load": None, "runs": []}
     load_start = _baseline.load_average()
     with tempfile.TemporaryDirectory(prefix="bench-memory-") as scratch:
-        for workers in args.workers:
-            peaks, sizes = [], []
+        for workers in configs:
+            peaks = {side: [] for side in trees}
+            sizes = []
             for n in args.scenarios:
                 spec = bench_campaign.scaled_spec(n, None, allocation=False)
                 spec["controllers"] = CONTROLLERS
                 n_real = sum(f["count"] for f in spec["families"])
                 spec_file = bench_campaign._write_spec(scratch, f"spec_{n}.yaml", spec)
-                folder = os.path.join(scratch, f"w{workers}_n{n}")
-                m = measure(spec_file, workers, folder)
-                peaks.append(m["peak_mb"])
                 sizes.append(n_real)
-                result["runs"].append({"workers": workers, "scenarios": n_real, **m})
+                cells = {}
+                for side, tree in trees.items():
+                    if side == "before" and workers == IN_PROCESS:
+                        continue
+                    folder = os.path.join(scratch, f"{side}_w{workers}_n{n}")
+                    m = measure(spec_file, workers, folder, tree)
+                    peaks[side].append(m["peak_mb"])
+                    result["runs"].append(
+                        {"tree": side, "config": _label(workers), "scenarios": n_real}
+                        | m
+                    )
+                    cells[side] = (
+                        f"{m['peak_mb']:.0f} MB ({m['processes']} proc., "
+                        f"{m['wall_s']:.0f} s)"
+                    )
                 rows.append(
                     (
-                        f"--workers {workers}, {n_real} scenarios: peak of a process",
-                        f"{m['peak_mb']:.0f} MB ({m['processes']} processes, "
-                        f"{m['wall_s']:.0f} s)",
+                        f"{_label(workers)}, {n_real} scenarios: peak of a process",
+                        cells["now"],
+                        cells.get("before", "-"),
                         f"<= {TARGET_PEAK_MB:.0f} MB",
                     )
                 )
-            if len(peaks) > 1:
+            if len(sizes) > 1:
+                growth = {
+                    side: f"{p[-1] - p[0]:+.0f} MB" for side, p in peaks.items() if p
+                }
                 rows.append(
                     (
-                        f"--workers {workers}: growth {sizes[0]} -> "
-                        f"{sizes[-1]} scenarios",
-                        f"{peaks[-1] - peaks[0]:+.0f} MB",
+                        f"{_label(workers)}: growth {sizes[0]} -> {sizes[-1]} "
+                        "scenarios",
+                        growth["now"],
+                        growth.get("before", "-"),
                         f"<= {TARGET_GROWTH_MB:.0f} MB",
                     )
                 )
     result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
+    before = "" if args.no_before else f"; before: {args.before}"
     print(
         f"crossings.yaml scaled, controllers {', '.join(CONTROLLERS)} + the "
         f"reference, allocation none; VmRSS sampled every {PERIOD} s; "
-        f"{result['load']}"
+        f"{result['load']}{before}"
     )
-    # The benchmarks' common table: no "before" tree here ("-").
-    print(_baseline.table([(f, now, "-", target) for f, now, target in rows]))
+    print(_baseline.table(rows))
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench_memory.json"), "w") as f:
         json.dump(result, f, indent=2)

@@ -10,9 +10,12 @@ controllers). `--resume` keeps the rows of an earlier run into the same
 folder (same spec) and runs only what is missing, so an interrupted soak, or
 a `--limit 100` slice, is continued by the same command. `--limit N` runs
 the first N scenarios of the soak order (the families interleaved).
-`--count N` rescales the families' counts to about N in all, in proportion,
-rounded down but at least one per family (a smaller spec: a different
-digest, not resumable into the full one). Bad input (a spec that fails its
+`--round-robin` runs scenario i with controller i mod (number of
+controllers) only (a quick soak that still runs every controller and
+family; `--resume` without it adds the other controllers later).
+`--count N` rescales the families' counts to about N in all, in
+proportion, rounded down but at least one per family (another spec: a
+different digest, not resumable into the full one). Bad input (a spec that fails its
 checks, a --resume into another spec's folder, --out a file, counts below
 1) is one line and exit 2; Ctrl-C saves soak.csv and exits 130. Prints
 the totals; the exit status is 1 if any run had an exception, a NaN, a
@@ -55,6 +58,7 @@ def main(argv=None):
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--count", type=_baseline.positive_int, default=None)
     parser.add_argument("--in-process", action="store_true")
+    parser.add_argument("--round-robin", action="store_true")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         _baseline.fail(f"--out {args.out} exists and is not a folder")
@@ -74,6 +78,7 @@ def main(argv=None):
             args.out,
             workers=args.workers,
             limit=args.limit,
+            round_robin=args.round_robin,
             resume=args.resume,
             in_process=args.in_process,
             log=lambda line: print(line, file=sys.stderr, flush=True),

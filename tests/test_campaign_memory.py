@@ -150,3 +150,41 @@ def test_dask_workers_are_restarted_after_their_tasks():
         cluster.close()
     assert len(pids) == 3 and len(set(pids)) == 3
     assert os.getpid() not in pids
+
+
+def test_memory_profile_of_recycled_and_of_growing_processes():
+    # Recycled: a fresh process every 5 tasks, 100 MB + 2 MB per task of its
+    # own: window peaks constant (slope 0), 2 MB per task within a process.
+    recycled = [
+        {"pid": k // 5, "task": k % 5 + 1, "rss_mb": 100.0 + 2.0 * (k % 5 + 1)}
+        for k in range(40)
+    ]
+    dut = memory.memory_profile(recycled, window=5)
+    assert dut["tasks"] == 40 and dut["processes"] == 8
+    assert dut["window_peaks_mb"] == [110.0] * 8 and dut["peak_mb"] == 110.0
+    assert dut["slope_mb_per_1000_tasks"] == pytest.approx(0.0, abs=1e-9)
+    assert dut["within_process_mb_per_task"] == pytest.approx(2.0, rel=1e-12)
+    # One process growing 3 MB per task: window peaks 3 MB x window apart,
+    # so the slope is 3 MB per task = 3000 MB per 1,000 tasks.
+    growing = [{"pid": 1, "task": k + 1, "rss_mb": 50.0 + 3.0 * k} for k in range(40)]
+    dut = memory.memory_profile(growing, window=10)
+    assert dut["slope_mb_per_1000_tasks"] == pytest.approx(3000.0, rel=1e-9)
+    assert dut["within_process_mb_per_task"] == pytest.approx(3.0, rel=1e-12)
+    with pytest.raises(ValueError, match="window must be >= 1"):
+        memory.memory_profile(growing, window=0)
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--workers", "2"], "--in-process runs here: not with --workers 2"),
+        (["--dask-local", "1"], "--in-process runs here: not with --dask"),
+    ],
+)
+def test_in_process_with_workers_or_dask_is_refused(tmp_path, capsys, flags, message):
+    from pfs_drake.app.cli import main
+
+    out = tmp_path / "out"
+    assert main(["campaign", SHIPPED, "--out", str(out), "--in-process", *flags]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()  # refused before anything is written
