@@ -1,7 +1,7 @@
 """Benchmark: a campaign's memory against its number of scenarios (issue 22).
 
     python analysis/bench_memory.py [--scenarios 12,48] [--workers 1,2]
-        [--before REV | --no-before] [--quick]
+        [--before REV [--before-workers 1] | --no-before] [--jobs N] [--quick]
         [--markdown docs/results/bench_memory.md] [--out out/bench]
 
 For each configuration (`--workers` N for each value, and `--in-process`)
@@ -37,6 +37,7 @@ import sys
 import tempfile
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -148,7 +149,10 @@ def main(argv=None) -> int:
     parser.add_argument("--scenarios", type=_counts, default=[12, 48])
     parser.add_argument("--workers", type=_counts, default=[1, 2])
     parser.add_argument("--before", default=BEFORE)
+    # The --workers values also measured on the before tree (default: all).
+    parser.add_argument("--before-workers", type=_counts, default=None)
     parser.add_argument("--no-before", action="store_true")
+    parser.add_argument("--jobs", type=_baseline.positive_int, default=1)
     parser.add_argument("--out", default=_baseline.OUT)
     _baseline.add_report_arguments(parser)
     args = _baseline.parse(parser, argv, QUICK)
@@ -168,56 +172,72 @@ def _report(args) -> int:
         trees["before"] = _baseline.export_tree(args.before)
     # --in-process is this tree's (the before tree ran --workers 1 in-process).
     configs = [*args.workers, IN_PROCESS]
+    before_workers = args.before_workers or args.workers
     rows, result = [], {"load": None, "runs": []}
     load_start = _baseline.load_average()
     with tempfile.TemporaryDirectory(prefix="bench-memory-") as scratch:
-        for workers in configs:
-            peaks = {side: [] for side in trees}
-            sizes = []
-            for n in args.scenarios:
-                spec = bench_campaign.scaled_spec(n, None, allocation=False)
-                spec["controllers"] = CONTROLLERS
-                n_real = sum(f["count"] for f in spec["families"])
-                spec_file = bench_campaign._write_spec(scratch, f"spec_{n}.yaml", spec)
-                sizes.append(n_real)
-                cells = {}
-                for side, tree in trees.items():
-                    if side == "before" and workers == IN_PROCESS:
-                        continue
-                    folder = os.path.join(scratch, f"{side}_w{workers}_n{n}")
-                    m = measure(spec_file, workers, folder, tree)
-                    peaks[side].append(m["peak_mb"])
-                    result["runs"].append(
-                        {"tree": side, "config": _label(workers), "scenarios": n_real}
-                        | m
-                    )
-                    cells[side] = (
-                        f"{m['peak_mb']:.0f} MB ({m['processes']} proc., "
-                        f"{m['wall_s']:.0f} s)"
-                    )
-                rows.append(
-                    (
-                        f"{_label(workers)}, {n_real} scenarios: peak of a process",
-                        cells["now"],
-                        cells.get("before", "-"),
-                        f"<= {TARGET_PEAK_MB:.0f} MB",
-                    )
+        specs = {}  # n -> (spec file, scenarios it has)
+        for n in args.scenarios:
+            spec = bench_campaign.scaled_spec(n, None, allocation=False)
+            spec["controllers"] = CONTROLLERS
+            n_real = sum(f["count"] for f in spec["families"])
+            specs[n] = (bench_campaign._write_spec(scratch, f"s{n}.yaml", spec), n_real)
+        jobs = [
+            (side, workers, n)
+            for workers in configs
+            for n in args.scenarios
+            for side in trees
+            if side == "now" or workers in before_workers
+        ]
+
+        def run(job):
+            side, workers, n = job
+            folder = os.path.join(scratch, f"{side}_w{workers}_n{n}")
+            return measure(specs[n][0], workers, folder, trees[side])
+
+        # Each measurement is its own process tree: running some at once
+        # changes their wall times, not their resident sets.
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            measured = dict(zip(jobs, pool.map(run, jobs)))
+    for workers in configs:
+        sizes = [specs[n][1] for n in args.scenarios]
+        peaks = {side: [] for side in trees}
+        for n in args.scenarios:
+            cells = {}
+            for side in trees:
+                m = measured.get((side, workers, n))
+                if m is None:
+                    continue
+                peaks[side].append(m["peak_mb"])
+                result["runs"].append(
+                    {"tree": side, "config": _label(workers), "scenarios": specs[n][1]}
+                    | m
                 )
-            if len(sizes) > 1:
-                growth = {
-                    side: f"{p[-1] - p[0]:+.0f} MB" for side, p in peaks.items() if p
-                }
-                rows.append(
-                    (
-                        f"{_label(workers)}: growth {sizes[0]} -> {sizes[-1]} "
-                        "scenarios",
-                        growth["now"],
-                        growth.get("before", "-"),
-                        f"<= {TARGET_GROWTH_MB:.0f} MB",
-                    )
+                cells[side] = (
+                    f"{m['peak_mb']:.0f} MB ({m['processes']} proc., "
+                    f"{m['wall_s']:.0f} s)"
                 )
+            rows.append(
+                (
+                    f"{_label(workers)}, {specs[n][1]} scenarios: peak of a process",
+                    cells["now"],
+                    cells.get("before", "-"),
+                    f"<= {TARGET_PEAK_MB:.0f} MB",
+                )
+            )
+        if len(sizes) > 1:
+            growth = {side: f"{p[-1] - p[0]:+.0f} MB" for side, p in peaks.items() if p}
+            rows.append(
+                (
+                    f"{_label(workers)}: growth {sizes[0]} -> {sizes[-1]} scenarios",
+                    growth["now"],
+                    growth.get("before", "-"),
+                    f"<= {TARGET_GROWTH_MB:.0f} MB",
+                )
+            )
     result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
     before = "" if args.no_before else f"; before: {args.before}"
+    before += f"; {args.jobs} measurements at a time"
     print(
         f"crossings.yaml scaled, controllers {', '.join(CONTROLLERS)} + the "
         f"reference, allocation none; VmRSS sampled every {PERIOD} s; "
