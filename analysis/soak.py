@@ -10,13 +10,28 @@ controllers). `--resume` keeps the rows of an earlier run into the same
 folder (same spec) and runs only what is missing, so an interrupted soak, or
 a `--limit 100` slice, is continued by the same command. `--limit N` runs
 the first N scenarios of the soak order (the families interleaved).
-`--count N` rescales the families' counts to about N in all, in proportion,
-rounded down but at least one per family (a smaller spec: a different
-digest, not resumable into the full one). Bad input (a spec that fails its
+`--round-robin` runs scenario i with controller i mod (number of
+controllers) only (a quick soak that still runs every controller and
+family; `--resume` without it adds the other controllers later).
+`--count N` rescales the families' counts to about N in all, in
+proportion, rounded down but at least one per family (another spec: a
+different digest, not resumable into the full one). Bad input (a spec that fails its
 checks, a --resume into another spec's folder, --out a file, counts below
 1) is one line and exit 2; Ctrl-C saves soak.csv and exits 130. Prints
 the totals; the exit status is 1 if any run had an exception, a NaN, a
 non-finite value or exceeded the budget.
+
+Memory: the scenarios run in `--workers` processes (also for 1) replaced
+every `TASKS_PER_WORKER` scenarios (`--in-process`: in this process, not
+replaced); after each scenario its process's resident set is recorded
+(soak.csv's `worker_pid`, `worker_task`, `rss_mb`; DIR/soak_memory.csv in
+completion order), and the totals' "memory" gives the peak, the peak of
+each pool generation, their slope per 1,000 scenarios (constant memory:
+~0) and what one process retains per scenario. A 2,000-scenario soak
+(about 8 h on 2 cores with the six controllers):
+
+    .venv/bin/python analysis/soak.py diagrams/campaigns/soak.yaml \
+        --out out/soak2000 --workers 2 --count 2000 --resume
 """
 
 import copy
@@ -42,6 +57,8 @@ def main(argv=None):
     parser.add_argument("--limit", type=_baseline.positive_int, default=None)
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--count", type=_baseline.positive_int, default=None)
+    parser.add_argument("--in-process", action="store_true")
+    parser.add_argument("--round-robin", action="store_true")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         _baseline.fail(f"--out {args.out} exists and is not a folder")
@@ -61,7 +78,9 @@ def main(argv=None):
             args.out,
             workers=args.workers,
             limit=args.limit,
+            round_robin=args.round_robin,
             resume=args.resume,
+            in_process=args.in_process,
             log=lambda line: print(line, file=sys.stderr, flush=True),
         )
     except CampaignSetupError as e:  # --resume into a folder it cannot match
