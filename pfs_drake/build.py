@@ -27,6 +27,7 @@ from pfs_drake.config import (
 )
 from pfs_drake.control.controller import PfsGains
 from pfs_drake.estimation.estimator import EstimatorParams, SensorParams
+from pfs_drake.estimator_config import EstimatorConfig
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.obstacle import ObstacleMotion, TrajectoryMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
@@ -213,11 +214,15 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
     )
 
 
-def build_st_planner_params(config: StPlannerConfig):
-    """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the field)."""
+def build_st_planner_params(
+    config: StPlannerConfig, model: str = "constant_acceleration"
+):
+    """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the
+    field); `model`: the scenario's `estimator.model`, which predicts the
+    obstacles."""
     from pfs_drake.control.st_planner import StPlannerParams
 
-    return StPlannerParams(**asdict(config))
+    return StPlannerParams(**asdict(config), prediction_model=model)
 
 
 def build_alarm_params(config: ControllerConfig):
@@ -265,11 +270,18 @@ def plan_offline(scenario: Scenario) -> OfflinePlan:
     )
 
 
-def build_estimator_params(config: SensorConfig) -> EstimatorParams:
+def build_estimator_params(
+    config: SensorConfig, estimator: EstimatorConfig | None = None
+) -> EstimatorParams:
     """The estimators' tuning for a `SensorConfig`: the sensor's rate and
     noise (floored at 0.1 mm, 1e-4 rad: the filter needs a positive
-    measurement noise)."""
+    measurement noise), and the motion model of `estimator` (the
+    `estimator:` section; None: its defaults)."""
+    estimator = EstimatorConfig() if estimator is None else estimator
     return EstimatorParams(
+        model=estimator.model,
+        acceleration_psd=estimator.acceleration_psd,
+        imm_stay_probability=estimator.imm_stay_probability,
         rate_hz=config.rate_hz,
         sigma_x=max(config.sigma_xy, 1e-4),
         sigma_y=max(config.sigma_xy, 1e-4),
@@ -370,10 +382,12 @@ def build_scenario(
             for j, o in enumerate(scenario.obstacles)
         ],
         sensor=build_sensor_params(scenario.sensor),
-        estimator=build_estimator_params(scenario.sensor),
+        estimator=build_estimator_params(scenario.sensor, scenario.estimator),
         alarm=build_alarm_params(scenario.controller),
         gains=build_gains(scenario.controller),
-        st_planner=build_st_planner_params(scenario.st_planner),
+        st_planner=build_st_planner_params(
+            scenario.st_planner, scenario.estimator.model
+        ),
         controller=scenario.controller,
         band_limits=scenario.plan.band_limits,
         time_limit=scenario.simulator.time_limit,

@@ -50,6 +50,7 @@ from pfs_drake.declarations import (
     declared_envelope,
     setting,
 )
+from pfs_drake.estimator_config import EstimatorConfig
 from pfs_drake.source_config import SourceConfig
 
 
@@ -478,6 +479,20 @@ class StPlannerConfig:
     inflation_max: float = setting(
         0.5, Range("m", 0.0, 100.0, lo_open=True), "the largest inflation"
     )
+    occupancy: str = setting(
+        "inflated",
+        Choice(("inflated", "calibrated")),
+        "the inflation: k_sigma sigmas capped at inflation_max, or calibrated "
+        "on-line (adaptive conformal, docs/prediction.md)",
+    )
+    occupancy_alpha: float = setting(
+        0.05, Range("", 0.0, 0.5, lo_open=True), "calibrated: the miscoverage target"
+    )
+    occupancy_acceleration: float = setting(
+        1.0,
+        Range("m/s^2", 0.0, 100.0),
+        "calibrated: the acceleration bound of the radius before calibration",
+    )
     w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
     w_nominal: float = setting(
         1.0, Range("1/m", 0.0, 1e6), "cost of leaving the nominal plan"
@@ -645,6 +660,9 @@ class Scenario:
         list, Size(0, 64, "obstacles"), "the moving obstacles"
     )
     sensor: SensorConfig = setting(SensorConfig, None, "the obstacle sensor")
+    estimator: EstimatorConfig = setting(
+        EstimatorConfig, None, "the obstacles' motion model"
+    )
     controller: ControllerConfig = setting(
         ControllerConfig, None, "the controller and the control loop"
     )

@@ -50,11 +50,13 @@ from pfs_drake.estimation.kalman import (
     MEASUREMENT_MATRIX,
     NUM_STATES,
     EstimatorParams,
-    initial_covariance,
     measurement_covariance,
-    process_noise_covariance,
-    transition_matrix,
     wrap_angle,
+)
+from pfs_drake.estimation.models import (
+    linear_matrices,
+    model_initial_covariance,
+    propagate,
 )
 from pfs_drake.estimation.sensor import (
     NUM_MEASURED,
@@ -70,7 +72,7 @@ STATUS_SIZE = len(EstimatorStatus.get_fields())
 _S = {name: i for i, name in enumerate(EstimatorStatus.get_fields())}
 
 
-# Transition matrices kept (`ObstacleEstimatorBank._matrices`): the sample
+# Transition matrices kept (`ModelPropagator.matrices`): the sample
 # grid and the control ticks between samples give ~rate ratio + 2 distinct
 # values of dt in a run; 64 leaves room for irregular stamps.
 _CACHE_SIZE = 64
@@ -239,6 +241,62 @@ def AddObstacleSensorBank(
     return bank
 
 
+class ModelPropagator:
+    """One motion model's prediction of stacked tracks (`models`), with its
+    matrices cached by dt: the prediction step of `ObstacleEstimatorBank`
+    and of each model filter of the IMM."""
+
+    def __init__(self, model: str, params: EstimatorParams):
+        self.model = model
+        self._params = params
+        self._cache = {}  # dt [s] -> (F, Q), see `matrices`
+
+    def matrices(self, dt: float):
+        """(F(dt), Q(dt)) of the model (`models.linear_matrices`: for the
+        paper's model `transition_matrix` and `process_noise_covariance`),
+        cached by dt [s]: the sample and tick grids make a few values recur
+        (the cache is cleared past `_CACHE_SIZE` entries)."""
+        found = self._cache.get(dt)
+        if found is None:
+            if len(self._cache) >= _CACHE_SIZE:
+                self._cache.clear()
+            found = linear_matrices(self.model, dt, self._params)
+            for matrix in found:
+                matrix.setflags(write=False)
+            self._cache[dt] = found
+        return found
+
+    def transitions(self, dt: np.ndarray, noise: bool = True):
+        """F(dt_j) and (with `noise`) Q(dt_j), stacked (one broadcast matrix
+        when all dt_j agree, the usual case)."""
+        if (dt == dt[0]).all():
+            F, Q = self.matrices(float(dt[0]))
+            return F[None], (Q[None] if noise else None)
+        F = np.empty((len(dt), NUM_STATES, NUM_STATES))
+        Q = np.empty_like(F) if noise else None
+        for value in np.unique(dt):
+            rows = dt == value
+            F[rows], Q_value = self.matrices(float(value))
+            if noise:
+                Q[rows] = Q_value
+        return F, Q
+
+    def propagate(self, mean, cov, dt):
+        """The model's prediction of stacked means (k, 8) and covariances
+        (k, 8, 8) (None: the means only, (mean, None)) over dt (k,) [s]:
+        F mean and F P F^T + Q, with the CTRV mean and its Jacobian F
+        (`models.ctrv_step`) for the turning model (`models.propagate` with
+        this propagator's cached matrices)."""
+        return propagate(
+            self.model,
+            mean,
+            cov,
+            dt,
+            self._params,
+            matrices=lambda d: self.transitions(d, noise=cov is not None),
+        )
+
+
 class ObstacleEstimatorBank(LeafSystem):
     """`ObstacleEstimator` for N obstacles (see its docstring for the filter).
 
@@ -256,8 +314,11 @@ class ObstacleEstimatorBank(LeafSystem):
         self._params = params
         self._H = np.array(MEASUREMENT_MATRIX)
         self._R = measurement_covariance(params)
-        self._P0 = initial_covariance(params)
-        self._cache = {}  # dt [s] -> (F, Q), see `_matrices`
+        self._P0 = model_initial_covariance(params.model, params)
+        # The IMM (`bank_imm`) predicts with one propagator per model filter.
+        self._propagator = (
+            None if params.model == "imm" else ModelPropagator(params.model, params)
+        )
         self._measurements = self.DeclareVectorInputPort(
             "measurements", MEASUREMENT_SIZE * n
         )
@@ -297,35 +358,19 @@ class ObstacleEstimatorBank(LeafSystem):
         status = xd(self._status).CopyToVector().reshape(n, STATUS_SIZE)
         return mean, cov, status
 
-    def _matrices(self, dt: float):
-        """(F(dt), Q(dt)) of `transition_matrix` and
-        `process_noise_covariance`, cached by dt [s]: the sample and tick
-        grids make a few values recur (the cache is cleared past
-        `_CACHE_SIZE` entries)."""
-        found = self._cache.get(dt)
-        if found is None:
-            if len(self._cache) >= _CACHE_SIZE:
-                self._cache.clear()
-            found = (transition_matrix(dt), process_noise_covariance(dt, self._params))
-            for matrix in found:
-                matrix.setflags(write=False)
-            self._cache[dt] = found
-        return found
+    def _propagate(self, mean, cov, dt):
+        """`ModelPropagator.propagate` of the bank's model."""
+        return self._propagator.propagate(mean, cov, dt)
 
-    def _transitions(self, dt: np.ndarray, noise: bool = True):
-        """F(dt_j) and (with `noise`) Q(dt_j), stacked (one broadcast matrix
-        when all dt_j agree, the usual case)."""
-        if (dt == dt[0]).all():
-            F, Q = self._matrices(float(dt[0]))
-            return F[None], (Q[None] if noise else None)
-        F = np.empty((len(dt), NUM_STATES, NUM_STATES))
-        Q = np.empty_like(F) if noise else None
-        for value in np.unique(dt):
-            rows = dt == value
-            F[rows], Q_value = self._matrices(float(value))
-            if noise:
-                Q[rows] = Q_value
-        return F, Q
+    def _predict_tracks(self, sel, mean, cov, dt) -> None:
+        """Predicts the tracks `sel` of the stacked (mean, cov) over dt [s]
+        in place; a hook for the IMM's model filters."""
+        mean[sel], cov[sel] = self._propagate(mean[sel], cov[sel], dt)
+
+    def _initialize_track(self, j: int, z):
+        """(mean, covariance) of obstacle j's track born (or re-born) from
+        the measurement z; a hook for the IMM's model filters."""
+        return self._initialize(z)
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
         p = self._params
@@ -355,7 +400,7 @@ class ObstacleEstimatorBank(LeafSystem):
         step = initialized & newer & ~lost
         touched = born | step
         for j in np.flatnonzero(born):
-            mean[j], cov[j] = self._initialize(z[j])
+            mean[j], cov[j] = self._initialize_track(j, z[j])
             status[j, _S["initialized"]], status[j, _S["time"]] = 1.0, stamp[j]
             status[j, _S["last_seen"]], status[j, _S["consecutive_gated"]] = (
                 stamp[j],
@@ -371,9 +416,7 @@ class ObstacleEstimatorBank(LeafSystem):
             last[j] = np.nan
         if step.any():
             sel = _select(step)
-            F, Q = self._transitions(stamp[sel] - status[sel, _S["time"]])
-            mean[sel] = (F @ mean[sel][:, :, None])[:, :, 0]
-            cov[sel] = F @ cov[sel] @ np.swapaxes(F, 1, 2) + Q
+            self._predict_tracks(sel, mean, cov, stamp[sel] - status[sel, _S["time"]])
             status[sel, _S["time"]] = stamp[sel]
             seen = step & valid
             status[seen, _S["last_seen"]] = stamp[seen]
@@ -420,7 +463,7 @@ class ObstacleEstimatorBank(LeafSystem):
                 status[j, _S["gated"]] += 1
                 status[j, _S["consecutive_gated"]] += 1
                 if status[j, _S["consecutive_gated"]] >= p.max_consecutive_gated:
-                    mean[j], cov[j] = self._initialize(z[j])
+                    mean[j], cov[j] = self._initialize_track(j, z[j])
                     status[j, _S["reinitialized"]] += 1
                     status[j, _S["consecutive_gated"]] = 0
             keep = ~gated
@@ -430,12 +473,20 @@ class ObstacleEstimatorBank(LeafSystem):
             # P is a copy when sel is an index array; with a slice it views
             # cov, which the re-initializations above wrote: use the copy.
             P, S, innovation = P[keep], S[keep], innovation[keep]
-        K = np.swapaxes(np.linalg.solve(S, H @ P), 1, 2)  # P H^T S^-1
-        mean[k] = mean[k] + (K @ innovation[:, :, None])[:, :, 0]
-        I_KH = np.eye(NUM_STATES) - K @ H
-        cov[k] = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
+        mean[k], cov[k] = self._kalman_update(k, mean[k], P, S, innovation, z[k])
         status[k, _S["accepted"]] += 1
         status[k, _S["consecutive_gated"]] = 0
+
+    def _kalman_update(self, k, mean, P, S, innovation, z):
+        """The Joseph-form update of the tracks `k` (indices or a slice)
+        whose innovations passed the gate: their (means, covariances) from
+        the predicted ones (mean, P), S = H P H^T + R and the innovations;
+        `z` their measurements (the IMM's model filters use them)."""
+        H, R = self._H, self._R
+        K = np.swapaxes(np.linalg.solve(S, H @ P), 1, 2)  # P H^T S^-1
+        mean = mean + (K @ innovation[:, :, None])[:, :, 0]
+        I_KH = np.eye(NUM_STATES) - K @ H
+        return mean, I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
 
     def _calc_predicted_means(self, context: Context, value) -> None:
         n = self.num_obstacles
@@ -446,13 +497,11 @@ class ObstacleEstimatorBank(LeafSystem):
         dt = context.get_time() - status[_S["time"] :: STATUS_SIZE]
         ahead = on & (dt > 0)
         if ahead.all():  # every track predicted forward (the usual case)
-            F, _ = self._transitions(dt, noise=False)
-            out = (F @ mean[:, :, None])[:, :, 0]
+            out = self._propagate(mean, None, dt)[0]
         else:
             out = mean.copy()
             if ahead.any():
-                F, _ = self._transitions(dt[ahead], noise=False)
-                out[ahead] = (F @ mean[ahead][:, :, None])[:, :, 0]
+                out[ahead] = self._propagate(mean[ahead], None, dt[ahead])[0]
             out[~on] = 0.0  # no track: zeros (their wrapped yaw stays 0)
         out[:, _YAW] = wrap_angle(out[:, _YAW])
         value.set_value(out.reshape(-1))
@@ -462,8 +511,7 @@ class ObstacleEstimatorBank(LeafSystem):
         dt = context.get_time() - status[:, _S["time"]]
         ahead = dt > 0
         if ahead.any():
-            F, Q = self._transitions(dt[ahead])
-            cov[ahead] = F @ cov[ahead] @ np.swapaxes(F, 1, 2) + Q
+            cov[ahead] = self._propagate(mean[ahead], cov[ahead], dt[ahead])[1]
         cov[status[:, _S["initialized"]] < 0.5] = np.diag(np.full(NUM_STATES, np.inf))
         output.SetFromVector(cov.reshape(-1))
 
@@ -471,6 +519,7 @@ class ObstacleEstimatorBank(LeafSystem):
 __all__ = [
     "AddObstacleSensorBank",
     "MEASUREMENT_SIZE",
+    "ModelPropagator",
     "ObstacleEstimatorBank",
     "ObstacleSensorBank",
     "STATUS_SIZE",

@@ -48,6 +48,7 @@ from pfs_drake.estimation.kalman import (
     transition_matrix,
     wrap_angle,
 )
+from pfs_drake.estimation.models import model_initial_covariance, propagate
 from pfs_drake.estimation.sensor import (
     NUM_MEASURED,
     AddObstacleSensor,
@@ -148,6 +149,11 @@ class ObstacleEstimator(LeafSystem):
         super().__init__()
         if not isinstance(params, EstimatorParams):
             raise TypeError(f"params: expected EstimatorParams, got {type(params)}")
+        if params.model == "imm":
+            raise ValueError(
+                "model: 'imm' runs in ObstacleEstimatorBank (its model filters "
+                "and probabilities); ObstacleEstimator runs one model"
+            )
         self._params = params
         self._H = np.array(MEASUREMENT_MATRIX)
         self._R = measurement_covariance(params)
@@ -225,6 +231,11 @@ class ObstacleEstimator(LeafSystem):
         context.SetDiscreteState(self._status_index, np.asarray(status[:]))
 
     def _predict(self, mean, covariance, dt):
+        if self._params.model != "constant_acceleration":
+            m, P = propagate(
+                self._params.model, mean[None], covariance[None], dt, self._params
+            )
+            return m[0], P[0]
         F = transition_matrix(dt)
         Q = process_noise_covariance(dt, self._params)
         return F @ mean, F @ covariance @ F.T + Q
@@ -232,7 +243,7 @@ class ObstacleEstimator(LeafSystem):
     def _initialize(self, z):
         mean = np.zeros(NUM_STATES)
         mean[_X], mean[_Y], mean[_YAW] = z[0], z[1], wrap_angle(z[2])
-        return mean, initial_covariance(self._params)
+        return mean, model_initial_covariance(self._params.model, self._params)
 
     def _Update(self, context: Context, discrete_state) -> EventStatus:
         m = ObstacleMeasurement(self._measurement.Eval(context))
@@ -330,7 +341,11 @@ class ObstacleEstimator(LeafSystem):
         mean = context.get_discrete_state(self._mean_index).CopyToVector()
         dt = context.get_time() - status.time
         if dt > 0:  # the mean part of `_predict`
-            mean = transition_matrix(dt) @ mean
+            if self._params.model != "constant_acceleration":
+                mean = propagate(self._params.model, mean[None], None, dt, self._params)
+                mean = mean[0][0]
+            else:
+                mean = transition_matrix(dt) @ mean
         mean[_YAW] = wrap_angle(mean[_YAW])
         value.set_value(mean)
 

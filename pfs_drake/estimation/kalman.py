@@ -19,6 +19,7 @@ from pfs_drake.estimation.sensor import (
     _positive,
     _require,
 )
+from pfs_drake.estimator_config import MOTION_MODELS, EstimatorConfig
 
 NUM_STATES = 8
 _X, _Y, _VX, _VY, _AX, _AY, _YAW, _YAW_RATE = range(NUM_STATES)
@@ -71,6 +72,14 @@ class EstimatorParams:
             this [s] is dropped (the estimator forgets the obstacle until it
             is measured again, and a new track is born then); None: never
             (the scenario's `sensor.track_timeout`).
+        model: the motion model (`pfs_drake.estimation.models`; the
+            scenario's `estimator.model`).
+        acceleration_psd: constant_velocity, ctrv: PSD of the white
+            acceleration driving x and y [m^2/s^3].
+        imm_stay_probability: imm: the Markov probability of staying in a
+            model per filter step [-]; the others share the rest evenly.
+        imm_prior: imm: the models' probabilities at a track's birth, one per
+            `models.IMM_MODELS` entry (None: equal); for tests and studies.
     """
 
     rate_hz: float = 20.0
@@ -86,8 +95,36 @@ class EstimatorParams:
     initial_yaw_rate_sigma: float = 1.0
     reject_repeats: bool = False
     track_timeout: float | None = default_of(SensorConfig, "track_timeout")
+    model: str = default_of(EstimatorConfig, "model")
+    acceleration_psd: float = default_of(EstimatorConfig, "acceleration_psd")
+    imm_stay_probability: float = default_of(EstimatorConfig, "imm_stay_probability")
+    imm_prior: tuple | None = None
 
     def __post_init__(self):
+        _require(
+            self.model in MOTION_MODELS,
+            "model",
+            f"must be one of {MOTION_MODELS}",
+            self.model,
+        )
+        _positive(self, "acceleration_psd")
+        p = self.imm_stay_probability
+        _require(
+            np.isfinite(p) and 0 < p <= 1,
+            "imm_stay_probability",
+            "must be in (0, 1]",
+            p,
+        )
+        if self.imm_prior is not None:
+            prior = np.asarray(self.imm_prior, float)
+            _require(
+                prior.shape == (3,)
+                and np.all(prior >= 0)
+                and abs(prior.sum() - 1) < 1e-9,
+                "imm_prior",
+                "must be 3 probabilities >= 0 summing to 1",
+                self.imm_prior,
+            )
         if self.track_timeout is not None:
             _positive(self, "track_timeout")
         for field in (

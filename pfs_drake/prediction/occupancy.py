@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pfs_drake.estimation.models import predict_states, worst_axis_sigma
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
 from pfs_drake.validation import check_polygon
@@ -337,8 +338,12 @@ def occupancy(
     return occupancy_from_posed(robot, obstacle, clearance + inflation)
 
 
-def predict_poses(estimate, covariance, times) -> tuple[np.ndarray, np.ndarray]:
-    """Constant-acceleration prediction of an obstacle and its position spread.
+def predict_poses(
+    estimate, covariance, times, model: str = "constant_acceleration"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-acceleration prediction of an obstacle and its position spread
+    (another `model`: `pfs_drake.estimation.models.predict_states`, the same
+    outputs).
 
     Args:
         estimate: the estimator's 8-vector [x, y (m), vx, vy (m/s), ax, ay
@@ -358,6 +363,9 @@ def predict_poses(estimate, covariance, times) -> tuple[np.ndarray, np.ndarray]:
             metres of spread that the obstacles' motions do not show; the
             replanning period, not the inflation, absorbs model changes).
     """
+    if model != "constant_acceleration":
+        poses, cov = predict_states(model, estimate, covariance, times)
+        return poses, worst_axis_sigma(cov)
     m = np.asarray(estimate, dtype=float).reshape(8)
     P = np.asarray(covariance, dtype=float).reshape(8, 8)
     t = np.atleast_1d(np.asarray(times, dtype=float))

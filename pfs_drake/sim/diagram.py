@@ -37,8 +37,8 @@ from pfs_drake.estimation.bank import (
     MEASUREMENT_SIZE,
     STATUS_SIZE,
     AddObstacleSensorBank,
-    ObstacleEstimatorBank,
 )
+from pfs_drake.estimation.bank_imm import MakeObstacleEstimatorBank
 from pfs_drake.estimation.kalman import NUM_STATES
 from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.offline.plan import OfflinePlan
@@ -282,7 +282,7 @@ def AddObstacles(
             builder, built.motions, built.sensor, t_end=t_end
         )
         bank = builder.AddNamedSystem(
-            "obstacle_estimators", ObstacleEstimatorBank(built.estimator, n)
+            "obstacle_estimators", MakeObstacleEstimatorBank(built.estimator, n)
         )
         builder.Connect(
             sensors.GetOutputPort("measurements"), bank.GetInputPort("measurements")

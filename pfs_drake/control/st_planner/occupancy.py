@@ -17,7 +17,6 @@ from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.prediction.occupancy import (
     occupancy_levels_from_posed,
     pose_footprints,
-    predict_poses,
 )
 
 # Cells per block of the broad phase's robot discs: a 16-cell block of the
@@ -42,13 +41,13 @@ class _StOccupancy:
         self, estimates, covariances, times=None, s_min: float = 0.0
     ) -> tuple[list, list, list]:
         """Per obstacle the (n_t, n_s) occupancies (inflated, hard, contact):
-        closer than `clearance + min(k_sigma sigma(t), inflation_max)`, closer
+        closer than `clearance + inflation(t)` (`OccupancyPredictor`: by
+        default min(k_sigma sigma(t), inflation_max)), closer
         than `clearance`, and overlapping, to the predicted footprint, at
         `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
         never goes back."""
-        p = self.params
         times = self.tau if times is None else np.asarray(times, float)
         n_s = len(self.s_grid)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
@@ -56,15 +55,18 @@ class _StOccupancy:
         if i_lo:
             robot = robot.take(np.arange(i_lo, n_s))
         soft, hard, contact = [], [], []
-        gaps = self._block_gaps(estimates, times, i_lo)
-        for polygon, est, cov, gap in zip(self.obstacles, estimates, covariances, gaps):
-            if est is None or gap is None:
+        predicted = [
+            None if est is None else self.prediction.predict(est, cov, times)
+            for est, cov in zip(estimates, covariances)
+        ]
+        gaps = self._block_gaps(predicted, i_lo)
+        for polygon, prediction, gap in zip(self.obstacles, predicted, gaps):
+            if prediction is None or gap is None:
                 soft.append(np.zeros((len(times), n_s), dtype=bool))
                 hard.append(soft[-1])
                 contact.append(soft[-1])
                 continue
-            poses, sigma = predict_poses(est, cov, times)
-            inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
+            poses, inflation = prediction
             posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
             outer = self.clearance + inflation
             c, h, s = occupancy_levels_from_posed(
@@ -101,37 +103,37 @@ class _StOccupancy:
             self._blocks = (first, centres, radii)
         return self._blocks
 
-    def _block_gaps(self, estimates, times, i_lo: int) -> list:
+    def _block_gaps(self, predicted, i_lo: int) -> list:
         """The broad phase of `occupancy_levels`, vectorised over obstacles:
         per obstacle the (n_t, n_b) gaps [m] between its predicted
-        footprint's enclosing disc at `times` and the robot's block discs
-        (`_robot_blocks`, the blocks from the one holding cell i_lo on), or
-        None when no gap is below the largest threshold (clearance +
-        inflation_max; an unknown obstacle too): by the triangle inequality
-        a cell's own disc gap in `occupancy_levels_from_posed` is at least
-        its block's (`_BROAD_MARGIN` covers the rounding), so such an
-        obstacle occupies no cell, and of the others only the cells of
-        blocks with a gap below a knot's threshold can be occupied
-        (`_candidate_cells`): the same occupancy without evaluating the rest
-        of the grid."""
-        out = [None] * len(estimates)
-        known = [j for j, est in enumerate(estimates) if est is not None]
+        footprint's enclosing disc at the predicted poses (`predicted`: per
+        obstacle (poses, inflation) of `OccupancyPredictor.predict`, or
+        None) and the robot's block discs (`_robot_blocks`, the blocks from
+        the one holding cell i_lo on), or None when no gap is below the
+        largest threshold (clearance + the largest inflation,
+        `OccupancyPredictor.bound`; an unknown obstacle too): by the
+        triangle inequality a cell's own disc gap in
+        `occupancy_levels_from_posed` is at least its block's
+        (`_BROAD_MARGIN` covers the rounding), so such an obstacle occupies
+        no cell, and of the others only the cells of blocks with a gap below
+        a knot's threshold can be occupied (`_candidate_cells`): the same
+        occupancy without evaluating the rest of the grid."""
+        out = [None] * len(predicted)
+        known = [j for j, pred in enumerate(predicted) if pred is not None]
         if not known:
             return out
         first, centres, radii = self._robot_blocks()
         keep = first + _BLOCK > i_lo
         centres, radii = centres[keep], radii[keep]
-        E = np.array([np.asarray(estimates[j], float).reshape(8) for j in known])
-        t = np.asarray(times, float)[None, :]
-        half = 0.5 * t * t
-        # The centres of `predict_poses`: p + v t + a t^2 / 2, (k, n_t).
-        x = E[:, 0:1] + E[:, 2:3] * t + E[:, 4:5] * half
-        y = E[:, 1:2] + E[:, 3:4] * t + E[:, 5:6] * half
+        # The predicted centres (k, n_t) (for the paper's model the same
+        # arithmetic as before the prediction models: p + v t + a t^2 / 2).
+        x = np.stack([predicted[j][0][:, 0] for j in known])
+        y = np.stack([predicted[j][0][:, 1] for j in known])
         dx = x[:, :, None] - centres[None, None, :, 0]
         dy = y[:, :, None] - centres[None, None, :, 1]
         radius = self._obstacle_radii[known][:, None, None]
         gap = np.sqrt(dx * dx + dy * dy) - radii - radius - _BROAD_MARGIN
-        limit = self.clearance + self.params.inflation_max
+        limit = self.clearance + self.prediction.bound([predicted[j][1] for j in known])
         # A non-finite prediction is not culled (NaN compares False).
         near = ~(gap >= limit).reshape(len(known), -1).all(axis=1)
         for row, j in enumerate(known):

@@ -13,6 +13,7 @@ import numpy as np
 
 from pfs_drake.config import StPlannerConfig
 from pfs_drake.declarations import default_of
+from pfs_drake.estimator_config import MOTION_MODELS, EstimatorConfig
 
 PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE = 0, 1, 2, 3
 PLAN_STATUS_NAMES = {
@@ -83,6 +84,14 @@ class StPlannerParams:
             safety_distance.
         k_sigma: inflation per standard deviation of the predicted position [-].
         inflation_max: cap on the inflation [m].
+        occupancy: "inflated" (k_sigma sigma(t) capped at inflation_max) or
+            "calibrated" (the radius per horizon calibrated on-line,
+            `pfs_drake.prediction.calibration.ConformalRadius`).
+        occupancy_alpha: calibrated: the miscoverage target [-].
+        occupancy_acceleration: calibrated: the acceleration bound [m/s^2]
+            of the radius before a horizon has residuals.
+        prediction_model: the obstacles' motion model (the scenario's
+            `estimator.model`), which predicts their poses.
         w_time: weight of the time not yet arrived [-].
         w_nominal: weight of |s - s_ref(t)| [1/m].
         w_acc: weight of a^2 [s^4/m^2].
@@ -112,6 +121,12 @@ class StPlannerParams:
     clearance: float | None = None
     k_sigma: float = default_of(StPlannerConfig, "k_sigma")
     inflation_max: float = default_of(StPlannerConfig, "inflation_max")
+    occupancy: str = default_of(StPlannerConfig, "occupancy")
+    occupancy_alpha: float = default_of(StPlannerConfig, "occupancy_alpha")
+    occupancy_acceleration: float = default_of(
+        StPlannerConfig, "occupancy_acceleration"
+    )
+    prediction_model: str = default_of(EstimatorConfig, "model")
     w_time: float = default_of(StPlannerConfig, "w_time")
     w_nominal: float = default_of(StPlannerConfig, "w_nominal")
     w_acc: float = default_of(StPlannerConfig, "w_acc")
@@ -185,6 +200,29 @@ class StPlannerParams:
         if isinstance(k, bool) or int(k) != k or k < 3 or k % 2 == 0:
             raise ValueError(
                 f"st_planner.num_accelerations must be an odd integer >= 3, got {k}"
+            )
+        if self.occupancy not in ("inflated", "calibrated"):
+            raise ValueError(
+                "st_planner.occupancy must be 'inflated' or 'calibrated', "
+                f"got {self.occupancy!r}"
+            )
+        if not (np.isfinite(self.occupancy_alpha) and 0 < self.occupancy_alpha < 1):
+            raise ValueError(
+                "st_planner.occupancy_alpha must be in (0, 1), "
+                f"got {self.occupancy_alpha}"
+            )
+        if not (
+            np.isfinite(self.occupancy_acceleration)
+            and self.occupancy_acceleration >= 0
+        ):
+            raise ValueError(
+                "st_planner.occupancy_acceleration must be >= 0, "
+                f"got {self.occupancy_acceleration}"
+            )
+        if self.prediction_model not in MOTION_MODELS:
+            raise ValueError(
+                f"estimator.model must be one of {MOTION_MODELS}, "
+                f"got {self.prediction_model!r}"
             )
         if self.qp_solver not in ("osqp", "clarabel"):
             raise ValueError(

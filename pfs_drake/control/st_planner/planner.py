@@ -40,6 +40,7 @@ from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
+from pfs_drake.prediction.calibration import OccupancyPredictor
 from pfs_drake.prediction.occupancy import pose_footprints
 
 
@@ -103,6 +104,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             [np.sqrt((p.vertices**2).sum(axis=1)).max() for p in self.obstacles]
         )
         self._blocks = None
+        # The predicted set of each obstacle (poses and inflation).
+        self.prediction = OccupancyPredictor(params)
         self.N = params.num_intervals
         self.tau = np.arange(self.N + 1) * params.dt_plan
         self._build_dp()
@@ -306,6 +309,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         v0 = max(float(v0), 0.0)
         start = time.perf_counter()
         timings = {}
+        self.prediction.observe(t, estimates, covariances)
         occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
         n_s = len(self.s_grid)

@@ -1,0 +1,47 @@
+"""The scenario's `estimator:` section: the obstacles' motion model.
+
+One model serves the Kalman filters of the obstacles
+(`pfs_drake.estimation.models`), the planner's predicted occupancy
+(`pfs_drake.prediction.occupancy.predict_poses`) and the coverage analysis
+(docs/prediction.md). The paper's model, constant acceleration, is the
+default: scenarios that do not name a model run as before, bit for bit.
+
+(No `from __future__ import annotations`: pydrake's typed YAML loader reads
+the field types at run time.)
+"""
+
+from dataclasses import dataclass
+
+from pfs_drake.declarations import Choice, Range, setting
+
+# The motion models, the paper's first.
+MOTION_MODELS = ("constant_acceleration", "constant_velocity", "ctrv", "imm")
+
+
+@dataclass
+class EstimatorConfig:
+    """The obstacles' motion model (docs/prediction.md)."""
+
+    model: str = setting(
+        "constant_acceleration",
+        Choice(MOTION_MODELS),
+        "the motion model of the obstacle filters and predictions "
+        "(constant_acceleration: the paper's; ctrv: constant turn rate and "
+        "velocity; imm: interacting multiple models over the other three)",
+    )
+    # White acceleration of the constant-velocity and CTRV models: 0.1
+    # m^2/s^3 lets a speed change of ~0.45 m/s over 2 s through as noise
+    # (sqrt(q t) at t = 2 s); 0.5 made the velocity of a straight line at
+    # 2 cm noise twice as noisy (0.62 m median error at 4 s against 0.26 m
+    # at 0.05, measured on a constant-velocity line).
+    acceleration_psd: float = setting(
+        0.1,
+        Range("m^2/s^3", 0.0, 1e3, lo_open=True),
+        "constant_velocity, ctrv: the PSD of the white acceleration",
+    )
+    imm_stay_probability: float = setting(
+        0.95,
+        Range("", 0.0, 1.0, lo_open=True),
+        "imm: the probability per filter step of staying in the same model "
+        "(the others share the rest evenly; 1: no switching)",
+    )

@@ -1,0 +1,253 @@
+"""The predicted obstacle set of the s-t planner: the motion model's
+predicted poses and the inflation around them (`st_planner.occupancy`,
+docs/prediction.md), and the coverage of such sets.
+
+* "inflated" (the default, unchanged): min(k_sigma sigma(t), inflation_max),
+  sigma(t) the worst-axis standard deviation of the predicted position
+  (`occupancy.predict_poses`).
+* "calibrated": a radius per horizon step h (the planner's knots t_h = h
+  dt_plan) calibrated on-line by adaptive conformal inference (ACI, Gibbs
+  and Candes 2021). Every replan stores each obstacle's predicted centres
+  at the knots; when a knot's time comes, the residual e = |p_now -
+  p_predicted| (p_now the estimate's position then: the planner sees no
+  ground truth) is a score of step h. Per step, with the target miscoverage
+  alpha (`occupancy_alpha`, 0.05) and step gamma = `ACI_GAMMA`:
+      err = 1 if e > r_h else 0   (r_h the radius the set used)
+      alpha_h <- alpha_h + gamma (alpha - err)
+      r_h = the ceil((n + 1)(1 - alpha_h)) / n empirical quantile of the
+            step's last `ACI_WINDOW` scores (the largest when that level
+            is above 1, i.e. alpha_h <= 1 / (n + 1)).
+  ACI's guarantee: the long-run fraction of errors tends to alpha whatever
+  the scores' distribution (|mean err - alpha| <= (max(alpha_1, 1 - alpha_1)
+  + gamma) / (gamma T) over T scores). Before a step has `ACI_MIN_SCORES`
+  scores (the first t_h seconds of a track, at least) the radius is the
+  covariance-and-bounded-acceleration one:
+      r(t) = k_sigma sigma(t) + a_max t^2 / 2   (a_max `occupancy_acceleration`),
+  the displacement an acceleration of at most a_max adds to the model's
+  extrapolation, plus its k_sigma spread.
+
+`coverage` measures a set: the fraction of true future positions inside it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from pfs_drake.prediction.occupancy import predict_poses
+
+# ACI's step on alpha_h [-] (Gibbs and Candes 2021 use 0.005 to 0.05);
+# 0.005 moves the quantile level by at most 0.5 % per score.
+ACI_GAMMA = 0.005
+# Scores kept per horizon step: ~10 s of a few obstacles at 10 replans/s.
+ACI_WINDOW = 400
+# Scores a step needs before its calibrated radius replaces the
+# bounded-acceleration one: the 1 - alpha = 95 % quantile of fewer than 20
+# scores is their maximum.
+ACI_MIN_SCORES = 20
+
+
+class ConformalRadius:
+    """ACI radii per horizon step (module docstring), pooled over obstacles.
+
+    Args:
+        num_steps: the horizon steps h = 0 .. num_steps - 1.
+        alpha: the miscoverage target in (0, 1).
+    """
+
+    def __init__(self, num_steps: int, alpha: float):
+        if not (0.0 < alpha < 1.0):
+            raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+        self.alpha = float(alpha)
+        self.alpha_h = np.full(int(num_steps), self.alpha)
+        self.scores = [deque(maxlen=ACI_WINDOW) for _ in range(int(num_steps))]
+        self.radii = np.full(int(num_steps), np.nan)  # nan: not calibrated yet
+
+    def update(self, h: int, score: float, used_radius: float) -> None:
+        """One residual `score` [m] of step h, whose set had `used_radius` [m]."""
+        err = 1.0 if score > used_radius else 0.0
+        self.alpha_h[h] += ACI_GAMMA * (self.alpha - err)
+        self.scores[h].append(float(score))
+        n = len(self.scores[h])
+        if n < ACI_MIN_SCORES:
+            return
+        level = math.ceil((n + 1) * (1.0 - self.alpha_h[h])) / n
+        ordered = np.sort(np.fromiter(self.scores[h], float))
+        if level >= 1.0:
+            self.radii[h] = ordered[-1]
+        elif level <= 0.0:
+            self.radii[h] = 0.0
+        else:
+            self.radii[h] = ordered[max(math.ceil(level * n) - 1, 0)]
+
+
+class OccupancyPredictor:
+    """The planner's predicted set of each obstacle (module docstring).
+
+    Args:
+        params: the `StPlannerParams` (model, occupancy, k_sigma,
+            inflation_max, occupancy_alpha, occupancy_acceleration, dt_plan,
+            horizon).
+    """
+
+    def __init__(self, params):
+        self.model = params.prediction_model
+        self.mode = params.occupancy
+        self.k_sigma = float(params.k_sigma)
+        self.inflation_max = float(params.inflation_max)
+        self.a_max = float(params.occupancy_acceleration)
+        self.dt = float(params.dt_plan)
+        self.knots = np.arange(params.num_intervals + 1) * self.dt
+        self.calibration = ConformalRadius(len(self.knots), params.occupancy_alpha)
+        # (made at [s], {obstacle: (centres (n_h, 2), radii (n_h,))}).
+        self._made = deque(maxlen=len(self.knots) + 1)
+        self._last_t = -math.inf
+
+    def observe(self, t: float, estimates, covariances) -> None:
+        """At a replan at t [s] with the obstacles' estimates and
+        covariances (None for an unknown obstacle): score the past
+        predictions whose knot time is now against the estimates'
+        positions, then store this replan's (calibrated mode only; the
+        inflated set learns nothing)."""
+        if self.mode != "calibrated" or not t > self._last_t:
+            return
+        self._last_t = t
+        for made_at, predictions in self._made:
+            h = round((t - made_at) / self.dt)
+            if not (0 < h < len(self.knots)) or abs(t - made_at - h * self.dt) > (
+                0.25 * self.dt
+            ):
+                continue
+            for j, (centres, radii) in predictions.items():
+                est = estimates[j]
+                if est is None:
+                    continue
+                score = math.hypot(est[0] - centres[h, 0], est[1] - centres[h, 1])
+                self.calibration.update(h, score, radii[h])
+        stored = {}
+        for j, (est, cov) in enumerate(zip(estimates, covariances)):
+            if est is not None:
+                stored[j] = (
+                    predict_poses(est, np.zeros(64), self.knots, self.model)[0][:, :2],
+                    self.radii(est, cov, self.knots),
+                )
+        self._made.append((t, stored))
+
+    def radii(self, estimate, covariance, times) -> np.ndarray:
+        """The calibrated radius at `times` [s] (n_t,) [m]: the ACI radius
+        of the nearest knot, or before it is calibrated the bounded-
+        acceleration radius k_sigma sigma(t) + a_max t^2 / 2."""
+        t = np.asarray(times, float)
+        if covariance is None:
+            sigma = np.zeros_like(t)
+        else:
+            sigma = predict_poses(estimate, covariance, t, self.model)[1]
+        fallback = self.k_sigma * sigma + 0.5 * self.a_max * t * t
+        h = np.clip(np.rint(t / self.dt).astype(int), 0, len(self.knots) - 1)
+        calibrated = self.calibration.radii[h]
+        out = np.where(np.isfinite(calibrated), calibrated, fallback)
+        return np.where(np.isfinite(out), out, fallback)
+
+    def predict(self, estimate, covariance, times):
+        """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
+        poses, sigma = predict_poses(estimate, covariance, times, self.model)
+        if self.mode == "inflated":
+            return poses, np.minimum(self.k_sigma * sigma, self.inflation_max)
+        return poses, self.radii(estimate, covariance, times)
+
+    def bound(self, inflations) -> float:
+        """The largest inflation of `inflations` (arrays, or None) [m], for
+        the planner's broad phase: inflation_max in the inflated mode."""
+        if self.mode == "inflated":
+            return self.inflation_max
+        values = [float(np.max(x)) for x in inflations if x is not None and len(x)]
+        return max(values, default=0.0)
+
+
+def coverage(centres, radii, truth) -> tuple[np.ndarray, np.ndarray]:
+    """The coverage of predicted discs per horizon step.
+
+    Args:
+        centres: (n, n_h, 2) predicted positions [m] (n predictions, n_h steps).
+        radii: (n, n_h) the set's radius around each [m] (inf: everything).
+        truth: (n, n_h, 2) the true positions at those times [m]; rows with
+            a non-finite value (the obstacle absent) are left out per step.
+
+    Returns:
+        (coverage (n_h,): the fraction of true positions within the radius,
+        median error (n_h,) [m]); nan where a step has no prediction.
+    """
+    centres, radii, truth = (np.asarray(a, float) for a in (centres, radii, truth))
+    if centres.shape != truth.shape or centres.shape[:2] != radii.shape:
+        raise ValueError(
+            f"centres {centres.shape}, radii {radii.shape} and truth "
+            f"{truth.shape} must be (n, n_h, 2), (n, n_h), (n, n_h, 2)"
+        )
+    error = np.hypot(*(truth - centres).transpose(2, 0, 1))
+    valid = np.isfinite(error) & ~np.isnan(radii)
+    n = valid.sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        inside = np.where(valid, error <= radii, False).sum(axis=0) / n
+        median = np.array(
+            [
+                np.median(error[valid[:, h], h]) if n[h] else np.nan
+                for h in range(len(n))
+            ]
+        )
+    return inside, median
+
+
+def track_predictions(
+    times, estimates, covariances, initialized, truth_at, predictor, period
+):
+    """Replays the planner's predictions over recorded tracks.
+
+    At every `period` [s] (a multiple of the tracks' sample period) from the
+    first sample, `predictor` (`OccupancyPredictor`) observes the known
+    obstacles' estimates (as `StPlanner.plan` does) and predicts each at its
+    knots; the truth is read at the predicted times.
+
+    Args:
+        times: (n,) sample times [s].
+        estimates: (N, n, 8), covariances: (N, n, 8, 8): the tracks.
+        initialized: (N, n) bool: the track exists at that sample.
+        truth_at: callable (j, times (m,)) -> (m, 2) true positions [m],
+            nan where obstacle j is absent.
+        predictor: an `OccupancyPredictor` (its knots are the horizons).
+        period: the replan period [s].
+
+    Returns:
+        (centres (k, n_h, 2), radii (k, n_h), truth (k, n_h, 2)): one row per
+        (replan, known obstacle present at the replan), for `coverage`.
+    """
+    times = np.asarray(times, float)
+    step = max(int(round(period / (times[1] - times[0]))), 1)
+    knots = predictor.knots
+    centres, radii, truth = [], [], []
+    for i in range(0, len(times), step):
+        t = times[i]
+        known = [
+            estimates[j, i] if initialized[j, i] else None
+            for j in range(len(estimates))
+        ]
+        covs = [
+            covariances[j, i] if initialized[j, i] else None
+            for j in range(len(estimates))
+        ]
+        predictor.observe(t, known, covs)
+        for j, (est, cov) in enumerate(zip(known, covs)):
+            if est is None or not np.all(np.isfinite(truth_at(j, np.array([t])))):
+                continue
+            poses, inflation = predictor.predict(est, cov, knots)
+            centres.append(poses[:, :2])
+            radii.append(inflation)
+            truth.append(truth_at(j, t + knots))
+    if not centres:
+        n_h = len(knots)
+        return np.zeros((0, n_h, 2)), np.zeros((0, n_h)), np.zeros((0, n_h, 2))
+    return np.array(centres), np.array(radii), np.array(truth)
+
+
+__all__ = ["ConformalRadius", "OccupancyPredictor", "coverage", "track_predictions"]
