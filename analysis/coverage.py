@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import glob
 import os
 import sys
 import time
@@ -30,8 +31,10 @@ from pfs_drake.build import (
     build_sensor_params,
     build_st_planner_params,
 )
+from pfs_drake.config import SensorConfig, StPlannerConfig, effective_random_seed
 from pfs_drake.estimation.tracking import SimulateBankTracking
 from pfs_drake.estimator_config import MOTION_MODELS, EstimatorConfig
+from pfs_drake.model.obstacle import TrajectoryMotion
 from pfs_drake.prediction.calibration import (
     OccupancyPredictor,
     coverage,
@@ -43,47 +46,110 @@ ROOT = os.path.dirname(HERE)
 HORIZON = 4.0  # s: the issue's target horizon
 REPORT_AT = (1.0, 2.0, 4.0)  # s
 OCCUPANCIES = ("inflated", "calibrated")
+SETTLED = 1.0  # s: the age of a "settled" track
+# estimator.initial_velocity_sigma for road traffic [m/s] (the default 1 m/s
+# gates every measurement of a fast car: estimator_config.py).
+ROAD_VELOCITY_SIGMA = 40.0
+
+
+@dataclasses.dataclass
+class Case:
+    """One scenario's obstacles to predict: their true motions, the sensor
+    (a `SensorConfig`), the planner's section, the seed and the span [s]."""
+
+    name: str
+    motions: list
+    sensor: SensorConfig
+    st_planner: StPlannerConfig
+    seed: int
+    t_end: float
+    estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
 
 
 @dataclasses.dataclass
 class Dataset:
-    """Scenarios whose obstacles are predicted: name, and per scenario the
-    loaded `Scenario`."""
+    """A name and its `Case`s."""
 
     name: str
-    scenarios: list
+    cases: list
 
 
-def recorded_dataset(campaign: str) -> Dataset:
-    """The recorded scenes of `campaign` (recorded.yaml), imported; scenes
-    the loader refuses are left out (and named on stderr)."""
-    from pfs_drake.campaign.scenes import load_scene
-    from pfs_drake.campaign.spec import load_campaign
+def recorded_dataset(pattern: str, velocity_sigma: float | None = None) -> Dataset:
+    """Every dynamic obstacle of the CommonRoad files `pattern`, its whole
+    recorded trajectory (`obstacle_samples`, cubic Hermite as the import
+    makes it), sensed at the scene's time step with the import's 2 cm /
+    0.02 rad noise. Read directly, not through `pfs-drake import`: the
+    import keeps the obstacles of a planning problem's run (3.1 s on
+    US101-3_3) and refuses USA_Peach-4_8 for one car's 48 m/s^2 glitch
+    (docs/real_scenes.md): here only that car is left out (named on
+    stderr), the scene's other obstacles are kept. `velocity_sigma`: the
+    estimator's `initial_velocity_sigma` [m/s] (None: its default)."""
+    estimator = EstimatorConfig()
+    if velocity_sigma is not None:
+        estimator.initial_velocity_sigma = velocity_sigma
+    from commonroad.prediction.prediction import TrajectoryPrediction
 
-    spec = load_campaign(campaign)
-    scenarios = []
-    for k, scene in enumerate(spec.scenes):
-        try:
-            scenarios.append(load_scene(spec, k)[0])
-        except ValueError as e:
-            print(f"coverage: {os.path.basename(scene)} left out: {e}", file=sys.stderr)
-    return Dataset("recorded scenes", scenarios)
+    from pfs_drake.scenes.commonroad_import import obstacle_samples, read_commonroad
+
+    cases = []
+    for filename in sorted(glob.glob(pattern)):
+        scenario, _ = read_commonroad(filename)
+        dt = float(scenario.dt)
+        motions = []
+        for obstacle in scenario.dynamic_obstacles:
+            if not isinstance(obstacle.prediction, TrajectoryPrediction):
+                continue
+            samples = obstacle_samples(obstacle, 0, dt, (0.0, 0.0))
+            if len(samples) < 3:
+                continue
+            try:
+                motions.append(TrajectoryMotion(samples))
+            except ValueError as e:  # a recording TrajectoryMotion refuses
+                print(
+                    f"coverage: {os.path.basename(filename)} obstacle "
+                    f"{obstacle.obstacle_id} left out: {e}",
+                    file=sys.stderr,
+                )
+        if motions:
+            cases.append(
+                Case(
+                    os.path.basename(filename),
+                    motions,
+                    SensorConfig(rate_hz=1.0 / dt),
+                    StPlannerConfig(),
+                    0,
+                    max(m.lifetime[1] for m in motions),
+                    estimator,
+                )
+            )
+    prior = estimator.initial_velocity_sigma
+    return Dataset(f"recorded scenes, v prior {prior:g} m/s", cases)
 
 
 def generated_dataset(campaign: str, count: int) -> Dataset:
     """The first `count` scenarios of each family of `campaign`
-    (crossings.yaml), with its shipped sensor noise."""
+    (crossings.yaml), with its shipped sensor noise and seeds."""
     from pfs_drake.campaign.families import generate, scenario_entry
     from pfs_drake.campaign.spec import load_campaign
 
     spec = load_campaign(campaign)
-    scenarios, index = [], 0
+    cases, index = [], 0
     for fi, fam in enumerate(spec.families):
         for k in range(min(count, fam.count)):
             sid = scenario_entry(spec, index + k)[2]
-            scenarios.append(generate(spec, fi, k, index + k, sid).scenario)
+            scenario = generate(spec, fi, k, index + k, sid).scenario
+            cases.append(
+                Case(
+                    sid,
+                    [build_obstacle_motion(o) for o in scenario.obstacles],
+                    scenario.sensor,
+                    scenario.st_planner,
+                    effective_random_seed(scenario),
+                    float(scenario.simulator.time_limit),
+                )
+            )
         index += fam.count
-    return Dataset(f"generated ({os.path.basename(campaign)})", scenarios)
+    return Dataset(f"generated ({os.path.basename(campaign)})", cases)
 
 
 def _truth(motions):
@@ -99,34 +165,20 @@ def _truth(motions):
 
 
 def evaluate(dataset: Dataset, model: str, occupancy: str):
-    """(centres, radii, truth) of every prediction of `dataset` with
-    `model` and `occupancy` (`track_predictions`), all scenarios stacked."""
+    """(centres, radii, truth, ages) of every prediction of `dataset` with
+    `model` and `occupancy` (`track_predictions`), all cases stacked."""
     parts = []
-    for scenario in dataset.scenarios:
-        motions = [build_obstacle_motion(o) for o in scenario.obstacles]
-        if not motions:
-            continue
-        sensor = build_sensor_params(scenario.sensor)
+    for case in dataset.cases:
+        sensor = build_sensor_params(case.sensor)
         estimator = build_estimator_params(
-            scenario.sensor, EstimatorConfig(model=model)
+            case.sensor, dataclasses.replace(case.estimator, model=model)
         )
         planner = dataclasses.replace(
-            scenario.st_planner, horizon=HORIZON, occupancy=occupancy
+            case.st_planner, horizon=HORIZON, occupancy=occupancy
         )
         params = build_st_planner_params(planner, model)
-        seed = int(
-            scenario.random_seed
-            if scenario.random_seed is not None
-            else scenario.sensor.seed
-        )
-        # The recorded obstacles' whole lifetimes (a scene's run is often
-        # shorter than its recording: 3.1 s on US101-3_3).
-        ends = [
-            m.lifetime[1] for m in motions if getattr(m, "lifetime", None) is not None
-        ]
-        t_end = max([float(scenario.simulator.time_limit), *ends])
         tracks = SimulateBankTracking(
-            motions, sensor, estimator, t_end=t_end, seed=seed
+            case.motions, sensor, estimator, t_end=case.t_end, seed=case.seed
         )
         parts.append(
             track_predictions(
@@ -134,25 +186,27 @@ def evaluate(dataset: Dataset, model: str, occupancy: str):
                 tracks.estimate,
                 tracks.covariance,
                 tracks.status[:, :, 0] > 0.5,
-                _truth(motions),
+                _truth(case.motions),
                 OccupancyPredictor(params),
                 params.replan_period,
             )
         )
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
 
 
 def table(rows) -> str:
-    """The markdown table of `rows` (dicts)."""
+    """The markdown table of `rows` (dicts of `summarize`)."""
     head = (
-        "| data | model | occupancy | predictions | median error 1 / 2 / 4 s [m] "
-        "| coverage 1 / 2 / 4 s | lowest coverage 0.1-4 s (at) "
-        "| median radius 4 s [m] |\n|---|---|---|---|---|---|---|---|\n"
+        "| data | tracks | model | occupancy | predictions "
+        "| median error 1 / 2 / 4 s [m] | coverage 1 / 2 / 4 s "
+        "| lowest coverage 0.1-4 s (at) | median radius 4 s [m] |\n"
+        "|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
         lines.append(
-            f"| {r['data']} | {r['model']} | {r['occupancy']} | {r['n']} | "
+            f"| {r['data']} | {r['tracks']} | {r['model']} | {r['occupancy']} | "
+            f"{r['n']} | "
             + " / ".join(f"{x:.2f}" for x in r["error"])
             + " | "
             + " / ".join(f"{100 * x:.1f} %" for x in r["coverage"])
@@ -162,43 +216,54 @@ def table(rows) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def summarize(centres, radii, truth, **labels) -> dict:
+    """One row: `coverage` at `REPORT_AT`, its lowest over the steps
+    0.1 .. 4 s, the median errors and the median radius at 4 s."""
+    cov, err = coverage(centres, radii, truth)
+    idx = [int(round(t / 0.1)) for t in REPORT_AT]
+    worst = int(np.nanargmin(cov[1:])) + 1
+    return dict(
+        labels,
+        n=len(centres),
+        error=[err[i] for i in idx],
+        coverage=[cov[i] for i in idx],
+        worst=cov[worst],
+        worst_at=worst * 0.1,
+        radius=float(np.nanmedian(radii[:, idx[-1]])) if len(radii) else np.nan,
+    )
+
+
 def run(*, out: str, recorded: str, generated: str, count: int, models=MOTION_MODELS):
     """Evaluates every model x occupancy on both datasets; writes `out`
-    (markdown) and returns the rows."""
+    (markdown) and returns the rows: every prediction, and those of tracks
+    at least `SETTLED` s old."""
     start = time.time()
-    datasets = [recorded_dataset(recorded), generated_dataset(generated, count)]
+    datasets = [
+        recorded_dataset(recorded),
+        recorded_dataset(recorded, ROAD_VELOCITY_SIGMA),
+        generated_dataset(generated, count),
+    ]
     rows = []
     for data in datasets:
         for model in models:
             for occupancy in OCCUPANCIES:
-                centres, radii, truth = evaluate(data, model, occupancy)
-                cov, err = coverage(centres, radii, truth)
-                knots = np.arange(len(cov)) * 0.1
-                idx = [int(round(t / 0.1)) for t in REPORT_AT]
-                inner = slice(1, len(cov))
-                worst = int(np.nanargmin(cov[inner])) + 1
-                rows.append(
-                    dict(
+                c, r, y, age = evaluate(data, model, occupancy)
+                for tracks, keep in (
+                    ("all", np.ones(len(age), bool)),
+                    (f">= {SETTLED:g} s", age >= SETTLED - 1e-9),
+                ):
+                    row = summarize(
+                        c[keep],
+                        r[keep],
+                        y[keep],
                         data=data.name,
+                        tracks=tracks,
                         model=model,
                         occupancy=occupancy,
-                        n=len(centres),
-                        error=[err[i] for i in idx],
-                        coverage=[cov[i] for i in idx],
-                        worst=cov[worst],
-                        worst_at=knots[worst],
-                        radius=float(np.nanmedian(radii[:, idx[-1]])),
-                        per_step=cov.tolist(),
                     )
-                )
-                print(
-                    f"{data.name} {model} {occupancy}: cov "
-                    + " ".join(f"{c:.3f}" for c in rows[-1]["coverage"])
-                    + " err "
-                    + " ".join(f"{e:.2f}" for e in rows[-1]["error"]),
-                    flush=True,
-                )
-    names = ", ".join(f"{len(d.scenarios)} {d.name}" for d in datasets)
+                    rows.append(row)
+                    print(table([row]).splitlines()[-1], flush=True)
+    names = ", ".join(f"{len(d.cases)} {d.name}" for d in datasets)
     text = (
         "# Prediction coverage per motion model\n\n"
         "Generated by `analysis/coverage.py` (docs/prediction.md explains the "
@@ -209,7 +274,11 @@ def run(*, out: str, recorded: str, generated: str, count: int, models=MOTION_MO
         "predicted set (radius around the predicted centre; `inflated`: "
         "min(2 sigma, 0.5 m), the planner's default; `calibrated`: adaptive "
         "conformal, target 95 %). The lowest coverage is over every 0.1 s "
-        f"step up to 4 s. Run time {time.time() - start:.0f} s.\n\n"
+        f"step up to 4 s. Tracks `>= {SETTLED:g} s`: predictions from tracks "
+        f"born at least {SETTLED:g} s before (the velocity of a fresh track is "
+        "still converging from its zero prior). Run time "
+        f"{time.time() - start:.0f} s.\n\n"
+        "<!-- docs-test: skip (minutes of filtering) -->\n"
         "```bash\nPYTHONPATH=. python analysis/coverage.py\n```\n\n" + table(rows)
     )
     os.makedirs(os.path.dirname(out), exist_ok=True)
@@ -225,7 +294,8 @@ def main():
     )
     parser.add_argument(
         "--recorded",
-        default=os.path.join(ROOT, "diagrams", "campaigns", "recorded.yaml"),
+        default=os.path.join(ROOT, "diagrams", "scenes", "*.xml"),
+        help="CommonRoad files (a glob pattern)",
     )
     parser.add_argument(
         "--generated",

@@ -282,6 +282,7 @@ def build_estimator_params(
         model=estimator.model,
         acceleration_psd=estimator.acceleration_psd,
         imm_stay_probability=estimator.imm_stay_probability,
+        initial_velocity_sigma=estimator.initial_velocity_sigma,
         rate_hz=config.rate_hz,
         sigma_x=max(config.sigma_xy, 1e-4),
         sigma_y=max(config.sigma_xy, 1e-4),

@@ -39,6 +39,16 @@ class EstimatorConfig:
         Range("m^2/s^3", 0.0, 1e3, lo_open=True),
         "constant_velocity, ctrv: the PSD of the white acceleration",
     )
+    # 1 m/s (the paper's slow obstacles). A track is born at rest, so the
+    # first measurements of a faster obstacle are innovations of v dt: at
+    # 10 Hz a car at 16 m/s scores d^2 ~ 250 against the gate's 21 and is
+    # never accepted (measured on US101-4_1: every car's estimate stays at
+    # its first position); 40 m/s covers road traffic.
+    initial_velocity_sigma: float = setting(
+        1.0,
+        Range("m/s", 0.0, 100.0, lo_open=True),
+        "the prior standard deviation of a new track's velocity",
+    )
     imm_stay_probability: float = setting(
         0.95,
         Range("", 0.0, 1.0, lo_open=True),

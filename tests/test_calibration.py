@@ -106,7 +106,7 @@ def test_track_predictions_on_a_known_line():
         horizon=4.0, occupancy="calibrated", prediction_model="constant_velocity"
     )
     predictor = OccupancyPredictor(params)
-    c, r, y = track_predictions(
+    c, r, y, age = track_predictions(
         times,
         est,
         cov,
@@ -116,6 +116,7 @@ def test_track_predictions_on_a_known_line():
         0.1,
     )
     assert c.shape == (120, 41, 2)
+    np.testing.assert_allclose(age, np.arange(120) * 0.1, atol=1e-9)
     np.testing.assert_allclose(c, y, atol=1e-12)
     cover, err = coverage(c, r, y)
     assert np.all(cover == 1.0) and np.all(err < 1e-12)

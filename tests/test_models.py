@@ -9,6 +9,8 @@ cos(phi) - cos(phi + w t)]), central finite differences of the transitions
 and a prior on one model against that model's own filter.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -30,6 +32,13 @@ from pfs_drake.estimation.models import (
 from pfs_drake.estimation.tracking import SimulateBankTracking
 from pfs_drake.model.obstacle import ObstacleMotion, TrajectoryMotion
 from pfs_drake.prediction.occupancy import predict_poses
+from pfs_drake.scenario import (
+    ScenarioError,
+    build_scenario,
+    load_scenario,
+    plan_offline,
+)
+from pfs_drake.sim.simulate import simulate
 
 MODELS = ("constant_acceleration", "constant_velocity", "ctrv", "imm")
 
@@ -276,3 +285,59 @@ def test_bank_default_model_unchanged_class():
     dut = ObstacleEstimatorBank(EstimatorParams(), 2)
     assert type(dut) is ObstacleEstimatorBank
     assert dut._propagator.model == "constant_acceleration"
+
+
+CASE_STUDY = os.path.join(
+    os.path.dirname(__file__), "..", "diagrams", "scenarios", "kyriakopoulos1993.yaml"
+)
+
+
+def _with_sections(tmp_path, text: str) -> str:
+    path = tmp_path / "s.yaml"
+    path.write_text(open(CASE_STUDY).read() + text)
+    return str(path)
+
+
+def test_estimator_section_loads_and_names_bad_fields(tmp_path):
+    dut = load_scenario(CASE_STUDY)
+    assert dut.estimator.model == "constant_acceleration"
+    assert build_scenario(dut, plan_offline(dut)).estimator.model == (
+        "constant_acceleration"
+    )
+    dut = load_scenario(
+        _with_sections(tmp_path, "estimator: {model: imm, imm_stay_probability: 0.9}\n")
+    )
+    built = build_scenario(dut)
+    assert built.estimator.model == "imm"
+    assert built.estimator.imm_stay_probability == 0.9
+    assert built.st_planner.prediction_model == "imm"
+    with pytest.raises(ScenarioError, match="estimator.model"):
+        load_scenario(_with_sections(tmp_path, "estimator: {model: kalman}\n"))
+    with pytest.raises(ScenarioError, match="st_planner.occupancy"):
+        load_scenario(_with_sections(tmp_path, "st_planner: {occupancy: wide}\n"))
+
+
+@pytest.mark.parametrize(
+    "sections",
+    [
+        "estimator: {model: ctrv}\n",
+        "estimator: {model: imm}\nst_planner: {occupancy: calibrated}\n",
+    ],
+)
+def test_case_study_runs_with_other_models(tmp_path, sections):
+    # The whole diagram with a non-default model (and the calibrated set):
+    # the run arrives, and the estimate it logs follows the obstacle (the
+    # case study's obstacle moves with constant velocity: every model
+    # tracks it within the noise once converged).
+    scenario = load_scenario(_with_sections(tmp_path, sections))
+    result = simulate(scenario, controller="st_planner")
+    assert result.summary["arrived"], result.summary
+    columns = list(result.columns)
+    t = result.log[:, columns.index("t")]
+    late = t > 2.0
+    for axis in ("x", "y"):
+        est = result.log[late, columns.index(f"obs0_{axis}_est")]
+        true = result.log[late, columns.index(f"obs0_{axis}")]
+        # The largest of ~1000 filtered errors with 2 cm noise: ~4 sigma
+        # of the filtered position (1-1.5 cm), 5.2 cm measured with imm.
+        assert np.max(np.abs(est - true)) < 0.1, axis

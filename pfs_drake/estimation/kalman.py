@@ -90,7 +90,9 @@ class EstimatorParams:
     sigma_yaw: float = 0.02
     gate_chi2: float = GATE_CHI2_3DOF_9999
     max_consecutive_gated: int = 10
-    initial_velocity_sigma: float = 1.0
+    initial_velocity_sigma: float = default_of(
+        EstimatorConfig, "initial_velocity_sigma"
+    )
     initial_acceleration_sigma: float = 0.5
     initial_yaw_rate_sigma: float = 1.0
     reject_repeats: bool = False

@@ -219,14 +219,23 @@ def track_predictions(
         period: the replan period [s].
 
     Returns:
-        (centres (k, n_h, 2), radii (k, n_h), truth (k, n_h, 2)): one row per
-        (replan, known obstacle present at the replan), for `coverage`.
+        (centres (k, n_h, 2), radii (k, n_h), truth (k, n_h, 2), ages (k,)):
+        one row per (replan, known obstacle present at the replan), for
+        `coverage`; ages: the time since the track's birth [s] (a fresh
+        track's velocity is still converging from its prior).
     """
     times = np.asarray(times, float)
     step = max(int(round(period / (times[1] - times[0]))), 1)
     knots = predictor.knots
-    centres, radii, truth = [], [], []
-    for i in range(0, len(times), step):
+    centres, radii, truth, ages = [], [], [], []
+    born = np.full(len(estimates), np.nan)
+    for i in range(len(times)):
+        # Births at every sample (a replan may fall between them).
+        born = np.where(
+            initialized[:, i], np.where(np.isnan(born), times[i], born), np.nan
+        )
+        if i % step:
+            continue
         t = times[i]
         known = [
             estimates[j, i] if initialized[j, i] else None
@@ -244,10 +253,12 @@ def track_predictions(
             centres.append(poses[:, :2])
             radii.append(inflation)
             truth.append(truth_at(j, t + knots))
+            ages.append(t - born[j])
     if not centres:
         n_h = len(knots)
-        return np.zeros((0, n_h, 2)), np.zeros((0, n_h)), np.zeros((0, n_h, 2))
-    return np.array(centres), np.array(radii), np.array(truth)
+        empty = np.zeros((0, n_h, 2)), np.zeros((0, n_h)), np.zeros((0, n_h, 2))
+        return (*empty, np.zeros(0))
+    return np.array(centres), np.array(radii), np.array(truth), np.array(ages)
 
 
 __all__ = ["ConformalRadius", "OccupancyPredictor", "coverage", "track_predictions"]

@@ -4,6 +4,15 @@ F_a, the swept-region maxima, the distance and its derivatives.
 The robot's footprint is posed at r(s) with yaw theta(s) and moves, for the
 prediction, with the world velocity v t(s). Each obstacle is posed from its
 estimate [x, y, vx, vy, ax, ay, yaw, yaw_rate] and moves with (vx, vy).
+
+The motion model (`estimator.model`) reaches the alarm through that
+estimate only: the swept regions (46)-(47) are the paper's straight sweeps
+of the footprint along the estimated velocity over mu_alarm, for every
+model (the estimate's acceleration never entered them, under the paper's
+constant-acceleration model either). For ctrv and imm the sweep is the
+tangent of the predicted arc: it departs from the arc by |v| w t^2 / 2
+(0.4 m at 2 m/s, 0.1 rad/s, t = 2 s); the planner's occupancy, not the
+alarm, follows the model's curved prediction (docs/prediction.md).
 """
 
 from __future__ import annotations
