@@ -33,6 +33,7 @@ nav:
   - Controllers: controllers.md
   - Campaigns: campaigns.md
   - Recorded scenes: real_scenes.md
+  - Prediction models: prediction.md
   - Verification: verification.md
   - Reliability: reliability.md
   - Benchmarks: benchmarks.md
@@ -48,6 +49,7 @@ nav:
       - Reference sensitivity: results/reference_sensitivity.md
   - Results:
       - The shipped campaign: results/campaign_crossings.md
+      - Prediction coverage: results/coverage.md
       - Integrator accuracy: results/integrator_accuracy.md
       - Benchmarks:
           - Simulation speed: results/bench_simulate.md

@@ -24,6 +24,7 @@ import sys
 import time
 
 import numpy as np
+from _baseline import positive_int
 
 from pfs_drake.build import (
     build_estimator_params,
@@ -233,16 +234,19 @@ def summarize(centres, radii, truth, **labels) -> dict:
     )
 
 
-def run(*, out: str, recorded: str, generated: str, count: int, models=MOTION_MODELS):
+def run(
+    *, out: str, recorded: str, generated: str | None, count: int, models=MOTION_MODELS
+):
     """Evaluates every model x occupancy on both datasets; writes `out`
     (markdown) and returns the rows: every prediction, and those of tracks
-    at least `SETTLED` s old."""
+    at least `SETTLED` s old. `generated`: None leaves the family out."""
     start = time.time()
     datasets = [
         recorded_dataset(recorded),
         recorded_dataset(recorded, ROAD_VELOCITY_SIGMA),
-        generated_dataset(generated, count),
     ]
+    if generated is not None:
+        datasets.append(generated_dataset(generated, count))
     rows = []
     for data in datasets:
         for model in models:
@@ -301,8 +305,12 @@ def main():
         "--generated",
         default=os.path.join(ROOT, "diagrams", "campaigns", "crossings.yaml"),
     )
-    parser.add_argument("--count", type=int, default=5, help="scenarios per family")
-    parser.add_argument("--models", nargs="+", default=list(MOTION_MODELS))
+    parser.add_argument(
+        "--count", type=positive_int, default=5, help="scenarios per family"
+    )
+    parser.add_argument(
+        "--models", nargs="+", choices=MOTION_MODELS, default=list(MOTION_MODELS)
+    )
     args = parser.parse_args()
     run(
         out=args.out,

@@ -206,3 +206,41 @@ def test_bench_memory_samples_a_process_tree_and_refuses_bad_counts(capsys):
             memory.main(flags)
         assert exit_.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_coverage_script_writes_its_table(tmp_path):
+    # One recorded scene, one model: the table has its rows (two velocity
+    # priors x two sets x all / settled tracks) and coverages in [0, 1].
+    # Registered under its own name: its dataclasses look their module up
+    # in sys.modules, and "coverage" is coverage.py's package.
+    sys.path.insert(0, str(ANALYSIS))
+    try:
+        spec = importlib.util.spec_from_file_location(
+            "analysis_coverage", ANALYSIS / "coverage.py"
+        )
+        coverage = importlib.util.module_from_spec(spec)
+        sys.modules["analysis_coverage"] = coverage
+        spec.loader.exec_module(coverage)
+    finally:
+        sys.path.remove(str(ANALYSIS))
+    out = tmp_path / "coverage.md"
+    scene = ANALYSIS.parent / "diagrams" / "scenes" / "ZAM_Tutorial-1_2_T-1.xml"
+    rows = coverage.run(
+        out=str(out),
+        recorded=str(scene),
+        generated=None,
+        count=1,
+        models=["constant_velocity"],
+    )
+    assert len(rows) == 8
+    text = out.read_text()
+    assert text.count("| recorded scenes") == 8
+    for row in rows:
+        assert row["n"] > 0
+        assert all(0.0 <= c <= 1.0 for c in row["coverage"] if c == c)
+    bad = subprocess.run(
+        [sys.executable, str(ANALYSIS / "coverage.py"), "--count", "0"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "--count" in bad.stderr, bad.stderr
