@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
@@ -208,26 +209,35 @@ def test_bench_memory_samples_a_process_tree_and_refuses_bad_counts(capsys):
         assert message in capsys.readouterr().err
 
 
+def _coverage_module():
+    """analysis/coverage.py, registered under its own name: its dataclasses
+    look their module up in sys.modules, and "coverage" is coverage.py's
+    package."""
+    name = "analysis_coverage"
+    if name in sys.modules:
+        return sys.modules[name]
+    sys.path.insert(0, str(ANALYSIS))
+    try:
+        spec = importlib.util.spec_from_file_location(name, ANALYSIS / "coverage.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(ANALYSIS))
+    return module
+
+
+SCENES = ANALYSIS.parent / "diagrams" / "scenes"
+
+
 def test_coverage_script_writes_its_table(tmp_path):
     # One recorded scene, one model: the table has its rows (two velocity
     # priors x two sets x all / settled tracks) and coverages in [0, 1].
-    # Registered under its own name: its dataclasses look their module up
-    # in sys.modules, and "coverage" is coverage.py's package.
-    sys.path.insert(0, str(ANALYSIS))
-    try:
-        spec = importlib.util.spec_from_file_location(
-            "analysis_coverage", ANALYSIS / "coverage.py"
-        )
-        coverage = importlib.util.module_from_spec(spec)
-        sys.modules["analysis_coverage"] = coverage
-        spec.loader.exec_module(coverage)
-    finally:
-        sys.path.remove(str(ANALYSIS))
+    coverage = _coverage_module()
     out = tmp_path / "coverage.md"
-    scene = ANALYSIS.parent / "diagrams" / "scenes" / "ZAM_Tutorial-1_2_T-1.xml"
     rows = coverage.run(
         out=str(out),
-        recorded=str(scene),
+        recorded=str(SCENES / "ZAM_Tutorial-1_2_T-1.xml"),
         generated=None,
         count=1,
         models=["constant_velocity"],
@@ -244,3 +254,25 @@ def test_coverage_script_writes_its_table(tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and "--count" in bad.stderr, bad.stderr
+
+
+def test_prediction_error_per_model_on_recorded_traffic():
+    # US-101 (NGSIM, 22 cars over 10 s) with the road-traffic velocity
+    # prior: each model's median error at 1, 2, 4 s grows with the horizon,
+    # and constant velocity extrapolates better than constant acceleration
+    # at 4 s (4.49 m against 6.34 m measured on this scene; ctrv 5.22, imm
+    # 5.31: a noisy acceleration estimate extrapolated over t^2 / 2), the
+    # issue's observation on recorded traffic. Deterministic (seeded noise).
+    coverage = _coverage_module()
+    from pfs_drake.prediction.calibration import coverage as covered
+
+    data = coverage.recorded_dataset(
+        str(SCENES / "USA_US101-4_1_T-1.xml"), coverage.ROAD_VELOCITY_SIGMA
+    )
+    errors = {}
+    for model in ("constant_acceleration", "constant_velocity", "ctrv", "imm"):
+        c, r, y, _ = coverage.evaluate(data, model, "inflated")
+        _, median = covered(c, r, y)
+        errors[model] = median[[10, 20, 40]]
+        assert np.all(np.diff(errors[model]) > 0), (model, errors[model])
+    assert errors["constant_velocity"][2] < errors["constant_acceleration"][2], errors
