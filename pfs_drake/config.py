@@ -50,6 +50,7 @@ from pfs_drake.declarations import (
     declared_envelope,
     setting,
 )
+from pfs_drake.estimator_config import EstimatorConfig
 from pfs_drake.source_config import SourceConfig
 from pfs_drake.st_planner_config import StPlannerConfig
 
@@ -575,6 +576,9 @@ class Scenario:
         list, Size(0, 64, "obstacles"), "the moving obstacles"
     )
     sensor: SensorConfig = setting(SensorConfig, None, "the obstacle sensor")
+    estimator: EstimatorConfig = setting(
+        EstimatorConfig, None, "the obstacles' motion model"
+    )
     controller: ControllerConfig = setting(
         ControllerConfig, None, "the controller and the control loop"
     )

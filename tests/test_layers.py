@@ -39,6 +39,7 @@ LAYERS = {
     "pfs_drake.faults_config": 0,
     "pfs_drake.source_config": 0,
     "pfs_drake.st_planner_config": 0,
+    "pfs_drake.estimator_config": 0,
     "pfs_drake.trajectory_csv": 0,
     "pfs_drake.model": 1,
     "pfs_drake.validation": 1,
