@@ -32,6 +32,7 @@ from pfs_drake.model.obstacle import ObstacleMotion, TrajectoryMotion
 from pfs_drake.model.path import FlatTerrain, GridTerrain, Path, PlaneTerrain, Terrain
 from pfs_drake.model.robot import Robot, Wheel
 from pfs_drake.offline.plan import OfflinePlan, plan_path
+from pfs_drake.plant_config import PlantConfig
 from pfs_drake.prediction.classifier import AlarmParams
 
 
@@ -302,6 +303,7 @@ class BuiltScenario:
             struct (period, saturation, allocation, the baselines' rates).
         band_limits: `plan.band_limits` (the s-t planner's force limits).
         time_limit: `simulator.time_limit` [s].
+        plant: the `plant:` section (None: the path dynamics).
     """
 
     name: str
@@ -316,6 +318,7 @@ class BuiltScenario:
     controller: ControllerConfig
     band_limits: str
     time_limit: float
+    plant: PlantConfig | None = None
 
     @property
     def path(self) -> Path:
@@ -377,4 +380,5 @@ def build_scenario(
         controller=scenario.controller,
         band_limits=scenario.plan.band_limits,
         time_limit=scenario.simulator.time_limit,
+        plant=scenario.plant,
     )

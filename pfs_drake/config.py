@@ -50,6 +50,7 @@ from pfs_drake.declarations import (
     declared_envelope,
     setting,
 )
+from pfs_drake.plant_config import PlantConfig
 from pfs_drake.source_config import SourceConfig
 
 
@@ -666,6 +667,16 @@ class Scenario:
     source: SourceConfig | None = setting(
         None, None, "an imported scene's origin (pfs-drake import; null: none)"
     )
+    # None (left out of a dump, as verify): the path dynamics, so that the
+    # files and digests of every existing scenario stay as they were.
+    plant: PlantConfig | None = setting(
+        None, None, "the simulated robot body (null: the path dynamics)"
+    )
+
+
+def plant_model(scenario: Scenario) -> str:
+    """The scenario's `plant.model` ("path_dynamics" without a plant section)."""
+    return "path_dynamics" if scenario.plant is None else scenario.plant.model
 
 
 def effective_random_seed(scenario: Scenario) -> int:

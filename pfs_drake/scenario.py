@@ -54,6 +54,7 @@ from pfs_drake.control.controller import check_c_bound
 from pfs_drake.declarations import default_of
 from pfs_drake.documents import load_typed_document
 from pfs_drake.envelope import check_values
+from pfs_drake.model.multibody import chassis_inertial, check_multibody_terrain
 from pfs_drake.model.obstacle import TrajectorySampleError, check_trajectory_samples
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
@@ -485,6 +486,9 @@ def check_scenario(scenario: Scenario) -> None:
     _check_path_curvature(path, scenario.path)
     robot = build_robot(scenario.robot)
     _check_robot_plausible(robot)
+    if scenario.plant is not None and scenario.plant.model == "multibody":
+        check_multibody_terrain(scenario.path.terrain.type)
+        chassis_inertial(robot, scenario.plant.wheel_mass)
     build_st_planner_params(scenario.st_planner)
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)

@@ -38,6 +38,7 @@ LAYERS = {
     "pfs_drake.outputs": 0,
     "pfs_drake.faults_config": 0,
     "pfs_drake.source_config": 0,
+    "pfs_drake.plant_config": 0,
     "pfs_drake.trajectory_csv": 0,
     "pfs_drake.model": 1,
     "pfs_drake.validation": 1,

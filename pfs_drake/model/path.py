@@ -550,6 +550,45 @@ class Path:
         p = self.position(s)
         return p[..., 0], p[..., 1], self.theta(s)
 
+    def closest_arc_length(self, x: float, y: float) -> float:
+        """The arc length s [m] of the point r(s) horizontally closest to (x, y)
+        [m] (the straight continuations beyond the ends included).
+
+        A seed from a table of r every <= 2 cm (the nearest row), then Newton
+        on d/ds |(x, y) - r(s)|^2 / 2 = 0 with the spline's exact first and
+        second derivatives; a step that would leave the seed's neighbourhood
+        (+-2 table steps: a point farther from the path than its radius of
+        curvature) stops at the seed's best. Meant for points within a few
+        body lengths of the path (a robot tracking it): where two branches
+        of the path are about as near, the table picks the nearer.
+        """
+        if not hasattr(self, "_closest_table"):
+            n = max(int(np.ceil(self.length / 0.02)), 2) + 1
+            grid = np.linspace(0.0, self.length, n)
+            self._closest_table = (grid, self.position(grid)[:, :2])
+        grid, table = self._closest_table
+        k = int(np.argmin((table[:, 0] - x) ** 2 + (table[:, 1] - y) ** 2))
+        step = grid[1] - grid[0]
+        lo, hi = grid[k] - 2.0 * step, grid[k] + 2.0 * step
+        if k == 0:
+            lo = -np.inf  # beyond the start: the straight continuation
+        if k == len(grid) - 1:
+            hi = np.inf
+        s = float(grid[k])
+        for _ in range(20):
+            _, px, py, _, x1, y1, _, x2, y2, _, _ = self._horner(s)
+            dx, dy = x - px, y - py
+            g = -(dx * x1 + dy * y1)
+            h = x1 * x1 + y1 * y1 - (dx * x2 + dy * y2)
+            if h <= 0.0:
+                break  # farther than the radius of curvature: keep s
+            s_new = min(max(s - g / h, lo), hi)
+            done = abs(s_new - s) < 1e-12
+            s = s_new
+            if done:
+                break
+        return s
+
     def max_speed_error(self, num: int = 20001) -> float:
         """max | |r'(s)| - 1 | on a uniform grid of `num` points (quality check)."""
         s = np.linspace(0.0, self.length, num)

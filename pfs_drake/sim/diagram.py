@@ -40,7 +40,6 @@ from pfs_drake.estimation.bank import (
     ObstacleEstimatorBank,
 )
 from pfs_drake.estimation.kalman import NUM_STATES
-from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
 from pfs_drake.scenario import (
@@ -50,6 +49,7 @@ from pfs_drake.scenario import (
     build_scenario,
 )
 from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
+from pfs_drake.sim.multibody_diagram import AddRobotBody
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,9 @@ class PfsHandles:
     options: DiagramOptions
     sensors: list  # the sensors' measurement output ports; [] with true obstacles
     visualizer: LeafSystem | None = None  # PfsMeshcatVisualizer, only when asked
+    # The multibody body (`plant.model: multibody`; its SetInitialState),
+    # else None.
+    body: object = None
 
 
 def _pfs_controller(mode: str, resume: str | None = None):
@@ -243,15 +246,6 @@ class ObstaclePorts:
     # Per obstacle the exported `present_{j}` port (a constant 1 for an
     # obstacle without a lifetime), when any obstacle has a lifetime.
     present_ports: list = field(default_factory=list)
-
-
-def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
-    """The path dynamics (21) "path_dynamics" from (s0, v0) [m, m/s] (None:
-    (0, v_A)); returns the system."""
-    s0, v0 = initial_state or (0.0, built.v_start)
-    return builder.AddNamedSystem(
-        "path_dynamics", PathDynamics(built.path, built.robot, s0=s0, v0=v0)
-    )
 
 
 def AddNominalPlan(builder, built: BuiltScenario, t_end: float):
@@ -580,7 +574,7 @@ def MakePfsDiagram(
     # The order of the systems is the order their random sources are seeded
     # in (Diagram.SetRandomContext): keep it.
     builder = DiagramBuilder()
-    plant = AddPathDynamics(builder, built, options.initial_state)
+    plant = AddRobotBody(builder, built, options.initial_state)
     nominal = AddNominalPlan(builder, built, t_end)
     obstacles = AddObstacles(builder, built, t_end, true)
     alarm = AddAlarmClassifier(builder, built, true)
@@ -648,6 +642,7 @@ def MakePfsDiagram(
         options,
         obstacles.sensors,
         visualizer,
+        plant if hasattr(plant, "SetInitialState") else None,
     )
 
 

@@ -96,11 +96,14 @@ def log_columns(
     num_wheels: int = 4,
     planner: bool = False,
     presence: bool = False,
+    multibody: bool = False,
 ) -> list[str]:
     """Column names of `log.csv` for `num_obstacles` obstacles and
     `num_wheels` wheels (default 4, the case-study robot's); with `presence`
     (a scenario with a recorded obstacle, which has a lifetime) each
-    obstacle's block ends with `obs{j}_present` (1 present, 0 absent)."""
+    obstacle's block ends with `obs{j}_present` (1 present, 0 absent); with
+    `multibody` (`plant.model: multibody`) the log ends with
+    `multibody_columns`."""
     cols = list(BASE_COLUMNS)
     for j in range(num_obstacles):
         cols += [
@@ -118,7 +121,19 @@ def log_columns(
     for i in range(num_wheels):
         cols += [f"w{i}_u", f"w{i}_F", f"w{i}_margin", f"w{i}_spin", f"w{i}_steer"]
     cols += ["alloc_status", "alloc_t"]
-    return cols + (plan_columns(num_obstacles) if planner else [])
+    cols += plan_columns(num_obstacles) if planner else []
+    return cols + (multibody_columns(num_wheels) if multibody else [])
+
+
+def multibody_columns(num_wheels: int) -> list[str]:
+    """The multibody robot's columns: `lateral_error` [m] (the body origin's
+    distance from r(s), positive left), `heading_error` [rad] (body yaw minus
+    theta(s)), and per wheel `w{i}_slip` (its contact's slip speed [m/s])
+    and `w{i}_normal` (its normal force [N])."""
+    cols = ["lateral_error", "heading_error"]
+    for i in range(num_wheels):
+        cols += [f"w{i}_slip", f"w{i}_normal"]
+    return cols
 
 
 # The columns of obstacle j that are empty while it is absent (its true pose

@@ -91,19 +91,43 @@ def signed_distances(
     )
 
 
-def ArrivalMonitor(diagram, plant, s_f: float, tolerance_s: float, tolerance_v: float):
+def ArrivalMonitor(
+    diagram,
+    plant,
+    s_f: float,
+    tolerance_s: float,
+    tolerance_v: float,
+    period: float | None = None,
+):
     """A `Simulator` monitor that stops the simulation when the path state of
-    `plant` (a `PathDynamics` inside `diagram`) is within the arrival
-    tolerances of the goal: |s - s_f| <= tolerance_s [m], |v| <= tolerance_v
-    [m/s]. Returns (monitor, arrived) where arrived() tells whether it fired."""
+    `plant` (a `PathDynamics` inside `diagram`, or an output port [s, v] of
+    a subsystem of it: the multibody body's projected state) is within the
+    arrival tolerances of the goal: |s - s_f| <= tolerance_s [m], |v| <=
+    tolerance_v [m/s]. Returns (monitor, arrived) where arrived() tells
+    whether it fired. With a port, `period` [s] checks only at multiples of
+    it (the control ticks, where the path dynamics' steps end too), not at
+    every step of a discrete plant."""
     arrived = {"value": False}
+    if hasattr(plant, "Eval"):
+        system = plant.get_system()
+
+        def state(root_context):
+            if period is not None:
+                k = root_context.get_time() / period
+                if abs(k - round(k)) > 1e-6:
+                    return np.inf, np.inf
+            x = plant.Eval(system.GetMyContextFromRoot(root_context))
+            return x[0], x[1]
+
+    else:
+
+        def state(root_context):
+            x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
+            return x.GetAtIndex(0), x.GetAtIndex(1)
 
     def monitor(root_context):
-        x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
-        if (
-            abs(x.GetAtIndex(0) - s_f) <= tolerance_s
-            and abs(x.GetAtIndex(1)) <= tolerance_v
-        ):
+        s, v = state(root_context)
+        if abs(s - s_f) <= tolerance_s and abs(v) <= tolerance_v:
             arrived["value"] = True
             return EventStatus.ReachedTermination(diagram, "arrived at the goal")
         return EventStatus.DidNothing()

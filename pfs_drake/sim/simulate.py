@@ -61,6 +61,7 @@ from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
 )
 from pfs_drake.sim.metrics import run_metrics
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
+from pfs_drake.sim.multibody_diagram import multibody_summary
 from pfs_drake.sim.scoring import contact_summary
 
 # A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
@@ -197,10 +198,12 @@ def run_diagram(
     )
     builder = DiagramBuilder()
     builder.AddNamedSystem("pfs", pfs)
+    # The multibody body's pose is its own, not r(s): logged.
+    unlogged = UNLOGGED_OUTPUTS - ({"pose"} if h.body is not None else set())
     for i in range(pfs.num_output_ports()):
         port = pfs.get_output_port(i)
         name = port.get_name()
-        if name in UNLOGGED_OUTPUTS:
+        if name in unlogged:
             continue
         stacked = _stacked_source(name)
         if stacked is not None and pfs.HasOutputPort(stacked[0]):
@@ -219,6 +222,8 @@ def run_diagram(
     # sensor sees the same numbers as when it was seeded on its own.
     diagram.SetRandomContext(context, RandomGenerator(effective_random_seed(scenario)))
     context.SetTime(t0)
+    if h.body is not None:
+        h.body.SetInitialState(context)
 
     def arrived() -> bool:
         return False
@@ -226,10 +231,13 @@ def run_diagram(
     if stop_at_goal:
         monitor, arrived = ArrivalMonitor(
             diagram,
-            pfs.GetSubsystemByName("path_dynamics"),
+            pfs.GetOutputPort("state")
+            if h.body is not None
+            else pfs.GetSubsystemByName("path_dynamics"),
             h.offline.path.length,
             sim_cfg.arrival_tolerance_s,
             sim_cfg.arrival_tolerance_v,
+            scenario.controller.period if h.body is not None else None,
         )
         simulator.set_monitor(monitor)
     start = time.perf_counter()
@@ -384,7 +392,8 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
 
     num_obstacles = len(h.obstacle_polygons)
     state, nominal = data("state"), data("nominal")
-    pose = logged_pose(h.offline.path, state[0])
+    multibody = run.has_log("projection")
+    pose = data("pose") if multibody else logged_pose(h.offline.path, state[0])
     alarm = (
         data("alarm").reshape(num_obstacles, 6, n)
         if num_obstacles
@@ -407,7 +416,9 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
     n_w = h.offline.robot.num_wheels
     planner = run.has_log("plan_info")
     presence = run.has_log("present_0")
-    columns = log_columns(num_obstacles, n_w, planner=planner, presence=presence)
+    columns = log_columns(
+        num_obstacles, n_w, planner=planner, presence=presence, multibody=multibody
+    )
     tick = ControllerState(held("tick")[: len(ControllerState.get_fields())])
     # Footprint centres: the body origin (r(s), the obstacle frame) plus the
     # rotated footprint centroid (zero for the centred boxes of the case study).
@@ -475,6 +486,11 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
         info = held("plan_info")
         cols += [info[0], info[1], info[2]]
         cols += [info[4 + j] for j in range(num_obstacles)]
+    if multibody:
+        projection, slip = data("projection"), data("wheel_slip")
+        cols += [projection[2], projection[3]]
+        for i in range(n_w):
+            cols += [slip[i], slip[n_w + i]]
     return np.column_stack(cols), columns
 
 
@@ -577,6 +593,7 @@ def summarize(
         # Counted over rows (control ticks); rows without an allocation are not counted.
         **_friction_summary(col, scenario, run),
         **(_plan_summary(run) if run.has_log("plan_info") else {}),
+        **(multibody_summary(col, scenario) if "lateral_error" in col else {}),
         # Contacts by who drove into whom, and the progress (sim/scoring.py).
         **contact_summary(col, [o.name for o in scenario.obstacles]),
         "sim_wall_time_s": wall,

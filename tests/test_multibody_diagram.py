@@ -1,0 +1,98 @@
+"""The PFS diagram with the multibody robot (`plant.model: multibody`).
+
+Oracles: the 1-D path dynamics' run of the same scenario (where no wheel
+slips the multibody body must follow it: the twist law keeps it on r(s)
+and the wheel forces are the 1-D model's u by virtual work), the body's own
+pose for the logged distances, and the scenario checks' refusals.
+"""
+
+import numpy as np
+import pytest
+from conftest import short_case_text
+
+from pfs_drake.config import ScenarioError
+from pfs_drake.scenario import load_scenario
+from pfs_drake.sim.diagram import CONTROLLERS
+from pfs_drake.sim.simulate import run_diagram, simulate
+
+FRICTION = {
+    "  saturation: near_edge": "  saturation: friction",
+    "  v_max_mode: controllable": "  v_max_mode: controllable\n  band_limits: friction",
+}
+
+
+def _scenario(tmp_path, edits=None, plant="plant:\n  model: multibody\n", name="s"):
+    text = short_case_text()
+    for a, b in (edits or {}).items():
+        assert a in text, a
+        text = text.replace(a, b, 1)
+    file = tmp_path / f"{name}.yaml"
+    file.write_text(text + plant)
+    return load_scenario(str(file))
+
+
+@pytest.fixture(scope="module")
+def friction_runs(tmp_path_factory):
+    """(1-D run, multibody run) of the short case with the friction
+    saturation and band."""
+    tmp = tmp_path_factory.mktemp("mb")
+    one_d = simulate(_scenario(tmp, FRICTION, plant="", name="one_d"))
+    body = simulate(_scenario(tmp, FRICTION, name="body"))
+    return one_d, body
+
+
+def test_no_slip_run_follows_the_path_dynamics(friction_runs):
+    one_d, body = friction_runs
+    a, b = one_d.summary, body.summary
+    assert a["arrived"] and b["arrived"]
+    assert b["plant_model"] == "multibody"
+    assert b["slip_ticks"] == 0
+    # The twist law holds the body within millimetres of r(s): its errors
+    # decay at 2 and 4 1/s and the path turns slowly against them.
+    assert b["max_lateral_error"] < 0.01
+    assert b["max_heading_error"] < 0.02
+    # The 2 % target of the case study (docs/multibody.md).
+    assert b["final_time"] == pytest.approx(a["final_time"], rel=0.02)
+    # The path state along the run, tick by tick where both ran.
+    n = min(len(one_d.log), len(body.log))
+    s1, s2 = one_d.column("s")[:n], body.column("s")[:n]
+    v1, v2 = one_d.column("v")[:n], body.column("v")[:n]
+    # The wheels' spin inertia (0.3 % of m) and the rolling radius r - delta
+    # (0.2 %) make the body ~0.5 % slower to accelerate than the 1-D model;
+    # over the ~2 m run that is centimetres, and the feedback laws close it.
+    assert np.max(np.abs(s1 - s2)) < 0.05
+    assert np.max(np.abs(v1 - v2)) < 0.1
+
+
+def test_logs_carry_the_body_and_its_wheels(friction_runs):
+    _, body = friction_runs
+    cols = body.columns
+    for name in ("lateral_error", "heading_error", "w0_slip", "w3_normal"):
+        assert name in cols
+    # The logged x, y are the body's own pose: within the lateral error of
+    # r(s) (the footprint of the case study is centred, no offset).
+    path = body.handles.offline.path
+    r = path.position(body.column("s"))[:, :2]
+    offset = np.hypot(body.column("x") - r[:, 0], body.column("y") - r[:, 1])
+    np.testing.assert_allclose(offset, np.abs(body.column("lateral_error")), atol=1e-9)
+    # The wheels carry the weight while the body rolls (pitching moves load
+    # between the axles, not off the ground).
+    normal = sum(body.column(f"w{i}_normal") for i in range(4))[1:]
+    robot = body.handles.offline.robot
+    np.testing.assert_allclose(normal, robot.mass * robot.gravity, rtol=0.02)
+
+
+def test_plane_terrain_is_refused(tmp_path):
+    edits = {"    type: flat": "    type: plane\n    slope_x: 0.05"}
+    with pytest.raises(ScenarioError, match=r"plant.model.*path.terrain"):
+        _scenario(tmp_path, edits)
+
+
+@pytest.mark.parametrize("controller", sorted(CONTROLLERS))
+def test_every_controller_drives_the_body(tmp_path, controller):
+    scenario = _scenario(tmp_path)
+    run = run_diagram(scenario, controller=controller, t_end=0.6)
+    _, state = run.log("state")
+    _, projection = run.log("projection")
+    assert state[0, -1] > 0.01, "the body moved along the path"
+    np.testing.assert_array_equal(state, projection[:2])
