@@ -34,6 +34,13 @@ class PlantConfig:
         Range("kg", 0.0, 1e3, lo_open=True),
         "multibody: one wheel's mass (part of robot.mass)",
     )
+    wheel_forces: str = setting(
+        "allocation",
+        Choice(("allocation", "normal_load")),
+        "multibody: how u is split over the driven wheels: the wheel-force "
+        "allocation (81) every control tick, or in proportion to the measured "
+        "normal forces",
+    )
     lateral_gain: float = setting(
         2.0,
         Range("1/s", 0.0, 100.0, lo_open=True),

@@ -10,8 +10,8 @@ revolute joint `steer_{i}` with a PD-controlled actuator (the plant's
 desired-state input, implicit in the discrete solver, so that a stiff
 steering servo on a light fork stays stable at any step); a fixed wheel's
 fork is welded at its `steer_angle`. A driven wheel spins on the revolute
-joint `drive_{i}` (about the fork's y axis) with a torque actuator; an
-undriven one rolls freely.
+joint `drive_{i}` (about the fork's y axis) with a torque actuator and a
+slip damper (`SLIP_DAMPING`); an undriven one rolls freely.
 
 The masses are split so that the whole model has the robot's mass m, its
 centre of mass at (0, 0, l) (l = `cog_height`) and its inertia J about it
@@ -47,6 +47,16 @@ FORK_MASS_FRACTION = 0.25
 # lies on it), so the servo only fights the wheel's own inertia.
 STEER_P = 20.0  # N m/rad
 STEER_D = 0.5  # N m s/rad
+# The drive's traction control: a damper on the wheel's rate about the rate
+# its ground speed rolls it at (the plant's implicit PD with p = 0, whose
+# desired rate `WheelDrive` sets each step), which passes the commanded
+# torque unchanged while the wheel rolls and resists its spinning up once
+# it slips: a torque-driven wheel at the friction limit has nothing but its
+# ~1e-4 kg m^2 to stop it (measured without it: the case study's wheels ran
+# to the motors' top rate within 0.3 s of the first slip). 1 N m s/rad: a
+# slip of 1 cm/s on a 5 cm wheel (0.2 rad/s) takes 4 N off that wheel's
+# force, so an excess of a few newtons over friction settles at ~1 cm/s.
+SLIP_DAMPING = 1.0  # N m s/rad
 # The point contact's penetration at rest, delta = m g / (n k): 0.1 mm keeps
 # the rolling radius r - delta within 0.2 % of r on 5 cm wheels (the 1-D
 # model rolls on r), and is far from stiff enough to trouble SAP.
@@ -250,10 +260,15 @@ def robot_sdformat(robot: Robot, config: PlantConfig) -> str:
                 f"<child>fork_{i}</child></joint>"
             )
         effort = "<effort>1e6</effort>" if w.driven else "<effort>0</effort>"
+        damper = (
+            f'<drake:controller_gains p="0" d="{_f(SLIP_DAMPING)}"/>'
+            if w.driven
+            else ""
+        )
         joints.append(
             f'<joint name="drive_{i}" type="revolute"><parent>fork_{i}</parent>'
             f"<child>wheel_{i}</child><axis><xyz>0 1 0</xyz><limit>{effort}"
-            "</limit></axis></joint>"
+            f"</limit></axis>{damper}</joint>"
         )
     return (
         '<?xml version="1.0"?>\n<sdf version="1.9" xmlns:drake="http://drake.mit.edu">'

@@ -18,18 +18,24 @@ path) and e_psi = yaw - theta(s) the heading error.
 a kinematic twist law for an all-wheel-steered robot: it asks for the body
 twist
 
-    V = v_f t(s) - sat(k_e e) n(s),   omega = f(s) v_f - k_psi e_psi,
+    V = v_f t(s) - sat(k_e e) n(s),   omega = f(s) v_f - sat(k_psi e_psi),
 
-(v_f = max(v, V_FLOOR), |k_e e| <= LATERAL_SLOPE v_f), and steers each
+(v_f = max(v, V_FLOOR), |k_e e| <= LATERAL_SLOPE v_f, |k_psi e_psi| <=
+v_f / TURN_RADIUS), and steers each
 wheel along the velocity of its contact point under that twist. Rolling
 without slip, e and e_psi then decay at the rates k_e and k_psi
 (`plant.lateral_gain`, `plant.heading_gain`) whatever the speed (the
 Stanley law's division by the speed, made a velocity); with no error the
-wheels take the ideal-rolling angles of the 1-D model (Appendix A). Each
-driven wheel gets the same force f = u / sum_i rho_i, rho_i = |v_i| / v_f
-its contact point's speed per unit path speed, so that the wheels' power
-sum_i f |v_i| is u s_dot, the 1-D model's (virtual work); its torque is f
-r_i. Why these gains: 2 1/s and 4 1/s are slow next to the steering servo
+wheels take the ideal-rolling angles of the 1-D model (Appendix A). The
+driven wheels share u in proportion to their normal forces N_i (measured
+at the last plant step): f_i = u N_i / sum_j N_j rho_j, rho_j = |v_j| /
+v_f its contact point's speed per unit path speed, so that the wheels'
+power sum_i f_i |v_i| is u s_dot, the 1-D model's (virtual work), and every
+wheel uses the same fraction of its friction (an equal split slips the
+wheels that the pitch unloads first: measured on the case-study robot, the
+front wheels at u = eta m g); its torque is f_i r_i.
+
+Why these gains: 2 1/s and 4 1/s are slow next to the steering servo
 (~10 ms) and the control period, and fast next to the path's curvature
 changes (a few metres at ~1.5 m/s, > 1 s), so the body stays within
 millimetres of r(s) while its turns follow the path.
@@ -41,12 +47,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import AddMultibodyPlant, ContactResults
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from pfs_drake.control.allocation_program import AllocationProgram
 from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.model.multibody import (
     REST_PENETRATION,
@@ -67,6 +75,12 @@ V_FLOOR = 0.05
 # The largest lateral correction per unit forward speed (tan 30 deg): a far
 # start converges along a 30 deg approach instead of sideways.
 LATERAL_SLOPE = math.tan(math.radians(30.0))
+# The heading correction's yaw rate is at most v_f / TURN_RADIUS [m]: near
+# rest an uncapped k_psi e_psi turned the wheels across the path (a 0.1 rad
+# error at v_f = 0.05 m/s asks 0.4 rad/s, 58 deg of steer at 0.2 m from the
+# centre), and the drive's u then spun the body instead of moving it on
+# (measured: a short case stalled 9 cm before its goal).
+TURN_RADIUS = 1.0
 # projection output layout
 PROJECTION = ("s", "v", "lateral_error", "heading_error")
 
@@ -164,8 +178,10 @@ class DriveLayout:
     steer: tuple
     num_actuators: int
     # Per wheel the index of its drive joint's rate in the model instance's
-    # state vector [q, v].
+    # state vector [q, v], and of its steering angle (None: fixed).
     spin: tuple = ()
+    steer_q: tuple = ()
+    num_positions: int = 0
 
 
 def motor_torque(tau: float, omega: float, omega_max: float) -> float:
@@ -194,7 +210,8 @@ def twist_steering(path, robot: Robot, proj, gains) -> tuple[np.ndarray, np.ndar
     lateral = min(max(-k_e * e, -LATERAL_SLOPE * v_f), LATERAL_SLOPE * v_f)
     # The twist in the path frame (tangent, normal), turned into the body's:
     # the body is at heading theta = theta(s) + e_psi.
-    omega = q.f * v_f - k_psi * e_psi
+    turn = v_f / TURN_RADIUS
+    omega = q.f * v_f + min(max(-k_psi * e_psi, -turn), turn)
     yaw_path = math.atan2(q.ty, q.tx)
     yaw = q.theta + e_psi
     c, si = math.cos(yaw_path - yaw), math.sin(yaw_path - yaw)
@@ -216,7 +233,9 @@ class WheelDrive(LeafSystem):
     Input ports `u` [N] (the generalized force along the path),
     `projection` (`PathProjection`'s) and `body_state` (the model
     instance's state: the wheel rates the motors' limit reads, see
-    `motor_torque`; the drive motors top out at robot.top_speed / r_i).
+    `motor_torque`; the drive motors top out at robot.top_speed / r_i) and
+    `wheel_contact` (`WheelSlip`'s: the normal forces of the last plant
+    step, which split u over the driven wheels).
     Output ports `actuation` (the model instance's actuation: drive torques
     [N m], zero feed-forward on the steering actuators) and `desired_state`
     (the model instance's desired state: the steering angles [rad] and zero
@@ -238,23 +257,35 @@ class WheelDrive(LeafSystem):
         num_states: int,
         period: float,
         initial,
+        allocation=None,
+        offset: float = 0.0,
     ):
         super().__init__()
         self._path, self._robot, self._layout = path, robot, layout
+        self._allocation = allocation
         self._gains = tuple(float(g) for g in gains)
         self._u = self.DeclareVectorInputPort("u", 1)
         self._projection = self.DeclareVectorInputPort("projection", 4)
         self._body_state = self.DeclareVectorInputPort("body_state", num_states)
+        self._nq = layout.num_positions
+        self._contact = self.DeclareVectorInputPort(
+            "wheel_contact", 2 * robot.num_wheels
+        )
         n = layout.num_actuators
         self._driven = [i for i, a in enumerate(layout.drive) if a is not None]
-        self._held = self.DeclareDiscreteState(self.steering_at(initial))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.UpdateSteering)
+        n_w = robot.num_wheels
+        held = np.concatenate([self.steering_at(initial), np.zeros(n_w + 1)])
+        self._held = self.DeclareDiscreteState(held)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self.UpdateSteering)
         self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
         self.DeclareVectorOutputPort(
             "desired_state",
             2 * n,
             self.CalcDesiredState,
-            prerequisites_of_calc={self.xd_ticket()},
+            prerequisites_of_calc={
+                self.xd_ticket(),
+                self.input_port_ticket(self._body_state.get_index()),
+            },
         )
 
     def steering_at(self, projection) -> np.ndarray:
@@ -264,30 +295,68 @@ class WheelDrive(LeafSystem):
         return np.concatenate([delta, rho])
 
     def UpdateSteering(self, context, discrete_state):
+        projection = self._projection.Eval(context)
+        forces, u = np.zeros(self._robot.num_wheels), 0.0
+        if self._allocation is not None:
+            u = float(self._u.Eval(context)[0])
+            result = self._allocation.solve(projection[0], projection[1], u)
+            if result.feasible:
+                forces = result.u_wheel
+            else:
+                u = 0.0
         discrete_state.set_value(
-            self._held, self.steering_at(self._projection.Eval(context))
+            self._held, np.concatenate([self.steering_at(projection), forces, [u]])
         )
 
     def CalcActuation(self, context, output):
         n_w = self._robot.num_wheels
-        rho = context.get_discrete_state(self._held).get_value()[n_w:]
+        held = context.get_discrete_state(self._held).get_value()
+        rho = held[n_w : 2 * n_w]
+        allocated, u_allocated = held[2 * n_w : 3 * n_w], held[3 * n_w]
         u = float(self._u.Eval(context)[0])
         x = self._body_state.Eval(context)
-        force = u / sum(rho[i] for i in self._driven)
+        # What the allocation did not split (all of u without it, else the
+        # change of u since its update) goes by normal load.
+        load = self._contact.Eval(context)[n_w:]
+        weight = np.zeros(n_w)
+        weight[self._driven] = load[self._driven]
+        if not np.sum(weight) > 0.0:
+            weight[self._driven] = 1.0  # no contact yet: equal shares
+        force = allocated + (u - u_allocated) * weight / float(weight @ rho)
         tau = np.zeros(self._layout.num_actuators)
         for i in self._driven:
             r = self._robot.wheels[i].radius
             tau[self._layout.drive[i]] = motor_torque(
-                force * r, x[self._layout.spin[i]], self._robot.top_speed / r
+                force[i] * r, x[self._layout.spin[i]], self._robot.top_speed / r
             )
         output.SetFromVector(tau)
 
     def CalcDesiredState(self, context, output):
         delta = context.get_discrete_state(self._held).get_value()
-        x = np.zeros(2 * self._layout.num_actuators)
+        n = self._layout.num_actuators
+        x = np.zeros(2 * n)
         for i, a in enumerate(self._layout.steer):
             if a is not None:
                 x[a] = delta[i]
+        # The drive dampers' desired rates: each wheel's rolling rate at its
+        # centre's ground speed along its heading (the chassis' twist at
+        # the wheel; the world-frame layout of a free body's state).
+        state = self._body_state.Eval(context)
+        q, v = state[: self._nq], state[self._nq :]
+        w, p = v[:3], v[3:6]
+        R = RotationMatrix(Quaternion(q[:4] / np.linalg.norm(q[:4]))).matrix()
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        for i, a in enumerate(self._layout.drive):
+            if a is None:
+                continue
+            wheel = self._robot.wheels[i]
+            arm = R @ np.array([wheel.position[0], wheel.position[1], wheel.radius])
+            centre = p + np.cross(w, arm)
+            heading = yaw + (
+                state[self._layout.steer_q[i]] if wheel.steerable else wheel.steer_angle
+            )
+            ground = centre[0] * math.cos(heading) + centre[1] * math.sin(heading)
+            x[n + a] = ground / wheel.radius
         output.SetFromVector(x)
 
 
@@ -408,6 +477,20 @@ def AddMultibodyRobot(
         steer=tuple(column(a) for a in model.steer_actuators),
         num_actuators=plant.num_actuated_dofs(model.instance),
         spin=tuple(spin_index(j) for j in model.drive_joints),
+        steer_q=tuple(
+            None
+            if j is None
+            else int(
+                np.argmax(
+                    plant.GetPositionsFromArray(
+                        model.instance,
+                        np.eye(plant.num_positions())[j.position_start()],
+                    )
+                )
+            )
+            for j in model.steer_joints
+        ),
+        num_positions=nq,
     )
     gains = (config.lateral_gain, config.heading_gain)
     projection = builder.AddNamedSystem(
@@ -423,6 +506,14 @@ def AddMultibodyRobot(
             nq + plant.num_velocities(model.instance),
             period,
             (initial_state[0], initial_state[1], 0.0, 0.0),
+            allocation=(
+                AllocationProgram(path, robot, formulation="socp")
+                if config.wheel_forces == "allocation"
+                else None
+            ),
+            # One plant step after the controller's tick: the update reads
+            # the tick's new u (at the tick itself it would read the last).
+            offset=config.time_step,
         ),
     )
     builder.Connect(
@@ -454,6 +545,7 @@ def AddMultibodyRobot(
         plant.get_contact_results_output_port(),
         slip.GetInputPort("contact_results"),
     )
+    builder.Connect(slip.GetOutputPort("slip"), drive.GetInputPort("wheel_contact"))
     s0, v0 = initial_state
     return MultibodyBody(
         plant, model, projection, drive, slip, (path, robot, s0, v0, gains)
