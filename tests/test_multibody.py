@@ -15,17 +15,20 @@ import pytest
 from conftest import make_robot
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from pfs_drake.config import ScenarioError
 from pfs_drake.control.wheels import wheel_kinematics
 from pfs_drake.model.multibody import (
     REST_PENETRATION,
+    SLIP_DAMPING,
     AddRobotModel,
     chassis_inertial,
     check_multibody_terrain,
     drake_plant_config,
+    effective_mass,
     robot_actuators,
+    rolling_radius,
     wheel_parts,
 )
 from pfs_drake.model.path import Path
@@ -37,6 +40,33 @@ CONFIG = PlantConfig(model="multibody")
 CURVE = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
 
 
+class RollingRates(LeafSystem):
+    """The drive dampers' desired rates on a straight line along x: every
+    wheel at the chassis' speed over its radius (steering held at 0)."""
+
+    def __init__(self, plant, model, robot):
+        super().__init__()
+        order = [int(i) for i in plant.GetJointActuatorIndices(model.instance)]
+        driven = [(a, w) for a, w in zip(model.drive_actuators, robot.wheels) if a]
+        self._columns = [order.index(int(a.index())) for a, _ in driven]
+        self._n = len(order)
+        self._r = [w.radius for _, w in driven]
+        nq = plant.num_positions(model.instance)
+        self._vx = nq + 3  # the free body's [w, v] rates come first
+        self._state = self.DeclareVectorInputPort(
+            "state", nq + plant.num_velocities(model.instance)
+        )
+        self.DeclareVectorOutputPort("desired_state", 2 * self._n, self.Calc)
+
+    def Calc(self, context, output):
+        state = self._state.Eval(context)
+        vx, depth = state[self._vx], -state[6]  # the chassis sinks delta
+        x = np.zeros(2 * self._n)
+        for column, r in zip(self._columns, self._r):
+            x[self._n + column] = vx / rolling_radius(r, depth)
+        output.SetFromVector(x)
+
+
 def _plant(robot, config=CONFIG):
     builder = DiagramBuilder()
     from pydrake.multibody.plant import AddMultibodyPlant
@@ -45,6 +75,11 @@ def _plant(robot, config=CONFIG):
     model = AddRobotModel(plant, robot, config)
     plant.Finalize()
     robot_actuators(plant, model, robot)
+    rates = builder.AddSystem(RollingRates(plant, model, robot))
+    builder.Connect(plant.get_state_output_port(model.instance), rates.get_input_port())
+    builder.Connect(
+        rates.get_output_port(), plant.get_desired_state_input_port(model.instance)
+    )
     diagram = builder.Build()
     return diagram, plant, model
 
@@ -57,9 +92,6 @@ def _fix_inputs(plant, model, context, torques=None):
         for actuator, tau in zip(model.drive_actuators, torques):
             u[order.index(int(actuator.index()))] = tau
     plant.get_actuation_input_port(model.instance).FixValue(context, u)
-    plant.get_desired_state_input_port(model.instance).FixValue(
-        context, np.zeros(2 * n)
-    )
 
 
 ROBOTS = {
@@ -169,8 +201,13 @@ def test_straight_roll_has_the_closed_form_acceleration():
     plant, model, context = _run(robot, T, torques=[tau] * 4, drop=-REST_PENETRATION)
     v = plant.EvalBodySpatialVelocityInWorld(context, model.chassis).translational()
     r = 0.05
-    spin = 0.5 * CONFIG.wheel_mass * r**2  # each disc's axle inertia
+    # Each disc's axle inertia and its damper's lag inertia d h (the desired
+    # rate is the step's start).
+    spin = 0.5 * CONFIG.wheel_mass * r**2 + SLIP_DAMPING * CONFIG.time_step
     a = 4 * tau / r / (robot.mass + 4 * spin / r**2)
+    assert robot.mass + 4 * spin / r**2 == pytest.approx(
+        effective_mass(robot, CONFIG), rel=1e-12
+    )
     # The wheels roll on r - delta (delta = REST_PENETRATION, 0.2 % of r), and
     # the regularised friction of the discrete solver creeps by less than
     # its stiction tolerance (1e-4 m/s, 0.01 % of v): 0.5 % covers both.
@@ -228,6 +265,24 @@ def test_twist_law_turns_towards_the_path():
     np.testing.assert_allclose(left, -math.atan(0.2), atol=1e-12)
     far, _ = twist_steering(straight, robot, (3.0, 1.0, 5.0, 0.0), (2.0, 4.0))
     np.testing.assert_allclose(far, -math.radians(30.0), atol=1e-12)
+
+
+def test_slip_damper_holds_a_wheel_driven_past_friction():
+    # 2 x eta m g of drive: the wheels slip, the dampers hold the slip at
+    # (f - eta F) r / d per wheel, and the body accelerates at eta g at most.
+    robot = ROBOTS["case_study"]
+    tau = 2 * robot.friction * robot.mass * robot.gravity * 0.05 / 4
+    plant, model, context = _run(robot, 1.0, torques=[tau] * 4, drop=-REST_PENETRATION)
+    v = plant.EvalBodySpatialVelocityInWorld(context, model.chassis).translational()
+    assert v[0] <= robot.friction * robot.gravity * 1.0 * (1 + 1e-3)
+    results = plant.get_contact_results_output_port().Eval(context)
+    slips = [
+        results.point_pair_contact_info(k).slip_speed()
+        for k in range(results.num_point_pair_contacts())
+    ]
+    # Excess ~17 N per wheel (35 N asked, eta F ~ 17.6 N) over d / r^2 =
+    # 80 N s/m: ~0.2 m/s; bounded far below the motors' runaway (8 m/s).
+    assert 0.05 < max(slips) < 0.5
 
 
 def test_motor_torque_tops_out():

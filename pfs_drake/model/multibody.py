@@ -50,13 +50,16 @@ STEER_D = 0.5  # N m s/rad
 # The drive's traction control: a damper on the wheel's rate about the rate
 # its ground speed rolls it at (the plant's implicit PD with p = 0, whose
 # desired rate `WheelDrive` sets each step), which passes the commanded
-# torque unchanged while the wheel rolls and resists its spinning up once
-# it slips: a torque-driven wheel at the friction limit has nothing but its
-# ~1e-4 kg m^2 to stop it (measured without it: the case study's wheels ran
-# to the motors' top rate within 0.3 s of the first slip). 1 N m s/rad: a
-# slip of 1 cm/s on a 5 cm wheel (0.2 rad/s) takes 4 N off that wheel's
-# force, so an excess of a few newtons over friction settles at ~1 cm/s.
-SLIP_DAMPING = 1.0  # N m s/rad
+# torque while the wheel rolls and resists its spinning up once it slips: a
+# torque-driven wheel at the friction limit has nothing but its ~1e-4 kg m^2
+# to stop it (measured without it: the case study's wheels ran to the
+# motors' top rate within 0.3 s of the first slip). Its desired rate is the
+# step's start, so an accelerating wheel lags it by alpha h: the damper then
+# acts as an added inertia d h per wheel (`effective_mass`). 0.2 N m s/rad:
+# that inertia adds 0.5 % to the case study's mass (1 N m s/rad added 2.7 %,
+# measured in the straight roll), and an excess of 1 N over a wheel's
+# friction settles at a slip of 1.25 cm/s (d / r^2 = 80 N s/m on 5 cm).
+SLIP_DAMPING = 0.2  # N m s/rad
 # The point contact's penetration at rest, delta = m g / (n k): 0.1 mm keeps
 # the rolling radius r - delta within 0.2 % of r on 5 cm wheels (the 1-D
 # model rolls on r), and is far from stiff enough to trouble SAP.
@@ -174,6 +177,27 @@ def _inertial(part: Part, origin: np.ndarray) -> str:
         f"<ixy>{_f(J[0, 1])}</ixy><ixz>{_f(J[0, 2])}</ixz><iyz>{_f(J[1, 2])}</iyz>"
         "</inertia></inertial>"
     )
+
+
+def effective_mass(robot: Robot, config: PlantConfig) -> float:
+    """The mass [kg] a straight roll accelerates under the wheels' total
+    traction: m plus, per driven wheel, its spin inertia and its slip
+    damper's lag inertia (SLIP_DAMPING h) over r^2 (undriven: the spin
+    inertia only)."""
+    extra = 0.0
+    for w in robot.wheels:
+        inertia = 0.5 * config.wheel_mass * w.radius**2
+        if w.driven:
+            inertia += SLIP_DAMPING * config.time_step
+        extra += inertia / w.radius**2
+    return robot.mass + extra
+
+
+def rolling_radius(radius: float, depth: float) -> float:
+    """The radius [m] a wheel of `radius` [m] sunk `depth` [m] into the
+    ground rolls on: Drake's point contact sits halfway down the overlap,
+    at radius - depth / 2 from the wheel's centre."""
+    return radius - 0.5 * max(depth, 0.0)
 
 
 def drake_plant_config(config: PlantConfig) -> MultibodyPlantConfig:
