@@ -281,8 +281,8 @@ def test_slip_damper_holds_a_wheel_driven_past_friction():
         for k in range(results.num_point_pair_contacts())
     ]
     # Excess ~17 N per wheel (35 N asked, eta F ~ 17.6 N) over d / r^2 =
-    # 80 N s/m: ~0.2 m/s; bounded far below the motors' runaway (8 m/s).
-    assert 0.05 < max(slips) < 0.5
+    # 400 N s/m: ~4.4 cm/s; bounded far below the motors' runaway (8 m/s).
+    assert 0.01 < max(slips) < 0.1
 
 
 def test_motor_torque_tops_out():

@@ -41,12 +41,15 @@ def friction_runs(tmp_path_factory):
     return one_d, body
 
 
-def test_no_slip_run_follows_the_path_dynamics(friction_runs):
+def test_friction_saturated_run_follows_the_path_dynamics(friction_runs):
     one_d, body = friction_runs
     a, b = one_d.summary, body.summary
     assert a["arrived"] and b["arrived"]
     assert b["plant_model"] == "multibody"
-    assert b["slip_ticks"] == 0
+    # The friction saturation applies u on the friction edge (margin 0):
+    # there the wheels creep, held by the slip dampers to centimetres per
+    # second (docs/multibody.md), never running away.
+    assert b["max_slip_speed"] < 0.1
     # The twist law holds the body within millimetres of r(s): its errors
     # decay at 2 and 4 1/s and the path turns slowly against them.
     assert b["max_lateral_error"] < 0.01
@@ -57,9 +60,9 @@ def test_no_slip_run_follows_the_path_dynamics(friction_runs):
     n = min(len(one_d.log), len(body.log))
     s1, s2 = one_d.column("s")[:n], body.column("s")[:n]
     v1, v2 = one_d.column("v")[:n], body.column("v")[:n]
-    # The wheels' spin inertia (0.3 % of m) and the rolling radius r - delta
-    # (0.2 %) make the body ~0.5 % slower to accelerate than the 1-D model;
-    # over the ~2 m run that is centimetres, and the feedback laws close it.
+    # The wheels' spin inertia and the dampers' lag inertia (0.8 % of m,
+    # `effective_mass`) make the body slower to accelerate than the 1-D
+    # model; over the ~2 m run that is centimetres, and the laws close it.
     assert np.max(np.abs(s1 - s2)) < 0.05
     assert np.max(np.abs(v1 - v2)) < 0.1
 

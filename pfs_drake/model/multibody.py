@@ -55,11 +55,13 @@ STEER_D = 0.5  # N m s/rad
 # to stop it (measured without it: the case study's wheels ran to the
 # motors' top rate within 0.3 s of the first slip). Its desired rate is the
 # step's start, so an accelerating wheel lags it by alpha h: the damper then
-# acts as an added inertia d h per wheel (`effective_mass`). 0.2 N m s/rad:
-# that inertia adds 0.5 % to the case study's mass (1 N m s/rad added 2.7 %,
-# measured in the straight roll), and an excess of 1 N over a wheel's
-# friction settles at a slip of 1.25 cm/s (d / r^2 = 80 N s/m on 5 cm).
-SLIP_DAMPING = 0.2  # N m s/rad
+# acts as an added inertia d h per wheel (`effective_mass`; measured in the
+# straight roll at 1 N m s/rad: 2.7 % slower), which `WheelDrive` feeds
+# forward with the wheel's own inertia. 1 N m s/rad: an excess of 1 N over
+# a wheel's friction settles at a slip of 2.5 mm/s (d / r^2 = 400 N s/m on
+# 5 cm); measured on the friction-saturated case study, 0.2 N m s/rad let
+# the wheels slip at up to 0.2 m/s and the body off the path by 3.3 cm.
+SLIP_DAMPING = 1.0  # N m s/rad
 # The point contact's penetration at rest, delta = m g / (n k): 0.1 mm keeps
 # the rolling radius r - delta within 0.2 % of r on 5 cm wheels (the 1-D
 # model rolls on r), and is far from stiff enough to trouble SAP.

@@ -55,9 +55,10 @@ from pydrake.multibody.plant import AddMultibodyPlant, ContactResults
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from pfs_drake.control.allocation_program import AllocationProgram
-from pfs_drake.model.dynamics import PathDynamics
+from pfs_drake.model.dynamics import PathDynamics, path_acceleration
 from pfs_drake.model.multibody import (
     REST_PENETRATION,
+    SLIP_DAMPING,
     AddRobotModel,
     RobotModel,
     drake_plant_config,
@@ -260,8 +261,12 @@ class WheelDrive(LeafSystem):
         initial,
         allocation=None,
         offset: float = 0.0,
+        spin_inertia=None,
     ):
         super().__init__()
+        self._spin_inertia = (
+            np.zeros(robot.num_wheels) if spin_inertia is None else spin_inertia
+        )
         self._path, self._robot, self._layout = path, robot, layout
         self._allocation = allocation
         self._gains = tuple(float(g) for g in gains)
@@ -275,7 +280,7 @@ class WheelDrive(LeafSystem):
         n = layout.num_actuators
         self._driven = [i for i, a in enumerate(layout.drive) if a is not None]
         n_w = robot.num_wheels
-        held = np.concatenate([self.steering_at(initial), np.zeros(n_w + 1)])
+        held = np.concatenate([self.steering_at(initial), np.zeros(n_w + 2)])
         self._held = self.DeclareDiscreteState(held)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self.UpdateSteering)
         self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
@@ -297,16 +302,17 @@ class WheelDrive(LeafSystem):
 
     def UpdateSteering(self, context, discrete_state):
         projection = self._projection.Eval(context)
+        s, v = projection[0], projection[1]
+        u_now = float(self._u.Eval(context)[0])
         forces, u = np.zeros(self._robot.num_wheels), 0.0
         if self._allocation is not None:
-            u = float(self._u.Eval(context)[0])
-            result = self._allocation.solve(projection[0], projection[1], u)
+            result = self._allocation.solve(s, v, u_now)
             if result.feasible:
-                forces = result.u_wheel
-            else:
-                u = 0.0
+                forces, u = result.u_wheel, u_now
+        vdot = float(path_acceleration(self._path, self._robot, s, v, u_now))
         discrete_state.set_value(
-            self._held, np.concatenate([self.steering_at(projection), forces, [u]])
+            self._held,
+            np.concatenate([self.steering_at(projection), forces, [u, vdot]]),
         )
 
     def CalcActuation(self, context, output):
@@ -314,6 +320,7 @@ class WheelDrive(LeafSystem):
         held = context.get_discrete_state(self._held).get_value()
         rho = held[n_w : 2 * n_w]
         allocated, u_allocated = held[2 * n_w : 3 * n_w], held[3 * n_w]
+        vdot = held[3 * n_w + 1]
         u = float(self._u.Eval(context)[0])
         x = self._body_state.Eval(context)
         # What the allocation did not split (all of u without it, else the
@@ -327,8 +334,14 @@ class WheelDrive(LeafSystem):
         tau = np.zeros(self._layout.num_actuators)
         for i in self._driven:
             r = self._robot.wheels[i].radius
+            # The torque that spins the wheel up with the body (its own
+            # inertia and its damper's lag, `effective_mass`), at the 1-D
+            # model's acceleration under u: so u is the force on the body.
+            spin_up = self._spin_inertia[i] * rho[i] * vdot / r
             tau[self._layout.drive[i]] = motor_torque(
-                force[i] * r, x[self._layout.spin[i]], self._robot.top_speed / r
+                force[i] * r + spin_up,
+                x[self._layout.spin[i]],
+                self._robot.top_speed / r,
             )
         output.SetFromVector(tau)
 
@@ -518,6 +531,13 @@ def AddMultibodyRobot(
             # One plant step after the controller's tick: the update reads
             # the tick's new u (at the tick itself it would read the last).
             offset=config.time_step,
+            spin_inertia=np.array(
+                [
+                    0.5 * config.wheel_mass * w.radius**2
+                    + SLIP_DAMPING * config.time_step
+                    for w in robot.wheels
+                ]
+            ),
         ),
     )
     builder.Connect(
