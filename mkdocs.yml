@@ -31,6 +31,7 @@ nav:
   - Campaign spec reference: campaign_spec.md
   - Case study: case_study.md
   - Controllers: controllers.md
+  - The multibody robot: multibody.md
   - Campaigns: campaigns.md
   - Recorded scenes: real_scenes.md
   - Verification: verification.md
@@ -64,3 +65,4 @@ nav:
           - Estimator: results/bench_estimator.md
           - Scaling with obstacles: results/bench_scaling.md
           - Campaign memory: results/bench_memory.md
+      - The case study on the multibody robot: results/multibody_case_study.md

@@ -47,9 +47,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import AddMultibodyPlant, ContactResults
 from pydrake.systems.framework import LeafSystem, ValueProducer
@@ -323,14 +322,17 @@ class WheelDrive(LeafSystem):
         vdot = held[3 * n_w + 1]
         u = float(self._u.Eval(context)[0])
         x = self._body_state.Eval(context)
-        # What the allocation did not split (all of u without it, else the
-        # change of u since its update) goes by normal load.
-        load = self._contact.Eval(context)[n_w:]
-        weight = np.zeros(n_w)
-        weight[self._driven] = load[self._driven]
-        if not np.sum(weight) > 0.0:
-            weight[self._driven] = 1.0  # no contact yet: equal shares
-        force = allocated + (u - u_allocated) * weight / float(weight @ rho)
+        force = allocated
+        if u != u_allocated or self._allocation is None:
+            # What the allocation did not split (all of u without it, else
+            # the change of u since its update) goes by normal load (read
+            # only then: the contact results cost a call per step).
+            load = self._contact.Eval(context)[n_w:]
+            weight = np.zeros(n_w)
+            weight[self._driven] = load[self._driven]
+            if not np.sum(weight) > 0.0:
+                weight[self._driven] = 1.0  # no contact yet: equal shares
+            force = allocated + (u - u_allocated) * weight / float(weight @ rho)
         tau = np.zeros(self._layout.num_actuators)
         for i in self._driven:
             r = self._robot.wheels[i].radius
@@ -355,24 +357,46 @@ class WheelDrive(LeafSystem):
         # The drive dampers' desired rates: each wheel's rolling rate at its
         # centre's ground speed along its heading (the chassis' twist at
         # the wheel; the world-frame layout of a free body's state).
-        state = self._body_state.Eval(context)
-        q, v = state[: self._nq], state[self._nq :]
-        w, p = v[:3], v[3:6]
-        R = RotationMatrix(Quaternion(q[:4] / np.linalg.norm(q[:4]))).matrix()
-        yaw = math.atan2(R[1, 0], R[0, 0])
+        # Scalar arithmetic: this runs at every plant step.
+        state = self._body_state.Eval(context).tolist()
+        qw, qx, qy, qz, _, _, z = state[:7]
+        wx, wy, wz, vx, vy, _ = state[self._nq : self._nq + 6]
+        norm = qw * qw + qx * qx + qy * qy + qz * qz
+        s = 2.0 / norm
+        R = (
+            (
+                1 - s * (qy * qy + qz * qz),
+                s * (qx * qy - qz * qw),
+                s * (qx * qz + qy * qw),
+            ),
+            (
+                s * (qx * qy + qz * qw),
+                1 - s * (qx * qx + qz * qz),
+                s * (qy * qz - qx * qw),
+            ),
+            (
+                s * (qx * qz - qy * qw),
+                s * (qy * qz + qx * qw),
+                1 - s * (qx * qx + qy * qy),
+            ),
+        )
+        yaw = math.atan2(R[1][0], R[0][0])
         for i, a in enumerate(self._layout.drive):
             if a is None:
                 continue
             wheel = self._robot.wheels[i]
-            arm = R @ np.array([wheel.position[0], wheel.position[1], wheel.radius])
-            centre = p + np.cross(w, arm)
+            b = (wheel.position[0], wheel.position[1], wheel.radius)
+            ax, ay, az = (sum(R[k][j] * b[j] for j in range(3)) for k in range(3))
+            # The centre's velocity p_dot + w x arm (horizontal components).
+            cx = vx + wy * az - wz * ay
+            cy = vy + wz * ax - wx * az
             heading = yaw + (
                 state[self._layout.steer_q[i]] if wheel.steerable else wheel.steer_angle
             )
-            ground = centre[0] * math.cos(heading) + centre[1] * math.sin(heading)
+            ground = cx * math.cos(heading) + cy * math.sin(heading)
             # A wheel rolls on its radius less half its sinking (0.2 % on the
             # case study: without it the dampers braked 1.6 N per wheel at 2 m/s).
-            depth = wheel.radius - (q[6] + arm[2])
+            depth = wheel.radius - (z + az)
             x[n + a] = ground / rolling_radius(wheel.radius, depth)
         output.SetFromVector(x)
 
