@@ -118,7 +118,9 @@ def markdown(results: dict, scenario: str) -> str:
         "",
         f"Written by `python analysis/multibody_case_study.py` on `{name}`,"
         " controller pfs; see [the multibody robot](../multibody.md) for the model"
-        " and the reading.",
+        " and the reading. The physics are deterministic; the wall times are"
+        " this machine's at its load of the moment: only the same-process ratios"
+        " carry.",
         "",
         "| saturation | plant | arrived | final time [s] | collided | min d [m] "
         "| wall [s] | real time | skid ticks (allocation) | max lat. err. [m] "
