@@ -6,6 +6,8 @@ and the wheel forces are the 1-D model's u by virtual work), the body's own
 pose for the logged distances, and the scenario checks' refusals.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import short_case_text
@@ -123,3 +125,33 @@ def test_a_campaign_runs_on_the_multibody_robot(tmp_path):
     rows = runner.read_results(f"{out}/results.csv")
     assert len(rows) == 1 and not rows[0]["error"], rows
     assert rows[0]["arrived"] in ("True", "False")
+
+
+def test_the_1d_model_predicts_the_body_where_no_wheel_slips(friction_runs, tmp_path):
+    from pfs_drake.verification.common import PASS
+    from pfs_drake.verification.multibody import (
+        check_multibody_prediction,
+        prediction_deviation,
+    )
+
+    one_d, body = friction_runs
+    scenario = _scenario(tmp_path, FRICTION)
+    result = check_multibody_prediction(body, scenario)
+    assert result.status == PASS, result.summary
+    assert result.data["compared_ticks"] > 100
+    # The predictor on the path dynamics' own run: its integration error.
+    path, robot = one_d.handles.offline.path, one_d.handles.offline.robot
+    cols = [one_d.column(c) for c in ("t", "s", "v", "u")]
+    none = np.zeros(len(one_d.log), dtype=bool)
+    ds, dv, _, _ = prediction_deviation(path, robot, *cols, none)
+    assert ds < 1e-4 and dv < 1e-4
+    # It can fail: a model 10 % too heavy mispredicts the same run.
+    heavy = dataclasses.replace(robot, mass=1.1 * robot.mass)
+    ds, dv, _, _ = prediction_deviation(path, heavy, *cols, none)
+    assert dv > 0.02
+    # And on the body: counting the slipping ticks as non-slipping (a
+    # threshold above every slip) brings in the friction edge's ticks.
+    loose = dataclasses.replace(
+        scenario, plant=dataclasses.replace(scenario.plant, slip_speed=10.0)
+    )
+    assert check_multibody_prediction(body, loose).data["slipping_ticks"] == 0

@@ -1,5 +1,6 @@
 """`verify`: the six checks on a scenario, and their `VerificationReport`
-(`lyapunov.json`, the printed summary)."""
+(`lyapunov.json`, the printed summary); a `plant.model: multibody` scenario
+gets a seventh, `multibody_prediction` (`verification/multibody.py`)."""
 
 from __future__ import annotations
 
@@ -175,9 +176,16 @@ def verify(
     checks["switching"] = check_switching(record, rates, options)
     # 6. Average dwell time of the switched system.
     checks["dwell_time"] = check_dwell(record, checks["switching"].data)
-    return VerificationReport(
-        scenario.name, {n: checks[n] for n in CHECK_NAMES}, options, artifacts
-    )
+    ordered = {n: checks[n] for n in CHECK_NAMES}
+    if scenario.plant is not None and scenario.plant.model == "multibody":
+        # 7. The 1-D model predicts the body where no wheel slips.
+        from pfs_drake.sim.simulate import simulate
+        from pfs_drake.verification.multibody import NAME, check_multibody_prediction
+
+        ordered[NAME] = check_multibody_prediction(
+            simulate(scenario, offline=offline), scenario
+        )
+    return VerificationReport(scenario.name, ordered, options, artifacts)
 
 
 def format_summary(report: VerificationReport) -> str:
