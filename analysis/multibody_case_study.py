@@ -198,8 +198,7 @@ def figure(results: dict, stem: str, title: str) -> None:
             a.legend(fontsize=7)
         ax[3].legend(loc="upper left", fontsize=7)
     fig.tight_layout()
-    for ext in ("png", "svg"):
-        fig.savefig(f"{stem}.{ext}", dpi=110)
+    fig.savefig(f"{stem}.png", dpi=110)  # docs/figures holds PNGs only
     plt.close(fig)
 
 
@@ -207,7 +206,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenario", default=CASE_STUDY)
     parser.add_argument("--markdown", help="write the results page here")
-    parser.add_argument("--figure", help="write the figure here (stem: .png, .svg)")
+    parser.add_argument("--figure", help="write the figure here (stem: .png)")
     parser.add_argument("--out", help="write the four logs here")
     args = parser.parse_args()
     results = run(scenario=args.scenario, out_dir=args.out)
