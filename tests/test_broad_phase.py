@@ -102,7 +102,11 @@ def test_broad_phase_changes_no_cell(planner, seed):
 def test_broad_phase_culls_far_obstacles_and_cells(planner):
     rng = np.random.default_rng(0)
     estimates, covariances = _random_scene(planner, rng)
-    gaps = planner._block_gaps(estimates, planner.tau, 0)
+    predicted = [
+        None if e is None else planner.prediction.predict(e, c, planner.tau)
+        for e, c in zip(estimates, covariances)
+    ]
+    gaps = planner._block_gaps(predicted, 0)
     culled = [g is None for g, e in zip(gaps, estimates) if e is not None]
     assert any(culled) and not all(culled)
     # Of a kept obstacle, only some blocks' cells are evaluated.
