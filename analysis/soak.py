@@ -27,7 +27,9 @@ replaced); after each scenario its process's resident set is recorded
 (soak.csv's `worker_pid`, `worker_task`, `rss_mb`; DIR/soak_memory.csv in
 completion order), and the totals' "memory" gives the peak, the peak of
 each pool generation, their slope per 1,000 scenarios (constant memory:
-~0) and what one process retains per scenario. A 2,000-scenario soak
+~0) and what one process retains per scenario; `--memory-of` prints the
+same from DIR/soak.csv (every call that wrote it, an interrupted or
+resumed soak included) and runs nothing. A 2,000-scenario soak
 (about 8 h on 2 cores with the six controllers):
 
     .venv/bin/python analysis/soak.py diagrams/campaigns/soak.yaml \
@@ -40,8 +42,9 @@ import math
 import os
 import sys
 
+from pfs_drake.campaign.memory import TASKS_PER_WORKER
 from pfs_drake.campaign.runner import CampaignSetupError
-from pfs_drake.campaign.soak import run_soak
+from pfs_drake.campaign.soak import memory_of_rows, read_soak_csv, run_soak
 from pfs_drake.campaign.spec import check_campaign, load_campaign
 from pfs_drake.scenario import ScenarioError
 
@@ -59,6 +62,7 @@ def main(argv=None):
     parser.add_argument("--count", type=_baseline.positive_int, default=None)
     parser.add_argument("--in-process", action="store_true")
     parser.add_argument("--round-robin", action="store_true")
+    parser.add_argument("--memory-of", action="store_true")
     args = parser.parse_args(argv)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         _baseline.fail(f"--out {args.out} exists and is not a folder")
@@ -72,6 +76,8 @@ def main(argv=None):
             check_campaign(spec)
     except (ScenarioError, ValueError) as e:
         _baseline.fail(str(e))
+    if args.memory_of:  # report DIR/soak.csv's memory, run nothing
+        return _memory_of(args)
     try:
         totals = run_soak(
             spec,
@@ -102,6 +108,18 @@ def main(argv=None):
         + totals["runs_over_budget"]
     )
     return 1 if bad else 0
+
+
+def _memory_of(args) -> int:
+    """Print the memory profile of the soak in --out (its soak.csv: all the
+    calls that wrote it, resumed ones included)."""
+    csv_file = os.path.join(args.out, "soak.csv")
+    if not os.path.isfile(csv_file):
+        _baseline.fail(f"--memory-of: {csv_file} does not exist")
+    window = TASKS_PER_WORKER * (1 if args.in_process else args.workers)
+    profile = memory_of_rows(read_soak_csv(csv_file), window)
+    print(json.dumps(profile, indent=2))
+    return 0
 
 
 if __name__ == "__main__":

@@ -188,3 +188,25 @@ def test_in_process_with_workers_or_dask_is_refused(tmp_path, capsys, flags, mes
     assert main(["campaign", SHIPPED, "--out", str(out), "--in-process", *flags]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()  # refused before anything is written
+
+
+def test_memory_of_soak_rows_orders_each_process_by_its_tasks():
+    # soak.csv is sorted by scenario, not by completion: the profile orders
+    # the scenarios by (process, its task count), one sample per scenario
+    # (the rows of its other controllers carry the same sample).
+    from pfs_drake.campaign.soak import memory_of_rows
+
+    rows = []
+    for index in range(20):
+        pid, task = 100 + index % 2 * 1 + index // 10 * 2, index // 2 % 5 + 1
+        for c in ("pfs", "nominal"):
+            rss = 100.0 + 2.0 * task
+            rows.append(
+                {"index": index, "controller": c, "worker_pid": pid}
+                | {"worker_task": task, "rss_mb": rss}
+            )
+    rows.reverse()
+    dut = memory_of_rows(rows, window=10)
+    assert dut["tasks"] == 20 and dut["processes"] == 4
+    assert dut["window_peaks_mb"] == [110.0, 110.0]
+    assert dut["within_process_mb_per_task"] == pytest.approx(2.0, rel=1e-12)

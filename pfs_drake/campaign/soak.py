@@ -253,6 +253,23 @@ def _write_memory_csv(filename: str, samples: list[dict]) -> None:
     os.replace(tmp, filename)
 
 
+def memory_of_rows(rows: list[dict], window: int) -> dict:
+    """`memory.memory_profile` of the scenarios of soak.csv rows (one sample
+    per scenario), ordered by (worker_pid, worker_task): each process's
+    scenarios in the order it ran them, the processes in pid order (the
+    order they were started, unless pids wrapped around). For a soak
+    resumed or interrupted, whose soak_memory.csv covers one call only."""
+    from pfs_drake.campaign.memory import memory_profile
+
+    first = {}
+    for r in rows:
+        if r.get("rss_mb") is not None and r.get("worker_pid") is not None:
+            first.setdefault(r["index"], r)
+    ordered = sorted(first.values(), key=lambda r: (r["worker_pid"], r["worker_task"]))
+    samples = [{k: r[c] for k, c in MEMORY_KEYS.items()} for r in ordered]
+    return memory_profile(samples, window)
+
+
 _INT_COLUMNS = (
     "index",
     "nan_values",
@@ -343,6 +360,7 @@ def run_soak(
         return [names[i % len(names)]] if round_robin else names
 
     rows: list[dict] = []
+    samples = []  # per scenario of this call, in completion order
     if out:
         os.makedirs(out, exist_ok=True)
         csv_file = os.path.join(out, "soak.csv")
@@ -368,9 +386,8 @@ def run_soak(
     def save():
         if out:
             _write_csv(csv_file, rows)
+            _write_memory_csv(os.path.join(out, "soak_memory.csv"), samples)
             last_write[0] = time.perf_counter()
-
-    samples = []  # per scenario of this call, in completion order
 
     def collect(result, done):
         rows.extend(result)
@@ -412,7 +429,6 @@ def run_soak(
     window = TASKS_PER_WORKER * (1 if here else max(1, workers))
     totals["memory"] = memory_profile(samples, window)
     if out:
-        _write_memory_csv(os.path.join(out, "soak_memory.csv"), samples)
         with open(json_file, "w", encoding="utf-8") as f:
             json.dump(totals, f, indent=2)
     return totals
