@@ -117,8 +117,14 @@ def measure(spec_file: str, workers: int, folder: str, tree: str) -> dict:
     command += ["--out", folder, *where]
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": tree}
     start = time.perf_counter()
+    # cwd = the tree: `python -m` puts the working folder first on sys.path.
     proc = subprocess.Popen(
-        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        command,
+        env=env,
+        cwd=tree,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     peaks: dict[int, float] = {}
     done = threading.Event()

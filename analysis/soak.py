@@ -29,8 +29,9 @@ completion order), and the totals' "memory" gives the peak, the peak of
 each pool generation, their slope per 1,000 scenarios (constant memory:
 ~0) and what one process retains per scenario; `--memory-of` prints the
 same from DIR/soak.csv (every call that wrote it, an interrupted or
-resumed soak included) and runs nothing. A 2,000-scenario soak
-(about 8 h on 2 cores with the six controllers):
+resumed soak included) and runs nothing. A 2,000-scenario soak with the
+six controllers (~12,000 runs: 2-3 h on 2 idle cores, from the median run
+times of the 1,000-scenario soak in docs/reliability.md; resumable):
 
     .venv/bin/python analysis/soak.py diagrams/campaigns/soak.yaml \
         --out out/soak2000 --workers 2 --count 2000 --resume
