@@ -1,7 +1,7 @@
 """Benchmark: a campaign's memory against its number of scenarios (issue 22).
 
     python analysis/bench_memory.py [--scenarios 12,48] [--workers 1,2]
-        [--before REV [--before-workers 1] | --no-before] [--jobs N] [--quick]
+        [--before REV] [--before-workers 1] [--no-before] [--jobs 2] [--quick]
         [--markdown docs/results/bench_memory.md] [--out out/bench]
 
 For each configuration (`--workers` N for each value, and `--in-process`)
@@ -15,7 +15,9 @@ configuration: the peak resident set of any one process, and the growth of
 that peak from the smallest to the largest N; "now" is this tree, "before"
 the same commands of commit `--before` (default `BEFORE`: main before the
 memory work of issue 22 item 2, where `--workers 1` ran in the calling
-process and kept every run's systems) in the same run.
+process and kept every run's systems) in the same run, for the
+`--before-workers` values (default 1). `--jobs` measurements run at once
+(default 2).
 
 Why it grows: pydrake keeps every diagram built of Python systems alive
 after its run (`pfs_drake/campaign/memory.py`). Now the campaign empties
@@ -155,10 +157,13 @@ def main(argv=None) -> int:
     parser.add_argument("--scenarios", type=_counts, default=[12, 48])
     parser.add_argument("--workers", type=_counts, default=[1, 2])
     parser.add_argument("--before", default=BEFORE)
-    # The --workers values also measured on the before tree (default: all).
-    parser.add_argument("--before-workers", type=_counts, default=None)
+    # The --workers values also measured on the before tree (default 1: the
+    # path whose process changed, from in-process to a recycled worker).
+    parser.add_argument("--before-workers", type=_counts, default=[1])
     parser.add_argument("--no-before", action="store_true")
-    parser.add_argument("--jobs", type=_baseline.positive_int, default=1)
+    # Measurements at once (one per core by default: each is its own process
+    # tree, so the resident sets do not depend on it; the wall times do).
+    parser.add_argument("--jobs", type=_baseline.positive_int, default=2)
     parser.add_argument("--out", default=_baseline.OUT)
     _baseline.add_report_arguments(parser)
     args = _baseline.parse(parser, argv, QUICK)
@@ -178,7 +183,7 @@ def _report(args) -> int:
         trees["before"] = _baseline.export_tree(args.before)
     # --in-process is this tree's (the before tree ran --workers 1 in-process).
     configs = [*args.workers, IN_PROCESS]
-    before_workers = args.before_workers or args.workers
+    before_workers = args.before_workers
     rows, result = [], {"load": None, "runs": []}
     load_start = _baseline.load_average()
     with tempfile.TemporaryDirectory(prefix="bench-memory-") as scratch:
