@@ -11,8 +11,10 @@ scenario's off-line plan, the path's tables, the planner's graphs and their
 caches, ~15 MB per scenario of crossings.yaml with pfs and st_planner.
 
 `release_systems` empties the Python attributes of every system of a
-diagram once its run has been read (the C++ objects stay, the project's
-payloads go): on crossings.yaml (pfs, st_planner, allocation none, 14
+diagram once its run has been read: what the project's systems hold goes,
+and a system without callbacks of its own is then freed (a system whose
+callbacks are its bound methods stays, empty; `analysis/pydrake_leak.py`
+is the minimal reproduction): on crossings.yaml (pfs, st_planner, allocation none, 14
 scenarios in one process, VmRSS after each) the growth fell from ~20 MB to
 ~5.5 MB per scenario. The rest is pydrake's own (the C++ diagrams, their
 contexts and caches): it is bounded by running the scenarios in worker
