@@ -210,3 +210,17 @@ def test_memory_of_soak_rows_orders_each_process_by_its_tasks():
     assert dut["tasks"] == 20 and dut["processes"] == 4
     assert dut["window_peaks_mb"] == [110.0, 110.0]
     assert dut["within_process_mb_per_task"] == pytest.approx(2.0, rel=1e-12)
+
+
+def test_the_minimal_reproduction_frees_released_systems():
+    # analysis/pydrake_leak.py: a plain system dropped from a simulated
+    # diagram stays alive (pydrake's leak) unless its diagram was released.
+    import importlib.util
+
+    path = os.path.join(os.path.dirname(__file__), "..", "analysis", "pydrake_leak.py")
+    spec = importlib.util.spec_from_file_location("pydrake_leak", path)
+    leak = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(leak)
+    assert leak.run("alone_plain", 3)[0] == 0
+    assert leak.run("released", 3)[0] == 0
+    assert leak.run("diagram", 3)[0] == 3  # drake 1.51.1 (issue 23161)
