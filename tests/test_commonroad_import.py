@@ -470,4 +470,34 @@ def test_a_scene_whose_scenario_does_not_load_exits_2(extra, capsys, tmp_path):
     assert "the imported scene does not load: obstacles[" in err
     assert "trajectories/car_520.csv line 29: an acceleration of 48.25 m/s^2" in err
     assert "pfs-drake-scene-" not in err  # the scratch folder is not named
+    assert "--smooth smooths the positions" in err
     assert not out.exists()
+
+
+def test_smoothing_imports_the_jittered_scene(extra, capsys, tmp_path):
+    """With --smooth the same scene imports: every position moved by at
+    most the reported displacement (the CSV's 0.1 mm rounding aside), the
+    times and yaws as recorded, car_520's acceleration below the bound."""
+    from pfs_drake.model.obstacle import MAX_SAMPLE_ACCELERATION
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    xml = str(SCENES / "USA_Peach-4_8_T-1.xml")
+    out = tmp_path / "peach"
+    assert main(["import", xml, "--out", str(out), "--smooth"]) == 0
+    printed = capsys.readouterr().out
+    assert "smoothing: window 9 samples, degree 2; largest displacement" in printed
+    raw = import_commonroad(xml).trajectories
+    smoothed = import_commonroad(xml, smooth_window=9)
+    for name, table in raw.items():
+        written = np.loadtxt(
+            out / "trajectories" / f"{name}.csv", delimiter=",", skiprows=1, ndmin=2
+        )
+        moved = np.linalg.norm(written[:, 1:3] - table[:, 1:3], axis=1).max()
+        assert moved <= smoothed.report.smoothed[name] + 1e-4, name
+        np.testing.assert_allclose(written[:, [0, 3]], table[:, [0, 3]], atol=1e-4)
+    car = smoothed.trajectories["car_520"]
+    v = np.diff(car[:, 1:3], axis=0) / np.diff(car[:, 0])[:, None]
+    mid = 0.5 * (car[1:, 0] + car[:-1, 0])
+    accel = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid)
+    assert accel.max() < MAX_SAMPLE_ACCELERATION
+    assert "smoothed (--smooth 9)" in smoothed.scenario["description"]

@@ -23,9 +23,11 @@ report. Every rule of the mapping, in the order applied:
 - robot: `vehicle.robot_section` of the chosen parameter set; top speed 10 %
   above the fastest of the ego's initial speed, the goal's lowest speed and
   the recorded traffic's speeds (at least 5 m/s), at most the set's v_max;
-- plan: v_start the ego's initial speed; v_goal the lowest speed the goal
-  admits (its velocity interval's start, 0 without one: the project's
-  arrival test is at rest); the nominal plan arrives as early as the goal
+- plan: v_start the ego's initial speed; v_goal 0, whatever speed the goal
+  admits (reported): the project's arrival test is at rest, and its
+  simulation holds the plan at the path's end, which needs a plan that
+  ends at rest (a goal speed above 0 gave a scenario that loads but does
+  not simulate); the nominal plan arrives as early as the goal
   admits: at the start of the goal's time interval when the time-optimal
   plan would be earlier and the plan runs from rest to rest (the project
   stretches a plan in time only then), else it is the time-optimal plan
@@ -59,18 +61,22 @@ refused prediction, the extra not installed (the pip command named).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
 
-from pfs_drake.scenes import geometry
+from pfs_drake.scenes import geometry, smoothing
 from pfs_drake.scenes.commonroad_export import file_sha256
+from pfs_drake.scenes.scene_files import (  # noqa: F401 (re-exported)
+    ImportedScene,
+    SceneReport,
+    load_imported,
+    write_scene,
+)
 from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
 
 PIP_COMMAND = "pip install -e '.[commonroad]'"
@@ -118,56 +124,6 @@ def require_extra() -> None:
                 f"the CommonRoad import needs the optional extra (module {name!r} "
                 f"is not installed): {PIP_COMMAND}"
             ) from None
-
-
-@dataclass
-class SceneReport:
-    """What the import did, for the command's output (units in the names)."""
-
-    source: str
-    planning_problem: int
-    vehicle: str
-    route_length_m: float = 0.0
-    path_length_m: float = 0.0
-    fit_error_m: float = 0.0
-    waypoint_spacing_m: float = 0.0
-    start_offset_m: float = 0.0
-    path_end: str = ""
-    dynamic: int = 0
-    static: int = 0
-    dropped: dict = field(default_factory=dict)
-    duration_s: float = 0.0
-    optimal_time_s: float = 0.0
-    nominal: str = ""
-    v_start: float = 0.0
-    v_goal: float = 0.0
-
-    def lines(self) -> list[str]:
-        """The report as printable lines."""
-        dropped = ", ".join(f"{n} {why}" for why, n in self.dropped.items()) or "none"
-        return [
-            f"source: {self.source}, planning problem {self.planning_problem}",
-            self.vehicle,
-            f"path: route {self.route_length_m:.1f} m, cropped {self.path_length_m:.2f}"
-            f" m, fit error {self.fit_error_m:.4f} m (bound {geometry.FIT_BOUND:g} m,"
-            f" waypoints every {self.waypoint_spacing_m:g} m), ego "
-            f"{self.start_offset_m:.3f} m off the route; end: {self.path_end}",
-            f"obstacles: {self.dynamic} recorded trajectories, {self.static} "
-            f"stationary; dropped: {dropped}",
-            f"plan: v_start {self.v_start:.3f} m/s, v_goal {self.v_goal:.3f} m/s, "
-            f"time-optimal {self.optimal_time_s:.2f} s, nominal: {self.nominal}",
-            f"duration: {self.duration_s:.2f} s (simulator.time_limit)",
-        ]
-
-
-@dataclass
-class ImportedScene:
-    """scenario: the scenario document; trajectories: {csv name: (n, 4)
-    samples t [s], x [m], y [m], yaw [rad]}; report: a `SceneReport`."""
-
-    scenario: dict
-    trajectories: dict
-    report: SceneReport
 
 
 def read_commonroad(filename: str):
@@ -382,9 +338,12 @@ def _obstacle_name(obstacle) -> str:
     return f"{kind.replace(' ', '_')}_{obstacle.obstacle_id}"
 
 
-def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
+def collect_obstacles(
+    scenario, k0, dt, origin, ego_yaw, path_points, report, smooth_window=None
+):
     """(obstacle entries of the document, {csv name: samples}, recording end
-    [s]); counts the dropped ones in `report.dropped`."""
+    [s]); counts the dropped ones in `report.dropped`; with `smooth_window`
+    [samples] the positions are smoothed (`smooth_samples`)."""
     from commonroad.prediction.prediction import TrajectoryPrediction
 
     dropped: dict[str, int] = {}
@@ -412,6 +371,8 @@ def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
             dropped["ego duplicate"] = dropped.get("ego duplicate", 0) + 1
             continue
         name = _obstacle_name(obstacle)
+        if smooth_window is not None:
+            samples = smooth_samples(samples, smooth_window, name, report)
         shape = footprint(obstacle.obstacle_shape)
         end = max(end, float(samples[-1, 0]))
         tables[name] = samples
@@ -453,6 +414,23 @@ def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
     return entries, tables, end
 
 
+def smooth_samples(samples, window: int, name: str, report) -> np.ndarray:
+    """`samples` with x, y smoothed (`smoothing.smooth`); the displacement
+    [m] goes to `report.smoothed[name]`; SceneError above
+    `smoothing.MAX_DISPLACEMENT`."""
+    out = samples.copy()
+    out[:, 1:3] = smoothing.smooth(samples[:, 0], samples[:, 1:3], window)
+    moved = smoothing.displacement(samples[:, 1:3], out[:, 1:3])
+    if moved > smoothing.MAX_DISPLACEMENT:
+        raise SceneError(
+            f"obstacle {name}: --smooth {window} moves a recorded position by "
+            f"{moved:.3g} m, more than {smoothing.MAX_DISPLACEMENT:g} m (not jitter: "
+            "the recording or the window is wrong for this motion)"
+        )
+    report.smoothed[name] = moved
+    return out
+
+
 def _closest_approach(centres, shape, path_points) -> float:
     """A lower bound on how close the obstacle comes to the path [m]: its
     centres' distance to the path less the footprint's radius."""
@@ -480,12 +458,22 @@ def _round_sig(value):
 
 
 def import_commonroad(
-    filename: str, planning_problem: int | None = None, vehicle: int = 2
+    filename: str,
+    planning_problem: int | None = None,
+    vehicle: int = 2,
+    smooth_window: int | None = None,
 ) -> ImportedScene:
     """Import a CommonRoad XML file (see the module docstring for every
-    rule); SceneError (one line) for bad input, before anything is written."""
+    rule); `smooth_window` [samples, odd]: smooth the recorded positions
+    (`pfs_drake.scenes.smoothing`; None, the default: as recorded);
+    SceneError (one line) for bad input, before anything is written."""
     if vehicle not in (1, 2, 3):
         raise SceneError(f"--vehicle must be 1, 2 or 3, got {vehicle}")
+    if smooth_window is not None:
+        try:
+            smooth_window = smoothing.check_window(smooth_window)
+        except ValueError as e:
+            raise SceneError(str(e)) from None
     scenario, problems = read_commonroad(filename)
     pid, problem = select_planning_problem(problems, planning_problem, filename)
     start = problem.initial_state
@@ -513,20 +501,31 @@ def import_commonroad(
         raise SceneError(f"{filename}: {e}") from None
     params = vehicle_parameters(vehicle)
     report = SceneReport(
-        source=os.path.basename(filename), planning_problem=pid, vehicle=""
+        source=os.path.basename(filename),
+        planning_problem=pid,
+        vehicle="",
+        smooth_window=smooth_window,
     )
     entries, tables, end = collect_obstacles(
-        scenario, k0, dt, origin, float(start.orientation), cropped, report
+        scenario,
+        k0,
+        dt,
+        origin,
+        float(start.orientation),
+        cropped,
+        report,
+        smooth_window,
     )
     goal = problem.goal.state_list[0]
     velocity = getattr(goal, "velocity", None)
     v_start = max(float(start.velocity), 0.0)
-    v_goal = max(float(getattr(velocity, "start", 0.0)), 0.0) if velocity else 0.0
+    admitted = _lowest(velocity)  # the goal's speed, reported; the plan ends at rest
+    v_goal = 0.0
     traffic = max(
         (_speed(o) for o in scenario.dynamic_obstacles if o.prediction is not None),
         default=0.0,
     )
-    top = TOP_SPEED_MARGIN * max(v_start, v_goal, traffic, MIN_TOP_SPEED)
+    top = TOP_SPEED_MARGIN * max(v_start, admitted, traffic, MIN_TOP_SPEED)
     top = min(top, float(params.longitudinal.v_max), 50.0)
     robot = robot_section(params, top)
     v_start, v_goal = min(v_start, robot["top_speed"]), min(v_goal, robot["top_speed"])
@@ -535,7 +534,8 @@ def import_commonroad(
     controller, sensor = _controller(robot["mass"], float(params.l), 1.0 / dt)
     document = {
         "name": f"{scenario.scenario_id}",
-        "description": _description(scenario, filename, pid, origin, vehicle),
+        "description": _description(scenario, filename, pid, origin, vehicle)
+        + _smoothing_note(smooth_window, dt),
         "path": {"waypoints": _rounded(fit.waypoints), "end_curvature": "zero"},
         "robot": robot,
         "plan": {"v_start": v_start, "v_goal": v_goal},
@@ -590,7 +590,17 @@ def import_commonroad(
     report.optimal_time_s = t_opt
     report.nominal = nominal
     report.v_start, report.v_goal = v_start, v_goal
+    report.goal_speed = admitted
     return ImportedScene(document, tables, report)
+
+
+def _lowest(value) -> float:
+    """The lowest speed [m/s] a goal's velocity admits (an Interval's start,
+    an exact value itself, 0 without one), at least 0."""
+    if value is None:
+        return 0.0
+    low = getattr(value, "start", value)
+    return max(float(low), 0.0) if _exact(low) else 0.0
 
 
 def _description(scenario, filename, pid, origin, vehicle) -> str:
@@ -603,6 +613,16 @@ def _description(scenario, filename, pid, origin, vehicle) -> str:
         f"{vehicle}; frame: CommonRoad's shifted by ({-origin[0]:.4f}, "
         f"{-origin[1]:.4f}) m (the ego starts at the origin); t = 0 is the "
         "planning problem's initial time step."
+    )
+
+
+def _smoothing_note(window: int | None, dt: float) -> str:
+    if window is None:
+        return ""
+    return (
+        f" Recorded positions smoothed (--smooth {window}): a least-squares "
+        f"polynomial of degree {smoothing.DEGREE} over {window} samples "
+        f"({(window - 1) * dt:.2f} s) around each."
     )
 
 
@@ -627,65 +647,3 @@ def optimal_time(document: dict) -> float:
             message = str(e).replace(name + ": ", "")
             raise SceneError(f"the imported path or robot is refused: {message}")
     return float(offline.optimal.final_time)
-
-
-class _Dumper(yaml.SafeDumper):
-    """Lists of numbers in flow style ([x, y]), everything else in blocks."""
-
-
-def _represent_list(dumper, data):
-    flow = all(isinstance(v, (int, float)) for v in data)
-    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
-
-
-_Dumper.add_representer(list, _represent_list)
-
-
-def write_scene(scene: ImportedScene, folder, final: str | None = None) -> list[str]:
-    """Write scenario.yaml and trajectories/*.csv under `folder` (a path
-    factory: `folder(*parts)` returns a file path, as `OutputDir.path`);
-    `final`: the folder they end up in (a staging folder is renamed), which
-    `source.file` is written relative to (absolute without it); returns the
-    files written."""
-    written = []
-    if final is not None and "source" in scene.scenario:
-        source = dict(scene.scenario["source"])
-        source["file"] = os.path.relpath(source["file"], os.path.abspath(final))
-        scene = dataclasses.replace(
-            scene, scenario={**scene.scenario, "source": source}
-        )
-    for name, table in scene.trajectories.items():
-        target = folder("trajectories", f"{name}.csv")
-        with open(target, "w", encoding="utf-8") as f:
-            f.write("t,x,y,yaw\n")
-            for t, x, y, yaw in table:
-                f.write(f"{t:.4f},{x:.4f},{y:.4f},{yaw:.6f}\n")
-        written.append(target)
-    target = folder("scenario.yaml")
-    header = "".join(f"# {line}\n" for line in scene.report.lines())
-    with open(target, "w", encoding="utf-8") as f:
-        f.write("# Written by pfs-drake import.\n" + header)
-        yaml.dump(scene.scenario, f, Dumper=_Dumper, sort_keys=False, width=88)
-    written.append(target)
-    return written
-
-
-def load_imported(scene: ImportedScene):
-    """The `Scenario` that `scene` makes: written to a scratch folder and
-    loaded by `load_scenario` with every check. Raises its ScenarioError,
-    with the scratch folder left out of the message (the files are named as
-    they are inside a written folder: `scenario.yaml`, `trajectories/...`)."""
-    from pfs_drake.scenario import ScenarioError, load_scenario
-
-    with tempfile.TemporaryDirectory(prefix="pfs-drake-scene-") as scratch:
-
-        def folder(*parts):
-            path = os.path.join(scratch, *parts)
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            return path
-
-        write_scene(scene, folder)
-        try:
-            return load_scenario(folder("scenario.yaml"))
-        except ScenarioError as e:
-            raise ScenarioError(str(e).replace(scratch + os.sep, "")) from None

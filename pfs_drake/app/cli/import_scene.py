@@ -7,10 +7,11 @@ from __future__ import annotations
 from pfs_drake.outputs import OutputDir
 
 
-def _check_loads(scene, filename: str) -> None:
+def _check_loads(scene, filename: str, smooth: int | None) -> None:
     """Load `scene`'s scenario with every check of `load_scenario`: an import
     either gives a scenario that runs or exits 2 with the loader's one line
-    (nothing is written to --out)."""
+    (nothing is written to --out); a recorded acceleration above the bound
+    without `--smooth` names the option."""
     from pfs_drake.scenario import ScenarioError
     from pfs_drake.scenes.commonroad_import import load_imported
 
@@ -18,6 +19,8 @@ def _check_loads(scene, filename: str) -> None:
         load_imported(scene)
     except ScenarioError as e:
         message = str(e).split(": ", 1)[-1]  # without "scenario.yaml: "
+        if smooth is None and "m/s^2 between the segments" in message:
+            message += " (recording jitter? --smooth smooths the positions)"
         raise ScenarioError(
             f"{filename}: the imported scene does not load: {message}"
         ) from None
@@ -35,11 +38,14 @@ def cmd_import(args) -> int:
 
     try:
         scene = import_commonroad(
-            args.scenario, planning_problem=args.planning_problem, vehicle=args.vehicle
+            args.scenario,
+            planning_problem=args.planning_problem,
+            vehicle=args.vehicle,
+            smooth_window=args.smooth,
         )
     except SceneError as e:
         raise ScenarioError(str(e)) from None
-    _check_loads(scene, args.scenario)
+    _check_loads(scene, args.scenario, args.smooth)
     with OutputDir(args.out) as out:
         write_scene(scene, out.path, final=args.out)
     for line in scene.report.lines():

@@ -17,6 +17,7 @@
                                             smallest STL robustness of
                                             "always d >= safety_distance"
     pfs-drake import SCENARIO.xml --out DIR [--planning-problem ID] [--vehicle 1|2|3]
+                       [--smooth [SAMPLES]]
                                             a CommonRoad scene as scenario.yaml
                                             and trajectories/*.csv (extra
                                             .[commonroad])
@@ -251,6 +252,18 @@ def build_parser() -> argparse.ArgumentParser:
         default=2,
         help="CommonRoad vehicle parameter set: 1 Ford Escort, 2 BMW 320i "
         "(default), 3 VW Vanagon",
+    )
+    p.add_argument(
+        "--smooth",
+        type=int,
+        nargs="?",
+        const=9,  # pfs_drake.scenes.smoothing.DEFAULT_WINDOW (a test checks)
+        default=None,
+        metavar="SAMPLES",
+        help="smooth the recorded positions (a least-squares quadratic over an "
+        "odd number of SAMPLES around each, 9 without a number) before the "
+        "speed and acceleration checks; refused where it moves a position by "
+        "more than 1 m; default: off, positions as recorded",
     )
     p.set_defaults(func=cmd_import)
     p = sub.add_parser(
