@@ -2,6 +2,7 @@
 
     python analysis/import_sweep.py FOLDER [--out out/import_sweep] [--jobs 2]
         [--timeout 300] [--manifest FILE.tsv ...] [--markdown FILE.md] [--resume]
+        [--in-process]
 
 Every `*.xml` file under FOLDER (recursively, sorted) is imported by the
 command line as a user runs it (`python -m pfs_drake.app.cli import FILE
@@ -35,7 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -125,6 +126,29 @@ def import_one(file: str, scratch: str, timeout: float) -> FileResult:
             return classify(file, None, "", "", time.perf_counter() - start)
         wall = time.perf_counter() - start
     return classify(file, done.returncode, done.stdout, done.stderr, wall)
+
+
+def import_in_process(file: str, scratch: str, timeout: float) -> FileResult:
+    """`import_one` in the calling process: `pfs_drake.app.cli.main` with
+    sys.stdout and sys.stderr captured (what Python writes to them: a C
+    library writing to the file descriptors directly is not seen), no
+    timeout. Saves the interpreter's and the libraries' start per file."""
+    import contextlib
+    import io
+
+    from pfs_drake.app.cli import main as cli_main
+
+    out, err = io.StringIO(), io.StringIO()
+    with tempfile.TemporaryDirectory(dir=scratch) as tmp:
+        argv = ["import", file, "--out", os.path.join(tmp, "scene"), "--debug"]
+        start = time.perf_counter()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = cli_main(argv)
+            except SystemExit as e:  # argparse
+                code = e.code if isinstance(e.code, int) else 2
+        wall = time.perf_counter() - start
+    return classify(file, code, out.getvalue(), err.getvalue(), wall)
 
 
 def read_manifests(names: list[str]) -> dict[str, int]:
@@ -225,11 +249,14 @@ def run(
     timeout: float = 300.0,
     manifests=(),
     resume: bool = False,
+    in_process: bool = False,
 ) -> list[FileResult]:
     """Import every XML file under `folder`; write results.csv (a row as
     each file finishes, so that an interrupted sweep keeps what it did) and
     summary.md to `out_dir`; `resume`: skip the files results.csv already
-    has. Returns the results (sorted by file)."""
+    has; `in_process`: `import_in_process` in a pool of `jobs` worker
+    processes instead of a fresh process per file. Returns the results
+    (sorted by file)."""
     files = sorted(
         os.path.join(root, name)
         for root, _, names in os.walk(folder)
@@ -249,8 +276,10 @@ def run(
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         if not done:
             writer.writeheader()
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(import_one, x, scratch, timeout) for x in todo]
+        pool_type = ProcessPoolExecutor if in_process else ThreadPoolExecutor
+        work = import_in_process if in_process else import_one
+        with pool_type(max_workers=jobs) as pool:
+            futures = [pool.submit(work, x, scratch, timeout) for x in todo]
             for k, future in enumerate(as_completed(futures), 1):
                 r = future.result()
                 done.append(r)
@@ -291,6 +320,11 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--resume", action="store_true", help="skip the files results.csv has"
     )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="import in a pool of --jobs processes (faster; no --timeout)",
+    )
     args = parser.parse_args(argv)
     if not os.path.isdir(args.folder):
         parser.error(f"{args.folder}: not a folder")
@@ -301,6 +335,7 @@ def main(argv=None) -> int:
         timeout=args.timeout,
         manifests=args.manifest,
         resume=args.resume,
+        in_process=args.in_process,
     )
     text = summary(results, read_manifests(args.manifest))
     if args.markdown:

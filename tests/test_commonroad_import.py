@@ -501,3 +501,54 @@ def test_smoothing_imports_the_jittered_scene(extra, capsys, tmp_path):
     accel = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid)
     assert accel.max() < MAX_SAMPLE_ACCELERATION
     assert "smoothed (--smooth 9)" in smoothed.scenario["description"]
+
+
+def _edited(tmp_path, old: str, new: str, source=TUTORIAL) -> Path:
+    """A copy of `source` with the text `old` (once) replaced by `new`."""
+    text = source.read_text(encoding="utf-8")
+    assert text.count(old) == 1, old
+    target = tmp_path / source.name
+    target.write_text(text.replace(old, new), encoding="utf-8")
+    return target
+
+
+def test_library_log_records_stay_off_stderr(extra, capsys, tmp_path):
+    """commonroad-io logs an unknown scenario tag through Python's
+    last-resort handler (a second line on stderr, found by the sweep on its
+    own test files); the import silences the libraries' records."""
+    changed = _edited(tmp_path, "<critical/>", "<critical/>\n    <original/>")
+    code, err = run(capsys, "import", changed, "--out", tmp_path / "out")
+    assert code == 0 and err == "", err
+    # A refusal of such a file is still exactly one line.
+    line = one_line_error(
+        capsys, "import", changed, "--out", tmp_path / "b", "--planning-problem", "7"
+    )
+    assert "--planning-problem 7 is not in the file" in line
+
+
+def test_goal_speed_gives_a_plan_that_ends_at_rest(extra, tmp_path):
+    """A goal with a speed interval (the sweep's NGSIM US-101 scenes: from
+    17.4 m/s) gave plan.v_goal > 0, a scenario that loads but whose nominal
+    plan cannot be held at the path's end (simulate's internal error); the
+    plan now ends at rest and the goal's speed is reported."""
+    from commonroad.common.util import Interval
+
+    from pfs_drake.scenario import plan_offline
+    from pfs_drake.scenes.commonroad_import import import_commonroad, load_imported
+
+    def goal_speed(scenario, problems):
+        for problem in problems.planning_problem_dict.values():
+            for state in problem.goal.state_list:
+                state.velocity = Interval(5.0, 10.0)
+
+    changed = _rewrite(goal_speed, tmp_path)
+    scene = import_commonroad(str(changed))
+    assert scene.scenario["plan"]["v_goal"] == 0.0
+    assert scene.report.goal_speed == pytest.approx(5.0)
+    assert "(the goal admits from 5.000 m/s)" in "\n".join(scene.report.lines())
+    nominal = plan_offline(load_imported(scene)).nominal
+    held = nominal.held_trajectory(nominal.final_time + 1.0)
+    # Held at the path's end at rest after the plan's end (its value and rate).
+    t = nominal.final_time + 0.5
+    assert held.value(t)[0, 0] == pytest.approx(nominal.profile.s_f)
+    assert held.EvalDerivative(t, 1)[0, 0] == pytest.approx(0.0, abs=1e-12)

@@ -61,9 +61,12 @@ refused prediction, the extra not installed (the pip command named).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import os
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -144,7 +147,6 @@ def read_commonroad(filename: str):
             "<commonRoad>)"
         )
     require_extra()
-    import warnings
 
     from commonroad.common.file_reader import CommonRoadFileReader
 
@@ -457,6 +459,29 @@ def _round_sig(value):
     return float(f"{value:.6g}") if isinstance(value, float) else value
 
 
+# The libraries the import calls, whose log records below CRITICAL are
+# silenced while it runs (commonroad-io logs "Scenario tag ... not valid."
+# through Python's last-resort handler: a second line on stderr).
+LIBRARY_LOGGERS = ("commonroad", "commonroad_route_planner", "vehiclemodels")
+
+
+@contextlib.contextmanager
+def _quiet_libraries():
+    """The libraries' warnings and log records (below CRITICAL) silenced:
+    an import reports one line of its own or none."""
+    loggers = [logging.getLogger(name) for name in LIBRARY_LOGGERS]
+    levels = [logger.level for logger in loggers]
+    try:
+        for logger in loggers:
+            logger.setLevel(logging.CRITICAL)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
+
+
 def import_commonroad(
     filename: str,
     planning_problem: int | None = None,
@@ -466,7 +491,13 @@ def import_commonroad(
     """Import a CommonRoad XML file (see the module docstring for every
     rule); `smooth_window` [samples, odd]: smooth the recorded positions
     (`pfs_drake.scenes.smoothing`; None, the default: as recorded);
-    SceneError (one line) for bad input, before anything is written."""
+    SceneError (one line) for bad input, before anything is written. The
+    libraries' warnings and log records are silenced while it runs."""
+    with _quiet_libraries():
+        return _import(filename, planning_problem, vehicle, smooth_window)
+
+
+def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene:
     if vehicle not in (1, 2, 3):
         raise SceneError(f"--vehicle must be 1, 2 or 3, got {vehicle}")
     if smooth_window is not None:
