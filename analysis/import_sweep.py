@@ -80,7 +80,8 @@ def classify(
         result.message = f"traceback: {tail}"
     elif code == 2:
         if len(err_lines) != 1:
-            result.message = f"exit 2 with {len(err_lines)} lines on stderr"
+            shown = " / ".join(line.strip() for line in err_lines)[:400]
+            result.message = f"exit 2 with {len(err_lines)} lines on stderr: {shown}"
         else:
             result.outcome = "refused"
             result.message = err_lines[0].removeprefix("pfs-drake import: error: ")

@@ -552,3 +552,24 @@ def test_goal_speed_gives_a_plan_that_ends_at_rest(extra, tmp_path):
     t = nominal.final_time + 0.5
     assert held.value(t)[0, 0] == pytest.approx(nominal.profile.s_f)
     assert held.EvalDerivative(t, 1)[0, 0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_goal_without_states_or_time_is_one_line():
+    """commonroad-io reads the goal of some 2018b files (commonroad-io's
+    older ZAM_Tutorial-1_1_T-1, `<goalRegion><state>`) as no state: an
+    IndexError before; now a refusal naming the planning problem."""
+    from types import SimpleNamespace
+
+    from pfs_drake.scenes.commonroad_import import goal_time_steps
+
+    def problem(*states):
+        goal = SimpleNamespace(state_list=list(states))
+        return SimpleNamespace(planning_problem_id=7, goal=goal)
+
+    with pytest.raises(SceneError, match="f.xml: planning problem 7's goal has no st"):
+        goal_time_steps(problem(), "f.xml")
+    with pytest.raises(SceneError, match="no time interval \\(time_step is NoneType"):
+        goal_time_steps(problem(SimpleNamespace(time_step=None)), "f.xml")
+    interval = SimpleNamespace(start=3, end=9)
+    assert goal_time_steps(problem(SimpleNamespace(time_step=interval)), "f") == (3, 9)
+    assert goal_time_steps(problem(SimpleNamespace(time_step=5)), "f") == (5, 5)

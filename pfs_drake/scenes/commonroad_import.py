@@ -249,6 +249,27 @@ def _goal_passage(region, route: np.ndarray, s0: float) -> float | None:
     return float(0.5 * (s[first] + s[last]))
 
 
+def goal_time_steps(problem, filename: str) -> tuple[int, int]:
+    """(first, last) time step of the goal's first state; SceneError for a
+    goal without states (as commonroad-io reads some 2018b files) or
+    without a time."""
+    pid = problem.planning_problem_id
+    states = problem.goal.state_list
+    if not states:
+        raise SceneError(
+            f"{filename}: planning problem {pid}'s goal has no state as "
+            "commonroad-io reads it (no goal region, no time: nowhere to go)"
+        )
+    time = getattr(states[0], "time_step", None)
+    low, high = getattr(time, "start", time), getattr(time, "end", time)
+    if not (_exact(low) and _exact(high)):
+        raise SceneError(
+            f"{filename}: planning problem {pid}'s goal has no time interval "
+            f"(time_step is {type(time).__name__})"
+        )
+    return int(low), int(high)
+
+
 def path_end(problem, route, s0, dt, filename) -> tuple[float, str]:
     """(arc length of the path's end on the route [m], the rule used)."""
     goal, k0 = problem.goal, problem.initial_state.time_step
@@ -273,7 +294,7 @@ def path_end(problem, route, s0, dt, filename) -> tuple[float, str]:
             "region"
         )
     v0 = max(float(problem.initial_state.velocity), 1.0)
-    t_end = (goal.state_list[0].time_step.end - k0) * dt
+    t_end = (goal_time_steps(problem, filename)[1] - k0) * dt
     total = geometry.arc_lengths(route)[-1]
     return min(s0 + v0 * t_end, total), (
         f"no goal position: {max(v0, 1.0):.2f} m/s x {t_end:g} s along the route"
@@ -511,6 +532,7 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
     check_states([start], f"planning problem {pid}'s initial state")
     dt = float(scenario.dt)
     k0 = int(start.time_step)
+    goal_time_steps(problem, filename)  # a goal to go to, before the route
     origin = np.asarray(start.position, float)
     route = plan_route(scenario, problem, filename)
     s0, offset = geometry.project(route, origin)
@@ -560,8 +582,8 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
     top = min(top, float(params.longitudinal.v_max), 50.0)
     robot = robot_section(params, top)
     v_start, v_goal = min(v_start, robot["top_speed"]), min(v_goal, robot["top_speed"])
-    interval = problem.goal.state_list[0].time_step
-    t_first, t_last = (interval.start - k0) * dt, (interval.end - k0) * dt
+    first, last = goal_time_steps(problem, filename)
+    t_first, t_last = (first - k0) * dt, (last - k0) * dt
     controller, sensor = _controller(robot["mass"], float(params.l), 1.0 / dt)
     document = {
         "name": f"{scenario.scenario_id}",
