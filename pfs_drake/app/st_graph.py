@@ -47,6 +47,13 @@ from pfs_drake.sim.figure_style import (
 # by the zero contour of the signed distance is interpolated within a cell.
 ST_DT = 0.02
 ST_DS = 0.02
+# The most grid cells of the true occupancy, over all obstacles: a recorded
+# scene (241 m of path, 16.6 s, 54 obstacles) at ST_DT x ST_DS is 5.4e8
+# cells, ~4.3 GB of float64 and several times that in temporaries (measured:
+# ~0.8 GB per simulated second, killed at 21 GB). Above the budget both steps
+# grow by one factor (`grid_steps`), which keeps ~2.5e7 cells (200 MB): still
+# finer than the figure's pixels. The case study is far below it (unchanged).
+MAX_GRID_CELLS = 25_000_000
 
 # Cells whose enclosing discs are farther apart than this [m] are not
 # evaluated exactly: the disc gap (a lower bound of the distance) is stored.
@@ -159,6 +166,32 @@ def _intervals(t: np.ndarray, on: np.ndarray, dt: float) -> list:
     return out
 
 
+def grid_steps(
+    duration: float,
+    length: float,
+    obstacles: int,
+    dt: float = ST_DT,
+    ds: float = ST_DS,
+    budget: int = MAX_GRID_CELLS,
+) -> tuple[float, float]:
+    """(dt [s], ds [m]) of the s-t grid: `dt`, `ds` unless the grids of
+    `obstacles` obstacles over `duration` [s] and `length` [m] would exceed
+    `budget` cells, then both times the factor that brings them within it."""
+    a, b = duration / dt, length / ds
+    per_obstacle = budget / max(obstacles, 1)
+    if (a + 1.0) * (b + 1.0) <= per_obstacle:
+        return dt, ds
+    # (a u + 1)(b u + 1) = per_obstacle for u = 1 / factor (the grid's end
+    # cells included): the positive root of a quadratic.
+    if a * b == 0.0:
+        u = (per_obstacle - 1.0) / max(a + b, 1e-12)
+    else:
+        root = (a + b) ** 2 - 4.0 * a * b * (1.0 - per_obstacle)
+        u = (-(a + b) + float(np.sqrt(root))) / (2.0 * a * b)
+    factor = 1.0 / max(u, 1e-12)
+    return dt * factor, ds * factor
+
+
 def st_graph_data(
     columns,
     log,
@@ -176,9 +209,11 @@ def st_graph_data(
     its ticks); the log records footprint centroids, turned back into body
     origins here. The log has no estimated yaw: predictions hold the true yaw
     of the onset tick (constant, as the alarm's model has no rotation).
+    The grid steps are `dt`, `ds` within the cell budget (`grid_steps`).
     """
     col = {name: np.asarray(log)[:, i] for i, name in enumerate(columns)}
     run_t = col["t"]
+    dt, ds = grid_steps(run_t[-1], path.length, len(obstacle_footprints), dt, ds)
     t = np.arange(0.0, run_t[-1] + 0.5 * dt, dt)
     s = np.linspace(0.0, path.length, int(round(path.length / ds)) + 1)
     tick = float(np.median(np.diff(run_t))) if len(run_t) > 1 else dt
@@ -407,6 +442,7 @@ __all__ = [
     "PredictedOccupancy",
     "StGraphData",
     "curve_distance",
+    "grid_steps",
     "st_figure",
     "st_graph_data",
     "write_st_graph",
