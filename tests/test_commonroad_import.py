@@ -573,3 +573,40 @@ def test_goal_without_states_or_time_is_one_line():
     interval = SimpleNamespace(start=3, end=9)
     assert goal_time_steps(problem(SimpleNamespace(time_step=interval)), "f") == (3, 9)
     assert goal_time_steps(problem(SimpleNamespace(time_step=5)), "f") == (5, 5)
+
+
+def test_stretched_plan_is_checked_with_its_time_limit(extra, tmp_path):
+    """An ego at rest whose goal's time interval starts late gets a plan
+    stretched to that start; it was checked against the document's
+    placeholder time limit (1 s) and refused above 10 s (the sweep's
+    DEU_Muc-18_1_T-1: 19.4 s). Checked with the recording's end, it loads."""
+    from commonroad.common.util import Interval
+
+    from pfs_drake.scenes.commonroad_import import import_commonroad, load_imported
+
+    def late_goal(scenario, problems):
+        problem = problems.planning_problem_dict[100]
+        problem.initial_state.velocity = 0.0
+        for state in problem.goal.state_list:
+            state.time_step = Interval(150, 160)
+
+    scene = import_commonroad(str(_rewrite(late_goal, tmp_path)))
+    assert scene.scenario["plan"]["nominal_final_time"] == pytest.approx(15.0)
+    # The recording (the tutorial's cars) ends at 4 s: 15 s < 10 x 4 s.
+    assert scene.scenario["simulator"]["time_limit"] == pytest.approx(4.0)
+    assert load_imported(scene).plan.nominal_final_time == pytest.approx(15.0)
+
+
+def test_unreadable_file_names_its_format(extra, capsys, tmp_path):
+    """commonroad-io's reader fails on content it does not expect (the
+    sweep: commonroad-io's own minimal test files, without a location):
+    one line, with the file's declared format."""
+    tiny = tmp_path / "tiny.xml"
+    tiny.write_text(
+        '<?xml version="1.0" ?>\n<commonRoad benchmarkID="ZAM_test_0-0-1" '
+        'commonRoadVersion="2020a" timeStepSize="0.1" author="a" affiliation="b" '
+        'source="c" date="2018-10-25">\n  <planningProblem id="1"/>\n</commonRoad>\n'
+    )
+    line = one_line_error(capsys, "import", tiny, "--out", tmp_path / "o")
+    assert "not a readable CommonRoad file (format 2020a; AttributeError" in line
+    assert not (tmp_path / "o").exists()

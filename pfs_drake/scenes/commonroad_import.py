@@ -65,19 +65,21 @@ import contextlib
 import logging
 import math
 import os
-import tempfile
+import re
 import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
-import yaml
 
 from pfs_drake.scenes import geometry, smoothing
 from pfs_drake.scenes.commonroad_export import file_sha256
 from pfs_drake.scenes.scene_files import (  # noqa: F401 (re-exported)
     ImportedScene,
+    SceneError,
     SceneReport,
     load_imported,
+    optimal_time,
+    stripped,
     write_scene,
 )
 from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
@@ -111,10 +113,6 @@ CASE_GAINS = {"K_p": 80.0, "K_v": 20.0, "k_G": 50.0}
 CASE_DISTANCES = {"D": 1.5, "d_0": 0.1, "safety_distance": 0.05}
 
 
-class SceneError(ValueError):
-    """A CommonRoad file that cannot be imported (one line)."""
-
-
 def require_extra() -> None:
     """SceneError naming the pip command when the optional extra is missing."""
     import importlib
@@ -138,7 +136,8 @@ def read_commonroad(filename: str):
     if size > MAX_XML_BYTES:
         raise SceneError(f"{filename}: {size} bytes, more than {MAX_XML_BYTES}")
     try:
-        root = next(ET.iterparse(filename, events=("start",)))[1].tag
+        element = next(ET.iterparse(filename, events=("start",)))[1]
+        root, version = element.tag, element.get("commonRoadVersion", "not given")
     except (ET.ParseError, StopIteration, UnicodeDecodeError) as e:
         raise SceneError(f"{filename}: not CommonRoad XML (not XML: {e})") from None
     if root != "commonRoad":
@@ -157,8 +156,8 @@ def read_commonroad(filename: str):
     except Exception as e:  # commonroad-io raises many kinds on bad content
         message = " ".join(str(e).split())[:200]
         raise SceneError(
-            f"{filename}: not a readable CommonRoad file ({type(e).__name__}: "
-            f"{message})"
+            f"{filename}: not a readable CommonRoad file (format {version}; "
+            f"{type(e).__name__}: {message})"
         ) from None
 
 
@@ -222,7 +221,9 @@ def plan_route(scenario, problem, filename: str) -> np.ndarray:
         ).plan_shortest_reference_path()
         line = np.asarray(reference.reference_path, dtype=float)
     except Exception as e:  # the planner raises bare exceptions of many kinds
-        message = " ".join(str(e).split())[:200] or type(e).__name__
+        # Without the planner objects' addresses (a message per run otherwise).
+        message = re.sub(r" at 0x[0-9a-fA-F]+", "", " ".join(str(e).split()))
+        message = message[:200] or type(e).__name__
         raise SceneError(
             f"{filename}: no route from planning problem {problem.planning_problem_id}"
             f"'s start to its goal ({message})"
@@ -616,10 +617,10 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
     nominal = "time-optimal"
     if t_opt > t_last:
         nominal += f", after the goal's interval ends at {t_last:.2f} s"
-    if t_opt < t_first and v_start == 0.0 and v_goal == 0.0:
+    stretched = t_opt < t_first and v_start == 0.0 and v_goal == 0.0
+    if stretched:
         document["plan"]["nominal_final_time"] = _round_sig(float(t_first))
         nominal = f"arrives at {t_first:.2f} s, the start of the goal's time interval"
-        optimal_time(document)  # the stretched plan, checked as written
     elif t_opt < t_first:
         nominal += (
             f" (the goal admits arrival from {t_first:.2f} s, but the project "
@@ -632,6 +633,10 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
             f"{filename}: the recording and the goal's time interval end at t = 0"
         )
     document["simulator"]["time_limit"] = _round_sig(float(duration))
+    if stretched:
+        # The stretched plan, checked as written: with its time limit (the
+        # placeholder refused a plan longer than 10 s, DEU_Muc-18_1_T-1).
+        optimal_time(document)
     report.vehicle = describe(vehicle, robot)
     report.route_length_m = float(geometry.arc_lengths(route)[-1])
     report.path_length_m = fit.length
@@ -677,26 +682,3 @@ def _smoothing_note(window: int | None, dt: float) -> str:
         f"polynomial of degree {smoothing.DEGREE} over {window} samples "
         f"({(window - 1) * dt:.2f} s) around each."
     )
-
-
-def stripped(document: dict) -> dict:
-    """The document without its obstacles (what the current loader reads)."""
-    return {k: v for k, v in document.items() if k != "obstacles"}
-
-
-def optimal_time(document: dict) -> float:
-    """The time-optimal plan's final time [s] of the document's path and
-    robot, loaded and planned by the project's own loader (which checks
-    every section but the obstacles); SceneError naming the field."""
-    from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
-
-    with tempfile.TemporaryDirectory(prefix="pfs-drake-import-") as tmp:
-        name = os.path.join(tmp, "scenario.yaml")
-        with open(name, "w", encoding="utf-8") as f:
-            yaml.safe_dump(stripped(document), f, sort_keys=False)
-        try:
-            offline = plan_offline(load_scenario(name))
-        except (ScenarioError, ValueError) as e:
-            message = str(e).replace(name + ": ", "")
-            raise SceneError(f"the imported path or robot is refused: {message}")
-    return float(offline.optimal.final_time)

@@ -14,6 +14,10 @@ import yaml
 from pfs_drake.scenes import geometry, smoothing
 
 
+class SceneError(ValueError):
+    """A CommonRoad file that cannot be imported (one line)."""
+
+
 @dataclass
 class SceneReport:
     """What the import did, for the command's output (units in the names)."""
@@ -143,3 +147,26 @@ def load_imported(scene: ImportedScene):
             return load_scenario(folder("scenario.yaml"))
         except ScenarioError as e:
             raise ScenarioError(str(e).replace(scratch + os.sep, "")) from None
+
+
+def stripped(document: dict) -> dict:
+    """The document without its obstacles (what the current loader reads)."""
+    return {k: v for k, v in document.items() if k != "obstacles"}
+
+
+def optimal_time(document: dict) -> float:
+    """The time-optimal plan's final time [s] of the document's path and
+    robot, loaded and planned by the project's own loader (which checks
+    every section but the obstacles); SceneError naming the field."""
+    from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
+
+    with tempfile.TemporaryDirectory(prefix="pfs-drake-import-") as tmp:
+        name = os.path.join(tmp, "scenario.yaml")
+        with open(name, "w", encoding="utf-8") as f:
+            yaml.safe_dump(stripped(document), f, sort_keys=False)
+        try:
+            offline = plan_offline(load_scenario(name))
+        except (ScenarioError, ValueError) as e:
+            message = str(e).replace(name + ": ", "")
+            raise SceneError(f"the imported path or robot is refused: {message}")
+    return float(offline.optimal.final_time)
