@@ -137,7 +137,17 @@ def import_in_process(file: str, scratch: str, timeout: float) -> FileResult:
     import contextlib
     import io
 
+    # This checkout's package, as the fresh processes' PYTHONPATH: an
+    # installed (editable) pfs_drake elsewhere would otherwise be imported.
+    if sys.path[0] != REPO:
+        sys.path.insert(0, REPO)
     from pfs_drake.app.cli import main as cli_main
+
+    if not os.path.abspath(sys.modules["pfs_drake"].__file__).startswith(REPO):
+        raise RuntimeError(
+            f"import_sweep: pfs_drake was imported from "
+            f"{sys.modules['pfs_drake'].__file__}, not from {REPO}"
+        )
 
     out, err = io.StringIO(), io.StringIO()
     with tempfile.TemporaryDirectory(dir=scratch) as tmp:
@@ -199,6 +209,10 @@ def summary(results: list[FileResult], manifest: dict[str, int]) -> str:
         + _range([r.stationary for r in by["imported"]])
         + " stationary.",
         "",
+    ]
+    lines += _by_folder(results)
+    lines += [
+        "",
         "| refusal (template) | files | example |",
         "| --- | --- | --- |",
     ]
@@ -211,6 +225,19 @@ def summary(results: list[FileResult], manifest: dict[str, int]) -> str:
     for r in broken:
         lines.append(f"\nBROKEN: {r.file}: {r.message}")
     return "\n".join(lines) + "\n"
+
+
+def _by_folder(results: list[FileResult]) -> list[str]:
+    """Rows of outcome counts per folder (the repository a file came from)."""
+    folders: dict[str, dict[str, int]] = {}
+    for r in results:
+        name = os.path.basename(os.path.dirname(r.file))
+        counts = folders.setdefault(name, {"imported": 0, "refused": 0, "broken": 0})
+        counts[r.outcome] += 1
+    rows = ["| folder | imported | refused | broken |", "| --- | --- | --- | --- |"]
+    for name, c in sorted(folders.items()):
+        rows.append(f"| {name} | {c['imported']} | {c['refused']} | {c['broken']} |")
+    return rows
 
 
 def _range(values) -> str:

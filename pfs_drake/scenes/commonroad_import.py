@@ -42,6 +42,10 @@ report. Every rule of the mapping, in the order applied:
   schema's limit): beyond that the ones that stay furthest from the path are
   dropped and counted; environment and phantom obstacles are not obstacles
   of the ego's path (ignored);
+- smoothing (`--smooth SAMPLES`, off by default): the recorded positions
+  of each dynamic obstacle smoothed by `smoothing.smooth` before anything
+  else checks them, the displacement reported per obstacle, an obstacle
+  moved by more than `smoothing.MAX_DISPLACEMENT` refused;
 - refused: set-based predictions and states with interval or shape values
   (uncertain positions): the project's obstacles are exact trajectories, and
   any conversion would invent one;
