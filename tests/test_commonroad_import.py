@@ -610,3 +610,16 @@ def test_unreadable_file_names_its_format(extra, capsys, tmp_path):
     line = one_line_error(capsys, "import", tiny, "--out", tmp_path / "o")
     assert "not a readable CommonRoad file (format 2020a; AttributeError" in line
     assert not (tmp_path / "o").exists()
+
+
+def test_scale_scene_imports_its_54_cars(extra):
+    """The shipped scale scene (diagrams/scenes/large/): every recorded car
+    kept (54, under the 64 limit), the plan ends at rest although the goal
+    admits from 17.4 m/s, the run lasts the recording (16.6 s)."""
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    scene = import_commonroad(str(SCENES / "large" / "USA_US101-22_1_T-1.xml"))
+    assert scene.report.dynamic == 54 and scene.report.dropped == {}
+    assert scene.scenario["plan"]["v_goal"] == 0.0
+    assert scene.report.goal_speed == pytest.approx(17.4155, abs=1e-4)
+    assert scene.scenario["simulator"]["time_limit"] == pytest.approx(16.6)
