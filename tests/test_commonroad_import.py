@@ -623,3 +623,39 @@ def test_scale_scene_imports_its_54_cars(extra):
     assert scene.scenario["plan"]["v_goal"] == 0.0
     assert scene.report.goal_speed == pytest.approx(17.4155, abs=1e-4)
     assert scene.scenario["simulator"]["time_limit"] == pytest.approx(16.6)
+
+
+def _repeat_initial_state(tmp_path, shift: str = "") -> Path:
+    """The tutorial with car 42's initial state repeated as its trajectory's
+    first state (as the velocity planner's DEU_GarchingCampus2D-3 does);
+    `shift`: text added to the copy's x (a different pose)."""
+    text = TUTORIAL.read_text(encoding="utf-8")
+    start = text.index('<dynamicObstacle id="42">')
+    a = text.index("<initialState>", start) + len("<initialState>")
+    b = text.index("</initialState>", a)
+    state = text[a:b]
+    if shift:
+        x = state.index("<x>") + len("<x>")
+        state = state[:x] + shift + state[x:]
+    at = text.index("<trajectory>", b) + len("<trajectory>")
+    target = tmp_path / "repeated.xml"
+    target.write_text(text[:at] + "<state>" + state + "</state>" + text[at:])
+    return target
+
+
+def test_initial_state_repeated_in_the_trajectory(extra, capsys, tmp_path):
+    """One sample per time step: the repeat is dropped (it gave two rows at
+    t = 0, which the loader refuses); two different poses at one time step
+    are refused with one line."""
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    plain = import_commonroad(str(TUTORIAL)).trajectories
+    scene = import_commonroad(str(_repeat_initial_state(tmp_path)))
+    for name, table in plain.items():
+        np.testing.assert_array_equal(scene.trajectories[name], table)
+    other = tmp_path / "other"
+    other.mkdir()
+    line = one_line_error(
+        capsys, "import", _repeat_initial_state(other, "1"), "--out", other / "o"
+    )
+    assert "dynamic obstacle 42: two different states at time step 0" in line

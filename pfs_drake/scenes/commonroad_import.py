@@ -338,6 +338,17 @@ def obstacle_samples(obstacle, k0: int, dt: float, origin) -> np.ndarray:
         if s.time_step >= k0
     ]
     table = np.asarray(sorted(rows), dtype=float).reshape(-1, 4)
+    # Some files repeat the initial state as the trajectory's first state
+    # (the velocity planner's DEU_GarchingCampus2D-3): one sample per time
+    # step; two different poses at one time step are refused.
+    same = np.flatnonzero(np.diff(table[:, 0]) == 0.0) if len(table) else []
+    for k in same:
+        if not np.allclose(table[k, 1:], table[k + 1, 1:], rtol=0.0, atol=1e-6):
+            raise SceneError(
+                f"dynamic obstacle {obstacle.obstacle_id}: two different states at "
+                f"time step {round(table[k, 0] / dt) + k0}"
+            )
+    table = np.delete(table, np.asarray(same, dtype=int) + 1, axis=0)
     if len(table):
         table[0, 3] = geometry.wrap_angle(table[0, 3])
         table[:, 3] = np.unwrap(table[:, 3])
