@@ -659,3 +659,24 @@ def test_initial_state_repeated_in_the_trajectory(extra, capsys, tmp_path):
         capsys, "import", _repeat_initial_state(other, "1"), "--out", other / "o"
     )
     assert "dynamic obstacle 42: two different states at time step 0" in line
+
+
+def test_a_reader_that_does_not_return_is_one_line(
+    extra, monkeypatch, capsys, tmp_path
+):
+    """commonroad-io's reader did not return on one of its own test files
+    (test_reading_all.xml, blob 8b23bd284c: the sweep); the import gives it
+    READ_BUDGET seconds, then refuses with one line."""
+    import time
+
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    import pfs_drake.scenes.commonroad_import as dut
+
+    monkeypatch.setattr(dut, "READ_BUDGET", 0.2)
+    monkeypatch.setattr(CommonRoadFileReader, "open", lambda self: time.sleep(30))
+    start = time.perf_counter()
+    line = one_line_error(capsys, "import", TUTORIAL, "--out", tmp_path / "o")
+    assert time.perf_counter() - start < 20.0
+    assert "commonroad-io did not read it within 0.2 s" in line
+    assert not (tmp_path / "o").exists()

@@ -65,12 +65,10 @@ refused prediction, the extra not installed (the pip command named).
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import os
 import re
-import warnings
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -79,11 +77,14 @@ from pfs_drake.scenes import geometry, smoothing
 from pfs_drake.scenes.commonroad_export import file_sha256
 from pfs_drake.scenes.scene_files import (  # noqa: F401 (re-exported)
     ImportedScene,
+    ReadTimeout,
     SceneError,
     SceneReport,
+    _quiet_libraries,
     load_imported,
     optimal_time,
     stripped,
+    with_budget,
     write_scene,
 )
 from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
@@ -93,6 +94,9 @@ EXTRA_MODULES = ("commonroad", "commonroad_route_planner", "vehiclemodels")
 # A CommonRoad file larger than this is refused before parsing [bytes]
 # (the largest of the public repositories' scenes is ~3 MB).
 MAX_XML_BYTES = 50_000_000
+# commonroad-io's reader gets this long [s] (one of its own test files
+# never returns); the largest public scenes read in a few seconds.
+READ_BUDGET = 120.0
 # The ego's duplicate: an obstacle this close to the ego's start [m] with
 # this little heading difference [rad] at k0 (a car's half width; 20 deg).
 DUPLICATE_DISTANCE = 1.0
@@ -154,9 +158,11 @@ def read_commonroad(filename: str):
     from commonroad.common.file_reader import CommonRoadFileReader
 
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return CommonRoadFileReader(filename).open()
+        return with_budget(CommonRoadFileReader(filename).open, READ_BUDGET)
+    except ReadTimeout:
+        raise SceneError(
+            f"{filename}: commonroad-io did not read it within {READ_BUDGET:g} s"
+        ) from None
     except Exception as e:  # commonroad-io raises many kinds on bad content
         message = " ".join(str(e).split())[:200]
         raise SceneError(
@@ -210,7 +216,6 @@ def check_states(states, where: str) -> None:
 
 def plan_route(scenario, problem, filename: str) -> np.ndarray:
     """The route's centre line (n, 2) [m] of commonroad-route-planner."""
-    import logging
 
     from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
     from commonroad_route_planner.route_planner import RoutePlanner
@@ -494,29 +499,6 @@ def _controller(mass: float, length: float, rate_hz: float) -> tuple[dict, dict]
 
 def _round_sig(value):
     return float(f"{value:.6g}") if isinstance(value, float) else value
-
-
-# The libraries the import calls, whose log records below CRITICAL are
-# silenced while it runs (commonroad-io logs "Scenario tag ... not valid."
-# through Python's last-resort handler: a second line on stderr).
-LIBRARY_LOGGERS = ("commonroad", "commonroad_route_planner", "vehiclemodels")
-
-
-@contextlib.contextmanager
-def _quiet_libraries():
-    """The libraries' warnings and log records (below CRITICAL) silenced:
-    an import reports one line of its own or none."""
-    loggers = [logging.getLogger(name) for name in LIBRARY_LOGGERS]
-    levels = [logger.level for logger in loggers]
-    try:
-        for logger in loggers:
-            logger.setLevel(logging.CRITICAL)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            yield
-    finally:
-        for logger, level in zip(loggers, levels, strict=True):
-            logger.setLevel(level)
 
 
 def import_commonroad(

@@ -4,9 +4,12 @@ every check of the scenario loader (from a scratch folder)."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass, field
 
 import yaml
@@ -170,3 +173,55 @@ def optimal_time(document: dict) -> float:
             message = str(e).replace(name + ": ", "")
             raise SceneError(f"the imported path or robot is refused: {message}")
     return float(offline.optimal.final_time)
+
+
+class ReadTimeout(BaseException):
+    """`with_budget`'s time ran out (a BaseException: a library's own
+    `except Exception` does not swallow it)."""
+
+
+def with_budget(function, seconds: float):
+    """`function()`, interrupted by `ReadTimeout` after `seconds` [s] of wall
+    time (SIGALRM; without a budget off the main thread or where the
+    platform has no interval timer)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "setitimer"
+    ):
+        return function()
+
+    def expire(signum, frame):
+        raise ReadTimeout
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        return function()
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+# The libraries the import calls, whose log records below CRITICAL are
+# silenced while it runs (commonroad-io logs "Scenario tag ... not valid."
+# through Python's last-resort handler: a second line on stderr).
+LIBRARY_LOGGERS = ("commonroad", "commonroad_route_planner", "vehiclemodels")
+
+
+@contextlib.contextmanager
+def _quiet_libraries():
+    """The libraries' warnings and log records (below CRITICAL) silenced:
+    an import reports one line of its own or none."""
+    loggers = [logging.getLogger(name) for name in LIBRARY_LOGGERS]
+    levels = [logger.level for logger in loggers]
+    try:
+        for logger in loggers:
+            logger.setLevel(logging.CRITICAL)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)
