@@ -470,4 +470,213 @@ def test_a_scene_whose_scenario_does_not_load_exits_2(extra, capsys, tmp_path):
     assert "the imported scene does not load: obstacles[" in err
     assert "trajectories/car_520.csv line 29: an acceleration of 48.25 m/s^2" in err
     assert "pfs-drake-scene-" not in err  # the scratch folder is not named
+    assert "--smooth smooths the positions" in err
     assert not out.exists()
+
+
+def test_smoothing_imports_the_jittered_scene(extra, capsys, tmp_path):
+    """With --smooth the same scene imports: every position moved by at
+    most the reported displacement (the CSV's 0.1 mm rounding aside), the
+    times and yaws as recorded, car_520's acceleration below the bound."""
+    from pfs_drake.model.obstacle import MAX_SAMPLE_ACCELERATION
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    xml = str(SCENES / "USA_Peach-4_8_T-1.xml")
+    out = tmp_path / "peach"
+    assert main(["import", xml, "--out", str(out), "--smooth"]) == 0
+    printed = capsys.readouterr().out
+    assert "smoothing: window 9 samples, degree 2; largest displacement" in printed
+    raw = import_commonroad(xml).trajectories
+    smoothed = import_commonroad(xml, smooth_window=9)
+    for name, table in raw.items():
+        written = np.loadtxt(
+            out / "trajectories" / f"{name}.csv", delimiter=",", skiprows=1, ndmin=2
+        )
+        moved = np.linalg.norm(written[:, 1:3] - table[:, 1:3], axis=1).max()
+        assert moved <= smoothed.report.smoothed[name] + 1e-4, name
+        np.testing.assert_allclose(written[:, [0, 3]], table[:, [0, 3]], atol=1e-4)
+    car = smoothed.trajectories["car_520"]
+    v = np.diff(car[:, 1:3], axis=0) / np.diff(car[:, 0])[:, None]
+    mid = 0.5 * (car[1:, 0] + car[:-1, 0])
+    accel = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(mid)
+    assert accel.max() < MAX_SAMPLE_ACCELERATION
+    assert "smoothed (--smooth 9)" in smoothed.scenario["description"]
+
+
+def _edited(tmp_path, old: str, new: str, source=TUTORIAL) -> Path:
+    """A copy of `source` with the text `old` (once) replaced by `new`."""
+    text = source.read_text(encoding="utf-8")
+    assert text.count(old) == 1, old
+    target = tmp_path / source.name
+    target.write_text(text.replace(old, new), encoding="utf-8")
+    return target
+
+
+def test_library_log_records_stay_off_stderr(extra, capsys, tmp_path):
+    """commonroad-io logs an unknown scenario tag through Python's
+    last-resort handler (a second line on stderr, found by the sweep on its
+    own test files); the import silences the libraries' records."""
+    changed = _edited(tmp_path, "<critical/>", "<critical/>\n    <original/>")
+    code, err = run(capsys, "import", changed, "--out", tmp_path / "out")
+    assert code == 0 and err == "", err
+    # A refusal of such a file is still exactly one line.
+    line = one_line_error(
+        capsys, "import", changed, "--out", tmp_path / "b", "--planning-problem", "7"
+    )
+    assert "--planning-problem 7 is not in the file" in line
+
+
+def test_goal_speed_gives_a_plan_that_ends_at_rest(extra, tmp_path):
+    """A goal with a speed interval (the sweep's NGSIM US-101 scenes: from
+    17.4 m/s) gave plan.v_goal > 0, a scenario that loads but whose nominal
+    plan cannot be held at the path's end (simulate's internal error); the
+    plan now ends at rest and the goal's speed is reported."""
+    from commonroad.common.util import Interval
+
+    from pfs_drake.scenario import plan_offline
+    from pfs_drake.scenes.commonroad_import import import_commonroad, load_imported
+
+    def goal_speed(scenario, problems):
+        for problem in problems.planning_problem_dict.values():
+            for state in problem.goal.state_list:
+                state.velocity = Interval(5.0, 10.0)
+
+    changed = _rewrite(goal_speed, tmp_path)
+    scene = import_commonroad(str(changed))
+    assert scene.scenario["plan"]["v_goal"] == 0.0
+    assert scene.report.goal_speed == pytest.approx(5.0)
+    assert "(the goal admits from 5.000 m/s)" in "\n".join(scene.report.lines())
+    nominal = plan_offline(load_imported(scene)).nominal
+    held = nominal.held_trajectory(nominal.final_time + 1.0)
+    # Held at the path's end at rest after the plan's end (its value and rate).
+    t = nominal.final_time + 0.5
+    assert held.value(t)[0, 0] == pytest.approx(nominal.profile.s_f)
+    assert held.EvalDerivative(t, 1)[0, 0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_goal_without_states_or_time_is_one_line():
+    """commonroad-io reads the goal of some 2018b files (commonroad-io's
+    older ZAM_Tutorial-1_1_T-1, `<goalRegion><state>`) as no state: an
+    IndexError before; now a refusal naming the planning problem."""
+    from types import SimpleNamespace
+
+    from pfs_drake.scenes.commonroad_import import goal_time_steps
+
+    def problem(*states):
+        goal = SimpleNamespace(state_list=list(states))
+        return SimpleNamespace(planning_problem_id=7, goal=goal)
+
+    with pytest.raises(SceneError, match="f.xml: planning problem 7's goal has no st"):
+        goal_time_steps(problem(), "f.xml")
+    with pytest.raises(SceneError, match="no time interval \\(time_step is NoneType"):
+        goal_time_steps(problem(SimpleNamespace(time_step=None)), "f.xml")
+    interval = SimpleNamespace(start=3, end=9)
+    assert goal_time_steps(problem(SimpleNamespace(time_step=interval)), "f") == (3, 9)
+    assert goal_time_steps(problem(SimpleNamespace(time_step=5)), "f") == (5, 5)
+
+
+def test_stretched_plan_is_checked_with_its_time_limit(extra, tmp_path):
+    """An ego at rest whose goal's time interval starts late gets a plan
+    stretched to that start; it was checked against the document's
+    placeholder time limit (1 s) and refused above 10 s (the sweep's
+    DEU_Muc-18_1_T-1: 19.4 s). Checked with the recording's end, it loads."""
+    from commonroad.common.util import Interval
+
+    from pfs_drake.scenes.commonroad_import import import_commonroad, load_imported
+
+    def late_goal(scenario, problems):
+        problem = problems.planning_problem_dict[100]
+        problem.initial_state.velocity = 0.0
+        for state in problem.goal.state_list:
+            state.time_step = Interval(150, 160)
+
+    scene = import_commonroad(str(_rewrite(late_goal, tmp_path)))
+    assert scene.scenario["plan"]["nominal_final_time"] == pytest.approx(15.0)
+    # The recording (the tutorial's cars) ends at 4 s: 15 s < 10 x 4 s.
+    assert scene.scenario["simulator"]["time_limit"] == pytest.approx(4.0)
+    assert load_imported(scene).plan.nominal_final_time == pytest.approx(15.0)
+
+
+def test_unreadable_file_names_its_format(extra, capsys, tmp_path):
+    """commonroad-io's reader fails on content it does not expect (the
+    sweep: commonroad-io's own minimal test files, without a location):
+    one line, with the file's declared format."""
+    tiny = tmp_path / "tiny.xml"
+    tiny.write_text(
+        '<?xml version="1.0" ?>\n<commonRoad benchmarkID="ZAM_test_0-0-1" '
+        'commonRoadVersion="2020a" timeStepSize="0.1" author="a" affiliation="b" '
+        'source="c" date="2018-10-25">\n  <planningProblem id="1"/>\n</commonRoad>\n'
+    )
+    line = one_line_error(capsys, "import", tiny, "--out", tmp_path / "o")
+    assert "not a readable CommonRoad file (format 2020a; AttributeError" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_scale_scene_imports_its_54_cars(extra):
+    """The shipped scale scene (diagrams/scenes/large/): every recorded car
+    kept (54, under the 64 limit), the plan ends at rest although the goal
+    admits from 17.4 m/s, the run lasts the recording (16.6 s)."""
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    scene = import_commonroad(str(SCENES / "large" / "USA_US101-22_1_T-1.xml"))
+    assert scene.report.dynamic == 54 and scene.report.dropped == {}
+    assert scene.scenario["plan"]["v_goal"] == 0.0
+    assert scene.report.goal_speed == pytest.approx(17.4155, abs=1e-4)
+    assert scene.scenario["simulator"]["time_limit"] == pytest.approx(16.6)
+
+
+def _repeat_initial_state(tmp_path, shift: str = "") -> Path:
+    """The tutorial with car 42's initial state repeated as its trajectory's
+    first state (as the velocity planner's DEU_GarchingCampus2D-3 does);
+    `shift`: text added to the copy's x (a different pose)."""
+    text = TUTORIAL.read_text(encoding="utf-8")
+    start = text.index('<dynamicObstacle id="42">')
+    a = text.index("<initialState>", start) + len("<initialState>")
+    b = text.index("</initialState>", a)
+    state = text[a:b]
+    if shift:
+        x = state.index("<x>") + len("<x>")
+        state = state[:x] + shift + state[x:]
+    at = text.index("<trajectory>", b) + len("<trajectory>")
+    target = tmp_path / "repeated.xml"
+    target.write_text(text[:at] + "<state>" + state + "</state>" + text[at:])
+    return target
+
+
+def test_initial_state_repeated_in_the_trajectory(extra, capsys, tmp_path):
+    """One sample per time step: the repeat is dropped (it gave two rows at
+    t = 0, which the loader refuses); two different poses at one time step
+    are refused with one line."""
+    from pfs_drake.scenes.commonroad_import import import_commonroad
+
+    plain = import_commonroad(str(TUTORIAL)).trajectories
+    scene = import_commonroad(str(_repeat_initial_state(tmp_path)))
+    for name, table in plain.items():
+        np.testing.assert_array_equal(scene.trajectories[name], table)
+    other = tmp_path / "other"
+    other.mkdir()
+    line = one_line_error(
+        capsys, "import", _repeat_initial_state(other, "1"), "--out", other / "o"
+    )
+    assert "dynamic obstacle 42: two different states at time step 0" in line
+
+
+def test_a_reader_that_does_not_return_is_one_line(
+    extra, monkeypatch, capsys, tmp_path
+):
+    """commonroad-io's reader did not return on one of its own test files
+    (test_reading_all.xml, blob 8b23bd284c: the sweep); the import gives it
+    READ_BUDGET seconds, then refuses with one line."""
+    import time
+
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    import pfs_drake.scenes.commonroad_import as dut
+
+    monkeypatch.setattr(dut, "READ_BUDGET", 0.2)
+    monkeypatch.setattr(CommonRoadFileReader, "open", lambda self: time.sleep(30))
+    start = time.perf_counter()
+    line = one_line_error(capsys, "import", TUTORIAL, "--out", tmp_path / "o")
+    assert time.perf_counter() - start < 20.0
+    assert "commonroad-io did not read it within 0.2 s" in line
+    assert not (tmp_path / "o").exists()

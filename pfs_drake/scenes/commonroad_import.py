@@ -23,9 +23,11 @@ report. Every rule of the mapping, in the order applied:
 - robot: `vehicle.robot_section` of the chosen parameter set; top speed 10 %
   above the fastest of the ego's initial speed, the goal's lowest speed and
   the recorded traffic's speeds (at least 5 m/s), at most the set's v_max;
-- plan: v_start the ego's initial speed; v_goal the lowest speed the goal
-  admits (its velocity interval's start, 0 without one: the project's
-  arrival test is at rest); the nominal plan arrives as early as the goal
+- plan: v_start the ego's initial speed; v_goal 0, whatever speed the goal
+  admits (reported): the project's arrival test is at rest, and its
+  simulation holds the plan at the path's end, which needs a plan that
+  ends at rest (a goal speed above 0 gave a scenario that loads but does
+  not simulate); the nominal plan arrives as early as the goal
   admits: at the start of the goal's time interval when the time-optimal
   plan would be earlier and the plan runs from rest to rest (the project
   stretches a plan in time only then), else it is the time-optimal plan
@@ -40,6 +42,10 @@ report. Every rule of the mapping, in the order applied:
   schema's limit): beyond that the ones that stay furthest from the path are
   dropped and counted; environment and phantom obstacles are not obstacles
   of the ego's path (ignored);
+- smoothing (`--smooth SAMPLES`, off by default): the recorded positions
+  of each dynamic obstacle smoothed by `smoothing.smooth` before anything
+  else checks them, the displacement reported per obstacle, an obstacle
+  moved by more than `smoothing.MAX_DISPLACEMENT` refused;
 - refused: set-based predictions and states with interval or shape values
   (uncertain positions): the project's obstacles are exact trajectories, and
   any conversion would invent one;
@@ -59,18 +65,28 @@ refused prediction, the extra not installed (the pip command named).
 
 from __future__ import annotations
 
-import dataclasses
+import logging
 import math
 import os
-import tempfile
+import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
 
-from pfs_drake.scenes import geometry
+from pfs_drake.scenes import geometry, smoothing
 from pfs_drake.scenes.commonroad_export import file_sha256
+from pfs_drake.scenes.scene_files import (  # noqa: F401 (re-exported)
+    ImportedScene,
+    ReadTimeout,
+    SceneError,
+    SceneReport,
+    _quiet_libraries,
+    load_imported,
+    optimal_time,
+    stripped,
+    with_budget,
+    write_scene,
+)
 from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
 
 PIP_COMMAND = "pip install -e '.[commonroad]'"
@@ -78,6 +94,9 @@ EXTRA_MODULES = ("commonroad", "commonroad_route_planner", "vehiclemodels")
 # A CommonRoad file larger than this is refused before parsing [bytes]
 # (the largest of the public repositories' scenes is ~3 MB).
 MAX_XML_BYTES = 50_000_000
+# commonroad-io's reader gets this long [s] (one of its own test files
+# never returns); the largest public scenes read in a few seconds.
+READ_BUDGET = 120.0
 # The ego's duplicate: an obstacle this close to the ego's start [m] with
 # this little heading difference [rad] at k0 (a car's half width; 20 deg).
 DUPLICATE_DISTANCE = 1.0
@@ -102,10 +121,6 @@ CASE_GAINS = {"K_p": 80.0, "K_v": 20.0, "k_G": 50.0}
 CASE_DISTANCES = {"D": 1.5, "d_0": 0.1, "safety_distance": 0.05}
 
 
-class SceneError(ValueError):
-    """A CommonRoad file that cannot be imported (one line)."""
-
-
 def require_extra() -> None:
     """SceneError naming the pip command when the optional extra is missing."""
     import importlib
@@ -120,56 +135,6 @@ def require_extra() -> None:
             ) from None
 
 
-@dataclass
-class SceneReport:
-    """What the import did, for the command's output (units in the names)."""
-
-    source: str
-    planning_problem: int
-    vehicle: str
-    route_length_m: float = 0.0
-    path_length_m: float = 0.0
-    fit_error_m: float = 0.0
-    waypoint_spacing_m: float = 0.0
-    start_offset_m: float = 0.0
-    path_end: str = ""
-    dynamic: int = 0
-    static: int = 0
-    dropped: dict = field(default_factory=dict)
-    duration_s: float = 0.0
-    optimal_time_s: float = 0.0
-    nominal: str = ""
-    v_start: float = 0.0
-    v_goal: float = 0.0
-
-    def lines(self) -> list[str]:
-        """The report as printable lines."""
-        dropped = ", ".join(f"{n} {why}" for why, n in self.dropped.items()) or "none"
-        return [
-            f"source: {self.source}, planning problem {self.planning_problem}",
-            self.vehicle,
-            f"path: route {self.route_length_m:.1f} m, cropped {self.path_length_m:.2f}"
-            f" m, fit error {self.fit_error_m:.4f} m (bound {geometry.FIT_BOUND:g} m,"
-            f" waypoints every {self.waypoint_spacing_m:g} m), ego "
-            f"{self.start_offset_m:.3f} m off the route; end: {self.path_end}",
-            f"obstacles: {self.dynamic} recorded trajectories, {self.static} "
-            f"stationary; dropped: {dropped}",
-            f"plan: v_start {self.v_start:.3f} m/s, v_goal {self.v_goal:.3f} m/s, "
-            f"time-optimal {self.optimal_time_s:.2f} s, nominal: {self.nominal}",
-            f"duration: {self.duration_s:.2f} s (simulator.time_limit)",
-        ]
-
-
-@dataclass
-class ImportedScene:
-    """scenario: the scenario document; trajectories: {csv name: (n, 4)
-    samples t [s], x [m], y [m], yaw [rad]}; report: a `SceneReport`."""
-
-    scenario: dict
-    trajectories: dict
-    report: SceneReport
-
-
 def read_commonroad(filename: str):
     """(scenario, planning problem set) of a CommonRoad XML file; SceneError
     for a missing, oversized or non-CommonRoad file."""
@@ -179,7 +144,8 @@ def read_commonroad(filename: str):
     if size > MAX_XML_BYTES:
         raise SceneError(f"{filename}: {size} bytes, more than {MAX_XML_BYTES}")
     try:
-        root = next(ET.iterparse(filename, events=("start",)))[1].tag
+        element = next(ET.iterparse(filename, events=("start",)))[1]
+        root, version = element.tag, element.get("commonRoadVersion", "not given")
     except (ET.ParseError, StopIteration, UnicodeDecodeError) as e:
         raise SceneError(f"{filename}: not CommonRoad XML (not XML: {e})") from None
     if root != "commonRoad":
@@ -188,19 +154,20 @@ def read_commonroad(filename: str):
             "<commonRoad>)"
         )
     require_extra()
-    import warnings
 
     from commonroad.common.file_reader import CommonRoadFileReader
 
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return CommonRoadFileReader(filename).open()
+        return with_budget(CommonRoadFileReader(filename).open, READ_BUDGET)
+    except ReadTimeout:
+        raise SceneError(
+            f"{filename}: commonroad-io did not read it within {READ_BUDGET:g} s"
+        ) from None
     except Exception as e:  # commonroad-io raises many kinds on bad content
         message = " ".join(str(e).split())[:200]
         raise SceneError(
-            f"{filename}: not a readable CommonRoad file ({type(e).__name__}: "
-            f"{message})"
+            f"{filename}: not a readable CommonRoad file (format {version}; "
+            f"{type(e).__name__}: {message})"
         ) from None
 
 
@@ -249,7 +216,6 @@ def check_states(states, where: str) -> None:
 
 def plan_route(scenario, problem, filename: str) -> np.ndarray:
     """The route's centre line (n, 2) [m] of commonroad-route-planner."""
-    import logging
 
     from commonroad_route_planner.reference_path_planner import ReferencePathPlanner
     from commonroad_route_planner.route_planner import RoutePlanner
@@ -264,7 +230,9 @@ def plan_route(scenario, problem, filename: str) -> np.ndarray:
         ).plan_shortest_reference_path()
         line = np.asarray(reference.reference_path, dtype=float)
     except Exception as e:  # the planner raises bare exceptions of many kinds
-        message = " ".join(str(e).split())[:200] or type(e).__name__
+        # Without the planner objects' addresses (a message per run otherwise).
+        message = re.sub(r" at 0x[0-9a-fA-F]+", "", " ".join(str(e).split()))
+        message = message[:200] or type(e).__name__
         raise SceneError(
             f"{filename}: no route from planning problem {problem.planning_problem_id}"
             f"'s start to its goal ({message})"
@@ -291,6 +259,27 @@ def _goal_passage(region, route: np.ndarray, s0: float) -> float | None:
     return float(0.5 * (s[first] + s[last]))
 
 
+def goal_time_steps(problem, filename: str) -> tuple[int, int]:
+    """(first, last) time step of the goal's first state; SceneError for a
+    goal without states (as commonroad-io reads some 2018b files) or
+    without a time."""
+    pid = problem.planning_problem_id
+    states = problem.goal.state_list
+    if not states:
+        raise SceneError(
+            f"{filename}: planning problem {pid}'s goal has no state as "
+            "commonroad-io reads it (no goal region, no time: nowhere to go)"
+        )
+    time = getattr(states[0], "time_step", None)
+    low, high = getattr(time, "start", time), getattr(time, "end", time)
+    if not (_exact(low) and _exact(high)):
+        raise SceneError(
+            f"{filename}: planning problem {pid}'s goal has no time interval "
+            f"(time_step is {type(time).__name__})"
+        )
+    return int(low), int(high)
+
+
 def path_end(problem, route, s0, dt, filename) -> tuple[float, str]:
     """(arc length of the path's end on the route [m], the rule used)."""
     goal, k0 = problem.goal, problem.initial_state.time_step
@@ -315,7 +304,7 @@ def path_end(problem, route, s0, dt, filename) -> tuple[float, str]:
             "region"
         )
     v0 = max(float(problem.initial_state.velocity), 1.0)
-    t_end = (goal.state_list[0].time_step.end - k0) * dt
+    t_end = (goal_time_steps(problem, filename)[1] - k0) * dt
     total = geometry.arc_lengths(route)[-1]
     return min(s0 + v0 * t_end, total), (
         f"no goal position: {max(v0, 1.0):.2f} m/s x {t_end:g} s along the route"
@@ -354,6 +343,17 @@ def obstacle_samples(obstacle, k0: int, dt: float, origin) -> np.ndarray:
         if s.time_step >= k0
     ]
     table = np.asarray(sorted(rows), dtype=float).reshape(-1, 4)
+    # Some files repeat the initial state as the trajectory's first state
+    # (the velocity planner's DEU_GarchingCampus2D-3): one sample per time
+    # step; two different poses at one time step are refused.
+    same = np.flatnonzero(np.diff(table[:, 0]) == 0.0) if len(table) else []
+    for k in same:
+        if not np.allclose(table[k, 1:], table[k + 1, 1:], rtol=0.0, atol=1e-6):
+            raise SceneError(
+                f"dynamic obstacle {obstacle.obstacle_id}: two different states at "
+                f"time step {round(table[k, 0] / dt) + k0}"
+            )
+    table = np.delete(table, np.asarray(same, dtype=int) + 1, axis=0)
     if len(table):
         table[0, 3] = geometry.wrap_angle(table[0, 3])
         table[:, 3] = np.unwrap(table[:, 3])
@@ -382,9 +382,12 @@ def _obstacle_name(obstacle) -> str:
     return f"{kind.replace(' ', '_')}_{obstacle.obstacle_id}"
 
 
-def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
+def collect_obstacles(
+    scenario, k0, dt, origin, ego_yaw, path_points, report, smooth_window=None
+):
     """(obstacle entries of the document, {csv name: samples}, recording end
-    [s]); counts the dropped ones in `report.dropped`."""
+    [s]); counts the dropped ones in `report.dropped`; with `smooth_window`
+    [samples] the positions are smoothed (`smooth_samples`)."""
     from commonroad.prediction.prediction import TrajectoryPrediction
 
     dropped: dict[str, int] = {}
@@ -412,6 +415,8 @@ def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
             dropped["ego duplicate"] = dropped.get("ego duplicate", 0) + 1
             continue
         name = _obstacle_name(obstacle)
+        if smooth_window is not None:
+            samples = smooth_samples(samples, smooth_window, name, report)
         shape = footprint(obstacle.obstacle_shape)
         end = max(end, float(samples[-1, 0]))
         tables[name] = samples
@@ -453,6 +458,23 @@ def collect_obstacles(scenario, k0, dt, origin, ego_yaw, path_points, report):
     return entries, tables, end
 
 
+def smooth_samples(samples, window: int, name: str, report) -> np.ndarray:
+    """`samples` with x, y smoothed (`smoothing.smooth`); the displacement
+    [m] goes to `report.smoothed[name]`; SceneError above
+    `smoothing.MAX_DISPLACEMENT`."""
+    out = samples.copy()
+    out[:, 1:3] = smoothing.smooth(samples[:, 0], samples[:, 1:3], window)
+    moved = smoothing.displacement(samples[:, 1:3], out[:, 1:3])
+    if moved > smoothing.MAX_DISPLACEMENT:
+        raise SceneError(
+            f"obstacle {name}: --smooth {window} moves a recorded position by "
+            f"{moved:.3g} m, more than {smoothing.MAX_DISPLACEMENT:g} m (not jitter: "
+            "the recording or the window is wrong for this motion)"
+        )
+    report.smoothed[name] = moved
+    return out
+
+
 def _closest_approach(centres, shape, path_points) -> float:
     """A lower bound on how close the obstacle comes to the path [m]: its
     centres' distance to the path less the footprint's radius."""
@@ -480,18 +502,35 @@ def _round_sig(value):
 
 
 def import_commonroad(
-    filename: str, planning_problem: int | None = None, vehicle: int = 2
+    filename: str,
+    planning_problem: int | None = None,
+    vehicle: int = 2,
+    smooth_window: int | None = None,
 ) -> ImportedScene:
     """Import a CommonRoad XML file (see the module docstring for every
-    rule); SceneError (one line) for bad input, before anything is written."""
+    rule); `smooth_window` [samples, odd]: smooth the recorded positions
+    (`pfs_drake.scenes.smoothing`; None, the default: as recorded);
+    SceneError (one line) for bad input, before anything is written. The
+    libraries' warnings and log records are silenced while it runs."""
+    with _quiet_libraries():
+        return _import(filename, planning_problem, vehicle, smooth_window)
+
+
+def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene:
     if vehicle not in (1, 2, 3):
         raise SceneError(f"--vehicle must be 1, 2 or 3, got {vehicle}")
+    if smooth_window is not None:
+        try:
+            smooth_window = smoothing.check_window(smooth_window)
+        except ValueError as e:
+            raise SceneError(str(e)) from None
     scenario, problems = read_commonroad(filename)
     pid, problem = select_planning_problem(problems, planning_problem, filename)
     start = problem.initial_state
     check_states([start], f"planning problem {pid}'s initial state")
     dt = float(scenario.dt)
     k0 = int(start.time_step)
+    goal_time_steps(problem, filename)  # a goal to go to, before the route
     origin = np.asarray(start.position, float)
     route = plan_route(scenario, problem, filename)
     s0, offset = geometry.project(route, origin)
@@ -513,29 +552,41 @@ def import_commonroad(
         raise SceneError(f"{filename}: {e}") from None
     params = vehicle_parameters(vehicle)
     report = SceneReport(
-        source=os.path.basename(filename), planning_problem=pid, vehicle=""
+        source=os.path.basename(filename),
+        planning_problem=pid,
+        vehicle="",
+        smooth_window=smooth_window,
     )
     entries, tables, end = collect_obstacles(
-        scenario, k0, dt, origin, float(start.orientation), cropped, report
+        scenario,
+        k0,
+        dt,
+        origin,
+        float(start.orientation),
+        cropped,
+        report,
+        smooth_window,
     )
     goal = problem.goal.state_list[0]
     velocity = getattr(goal, "velocity", None)
     v_start = max(float(start.velocity), 0.0)
-    v_goal = max(float(getattr(velocity, "start", 0.0)), 0.0) if velocity else 0.0
+    admitted = _lowest(velocity)  # the goal's speed, reported; the plan ends at rest
+    v_goal = 0.0
     traffic = max(
         (_speed(o) for o in scenario.dynamic_obstacles if o.prediction is not None),
         default=0.0,
     )
-    top = TOP_SPEED_MARGIN * max(v_start, v_goal, traffic, MIN_TOP_SPEED)
+    top = TOP_SPEED_MARGIN * max(v_start, admitted, traffic, MIN_TOP_SPEED)
     top = min(top, float(params.longitudinal.v_max), 50.0)
     robot = robot_section(params, top)
     v_start, v_goal = min(v_start, robot["top_speed"]), min(v_goal, robot["top_speed"])
-    interval = problem.goal.state_list[0].time_step
-    t_first, t_last = (interval.start - k0) * dt, (interval.end - k0) * dt
+    first, last = goal_time_steps(problem, filename)
+    t_first, t_last = (first - k0) * dt, (last - k0) * dt
     controller, sensor = _controller(robot["mass"], float(params.l), 1.0 / dt)
     document = {
         "name": f"{scenario.scenario_id}",
-        "description": _description(scenario, filename, pid, origin, vehicle),
+        "description": _description(scenario, filename, pid, origin, vehicle)
+        + _smoothing_note(smooth_window, dt),
         "path": {"waypoints": _rounded(fit.waypoints), "end_curvature": "zero"},
         "robot": robot,
         "plan": {"v_start": v_start, "v_goal": v_goal},
@@ -563,10 +614,10 @@ def import_commonroad(
     nominal = "time-optimal"
     if t_opt > t_last:
         nominal += f", after the goal's interval ends at {t_last:.2f} s"
-    if t_opt < t_first and v_start == 0.0 and v_goal == 0.0:
+    stretched = t_opt < t_first and v_start == 0.0 and v_goal == 0.0
+    if stretched:
         document["plan"]["nominal_final_time"] = _round_sig(float(t_first))
         nominal = f"arrives at {t_first:.2f} s, the start of the goal's time interval"
-        optimal_time(document)  # the stretched plan, checked as written
     elif t_opt < t_first:
         nominal += (
             f" (the goal admits arrival from {t_first:.2f} s, but the project "
@@ -579,6 +630,10 @@ def import_commonroad(
             f"{filename}: the recording and the goal's time interval end at t = 0"
         )
     document["simulator"]["time_limit"] = _round_sig(float(duration))
+    if stretched:
+        # The stretched plan, checked as written: with its time limit (the
+        # placeholder refused a plan longer than 10 s, DEU_Muc-18_1_T-1).
+        optimal_time(document)
     report.vehicle = describe(vehicle, robot)
     report.route_length_m = float(geometry.arc_lengths(route)[-1])
     report.path_length_m = fit.length
@@ -590,7 +645,17 @@ def import_commonroad(
     report.optimal_time_s = t_opt
     report.nominal = nominal
     report.v_start, report.v_goal = v_start, v_goal
+    report.goal_speed = admitted
     return ImportedScene(document, tables, report)
+
+
+def _lowest(value) -> float:
+    """The lowest speed [m/s] a goal's velocity admits (an Interval's start,
+    an exact value itself, 0 without one), at least 0."""
+    if value is None:
+        return 0.0
+    low = getattr(value, "start", value)
+    return max(float(low), 0.0) if _exact(low) else 0.0
 
 
 def _description(scenario, filename, pid, origin, vehicle) -> str:
@@ -606,86 +671,11 @@ def _description(scenario, filename, pid, origin, vehicle) -> str:
     )
 
 
-def stripped(document: dict) -> dict:
-    """The document without its obstacles (what the current loader reads)."""
-    return {k: v for k, v in document.items() if k != "obstacles"}
-
-
-def optimal_time(document: dict) -> float:
-    """The time-optimal plan's final time [s] of the document's path and
-    robot, loaded and planned by the project's own loader (which checks
-    every section but the obstacles); SceneError naming the field."""
-    from pfs_drake.scenario import ScenarioError, load_scenario, plan_offline
-
-    with tempfile.TemporaryDirectory(prefix="pfs-drake-import-") as tmp:
-        name = os.path.join(tmp, "scenario.yaml")
-        with open(name, "w", encoding="utf-8") as f:
-            yaml.safe_dump(stripped(document), f, sort_keys=False)
-        try:
-            offline = plan_offline(load_scenario(name))
-        except (ScenarioError, ValueError) as e:
-            message = str(e).replace(name + ": ", "")
-            raise SceneError(f"the imported path or robot is refused: {message}")
-    return float(offline.optimal.final_time)
-
-
-class _Dumper(yaml.SafeDumper):
-    """Lists of numbers in flow style ([x, y]), everything else in blocks."""
-
-
-def _represent_list(dumper, data):
-    flow = all(isinstance(v, (int, float)) for v in data)
-    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
-
-
-_Dumper.add_representer(list, _represent_list)
-
-
-def write_scene(scene: ImportedScene, folder, final: str | None = None) -> list[str]:
-    """Write scenario.yaml and trajectories/*.csv under `folder` (a path
-    factory: `folder(*parts)` returns a file path, as `OutputDir.path`);
-    `final`: the folder they end up in (a staging folder is renamed), which
-    `source.file` is written relative to (absolute without it); returns the
-    files written."""
-    written = []
-    if final is not None and "source" in scene.scenario:
-        source = dict(scene.scenario["source"])
-        source["file"] = os.path.relpath(source["file"], os.path.abspath(final))
-        scene = dataclasses.replace(
-            scene, scenario={**scene.scenario, "source": source}
-        )
-    for name, table in scene.trajectories.items():
-        target = folder("trajectories", f"{name}.csv")
-        with open(target, "w", encoding="utf-8") as f:
-            f.write("t,x,y,yaw\n")
-            for t, x, y, yaw in table:
-                f.write(f"{t:.4f},{x:.4f},{y:.4f},{yaw:.6f}\n")
-        written.append(target)
-    target = folder("scenario.yaml")
-    header = "".join(f"# {line}\n" for line in scene.report.lines())
-    with open(target, "w", encoding="utf-8") as f:
-        f.write("# Written by pfs-drake import.\n" + header)
-        yaml.dump(scene.scenario, f, Dumper=_Dumper, sort_keys=False, width=88)
-    written.append(target)
-    return written
-
-
-def load_imported(scene: ImportedScene):
-    """The `Scenario` that `scene` makes: written to a scratch folder and
-    loaded by `load_scenario` with every check. Raises its ScenarioError,
-    with the scratch folder left out of the message (the files are named as
-    they are inside a written folder: `scenario.yaml`, `trajectories/...`)."""
-    from pfs_drake.scenario import ScenarioError, load_scenario
-
-    with tempfile.TemporaryDirectory(prefix="pfs-drake-scene-") as scratch:
-
-        def folder(*parts):
-            path = os.path.join(scratch, *parts)
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            return path
-
-        write_scene(scene, folder)
-        try:
-            return load_scenario(folder("scenario.yaml"))
-        except ScenarioError as e:
-            raise ScenarioError(str(e).replace(scratch + os.sep, "")) from None
+def _smoothing_note(window: int | None, dt: float) -> str:
+    if window is None:
+        return ""
+    return (
+        f" Recorded positions smoothed (--smooth {window}): a least-squares "
+        f"polynomial of degree {smoothing.DEGREE} over {window} samples "
+        f"({(window - 1) * dt:.2f} s) around each."
+    )
