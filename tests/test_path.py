@@ -205,3 +205,25 @@ def test_scalar_point_matches_vectorised():
             np.testing.assert_allclose(
                 list(q), np.array(expected, float), rtol=1e-9, atol=1e-12
             )
+
+
+def test_last_query_memo_returns_the_fresh_values():
+    # `point` and `curvature_terms` keep the last s's answer (the systems of
+    # one control tick ask for the same s). Oracle: a second Path built from
+    # the same waypoints, queried once per s, never hitting its memo; the
+    # memoised answers must be the same floats, whatever the order of the
+    # queries (repeats, alternation between the two methods, s = -0.0 / 0.0).
+    waypoints = [[0, 0], [3, 2], [6, -1], [9, 0]]
+    dut = Path(waypoints, terrain=PlaneTerrain(0.1, 0.05))
+    rng = np.random.default_rng(3)
+    grid = list(rng.uniform(-1.0, dut.length + 1.0, 60)) + [0.0, -0.0, 0.0]
+    for s in grid:
+        fresh = Path(waypoints, terrain=PlaneTerrain(0.1, 0.05))
+        expected_q, expected_terms = fresh.point(s), fresh.curvature_terms(s)
+        for _ in range(2):
+            assert dut.curvature_terms(s) == expected_terms
+            assert dut.point(s) == expected_q
+            assert dut.curvature_terms(s) == expected_terms
+        np.testing.assert_array_equal(
+            np.copysign(1.0, dut.point(s)), np.copysign(1.0, expected_q)
+        )

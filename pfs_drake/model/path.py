@@ -259,6 +259,13 @@ class Path:
         self._heading_table = np.unwrap(np.arctan2(t[:, 1], t[:, 0]))
         self._heading_list = knots.tolist()
         self._heading_values = self._heading_table.tolist()
+        # The last scalar query's (s, result) of `point` and of
+        # `curvature_terms`: within one control tick the classifier, the
+        # controller, the pose output and the integrator's first stage ask
+        # for the same s (a pure function of s, so a hit returns the same
+        # floats). One tuple, assigned at once, so a reader never sees an s
+        # with another s's result.
+        self._last_point = self._last_terms = (None, None)
 
     def _horner(self, s: float):
         """(c, x, y, z, x1, y1, z1, x2, y2, x3, y3) at arc length s [m]: c
@@ -301,6 +308,12 @@ class Path:
         Same values as the vectorised queries (to rounding), including the
         straight continuation outside [0, length].
         """
+        s = float(s)
+        last_s, last = self._last_point
+        # s == 0.0 is not memoised: -0.0 == 0.0, and the sign of a zero can
+        # reach the result through h = c - x_i.
+        if s == last_s and s != 0.0:
+            return last
         c, x, y, z, x1, y1, z1, x2, y2, x3, y3 = self._horner(s)
         # Powers as ** (C pow), not x * x: bit-identical to the vectorised form.
         den = x1**2 + y1**2
@@ -314,7 +327,7 @@ class Path:
         w = (c - knots[j]) / (knots[j + 1] - knots[j])
         ref = (1.0 - w) * self._heading_values[j] + w * self._heading_values[j + 1]
         heading = raw + _TWO_PI * round((ref - raw) / _TWO_PI)
-        return PathPoint(
+        q = PathPoint(
             x,
             y,
             z,
@@ -325,18 +338,28 @@ class Path:
             (dnum * den - num * dden) / den**2,
             z1,
         )
+        self._last_point = (s, q)
+        # The same operations as `curvature_terms`: its answer at s too.
+        self._last_terms = (s, (q.f, q.f_prime, z1))
+        return q
 
     def curvature_terms(self, s: float) -> tuple[float, float, float]:
         """(f [rad/m], f' [rad/m^2], z' [-]) at one arc length `s` [m]: the
         three fields of `point(s)` that the path dynamics need, by the same
         floating-point operations (so bit-identical to them), without the
         tangent and heading (the integrator calls this at every stage)."""
+        s = float(s)
+        last_s, last = self._last_terms
+        if s == last_s and s != 0.0:  # see `point`
+            return last
         _, _, _, _, x1, y1, z1, x2, y2, x3, y3 = self._horner(s)
         den = x1**2 + y1**2
         num = x1 * y2 - y1 * x2
         dnum = x1 * y3 - y1 * x3
         dden = 2.0 * (x1 * x2 + y1 * y2)
-        return num / den, (dnum * den - num * dden) / den**2, z1
+        terms = (num / den, (dnum * den - num * dden) / den**2, z1)
+        self._last_terms = (s, terms)
+        return terms
 
     def point_autodiff(self, s) -> PathPoint:
         """`point` for an AutoDiffXd arc length `s`: every field an AutoDiffXd
