@@ -105,3 +105,46 @@ def test_exact_and_numerical_derivatives_agree(slope):
 def test_bad_params(kwargs, message):
     with pytest.raises(ValueError, match=message):
         AlarmParams(**kwargs)
+
+
+def test_scalar_rows_are_the_library_calls_bit_for_bit():
+    # The one-obstacle fast path works on Python floats (`_evaluate_floats`);
+    # the oracle is the public calls on arrays, composed as the classifier's
+    # docstring says (posed robot at r(s), V_r = v t_xy, the obstacle posed
+    # from its estimate, `polygon_distance` and `distance_derivatives`). The
+    # logs of the reference runs depend on equal floats, not close ones.
+    from pfs_drake.model.path import PlaneTerrain
+    from pfs_drake.prediction.distance import distance_derivatives, polygon_distance
+
+    path = Path([[0, 0], [3, 2], [6, -1], [9, 0]], terrain=PlaneTerrain(0.1, 0.05))
+    dut = AlarmClassifier(path, ROBOT, [SQUARE], AlarmParams())
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        s, v = rng.uniform(0.0, path.length), rng.uniform(0.0, 2.0)
+        q = path.point(s)
+        xy = rng.normal(size=2) * 0.8 + [q.x, q.y]  # near: overlaps and misses
+        est = [*xy, *rng.normal(size=2), 0.0, 0.0, rng.uniform(-4, 4), rng.normal()]
+        rows, _ = _eval(dut, [s, v], [est])
+        robot = ROBOT.posed(q.theta, np.array([q.x, q.y]))
+        obstacle = SQUARE.posed(est[6], np.array(est[:2]))
+        tangent = np.array([q.tx, q.ty])
+        a = alarm(robot, v * tangent, obstacle, est[2:4], lambda_alarm=4, mu_alarm=4)
+        dist = polygon_distance(robot, obstacle)
+        der = distance_derivatives(
+            dist,
+            path_point=np.array([q.x, q.y]),
+            path_tangent=tangent,
+            yaw_per_length=q.f,
+            obstacle_velocity=est[2:4],
+            obstacle_yaw_rate=est[7],
+            obstacle_center=est[:2],
+        )
+        expected = [
+            a.alarm,
+            a.lambda_max,
+            a.mu_max,
+            dist.distance,
+            der.dd_ds,
+            der.dd_dt,
+        ]
+        np.testing.assert_array_equal(rows[0], expected)

@@ -319,6 +319,13 @@ class ObstacleEstimatorBank(LeafSystem):
         self._propagator = (
             None if params.model == "imm" else ModelPropagator(params.model, params)
         )
+        # Whether the predicted means are F(dt) mean (`_calc_predicted_means`'
+        # fast path): a linear model, predicted by this class's `_propagate`.
+        self._linear_means = (
+            self._propagator is not None
+            and params.model != "ctrv"
+            and type(self)._propagate is ObstacleEstimatorBank._propagate
+        )
         self._measurements = self.DeclareVectorInputPort(
             "measurements", MEASUREMENT_SIZE * n
         )
@@ -496,7 +503,14 @@ class ObstacleEstimatorBank(LeafSystem):
         mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
         dt = context.get_time() - status[_S["time"] :: STATUS_SIZE]
         ahead = on & (dt > 0)
-        if ahead.all():  # every track predicted forward (the usual case)
+        if ahead.all() and self._linear_means and (dt == dt[0]).all():
+            # The usual case, every track predicted forward by the same dt
+            # with a linear model: `propagate`'s product F mean with the
+            # cached F (the same matmul, so the same floats) without its
+            # per-call broadcasting and dispatch (this runs at every tick).
+            F = self._propagator.matrices(float(dt[0]))[0]
+            out = (F[None] @ mean[:, :, None])[:, :, 0]
+        elif ahead.all():  # every track predicted forward
             out = self._propagate(mean, None, dt)[0]
         else:
             out = mean.copy()

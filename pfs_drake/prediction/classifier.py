@@ -35,8 +35,10 @@ from pfs_drake.prediction.alarm_function import AlarmLp, AlarmMode, alarm
 from pfs_drake.prediction.distance import (
     DistanceProgram,
     distance_derivatives,
+    distance_derivatives_floats,
     numerical_distance_derivatives,
     polygon_distance,
+    polygon_distance_floats,
 )
 
 # Per-obstacle layout of the `obstacles` output (the controller reads it).
@@ -276,7 +278,42 @@ class AlarmClassifier(LeafSystem):
             )
         return rows
 
+    def _evaluate_floats(self, pose: RobotPose, v: float, estimates) -> np.ndarray:
+        """`_evaluate_scalar` for the closed form with exact derivatives, on
+        Python floats (`distance.polygon_distance_floats`,
+        `distance_derivatives_floats`): the same operations on the same
+        values, so the same rows, without the per-obstacle arrays of the
+        general path (it runs at every tick)."""
+        p = self.params
+        robot, f = pose.polygon, pose.f
+        rx, ry = pose.xy.tolist()
+        tx, ty = pose.tangent.tolist()
+        V_r = (v * tx, v * ty)  # the elements of v * tangent
+        rows = np.empty((self.num_obstacles, 6))
+        for j, (polygon, est) in enumerate(zip(self._obstacle_polygons, estimates)):
+            x, y, vx, vy, _, _, yaw, yaw_rate = np.asarray(est, dtype=float).tolist()
+            obstacle = polygon.posed(yaw, (x, y))
+            res = alarm(
+                robot,
+                V_r,
+                obstacle,
+                (vx, vy),
+                lambda_alarm=p.lambda_alarm,
+                mu_alarm=p.mu_alarm,
+                mode=self._mode,
+            )
+            d, _, xx, xy, yx, yy, nx, ny, _, _ = polygon_distance_floats(
+                robot, obstacle
+            )
+            dd_ds, dd_dt = distance_derivatives_floats(
+                nx, ny, xx, xy, yx, yy, rx, ry, tx, ty, f, vx, vy, yaw_rate, x, y
+            )
+            rows[j] = [float(res.alarm), res.lambda_max, res.mu_max, d, dd_ds, dd_dt]
+        return rows
+
     def _evaluate_scalar(self, pose: RobotPose, s, v, estimates, t) -> np.ndarray:
+        if self.params.method == "closed_form" and self.params.derivatives == "exact":
+            return self._evaluate_floats(pose, float(v), estimates)
         robot, r_xy, tangent, f = pose.polygon, pose.xy, pose.tangent, pose.f
         # dr_xy/ds: the horizontal part of the unit 3-D tangent (shorter than 1
         # on a grade), so v * tangent is the robot's horizontal world velocity.

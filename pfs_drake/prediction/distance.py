@@ -526,6 +526,25 @@ def polygon_distance(robot: ConvexPolygon, obstacle: ConvexPolygon) -> DistanceR
     deepest vertex and the other witness lies on the supporting line of the
     penetrated edge. Raises ValueError for non-polygons or non-finite poses.
     """
+    (distance, signed, xx, xy, yx, yy, nx, ny, rf, of) = polygon_distance_floats(
+        robot, obstacle
+    )
+    return DistanceResult(
+        distance=distance,
+        x_star=np.array((xx, xy)),
+        y_star=np.array((yx, yy)),
+        normal=np.array((nx, ny)),
+        norm=2.0,
+        signed_distance=signed,
+        feature=(rf, of),
+    )
+
+
+def polygon_distance_floats(robot: ConvexPolygon, obstacle: ConvexPolygon) -> tuple:
+    """`polygon_distance` as plain floats, for per-tick callers that read
+    them (the alarm classifier): (distance, signed_distance, x*_x, x*_y,
+    y*_x, y*_y, n_x, n_y, robot_feature, obstacle_feature) [m, -]; the same
+    floats as the `DistanceResult`'s fields, without building its arrays."""
     check_polygon(robot, "robot")
     check_polygon(obstacle, "obstacle")
     rv = robot.vertices.tolist()
@@ -567,15 +586,7 @@ def polygon_distance(robot: ConvexPolygon, obstacle: ConvexPolygon) -> DistanceR
             rf, of = ("vertex", j), ("edge", i)
         distance = 0.0
         signed = gap
-    return DistanceResult(
-        distance=distance,
-        x_star=np.array((xx, xy)),
-        y_star=np.array((yx, yy)),
-        normal=np.array((nx, ny)),
-        norm=2.0,
-        signed_distance=signed,
-        feature=(rf, of),
-    )
+    return distance, signed, xx, xy, yx, yy, nx, ny, rf, of
 
 
 # --------------------------------------------------------------------------
@@ -633,8 +644,21 @@ def distance_derivatives(
     tx, ty = _xy(path_tangent, "path_tangent")
     vx, vy = _xy(obstacle_velocity, "obstacle_velocity")
     cx, cy = _xy(obstacle_center, "obstacle_center")
-    f = float(yaw_per_length)
-    w = float(obstacle_yaw_rate)
+    dd_ds, dd_dt = distance_derivatives_floats(
+        nx, ny, xx, xy, yx, yy, rx, ry, tx, ty, float(yaw_per_length),
+        vx, vy, float(obstacle_yaw_rate), cx, cy,
+    )  # fmt: skip
+    return DistanceDerivatives(dd_ds=dd_ds, dd_dt=dd_dt)
+
+
+def distance_derivatives_floats(
+    nx, ny, xx, xy, yx, yy, rx, ry, tx, ty, f, vx, vy, w, cx, cy
+) -> tuple[float, float]:
+    """`distance_derivatives` on Python floats, for per-tick callers that
+    hold them: (dd/ds [-], dd/dt [m/s]) from the normal n, the witnesses x*,
+    y* [m], r(s) [m], t(s), f(s) [rad/m], v_o [m/s], omega_o [rad/s] and c_o
+    [m] (the same operations, so the same floats). ValueError for a
+    non-finite result."""
     # k x (x* - r) = [-(x*_y - r_y), x*_x - r_x]
     dd_ds = nx * (tx - f * (xy - ry)) + ny * (ty + f * (xx - rx))
     dd_dt = -(nx * (vx - w * (yy - cy)) + ny * (vy + w * (yx - cx)))
@@ -642,7 +666,7 @@ def distance_derivatives(
     dd_dt = float(dd_dt)
     if not (math.isfinite(dd_ds) and math.isfinite(dd_dt)):
         raise ValueError("distance_derivatives: non-finite input")
-    return DistanceDerivatives(dd_ds=dd_ds, dd_dt=dd_dt)
+    return dd_ds, dd_dt
 
 
 def numerical_distance_derivatives(
