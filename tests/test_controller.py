@@ -237,3 +237,26 @@ def test_retime_resumes_plan_from_current_position(case_study):
     assert y.tau == 0.0 and y.u_cmd < x.u_cmd
     with pytest.raises(ValueError, match="needs the nominal plan"):
         PfsController(offline.path, offline.robot, gains, 1)
+
+
+def test_tick_is_the_law_on_numpy_scalars_bit_for_bit():
+    # `compute` feeds the law Python floats of the nominal (faster); the
+    # oracle is the law on the numpy scalars the input port holds, as the
+    # controller did before: IEEE arithmetic either way, so the same floats
+    # (the reference logs depend on it), including the held rows of a tick.
+    from pfs_drake.control import laws
+
+    gains = PfsGains(K_p=12.0, K_v=25.0)
+    dut = PfsController(PATH, ROBOT, gains, num_obstacles=1)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        s, v = rng.uniform(0.0, PATH.length), rng.uniform(0.0, 2.0)
+        nominal = np.array([s + rng.normal(), v + rng.normal(), rng.normal()])
+        row = _no_alarm(1)
+        x, context = _tick(dut, [s, v], nominal, row)
+        M, a, gz = (float(q) for q in path_coefficients(PATH, ROBOT, s))
+        law = laws.tracking_law(M, a, gz, s, v, *nominal, gains)  # np.float64s
+        assert [x.u_cmd, x.V, x.Vdot] == [law.u, law.V, law.Vdot]
+        assert [x.s_n, x.v_n, x.vdot_n] == nominal.tolist()
+        held = context.get_discrete_state(0).get_value()
+        np.testing.assert_array_equal(held[len(ControllerState.get_fields()) :], row)

@@ -184,15 +184,20 @@ class PfsController(ControllerPorts):
         s, v = float(state[0]), float(state[1])
         prev_mode = TRACKING if previous is None else int(previous.mode)
         tau = 0.0 if previous is None else float(previous.tau)
-        nom = NominalInput(np.asarray(nominal, float))
+        # Python floats (the same values): numpy scalars would make the
+        # law's arithmetic several times slower, with the same IEEE results.
+        nom = NominalInput(np.asarray(nominal, float).tolist())
         M, a, gz = (float(x) for x in path_coefficients(self._path, self._robot, s))
         rows = self.used_rows(obstacles)
-        # The alarming obstacles' rows (`ObstacleAlarm` layout), as arrays: a
-        # view per obstacle and tick cost more than the law.
-        active = rows[rows[:, _F_A] > 0.5]
+        alarming = rows[:, _F_A] > 0.5
         if self.forced_mode == "alarming" or (
-            self.forced_mode is None and self.gains.mode == "pfs" and len(active)
+            self.forced_mode is None
+            and self.gains.mode == "pfs"
+            and np.count_nonzero(alarming)  # ndarray.any's wrapper costs ~2 us
         ):
+            # The alarming obstacles' rows (`ObstacleAlarm` layout), as
+            # arrays: a view per obstacle and tick cost more than the law.
+            active = rows[alarming]
             u, V, Vdot, *_ = laws.alarming_law(
                 M,
                 a,
@@ -230,23 +235,26 @@ class PfsController(ControllerPorts):
         )
 
     def Update(self, context, discrete_state):
+        t = context.get_time()
         held = context.get_discrete_state(self._xd).get_value()
         previous = ControllerState(held[: self._num_fields])
-        obstacles = self._obstacles.Eval(context) if self.num_obstacles else []
+        obstacles = []
         if self.num_obstacles:
             last_on = context.get_discrete_state(self._last_on).get_value()
-            rows, last_on = self.held_rows(context.get_time(), obstacles, last_on)
+            rows, last_on = self.held_rows(t, self._obstacles.Eval(context), last_on)
             obstacles = rows.reshape(-1)
             discrete_state.get_mutable_vector(self._last_on).SetFromVector(last_on)
         x = self.compute(
-            context.get_time(),
+            t,
             self._state.Eval(context),
             self._nominal.Eval(context),
             obstacles,
             previous=previous,
         )
         if self.num_obstacles:
-            x = np.concatenate([x[:], self.used_rows(obstacles).reshape(-1)])
+            # Without a forced mode the rows the law used are the held rows.
+            used = obstacles if self.forced_mode is None else self.used_rows(obstacles)
+            x = np.concatenate([x[:], used.reshape(-1)])
         else:
             x = x[:]
         discrete_state.get_mutable_vector(self._xd).SetFromVector(x)

@@ -113,7 +113,9 @@ def PathDynamics_(T):
             if T is float:
                 # Inlined `path_acceleration` (same operations, so the same
                 # floats): this runs at every integrator stage.
-                s, v = context.get_continuous_state_vector().CopyToVector()
+                # Python floats (tolist: the same values; numpy scalars
+                # would make the arithmetic below several times slower).
+                s, v = context.get_continuous_state_vector().CopyToVector().tolist()
                 f, f_prime, z_prime = self._path.curvature_terms(s)
                 u = float(self._u.Eval(context)[0])
                 M = self._mass + self._I_c * f**2
