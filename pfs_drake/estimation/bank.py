@@ -32,14 +32,12 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
     Context,
     DiagramBuilder,
     EventStatus,
     LeafSystem,
-    ValueProducer,
 )
 from pydrake.systems.primitives import Multiplexer, RandomSource
 from pydrake.trajectories import PiecewisePolynomial
@@ -335,19 +333,13 @@ class ObstacleEstimatorBank(LeafSystem):
         self._last = self.DeclareDiscreteState(np.full(NUM_MEASURED * n, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
         depends = {self.xd_ticket(), self.time_ticket()}
-        self._predicted_means = self.DeclareCacheEntry(
-            "means predicted to the context time",
-            ValueProducer(
-                allocate=AbstractValue.Make(np.zeros(NUM_STATES * n)).Clone,
-                calc=self._calc_predicted_means,
-            ),
-            prerequisites_of_calc=depends,
-        )
+        # The output port caches the predicted means itself (one Python call
+        # per change of the state or the clock).
         self.DeclareVectorOutputPort(
             "estimates",
             NUM_STATES * n,
-            lambda context, out: out.SetFromVector(self._predicted_means.Eval(context)),
-            prerequisites_of_calc={self._predicted_means.ticket()},
+            lambda context, out: out.SetFromVector(self._predicted_means(context)),
+            prerequisites_of_calc=depends,
         )
         self.DeclareVectorOutputPort(
             "covariances",
@@ -495,7 +487,9 @@ class ObstacleEstimatorBank(LeafSystem):
         I_KH = np.eye(NUM_STATES) - K @ H
         return mean, I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
 
-    def _calc_predicted_means(self, context: Context, value) -> None:
+    def _predicted_means(self, context: Context) -> np.ndarray:
+        """The means predicted to the context time, stacked (8 N); zeros for
+        an obstacle without a track."""
         n = self.num_obstacles
         xd = context.get_discrete_state
         status = xd(self._status).get_value()
@@ -518,7 +512,7 @@ class ObstacleEstimatorBank(LeafSystem):
                 out[ahead] = self._propagate(mean[ahead], None, dt[ahead])[0]
             out[~on] = 0.0  # no track: zeros (their wrapped yaw stays 0)
         out[:, _YAW] = wrap_angle(out[:, _YAW])
-        value.set_value(out.reshape(-1))
+        return out.reshape(-1)
 
     def _calc_covariances(self, context: Context, output: BasicVector) -> None:
         mean, cov, status = self._state(context)

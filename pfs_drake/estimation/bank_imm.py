@@ -187,10 +187,10 @@ class ImmEstimatorBank(ObstacleEstimatorBank):
         mean, cov = mixture(x, P, mu)
         return mean, (cov if with_cov else None), on
 
-    def _calc_predicted_means(self, context: Context, value) -> None:
+    def _predicted_means(self, context: Context) -> np.ndarray:
         mean, _, on = self._predicted_mixture(context, with_cov=False)
         mean[~on] = 0.0
-        value.set_value(mean.reshape(-1))
+        return mean.reshape(-1)
 
     def _calc_covariances(self, context: Context, output: BasicVector) -> None:
         _, cov, on = self._predicted_mixture(context, with_cov=True)

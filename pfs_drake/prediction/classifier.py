@@ -209,26 +209,21 @@ class AlarmClassifier(LeafSystem):
             ),
             prerequisites_of_calc={self.input_port_ticket(self._state.get_index())},
         )
-        # Both outputs read one cache entry: the per-obstacle rows are computed
-        # once per change of the inputs (and the clock, which the numerical
-        # derivatives use), however many outputs are read.
-        self._rows_cache = self.DeclareCacheEntry(
-            "per-obstacle alarm rows (n, 6)",
-            ValueProducer(
-                allocate=AbstractValue.Make(np.zeros((n, ALARM_SIZE))).Clone,
-                calc=self._calc_rows,
-            ),
-            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()},
-        )
-        rows = {self._rows_cache.ticket()}
-        self.DeclareVectorOutputPort(
+        # The per-obstacle rows are computed once per change of the inputs
+        # (and the clock, which the numerical derivatives use) by the
+        # `obstacles` output (an output port caches its value); `summary`
+        # reads that port (one Python call per tick for the rows, not two).
+        self._obstacles_port = self.DeclareVectorOutputPort(
             "obstacles",
             ALARM_SIZE * n,
             self.CalcObstacles,
-            prerequisites_of_calc=rows,
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()},
         )
         self.DeclareVectorOutputPort(
-            "summary", ALARM_SIZE, self.CalcSummary, prerequisites_of_calc=rows
+            "summary",
+            ALARM_SIZE,
+            self.CalcSummary,
+            prerequisites_of_calc={self._obstacles_port.cache_entry().ticket()},
         )
 
     @property
@@ -410,14 +405,12 @@ class AlarmClassifier(LeafSystem):
             rows[np.flatnonzero(unknown)] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
         return rows
 
-    def _calc_rows(self, context, value) -> None:
-        value.set_value(self._rows(context))
-
     def CalcObstacles(self, context, output: BasicVector):
-        output.SetFromVector(self._rows_cache.Eval(context).reshape(-1))
+        output.SetFromVector(self._rows(context).reshape(-1))
 
     def CalcSummary(self, context, output: BasicVector):
-        output.SetFromVector(summarize(self._rows_cache.Eval(context)))
+        rows = self._obstacles_port.Eval(context).reshape(-1, ALARM_SIZE)
+        output.SetFromVector(summarize(rows))
 
 
 def summarize(rows: np.ndarray) -> np.ndarray:
