@@ -91,25 +91,3 @@ def test_bad_box():
     with pytest.raises(ValueError, match="positive"):
         ConvexPolygon.from_box(0.0, 1.0)
 
-
-def test_posing_memo_is_the_fresh_pose_and_read_only():
-    # `posed` returns its last polygon again for the same pose (the robot is
-    # posed by two systems per tick at the same r(s)): it must equal a fresh
-    # pose (a second polygon's, which has no memo for it) and be read-only,
-    # since callers share it.
-    dut = ConvexPolygon.from_box(0.52, 0.30)
-    oracle = ConvexPolygon.from_box(0.52, 0.30)
-    poses = [
-        (0.3, [1.0, 2.0]),
-        (0.3, [1.0, 2.0]),
-        (-1.2, [1.0, 2.0]),
-        (0.3, [1.0, 2.5]),
-    ]
-    for yaw, p in poses + poses[::-1]:
-        got = dut.posed(yaw, p)
-        oracle.posed(9.0, [3.0, 3.0])  # clears the oracle's memo
-        expected = oracle.posed(yaw, p)
-        for name in ("vertices", "A", "b"):
-            np.testing.assert_array_equal(getattr(got, name), getattr(expected, name))
-            assert not getattr(got, name).flags.writeable
-    assert dut.posed(0.3, [1.0, 2.5]) is dut.posed(0.3, np.array([1.0, 2.5]))

@@ -132,29 +132,13 @@ class ConvexPolygon:
         return np.vstack([self.vertices, self.A])
 
     def posed(self, yaw: float, translation) -> ConvexPolygon:
-        """This polygon rotated by `yaw` (rad) about the origin, then translated [m].
-
-        The last pose's polygon is kept and returned again for the same
-        (yaw, translation): at a control tick the alarm classifier and the
-        collision monitor pose the robot's footprint at the same r(s),
-        theta(s). Its arrays are read-only (shared between callers)."""
-        p = np.asarray(translation, dtype=float).reshape(2)
-        key = (float(yaw), float(p[0]), float(p[1]))
-        last = self.__dict__.get("_last_posed")
-        # Zeros are not memoised: -0.0 == 0.0 but may pose differently.
-        if last is not None and last[0] == key and 0.0 not in key:
-            return last[1]
+        """This polygon rotated by `yaw` (rad) about the origin, then translated [m]."""
         R = rotation_2d(yaw)
+        p = np.asarray(translation, dtype=float).reshape(2)
         rotated = self._vertices_and_normals @ R.T
         n = len(self.vertices)
         A = rotated[n:]
-        out = ConvexPolygon(vertices=rotated[:n] + p, A=A, b=self.b + A @ p)
-        for array in (out.vertices, out.A, out.b):
-            array.setflags(write=False)
-        # A frozen dataclass: the memo is set past its __setattr__, as one
-        # tuple (a reader never pairs one key with another pose).
-        object.__setattr__(self, "_last_posed", (key, out))
-        return out
+        return ConvexPolygon(vertices=rotated[:n] + p, A=A, b=self.b + A @ p)
 
     def contains(self, point, tol: float = 0.0) -> bool:
         """Whether `point` [m] satisfies `A x <= b + tol`."""
