@@ -90,4 +90,3 @@ def test_bad_polygons(vertices, message):
 def test_bad_box():
     with pytest.raises(ValueError, match="positive"):
         ConvexPolygon.from_box(0.0, 1.0)
-
