@@ -142,7 +142,7 @@ def test_leafsystem_uses_cached_pose_and_status():
     ref = _scalar_rows(polygons, AlarmParams(), s, v, E)
     np.testing.assert_allclose(rows[[0, 2]], ref[[0, 2]], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(rows[1], [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0])
-    pose = dut._pose_cache.Eval(context)
+    pose = dut._pose(s)
     expected = robot_pose(PATH, ROBOT, s)
     np.testing.assert_array_equal(pose.Vc, expected.Vc)
 

@@ -21,8 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.containers import namedview
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from pfs_drake.config import ControllerConfig
 from pfs_drake.declarations import default_of
@@ -199,16 +198,6 @@ class AlarmClassifier(LeafSystem):
                 )
                 for idx in by_count.values()
             ]
-        # The robot's pose depends on s only: computed once per change of the
-        # state, however many obstacles and outputs read it.
-        self._pose_cache = self.DeclareCacheEntry(
-            "robot pose at r(s)",
-            ValueProducer(
-                allocate=AbstractValue.Make(self._pose(0.0)).Clone,
-                calc=self._calc_pose,
-            ),
-            prerequisites_of_calc={self.input_port_ticket(self._state.get_index())},
-        )
         # The per-obstacle rows are computed once per change of the inputs
         # (and the clock, which the numerical derivatives use) by the
         # `obstacles` output (an output port caches its value); `summary`
@@ -238,9 +227,6 @@ class AlarmClassifier(LeafSystem):
 
     def _pose(self, s: float) -> RobotPose:
         return _robot_pose(self._path, self._robot, float(s))
-
-    def _calc_pose(self, context, value) -> None:
-        value.set_value(self._pose(self._state.Eval(context)[0]))
 
     def evaluate(
         self, s: float, v: float, estimates, t: float = 0.0, pose: RobotPose = None
@@ -399,9 +385,11 @@ class AlarmClassifier(LeafSystem):
             float(x[1]),
             estimates,
             context.get_time(),
-            pose=self._pose_cache.Eval(context),
+            # Computed here, once per tick with the rows (a cache entry of
+            # its own cost one more Python call per tick).
+            pose=self._pose(float(x[0])),
         )
-        if unknown.any():
+        if np.count_nonzero(unknown):  # ndarray.any's wrapper costs ~2 us
             rows[np.flatnonzero(unknown)] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
         return rows
 
