@@ -260,3 +260,8 @@ def test_tick_is_the_law_on_numpy_scalars_bit_for_bit():
         assert [x.s_n, x.v_n, x.vdot_n] == nominal.tolist()
         held = context.get_discrete_state(0).get_value()
         np.testing.assert_array_equal(held[len(ControllerState.get_fields()) :], row)
+        # u_cmd and sampled_state are state output ports of their own groups
+        # (copies written by the tick): the held values.
+        assert dut.GetOutputPort("u_cmd").Eval(context).tolist() == [x.u_cmd]
+        sampled = dut.GetOutputPort("sampled_state").Eval(context).tolist()
+        assert sampled == [x.s, x.v, x.t]

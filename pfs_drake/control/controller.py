@@ -140,7 +140,7 @@ class PfsController(ControllerPorts):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
-        self.DeclareControllerOutputPorts()
+        self.DeclareControllerOutputPorts(state_groups=("u_cmd", "sampled_state"))
         self.DeclareStateOutputPort("tick", self._xd)
 
     def held_state(self, context) -> ControllerState:
@@ -258,3 +258,4 @@ class PfsController(ControllerPorts):
         else:
             x = x[:]
         discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+        self.WriteOutputGroups(discrete_state, x)

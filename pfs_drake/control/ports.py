@@ -69,16 +69,38 @@ class ControllerPorts(LeafSystem):
             "obstacles", ALARM_SIZE * num_obstacles
         )
 
-    def DeclareControllerOutputPorts(self) -> None:
+    def DeclareControllerOutputPorts(self, state_groups: tuple = ()) -> None:
         """The outputs of `CONTROLLER_OUTPUTS`, in this order, each a slice of
-        the held `ControllerState` at the start of `_xd`."""
-        # Outputs read only the discrete state: no direct feedthrough.
+        the held `ControllerState` at the start of `_xd`.
+
+        The outputs named in `state_groups` are instead state output ports
+        of discrete state groups of their own, copies of their slice (read
+        in C++, no Python call per evaluation: the saturation reads `u_cmd`
+        and `sampled_state` at every tick); the controller's update must
+        then end with `WriteOutputGroups`."""
+        # (group index, `ControllerState` indices) of the copied outputs.
+        self._output_groups = []
         for name, size, fields in CONTROLLER_OUTPUTS:
+            if name in state_groups:
+                index = [ControllerState.get_fields().index(f) for f in fields]
+                group = self.DeclareDiscreteState(size)
+                self._output_groups.append((group, index))
+                self.DeclareStateOutputPort(name, group)
+                continue
+            # Outputs read only the discrete state: no direct feedthrough.
             self.DeclareVectorOutputPort(
                 name,
                 size,
                 self._make_output(fields),
                 prerequisites_of_calc={self.xd_ticket()},
+            )
+
+    def WriteOutputGroups(self, discrete_state, held) -> None:
+        """Copies the held tick `held` (`ControllerState` layout first) into
+        the output groups of `DeclareControllerOutputPorts(state_groups)`."""
+        for group, index in self._output_groups:
+            discrete_state.get_mutable_vector(group).SetFromVector(
+                [held[i] for i in index]
             )
 
     def _make_output(self, fields):
