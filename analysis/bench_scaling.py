@@ -21,6 +21,7 @@ st_planner >= 10x.
 
     python analysis/bench_scaling.py [--rounds 3] [--repeats 2] [--before REV]
         [--no-before] [--quick] [--markdown docs/results/bench_scaling.md]
+        [--controllers pfs,st_planner]
 
 `--quick`: N in 1, 10 (or `--counts`), one round of one repeat and no
 "before" tree (a smoke run).
@@ -93,6 +94,17 @@ def scene(base, offline, n: int):
     )
 
 
+def _controllers(text: str) -> list[str]:
+    """argparse type: controllers "pfs,st_planner", each of `CONTROLLERS`."""
+    values = [c.strip() for c in text.split(",")]
+    unknown = [c for c in values if c not in CONTROLLERS]
+    if unknown or len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(
+            f"expected distinct names of {list(CONTROLLERS)}, got {text!r}"
+        )
+    return [c for c in CONTROLLERS if c in values]
+
+
 def _counts(text: str) -> list[int]:
     """argparse type: obstacle counts "1,5,10", each >= 1, no repeats."""
     values = [_baseline.positive_int(c.strip()) for c in text.split(",")]
@@ -116,7 +128,7 @@ def _setup():
     return base, plan_offline(base)
 
 
-def worker(counts, repeats: int) -> dict:
+def worker(counts, repeats: int, controllers=CONTROLLERS) -> dict:
     """One round in the current tree: {controller/N: run figures}."""
     from pfs_drake.sim.simulate import simulate
 
@@ -124,7 +136,7 @@ def worker(counts, repeats: int) -> dict:
     out = {"runs": {}, "failed": {}, "period": base.controller.period}
     for n in counts:
         scenario = scene(base, offline, n)
-        for controller in CONTROLLERS:
+        for controller in controllers:
             walls = []
             try:
                 for _ in range(repeats):
@@ -150,10 +162,10 @@ def slope_us(points: list[tuple[int, float]]) -> float | None:
     return float(np.polyfit(n, w, 1)[0] * 1e6)
 
 
-def summarize(rounds: list[dict], counts) -> dict:
+def summarize(rounds: list[dict], counts, controllers=CONTROLLERS) -> dict:
     """Medians over rounds and repeats; slopes per controller."""
     runs, slopes = {}, {}
-    for controller in CONTROLLERS:
+    for controller in controllers:
         points = []
         for n in counts:
             key = f"{controller}/{n}"
@@ -175,9 +187,11 @@ def summarize(rounds: list[dict], counts) -> dict:
     return {"runs": runs, "slope_us": slopes, "failed": rounds[0]["failed"]}
 
 
-def _rows(now: dict, before: dict | None, counts) -> list[tuple]:
+def _rows(
+    now: dict, before: dict | None, counts, controllers=CONTROLLERS
+) -> list[tuple]:
     rows = []
-    for controller in CONTROLLERS:
+    for controller in controllers:
         for n in counts:
             key = f"{controller}/{n}"
             run = now["runs"].get(key)
@@ -259,6 +273,12 @@ def main(argv=None) -> int:
         type=_counts,
         help="comma-separated obstacle counts (default 1,5,10,20,50)",
     )
+    parser.add_argument(
+        "--controllers",
+        type=_controllers,
+        default=list(CONTROLLERS),
+        help="comma-separated controllers (default pfs,st_planner)",
+    )
     _baseline.add_arguments(parser)
     parser.set_defaults(before=BEFORE)
     args = _baseline.parse(parser, argv, QUICK)
@@ -266,7 +286,7 @@ def main(argv=None) -> int:
         profile(args.profile)
         return 0
     if args.measure:
-        print(json.dumps(worker(args.counts, args.repeats)))
+        print(json.dumps(worker(args.counts, args.repeats, args.controllers)))
         return 0
     if args.markdown:  # fail on a bad path before the work
         folder = os.path.dirname(os.path.abspath(args.markdown))
@@ -280,13 +300,15 @@ def _report(args) -> int:
     counts = args.counts or list(COUNTS)
     trees = _baseline.trees(args)
     load_start = _baseline.load_average()
+    controllers = args.controllers
     child = ["--repeats", str(args.repeats), "--counts", ",".join(map(str, counts))]
+    child += ["--controllers", ",".join(controllers)]
     raw = _baseline.interleaved(trees, os.path.abspath(__file__), child, args.rounds)
-    result = {name: summarize(r, counts) for name, r in raw.items()}
+    result = {name: summarize(r, counts, controllers) for name, r in raw.items()}
     result["load"] = f"{load_start} at start, {_baseline.load_average()} at end"
     result["before_commit"] = None if args.no_before else args.before
     now, before = result["now"], result.get("before")
-    rows = _rows(now, before, counts)
+    rows = _rows(now, before, counts, controllers)
     header = (
         f"case study + N - 1 boxes (seed {SEED}), allocation none; medians of "
         f"{args.rounds} rounds x {args.repeats} repeats, {_baseline.sides(args)}; "
