@@ -46,6 +46,8 @@ __all__ = [
     "path_distance_grid",
     "occupancy",
     "pose_footprints",
+    "pose_footprints_stack",
+    "predict_poses_stack",
     "signed_distance_pairs",
 ]
 
@@ -61,10 +63,11 @@ class PosedFootprints:
             `normals[p] @ x <= offsets[p]`.
         centres: (n, 2) the body origins [m].
         radius: largest distance from the body origin to a vertex [m] (the
-            enclosing disc used for culling).
+            enclosing disc used for culling): a float, or (n,) one per pose
+            for several footprints stacked (`pose_footprints_stack`).
     """
 
-    __slots__ = ("vertices", "normals", "offsets", "centres", "radius")
+    __slots__ = ("vertices", "normals", "offsets", "centres", "radius", "_columns")
 
     def __init__(self, vertices, normals, offsets, centres, radius):
         self.vertices = vertices
@@ -72,6 +75,31 @@ class PosedFootprints:
         self.offsets = offsets
         self.centres = centres
         self.radius = radius
+        self._columns = None
+
+    def columns(self) -> dict:
+        """The arrays as contiguous (k, n) rows per vertex / edge (computed
+        once; the arrays are not to be changed afterwards), for the
+        per-cell kernels: vertex coordinates vx, vy [m], edge normals nx,
+        ny, offsets b [m], edge vectors ex, ey (vertex i to i + 1) [m] and
+        1 / |e|^2 [1/m^2], each with the same arithmetic as `_gap` and
+        `_vertex_edge_d2` (which compute them per pair)."""
+        if self._columns is None:
+            v, nrm = self.vertices, self.normals
+            k = v.shape[1]
+            col = {
+                "vx": np.ascontiguousarray(v[:, :, 0].T),
+                "vy": np.ascontiguousarray(v[:, :, 1].T),
+                "nx": np.ascontiguousarray(nrm[:, :, 0].T),
+                "ny": np.ascontiguousarray(nrm[:, :, 1].T),
+                "b": np.ascontiguousarray(self.offsets.T),
+            }
+            nxt = [(j + 1) % k for j in range(k)]
+            col["ex"] = col["vx"][nxt] - col["vx"]
+            col["ey"] = col["vy"][nxt] - col["vy"]
+            col["inv_ee"] = 1.0 / (col["ex"] * col["ex"] + col["ey"] * col["ey"])
+            self._columns = col
+        return self._columns
 
     def __len__(self) -> int:
         return len(self.centres)
@@ -83,7 +111,7 @@ class PosedFootprints:
             self.normals[index],
             self.offsets[index],
             self.centres[index],
-            self.radius,
+            self.radius if np.ndim(self.radius) == 0 else self.radius[index],
         )
 
 
@@ -105,6 +133,42 @@ def pose_footprints(polygon: ConvexPolygon, x, y, yaw) -> PosedFootprints:
         offsets=offsets,
         centres=np.column_stack([x, y]),
         radius=float(np.sqrt((V**2).sum(axis=1)).max()),
+    )
+
+
+def pose_footprints_stack(polygons, x, y, yaw) -> PosedFootprints:
+    """Several footprints with the same number of vertices, each posed at
+    its own n poses, as one `PosedFootprints` of k n poses (footprint r's
+    pose i at index r n + i): `polygons` k `ConvexPolygon`s (body frame),
+    x, y [m], yaw [rad] (k, n) arrays. Per pose the same arithmetic as
+    `pose_footprints` (elementwise, broadcast over the footprints), so the
+    same values bit for bit; `radius` is (k n,), each pose its footprint's."""
+    polygons = [check_polygon(p, "footprint") for p in polygons]
+    if len({len(p.vertices) for p in polygons}) > 1:
+        raise ValueError(
+            "pose_footprints_stack: the footprints must have equal vertex counts"
+        )
+    x, y, yaw = (np.asarray(a, dtype=float) for a in (x, y, yaw))
+    k, n = x.shape
+    c, s = np.cos(yaw)[:, :, None], np.sin(yaw)[:, :, None]
+    V = np.stack([p.vertices for p in polygons])[:, None]  # (k, 1, n_v, 2)
+    A = np.stack([p.A for p in polygons])[:, None]
+    b = np.stack([p.b for p in polygons])[:, None]
+    vx = c * V[..., 0] - s * V[..., 1] + x[:, :, None]
+    vy = s * V[..., 0] + c * V[..., 1] + y[:, :, None]
+    ax = c * A[..., 0] - s * A[..., 1]
+    ay = s * A[..., 0] + c * A[..., 1]
+    offsets = b + ax * x[:, :, None] + ay * y[:, :, None]
+    radii = np.array(
+        [float(np.sqrt((p.vertices**2).sum(axis=1)).max()) for p in polygons]
+    )
+    n_v = V.shape[2]
+    return PosedFootprints(
+        vertices=np.stack([vx, vy], axis=-1).reshape(k * n, n_v, 2),
+        normals=np.stack([ax, ay], axis=-1).reshape(k * n, n_v, 2),
+        offsets=offsets.reshape(k * n, n_v),
+        centres=np.stack([x, y], axis=-1).reshape(k * n, 2),
+        radius=np.repeat(radii, n),
     )
 
 
@@ -166,6 +230,47 @@ def _vertex_edge_d2(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
             dy = py - u * ey
             d2 = dx * dx + dy * dy
             best = d2 if best is None else np.minimum(best, d2)
+    return best
+
+
+def _gap_cells(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
+    """`_gap` for 1-D index arrays, from `PosedFootprints.columns`: per
+    element the same products, sums, minima and maxima as `_gap`, so the
+    same values (without its (n, k, 2) gathers and axis reductions)."""
+    pc, qc = P.columns(), Q.columns()
+    qx = [row.take(q_index) for row in qc["vx"]]
+    qy = [row.take(q_index) for row in qc["vy"]]
+    best = None
+    for nx, ny, b in zip(pc["nx"], pc["ny"], pc["b"]):
+        ax, ay = nx.take(p_index), ny.take(p_index)
+        g = ax * qx[0] + ay * qy[0]
+        for x, y in zip(qx[1:], qy[1:]):
+            np.minimum(g, ax * x + ay * y, out=g)
+        g -= b.take(p_index)
+        best = g if best is None else np.maximum(best, g, out=best)
+    return best
+
+
+def _vertex_edge_d2_cells(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
+    """`_vertex_edge_d2` for 1-D index arrays, from `PosedFootprints.columns`
+    (the same values: the same arithmetic per element)."""
+    pc, qc = P.columns(), Q.columns()
+    px0 = [row.take(p_index) for row in pc["vx"]]
+    py0 = [row.take(p_index) for row in pc["vy"]]
+    best = None
+    for ax_, ay_, ex_, ey_, inv_ in zip(
+        qc["vx"], qc["vy"], qc["ex"], qc["ey"], qc["inv_ee"]
+    ):
+        ax, ay = ax_.take(q_index), ay_.take(q_index)
+        ex, ey, inv_ee = ex_.take(q_index), ey_.take(q_index), inv_.take(q_index)
+        for vx, vy in zip(px0, py0):
+            px = vx - ax
+            py = vy - ay
+            u = np.clip((px * ex + py * ey) * inv_ee, 0.0, 1.0)
+            dx = px - u * ex
+            dy = py - u * ey
+            d2 = dx * dx + dy * dy
+            best = d2 if best is None else np.minimum(best, d2, out=best)
     return best
 
 
@@ -261,15 +366,23 @@ def occupancy_levels_from_posed(
     outer = np.broadcast_to(np.asarray(outer, dtype=float), (n_t,))
     if np.any(inner > outer):
         raise ValueError("inner thresholds must not exceed the outer ones")
-    radii = robot.radius + obstacle.radius
+    # One footprint's disc radius, or one per pose (`pose_footprints_stack`):
+    # the same sum per pose either way.
+    radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
     if cells is None:
         diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
-        centre_gap = np.sqrt((diff**2).sum(axis=-1)) - radii
+        centre_gap = np.sqrt((diff**2).sum(axis=-1)) - (
+            radii if radii.ndim == 0 else radii[:, None]
+        )
         t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
     else:
         t_idx, s_idx = cells
         diff = obstacle.centres[t_idx] - robot.centres[s_idx]
-        keep = np.sqrt((diff**2).sum(axis=-1)) - radii < outer[t_idx]
+        keep = (
+            np.sqrt((diff**2).sum(axis=-1))
+            - (radii if radii.ndim == 0 else radii[t_idx])
+            < outer[t_idx]
+        )
         t_idx, s_idx = t_idx[keep], s_idx[keep]
     hard = np.zeros((n_t, n_s), dtype=bool)
     soft = np.zeros((n_t, n_s), dtype=bool)
@@ -280,7 +393,8 @@ def occupancy_levels_from_posed(
         # the outer threshold are free, and only those with 0 < gap < outer
         # need the vertex-edge distances.
         gap = np.maximum(
-            _gap(robot, obstacle, s_idx, t_idx), _gap(obstacle, robot, t_idx, s_idx)
+            _gap_cells(robot, obstacle, s_idx, t_idx),
+            _gap_cells(obstacle, robot, t_idx, s_idx),
         )
         near = (gap > 0.0) & (gap < outer[t_idx])
         d = gap.copy()
@@ -288,8 +402,8 @@ def occupancy_levels_from_posed(
             ts, ss = t_idx[near], s_idx[near]
             d[near] = np.sqrt(
                 np.minimum(
-                    _vertex_edge_d2(robot, obstacle, ss, ts),
-                    _vertex_edge_d2(obstacle, robot, ts, ss),
+                    _vertex_edge_d2_cells(robot, obstacle, ss, ts),
+                    _vertex_edge_d2_cells(obstacle, robot, ts, ss),
                 )
             )
         hard[t_idx, s_idx] = d < inner[t_idx]
@@ -390,4 +504,39 @@ def predict_poses(
         sigma = np.sqrt(np.maximum(lam, 0.0))
     else:
         sigma = np.full(len(t), np.inf)
+    return poses, sigma
+
+
+def predict_poses_stack(estimates, covariances, times) -> tuple[np.ndarray, np.ndarray]:
+    """`predict_poses` (constant acceleration) of k obstacles at once:
+    estimates (k, 8), covariances (k, 8, 8) (or (k, 64)), times (n_t,) [s].
+    Returns poses (k, n_t, 3) [m, m, rad] and sigma (k, n_t) [m], obstacle
+    r's rows those of `predict_poses(estimates[r], covariances[r], times)`:
+    the same elementwise expressions broadcast over the obstacles and the
+    same matmul per (2, 8) @ (8, 8) slice (numpy loops over the stacked
+    slices with one kernel), so the same values."""
+    m = np.asarray(estimates, dtype=float).reshape(-1, 8)
+    P = np.asarray(covariances, dtype=float).reshape(len(m), 8, 8)
+    t = np.atleast_1d(np.asarray(times, dtype=float))
+    half = 0.5 * t * t
+    poses = np.stack(
+        [
+            m[:, 0, None] + m[:, 2, None] * t + m[:, 4, None] * half,
+            m[:, 1, None] + m[:, 3, None] * t + m[:, 5, None] * half,
+            m[:, 6, None] + m[:, 7, None] * t,
+        ],
+        axis=-1,
+    )
+    F = np.zeros((len(t), 2, 8))
+    F[:, 0, 0] = F[:, 1, 1] = 1.0
+    F[:, 0, 2] = F[:, 1, 3] = t
+    F[:, 0, 4] = F[:, 1, 5] = half
+    sigma = np.full((len(m), len(t)), np.inf)
+    finite = np.isfinite(P).all(axis=(1, 2))
+    if np.any(finite):
+        S = F[None] @ P[finite][:, None] @ F.transpose(0, 2, 1)[None]
+        tr = 0.5 * (S[..., 0, 0] + S[..., 1, 1])
+        det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+        lam = tr + np.sqrt(np.maximum(tr * tr - det, 0.0))
+        sigma[finite] = np.sqrt(np.maximum(lam, 0.0))
     return poses, sigma

@@ -16,7 +16,8 @@ import numpy as np
 from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.prediction.occupancy import (
     occupancy_levels_from_posed,
-    pose_footprints,
+    pose_footprints_stack,
+    predict_poses_stack,
 )
 
 # Cells per block of the broad phase's robot discs: a 16-cell block of the
@@ -47,43 +48,75 @@ class _StOccupancy:
         `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
-        never goes back."""
+        never goes back.
+
+        One pass for all obstacles: the prediction (`_predict_all`), the
+        broad phase (`_block_gaps`) and, per vertex count, one closed-form
+        evaluation of every candidate cell of every kept obstacle
+        (`occupancy_levels_from_posed` on the stacked footprints, each cell
+        with the arithmetic of a call per obstacle, so the same cells; the
+        per-obstacle loop it replaces is tests/test_broad_phase.py's
+        oracle). The masks of an obstacle are views of one (n_obstacles,
+        n_t, n_s) array per level; a culled or unknown obstacle's are all
+        False."""
         times = self.tau if times is None else np.asarray(times, float)
-        n_s = len(self.s_grid)
+        n_s, n_t = len(self.s_grid), len(times)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
-        robot = self.robot_grid
-        if i_lo:
-            robot = robot.take(np.arange(i_lo, n_s))
-        soft, hard, contact = [], [], []
-        predicted = [
-            None if est is None else self.prediction.predict(est, cov, times)
-            for est, cov in zip(estimates, covariances)
-        ]
+        predicted = self._predict_all(estimates, covariances, times)
         gaps = self._block_gaps(predicted, i_lo)
-        for polygon, prediction, gap in zip(self.obstacles, predicted, gaps):
-            if prediction is None or gap is None:
-                soft.append(np.zeros((len(times), n_s), dtype=bool))
-                hard.append(soft[-1])
-                contact.append(soft[-1])
-                continue
-            poses, inflation = prediction
-            posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
-            outer = self.clearance + inflation
+        # contact, hard, inflated
+        levels = np.zeros((3, len(self.obstacles), n_t, n_s), dtype=bool)
+        near = [j for j, gap in enumerate(gaps) if gap is not None]
+        groups: dict[int, list] = {}
+        for j in near:
+            groups.setdefault(len(self.obstacles[j].vertices), []).append(j)
+        for group in groups.values():
+            poses = np.stack([predicted[j][0] for j in group])  # (k, n_t, 3)
+            outer = self.clearance + np.stack([predicted[j][1] for j in group])
+            posed = pose_footprints_stack(
+                [self.obstacles[j] for j in group],
+                poses[:, :, 0],
+                poses[:, :, 1],
+                poses[:, :, 2],
+            )
+            t_idx, s_idx = self._candidate_cells_stack(
+                np.stack([gaps[j] for j in group]), outer, i_lo, n_s
+            )
             c, h, s = occupancy_levels_from_posed(
-                robot,
+                self.robot_grid,
                 posed,
                 self.clearance,
-                outer,
+                outer.ravel(),
                 core=0.0,
-                cells=self._candidate_cells(gap, outer, i_lo, n_s),
+                cells=(t_idx, s_idx),
             )
-            if i_lo:
-                pad = np.zeros((len(times), i_lo), bool)
-                c, h, s = (np.concatenate([pad, x], axis=1) for x in (c, h, s))
-            contact.append(c)
-            hard.append(h)
-            soft.append(s)
+            for level, mask in enumerate((c, h, s)):
+                levels[level, group] = mask.reshape(len(group), n_t, n_s)
+        contact, hard, soft = (list(level) for level in levels)
         return soft, hard, contact
+
+    def _predict_all(self, estimates, covariances, times) -> list:
+        """Per obstacle `OccupancyPredictor.predict` (poses, inflation) at
+        `times`, or None for an unknown obstacle. The inflated set of the
+        constant-acceleration model in one call for all obstacles
+        (`predict_poses_stack`, the same values); the other sets per
+        obstacle."""
+        pred = self.prediction
+        known = [j for j, est in enumerate(estimates) if est is not None]
+        out = [None] * len(estimates)
+        if pred.mode != "inflated" or pred.model != "constant_acceleration":
+            for j in known:
+                out[j] = pred.predict(estimates[j], covariances[j], times)
+            return out
+        if not known:
+            return out
+        poses, sigma = predict_poses_stack(
+            [estimates[j] for j in known], [covariances[j] for j in known], times
+        )
+        inflation = np.minimum(pred.k_sigma * sigma, pred.inflation_max)
+        for row, j in enumerate(known):
+            out[j] = (poses[row], inflation[row])
+        return out
 
     def _robot_blocks(self):
         """Bounding discs of the robot's footprints on the grid, per block of
@@ -151,6 +184,19 @@ class _StOccupancy:
         s_idx = (first[b][:, None] + np.arange(_BLOCK)).ravel() - i_lo
         t_idx = np.repeat(t_b, _BLOCK)
         valid = (s_idx >= 0) & (s_idx < n_s - i_lo)
+        return t_idx[valid], s_idx[valid]
+
+    def _candidate_cells_stack(self, gaps, outer, i_lo: int, n_s: int):
+        """`_candidate_cells` of k obstacles at once: gaps (k, n_t, n_b),
+        outer (k, n_t) [m]; (t, s) indices with t = r n_t + knot for
+        obstacle r of the stack and s the grid's cell (absolute)."""
+        first = self._robot_blocks()[0]
+        first = first[first + _BLOCK > i_lo]
+        k, n_t, _ = gaps.shape
+        r, t_b, b = np.nonzero(~(gaps >= np.asarray(outer, float)[:, :, None]))
+        s_idx = (first[b][:, None] + np.arange(_BLOCK)).ravel()
+        t_idx = np.repeat(r * n_t + t_b, _BLOCK)
+        valid = (s_idx >= i_lo) & (s_idx < n_s)
         return t_idx[valid], s_idx[valid]
 
     def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:

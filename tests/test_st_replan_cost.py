@@ -1,0 +1,167 @@
+"""The s-t planner's cheap replan (issue 22) against the computation it
+replaces.
+
+Oracles:
+* `predict_poses_stack` and `pose_footprints_stack` (all obstacles at once)
+  against `predict_poses` and `pose_footprints` per obstacle;
+* a whole simulation on a multi-obstacle scene (the case study plus boxes
+  beside, across and far from the path) with the planner as shipped and with
+  its occupancy replaced by the per-obstacle loop over the whole grid (no
+  broad phase, no stacking: the computation before issue 22): the logs'
+  applied u, plan status, cost, decisions and the robot's motion must be
+  equal bit for bit.
+
+Why bit for bit: every occupancy cell is computed with the same floating-point
+operations on the same operands in both (elementwise numpy operations
+broadcast over the obstacles, minima and maxima, which do not round; the
+covariance's F P F^T is the same matmul per (2, 8) @ (8, 8) slice); a cell
+the broad phase skips is one whose lower bound on the distance exceeds the
+threshold by more than the rounding (`_BROAD_MARGIN`). So the masks are
+equal, and everything downstream (DP, QP, decisions, the diagram) sees the
+same input and runs the same deterministic code.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pfs_drake.control.st_planner.planner import StPlanner
+from pfs_drake.prediction.occupancy import (
+    occupancy_levels_from_posed,
+    pose_footprints,
+    pose_footprints_stack,
+    predict_poses,
+    predict_poses_stack,
+)
+
+
+def _estimates(rng, k):
+    est = rng.normal(0.0, 3.0, (k, 8))
+    cov = np.empty((k, 8, 8))
+    for j in range(k):
+        a = rng.normal(0.0, 0.1, (8, 8))
+        cov[j] = a @ a.T
+    cov[1] = np.inf  # an unbounded spread: sigma inf
+    return est, cov
+
+
+def test_stacked_prediction_equals_per_obstacle():
+    rng = np.random.default_rng(3)
+    est, cov = _estimates(rng, 9)
+    times = np.arange(81) * 0.1
+    poses, sigma = predict_poses_stack(est, cov, times)
+    for j in range(len(est)):
+        p, s = predict_poses(est[j], cov[j], times)
+        np.testing.assert_array_equal(poses[j], p)
+        np.testing.assert_array_equal(sigma[j], s)
+    assert np.all(np.isinf(sigma[1])) and np.all(np.isfinite(sigma[0]))
+
+
+def test_stacked_footprints_equal_per_obstacle():
+    from pfs_drake.model.geometry import ConvexPolygon
+
+    rng = np.random.default_rng(4)
+    # Boxes whose body origin is off their centre (as the recorded cars').
+    polygons = [
+        ConvexPolygon.from_vertices(
+            ConvexPolygon.from_box(rng.uniform(0.2, 4.0), rng.uniform(0.2, 2)).vertices
+            + rng.normal(0.0, 0.3, 2)
+        )
+        for _ in range(5)
+    ]
+    x, y, yaw = (rng.normal(0.0, 5.0, (5, 7)) for _ in range(3))
+    stack = pose_footprints_stack(polygons, x, y, yaw)
+    for r, polygon in enumerate(polygons):
+        one = pose_footprints(polygon, x[r], y[r], yaw[r])
+        rows = slice(r * 7, (r + 1) * 7)
+        for name in ("vertices", "normals", "offsets", "centres"):
+            np.testing.assert_array_equal(
+                getattr(stack, name)[rows], getattr(one, name), err_msg=name
+            )
+        np.testing.assert_array_equal(stack.radius[rows], one.radius)
+    with pytest.raises(ValueError, match="equal vertex counts"):
+        triangle = ConvexPolygon.from_vertices([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+        pose_footprints_stack([polygons[0], triangle], x[:2], y[:2], yaw[:2])
+
+
+def _per_obstacle_occupancy(self, estimates, covariances, times=None, s_min=0.0):
+    """`StPlanner.occupancy_levels` as before issue 22's work: per obstacle,
+    its prediction and the closed form on every cell from s_min's on."""
+    times = self.tau if times is None else np.asarray(times, float)
+    n_s = len(self.s_grid)
+    i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
+    robot = self.robot_grid.take(np.arange(i_lo, n_s))
+    soft, hard, contact = [], [], []
+    for polygon, est, cov in zip(self.obstacles, estimates, covariances):
+        if est is None:
+            for out in (soft, hard, contact):
+                out.append(np.zeros((len(times), n_s), dtype=bool))
+            continue
+        poses, inflation = self.prediction.predict(est, cov, times)
+        posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
+        c, h, s = occupancy_levels_from_posed(
+            robot, posed, self.clearance, self.clearance + inflation, core=0.0
+        )
+        pad = np.zeros((len(times), i_lo), bool)
+        for out, x in zip((contact, hard, soft), (c, h, s)):
+            out.append(np.concatenate([pad, x], axis=1))
+    return soft, hard, contact
+
+
+def _scene(case_study, n_boxes=9, seed=5):
+    """The case study (allocation none) plus boxes near the path (some
+    crossing it), and two far from it (culled)."""
+    scenario, offline = case_study
+    box = scenario.obstacles[0]
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(0.1, 0.9, n_boxes) * offline.path.length
+    x, y, theta = offline.path.pose_2d(s)
+    side = rng.choice([-1.0, 1.0], n_boxes) * rng.uniform(0.6, 2.0, n_boxes)
+    extras = []
+    for k in range(n_boxes):
+        normal = np.array([-np.sin(theta[k]), np.cos(theta[k])])
+        p = np.array([x[k], y[k]]) + side[k] * normal
+        v = -0.25 * np.sign(side[k]) * normal if k % 3 == 0 else 0.1 * normal
+        extras.append(
+            dataclasses.replace(
+                box, name=f"b{k}", position=p.tolist(), velocity=v.tolist()
+            )
+        )
+    for k in range(2):
+        extras.append(
+            dataclasses.replace(box, name=f"far{k}", position=[40.0 + 5 * k, -30.0])
+        )
+    return dataclasses.replace(
+        scenario,
+        obstacles=[box, *extras],
+        controller=dataclasses.replace(
+            scenario.controller, allocation_formulation="none"
+        ),
+    ), offline
+
+
+def test_simulation_equals_the_per_obstacle_occupancy(case_study, monkeypatch):
+    from pfs_drake.sim.simulate import simulate
+
+    scenario, offline = _scene(case_study)
+    fast = simulate(scenario, controller="st_planner", offline=offline)
+    monkeypatch.setattr(StPlanner, "occupancy_levels", _per_obstacle_occupancy)
+    slow = simulate(scenario, controller="st_planner", offline=offline)
+    status = fast.column("plan_status")
+    # The scene exercises the planner: it plans (not only the nominal) and
+    # decides about several obstacles.
+    assert np.any(status > 0)
+    decided = [
+        j
+        for j in range(len(scenario.obstacles))
+        if np.any(fast.column(f"obs{j}_plan_decision") != 0)
+    ]
+    assert len(decided) >= 2, decided
+    names = [c for c in fast.columns if not c.endswith("_ms")]
+    assert "u" in names or any(c.startswith("u") for c in names)
+    assert fast.columns == slow.columns
+    for name in names:
+        np.testing.assert_array_equal(
+            fast.column(name), slow.column(name), err_msg=name
+        )
