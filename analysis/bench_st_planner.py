@@ -122,7 +122,7 @@ def run(replans: int, baseline_replans: int, repeats: int) -> dict:
     for args in inputs[:: max(1, len(inputs) // baseline_replans)][:baseline_replans]:
         ms, _ = timed_plan(planner, args)
         vector_ms.append(ms)
-        planner.dp_backward = lambda occ, ref, pen=None, s_min=0.0, later=None: (
+        planner.dp_backward = lambda occ, ref, pen=None, s_min=0.0, **_: (
             planner.dp_backward_loops(occ, ref, s_min)
         )
         ms, _ = timed_plan(planner, args)

@@ -165,3 +165,51 @@ def test_simulation_equals_the_per_obstacle_occupancy(case_study, monkeypatch):
         np.testing.assert_array_equal(
             fast.column(name), slow.column(name), err_msg=name
         )
+
+
+@pytest.fixture(scope="module")
+def planner(case_study):
+    from pfs_drake.sim.diagram import MakePfsDiagram
+
+    scenario, offline = _scene(case_study)
+    diagram, _ = MakePfsDiagram(scenario, controller="st_planner", offline=offline)
+    return diagram.GetSubsystemByName("pfs_controller").planner
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_dp_within_reach_equals_the_full_dp(planner, monkeypatch, seed):
+    """The backward recursion on the states within the forward pass's reach
+    (`dp_backward(..., v0=)`) against every state: the forward pass's
+    profile and cost bit for bit (the same sums of the same values, see the
+    module docstring), the computed states' values too, and some states
+    left out (else the test would pass vacuously). Every layer is sliced
+    (`_DP_SLICE_ROWS` 0), not only on long paths."""
+    from pfs_drake.control.st_planner import dp
+    from pfs_drake.control.st_planner.params import _BLOCKED, _CLEAR, _SOFT
+
+    monkeypatch.setattr(dp, "_DP_SLICE_ROWS", 0)
+    rng = np.random.default_rng(seed)
+    n_s = len(planner.s_grid)
+    cost = np.zeros((planner.N + 1, n_s))
+    for _ in range(6):  # random blobs of occupancy levels
+        k0, i0 = rng.integers(0, planner.N), rng.integers(0, n_s)
+        level = rng.choice([_SOFT, _CLEAR, _BLOCKED])
+        cost[k0 : k0 + rng.integers(3, 30), i0 : i0 + rng.integers(2, 15)] = level
+    later = np.zeros((40, n_s), bool)
+    later[:, rng.integers(0, n_s) :] = seed % 2 == 0
+    s0 = float(rng.uniform(0.0, 0.3 * planner.s_f))
+    # Above the band's top speed too (the forward pass's first step).
+    v0 = float(rng.uniform(0.0, 1.5 * planner.v_top))
+    s_ref = np.linspace(s0, planner.s_f, planner.N // planner.params.dp_substeps + 1)
+    full = planner.dp_backward(cost, s_ref, s_min=s0, later=later)
+    part = planner.dp_backward(cost, s_ref, s_min=s0, later=later, v0=v0)
+    for a, b in zip(
+        planner.dp_forward(full, s0, v0, 0.0), planner.dp_forward(part, s0, v0, 0.0)
+    ):
+        np.testing.assert_array_equal(a, b)
+    skipped = 0
+    for w_full, w_part in zip(full, part):
+        done = np.isfinite(w_part)
+        np.testing.assert_array_equal(w_part[done], w_full[done])
+        skipped += np.sum(~done & np.isfinite(w_full))
+    assert skipped > 0

@@ -21,6 +21,13 @@ import scipy.sparse
 from pfs_drake.control.st_planner.params import _BLOCKED, _LOOKAHEAD, _SOFT
 from pfs_drake.control.st_planner.profile import _step
 
+# Grid cells per block of the backward recursion's rows (`_blocked_rows`):
+# the states it computes at a layer are rounded out to whole blocks.
+_DP_BLOCK = 4
+# Rows below which the recursion does not slice the rows of the states out of
+# reach off (a slice costs about what ~20,000 rows of the product do).
+_DP_SLICE_ROWS = 20000
+
 
 def _cell_cost(occupied) -> np.ndarray:
     """Cost [s-equivalent] of a transition touching each cell: a bool
@@ -158,8 +165,11 @@ class _DynamicProgram:
                 flat[:, c, j] = j * (ns + 1) + np.where(s >= self.s_f - 1e-9, ns, i0)
         return flat
 
-    def doomed_states(self, later_occ: np.ndarray, q_lo: int = 0) -> np.ndarray:
-        """(n_states - q_lo,) bool: the DP states from q_lo on from which none
+    def doomed_states(
+        self, later_occ: np.ndarray, q_lo: int = 0, q_hi: int | None = None
+    ) -> np.ndarray:
+        """(q_hi - q_lo,) bool: the DP states q_lo..q_hi - 1 (q_hi None: to
+        the last) from which none
         of the three escape profiles (`_escape_cells`) keeps out of
         `later_occ` ((n_look, n_s) bool, the occupancy at the look-ahead
         times after the horizon) until the look-ahead's end.
@@ -175,8 +185,74 @@ class _DynamicProgram:
         # Cell i is touched when the position lies in [s_i, s_{i+1}].
         pad[:, :ns] = later_occ
         pad[:, : ns - 1] |= later_occ[:, 1:]
-        hit = pad.ravel().take(self._escapes[q_lo:]).any(axis=2)  # (n, 3)
+        hit = pad.ravel().take(self._escapes[q_lo:q_hi]).any(axis=2)  # (n, 3)
         return hit.all(axis=1)
+
+    def _blocked_rows(self):
+        """The interpolation matrix with its rows by blocks of `_DP_BLOCK`
+        grid cells: block b's rows are action-major within the block (row
+        (b n_a + j) S + r: action j of state b S + r, S = _DP_BLOCK n_v; the
+        last block padded with empty rows), each row a copy of `_P`'s (the
+        same entries in the same order, so the same sums). A range of
+        blocks is a contiguous slice of rows whose product reshapes to
+        (blocks, n_a, S), reduced over the actions like `_P`'s (n_a, n).
+        Also the action costs `_C` in that layout (padding 0) and per cell i
+        the last cell any stored entry of a state in cells <= i reaches
+        (`_reach_cells`). Built on first use."""
+        if getattr(self, "_P_blk", None) is None:
+            n, n_a, nv = self.num_states, self._n_a, len(self.v_grid)
+            ns = len(self.s_grid)
+            S = _DP_BLOCK * nv
+            nb = -(-ns // _DP_BLOCK)
+            q = np.arange(nb * S)
+            # (block, action, state in block) -> `_P`'s row, or the empty
+            # row appended after its last (padding states beyond the grid).
+            q_of = q.reshape(nb, 1, S)
+            j_of = np.arange(n_a).reshape(1, n_a, 1)
+            rows = np.where(q_of < n, j_of * n + q_of, n_a * n).ravel()
+            ext = scipy.sparse.vstack(
+                [self._P, scipy.sparse.csr_matrix((1, n))], format="csr"
+            )
+            P = ext[rows]
+            C = np.zeros((nb * S, n_a))
+            C[:n] = self._C
+            self._P_blk = (P.data, P.indices, P.indptr, S)
+            self._C_blk = np.ascontiguousarray(C.reshape(nb, S, n_a).transpose(0, 2, 1))
+            # Last column per state (rows may hold explicit zeros: a zero
+            # weight times an unset +inf would be NaN, so they count).
+            last = np.full(n, -1)
+            np.maximum.at(
+                last,
+                np.repeat(np.arange(n_a * n) % n, np.diff(self._P.indptr)),
+                self._P.indices,
+            )
+            self._succ_cell = np.maximum.accumulate(
+                last.reshape(-1, nv).max(axis=1) // nv
+            )
+        return self._P_blk, self._succ_cell
+
+    def _reach_cells(self, s_min: float, v0, K: int) -> np.ndarray:
+        """(K + 1,) per DP layer k the last grid cell whose states the
+        backward recursion must compute so that the forward pass from
+        (s_min [m], v0 [m/s]) reads only computed values: the forward pass
+        at layer k is at s <= s_min + k dp_dt max(v0, v_top) (its speeds
+        after the first step are at most v_max(s) <= v_top), and it
+        interpolates the cell after its own (R_k); the states of layer k
+        are then computed up to H_k = max(R_k, the cells the states up to
+        H_{k-1} step to). v0 None: every cell."""
+        ns = len(self.s_grid)
+        if v0 is None:
+            return np.full(K + 1, ns - 1)
+        _, succ = self._blocked_rows()
+        v_bound = max(float(v0), self.v_top) * (1.0 + 1e-9)
+        reach = s_min + np.arange(K + 1) * self.dp_dt * v_bound
+        # Two cells beyond the one holding the bound: the interpolation's
+        # upper cell and the rounding of s / ds.
+        cells = np.minimum(np.floor(reach / self._ds).astype(int) + 2, ns - 1)
+        H = cells.copy()
+        for k in range(1, K + 1):
+            H[k] = max(cells[k], succ[H[k - 1]])
+        return H
 
     def dp_backward(
         self,
@@ -185,6 +261,7 @@ class _DynamicProgram:
         penalty=None,
         s_min: float = 0.0,
         later=None,
+        v0=None,
     ) -> list:
         """The backward recursion; returns W_k (cost-to-go at layer k+1 with
         the transition k -> k+1's blocked cells added) for k = 0..K-1.
@@ -193,6 +270,13 @@ class _DynamicProgram:
         (the others are +inf in W_k): the profiles start at s0 >= s_min and
         never go back, and a successor's interpolation cell starts at or
         after its predecessor's, so nothing below that cell is ever read.
+        With v0 [m/s] (the forward pass's start speed, from s_min), neither
+        are the states beyond the forward pass's reach (`_reach_cells`;
+        +inf too): `dp_forward(W, s_min, v0, a0)` then reads the same values
+        as with every state computed (each computed state's value is the
+        same arithmetic on the same successors' values), a fraction of the
+        work on a long path (the horizon's reach grows by ~v_top dp_dt per
+        layer).
 
         occupied: (N+1, n_s) union occupancy (bool: occupied cells cost
         _BLOCKED) or the cost of touching each cell [s-equivalent]
@@ -207,7 +291,7 @@ class _DynamicProgram:
         nv, n_a = len(self.v_grid), self._n_a
         i_lo = min(max(int(s_min / self._ds), 0), len(self.s_grid) - 2)
         q_lo = i_lo * nv
-        ns = len(self.s_grid)
+        H = np.maximum(self._reach_cells(s_min, v0, K), i_lo)
         cost = _cell_cost(occupied)
         # Blocked cells of every transition at once: (K, sub + 1, n_s) windows
         # of the knots k*sub .. (k+1)*sub. Everything but the transition
@@ -226,26 +310,48 @@ class _DynamicProgram:
         if penalty is not None:
             stage += self.dp_dt * penalty[: K * sub : sub][:, i_lo:]
         stage = stage[:, :, None]  # (K, cells, 1)
-        P, C_T = self._P, self._C_T[:, q_lo:]
-        if q_lo:
-            # The rows of the states from q_lo on, for every action (one copy
-            # per replan; the columns stay global, all >= q_lo).
-            n = self.num_states
-            rows = (np.arange(n_a)[:, None] * n + np.arange(q_lo, n)[None, :]).ravel()
-            P = P[rows]
-        n_cells = ns - i_lo
-        V = self._terminal[q_lo:].reshape(n_cells, nv)
+        (data, indices, indptr, S), _ = self._blocked_rows()
+        b_lo = i_lo // _DP_BLOCK
+        off = q_lo - b_lo * S  # state q_lo in the blocks' states
+        n_hi = H[K] - i_lo + 1
+        V = self._terminal[q_lo : q_lo + n_hi * nv].reshape(n_hi, nv)
         if later is not None and np.any(later[:, i_lo:]):
-            V = V + _SOFT * self.doomed_states(later, q_lo).reshape(n_cells, nv)
+            doomed = self.doomed_states(later, q_lo, q_lo + n_hi * nv)
+            V = V + _SOFT * doomed.reshape(n_hi, nv)
         W_layers = [None] * K
+        n_blocks = len(indptr) // (n_a * S)
+        sliced = {}
+
+        def block_rows(b_hi):
+            """The rows of blocks b_lo..b_hi - 1, every action: a contiguous
+            slice of the blocked matrix (its arrays not copied)."""
+            if b_hi not in sliced:
+                r0, r1 = b_lo * n_a * S, b_hi * n_a * S
+                z0, z1 = indptr[r0], indptr[r1]
+                sliced[b_hi] = scipy.sparse.csr_matrix(
+                    (data[z0:z1], indices[z0:z1], indptr[r0 : r1 + 1] - z0),
+                    shape=(r1 - r0, self.num_states),
+                )
+            return sliced[b_hi]
+
         for k in range(K - 1, -1, -1):
-            W = np.empty(self.num_states)
-            W[:q_lo] = np.inf
-            np.add(V, end_cost[k], out=W[q_lo:].reshape(n_cells, nv))
+            W = np.full(self.num_states, np.inf)
+            np.add(
+                V, end_cost[k][:n_hi], out=W[q_lo : q_lo + n_hi * nv].reshape(n_hi, nv)
+            )
             W_layers[k] = W
-            V = (P @ W).reshape(n_a, -1)
-            V += C_T
-            V = V.min(axis=0).reshape(n_cells, nv) + stage[k]
+            # The blocks holding cells i_lo..H_k; their states outside it
+            # read unset (+inf) successors and are never read. All the
+            # blocks from b_lo on when the few left out would not repay a
+            # slice of their own (~30 us; the values are the same).
+            n_hi = H[k] - i_lo + 1
+            b_hi = H[k] // _DP_BLOCK + 1
+            if (n_blocks - b_hi) * n_a * S < _DP_SLICE_ROWS:
+                b_hi = n_blocks
+            Q = (block_rows(b_hi) @ W).reshape(b_hi - b_lo, n_a, S)
+            Q += self._C_blk[b_lo:b_hi]
+            best = Q.min(axis=1).ravel()[off : off + n_hi * nv]
+            V = best.reshape(n_hi, nv) + stage[k][:n_hi]
         return W_layers
 
     def _interp_state(self, W: np.ndarray, s: float, v: float) -> float:

@@ -487,7 +487,9 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             holds = pre
             pen = hold_penalty(occs, committed, holds, p.w_hold, self.row_extents, n_s)
             keep = pen if keep is None else keep + pen
-        W = self.dp_backward(cell_cost, s_ref[::sub], keep, s_min=s0, later=later)
+        W = self.dp_backward(
+            cell_cost, s_ref[::sub], keep, s_min=s0, later=later, v0=v0
+        )
         t2 = time.perf_counter()
         s_l, v_l, a_l, cost = self.dp_forward(W, s0, v0, a0)
         t3 = time.perf_counter()
@@ -509,7 +511,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
                 # the occupancy is not).
                 total = pen if keep is None else keep + pen
                 W = self.dp_backward(
-                    cell_cost, s_ref[::sub], total, s_min=s0, later=later
+                    cell_cost, s_ref[::sub], total, s_min=s0, later=later, v0=v0
                 )
                 held = self.dp_forward(W, s0, v0, a0)
                 fine = self._fine_profile(*held[:3])
