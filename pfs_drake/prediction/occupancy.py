@@ -377,12 +377,15 @@ def occupancy_levels_from_posed(
         t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
     else:
         t_idx, s_idx = cells
-        diff = obstacle.centres[t_idx] - robot.centres[s_idx]
-        keep = (
-            np.sqrt((diff**2).sum(axis=-1))
-            - (radii if radii.ndim == 0 else radii[t_idx])
-            < outer[t_idx]
-        )
+        # The centre distance from the coordinates' columns: the same
+        # squares and sum as (diff**2).sum(axis=-1), without the (n, 2)
+        # gathers and the reduction over the short axis.
+        oc, rc = obstacle.centres, robot.centres
+        dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
+        dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
+        keep = np.sqrt(dx * dx + dy * dy) - (
+            radii if radii.ndim == 0 else radii.take(t_idx)
+        ) < outer.take(t_idx)
         t_idx, s_idx = t_idx[keep], s_idx[keep]
     hard = np.zeros((n_t, n_s), dtype=bool)
     soft = np.zeros((n_t, n_s), dtype=bool)
@@ -396,7 +399,8 @@ def occupancy_levels_from_posed(
             _gap_cells(robot, obstacle, s_idx, t_idx),
             _gap_cells(obstacle, robot, t_idx, s_idx),
         )
-        near = (gap > 0.0) & (gap < outer[t_idx])
+        outer_c = outer.take(t_idx)
+        near = (gap > 0.0) & (gap < outer_c)
         d = gap.copy()
         if np.any(near):
             ts, ss = t_idx[near], s_idx[near]
@@ -406,10 +410,11 @@ def occupancy_levels_from_posed(
                     _vertex_edge_d2_cells(obstacle, robot, ts, ss),
                 )
             )
-        hard[t_idx, s_idx] = d < inner[t_idx]
-        soft[t_idx, s_idx] = d < outer[t_idx]
+        flat = t_idx * n_s + s_idx
+        hard.ravel()[flat] = d < inner.take(t_idx)
+        soft.ravel()[flat] = d < outer_c
         if core is not None:
-            inside[t_idx, s_idx] = d < core
+            inside.ravel()[flat] = d < core
     if core is not None:
         return inside, hard, soft
     return hard, soft
