@@ -34,9 +34,12 @@ from pfs_drake.model.multibody import (
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Wheel
 from pfs_drake.plant_config import PlantConfig
-from pfs_drake.sim.multibody_diagram import motor_torque, project, twist_steering
+from pfs_drake.sim.multibody_diagram import project
+from pfs_drake.sim.multibody_drive import motor_torque, twist_steering
 
-CONFIG = PlantConfig(model="multibody")
+# The closed forms below are checked at a 1 ms plant step (the default is
+# 5 ms: `test_straight_roll_has_the_closed_form_acceleration` checks both).
+CONFIG = PlantConfig(model="multibody", time_step=1e-3)
 CURVE = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
 
 
@@ -195,23 +198,38 @@ def test_static_drop_settles_on_the_weight():
     assert -z == pytest.approx(REST_PENETRATION, rel=1e-2)
 
 
-def test_straight_roll_has_the_closed_form_acceleration():
+# (plant step [s], relative tolerance): at 1 ms the wheels roll on r - delta
+# (delta = REST_PENETRATION, 0.2 % of r) and the regularised friction of the
+# discrete solver creeps by less than its stiction tolerance (1e-4 m/s, 0.01 %
+# of v): 0.5 % covers both. The roll's deficit against the closed form grows
+# linearly with the step beyond the d h lag inertia (measured: 0.17, 0.43, 1.1
+# and 2.1 % at 1, 2, 5 and 10 ms): 1.5 % at the default 5 ms.
+ROLL_TOLERANCES = [(1e-3, 5e-3), (5e-3, 1.5e-2)]
+
+
+@pytest.mark.parametrize("time_step, rel", ROLL_TOLERANCES)
+def test_straight_roll_has_the_closed_form_acceleration(time_step, rel):
     robot = ROBOTS["case_study"]
+    config = PlantConfig(model="multibody", time_step=time_step)
     tau, T = 0.25, 2.0  # N m per wheel (20 N in all), s
-    plant, model, context = _run(robot, T, torques=[tau] * 4, drop=-REST_PENETRATION)
-    v = plant.EvalBodySpatialVelocityInWorld(context, model.chassis).translational()
+    diagram, plant, model = _plant(robot, config)
+    context = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    _fix_inputs(plant, model, pc, [tau] * 4)
+    plant.SetFreeBodyPose(
+        pc, model.chassis, RigidTransform([0.0, 0.0, -REST_PENETRATION])
+    )
+    Simulator(diagram, context).AdvanceTo(T)
+    v = plant.EvalBodySpatialVelocityInWorld(pc, model.chassis).translational()
     r = 0.05
     # Each disc's axle inertia and its damper's lag inertia d h (the desired
     # rate is the step's start).
-    spin = 0.5 * CONFIG.wheel_mass * r**2 + SLIP_DAMPING * CONFIG.time_step
+    spin = 0.5 * config.wheel_mass * r**2 + SLIP_DAMPING * config.time_step
     a = 4 * tau / r / (robot.mass + 4 * spin / r**2)
     assert robot.mass + 4 * spin / r**2 == pytest.approx(
-        effective_mass(robot, CONFIG), rel=1e-12
+        effective_mass(robot, config), rel=1e-12
     )
-    # The wheels roll on r - delta (delta = REST_PENETRATION, 0.2 % of r), and
-    # the regularised friction of the discrete solver creeps by less than
-    # its stiction tolerance (1e-4 m/s, 0.01 % of v): 0.5 % covers both.
-    assert v[0] == pytest.approx(a * T, rel=5e-3)
+    assert v[0] == pytest.approx(a * T, rel=rel)
     assert abs(v[1]) < 1e-6
 
 

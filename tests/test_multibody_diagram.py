@@ -155,3 +155,112 @@ def test_the_1d_model_predicts_the_body_where_no_wheel_slips(friction_runs, tmp_
         scenario, plant=dataclasses.replace(scenario.plant, slip_speed=10.0)
     )
     assert check_multibody_prediction(body, loose).data["slipping_ticks"] == 0
+
+
+def test_memo_allocation_answers_what_a_fresh_solve_returns():
+    # Oracle: a second, independent program solving the same problems.
+    from conftest import make_robot
+
+    from pfs_drake.control.allocation_program import AllocationProgram
+    from pfs_drake.model.path import Path
+    from pfs_drake.sim.multibody_drive import MemoAllocation
+
+    path, robot = Path([[0, 0], [3, 2], [6, -1], [9, 0]]), make_robot()
+    memo = MemoAllocation(AllocationProgram(path, robot, formulation="socp"), size=2)
+    fresh = AllocationProgram(path, robot, formulation="socp")
+    calls = []
+    solve = memo.program.solve
+    memo.program.solve = lambda *a, **k: calls.append(a) or solve(*a, **k)
+    problems = [(1.0, 0.8, 12.0), (4.0, 1.2, -20.0), (1.0, 0.8, 12.0)]
+    for s, v, u in problems:
+        got, want = memo.solve(s, v, u), fresh.solve(s, v, u)
+        assert got.feasible == want.feasible
+        # The same convex program through the same solver: its result up to
+        # the solver's tolerance on ~100 N forces.
+        np.testing.assert_allclose(got.u_wheel, want.u_wheel, atol=1e-6)
+    assert len(calls) == 2  # the repeated problem came from memory
+    memo.solve(7.0, 1.0, 5.0)
+    memo.solve(8.0, 1.0, 5.0)
+    memo.solve(1.0, 0.8, 12.0)  # evicted (size 2): solved again
+    assert len(calls) == 5
+
+
+def test_a_multibody_tick_solves_one_allocation(tmp_path, monkeypatch):
+    # The drive's split and the logged allocation share one SOCP per tick.
+    from pfs_drake.control.allocation_program import AllocationProgram
+
+    calls = []
+    solve = AllocationProgram.solve
+    monkeypatch.setattr(
+        AllocationProgram,
+        "solve",
+        lambda self, *a, **k: calls.append(1) or solve(self, *a, **k),
+    )
+    scenario = _scenario(
+        tmp_path,
+        {"  allocation_formulation: none": "  allocation_formulation: socp"},
+    )
+    assert scenario.controller.allocation_formulation == "socp"
+    scenario = dataclasses.replace(
+        scenario, simulator=dataclasses.replace(scenario.simulator, time_limit=1.0)
+    )
+    run = run_diagram(scenario, stop_at_goal=False)
+    ticks = round(1.0 / scenario.controller.period)
+    # One per tick (+ the initialization's and the run's last sample);
+    # without the shared memory the drive's would double them.
+    assert ticks <= len(calls) <= ticks + 3
+    assert run.simulator.get_context().get_time() == pytest.approx(1.0)
+
+
+def test_multibody_wheel_columns_are_the_plants_joint_states(friction_runs, tmp_path):
+    from pfs_drake.control.wheels import wheel_kinematics
+
+    one_d, body = friction_runs
+    path, robot = body.handles.offline.path, body.handles.offline.robot
+    n = robot.num_wheels
+    spin = np.array([body.column(f"w{i}_spin") for i in range(n)])
+    steer = np.array([body.column(f"w{i}_steer") for i in range(n)])
+    # Oracle 1, the physics: where no wheel slips each wheel rolls at its
+    # ground speed over its radius, which the 1-D kinematics of the measured
+    # (s, v) give up to the body's small lateral and heading errors (mm,
+    # 0.02 rad) and its rolling radius (0.2 % below r): 3 % of the spin, and
+    # the steering angles within the twist law's corrections (0.05 rad).
+    ideal_spin, ideal_steer = wheel_kinematics(
+        path, robot, body.column("s"), body.column("v")
+    )
+    slips = np.array([body.column(f"w{i}_slip") for i in range(n)])
+    rolling = np.all(slips < 0.002, axis=0) & (body.column("v") > 0.3)
+    assert np.count_nonzero(rolling) > 50
+    np.testing.assert_allclose(spin[:, rolling], ideal_spin.T[:, rolling], rtol=0.03)
+    np.testing.assert_allclose(steer[:, rolling], ideal_steer.T[:, rolling], atol=0.05)
+    # ... and they are not the 1-D kinematics themselves (the old columns).
+    assert np.max(np.abs(spin[:, rolling] - ideal_spin.T[:, rolling])) > 1e-4
+    # Oracle 2, the plant: the last logged row is the joint state of the
+    # plant's context at that time.
+    scenario = _scenario(tmp_path, FRICTION)
+    scenario = dataclasses.replace(
+        scenario, simulator=dataclasses.replace(scenario.simulator, time_limit=0.5)
+    )
+    run = run_diagram(scenario, stop_at_goal=False)
+    times, joints = run.log("wheel_joints")
+    assert times[-1] == pytest.approx(0.5)
+    plant, model = run.handles.body.plant, run.handles.body.model
+    pc = plant.GetMyContextFromRoot(run.simulator.get_context())
+    for i in range(n):
+        rate = model.drive_joints[i].get_angular_rate(pc)
+        assert joints[i, -1] == pytest.approx(rate, rel=1e-12, abs=1e-12)
+        if model.steer_joints[i] is not None:
+            angle = model.steer_joints[i].get_angle(pc)
+            assert joints[n + i, -1] == pytest.approx(angle, abs=1e-12)
+
+
+def test_path_dynamics_wheel_columns_stay_the_1d_kinematics(friction_runs):
+    from pfs_drake.control.wheels import wheel_kinematics
+
+    one_d, _ = friction_runs
+    path, robot = one_d.handles.offline.path, one_d.handles.offline.robot
+    spin, steer = wheel_kinematics(path, robot, one_d.column("s"), one_d.column("v"))
+    # The same closed form of the same logged state: to round-off.
+    for i in range(robot.num_wheels):
+        np.testing.assert_allclose(one_d.column(f"w{i}_spin"), spin[:, i], atol=1e-9)
+        np.testing.assert_allclose(one_d.column(f"w{i}_steer"), steer[:, i], atol=1e-9)

@@ -49,7 +49,7 @@ from pfs_drake.scenario import (
     build_scenario,
 )
 from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
-from pfs_drake.sim.multibody_diagram import AddRobotBody
+from pfs_drake.sim.multibody_diagram import AddRobotBody, ConnectMultibodyDrive
 
 
 @dataclass(frozen=True)
@@ -594,8 +594,11 @@ def MakePfsDiagram(
     )
     if options.wheels and wheel_kinematics:
         AddWheelKinematics(builder, built, plant)
+    allocation = None
     if options.wheels and cfg.allocation_formulation != "none":
-        AddWheelAllocation(builder, built, u, ctrl)
+        allocation = AddWheelAllocation(builder, built, u, ctrl)
+    if hasattr(plant, "SetInitialState"):  # the multibody body
+        ConnectMultibodyDrive(builder, plant, ctrl, allocation)
 
     builder.Connect(plant.GetOutputPort("state"), alarm.GetInputPort("state"))
     _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true)

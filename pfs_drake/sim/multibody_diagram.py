@@ -27,13 +27,18 @@ without slip, e and e_psi then decay at the rates k_e and k_psi
 (`plant.lateral_gain`, `plant.heading_gain`) whatever the speed (the
 Stanley law's division by the speed, made a velocity); with no error the
 wheels take the ideal-rolling angles of the 1-D model (Appendix A). The
-driven wheels share u in proportion to their normal forces N_i (measured
-at the last plant step): f_i = u N_i / sum_j N_j rho_j, rho_j = |v_j| /
-v_f its contact point's speed per unit path speed, so that the wheels'
-power sum_i f_i |v_i| is u s_dot, the 1-D model's (virtual work), and every
-wheel uses the same fraction of its friction (an equal split slips the
-wheels that the pitch unloads first: measured on the case-study robot, the
-front wheels at u = eta m g); its torque is f_i r_i.
+driven wheels' forces are the wheel-force allocation (81) of u at the
+controller's sample (`plant.wheel_forces: allocation`, one SOCP per tick
+shared with the logged allocation, `MemoAllocation`), else (or where it is
+infeasible) u shared in proportion to the measured normal forces N_i:
+f_i = u N_i / sum_j N_j rho_j, rho_j = |v_j| / v_f its contact point's
+speed per unit path speed, so that the wheels' power sum_i f_i |v_i| is
+u s_dot, the 1-D model's (virtual work), and every wheel uses the same
+fraction of its friction (an equal split slips the wheels that the pitch
+unloads first: measured on the case-study robot, the front wheels at
+u = eta m g); its torque is f_i r_i. All of it runs once per control tick
+(`WheelDrive`); at the plant step only the slip dampers' desired rates, a
+held linear map of the body's state.
 
 Why these gains: 2 1/s and 4 1/s are slow next to the steering servo
 (~10 ms) and the control period, and fast next to the path's curvature
@@ -44,7 +49,6 @@ millimetres of r(s) while its turns follow the path.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -54,7 +58,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, ContactResults
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from pfs_drake.control.allocation_program import AllocationProgram
-from pfs_drake.model.dynamics import PathDynamics, path_acceleration
+from pfs_drake.model.dynamics import PathDynamics
 from pfs_drake.model.multibody import (
     REST_PENETRATION,
     SLIP_DAMPING,
@@ -62,26 +66,18 @@ from pfs_drake.model.multibody import (
     RobotModel,
     drake_plant_config,
     robot_actuators,
-    rolling_radius,
 )
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.plant_config import PlantConfig
 from pfs_drake.scenario import BuiltScenario
+from pfs_drake.sim.multibody_drive import (
+    DriveLayout,
+    MemoAllocation,
+    WheelDrive,
+    twist_steering,
+)
 
-# The path speed the steering angles are computed for at or below it [m/s]:
-# at rest the twist law has no direction, and the wheels point as for
-# creeping forward (rolling back, they roll back along the same line).
-V_FLOOR = 0.05
-# The largest lateral correction per unit forward speed (tan 30 deg): a far
-# start converges along a 30 deg approach instead of sideways.
-LATERAL_SLOPE = math.tan(math.radians(30.0))
-# The heading correction's yaw rate is at most v_f / TURN_RADIUS [m]: near
-# rest an uncapped k_psi e_psi turned the wheels across the path (a 0.1 rad
-# error at v_f = 0.05 m/s asks 0.4 rad/s, 58 deg of steer at 0.2 m from the
-# centre), and the drive's u then spun the body instead of moving it on
-# (measured: a short case stalled 9 cm before its goal).
-TURN_RADIUS = 1.0
 # projection output layout
 PROJECTION = ("s", "v", "lateral_error", "heading_error")
 
@@ -169,238 +165,6 @@ class PathProjection(LeafSystem):
         output.SetFromVector(self._projection(context))
 
 
-@dataclass(frozen=True)
-class DriveLayout:
-    """Where each wheel's commands go in the plant's actuation vectors:
-    per wheel its drive actuator's index in the model instance's actuation
-    (None: undriven) and its steering actuator's (None: a fixed wheel)."""
-
-    drive: tuple
-    steer: tuple
-    num_actuators: int
-    # Per wheel the index of its drive joint's rate in the model instance's
-    # state vector [q, v], and of its steering angle (None: fixed).
-    spin: tuple = ()
-    steer_q: tuple = ()
-    num_positions: int = 0
-
-
-def motor_torque(tau: float, omega: float, omega_max: float) -> float:
-    """The torque [N m] a drive motor delivers for the command `tau` at the
-    wheel rate `omega` [rad/s]: all of it up to 90 % of its top rate
-    `omega_max`, then falling linearly to none at `omega_max` when it would
-    spin the wheel faster (braking is never cut). Why: a slipping wheel
-    (the command above the friction limit) meets no resistance but its own
-    inertia, ~1e-4 kg m^2, and would spin up without bound (measured: 1,658
-    rad/s within 0.3 s on the case study, the body then bouncing); a motor
-    cannot."""
-    if tau * omega > 0.0:
-        return tau * min(max((omega_max - abs(omega)) / (0.1 * omega_max), 0.0), 1.0)
-    return tau
-
-
-def twist_steering(path, robot: Robot, proj, gains) -> tuple[np.ndarray, np.ndarray]:
-    """(delta, rho): per wheel the steering angle [rad] in the body frame
-    (a fixed wheel: its steer_angle) and its contact point's speed per unit
-    path speed under the twist law (module docstring); `proj` = (s, v, e,
-    e_psi), `gains` = (k_e, k_psi) [1/s]."""
-    s, v, e, e_psi = proj
-    k_e, k_psi = gains
-    q = path.point(s)
-    v_f = max(v, V_FLOOR)
-    lateral = min(max(-k_e * e, -LATERAL_SLOPE * v_f), LATERAL_SLOPE * v_f)
-    # The twist in the path frame (tangent, normal), turned into the body's:
-    # the body is at heading theta = theta(s) + e_psi.
-    turn = v_f / TURN_RADIUS
-    omega = q.f * v_f + min(max(-k_psi * e_psi, -turn), turn)
-    yaw_path = math.atan2(q.ty, q.tx)
-    yaw = q.theta + e_psi
-    c, si = math.cos(yaw_path - yaw), math.sin(yaw_path - yaw)
-    vx = c * v_f - si * lateral
-    vy = si * v_f + c * lateral
-    delta = np.empty(robot.num_wheels)
-    rho = np.empty(robot.num_wheels)
-    for i, w in enumerate(robot.wheels):
-        px, py = w.position
-        wx, wy = vx - omega * py, vy + omega * px
-        rho[i] = math.hypot(wx, wy) / v_f
-        delta[i] = math.atan2(wy, wx) if w.steerable else w.steer_angle
-    return delta, rho
-
-
-class WheelDrive(LeafSystem):
-    """The wheels' commands from the applied u (the module docstring).
-
-    Input ports `u` [N] (the generalized force along the path),
-    `projection` (`PathProjection`'s) and `body_state` (the model
-    instance's state: the wheel rates the motors' limit reads, see
-    `motor_torque`; the drive motors top out at robot.top_speed / r_i) and
-    `wheel_contact` (`WheelSlip`'s: the normal forces of the last plant
-    step, which split u over the driven wheels).
-    Output ports `actuation` (the model instance's actuation: drive torques
-    [N m], zero feed-forward on the steering actuators) and `desired_state`
-    (the model instance's desired state: the steering angles [rad] and zero
-    rates at the steering actuators, which the plant's implicit PD servos
-    track).
-
-    The twist law runs every `period` [s] (the control period: a projection
-    per tick rather than per plant step) and holds its steering angles and
-    speed ratios in the discrete state [delta_0..n-1, rho_0..n-1]; the
-    torques follow u and the wheel rates at every plant step.
-    """
-
-    def __init__(
-        self,
-        path: Path,
-        robot: Robot,
-        layout: DriveLayout,
-        gains,
-        num_states: int,
-        period: float,
-        initial,
-        allocation=None,
-        offset: float = 0.0,
-        spin_inertia=None,
-    ):
-        super().__init__()
-        self._spin_inertia = (
-            np.zeros(robot.num_wheels) if spin_inertia is None else spin_inertia
-        )
-        self._path, self._robot, self._layout = path, robot, layout
-        self._allocation = allocation
-        self._gains = tuple(float(g) for g in gains)
-        self._u = self.DeclareVectorInputPort("u", 1)
-        self._projection = self.DeclareVectorInputPort("projection", 4)
-        self._body_state = self.DeclareVectorInputPort("body_state", num_states)
-        self._nq = layout.num_positions
-        self._contact = self.DeclareVectorInputPort(
-            "wheel_contact", 2 * robot.num_wheels
-        )
-        n = layout.num_actuators
-        self._driven = [i for i, a in enumerate(layout.drive) if a is not None]
-        n_w = robot.num_wheels
-        held = np.concatenate([self.steering_at(initial), np.zeros(n_w + 2)])
-        self._held = self.DeclareDiscreteState(held)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self.UpdateSteering)
-        self.DeclareVectorOutputPort("actuation", n, self.CalcActuation)
-        self.DeclareVectorOutputPort(
-            "desired_state",
-            2 * n,
-            self.CalcDesiredState,
-            prerequisites_of_calc={
-                self.xd_ticket(),
-                self.input_port_ticket(self._body_state.get_index()),
-            },
-        )
-
-    def steering_at(self, projection) -> np.ndarray:
-        """The held state [delta, rho] of the twist law at `projection`
-        (s, v, e, e_psi)."""
-        delta, rho = twist_steering(self._path, self._robot, projection, self._gains)
-        return np.concatenate([delta, rho])
-
-    def UpdateSteering(self, context, discrete_state):
-        projection = self._projection.Eval(context)
-        s, v = projection[0], projection[1]
-        u_now = float(self._u.Eval(context)[0])
-        forces, u = np.zeros(self._robot.num_wheels), 0.0
-        if self._allocation is not None:
-            result = self._allocation.solve(s, v, u_now)
-            if result.feasible:
-                forces, u = result.u_wheel, u_now
-        vdot = float(path_acceleration(self._path, self._robot, s, v, u_now))
-        discrete_state.set_value(
-            self._held,
-            np.concatenate([self.steering_at(projection), forces, [u, vdot]]),
-        )
-
-    def CalcActuation(self, context, output):
-        n_w = self._robot.num_wheels
-        held = context.get_discrete_state(self._held).get_value()
-        rho = held[n_w : 2 * n_w]
-        allocated, u_allocated = held[2 * n_w : 3 * n_w], held[3 * n_w]
-        vdot = held[3 * n_w + 1]
-        u = float(self._u.Eval(context)[0])
-        x = self._body_state.Eval(context)
-        force = allocated
-        if u != u_allocated or self._allocation is None:
-            # What the allocation did not split (all of u without it, else
-            # the change of u since its update) goes by normal load (read
-            # only then: the contact results cost a call per step).
-            load = self._contact.Eval(context)[n_w:]
-            weight = np.zeros(n_w)
-            weight[self._driven] = load[self._driven]
-            if not np.sum(weight) > 0.0:
-                weight[self._driven] = 1.0  # no contact yet: equal shares
-            force = allocated + (u - u_allocated) * weight / float(weight @ rho)
-        tau = np.zeros(self._layout.num_actuators)
-        for i in self._driven:
-            r = self._robot.wheels[i].radius
-            # The torque that spins the wheel up with the body (its own
-            # inertia and its damper's lag, `effective_mass`), at the 1-D
-            # model's acceleration under u: so u is the force on the body.
-            spin_up = self._spin_inertia[i] * rho[i] * vdot / r
-            tau[self._layout.drive[i]] = motor_torque(
-                force[i] * r + spin_up,
-                x[self._layout.spin[i]],
-                self._robot.top_speed / r,
-            )
-        output.SetFromVector(tau)
-
-    def CalcDesiredState(self, context, output):
-        delta = context.get_discrete_state(self._held).get_value()
-        n = self._layout.num_actuators
-        x = np.zeros(2 * n)
-        for i, a in enumerate(self._layout.steer):
-            if a is not None:
-                x[a] = delta[i]
-        # The drive dampers' desired rates: each wheel's rolling rate at its
-        # centre's ground speed along its heading (the chassis' twist at
-        # the wheel; the world-frame layout of a free body's state).
-        # Scalar arithmetic: this runs at every plant step.
-        state = self._body_state.Eval(context).tolist()
-        qw, qx, qy, qz, _, _, z = state[:7]
-        wx, wy, wz, vx, vy, _ = state[self._nq : self._nq + 6]
-        norm = qw * qw + qx * qx + qy * qy + qz * qz
-        s = 2.0 / norm
-        R = (
-            (
-                1 - s * (qy * qy + qz * qz),
-                s * (qx * qy - qz * qw),
-                s * (qx * qz + qy * qw),
-            ),
-            (
-                s * (qx * qy + qz * qw),
-                1 - s * (qx * qx + qz * qz),
-                s * (qy * qz - qx * qw),
-            ),
-            (
-                s * (qx * qz - qy * qw),
-                s * (qy * qz + qx * qw),
-                1 - s * (qx * qx + qy * qy),
-            ),
-        )
-        yaw = math.atan2(R[1][0], R[0][0])
-        for i, a in enumerate(self._layout.drive):
-            if a is None:
-                continue
-            wheel = self._robot.wheels[i]
-            b = (wheel.position[0], wheel.position[1], wheel.radius)
-            ax, ay, az = (sum(R[k][j] * b[j] for j in range(3)) for k in range(3))
-            # The centre's velocity p_dot + w x arm (horizontal components).
-            cx = vx + wy * az - wz * ay
-            cy = vy + wz * ax - wx * az
-            heading = yaw + (
-                state[self._layout.steer_q[i]] if wheel.steerable else wheel.steer_angle
-            )
-            ground = cx * math.cos(heading) + cy * math.sin(heading)
-            # A wheel rolls on its radius less half its sinking (0.2 % on the
-            # case study: without it the dampers braked 1.6 N per wheel at 2 m/s).
-            depth = wheel.radius - (z + az)
-            x[n + a] = ground / rolling_radius(wheel.radius, depth)
-        output.SetFromVector(x)
-
-
 class WheelSlip(LeafSystem):
     """Per wheel the contact's slip speed [m/s] and normal force [N] from
     the plant's contact results (0 for a wheel off the ground).
@@ -431,19 +195,56 @@ class WheelSlip(LeafSystem):
         output.SetFromVector(out)
 
 
+class WheelJoints(LeafSystem):
+    """Per wheel the plant's joint state: the drive joint's rate [rad/s]
+    (positive rolling forward) and the steering joint's angle [rad] in the
+    body frame, in (-pi, pi] (a fixed wheel: its `steer_angle`); the
+    multibody run's `w{i}_spin`, `w{i}_steer` (the path dynamics' are the 1-D
+    kinematics of (s, v)).
+
+    Input port `body_state` (the model instance's state); output port
+    `wheel_joints` [spin_0..n-1, steer_0..n-1]. Evaluated only where read
+    (the log, at the control period).
+    """
+
+    def __init__(self, robot: Robot, layout: DriveLayout, num_states: int):
+        super().__init__()
+        self._spin, self._steer_q = layout.spin, layout.steer_q
+        self._fixed = [w.steer_angle for w in robot.wheels]
+        self._state = self.DeclareVectorInputPort("body_state", num_states)
+        self.DeclareVectorOutputPort(
+            "wheel_joints", 2 * robot.num_wheels, self.CalcWheelJoints
+        )
+
+    def CalcWheelJoints(self, context, output):
+        x = self._state.Eval(context)
+        spin = [x[k] for k in self._spin]
+        steer = [
+            self._fixed[i] if k is None else _wrap(float(x[k]))
+            for i, k in enumerate(self._steer_q)
+        ]
+        output.SetFromVector(np.concatenate([spin, steer]))
+
+
 class MultibodyBody:
     """The multibody robot inside a diagram under construction, with the
     ports of the path dynamics it replaces: input `u`, outputs `state`,
     `pose`; also `projection` and `slip` (`AddMultibodyRobot`)."""
 
-    def __init__(self, plant, model: RobotModel, projection, drive, slip, initial):
-        self.plant, self.model = plant, model
-        self._inputs = {"u": drive.GetInputPort("u")}
+    def __init__(
+        self, plant, model: RobotModel, projection, drive, slip, joints, initial
+    ):
+        self.plant, self.model, self.drive = plant, model, drive
+        self._inputs = {
+            "u": drive.GetInputPort("u"),
+            "sample": drive.GetInputPort("sample"),
+        }
         self._outputs = {
             "state": projection.GetOutputPort("state"),
             "pose": projection.GetOutputPort("pose"),
             "projection": projection.GetOutputPort("projection"),
             "slip": slip.GetOutputPort("slip"),
+            "wheel_joints": joints.GetOutputPort("wheel_joints"),
         }
         self._initial = initial
 
@@ -546,15 +347,15 @@ def AddMultibodyRobot(
             gains,
             nq + plant.num_velocities(model.instance),
             period,
-            (initial_state[0], initial_state[1], 0.0, 0.0),
             allocation=(
                 AllocationProgram(path, robot, formulation="socp")
                 if config.wheel_forces == "allocation"
                 else None
             ),
-            # One plant step after the controller's tick: the update reads
-            # the tick's new u (at the tick itself it would read the last).
-            offset=config.time_step,
+            # Half a plant step after the controller's tick: the update
+            # reads the tick's new u (at the tick itself it would read the
+            # last), and the plant's next step applies its split.
+            offset=0.5 * config.time_step,
             spin_inertia=np.array(
                 [
                     0.5 * config.wheel_mass * w.radius**2
@@ -595,9 +396,33 @@ def AddMultibodyRobot(
     )
     builder.Connect(slip.GetOutputPort("slip"), drive.GetInputPort("wheel_contact"))
     s0, v0 = initial_state
-    return MultibodyBody(
-        plant, model, projection, drive, slip, (path, robot, s0, v0, gains)
+    joints = builder.AddNamedSystem(
+        "wheel_joints",
+        WheelJoints(robot, layout, nq + plant.num_velocities(model.instance)),
     )
+    builder.Connect(
+        plant.get_state_output_port(model.instance),
+        joints.GetInputPort("body_state"),
+    )
+    return MultibodyBody(
+        plant, model, projection, drive, slip, joints, (path, robot, s0, v0, gains)
+    )
+
+
+def ConnectMultibodyDrive(builder, body, ctrl, allocation=None) -> None:
+    """Feed the multibody drive the controller `ctrl`'s sample (its
+    allocation splits u at it) and, with the diagram's logged
+    `WheelAllocation` `allocation` (None: none), let both share one
+    `MemoAllocation` of its program: one SOCP per tick instead of two."""
+    builder.Connect(ctrl.GetOutputPort("sampled_state"), body.GetInputPort("sample"))
+    if (
+        allocation is not None
+        and body.drive._allocation is not None
+        and allocation.program.formulation == "socp"
+    ):
+        shared = MemoAllocation(allocation.program)
+        allocation.program = shared
+        body.drive.set_allocation(shared)
 
 
 def AddPathDynamics(builder, built: BuiltScenario, initial_state=None):
@@ -627,6 +452,7 @@ def AddRobotBody(builder, built: BuiltScenario, initial_state=None):
     )
     builder.ExportOutput(body.GetOutputPort("projection"), "projection")
     builder.ExportOutput(body.GetOutputPort("slip"), "wheel_slip")
+    builder.ExportOutput(body.GetOutputPort("wheel_joints"), "wheel_joints")
     return body
 
 

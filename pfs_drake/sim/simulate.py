@@ -463,7 +463,12 @@ def _collect(run: DiagramRun) -> tuple[np.ndarray, list]:
         if presence:
             cols.append(here.astype(float))
     # Wheel kinematics are of the plant's state at the row's time: unshifted.
-    if run.has_log("wheel_spin"):
+    if run.has_log("wheel_joints"):
+        # The multibody body's own joints (spin rates, then steering angles).
+        joints = data("wheel_joints")
+        n_joint = len(joints) // 2
+        spin, steer = joints[:n_joint], joints[n_joint:]
+    elif run.has_log("wheel_spin"):
         spin, steer = data("wheel_spin"), data("wheel_steer")
     else:
         # The diagram carries no kinematics system (nothing reads it): the
