@@ -5,10 +5,12 @@
         [--figure docs/figures/multibody_case_study] [--out out/multibody]
 
 Runs the scenario (default: diagrams/scenarios/kyriakopoulos1993.yaml)
-four times in one process, controller pfs: with `plant.model`
+six times in one process, controller pfs: with `plant.model`
 path_dynamics and multibody, each with the scenario's own saturation
-("default") and with `controller.saturation: friction` and
-`plan.band_limits: friction` ("friction"). Reported per run: arrival, final
+("default"), with `controller.saturation: friction` and
+`plan.band_limits: friction` ("friction"), and with those held to
+`plan.friction_utilisation` = `--utilisation` (0.9) of each wheel's
+friction ("friction k=0.9"; `--utilisation 1` skips it). Reported per run: arrival, final
 time, collision and least distance, the wall time and real-time factor
 (same process, same load: the ratio multibody / path dynamics is the
 number that travels between machines), the max |lateral error| and |heading
@@ -43,17 +45,30 @@ CASE_STUDY = os.path.join(ROOT, "diagrams", "scenarios", "kyriakopoulos1993.yaml
 # A tick is "near the friction edge" when the allocation's margin is below
 # this [N] (the friction saturation rides at 0).
 EDGE = 1.0
+# The friction utilisation of the third pair of runs (plan.friction_utilisation).
+UTILISATION = 0.9
 
 
-def variants(scenario):
-    """{(saturation label, plant model): Scenario}."""
-    friction = dataclasses.replace(
-        scenario,
-        controller=dataclasses.replace(scenario.controller, saturation="friction"),
-        plan=dataclasses.replace(scenario.plan, band_limits="friction"),
-    )
+def variants(scenario, utilisation: float | None = UTILISATION):
+    """{(saturation label, plant model): Scenario}: the scenario's own
+    saturation ("default"), the friction saturation and band ("friction"),
+    and with `utilisation` the friction saturation and band held to that
+    share of eta F_i (`plan.friction_utilisation`, "friction k=...")."""
+
+    def friction(share):
+        return dataclasses.replace(
+            scenario,
+            controller=dataclasses.replace(scenario.controller, saturation="friction"),
+            plan=dataclasses.replace(
+                scenario.plan, band_limits="friction", friction_utilisation=share
+            ),
+        )
+
+    bases = [("default", scenario), ("friction", friction(1.0))]
+    if utilisation is not None and utilisation != 1.0:
+        bases.append((f"friction k={utilisation:g}", friction(utilisation)))
     out = {}
-    for label, base in (("default", scenario), ("friction", friction)):
+    for label, base in bases:
         out[(label, "path_dynamics")] = base
         out[(label, "multibody")] = dataclasses.replace(
             base, plant=PlantConfig(model="multibody")
@@ -68,11 +83,16 @@ def _slipping(result, threshold: float) -> np.ndarray:
     return np.any(np.array([result.column(c) for c in slips]) > threshold, axis=0)
 
 
-def run(*, scenario: str = CASE_STUDY, out_dir: str | None = None) -> dict:
-    """Simulate the four variants; returns {key: (SimulationResult, row)}."""
+def run(
+    *,
+    scenario: str = CASE_STUDY,
+    out_dir: str | None = None,
+    utilisation: float | None = UTILISATION,
+) -> dict:
+    """Simulate the variants; returns {key: (SimulationResult, row)}."""
     base = load_scenario(scenario)
     results = {}
-    for key, sc in variants(base).items():
+    for key, sc in variants(base, utilisation).items():
         print(f"running {key} ...", flush=True)
         result = simulate(sc)
         s = result.summary
@@ -101,7 +121,7 @@ def run(*, scenario: str = CASE_STUDY, out_dir: str | None = None) -> dict:
         if out_dir:
             os.makedirs(out_dir, exist_ok=True)
             np.savetxt(
-                os.path.join(out_dir, f"log_{key[0]}_{key[1]}.csv"),
+                os.path.join(out_dir, f"log_{key[0].replace(' ', '_')}_{key[1]}.csv"),
                 result.log,
                 delimiter=",",
                 header=",".join(result.columns),
@@ -144,7 +164,7 @@ def markdown(results: dict, scenario: str) -> str:
             f"| {f('slip_near_edge', 'd')} |"
         )
     lines.append("")
-    for label in ("default", "friction"):
+    for label in _labels(results):
         one_d = results[(label, "path_dynamics")][1]
         body = results[(label, "multibody")][1]
         lines.append(
@@ -157,12 +177,19 @@ def markdown(results: dict, scenario: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _labels(results: dict) -> list:
+    return list(dict.fromkeys(label for label, _ in results))
+
+
 def figure(results: dict, stem: str, title: str) -> None:
     """s(t), v(t), lateral error and slip against the predicted margin."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(4, 2, figsize=(12, 10), sharex=True)
-    for col, label in enumerate(("default", "friction")):
+    labels = _labels(results)
+    fig, axes = plt.subplots(
+        4, len(labels), figsize=(6 * len(labels), 10), sharex=True, squeeze=False
+    )
+    for col, label in enumerate(labels):
         one_d = results[(label, "path_dynamics")][0]
         body = results[(label, "multibody")][0]
         ax = axes[:, col]
@@ -207,9 +234,17 @@ def main() -> None:
     parser.add_argument("--scenario", default=CASE_STUDY)
     parser.add_argument("--markdown", help="write the results page here")
     parser.add_argument("--figure", help="write the figure here (stem: .png)")
-    parser.add_argument("--out", help="write the four logs here")
+    parser.add_argument("--out", help="write the logs here")
+    parser.add_argument(
+        "--utilisation",
+        type=float,
+        default=UTILISATION,
+        help="plan.friction_utilisation of the third pair of runs (1: none)",
+    )
     args = parser.parse_args()
-    results = run(scenario=args.scenario, out_dir=args.out)
+    results = run(
+        scenario=args.scenario, out_dir=args.out, utilisation=args.utilisation
+    )
     text = markdown(results, args.scenario)
     print(text)
     if args.markdown:

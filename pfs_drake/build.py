@@ -317,6 +317,8 @@ class BuiltScenario:
         band_limits: `plan.band_limits` (the s-t planner's force limits).
         time_limit: `simulator.time_limit` [s].
         plant: the `plant:` section (None: the path dynamics).
+        friction_utilisation: `plan.friction_utilisation` (the friction
+            saturation's share of eta F_i).
     """
 
     name: str
@@ -332,6 +334,7 @@ class BuiltScenario:
     band_limits: str
     time_limit: float
     plant: PlantConfig | None = None
+    friction_utilisation: float = 1.0
 
     @property
     def path(self) -> Path:
@@ -396,4 +399,5 @@ def build_scenario(
         band_limits=scenario.plan.band_limits,
         time_limit=scenario.simulator.time_limit,
         plant=scenario.plant,
+        friction_utilisation=scenario.plan.friction_utilisation,
     )

@@ -216,6 +216,12 @@ class PlanConfig:
         "the forces the band's edges are built with: U1, U2 (the paper) or what "
         "friction and the wheels deliver (also the s-t planner's limits)",
     )
+    friction_utilisation: float = setting(
+        1.0,
+        Range("", 0.0, 1.0, lo_open=True),
+        "the share of eta F_i the friction limits of band_limits friction and "
+        "controller.saturation friction may use (1: up to the friction edge)",
+    )
 
 
 # Trajectory obstacles (model.obstacle.TrajectoryMotion). Resource budget:

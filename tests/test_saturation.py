@@ -125,6 +125,38 @@ def test_friction_limits_straight_closed_form(cog_height, friction):
         )
 
 
+@pytest.mark.parametrize("utilisation", [0.9, 0.5])
+def test_friction_utilisation_scales_the_cones(utilisation):
+    # The straight closed form with a share k of eta F_i: u_fric_max =
+    # min(4 Ubar1, k eta m g); and a second oracle on a curve: the limits with
+    # share k are those of the same robot with friction k eta (the only
+    # place eta enters the program is the cones).
+    import dataclasses
+
+    # No CoG height on the straight: equal loads, so each wheel's actuator
+    # bound and its share of friction compare wheel by wheel as in total.
+    dut = FrictionLimits(Path([[0, 0], [10, 0]]), make_robot(), utilisation)
+    robot = make_robot(cog_height=0.15)
+    k_eta_m_g = utilisation * robot.friction * robot.mass * robot.gravity
+    assert make_robot().mass == robot.mass
+    expected = (-min(robot.U2, k_eta_m_g), min(robot.U1, k_eta_m_g))
+    np.testing.assert_allclose(dut.limits(5.0, 1.0), expected, rtol=FRICTION_RTOL)
+    curve = Path([[0, 0], [3, 2], [6, -1], [9, 0]])
+    scaled = dataclasses.replace(robot, friction=utilisation * robot.friction)
+    a = FrictionLimits(curve, robot, utilisation).limits(4.0, 0.5)
+    b = FrictionLimits(curve, scaled).limits(4.0, 0.5)
+    np.testing.assert_allclose(a, b, rtol=FRICTION_RTOL)
+    # Below the edge: strictly inside the full-friction limits.
+    full = FrictionLimits(curve, robot).limits(4.0, 0.5)
+    assert full[0] < a[0] < 0.0 < a[1] < full[1]
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 1.2, float("nan")])
+def test_friction_utilisation_out_of_range_is_refused(bad):
+    with pytest.raises(ValueError, match="friction utilisation"):
+        FrictionLimits(Path([[0, 0], [10, 0]]), make_robot(), bad)
+
+
 def test_friction_limits_are_where_the_allocation_margin_vanishes():
     # Second oracle: the allocation (81) at fixed u (max margin t, a different
     # program) has margin ~0 at u_fric_max, positive just below, negative

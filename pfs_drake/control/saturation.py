@@ -62,6 +62,8 @@ class BandLimits:
         mode: "near_edge", "paper" or "friction" (see the module docstring).
         margin: how close to an edge (m/s) the edge input starts to apply
             in "near_edge".
+        friction_utilisation: mode "friction": the share of each wheel's
+            friction eta F_i its limits may use, in (0, 1].
 
     sigma_max' and sigma_min' are the slopes of the band's sigma on each grid
     interval (the band is linear in sigma between grid points). With
@@ -76,6 +78,7 @@ class BandLimits:
         band: VelocityBand,
         mode: str = "near_edge",
         margin: float = 0.05,
+        friction_utilisation: float = 1.0,
     ):
         if mode not in SATURATION_MODES:
             raise ValueError(
@@ -85,7 +88,11 @@ class BandLimits:
             raise ValueError(f"saturation.margin must be >= 0 [m/s], got {margin}")
         self.mode, self.margin = mode, margin
         self.U1, self.U2 = robot.U1, robot.U2
-        self.friction = FrictionLimits(path, robot) if mode == "friction" else None
+        self.friction = (
+            FrictionLimits(path, robot, friction_utilisation)
+            if mode == "friction"
+            else None
+        )
         s = band.s
         self._s, self._band = s, band
         mid = 0.5 * (s[1:] + s[:-1])

@@ -351,10 +351,18 @@ class FrictionLimits:
 
     Args:
         path, robot: the path and the robot.
+        utilisation: the share of each wheel's friction eta F_i the limits
+            may use, in (0, 1]: the cones are |f_i| <= utilisation eta F_i
+            (a margin below the friction edge; 1: the edge itself).
     """
 
-    def __init__(self, path: Path, robot: Robot):
+    def __init__(self, path: Path, robot: Robot, utilisation: float = 1.0):
+        if not (0.0 < utilisation <= 1.0):
+            raise ValueError(
+                f"friction utilisation must be in (0, 1], got {utilisation}"
+            )
         self.path, self.robot = path, robot
+        self.utilisation = float(utilisation)
         self.model = ContactModel(path, robot)
         n = self.model.n_w
         self.n_w = n
@@ -362,7 +370,7 @@ class FrictionLimits:
         self._X = prog.NewContinuousVariables(3 * n, "X")
         sdd = prog.NewContinuousVariables(1, "sdd")
         prog.AddBoundingBoxConstraint(0.0, np.inf, self._X[2 * n :])  # (14)
-        add_friction_cones(prog, self._X, robot.friction)  # (13)
+        add_friction_cones(prog, self._X, self.utilisation * robot.friction)  # (13)
         self._balance = prog.AddLinearEqualityConstraint(
             np.zeros((6, 3 * n + 1)), np.zeros(6), np.concatenate([self._X, sdd])
         )

@@ -39,14 +39,17 @@ from pfs_drake.offline.planner import NominalPlan, _trajectory
 _PASSES = 4
 
 
-def friction_force_limits(path, robot) -> Callable[[float, float], tuple[float, float]]:
-    """(s [m], v [m/s]) -> (u_lo, u_hi) [N]: what friction and the wheel
-    actuators deliver (`FrictionLimits`), within the 1-D range [-U2, U1];
+def friction_force_limits(
+    path, robot, utilisation: float = 1.0
+) -> Callable[[float, float], tuple[float, float]]:
+    """(s [m], v [m/s]) -> (u_lo, u_hi) [N]: what friction (its share
+    `utilisation` of eta F_i) and the wheel actuators deliver
+    (`FrictionLimits`), within the 1-D range [-U2, U1];
     (nan, nan) where no wheel forces hold the path at that speed, or where
     the solver cannot decide it."""
     from pfs_drake.model.contact import FrictionLimits, FrictionLimitsError
 
-    program = FrictionLimits(path, robot)
+    program = FrictionLimits(path, robot, utilisation)
 
     def limits(s: float, v: float) -> tuple[float, float]:
         try:

@@ -76,7 +76,7 @@ def plan_path(path: Path, robot: Robot, cfg: PlanConfig) -> OfflinePlan:
             friction_velocity_band,
         )
 
-        limits = friction_force_limits(path, robot)
+        limits = friction_force_limits(path, robot, cfg.friction_utilisation)
         band = friction_velocity_band(profile, limits)
         optimal = friction_time_optimal_plan(profile, band, limits)
     else:

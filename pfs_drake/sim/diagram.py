@@ -372,6 +372,7 @@ def AddSaturation(builder, built: BuiltScenario, ctrl):
         built.offline.band,
         mode=cfg.saturation,
         margin=cfg.saturation_margin,
+        friction_utilisation=built.friction_utilisation,
     )
     sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
     builder.Connect(ctrl.GetOutputPort("u_cmd"), sat.GetInputPort("u_cmd"))
