@@ -38,12 +38,14 @@ READY_ATTRIBUTE = "data-pfs-ready"
 
 
 def scene_geometry(scenario, extent=None, controller=None) -> SceneGeometry:
-    """The `SceneGeometry` of a scenario (path, footprints, alarm horizons)
-    and a controller (its mode names); `extent` (k, 2) adds points [m] the
-    view must show."""
-    from pfs_drake.build import build_geometry
+    """The `SceneGeometry` of a scenario (path, footprints, alarm horizons,
+    and with `plant.model: multibody` the robot's 3-D body) and a controller
+    (its mode names); `extent` (k, 2) adds points [m] the view must show."""
+    from pfs_drake.build import build_geometry, build_robot
+    from pfs_drake.sim.meshcat_body import body_geometry
 
     geometry = build_geometry(scenario)
+    multibody = scenario.plant is not None and scenario.plant.model == "multibody"
     return SceneGeometry(
         path=geometry.path,
         robot_footprint=geometry.robot_footprint,
@@ -52,6 +54,8 @@ def scene_geometry(scenario, extent=None, controller=None) -> SceneGeometry:
         mu_alarm=scenario.controller.mu_alarm,
         extent=extent,
         modes=mode_names(controller),
+        # A multibody run: its 3-D body from the logged wheel joints.
+        body=body_geometry(build_robot(scenario.robot)) if multibody else None,
     )
 
 

@@ -226,6 +226,12 @@ def contact_stiffness(robot: Robot) -> float:
     return robot.mass * robot.gravity / (robot.num_wheels * REST_PENETRATION)
 
 
+def chassis_height(robot: Robot) -> float:
+    """The chassis visual's height [m]: twice the CoG height less its 2 cm
+    clearance, at least 5 cm (only drawn: the inertia is `chassis_inertial`)."""
+    return max(0.05, 2.0 * robot.cog_height - 0.02)
+
+
 def robot_sdformat(robot: Robot, config: PlantConfig) -> str:
     """The SDFormat 1.9 text of the robot (see the module docstring)."""
     chassis = chassis_inertial(robot, config.wheel_mass)
@@ -234,7 +240,7 @@ def robot_sdformat(robot: Robot, config: PlantConfig) -> str:
     xy = np.asarray(robot.footprint)
     size = xy.max(axis=0) - xy.min(axis=0)
     mid = 0.5 * (xy.max(axis=0) + xy.min(axis=0))
-    height = max(0.05, 2.0 * robot.cog_height - 0.02)
+    height = chassis_height(robot)
     links = [
         '<link name="chassis">'
         + _inertial(chassis, np.zeros(3))

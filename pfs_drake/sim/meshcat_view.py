@@ -45,6 +45,7 @@ from pfs_drake.model.geometry import ConvexPolygon, _convex_hull
 from pfs_drake.model.path import Path
 from pfs_drake.prediction.classifier import STATUS_SIZE
 from pfs_drake.prediction.distance import polygon_distance
+from pfs_drake.sim.meshcat_body import BodyPainter, wheel_roll_angles
 
 # Frames per second of the views [Hz]: smooth playback (the log has 100).
 DEFAULT_RATE = 25.0
@@ -112,6 +113,9 @@ class SceneGeometry:
             obstacles' true positions over the run), besides the path.
         modes: the names of the controller's mode values 0, 1, ...
             (`mode_names`).
+        body: the multibody robot's 3-D body (`meshcat_body.BodyGeometry`),
+            drawn in a 3-D view from the frames' wheel angles; None: the
+            top view of the footprints only.
     """
 
     path: Path
@@ -121,6 +125,7 @@ class SceneGeometry:
     mu_alarm: float
     extent: np.ndarray | None = None
     modes: tuple = DEFAULT_MODES
+    body: object = None
 
     def bounds(self, margin: float = 0.8) -> tuple[float, float, float, float]:
         """(xmin, xmax, ymin, ymax) [m] of the path and `extent`, with `margin`
@@ -145,6 +150,8 @@ class SceneFrame:
         estimates: (n, 5) the controller's view [x, y, vx, vy, yaw] (m, m/s,
             rad); rows of NaN while an obstacle is not yet estimated.
         alarms: (n,) F_a per obstacle.
+        wheel_steer, wheel_roll: (n_w,) the wheels' steering and roll
+            angles [rad] (the 3-D body's; None without one).
     """
 
     t: float
@@ -155,6 +162,8 @@ class SceneFrame:
     obstacle_poses: np.ndarray
     estimates: np.ndarray
     alarms: np.ndarray
+    wheel_steer: np.ndarray | None = None
+    wheel_roll: np.ndarray | None = None
 
 
 def swept_polygon(polygon: ConvexPolygon, velocity, horizon: float) -> ConvexPolygon:
@@ -222,16 +231,37 @@ class MeshcatPainter:
         n = len(geometry.obstacle_footprints)
         # Scene-tree names: one per obstacle, unique whatever the scenario's names.
         self._names = [f"obstacle_{j}" for j in range(n)]
+        self._body = (
+            None
+            if geometry.body is None
+            else BodyPainter(meshcat, geometry.body, prefix)
+        )
 
     def setup(self) -> None:
         """Static objects, per-mode robot prisms, obstacles and the camera."""
         m, g, p = self.meshcat, self.geometry, self.prefix
         m.Delete(p)
+        xmin, xmax, ymin, ymax = g.bounds()
+        if self._body is not None:
+            self._setup_3d(xmin, xmax, ymin, ymax)
+        else:
+            self._setup_top_view(xmin, xmax, ymin, ymax)
+        self._setup_scene()
+
+    def _setup_3d(self, xmin, xmax, ymin, ymax) -> None:
+        """The 3-D body and a perspective camera looking down on the scene
+        from its -y side (orbit with the mouse)."""
+        self._body.setup()
+        cx, cy = 0.5 * (xmin + xmax), 0.5 * (ymin + ymax)
+        span = max(xmax - xmin, ymax - ymin)
+        self.meshcat.SetCameraPose([cx, cy - 0.9 * span, 0.7 * span], [cx, cy, 0.0])
+
+    def _setup_top_view(self, xmin, xmax, ymin, ymax) -> None:
         # Top view: an orthographic camera above the path looking down (-z),
         # world x to the right and y up on the screen (Set2dRenderMode's
         # camera looks along its +y axis; turned by -90 deg about x it looks
         # along world -z, with its +z, the screen's up, along world +y).
-        xmin, xmax, ymin, ymax = g.bounds()
+        m = self.meshcat
         m.Set2dRenderMode(
             RigidTransform(RotationMatrix.MakeXRotation(-math.pi / 2), [0, 0, 10.0]),
             xmin,
@@ -244,6 +274,9 @@ class MeshcatPainter:
         for light in ("SpotLight", "PointLightNegativeX", "PointLightPositiveX"):
             m.SetProperty(f"/Lights/{light}/<object>", "intensity", 0.0)
         m.SetProperty("/Lights/FillLight/<object>", "intensity", 0.0)
+
+    def _setup_scene(self) -> None:
+        m, g, p = self.meshcat, self.geometry, self.prefix
         s = np.linspace(0.0, g.path.length, 600)
         xy = g.path.position(s)[:, :2]
         tangent = np.gradient(xy, axis=0)
@@ -295,6 +328,8 @@ class MeshcatPainter:
         m, g, p, t = self.meshcat, self.geometry, self.prefix, time_in_recording
         x, y, theta = (float(c) for c in frame.robot_pose)
         m.SetTransform(f"{p}/robot", _pose(x, y, theta), t)
+        if self._body is not None and frame.wheel_steer is not None:
+            self._body.draw((x, y, theta), frame.wheel_steer, frame.wheel_roll, t)
         mode = int(round(frame.mode)) if np.isfinite(frame.mode) else -1
         # A mode value the controller does not name shows no robot body.
         for k in range(len(g.modes)):
@@ -396,6 +431,11 @@ def frames_from_log(
     n = len(geometry.obstacle_footprints)
     frames = []
     rc = geometry.robot_footprint.centroid
+    steer = roll = None
+    if geometry.body is not None:
+        wheels = range(geometry.body.num_wheels)
+        steer = np.array([col[f"w{i}_steer"] for i in wheels])
+        roll = wheel_roll_angles(t, np.array([col[f"w{i}_spin"] for i in wheels]))
     for time, i in zip(times, rows):
         heading = col["heading"][i]
         x, y = _origin_from_centre(col["x"][i], col["y"][i], heading, rc)
@@ -432,6 +472,8 @@ def frames_from_log(
                 obstacle_poses=poses,
                 estimates=estimates,
                 alarms=alarms,
+                wheel_steer=None if steer is None else steer[:, i],
+                wheel_roll=None if roll is None else roll[:, i],
             )
         )
     return frames
