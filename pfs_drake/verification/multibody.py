@@ -12,12 +12,12 @@ would otherwise accumulate what the feedback laws correct), each starting
 at the end of the previous one.
 
 Tolerances: on the case study with the friction saturation the deviations
-are 6.2 mm and 9.4 mm/s (the body's pitch and load transfer, the dampers'
-creep at the friction edge, the drive's 1 ms allocation lag); the same
+are 6.1 mm and 9.2 mm/s (the body's pitch and load transfer, the dampers'
+creep at the friction edge, the plant's one-step lag behind each tick's u); the same
 predictor on the path dynamics' own run gives 1e-5 (its integration
 error). 2 cm and 2 cm/s over 1 s: a 2 % error of the modelled mass at the
 case study's ~1 m/s^2 is 2 cm/s in 1 s. The check can fail: the default
-saturation's run (which slides on 840 ticks and leaves the body turned by
+saturation's run (which slides on 853 ticks and leaves the body turned by
 up to 0.25 rad, off the 1-D model's geometry) deviates by 0.17 m/s on its
 non-slipping ticks.
 """
