@@ -4,24 +4,24 @@
         [--markdown docs/results/multibody_case_study.md]
         [--figure docs/figures/multibody_case_study] [--out out/multibody]
 
-Runs the scenario (default: diagrams/scenarios/kyriakopoulos1993.yaml)
-six times in one process, controller pfs: with `plant.model`
-path_dynamics and multibody, each with the scenario's own saturation
-("default"), with `controller.saturation: friction` and
-`plan.band_limits: friction` ("friction"), and with those held to
-`plan.friction_utilisation` = `--utilisation` (0.9) of each wheel's
-friction ("friction k=0.9"; `--utilisation 1` skips it). Reported per run: arrival, final
-time, collision and least distance, the wall time and real-time factor
-(same process, same load: the ratio multibody / path dynamics is the
-number that travels between machines), the max |lateral error| and |heading
-error|, the slip ticks (some wheel's contact slipping faster than
-`plant.slip_speed`) and the largest slip speed, and the allocation's
-predicted friction-exceeding ticks (`skid_ticks`: the allocation (81) of
-the applied u has a negative margin). For each multibody run also: how many
-of its slip ticks the allocation predicted (its own log's margins), and how
-many slip ticks fall where the allocation's margin is within 1 N of the
-friction edge. The figure compares s(t), v(t), the lateral error and the
-slip against the allocation's predicted margin.
+Runs the scenario (default: diagrams/scenarios/kyriakopoulos1993.yaml) six
+times in one process, controller pfs: with `plant.model` path_dynamics and
+multibody, each with the scenario's own saturation ("default"), with
+`controller.saturation: friction` and `plan.band_limits: friction`
+("friction"), and with those held to `plan.friction_utilisation` =
+`--utilisation` (0.9) of each wheel's friction ("friction k=0.9";
+`--utilisation 1` skips it). Reported per run: arrival, final time,
+collision and least distance, the wall time and real-time factor (same
+process, same load: the ratio multibody / path dynamics is the number that
+travels between machines), the max |lateral error| and |heading error|, the
+slip ticks (some wheel's contact slipping faster than `plant.slip_speed`)
+and the largest slip speed, and the allocation's predicted friction-
+exceeding ticks (`skid_ticks`: the allocation (81) of the applied u has a
+negative margin). For each multibody run also: how many of its slip ticks
+the allocation predicted (its own log's margins), and how many slip ticks
+fall where the allocation's margin is within 1 N of the friction edge. The
+figure compares s(t), v(t), the lateral error and the slip against the
+allocation's predicted margin.
 """
 
 from __future__ import annotations
