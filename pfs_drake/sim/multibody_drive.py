@@ -99,25 +99,22 @@ class WheelDrive(LeafSystem):
     state: the wheel rates the motors' limit reads, see `motor_torque`; the
     drive motors top out at robot.top_speed / r_i), `wheel_contact`
     (`WheelSlip`'s: the normal forces, which split u over the driven wheels
-    where the allocation does not), `sample` (the controller's [s, v, t]:
-    the allocation splits u at it; unconnected: at the projection) and
-    `ramp` (the `RateRamp`'s output: the desired state's increments since
-    the run's start, integrated at the plant step).
-    Output ports (held state, read without a Python call): `actuation` (the
-    model instance's actuation: drive torques [N m], zero feed-forward on
-    the steering actuators), `desired_base` and `desired_slope`: the plant's
-    desired state is desired_base + ramp, the steering angles [rad] at the
-    steering actuators and, at the drive actuators, the dampers' desired
-    rates [rad/s], each wheel's rolling rate at its centre's ground speed
-    at the update, advanced at desired_slope [rad/s^2] = rho_i vdot / r_i
-    (the 1-D model's acceleration under u) by the ramp.
+    where the allocation does not) and `sample` (the controller's [s, v,
+    t]: the allocation splits u at it; unconnected: at the projection).
+    Output ports: `actuation` (held state, read without a Python call: the
+    model instance's actuation, drive torques [N m], zero feed-forward on
+    the steering actuators) and `desired_state` (the model instance's
+    desired state: the steering angles [rad] at the steering actuators and,
+    at the drive actuators, the dampers' desired rates [rad/s], each wheel's
+    rolling rate at its centre's ground speed; `desired_state`).
 
-    Everything runs every `period` [s] (the control period) at `offset`,
-    nothing at the plant step: the torques are held for a tick (u is), the
-    steering angles too (the twist law's gains are slow next to it), and the
-    dampers' desired rates follow the wheels' accelerating rolling rate
-    between updates through the ramp (held, they would lag it by alpha P:
-    a brake of d alpha P / r, ~4 N per 5 cm wheel at 1 m/s^2).
+    Everything runs every `period` [s] (the control period) at `offset`:
+    the torques are held for a tick (u is), the steering angles too (the
+    twist law's gains are slow next to it). At the plant step only the
+    dampers' desired rates are evaluated, as base + G x, a linear map of the
+    body's state x held from the update: they must follow the wheels'
+    accelerating rolling rate (held, they would lag it by alpha P: a brake
+    of d alpha P / r, ~4 N per 5 cm wheel at 1 m/s^2).
     """
 
     def __init__(
