@@ -46,7 +46,25 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 HORIZON = 4.0  # s: the issue's target horizon
 REPORT_AT = (1.0, 2.0, 4.0)  # s
-OCCUPANCIES = ("inflated", "calibrated")
+# (label, st_planner settings): the inflated default, the calibrated set
+# scored against later estimates (bounded-acceleration warm-up), against
+# later measurements, and against measurements with the pooled warm-up.
+OCCUPANCIES = (
+    ("inflated", {"occupancy": "inflated"}),
+    ("calibrated", {"occupancy": "calibrated"}),
+    (
+        "calibrated, measured",
+        {"occupancy": "calibrated", "occupancy_scores": "measurement"},
+    ),
+    (
+        "calibrated, measured, pooled",
+        {
+            "occupancy": "calibrated",
+            "occupancy_scores": "measurement",
+            "occupancy_warmup": "pooled",
+        },
+    ),
+)
 SETTLED = 1.0  # s: the age of a "settled" track
 # estimator.initial_velocity_sigma for road traffic [m/s] (the default 1 m/s
 # gates every measurement of a fast car: estimator_config.py).
@@ -165,34 +183,185 @@ def _truth(motions):
     return truth_at
 
 
-def evaluate(dataset: Dataset, model: str, occupancy: str):
+_TRACKS: dict = {}  # (case name, model) -> tracks: simulated once per run
+
+
+def _tracks(case: Case, model: str):
+    key = (case.name, id(case), model)
+    if key not in _TRACKS:
+        _TRACKS[key] = _simulate(case, model)
+    return _TRACKS[key]
+
+
+def _simulate(case: Case, model: str):
+    sensor = build_sensor_params(case.sensor)
+    estimator = build_estimator_params(
+        case.sensor, dataclasses.replace(case.estimator, model=model)
+    )
+    return SimulateBankTracking(
+        case.motions, sensor, estimator, t_end=case.t_end, seed=case.seed
+    )
+
+
+def evaluate(dataset: Dataset, model: str, settings: dict, phases: bool = False):
     """(centres, radii, truth, ages) of every prediction of `dataset` with
-    `model` and `occupancy` (`track_predictions`), all cases stacked."""
+    `model` and the st_planner `settings` (`track_predictions`), all cases
+    stacked; with `phases` also (k, n_h) bool: the step's radius was the
+    calibrated one (False: the warm-up) when the prediction was made."""
     parts = []
     for case in dataset.cases:
-        sensor = build_sensor_params(case.sensor)
-        estimator = build_estimator_params(
-            case.sensor, dataclasses.replace(case.estimator, model=model)
-        )
-        planner = dataclasses.replace(
-            case.st_planner, horizon=HORIZON, occupancy=occupancy
-        )
+        planner = dataclasses.replace(case.st_planner, horizon=HORIZON, **settings)
         params = build_st_planner_params(planner, model)
-        tracks = SimulateBankTracking(
-            case.motions, sensor, estimator, t_end=case.t_end, seed=case.seed
+        tracks = _tracks(case, model)
+        predictor = OccupancyPredictor(params)
+        calibrated = []
+        if phases:
+            predict = predictor.predict
+
+            def recorded(*args, predict=predict, predictor=predictor):
+                calibrated.append(np.isfinite(predictor.calibration.radii))
+                return predict(*args)
+
+            predictor.predict = recorded
+        out = track_predictions(
+            tracks.times,
+            tracks.estimate,
+            tracks.covariance,
+            tracks.status[:, :, 0] > 0.5,
+            _truth(case.motions),
+            predictor,
+            params.replan_period,
+            tracks.measurement,
         )
-        parts.append(
-            track_predictions(
-                tracks.times,
-                tracks.estimate,
-                tracks.covariance,
-                tracks.status[:, :, 0] > 0.5,
-                _truth(case.motions),
-                OccupancyPredictor(params),
-                params.replan_period,
+        if phases:
+            out = (*out, np.array(calibrated).reshape(len(out[0]), -1))
+        parts.append(out)
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))
+
+
+def step_scores(dataset: Dataset, model: str) -> dict:
+    """The first step's (one sensor period) residuals on `dataset`: per
+    sample of each track, |p_hat(t + dt) - c| (the estimate-based score),
+    |z(t + dt) - c| (the measurement-based one) and |p(t + dt) - c| (the
+    truth's), c the model's prediction from the estimate at t; split by
+    whether the estimator coasted (its innovation gate rejected the
+    measurement at t + dt). Also the estimate's error |p_hat - p| over its
+    worst-axis sigma. Medians and 95th percentiles [m]."""
+    from pfs_drake.prediction.occupancy import predict_poses
+
+    rows = []  # (coasting, score_est, score_meas, truth error, error / sigma)
+    for case in dataset.cases:
+        tr = _tracks(case, model)
+        dt = tr.times[1] - tr.times[0]
+        truth_at = _truth(case.motions)
+        for j in range(len(case.motions)):
+            st = tr.status[j]
+            truth = truth_at(j, tr.times)
+            for i in range(len(tr.times) - 2):
+                same_track = st[i + 1, 5] == st[i, 5]  # no re-initialization
+                if not (st[i, 0] > 0.5 and st[i + 1, 0] > 0.5 and same_track):
+                    continue
+                # The sensor's output logged at a sample is the previous
+                # sample's measurement (its stamp says so).
+                z = tr.measurement[j, i + 2]
+                fresh = abs(z[4] - tr.times[i + 1]) < 0.25 * dt
+                if not (fresh and z[3] > 0.5 and np.all(np.isfinite(truth[i : i + 2]))):
+                    continue
+                est, cov = tr.estimate[j, i], tr.covariance[j, i]
+                c, sig = predict_poses(est, cov, [0.0, dt], model)
+                c = c[1, :2]
+                rows.append(
+                    (
+                        st[i + 1, 6] > 0,
+                        np.hypot(*(tr.estimate[j, i + 1, :2] - c)),
+                        np.hypot(*(z[:2] - c)),
+                        np.hypot(*(truth[i + 1] - c)),
+                        np.hypot(*(est[:2] - truth[i])) / max(sig[0], 1e-12),
+                    )
+                )
+    a = np.array(rows, float).reshape(-1, 5)
+    out = {}
+    for name, keep in (
+        ("all", np.ones(len(a), bool)),
+        ("coasting", a[:, 0] > 0.5),
+        ("updated", a[:, 0] < 0.5),
+    ):
+        sel = a[keep]
+        out[name] = {
+            "n": int(len(sel)),
+            **{
+                key: (np.median(sel[:, col]), np.percentile(sel[:, col], 95))
+                if len(sel)
+                else (np.nan, np.nan)
+                for key, col in (
+                    ("estimate score", 1),
+                    ("measurement score", 2),
+                    ("truth error", 3),
+                    ("estimate error / sigma_0", 4),
+                )
+            },
+        }
+    return out
+
+
+PHASE_AT = (0.1, 0.5, 1.0)  # s
+
+
+def phase_split(centres, radii, truth, calibrated, data, model, label) -> dict:
+    """Coverage at `PHASE_AT` split by the step's phase (`evaluate`)."""
+    error = np.hypot(*(truth - centres).transpose(2, 0, 1))
+    out = {"data": data, "model": model, "occupancy": label, "cells": []}
+    for at in PHASE_AT:
+        h = int(round(at / 0.1))
+        valid = np.isfinite(error[:, h])
+        cell = []
+        for phase in (True, False):
+            keep = valid & (calibrated[:, h] == phase)
+            inside = error[keep, h] <= radii[keep, h]
+            cell.append((float(inside.mean()) if keep.any() else np.nan, keep.sum()))
+        out["cells"].append(cell)
+    return out
+
+
+def phase_table(rows) -> str:
+    """The markdown table of `phase_split` rows."""
+    head = "| data | model | occupancy | " + " | ".join(
+        f"{at:g} s calibrated (n) | {at:g} s warm-up (n)" for at in PHASE_AT
+    )
+    lines = [head + " |", "|---" * (3 + 2 * len(PHASE_AT)) + "|"]
+    for r in rows:
+        cells = [
+            f"{100 * c:.1f} % ({n})" if n else "- (0)"
+            for cell in r["cells"]
+            for c, n in cell
+        ]
+        lines.append(
+            f"| {r['data']} | {r['model']} | {r['occupancy']} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def score_table(rows) -> str:
+    """The markdown table of `step_scores` per model."""
+    keys = ("estimate score", "measurement score", "truth error")
+    lines = [
+        "| model | samples | n | "
+        + " | ".join(f"{k} [m]" for k in keys)
+        + " | estimate error / sigma_0 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for model, parts in rows:
+        for name, d in parts.items():
+            cells = [f"{d[k][0]:.3f} / {d[k][1]:.3f}" for k in keys]
+            ratio = d["estimate error / sigma_0"]
+            lines.append(
+                f"| {model} | {name} | {d['n']} | "
+                + " | ".join(cells)
+                + f" | {ratio[0]:.1f} / {ratio[1]:.1f} |"
             )
-        )
-    return tuple(np.concatenate([p[i] for p in parts]) for i in range(4))
+    return "\n".join(lines) + "\n"
 
 
 def table(rows) -> str:
@@ -247,11 +416,13 @@ def run(
     ]
     if generated is not None:
         datasets.append(generated_dataset(generated, count))
-    rows = []
+    road = datasets[1]  # the recorded scenes with the road-user prior
+    rows, phase_rows, score_rows = [], [], []
     for data in datasets:
         for model in models:
-            for occupancy in OCCUPANCIES:
-                c, r, y, age = evaluate(data, model, occupancy)
+            for label, settings in OCCUPANCIES:
+                calibrated = settings["occupancy"] == "calibrated"
+                c, r, y, age, *ph = evaluate(data, model, settings, calibrated)
                 for tracks, keep in (
                     ("all", np.ones(len(age), bool)),
                     (f">= {SETTLED:g} s", age >= SETTLED - 1e-9),
@@ -263,10 +434,17 @@ def run(
                         data=data.name,
                         tracks=tracks,
                         model=model,
-                        occupancy=occupancy,
+                        occupancy=label,
                     )
                     rows.append(row)
                     print(table([row]).splitlines()[-1], flush=True)
+                if calibrated and data is road:
+                    phase_rows.append(
+                        phase_split(c, r, y, ph[0], data.name, model, label)
+                    )
+            if data is road:
+                score_rows.append((model, step_scores(data, model)))
+        _TRACKS.clear()
     names = ", ".join(f"{len(d.cases)} {d.name}" for d in datasets)
     text = (
         "# Prediction coverage per motion model\n\n"
@@ -283,7 +461,21 @@ def run(
         "still converging from its zero prior). Run time "
         f"{time.time() - start:.0f} s.\n\n"
         "<!-- docs-test: skip (minutes of filtering) -->\n"
-        "```bash\nPYTHONPATH=. python analysis/coverage.py\n```\n\n" + table(rows)
+        "```bash\nPYTHONPATH=. python analysis/coverage.py\n```\n\n"
+        + table(rows)
+        + "\n## The first steps on recorded traffic\n\n"
+        "Coverage at the steps 0.1 / 0.5 / 1 s of the calibrated sets split by "
+        "the radius the step had when the prediction was made: its own "
+        "calibrated one (>= 20 scores) or the warm-up radius; n: predictions.\n\n"
+        + phase_table(phase_rows)
+        + "\nThe first sensor period (0.1 s) on the recorded scenes, 40 m/s "
+        "prior, every sample of every track: the estimate-based score "
+        "|p_hat(t + dt) - c|, the measurement-based one |z(t + dt) - c| and "
+        "the truth's error |p(t + dt) - c| (c: the model's prediction from "
+        "the estimate at t), split by whether the estimator coasted (its gate "
+        "rejected the measurement at t + dt), and the estimate's error over "
+        "its own worst-axis sigma; median / 95th percentile.\n\n"
+        + score_table(score_rows)
     )
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:

@@ -212,6 +212,7 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
         mode=mode,
         resume=config.resume,
         alarm_off_delay=config.alarm_off_delay,
+        alarm_off_distance=config.alarm_off_distance,
     )
 
 

@@ -415,6 +415,12 @@ class ControllerConfig:
         "pfs: the alarming law is entered at once and left only after the "
         "alarm has been off this long (0: the paper's rule)",
     )
+    alarm_off_distance: float = setting(
+        0.0,
+        Range("m", 0.0, 100.0),
+        "pfs: an obstacle in the alarming set also stays in it while nearer "
+        "than this, its alarm off or not (0: no distance condition)",
+    )
     # The cbf_filter baseline's higher-order barrier rates (control.baselines).
     cbf_alpha_1: float = setting(
         1.0, Range("1/s", 0.0, 1e3, lo_open=True), "cbf_filter: alpha_1"

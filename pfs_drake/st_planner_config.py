@@ -57,6 +57,19 @@ class StPlannerConfig:
         Range("m/s^2", 0.0, 100.0),
         "calibrated: the acceleration bound of the radius before calibration",
     )
+    occupancy_scores: str = setting(
+        "estimate",
+        Choice(("estimate", "measurement")),
+        "calibrated: score a prediction against the later estimate or the "
+        "later measurement (docs/prediction.md)",
+    )
+    occupancy_warmup: str = setting(
+        "bound",
+        Choice(("bound", "pooled")),
+        "calibrated: before a horizon step has its own scores, the "
+        "bounded-acceleration radius, or at least the calibrated radii of "
+        "the shorter steps",
+    )
     w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
     w_nominal: float = setting(
         1.0, Range("1/m", 0.0, 1e6), "cost of leaving the nominal plan"

@@ -122,3 +122,107 @@ def test_track_predictions_on_a_known_line():
     assert np.all(cover == 1.0) and np.all(err < 1e-12)
     # After >= ACI_MIN_SCORES scores per step the radius is the (zero) scores'.
     assert np.all(predictor.calibration.radii[1:21] < 1e-12)
+
+
+def _replay(params, est, truth, meas, period=0.1):
+    """`track_predictions` of one obstacle: estimates `est` (n, 8) at the
+    samples 0, period, ..., true positions `truth` (n, 2), measurements
+    `meas` (n, 2) stamped at their sample (None: no measurements)."""
+    n = len(est)
+    times = np.arange(n) * period
+    cov = np.broadcast_to(np.eye(8) * 1e-8, (1, n, 8, 8))
+    m = None
+    if meas is not None:
+        m = np.zeros((1, n, 5))
+        m[0, :, :2], m[0, :, 3], m[0, :, 4] = meas, 1.0, times
+    predictor = OccupancyPredictor(params)
+
+    def truth_at(j, t):
+        k = np.rint(np.asarray(t, float) / period).astype(int)
+        out = np.full((len(k), 2), np.nan)
+        ok = k < n
+        out[ok] = truth[k[ok]]
+        return out
+
+    out = track_predictions(
+        times, est[None], cov, np.ones((1, n), bool), truth_at, predictor, period, m
+    )
+    return predictor, out
+
+
+def test_measurement_scores_give_the_rayleigh_quantile():
+    # Closed form: an obstacle at rest estimated exactly at the origin whose
+    # true (= measured) position jitters i.i.d. N(0, s^2 I): the scores |z|
+    # are Rayleigh(s), exchangeable, so every step's radius tends to the
+    # 95 % quantile s sqrt(-2 ln 0.05) and the truth is covered 95 % of the
+    # time. The estimate-based scores are 0 (the estimate never moves):
+    # the set shrinks to nothing and covers almost none of the truth.
+    rng = np.random.default_rng(5)
+    s, n = 0.3, 3000
+    truth = rng.normal(0.0, s, (n, 2))
+    est = np.zeros((n, 8))
+    base = dict(
+        horizon=1.0, occupancy="calibrated", prediction_model="constant_velocity"
+    )
+    measured = StPlannerParams(**base, occupancy_scores="measurement")
+    predictor, (c, r, y, _) = _replay(measured, est, truth, truth)
+    q = s * math.sqrt(-2.0 * math.log(0.05))
+    # ~3000 Rayleigh scores per step (400 kept): the empirical 95 % quantile
+    # of 400 has a standard error of ~sqrt(0.05 * 0.95 / 400) / f(q) ~ 3 %
+    # of q; ACI moves the level by a few gamma: 12 % covers both.
+    np.testing.assert_allclose(predictor.calibration.radii[1:], q, rtol=0.12)
+    cover, _ = coverage(c[200:], r[200:], y[200:])
+    # ACI's bound over T = 2800 scores: (0.95 + gamma) / (gamma T) = 0.068.
+    bound = (0.95 + ACI_GAMMA) / (ACI_GAMMA * (n - 200))
+    assert np.all(np.abs(cover[1:] - 0.95) <= bound), cover
+    estimated = StPlannerParams(**base)
+    predictor, (c, r, y, _) = _replay(estimated, est, truth, None)
+    cover, _ = coverage(c[200:], r[200:], y[200:])
+    assert np.all(predictor.calibration.radii[1:] < 1e-3)  # k_sigma sigma_0 only
+    assert np.all(cover[1:] < 0.05)
+
+
+def test_measurements_are_scored_once_at_their_knot():
+    params = StPlannerParams(
+        horizon=1.0, occupancy="calibrated", occupancy_scores="measurement"
+    )
+    dut = OccupancyPredictor(params)
+    P = np.eye(8) * 1e-8
+    dut.observe(0.0, [EST], [P])
+    dut.measure([(EST[0] + 1.0, EST[1], 0.05)])  # between knots: not scored
+    dut.measure([(EST[0] + 1.0, EST[1], 0.05)])  # the same stamp again
+    dut.observe(0.1, [EST], [P])
+    assert all(len(q) == 0 for q in dut.calibration.scores)
+    dut.measure([(0.0, 0.0, 0.2)])
+    dut.measure([(0.0, 0.0, 0.2)])  # handed twice, scored once per prediction
+    dut.observe(0.2, [EST], [P])
+    # The predictions made at 0 and 0.1 s, at steps 2 and 1.
+    assert [len(q) for q in dut.calibration.scores[:3]] == [0, 1, 1]
+    c = predict_poses(EST, np.zeros(64), [0.1, 0.2], params.prediction_model)[0]
+    assert dut.calibration.scores[1][0] == pytest.approx(np.hypot(*c[0, :2]))
+    assert dut.calibration.scores[2][0] == pytest.approx(np.hypot(*c[1, :2]))
+    with pytest.raises(ValueError, match="occupancy_scores"):
+        StPlannerParams(occupancy_scores="truth")
+    with pytest.raises(ValueError, match="occupancy_warmup"):
+        StPlannerParams(occupancy_warmup="none")
+
+
+def test_pooled_warmup_is_floored_by_the_shorter_steps():
+    params = StPlannerParams(
+        horizon=2.0,
+        occupancy="calibrated",
+        occupancy_warmup="pooled",
+        occupancy_acceleration=0.0,
+    )
+    dut = OccupancyPredictor(params)
+    P = initial_covariance(EstimatorParams())
+    t = dut.knots
+    _, sigma = predict_poses(EST, P, t, params.prediction_model)
+    bound = params.k_sigma * sigma
+    np.testing.assert_allclose(dut.radii(EST, P, t), bound)  # nothing calibrated
+    # Steps 1 and 3 calibrated (radius 5 m and 7 m), the others not.
+    dut.calibration.radii[1], dut.calibration.radii[3] = 5.0, 7.0
+    now = params.k_sigma * sigma[0]
+    expected = np.fmax(bound, [np.nan, 5, 5, 7] + [7] * (len(t) - 4))
+    expected[[1, 3]] = [5.0 + now, 7.0 + now]  # their own radius (+ k sigma_0)
+    np.testing.assert_allclose(dut.radii(EST, P, t), expected)

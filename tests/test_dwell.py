@@ -42,6 +42,50 @@ def test_alarm_off_delay_holds_the_alarm_that_long(case_study):
 def test_alarm_off_delay_is_checked():
     with pytest.raises(ValueError, match="alarm_off_delay"):
         PfsGains(alarm_off_delay=-0.1)
+    with pytest.raises(ValueError, match="alarm_off_distance"):
+        PfsGains(alarm_off_distance=-0.1)
+    with pytest.raises(ValueError, match="alarm_off_distance"):
+        PfsGains(alarm_off_distance=np.nan)
+
+
+def _near(case_study, delay, distance, alarm, d):
+    """As `_holds`, with alarm_off_distance and the distance d [m] per tick,
+    the previous tick's law F_a as the set membership (as `Update` does)."""
+    _, offline = case_study
+    gains = PfsGains(alarm_off_delay=delay, alarm_off_distance=distance)
+    ctl = PfsController(offline.path, offline.robot, gains, 1, period=PERIOD)
+    last, in_set, out = np.array([-np.inf]), np.array([False]), []
+    for k, (a, dist) in enumerate(zip(alarm, d)):
+        rows, last = ctl.held_rows(k * PERIOD, [a, 1, 1, dist, 0, 0], last, in_set)
+        in_set = rows[:, 0] > 0.5
+        out.append(rows[0, 0])
+    return np.array(out)
+
+
+def test_alarm_off_distance_keeps_a_near_obstacle_in_the_set(case_study):
+    # On for ticks 0-9, then off; the obstacle recedes from 0.5 m at 1 cm
+    # per tick, so it is nearer than 1.0 m through tick 49 (d = 0.99 m):
+    # held through tick 49 by the distance, though the 0.2 s delay ends at
+    # tick 29; then released for good.
+    n = 100
+    alarm = [1.0] * 10 + [0.0] * (n - 10)
+    d = 0.5 + 0.01 * np.arange(n)
+    held = _near(case_study, 0.2, 1.0, alarm, d)
+    assert np.all(held[:50] == 1.0) and np.all(held[50:] == 0.0)
+    # The distance never adds an obstacle that is not in the set: near but
+    # never alarmed, or near again after its release.
+    assert not _near(case_study, 0.2, 1.0, [0.0] * n, np.full(n, 0.1)).any()
+    back = np.concatenate([d[:60], np.full(n - 60, 0.3)])
+    assert np.all(_near(case_study, 0.2, 1.0, alarm, back)[50:] == 0.0)
+    # With the distance beyond it at once, only the delay holds it.
+    assert np.array_equal(
+        _near(case_study, 0.2, 1.0, alarm, np.full(n, 2.0)),
+        _holds(case_study, 0.2, alarm),
+    )
+    # 0 (the default): the delay alone, whatever the distance.
+    assert np.array_equal(
+        _near(case_study, 0.2, 0.0, alarm, d), _holds(case_study, 0.2, alarm)
+    )
 
 
 def _switches(V_old, V_new):

@@ -157,17 +157,26 @@ class PfsController(ControllerPorts):
             rows[:, 0] = 1.0 if self.forced_mode == "alarming" else 0.0
         return rows
 
-    def held_rows(self, t: float, obstacles, last_on) -> tuple[np.ndarray, np.ndarray]:
+    def held_rows(
+        self, t: float, obstacles, last_on, in_set=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(rows (n, 6), last_on (n,)) at tick time t [s]: the alarm rows with
         F_a set to 1 for every obstacle whose alarm is off but was on less
-        than `gains.alarm_off_delay` [s] ago, and each obstacle's last time
-        [s] with F_a on, this tick included (`last_on`: the previous ones)."""
+        than `gains.alarm_off_delay` [s] ago (or, with
+        `gains.alarm_off_distance` > 0, that was in the alarming set at the
+        previous tick, `in_set` (n,) bool, and is nearer than that [m]),
+        and each obstacle's last time [s] with F_a on, this tick included
+        (`last_on`: the previous ones)."""
         rows = np.array(obstacles, float).reshape(self.num_obstacles, ALARM_SIZE)
         on = rows[:, 0] > 0.5
         last = np.where(on, t, np.asarray(last_on, float))
-        delay = self.gains.alarm_off_delay
-        if delay > 0 and self.gains.mode == "pfs":
+        if self.gains.mode != "pfs":
+            return rows, last
+        delay, near = self.gains.alarm_off_delay, self.gains.alarm_off_distance
+        if delay > 0:
             rows[~on & (t - last < delay - _DELAY_EPS), 0] = 1.0
+        if near > 0 and in_set is not None:
+            rows[~on & np.asarray(in_set, bool) & (rows[:, _D] < near), 0] = 1.0
         return rows, last
 
     def compute(
@@ -235,7 +244,10 @@ class PfsController(ControllerPorts):
         obstacles = self._obstacles.Eval(context) if self.num_obstacles else []
         if self.num_obstacles:
             last_on = context.get_discrete_state(self._last_on).get_value()
-            rows, last_on = self.held_rows(context.get_time(), obstacles, last_on)
+            in_set = held[self._num_fields :: ALARM_SIZE] > 0.5
+            rows, last_on = self.held_rows(
+                context.get_time(), obstacles, last_on, in_set
+            )
             obstacles = rows.reshape(-1)
             discrete_state.get_mutable_vector(self._last_on).SetFromVector(last_on)
         x = self.compute(

@@ -60,6 +60,10 @@ class PfsGains:
         alarm_off_delay: [s], >= 0. An obstacle stays in the alarming law's
             set until its alarm has been off this long; the alarming law is
             entered at once (0: the paper's rule, F_a alone decides).
+        alarm_off_distance: [m], >= 0. An obstacle in the alarming law's set
+            also stays in it while its distance d is below this, whatever
+            its alarm (0: no such condition); the exit half of a Schmitt
+            trigger whose entry is the alarm.
     """
 
     # The scenario's declared defaults (pfs_drake.config.ControllerConfig).
@@ -73,6 +77,7 @@ class PfsGains:
     mode: str = "pfs"
     resume: str = default_of(ControllerConfig, "resume")
     alarm_off_delay: float = default_of(ControllerConfig, "alarm_off_delay")
+    alarm_off_distance: float = default_of(ControllerConfig, "alarm_off_distance")
 
     def __post_init__(self):
         for name in ("K_p", "K_v", "c", "k_G", "D", "d_0"):
@@ -92,6 +97,11 @@ class PfsGains:
         if not np.isfinite(self.alarm_off_delay) or self.alarm_off_delay < 0:
             raise ValueError(
                 f"controller.alarm_off_delay must be >= 0 s, got {self.alarm_off_delay}"
+            )
+        if not np.isfinite(self.alarm_off_distance) or self.alarm_off_distance < 0:
+            raise ValueError(
+                "controller.alarm_off_distance must be >= 0 m, got "
+                f"{self.alarm_off_distance}"
             )
         if self.resume not in RESUME_MODES:
             raise ValueError(

@@ -12,7 +12,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from pfs_drake.estimation.bank import STATUS_SIZE, AddObstacleSensorBank
+from pfs_drake.estimation.bank import (
+    MEASUREMENT_SIZE,
+    STATUS_SIZE,
+    AddObstacleSensorBank,
+)
 from pfs_drake.estimation.bank_imm import MakeObstacleEstimatorBank
 from pfs_drake.estimation.kalman import NUM_STATES, EstimatorParams
 from pfs_drake.estimation.sensor import SensorParams
@@ -27,6 +31,9 @@ class BankTracks:
         times: (n,) [s].
         truth: (N, n, 8) true states in the estimate layout.
         estimate: (N, n, 8). covariance: (N, n, 8, 8). status: (N, n, 10).
+        measurement: (N, n, 5) the sensor's output [x (m), y (m), yaw
+            (rad), valid, stamp (s)] logged at the same instants (its
+            stamp says which sample it is).
     """
 
     times: np.ndarray
@@ -34,6 +41,7 @@ class BankTracks:
     estimate: np.ndarray
     covariance: np.ndarray
     status: np.ndarray
+    measurement: np.ndarray | None = None
 
 
 def SimulateBankTracking(
@@ -63,6 +71,9 @@ def SimulateBankTracking(
         name: LogVectorOutput(bank.GetOutputPort(name), builder, period)
         for name in ("estimates", "covariances", "statuses")
     }
+    loggers["measurements"] = LogVectorOutput(
+        sensors.GetOutputPort("measurements"), builder, period
+    )
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -80,6 +91,9 @@ def SimulateBankTracking(
         estimate=np.swapaxes(est, 0, 1),
         covariance=np.swapaxes(cov, 0, 1),
         status=np.swapaxes(status, 0, 1),
+        measurement=np.swapaxes(
+            logs["measurements"].data().T.reshape(k, n, MEASUREMENT_SIZE), 0, 1
+        ),
     )
 
 

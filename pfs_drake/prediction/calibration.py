@@ -29,7 +29,30 @@ docs/prediction.md), and the coverage of such sets.
   the displacement an acceleration of at most a_max adds to the model's
   extrapolation, plus its k_sigma spread.
 
-`coverage` measures a set: the fraction of true future positions inside it.
+Two declared options change the scores and the warm-up (beyond the above,
+which stays the default):
+
+* `occupancy_scores: measurement`: the score of step h is the distance
+  from the predicted centre to the obstacle's *measurement* stamped at the
+  knot's time, not to the estimate then (`measure` hands the measurements
+  in before each `observe`). The estimate is a poor stand-in for the truth
+  on real traffic: a filter whose innovation gate rejects a manoeuvring car
+  coasts on its own prediction, so the score against it is exactly 0
+  while the car is metres away, and an accepted update moves the estimate
+  only a gain's fraction of the way to the measurement (measured on the
+  recorded scenes: docs/prediction.md). A measurement is the truth plus
+  the sensor's noise, independent of the prediction error: the quantile of
+  |z - c| is then at least that of |p - c| (a sum of independent
+  symmetric unimodal errors is less peaked than either, Birnbaum 1948;
+  Sherman 1955 in the plane), so no estimator term is added: r_h = q_h.
+  Steps are scored only when a valid measurement is stamped within
+  dt_plan / 4 of the knot, once per measurement.
+* `occupancy_warmup: pooled`: a step without its own `ACI_MIN_SCORES`
+  scores takes the largest of the bounded-acceleration radius and the
+  calibrated radii of the shorter steps (their scores pooled as a floor:
+  a prediction error at a longer horizon is not expected to be smaller).
+  The first steps fill within a second, the far ones need h dt_plan
+  seconds and 20 scores, which a short recording may never give.
 """
 
 from __future__ import annotations
@@ -50,6 +73,10 @@ ACI_WINDOW = 400
 # bounded-acceleration one: the 1 - alpha = 95 % quantile of fewer than 20
 # scores is their maximum.
 ACI_MIN_SCORES = 20
+# The score sources and warm-ups (module docstring; st_planner.occupancy_scores
+# and st_planner.occupancy_warmup).
+SCORE_SOURCES = ("estimate", "measurement")
+WARMUPS = ("bound", "pooled")
 
 
 class ConformalRadius:
@@ -68,22 +95,30 @@ class ConformalRadius:
         self.scores = [deque(maxlen=ACI_WINDOW) for _ in range(int(num_steps))]
         self.radii = np.full(int(num_steps), np.nan)  # nan: not calibrated yet
 
-    def update(self, h: int, score: float, used_radius: float) -> None:
-        """One residual `score` [m] of step h, whose set had `used_radius` [m]."""
-        err = 1.0 if score > used_radius else 0.0
-        self.alpha_h[h] += ACI_GAMMA * (self.alpha - err)
-        self.scores[h].append(float(score))
-        n = len(self.scores[h])
-        if n < ACI_MIN_SCORES:
-            return
-        level = math.ceil((n + 1) * (1.0 - self.alpha_h[h])) / n
-        ordered = np.sort(np.fromiter(self.scores[h], float))
+    @staticmethod
+    def quantile(scores, alpha: float) -> float:
+        """The ceil((n + 1)(1 - alpha)) / n empirical quantile of `scores`
+        (the largest when that level is above 1, 0 below 0)."""
+        n = len(scores)
+        level = math.ceil((n + 1) * (1.0 - alpha)) / n
+        ordered = np.sort(np.fromiter(scores, float))
         if level >= 1.0:
-            self.radii[h] = ordered[-1]
-        elif level <= 0.0:
-            self.radii[h] = 0.0
-        else:
-            self.radii[h] = ordered[max(math.ceil(level * n) - 1, 0)]
+            return float(ordered[-1])
+        if level <= 0.0:
+            return 0.0
+        return float(ordered[max(math.ceil(level * n) - 1, 0)])
+
+    def update(
+        self, h: int, score: float, used_radius: float, adapt: bool = True
+    ) -> None:
+        """One residual `score` [m] of step h, whose set had `used_radius` [m];
+        `adapt` False keeps alpha_h (the radius was not this step's ACI one)."""
+        if adapt:
+            err = 1.0 if score > used_radius else 0.0
+            self.alpha_h[h] += ACI_GAMMA * (self.alpha - err)
+        self.scores[h].append(float(score))
+        if len(self.scores[h]) >= ACI_MIN_SCORES:
+            self.radii[h] = self.quantile(self.scores[h], self.alpha_h[h])
 
 
 class OccupancyPredictor:
@@ -91,71 +126,137 @@ class OccupancyPredictor:
 
     Args:
         params: the `StPlannerParams` (model, occupancy, k_sigma,
-            inflation_max, occupancy_alpha, occupancy_acceleration, dt_plan,
-            horizon).
+            inflation_max, occupancy_alpha, occupancy_acceleration,
+            occupancy_scores, occupancy_warmup, dt_plan, horizon).
     """
 
     def __init__(self, params):
         self.model = params.prediction_model
         self.mode = params.occupancy
+        self.scores_from = getattr(params, "occupancy_scores", "estimate")
+        self.warmup = getattr(params, "occupancy_warmup", "bound")
+        if self.scores_from not in SCORE_SOURCES:
+            raise ValueError(
+                f"st_planner.occupancy_scores must be one of {SCORE_SOURCES}, "
+                f"got {self.scores_from!r}"
+            )
+        if self.warmup not in WARMUPS:
+            raise ValueError(
+                f"st_planner.occupancy_warmup must be one of {WARMUPS}, "
+                f"got {self.warmup!r}"
+            )
+        # measurement scores: the measurements handed in since the last
+        # observe, (obstacle, x [m], y [m], stamp [s]), and the last stamp
+        # taken per obstacle (each measurement is scored once).
+        self._measured: list = []
+        self._last_stamp: dict = {}
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)
         self.dt = float(params.dt_plan)
         self.knots = np.arange(params.num_intervals + 1) * self.dt
         self.calibration = ConformalRadius(len(self.knots), params.occupancy_alpha)
-        # (made at [s], {obstacle: (centres (n_h, 2), radii (n_h,))}).
+        # (made at [s], {obstacle: (centres (n_h, 2), radii (n_h,), whether
+        # each step's radius was calibrated (n_h,))}).
         self._made = deque(maxlen=len(self.knots) + 1)
         self._last_t = -math.inf
+
+    def measure(self, measurements) -> None:
+        """Hands in the obstacles' current measurements (`occupancy_scores:
+        measurement`; ignored otherwise): per obstacle None or (x [m], y
+        [m], stamp [s]) of a valid one. Call it at every sensor sample (or
+        more often: a stamp already handed in is skipped); the next
+        `observe` scores the predictions whose knot is at their stamps."""
+        if self.mode != "calibrated" or self.scores_from != "measurement":
+            return
+        for j, z in enumerate(measurements):
+            if z is not None and float(z[2]) > self._last_stamp.get(j, -math.inf):
+                self._last_stamp[j] = float(z[2])
+                self._measured.append((j, float(z[0]), float(z[1]), float(z[2])))
+
+    def _knot(self, made_at: float, at: float):
+        """The step h whose knot made_at + h dt_plan is within dt_plan / 4
+        of `at` [s], or None."""
+        h = round((at - made_at) / self.dt)
+        if 0 < h < len(self.knots) and abs(at - made_at - h * self.dt) <= (
+            0.25 * self.dt
+        ):
+            return h
+        return None
+
+    def _score(self, h: int, point, stored) -> None:
+        centres, radii, calibrated = stored
+        score = math.hypot(point[0] - centres[h, 0], point[1] - centres[h, 1])
+        # With the pooled warm-up ACI adapts only on radii it set: the hits
+        # of a wide warm-up radius would otherwise lower the step's
+        # quantile level before it has one (measured: 98.7 -> 94.7 % at 1 s
+        # on the recorded scenes).
+        adapt = self.warmup == "bound" or bool(calibrated[h])
+        self.calibration.update(h, score, radii[h], adapt)
 
     def observe(self, t: float, estimates, covariances) -> None:
         """At a replan at t [s] with the obstacles' estimates and
         covariances (None for an unknown obstacle): score the past
         predictions whose knot time is now against the estimates'
-        positions, then store this replan's (calibrated mode only; the
-        inflated set learns nothing)."""
+        positions (measurement scores: those whose knot is at the stamp of
+        a measurement handed to `measure` since the last call, against
+        it), then store this replan's (calibrated mode only; the inflated
+        set learns nothing)."""
         if self.mode != "calibrated" or not t > self._last_t:
             return
         self._last_t = t
+        if self.scores_from == "estimate":
+            points = [
+                (j, est[0], est[1], t)
+                for j, est in enumerate(estimates)
+                if est is not None
+            ]
+        else:
+            points, self._measured = self._measured, []
         for made_at, predictions in self._made:
-            h = round((t - made_at) / self.dt)
-            if not (0 < h < len(self.knots)) or abs(t - made_at - h * self.dt) > (
-                0.25 * self.dt
-            ):
-                continue
-            for j, (centres, radii) in predictions.items():
-                est = estimates[j]
-                if est is None:
-                    continue
-                score = math.hypot(est[0] - centres[h, 0], est[1] - centres[h, 1])
-                self.calibration.update(h, score, radii[h])
+            for j, x, y, at in points:
+                h = self._knot(made_at, at)
+                if h is not None and j in predictions:
+                    self._score(h, (x, y), predictions[j])
         stored = {}
         for j, (est, cov) in enumerate(zip(estimates, covariances)):
             if est is not None:
                 stored[j] = (
                     predict_poses(est, np.zeros(64), self.knots, self.model)[0][:, :2],
                     self.radii(est, cov, self.knots),
+                    np.isfinite(self.calibration.radii),
                 )
         self._made.append((t, stored))
 
+    def _sigma(self, estimate, covariance, t) -> np.ndarray:
+        if covariance is None:
+            return np.zeros_like(t)
+        return predict_poses(estimate, covariance, t, self.model)[1]
+
+    def _warm(self, sigma, t) -> np.ndarray:
+        """The bounded-acceleration radius k_sigma sigma(t) + a_max t^2 / 2."""
+        return self.k_sigma * sigma + 0.5 * self.a_max * t * t
+
     def radii(self, estimate, covariance, times) -> np.ndarray:
         """The calibrated radius at `times` [s] (n_t,) [m]: the ACI radius
-        of the nearest knot plus k_sigma sigma_0, or before it is
-        calibrated the bounded-acceleration radius k_sigma sigma(t) +
-        a_max t^2 / 2."""
+        of the nearest knot plus k_sigma sigma_0 (measurement scores: the
+        ACI radius alone), or before it is calibrated the bounded-
+        acceleration radius k_sigma sigma(t) + a_max t^2 / 2 (`pooled`
+        warm-up: at least the calibrated radii of the shorter steps)."""
         t = np.asarray(times, float)
-        if covariance is None:
-            sigma = np.zeros_like(t)
-        else:
-            sigma = predict_poses(estimate, covariance, t, self.model)[1]
-        fallback = self.k_sigma * sigma + 0.5 * self.a_max * t * t
+        fallback = self._warm(self._sigma(estimate, covariance, t), t)
         h = np.clip(np.rint(t / self.dt).astype(int), 0, len(self.knots) - 1)
+        if self.warmup == "pooled":
+            # The calibrated radii of the shorter steps as a floor (nan:
+            # not calibrated, left out by fmax).
+            floor = np.fmax.accumulate(self.calibration.radii)
+            fallback = np.fmax(fallback, floor[h])
         # The scores are residuals against later estimates, which carry the
         # estimator's own error: |p - c| <= |p_hat - c| + |p - p_hat|, and
         # the last term is covered by k_sigma of the estimate's position
         # spread (without it, coverage at 0.1 s was 88 %: measured).
         now = 0.0
-        if covariance is not None:
+        if covariance is not None and self.scores_from == "estimate":
             now = (
                 self.k_sigma
                 * predict_poses(estimate, covariance, [0.0], self.model)[1][0]
@@ -214,7 +315,14 @@ def coverage(centres, radii, truth) -> tuple[np.ndarray, np.ndarray]:
 
 
 def track_predictions(
-    times, estimates, covariances, initialized, truth_at, predictor, period
+    times,
+    estimates,
+    covariances,
+    initialized,
+    truth_at,
+    predictor,
+    period,
+    measurements=None,
 ):
     """Replays the planner's predictions over recorded tracks.
 
@@ -231,6 +339,9 @@ def track_predictions(
             nan where obstacle j is absent.
         predictor: an `OccupancyPredictor` (its knots are the horizons).
         period: the replan period [s].
+        measurements: (N, n, 5) the sensor's [x, y, yaw, valid, stamp] at
+            the samples, handed to `predictor.measure` at every sample
+            (valid ones only), or None.
 
     Returns:
         (centres (k, n_h, 2), radii (k, n_h), truth (k, n_h, 2), ages (k,)):
@@ -248,6 +359,15 @@ def track_predictions(
         born = np.where(
             initialized[:, i], np.where(np.isnan(born), times[i], born), np.nan
         )
+        if measurements is not None:
+            predictor.measure(
+                [
+                    (m[0], m[1], m[4])
+                    if m[3] > 0.5 and np.all(np.isfinite(m))
+                    else None
+                    for m in measurements[:, i]
+                ]
+            )
         if i % step:
             continue
         t = times[i]

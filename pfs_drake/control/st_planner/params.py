@@ -96,6 +96,11 @@ class StPlannerParams:
         occupancy_alpha: calibrated: the miscoverage target [-].
         occupancy_acceleration: calibrated: the acceleration bound [m/s^2]
             of the radius before a horizon has residuals.
+        occupancy_scores: calibrated: "estimate" (the later estimate) or
+            "measurement" (the later measurement) scores a prediction.
+        occupancy_warmup: calibrated: "bound" (the bounded-acceleration
+            radius before a step has scores) or "pooled" (at least the
+            calibrated radii of the shorter steps).
         prediction_model: the obstacles' motion model (the scenario's
             `estimator.model`), which predicts their poses.
         w_time: weight of the time not yet arrived [-].
@@ -146,6 +151,8 @@ class StPlannerParams:
     occupancy_acceleration: float = default_of(
         StPlannerConfig, "occupancy_acceleration"
     )
+    occupancy_scores: str = default_of(StPlannerConfig, "occupancy_scores")
+    occupancy_warmup: str = default_of(StPlannerConfig, "occupancy_warmup")
     prediction_model: str = default_of(EstimatorConfig, "model")
     w_time: float = default_of(StPlannerConfig, "w_time")
     w_nominal: float = default_of(StPlannerConfig, "w_nominal")
@@ -246,6 +253,15 @@ class StPlannerParams:
                 "st_planner.occupancy must be 'inflated' or 'calibrated', "
                 f"got {self.occupancy!r}"
             )
+        for name, choices in (
+            ("occupancy_scores", ("estimate", "measurement")),
+            ("occupancy_warmup", ("bound", "pooled")),
+        ):
+            if getattr(self, name) not in choices:
+                raise ValueError(
+                    f"st_planner.{name} must be one of {choices}, "
+                    f"got {getattr(self, name)!r}"
+                )
         if not (np.isfinite(self.occupancy_alpha) and 0 < self.occupancy_alpha < 1):
             raise ValueError(
                 "st_planner.occupancy_alpha must be in (0, 1), "
