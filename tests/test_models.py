@@ -322,6 +322,10 @@ def test_estimator_section_loads_and_names_bad_fields(tmp_path):
     [
         "estimator: {model: ctrv}\n",
         "estimator: {model: imm}\nst_planner: {occupancy: calibrated}\n",
+        # Scored against the sensor's measurements (the diagram connects
+        # `obstacle_{j}_measurement`), with the pooled warm-up.
+        "st_planner: {occupancy: calibrated, occupancy_scores: measurement, "
+        "occupancy_warmup: pooled}\n",
     ],
 )
 def test_case_study_runs_with_other_models(tmp_path, sections):

@@ -6,7 +6,8 @@ A discrete LeafSystem with the controllers' common ports
 `sampled_state`, `time_shift`) plus, per obstacle j, the estimator's
 `obstacle_{j}_estimate` (8), `obstacle_{j}_covariance` (64) and
 `obstacle_{j}_status` (7) inputs, which `MakePfsDiagram` connects when a
-controller declares them.
+controller declares them (and, with the calibrated occupancy scored against
+measurements, the sensor's `obstacle_{j}_measurement` (5)).
 
 Every control tick it tracks a reference with the tracking law (57)
 (whose `M vdot_n` term is the reference's acceleration as feed-forward):
@@ -72,6 +73,7 @@ from pfs_drake.control.st_planner import (
     evaluate_profile,
 )
 from pfs_drake.control.st_planner.sticky import jerk_limited, stitched_start
+from pfs_drake.estimation.bank import MEASUREMENT_SIZE
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.prediction.classifier import ALARM_SIZE
@@ -82,6 +84,7 @@ _CTRL = len(ControllerState.get_fields())
 _A_REF = ControllerState.get_fields().index("vdot_n")
 _EST = len(ObstacleEstimate.get_fields())
 _STATUS = len(EstimatorStatus.get_fields())
+_MEASUREMENT = MEASUREMENT_SIZE  # the sensor's [x, y, yaw, valid, stamp]
 # Bookkeeping after the ControllerState: last replan time [s], previous
 # alarm flag, plan start time [s], jerk-form flag, the nominal's re-timing
 # (t0 [s], sigma0 [s], k [-]), whether it was re-timed, and when the tracked
@@ -193,6 +196,14 @@ class StPlannerController(ControllerPorts):
             self._statuses.append(
                 self.DeclareVectorInputPort(f"obstacle_{j}_status", _STATUS)
             )
+        # The calibrated occupancy scored against measurements reads the
+        # sensors' [x, y, yaw, valid, stamp] (`OccupancyPredictor.measure`).
+        p = planner.params
+        measured = p.occupancy == "calibrated" and p.occupancy_scores == "measurement"
+        self._measurements = [
+            self.DeclareVectorInputPort(f"obstacle_{j}_measurement", _MEASUREMENT)
+            for j in range(num_obstacles if measured else 0)
+        ]
         # Layout: ControllerState | alarm rows | bookkeeping | plan_info |
         # s | v | a | lo | hi | the side timers' challenger and since [s]
         # per obstacle | the fail-safe's t0 [s] (NaN: none) | its s | v | a.
@@ -407,6 +418,16 @@ class StPlannerController(ControllerPorts):
 
     def Update(self, context, discrete_state):
         previous = context.get_discrete_state(self._xd).get_value()
+        if self._measurements:
+            zs = [port.Eval(context) for port in self._measurements]
+            self.planner.prediction.measure(
+                [
+                    (z[0], z[1], z[4])
+                    if z[3] > 0.5 and np.all(np.isfinite(z))
+                    else None
+                    for z in zs
+                ]
+            )
 
         def estimates():
             return [

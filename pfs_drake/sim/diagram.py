@@ -476,6 +476,7 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
             ("estimate", obstacles.states),
             ("covariance", obstacles.covariances),
             ("status", obstacles.statuses),
+            ("measurement", obstacles.sensors),
         ):
             if ctrl.HasInputPort(f"obstacle_{j}_{suffix}"):
                 if true:
