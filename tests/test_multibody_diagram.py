@@ -264,3 +264,30 @@ def test_path_dynamics_wheel_columns_stay_the_1d_kinematics(friction_runs):
     for i in range(robot.num_wheels):
         np.testing.assert_allclose(one_d.column(f"w{i}_spin"), spin[:, i], atol=1e-9)
         np.testing.assert_allclose(one_d.column(f"w{i}_steer"), steer[:, i], atol=1e-9)
+
+
+def test_the_drive_runs_at_the_control_period(tmp_path, monkeypatch):
+    # The drive's Python runs once per control tick (+ its initialization);
+    # at the plant step only the dampers' rate map is evaluated.
+    from pfs_drake.sim.multibody_drive import WheelDrive
+
+    counts = {"Update": 0, "CalcDesiredState": 0}
+    for name in counts:
+        method = getattr(WheelDrive, name)
+
+        def counted(self, *a, _method=method, _name=name, **k):
+            counts[_name] += 1
+            return _method(self, *a, **k)
+
+        monkeypatch.setattr(WheelDrive, name, counted)
+    scenario = _scenario(tmp_path)
+    T = 0.5
+    scenario = dataclasses.replace(
+        scenario, simulator=dataclasses.replace(scenario.simulator, time_limit=T)
+    )
+    run_diagram(scenario, stop_at_goal=False)
+    ticks = round(T / scenario.controller.period)
+    steps = round(T / scenario.plant.time_step)
+    assert ticks <= counts["Update"] <= ticks + 1
+    # Once per plant step (the plant reads it), not more.
+    assert steps <= counts["CalcDesiredState"] <= steps + 2
