@@ -252,7 +252,10 @@ def verify_table(folders: dict[str, Path]) -> str:
         cells = []
         for name in ("switching", "dwell_time"):
             c = checks[name]
-            cells += [c["status"], c["summary"].replace("|", "/")]
+            summary = c["summary"]
+            if name == "switching":  # the count, not every switch's V
+                summary = summary.split(";")[0]
+            cells += [c["status"], summary.replace("|", "/")]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return head + "\n".join(lines) + "\n"
 
@@ -317,7 +320,18 @@ def main() -> None:
         + paired(runs)
     )
     if args.verify:
-        text += "\n## `pfs-drake verify`\n\n" + verify_table(_labelled(args.verify))
+        text += (
+            "\n## `pfs-drake verify`\n\n"
+            "Check 5 (`switching`) fails with more than `--chatter-rate` (5) "
+            "switches in a 1 s window; check 6 (`dwell_time`) is the average "
+            "dwell-time condition tau_a > ln(mu) / lambda with N0 = 2 "
+            "(docs/lyapunov.md 6). Its mu is the largest V_new / V_old at a "
+            "switch: when the first alarm fires with the robot on its plan "
+            "V_track is ~0 there and mu is ~1e7 or inf, so a run with more "
+            "than N0 switches fails it whatever its dwell times. Labels: "
+            "scenario, alarm_off_delay[, alarm_off_distance].\n\n"
+            + verify_table(_labelled(args.verify))
+        )
     Path(args.out).write_text(text, encoding="utf-8")
     print(f"wrote {args.out}")
 
