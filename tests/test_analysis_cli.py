@@ -232,7 +232,9 @@ SCENES = ANALYSIS.parent / "diagrams" / "scenes"
 
 def test_coverage_script_writes_its_table(tmp_path):
     # One recorded scene, one model: the table has its rows (two velocity
-    # priors x two sets x all / settled tracks) and coverages in [0, 1].
+    # priors x four sets x all / settled tracks) and coverages in [0, 1],
+    # and the first steps' tables their rows (the three calibrated sets;
+    # the scores per model: all, coasting, updated samples).
     coverage = _coverage_module()
     out = tmp_path / "coverage.md"
     rows = coverage.run(
@@ -242,9 +244,10 @@ def test_coverage_script_writes_its_table(tmp_path):
         count=1,
         models=["constant_velocity"],
     )
-    assert len(rows) == 8
+    assert len(rows) == 16
     text = out.read_text()
-    assert text.count("| recorded scenes") == 8
+    assert text.count("| recorded scenes") == 16 + 3
+    assert text.count("\n| constant_velocity | ") == 3
     for row in rows:
         assert row["n"] > 0
         assert all(0.0 <= c <= 1.0 for c in row["coverage"] if c == c)
@@ -271,7 +274,7 @@ def test_prediction_error_per_model_on_recorded_traffic():
     )
     errors = {}
     for model in ("constant_acceleration", "constant_velocity", "ctrv", "imm"):
-        c, r, y, _ = coverage.evaluate(data, model, "inflated")
+        c, r, y, _ = coverage.evaluate(data, model, {"occupancy": "inflated"})
         _, median = covered(c, r, y)
         errors[model] = median[[10, 20, 40]]
         assert np.all(np.diff(errors[model]) > 0), (model, errors[model])
