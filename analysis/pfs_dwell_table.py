@@ -174,9 +174,13 @@ def campaign_table(runs: dict[str, list[dict]]) -> str:
 
 
 def paired(runs: dict[str, list[dict]]) -> str:
-    """Scenario by scenario between the first two labels: collisions gained
-    and lost, and the scenarios still chattering."""
-    (la, a), (lb, b) = list(runs.items())[:2]
+    """Scenario by scenario, every label against the first: collisions
+    gained and lost, and the scenarios still chattering."""
+    (la, a), *others = list(runs.items())
+    return "\n".join(_paired(la, a, lb, b) for lb, b in others)
+
+
+def _paired(la: str, a: list[dict], lb: str, b: list[dict]) -> str:
     by_a = {r["scenario_id"]: r for r in a}
     gained, lost, chatter = [], [], []
     for r in b:
