@@ -321,16 +321,40 @@ class _DynamicProgram:
         W_layers = [None] * K
         n_blocks = len(indptr) // (n_a * S)
         sliced = {}
+        # The arrays the slices view: scipy copies a view smaller than half
+        # of its base (`prune`), so once the rows asked for (fewer at every
+        # earlier layer) fall below half of the current owner's, they are
+        # copied once into a new owner that the next slices view: at most
+        # ~one matrix's worth of copies per call instead of one per layer.
+        owner = {"b_start": 0, "b_end": n_blocks, "z0": int(indptr[b_lo * n_a * S])}
+        owner.update(data=data, indices=indices, indptr=indptr, r0=b_lo * n_a * S)
 
         def block_rows(b_hi):
             """The rows of blocks b_lo..b_hi - 1, every action: a contiguous
-            slice of the blocked matrix (its arrays not copied)."""
+            slice of the blocked matrix (its arrays viewed, not copied)."""
             if b_hi not in sliced:
-                r0, r1 = b_lo * n_a * S, b_hi * n_a * S
-                z0, z1 = indptr[r0], indptr[r1]
+                r1 = (b_hi - b_lo) * n_a * S
+                z1 = int(owner["indptr"][owner["r0"] + r1]) - owner["z0"]
+                if 2 * (b_hi - b_lo) < owner["b_end"] - owner["b_start"]:
+                    z0, r0 = owner["z0"], owner["r0"]
+                    owner.update(
+                        b_start=b_lo,
+                        b_end=b_hi,
+                        data=owner["data"][z0 : z0 + z1].copy(),
+                        indices=owner["indices"][z0 : z0 + z1].copy(),
+                        indptr=owner["indptr"][r0 : r0 + r1 + 1] - z0,
+                        z0=0,
+                        r0=0,
+                    )
+                z0, r0 = owner["z0"], owner["r0"]
+                ptr = owner["indptr"][r0 : r0 + r1 + 1]
                 sliced[b_hi] = scipy.sparse.csr_matrix(
-                    (data[z0:z1], indices[z0:z1], indptr[r0 : r1 + 1] - z0),
-                    shape=(r1 - r0, self.num_states),
+                    (
+                        owner["data"][z0 : z0 + z1],
+                        owner["indices"][z0 : z0 + z1],
+                        ptr if z0 == 0 else ptr - z0,
+                    ),
+                    shape=(r1, self.num_states),
                 )
             return sliced[b_hi]
 
