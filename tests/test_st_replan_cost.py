@@ -9,7 +9,9 @@ Oracles:
   its occupancy replaced by the per-obstacle loop over the whole grid (no
   broad phase, no stacking: the computation before issue 22): the logs'
   applied u, plan status, cost, decisions and the robot's motion must be
-  equal bit for bit.
+  equal bit for bit;
+* the DP's backward recursion on the states within the forward pass's reach
+  against the recursion on every state: the same forward profile and cost.
 
 Why bit for bit: every occupancy cell is computed with the same floating-point
 operations on the same operands in both (elementwise numpy operations
@@ -18,7 +20,9 @@ covariance's F P F^T is the same matmul per (2, 8) @ (8, 8) slice); a cell
 the broad phase skips is one whose lower bound on the distance exceeds the
 threshold by more than the rounding (`_BROAD_MARGIN`). So the masks are
 equal, and everything downstream (DP, QP, decisions, the diagram) sees the
-same input and runs the same deterministic code.
+same input and runs the same deterministic code. The reach-limited DP
+computes each of its values with the same sparse row sums (the rows copied
+in their order) of the same successors' values.
 """
 
 import dataclasses
