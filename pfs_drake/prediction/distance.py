@@ -526,11 +526,9 @@ def polygon_distance(robot: ConvexPolygon, obstacle: ConvexPolygon) -> DistanceR
     deepest vertex and the other witness lies on the supporting line of the
     penetrated edge. Raises ValueError for non-polygons or non-finite poses.
     """
-    (distance, signed, xx, xy, yx, yy, nx, ny, rf, of) = polygon_distance_floats(
-        robot, obstacle
-    )
+    d, signed, xx, xy, yx, yy, nx, ny, rf, of = polygon_distance_floats(robot, obstacle)
     return DistanceResult(
-        distance=distance,
+        distance=d,
         x_star=np.array((xx, xy)),
         y_star=np.array((yx, yy)),
         normal=np.array((nx, ny)),
@@ -654,16 +652,13 @@ def distance_derivatives(
 def distance_derivatives_floats(
     nx, ny, xx, xy, yx, yy, rx, ry, tx, ty, f, vx, vy, w, cx, cy
 ) -> tuple[float, float]:
-    """`distance_derivatives` on Python floats, for per-tick callers that
-    hold them: (dd/ds [-], dd/dt [m/s]) from the normal n, the witnesses x*,
-    y* [m], r(s) [m], t(s), f(s) [rad/m], v_o [m/s], omega_o [rad/s] and c_o
-    [m] (the same operations, so the same floats). ValueError for a
-    non-finite result."""
+    """`distance_derivatives` on Python floats (per-tick callers hold them):
+    (dd/ds [-], dd/dt [m/s]) from the normal n, the witnesses x*, y* [m],
+    r(s) [m], t(s), f(s) [rad/m], v_o [m/s], omega_o [rad/s] and c_o [m]
+    (the same operations, so the same floats); ValueError if not finite."""
     # k x (x* - r) = [-(x*_y - r_y), x*_x - r_x]
     dd_ds = nx * (tx - f * (xy - ry)) + ny * (ty + f * (xx - rx))
     dd_dt = -(nx * (vx - w * (yy - cy)) + ny * (vy + w * (yx - cx)))
-    dd_ds = float(dd_ds)
-    dd_dt = float(dd_dt)
     if not (math.isfinite(dd_ds) and math.isfinite(dd_dt)):
         raise ValueError("distance_derivatives: non-finite input")
     return dd_ds, dd_dt
