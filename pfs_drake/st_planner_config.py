@@ -49,6 +49,25 @@ class StPlannerConfig:
         "the inflation: k_sigma sigmas capped at inflation_max, or calibrated "
         "on-line (adaptive conformal, docs/prediction.md)",
     )
+    # The paper's constant-acceleration estimator differentiates noisy
+    # positions twice: extrapolated over the 8 s horizon its acceleration
+    # estimate moves the predicted line by metres (a median 1.7 m at 4 s on
+    # the shipped campaign's head-on scenarios, against 0.15 m for p + v t:
+    # docs/results/st_planner_robust.md), and the robot waits where the
+    # obstacle comes through.
+    prediction: str = setting(
+        "estimator",
+        Choice(("estimator", "constant_velocity")),
+        "the obstacles' motion the planner extrapolates: the estimator's "
+        "model (estimator.model), or p + v t of the estimate, its acceleration "
+        "estimate left out (an acceleration enters through acceleration_bound)",
+    )
+    acceleration_bound: float = setting(
+        0.0,
+        Range("m/s^2", 0.0, 100.0),
+        "the obstacles' acceleration bound a_max: the predicted set grows by "
+        "a_max t^2 / 2, which covers any acceleration up to it (0: none)",
+    )
     occupancy_alpha: float = setting(
         0.05, Range("", 0.0, 0.5, lo_open=True), "calibrated: the miscoverage target"
     )

@@ -1,10 +1,13 @@
 """The predicted obstacle set of the s-t planner: the motion model's
-predicted poses and the inflation around them (`st_planner.occupancy`,
+predicted poses (with the estimator's model, or with constant velocity:
+`st_planner.prediction`) and the inflation around them (`st_planner.occupancy`,
 docs/prediction.md), and the coverage of such sets.
 
 * "inflated" (the default, unchanged): min(k_sigma sigma(t), inflation_max),
   sigma(t) the worst-axis standard deviation of the predicted position
-  (`occupancy.predict_poses`).
+  (`occupancy.predict_poses`), plus a_max t^2 / 2 with a_max
+  `st_planner.acceleration_bound` (0 by default): the displacement an
+  acceleration of at most a_max adds to the extrapolation.
 * "calibrated": a radius per horizon step h (the planner's knots t_h = h
   dt_plan) calibrated on-line by adaptive conformal inference (ACI, Gibbs
   and Candes 2021). Every replan stores each obstacle's predicted centres
@@ -96,8 +99,11 @@ class OccupancyPredictor:
     """
 
     def __init__(self, params):
-        self.model = params.prediction_model
+        self.model = getattr(params, "planner_model", params.prediction_model)
         self.mode = params.occupancy
+        # st_planner.acceleration_bound: a_max t^2 / 2 added to the inflated
+        # radius (0: as before; the calibrated one has its own bound).
+        self.a_bound = float(getattr(params, "acceleration_bound", 0.0))
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)
@@ -168,13 +174,17 @@ class OccupancyPredictor:
         """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
         poses, sigma = predict_poses(estimate, covariance, times, self.model)
         if self.mode == "inflated":
-            return poses, np.minimum(self.k_sigma * sigma, self.inflation_max)
+            radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
+            if self.a_bound > 0:
+                t = np.asarray(times, float)
+                radius = radius + 0.5 * self.a_bound * t * t
+            return poses, radius
         return poses, self.radii(estimate, covariance, times)
 
     def bound(self, inflations) -> float:
         """The largest inflation of `inflations` (arrays, or None) [m], for
         the planner's broad phase: inflation_max in the inflated mode."""
-        if self.mode == "inflated":
+        if self.mode == "inflated" and self.a_bound == 0:
             return self.inflation_max
         values = [float(np.max(x)) for x in inflations if x is not None and len(x)]
         return max(values, default=0.0)

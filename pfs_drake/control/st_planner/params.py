@@ -96,8 +96,13 @@ class StPlannerParams:
         occupancy_alpha: calibrated: the miscoverage target [-].
         occupancy_acceleration: calibrated: the acceleration bound [m/s^2]
             of the radius before a horizon has residuals.
-        prediction_model: the obstacles' motion model (the scenario's
-            `estimator.model`), which predicts their poses.
+        prediction_model: the estimator's motion model (the scenario's
+            `estimator.model`).
+        prediction: "estimator" (the poses predicted with
+            `prediction_model`) or "constant_velocity" (p + v t of the
+            estimate, its acceleration left out).
+        acceleration_bound: the obstacles' acceleration bound a_max
+            [m/s^2]: the predicted set's radius grows by a_max t^2 / 2.
         w_time: weight of the time not yet arrived [-].
         w_nominal: weight of |s - s_ref(t)| [1/m].
         w_acc: weight of a^2 [s^4/m^2].
@@ -147,6 +152,8 @@ class StPlannerParams:
         StPlannerConfig, "occupancy_acceleration"
     )
     prediction_model: str = default_of(EstimatorConfig, "model")
+    prediction: str = default_of(StPlannerConfig, "prediction")
+    acceleration_bound: float = default_of(StPlannerConfig, "acceleration_bound")
     w_time: float = default_of(StPlannerConfig, "w_time")
     w_nominal: float = default_of(StPlannerConfig, "w_nominal")
     w_acc: float = default_of(StPlannerConfig, "w_acc")
@@ -202,6 +209,7 @@ class StPlannerParams:
             "stitch_ds",
             "stitch_dv",
             "jerk_max",
+            "acceleration_bound",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -259,6 +267,11 @@ class StPlannerParams:
                 "st_planner.occupancy_acceleration must be >= 0, "
                 f"got {self.occupancy_acceleration}"
             )
+        if self.prediction not in ("estimator", "constant_velocity"):
+            raise ValueError(
+                "st_planner.prediction must be 'estimator' or 'constant_velocity', "
+                f"got {self.prediction!r}"
+            )
         if self.prediction_model not in MOTION_MODELS:
             raise ValueError(
                 f"estimator.model must be one of {MOTION_MODELS}, "
@@ -269,6 +282,13 @@ class StPlannerParams:
                 "st_planner.qp_solver must be 'osqp' or 'clarabel', "
                 f"got {self.qp_solver!r}"
             )
+
+    @property
+    def planner_model(self) -> str:
+        """The motion model the planner's prediction extrapolates with."""
+        if self.prediction == "constant_velocity":
+            return "constant_velocity"
+        return self.prediction_model
 
     @property
     def num_intervals(self) -> int:

@@ -1,0 +1,103 @@
+"""The s-t planner's own prediction of the obstacles (issue 23, the head-on
+failures: docs/results/st_planner_robust.md): `st_planner.prediction`
+(the estimator's model, or constant velocity from the estimate) and
+`st_planner.acceleration_bound` (the set grows by a_max t^2 / 2).
+
+Oracles: the closed forms p + v t and p + v t + a t^2 / 2 of the obstacle's
+motion, written out here (not `predict_poses`); the covering claim checked
+on random accelerations inside the bound.
+"""
+
+import numpy as np
+import pytest
+
+from pfs_drake.control.st_planner import StPlannerParams
+from pfs_drake.estimation.kalman import EstimatorParams, initial_covariance
+from pfs_drake.prediction.calibration import OccupancyPredictor
+from pfs_drake.prediction.occupancy import predict_poses
+
+# [x, y, vx, vy, ax, ay, yaw, yaw_rate]: a noisy acceleration estimate.
+EST = np.array([1.0, 2.0, 1.5, -0.5, 0.3, -0.2, 0.4, 0.25])
+TIMES = np.linspace(0.0, 8.0, 81)
+
+
+def test_constant_velocity_prediction_leaves_the_acceleration_out():
+    params = StPlannerParams(prediction="constant_velocity")
+    assert params.planner_model == "constant_velocity"
+    poses, _ = OccupancyPredictor(params).predict(
+        EST, initial_covariance(EstimatorParams()), TIMES
+    )
+    np.testing.assert_allclose(poses[:, 0], 1.0 + 1.5 * TIMES, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(poses[:, 1], 2.0 - 0.5 * TIMES, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(poses[:, 2], 0.4 + 0.25 * TIMES, rtol=0, atol=1e-12)
+
+
+def test_estimator_prediction_is_the_estimators_model():
+    params = StPlannerParams(prediction="estimator")
+    assert params.planner_model == params.prediction_model == "constant_acceleration"
+    poses, _ = OccupancyPredictor(params).predict(
+        EST, initial_covariance(EstimatorParams()), TIMES
+    )
+    half = 0.5 * TIMES**2
+    np.testing.assert_allclose(poses[:, 0], 1.0 + 1.5 * TIMES + 0.3 * half, atol=1e-12)
+    np.testing.assert_allclose(poses[:, 1], 2.0 - 0.5 * TIMES - 0.2 * half, atol=1e-12)
+
+
+def test_acceleration_bound_adds_half_a_max_t_squared():
+    base = StPlannerParams(prediction="constant_velocity")
+    bounded = StPlannerParams(prediction="constant_velocity", acceleration_bound=0.2)
+    P = initial_covariance(EstimatorParams())
+    _, r0 = OccupancyPredictor(base).predict(EST, P, TIMES)
+    dut = OccupancyPredictor(bounded)
+    _, r1 = dut.predict(EST, P, TIMES)
+    np.testing.assert_allclose(r1 - r0, 0.1 * TIMES**2, rtol=0, atol=1e-12)
+    # The broad phase's bound is the largest radius, not inflation_max.
+    assert dut.bound([r1]) == pytest.approx(r1.max())
+    assert r1.max() > bounded.inflation_max
+
+
+def test_bounded_set_covers_any_acceleration_inside_the_bound():
+    """A true obstacle at p + v t + a t^2 / 2 with |a| <= a_max (random
+    directions and sizes) lies inside the set around p + v t of an exact
+    estimate (zero covariance: no spread, the bound alone covers it)."""
+    a_max = 0.15
+    params = StPlannerParams(prediction="constant_velocity", acceleration_bound=a_max)
+    dut = OccupancyPredictor(params)
+    rng = np.random.default_rng(23)
+    for _ in range(200):
+        truth = EST.copy()
+        angle, size = rng.uniform(0, 2 * np.pi), a_max * np.sqrt(rng.uniform())
+        truth[4:6] = size * np.array([np.cos(angle), np.sin(angle)])
+        estimate = truth.copy()
+        estimate[4:6] = rng.normal(0.0, 0.5, 2)  # what the estimator says
+        poses, radius = dut.predict(estimate, np.zeros((8, 8)), TIMES)
+        true_xy = (
+            truth[:2]
+            + truth[2:4] * TIMES[:, None]
+            + 0.5 * truth[4:6] * TIMES[:, None] ** 2
+        )
+        # 1e-12 m: rounding of metre-sized sums.
+        assert np.all(np.hypot(*(true_xy - poses[:, :2]).T) <= radius + 1e-12)
+
+
+def test_bounded_set_is_the_inflated_one_without_a_bound():
+    params = StPlannerParams(prediction="estimator", acceleration_bound=0.0)
+    P = initial_covariance(EstimatorParams())
+    _, r = OccupancyPredictor(params).predict(EST, P, TIMES)
+    _, sigma = predict_poses(EST, P, TIMES)
+    np.testing.assert_array_equal(
+        r, np.minimum(params.k_sigma * sigma, params.inflation_max)
+    )
+
+
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("prediction", "kalman", "st_planner.prediction"),
+        ("acceleration_bound", -0.1, "st_planner.acceleration_bound"),
+        ("acceleration_bound", float("nan"), "st_planner.acceleration_bound"),
+    ],
+)
+def test_bad_prediction_settings_name_the_field(field, value, words):
+    with pytest.raises(ValueError, match=words):
+        StPlannerParams(**{field: value})
