@@ -141,6 +141,19 @@ class StPlannerConfig:
         "cost rate of the other side of an obstacle while its switch waits "
         "for its delay (or passing is committed)",
     )
+    # A robot waiting for a head-on obstacle has it ahead until it goes by
+    # and behind after: the majority of the horizon's knots changes side with
+    # the prediction's noise halfway through, and the logged decision flipped
+    # pass <-> yield every 0.1-0.2 s while the plan stayed at rest (most of
+    # the flips on the shipped campaign's head-on family: measured,
+    # docs/results/st_planner_robust.md).
+    decision_rule: str = setting(
+        "majority",
+        Choice(("majority", "first")),
+        "an obstacle's side of a profile: pass when more of its occupied knots "
+        "lie behind the profile than ahead (majority), or the side at its first "
+        "occupied knot wholly on one side (first)",
+    )
     # Autoware's planners take no stop decision where stopping is no longer
     # possible at the stated deceleration.
     commit_pass: bool = setting(

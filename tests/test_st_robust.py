@@ -101,3 +101,71 @@ def test_bounded_set_is_the_inflated_one_without_a_bound():
 def test_bad_prediction_settings_name_the_field(field, value, words):
     with pytest.raises(ValueError, match=words):
         StPlannerParams(**{field: value})
+
+
+def _row_extents(occ):
+    rows = np.flatnonzero(occ.any(axis=1))
+    first = np.array([np.flatnonzero(occ[k])[0] for k in rows], int)
+    last = np.array([np.flatnonzero(occ[k])[-1] for k in rows], int)
+    return rows, first, last
+
+
+def _majority(occ, s_prof):
+    raise AssertionError("not reached: every case here has a sided knot")
+
+
+def test_first_side_of_a_head_on_obstacle_going_by_a_waiting_robot():
+    """A robot at rest at s = 1 m; an obstacle coming down the path from
+    s = 4 m, beside the robot from knot 6 on (its cells at s <= 1 m, the
+    robot not in them: it goes by on the tangent line). The obstacle is
+    behind the robot at 5 of 9 occupied knots (the majority says pass);
+    it was ahead first: yield. Once it has gone by (the next replan's first
+    occupied knot is behind): pass."""
+    from pfs_drake.control.st_planner import PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    s_grid = np.arange(0.0, 5.01, 0.5)
+    occ = np.zeros((10, len(s_grid)), bool)
+    for k, s_lo in enumerate((3.5, 2.5, 1.5, None, None, 0.0, 0.0, 0.0, 0.0, 0.0)):
+        if s_lo is not None:
+            i = int(s_lo / 0.5)
+            occ[k, i : i + 2] = True
+    at_rest = np.full(10, 1.0)
+    rows, first, last = _row_extents(occ)
+    assert (s_grid[last] <= 1.0).sum() > (s_grid[first] >= 1.0).sum()  # majority: pass
+    got = first_side_decisions([occ], at_rest, s_grid, _row_extents, _majority)
+    assert got.tolist() == [YIELD]
+    gone_by = np.vstack([occ[5:], np.zeros((5, len(s_grid)), bool)])
+    got = first_side_decisions([gone_by], at_rest, s_grid, _row_extents, _majority)
+    assert got.tolist() == [PASS]
+
+
+def test_first_side_of_a_crossing_and_an_empty_occupancy():
+    """A crossing occupying s in [2, 2.5] m at knots 3-5: a profile already
+    beyond at knot 3 passes, one below it yields; no cells: NONE. A profile
+    between two occupied intervals at every knot takes the majority's side."""
+    from pfs_drake.control.st_planner import NONE, PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    s_grid = np.arange(0.0, 5.01, 0.5)
+    occ = np.zeros((8, len(s_grid)), bool)
+    occ[3:6, 4:6] = True
+    faster = np.minimum(np.linspace(1.0, 8.0, 8), 5.0)  # 4 m at knot 3
+    slow = np.linspace(0.0, 1.4, 8)
+    empty = np.zeros_like(occ)
+    got = first_side_decisions(
+        [occ, occ, empty], faster, s_grid, _row_extents, _majority
+    )
+    assert got.tolist() == [PASS, PASS, NONE]
+    assert first_side_decisions([occ], slow, s_grid, _row_extents, _majority)[0] == YIELD
+    split = np.zeros_like(occ)
+    split[2:4, [0, 9]] = True
+    calls = []
+    got = first_side_decisions(
+        [split],
+        np.full(8, 2.0),
+        s_grid,
+        _row_extents,
+        lambda o, s: calls.append(1) or YIELD,
+    )
+    assert got.tolist() == [YIELD] and calls == [1]

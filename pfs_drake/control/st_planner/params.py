@@ -125,6 +125,10 @@ class StPlannerParams:
             replan for this long [s] (`sticky.SideTimers`).
         w_hold: cost rate [1/s] of the other side of an obstacle while its
             switch waits or passing it is committed.
+        decision_rule: "majority" (pass when more of the obstacle's occupied
+            knots lie behind the profile than ahead) or "first" (the side at
+            its first occupied knot wholly on one side,
+            `sticky.first_side_decisions`).
         commit_pass: keep passing once stopping before the obstacle's
             occupancy is impossible at the braking limit
             (`sticky.must_pass`).
@@ -171,6 +175,7 @@ class StPlannerParams:
     yield_on_delay: float = default_of(StPlannerConfig, "yield_on_delay")
     pass_on_delay: float = default_of(StPlannerConfig, "pass_on_delay")
     w_hold: float = default_of(StPlannerConfig, "w_hold")
+    decision_rule: str = default_of(StPlannerConfig, "decision_rule")
     commit_pass: bool = default_of(StPlannerConfig, "commit_pass")
     failsafe: bool = default_of(StPlannerConfig, "failsafe")
     stitch_ds: float = default_of(StPlannerConfig, "stitch_ds")
@@ -266,6 +271,11 @@ class StPlannerParams:
             raise ValueError(
                 "st_planner.occupancy_acceleration must be >= 0, "
                 f"got {self.occupancy_acceleration}"
+            )
+        if self.decision_rule not in ("majority", "first"):
+            raise ValueError(
+                "st_planner.decision_rule must be 'majority' or 'first', "
+                f"got {self.decision_rule!r}"
             )
         if self.prediction not in ("estimator", "constant_velocity"):
             raise ValueError(

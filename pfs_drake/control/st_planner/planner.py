@@ -38,6 +38,7 @@ from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
 from pfs_drake.control.st_planner.sticky import (
     failsafe_profile,
+    first_side_decisions,
     hold_penalty,
     must_pass,
     nearest_occupied_ahead,
@@ -274,6 +275,20 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         return pen
 
     # ------------------------------------------------------------ sticky
+    def decisions(self, occupancies, s_prof) -> np.ndarray:
+        """Per obstacle PASS / YIELD / NONE for a profile at the knots, by
+        `decision_rule` (majority: `_StOccupancy.decisions`; first:
+        `sticky.first_side_decisions`)."""
+        if self.params.decision_rule != "first":
+            return super().decisions(occupancies, s_prof)
+        return first_side_decisions(
+            occupancies,
+            s_prof,
+            self.s_grid,
+            self.row_extents,
+            lambda occ, s: int(super(StPlanner, self).decisions([occ], s)[0]),
+        )
+
     def _level(self, s_prof, union, hard, contact) -> int:
         """0: clear of the inflated occupancy, 1: of the hard one, 2: of the
         contact one, 3: in contact."""

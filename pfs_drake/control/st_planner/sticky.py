@@ -22,6 +22,11 @@ Each is a small pure function or class here; `StPlanner.plan` and
   from the tracked profile's state at the current time when the robot is
   within the tolerances of it, so that consecutive plans join without a
   step in the reference.
+- **Side of an obstacle** (`first_side_decisions`, `decision_rule:
+  first`): the side at the obstacle's first occupied knot that lies wholly
+  ahead of or behind the profile, instead of the majority of the knots
+  (which changes with the noise halfway through a head-on obstacle's going
+  by a waiting robot).
 - **Jerk limit** (`jerk_limited`): the tracked reference's acceleration
   moves at most `jerk_max * dt` per control period.
 
@@ -92,6 +97,29 @@ class SideTimers:
         for j, (c, f) in enumerate(zip(committed, final)):
             if c != NONE and f != NONE and f != c:
                 self.challenger[j], self.since[j] = NONE, math.nan
+
+
+def first_side_decisions(occupancies, s_prof, s_grid, row_extents, majority):
+    """Per obstacle PASS / YIELD / NONE for a profile at the knots `s_prof`
+    [m]: NONE without occupied cells; else the side at the first knot whose
+    occupied cells (of the (n_t, n_s) bool occupancy) all lie at or below
+    s_k (PASS: the obstacle is behind) or all at or above it (YIELD); a
+    profile between occupied cells at every such knot takes the
+    `majority(occupancy, s_prof)` side. `row_extents`: `StPlanner.row_extents`."""
+    out = np.zeros(len(occupancies), dtype=int)
+    s_prof = np.asarray(s_prof, float)
+    for j, occ in enumerate(occupancies):
+        rows, first, last = row_extents(occ)
+        if len(rows) == 0:
+            continue
+        behind = s_grid[last] <= s_prof[rows]
+        ahead = s_grid[first] >= s_prof[rows]
+        sided = np.flatnonzero(behind | ahead)
+        if len(sided) == 0:
+            out[j] = majority(occ, s_prof)
+        else:
+            out[j] = PASS if behind[sided[0]] else YIELD
+    return out
 
 
 def stopping_distance(v: float, a_brake: float) -> float:
