@@ -157,7 +157,8 @@ def test_first_side_of_a_crossing_and_an_empty_occupancy():
         [occ, occ, empty], faster, s_grid, _row_extents, _majority
     )
     assert got.tolist() == [PASS, PASS, NONE]
-    assert first_side_decisions([occ], slow, s_grid, _row_extents, _majority)[0] == YIELD
+    got = first_side_decisions([occ], slow, s_grid, _row_extents, _majority)
+    assert got.tolist() == [YIELD]
     split = np.zeros_like(occ)
     split[2:4, [0, 9]] = True
     calls = []
