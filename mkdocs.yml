@@ -51,6 +51,7 @@ nav:
   - Results:
       - The shipped campaign: results/campaign_crossings.md
       - "st_planner: sticky decisions": results/st_planner_sticky.md
+      - "st_planner: robust to noise": results/st_planner_robust.md
       - Prediction coverage: results/coverage.md
       - Integrator accuracy: results/integrator_accuracy.md
       - Benchmarks:

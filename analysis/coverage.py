@@ -174,8 +174,13 @@ def evaluate(dataset: Dataset, model: str, occupancy: str):
         estimator = build_estimator_params(
             case.sensor, dataclasses.replace(case.estimator, model=model)
         )
+        # The estimator's own model's prediction (the planner's default is
+        # constant velocity: st_planner.prediction).
         planner = dataclasses.replace(
-            case.st_planner, horizon=HORIZON, occupancy=occupancy
+            case.st_planner,
+            horizon=HORIZON,
+            occupancy=occupancy,
+            prediction="estimator",
         )
         params = build_st_planner_params(planner, model)
         tracks = SimulateBankTracking(

@@ -56,7 +56,7 @@ class StPlannerConfig:
     # docs/results/st_planner_robust.md), and the robot waits where the
     # obstacle comes through.
     prediction: str = setting(
-        "estimator",
+        "constant_velocity",
         Choice(("estimator", "constant_velocity")),
         "the obstacles' motion the planner extrapolates: the estimator's "
         "model (estimator.model), or p + v t of the estimate, its acceleration "
@@ -148,7 +148,7 @@ class StPlannerConfig:
     # the flips on the shipped campaign's head-on family: measured,
     # docs/results/st_planner_robust.md).
     decision_rule: str = setting(
-        "majority",
+        "first",
         Choice(("majority", "first")),
         "an obstacle's side of a profile: pass when more of its occupied knots "
         "lie behind the profile than ahead (majority), or the side at its first "

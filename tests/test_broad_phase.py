@@ -49,7 +49,7 @@ def _brute_force(planner, estimates, covariances, times, s_min):
             for o in out:
                 o.append(np.zeros((len(times), n_s), dtype=bool))
             continue
-        poses, sigma = predict_poses(est, cov, times)
+        poses, sigma = predict_poses(est, cov, times, p.planner_model)
         inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
         posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
         c, h, s = occupancy_levels_from_posed(

@@ -24,7 +24,7 @@ EST = np.array([1.0, 2.0, 1.5, -0.5, 0.3, 0.2, 0.4, 0.25])
 
 
 def test_inflated_is_the_capped_sigma_formula():
-    params = StPlannerParams()
+    params = StPlannerParams(prediction="estimator")
     dut = OccupancyPredictor(params)
     P = initial_covariance(EstimatorParams())
     t = np.linspace(0, 8, 81)
@@ -40,7 +40,9 @@ def test_inflated_is_the_capped_sigma_formula():
 
 
 def test_calibrated_radius_before_scores_is_the_bounded_acceleration_one():
-    params = StPlannerParams(occupancy="calibrated", occupancy_acceleration=0.8)
+    params = StPlannerParams(
+        occupancy="calibrated", occupancy_acceleration=0.8, prediction="estimator"
+    )
     dut = OccupancyPredictor(params)
     P = initial_covariance(EstimatorParams())
     t = np.array([0.0, 1.0, 2.5])

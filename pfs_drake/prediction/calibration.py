@@ -1,7 +1,7 @@
 """The predicted obstacle set of the s-t planner: the motion model's
-predicted poses (with the estimator's model, or with constant velocity:
-`st_planner.prediction`) and the inflation around them (`st_planner.occupancy`,
-docs/prediction.md), and the coverage of such sets.
+predicted poses (with constant velocity, the default, or with the
+estimator's model: `st_planner.prediction`) and the inflation around them
+(`st_planner.occupancy`, docs/prediction.md), and the coverage of such sets.
 
 * "inflated" (the default, unchanged): min(k_sigma sigma(t), inflation_max),
   sigma(t) the worst-axis standard deviation of the predicted position
