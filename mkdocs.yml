@@ -52,6 +52,7 @@ nav:
       - The shipped campaign: results/campaign_crossings.md
       - "st_planner: sticky decisions": results/st_planner_sticky.md
       - "PFS: alarm off-delay": results/pfs_dwell.md
+      - "st_planner: robust to noise": results/st_planner_robust.md
       - Prediction coverage: results/coverage.md
       - Integrator accuracy: results/integrator_accuracy.md
       - Benchmarks:

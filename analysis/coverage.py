@@ -210,7 +210,11 @@ def evaluate(dataset: Dataset, model: str, settings: dict, phases: bool = False)
     calibrated one (False: the warm-up) when the prediction was made."""
     parts = []
     for case in dataset.cases:
-        planner = dataclasses.replace(case.st_planner, horizon=HORIZON, **settings)
+        # The estimator's own model's prediction (the planner's default is
+        # constant velocity: st_planner.prediction).
+        planner = dataclasses.replace(
+            case.st_planner, horizon=HORIZON, prediction="estimator", **settings
+        )
         params = build_st_planner_params(planner, model)
         tracks = _tracks(case, model)
         predictor = OccupancyPredictor(params)

@@ -49,6 +49,25 @@ class StPlannerConfig:
         "the inflation: k_sigma sigmas capped at inflation_max, or calibrated "
         "on-line (adaptive conformal, docs/prediction.md)",
     )
+    # The paper's constant-acceleration estimator differentiates noisy
+    # positions twice: extrapolated over the 8 s horizon its acceleration
+    # estimate moves the predicted line by metres (a median 1.7 m at 4 s on
+    # the shipped campaign's head-on scenarios, against 0.15 m for p + v t:
+    # docs/results/st_planner_robust.md), and the robot waits where the
+    # obstacle comes through.
+    prediction: str = setting(
+        "constant_velocity",
+        Choice(("estimator", "constant_velocity")),
+        "the obstacles' motion the planner extrapolates: the estimator's "
+        "model (estimator.model), or p + v t of the estimate, its acceleration "
+        "estimate left out (an acceleration enters through acceleration_bound)",
+    )
+    acceleration_bound: float = setting(
+        0.0,
+        Range("m/s^2", 0.0, 100.0),
+        "the obstacles' acceleration bound a_max: the predicted set grows by "
+        "a_max t^2 / 2, which covers any acceleration up to it (0: none)",
+    )
     occupancy_alpha: float = setting(
         0.05, Range("", 0.0, 0.5, lo_open=True), "calibrated: the miscoverage target"
     )
@@ -134,6 +153,19 @@ class StPlannerConfig:
         Range("1/s", 0.0, 1e4),
         "cost rate of the other side of an obstacle while its switch waits "
         "for its delay (or passing is committed)",
+    )
+    # A robot waiting for a head-on obstacle has it ahead until it goes by
+    # and behind after: the majority of the horizon's knots changes side with
+    # the prediction's noise halfway through, and the logged decision flipped
+    # pass <-> yield every 0.1-0.2 s while the plan stayed at rest (most of
+    # the flips on the shipped campaign's head-on family: measured,
+    # docs/results/st_planner_robust.md).
+    decision_rule: str = setting(
+        "first",
+        Choice(("majority", "first")),
+        "an obstacle's side of a profile: pass when more of its occupied knots "
+        "lie behind the profile than ahead (majority), or the side at its first "
+        "occupied knot wholly on one side (first)",
     )
     # Autoware's planners take no stop decision where stopping is no longer
     # possible at the stated deceleration.

@@ -101,8 +101,13 @@ class StPlannerParams:
         occupancy_warmup: calibrated: "bound" (the bounded-acceleration
             radius before a step has scores) or "pooled" (at least the
             calibrated radii of the shorter steps).
-        prediction_model: the obstacles' motion model (the scenario's
-            `estimator.model`), which predicts their poses.
+        prediction_model: the estimator's motion model (the scenario's
+            `estimator.model`).
+        prediction: "estimator" (the poses predicted with
+            `prediction_model`) or "constant_velocity" (p + v t of the
+            estimate, its acceleration left out).
+        acceleration_bound: the obstacles' acceleration bound a_max
+            [m/s^2]: the predicted set's radius grows by a_max t^2 / 2.
         w_time: weight of the time not yet arrived [-].
         w_nominal: weight of |s - s_ref(t)| [1/m].
         w_acc: weight of a^2 [s^4/m^2].
@@ -125,6 +130,10 @@ class StPlannerParams:
             replan for this long [s] (`sticky.SideTimers`).
         w_hold: cost rate [1/s] of the other side of an obstacle while its
             switch waits or passing it is committed.
+        decision_rule: "majority" (pass when more of the obstacle's occupied
+            knots lie behind the profile than ahead) or "first" (the side at
+            its first occupied knot wholly on one side,
+            `sticky.first_side_decisions`).
         commit_pass: keep passing once stopping before the obstacle's
             occupancy is impossible at the braking limit
             (`sticky.must_pass`).
@@ -154,6 +163,8 @@ class StPlannerParams:
     occupancy_scores: str = default_of(StPlannerConfig, "occupancy_scores")
     occupancy_warmup: str = default_of(StPlannerConfig, "occupancy_warmup")
     prediction_model: str = default_of(EstimatorConfig, "model")
+    prediction: str = default_of(StPlannerConfig, "prediction")
+    acceleration_bound: float = default_of(StPlannerConfig, "acceleration_bound")
     w_time: float = default_of(StPlannerConfig, "w_time")
     w_nominal: float = default_of(StPlannerConfig, "w_nominal")
     w_acc: float = default_of(StPlannerConfig, "w_acc")
@@ -171,6 +182,7 @@ class StPlannerParams:
     yield_on_delay: float = default_of(StPlannerConfig, "yield_on_delay")
     pass_on_delay: float = default_of(StPlannerConfig, "pass_on_delay")
     w_hold: float = default_of(StPlannerConfig, "w_hold")
+    decision_rule: str = default_of(StPlannerConfig, "decision_rule")
     commit_pass: bool = default_of(StPlannerConfig, "commit_pass")
     failsafe: bool = default_of(StPlannerConfig, "failsafe")
     stitch_ds: float = default_of(StPlannerConfig, "stitch_ds")
@@ -209,6 +221,7 @@ class StPlannerParams:
             "stitch_ds",
             "stitch_dv",
             "jerk_max",
+            "acceleration_bound",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -275,6 +288,16 @@ class StPlannerParams:
                 "st_planner.occupancy_acceleration must be >= 0, "
                 f"got {self.occupancy_acceleration}"
             )
+        if self.decision_rule not in ("majority", "first"):
+            raise ValueError(
+                "st_planner.decision_rule must be 'majority' or 'first', "
+                f"got {self.decision_rule!r}"
+            )
+        if self.prediction not in ("estimator", "constant_velocity"):
+            raise ValueError(
+                "st_planner.prediction must be 'estimator' or 'constant_velocity', "
+                f"got {self.prediction!r}"
+            )
         if self.prediction_model not in MOTION_MODELS:
             raise ValueError(
                 f"estimator.model must be one of {MOTION_MODELS}, "
@@ -285,6 +308,13 @@ class StPlannerParams:
                 "st_planner.qp_solver must be 'osqp' or 'clarabel', "
                 f"got {self.qp_solver!r}"
             )
+
+    @property
+    def planner_model(self) -> str:
+        """The motion model the planner's prediction extrapolates with."""
+        if self.prediction == "constant_velocity":
+            return "constant_velocity"
+        return self.prediction_model
 
     @property
     def num_intervals(self) -> int:
