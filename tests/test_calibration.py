@@ -200,7 +200,7 @@ def test_measurements_are_scored_once_at_their_knot():
     dut.observe(0.2, [EST], [P])
     # The predictions made at 0 and 0.1 s, at steps 2 and 1.
     assert [len(q) for q in dut.calibration.scores[:3]] == [0, 1, 1]
-    c = predict_poses(EST, np.zeros(64), [0.1, 0.2], params.prediction_model)[0]
+    c = predict_poses(EST, np.zeros(64), [0.1, 0.2], params.planner_model)[0]
     assert dut.calibration.scores[1][0] == pytest.approx(np.hypot(*c[0, :2]))
     assert dut.calibration.scores[2][0] == pytest.approx(np.hypot(*c[1, :2]))
     with pytest.raises(ValueError, match="occupancy_scores"):
@@ -219,7 +219,7 @@ def test_pooled_warmup_is_floored_by_the_shorter_steps():
     dut = OccupancyPredictor(params)
     P = initial_covariance(EstimatorParams())
     t = dut.knots
-    _, sigma = predict_poses(EST, P, t, params.prediction_model)
+    _, sigma = predict_poses(EST, P, t, params.planner_model)
     bound = params.k_sigma * sigma
     np.testing.assert_allclose(dut.radii(EST, P, t), bound)  # nothing calibrated
     # Steps 1 and 3 calibrated (radius 5 m and 7 m), the others not.
