@@ -7,6 +7,7 @@ pose for the logged distances, and the scenario checks' refusals.
 """
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -291,3 +292,15 @@ def test_the_drive_runs_at_the_control_period(tmp_path, monkeypatch):
     assert ticks <= counts["Update"] <= ticks + 1
     # Once per plant step (the plant reads it), not more.
     assert steps <= counts["CalcDesiredState"] <= steps + 2
+
+
+def test_shipped_multibody_case_study_is_the_case_study_on_the_body():
+    # diagrams/scenarios/kyriakopoulos1993_multibody.yaml is a copy of the
+    # case study with a plant section (docs/multibody.md runs it): every
+    # other field must stay the case study's, or the docs' comparison of the
+    # two runs would compare different scenarios.
+    folder = os.path.join(os.path.dirname(__file__), "..", "diagrams", "scenarios")
+    base = load_scenario(os.path.join(folder, "kyriakopoulos1993.yaml"))
+    body = load_scenario(os.path.join(folder, "kyriakopoulos1993_multibody.yaml"))
+    assert base.plant is None and body.plant.model == "multibody"
+    assert dataclasses.replace(body, plant=None, name=base.name) == base
