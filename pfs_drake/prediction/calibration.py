@@ -134,20 +134,11 @@ class OccupancyPredictor:
     """
 
     def __init__(self, params):
-        self.model = getattr(params, "planner_model", params.prediction_model)
+        # The choices are checked once, where `StPlannerParams` is built.
+        self.model = params.planner_model
         self.mode = params.occupancy
-        self.scores_from = getattr(params, "occupancy_scores", "estimate")
-        self.warmup = getattr(params, "occupancy_warmup", "bound")
-        if self.scores_from not in SCORE_SOURCES:
-            raise ValueError(
-                f"st_planner.occupancy_scores must be one of {SCORE_SOURCES}, "
-                f"got {self.scores_from!r}"
-            )
-        if self.warmup not in WARMUPS:
-            raise ValueError(
-                f"st_planner.occupancy_warmup must be one of {WARMUPS}, "
-                f"got {self.warmup!r}"
-            )
+        self.scores_from = params.occupancy_scores
+        self.warmup = params.occupancy_warmup
         # measurement scores: the measurements handed in since the last
         # observe, (obstacle, x [m], y [m], stamp [s]), and the last stamp
         # taken per obstacle (each measurement is scored once).
@@ -155,7 +146,7 @@ class OccupancyPredictor:
         self._last_stamp: dict = {}
         # st_planner.acceleration_bound: a_max t^2 / 2 added to the inflated
         # radius (0: as before; the calibrated one has its own bound).
-        self.a_bound = float(getattr(params, "acceleration_bound", 0.0))
+        self.a_bound = float(params.acceleration_bound)
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)

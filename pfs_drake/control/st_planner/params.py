@@ -14,6 +14,7 @@ import numpy as np
 from pfs_drake.config import StPlannerConfig
 from pfs_drake.declarations import default_of
 from pfs_drake.estimator_config import MOTION_MODELS, EstimatorConfig
+from pfs_drake.prediction.calibration import SCORE_SOURCES, WARMUPS
 
 PLAN_NOMINAL, PLAN_QP, PLAN_DP, PLAN_BRAKE, PLAN_FAILSAFE = 0, 1, 2, 3, 4
 PLAN_STATUS_NAMES = {
@@ -267,8 +268,8 @@ class StPlannerParams:
                 f"got {self.occupancy!r}"
             )
         for name, choices in (
-            ("occupancy_scores", ("estimate", "measurement")),
-            ("occupancy_warmup", ("bound", "pooled")),
+            ("occupancy_scores", SCORE_SOURCES),
+            ("occupancy_warmup", WARMUPS),
         ):
             if getattr(self, name) not in choices:
                 raise ValueError(
