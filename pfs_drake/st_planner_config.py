@@ -206,3 +206,19 @@ class StPlannerConfig:
         Range("m/s^3", 0.0, 1e6),
         "bound on the rate of the tracked reference's acceleration (0: none)",
     )
+    # After a braking input the applied input turns to driving only once the
+    # law asks for at least this force; below it the robot coasts (u = 0).
+    # Following a slower obstacle, waiting at a stop or riding v_max(s) on a
+    # curvature change needs u ~ 0, where each replan's new profile (its
+    # acceleration moves by a few 0.01 m/s^2 with the noisy prediction: 1-4 N
+    # on 60 kg) and the law's feedback on mm errors flip u between driving
+    # and braking (docs/results/st_planner_sticky.md). Braking is never
+    # delayed (the planner's stop profiles are its fail-safe). Autoware's
+    # longitudinal controller likewise keeps a stopped state and smooths
+    # the command instead of following every sign of the target.
+    drive_on_force: float = setting(
+        0.0,
+        Range("N", 0.0, 1e6),
+        "after braking, drive again only when the law asks for this much "
+        "force; coast below it (0: off)",
+    )

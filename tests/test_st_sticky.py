@@ -1,13 +1,15 @@
 """Tests for the s-t planner's sticky decisions (pfs_drake.control.st_planner.sticky,
 issue 23 item 3): the side timers, the pass commitment, the fail-safe stop
-profile, the stitching and the jerk limit.
+profile, the stitching, the jerk limit and the drive hysteresis.
 
 Oracles: the timers' stated delays on a hand-made sequence of replans; the
 closed-form stopping distance v^2 / (2 a_brake) with a_brake = U2 / m on a
 straight flat path; the project's closed-form polygon distance on the true
 obstacle motion along the fail-safe (not the planner's own grid); the
 tracked profile's state at the replan time (`evaluate_profile`); finite
-differences of the applied reference's acceleration.
+differences of the applied reference's acceleration; the closed-form input
+M a + a(s) v^2 + m g z' of a robot exactly on a constant-acceleration plan,
+and the closed-form time A / jerk_max of a jerk-limited step to A.
 """
 
 import dataclasses
@@ -39,6 +41,7 @@ from pfs_drake.control.st_planner import (
     evaluate_profile,
 )
 from pfs_drake.control.st_planner.sticky import (
+    drive_hysteresis,
     failsafe_profile,
     jerk_limited,
     must_pass,
@@ -46,6 +49,7 @@ from pfs_drake.control.st_planner.sticky import (
     stitched_start,
     stopping_distance,
 )
+from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.prediction.classifier import ALARM_SIZE
 
@@ -269,6 +273,86 @@ def test_jerk_limited():
     assert jerk_limited(0.0, -2.0, 10.0, 0.01) == pytest.approx(-0.1)
     assert jerk_limited(0.0, 0.05, 10.0, 0.01) == 0.05
     assert jerk_limited(0.0, 2.0, 0.0, 0.01) == 2.0
+
+
+@pytest.mark.parametrize(
+    "target, jerk_max, dt", [(2.0, 10.0, 0.01), (-1.0, 10.0, 0.01), (0.7, 3.0, 0.02)]
+)
+def test_jerk_limited_step_reaches_its_target_in_the_closed_form_time(
+    target, jerk_max, dt
+):
+    a, ticks = 0.0, 0
+    # 1e-12: the sum of the steps jerk_max dt in floating point lands within
+    # rounding of an exact multiple, not on it.
+    while abs(a - target) > 1e-12:
+        a = jerk_limited(a, target, jerk_max, dt)
+        ticks += 1
+        # Never past the target, each step at most jerk_max dt.
+        assert abs(a) <= abs(target)
+    # |A| / jerk_max seconds, rounded up to whole periods (1e-9: the ratio
+    # of floats that are exact multiples).
+    assert ticks == math.ceil(abs(target) / (jerk_max * dt) - 1e-9)
+
+
+def test_drive_hysteresis():
+    # Braking is applied at once and remembered.
+    assert drive_hysteresis(-0.5, False, 10.0) == (-0.5, True)
+    assert drive_hysteresis(-30.0, True, 10.0) == (-30.0, True)
+    # After braking, a driving input below the threshold coasts.
+    assert drive_hysteresis(9.99, True, 10.0) == (0.0, True)
+    assert drive_hysteresis(0.0, True, 10.0) == (0.0, True)
+    # At the threshold, or without a braking history, it is applied.
+    assert drive_hysteresis(10.0, True, 10.0) == (10.0, False)
+    assert drive_hysteresis(3.0, False, 10.0) == (3.0, False)
+    # Off (threshold 0): the input as it is.
+    assert drive_hysteresis(0.2, True, 0.0) == (0.2, False)
+
+
+def _on_plan(dut, a_p, braking, t=0.05, s0=2.0, v0=1.0):
+    """A state tracking a QP plan of constant acceleration a_p [m/s^2] from
+    (s0, v0) at t0 = 0 (no replan due at t), the robot exactly on it at t,
+    the drive hysteresis' flag `braking`: (state, s, v)."""
+    x = dut.CreateDefaultContext().get_discrete_state(dut._xd).get_value().copy()
+    n, o, ob = dut._n_k, dut._o_prof, dut._o_book
+    tau = dut.planner.tau
+    x[o : o + n] = s0 + v0 * tau + 0.5 * a_p * tau**2
+    x[o + n : o + 2 * n] = v0 + a_p * tau
+    x[o + 2 * n : o + 3 * n] = a_p
+    x[ob], x[ob + 2], x[ob + 3] = 0.0, 0.0, 0.0  # replanned at 0, not jerk form
+    x[dut._o_info] = 1.0  # QP
+    x[_A_REF] = a_p  # the jerk limit passes a_p
+    x[dut._o_braking] = 1.0 if braking else 0.0
+    return x, s0 + v0 * t + 0.5 * a_p * t * t, v0 + a_p * t
+
+
+@pytest.mark.parametrize("a_p", [0.5, 0.02, -0.3])
+@pytest.mark.parametrize("drive_on_force", [0.0, 5.0])
+def test_on_a_constant_acceleration_plan_u_is_its_force(
+    straight,  # noqa: F811
+    a_p,
+    drive_on_force,
+):
+    _, offline = straight
+    params = dataclasses.replace(PARAMS, drive_on_force=drive_on_force)
+    dut = _controller(offline, params)
+    for braking in (False, True):
+        x, s, v = _on_plan(dut, a_p, braking)
+        M, a, gz = (float(c) for c in path_coefficients(offline.path, offline.robot, s))
+        nom = [0.0, 0.0, 0.0]
+
+        def estimates():
+            raise AssertionError("no replan is due")
+
+        out = dut.compute(0.05, [s, v], nom, np.zeros(ALARM_SIZE), estimates, x)
+        # The law's feedback is 0 on the plan: u = M a + a(s) v^2 + m g z'
+        # (the law's a v v_n with v_n = v) up to the rounding of s(t), v(t).
+        force = M * a_p + a * v * v + gz
+        coasts = braking and drive_on_force > 0 and 0 <= force < drive_on_force
+        expect = 0.0 if coasts else force
+        assert out[0] == pytest.approx(expect, abs=1e-9), (braking, force)
+        assert out[dut._o_braking] == (
+            float(force < 0 or coasts) if drive_on_force > 0 else braking
+        )
 
 
 def _controller(offline, params):

@@ -46,7 +46,10 @@ starts from the tracked reference's state when the robot is within
 (`stitch_ds`, `stitch_dv`) of it (stitching), its acceleration the last
 applied one; and the tracked profile's acceleration moves at most
 `jerk_max` x period per tick (not on braking, the fail-safe, the final arc
-or the nominal plan).
+or the nominal plan). With `drive_on_force` > 0, after a braking input
+the applied u turns to driving only once the law asks for at least that
+force, and is 0 (coasting) below it (`sticky.drive_hysteresis`; braking is
+never delayed).
 
 Extra outputs: `plan_info` [status, cost (s), solve time (ms), replan time
 (s), decision per obstacle] and `plan` [t0, status, s, v, a, corridor lo,
@@ -72,7 +75,11 @@ from pfs_drake.control.st_planner import (
     StPlanner,
     evaluate_profile,
 )
-from pfs_drake.control.st_planner.sticky import jerk_limited, stitched_start
+from pfs_drake.control.st_planner.sticky import (
+    drive_hysteresis,
+    jerk_limited,
+    stitched_start,
+)
 from pfs_drake.estimation.bank import MEASUREMENT_SIZE
 from pfs_drake.estimation.estimator import EstimatorStatus, ObstacleEstimate
 from pfs_drake.model.dynamics import path_coefficients
@@ -206,14 +213,16 @@ class StPlannerController(ControllerPorts):
         ]
         # Layout: ControllerState | alarm rows | bookkeeping | plan_info |
         # s | v | a | lo | hi | the side timers' challenger and since [s]
-        # per obstacle | the fail-safe's t0 [s] (NaN: none) | its s | v | a.
+        # per obstacle | the fail-safe's t0 [s] (NaN: none) | its s | v | a |
+        # the drive hysteresis' braking flag.
         self._o_rows = _CTRL
         self._o_book = _CTRL + ALARM_SIZE * num_obstacles
         self._o_info = self._o_book + _BOOK
         self._o_prof = self._o_info + self._info_size
         self._o_timers = self._o_prof + 5 * n_k
         self._o_fs = self._o_timers + 2 * num_obstacles
-        size = self._o_fs + 1 + 3 * n_k
+        self._o_braking = self._o_fs + 1 + 3 * n_k
+        size = self._o_braking + 1
         initial = np.zeros(size)
         initial[self._o_timers + num_obstacles : self._o_fs + 1] = np.nan
         initial[self._o_book] = -np.inf  # never replanned
@@ -365,10 +374,10 @@ class StPlannerController(ControllerPorts):
             x[o_t : o_t + n_obs] = timers.challenger
             x[o_t + n_obs : o_t + 2 * n_obs] = timers.since
             if plan.failsafe is None:
-                x[self._o_fs :] = np.nan
+                x[self._o_fs : self._o_braking] = np.nan
             else:
                 x[self._o_fs] = t
-                x[self._o_fs + 1 :] = np.concatenate(plan.failsafe)
+                x[self._o_fs + 1 : self._o_braking] = np.concatenate(plan.failsafe)
             if plan.status == PLAN_NOMINAL and not was_nominal:
                 x[ob + 4 : ob + 7] = retiming
                 x[ob + 7] = 1.0
@@ -408,6 +417,11 @@ class StPlannerController(ControllerPorts):
         V, Vdot = float(law.V), float(law.Vdot)
         # Never reverse: at least the input that stops within the period.
         u = max(float(law.u), braking_input(M, a, gz, v, self.period))
+        if params.drive_on_force > 0:
+            u, braking = drive_hysteresis(
+                u, bool(x[self._o_braking] > 0.5), params.drive_on_force
+            )
+            x[self._o_braking] = 1.0 if braking else 0.0
         mode = 0.0 if x[self._o_info] == PLAN_NOMINAL else 1.0
         # tau: how far the tracked reference lags the nominal plan [s].
         s_ref = min(max(s_r, 0.0), self._path.length)

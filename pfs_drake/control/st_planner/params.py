@@ -144,6 +144,9 @@ class StPlannerParams:
             robot is within these [m, m/s] of it (0: from the measured state).
         jerk_max: bound on the tracked reference's acceleration rate
             [m/s^3] (0: none; braking and the fail-safe exempt).
+        drive_on_force: [N] after a braking input, the applied input turns
+            to driving only once the law asks for at least this much; below
+            it u = 0 (coasting; `sticky.drive_hysteresis`; 0: off).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -189,6 +192,7 @@ class StPlannerParams:
     stitch_ds: float = default_of(StPlannerConfig, "stitch_ds")
     stitch_dv: float = default_of(StPlannerConfig, "stitch_dv")
     jerk_max: float = default_of(StPlannerConfig, "jerk_max")
+    drive_on_force: float = default_of(StPlannerConfig, "drive_on_force")
 
     def __post_init__(self):
         for name in (
@@ -223,6 +227,7 @@ class StPlannerParams:
             "stitch_dv",
             "jerk_max",
             "acceleration_bound",
+            "drive_on_force",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

@@ -29,6 +29,10 @@ Each is a small pure function or class here; `StPlanner.plan` and
   by a waiting robot).
 - **Jerk limit** (`jerk_limited`): the tracked reference's acceleration
   moves at most `jerk_max * dt` per control period.
+- **Drive hysteresis** (`drive_hysteresis`): after a braking input the
+  applied input turns to driving only once the law asks for at least
+  `drive_on_force`; a smaller driving input is replaced by 0 (coasting).
+  Braking is applied at once.
 
 Units: m, s.
 """
@@ -222,3 +226,19 @@ def jerk_limited(a_prev: float, a_target: float, jerk_max: float, dt: float) -> 
         return float(a_target)
     step = jerk_max * dt
     return float(min(max(a_target, a_prev - step), a_prev + step))
+
+
+def drive_hysteresis(u: float, braking: bool, threshold: float) -> tuple[float, bool]:
+    """(u_applied [N], braking'): the law's input u [N] after the drive
+    hysteresis (module docstring). `braking`: whether the last applied
+    input that was not coasting braked (u < 0); a driving u below
+    `threshold` [N] after it is replaced by 0 and the state kept; u >=
+    threshold, or any u without a braking history, is applied as is. Braking
+    (u < 0) is always applied. threshold 0: off (u applied, the state
+    tracked)."""
+    u = float(u)
+    if u < 0.0:
+        return u, True
+    if braking and u < threshold:
+        return 0.0, True
+    return u, False

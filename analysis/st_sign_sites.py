@@ -1,0 +1,107 @@
+"""Where the s-t planner's applied force changes sign (issue 23,
+docs/results/st_planner_sticky.md): each counted sign change of a kept run
+classified by what was tracked and why u turned.
+
+    python analysis/st_sign_sites.py DIR [DIR ...] [--controller st_planner]
+
+Each DIR is a `pfs-drake campaign ... --keep-runs` output folder. A sign
+change is the metric's (`pfs_drake.sim.metrics.sign_changes`: consecutive
+rows with |u| >= 1 N of opposite sign); it is attributed to the row where
+the new sign appears, and classified by
+
+- `status`: the `plan_status` there (nominal, qp, dp, brake, failsafe;
+  `-` for a controller without a planner) and `mode`;
+- `cause`: `plan` when the reference's own force m vdot_n [N] (the law's
+  feed-forward, the path's mass taken as the robot's) has the new sign and
+  at least the dead band (`plan_small` below 5 N: a few 0.01 m/s^2),
+  `feedback` when it does not (the law's K_p, K_v terms on the tracking
+  error turned u), `rest` when the robot is at rest
+  (v < 0.01 m/s: the never-reverse bound and the law's pull on a waiting
+  robot).
+
+Prints the totals per status and cause, per family, and the runs with the
+most changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from pfs_drake.control.st_planner.params import PLAN_STATUS_NAMES
+from pfs_drake.sim.metrics import U_DEADBAND
+
+# The robots of the shipped campaign weigh 60 kg (crossings.yaml); the
+# path's M(s) adds the rotational inertia on turns, a few percent.
+_MASS = 60.0
+_REST = 0.01  # m/s
+# A reference force below this [N] is holding a speed (a few 0.01 m/s^2).
+_SMALL = 5.0
+
+
+def _load(log: Path) -> dict:
+    with open(log, newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    names = ("t", "u", "v", "vdot_n", "mode", "plan_status")
+    return {
+        k: np.array([float(r[k]) if r.get(k, "") != "" else np.nan for r in rows])
+        for k in names
+        if k in rows[0]
+    }
+
+
+def sites(col: dict) -> list[tuple[str, str]]:
+    """(status, cause) of each counted sign change of one run's columns."""
+    u = col["u"]
+    idx = np.flatnonzero(np.abs(u) >= U_DEADBAND)
+    signs = np.sign(u[idx])
+    out = []
+    for i in idx[1:][signs[1:] != signs[:-1]]:
+        st = col.get("plan_status")
+        status = PLAN_STATUS_NAMES.get(int(st[i]), "?") if st is not None else "-"
+        ff = _MASS * col["vdot_n"][i]
+        if col["v"][i] < _REST:
+            cause = "rest"
+        elif np.sign(ff) == np.sign(u[i]) and abs(ff) >= U_DEADBAND:
+            cause = "plan" if abs(ff) >= _SMALL else "plan_small"
+        else:
+            cause = "feedback"
+        out.append((status, cause))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dirs", nargs="+", type=Path)
+    ap.add_argument("--controller", default="st_planner")
+    args = ap.parse_args()
+    for folder in args.dirs:
+        total = collections.Counter()
+        family = collections.defaultdict(collections.Counter)
+        runs = []
+        for log in sorted((folder / "runs").glob(f"*/{args.controller}/log.csv")):
+            scenario = log.parent.parent.name
+            found = sites(_load(log))
+            total.update(found)
+            family[scenario.rsplit("-", 1)[0]].update(c for _, c in found)
+            runs.append((len(found), scenario, collections.Counter(found)))
+        print(f"== {folder} ({args.controller}, {len(runs)} runs)")
+        counts = sorted(n for n, _, _ in runs)
+        print(f"median sign changes {np.median(counts) if counts else 'n/a'}")
+        for key, n in total.most_common():
+            print(f"  {key[0]:9s} {key[1]:9s} {n}")
+        for fam, c in sorted(family.items()):
+            print(f"  family {fam:14s} " + ", ".join(f"{k} {v}" for k, v in c.items()))
+        for n, scenario, c in sorted(runs, reverse=True)[:6]:
+            print(
+                f"  {scenario:18s} {n:3d} "
+                + ", ".join(f"{k} {v}" for k, v in c.items())
+            )
+
+
+if __name__ == "__main__":
+    main()
