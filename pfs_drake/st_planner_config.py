@@ -222,3 +222,15 @@ class StPlannerConfig:
         "after braking, drive again only when the law asks for this much "
         "force; coast below it (0: off)",
     )
+    # Autoware's longitudinal controller keeps a stopped vehicle stopped
+    # unless the trajectory moves it on by more than a stop distance (0.5
+    # m there, a car's scale; here 0.2 m: two DP cells, 40 % of the robot's
+    # 0.52 m length). A waiting robot's noisy replans otherwise inch it
+    # forward a few cm at a time, a drive and a brake each (a median of 7
+    # sign changes of u per waiting run on a stationary obstacle).
+    depart_distance: float = setting(
+        0.0,
+        Range("m", 0.0, 100.0),
+        "a robot at rest stays at rest (where that is clear of the occupancy) "
+        "unless the plan moves it at least this far over the horizon (0: off)",
+    )

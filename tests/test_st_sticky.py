@@ -18,6 +18,7 @@ import math
 import numpy as np
 import pytest
 from test_st_planner import (
+    CLEARANCE,
     EXACT,
     PARAMS,
     crossing,
@@ -41,11 +42,13 @@ from pfs_drake.control.st_planner import (
     evaluate_profile,
 )
 from pfs_drake.control.st_planner.sticky import (
+    REST_SPEED,
     drive_hysteresis,
     failsafe_profile,
     jerk_limited,
     must_pass,
     nearest_occupied_ahead,
+    standstill,
     stitched_start,
     stopping_distance,
 )
@@ -353,6 +356,42 @@ def test_on_a_constant_acceleration_plan_u_is_its_force(
         assert out[dut._o_braking] == (
             float(force < 0 or coasts) if drive_on_force > 0 else braking
         )
+
+
+def test_standstill():
+    def brake(s0, v0):
+        return np.full(3, s0), np.zeros(3), np.zeros(3)
+
+    plan = np.array([1.0, 1.05, 1.1])
+    free, wall = (lambda s: False), (lambda s: True)
+    rest = standstill(plan, 1.0, 0.0, 0.2, brake, free)
+    np.testing.assert_array_equal(rest[0], [1.0, 1.0, 1.0])
+    # Moving, travelling at least the distance, resting blocked, or off.
+    assert standstill(plan, 1.0, REST_SPEED, 0.2, brake, free) is None
+    assert standstill(plan, 1.0, 0.0, 0.1, brake, free) is None
+    assert standstill(plan, 1.0, 0.0, 0.2, brake, wall) is None
+    assert standstill(plan, 1.0, 0.0, 0.0, brake, free) is None
+
+
+def test_a_robot_at_rest_before_a_stop_stays_there(straight):  # noqa: F811
+    _, offline = straight
+    obstacle = ObstacleMotion(position=(6.0, 0.0), velocity=(0.0, 0.0))
+    # Where the planner stops before the box, from 2 m at 1.5 m/s.
+    s_stop = float(plan_for(make_planner(offline), [obstacle], 0.0, 2.0, 1.5).s[-1])
+    s0 = s_stop - 0.1
+    creep = plan_for(make_planner(offline), [obstacle], 0.0, s0, 0.0)
+    assert 0.0 < creep.s[-1] - s0 < 0.2  # the plan inches on to its stop
+    params = dataclasses.replace(PARAMS, depart_distance=0.2)
+    held = plan_for(make_planner(offline, params), [obstacle], 0.0, s0, 0.0)
+    assert held.status == creep.status
+    # At rest from rest: s = s0, v = 0 at every knot (braking from v = 0).
+    np.testing.assert_array_equal(held.s, np.full(len(held.s), s0))
+    np.testing.assert_array_equal(held.v, np.zeros(len(held.v)))
+    assert held.decisions.tolist() == [YIELD]
+    assert true_min_distance(offline, held, [obstacle]) >= CLEARANCE - 1e-6
+    # A plan that moves the robot on by more is followed.
+    far = plan_for(make_planner(offline, params), [obstacle], 0.0, s0 - 1.0, 0.0)
+    assert far.s[-1] - (s0 - 1.0) > 0.2
 
 
 def _controller(offline, params):

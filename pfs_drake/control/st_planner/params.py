@@ -147,6 +147,9 @@ class StPlannerParams:
         drive_on_force: [N] after a braking input, the applied input turns
             to driving only once the law asks for at least this much; below
             it u = 0 (coasting; `sticky.drive_hysteresis`; 0: off).
+        depart_distance: [m] a replan from rest whose plan travels less
+            than this over the horizon brakes to rest instead, where that is
+            clear of the occupancy (`sticky.standstill`; 0: off).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -193,6 +196,7 @@ class StPlannerParams:
     stitch_dv: float = default_of(StPlannerConfig, "stitch_dv")
     jerk_max: float = default_of(StPlannerConfig, "jerk_max")
     drive_on_force: float = default_of(StPlannerConfig, "drive_on_force")
+    depart_distance: float = default_of(StPlannerConfig, "depart_distance")
 
     def __post_init__(self):
         for name in (
@@ -228,6 +232,7 @@ class StPlannerParams:
             "jerk_max",
             "acceleration_bound",
             "drive_on_force",
+            "depart_distance",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

@@ -42,6 +42,7 @@ from pfs_drake.control.st_planner.sticky import (
     hold_penalty,
     must_pass,
     nearest_occupied_ahead,
+    standstill,
 )
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
@@ -555,6 +556,17 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         t4 = time.perf_counter()
         ok, s_q, v_q, a_q, name = self.smooth(s_dp, v_dp, lo, hi, s0, v0, a0)
         timings["qp"] = (time.perf_counter() - t4) * 1e3
-        if ok:
-            return finish(PLAN_QP, s_q, v_q, a_q, True, cost, lo, hi, name)
-        return finish(PLAN_DP, s_dp, v_dp, a_dp, False, cost, lo, hi, name)
+        status, prof = (
+            (PLAN_QP, (s_q, v_q, a_q)) if ok else (PLAN_DP, (s_dp, v_dp, a_dp))
+        )
+        rest = standstill(
+            prof[0],
+            s0,
+            v0,
+            p.depart_distance,
+            self.brake_profile,
+            lambda s: self.profile_blocked(union, s),
+        )
+        if rest is not None:
+            return finish(status, *rest, False, cost, lo, hi, name)
+        return finish(status, *prof, ok, cost, lo, hi, name)

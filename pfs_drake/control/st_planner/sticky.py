@@ -29,6 +29,11 @@ Each is a small pure function or class here; `StPlanner.plan` and
   by a waiting robot).
 - **Jerk limit** (`jerk_limited`): the tracked reference's acceleration
   moves at most `jerk_max * dt` per control period.
+- **Standstill** (`standstill`, Autoware's stopped state): a robot at
+  rest does not follow a plan that would move it less than
+  `depart_distance` over the horizon (the noisy replans of a waiting robot
+  inch it forward and back, a drive and a brake each); it stays at rest
+  where resting is clear of the occupancy.
 - **Drive hysteresis** (`drive_hysteresis`): after a braking input the
   applied input turns to driving only once the law asks for at least
   `drive_on_force`; a smaller driving input is replaced by 0 (coasting).
@@ -44,6 +49,10 @@ import math
 import numpy as np
 
 from pfs_drake.control.st_planner.params import NONE, PASS, YIELD
+
+# A replan starting slower than this [m/s] starts at rest for `standstill`:
+# braking at the robot's 1 m/s^2 stops it within 1.3 mm and 0.05 s.
+REST_SPEED = 0.05
 
 
 class SideTimers:
@@ -242,3 +251,17 @@ def drive_hysteresis(u: float, braking: bool, threshold: float) -> tuple[float, 
     if braking and u < threshold:
         return 0.0, True
     return u, False
+
+
+def standstill(s_plan, s0, v0, depart_distance, brake, blocked):
+    """The stopped state: for a plan from (s0 [m], v0 [m/s]) whose knots
+    `s_plan` [m] travel less than `depart_distance` [m] over the horizon,
+    from a start slower than `REST_SPEED`, the profile `brake(s0, v0)`
+    (braking to rest, then at rest) if it is not `blocked(s)`; else None
+    (the plan is followed; depart_distance 0: always)."""
+    if depart_distance <= 0 or v0 >= REST_SPEED:
+        return None
+    if float(s_plan[-1]) - s0 >= depart_distance:
+        return None
+    rest = brake(float(s0), float(v0))
+    return None if blocked(rest[0]) else rest
