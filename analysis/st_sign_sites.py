@@ -11,13 +11,13 @@ the new sign appears, and classified by
 
 - `status`: the `plan_status` there (nominal, qp, dp, brake, failsafe;
   `-` for a controller without a planner) and `mode`;
-- `cause`: `plan` when the reference's own force m vdot_n [N] (the law's
-  feed-forward, the path's mass taken as the robot's) has the new sign and
-  at least the dead band (`plan_small` below 5 N: a few 0.01 m/s^2),
-  `feedback` when it does not (the law's K_p, K_v terms on the tracking
-  error turned u), `rest` when the robot is at rest
-  (v < 0.01 m/s: the never-reverse bound and the law's pull on a waiting
-  robot).
+- `cause`: `rest` when the robot is at rest (v < 0.01 m/s: a waiting
+  robot inched on and stopped again), `small` when the swing is small (both
+  the new and the previous counted u within 5 N, a few 0.01 m/s^2 on the
+  campaign's 60 kg robot: holding a speed), `large` otherwise. The log's
+  `vdot_n` is the nominal's, not the tracked plan's, so the cause is read
+  off u itself (the planner's own reference is in the controller's
+  `tick` output, not in log.csv).
 
 Prints the totals per status and cause, per family, and the runs with the
 most changes.
@@ -35,18 +35,15 @@ import numpy as np
 from pfs_drake.control.st_planner.params import PLAN_STATUS_NAMES
 from pfs_drake.sim.metrics import U_DEADBAND
 
-# The robots of the shipped campaign weigh 60 kg (crossings.yaml); the
-# path's M(s) adds the rotational inertia on turns, a few percent.
-_MASS = 60.0
 _REST = 0.01  # m/s
-# A reference force below this [N] is holding a speed (a few 0.01 m/s^2).
+# A swing within this [N] is holding a speed (a few 0.01 m/s^2).
 _SMALL = 5.0
 
 
 def _load(log: Path) -> dict:
     with open(log, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    names = ("t", "u", "v", "vdot_n", "mode", "plan_status")
+    names = ("t", "u", "v", "mode", "plan_status")
     return {
         k: np.array([float(r[k]) if r.get(k, "") != "" else np.nan for r in rows])
         for k in names
@@ -60,16 +57,16 @@ def sites(col: dict) -> list[tuple[str, str]]:
     idx = np.flatnonzero(np.abs(u) >= U_DEADBAND)
     signs = np.sign(u[idx])
     out = []
-    for i in idx[1:][signs[1:] != signs[:-1]]:
+    for k in np.flatnonzero(signs[1:] != signs[:-1]) + 1:
+        i, i0 = idx[k], idx[k - 1]
         st = col.get("plan_status")
         status = PLAN_STATUS_NAMES.get(int(st[i]), "?") if st is not None else "-"
-        ff = _MASS * col["vdot_n"][i]
         if col["v"][i] < _REST:
             cause = "rest"
-        elif np.sign(ff) == np.sign(u[i]) and abs(ff) >= U_DEADBAND:
-            cause = "plan" if abs(ff) >= _SMALL else "plan_small"
+        elif max(abs(u[i]), abs(u[i0])) < _SMALL:
+            cause = "small"
         else:
-            cause = "feedback"
+            cause = "large"
         out.append((status, cause))
     return out
 

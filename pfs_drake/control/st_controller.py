@@ -49,7 +49,7 @@ applied one; and the tracked profile's acceleration moves at most
 or the nominal plan). With `drive_on_force` > 0, after a braking input
 the applied u turns to driving only once the law asks for at least that
 force, and is 0 (coasting) below it (`sticky.drive_hysteresis`; braking is
-never delayed).
+never delayed; not on the final arc).
 
 Extra outputs: `plan_info` [status, cost (s), solve time (ms), replan time
 (s), decision per obstacle] and `plan` [t0, status, s, v, a, corridor lo,
@@ -399,7 +399,8 @@ class StPlannerController(ControllerPorts):
         s_r, v_r, a_r = self._reference(x, t, nominal)
         M, a, gz = (float(c) for c in path_coefficients(self._path, self._robot, s))
         gains = self.gains
-        if self.final_arc.takes_over(s, s_r, v_r):
+        on_arc = self.final_arc.takes_over(s, s_r, v_r)
+        if on_arc:
             s_r, v_r, a_r = self.final_arc.reference(s, v)
             gains = dataclasses.replace(gains, K_v=self._final_speed_gain * M)
         elif x[self._o_info] not in (PLAN_BRAKE, PLAN_FAILSAFE, PLAN_NOMINAL):
@@ -418,9 +419,11 @@ class StPlannerController(ControllerPorts):
         # Never reverse: at least the input that stops within the period.
         u = max(float(law.u), braking_input(M, a, gz, v, self.period))
         if params.drive_on_force > 0:
-            u, braking = drive_hysteresis(
-                u, bool(x[self._o_braking] > 0.5), params.drive_on_force
-            )
+            # Not on the final arc: its speed loop brings the robot to the
+            # goal (issue 24), and a robot below the arc coasting there
+            # would arrive later.
+            threshold = 0.0 if on_arc else params.drive_on_force
+            u, braking = drive_hysteresis(u, bool(x[self._o_braking] > 0.5), threshold)
             x[self._o_braking] = 1.0 if braking else 0.0
         mode = 0.0 if x[self._o_info] == PLAN_NOMINAL else 1.0
         # tau: how far the tracked reference lags the nominal plan [s].
