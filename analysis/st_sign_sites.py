@@ -71,27 +71,36 @@ def sites(col: dict) -> list[tuple[str, str]]:
     return out
 
 
+def run(*, folder: Path, controller: str = "st_planner") -> dict:
+    """The sign changes of the kept runs of one campaign folder: {"total":
+    Counter of (status, cause), "family": {family: Counter of cause},
+    "runs": [(count, scenario, Counter of (status, cause))]}."""
+    total = collections.Counter()
+    family = collections.defaultdict(collections.Counter)
+    runs = []
+    for log in sorted((folder / "runs").glob(f"*/{controller}/log.csv")):
+        scenario = log.parent.parent.name
+        found = sites(_load(log))
+        total.update(found)
+        family[scenario.rsplit("-", 1)[0]].update(c for _, c in found)
+        runs.append((len(found), scenario, collections.Counter(found)))
+    return {"total": total, "family": dict(family), "runs": runs}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="+", type=Path)
     ap.add_argument("--controller", default="st_planner")
     args = ap.parse_args()
     for folder in args.dirs:
-        total = collections.Counter()
-        family = collections.defaultdict(collections.Counter)
-        runs = []
-        for log in sorted((folder / "runs").glob(f"*/{args.controller}/log.csv")):
-            scenario = log.parent.parent.name
-            found = sites(_load(log))
-            total.update(found)
-            family[scenario.rsplit("-", 1)[0]].update(c for _, c in found)
-            runs.append((len(found), scenario, collections.Counter(found)))
+        out = run(folder=folder, controller=args.controller)
+        runs = out["runs"]
         print(f"== {folder} ({args.controller}, {len(runs)} runs)")
         counts = sorted(n for n, _, _ in runs)
         print(f"median sign changes {np.median(counts) if counts else 'n/a'}")
-        for key, n in total.most_common():
+        for key, n in out["total"].most_common():
             print(f"  {key[0]:9s} {key[1]:9s} {n}")
-        for fam, c in sorted(family.items()):
+        for fam, c in sorted(out["family"].items()):
             print(f"  family {fam:14s} " + ", ".join(f"{k} {v}" for k, v in c.items()))
         for n, scenario, c in sorted(runs, reverse=True)[:6]:
             print(

@@ -216,8 +216,13 @@ class StPlannerConfig:
     # delayed (the planner's stop profiles are its fail-safe). Autoware's
     # longitudinal controller likewise keeps a stopped state and smooths
     # the command instead of following every sign of the target.
+    # 20 N (0.33 m/s^2 on the campaign's 60 kg robot, a third of U2): on 18
+    # of the shipped campaign's scenarios 10 N took the median sign changes
+    # from 10 to 8, 20 N to 6 and 30 N to 5, the stretched nominals' median
+    # |T / T_nom - 1| from 0.8 % to 1.3 %, 1.3 % and 2.3 % (measured; the
+    # results page).
     drive_on_force: float = setting(
-        0.0,
+        20.0,
         Range("N", 0.0, 1e6),
         "after braking, drive again only when the law asks for this much "
         "force; coast below it (0: off)",

@@ -93,3 +93,4 @@ base:
     stitch_ds: 0.0
     stitch_dv: 0.0
     jerk_max: 0.0
+    drive_on_force: 0.0
