@@ -45,8 +45,11 @@ The robot's path is fixed; only s(t) is free. Every replan:
    meanwhile), passing is kept once stopping before the obstacle is
    impossible (`commit_pass`), every plan keeps a fail-safe stop profile
    (`failsafe`); the controller plans from the tracked profile's state
-   (`stitch_ds`, `stitch_dv`) and bounds the tracked reference's jerk
-   (`jerk_max`).
+   (`stitch_ds`, `stitch_dv`), bounds the tracked reference's jerk
+   (`jerk_max`) and, after a braking input, drives again only once the law
+   asks for `drive_on_force` (coasting below it); optionally a replan from
+   rest that would move the robot less than `depart_distance` keeps it at
+   rest (`standstill`).
 
 Units: m, s, kg, N.
 
