@@ -229,10 +229,12 @@ class StPlannerConfig:
     )
     # Autoware's longitudinal controller keeps a stopped vehicle stopped
     # unless the trajectory moves it on by more than a stop distance (0.5
-    # m there, a car's scale; here 0.2 m: two DP cells, 40 % of the robot's
-    # 0.52 m length). A waiting robot's noisy replans otherwise inch it
-    # forward a few cm at a time, a drive and a brake each (a median of 7
-    # sign changes of u per waiting run on a stationary obstacle).
+    # m there, a car's scale). A waiting robot's noisy replans inch it on,
+    # a drive and a brake each (71 of the 172 sign changes of u of 8
+    # stationary-family runs were at rest). Off: tried with 0.2 m (two DP
+    # cells), it did not separate creeping from departing, since those
+    # plans move the robot on by 0.2-0.7 m in some replans and by mm in
+    # others (docs/results/st_planner_sticky.md).
     depart_distance: float = setting(
         0.0,
         Range("m", 0.0, 100.0),

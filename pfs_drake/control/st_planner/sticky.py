@@ -258,7 +258,7 @@ def standstill(s_plan, s0, v0, depart_distance, brake, blocked):
     `s_plan` [m] travel less than `depart_distance` [m] over the horizon,
     from a start slower than `REST_SPEED`, the profile `brake(s0, v0)`
     (braking to rest, then at rest) if it is not `blocked(s)`; else None
-    (the plan is followed; depart_distance 0: always)."""
+    (the plan is followed; always None with depart_distance 0)."""
     if depart_distance <= 0 or v0 >= REST_SPEED:
         return None
     if float(s_plan[-1]) - s0 >= depart_distance:
