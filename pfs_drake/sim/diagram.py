@@ -17,14 +17,12 @@ outputs only (nothing feeds back):
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     ConstantVectorSource,
-    Demultiplexer,
-    Multiplexer,
     TrajectorySource,
 )
 
@@ -33,13 +31,6 @@ from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
 from pfs_drake.control.controller import PfsController
 from pfs_drake.control.saturation import BandLimits, BandSaturation
 from pfs_drake.control.wheels import WheelKinematics
-from pfs_drake.estimation.bank import (
-    MEASUREMENT_SIZE,
-    STATUS_SIZE,
-    AddObstacleSensorBank,
-)
-from pfs_drake.estimation.bank_imm import MakeObstacleEstimatorBank
-from pfs_drake.estimation.kalman import NUM_STATES
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.prediction.classifier import AlarmClassifier
 from pfs_drake.scenario import (
@@ -48,8 +39,15 @@ from pfs_drake.scenario import (
     allocation_period,
     build_scenario,
 )
-from pfs_drake.sim.monitors import CollisionMonitor, ObstacleTruth
+from pfs_drake.sim.monitors import CollisionMonitor
 from pfs_drake.sim.multibody_diagram import AddRobotBody, ConnectMultibodyDrive
+from pfs_drake.sim.obstacle_ports import (  # noqa: F401 (STACKED_EXPORTS: simulate's)
+    STACKED_EXPORTS,
+    AddObstacles,
+    ObstaclePorts,
+    any_lifetime,
+    export_stacked,
+)
 
 
 @dataclass(frozen=True)
@@ -91,7 +89,9 @@ class PfsHandles:
     obstacle_polygons: list
     t_end: float
     options: DiagramOptions
-    sensors: list  # the sensors' measurement output ports; [] with true obstacles
+    # The per-obstacle measurement ports, split only when a system reads them
+    # (`ObstaclePorts.per_obstacle`); [] otherwise and with true obstacles.
+    sensors: list
     visualizer: LeafSystem | None = None  # PfsMeshcatVisualizer, only when asked
     # The multibody body (`plant.model: multibody`; its SetInitialState),
     # else None.
@@ -222,32 +222,6 @@ def _allocation_offset(cfg) -> float:
     return 0.0 if allocation_ticks_with_controller(cfg) else 0.5 * cfg.period
 
 
-@dataclass
-class ObstaclePorts:
-    """The output ports of the obstacles' part of a diagram, one per obstacle:
-    `states` (the estimate, or the true state with true obstacles),
-    `statuses`, `covariances` and `sensors` (with true obstacles: `statuses`
-    the true presences' `ObstacleTruth.status` when an obstacle has a
-    lifetime, else empty like the others), `truths` (the true-pose sources)
-    and `presences`."""
-
-    states: list = field(default_factory=list)
-    statuses: list = field(default_factory=list)
-    covariances: list = field(default_factory=list)
-    sensors: list = field(default_factory=list)
-    truths: list = field(default_factory=list)
-    # Per obstacle, its presence source's port (1 present, 0 absent), or None
-    # for an obstacle that is always there (constant acceleration).
-    presences: list = field(default_factory=list)
-    # The estimator bank's stacked `estimates` and `statuses` ports (the
-    # alarm classifier reads them); None with true obstacles.
-    stacked_estimates: object = None
-    stacked_statuses: object = None
-    # Per obstacle the exported `present_{j}` port (a constant 1 for an
-    # obstacle without a lifetime), when any obstacle has a lifetime.
-    present_ports: list = field(default_factory=list)
-
-
 def AddNominalPlan(builder, built: BuiltScenario, t_end: float):
     """The nominal plan's source "nominal_plan" [s_n, v_n, vdot_n], held after
     the plan's end up to max(t_end, T + 1 s)."""
@@ -257,79 +231,6 @@ def AddNominalPlan(builder, built: BuiltScenario, t_end: float):
         "nominal_plan",
         TrajectorySource(nominal.held_trajectory(t_hold), output_derivative_order=2),
     )
-
-
-def AddObstacles(
-    builder, built: BuiltScenario, t_end: float, true_obstacles: bool
-) -> ObstaclePorts:
-    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either
-    its true state "obstacle_state_{j}" (`true_obstacles`), or, for all
-    obstacles at once, the sensors "obstacle_sensors" (`AddObstacleSensorBank`)
-    feeding the filters "obstacle_estimators" (`ObstacleEstimatorBank`),
-    whose stacked outputs Demultiplexers "obstacle_{name}_split" split into
-    the per-obstacle ports of `ObstaclePorts`."""
-    ports = ObstaclePorts()
-    lifetimes = any_lifetime(built)
-    n = len(built.motions)
-    if not true_obstacles and n:
-        sensors = AddObstacleSensorBank(
-            builder, built.motions, built.sensor, t_end=t_end
-        )
-        bank = builder.AddNamedSystem(
-            "obstacle_estimators", MakeObstacleEstimatorBank(built.estimator, n)
-        )
-        builder.Connect(
-            sensors.GetOutputPort("measurements"), bank.GetInputPort("measurements")
-        )
-        ports.stacked_estimates = bank.GetOutputPort("estimates")
-        ports.stacked_statuses = bank.GetOutputPort("statuses")
-        for name, stacked, size, out in (
-            (
-                "measurements",
-                sensors.GetOutputPort("measurements"),
-                MEASUREMENT_SIZE,
-                ports.sensors,
-            ),
-            ("estimates", ports.stacked_estimates, NUM_STATES, ports.states),
-            ("statuses", ports.stacked_statuses, STATUS_SIZE, ports.statuses),
-            (
-                "covariances",
-                bank.GetOutputPort("covariances"),
-                NUM_STATES**2,
-                ports.covariances,
-            ),
-        ):
-            split = builder.AddNamedSystem(
-                f"obstacle_{name}_split", Demultiplexer(n * size, size)
-            )
-            builder.Connect(stacked, split.get_input_port(0))
-            out.extend(split.get_output_port(j) for j in range(n))
-    for j, motion in enumerate(built.motions):
-        if true_obstacles:
-            truth = builder.AddNamedSystem(f"obstacle_state_{j}", ObstacleTruth(motion))
-            ports.states.append(truth.GetOutputPort("state"))
-            if lifetimes:
-                ports.statuses.append(truth.GetOutputPort("status"))
-        ports.truths.append(
-            builder.AddNamedSystem(
-                f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
-            )
-        )
-        presence = motion.presence(t_end)
-        ports.presences.append(
-            None
-            if presence is None
-            else builder.AddNamedSystem(
-                f"obstacle_presence_{j}", TrajectorySource(presence)
-            ).get_output_port()
-        )
-    return ports
-
-
-def any_lifetime(built: BuiltScenario) -> bool:
-    """Whether an obstacle of `built` has a lifetime (a recorded trajectory):
-    then the diagram carries presence signals and the log `obs{j}_present`."""
-    return any(m.lifetime is not None for m in built.motions)
 
 
 def AddAlarmClassifier(builder, built: BuiltScenario, true_obstacles: bool):
@@ -456,7 +357,7 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
                 builder.Connect(
                     obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
                 )
-        if obstacles.statuses and not true:
+        if not true:
             builder.ExportOutput(state, f"estimate_{j}")
         truth = obstacles.truths[j].get_output_port()
         builder.Connect(truth, monitor.GetInputPort(f"obstacle_{j}_pose"))
@@ -471,52 +372,16 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
                 builder.Connect(present, monitor.GetInputPort(f"obstacle_{j}_present"))
             builder.ExportOutput(present, f"present_{j}")
             obstacles.present_ports.append(present)
-    _export_stacked(builder, obstacles, true)
+    export_stacked(builder, obstacles, true)
     for j in range(len(obstacles.states)):
-        for suffix, ports in (
-            ("estimate", obstacles.states),
-            ("covariance", obstacles.covariances),
-            ("status", obstacles.statuses),
-            ("measurement", obstacles.sensors),
-        ):
+        for suffix in ("estimate", "covariance", "status", "measurement"):
             if ctrl.HasInputPort(f"obstacle_{j}_{suffix}"):
                 if true:
                     raise ValueError(
                         f"controller {controller!r} needs the estimator's outputs"
                     )
+                ports = obstacles.per_obstacle(suffix)
                 builder.Connect(ports[j], ctrl.GetInputPort(f"obstacle_{j}_{suffix}"))
-
-
-# The per-obstacle exports that are also exported stacked, all obstacles in
-# one port ({prefix: (stacked name, size per obstacle)}): `simulate` logs the
-# stacked port (one logger instead of one per obstacle and tick) and reads
-# `{prefix}_{j}` from it.
-STACKED_EXPORTS = {
-    "truth": ("truths", 3),
-    "estimate": ("estimates", NUM_STATES),
-    "present": ("presents", 1),
-}
-
-
-def _export_stacked(builder, obstacles: ObstaclePorts, true: bool) -> None:
-    """Exports `STACKED_EXPORTS`: "truths" and "presents" stacked by
-    Multiplexers "obstacle_truths", "obstacle_presents" (C++, from the same
-    sources as `truth_{j}`, `present_{j}`), "estimates" the estimator bank's
-    own stacked output (estimated obstacles only)."""
-    n = len(obstacles.truths)
-    if n == 0:
-        return
-    mux = builder.AddNamedSystem("obstacle_truths", Multiplexer([3] * n))
-    for j, truth in enumerate(obstacles.truths):
-        builder.Connect(truth.get_output_port(), mux.get_input_port(j))
-    builder.ExportOutput(mux.get_output_port(0), "truths")
-    if obstacles.stacked_estimates is not None:
-        builder.ExportOutput(obstacles.stacked_estimates, "estimates")
-    if any(p is not None for p in obstacles.presences):
-        mux = builder.AddNamedSystem("obstacle_presents", Multiplexer([1] * n))
-        for j, port in enumerate(obstacles.present_ports):
-            builder.Connect(port, mux.get_input_port(j))
-        builder.ExportOutput(mux.get_output_port(0), "presents")
 
 
 def MakePfsDiagram(
@@ -682,7 +547,8 @@ def _add_visualizer(
     builder.Connect(plant.GetOutputPort("pose"), vis.GetInputPort("robot_pose"))
     builder.Connect(ctrl.GetOutputPort("mode"), vis.GetInputPort("mode"))
     builder.Connect(alarm.GetOutputPort("obstacles"), vis.GetInputPort("alarm"))
-    for j, (estimate, status) in enumerate(zip(obstacles.states, obstacles.statuses)):
+    statuses = obstacles.per_obstacle("status")
+    for j, (estimate, status) in enumerate(zip(obstacles.states, statuses)):
         builder.Connect(
             obstacles.truths[j].get_output_port(),
             vis.GetInputPort(f"obstacle_{j}_pose"),
