@@ -14,45 +14,15 @@ diagram, so the arithmetic is identical, on any CPU).
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
+from test_st_replan_cost import _scene  # the case study + 11 boxes, some crossing
 
 from pfs_drake.sim import diagram as diagram_module
 from pfs_drake.sim.diagram import MakePfsDiagram
 from pfs_drake.sim.simulate import simulate
 
 SPLITS = ("measurements", "estimates", "statuses", "covariances")
-
-
-def _scene(case_study, n_boxes=4, seed=3):
-    """The case study (allocation none) plus boxes beside its path, some
-    moving towards it, as (scenario, offline plan)."""
-    scenario, offline = case_study
-    box = scenario.obstacles[0]
-    rng = np.random.default_rng(seed)
-    s = rng.uniform(0.1, 0.9, n_boxes) * offline.path.length
-    x, y, theta = offline.path.pose_2d(s)
-    side = rng.choice([-1.0, 1.0], n_boxes) * rng.uniform(0.6, 2.0, n_boxes)
-    extras = []
-    for k in range(n_boxes):
-        normal = np.array([-np.sin(theta[k]), np.cos(theta[k])])
-        p = np.array([x[k], y[k]]) + side[k] * normal
-        v = -0.25 * np.sign(side[k]) * normal if k % 2 == 0 else 0.1 * normal
-        extras.append(
-            dataclasses.replace(
-                box, name=f"b{k}", position=p.tolist(), velocity=v.tolist()
-            )
-        )
-    scene = dataclasses.replace(
-        scenario,
-        obstacles=[box, *extras],
-        controller=dataclasses.replace(
-            scenario.controller, allocation_formulation="none"
-        ),
-    )
-    return scene, offline
 
 
 def _splits(diagram) -> set[str]:

@@ -79,7 +79,12 @@ _CACHE_SIZE = 64
 def _select(mask: np.ndarray):
     """The rows of `mask`: a slice of all (a view, no gather) when every row
     is selected, else their indices."""
-    return slice(None) if mask.all() else np.flatnonzero(mask)
+    return slice(None) if np.count_nonzero(mask) == len(mask) else np.flatnonzero(mask)
+
+
+# The identity of the Joseph form (`_kalman_update`), built once.
+_EYE = np.eye(NUM_STATES)
+_EYE.setflags(write=False)
 
 
 def _stacked(trajectories) -> list:
@@ -374,7 +379,7 @@ class ObstacleEstimatorBank(LeafSystem):
     def _update(self, context: Context, discrete_state) -> EventStatus:
         p = self._params
         m = self._measurements.Eval(context).reshape(-1, MEASUREMENT_SIZE)
-        if not np.all(np.isfinite(m[:, 4])):
+        if np.count_nonzero(np.isfinite(m[:, 4])) != len(m):
             bad = m[~np.isfinite(m[:, 4]), 4][0]
             raise RuntimeError(f"ObstacleEstimator: non-finite measurement time {bad}")
         mean, cov, status = self._state(context)
@@ -398,7 +403,10 @@ class ObstacleEstimatorBank(LeafSystem):
         lost = initialized & newer & ~valid & timed_out
         step = initialized & newer & ~lost
         touched = born | step
-        for j in np.flatnonzero(born):
+        # np.count_nonzero, not ndarray.any (its Python wrapper costs more
+        # than the test): this runs at the sensor rate for every obstacle.
+        any_born, any_lost = np.count_nonzero(born), np.count_nonzero(lost)
+        for j in np.flatnonzero(born) if any_born else ():
             mean[j], cov[j] = self._initialize_track(j, z[j])
             status[j, _S["initialized"]], status[j, _S["time"]] = 1.0, stamp[j]
             status[j, _S["last_seen"]], status[j, _S["consecutive_gated"]] = (
@@ -406,14 +414,14 @@ class ObstacleEstimatorBank(LeafSystem):
                 0.0,
             )
             last[j] = z[j]
-        for j in np.flatnonzero(lost):
+        for j in np.flatnonzero(lost) if any_lost else ():
             status[j, _S["initialized"]], status[j, _S["time"]] = 0.0, stamp[j]
             status[j, _S["lost"]] += 1
             status[j, _S["consecutive_gated"]] = 0
             mean[j] = 0.0
             cov[j] = self._P0
             last[j] = np.nan
-        if step.any():
+        if np.count_nonzero(step):
             sel = _select(step)
             self._predict_tracks(sel, mean, cov, stamp[sel] - status[sel, _S["time"]])
             status[sel, _S["time"]] = stamp[sel]
@@ -422,14 +430,15 @@ class ObstacleEstimatorBank(LeafSystem):
             status[step & ~valid, _S["dropped"]] += 1
             status[seen & stale, _S["stale"]] += 1
             measured = seen & ~stale
-            if measured.any():
+            if np.count_nonzero(measured):
                 self._correct(_select(measured), z, mean, cov, status, last)
-        if not (touched.any() or lost.any()):
+        any_touched = np.count_nonzero(touched)
+        if not (any_touched or any_lost):
             return EventStatus.DidNothing()
-        if touched.any():
+        if any_touched:
             t = _select(touched)
             mean[t, _YAW] = wrap_angle(mean[t, _YAW])
-            cov[t] = 0.5 * (cov[t] + np.swapaxes(cov[t], 1, 2))
+            cov[t] = 0.5 * (cov[t] + cov[t].transpose(0, 2, 1))
         discrete_state.set_value(self._mean, mean.reshape(-1))
         discrete_state.set_value(self._cov, cov.reshape(-1))
         discrete_state.set_value(self._status, status.reshape(-1))
@@ -456,7 +465,7 @@ class ObstacleEstimatorBank(LeafSystem):
         ]
         gated = d2 > p.gate_chi2
         k = sel
-        if gated.any():
+        if np.count_nonzero(gated):
             idx = np.arange(len(mean))[sel]
             for j in idx[gated]:
                 status[j, _S["gated"]] += 1
@@ -466,7 +475,7 @@ class ObstacleEstimatorBank(LeafSystem):
                     status[j, _S["reinitialized"]] += 1
                     status[j, _S["consecutive_gated"]] = 0
             keep = ~gated
-            if not keep.any():
+            if not np.count_nonzero(keep):
                 return
             k = idx[keep]
             # P is a copy when sel is an index array; with a slice it views
@@ -482,10 +491,10 @@ class ObstacleEstimatorBank(LeafSystem):
         the predicted ones (mean, P), S = H P H^T + R and the innovations;
         `z` their measurements (the IMM's model filters use them)."""
         H, R = self._H, self._R
-        K = np.swapaxes(np.linalg.solve(S, H @ P), 1, 2)  # P H^T S^-1
+        K = np.linalg.solve(S, H @ P).transpose(0, 2, 1)  # P H^T S^-1
         mean = mean + (K @ innovation[:, :, None])[:, :, 0]
-        I_KH = np.eye(NUM_STATES) - K @ H
-        return mean, I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
+        I_KH = _EYE - K @ H
+        return mean, I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
 
     def _predicted_means(self, context: Context) -> np.ndarray:
         """The means predicted to the context time, stacked (8 N); zeros for
@@ -497,18 +506,19 @@ class ObstacleEstimatorBank(LeafSystem):
         mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
         dt = context.get_time() - status[_S["time"] :: STATUS_SIZE]
         ahead = on & (dt > 0)
-        if ahead.all() and self._linear_means and (dt == dt[0]).all():
+        every = np.count_nonzero(ahead) == n
+        if every and self._linear_means and np.count_nonzero(dt != dt[0]) == 0:
             # The usual case, every track predicted forward by the same dt
             # with a linear model: `propagate`'s product F mean with the
             # cached F (the same matmul, so the same floats) without its
             # per-call broadcasting and dispatch (this runs at every tick).
             F = self._propagator.matrices(float(dt[0]))[0]
             out = (F[None] @ mean[:, :, None])[:, :, 0]
-        elif ahead.all():  # every track predicted forward
+        elif every:  # every track predicted forward
             out = self._propagate(mean, None, dt)[0]
         else:
             out = mean.copy()
-            if ahead.any():
+            if np.count_nonzero(ahead):
                 out[ahead] = self._propagate(mean[ahead], None, dt[ahead])[0]
             out[~on] = 0.0  # no track: zeros (their wrapped yaw stays 0)
         out[:, _YAW] = wrap_angle(out[:, _YAW])

@@ -121,9 +121,8 @@ def PathDynamics_(T):
                 M = self._mass + self._I_c * f**2
                 a = self._I_c * f * f_prime
                 gz = self._mass * self._gravity * z_prime
-                derivatives.get_mutable_vector().SetFromVector(
-                    [v, (u - a * (v * v) - gz) / M]
-                )
+                # ContinuousState.SetFromVector: one binding call, not two.
+                derivatives.SetFromVector([v, (u - a * (v * v) - gz) / M])
                 return
             x = PathState(context.get_continuous_state_vector().CopyToVector())
             u = self._u.Eval(context)[0]
