@@ -19,7 +19,17 @@ within 3x of the bare one. One more row: `pfs` without allocation with the
 fixed-step midpoint rule at the tick (`integrator: runge_kutta2`, `max_step`
 = the control period), the faster integrator a scenario may choose.
 
+`--clock cpu` times the same spans (`Simulator.Initialize` + `AdvanceTo`)
+in CPU time of the process (`time.process_time`) instead of wall time: on a
+shared machine whose load average exceeds its cores, a process waits for a
+core for most of its wall time, and that wait, not the code, sets the wall
+figures (measured: the bare diagram at 21x with load 10 against 142x idle).
+The figures are then "simulated time / CPU time"; CPU time still grows under
+load (shared caches, hyper-threads), so compare now with before of the same
+run.
+
     python analysis/bench_simulate.py [--rounds 3] [--repeats 2] [--before REV]
+        [--clock wall|cpu]
 """
 
 from __future__ import annotations
@@ -77,22 +87,56 @@ def _bare_diagram(offline, scenario):
     return builder.Build()
 
 
-def _simulate_bare(offline, scenario, t_final: float) -> float:
-    """Wall time [s] of Initialize + AdvanceTo(t_final) of the bare diagram."""
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def _simulate_bare(offline, scenario, t_final: float, clock=time.perf_counter):
+    """Time [s] by `clock` of Initialize + AdvanceTo(t_final) of the bare
+    diagram."""
     from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
     cfg = scenario.simulator
     simulator = Simulator(_bare_diagram(offline, scenario))
     ResetIntegratorFromFlags(simulator, cfg.integration_scheme, cfg.max_step_size)
     simulator.get_mutable_integrator().set_target_accuracy(cfg.accuracy)
-    start = time.perf_counter()
+    start = clock()
     simulator.Initialize()
     simulator.AdvanceTo(t_final)
-    return time.perf_counter() - start
+    return clock() - start
 
 
-def worker(repeats: int) -> dict:
-    """One round in the current tree: wall times of every configuration."""
+def _time_simulators(clock):
+    """Makes `simulate` build Simulators that add the `clock` time of their
+    Initialize and AdvanceTo calls to the returned list's last entry (the
+    same spans as `summary.json`'s `sim_wall_time_s`), in this tree or the
+    baseline's (both build it as `pfs_drake.sim.simulate.Simulator`)."""
+    import pfs_drake.sim.simulate as simulate_module
+
+    spans = [0.0]
+    base = simulate_module.Simulator
+
+    class TimedSimulator(base):
+        def Initialize(self, *args):
+            start = clock()
+            try:
+                return base.Initialize(self, *args)
+            finally:
+                spans[-1] += clock() - start
+
+        def AdvanceTo(self, *args):
+            start = clock()
+            try:
+                return base.AdvanceTo(self, *args)
+            finally:
+                spans[-1] += clock() - start
+
+    simulate_module.Simulator = TimedSimulator
+    return spans
+
+
+def worker(repeats: int, clock_name: str = "wall") -> dict:
+    """One round in the current tree: times (by `clock_name` of `CLOCKS`)
+    of every configuration."""
     try:
         from pfs_drake.scenario import plan_offline
     except ImportError:  # a tree before the build layer (_baseline.py)
@@ -103,7 +147,14 @@ def worker(repeats: int) -> dict:
 
     base = load_scenario(SCENARIO)
     offline = plan_offline(base)
-    out = {"runs": {}, "bare": [], "failed": {}}
+    clock = CLOCKS[clock_name]
+    spans = _time_simulators(clock) if clock_name != "wall" else None
+
+    def sim_time(result) -> float:
+        # The run's span: wall from its summary, else the timed Simulator's.
+        return result.summary["sim_wall_time_s"] if spans is None else spans[-1]
+
+    out = {"runs": {}, "bare": [], "failed": {}, "clock": clock_name}
     t_final = None
     for allocation in ALLOCATIONS:
         scenario = dataclasses.replace(
@@ -116,10 +167,12 @@ def worker(repeats: int) -> dict:
             walls, totals = [], []
             try:
                 for _ in range(repeats):
-                    start = time.perf_counter()
+                    if spans is not None:
+                        spans.append(0.0)
+                    start = clock()
                     result = simulate(scenario, controller=controller, offline=offline)
-                    totals.append(time.perf_counter() - start)
-                    walls.append(result.summary["sim_wall_time_s"])
+                    totals.append(clock() - start)
+                    walls.append(sim_time(result))
             except Exception as error:  # a controller's failure is a result
                 out["failed"][f"{controller}/{allocation}"] = (
                     f"{type(error).__name__}: {error}"
@@ -147,13 +200,15 @@ def worker(repeats: int) -> dict:
     out["midpoint"] = []
     for _ in range(repeats):
         try:
+            if spans is not None:
+                spans.append(0.0)
             result = simulate(midpoint, controller="pfs", offline=offline)
-            out["midpoint"].append(result.summary["sim_wall_time_s"])
+            out["midpoint"].append(sim_time(result))
         except RuntimeError as error:
             # The baseline's simulate() asks every integrator for error
             # control, which the fixed-step ones refuse.
             out["failed"]["pfs/none, runge_kutta2"] = f"RuntimeError: {error}"
-        out["bare"].append(_simulate_bare(offline, base, t_final))
+        out["bare"].append(_simulate_bare(offline, base, t_final, clock))
     out["bare_final_time"] = t_final
     sim = base.simulator
     out["integrator"] = f"{sim.integration_scheme}, accuracy {sim.accuracy:g}, " + (
@@ -200,10 +255,16 @@ QUICK = {"rounds": 1, "repeats": 1, "no_before": True}
 def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=_baseline.positive_int, default=2)
+    parser.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="time the simulations in wall time (default) or CPU time",
+    )
     _baseline.add_arguments(parser)
     args = _baseline.parse(parser, argv, QUICK)
     if args.measure:
-        print(json.dumps(worker(args.repeats)))
+        print(json.dumps(worker(args.repeats, args.clock)))
         return 0
     with _baseline.report(args, "bench_simulate", TITLE):
         return _report(args)
@@ -214,7 +275,10 @@ def _report(args) -> int:
     trees = _baseline.trees(args)
     load_before = _baseline.load_average()
     raw = _baseline.interleaved(
-        trees, os.path.abspath(__file__), ["--repeats", str(args.repeats)], args.rounds
+        trees,
+        os.path.abspath(__file__),
+        ["--repeats", str(args.repeats), "--clock", args.clock],
+        args.rounds,
     )
     result = {name: summarize(r) for name, r in raw.items()}
     result["load"] = f"{load_before} at start, {_baseline.load_average()} at end"
@@ -223,6 +287,8 @@ def _report(args) -> int:
 
     def fmt(x, unit="x"):
         return f"{x:.1f}{unit}"
+
+    span = "wall" if args.clock == "wall" else "CPU"
 
     rows = [
         (
@@ -255,7 +321,7 @@ def _report(args) -> int:
             )
             rows.append(
                 (
-                    f"{key.split('/')[0]}, allocation none: wall / bare wall",
+                    f"{key.split('/')[0]}, allocation none: {span} / bare {span}",
                     fmt(ratio),
                     fmt(ratio_before) if ratio_before else "-",
                     "<= 3x",
@@ -281,6 +347,11 @@ def _report(args) -> int:
         f"medians of {args.rounds} rounds x {args.repeats} repeats, "
         f"{_baseline.sides(args)}; {result['load']}"
     )
+    if args.clock != "wall":
+        print(
+            "clock: CPU time of the process (--clock cpu): real-time factor = "
+            "simulated time / CPU time of Initialize + AdvanceTo"
+        )
     print(_baseline.table(rows))
     for key, error in now["failed"].items():
         print(f"now, {key}: the simulation failed ({error})")
