@@ -279,3 +279,33 @@ def test_prediction_error_per_model_on_recorded_traffic():
         errors[model] = median[[10, 20, 40]]
         assert np.all(np.diff(errors[model]) > 0), (model, errors[model])
     assert errors["constant_velocity"][2] < errors["constant_acceleration"][2], errors
+
+
+def test_bench_simulate_cpu_clock_times_the_simulators_spans(
+    case_study, monkeypatch, capsys
+):
+    """`--clock cpu`: the Simulators `simulate` builds add the clock's time
+    of their Initialize and AdvanceTo calls to the last span (a fake clock
+    that advances by 1 per reading: 1 per call), and a bad clock is one line,
+    exit 2."""
+    import dataclasses
+
+    import pfs_drake.sim.simulate as simulate_module
+
+    bench = load("bench_simulate")
+    monkeypatch.setattr(simulate_module, "Simulator", simulate_module.Simulator)
+    ticks = iter(range(10**6))
+    spans = bench._time_simulators(lambda: float(next(ticks)))
+    scenario, offline = case_study
+    short = dataclasses.replace(
+        scenario,
+        simulator=dataclasses.replace(scenario.simulator, time_limit=0.05),
+    )
+    spans.append(0.0)
+    simulate_module.simulate(short, controller="nominal", offline=offline)
+    assert spans[-1] == 2.0  # one Initialize, one AdvanceTo
+    with pytest.raises(SystemExit) as exit_:
+        bench.main(["--clock", "sundial"])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and len(err.splitlines()) == 1
+    assert "--clock" in err and "sundial" in err
