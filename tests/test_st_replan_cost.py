@@ -32,6 +32,7 @@ import pytest
 
 from pfs_drake.control.st_planner.planner import StPlanner
 from pfs_drake.prediction.occupancy import (
+    STACKED_MODELS,
     occupancy_levels_from_posed,
     pose_footprints,
     pose_footprints_stack,
@@ -50,16 +51,60 @@ def _estimates(rng, k):
     return est, cov
 
 
-def test_stacked_prediction_equals_per_obstacle():
+@pytest.mark.parametrize("model", STACKED_MODELS)
+def test_stacked_prediction_equals_per_obstacle(model):
     rng = np.random.default_rng(3)
     est, cov = _estimates(rng, 9)
     times = np.arange(81) * 0.1
-    poses, sigma = predict_poses_stack(est, cov, times)
+    poses, sigma = predict_poses_stack(est, cov, times, model)
     for j in range(len(est)):
-        p, s = predict_poses(est[j], cov[j], times)
+        p, s = predict_poses(est[j], cov[j], times, model)
         np.testing.assert_array_equal(poses[j], p)
+        # NaN where the per-obstacle one has NaN (constant_velocity's
+        # unbounded spread, `worst_axis_sigma` of inf).
         np.testing.assert_array_equal(sigma[j], s)
-    assert np.all(np.isinf(sigma[1])) and np.all(np.isfinite(sigma[0]))
+    assert np.all(np.isfinite(sigma[0]))
+    assert not np.any(np.isfinite(sigma[1]))
+    if model == "constant_velocity":
+        # Not the constant-acceleration values (the test would otherwise
+        # not tell the two branches apart).
+        other, _ = predict_poses_stack(est, cov, times)
+        assert not np.array_equal(other, poses)
+
+
+def test_stacked_prediction_rejects_a_turning_model():
+    with pytest.raises(ValueError, match="model must be one of"):
+        predict_poses_stack(np.zeros((1, 8)), np.eye(8)[None], [0.0], "ctrv")
+
+
+def test_stacked_inflation_equals_per_obstacle_predict(case_study):
+    """`_predict_all`'s one call against `OccupancyPredictor.predict` per
+    obstacle, with the acceleration bound on and off (the default
+    constant-velocity prediction)."""
+    from pfs_drake.sim.diagram import MakePfsDiagram
+
+    scenario, offline = case_study
+    diagram, _ = MakePfsDiagram(scenario, controller="st_planner", offline=offline)
+    planner = diagram.GetSubsystemByName("pfs_controller").planner
+    assert planner.prediction.model in STACKED_MODELS
+    rng = np.random.default_rng(7)
+    est, cov = _estimates(rng, 6)
+    estimates = [est[j] if j != 3 else None for j in range(6)]
+    covariances = [cov[j] if j != 3 else None for j in range(6)]
+    for a_bound in (0.0, 0.7):
+        monkey = planner.prediction
+        saved, monkey.a_bound = monkey.a_bound, a_bound
+        try:
+            got = planner._predict_all(estimates, covariances, planner.tau)
+            for j, (e, c) in enumerate(zip(estimates, covariances)):
+                if e is None:
+                    assert got[j] is None
+                    continue
+                want = monkey.predict(e, c, planner.tau)
+                np.testing.assert_array_equal(got[j][0], want[0])
+                np.testing.assert_array_equal(got[j][1], want[1])
+        finally:
+            monkey.a_bound = saved
 
 
 def test_stacked_footprints_equal_per_obstacle():
@@ -217,3 +262,51 @@ def test_dp_within_reach_equals_the_full_dp(planner, monkeypatch, seed):
         np.testing.assert_array_equal(w_part[done], w_full[done])
         skipped += np.sum(~done & np.isfinite(w_full))
     assert skipped > 0
+
+
+def test_row_products_equal_the_sparse_product():
+    """`dp._row_products` (scipy's CSR kernel on views) against
+    `csr_matrix @ x` and its own fallback: bit for bit (the same kernel
+    summing each row's entries in their stored order), on a slice of rows
+    whose arrays start inside the parent's (as the DP's slices do)."""
+    import scipy.sparse
+
+    from pfs_drake.control.st_planner import dp
+
+    rng = np.random.default_rng(11)
+    A = scipy.sparse.random(300, 80, density=0.05, random_state=12, format="csr")
+    x = rng.normal(size=80)
+    x[3] = np.inf  # unset successors are +inf in the DP
+    r0, r1 = 40, 260
+    z0 = int(A.indptr[r0])
+    ptr = A.indptr[r0 : r1 + 1] - z0
+    want = A[r0:r1] @ x
+    got = dp._row_products(ptr, A.indices[z0:], A.data[z0:], 80, x)
+    np.testing.assert_array_equal(got, want)
+    saved, dp._csr_matvec = dp._csr_matvec, None
+    try:
+        fallback = dp._row_products(ptr, A.indices[z0:], A.data[z0:], 80, x)
+    finally:
+        dp._csr_matvec = saved
+    np.testing.assert_array_equal(fallback, want)
+    assert saved is not None  # the fast path was the one measured
+
+
+@pytest.mark.parametrize("rows", [(), (0,), (3, 17, 39)])
+def test_doomed_states_skip_only_empty_times(planner, rows):
+    """`doomed_states` gathers only the look-ahead times with an occupied
+    cell: against the gather of every time (the escape cells of all)."""
+    n_look, n_s = 40, len(planner.s_grid)
+    rng = np.random.default_rng(len(rows))
+    later = np.zeros((n_look, n_s), bool)
+    for j in rows:
+        later[j, rng.integers(0, n_s, 30)] = True
+    pad = np.zeros((n_look, n_s + 1), dtype=bool)
+    pad[:, :n_s] = later
+    pad[:, : n_s - 1] |= later[:, 1:]
+    want = pad.ravel().take(planner._escapes).any(axis=2).all(axis=1)
+    got = planner.doomed_states(later)
+    np.testing.assert_array_equal(got, want)
+    # Some state is doomed when the look-ahead has occupied cells (else the
+    # comparison would be of all-False arrays).
+    assert got.any() == bool(rows)

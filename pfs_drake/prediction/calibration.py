@@ -266,12 +266,19 @@ class OccupancyPredictor:
         """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
         poses, sigma = predict_poses(estimate, covariance, times, self.model)
         if self.mode == "inflated":
-            radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
-            if self.a_bound > 0:
-                t = np.asarray(times, float)
-                radius = radius + 0.5 * self.a_bound * t * t
-            return poses, radius
+            return poses, self.inflated_radius(sigma, times)
         return poses, self.radii(estimate, covariance, times)
+
+    def inflated_radius(self, sigma, times) -> np.ndarray:
+        """The inflated mode's radius [m] for the spread sigma (..., n_t) [m]
+        at `times` (n_t,) [s]: min(k_sigma sigma, inflation_max) plus
+        a_bound t^2 / 2 (elementwise: rows of stacked obstacles get the
+        values of one obstacle's `predict`)."""
+        radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
+        if self.a_bound > 0:
+            t = np.asarray(times, float)
+            radius = radius + 0.5 * self.a_bound * t * t
+        return radius
 
     def bound(self, inflations) -> float:
         """The largest inflation of `inflations` (arrays, or None) [m], for

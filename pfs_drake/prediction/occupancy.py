@@ -48,6 +48,7 @@ __all__ = [
     "pose_footprints",
     "pose_footprints_stack",
     "predict_poses_stack",
+    "STACKED_MODELS",
     "signed_distance_pairs",
 ]
 
@@ -512,17 +513,50 @@ def predict_poses(
     return poses, sigma
 
 
-def predict_poses_stack(estimates, covariances, times) -> tuple[np.ndarray, np.ndarray]:
-    """`predict_poses` (constant acceleration) of k obstacles at once:
-    estimates (k, 8), covariances (k, 8, 8) (or (k, 64)), times (n_t,) [s].
-    Returns poses (k, n_t, 3) [m, m, rad] and sigma (k, n_t) [m], obstacle
-    r's rows those of `predict_poses(estimates[r], covariances[r], times)`:
-    the same elementwise expressions broadcast over the obstacles and the
-    same matmul per (2, 8) @ (8, 8) slice (numpy loops over the stacked
-    slices with one kernel), so the same values."""
+# The motion models `predict_poses_stack` predicts (the ones without a turn:
+# their poses are elementwise in the estimate, their spread one matmul).
+STACKED_MODELS = ("constant_acceleration", "constant_velocity")
+
+
+def predict_poses_stack(
+    estimates, covariances, times, model: str = "constant_acceleration"
+) -> tuple[np.ndarray, np.ndarray]:
+    """`predict_poses` of k obstacles at once for a model of
+    `STACKED_MODELS`: estimates (k, 8), covariances (k, 8, 8) (or (k, 64)),
+    times (n_t,) [s]. Returns poses (k, n_t, 3) [m, m, rad] and sigma
+    (k, n_t) [m], obstacle r's rows those of
+    `predict_poses(estimates[r], covariances[r], times, model)`: the same
+    elementwise expressions broadcast over the obstacles and the same matmul
+    per (2, 8) @ (8, 8) slice (numpy loops over the stacked slices with one
+    kernel), so the same values (constant_velocity: those of
+    `predict_states` and `worst_axis_sigma`, nan for a non-finite
+    covariance as there)."""
+    if model not in STACKED_MODELS:
+        raise ValueError(f"model must be one of {STACKED_MODELS}, got {model!r}")
     m = np.asarray(estimates, dtype=float).reshape(-1, 8)
     P = np.asarray(covariances, dtype=float).reshape(len(m), 8, 8)
     t = np.atleast_1d(np.asarray(times, dtype=float))
+    finite = np.isfinite(P).all(axis=(1, 2))
+    F = np.zeros((len(t), 2, 8))
+    F[:, 0, 0] = F[:, 1, 1] = 1.0
+    F[:, 0, 2] = F[:, 1, 3] = t
+    if model == "constant_velocity":
+        # predict_states without the arc and the acceleration.
+        poses = np.stack(
+            [
+                m[:, 0, None] + m[:, 2, None] * t,
+                m[:, 1, None] + m[:, 3, None] * t,
+                m[:, 6, None] + m[:, 7, None] * t,
+            ],
+            axis=-1,
+        )
+        sigma = np.empty((len(m), len(t)))
+        with np.errstate(invalid="ignore"):  # inf - inf: nan, as there
+            sigma[~finite] = worst_axis_sigma(np.full((len(t), 2, 2), np.inf))
+        if np.any(finite):
+            cov = F[None] @ P[finite][:, None] @ F.transpose(0, 2, 1)[None]
+            sigma[finite] = worst_axis_sigma(cov.reshape(-1, 2, 2)).reshape(-1, len(t))
+        return poses, sigma
     half = 0.5 * t * t
     poses = np.stack(
         [
@@ -532,12 +566,8 @@ def predict_poses_stack(estimates, covariances, times) -> tuple[np.ndarray, np.n
         ],
         axis=-1,
     )
-    F = np.zeros((len(t), 2, 8))
-    F[:, 0, 0] = F[:, 1, 1] = 1.0
-    F[:, 0, 2] = F[:, 1, 3] = t
     F[:, 0, 4] = F[:, 1, 5] = half
     sigma = np.full((len(m), len(t)), np.inf)
-    finite = np.isfinite(P).all(axis=(1, 2))
     if np.any(finite):
         S = F[None] @ P[finite][:, None] @ F.transpose(0, 2, 1)[None]
         tr = 0.5 * (S[..., 0, 0] + S[..., 1, 1])

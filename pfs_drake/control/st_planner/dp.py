@@ -18,6 +18,11 @@ import math
 import numpy as np
 import scipy.sparse
 
+try:  # the kernel behind `csr_matrix @ vector` (private: a fallback below)
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - another scipy layout
+    _csr_matvec = None
+
 from pfs_drake.control.st_planner.params import _BLOCKED, _LOOKAHEAD, _SOFT
 from pfs_drake.control.st_planner.profile import _step
 
@@ -27,6 +32,23 @@ _DP_BLOCK = 4
 # Rows below which the recursion does not slice the rows of the states out of
 # reach off (a slice costs about what ~20,000 rows of the product do).
 _DP_SLICE_ROWS = 20000
+
+
+def _row_products(indptr, indices, data, n_cols: int, x) -> np.ndarray:
+    """A @ x for the CSR matrix (data, indices, indptr) of n_cols columns
+    (arrays viewed, not copied): scipy's own kernel for `csr_matrix @ x`
+    (zeros, then each row's entries summed in their stored order), without
+    building the matrix, whose checks cost more than the product on the
+    DP's short slices (measured: ~40 % of the product's time)."""
+    out = np.zeros(len(indptr) - 1)
+    if _csr_matvec is None:
+        matrix = scipy.sparse.csr_matrix(
+            (data[: indptr[-1]], indices[: indptr[-1]], indptr),
+            shape=(len(out), n_cols),
+        )
+        return matrix @ x
+    _csr_matvec(len(out), n_cols, indptr, indices, data, x, out)
+    return out
 
 
 def _cell_cost(occupied) -> np.ndarray:
@@ -185,7 +207,13 @@ class _DynamicProgram:
         # Cell i is touched when the position lies in [s_i, s_{i+1}].
         pad[:, :ns] = later_occ
         pad[:, : ns - 1] |= later_occ[:, 1:]
-        hit = pad.ravel().take(self._escapes[q_lo:q_hi]).any(axis=2)  # (n, 3)
+        # Only the look-ahead times with an occupied cell can be hit: the
+        # others' cells are gathered for nothing (the same hits).
+        times = np.flatnonzero(pad.any(axis=1))
+        escapes = self._escapes[q_lo:q_hi]
+        if len(times) < n_look:
+            escapes = escapes[:, :, times]
+        hit = pad.ravel().take(escapes).any(axis=2)  # (n, 3)
         return hit.all(axis=1)
 
     def _blocked_rows(self):
@@ -320,43 +348,13 @@ class _DynamicProgram:
             V = V + _SOFT * doomed.reshape(n_hi, nv)
         W_layers = [None] * K
         n_blocks = len(indptr) // (n_a * S)
-        sliced = {}
-        # The arrays the slices view: scipy copies a view smaller than half
-        # of its base (`prune`), so once the rows asked for (fewer at every
-        # earlier layer) fall below half of the current owner's, they are
-        # copied once into a new owner that the next slices view: at most
-        # ~one matrix's worth of copies per call instead of one per layer.
-        owner = {"b_start": 0, "b_end": n_blocks, "z0": int(indptr[b_lo * n_a * S])}
-        owner.update(data=data, indices=indices, indptr=indptr, r0=b_lo * n_a * S)
-
-        def block_rows(b_hi):
-            """The rows of blocks b_lo..b_hi - 1, every action: a contiguous
-            slice of the blocked matrix (its arrays viewed, not copied)."""
-            if b_hi not in sliced:
-                r1 = (b_hi - b_lo) * n_a * S
-                z1 = int(owner["indptr"][owner["r0"] + r1]) - owner["z0"]
-                if 2 * (b_hi - b_lo) < owner["b_end"] - owner["b_start"]:
-                    z0, r0 = owner["z0"], owner["r0"]
-                    owner.update(
-                        b_start=b_lo,
-                        b_end=b_hi,
-                        data=owner["data"][z0 : z0 + z1].copy(),
-                        indices=owner["indices"][z0 : z0 + z1].copy(),
-                        indptr=owner["indptr"][r0 : r0 + r1 + 1] - z0,
-                        z0=0,
-                        r0=0,
-                    )
-                z0, r0 = owner["z0"], owner["r0"]
-                ptr = owner["indptr"][r0 : r0 + r1 + 1]
-                sliced[b_hi] = scipy.sparse.csr_matrix(
-                    (
-                        owner["data"][z0 : z0 + z1],
-                        owner["indices"][z0 : z0 + z1],
-                        ptr if z0 == 0 else ptr - z0,
-                    ),
-                    shape=(r1, self.num_states),
-                )
-            return sliced[b_hi]
+        z_lo = int(indptr[b_lo * n_a * S])
+        r_lo = b_lo * n_a * S
+        # The rows of blocks b_lo..b_hi - 1 (every action) are a contiguous
+        # slice of the blocked matrix: their product is the CSR kernel on
+        # views of its arrays (`_row_products`), with no matrix built.
+        data_lo, indices_lo = data[z_lo:], indices[z_lo:]
+        ptrs = {}
 
         for k in range(K - 1, -1, -1):
             W = np.full(self.num_states, np.inf)
@@ -372,7 +370,12 @@ class _DynamicProgram:
             b_hi = H[k] // _DP_BLOCK + 1
             if (n_blocks - b_hi) * n_a * S < _DP_SLICE_ROWS:
                 b_hi = n_blocks
-            Q = (block_rows(b_hi) @ W).reshape(b_hi - b_lo, n_a, S)
+            if b_hi not in ptrs:
+                r1 = (b_hi - b_lo) * n_a * S
+                ptrs[b_hi] = indptr[r_lo : r_lo + r1 + 1] - z_lo
+            Q = _row_products(
+                ptrs[b_hi], indices_lo, data_lo, self.num_states, W
+            ).reshape(b_hi - b_lo, n_a, S)
             Q += self._C_blk[b_lo:b_hi]
             best = Q.min(axis=1).ravel()[off : off + n_hi * nv]
             V = best.reshape(n_hi, nv) + stage[k][:n_hi]

@@ -15,6 +15,7 @@ import numpy as np
 
 from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.prediction.occupancy import (
+    STACKED_MODELS,
     occupancy_levels_from_posed,
     pose_footprints_stack,
     predict_poses_stack,
@@ -97,23 +98,27 @@ class _StOccupancy:
 
     def _predict_all(self, estimates, covariances, times) -> list:
         """Per obstacle `OccupancyPredictor.predict` (poses, inflation) at
-        `times`, or None for an unknown obstacle. The inflated set of the
-        constant-acceleration model in one call for all obstacles
-        (`predict_poses_stack`, the same values); the other sets per
-        obstacle."""
+        `times`, or None for an unknown obstacle. The inflated set of a
+        model without a turn (`STACKED_MODELS`: the default constant
+        velocity among them) in one call for all obstacles
+        (`predict_poses_stack` and `inflated_radius`, the same values); the
+        other sets per obstacle."""
         pred = self.prediction
         known = [j for j, est in enumerate(estimates) if est is not None]
         out = [None] * len(estimates)
-        if pred.mode != "inflated" or pred.model != "constant_acceleration":
+        if pred.mode != "inflated" or pred.model not in STACKED_MODELS:
             for j in known:
                 out[j] = pred.predict(estimates[j], covariances[j], times)
             return out
         if not known:
             return out
         poses, sigma = predict_poses_stack(
-            [estimates[j] for j in known], [covariances[j] for j in known], times
+            [estimates[j] for j in known],
+            [covariances[j] for j in known],
+            times,
+            pred.model,
         )
-        inflation = np.minimum(pred.k_sigma * sigma, pred.inflation_max)
+        inflation = pred.inflated_radius(sigma, times)
         for row, j in enumerate(known):
             out[j] = (poses[row], inflation[row])
         return out
