@@ -30,6 +30,17 @@ _BLOCK = 16
 _BROAD_MARGIN = 1e-9
 
 
+def _row_extents(occ: np.ndarray):
+    """`_StOccupancy.row_extents` of one array (no memo)."""
+    rows = np.flatnonzero(occ.any(axis=1))
+    if len(rows) == 0:  # most obstacles of a large scene: culled
+        return rows, rows, rows
+    sub = occ[rows]
+    first = sub.argmax(axis=1)
+    last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
+    return rows, first, last
+
+
 class _StOccupancy:
     """The occupancy methods of `StPlanner` (see the module docstring)."""
 
@@ -216,17 +227,23 @@ class _StOccupancy:
         earlier = occ[k[:-1], i0[1:]] | occ[k[:-1], i0[1:] + 1]
         return bool(here[1:].any() or later.any() or earlier.any())
 
-    @staticmethod
-    def row_extents(occ: np.ndarray):
+    def row_extents(self, occ: np.ndarray):
         """(rows, first, last): the knots k with an occupied cell and, per
         such knot, the indices of its first and last occupied cells (the
         grid's s increases, so s[first], s[last] are the occupied cells'
-        min and max)."""
-        rows = np.flatnonzero(occ.any(axis=1))
-        sub = occ[rows]
-        first = sub.argmax(axis=1)
-        last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
-        return rows, first, last
+        min and max). Within a replan (`StPlanner.plan` sets `_extents` to
+        a dict, its end back to None) an array's extents are computed once:
+        a replan asks for the same occupancies' several times (decisions of
+        the nominal, of a kept plan, of the DP's and the final profile;
+        the penalties), and its arrays are not changed while it runs."""
+        memo = self._extents
+        if memo is None:
+            return _row_extents(occ)
+        hit = memo.get(id(occ))
+        # The memo holds the array: its id is not reused while it is there.
+        if hit is None or hit[0] is not occ:
+            hit = memo[id(occ)] = (occ, _row_extents(occ))
+        return hit[1]
 
     def decisions(self, occupancies, s_prof) -> np.ndarray:
         """Per obstacle PASS / YIELD / NONE for a profile at the knots: PASS

@@ -112,6 +112,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             [np.sqrt((p.vertices**2).sum(axis=1)).max() for p in self.obstacles]
         )
         self._blocks = None
+        # `row_extents`' memo while a replan runs (None between replans).
+        self._extents = None
         # The predicted set of each obstacle (poses and inflation).
         self.prediction = OccupancyPredictor(params)
         self.N = params.num_intervals
@@ -407,6 +409,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         p = self.params
         start = time.perf_counter()
         timings = {}
+        self._extents = {}
         self.prediction.observe(t, estimates, covariances)
         occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
@@ -438,6 +441,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
                     fs = self._failsafe_of(s, v, a, union, hard)
             if sticky:
                 timers.settle(committed, decisions)
+            self._extents = None
             return Plan(
                 status=status,
                 t0=t,
