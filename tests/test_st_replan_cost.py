@@ -267,8 +267,8 @@ def test_dp_within_reach_equals_the_full_dp(planner, monkeypatch, seed):
 def test_row_products_equal_the_sparse_product():
     """`dp._row_products` (scipy's CSR kernel on views) against
     `csr_matrix @ x` and its own fallback: bit for bit (the same kernel
-    summing each row's entries in their stored order), on a slice of rows
-    whose arrays start inside the parent's (as the DP's slices do)."""
+    summing each row's entries in their stored order), on a slice of the rows
+    (its pointers into the whole arrays, as the DP's slices)."""
     import scipy.sparse
 
     from pfs_drake.control.st_planner import dp
@@ -278,14 +278,14 @@ def test_row_products_equal_the_sparse_product():
     x = rng.normal(size=80)
     x[3] = np.inf  # unset successors are +inf in the DP
     r0, r1 = 40, 260
-    z0 = int(A.indptr[r0])
-    ptr = A.indptr[r0 : r1 + 1] - z0
+    assert A.indptr[r0] > 0  # the slice's pointers are not rebased
+    ptr = A.indptr[r0 : r1 + 1]
     want = A[r0:r1] @ x
-    got = dp._row_products(ptr, A.indices[z0:], A.data[z0:], 80, x)
+    got = dp._row_products(ptr, A.indices, A.data, 80, x)
     np.testing.assert_array_equal(got, want)
     saved, dp._csr_matvec = dp._csr_matvec, None
     try:
-        fallback = dp._row_products(ptr, A.indices[z0:], A.data[z0:], 80, x)
+        fallback = dp._row_products(ptr, A.indices, A.data, 80, x)
     finally:
         dp._csr_matvec = saved
     np.testing.assert_array_equal(fallback, want)

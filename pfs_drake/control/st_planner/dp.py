@@ -30,21 +30,25 @@ from pfs_drake.control.st_planner.profile import _step
 # the states it computes at a layer are rounded out to whole blocks.
 _DP_BLOCK = 4
 # Rows below which the recursion does not slice the rows of the states out of
-# reach off (a slice costs about what ~20,000 rows of the product do).
-_DP_SLICE_ROWS = 20000
+# reach off. 0: always sliced (a slice of the row pointers costs nothing since
+# the product runs on them directly, `_row_products`; it cost about what
+# ~20,000 rows of the product do while each slice built a matrix).
+_DP_SLICE_ROWS = 0
 
 
 def _row_products(indptr, indices, data, n_cols: int, x) -> np.ndarray:
-    """A @ x for the CSR matrix (data, indices, indptr) of n_cols columns
-    (arrays viewed, not copied): scipy's own kernel for `csr_matrix @ x`
-    (zeros, then each row's entries summed in their stored order), without
-    building the matrix, whose checks cost more than the product on the
-    DP's short slices (measured: ~40 % of the product's time)."""
+    """A @ x for the rows of a CSR matrix whose row pointers are `indptr`
+    (a contiguous slice of the matrix's own, not rebased: the pointers
+    index the whole `indices` and `data`) and n_cols columns: scipy's own
+    kernel for `csr_matrix @ x` (zeros, then each row's entries summed in
+    their stored order), without building the matrix, whose checks cost
+    more than the product on the DP's short slices (measured: ~40 % of the
+    product's time), and without copying or rebasing any array."""
     out = np.zeros(len(indptr) - 1)
     if _csr_matvec is None:
+        z0, z1 = int(indptr[0]), int(indptr[-1])
         matrix = scipy.sparse.csr_matrix(
-            (data[: indptr[-1]], indices[: indptr[-1]], indptr),
-            shape=(len(out), n_cols),
+            (data[z0:z1], indices[z0:z1], indptr - z0), shape=(len(out), n_cols)
         )
         return matrix @ x
     _csr_matvec(len(out), n_cols, indptr, indices, data, x, out)
@@ -348,14 +352,10 @@ class _DynamicProgram:
             V = V + _SOFT * doomed.reshape(n_hi, nv)
         W_layers = [None] * K
         n_blocks = len(indptr) // (n_a * S)
-        z_lo = int(indptr[b_lo * n_a * S])
         r_lo = b_lo * n_a * S
         # The rows of blocks b_lo..b_hi - 1 (every action) are a contiguous
         # slice of the blocked matrix: their product is the CSR kernel on
-        # views of its arrays (`_row_products`), with no matrix built.
-        data_lo, indices_lo = data[z_lo:], indices[z_lo:]
-        ptrs = {}
-
+        # its arrays and a slice of its row pointers (`_row_products`).
         for k in range(K - 1, -1, -1):
             W = np.full(self.num_states, np.inf)
             np.add(
@@ -363,18 +363,16 @@ class _DynamicProgram:
             )
             W_layers[k] = W
             # The blocks holding cells i_lo..H_k; their states outside it
-            # read unset (+inf) successors and are never read. All the
-            # blocks from b_lo on when the few left out would not repay a
-            # slice of their own (~30 us; the values are the same).
+            # read unset (+inf) successors and are never read (all the
+            # blocks from b_lo on when fewer than _DP_SLICE_ROWS rows would
+            # be left out; the values are the same either way).
             n_hi = H[k] - i_lo + 1
             b_hi = H[k] // _DP_BLOCK + 1
             if (n_blocks - b_hi) * n_a * S < _DP_SLICE_ROWS:
                 b_hi = n_blocks
-            if b_hi not in ptrs:
-                r1 = (b_hi - b_lo) * n_a * S
-                ptrs[b_hi] = indptr[r_lo : r_lo + r1 + 1] - z_lo
+            r_hi = b_hi * n_a * S
             Q = _row_products(
-                ptrs[b_hi], indices_lo, data_lo, self.num_states, W
+                indptr[r_lo : r_hi + 1], indices, data, self.num_states, W
             ).reshape(b_hi - b_lo, n_a, S)
             Q += self._C_blk[b_lo:b_hi]
             best = Q.min(axis=1).ravel()[off : off + n_hi * nv]
