@@ -7,9 +7,14 @@ Oracles:
 * a whole simulation on a multi-obstacle scene (the case study plus boxes
   beside, across and far from the path) with the planner as shipped and with
   its occupancy replaced by the per-obstacle loop over the whole grid (no
-  broad phase, no stacking: the computation before issue 22): the logs'
+  broad phase, no stacking: the computation before issue 22) and the DP's
+  and decisions' shortcuts by the plain computations (scipy's sparse
+  product on every state, every look-ahead time, no memo): the logs'
   applied u, plan status, cost, decisions and the robot's motion must be
   equal bit for bit;
+* the DP's row products on a slice of the row pointers against
+  `csr_matrix @ x`, and the look-ahead's gather of the occupied times only
+  against the gather of all;
 * the DP's backward recursion on the states within the forward pass's reach
   against the recursion on every state: the same forward profile and cost.
 
@@ -190,12 +195,36 @@ def _scene(case_study, n_boxes=9, seed=5):
     ), offline
 
 
-def test_simulation_equals_the_per_obstacle_occupancy(case_study, monkeypatch):
+def _doomed_every_time(self, later_occ, q_lo=0, q_hi=None):
+    """`doomed_states` gathering every look-ahead time's escape cells."""
+    n_look, ns = later_occ.shape
+    pad = np.zeros((n_look, ns + 1), dtype=bool)
+    pad[:, :ns] = later_occ
+    pad[:, : ns - 1] |= later_occ[:, 1:]
+    return pad.ravel().take(self._escapes[q_lo:q_hi]).any(axis=2).all(axis=1)
+
+
+def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
+    """The whole closed loop with the replan's fast paths and with each
+    replaced by the computation it stands for: the per-obstacle occupancy
+    on the whole grid (`_per_obstacle_occupancy`, its prediction per
+    obstacle too), the DP's products as `csr_matrix @ W` on every block
+    (scipy's own path, no slicing to the reach), every look-ahead time's
+    escape cells gathered, the occupancies' extents recomputed at every
+    use (no memo)."""
+    from pfs_drake.control.st_planner import dp
+    from pfs_drake.control.st_planner import occupancy as st_occupancy
     from pfs_drake.sim.simulate import simulate
 
     scenario, offline = _scene(case_study)
     fast = simulate(scenario, controller="st_planner", offline=offline)
     monkeypatch.setattr(StPlanner, "occupancy_levels", _per_obstacle_occupancy)
+    monkeypatch.setattr(dp, "_csr_matvec", None)
+    monkeypatch.setattr(dp, "_DP_SLICE_ROWS", 10**12)
+    monkeypatch.setattr(StPlanner, "doomed_states", _doomed_every_time)
+    monkeypatch.setattr(
+        StPlanner, "row_extents", lambda self, occ: st_occupancy._row_extents(occ)
+    )
     slow = simulate(scenario, controller="st_planner", offline=offline)
     status = fast.column("plan_status")
     # The scene exercises the planner: it plans (not only the nominal) and
