@@ -9,12 +9,11 @@ Oracles:
   its occupancy replaced by the per-obstacle loop over the whole grid (no
   broad phase, no stacking: the computation before issue 22) and the DP's
   and decisions' shortcuts by the plain computations (scipy's sparse
-  product on every state, every look-ahead time, no memo): the logs'
+  product on every state, no memo): the logs'
   applied u, plan status, cost, decisions and the robot's motion must be
   equal bit for bit;
 * the DP's row products on a slice of the row pointers against
-  `csr_matrix @ x`, and the look-ahead's gather of the occupied times only
-  against the gather of all;
+  `csr_matrix @ x`;
 * the DP's backward recursion on the states within the forward pass's reach
   against the recursion on every state: the same forward profile and cost.
 
@@ -195,23 +194,13 @@ def _scene(case_study, n_boxes=9, seed=5):
     ), offline
 
 
-def _doomed_every_time(self, later_occ, q_lo=0, q_hi=None):
-    """`doomed_states` gathering every look-ahead time's escape cells."""
-    n_look, ns = later_occ.shape
-    pad = np.zeros((n_look, ns + 1), dtype=bool)
-    pad[:, :ns] = later_occ
-    pad[:, : ns - 1] |= later_occ[:, 1:]
-    return pad.ravel().take(self._escapes[q_lo:q_hi]).any(axis=2).all(axis=1)
-
-
 def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
     """The whole closed loop with the replan's fast paths and with each
     replaced by the computation it stands for: the per-obstacle occupancy
     on the whole grid (`_per_obstacle_occupancy`, its prediction per
     obstacle too), the DP's products as `csr_matrix @ W` on every block
-    (scipy's own path, no slicing to the reach), every look-ahead time's
-    escape cells gathered, the occupancies' extents recomputed at every
-    use (no memo)."""
+    (scipy's own path, no slicing to the reach), the occupancies' extents
+    recomputed at every use (no memo)."""
     from pfs_drake.control.st_planner import dp
     from pfs_drake.control.st_planner import occupancy as st_occupancy
     from pfs_drake.sim.simulate import simulate
@@ -221,7 +210,6 @@ def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
     monkeypatch.setattr(StPlanner, "occupancy_levels", _per_obstacle_occupancy)
     monkeypatch.setattr(dp, "_csr_matvec", None)
     monkeypatch.setattr(dp, "_DP_SLICE_ROWS", 10**12)
-    monkeypatch.setattr(StPlanner, "doomed_states", _doomed_every_time)
     monkeypatch.setattr(
         StPlanner, "row_extents", lambda self, occ: st_occupancy._row_extents(occ)
     )
@@ -319,23 +307,3 @@ def test_row_products_equal_the_sparse_product():
         dp._csr_matvec = saved
     np.testing.assert_array_equal(fallback, want)
     assert saved is not None  # the fast path was the one measured
-
-
-@pytest.mark.parametrize("rows", [(), (0,), (3, 17, 39)])
-def test_doomed_states_skip_only_empty_times(planner, rows):
-    """`doomed_states` gathers only the look-ahead times with an occupied
-    cell: against the gather of every time (the escape cells of all)."""
-    n_look, n_s = 40, len(planner.s_grid)
-    rng = np.random.default_rng(len(rows))
-    later = np.zeros((n_look, n_s), bool)
-    for j in rows:
-        later[j, rng.integers(0, n_s, 30)] = True
-    pad = np.zeros((n_look, n_s + 1), dtype=bool)
-    pad[:, :n_s] = later
-    pad[:, : n_s - 1] |= later[:, 1:]
-    want = pad.ravel().take(planner._escapes).any(axis=2).all(axis=1)
-    got = planner.doomed_states(later)
-    np.testing.assert_array_equal(got, want)
-    # Some state is doomed when the look-ahead has occupied cells (else the
-    # comparison would be of all-False arrays).
-    assert got.any() == bool(rows)

@@ -211,13 +211,7 @@ class _DynamicProgram:
         # Cell i is touched when the position lies in [s_i, s_{i+1}].
         pad[:, :ns] = later_occ
         pad[:, : ns - 1] |= later_occ[:, 1:]
-        # Only the look-ahead times with an occupied cell can be hit: the
-        # others' cells are gathered for nothing (the same hits).
-        times = np.flatnonzero(pad.any(axis=1))
-        escapes = self._escapes[q_lo:q_hi]
-        if len(times) < n_look:
-            escapes = escapes[:, :, times]
-        hit = pad.ravel().take(escapes).any(axis=2)  # (n, 3)
+        hit = pad.ravel().take(self._escapes[q_lo:q_hi]).any(axis=2)  # (n, 3)
         return hit.all(axis=1)
 
     def _blocked_rows(self):
