@@ -15,6 +15,7 @@ import numpy as np
 
 from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.prediction.occupancy import (
+    STACKED_MODELS,
     occupancy_levels_from_posed,
     pose_footprints_stack,
     predict_poses_stack,
@@ -27,6 +28,17 @@ _BLOCK = 16
 # Slack [m] on the broad phase's bound for the rounding of the distances
 # (~1e-15 m on metre-sized scenes; far below any clearance).
 _BROAD_MARGIN = 1e-9
+
+
+def _row_extents(occ: np.ndarray):
+    """`_StOccupancy.row_extents` of one array (no memo)."""
+    rows = np.flatnonzero(occ.any(axis=1))
+    if len(rows) == 0:  # most obstacles of a large scene: culled
+        return rows, rows, rows
+    sub = occ[rows]
+    first = sub.argmax(axis=1)
+    last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
+    return rows, first, last
 
 
 class _StOccupancy:
@@ -97,23 +109,27 @@ class _StOccupancy:
 
     def _predict_all(self, estimates, covariances, times) -> list:
         """Per obstacle `OccupancyPredictor.predict` (poses, inflation) at
-        `times`, or None for an unknown obstacle. The inflated set of the
-        constant-acceleration model in one call for all obstacles
-        (`predict_poses_stack`, the same values); the other sets per
-        obstacle."""
+        `times`, or None for an unknown obstacle. The inflated set of a
+        model without a turn (`STACKED_MODELS`: the default constant
+        velocity among them) in one call for all obstacles
+        (`predict_poses_stack` and `inflated_radius`, the same values); the
+        other sets per obstacle."""
         pred = self.prediction
         known = [j for j, est in enumerate(estimates) if est is not None]
         out = [None] * len(estimates)
-        if pred.mode != "inflated" or pred.model != "constant_acceleration":
+        if pred.mode != "inflated" or pred.model not in STACKED_MODELS:
             for j in known:
                 out[j] = pred.predict(estimates[j], covariances[j], times)
             return out
         if not known:
             return out
         poses, sigma = predict_poses_stack(
-            [estimates[j] for j in known], [covariances[j] for j in known], times
+            [estimates[j] for j in known],
+            [covariances[j] for j in known],
+            times,
+            pred.model,
         )
-        inflation = np.minimum(pred.k_sigma * sigma, pred.inflation_max)
+        inflation = pred.inflated_radius(sigma, times)
         for row, j in enumerate(known):
             out[j] = (poses[row], inflation[row])
         return out
@@ -211,17 +227,23 @@ class _StOccupancy:
         earlier = occ[k[:-1], i0[1:]] | occ[k[:-1], i0[1:] + 1]
         return bool(here[1:].any() or later.any() or earlier.any())
 
-    @staticmethod
-    def row_extents(occ: np.ndarray):
+    def row_extents(self, occ: np.ndarray):
         """(rows, first, last): the knots k with an occupied cell and, per
         such knot, the indices of its first and last occupied cells (the
         grid's s increases, so s[first], s[last] are the occupied cells'
-        min and max)."""
-        rows = np.flatnonzero(occ.any(axis=1))
-        sub = occ[rows]
-        first = sub.argmax(axis=1)
-        last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
-        return rows, first, last
+        min and max). Within a replan (`StPlanner.plan` sets `_extents` to
+        a dict, its end back to None) an array's extents are computed once:
+        a replan asks for the same occupancies' several times (decisions of
+        the nominal, of a kept plan, of the DP's and the final profile;
+        the penalties), and its arrays are not changed while it runs."""
+        memo = self._extents
+        if memo is None:
+            return _row_extents(occ)
+        hit = memo.get(id(occ))
+        # The memo holds the array: its id is not reused while it is there.
+        if hit is None or hit[0] is not occ:
+            hit = memo[id(occ)] = (occ, _row_extents(occ))
+        return hit[1]
 
     def decisions(self, occupancies, s_prof) -> np.ndarray:
         """Per obstacle PASS / YIELD / NONE for a profile at the knots: PASS
