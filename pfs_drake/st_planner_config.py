@@ -84,10 +84,12 @@ class StPlannerConfig:
     )
     occupancy_warmup: str = setting(
         "bound",
-        Choice(("bound", "pooled")),
+        Choice(("bound", "pooled", "scaled")),
         "calibrated: before a horizon step has its own scores, the "
         "bounded-acceleration radius, or at least the calibrated radii of "
-        "the shorter steps",
+        "the shorter steps (pooled), or also at least the largest of its "
+        "few scores and the longest calibrated step's radius grown with the "
+        "model's spread (scaled)",
     )
     w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
     w_nominal: float = setting(
@@ -205,4 +207,10 @@ class StPlannerConfig:
         10.0,
         Range("m/s^3", 0.0, 1e6),
         "bound on the rate of the tracked reference's acceleration (0: none)",
+    )
+    occupancy_floor: bool = setting(
+        False,
+        Flag(),
+        "calibrated: every radius at least k_sigma sigmas of the position "
+        "spread the model propagates from the estimate's covariance",
     )

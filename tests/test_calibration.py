@@ -228,3 +228,100 @@ def test_pooled_warmup_is_floored_by_the_shorter_steps():
     expected = np.fmax(bound, [np.nan, 5, 5, 7] + [7] * (len(t) - 4))
     expected[[1, 3]] = [5.0 + now, 7.0 + now]  # their own radius (+ k sigma_0)
     np.testing.assert_allclose(dut.radii(EST, P, t), expected)
+
+
+def test_conformal_quantile_meets_its_finite_sample_guarantee():
+    # Split conformal (Vovk et al. 2005): with n exchangeable continuous
+    # scores, a new one is at most the ceil((n + 1)(1 - alpha))-th smallest
+    # with probability exactly k / (n + 1), k = ceil((n + 1)(1 - alpha)),
+    # which is in [1 - alpha, 1 - alpha + 1 / (n + 1)). Monte Carlo over
+    # seeded heavy-tailed draws (the guarantee holds whatever the law).
+    rng = np.random.default_rng(23)
+    alpha, trials = 0.05, 20000
+    for n in (19, 50, 200):
+        k = math.ceil((n + 1) * (1 - alpha))
+        hits = 0
+        for _ in range(trials):
+            scores = rng.lognormal(0.0, 1.5, n + 1)
+            hits += scores[-1] <= ConformalRadius.quantile(scores[:-1], alpha)
+        # 4 binomial standard errors of the trials' mean.
+        tol = 4 * math.sqrt(0.05 * 0.95 / trials)
+        assert abs(hits / trials - k / (n + 1)) <= tol, (n, hits / trials)
+        assert 1 - alpha <= k / (n + 1) < 1 - alpha + 1 / (n + 1)
+
+
+def test_largest_of_few_scores_covers_n_over_n_plus_one():
+    # Below ACI_MIN_SCORES the `scaled` warm-up takes a step's largest
+    # score: a new exchangeable score exceeds the largest of n with
+    # probability 1 / (n + 1).
+    rng = np.random.default_rng(29)
+    n, trials = 9, 20000
+    hits = 0
+    for _ in range(trials):
+        dut = ConformalRadius(2, 0.05)
+        scores = rng.exponential(1.0, n + 1)
+        for s in scores[:-1]:
+            dut.update(1, s, used_radius=0.0, adapt=False)
+        assert np.isnan(dut.radii[1]) and np.isnan(dut.largest[0])
+        hits += scores[-1] <= dut.largest[1]
+    tol = 4 * math.sqrt(0.1 * 0.9 / trials)  # 4 binomial standard errors
+    assert abs(hits / trials - n / (n + 1)) <= tol
+
+
+# Diagonal: x and y independent, y's velocity the wider.
+P_CV = np.diag([0.04, 0.01, 0.09, 0.25, 1, 1, 1, 1.0])
+CV_MEASURED = dict(
+    occupancy="calibrated",
+    occupancy_scores="measurement",
+    prediction="constant_velocity",
+)
+
+
+def _cv_spread(P, t):
+    """Closed form of the worst-axis spread of p + v t under a diagonal
+    covariance P (x, y independent): sqrt(max over the axes of
+    P_pp + t^2 P_vv)."""
+    sx = P[0, 0] + t * t * P[2, 2]
+    sy = P[1, 1] + t * t * P[3, 3]
+    return np.sqrt(np.maximum(sx, sy))
+
+
+def test_scaled_warmup_grows_the_longest_calibrated_radius_with_the_spread():
+    params = StPlannerParams(
+        horizon=2.0,
+        occupancy_warmup="scaled",
+        occupancy_acceleration=0.0,
+        **CV_MEASURED,
+    )
+    dut = OccupancyPredictor(params)
+    P = P_CV
+    t = dut.knots
+    sigma = _cv_spread(P, t)
+    bound = params.k_sigma * sigma
+    np.testing.assert_allclose(dut.radii(EST, P, t), bound)  # nothing scored
+    # Step 2 calibrated at 3 m, step 4 has 3 scores (largest 9 m), step 6
+    # one (0.1 m): beyond step 2 the radius is at least 3 sigma(t) /
+    # sigma(t_2), step 4 at least 9 m.
+    dut.calibration.radii[2] = 3.0
+    for h, s in ((4, 2.0), (4, 9.0), (4, 1.0), (6, 0.1)):
+        dut.calibration.update(h, s, used_radius=0.0, adapt=False)
+    expected = np.fmax(bound, 3.0 * sigma / sigma[2])
+    expected[:2] = bound[:2]
+    expected[2] = 3.0  # its own radius (measurement scores: no sigma_0 term)
+    expected[4] = max(expected[4], 9.0)
+    np.testing.assert_allclose(dut.radii(EST, P, t), expected, rtol=1e-12)
+    # Between knots the nearest knot's radius (the planner asks at knots).
+    np.testing.assert_allclose(
+        dut.radii(EST, P, t[4:5] + 0.01), expected[4:5], rtol=1e-12
+    )
+
+
+def test_occupancy_floor_keeps_k_sigma_of_the_propagated_spread():
+    P = P_CV
+    for floor in (False, True):
+        params = StPlannerParams(horizon=1.0, occupancy_floor=floor, **CV_MEASURED)
+        dut = OccupancyPredictor(params)
+        dut.calibration.radii[:] = 0.01  # every step calibrated, narrow
+        r = dut.radii(EST, P, dut.knots)
+        k_sigma = dut.k_sigma * _cv_spread(P, dut.knots)
+        np.testing.assert_allclose(r, np.fmax(0.01, k_sigma) if floor else 0.01)

@@ -56,6 +56,26 @@ which stays the default):
   a prediction error at a longer horizon is not expected to be smaller).
   The first steps fill within a second, the far ones need h dt_plan
   seconds and 20 scores, which a short recording may never give.
+* `occupancy_warmup: scaled`: the pooled floor, and two more lower bounds
+  (the radius is the largest of them all):
+  - a step with 1 <= n < `ACI_MIN_SCORES` scores takes their largest: for
+    exchangeable scores a new one exceeds the largest of n with
+    probability 1 / (n + 1) (the conformal set at the highest level n
+    scores allow; the 95 % one needs n >= 19);
+  - a step beyond the longest calibrated one h0 takes r_h0 sigma(t_h) /
+    sigma(t_h0), sigma(t) the worst-axis spread of this prediction
+    propagated by the model (F(t) P F(t)^T, `predict_poses`; the horizon
+    ratio t_h / t_h0 where sigma(t_h0) is 0): the calibrated radius of h0
+    is a multiple of the model's spread there, kept at the same multiple
+    of the spread at t_h (a normalized conformal score, e / sigma(t), as
+    the warm-up). Measured on the recorded scenes (docs/prediction.md):
+    the far steps of a 3-10 s recording rarely calibrate, and the pooled
+    floor (the shorter steps' radii) covered 32 % at 4 s on USA_Peach-4_8.
+
+`occupancy_floor` (declared, off by default): every calibrated radius is
+at least k_sigma sigma(t), the model's propagated spread of this
+prediction (a young or coasting track's covariance is wider than the
+pooled scores say).
 """
 
 from __future__ import annotations
@@ -79,7 +99,7 @@ ACI_MIN_SCORES = 20
 # The score sources and warm-ups (module docstring; st_planner.occupancy_scores
 # and st_planner.occupancy_warmup).
 SCORE_SOURCES = ("estimate", "measurement")
-WARMUPS = ("bound", "pooled")
+WARMUPS = ("bound", "pooled", "scaled")
 
 
 class ConformalRadius:
@@ -97,6 +117,9 @@ class ConformalRadius:
         self.alpha_h = np.full(int(num_steps), self.alpha)
         self.scores = [deque(maxlen=ACI_WINDOW) for _ in range(int(num_steps))]
         self.radii = np.full(int(num_steps), np.nan)  # nan: not calibrated yet
+        # The largest score of each step (nan: none yet), the conformal
+        # radius at level n / (n + 1) while n < ACI_MIN_SCORES.
+        self.largest = np.full(int(num_steps), np.nan)
 
     @staticmethod
     def quantile(scores, alpha: float) -> float:
@@ -120,6 +143,7 @@ class ConformalRadius:
             err = 1.0 if score > used_radius else 0.0
             self.alpha_h[h] += ACI_GAMMA * (self.alpha - err)
         self.scores[h].append(float(score))
+        self.largest[h] = np.fmax(self.largest[h], float(score))
         if len(self.scores[h]) >= ACI_MIN_SCORES:
             self.radii[h] = self.quantile(self.scores[h], self.alpha_h[h])
 
@@ -139,6 +163,7 @@ class OccupancyPredictor:
         self.mode = params.occupancy
         self.scores_from = params.occupancy_scores
         self.warmup = params.occupancy_warmup
+        self.floor = bool(params.occupancy_floor)
         # measurement scores: the measurements handed in since the last
         # observe, (obstacle, x [m], y [m], stamp [s]), and the last stamp
         # taken per obstacle (each measurement is scored once).
@@ -234,20 +259,44 @@ class OccupancyPredictor:
         """The bounded-acceleration radius k_sigma sigma(t) + a_max t^2 / 2."""
         return self.k_sigma * sigma + 0.5 * self.a_max * t * t
 
+    def _scaled(self, sigma) -> np.ndarray:
+        """The `scaled` warm-up's own bounds per knot (this prediction's
+        spread sigma [m] at the knots): the largest score of a step with
+        fewer than ACI_MIN_SCORES, and beyond the longest calibrated step
+        h0 its radius times sigma(t_h) / sigma(t_h0) (t_h / t_h0 where
+        sigma(t_h0) is 0); nan where neither applies."""
+        cal = self.calibration
+        out = np.where(np.isfinite(cal.radii), np.nan, cal.largest)
+        done = np.nonzero(np.isfinite(cal.radii))[0]
+        if len(done):
+            h0 = int(done[-1])
+            s0 = float(sigma[h0])
+            grow = sigma / s0 if s0 > 0 else self.knots / self.knots[h0]
+            beyond = np.arange(len(self.knots)) > h0
+            out = np.where(beyond, np.fmax(out, cal.radii[h0] * grow), out)
+        return out
+
     def radii(self, estimate, covariance, times) -> np.ndarray:
         """The calibrated radius at `times` [s] (n_t,) [m]: the ACI radius
         of the nearest knot plus k_sigma sigma_0 (measurement scores: the
         ACI radius alone), or before it is calibrated the bounded-
         acceleration radius k_sigma sigma(t) + a_max t^2 / 2 (`pooled`
-        warm-up: at least the calibrated radii of the shorter steps)."""
+        warm-up: at least the calibrated radii of the shorter steps;
+        `scaled`: also at least `_scaled`'s bounds); `occupancy_floor`:
+        every radius at least k_sigma sigma(t)."""
         t = np.asarray(times, float)
-        fallback = self._warm(self._sigma(estimate, covariance, t), t)
+        sigma = self._sigma(estimate, covariance, t)
+        fallback = self._warm(sigma, t)
         h = np.clip(np.rint(t / self.dt).astype(int), 0, len(self.knots) - 1)
-        if self.warmup == "pooled":
+        if self.warmup in ("pooled", "scaled"):
             # The calibrated radii of the shorter steps as a floor (nan:
             # not calibrated, left out by fmax).
             floor = np.fmax.accumulate(self.calibration.radii)
             fallback = np.fmax(fallback, floor[h])
+        if self.warmup == "scaled":
+            # sigma at the knots themselves (t may be any times).
+            at_knots = self._sigma(estimate, covariance, self.knots)
+            fallback = np.fmax(fallback, self._scaled(at_knots)[h])
         # The scores are residuals against later estimates, which carry the
         # estimator's own error: |p - c| <= |p_hat - c| + |p - p_hat|, and
         # the last term is covered by k_sigma of the estimate's position
@@ -260,7 +309,10 @@ class OccupancyPredictor:
             )
         calibrated = self.calibration.radii[h] + now
         out = np.where(np.isfinite(calibrated), calibrated, fallback)
-        return np.where(np.isfinite(out), out, fallback)
+        out = np.where(np.isfinite(out), out, fallback)
+        if self.floor:
+            out = np.fmax(out, self.k_sigma * sigma)
+        return out
 
     def predict(self, estimate, covariance, times):
         """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""

@@ -100,8 +100,10 @@ class StPlannerParams:
         occupancy_scores: calibrated: "estimate" (the later estimate) or
             "measurement" (the later measurement) scores a prediction.
         occupancy_warmup: calibrated: "bound" (the bounded-acceleration
-            radius before a step has scores) or "pooled" (at least the
-            calibrated radii of the shorter steps).
+            radius before a step has scores), "pooled" (at least the
+            calibrated radii of the shorter steps) or "scaled" (also the
+            largest of a step's few scores and the longest calibrated
+            step's radius grown with the model's spread).
         prediction_model: the estimator's motion model (the scenario's
             `estimator.model`).
         prediction: "estimator" (the poses predicted with
@@ -144,6 +146,8 @@ class StPlannerParams:
             robot is within these [m, m/s] of it (0: from the measured state).
         jerk_max: bound on the tracked reference's acceleration rate
             [m/s^3] (0: none; braking and the fail-safe exempt).
+        occupancy_floor: calibrated: every radius at least k_sigma
+            sigma(t), the model's propagated position spread.
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -189,6 +193,7 @@ class StPlannerParams:
     stitch_ds: float = default_of(StPlannerConfig, "stitch_ds")
     stitch_dv: float = default_of(StPlannerConfig, "stitch_dv")
     jerk_max: float = default_of(StPlannerConfig, "jerk_max")
+    occupancy_floor: bool = default_of(StPlannerConfig, "occupancy_floor")
 
     def __post_init__(self):
         for name in (
