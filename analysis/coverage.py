@@ -64,7 +64,20 @@ OCCUPANCIES = (
             "occupancy_warmup": "pooled",
         },
     ),
+    (
+        "calibrated, measured, scaled",
+        {
+            "occupancy": "calibrated",
+            "occupancy_scores": "measurement",
+            "occupancy_warmup": "scaled",
+        },
+    ),
 )
+# The occupancies compared per scene and per step (before / after the
+# scaled warm-up) and the steps the page's table shows (the CSV has all).
+PER_SCENE = ("calibrated, measured, pooled", "calibrated, measured, scaled")
+TABLE_STEPS = (0.1, 0.2, 0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # s
+RADIUS_AT = (0.1, 1.0, 2.0, 4.0)  # s
 SETTLED = 1.0  # s: the age of a "settled" track
 # estimator.initial_velocity_sigma for road traffic [m/s] (the default 1 m/s
 # gates every measurement of a fast car: estimator_config.py).
@@ -407,6 +420,100 @@ def summarize(centres, radii, truth, **labels) -> dict:
     )
 
 
+def per_step(centres, radii, truth) -> dict:
+    """Every step's predictions, coverage, median radius and median error
+    (`coverage`; the step 0 left out)."""
+    cov, err = coverage(centres, radii, truth)
+    error = np.hypot(*(truth - centres).transpose(2, 0, 1))
+    valid = np.isfinite(error)
+    n = valid.sum(axis=0)
+    radius = np.array(
+        [np.median(radii[valid[:, h], h]) if n[h] else np.nan for h in range(len(n))]
+    )
+    return {"n": n, "coverage": cov, "radius": radius, "error": err}
+
+
+def scene_rows(dataset: Dataset, model: str) -> list:
+    """`per_step` of each scene of `dataset` and of all of them, for the
+    `PER_SCENE` occupancies: (scene, occupancy, per_step dict)."""
+    rows = []
+    for label, settings in OCCUPANCIES:
+        if label not in PER_SCENE:
+            continue
+        parts = []
+        for case in dataset.cases:
+            out = evaluate(Dataset(dataset.name, [case]), model, settings)
+            parts.append(out)
+            rows.append((case.name, label, per_step(*out[:3])))
+        stacked = [np.concatenate([p[i] for p in parts]) for i in range(3)]
+        rows.append(("all scenes", label, per_step(*stacked)))
+    return rows
+
+
+def scene_table(rows) -> str:
+    """The markdown table of (model, `scene_rows`) pairs."""
+    idx = [int(round(t / 0.1)) for t in TABLE_STEPS]
+    rad = [int(round(t / 0.1)) for t in RADIUS_AT]
+    lines = [
+        "| scene | model | warm-up | predictions 0.1 s | "
+        + " | ".join(f"{t:g} s" for t in TABLE_STEPS)
+        + " | lowest 0.1-4 s (at) | median radius "
+        + " / ".join(f"{t:g}" for t in RADIUS_AT)
+        + " s [m] |",
+        "|---" * (6 + len(TABLE_STEPS)) + "|",
+    ]
+    for model, scenes in rows:
+        for scene, label, d in scenes:
+            cov = d["coverage"]
+            cells = [f"{100 * cov[i]:.1f}" if d["n"][i] else "-" for i in idx]
+            worst = int(np.nanargmin(cov[1:])) + 1
+            lines.append(
+                f"| {scene} | {model} | {label.rsplit(', ', 1)[-1]} | {d['n'][1]} | "
+                + " | ".join(cells)
+                + f" | {100 * cov[worst]:.1f} ({0.1 * worst:.1f} s) | "
+                + " / ".join(f"{d['radius'][i]:.1f}" for i in rad)
+                + " |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def write_steps_csv(path: str, data: str, rows) -> None:
+    """Every step 0.1 .. 4 s of (model, `scene_rows`) pairs as CSV."""
+    import csv
+
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "data",
+                "scene",
+                "model",
+                "occupancy",
+                "step_s",
+                "predictions",
+                "coverage",
+                "median_radius_m",
+                "median_error_m",
+            ]
+        )
+        for model, scenes in rows:
+            for scene, label, d in scenes:
+                for h in range(1, len(d["n"])):
+                    w.writerow(
+                        [
+                            data,
+                            scene,
+                            model,
+                            label,
+                            f"{0.1 * h:.1f}",
+                            int(d["n"][h]),
+                            f"{d['coverage'][h]:.4f}",
+                            f"{d['radius'][h]:.3f}",
+                            f"{d['error'][h]:.3f}",
+                        ]
+                    )
+
+
 def run(
     *, out: str, recorded: str, generated: str | None, count: int, models=MOTION_MODELS
 ):
@@ -421,7 +528,7 @@ def run(
     if generated is not None:
         datasets.append(generated_dataset(generated, count))
     road = datasets[1]  # the recorded scenes with the road-user prior
-    rows, phase_rows, score_rows = [], [], []
+    rows, phase_rows, score_rows, per_scene = [], [], [], []
     for data in datasets:
         for model in models:
             for label, settings in OCCUPANCIES:
@@ -448,6 +555,7 @@ def run(
                     )
             if data is road:
                 score_rows.append((model, step_scores(data, model)))
+                per_scene.append((model, scene_rows(data, model)))
         _TRACKS.clear()
     names = ", ".join(f"{len(d.cases)} {d.name}" for d in datasets)
     text = (
@@ -462,7 +570,10 @@ def run(
         "conformal, target 95 %, scored against later estimates; `measured`: "
         "against later measurements (`occupancy_scores: measurement`); "
         "`pooled`: a step's warm-up radius floored by the shorter steps' "
-        "calibrated ones (`occupancy_warmup: pooled`)). The lowest coverage "
+        "calibrated ones (`occupancy_warmup: pooled`); `scaled`: also the "
+        "largest of a step's few scores and the longest calibrated step's "
+        "radius grown with the model's spread (`occupancy_warmup: scaled`)). "
+        "The lowest coverage "
         "is over every 0.1 s "
         f"step up to 4 s. Tracks `>= {SETTLED:g} s`: predictions from tracks "
         f"born at least {SETTLED:g} s before (the velocity of a fresh track is "
@@ -484,8 +595,19 @@ def run(
         "rejected the measurement at t + dt), and the estimate's error over "
         "its own worst-axis sigma; median / 95th percentile.\n\n"
         + score_table(score_rows)
+        + "\n## Per scene and per horizon step\n\n"
+        "The recorded scenes with the 40 m/s prior, every track: coverage [%] "
+        "per scene at the steps shown (every step 0.1 .. 4 s in "
+        "[coverage_steps.csv](coverage_steps.csv), with the median radius "
+        "and error), the `pooled` warm-up (before) and the `scaled` one "
+        "(after), both with measurement scores; '-': no prediction reaches "
+        "that step (the recording ends first). The set's size: the median "
+        "radius at 0.1 / 1 / 2 / 4 s.\n\n" + scene_table(per_scene)
     )
     os.makedirs(os.path.dirname(out), exist_ok=True)
+    write_steps_csv(
+        os.path.join(os.path.dirname(out), "coverage_steps.csv"), road.name, per_scene
+    )
     with open(out, "w") as f:
         f.write(text)
     return rows

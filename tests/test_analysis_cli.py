@@ -2,6 +2,7 @@
 argument types and --before check, analysis/soak.py): one line naming the
 option, exit 2, nothing written."""
 
+import csv
 import importlib.util
 import os
 import subprocess
@@ -232,9 +233,11 @@ SCENES = ANALYSIS.parent / "diagrams" / "scenes"
 
 def test_coverage_script_writes_its_table(tmp_path):
     # One recorded scene, one model: the table has its rows (two velocity
-    # priors x four sets x all / settled tracks) and coverages in [0, 1],
-    # and the first steps' tables their rows (the three calibrated sets;
-    # the scores per model: all, coasting, updated samples).
+    # priors x five sets x all / settled tracks) and coverages in [0, 1],
+    # and the first steps' tables their rows (the four calibrated sets;
+    # the scores per model: all, coasting, updated samples); the per-scene
+    # table the scene and all scenes for the two warm-ups compared, the CSV
+    # every step 0.1 .. 4 s of those rows.
     coverage = _coverage_module()
     out = tmp_path / "coverage.md"
     rows = coverage.run(
@@ -244,10 +247,17 @@ def test_coverage_script_writes_its_table(tmp_path):
         count=1,
         models=["constant_velocity"],
     )
-    assert len(rows) == 16
+    assert len(rows) == 20
     text = out.read_text()
-    assert text.count("| recorded scenes") == 16 + 3
+    assert text.count("| recorded scenes") == 20 + 4
     assert text.count("\n| constant_velocity | ") == 3
+    for warmup in ("pooled", "scaled"):
+        for scene in ("ZAM_Tutorial-1_2_T-1.xml", "all scenes"):
+            assert text.count(f"\n| {scene} | constant_velocity | {warmup} | ") == 1
+    with open(tmp_path / "coverage_steps.csv") as f:
+        steps = list(csv.DictReader(f))
+    assert len(steps) == 2 * 2 * 40
+    assert {r["step_s"] for r in steps} == {f"{0.1 * h:.1f}" for h in range(1, 41)}
     for row in rows:
         assert row["n"] > 0
         assert all(0.0 <= c <= 1.0 for c in row["coverage"] if c == c)
