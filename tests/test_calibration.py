@@ -286,7 +286,7 @@ def _cv_spread(P, t):
     return np.sqrt(np.maximum(sx, sy))
 
 
-def test_scaled_warmup_grows_the_longest_calibrated_radius_with_the_spread():
+def test_scaled_warmup_grows_the_longest_radii_with_the_horizon():
     params = StPlannerParams(
         horizon=2.0,
         occupancy_warmup="scaled",
@@ -296,19 +296,22 @@ def test_scaled_warmup_grows_the_longest_calibrated_radius_with_the_spread():
     dut = OccupancyPredictor(params)
     P = P_CV
     t = dut.knots
-    sigma = _cv_spread(P, t)
-    bound = params.k_sigma * sigma
+    bound = params.k_sigma * _cv_spread(P, t)
     np.testing.assert_allclose(dut.radii(EST, P, t), bound)  # nothing scored
     # Step 2 calibrated at 3 m, step 4 has 3 scores (largest 9 m), step 6
-    # one (0.1 m): beyond step 2 the radius is at least 3 sigma(t) /
-    # sigma(t_2), step 4 at least 9 m.
+    # one (20 m): beyond step 2 the radius is at least 3 t / t_2, beyond
+    # the longest step with a score (6) at least 20 t / t_6, and steps 4
+    # and 6 at least their largest score.
     dut.calibration.radii[2] = 3.0
-    for h, s in ((4, 2.0), (4, 9.0), (4, 1.0), (6, 0.1)):
+    for h, s in ((4, 2.0), (4, 9.0), (4, 1.0), (6, 20.0)):
         dut.calibration.update(h, s, used_radius=0.0, adapt=False)
-    expected = np.fmax(bound, 3.0 * sigma / sigma[2])
-    expected[:2] = bound[:2]
+    grown = np.where(t > t[2], 3.0 * t / t[2], np.nan)
+    grown = np.fmax(grown, np.where(t > t[6], 20.0 * t / t[6], np.nan))
+    expected = np.fmax(bound, grown)
     expected[2] = 3.0  # its own radius (measurement scores: no sigma_0 term)
     expected[4] = max(expected[4], 9.0)
+    expected[6] = max(expected[6], 20.0)
+    assert expected[4] == 9.0 and expected[6] == 20.0  # the cases are live
     np.testing.assert_allclose(dut.radii(EST, P, t), expected, rtol=1e-12)
     # Between knots the nearest knot's radius (the planner asks at knots).
     np.testing.assert_allclose(

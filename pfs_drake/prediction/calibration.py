@@ -62,15 +62,19 @@ which stays the default):
     exchangeable scores a new one exceeds the largest of n with
     probability 1 / (n + 1) (the conformal set at the highest level n
     scores allow; the 95 % one needs n >= 19);
-  - a step beyond the longest calibrated one h0 takes r_h0 sigma(t_h) /
-    sigma(t_h0), sigma(t) the worst-axis spread of this prediction
-    propagated by the model (F(t) P F(t)^T, `predict_poses`; the horizon
-    ratio t_h / t_h0 where sigma(t_h0) is 0): the calibrated radius of h0
-    is a multiple of the model's spread there, kept at the same multiple
-    of the spread at t_h (a normalized conformal score, e / sigma(t), as
-    the warm-up). Measured on the recorded scenes (docs/prediction.md):
-    the far steps of a 3-10 s recording rarely calibrate, and the pooled
-    floor (the shorter steps' radii) covered 32 % at 4 s on USA_Peach-4_8.
+  - a step beyond the longest calibrated one h0 takes r_h0 t_h / t_h0,
+    and beyond the longest step with a score its largest grown alike: an
+    error that grows at most linearly over the horizon (e(t) = a + b t,
+    a, b >= 0: an estimate's offset and a velocity error) has e(t) / t
+    non-increasing, so r_h0 t / t_h0 covers at t whatever e(t_h0) <= r_h0
+    covers. Measured on the recorded scenes (docs/prediction.md): the
+    far steps of a 3-10 s recording rarely calibrate, and the pooled floor
+    (the shorter steps' radii) covered 32 % at 4 s on USA_Peach-4_8. The
+    spread ratio sigma(t_h) / sigma(t_h0) instead of t_h / t_h0 was
+    measured too: the same coverage with constant velocity, but 94-97 m
+    median radii at 4 s with the accelerating and turning models (their
+    acceleration and yaw-rate spreads grow faster than the errors do)
+    against 69 m.
 
 `occupancy_floor` (declared, off by default): every calibrated radius is
 at least k_sigma sigma(t), the model's propagated spread of this
@@ -259,21 +263,22 @@ class OccupancyPredictor:
         """The bounded-acceleration radius k_sigma sigma(t) + a_max t^2 / 2."""
         return self.k_sigma * sigma + 0.5 * self.a_max * t * t
 
-    def _scaled(self, sigma) -> np.ndarray:
-        """The `scaled` warm-up's own bounds per knot (this prediction's
-        spread sigma [m] at the knots): the largest score of a step with
-        fewer than ACI_MIN_SCORES, and beyond the longest calibrated step
-        h0 its radius times sigma(t_h) / sigma(t_h0) (t_h / t_h0 where
-        sigma(t_h0) is 0); nan where neither applies."""
+    def _scaled(self) -> np.ndarray:
+        """The `scaled` warm-up's own bounds per knot [m]: the largest
+        score of a step with fewer than ACI_MIN_SCORES, and beyond a step
+        h0 its radius times t_h / t_h0, for h0 both the longest calibrated
+        step and the longest step with a score (its largest); nan where
+        none applies."""
         cal = self.calibration
-        out = np.where(np.isfinite(cal.radii), np.nan, cal.largest)
-        done = np.nonzero(np.isfinite(cal.radii))[0]
-        if len(done):
-            h0 = int(done[-1])
-            s0 = float(sigma[h0])
-            grow = sigma / s0 if s0 > 0 else self.knots / self.knots[h0]
-            beyond = np.arange(len(self.knots)) > h0
-            out = np.where(beyond, np.fmax(out, cal.radii[h0] * grow), out)
+        few = np.where(np.isfinite(cal.radii), np.nan, cal.largest)
+        out = few.copy()
+        steps = np.arange(len(self.knots))
+        for radii in (cal.radii, np.fmax(cal.radii, few)):
+            done = np.nonzero(np.isfinite(radii))[0]
+            if len(done):
+                h0 = int(done[-1])
+                grown = radii[h0] * self.knots / self.knots[h0]
+                out = np.where(steps > h0, np.fmax(out, grown), out)
         return out
 
     def radii(self, estimate, covariance, times) -> np.ndarray:
@@ -294,9 +299,7 @@ class OccupancyPredictor:
             floor = np.fmax.accumulate(self.calibration.radii)
             fallback = np.fmax(fallback, floor[h])
         if self.warmup == "scaled":
-            # sigma at the knots themselves (t may be any times).
-            at_knots = self._sigma(estimate, covariance, self.knots)
-            fallback = np.fmax(fallback, self._scaled(at_knots)[h])
+            fallback = np.fmax(fallback, self._scaled()[h])
         # The scores are residuals against later estimates, which carry the
         # estimator's own error: |p - c| <= |p_hat - c| + |p - p_hat|, and
         # the last term is covered by k_sigma of the estimate's position
