@@ -73,9 +73,19 @@ OCCUPANCIES = (
         },
     ),
 )
-# The occupancies compared per scene and per step (before / after the
-# scaled warm-up) and the steps the page's table shows (the CSV has all).
-PER_SCENE = ("calibrated, measured, pooled", "calibrated, measured, scaled")
+# The occupancies compared per scene and per step: before / after the
+# scaled warm-up, and the scaled one calibrated at 96 % (occupancy_alpha
+# 0.04: the budget left for the first predictions of a recording, made
+# before any score exists); and the steps the page's table shows (the CSV
+# has all).
+PER_SCENE = (
+    ("pooled", dict(OCCUPANCIES)["calibrated, measured, pooled"]),
+    ("scaled", dict(OCCUPANCIES)["calibrated, measured, scaled"]),
+    (
+        "scaled, alpha 0.04",
+        {**dict(OCCUPANCIES)["calibrated, measured, scaled"], "occupancy_alpha": 0.04},
+    ),
+)
 TABLE_STEPS = (0.1, 0.2, 0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # s
 RADIUS_AT = (0.1, 1.0, 2.0, 4.0)  # s
 SETTLED = 1.0  # s: the age of a "settled" track
@@ -437,9 +447,7 @@ def scene_rows(dataset: Dataset, model: str) -> list:
     """`per_step` of each scene of `dataset` and of all of them, for the
     `PER_SCENE` occupancies: (scene, occupancy, per_step dict)."""
     rows = []
-    for label, settings in OCCUPANCIES:
-        if label not in PER_SCENE:
-            continue
+    for label, settings in PER_SCENE:
         parts = []
         for case in dataset.cases:
             out = evaluate(Dataset(dataset.name, [case]), model, settings)
@@ -468,7 +476,7 @@ def scene_table(rows) -> str:
             cells = [f"{100 * cov[i]:.1f}" if d["n"][i] else "-" for i in idx]
             worst = int(np.nanargmin(cov[1:])) + 1
             lines.append(
-                f"| {scene} | {model} | {label.rsplit(', ', 1)[-1]} | {d['n'][1]} | "
+                f"| {scene} | {model} | {label} | {d['n'][1]} | "
                 + " | ".join(cells)
                 + f" | {100 * cov[worst]:.1f} ({0.1 * worst:.1f} s) | "
                 + " / ".join(f"{d['radius'][i]:.1f}" for i in rad)
@@ -600,7 +608,10 @@ def run(
         "per scene at the steps shown (every step 0.1 .. 4 s in "
         "[coverage_steps.csv](coverage_steps.csv), with the median radius "
         "and error), the `pooled` warm-up (before) and the `scaled` one "
-        "(after), both with measurement scores; '-': no prediction reaches "
+        "(after), both with measurement scores, and the scaled one with "
+        "`occupancy_alpha: 0.04` (calibrated at 96 %: the first predictions "
+        "of a recording, made before any score exists, miss about 1 % of "
+        "all); '-': no prediction reaches "
         "that step (the recording ends first). The set's size: the median "
         "radius at 0.1 / 1 / 2 / 4 s.\n\n" + scene_table(per_scene)
     )

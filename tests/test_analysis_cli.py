@@ -236,7 +236,7 @@ def test_coverage_script_writes_its_table(tmp_path):
     # priors x five sets x all / settled tracks) and coverages in [0, 1],
     # and the first steps' tables their rows (the four calibrated sets;
     # the scores per model: all, coasting, updated samples); the per-scene
-    # table the scene and all scenes for the two warm-ups compared, the CSV
+    # table the scene and all scenes for the three sets compared, the CSV
     # every step 0.1 .. 4 s of those rows.
     coverage = _coverage_module()
     out = tmp_path / "coverage.md"
@@ -251,12 +251,12 @@ def test_coverage_script_writes_its_table(tmp_path):
     text = out.read_text()
     assert text.count("| recorded scenes") == 20 + 4
     assert text.count("\n| constant_velocity | ") == 3
-    for warmup in ("pooled", "scaled"):
+    for warmup in ("pooled", "scaled", "scaled, alpha 0.04"):
         for scene in ("ZAM_Tutorial-1_2_T-1.xml", "all scenes"):
             assert text.count(f"\n| {scene} | constant_velocity | {warmup} | ") == 1
     with open(tmp_path / "coverage_steps.csv") as f:
         steps = list(csv.DictReader(f))
-    assert len(steps) == 2 * 2 * 40
+    assert len(steps) == 3 * 2 * 40
     assert {r["step_s"] for r in steps} == {f"{0.1 * h:.1f}" for h in range(1, 41)}
     for row in rows:
         assert row["n"] > 0
