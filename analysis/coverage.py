@@ -479,7 +479,7 @@ def scene_table(rows) -> str:
                 f"| {scene} | {model} | {label} | {d['n'][1]} | "
                 + " | ".join(cells)
                 + f" | {100 * cov[worst]:.1f} ({0.1 * worst:.1f} s) | "
-                + " / ".join(f"{d['radius'][i]:.1f}" for i in rad)
+                + " / ".join(f"{d['radius'][i]:.1f}" if d["n"][i] else "-" for i in rad)
                 + " |"
             )
     return "\n".join(lines) + "\n"
@@ -613,7 +613,8 @@ def run(
         "of a recording, made before any score exists, miss about 1 % of "
         "all); '-': no prediction reaches "
         "that step (the recording ends first). The set's size: the median "
-        "radius at 0.1 / 1 / 2 / 4 s.\n\n" + scene_table(per_scene)
+        "radius at 0.1 / 1 / 2 / 4 s over the predictions whose truth exists "
+        "then (the table above takes every prediction's).\n\n" + scene_table(per_scene)
     )
     os.makedirs(os.path.dirname(out), exist_ok=True)
     write_steps_csv(
