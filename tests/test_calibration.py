@@ -328,3 +328,30 @@ def test_occupancy_floor_keeps_k_sigma_of_the_propagated_spread():
         r = dut.radii(EST, P, dut.knots)
         k_sigma = dut.k_sigma * _cv_spread(P, dut.knots)
         np.testing.assert_allclose(r, np.fmax(0.01, k_sigma) if floor else 0.01)
+
+
+def test_scaled_warmup_keeps_aci_long_run_miss_rate_on_drifting_scores():
+    # ACI's bound (Gibbs & Candes 2021, Prop. 4.1) over any window of T
+    # scores: |mean err - alpha| <= (max(alpha_1, 1 - alpha_1) + gamma) /
+    # (gamma T), plus h / T for the feedback of step h, which arrives h
+    # replans late. Scores: an obstacle at rest estimated at the origin
+    # whose true (= measured) position jitters with a spread drifting from
+    # 0.1 m to 0.4 m; the scaled warm-up only sets the first radii.
+    rng = np.random.default_rng(31)
+    # 7800 scores: the bound is 0.024 + h / T, so a set at 97.5 % or
+    # 92.5 % fails.
+    n, skip = 8000, 200
+    spread = 0.1 * (1.0 + 3.0 * np.arange(n) / n)
+    truth = rng.normal(0.0, 1.0, (n, 2)) * spread[:, None]
+    params = StPlannerParams(
+        horizon=0.6,
+        occupancy_warmup="scaled",
+        occupancy_acceleration=0.0,
+        **CV_MEASURED,
+    )
+    predictor, (c, r, y, _) = _replay(params, np.zeros((n, 8)), truth, truth)
+    cover, _ = coverage(c[skip:], r[skip:], y[skip:])
+    T = n - skip
+    for h in range(1, len(cover)):
+        bound = (0.95 + ACI_GAMMA) / (ACI_GAMMA * T) + h / T
+        assert abs((1 - cover[h]) - 0.05) <= bound, (h, cover[h], bound)
