@@ -326,6 +326,9 @@ def test_estimator_section_loads_and_names_bad_fields(tmp_path):
         # `obstacle_{j}_measurement`), with the pooled warm-up.
         "st_planner: {occupancy: calibrated, occupancy_scores: measurement, "
         "occupancy_warmup: pooled}\n",
+        # The scaled warm-up with the covariance floor.
+        "st_planner: {occupancy: calibrated, occupancy_scores: measurement, "
+        "occupancy_warmup: scaled, occupancy_floor: true}\n",
     ],
 )
 def test_case_study_runs_with_other_models(tmp_path, sections):
