@@ -88,8 +88,8 @@ class StPlannerConfig:
         "calibrated: before a horizon step has its own scores, the "
         "bounded-acceleration radius, or at least the calibrated radii of "
         "the shorter steps (pooled), or also at least the largest of its "
-        "few scores and the longest calibrated step's radius grown with the "
-        "model's spread (scaled)",
+        "few scores and the longest calibrated step's radius grown in "
+        "proportion to the horizon (scaled)",
     )
     w_time: float = setting(1.0, Range("", 0.0, 1e6, lo_open=True), "cost of time")
     w_nominal: float = setting(

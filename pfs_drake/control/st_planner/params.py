@@ -103,7 +103,7 @@ class StPlannerParams:
             radius before a step has scores), "pooled" (at least the
             calibrated radii of the shorter steps) or "scaled" (also the
             largest of a step's few scores and the longest calibrated
-            step's radius grown with the model's spread).
+            step's radius grown in proportion to the horizon).
         prediction_model: the estimator's motion model (the scenario's
             `estimator.model`).
         prediction: "estimator" (the poses predicted with
