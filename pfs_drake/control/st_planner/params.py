@@ -100,8 +100,10 @@ class StPlannerParams:
         occupancy_scores: calibrated: "estimate" (the later estimate) or
             "measurement" (the later measurement) scores a prediction.
         occupancy_warmup: calibrated: "bound" (the bounded-acceleration
-            radius before a step has scores) or "pooled" (at least the
-            calibrated radii of the shorter steps).
+            radius before a step has scores), "pooled" (at least the
+            calibrated radii of the shorter steps) or "scaled" (also the
+            largest of a step's few scores and the longest calibrated
+            step's radius grown in proportion to the horizon).
         prediction_model: the estimator's motion model (the scenario's
             `estimator.model`).
         prediction: "estimator" (the poses predicted with
@@ -150,6 +152,8 @@ class StPlannerParams:
         depart_distance: [m] a replan from rest whose plan travels less
             than this over the horizon brakes to rest instead, where that is
             clear of the occupancy (`sticky.standstill`; 0: off).
+        occupancy_floor: calibrated: every radius at least k_sigma
+            sigma(t), the model's propagated position spread.
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -197,6 +201,7 @@ class StPlannerParams:
     jerk_max: float = default_of(StPlannerConfig, "jerk_max")
     drive_on_force: float = default_of(StPlannerConfig, "drive_on_force")
     depart_distance: float = default_of(StPlannerConfig, "depart_distance")
+    occupancy_floor: bool = default_of(StPlannerConfig, "occupancy_floor")
 
     def __post_init__(self):
         for name in (
