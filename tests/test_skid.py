@@ -152,3 +152,82 @@ def test_terrain_skid_bound_at_the_path_ends():
     L = path.length
     v = skid_bound_profile(path, make_robot(), [0.0, 0.01, L - 0.01, L])
     np.testing.assert_allclose(v[[0, 3]], v[[1, 2]], rtol=0.02)
+
+
+def _stalling(program, labels=None):
+    """Make `program`'s first try stall: Clarabel with one iteration stops at
+    MaxIterations (kIterationLimit) on any machine, the stall the retry
+    exists for (the soak's was InsufficientProgress on a near-degenerate
+    vertex, too dependent on the last bits to reproduce everywhere)."""
+    from pydrake.solvers import ClarabelSolver, SolverOptions
+
+    one = SolverOptions()
+    one.SetOption(ClarabelSolver.id(), "max_iter", 1)
+    program._options = one
+    if labels is not None:  # the retries stall too
+        program._retries = [(label, one) for label in labels]
+    return program
+
+
+def test_a_stalled_point_is_solved_by_a_retry():
+    path = circle_path(3.0)
+    s = np.linspace(0.3, 0.7, 4) * path.length
+    robot = make_robot()
+    expected = SkidBoundProgram(path, robot).profile(s)
+    dut = _stalling(SkidBoundProgram(path, robot))
+    # The retries solve the same program to Clarabel's ~1e-8 accuracy.
+    np.testing.assert_allclose(dut.profile(s), expected, rtol=1e-6)
+    assert [p for p, _ in dut.retried_points] == pytest.approx(list(s))
+    assert dut.retried_points[0][1] == "equilibrate_enable=False"
+    v, _ = dut.solve(s[1])
+    assert v == pytest.approx(expected[1], rel=1e-6)
+
+
+def test_every_try_is_named_when_all_stall():
+    path = circle_path(3.0)
+    dut = _stalling(SkidBoundProgram(path, make_robot()), labels=["a=1", "b=2"])
+    with pytest.raises(SkidBoundError) as e:
+        dut.profile([0.5 * path.length])
+    message = str(e.value)
+    assert "clarabel returned SolutionResult.kIterationLimit" in message
+    assert "with a=1: SolutionResult.kIterationLimit" in message
+    assert "with b=2: SolutionResult.kIterationLimit" in message
+    assert not dut.retried_points
+
+
+def test_an_infeasible_point_is_not_retried():
+    steep = Path([[0, 0], [10, 0]], terrain=PlaneTerrain(slope_x=0.2))
+    dut = SkidBoundProgram(steep, make_robot())
+    dut._retries = [("never", None)]  # a retry would fail on None options
+    with pytest.raises(SkidBoundError, match=r"Infeasible") as e:
+        dut.profile([5.0])
+    assert "never" not in str(e.value)
+
+
+def test_the_soak_scenario_that_stalled_generates():
+    # head_on-144 of the 2,000-scenario soak (soak.yaml, `--count 2000`):
+    # Clarabel stalled at s = 4.776 m (InsufficientProgress) on the machine
+    # the soak ran on; whether it stalls depends on the coefficients' last
+    # bits, so elsewhere this passes without a retry too.
+    import copy
+    import math
+    import os
+
+    from pfs_drake.campaign.families import generate, scenario_entry
+    from pfs_drake.campaign.spec import load_campaign
+
+    spec = copy.deepcopy(
+        load_campaign(
+            os.path.join(
+                os.path.dirname(__file__), "..", "diagrams", "campaigns", "soak.yaml"
+            )
+        )
+    )
+    total = sum(f.count for f in spec.families)
+    for f in spec.families:
+        f.count = max(1, math.floor(f.count * 2000 / total))
+    fi, k, sid = scenario_entry(spec, 1144)
+    assert sid == "head_on-144"
+    g = generate(spec, fi, k, 1144, sid)
+    v_skid = g.offline.profile.v_skid
+    assert np.all(np.isfinite(v_skid)) and np.all(v_skid > 0)

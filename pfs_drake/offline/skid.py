@@ -16,6 +16,7 @@ from pydrake.solvers import (
     ClarabelSolver,
     MathematicalProgram,
     ScsSolver,
+    SolutionResult,
     SolverOptions,
 )
 
@@ -33,6 +34,30 @@ class SkidBoundError(RuntimeError):
 
 
 _SOLVERS = {"clarabel": ClarabelSolver, "scs": ScsSolver}
+
+
+_STALLS = (SolutionResult.kSolverSpecificError, SolutionResult.kIterationLimit)
+
+
+def _clarabel_retry_options() -> list[tuple[str, SolverOptions]]:
+    """Clarabel's second tries where its first one stalls.
+
+    The 2,000-scenario soak met a grid point (head_on-144, s = 4.776 m) where
+    Clarabel stops with InsufficientProgress 4e-5 short of the optimum, and
+    succeeds on the same program with coefficients that differ by 2e-8: the
+    stall is the interior point's numerics on a near-degenerate vertex, not
+    the program. Each retry changes one numerical setting of the same
+    solver on the same program; the answer is still checked for success.
+    """
+    tries = []
+    for name, value in (
+        ("equilibrate_enable", False),  # Ruiz scaling off
+        ("static_regularization_constant", 1e-7),  # default 1e-8
+    ):
+        options = SolverOptions()
+        options.SetOption(ClarabelSolver.id(), name, value)
+        tries.append((f"{name}={value}", options))
+    return tries
 
 
 class SkidBoundProgram:
@@ -59,6 +84,12 @@ class SkidBoundProgram:
         self.solver_name = solver
         self._solver = _SOLVERS[solver]()
         self._options = SolverOptions()
+        # Only a stall (kSolverSpecificError: Clarabel's InsufficientProgress;
+        # kIterationLimit: its MaxIterations) is retried; an infeasible or
+        # unbounded program is an answer and raises at once.
+        self._retries = _clarabel_retry_options() if solver == "clarabel" else []
+        # (s [m], the setting that succeeded) of every point solved by a retry.
+        self.retried_points: list[tuple[float, str]] = []
         n = self.model.n_w
         prog = MathematicalProgram()
         self._X = prog.NewContinuousVariables(3 * n, "X")
@@ -88,14 +119,28 @@ class SkidBoundProgram:
         self._actuator.evaluator().UpdateCoefficients(
             self.model.actuator_rows(rolling), self._lb, self._ub
         )
-        result = self._solver.Solve(self.prog, None, self._options)
-        if not result.is_success():
-            raise SkidBoundError(
-                f"skid bound program failed at s = {s:.6g} m: solver "
-                f"{self.solver_name} returned {result.get_solution_result()}"
-            )
+        result = self._solve_current(s)
         sigma = max(float(result.GetSolution(self._sigma)[0]), 0.0)
         return float(np.sqrt(sigma)), result.GetSolution(self._X)
+
+    def _solve_current(self, s: float):
+        """Solve the program as its coefficients stand now (at arc length `s`
+        [m]); a stall is retried with `_clarabel_retry_options`. Raises
+        SkidBoundError naming `s` and every solution result if none succeeds."""
+        result = self._solver.Solve(self.prog, None, self._options)
+        if result.is_success():
+            return result
+        tried = [f"{self.solver_name} returned {result.get_solution_result()}"]
+        if result.get_solution_result() in _STALLS:
+            for label, options in self._retries:
+                retry = self._solver.Solve(self.prog, None, options)
+                if retry.is_success():
+                    self.retried_points.append((float(s), label))
+                    return retry
+                tried.append(f"with {label}: {retry.get_solution_result()}")
+        raise SkidBoundError(
+            f"skid bound program failed at s = {s:.6g} m: solver " + "; ".join(tried)
+        )
 
     def solve(self, s: float) -> tuple[float, np.ndarray]:
         """Largest steady speed at arc length `s` [m].
@@ -139,10 +184,7 @@ class SkidBoundProgram:
             actuator.UpdateCoefficients(rows[k], lb, ub)
             result = solver.Solve(prog, None, options)
             if not result.is_success():
-                raise SkidBoundError(
-                    f"skid bound program failed at s = {s_grid[k]:.6g} m: solver "
-                    f"{self.solver_name} returned {result.get_solution_result()}"
-                )
+                result = self._solve_current(float(s_grid[k]))
             out[k] = max(result.GetSolution(sigma_var), 0.0)
             forces[k] = result.GetSolution(X_var)
         return np.sqrt(out), forces
