@@ -488,6 +488,17 @@ def check_scenario(scenario: Scenario) -> None:
     _check_robot_plausible(robot)
     if scenario.plant is not None and scenario.plant.model == "multibody":
         check_multibody_terrain(scenario.path.terrain.type)
+        # The drive's torques are held for a control period and the plant
+        # advances in steps of its own: a step longer than the period would
+        # hold the body's state over several ticks (the controller would
+        # decide twice on the same measurement and the drive's commands of
+        # the ticks in between would never act).
+        if scenario.plant.time_step > scenario.controller.period:
+            raise ValueError(
+                f"plant.time_step = {scenario.plant.time_step:g} s exceeds "
+                f"controller.period = {scenario.controller.period:g} s: the "
+                "multibody plant must step at least once per control tick"
+            )
         chassis_inertial(robot, scenario.plant.wheel_mass)
     build_st_planner_params(scenario.st_planner, scenario.estimator.model)
     build_estimator_params(scenario.sensor, scenario.estimator)

@@ -304,3 +304,22 @@ def test_shipped_multibody_case_study_is_the_case_study_on_the_body():
     body = load_scenario(os.path.join(folder, "kyriakopoulos1993_multibody.yaml"))
     assert base.plant is None and body.plant.model == "multibody"
     assert dataclasses.replace(body, plant=None, name=base.name) == base
+
+
+def test_a_plant_step_longer_than_the_control_period_is_refused(tmp_path):
+    plant = "plant:\n  model: multibody\n  time_step: 0.01\n"
+    edits = {"  period: 0.01": "  period: 0.005"}
+    with pytest.raises(
+        ScenarioError,
+        match=r"plant.time_step = 0.01 s exceeds controller.period = 0.005 s",
+    ):
+        _scenario(tmp_path, edits, plant=plant)
+    # a step equal to the period steps once per tick: accepted
+    assert _scenario(tmp_path, plant=plant).plant.time_step == 0.01
+
+
+def test_the_console_line_names_the_multibody_plant(tmp_path):
+    from pfs_drake.app.cli.simulate import plant_label
+
+    assert plant_label(_scenario(tmp_path)) == ", multibody plant (step 0.001 s)"
+    assert plant_label(_scenario(tmp_path, plant="", name="one_d")) == ""

@@ -138,7 +138,8 @@ def cmd_simulate(args) -> int:
         print(note)
     s = result.summary
     print(
-        f"{scenario.name} [{controller}]: arrived={s['arrived']} at "
+        f"{scenario.name} [{controller}{plant_label(scenario)}]: "
+        f"arrived={s['arrived']} at "
         f"{s['final_time']:.4f} s (nominal {s['nominal_final_time']:.4f} s), "
         f"collided={s['collided']}, min distance {_number(s['min_distance'], 'm')}, "
         f"alarm ticks {s['alarm_ticks']}, saturated ticks {s['saturated_ticks']}, "
@@ -157,6 +158,14 @@ def cmd_simulate(args) -> int:
     if meshcat is not None and sys.stdin.isatty():
         input(f"the recording plays at {meshcat.web_url()}; press Enter to quit ")
     return 0
+
+
+def plant_label(scenario) -> str:
+    """ ", multibody plant" for a run of the MultibodyPlant robot, "" for the
+    paper's path dynamics (whose console line stays as it was)."""
+    if scenario.plant is not None and scenario.plant.model == "multibody":
+        return f", multibody plant (step {scenario.plant.time_step:g} s)"
+    return ""
 
 
 def write_run_views(out: OutputDir, args, scenario, result, name: str, meshcat):
