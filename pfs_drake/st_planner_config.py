@@ -206,3 +206,37 @@ class StPlannerConfig:
         Range("m/s^3", 0.0, 1e6),
         "bound on the rate of the tracked reference's acceleration (0: none)",
     )
+    # A robot that can no longer stop short of a head-on obstacle's
+    # predicted sweep beyond the horizon is doomed in its inflation ring
+    # wherever it stops: with one price for every doomed state the DP took
+    # the fastest profile, and the robot stopped deep inside the sweep
+    # (docs/results/st_planner_robust.md, "grazing lines").
+    lookahead_levels: str = setting(
+        "inflated",
+        Choice(("inflated", "graded")),
+        "the look-ahead's terminal cost: one price for a state doomed in the "
+        "inflated occupancy (inflated), or a higher price per level it is "
+        "doomed in (graded: inflated < clearance < contact)",
+    )
+    # A young track's velocity is still converging (sigma_v ~1 m/s at its
+    # first replan, ~0.04 m/s settled, on the shipped sensor): capped at
+    # inflation_max its k-sigma set did not show the metres it may sweep
+    # over the horizon, and on grazing head-on lines the robot accelerated
+    # on a clear-looking plan (docs/results/st_planner_robust.md).
+    velocity_cover: bool = setting(
+        False,
+        Flag(),
+        "the inflated set's radius is min(k_sigma sigma_p, inflation_max) + "
+        "k_sigma sigma_v t: it covers every velocity inside the estimate's "
+        "k_sigma ellipse (off: k_sigma sigma(t) capped at inflation_max)",
+    )
+    # The shipped sensor (20 Hz, 2 cm): a track's velocity sigma is ~1 m/s
+    # at its first replan, 0.28 m/s at 0.2 s, 0.14 m/s at 0.5 s, 0.04 m/s
+    # settled (docs/results/st_planner_robust.md).
+    settle_sigma_v: float = setting(
+        0.0,
+        Range("m/s", 0.0, 100.0),
+        "a track is young while its velocity sigma is above this: the robot "
+        "keeps able to stop short of the lowest cell ahead that a young track's "
+        "predicted set touches (0: no such rule)",
+    )

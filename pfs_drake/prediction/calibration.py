@@ -65,6 +65,7 @@ from collections import deque
 
 import numpy as np
 
+from pfs_drake.prediction.covering import covering_radius
 from pfs_drake.prediction.occupancy import predict_poses
 
 # ACI's step on alpha_h [-] (Gibbs and Candes 2021 use 0.005 to 0.05);
@@ -147,6 +148,9 @@ class OccupancyPredictor:
         # st_planner.acceleration_bound: a_max t^2 / 2 added to the inflated
         # radius (0: as before; the calibrated one has its own bound).
         self.a_bound = float(params.acceleration_bound)
+        # st_planner.velocity_cover: the cap on the position term only
+        # (`pfs_drake.prediction.covering`).
+        self.velocity_cover = bool(params.velocity_cover)
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)
@@ -266,7 +270,16 @@ class OccupancyPredictor:
         """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
         poses, sigma = predict_poses(estimate, covariance, times, self.model)
         if self.mode == "inflated":
-            radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
+            if self.velocity_cover:
+                radius = covering_radius(
+                    covariance,
+                    times,
+                    self.k_sigma,
+                    self.inflation_max,
+                    self.model == "constant_acceleration",
+                )
+            else:
+                radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
             if self.a_bound > 0:
                 t = np.asarray(times, float)
                 radius = radius + 0.5 * self.a_bound * t * t
@@ -276,7 +289,7 @@ class OccupancyPredictor:
     def bound(self, inflations) -> float:
         """The largest inflation of `inflations` (arrays, or None) [m], for
         the planner's broad phase: inflation_max in the inflated mode."""
-        if self.mode == "inflated" and self.a_bound == 0:
+        if self.mode == "inflated" and self.a_bound == 0 and not self.velocity_cover:
             return self.inflation_max
         values = [float(np.max(x)) for x in inflations if x is not None and len(x)]
         return max(values, default=0.0)

@@ -284,7 +284,10 @@ class _DynamicProgram:
         DP layers [m]; penalty: optional (N+1, n_s) extra cost rate [1/s]
         per knot and cell (`_keep_penalty`); later: optional (n_look, n_s)
         bool, the occupancy at the look-ahead times after the horizon
-        (`_LOOKAHEAD`): doomed terminal states (`doomed_states`) cost _SOFT.
+        (`_LOOKAHEAD`): doomed terminal states (`doomed_states`) cost _SOFT;
+        or a list of (occupancy, price [s-equivalent]) pairs, one per
+        occupancy level: a state costs the largest price of the levels it
+        is doomed in (`lookahead_levels: graded`).
         """
         p = self.params
         sub, K = p.dp_substeps, self.N // p.dp_substeps
@@ -315,9 +318,13 @@ class _DynamicProgram:
         off = q_lo - b_lo * S  # state q_lo in the blocks' states
         n_hi = H[K] - i_lo + 1
         V = self._terminal[q_lo : q_lo + n_hi * nv].reshape(n_hi, nv)
-        if later is not None and np.any(later[:, i_lo:]):
-            doomed = self.doomed_states(later, q_lo, q_lo + n_hi * nv)
-            V = V + _SOFT * doomed.reshape(n_hi, nv)
+        levels = [(later, _SOFT)] if isinstance(later, np.ndarray) else later or []
+        extra = 0.0
+        for occ, price in levels:
+            if np.any(occ[:, i_lo:]):
+                doomed = self.doomed_states(occ, q_lo, q_lo + n_hi * nv)
+                extra = np.maximum(extra, price * doomed.reshape(n_hi, nv))
+        V = V + extra
         W_layers = [None] * K
         n_blocks = len(indptr) // (n_a * S)
         sliced = {}

@@ -104,7 +104,12 @@ class _StOccupancy:
         pred = self.prediction
         known = [j for j, est in enumerate(estimates) if est is not None]
         out = [None] * len(estimates)
-        if pred.mode != "inflated" or pred.model != "constant_acceleration":
+        if (
+            pred.mode != "inflated"
+            or pred.model != "constant_acceleration"
+            or pred.velocity_cover
+            or pred.a_bound > 0
+        ):
             for j in known:
                 out[j] = pred.predict(estimates[j], covariances[j], times)
             return out

@@ -72,6 +72,14 @@ _HOLD_MAX = 0.25 * _SOFT
 # The QP's solution may leave its bounds by the solver's tolerance (OSQP
 # eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
 _QP_CHECK_TOL = 1e-3
+# `lookahead_levels: graded`: the price [s-equivalent] of a terminal state
+# doomed in the look-ahead's clearance occupancy (above any number of
+# inflation-ring transitions, as _CLEAR) and in its contact occupancy (above
+# any number of clearance transitions, at most 2 per layer x 40 layers x
+# _CLEAR = 8e6, and below 0.5 _BLOCKED, which would make the replan brake:
+# the look-ahead is a prediction 8-16 s out, not a blocked cell).
+_DOOMED_CLEAR = _CLEAR
+_DOOMED_CONTACT = 1.0e7
 
 
 @dataclass(frozen=True)
@@ -144,6 +152,19 @@ class StPlannerParams:
             robot is within these [m, m/s] of it (0: from the measured state).
         jerk_max: bound on the tracked reference's acceleration rate
             [m/s^3] (0: none; braking and the fail-safe exempt).
+        lookahead_levels: "inflated" (a terminal state doomed in the
+            look-ahead's inflated occupancy costs _SOFT) or "graded" (also
+            _DOOMED_CLEAR / _DOOMED_CONTACT when doomed in its clearance /
+            contact occupancy).
+        velocity_cover: the inflated set's radius is min(k_sigma sigma_p,
+            inflation_max) + k_sigma sigma_v t (+ k_sigma sigma_a t^2 / 2
+            with the constant-acceleration prediction): it covers every
+            state inside the estimate's k_sigma ellipses
+            (`pfs_drake.prediction.covering`).
+        settle_sigma_v: a track is young while its velocity sigma is above
+            this [m/s]; the cells from the lowest one ahead that a young
+            track's set touches count as clearance-occupied
+            (`settle.wall_cell`; 0: no such rule).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -189,6 +210,9 @@ class StPlannerParams:
     stitch_ds: float = default_of(StPlannerConfig, "stitch_ds")
     stitch_dv: float = default_of(StPlannerConfig, "stitch_dv")
     jerk_max: float = default_of(StPlannerConfig, "jerk_max")
+    lookahead_levels: str = default_of(StPlannerConfig, "lookahead_levels")
+    velocity_cover: bool = default_of(StPlannerConfig, "velocity_cover")
+    settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
 
     def __post_init__(self):
         for name in (
@@ -223,6 +247,7 @@ class StPlannerParams:
             "stitch_dv",
             "jerk_max",
             "acceleration_bound",
+            "settle_sigma_v",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -294,6 +319,11 @@ class StPlannerParams:
                 "st_planner.decision_rule must be 'majority' or 'first', "
                 f"got {self.decision_rule!r}"
             )
+        if self.lookahead_levels not in ("inflated", "graded"):
+            raise ValueError(
+                "st_planner.lookahead_levels must be 'inflated' or 'graded', "
+                f"got {self.lookahead_levels!r}"
+            )
         if self.prediction not in ("estimator", "constant_velocity"):
             raise ValueError(
                 "st_planner.prediction must be 'estimator' or 'constant_velocity', "
@@ -303,6 +333,15 @@ class StPlannerParams:
             raise ValueError(
                 f"estimator.model must be one of {MOTION_MODELS}, "
                 f"got {self.prediction_model!r}"
+            )
+        if self.velocity_cover and self.planner_model not in (
+            "constant_velocity",
+            "constant_acceleration",
+        ):
+            raise ValueError(
+                "st_planner.velocity_cover covers straight-line extrapolations "
+                "(prediction constant_velocity, or estimator with estimator.model "
+                f"constant_acceleration), got the model {self.planner_model!r}"
             )
         if self.qp_solver not in ("osqp", "clarabel"):
             raise ValueError(

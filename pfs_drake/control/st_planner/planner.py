@@ -20,6 +20,8 @@ from pfs_drake.control.st_planner.occupancy import _StOccupancy
 from pfs_drake.control.st_planner.params import (
     _BLOCKED,
     _CLEAR,
+    _DOOMED_CLEAR,
+    _DOOMED_CONTACT,
     _KEEP_AGE,
     _KEEP_DS,
     _KEEP_DV,
@@ -36,6 +38,7 @@ from pfs_drake.control.st_planner.params import (
 )
 from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
+from pfs_drake.control.st_planner.settle import wall_cell, young
 from pfs_drake.control.st_planner.sticky import (
     failsafe_profile,
     first_side_decisions,
@@ -173,6 +176,20 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         )
 
     # ---------------------------------------------------------------- plan
+    def _lookahead(self, estimates, covariances, s0):
+        """The look-ahead's occupancy (`_LOOKAHEAD` after the horizon) for
+        the DP's terminal cost: the inflated union, or with
+        `lookahead_levels: graded` the (union, price) of each level."""
+        times = self.tau[-1] + _LOOKAHEAD
+        levels = self.occupancy_levels(estimates, covariances, times, s_min=s0)
+        unions = [np.zeros((len(times), len(self.s_grid)), dtype=bool) for _ in levels]
+        for union, per_obstacle in zip(unions, levels):
+            for occ in per_obstacle:
+                union |= occ
+        if self.params.lookahead_levels != "graded":
+            return unions[0]
+        return list(zip(unions, (_SOFT, _DOOMED_CLEAR, _DOOMED_CONTACT)))
+
     def _kept(self, t, s0, v0, previous, union, hard, contact):
         """The previous QP/DP plan shifted to t if it may be kept (see
         `plan`), as (status, s, v, a, jerk_form, cost); else None."""
@@ -418,6 +435,13 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             union |= occ
             hard |= h
             contact |= c
+        # Young tracks: keep able to stop short of what they may sweep.
+        hold = p.settle_sigma_v > 0 and v0 == 0.0 and any(e is None for e in estimates)
+        is_young = young(covariances, p.settle_sigma_v)
+        wall = wall_cell(occs, is_young, self.s_grid, s0, hold)
+        if wall is not None:
+            union[:, wall:] = True
+            hard[:, wall:] = True
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
         sticky = timers is not None and previous_decisions is not None
@@ -486,12 +510,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             )
         sub = p.dp_substeps
         t1 = time.perf_counter()
-        later_soft, _, _ = self.occupancy_levels(
-            estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
-        )
-        later = np.zeros((len(_LOOKAHEAD), n_s), dtype=bool)
-        for occ in later_soft:
-            later |= occ
+        later = self._lookahead(estimates, covariances, s0)
         timings["lookahead"] = (time.perf_counter() - t1) * 1e3
         t1 = time.perf_counter()
         cell_cost = _SOFT * union
