@@ -216,7 +216,7 @@ class StPlannerConfig:
         Choice(("inflated", "graded")),
         "the look-ahead's terminal cost: one price for a state doomed in the "
         "inflated occupancy (inflated), or a higher price per level it is "
-        "doomed in (graded: inflated < clearance < contact)",
+        "doomed in (graded: inflated < half the inflation < clearance < contact)",
     )
     # A young track's velocity is still converging (sigma_v ~1 m/s at its
     # first replan, ~0.04 m/s settled, on the shipped sensor): capped at

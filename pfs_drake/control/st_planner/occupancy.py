@@ -39,7 +39,12 @@ class _StOccupancy:
         return self.occupancy_levels(estimates, covariances)[0]
 
     def occupancy_levels(
-        self, estimates, covariances, times=None, s_min: float = 0.0
+        self,
+        estimates,
+        covariances,
+        times=None,
+        s_min: float = 0.0,
+        inflation_scale: float = 1.0,
     ) -> tuple[list, list, list]:
         """Per obstacle the (n_t, n_s) occupancies (inflated, hard, contact):
         closer than `clearance + inflation(t)` (`OccupancyPredictor`: by
@@ -48,7 +53,8 @@ class _StOccupancy:
         `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
-        never goes back.
+        never goes back. inflation_scale [-] multiplies the inflation (the
+        graded look-ahead's half ring, `StPlanner._lookahead`).
 
         One pass for all obstacles: the prediction (`_predict_all`), the
         broad phase (`_block_gaps`) and, per vertex count, one closed-form
@@ -63,6 +69,10 @@ class _StOccupancy:
         n_s, n_t = len(self.s_grid), len(times)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
         predicted = self._predict_all(estimates, covariances, times)
+        if inflation_scale != 1.0:
+            predicted = [
+                None if p is None else (p[0], inflation_scale * p[1]) for p in predicted
+            ]
         gaps = self._block_gaps(predicted, i_lo)
         # contact, hard, inflated
         levels = np.zeros((3, len(self.obstacles), n_t, n_s), dtype=bool)

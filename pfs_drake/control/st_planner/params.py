@@ -73,11 +73,16 @@ _HOLD_MAX = 0.25 * _SOFT
 # eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
 _QP_CHECK_TOL = 1e-3
 # `lookahead_levels: graded`: the price [s-equivalent] of a terminal state
-# doomed in the look-ahead's clearance occupancy (above any number of
-# inflation-ring transitions, as _CLEAR) and in its contact occupancy (above
-# any number of clearance transitions, at most 2 per layer x 40 layers x
-# _CLEAR = 8e6, and below 0.5 _BLOCKED, which would make the replan brake:
-# the look-ahead is a prediction 8-16 s out, not a blocked cell).
+# doomed in the look-ahead's set with half the inflation (ten doomed
+# inflation rings: a robot that can no longer stop short of the inflated
+# set's lower end, which moves by metres between replans on a grazing line,
+# stops short of the half ring's; measured, docs/results/st_planner_robust.md),
+# in its clearance occupancy (above any number of inflation-ring
+# transitions, as _CLEAR) and in its contact occupancy (above any number of
+# clearance transitions, at most 2 per layer x 40 layers x _CLEAR = 8e6, and
+# below 0.5 _BLOCKED, which would make the replan brake: the look-ahead is a
+# prediction 8-16 s out, not a blocked cell).
+_DOOMED_HALF = 10.0 * _SOFT
 _DOOMED_CLEAR = _CLEAR
 _DOOMED_CONTACT = 1.0e7
 
@@ -154,8 +159,9 @@ class StPlannerParams:
             [m/s^3] (0: none; braking and the fail-safe exempt).
         lookahead_levels: "inflated" (a terminal state doomed in the
             look-ahead's inflated occupancy costs _SOFT) or "graded" (also
-            _DOOMED_CLEAR / _DOOMED_CONTACT when doomed in its clearance /
-            contact occupancy).
+            _DOOMED_HALF / _DOOMED_CLEAR / _DOOMED_CONTACT when doomed in
+            its set with half the inflation / its clearance / its contact
+            occupancy).
         velocity_cover: the inflated set's radius is min(k_sigma sigma_p,
             inflation_max) + k_sigma sigma_v t (+ k_sigma sigma_a t^2 / 2
             with the constant-acceleration prediction): it covers every

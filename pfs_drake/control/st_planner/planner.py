@@ -22,6 +22,7 @@ from pfs_drake.control.st_planner.params import (
     _CLEAR,
     _DOOMED_CLEAR,
     _DOOMED_CONTACT,
+    _DOOMED_HALF,
     _KEEP_AGE,
     _KEEP_DS,
     _KEEP_DV,
@@ -53,6 +54,14 @@ from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
 from pfs_drake.prediction.calibration import OccupancyPredictor
 from pfs_drake.prediction.occupancy import pose_footprints
+
+
+def _union(per_obstacle, times, s_grid) -> np.ndarray:
+    """The (n_t, n_s) union of the obstacles' occupancies."""
+    union = np.zeros((len(times), len(s_grid)), dtype=bool)
+    for occ in per_obstacle:
+        union |= occ
+    return union
 
 
 class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
@@ -179,16 +188,21 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
     def _lookahead(self, estimates, covariances, s0):
         """The look-ahead's occupancy (`_LOOKAHEAD` after the horizon) for
         the DP's terminal cost: the inflated union, or with
-        `lookahead_levels: graded` the (union, price) of each level."""
+        `lookahead_levels: graded` the (union, price) of each level: the
+        inflated set, the set with half its inflation, the clearance and
+        the contact sets."""
         times = self.tau[-1] + _LOOKAHEAD
-        levels = self.occupancy_levels(estimates, covariances, times, s_min=s0)
-        unions = [np.zeros((len(times), len(self.s_grid)), dtype=bool) for _ in levels]
-        for union, per_obstacle in zip(unions, levels):
-            for occ in per_obstacle:
-                union |= occ
+        soft, hard, contact = self.occupancy_levels(
+            estimates, covariances, times, s_min=s0
+        )
         if self.params.lookahead_levels != "graded":
-            return unions[0]
-        return list(zip(unions, (_SOFT, _DOOMED_CLEAR, _DOOMED_CONTACT)))
+            return _union(soft, times, self.s_grid)
+        half = self.occupancy_levels(
+            estimates, covariances, times, s_min=s0, inflation_scale=0.5
+        )[0]
+        levels = (soft, half, hard, contact)
+        prices = (_SOFT, _DOOMED_HALF, _DOOMED_CLEAR, _DOOMED_CONTACT)
+        return [(_union(x, times, self.s_grid), c) for x, c in zip(levels, prices)]
 
     def _kept(self, t, s0, v0, previous, union, hard, contact):
         """The previous QP/DP plan shifted to t if it may be kept (see
