@@ -245,3 +245,36 @@ def test_graded_lookahead_ends_where_braking_stays_out_of_contact(straight):  # 
     a_brake = offline.robot.U2 / offline.robot.mass
     # One DP cell (ds) of slack: the escape profiles are checked on the grid.
     assert s_end + v_end**2 / (2 * a_brake) <= s_c + params.ds
+
+
+def test_graded_lookahead_levels_nest(straight):  # noqa: F811
+    """The graded look-ahead's four levels, priced in increasing order,
+    each inside the one before; the half ring is the occupancy of a
+    planner with half of k_sigma and of inflation_max (another route to the
+    same set: both terms of the radius are linear in k_sigma)."""
+    _, offline = straight
+    params = dataclasses.replace(PARAMS, lookahead_levels="graded", velocity_cover=True)
+    planner = make_planner(offline, params)
+    motion = _head_on(offline, 0.4)
+    P = EXACT.copy()
+    P[2, 2] = P[3, 3] = 0.05**2
+    levels = planner._lookahead([motion.state_at(0.0)], [P], 0.0)
+    prices = [price for _, price in levels]
+    assert prices == sorted(prices) and len(set(prices)) == 4
+    for (outer, _), (inner, _) in zip(levels, levels[1:]):
+        assert not np.any(inner & ~outer)
+    assert levels[0][0].sum() > levels[1][0].sum() > levels[2][0].sum() > 0
+    halved = dataclasses.replace(
+        params, k_sigma=0.5 * params.k_sigma, inflation_max=0.5 * params.inflation_max
+    )
+    other = make_planner(offline, halved)
+    times = other.tau[-1] + np.arange(1, 41) * 0.2
+    soft = other.occupancy_levels([motion.state_at(0.0)], [P], times)[0][0]
+    np.testing.assert_array_equal(levels[1][0], soft)
+    # inflated: the one union, as before.
+    plain = make_planner(
+        offline, dataclasses.replace(params, lookahead_levels="inflated")
+    )
+    np.testing.assert_array_equal(
+        plain._lookahead([motion.state_at(0.0)], [P], 0.0), levels[0][0]
+    )
