@@ -212,7 +212,7 @@ class StPlannerConfig:
     # the fastest profile, and the robot stopped deep inside the sweep
     # (docs/results/st_planner_robust.md, "grazing lines").
     lookahead_levels: str = setting(
-        "inflated",
+        "graded",
         Choice(("inflated", "graded")),
         "the look-ahead's terminal cost: one price for a state doomed in the "
         "inflated occupancy (inflated), or a higher price per level it is "
@@ -224,7 +224,7 @@ class StPlannerConfig:
     # over the horizon, and on grazing head-on lines the robot accelerated
     # on a clear-looking plan (docs/results/st_planner_robust.md).
     velocity_cover: bool = setting(
-        False,
+        True,
         Flag(),
         "the inflated set's radius is min(k_sigma sigma_p, inflation_max) + "
         "k_sigma sigma_v t: it covers every velocity inside the estimate's "
@@ -234,7 +234,7 @@ class StPlannerConfig:
     # at its first replan, 0.28 m/s at 0.2 s, 0.14 m/s at 0.5 s, 0.04 m/s
     # settled (docs/results/st_planner_robust.md).
     settle_sigma_v: float = setting(
-        0.0,
+        0.1,
         Range("m/s", 0.0, 100.0),
         "a track is young while its velocity sigma is above this: the robot "
         "keeps able to stop short of the lowest cell ahead that a young track's "

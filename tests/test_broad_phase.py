@@ -39,7 +39,6 @@ def planner(case_study):
 
 def _brute_force(planner, estimates, covariances, times, s_min):
     """`occupancy_levels` without the broad phase (its loop as it was)."""
-    p = planner.params
     n_s = len(planner.s_grid)
     i_lo = min(max(int(s_min / planner._ds), 0), n_s - 2)
     robot = planner.robot_grid.take(np.arange(i_lo, n_s))
@@ -49,8 +48,9 @@ def _brute_force(planner, estimates, covariances, times, s_min):
             for o in out:
                 o.append(np.zeros((len(times), n_s), dtype=bool))
             continue
-        poses, sigma = predict_poses(est, cov, times, p.planner_model)
-        inflation = np.minimum(p.k_sigma * sigma, p.inflation_max)
+        # The planner's predicted set (its radius is tested on its own:
+        # tests/test_st_robust.py, tests/test_st_graze.py).
+        poses, inflation = planner.prediction.predict(est, cov, times)
         posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
         c, h, s = occupancy_levels_from_posed(
             robot, posed, planner.clearance, planner.clearance + inflation, core=0.0

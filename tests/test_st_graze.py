@@ -100,6 +100,8 @@ def test_covering_radius_is_attained_and_capped():
     capped = covering_radius(P, TIMES, k, position_cap=0.01)
     np.testing.assert_allclose(capped, 0.01 + k * sv * TIMES, rtol=1e-12)
     assert np.all(covering_radius(None, TIMES, k) == 0.0)
+    unbounded = covering_radius(np.full((8, 8), np.inf), TIMES, k, 0.5)
+    assert unbounded[0] == 0.5 and np.all(unbounded[1:] == np.inf)
 
 
 @pytest.mark.parametrize(
@@ -136,8 +138,9 @@ def test_velocity_cover_predictor_and_its_broad_phase_bound():
     assert radius[-1] == pytest.approx(2 * 0.02 + 2 * 0.3 * 8.0)
     assert dut.bound([radius]) == pytest.approx(radius.max())
     # Off: k_sigma sigma(t) capped at inflation_max, as before.
-    _, capped = OccupancyPredictor(StPlannerParams()).predict(EST, P, TIMES)
-    assert capped.max() == pytest.approx(StPlannerParams().inflation_max)
+    off = StPlannerParams(velocity_cover=False)
+    _, capped = OccupancyPredictor(off).predict(EST, P, TIMES)
+    assert capped.max() == pytest.approx(off.inflation_max)
 
 
 @pytest.mark.parametrize(

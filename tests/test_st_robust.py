@@ -81,7 +81,9 @@ def test_bounded_set_covers_any_acceleration_inside_the_bound():
 
 
 def test_bounded_set_is_the_inflated_one_without_a_bound():
-    params = StPlannerParams(prediction="estimator", acceleration_bound=0.0)
+    params = StPlannerParams(
+        prediction="estimator", acceleration_bound=0.0, velocity_cover=False
+    )
     P = initial_covariance(EstimatorParams())
     _, r = OccupancyPredictor(params).predict(EST, P, TIMES)
     _, sigma = predict_poses(EST, P, TIMES)

@@ -64,14 +64,21 @@ def covering_radius(
     with `accelerating`) [m] at `times` (n_t,) [s] (module docstring): a disc
     of this radius around the extrapolated estimate holds every position the
     states inside the k-sigma ellipses reach (the position term: inside the
-    ellipse capped at position_cap [m]). A None covariance: zeros."""
+    ellipse capped at position_cap [m]). A None covariance: zeros; a
+    non-finite one: inf after t = 0."""
     t = np.atleast_1d(np.asarray(times, dtype=float))
     if covariance is None:
         return np.zeros_like(t)
-    r = min(k_sigma * block_sigma(covariance, "position"), position_cap)
-    r = r + k_sigma * block_sigma(covariance, "velocity") * t
+    r = np.full_like(
+        t, min(k_sigma * block_sigma(covariance, "position"), position_cap)
+    )
+    # At t = 0 only the position term (an unbounded velocity spread: inf
+    # from then on, not inf x 0).
+    later = t > 0
+    r[later] += k_sigma * block_sigma(covariance, "velocity") * t[later]
     if accelerating:
-        r = r + 0.5 * k_sigma * block_sigma(covariance, "acceleration") * t * t
+        sigma_a = block_sigma(covariance, "acceleration")
+        r[later] += 0.5 * k_sigma * sigma_a * t[later] ** 2
     return r
 
 

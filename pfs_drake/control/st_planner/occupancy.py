@@ -158,8 +158,8 @@ class _StOccupancy:
         obstacle (poses, inflation) of `OccupancyPredictor.predict`, or
         None) and the robot's block discs (`_robot_blocks`, the blocks from
         the one holding cell i_lo on), or None when no gap is below the
-        largest threshold (clearance + the largest inflation,
-        `OccupancyPredictor.bound`; an unknown obstacle too): by the
+        obstacle's threshold at its knot (clearance + its inflation then;
+        an unknown obstacle too): by the
         triangle inequality a cell's own disc gap in
         `occupancy_levels_from_posed` is at least its block's
         (`_BROAD_MARGIN` covers the rounding), so such an obstacle occupies
@@ -181,7 +181,11 @@ class _StOccupancy:
         dy = y[:, :, None] - centres[None, None, :, 1]
         radius = self._obstacle_radii[known][:, None, None]
         gap = np.sqrt(dx * dx + dy * dy) - radii - radius - _BROAD_MARGIN
-        limit = self.clearance + self.prediction.bound([predicted[j][1] for j in known])
+        # Each obstacle against its own threshold per knot (clearance + its
+        # inflation then): one young track's metres-wide covering set
+        # (`velocity_cover`) no longer keeps every other obstacle in.
+        inflation = [np.broadcast_to(predicted[j][1], x.shape[1:]) for j in known]
+        limit = self.clearance + np.stack(inflation)[:, :, None]
         # A non-finite prediction is not culled (NaN compares False).
         near = ~(gap >= limit).reshape(len(known), -1).all(axis=1)
         for row, j in enumerate(known):
