@@ -24,7 +24,7 @@ EST = np.array([1.0, 2.0, 1.5, -0.5, 0.3, 0.2, 0.4, 0.25])
 
 
 def test_inflated_is_the_capped_sigma_formula():
-    params = StPlannerParams(prediction="estimator")
+    params = StPlannerParams(prediction="estimator", velocity_cover=False)
     dut = OccupancyPredictor(params)
     P = initial_covariance(EstimatorParams())
     t = np.linspace(0, 8, 81)

@@ -184,8 +184,6 @@ def test_wall_is_the_lowest_cell_a_young_track_touches_ahead():
     # Cells behind the robot do not count; its own cell and the next stay free.
     occ_young[3, 5:40] = True
     assert wall_cell([occ_young], [True], s_grid, 1.05) == 12
-    # An obstacle without a track, the robot at rest: stay in the cell.
-    assert wall_cell([occ_old], [False], s_grid, 2.0, hold=True) == 22
 
 
 def _head_on(offline, v):
@@ -214,9 +212,9 @@ def test_young_track_keeps_the_robot_able_to_stop_short(straight):  # noqa: F811
     settled[2, 2] = settled[3, 3] = 0.04**2
     free = planner.plan(0.0, 0.0, 0.0, 0.0, [motion.state_at(0.0)], [settled])
     assert free.s.max() > planner.s_grid[wall]
-    # No track yet, at rest: the robot stays in its cell.
-    held = planner.plan(0.0, 0.0, 0.0, 0.0, [None], [None])
-    assert held.s.max() <= planner.s_grid[1] + 1e-9
+    # No track: no wall (an absent obstacle is ignored).
+    unknown = planner.plan(0.0, 0.0, 0.0, 0.0, [None], [None])
+    assert unknown.s.max() > planner.s_grid[wall]
 
 
 def test_graded_lookahead_ends_where_braking_stays_out_of_contact(straight):  # noqa: F811

@@ -89,9 +89,12 @@ def test_stacked_footprints_equal_per_obstacle():
         pose_footprints_stack([polygons[0], triangle], x[:2], y[:2], yaw[:2])
 
 
-def _per_obstacle_occupancy(self, estimates, covariances, times=None, s_min=0.0):
+def _per_obstacle_occupancy(
+    self, estimates, covariances, times=None, s_min=0.0, inflation_scale=1.0
+):
     """`StPlanner.occupancy_levels` as before issue 22's work: per obstacle,
-    its prediction and the closed form on every cell from s_min's on."""
+    its prediction and the closed form on every cell from s_min's on (the
+    inflation times inflation_scale, the graded look-ahead's half ring)."""
     times = self.tau if times is None else np.asarray(times, float)
     n_s = len(self.s_grid)
     i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
@@ -103,6 +106,7 @@ def _per_obstacle_occupancy(self, estimates, covariances, times=None, s_min=0.0)
                 out.append(np.zeros((len(times), n_s), dtype=bool))
             continue
         poses, inflation = self.prediction.predict(est, cov, times)
+        inflation = inflation_scale * inflation
         posed = pose_footprints(polygon, poses[:, 0], poses[:, 1], poses[:, 2])
         c, h, s = occupancy_levels_from_posed(
             robot, posed, self.clearance, self.clearance + inflation, core=0.0

@@ -450,9 +450,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             hard |= h
             contact |= c
         # Young tracks: keep able to stop short of what they may sweep.
-        hold = p.settle_sigma_v > 0 and v0 == 0.0 and any(e is None for e in estimates)
         is_young = young(covariances, p.settle_sigma_v)
-        wall = wall_cell(occs, is_young, self.s_grid, s0, hold)
+        wall = wall_cell(occs, is_young, self.s_grid, s0)
         if wall is not None:
             union[:, wall:] = True
             hard[:, wall:] = True

@@ -16,10 +16,13 @@ every knot. The plans then keep the robot able to stop short of the wall
 once the track has settled (or where nothing else is left: the wall costs
 what a clearance cell costs, not a contact).
 
-An obstacle without a track yet (no estimate: before its first
-measurements) may sweep anything: a robot at rest stays in its cell until
-every obstacle has a track (a robot moving keeps moving: a track lost to a
-timeout does not stop it).
+An obstacle without a track (no estimate yet) makes no wall: it may be one
+that is not there yet (a recorded scene's car), and the controllers ignore
+an absent obstacle until its first measurement
+(tests/test_trajectory_obstacle.py). Holding a robot at rest at t = 0,
+before the first measurements, avoided one more head-on collision of the
+shipped campaign (head_on-010), but it made such an obstacle hold the
+robot: not done.
 
 The wall never takes the robot's own cell or the next one: a position in
 [s_i, s_{i+1}] touches both cells (`StPlanner.profile_blocked`), and a
@@ -48,16 +51,13 @@ def young(covariances, settle_sigma_v: float) -> np.ndarray:
     return out
 
 
-def wall_cell(
-    occupancies, is_young, s_grid: np.ndarray, s0: float, hold: bool = False
-) -> int | None:
+def wall_cell(occupancies, is_young, s_grid: np.ndarray, s0: float) -> int | None:
     """The first cell index of the wall (module docstring) for a robot at
     s0 [m], or None when no young track's occupancy ((n_t, n_s) bool per
     obstacle) touches a cell ahead of it. At least the cell after the one
-    after the robot's; that cell with `hold` (an obstacle without a track
-    yet, the robot at rest: it may sweep anything)."""
+    after the robot's."""
     i0 = int(np.clip(np.searchsorted(s_grid, s0, side="right") - 1, 0, len(s_grid) - 1))
-    first = i0 + 2 if hold else None
+    first = None
     for occ, y in zip(occupancies, is_young):
         if not y:
             continue
