@@ -89,6 +89,7 @@ from collections import deque
 
 import numpy as np
 
+from pfs_drake.prediction.covering import covering_radius
 from pfs_drake.prediction.occupancy import predict_poses
 
 # ACI's step on alpha_h [-] (Gibbs and Candes 2021 use 0.005 to 0.05);
@@ -176,6 +177,9 @@ class OccupancyPredictor:
         # st_planner.acceleration_bound: a_max t^2 / 2 added to the inflated
         # radius (0: as before; the calibrated one has its own bound).
         self.a_bound = float(params.acceleration_bound)
+        # st_planner.velocity_cover: the cap on the position term only
+        # (`pfs_drake.prediction.covering`).
+        self.velocity_cover = bool(params.velocity_cover)
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)
@@ -321,15 +325,31 @@ class OccupancyPredictor:
         """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
         poses, sigma = predict_poses(estimate, covariance, times, self.model)
         if self.mode == "inflated":
-            return poses, self.inflated_radius(sigma, times)
+            return poses, self.inflated_radius(sigma, times, covariance)
         return poses, self.radii(estimate, covariance, times)
 
-    def inflated_radius(self, sigma, times) -> np.ndarray:
-        """The inflated mode's radius [m] for the spread sigma (..., n_t) [m]
-        at `times` (n_t,) [s]: min(k_sigma sigma, inflation_max) plus
-        a_bound t^2 / 2 (elementwise: rows of stacked obstacles get the
-        values of one obstacle's `predict`)."""
-        radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
+    def inflated_radius(self, sigma, times, covariance) -> np.ndarray:
+        """The inflated mode's radius [m] for the spread sigma (n_t,) [m] of
+        one obstacle, or (k, n_t) of k stacked obstacles, at `times` (n_t,)
+        [s], their estimates' covariance (8x8, or a list of k): with
+        `velocity_cover` the covering radius (`covering_radius`: the cap on
+        the position term only), else min(k_sigma sigma, inflation_max);
+        plus a_bound t^2 / 2. Rows of stacked obstacles get the values of
+        one obstacle's `predict`."""
+        if self.velocity_cover:
+            accelerating = self.model == "constant_acceleration"
+
+            def cover(cov):
+                return covering_radius(
+                    cov, times, self.k_sigma, self.inflation_max, accelerating
+                )
+
+            if np.ndim(sigma) == 1:
+                radius = cover(covariance)
+            else:
+                radius = np.stack([cover(cov) for cov in covariance])
+        else:
+            radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
         if self.a_bound > 0:
             t = np.asarray(times, float)
             radius = radius + 0.5 * self.a_bound * t * t
@@ -338,7 +358,7 @@ class OccupancyPredictor:
     def bound(self, inflations) -> float:
         """The largest inflation of `inflations` (arrays, or None) [m], for
         the planner's broad phase: inflation_max in the inflated mode."""
-        if self.mode == "inflated" and self.a_bound == 0:
+        if self.mode == "inflated" and self.a_bound == 0 and not self.velocity_cover:
             return self.inflation_max
         values = [float(np.max(x)) for x in inflations if x is not None and len(x)]
         return max(values, default=0.0)

@@ -51,7 +51,12 @@ class _StOccupancy:
         return self.occupancy_levels(estimates, covariances)[0]
 
     def occupancy_levels(
-        self, estimates, covariances, times=None, s_min: float = 0.0
+        self,
+        estimates,
+        covariances,
+        times=None,
+        s_min: float = 0.0,
+        inflation_scale: float = 1.0,
     ) -> tuple[list, list, list]:
         """Per obstacle the (n_t, n_s) occupancies (inflated, hard, contact):
         closer than `clearance + inflation(t)` (`OccupancyPredictor`: by
@@ -60,7 +65,8 @@ class _StOccupancy:
         `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
-        never goes back.
+        never goes back. inflation_scale [-] multiplies the inflation (the
+        graded look-ahead's half ring, `StPlanner._lookahead`).
 
         One pass for all obstacles: the prediction (`_predict_all`), the
         broad phase (`_block_gaps`) and, per vertex count, one closed-form
@@ -75,6 +81,10 @@ class _StOccupancy:
         n_s, n_t = len(self.s_grid), len(times)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
         predicted = self._predict_all(estimates, covariances, times)
+        if inflation_scale != 1.0:
+            predicted = [
+                None if p is None else (p[0], inflation_scale * p[1]) for p in predicted
+            ]
         gaps = self._block_gaps(predicted, i_lo)
         # contact, hard, inflated
         levels = np.zeros((3, len(self.obstacles), n_t, n_s), dtype=bool)
@@ -123,13 +133,11 @@ class _StOccupancy:
             return out
         if not known:
             return out
+        known_covariances = [covariances[j] for j in known]
         poses, sigma = predict_poses_stack(
-            [estimates[j] for j in known],
-            [covariances[j] for j in known],
-            times,
-            pred.model,
+            [estimates[j] for j in known], known_covariances, times, pred.model
         )
-        inflation = pred.inflated_radius(sigma, times)
+        inflation = pred.inflated_radius(sigma, times, known_covariances)
         for row, j in enumerate(known):
             out[j] = (poses[row], inflation[row])
         return out
@@ -159,8 +167,8 @@ class _StOccupancy:
         obstacle (poses, inflation) of `OccupancyPredictor.predict`, or
         None) and the robot's block discs (`_robot_blocks`, the blocks from
         the one holding cell i_lo on), or None when no gap is below the
-        largest threshold (clearance + the largest inflation,
-        `OccupancyPredictor.bound`; an unknown obstacle too): by the
+        obstacle's threshold at its knot (clearance + its inflation then;
+        an unknown obstacle too): by the
         triangle inequality a cell's own disc gap in
         `occupancy_levels_from_posed` is at least its block's
         (`_BROAD_MARGIN` covers the rounding), so such an obstacle occupies
@@ -182,7 +190,11 @@ class _StOccupancy:
         dy = y[:, :, None] - centres[None, None, :, 1]
         radius = self._obstacle_radii[known][:, None, None]
         gap = np.sqrt(dx * dx + dy * dy) - radii - radius - _BROAD_MARGIN
-        limit = self.clearance + self.prediction.bound([predicted[j][1] for j in known])
+        # Each obstacle against its own threshold per knot (clearance + its
+        # inflation then): one young track's metres-wide covering set
+        # (`velocity_cover`) no longer keeps every other obstacle in.
+        inflation = [np.broadcast_to(predicted[j][1], x.shape[1:]) for j in known]
+        limit = self.clearance + np.stack(inflation)[:, :, None]
         # A non-finite prediction is not culled (NaN compares False).
         near = ~(gap >= limit).reshape(len(known), -1).all(axis=1)
         for row, j in enumerate(known):

@@ -72,6 +72,19 @@ _HOLD_MAX = 0.25 * _SOFT
 # The QP's solution may leave its bounds by the solver's tolerance (OSQP
 # eps 1e-6, polished); beyond this [m, m/s, m/s^2] it is rejected.
 _QP_CHECK_TOL = 1e-3
+# `lookahead_levels: graded`: the price [s-equivalent] of a terminal state
+# doomed in the look-ahead's set with half the inflation (ten doomed
+# inflation rings: a robot that can no longer stop short of the inflated
+# set's lower end, which moves by metres between replans on a grazing line,
+# stops short of the half ring's; measured, docs/results/st_planner_robust.md),
+# in its clearance occupancy (above any number of inflation-ring
+# transitions, as _CLEAR) and in its contact occupancy (above any number of
+# clearance transitions, at most 2 per layer x 40 layers x _CLEAR = 8e6, and
+# below 0.5 _BLOCKED, which would make the replan brake: the look-ahead is a
+# prediction 8-16 s out, not a blocked cell).
+_DOOMED_HALF = 10.0 * _SOFT
+_DOOMED_CLEAR = _CLEAR
+_DOOMED_CONTACT = 1.0e7
 
 
 @dataclass(frozen=True)
@@ -154,6 +167,20 @@ class StPlannerParams:
             clear of the occupancy (`sticky.standstill`; 0: off).
         occupancy_floor: calibrated: every radius at least k_sigma
             sigma(t), the model's propagated position spread.
+        lookahead_levels: "inflated" (a terminal state doomed in the
+            look-ahead's inflated occupancy costs _SOFT) or "graded" (also
+            _DOOMED_HALF / _DOOMED_CLEAR / _DOOMED_CONTACT when doomed in
+            its set with half the inflation / its clearance / its contact
+            occupancy).
+        velocity_cover: the inflated set's radius is min(k_sigma sigma_p,
+            inflation_max) + k_sigma sigma_v t (+ k_sigma sigma_a t^2 / 2
+            with the constant-acceleration prediction): it covers every
+            state inside the estimate's k_sigma ellipses
+            (`pfs_drake.prediction.covering`).
+        settle_sigma_v: a track is young while its velocity sigma is above
+            this [m/s]; the cells from the lowest one ahead that a young
+            track's set touches count as clearance-occupied
+            (`settle.wall_cell`; 0: no such rule).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -202,6 +229,9 @@ class StPlannerParams:
     drive_on_force: float = default_of(StPlannerConfig, "drive_on_force")
     depart_distance: float = default_of(StPlannerConfig, "depart_distance")
     occupancy_floor: bool = default_of(StPlannerConfig, "occupancy_floor")
+    lookahead_levels: str = default_of(StPlannerConfig, "lookahead_levels")
+    velocity_cover: bool = default_of(StPlannerConfig, "velocity_cover")
+    settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
 
     def __post_init__(self):
         for name in (
@@ -238,6 +268,7 @@ class StPlannerParams:
             "acceleration_bound",
             "drive_on_force",
             "depart_distance",
+            "settle_sigma_v",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -309,6 +340,11 @@ class StPlannerParams:
                 "st_planner.decision_rule must be 'majority' or 'first', "
                 f"got {self.decision_rule!r}"
             )
+        if self.lookahead_levels not in ("inflated", "graded"):
+            raise ValueError(
+                "st_planner.lookahead_levels must be 'inflated' or 'graded', "
+                f"got {self.lookahead_levels!r}"
+            )
         if self.prediction not in ("estimator", "constant_velocity"):
             raise ValueError(
                 "st_planner.prediction must be 'estimator' or 'constant_velocity', "
@@ -318,6 +354,15 @@ class StPlannerParams:
             raise ValueError(
                 f"estimator.model must be one of {MOTION_MODELS}, "
                 f"got {self.prediction_model!r}"
+            )
+        if self.velocity_cover and self.planner_model not in (
+            "constant_velocity",
+            "constant_acceleration",
+        ):
+            raise ValueError(
+                "st_planner.velocity_cover covers straight-line extrapolations "
+                "(prediction constant_velocity, or estimator with estimator.model "
+                f"constant_acceleration), got the model {self.planner_model!r}"
             )
         if self.qp_solver not in ("osqp", "clarabel"):
             raise ValueError(

@@ -20,6 +20,9 @@ from pfs_drake.control.st_planner.occupancy import _StOccupancy
 from pfs_drake.control.st_planner.params import (
     _BLOCKED,
     _CLEAR,
+    _DOOMED_CLEAR,
+    _DOOMED_CONTACT,
+    _DOOMED_HALF,
     _KEEP_AGE,
     _KEEP_DS,
     _KEEP_DV,
@@ -36,6 +39,7 @@ from pfs_drake.control.st_planner.params import (
 )
 from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
+from pfs_drake.control.st_planner.settle import wall_cell, young
 from pfs_drake.control.st_planner.sticky import (
     failsafe_profile,
     first_side_decisions,
@@ -51,6 +55,14 @@ from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
 from pfs_drake.prediction.calibration import OccupancyPredictor
 from pfs_drake.prediction.occupancy import pose_footprints
+
+
+def _union(per_obstacle, times, s_grid) -> np.ndarray:
+    """The (n_t, n_s) union of the obstacles' occupancies."""
+    union = np.zeros((len(times), len(s_grid)), dtype=bool)
+    for occ in per_obstacle:
+        union |= occ
+    return union
 
 
 class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
@@ -176,6 +188,25 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         )
 
     # ---------------------------------------------------------------- plan
+    def _lookahead(self, estimates, covariances, s0):
+        """The look-ahead's occupancy (`_LOOKAHEAD` after the horizon) for
+        the DP's terminal cost: the inflated union, or with
+        `lookahead_levels: graded` the (union, price) of each level: the
+        inflated set, the set with half its inflation, the clearance and
+        the contact sets."""
+        times = self.tau[-1] + _LOOKAHEAD
+        soft, hard, contact = self.occupancy_levels(
+            estimates, covariances, times, s_min=s0
+        )
+        if self.params.lookahead_levels != "graded":
+            return _union(soft, times, self.s_grid)
+        half = self.occupancy_levels(
+            estimates, covariances, times, s_min=s0, inflation_scale=0.5
+        )[0]
+        levels = (soft, half, hard, contact)
+        prices = (_SOFT, _DOOMED_HALF, _DOOMED_CLEAR, _DOOMED_CONTACT)
+        return [(_union(x, times, self.s_grid), c) for x, c in zip(levels, prices)]
+
     def _kept(self, t, s0, v0, previous, union, hard, contact):
         """The previous QP/DP plan shifted to t if it may be kept (see
         `plan`), as (status, s, v, a, jerk_form, cost); else None."""
@@ -422,6 +453,12 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             union |= occ
             hard |= h
             contact |= c
+        # Young tracks: keep able to stop short of what they may sweep.
+        is_young = young(covariances, p.settle_sigma_v)
+        wall = wall_cell(occs, is_young, self.s_grid, s0)
+        if wall is not None:
+            union[:, wall:] = True
+            hard[:, wall:] = True
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
         sticky = timers is not None and previous_decisions is not None
@@ -491,12 +528,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             )
         sub = p.dp_substeps
         t1 = time.perf_counter()
-        later_soft, _, _ = self.occupancy_levels(
-            estimates, covariances, self.tau[-1] + _LOOKAHEAD, s_min=s0
-        )
-        later = np.zeros((len(_LOOKAHEAD), n_s), dtype=bool)
-        for occ in later_soft:
-            later |= occ
+        later = self._lookahead(estimates, covariances, s0)
         timings["lookahead"] = (time.perf_counter() - t1) * 1e3
         t1 = time.perf_counter()
         cell_cost = _SOFT * union
