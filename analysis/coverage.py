@@ -50,7 +50,10 @@ REPORT_AT = (1.0, 2.0, 4.0)  # s
 # scored against later estimates (bounded-acceleration warm-up), against
 # later measurements, and against measurements with the pooled warm-up.
 OCCUPANCIES = (
-    ("inflated", {"occupancy": "inflated"}),
+    # k_sigma sigma(t) capped at inflation_max (velocity_cover off: the set
+    # these rows have measured since before velocity_cover, which is defined
+    # for straight-line models only).
+    ("inflated", {"occupancy": "inflated", "velocity_cover": False}),
     ("calibrated", {"occupancy": "calibrated"}),
     (
         "calibrated, measured",

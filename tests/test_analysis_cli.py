@@ -284,7 +284,9 @@ def test_prediction_error_per_model_on_recorded_traffic():
     )
     errors = {}
     for model in ("constant_acceleration", "constant_velocity", "ctrv", "imm"):
-        c, r, y, _ = coverage.evaluate(data, model, {"occupancy": "inflated"})
+        c, r, y, _ = coverage.evaluate(
+            data, model, {"occupancy": "inflated", "velocity_cover": False}
+        )
         _, median = covered(c, r, y)
         errors[model] = median[[10, 20, 40]]
         assert np.all(np.diff(errors[model]) > 0), (model, errors[model])

@@ -279,3 +279,13 @@ def test_graded_lookahead_levels_nest(straight):  # noqa: F811
     np.testing.assert_array_equal(
         plain._lookahead([motion.state_at(0.0)], [P], 0.0), levels[0][0]
     )
+
+
+def test_velocity_cover_needs_a_straight_line_model_only_for_the_inflated_set():
+    # The calibrated set learns its radius: a turning model is fine there.
+    params = StPlannerParams(
+        prediction="estimator", prediction_model="ctrv", occupancy="calibrated"
+    )
+    assert params.velocity_cover
+    with pytest.raises(ValueError, match="velocity_cover: false"):
+        StPlannerParams(prediction="estimator", prediction_model="imm")

@@ -355,14 +355,20 @@ class StPlannerParams:
                 f"estimator.model must be one of {MOTION_MODELS}, "
                 f"got {self.prediction_model!r}"
             )
-        if self.velocity_cover and self.planner_model not in (
-            "constant_velocity",
-            "constant_acceleration",
+        # The covering radius acts on the inflated set only (the calibrated
+        # set learns its radius), and is derived for straight-line
+        # extrapolations only.
+        if (
+            self.velocity_cover
+            and self.occupancy == "inflated"
+            and self.planner_model not in ("constant_velocity", "constant_acceleration")
         ):
             raise ValueError(
                 "st_planner.velocity_cover covers straight-line extrapolations "
                 "(prediction constant_velocity, or estimator with estimator.model "
-                f"constant_acceleration), got the model {self.planner_model!r}"
+                f"constant_acceleration), got the model {self.planner_model!r}; "
+                "set st_planner.velocity_cover: false for the capped inflated set, "
+                "or st_planner.occupancy: calibrated"
             )
         if self.qp_solver not in ("osqp", "clarabel"):
             raise ValueError(
