@@ -18,6 +18,7 @@ import math
 import numpy as np
 import pytest
 from test_st_planner import (
+    CASE,
     CLEARANCE,
     EXACT,
     PARAMS,
@@ -515,3 +516,48 @@ def test_blocked_dp_takes_the_last_failsafe_before_braking(straight, monkeypatch
     # Without one: plain braking.
     plan = plan_for(planner, [obstacle], 0.3, s_at, v_at)
     assert plan.status == PLAN_BRAKE
+
+
+def test_drive_hysteresis_never_goes_below_the_floor():
+    # The floor (the never-reverse input) holds a robot on an uphill where
+    # coasting would roll it back.
+    assert drive_hysteresis(9.0, True, 20.0, floor=4.0) == (4.0, True)
+    assert drive_hysteresis(9.0, True, 20.0, floor=-4.0) == (0.0, True)
+    assert drive_hysteresis(25.0, True, 20.0, floor=4.0) == (25.0, False)
+
+
+def test_after_braking_on_an_uphill_at_rest_the_robot_is_held_not_rolled_back():
+    # The case-study robot at rest on a 5 % uphill (m g z' ~ 29 N on 60 kg)
+    # after braking: holding needs u = m g z' > 0, and the law asks for
+    # about that; below drive_on_force (50 N here) the hysteresis would
+    # coast (u = 0) and the robot would roll back (M s'' = -m g z' < 0).
+    from pfs_drake.build import plan_offline
+    from pfs_drake.config import PathConfig, TerrainConfig
+    from pfs_drake.scenario import load_scenario
+
+    scenario = load_scenario(CASE)
+    scenario = dataclasses.replace(
+        scenario,
+        path=PathConfig(
+            waypoints=[[0.0, 0.0], [12.0, 0.0]],
+            terrain=TerrainConfig(type="plane", slope_x=0.05),
+        ),
+        plan=dataclasses.replace(
+            scenario.plan, grid_points=200, nominal_final_time=None
+        ),
+        obstacles=[],
+    )
+    offline = plan_offline(scenario)
+    params = dataclasses.replace(PARAMS, drive_on_force=50.0)
+    dut = _controller(offline, params)
+    x, s, v = _on_plan(dut, 0.0, True, s0=2.0, v0=0.0)
+    M, a, gz = (float(c) for c in path_coefficients(offline.path, offline.robot, s))
+    assert 0 < gz < params.drive_on_force  # the case this test is about
+
+    def estimates():
+        raise AssertionError("no replan is due")
+
+    out = dut.compute(0.05, [s, v], [0.0, 0.0, 0.0], np.zeros(ALARM_SIZE), estimates, x)
+    # At rest on the plan the law asks for gz; the applied input is at least
+    # the never-reverse input (gz at v = 0), so s'' = (u - gz) / M >= 0.
+    assert out[0] >= gz - 1e-9

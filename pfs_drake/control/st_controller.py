@@ -417,13 +417,16 @@ class StPlannerController(ControllerPorts):
         law = tracking_law(M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, gains)
         V, Vdot = float(law.V), float(law.Vdot)
         # Never reverse: at least the input that stops within the period.
-        u = max(float(law.u), braking_input(M, a, gz, v, self.period))
+        guard = braking_input(M, a, gz, v, self.period)
+        u = max(float(law.u), guard)
         if params.drive_on_force > 0:
             # Not on the final arc: its speed loop brings the robot to the
             # goal (issue 24), and a robot below the arc coasting there
             # would arrive later.
             threshold = 0.0 if on_arc else params.drive_on_force
-            u, braking = drive_hysteresis(u, bool(x[self._o_braking] > 0.5), threshold)
+            u, braking = drive_hysteresis(
+                u, bool(x[self._o_braking] > 0.5), threshold, floor=guard
+            )
             x[self._o_braking] = 1.0 if braking else 0.0
         mode = 0.0 if x[self._o_info] == PLAN_NOMINAL else 1.0
         # tau: how far the tracked reference lags the nominal plan [s].

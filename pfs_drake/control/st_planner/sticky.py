@@ -237,19 +237,23 @@ def jerk_limited(a_prev: float, a_target: float, jerk_max: float, dt: float) -> 
     return float(min(max(a_target, a_prev - step), a_prev + step))
 
 
-def drive_hysteresis(u: float, braking: bool, threshold: float) -> tuple[float, bool]:
+def drive_hysteresis(
+    u: float, braking: bool, threshold: float, floor: float = -np.inf
+) -> tuple[float, bool]:
     """(u_applied [N], braking'): the law's input u [N] after the drive
     hysteresis (module docstring). `braking`: whether the last applied
     input that was not coasting braked (u < 0); a driving u below
     `threshold` [N] after it is replaced by 0 and the state kept; u >=
     threshold, or any u without a braking history, is applied as is. Braking
     (u < 0) is always applied. threshold 0: off (u applied, the state
-    tracked)."""
+    tracked). `floor` [N]: the never-reverse input (`braking_input`), which
+    u_applied never goes below: on an uphill, coasting (u = 0) would roll
+    a slow robot backwards, so it holds there at the floor instead."""
     u = float(u)
     if u < 0.0:
         return u, True
     if braking and u < threshold:
-        return 0.0, True
+        return max(0.0, float(floor)), True
     return u, False
 
 
