@@ -147,3 +147,23 @@ def test_bad_input_names_the_argument():
         occupancy(path, body, body, poses, s, 0.1, -np.ones(3))
     with pytest.raises(ValueError, match="clearance"):
         occupancy(path, body, body, poses, s, -0.1, 0.0)
+
+
+def test_an_unbounded_covariance_gives_an_infinite_spread_not_nan():
+    # A NaN radius would compare false everywhere and leave the inflated set
+    # empty (smaller than the clearance set); inf is the unbounded spread.
+    from pfs_drake.control.st_planner import StPlannerParams
+    from pfs_drake.estimation.models import worst_axis_sigma
+    from pfs_drake.prediction.calibration import OccupancyPredictor
+
+    cov = np.array([np.eye(2), np.full((2, 2), np.inf), [[1.0, np.nan], [0.0, 1.0]]])
+    np.testing.assert_array_equal(worst_axis_sigma(cov), [1.0, np.inf, np.inf])
+    est = np.zeros(8)
+    est[2] = 1.0
+    P = np.full(64, np.inf)
+    times = np.array([0.0, 1.0, 2.0])
+    for prediction in ("constant_velocity", "estimator"):
+        params = StPlannerParams(prediction=prediction, velocity_cover=False)
+        _, radius = OccupancyPredictor(params).predict(est, P, times)
+        # k_sigma sigma = inf, capped at inflation_max.
+        np.testing.assert_array_equal(radius, np.full(3, params.inflation_max))

@@ -64,11 +64,10 @@ def test_stacked_prediction_equals_per_obstacle(model):
     for j in range(len(est)):
         p, s = predict_poses(est[j], cov[j], times, model)
         np.testing.assert_array_equal(poses[j], p)
-        # NaN where the per-obstacle one has NaN (constant_velocity's
-        # unbounded spread, `worst_axis_sigma` of inf).
+        # inf where the per-obstacle one has inf (an unbounded spread).
         np.testing.assert_array_equal(sigma[j], s)
     assert np.all(np.isfinite(sigma[0]))
-    assert not np.any(np.isfinite(sigma[1]))
+    assert np.all(sigma[1] == np.inf)
     if model == "constant_velocity":
         # Not the constant-acceleration values (the test would otherwise
         # not tell the two branches apart).

@@ -272,11 +272,20 @@ def predict_states(model: str, estimate, covariance, times):
 
 
 def worst_axis_sigma(cov) -> np.ndarray:
-    """sqrt of the largest eigenvalue of each 2x2 covariance (n, 2, 2) [m]."""
-    tr = 0.5 * (cov[:, 0, 0] + cov[:, 1, 1])
-    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+    """sqrt of the largest eigenvalue of each 2x2 covariance (n, 2, 2) [m];
+    inf for a covariance with a non-finite entry (an unbounded spread, as
+    the constant-acceleration `predict_poses` gives: inf - inf in the
+    eigenvalue would be NaN, and NaN compares false, so a NaN radius would
+    make an inflated set empty)."""
+    cov = np.asarray(cov, dtype=float)
+    finite = np.isfinite(cov).all(axis=(1, 2))
+    out = np.full(len(cov), np.inf)
+    c = cov[finite]
+    tr = 0.5 * (c[:, 0, 0] + c[:, 1, 1])
+    det = c[:, 0, 0] * c[:, 1, 1] - c[:, 0, 1] * c[:, 1, 0]
     lam = tr + np.sqrt(np.maximum(tr * tr - det, 0.0))
-    return np.sqrt(np.maximum(lam, 0.0))
+    out[finite] = np.sqrt(np.maximum(lam, 0.0))
+    return out
 
 
 __all__ = [

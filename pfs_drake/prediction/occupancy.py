@@ -529,7 +529,7 @@ def predict_poses_stack(
     elementwise expressions broadcast over the obstacles and the same matmul
     per (2, 8) @ (8, 8) slice (numpy loops over the stacked slices with one
     kernel), so the same values (constant_velocity: those of
-    `predict_states` and `worst_axis_sigma`, nan for a non-finite
+    `predict_states` and `worst_axis_sigma`, inf for a non-finite
     covariance as there)."""
     if model not in STACKED_MODELS:
         raise ValueError(f"model must be one of {STACKED_MODELS}, got {model!r}")
@@ -551,8 +551,7 @@ def predict_poses_stack(
             axis=-1,
         )
         sigma = np.empty((len(m), len(t)))
-        with np.errstate(invalid="ignore"):  # inf - inf: nan, as there
-            sigma[~finite] = worst_axis_sigma(np.full((len(t), 2, 2), np.inf))
+        sigma[~finite] = np.inf  # worst_axis_sigma of a non-finite covariance
         if np.any(finite):
             cov = F[None] @ P[finite][:, None] @ F.transpose(0, 2, 1)[None]
             sigma[finite] = worst_axis_sigma(cov.reshape(-1, 2, 2)).reshape(-1, len(t))
