@@ -87,6 +87,9 @@ base:
     # cost small (the case study allocates every tick).
     allocation_formulation: socp
     allocation_period: 0.1
+  # drive_on_force 0: measured before the drive hysteresis joined the
+  # defaults (docs/results/st_planner_robust.md, grazing lines).
+  st_planner: {drive_on_force: 0.0}
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

@@ -38,7 +38,8 @@ families:
      size: [0.2, 0.5], t_c_fraction: [0.3, 0.7], speed_fraction: [0.2, 0.6]}
 base:
   name: base
-  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0}
+  # drive_on_force 0: as st_graze.yaml.
+  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0, drive_on_force: 0.0}
   robot:
     mass: 60.0
     inertia_zz: 32.0

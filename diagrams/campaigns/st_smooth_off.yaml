@@ -90,8 +90,12 @@ base:
     # cost small (the case study allocates every tick).
     allocation_formulation: socp
     allocation_period: 0.1
+  # The grazing-line options off: as st_smooth_sample.yaml.
   st_planner:
     drive_on_force: 0.0
+    lookahead_levels: inflated
+    velocity_cover: false
+    settle_sigma_v: 0.0
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

@@ -90,6 +90,9 @@ base:
     # cost small (the case study allocates every tick).
     allocation_formulation: socp
     allocation_period: 0.1
+  # The grazing-line options off: measured before they joined the defaults
+  # (docs/results/st_planner_sticky.md, sign changes of u).
+  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0}
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

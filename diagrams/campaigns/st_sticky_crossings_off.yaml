@@ -99,3 +99,9 @@ base:
     stitch_dv: 0.0
     jerk_max: 0.0
     drive_on_force: 0.0
+    # issue 23's later options, off too (the planner before all of them
+    # also had prediction: estimator and decision_rule: majority, the
+    # defaults when docs/results/st_planner_sticky.md was measured).
+    lookahead_levels: inflated
+    velocity_cover: false
+    settle_sigma_v: 0.0
