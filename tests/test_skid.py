@@ -204,11 +204,13 @@ def test_an_infeasible_point_is_not_retried():
     assert "never" not in str(e.value)
 
 
-def test_the_soak_scenario_that_stalled_generates():
+def test_the_soak_scenario_that_stalled_generates_here():
     # head_on-144 of the 2,000-scenario soak (soak.yaml, `--count 2000`):
     # Clarabel stalled at s = 4.776 m (InsufficientProgress) on the machine
     # the soak ran on; whether it stalls depends on the coefficients' last
-    # bits, so elsewhere this passes without a retry too.
+    # bits, so elsewhere this passes without a retry too: a regression check
+    # of the scenario, not a test of the retry (the stalling tests above
+    # are, on any machine).
     import copy
     import math
     import os

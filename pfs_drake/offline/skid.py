@@ -123,11 +123,13 @@ class SkidBoundProgram:
         sigma = max(float(result.GetSolution(self._sigma)[0]), 0.0)
         return float(np.sqrt(sigma)), result.GetSolution(self._X)
 
-    def _solve_current(self, s: float):
+    def _solve_current(self, s: float, result=None):
         """Solve the program as its coefficients stand now (at arc length `s`
-        [m]); a stall is retried with `_clarabel_retry_options`. Raises
-        SkidBoundError naming `s` and every solution result if none succeeds."""
-        result = self._solver.Solve(self.prog, None, self._options)
+        [m]; `result`: its first solve's, if already made); a stall is
+        retried with `_clarabel_retry_options`. Raises SkidBoundError naming
+        `s` and every solution result if none succeeds."""
+        if result is None:
+            result = self._solver.Solve(self.prog, None, self._options)
         if result.is_success():
             return result
         tried = [f"{self.solver_name} returned {result.get_solution_result()}"]
@@ -184,7 +186,7 @@ class SkidBoundProgram:
             actuator.UpdateCoefficients(rows[k], lb, ub)
             result = solver.Solve(prog, None, options)
             if not result.is_success():
-                result = self._solve_current(float(s_grid[k]))
+                result = self._solve_current(float(s_grid[k]), result)
             out[k] = max(result.GetSolution(sigma_var), 0.0)
             forces[k] = result.GetSolution(X_var)
         return np.sqrt(out), forces
