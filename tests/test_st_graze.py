@@ -289,3 +289,24 @@ def test_velocity_cover_needs_a_straight_line_model_only_for_the_inflated_set():
     assert params.velocity_cover
     with pytest.raises(ValueError, match="velocity_cover: false"):
         StPlannerParams(prediction="estimator", prediction_model="imm")
+
+
+@pytest.mark.parametrize("accelerating", [False, True])
+def test_the_stacked_covering_radius_is_the_per_obstacle_one(accelerating):
+    from pfs_drake.prediction.covering import covering_radius_stack
+
+    rng = np.random.default_rng(11)
+    covs = []
+    for _ in range(7):
+        A = rng.normal(size=(8, 8)) * rng.uniform(0.01, 1.0)
+        covs.append(A @ A.T)
+    covs[3] = np.full((8, 8), np.inf)  # an unbounded one
+    covs[5][2, 3] = covs[5][3, 2] = np.nan
+    times = np.arange(0, 81) * 0.1
+    stack = covering_radius_stack(covs, times, 2.0, 0.5, accelerating)
+    for r, cov in enumerate(covs):
+        # The same operations element by element: equal, not close.
+        np.testing.assert_array_equal(
+            stack[r], covering_radius(cov, times, 2.0, 0.5, accelerating)
+        )
+    assert np.all(stack[3, 1:] == np.inf) and stack[3, 0] == 0.5

@@ -89,7 +89,7 @@ from collections import deque
 
 import numpy as np
 
-from pfs_drake.prediction.covering import covering_radius
+from pfs_drake.prediction.covering import covering_radius, covering_radius_stack
 from pfs_drake.prediction.occupancy import predict_poses
 
 # ACI's step on alpha_h [-] (Gibbs and Candes 2021 use 0.005 to 0.05);
@@ -337,17 +337,14 @@ class OccupancyPredictor:
         plus a_bound t^2 / 2. Rows of stacked obstacles get the values of
         one obstacle's `predict`."""
         if self.velocity_cover:
-            accelerating = self.model == "constant_acceleration"
-
-            def cover(cov):
-                return covering_radius(
-                    cov, times, self.k_sigma, self.inflation_max, accelerating
-                )
-
-            if np.ndim(sigma) == 1:
-                radius = cover(covariance)
-            else:
-                radius = np.stack([cover(cov) for cov in covariance])
+            cover = covering_radius if np.ndim(sigma) == 1 else covering_radius_stack
+            radius = cover(
+                covariance,
+                times,
+                self.k_sigma,
+                self.inflation_max,
+                self.model == "constant_acceleration",
+            )
         else:
             radius = np.minimum(self.k_sigma * sigma, self.inflation_max)
         if self.a_bound > 0:

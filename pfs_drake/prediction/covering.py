@@ -82,4 +82,46 @@ def covering_radius(
     return r
 
 
-__all__ = ["block_sigma", "covering_radius"]
+def _block_sigmas(P, block: str) -> np.ndarray:
+    """`block_sigma` of each of k covariances P (k, 8, 8): (k,) [m, m/s or
+    m/s^2], the same elementwise operations (so the same values)."""
+    i = _BLOCKS[block]
+    S = P[:, i : i + 2, i : i + 2]
+    out = np.full(len(P), np.inf)
+    finite = np.isfinite(S).all(axis=(1, 2))
+    S = S[finite]
+    tr = 0.5 * (S[:, 0, 0] + S[:, 1, 1])
+    det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
+    lam = tr + np.sqrt(np.maximum(tr * tr - det, 0.0))
+    out[finite] = np.sqrt(np.maximum(lam, 0.0))
+    return out
+
+
+def covering_radius_stack(
+    covariances,
+    times,
+    k_sigma: float,
+    position_cap: float = np.inf,
+    accelerating: bool = False,
+) -> np.ndarray:
+    """`covering_radius` of k obstacles at once: covariances (k, 8, 8) or
+    (k, 64) (none None), times (n_t,) [s]; (k, n_t) [m], row r equal to
+    `covering_radius(covariances[r], ...)` (the same operations per element:
+    the planner's stacked prediction, one call per replan instead of one
+    per obstacle)."""
+    P = np.asarray(covariances, dtype=float).reshape(-1, 8, 8)
+    t = np.atleast_1d(np.asarray(times, dtype=float))
+    r = np.repeat(
+        np.minimum(k_sigma * _block_sigmas(P, "position"), position_cap)[:, None],
+        len(t),
+        axis=1,
+    )
+    later = t > 0
+    r[:, later] += k_sigma * _block_sigmas(P, "velocity")[:, None] * t[later]
+    if accelerating:
+        sigma_a = _block_sigmas(P, "acceleration")
+        r[:, later] += 0.5 * k_sigma * sigma_a[:, None] * t[later] ** 2
+    return r
+
+
+__all__ = ["block_sigma", "covering_radius", "covering_radius_stack"]
