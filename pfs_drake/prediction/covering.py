@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pfs_drake.estimation.models import worst_axis_sigma
+
 # The state layout of the estimator's 8-vector [x, y, vx, vy, ax, ay, yaw,
 # yaw_rate]: the index of each 2-D block.
 _BLOCKS = {"position": 0, "velocity": 2, "acceleration": 4}
@@ -42,15 +44,8 @@ def block_sigma(covariance, block: str) -> float:
     ("position" [m], "velocity" [m/s] or "acceleration" [m/s^2]) of an 8x8
     estimate covariance (or its 64-vector): the longest semi-axis of the
     block's 1-sigma ellipse. inf for a non-finite covariance."""
-    P = np.asarray(covariance, dtype=float).reshape(8, 8)
-    i = _BLOCKS[block]
-    S = P[i : i + 2, i : i + 2]
-    if not np.all(np.isfinite(S)):
-        return float("inf")
-    tr = 0.5 * (S[0, 0] + S[1, 1])
-    det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-    lam = tr + np.sqrt(max(tr * tr - det, 0.0))
-    return float(np.sqrt(max(lam, 0.0)))
+    P = np.asarray(covariance, dtype=float).reshape(1, 8, 8)
+    return float(_block_sigmas(P, block)[0])
 
 
 def covering_radius(
@@ -84,17 +79,9 @@ def covering_radius(
 
 def _block_sigmas(P, block: str) -> np.ndarray:
     """`block_sigma` of each of k covariances P (k, 8, 8): (k,) [m, m/s or
-    m/s^2], the same elementwise operations (so the same values)."""
+    m/s^2] (`worst_axis_sigma` of the blocks: inf where one is not finite)."""
     i = _BLOCKS[block]
-    S = P[:, i : i + 2, i : i + 2]
-    out = np.full(len(P), np.inf)
-    finite = np.isfinite(S).all(axis=(1, 2))
-    S = S[finite]
-    tr = 0.5 * (S[:, 0, 0] + S[:, 1, 1])
-    det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
-    lam = tr + np.sqrt(np.maximum(tr * tr - det, 0.0))
-    out[finite] = np.sqrt(np.maximum(lam, 0.0))
-    return out
+    return worst_axis_sigma(P[:, i : i + 2, i : i + 2])
 
 
 def covering_radius_stack(
