@@ -61,20 +61,11 @@ def covering_radius(
     states inside the k-sigma ellipses reach (the position term: inside the
     ellipse capped at position_cap [m]). A None covariance: zeros; a
     non-finite one: inf after t = 0."""
-    t = np.atleast_1d(np.asarray(times, dtype=float))
     if covariance is None:
-        return np.zeros_like(t)
-    r = np.full_like(
-        t, min(k_sigma * block_sigma(covariance, "position"), position_cap)
-    )
-    # At t = 0 only the position term (an unbounded velocity spread: inf
-    # from then on, not inf x 0).
-    later = t > 0
-    r[later] += k_sigma * block_sigma(covariance, "velocity") * t[later]
-    if accelerating:
-        sigma_a = block_sigma(covariance, "acceleration")
-        r[later] += 0.5 * k_sigma * sigma_a * t[later] ** 2
-    return r
+        return np.zeros_like(np.atleast_1d(np.asarray(times, dtype=float)))
+    return covering_radius_stack(
+        [covariance], times, k_sigma, position_cap, accelerating
+    )[0]
 
 
 def _block_sigmas(P, block: str) -> np.ndarray:
@@ -103,6 +94,8 @@ def covering_radius_stack(
         len(t),
         axis=1,
     )
+    # At t = 0 only the position term (an unbounded velocity spread: inf
+    # from then on, not inf x 0).
     later = t > 0
     r[:, later] += k_sigma * _block_sigmas(P, "velocity")[:, None] * t[later]
     if accelerating:
