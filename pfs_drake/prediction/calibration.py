@@ -353,8 +353,10 @@ class OccupancyPredictor:
         return radius
 
     def bound(self, inflations) -> float:
-        """The largest inflation of `inflations` (arrays, or None) [m], for
-        the planner's broad phase: inflation_max in the inflated mode."""
+        """The largest inflation of `inflations` (arrays, or None) [m]:
+        inflation_max in the capped inflated mode. (The planner's broad phase
+        no longer takes one bound for all obstacles: it culls each against
+        its own inflation per knot, `_StOccupancy._block_gaps`.)"""
         if self.mode == "inflated" and self.a_bound == 0 and not self.velocity_cover:
             return self.inflation_max
         values = [float(np.max(x)) for x in inflations if x is not None and len(x)]
