@@ -217,14 +217,19 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
 
 
 def build_st_planner_params(
-    config: StPlannerConfig, model: str = "constant_acceleration"
+    config: StPlannerConfig,
+    model: str = "constant_acceleration",
+    velocity_prior: float | None = None,
 ):
     """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the
     field); `model`: the scenario's `estimator.model`, which predicts the
-    obstacles."""
+    obstacles; `velocity_prior` [m/s]: its `estimator.initial_velocity_sigma`
+    (None: that setting's default), which tells a track that has measured
+    nothing of its velocity (`st_planner.unmeasured_velocity`)."""
     from pfs_drake.control.st_planner import StPlannerParams
 
-    return StPlannerParams(**asdict(config), prediction_model=model)
+    extra = {} if velocity_prior is None else {"velocity_prior": velocity_prior}
+    return StPlannerParams(**asdict(config), prediction_model=model, **extra)
 
 
 def build_alarm_params(config: ControllerConfig):
@@ -394,7 +399,9 @@ def build_scenario(
         alarm=build_alarm_params(scenario.controller),
         gains=build_gains(scenario.controller),
         st_planner=build_st_planner_params(
-            scenario.st_planner, scenario.estimator.model
+            scenario.st_planner,
+            scenario.estimator.model,
+            scenario.estimator.initial_velocity_sigma,
         ),
         controller=scenario.controller,
         band_limits=scenario.plan.band_limits,

@@ -500,7 +500,11 @@ def check_scenario(scenario: Scenario) -> None:
                 "multibody plant must step at least once per control tick"
             )
         chassis_inertial(robot, scenario.plant.wheel_mass)
-    build_st_planner_params(scenario.st_planner, scenario.estimator.model)
+    build_st_planner_params(
+        scenario.st_planner,
+        scenario.estimator.model,
+        scenario.estimator.initial_velocity_sigma,
+    )
     build_estimator_params(scenario.sensor, scenario.estimator)
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)

@@ -283,3 +283,28 @@ class StPlannerConfig:
         "keeps able to stop short of the lowest cell ahead that a young track's "
         "predicted set touches (0: no such rule)",
     )
+    # The covering set's velocity term grows by k_sigma sigma_v t; a track
+    # born from one measurement carries the estimator's velocity prior (40
+    # m/s on the imported road scenes), and the set then spans hundreds of
+    # metres over the horizon. An obstacle whose speed never exceeds V is
+    # within V t of where it was (`pfs_drake.prediction.covering`). The
+    # import writes the scene's recorded fastest obstacle speed x 1.1
+    # (docs/real_scenes.md); the generated scenarios have none.
+    obstacle_speed_max: float = setting(
+        0.0,
+        Range("m/s", 0.0, 1000.0),
+        "velocity_cover: a stated bound on every obstacle's speed; the covering "
+        "radius is then at most r_p + |c(t) - p| + obstacle_speed_max t (0: none)",
+    )
+    # A track born (or re-initialized after max_consecutive_gated
+    # rejections) from one measurement has measured nothing of its velocity:
+    # its velocity sigma is still the estimator's prior. Trackers in the
+    # field publish a track only once it is confirmed by a few measurements
+    # (Autoware's multi_object_tracker: confident_count_threshold).
+    unmeasured_velocity: str = setting(
+        "cover",
+        Choice(("cover", "confirm")),
+        "velocity_cover of a track whose velocity sigma is still the estimator's "
+        "prior: cover (the prior's ellipse, within obstacle_speed_max) or "
+        "confirm (its position term only, until a measurement updates it)",
+    )

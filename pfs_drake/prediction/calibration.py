@@ -180,6 +180,16 @@ class OccupancyPredictor:
         # st_planner.velocity_cover: the cap on the position term only
         # (`pfs_drake.prediction.covering`).
         self.velocity_cover = bool(params.velocity_cover)
+        # st_planner.obstacle_speed_max [m/s]: the covering radius's speed
+        # bound (0: none).
+        self.speed_max = float(params.obstacle_speed_max)
+        # st_planner.unmeasured_velocity: confirm leaves a track whose
+        # velocity sigma is still the estimator's prior to its position term.
+        self.unmeasured = (
+            float(params.velocity_prior)
+            if params.unmeasured_velocity == "confirm"
+            else np.inf
+        )
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)
@@ -325,17 +335,19 @@ class OccupancyPredictor:
         """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
         poses, sigma = predict_poses(estimate, covariance, times, self.model)
         if self.mode == "inflated":
-            return poses, self.inflated_radius(sigma, times, covariance)
+            return poses, self.inflated_radius(sigma, times, covariance, estimate)
         return poses, self.radii(estimate, covariance, times)
 
-    def inflated_radius(self, sigma, times, covariance) -> np.ndarray:
+    def inflated_radius(self, sigma, times, covariance, estimate=None) -> np.ndarray:
         """The inflated mode's radius [m] for the spread sigma (n_t,) [m] of
         one obstacle, or (k, n_t) of k stacked obstacles, at `times` (n_t,)
-        [s], their estimates' covariance (8x8, or a list of k): with
+        [s], their estimates' covariance (8x8, or a list of k) and estimates
+        (8-vector, or a list of k; needed with `obstacle_speed_max`): with
         `velocity_cover` the covering radius (`covering_radius`: the cap on
-        the position term only), else min(k_sigma sigma, inflation_max);
-        plus a_bound t^2 / 2. Rows of stacked obstacles get the values of
-        one obstacle's `predict`."""
+        the position term only; at most r_p + |c(t) - p| + V t with the
+        speed bound V), else min(k_sigma sigma, inflation_max); plus
+        a_bound t^2 / 2. Rows of stacked obstacles get the values of one
+        obstacle's `predict`."""
         if self.velocity_cover:
             cover = covering_radius if np.ndim(sigma) == 1 else covering_radius_stack
             radius = cover(
@@ -344,6 +356,9 @@ class OccupancyPredictor:
                 self.k_sigma,
                 self.inflation_max,
                 self.model == "constant_acceleration",
+                estimate,
+                self.speed_max,
+                self.unmeasured,
             )
         else:
             radius = np.minimum(self.k_sigma * sigma, self.inflation_max)

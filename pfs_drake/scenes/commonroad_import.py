@@ -59,6 +59,9 @@ report. Every rule of the mapping, in the order applied:
   (logged only) is off;
 - estimator: a new track's velocity prior `TRAFFIC_VELOCITY_SIGMA` (road
   traffic) instead of the paper's 1 m/s.
+- st_planner.obstacle_speed_max: the scene's fastest recorded obstacle speed
+  (at least `MIN_TOP_SPEED`) x `TOP_SPEED_MARGIN`, the covering set's speed
+  bound (the prior above is no obstacle's speed).
 
 Bad input raises `SceneError` (one line; the CLI exits 2): not CommonRoad
 XML, no or an ambiguous planning problem (the IDs listed), no route, a
@@ -586,6 +589,7 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
         default=0.0,
     )
     top = TOP_SPEED_MARGIN * max(v_start, admitted, traffic, MIN_TOP_SPEED)
+    speed_bound = _round_sig(TOP_SPEED_MARGIN * max(traffic, MIN_TOP_SPEED))
     top = min(top, float(params.longitudinal.v_max), 50.0)
     robot = robot_section(params, top)
     v_start, v_goal = min(v_start, robot["top_speed"]), min(v_goal, robot["top_speed"])
@@ -603,7 +607,7 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
         "sensor": sensor,
         "estimator": {"initial_velocity_sigma": TRAFFIC_VELOCITY_SIGMA},
         "controller": controller,
-        "st_planner": {"ds": 0.5, "dv": 0.5},
+        "st_planner": {"ds": 0.5, "dv": 0.5, "obstacle_speed_max": speed_bound},
         "simulator": {"time_limit": 1.0},
         "random_seed": 0,
         # What `pfs-drake export` needs (pfs_drake/source_config.py); the

@@ -137,7 +137,9 @@ class _StOccupancy:
         poses, sigma = predict_poses_stack(
             [estimates[j] for j in known], known_covariances, times, pred.model
         )
-        inflation = pred.inflated_radius(sigma, times, known_covariances)
+        inflation = pred.inflated_radius(
+            sigma, times, known_covariances, [estimates[j] for j in known]
+        )
         for row, j in enumerate(known):
             out[j] = (poses[row], inflation[row])
         return out

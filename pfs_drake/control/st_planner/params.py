@@ -181,6 +181,15 @@ class StPlannerParams:
             this [m/s]; the cells from the lowest one ahead that a young
             track's set touches count as clearance-occupied
             (`settle.wall_cell`; 0: no such rule).
+        obstacle_speed_max: [m/s] with velocity_cover, a stated bound V on
+            every obstacle's speed: the covering radius is at most r_p +
+            |c(t) - p| + V t (`pfs_drake.prediction.covering`; 0: none).
+        unmeasured_velocity: "cover" or "confirm": with velocity_cover, a
+            track whose velocity sigma is at least `velocity_prior` (nothing
+            of its velocity measured) gets the covering radius ("cover") or
+            its position term only ("confirm").
+        velocity_prior: [m/s] the estimator's `initial_velocity_sigma`
+            (from the scenario's estimator section, not a planner setting).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -232,6 +241,9 @@ class StPlannerParams:
     lookahead_levels: str = default_of(StPlannerConfig, "lookahead_levels")
     velocity_cover: bool = default_of(StPlannerConfig, "velocity_cover")
     settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
+    obstacle_speed_max: float = default_of(StPlannerConfig, "obstacle_speed_max")
+    unmeasured_velocity: str = default_of(StPlannerConfig, "unmeasured_velocity")
+    velocity_prior: float = default_of(EstimatorConfig, "initial_velocity_sigma")
 
     def __post_init__(self):
         for name in (
@@ -269,6 +281,7 @@ class StPlannerParams:
             "drive_on_force",
             "depart_distance",
             "settle_sigma_v",
+            "obstacle_speed_max",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -339,6 +352,16 @@ class StPlannerParams:
             raise ValueError(
                 "st_planner.decision_rule must be 'majority' or 'first', "
                 f"got {self.decision_rule!r}"
+            )
+        if self.unmeasured_velocity not in ("cover", "confirm"):
+            raise ValueError(
+                "st_planner.unmeasured_velocity must be 'cover' or 'confirm', "
+                f"got {self.unmeasured_velocity!r}"
+            )
+        if not (np.isfinite(self.velocity_prior) and self.velocity_prior > 0):
+            raise ValueError(
+                "estimator.initial_velocity_sigma must be positive, "
+                f"got {self.velocity_prior}"
             )
         if self.lookahead_levels not in ("inflated", "graded"):
             raise ValueError(
