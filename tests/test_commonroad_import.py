@@ -680,3 +680,25 @@ def test_a_reader_that_does_not_return_is_one_line(
     assert time.perf_counter() - start < 20.0
     assert "commonroad-io did not read it within 0.2 s" in line
     assert not (tmp_path / "o").exists()
+
+
+def test_the_covering_sets_speed_bound_is_the_recorded_fastest(us101, extra):
+    """st_planner.obstacle_speed_max = 1.1 x the fastest speed a dynamic
+    obstacle of the file records (read here with commonroad-io's reader),
+    at least 1.1 x MIN_TOP_SPEED."""
+    from commonroad.common.file_reader import CommonRoadFileReader
+
+    from pfs_drake.scenes.commonroad_import import MIN_TOP_SPEED
+
+    doc = yaml.safe_load((us101 / "scenario.yaml").read_text())
+    scenario, _ = CommonRoadFileReader(str(US101)).open()
+    fastest = max(
+        abs(float(s.velocity))
+        for o in scenario.dynamic_obstacles
+        for s in [o.initial_state, *o.prediction.trajectory.state_list]
+    )
+    assert fastest > MIN_TOP_SPEED  # the floor does not decide here
+    # 6 significant digits: the import rounds what it writes.
+    assert doc["st_planner"]["obstacle_speed_max"] == pytest.approx(
+        1.1 * fastest, rel=1e-5
+    )
