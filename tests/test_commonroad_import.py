@@ -685,7 +685,7 @@ def test_a_reader_that_does_not_return_is_one_line(
 def test_the_covering_sets_speed_bound_is_the_recorded_fastest(us101, extra):
     """st_planner.obstacle_speed_max = 1.1 x the fastest speed a dynamic
     obstacle of the file records (read here with commonroad-io's reader),
-    at least 1.1 x MIN_TOP_SPEED."""
+    at least 1.1 x MIN_TOP_SPEED; unmeasured_velocity: confirm."""
     from commonroad.common.file_reader import CommonRoadFileReader
 
     from pfs_drake.scenes.commonroad_import import MIN_TOP_SPEED
@@ -702,3 +702,5 @@ def test_the_covering_sets_speed_bound_is_the_recorded_fastest(us101, extra):
     assert doc["st_planner"]["obstacle_speed_max"] == pytest.approx(
         1.1 * fastest, rel=1e-5
     )
+    # A track still at the road-traffic velocity prior: position term only.
+    assert doc["st_planner"]["unmeasured_velocity"] == "confirm"

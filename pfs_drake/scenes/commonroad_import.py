@@ -59,9 +59,9 @@ report. Every rule of the mapping, in the order applied:
   (logged only) is off;
 - estimator: a new track's velocity prior `TRAFFIC_VELOCITY_SIGMA` (road
   traffic) instead of the paper's 1 m/s.
-- st_planner.obstacle_speed_max: the scene's fastest recorded obstacle speed
-  (at least `MIN_TOP_SPEED`) x `TOP_SPEED_MARGIN`, the covering set's speed
-  bound (the prior above is no obstacle's speed).
+- st_planner: the covering set's speed bound `obstacle_speed_max` (the
+  fastest recorded obstacle speed, at least `MIN_TOP_SPEED`, x
+  `TOP_SPEED_MARGIN`) and `unmeasured_velocity: confirm` (`COVER`).
 
 Bad input raises `SceneError` (one line; the CLI exits 2): not CommonRoad
 XML, no or an ambiguous planning problem (the IDs listed), no route, a
@@ -121,6 +121,10 @@ MIN_TOP_SPEED = 5.0  # [m/s]
 # estimate stays at its first position: measured on the 54-car US-101 scene,
 # every car). 40 m/s (144 km/h) covers freeway traffic.
 TRAFFIC_VELOCITY_SIGMA = 40.0
+
+
+# A track still at that prior gets its position term only (docs/real_scenes.md).
+COVER = {"unmeasured_velocity": "confirm"}
 # The top speed is this much above the fastest speed of the scene, so that the
 # initial speed lies inside the velocity band, not on its edge.
 TOP_SPEED_MARGIN = 1.1
@@ -589,7 +593,7 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
         default=0.0,
     )
     top = TOP_SPEED_MARGIN * max(v_start, admitted, traffic, MIN_TOP_SPEED)
-    speed_bound = _round_sig(TOP_SPEED_MARGIN * max(traffic, MIN_TOP_SPEED))
+    v_obs = _round_sig(TOP_SPEED_MARGIN * max(traffic, MIN_TOP_SPEED))
     top = min(top, float(params.longitudinal.v_max), 50.0)
     robot = robot_section(params, top)
     v_start, v_goal = min(v_start, robot["top_speed"]), min(v_goal, robot["top_speed"])
@@ -607,7 +611,7 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
         "sensor": sensor,
         "estimator": {"initial_velocity_sigma": TRAFFIC_VELOCITY_SIGMA},
         "controller": controller,
-        "st_planner": {"ds": 0.5, "dv": 0.5, "obstacle_speed_max": speed_bound},
+        "st_planner": {"ds": 0.5, "dv": 0.5, "obstacle_speed_max": v_obs, **COVER},
         "simulator": {"time_limit": 1.0},
         "random_seed": 0,
         # What `pfs-drake export` needs (pfs_drake/source_config.py); the
