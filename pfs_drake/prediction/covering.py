@@ -38,12 +38,13 @@ with |c(t) - p| = |v t (+ a t^2 / 2)|; for the constant-velocity
 extrapolation r_V(t) = r_p + min(k sigma_v, |v| + V) t (+ the acceleration
 term with the accelerating model, inside the minimum). It covers every
 state inside the k-sigma ellipses whose motion keeps |v| <= V at every
-instant up to t (and, with |v| <= V, any motion at all, whatever the
-ellipses). A new track (the estimator's velocity prior: 40 m/s on the
-imported road scenes, `estimator.initial_velocity_sigma`) has measured
-nothing about its velocity; its velocity term k sigma_v t is then the
-prior's, and the bound replaces it by the obstacle's physics: V t around
-its measured position.
+instant up to t; where the bound is the smaller term, every motion from
+inside the position disc whose speed stays <= V, whatever its velocity
+now (the ellipses then need not hold it). A new track (the estimator's
+velocity prior: 40 m/s on the imported road scenes,
+`estimator.initial_velocity_sigma`) has measured nothing about its
+velocity; its velocity term k sigma_v t is then the prior's, and the bound
+replaces it by the obstacle's physics: V t around its measured position.
 
 `unmeasured` [m/s] (`st_planner.unmeasured_velocity: confirm`, with the
 estimator's prior sigma): a track whose velocity sigma is at least this
@@ -131,9 +132,8 @@ def covering_radius_stack(
     (k, 64) (none None), times (n_t,) [s], estimates (k, 8) (needed with
     speed_max > 0 [m/s]); (k, n_t) [m], row r equal to
     `covering_radius(covariances[r], ..., estimates[r], speed_max,
-    unmeasured)` (the
-    same operations per element: the planner's stacked prediction, one call
-    per replan instead of one per obstacle)."""
+    unmeasured)` (the same operations per element: the planner's stacked
+    prediction, one call per replan instead of one per obstacle)."""
     if not (np.isfinite(speed_max) and speed_max >= 0):
         raise ValueError(f"speed_max must be finite and >= 0 [m/s], got {speed_max}")
     P = np.asarray(covariances, dtype=float).reshape(-1, 8, 8)

@@ -121,8 +121,6 @@ MIN_TOP_SPEED = 5.0  # [m/s]
 # estimate stays at its first position: measured on the 54-car US-101 scene,
 # every car). 40 m/s (144 km/h) covers freeway traffic.
 TRAFFIC_VELOCITY_SIGMA = 40.0
-
-
 # A track still at that prior gets its position term only (docs/real_scenes.md).
 COVER = {"unmeasured_velocity": "confirm"}
 # The top speed is this much above the fastest speed of the scene, so that the
