@@ -14,6 +14,11 @@ from __future__ import annotations
 import numpy as np
 
 from pfs_drake.control.st_planner.params import PASS, YIELD
+from pfs_drake.prediction.narrow_phase import (
+    inner_radius,
+    levels_by_bounds,
+    vertex_angle_factor,
+)
 from pfs_drake.prediction.occupancy import (
     STACKED_MODELS,
     occupancy_levels_from_posed,
@@ -65,57 +70,133 @@ class _StOccupancy:
         `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
-        never goes back. inflation_scale [-] multiplies the inflation (the
-        graded look-ahead's half ring, `StPlanner._lookahead`).
+        never goes back. inflation_scale [-] multiplies the inflation.
 
         One pass for all obstacles: the prediction (`_predict_all`), the
-        broad phase (`_block_gaps`) and, per vertex count, one closed-form
-        evaluation of every candidate cell of every kept obstacle
-        (`occupancy_levels_from_posed` on the stacked footprints, each cell
-        with the arithmetic of a call per obstacle, so the same cells; the
-        per-obstacle loop it replaces is tests/test_broad_phase.py's
+        broad phase (`_block_gaps`) and, per vertex count, the narrow phase
+        of every candidate cell of every kept obstacle on the stacked
+        footprints (`narrow_phase`: "bounds", the default, classifies the
+        cells from bounds on their distance and evaluates only those near a
+        level's boundary, `levels_by_bounds`; "cells" evaluates every
+        candidate cell, `occupancy_levels_from_posed`: the same masks,
+        tested; the
+        per-obstacle loop both replace is tests/test_broad_phase.py's
         oracle). The masks of an obstacle are views of one (n_obstacles,
         n_t, n_s) array per level; a culled or unknown obstacle's are all
         False."""
+        soft, hard, contact, _ = self.occupancy_graded(
+            estimates, covariances, times, s_min, (inflation_scale,)
+        )
+        return soft, hard, contact
+
+    def occupancy_graded(
+        self, estimates, covariances, times, s_min: float, scales
+    ) -> tuple[list, list, list, list]:
+        """`occupancy_levels` with the inflation times scales[0] (soft, hard,
+        contact) and, per further scale c of `scales` (each <= scales[0]),
+        the soft occupancy with the inflation times c, from the same pass:
+        the masks of `occupancy_levels(..., inflation_scale=c)[0]` (a cell's
+        plain distance with the larger outer threshold is the one with the
+        smaller wherever its separating-axis gap is below the smaller,
+        `narrow_phase._cells_levels`). Returns (soft, hard, contact,
+        [soft of each further scale])."""
         times = self.tau if times is None else np.asarray(times, float)
+        scales = [float(c) for c in scales]
+        if any(not (c <= scales[0]) for c in scales[1:]):
+            raise ValueError(f"scales must not exceed the first one, got {scales}")
         n_s, n_t = len(self.s_grid), len(times)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
         predicted = self._predict_all(estimates, covariances, times)
-        if inflation_scale != 1.0:
+        inflations = [
+            [None if p is None else c * p[1] for p in predicted] for c in scales
+        ]
+        if scales[0] != 1.0:
             predicted = [
-                None if p is None else (p[0], inflation_scale * p[1]) for p in predicted
+                None if p is None else (p[0], i)
+                for p, i in zip(predicted, inflations[0])
             ]
         gaps = self._block_gaps(predicted, i_lo)
-        # contact, hard, inflated
-        levels = np.zeros((3, len(self.obstacles), n_t, n_s), dtype=bool)
+        # contact, hard, soft, soft of the further scales
+        levels = np.zeros((2 + len(scales), len(self.obstacles), n_t, n_s), dtype=bool)
         near = [j for j, gap in enumerate(gaps) if gap is not None]
         groups: dict[int, list] = {}
         for j in near:
             groups.setdefault(len(self.obstacles[j].vertices), []).append(j)
         for group in groups.values():
-            poses = np.stack([predicted[j][0] for j in group])  # (k, n_t, 3)
-            outer = self.clearance + np.stack([predicted[j][1] for j in group])
-            posed = pose_footprints_stack(
-                [self.obstacles[j] for j in group],
-                poses[:, :, 0],
-                poses[:, :, 1],
-                poses[:, :, 2],
-            )
-            t_idx, s_idx = self._candidate_cells_stack(
-                np.stack([gaps[j] for j in group]), outer, i_lo, n_s
-            )
+            masks = self._narrow(group, predicted, inflations, gaps, i_lo)
+            for level, mask in enumerate(masks):
+                levels[level, group] = mask.reshape(len(group), n_t, n_s)
+        contact, hard, soft, *further = (list(level) for level in levels)
+        return soft, hard, contact, further
+
+    # The narrow phase of `occupancy_levels`: "bounds" or "cells" (the plain
+    # per-cell computation; the same masks, kept as the tests' oracle).
+    narrow_phase = "bounds"
+
+    def _narrow(self, group, predicted, inflations, gaps, i_lo: int) -> list:
+        """The masks (contact, hard, soft, soft of each further scale), each
+        (k n_t, n_s), of the k obstacles `group` (equal vertex counts)."""
+        n_s = len(self.s_grid)
+        poses = np.stack([predicted[j][0] for j in group])  # (k, n_t, 3)
+        outers = [
+            (self.clearance + np.stack([inf[j] for j in group])).ravel()
+            for inf in inflations
+        ]
+        posed = pose_footprints_stack(
+            [self.obstacles[j] for j in group],
+            poses[:, :, 0],
+            poses[:, :, 1],
+            poses[:, :, 2],
+        )
+        block_gaps = np.stack([gaps[j] for j in group])
+        outer = outers[0].reshape(block_gaps.shape[:2])
+        t_idx, s_idx = self._candidate_cells_stack(block_gaps, outer, i_lo, n_s)
+        if self.narrow_phase == "cells":
             c, h, s = occupancy_levels_from_posed(
                 self.robot_grid,
                 posed,
                 self.clearance,
-                outer.ravel(),
+                outers[0],
                 core=0.0,
                 cells=(t_idx, s_idx),
             )
-            for level, mask in enumerate((c, h, s)):
-                levels[level, group] = mask.reshape(len(group), n_t, n_s)
-        contact, hard, soft = (list(level) for level in levels)
-        return soft, hard, contact
+            further = [
+                occupancy_levels_from_posed(
+                    self.robot_grid, posed, self.clearance, o, cells=(t_idx, s_idx)
+                )[1]
+                for o in outers[1:]
+            ]
+            return [c, h, s, *further]
+        rows = len(outers[0])
+        thresholds = [np.zeros(rows), np.full(rows, self.clearance), *outers]
+        gates = [outers[0], outers[0], *outers]
+        rho_robot, rho, kappa = self._narrow_constants()
+        return levels_by_bounds(
+            self.robot_grid,
+            posed,
+            (t_idx, s_idx),
+            thresholds,
+            gates,
+            outers[0],
+            rho_robot,
+            np.repeat(rho[group], rows // len(group)),
+            min(kappa[j] for j in group),
+        )
+
+    def _narrow_constants(self):
+        """The narrow phase's constants of the footprints (computed once):
+        the robot's `inner_radius` [m], the obstacles' (n_obstacles,) [m],
+        and per obstacle the least `vertex_angle_factor` of its footprint
+        and the robot's."""
+        if self._narrow_consts is None:
+            rho_robot = inner_radius(self.robot.footprint_polygon)
+            rho = np.array([inner_radius(p) for p in self.obstacles])
+            angle = vertex_angle_factor(self.robot.footprint_polygon.vertices)
+            kappa = [
+                min(angle, vertex_angle_factor(p.vertices)) for p in self.obstacles
+            ]
+            self._narrow_consts = (rho_robot, rho, kappa)
+        return self._narrow_consts
 
     def _predict_all(self, estimates, covariances, times) -> list:
         """Per obstacle `OccupancyPredictor.predict` (poses, inflation) at

@@ -125,6 +125,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             [np.sqrt((p.vertices**2).sum(axis=1)).max() for p in self.obstacles]
         )
         self._blocks = None
+        # The narrow phase's footprint constants (`_narrow_constants`).
+        self._narrow_consts = None
         # `row_extents`' memo while a replan runs (None between replans).
         self._extents = None
         # The predicted set of each obstacle (poses and inflation).
@@ -195,14 +197,14 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         inflated set, the set with half its inflation, the clearance and
         the contact sets."""
         times = self.tau[-1] + _LOOKAHEAD
-        soft, hard, contact = self.occupancy_levels(
-            estimates, covariances, times, s_min=s0
-        )
         if self.params.lookahead_levels != "graded":
+            soft = self.occupancy_levels(estimates, covariances, times, s_min=s0)[0]
             return _union(soft, times, self.s_grid)
-        half = self.occupancy_levels(
-            estimates, covariances, times, s_min=s0, inflation_scale=0.5
-        )[0]
+        # The half ring from the same pass (`occupancy_graded`: the masks of
+        # a second call with inflation_scale=0.5).
+        soft, hard, contact, (half,) = self.occupancy_graded(
+            estimates, covariances, times, s0, (1.0, 0.5)
+        )
         levels = (soft, half, hard, contact)
         prices = (_SOFT, _DOOMED_HALF, _DOOMED_CLEAR, _DOOMED_CONTACT)
         return [(_union(x, times, self.s_grid), c) for x, c in zip(levels, prices)]

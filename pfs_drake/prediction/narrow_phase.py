@@ -1,0 +1,201 @@
+"""The s-t occupancy's narrow phase by bounds (issue 22): the occupancy
+masks of `occupancy_levels_from_posed` at a cost per cell that does not
+grow with the covered area: a cell well inside or well outside a level's
+set is classified from bounds on its signed distance sd; only the cells
+near a level's boundary get the separating-axis gap, and of those only the
+ones the gap does not decide get the vertex-edge distances.
+
+The bounds, per cell (robot footprint R at the cell, obstacle footprint O
+at the knot), from quantities the broad phase has or the gap gives:
+
+* discs: with D the distance of the two body origins, R and O inside discs
+  of radii r_R, r_O about them (their enclosing discs) and containing discs
+  of radii rho_R, rho_O (their inradii about the origins),
+  D - r_R - r_O <= sd <= D - rho_R - rho_O (the signed distance of convex
+  sets decreases as either set grows: the distance of separated sets, and
+  minus the depth of overlapping ones, which must be translated further
+  apart; for two discs it is D minus the radii);
+* the gap: the separating-axis gap g (the largest separation over the two
+  polygons' edge normals) is a lower bound on sd, equal to it when g <= 0,
+  and for separated polygons g >= kappa sd, kappa the least
+  `vertex_angle_factor` of the two (the closest points' direction lies in
+  the normal cones of both closest features; the intersection of the two
+  cones has boundary rays that are edge normals of one of the polygons,
+  within half the cone's angle, at most (pi - beta) / 2, of that
+  direction, and the separation along such a normal is sd times the cosine
+  of that angle; for a vertex-edge pair it is the edge's normal itself).
+
+Per level threshold T a cell is occupied when an upper bound is below
+T - margin, free when a lower bound is at least T + margin, and else gets
+the plain computation (the same functions on the same arrays as
+`occupancy_levels_from_posed`, so the same values bit for bit). The
+classified cells' masks equal the plain ones exactly (as booleans, not as
+distances) because `margin` exceeds the rounding of the plain computation
+and of the bounds: it is `(_MARGIN_ABS + _MARGIN_REL * scale) / kappa`,
+scale the coordinates' magnitude [m] (the rounding of the distances is a
+few ulp of it); and a free cell at a distance of at least margin never has
+a computed gap <= 0 (which the plain computation would take as its
+distance), since its gap is at least kappa margin. Non-finite poses or
+thresholds leave the cells unclassified (NaN and inf comparisons fail), so
+they get the plain computation.
+
+Units: m.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfs_drake.model.geometry import ConvexPolygon
+from pfs_drake.prediction.occupancy import (
+    PosedFootprints,
+    _gap_cells,
+    _vertex_edge_d2_cells,
+)
+
+__all__ = ["inner_radius", "vertex_angle_factor", "levels_by_bounds"]
+
+# The classification's margin [m] over the plain computation's rounding:
+# that rounding is a few ulp of the coordinates (~1e-15 m on metre-sized
+# scenes, ~1e-13 m at 1 km), far below these.
+_MARGIN_ABS = 1e-9
+_MARGIN_REL = 1e-12
+
+
+def inner_radius(polygon: ConvexPolygon) -> float:
+    """The radius [m] of the largest disc about the body origin inside the
+    polygon (its least edge offset), or -inf when the origin is not inside
+    (no such disc: the disc bound is not used)."""
+    rho = float(np.min(polygon.b))
+    return rho if rho > 0.0 else -np.inf
+
+
+def vertex_angle_factor(vertices) -> float:
+    """The least sin(beta / 2) over the interior angles beta of convex
+    polygons, vertices (..., k, 2) [m] in order (any pose: the angles are
+    those of the body). In (0, 1]: 1/sqrt(2) for rectangles, near 0 for a
+    spike."""
+    v = np.asarray(vertices, dtype=float)
+    v = v.reshape(-1, v.shape[-2], 2)
+    e_in = v - np.roll(v, 1, axis=1)
+    e_out = np.roll(v, -1, axis=1) - v
+    # cos of the turn between consecutive edges; sin(beta / 2) =
+    # cos(turn / 2) = sqrt((1 + cos turn) / 2).
+    dot = (e_in * e_out).sum(axis=-1)
+    norm = np.sqrt((e_in * e_in).sum(axis=-1) * (e_out * e_out).sum(axis=-1))
+    cos_turn = float(np.min(dot / norm))
+    return float(np.sqrt(max(0.0, 0.5 * (1.0 + cos_turn))))
+
+
+def _gap(robot, obstacle, t_idx, s_idx):
+    """The separating-axis gap of `occupancy_levels_from_posed`."""
+    return np.maximum(
+        _gap_cells(robot, obstacle, s_idx, t_idx),
+        _gap_cells(obstacle, robot, t_idx, s_idx),
+    )
+
+
+def _distance(robot, obstacle, t_idx, s_idx):
+    """The vertex-edge distance of `occupancy_levels_from_posed` [m]."""
+    return np.sqrt(
+        np.minimum(
+            _vertex_edge_d2_cells(robot, obstacle, s_idx, t_idx),
+            _vertex_edge_d2_cells(obstacle, robot, t_idx, s_idx),
+        )
+    )
+
+
+def levels_by_bounds(
+    robot: PosedFootprints,
+    obstacle: PosedFootprints,
+    cells,
+    thresholds,
+    gates,
+    outer,
+    rho_robot: float,
+    rho_obstacle,
+    kappa: float,
+) -> list:
+    """Occupancy masks, one bool (n_t, n_s) array per level, equal to the
+    plain per-cell computation's, from the classification of the module
+    docstring.
+
+    The plain mask of level l at a cell is `(disc gap < G_l) & (gap < G_l)
+    & (d < T_l)`, d the distance of `occupancy_levels_from_posed` with the
+    outer thresholds `outer` (the gap where it is <= 0 or >= outer, else
+    the vertex-edge distance): for G_l = outer, that function's mask
+    `distance < T_l`; for a smaller gate, the outer mask of a call with
+    G_l as its outer threshold (the same d where the gap is below G_l, and
+    False elsewhere in both).
+
+    Args:
+        robot: the robot's footprint posed at the n_s cells.
+        obstacle: the obstacle's footprints posed at n_t rows (knots, or
+            knots of several stacked obstacles).
+        cells: (t indices, s indices) of the only cells that may be
+            occupied (a broad phase's: every other cell's disc gap is
+            known to be >= outer at its row).
+        thresholds: per level an (n_t,) array T_l [m]; gates: per level an
+            (n_t,) array G_l [m], T_l <= G_l <= outer.
+        outer: (n_t,) the pass's outer threshold [m].
+        rho_robot: `inner_radius` of the robot's footprint [m];
+            rho_obstacle: the obstacles', a scalar or (n_t,) per row [m].
+        kappa: a lower bound in (0, 1] on `vertex_angle_factor` of the
+            robot's and the obstacles' footprints.
+    """
+    if not 0.0 < kappa <= 1.0:
+        raise ValueError(f"kappa must be in (0, 1], got {kappa}")
+    n_t, n_s = len(obstacle), len(robot)
+    masks = [np.zeros((n_t, n_s), dtype=bool) for _ in thresholds]
+    t_idx, s_idx = (np.asarray(a, dtype=np.intp) for a in cells)
+    radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
+    oc, rc = obstacle.centres, robot.centres
+    # The centre distance and disc gap with the arithmetic of
+    # `occupancy_levels_from_posed`, and its cull.
+    dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
+    dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
+    centre = np.sqrt(dx * dx + dy * dy)
+    disc = centre - (radii if radii.ndim == 0 else radii.take(t_idx))
+    keep = disc < outer.take(t_idx)
+    t_idx, s_idx, centre, disc = t_idx[keep], s_idx[keep], centre[keep], disc[keep]
+    if len(t_idx) == 0:
+        return masks
+    with np.errstate(invalid="ignore", over="ignore"):
+        scale = max(float(np.max(np.abs(rc))), float(np.max(np.abs(oc))))
+        margin = (_MARGIN_ABS + _MARGIN_REL * scale) / kappa
+        rho = rho_robot + np.asarray(rho_obstacle, dtype=float)
+        upper = centre - (rho if rho.ndim == 0 else rho.take(t_idx)) + margin
+        lower = disc - margin
+    thr = [t.take(t_idx) for t in thresholds]
+    gate = [g.take(t_idx) for g in gates]
+    flat = t_idx * n_s + s_idx
+    # Per level: decided by the discs, or left for the gap.
+    pending = []
+    for mask, t, g in zip(masks, thr, gate):
+        inside = upper < t
+        mask.ravel()[flat[inside]] = True
+        pending.append(~(inside | (lower >= t) | (disc >= g)))
+    todo = np.flatnonzero(np.logical_or.reduce(pending))
+    if len(todo) == 0:
+        return masks
+    gap = _gap(robot, obstacle, t_idx[todo], s_idx[todo])
+    with np.errstate(invalid="ignore", over="ignore"):
+        upper_gap = gap / kappa + margin
+    apart = gap > 0.0
+    need = []
+    for mask, p, t, g in zip(masks, pending, thr, gate):
+        p, t, g = p[todo], t[todo], g[todo]
+        # The plain branches (gap >= gate: free; gap <= 0: d = gap; else d
+        # >= 0, so free for T <= 0) and the gap's bounds.
+        occupied = p & (gap < g) & np.where(apart, upper_gap < t, gap < t)
+        mask.ravel()[flat[todo[occupied]]] = True
+        need.append(p & (gap < g) & apart & (t > 0.0) & ~occupied & (gap - margin < t))
+    cells_ve = np.flatnonzero(np.logical_or.reduce(need))
+    if len(cells_ve) == 0:
+        return masks
+    index = todo[cells_ve]
+    d = _distance(robot, obstacle, t_idx[index], s_idx[index])
+    for mask, n, t in zip(masks, need, thr):
+        n = n[cells_ve]
+        mask.ravel()[flat[index[n]]] = d[n] < t[index[n]]
+    return masks
