@@ -386,9 +386,21 @@ def _estimates(planner, rng, young: bool):
 
 
 @pytest.mark.parametrize("seed, young", [(0, False), (1, True), (2, False), (3, True)])
-def test_planner_bounds_equal_cells_and_the_separate_half_pass(scene, seed, young):
+def test_planner_bounds_equal_cells_and_the_separate_half_pass(
+    scene, seed, young, monkeypatch
+):
+    """Young tracks' metres-wide sets: whole blocks are classified."""
+    import pfs_drake.control.st_planner.occupancy as st_occupancy
     from pfs_drake.sim.diagram import MakePfsDiagram
 
+    whole = {"blocks": 0}
+
+    def counting(*args):
+        inside, decided = narrow.classify_blocks(*args)
+        whole["blocks"] += int(np.count_nonzero(decided & inside[2]))
+        return inside, decided
+
+    monkeypatch.setattr(st_occupancy, "classify_blocks", counting)
     sc, offline = scene
     diagram, _ = MakePfsDiagram(sc, controller="st_planner", offline=offline)
     planner = diagram.GetSubsystemByName("pfs_controller").planner
@@ -414,6 +426,7 @@ def test_planner_bounds_equal_cells_and_the_separate_half_pass(scene, seed, youn
             np.testing.assert_array_equal(g, w)
             np.testing.assert_array_equal(g, h)
         assert any(m.any() for m in got[0])
+    assert whole["blocks"] > 0 or not young
 
 
 def test_closed_loop_log_unchanged(scene, monkeypatch):

@@ -53,7 +53,13 @@ from pfs_drake.prediction.occupancy import (
     _vertex_edge_d2_cells,
 )
 
-__all__ = ["inner_radius", "vertex_angle_factor", "levels_by_bounds"]
+__all__ = [
+    "inner_radius",
+    "vertex_angle_factor",
+    "classification_margin",
+    "classify_blocks",
+    "levels_by_bounds",
+]
 
 # The classification's margin [m] over the plain computation's rounding:
 # that rounding is a few ulp of the coordinates (~1e-15 m on metre-sized
@@ -85,6 +91,41 @@ def vertex_angle_factor(vertices) -> float:
     norm = np.sqrt((e_in * e_in).sum(axis=-1) * (e_out * e_out).sum(axis=-1))
     cos_turn = float(np.min(dot / norm))
     return float(np.sqrt(max(0.0, 0.5 * (1.0 + cos_turn))))
+
+
+def classification_margin(robot, obstacle, kappa: float) -> float:
+    """The classification's margin [m] for footprints posed as `robot` and
+    `obstacle` (module docstring): above the rounding of the distances,
+    which grows with the coordinates, over kappa (in (0, 1])."""
+    if not 0.0 < kappa <= 1.0:
+        raise ValueError(f"kappa must be in (0, 1], got {kappa}")
+    with np.errstate(invalid="ignore", over="ignore"):
+        scale = max(
+            float(np.max(np.abs(robot.centres))),
+            float(np.max(np.abs(obstacle.centres))),
+        )
+    return (_MARGIN_ABS + _MARGIN_REL * scale) / kappa
+
+
+def classify_blocks(upper, lower, thresholds, gates, margin: float):
+    """The classification of whole blocks of cells (a block level above
+    `levels_by_bounds`): per (row, block) pair an upper bound `upper` on
+    the signed distance of every cell of the block (e.g. the centre
+    distance of the block's disc plus the spread of its cells' centres
+    minus the inner radii) and a lower bound `lower` on every cell's disc
+    gap [m] (the block disc's gap), and per level the pair's threshold and
+    gate (arrays like upper). Returns (per level the pairs whose cells are
+    all occupied, the pairs decided at every level: all their cells occupied
+    or all free, with the same margin argument as `levels_by_bounds`); a
+    non-finite bound decides nothing."""
+    inside, decided = [], np.ones(len(upper), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for t, g in zip(thresholds, gates):
+            i = upper + margin < t
+            o = (lower - margin >= t) | (lower >= g)
+            inside.append(i)
+            decided &= i | o
+    return inside, decided
 
 
 def _gap(robot, obstacle, t_idx, s_idx):
@@ -143,8 +184,7 @@ def levels_by_bounds(
         kappa: a lower bound in (0, 1] on `vertex_angle_factor` of the
             robot's and the obstacles' footprints.
     """
-    if not 0.0 < kappa <= 1.0:
-        raise ValueError(f"kappa must be in (0, 1], got {kappa}")
+    margin = classification_margin(robot, obstacle, kappa)
     n_t, n_s = len(obstacle), len(robot)
     masks = [np.zeros((n_t, n_s), dtype=bool) for _ in thresholds]
     t_idx, s_idx = (np.asarray(a, dtype=np.intp) for a in cells)
@@ -161,8 +201,6 @@ def levels_by_bounds(
     if len(t_idx) == 0:
         return masks
     with np.errstate(invalid="ignore", over="ignore"):
-        scale = max(float(np.max(np.abs(rc))), float(np.max(np.abs(oc))))
-        margin = (_MARGIN_ABS + _MARGIN_REL * scale) / kappa
         rho = rho_robot + np.asarray(rho_obstacle, dtype=float)
         upper = centre - (rho if rho.ndim == 0 else rho.take(t_idx)) + margin
         lower = disc - margin

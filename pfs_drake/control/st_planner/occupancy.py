@@ -15,6 +15,8 @@ import numpy as np
 
 from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.prediction.narrow_phase import (
+    classification_margin,
+    classify_blocks,
     inner_radius,
     levels_by_bounds,
     vertex_angle_factor,
@@ -44,6 +46,15 @@ def _row_extents(occ: np.ndarray):
     first = sub.argmax(axis=1)
     last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
     return rows, first, last
+
+
+def _block_cells(rows, starts, i_lo: int, n_s: int):
+    """(row, cell) indices of the cells of the blocks starting at cells
+    `starts` at rows `rows` (pairs), those from cell i_lo on."""
+    s_idx = (np.asarray(starts)[:, None] + np.arange(_BLOCK)).ravel()
+    t_idx = np.repeat(rows, _BLOCK)
+    valid = (s_idx >= i_lo) & (s_idx < n_s)
+    return t_idx[valid], s_idx[valid]
 
 
 class _StOccupancy:
@@ -149,9 +160,14 @@ class _StOccupancy:
             poses[:, :, 2],
         )
         block_gaps = np.stack([gaps[j] for j in group])
-        outer = outers[0].reshape(block_gaps.shape[:2])
-        t_idx, s_idx = self._candidate_cells_stack(block_gaps, outer, i_lo, n_s)
+        k, n_t, _ = block_gaps.shape
+        r, t_b, b = np.nonzero(~(block_gaps >= outers[0].reshape(k, n_t)[:, :, None]))
+        rows = r * n_t + t_b
+        first, _, radii = self._robot_blocks()
+        kept = first + _BLOCK > i_lo
+        starts = first[kept][b]
         if self.narrow_phase == "cells":
+            t_idx, s_idx = _block_cells(rows, starts, i_lo, n_s)
             c, h, s = occupancy_levels_from_posed(
                 self.robot_grid,
                 posed,
@@ -167,11 +183,35 @@ class _StOccupancy:
                 for o in outers[1:]
             ]
             return [c, h, s, *further]
-        rows = len(outers[0])
-        thresholds = [np.zeros(rows), np.full(rows, self.clearance), *outers]
+        n_rows = len(outers[0])
+        thresholds = [np.zeros(n_rows), np.full(n_rows, self.clearance), *outers]
         gates = [outers[0], outers[0], *outers]
         rho_robot, rho, kappa = self._narrow_constants()
-        return levels_by_bounds(
+        kappa = min(kappa[j] for j in group)
+        # Blocks first: every cell centre of a block lies within its disc's
+        # radius less the footprint's of the disc's centre, so the block's
+        # centre distance (its gap plus the radii, `_block_gaps`) plus that
+        # spread, minus the inner radii, bounds each cell's distance above.
+        gap = block_gaps[r, t_b, b]
+        group_rho = rho[group][r]
+        upper = np.where(
+            np.isfinite(gap),
+            gap
+            + (2.0 * radii[kept][b] - self.robot_grid.radius)
+            + self._obstacle_radii[group][r]
+            + _BROAD_MARGIN
+            - (rho_robot + group_rho),
+            np.inf,
+        )
+        inside, decided = classify_blocks(
+            upper,
+            gap,
+            [t.take(rows) for t in thresholds],
+            [g.take(rows) for g in gates],
+            classification_margin(self.robot_grid, posed, kappa),
+        )
+        t_idx, s_idx = _block_cells(rows[~decided], starts[~decided], i_lo, n_s)
+        masks = levels_by_bounds(
             self.robot_grid,
             posed,
             (t_idx, s_idx),
@@ -179,9 +219,15 @@ class _StOccupancy:
             gates,
             outers[0],
             rho_robot,
-            np.repeat(rho[group], rows // len(group)),
-            min(kappa[j] for j in group),
+            np.repeat(rho[group], n_t),
+            kappa,
         )
+        for mask, full in zip(masks, inside):
+            full &= decided
+            if np.any(full):
+                t_in, s_in = _block_cells(rows[full], starts[full], i_lo, n_s)
+                mask[t_in, s_in] = True
+        return masks
 
     def _narrow_constants(self):
         """The narrow phase's constants of the footprints (computed once):
@@ -303,10 +349,7 @@ class _StOccupancy:
         first = first[first + _BLOCK > i_lo]
         k, n_t, _ = gaps.shape
         r, t_b, b = np.nonzero(~(gaps >= np.asarray(outer, float)[:, :, None]))
-        s_idx = (first[b][:, None] + np.arange(_BLOCK)).ravel()
-        t_idx = np.repeat(r * n_t + t_b, _BLOCK)
-        valid = (s_idx >= i_lo) & (s_idx < n_s)
-        return t_idx[valid], s_idx[valid]
+        return _block_cells(r * n_t + t_b, first[b], i_lo, n_s)
 
     def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:
         """Whether a profile at the knots touches an occupied cell (the
