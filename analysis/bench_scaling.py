@@ -12,7 +12,9 @@ Per N and controller: the wall time of `Simulator.Initialize` + `AdvanceTo`
 (`summary.json`'s `sim_wall_time_s`), the simulated time, the real-time
 factor, and the wall time per control tick; the marginal cost of an obstacle
 is the least-squares slope of the wall time per tick against N [us per
-obstacle per tick]. "before" is the same measurement of commit `--before`
+obstacle per tick]; and the process CPU time of the whole `simulate` call
+(diagram built, run, log; time.process_time) with its slope per tick, the
+figure to compare at high load. "before" is the same measurement of commit `--before`
 (by default the code before this work), run alternately with "now" round by
 round (`_baseline.interleaved`) so that the load of other processes falls on
 both; each figure is the median over rounds and repeats. Targets (issue 22):
@@ -37,6 +39,7 @@ import json
 import os
 import statistics
 import sys
+import time
 
 import numpy as np
 
@@ -137,10 +140,12 @@ def worker(counts, repeats: int, controllers=CONTROLLERS) -> dict:
     for n in counts:
         scenario = scene(base, offline, n)
         for controller in controllers:
-            walls = []
+            walls, cpus = [], []
             try:
                 for _ in range(repeats):
+                    cpu = time.process_time()
                     result = simulate(scenario, controller=controller, offline=offline)
+                    cpus.append(time.process_time() - cpu)
                     walls.append(result.summary["sim_wall_time_s"])
             except Exception as error:  # a controller's failure is a result
                 out["failed"][f"{controller}/{n}"] = f"{type(error).__name__}: {error}"
@@ -149,6 +154,7 @@ def worker(counts, repeats: int, controllers=CONTROLLERS) -> dict:
                 "final_time": result.summary["final_time"],
                 "ticks": len(result.log),
                 "sim_wall_s": walls,
+                "sim_cpu_s": cpus,
                 "outcome": result.summary.get("outcome"),
             }
     return out
@@ -164,9 +170,9 @@ def slope_us(points: list[tuple[int, float]]) -> float | None:
 
 def summarize(rounds: list[dict], counts, controllers=CONTROLLERS) -> dict:
     """Medians over rounds and repeats; slopes per controller."""
-    runs, slopes = {}, {}
+    runs, slopes, cpu_slopes = {}, {}, {}
     for controller in controllers:
-        points = []
+        points, cpu_points = [], []
         for n in counts:
             key = f"{controller}/{n}"
             if key not in rounds[0]["runs"]:
@@ -183,8 +189,17 @@ def summarize(rounds: list[dict], counts, controllers=CONTROLLERS) -> dict:
                 "outcome": first["outcome"],
             }
             points.append((n, wall / first["ticks"]))
+            cpus = [c for r in rounds for c in r["runs"][key]["sim_cpu_s"]]
+            runs[key]["cpu_median_s"] = cpu = statistics.median(cpus)
+            cpu_points.append((n, cpu / first["ticks"]))
         slopes[controller] = slope_us(points)
-    return {"runs": runs, "slope_us": slopes, "failed": rounds[0]["failed"]}
+        cpu_slopes[controller] = slope_us(cpu_points)
+    return {
+        "runs": runs,
+        "slope_us": slopes,
+        "cpu_slope_us": cpu_slopes,
+        "failed": rounds[0]["failed"],
+    }
 
 
 def _rows(
@@ -218,16 +233,25 @@ def _rows(
                     target,
                 )
             )
-        s_now = now["slope_us"][controller]
-        s_before = before["slope_us"][controller] if before else None
-        rows.append(
-            (
-                f"{controller}: per obstacle per tick",
-                f"{s_now:.1f} us" if s_now is not None else "-",
-                f"{s_before:.1f} us" if s_before is not None else "-",
-                f"<= {TARGET_SLOPE_US[controller]:g} us",
+            rows.append(
+                (
+                    f"{controller}, {n} obstacles: process CPU of the run",
+                    f"{run['cpu_median_s']:.2f} s",
+                    f"{other['cpu_median_s']:.2f} s" if other else "-",
+                    "",
+                )
             )
-        )
+        for field, label in (("cpu_slope_us", " (CPU)"), ("slope_us", "")):
+            s_now = now[field][controller]
+            s_before = before[field][controller] if before else None
+            rows.append(
+                (
+                    f"{controller}: per obstacle per tick{label}",
+                    f"{s_now:.1f} us" if s_now is not None else "-",
+                    f"{s_before:.1f} us" if s_before is not None else "-",
+                    f"<= {TARGET_SLOPE_US[controller]:g} us",
+                )
+            )
     return rows
 
 
