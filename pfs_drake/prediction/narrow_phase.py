@@ -121,11 +121,28 @@ def classify_blocks(upper, lower, thresholds, gates, margin: float):
     inside, decided = [], np.ones(len(upper), dtype=bool)
     with np.errstate(invalid="ignore"):
         for t, g in zip(thresholds, gates):
+            # Scalars or arrays like upper.
             i = upper + margin < t
             o = (lower - margin >= t) | (lower >= g)
             inside.append(i)
             decided &= i | o
     return inside, decided
+
+
+def gather(values, index) -> list:
+    """Each of `values` (scalars [m], or arrays indexed by row) at the rows
+    `index`: a scalar as it is, an array taken once however often it is
+    listed (the levels share their gates)."""
+    taken = {}
+    out = []
+    for v in values:
+        if np.ndim(v) == 0:
+            out.append(float(v))
+            continue
+        if id(v) not in taken:
+            taken[id(v)] = v.take(index)
+        out.append(taken[id(v)])
+    return out
 
 
 def _gap(robot, obstacle, t_idx, s_idx):
@@ -176,8 +193,9 @@ def levels_by_bounds(
         cells: (t indices, s indices) of the only cells that may be
             occupied (a broad phase's: every other cell's disc gap is
             known to be >= outer at its row).
-        thresholds: per level an (n_t,) array T_l [m]; gates: per level an
-            (n_t,) array G_l [m], T_l <= G_l <= outer.
+        thresholds: per level an (n_t,) array or a scalar T_l [m]; gates:
+            per level an (n_t,) array or a scalar G_l [m], T_l <= G_l <=
+            outer.
         outer: (n_t,) the pass's outer threshold [m].
         rho_robot: `inner_radius` of the robot's footprint [m];
             rho_obstacle: the obstacles', a scalar or (n_t,) per row [m].
@@ -204,8 +222,8 @@ def levels_by_bounds(
         rho = rho_robot + np.asarray(rho_obstacle, dtype=float)
         upper = centre - (rho if rho.ndim == 0 else rho.take(t_idx)) + margin
         lower = disc - margin
-    thr = [t.take(t_idx) for t in thresholds]
-    gate = [g.take(t_idx) for g in gates]
+    thr = gather(thresholds, t_idx)
+    gate = gather(gates, t_idx)
     flat = t_idx * n_s + s_idx
     # Per level: decided by the discs, or left for the gap.
     pending = []
@@ -221,8 +239,9 @@ def levels_by_bounds(
         upper_gap = gap / kappa + margin
     apart = gap > 0.0
     need = []
-    for mask, p, t, g in zip(masks, pending, thr, gate):
-        p, t, g = p[todo], t[todo], g[todo]
+    thr_todo = gather(thr, todo)
+    for mask, p, t, g in zip(masks, pending, thr_todo, gather(gate, todo)):
+        p = p[todo]
         # The plain branches (gap >= gate: free; gap <= 0: d = gap; else d
         # >= 0, so free for T <= 0) and the gap's bounds.
         occupied = p & (gap < g) & np.where(apart, upper_gap < t, gap < t)
@@ -233,7 +252,8 @@ def levels_by_bounds(
         return masks
     index = todo[cells_ve]
     d = _distance(robot, obstacle, t_idx[index], s_idx[index])
-    for mask, n, t in zip(masks, need, thr):
+    for mask, n, t in zip(masks, need, gather(thr_todo, cells_ve)):
         n = n[cells_ve]
-        mask.ravel()[flat[index[n]]] = d[n] < t[index[n]]
+        if np.any(n):
+            mask.ravel()[flat[index[n]]] = d[n] < (t if np.ndim(t) == 0 else t[n])
     return masks

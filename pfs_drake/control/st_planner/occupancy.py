@@ -17,6 +17,7 @@ from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.prediction.narrow_phase import (
     classification_margin,
     classify_blocks,
+    gather,
     inner_radius,
     levels_by_bounds,
     vertex_angle_factor,
@@ -183,8 +184,7 @@ class _StOccupancy:
                 for o in outers[1:]
             ]
             return [c, h, s, *further]
-        n_rows = len(outers[0])
-        thresholds = [np.zeros(n_rows), np.full(n_rows, self.clearance), *outers]
+        thresholds = [0.0, self.clearance, *outers]
         gates = [outers[0], outers[0], *outers]
         rho_robot, rho, kappa = self._narrow_constants()
         kappa = min(kappa[j] for j in group)
@@ -206,8 +206,8 @@ class _StOccupancy:
         inside, decided = classify_blocks(
             upper,
             gap,
-            [t.take(rows) for t in thresholds],
-            [g.take(rows) for g in gates],
+            gather(thresholds, rows),
+            gather(gates, rows),
             classification_margin(self.robot_grid, posed, kappa),
         )
         t_idx, s_idx = _block_cells(rows[~decided], starts[~decided], i_lo, n_s)
