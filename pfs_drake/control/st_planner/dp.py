@@ -207,12 +207,23 @@ class _DynamicProgram:
         earlier rule penalised only slow states): a robot still moving into
         a head-on obstacle's future sweep is as lost as one waiting in it."""
         n_look, ns = later_occ.shape
+        escapes = self._escapes[q_lo:q_hi]  # (n, 3, n_look)
+        if not later_occ.any():  # an empty level (often the contact one)
+            return np.zeros(len(escapes), dtype=bool)
         pad = np.zeros((n_look, ns + 1), dtype=bool)
         # Cell i is touched when the position lies in [s_i, s_{i+1}].
         pad[:, :ns] = later_occ
         pad[:, : ns - 1] |= later_occ[:, 1:]
-        hit = pad.ravel().take(self._escapes[q_lo:q_hi]).any(axis=2)  # (n, 3)
-        return hit.all(axis=1)
+        flat = pad.ravel()
+        # All three escapes hit: each later escape only where the earlier
+        # ones all did (the same booleans as hitting every one).
+        doomed = flat.take(escapes[:, 0]).any(axis=1)
+        for e in range(1, escapes.shape[1]):
+            rows = np.flatnonzero(doomed)
+            if len(rows) == 0:
+                break
+            doomed[rows] = flat.take(escapes[rows, e]).any(axis=1)
+        return doomed
 
     def _blocked_rows(self):
         """The interpolation matrix with its rows by blocks of `_DP_BLOCK`
