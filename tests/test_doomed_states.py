@@ -43,3 +43,73 @@ def test_lazy_escapes_equal_the_direct_formula(planner, density):
         np.testing.assert_array_equal(got, want)
         if density >= 0.5:
             assert want.any()
+
+
+def test_among_restricts_to_a_containing_levels_doomed_states(planner):
+    """A level inside another is doomed only where that one is: evaluated
+    among those states, the same booleans as evaluated everywhere."""
+    rng = np.random.default_rng(5)
+    n_look = planner._escapes.shape[2]
+    ns = len(planner.s_grid)
+    for density in (0.05, 0.3, 0.7):
+        outer = rng.random((n_look, ns)) < density
+        inner = outer & (rng.random((n_look, ns)) < 0.6)
+        among = planner.doomed_states(outer)
+        np.testing.assert_array_equal(
+            planner.doomed_states(inner, among=among), planner.doomed_states(inner)
+        )
+        assert not np.any(planner.doomed_states(inner) & ~among)
+
+
+def test_closed_loop_unchanged_by_the_nested_levels(case_study, monkeypatch):
+    """The graded look-ahead (the default) with its nested levels' states
+    restricted, and with every level evaluated on every state: the same
+    log bit for bit (the same booleans feed the same arithmetic), the
+    planner's wall-clock column aside; the restriction was used."""
+    import dataclasses
+
+    from pfs_drake.control.st_planner.dp import _DynamicProgram
+    from pfs_drake.sim.simulate import simulate
+
+    scenario, offline = case_study
+    box = scenario.obstacles[0]
+    path = offline.path
+    extra = []
+    for k, frac in enumerate((0.3, 0.45, 0.6, 0.75)):
+        s = frac * path.length
+        t = path.derivative(s)[:2]
+        normal = np.array([-t[1], t[0]]) / np.linalg.norm(t)
+        centre = path.position(s)[:2] + 1.2 * normal
+        extra.append(
+            dataclasses.replace(
+                box,
+                name=f"c{k}",
+                position=[float(centre[0]), float(centre[1])],
+                velocity=[float(-0.25 * normal[0]), float(-0.25 * normal[1])],
+                acceleration=[0.0, 0.0],
+            )
+        )
+    sc = dataclasses.replace(
+        scenario,
+        obstacles=[box, *extra],
+        controller=dataclasses.replace(
+            scenario.controller, allocation_formulation="none"
+        ),
+    )
+    used = {"among": 0}
+    doomed = _DynamicProgram.doomed_states
+
+    def counting(self, occ, q_lo=0, q_hi=None, among=None):
+        used["among"] += among is not None
+        return doomed(self, occ, q_lo, q_hi, among)
+
+    def everywhere(self, occ, q_lo=0, q_hi=None, among=None):
+        return doomed(self, occ, q_lo, q_hi)
+
+    monkeypatch.setattr(_DynamicProgram, "doomed_states", counting)
+    fast = simulate(sc, controller="st_planner", offline=offline)
+    monkeypatch.setattr(_DynamicProgram, "doomed_states", everywhere)
+    plain = simulate(sc, controller="st_planner", offline=offline)
+    keep = [i for i, c in enumerate(fast.columns) if not c.endswith("_ms")]
+    np.testing.assert_array_equal(fast.log[:, keep], plain.log[:, keep])
+    assert used["among"] > 0

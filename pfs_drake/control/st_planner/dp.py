@@ -192,7 +192,11 @@ class _DynamicProgram:
         return flat
 
     def doomed_states(
-        self, later_occ: np.ndarray, q_lo: int = 0, q_hi: int | None = None
+        self,
+        later_occ: np.ndarray,
+        q_lo: int = 0,
+        q_hi: int | None = None,
+        among: np.ndarray | None = None,
     ) -> np.ndarray:
         """(q_hi - q_lo,) bool: the DP states q_lo..q_hi - 1 (q_hi None: to
         the last) from which none
@@ -205,7 +209,12 @@ class _DynamicProgram:
         the path down to below it, or one crossing where it must stop), is
         not a place to end the horizon in. Speed alone does not tell (the
         earlier rule penalised only slow states): a robot still moving into
-        a head-on obstacle's future sweep is as lost as one waiting in it."""
+        a head-on obstacle's future sweep is as lost as one waiting in it.
+
+        among: optional (q_hi - q_lo,) bool, the only states that may be
+        doomed (the others are returned False unevaluated): those doomed in
+        an occupancy containing this one (a state doomed here is doomed
+        there: every escape that hits here hits there)."""
         n_look, ns = later_occ.shape
         escapes = self._escapes[q_lo:q_hi]  # (n, 3, n_look)
         if not later_occ.any():  # an empty level (often the contact one)
@@ -217,7 +226,12 @@ class _DynamicProgram:
         flat = pad.ravel()
         # All three escapes hit: each later escape only where the earlier
         # ones all did (the same booleans as hitting every one).
-        doomed = flat.take(escapes[:, 0]).any(axis=1)
+        if among is None:
+            doomed = flat.take(escapes[:, 0]).any(axis=1)
+        else:
+            doomed = np.zeros(len(escapes), dtype=bool)
+            rows = np.flatnonzero(among)
+            doomed[rows] = flat.take(escapes[rows, 0]).any(axis=1)
         for e in range(1, escapes.shape[1]):
             rows = np.flatnonzero(doomed)
             if len(rows) == 0:
@@ -357,9 +371,16 @@ class _DynamicProgram:
         V = self._terminal[q_lo : q_lo + n_hi * nv].reshape(n_hi, nv)
         levels = [(later, _SOFT)] if isinstance(later, np.ndarray) else later or []
         extra = 0.0
+        done = []  # (occupancy, its doomed states) of the levels so far
         for occ, price in levels:
             if np.any(occ[:, i_lo:]):
-                doomed = self.doomed_states(occ, q_lo, q_lo + n_hi * nv)
+                # The graded levels are nested: a level inside an earlier
+                # one (checked) is doomed only where that one is.
+                among = next(
+                    (d for o, d in reversed(done) if not np.any(occ > o)), None
+                )
+                doomed = self.doomed_states(occ, q_lo, q_lo + n_hi * nv, among)
+                done.append((occ, doomed))
                 extra = np.maximum(extra, price * doomed.reshape(n_hi, nv))
         V = V + extra
         W_layers = [None] * K
