@@ -33,6 +33,8 @@ from pfs_drake.prediction.occupancy import (
 # case study's grid spans ~0.2 m of path, so its disc is barely larger than
 # the footprint's own.
 _BLOCK = 16
+# Cells per sub-block of the narrow phase's second level (divides _BLOCK).
+_SUB_BLOCK = 4
 # Slack [m] on the broad phase's bound for the rounding of the distances
 # (~1e-15 m on metre-sized scenes; far below any clearance).
 _BROAD_MARGIN = 1e-9
@@ -49,11 +51,12 @@ def _row_extents(occ: np.ndarray):
     return rows, first, last
 
 
-def _block_cells(rows, starts, i_lo: int, n_s: int):
-    """(row, cell) indices of the cells of the blocks starting at cells
-    `starts` at rows `rows` (pairs), those from cell i_lo on."""
-    s_idx = (np.asarray(starts)[:, None] + np.arange(_BLOCK)).ravel()
-    t_idx = np.repeat(rows, _BLOCK)
+def _block_cells(rows, starts, i_lo: int, n_s: int, width: int = _BLOCK):
+    """(row, cell) indices of the cells of the blocks of `width` cells
+    starting at cells `starts` at rows `rows` (pairs), those from cell i_lo
+    on."""
+    s_idx = (np.asarray(starts)[:, None] + np.arange(width)).ravel()
+    t_idx = np.repeat(rows, width)
     valid = (s_idx >= i_lo) & (s_idx < n_s)
     return t_idx[valid], s_idx[valid]
 
@@ -210,7 +213,23 @@ class _StOccupancy:
             gather(gates, rows),
             classification_margin(self.robot_grid, posed, kappa),
         )
-        t_idx, s_idx = _block_cells(rows[~decided], starts[~decided], i_lo, n_s)
+        # Then the undecided blocks' sub-blocks (`_sub_blocks`), the same way.
+        rho_rows = np.repeat(rho[group], n_t)
+        und = ~decided
+        sb_rows, sb_starts, inside_sb, decided_sb = self._classify_sub_blocks(
+            rows[und],
+            starts[und],
+            posed,
+            rho_robot,
+            rho_rows,
+            thresholds,
+            gates,
+            classification_margin(self.robot_grid, posed, kappa),
+            i_lo,
+        )
+        t_idx, s_idx = _block_cells(
+            sb_rows[~decided_sb], sb_starts[~decided_sb], i_lo, n_s, _SUB_BLOCK
+        )
         masks = levels_by_bounds(
             self.robot_grid,
             posed,
@@ -219,15 +238,70 @@ class _StOccupancy:
             gates,
             outers[0],
             rho_robot,
-            np.repeat(rho[group], n_t),
+            rho_rows,
             kappa,
         )
-        for mask, full in zip(masks, inside):
+        for mask, full, part in zip(masks, inside, inside_sb):
             full &= decided
             if np.any(full):
                 t_in, s_in = _block_cells(rows[full], starts[full], i_lo, n_s)
                 mask[t_in, s_in] = True
+            part &= decided_sb
+            if np.any(part):
+                t_in, s_in = _block_cells(
+                    sb_rows[part], sb_starts[part], i_lo, n_s, _SUB_BLOCK
+                )
+                mask[t_in, s_in] = True
         return masks
+
+    def _sub_blocks(self):
+        """The robot's grid by `_SUB_BLOCK` cells: (first cell (n_sb,),
+        centres (n_sb, 2) [m] of the cells' centres' bounding box, spreads
+        (n_sb,) [m]: the largest distance of a cell centre from it)."""
+        if self._sub is None:
+            c = self.robot_grid.centres
+            first = np.arange(0, len(c), _SUB_BLOCK)
+            lo = np.minimum.reduceat(c, first, axis=0)
+            hi = np.maximum.reduceat(c, first, axis=0)
+            centres = 0.5 * (lo + hi)
+            owner = np.repeat(np.arange(len(first)), np.diff([*first, len(c)]))
+            dist = np.sqrt(((c - centres[owner]) ** 2).sum(axis=1))
+            self._sub = (first, centres, np.maximum.reduceat(dist, first))
+        return self._sub
+
+    def _classify_sub_blocks(
+        self, rows, starts, posed, rho_robot, rho_rows, thresholds, gates, margin, i_lo
+    ):
+        """`classify_blocks` of the sub-blocks of the blocks starting at
+        cells `starts` at rows `rows` (those with cells from i_lo on): the
+        bounds of the blocks' (centre distance -/+ the sub-block's spread,
+        less the enclosing or inner radii; a non-finite distance decides
+        nothing). Returns (rows, first cells, per level inside, decided) of
+        the sub-blocks."""
+        first, centres, spread = self._sub_blocks()
+        per = _BLOCK // _SUB_BLOCK
+        sb = ((starts // _SUB_BLOCK)[:, None] + np.arange(per)).ravel()
+        sb_rows = np.repeat(rows, per)
+        valid = (sb < len(first)) & ((sb + 1) * _SUB_BLOCK > i_lo)
+        sb, sb_rows = sb[valid], sb_rows[valid]
+        oc = posed.centres
+        dx = oc[:, 0].take(sb_rows) - centres[sb, 0]
+        dy = oc[:, 1].take(sb_rows) - centres[sb, 1]
+        centre = np.sqrt(dx * dx + dy * dy)
+        finite = np.isfinite(centre)
+        r_o = np.asarray(posed.radius, dtype=float)
+        r_o = r_o if r_o.ndim == 0 else r_o.take(sb_rows)
+        with np.errstate(invalid="ignore"):
+            lower = centre - spread[sb] - (self.robot_grid.radius + r_o)
+            upper = centre + spread[sb] - (rho_robot + rho_rows.take(sb_rows))
+        inside, decided = classify_blocks(
+            np.where(finite, upper + _BROAD_MARGIN, np.inf),
+            np.where(finite, lower - _BROAD_MARGIN, -np.inf),
+            gather(thresholds, sb_rows),
+            gather(gates, sb_rows),
+            margin,
+        )
+        return sb_rows, first[sb], inside, decided
 
     def _narrow_constants(self):
         """The narrow phase's constants of the footprints (computed once):

@@ -127,6 +127,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         self._blocks = None
         # The narrow phase's footprint constants (`_narrow_constants`).
         self._narrow_consts = None
+        self._sub = None
         # `row_extents`' memo while a replan runs (None between replans).
         self._extents = None
         # The predicted set of each obstacle (poses and inflation).
