@@ -393,10 +393,13 @@ def test_planner_bounds_equal_cells_and_the_separate_half_pass(
     import pfs_drake.control.st_planner.occupancy as st_occupancy
     from pfs_drake.sim.diagram import MakePfsDiagram
 
-    whole = {"blocks": 0}
+    whole = {"blocks": 0, "calls": 0}
 
     def counting(*args):
         inside, decided = narrow.classify_blocks(*args)
+        # The first call of a pass is the 16-cell blocks', the second the
+        # sub-blocks'.
+        whole["calls"] += 1
         whole["blocks"] += int(np.count_nonzero(decided & inside[2]))
         return inside, decided
 
@@ -427,6 +430,7 @@ def test_planner_bounds_equal_cells_and_the_separate_half_pass(
             np.testing.assert_array_equal(g, h)
         assert any(m.any() for m in got[0])
     assert whole["blocks"] > 0 or not young
+    assert whole["calls"] % 2 == 0 and whole["calls"] > 0
 
 
 def test_closed_loop_log_unchanged(scene, monkeypatch):
