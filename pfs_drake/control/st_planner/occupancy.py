@@ -14,6 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 from pfs_drake.control.st_planner.params import PASS, YIELD
+from pfs_drake.prediction.narrow_phase import (
+    classification_margin,
+    classify_blocks,
+    gather,
+    inner_radius,
+    levels_by_bounds,
+    vertex_angle_factor,
+)
 from pfs_drake.prediction.occupancy import (
     STACKED_MODELS,
     occupancy_levels_from_posed,
@@ -25,6 +33,8 @@ from pfs_drake.prediction.occupancy import (
 # case study's grid spans ~0.2 m of path, so its disc is barely larger than
 # the footprint's own.
 _BLOCK = 16
+# Cells per sub-block of the narrow phase's second level (divides _BLOCK).
+_SUB_BLOCK = 4
 # Slack [m] on the broad phase's bound for the rounding of the distances
 # (~1e-15 m on metre-sized scenes; far below any clearance).
 _BROAD_MARGIN = 1e-9
@@ -39,6 +49,16 @@ def _row_extents(occ: np.ndarray):
     first = sub.argmax(axis=1)
     last = occ.shape[1] - 1 - sub[:, ::-1].argmax(axis=1)
     return rows, first, last
+
+
+def _block_cells(rows, starts, i_lo: int, n_s: int, width: int = _BLOCK):
+    """(row, cell) indices of the cells of the blocks of `width` cells
+    starting at cells `starts` at rows `rows` (pairs), those from cell i_lo
+    on."""
+    s_idx = (np.asarray(starts)[:, None] + np.arange(width)).ravel()
+    t_idx = np.repeat(rows, width)
+    valid = (s_idx >= i_lo) & (s_idx < n_s)
+    return t_idx[valid], s_idx[valid]
 
 
 class _StOccupancy:
@@ -65,57 +85,238 @@ class _StOccupancy:
         `times` [s] from now
         (default the N+1 knots). Only the cells from the one holding s_min
         [m] on are evaluated (the others are left free): a robot at s_min
-        never goes back. inflation_scale [-] multiplies the inflation (the
-        graded look-ahead's half ring, `StPlanner._lookahead`).
+        never goes back. inflation_scale [-] multiplies the inflation.
 
         One pass for all obstacles: the prediction (`_predict_all`), the
-        broad phase (`_block_gaps`) and, per vertex count, one closed-form
-        evaluation of every candidate cell of every kept obstacle
-        (`occupancy_levels_from_posed` on the stacked footprints, each cell
-        with the arithmetic of a call per obstacle, so the same cells; the
-        per-obstacle loop it replaces is tests/test_broad_phase.py's
+        broad phase (`_block_gaps`) and, per vertex count, the narrow phase
+        of every candidate cell of every kept obstacle on the stacked
+        footprints (`narrow_phase`: "bounds", the default, classifies the
+        cells from bounds on their distance and evaluates only those near a
+        level's boundary, `levels_by_bounds`; "cells" evaluates every
+        candidate cell, `occupancy_levels_from_posed`: the same masks,
+        tested; the
+        per-obstacle loop both replace is tests/test_broad_phase.py's
         oracle). The masks of an obstacle are views of one (n_obstacles,
         n_t, n_s) array per level; a culled or unknown obstacle's are all
         False."""
+        soft, hard, contact, _ = self.occupancy_graded(
+            estimates, covariances, times, s_min, (inflation_scale,)
+        )
+        return soft, hard, contact
+
+    def occupancy_graded(
+        self, estimates, covariances, times, s_min: float, scales
+    ) -> tuple[list, list, list, list]:
+        """`occupancy_levels` with the inflation times scales[0] (soft, hard,
+        contact) and, per further scale c of `scales` (each <= scales[0]),
+        the soft occupancy with the inflation times c, from the same pass:
+        the masks of `occupancy_levels(..., inflation_scale=c)[0]` (a cell's
+        plain distance with the larger outer threshold is the one with the
+        smaller wherever its separating-axis gap is below the smaller,
+        `narrow_phase._cells_levels`). Returns (soft, hard, contact,
+        [soft of each further scale])."""
         times = self.tau if times is None else np.asarray(times, float)
+        scales = [float(c) for c in scales]
+        if any(not (c <= scales[0]) for c in scales[1:]):
+            raise ValueError(f"scales must not exceed the first one, got {scales}")
         n_s, n_t = len(self.s_grid), len(times)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
         predicted = self._predict_all(estimates, covariances, times)
-        if inflation_scale != 1.0:
+        inflations = [
+            [None if p is None else c * p[1] for p in predicted] for c in scales
+        ]
+        if scales[0] != 1.0:
             predicted = [
-                None if p is None else (p[0], inflation_scale * p[1]) for p in predicted
+                None if p is None else (p[0], i)
+                for p, i in zip(predicted, inflations[0])
             ]
         gaps = self._block_gaps(predicted, i_lo)
-        # contact, hard, inflated
-        levels = np.zeros((3, len(self.obstacles), n_t, n_s), dtype=bool)
+        # contact, hard, soft, soft of the further scales
+        levels = np.zeros((2 + len(scales), len(self.obstacles), n_t, n_s), dtype=bool)
         near = [j for j, gap in enumerate(gaps) if gap is not None]
         groups: dict[int, list] = {}
         for j in near:
             groups.setdefault(len(self.obstacles[j].vertices), []).append(j)
         for group in groups.values():
-            poses = np.stack([predicted[j][0] for j in group])  # (k, n_t, 3)
-            outer = self.clearance + np.stack([predicted[j][1] for j in group])
-            posed = pose_footprints_stack(
-                [self.obstacles[j] for j in group],
-                poses[:, :, 0],
-                poses[:, :, 1],
-                poses[:, :, 2],
-            )
-            t_idx, s_idx = self._candidate_cells_stack(
-                np.stack([gaps[j] for j in group]), outer, i_lo, n_s
-            )
+            masks = self._narrow(group, predicted, inflations, gaps, i_lo)
+            for level, mask in enumerate(masks):
+                levels[level, group] = mask.reshape(len(group), n_t, n_s)
+        contact, hard, soft, *further = (list(level) for level in levels)
+        return soft, hard, contact, further
+
+    # The narrow phase of `occupancy_levels`: "bounds" or "cells" (the plain
+    # per-cell computation; the same masks, kept as the tests' oracle).
+    narrow_phase = "bounds"
+
+    def _narrow(self, group, predicted, inflations, gaps, i_lo: int) -> list:
+        """The masks (contact, hard, soft, soft of each further scale), each
+        (k n_t, n_s), of the k obstacles `group` (equal vertex counts)."""
+        n_s = len(self.s_grid)
+        poses = np.stack([predicted[j][0] for j in group])  # (k, n_t, 3)
+        outers = [
+            (self.clearance + np.stack([inf[j] for j in group])).ravel()
+            for inf in inflations
+        ]
+        posed = pose_footprints_stack(
+            [self.obstacles[j] for j in group],
+            poses[:, :, 0],
+            poses[:, :, 1],
+            poses[:, :, 2],
+        )
+        block_gaps = np.stack([gaps[j] for j in group])
+        k, n_t, _ = block_gaps.shape
+        r, t_b, b = np.nonzero(~(block_gaps >= outers[0].reshape(k, n_t)[:, :, None]))
+        rows = r * n_t + t_b
+        first, _, radii = self._robot_blocks()
+        kept = first + _BLOCK > i_lo
+        starts = first[kept][b]
+        if self.narrow_phase == "cells":
+            t_idx, s_idx = _block_cells(rows, starts, i_lo, n_s)
             c, h, s = occupancy_levels_from_posed(
                 self.robot_grid,
                 posed,
                 self.clearance,
-                outer.ravel(),
+                outers[0],
                 core=0.0,
                 cells=(t_idx, s_idx),
             )
-            for level, mask in enumerate((c, h, s)):
-                levels[level, group] = mask.reshape(len(group), n_t, n_s)
-        contact, hard, soft = (list(level) for level in levels)
-        return soft, hard, contact
+            further = [
+                occupancy_levels_from_posed(
+                    self.robot_grid, posed, self.clearance, o, cells=(t_idx, s_idx)
+                )[1]
+                for o in outers[1:]
+            ]
+            return [c, h, s, *further]
+        thresholds = [0.0, self.clearance, *outers]
+        gates = [outers[0], outers[0], *outers]
+        rho_robot, rho, kappa = self._narrow_constants()
+        kappa = min(kappa[j] for j in group)
+        # Blocks first: every cell centre of a block lies within its disc's
+        # radius less the footprint's of the disc's centre, so the block's
+        # centre distance (its gap plus the radii, `_block_gaps`) plus that
+        # spread, minus the inner radii, bounds each cell's distance above.
+        gap = block_gaps[r, t_b, b]
+        group_rho = rho[group][r]
+        upper = np.where(
+            np.isfinite(gap),
+            gap
+            + (2.0 * radii[kept][b] - self.robot_grid.radius)
+            + self._obstacle_radii[group][r]
+            + _BROAD_MARGIN
+            - (rho_robot + group_rho),
+            np.inf,
+        )
+        inside, decided = classify_blocks(
+            upper,
+            gap,
+            gather(thresholds, rows),
+            gather(gates, rows),
+            classification_margin(self.robot_grid, posed, kappa),
+        )
+        # Then the undecided blocks' sub-blocks (`_sub_blocks`), the same way.
+        rho_rows = np.repeat(rho[group], n_t)
+        und = ~decided
+        sb_rows, sb_starts, inside_sb, decided_sb = self._classify_sub_blocks(
+            rows[und],
+            starts[und],
+            posed,
+            rho_robot,
+            rho_rows,
+            thresholds,
+            gates,
+            classification_margin(self.robot_grid, posed, kappa),
+            i_lo,
+        )
+        t_idx, s_idx = _block_cells(
+            sb_rows[~decided_sb], sb_starts[~decided_sb], i_lo, n_s, _SUB_BLOCK
+        )
+        masks = levels_by_bounds(
+            self.robot_grid,
+            posed,
+            (t_idx, s_idx),
+            thresholds,
+            gates,
+            outers[0],
+            rho_robot,
+            rho_rows,
+            kappa,
+        )
+        for mask, full, part in zip(masks, inside, inside_sb):
+            full &= decided
+            if np.any(full):
+                t_in, s_in = _block_cells(rows[full], starts[full], i_lo, n_s)
+                mask[t_in, s_in] = True
+            part &= decided_sb
+            if np.any(part):
+                t_in, s_in = _block_cells(
+                    sb_rows[part], sb_starts[part], i_lo, n_s, _SUB_BLOCK
+                )
+                mask[t_in, s_in] = True
+        return masks
+
+    def _sub_blocks(self):
+        """The robot's grid by `_SUB_BLOCK` cells: (first cell (n_sb,),
+        centres (n_sb, 2) [m] of the cells' centres' bounding box, spreads
+        (n_sb,) [m]: the largest distance of a cell centre from it)."""
+        if self._sub is None:
+            c = self.robot_grid.centres
+            first = np.arange(0, len(c), _SUB_BLOCK)
+            lo = np.minimum.reduceat(c, first, axis=0)
+            hi = np.maximum.reduceat(c, first, axis=0)
+            centres = 0.5 * (lo + hi)
+            owner = np.repeat(np.arange(len(first)), np.diff([*first, len(c)]))
+            dist = np.sqrt(((c - centres[owner]) ** 2).sum(axis=1))
+            self._sub = (first, centres, np.maximum.reduceat(dist, first))
+        return self._sub
+
+    def _classify_sub_blocks(
+        self, rows, starts, posed, rho_robot, rho_rows, thresholds, gates, margin, i_lo
+    ):
+        """`classify_blocks` of the sub-blocks of the blocks starting at
+        cells `starts` at rows `rows` (those with cells from i_lo on): the
+        bounds of the blocks' (centre distance -/+ the sub-block's spread,
+        less the enclosing or inner radii; a non-finite distance decides
+        nothing). Returns (rows, first cells, per level inside, decided) of
+        the sub-blocks."""
+        first, centres, spread = self._sub_blocks()
+        per = _BLOCK // _SUB_BLOCK
+        sb = ((starts // _SUB_BLOCK)[:, None] + np.arange(per)).ravel()
+        sb_rows = np.repeat(rows, per)
+        valid = (sb < len(first)) & ((sb + 1) * _SUB_BLOCK > i_lo)
+        sb, sb_rows = sb[valid], sb_rows[valid]
+        oc = posed.centres
+        dx = oc[:, 0].take(sb_rows) - centres[sb, 0]
+        dy = oc[:, 1].take(sb_rows) - centres[sb, 1]
+        centre = np.sqrt(dx * dx + dy * dy)
+        finite = np.isfinite(centre)
+        r_o = np.asarray(posed.radius, dtype=float)
+        r_o = r_o if r_o.ndim == 0 else r_o.take(sb_rows)
+        with np.errstate(invalid="ignore"):
+            lower = centre - spread[sb] - (self.robot_grid.radius + r_o)
+            upper = centre + spread[sb] - (rho_robot + rho_rows.take(sb_rows))
+        inside, decided = classify_blocks(
+            np.where(finite, upper + _BROAD_MARGIN, np.inf),
+            np.where(finite, lower - _BROAD_MARGIN, -np.inf),
+            gather(thresholds, sb_rows),
+            gather(gates, sb_rows),
+            margin,
+        )
+        return sb_rows, first[sb], inside, decided
+
+    def _narrow_constants(self):
+        """The narrow phase's constants of the footprints (computed once):
+        the robot's `inner_radius` [m], the obstacles' (n_obstacles,) [m],
+        and per obstacle the least `vertex_angle_factor` of its footprint
+        and the robot's."""
+        if self._narrow_consts is None:
+            rho_robot = inner_radius(self.robot.footprint_polygon)
+            rho = np.array([inner_radius(p) for p in self.obstacles])
+            angle = vertex_angle_factor(self.robot.footprint_polygon.vertices)
+            kappa = [
+                min(angle, vertex_angle_factor(p.vertices)) for p in self.obstacles
+            ]
+            self._narrow_consts = (rho_robot, rho, kappa)
+        return self._narrow_consts
 
     def _predict_all(self, estimates, covariances, times) -> list:
         """Per obstacle `OccupancyPredictor.predict` (poses, inflation) at
@@ -224,10 +425,7 @@ class _StOccupancy:
         first = first[first + _BLOCK > i_lo]
         k, n_t, _ = gaps.shape
         r, t_b, b = np.nonzero(~(gaps >= np.asarray(outer, float)[:, :, None]))
-        s_idx = (first[b][:, None] + np.arange(_BLOCK)).ravel()
-        t_idx = np.repeat(r * n_t + t_b, _BLOCK)
-        valid = (s_idx >= i_lo) & (s_idx < n_s)
-        return t_idx[valid], s_idx[valid]
+        return _block_cells(r * n_t + t_b, first[b], i_lo, n_s)
 
     def profile_blocked(self, occupied: np.ndarray, s_prof: np.ndarray) -> bool:
         """Whether a profile at the knots touches an occupied cell (the
