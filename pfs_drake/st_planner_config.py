@@ -283,3 +283,15 @@ class StPlannerConfig:
         "keeps able to stop short of the lowest cell ahead that a young track's "
         "predicted set touches (0: no such rule)",
     )
+    # Apollo's planner keeps the previous trajectory where a new one agrees
+    # with it near the start. Under the shipped sensor noise each replan's
+    # QP start moved by +-0.01-0.03 m/s^2 from the last (a following or
+    # waiting robot; docs/results/st_planner_sticky.md), each a 1-2 N swing
+    # of u on the campaign's 60 kg robot that the tracking law follows.
+    stitch_da: float = setting(
+        0.0,
+        Range("m/s^2", 0.0, 100.0),
+        "keep the tracked plan's remainder while a replan's first segment "
+        "accelerates within this of it and the remainder is clear of the new "
+        "occupancy (0: off; `sticky.stitch_agrees`)",
+    )

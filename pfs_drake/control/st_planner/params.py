@@ -181,6 +181,14 @@ class StPlannerParams:
             this [m/s]; the cells from the lowest one ahead that a young
             track's set touches count as clearance-occupied
             (`settle.wall_cell`; 0: no such rule).
+        stitch_da: [m/s^2] a replan's QP/DP plan whose acceleration over its
+            first segment (the first dp_substeps knots) is within this of
+            the tracked plan's is replaced by the tracked plan's remainder
+            (its status, made_at and jerk form; qp_result "stitched") when
+            the robot is on that remainder, it is at most half the horizon
+            old, takes every obstacle's side the new plan takes and is clear
+            of the occupancy level the new plan was made against
+            (`StPlanner._stitched`; 0: off).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -232,6 +240,7 @@ class StPlannerParams:
     lookahead_levels: str = default_of(StPlannerConfig, "lookahead_levels")
     velocity_cover: bool = default_of(StPlannerConfig, "velocity_cover")
     settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
+    stitch_da: float = default_of(StPlannerConfig, "stitch_da")
 
     def __post_init__(self):
         for name in (
@@ -269,6 +278,7 @@ class StPlannerParams:
             "drive_on_force",
             "depart_distance",
             "settle_sigma_v",
+            "stitch_da",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

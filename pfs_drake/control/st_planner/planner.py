@@ -46,7 +46,9 @@ from pfs_drake.control.st_planner.sticky import (
     hold_penalty,
     must_pass,
     nearest_occupied_ahead,
+    shifted_profile,
     standstill,
+    stitch_agrees,
 )
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
@@ -242,10 +244,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             return None
         # Shifted by m knots (the replans fall on the knots), the tail
         # continued at the last speed (replaced by a new plan before use).
-        tail = np.arange(1, m + 1) * dt
-        s = np.concatenate([s_p[m:], np.minimum(s_p[-1] + v_p[-1] * tail, self.s_f)])
-        v = np.concatenate([v_p[m:], np.full(m, v_p[-1])])
-        a = np.concatenate([a_p[m:], np.zeros(m)])
+        s, v, a = shifted_profile(s_p, v_p, a_p, m, dt, self.s_f)
         # A plan that had to cross the inflation ring is checked against the
         # hard occupancy, as it was made.
         avoid = union
@@ -256,6 +255,36 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         if self.profile_blocked(avoid[: self.N + 1 - m], s[: self.N + 1 - m]):
             return None
         return status, s, v, a, bool(jerk_form), float(cost), float(made_at)
+
+    def _stitched(self, t, s0, v0, previous, new, avoid, occs):
+        """The tracked plan's remainder in place of the new plan `new` (s, v,
+        a) if it is to be kept (`stitch_da`, see `StPlannerParams`), as
+        (status, s, v, a, jerk_form, made_at); else None. `avoid`: the
+        occupancy the new plan's corridor kept out of."""
+        p = self.params
+        if p.stitch_da <= 0 or previous is None:
+            return None
+        t_p, status, s_p, v_p, a_p, jerk_form, _, made_at = previous
+        if status not in (PLAN_QP, PLAN_DP) or not math.isfinite(made_at):
+            return None
+        dt = p.dt_plan
+        m = int(round((t - t_p) / dt))
+        # The tracked part stays within the plan's own knots (its tail
+        # continued at the last speed is never reached while kept).
+        if m < 1 or abs(t - t_p - m * dt) > 1e-6 or t - made_at > 0.5 * p.horizon:
+            return None
+        s, v, a = shifted_profile(s_p, v_p, a_p, m, dt, self.s_f)
+        tol_s = p.stitch_ds if p.stitch_ds > 0 else _KEEP_DS
+        tol_v = p.stitch_dv if p.stitch_dv > 0 else _KEEP_DV
+        if abs(s[0] - s0) > tol_s or abs(v[0] - v0) > tol_v:
+            return None
+        if not stitch_agrees(new[2], a, p.dp_substeps, p.stitch_da):
+            return None
+        if self.profile_blocked(avoid, s):
+            return None
+        if np.any(self.decisions(occs, s) != self.decisions(occs, new[0])):
+            return None
+        return status, s, v, a, bool(jerk_form), float(made_at)
 
     def initial_retiming(self) -> tuple[float, float, float]:
         """The re-timing (t0, sigma0, k) that reproduces the nominal plan."""
@@ -605,4 +634,10 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         )
         if rest is not None:
             return finish(status, *rest, False, cost, lo, hi, name)
+        kept = self._stitched(t, s0, v0, previous, prof, avoid, occs)
+        if kept is not None:
+            status, s_k, v_k, a_k, jerk_k, made_at = kept
+            return finish(
+                status, s_k, v_k, a_k, jerk_k, cost, lo, hi, "stitched", made_at
+            )
         return finish(status, *prof, ok, cost, lo, hi, name)

@@ -27,6 +27,11 @@ Each is a small pure function or class here; `StPlanner.plan` and
   ahead of or behind the profile, instead of the majority of the knots
   (which changes with the noise halfway through a head-on obstacle's going
   by a waiting robot).
+- **Plan stitching** (`shifted_profile`, `stitch_agrees`; `stitch_da`,
+  Apollo's keeping of the previous trajectory): a replan's new plan whose
+  first segment accelerates within `stitch_da` of the tracked plan's is
+  replaced by the tracked plan's remainder, where that is still clear of
+  the new occupancy, so that the noisy replans' start jitter is not tracked.
 - **Jerk limit** (`jerk_limited`): the tracked reference's acceleration
   moves at most `jerk_max * dt` per control period.
 - **Standstill** (`standstill`, Autoware's stopped state): a robot at
@@ -217,6 +222,30 @@ def shifted_stop(s, v, a, m: int):
         np.concatenate([v[m:], np.zeros(pad)]),
         np.concatenate([a[m:], np.zeros(pad)]),
     )
+
+
+def shifted_profile(s, v, a, m: int, dt: float, s_end: float):
+    """A knot profile (s [m], v [m/s], a [m/s^2] at N+1 knots dt [s] apart)
+    shifted by m >= 1 knots: its knots m..N, then m knots continued at the
+    last speed (a = 0, s capped at s_end [m])."""
+    s, v, a = (np.asarray(x, float) for x in (s, v, a))
+    tail = np.arange(1, m + 1) * dt
+    return (
+        np.concatenate([s[m:], np.minimum(s[-1] + v[-1] * tail, s_end)]),
+        np.concatenate([v[m:], np.full(m, v[-1])]),
+        np.concatenate([a[m:], np.zeros(m)]),
+    )
+
+
+def stitch_agrees(a_new, a_old, n_first: int, tol: float) -> bool:
+    """Whether a new plan's accelerations a_new [m/s^2] at its knots 0 ..
+    n_first (its first segment) are all within tol [m/s^2] of the tracked
+    plan's a_old at the same times (tol 0: never)."""
+    if not tol > 0:
+        return False
+    k = int(n_first) + 1
+    d = np.abs(np.asarray(a_new, float)[:k] - np.asarray(a_old, float)[:k])
+    return bool(np.all(d <= tol))
 
 
 def stitched_start(s, v, s_ref, v_ref, tol_s: float, tol_v: float):
