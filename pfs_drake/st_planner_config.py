@@ -295,3 +295,16 @@ class StPlannerConfig:
         "accelerates within this of it and the remainder is clear of the new "
         "occupancy (0: off; `sticky.stitch_agrees`)",
     )
+    # The time-optimal nominal brakes into every dip of v_max(s) and
+    # accelerates out of it: two sign changes of u per dip (the `nominal`
+    # controller's median 7 on the shipped campaign). Holding a dip's lowest
+    # speed from where the plan first reaches it costs the faster stretch
+    # before it: on the shipped campaign's paths the cheapest dips cost
+    # ~0.5 % of T each (analysis/st_dip_fill.py; docs/results/st_planner_sticky.md).
+    dip_budget: float = setting(
+        0.0,
+        Range("", 0.0, 10.0),
+        "ride through the time-optimal plan's dips of v_max(s), cheapest first, "
+        "while they add at most this fraction of its final time (0: off; "
+        "`st_planner.dips`)",
+    )

@@ -227,6 +227,10 @@ class StPlannerController(ControllerPorts):
         initial[self._o_timers + num_obstacles : self._o_fs + 1] = np.nan
         initial[self._o_book] = -np.inf  # never replanned
         initial[self._o_book + 4 : self._o_book + 7] = planner.initial_retiming()
+        if planner.params.dip_budget > 0:
+            # The planner's reference (the filled plan) from the start, not
+            # the nominal input the other controllers track.
+            initial[self._o_book + 7] = 1.0
         initial[self._o_info] = PLAN_NOMINAL
         initial[self._o_info + 1 : self._o_info + 4] = np.nan
         self._xd = self.DeclareDiscreteState(initial)

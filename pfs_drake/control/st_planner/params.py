@@ -189,6 +189,11 @@ class StPlannerParams:
             old, takes every obstacle's side the new plan takes and is clear
             of the occupancy level the new plan was made against
             (`StPlanner._stitched`; 0: off).
+        dip_budget: [-] the planner re-times and tracks the time-optimal
+            plan with its dips of v_max(s) filled (held at the dip's lowest
+            speed, cheapest first) while they add at most this fraction of
+            its final time (`dips.filled_plan`; 0: off, the time-optimal
+            plan).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -241,6 +246,7 @@ class StPlannerParams:
     velocity_cover: bool = default_of(StPlannerConfig, "velocity_cover")
     settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
     stitch_da: float = default_of(StPlannerConfig, "stitch_da")
+    dip_budget: float = default_of(StPlannerConfig, "dip_budget")
 
     def __post_init__(self):
         for name in (
@@ -279,6 +285,7 @@ class StPlannerParams:
             "depart_distance",
             "settle_sigma_v",
             "stitch_da",
+            "dip_budget",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from pfs_drake.control.st_planner.dips import filled_plan
 from pfs_drake.control.st_planner.dp import _DynamicProgram
 from pfs_drake.control.st_planner.dp_loops import _DpLoops
 from pfs_drake.control.st_planner.limits import ForceLimits
@@ -95,6 +96,10 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         limits="actuator",
     ):
         self.path, self.robot, self.band = path, robot, band
+        if params.dip_budget > 0:
+            # The reference re-timed and tracked: the dips filled (the
+            # nominal's arrival time stays the target).
+            optimal = filled_plan(optimal, params.dip_budget)
         self.optimal, self.nominal = optimal, nominal
         self.params = params
         self.clearance = float(
@@ -287,8 +292,10 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         return status, s, v, a, bool(jerk_form), float(made_at)
 
     def initial_retiming(self) -> tuple[float, float, float]:
-        """The re-timing (t0, sigma0, k) that reproduces the nominal plan."""
-        return 0.0, 0.0, self.optimal.final_time / self.nominal.final_time
+        """The re-timing (t0, sigma0, k) that reproduces the nominal plan (with
+        `dip_budget`, the filled plan stretched to the nominal's final time
+        if that is later, else itself)."""
+        return 0.0, 0.0, min(1.0, self.optimal.final_time / self.nominal.final_time)
 
     def retiming_from(self, t: float, s: float) -> tuple[float, float, float]:
         """The nominal re-timed from (t [s], s [m]) to arrive at the nominal

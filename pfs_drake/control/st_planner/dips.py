@@ -1,0 +1,113 @@
+"""Riding through the dips of v_max(s) (`st_planner.dip_budget`, issue 23).
+
+The time-optimal plan brakes into every dip of the band's v_max(s) (a turn's
+skid limit) and accelerates out of it again: two sign changes of the input
+per dip. A profile that instead holds the dip's lowest speed from where its
+acceleration first reaches it (`fill`) does not brake there (a = 0: the
+input is the resistances, u = a(s) v^2 + m g z') and loses the time of the
+faster stretch before the dip. `filled` fills the cheapest dips first while
+the added time stays within a budget, and `filled_plan` turns the result into
+a `NominalPlan` on the same grid (its own constant force per interval from
+`SigmaSteps.interval_force`, the time-optimal plan's construction), which the
+planner then uses in place of the time-optimal plan.
+
+Profiles are sigma = v^2 [m^2/s^2] at the plan's grid points, spaced h [m].
+Units: m, s, N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from pfs_drake.offline.band import SigmaSteps
+from pfs_drake.offline.planner import NominalPlan
+
+# Speeds equal within this [m/s] are one level (the square root of the
+# plan's sigma round-off is ~1e-8 m/s).
+_EQ = 1e-7
+
+
+def profile_time(h, sigma) -> float:
+    """T [s] of a profile sigma at grid points spaced h [m] (constant
+    acceleration per interval: dt = 2 h / (v_i + v_{i+1}))."""
+    v = np.sqrt(np.maximum(np.asarray(sigma, float), 0.0))
+    return float(np.sum(2.0 * np.asarray(h, float) / (v[:-1] + v[1:])))
+
+
+def dips(sigma) -> list[tuple[int, int]]:
+    """(x, m) per dip of the profile sigma: m the first point of an interior
+    local minimum (a plateau counts as one) that the profile rises from
+    afterwards, x the last point before m at or below sigma[m] (where a
+    filled profile starts holding)."""
+    v = np.sqrt(np.maximum(np.asarray(sigma, float), 0.0))
+    out = []
+    n = len(v)
+    i = 1
+    while i < n - 1:
+        if v[i] < v[i - 1] - _EQ:
+            j = i
+            while j + 1 < n and abs(v[j + 1] - v[i]) <= _EQ:
+                j += 1  # a plateau at the minimum
+            if j + 1 < n and v[j + 1] > v[i] + _EQ:
+                below = np.flatnonzero(v[:i] <= v[i] + _EQ)
+                if len(below):
+                    out.append((int(below[-1]), i))
+            i = j + 1
+        else:
+            i += 1
+    return out
+
+
+def fill(sigma, x: int, m: int) -> np.ndarray:
+    """sigma with the dip (x, m) held at sigma[m] on [x, m] (never above
+    sigma: inside the band wherever sigma is)."""
+    out = np.array(sigma, float)
+    out[x : m + 1] = np.minimum(out[x : m + 1], out[m])
+    return out
+
+
+def filled(h, sigma, budget: float) -> np.ndarray:
+    """sigma with its cheapest dips filled, one at a time (the dips found
+    again on the filled profile), while the total added time stays within
+    budget x T [-] (inf: every dip; 0: sigma)."""
+    t0 = profile_time(h, sigma)
+    current = np.array(sigma, float)
+    if not budget > 0:
+        return current
+    while True:
+        best = None
+        for x, m in dips(current):
+            cand = fill(current, x, m)
+            t = profile_time(h, cand)
+            if best is None or t < best[0]:
+                best = (t, cand)
+        if best is None or best[0] - t0 > budget * t0 + 1e-12:
+            return current
+        current = best[1]
+
+
+def filled_plan(plan: NominalPlan, budget: float) -> NominalPlan:
+    """The time-optimal `plan` with its dips filled within `budget` x its
+    final time [-] (`filled`), as a `NominalPlan` on the same grid whose
+    time-optimal time is its own final time; `plan` itself when nothing is
+    filled."""
+    steps = SigmaSteps(plan.profile)
+    sigma = np.asarray(plan.v_grid, float) ** 2
+    new = filled(steps.h, sigma, budget)
+    if np.array_equal(new, sigma):
+        return plan
+    v = np.sqrt(new)
+    t_grid = np.concatenate(([0.0], np.cumsum(2.0 * steps.h / (v[:-1] + v[1:]))))
+    s = np.asarray(plan.profile.s, float)
+    return NominalPlan(
+        profile=plan.profile,
+        band=plan.band,
+        t_grid=t_grid,
+        v_grid=v,
+        interval_force=steps.interval_force(new[:-1], new[1:]),
+        time_optimal_time=float(t_grid[-1]),
+        # Constant acceleration per interval: the cubic Hermite through (t,
+        # s, v) is that quadratic exactly (as `time_optimal_plan` builds it).
+        trajectory=PiecewisePolynomial.CubicHermite(t_grid, s[None, :], v[None, :]),
+    )
