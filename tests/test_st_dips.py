@@ -103,6 +103,15 @@ def test_planner_and_controller_track_the_filled_plan(case_plan):
     planner = make_planner(case, dataclasses.replace(params, dip_budget=0.05))
     assert planner.optimal.final_time > case.optimal.final_time
     assert planner.nominal is case.nominal
+    # The band capped at the filled plan's held speeds, unchanged elsewhere.
+    held = planner.optimal.v_grid < case.optimal.v_grid - 1e-6
+    assert np.any(held)
+    v_cap, v_band = planner.band.v_max, case.band.v_max
+    np.testing.assert_array_equal(v_cap[~held], v_band[~held])
+    np.testing.assert_array_equal(
+        v_cap[held], np.minimum(v_band[held], planner.optimal.v_grid[held])
+    )
+    assert np.all(planner.optimal.v_grid <= v_cap + 1e-12)  # the plan fits
     t_opt, t_nom = planner.optimal.final_time, case.nominal.final_time
     assert planner.initial_retiming() == (0.0, 0.0, min(1.0, t_opt / t_nom))
     dut = StPlannerController(planner, PfsGains(K_p=80.0, K_v=20.0), 1, 0.01)
@@ -115,7 +124,7 @@ def test_planner_and_controller_track_the_filled_plan(case_plan):
     assert v_ref == pytest.approx(k * float(planner.optimal.v_n(k * t)), abs=1e-12)
     # Off: the time-optimal plan, the nominal input tracked as given.
     plain = make_planner(case, params)
-    assert plain.optimal is case.optimal
+    assert plain.optimal is case.optimal and plain.band is case.band
     dut0 = StPlannerController(plain, PfsGains(K_p=80.0, K_v=20.0), 1, 0.01)
     x0 = dut0.CreateDefaultContext().get_discrete_state(dut0._xd).get_value()
     assert x0[dut0._o_book + 7] == 0.0

@@ -9,7 +9,10 @@ faster stretch before the dip. `filled` fills the cheapest dips first while
 the added time stays within a budget, and `filled_plan` turns the result into
 a `NominalPlan` on the same grid (its own constant force per interval from
 `SigmaSteps.interval_force`, the time-optimal plan's construction), which the
-planner then uses in place of the time-optimal plan.
+planner then uses in place of the time-optimal plan. `capped_band` caps the
+band's v_max(s) at the held speeds where the filled plan holds, so that the
+planner's own profiles (the DP's and the QP's, bounded by v_max(s)) ride
+through the same dips instead of braking into them.
 
 Profiles are sigma = v^2 [m^2/s^2] at the plan's grid points, spaced h [m].
 Units: m, s, N.
@@ -17,10 +20,12 @@ Units: m, s, N.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from pfs_drake.offline.band import SigmaSteps
+from pfs_drake.offline.band import SigmaSteps, VelocityBand
 from pfs_drake.offline.planner import NominalPlan
 
 # Speeds equal within this [m/s] are one level (the square root of the
@@ -111,3 +116,17 @@ def filled_plan(plan: NominalPlan, budget: float) -> NominalPlan:
         # s, v) is that quadratic exactly (as `time_optimal_plan` builds it).
         trajectory=PiecewisePolynomial.CubicHermite(t_grid, s[None, :], v[None, :]),
     )
+
+
+def capped_band(band: VelocityBand, plan: NominalPlan, new: NominalPlan):
+    """`band` with v_max(s) capped by the filled plan `new`'s speed where it
+    holds below the plan `plan` it was filled from (both on the band's grid):
+    the band itself where nothing was filled."""
+    s = np.asarray(band.s, float)
+    if len(s) != len(plan.profile.s) or not np.allclose(s, plan.profile.s):
+        raise ValueError("capped_band: the plan is not on the band's grid")
+    held = new.v_grid < plan.v_grid - _EQ
+    if not np.any(held):
+        return band
+    v_max = np.where(held, np.minimum(band.v_max, new.v_grid), band.v_max)
+    return dataclasses.replace(band, v_max=v_max)

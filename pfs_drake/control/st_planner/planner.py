@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from pfs_drake.control.st_planner.dips import filled_plan
+from pfs_drake.control.st_planner.dips import capped_band, filled_plan
 from pfs_drake.control.st_planner.dp import _DynamicProgram
 from pfs_drake.control.st_planner.dp_loops import _DpLoops
 from pfs_drake.control.st_planner.limits import ForceLimits
@@ -98,8 +98,11 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         self.path, self.robot, self.band = path, robot, band
         if params.dip_budget > 0:
             # The reference re-timed and tracked: the dips filled (the
-            # nominal's arrival time stays the target).
-            optimal = filled_plan(optimal, params.dip_budget)
+            # nominal's arrival time stays the target), and the band capped
+            # at its held speeds there for the planner's own profiles.
+            filled = filled_plan(optimal, params.dip_budget)
+            band = capped_band(band, optimal, filled)
+            self.band, optimal = band, filled
         self.optimal, self.nominal = optimal, nominal
         self.params = params
         self.clearance = float(
