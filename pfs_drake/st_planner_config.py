@@ -308,3 +308,16 @@ class StPlannerConfig:
         "while they add at most this fraction of its final time (0: off; "
         "`st_planner.dips`)",
     )
+    # The side timers hold the side of the last replan's decision; a replan
+    # in which an obstacle's predicted set leaves the path (a slow obstacle
+    # whose noisy set touches it only near the horizon's end) has no side
+    # (none) and ended the commitment, so the next replan's side was free:
+    # the shipped campaign's one run with 4 flips in 1 s (two_crossings-009,
+    # pass, none, yield, none, pass, ...; docs/results/st_planner_sticky.md).
+    side_memory: float = setting(
+        0.0,
+        Range("s", 0.0, 60.0),
+        "an obstacle's committed side is kept through replans without its "
+        "predicted set on the path for this long since it last had one (0: "
+        "ended by the first such replan)",
+    )

@@ -1,6 +1,7 @@
 """Tests for the s-t planner's plan stitching (`st_planner.stitch_da`,
 pfs_drake.control.st_planner.sticky.shifted_profile / stitch_agrees and
-`StPlanner._stitched`, issue 23).
+`StPlanner._stitched`, issue 23) and the committed side's memory
+(`st_planner.side_memory`, `StPlannerController._committed`).
 
 Oracles: the previous plan's own knots (a stitched plan is its remainder,
 element for element: the stitch copies arrays, no arithmetic on the knots
@@ -22,8 +23,18 @@ from test_st_planner import (
     straight,  # noqa: F401  (the module-scoped fixture)
     true_min_distance,
 )
+from test_st_sticky import _meeting, _run
 
-from pfs_drake.control.st_planner import PLAN_DP, PLAN_QP, StPlannerParams
+from pfs_drake.control.laws import PfsGains
+from pfs_drake.control.st_controller import StPlannerController
+from pfs_drake.control.st_planner import (
+    NONE,
+    PASS,
+    PLAN_DP,
+    PLAN_QP,
+    YIELD,
+    StPlannerParams,
+)
 from pfs_drake.control.st_planner.sticky import shifted_profile, stitch_agrees
 
 DT = PARAMS.dt_plan
@@ -158,3 +169,44 @@ def test_no_stitch_from_a_plan_older_than_half_the_horizon(yielding):
 def test_bad_stitch_da_names_the_field():
     with pytest.raises(ValueError, match="stitch_da"):
         StPlannerParams(stitch_da=-0.1)
+
+
+# ------------------------------------------------------------ side memory
+@pytest.mark.parametrize(
+    "memory, age, expect", [(1.0, 0.5, PASS), (1.0, 1.5, NONE), (0.0, 0.5, NONE)]
+)
+def test_committed_side_is_remembered_through_replans_without_one(
+    straight,  # noqa: F811
+    memory,
+    age,
+    expect,
+):
+    _, offline = straight
+    params = dataclasses.replace(PARAMS, side_memory=memory)
+    dut = StPlannerController(
+        make_planner(offline, params), PfsGains(K_p=80.0, K_v=20.0), 1, 0.01
+    )
+    x = dut.CreateDefaultContext().get_discrete_state(dut._xd).get_value().copy()
+    t = 3.0
+    x[dut._o_info + 4] = NONE  # the last replan: no side for the obstacle
+    x[dut._o_memory], x[dut._o_memory + 1] = PASS, t - age
+    assert dut._committed(x, t).tolist() == [expect]
+    # A side of the last replan is the committed one, whatever the memory.
+    x[dut._o_info + 4] = YIELD
+    assert dut._committed(x, t).tolist() == [YIELD]
+
+
+def test_the_side_memory_records_each_replans_side(straight):  # noqa: F811
+    _, offline = straight
+    params = dataclasses.replace(PARAMS, side_memory=1.0)
+    dut = StPlannerController(
+        make_planner(offline, params), PfsGains(K_p=80.0, K_v=20.0), 1, 0.01
+    )
+    states = _run(dut, offline, _meeting(offline), 31)
+    for x in states:
+        decision = x[dut._o_info + 4]
+        replan_t = x[dut._o_book]
+        if decision != NONE:
+            assert x[dut._o_memory] == decision
+            assert x[dut._o_memory + 1] == replan_t
+    assert any(x[dut._o_info + 4] != NONE for x in states)

@@ -214,7 +214,8 @@ class StPlannerController(ControllerPorts):
         # Layout: ControllerState | alarm rows | bookkeeping | plan_info |
         # s | v | a | lo | hi | the side timers' challenger and since [s]
         # per obstacle | the fail-safe's t0 [s] (NaN: none) | its s | v | a |
-        # the drive hysteresis' braking flag.
+        # the drive hysteresis' braking flag | per obstacle the last side it
+        # had (pass / yield; 0 none) and when [s] (`side_memory`).
         self._o_rows = _CTRL
         self._o_book = _CTRL + ALARM_SIZE * num_obstacles
         self._o_info = self._o_book + _BOOK
@@ -222,9 +223,11 @@ class StPlannerController(ControllerPorts):
         self._o_timers = self._o_prof + 5 * n_k
         self._o_fs = self._o_timers + 2 * num_obstacles
         self._o_braking = self._o_fs + 1 + 3 * n_k
-        size = self._o_braking + 1
+        self._o_memory = self._o_braking + 1
+        size = self._o_memory + 2 * num_obstacles
         initial = np.zeros(size)
         initial[self._o_timers + num_obstacles : self._o_fs + 1] = np.nan
+        initial[self._o_memory + num_obstacles :] = np.nan
         initial[self._o_book] = -np.inf  # never replanned
         initial[self._o_book + 4 : self._o_book + 7] = planner.initial_retiming()
         if planner.params.dip_budget > 0:
@@ -295,6 +298,21 @@ class StPlannerController(ControllerPorts):
             t - x[self._o_book + 2],
         )
 
+    def _committed(self, x, t: float) -> np.ndarray:
+        """Per obstacle the side committed to at t [s]: the last replan's
+        decision, or, where that is none, the last side the obstacle had if
+        it is at most `side_memory` old."""
+        n = self.num_obstacles
+        last = x[self._o_info + 4 : self._o_info + 4 + n].astype(int)
+        memory = self.planner.params.side_memory
+        if memory <= 0:
+            return last
+        o_m = self._o_memory
+        side, since = x[o_m : o_m + n], x[o_m + n : o_m + 2 * n]
+        # 1e-9 s: replan times are sums of periods (rounding).
+        recent = (last == 0) & np.isfinite(since) & (t - since <= memory + 1e-9)
+        return np.where(recent, side, last).astype(int)
+
     def compute(
         self, t: float, state, nominal, obstacles, estimates, previous
     ) -> np.ndarray:
@@ -331,9 +349,7 @@ class StPlannerController(ControllerPorts):
                 known = status[0] > 0.5 and np.all(np.isfinite(cov))
                 ests.append(np.asarray(est) if known else None)
                 covs.append(np.asarray(cov) if known else None)
-            previous_decisions = x[
-                self._o_info + 4 : self._o_info + 4 + self.num_obstacles
-            ].astype(int)
+            previous_decisions = self._committed(x, t)
             s_p, v_p, a_p = self._profile(x)
             previous = (
                 x[ob + 2],
@@ -375,6 +391,10 @@ class StPlannerController(ControllerPorts):
                 timers=timers,
                 failsafe=failsafe,
             )
+            o_m = self._o_memory
+            seen = plan.decisions != 0
+            x[o_m : o_m + n_obs][seen] = plan.decisions[seen]
+            x[o_m + n_obs : o_m + 2 * n_obs][seen] = t
             x[o_t : o_t + n_obs] = timers.challenger
             x[o_t + n_obs : o_t + 2 * n_obs] = timers.since
             if plan.failsafe is None:

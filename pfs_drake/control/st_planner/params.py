@@ -194,6 +194,11 @@ class StPlannerParams:
             speed, cheapest first) while they add at most this fraction of
             its final time (`dips.filled_plan`; 0: off, the time-optimal
             plan).
+        side_memory: [s] an obstacle's committed side (the timers' and
+            `w_keep`'s previous decision) is the last one it had (pass or
+            yield) while that is at most this old, through replans whose
+            decision for it is none (`StPlannerController`; 0: the last
+            replan's decision, none included).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -247,6 +252,7 @@ class StPlannerParams:
     settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
     stitch_da: float = default_of(StPlannerConfig, "stitch_da")
     dip_budget: float = default_of(StPlannerConfig, "dip_budget")
+    side_memory: float = default_of(StPlannerConfig, "side_memory")
 
     def __post_init__(self):
         for name in (
@@ -286,6 +292,7 @@ class StPlannerParams:
             "settle_sigma_v",
             "stitch_da",
             "dip_budget",
+            "side_memory",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
