@@ -8,8 +8,9 @@ For every generated scenario of the campaign SPEC, its time-optimal plan
 nothing is in the way) on its own grid, and the same plan with its dips
 filled (`pfs_drake.control.st_planner.dips`, the planner's `dip_budget`):
 a dip is an interior local minimum v_m of the plan's speed that it
-re-accelerates from; filling it holds v_m from where the plan first reaches
-it before the dip (below the plan, so inside the band; a = 0 there). The
+re-accelerates from; filling it holds v_m - margin from where the plan first
+reaches that before the dip (below the plan, so inside the band; a = 0
+there) and leaves it at full thrust. The
 dips are filled cheapest first while the added time stays within `budget`
 x T_opt; `all` fills every one.
 
@@ -40,6 +41,13 @@ def main() -> None:
     ap.add_argument("spec")
     ap.add_argument("--budgets", type=float, nargs="+", default=[0.01, 0.02, 0.05])
     ap.add_argument("--limit", type=int, default=None)
+    ap.add_argument(
+        "--margin",
+        type=float,
+        default=0.1,
+        help="hold each dip this far below its lowest speed [m/s] "
+        "(st_planner.dip_margin)",
+    )
     args = ap.parse_args()
     spec = load_campaign(args.spec)
     entries = scenario_list(spec)[: args.limit]
@@ -52,10 +60,11 @@ def main() -> None:
         plan = g.offline.optimal
         steps = SigmaSteps(plan.profile)
         sigma = plan.v_grid**2
+        forward = (steps.forward_gain, steps.forward_offset(plan.profile.U1))
         t_opt = profile_time(steps.h, sigma)
         n_dips.append(len(dips(sigma)))
         for b in budgets:
-            prof = filled(steps.h, sigma, b) if b > 0 else sigma
+            prof = filled(steps.h, sigma, b, args.margin, forward) if b > 0 else sigma
             force = steps.interval_force(prof[:-1], prof[1:])
             changes[b].append(sign_changes(force))
             ratios[b].append(profile_time(steps.h, prof) / t_opt)

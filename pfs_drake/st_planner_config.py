@@ -321,3 +321,14 @@ class StPlannerConfig:
         "predicted set on the path for this long since it last had one (0: "
         "ended by the first such replan)",
     )
+    # A dip held at its lowest speed v_max(s_m) puts the robot on the band's
+    # edge there, where the near-edge saturation (controller.saturation_margin
+    # 0.05 m/s) brakes it: -22 N and back at each held dip of near_miss-000
+    # (docs/results/st_planner_sticky.md). Twice that margin leaves room for
+    # the tracking's speed error.
+    dip_margin: float = setting(
+        0.1,
+        Range("m/s", 0.0, 10.0),
+        "dip_budget: a dip is held this far below its lowest speed and left at "
+        "full thrust",
+    )

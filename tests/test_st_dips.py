@@ -133,3 +133,18 @@ def test_planner_and_controller_track_the_filled_plan(case_plan):
 def test_bad_dip_budget_names_the_field():
     with pytest.raises(ValueError, match="dip_budget"):
         StPlannerParams(dip_budget=-0.5)
+
+
+def test_fill_with_a_margin_holds_below_the_dip_and_leaves_at_full_thrust():
+    v = np.array([0.0, 1.0, 2.0, 3.0, 2.0, 1.5, 1.5, 2.5, 3.0, 2.0, 0.0])
+    sigma = v**2
+    # Full thrust adds 1.2 m^2/s^2 per interval (gain 1: no drag).
+    forward = (np.ones(10), np.full(10, 1.2))
+    out = fill(sigma, 1, 5, 0.5, forward)
+    # Held at 1.0 m/s (1.5 - 0.5) from point 1 (the last at or below it) to
+    # point 5, then sigma + 1.2 per interval (2.2, 3.4, 4.6 below the plan's
+    # 2.25, 6.25, 9) until that would exceed the plan (5.8 > 4 at point 9).
+    np.testing.assert_allclose(out[:6], [0.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(out[6:9], [2.2, 3.4, 4.6])
+    np.testing.assert_array_equal(out[9:], sigma[9:])
+    assert np.all(out <= sigma + 1e-12)

@@ -64,18 +64,35 @@ def dips(sigma) -> list[tuple[int, int]]:
     return out
 
 
-def fill(sigma, x: int, m: int) -> np.ndarray:
-    """sigma with the dip (x, m) held at sigma[m] on [x, m] (never above
-    sigma: inside the band wherever sigma is)."""
+def fill(sigma, x: int, m: int, margin: float = 0.0, forward=None) -> np.ndarray:
+    """sigma with the dip (x, m) held on [x, m] at its lowest speed minus
+    `margin` [m/s] (never above sigma: inside the band wherever sigma is).
+    With a margin the hold starts at the last point before m at or below
+    that speed, and after m the profile accelerates from it along
+    `forward` = (gain, offset), the per-interval map sigma_{i+1} = gain_i
+    sigma_i + offset_i of full thrust (`SigmaSteps`), until it meets sigma."""
     out = np.array(sigma, float)
-    out[x : m + 1] = np.minimum(out[x : m + 1], out[m])
+    if not margin > 0:
+        out[x : m + 1] = np.minimum(out[x : m + 1], out[m])
+        return out
+    level = max(float(np.sqrt(out[m])) - float(margin), 0.0) ** 2
+    below = np.flatnonzero(out[:m] <= level)
+    x = int(below[-1]) if len(below) else 0
+    out[x : m + 1] = np.minimum(out[x : m + 1], level)
+    gain, offset = forward
+    for i in range(m, len(out) - 1):
+        nxt = gain[i] * out[i] + offset[i]
+        if nxt >= out[i + 1]:
+            break
+        out[i + 1] = max(nxt, 0.0)
     return out
 
 
-def filled(h, sigma, budget: float) -> np.ndarray:
-    """sigma with its cheapest dips filled, one at a time (the dips found
-    again on the filled profile), while the total added time stays within
-    budget x T [-] (inf: every dip; 0: sigma)."""
+def filled(h, sigma, budget: float, margin: float = 0.0, forward=None) -> np.ndarray:
+    """sigma with its cheapest dips filled (`fill`, with `margin` [m/s] and
+    `forward`), one at a time (the dips found again on the filled profile),
+    while the total added time stays within budget x T [-] (inf: every
+    dip; 0: sigma)."""
     t0 = profile_time(h, sigma)
     current = np.array(sigma, float)
     if not budget > 0:
@@ -83,7 +100,7 @@ def filled(h, sigma, budget: float) -> np.ndarray:
     while True:
         best = None
         for x, m in dips(current):
-            cand = fill(current, x, m)
+            cand = fill(current, x, m, margin, forward)
             t = profile_time(h, cand)
             if best is None or t < best[0]:
                 best = (t, cand)
@@ -92,14 +109,16 @@ def filled(h, sigma, budget: float) -> np.ndarray:
         current = best[1]
 
 
-def filled_plan(plan: NominalPlan, budget: float) -> NominalPlan:
+def filled_plan(plan: NominalPlan, budget: float, margin: float = 0.0) -> NominalPlan:
     """The time-optimal `plan` with its dips filled within `budget` x its
-    final time [-] (`filled`), as a `NominalPlan` on the same grid whose
-    time-optimal time is its own final time; `plan` itself when nothing is
-    filled."""
+    final time [-], each held `margin` [m/s] below its lowest speed and
+    left at full thrust U1 (`filled`), as a `NominalPlan` on the same grid
+    whose time-optimal time is its own final time; `plan` itself when
+    nothing is filled."""
     steps = SigmaSteps(plan.profile)
     sigma = np.asarray(plan.v_grid, float) ** 2
-    new = filled(steps.h, sigma, budget)
+    forward = (steps.forward_gain, steps.forward_offset(plan.profile.U1))
+    new = filled(steps.h, sigma, budget, margin, forward)
     if np.array_equal(new, sigma):
         return plan
     v = np.sqrt(new)

@@ -199,6 +199,9 @@ class StPlannerParams:
             yield) while that is at most this old, through replans whose
             decision for it is none (`StPlannerController`; 0: the last
             replan's decision, none included).
+        dip_margin: [m/s] with `dip_budget`, a dip is held this far below
+            its lowest speed (clear of the controller's near-edge
+            saturation) and left at full thrust U1 (`dips.fill`).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -253,6 +256,7 @@ class StPlannerParams:
     stitch_da: float = default_of(StPlannerConfig, "stitch_da")
     dip_budget: float = default_of(StPlannerConfig, "dip_budget")
     side_memory: float = default_of(StPlannerConfig, "side_memory")
+    dip_margin: float = default_of(StPlannerConfig, "dip_margin")
 
     def __post_init__(self):
         for name in (
@@ -293,6 +297,7 @@ class StPlannerParams:
             "stitch_da",
             "dip_budget",
             "side_memory",
+            "dip_margin",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

@@ -100,7 +100,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             # The reference re-timed and tracked: the dips filled (the
             # nominal's arrival time stays the target), and the band capped
             # at its held speeds there for the planner's own profiles.
-            filled = filled_plan(optimal, params.dip_budget)
+            filled = filled_plan(optimal, params.dip_budget, params.dip_margin)
             band = capped_band(band, optimal, filled)
             self.band, optimal = band, filled
         self.optimal, self.nominal = optimal, nominal
