@@ -314,8 +314,13 @@ class StPlannerConfig:
     # (none) and ended the commitment, so the next replan's side was free:
     # the shipped campaign's one run with 4 flips in 1 s (two_crossings-009,
     # pass, none, yield, none, pass, ...; docs/results/st_planner_sticky.md).
+    # 1 s: Autoware run_out's removal time, which the timers already use
+    # (`pass_on_delay`). On the shipped campaign it took the runs with >= 4
+    # flips in 1 s from 1 to 0 and the flips from 48 to 36; 195 of the 200
+    # runs kept their final time and sign changes, the other 5 moved by
+    # -0.04 to +0.05 s (measured, the results page).
     side_memory: float = setting(
-        0.0,
+        1.0,
         Range("s", 0.0, 60.0),
         "an obstacle's committed side is kept through replans without its "
         "predicted set on the path for this long since it last had one (0: "
