@@ -2,7 +2,8 @@
 # docs/results/st_planner_sticky.md, "Replan jitter and the nominal's dips"):
 # the shipped campaign (crossings.yaml: base scenario, shipped sensor noise,
 # path and reference settings, seed, every family) with the first 8
-# scenarios of each family, st_planner only, its current defaults.
+# scenarios of each family, st_planner only, its defaults as they were
+# before st_planner.side_memory joined them (the last line).
 name: st_smooth_defaults
 description: >-
   The shipped campaign's six families, 8 scenarios each, st_planner only.
@@ -96,3 +97,6 @@ base:
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
+  # side_memory 0: measured before it joined the defaults (1.0 s;
+  # docs/results/st_planner_sticky.md).
+  st_planner: {side_memory: 0.0}

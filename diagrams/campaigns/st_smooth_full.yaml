@@ -1,6 +1,8 @@
 # The shipped campaign (crossings.yaml: every family, count, range, base
 # scenario, sensor noise and seed) with st_planner only, for its decision
-# stability measurement (issue 23, docs/results/st_planner_sticky.md).
+# stability measurement (issue 23, docs/results/st_planner_sticky.md), as
+# measured before st_planner.side_memory joined the defaults (the last line;
+# st_smooth_memory.yaml is the same with side_memory 1.0, the default).
 name: st_smooth_full
 description: >-
   Six scenario families (crossing, two crossings, head-on, slower ahead,
@@ -95,3 +97,6 @@ base:
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
+  # side_memory 0: measured before it joined the defaults (1.0 s;
+  # docs/results/st_planner_sticky.md).
+  st_planner: {side_memory: 0.0}

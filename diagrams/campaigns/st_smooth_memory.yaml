@@ -2,7 +2,8 @@
 # scenario, sensor noise and seed) with st_planner only, for its decision
 # stability measurement (issue 23, docs/results/st_planner_sticky.md),
 # with the committed side remembered for 1 s (st_planner.side_memory, the
-# last line); st_smooth_full.yaml is the same with the defaults.
+# last line, the default since); st_smooth_full.yaml is the same with
+# side_memory 0 (the planner before).
 name: st_smooth_memory
 description: >-
   Six scenario families (crossing, two crossings, head-on, slower ahead,

@@ -92,6 +92,7 @@ base:
     allocation_period: 0.1
   # The grazing-line options off: as st_smooth_sample.yaml.
   st_planner:
+    side_memory: 0.0  # measured before it joined the defaults
     drive_on_force: 0.0
     lookahead_levels: inflated
     velocity_cover: false

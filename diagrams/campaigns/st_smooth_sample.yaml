@@ -92,7 +92,9 @@ base:
     allocation_period: 0.1
   # The grazing-line options off: measured before they joined the defaults
   # (docs/results/st_planner_sticky.md, sign changes of u).
-  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0}
+  # side_memory 0: measured before it joined the defaults too.
+  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0,
+               side_memory: 0.0}
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

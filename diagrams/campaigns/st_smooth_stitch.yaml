@@ -97,4 +97,4 @@ base:
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
-  st_planner: {stitch_da: 0.05}
+  st_planner: {stitch_da: 0.05, side_memory: 0.0}

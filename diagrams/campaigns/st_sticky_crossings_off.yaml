@@ -91,6 +91,7 @@ base:
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
   st_planner:
+    side_memory: 0.0  # measured before it joined the defaults
     yield_on_delay: 0.0
     pass_on_delay: 0.0
     commit_pass: false
