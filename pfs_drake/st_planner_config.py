@@ -308,3 +308,57 @@ class StPlannerConfig:
         "prior: cover (the prior's ellipse, within obstacle_speed_max) or "
         "confirm (its position term only, until a measurement updates it)",
     )
+    # Apollo's planner keeps the previous trajectory where a new one agrees
+    # with it near the start. Under the shipped sensor noise each replan's
+    # QP start moved by +-0.01-0.03 m/s^2 from the last (a following or
+    # waiting robot; docs/results/st_planner_sticky.md), each a 1-2 N swing
+    # of u on the campaign's 60 kg robot that the tracking law follows.
+    stitch_da: float = setting(
+        0.0,
+        Range("m/s^2", 0.0, 100.0),
+        "keep the tracked plan's remainder while a replan's first segment "
+        "accelerates within this of it and the remainder is clear of the new "
+        "occupancy (0: off; `sticky.stitch_agrees`)",
+    )
+    # The time-optimal nominal brakes into every dip of v_max(s) and
+    # accelerates out of it: two sign changes of u per dip (the `nominal`
+    # controller's median 7 on the shipped campaign). Holding a dip's lowest
+    # speed from where the plan first reaches it costs the faster stretch
+    # before it: on the shipped campaign's paths the cheapest dips cost
+    # ~0.5 % of T each (analysis/st_dip_fill.py; docs/results/st_planner_sticky.md).
+    dip_budget: float = setting(
+        0.0,
+        Range("", 0.0, 10.0),
+        "ride through the time-optimal plan's dips of v_max(s), cheapest first, "
+        "while they add at most this fraction of its final time (0: off; "
+        "`st_planner.dips`)",
+    )
+    # The side timers hold the side of the last replan's decision; a replan
+    # in which an obstacle's predicted set leaves the path (a slow obstacle
+    # whose noisy set touches it only near the horizon's end) has no side
+    # (none) and ended the commitment, so the next replan's side was free:
+    # the shipped campaign's one run with 4 flips in 1 s (two_crossings-009,
+    # pass, none, yield, none, pass, ...; docs/results/st_planner_sticky.md).
+    # 1 s: Autoware run_out's removal time, which the timers already use
+    # (`pass_on_delay`). On the shipped campaign it took the runs with >= 4
+    # flips in 1 s from 1 to 0 and the flips from 48 to 36; 195 of the 200
+    # runs kept their final time and sign changes, the other 5 moved by
+    # -0.04 to +0.05 s (measured, the results page).
+    side_memory: float = setting(
+        1.0,
+        Range("s", 0.0, 60.0),
+        "an obstacle's committed side is kept through replans without its "
+        "predicted set on the path for this long since it last had one (0: "
+        "ended by the first such replan)",
+    )
+    # A dip held at its lowest speed v_max(s_m) puts the robot on the band's
+    # edge there, where the near-edge saturation (controller.saturation_margin
+    # 0.05 m/s) brakes it: -22 N and back at each held dip of near_miss-000
+    # (docs/results/st_planner_sticky.md). Twice that margin leaves room for
+    # the tracking's speed error.
+    dip_margin: float = setting(
+        0.1,
+        Range("m/s", 0.0, 10.0),
+        "dip_budget: a dip is held this far below its lowest speed and left at "
+        "full thrust",
+    )

@@ -190,6 +190,27 @@ class StPlannerParams:
             its position term only ("confirm").
         velocity_prior: [m/s] the estimator's `initial_velocity_sigma`
             (from the scenario's estimator section, not a planner setting).
+        stitch_da: [m/s^2] a replan's QP/DP plan whose acceleration over its
+            first segment (the first dp_substeps knots) is within this of
+            the tracked plan's is replaced by the tracked plan's remainder
+            (its status, made_at and jerk form; qp_result "stitched") when
+            the robot is on that remainder, it is at most half the horizon
+            old, takes every obstacle's side the new plan takes and is clear
+            of the occupancy level the new plan was made against
+            (`StPlanner._stitched`; 0: off).
+        dip_budget: [-] the planner re-times and tracks the time-optimal
+            plan with its dips of v_max(s) filled (held at the dip's lowest
+            speed, cheapest first) while they add at most this fraction of
+            its final time (`dips.filled_plan`; 0: off, the time-optimal
+            plan).
+        side_memory: [s] an obstacle's committed side (the timers' and
+            `w_keep`'s previous decision) is the last one it had (pass or
+            yield) while that is at most this old, through replans whose
+            decision for it is none (`StPlannerController`; 0: the last
+            replan's decision, none included).
+        dip_margin: [m/s] with `dip_budget`, a dip is held this far below
+            its lowest speed (clear of the controller's near-edge
+            saturation) and left at full thrust U1 (`dips.fill`).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -244,6 +265,10 @@ class StPlannerParams:
     obstacle_speed_max: float = default_of(StPlannerConfig, "obstacle_speed_max")
     unmeasured_velocity: str = default_of(StPlannerConfig, "unmeasured_velocity")
     velocity_prior: float = default_of(EstimatorConfig, "initial_velocity_sigma")
+    stitch_da: float = default_of(StPlannerConfig, "stitch_da")
+    dip_budget: float = default_of(StPlannerConfig, "dip_budget")
+    side_memory: float = default_of(StPlannerConfig, "side_memory")
+    dip_margin: float = default_of(StPlannerConfig, "dip_margin")
 
     def __post_init__(self):
         for name in (
@@ -282,6 +307,10 @@ class StPlannerParams:
             "depart_distance",
             "settle_sigma_v",
             "obstacle_speed_max",
+            "stitch_da",
+            "dip_budget",
+            "side_memory",
+            "dip_margin",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

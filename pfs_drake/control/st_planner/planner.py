@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from pfs_drake.control.st_planner.dips import capped_band, filled_plan
 from pfs_drake.control.st_planner.dp import _DynamicProgram
 from pfs_drake.control.st_planner.dp_loops import _DpLoops
 from pfs_drake.control.st_planner.limits import ForceLimits
@@ -46,7 +47,9 @@ from pfs_drake.control.st_planner.sticky import (
     hold_penalty,
     must_pass,
     nearest_occupied_ahead,
+    shifted_profile,
     standstill,
+    stitch_agrees,
 )
 from pfs_drake.model.dynamics import path_coefficients
 from pfs_drake.model.geometry import ConvexPolygon
@@ -93,6 +96,13 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         limits="actuator",
     ):
         self.path, self.robot, self.band = path, robot, band
+        if params.dip_budget > 0:
+            # The reference re-timed and tracked: the dips filled (the
+            # nominal's arrival time stays the target), and the band capped
+            # at its held speeds there for the planner's own profiles.
+            filled = filled_plan(optimal, params.dip_budget, params.dip_margin)
+            band = capped_band(band, optimal, filled)
+            self.band, optimal = band, filled
         self.optimal, self.nominal = optimal, nominal
         self.params = params
         self.clearance = float(
@@ -245,10 +255,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             return None
         # Shifted by m knots (the replans fall on the knots), the tail
         # continued at the last speed (replaced by a new plan before use).
-        tail = np.arange(1, m + 1) * dt
-        s = np.concatenate([s_p[m:], np.minimum(s_p[-1] + v_p[-1] * tail, self.s_f)])
-        v = np.concatenate([v_p[m:], np.full(m, v_p[-1])])
-        a = np.concatenate([a_p[m:], np.zeros(m)])
+        s, v, a = shifted_profile(s_p, v_p, a_p, m, dt, self.s_f)
         # A plan that had to cross the inflation ring is checked against the
         # hard occupancy, as it was made.
         avoid = union
@@ -260,9 +267,41 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             return None
         return status, s, v, a, bool(jerk_form), float(cost), float(made_at)
 
+    def _stitched(self, t, s0, v0, previous, new, avoid, occs):
+        """The tracked plan's remainder in place of the new plan `new` (s, v,
+        a) if it is to be kept (`stitch_da`, see `StPlannerParams`), as
+        (status, s, v, a, jerk_form, made_at); else None. `avoid`: the
+        occupancy the new plan's corridor kept out of."""
+        p = self.params
+        if p.stitch_da <= 0 or previous is None:
+            return None
+        t_p, status, s_p, v_p, a_p, jerk_form, _, made_at = previous
+        if status not in (PLAN_QP, PLAN_DP) or not math.isfinite(made_at):
+            return None
+        dt = p.dt_plan
+        m = int(round((t - t_p) / dt))
+        # The tracked part stays within the plan's own knots (its tail
+        # continued at the last speed is never reached while kept).
+        if m < 1 or abs(t - t_p - m * dt) > 1e-6 or t - made_at > 0.5 * p.horizon:
+            return None
+        s, v, a = shifted_profile(s_p, v_p, a_p, m, dt, self.s_f)
+        tol_s = p.stitch_ds if p.stitch_ds > 0 else _KEEP_DS
+        tol_v = p.stitch_dv if p.stitch_dv > 0 else _KEEP_DV
+        if abs(s[0] - s0) > tol_s or abs(v[0] - v0) > tol_v:
+            return None
+        if not stitch_agrees(new[2], a, p.dp_substeps, p.stitch_da):
+            return None
+        if self.profile_blocked(avoid, s):
+            return None
+        if np.any(self.decisions(occs, s) != self.decisions(occs, new[0])):
+            return None
+        return status, s, v, a, bool(jerk_form), float(made_at)
+
     def initial_retiming(self) -> tuple[float, float, float]:
-        """The re-timing (t0, sigma0, k) that reproduces the nominal plan."""
-        return 0.0, 0.0, self.optimal.final_time / self.nominal.final_time
+        """The re-timing (t0, sigma0, k) that reproduces the nominal plan (with
+        `dip_budget`, the filled plan stretched to the nominal's final time
+        if that is later, else itself)."""
+        return 0.0, 0.0, min(1.0, self.optimal.final_time / self.nominal.final_time)
 
     def retiming_from(self, t: float, s: float) -> tuple[float, float, float]:
         """The nominal re-timed from (t [s], s [m]) to arrive at the nominal
@@ -608,4 +647,10 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         )
         if rest is not None:
             return finish(status, *rest, False, cost, lo, hi, name)
+        kept = self._stitched(t, s0, v0, previous, prof, avoid, occs)
+        if kept is not None:
+            status, s_k, v_k, a_k, jerk_k, made_at = kept
+            return finish(
+                status, s_k, v_k, a_k, jerk_k, cost, lo, hi, "stitched", made_at
+            )
         return finish(status, *prof, ok, cost, lo, hi, name)
