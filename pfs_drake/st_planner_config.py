@@ -283,3 +283,16 @@ class StPlannerConfig:
         "keeps able to stop short of the lowest cell ahead that a young track's "
         "predicted set touches (0: no such rule)",
     )
+    # The young-track wall is a clearance price: where no jerk-limited plan
+    # stays short of it the DP planned through it, and on head_on-010 of the
+    # shipped campaign the robot stopped inside the true sweep, where braking
+    # at 0.2 s stopped short of it. A track's first estimate has the
+    # estimator's prior velocity spread (1 m/s: one position seen), its
+    # first update ~0.3 m/s (docs/results/st_planner_robust.md).
+    stop_sigma_v: float = setting(
+        0.5,
+        Range("m/s", 0.0, 100.0),
+        "a young track whose velocity sigma is below this (its velocity "
+        "measured) holds the robot to its wall: a plan reaching the wall "
+        "brakes at the limit instead, where braking stops short of it (0: off)",
+    )

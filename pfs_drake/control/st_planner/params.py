@@ -181,6 +181,11 @@ class StPlannerParams:
             this [m/s]; the cells from the lowest one ahead that a young
             track's set touches count as clearance-occupied
             (`settle.wall_cell`; 0: no such rule).
+        stop_sigma_v: a young track whose velocity sigma is below this
+            [m/s] (its velocity measured, not the estimator's prior) holds
+            the robot to its wall: a replan whose plan reaches the wall
+            brakes at the limit instead, when braking stops short of it
+            (`settle.stops_at_wall`; 0: off).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -232,6 +237,7 @@ class StPlannerParams:
     lookahead_levels: str = default_of(StPlannerConfig, "lookahead_levels")
     velocity_cover: bool = default_of(StPlannerConfig, "velocity_cover")
     settle_sigma_v: float = default_of(StPlannerConfig, "settle_sigma_v")
+    stop_sigma_v: float = default_of(StPlannerConfig, "stop_sigma_v")
 
     def __post_init__(self):
         for name in (
@@ -269,6 +275,7 @@ class StPlannerParams:
             "drive_on_force",
             "depart_distance",
             "settle_sigma_v",
+            "stop_sigma_v",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

@@ -39,7 +39,12 @@ from pfs_drake.control.st_planner.params import (
 )
 from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
-from pfs_drake.control.st_planner.settle import wall_cell, young
+from pfs_drake.control.st_planner.settle import (
+    measured,
+    stops_at_wall,
+    wall_cell,
+    young,
+)
 from pfs_drake.control.st_planner.sticky import (
     failsafe_profile,
     first_side_decisions,
@@ -456,9 +461,14 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         # Young tracks: keep able to stop short of what they may sweep.
         is_young = young(covariances, p.settle_sigma_v)
         wall = wall_cell(occs, is_young, self.s_grid, s0)
+        stop_at = None
         if wall is not None:
             union[:, wall:] = True
             hard[:, wall:] = True
+            # The walls of the young tracks whose velocity is measured hold.
+            held = is_young & measured(covariances, p.stop_sigma_v)
+            stop = wall_cell(occs, held, self.s_grid, s0) if held.any() else None
+            stop_at = None if stop is None else float(self.s_grid[stop])
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
         sticky = timers is not None and previous_decisions is not None
@@ -470,6 +480,11 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         holds = np.zeros(len(occs), dtype=bool)
 
         def finish(status, s, v, a, jerk_form, cost, lo, hi, qp_result="", made_at=t):
+            if stop_at is not None and status not in (PLAN_BRAKE, PLAN_FAILSAFE):
+                s_b, v_b, a_b = self.brake_profile(s0, v0)
+                if stops_at_wall(s, s_b, stop_at):
+                    status, s, v, a, jerk_form = PLAN_BRAKE, s_b, v_b, a_b, False
+                    lo, hi, qp_result, made_at = nan, nan, "", t
             decisions = self.decisions(occs, s)
             fs = None
             if p.failsafe:

@@ -28,6 +28,27 @@ The wall never takes the robot's own cell or the next one: a position in
 [s_i, s_{i+1}] touches both cells (`StPlanner.profile_blocked`), and a
 robot may always stay where it is.
 
+The wall is a clearance price, so a robot that no plan (jerk-limited, on
+the grid) keeps short of it is planned through it, and beyond the wall
+every cell costs the same: the DP then takes the fastest profile. On
+head_on-010 of the shipped campaign the robot leaves on the nominal at t =
+0 (no track yet), and at 0.2 s, 0.41 m/s, the young track's wall stands at
+0.20 m, the plans reach past it, and the robot stopped at 0.36 m inside
+the true sweep (contact from 0.30 m), where braking at the limit at 0.2 s
+stops at 0.13 m. `st_planner.stop_sigma_v` is the stop at the wall
+(`stops_at_wall`): a young track whose velocity has been measured (sigma_v
+below `stop_sigma_v`) holds the robot to its wall: a replan whose plan
+reaches the wall brakes at the limit instead, when braking stops short of
+it (a robot at rest stays at rest). A track's first estimate carries the
+estimator's prior velocity spread (`estimator.initial_velocity_sigma`, 1
+m/s; it has seen one position): its set touches the robot's own cell in
+every scenario, and a stop there would brake every run. Its first update
+brings sigma_v to ~0.3 m/s (the shipped sensor), the default
+`stop_sigma_v` is 0.5 m/s: the stop waits for a velocity measurement, the
+same rule as the controllers' (an obstacle is ignored until it is
+measured), applied to its velocity. An absent obstacle has no track and
+holds nothing.
+
 Units: m, s.
 """
 
@@ -51,6 +72,26 @@ def young(covariances, settle_sigma_v: float) -> np.ndarray:
     return out
 
 
+def measured(covariances, stop_sigma_v: float) -> np.ndarray:
+    """Per obstacle whether its track's velocity counts as measured for the
+    stop at the wall: a known covariance (not None) whose sigma_v [m/s] is
+    below `stop_sigma_v` (0: none, the stop off)."""
+    out = np.zeros(len(covariances), dtype=bool)
+    if stop_sigma_v <= 0:
+        return out
+    for j, cov in enumerate(covariances):
+        if cov is not None:
+            out[j] = block_sigma(cov, "velocity") < stop_sigma_v
+    return out
+
+
+def stops_at_wall(s_prof: np.ndarray, s_brake: np.ndarray, s_wall: float) -> bool:
+    """Whether a replan brakes at the wall at s_wall [m] (module docstring):
+    the profile's positions s_prof [m] reach s_wall and the braking
+    profile's s_brake [m] (maximum braking, then rest) stays below it."""
+    return bool(np.max(s_prof) >= s_wall and np.max(s_brake) < s_wall)
+
+
 def wall_cell(occupancies, is_young, s_grid: np.ndarray, s0: float) -> int | None:
     """The first cell index of the wall (module docstring) for a robot at
     s0 [m], or None when no young track's occupancy ((n_t, n_s) bool per
@@ -71,4 +112,4 @@ def wall_cell(occupancies, is_young, s_grid: np.ndarray, s0: float) -> int | Non
     return first if first < len(s_grid) else None
 
 
-__all__ = ["wall_cell", "young"]
+__all__ = ["measured", "stops_at_wall", "wall_cell", "young"]
