@@ -211,6 +211,11 @@ class StPlannerParams:
         dip_margin: [m/s] with `dip_budget`, a dip is held this far below
             its lowest speed (clear of the controller's near-edge
             saturation) and left at full thrust U1 (`dips.fill`).
+        stop_sigma_v: a young track whose velocity sigma is below this
+            [m/s] (its velocity measured, not the estimator's prior) holds
+            the robot to its wall: a replan whose plan reaches the wall
+            brakes at the limit instead, when braking stops short of it
+            (`settle.stops_at_wall`; 0: off).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -269,6 +274,7 @@ class StPlannerParams:
     dip_budget: float = default_of(StPlannerConfig, "dip_budget")
     side_memory: float = default_of(StPlannerConfig, "side_memory")
     dip_margin: float = default_of(StPlannerConfig, "dip_margin")
+    stop_sigma_v: float = default_of(StPlannerConfig, "stop_sigma_v")
 
     def __post_init__(self):
         for name in (
@@ -311,6 +317,7 @@ class StPlannerParams:
             "dip_budget",
             "side_memory",
             "dip_margin",
+            "stop_sigma_v",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
