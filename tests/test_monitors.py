@@ -8,7 +8,11 @@ from scipy.spatial import ConvexHull
 from shapely.geometry import Polygon
 
 from pfs_drake.model.geometry import ConvexPolygon
-from pfs_drake.sim.monitors import CollisionMonitor, signed_distances
+from pfs_drake.sim.monitors import (
+    CollisionMonitor,
+    signed_distances,
+    signed_distances_stack,
+)
 
 ROBOT = ConvexPolygon.from_box(0.7, 0.5)
 
@@ -77,3 +81,80 @@ def test_signed_distances_refuse_non_finite_poses():
     bad[1, 0] = np.nan
     with pytest.raises(ValueError, match="finite poses"):
         signed_distances(ROBOT, ROBOT, pose, bad)
+
+
+def test_stacked_monitor_equals_the_per_obstacle_ports():
+    """The diagram's monitor reads all obstacles' poses and presences in two
+    stacked ports: the same arithmetic on the same values as one port per
+    obstacle (deterministic code, so bit for bit), absent obstacles +inf."""
+    rng = np.random.default_rng(7)
+    obstacles = [_random_polygon(rng, 5), ConvexPolygon.from_box(1.0, 0.3)] * 2
+    lifetimes = [False, True, True, False]
+    plain = CollisionMonitor(ROBOT, obstacles, lifetimes)
+    stacked = CollisionMonitor(ROBOT, obstacles, lifetimes, stacked=True)
+    assert not stacked.HasInputPort("obstacle_0_pose")
+    plain_context, context = (
+        plain.CreateDefaultContext(),
+        stacked.CreateDefaultContext(),
+    )
+    absent = 0
+    for k in range(200):
+        robot = _random_poses(rng, 1)[0]
+        poses = _random_poses(rng, len(obstacles))
+        # Presences of obstacles without a lifetime are not read: 0 there.
+        present = np.where(lifetimes, rng.integers(0, 2, len(obstacles)), 0.0)
+        for dut, ctx in ((plain, plain_context), (stacked, context)):
+            dut.GetInputPort("robot_pose").FixValue(ctx, robot)
+        for j, flag in enumerate(lifetimes):
+            plain.GetInputPort(f"obstacle_{j}_pose").FixValue(plain_context, poses[j])
+            if flag:
+                plain.GetInputPort(f"obstacle_{j}_present").FixValue(
+                    plain_context, [present[j]]
+                )
+        stacked.GetInputPort("obstacle_poses").FixValue(context, poses.reshape(-1))
+        stacked.GetInputPort("obstacle_presents").FixValue(context, present)
+        expected = plain.GetOutputPort("distance").Eval(plain_context)
+        np.testing.assert_array_equal(
+            stacked.GetOutputPort("distance").Eval(context), expected
+        )
+        absent += int(np.isinf(expected[1:]).sum())
+    assert absent > 0
+
+
+def test_monitor_refuses_a_wrong_number_of_lifetime_flags():
+    with pytest.raises(ValueError, match="has_lifetime: expected 2"):
+        CollisionMonitor(ROBOT, [ROBOT, ROBOT], [True])
+
+
+def test_stacked_signed_distances_equal_one_obstacle_at_a_time():
+    """The log's all-obstacle form (the robot posed once, the obstacles of one
+    footprint in one call) against `signed_distances` per obstacle: the same
+    elementwise arithmetic per pair, so bit for bit."""
+    rng = np.random.default_rng(11)
+    box = ConvexPolygon.from_box(1.0, 0.3)
+    # Equal footprints given as distinct objects and as the same one, and
+    # footprints of other vertex counts between them.
+    obstacles = [
+        box,
+        _random_polygon(rng, 6),
+        ConvexPolygon.from_box(1.0, 0.3),
+        box,
+        _random_polygon(rng, 4),
+    ]
+    n = 300
+    robot_pose = _random_poses(rng, n)
+    poses = np.stack([_random_poses(rng, n) for _ in obstacles])
+    d = signed_distances_stack(ROBOT, obstacles, robot_pose, poses)
+    for j, polygon in enumerate(obstacles):
+        np.testing.assert_array_equal(
+            d[j], signed_distances(ROBOT, polygon, robot_pose, poses[j])
+        )
+    assert np.any(d < 0) and np.any(d > 0)
+    assert signed_distances_stack(ROBOT, [], robot_pose, np.zeros((0, n, 3))).shape == (
+        0,
+        n,
+    )
+    bad = poses.copy()
+    bad[2, 5, 1] = np.inf
+    with pytest.raises(ValueError, match="finite poses"):
+        signed_distances_stack(ROBOT, obstacles, robot_pose, bad)

@@ -87,11 +87,11 @@ _EYE = np.eye(NUM_STATES)
 _EYE.setflags(write=False)
 
 
-def _stacked(trajectories) -> list:
+def stack_by_breaks(trajectories) -> list:
     """[(indices, PiecewisePolynomial)]: the trajectories with the same
-    breaks stacked row-wise into one (the same polynomial objects, so each
-    entry evaluates as in its own trajectory: one call per group and sample
-    instead of one per obstacle)."""
+    breaks stacked row-wise into one, in order of first appearance (the same
+    polynomial objects, so each entry evaluates as in its own trajectory: one
+    call per group and sample instead of one per obstacle)."""
     groups = {}
     for j, traj in enumerate(trajectories):
         groups.setdefault(tuple(traj.get_segment_times()), []).append(j)
@@ -134,8 +134,10 @@ class ObstacleSensorBank(LeafSystem):
         n = len(motions)
         self.num_obstacles = n
         self._p = params
-        self._truths = _stacked([m.trajectory(t_end) for m in motions])
-        self._schedules = _stacked([sensor_schedule(m, params, t_end) for m in motions])
+        self._truths = stack_by_breaks([m.trajectory(t_end) for m in motions])
+        self._schedules = stack_by_breaks(
+            [sensor_schedule(m, params, t_end) for m in motions]
+        )
         half = 0.5 * params.period
         self._outliers = _piecewise_constant(
             [(o[0] - half, o[0] + half) for o in params.outliers],

@@ -21,10 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import (
-    ConstantVectorSource,
-    TrajectorySource,
-)
+from pydrake.systems.primitives import TrajectorySource
 
 from pfs_drake.control.allocation import WheelAllocation
 from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
@@ -340,9 +337,14 @@ def AddWheelAllocation(builder, built: BuiltScenario, u, ctrl):
     return allocation
 
 
-def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true):
+def _connect_obstacles(
+    builder, controller, obstacles, alarm, ctrl, monitor, true, per_obstacle_exports
+):
     """The obstacles' ports into the alarm classifier, the controller (the
-    estimator's outputs it declares) and the collision monitor."""
+    estimator's outputs it declares) and the collision monitor, and their
+    exports: stacked (`export_stacked`) and, with `per_obstacle_exports`,
+    `truth_{j}`, `estimate_{j}` (estimated obstacles) and `present_{j}`
+    (when an obstacle has a lifetime) split from them."""
     if obstacles.stacked_estimates is not None:
         builder.Connect(
             obstacles.stacked_estimates, alarm.GetInputPort("obstacle_estimates")
@@ -350,30 +352,31 @@ def _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, tru
         builder.Connect(
             obstacles.stacked_statuses, alarm.GetInputPort("obstacle_statuses")
         )
-    for j, state in enumerate(obstacles.states):
-        if obstacles.stacked_estimates is None:
+    else:
+        for j, state in enumerate(obstacles.states):
             builder.Connect(state, alarm.GetInputPort(f"obstacle_{j}"))
             if obstacles.statuses:
                 builder.Connect(
                     obstacles.statuses[j], alarm.GetInputPort(f"obstacle_{j}_status")
                 )
-        if not true:
-            builder.ExportOutput(state, f"estimate_{j}")
-        truth = obstacles.truths[j].get_output_port()
-        builder.Connect(truth, monitor.GetInputPort(f"obstacle_{j}_pose"))
-        builder.ExportOutput(truth, f"truth_{j}")
-        if any(p is not None for p in obstacles.presences):
-            present = obstacles.presences[j]
-            if present is None:  # always there: a constant 1
-                present = builder.AddNamedSystem(
-                    f"obstacle_presence_{j}", ConstantVectorSource([1.0])
-                ).get_output_port()
-            else:
-                builder.Connect(present, monitor.GetInputPort(f"obstacle_{j}_present"))
-            builder.ExportOutput(present, f"present_{j}")
-            obstacles.present_ports.append(present)
-    export_stacked(builder, obstacles, true)
-    for j in range(len(obstacles.states)):
+    if obstacles.stacked_truths is not None:
+        builder.Connect(
+            obstacles.stacked_truths, monitor.GetInputPort("obstacle_poses")
+        )
+    if obstacles.stacked_presents is not None:
+        builder.Connect(
+            obstacles.stacked_presents, monitor.GetInputPort("obstacle_presents")
+        )
+    export_stacked(builder, obstacles)
+    if per_obstacle_exports:
+        suffixes = ["truth"] + (["estimate"] if not true else [])
+        if obstacles.stacked_presents is not None:
+            suffixes.append("present")
+        for suffix in suffixes:
+            for j, port in enumerate(obstacles.per_obstacle(suffix)):
+                builder.ExportOutput(port, f"{suffix}_{j}")
+    n = 0 if obstacles.stacked_truths is None else obstacles.stacked_truths.size() // 3
+    for j in range(n):
         for suffix in ("estimate", "covariance", "status", "measurement"):
             if ctrl.HasInputPort(f"obstacle_{j}_{suffix}"):
                 if true:
@@ -392,6 +395,7 @@ def MakePfsDiagram(
     meshcat=None,
     meshcat_period: float = 0.04,
     wheel_kinematics: bool = False,
+    per_obstacle_exports: bool = True,
 ):
     """Build the PFS diagram of a scenario, part by part (`Add...`).
 
@@ -412,16 +416,26 @@ def MakePfsDiagram(
             Off by default: nothing in the diagram reads them, and `simulate`
             computes the log's wheel columns from the logged state
             (`wheels.logged_wheel_kinematics`, bit-identical).
+        per_obstacle_exports: also export `truth_{j}`, `estimate_{j}` and
+            `present_{j}` per obstacle, split from the stacked `truths`,
+            `estimates` and `presents` (always exported). `run_diagram`
+            passes False: it logs the stacked ports and reads obstacle j's
+            rows from them (`DiagramRun.log("truth_3")`), and an unread
+            per-obstacle port costs per tick (Drake notifies it of every
+            change of its source).
     Returns:
         (diagram, PfsHandles). Subsystems are named (`path_dynamics`,
         `nominal_plan`, `alarm_classifier`, `pfs_controller`, `saturation`,
-        `collision_monitor`, `obstacle_truth_{j}`, `obstacle_sensors` and
+        `collision_monitor`, `obstacle_truths_{g}` (one source per group of
+        obstacles with equal trajectory breaks), `obstacle_sensors` and
         `obstacle_estimators` (`AddObstacles`) or `obstacle_state_{j}`,
         `wheel_kinematics`,
         `wheel_allocation`) and every output the logs need is exported by
         name: `state`, `pose`, `nominal`, `tick` (the controller's stamped
-        tick), `u_cmd`, `u`, `mode`, `alarm`, `true_distance`, `truth_{j}`,
-        `estimate_{j}` (estimated obstacles), `limits` and `saturated` (with
+        tick), `u_cmd`, `u`, `mode`, `alarm`, `true_distance`, `truths`,
+        `estimates` (estimated obstacles), `presents` (an obstacle with a
+        lifetime), with `per_obstacle_exports` `truth_{j}`, `estimate_{j}`,
+        `present_{j}`, `limits` and `saturated` (with
         saturation), `wheel_spin`, `wheel_steer` (with `wheel_kinematics`)
         and `allocation_{name}` (with wheels). `simulate` adds the loggers.
     """
@@ -457,6 +471,7 @@ def MakePfsDiagram(
             built.robot.footprint_polygon,
             built.polygons,
             [m.lifetime is not None for m in built.motions],
+            stacked=True,
         ),
     )
     if options.wheels and wheel_kinematics:
@@ -468,7 +483,16 @@ def MakePfsDiagram(
         ConnectMultibodyDrive(builder, plant, ctrl, allocation)
 
     builder.Connect(plant.GetOutputPort("state"), alarm.GetInputPort("state"))
-    _connect_obstacles(builder, controller, obstacles, alarm, ctrl, monitor, true)
+    _connect_obstacles(
+        builder,
+        controller,
+        obstacles,
+        alarm,
+        ctrl,
+        monitor,
+        true,
+        per_obstacle_exports,
+    )
     builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
     builder.Connect(nominal.get_output_port(), ctrl.GetInputPort("nominal"))
     builder.Connect(alarm.GetOutputPort("obstacles"), ctrl.GetInputPort("obstacles"))
@@ -548,11 +572,10 @@ def _add_visualizer(
     builder.Connect(ctrl.GetOutputPort("mode"), vis.GetInputPort("mode"))
     builder.Connect(alarm.GetOutputPort("obstacles"), vis.GetInputPort("alarm"))
     statuses = obstacles.per_obstacle("status")
-    for j, (estimate, status) in enumerate(zip(obstacles.states, statuses)):
-        builder.Connect(
-            obstacles.truths[j].get_output_port(),
-            vis.GetInputPort(f"obstacle_{j}_pose"),
-        )
+    estimates = obstacles.per_obstacle("estimate")
+    truths = obstacles.per_obstacle("truth")
+    for j, (estimate, status) in enumerate(zip(estimates, statuses)):
+        builder.Connect(truths[j], vis.GetInputPort(f"obstacle_{j}_pose"))
         builder.Connect(estimate, vis.GetInputPort(f"obstacle_{j}_estimate"))
         builder.Connect(status, vis.GetInputPort(f"obstacle_{j}_status"))
     return vis

@@ -17,7 +17,10 @@ class CollisionMonitor(LeafSystem):
 
     Input ports: `robot_pose` [x, y, theta] and `obstacle_{j}_pose` [x, y, yaw],
     and `obstacle_{j}_present` [1 present, 0 absent] for the obstacles with a
-    lifetime (`has_lifetime[j]`).
+    lifetime (`has_lifetime[j]`). With `stacked` (and at least one obstacle)
+    the obstacles' inputs are two ports instead, all obstacles in each,
+    obstacle by obstacle: `obstacle_poses` (3 n) and, when an obstacle has a
+    lifetime, `obstacle_presents` (n; read only for those obstacles).
     Output port `distance`: [d_min, d_0, ..., d_{n-1}] signed distances [m]
     (negative: penetration depth, i.e. a collision; +inf to an absent
     obstacle).
@@ -28,34 +31,63 @@ class CollisionMonitor(LeafSystem):
         robot_footprint: ConvexPolygon,
         obstacle_footprints: list[ConvexPolygon],
         has_lifetime: list[bool] | None = None,
+        stacked: bool = False,
     ):
         super().__init__()
         self._robot, self._obstacles = robot_footprint, list(obstacle_footprints)
-        self._pose = self.DeclareVectorInputPort("robot_pose", len(Pose2d.get_fields()))
-        self._obstacle_poses = [
-            self.DeclareVectorInputPort(f"obstacle_{j}_pose", len(Pose2d.get_fields()))
-            for j in range(len(self._obstacles))
-        ]
-        lifetimes = has_lifetime or [False] * len(self._obstacles)
-        self._present = [
-            self.DeclareVectorInputPort(f"obstacle_{j}_present", 1) if flag else None
-            for j, flag in enumerate(lifetimes)
-        ]
-        self.DeclareVectorOutputPort(
-            "distance", 1 + len(self._obstacles), self.CalcDistance
-        )
+        n = len(self._obstacles)
+        pose_size = len(Pose2d.get_fields())
+        self._pose = self.DeclareVectorInputPort("robot_pose", pose_size)
+        self._lifetimes = list(has_lifetime or [False] * n)
+        if len(self._lifetimes) != n:
+            raise ValueError(
+                f"has_lifetime: expected {n} flags (one per obstacle), "
+                f"got {len(self._lifetimes)}"
+            )
+        self._stacked = bool(stacked) and n > 0
+        if self._stacked:
+            self._poses = self.DeclareVectorInputPort("obstacle_poses", pose_size * n)
+            self._presents = (
+                self.DeclareVectorInputPort("obstacle_presents", n)
+                if any(self._lifetimes)
+                else None
+            )
+        else:
+            self._obstacle_poses = [
+                self.DeclareVectorInputPort(f"obstacle_{j}_pose", pose_size)
+                for j in range(n)
+            ]
+            self._present = [
+                self.DeclareVectorInputPort(f"obstacle_{j}_present", 1)
+                if flag
+                else None
+                for j, flag in enumerate(self._lifetimes)
+            ]
+        self.DeclareVectorOutputPort("distance", 1 + n, self.CalcDistance)
+
+    def _inputs(self, context):
+        """Per obstacle ((x, y, yaw), present or None), from either layout."""
+        if not self._stacked:
+            for port, present in zip(self._obstacle_poses, self._present):
+                yield (
+                    port.Eval(context),
+                    None if present is None else present.Eval(context)[0],
+                )
+            return
+        poses = self._poses.Eval(context).reshape(-1, len(Pose2d.get_fields()))
+        presents = None if self._presents is None else self._presents.Eval(context)
+        for j, flag in enumerate(self._lifetimes):
+            yield poses[j], (presents[j] if flag else None)
 
     def CalcDistance(self, context, output: BasicVector):
         x, y, theta = self._pose.Eval(context)
         robot = self._robot.posed(float(theta), [x, y])
         d = []
-        for polygon, port, present in zip(
-            self._obstacles, self._obstacle_poses, self._present
-        ):
-            if present is not None and present.Eval(context)[0] < 0.5:
+        for polygon, (pose, present) in zip(self._obstacles, self._inputs(context)):
+            if present is not None and present < 0.5:
                 d.append(np.inf)
                 continue
-            ox, oy, yaw = port.Eval(context)
+            ox, oy, yaw = pose
             d.append(
                 polygon_distance(
                     robot, polygon.posed(float(yaw), [ox, oy])
@@ -88,6 +120,58 @@ def signed_distances(
         pose_footprints(obstacle, *obstacle_pose.T),
         rows,
         rows,
+    )
+
+
+def signed_distances_stack(
+    robot: ConvexPolygon,
+    obstacles: list[ConvexPolygon],
+    robot_pose: np.ndarray,
+    obstacle_poses: np.ndarray,
+) -> np.ndarray:
+    """`signed_distances(robot, obstacles[j], robot_pose, obstacle_poses[j])`
+    for every obstacle j: (m, n) [m] from robot poses (n, 3) and obstacle
+    poses (m, n, 3). The robot is posed once, and the obstacles of one
+    footprint (equal vertices) are posed and measured in one call: every
+    pair gets the same elementwise operations as in `signed_distances`
+    (minima over a polygon's vertices do not round), so the same values."""
+    robot_pose = np.asarray(robot_pose, dtype=float).reshape(-1, 3)
+    obstacle_poses = np.asarray(obstacle_poses, dtype=float)
+    n, m = len(robot_pose), len(obstacles)
+    obstacle_poses = obstacle_poses.reshape(m, n, 3)
+    out = np.zeros((m, n))
+    if n == 0 or m == 0:
+        return out
+    if not (np.isfinite(robot_pose).all() and np.isfinite(obstacle_poses).all()):
+        raise ValueError("robot and obstacle polygons must have finite poses")
+    posed_robot = pose_footprints(robot, *robot_pose.T)
+    groups = []  # (footprint, [obstacle indices])
+    for j, polygon in enumerate(obstacles):
+        for footprint, members in groups:
+            if _same_polygon(footprint, polygon):
+                members.append(j)
+                break
+        else:
+            groups.append((polygon, [j]))
+    rows = np.arange(n)
+    for footprint, members in groups:
+        poses = obstacle_poses[members].reshape(-1, 3)
+        d = signed_distance_pairs(
+            posed_robot,
+            pose_footprints(footprint, *poses.T),
+            np.tile(rows, len(members)),
+            np.arange(len(poses)),
+        )
+        out[members] = d.reshape(len(members), n)
+    return out
+
+
+def _same_polygon(a: ConvexPolygon, b: ConvexPolygon) -> bool:
+    return a is b or (
+        a.vertices.shape == b.vertices.shape
+        and np.array_equal(a.vertices, b.vertices)
+        and np.array_equal(a.A, b.A)
+        and np.array_equal(a.b, b.b)
     )
 
 

@@ -1,18 +1,26 @@
-"""The obstacles' part of the PFS diagram (`diagram.MakePfsDiagram`): per
-obstacle its true-pose source and, for all obstacles at once, the sensor bank
-and the estimator bank, with the per-obstacle ports the other systems and the
-exports read."""
+"""The obstacles' part of the PFS diagram (`diagram.MakePfsDiagram`): for all
+obstacles at once their true poses and presences, the sensor bank and the
+estimator bank, with the per-obstacle ports the other systems and the
+exports read split from them only when asked for."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pydrake.systems.primitives import Demultiplexer, Multiplexer, TrajectorySource
+import numpy as np
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    Selector,
+    SelectorParams,
+    TrajectorySource,
+)
 
 from pfs_drake.estimation.bank import (
     MEASUREMENT_SIZE,
     STATUS_SIZE,
     AddObstacleSensorBank,
+    stack_by_breaks,
 )
 from pfs_drake.estimation.bank_imm import MakeObstacleEstimatorBank
 from pfs_drake.estimation.kalman import NUM_STATES
@@ -22,70 +30,136 @@ from pfs_drake.sim.monitors import ObstacleTruth
 
 @dataclass
 class ObstaclePorts:
-    """The output ports of the obstacles' part of a diagram, one per obstacle:
-    `states` (the estimate, or the true state with true obstacles),
+    """The output ports of the obstacles' part of a diagram. Stacked (all
+    obstacles in one port, obstacle by obstacle): `stacked_truths` (3 n, the
+    true poses [x, y, yaw]), `stacked_presents` (n, 1 present, 0 absent;
+    None when no obstacle has a lifetime), and with estimated obstacles
+    `stacked_estimates` and `stacked_statuses` (the estimator bank's).
+    Per obstacle, split from those when first asked for (`per_obstacle`):
+    `states` (the estimate, or with true obstacles their own true state),
     `statuses`, `covariances` and `sensors` (with true obstacles: `statuses`
     the true presences' `ObstacleTruth.status` when an obstacle has a
-    lifetime, else empty like the others), `truths` (the true-pose sources)
-    and `presences`."""
+    lifetime, else empty like the others), `truths` and `present_ports`."""
 
     states: list = field(default_factory=list)
     statuses: list = field(default_factory=list)
     covariances: list = field(default_factory=list)
     sensors: list = field(default_factory=list)
     truths: list = field(default_factory=list)
-    # Per obstacle, its presence source's port (1 present, 0 absent), or None
-    # for an obstacle that is always there (constant acceleration).
-    presences: list = field(default_factory=list)
+    present_ports: list = field(default_factory=list)
+    stacked_truths: object = None
+    stacked_presents: object = None
     # The estimator bank's stacked `estimates` and `statuses` ports (the
     # alarm classifier reads them); None with true obstacles.
     stacked_estimates: object = None
     stacked_statuses: object = None
-    # Per obstacle the exported `present_{j}` port (a constant 1 for an
-    # obstacle without a lifetime), when any obstacle has a lifetime.
-    present_ports: list = field(default_factory=list)
     # The stacked outputs whose per-obstacle split is built on first use
-    # (`per_obstacle`): {suffix: (target list, stacked port, size)}.
+    # (`per_obstacle`): {suffix: (split name, target list, stacked port, size)}.
     lazy: dict = field(default_factory=dict)
     builder: object = None
 
     def per_obstacle(self, suffix: str) -> list:
         """The per-obstacle ports of `suffix` ("estimate", "covariance",
-        "status", "measurement"), splitting the estimator bank's stacked
+        "status", "measurement", "truth", "present"), splitting the stacked
         output by a Demultiplexer "obstacle_{name}_split" the first time they
         are asked for. Only what some system reads or the diagram exports is
         split: an unread Demultiplexer's n outputs would still be notified of
-        every change of its input (the covariances change with the clock, at
-        every integrator stage), Drake's dependency tracking costing per
-        tick in proportion to the number of obstacles."""
+        every change of its input (the covariances and the true poses change
+        with the clock, at every integrator stage), Drake's dependency
+        tracking costing per tick in proportion to the number of
+        obstacles."""
         pending = self.lazy.pop(suffix, None)
         if pending is not None:
             name, out, stacked, size = pending
-            n = stacked.size() // size
-            split = self.builder.AddNamedSystem(
-                f"obstacle_{name}_split", Demultiplexer(n * size, size)
+            out.extend(
+                split_ports(self.builder, f"obstacle_{name}_split", stacked, size)
             )
-            self.builder.Connect(stacked, split.get_input_port(0))
-            out.extend(split.get_output_port(j) for j in range(n))
         return {
             "estimate": self.states,
             "covariance": self.covariances,
             "status": self.statuses,
             "measurement": self.sensors,
+            "truth": self.truths,
+            "present": self.present_ports,
         }[suffix]
+
+
+def split_ports(builder, name: str, stacked, size: int) -> list:
+    """The per-obstacle ports (`size` each) of the stacked output port
+    `stacked`, by a Demultiplexer `name` (C++: it copies)."""
+    n = stacked.size() // size
+    split = builder.AddNamedSystem(name, Demultiplexer(n * size, size))
+    builder.Connect(stacked, split.get_input_port(0))
+    return [split.get_output_port(j) for j in range(n)]
+
+
+def stacked_source(builder, name: str, trajectories: list, size: int):
+    """One output port (`size` n) of the n trajectories (each `size` x 1; None:
+    a constant 1 in each entry), obstacle by obstacle: one TrajectorySource
+    "{name}_{g}" per group of trajectories with the same breaks (stacked
+    row-wise, `bank.stack_by_breaks`: each entry evaluates as in its own
+    trajectory, the same floats), a ConstantVectorSource "{name}_constant" of
+    the None ones, and, when those are not already in obstacle order, a
+    Selector "{name}" (C++, it copies) putting them in that order. One
+    time-dependent source per group instead of one per obstacle: Drake
+    notifies every time-dependent output of every change of the clock (each
+    integrator stage)."""
+    given = [j for j, traj in enumerate(trajectories) if traj is not None]
+    parts = []  # (obstacle indices, output port)
+    for g, (idx, stacked) in enumerate(
+        stack_by_breaks([trajectories[j] for j in given])
+    ):
+        source = builder.AddNamedSystem(f"{name}_{g}", TrajectorySource(stacked))
+        parts.append(([given[i] for i in idx], source.get_output_port()))
+    constant = [j for j, traj in enumerate(trajectories) if traj is None]
+    if constant:
+        source = builder.AddNamedSystem(
+            f"{name}_constant", ConstantVectorSource(np.ones(size * len(constant)))
+        )
+        parts.append((constant, source.get_output_port()))
+    if len(parts) == 1 and parts[0][0] == list(range(len(trajectories))):
+        return parts[0][1]
+    where = {}  # obstacle -> (part, position in it)
+    for p, (idx, _) in enumerate(parts):
+        where.update({j: (p, i) for i, j in enumerate(idx)})
+    P = SelectorParams
+    params = P(
+        inputs=[
+            P.InputPortParams(name=f"part_{p}", size=size * len(idx))
+            for p, (idx, _) in enumerate(parts)
+        ],
+        outputs=[
+            P.OutputPortParams(
+                name="stacked",
+                selections=[
+                    P.OutputSelection(
+                        input_port_index=where[j][0],
+                        input_offset=size * where[j][1] + k,
+                    )
+                    for j in range(len(trajectories))
+                    for k in range(size)
+                ],
+            )
+        ],
+    )
+    selector = builder.AddNamedSystem(name, Selector(params))
+    for p, (_, port) in enumerate(parts):
+        builder.Connect(port, selector.get_input_port(p))
+    return selector.get_output_port(0)
 
 
 def AddObstacles(
     builder, built: BuiltScenario, t_end: float, true_obstacles: bool
 ) -> ObstaclePorts:
-    """Per obstacle j: its true-pose source "obstacle_truth_{j}", and either
-    its true state "obstacle_state_{j}" (`true_obstacles`), or, for all
-    obstacles at once, the sensors "obstacle_sensors" (`AddObstacleSensorBank`)
-    feeding the filters "obstacle_estimators" (`ObstacleEstimatorBank`),
-    whose stacked outputs Demultiplexers "obstacle_{name}_split" split into
-    the per-obstacle ports of `ObstaclePorts`: the estimates here (exported
-    per obstacle), the others when first asked for (`per_obstacle`)."""
-    ports = ObstaclePorts()
+    """The obstacles' true poses, all obstacles in one port ("obstacle_truths",
+    `stacked_source`; likewise their presences "obstacle_presents" when one
+    has a lifetime), and either per obstacle j its true state
+    "obstacle_state_{j}" (`true_obstacles`), or, for all obstacles at once,
+    the sensors "obstacle_sensors" (`AddObstacleSensorBank`) feeding the
+    filters "obstacle_estimators" (`ObstacleEstimatorBank`). The per-obstacle
+    ports of `ObstaclePorts` are split from the stacked ones when first asked
+    for (`per_obstacle`)."""
+    ports = ObstaclePorts(builder=builder)
     lifetimes = any_lifetime(built)
     n = len(built.motions)
     if not true_obstacles and n:
@@ -100,7 +174,6 @@ def AddObstacles(
         )
         ports.stacked_estimates = bank.GetOutputPort("estimates")
         ports.stacked_statuses = bank.GetOutputPort("statuses")
-        ports.builder = builder
         ports.lazy = {
             "measurement": (
                 "measurements",
@@ -122,26 +195,26 @@ def AddObstacles(
                 NUM_STATES**2,
             ),
         }
-        # Exported per obstacle (`estimate_{j}`, `_connect_obstacles`).
-        ports.per_obstacle("estimate")
     for j, motion in enumerate(built.motions):
         if true_obstacles:
             truth = builder.AddNamedSystem(f"obstacle_state_{j}", ObstacleTruth(motion))
             ports.states.append(truth.GetOutputPort("state"))
             if lifetimes:
                 ports.statuses.append(truth.GetOutputPort("status"))
-        ports.truths.append(
-            builder.AddNamedSystem(
-                f"obstacle_truth_{j}", TrajectorySource(motion.trajectory(t_end))
-            )
+    if n:
+        ports.stacked_truths = stacked_source(
+            builder, "obstacle_truths", [m.trajectory(t_end) for m in built.motions], 3
         )
-        presence = motion.presence(t_end)
-        ports.presences.append(
-            None
-            if presence is None
-            else builder.AddNamedSystem(
-                f"obstacle_presence_{j}", TrajectorySource(presence)
-            ).get_output_port()
+        ports.lazy["truth"] = ("truths", ports.truths, ports.stacked_truths, 3)
+    if lifetimes:
+        ports.stacked_presents = stacked_source(
+            builder, "obstacle_presents", [m.presence(t_end) for m in built.motions], 1
+        )
+        ports.lazy["present"] = (
+            "presents",
+            ports.present_ports,
+            ports.stacked_presents,
+            1,
         )
     return ports
 
@@ -163,22 +236,14 @@ STACKED_EXPORTS = {
 }
 
 
-def export_stacked(builder, obstacles: ObstaclePorts, true: bool) -> None:
-    """Exports `STACKED_EXPORTS`: "truths" and "presents" stacked by
-    Multiplexers "obstacle_truths", "obstacle_presents" (C++, from the same
-    sources as `truth_{j}`, `present_{j}`), "estimates" the estimator bank's
-    own stacked output (estimated obstacles only)."""
-    n = len(obstacles.truths)
-    if n == 0:
+def export_stacked(builder, obstacles: ObstaclePorts) -> None:
+    """Exports `STACKED_EXPORTS`: "truths", "presents" (when an obstacle has a
+    lifetime) and "estimates" (estimated obstacles only), the stacked ports
+    of `AddObstacles`."""
+    if obstacles.stacked_truths is None:
         return
-    mux = builder.AddNamedSystem("obstacle_truths", Multiplexer([3] * n))
-    for j, truth in enumerate(obstacles.truths):
-        builder.Connect(truth.get_output_port(), mux.get_input_port(j))
-    builder.ExportOutput(mux.get_output_port(0), "truths")
+    builder.ExportOutput(obstacles.stacked_truths, "truths")
     if obstacles.stacked_estimates is not None:
         builder.ExportOutput(obstacles.stacked_estimates, "estimates")
-    if any(p is not None for p in obstacles.presences):
-        mux = builder.AddNamedSystem("obstacle_presents", Multiplexer([1] * n))
-        for j, port in enumerate(obstacles.present_ports):
-            builder.Connect(port, mux.get_input_port(j))
-        builder.ExportOutput(mux.get_output_port(0), "presents")
+    if obstacles.stacked_presents is not None:
+        builder.ExportOutput(obstacles.stacked_presents, "presents")
