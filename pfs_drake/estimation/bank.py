@@ -64,6 +64,7 @@ from pfs_drake.estimation.sensor import (
     outlier_parameters,
     sensor_schedule,
 )
+from pfs_drake.estimation.streams import SensorStreams
 
 MEASUREMENT_SIZE = 5
 STATUS_SIZE = len(EstimatorStatus.get_fields())
@@ -203,13 +204,21 @@ class ObstacleSensorBank(LeafSystem):
 
 
 def AddObstacleSensorBank(
-    builder: DiagramBuilder, motions, params: SensorParams, *, t_end
+    builder: DiagramBuilder,
+    motions,
+    params: SensorParams,
+    *,
+    t_end,
+    streams: bool = False,
 ):
     """Adds the N obstacles' sensors to `builder` (`ObstacleSensorBank`
     "obstacle_sensors" and, per obstacle j, the RandomSources "sensor_{j}_noise",
     ["sensor_{j}_outlier_draw"], "sensor_{j}_drop_draw" in the order the
     chains of `AddObstacleSensor` hold them, so that `SetRandomContext` seeds
-    them alike); returns the bank."""
+    them alike); returns the bank. With `streams`, one `SensorStreams`
+    "obstacle_sensor_streams" draws the same numbers instead of the
+    RandomSources (covering [0, t_end]); it must then be seeded with
+    `SensorStreams.SetSeeds` (`simulate.run_diagram` does)."""
     if not isinstance(params, SensorParams):
         raise TypeError(f"params: expected SensorParams, got {type(params)}")
     if not (np.isfinite(t_end) and t_end > 0):
@@ -227,6 +236,16 @@ def AddObstacleSensorBank(
         "outlier_draw": RandomDistribution.kUniform,
         "drop_draw": RandomDistribution.kUniform,
     }
+    if streams:
+        source = builder.AddNamedSystem(
+            STREAMS_NAME,
+            SensorStreams(
+                [(name, sizes[name], kinds[name]) for name in names], n, period, t_end
+            ),
+        )
+        for name in names:
+            builder.Connect(source.GetOutputPort(name), bank.GetInputPort(name))
+        return bank
     sources = {name: [] for name in names}
     for j in range(n):
         for name in names:
@@ -244,6 +263,11 @@ def AddObstacleSensorBank(
             builder.Connect(source.get_output_port(0), mux.get_input_port(j))
         builder.Connect(mux.get_output_port(0), bank.GetInputPort(name))
     return bank
+
+
+# The name of the `SensorStreams` system of `AddObstacleSensorBank(...,
+# streams=True)`.
+STREAMS_NAME = "obstacle_sensor_streams"
 
 
 class ModelPropagator:

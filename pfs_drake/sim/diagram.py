@@ -396,6 +396,7 @@ def MakePfsDiagram(
     meshcat_period: float = 0.04,
     wheel_kinematics: bool = False,
     per_obstacle_exports: bool = True,
+    sensor_streams: bool = False,
 ):
     """Build the PFS diagram of a scenario, part by part (`Add...`).
 
@@ -423,6 +424,13 @@ def MakePfsDiagram(
             rows from them (`DiagramRun.log("truth_3")`), and an unread
             per-obstacle port costs per tick (Drake notifies it of every
             change of its source).
+        sensor_streams: the sensors' random numbers from one system,
+            "obstacle_sensor_streams" (`estimation.streams.SensorStreams`: the
+            same numbers), instead of two or three Drake RandomSources per
+            obstacle (~a quarter of the CPU time at 50 obstacles). Its
+            streams are not seeded by `SetRandomContext`: the caller seeds
+            them (`simulate.seed_random_sources`; `run_diagram` passes True
+            and does).
     Returns:
         (diagram, PfsHandles). Subsystems are named (`path_dynamics`,
         `nominal_plan`, `alarm_classifier`, `pfs_controller`, `saturation`,
@@ -457,7 +465,7 @@ def MakePfsDiagram(
     builder = DiagramBuilder()
     plant = AddRobotBody(builder, built, options.initial_state)
     nominal = AddNominalPlan(builder, built, t_end)
-    obstacles = AddObstacles(builder, built, t_end, true)
+    obstacles = AddObstacles(builder, built, t_end, true, sensor_streams)
     alarm = AddAlarmClassifier(builder, built, true)
     ctrl = AddController(builder, built, controller, options.forced_mode)
     if options.saturation:

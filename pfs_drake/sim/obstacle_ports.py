@@ -149,7 +149,11 @@ def stacked_source(builder, name: str, trajectories: list, size: int):
 
 
 def AddObstacles(
-    builder, built: BuiltScenario, t_end: float, true_obstacles: bool
+    builder,
+    built: BuiltScenario,
+    t_end: float,
+    true_obstacles: bool,
+    sensor_streams: bool = False,
 ) -> ObstaclePorts:
     """The obstacles' true poses, all obstacles in one port ("obstacle_truths",
     `stacked_source`; likewise their presences "obstacle_presents" when one
@@ -158,13 +162,15 @@ def AddObstacles(
     the sensors "obstacle_sensors" (`AddObstacleSensorBank`) feeding the
     filters "obstacle_estimators" (`ObstacleEstimatorBank`). The per-obstacle
     ports of `ObstaclePorts` are split from the stacked ones when first asked
-    for (`per_obstacle`)."""
+    for (`per_obstacle`). `sensor_streams`: the sensors' random numbers from
+    one `SensorStreams` system instead of per-obstacle RandomSources
+    (`AddObstacleSensorBank`; to be seeded by `SensorStreams.SetSeeds`)."""
     ports = ObstaclePorts(builder=builder)
     lifetimes = any_lifetime(built)
     n = len(built.motions)
     if not true_obstacles and n:
         sensors = AddObstacleSensorBank(
-            builder, built.motions, built.sensor, t_end=t_end
+            builder, built.motions, built.sensor, t_end=t_end, streams=sensor_streams
         )
         bank = builder.AddNamedSystem(
             "obstacle_estimators", MakeObstacleEstimatorBank(built.estimator, n)

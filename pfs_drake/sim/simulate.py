@@ -39,6 +39,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from pfs_drake.control.allocation import allocation_output_slices, failure_message
 from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
+from pfs_drake.estimation.bank import STREAMS_NAME
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.scenario import Scenario, effective_random_seed
 from pfs_drake.sim.approach import motion_summary
@@ -201,6 +202,8 @@ def run_diagram(
         meshcat_period=meshcat_period,
         # Obstacle j's rows are read from the stacked logs (`DiagramRun.log`).
         per_obstacle_exports=False,
+        # Seeded below (`seed_random_sources`), with the same numbers.
+        sensor_streams=True,
     )
     builder = DiagramBuilder()
     builder.AddNamedSystem("pfs", pfs)
@@ -226,7 +229,7 @@ def run_diagram(
     # Every random source (sensor noise, drops) from one seed. The sensors are
     # the first systems that draw from the generator, so with one obstacle its
     # sensor sees the same numbers as when it was seeded on its own.
-    diagram.SetRandomContext(context, RandomGenerator(effective_random_seed(scenario)))
+    seed_random_sources(pfs, diagram, context, effective_random_seed(scenario))
     context.SetTime(t0)
     if h.body is not None:
         h.body.SetInitialState(context)
@@ -267,6 +270,24 @@ def run_diagram(
         )
         final = values.get_vector(0).CopyToVector()
     return DiagramRun(diagram, pfs, h, simulator, arrived(), wall, final)
+
+
+def seed_random_sources(pfs, diagram, context, seed: int) -> None:
+    """Seeds the random sources of `diagram` (holding the PFS diagram `pfs`)
+    in `context` from `seed` as `diagram.SetRandomContext(context,
+    RandomGenerator(seed))` seeds the diagram with the sensors' RandomSources:
+    the sensor streams of `MakePfsDiagram(..., sensor_streams=True)` get the
+    generator's first draws, one per stream in the RandomSources' order (the
+    sensors' sources are the first random systems of the diagram), and every
+    other random system the draws after them, as before."""
+    generator = RandomGenerator(int(seed))
+    streams = None
+    if pfs.HasSubsystemNamed(STREAMS_NAME):
+        streams = pfs.GetSubsystemByName(STREAMS_NAME)
+        seeds = [generator() for _ in range(streams.num_streams)]
+    diagram.SetRandomContext(context, generator)
+    if streams is not None:
+        streams.SetSeeds(streams.GetMyMutableContextFromRoot(context), seeds)
 
 
 @dataclass
