@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
@@ -19,6 +20,7 @@ from pydrake.systems.primitives import (
 from pfs_drake.estimation.bank import (
     MEASUREMENT_SIZE,
     STATUS_SIZE,
+    STREAMS_NAME,
     AddObstacleSensorBank,
     stack_by_breaks,
 )
@@ -253,3 +255,21 @@ def export_stacked(builder, obstacles: ObstaclePorts) -> None:
         builder.ExportOutput(obstacles.stacked_estimates, "estimates")
     if obstacles.stacked_presents is not None:
         builder.ExportOutput(obstacles.stacked_presents, "presents")
+
+
+def seed_random_sources(pfs, diagram, context, seed: int) -> None:
+    """Seeds the random sources of `diagram` (holding the PFS diagram `pfs`)
+    in `context` from `seed` as `diagram.SetRandomContext(context,
+    RandomGenerator(seed))` seeds the diagram with the sensors' RandomSources:
+    the sensor streams of `MakePfsDiagram(..., sensor_streams=True)` get the
+    generator's first draws, one per stream in the RandomSources' order (the
+    sensors' sources are the first random systems of the diagram), and every
+    other random system the draws after them, as before."""
+    generator = RandomGenerator(int(seed))
+    streams = None
+    if pfs.HasSubsystemNamed(STREAMS_NAME):
+        streams = pfs.GetSubsystemByName(STREAMS_NAME)
+        seeds = [generator() for _ in range(streams.num_streams)]
+    diagram.SetRandomContext(context, generator)
+    if streams is not None:
+        streams.SetSeeds(streams.GetMyMutableContextFromRoot(context), seeds)

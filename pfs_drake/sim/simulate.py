@@ -27,7 +27,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import (
     ApplySimulatorConfig,
     GetIntegrationSchemes,
@@ -39,7 +38,6 @@ from pydrake.systems.primitives import LogVectorOutput
 from pfs_drake.control.allocation import allocation_output_slices, failure_message
 from pfs_drake.control.controller import ControllerState
 from pfs_drake.control.wheels import logged_wheel_kinematics
-from pfs_drake.estimation.bank import STREAMS_NAME
 from pfs_drake.offline.plan import OfflinePlan
 from pfs_drake.scenario import Scenario, effective_random_seed
 from pfs_drake.sim.approach import motion_summary
@@ -67,6 +65,7 @@ from pfs_drake.sim.monitors import (
     signed_distances_stack,
 )
 from pfs_drake.sim.multibody_diagram import multibody_summary
+from pfs_drake.sim.obstacle_ports import seed_random_sources
 from pfs_drake.sim.scoring import contact_summary
 
 # A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
@@ -270,24 +269,6 @@ def run_diagram(
         )
         final = values.get_vector(0).CopyToVector()
     return DiagramRun(diagram, pfs, h, simulator, arrived(), wall, final)
-
-
-def seed_random_sources(pfs, diagram, context, seed: int) -> None:
-    """Seeds the random sources of `diagram` (holding the PFS diagram `pfs`)
-    in `context` from `seed` as `diagram.SetRandomContext(context,
-    RandomGenerator(seed))` seeds the diagram with the sensors' RandomSources:
-    the sensor streams of `MakePfsDiagram(..., sensor_streams=True)` get the
-    generator's first draws, one per stream in the RandomSources' order (the
-    sensors' sources are the first random systems of the diagram), and every
-    other random system the draws after them, as before."""
-    generator = RandomGenerator(int(seed))
-    streams = None
-    if pfs.HasSubsystemNamed(STREAMS_NAME):
-        streams = pfs.GetSubsystemByName(STREAMS_NAME)
-        seeds = [generator() for _ in range(streams.num_streams)]
-    diagram.SetRandomContext(context, generator)
-    if streams is not None:
-        streams.SetSeeds(streams.GetMyMutableContextFromRoot(context), seeds)
 
 
 @dataclass
