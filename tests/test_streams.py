@@ -36,19 +36,31 @@ from pfs_drake.sim.simulate import simulate
 PERIOD = 0.05
 
 
-def _drake_stream(distribution, size: int, seed: int, samples: int) -> np.ndarray:
+def _drake_stream(
+    distribution, size: int, seed: int, samples: int, t0: float = 0.0
+) -> np.ndarray:
     """What a RandomSource seeded with `SetRandomContext(RandomGenerator(seed))`
-    holds at its seeding and after each of its updates, in order."""
+    holds at time t0 + (k + 1/2) period, k = 0, 1, ..., after starting at t0:
+    (samples, size)."""
     source = RandomSource(distribution, size, PERIOD)
     simulator = Simulator(source)
     context = simulator.get_mutable_context()
+    context.SetTime(t0)
     source.SetRandomContext(context, RandomGenerator(seed))
-    values = [context.get_discrete_state_vector().CopyToVector()]
     simulator.Initialize()
-    for k in range(samples - 1):
-        simulator.AdvanceTo(k * PERIOD + 0.5 * PERIOD)
+    values = []
+    for k in range(samples):
+        simulator.AdvanceTo(t0 + (k + 0.5) * PERIOD)
         values.append(context.get_discrete_state_vector().CopyToVector())
-    return np.concatenate(values)
+    return np.array(values)
+
+
+def _seeding_sample(distribution, size: int, seed: int) -> np.ndarray:
+    """What the RandomSource holds right after `SetRandomContext`."""
+    source = RandomSource(distribution, size, PERIOD)
+    context = source.CreateDefaultContext()
+    source.SetRandomContext(context, RandomGenerator(seed))
+    return context.get_discrete_state_vector().CopyToVector()
 
 
 @pytest.mark.parametrize("seed", [0, 1, 5489, 2**32 - 1])
@@ -61,21 +73,32 @@ def _drake_stream(distribution, size: int, seed: int, samples: int) -> np.ndarra
     ],
 )
 def test_draws_equal_drakes_random_source(distribution, draws, size, seed):
-    expected = _drake_stream(distribution, size, seed, 250)
+    expected = np.concatenate(
+        [
+            _seeding_sample(distribution, size, seed),
+            _drake_stream(distribution, size, seed, 250).reshape(-1),
+        ]
+    )
     # The source's seed is one draw of the generator it is given.
     mine = draws(RandomGenerator(seed)(), len(expected))
     np.testing.assert_array_equal(mine, expected)
 
 
-def test_sensor_streams_hold_each_sources_values():
+@pytest.mark.parametrize("t0", [0.0, 0.02, 0.35])
+def test_sensor_streams_hold_each_sources_values(t0):
+    """Between the update instants k period (from the start time t0 on, t0
+    included when it is one) the system shows what each source holds (at an
+    instant itself, what the source holds after its update, which the sensor
+    bank's update of that instant reads: the closed-loop test below)."""
     kinds = [
         ("noise", 3, RandomDistribution.kGaussian),
         ("drop_draw", 1, RandomDistribution.kUniform),
     ]
-    n, horizon = 3, 2.0
+    n, horizon = 3, t0 + 2.0
     dut = SensorStreams(kinds, n, PERIOD, horizon)
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
+    context.SetTime(t0)
     with pytest.raises(RuntimeError, match="not seeded"):
         dut.GetOutputPort("noise").Eval(context)
     with pytest.raises(ValueError, match="seeds: expected 6"):
@@ -85,26 +108,19 @@ def test_sensor_streams_hold_each_sources_values():
     dut.SetSeeds(context, [RandomGenerator(s)() for s in seeds])
     samples = 30
     streams = {
-        (j, name): _drake_stream(dist, size, seeds[2 * j + k], samples).reshape(
-            samples, size
-        )
+        (j, name): _drake_stream(dist, size, seeds[2 * j + k], samples, t0)
         for j in range(n)
         for k, (name, size, dist) in enumerate(kinds)
     }
-
-    def check(i):
+    simulator.Initialize()
+    for i in range(samples):
+        simulator.AdvanceTo(t0 + (i + 0.5) * PERIOD)
         for name, size, _ in kinds:
             got = dut.GetOutputPort(name).Eval(context).reshape(n, size)
             for j in range(n):
                 np.testing.assert_array_equal(got[j], streams[j, name][i])
-
-    check(0)  # the seeding's sample, as a RandomSource after SetRandomContext
-    simulator.Initialize()
-    for k in range(samples - 1):
-        simulator.AdvanceTo(k * PERIOD + 0.5 * PERIOD)
-        check(k + 1)
     with pytest.raises(RuntimeError, match="horizon"):
-        simulator.AdvanceTo(horizon + 3 * PERIOD)
+        simulator.AdvanceTo(horizon + 1.0)
         dut.GetOutputPort("noise").Eval(context)
 
 

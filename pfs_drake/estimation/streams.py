@@ -20,9 +20,12 @@ The streams are drawn for the whole horizon when the system is seeded
 (`SetSeeds`, called by `simulate.run_diagram` after `SetRandomContext`: a
 Python system cannot draw its seeds inside `SetRandomContext`), and held in
 the context (a numeric parameter), so contexts of one diagram stay
-independent. A periodic unrestricted update at the sources' period advances
-the sample index, as each `RandomSource`'s own update draws its next sample:
-readers see the values at the same instants.
+independent. A `RandomSource` draws its next sample at each of its periodic
+updates (k period, from the start time on), before the discrete updates of
+the same instant read it; `SensorStreams` has no event at all: its output at
+time t is the sample of the number of such instants in [t_start, t], which
+is what the sources hold whenever something reads them (no update events,
+no next-event-time queries).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import math
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 # 2^32 and 2^64: generate_canonical's two words and its divisor.
 _WORD = 4294967296.0
@@ -40,6 +43,9 @@ _BELOW_ONE = np.nextafter(1.0, 0.0)
 # A bound on the number of samples per stream held in a context (a horizon of
 # a day at 20 Hz): the streams are drawn up front.
 MAX_SAMPLES = 2_000_000
+# Event times are multiples of the period to within rounding: t / period is
+# an integer k to ~1e-16 k, far inside this slack (k < MAX_SAMPLES).
+_SLACK = 1e-6
 
 
 def _canonical(bits: np.random.MT19937, count: int) -> np.ndarray:
@@ -136,13 +142,14 @@ class SensorStreams(LeafSystem):
         self._offsets = np.concatenate([[0], np.cumsum(widths)[:-1]]).astype(int)
         self._widths = widths
         self._row = int(sum(widths))
-        # [sample index, seeded (1) or not (0)].
-        self._index = self.DeclareDiscreteState(2)
+        self._period = float(period)
+        # [index of the first update instant (start time / period, rounded
+        # up), seeded (1) or not (0)].
+        self._start = self.DeclareDiscreteState(2)
         self._table = self.DeclareNumericParameter(
             BasicVector(np.zeros(self.num_samples * self._row))
         )
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._advance)
-        depends = {self.xd_ticket(), self.pn_ticket()}
+        depends = {self.time_ticket(), self.xd_ticket(), self.pn_ticket()}
         for k, (name, _, _) in enumerate(self._kinds):
             self.DeclareVectorOutputPort(
                 name,
@@ -153,7 +160,8 @@ class SensorStreams(LeafSystem):
 
     def SetSeeds(self, context: Context, seeds) -> None:
         """Draws every stream from its seed (`num_streams` of them, in the
-        sources' order) into `context` and resets the sample index."""
+        sources' order) into `context`, whose time is the run's start time
+        (the sources' updates count from there)."""
         seeds = [int(s) for s in seeds]
         if len(seeds) != self.num_streams:
             raise ValueError(
@@ -170,16 +178,19 @@ class SensorStreams(LeafSystem):
         context.get_mutable_numeric_parameter(self._table).SetFromVector(
             table.reshape(-1)
         )
-        context.get_mutable_discrete_state(self._index).SetFromVector([0.0, 1.0])
+        first = math.ceil(context.get_time() / self._period - _SLACK)
+        context.get_mutable_discrete_state(self._start).SetFromVector([first, 1.0])
 
     def _values(self, context: Context, k: int) -> np.ndarray:
-        index, seeded = context.get_discrete_state(self._index).value()
+        first, seeded = context.get_discrete_state(self._start).value()
         if seeded != 1.0:
             raise RuntimeError(
                 f"{self.get_name()}: the streams are not seeded (SetSeeds; "
                 "simulate.run_diagram does it)"
             )
-        i = int(index)
+        # Updates so far: the instants j period, first <= j <= t / period.
+        i = math.floor(context.get_time() / self._period + _SLACK) - int(first) + 1
+        i = max(i, 0)
         if i >= self.num_samples:
             raise RuntimeError(
                 f"{self.get_name()}: the run passed the streams' horizon "
@@ -188,10 +199,3 @@ class SensorStreams(LeafSystem):
         table = context.get_numeric_parameter(self._table).value()
         start = i * self._row + self._offsets[k]
         return table[start : start + self._widths[k]]
-
-    def _advance(self, context: Context, state) -> EventStatus:
-        index, seeded = context.get_discrete_state(self._index).value()
-        state.get_mutable_discrete_state(self._index).SetFromVector(
-            [index + 1.0, seeded]
-        )
-        return EventStatus.Succeeded()

@@ -228,8 +228,8 @@ def run_diagram(
     # Every random source (sensor noise, drops) from one seed. The sensors are
     # the first systems that draw from the generator, so with one obstacle its
     # sensor sees the same numbers as when it was seeded on its own.
+    context.SetTime(t0)  # before the seeding: the sensor streams start here
     seed_random_sources(pfs, diagram, context, effective_random_seed(scenario))
-    context.SetTime(t0)
     if h.body is not None:
         h.body.SetInitialState(context)
 
