@@ -8,11 +8,7 @@ from scipy.spatial import ConvexHull
 from shapely.geometry import Polygon
 
 from pfs_drake.model.geometry import ConvexPolygon
-from pfs_drake.sim.monitors import (
-    CollisionMonitor,
-    signed_distances,
-    signed_distances_stack,
-)
+from pfs_drake.sim.monitors import CollisionMonitor, signed_distances
 
 ROBOT = ConvexPolygon.from_box(0.7, 0.5)
 
@@ -124,37 +120,3 @@ def test_stacked_monitor_equals_the_per_obstacle_ports():
 def test_monitor_refuses_a_wrong_number_of_lifetime_flags():
     with pytest.raises(ValueError, match="has_lifetime: expected 2"):
         CollisionMonitor(ROBOT, [ROBOT, ROBOT], [True])
-
-
-def test_stacked_signed_distances_equal_one_obstacle_at_a_time():
-    """The log's all-obstacle form (the robot posed once, the obstacles of one
-    footprint in one call) against `signed_distances` per obstacle: the same
-    elementwise arithmetic per pair, so bit for bit."""
-    rng = np.random.default_rng(11)
-    box = ConvexPolygon.from_box(1.0, 0.3)
-    # Equal footprints given as distinct objects and as the same one, and
-    # footprints of other vertex counts between them.
-    obstacles = [
-        box,
-        _random_polygon(rng, 6),
-        ConvexPolygon.from_box(1.0, 0.3),
-        box,
-        _random_polygon(rng, 4),
-    ]
-    n = 300
-    robot_pose = _random_poses(rng, n)
-    poses = np.stack([_random_poses(rng, n) for _ in obstacles])
-    d = signed_distances_stack(ROBOT, obstacles, robot_pose, poses)
-    for j, polygon in enumerate(obstacles):
-        np.testing.assert_array_equal(
-            d[j], signed_distances(ROBOT, polygon, robot_pose, poses[j])
-        )
-    assert np.any(d < 0) and np.any(d > 0)
-    assert signed_distances_stack(ROBOT, [], robot_pose, np.zeros((0, n, 3))).shape == (
-        0,
-        n,
-    )
-    bad = poses.copy()
-    bad[2, 5, 1] = np.inf
-    with pytest.raises(ValueError, match="finite poses"):
-        signed_distances_stack(ROBOT, obstacles, robot_pose, bad)

@@ -123,58 +123,6 @@ def signed_distances(
     )
 
 
-def signed_distances_stack(
-    robot: ConvexPolygon,
-    obstacles: list[ConvexPolygon],
-    robot_pose: np.ndarray,
-    obstacle_poses: np.ndarray,
-) -> np.ndarray:
-    """`signed_distances(robot, obstacles[j], robot_pose, obstacle_poses[j])`
-    for every obstacle j: (m, n) [m] from robot poses (n, 3) and obstacle
-    poses (m, n, 3). The robot is posed once, and the obstacles of one
-    footprint (equal vertices) are posed and measured in one call: every
-    pair gets the same elementwise operations as in `signed_distances`
-    (minima over a polygon's vertices do not round), so the same values."""
-    robot_pose = np.asarray(robot_pose, dtype=float).reshape(-1, 3)
-    obstacle_poses = np.asarray(obstacle_poses, dtype=float)
-    n, m = len(robot_pose), len(obstacles)
-    obstacle_poses = obstacle_poses.reshape(m, n, 3)
-    out = np.zeros((m, n))
-    if n == 0 or m == 0:
-        return out
-    if not (np.isfinite(robot_pose).all() and np.isfinite(obstacle_poses).all()):
-        raise ValueError("robot and obstacle polygons must have finite poses")
-    posed_robot = pose_footprints(robot, *robot_pose.T)
-    groups = []  # (footprint, [obstacle indices])
-    for j, polygon in enumerate(obstacles):
-        for footprint, members in groups:
-            if _same_polygon(footprint, polygon):
-                members.append(j)
-                break
-        else:
-            groups.append((polygon, [j]))
-    rows = np.arange(n)
-    for footprint, members in groups:
-        poses = obstacle_poses[members].reshape(-1, 3)
-        d = signed_distance_pairs(
-            posed_robot,
-            pose_footprints(footprint, *poses.T),
-            np.tile(rows, len(members)),
-            np.arange(len(poses)),
-        )
-        out[members] = d.reshape(len(members), n)
-    return out
-
-
-def _same_polygon(a: ConvexPolygon, b: ConvexPolygon) -> bool:
-    return a is b or (
-        a.vertices.shape == b.vertices.shape
-        and np.array_equal(a.vertices, b.vertices)
-        and np.array_equal(a.A, b.A)
-        and np.array_equal(a.b, b.b)
-    )
-
-
 def ArrivalMonitor(
     diagram,
     plant,

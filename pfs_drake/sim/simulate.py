@@ -59,11 +59,7 @@ from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
     plan_columns,
 )
 from pfs_drake.sim.metrics import run_metrics
-from pfs_drake.sim.monitors import (
-    ArrivalMonitor,
-    signed_distances,
-    signed_distances_stack,
-)
+from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
 from pfs_drake.sim.multibody_diagram import multibody_summary
 from pfs_drake.sim.obstacle_ports import seed_random_sources
 from pfs_drake.sim.scoring import contact_summary
@@ -357,17 +353,10 @@ def logged_true_distances(
         pose = logged_pose(h.offline.path, run.log("state")[1][0, rows])
     pose = pose.T
     robot = h.offline.robot.footprint_polygon
-    m = len(h.obstacle_polygons)
-    if m and run.has_log("truths"):
-        # All obstacles from the stacked log: the robot posed once, the
-        # obstacles of one footprint together (the same values).
-        truths = run.log("truths")[1][:, rows].reshape(m, 3, -1).transpose(0, 2, 1)
-        d = list(signed_distances_stack(robot, h.obstacle_polygons, pose, truths))
-    else:
-        d = [
-            signed_distances(robot, polygon, pose, run.log(f"truth_{j}")[1][:3, rows].T)
-            for j, polygon in enumerate(h.obstacle_polygons)
-        ]
+    d = [
+        signed_distances(robot, polygon, pose, run.log(f"truth_{j}")[1][:3, rows].T)
+        for j, polygon in enumerate(h.obstacle_polygons)
+    ]
     if run.has_log("present_0"):
         # The distance to an absent obstacle is +inf (the monitor's rule).
         d = [
