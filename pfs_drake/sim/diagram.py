@@ -429,7 +429,7 @@ def MakePfsDiagram(
             same numbers), instead of two or three Drake RandomSources per
             obstacle (~a quarter of the CPU time at 50 obstacles). Its
             streams are not seeded by `SetRandomContext`: the caller seeds
-            them (`simulate.seed_random_sources`; `run_diagram` passes True
+            them (`obstacle_ports.seed_random_sources`; `run_diagram` passes True
             and does).
     Returns:
         (diagram, PfsHandles). Subsystems are named (`path_dynamics`,

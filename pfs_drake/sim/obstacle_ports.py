@@ -264,7 +264,9 @@ def seed_random_sources(pfs, diagram, context, seed: int) -> None:
     the sensor streams of `MakePfsDiagram(..., sensor_streams=True)` get the
     generator's first draws, one per stream in the RandomSources' order (the
     sensors' sources are the first random systems of the diagram), and every
-    other random system the draws after them, as before."""
+    other random system the draws after them, as before. Call it once the
+    context holds the run's start time: the streams count the sources'
+    updates from there."""
     generator = RandomGenerator(int(seed))
     streams = None
     if pfs.HasSubsystemNamed(STREAMS_NAME):
