@@ -77,3 +77,46 @@ def test_signed_distances_refuse_non_finite_poses():
     bad[1, 0] = np.nan
     with pytest.raises(ValueError, match="finite poses"):
         signed_distances(ROBOT, ROBOT, pose, bad)
+
+
+def test_stacked_monitor_equals_the_per_obstacle_ports():
+    """The diagram's monitor reads all obstacles' poses and presences in two
+    stacked ports: the same arithmetic on the same values as one port per
+    obstacle (deterministic code, so bit for bit), absent obstacles +inf."""
+    rng = np.random.default_rng(7)
+    obstacles = [_random_polygon(rng, 5), ConvexPolygon.from_box(1.0, 0.3)] * 2
+    lifetimes = [False, True, True, False]
+    plain = CollisionMonitor(ROBOT, obstacles, lifetimes)
+    stacked = CollisionMonitor(ROBOT, obstacles, lifetimes, stacked=True)
+    assert not stacked.HasInputPort("obstacle_0_pose")
+    plain_context, context = (
+        plain.CreateDefaultContext(),
+        stacked.CreateDefaultContext(),
+    )
+    absent = 0
+    for k in range(200):
+        robot = _random_poses(rng, 1)[0]
+        poses = _random_poses(rng, len(obstacles))
+        # Presences of obstacles without a lifetime are not read: 0 there.
+        present = np.where(lifetimes, rng.integers(0, 2, len(obstacles)), 0.0)
+        for dut, ctx in ((plain, plain_context), (stacked, context)):
+            dut.GetInputPort("robot_pose").FixValue(ctx, robot)
+        for j, flag in enumerate(lifetimes):
+            plain.GetInputPort(f"obstacle_{j}_pose").FixValue(plain_context, poses[j])
+            if flag:
+                plain.GetInputPort(f"obstacle_{j}_present").FixValue(
+                    plain_context, [present[j]]
+                )
+        stacked.GetInputPort("obstacle_poses").FixValue(context, poses.reshape(-1))
+        stacked.GetInputPort("obstacle_presents").FixValue(context, present)
+        expected = plain.GetOutputPort("distance").Eval(plain_context)
+        np.testing.assert_array_equal(
+            stacked.GetOutputPort("distance").Eval(context), expected
+        )
+        absent += int(np.isinf(expected[1:]).sum())
+    assert absent > 0
+
+
+def test_monitor_refuses_a_wrong_number_of_lifetime_flags():
+    with pytest.raises(ValueError, match="has_lifetime: expected 2"):
+        CollisionMonitor(ROBOT, [ROBOT, ROBOT], [True])

@@ -64,6 +64,7 @@ from pfs_drake.estimation.sensor import (
     outlier_parameters,
     sensor_schedule,
 )
+from pfs_drake.estimation.streams import SensorStreams
 
 MEASUREMENT_SIZE = 5
 STATUS_SIZE = len(EstimatorStatus.get_fields())
@@ -87,11 +88,11 @@ _EYE = np.eye(NUM_STATES)
 _EYE.setflags(write=False)
 
 
-def _stacked(trajectories) -> list:
+def stack_by_breaks(trajectories) -> list:
     """[(indices, PiecewisePolynomial)]: the trajectories with the same
-    breaks stacked row-wise into one (the same polynomial objects, so each
-    entry evaluates as in its own trajectory: one call per group and sample
-    instead of one per obstacle)."""
+    breaks stacked row-wise into one, in order of first appearance (the same
+    polynomial objects, so each entry evaluates as in its own trajectory: one
+    call per group and sample instead of one per obstacle)."""
     groups = {}
     for j, traj in enumerate(trajectories):
         groups.setdefault(tuple(traj.get_segment_times()), []).append(j)
@@ -134,8 +135,10 @@ class ObstacleSensorBank(LeafSystem):
         n = len(motions)
         self.num_obstacles = n
         self._p = params
-        self._truths = _stacked([m.trajectory(t_end) for m in motions])
-        self._schedules = _stacked([sensor_schedule(m, params, t_end) for m in motions])
+        self._truths = stack_by_breaks([m.trajectory(t_end) for m in motions])
+        self._schedules = stack_by_breaks(
+            [sensor_schedule(m, params, t_end) for m in motions]
+        )
         half = 0.5 * params.period
         self._outliers = _piecewise_constant(
             [(o[0] - half, o[0] + half) for o in params.outliers],
@@ -201,13 +204,21 @@ class ObstacleSensorBank(LeafSystem):
 
 
 def AddObstacleSensorBank(
-    builder: DiagramBuilder, motions, params: SensorParams, *, t_end
+    builder: DiagramBuilder,
+    motions,
+    params: SensorParams,
+    *,
+    t_end,
+    streams: bool = False,
 ):
     """Adds the N obstacles' sensors to `builder` (`ObstacleSensorBank`
     "obstacle_sensors" and, per obstacle j, the RandomSources "sensor_{j}_noise",
     ["sensor_{j}_outlier_draw"], "sensor_{j}_drop_draw" in the order the
     chains of `AddObstacleSensor` hold them, so that `SetRandomContext` seeds
-    them alike); returns the bank."""
+    them alike); returns the bank. With `streams`, one `SensorStreams`
+    "obstacle_sensor_streams" draws the same numbers instead of the
+    RandomSources (covering [0, t_end]); it must then be seeded with
+    `SensorStreams.SetSeeds` (`simulate.run_diagram` does)."""
     if not isinstance(params, SensorParams):
         raise TypeError(f"params: expected SensorParams, got {type(params)}")
     if not (np.isfinite(t_end) and t_end > 0):
@@ -225,6 +236,16 @@ def AddObstacleSensorBank(
         "outlier_draw": RandomDistribution.kUniform,
         "drop_draw": RandomDistribution.kUniform,
     }
+    if streams:
+        source = builder.AddNamedSystem(
+            STREAMS_NAME,
+            SensorStreams(
+                [(name, sizes[name], kinds[name]) for name in names], n, period, t_end
+            ),
+        )
+        for name in names:
+            builder.Connect(source.GetOutputPort(name), bank.GetInputPort(name))
+        return bank
     sources = {name: [] for name in names}
     for j in range(n):
         for name in names:
@@ -242,6 +263,11 @@ def AddObstacleSensorBank(
             builder.Connect(source.get_output_port(0), mux.get_input_port(j))
         builder.Connect(mux.get_output_port(0), bank.GetInputPort(name))
     return bank
+
+
+# The name of the `SensorStreams` system of `AddObstacleSensorBank(...,
+# streams=True)`.
+STREAMS_NAME = "obstacle_sensor_streams"
 
 
 class ModelPropagator:

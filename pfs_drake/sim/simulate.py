@@ -27,7 +27,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import (
     ApplySimulatorConfig,
     GetIntegrationSchemes,
@@ -62,6 +61,7 @@ from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
 from pfs_drake.sim.metrics import run_metrics
 from pfs_drake.sim.monitors import ArrivalMonitor, signed_distances
 from pfs_drake.sim.multibody_diagram import multibody_summary
+from pfs_drake.sim.obstacle_ports import seed_random_sources
 from pfs_drake.sim.scoring import contact_summary
 
 # A tick "skids" when its allocation's optimum margin is below -SKID_TOLERANCE
@@ -195,6 +195,10 @@ def run_diagram(
         options=options,
         meshcat=meshcat,
         meshcat_period=meshcat_period,
+        # Obstacle j's rows are read from the stacked logs (`DiagramRun.log`).
+        per_obstacle_exports=False,
+        # Seeded below (`seed_random_sources`), with the same numbers.
+        sensor_streams=True,
     )
     builder = DiagramBuilder()
     builder.AddNamedSystem("pfs", pfs)
@@ -220,8 +224,8 @@ def run_diagram(
     # Every random source (sensor noise, drops) from one seed. The sensors are
     # the first systems that draw from the generator, so with one obstacle its
     # sensor sees the same numbers as when it was seeded on its own.
-    diagram.SetRandomContext(context, RandomGenerator(effective_random_seed(scenario)))
-    context.SetTime(t0)
+    context.SetTime(t0)  # before the seeding: the sensor streams start here
+    seed_random_sources(pfs, diagram, context, effective_random_seed(scenario))
     if h.body is not None:
         h.body.SetInitialState(context)
 
