@@ -60,7 +60,11 @@ def setup():
     normal = np.array([-q.ty, q.tx])
     centre = np.array([q.x, q.y]) - normal * 0.3 * t_c
     motions.append(ObstacleMotion(position=centre, velocity=0.3 * normal))
-    params = build_st_planner_params(scenario.st_planner)
+    params = build_st_planner_params(
+        scenario.st_planner,
+        scenario.estimator.model,
+        scenario.estimator.initial_velocity_sigma,
+    )
     planner = StPlanner(
         offline.path,
         offline.robot,

@@ -241,7 +241,9 @@ def evaluate(dataset: Dataset, model: str, settings: dict, phases: bool = False)
         planner = dataclasses.replace(
             case.st_planner, horizon=HORIZON, prediction="estimator", **settings
         )
-        params = build_st_planner_params(planner, model)
+        params = build_st_planner_params(
+            planner, model, case.estimator.initial_velocity_sigma
+        )
         tracks = _tracks(case, model)
         predictor = OccupancyPredictor(params)
         calibrated = []

@@ -218,18 +218,21 @@ def build_gains(config: ControllerConfig, mode: str = "pfs"):
 
 def build_st_planner_params(
     config: StPlannerConfig,
-    model: str = "constant_acceleration",
-    velocity_prior: float | None = None,
+    model: str,
+    velocity_prior: float,
 ):
     """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the
     field); `model`: the scenario's `estimator.model`, which predicts the
-    obstacles; `velocity_prior` [m/s]: its `estimator.initial_velocity_sigma`
-    (None: that setting's default), which tells a track that has measured
-    nothing of its velocity (`st_planner.unmeasured_velocity`)."""
+    obstacles; `velocity_prior` [m/s]: its `estimator.initial_velocity_sigma`,
+    which tells a track that has measured nothing of its velocity
+    (`st_planner.unmeasured_velocity`, `stop_sigma_v`). Both are required:
+    a default would silently pair a scene's planner with another estimator's
+    prior (40 m/s on the imported road scenes against the 1 m/s default)."""
     from pfs_drake.control.st_planner import StPlannerParams
 
-    extra = {} if velocity_prior is None else {"velocity_prior": velocity_prior}
-    return StPlannerParams(**asdict(config), prediction_model=model, **extra)
+    return StPlannerParams(
+        **asdict(config), prediction_model=model, velocity_prior=velocity_prior
+    )
 
 
 def build_alarm_params(config: ControllerConfig):

@@ -367,9 +367,10 @@ class StPlannerConfig:
     # shipped campaign the robot stopped inside the true sweep, where braking
     # at 0.2 s stopped short of it. A track's first estimate has the
     # estimator's prior velocity spread (1 m/s: one position seen), its
-    # first update ~0.3 m/s (docs/results/st_planner_robust.md).
+    # first update ~0.49 m/s, 0.28 m/s at the replan of 0.2 s
+    # (docs/results/st_planner_robust.md); 0.4 lies clear of both.
     stop_sigma_v: float = setting(
-        0.5,
+        0.4,
         Range("m/s", 0.0, 100.0),
         "a young track whose velocity sigma is below this (its velocity "
         "measured) holds the robot to its wall: a plan reaching the wall "

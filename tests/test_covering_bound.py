@@ -186,7 +186,9 @@ def test_the_planner_settings_reach_its_predicted_set():
     P[2, 2] = P[3, 3] = 40.0**2
     est = np.zeros(8)
     config = StPlannerConfig(obstacle_speed_max=25.0)
-    dut = OccupancyPredictor(build_st_planner_params(config, "constant_acceleration"))
+    dut = OccupancyPredictor(
+        build_st_planner_params(config, "constant_acceleration", 1.0)
+    )
     _, radius = dut.predict(est, P, TIMES)
     np.testing.assert_allclose(radius, 2 * 0.02 + 25.0 * TIMES, rtol=1e-12)
     config = StPlannerConfig(unmeasured_velocity="confirm")
@@ -221,3 +223,34 @@ def test_bad_speed_bound_in_the_function():
         covering_radius(np.eye(8), TIMES, K, 0.5, False, np.zeros(8), -1.0)
     with pytest.raises(ValueError, match="needs the estimates"):
         covering_radius(np.eye(8), TIMES, K, 0.5, False, None, 10.0)
+
+
+@pytest.mark.parametrize(
+    "settings, match",
+    [
+        # The covering set's bounds would be dropped without a word.
+        ({"occupancy": "calibrated", "obstacle_speed_max": 10.0}, "obstacle_speed_max"),
+        (
+            {"velocity_cover": False, "unmeasured_velocity": "confirm"},
+            "unmeasured_velocity",
+        ),
+        # An empty young-and-measured window, and one that holds a newborn
+        # track at the prior (1 m/s here).
+        ({"stop_sigma_v": 0.05}, "stop_sigma_v"),
+        ({"stop_sigma_v": 1.0}, "stop_sigma_v"),
+    ],
+)
+def test_settings_that_would_be_ignored_are_refused(settings, match):
+    with pytest.raises(ValueError, match=match):
+        build_st_planner_params(
+            StPlannerConfig(**settings), "constant_acceleration", 1.0
+        )
+
+
+def test_no_young_tracks_no_stop_window_check():
+    # settle_sigma_v 0: no track is young, so the stop holds nothing and its
+    # threshold is not checked against it.
+    params = build_st_planner_params(
+        StPlannerConfig(settle_sigma_v=0.0), "constant_acceleration", 1.0
+    )
+    assert params.stop_sigma_v > 0

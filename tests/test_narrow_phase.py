@@ -465,3 +465,20 @@ def test_closed_loop_log_unchanged(scene, monkeypatch):
     assert len(keep) < len(fast.columns)  # the timing column exists
     np.testing.assert_array_equal(fast.log[:, keep], plain.log[:, keep])
     assert 0 < counts["gap"] < counts["bounds"]
+
+
+@pytest.mark.parametrize("which", ["robot", "obstacle"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_coordinate_makes_the_margin_infinite(which, bad):
+    # A NaN robot cell once gave a NaN margin, whose comparisons marked every
+    # separated cell free; an infinite margin leaves every cell to the plain
+    # computation, whichever footprint holds the bad coordinate.
+    from types import SimpleNamespace
+
+    from pfs_drake.prediction.narrow_phase import classification_margin
+
+    good = SimpleNamespace(centres=np.array([[1.0, 2.0], [3.0, -4.0]]))
+    broken = SimpleNamespace(centres=np.array([[1.0, bad], [3.0, -4.0]]))
+    robot, obstacle = (broken, good) if which == "robot" else (good, broken)
+    assert classification_margin(robot, obstacle, 0.5) == np.inf
+    assert np.isfinite(classification_margin(good, good, 0.5))

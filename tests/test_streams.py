@@ -14,6 +14,7 @@ obstacle, seeded by `SetRandomContext`) must give the same log bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 import numpy as np
 import pytest
@@ -34,6 +35,15 @@ from pfs_drake.sim.diagram import MakePfsDiagram
 from pfs_drake.sim.simulate import simulate
 
 PERIOD = 0.05
+
+# SensorStreams reproduces libstdc++'s distributions, which Drake's Linux
+# wheels sample through; its macOS wheels use libc++, whose
+# std::normal_distribution and generate_canonical are different algorithms,
+# so RandomSource's values differ there (the streams themselves do not).
+libstdcxx = pytest.mark.skipif(
+    sys.platform != "linux",
+    reason="Drake's RandomSource samples through libstdc++ only on Linux",
+)
 
 
 def _drake_stream(
@@ -63,6 +73,7 @@ def _seeding_sample(distribution, size: int, seed: int) -> np.ndarray:
     return context.get_discrete_state_vector().CopyToVector()
 
 
+@libstdcxx
 @pytest.mark.parametrize("seed", [0, 1, 5489, 2**32 - 1])
 @pytest.mark.parametrize(
     "distribution, draws, size",
@@ -132,6 +143,7 @@ def _noisy(scenario):
     return dataclasses.replace(scenario, sensor=sensor)
 
 
+@libstdcxx
 @pytest.mark.parametrize("noisy", [False, True])
 def test_simulation_equals_the_diagram_with_random_sources(
     case_study, monkeypatch, noisy

@@ -14,7 +14,10 @@ seeding (`_legacy_seeding`, bit-identical to `std::mt19937(seed)`), the same
 IEEE operations in the same order, and the C library's `log` (`math.log`)
 where libstdc++ calls it. `tests/test_streams.py` checks every value against
 Drake's `RandomSource` bit for bit, and the closed loop against the diagram
-with the RandomSources.
+with the RandomSources, on Linux: Drake's macOS wheels sample through
+libc++, whose normal and canonical-uniform algorithms differ, so there a
+`RandomSource` draws other values while these streams (and so the runs of
+`run_diagram`) stay the ones drawn on Linux.
 
 The streams are drawn for the whole horizon when the system is seeded
 (`SetSeeds`, called by `simulate.run_diagram` after `SetRandomContext`: a

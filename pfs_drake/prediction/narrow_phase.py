@@ -35,9 +35,10 @@ and of the bounds: it is `(_MARGIN_ABS + _MARGIN_REL * scale) / kappa`,
 scale the coordinates' magnitude [m] (the rounding of the distances is a
 few ulp of it); and a free cell at a distance of at least margin never has
 a computed gap <= 0 (which the plain computation would take as its
-distance), since its gap is at least kappa margin. Non-finite poses or
-thresholds leave the cells unclassified (NaN and inf comparisons fail), so
-they get the plain computation.
+distance), since its gap is at least kappa margin. A non-finite coordinate
+anywhere in the call makes the margin infinite, so no bound decides and
+every cell gets the plain computation; a NaN threshold decides nothing
+either (its comparisons fail).
 
 Units: m.
 """
@@ -100,10 +101,18 @@ def classification_margin(robot, obstacle, kappa: float) -> float:
     if not 0.0 < kappa <= 1.0:
         raise ValueError(f"kappa must be in (0, 1], got {kappa}")
     with np.errstate(invalid="ignore", over="ignore"):
-        scale = max(
-            float(np.max(np.abs(robot.centres))),
-            float(np.max(np.abs(obstacle.centres))),
+        # np.max propagates a NaN (Python's max would drop it depending on
+        # the order of its arguments), and a non-finite scale gives an
+        # infinite margin: no bound decides, every cell gets the closed form.
+        scale = float(
+            np.max(
+                np.abs(
+                    np.concatenate([robot.centres.ravel(), obstacle.centres.ravel()])
+                )
+            )
         )
+    if not np.isfinite(scale):
+        return np.inf
     return (_MARGIN_ABS + _MARGIN_REL * scale) / kappa
 
 

@@ -148,4 +148,7 @@ def capped_band(band: VelocityBand, plan: NominalPlan, new: NominalPlan):
     if not np.any(held):
         return band
     v_max = np.where(held, np.minimum(band.v_max, new.v_grid), band.v_max)
+    # A dip held dip_margin below its lowest speed can lie under v_min where
+    # v_min > 0: the cap yields to v_min there, so the band is never empty.
+    v_max = np.maximum(v_max, band.v_min)
     return dataclasses.replace(band, v_max=v_max)

@@ -113,7 +113,7 @@ class _StOccupancy:
         the masks of `occupancy_levels(..., inflation_scale=c)[0]` (a cell's
         plain distance with the larger outer threshold is the one with the
         smaller wherever its separating-axis gap is below the smaller,
-        `narrow_phase._cells_levels`). Returns (soft, hard, contact,
+        `narrow_phase.levels_by_bounds`). Returns (soft, hard, contact,
         [soft of each further scale])."""
         times = self.tau if times is None else np.asarray(times, float)
         scales = [float(c) for c in scales]
@@ -151,6 +151,10 @@ class _StOccupancy:
     def _narrow(self, group, predicted, inflations, gaps, i_lo: int) -> list:
         """The masks (contact, hard, soft, soft of each further scale), each
         (k n_t, n_s), of the k obstacles `group` (equal vertex counts)."""
+        if self.narrow_phase not in ("bounds", "cells"):
+            raise ValueError(
+                f"narrow_phase must be 'bounds' or 'cells', got {self.narrow_phase!r}"
+            )
         n_s = len(self.s_grid)
         poses = np.stack([predicted[j][0] for j in group])  # (k, n_t, 3)
         outers = [

@@ -322,6 +322,37 @@ class StPlannerParams:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"st_planner.{name} must be >= 0, got {value}")
+        if not (np.isfinite(self.velocity_prior) and self.velocity_prior > 0):
+            raise ValueError(
+                "estimator.initial_velocity_sigma must be positive, "
+                f"got {self.velocity_prior}"
+            )
+        # Settings that would otherwise be dropped without a word: the
+        # covering set's bounds act on the inflated set with velocity_cover.
+        covering = self.occupancy == "inflated" and self.velocity_cover
+        for name, active in (
+            ("obstacle_speed_max", self.obstacle_speed_max > 0),
+            ("unmeasured_velocity", self.unmeasured_velocity == "confirm"),
+        ):
+            if active and not covering:
+                raise ValueError(
+                    f"st_planner.{name} ({getattr(self, name)}) acts only on the "
+                    f"covering set (occupancy: inflated with velocity_cover: true), "
+                    f"got occupancy {self.occupancy!r}, velocity_cover "
+                    f"{self.velocity_cover}"
+                )
+        # The stop holds young tracks (sigma_v above settle_sigma_v) whose
+        # velocity is measured (below stop_sigma_v): an empty window, or one
+        # that holds a newborn track at the estimator's prior, is a mistake
+        # (settle_sigma_v 0 has no young tracks, so no stop either).
+        if self.stop_sigma_v > 0 and self.settle_sigma_v > 0:
+            if not self.settle_sigma_v < self.stop_sigma_v < self.velocity_prior:
+                raise ValueError(
+                    f"st_planner.stop_sigma_v ({self.stop_sigma_v} m/s) must lie "
+                    f"between settle_sigma_v ({self.settle_sigma_v} m/s) and the "
+                    f"estimator's initial_velocity_sigma ({self.velocity_prior} "
+                    f"m/s), or be 0"
+                )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(
                 f"st_planner.final_braking must be in (0, 1], got {self.final_braking}"
@@ -393,11 +424,6 @@ class StPlannerParams:
             raise ValueError(
                 "st_planner.unmeasured_velocity must be 'cover' or 'confirm', "
                 f"got {self.unmeasured_velocity!r}"
-            )
-        if not (np.isfinite(self.velocity_prior) and self.velocity_prior > 0):
-            raise ValueError(
-                "estimator.initial_velocity_sigma must be positive, "
-                f"got {self.velocity_prior}"
             )
         if self.lookahead_levels not in ("inflated", "graded"):
             raise ValueError(

@@ -43,8 +43,10 @@ it (a robot at rest stays at rest). A track's first estimate carries the
 estimator's prior velocity spread (`estimator.initial_velocity_sigma`, 1
 m/s; it has seen one position): its set touches the robot's own cell in
 every scenario, and a stop there would brake every run. Its first update
-brings sigma_v to ~0.3 m/s (the shipped sensor), the default
-`stop_sigma_v` is 0.5 m/s: the stop waits for a velocity measurement, the
+brings sigma_v to ~0.49 m/s and the replan at 0.2 s sees 0.28 m/s (the
+shipped sensor); the default `stop_sigma_v` is 0.4 m/s, clear of both (a
+threshold at 0.5 would decide one-update tracks by the last percent of the
+sensor's noise or rate): the stop waits for a velocity measurement, the
 same rule as the controllers' (an obstacle is ignored until it is
 measured), applied to its velocity. An absent obstacle has no track and
 holds nothing.
