@@ -45,6 +45,9 @@ families:
 base:
   name: base
   st_planner:
+    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
+    side_memory: 0.0
+    stop_sigma_v: 0.0
     prediction: constant_velocity
     decision_rule: first
   robot:

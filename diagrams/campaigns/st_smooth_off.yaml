@@ -92,6 +92,8 @@ base:
     allocation_period: 0.1
   # The grazing-line options off: as st_smooth_sample.yaml.
   st_planner:
+    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
+    stop_sigma_v: 0.0
     side_memory: 0.0  # measured before it joined the defaults
     drive_on_force: 0.0
     lookahead_levels: inflated

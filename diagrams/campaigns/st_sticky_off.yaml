@@ -86,6 +86,8 @@ base:
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
   st_planner:
+    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
+    stop_sigma_v: 0.0
     side_memory: 0.0  # measured before it joined the defaults
     yield_on_delay: 0.0
     pass_on_delay: 0.0

@@ -35,6 +35,9 @@ families:
      size: [0.2, 0.5], t_c_fraction: [0.3, 0.7], speed: [0.3, 1.2]}
 base:
   name: base
+  # pinned: measured with stop_sigma_v 0.5 m/s (the default is now 0.4) and
+  # before side_memory joined the defaults (1.0 s)
+  st_planner: {side_memory: 0.0, stop_sigma_v: 0.5}
   robot:
     mass: 60.0
     inertia_zz: 32.0
