@@ -704,3 +704,23 @@ def test_the_covering_sets_speed_bound_is_the_recorded_fastest(us101, extra):
     )
     # A track still at the road-traffic velocity prior: position term only.
     assert doc["st_planner"]["unmeasured_velocity"] == "confirm"
+
+
+def test_an_obstacle_without_velocity_fields_is_bounded_by_its_positions(extra):
+    """Without velocity fields the speed bound comes from the positions'
+    differences (closed form: 3 m, then 4 m over 2 steps of 0.1 s, so 30
+    and 20 m/s: 30); with them the recorded velocities decide."""
+    from types import SimpleNamespace as NS
+
+    from pfs_drake.scenes.commonroad_import import _speed
+
+    def obstacle(velocity):
+        states = [
+            NS(position=np.array(p, float), time_step=k, **velocity)
+            for p, k in (([0.0, 0.0], 0), ([3.0, 0.0], 1), ([3.0, 4.0], 3))
+        ]
+        trajectory = NS(state_list=states[1:])
+        return NS(initial_state=states[0], prediction=NS(trajectory=trajectory))
+
+    assert _speed(obstacle({}), 0.1) == pytest.approx(30.0, rel=1e-12)
+    assert _speed(obstacle({"velocity": 7.0}), 0.1) == 7.0

@@ -374,12 +374,17 @@ def obstacle_samples(obstacle, k0: int, dt: float, origin) -> np.ndarray:
     return table
 
 
-def _speed(obstacle) -> float:
-    """The fastest recorded speed of a dynamic obstacle [m/s] (0 if none)."""
+def _speed(obstacle, dt: float) -> float:
+    """The fastest speed of a dynamic obstacle [m/s] (0 if none): of its
+    velocity fields or, without them, of its positions' differences over dt [s]."""
     states = [obstacle.initial_state] + list(obstacle.prediction.trajectory.state_list)
     values = (getattr(s, "velocity", None) for s in states)
-    speeds = [abs(float(v)) for v in values if v is not None and _exact(v)]
-    return max(speeds, default=0.0)
+    speeds = [abs(float(v)) for v in values if _exact(v)]
+    placed = [s for s in states if _exact(getattr(s, "position", None))]
+    if not speeds and len(placed) > 1:
+        xy, k = np.array([s.position for s in placed]), [s.time_step for s in placed]
+        speeds = np.hypot(*np.diff(xy, axis=0).T) / (np.diff(k) * dt)
+    return float(max(speeds, default=0.0))
 
 
 def _is_duplicate(samples: np.ndarray, ego_yaw: float) -> bool:
@@ -586,10 +591,8 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
     v_start = max(float(start.velocity), 0.0)
     admitted = _lowest(velocity)  # the goal's speed, reported; the plan ends at rest
     v_goal = 0.0
-    traffic = max(
-        (_speed(o) for o in scenario.dynamic_obstacles if o.prediction is not None),
-        default=0.0,
-    )
+    moving = (o for o in scenario.dynamic_obstacles if o.prediction is not None)
+    traffic = max((_speed(o, dt) for o in moving), default=0.0)
     top = TOP_SPEED_MARGIN * max(v_start, admitted, traffic, MIN_TOP_SPEED)
     v_obs = _round_sig(TOP_SPEED_MARGIN * max(traffic, MIN_TOP_SPEED))
     top = min(top, float(params.longitudinal.v_max), 50.0)
