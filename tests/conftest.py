@@ -4,6 +4,7 @@ core without computing a shared fixture twice (`pytest_collection_modifyitems`).
 """
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -20,6 +21,31 @@ CASE_STUDY = os.path.join(
 )
 
 BOX = [[-0.26, -0.15], [0.26, -0.15], [0.26, 0.15], [-0.26, 0.15]]
+
+
+def with_boxes(scenario, boxes):
+    """The case-study `scenario` (allocation none) with its obstacle plus
+    copies of it at `boxes`: (name, centre [m] (2,), velocity [m/s] (2,))
+    each, at constant velocity (the many-obstacle scenes of the planner's
+    and the classifier's closed-loop checks)."""
+    box = scenario.obstacles[0]
+    extras = [
+        dataclasses.replace(
+            box,
+            name=name,
+            position=[float(c) for c in centre],
+            velocity=[float(v) for v in velocity],
+            acceleration=[0.0, 0.0],
+        )
+        for name, centre, velocity in boxes
+    ]
+    return dataclasses.replace(
+        scenario,
+        obstacles=[box, *extras],
+        controller=dataclasses.replace(
+            scenario.controller, allocation_formulation="none"
+        ),
+    )
 
 
 def make_robot(**overrides) -> Robot:

@@ -5,6 +5,7 @@ formula, every escape of every state, on random occupancies."""
 
 import numpy as np
 import pytest
+from conftest import with_boxes
 
 from pfs_drake.sim.diagram import MakePfsDiagram
 
@@ -66,36 +67,19 @@ def test_closed_loop_unchanged_by_the_nested_levels(case_study, monkeypatch):
     restricted, and with every level evaluated on every state: the same
     log bit for bit (the same booleans feed the same arithmetic), the
     planner's wall-clock column aside; the restriction was used."""
-    import dataclasses
 
     from pfs_drake.control.st_planner.dp import _DynamicProgram
     from pfs_drake.sim.simulate import simulate
 
     scenario, offline = case_study
-    box = scenario.obstacles[0]
     path = offline.path
-    extra = []
+    boxes = []
     for k, frac in enumerate((0.3, 0.45, 0.6, 0.75)):
         s = frac * path.length
         t = path.derivative(s)[:2]
         normal = np.array([-t[1], t[0]]) / np.linalg.norm(t)
-        centre = path.position(s)[:2] + 1.2 * normal
-        extra.append(
-            dataclasses.replace(
-                box,
-                name=f"c{k}",
-                position=[float(centre[0]), float(centre[1])],
-                velocity=[float(-0.25 * normal[0]), float(-0.25 * normal[1])],
-                acceleration=[0.0, 0.0],
-            )
-        )
-    sc = dataclasses.replace(
-        scenario,
-        obstacles=[box, *extra],
-        controller=dataclasses.replace(
-            scenario.controller, allocation_formulation="none"
-        ),
-    )
+        boxes.append((f"c{k}", path.position(s)[:2] + 1.2 * normal, -0.25 * normal))
+    sc = with_boxes(scenario, boxes)
     used = {"among": 0}
     doomed = _DynamicProgram.doomed_states
 

@@ -13,11 +13,10 @@ tests put thresholds exactly on the bounds and on the cells' own distances
 to probe that margin.
 """
 
-import dataclasses
-
 import numpy as np
 import pytest
 import shapely
+from conftest import with_boxes
 
 import pfs_drake.prediction.narrow_phase as narrow
 from pfs_drake.control.st_planner.occupancy import _StOccupancy
@@ -336,10 +335,9 @@ def test_kernel_rejects_a_bad_kappa():
 def scene(case_study):
     """The case study plus 14 boxes near the path and crossing it (seeded)."""
     scenario, offline = case_study
-    box = scenario.obstacles[0]
     path = offline.path
     rng = np.random.default_rng(22)
-    extra = []
+    boxes = []
     for k in range(14):
         s = rng.uniform(0.15, 0.95) * path.length
         t = path.derivative(s)[:2]
@@ -349,23 +347,10 @@ def scene(case_study):
         )
         heading = rng.uniform(0, 2 * np.pi)
         speed = rng.uniform(0.0, 0.3)
-        extra.append(
-            dataclasses.replace(
-                box,
-                name=f"x{k}",
-                position=[float(centre[0]), float(centre[1])],
-                velocity=[speed * np.cos(heading), speed * np.sin(heading)],
-                acceleration=[0.0, 0.0],
-            )
+        boxes.append(
+            (f"x{k}", centre, speed * np.array([np.cos(heading), np.sin(heading)]))
         )
-    sc = dataclasses.replace(
-        scenario,
-        obstacles=[box, *extra],
-        controller=dataclasses.replace(
-            scenario.controller, allocation_formulation="none"
-        ),
-    )
-    return sc, offline
+    return with_boxes(scenario, boxes), offline
 
 
 def _estimates(planner, rng, young: bool):
