@@ -1,7 +1,10 @@
 """`doomed_states` (control/st_planner/dp.py) evaluates its escapes lazily
 (each later escape only for the states whose earlier ones all hit) and
 returns early on an empty occupancy: the same booleans as the direct
-formula, every escape of every state, on random occupancies."""
+formula, every escape of every state, on random occupancies. Its packed
+form for several levels at once (`doomed_levels`, the backward recursion's
+terminal cost `_terminal_extra`) against each level alone and against the
+level-by-level computation it replaced."""
 
 import numpy as np
 import pytest
@@ -23,8 +26,8 @@ def _direct(planner, later_occ, q_lo=0, q_hi=None):
     pad = np.zeros((n_look, ns + 1), dtype=bool)
     pad[:, :ns] = later_occ
     pad[:, : ns - 1] |= later_occ[:, 1:]
-    hit = pad.ravel().take(planner._escapes[q_lo:q_hi]).any(axis=2)
-    return hit.all(axis=1)
+    hit = pad.ravel().take(planner._escapes[:, q_lo:q_hi]).any(axis=2)
+    return hit.all(axis=0)
 
 
 @pytest.mark.parametrize("density", [0.0, 0.01, 0.1, 0.5, 0.95])
@@ -62,11 +65,12 @@ def test_among_restricts_to_a_containing_levels_doomed_states(planner):
         assert not np.any(planner.doomed_states(inner) & ~among)
 
 
-def test_closed_loop_unchanged_by_the_nested_levels(case_study, monkeypatch):
-    """The graded look-ahead (the default) with its nested levels' states
-    restricted, and with every level evaluated on every state: the same
-    log bit for bit (the same booleans feed the same arithmetic), the
-    planner's wall-clock column aside; the restriction was used."""
+def test_closed_loop_unchanged_by_the_packed_levels(case_study, monkeypatch):
+    """The graded look-ahead (the default) from the packed levels
+    (`_terminal_extra`), and level by level as before it
+    (`_levels_extra_reference`, with the nested levels' restriction): the
+    same log bit for bit (the same booleans feed the same arithmetic), the
+    planner's wall-clock columns aside; both were used."""
 
     from pfs_drake.control.st_planner.dp import _DynamicProgram
     from pfs_drake.sim.simulate import simulate
@@ -80,20 +84,108 @@ def test_closed_loop_unchanged_by_the_nested_levels(case_study, monkeypatch):
         normal = np.array([-t[1], t[0]]) / np.linalg.norm(t)
         boxes.append((f"c{k}", path.position(s)[:2] + 1.2 * normal, -0.25 * normal))
     sc = with_boxes(scenario, boxes)
-    used = {"among": 0}
-    doomed = _DynamicProgram.doomed_states
+    used = {"packed": 0, "reference": 0}
+    packed = _DynamicProgram._terminal_extra
 
-    def counting(self, occ, q_lo=0, q_hi=None, among=None):
-        used["among"] += among is not None
-        return doomed(self, occ, q_lo, q_hi, among)
+    def counting(self, levels, i_lo, q_lo, n_hi):
+        used["packed"] += 1
+        return packed(self, levels, i_lo, q_lo, n_hi)
 
-    def everywhere(self, occ, q_lo=0, q_hi=None, among=None):
-        return doomed(self, occ, q_lo, q_hi)
+    def reference(self, levels, i_lo, q_lo, n_hi):
+        used["reference"] += 1
+        return _levels_extra_reference(self, levels, i_lo, q_lo, n_hi)
 
-    monkeypatch.setattr(_DynamicProgram, "doomed_states", counting)
+    monkeypatch.setattr(_DynamicProgram, "_terminal_extra", counting)
     fast = simulate(sc, controller="st_planner", offline=offline)
-    monkeypatch.setattr(_DynamicProgram, "doomed_states", everywhere)
+    monkeypatch.setattr(_DynamicProgram, "_terminal_extra", reference)
     plain = simulate(sc, controller="st_planner", offline=offline)
     keep = [i for i, c in enumerate(fast.columns) if not c.endswith("_ms")]
     np.testing.assert_array_equal(fast.log[:, keep], plain.log[:, keep])
-    assert used["among"] > 0
+    assert used["packed"] > 0 and used["packed"] == used["reference"]
+
+
+def _levels_extra_reference(planner, levels, i_lo, q_lo, n_hi):
+    """The look-ahead's terminal cost as computed before the packed levels
+    (021ac7b's `dp_backward`): level by level with `doomed_states`, a level
+    nested in an earlier one evaluated among that one's doomed states."""
+    nv = len(planner.v_grid)
+    extra = 0.0
+    done = []
+    for occ, price in levels:
+        if np.any(occ[:, i_lo:]):
+            among = next((d for o, d in reversed(done) if not np.any(occ > o)), None)
+            doomed = planner.doomed_states(occ, q_lo, q_lo + n_hi * nv, among)
+            done.append((occ, doomed))
+            extra = np.maximum(extra, price * doomed.reshape(n_hi, nv))
+    return extra
+
+
+def _random_levels(rng, n_look, ns, count, nested):
+    occs = []
+    for k in range(count):
+        density = rng.choice([0.0, 0.02, 0.2, 0.6, 1.0])
+        occ = rng.random((n_look, ns)) < density
+        for a in rng.integers(ns, size=2):
+            occ[:, a : a + rng.integers(1, 30)] = density > 0
+        if nested and occs:
+            occ &= occs[-1]
+        occs.append(occ)
+    return occs
+
+
+@pytest.mark.parametrize("count", [1, 2, 4, 9])
+def test_packed_levels_equal_each_level_alone(planner, count):
+    """`doomed_levels` (one gather of byte-packed levels for all of them;
+    9 levels: two bytes) gives each level's `doomed_states` booleans, for
+    nested and unrelated levels, empty and full ones."""
+    rng = np.random.default_rng(count)
+    n_look = planner._escapes.shape[2]
+    ns = len(planner.s_grid)
+    for nested in (True, False):
+        occs = _random_levels(rng, n_look, ns, count, nested)
+        occs[-1][:] = count == 4  # a full (4) or an empty level
+        q_lo = int(rng.integers(0, planner.num_states // 2))
+        got = planner.doomed_levels(occs, q_lo)
+        assert got.shape == (planner.num_states - q_lo, count)
+        for column, occ in enumerate(occs):
+            np.testing.assert_array_equal(got[:, column], _direct(planner, occ, q_lo))
+
+
+def test_or_rows_equals_the_reduce():
+    """The word-wise OR of `_or_rows` equals the byte-wise reduce, on every
+    bit of random bytes (widths a multiple of 8 and not)."""
+    from pfs_drake.control.st_planner.dp import _or_rows
+
+    rng = np.random.default_rng(1)
+    for m in (8, 40, 41, 3):
+        table = rng.integers(0, 256, size=(500, m), dtype=np.uint8)
+        table[rng.random(table.shape) < 0.7] = 0
+        np.testing.assert_array_equal(
+            _or_rows(table), np.bitwise_or.reduce(table, axis=1)
+        )
+
+
+def test_terminal_extra_equals_the_level_by_level_cost(planner):
+    """The backward recursion's terminal look-ahead cost from the packed
+    levels equals the level-by-level computation it replaced, bit for bit
+    (the same booleans times the same prices, maxima in the same order),
+    on nested graded levels (the planner's), unrelated ones, levels
+    occupied only below s_min's cell (skipped by both) and none."""
+    rng = np.random.default_rng(7)
+    n_look = planner._escapes.shape[2]
+    ns, nv = len(planner.s_grid), len(planner.v_grid)
+    prices = (1e3, 3e2, 1e2, 30.0)
+    for trial in range(12):
+        nested = trial % 2 == 0
+        occs = _random_levels(rng, n_look, ns, 4, nested)
+        i_lo = int(rng.integers(0, ns - 2))
+        if trial == 3:
+            occs[1][:, i_lo:] = False  # occupied below i_lo only
+        if trial == 5:
+            occs = [np.zeros_like(o) for o in occs]
+        levels = list(zip(occs, prices))
+        q_lo = i_lo * nv
+        n_hi = int(rng.integers(1, ns - i_lo + 1))
+        got = planner._terminal_extra(levels, i_lo, q_lo, n_hi)
+        want = _levels_extra_reference(planner, levels, i_lo, q_lo, n_hi)
+        np.testing.assert_array_equal(np.broadcast_to(got, (n_hi, nv)), want)

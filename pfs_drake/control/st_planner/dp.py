@@ -64,6 +64,23 @@ def _cell_cost(occupied) -> np.ndarray:
     return occupied.astype(float, copy=False)
 
 
+def _or_rows(table: np.ndarray) -> np.ndarray:
+    """The bitwise OR of each row of a C-contiguous (n, m) uint8 array, as
+    (n,) uint8: by 8-byte words when m is a multiple of 8 (the OR of the
+    words' bytes is the OR of the row's bytes; ~5x faster than the reduce
+    over 40 bytes), else by `np.bitwise_or.reduce`."""
+    n, m = table.shape
+    if m % 8 or m == 0:
+        return np.bitwise_or.reduce(table, axis=1)
+    words = table.view(np.uint64)
+    x = words[:, 0].copy()
+    for w in range(1, words.shape[1]):
+        x |= words[:, w]
+    for shift in (32, 16, 8):
+        x |= x >> np.uint64(shift)
+    return (x & np.uint64(0xFF)).astype(np.uint8)
+
+
 class _DynamicProgram:
     """The DP of `StPlanner` (see the module docstring)."""
 
@@ -166,7 +183,7 @@ class _DynamicProgram:
         self._escapes = self._escape_cells()
 
     def _escape_cells(self) -> np.ndarray:
-        """(n_states, 3, n_look) flat indices into an (n_look, n_s + 1)
+        """(3, n_states, n_look) flat indices into an (n_look, n_s + 1)
         look-ahead occupancy of the grid cells of the three escape profiles
         of every DP state (`doomed_states`): full braking, coasting (a = 0)
         and full acceleration (riding the band's edge, as `_band_step`),
@@ -178,7 +195,7 @@ class _DynamicProgram:
         ns, nv = len(self.s_grid), len(self.v_grid)
         a_lo, a_hi = self._state_a_range
         steps = np.diff(np.concatenate([[0.0], _LOOKAHEAD]))
-        flat = np.empty((self.num_states, 3, len(_LOOKAHEAD)), dtype=np.intp)
+        flat = np.empty((3, self.num_states, len(_LOOKAHEAD)), dtype=np.intp)
         for c, fraction in enumerate((-1.0, 0.0, 1.0)):
             s, v = self._S.copy(), self._V.copy()
             for j, dt in enumerate(steps):
@@ -188,7 +205,7 @@ class _DynamicProgram:
                 acc = np.where(fraction < 0, -fraction * a_lo[q], fraction * a_hi[q])
                 s, v, _ = self._band_step(s, v, acc, dt)
                 i0 = np.clip(np.floor(s / self._ds).astype(int), 0, ns - 2)
-                flat[:, c, j] = j * (ns + 1) + np.where(s >= self.s_f - 1e-9, ns, i0)
+                flat[c, :, j] = j * (ns + 1) + np.where(s >= self.s_f - 1e-9, ns, i0)
         return flat
 
     def doomed_states(
@@ -216,9 +233,9 @@ class _DynamicProgram:
         an occupancy containing this one (a state doomed here is doomed
         there: every escape that hits here hits there)."""
         n_look, ns = later_occ.shape
-        escapes = self._escapes[q_lo:q_hi]  # (n, 3, n_look)
+        escapes = self._escapes[:, q_lo:q_hi]  # (3, n, n_look)
         if not later_occ.any():  # an empty level (often the contact one)
-            return np.zeros(len(escapes), dtype=bool)
+            return np.zeros(escapes.shape[1], dtype=bool)
         pad = np.zeros((n_look, ns + 1), dtype=bool)
         # Cell i is touched when the position lies in [s_i, s_{i+1}].
         pad[:, :ns] = later_occ
@@ -227,17 +244,68 @@ class _DynamicProgram:
         # All three escapes hit: each later escape only where the earlier
         # ones all did (the same booleans as hitting every one).
         if among is None:
-            doomed = flat.take(escapes[:, 0]).any(axis=1)
+            doomed = flat.take(escapes[0]).any(axis=1)
         else:
-            doomed = np.zeros(len(escapes), dtype=bool)
+            doomed = np.zeros(escapes.shape[1], dtype=bool)
             rows = np.flatnonzero(among)
-            doomed[rows] = flat.take(escapes[rows, 0]).any(axis=1)
-        for e in range(1, escapes.shape[1]):
+            doomed[rows] = flat.take(escapes[0, rows]).any(axis=1)
+        for e in range(1, len(escapes)):
             rows = np.flatnonzero(doomed)
             if len(rows) == 0:
                 break
-            doomed[rows] = flat.take(escapes[rows, e]).any(axis=1)
+            doomed[rows] = flat.take(escapes[e, rows]).any(axis=1)
         return doomed
+
+    def doomed_levels(
+        self, later_occs, q_lo: int = 0, q_hi: int | None = None
+    ) -> np.ndarray:
+        """(q_hi - q_lo, len(later_occs)) bool: column l is
+        `doomed_states(later_occs[l], q_lo, q_hi)`, every level from one
+        pass: the padded occupancies packed as the bits of one byte table
+        (bit l: level l; at most 8 levels per byte, more in further
+        passes), each escape's cells gathered once for all levels (a byte
+        per cell instead of a bool per level), its bits OR-ed over the
+        look-ahead times and AND-ed over the escapes (the same booleans,
+        bit by bit); each later escape only where some level's earlier
+        ones all hit."""
+        escapes = self._escapes[:, q_lo:q_hi]  # (3, n, n_look): contiguous
+        out = np.zeros((escapes.shape[1], len(later_occs)), dtype=bool)
+        for first in range(0, len(later_occs), 8):
+            group = later_occs[first : first + 8]
+            n_look, ns = group[0].shape
+            table = np.zeros((n_look, ns + 1), dtype=np.uint8)
+            for bit, occ in enumerate(group):
+                # Cell i is touched when the position lies in [s_i, s_{i+1}].
+                pad = np.zeros((n_look, ns + 1), dtype=bool)
+                pad[:, :ns] = occ
+                pad[:, : ns - 1] |= occ[:, 1:]
+                table |= pad.view(np.uint8) << np.uint8(bit)
+            flat = table.ravel()
+            bits = _or_rows(flat.take(escapes[0]))
+            for e in range(1, len(escapes)):
+                rows = np.flatnonzero(bits)
+                if len(rows) == 0:
+                    break
+                bits[rows] &= _or_rows(flat.take(escapes[e, rows]))
+            for bit in range(len(group)):
+                out[:, first + bit] = (bits >> np.uint8(bit)) & np.uint8(1)
+        return out
+
+    def _terminal_extra(self, levels, i_lo: int, q_lo: int, n_hi: int):
+        """The look-ahead's terminal cost [s-equivalent] of the states of
+        cells i_lo .. i_lo + n_hi - 1 ((n_hi, n_v), or 0.0 without a level
+        occupied from cell i_lo on): per state the largest price of the
+        (occupancy, price) `levels` it is doomed in (`doomed_levels`);
+        a level with no occupied cell from i_lo on costs nothing."""
+        nv = len(self.v_grid)
+        active = [(occ, price) for occ, price in levels if np.any(occ[:, i_lo:])]
+        if not active:
+            return 0.0
+        doomed = self.doomed_levels([occ for occ, _ in active], q_lo, q_lo + n_hi * nv)
+        extra = 0.0
+        for column, (_, price) in enumerate(active):
+            extra = np.maximum(extra, price * doomed[:, column].reshape(n_hi, nv))
+        return extra
 
     def _blocked_rows(self):
         """The interpolation matrix with its rows by blocks of `_DP_BLOCK`
@@ -370,19 +438,7 @@ class _DynamicProgram:
         n_hi = H[K] - i_lo + 1
         V = self._terminal[q_lo : q_lo + n_hi * nv].reshape(n_hi, nv)
         levels = [(later, _SOFT)] if isinstance(later, np.ndarray) else later or []
-        extra = 0.0
-        done = []  # (occupancy, its doomed states) of the levels so far
-        for occ, price in levels:
-            if np.any(occ[:, i_lo:]):
-                # The graded levels are nested: a level inside an earlier
-                # one (checked) is doomed only where that one is.
-                among = next(
-                    (d for o, d in reversed(done) if not np.any(occ > o)), None
-                )
-                doomed = self.doomed_states(occ, q_lo, q_lo + n_hi * nv, among)
-                done.append((occ, doomed))
-                extra = np.maximum(extra, price * doomed.reshape(n_hi, nv))
-        V = V + extra
+        V = V + self._terminal_extra(levels, i_lo, q_lo, n_hi)
         W_layers = [None] * K
         n_blocks = len(indptr) // (n_a * S)
         r_lo = b_lo * n_a * S
