@@ -507,27 +507,80 @@ class _DynamicProgram:
             lo, hi = -self.robot.U2, -self.robot.U2
         return (lo - a * v * v - gz) / M, (hi - a * v * v - gz) / M
 
+    def _forward_tables(self):
+        """`_lists` and the force limits' tables as nested lists, with the
+        grids' steps and clip bounds of `ForceLimits.at`, `_uniform` and
+        `_interp_state`, for `dp_forward`'s inlined arithmetic."""
+        if getattr(self, "_fwd", None) is None:
+            lim = self.limits
+            self._fwd = (
+                *self._lists(),
+                lim.lo.tolist(),
+                lim.hi.tolist(),
+                lim._ds,
+                lim._dv,
+                len(lim.s_grid) - 1.000001,
+                len(lim.v_grid) - 1.000001,
+            )
+        return self._fwd
+
     def dp_forward(self, W_layers, s0: float, v0: float, a0: float):
         """Forward pass from the exact state; returns (s, v, a) at the DP
         layers (a per layer interval) and the cost-to-go [s] of the first
         choice (>= the blocked cost when no profile avoids the occupancy).
 
         Scalar Python (7 candidates per layer): cheaper than numpy calls on
-        such short arrays."""
+        such short arrays. `_state_accel_range`, `_uniform` and
+        `_interp_state` are inlined (the same operations in the same order
+        on the same doubles: Python floats where those read numpy scalars,
+        the same IEEE arithmetic); tests/test_dp_forward.py compares the two
+        forms bit for bit."""
         p = self.params
         dt = self.dp_dt
         s_f = self.s_f
         w_acc, w_jerk = dt * p.w_acc, dt * p.w_jerk
-        _, _, _, vmax_l, fractions = self._lists()
+        M_l, a_l, gz_l, vmax_l, fractions, lo_t, hi_t, l_ds, l_dv, l_fi, l_fj = (
+            self._forward_tables()
+        )
+        ds, dv = self._ds, self.params.dv
+        nv = len(self.v_grid)
+        fi_max = len(self.s_grid) - 1.000001
+        fj_max = nv - 1.000001
+        u_max = len(vmax_l) - 1.000001  # the `_uniform` tables' (n_s each)
+        brake = -self.robot.U2
+        isfinite, inf = math.isfinite, math.inf
         # A robot rolling back by the tracking law's overshoot plans from rest.
         v0 = max(v0, 0.0)
         s_out, v_out, a_out = [s0], [v0], []
         s, v, a_prev = s0, v0, a0
         cost0 = None
         for W in W_layers:
-            a_lo, a_hi = self._state_accel_range(s, v)
+            at = W.item  # a Python float: cheaper arithmetic than numpy's scalars
+            # _state_accel_range(s, v): ForceLimits.at, then _uniform.
+            fi = min(max(s / l_ds, 0.0), l_fi)
+            fj = min(max(v / l_dv, 0.0), l_fj)
+            i, j = int(fi), int(fj)
+            ws, wv = fi - i, fj - j
+            r0, r1 = lo_t[i], lo_t[i + 1]
+            lo = (1 - ws) * ((1 - wv) * r0[j] + wv * r0[j + 1]) + ws * (
+                (1 - wv) * r1[j] + wv * r1[j + 1]
+            )
+            r0, r1 = hi_t[i], hi_t[i + 1]
+            hi = (1 - ws) * ((1 - wv) * r0[j] + wv * r0[j + 1]) + ws * (
+                (1 - wv) * r1[j] + wv * r1[j + 1]
+            )
+            fu = min(max(s / ds, 0.0), u_max)
+            iu = int(fu)
+            w = fu - iu
+            M = (1.0 - w) * M_l[iu] + w * M_l[iu + 1]
+            a = (1.0 - w) * a_l[iu] + w * a_l[iu + 1]
+            gz = (1.0 - w) * gz_l[iu] + w * gz_l[iu + 1]
+            if not (isfinite(lo) and isfinite(hi)):
+                # Beyond the friction limit at this speed: brake as the actuators allow.
+                lo, hi = brake, brake
+            a_lo, a_hi = (lo - a * v * v - gz) / M, (hi - a * v * v - gz) / M
             top = max(a_lo, a_hi)
-            best, best_step = math.inf, None
+            best, best_step = inf, None
             for f in fractions:
                 acc = -f * a_lo if f < 0 else f * a_hi
                 acc = min(max(acc, a_lo), top)
@@ -538,18 +591,26 @@ class _DynamicProgram:
                 else:
                     s1 = s + 0.5 * (v + v1) * dt
                 s1 = min(s1, s_f)
-                cap = self._uniform(vmax_l, s1)
+                fu = min(max(s1 / ds, 0.0), u_max)
+                iu = int(fu)
+                w = fu - iu
+                cap = (1.0 - w) * vmax_l[iu] + w * vmax_l[iu + 1]
                 if v1 > cap:
                     # Ride the band's edge (`_band_step`).
                     v1 = cap
                     s1 = min(s + 0.5 * (v + v1) * dt, s_f)
                     acc = (v1 - v) / dt
                 jerk = (acc - a_prev) / dt
-                val = (
-                    w_acc * acc * acc
-                    + w_jerk * jerk * jerk
-                    + self._interp_state(W, s1, v1)
+                # _interp_state(W, s1, v1)
+                fi = min(max(s1 / ds, 0.0), fi_max)
+                fj = min(max(v1 / dv, 0.0), fj_max)
+                i, j = int(fi), int(fj)
+                ws, wv = fi - i, fj - j
+                q = i * nv + j
+                value = (1 - ws) * ((1 - wv) * at(q) + wv * at(q + 1)) + ws * (
+                    (1 - wv) * at(q + nv) + wv * at(q + nv + 1)
                 )
+                val = w_acc * acc * acc + w_jerk * jerk * jerk + value
                 if val < best:
                     best, best_step = val, (acc, s1, v1)
             if best_step is None:
