@@ -133,3 +133,33 @@ def test_occupancy_candidate_cells_must_cover_the_occupied_ones(planner):
         cells=(np.zeros(0, int), np.zeros(0, int)),
     )
     assert full[1].any() and not none[1].any()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_row_extents_memo_seeded_for_culled_obstacles(planner, seed):
+    """Within a replan (`row_extents`' memo active) the occupancy records
+    the culled and unknown obstacles' masks as empty: every seeded entry is
+    what `_row_extents` computes from the mask, and every obstacle's
+    `row_extents` (seeded or not) equals it."""
+    from pfs_drake.control.st_planner.occupancy import _row_extents
+
+    rng = np.random.default_rng(seed)
+    estimates, covariances = _random_scene(planner, rng)
+    planner._extents = {}
+    try:
+        soft, hard, contact, further = planner.occupancy_graded(
+            estimates, covariances, planner.tau, 0.0, (1.0, 0.5)
+        )
+        seeded = dict(planner._extents)
+        assert seeded  # some obstacle was culled or unknown
+        for occ, extents in seeded.values():
+            assert not occ.any()
+            for a, b in zip(extents, _row_extents(occ)):
+                np.testing.assert_array_equal(a, b)
+                assert a.dtype == b.dtype
+        for masks in (soft, hard, contact, *further):
+            for occ in masks:
+                for a, b in zip(planner.row_extents(occ), _row_extents(occ)):
+                    np.testing.assert_array_equal(a, b)
+    finally:
+        planner._extents = None

@@ -142,6 +142,14 @@ class _StOccupancy:
             for level, mask in enumerate(masks):
                 levels[level, group] = mask.reshape(len(group), n_t, n_s)
         contact, hard, soft, *further = (list(level) for level in levels)
+        if self._extents is not None:
+            # Within a replan (`row_extents`' memo): the culled and unknown
+            # obstacles' masks are all False, their extents known empty.
+            none = np.flatnonzero(np.zeros(0, dtype=bool))
+            for masks in (contact, hard, soft, *further):
+                for j, gap in enumerate(gaps):
+                    if gap is None:
+                        self._extents[id(masks[j])] = (masks[j], (none, none, none))
         return soft, hard, contact, further
 
     # The narrow phase of `occupancy_levels`: "bounds" or "cells" (the plain
@@ -391,8 +399,8 @@ class _StOccupancy:
         centres, radii = centres[keep], radii[keep]
         # The predicted centres (k, n_t) (for the paper's model the same
         # arithmetic as before the prediction models: p + v t + a t^2 / 2).
-        x = np.stack([predicted[j][0][:, 0] for j in known])
-        y = np.stack([predicted[j][0][:, 1] for j in known])
+        poses = np.stack([predicted[j][0] for j in known])  # (k, n_t, 3)
+        x, y = poses[:, :, 0], poses[:, :, 1]
         dx = x[:, :, None] - centres[None, None, :, 0]
         dy = y[:, :, None] - centres[None, None, :, 1]
         radius = self._obstacle_radii[known][:, None, None]
@@ -400,7 +408,10 @@ class _StOccupancy:
         # Each obstacle against its own threshold per knot (clearance + its
         # inflation then): one young track's metres-wide covering set
         # (`velocity_cover`) no longer keeps every other obstacle in.
-        inflation = [np.broadcast_to(predicted[j][1], x.shape[1:]) for j in known]
+        inflation = [predicted[j][1] for j in known]
+        n_t = x.shape[1]
+        if not all(np.shape(i) == (n_t,) for i in inflation):
+            inflation = [np.broadcast_to(i, (n_t,)) for i in inflation]
         limit = self.clearance + np.stack(inflation)[:, :, None]
         # A non-finite prediction is not culled (NaN compares False).
         near = ~(gap >= limit).reshape(len(known), -1).all(axis=1)
