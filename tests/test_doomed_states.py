@@ -189,3 +189,59 @@ def test_terminal_extra_equals_the_level_by_level_cost(planner):
         got = planner._terminal_extra(levels, i_lo, q_lo, n_hi)
         want = _levels_extra_reference(planner, levels, i_lo, q_lo, n_hi)
         np.testing.assert_array_equal(np.broadcast_to(got, (n_hi, nv)), want)
+
+
+CASES = ["random", "ties", "empty", "blocked", "single_level", "below_s_min"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_backward_recursion_equals_the_level_by_level_one(planner, monkeypatch, case):
+    """`dp_backward` with the packed levels and with the level-by-level
+    terminal cost (the algorithm before them): the same layers bit for bit,
+    on random cell costs and look-ahead levels, integer costs (ties between
+    actions), empty and fully blocked occupancies, one look-ahead array
+    instead of levels, and levels occupied only below s_min's cell; from
+    random s_min and v0, with and without a keep penalty."""
+    from pfs_drake.control.st_planner.dp import _DynamicProgram
+
+    rng = np.random.default_rng(CASES.index(case))
+    n_t, ns = planner.N + 1, len(planner.s_grid)
+    n_look = planner._escapes.shape[2]
+    sub = planner.params.dp_substeps
+    s_ref = planner.reference(0.0, planner.initial_retiming())[0][::sub]
+    for trial in range(4):
+        if case == "empty":
+            cost = np.zeros((n_t, ns), dtype=bool)
+            occs = [np.zeros((n_look, ns), dtype=bool) for _ in range(4)]
+        elif case == "blocked":
+            cost = np.ones((n_t, ns), dtype=bool)
+            occs = [np.ones((n_look, ns), dtype=bool) for _ in range(4)]
+        else:
+            cost = rng.random((n_t, ns)) * (rng.random((n_t, ns)) < 0.3) * 1e3
+            if case == "ties":
+                cost = np.round(cost / 500.0) * 500.0
+            occs = _random_levels(rng, n_look, ns, 4, nested=trial % 2 == 0)
+        s_min = float(rng.uniform(0.0, 0.7 * planner.s_f))
+        i_lo = int(s_min / planner._ds)
+        if case == "below_s_min":
+            for occ in occs:
+                occ[:, i_lo:] = False
+        later = (
+            occs[0]
+            if case == "single_level"
+            else list(zip(occs, (1e3, 3e2, 1e2, 30.0)))
+        )
+        penalty = rng.random((n_t, ns)) if trial % 2 else None
+        v0 = None if trial == 3 else float(rng.uniform(0.0, planner.v_top))
+        args = (cost, s_ref, penalty)
+        kwargs = {"s_min": s_min, "later": later, "v0": v0}
+        got = planner.dp_backward(*args, **kwargs)
+        with monkeypatch.context() as m:
+            m.setattr(
+                _DynamicProgram,
+                "_terminal_extra",
+                lambda self, lv, i, q, n: _levels_extra_reference(self, lv, i, q, n),
+            )
+            want = planner.dp_backward(*args, **kwargs)
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
