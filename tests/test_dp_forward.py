@@ -23,6 +23,40 @@ BOX = ConvexPolygon.from_vertices(
 PARAMS = StPlannerParams(horizon=3.0, dt_plan=0.1, ds=0.1, dv=0.2)
 
 
+def _reference_accel_range(planner, s, v):
+    """021ac7b's `_state_accel_range`: `ForceLimits.at` (numpy scalars)
+    and `_uniform`."""
+    lo, hi = planner.limits.at(s, v)
+    M_l, a_l, gz_l, _, _ = planner._lists()
+    M = planner._uniform(M_l, s)
+    a, gz = planner._uniform(a_l, s), planner._uniform(gz_l, s)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        lo, hi = -planner.robot.U2, -planner.robot.U2
+    return (lo - a * v * v - gz) / M, (hi - a * v * v - gz) / M
+
+
+def _reference_brake(planner, s0, v0, n=None):
+    """021ac7b's `brake_profile` (numpy's `_step`)."""
+    dt = planner.params.dt_plan
+    n = planner.N if n is None else int(n)
+    s, v, a = [s0], [v0], []
+    for _ in range(n):
+        if v[-1] <= 0:
+            rest = n - len(a)
+            a.extend([0.0] * rest)
+            s.extend([s[-1]] * rest)
+            v.extend([v[-1]] * rest)
+            break
+        a_lo, _ = _reference_accel_range(planner, s[-1], v[-1])
+        acc = min(a_lo, 0.0)
+        s1, v1 = _step(s[-1], v[-1], acc, dt, planner.s_f)
+        a.append(acc)
+        s.append(float(s1))
+        v.append(float(v1))
+    a.append(0.0)
+    return np.array(s), np.array(v), np.array(a)
+
+
 def _reference_forward(planner, W_layers, s0, v0, a0):
     """The forward pass on the helpers (021ac7b's `dp_forward`)."""
     p = planner.params
@@ -35,7 +69,7 @@ def _reference_forward(planner, W_layers, s0, v0, a0):
     s, v, a_prev = s0, v0, a0
     cost0 = None
     for W in W_layers:
-        a_lo, a_hi = planner._state_accel_range(s, v)
+        a_lo, a_hi = _reference_accel_range(planner, s, v)
         top = max(a_lo, a_hi)
         best, best_step = math.inf, None
         for f in fractions:
@@ -156,4 +190,26 @@ def test_forward_pass_equal_on_dp_layers(planner, case_study):
         got = planner.dp_forward(W, s0, v0, 0.0)
         want = _reference_forward(planner, W, s0, v0, 0.0)
         for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
+
+
+def test_brake_profile_and_accel_range_equal_the_numpy_forms(planner):
+    """`brake_profile` (scalar steps) and `_state_accel_range` (Python
+    floats) equal their numpy-scalar forms bit for bit, from random states
+    (rest, rolling back, above the band, beyond the goal), any n."""
+    rng = np.random.default_rng(3)
+    states = [(0.0, 0.0), (0.0, -0.1), (planner.s_f, 0.3), (planner.s_f + 1.0, 0.5)]
+    states += [(0.5 * planner.s_f, 2.0 * planner.v_top)]
+    states += [
+        (float(rng.uniform(0, planner.s_f)), float(rng.uniform(0, 1.3 * planner.v_top)))
+        for _ in range(40)
+    ]
+    for k, (s0, v0) in enumerate(states):
+        got = planner._state_accel_range(s0, v0)
+        want = _reference_accel_range(planner, s0, v0)
+        assert got == want or np.array_equal(got, want, equal_nan=True)
+        n = None if k % 3 else int(rng.integers(0, 30))
+        for g, w in zip(
+            planner.brake_profile(s0, v0, n), _reference_brake(planner, s0, v0, n)
+        ):
             np.testing.assert_array_equal(g, w)

@@ -64,6 +64,18 @@ def _cell_cost(occupied) -> np.ndarray:
     return occupied.astype(float, copy=False)
 
 
+def _step_scalar(s: float, v: float, a: float, dt: float, s_f: float):
+    """`profile._step` on Python floats: the same operations (a stop
+    within the step when v + a dt < 0; np.minimum / np.maximum as min /
+    max with the array first, which keep a NaN there too)."""
+    v1 = v + a * dt
+    if v1 < 0.0:
+        s1 = s + v * v / (-2.0 * a)
+    else:
+        s1 = s + 0.5 * (v + v1) * dt
+    return float(min(s1, s_f)), float(max(v1, 0.0))
+
+
 def _or_rows(table: np.ndarray) -> np.ndarray:
     """The bitwise OR of each row of a C-contiguous (n, m) uint8 array, as
     (n,) uint8: by 8-byte words when m is a multiple of 8 (the OR of the
@@ -499,9 +511,32 @@ class _DynamicProgram:
         return (1.0 - w) * values[i] + w * values[i + 1]
 
     def _state_accel_range(self, s: float, v: float) -> tuple[float, float]:
-        lo, hi = self.limits.at(s, v)
-        M_l, a_l, gz_l, _, _ = self._lists()
-        M, a, gz = self._uniform(M_l, s), self._uniform(a_l, s), self._uniform(gz_l, s)
+        """(a_lo, a_hi) [m/s^2] at the exact state (s [m], v [m/s]): the
+        force limits `ForceLimits.at` (bilinear) and the path coefficients
+        `_uniform` (linear in s), as Python floats (the same operations in
+        the same order as those methods, on the same doubles); beyond the
+        friction limit, braking as the actuators allow."""
+        tables = self._forward_tables()
+        M_l, a_l, gz_l, lo_t, hi_t = (tables[k] for k in (0, 1, 2, 5, 6))
+        l_ds, l_dv, l_fi, l_fj = tables[7:]
+        fi = min(max(s / l_ds, 0.0), l_fi)
+        fj = min(max(v / l_dv, 0.0), l_fj)
+        i, j = int(fi), int(fj)
+        ws, wv = fi - i, fj - j
+        r0, r1 = lo_t[i], lo_t[i + 1]
+        lo = (1 - ws) * ((1 - wv) * r0[j] + wv * r0[j + 1]) + ws * (
+            (1 - wv) * r1[j] + wv * r1[j + 1]
+        )
+        r0, r1 = hi_t[i], hi_t[i + 1]
+        hi = (1 - ws) * ((1 - wv) * r0[j] + wv * r0[j + 1]) + ws * (
+            (1 - wv) * r1[j] + wv * r1[j + 1]
+        )
+        fu = min(max(s / self._ds, 0.0), len(M_l) - 1.000001)
+        iu = int(fu)
+        w = fu - iu
+        M = (1.0 - w) * M_l[iu] + w * M_l[iu + 1]
+        a = (1.0 - w) * a_l[iu] + w * a_l[iu + 1]
+        gz = (1.0 - w) * gz_l[iu] + w * gz_l[iu + 1]
         if not (math.isfinite(lo) and math.isfinite(hi)):
             # Beyond the friction limit at this speed: brake as the actuators allow.
             lo, hi = -self.robot.U2, -self.robot.U2
@@ -509,8 +544,8 @@ class _DynamicProgram:
 
     def _forward_tables(self):
         """`_lists` and the force limits' tables as nested lists, with the
-        grids' steps and clip bounds of `ForceLimits.at`, `_uniform` and
-        `_interp_state`, for `dp_forward`'s inlined arithmetic."""
+        force limits' grid steps and clip bounds (`ForceLimits.at`), for
+        `_state_accel_range` on Python floats."""
         if getattr(self, "_fwd", None) is None:
             lim = self.limits
             self._fwd = (
@@ -530,25 +565,22 @@ class _DynamicProgram:
         choice (>= the blocked cost when no profile avoids the occupancy).
 
         Scalar Python (7 candidates per layer): cheaper than numpy calls on
-        such short arrays. `_state_accel_range`, `_uniform` and
-        `_interp_state` are inlined (the same operations in the same order
-        on the same doubles: Python floats where those read numpy scalars,
-        the same IEEE arithmetic); tests/test_dp_forward.py compares the two
-        forms bit for bit."""
+        such short arrays. `_uniform` and `_interp_state` are inlined, and
+        `_state_accel_range` is on Python floats (the same operations in the
+        same order on the same doubles as on numpy's scalars, the same IEEE
+        arithmetic); tests/test_dp_forward.py compares the pass with the
+        one on the numpy-scalar helpers bit for bit."""
         p = self.params
         dt = self.dp_dt
         s_f = self.s_f
         w_acc, w_jerk = dt * p.w_acc, dt * p.w_jerk
-        M_l, a_l, gz_l, vmax_l, fractions, lo_t, hi_t, l_ds, l_dv, l_fi, l_fj = (
-            self._forward_tables()
-        )
+        vmax_l, fractions = self._lists()[3:]
         ds, dv = self._ds, self.params.dv
         nv = len(self.v_grid)
         fi_max = len(self.s_grid) - 1.000001
         fj_max = nv - 1.000001
         u_max = len(vmax_l) - 1.000001  # the `_uniform` tables' (n_s each)
-        brake = -self.robot.U2
-        isfinite, inf = math.isfinite, math.inf
+        inf = math.inf
         # A robot rolling back by the tracking law's overshoot plans from rest.
         v0 = max(v0, 0.0)
         s_out, v_out, a_out = [s0], [v0], []
@@ -556,29 +588,7 @@ class _DynamicProgram:
         cost0 = None
         for W in W_layers:
             at = W.item  # a Python float: cheaper arithmetic than numpy's scalars
-            # _state_accel_range(s, v): ForceLimits.at, then _uniform.
-            fi = min(max(s / l_ds, 0.0), l_fi)
-            fj = min(max(v / l_dv, 0.0), l_fj)
-            i, j = int(fi), int(fj)
-            ws, wv = fi - i, fj - j
-            r0, r1 = lo_t[i], lo_t[i + 1]
-            lo = (1 - ws) * ((1 - wv) * r0[j] + wv * r0[j + 1]) + ws * (
-                (1 - wv) * r1[j] + wv * r1[j + 1]
-            )
-            r0, r1 = hi_t[i], hi_t[i + 1]
-            hi = (1 - ws) * ((1 - wv) * r0[j] + wv * r0[j + 1]) + ws * (
-                (1 - wv) * r1[j] + wv * r1[j + 1]
-            )
-            fu = min(max(s / ds, 0.0), u_max)
-            iu = int(fu)
-            w = fu - iu
-            M = (1.0 - w) * M_l[iu] + w * M_l[iu + 1]
-            a = (1.0 - w) * a_l[iu] + w * a_l[iu + 1]
-            gz = (1.0 - w) * gz_l[iu] + w * gz_l[iu + 1]
-            if not (isfinite(lo) and isfinite(hi)):
-                # Beyond the friction limit at this speed: brake as the actuators allow.
-                lo, hi = brake, brake
-            a_lo, a_hi = (lo - a * v * v - gz) / M, (hi - a * v * v - gz) / M
+            a_lo, a_hi = self._state_accel_range(s, v)
             top = max(a_lo, a_hi)
             best, best_step = inf, None
             for f in fractions:
@@ -658,9 +668,9 @@ class _DynamicProgram:
                 break
             a_lo, _ = self._state_accel_range(s[-1], v[-1])
             acc = min(a_lo, 0.0)
-            s1, v1 = _step(s[-1], v[-1], acc, dt, self.s_f)
+            s1, v1 = _step_scalar(s[-1], v[-1], acc, dt, self.s_f)
             a.append(acc)
-            s.append(float(s1))
-            v.append(float(v1))
+            s.append(s1)
+            v.append(v1)
         a.append(0.0)
         return np.array(s), np.array(v), np.array(a)
