@@ -9,7 +9,9 @@ Oracles:
   its occupancy replaced by the per-obstacle loop over the whole grid (no
   broad phase, no stacking: the computation before issue 22) and the DP's
   and decisions' shortcuts by the plain computations (scipy's sparse
-  product on every state, no memo): the logs'
+  product on every state, no memo, the look-ahead's levels one by one, the
+  forward pass on numpy's scalars: tests/test_doomed_states.py's and
+  tests/test_dp_forward.py's references): the logs'
   applied u, plan status, cost, decisions and the robot's motion must be
   equal bit for bit;
 * the DP's row products on a slice of the row pointers against
@@ -33,6 +35,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_doomed_states import _levels_extra_reference
+from test_dp_forward import _reference_accel_range, _reference_brake, _reference_forward
 
 from pfs_drake.control.st_planner.planner import StPlanner
 from pfs_drake.prediction.occupancy import (
@@ -203,7 +207,8 @@ def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
     on the whole grid (`_per_obstacle_occupancy`, its prediction per
     obstacle too), the DP's products as `csr_matrix @ W` on every block
     (scipy's own path, no slicing to the reach), the occupancies' extents
-    recomputed at every use (no memo)."""
+    recomputed at every use (no memo), the terminal look-ahead cost level
+    by level, the forward pass and braking profile on numpy's scalars."""
     from pfs_drake.control.st_planner import dp
     from pfs_drake.control.st_planner import occupancy as st_occupancy
     from pfs_drake.sim.simulate import simulate
@@ -216,6 +221,13 @@ def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
     monkeypatch.setattr(
         StPlanner, "row_extents", lambda self, occ: st_occupancy._row_extents(occ)
     )
+    # The fourth round's: the look-ahead levels one by one (not packed),
+    # the forward pass, braking profile and acceleration range on numpy's
+    # scalars (not inlined, not Python floats).
+    monkeypatch.setattr(StPlanner, "_terminal_extra", _levels_extra_reference)
+    monkeypatch.setattr(StPlanner, "dp_forward", _reference_forward)
+    monkeypatch.setattr(StPlanner, "brake_profile", _reference_brake)
+    monkeypatch.setattr(StPlanner, "_state_accel_range", _reference_accel_range)
     slow = simulate(scenario, controller="st_planner", offline=offline)
     status = fast.column("plan_status")
     # The scene exercises the planner: it plans (not only the nominal) and
