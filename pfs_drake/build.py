@@ -220,6 +220,7 @@ def build_st_planner_params(
     config: StPlannerConfig,
     model: str,
     velocity_prior: float,
+    estimator: EstimatorParams | None = None,
 ):
     """The `StPlannerParams` of a `StPlannerConfig` (ValueError names the
     field); `model`: the scenario's `estimator.model`, which predicts the
@@ -227,11 +228,20 @@ def build_st_planner_params(
     which tells a track that has measured nothing of its velocity
     (`st_planner.unmeasured_velocity`, `stop_sigma_v`). Both are required:
     a default would silently pair a scene's planner with another estimator's
-    prior (40 m/s on the imported road scenes against the 1 m/s default)."""
+    prior (40 m/s on the imported road scenes against the 1 m/s default).
+    `estimator`: the obstacles' `EstimatorParams`, whose settled velocity
+    sigma `st_planner.settle_factor` > 0 needs (a ValueError without)."""
     from pfs_drake.control.st_planner import StPlannerParams
+    from pfs_drake.estimation.process_noise import steady_velocity_sigma
 
+    settled = 0.0
+    if config.settle_factor > 0 and estimator is not None:
+        settled = steady_velocity_sigma(estimator)
     return StPlannerParams(
-        **asdict(config), prediction_model=model, velocity_prior=velocity_prior
+        **asdict(config),
+        prediction_model=model,
+        velocity_prior=velocity_prior,
+        settled_sigma_v=settled,
     )
 
 
@@ -291,6 +301,7 @@ def build_estimator_params(
     return EstimatorParams(
         model=estimator.model,
         acceleration_psd=estimator.acceleration_psd,
+        jerk_psd=estimator.jerk_psd,
         imm_stay_probability=estimator.imm_stay_probability,
         initial_velocity_sigma=estimator.initial_velocity_sigma,
         rate_hz=config.rate_hz,
@@ -405,6 +416,7 @@ def build_scenario(
             scenario.st_planner,
             scenario.estimator.model,
             scenario.estimator.initial_velocity_sigma,
+            build_estimator_params(scenario.sensor, scenario.estimator),
         ),
         controller=scenario.controller,
         band_limits=scenario.plan.band_limits,

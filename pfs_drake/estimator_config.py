@@ -55,3 +55,16 @@ class EstimatorConfig:
         "imm: the probability per filter step of staying in the same model "
         "(the others share the rest evenly; 1: no switching)",
     )
+    # The paper's obstacle has zero jerk; 0.01 m^2/s^5 lets the filter
+    # follow mild changes of acceleration (a steady-state velocity sigma of
+    # 3.5 cm/s at 20 Hz with 2 cm noise). Recorded road traffic changes its
+    # acceleration far faster: on the 54-car US-101 scene the recordings'
+    # third differences say ~46 m^2/s^5 (`process_noise.jerk_psd_from_samples`),
+    # and with 0.01 the filter gates a third of the measurements and
+    # re-initializes 152 times; `pfs-drake import` writes the recording's
+    # value (docs/real_scenes.md).
+    jerk_psd: float = setting(
+        0.01,
+        Range("m^2/s^5", 0.0, 1e5, lo_open=True),
+        "constant_acceleration: the PSD of the white jerk driving x and y",
+    )

@@ -504,8 +504,8 @@ def check_scenario(scenario: Scenario) -> None:
         scenario.st_planner,
         scenario.estimator.model,
         scenario.estimator.initial_velocity_sigma,
+        build_estimator_params(scenario.sensor, scenario.estimator),
     )
-    build_estimator_params(scenario.sensor, scenario.estimator)
     gains = build_gains(scenario.controller)
     build_alarm_params(scenario.controller)
     check_c_bound(path, robot, gains)

@@ -376,3 +376,17 @@ class StPlannerConfig:
         "measured) holds the robot to its wall: a plan reaching the wall "
         "brakes at the limit instead, where braking stops short of it (0: off)",
     )
+    # settle_sigma_v is a fixed speed: a settled track's velocity sigma is
+    # ~0.04 m/s on the shipped sensor (20 Hz, 2 cm, the paper's process
+    # noise) but ~0.5 m/s on a recorded scene's (10 Hz, the recording's
+    # process noise: docs/real_scenes.md), where every track stayed young
+    # for its whole life. 2.6 x 0.0384 m/s is the shipped 0.1 m/s.
+    settle_factor: float = setting(
+        0.0,
+        Range("", 0.0, 1000.0),
+        "> 0: a track is young while its velocity sigma is above this multiple "
+        "of the estimator's settled one (the steady state of its model, rate and "
+        "noise), instead of settle_sigma_v, and the stop at its wall "
+        "(stop_sigma_v > 0) holds it once the estimator has updated it twice "
+        "(0: settle_sigma_v and stop_sigma_v as set)",
+    )

@@ -21,7 +21,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from pfs_drake.estimation.bank import AddObstacleSensorBank, ObstacleEstimatorBank
+from pfs_drake.estimation.bank import (
+    STATUS_SIZE,
+    AddObstacleSensorBank,
+    ObstacleEstimatorBank,
+)
 from pfs_drake.estimation.estimator import (
     AddObstacleSensor,
     EstimatorParams,
@@ -135,7 +139,7 @@ def test_bank_reproduces_the_chains_bit_for_bit(both, name):
 def test_the_scenario_exercises_every_filter_branch(both):
     """The comparison above is only as good as the branches it visits."""
     _, bank = both
-    status = bank["status"][:, -1].reshape(-1, 10)  # final status per obstacle
+    status = bank["status"][:, -1].reshape(-1, STATUS_SIZE)  # final status per obstacle
     names = ["accepted", "gated", "dropped", "reinitialized", "stale", "lost"]
     index = {
         "accepted": 2,
@@ -188,6 +192,6 @@ def test_bank_matches_when_every_obstacle_is_gated_at_once(max_gated):
     bank = _run(True, motions, sensor, estimator)
     for name in chains:
         np.testing.assert_array_equal(bank[name], chains[name])
-    status = bank["status"][:, -1].reshape(-1, 10)
+    status = bank["status"][:, -1].reshape(-1, STATUS_SIZE)
     assert (status[:, 3] >= 1).all()  # every obstacle gated
     assert (status[:, 5] >= 1).all() == (max_gated == 1)  # re-initialized

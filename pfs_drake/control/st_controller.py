@@ -5,7 +5,7 @@ A discrete LeafSystem with the controllers' common ports
 `nominal`, `obstacles`; outputs `u_cmd`, `mode`, `lyapunov`,
 `sampled_state`, `time_shift`) plus, per obstacle j, the estimator's
 `obstacle_{j}_estimate` (8), `obstacle_{j}_covariance` (64) and
-`obstacle_{j}_status` (7) inputs, which `MakePfsDiagram` connects when a
+`obstacle_{j}_status` (`EstimatorStatus`) inputs, which `MakePfsDiagram` connects when a
 controller declares them (and, with the calibrated occupancy scored against
 measurements, the sensor's `obstacle_{j}_measurement` (5)).
 
@@ -91,6 +91,7 @@ _CTRL = len(ControllerState.get_fields())
 _A_REF = ControllerState.get_fields().index("vdot_n")
 _EST = len(ObstacleEstimate.get_fields())
 _STATUS = len(EstimatorStatus.get_fields())
+_UPDATES = EstimatorStatus.get_fields().index("updates")
 _MEASUREMENT = MEASUREMENT_SIZE  # the sensor's [x, y, yaw, valid, stamp]
 # Bookkeeping after the ControllerState: last replan time [s], previous
 # alarm flag, plan start time [s], jerk-form flag, the nominal's re-timing
@@ -344,11 +345,12 @@ class StPlannerController(ControllerPorts):
                 if was_nominal
                 else self.planner.retiming_from(t, s)
             )
-            ests, covs = [], []
+            ests, covs, counts = [], [], []
             for est, cov, status in estimates():
                 known = status[0] > 0.5 and np.all(np.isfinite(cov))
                 ests.append(np.asarray(est) if known else None)
                 covs.append(np.asarray(cov) if known else None)
+                counts.append(float(status[_UPDATES]) if known else None)
             previous_decisions = self._committed(x, t)
             s_p, v_p, a_p = self._profile(x)
             previous = (
@@ -390,6 +392,7 @@ class StPlannerController(ControllerPorts):
                 previous=previous,
                 timers=timers,
                 failsafe=failsafe,
+                updates=counts,
             )
             o_m = self._o_memory
             seen = plan.decisions != 0

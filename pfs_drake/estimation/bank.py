@@ -24,7 +24,7 @@ numbers for N obstacles in one sensor system and one filter system:
   (initialization, track loss, re-initialization after gating) per obstacle.
 
 Outputs are stacked per obstacle: `measurements` (5 N), `estimates` (8 N),
-`covariances` (64 N), `statuses` (10 N); `sim.diagram` splits them with
+`covariances` (64 N), `statuses` (11 N); `sim.diagram` splits them with
 Demultiplexers (C++) into the per-obstacle ports its users read.
 """
 
@@ -332,7 +332,7 @@ class ObstacleEstimatorBank(LeafSystem):
     Input `measurements` (5 N). Outputs, stacked per obstacle: `estimates`
     (8 N, the means predicted to the context time, zeros before a track),
     `covariances` (64 N, predicted; +inf diagonal before a track) and
-    `statuses` (10 N, `EstimatorStatus`).
+    `statuses` (11 N, `EstimatorStatus`).
     """
 
     def __init__(self, params: EstimatorParams, num_obstacles: int):
@@ -439,11 +439,12 @@ class ObstacleEstimatorBank(LeafSystem):
                 stamp[j],
                 0.0,
             )
+            status[j, _S["updates"]] = 0.0
             last[j] = z[j]
         for j in np.flatnonzero(lost) if any_lost else ():
             status[j, _S["initialized"]], status[j, _S["time"]] = 0.0, stamp[j]
             status[j, _S["lost"]] += 1
-            status[j, _S["consecutive_gated"]] = 0
+            status[j, _S["consecutive_gated"]] = status[j, _S["updates"]] = 0
             mean[j] = 0.0
             cov[j] = self._P0
             last[j] = np.nan
@@ -499,7 +500,7 @@ class ObstacleEstimatorBank(LeafSystem):
                 if status[j, _S["consecutive_gated"]] >= p.max_consecutive_gated:
                     mean[j], cov[j] = self._initialize_track(j, z[j])
                     status[j, _S["reinitialized"]] += 1
-                    status[j, _S["consecutive_gated"]] = 0
+                    status[j, _S["consecutive_gated"]] = status[j, _S["updates"]] = 0
             keep = ~gated
             if not np.count_nonzero(keep):
                 return
@@ -509,6 +510,7 @@ class ObstacleEstimatorBank(LeafSystem):
             P, S, innovation = P[keep], S[keep], innovation[keep]
         mean[k], cov[k] = self._kalman_update(k, mean[k], P, S, innovation, z[k])
         status[k, _S["accepted"]] += 1
+        status[k, _S["updates"]] += 1
         status[k, _S["consecutive_gated"]] = 0
 
     def _kalman_update(self, k, mean, P, S, innovation, z):

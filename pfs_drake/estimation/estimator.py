@@ -100,6 +100,10 @@ EstimatorStatus = namedview(
         "stale",  # valid measurements rejected as bit-identical repeats (stall)
         "last_seen",  # s: the stamp of the last valid measurement
         "lost",  # tracks dropped after track_timeout without a valid measurement
+        # Measurements used in an update since the track's birth or last
+        # re-initialization (0: its velocity is the prior's; a track that
+        # coasted since keeps its count).
+        "updates",
     ],
 )
 
@@ -115,7 +119,10 @@ class ObstacleEstimator(LeafSystem):
         yaw wrapped to [-pi, pi). Zeros before the first valid measurement.
       * `covariance`: the full 8x8 covariance of `estimate`, flattened row-major
         (64-vector, SI units squared). Before initialization its diagonal is +inf.
-      * `status`: `EstimatorStatus` (initialized flag, filter time, counters).
+      * `status`: `EstimatorStatus` (initialized flag, filter time, counters;
+        `updates`: the accepted measurements since the track's birth or
+        last re-initialization, what tells a track whose velocity was never
+        measured from one that coasted).
 
     Each update reads the measurement; one whose stamp is not newer than the
     filter's time has already been processed and is skipped. Otherwise:
@@ -263,6 +270,7 @@ class ObstacleEstimator(LeafSystem):
             mean, covariance = self._initialize(z)
             status.initialized, status.time = 1.0, m.time
             status.last_seen, status.consecutive_gated = m.time, 0.0
+            status.updates = 0.0
             discrete_state.set_value(self._last_index, z)
         elif m.time <= status.time:
             return EventStatus.DidNothing()  # the held sample, already used
@@ -270,7 +278,7 @@ class ObstacleEstimator(LeafSystem):
             # Unseen for longer than the timeout: the track is dropped.
             status.initialized, status.time = 0.0, m.time
             status.lost += 1
-            status.consecutive_gated = 0
+            status.consecutive_gated = status.updates = 0
             discrete_state.set_value(self._mean_index, np.zeros(NUM_STATES))
             discrete_state.set_value(
                 self._covariance_index, initial_covariance(self._params).ravel()
@@ -300,7 +308,7 @@ class ObstacleEstimator(LeafSystem):
                     if status.consecutive_gated >= self._params.max_consecutive_gated:
                         mean, covariance = self._initialize(z)
                         status.reinitialized += 1
-                        status.consecutive_gated = 0
+                        status.consecutive_gated = status.updates = 0
                 else:
                     K = np.linalg.solve(S, self._H @ covariance).T  # P H^T S^-1
                     mean = mean + K @ innovation
@@ -308,6 +316,7 @@ class ObstacleEstimator(LeafSystem):
                     I_KH = np.eye(NUM_STATES) - K @ self._H
                     covariance = I_KH @ covariance @ I_KH.T + K @ self._R @ K.T
                     status.accepted += 1
+                    status.updates += 1
                     status.consecutive_gated = 0
         mean[_YAW] = wrap_angle(mean[_YAW])
         covariance = 0.5 * (covariance + covariance.T)
@@ -373,7 +382,7 @@ class TrackingLog:
         times: (n,) [s].
         truth: (n, 8) true state in the estimate layout (yaw unwrapped).
         measurement: (n, 5) the held measurement seen at each tick.
-        estimate: (n, 8) estimate output. covariance: (n, 8, 8). status: (n, 10).
+        estimate: (n, 8) estimate output. covariance: (n, 8, 8). status: (n, 11).
     """
 
     times: np.ndarray

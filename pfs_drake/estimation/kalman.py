@@ -83,7 +83,7 @@ class EstimatorParams:
     """
 
     rate_hz: float = 20.0
-    jerk_psd: float = 0.01
+    jerk_psd: float = default_of(EstimatorConfig, "jerk_psd")
     yaw_acceleration_psd: float = 0.01
     sigma_x: float = 0.02
     sigma_y: float = 0.02

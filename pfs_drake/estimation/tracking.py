@@ -30,7 +30,7 @@ class BankTracks:
     Attributes:
         times: (n,) [s].
         truth: (N, n, 8) true states in the estimate layout.
-        estimate: (N, n, 8). covariance: (N, n, 8, 8). status: (N, n, 10).
+        estimate: (N, n, 8). covariance: (N, n, 8, 8). status: (N, n, 11).
         measurement: (N, n, 5) the sensor's output [x (m), y (m), yaw
             (rad), valid, stamp (s)] logged at the same instants (its
             stamp says which sample it is).

@@ -190,6 +190,9 @@ class OccupancyPredictor:
             if params.unmeasured_velocity == "confirm"
             else np.inf
         )
+        # The estimator's update count per obstacle (`set_updates`; None:
+        # unknown, the sigma rule above tells an unmeasured track).
+        self._updates = None
         self.k_sigma = float(params.k_sigma)
         self.inflation_max = float(params.inflation_max)
         self.a_max = float(params.occupancy_acceleration)
@@ -200,6 +203,25 @@ class OccupancyPredictor:
         # each step's radius was calibrated (n_h,))}).
         self._made = deque(maxlen=len(self.knots) + 1)
         self._last_t = -math.inf
+
+    def set_updates(self, updates) -> None:
+        """Hands in the obstacles' update counts (`EstimatorStatus.updates`:
+        measurements used since the track's birth or re-initialization; a
+        sequence, None per unknown obstacle, or None for all). With
+        `unmeasured_velocity: confirm` a track with a count is unmeasured
+        exactly when the count is 0 (a track that coasted until its sigma
+        grew back to the prior is measured); without one, the sigma rule."""
+        self._updates = None if updates is None else list(updates)
+
+    def _unconfirmed(self, rows):
+        """Per row of `rows` (obstacle indices) True / False from its update
+        count, or None (the sigma rule) when no counts are known."""
+        if self._updates is None or rows is None or not np.isfinite(self.unmeasured):
+            return None
+        counts = [self._updates[j] for j in rows]
+        if any(c is None for c in counts):
+            return None
+        return np.asarray(counts, dtype=float) < 1
 
     def measure(self, measurements) -> None:
         """Hands in the obstacles' current measurements (`occupancy_scores:
@@ -331,14 +353,20 @@ class OccupancyPredictor:
             out = np.fmax(out, self.k_sigma * sigma)
         return out
 
-    def predict(self, estimate, covariance, times):
-        """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle."""
+    def predict(self, estimate, covariance, times, row=None):
+        """(poses (n_t, 3) [x, y, yaw], inflation (n_t,) [m]) of one obstacle
+        (`row`: its index, for its update count; None: the sigma rule)."""
         poses, sigma = predict_poses(estimate, covariance, times, self.model)
         if self.mode == "inflated":
-            return poses, self.inflated_radius(sigma, times, covariance, estimate)
+            rows = None if row is None else [row]
+            return poses, self.inflated_radius(
+                sigma, times, covariance, estimate, rows=rows
+            )
         return poses, self.radii(estimate, covariance, times)
 
-    def inflated_radius(self, sigma, times, covariance, estimate=None) -> np.ndarray:
+    def inflated_radius(
+        self, sigma, times, covariance, estimate=None, rows=None
+    ) -> np.ndarray:
         """The inflated mode's radius [m] for the spread sigma (n_t,) [m] of
         one obstacle, or (k, n_t) of k stacked obstacles, at `times` (n_t,)
         [s], their estimates' covariance (8x8, or a list of k) and estimates
@@ -347,7 +375,9 @@ class OccupancyPredictor:
         the position term only; at most r_p + |c(t) - p| + V t with the
         speed bound V), else min(k_sigma sigma, inflation_max); plus
         a_bound t^2 / 2. Rows of stacked obstacles get the values of one
-        obstacle's `predict`."""
+        obstacle's `predict`. `rows`: the obstacles' indices (their update
+        counts, `set_updates`, tell `unmeasured_velocity: confirm` which
+        tracks are unmeasured; None: their sigma)."""
         if self.velocity_cover:
             cover = covering_radius if np.ndim(sigma) == 1 else covering_radius_stack
             radius = cover(
@@ -359,6 +389,7 @@ class OccupancyPredictor:
                 estimate,
                 self.speed_max,
                 self.unmeasured,
+                self._unconfirmed(rows),
             )
         else:
             radius = np.minimum(self.k_sigma * sigma, self.inflation_max)

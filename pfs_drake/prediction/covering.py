@@ -86,6 +86,7 @@ def covering_radius(
     estimate=None,
     speed_max: float = 0.0,
     unmeasured: float = np.inf,
+    unconfirmed=None,
 ) -> np.ndarray:
     """r(t) = min(k sigma_p, position_cap) + k sigma_v t (+ k sigma_a t^2 / 2
     with `accelerating`) [m] at `times` (n_t,) [s] (module docstring): a disc
@@ -96,7 +97,8 @@ def covering_radius(
     + V t (module docstring: the states whose speed stays <= V). A None
     covariance: zeros; a non-finite one: inf after t = 0 (r_p + |c(t) - p|
     + V t with a bound and a finite estimate). A velocity sigma of at least
-    `unmeasured` [m/s]: r_p at every time (module docstring)."""
+    `unmeasured` [m/s] (with `unconfirmed`, (1,) bool: when it is True
+    instead): r_p at every time (module docstring)."""
     if covariance is None:
         return np.zeros_like(np.atleast_1d(np.asarray(times, dtype=float)))
     return covering_radius_stack(
@@ -108,6 +110,7 @@ def covering_radius(
         None if estimate is None else [estimate],
         speed_max,
         unmeasured,
+        unconfirmed,
     )[0]
 
 
@@ -127,13 +130,17 @@ def covering_radius_stack(
     estimates=None,
     speed_max: float = 0.0,
     unmeasured: float = np.inf,
+    unconfirmed=None,
 ) -> np.ndarray:
     """`covering_radius` of k obstacles at once: covariances (k, 8, 8) or
     (k, 64) (none None), times (n_t,) [s], estimates (k, 8) (needed with
     speed_max > 0 [m/s]); (k, n_t) [m], row r equal to
     `covering_radius(covariances[r], ..., estimates[r], speed_max,
     unmeasured)` (the same operations per element: the planner's stacked
-    prediction, one call per replan instead of one per obstacle)."""
+    prediction, one call per replan instead of one per obstacle).
+    `unconfirmed` (k,) bool, with a finite `unmeasured`: the rows whose
+    track has no update since its birth (the estimator's update count)
+    get r_p, instead of the rows whose sigma_v is at least `unmeasured`."""
     if not (np.isfinite(speed_max) and speed_max >= 0):
         raise ValueError(f"speed_max must be finite and >= 0 [m/s], got {speed_max}")
     P = np.asarray(covariances, dtype=float).reshape(-1, 8, 8)
@@ -157,7 +164,10 @@ def covering_radius_stack(
     # track's sigma_v is far below the prior (0.3 against 40 m/s at its
     # second sample on the recorded scenes).
     if np.isfinite(unmeasured):
-        prior = sigma_v >= unmeasured * (1.0 - 1e-9)
+        if unconfirmed is not None:
+            prior = np.asarray(unconfirmed, dtype=bool)
+        else:
+            prior = sigma_v >= unmeasured * (1.0 - 1e-9)
         r[prior] = r_p[prior, None]
     return r
 

@@ -57,11 +57,11 @@ report. Every rule of the mapping, in the order applied:
   distances per unit body length (D, d_0, safety_distance x l / 0.52 m);
   the sensor samples at the recording's rate; the wheel-force allocation
   (logged only) is off;
-- estimator: a new track's velocity prior `TRAFFIC_VELOCITY_SIGMA` (road
-  traffic) instead of the paper's 1 m/s.
+- estimator: `scenes.traffic.estimator_section` (a road user's velocity
+  prior, the recording's process noise).
 - st_planner: the covering set's speed bound `obstacle_speed_max` (the
   fastest recorded obstacle speed, at least `MIN_TOP_SPEED`, x
-  `TOP_SPEED_MARGIN`) and `unmeasured_velocity: confirm` (`COVER`).
+  `TOP_SPEED_MARGIN`) and `scenes.traffic.TRACKS`.
 
 Bad input raises `SceneError` (one line; the CLI exits 2): not CommonRoad
 XML, no or an ambiguous planning problem (the IDs listed), no route, a
@@ -92,6 +92,12 @@ from pfs_drake.scenes.scene_files import (  # noqa: F401 (re-exported)
     with_budget,
     write_scene,
 )
+from pfs_drake.scenes.traffic import (  # noqa: F401 (re-exported)
+    COVER,
+    TRACKS,
+    TRAFFIC_VELOCITY_SIGMA,
+    estimator_section,
+)
 from pfs_drake.scenes.vehicle import describe, robot_section, vehicle_parameters
 
 PIP_COMMAND = "pip install -e '.[commonroad]'"
@@ -114,15 +120,6 @@ GOAL_STEP = 0.1
 MIN_PATH = 1.0
 MAX_PATH = 1000.0  # scenario.MAX_PATH_LENGTH
 MIN_TOP_SPEED = 5.0  # [m/s]
-# A new track's velocity prior for road users [m/s]. A track is born at
-# rest; with the paper's 1 m/s prior (estimator.initial_velocity_sigma) the
-# second sample of a car faster than ~4.8 m/s at 10 Hz lies outside the
-# innovation gate, every later one too, and the car is never tracked (its
-# estimate stays at its first position: measured on the 54-car US-101 scene,
-# every car). 40 m/s (144 km/h) covers freeway traffic.
-TRAFFIC_VELOCITY_SIGMA = 40.0
-# A track still at that prior gets its position term only (docs/real_scenes.md).
-COVER = {"unmeasured_velocity": "confirm"}
 # The top speed is this much above the fastest speed of the scene, so that the
 # initial speed lies inside the velocity band, not on its edge.
 TOP_SPEED_MARGIN = 1.1
@@ -610,9 +607,9 @@ def _import(filename, planning_problem, vehicle, smooth_window) -> ImportedScene
         "plan": {"v_start": v_start, "v_goal": v_goal},
         "obstacles": entries,
         "sensor": sensor,
-        "estimator": {"initial_velocity_sigma": TRAFFIC_VELOCITY_SIGMA},
+        "estimator": estimator_section(tables.values(), dt),
         "controller": controller,
-        "st_planner": {"ds": 0.5, "dv": 0.5, "obstacle_speed_max": v_obs, **COVER},
+        "st_planner": {"ds": 0.5, "dv": 0.5, "obstacle_speed_max": v_obs, **TRACKS},
         "simulator": {"time_limit": 1.0},
         "random_seed": 0,
         # What `pfs-drake export` needs (pfs_drake/source_config.py); the

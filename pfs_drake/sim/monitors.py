@@ -176,7 +176,8 @@ class ObstacleTruth(LeafSystem):
 
     Output port `status`: the estimator's `EstimatorStatus` layout with
     `initialized` = whether the obstacle is present (`motion.present_at`),
-    `time` = `last_seen` = t, the counters 0: the classifier reads it for
+    `time` = `last_seen` = t, the counters 0 but `updates` (inf: the true
+    state is known, never an unmeasured track): the classifier reads it for
     obstacles with a lifetime (an absent obstacle is not there)."""
 
     def __init__(self, motion):
@@ -203,4 +204,5 @@ class ObstacleTruth(LeafSystem):
         status = EstimatorStatus(np.zeros(len(EstimatorStatus.get_fields())))
         status.initialized = float(self._motion.present_at(t))
         status.time = status.last_seen = t
+        status.updates = np.inf
         output.SetFromVector(np.asarray(status[:]))

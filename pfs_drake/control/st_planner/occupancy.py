@@ -334,7 +334,7 @@ class _StOccupancy:
         out = [None] * len(estimates)
         if pred.mode != "inflated" or pred.model not in STACKED_MODELS:
             for j in known:
-                out[j] = pred.predict(estimates[j], covariances[j], times)
+                out[j] = pred.predict(estimates[j], covariances[j], times, row=j)
             return out
         if not known:
             return out
@@ -343,7 +343,7 @@ class _StOccupancy:
             [estimates[j] for j in known], known_covariances, times, pred.model
         )
         inflation = pred.inflated_radius(
-            sigma, times, known_covariances, [estimates[j] for j in known]
+            sigma, times, known_covariances, [estimates[j] for j in known], rows=known
         )
         for row, j in enumerate(known):
             out[j] = (poses[row], inflation[row])

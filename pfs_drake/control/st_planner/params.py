@@ -216,6 +216,16 @@ class StPlannerParams:
             the robot to its wall: a replan whose plan reaches the wall
             brakes at the limit instead, when braking stops short of it
             (`settle.stops_at_wall`; 0: off).
+        settle_factor: [-] > 0: a track is young while its velocity sigma
+            is above settle_factor x `settled_sigma_v` (instead of
+            settle_sigma_v), and the stop's "velocity measured" is at least
+            `settle.STOP_UPDATES` updates since the track's birth or
+            re-initialization (instead of sigma_v below stop_sigma_v, which
+            then only turns the stop on or off).
+        settled_sigma_v: [m/s] the estimator's settled velocity sigma
+            (`estimation.process_noise.steady_velocity_sigma`; from the
+            scenario's sensor and estimator, not a planner setting; needed
+            with settle_factor > 0).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -275,6 +285,16 @@ class StPlannerParams:
     side_memory: float = default_of(StPlannerConfig, "side_memory")
     dip_margin: float = default_of(StPlannerConfig, "dip_margin")
     stop_sigma_v: float = default_of(StPlannerConfig, "stop_sigma_v")
+    settle_factor: float = default_of(StPlannerConfig, "settle_factor")
+    settled_sigma_v: float = 0.0
+
+    @property
+    def settle_threshold(self) -> float:
+        """The velocity sigma [m/s] above which a track is young:
+        settle_factor x settled_sigma_v, or settle_sigma_v (0: no rule)."""
+        if self.settle_factor > 0:
+            return self.settle_factor * self.settled_sigma_v
+        return self.settle_sigma_v
 
     def __post_init__(self):
         for name in (
@@ -318,6 +338,8 @@ class StPlannerParams:
             "side_memory",
             "dip_margin",
             "stop_sigma_v",
+            "settle_factor",
+            "settled_sigma_v",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -345,7 +367,14 @@ class StPlannerParams:
         # velocity is measured (below stop_sigma_v): an empty window, or one
         # that holds a newborn track at the estimator's prior, is a mistake
         # (settle_sigma_v 0 has no young tracks, so no stop either).
-        if self.stop_sigma_v > 0 and self.settle_sigma_v > 0:
+        if self.settle_factor > 0 and not self.settled_sigma_v > 0:
+            raise ValueError(
+                f"st_planner.settle_factor ({self.settle_factor}) needs the "
+                "estimator's settled velocity sigma (settled_sigma_v > 0; "
+                "build_st_planner_params computes it from the estimator)"
+            )
+        # With settle_factor the stop's window is the update count's.
+        if self.stop_sigma_v > 0 and self.settle_sigma_v > 0 and not self.settle_factor:
             if not self.settle_sigma_v < self.stop_sigma_v < self.velocity_prior:
                 raise ValueError(
                     f"st_planner.stop_sigma_v ({self.stop_sigma_v} m/s) must lie "

@@ -446,6 +446,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         previous=None,
         timers=None,
         failsafe=None,
+        updates=None,
     ) -> Plan:
         """Replan at time t [s] from (s0 [m], v0 [m/s], a0 [m/s^2]).
 
@@ -479,6 +480,10 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             the DP finds no collision-free profile, it is used (status
             `failsafe`) where it still fits (`_failsafe_now`) instead of
             maximum braking.
+        updates: per obstacle the estimator's update count
+            (`EstimatorStatus.updates`, None where unknown), or None: what
+            `unmeasured_velocity: confirm` and, with `settle_factor`, the
+            stop at the wall read (`settle`).
         """
         if retiming is None:
             retiming = self.initial_retiming()
@@ -490,6 +495,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         timings = {}
         self._extents = {}
         self.prediction.observe(t, estimates, covariances)
+        self.prediction.set_updates(updates)
         occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
         n_s = len(self.s_grid)
@@ -501,14 +507,15 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             hard |= h
             contact |= c
         # Young tracks: keep able to stop short of what they may sweep.
-        is_young = young(covariances, p.settle_sigma_v)
+        is_young = young(covariances, p.settle_threshold)
         wall = wall_cell(occs, is_young, self.s_grid, s0)
         stop_at = None
         if wall is not None:
             union[:, wall:] = True
             hard[:, wall:] = True
             # The walls of the young tracks whose velocity is measured hold.
-            held = is_young & measured(covariances, p.stop_sigma_v)
+            counts = updates if p.settle_factor > 0 else None
+            held = is_young & measured(covariances, p.stop_sigma_v, counts)
             stop = wall_cell(occs, held, self.s_grid, s0) if held.any() else None
             stop_at = None if stop is None else float(self.s_grid[stop])
         s_ref, v_ref, a_ref = self.reference(t, retiming)

@@ -51,6 +51,21 @@ same rule as the controllers' (an obstacle is ignored until it is
 measured), applied to its velocity. An absent obstacle has no track and
 holds nothing.
 
+**Following the sensor** (`st_planner.settle_factor` > 0, what the import
+writes for recorded scenes). A fixed settle_sigma_v is a statement about
+one sensor: a settled track's velocity sigma is 0.038 m/s on the shipped
+one (20 Hz, 2 cm, the paper's process noise) and 0.53 m/s on the 54-car
+US-101 scene's (10 Hz, the recording's process noise), where every track
+stayed young for its whole life. With the factor a track is young while
+its sigma_v is above settle_factor x the estimator's settled sigma_v (the
+steady state of the Riccati recursion of its model, rate and noise:
+`estimation.process_noise.steady_velocity_sigma`; 2.6 x 0.038 m/s is the
+shipped 0.1 m/s). The stop's "velocity measured" is then the
+estimator's update count, at least `STOP_UPDATES` updates since the
+track's birth or re-initialization: the shipped stop_sigma_v (0.4 m/s)
+lies between a track's first update (0.49 m/s) and its fourth (0.28 m/s
+at 0.2 s), i.e. it waits for the second; the count says so on any sensor.
+
 Units: m, s.
 """
 
@@ -74,15 +89,26 @@ def young(covariances, settle_sigma_v: float) -> np.ndarray:
     return out
 
 
-def measured(covariances, stop_sigma_v: float) -> np.ndarray:
+# The updates since a track's birth after which the stop counts its
+# velocity as measured (module docstring, "Following the sensor").
+STOP_UPDATES = 2
+
+
+def measured(covariances, stop_sigma_v: float, updates=None) -> np.ndarray:
     """Per obstacle whether its track's velocity counts as measured for the
     stop at the wall: a known covariance (not None) whose sigma_v [m/s] is
-    below `stop_sigma_v` (0: none, the stop off)."""
+    below `stop_sigma_v` (0: none, the stop off); with `updates` (per
+    obstacle the estimator's update count, None where unknown) a count of
+    at least `STOP_UPDATES` instead."""
     out = np.zeros(len(covariances), dtype=bool)
     if stop_sigma_v <= 0:
         return out
     for j, cov in enumerate(covariances):
-        if cov is not None:
+        if cov is None:
+            continue
+        if updates is not None and updates[j] is not None:
+            out[j] = updates[j] >= STOP_UPDATES
+        else:
             out[j] = block_sigma(cov, "velocity") < stop_sigma_v
     return out
 
@@ -114,4 +140,4 @@ def wall_cell(occupancies, is_young, s_grid: np.ndarray, s0: float) -> int | Non
     return first if first < len(s_grid) else None
 
 
-__all__ = ["measured", "stops_at_wall", "wall_cell", "young"]
+__all__ = ["STOP_UPDATES", "measured", "stops_at_wall", "wall_cell", "young"]
