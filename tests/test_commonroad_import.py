@@ -724,3 +724,30 @@ def test_an_obstacle_without_velocity_fields_is_bounded_by_its_positions(extra):
 
     assert _speed(obstacle({}), 0.1) == pytest.approx(30.0, rel=1e-12)
     assert _speed(obstacle({"velocity": 7.0}), 0.1) == 7.0
+
+
+def test_the_import_writes_the_recordings_process_noise(us101, extra):
+    """estimator.jerk_psd and acceleration_psd are the method-of-moments
+    values of the written trajectories (`process_noise`), each at least the
+    setting's default; the settle rule follows the sensor."""
+    from pfs_drake.estimation.process_noise import (
+        acceleration_psd_from_samples,
+        jerk_psd_from_samples,
+    )
+
+    doc = yaml.safe_load((us101 / "scenario.yaml").read_text())
+    tables = [
+        np.loadtxt(us101 / o["trajectory_file"], delimiter=",", skiprows=1, ndmin=2)
+        for o in doc["obstacles"]
+    ]
+    dt = 1.0 / doc["sensor"]["rate_hz"]
+    # The CSV rounds positions to 0.1 mm: differences of order 3 amplify
+    # that by <= sqrt(20), far below the recordings' jerk (rel 1e-3).
+    assert doc["estimator"]["jerk_psd"] == pytest.approx(
+        max(jerk_psd_from_samples(tables, dt), 0.01), rel=1e-3
+    )
+    assert doc["estimator"]["acceleration_psd"] == pytest.approx(
+        max(acceleration_psd_from_samples(tables, dt), 0.1), rel=1e-3
+    )
+    assert doc["estimator"]["initial_velocity_sigma"] == 40.0
+    assert doc["st_planner"]["settle_factor"] == 2.6

@@ -254,3 +254,35 @@ def test_no_young_tracks_no_stop_window_check():
         StPlannerConfig(settle_sigma_v=0.0), "constant_acceleration", 1.0
     )
     assert params.stop_sigma_v > 0
+
+
+def test_the_update_count_tells_a_coasted_track_from_a_newborn_one():
+    """With counts (`OccupancyPredictor.set_updates`) `confirm` reads them:
+    a track that coasted until its sigma_v passed the prior, but was
+    updated before, keeps the covering radius (the sigma rule would call
+    it unmeasured); a newborn one (count 0) gets its position term only;
+    without counts the sigma rule holds as before."""
+    P = np.zeros((8, 8))
+    P[0, 0] = P[1, 1] = 0.02**2
+    P[2, 2] = P[3, 3] = 41.0**2  # above the 40 m/s prior: coasted, or newborn
+    est = np.zeros(8)
+    config = StPlannerConfig(unmeasured_velocity="confirm")
+    dut = OccupancyPredictor(build_st_planner_params(config, "constant_velocity", 40.0))
+    position_only = np.full_like(TIMES, 2 * 0.02)
+    covering = 2 * 0.02 + 2 * 41.0 * TIMES
+    _, radius = dut.predict(est, P, TIMES, row=0)
+    np.testing.assert_allclose(radius, position_only, rtol=1e-12)  # no counts
+    dut.set_updates([12.0, 0.0])
+    _, radius = dut.predict(est, P, TIMES, row=0)
+    np.testing.assert_allclose(radius, covering, rtol=1e-12)
+    _, radius = dut.predict(est, P, TIMES, row=1)
+    np.testing.assert_allclose(radius, position_only, rtol=1e-12)
+    # The stacked path (the planner's) gives the same rows.
+    stack = dut.inflated_radius(
+        np.ones((2, len(TIMES))), TIMES, [P, P], [est, est], rows=[0, 1]
+    )
+    np.testing.assert_allclose(stack, [covering, position_only], rtol=1e-12)
+    # An unknown count (None) falls back to the sigma rule.
+    dut.set_updates([None, 0.0])
+    _, radius = dut.predict(est, P, TIMES, row=0)
+    np.testing.assert_allclose(radius, position_only, rtol=1e-12)

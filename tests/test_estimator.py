@@ -261,6 +261,8 @@ def test_outlier_gated_then_reinitialized_after_a_run():
         and status.reinitialized == 1
         and status.consecutive_gated == 0
     )
+    # The re-initialized track has measured nothing of its velocity again.
+    assert status.updates == 0
     np.testing.assert_allclose(mean[[0, 1]], z[:2])
     np.testing.assert_array_equal(P, initial_covariance(params))
 
@@ -273,6 +275,7 @@ def test_gain_converges_to_drake_steady_state_kalman_filter():
         t = k * params.period
         _, P, status = _step(dut, context, [*motion.pose_at(t), 1.0, t])
     assert status.accepted == 399
+    assert status.updates == 399  # every update since the birth
     F = transition_matrix(params.period)
     H = np.zeros((3, 8))
     H[0, 0] = H[1, 1] = H[2, 6] = 1.0

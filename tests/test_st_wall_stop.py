@@ -133,3 +133,55 @@ def test_head_on_010_of_the_shipped_campaign_stops_short():
     # -0.047 m), far beyond the integrator's round-off.
     assert d_min[0.5] > 0.0
     assert d_min[0.0] < 0.0
+
+
+def test_measured_by_the_update_count_with_counts():
+    # With counts (settle_factor > 0) the stop's "velocity measured" is at
+    # least STOP_UPDATES updates, whatever the sigma; None: the sigma rule.
+    from pfs_drake.control.st_planner.settle import STOP_UPDATES
+
+    covs = [_cov(0.05), _cov(5.0), _cov(0.28), None]
+    counts = [STOP_UPDATES - 1, STOP_UPDATES, None, 7]
+    assert measured(covs, 0.4, counts).tolist() == [False, True, True, False]
+    assert measured(covs, 0.0, counts).tolist() == [False] * 4  # the stop off
+
+
+def test_young_follows_the_settled_sigma_with_settle_factor():
+    params = dataclasses.replace(PARAMS, settle_factor=2.0, settled_sigma_v=0.5)
+    assert params.settle_threshold == 1.0
+    assert young([_cov(0.9), _cov(1.1)], params.settle_threshold).tolist() == [
+        False,
+        True,
+    ]
+    with pytest.raises(ValueError, match="settled velocity sigma"):
+        dataclasses.replace(PARAMS, settle_factor=2.0)
+
+
+def test_the_update_count_reaches_the_planner_through_the_diagram(
+    case_study, monkeypatch
+):
+    """The estimator bank's `updates` (EstimatorStatus) is what every replan
+    gets: none before the first measurement, then one per accepted sample
+    (20 Hz, nothing gated on the case study: +2 per 0.1 s replan)."""
+    from pfs_drake.control.st_planner.planner import StPlanner
+    from pfs_drake.sim.simulate import simulate
+
+    scenario, offline = case_study
+    scenario = dataclasses.replace(
+        scenario, simulator=dataclasses.replace(scenario.simulator, time_limit=1.0)
+    )
+    seen = []
+    plan = StPlanner.plan
+
+    def recording(self, t, *args, **kwargs):
+        seen.append((t, kwargs.get("updates")))
+        return plan(self, t, *args, **kwargs)
+
+    monkeypatch.setattr(StPlanner, "plan", recording)
+    simulate(scenario, "st_planner", offline)
+    times = [t for t, _ in seen]
+    np.testing.assert_allclose(times, np.arange(10) * 0.1, atol=1e-9)
+    assert seen[0][1] == [None]  # no track yet at t = 0
+    # The track is born from the sample of t = 0, which the bank reads at
+    # the tick of 0.05 s (Drake hands it the sample one period old).
+    assert [u[0] for _, u in seen[1:]] == [2.0 * k for k in range(9)]
