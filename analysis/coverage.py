@@ -54,6 +54,10 @@ OCCUPANCIES = (
     # these rows have measured since before velocity_cover, which is defined
     # for straight-line models only).
     ("inflated", {"occupancy": "inflated", "velocity_cover": False}),
+    # The planner's default set since issue 23 (velocity_cover: the
+    # position term capped, plus k_sigma sigma_v t): straight-line models
+    # only (`COVERING_MODELS`).
+    ("covering", {"occupancy": "inflated", "velocity_cover": True}),
     ("calibrated", {"occupancy": "calibrated"}),
     (
         "calibrated, measured",
@@ -95,6 +99,8 @@ SETTLED = 1.0  # s: the age of a "settled" track
 # estimator.initial_velocity_sigma for road traffic [m/s] (the default 1 m/s
 # gates every measurement of a fast car: estimator_config.py).
 ROAD_VELOCITY_SIGMA = 40.0
+# The models whose predicted set `velocity_cover` covers (covering.py).
+COVERING_MODELS = ("constant_acceleration", "constant_velocity")
 
 
 @dataclasses.dataclass
@@ -119,7 +125,9 @@ class Dataset:
     cases: list
 
 
-def recorded_dataset(pattern: str, velocity_sigma: float | None = None) -> Dataset:
+def recorded_dataset(
+    pattern: str, velocity_sigma: float | None = None, process_noise: bool = False
+) -> Dataset:
     """Every dynamic obstacle of the CommonRoad files `pattern`, its whole
     recorded trajectory (`obstacle_samples`, cubic Hermite as the import
     makes it), sensed at the scene's time step with the import's 2 cm /
@@ -128,7 +136,12 @@ def recorded_dataset(pattern: str, velocity_sigma: float | None = None) -> Datas
     US101-3_3) and refuses USA_Peach-4_8 for one car's 48 m/s^2 glitch
     (docs/real_scenes.md): here only that car is left out (named on
     stderr), the scene's other obstacles are kept. `velocity_sigma`: the
-    estimator's `initial_velocity_sigma` [m/s] (None: its default)."""
+    estimator's `initial_velocity_sigma` [m/s] (None: its default).
+    `process_noise`: each scene's estimator takes the process noise the
+    import writes (`scenes.traffic.recorded_process_noise` of its
+    samples), else the defaults."""
+    from pfs_drake.scenes.traffic import recorded_process_noise
+
     estimator = EstimatorConfig()
     if velocity_sigma is not None:
         estimator.initial_velocity_sigma = velocity_sigma
@@ -140,7 +153,7 @@ def recorded_dataset(pattern: str, velocity_sigma: float | None = None) -> Datas
     for filename in sorted(glob.glob(pattern)):
         scenario, _ = read_commonroad(filename)
         dt = float(scenario.dt)
-        motions = []
+        motions, tables = [], []
         for obstacle in scenario.dynamic_obstacles:
             if not isinstance(obstacle.prediction, TrajectoryPrediction):
                 continue
@@ -149,6 +162,7 @@ def recorded_dataset(pattern: str, velocity_sigma: float | None = None) -> Datas
                 continue
             try:
                 motions.append(TrajectoryMotion(samples))
+                tables.append(samples)
             except ValueError as e:  # a recording TrajectoryMotion refuses
                 print(
                     f"coverage: {os.path.basename(filename)} obstacle "
@@ -164,11 +178,15 @@ def recorded_dataset(pattern: str, velocity_sigma: float | None = None) -> Datas
                     StPlannerConfig(),
                     0,
                     max(m.lifetime[1] for m in motions),
-                    estimator,
+                    dataclasses.replace(
+                        estimator,
+                        **(recorded_process_noise(tables, dt) if process_noise else {}),
+                    ),
                 )
             )
     prior = estimator.initial_velocity_sigma
-    return Dataset(f"recorded scenes, v prior {prior:g} m/s", cases)
+    noise = ", recorded process noise" if process_noise else ""
+    return Dataset(f"recorded scenes, v prior {prior:g} m/s{noise}", cases)
 
 
 def generated_dataset(campaign: str, count: int) -> Dataset:
@@ -528,23 +546,37 @@ def write_steps_csv(path: str, data: str, rows) -> None:
 
 
 def run(
-    *, out: str, recorded: str, generated: str | None, count: int, models=MOTION_MODELS
+    *,
+    out: str,
+    recorded: str,
+    generated: str | None,
+    count: int,
+    models=MOTION_MODELS,
+    process_noise: bool = True,
 ):
-    """Evaluates every model x occupancy on both datasets; writes `out`
+    """Evaluates every model x occupancy on the datasets; writes `out`
     (markdown) and returns the rows: every prediction, and those of tracks
-    at least `SETTLED` s old. `generated`: None leaves the family out."""
+    at least `SETTLED` s old. `generated`: None leaves the family out.
+    `process_noise`: also the recorded scenes with the import's process
+    noise (`recorded_dataset`), which the per-scene tables then show."""
     start = time.time()
     datasets = [
         recorded_dataset(recorded),
         recorded_dataset(recorded, ROAD_VELOCITY_SIGMA),
     ]
+    if process_noise:
+        datasets.append(recorded_dataset(recorded, ROAD_VELOCITY_SIGMA, True))
+    # The recorded scenes as the import writes them (the road-user prior,
+    # and its process noise when evaluated).
+    road = datasets[-1]
     if generated is not None:
         datasets.append(generated_dataset(generated, count))
-    road = datasets[1]  # the recorded scenes with the road-user prior
     rows, phase_rows, score_rows, per_scene = [], [], [], []
     for data in datasets:
         for model in models:
             for label, settings in OCCUPANCIES:
+                if label == "covering" and model not in COVERING_MODELS:
+                    continue
                 calibrated = settings["occupancy"] == "calibrated"
                 c, r, y, age, *ph = evaluate(data, model, settings, calibrated)
                 for tracks, keep in (
@@ -579,7 +611,9 @@ def run(
         "0.1 s at 0.1 .. 4 s by the planner's predictor, scored against the "
         "true position. Coverage: the fraction of true positions inside the "
         "predicted set (radius around the predicted centre; `inflated`: "
-        "min(2 sigma, 0.5 m), the planner's default; `calibrated`: adaptive "
+        "min(2 sigma, 0.5 m); `covering`: the planner's default set "
+        "(`velocity_cover`: min(2 sigma_p, 0.5 m) + 2 sigma_v t, "
+        "straight-line models); `calibrated`: adaptive "
         "conformal, target 95 %, scored against later estimates; `measured`: "
         "against later measurements (`occupancy_scores: measurement`); "
         "`pooled`: a step's warm-up radius floored by the shorter steps' "
@@ -601,8 +635,7 @@ def run(
         "the radius the step had when the prediction was made: its own "
         "calibrated one (>= 20 scores) or the warm-up radius; n: predictions.\n\n"
         + phase_table(phase_rows)
-        + "\nThe first sensor period (0.1 s) on the recorded scenes, 40 m/s "
-        "prior, every sample of every track: the estimate-based score "
+        + f"\nThe first sensor period (0.1 s) on the {road.name}, every sample of every track: the estimate-based score "
         "|p_hat(t + dt) - c|, the measurement-based one |z(t + dt) - c| and "
         "the truth's error |p(t + dt) - c| (c: the model's prediction from "
         "the estimate at t), split by whether the estimator coasted (its gate "
@@ -610,7 +643,7 @@ def run(
         "its own worst-axis sigma; median / 95th percentile.\n\n"
         + score_table(score_rows)
         + "\n## Per scene and per horizon step\n\n"
-        "The recorded scenes with the 40 m/s prior, every track: coverage [%] "
+        f"The {road.name}, every track: coverage [%] "
         "per scene at the steps shown (every step 0.1 .. 4 s in "
         "[coverage_steps.csv](coverage_steps.csv), with the median radius "
         "and error), the `pooled` warm-up (before) and the `scaled` one "
@@ -651,6 +684,11 @@ def main():
     parser.add_argument(
         "--models", nargs="+", choices=MOTION_MODELS, default=list(MOTION_MODELS)
     )
+    parser.add_argument(
+        "--no-process-noise",
+        action="store_true",
+        help="leave out the recorded scenes with the import's process noise",
+    )
     args = parser.parse_args()
     run(
         out=args.out,
@@ -658,6 +696,7 @@ def main():
         generated=args.generated,
         count=args.count,
         models=args.models,
+        process_noise=not args.no_process_noise,
     )
 
 

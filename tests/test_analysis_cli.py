@@ -233,7 +233,8 @@ SCENES = ANALYSIS.parent / "diagrams" / "scenes"
 
 def test_coverage_script_writes_its_table(tmp_path):
     # One recorded scene, one model: the table has its rows (two velocity
-    # priors x five sets x all / settled tracks) and coverages in [0, 1],
+    # priors and the recorded process noise x six sets x all / settled
+    # tracks) and coverages in [0, 1],
     # and the first steps' tables their rows (the four calibrated sets;
     # the scores per model: all, coasting, updated samples); the per-scene
     # table the scene and all scenes for the three sets compared, the CSV
@@ -247,9 +248,10 @@ def test_coverage_script_writes_its_table(tmp_path):
         count=1,
         models=["constant_velocity"],
     )
-    assert len(rows) == 20
+    assert len(rows) == 36
     text = out.read_text()
-    assert text.count("| recorded scenes") == 20 + 4
+    assert text.count("| recorded scenes") == 36 + 4
+    assert text.count("recorded process noise | all | constant_velocity | covering |") == 1
     assert text.count("\n| constant_velocity | ") == 3
     for warmup in ("pooled", "scaled", "scaled, alpha 0.04"):
         for scene in ("ZAM_Tutorial-1_2_T-1.xml", "all scenes"):
