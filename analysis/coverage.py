@@ -635,7 +635,8 @@ def run(
         "the radius the step had when the prediction was made: its own "
         "calibrated one (>= 20 scores) or the warm-up radius; n: predictions.\n\n"
         + phase_table(phase_rows)
-        + f"\nThe first sensor period (0.1 s) on the {road.name}, every sample of every track: the estimate-based score "
+        + f"\nThe first sensor period (0.1 s) on the {road.name}, every "
+        "sample of every track: the estimate-based score "
         "|p_hat(t + dt) - c|, the measurement-based one |z(t + dt) - c| and "
         "the truth's error |p(t + dt) - c| (c: the model's prediction from "
         "the estimate at t), split by whether the estimator coasted (its gate "

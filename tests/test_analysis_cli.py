@@ -251,7 +251,8 @@ def test_coverage_script_writes_its_table(tmp_path):
     assert len(rows) == 36
     text = out.read_text()
     assert text.count("| recorded scenes") == 36 + 4
-    assert text.count("recorded process noise | all | constant_velocity | covering |") == 1
+    covering = "recorded process noise | all | constant_velocity | covering |"
+    assert text.count(covering) == 1
     assert text.count("\n| constant_velocity | ") == 3
     for warmup in ("pooled", "scaled", "scaled, alpha 0.04"):
         for scene in ("ZAM_Tutorial-1_2_T-1.xml", "all scenes"):
