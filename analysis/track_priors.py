@@ -11,8 +11,12 @@ still the prior (`estimator.initial_velocity_sigma`: nothing of the
 velocity measured, the tracks `st_planner.unmeasured_velocity: confirm`
 covers at their position only), its re-initializations after
 `max_consecutive_gated` rejections and its gated and accepted
-measurements; then the velocity sigma's median and 90th percentile over
-the initialized samples [m/s] and the totals.
+measurements; then the filter's settled velocity sigma (the steady state
+of its model, rate and noise: `steady_velocity_sigma`) and the samples
+above `st_planner.settle_factor` times it (young under the settle rule
+that follows the sensor; the scenario's factor, else the import's 2.6);
+then the velocity sigma's median and 90th percentile over the
+initialized samples [m/s] and the totals.
 """
 
 from __future__ import annotations
@@ -29,10 +33,12 @@ from pfs_drake.build import (
 )
 from pfs_drake.config import effective_random_seed
 from pfs_drake.estimation.estimator import EstimatorStatus
+from pfs_drake.estimation.process_noise import steady_velocity_sigma
 from pfs_drake.estimation.tracking import SimulateBankTracking
 from pfs_drake.estimator_config import MOTION_MODELS
 from pfs_drake.prediction.covering import block_sigma
 from pfs_drake.scenario import load_scenario
+from pfs_drake.scenes.traffic import SETTLE
 
 _FIELDS = EstimatorStatus.get_fields()
 
@@ -47,10 +53,11 @@ def main(argv=None) -> int:
     if args.model:
         est_config = dataclasses.replace(est_config, model=args.model)
     motions = [build_obstacle_motion(o) for o in scenario.obstacles]
+    estimator = build_estimator_params(scenario.sensor, est_config)
     tracks = SimulateBankTracking(
         motions,
         build_sensor_params(scenario.sensor),
-        build_estimator_params(scenario.sensor, est_config),
+        estimator,
         t_end=float(scenario.simulator.time_limit),
         seed=effective_random_seed(scenario),
     )
@@ -74,6 +81,12 @@ def main(argv=None) -> int:
             int(last[j, _FIELDS.index("accepted")]),
         )
     values = sigma_v[on]
+    settled = steady_velocity_sigma(estimator)
+    factor = scenario.st_planner.settle_factor or SETTLE["settle_factor"]
+    print(
+        f"settled sigma_v {settled:.3f} m/s; samples above {factor:g} x it "
+        f"{int(np.sum(values > factor * settled))} of {int(on.sum())}"
+    )
     print(
         f"sigma_v median {np.median(values):.3f} m/s, p90 "
         f"{np.percentile(values, 90):.3f} m/s; samples at the prior "
