@@ -350,7 +350,9 @@ class StPlannerController(ControllerPorts):
                 known = status[0] > 0.5 and np.all(np.isfinite(cov))
                 ests.append(np.asarray(est) if known else None)
                 covs.append(np.asarray(cov) if known else None)
-                counts.append(float(status[_UPDATES]) if known else None)
+                # A status without the count (a hand-made one): unknown.
+                counted = known and len(status) > _UPDATES
+                counts.append(float(status[_UPDATES]) if counted else None)
             previous_decisions = self._committed(x, t)
             s_p, v_p, a_p = self._profile(x)
             previous = (
