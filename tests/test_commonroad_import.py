@@ -751,3 +751,46 @@ def test_the_import_writes_the_recordings_process_noise(us101, extra):
     )
     assert doc["estimator"]["initial_velocity_sigma"] == 40.0
     assert doc["st_planner"]["settle_factor"] == 2.6
+
+
+def test_recorded_tracks_are_not_reset_with_the_recordings_process_noise(us101, extra):
+    """The recorded cars of US101-3_3 through the scene's sensor and
+    estimator bank (its seed): with the paper's jerk density the gate
+    rejects ten samples in a row and re-initializes most tracks (9 of 12,
+    each once in the 3 s: their braking and lane changes); with the
+    recording's (the import's), car_363's and the others' tracks run
+    without a reset. car_405 still restarts once: its recorded heading
+    swings by 0.11 rad in 0.2 s, and the yaw model keeps the paper's
+    angular-acceleration density (docs/real_scenes.md)."""
+    import dataclasses
+
+    from pfs_drake.build import (
+        build_estimator_params,
+        build_obstacle_motion,
+        build_sensor_params,
+    )
+    from pfs_drake.config import effective_random_seed
+    from pfs_drake.estimation.estimator import EstimatorStatus
+    from pfs_drake.estimation.tracking import SimulateBankTracking
+    from pfs_drake.scenario import load_scenario
+
+    scenario = load_scenario(str(us101 / "scenario.yaml"))
+    names = [o.name for o in scenario.obstacles]
+    reinit = EstimatorStatus.get_fields().index("reinitialized")
+
+    def resets(estimator):
+        tracks = SimulateBankTracking(
+            [build_obstacle_motion(o) for o in scenario.obstacles],
+            build_sensor_params(scenario.sensor),
+            build_estimator_params(scenario.sensor, estimator),
+            t_end=float(scenario.simulator.time_limit),
+            seed=effective_random_seed(scenario),
+        )
+        return dict(zip(names, tracks.status[:, -1, reinit]))
+
+    paper = resets(dataclasses.replace(scenario.estimator, jerk_psd=0.01))
+    imported = resets(scenario.estimator)
+    assert scenario.estimator.jerk_psd > 100.0  # NGSIM: m^2/s^5
+    assert paper["car_363"] == 1 and imported["car_363"] == 0
+    assert sum(paper.values()) >= 8
+    assert sum(imported.values()) <= 1
