@@ -50,7 +50,9 @@ class EstimatorParams:
         jerk_psd: power spectral density of the white jerk driving x and y
             [m^2/s^5]. The paper's obstacle has zero jerk; the default lets the
             filter follow mild changes of acceleration, and gives a steady-state
-            velocity standard deviation of 3.5 cm/s at 20 Hz with 2 cm noise.
+            velocity standard deviation of 3.5 cm/s at 20 Hz with 2 cm noise
+            (the scenario's `estimator.jerk_psd`; `pfs-drake import` writes
+            the recording's, `estimation.process_noise`).
         yaw_acceleration_psd: PSD of the white angular acceleration [rad^2/s^3].
         sigma_x, sigma_y: assumed position measurement noise [m] (> 0).
         sigma_yaw: assumed yaw measurement noise [rad] (> 0).
