@@ -724,3 +724,73 @@ def test_an_obstacle_without_velocity_fields_is_bounded_by_its_positions(extra):
 
     assert _speed(obstacle({}), 0.1) == pytest.approx(30.0, rel=1e-12)
     assert _speed(obstacle({"velocity": 7.0}), 0.1) == 7.0
+
+
+def test_the_import_writes_the_recordings_process_noise(us101, extra):
+    """estimator.jerk_psd and acceleration_psd are the method-of-moments
+    values of the written trajectories (`process_noise`), each at least the
+    setting's default; the settle rule follows the sensor."""
+    from pfs_drake.estimation.process_noise import (
+        acceleration_psd_from_samples,
+        jerk_psd_from_samples,
+    )
+
+    doc = yaml.safe_load((us101 / "scenario.yaml").read_text())
+    tables = [
+        np.loadtxt(us101 / o["trajectory_file"], delimiter=",", skiprows=1, ndmin=2)
+        for o in doc["obstacles"]
+    ]
+    dt = 1.0 / doc["sensor"]["rate_hz"]
+    # The CSV rounds positions to 0.1 mm: differences of order 3 amplify
+    # that by <= sqrt(20), far below the recordings' jerk (rel 1e-3).
+    assert doc["estimator"]["jerk_psd"] == pytest.approx(
+        max(jerk_psd_from_samples(tables, dt), 0.01), rel=1e-3
+    )
+    assert doc["estimator"]["acceleration_psd"] == pytest.approx(
+        max(acceleration_psd_from_samples(tables, dt), 0.1), rel=1e-3
+    )
+    assert doc["estimator"]["initial_velocity_sigma"] == 40.0
+    assert doc["st_planner"]["settle_factor"] == 2.6
+
+
+def test_recorded_tracks_are_not_reset_with_the_recordings_process_noise(us101, extra):
+    """The recorded cars of US101-3_3 through the scene's sensor and
+    estimator bank (its seed): with the paper's jerk density the gate
+    rejects ten samples in a row and re-initializes most tracks (9 of 12,
+    each once in the 3 s: their braking and lane changes); with the
+    recording's (the import's), car_363's and the others' tracks run
+    without a reset. car_405 still restarts once: its recorded heading
+    swings by 0.11 rad in 0.2 s, and the yaw model keeps the paper's
+    angular-acceleration density (docs/real_scenes.md)."""
+    import dataclasses
+
+    from pfs_drake.build import (
+        build_estimator_params,
+        build_obstacle_motion,
+        build_sensor_params,
+    )
+    from pfs_drake.config import effective_random_seed
+    from pfs_drake.estimation.estimator import EstimatorStatus
+    from pfs_drake.estimation.tracking import SimulateBankTracking
+    from pfs_drake.scenario import load_scenario
+
+    scenario = load_scenario(str(us101 / "scenario.yaml"))
+    names = [o.name for o in scenario.obstacles]
+    reinit = EstimatorStatus.get_fields().index("reinitialized")
+
+    def resets(estimator):
+        tracks = SimulateBankTracking(
+            [build_obstacle_motion(o) for o in scenario.obstacles],
+            build_sensor_params(scenario.sensor),
+            build_estimator_params(scenario.sensor, estimator),
+            t_end=float(scenario.simulator.time_limit),
+            seed=effective_random_seed(scenario),
+        )
+        return dict(zip(names, tracks.status[:, -1, reinit]))
+
+    paper = resets(dataclasses.replace(scenario.estimator, jerk_psd=0.01))
+    imported = resets(scenario.estimator)
+    assert scenario.estimator.jerk_psd > 100.0  # NGSIM: m^2/s^5
+    assert paper["car_363"] == 1 and imported["car_363"] == 0
+    assert sum(paper.values()) >= 8
+    assert sum(imported.values()) <= 1
