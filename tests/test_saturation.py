@@ -239,3 +239,25 @@ def test_past_the_goal_keeps_the_actuator_range(offline, mode):
     assert limits.limits(s, 0.0) == (-60.0, 140.0)
     assert limits.apply(-30.0, s, 0.0)[0] == -30.0
     assert limits.apply(30.0, s, 0.0)[0] == 30.0
+
+
+@pytest.mark.parametrize("mode", ["near_edge", "paper"])
+def test_record_is_the_three_ports(offline, mode):
+    # `record` is what MakePfsDiagram reads (split in C++): the same clamp by
+    # the same function, so the same floats as u, limits and saturated, at
+    # commands inside, on and beyond the limits and past the goal.
+    dut = BandSaturation(
+        BandLimits(offline.path, offline.robot, offline.band, mode=mode)
+    )
+    rng = np.random.default_rng(22)
+    length = offline.path.length
+    for s in [0.0, 3.0, 7.0, length - 0.01, length + 0.5]:
+        v_min, v_max = dut.band_limits.band_at(s)
+        for v in (0.0, v_min, 0.5 * v_max, v_max, v_max + 0.1):
+            for u_cmd in [*rng.uniform(-200.0, 200.0, 3), 0.0, 140.0, -60.0]:
+                context = dut.CreateDefaultContext()
+                dut.GetInputPort("u_cmd").FixValue(context, [u_cmd])
+                dut.GetInputPort("state").FixValue(context, [s, v, 0.0])
+                u, limits, sat = _eval(dut, u_cmd, s, v)
+                record = dut.GetOutputPort("record").Eval(context)
+                assert record.tolist() == [u, *limits.tolist(), sat], (s, v, u_cmd)

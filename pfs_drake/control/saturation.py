@@ -165,6 +165,10 @@ class BandLimits:
         return lo, hi
 
 
+# The layout of `BandSaturation`'s `record` output.
+RECORD_FIELDS = ("u", "u_lo", "u_hi", "saturated")
+
+
 class BandSaturation(LeafSystem):
     """Clamp `u_cmd` to the actuator range and the band edges (docs/equations.md (80)),
     and with mode "friction" to the friction limits.
@@ -177,6 +181,10 @@ class BandSaturation(LeafSystem):
         u: the saturated generalized force [N].
         limits: [u_lo, u_hi] [N].
         saturated: 1 if u != u_cmd else 0.
+        record: the three in one vector [u, u_lo, u_hi, saturated]
+            (`RECORD_FIELDS`), one Python call per tick for all of them
+            (`MakePfsDiagram` splits it with a C++ Demultiplexer and uses
+            only this port).
     """
 
     def __init__(self, limits: BandLimits, state_size: int = 3):
@@ -206,12 +214,23 @@ class BandSaturation(LeafSystem):
         self.DeclareVectorOutputPort(
             "saturated", 1, self.CalcSaturated, prerequisites_of_calc=clamp
         )
+        # Computed by its own callback, not from the cache entry: one Python
+        # call per input change where the three ports above cost four.
+        self.DeclareVectorOutputPort(
+            "record", len(RECORD_FIELDS), self.CalcRecord, prerequisites_of_calc=inputs
+        )
 
     def _calc_clamp(self, context, value):
         x = self._state.Eval(context)
         u_cmd = float(self._u_cmd.Eval(context)[0])
         u, lo, hi = self.band_limits.apply(u_cmd, float(x[0]), float(x[1]))
         value.set_value((u_cmd, u, lo, hi))
+
+    def CalcRecord(self, context, output: BasicVector):
+        x = self._state.Eval(context)
+        u_cmd = float(self._u_cmd.Eval(context)[0])
+        u, lo, hi = self.band_limits.apply(u_cmd, float(x[0]), float(x[1]))
+        output.SetFromVector([u, lo, hi, float(u != u_cmd)])
 
     def _clamp(self, context):
         return self._clamp_cache.Eval(context)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 
 from pfs_drake.control.allocation import WheelAllocation
 from pfs_drake.control.baselines import CbfFilterController, StopAndGoController
@@ -275,9 +275,14 @@ def AddSaturation(builder, built: BuiltScenario, ctrl):
     sat = builder.AddNamedSystem("saturation", BandSaturation(limits))
     builder.Connect(ctrl.GetOutputPort("u_cmd"), sat.GetInputPort("u_cmd"))
     builder.Connect(ctrl.GetOutputPort("sampled_state"), sat.GetInputPort("state"))
-    builder.ExportOutput(sat.GetOutputPort("limits"), "limits")
-    builder.ExportOutput(sat.GetOutputPort("saturated"), "saturated")
-    return sat.GetOutputPort("u")
+    # u, its limits and the flag from the one `record` output (one Python
+    # call per tick instead of three plus the clamp's cache entry), split in
+    # C++ ("saturation_split": u, limits, saturated).
+    split = builder.AddNamedSystem("saturation_split", Demultiplexer([1, 2, 1]))
+    builder.Connect(sat.GetOutputPort("record"), split.get_input_port(0))
+    builder.ExportOutput(split.get_output_port(1), "limits")
+    builder.ExportOutput(split.get_output_port(2), "saturated")
+    return split.get_output_port(0)
 
 
 def AddWheelKinematics(builder, built: BuiltScenario, plant):

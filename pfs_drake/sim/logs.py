@@ -8,6 +8,9 @@ output carries t, the allocation's `sample_time`); `align_by_stamp` maps each
 row time to the logged entry with that stamp. Inputs the controller read at t_k
 (state, nominal, alarm rows, estimates) are logged at t_k itself: no shift.
 
+All logged outputs go through one logger (`LogOutputs`), read back by name
+(`OutputLog`).
+
 Also the columns of `log.csv` (`log_columns`) and which of them are written
 as empty cells where a value does not exist (`empty_columns`).
 """
@@ -15,6 +18,7 @@ as empty cells where a value does not exist (`empty_columns`).
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 # Stamps and row times are compared on a 1 ns grid: ticks are k * period, and
 # the same instant computed two ways may differ in its last bits.
@@ -49,6 +53,55 @@ def align_by_stamp(times, stamps, hold: float = 0.0) -> np.ndarray:
         ok &= keys[np.maximum(j, 0)] == t_keys
     out[ok] = entry[j[ok]]
     return out
+
+
+def LogOutputs(builder, ports, publish_period: float):
+    """One `VectorLogSink` ("log") of a C++ Multiplexer ("log_mux") of the
+    output ports `ports` (a list), published every `publish_period` [s];
+    returns (logger, {port name: rows of the logger's data}).
+
+    The same samples as one logger per port: every logger publishes at the
+    same instants, before the discrete updates due then, and reads the same
+    cached outputs; but one publish event, one leaf system asked for its
+    next update time after every step and one log to grow per tick instead
+    of one per port (measured on the case study, `pfs`: ~6 % of the run)."""
+    sizes = [port.size() for port in ports]
+    mux = builder.AddNamedSystem("log_mux", Multiplexer(sizes))
+    rows, start = {}, 0
+    for i, (port, size) in enumerate(zip(ports, sizes)):
+        builder.Connect(port, mux.get_input_port(i))
+        rows[port.get_name()] = slice(start, start + size)
+        start += size
+    logger = LogVectorOutput(
+        src=mux.get_output_port(0), builder=builder, publish_period=publish_period
+    )
+    logger.set_name("log")
+    return logger, rows
+
+
+class OutputLog:
+    """The log of `LogOutputs`, read by port name: `read(name)` gives
+    (sample times [s], that port's rows (size, n)). The logger's arrays are
+    copied once per number of samples and handed out read-only (views of
+    one array: a caller that writes into them would change the others)."""
+
+    def __init__(self, logger, rows: dict, context):
+        self._logger, self._rows, self._context = logger, dict(rows), context
+        self._cache = (-1, None, None)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._rows
+
+    def read(self, name: str):
+        log = self._logger.FindLog(self._context)
+        n = log.num_samples()
+        if self._cache[0] != n:
+            times, data = log.sample_times(), log.data()
+            times.setflags(write=False)
+            data.setflags(write=False)
+            self._cache = (n, times, data)
+        _, times, data = self._cache
+        return times, data[self._rows[name]]
 
 
 BASE_COLUMNS = [

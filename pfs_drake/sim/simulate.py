@@ -33,7 +33,6 @@ from pydrake.systems.analysis import (
     Simulator,
 )
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
 from pfs_drake.control.allocation import allocation_output_slices, failure_message
 from pfs_drake.control.controller import ControllerState
@@ -53,6 +52,8 @@ from pfs_drake.sim.logs import (  # noqa: F401 (the log's columns, re-exported)
     ABSENT_EMPTY,
     BASE_COLUMNS,
     PLAN_COLUMNS,
+    LogOutputs,
+    OutputLog,
     align_by_stamp,
     empty_columns,
     log_columns,
@@ -102,7 +103,8 @@ class DiagramRun:
 
     Attributes:
         diagram: the simulated diagram: the PFS diagram (subsystem "pfs") and
-            one logger per exported output of it (subsystem "log_<port>").
+            one logger (subsystem "log", `logs.LogOutputs`) of its exported
+            outputs.
         pfs: the PFS diagram itself (`MakePfsDiagram`).
         handles: what it was built from.
         simulator: the Drake `Simulator` after the run.
@@ -120,6 +122,7 @@ class DiagramRun:
     arrived: bool
     wall: float
     final_allocation: np.ndarray | None = None
+    logs: OutputLog | None = None
 
     def log(self, name: str):
         """(sample times [s], data (size, n)) of the logger of output `name`
@@ -130,13 +133,12 @@ class DiagramRun:
             stacked_name, size, j = stacked
             times, data = self.log(stacked_name)
             return times, data[j * size : (j + 1) * size]
-        found = self.diagram.GetSubsystemByName(f"log_{name}").FindLog(
-            self.simulator.get_context()
-        )
-        return found.sample_times(), found.data()
+        if name not in self.logs:
+            raise KeyError(f"no logged output {name!r}")
+        return self.logs.read(name)
 
     def _has_logger(self, name: str) -> bool:
-        return self.diagram.HasSubsystemNamed(f"log_{name}")
+        return name in self.logs
 
     def has_log(self, name: str) -> bool:
         if self._has_logger(name):
@@ -204,6 +206,7 @@ def run_diagram(
     builder.AddNamedSystem("pfs", pfs)
     # The multibody body's pose is its own, not r(s): logged.
     unlogged = UNLOGGED_OUTPUTS - ({"pose"} if h.body is not None else set())
+    ports = []
     for i in range(pfs.num_output_ports()):
         port = pfs.get_output_port(i)
         name = port.get_name()
@@ -212,10 +215,8 @@ def run_diagram(
         stacked = _stacked_source(name)
         if stacked is not None and pfs.HasOutputPort(stacked[0]):
             continue  # logged once for all obstacles (DiagramRun.log)
-        logger = LogVectorOutput(
-            src=port, builder=builder, publish_period=scenario.controller.period
-        )
-        logger.set_name(f"log_{port.get_name()}")
+        ports.append(port)
+    logger, rows = LogOutputs(builder, ports, scenario.controller.period)
     diagram = builder.Build()
     diagram.set_name(pfs.get_name())
     simulator = Simulator(diagram)
@@ -264,7 +265,8 @@ def run_diagram(
             allocation.GetMyContextFromRoot(simulator.get_context()), values
         )
         final = values.get_vector(0).CopyToVector()
-    return DiagramRun(diagram, pfs, h, simulator, arrived(), wall, final)
+    logs = OutputLog(logger, rows, simulator.get_context())
+    return DiagramRun(diagram, pfs, h, simulator, arrived(), wall, final, logs)
 
 
 @dataclass
