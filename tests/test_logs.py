@@ -36,7 +36,9 @@ def logged(case_study):
     builder.AddSystem(pfs)
     period = scenario.controller.period
     ports = [pfs.get_output_port(i) for i in range(pfs.num_output_ports())]
-    own = {p.get_name(): LogVectorOutput(p, builder, publish_period=period) for p in ports}
+    own = {
+        p.get_name(): LogVectorOutput(p, builder, publish_period=period) for p in ports
+    }
     logger, rows = LogOutputs(builder, ports, period)
     simulator = Simulator(builder.Build())
     ApplySimulatorConfig(scenario.simulator.drake_config(), simulator)
