@@ -227,3 +227,21 @@ def test_last_query_memo_returns_the_fresh_values():
         np.testing.assert_array_equal(
             np.copysign(1.0, dut.point(s)), np.copysign(1.0, expected_q)
         )
+
+
+def test_point_memo_is_bounded_and_returns_the_fresh_values():
+    # `point` remembers its answers by s (a run asks once per control tick,
+    # and the log's pose asks again for every row), up to _POINT_MEMO_SIZE
+    # distinct s, then starts over. Oracle: a Path built afresh per query.
+    from pfs_drake.model import path as path_module
+
+    waypoints = [[0, 0], [3, 2], [6, -1], [9, 0]]
+    dut = Path(waypoints)
+    size = path_module._POINT_MEMO_SIZE
+    grid = np.linspace(0.001, dut.length, size + 10).tolist()
+    first = [dut.point(s) for s in grid]
+    assert 0 < len(dut._points) <= size
+    rng = np.random.default_rng(4)
+    for k in rng.choice(len(grid), 20, replace=False).tolist():
+        fresh = Path(waypoints).point(grid[k])
+        assert dut.point(grid[k]) == fresh == first[k]

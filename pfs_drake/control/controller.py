@@ -255,7 +255,7 @@ class PfsController(ControllerPorts):
                 t, self._obstacles.Eval(context), last_on, in_set
             )
             obstacles = rows.reshape(-1)
-            discrete_state.get_mutable_vector(self._last_on).SetFromVector(last_on)
+            discrete_state.set_value(self._last_on, last_on)
         x = self.compute(
             t,
             self._state.Eval(context),
@@ -269,5 +269,5 @@ class PfsController(ControllerPorts):
             x = np.concatenate([x[:], used.reshape(-1)])
         else:
             x = x[:]
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(x)
+        discrete_state.set_value(self._xd, x)
         self.WriteOutputGroups(discrete_state, x)

@@ -24,6 +24,7 @@ A controller declares its own `tick` output (and any others) after these.
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -82,7 +83,9 @@ class ControllerPorts(LeafSystem):
         self._output_groups = []
         for name, size, fields in CONTROLLER_OUTPUTS:
             if name in state_groups:
-                index = [ControllerState.get_fields().index(f) for f in fields]
+                index = np.array(
+                    [ControllerState.get_fields().index(f) for f in fields]
+                )
                 group = self.DeclareDiscreteState(size)
                 self._output_groups.append((group, index))
                 self.DeclareStateOutputPort(name, group)
@@ -98,10 +101,10 @@ class ControllerPorts(LeafSystem):
     def WriteOutputGroups(self, discrete_state, held) -> None:
         """Copies the held tick `held` (`ControllerState` layout first) into
         the output groups of `DeclareControllerOutputPorts(state_groups)`."""
+        held = np.asarray(held)
+        # DiscreteValues.set_value: one binding call per group, not two.
         for group, index in self._output_groups:
-            discrete_state.get_mutable_vector(group).SetFromVector(
-                [held[i] for i in index]
-            )
+            discrete_state.set_value(group, held[index])
 
     def _make_output(self, fields):
         index = [ControllerState.get_fields().index(f) for f in fields]

@@ -415,8 +415,9 @@ class ObstacleEstimatorBank(LeafSystem):
             .reshape(-1, NUM_MEASURED)
         )
         z, stamp = m[:, :NUM_MEASURED].copy(), m[:, 4]
-        valid = (m[:, 3] > 0.5) & np.all(np.isfinite(z), axis=1)
-        stale = valid & p.reject_repeats & np.all(z == last, axis=1)
+        # ndarray.all, not np.all: the same test without its dispatch.
+        valid = (m[:, 3] > 0.5) & np.isfinite(z).all(axis=1)
+        stale = valid & p.reject_repeats & (z == last).all(axis=1)
         initialized = status[:, _S["initialized"]] >= 0.5
         newer = stamp > status[:, _S["time"]]
         timeout = p.track_timeout

@@ -150,7 +150,13 @@ def ctrv_step(mean: np.ndarray, dt: np.ndarray):
     """The CTRV transition of the stacked means (n, 8) over dt (n,) [s]:
     (means at +dt (n, 8), Jacobians d mean' / d mean (n, 8, 8))."""
     mean = np.asarray(mean, float)
-    dt = np.broadcast_to(np.asarray(dt, float), (len(mean),))
+    if not (
+        isinstance(dt, np.ndarray)
+        and dt.dtype == np.float64
+        and dt.shape == (len(mean),)
+    ):
+        # (The bank passes (n,) arrays: broadcast_to costs ~5 us a call.)
+        dt = np.broadcast_to(np.asarray(dt, float), (len(mean),))
     vx, vy, w = mean[:, _VX], mean[:, _VY], mean[:, _YAW_RATE]
     S, C, dS, dC = arc_terms(w, dt)
     c, s = np.cos(w * dt), np.sin(w * dt)
@@ -182,7 +188,13 @@ def propagate(model: str, mean, cov, dt, params: EstimatorParams, matrices=None)
     mean' = f(mean), P' = F P F^T + Q with F the (Jacobian of the)
     transition. `matrices(dt_array)`: a cache returning stacked (F, Q) of
     `linear_matrices` (default: computed here)."""
-    dt = np.broadcast_to(np.asarray(dt, float), (len(mean),))
+    if not (
+        isinstance(dt, np.ndarray)
+        and dt.dtype == np.float64
+        and dt.shape == (len(mean),)
+    ):
+        # (The bank passes (n,) arrays: broadcast_to costs ~5 us a call.)
+        dt = np.broadcast_to(np.asarray(dt, float), (len(mean),))
     if matrices is None:
         F = np.stack([linear_matrices(model, float(d), params)[0] for d in dt])
         Q = np.stack([linear_matrices(model, float(d), params)[1] for d in dt])

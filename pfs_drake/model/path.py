@@ -27,6 +27,10 @@ from scipy.interpolate import BSpline, PPoly, RectBivariateSpline, make_interp_s
 _RESAMPLE_STEP = 0.005
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(6)
 _TWO_PI = 2.0 * math.pi
+# How many distinct arc lengths `Path.point` remembers (a run logs one per
+# control tick: the case study 1,204, a campaign run up to ~3,400); ~200
+# bytes each.
+_POINT_MEMO_SIZE = 4096
 
 
 class PathPoint(NamedTuple):
@@ -259,13 +263,18 @@ class Path:
         self._heading_table = np.unwrap(np.arctan2(t[:, 1], t[:, 0]))
         self._heading_list = knots.tolist()
         self._heading_values = self._heading_table.tolist()
-        # The last scalar query's (s, result) of `point` and of
-        # `curvature_terms`: within one control tick the classifier, the
-        # controller, the pose output and the integrator's first stage ask
-        # for the same s (a pure function of s, so a hit returns the same
-        # floats). One tuple, assigned at once, so a reader never sees an s
-        # with another s's result.
-        self._last_point = self._last_terms = (None, None)
+        # The last scalar query's (s, result) of `curvature_terms`: within
+        # one control tick the classifier, the controller and the
+        # integrator's first stage ask for the same s (a pure function of s,
+        # so a hit returns the same floats). One tuple, assigned at once, so
+        # a reader never sees an s with another s's result.
+        self._last_terms = (None, None)
+        # `point`'s results by s (the last `_POINT_MEMO_SIZE` distinct s):
+        # the classifier poses the robot at every tick's s, and the log's
+        # pose (`simulate.logged_pose`) asks for the same s of every row
+        # after the run. A dict's get and set are atomic, as the tuple's
+        # assignment: a reader never sees one s with another's result.
+        self._points = {}
 
     def _horner(self, s: float):
         """(c, x, y, z, x1, y1, z1, x2, y2, x3, y3) at arc length s [m]: c
@@ -309,11 +318,11 @@ class Path:
         straight continuation outside [0, length].
         """
         s = float(s)
-        last_s, last = self._last_point
+        found = self._points.get(s)
         # s == 0.0 is not memoised: -0.0 == 0.0, and the sign of a zero can
         # reach the result through h = c - x_i.
-        if s == last_s and s != 0.0:
-            return last
+        if found is not None and s != 0.0:
+            return found
         c, x, y, z, x1, y1, z1, x2, y2, x3, y3 = self._horner(s)
         # Powers as ** (C pow), not x * x: bit-identical to the vectorised form.
         den = x1**2 + y1**2
@@ -338,7 +347,10 @@ class Path:
             (dnum * den - num * dden) / den**2,
             z1,
         )
-        self._last_point = (s, q)
+        if s != 0.0:
+            if len(self._points) >= _POINT_MEMO_SIZE:
+                self._points.clear()
+            self._points[s] = q
         # The same operations as `curvature_terms`: its answer at s too.
         self._last_terms = (s, (q.f, q.f_prime, z1))
         return q

@@ -157,12 +157,15 @@ def ArrivalMonitor(
             x = plant.GetMyContextFromRoot(root_context).get_continuous_state_vector()
             return x.GetAtIndex(0), x.GetAtIndex(1)
 
+    # Built once: the monitor runs after every integrator step.
+    nothing = EventStatus.DidNothing()
+
     def monitor(root_context):
         s, v = state(root_context)
         if abs(s - s_f) <= tolerance_s and abs(v) <= tolerance_v:
             arrived["value"] = True
             return EventStatus.ReachedTermination(diagram, "arrived at the goal")
-        return EventStatus.DidNothing()
+        return nothing
 
     return monitor, lambda: arrived["value"]
 
