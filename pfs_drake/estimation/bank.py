@@ -146,6 +146,7 @@ class ObstacleSensorBank(LeafSystem):
             NUM_MEASURED,
             t_end,
         )
+        self._scheduled_outliers = len(params.outliers) > 0
         self._gain = np.array([params.sigma_x, params.sigma_y, params.sigma_yaw])
         self._stalls = [tuple(map(float, s)) for s in params.stalls]
         self._random_outliers = (
@@ -174,7 +175,11 @@ class ObstacleSensorBank(LeafSystem):
         # Adder: zero, then each input in turn (truth, scaled noise, outliers).
         total = np.zeros((n, NUM_MEASURED)) + truth
         total = total + self._gain * noise
-        total = total + self._outliers.value(t)[:, 0]
+        if self._scheduled_outliers:
+            # Without scheduled outliers the Adder's input is +0.0, and x +
+            # 0.0 is x for every sum above (they hold no -0.0: 0.0 + -0.0
+            # and 0.0 + x + -0.0 are +0.0): skipped, the same floats.
+            total = total + self._outliers.value(t)[:, 0]
         if self._random_outliers is not None:
             draws = self._outlier_draw.Eval(context).reshape(n, NUM_MEASURED)
             rate, scale = self._random_outliers
