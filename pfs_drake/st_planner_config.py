@@ -376,3 +376,28 @@ class StPlannerConfig:
         "measured) holds the robot to its wall: a plan reaching the wall "
         "brakes at the limit instead, where braking stops short of it (0: off)",
     )
+    # The QP follows the DP profile's staircase of accelerations with small
+    # ones of both signs (a few 0.01 m/s^2, 1-2 N on the campaign's 60 kg
+    # robot) that change with every noisy replan: on 30 of the shipped
+    # campaign's scenarios 46 of the 234 sign changes of u were such a plan's
+    # own turn from driving to braking, and 46 more the drive hysteresis'
+    # drive after it (docs/results/st_planner_sticky.md, "The sign changes by
+    # cause"). An L1 cost on the acceleration makes a small one exactly 0
+    # where its benefit to the tracking terms is below the weight.
+    qp_w_a1: float = setting(
+        0.0,
+        Range("s^2/m", 0.0, 1e6),
+        "the smoothing QP's L1 cost on |a| per knot: the profile coasts where a "
+        "small acceleration would gain less (0: off)",
+    )
+    # The final arc took over a time-optimal nominal for one or two ticks
+    # where the nominal, still accelerating, crosses the arc with the robot
+    # just behind it (the arc's deceleration, then the nominal's full thrust
+    # again): two sign changes of u per such run, 25 of the 234 on the 30
+    # scenarios above.
+    arc_entry: str = setting(
+        "any",
+        Choice(("any", "braking")),
+        "the final braking arc takes over a finishing reference: any, or only "
+        "one that is not accelerating (or is at the goal)",
+    )

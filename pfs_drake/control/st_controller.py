@@ -115,9 +115,12 @@ class FinalArc:
         fraction: (0, 1], `st_planner.final_braking`.
         near: a reference within this distance of s_f [m] is at the goal
             (the DP's profiles stop up to half a speed cell's travel short).
+        entry: "any" or "braking" (`st_planner.arc_entry`: the arc takes
+            over only a reference that is not accelerating, or is at the
+            goal; see `takes_over`).
     """
 
-    def __init__(self, band, fraction: float, near: float):
+    def __init__(self, band, fraction: float, near: float, entry: str = "any"):
         s, sigma = np.asarray(band.s, float), np.asarray(band.v_max, float) ** 2
         self.s_f = float(s[-1])
         a_band = (sigma[-2] - sigma[-1]) / (2.0 * (s[-1] - s[-2]))
@@ -125,6 +128,11 @@ class FinalArc:
         self.a_b = float(fraction * a_band) if a_band > 0 else 0.0
         self.sigma_end = float(sigma[-1])
         self.near = float(near)
+        if entry not in ("any", "braking"):
+            raise ValueError(
+                f"st_planner.arc_entry must be 'any' or 'braking', got {entry!r}"
+            )
+        self.entry = entry
 
     def speed(self, s: float) -> float:
         """v_arc(s) [m/s] (v_end beyond the goal)."""
@@ -138,12 +146,19 @@ class FinalArc:
             return False
         return s_r >= self.s_f - self.near or v_r >= self.speed(s_r)
 
-    def takes_over(self, s: float, s_r: float, v_r: float) -> bool:
+    def takes_over(self, s: float, s_r: float, v_r: float, a_r: float = 0.0) -> bool:
         """Whether the robot at s [m] tracks the arc instead of the reference
-        (s_r [m], v_r [m/s]): the reference is finishing and slower than the
-        arc at the robot's position. A robot tracking a reference that
-        brakes harder than a_b keeps it (with the arc regardless, 9 of the
-        shipped campaign's 25 near misses arrived 1.3-3.8 % later)."""
+        (s_r [m], v_r [m/s], a_r [m/s^2]): the reference is finishing and
+        slower than the arc at the robot's position, and, with entry
+        "braking", it is not accelerating (a_r <= 0) or is at the goal. A
+        robot tracking a reference that brakes harder than a_b keeps it
+        (with the arc regardless, 9 of the shipped campaign's 25 near misses
+        arrived 1.3-3.8 % later). An accelerating reference crossing the arc
+        with the robot just behind it is slower than the arc at the robot
+        for a tick or two only, and the arc's braking there is undone at
+        once (entry "any": two sign changes of u)."""
+        if self.entry == "braking" and a_r > 0.0 and s_r < self.s_f - self.near:
+            return False
         return self.finishing(s_r, v_r) and self.speed(s) > v_r
 
     def reference(self, s: float, v: float) -> tuple[float, float, float]:
@@ -186,7 +201,10 @@ class StPlannerController(ControllerPorts):
         self.replan_period = planner.params.replan_period
         self._final_speed_gain = planner.params.final_speed_gain
         self.final_arc = FinalArc(
-            planner.band, planner.params.final_braking, 0.5 * planner.params.ds
+            planner.band,
+            planner.params.final_braking,
+            0.5 * planner.params.ds,
+            planner.params.arc_entry,
         )
         n_k = planner.N + 1
         self._n_k = n_k
@@ -423,7 +441,7 @@ class StPlannerController(ControllerPorts):
         s_r, v_r, a_r = self._reference(x, t, nominal)
         M, a, gz = (float(c) for c in path_coefficients(self._path, self._robot, s))
         gains = self.gains
-        on_arc = self.final_arc.takes_over(s, s_r, v_r)
+        on_arc = self.final_arc.takes_over(s, s_r, v_r, a_r)
         if on_arc:
             s_r, v_r, a_r = self.final_arc.reference(s, v)
             gains = dataclasses.replace(gains, K_v=self._final_speed_gain * M)

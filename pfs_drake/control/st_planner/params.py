@@ -216,6 +216,13 @@ class StPlannerParams:
             the robot to its wall: a replan whose plan reaches the wall
             brakes at the limit instead, when braking stops short of it
             (`settle.stops_at_wall`; 0: off).
+        qp_w_a1: the smoothing QP's L1 weight on |a_k| per knot [s^2/m]
+            (`PiecewiseJerkQp`; 0: off): a small acceleration whose gain in
+            the quadratic terms is below it is exactly 0 (the plan coasts).
+        arc_entry: "any" (the controller's final arc takes over any
+            finishing reference slower than it at the robot) or "braking"
+            (only a reference that is not accelerating, or is at the goal;
+            `pfs_drake.control.st_controller.FinalArc.takes_over`).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -275,6 +282,8 @@ class StPlannerParams:
     side_memory: float = default_of(StPlannerConfig, "side_memory")
     dip_margin: float = default_of(StPlannerConfig, "dip_margin")
     stop_sigma_v: float = default_of(StPlannerConfig, "stop_sigma_v")
+    qp_w_a1: float = default_of(StPlannerConfig, "qp_w_a1")
+    arc_entry: str = default_of(StPlannerConfig, "arc_entry")
 
     def __post_init__(self):
         for name in (
@@ -318,6 +327,7 @@ class StPlannerParams:
             "side_memory",
             "dip_margin",
             "stop_sigma_v",
+            "qp_w_a1",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -419,6 +429,11 @@ class StPlannerParams:
             raise ValueError(
                 "st_planner.decision_rule must be 'majority' or 'first', "
                 f"got {self.decision_rule!r}"
+            )
+        if self.arc_entry not in ("any", "braking"):
+            raise ValueError(
+                "st_planner.arc_entry must be 'any' or 'braking', "
+                f"got {self.arc_entry!r}"
             )
         if self.unmeasured_velocity not in ("cover", "confirm"):
             raise ValueError(

@@ -33,8 +33,13 @@ class PiecewiseJerkQp:
     linearised band v - slope s <= c and force rows lo <= cv v + ca a <= hi
     at the knots; plus |jerk| <= qp_jerk_max and a box on a. Cost: sum over the knots
     w_s (s_k - s_ref_k)^2 + w_v (v_k - v_ref_k)^2 + w_a a_k^2 + w_j ((a_{k+1}
-    - a_k) / dt)^2. Per solve only the bounds, the rows' coefficients and the
-    cost's linear term change (UpdateCoefficients).
+    - a_k) / dt)^2, plus, with `qp_w_a1` > 0, w_a1 |a_k| (an L1 term, through
+    slacks z_k >= |a_k|): a small acceleration whose benefit to the quadratic
+    terms is below w_a1 is exactly 0, so the profile coasts (holds its
+    speed) instead of following the DP profile's small, noisy changes of
+    acceleration by both signs (`qp_w_a1`'s comment). Per solve only the
+    bounds, the rows' coefficients and the cost's linear term change
+    (UpdateCoefficients).
     """
 
     def __init__(self, N: int, dt: float, params: StPlannerParams, sub: int = 1):
@@ -103,6 +108,19 @@ class PiecewiseJerkQp:
         self._H = H
         self._w = (params.qp_w_s, params.qp_w_v)
         self._cost = prog.AddQuadraticCost(H, np.zeros(3 * n), x, is_convex=True)
+        self._z = None
+        if params.qp_w_a1 > 0:
+            # z_k >= a_k and z_k >= -a_k; at the optimum z_k = |a_k|.
+            z = prog.NewContinuousVariables(n, "z")
+            self._z = z
+            eye = np.eye(n)
+            prog.AddLinearConstraint(
+                np.block([[eye, -eye], [eye, eye]]),
+                np.zeros(2 * n),
+                np.full(2 * n, np.inf),
+                np.concatenate([z, x[2 * n :]]),
+            )
+            prog.AddLinearCost(np.full(n, params.qp_w_a1), 0.0, z)
         self.prog = prog
         if params.qp_solver == "osqp":
             self._solver = OsqpSolver()
@@ -177,6 +195,8 @@ class PiecewiseJerkQp:
         self._cost.evaluator().UpdateCoefficients(self._H, b)
         # The DP profile as the initial guess (OSQP warm-starts from it).
         guess = np.concatenate([s_ref, np.maximum(v_ref, 0.0), np.zeros(n)])
+        if self._z is not None:
+            guess = np.concatenate([guess, np.zeros(n)])
         result = self._solver.Solve(self.prog, guess, self._options)
         name = result.get_solution_result().name
         if not result.is_success():
