@@ -396,7 +396,7 @@ class StPlannerConfig:
     # again): two sign changes of u per such run, 25 of the 234 on the 30
     # scenarios above.
     arc_entry: str = setting(
-        "any",
+        "braking",
         Choice(("any", "braking")),
         "the final braking arc takes over a finishing reference: any, or only "
         "one that is not accelerating (or is at the goal)",
