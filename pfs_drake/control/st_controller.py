@@ -30,7 +30,13 @@ omega = sqrt(K_p / M), damping K_v / (2 sqrt(K_p M)) (0.41 rad/s and 0.41
 with the defaults and M = 60 kg), and a time-optimal reference braking ahead
 of the robot fed its deceleration M vdot_n forward where the robot still was
 far from the goal, which stopped it short and rolled it back (issue 24;
-docs/controllers.md). Every command is then bounded below by the input that
+docs/controllers.md). With `arc_entry: braking` (the default) the arc does
+not take over a reference that is still accelerating (away from the goal):
+a time-optimal nominal on its way up to its own braking point crosses the
+arc with the robot just behind it, and the arc took over for a tick or two
+there, braking the robot before the nominal's full thrust came back (two
+sign changes of u; docs/results/st_planner_sticky.md). Every command is
+then bounded below by the input that
 brings v to 0 in one period (`baselines.braking_input`, the profiles' own
 v >= 0): at rest below the goal the robot holds instead of reversing.
 
