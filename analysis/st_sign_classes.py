@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -101,7 +102,15 @@ def _recording_compute(self, t, state, nominal, obstacles, estimates, previous):
     return x
 
 
-StPlannerController.compute = _recording_compute
+@contextlib.contextmanager
+def recording():
+    """`StPlannerController.compute` records every tick into `_TRACE`
+    inside the block (restored after it)."""
+    StPlannerController.compute = _recording_compute
+    try:
+        yield _TRACE
+    finally:
+        StPlannerController.compute = _original_compute
 
 
 def classify(
@@ -202,8 +211,9 @@ def main() -> None:
                 scenario,
                 st_planner=dataclasses.replace(scenario.st_planner, **overrides),
             )
-        _TRACE.clear()
-        result = simulate(scenario, controller="st_planner", offline=g.offline)
+        with recording() as trace:
+            trace.clear()
+            result = simulate(scenario, controller="st_planner", offline=g.offline)
         found = classify(
             result.column("t"),
             result.column("u"),
