@@ -394,7 +394,8 @@ class StPlannerConfig:
     # where the nominal, still accelerating, crosses the arc with the robot
     # just behind it (the arc's deceleration, then the nominal's full thrust
     # again): two sign changes of u per such run, 25 of the 234 on the 30
-    # scenarios above.
+    # scenarios above; "braking" left 6 of them and moved no final time by
+    # more than 0.35 % (measured; the results page).
     arc_entry: str = setting(
         "braking",
         Choice(("any", "braking")),
