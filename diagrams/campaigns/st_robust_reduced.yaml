@@ -45,11 +45,12 @@ families:
 base:
   name: base
   st_planner:
-    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
+    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
     side_memory: 0.0
     stop_sigma_v: 0.0
     prediction: constant_velocity
     decision_rule: first
+    arc_entry: any
   robot:
     mass: 60.0
     inertia_zz: 32.0

@@ -32,8 +32,8 @@ families:
      size: [0.2, 0.5], t_c_fraction: [0.3, 0.7], speed_fraction: [0.2, 0.6]}
 base:
   name: base
-  # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
-  st_planner: {prediction: estimator, decision_rule: majority, side_memory: 0.0, stop_sigma_v: 0.0}
+  # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
+  st_planner: {prediction: estimator, decision_rule: majority, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any}
   robot:
     mass: 60.0
     inertia_zz: 32.0

@@ -99,5 +99,5 @@ base:
     arrival_tolerance_v: 0.02
   # side_memory 0: measured before it joined the defaults (1.0 s;
   # docs/results/st_planner_sticky.md).
-  # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
-  st_planner: {side_memory: 0.0, stop_sigma_v: 0.0}
+  # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
+  st_planner: {side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any}

@@ -92,13 +92,14 @@ base:
     allocation_period: 0.1
   # The grazing-line options off: as st_smooth_sample.yaml.
   st_planner:
-    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
+    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
     stop_sigma_v: 0.0
     side_memory: 0.0  # measured before it joined the defaults
     drive_on_force: 0.0
     lookahead_levels: inflated
     velocity_cover: false
     settle_sigma_v: 0.0
+    arc_entry: any
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

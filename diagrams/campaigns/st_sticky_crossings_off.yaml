@@ -91,7 +91,7 @@ base:
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
   st_planner:
-    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s)
+    # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
     stop_sigma_v: 0.0
     side_memory: 0.0  # measured before it joined the defaults
     yield_on_delay: 0.0
@@ -108,3 +108,4 @@ base:
     lookahead_levels: inflated
     velocity_cover: false
     settle_sigma_v: 0.0
+    arc_entry: any
