@@ -376,3 +376,21 @@ class StPlannerConfig:
         "measured) holds the robot to its wall: a plan reaching the wall "
         "brakes at the limit instead, where braking stops short of it (0: off)",
     )
+    # The falsifier's worst crossing (budget 500): an obstacle that
+    # decelerated at 0.094 m/s^2, stopped beside the path and came back
+    # along its line into the robot waiting at rest beside it, outside the
+    # constant-velocity prediction; acceleration_bound only prices the
+    # reachable set (docs/results/st_planner_robust.md).
+    reach_acceleration: float = setting(
+        0.0,
+        Range("m/s^2", 0.0, 100.0),
+        "the reachability guard's obstacle acceleration bound a_max: up to "
+        "reach_horizon, cells within a_max t^2 / 2 of an obstacle's predicted "
+        "footprint are kept out of as the clearance is, at a higher price "
+        "(`st_planner.reach`; 0: off)",
+    )
+    reach_horizon: float = setting(
+        3.0,
+        Range("s", 0.0, 60.0, lo_open=True),
+        "reach_acceleration: how far ahead [s] the guard holds (at most the horizon)",
+    )

@@ -85,6 +85,15 @@ _QP_CHECK_TOL = 1e-3
 _DOOMED_HALF = 10.0 * _SOFT
 _DOOMED_CLEAR = _CLEAR
 _DOOMED_CONTACT = 1.0e7
+# A transition touching a cell of the reachability guard (`st_planner.reach`:
+# within a_max t^2 / 2 of a predicted footprint, t <= reach_horizon) costs
+# this much: above the clearance transitions the rest of a horizon can add
+# (2 per layer x 40 layers x _CLEAR = 8e6, beside at most 2 per layer of the
+# guard's), and the guard's own at most 2 per layer x reach_horizon / (0.2
+# s layers) transitions plus those stay below 0.5 _BLOCKED for a guard of
+# up to 3 s (30 x 1e6 + 8e6 = 3.8e7 < 5e7): crossing it never makes the
+# replan brake, which would stop the robot in the obstacle's way.
+_REACH = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -216,6 +225,13 @@ class StPlannerParams:
             the robot to its wall: a replan whose plan reaches the wall
             brakes at the limit instead, when braking stops short of it
             (`settle.stops_at_wall`; 0: off).
+        reach_acceleration: [m/s^2] the reachability guard's bound a_max on
+            the obstacles' acceleration: at the knots t <= reach_horizon a
+            cell whose robot footprint is closer than a_max t^2 / 2 to an
+            obstacle's predicted footprint is a clearance cell priced
+            `_REACH` (`reach.reachable_mask`; 0: off).
+        reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
+            and short enough that its price cannot add up to a brake).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -275,6 +291,8 @@ class StPlannerParams:
     side_memory: float = default_of(StPlannerConfig, "side_memory")
     dip_margin: float = default_of(StPlannerConfig, "dip_margin")
     stop_sigma_v: float = default_of(StPlannerConfig, "stop_sigma_v")
+    reach_acceleration: float = default_of(StPlannerConfig, "reach_acceleration")
+    reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
 
     def __post_init__(self):
         for name in (
@@ -318,6 +336,7 @@ class StPlannerParams:
             "side_memory",
             "dip_margin",
             "stop_sigma_v",
+            "reach_acceleration",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -352,6 +371,20 @@ class StPlannerParams:
                     f"between settle_sigma_v ({self.settle_sigma_v} m/s) and the "
                     f"estimator's initial_velocity_sigma ({self.velocity_prior} "
                     f"m/s), or be 0"
+                )
+        if self.reach_acceleration > 0:
+            # Two transitions per DP layer at most: the guard's and the
+            # clearance's prices must stay below the brake's 0.5 _BLOCKED.
+            layer = self.dt_plan * self.dp_substeps
+            worst = 2 * (self.reach_horizon / layer) * _REACH
+            worst += 2 * (self.horizon / layer) * _CLEAR
+            if not (0 < self.reach_horizon <= self.horizon) or worst >= 0.5 * _BLOCKED:
+                raise ValueError(
+                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be in "
+                    f"(0, horizon = {self.horizon} s] and its guard's price "
+                    f"below a brake's ({worst:.3g} >= {0.5 * _BLOCKED:.3g}: "
+                    f"at most ~{0.5 * _BLOCKED / (2 * _REACH) * layer:.1f} s) "
+                    f"with reach_acceleration > 0"
                 )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(

@@ -28,6 +28,7 @@ from pfs_drake.control.st_planner.params import (
     _KEEP_DS,
     _KEEP_DV,
     _LOOKAHEAD,
+    _REACH,
     _SOFT,
     NONE,
     PASS,
@@ -40,6 +41,7 @@ from pfs_drake.control.st_planner.params import (
 )
 from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
+from pfs_drake.control.st_planner.reach import guard_mask
 from pfs_drake.control.st_planner.settle import (
     measured,
     stops_at_wall,
@@ -511,6 +513,11 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             held = is_young & measured(covariances, p.stop_sigma_v)
             stop = wall_cell(occs, held, self.s_grid, s0) if held.any() else None
             stop_at = None if stop is None else float(self.s_grid[stop])
+        # The reachability guard: a clearance level, priced _REACH below.
+        reach = guard_mask(self, estimates, covariances, s0)
+        if reach is not None:
+            union |= reach
+            hard |= reach
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
         sticky = timers is not None and previous_decisions is not None
@@ -590,6 +597,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         t1 = time.perf_counter()
         cell_cost = _SOFT * union
         cell_cost[hard] = _CLEAR
+        if reach is not None:
+            cell_cost[reach] = _REACH
         cell_cost[contact] = _BLOCKED
         keep = self._keep_penalty(occs, previous_decisions)
         if pre is not None:

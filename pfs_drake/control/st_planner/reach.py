@@ -1,0 +1,120 @@
+"""The short-horizon reachability guard of the s-t planner
+(`st_planner.reach_acceleration`, `reach_horizon`; issue 23's falsified
+crossing, docs/results/st_planner_robust.md).
+
+The planner predicts each obstacle by extrapolating its estimate (p + v t
+by default). An obstacle whose acceleration is not zero leaves that line:
+with |a| <= a_max its position at time t is within
+
+    r(t) = a_max t^2 / 2
+
+of the extrapolation (the displacement of x'' = a(t), x(0) = x'(0) = 0,
+integrated twice: |x(t)| <= int_0^t int_0^tau |a| = a_max t^2 / 2, reached
+by a constant acceleration of size a_max in a fixed direction). The set of
+positions the obstacle can reach by time t is the extrapolated footprint
+grown by r(t) (a Minkowski sum with a disc), and a robot footprint farther
+than r(t) from the extrapolated footprint cannot be touched at t by any
+motion inside the bound.
+
+The falsifier's worst crossing was such an obstacle: it decelerated at
+0.094 m/s^2, stopped beside the path and came back along its line into the
+robot waiting at rest 0.18 m from where the constant-velocity prediction
+held it. `acceleration_bound` widens the inflated set by the same r(t),
+but the inflated set is a price the plans may pay, so the robot parked in
+it. The guard makes the reachable set a *hard* level near the robot in
+time: a cell of knot t <= `reach_horizon` whose robot footprint is closer
+than r(t) to an obstacle's predicted footprint (`reachable_mask`) counts
+as a clearance cell (the plans keep out of it as they keep the clearance),
+and the DP prices crossing it at `_REACH`, above any number of clearance
+transitions it can add up to, below the price that makes a replan brake
+(`params._REACH`): a plan that cannot keep out of it (a pass already under
+way) keeps as far out of it as it can instead of braking into the
+obstacle. Beyond `reach_horizon` the prediction is the plain one: the
+radius grows with t^2 (3.2 m at 8 s for 0.1 m/s^2), and over the whole
+horizon it would hold every robot back from every crossing (the
+`acceleration_bound` measurement, the results page). Inside it, a plan
+that keeps out of the guard stays clear of every obstacle motion within
+the bound for `reach_horizon`, replan after replan; longer than the
+robot's stopping time (1.1 s from 1.8 m/s on the campaigns' robot), so it
+keeps a stop short of the reachable set at hand.
+
+Units: m, s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfs_drake.prediction.occupancy import occupancy_levels_from_posed, pose_footprints
+
+
+def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
+    """r(t) = a_max t^2 / 2 [m] at `times` (n_t,) [s] up to `horizon` [s],
+    -inf after it (no cell is guarded there) (module docstring)."""
+    t = np.asarray(times, dtype=float)
+    r = 0.5 * float(a_max) * t * t
+    return np.where(t <= horizon + 1e-9, r, -np.inf)
+
+
+def reachable_mask(
+    robot_grid, footprints, predicted, radius: np.ndarray, i_lo: int
+) -> np.ndarray:
+    """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
+    (`robot_grid`, n_s posed footprints) is closer than radius[k] [m] to some
+    obstacle's predicted footprint at knot k: `footprints` the obstacles'
+    `ConvexPolygon`s (body frame), `predicted` per obstacle None (unknown)
+    or (poses (n_t, 3) [x, y, yaw], ...) as `_StOccupancy._predict_all`.
+    Only the knots with radius > 0 are evaluated (the others, t = 0 and
+    those past the guard's horizon, are False: the contact set covers
+    t = 0)."""
+    n_s = len(robot_grid)
+    radius = np.asarray(radius, dtype=float)
+    out = np.zeros((len(radius), n_s), dtype=bool)
+    rows = np.flatnonzero(radius > 0)
+    if len(rows) == 0 or i_lo >= n_s:
+        return out
+    # Every (knot, cell) pair from i_lo on: the disc culling inside
+    # `occupancy_levels_from_posed` drops the far ones before any polygon
+    # distance is computed.
+    t_idx = np.repeat(np.arange(len(rows)), n_s - i_lo)
+    s_idx = np.tile(np.arange(i_lo, n_s), len(rows))
+    for footprint, pred in zip(footprints, predicted):
+        if pred is None:
+            continue
+        poses = np.asarray(pred[0], dtype=float)[rows]
+        posed = pose_footprints(footprint, poses[:, 0], poses[:, 1], poses[:, 2])
+        _, near = occupancy_levels_from_posed(
+            robot_grid, posed, 0.0, radius[rows], cells=(t_idx, s_idx)
+        )
+        out[rows] |= near
+    return out
+
+
+def guard_mask(planner, estimates, covariances, s0: float) -> np.ndarray | None:
+    """The guard's cells (N+1, n_s) of a `StPlanner` replan from s0 [m]
+    (`reachable_mask` about its own prediction at its knots, from the
+    robot's cell on), or None with `reach_acceleration` 0 or no known
+    obstacle."""
+    p = planner.params
+    if p.reach_acceleration <= 0 or all(e is None for e in estimates):
+        return None
+    radius = reach_radius(planner.tau, p.reach_acceleration, p.reach_horizon)
+    # Only the guarded knots are predicted (the rest are never evaluated).
+    rows = np.flatnonzero(np.isfinite(radius))
+    predicted = planner._predict_all(estimates, covariances, planner.tau[rows])
+    full = [
+        None if x is None else (_spread(x[0], rows, len(radius)),) for x in predicted
+    ]
+    i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
+    return reachable_mask(planner.robot_grid, planner.obstacles, full, radius, i_lo)
+
+
+def _spread(poses, rows, n_t: int) -> np.ndarray:
+    """poses (len(rows), 3) at the knots `rows` of n_t, as (n_t, 3) (the
+    other knots' rows zero: never read, their radius is not positive)."""
+    out = np.zeros((n_t, 3))
+    out[rows] = poses
+    return out
+
+
+__all__ = ["guard_mask", "reach_radius", "reachable_mask"]

@@ -1,0 +1,178 @@
+"""The reachability guard (`st_planner.reach_acceleration`, `reach_horizon`,
+`control/st_planner/reach.py`; issue 23's falsified crossing,
+docs/results/st_planner_robust.md).
+
+Oracles: the displacement bound a_max t^2 / 2 against integrated random
+acceleration histories (and reached by a constant one); the guard's cells
+against shapely's polygon distance (a library used only in tests); the
+plans against the closed-form gap between two boxes on a straight path and
+the closed-form stopping point s0 + v0^2 / (2 U2 / m).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import shapely
+from test_st_planner import (
+    BOX,
+    EXACT,
+    PARAMS,
+    make_planner,
+    straight,  # noqa: F401  (the module-scoped fixture)
+)
+
+from pfs_drake.control.st_planner import StPlannerParams
+from pfs_drake.control.st_planner.params import _BLOCKED, _REACH, PLAN_BRAKE
+from pfs_drake.control.st_planner.reach import guard_mask, reach_radius, reachable_mask
+from pfs_drake.model.obstacle import ObstacleMotion
+
+A_MAX, T_G = 0.1, 3.0
+GUARDED = dataclasses.replace(PARAMS, reach_acceleration=A_MAX, reach_horizon=T_G)
+
+
+def test_reach_radius_is_the_bounded_acceleration_displacement():
+    t = np.linspace(0.0, 5.0, 51)
+    r = reach_radius(t, A_MAX, T_G)
+    inside = t <= T_G
+    np.testing.assert_allclose(r[inside], 0.5 * A_MAX * t[inside] ** 2, rtol=1e-15)
+    assert np.all(r[~inside] == -np.inf)
+    # Random piecewise-constant accelerations with |a| <= a_max, integrated
+    # exactly per piece: the displacement from p + v t never exceeds r(t);
+    # a constant a of size a_max reaches it (up to rounding).
+    rng = np.random.default_rng(23)
+    dt = 0.05
+    steps = int(round(T_G / dt))
+    for _ in range(200):
+        a = rng.normal(size=(steps, 2))
+        a *= A_MAX * rng.uniform(0, 1, (steps, 1)) / np.linalg.norm(a, axis=1)[:, None]
+        x, v = np.zeros(2), np.zeros(2)
+        for k in range(steps):
+            x = x + v * dt + 0.5 * a[k] * dt**2
+            v = v + a[k] * dt
+            bound = reach_radius([(k + 1) * dt], A_MAX, T_G)[0]
+            assert np.linalg.norm(x) <= bound * (1 + 1e-12)
+    t_end = steps * dt
+    assert reach_radius([t_end], A_MAX, T_G)[0] == pytest.approx(
+        0.5 * A_MAX * t_end**2, rel=1e-12
+    )
+
+
+def test_the_guard_cells_are_the_shapely_distance_below_the_radius(straight):  # noqa: F811
+    """Each cell of `reachable_mask` against shapely's distance between the
+    robot's footprint at the cell and the obstacle's at the knot."""
+    _, offline = straight
+    planner = make_planner(offline)
+    rng = np.random.default_rng(5)
+    n_t = 12
+    poses = np.column_stack(
+        [
+            rng.uniform(1.0, 6.0, n_t),
+            rng.uniform(-1.2, 1.2, n_t),
+            rng.uniform(-np.pi, np.pi, n_t),
+        ]
+    )
+    radius = np.linspace(0.0, 1.0, n_t)
+    radius[-1] = -np.inf  # past the guard's horizon
+    i_lo = 4
+    dut = reachable_mask(planner.robot_grid, [BOX], [(poses,)], radius, i_lo)
+    x, y, th = offline.path.pose_2d(planner.s_grid)
+    robot = offline.robot.footprint_polygon
+    checked = 0
+    for k in range(n_t):
+        obstacle = shapely.Polygon(BOX.posed(poses[k, 2], poses[k, :2]).vertices)
+        for i in range(len(planner.s_grid)):
+            if i < i_lo or not radius[k] > 0:
+                assert not dut[k, i]
+                continue
+            body = shapely.Polygon(robot.posed(th[i], (x[i], y[i])).vertices)
+            d = body.distance(obstacle)  # 0 when they overlap
+            if abs(d - radius[k]) < 1e-9:
+                continue  # on the boundary: either answer is right
+            assert dut[k, i] == (d < radius[k]), (k, i, d, radius[k])
+            checked += 1
+    assert checked > 1000 and dut.any() and not dut.all()
+
+
+def _gap(offline, s, x_obstacle):
+    """Closed form on the straight path: the free length between the
+    robot's front at s and the rear of the axis-aligned obstacle box at
+    x_obstacle (both centred on the path)."""
+    front = float(offline.robot.footprint_polygon.vertices[:, 0].max())
+    return x_obstacle - 0.5 * 0.28 - (np.asarray(s) + front)
+
+
+def _parked(x_obstacle):
+    """A box at rest on the path at x_obstacle (its estimate exact)."""
+    motion = ObstacleMotion(position=(x_obstacle, 0.0), velocity=(0.0, 0.0))
+    return [motion.state_at(0.0)]
+
+
+def test_a_robot_keeps_out_of_the_reachable_set_of_a_parked_obstacle(straight):  # noqa: F811
+    """A robot at rest 3 m behind a box at rest: with the guard its plan
+    keeps a gap of at least a_max t^2 / 2 at every knot up to
+    reach_horizon (a cell touched by the profile is outside the guard, and
+    the robot's footprint there is at most as far forward as the cell's);
+    without it the plan closes to the clearance within those 3 s."""
+    _, offline = straight
+    x_obs = 3.5
+    state = _parked(x_obs)
+    guarded = make_planner(offline, GUARDED).plan(0.0, 0.0, 0.0, 0.0, state, [EXACT])
+    free = make_planner(offline).plan(0.0, 0.0, 0.0, 0.0, state, [EXACT])
+    knots = guarded.tau <= T_G
+    r = 0.5 * A_MAX * guarded.tau[knots] ** 2
+    gap_guarded = _gap(offline, guarded.s[knots], x_obs)
+    gap_free = _gap(offline, free.s[knots], x_obs)
+    # 1e-9 m: rounding of the path's arc length against the grid's cells.
+    assert np.all(gap_guarded >= r - 1e-9)
+    assert np.any(gap_free < r)
+    assert guarded.status != PLAN_BRAKE and guarded.s.max() > 1.0
+
+
+def test_a_robot_that_cannot_keep_out_pays_the_price_without_braking(straight):  # noqa: F811
+    """Moving at 1 m/s towards a parked box that braking at the limit stops
+    0.2 m short of (beyond the clearance, inside the guard's 0.45 m at 3
+    s): every profile crosses the guard; the replan plans (no brake
+    fallback, which is kept for contact) and stays out of contact, and its
+    cost shows the guard's price."""
+    _, offline = straight
+    robot = offline.robot
+    v0 = 1.0
+    stop = v0**2 / (2 * robot.U2 / robot.mass)
+    s0 = 0.5
+    front = float(robot.footprint_polygon.vertices[:, 0].max())
+    x_obs = s0 + stop + front + 0.5 * 0.28 + 0.2
+    state = _parked(x_obs)
+    planner = make_planner(offline, GUARDED)
+    mask = guard_mask(planner, state, [EXACT], s0)
+    assert mask is not None and mask.any()
+    plan = planner.plan(0.0, s0, v0, 0.0, state, [EXACT])
+    free = make_planner(offline).plan(0.0, s0, v0, 0.0, state, [EXACT])
+    assert plan.status != PLAN_BRAKE
+    # The plan without the guard crosses no more than a few clearance cells
+    # (the DP's grid does not stop exactly at the braking point).
+    assert free.cost < _REACH <= plan.cost < 0.5 * _BLOCKED
+    assert np.all(_gap(offline, plan.s, x_obs) > 0.0)
+    # The closed-form stopping point: nothing stops shorter than braking.
+    assert plan.s.max() >= s0 + stop - 1e-9
+
+
+def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
+    _, offline = straight
+    state = _parked(3.5)
+    assert guard_mask(make_planner(offline), state, [EXACT], 0.0) is None
+    assert guard_mask(make_planner(offline, GUARDED), [None], [None], 0.0) is None
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"reach_acceleration": -0.1}, "reach_acceleration"),
+        ({"reach_acceleration": 0.1, "reach_horizon": 9.0}, "reach_horizon"),
+        # 5 s of guard on 0.2 s layers could add up to a brake's price.
+        ({"reach_acceleration": 0.1, "reach_horizon": 5.0}, "reach_horizon"),
+    ],
+)
+def test_bad_reach_settings_name_the_field(changes, field):
+    with pytest.raises(ValueError, match=field):
+        StPlannerParams(**changes)
