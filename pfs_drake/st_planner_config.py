@@ -386,11 +386,12 @@ class StPlannerConfig:
         Range("m/s^2", 0.0, 100.0),
         "the reachability guard's obstacle acceleration bound a_max: up to "
         "reach_horizon, cells within a_max t^2 / 2 of an obstacle's predicted "
-        "footprint are kept out of as the clearance is, at a higher price "
-        "(`st_planner.reach`; 0: off)",
+        "footprint are kept out of as the clearance is, at a higher price, "
+        "while braking at the limit keeps out of them (`st_planner.reach`; 0: off)",
     )
     reach_horizon: float = setting(
-        3.0,
+        4.0,
         Range("s", 0.0, 60.0, lo_open=True),
-        "reach_acceleration: how far ahead [s] the guard holds (at most the horizon)",
+        "reach_acceleration: how far ahead the guard holds (at most the horizon, "
+        "and its price below a brake's: 4.2 s with the 8 s horizon)",
     )

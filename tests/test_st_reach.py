@@ -23,11 +23,11 @@ from test_st_planner import (
 )
 
 from pfs_drake.control.st_planner import StPlannerParams
-from pfs_drake.control.st_planner.params import _BLOCKED, _REACH, PLAN_BRAKE
+from pfs_drake.control.st_planner.params import _REACH, PLAN_BRAKE
 from pfs_drake.control.st_planner.reach import guard_mask, reach_radius, reachable_mask
 from pfs_drake.model.obstacle import ObstacleMotion
 
-A_MAX, T_G = 0.1, 3.0
+A_MAX, T_G = 0.1, 4.0
 GUARDED = dataclasses.replace(PARAMS, reach_acceleration=A_MAX, reach_horizon=T_G)
 
 
@@ -113,7 +113,7 @@ def test_a_robot_keeps_out_of_the_reachable_set_of_a_parked_obstacle(straight): 
     keeps a gap of at least a_max t^2 / 2 at every knot up to
     reach_horizon (a cell touched by the profile is outside the guard, and
     the robot's footprint there is at most as far forward as the cell's);
-    without it the plan closes to the clearance within those 3 s."""
+    without it the plan closes to the clearance within those 4 s."""
     _, offline = straight
     x_obs = 3.5
     state = _parked(x_obs)
@@ -129,32 +129,49 @@ def test_a_robot_keeps_out_of_the_reachable_set_of_a_parked_obstacle(straight): 
     assert guarded.status != PLAN_BRAKE and guarded.s.max() > 1.0
 
 
-def test_a_robot_that_cannot_keep_out_pays_the_price_without_braking(straight):  # noqa: F811
-    """Moving at 1 m/s towards a parked box that braking at the limit stops
-    0.2 m short of (beyond the clearance, inside the guard's 0.45 m at 3
-    s): every profile crosses the guard; the replan plans (no brake
-    fallback, which is kept for contact) and stays out of contact, and its
-    cost shows the guard's price."""
-    _, offline = straight
+def _approaching(offline, gap_after_braking):
+    """A robot at 1 m/s, 0.5 m along the path, and a parked box that
+    braking at the limit stops `gap_after_braking` [m] short of (closed
+    form: the stopping distance v0^2 / (2 U2 / m))."""
     robot = offline.robot
-    v0 = 1.0
+    v0, s0 = 1.0, 0.5
     stop = v0**2 / (2 * robot.U2 / robot.mass)
-    s0 = 0.5
     front = float(robot.footprint_polygon.vertices[:, 0].max())
-    x_obs = s0 + stop + front + 0.5 * 0.28 + 0.2
+    x_obs = s0 + stop + front + 0.5 * 0.28 + gap_after_braking
+    return s0, v0, stop, x_obs
+
+
+def test_the_guard_holds_only_while_braking_keeps_out_of_it(straight):  # noqa: F811
+    """Braking 1.0 m short of a parked box (outside the 0.8 m the box can
+    reach in 4 s): the guard holds and the plan keeps its gap >= a_max t^2
+    / 2 at every guarded knot. Braking 0.2 m short (inside it): no plan
+    keeps out, the guard is dropped and the replan is the plain one (the
+    same profile and cost as without the guard)."""
+    _, offline = straight
+    guarded = make_planner(offline, GUARDED)
+    s0, v0, stop, x_obs = _approaching(offline, 1.0)
     state = _parked(x_obs)
-    planner = make_planner(offline, GUARDED)
-    mask = guard_mask(planner, state, [EXACT], s0)
-    assert mask is not None and mask.any()
-    plan = planner.plan(0.0, s0, v0, 0.0, state, [EXACT])
+    s_brake = guarded.brake_profile(s0, v0)[0]
+    # The closed-form stopping point (exact kinematics per knot on a flat
+    # straight path; 1e-9 m of rounding).
+    assert s_brake[-1] == pytest.approx(s0 + stop, abs=1e-9)
+    mask = guard_mask(guarded, state, [EXACT], s0)
+    assert not guarded.profile_blocked(mask, s_brake)
+    plan = guarded.plan(0.0, s0, v0, 0.0, state, [EXACT])
+    knots = plan.tau <= T_G
+    r = 0.5 * A_MAX * plan.tau[knots] ** 2
+    assert np.all(_gap(offline, plan.s[knots], x_obs) >= r - 1e-9)
+    assert plan.status != PLAN_BRAKE and plan.cost < _REACH
+
+    s0, v0, _, x_obs = _approaching(offline, 0.2)
+    state = _parked(x_obs)
+    mask = guard_mask(guarded, state, [EXACT], s0)
+    assert guarded.profile_blocked(mask, guarded.brake_profile(s0, v0)[0])
+    plan = guarded.plan(0.0, s0, v0, 0.0, state, [EXACT])
     free = make_planner(offline).plan(0.0, s0, v0, 0.0, state, [EXACT])
-    assert plan.status != PLAN_BRAKE
-    # The plan without the guard crosses no more than a few clearance cells
-    # (the DP's grid does not stop exactly at the braking point).
-    assert free.cost < _REACH <= plan.cost < 0.5 * _BLOCKED
+    assert plan.status == free.status and plan.cost == pytest.approx(free.cost)
+    np.testing.assert_allclose(plan.s, free.s, atol=1e-12)
     assert np.all(_gap(offline, plan.s, x_obs) > 0.0)
-    # The closed-form stopping point: nothing stops shorter than braking.
-    assert plan.s.max() >= s0 + stop - 1e-9
 
 
 def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
@@ -169,8 +186,8 @@ def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
     [
         ({"reach_acceleration": -0.1}, "reach_acceleration"),
         ({"reach_acceleration": 0.1, "reach_horizon": 9.0}, "reach_horizon"),
-        # 5 s of guard on 0.2 s layers could add up to a brake's price.
-        ({"reach_acceleration": 0.1, "reach_horizon": 5.0}, "reach_horizon"),
+        # 4.5 s of guard on 0.2 s layers could add up to a brake's price.
+        ({"reach_acceleration": 0.1, "reach_horizon": 4.5}, "reach_horizon"),
     ],
 )
 def test_bad_reach_settings_name_the_field(changes, field):

@@ -4,10 +4,10 @@
 # settings) with st_planner only, on the first scenarios of every family
 # (8 crossing, 6 two-crossing, 10 head-on, 6 slower-ahead, 5 stationary, 5
 # near-miss: each the shipped campaign's own, the families in their places).
-# The guard on: reach_acceleration 0.1 m/s^2, reach_horizon 3 s.
+# The guard on: reach_acceleration 0.1 m/s^2, reach_horizon 4 s.
 name: st_reach_subset
 description: >-
-  The first scenarios of every family of the shipped campaign, st_planner with the reachability guard (a_max 0.1 m/s^2, 3 s).
+  The first scenarios of every family of the shipped campaign, st_planner with the reachability guard (a_max 0.1 m/s^2, 4 s).
 seed: 19930201
 controllers: [st_planner]
 time_limit_factor: 2.0
@@ -41,7 +41,7 @@ families:
      speed: [0.3, 1.2], acceleration: [-0.1, 0.1], time_offset: [1.0, 3.0],
      min_nominal_clearance: 0.3}
 base:
-  st_planner: {reach_acceleration: 0.1, reach_horizon: 3.0}
+  st_planner: {reach_acceleration: 0.1, reach_horizon: 4.0}
   name: base
   robot:
     mass: 60.0

@@ -87,12 +87,12 @@ _DOOMED_CLEAR = _CLEAR
 _DOOMED_CONTACT = 1.0e7
 # A transition touching a cell of the reachability guard (`st_planner.reach`:
 # within a_max t^2 / 2 of a predicted footprint, t <= reach_horizon) costs
-# this much: above the clearance transitions the rest of a horizon can add
-# (2 per layer x 40 layers x _CLEAR = 8e6, beside at most 2 per layer of the
-# guard's), and the guard's own at most 2 per layer x reach_horizon / (0.2
-# s layers) transitions plus those stay below 0.5 _BLOCKED for a guard of
-# up to 3 s (30 x 1e6 + 8e6 = 3.8e7 < 5e7): crossing it never makes the
-# replan brake, which would stop the robot in the obstacle's way.
+# this much: ten clearance transitions, so the DP gives up the clearance
+# before the guard; and the guard's own transitions (at most 2 per 0.2 s
+# layer up to reach_horizon) plus every clearance one (2 per layer over the
+# horizon, 8e6 for 8 s) stay below the 0.5 _BLOCKED that makes a replan
+# brake (checked in `StPlannerParams`: reach_horizon up to 4.2 s with the
+# default 8 s horizon).
 _REACH = 1.0e6
 
 
@@ -376,15 +376,13 @@ class StPlannerParams:
             # Two transitions per DP layer at most: the guard's and the
             # clearance's prices must stay below the brake's 0.5 _BLOCKED.
             layer = self.dt_plan * self.dp_substeps
-            worst = 2 * (self.reach_horizon / layer) * _REACH
-            worst += 2 * (self.horizon / layer) * _CLEAR
-            if not (0 < self.reach_horizon <= self.horizon) or worst >= 0.5 * _BLOCKED:
+            clear = 2 * (self.horizon / layer) * _CLEAR
+            longest = (0.5 * _BLOCKED - clear) / (2 * _REACH) * layer
+            if not (0 < self.reach_horizon <= min(self.horizon, longest)):
                 raise ValueError(
                     f"st_planner.reach_horizon ({self.reach_horizon} s) must be in "
-                    f"(0, horizon = {self.horizon} s] and its guard's price "
-                    f"below a brake's ({worst:.3g} >= {0.5 * _BLOCKED:.3g}: "
-                    f"at most ~{0.5 * _BLOCKED / (2 * _REACH) * layer:.1f} s) "
-                    f"with reach_acceleration > 0"
+                    f"(0, {min(self.horizon, longest):.2f} s] (the horizon, and the "
+                    f"guard's price below a brake's) with reach_acceleration > 0"
                 )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(

@@ -513,8 +513,13 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             held = is_young & measured(covariances, p.stop_sigma_v)
             stop = wall_cell(occs, held, self.s_grid, s0) if held.any() else None
             stop_at = None if stop is None else float(self.s_grid[stop])
-        # The reachability guard: a clearance level, priced _REACH below.
+        # The reachability guard: a clearance level, priced _REACH below,
+        # while braking at the limit still keeps out of it (`reach`).
         reach = guard_mask(self, estimates, covariances, s0)
+        if reach is not None and self.profile_blocked(
+            reach, self.brake_profile(s0, v0)[0]
+        ):
+            reach = None
         if reach is not None:
             union |= reach
             hard |= reach

@@ -17,26 +17,35 @@ than r(t) from the extrapolated footprint cannot be touched at t by any
 motion inside the bound.
 
 The falsifier's worst crossing was such an obstacle: it decelerated at
-0.094 m/s^2, stopped beside the path and came back along its line into the
-robot waiting at rest 0.18 m from where the constant-velocity prediction
-held it. `acceleration_bound` widens the inflated set by the same r(t),
-but the inflated set is a price the plans may pay, so the robot parked in
-it. The guard makes the reachable set a *hard* level near the robot in
-time: a cell of knot t <= `reach_horizon` whose robot footprint is closer
-than r(t) to an obstacle's predicted footprint (`reachable_mask`) counts
-as a clearance cell (the plans keep out of it as they keep the clearance),
-and the DP prices crossing it at `_REACH`, above any number of clearance
-transitions it can add up to, below the price that makes a replan brake
-(`params._REACH`): a plan that cannot keep out of it (a pass already under
-way) keeps as far out of it as it can instead of braking into the
-obstacle. Beyond `reach_horizon` the prediction is the plain one: the
-radius grows with t^2 (3.2 m at 8 s for 0.1 m/s^2), and over the whole
-horizon it would hold every robot back from every crossing (the
-`acceleration_bound` measurement, the results page). Inside it, a plan
-that keeps out of the guard stays clear of every obstacle motion within
-the bound for `reach_horizon`, replan after replan; longer than the
-robot's stopping time (1.1 s from 1.8 m/s on the campaigns' robot), so it
-keeps a stop short of the reachable set at hand.
+0.094 m/s^2, stopped just past the path and came back along its line into
+the robot, which had pulled up behind it and waited at rest 0.2-0.3 m from
+where the constant-velocity prediction held it. `acceleration_bound` widens
+the inflated set by the same r(t), but the inflated set is a price the
+plans may pay, so the robot parked in it. The guard makes the reachable
+set a *hard* level near the robot in time: a cell of knot t <=
+`reach_horizon` whose robot footprint is closer than r(t) to an obstacle's
+predicted footprint (`reachable_mask`) counts as a clearance cell (the
+plans keep out of it as they keep the clearance), and the DP prices
+crossing it at `_REACH` (ten clearance transitions; the sum over the guard
+stays below the price that makes a replan brake, `params._REACH`).
+
+It holds only while braking at the limit keeps out of it (the replan's
+fail-safe manoeuvre; `StPlanner.plan`): a robot the guard has grown over
+(it never reverses: at rest beside an obstacle that may come back) has no
+plan that keeps out, and priced there the guard drove it forwards, past
+the obstacle, to leave the ring sooner (measured: a 6 s guard turned a
+-0.23 m contact into -0.40 m). Then the replan is the plain one.
+
+Beyond `reach_horizon` the prediction is the plain one: the radius grows
+with t^2 (3.2 m at 8 s for 0.1 m/s^2), and over the whole horizon it would
+hold every robot back from every crossing (the `acceleration_bound`
+measurement, the results page). Inside it, a plan that keeps out of the
+guard stays clear of every obstacle motion within the bound for
+`reach_horizon`, from a state that can brake out of it; the default 4 s is
+longer than the robot's stopping time (1.8 s from 1.8 m/s on the campaigns'
+robot, U2 / m = 1 m/s^2). No finite horizon makes a robot that never
+reverses safe against an obstacle that may come back at any later time:
+the guard keeps it back from where one can within reach_horizon.
 
 Units: m, s.
 """
