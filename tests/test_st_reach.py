@@ -193,3 +193,30 @@ def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
 def test_bad_reach_settings_name_the_field(changes, field):
     with pytest.raises(ValueError, match=field):
         StPlannerParams(**changes)
+
+
+def test_the_falsified_crossing_keeps_clear_with_the_guard():
+    """diagrams/scenarios/decel_return.yaml (the falsified crossing: the
+    obstacle decelerates, stops just past the path and comes back along its
+    line), the first 11 s (the contact without the guard is from 8.8 s,
+    deepest at 9.9 s): hit at rest without the guard, clear with it."""
+    from pfs_drake.scenario import load_scenario
+    from pfs_drake.sim.simulate import simulate
+
+    scenario = load_scenario("diagrams/scenarios/decel_return.yaml")
+    scenario = dataclasses.replace(
+        scenario,
+        simulator=dataclasses.replace(scenario.simulator, time_limit=11.0),
+    )
+    off = dataclasses.replace(
+        scenario,
+        st_planner=dataclasses.replace(scenario.st_planner, reach_acceleration=0.0),
+    )
+    d_on = simulate(scenario, controller="st_planner").column("d")
+    d_off = simulate(off, controller="st_planner").column("d")
+    # True distances of deterministic runs (measured: -0.227 m off, +0.010 m
+    # on). The guarded margin is 1 cm: a closed loop of replans, which
+    # another CPU's last-bit rounding could in principle steer elsewhere;
+    # the sign is the claim, the docs give the numbers.
+    assert np.min(d_off) < -0.1
+    assert np.min(d_on) > 0.0
