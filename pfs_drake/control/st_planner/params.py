@@ -85,6 +85,15 @@ _QP_CHECK_TOL = 1e-3
 _DOOMED_HALF = 10.0 * _SOFT
 _DOOMED_CLEAR = _CLEAR
 _DOOMED_CONTACT = 1.0e7
+# A transition touching a cell of the reachability guard (`st_planner.reach`:
+# within a_max t^2 / 2 of a predicted footprint, t <= reach_horizon) costs
+# this much: ten clearance transitions, so the DP gives up the clearance
+# before the guard; and the guard's own transitions (at most 2 per 0.2 s
+# layer up to reach_horizon) plus every clearance one (2 per layer over the
+# horizon, 8e6 for 8 s) stay below the 0.5 _BLOCKED that makes a replan
+# brake (checked in `StPlannerParams`: reach_horizon up to 4.2 s with the
+# default 8 s horizon).
+_REACH = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -233,6 +242,13 @@ class StPlannerParams:
             finishing reference slower than it at the robot) or "braking"
             (only a reference that is not accelerating, or is at the goal;
             `pfs_drake.control.st_controller.FinalArc.takes_over`).
+        reach_acceleration: [m/s^2] the reachability guard's bound a_max on
+            the obstacles' acceleration: at the knots t <= reach_horizon a
+            cell whose robot footprint is closer than a_max t^2 / 2 to an
+            obstacle's predicted footprint is a clearance cell priced
+            `_REACH` (`reach.reachable_mask`; 0: off).
+        reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
+            and short enough that its price cannot add up to a brake).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -296,6 +312,8 @@ class StPlannerParams:
     settled_sigma_v: float = 0.0
     qp_w_a1: float = default_of(StPlannerConfig, "qp_w_a1")
     arc_entry: str = default_of(StPlannerConfig, "arc_entry")
+    reach_acceleration: float = default_of(StPlannerConfig, "reach_acceleration")
+    reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
 
     @property
     def settle_threshold(self) -> float:
@@ -350,6 +368,7 @@ class StPlannerParams:
             "settle_factor",
             "settled_sigma_v",
             "qp_w_a1",
+            "reach_acceleration",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -391,6 +410,18 @@ class StPlannerParams:
                     f"between settle_sigma_v ({self.settle_sigma_v} m/s) and the "
                     f"estimator's initial_velocity_sigma ({self.velocity_prior} "
                     f"m/s), or be 0"
+                )
+        if self.reach_acceleration > 0:
+            # Two transitions per DP layer at most: the guard's and the
+            # clearance's prices must stay below the brake's 0.5 _BLOCKED.
+            layer = self.dt_plan * self.dp_substeps
+            clear = 2 * (self.horizon / layer) * _CLEAR
+            longest = (0.5 * _BLOCKED - clear) / (2 * _REACH) * layer
+            if not (0 < self.reach_horizon <= min(self.horizon, longest)):
+                raise ValueError(
+                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be in "
+                    f"(0, {min(self.horizon, longest):.2f} s] (the horizon, and the "
+                    f"guard's price below a brake's) with reach_acceleration > 0"
                 )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(
