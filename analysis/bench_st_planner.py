@@ -35,6 +35,7 @@ import numpy as np
 from pfs_drake.control.st_planner import PLAN_STATUS_NAMES, PiecewiseJerkQp, StPlanner
 from pfs_drake.model.obstacle import ObstacleMotion
 from pfs_drake.scenario import (
+    build_estimator_params,
     build_obstacle_motion,
     build_obstacle_polygon,
     build_st_planner_params,
@@ -64,6 +65,7 @@ def setup():
         scenario.st_planner,
         scenario.estimator.model,
         scenario.estimator.initial_velocity_sigma,
+        build_estimator_params(scenario.sensor, scenario.estimator),
     )
     planner = StPlanner(
         offline.path,

@@ -260,7 +260,12 @@ def evaluate(dataset: Dataset, model: str, settings: dict, phases: bool = False)
             case.st_planner, horizon=HORIZON, prediction="estimator", **settings
         )
         params = build_st_planner_params(
-            planner, model, case.estimator.initial_velocity_sigma
+            planner,
+            model,
+            case.estimator.initial_velocity_sigma,
+            build_estimator_params(
+                case.sensor, dataclasses.replace(case.estimator, model=model)
+            ),
         )
         tracks = _tracks(case, model)
         predictor = OccupancyPredictor(params)

@@ -66,5 +66,6 @@ class EstimatorConfig:
     jerk_psd: float = setting(
         0.01,
         Range("m^2/s^5", 0.0, 1e5, lo_open=True),
-        "constant_acceleration: the PSD of the white jerk driving x and y",
+        "constant_acceleration (and the imm's constant-acceleration filter): "
+        "the PSD of the white jerk driving x and y",
     )

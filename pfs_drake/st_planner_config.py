@@ -304,9 +304,10 @@ class StPlannerConfig:
     unmeasured_velocity: str = setting(
         "cover",
         Choice(("cover", "confirm")),
-        "velocity_cover of a track whose velocity sigma is still the estimator's "
-        "prior: cover (the prior's ellipse, within obstacle_speed_max) or "
-        "confirm (its position term only, until a measurement updates it)",
+        "velocity_cover of a track the estimator has not yet updated (its update "
+        "count 0; without counts, its velocity sigma still the prior): cover (the "
+        "prior's ellipse, within obstacle_speed_max) or confirm (its position term "
+        "only, until a measurement updates it)",
     )
     # Apollo's planner keeps the previous trajectory where a new one agrees
     # with it near the start. Under the shipped sensor noise each replan's

@@ -8,6 +8,8 @@ distribution (scipy.stats) for the gate's rejection rate of a consistent
 filter, run through the estimator bank.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -134,6 +136,23 @@ def test_constant_velocity_steady_state_matches_scipy_on_its_states():
     got = steady_state_covariance(params)
     np.testing.assert_allclose(got[np.ix_(keep, keep)], want, rtol=1e-7, atol=1e-15)
     assert np.all(got[4:6] == 0) and np.all(got[:, 4:6] == 0)
+
+
+def test_imm_settles_as_its_slowest_model():
+    # The mixture can weight its constant-acceleration filter fully, so the
+    # imm's settled spread is the largest of its models' (each the DARE's,
+    # tested above); on a recorded sensor the CA filter's is ~2x the CV's.
+    params = EstimatorParams(
+        model="imm", rate_hz=10.0, jerk_psd=46.0, initial_velocity_sigma=40.0
+    )
+    each = [
+        steady_velocity_sigma(dataclasses.replace(params, model=m))
+        for m in ("constant_acceleration", "constant_velocity", "ctrv")
+    ]
+    assert steady_velocity_sigma(params) == max(each)
+    assert max(each) == each[0] > each[1]
+    with pytest.raises(ValueError, match="imm has no single steady state"):
+        steady_state_covariance(params)
 
 
 def test_settle_factor_is_the_shipped_threshold_on_the_shipped_sensor():

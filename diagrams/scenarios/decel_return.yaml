@@ -176,6 +176,7 @@ st_planner:
   side_memory: 1.0
   dip_margin: 0.1
   stop_sigma_v: 0.4
+  arc_entry: any
   reach_acceleration: 0.1
   reach_horizon: 4.0
 simulator:

@@ -18,7 +18,11 @@ the process noise under which the recorded motions are what the model
 expects, so that the filter's innovations follow its own covariance and
 the chi-square gate rejects at its stated rate (tests: the closed forms by
 Monte Carlo of the exactly discretized process, the gate's rate on a
-simulated track).
+simulated track). It matches the second moment only: recorded third
+differences need not be white jerk (their lag correlations on the US-101
+scenes fit neither white jerk nor white position jitter:
+docs/real_scenes.md), so q is the noise that makes the innovations' size
+right, not a model of the drivers.
 
 **Settled spread** (`steady_state_covariance`). A track measured at every
 sample of period T converges to the fixed point of the Riccati recursion of
@@ -40,7 +44,11 @@ from pfs_drake.estimation.kalman import (
     EstimatorParams,
     measurement_covariance,
 )
-from pfs_drake.estimation.models import linear_matrices, model_initial_covariance
+from pfs_drake.estimation.models import (
+    IMM_MODELS,
+    linear_matrices,
+    model_initial_covariance,
+)
 
 # int B_2(u)^2 du and int B_1(u)^2 du (unit knot spacing).
 THIRD_DIFFERENCE_FACTOR = 11.0 / 20.0
@@ -91,15 +99,28 @@ def acceleration_psd_from_samples(samples, dt: float) -> float:
 
 
 def steady_state_covariance(
-    params: EstimatorParams, *, tol: float = 1e-12, max_steps: int = 100_000
+    params: EstimatorParams,
+    *,
+    model: str | None = None,
+    tol: float = 1e-12,
+    max_steps: int = 100_000,
 ) -> np.ndarray:
-    """The predicted covariance (8x8, SI) a track of `params.model`
-    converges to when measured every `params.period` (module docstring),
-    iterated from the track's initial covariance; the turning models (ctrv,
-    imm) take the constant-velocity matrices (the motion at zero turn rate).
-    Raises RuntimeError when it does not converge within `max_steps`."""
-    model = params.model
-    if model in ("ctrv", "imm"):
+    """The predicted covariance (8x8, SI) a track of `model` (default
+    `params.model`) converges to when measured every `params.period`
+    (module docstring), iterated from the track's initial covariance; ctrv
+    takes the constant-velocity matrices (the motion at zero turn rate).
+    The IMM has no single fixed point (its mixed covariance follows the
+    model probabilities): ask for one of its models, or use
+    `steady_velocity_sigma`, which takes the largest of them. Raises
+    ValueError for "imm" and RuntimeError when the recursion does not
+    converge within `max_steps`."""
+    model = params.model if model is None else model
+    if model == "imm":
+        raise ValueError(
+            "steady_state_covariance: the imm has no single steady state; pass "
+            "model= one of its models (models.IMM_MODELS)"
+        )
+    if model == "ctrv":
         model = "constant_velocity"
     F, Q = linear_matrices(model, params.period, params)
     H, R = np.array(MEASUREMENT_MATRIX), measurement_covariance(params)
@@ -114,16 +135,23 @@ def steady_state_covariance(
             return nxt
         P = nxt
     raise RuntimeError(
-        f"steady_state_covariance: the Riccati recursion of {params.model!r} did "
+        f"steady_state_covariance: the Riccati recursion of {model!r} did "
         f"not converge in {max_steps} steps"
     )
 
 
 def steady_velocity_sigma(params: EstimatorParams) -> float:
     """The settled track's velocity sigma [m/s]: the longest semi-axis of
-    the 1-sigma ellipse of `steady_state_covariance`'s velocity block."""
-    P = steady_state_covariance(params)
-    return float(np.sqrt(np.max(np.linalg.eigvalsh(P[2:4, 2:4]))))
+    the 1-sigma ellipse of `steady_state_covariance`'s velocity block. For
+    the imm, the largest over its models (`models.IMM_MODELS`): the settle
+    rule must not call a track settled while its constant-acceleration
+    filter, which the mixture can weight fully, is not."""
+    models = IMM_MODELS if params.model == "imm" else (params.model,)
+    sigmas = []
+    for model in models:
+        P = steady_state_covariance(params, model=model)
+        sigmas.append(np.sqrt(np.max(np.linalg.eigvalsh(P[2:4, 2:4]))))
+    return float(max(sigmas))
 
 
 __all__ = [

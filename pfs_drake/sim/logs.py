@@ -81,9 +81,10 @@ def LogOutputs(builder, ports, publish_period: float):
 
 class OutputLog:
     """The log of `LogOutputs`, read by port name: `read(name)` gives
-    (sample times [s], that port's rows (size, n)). The logger's arrays are
-    copied once per number of samples and handed out read-only (views of
-    one array: a caller that writes into them would change the others)."""
+    (sample times [s], that port's rows (size, n)). Read once per number of
+    samples and handed out read-only: the times are a copy, the rows views
+    of the logger's own storage (`VectorLog.data()`), so a caller that wants
+    to modify them copies first."""
 
     def __init__(self, logger, rows: dict, context):
         self._logger, self._rows, self._context = logger, dict(rows), context

@@ -110,6 +110,7 @@ class DiagramRun:
         simulator: the Drake `Simulator` after the run.
         arrived: whether the arrival monitor stopped it.
         wall: wall-clock time of the run [s].
+        logs: the logger's `OutputLog` (read by port name: `log`).
         final_allocation: with `allocation_timing: with_tick` at the control
             rate, the allocation's record of the last held sample (no tick
             after the run's end computes it), else None.
@@ -121,8 +122,8 @@ class DiagramRun:
     simulator: object
     arrived: bool
     wall: float
+    logs: OutputLog
     final_allocation: np.ndarray | None = None
-    logs: OutputLog | None = None
 
     def log(self, name: str):
         """(sample times [s], data (size, n)) of the logger of output `name`
@@ -266,7 +267,9 @@ def run_diagram(
         )
         final = values.get_vector(0).CopyToVector()
     logs = OutputLog(logger, rows, simulator.get_context())
-    return DiagramRun(diagram, pfs, h, simulator, arrived(), wall, final, logs)
+    return DiagramRun(
+        diagram, pfs, h, simulator, arrived(), wall, logs, final_allocation=final
+    )
 
 
 @dataclass

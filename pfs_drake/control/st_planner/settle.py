@@ -54,7 +54,8 @@ holds nothing.
 **Following the sensor** (`st_planner.settle_factor` > 0, what the import
 writes for recorded scenes). A fixed settle_sigma_v is a statement about
 one sensor: a settled track's velocity sigma is 0.038 m/s on the shipped
-one (20 Hz, 2 cm, the paper's process noise) and 0.53 m/s on the 54-car
+one (20 Hz, 2 cm, the paper's process noise; the predicted covariance,
+just before an update: 0.035 m/s just after one) and 0.53 m/s on the 54-car
 US-101 scene's (10 Hz, the recording's process noise), where every track
 stayed young for its whole life. With the factor a track is young while
 its sigma_v is above settle_factor x the estimator's settled sigma_v (the
@@ -63,8 +64,9 @@ steady state of the Riccati recursion of its model, rate and noise:
 shipped 0.1 m/s). The stop's "velocity measured" is then the
 estimator's update count, at least `STOP_UPDATES` updates since the
 track's birth or re-initialization: the shipped stop_sigma_v (0.4 m/s)
-lies between a track's first update (0.49 m/s) and its fourth (0.28 m/s
-at 0.2 s), i.e. it waits for the second; the count says so on any sensor.
+lies between a track's first update (0.49 m/s) and its second (0.27 m/s;
+20 Hz, 2 cm: 0.49, 0.27, 0.18, 0.14 m/s after updates 1-4), i.e. it waits
+for the second; the count says so on any sensor.
 
 Units: m, s.
 """
