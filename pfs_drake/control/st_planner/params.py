@@ -485,31 +485,19 @@ class StPlannerParams:
                 "st_planner.occupancy_acceleration must be >= 0, "
                 f"got {self.occupancy_acceleration}"
             )
-        if self.decision_rule not in ("majority", "first"):
-            raise ValueError(
-                "st_planner.decision_rule must be 'majority' or 'first', "
-                f"got {self.decision_rule!r}"
-            )
-        if self.arc_entry not in ("any", "braking"):
-            raise ValueError(
-                "st_planner.arc_entry must be 'any' or 'braking', "
-                f"got {self.arc_entry!r}"
-            )
-        if self.unmeasured_velocity not in ("cover", "confirm"):
-            raise ValueError(
-                "st_planner.unmeasured_velocity must be 'cover' or 'confirm', "
-                f"got {self.unmeasured_velocity!r}"
-            )
-        if self.lookahead_levels not in ("inflated", "graded"):
-            raise ValueError(
-                "st_planner.lookahead_levels must be 'inflated' or 'graded', "
-                f"got {self.lookahead_levels!r}"
-            )
-        if self.prediction not in ("estimator", "constant_velocity"):
-            raise ValueError(
-                "st_planner.prediction must be 'estimator' or 'constant_velocity', "
-                f"got {self.prediction!r}"
-            )
+        for name, choices in (
+            ("decision_rule", ("majority", "first")),
+            ("arc_entry", ("any", "braking")),
+            ("unmeasured_velocity", ("cover", "confirm")),
+            ("lookahead_levels", ("inflated", "graded")),
+            ("prediction", ("estimator", "constant_velocity")),
+        ):
+            value = getattr(self, name)
+            if value not in choices:
+                raise ValueError(
+                    f"st_planner.{name} must be '{choices[0]}' or "
+                    f"'{choices[1]}', got {value!r}"
+                )
         if self.prediction_model not in MOTION_MODELS:
             raise ValueError(
                 f"estimator.model must be one of {MOTION_MODELS}, "
