@@ -40,6 +40,13 @@ anywhere in the call makes the margin infinite, so no bound decides and
 every cell gets the plain computation; a NaN threshold decides nothing
 either (its comparisons fail).
 
+Unions: where a level is wanted only as the union over several stacked
+obstacles (the planner's look-ahead levels), a cell some obstacle's bounds
+or gap already decided occupied at that level is not evaluated for the
+others at it (`levels_by_bounds`' `known`): every cell set is set by an
+exact decision, and a cell left unevaluated is already in the union, so the
+union is the plain one bit for bit while the per-obstacle masks are not.
+
 Units: m.
 """
 
@@ -182,10 +189,15 @@ def levels_by_bounds(
     rho_robot: float,
     rho_obstacle,
     kappa: float,
+    known=None,
 ) -> list:
     """Occupancy masks, one bool (n_t, n_s) array per level, equal to the
     plain per-cell computation's, from the classification of the module
     docstring.
+
+    With `known`, the levels whose masks are wanted only as a union over
+    stacked obstacles are not evaluated where that union is already known
+    (module docstring, "Unions").
 
     The plain mask of level l at a cell is `(disc gap < G_l) & (gap < G_l)
     & (d < T_l)`, d the distance of `occupancy_levels_from_posed` with the
@@ -210,6 +222,14 @@ def levels_by_bounds(
             rho_obstacle: the obstacles', a scalar or (n_t,) per row [m].
         kappa: a lower bound in (0, 1] on `vertex_angle_factor` of the
             robot's and the obstacles' footprints.
+        known: None, or per level None (the level's masks per row, as
+            above) or a bool (n_k, n_s) array: the cells known to lie in the
+            union over the stacked obstacles of the level's masks, row t
+            standing for knot t % n_k (rows of obstacle r at r n_k + knot).
+            Updated in place with the cells this call decides occupied; the
+            level's returned masks then hold only the occupied cells not
+            already known when they were decided, so that `known` OR the
+            masks' union over the obstacles is the plain union exactly.
     """
     margin = classification_margin(robot, obstacle, kappa)
     n_t, n_s = len(obstacle), len(robot)
@@ -234,12 +254,24 @@ def levels_by_bounds(
     thr = gather(thresholds, t_idx)
     gate = gather(gates, t_idx)
     flat = t_idx * n_s + s_idx
+    unions = [None] * len(masks) if known is None else list(known)
+    key = None
+    if any(u is not None for u in unions):
+        n_k = next(u for u in unions if u is not None).shape[0]
+        key = (t_idx % n_k) * n_s + s_idx  # the cell's index in a union
     # Per level: decided by the discs, or left for the gap.
     pending = []
-    for mask, t, g in zip(masks, thr, gate):
+    for mask, t, g, u in zip(masks, thr, gate, unions):
         inside = upper < t
         mask.ravel()[flat[inside]] = True
+        if u is not None:
+            u.ravel()[key[inside]] = True
         pending.append(~(inside | (lower >= t) | (disc >= g)))
+    # A union's cells known occupied (by any row: after every row's
+    # marks) need no evaluation at that level.
+    for p, u in zip(pending, unions):
+        if u is not None:
+            p &= ~u.ravel().take(key)
     todo = np.flatnonzero(np.logical_or.reduce(pending))
     if len(todo) == 0:
         return masks
@@ -249,13 +281,18 @@ def levels_by_bounds(
     apart = gap > 0.0
     need = []
     thr_todo = gather(thr, todo)
-    for mask, p, t, g in zip(masks, pending, thr_todo, gather(gate, todo)):
+    for mask, p, t, g, u in zip(masks, pending, thr_todo, gather(gate, todo), unions):
         p = p[todo]
         # The plain branches (gap >= gate: free; gap <= 0: d = gap; else d
         # >= 0, so free for T <= 0) and the gap's bounds.
         occupied = p & (gap < g) & np.where(apart, upper_gap < t, gap < t)
         mask.ravel()[flat[todo[occupied]]] = True
+        if u is not None:
+            u.ravel()[key[todo[occupied]]] = True
         need.append(p & (gap < g) & apart & (t > 0.0) & ~occupied & (gap - margin < t))
+    for n, u in zip(need, unions):
+        if u is not None:
+            n &= ~u.ravel().take(key[todo])
     cells_ve = np.flatnonzero(np.logical_or.reduce(need))
     if len(cells_ve) == 0:
         return masks

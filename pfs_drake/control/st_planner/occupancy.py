@@ -61,6 +61,33 @@ def _block_cells(rows, starts, i_lo: int, n_s: int, width: int = _BLOCK):
     return t_idx[valid], s_idx[valid]
 
 
+def keep_penalty(extents, decisions, w: float, n_t: int, n_s: int) -> np.ndarray:
+    """`StPlanner._keep_penalty`'s (n_t, n_s) table from the obstacles'
+    `row_extents` and their decisions (PASS / YIELD): w [1/s] for every
+    obstacle whose other side a cell is on (passed: the cells below its
+    first occupied one at a knot; yielded: above its last), added obstacle
+    by obstacle. A cell's sum depends only on how many obstacles add w to
+    it (the others add 0.0, which changes no sum), so the table is the
+    sequential sums 0, w, w + w, ... indexed by that count (integer
+    difference arrays, cumulated along s): the same floats as adding one
+    masked table per obstacle, without (knots x cells) work per obstacle."""
+    count = np.zeros((n_t, n_s + 1), dtype=np.int64)
+    for (rows, first, last), dec in zip(extents, decisions):
+        if len(rows) == 0:
+            continue
+        if dec == PASS:  # cells 0 .. first - 1
+            np.add.at(count, (rows, 0), 1)
+            np.add.at(count, (rows, first), -1)
+        else:  # cells last + 1 .. n_s - 1
+            np.add.at(count, (rows, last + 1), 1)
+            np.add.at(count, (rows, n_s), -1)
+    count = np.cumsum(count[:, :n_s], axis=1)
+    sums = np.zeros(len(decisions) + 1)
+    for n in range(1, len(sums)):
+        sums[n] = sums[n - 1] + w
+    return sums[count]
+
+
 class _StOccupancy:
     """The occupancy methods of `StPlanner` (see the module docstring)."""
 
@@ -105,7 +132,7 @@ class _StOccupancy:
         return soft, hard, contact
 
     def occupancy_graded(
-        self, estimates, covariances, times, s_min: float, scales
+        self, estimates, covariances, times, s_min: float, scales, unions=False
     ) -> tuple[list, list, list, list]:
         """`occupancy_levels` with the inflation times scales[0] (soft, hard,
         contact) and, per further scale c of `scales` (each <= scales[0]),
@@ -114,7 +141,13 @@ class _StOccupancy:
         plain distance with the larger outer threshold is the one with the
         smaller wherever its separating-axis gap is below the smaller,
         `narrow_phase.levels_by_bounds`). Returns (soft, hard, contact,
-        [soft of each further scale])."""
+        [soft of each further scale]).
+
+        unions: True for each level's union over the obstacles only, one
+        (n_t, n_s) array per level in place of each list (the look-ahead's
+        use): the same booleans as the union of the lists, with no cell
+        evaluated for an obstacle at a level where another obstacle's
+        decision already put it in the union (`levels_by_bounds`' `known`)."""
         times = self.tau if times is None else np.asarray(times, float)
         scales = [float(c) for c in scales]
         if any(not (c <= scales[0]) for c in scales[1:]):
@@ -131,12 +164,20 @@ class _StOccupancy:
                 for p, i in zip(predicted, inflations[0])
             ]
         gaps = self._block_gaps(predicted, i_lo)
-        # contact, hard, soft, soft of the further scales
-        levels = np.zeros((2 + len(scales), len(self.obstacles), n_t, n_s), dtype=bool)
         near = [j for j, gap in enumerate(gaps) if gap is not None]
         groups: dict[int, list] = {}
         for j in near:
             groups.setdefault(len(self.obstacles[j].vertices), []).append(j)
+        if unions:
+            # contact, hard, soft, soft of the further scales
+            known = [np.zeros((n_t, n_s), dtype=bool) for _ in range(2 + len(scales))]
+            for group in groups.values():
+                masks = self._narrow(group, predicted, inflations, gaps, i_lo, known)
+                for union, mask in zip(known, masks):
+                    union |= mask.reshape(len(group), n_t, n_s).any(axis=0)
+            contact, hard, soft, *further = known
+            return soft, hard, contact, further
+        levels = np.zeros((2 + len(scales), len(self.obstacles), n_t, n_s), dtype=bool)
         for group in groups.values():
             masks = self._narrow(group, predicted, inflations, gaps, i_lo)
             for level, mask in enumerate(masks):
@@ -156,9 +197,12 @@ class _StOccupancy:
     # per-cell computation; the same masks, kept as the tests' oracle).
     narrow_phase = "bounds"
 
-    def _narrow(self, group, predicted, inflations, gaps, i_lo: int) -> list:
+    def _narrow(self, group, predicted, inflations, gaps, i_lo: int, known=None):
         """The masks (contact, hard, soft, soft of each further scale), each
-        (k n_t, n_s), of the k obstacles `group` (equal vertex counts)."""
+        (k n_t, n_s), of the k obstacles `group` (equal vertex counts).
+        known: None, or per level the (n_t, n_s) union over the obstacles
+        known so far (`levels_by_bounds`' `known`: updated in place; the
+        masks' union with it is then the level's union)."""
         if self.narrow_phase not in ("bounds", "cells"):
             raise ValueError(
                 f"narrow_phase must be 'bounds' or 'cells', got {self.narrow_phase!r}"
@@ -242,6 +286,31 @@ class _StOccupancy:
         t_idx, s_idx = _block_cells(
             sb_rows[~decided_sb], sb_starts[~decided_sb], i_lo, n_s, _SUB_BLOCK
         )
+        if known is not None:
+            # The whole blocks and sub-blocks inside first, so that the
+            # per-cell pass skips what they put in the unions.
+            for union, full, part in zip(known, inside, inside_sb):
+                whole = full & decided
+                some = part & decided_sb
+                for r_in, c_in, width in (
+                    (rows[whole], starts[whole], _BLOCK),
+                    (sb_rows[some], sb_starts[some], _SUB_BLOCK),
+                ):
+                    if len(r_in):
+                        t_in, s_in = _block_cells(r_in, c_in, i_lo, n_s, width)
+                        union[t_in % n_t, s_in] = True
+            return levels_by_bounds(
+                self.robot_grid,
+                posed,
+                (t_idx, s_idx),
+                thresholds,
+                gates,
+                outers[0],
+                rho_robot,
+                rho_rows,
+                kappa,
+                known,
+            )
         masks = levels_by_bounds(
             self.robot_grid,
             posed,

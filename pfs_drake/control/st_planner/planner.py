@@ -17,7 +17,7 @@ from pfs_drake.control.st_planner.dips import capped_band, filled_plan
 from pfs_drake.control.st_planner.dp import _DynamicProgram
 from pfs_drake.control.st_planner.dp_loops import _DpLoops
 from pfs_drake.control.st_planner.limits import ForceLimits
-from pfs_drake.control.st_planner.occupancy import _StOccupancy
+from pfs_drake.control.st_planner.occupancy import _StOccupancy, keep_penalty
 from pfs_drake.control.st_planner.params import (
     _BLOCKED,
     _CLEAR,
@@ -65,14 +65,6 @@ from pfs_drake.model.robot import Robot
 from pfs_drake.offline.band import VelocityBand
 from pfs_drake.prediction.calibration import OccupancyPredictor
 from pfs_drake.prediction.occupancy import pose_footprints
-
-
-def _union(per_obstacle, times, s_grid) -> np.ndarray:
-    """The (n_t, n_s) union of the obstacles' occupancies."""
-    union = np.zeros((len(times), len(s_grid)), dtype=bool)
-    for occ in per_obstacle:
-        union |= occ
-    return union
 
 
 class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
@@ -215,17 +207,19 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         inflated set, the set with half its inflation, the clearance and
         the contact sets."""
         times = self.tau[-1] + _LOOKAHEAD
+        # Only the unions over the obstacles (`occupancy_graded`'s unions).
         if self.params.lookahead_levels != "graded":
-            soft = self.occupancy_levels(estimates, covariances, times, s_min=s0)[0]
-            return _union(soft, times, self.s_grid)
+            return self.occupancy_graded(
+                estimates, covariances, times, s0, (1.0,), unions=True
+            )[0]
         # The half ring from the same pass (`occupancy_graded`: the masks of
         # a second call with inflation_scale=0.5).
         soft, hard, contact, (half,) = self.occupancy_graded(
-            estimates, covariances, times, s0, (1.0, 0.5)
+            estimates, covariances, times, s0, (1.0, 0.5), unions=True
         )
         levels = (soft, half, hard, contact)
         prices = (_SOFT, _DOOMED_HALF, _DOOMED_CLEAR, _DOOMED_CONTACT)
-        return [(_union(x, times, self.s_grid), c) for x, c in zip(levels, prices)]
+        return list(zip(levels, prices))
 
     def _kept(self, t, s0, v0, previous, union, hard, contact):
         """The previous QP/DP plan shifted to t if it may be kept (see
@@ -342,20 +336,13 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         w = self.params.w_keep
         if previous is None or w == 0:
             return None
-        pen = np.zeros((self.N + 1, len(self.s_grid)))
-        index = np.arange(len(self.s_grid))
-        for occ, dec in zip(occs, previous):
-            if dec == NONE:
-                continue
-            rows, first, last = self.row_extents(occ)
-            # Passed: the cells below the obstacle's (s < its least occupied
-            # s); yielded: above it (the grid's s increases).
-            if dec == PASS:
-                other_side = index[None, :] < first[:, None]
-            else:
-                other_side = index[None, :] > last[:, None]
-            pen[rows] += np.where(other_side, w, 0.0)
-        return pen
+        return keep_penalty(
+            [self.row_extents(occ) for occ, dec in zip(occs, previous) if dec != NONE],
+            [dec for dec in previous if dec != NONE],
+            w,
+            self.N + 1,
+            len(self.s_grid),
+        )
 
     # ------------------------------------------------------------ sticky
     def decisions(self, occupancies, s_prof) -> np.ndarray:

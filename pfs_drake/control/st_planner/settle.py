@@ -75,7 +75,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfs_drake.prediction.covering import block_sigma
+from pfs_drake.estimation.models import worst_axis_sigma
+
+
+def velocity_sigmas(covariances, rows) -> np.ndarray:
+    """`covering.block_sigma(covariances[j], "velocity")` [m/s] of the
+    obstacles `rows` (known covariances: 8x8 or 64-vectors), in one call:
+    the covariances stacked and `worst_axis_sigma` of their velocity
+    blocks, the same elementwise operations per obstacle as one
+    `block_sigma` each, so the same values (one call per replan instead of
+    one per obstacle: ~2 us each, ~5 % of a 50-obstacle replan)."""
+    if len(rows) == 0:
+        return np.zeros(0)
+    P = np.stack([np.asarray(covariances[j], dtype=float).reshape(8, 8) for j in rows])
+    return worst_axis_sigma(P[:, 2:4, 2:4])
 
 
 def young(covariances, settle_sigma_v: float) -> np.ndarray:
@@ -85,9 +98,8 @@ def young(covariances, settle_sigma_v: float) -> np.ndarray:
     out = np.zeros(len(covariances), dtype=bool)
     if settle_sigma_v <= 0:
         return out
-    for j, cov in enumerate(covariances):
-        if cov is not None:
-            out[j] = block_sigma(cov, "velocity") > settle_sigma_v
+    rows = [j for j, cov in enumerate(covariances) if cov is not None]
+    out[rows] = velocity_sigmas(covariances, rows) > settle_sigma_v
     return out
 
 
@@ -105,13 +117,15 @@ def measured(covariances, stop_sigma_v: float, updates=None) -> np.ndarray:
     out = np.zeros(len(covariances), dtype=bool)
     if stop_sigma_v <= 0:
         return out
+    by_sigma = []
     for j, cov in enumerate(covariances):
         if cov is None:
             continue
         if updates is not None and updates[j] is not None:
             out[j] = updates[j] >= STOP_UPDATES
         else:
-            out[j] = block_sigma(cov, "velocity") < stop_sigma_v
+            by_sigma.append(j)
+    out[by_sigma] = velocity_sigmas(covariances, by_sigma) < stop_sigma_v
     return out
 
 
@@ -142,4 +156,11 @@ def wall_cell(occupancies, is_young, s_grid: np.ndarray, s0: float) -> int | Non
     return first if first < len(s_grid) else None
 
 
-__all__ = ["STOP_UPDATES", "measured", "stops_at_wall", "wall_cell", "young"]
+__all__ = [
+    "STOP_UPDATES",
+    "measured",
+    "stops_at_wall",
+    "velocity_sigmas",
+    "wall_cell",
+    "young",
+]
