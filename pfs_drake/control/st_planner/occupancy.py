@@ -143,15 +143,29 @@ class _StOccupancy:
         `narrow_phase.levels_by_bounds`). Returns (soft, hard, contact,
         [soft of each further scale]).
 
-        unions: True for each level's union over the obstacles only, one
-        (n_t, n_s) array per level in place of each list (the look-ahead's
-        use): the same booleans as the union of the lists, with no cell
-        evaluated for an obstacle at a level where another obstacle's
-        decision already put it in the union (`levels_by_bounds`' `known`)."""
+        unions: the levels wanted only as their union over the obstacles
+        (names among "contact", "hard", "soft" and "further_i" for the
+        further scale i; True: every level): one (n_t, n_s) array in
+        place of the level's list, the same booleans as the union of the
+        list, with no cell evaluated for an obstacle at a level where
+        another obstacle's decision already put it in the union
+        (`levels_by_bounds`' `known`; the look-ahead's levels and the
+        replan's hard and contact levels are used only as unions)."""
         times = self.tau if times is None else np.asarray(times, float)
         scales = [float(c) for c in scales]
         if any(not (c <= scales[0]) for c in scales[1:]):
             raise ValueError(f"scales must not exceed the first one, got {scales}")
+        # contact, hard, soft, soft of the further scales
+        names = [
+            "contact",
+            "hard",
+            "soft",
+            *(f"further_{i}" for i in range(len(scales) - 1)),
+        ]
+        wanted = set(names) if unions is True else set(unions or ())
+        unknown = wanted - set(names)
+        if unknown:
+            raise ValueError(f"unions: unknown levels {sorted(unknown)}, of {names}")
         n_s, n_t = len(self.s_grid), len(times)
         i_lo = min(max(int(s_min / self._ds), 0), n_s - 2)
         predicted = self._predict_all(estimates, covariances, times)
@@ -168,29 +182,34 @@ class _StOccupancy:
         groups: dict[int, list] = {}
         for j in near:
             groups.setdefault(len(self.obstacles[j].vertices), []).append(j)
-        if unions:
-            # contact, hard, soft, soft of the further scales
-            known = [np.zeros((n_t, n_s), dtype=bool) for _ in range(2 + len(scales))]
-            for group in groups.values():
-                masks = self._narrow(group, predicted, inflations, gaps, i_lo, known)
-                for union, mask in zip(known, masks):
-                    union |= mask.reshape(len(group), n_t, n_s).any(axis=0)
-            contact, hard, soft, *further = known
-            return soft, hard, contact, further
-        levels = np.zeros((2 + len(scales), len(self.obstacles), n_t, n_s), dtype=bool)
+        known = [
+            np.zeros((n_t, n_s), dtype=bool) if n in wanted else None for n in names
+        ]
+        per_row = [i for i, n in enumerate(names) if n not in wanted]
+        levels = np.zeros((len(per_row), len(self.obstacles), n_t, n_s), dtype=bool)
         for group in groups.values():
-            masks = self._narrow(group, predicted, inflations, gaps, i_lo)
-            for level, mask in enumerate(masks):
-                levels[level, group] = mask.reshape(len(group), n_t, n_s)
-        contact, hard, soft, *further = (list(level) for level in levels)
+            masks = self._narrow(group, predicted, inflations, gaps, i_lo, known)
+            for union, mask in zip(known, masks):
+                if union is not None:
+                    union |= mask.reshape(len(group), n_t, n_s).any(axis=0)
+            for row, level in enumerate(per_row):
+                levels[row, group] = masks[level].reshape(len(group), n_t, n_s)
+        lists = [list(level) for level in levels]
+        out = [
+            known[i] if known[i] is not None else lists.pop(0)
+            for i in range(len(names))
+        ]
         if self._extents is not None:
             # Within a replan (`row_extents`' memo): the culled and unknown
             # obstacles' masks are all False, their extents known empty.
             none = np.flatnonzero(np.zeros(0, dtype=bool))
-            for masks in (contact, hard, soft, *further):
+            for masks in out:
+                if isinstance(masks, np.ndarray):
+                    continue
                 for j, gap in enumerate(gaps):
                     if gap is None:
                         self._extents[id(masks[j])] = (masks[j], (none, none, none))
+        contact, hard, soft, *further = out
         return soft, hard, contact, further
 
     # The narrow phase of `occupancy_levels`: "bounds" or "cells" (the plain
@@ -286,31 +305,27 @@ class _StOccupancy:
         t_idx, s_idx = _block_cells(
             sb_rows[~decided_sb], sb_starts[~decided_sb], i_lo, n_s, _SUB_BLOCK
         )
-        if known is not None:
-            # The whole blocks and sub-blocks inside first, so that the
-            # per-cell pass skips what they put in the unions.
-            for union, full, part in zip(known, inside, inside_sb):
-                whole = full & decided
-                some = part & decided_sb
+        n_levels = len(thresholds)
+        known = [None] * n_levels if known is None else known
+        fills = []
+        for union, full, part in zip(known, inside, inside_sb):
+            whole = full & decided
+            some = part & decided_sb
+            cells = [
+                _block_cells(r_in, c_in, i_lo, n_s, width)
                 for r_in, c_in, width in (
                     (rows[whole], starts[whole], _BLOCK),
                     (sb_rows[some], sb_starts[some], _SUB_BLOCK),
-                ):
-                    if len(r_in):
-                        t_in, s_in = _block_cells(r_in, c_in, i_lo, n_s, width)
-                        union[t_in % n_t, s_in] = True
-            return levels_by_bounds(
-                self.robot_grid,
-                posed,
-                (t_idx, s_idx),
-                thresholds,
-                gates,
-                outers[0],
-                rho_robot,
-                rho_rows,
-                kappa,
-                known,
-            )
+                )
+                if len(r_in)
+            ]
+            if union is not None:
+                # A union's whole blocks and sub-blocks first, so that the
+                # per-cell pass skips the cells they put in it.
+                for t_in, s_in in cells:
+                    union[t_in % n_t, s_in] = True
+                cells = []
+            fills.append(cells)
         masks = levels_by_bounds(
             self.robot_grid,
             posed,
@@ -321,17 +336,10 @@ class _StOccupancy:
             rho_robot,
             rho_rows,
             kappa,
+            known,
         )
-        for mask, full, part in zip(masks, inside, inside_sb):
-            full &= decided
-            if np.any(full):
-                t_in, s_in = _block_cells(rows[full], starts[full], i_lo, n_s)
-                mask[t_in, s_in] = True
-            part &= decided_sb
-            if np.any(part):
-                t_in, s_in = _block_cells(
-                    sb_rows[part], sb_starts[part], i_lo, n_s, _SUB_BLOCK
-                )
+        for mask, cells in zip(masks, fills):
+            for t_in, s_in in cells:
                 mask[t_in, s_in] = True
         return masks
 

@@ -485,16 +485,15 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         self._extents = {}
         self.prediction.observe(t, estimates, covariances)
         self.prediction.set_updates(updates)
-        occs, hards, contacts = self.occupancy_levels(estimates, covariances, s_min=s0)
+        # The hard and contact levels serve only as unions (`occupancy_graded`).
+        occs, hard, contact, _ = self.occupancy_graded(
+            estimates, covariances, None, s0, (1.0,), unions=("hard", "contact")
+        )
         timings["occupancy"] = (time.perf_counter() - start) * 1e3
         n_s = len(self.s_grid)
         union = np.zeros((self.N + 1, n_s), dtype=bool)
-        hard = np.zeros((self.N + 1, n_s), dtype=bool)
-        contact = np.zeros((self.N + 1, n_s), dtype=bool)
-        for occ, h, c in zip(occs, hards, contacts):
+        for occ in occs:
             union |= occ
-            hard |= h
-            contact |= c
         # Young tracks: keep able to stop short of what they may sweep.
         is_young = young(covariances, p.settle_threshold)
         wall = wall_cell(occs, is_young, self.s_grid, s0)
