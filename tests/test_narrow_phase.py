@@ -467,3 +467,120 @@ def test_a_non_finite_coordinate_makes_the_margin_infinite(which, bad):
     robot, obstacle = (broken, good) if which == "robot" else (good, broken)
     assert classification_margin(robot, obstacle, 0.5) == np.inf
     assert np.isfinite(classification_margin(good, good, 0.5))
+
+
+# ------------------------------------------------------------ unions only
+@pytest.mark.parametrize("seed", range(6))
+def test_known_unions_equal_the_plain_unions(seed, monkeypatch):
+    """`levels_by_bounds` with `known` for some levels: those levels'
+    union over the stacked obstacles (known OR the returned masks) is the
+    plain union bit for bit, whatever `known` held before (then OR-ed in),
+    the other levels' masks are the plain per-row ones, and fewer cells get
+    the separating-axis gap than without `known` (the overlapping
+    obstacles' cells are skipped: the test would not tell otherwise)."""
+    rng = np.random.default_rng(300 + seed)
+    robot = _robot_grid(50)
+    n_v = int(rng.integers(3, 7))
+    polygons = [_random_polygon(rng, n_v, rng.uniform(0.2, 1.2)) for _ in range(12)]
+    n_t = 15
+    # Small spread and speed: the obstacles' sets overlap.
+    posed, rho, kappa = _stack(rng, polygons, n_t, robot, 0.4, 0.2)
+    inflation = rng.uniform(0.0, 1.5, len(posed))
+    t1 = np.full(len(posed), rng.uniform(0.0, 0.2))
+    t2 = t1 + inflation
+    t3 = t1 + 0.5 * inflation
+    plain = _plain(robot, posed, t1, t2, t3)
+    union_levels = [0, 1, 3] if seed % 2 else [0, 1, 2, 3]
+    before = [
+        rng.random((n_t, len(robot))) < 0.05 if level in union_levels else None
+        for level in range(4)
+    ]
+    known = [None if b is None else b.copy() for b in before]
+    counts = {"gap": 0}
+    gap = narrow._gap
+
+    def counting_gap(robot, obstacle, t_idx, s_idx):
+        counts["gap"] += len(t_idx)
+        return gap(robot, obstacle, t_idx, s_idx)
+
+    monkeypatch.setattr(narrow, "_gap", counting_gap)
+    n_s = len(robot)
+    cells = (np.repeat(np.arange(len(posed)), n_s), np.tile(np.arange(n_s), len(posed)))
+    args = (
+        robot,
+        posed,
+        cells,
+        [np.zeros(len(posed)), t1, t2, t3],
+        [t2, t2, t2, t3],
+        t2,
+        inner_radius(ROBOT),
+        rho,
+        kappa,
+    )
+    got = levels_by_bounds(*args, known)
+    with_known = counts["gap"]
+    counts["gap"] = 0
+    levels_by_bounds(*args)
+    assert with_known < counts["gap"]
+    for level, name in enumerate(("contact", "hard", "soft", "half")):
+        want = plain[level].reshape(len(polygons), n_t, n_s)
+        if level in union_levels:
+            union = known[level] | got[level].reshape(len(polygons), n_t, n_s).any(0)
+            np.testing.assert_array_equal(
+                union, before[level] | want.any(axis=0), err_msg=name
+            )
+            assert want.any(), name  # a level with occupied cells
+        else:
+            np.testing.assert_array_equal(got[level], plain[level], err_msg=name)
+
+
+@pytest.mark.parametrize("mode", ["bounds", "cells"])
+@pytest.mark.parametrize("seed, young", [(4, False), (5, True)])
+def test_planner_unions_equal_the_lists_union(scene, seed, young, mode, monkeypatch):
+    """`occupancy_graded(..., unions=...)`: each level asked as a union is
+    the union of the level's per-obstacle masks (the default call's), and
+    each other level is the default call's list, mask for mask."""
+    from pfs_drake.sim.diagram import MakePfsDiagram
+
+    sc, offline = scene
+    diagram, _ = MakePfsDiagram(sc, controller="st_planner", offline=offline)
+    planner = diagram.GetSubsystemByName("pfs_controller").planner
+    monkeypatch.setattr(planner, "narrow_phase", mode, raising=False)
+    rng = np.random.default_rng(seed)
+    estimates, covariances = _estimates(planner, rng, young)
+    planner.prediction.observe(0.0, estimates, covariances)
+    s_min = float(rng.uniform(0, 0.3 * planner.s_f))
+    names = ("soft", "hard", "contact")
+    for times in (planner.tau, planner.tau[-1] + np.array([0.2, 1.0, 3.0])):
+        lists = planner.occupancy_graded(
+            estimates, covariances, times, s_min, (1.0, 0.5)
+        )
+        flat = [*lists[:3], lists[3][0]]
+        for unions in (True, ("hard", "contact"), ("soft", "further_0")):
+            got = planner.occupancy_graded(
+                estimates, covariances, times, s_min, (1.0, 0.5), unions=unions
+            )
+            got = [*got[:3], got[3][0]]
+            for name, g, w in zip((*names, "further_0"), got, flat):
+                if unions is True or name in unions:
+                    assert isinstance(g, np.ndarray), name
+                    np.testing.assert_array_equal(g, np.logical_or.reduce(w), name)
+                else:
+                    assert len(g) == len(w)
+                    for a, b in zip(g, w):
+                        np.testing.assert_array_equal(a, b, name)
+        assert np.logical_or.reduce(flat[0]).any()
+
+
+def test_planner_unions_reject_an_unknown_level(scene, monkeypatch):
+    from pfs_drake.sim.diagram import MakePfsDiagram
+
+    sc, offline = scene
+    diagram, _ = MakePfsDiagram(sc, controller="st_planner", offline=offline)
+    planner = diagram.GetSubsystemByName("pfs_controller").planner
+    called = []
+    monkeypatch.setattr(planner, "_predict_all", lambda *a: called.append(a))
+    n = len(planner.obstacles)
+    with pytest.raises(ValueError, match=r"unions: unknown levels \['half'\]"):
+        planner.occupancy_graded([None] * n, [None] * n, None, 0.0, (1.0,), ("half",))
+    assert not called  # rejected before any work

@@ -14,6 +14,11 @@ Oracles:
   tests/test_dp_forward.py's references): the logs'
   applied u, plan status, cost, decisions and the robot's motion must be
   equal bit for bit;
+* the look-ahead's levels and the replan's hard and contact levels as
+  unions (`occupancy_graded`'s unions) against the union of the
+  per-obstacle masks, the keep penalty from counts against one masked
+  table per obstacle (a test of its own too), the velocity sigmas stacked
+  against one `block_sigma` per obstacle (in the closed loop);
 * the DP's row products on a slice of the row pointers against
   `csr_matrix @ x`;
 * the DP's backward recursion on the states within the forward pass's reach
@@ -38,6 +43,7 @@ import pytest
 from test_doomed_states import _levels_extra_reference
 from test_dp_forward import _reference_accel_range, _reference_brake, _reference_forward
 
+from pfs_drake.control.st_planner.params import PASS, YIELD
 from pfs_drake.control.st_planner.planner import StPlanner
 from pfs_drake.prediction.occupancy import (
     STACKED_MODELS,
@@ -169,6 +175,78 @@ def _per_obstacle_occupancy(
     return soft, hard, contact
 
 
+def _per_obstacle_graded(
+    self, estimates, covariances, times, s_min, scales, unions=False
+):
+    """`StPlanner.occupancy_graded` from `_per_obstacle_occupancy` (one
+    whole-grid pass per scale), each level asked as a union OR-ed over the
+    obstacles with a loop."""
+    soft, hard, contact = _per_obstacle_occupancy(
+        self, estimates, covariances, times, s_min, scales[0]
+    )
+    further = [
+        _per_obstacle_occupancy(self, estimates, covariances, times, s_min, c)[0]
+        for c in scales[1:]
+    ]
+    names = ["contact", "hard", "soft", *(f"further_{i}" for i in range(len(further)))]
+    wanted = set(names) if unions is True else set(unions or ())
+    out = []
+    for name, masks in zip(names, (contact, hard, soft, *further)):
+        if name in wanted:
+            union = np.zeros_like(masks[0])
+            for m in masks:
+                union |= m
+            masks = union
+        out.append(masks)
+    contact, hard, soft, *further = out
+    return soft, hard, contact, further
+
+
+def keep_penalty_loop(extents, decisions, w, n_t, n_s):
+    """The keep penalty as `StPlanner._keep_penalty` added it before issue
+    22's fifth round: one masked table per obstacle."""
+    pen = np.zeros((n_t, n_s))
+    index = np.arange(n_s)
+    for (rows, first, last), dec in zip(extents, decisions):
+        if dec == PASS:
+            other_side = index[None, :] < first[:, None]
+        else:
+            other_side = index[None, :] > last[:, None]
+        pen[rows] += np.where(other_side, w, 0.0)
+    return pen
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_keep_penalty_equals_the_masked_sum(seed):
+    """`keep_penalty` (counts and sequential sums) against the loop, on
+    many obstacles over the same cells (up to 60 sums of w = 0.1 per cell,
+    where n w and the sequential sum differ), empty extents, and the
+    first and last cells of the grid."""
+    from pfs_drake.control.st_planner.occupancy import _row_extents, keep_penalty
+
+    rng = np.random.default_rng(seed)
+    n_t, n_s, k = 21, 37, 60
+    occ = rng.random((k, n_t, n_s)) < rng.uniform(0.0, 0.2, (k, 1, 1))
+    occ[0] = False
+    occ[1, :, 0] = True
+    occ[2, :, -1] = True
+    extents = [_row_extents(o) for o in occ]
+    decisions = rng.choice([PASS, YIELD], k)
+    w = [0.1, 1.0 / 3.0, 2.5][seed % 3]
+    got = keep_penalty(extents, decisions, w, n_t, n_s)
+    want = keep_penalty_loop(extents, decisions, w, n_t, n_s)
+    np.testing.assert_array_equal(got, want)
+    assert np.max(want) > 20 * w  # many obstacles add to one cell
+    assert not np.array_equal(np.arange(61) * 0.1, np.cumsum(np.full(61, 0.1)) - 0.1)
+
+
+def _velocity_sigmas_loop(covariances, rows):
+    """`settle.velocity_sigmas` obstacle by obstacle (`block_sigma`)."""
+    from pfs_drake.prediction.covering import block_sigma
+
+    return np.array([block_sigma(covariances[j], "velocity") for j in rows])
+
+
 def _scene(case_study, n_boxes=9, seed=5):
     """The case study (allocation none) plus boxes near the path (some
     crossing it), and two far from it (culled)."""
@@ -209,13 +287,17 @@ def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
     (scipy's own path, no slicing to the reach), the occupancies' extents
     recomputed at every use (no memo), the terminal look-ahead cost level
     by level, the forward pass and braking profile on numpy's scalars."""
-    from pfs_drake.control.st_planner import dp
+    from pfs_drake.control.st_planner import dp, settle
     from pfs_drake.control.st_planner import occupancy as st_occupancy
+    from pfs_drake.control.st_planner import planner as planner_module
     from pfs_drake.sim.simulate import simulate
 
     scenario, offline = _scene(case_study)
     fast = simulate(scenario, controller="st_planner", offline=offline)
     monkeypatch.setattr(StPlanner, "occupancy_levels", _per_obstacle_occupancy)
+    # The replan and the look-ahead ask `occupancy_graded` (the levels
+    # they read only as unions: fifth round).
+    monkeypatch.setattr(StPlanner, "occupancy_graded", _per_obstacle_graded)
     monkeypatch.setattr(dp, "_csr_matvec", None)
     monkeypatch.setattr(dp, "_DP_SLICE_ROWS", 10**12)
     monkeypatch.setattr(
@@ -228,6 +310,11 @@ def test_simulation_equals_the_straightforward_replan(case_study, monkeypatch):
     monkeypatch.setattr(StPlanner, "dp_forward", _reference_forward)
     monkeypatch.setattr(StPlanner, "brake_profile", _reference_brake)
     monkeypatch.setattr(StPlanner, "_state_accel_range", _reference_accel_range)
+    # The fifth round's: the keep penalty table by table, the velocity
+    # sigmas obstacle by obstacle.
+    monkeypatch.setattr(st_occupancy, "keep_penalty", keep_penalty_loop)
+    monkeypatch.setattr(planner_module, "keep_penalty", keep_penalty_loop)
+    monkeypatch.setattr(settle, "velocity_sigmas", _velocity_sigmas_loop)
     slow = simulate(scenario, controller="st_planner", offline=offline)
     status = fast.column("plan_status")
     # The scene exercises the planner: it plans (not only the nominal) and

@@ -44,6 +44,41 @@ def test_measured_tracks_by_their_velocity_sigma():
     assert measured([first, updated], 0.0).tolist() == [False, False]  # off
 
 
+def test_stacked_velocity_sigmas_equal_block_sigma():
+    """`young` and `measured` read the velocity sigmas of all obstacles in
+    one call (`velocity_sigmas`): the same floats as `block_sigma` per
+    obstacle (random, rank-deficient, 64-vector and non-finite
+    covariances), and the same booleans as comparing those."""
+    from pfs_drake.control.st_planner.settle import velocity_sigmas
+    from pfs_drake.prediction.covering import block_sigma
+
+    rng = np.random.default_rng(7)
+    covs = []
+    for k in range(40):
+        a = rng.normal(0.0, rng.uniform(0.01, 1.0), (8, 3 if k % 5 == 0 else 8))
+        covs.append(a @ a.T)
+    covs[3] = np.full((8, 8), np.inf)
+    covs[4] = covs[4].ravel()  # a 64-vector
+    covs[6][2, 3] = np.nan
+    covs[9] = None
+    rows = [j for j, c in enumerate(covs) if c is not None]
+    want = np.array([block_sigma(covs[j], "velocity") for j in rows])
+    np.testing.assert_array_equal(velocity_sigmas(covs, rows), want)
+    assert np.isinf(want[3]) and np.isfinite(want[0])
+    threshold = float(np.median(want[np.isfinite(want)]))
+    expect = np.zeros(len(covs), dtype=bool)
+    expect[rows] = want > threshold
+    np.testing.assert_array_equal(young(covs, threshold), expect)
+    assert 0 < expect.sum() < len(rows)
+    expect[rows] = want < threshold
+    updates = [None if j % 2 else j % 4 for j in range(len(covs))]
+    for j in range(0, len(covs), 2):
+        if covs[j] is not None:
+            expect[j] = updates[j] >= 2
+    np.testing.assert_array_equal(measured(covs, threshold, updates), expect)
+    assert velocity_sigmas(covs, []).shape == (0,)
+
+
 def test_stops_at_wall_only_when_the_plan_reaches_it_and_braking_does_not():
     plan = np.array([0.0, 0.1, 0.25, 0.4])
     short = np.array([0.0, 0.08, 0.12, 0.12])
