@@ -187,8 +187,10 @@ class _StOccupancy:
         ]
         per_row = [i for i, n in enumerate(names) if n not in wanted]
         levels = np.zeros((len(per_row), len(self.obstacles), n_t, n_s), dtype=bool)
+        # With one obstacle there is nothing to skip: the unions from its masks.
+        skip = known if len(near) > 1 else None
         for group in groups.values():
-            masks = self._narrow(group, predicted, inflations, gaps, i_lo, known)
+            masks = self._narrow(group, predicted, inflations, gaps, i_lo, skip)
             for union, mask in zip(known, masks):
                 if union is not None:
                     union |= mask.reshape(len(group), n_t, n_s).any(axis=0)
