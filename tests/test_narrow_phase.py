@@ -584,3 +584,39 @@ def test_planner_unions_reject_an_unknown_level(scene, monkeypatch):
     with pytest.raises(ValueError, match=r"unions: unknown levels \['half'\]"):
         planner.occupancy_graded([None] * n, [None] * n, None, 0.0, (1.0,), ("half",))
     assert not called  # rejected before any work
+
+
+def test_planner_unions_across_vertex_counts(scene):
+    """Footprints of 3 to 6 vertices (one narrow-phase group per count, the
+    known unions shared across the groups): each union level equals the
+    union of the default call's lists."""
+    from pfs_drake.control.st_planner.planner import StPlanner
+    from pfs_drake.sim.diagram import MakePfsDiagram
+
+    sc, offline = scene
+    diagram, _ = MakePfsDiagram(sc, controller="st_planner", offline=offline)
+    base = diagram.GetSubsystemByName("pfs_controller").planner
+    rng = np.random.default_rng(11)
+    polygons = [
+        _random_polygon(rng, 3 + k % 4, rng.uniform(0.2, 0.6)) for k in range(12)
+    ]
+    planner = StPlanner(
+        offline.path,
+        offline.robot,
+        offline.band,
+        offline.optimal,
+        offline.nominal,
+        polygons,
+        base.params,
+        clearance=base.clearance,
+    )
+    estimates, covariances = _estimates(planner, rng, young=False)
+    planner.prediction.observe(0.0, estimates, covariances)
+    lists = planner.occupancy_graded(estimates, covariances, None, 0.0, (1.0, 0.5))
+    unions = planner.occupancy_graded(
+        estimates, covariances, None, 0.0, (1.0, 0.5), unions=True
+    )
+    for got, want in zip([*unions[:3], unions[3][0]], [*lists[:3], lists[3][0]]):
+        np.testing.assert_array_equal(got, np.logical_or.reduce(want))
+    occupied = [j for j, m in enumerate(lists[0]) if m.any()]
+    assert len({len(polygons[j].vertices) for j in occupied}) >= 3
