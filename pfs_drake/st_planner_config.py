@@ -436,3 +436,20 @@ class StPlannerConfig:
         "reach_acceleration: how far ahead the guard holds (at most the horizon, "
         "and its price below a brake's: 4.2 s with the 8 s horizon)",
     )
+    # Recorded traffic (docs/real_scenes.md): a robot waiting at rest behind
+    # a lead car sat inside the covering sets of two neighbouring-lane cars
+    # going by; at a set's first occupied knot its edge lay in the robot's
+    # own DP cell (0.1 m behind it, or straddling it) by the noise of the
+    # replan, so the side at the first sided knot read pass, then yield on
+    # the next replan (47 flips on US101-4_1, 8 in 1 s) while the robot
+    # stayed at rest. A side closer than the grid's own resolution is a tie:
+    # a knot takes one only where the profile clears the occupied cells by
+    # this many cells; a profile with no such knot keeps the committed side.
+    side_clearance: float = setting(
+        1.0,
+        Range("cells", 0.0, 100.0),
+        "decision_rule first: a knot takes a side of an obstacle only where the "
+        "profile clears its occupied cells by at least this many DP cells (ds); a "
+        "profile with no such knot keeps the committed side (the majority without "
+        "one; 0: any clearance, and the majority)",
+    )

@@ -172,3 +172,122 @@ def test_first_side_of_a_crossing_and_an_empty_occupancy():
         lambda o, s: calls.append(1) or YIELD,
     )
     assert got.tolist() == [YIELD] and calls == [1]
+
+
+def _first_side_by_loops(occ, s_prof, s_grid, clearance):
+    """A second algorithm for `first_side_decisions` of one obstacle: knot
+    by knot, the nearest occupied cell on each side of the profile by
+    explicit loops; None where no knot is sided."""
+    for k in range(occ.shape[0]):
+        cells = [s_grid[i] for i in range(occ.shape[1]) if occ[k, i]]
+        if not cells:
+            continue
+        if max(cells) <= s_prof[k] - clearance + 1e-12:
+            return "pass"
+        if min(cells) >= s_prof[k] + clearance - 1e-12:
+            return "yield"
+    return None
+
+
+def test_side_clearance_ties_an_edge_in_the_robots_cell():
+    """US101-4_1's flips (docs/real_scenes.md): a robot at rest at s = 1.1 m
+    (between the cells at 1.0 and 1.5 m) and a neighbouring-lane car's set
+    going by it from behind: at its first occupied knot the set's front is
+    in the robot's own cell (at 1.0 m, 0.1 m behind it) on one replan and
+    one cell further (1.5 m, straddling it) on the next; then it straddles
+    the robot, then lies wholly ahead. Without a clearance the first replan
+    reads pass and the second yield; with one cell (0.5 m) the edge is a tie
+    and both read the knots where the set is ahead: yield."""
+    from pfs_drake.control.st_planner import PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    s_grid = np.arange(0.0, 5.01, 0.5)
+    at_rest = np.full(8, 1.1)
+    replans = []
+    for front in (1.0, 1.5):
+        occ = np.zeros((8, len(s_grid)), bool)
+        occ[2, 1 : int(front / 0.5) + 1] = True
+        occ[3:6, 1:5] = True  # 0.5 .. 2.0 m: the robot inside
+        occ[6:8, 4:7] = True  # 2.0 .. 3.0 m: 0.9 m ahead
+        replans.append(occ)
+    no_clearance = [
+        first_side_decisions([o], at_rest, s_grid, _row_extents, _majority)[0]
+        for o in replans
+    ]
+    assert no_clearance == [PASS, YIELD]
+    one_cell = [
+        first_side_decisions(
+            [o], at_rest, s_grid, _row_extents, _majority, clearance=0.5
+        )[0]
+        for o in replans
+    ]
+    assert one_cell == [YIELD, YIELD]
+    for o in replans:
+        assert _first_side_by_loops(o, at_rest, s_grid, 0.5) == "yield"
+
+
+def test_a_profile_with_no_clear_knot_keeps_its_committed_side():
+    """A set straddling the profile at every knot gives no side: with a
+    clearance the committed side is kept (the majority only without one);
+    with clearance 0 the majority decides, as before."""
+    from pfs_drake.control.st_planner import NONE, PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    s_grid = np.arange(0.0, 5.01, 0.5)
+    occ = np.zeros((6, len(s_grid)), bool)
+    occ[1:5, 2:6] = True  # 1.0 .. 2.5 m
+    inside = np.full(6, 1.7)
+    calls = []
+
+    def majority(o, s):
+        calls.append(1)
+        return YIELD
+
+    for committed, want, n_calls in (
+        (PASS, PASS, 0),
+        (YIELD, YIELD, 0),
+        (NONE, YIELD, 1),
+    ):
+        calls.clear()
+        got = first_side_decisions(
+            [occ], inside, s_grid, _row_extents, majority, 0.5, [committed]
+        )
+        assert got.tolist() == [want] and len(calls) == n_calls, committed
+    calls.clear()
+    got = first_side_decisions(
+        [occ], inside, s_grid, _row_extents, majority, 0.0, [PASS]
+    )
+    assert got.tolist() == [YIELD] and calls == [1]
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.25, 0.5, 1.0])
+def test_first_side_with_clearance_against_loops(clearance):
+    """Random occupancies and profiles (seeded): the vectorized rule agrees
+    with the knot-by-knot loops wherever a knot is sided."""
+    from pfs_drake.control.st_planner import PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    rng = np.random.default_rng(23)
+    s_grid = np.arange(0.0, 5.01, 0.25)
+    sided = 0
+    for _ in range(300):
+        occ = np.zeros((10, len(s_grid)), bool)
+        for k in np.flatnonzero(rng.random(10) < 0.5):
+            lo = rng.integers(0, len(s_grid) - 1)
+            occ[k, lo : lo + rng.integers(1, 6)] = True
+        s_prof = np.sort(rng.uniform(0.0, 5.0, 10))
+        want = _first_side_by_loops(occ, s_prof, s_grid, clearance)
+        got = first_side_decisions(
+            [occ], s_prof, s_grid, _row_extents, lambda o, s: 0, clearance, [0]
+        )[0]
+        if not occ.any():
+            continue
+        expected = {"pass": PASS, "yield": YIELD, None: 0}[want]
+        assert got == expected
+        sided += want is not None
+    assert sided > 100  # the cases exercise the sided branch
+
+
+def test_bad_side_clearance_names_the_field():
+    with pytest.raises(ValueError, match=r"st_planner\.side_clearance must be >= 0"):
+        StPlannerParams(side_clearance=-1.0)

@@ -249,6 +249,11 @@ class StPlannerParams:
             `_REACH` (`reach.reachable_mask`; 0: off).
         reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
             and short enough that its price cannot add up to a brake).
+        side_clearance: [cells] with decision_rule "first", a knot takes a
+            side of an obstacle only where the profile clears its occupied
+            cells by at least this many cells of ds; a profile with no such
+            knot keeps the committed side, the majority side without one
+            (`sticky.first_side_decisions`; 0: any clearance, the majority).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -314,6 +319,7 @@ class StPlannerParams:
     arc_entry: str = default_of(StPlannerConfig, "arc_entry")
     reach_acceleration: float = default_of(StPlannerConfig, "reach_acceleration")
     reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
+    side_clearance: float = default_of(StPlannerConfig, "side_clearance")
 
     @property
     def settle_threshold(self) -> float:
@@ -369,6 +375,7 @@ class StPlannerParams:
             "settled_sigma_v",
             "qp_w_a1",
             "reach_acceleration",
+            "side_clearance",
         ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

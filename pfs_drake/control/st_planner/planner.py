@@ -358,10 +358,11 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         return pen
 
     # ------------------------------------------------------------ sticky
-    def decisions(self, occupancies, s_prof) -> np.ndarray:
+    def decisions(self, occupancies, s_prof, committed=None) -> np.ndarray:
         """Per obstacle PASS / YIELD / NONE for a profile at the knots, by
         `decision_rule` (majority: `_StOccupancy.decisions`; first:
-        `sticky.first_side_decisions`)."""
+        `sticky.first_side_decisions` with `side_clearance` cells and the
+        `committed` sides, per obstacle or None)."""
         if self.params.decision_rule != "first":
             return super().decisions(occupancies, s_prof)
         return first_side_decisions(
@@ -370,6 +371,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             self.s_grid,
             self.row_extents,
             lambda occ, s: int(super(StPlanner, self).decisions([occ], s)[0]),
+            clearance=self.params.side_clearance * self._ds,
+            committed=committed,
         )
 
     def _level(self, s_prof, union, hard, contact) -> int:
@@ -546,7 +549,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
                 if stops_at_wall(s, s_b, stop_at):
                     status, s, v, a, jerk_form = PLAN_BRAKE, s_b, v_b, a_b, False
                     lo, hi, qp_result, made_at = nan, nan, "", t
-            decisions = self.decisions(occs, s)
+            decisions = self.decisions(occs, s, committed)
             fs = None
             if p.failsafe:
                 if status in (PLAN_FAILSAFE, PLAN_BRAKE):
@@ -586,7 +589,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         nominal_clear = close and not self.profile_blocked(union, s_ref)
         if nominal_clear:
             if sticky:
-                d_nom = self.decisions(occs, s_ref)
+                d_nom = self.decisions(occs, s_ref, committed)
                 pre = self._holds(t, s0, v0, occs, committed, d_nom, timers)
             if pre is None or not np.any(pre):
                 # Nothing planned: cost 0 (a defined value for the log;
@@ -594,7 +597,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
                 return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
         kept = self._kept(t, s0, v0, previous, union, hard, contact)
         if kept is not None and sticky and pre is None:
-            d_kept = self.decisions(occs, kept[1])
+            d_kept = self.decisions(occs, kept[1], committed)
             if np.any(self._holds(t, s0, v0, occs, committed, d_kept, timers)):
                 kept = None
         if kept is not None:
@@ -631,7 +634,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             holds = np.zeros(len(occs), dtype=bool)
             return finish(PLAN_NOMINAL, s_ref, v_ref, a_ref, False, 0.0, nan, nan)
         if sticky and pre is None:
-            d_free = self.decisions(occs, s_dp)
+            d_free = self.decisions(occs, s_dp, committed)
             holds = self._holds(t, s0, v0, occs, committed, d_free, timers)
             pen = hold_penalty(occs, committed, holds, p.w_hold, self.row_extents, n_s)
             if pen is not None:

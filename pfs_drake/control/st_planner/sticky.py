@@ -26,7 +26,11 @@ Each is a small pure function or class here; `StPlanner.plan` and
   first`): the side at the obstacle's first occupied knot that lies wholly
   ahead of or behind the profile, instead of the majority of the knots
   (which changes with the noise halfway through a head-on obstacle's going
-  by a waiting robot).
+  by a waiting robot). With `side_clearance`, a knot takes a side only
+  where the profile clears the occupied cells by that many cells (an edge
+  in the robot's own cell is a tie of the grid, which the noise broke
+  either way on recorded traffic), and a profile with no such knot keeps
+  the committed side.
 - **Plan stitching** (`shifted_profile`, `stitch_agrees`; `stitch_da`,
   Apollo's keeping of the previous trajectory): a replan's new plan whose
   first segment accelerates within `stitch_da` of the tracked plan's is
@@ -117,26 +121,35 @@ class SideTimers:
                 self.challenger[j], self.since[j] = NONE, math.nan
 
 
-def first_side_decisions(occupancies, s_prof, s_grid, row_extents, majority):
+def first_side_decisions(
+    occupancies, s_prof, s_grid, row_extents, majority, clearance=0.0, committed=None
+):
     """Per obstacle PASS / YIELD / NONE for a profile at the knots `s_prof`
     [m]: NONE without occupied cells; else the side at the first knot whose
-    occupied cells (of the (n_t, n_s) bool occupancy) all lie at or below
-    s_k (PASS: the obstacle is behind) or all at or above it (YIELD); a
-    profile between occupied cells at every such knot takes the
-    `majority(occupancy, s_prof)` side. `row_extents`: `StPlanner.row_extents`."""
+    occupied cells (of the (n_t, n_s) bool occupancy) all lie at least
+    `clearance` [m] below s_k (PASS: the obstacle is behind) or above it
+    (YIELD). A profile with no such knot (within `clearance` of the
+    obstacle, or between its cells, at every knot) keeps its `committed`
+    side (per obstacle, NONE: none) when clearance > 0 and it has one, else
+    takes the `majority(occupancy, s_prof)` side. `row_extents`:
+    `StPlanner.row_extents`."""
     out = np.zeros(len(occupancies), dtype=int)
     s_prof = np.asarray(s_prof, float)
+    # 1e-9 m: a profile on a grid point exactly `clearance` from a cell.
+    margin = float(clearance) - 1e-9 if clearance > 0 else 0.0
     for j, occ in enumerate(occupancies):
         rows, first, last = row_extents(occ)
         if len(rows) == 0:
             continue
-        behind = s_grid[last] <= s_prof[rows]
-        ahead = s_grid[first] >= s_prof[rows]
+        behind = s_grid[last] <= s_prof[rows] - margin
+        ahead = s_grid[first] >= s_prof[rows] + margin
         sided = np.flatnonzero(behind | ahead)
-        if len(sided) == 0:
-            out[j] = majority(occ, s_prof)
-        else:
+        if len(sided):
             out[j] = PASS if behind[sided[0]] else YIELD
+        elif clearance > 0 and committed is not None and committed[j] != NONE:
+            out[j] = committed[j]
+        else:
+            out[j] = majority(occ, s_prof)
     return out
 
 
