@@ -38,6 +38,7 @@ from pfs_drake.estimator_config import MOTION_MODELS, EstimatorConfig
 from pfs_drake.model.obstacle import TrajectoryMotion
 from pfs_drake.prediction.calibration import (
     OccupancyPredictor,
+    conformal_prior,
     coverage,
     track_predictions,
 )
@@ -92,6 +93,14 @@ PER_SCENE = (
         "scaled, alpha 0.04",
         {**dict(OCCUPANCIES)["calibrated, measured, scaled"], "occupancy_alpha": 0.04},
     ),
+)
+# The per-scene occupancies with a calibration prior carried across
+# recordings (`occupancy_prior`): each scene's warm-up takes at least the
+# radii `conformal_prior` learns from the other scenes' prediction errors
+# (leave-one-scene-out: nothing of the scene itself).
+PRIOR_SCENE = (
+    ("pooled + prior", dict(OCCUPANCIES)["calibrated, measured, pooled"]),
+    ("scaled + prior", dict(OCCUPANCIES)["calibrated, measured, scaled"]),
 )
 TABLE_STEPS = (0.1, 0.2, 0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # s
 RADIUS_AT = (0.1, 1.0, 2.0, 4.0)  # s
@@ -471,14 +480,45 @@ def per_step(centres, radii, truth) -> dict:
     return {"n": n, "coverage": cov, "radius": radius, "error": err}
 
 
+def loo_priors(dataset: Dataset, model: str, alpha: float) -> list:
+    """Per case of `dataset` the `occupancy_prior` (radii [m] of the steps
+    0.1, 0.2, ... s, up to the last step with enough errors) that
+    `conformal_prior` learns from the prediction errors of the other cases
+    (the predicted centres do not depend on the occupancy settings)."""
+    errors = []
+    for case in dataset.cases:
+        c, _, y, _ = evaluate(
+            Dataset(dataset.name, [case]), model, {"occupancy": "calibrated"}
+        )
+        errors.append(np.hypot(*(y - c).transpose(2, 0, 1)))
+    priors = []
+    for i in range(len(errors)):
+        others = [e for k, e in enumerate(errors) if k != i]
+        r = conformal_prior(np.concatenate(others), alpha)[1:]
+        n = len(r) if np.all(np.isfinite(r)) else int(np.argmin(np.isfinite(r)))
+        priors.append([float(x) for x in r[:n]])
+    return priors
+
+
 def scene_rows(dataset: Dataset, model: str) -> list:
     """`per_step` of each scene of `dataset` and of all of them, for the
-    `PER_SCENE` occupancies: (scene, occupancy, per_step dict)."""
+    `PER_SCENE` occupancies and the `PRIOR_SCENE` ones with each scene's
+    leave-one-scene-out prior (`loo_priors`): (scene, occupancy, per_step
+    dict)."""
     rows = []
-    for label, settings in PER_SCENE:
+    variants = [(label, settings, None) for label, settings in PER_SCENE]
+    if len(dataset.cases) > 1:
+        for label, settings in PRIOR_SCENE:
+            # The prior at the variant's own miscoverage target.
+            alpha = settings.get("occupancy_alpha", StPlannerConfig().occupancy_alpha)
+            variants.append((label, settings, loo_priors(dataset, model, alpha)))
+    for label, settings, prior in variants:
         parts = []
-        for case in dataset.cases:
-            out = evaluate(Dataset(dataset.name, [case]), model, settings)
+        for i, case in enumerate(dataset.cases):
+            own = (
+                settings if prior is None else {**settings, "occupancy_prior": prior[i]}
+            )
+            out = evaluate(Dataset(dataset.name, [case]), model, own)
             parts.append(out)
             rows.append((case.name, label, per_step(*out[:3])))
         stacked = [np.concatenate([p[i] for p in parts]) for i in range(3)]

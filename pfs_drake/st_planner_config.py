@@ -9,7 +9,7 @@ the dataclass field types at run time.)
 
 from dataclasses import dataclass
 
-from pfs_drake.declarations import Choice, Flag, Range, setting
+from pfs_drake.declarations import Choice, Flag, Range, Size, setting
 
 
 @dataclass
@@ -452,4 +452,18 @@ class StPlannerConfig:
         "profile clears its occupied cells by at least this many DP cells (ds); a "
         "profile with no such knot keeps the committed side (the majority without "
         "one; 0: any clearance, and the majority)",
+    )
+    # Per-scene coverage on recorded traffic (docs/prediction.md): a short
+    # recording's far horizon steps never collect their own scores, and its
+    # first predictions are made before any; the radii of the other
+    # recordings (leave-one-scene-out: `pfs_drake.prediction.calibration.
+    # conformal_prior`, `analysis/coverage.py`) are the warm-up instead.
+    occupancy_prior: list[float] = setting(
+        list,
+        Size(0, 10000, "radii"),
+        "calibrated: a prior radius per horizon step h = 1, 2, ... (at h "
+        "dt_plan; beyond the last grown in proportion to the horizon), learned "
+        "on other recordings: a step without its own scores takes at least it "
+        "(empty: none)",
+        items=(Range("m", 0.0, 1e5),),
     )

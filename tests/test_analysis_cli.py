@@ -272,6 +272,35 @@ def test_coverage_script_writes_its_table(tmp_path):
     assert bad.returncode == 2 and "--count" in bad.stderr, bad.stderr
 
 
+def test_leave_one_scene_out_prior_learns_only_from_the_other_scenes():
+    # Two recorded scenes: each scene's prior is the conformal radius per
+    # step of the other scene's prediction errors alone (its own are left
+    # out), cut at the last step with enough of them.
+    coverage = _coverage_module()
+    from pfs_drake.prediction.calibration import conformal_prior
+
+    pair = coverage.Dataset(
+        "pair",
+        [
+            coverage.recorded_dataset(
+                str(SCENES / name), coverage.ROAD_VELOCITY_SIGMA
+            ).cases[0]
+            for name in ("ZAM_Tutorial-1_2_T-1.xml", "FRA_Anglet-1_1_T-1.xml")
+        ],
+    )
+    priors = coverage.loo_priors(pair, "constant_velocity", 0.05)
+    for i, other in ((0, 1), (1, 0)):
+        c, _, y, _ = coverage.evaluate(
+            coverage.Dataset("one", [pair.cases[other]]),
+            "constant_velocity",
+            {"occupancy": "calibrated"},
+        )
+        want = conformal_prior(np.hypot(*(y - c).transpose(2, 0, 1)), 0.05)[1:]
+        n = len(priors[i])
+        assert n > 0 and (n == len(want) or not np.isfinite(want[n]))
+        np.testing.assert_array_equal(priors[i], want[:n])
+
+
 def test_prediction_error_per_model_on_recorded_traffic():
     # US-101 (NGSIM, 22 cars over 10 s) with the road-traffic velocity
     # prior: each model's median error at 1, 2, 4 s grows with the horizon,

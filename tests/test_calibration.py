@@ -355,3 +355,76 @@ def test_scaled_warmup_keeps_aci_long_run_miss_rate_on_drifting_scores():
     for h in range(1, len(cover)):
         bound = (0.95 + ACI_GAMMA) / (ACI_GAMMA * T) + h / T
         assert abs((1 - cover[h]) - 0.05) <= bound, (h, cover[h], bound)
+
+
+def test_conformal_prior_is_the_order_statistic_per_step():
+    """`conformal_prior` per step: the k-th smallest finite error, k =
+    ceil((n + 1)(1 - alpha)) (an order statistic taken by sorting, the
+    oracle); nan errors left out; a step with fewer than ACI_MIN_SCORES
+    finite errors has none."""
+    from pfs_drake.prediction.calibration import conformal_prior
+
+    rng = np.random.default_rng(31)
+    errors = rng.lognormal(0.0, 1.0, (120, 4))
+    errors[rng.random((120, 4)) < 0.3] = np.nan
+    errors[ACI_MIN_SCORES - 1 :, 3] = np.nan  # step 3: 19 errors at most
+    alpha = 0.05
+    got = conformal_prior(errors, alpha)
+    for h in range(3):
+        e = np.sort(errors[np.isfinite(errors[:, h]), h])
+        k = math.ceil((len(e) + 1) * (1 - alpha))
+        assert got[h] == e[k - 1], h
+    assert np.isnan(got[3])
+    with pytest.raises(ValueError, match="alpha"):
+        conformal_prior(errors, 0.0)
+
+
+def test_prior_at_knots_grows_in_proportion_beyond_its_last_step():
+    from pfs_drake.prediction.calibration import prior_at_knots
+
+    knots = np.arange(6) * 0.1
+    np.testing.assert_allclose(prior_at_knots([1.0, 2.0], knots), [0, 1, 2, 3, 4, 5])
+    np.testing.assert_allclose(
+        prior_at_knots([1.0] * 9, knots), [0, 1, 1, 1, 1, 1]
+    )  # longer than the knots: cut
+    assert prior_at_knots([], knots) is None
+
+
+@pytest.mark.parametrize("warmup", ["bound", "pooled", "scaled"])
+def test_prior_is_the_least_warmup_radius_until_a_step_calibrates(warmup):
+    """Before a step has its own scores its radius is at least the prior's
+    (the warm-up's own where that is larger); once calibrated, its own
+    ACI radius replaces both, prior or not."""
+    common = dict(
+        horizon=1.0,
+        occupancy="calibrated",
+        occupancy_scores="measurement",
+        occupancy_warmup=warmup,
+        occupancy_acceleration=0.0,
+    )
+    prior = [3.0, 0.0, 6.0]  # steps 1..3; beyond: 6 m x t / 0.3 s
+    dut = OccupancyPredictor(StPlannerParams(**common, occupancy_prior=prior))
+    plain = OccupancyPredictor(StPlannerParams(**common))
+    P = initial_covariance(EstimatorParams())
+    t = dut.knots
+    want = np.fmax(plain.radii(EST, P, t), [0.0, 3.0, 0.0] + list(20.0 * t[3:]))
+    np.testing.assert_allclose(dut.radii(EST, P, t), want)
+    for d in (dut, plain):
+        for _ in range(ACI_MIN_SCORES):
+            d.calibration.update(2, 0.5, 1.0)
+    got, own = dut.radii(EST, P, t), plain.radii(EST, P, t)
+    assert got[2] == own[2] == dut.calibration.radii[2]
+    assert got[3] >= 6.0  # step 3 still warming up: the prior holds
+
+
+def test_occupancy_prior_from_a_config_and_bad_values():
+    from pfs_drake.build import build_st_planner_params
+    from pfs_drake.config import StPlannerConfig
+
+    params = build_st_planner_params(
+        StPlannerConfig(occupancy_prior=[1.0, 2.5]), "constant_velocity", 1.0
+    )
+    assert params.occupancy_prior == (1.0, 2.5)
+    for bad in ([-1.0], [math.nan]):
+        with pytest.raises(ValueError, match=r"st_planner\.occupancy_prior"):
+            StPlannerParams(occupancy_prior=bad)

@@ -76,6 +76,17 @@ which stays the default):
     acceleration and yaw-rate spreads grow faster than the errors do)
     against 69 m.
 
+`occupancy_prior` (declared, empty by default): radii per horizon step
+learned on other recordings (`conformal_prior` of their prediction
+errors, the conformal 1 - alpha quantile per step), the least radius of a
+step while it has fewer than `ACI_MIN_SCORES` scores of its own, whatever
+the warm-up: the prior is calibration carried across recordings, so the
+first predictions of a recording and the far steps of a short one are
+calibrated too, and a step's own scores replace it once it has enough.
+Beyond the prior's last step it grows in proportion to the horizon (the
+linear-growth argument of `scaled`). Measured leave-one-scene-out on the
+recorded scenes (docs/prediction.md).
+
 `occupancy_floor` (declared, off by default): every calibrated radius is
 at least k_sigma sigma(t), the model's propagated spread of this
 prediction (a young or coasting track's covariance is wider than the
@@ -199,6 +210,7 @@ class OccupancyPredictor:
         self.dt = float(params.dt_plan)
         self.knots = np.arange(params.num_intervals + 1) * self.dt
         self.calibration = ConformalRadius(len(self.knots), params.occupancy_alpha)
+        self.prior = prior_at_knots(params.occupancy_prior, self.knots)
         # (made at [s], {obstacle: (centres (n_h, 2), radii (n_h,), whether
         # each step's radius was calibrated (n_h,))}).
         self._made = deque(maxlen=len(self.knots) + 1)
@@ -323,7 +335,8 @@ class OccupancyPredictor:
         ACI radius alone), or before it is calibrated the bounded-
         acceleration radius k_sigma sigma(t) + a_max t^2 / 2 (`pooled`
         warm-up: at least the calibrated radii of the shorter steps;
-        `scaled`: also at least `_scaled`'s bounds); `occupancy_floor`:
+        `scaled`: also at least `_scaled`'s bounds; with `occupancy_prior`
+        at least the prior's radius); `occupancy_floor`:
         every radius at least k_sigma sigma(t)."""
         t = np.asarray(times, float)
         sigma = self._sigma(estimate, covariance, t)
@@ -336,6 +349,8 @@ class OccupancyPredictor:
             fallback = np.fmax(fallback, floor[h])
         if self.warmup == "scaled":
             fallback = np.fmax(fallback, self._scaled()[h])
+        if self.prior is not None:
+            fallback = np.fmax(fallback, self.prior[h])
         # The scores are residuals against later estimates, which carry the
         # estimator's own error: |p - c| <= |p_hat - c| + |p - p_hat|, and
         # the last term is covered by k_sigma of the estimate's position
@@ -407,6 +422,51 @@ class OccupancyPredictor:
             return self.inflation_max
         values = [float(np.max(x)) for x in inflations if x is not None and len(x)]
         return max(values, default=0.0)
+
+
+def conformal_prior(errors, alpha: float) -> np.ndarray:
+    """Prior radii per horizon step from other recordings' prediction
+    errors (`occupancy_prior`).
+
+    Args:
+        errors: (n, n_h) |true position - predicted centre| [m] of n
+            predictions at the steps h = 0 .. n_h - 1 (nan: no truth then).
+        alpha: the miscoverage target in (0, 1).
+
+    Returns:
+        (n_h,) the split-conformal radius of each step, the ceil((n_h' + 1)
+        (1 - alpha)) / n_h' quantile of its n_h' finite errors
+        (`ConformalRadius.quantile`), nan for a step with fewer than
+        `ACI_MIN_SCORES` of them (too few for a 1 - alpha quantile).
+    """
+    if not (0.0 < alpha < 1.0):
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    errors = np.asarray(errors, float)
+    if errors.ndim != 2:
+        raise ValueError(f"errors must be (n, n_h), got shape {errors.shape}")
+    out = np.full(errors.shape[1], np.nan)
+    for h in range(errors.shape[1]):
+        e = errors[np.isfinite(errors[:, h]), h]
+        if len(e) >= ACI_MIN_SCORES:
+            out[h] = ConformalRadius.quantile(e, alpha)
+    return out
+
+
+def prior_at_knots(prior, knots) -> np.ndarray | None:
+    """`occupancy_prior` (radii [m] of the steps h = 1, 2, ...) at the
+    predictor's `knots` [s] (knots[h] = h dt_plan): step 0 gets 0 (the
+    estimate's own position), steps beyond the prior's last, h0, its radius
+    grown as r_h0 t_h / t_h0; None for an empty prior."""
+    prior = np.asarray(prior, float).reshape(-1)
+    if not len(prior):
+        return None
+    knots = np.asarray(knots, float)
+    out = np.zeros(len(knots))
+    n = min(len(prior), len(knots) - 1)
+    out[1 : n + 1] = prior[:n]
+    if n < len(knots) - 1:
+        out[n + 1 :] = prior[n - 1] * knots[n + 1 :] / knots[n]
+    return out
 
 
 def coverage(centres, radii, truth) -> tuple[np.ndarray, np.ndarray]:
@@ -523,4 +583,11 @@ def track_predictions(
     return np.array(centres), np.array(radii), np.array(truth), np.array(ages)
 
 
-__all__ = ["ConformalRadius", "OccupancyPredictor", "coverage", "track_predictions"]
+__all__ = [
+    "ConformalRadius",
+    "OccupancyPredictor",
+    "conformal_prior",
+    "coverage",
+    "prior_at_knots",
+    "track_predictions",
+]

@@ -254,6 +254,10 @@ class StPlannerParams:
             cells by at least this many cells of ds; a profile with no such
             knot keeps the committed side, the majority side without one
             (`sticky.first_side_decisions`; 0: any clearance, the majority).
+        occupancy_prior: calibrated: prior radii [m] of the horizon steps
+            h = 1, 2, ... learned on other recordings, the least warm-up
+            radius of a step without its own scores (a list is stored as a
+            tuple; `OccupancyPredictor`).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -320,6 +324,7 @@ class StPlannerParams:
     reach_acceleration: float = default_of(StPlannerConfig, "reach_acceleration")
     reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
     side_clearance: float = default_of(StPlannerConfig, "side_clearance")
+    occupancy_prior: tuple = ()
 
     @property
     def settle_threshold(self) -> float:
@@ -330,6 +335,14 @@ class StPlannerParams:
         return self.settle_sigma_v
 
     def __post_init__(self):
+        prior = np.asarray(self.occupancy_prior, float).reshape(-1)
+        if not np.all(np.isfinite(prior) & (prior >= 0)):
+            raise ValueError(
+                "st_planner.occupancy_prior must be finite radii >= 0 [m], "
+                f"got {list(self.occupancy_prior)}"
+            )
+        # Hashable and immutable as the other fields (a config gives a list).
+        object.__setattr__(self, "occupancy_prior", tuple(float(r) for r in prior))
         for name in (
             "horizon",
             "dt_plan",
