@@ -99,8 +99,8 @@ PER_SCENE = (
 # radii `conformal_prior` learns from the other scenes' prediction errors
 # (leave-one-scene-out: nothing of the scene itself).
 PRIOR_SCENE = (
-    ("pooled + prior", dict(OCCUPANCIES)["calibrated, measured, pooled"]),
     ("scaled + prior", dict(OCCUPANCIES)["calibrated, measured, scaled"]),
+    ("scaled + prior, alpha 0.04", dict(PER_SCENE)["scaled, alpha 0.04"]),
 )
 TABLE_STEPS = (0.1, 0.2, 0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # s
 RADIUS_AT = (0.1, 1.0, 2.0, 4.0)  # s
@@ -696,7 +696,11 @@ def run(
         "(after), both with measurement scores, and the scaled one with "
         "`occupancy_alpha: 0.04` (calibrated at 96 %: the first predictions "
         "of a recording, made before any score exists, miss about 1 % of "
-        "all); '-': no prediction reaches "
+        "all), and both scaled ones with a calibration prior carried across "
+        "recordings (`+ prior`: `occupancy_prior`, the radii per step that "
+        "`conformal_prior` learns from the other four scenes' prediction "
+        "errors, leave-one-scene-out, at the row's alpha; the warm-up of a "
+        "step without its own scores takes at least it); '-': no prediction reaches "
         "that step (the recording ends first). The set's size: the median "
         "radius at 0.1 / 1 / 2 / 4 s over the predictions whose truth exists "
         "then (the table above takes every prediction's).\n\n" + scene_table(per_scene)
