@@ -480,23 +480,57 @@ def per_step(centres, radii, truth) -> dict:
     return {"n": n, "coverage": cov, "radius": radius, "error": err}
 
 
-def loo_priors(dataset: Dataset, model: str, alpha: float) -> list:
-    """Per case of `dataset` the `occupancy_prior` (radii [m] of the steps
-    0.1, 0.2, ... s, up to the last step with enough errors) that
-    `conformal_prior` learns from the prediction errors of the other cases
-    (the predicted centres do not depend on the occupancy settings)."""
+def scene_errors(dataset: Dataset, model: str) -> list:
+    """Per case of `dataset` the (n, n_h) prediction errors |truth - centre|
+    [m] of its predictions (nan: no truth then; the predicted centres do not
+    depend on the occupancy settings)."""
     errors = []
     for case in dataset.cases:
         c, _, y, _ = evaluate(
             Dataset(dataset.name, [case]), model, {"occupancy": "calibrated"}
         )
         errors.append(np.hypot(*(y - c).transpose(2, 0, 1)))
-    priors = []
-    for i in range(len(errors)):
-        others = [e for k, e in enumerate(errors) if k != i]
-        r = conformal_prior(np.concatenate(others), alpha)[1:]
-        n = len(r) if np.all(np.isfinite(r)) else int(np.argmin(np.isfinite(r)))
-        priors.append([float(x) for x in r[:n]])
+    return errors
+
+
+def prior_of(errors: list, alpha: float) -> list:
+    """The `occupancy_prior` that `conformal_prior` learns from the stacked
+    `errors` (a list of (n, n_h)): radii [m] of the steps 0.1, 0.2, ... s, up
+    to the last step before the first without enough errors."""
+    r = conformal_prior(np.concatenate(errors), alpha)[1:]
+    n = len(r) if np.all(np.isfinite(r)) else int(np.argmin(np.isfinite(r)))
+    return [float(x) for x in r[:n]]
+
+
+def loo_priors(dataset: Dataset, model: str, alpha: float) -> list:
+    """Per case of `dataset` the `occupancy_prior` learned on the other
+    cases' prediction errors alone (leave-one-scene-out, `prior_of`)."""
+    errors = scene_errors(dataset, model)
+    return [
+        prior_of([e for k, e in enumerate(errors) if k != i], alpha)
+        for i in range(len(errors))
+    ]
+
+
+def write_priors(path: str, dataset: Dataset, models, alpha: float) -> dict:
+    """Writes `path` (YAML): per model the `occupancy_prior` learned on every
+    case of `dataset` (`prior_of`), the prior for a recording not among
+    them (st_planner.occupancy_prior, with that estimator.model); returns
+    the dict written."""
+    import yaml
+
+    priors = {
+        m: [round(r, 3) for r in prior_of(scene_errors(dataset, m), alpha)]
+        for m in models
+    }
+    names = ", ".join(c.name for c in dataset.cases)
+    with open(path, "w") as f:
+        f.write(
+            f"# st_planner.occupancy_prior per estimator.model [m, steps of 0.1 s],\n"
+            f"# learned by analysis/coverage.py --write-prior at alpha {alpha:g}\n"
+            f"# on the {dataset.name}: {names}\n"
+        )
+        yaml.safe_dump(priors, f, default_flow_style=None, width=1000)
     return priors
 
 
@@ -735,11 +769,29 @@ def main():
         "--models", nargs="+", choices=MOTION_MODELS, default=list(MOTION_MODELS)
     )
     parser.add_argument(
+        "--write-prior",
+        metavar="FILE",
+        help="only write FILE (YAML): per model the occupancy_prior learned on "
+        "every recorded scene (the import's prior and process noise)",
+    )
+    parser.add_argument(
+        "--prior-alpha",
+        type=float,
+        default=StPlannerConfig().occupancy_alpha,
+        help="--write-prior: the miscoverage target of the prior",
+    )
+    parser.add_argument(
         "--no-process-noise",
         action="store_true",
         help="leave out the recorded scenes with the import's process noise",
     )
     args = parser.parse_args()
+    if args.write_prior:
+        if not 0.0 < args.prior_alpha < 1.0:
+            parser.error(f"--prior-alpha must be in (0, 1), got {args.prior_alpha}")
+        road = recorded_dataset(args.recorded, ROAD_VELOCITY_SIGMA, True)
+        write_priors(args.write_prior, road, args.models, args.prior_alpha)
+        return
     run(
         out=args.out,
         recorded=args.recorded,

@@ -301,6 +301,44 @@ def test_leave_one_scene_out_prior_learns_only_from_the_other_scenes():
         np.testing.assert_array_equal(priors[i], want[:n])
 
 
+def test_write_prior_writes_each_models_prior_from_every_scene(tmp_path):
+    # --write-prior: the YAML holds per model the prior `conformal_prior`
+    # learns from every given scene's errors (here one, the tutorial), to
+    # the millimetre; a bad alpha is one line, exit 2.
+    import yaml
+
+    coverage = _coverage_module()
+    from pfs_drake.prediction.calibration import conformal_prior
+
+    scene = str(SCENES / "ZAM_Tutorial-1_2_T-1.xml")
+    data = coverage.recorded_dataset(scene, coverage.ROAD_VELOCITY_SIGMA, True)
+    out = tmp_path / "prior.yaml"
+    coverage.write_priors(str(out), data, ["constant_velocity"], 0.05)
+    written = yaml.safe_load(out.read_text())
+    c, _, y, _ = coverage.evaluate(
+        data, "constant_velocity", {"occupancy": "calibrated"}
+    )
+    want = conformal_prior(np.hypot(*(y - c).transpose(2, 0, 1)), 0.05)[1:]
+    got = written["constant_velocity"]
+    assert 0 < len(got) <= len(want)
+    np.testing.assert_allclose(got, want[: len(got)], atol=5e-4)  # 3 decimals
+    bad = subprocess.run(
+        [
+            sys.executable,
+            str(ANALYSIS / "coverage.py"),
+            "--write-prior",
+            str(out),
+            "--prior-alpha",
+            "1.5",
+            "--recorded",
+            scene,
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "--prior-alpha" in bad.stderr, bad.stderr
+
+
 def test_prediction_error_per_model_on_recorded_traffic():
     # US-101 (NGSIM, 22 cars over 10 s) with the road-traffic velocity
     # prior: each model's median error at 1, 2, 4 s grows with the horizon,
