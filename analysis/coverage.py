@@ -38,6 +38,7 @@ from pfs_drake.estimator_config import MOTION_MODELS, EstimatorConfig
 from pfs_drake.model.obstacle import TrajectoryMotion
 from pfs_drake.prediction.calibration import (
     OccupancyPredictor,
+    conformal_prior,
     coverage,
     track_predictions,
 )
@@ -92,6 +93,14 @@ PER_SCENE = (
         "scaled, alpha 0.04",
         {**dict(OCCUPANCIES)["calibrated, measured, scaled"], "occupancy_alpha": 0.04},
     ),
+)
+# The per-scene occupancies with a calibration prior carried across
+# recordings (`occupancy_prior`): each scene's warm-up takes at least the
+# radii `conformal_prior` learns from the other scenes' prediction errors
+# (leave-one-scene-out: nothing of the scene itself).
+PRIOR_SCENE = (
+    ("scaled + prior", dict(OCCUPANCIES)["calibrated, measured, scaled"]),
+    ("scaled + prior, alpha 0.04", dict(PER_SCENE)["scaled, alpha 0.04"]),
 )
 TABLE_STEPS = (0.1, 0.2, 0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # s
 RADIUS_AT = (0.1, 1.0, 2.0, 4.0)  # s
@@ -471,14 +480,79 @@ def per_step(centres, radii, truth) -> dict:
     return {"n": n, "coverage": cov, "radius": radius, "error": err}
 
 
+def scene_errors(dataset: Dataset, model: str) -> list:
+    """Per case of `dataset` the (n, n_h) prediction errors |truth - centre|
+    [m] of its predictions (nan: no truth then; the predicted centres do not
+    depend on the occupancy settings)."""
+    errors = []
+    for case in dataset.cases:
+        c, _, y, _ = evaluate(
+            Dataset(dataset.name, [case]), model, {"occupancy": "calibrated"}
+        )
+        errors.append(np.hypot(*(y - c).transpose(2, 0, 1)))
+    return errors
+
+
+def prior_of(errors: list, alpha: float) -> list:
+    """The `occupancy_prior` that `conformal_prior` learns from the stacked
+    `errors` (a list of (n, n_h)): radii [m] of the steps 0.1, 0.2, ... s, up
+    to the last step before the first without enough errors."""
+    r = conformal_prior(np.concatenate(errors), alpha)[1:]
+    n = len(r) if np.all(np.isfinite(r)) else int(np.argmin(np.isfinite(r)))
+    return [float(x) for x in r[:n]]
+
+
+def loo_priors(dataset: Dataset, model: str, alpha: float) -> list:
+    """Per case of `dataset` the `occupancy_prior` learned on the other
+    cases' prediction errors alone (leave-one-scene-out, `prior_of`)."""
+    errors = scene_errors(dataset, model)
+    return [
+        prior_of([e for k, e in enumerate(errors) if k != i], alpha)
+        for i in range(len(errors))
+    ]
+
+
+def write_priors(path: str, dataset: Dataset, models, alpha: float) -> dict:
+    """Writes `path` (YAML): per model the `occupancy_prior` learned on every
+    case of `dataset` (`prior_of`), the prior for a recording not among
+    them (st_planner.occupancy_prior, with that estimator.model); returns
+    the dict written."""
+    import yaml
+
+    priors = {
+        m: [round(r, 3) for r in prior_of(scene_errors(dataset, m), alpha)]
+        for m in models
+    }
+    names = ", ".join(c.name for c in dataset.cases)
+    with open(path, "w") as f:
+        f.write(
+            f"# st_planner.occupancy_prior per estimator.model [m, steps of 0.1 s],\n"
+            f"# learned by analysis/coverage.py --write-prior at alpha {alpha:g}\n"
+            f"# on the {dataset.name}: {names}\n"
+        )
+        yaml.safe_dump(priors, f, default_flow_style=None, width=1000)
+    return priors
+
+
 def scene_rows(dataset: Dataset, model: str) -> list:
     """`per_step` of each scene of `dataset` and of all of them, for the
-    `PER_SCENE` occupancies: (scene, occupancy, per_step dict)."""
+    `PER_SCENE` occupancies and the `PRIOR_SCENE` ones with each scene's
+    leave-one-scene-out prior (`loo_priors`): (scene, occupancy, per_step
+    dict)."""
     rows = []
-    for label, settings in PER_SCENE:
+    variants = [(label, settings, None) for label, settings in PER_SCENE]
+    if len(dataset.cases) > 1:
+        for label, settings in PRIOR_SCENE:
+            # The prior at the variant's own miscoverage target.
+            alpha = settings.get("occupancy_alpha", StPlannerConfig().occupancy_alpha)
+            variants.append((label, settings, loo_priors(dataset, model, alpha)))
+    for label, settings, prior in variants:
         parts = []
-        for case in dataset.cases:
-            out = evaluate(Dataset(dataset.name, [case]), model, settings)
+        for i, case in enumerate(dataset.cases):
+            own = (
+                settings if prior is None else {**settings, "occupancy_prior": prior[i]}
+            )
+            out = evaluate(Dataset(dataset.name, [case]), model, own)
             parts.append(out)
             rows.append((case.name, label, per_step(*out[:3])))
         stacked = [np.concatenate([p[i] for p in parts]) for i in range(3)]
@@ -656,7 +730,11 @@ def run(
         "(after), both with measurement scores, and the scaled one with "
         "`occupancy_alpha: 0.04` (calibrated at 96 %: the first predictions "
         "of a recording, made before any score exists, miss about 1 % of "
-        "all); '-': no prediction reaches "
+        "all), and both scaled ones with a calibration prior carried across "
+        "recordings (`+ prior`: `occupancy_prior`, the radii per step that "
+        "`conformal_prior` learns from the other four scenes' prediction "
+        "errors, leave-one-scene-out, at the row's alpha; the warm-up of a "
+        "step without its own scores takes at least it); '-': no prediction reaches "
         "that step (the recording ends first). The set's size: the median "
         "radius at 0.1 / 1 / 2 / 4 s over the predictions whose truth exists "
         "then (the table above takes every prediction's).\n\n" + scene_table(per_scene)
@@ -691,11 +769,29 @@ def main():
         "--models", nargs="+", choices=MOTION_MODELS, default=list(MOTION_MODELS)
     )
     parser.add_argument(
+        "--write-prior",
+        metavar="FILE",
+        help="only write FILE (YAML): per model the occupancy_prior learned on "
+        "every recorded scene (the import's prior and process noise)",
+    )
+    parser.add_argument(
+        "--prior-alpha",
+        type=float,
+        default=StPlannerConfig().occupancy_alpha,
+        help="--write-prior: the miscoverage target of the prior",
+    )
+    parser.add_argument(
         "--no-process-noise",
         action="store_true",
         help="leave out the recorded scenes with the import's process noise",
     )
     args = parser.parse_args()
+    if args.write_prior:
+        if not 0.0 < args.prior_alpha < 1.0:
+            parser.error(f"--prior-alpha must be in (0, 1), got {args.prior_alpha}")
+        road = recorded_dataset(args.recorded, ROAD_VELOCITY_SIGMA, True)
+        write_priors(args.write_prior, road, args.models, args.prior_alpha)
+        return
     run(
         out=args.out,
         recorded=args.recorded,
