@@ -436,3 +436,15 @@ class StPlannerConfig:
         "reach_acceleration: how far ahead the guard holds (at most the horizon, "
         "and its price below a brake's: 4.2 s with the 8 s horizon)",
     )
+    # A nominal with slack (stretched) re-timed by a uniform slow-down keeps
+    # every brake into a dip of v_max(s) and every drive out of it (2 sign
+    # changes of u per dip); under a speed cap chosen to arrive at the same
+    # time it holds the cap instead (`control/st_planner/cruise.py`; issue 23, the
+    # sticky results page, "Riding a nominal's slack at a capped speed").
+    retime: str = setting(
+        "warp",
+        Choice(("warp", "cruise")),
+        "how the tracked nominal uses its slack to arrive at the nominal's final "
+        "time: warp (the time-optimal plan uniformly slowed) or cruise (the "
+        "time-optimal plan under the lowest speed cap that arrives in time)",
+    )

@@ -104,6 +104,9 @@ _MEASUREMENT = MEASUREMENT_SIZE  # the sensor's [x, y, yaw, valid, stamp]
 # (t0 [s], sigma0 [s], k [-]), whether it was re-timed, and when the tracked
 # plan's DP and QP ran [s] (a kept plan keeps it).
 _BOOK = 9
+# Speeds [m/s] this close to the final arc are on it (the plans' speeds and
+# the arc's square root differ by ~1e-14 m/s where a plan brakes along it).
+_ON_ARC = 1e-9
 
 
 class FinalArc:
@@ -151,7 +154,11 @@ class FinalArc:
         at the goal."""
         if self.a_b <= 0.0:
             return False
-        return s_r >= self.s_f - self.near or v_r >= self.speed(s_r)
+        # A reference on the arc up to rounding is on it: the capped plans of
+        # `retime: cruise` brake into the goal along the arc itself, and a
+        # strict test flipped between the arc and the plan every few ticks
+        # (+-33 N: four sign changes of u in the last 0.2 s, measured).
+        return s_r >= self.s_f - self.near or v_r >= self.speed(s_r) - _ON_ARC
 
     def takes_over(self, s: float, s_r: float, v_r: float, a_r: float = 0.0) -> bool:
         """Whether the robot at s [m] tracks the arc instead of the reference
@@ -240,7 +247,8 @@ class StPlannerController(ControllerPorts):
         # s | v | a | lo | hi | the side timers' challenger and since [s]
         # per obstacle | the fail-safe's t0 [s] (NaN: none) | its s | v | a |
         # the drive hysteresis' braking flag | per obstacle the last side it
-        # had (pass / yield; 0 none) and when [s] (`side_memory`).
+        # had (pass / yield; 0 none) and when [s] (`side_memory`) | the
+        # re-timing's speed cap [m/s] (`retime: cruise`; inf: none).
         self._o_rows = _CTRL
         self._o_book = _CTRL + ALARM_SIZE * num_obstacles
         self._o_info = self._o_book + _BOOK
@@ -249,15 +257,17 @@ class StPlannerController(ControllerPorts):
         self._o_fs = self._o_timers + 2 * num_obstacles
         self._o_braking = self._o_fs + 1 + 3 * n_k
         self._o_memory = self._o_braking + 1
-        size = self._o_memory + 2 * num_obstacles
+        self._o_cap = self._o_memory + 2 * num_obstacles
+        size = self._o_cap + 1
         initial = np.zeros(size)
         initial[self._o_timers + num_obstacles : self._o_fs + 1] = np.nan
-        initial[self._o_memory + num_obstacles :] = np.nan
+        initial[self._o_memory + num_obstacles : self._o_cap] = np.nan
         initial[self._o_book] = -np.inf  # never replanned
-        initial[self._o_book + 4 : self._o_book + 7] = planner.initial_retiming()
-        if planner.params.dip_budget > 0:
-            # The planner's reference (the filled plan) from the start, not
-            # the nominal input the other controllers track.
+        self._set_retiming(initial, planner.initial_retiming())
+        if planner.params.dip_budget > 0 or np.isfinite(initial[self._o_cap]):
+            # The planner's reference (the filled plan, or the capped one of
+            # `retime: cruise`) from the start, not the nominal input the
+            # other controllers track.
             initial[self._o_book + 7] = 1.0
         initial[self._o_info] = PLAN_NOMINAL
         initial[self._o_info + 1 : self._o_info + 4] = np.nan
@@ -299,6 +309,17 @@ class StPlannerController(ControllerPorts):
         output.SetFromVector(np.concatenate([[t0, status], profile]))
 
     # ------------------------------------------------------------ update
+    def _retiming(self, x) -> tuple[float, ...]:
+        """The stored re-timing (t0, sigma0, k, cap) of the nominal."""
+        ob = self._o_book
+        return (*(float(c) for c in x[ob + 4 : ob + 7]), float(x[self._o_cap]))
+
+    def _set_retiming(self, x, retiming) -> None:
+        """Store a re-timing (t0, sigma0, k[, cap]) in the state x."""
+        ob = self._o_book
+        x[ob + 4 : ob + 7] = retiming[:3]
+        x[self._o_cap] = retiming[3] if len(retiming) > 3 else np.inf
+
     def _profile(self, x):
         n = self._n_k
         o = self._o_prof
@@ -311,7 +332,7 @@ class StPlannerController(ControllerPorts):
         if status == PLAN_NOMINAL:
             if x[ob + 7] < 0.5:
                 return tuple(float(c) for c in nominal_in)
-            s, v, a = self.planner.reference_at(x[ob + 4 : ob + 7], t)
+            s, v, a = self.planner.reference_at(self._retiming(x), t)
             return float(s), float(v), float(a)
         s, v, a = self._profile(x)
         return evaluate_profile(
@@ -365,9 +386,7 @@ class StPlannerController(ControllerPorts):
             )
             was_nominal = x[self._o_info] == PLAN_NOMINAL
             retiming = (
-                tuple(x[ob + 4 : ob + 7])
-                if was_nominal
-                else self.planner.retiming_from(t, s)
+                self._retiming(x) if was_nominal else self.planner.retiming_from(t, s)
             )
             ests, covs, counts = [], [], []
             for est, cov, status in estimates():
@@ -432,7 +451,7 @@ class StPlannerController(ControllerPorts):
                 x[self._o_fs] = t
                 x[self._o_fs + 1 : self._o_braking] = np.concatenate(plan.failsafe)
             if plan.status == PLAN_NOMINAL and not was_nominal:
-                x[ob + 4 : ob + 7] = retiming
+                self._set_retiming(x, retiming)
                 x[ob + 7] = 1.0
             x[ob] = t
             x[ob + 2] = t

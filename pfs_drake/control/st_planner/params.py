@@ -249,6 +249,10 @@ class StPlannerParams:
             `_REACH` (`reach.reachable_mask`; 0: off).
         reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
             and short enough that its price cannot add up to a brake).
+        retime: "warp" (the re-timed nominal is the time-optimal plan slowed
+            uniformly to arrive at the nominal's final time) or "cruise" (the
+            time-optimal plan under the lowest speed cap that arrives by
+            then; `pfs_drake.control.st_planner.cruise`).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -314,6 +318,7 @@ class StPlannerParams:
     arc_entry: str = default_of(StPlannerConfig, "arc_entry")
     reach_acceleration: float = default_of(StPlannerConfig, "reach_acceleration")
     reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
+    retime: str = default_of(StPlannerConfig, "retime")
 
     @property
     def settle_threshold(self) -> float:
@@ -491,6 +496,7 @@ class StPlannerParams:
             ("unmeasured_velocity", ("cover", "confirm")),
             ("lookahead_levels", ("inflated", "graded")),
             ("prediction", ("estimator", "constant_velocity")),
+            ("retime", ("warp", "cruise")),
         ):
             value = getattr(self, name)
             if value not in choices:

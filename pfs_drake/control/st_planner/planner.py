@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from pfs_drake.control.st_planner.cruise import CruisePlans, _Retiming
 from pfs_drake.control.st_planner.dips import capped_band, filled_plan
 from pfs_drake.control.st_planner.dp import _DynamicProgram
 from pfs_drake.control.st_planner.dp_loops import _DpLoops
@@ -75,7 +76,7 @@ def _union(per_obstacle, times, s_grid) -> np.ndarray:
     return union
 
 
-class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
+class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops, _Retiming):
     """The s-t planner of one scenario (see the module docstring).
 
     Args:
@@ -112,6 +113,13 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             self.band, optimal = band, filled
         self.optimal, self.nominal = optimal, nominal
         self.params = params
+        # `retime: cruise` (issue 23): a nominal with slack is ridden at a
+        # capped speed instead of uniformly slowed (`cruise.CruisePlans`).
+        self.cruise = (
+            CruisePlans(optimal, params.final_braking)
+            if params.retime == "cruise"
+            else None
+        )
         self.clearance = float(
             params.clearance if params.clearance is not None else clearance
         )
@@ -304,38 +312,6 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             return None
         return status, s, v, a, bool(jerk_form), float(made_at)
 
-    def initial_retiming(self) -> tuple[float, float, float]:
-        """The re-timing (t0, sigma0, k) that reproduces the nominal plan (with
-        `dip_budget`, the filled plan stretched to the nominal's final time
-        if that is later, else itself)."""
-        return 0.0, 0.0, min(1.0, self.optimal.final_time / self.nominal.final_time)
-
-    def retiming_from(self, t: float, s: float) -> tuple[float, float, float]:
-        """The nominal re-timed from (t [s], s [m]) to arrive at the nominal
-        final time T if the time-optimal remainder allows, else as early as
-        it allows: (t0, sigma0, k) with reference s_opt(sigma0 + k (t' - t0))."""
-        sigma0 = float(self.optimal.t_of_s(min(max(s, 0.0), self.s_f)))
-        remaining_opt = self.optimal.final_time - sigma0
-        remaining_nom = self.nominal.final_time - t
-        k = 1.0 if remaining_nom <= remaining_opt else remaining_opt / remaining_nom
-        return float(t), sigma0, float(max(k, 1e-3))
-
-    def reference_at(self, retiming, times):
-        """(s, v, a) of the re-timed nominal at absolute times [s]:
-        s_opt(sigma0 + k (t - t0)), k s_opt', k^2 s_opt''."""
-        t0, sigma0, k = retiming
-        sig = np.maximum(sigma0 + k * (np.asarray(times, float) - t0), 0.0)
-        opt = self.optimal
-        return (
-            np.asarray(opt.s_n(sig), float),
-            k * np.asarray(opt.v_n(sig), float),
-            k * k * np.asarray(opt.vdot_n(sig), float),
-        )
-
-    def reference(self, t: float, retiming):
-        """The re-timed nominal at the knots t + tau: (s, v, a)."""
-        return self.reference_at(retiming, t + self.tau)
-
     def _keep_penalty(self, occs, previous) -> np.ndarray | None:
         """Per knot and cell, w_keep for being on the other side of an obstacle
         than the previous replan decided (decision hysteresis)."""
@@ -454,7 +430,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
 
         estimates / covariances: per obstacle the estimator's 8-vector and
         8x8 covariance (None for an unknown obstacle). retiming: the
-        reference (t0, sigma0, k) (`retiming_from`; None: the nominal plan).
+        reference (t0, sigma0, k[, cap]) (`retiming_from`; None: the nominal plan).
         previous_decisions: the last replan's decisions, kept unless the
         other side is better by more than `w_keep` per second on it.
         resuming: the robot follows a plan and `retiming` starts at its
