@@ -21,6 +21,13 @@ checkpoints:
 - `approach`: at s_f - 0.3 m (the final braking down to there);
 - `arrival`: T - T* (the last 0.3 m and the arrival test).
 
+Also `edge`: the time [s] the near-edge saturation's margin costs, summed
+over the log's rows flagged `saturated` with the robot within the margin
+below v_max(s): dt (v_max(s) / v - 1), the time the row would take at
+v_max(s) instead (the reference rides the band's edge exactly; the
+saturation holds the robot's sigma gap below it once it is inside the
+margin, `controller.saturation_margin`).
+
 Prints per run and the medians (also per family) of the increments, in
 seconds and as fractions of T*.
 """
@@ -69,10 +76,19 @@ def braking_start(t, s, v) -> float:
 def _log(folder: Path, sid: str):
     with open(folder / "runs" / sid / "st_planner" / "log.csv", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    return (
-        np.array([float(r["t"]) for r in rows]),
-        np.array([float(r["s"]) for r in rows]),
-    )
+    return {
+        name: np.array([float(r[name]) for r in rows])
+        for name in ("t", "s", "v", "saturated")
+    }
+
+
+def edge_time(log: dict, band, margin: float) -> float:
+    """The `edge` time [s] of the module docstring."""
+    t, s, v = log["t"], log["s"], log["v"]
+    v_max = band.v_max_at(np.clip(s, band.s[0], band.s[-1]))
+    dt = np.diff(t, append=t[-1])
+    near = (log["saturated"] > 0.5) & (v > 0.05) & (v >= v_max - margin - 1e-9)
+    return float(np.sum(dt[near] * (v_max[near] / v[near] - 1.0)))
 
 
 def run_losses(spec, index: int, entry, row: dict, folder: Path) -> dict:
@@ -90,14 +106,17 @@ def run_losses(spec, index: int, entry, row: dict, folder: Path) -> dict:
         v_start=sc.plan.v_start,
     )
     t_r, s_r, v_r = ref.t, ref.s, ref.v
-    t, s = _log(folder, sid)
+    log = _log(folder, sid)
+    t, s = log["t"], log["s"]
     L = g.offline.path.length
     s_b = min(braking_start(t_r, s_r, v_r), L - 0.3)
     lag = {}
     for name, at in (("start", 0.5), ("cruise", s_b), ("approach", L - 0.3)):
         lag[name] = first_time(t, s, at) - first_time(t_r, s_r, at)
     lag["arrival"] = float(row["final_time"]) - float(row["T_star"])
-    return {"lag": lag, "T_star": float(row["T_star"]), "s_b": s_b, "L": L}
+    edge = edge_time(log, g.offline.band, sc.controller.saturation_margin)
+    T = float(row["T_star"])
+    return {"lag": lag, "T_star": T, "s_b": s_b, "L": L, "edge": edge}
 
 
 def main() -> None:
@@ -138,19 +157,22 @@ def main() -> None:
         for fam in ("all", r["family"]):
             for name, d in parts.items():
                 increments[fam][name].append(d / T)
+            increments[fam]["edge"].append(out["edge"] / T)
         ratios.append(float(r["final_time"]) / T)
         if args.verbose:
             cells = " ".join(f"{n} {parts[n]:+.3f}" for n in CHECKPOINTS)
+            cells += f" edge {out['edge']:.3f}"
             print(
                 f"{r['scenario_id']:18s} T* {T:6.2f} T/T* {ratios[-1]:.3f} "
                 f"s_b {out['s_b']:5.2f}/{out['L']:5.2f}  {cells}"
             )
     print(f"{len(rows)} runs, median T/T* {statistics.median(ratios):.4f}")
     print("median increment of the lag behind the reference, fraction of T*:")
-    print("family          n  " + " ".join(f"{n:>9s}" for n in CHECKPOINTS))
+    names = (*CHECKPOINTS, "edge")
+    print("family          n  " + " ".join(f"{n:>9s}" for n in names))
     for fam, parts in increments.items():
         n = len(parts["start"])
-        cells = " ".join(f"{statistics.median(parts[c]):+9.4f}" for c in CHECKPOINTS)
+        cells = " ".join(f"{statistics.median(parts[c]):+9.4f}" for c in names)
         print(f"{fam:14s} {n:3d}  {cells}")
 
 

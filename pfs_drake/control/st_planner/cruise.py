@@ -65,7 +65,7 @@ def capped_sigma(plan: NominalPlan, cap: float, final=None) -> np.ndarray:
     if not cap > 0:
         raise ValueError(f"cruise cap must be positive, got {cap}")
     steps = SigmaSteps(plan.profile)
-    sigma_max = np.minimum(np.asarray(plan.band.v_max, float) ** 2, cap * cap)
+    sigma_max = np.minimum(np.asarray(plan.band.v_max, float) ** 2, cap**2)
     if final is not None:
         sigma_max = np.minimum(sigma_max, final)
     gain = steps.forward_gain.tolist()
