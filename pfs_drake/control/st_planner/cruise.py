@@ -122,7 +122,11 @@ class CruisePlans:
         own = float(self.plan.final_time - self.plan.t_of_s(s))
         if not remaining > own + _TIME_TOL:
             return math.inf
-        lo, hi = 0.0, self.v_top
+        # Never below the plan's start speed: a cap under it would start the
+        # reference slower than the robot (v_start > 0).
+        lo, hi = float(self.plan.v_grid[0]), self.v_top
+        if lo > 0 and self._remaining(lo, s) <= remaining + _TIME_TOL:
+            return lo
         for _ in range(_BISECTION_STEPS):
             mid = 0.5 * (lo + hi)
             if mid <= 0.0:
