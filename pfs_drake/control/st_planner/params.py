@@ -258,6 +258,10 @@ class StPlannerParams:
             h = 1, 2, ... learned on other recordings, the least warm-up
             radius of a step without its own scores (a list is stored as a
             tuple; `OccupancyPredictor`).
+        retime: "warp" (the re-timed nominal is the time-optimal plan slowed
+            uniformly to arrive at the nominal's final time) or "cruise" (the
+            time-optimal plan under the lowest speed cap that arrives by
+            then; `pfs_drake.control.st_planner.cruise`).
     """
 
     horizon: float = default_of(StPlannerConfig, "horizon")
@@ -325,6 +329,7 @@ class StPlannerParams:
     reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
     side_clearance: float = default_of(StPlannerConfig, "side_clearance")
     occupancy_prior: tuple = ()
+    retime: str = default_of(StPlannerConfig, "retime")
 
     @property
     def settle_threshold(self) -> float:
@@ -511,6 +516,7 @@ class StPlannerParams:
             ("unmeasured_velocity", ("cover", "confirm")),
             ("lookahead_levels", ("inflated", "graded")),
             ("prediction", ("estimator", "constant_velocity")),
+            ("retime", ("warp", "cruise")),
         ):
             value = getattr(self, name)
             if value not in choices:
