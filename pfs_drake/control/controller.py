@@ -17,7 +17,7 @@ import numpy as np
 from pfs_drake.control import laws
 from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains, c_upper_bound
 from pfs_drake.control.ports import ControllerPorts, ControllerState, NominalInput
-from pfs_drake.model.dynamics import path_coefficients
+from pfs_drake.model.dynamics import path_coefficients, scalar_path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
 from pfs_drake.prediction.classifier import ALARM_SIZE, ObstacleAlarm
@@ -137,6 +137,9 @@ class PfsController(ControllerPorts):
             if num_obstacles
             else None
         )
+        # Whether `compute` is this class's (`Update` then skips its copy of
+        # the rows).
+        self._own_compute = type(self).compute is PfsController.compute
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self.Update)
         # A forced update runs the same tick on demand (unit tests, analysis).
         self.DeclareForcedDiscreteUpdateEvent(self.Update)
@@ -190,14 +193,19 @@ class PfsController(ControllerPorts):
         `previous` is the last tick's `ControllerState` (its mode and tau
         matter only for `resume="retime"`); None means a first tick.
         """
+        return self._compute(t, state, nominal, self.used_rows(obstacles), previous)
+
+    def _compute(self, t, state, nominal, rows, previous) -> ControllerState:
+        """`compute` given the rows (n, 6) as the law reads them
+        (`used_rows`), which it does not modify."""
         s, v = float(state[0]), float(state[1])
         prev_mode = TRACKING if previous is None else int(previous.mode)
         tau = 0.0 if previous is None else float(previous.tau)
         # Python floats (the same values): numpy scalars would make the
         # law's arithmetic several times slower, with the same IEEE results.
         nom = NominalInput(np.asarray(nominal, float).tolist())
-        M, a, gz = (float(x) for x in path_coefficients(self._path, self._robot, s))
-        rows = self.used_rows(obstacles)
+        M, a, gz = scalar_path_coefficients(self._path, self._robot, s)
+        M, a, gz = float(M), float(a), float(gz)
         alarming = rows[:, _F_A] > 0.5
         if self.forced_mode == "alarming" or (
             self.forced_mode is None
@@ -247,25 +255,23 @@ class PfsController(ControllerPorts):
         t = context.get_time()
         held = context.get_discrete_state(self._xd).get_value()
         previous = ControllerState(held[: self._num_fields])
-        obstacles = []
+        rows = np.empty((0, ALARM_SIZE))
         if self.num_obstacles:
             last_on = context.get_discrete_state(self._last_on).get_value()
             in_set = held[self._num_fields :: ALARM_SIZE] > 0.5
             rows, last_on = self.held_rows(
                 t, self._obstacles.Eval(context), last_on, in_set
             )
-            obstacles = rows.reshape(-1)
             discrete_state.set_value(self._last_on, last_on)
-        x = self.compute(
-            t,
-            self._state.Eval(context),
-            self._nominal.Eval(context),
-            obstacles,
-            previous=previous,
-        )
+        # Without a forced mode the rows the law reads are the held rows
+        # (`used_rows` would copy them unchanged).
+        used = rows if self.forced_mode is None else self.used_rows(rows)
+        state, nominal = self._state.Eval(context), self._nominal.Eval(context)
+        if self._own_compute:
+            x = self._compute(t, state, nominal, used, previous)
+        else:  # a subclass's law (the baselines override `compute`)
+            x = self.compute(t, state, nominal, rows.reshape(-1), previous)
         if self.num_obstacles:
-            # Without a forced mode the rows the law used are the held rows.
-            used = obstacles if self.forced_mode is None else self.used_rows(obstacles)
             x = np.concatenate([x[:], used.reshape(-1)])
         else:
             x = x[:]

@@ -34,11 +34,7 @@ def path_coefficients(
         M = robot.mass + robot.I_c * q.f**2
         return M, robot.I_c * q.f * q.f_prime, robot.mass * robot.gravity * q.z_prime
     if isinstance(s, float) or np.ndim(s) == 0:
-        # Scalar fast path: the integrator calls this many times per step.
-        f, f_prime, z_prime = path.curvature_terms(s)
-        I_c = robot.I_c
-        M = robot.mass + I_c * f**2
-        return M, I_c * f * f_prime, robot.mass * robot.gravity * z_prime
+        return scalar_path_coefficients(path, robot, s)
     s = np.asarray(s, dtype=float)
     f, df = path.f(s), path.f_prime(s)
     I_c = robot.I_c
@@ -46,6 +42,16 @@ def path_coefficients(
     a = I_c * f * df
     gravity_force = robot.mass * robot.gravity * path.z_prime(s)
     return M, a, gravity_force
+
+
+def scalar_path_coefficients(path: Path, robot: Robot, s: float):
+    """`path_coefficients` at one float arc length `s` [m] (the fast path
+    the controller and the integrator's callers take at every tick): (M
+    [kg], a [kg/m], m g z' [N])."""
+    f, f_prime, z_prime = path.curvature_terms(s)
+    I_c = robot.I_c
+    M = robot.mass + I_c * f**2
+    return M, I_c * f * f_prime, robot.mass * robot.gravity * z_prime
 
 
 def path_acceleration(path: Path, robot: Robot, s, v, u) -> np.ndarray:

@@ -134,11 +134,20 @@ class ConvexPolygon:
     def posed(self, yaw: float, translation) -> ConvexPolygon:
         """This polygon rotated by `yaw` (rad) about the origin, then translated [m]."""
         R = rotation_2d(yaw)
-        p = np.asarray(translation, dtype=float).reshape(2)
+        if type(translation) is tuple and len(translation) == 2:
+            # The per-tick callers' (x, y): the same array without asarray's
+            # dtype dispatch and the reshape.
+            p = np.array(translation, dtype=float)
+        else:
+            p = np.asarray(translation, dtype=float).reshape(2)
         rotated = self._vertices_and_normals @ R.T
         n = len(self.vertices)
         A = rotated[n:]
-        return ConvexPolygon(vertices=rotated[:n] + p, A=A, b=self.b + A @ p)
+        # Not the dataclass's __init__ (three object.__setattr__ calls of a
+        # frozen dataclass): the same fields, set once.
+        out = object.__new__(ConvexPolygon)
+        out.__dict__.update(vertices=rotated[:n] + p, A=A, b=self.b + A @ p)
+        return out
 
     def contains(self, point, tol: float = 0.0) -> bool:
         """Whether `point` [m] satisfies `A x <= b + tol`."""

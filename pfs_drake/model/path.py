@@ -364,6 +364,12 @@ class Path:
         last_s, last = self._last_terms
         if s == last_s and s != 0.0:  # see `point`
             return last
+        # `point`'s answer at s has these three fields, by the same
+        # operations (the log's wheel columns ask for every tick's s after
+        # the run, which the classifier posed the robot at).
+        found = self._points.get(s)
+        if found is not None and s != 0.0:
+            return found.f, found.f_prime, found.z_prime
         _, _, _, _, x1, y1, z1, x2, y2, x3, y3 = self._horner(s)
         den = x1**2 + y1**2
         num = x1 * y2 - y1 * x2

@@ -39,16 +39,33 @@ class RobotPose:
         xy: r(s), (2,) [m].
         tangent: dr_xy/ds, the horizontal part of the unit tangent, (2,) [-].
         f: body yaw per metre of path [rad/m].
+        rx, ry, tx, ty: the entries of `xy` and `tangent` as Python floats
+            (the scalar path reads these; the arrays are formed on first use).
         Vc, Ac_bar, b: for the vectorised path, the posed vertices x + iy
             [m], the conjugated unit edge normals and the offsets [m] (formed
             on first use: the scalar path does not need them).
     """
 
-    __slots__ = ("polygon", "xy", "tangent", "f", "_complex")
+    __slots__ = ("polygon", "rx", "ry", "tx", "ty", "f", "_xy", "_tangent", "_complex")
 
     def __init__(self, polygon: ConvexPolygon, xy, tangent, f: float):
-        self.polygon, self.xy, self.tangent, self.f = polygon, xy, tangent, f
-        self._complex = None
+        self.polygon, self.f = polygon, f
+        rx, ry = xy
+        tx, ty = tangent
+        self.rx, self.ry, self.tx, self.ty = float(rx), float(ry), float(tx), float(ty)
+        self._xy = self._tangent = self._complex = None
+
+    @property
+    def xy(self) -> np.ndarray:
+        if self._xy is None:
+            self._xy = np.array([self.rx, self.ry])
+        return self._xy
+
+    @property
+    def tangent(self) -> np.ndarray:
+        if self._tangent is None:
+            self._tangent = np.array([self.tx, self.ty])
+        return self._tangent
 
     def _forms(self):
         if self._complex is None:
@@ -56,8 +73,8 @@ class RobotPose:
             self._complex = (
                 _c(p.vertices),
                 _c(p.A).conj(),
-                complex(self.xy[0], self.xy[1]),
-                complex(self.tangent[0], self.tangent[1]),
+                complex(self.rx, self.ry),
+                complex(self.tx, self.ty),
             )
         return self._complex
 
@@ -85,8 +102,8 @@ class RobotPose:
 def robot_pose(path, footprint: ConvexPolygon, s: float) -> RobotPose:
     """The `RobotPose` of `footprint` at arc length `s` [m] of `path`."""
     q = path.point(s)
-    xy = np.array([q.x, q.y])
-    return RobotPose(footprint.posed(q.theta, xy), xy, np.array([q.tx, q.ty]), q.f)
+    xy = (q.x, q.y)
+    return RobotPose(footprint.posed(q.theta, xy), xy, (q.tx, q.ty), q.f)
 
 
 class ObstacleGroup:

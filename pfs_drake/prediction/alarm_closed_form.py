@@ -131,6 +131,14 @@ def swept_maxima(
     check_polygon(obstacle, "obstacle")
     rx, ry = _velocity_2d(v_robot, "v_robot")
     ox, oy = _velocity_2d(v_obstacle, "v_obstacle")
+    return _swept_maxima(robot, rx, ry, obstacle, ox, oy)
+
+
+def _swept_maxima(
+    robot: ConvexPolygon, rx: float, ry: float, obstacle: ConvexPolygon, ox, oy
+) -> SweptMaxima:
+    """`swept_maxima` of checked inputs: the polygons and the velocities'
+    finite float components (rx, ry), (ox, oy) [m/s]."""
     speed_r = math.hypot(rx, ry)
     speed_o = math.hypot(ox, oy)
     if speed_r < REST_SPEED:
@@ -193,6 +201,13 @@ def collision_interval(
     check_polygon(obstacle, "obstacle")
     rx, ry = _velocity_2d(v_robot, "v_robot")
     ox, oy = _velocity_2d(v_obstacle, "v_obstacle")
+    return _collision_interval(robot, rx, ry, obstacle, ox, oy)
+
+
+def _collision_interval(
+    robot: ConvexPolygon, rx: float, ry: float, obstacle: ConvexPolygon, ox, oy
+) -> CollisionInterval:
+    """`collision_interval` of checked inputs (as `_swept_maxima`)."""
     interval = _overlap_times(robot, obstacle, rx - ox, ry - oy)
     if interval is None:
         return CollisionInterval(math.inf, -math.inf, LpStatus.INFEASIBLE)
@@ -231,10 +246,33 @@ def alarm(
     mode = _check_mode(mode)
     lambda_alarm = _check_horizon(lambda_alarm, "lambda_alarm")
     mu_alarm = _check_horizon(mu_alarm, "mu_alarm")
+    check_polygon(robot, "robot")
+    check_polygon(obstacle, "obstacle")
+    rx, ry = _velocity_2d(v_robot, "v_robot")
+    ox, oy = _velocity_2d(v_obstacle, "v_obstacle")
+    return alarm_floats(robot, rx, ry, obstacle, ox, oy, lambda_alarm, mu_alarm, mode)
+
+
+def alarm_floats(
+    robot: ConvexPolygon,
+    rx: float,
+    ry: float,
+    obstacle: ConvexPolygon,
+    ox: float,
+    oy: float,
+    lambda_alarm: float,
+    mu_alarm: float,
+    mode: AlarmMode,
+) -> AlarmResult:
+    """`alarm` of inputs already checked, for a per-tick caller that checked
+    them once (the classifier): the posed polygons [m], the velocities'
+    finite float components (rx, ry), (ox, oy) [m/s], the horizons as floats
+    >= 0 [s] and an `AlarmMode`. The same operations as `alarm`, which
+    checks its arguments and calls this."""
     if mode is AlarmMode.PAPER:
         return _paper_alarm(
-            swept_maxima(robot, v_robot, obstacle, v_obstacle), lambda_alarm, mu_alarm
+            _swept_maxima(robot, rx, ry, obstacle, ox, oy), lambda_alarm, mu_alarm
         )
     return _time_consistent_alarm(
-        collision_interval(robot, v_robot, obstacle, v_obstacle), lambda_alarm, mu_alarm
+        _collision_interval(robot, rx, ry, obstacle, ox, oy), lambda_alarm, mu_alarm
     )

@@ -17,6 +17,7 @@ alarm, follows the model's curved prediction (docs/prediction.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,7 @@ from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
 from pfs_drake.prediction.alarm_batch import ObstacleGroup, RobotPose
 from pfs_drake.prediction.alarm_batch import robot_pose as _robot_pose
+from pfs_drake.prediction.alarm_closed_form import alarm_floats
 from pfs_drake.prediction.alarm_function import AlarmLp, AlarmMode, alarm
 from pfs_drake.prediction.distance import (
     DistanceProgram,
@@ -267,24 +269,34 @@ class AlarmClassifier(LeafSystem):
         general path (it runs at every tick)."""
         p = self.params
         robot, f = pose.polygon, pose.f
-        rx, ry = pose.xy.tolist()
-        tx, ty = pose.tangent.tolist()
+        rx, ry, tx, ty = pose.rx, pose.ry, pose.tx, pose.ty
         V_r = (v * tx, v * ty)  # the elements of v * tangent
+        # The checks `alarm` and `polygon_distance_floats` would repeat for
+        # every obstacle and tick are made here once: the polygons are
+        # `ConvexPolygon`s, the horizons were checked by `AlarmParams`, and
+        # a non-finite velocity takes the checked call, which names it.
+        finite = math.isfinite(V_r[0]) and math.isfinite(V_r[1])
+        lambda_alarm, mu_alarm = float(p.lambda_alarm), float(p.mu_alarm)
         rows = np.empty((self.num_obstacles, 6))
         for j, (polygon, est) in enumerate(zip(self._obstacle_polygons, estimates)):
             x, y, vx, vy, _, _, yaw, yaw_rate = np.asarray(est, dtype=float).tolist()
             obstacle = polygon.posed(yaw, (x, y))
-            res = alarm(
-                robot,
-                V_r,
-                obstacle,
-                (vx, vy),
-                lambda_alarm=p.lambda_alarm,
-                mu_alarm=p.mu_alarm,
-                mode=self._mode,
-            )
+            if finite and math.isfinite(vx) and math.isfinite(vy):
+                res = alarm_floats(
+                    robot, *V_r, obstacle, vx, vy, lambda_alarm, mu_alarm, self._mode
+                )
+            else:
+                res = alarm(
+                    robot,
+                    V_r,
+                    obstacle,
+                    (vx, vy),
+                    lambda_alarm=p.lambda_alarm,
+                    mu_alarm=p.mu_alarm,
+                    mode=self._mode,
+                )
             d, _, xx, xy, yx, yy, nx, ny, _, _ = polygon_distance_floats(
-                robot, obstacle
+                robot, obstacle, check=False
             )
             dd_ds, dd_dt = distance_derivatives_floats(
                 nx, ny, xx, xy, yx, yy, rx, ry, tx, ty, f, vx, vy, yaw_rate, x, y

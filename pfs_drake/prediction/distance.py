@@ -538,13 +538,14 @@ def polygon_distance(robot: ConvexPolygon, obstacle: ConvexPolygon) -> DistanceR
     )
 
 
-def polygon_distance_floats(robot: ConvexPolygon, obstacle: ConvexPolygon) -> tuple:
-    """`polygon_distance` as plain floats, for per-tick callers that read
-    them (the alarm classifier): (distance, signed_distance, x*_x, x*_y,
-    y*_x, y*_y, n_x, n_y, robot_feature, obstacle_feature) [m, -]; the same
-    floats as the `DistanceResult`'s fields, without building its arrays."""
-    check_polygon(robot, "robot")
-    check_polygon(obstacle, "obstacle")
+def polygon_distance_floats(robot, obstacle, check: bool = True) -> tuple:
+    """`polygon_distance` as plain floats for per-tick callers (the alarm
+    classifier; `check=False`: no type checks of polygons it posed itself):
+    (distance, signed_distance, x*_x, x*_y, y*_x, y*_y, n_x, n_y,
+    robot_feature, obstacle_feature) [m, -], the `DistanceResult`'s floats."""
+    if check:
+        check_polygon(robot, "robot")
+        check_polygon(obstacle, "obstacle")
     rv = robot.vertices.tolist()
     ov = obstacle.vertices.tolist()
     if len(rv) * len(ov) >= _NUMPY_SAT_MIN_PAIRS:
