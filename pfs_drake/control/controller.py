@@ -16,7 +16,7 @@ import numpy as np
 
 from pfs_drake.control import laws
 from pfs_drake.control.laws import ALARMING, TRACKING, PfsGains, c_upper_bound
-from pfs_drake.control.ports import ControllerPorts, ControllerState, NominalInput
+from pfs_drake.control.ports import ControllerPorts, ControllerState
 from pfs_drake.model.dynamics import path_coefficients, scalar_path_coefficients
 from pfs_drake.model.path import Path
 from pfs_drake.model.robot import Robot
@@ -203,7 +203,9 @@ class PfsController(ControllerPorts):
         tau = 0.0 if previous is None else float(previous.tau)
         # Python floats (the same values): numpy scalars would make the
         # law's arithmetic several times slower, with the same IEEE results.
-        nom = NominalInput(np.asarray(nominal, float).tolist())
+        # The `NominalInput` fields as a list (a namedview per tick costs
+        # more than the law).
+        nom = np.asarray(nominal, float).tolist()
         M, a, gz = scalar_path_coefficients(self._path, self._robot, s)
         M, a, gz = float(M), float(a), float(gz)
         alarming = rows[:, _F_A] > 0.5
@@ -236,16 +238,12 @@ class PfsController(ControllerPorts):
                     tau = t - float(self._plan.t_of_s(s_clip))
                 if tau != 0.0:
                     t_plan = max(t - tau, 0.0)
-                    nom = NominalInput(
-                        [
-                            float(self._plan.s_n(t_plan)),
-                            float(self._plan.v_n(t_plan)),
-                            float(self._plan.vdot_n(t_plan)),
-                        ]
-                    )
-            u, V, Vdot, *_ = laws.tracking_law(
-                M, a, gz, s, v, nom.s_n, nom.v_n, nom.vdot_n, self.gains
-            )
+                    nom = [
+                        float(self._plan.s_n(t_plan)),
+                        float(self._plan.v_n(t_plan)),
+                        float(self._plan.vdot_n(t_plan)),
+                    ]
+            u, V, Vdot, *_ = laws.tracking_law(M, a, gz, s, v, *nom, self.gains)
             mode = TRACKING
         return ControllerState(
             [float(u), mode, float(V), float(Vdot), s, v, t, tau, *nom[:]]

@@ -83,6 +83,11 @@ def _select(mask: np.ndarray):
     return slice(None) if np.count_nonzero(mask) == len(mask) else np.flatnonzero(mask)
 
 
+# Up to this many obstacles the predicted means' usual case is tested on
+# Python floats (`_few_predicted_means`).
+_FEW = 4
+_PI, _TWO_PI = np.pi, 2.0 * np.pi
+
 # The identity of the Joseph form (`_kalman_update`), built once.
 _EYE = np.eye(NUM_STATES)
 _EYE.setflags(write=False)
@@ -536,6 +541,10 @@ class ObstacleEstimatorBank(LeafSystem):
         n = self.num_obstacles
         xd = context.get_discrete_state
         status = xd(self._status).get_value()
+        if n <= _FEW and self._linear_means:
+            out = self._few_predicted_means(context, status, xd)
+            if out is not None:
+                return out
         on = status[_S["initialized"] :: STATUS_SIZE] >= 0.5
         mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
         dt = context.get_time() - status[_S["time"] :: STATUS_SIZE]
@@ -556,6 +565,30 @@ class ObstacleEstimatorBank(LeafSystem):
                 out[ahead] = self._propagate(mean[ahead], None, dt[ahead])[0]
             out[~on] = 0.0  # no track: zeros (their wrapped yaw stays 0)
         out[:, _YAW] = wrap_angle(out[:, _YAW])
+        return out.reshape(-1)
+
+    def _few_predicted_means(self, context, status, xd):
+        """`_predicted_means`' usual case for a few obstacles, its tests on
+        Python floats (numpy's calls on 1-4 element arrays cost more than
+        the tests): every track on and predicted forward by the same dt,
+        then the same matmul and the same yaw wrap (x + pi, % 2 pi, - pi:
+        single IEEE operations, and Python's float % and numpy's remainder
+        both take fmod's result with the divisor's sign). None otherwise."""
+        rows = status.tolist()
+        t = context.get_time()
+        dt = t - rows[_S["time"]]
+        for j in range(0, len(rows), STATUS_SIZE):
+            if not (
+                rows[j + _S["initialized"]] >= 0.5 and t - rows[j + _S["time"]] == dt
+            ):
+                return None
+        if not dt > 0:
+            return None
+        n = self.num_obstacles
+        mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
+        F = self._propagator.matrices(dt)[0]
+        out = (F[None] @ mean[:, :, None])[:, :, 0]
+        out[:, _YAW] = [(y + _PI) % _TWO_PI - _PI for y in out[:, _YAW].tolist()]
         return out.reshape(-1)
 
     def _calc_covariances(self, context: Context, output: BasicVector) -> None:

@@ -382,8 +382,9 @@ class AlarmClassifier(LeafSystem):
         n = self.num_obstacles
         if self._stacked:
             estimates = self._estimates.Eval(context).reshape(n, ESTIMATE_SIZE)
+            # The first entry (initialized) of each status vector.
             unknown = (
-                self._status.Eval(context).reshape(n, STATUS_SIZE)[:, 0] < 0.5
+                self._status.Eval(context)[::STATUS_SIZE] < 0.5
                 if self._status is not None
                 else np.zeros(n, dtype=bool)
             )
