@@ -200,6 +200,14 @@ class AlarmClassifier(LeafSystem):
                 )
                 for idx in by_count.values()
             ]
+        # Whether `evaluate` always takes `_evaluate_floats` (the closed form
+        # with exact derivatives, below the batch's obstacle count): `_rows`
+        # then calls it directly.
+        self._floats_path = (
+            not self._groups
+            and params.method == "closed_form"
+            and params.derivatives == "exact"
+        )
         # The per-obstacle rows are computed once per change of the inputs
         # (and the clock, which the numerical derivatives use) by the
         # `obstacles` output (an output port caches its value); `summary`
@@ -278,8 +286,13 @@ class AlarmClassifier(LeafSystem):
         finite = math.isfinite(V_r[0]) and math.isfinite(V_r[1])
         lambda_alarm, mu_alarm = float(p.lambda_alarm), float(p.mu_alarm)
         rows = np.empty((self.num_obstacles, 6))
+        # One tolist for the stacked (n, 8) estimates, else one per vector.
+        if isinstance(estimates, np.ndarray) and estimates.dtype == float:
+            estimates = estimates.tolist()
+        else:
+            estimates = [np.asarray(e, dtype=float).tolist() for e in estimates]
         for j, (polygon, est) in enumerate(zip(self._obstacle_polygons, estimates)):
-            x, y, vx, vy, _, _, yaw, yaw_rate = np.asarray(est, dtype=float).tolist()
+            x, y, vx, vy, _, _, yaw, yaw_rate = est
             obstacle = polygon.posed(yaw, (x, y))
             if finite and math.isfinite(vx) and math.isfinite(vy):
                 res = alarm_floats(
@@ -393,15 +406,14 @@ class AlarmClassifier(LeafSystem):
             unknown = np.array(
                 [port.Eval(context)[0] < 0.5 for port in self._status], dtype=bool
             ).reshape(-1)
-        rows = self.evaluate(
-            float(x[0]),
-            float(x[1]),
-            estimates,
-            context.get_time(),
-            # Computed here, once per tick with the rows (a cache entry of
-            # its own cost one more Python call per tick).
-            pose=self._pose(float(x[0])),
-        )
+        s, v = x.tolist()
+        # The pose is computed here, once per tick with the rows (a cache
+        # entry of its own cost one more Python call per tick).
+        pose = self._pose(s)
+        if self._floats_path:  # what `evaluate` would call
+            rows = self._evaluate_floats(pose, v, estimates)
+        else:
+            rows = self.evaluate(s, v, estimates, context.get_time(), pose=pose)
         if np.count_nonzero(unknown):  # ndarray.any's wrapper costs ~2 us
             rows[np.flatnonzero(unknown)] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
         return rows
