@@ -30,6 +30,8 @@ Demultiplexers (C++) into the per-obstacle ports its users read.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import (
@@ -372,6 +374,7 @@ class ObstacleEstimatorBank(LeafSystem):
         self._cov = self.DeclareDiscreteState(NUM_STATES * NUM_STATES * n)
         self._status = self.DeclareDiscreteState(STATUS_SIZE * n)
         self._last = self.DeclareDiscreteState(np.full(NUM_MEASURED * n, np.nan))
+        self._groups = (self._mean, self._cov, self._status, self._last)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
         depends = {self.xd_ticket(), self.time_ticket()}
         # The output port caches the predicted means itself (one Python call
@@ -425,6 +428,19 @@ class ObstacleEstimatorBank(LeafSystem):
             .reshape(-1, NUM_MEASURED)
         )
         z, stamp = m[:, :NUM_MEASURED].copy(), m[:, 4]
+        if len(m) <= _FEW and self._usual(m, status, last):
+            # Every track initialized and measured anew: the general code's
+            # path with every mask true, without forming the masks.
+            every = slice(None)
+            self._predict_tracks(every, mean, cov, stamp - status[:, _S["time"]])
+            status[:, _S["time"]] = stamp
+            status[:, _S["last_seen"]] = stamp
+            self._correct(every, z, mean, cov, status, last)
+            mean[:, _YAW] = wrap_angle(mean[:, _YAW])
+            cov[:] = 0.5 * (cov + cov.transpose(0, 2, 1))
+            for group, value in zip(self._groups, (mean, cov, status, last)):
+                discrete_state.set_value(group, value.reshape(-1))
+            return EventStatus.Succeeded()
         # ndarray.all, not np.all: the same test without its dispatch.
         valid = (m[:, 3] > 0.5) & np.isfinite(z).all(axis=1)
         stale = valid & p.reject_repeats & (z == last).all(axis=1)
@@ -482,6 +498,28 @@ class ObstacleEstimatorBank(LeafSystem):
         discrete_state.set_value(self._status, status.reshape(-1))
         discrete_state.set_value(self._last, last.reshape(-1))
         return EventStatus.Succeeded()
+
+    def _usual(self, m: np.ndarray, status: np.ndarray, last: np.ndarray) -> bool:
+        """Whether every obstacle's measurement row of `m` is valid (flag
+        set, x, y, yaw finite), not a repeat (with `reject_repeats`) and
+        newer than its initialized track: `_update`'s masks all true but
+        `born` and `lost`, tested on Python floats (a few obstacles)."""
+        reject = self._params.reject_repeats
+        i_init, i_time = _S["initialized"], _S["time"]
+        for row, track, previous in zip(m.tolist(), status.tolist(), last.tolist()):
+            x, y, yaw, flag, stamp = row
+            if not (
+                flag > 0.5
+                and math.isfinite(x)
+                and math.isfinite(y)
+                and math.isfinite(yaw)
+                and track[i_init] >= 0.5
+                and stamp > track[i_time]
+            ):
+                return False
+            if reject and [x, y, yaw] == previous:
+                return False
+        return True
 
     def _initialize(self, z):
         mean = np.zeros(NUM_STATES)
