@@ -195,3 +195,36 @@ def test_bank_matches_when_every_obstacle_is_gated_at_once(max_gated):
     status = bank["status"][:, -1].reshape(-1, STATUS_SIZE)
     assert (status[:, 3] >= 1).all()  # every obstacle gated
     assert (status[:, 5] >= 1).all() == (max_gated == 1)  # re-initialized
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_bank_few_obstacles_paths_match_the_chains(n, monkeypatch):
+    """With a few obstacles the bank's usual update and predicted means take
+    their float-tested paths (`_usual`, `_few_predicted_means`); with the
+    faulty sensor some updates take the general path. Both are checked
+    against the per-obstacle chains bit for bit, and the fast paths must
+    have been taken."""
+    taken = {"usual": 0, "means": 0}
+    usual, means = (
+        ObstacleEstimatorBank._usual,
+        ObstacleEstimatorBank._few_predicted_means,
+    )
+
+    def counted_usual(self, *args):
+        result = usual(self, *args)
+        taken["usual"] += bool(result)
+        return result
+
+    def counted_means(self, *args):
+        result = means(self, *args)
+        taken["means"] += result is not None
+        return result
+
+    monkeypatch.setattr(ObstacleEstimatorBank, "_usual", counted_usual)
+    monkeypatch.setattr(ObstacleEstimatorBank, "_few_predicted_means", counted_means)
+    motions = _motions()[:n]
+    chains = _run(False, motions)
+    bank = _run(True, motions)
+    for name in chains:
+        np.testing.assert_array_equal(bank[name], chains[name])
+    assert taken["usual"] > 10 and taken["means"] > 10
