@@ -148,3 +148,20 @@ def test_scalar_rows_are_the_library_calls_bit_for_bit():
             der.dd_dt,
         ]
         np.testing.assert_array_equal(rows[0], expected)
+
+
+@pytest.mark.parametrize(
+    "state, estimate, message",
+    [
+        ([2.0, np.nan], [5.0, 0.0, 0.1, 0.0, 0, 0, 0.0, 0.0], "v_robot"),
+        ([2.0, 1.0], [5.0, 0.0, np.inf, 0.0, 0, 0, 0.0, 0.0], "v_obstacle"),
+        ([2.0, 1.0], [np.nan, 0.0, 0.1, 0.0, 0, 0, 0.0, 0.0], "finite poses"),
+    ],
+)
+def test_one_obstacle_rows_name_a_non_finite_input(state, estimate, message):
+    """The one-obstacle path skips the per-call checks of `alarm` and
+    `polygon_distance_floats` but still names a non-finite velocity or
+    pose, as those checks do."""
+    dut = AlarmClassifier(PATH, ROBOT, [SQUARE], AlarmParams())
+    with pytest.raises(ValueError, match=message):
+        _eval(dut, state, [estimate])
