@@ -120,8 +120,9 @@ def PathDynamics_(T):
                 # Inlined `path_acceleration` (same operations, so the same
                 # floats): this runs at every integrator stage.
                 # Python floats (tolist: the same values; numpy scalars
-                # would make the arithmetic below several times slower).
-                s, v = context.get_continuous_state_vector().CopyToVector().tolist()
+                # would make the arithmetic below several times slower), of
+                # the state's BasicVector read in place (no copy).
+                s, v = context.get_continuous_state_vector().get_value().tolist()
                 f, f_prime, z_prime = self._path.curvature_terms(s)
                 u = float(self._u.Eval(context)[0])
                 M = self._mass + self._I_c * f**2
