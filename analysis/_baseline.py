@@ -167,10 +167,14 @@ def measure(tree: str, script: str, args: list[str]) -> dict:
 
 
 def interleaved(trees: dict, script: str, args: list[str], rounds: int) -> dict:
-    """{name: [result of each round]}, running the trees alternately."""
+    """{name: [result of each round]}, running the trees alternately, the
+    order reversed every other round (the first process of a round pays
+    for cold caches: measured, the imports and the off-line plan of the
+    tree that always ran first took 35-60 % longer near idle)."""
     results = {name: [] for name in trees}
-    for _ in range(rounds):
-        for name, tree in trees.items():
+    for k in range(rounds):
+        order = list(trees.items())
+        for name, tree in order if k % 2 == 0 else order[::-1]:
             results[name].append(measure(tree, script, args))
     return results
 
