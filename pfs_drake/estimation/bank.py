@@ -30,6 +30,8 @@ Demultiplexers (C++) into the per-obstacle ports its users read.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import (
@@ -82,6 +84,11 @@ def _select(mask: np.ndarray):
     is selected, else their indices."""
     return slice(None) if np.count_nonzero(mask) == len(mask) else np.flatnonzero(mask)
 
+
+# Up to this many obstacles the predicted means' usual case is tested on
+# Python floats (`_few_predicted_means`).
+_FEW = 4
+_PI, _TWO_PI = np.pi, 2.0 * np.pi
 
 # The identity of the Joseph form (`_kalman_update`), built once.
 _EYE = np.eye(NUM_STATES)
@@ -367,6 +374,7 @@ class ObstacleEstimatorBank(LeafSystem):
         self._cov = self.DeclareDiscreteState(NUM_STATES * NUM_STATES * n)
         self._status = self.DeclareDiscreteState(STATUS_SIZE * n)
         self._last = self.DeclareDiscreteState(np.full(NUM_MEASURED * n, np.nan))
+        self._groups = (self._mean, self._cov, self._status, self._last)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0, self._update)
         depends = {self.xd_ticket(), self.time_ticket()}
         # The output port caches the predicted means itself (one Python call
@@ -420,6 +428,19 @@ class ObstacleEstimatorBank(LeafSystem):
             .reshape(-1, NUM_MEASURED)
         )
         z, stamp = m[:, :NUM_MEASURED].copy(), m[:, 4]
+        if len(m) <= _FEW and self._usual(m, status, last):
+            # Every track initialized and measured anew: the general code's
+            # path with every mask true, without forming the masks.
+            every = slice(None)
+            self._predict_tracks(every, mean, cov, stamp - status[:, _S["time"]])
+            status[:, _S["time"]] = stamp
+            status[:, _S["last_seen"]] = stamp
+            self._correct(every, z, mean, cov, status, last)
+            mean[:, _YAW] = wrap_angle(mean[:, _YAW])
+            cov[:] = 0.5 * (cov + cov.transpose(0, 2, 1))
+            for group, value in zip(self._groups, (mean, cov, status, last)):
+                discrete_state.set_value(group, value.reshape(-1))
+            return EventStatus.Succeeded()
         # ndarray.all, not np.all: the same test without its dispatch.
         valid = (m[:, 3] > 0.5) & np.isfinite(z).all(axis=1)
         stale = valid & p.reject_repeats & (z == last).all(axis=1)
@@ -477,6 +498,28 @@ class ObstacleEstimatorBank(LeafSystem):
         discrete_state.set_value(self._status, status.reshape(-1))
         discrete_state.set_value(self._last, last.reshape(-1))
         return EventStatus.Succeeded()
+
+    def _usual(self, m: np.ndarray, status: np.ndarray, last: np.ndarray) -> bool:
+        """Whether every obstacle's measurement row of `m` is valid (flag
+        set, x, y, yaw finite), not a repeat (with `reject_repeats`) and
+        newer than its initialized track: `_update`'s masks all true but
+        `born` and `lost`, tested on Python floats (a few obstacles)."""
+        reject = self._params.reject_repeats
+        i_init, i_time = _S["initialized"], _S["time"]
+        for row, track, previous in zip(m.tolist(), status.tolist(), last.tolist()):
+            x, y, yaw, flag, stamp = row
+            if not (
+                flag > 0.5
+                and math.isfinite(x)
+                and math.isfinite(y)
+                and math.isfinite(yaw)
+                and track[i_init] >= 0.5
+                and stamp > track[i_time]
+            ):
+                return False
+            if reject and [x, y, yaw] == previous:
+                return False
+        return True
 
     def _initialize(self, z):
         mean = np.zeros(NUM_STATES)
@@ -536,6 +579,10 @@ class ObstacleEstimatorBank(LeafSystem):
         n = self.num_obstacles
         xd = context.get_discrete_state
         status = xd(self._status).get_value()
+        if n <= _FEW and self._linear_means:
+            out = self._few_predicted_means(context, status, xd)
+            if out is not None:
+                return out
         on = status[_S["initialized"] :: STATUS_SIZE] >= 0.5
         mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
         dt = context.get_time() - status[_S["time"] :: STATUS_SIZE]
@@ -556,6 +603,30 @@ class ObstacleEstimatorBank(LeafSystem):
                 out[ahead] = self._propagate(mean[ahead], None, dt[ahead])[0]
             out[~on] = 0.0  # no track: zeros (their wrapped yaw stays 0)
         out[:, _YAW] = wrap_angle(out[:, _YAW])
+        return out.reshape(-1)
+
+    def _few_predicted_means(self, context, status, xd):
+        """`_predicted_means`' usual case for a few obstacles, its tests on
+        Python floats (numpy's calls on 1-4 element arrays cost more than
+        the tests): every track on and predicted forward by the same dt,
+        then the same matmul and the same yaw wrap (x + pi, % 2 pi, - pi:
+        single IEEE operations, and Python's float % and numpy's remainder
+        both take fmod's result with the divisor's sign). None otherwise."""
+        rows = status.tolist()
+        t = context.get_time()
+        dt = t - rows[_S["time"]]
+        for j in range(0, len(rows), STATUS_SIZE):
+            if not (
+                rows[j + _S["initialized"]] >= 0.5 and t - rows[j + _S["time"]] == dt
+            ):
+                return None
+        if not dt > 0:
+            return None
+        n = self.num_obstacles
+        mean = xd(self._mean).get_value().reshape(n, NUM_STATES)
+        F = self._propagator.matrices(dt)[0]
+        out = (F[None] @ mean[:, :, None])[:, :, 0]
+        out[:, _YAW] = [(y + _PI) % _TWO_PI - _PI for y in out[:, _YAW].tolist()]
         return out.reshape(-1)
 
     def _calc_covariances(self, context: Context, output: BasicVector) -> None:

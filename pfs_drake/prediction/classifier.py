@@ -17,6 +17,7 @@ alarm, follows the model's curved prediction (docs/prediction.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,7 @@ from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
 from pfs_drake.prediction.alarm_batch import ObstacleGroup, RobotPose
 from pfs_drake.prediction.alarm_batch import robot_pose as _robot_pose
+from pfs_drake.prediction.alarm_closed_form import alarm_floats
 from pfs_drake.prediction.alarm_function import AlarmLp, AlarmMode, alarm
 from pfs_drake.prediction.distance import (
     DistanceProgram,
@@ -198,6 +200,14 @@ class AlarmClassifier(LeafSystem):
                 )
                 for idx in by_count.values()
             ]
+        # Whether `evaluate` always takes `_evaluate_floats` (the closed form
+        # with exact derivatives, below the batch's obstacle count): `_rows`
+        # then calls it directly.
+        self._floats_path = (
+            not self._groups
+            and params.method == "closed_form"
+            and params.derivatives == "exact"
+        )
         # The per-obstacle rows are computed once per change of the inputs
         # (and the clock, which the numerical derivatives use) by the
         # `obstacles` output (an output port caches its value); `summary`
@@ -267,24 +277,39 @@ class AlarmClassifier(LeafSystem):
         general path (it runs at every tick)."""
         p = self.params
         robot, f = pose.polygon, pose.f
-        rx, ry = pose.xy.tolist()
-        tx, ty = pose.tangent.tolist()
+        rx, ry, tx, ty = pose.rx, pose.ry, pose.tx, pose.ty
         V_r = (v * tx, v * ty)  # the elements of v * tangent
+        # The checks `alarm` and `polygon_distance_floats` would repeat for
+        # every obstacle and tick are made here once: the polygons are
+        # `ConvexPolygon`s, the horizons were checked by `AlarmParams`, and
+        # a non-finite velocity takes the checked call, which names it.
+        finite = math.isfinite(V_r[0]) and math.isfinite(V_r[1])
+        lambda_alarm, mu_alarm = float(p.lambda_alarm), float(p.mu_alarm)
         rows = np.empty((self.num_obstacles, 6))
+        # One tolist for the stacked (n, 8) estimates, else one per vector.
+        if isinstance(estimates, np.ndarray) and estimates.dtype == float:
+            estimates = estimates.tolist()
+        else:
+            estimates = [np.asarray(e, dtype=float).tolist() for e in estimates]
         for j, (polygon, est) in enumerate(zip(self._obstacle_polygons, estimates)):
-            x, y, vx, vy, _, _, yaw, yaw_rate = np.asarray(est, dtype=float).tolist()
+            x, y, vx, vy, _, _, yaw, yaw_rate = est
             obstacle = polygon.posed(yaw, (x, y))
-            res = alarm(
-                robot,
-                V_r,
-                obstacle,
-                (vx, vy),
-                lambda_alarm=p.lambda_alarm,
-                mu_alarm=p.mu_alarm,
-                mode=self._mode,
-            )
+            if finite and math.isfinite(vx) and math.isfinite(vy):
+                res = alarm_floats(
+                    robot, *V_r, obstacle, vx, vy, lambda_alarm, mu_alarm, self._mode
+                )
+            else:
+                res = alarm(
+                    robot,
+                    V_r,
+                    obstacle,
+                    (vx, vy),
+                    lambda_alarm=p.lambda_alarm,
+                    mu_alarm=p.mu_alarm,
+                    mode=self._mode,
+                )
             d, _, xx, xy, yx, yy, nx, ny, _, _ = polygon_distance_floats(
-                robot, obstacle
+                robot, obstacle, check=False
             )
             dd_ds, dd_dt = distance_derivatives_floats(
                 nx, ny, xx, xy, yx, yy, rx, ry, tx, ty, f, vx, vy, yaw_rate, x, y
@@ -370,8 +395,9 @@ class AlarmClassifier(LeafSystem):
         n = self.num_obstacles
         if self._stacked:
             estimates = self._estimates.Eval(context).reshape(n, ESTIMATE_SIZE)
+            # The first entry (initialized) of each status vector.
             unknown = (
-                self._status.Eval(context).reshape(n, STATUS_SIZE)[:, 0] < 0.5
+                self._status.Eval(context)[::STATUS_SIZE] < 0.5
                 if self._status is not None
                 else np.zeros(n, dtype=bool)
             )
@@ -380,15 +406,14 @@ class AlarmClassifier(LeafSystem):
             unknown = np.array(
                 [port.Eval(context)[0] < 0.5 for port in self._status], dtype=bool
             ).reshape(-1)
-        rows = self.evaluate(
-            float(x[0]),
-            float(x[1]),
-            estimates,
-            context.get_time(),
-            # Computed here, once per tick with the rows (a cache entry of
-            # its own cost one more Python call per tick).
-            pose=self._pose(float(x[0])),
-        )
+        s, v = x.tolist()
+        # The pose is computed here, once per tick with the rows (a cache
+        # entry of its own cost one more Python call per tick).
+        pose = self._pose(s)
+        if self._floats_path:  # what `evaluate` would call
+            rows = self._evaluate_floats(pose, v, estimates)
+        else:
+            rows = self.evaluate(s, v, estimates, context.get_time(), pose=pose)
         if np.count_nonzero(unknown):  # ndarray.any's wrapper costs ~2 us
             rows[np.flatnonzero(unknown)] = [0.0, -np.inf, -np.inf, np.inf, 0.0, 0.0]
         return rows
