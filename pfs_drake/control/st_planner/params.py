@@ -249,7 +249,19 @@ class StPlannerParams:
             `_REACH` (`reach.reachable_mask`; 0: off).
         reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
             and short enough that its price cannot add up to a brake).
+        return_set: a track that has moved and stops within the horizon (or
+            is at rest) keeps its "may return" set, its footprint swept
+            along its heading by u t +- a_m t^2 / 2, as a clearance level
+            (`returns.ReturnSets`).
+        reach_bound: "fixed" (the guard's a_max is reach_acceleration) or
+            "estimate" (per track |a| + sigma_a of its estimate, at least
+            reach_acceleration: the guard is then on).
     """
+
+    @property
+    def guard_on(self) -> bool:
+        """Whether the reachability guard runs (`reach`)."""
+        return self.reach_acceleration > 0 or self.reach_bound == "estimate"
 
     horizon: float = default_of(StPlannerConfig, "horizon")
     dt_plan: float = default_of(StPlannerConfig, "dt_plan")
@@ -314,6 +326,8 @@ class StPlannerParams:
     arc_entry: str = default_of(StPlannerConfig, "arc_entry")
     reach_acceleration: float = default_of(StPlannerConfig, "reach_acceleration")
     reach_horizon: float = default_of(StPlannerConfig, "reach_horizon")
+    return_set: bool = default_of(StPlannerConfig, "return_set")
+    reach_bound: str = default_of(StPlannerConfig, "reach_bound")
 
     @property
     def settle_threshold(self) -> float:
@@ -411,7 +425,12 @@ class StPlannerParams:
                     f"estimator's initial_velocity_sigma ({self.velocity_prior} "
                     f"m/s), or be 0"
                 )
-        if self.reach_acceleration > 0:
+        if self.reach_bound not in ("fixed", "estimate"):
+            raise ValueError(
+                "st_planner.reach_bound must be 'fixed' or 'estimate', "
+                f"got {self.reach_bound!r}"
+            )
+        if self.guard_on:
             # Two transitions per DP layer at most: the guard's and the
             # clearance's prices must stay below the brake's 0.5 _BLOCKED.
             layer = self.dt_plan * self.dp_substeps
@@ -421,7 +440,7 @@ class StPlannerParams:
                 raise ValueError(
                     f"st_planner.reach_horizon ({self.reach_horizon} s) must be in "
                     f"(0, {min(self.horizon, longest):.2f} s] (the horizon, and the "
-                    f"guard's price below a brake's) with reach_acceleration > 0"
+                    f"guard's price below a brake's) with the guard on"
                 )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(

@@ -41,7 +41,8 @@ from pfs_drake.control.st_planner.params import (
 )
 from pfs_drake.control.st_planner.profile import Plan, evaluate_profile
 from pfs_drake.control.st_planner.qp import PiecewiseJerkQp
-from pfs_drake.control.st_planner.reach import guard_mask
+from pfs_drake.control.st_planner.reach import held_guard
+from pfs_drake.control.st_planner.returns import ReturnSets
 from pfs_drake.control.st_planner.settle import (
     measured,
     stops_at_wall,
@@ -149,6 +150,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
         self._extents = None
         # The predicted set of each obstacle (poses and inflation).
         self.prediction = OccupancyPredictor(params)
+        self.returns = ReturnSets()
         self.N = params.num_intervals
         self.tau = np.arange(self.N + 1) * params.dt_plan
         self._build_dp()
@@ -520,16 +522,15 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops):
             held = is_young & measured(covariances, p.stop_sigma_v, counts)
             stop = wall_cell(occs, held, self.s_grid, s0) if held.any() else None
             stop_at = None if stop is None else float(self.s_grid[stop])
-        # The reachability guard: a clearance level, priced _REACH below,
-        # while braking at the limit still keeps out of it (`reach`).
-        reach = guard_mask(self, estimates, covariances, s0)
-        if reach is not None and self.profile_blocked(
-            reach, self.brake_profile(s0, v0)[0]
-        ):
-            reach = None
-        if reach is not None:
-            union |= reach
-            hard |= reach
+        # The reachability guard (priced _REACH below) while braking keeps
+        # out of it, and the "may return" set of stopping tracks: both
+        # held as the clearance (`reach`, `returns`).
+        reach = held_guard(self, estimates, covariances, s0, v0)
+        back = self.returns.mask(self, estimates, covariances, s0)
+        for extra in (reach, back):
+            if extra is not None:
+                union |= extra
+                hard |= extra
         s_ref, v_ref, a_ref = self.reference(t, retiming)
         nan = np.full(self.N + 1, np.nan)
         sticky = timers is not None and previous_decisions is not None

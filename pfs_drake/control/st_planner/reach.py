@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pfs_drake.prediction.covering import block_sigma
 from pfs_drake.prediction.occupancy import occupancy_levels_from_posed, pose_footprints
 
 
@@ -102,20 +103,51 @@ def reachable_mask(
 def guard_mask(planner, estimates, covariances, s0: float) -> np.ndarray | None:
     """The guard's cells (N+1, n_s) of a `StPlanner` replan from s0 [m]
     (`reachable_mask` about its own prediction at its knots, from the
-    robot's cell on), or None with `reach_acceleration` 0 or no known
-    obstacle."""
+    robot's cell on), or None with the guard off or no known obstacle.
+    With `reach_bound: estimate` each track's a_max is `track_bound`."""
     p = planner.params
-    if p.reach_acceleration <= 0 or all(e is None for e in estimates):
+    if not p.guard_on or all(e is None for e in estimates):
         return None
     radius = reach_radius(planner.tau, p.reach_acceleration, p.reach_horizon)
     # Only the guarded knots are predicted (the rest are never evaluated).
-    rows = np.flatnonzero(np.isfinite(radius))
+    rows = np.flatnonzero(planner.tau <= p.reach_horizon + 1e-9)
     predicted = planner._predict_all(estimates, covariances, planner.tau[rows])
     full = [
         None if x is None else (_spread(x[0], rows, len(radius)),) for x in predicted
     ]
     i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
-    return reachable_mask(planner.robot_grid, planner.obstacles, full, radius, i_lo)
+    if p.reach_bound == "fixed":
+        return reachable_mask(planner.robot_grid, planner.obstacles, full, radius, i_lo)
+    out = None
+    for j, pred in enumerate(full):
+        if pred is None:
+            continue
+        a = max(p.reach_acceleration, track_bound(estimates[j], covariances[j]))
+        r = reach_radius(planner.tau, a, p.reach_horizon)
+        m = reachable_mask(planner.robot_grid, [planner.obstacles[j]], [pred], r, i_lo)
+        out = m if out is None else out | m
+    return out
+
+
+def track_bound(estimate, covariance) -> float:
+    """A track's own acceleration bound [m/s^2] (`reach_bound: estimate`):
+    the norm of its estimated acceleration plus the acceleration block's
+    worst-axis standard deviation (`covering.block_sigma`); 0 for a track
+    without a finite estimate (no cell is guarded for it)."""
+    x = np.asarray(estimate, dtype=float)
+    bound = float(np.hypot(x[4], x[5])) + block_sigma(covariance, "acceleration")
+    return bound if np.isfinite(bound) else 0.0
+
+
+def held_guard(planner, estimates, covariances, s0: float, v0: float):
+    """`guard_mask` of a replan from (s0 [m], v0 [m/s]), or None when
+    braking at the limit does not keep out of it (module docstring)."""
+    reach = guard_mask(planner, estimates, covariances, s0)
+    if reach is not None and planner.profile_blocked(
+        reach, planner.brake_profile(s0, v0)[0]
+    ):
+        return None
+    return reach
 
 
 def _spread(poses, rows, n_t: int) -> np.ndarray:
@@ -126,4 +158,10 @@ def _spread(poses, rows, n_t: int) -> np.ndarray:
     return out
 
 
-__all__ = ["guard_mask", "reach_radius", "reachable_mask"]
+__all__ = [
+    "guard_mask",
+    "held_guard",
+    "reach_radius",
+    "reachable_mask",
+    "track_bound",
+]

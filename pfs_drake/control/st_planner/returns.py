@@ -1,0 +1,231 @@
+"""The "may return" set of the s-t planner (`st_planner.return_set`; issue
+23's falsified crossing, docs/results/st_planner_robust.md).
+
+The falsifier's worst crossings are obstacles that decelerate, stop just
+past the path and, their acceleration constant, come back along their line
+into the robot waiting beside them. The planner's constant-velocity
+prediction holds a stopping obstacle where it would be at its last speed,
+and the robot pulled up onto its line; the reachability guard
+(`st_planner.reach`) kept it back only while braking could still leave the
+guard's ring, and a 4 s ring does not see a return 3-4 s after the stop.
+
+A vehicle moves along its heading e (it does not slide sideways). Along e,
+from its along-heading speed u = v . e, an obstacle whose along-heading
+acceleration stays within |a| <= a_m is at time t at
+
+    x(t) in [u t - a_m t^2 / 2, u t + a_m t^2 / 2]
+
+from its position p (the displacement of x'' = a(t), x(0) = 0, x'(0) = u:
+|x(t) - u t| <= int_0^t int_0^tau |a| = a_m t^2 / 2, each end reached by a
+constant acceleration of size a_m). The set is its footprint (at the
+estimate's yaw) swept along e over that interval: a stopped obstacle's may
+come back over the path, and a cell it reaches at knot t is held as the
+clearance is held (`_CLEAR`), at that knot and, the interval growing, every
+later one. A robot parked on the obstacle's line is then inside the set at
+the later knots, so the plans stop short of the line (their fail-safe stop
+outside it), or cross it while the obstacle cannot yet be there (the
+interval reaches a cell at distance d along e only after sqrt(2 d / a_m)).
+Unlike the guard the set is not dropped when braking is inside it: from
+inside it, leaving it before the obstacle can be there is the plan that
+keeps out of it.
+
+Which tracks (`returning`): a track that has moved (its along-heading
+speed was once above k_sigma of its sigma: a parked obstacle is not one
+that stopped) and now either is at rest (|u| <= k_sigma sigma_u) or stops
+within the horizon by its own estimated along-heading acceleration alpha
+(u alpha < 0, |u| <= |alpha| horizon). The bound a_m = |alpha| +
+sigma_alpha is the estimate's: its own deceleration plus one standard
+deviation of it along e (the accelerating estimator's; no bound is assumed
+for road traffic or the generated families: a car that braked at 3 m/s^2
+may come back, or drive on, at that rate).
+
+The swept set is evaluated on copies of the footprint every `step` along e
+(a cell is in the set where the robot footprint is closer than clearance +
+step / 2 to a copy inside [x_lo - step / 2, x_hi + step / 2]): every point
+of the swept footprint is within step / 2 of such a copy, so the set
+covers the exact one, and exceeds it by at most step / 2.
+
+Units: m, s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pfs_drake.prediction.occupancy import (
+    PosedFootprints,
+    occupancy_levels_from_posed,
+    pose_footprints,
+)
+
+# The spacing [m] of the footprint copies along the heading (the set's
+# excess over the exact swept footprint is at most half of it: 2.5 cm,
+# a quarter of the planner's 0.1 m cells).
+STEP = 0.05
+
+
+def heading_state(estimate, covariance):
+    """(e, u, alpha, sigma_u, sigma_alpha) of an estimate 8-vector [x, y, vx,
+    vy, ax, ay, yaw, yaw_rate] and its 8x8 covariance (or 64-vector): the
+    unit heading e (2,) at the estimate's yaw, the speed u [m/s] and the
+    acceleration alpha [m/s^2] along it, and their standard deviations."""
+    x = np.asarray(estimate, dtype=float)
+    P = np.asarray(covariance, dtype=float).reshape(8, 8)
+    e = np.array([math.cos(x[6]), math.sin(x[6])])
+    var_u = float(e @ P[2:4, 2:4] @ e)
+    var_a = float(e @ P[4:6, 4:6] @ e)
+    return (
+        e,
+        float(e @ x[2:4]),
+        float(e @ x[4:6]),
+        math.sqrt(max(var_u, 0.0)),
+        math.sqrt(max(var_a, 0.0)),
+    )
+
+
+def returning(
+    estimate, covariance, moved: bool, k_sigma: float, horizon: float
+) -> tuple[bool, bool, float]:
+    """(moving, flagged, a_m [m/s^2]) of one track (module docstring):
+    `moving` whether its along-heading speed is now above k_sigma sigma_u
+    (the caller latches it as `moved`); `flagged` whether the track, having
+    moved, is at rest or stops within `horizon` [s] by its own estimated
+    acceleration; a_m = |alpha| + sigma_alpha its bound. A non-finite
+    estimate or covariance is never flagged."""
+    if estimate is None or covariance is None:
+        return False, False, 0.0
+    if not (np.all(np.isfinite(estimate)) and np.all(np.isfinite(covariance))):
+        return False, False, 0.0
+    _, u, alpha, sigma_u, sigma_a = heading_state(estimate, covariance)
+    rest = abs(u) <= k_sigma * sigma_u
+    moving = not rest
+    stops = u * alpha < 0 and abs(u) <= abs(alpha) * horizon
+    flagged = (moved or moving) and (rest or stops)
+    return moving, flagged, abs(alpha) + sigma_a
+
+
+def return_interval(u: float, a_m: float, times) -> tuple[np.ndarray, np.ndarray]:
+    """The along-heading interval [u t - a_m t^2 / 2, u t + a_m t^2 / 2] [m]
+    at `times` (n_t,) [s] (module docstring): (lo, hi)."""
+    t = np.asarray(times, dtype=float)
+    half = 0.5 * float(a_m) * t * t
+    return u * t - half, u * t + half
+
+
+def return_mask(
+    robot_grid,
+    footprint,
+    estimate,
+    covariance,
+    a_m: float,
+    times,
+    clearance: float,
+    i_lo: int = 0,
+    step: float = STEP,
+) -> np.ndarray:
+    """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
+    (`robot_grid`, n_s posed footprints) is closer than clearance [m] (+
+    step / 2, module docstring) to the obstacle's `footprint`
+    (`ConvexPolygon`, body frame) at the estimate's position and yaw,
+    swept along its heading over `return_interval` at each of `times`
+    [s]."""
+    if not step > 0:
+        raise ValueError(f"step must be positive [m], got {step}")
+    e, u, _, _, _ = heading_state(estimate, covariance)
+    x = np.asarray(estimate, dtype=float)
+    p, yaw = x[0:2], float(x[6])
+    n_s = len(robot_grid)
+    lo, hi = return_interval(u, a_m, times)
+    out = np.zeros((len(lo), n_s), dtype=bool)
+    if i_lo >= n_s:
+        return out
+    # Only the copies whose disc can come within the threshold of a cell's
+    # disc: along e, the cells' centres' span grown by both discs and the
+    # threshold; across e, cells farther than that are never near.
+    reach = robot_grid.radius + float(np.sqrt((footprint.vertices**2).sum(1)).max())
+    reach += clearance + step
+    rel = robot_grid.centres[i_lo:] - p
+    along = rel @ e
+    across = rel @ np.array([-e[1], e[0]])
+    close = np.abs(across) <= reach
+    if not np.any(close):
+        return out
+    x_min = max(float(lo.min()), float(along[close].min()) - reach)
+    x_max = min(float(hi.max()), float(along[close].max()) + reach)
+    if x_min > x_max + step:
+        return out
+    j0 = math.floor(x_min / step)
+    xs = (j0 + np.arange(math.ceil(x_max / step) - j0 + 1)) * step
+    copies = pose_footprints(
+        footprint, p[0] + xs * e[0], p[1] + xs * e[1], np.full(len(xs), yaw)
+    )
+    threshold = clearance + 0.5 * step
+    g = robot_grid
+    sub = PosedFootprints(
+        g.vertices[i_lo:],
+        g.normals[i_lo:],
+        g.offsets[i_lo:],
+        g.centres[i_lo:],
+        g.radius,
+    )
+    near = occupancy_levels_from_posed(sub, copies, threshold, threshold)[0]
+    # Prefix counts over the copies: knot k holds cell s when a copy with
+    # x_j in [lo_k - step / 2, hi_k + step / 2] is near it.
+    count = np.vstack([np.zeros((1, near.shape[1]), int), np.cumsum(near, axis=0)])
+    j_lo = np.clip(np.ceil((lo - 0.5 * step) / step - 1e-9).astype(int) - j0, 0, None)
+    j_hi = np.minimum(
+        np.floor((hi + 0.5 * step) / step + 1e-9).astype(int) - j0, len(xs) - 1
+    )
+    for k in np.flatnonzero(j_hi >= j_lo):
+        out[k, i_lo:] = count[j_hi[k] + 1] > count[j_lo[k]]
+    return out
+
+
+class ReturnSets:
+    """The per-track memory of the "may return" set over a run's replans
+    (which tracks have moved) and the set of a replan (`mask`)."""
+
+    def __init__(self):
+        self._moved: set[int] = set()
+
+    def mask(self, planner, estimates, covariances, s0: float) -> np.ndarray | None:
+        """The (N+1, n_s) union of the flagged tracks' sets at the knots of
+        a `StPlanner` replan from s0 [m], or None when no track is flagged
+        (`returning`, module docstring) or `return_set` is off."""
+        p = planner.params
+        out = None
+        if not p.return_set:
+            return None
+        i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
+        for j, (est, cov) in enumerate(zip(estimates, covariances)):
+            moving, flagged, a_m = returning(
+                est, cov, j in self._moved, p.k_sigma, p.horizon
+            )
+            if moving:
+                self._moved.add(j)
+            if not flagged:
+                continue
+            m = return_mask(
+                planner.robot_grid,
+                planner.obstacles[j],
+                est,
+                cov,
+                a_m,
+                planner.tau,
+                planner.clearance,
+                i_lo,
+            )
+            out = m if out is None else out | m
+        return out
+
+
+__all__ = [
+    "STEP",
+    "ReturnSets",
+    "heading_state",
+    "return_interval",
+    "return_mask",
+    "returning",
+]
