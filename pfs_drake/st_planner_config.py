@@ -440,7 +440,7 @@ class StPlannerConfig:
     # the line of an obstacle that stopped just past the path and came back
     # 3-4 s later (docs/results/st_planner_robust.md).
     return_set: bool = setting(
-        False,
+        True,
         Flag(),
         "a track that has moved and stops (or is at rest) keeps a hard set: "
         "its footprint swept along its heading by u t +- a_m t^2 / 2, a_m "
@@ -449,7 +449,7 @@ class StPlannerConfig:
     # Road traffic accelerates by metres per second squared, the generated
     # families by at most 0.1 m/s^2: a fixed bound fits one or the other.
     reach_bound: str = setting(
-        "fixed",
+        "estimate",
         Choice(("fixed", "estimate")),
         "the guard's a_max: fixed (reach_acceleration) or estimate (per track "
         "|a| + sigma_a of its estimate, at least reach_acceleration; the guard "

@@ -29,21 +29,23 @@ Unlike the guard the set is not dropped when braking is inside it: from
 inside it, leaving it before the obstacle can be there is the plan that
 keeps out of it.
 
-Which tracks (`returning`): a track that has moved (its along-heading
-speed was once above k_sigma of its sigma: a parked obstacle is not one
-that stopped) and now either is at rest (|u| <= k_sigma sigma_u) or stops
-within the horizon by its own estimated along-heading acceleration alpha
-(u alpha < 0, |u| <= |alpha| horizon). The bound a_m = |alpha| +
+Which tracks (`returning`): a track that has moved (its estimated
+position has left the disc of its footprint's radius, plus k_sigma of its
+position sigma, about its first one: a parked obstacle is not one that
+stopped, and its velocity estimate's jitter says nothing) and now either
+is at rest (|u| <= k_sigma sigma_u) or stops within the horizon by its
+own estimated along-heading acceleration alpha (u alpha < 0, |u| <=
+|alpha| horizon). The bound a_m = |alpha| +
 sigma_alpha is the estimate's: its own deceleration plus one standard
 deviation of it along e (the accelerating estimator's; no bound is assumed
 for road traffic or the generated families: a car that braked at 3 m/s^2
 may come back, or drive on, at that rate).
 
 The swept set is evaluated on copies of the footprint every `step` along e
-(a cell is in the set where the robot footprint is closer than clearance +
-step / 2 to a copy inside [x_lo - step / 2, x_hi + step / 2]): every point
-of the swept footprint is within step / 2 of such a copy, so the set
-covers the exact one, and exceeds it by at most step / 2.
+and at the interval's two ends (a cell is in the set where the robot
+footprint is closer than clearance + step / 2 to a copy inside [x_lo,
+x_hi]): every point of the swept footprint is within step / 2 of such a
+copy, so the set covers the exact one, and exceeds it by at most step / 2.
 
 Units: m, s.
 """
@@ -54,6 +56,7 @@ import math
 
 import numpy as np
 
+from pfs_drake.prediction.covering import block_sigma
 from pfs_drake.prediction.occupancy import (
     PosedFootprints,
     occupancy_levels_from_posed,
@@ -87,23 +90,20 @@ def heading_state(estimate, covariance):
 
 def returning(
     estimate, covariance, moved: bool, k_sigma: float, horizon: float
-) -> tuple[bool, bool, float]:
-    """(moving, flagged, a_m [m/s^2]) of one track (module docstring):
-    `moving` whether its along-heading speed is now above k_sigma sigma_u
-    (the caller latches it as `moved`); `flagged` whether the track, having
-    moved, is at rest or stops within `horizon` [s] by its own estimated
-    acceleration; a_m = |alpha| + sigma_alpha its bound. A non-finite
-    estimate or covariance is never flagged."""
-    if estimate is None or covariance is None:
-        return False, False, 0.0
+) -> tuple[bool, float]:
+    """(flagged, a_m [m/s^2]) of one track (module docstring): whether the
+    track, having `moved`, is at rest (|u| <= k_sigma sigma_u) or stops
+    within `horizon` [s] by its own estimated acceleration (u alpha < 0,
+    |u| <= |alpha| horizon), and its bound a_m = |alpha| + sigma_alpha. A
+    non-finite estimate or covariance is never flagged."""
+    if estimate is None or covariance is None or not moved:
+        return False, 0.0
     if not (np.all(np.isfinite(estimate)) and np.all(np.isfinite(covariance))):
-        return False, False, 0.0
+        return False, 0.0
     _, u, alpha, sigma_u, sigma_a = heading_state(estimate, covariance)
     rest = abs(u) <= k_sigma * sigma_u
-    moving = not rest
     stops = u * alpha < 0 and abs(u) <= abs(alpha) * horizon
-    flagged = (moved or moving) and (rest or stops)
-    return moving, flagged, abs(alpha) + sigma_a
+    return bool(rest or stops), abs(alpha) + sigma_a
 
 
 def return_interval(u: float, a_m: float, times) -> tuple[np.ndarray, np.ndarray]:
@@ -126,8 +126,8 @@ def return_mask(
     step: float = STEP,
 ) -> np.ndarray:
     """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
-    (`robot_grid`, n_s posed footprints) is closer than clearance [m] (+
-    step / 2, module docstring) to the obstacle's `footprint`
+    (`robot_grid`, n_s posed footprints) is closer than clearance [m] (up
+    to step / 2 more, module docstring) to the obstacle's `footprint`
     (`ConvexPolygon`, body frame) at the estimate's position and yaw,
     swept along its heading over `return_interval` at each of `times`
     [s]."""
@@ -171,24 +171,47 @@ def return_mask(
         g.radius,
     )
     near = occupancy_levels_from_posed(sub, copies, threshold, threshold)[0]
+    # The interval's own ends, at every knot: with the grid's copies
+    # inside it no point of it is farther than step / 2 from a copy.
+    for end in (lo, hi):
+        at = pose_footprints(
+            footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(len(end), yaw)
+        )
+        out[:, i_lo:] |= occupancy_levels_from_posed(sub, at, threshold, threshold)[0]
     # Prefix counts over the copies: knot k holds cell s when a copy with
-    # x_j in [lo_k - step / 2, hi_k + step / 2] is near it.
+    # x_j in [lo_k, hi_k] is near it.
     count = np.vstack([np.zeros((1, near.shape[1]), int), np.cumsum(near, axis=0)])
-    j_lo = np.clip(np.ceil((lo - 0.5 * step) / step - 1e-9).astype(int) - j0, 0, None)
-    j_hi = np.minimum(
-        np.floor((hi + 0.5 * step) / step + 1e-9).astype(int) - j0, len(xs) - 1
-    )
+    j_lo = np.clip(np.ceil(lo / step - 1e-9).astype(int) - j0, 0, None)
+    j_hi = np.minimum(np.floor(hi / step + 1e-9).astype(int) - j0, len(xs) - 1)
     for k in np.flatnonzero(j_hi >= j_lo):
-        out[k, i_lo:] = count[j_hi[k] + 1] > count[j_lo[k]]
+        out[k, i_lo:] |= count[j_hi[k] + 1] > count[j_lo[k]]
     return out
 
 
 class ReturnSets:
     """The per-track memory of the "may return" set over a run's replans
-    (which tracks have moved) and the set of a replan (`mask`)."""
+    (where each track was first estimated, whether it has moved) and the
+    set of a replan (`mask`)."""
 
     def __init__(self):
+        self._origin: dict[int, np.ndarray] = {}
         self._moved: set[int] = set()
+
+    def observe(self, j: int, estimate, covariance, radius: float, k_sigma: float):
+        """Track j has moved once its estimated position is farther from its
+        first one than its footprint's enclosing radius [m] plus k_sigma of
+        its position sigma: a parked obstacle's estimate stays inside (its
+        jitter, 2-10 cm with the shipped sensors, against a 0.25 m radius),
+        a crossing one leaves it within a second (module docstring)."""
+        if j in self._moved or estimate is None or covariance is None:
+            return
+        x = np.asarray(estimate, dtype=float)[:2]
+        if not np.all(np.isfinite(x)):
+            return
+        origin = self._origin.setdefault(j, x.copy())
+        sigma_p = block_sigma(covariance, "position")
+        if np.hypot(*(x - origin)) > radius + k_sigma * sigma_p:
+            self._moved.add(j)
 
     def mask(self, planner, estimates, covariances, s0: float) -> np.ndarray | None:
         """The (N+1, n_s) union of the flagged tracks' sets at the knots of
@@ -200,11 +223,9 @@ class ReturnSets:
             return None
         i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
         for j, (est, cov) in enumerate(zip(estimates, covariances)):
-            moving, flagged, a_m = returning(
-                est, cov, j in self._moved, p.k_sigma, p.horizon
-            )
-            if moving:
-                self._moved.add(j)
+            radius = float(planner._obstacle_radii[j])
+            self.observe(j, est, cov, radius, p.k_sigma)
+            flagged, a_m = returning(est, cov, j in self._moved, p.k_sigma, p.horizon)
             if not flagged:
                 continue
             m = return_mask(

@@ -1,0 +1,195 @@
+# st_planner's worst case of `pfs-drake falsify diagrams/campaigns/falsify.yaml
+# --controller st_planner --budget 30 --family head_on` on main 54ac604
+# (issue 23, docs/results/st_planner_robust.md): a settled head-on track on a
+# line that grazes the path, whose predicted sweep moves by metres between
+# replans. Main's planner ends at -0.191 m; with the guard's per-track bound
+# (reach_bound: estimate, the default) it keeps clear. The search's
+# worst.yaml as written (its st_planner block is main's defaults; the
+# settings added since take their defaults).
+name: head_on_graze
+description: Worst case found by pfs-drake falsify for controller st_planner in family
+  head_on (scenario 0 of campaign 'falsify').
+controller_name: st_planner
+path:
+  waypoints:
+  - [0.0, 0.0]
+  - [0.3666709241648626, -3.4551069793543436]
+  - [0.15131923839032033, -6.922935616534254]
+  - [1.0223338677120508, -10.286497020896977]
+  - [2.1829980846576182, -13.561412345132574]
+  end_curvature: zero
+  theta_offset: 0.0
+  terrain:
+    type: flat
+    slope_x: 0.0
+    slope_y: 0.0
+    z0: 0.0
+    grid_x: []
+    grid_y: []
+    grid_z: []
+robot:
+  mass: 60.0
+  inertia_zz: 32.0
+  inertia: []
+  footprint:
+  - [-0.26, -0.15]
+  - [0.26, -0.15]
+  - [0.26, 0.15]
+  - [-0.26, 0.15]
+  wheels:
+  - position: [0.2, 0.12]
+    radius: 0.05
+    driven: true
+    steerable: true
+    steer_angle: 0.0
+  - position: [0.2, -0.12]
+    radius: 0.05
+    driven: true
+    steerable: true
+    steer_angle: 0.0
+  - position: [-0.2, 0.12]
+    radius: 0.05
+    driven: true
+    steerable: true
+    steer_angle: 0.0
+  - position: [-0.2, -0.12]
+    radius: 0.05
+    driven: true
+    steerable: true
+    steer_angle: 0.0
+  cog_height: 0.15
+  friction: 0.12
+  wheel_force_max: 35.0
+  wheel_brake_max: 15.0
+  U1: 140.0
+  U2: 60.0
+  c1: 1.0
+  top_speed: 8.0
+plan:
+  grid_points: 500
+  v_start: 0.0
+  v_goal: 0.0
+  skid_solver: clarabel
+  skid_sdd_free: false
+  v_max_mode: controllable
+  band_limits: actuator
+  friction_utilisation: 1.0
+obstacles:
+- name: head_on
+  footprint:
+  - [-0.14502580487466654, -0.1761007961507617]
+  - [0.14502580487466654, -0.1761007961507617]
+  - [0.14502580487466654, 0.1761007961507617]
+  - [-0.14502580487466654, 0.1761007961507617]
+  position: [2.7533653748317635, -13.959313469101703]
+  velocity: [-0.27968125640159475, 0.7498800985542845]
+  acceleration: [-0.0, 0.0]
+  yaw: 1.927784300254136
+  yaw_rate: 0.0
+  acceleration_after: []
+  trajectory: []
+  trajectory_interpolation: cubic_hermite
+sensor:
+  rate_hz: 20.0
+  sigma_xy: 0.02
+  sigma_yaw: 0.02
+  seed: 1572573391
+  dropouts: []
+  drop_probability: 0.0
+  outlier_rate_hz: 0.0
+  outlier_sigmas: 10.0
+  stalls: []
+  track_timeout: 2.5
+estimator:
+  model: constant_acceleration
+  acceleration_psd: 0.1
+  initial_velocity_sigma: 1.0
+  imm_stay_probability: 0.95
+  jerk_psd: 0.01
+controller:
+  K_p: 80.0
+  K_v: 20.0
+  c: 0.5
+  k_G: 50.0
+  D: 1.5
+  d_0: 0.1
+  safety_distance: 0.05
+  period: 0.01
+  lambda_alarm: 4.0
+  mu_alarm: 4.0
+  alarm_mode: paper
+  alarm_method: closed_form
+  derivatives: exact
+  saturation: near_edge
+  saturation_margin: 0.05
+  resume: nominal
+  alarm_off_delay: 0.0
+  alarm_off_distance: 0.0
+  cbf_alpha_1: 1.0
+  cbf_alpha_2: 1.0
+  allocation_formulation: none
+  allocation_timing: with_tick
+st_planner:
+  horizon: 8.0
+  dt_plan: 0.1
+  replan_period: 0.1
+  ds: 0.1
+  dv: 0.15
+  dp_substeps: 2
+  num_accelerations: 7
+  k_sigma: 2.0
+  inflation_max: 0.5
+  occupancy: inflated
+  prediction: constant_velocity
+  acceleration_bound: 0.0
+  occupancy_alpha: 0.05
+  occupancy_acceleration: 1.0
+  occupancy_scores: estimate
+  occupancy_warmup: bound
+  w_time: 1.0
+  w_nominal: 1.0
+  w_acc: 0.05
+  w_jerk: 0.002
+  w_keep: 2.0
+  resume_speed_tol: 0.1
+  qp_jerk_max: 30.0
+  final_braking: 0.8
+  final_speed_gain: 4.0
+  qp_solver: clarabel
+  yield_on_delay: 0.3
+  pass_on_delay: 1.0
+  w_hold: 20.0
+  decision_rule: first
+  commit_pass: true
+  failsafe: true
+  stitch_ds: 0.1
+  stitch_dv: 0.2
+  jerk_max: 10.0
+  drive_on_force: 20.0
+  depart_distance: 0.0
+  occupancy_floor: false
+  lookahead_levels: graded
+  velocity_cover: true
+  settle_sigma_v: 0.1
+  obstacle_speed_max: 0.0
+  unmeasured_velocity: cover
+  stitch_da: 0.0
+  dip_budget: 0.0
+  side_memory: 1.0
+  dip_margin: 0.1
+  stop_sigma_v: 0.4
+  settle_factor: 0.0
+  qp_w_a1: 0.0
+  arc_entry: braking
+  reach_acceleration: 0.0
+  reach_horizon: 4.0
+simulator:
+  integration_scheme: runge_kutta3
+  max_step_size: 0.01
+  accuracy: 1.0e-06
+  use_error_control: true
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
+  time_limit: 19.337224109421776
+  arrival_tolerance_s: 0.02
+  arrival_tolerance_v: 0.02
