@@ -28,7 +28,10 @@ from pfs_drake.control.st_planner.reach import guard_mask, reach_radius, reachab
 from pfs_drake.model.obstacle import ObstacleMotion
 
 A_MAX, T_G = 0.1, 4.0
-GUARDED = dataclasses.replace(PARAMS, reach_acceleration=A_MAX, reach_horizon=T_G)
+# The guard alone with its fixed bound (the return set and the per-track
+# bound off, as the guard was built and measured).
+PLAIN = dataclasses.replace(PARAMS, reach_bound="fixed", return_set=False)
+GUARDED = dataclasses.replace(PLAIN, reach_acceleration=A_MAX, reach_horizon=T_G)
 
 
 def test_reach_radius_is_the_bounded_acceleration_displacement():
@@ -62,7 +65,7 @@ def test_the_guard_cells_are_the_shapely_distance_below_the_radius(straight):  #
     """Each cell of `reachable_mask` against shapely's distance between the
     robot's footprint at the cell and the obstacle's at the knot."""
     _, offline = straight
-    planner = make_planner(offline)
+    planner = make_planner(offline, PLAIN)
     rng = np.random.default_rng(5)
     n_t = 12
     poses = np.column_stack(
@@ -118,7 +121,7 @@ def test_a_robot_keeps_out_of_the_reachable_set_of_a_parked_obstacle(straight): 
     x_obs = 3.5
     state = _parked(x_obs)
     guarded = make_planner(offline, GUARDED).plan(0.0, 0.0, 0.0, 0.0, state, [EXACT])
-    free = make_planner(offline).plan(0.0, 0.0, 0.0, 0.0, state, [EXACT])
+    free = make_planner(offline, PLAIN).plan(0.0, 0.0, 0.0, 0.0, state, [EXACT])
     knots = guarded.tau <= T_G
     r = 0.5 * A_MAX * guarded.tau[knots] ** 2
     gap_guarded = _gap(offline, guarded.s[knots], x_obs)
@@ -168,7 +171,7 @@ def test_the_guard_holds_only_while_braking_keeps_out_of_it(straight):  # noqa: 
     mask = guard_mask(guarded, state, [EXACT], s0)
     assert guarded.profile_blocked(mask, guarded.brake_profile(s0, v0)[0])
     plan = guarded.plan(0.0, s0, v0, 0.0, state, [EXACT])
-    free = make_planner(offline).plan(0.0, s0, v0, 0.0, state, [EXACT])
+    free = make_planner(offline, PLAIN).plan(0.0, s0, v0, 0.0, state, [EXACT])
     assert plan.status == free.status and plan.cost == pytest.approx(free.cost)
     np.testing.assert_allclose(plan.s, free.s, atol=1e-12)
     assert np.all(_gap(offline, plan.s, x_obs) > 0.0)
@@ -177,7 +180,7 @@ def test_the_guard_holds_only_while_braking_keeps_out_of_it(straight):  # noqa: 
 def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
     _, offline = straight
     state = _parked(3.5)
-    assert guard_mask(make_planner(offline), state, [EXACT], 0.0) is None
+    assert guard_mask(make_planner(offline, PLAIN), state, [EXACT], 0.0) is None
     assert guard_mask(make_planner(offline, GUARDED), [None], [None], 0.0) is None
 
 
@@ -208,9 +211,15 @@ def test_the_falsified_crossing_keeps_clear_with_the_guard():
         scenario,
         simulator=dataclasses.replace(scenario.simulator, time_limit=11.0),
     )
+    alone = {"return_set": False, "reach_bound": "fixed"}
     off = dataclasses.replace(
         scenario,
-        st_planner=dataclasses.replace(scenario.st_planner, reach_acceleration=0.0),
+        st_planner=dataclasses.replace(
+            scenario.st_planner, reach_acceleration=0.0, **alone
+        ),
+    )
+    scenario = dataclasses.replace(
+        scenario, st_planner=dataclasses.replace(scenario.st_planner, **alone)
     )
     d_on = simulate(scenario, controller="st_planner").column("d")
     d_off = simulate(off, controller="st_planner").column("d")

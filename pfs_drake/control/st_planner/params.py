@@ -247,8 +247,9 @@ class StPlannerParams:
             cell whose robot footprint is closer than a_max t^2 / 2 to an
             obstacle's predicted footprint is a clearance cell priced
             `_REACH` (`reach.reachable_mask`; 0: off).
-        reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
-            and short enough that its price cannot add up to a brake).
+        reach_horizon: [s] how far ahead the guard holds (> 0; up to the
+            horizon, and short enough that its price cannot add up to a
+            brake).
         return_set: a track that has moved and stops within the horizon (or
             is at rest) keeps its "may return" set, its footprint swept
             along its heading by u t +- a_m t^2 / 2, as a clearance level
@@ -436,11 +437,15 @@ class StPlannerParams:
             layer = self.dt_plan * self.dp_substeps
             clear = 2 * (self.horizon / layer) * _CLEAR
             longest = (0.5 * _BLOCKED - clear) / (2 * _REACH) * layer
-            if not (0 < self.reach_horizon <= min(self.horizon, longest)):
+            # A guard longer than the horizon holds to the horizon (the
+            # default 4 s on a planner of a shorter horizon).
+            held = min(self.reach_horizon, self.horizon)
+            if not (0 < self.reach_horizon and held <= longest):
                 raise ValueError(
-                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be in "
-                    f"(0, {min(self.horizon, longest):.2f} s] (the horizon, and the "
-                    f"guard's price below a brake's) with the guard on"
+                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be "
+                    f"positive and, up to the horizon ({self.horizon} s), at most "
+                    f"{longest:.2f} s (the guard's price below a brake's) with the "
+                    f"guard on"
                 )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(
