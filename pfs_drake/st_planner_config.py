@@ -443,8 +443,9 @@ class StPlannerConfig:
         True,
         Flag(),
         "a track that has moved and stops (or is at rest) keeps a hard set: "
-        "its footprint swept along its heading by u t +- a_m t^2 / 2, a_m "
-        "its estimated |acceleration| plus one sigma (`st_planner.returns`)",
+        "its footprint swept along its heading by u t +- a_m t^2 / 2, a_m the "
+        "size of its estimated acceleration along it plus one sigma "
+        "(`st_planner.returns`)",
     )
     # Road traffic accelerates by metres per second squared, the generated
     # families by at most 0.1 m/s^2: a fixed bound fits one or the other.
@@ -452,6 +453,6 @@ class StPlannerConfig:
         "estimate",
         Choice(("fixed", "estimate")),
         "the guard's a_max: fixed (reach_acceleration) or estimate (per track "
-        "|a| + sigma_a of its estimate, at least reach_acceleration; the guard "
-        "then on)",
+        "the size of its estimated acceleration plus its worst-axis sigma, at "
+        "least reach_acceleration; the guard then on)",
     )
