@@ -48,6 +48,8 @@ base:
     prediction: constant_velocity
     decision_rule: first
     arc_entry: any
+    return_set: false
+    reach_bound: fixed
   robot:
     mass: 60.0
     inertia_zz: 32.0

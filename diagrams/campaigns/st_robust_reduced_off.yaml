@@ -47,6 +47,8 @@ base:
     prediction: estimator
     decision_rule: majority
     arc_entry: any
+    return_set: false
+    reach_bound: fixed
   robot:
     mass: 60.0
     inertia_zz: 32.0

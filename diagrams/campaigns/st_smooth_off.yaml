@@ -100,6 +100,8 @@ base:
     velocity_cover: false
     settle_sigma_v: 0.0
     arc_entry: any
+    return_set: false
+    reach_bound: fixed
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

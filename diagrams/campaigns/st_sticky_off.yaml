@@ -104,3 +104,5 @@ base:
     velocity_cover: false
     settle_sigma_v: 0.0
     arc_entry: any
+    return_set: false
+    reach_bound: fixed

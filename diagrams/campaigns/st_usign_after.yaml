@@ -40,6 +40,9 @@ families:
      speed: [0.3, 1.2], acceleration: [-0.1, 0.1], time_offset: [1.0, 3.0],
      min_nominal_clearance: 0.3}
 base:
+  # measured before the return set and the guard's bound from the estimate
+  # (issue 23): pinned off, as st_usign_before.yaml pins arc_entry: any
+  st_planner: {return_set: false, reach_bound: fixed}
   name: base
   robot:
     mass: 60.0

@@ -3,6 +3,8 @@
 # its line. With the reachability guard on (reach_acceleration 0.1 m/s^2,
 # reach_horizon 4 s) the robot keeps clear; with reach_acceleration 0 it is
 # hit at rest (-0.227 m). Written from falsify.yaml's crossing scenario 0.
+# The return set and the guard's bound from the estimate (the defaults
+# since) are pinned off: the numbers above are the fixed guard's.
 name: decel_return
 description: 'Scenario 0 of the falsify spec''s crossing family with the obstacle
   of st_planner''s falsified crossing (issue 23): 47 deg, 0.31 m/s at 0.43 T, -0.094
@@ -177,6 +179,8 @@ st_planner:
   dip_margin: 0.1
   stop_sigma_v: 0.4
   arc_entry: any
+  return_set: false
+  reach_bound: fixed
   reach_acceleration: 0.1
   reach_horizon: 4.0
 simulator:
