@@ -24,6 +24,7 @@ from test_st_planner import (
     straight,  # noqa: F401  (the module-scoped fixture)
 )
 
+from pfs_drake.config import StPlannerConfig
 from pfs_drake.control.st_planner.reach import track_bound
 from pfs_drake.control.st_planner.returns import (
     STEP,
@@ -32,6 +33,7 @@ from pfs_drake.control.st_planner.returns import (
     return_mask,
     returning,
 )
+from pfs_drake.declarations import default_of
 
 OFF = dataclasses.replace(PARAMS, return_set=False, reach_bound="fixed")
 ON = dataclasses.replace(OFF, return_set=True)
@@ -191,6 +193,8 @@ def _closed_loop(path, time_limit, **changes):
 
 
 MAIN = {"return_set": False, "reach_bound": "fixed", "reach_acceleration": 0.0}
+# The defaults (decel_return.yaml pins main's planner with the fixed guard).
+NOW = {name: default_of(StPlannerConfig, name) for name in MAIN}
 
 
 @pytest.mark.parametrize(
@@ -208,10 +212,9 @@ MAIN = {"return_set": False, "reach_bound": "fixed", "reach_acceleration": 0.0}
 def test_the_falsified_cases_keep_clear_with_the_defaults(path, time_limit, deep):
     """The falsifier's worst cases replayed closed loop: in contact with
     main's planner (the set and the guard off), clear with the defaults
-    (the scenario files set no st_planner option of these). Deterministic
+    (set explicitly: decel_return.yaml pins main's). Deterministic
     runs; the margins are the sign, the docs give the numbers."""
     d_main = _closed_loop(path, time_limit, **MAIN)
-    # decel_return.yaml sets the fixed guard's 0.1 m/s^2: the default is 0.
-    d_now = _closed_loop(path, time_limit, reach_acceleration=0.0)
+    d_now = _closed_loop(path, time_limit, **NOW)
     assert np.min(d_main) < deep
     assert np.min(d_now) > 0.0
