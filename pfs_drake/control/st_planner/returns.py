@@ -170,14 +170,32 @@ def return_mask(
         g.centres[i_lo:],
         g.radius,
     )
-    near = occupancy_levels_from_posed(sub, copies, threshold, threshold)[0]
+    # Only the (copy, cell) pairs of the close cells whose centres lie
+    # within `reach` along e: every other pair's centres are farther apart
+    # than both discs and the threshold (a road car's interval spans
+    # hundreds of copies, the path hundreds of cells).
+    rows = np.flatnonzero(close)
+    first = np.maximum(np.floor((along[rows] - reach) / step).astype(int) - j0, 0)
+    last = np.minimum(
+        np.ceil((along[rows] + reach) / step).astype(int) - j0, len(xs) - 1
+    )
+    n = np.maximum(last - first + 1, 0)
+    starts = np.repeat(np.cumsum(n) - n, n)
+    t_idx = np.arange(int(n.sum())) - starts + np.repeat(first, n)
+    s_idx = np.repeat(rows, n)
+    near = occupancy_levels_from_posed(
+        sub, copies, threshold, threshold, cells=(t_idx, s_idx)
+    )[0]
     # The interval's own ends, at every knot: with the grid's copies
     # inside it no point of it is farther than step / 2 from a copy.
+    knots = (np.repeat(np.arange(len(lo)), len(rows)), np.tile(rows, len(lo)))
     for end in (lo, hi):
         at = pose_footprints(
             footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(len(end), yaw)
         )
-        out[:, i_lo:] |= occupancy_levels_from_posed(sub, at, threshold, threshold)[0]
+        out[:, i_lo:] |= occupancy_levels_from_posed(
+            sub, at, threshold, threshold, cells=knots
+        )[0]
     # Prefix counts over the copies: knot k holds cell s when a copy with
     # x_j in [lo_k, hi_k] is near it.
     count = np.vstack([np.zeros((1, near.shape[1]), int), np.cumsum(near, axis=0)])
