@@ -433,8 +433,28 @@ class StPlannerConfig:
     reach_horizon: float = setting(
         4.0,
         Range("s", 0.0, 60.0, lo_open=True),
-        "reach_acceleration: how far ahead the guard holds (at most the horizon, "
-        "and its price below a brake's: 4.2 s with the 8 s horizon)",
+        "how far ahead the guard holds (up to the horizon; its price below a "
+        "brake's: at most 4.2 s with the 8 s horizon)",
+    )
+    # The falsifier's worst crossing with the guard on: the robot waited on
+    # the line of an obstacle that stopped just past the path and came back
+    # 3-4 s later (docs/results/st_planner_robust.md).
+    return_set: bool = setting(
+        True,
+        Flag(),
+        "a track that has moved and stops (or is at rest) keeps a hard set: "
+        "its footprint swept along its heading by u t +- a_m t^2 / 2, a_m the "
+        "size of its estimated acceleration along it plus one sigma "
+        "(`st_planner.returns`)",
+    )
+    # Road traffic accelerates by metres per second squared, the generated
+    # families by at most 0.1 m/s^2: a fixed bound fits one or the other.
+    reach_bound: str = setting(
+        "estimate",
+        Choice(("fixed", "estimate")),
+        "the guard's a_max: fixed (reach_acceleration) or estimate (per track "
+        "the size of its estimated acceleration plus its worst-axis sigma, at "
+        "least reach_acceleration; the guard then on)",
     )
     # Recorded traffic (docs/real_scenes.md): a robot waiting at rest behind
     # a lead car sat inside the covering sets of two neighbouring-lane cars

@@ -247,8 +247,6 @@ class StPlannerParams:
             cell whose robot footprint is closer than a_max t^2 / 2 to an
             obstacle's predicted footprint is a clearance cell priced
             `_REACH` (`reach.reachable_mask`; 0: off).
-        reach_horizon: [s] how far ahead the guard holds (0 < it <= horizon,
-            and short enough that its price cannot add up to a brake).
         side_clearance: [cells] with decision_rule "first", a knot takes a
             side of an obstacle only where the profile clears its occupied
             cells by at least this many cells of ds; a profile with no such
@@ -262,7 +260,22 @@ class StPlannerParams:
             uniformly to arrive at the nominal's final time) or "cruise" (the
             time-optimal plan under the lowest speed cap that arrives by
             then; `pfs_drake.control.st_planner.cruise`).
+        reach_horizon: [s] how far ahead the guard holds (> 0; up to the
+            horizon, and short enough that its price cannot add up to a
+            brake).
+        return_set: a track that has moved and stops within the horizon (or
+            is at rest) keeps its "may return" set, its footprint swept
+            along its heading by u t +- a_m t^2 / 2, as a clearance level
+            (`returns.ReturnSets`).
+        reach_bound: "fixed" (the guard's a_max is reach_acceleration) or
+            "estimate" (per track |a| + sigma_a of its estimate, at least
+            reach_acceleration: the guard is then on).
     """
+
+    @property
+    def guard_on(self) -> bool:
+        """Whether the reachability guard runs (`reach`)."""
+        return self.reach_acceleration > 0 or self.reach_bound == "estimate"
 
     horizon: float = default_of(StPlannerConfig, "horizon")
     dt_plan: float = default_of(StPlannerConfig, "dt_plan")
@@ -330,6 +343,8 @@ class StPlannerParams:
     side_clearance: float = default_of(StPlannerConfig, "side_clearance")
     occupancy_prior: tuple = ()
     retime: str = default_of(StPlannerConfig, "retime")
+    return_set: bool = default_of(StPlannerConfig, "return_set")
+    reach_bound: str = default_of(StPlannerConfig, "reach_bound")
 
     @property
     def settle_threshold(self) -> float:
@@ -436,17 +451,26 @@ class StPlannerParams:
                     f"estimator's initial_velocity_sigma ({self.velocity_prior} "
                     f"m/s), or be 0"
                 )
-        if self.reach_acceleration > 0:
+        if self.reach_bound not in ("fixed", "estimate"):
+            raise ValueError(
+                "st_planner.reach_bound must be 'fixed' or 'estimate', "
+                f"got {self.reach_bound!r}"
+            )
+        if self.guard_on:
             # Two transitions per DP layer at most: the guard's and the
             # clearance's prices must stay below the brake's 0.5 _BLOCKED.
             layer = self.dt_plan * self.dp_substeps
             clear = 2 * (self.horizon / layer) * _CLEAR
             longest = (0.5 * _BLOCKED - clear) / (2 * _REACH) * layer
-            if not (0 < self.reach_horizon <= min(self.horizon, longest)):
+            # A guard longer than the horizon holds to the horizon (the
+            # default 4 s on a planner of a shorter horizon).
+            held = min(self.reach_horizon, self.horizon)
+            if not (0 < self.reach_horizon and held <= longest):
                 raise ValueError(
-                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be in "
-                    f"(0, {min(self.horizon, longest):.2f} s] (the horizon, and the "
-                    f"guard's price below a brake's) with reach_acceleration > 0"
+                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be "
+                    f"positive and, up to the horizon ({self.horizon} s), at most "
+                    f"{longest:.2f} s (the guard's price below a brake's) with the "
+                    f"guard on"
                 )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(
