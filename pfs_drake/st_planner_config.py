@@ -433,8 +433,9 @@ class StPlannerConfig:
     reach_horizon: float = setting(
         4.0,
         Range("s", 0.0, 60.0, lo_open=True),
-        "how far ahead the guard holds (up to the horizon; its price below a "
-        "brake's: at most 4.2 s with the 8 s horizon)",
+        "how far ahead the guard holds: at most the horizon and the longest "
+        "guard priced below a brake (4.2 s with the 8 s horizon of 0.2 s DP "
+        "layers, 3.8 s with 12 s, 1.7 s with 0.1 s layers)",
     )
     # The falsifier's worst crossing with the guard on: the robot waited on
     # the line of an obstacle that stopped just past the path and came back

@@ -177,6 +177,33 @@ def test_the_guard_holds_only_while_braking_keeps_out_of_it(straight):  # noqa: 
     assert np.all(_gap(offline, plan.s, x_obs) > 0.0)
 
 
+def test_estimate_bound_holds_each_track_on_its_own(straight):  # noqa: F811
+    """With `reach_bound: estimate` a fast track whose ring the brake
+    profile enters is dropped alone: the guard of a box parked beside the
+    path ahead is kept whole (the fixed bound drops the union whole, as
+    built: `test_the_guard_holds_only_while_braking_keeps_out_of_it`). Oracle:
+    the box's guard planned alone, cell for cell."""
+    from pfs_drake.control.st_planner.reach import held_guard
+
+    _, offline = straight
+    p = dataclasses.replace(
+        PARAMS, return_set=False, reach_bound="estimate", reach_acceleration=A_MAX
+    )
+    parked = np.array([3.5, 0.6, 0.0, 0.0, 0.0, 0.0, -np.pi / 2, 0.0])
+    # 3 m behind the robot at rest, 1.5 m to the side, |a| = 2 m/s^2: its
+    # ring covers the robot's braking profile within the guard's horizon.
+    fast = np.array([-3.0, 1.5, 0.0, 0.0, 0.0, 2.0, -np.pi / 2, 0.0])
+    one, two = make_planner(offline, p, 1), make_planner(offline, p, 2)
+    alone = held_guard(one, [parked], [EXACT], 0.0, 0.0)
+    assert alone is not None and alone.any()
+    brake = two.brake_profile(0.0, 0.0)[0]
+    raw = guard_mask(two, [parked, fast], [EXACT, EXACT], 0.0)
+    assert two.profile_blocked(raw, brake)
+    both = held_guard(two, [parked, fast], [EXACT, EXACT], 0.0, 0.0)
+    np.testing.assert_array_equal(both, alone)
+    assert held_guard(two, [None, fast], [None, EXACT], 0.0, 0.0) is None
+
+
 def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
     _, offline = straight
     state = _parked(3.5)
@@ -188,14 +215,35 @@ def test_no_guard_without_a_bound_or_a_track(straight):  # noqa: F811
     "changes, field",
     [
         ({"reach_acceleration": -0.1}, "reach_acceleration"),
-        ({"reach_acceleration": 0.1, "reach_horizon": 9.0}, "reach_horizon"),
-        # 4.5 s of guard on 0.2 s layers could add up to a brake's price.
-        ({"reach_acceleration": 0.1, "reach_horizon": 4.5}, "reach_horizon"),
+        ({"reach_acceleration": 0.1, "reach_horizon": 0.0}, "reach_horizon"),
+        # 50 s of 0.2 s layers: the clearance's prices alone reach a brake's.
+        ({"horizon": 50.0}, "reach_horizon"),
     ],
 )
 def test_bad_reach_settings_name_the_field(changes, field):
     with pytest.raises(ValueError, match=field):
         StPlannerParams(**changes)
+
+
+@pytest.mark.parametrize(
+    "changes, held",
+    [
+        ({}, 4.0),
+        ({"reach_horizon": 9.0}, 4.2),
+        ({"horizon": 5.0}, 4.0),
+        ({"horizon": 3.0}, 3.0),
+        ({"horizon": 12.0}, 3.8),
+        ({"dp_substeps": 1}, 1.7),
+        ({"dt_plan": 0.05}, 1.7),
+    ],
+)
+def test_the_guard_holds_to_the_longest_priced_below_a_brake(changes, held):
+    """The default guard (on by `reach_bound: estimate`) loads on every
+    planner: it holds to min(reach_horizon, horizon, longest) with the
+    longest (0.5 _BLOCKED - 2 (H / layer) _CLEAR) / (2 _REACH) layer, in
+    closed form: 4.2 s for 8 s of 0.2 s layers, 3.8 s for 12 s, 1.7 s for
+    8 s of 0.1 s layers (1e-12: the formula's rounding)."""
+    assert StPlannerParams(**changes).reach_held == pytest.approx(held, abs=1e-12)
 
 
 def test_the_falsified_crossing_keeps_clear_with_the_guard():

@@ -54,7 +54,7 @@ families:
      min_nominal_clearance: 0.3}
 base:
   # the reachability guard on (docs/results/st_planner_robust.md)
-  st_planner: {reach_acceleration: 0.1, reach_horizon: 4.0, arc_entry: any, return_set: false, reach_bound: fixed}
+  st_planner: {reach_acceleration: 0.1, reach_horizon: 4.0, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}
   name: base
   robot:
     mass: 60.0

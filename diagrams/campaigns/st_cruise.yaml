@@ -97,4 +97,4 @@ base:
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
-  st_planner: {retime: cruise}
+  st_planner: {retime: cruise, side_clearance: 0.0, return_set: false, reach_bound: fixed}

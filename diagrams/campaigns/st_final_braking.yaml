@@ -97,4 +97,4 @@ base:
     time_limit: 30.0
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
-  st_planner: {final_braking: 0.9}
+  st_planner: {final_braking: 0.9, side_clearance: 0.0, return_set: false, reach_bound: fixed}

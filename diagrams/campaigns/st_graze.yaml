@@ -90,7 +90,7 @@ base:
   # drive_on_force 0: measured before the drive hysteresis joined the
   # defaults (docs/results/st_planner_robust.md, grazing lines).
   # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
-  st_planner: {drive_on_force: 0.0, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, return_set: false, reach_bound: fixed}
+  st_planner: {drive_on_force: 0.0, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

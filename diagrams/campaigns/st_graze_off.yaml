@@ -40,7 +40,7 @@ base:
   name: base
   # drive_on_force 0: as st_graze.yaml.
   # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
-  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0, drive_on_force: 0.0, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, return_set: false, reach_bound: fixed}
+  st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0, drive_on_force: 0.0, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}
   robot:
     mass: 60.0
     inertia_zz: 32.0

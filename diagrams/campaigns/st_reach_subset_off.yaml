@@ -41,7 +41,7 @@ families:
      speed: [0.3, 1.2], acceleration: [-0.1, 0.1], time_offset: [1.0, 3.0],
      min_nominal_clearance: 0.3}
 base:
-  st_planner: {reach_acceleration: 0.0, arc_entry: any, return_set: false, reach_bound: fixed}
+  st_planner: {reach_acceleration: 0.0, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}
   name: base
   robot:
     mass: 60.0

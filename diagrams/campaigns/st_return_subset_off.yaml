@@ -43,7 +43,7 @@ families:
      speed: [0.3, 1.2], acceleration: [-0.1, 0.1], time_offset: [1.0, 3.0],
      min_nominal_clearance: 0.3}
 base:
-  st_planner: {return_set: false, reach_bound: fixed, reach_acceleration: 0.0}
+  st_planner: {side_clearance: 0.0, return_set: false, reach_bound: fixed, reach_acceleration: 0.0}
   name: base
   robot:
     mass: 60.0

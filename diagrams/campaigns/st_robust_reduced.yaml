@@ -51,6 +51,7 @@ base:
     prediction: constant_velocity
     decision_rule: first
     arc_entry: any
+    side_clearance: 0.0
     return_set: false
     reach_bound: fixed
   robot:

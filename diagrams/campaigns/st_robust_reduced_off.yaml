@@ -47,6 +47,7 @@ base:
     prediction: estimator
     decision_rule: majority
     arc_entry: any
+    side_clearance: 0.0
     return_set: false
     reach_bound: fixed
   robot:

@@ -98,4 +98,4 @@ base:
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
   # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
-  st_planner: {dip_budget: 0.02, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, return_set: false, reach_bound: fixed}
+  st_planner: {dip_budget: 0.02, side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}

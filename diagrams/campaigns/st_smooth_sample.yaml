@@ -95,7 +95,7 @@ base:
   # side_memory 0: measured before it joined the defaults too.
   # pinned: measured before these joined the defaults (side_memory 1.0 s, stop_sigma_v 0.4 m/s, arc_entry braking)
   st_planner: {lookahead_levels: inflated, velocity_cover: false, settle_sigma_v: 0.0,
-               side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, return_set: false, reach_bound: fixed}
+               side_memory: 0.0, stop_sigma_v: 0.0, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}
   simulator:
     integration_scheme: runge_kutta3
     accuracy: 1.0e-6

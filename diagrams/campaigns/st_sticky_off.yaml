@@ -104,5 +104,6 @@ base:
     velocity_cover: false
     settle_sigma_v: 0.0
     arc_entry: any
+    side_clearance: 0.0
     return_set: false
     reach_bound: fixed

@@ -42,7 +42,7 @@ families:
 base:
   # measured before the return set and the guard's bound from the estimate
   # (issue 23): pinned off, as st_usign_before.yaml pins arc_entry: any
-  st_planner: {return_set: false, reach_bound: fixed}
+  st_planner: {side_clearance: 0.0, return_set: false, reach_bound: fixed}
   name: base
   robot:
     mass: 60.0

@@ -99,4 +99,4 @@ base:
     arrival_tolerance_s: 0.02
     arrival_tolerance_v: 0.02
   # pinned: the planner before the section (arc_entry any, qp_w_a1 0)
-  st_planner: {arc_entry: any, qp_w_a1: 0.0, return_set: false, reach_bound: fixed}
+  st_planner: {arc_entry: any, qp_w_a1: 0.0, side_clearance: 0.0, return_set: false, reach_bound: fixed}

@@ -37,7 +37,7 @@ base:
   name: base
   # pinned: measured with stop_sigma_v 0.5 m/s (the default is now 0.4) and
   # before side_memory joined the defaults (1.0 s)
-  st_planner: {side_memory: 0.0, stop_sigma_v: 0.5, arc_entry: any, return_set: false, reach_bound: fixed}
+  st_planner: {side_memory: 0.0, stop_sigma_v: 0.5, arc_entry: any, side_clearance: 0.0, return_set: false, reach_bound: fixed}
   robot:
     mass: 60.0
     inertia_zz: 32.0

@@ -179,6 +179,7 @@ st_planner:
   dip_margin: 0.1
   stop_sigma_v: 0.4
   arc_entry: any
+  side_clearance: 0.0
   return_set: false
   reach_bound: fixed
   reach_acceleration: 0.1

@@ -260,9 +260,9 @@ class StPlannerParams:
             uniformly to arrive at the nominal's final time) or "cruise" (the
             time-optimal plan under the lowest speed cap that arrives by
             then; `pfs_drake.control.st_planner.cruise`).
-        reach_horizon: [s] how far ahead the guard holds (> 0; up to the
-            horizon, and short enough that its price cannot add up to a
-            brake).
+        reach_horizon: [s] how far ahead the guard holds (> 0); it holds to
+            `reach_held`: at most the horizon and the longest guard whose
+            price cannot add up to a brake.
         return_set: a track that has moved and stops within the horizon (or
             is at rest) keeps its "may return" set, its footprint swept
             along its heading by u t +- a_m t^2 / 2, as a clearance level
@@ -345,6 +345,18 @@ class StPlannerParams:
     retime: str = default_of(StPlannerConfig, "retime")
     return_set: bool = default_of(StPlannerConfig, "return_set")
     reach_bound: str = default_of(StPlannerConfig, "reach_bound")
+
+    @property
+    def reach_held(self) -> float:
+        """[s] How far ahead the reachability guard holds: reach_horizon, at
+        most the horizon and the longest guard whose price cannot add up to
+        a brake's 0.5 _BLOCKED with the clearance's (two transitions per DP
+        layer at most): 3.8 s with a 12 s horizon, 1.7 s with 0.1 s layers,
+        so the default 4 s loads on every planner (non-positive: none)."""
+        layer = self.dt_plan * self.dp_substeps
+        clear = 2 * (self.horizon / layer) * _CLEAR
+        longest = (0.5 * _BLOCKED - clear) / (2 * _REACH) * layer
+        return min(self.reach_horizon, self.horizon, longest)
 
     @property
     def settle_threshold(self) -> float:
@@ -456,22 +468,15 @@ class StPlannerParams:
                 "st_planner.reach_bound must be 'fixed' or 'estimate', "
                 f"got {self.reach_bound!r}"
             )
-        if self.guard_on:
-            # Two transitions per DP layer at most: the guard's and the
-            # clearance's prices must stay below the brake's 0.5 _BLOCKED.
-            layer = self.dt_plan * self.dp_substeps
-            clear = 2 * (self.horizon / layer) * _CLEAR
-            longest = (0.5 * _BLOCKED - clear) / (2 * _REACH) * layer
-            # A guard longer than the horizon holds to the horizon (the
-            # default 4 s on a planner of a shorter horizon).
-            held = min(self.reach_horizon, self.horizon)
-            if not (0 < self.reach_horizon and held <= longest):
-                raise ValueError(
-                    f"st_planner.reach_horizon ({self.reach_horizon} s) must be "
-                    f"positive and, up to the horizon ({self.horizon} s), at most "
-                    f"{longest:.2f} s (the guard's price below a brake's) with the "
-                    f"guard on"
-                )
+        if self.guard_on and not (self.reach_horizon > 0 and self.reach_held > 0):
+            raise ValueError(
+                f"st_planner.reach_horizon ({self.reach_horizon} s) must be "
+                f"positive, and the planner's horizon ({self.horizon} s) short "
+                f"enough in DP layers ({self.dt_plan * self.dp_substeps} s) that "
+                f"the guard's price stays below a brake's with the guard on "
+                f"(longest guard here: {self.reach_held:.2f} s); or turn the "
+                f"guard off (reach_bound: fixed, reach_acceleration: 0)"
+            )
         if not (np.isfinite(self.final_braking) and 0 < self.final_braking <= 1):
             raise ValueError(
                 f"st_planner.final_braking must be in (0, 1], got {self.final_braking}"

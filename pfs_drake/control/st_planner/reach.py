@@ -100,17 +100,22 @@ def reachable_mask(
     return out
 
 
-def guard_mask(planner, estimates, covariances, s0: float) -> np.ndarray | None:
+def guard_mask(
+    planner, estimates, covariances, s0: float, keep_out_of=None
+) -> np.ndarray | None:
     """The guard's cells (N+1, n_s) of a `StPlanner` replan from s0 [m]
     (`reachable_mask` about its own prediction at its knots, from the
     robot's cell on), or None with the guard off or no known obstacle.
-    With `reach_bound: estimate` each track's a_max is `track_bound`."""
+    With `reach_bound: estimate` each track's a_max is `track_bound`, and
+    with keep_out_of (a profile's s [m] at the knots) a track whose cells
+    that profile touches is left out: one fast track's large ring does not
+    drop the others' guard (`held_guard`)."""
     p = planner.params
     if not p.guard_on or all(e is None for e in estimates):
         return None
-    radius = reach_radius(planner.tau, p.reach_acceleration, p.reach_horizon)
+    radius = reach_radius(planner.tau, p.reach_acceleration, p.reach_held)
     # Only the guarded knots are predicted (the rest are never evaluated).
-    rows = np.flatnonzero(planner.tau <= p.reach_horizon + 1e-9)
+    rows = np.flatnonzero(planner.tau <= p.reach_held + 1e-9)
     predicted = planner._predict_all(estimates, covariances, planner.tau[rows])
     full = [
         None if x is None else (_spread(x[0], rows, len(radius)),) for x in predicted
@@ -123,8 +128,10 @@ def guard_mask(planner, estimates, covariances, s0: float) -> np.ndarray | None:
         if pred is None:
             continue
         a = max(p.reach_acceleration, track_bound(estimates[j], covariances[j]))
-        r = reach_radius(planner.tau, a, p.reach_horizon)
+        r = reach_radius(planner.tau, a, p.reach_held)
         m = reachable_mask(planner.robot_grid, [planner.obstacles[j]], [pred], r, i_lo)
+        if keep_out_of is not None and planner.profile_blocked(m, keep_out_of):
+            continue
         out = m if out is None else out | m
     return out
 
@@ -140,12 +147,20 @@ def track_bound(estimate, covariance) -> float:
 
 
 def held_guard(planner, estimates, covariances, s0: float, v0: float):
-    """`guard_mask` of a replan from (s0 [m], v0 [m/s]), or None when
-    braking at the limit does not keep out of it (module docstring)."""
+    """`guard_mask` of a replan from (s0 [m], v0 [m/s]) while braking at the
+    limit keeps out of it (module docstring), else None. With `reach_bound:
+    fixed` the union is held or dropped whole (the guard as first built);
+    with `estimate` each track's cells are held or dropped on their own (a
+    profile touches a union of masks exactly when it touches one of them,
+    so the cells kept are the largest held set)."""
+    p = planner.params
+    if not p.guard_on or all(e is None for e in estimates):
+        return None
+    brake = planner.brake_profile(s0, v0)[0]
+    if p.reach_bound == "estimate":
+        return guard_mask(planner, estimates, covariances, s0, keep_out_of=brake)
     reach = guard_mask(planner, estimates, covariances, s0)
-    if reach is not None and planner.profile_blocked(
-        reach, planner.brake_profile(s0, v0)[0]
-    ):
+    if reach is not None and planner.profile_blocked(reach, brake):
         return None
     return reach
 
