@@ -526,7 +526,8 @@ def write_priors(path: str, dataset: Dataset, models, alpha: float) -> dict:
     names = ", ".join(c.name for c in dataset.cases)
     with open(path, "w") as f:
         f.write(
-            f"# st_planner.occupancy_prior per estimator.model [m, steps of 0.1 s],\n"
+            f"# st_planner.occupancy_prior per estimator.model [m, steps of 0.1 s:\n"
+            f"# the planners' dt_plan; st_planner.occupancy_prior_step: 0.1],\n"
             f"# learned by analysis/coverage.py --write-prior at alpha {alpha:g}\n"
             f"# on the {dataset.name}: {names}\n"
         )

@@ -488,6 +488,14 @@ class StPlannerConfig:
         "(empty: none)",
         items=(Range("m", 0.0, 1e5),),
     )
+    # The prior's radii are per horizon step; the step is the planner's
+    # dt_plan it was learned at, checked against the planner's own.
+    occupancy_prior_step: float = setting(
+        0.1,
+        Range("s", 0.0, 10.0, lo_open=True),
+        "the horizon step [s] occupancy_prior was learned on (its h-th radius is "
+        "at h times it); must equal dt_plan when a prior is given",
+    )
     # A nominal with slack (stretched) re-timed by a uniform slow-down keeps
     # every brake into a dip of v_max(s) and every drive out of it (2 sign
     # changes of u per dip); under a speed cap chosen to arrive at the same

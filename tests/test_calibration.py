@@ -425,6 +425,12 @@ def test_occupancy_prior_from_a_config_and_bad_values():
         StPlannerConfig(occupancy_prior=[1.0, 2.5]), "constant_velocity", 1.0
     )
     assert params.occupancy_prior == (1.0, 2.5)
-    for bad in ([-1.0], [math.nan]):
+    for bad in ([-1.0], [math.nan], "abc"):
         with pytest.raises(ValueError, match=r"st_planner\.occupancy_prior"):
             StPlannerParams(occupancy_prior=bad)
+    # The prior's step must be the planner's (its h-th radius is at h steps).
+    with pytest.raises(ValueError, match="occupancy_prior_step"):
+        StPlannerParams(occupancy_prior=[1.0], dt_plan=0.05)
+    ok = StPlannerParams(occupancy_prior=[1.0], dt_plan=0.05, occupancy_prior_step=0.05)
+    assert ok.occupancy_prior == (1.0,)
+    assert StPlannerParams(dt_plan=0.05).occupancy_prior == ()  # no prior: no check

@@ -88,6 +88,24 @@ def test_a_capped_plan_holds_the_cap_inside_the_band(case_plan):
     assert cruise.plan_for(math.inf) is plan
 
 
+def test_the_capped_plans_kept_are_bounded_and_recomputed_the_same(case_plan):
+    """A long run bisects a new cap at every replan: the cache keeps the
+    latest `_PLANS_KEPT`, and a plan computed again after eviction is the
+    same (a pure function of its cap: the same floats)."""
+    from pfs_drake.control.st_planner.cruise import _PLANS_KEPT
+
+    cruise = CruisePlans(case_plan.optimal, 0.8)
+    caps = np.linspace(0.3, 0.9, 3 * _PLANS_KEPT) * cruise.v_top
+    first = cruise.plan_for(float(caps[0]))
+    for cap in caps[1:]:
+        cruise.plan_for(float(cap))
+    assert len(cruise._plans) == _PLANS_KEPT
+    again = cruise.plan_for(float(caps[0]))
+    assert again is not first
+    np.testing.assert_array_equal(again.t_grid, first.t_grid)
+    np.testing.assert_array_equal(again.v_grid, first.v_grid)
+
+
 @pytest.mark.parametrize("s0, spare", [(0.0, 1.5), (5.0, 0.4), (9.0, 0.3)])
 def test_the_lowest_cap_that_arrives_in_time(case_plan, s0, spare):
     plan = case_plan.optimal

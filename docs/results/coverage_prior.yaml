@@ -1,4 +1,5 @@
-# st_planner.occupancy_prior per estimator.model [m, steps of 0.1 s],
+# st_planner.occupancy_prior per estimator.model [m, steps of 0.1 s:
+# the planners' dt_plan; st_planner.occupancy_prior_step: 0.1],
 # learned by analysis/coverage.py --write-prior at alpha 0.05
 # on the recorded scenes, v prior 40 m/s, recorded process noise: FRA_Anglet-1_1_T-1.xml, USA_Peach-4_8_T-1.xml, USA_US101-3_3_T-1.xml, USA_US101-4_1_T-1.xml, ZAM_Tutorial-1_2_T-1.xml
 constant_acceleration: [0.89, 1.425, 2.077, 2.915, 3.94, 4.853, 5.717, 7.006, 8.238, 9.737, 11.124, 12.442, 13.84, 15.48, 17.002, 18.772, 20.017, 21.365, 23.185, 24.311, 26.418, 28.216, 30.247, 32.172, 34.248, 36.771, 39.198, 41.786, 44.497, 47.489, 50.194, 53.002, 56.288, 59.369, 62.524, 65.753, 68.846, 68.352, 74.559, 75.179]

@@ -27,6 +27,7 @@ Profiles are sigma = v^2 [m^2/s^2] at the plan's grid points. Units: m, s.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
@@ -41,6 +42,8 @@ _BISECTION_STEPS = 40
 # Remaining times equal within this [s] are one (the plans' t_grid sums a
 # few hundred intervals in floating point).
 _TIME_TOL = 1e-9
+# Capped plans kept per scenario (`CruisePlans.plan_for`).
+_PLANS_KEPT = 16
 
 
 def final_arc_sigma(band, fraction: float) -> np.ndarray:
@@ -106,7 +109,10 @@ class CruisePlans:
         self._steps = SigmaSteps(plan.profile)
         self._s = np.asarray(plan.profile.s, float)
         self.v_top = float(np.max(plan.v_grid))
-        self._plans: dict[float, NominalPlan] = {}
+        # The capped plans of the latest caps: a retiming keeps its cap for
+        # the ticks until the next replan, which may bisect a new one, so a
+        # few recent entries serve every read and a long run stays bounded.
+        self._plans: OrderedDict[float, NominalPlan] = OrderedDict()
 
     def _remaining(self, cap: float, s: float) -> float:
         """The time [s] the profile capped at `cap` [m/s] takes from arc
@@ -140,16 +146,22 @@ class CruisePlans:
 
     def plan_for(self, cap: float) -> NominalPlan:
         """The time-optimal plan under the speed cap [m/s] (inf: `plan`),
-        as a `NominalPlan` on the same grid (kept for later calls)."""
+        as a `NominalPlan` on the same grid (the latest `_PLANS_KEPT` kept
+        for later calls: a plan is a pure function of its cap)."""
         if not np.isfinite(cap) or cap >= self.v_top:
             return self.plan
         cap = float(cap)
-        if cap not in self._plans:
-            sigma = capped_sigma(self.plan, cap, self._final)
-            t_grid = _times(self._steps.h, sigma)
-            v = np.sqrt(sigma)
-            self._plans[cap] = _as_plan(self.plan, t_grid, v, self._steps, sigma)
-        return self._plans[cap]
+        hit = self._plans.get(cap)
+        if hit is not None:
+            self._plans.move_to_end(cap)
+            return hit
+        sigma = capped_sigma(self.plan, cap, self._final)
+        t_grid = _times(self._steps.h, sigma)
+        v = np.sqrt(sigma)
+        plan = self._plans[cap] = _as_plan(self.plan, t_grid, v, self._steps, sigma)
+        if len(self._plans) > _PLANS_KEPT:
+            self._plans.popitem(last=False)
+        return plan
 
 
 class _Retiming:

@@ -256,6 +256,8 @@ class StPlannerParams:
             h = 1, 2, ... learned on other recordings, the least warm-up
             radius of a step without its own scores (a list is stored as a
             tuple; `OccupancyPredictor`).
+        occupancy_prior_step: [s] the horizon step the prior's radii were
+            learned on; must equal dt_plan when a prior is given.
         retime: "warp" (the re-timed nominal is the time-optimal plan slowed
             uniformly to arrive at the nominal's final time) or "cruise" (the
             time-optimal plan under the lowest speed cap that arrives by
@@ -343,6 +345,7 @@ class StPlannerParams:
     side_clearance: float = default_of(StPlannerConfig, "side_clearance")
     occupancy_prior: tuple = ()
     retime: str = default_of(StPlannerConfig, "retime")
+    occupancy_prior_step: float = default_of(StPlannerConfig, "occupancy_prior_step")
     return_set: bool = default_of(StPlannerConfig, "return_set")
     reach_bound: str = default_of(StPlannerConfig, "reach_bound")
 
@@ -367,11 +370,23 @@ class StPlannerParams:
         return self.settle_sigma_v
 
     def __post_init__(self):
-        prior = np.asarray(self.occupancy_prior, float).reshape(-1)
+        try:
+            prior = np.asarray(self.occupancy_prior, float).reshape(-1)
+        except (TypeError, ValueError):
+            prior = np.array([np.nan])
         if not np.all(np.isfinite(prior) & (prior >= 0)):
             raise ValueError(
                 "st_planner.occupancy_prior must be finite radii >= 0 [m], "
-                f"got {list(self.occupancy_prior)}"
+                f"got {self.occupancy_prior!r}"
+            )
+        # The prior's step h is at h occupancy_prior_step: a planner of
+        # another dt_plan would read its radii at the wrong horizons.
+        if len(prior) and not abs(self.occupancy_prior_step - self.dt_plan) <= 1e-9:
+            raise ValueError(
+                f"st_planner.occupancy_prior was learned on steps of "
+                f"occupancy_prior_step = {self.occupancy_prior_step} s, but "
+                f"dt_plan is {self.dt_plan} s: learn it at this dt_plan "
+                f"(analysis/coverage.py --write-prior) or set the step it has"
             )
         # Hashable and immutable as the other fields (a config gives a list).
         object.__setattr__(self, "occupancy_prior", tuple(float(r) for r in prior))
