@@ -156,6 +156,15 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
     spec_file = tmp_path / "small.yaml"
     spec_file.write_text(yaml_dump_typed(small_spec, schema=CampaignSpec))
     out = tmp_path / "falsify"
+    # Every simulated diagram is released (pydrake keeps it alive), and the
+    # worst run's log is still read afterwards.
+    from pfs_drake.campaign import memory
+
+    released = []
+    release = memory.release_systems
+    monkeypatch.setattr(
+        memory, "release_systems", lambda d: released.append(release(d))
+    )
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         code = main(
@@ -173,6 +182,7 @@ def test_falsify_cli_reports_a_rerunnable_worst_case(small_spec, tmp_path, monke
     assert code == 0, printed.getvalue()
     summary = json.loads((out / "falsify.json").read_text())
     assert summary["evaluations"] <= 4 and summary["budget"] == 4
+    assert len(released) == summary["evaluations"] and min(released) > 0
     # The search is reproducible from its own record.
     assert summary["command"]["budget"] == 4 and "seed" in summary["command"]
     assert summary["command"]["controller"] == "nominal"

@@ -213,6 +213,7 @@ def falsify(
     from scipy.optimize import differential_evolution
 
     from pfs_drake.campaign.families import generate, scenario_entry, scenario_list
+    from pfs_drake.campaign.memory import release_systems
     from pfs_drake.campaign.reference import optimal_reference
     from pfs_drake.prediction.distance import polygon_distance
     from pfs_drake.scenario import build_obstacle_polygon, build_obstacles
@@ -279,6 +280,10 @@ def falsify(
         if overlaps_start(sc):
             return INFEASIBLE_SCORE
         run = simulate(sc, controller=controller, offline=offline)
+        # pydrake keeps every diagram of Python systems alive (`memory`):
+        # without this a budget-500 search in one process grew past 8 GB.
+        # The result keeps its own log, which is all that is read later.
+        release_systems(run.diagram)
         rho, method = robustness(run.column("t"), run.column("d"), d0)
         method_used[0] = method
         history.append((len(history) + 1, rho))
