@@ -30,8 +30,8 @@ import math
 from collections import OrderedDict
 
 import numpy as np
-from pydrake.trajectories import PiecewisePolynomial
 
+from pfs_drake.control.st_planner.dips import plan_of_profile
 from pfs_drake.offline.band import SigmaSteps
 from pfs_drake.offline.planner import NominalPlan
 
@@ -158,7 +158,9 @@ class CruisePlans:
         sigma = capped_sigma(self.plan, cap, self._final)
         t_grid = _times(self._steps.h, sigma)
         v = np.sqrt(sigma)
-        plan = self._plans[cap] = _as_plan(self.plan, t_grid, v, self._steps, sigma)
+        plan = self._plans[cap] = plan_of_profile(
+            self.plan, t_grid, v, self._steps, sigma
+        )
         if len(self._plans) > _PLANS_KEPT:
             self._plans.popitem(last=False)
         return plan
@@ -215,20 +217,3 @@ class _Retiming:
     def reference(self, t: float, retiming):
         """The re-timed nominal at the knots t + tau: (s, v, a)."""
         return self.reference_at(retiming, t + self.tau)
-
-
-def _as_plan(plan: NominalPlan, t_grid, v, steps: SigmaSteps, sigma) -> NominalPlan:
-    """A `NominalPlan` of the profile (t_grid, v) on `plan`'s grid, built as
-    `time_optimal_plan` builds its own (its constant force per interval)."""
-    s = np.asarray(plan.profile.s, float)
-    return NominalPlan(
-        profile=plan.profile,
-        band=plan.band,
-        t_grid=t_grid,
-        v_grid=v,
-        interval_force=steps.interval_force(sigma[:-1], sigma[1:]),
-        time_optimal_time=float(t_grid[-1]),
-        # Constant acceleration per interval: the cubic Hermite through (t,
-        # s, v) is that quadratic exactly (as `dips.filled_plan` builds it).
-        trajectory=PiecewisePolynomial.CubicHermite(t_grid, s[None, :], v[None, :]),
-    )

@@ -123,13 +123,22 @@ def filled_plan(plan: NominalPlan, budget: float, margin: float = 0.0) -> Nomina
         return plan
     v = np.sqrt(new)
     t_grid = np.concatenate(([0.0], np.cumsum(2.0 * steps.h / (v[:-1] + v[1:]))))
+    return plan_of_profile(plan, t_grid, v, steps, new)
+
+
+def plan_of_profile(
+    plan: NominalPlan, t_grid, v, steps: SigmaSteps, sigma
+) -> NominalPlan:
+    """A `NominalPlan` of the profile (t_grid [s], v [m/s], sigma = v^2) on
+    `plan`'s grid, whose time-optimal time is its own final time, built as
+    `time_optimal_plan` builds its own (a constant force per interval)."""
     s = np.asarray(plan.profile.s, float)
     return NominalPlan(
         profile=plan.profile,
         band=plan.band,
         t_grid=t_grid,
         v_grid=v,
-        interval_force=steps.interval_force(new[:-1], new[1:]),
+        interval_force=steps.interval_force(sigma[:-1], sigma[1:]),
         time_optimal_time=float(t_grid[-1]),
         # Constant acceleration per interval: the cubic Hermite through (t,
         # s, v) is that quadratic exactly (as `time_optimal_plan` builds it).
