@@ -7,7 +7,7 @@ DIR is a `pfs-drake campaign SPEC ... --keep-runs` folder. For every
 st_planner run of a time-optimal nominal (`nominal_stretch` 1) that arrived
 without a collision and whose reference arrived, the scenario is generated
 again (`families.generate`: the same seed) and its optimal reference searched
-again (`campaign.reference.optimal_reference`, the campaign's settings: the
+again (`campaign.reference.scenario_reference`, the campaign's settings: the
 same T*), and the robot's lag behind the reference, dt(s) = t_robot(s) -
 t_ref(s) [s] (first times at which each reaches arc length s), is read at
 checkpoints:
@@ -43,9 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from pfs_drake.campaign.families import generate, scenario_list
-from pfs_drake.campaign.reference import optimal_reference
+from pfs_drake.campaign.reference import scenario_reference
 from pfs_drake.campaign.spec import load_campaign
-from pfs_drake.scenario import build_obstacles
 
 CHECKPOINTS = ("start", "cruise", "approach", "arrival")
 
@@ -96,15 +95,7 @@ def run_losses(spec, index: int, entry, row: dict, folder: Path) -> dict:
     fi, k, sid = entry
     g = generate(spec, fi, k, index, sid)
     sc = g.scenario
-    ref = optimal_reference(
-        g.offline,
-        build_obstacles(sc),
-        sc.simulator.time_limit,
-        spec.reference,
-        arrival_tolerance_s=sc.simulator.arrival_tolerance_s,
-        arrival_tolerance_v=sc.simulator.arrival_tolerance_v,
-        v_start=sc.plan.v_start,
-    )
+    ref = scenario_reference(sc, g.offline, spec.reference)
     t_r, s_r, v_r = ref.t, ref.s, ref.v
     log = _log(folder, sid)
     t, s = log["t"], log["s"]

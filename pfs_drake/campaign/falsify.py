@@ -214,9 +214,9 @@ def falsify(
 
     from pfs_drake.campaign.families import generate, scenario_entry, scenario_list
     from pfs_drake.campaign.memory import release_systems
-    from pfs_drake.campaign.reference import optimal_reference
+    from pfs_drake.campaign.reference import scenario_reference
     from pfs_drake.prediction.distance import polygon_distance
-    from pfs_drake.scenario import build_obstacle_polygon, build_obstacles
+    from pfs_drake.scenario import build_obstacle_polygon
     from pfs_drake.sim.diagram import CONTROLLERS
     from pfs_drake.sim.simulate import simulate
 
@@ -335,15 +335,7 @@ def falsify(
     worst = scenario_of(best["x"])
     d = best["run"].column("d")
     unavoidable = T_star = arrived = None
-    ref = optimal_reference(
-        offline,
-        build_obstacles(worst),
-        worst.simulator.time_limit,
-        spec.reference,
-        arrival_tolerance_s=worst.simulator.arrival_tolerance_s,
-        arrival_tolerance_v=worst.simulator.arrival_tolerance_v,
-        v_start=worst.plan.v_start,
-    )
+    ref = scenario_reference(worst, offline, spec.reference)
     unavoidable, T_star, arrived = bool(ref.unavoidable), ref.T_star, bool(ref.arrived)
     return FalsifyResult(
         controller=controller,

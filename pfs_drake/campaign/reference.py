@@ -554,3 +554,28 @@ def optimal_reference(
         wall_time_s=time.perf_counter() - start,
         table=table if keep_table else None,
     )
+
+
+def scenario_reference(
+    scenario,
+    offline: OfflinePlan,
+    config: ReferenceConfig | None = None,
+    obstacles=None,
+    keep_table: bool = False,
+) -> ReferenceResult:
+    """`optimal_reference` of a scenario as its run is judged: horizon its
+    time limit [s], its arrival tolerances [m, m/s] and start speed [m/s];
+    obstacles its true motions (`build_obstacles`) unless given."""
+    from pfs_drake.scenario import build_obstacles
+
+    sim = scenario.simulator
+    return optimal_reference(
+        offline,
+        build_obstacles(scenario) if obstacles is None else obstacles,
+        sim.time_limit,
+        config,
+        arrival_tolerance_s=sim.arrival_tolerance_s,
+        arrival_tolerance_v=sim.arrival_tolerance_v,
+        v_start=scenario.plan.v_start,
+        keep_table=keep_table,
+    )

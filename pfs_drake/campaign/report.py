@@ -434,7 +434,7 @@ def st_prepare(spec, index: int, search: bool = True) -> dict:
     obstacles (filled by the figure as far as it draws) with, if `search`,
     the optimal reference that computed it."""
     from pfs_drake.campaign.families import generate, scenario_entry
-    from pfs_drake.campaign.reference import optimal_reference, reference_table
+    from pfs_drake.campaign.reference import reference_table, scenario_reference
     from pfs_drake.scenario import build_obstacles
 
     fi, k, sid = scenario_entry(spec, index)
@@ -445,15 +445,8 @@ def st_prepare(spec, index: int, search: bool = True) -> dict:
             g.offline, obstacles, g.scenario.simulator.time_limit, spec.reference
         )
         return {"sid": sid, "generated": g, "reference": None, "table": table}
-    ref = optimal_reference(
-        g.offline,
-        obstacles,
-        g.scenario.simulator.time_limit,
-        spec.reference,
-        arrival_tolerance_s=g.scenario.simulator.arrival_tolerance_s,
-        arrival_tolerance_v=g.scenario.simulator.arrival_tolerance_v,
-        v_start=g.scenario.plan.v_start,
-        keep_table=True,
+    ref = scenario_reference(
+        g.scenario, g.offline, spec.reference, obstacles, keep_table=True
     )
     trace = {"t": ref.t, "s": ref.s, "T_star": ref.T_star, "arrived": ref.arrived}
     return {"sid": sid, "generated": g, "reference": trace, "table": ref.table}

@@ -121,7 +121,7 @@ def run_scenario(
         scenario_entry,
         scenario_seed,
     )
-    from pfs_drake.campaign.reference import optimal_reference
+    from pfs_drake.campaign.reference import scenario_reference
     from pfs_drake.scenario import build_obstacles
 
     fi, k, sid = scenario_entry(spec, index)
@@ -165,15 +165,7 @@ def run_scenario(
     ref_error = ""
     start = time.perf_counter()
     try:
-        ref = optimal_reference(
-            offline,
-            obstacles,
-            scenario.simulator.time_limit,
-            spec.reference,
-            arrival_tolerance_s=scenario.simulator.arrival_tolerance_s,
-            arrival_tolerance_v=scenario.simulator.arrival_tolerance_v,
-            v_start=scenario.plan.v_start,
-        )
+        ref = scenario_reference(scenario, offline, spec.reference, obstacles)
         common.update(
             T_star=fmt(ref.T_star),
             unavoidable=fmt(ref.unavoidable),

@@ -88,8 +88,7 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
     """The soak rows of scenario `index` of `spec` (never raises)."""
     from pfs_drake.campaign.families import generate, scenario_entry
     from pfs_drake.campaign.memory import count_task, release_systems
-    from pfs_drake.campaign.reference import optimal_reference
-    from pfs_drake.scenario import build_obstacles
+    from pfs_drake.campaign.reference import scenario_reference
     from pfs_drake.sim.simulate import simulate
 
     fi, k, sid = scenario_entry(spec, index)
@@ -115,15 +114,7 @@ def soak_scenario(spec, index: int, controllers: list[str]) -> list[dict]:
     scenario, offline = g.scenario, g.offline
     problems, over = [], False
     try:
-        optimal_reference(
-            offline,
-            build_obstacles(scenario),
-            scenario.simulator.time_limit,
-            spec.reference,
-            arrival_tolerance_s=scenario.simulator.arrival_tolerance_s,
-            arrival_tolerance_v=scenario.simulator.arrival_tolerance_v,
-            v_start=scenario.plan.v_start,
-        )
+        scenario_reference(scenario, offline, spec.reference)
     except Exception as e:
         problems.append(_error_text("reference", e))
     budget = math.floor(scenario.simulator.time_limit / scenario.controller.period) + 1
