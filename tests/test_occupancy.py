@@ -13,6 +13,7 @@ from scipy.spatial import ConvexHull
 
 from pfs_drake.model.geometry import ConvexPolygon
 from pfs_drake.model.path import Path
+from pfs_drake.prediction import occupancy as occ
 from pfs_drake.prediction.distance import polygon_distance
 from pfs_drake.prediction.occupancy import (
     occupancy,
@@ -167,3 +168,47 @@ def test_an_unbounded_covariance_gives_an_infinite_spread_not_nan():
         _, radius = OccupancyPredictor(params).predict(est, P, times)
         # k_sigma sigma = inf, capped at inflation_max.
         np.testing.assert_array_equal(radius, np.full(3, params.inflation_max))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pair_broadcast_kernels_equal_the_per_pair_loops(seed):
+    """`_gap_cells` / `_vertex_edge_d2_cells` on few cells broadcast every
+    vertex-edge pair at once (`_gap_pairs`, `_vertex_edge_pairs`); on many,
+    a loop of per-pair operations. Both run the same IEEE operations per
+    element and exact minima / maxima, so they must agree bit for bit with
+    each other and with the gathered reference forms `_gap` and
+    `_vertex_edge_d2`, on either side of the size thresholds (and on no
+    cells)."""
+    rng = np.random.default_rng(seed)
+    sizes = [
+        0,
+        1,
+        occ._VERTEX_EDGE_PAIRS_MAX,
+        occ._VERTEX_EDGE_PAIRS_MAX + 1,
+        occ._GAP_PAIRS_MAX,
+        occ._GAP_PAIRS_MAX + 1,
+        3000,
+    ]
+    for _ in range(3):
+        robot_body, obstacle_body = random_body(rng, 1.0), random_body(rng, 2.0)
+        n_s, n_t = 60, 41
+        robot = pose_footprints(
+            robot_body, *rng.uniform(-3, 3, (2, n_s)), rng.uniform(-4, 4, n_s)
+        )
+        obstacle = pose_footprints(
+            obstacle_body, *rng.uniform(-3, 3, (2, n_t)), rng.uniform(-4, 4, n_t)
+        )
+        for n in sizes:
+            s_idx = rng.integers(0, n_s, n)
+            t_idx = rng.integers(0, n_t, n)
+            for P, Q, p, q in (
+                (robot, obstacle, s_idx, t_idx),
+                (obstacle, robot, t_idx, s_idx),
+            ):
+                gap = occ._gap_cells(P, Q, p, q)
+                d2 = occ._vertex_edge_d2_cells(P, Q, p, q)
+                assert gap.shape == d2.shape == (n,)
+                np.testing.assert_array_equal(gap, occ._gap(P, Q, p, q))
+                np.testing.assert_array_equal(d2, occ._vertex_edge_d2(P, Q, p, q))
+                np.testing.assert_array_equal(occ._gap_pairs(P, Q, p, q), gap)
+                np.testing.assert_array_equal(occ._vertex_edge_pairs(P, Q, p, q), d2)

@@ -234,10 +234,22 @@ def _vertex_edge_d2(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
     return best
 
 
+# Cells up to which the per-cell kernels evaluate every vertex / edge pair
+# in one broadcast (`_gap_pairs`, `_vertex_edge_pairs`) instead of a loop of
+# (n,) operations per pair: on few cells the loop's ~1 us per numpy call is
+# the cost (measured 2-5x faster up to these sizes); on more cells the
+# broadcast's (k, k, n) temporaries leave the caches (and, past ~128 kB,
+# glibc's mmap threshold), and the loop is as fast or faster.
+_GAP_PAIRS_MAX = 1024
+_VERTEX_EDGE_PAIRS_MAX = 512
+
+
 def _gap_cells(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
     """`_gap` for 1-D index arrays, from `PosedFootprints.columns`: per
     element the same products, sums, minima and maxima as `_gap`, so the
     same values (without its (n, k, 2) gathers and axis reductions)."""
+    if len(p_index) <= _GAP_PAIRS_MAX:
+        return _gap_pairs(P, Q, p_index, q_index)
     pc, qc = P.columns(), Q.columns()
     qx = [row.take(q_index) for row in qc["vx"]]
     qy = [row.take(q_index) for row in qc["vy"]]
@@ -252,9 +264,28 @@ def _gap_cells(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
     return best
 
 
+def _gap_pairs(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
+    """`_gap_cells` with every (edge of P, vertex of Q) pair in one
+    broadcast: per element the same product a_x q_x + a_y q_y, the same
+    offset subtracted, and the min over Q's vertices and max over P's
+    edges (exact, so the order of the comparisons does not change them)."""
+    pc, qc = P.columns(), Q.columns()
+    qx = qc["vx"].take(q_index, axis=1)  # (k_q, n)
+    qy = qc["vy"].take(q_index, axis=1)
+    ax = pc["nx"].take(p_index, axis=1)[:, None]  # (k_p, 1, n)
+    ay = pc["ny"].take(p_index, axis=1)[:, None]
+    m = ax * qx
+    m += ay * qy
+    g = m.min(axis=1)
+    g -= pc["b"].take(p_index, axis=1)
+    return g.max(axis=0)
+
+
 def _vertex_edge_d2_cells(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
     """`_vertex_edge_d2` for 1-D index arrays, from `PosedFootprints.columns`
     (the same values: the same arithmetic per element)."""
+    if len(p_index) <= _VERTEX_EDGE_PAIRS_MAX:
+        return _vertex_edge_pairs(P, Q, p_index, q_index)
     pc, qc = P.columns(), Q.columns()
     px0 = [row.take(p_index) for row in pc["vx"]]
     py0 = [row.take(p_index) for row in pc["vy"]]
@@ -273,6 +304,36 @@ def _vertex_edge_d2_cells(P: PosedFootprints, Q: PosedFootprints, p_index, q_ind
             d2 = dx * dx + dy * dy
             best = d2 if best is None else np.minimum(best, d2, out=best)
     return best
+
+
+def _vertex_edge_pairs(P: PosedFootprints, Q: PosedFootprints, p_index, q_index):
+    """`_vertex_edge_d2_cells` with every (edge of Q, vertex of P) pair in
+    one broadcast: per element the same operations in the same order
+    (u = (p . e) / |e|^2 clipped to [0, 1] as maximum then minimum: the
+    same value, up to the sign of a zero u, which leaves p - u e and so
+    the squares unchanged), and the min over the pairs (exact in any
+    order: the squared distances are never NaN for finite poses)."""
+    pc, qc = P.columns(), Q.columns()
+    vx = pc["vx"].take(p_index, axis=1)  # (k_p, n)
+    vy = pc["vy"].take(p_index, axis=1)
+    ax = qc["vx"].take(q_index, axis=1)[:, None]  # (k_q, 1, n)
+    ay = qc["vy"].take(q_index, axis=1)[:, None]
+    ex = qc["ex"].take(q_index, axis=1)[:, None]
+    ey = qc["ey"].take(q_index, axis=1)[:, None]
+    inv_ee = qc["inv_ee"].take(q_index, axis=1)[:, None]
+    px = vx - ax  # (k_q, k_p, n)
+    py = vy - ay
+    u = px * ex
+    u += py * ey
+    u *= inv_ee
+    np.maximum(u, 0.0, out=u)
+    np.minimum(u, 1.0, out=u)
+    dx = px - u * ex
+    dy = py - u * ey
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return dx.reshape(dx.shape[0] * dx.shape[1], dx.shape[2]).min(axis=0)
 
 
 def signed_distance_pairs(
