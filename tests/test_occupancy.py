@@ -212,3 +212,43 @@ def test_pair_broadcast_kernels_equal_the_per_pair_loops(seed):
                 np.testing.assert_array_equal(d2, occ._vertex_edge_d2(P, Q, p, q))
                 np.testing.assert_array_equal(occ._gap_pairs(P, Q, p, q), gap)
                 np.testing.assert_array_equal(occ._vertex_edge_pairs(P, Q, p, q), d2)
+
+
+def _posed_by_stacking(polygon, x, y, yaw):
+    """The former `pose_footprints` (coordinate arrays stacked), kept as the
+    oracle of the preallocated form."""
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    V, A = polygon.vertices, polygon.A
+    vx = c * V[:, 0] - s * V[:, 1] + x[:, None]
+    vy = s * V[:, 0] + c * V[:, 1] + y[:, None]
+    ax = c * A[:, 0] - s * A[:, 1]
+    ay = s * A[:, 0] + c * A[:, 1]
+    offsets = polygon.b + ax * x[:, None] + ay * y[:, None]
+    return (
+        np.stack([vx, vy], axis=-1),
+        np.stack([ax, ay], axis=-1),
+        offsets,
+        np.column_stack([x, y]),
+    )
+
+
+@pytest.mark.parametrize("n", [1, 7, 400])
+def test_pose_footprints_equals_the_stacked_form(n):
+    """The same arithmetic per element, written into preallocated arrays:
+    equal bit for bit (and of the same shapes) to stacking the coordinate
+    arrays; the list inputs and scalars of the signature still work."""
+    rng = np.random.default_rng(n)
+    body = random_body(rng, 1.5)
+    x, y, yaw = rng.uniform(-50, 50, n), rng.uniform(-50, 50, n), rng.uniform(-7, 7, n)
+    dut = pose_footprints(body, x, y, yaw)
+    for got, want in zip(
+        (dut.vertices, dut.normals, dut.offsets, dut.centres),
+        _posed_by_stacking(body, x, y, yaw),
+    ):
+        assert got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
+    assert dut.radius == float(np.sqrt((body.vertices**2).sum(axis=1)).max())
+    one = pose_footprints(body, float(x[0]), float(y[0]), float(yaw[0]))
+    np.testing.assert_array_equal(one.vertices, dut.vertices[:1])
+    listed = pose_footprints(body, list(x), list(y), list(yaw))
+    np.testing.assert_array_equal(listed.offsets, dut.offsets)

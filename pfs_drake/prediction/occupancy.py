@@ -123,16 +123,28 @@ def pose_footprints(polygon: ConvexPolygon, x, y, yaw) -> PosedFootprints:
     x, y, yaw = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, yaw))
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     V, A = polygon.vertices, polygon.A
-    vx = c * V[:, 0] - s * V[:, 1] + x[:, None]
-    vy = s * V[:, 0] + c * V[:, 1] + y[:, None]
+    xc, yc = x[:, None], y[:, None]
+    # Written into preallocated (n, k, 2) arrays: the same values as
+    # stacking the coordinate arrays, without np.stack's per-call cost (the
+    # safety sets pose ~40,000 footprints a run on the 50-box scene).
+    n, k = len(x), len(V)
+    vertices = np.empty((n, k, 2))
+    normals = np.empty((n, k, 2))
+    vertices[:, :, 0] = c * V[:, 0] - s * V[:, 1] + xc
+    vertices[:, :, 1] = s * V[:, 0] + c * V[:, 1] + yc
     ax = c * A[:, 0] - s * A[:, 1]
     ay = s * A[:, 0] + c * A[:, 1]
-    offsets = polygon.b + ax * x[:, None] + ay * y[:, None]
+    normals[:, :, 0] = ax
+    normals[:, :, 1] = ay
+    offsets = polygon.b + ax * xc + ay * yc
+    centres = np.empty((n, 2))
+    centres[:, 0] = x
+    centres[:, 1] = y
     return PosedFootprints(
-        vertices=np.stack([vx, vy], axis=-1),
-        normals=np.stack([ax, ay], axis=-1),
+        vertices=vertices,
+        normals=normals,
         offsets=offsets,
-        centres=np.column_stack([x, y]),
+        centres=centres,
         radius=float(np.sqrt((V**2).sum(axis=1)).max()),
     )
 
