@@ -101,6 +101,20 @@ PER_SCENE = (
 PRIOR_SCENE = (
     ("scaled + prior", dict(OCCUPANCIES)["calibrated, measured, scaled"]),
     ("scaled + prior, alpha 0.04", dict(PER_SCENE)["scaled, alpha 0.04"]),
+    # And every step at least each shorter calibrated step's radius grown
+    # in proportion to the horizon (`occupancy_envelope`: a step's own
+    # scores are t_h old, the shorter steps' fresher).
+    (
+        "scaled + prior + envelope",
+        {
+            **dict(OCCUPANCIES)["calibrated, measured, scaled"],
+            "occupancy_envelope": True,
+        },
+    ),
+    (
+        "scaled + prior + envelope, alpha 0.04",
+        {**dict(PER_SCENE)["scaled, alpha 0.04"], "occupancy_envelope": True},
+    ),
 )
 TABLE_STEPS = (0.1, 0.2, 0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)  # s
 RADIUS_AT = (0.1, 1.0, 2.0, 4.0)  # s
@@ -735,7 +749,10 @@ def run(
         "recordings (`+ prior`: `occupancy_prior`, the radii per step that "
         "`conformal_prior` learns from the other four scenes' prediction "
         "errors, leave-one-scene-out, at the row's alpha; the warm-up of a "
-        "step without its own scores takes at least it); '-': no prediction reaches "
+        "step without its own scores takes at least it), and those with "
+        "`+ envelope` (`occupancy_envelope`: every step at least each shorter "
+        "calibrated step's radius grown in proportion to the horizon); '-': "
+        "no prediction reaches "
         "that step (the recording ends first). The set's size: the median "
         "radius at 0.1 / 1 / 2 / 4 s over the predictions whose truth exists "
         "then (the table above takes every prediction's).\n\n" + scene_table(per_scene)

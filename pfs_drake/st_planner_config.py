@@ -508,3 +508,30 @@ class StPlannerConfig:
         "time: warp (the time-optimal plan uniformly slowed) or cruise (the "
         "time-optimal plan under the lowest speed cap that arrives in time)",
     )
+    # The 54-car recorded scene (docs/real_scenes.md, "Decision flips on
+    # recorded traffic"): a robot almost at rest whose replans alternate
+    # between the brake fallback and a creeping plan read a neighbouring
+    # car's set behind the creeping plan (pass) and ahead of the braking one
+    # (yield), 6 flips in 1 s. The fallback is no choice of a side (it brakes
+    # because no profile is clear), so it keeps the committed sides.
+    brake_sides: str = setting(
+        "committed",
+        Choice(("committed", "profile")),
+        "the sides a brake or fail-safe fallback plan reports: committed (an "
+        "obstacle with a committed side keeps it; one without takes the "
+        "braking profile's) or profile (every side read from the braking "
+        "profile, as before)",
+    )
+    # Per-scene coverage on recorded traffic (docs/prediction.md, "The
+    # freshest scores"): a step h's own scores are of predictions made t_h
+    # before, a shorter step's of later ones. On USA_Peach-4_8 the 2.2 s
+    # step calibrated at 2.8 s on the scores of the first 0.6 s's
+    # predictions and dropped its radius from 61 to 42 m as a young track's
+    # errors grew to 43-62 m (constant acceleration: 94.4 %, missed).
+    occupancy_envelope: bool = setting(
+        False,
+        Flag(),
+        "calibrated: every step's radius at least each shorter calibrated "
+        "step's grown in proportion to the horizon (r_h' t_h / t_h'), whose "
+        "scores are fresher",
+    )

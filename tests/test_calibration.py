@@ -434,3 +434,57 @@ def test_occupancy_prior_from_a_config_and_bad_values():
     ok = StPlannerParams(occupancy_prior=[1.0], dt_plan=0.05, occupancy_prior_step=0.05)
     assert ok.occupancy_prior == (1.0,)
     assert StPlannerParams(dt_plan=0.05).occupancy_prior == ()  # no prior: no check
+
+
+@pytest.mark.parametrize("warmup", ["bound", "scaled"])
+def test_envelope_grows_every_shorter_calibrated_radius(warmup):
+    # Steps 2, 5 and 8 calibrated at 3, 4 and 1 m: with occupancy_envelope
+    # every step h is at least r_h' t_h / t_h' for each calibrated h' < h
+    # (the oracle: a loop over the pairs), also step 8 itself (1 m, below
+    # step 2's 3 m grown to 12 m) and the steps between; step 2 keeps its own.
+    common = dict(horizon=1.6, occupancy_acceleration=0.0, **CV_MEASURED)
+    off = OccupancyPredictor(StPlannerParams(occupancy_warmup=warmup, **common))
+    dut = OccupancyPredictor(
+        StPlannerParams(occupancy_warmup=warmup, occupancy_envelope=True, **common)
+    )
+    t = dut.knots
+    for p in (off, dut):
+        p.calibration.radii[[2, 5, 8]] = [3.0, 4.0, 1.0]
+    before = off.radii(EST, P_CV, t)
+    expected = before.copy()
+    for h in range(len(t)):
+        for h0 in (2, 5, 8):
+            if h0 < h:
+                expected[h] = max(expected[h], off.calibration.radii[h0] * t[h] / t[h0])
+    assert expected[8] == pytest.approx(12.0) and before[8] == 1.0  # live case
+    assert expected[2] == 3.0
+    np.testing.assert_allclose(dut.radii(EST, P_CV, t), expected, rtol=1e-12)
+    # Nothing calibrated: no bound (the warm-up alone).
+    fresh = OccupancyPredictor(
+        StPlannerParams(occupancy_warmup=warmup, occupancy_envelope=True, **common)
+    )
+    np.testing.assert_allclose(
+        fresh.radii(EST, P_CV, t),
+        OccupancyPredictor(StPlannerParams(occupancy_warmup=warmup, **common)).radii(
+            EST, P_CV, t
+        ),
+    )
+
+
+def test_envelope_keeps_a_young_tracks_growing_errors_covered():
+    # A regime change the delay hides: scores of step h arrive t_h after
+    # their prediction. Errors e(t) = b t with b = 1 m/s for the first 2 s
+    # of predictions, then b = 3 m/s. At t = 2.5 s the 2 s step holds only
+    # the old predictions' scores (b = 1: 2 m), the 0.2 s step already the
+    # new ones (b = 3: 0.6 m, i.e. 3 m/s). The envelope's bound at 2 s is
+    # 0.6 * 2 / 0.2 = 6 m = the new error; without it the radius is 2 m.
+    common = dict(horizon=2.0, occupancy_acceleration=0.0, **CV_MEASURED)
+    for envelope, covered in ((False, False), (True, True)):
+        dut = OccupancyPredictor(StPlannerParams(occupancy_envelope=envelope, **common))
+        t = dut.knots
+        h2, hs = int(round(2.0 / dut.dt)), int(round(0.2 / dut.dt))
+        for _ in range(ACI_MIN_SCORES):
+            dut.calibration.update(h2, 1.0 * t[h2], used_radius=np.inf)
+            dut.calibration.update(hs, 3.0 * t[hs], used_radius=np.inf)
+        r = dut.radii(EST, P_CV, t)
+        assert bool(r[h2] >= 3.0 * t[h2] - 1e-12) == covered, (envelope, r[h2])

@@ -561,3 +561,56 @@ def test_after_braking_on_an_uphill_at_rest_the_robot_is_held_not_rolled_back():
     # At rest on the plan the law asks for gz; the applied input is at least
     # the never-reverse input (gz at v = 0), so s'' = (u - gz) / M >= 0.
     assert out[0] >= gz - 1e-9
+
+
+def test_fallback_sides_keep_the_committed_ones():
+    from pfs_drake.control.st_planner.params import NONE
+    from pfs_drake.control.st_planner.sticky import fallback_sides
+
+    profile = np.array([YIELD, PASS, YIELD, NONE])
+    committed = np.array([PASS, NONE, YIELD, PASS])
+    np.testing.assert_array_equal(
+        fallback_sides(profile, committed), [PASS, PASS, YIELD, PASS]
+    )
+    np.testing.assert_array_equal(fallback_sides(profile, None), profile)
+
+
+@pytest.mark.parametrize(
+    "brake_sides, previous, expected",
+    [
+        ("committed", PASS, PASS),  # the fallback keeps the committed side
+        ("profile", PASS, YIELD),  # the braking profile's side, as before
+        ("committed", 0, YIELD),  # no committed side: the profile's
+    ],
+)
+def test_brake_fallback_reports_the_committed_side(
+    straight,  # noqa: F811
+    monkeypatch,
+    brake_sides,
+    previous,
+    expected,
+):
+    _, offline = straight
+    planner = make_planner(
+        offline, dataclasses.replace(PARAMS, brake_sides=brake_sides)
+    )
+    obstacle = crossing(6.0, 3.0)
+    real = planner.dp_forward
+
+    def blocked(*args, **kw):
+        s_l, v_l, a_l, _ = real(*args, **kw)
+        return s_l, v_l, a_l, 2.0e8
+
+    monkeypatch.setattr(planner, "dp_forward", blocked)
+    plan = plan_for(planner, [obstacle], 0.3, 2.0, 1.0, previous_decisions=[previous])
+    assert plan.status == PLAN_BRAKE
+    # The braking profile stops short of the crossing: it reads yield.
+    assert planner.decisions(
+        planner.occupancy([obstacle.state_at(0.3)], [EXACT])[0:1], plan.s
+    ).tolist() == [YIELD]
+    assert plan.decisions.tolist() == [expected]
+
+
+def test_bad_brake_sides_names_the_field():
+    with pytest.raises(ValueError, match=r"st_planner\.brake_sides must be"):
+        StPlannerParams(brake_sides="random")

@@ -87,6 +87,17 @@ Beyond the prior's last step it grows in proportion to the horizon (the
 linear-growth argument of `scaled`). Measured leave-one-scene-out on the
 recorded scenes (docs/prediction.md).
 
+`occupancy_envelope` (declared, off by default): every radius is at least
+each shorter calibrated step's grown in proportion to the horizon,
+t_h max over h' < h of r_h' / t_h' (the `scaled` warm-up's linear-growth
+bound taken from every calibrated step, not only beyond the longest).
+A residual of step h is known only t_h after its prediction: the scores
+of step h at time t are of predictions made by t - t_h, a shorter step
+h' has them up to t - t_h'. Where the errors change within a recording
+(a young track's acceleration estimate), the shorter steps see it first,
+and their radii grown to t_h carry it to step h before its own scores do.
+Measured on the recorded scenes leave-one-scene-out (docs/prediction.md).
+
 `occupancy_floor` (declared, off by default): every calibrated radius is
 at least k_sigma sigma(t), the model's propagated spread of this
 prediction (a young or coasting track's covariance is wider than the
@@ -180,6 +191,7 @@ class OccupancyPredictor:
         self.scores_from = params.occupancy_scores
         self.warmup = params.occupancy_warmup
         self.floor = bool(params.occupancy_floor)
+        self.envelope = bool(params.occupancy_envelope)
         # measurement scores: the measurements handed in since the last
         # observe, (obstacle, x [m], y [m], stamp [s]), and the last stamp
         # taken per obstacle (each measurement is scored once).
@@ -329,6 +341,16 @@ class OccupancyPredictor:
                 out = np.where(steps > h0, np.fmax(out, grown), out)
         return out
 
+    def _envelope(self) -> np.ndarray:
+        """`occupancy_envelope`'s bound per knot [m]: t_h max over the
+        calibrated steps 0 < h' < h of r_h' / t_h' (nan where none)."""
+        ratio = np.full(len(self.knots), np.nan)
+        ratio[1:] = self.calibration.radii[1:] / self.knots[1:]
+        # The best ratio over the steps strictly shorter than h.
+        shorter = np.full(len(self.knots), np.nan)
+        shorter[1:] = np.fmax.accumulate(ratio)[:-1]
+        return shorter * self.knots
+
     def radii(self, estimate, covariance, times) -> np.ndarray:
         """The calibrated radius at `times` [s] (n_t,) [m]: the ACI radius
         of the nearest knot plus k_sigma sigma_0 (measurement scores: the
@@ -336,7 +358,8 @@ class OccupancyPredictor:
         acceleration radius k_sigma sigma(t) + a_max t^2 / 2 (`pooled`
         warm-up: at least the calibrated radii of the shorter steps;
         `scaled`: also at least `_scaled`'s bounds; with `occupancy_prior`
-        at least the prior's radius); `occupancy_floor`:
+        at least the prior's radius); `occupancy_envelope`: every radius at
+        least `_envelope`'s bound; `occupancy_floor`:
         every radius at least k_sigma sigma(t)."""
         t = np.asarray(times, float)
         sigma = self._sigma(estimate, covariance, t)
@@ -364,6 +387,8 @@ class OccupancyPredictor:
         calibrated = self.calibration.radii[h] + now
         out = np.where(np.isfinite(calibrated), calibrated, fallback)
         out = np.where(np.isfinite(out), out, fallback)
+        if self.envelope:
+            out = np.fmax(out, self._envelope()[h] + now)
         if self.floor:
             out = np.fmax(out, self.k_sigma * sigma)
         return out

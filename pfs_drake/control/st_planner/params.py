@@ -272,6 +272,12 @@ class StPlannerParams:
         reach_bound: "fixed" (the guard's a_max is reach_acceleration) or
             "estimate" (per track |a| + sigma_a of its estimate, at least
             reach_acceleration: the guard is then on).
+        brake_sides: "committed" (a brake or fail-safe fallback plan keeps
+            each obstacle's committed side; one without takes the braking
+            profile's) or "profile" (every side read from the braking
+            profile; `sticky.fallback_sides`).
+        occupancy_envelope: calibrated: every step's radius at least each
+            shorter calibrated step's times t_h / t_h' (`OccupancyPredictor`).
     """
 
     @property
@@ -348,6 +354,8 @@ class StPlannerParams:
     occupancy_prior_step: float = default_of(StPlannerConfig, "occupancy_prior_step")
     return_set: bool = default_of(StPlannerConfig, "return_set")
     reach_bound: str = default_of(StPlannerConfig, "reach_bound")
+    brake_sides: str = default_of(StPlannerConfig, "brake_sides")
+    occupancy_envelope: bool = default_of(StPlannerConfig, "occupancy_envelope")
 
     @property
     def reach_held(self) -> float:
@@ -478,6 +486,11 @@ class StPlannerParams:
                     f"estimator's initial_velocity_sigma ({self.velocity_prior} "
                     f"m/s), or be 0"
                 )
+        if self.brake_sides not in ("committed", "profile"):
+            raise ValueError(
+                "st_planner.brake_sides must be 'committed' or 'profile', "
+                f"got {self.brake_sides!r}"
+            )
         if self.reach_bound not in ("fixed", "estimate"):
             raise ValueError(
                 "st_planner.reach_bound must be 'fixed' or 'estimate', "

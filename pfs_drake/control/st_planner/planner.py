@@ -52,6 +52,7 @@ from pfs_drake.control.st_planner.settle import (
 )
 from pfs_drake.control.st_planner.sticky import (
     failsafe_profile,
+    fallback_sides,
     first_side_decisions,
     hold_penalty,
     must_pass,
@@ -513,6 +514,8 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops, _Retiming):
                     status, s, v, a, jerk_form = PLAN_BRAKE, s_b, v_b, a_b, False
                     lo, hi, qp_result, made_at = nan, nan, "", t
             decisions = self.decisions(occs, s, committed)
+            if status in (PLAN_BRAKE, PLAN_FAILSAFE) and p.brake_sides == "committed":
+                decisions = fallback_sides(decisions, committed)
             fs = None
             if p.failsafe:
                 if status in (PLAN_FAILSAFE, PLAN_BRAKE):

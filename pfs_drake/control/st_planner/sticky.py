@@ -36,6 +36,10 @@ Each is a small pure function or class here; `StPlanner.plan` and
   first segment accelerates within `stitch_da` of the tracked plan's is
   replaced by the tracked plan's remainder, where that is still clear of
   the new occupancy, so that the noisy replans' start jitter is not tracked.
+- **Fallback sides** (`fallback_sides`, `brake_sides: committed`): the
+  brake and fail-safe fallbacks keep the committed sides (a fallback is
+  not a choice of side); an obstacle with none takes the braking
+  profile's.
 - **Jerk limit** (`jerk_limited`): the tracked reference's acceleration
   moves at most `jerk_max * dt` per control period.
 - **Standstill** (`standstill`, Autoware's stopped state): a robot at
@@ -151,6 +155,22 @@ def first_side_decisions(
         else:
             out[j] = majority(occ, s_prof)
     return out
+
+
+def fallback_sides(profile_sides, committed):
+    """The sides (PASS / YIELD / NONE per obstacle) a brake or fail-safe
+    fallback plan reports: an obstacle's `committed` side where it has one
+    (committed None: none has), else the braking profile's own
+    `profile_sides`. A fallback is taken because no profile is clear, not
+    as a choice of side: read from the braking profile, a neighbouring
+    car's set that a creeping plan of the next replan has behind it lies
+    ahead of the braking one, and the sides alternate with the plans
+    (docs/real_scenes.md, the 54-car scene)."""
+    out = np.asarray(profile_sides, dtype=int).copy()
+    if committed is None:
+        return out
+    committed = np.asarray(committed, dtype=int)
+    return np.where(committed != NONE, committed, out)
 
 
 def stopping_distance(v: float, a_brake: float) -> float:
