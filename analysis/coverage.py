@@ -639,6 +639,34 @@ def write_steps_csv(path: str, data: str, rows) -> None:
                     )
 
 
+SCENE_HEADING = "\n## Per scene and per horizon step\n\n"
+
+
+def scene_section(name: str, per_scene) -> str:
+    """The page's per-scene section (heading, text and `scene_table`) of the
+    dataset `name`."""
+    return (
+        SCENE_HEADING + f"The {name}, every track: coverage [%] "
+        "per scene at the steps shown (every step 0.1 .. 4 s in "
+        "[coverage_steps.csv](coverage_steps.csv), with the median radius "
+        "and error), the `pooled` warm-up (before) and the `scaled` one "
+        "(after), both with measurement scores, and the scaled one with "
+        "`occupancy_alpha: 0.04` (calibrated at 96 %: the first predictions "
+        "of a recording, made before any score exists, miss about 1 % of "
+        "all), and both scaled ones with a calibration prior carried across "
+        "recordings (`+ prior`: `occupancy_prior`, the radii per step that "
+        "`conformal_prior` learns from the other four scenes' prediction "
+        "errors, leave-one-scene-out, at the row's alpha; the warm-up of a "
+        "step without its own scores takes at least it), and those with "
+        "`+ envelope` (`occupancy_envelope`: every step at least each shorter "
+        "calibrated step's radius grown in proportion to the horizon); '-': "
+        "no prediction reaches "
+        "that step (the recording ends first). The set's size: the median "
+        "radius at 0.1 / 1 / 2 / 4 s over the predictions whose truth exists "
+        "then (the table above takes every prediction's).\n\n" + scene_table(per_scene)
+    )
+
+
 def run(
     *,
     out: str,
@@ -737,25 +765,7 @@ def run(
         "rejected the measurement at t + dt), and the estimate's error over "
         "its own worst-axis sigma; median / 95th percentile.\n\n"
         + score_table(score_rows)
-        + "\n## Per scene and per horizon step\n\n"
-        f"The {road.name}, every track: coverage [%] "
-        "per scene at the steps shown (every step 0.1 .. 4 s in "
-        "[coverage_steps.csv](coverage_steps.csv), with the median radius "
-        "and error), the `pooled` warm-up (before) and the `scaled` one "
-        "(after), both with measurement scores, and the scaled one with "
-        "`occupancy_alpha: 0.04` (calibrated at 96 %: the first predictions "
-        "of a recording, made before any score exists, miss about 1 % of "
-        "all), and both scaled ones with a calibration prior carried across "
-        "recordings (`+ prior`: `occupancy_prior`, the radii per step that "
-        "`conformal_prior` learns from the other four scenes' prediction "
-        "errors, leave-one-scene-out, at the row's alpha; the warm-up of a "
-        "step without its own scores takes at least it), and those with "
-        "`+ envelope` (`occupancy_envelope`: every step at least each shorter "
-        "calibrated step's radius grown in proportion to the horizon); '-': "
-        "no prediction reaches "
-        "that step (the recording ends first). The set's size: the median "
-        "radius at 0.1 / 1 / 2 / 4 s over the predictions whose truth exists "
-        "then (the table above takes every prediction's).\n\n" + scene_table(per_scene)
+        + scene_section(road.name, per_scene)
     )
     os.makedirs(os.path.dirname(out), exist_ok=True)
     write_steps_csv(
@@ -764,6 +774,26 @@ def run(
     with open(out, "w") as f:
         f.write(text)
     return rows
+
+
+def run_scenes(*, out: str, recorded: str, models=MOTION_MODELS) -> list:
+    """Only the per-scene rows (`scene_rows`) of the recorded scenes with the
+    import's prior and process noise: replaces the per-scene section of the
+    page `out` (written by `run`) and its coverage_steps.csv; returns the
+    rows."""
+    with open(out) as f:
+        text = f.read()
+    if SCENE_HEADING not in text:
+        raise ValueError(f"{out} has no per-scene section: run without --per-scene")
+    road = recorded_dataset(recorded, ROAD_VELOCITY_SIGMA, True)
+    per_scene = [(model, scene_rows(road, model)) for model in models]
+    text = text[: text.index(SCENE_HEADING)] + scene_section(road.name, per_scene)
+    write_steps_csv(
+        os.path.join(os.path.dirname(out), "coverage_steps.csv"), road.name, per_scene
+    )
+    with open(out, "w") as f:
+        f.write(text)
+    return per_scene
 
 
 def main():
@@ -803,7 +833,16 @@ def main():
         action="store_true",
         help="leave out the recorded scenes with the import's process noise",
     )
+    parser.add_argument(
+        "--per-scene",
+        action="store_true",
+        help="only the per-scene section of --out (recomputed in place) and its "
+        "coverage_steps.csv",
+    )
     args = parser.parse_args()
+    if args.per_scene:
+        run_scenes(out=args.out, recorded=args.recorded, models=args.models)
+        return
     if args.write_prior:
         if not 0.0 < args.prior_alpha < 1.0:
             parser.error(f"--prior-alpha must be in (0, 1), got {args.prior_alpha}")

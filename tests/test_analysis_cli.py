@@ -391,3 +391,32 @@ def test_bench_simulate_cpu_clock_times_the_simulators_spans(
     err = capsys.readouterr().err.strip()
     assert exit_.value.code == 2 and len(err.splitlines()) == 1
     assert "--clock" in err and "sundial" in err
+
+
+def test_per_scene_replaces_only_the_per_scene_section(tmp_path):
+    # --per-scene: the page's text before the per-scene heading is kept, the
+    # section after it is recomputed (two scenes, one model: each scene and
+    # all scenes for every per-scene occupancy, the leave-one-scene-out
+    # prior and envelope rows included), and the CSV has every step of
+    # them; a page without the section is refused, naming it.
+    coverage = _coverage_module()
+    out = tmp_path / "coverage.md"
+    out.write_text("# kept\n" + coverage.SCENE_HEADING + "stale\n")
+    pattern = str(SCENES / "[ZF][AR][MA]_[TA]*.xml")  # the tutorial and Anglet
+    rows = coverage.run_scenes(
+        out=str(out), recorded=pattern, models=["constant_velocity"]
+    )
+    text = out.read_text()
+    assert text.startswith("# kept\n") and "stale" not in text
+    labels = [label for label, _ in coverage.PER_SCENE + coverage.PRIOR_SCENE]
+    assert "scaled + prior + envelope, alpha 0.04" in labels
+    for label in labels:
+        for scene in ("ZAM_Tutorial-1_2_T-1.xml", "FRA_Anglet-1_1_T-1.xml"):
+            assert text.count(f"\n| {scene} | constant_velocity | {label} | ") == 1
+    assert len(rows[0][1]) == 3 * len(labels)
+    with open(tmp_path / "coverage_steps.csv") as f:
+        assert len(list(csv.DictReader(f))) == 3 * len(labels) * 40
+    bare = tmp_path / "bare.md"
+    bare.write_text("# no section\n")
+    with pytest.raises(ValueError, match="no per-scene section"):
+        coverage.run_scenes(out=str(bare), recorded=pattern, models=["ctrv"])
