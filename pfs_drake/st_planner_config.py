@@ -535,3 +535,16 @@ class StPlannerConfig:
         "step's grown in proportion to the horizon (r_h' t_h / t_h'), whose "
         "scores are fresher",
     )
+    # The 54-car scene's flips at rest (docs/real_scenes.md): a creeping plan
+    # reads pass at the first knot of a neighbouring car overtaking it from
+    # behind (its set 1.5-3 m behind the plan), then lies inside the set for
+    # 60 knots, then behind it; the next replan's plan reads yield. A profile
+    # that has the set behind it at one knot and ahead at another runs
+    # through it: it is on neither side.
+    crossed_sides: str = setting(
+        "committed",
+        Choice(("committed", "first")),
+        "decision_rule first: the side of a profile that has an obstacle's set "
+        "behind it at one sided knot and ahead at another: committed (the "
+        "committed side, where there is one) or first (the first sided knot's)",
+    )

@@ -291,3 +291,79 @@ def test_first_side_with_clearance_against_loops(clearance):
 def test_bad_side_clearance_names_the_field():
     with pytest.raises(ValueError, match=r"st_planner\.side_clearance must be >= 0"):
         StPlannerParams(side_clearance=-1.0)
+
+
+def _sides_by_loops(occ, s_prof, s_grid, clearance):
+    """The set of sides ("pass", "yield") of all sided knots of one obstacle,
+    by explicit loops (the second algorithm for `keep_crossed`)."""
+    sides = set()
+    for k in range(occ.shape[0]):
+        cells = [s_grid[i] for i in range(occ.shape[1]) if occ[k, i]]
+        if cells and max(cells) <= s_prof[k] - clearance + 1e-12:
+            sides.add("pass")
+        elif cells and min(cells) >= s_prof[k] + clearance - 1e-12:
+            sides.add("yield")
+    return sides
+
+
+def test_a_creeping_plan_through_an_overtaking_set_keeps_its_committed_side():
+    """The 54-car scene's flips at rest (docs/real_scenes.md): a creeping
+    plan has a neighbouring-lane car's set 1 m behind it at the set's first
+    knot (pass), then inside it, then the set 1 m ahead (yield): the
+    profile runs through the set. With keep_crossed it keeps the committed
+    side (either); without one, or without keep_crossed, the first sided
+    knot's side (pass), as before."""
+    from pfs_drake.control.st_planner import NONE, PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    s_grid = np.arange(0.0, 8.01, 0.5)
+    creep = np.linspace(3.0, 3.7, 8)
+    occ = np.zeros((8, len(s_grid)), bool)
+    occ[2, 2:5] = True  # 1.0 .. 2.0 m: 1.1 m behind the plan at 3.1 m
+    occ[3:6, 5:9] = True  # 2.5 .. 4.0 m: the plan inside
+    occ[6:8, 10:13] = True  # 5.0 .. 6.0 m: >= 1.4 m ahead
+    assert _sides_by_loops(occ, creep, s_grid, 0.5) == {"pass", "yield"}
+    for committed, want in ((YIELD, YIELD), (PASS, PASS), (NONE, PASS)):
+        got = first_side_decisions(
+            [occ], creep, s_grid, _row_extents, _majority, 0.5, [committed], True
+        )
+        assert got.tolist() == [want], committed
+        got = first_side_decisions(
+            [occ], creep, s_grid, _row_extents, _majority, 0.5, [committed]
+        )
+        assert got.tolist() == [PASS], committed
+
+
+def test_keep_crossed_against_loops():
+    """Random occupancies and profiles (seeded): with keep_crossed a profile
+    with both sides among its sided knots (the loops' set) keeps the
+    committed side; any other agrees with the rule without keep_crossed."""
+    from pfs_drake.control.st_planner import PASS, YIELD
+    from pfs_drake.control.st_planner.sticky import first_side_decisions
+
+    rng = np.random.default_rng(230)
+    s_grid = np.arange(0.0, 5.01, 0.25)
+    crossed = 0
+    for _ in range(300):
+        occ = np.zeros((10, len(s_grid)), bool)
+        for k in np.flatnonzero(rng.random(10) < 0.6):
+            lo = rng.integers(0, len(s_grid) - 1)
+            occ[k, lo : lo + rng.integers(1, 6)] = True
+        if not occ.any():
+            continue
+        s_prof = np.sort(rng.uniform(0.0, 5.0, 10))
+        committed = int(rng.choice([PASS, YIELD]))
+        args = ([occ], s_prof, s_grid, _row_extents, lambda o, s: 0, 0.25)
+        got = first_side_decisions(*args, [committed], True)[0]
+        plain = first_side_decisions(*args, [committed])[0]
+        if _sides_by_loops(occ, s_prof, s_grid, 0.25) == {"pass", "yield"}:
+            assert got == committed
+            crossed += 1
+        else:
+            assert got == plain
+    assert crossed > 30  # the cases exercise the crossed branch
+
+
+def test_bad_crossed_sides_names_the_field():
+    with pytest.raises(ValueError, match=r"st_planner\.crossed_sides must be"):
+        StPlannerParams(crossed_sides="both")

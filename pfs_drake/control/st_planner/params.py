@@ -278,6 +278,9 @@ class StPlannerParams:
             profile; `sticky.fallback_sides`).
         occupancy_envelope: calibrated: every step's radius at least each
             shorter calibrated step's times t_h / t_h' (`OccupancyPredictor`).
+        crossed_sides: "committed" (decision_rule first: a profile with the
+            set behind it at one sided knot and ahead at another keeps the
+            committed side) or "first" (the first sided knot's side).
     """
 
     @property
@@ -356,6 +359,7 @@ class StPlannerParams:
     reach_bound: str = default_of(StPlannerConfig, "reach_bound")
     brake_sides: str = default_of(StPlannerConfig, "brake_sides")
     occupancy_envelope: bool = default_of(StPlannerConfig, "occupancy_envelope")
+    crossed_sides: str = default_of(StPlannerConfig, "crossed_sides")
 
     @property
     def reach_held(self) -> float:
@@ -486,6 +490,11 @@ class StPlannerParams:
                     f"estimator's initial_velocity_sigma ({self.velocity_prior} "
                     f"m/s), or be 0"
                 )
+        if self.crossed_sides not in ("committed", "first"):
+            raise ValueError(
+                "st_planner.crossed_sides must be 'committed' or 'first', "
+                f"got {self.crossed_sides!r}"
+            )
         if self.brake_sides not in ("committed", "profile"):
             raise ValueError(
                 "st_planner.brake_sides must be 'committed' or 'profile', "

@@ -339,6 +339,7 @@ class StPlanner(_StOccupancy, _DynamicProgram, _DpLoops, _Retiming):
             lambda occ, s: int(super(StPlanner, self).decisions([occ], s)[0]),
             clearance=self.params.side_clearance * self._ds,
             committed=committed,
+            keep_crossed=self.params.crossed_sides == "committed",
         )
 
     def _level(self, s_prof, union, hard, contact) -> int:

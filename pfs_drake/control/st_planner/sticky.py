@@ -30,7 +30,9 @@ Each is a small pure function or class here; `StPlanner.plan` and
   where the profile clears the occupied cells by that many cells (an edge
   in the robot's own cell is a tie of the grid, which the noise broke
   either way on recorded traffic), and a profile with no such knot keeps
-  the committed side.
+  the committed side. With `crossed_sides: committed`, a profile whose sided knots
+  have the set behind it at one and ahead at another (it runs through the
+  set in between) keeps the committed side as well.
 - **Plan stitching** (`shifted_profile`, `stitch_agrees`; `stitch_da`,
   Apollo's keeping of the previous trajectory): a replan's new plan whose
   first segment accelerates within `stitch_da` of the tracked plan's is
@@ -126,7 +128,14 @@ class SideTimers:
 
 
 def first_side_decisions(
-    occupancies, s_prof, s_grid, row_extents, majority, clearance=0.0, committed=None
+    occupancies,
+    s_prof,
+    s_grid,
+    row_extents,
+    majority,
+    clearance=0.0,
+    committed=None,
+    keep_crossed=False,
 ):
     """Per obstacle PASS / YIELD / NONE for a profile at the knots `s_prof`
     [m]: NONE without occupied cells; else the side at the first knot whose
@@ -135,7 +144,10 @@ def first_side_decisions(
     (YIELD). A profile with no such knot (within `clearance` of the
     obstacle, or between its cells, at every knot) keeps its `committed`
     side (per obstacle, NONE: none) when clearance > 0 and it has one, else
-    takes the `majority(occupancy, s_prof)` side. `row_extents`:
+    takes the `majority(occupancy, s_prof)` side. `keep_crossed`: a profile
+    with sided knots of both sides (the set behind it at one knot, ahead at
+    another: the profile runs through it in between) keeps the committed
+    side too, where it has one (a crossed set is no side). `row_extents`:
     `StPlanner.row_extents`."""
     out = np.zeros(len(occupancies), dtype=int)
     s_prof = np.asarray(s_prof, float)
@@ -148,7 +160,10 @@ def first_side_decisions(
         behind = s_grid[last] <= s_prof[rows] - margin
         ahead = s_grid[first] >= s_prof[rows] + margin
         sided = np.flatnonzero(behind | ahead)
-        if len(sided):
+        crossed = keep_crossed and behind[sided].any() and ahead[sided].any()
+        if crossed and committed is not None and committed[j] != NONE:
+            out[j] = committed[j]
+        elif len(sided):
             out[j] = PASS if behind[sided[0]] else YIELD
         elif clearance > 0 and committed is not None and committed[j] != NONE:
             out[j] = committed[j]
