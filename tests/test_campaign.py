@@ -771,21 +771,24 @@ def test_usage_errors_are_one_line(capsys):
 
 
 class _FakePool:
-    """A stand-in ProcessPoolExecutor running tasks in-process: the first
-    `breaks` pools let only their first task finish and fail every other with
-    BrokenProcessPool (a worker killed under them)."""
+    """A stand-in one-process ProcessPoolExecutor running tasks in-process:
+    task `dies` (the task index, args[1] of `run_scenario`'s arguments)
+    fails with BrokenProcessPool (its worker killed under it) while
+    `deaths_left` > 0; every other task finishes."""
 
     made = 0
+    dies, deaths_left = None, 0
 
-    def __init__(self, breaks, **_):
-        self.broken = _FakePool.made < breaks
+    def __init__(self, **kw):
+        assert kw["max_workers"] == 1  # one process per worker
         _FakePool.made += 1
         self.submitted = 0
 
     def submit(self, fn, *args):
         fut = concurrent.futures.Future()
         self.submitted += 1
-        if self.broken and self.submitted > 1:
+        if len(args) > 1 and args[1] == _FakePool.dies and _FakePool.deaths_left:
+            _FakePool.deaths_left -= 1
             fut.set_exception(runner.BrokenProcessPool("a worker died"))
         else:
             fut.set_result(fn(*args))
@@ -795,14 +798,12 @@ class _FakePool:
         pass
 
 
-@pytest.mark.parametrize("breaks", [2, runner.MAX_POOL_RESTARTS + 1])
-def test_a_broken_worker_pool_is_restarted_not_turned_into_error_rows(
-    monkeypatch, breaks
+@pytest.mark.parametrize("deaths", [2, runner.MAX_POOL_RESTARTS + 1])
+def test_a_dead_worker_is_replaced_and_its_task_not_turned_into_an_error_row(
+    monkeypatch, deaths
 ):
-    _FakePool.made = 0
-    monkeypatch.setattr(
-        runner, "ProcessPoolExecutor", lambda **kw: _FakePool(breaks, **kw)
-    )
+    _FakePool.made, _FakePool.dies, _FakePool.deaths_left = 0, 2, deaths
+    monkeypatch.setattr(runner, "ProcessPoolExecutor", _FakePool)
 
     def fake_run(spec, index, controllers, runs_dir):
         return {"index": index, "rows": [{"index": str(index)}]}
@@ -811,25 +812,27 @@ def test_a_broken_worker_pool_is_restarted_not_turned_into_error_rows(
     tasks = [(i, ["nominal"]) for i in range(5)]
     got = []
     source = runner._local_pool(None, tasks, 2, None)
-    if breaks <= runner.MAX_POOL_RESTARTS:
+    if deaths <= runner.MAX_POOL_RESTARTS:
         got = [r["index"] for r in source]
-        # One task per broken pool, then the rest: each exactly once, no
-        # error rows for the tasks the broken pools took down.
-        assert sorted(got) == list(range(5)) and _FakePool.made == breaks + 1
+        # Task 2 runs again on a fresh worker after each death; every task
+        # exactly once, no error rows. Two workers, one new per death.
+        assert sorted(got) == list(range(5)) and _FakePool.made == 2 + deaths
     else:
-        with pytest.raises(runner.WorkerPoolError, match="were not run"):
+        with pytest.raises(runner.WorkerPoolError, match="; 1 tasks were not run"):
             for r in source:
                 got.append(r["index"])
-        assert got == list(range(breaks)) and _FakePool.made == breaks
+        # The other worker's tasks kept their results.
+        assert sorted(got) == [0, 1, 3, 4]
 
 
-def test_pools_take_at_most_workers_times_tasks_per_worker_tasks(monkeypatch):
+def test_workers_are_recycled_one_by_one_after_tasks_per_worker_tasks(monkeypatch):
     """Worker recycling: 9 tasks on 2 workers at 2 tasks per worker run in
-    ceil(9 / 4) = 3 pools of at most 4 tasks, each task exactly once."""
+    5 one-process pools (a new process for each worker every 2 tasks), each
+    task exactly once."""
     pools = []
 
     def make(**kw):
-        pools.append(_FakePool(0, **kw))
+        pools.append(_FakePool(**kw))
         return pools[-1]
 
     monkeypatch.setattr(runner, "ProcessPoolExecutor", make)
@@ -839,7 +842,7 @@ def test_pools_take_at_most_workers_times_tasks_per_worker_tasks(monkeypatch):
         )
     )
     assert sorted(got) == list(range(9))
-    assert [p.submitted for p in pools] == [4, 4, 1]
+    assert [p.submitted for p in pools] == [2, 2, 2, 2, 1]
     with pytest.raises(ValueError, match="tasks_per_worker must be >= 1"):
         list(runner.restarting_pool(len, {0: ("a",)}, 1, None, tasks_per_worker=0))
 
@@ -852,6 +855,33 @@ def test_a_recycled_worker_is_a_new_process():
         runner.restarting_pool(os.getpid, {0: (), 1: ()}, 1, None, tasks_per_worker=1)
     )
     assert len(set(pids)) == 2 and os.getpid() not in pids
+
+
+def test_a_worker_does_not_wait_for_the_others_to_be_recycled(tmp_path):
+    """Real processes, one task per worker, 2 workers: task 0 waits (up to
+    120 s) for a file that task 3 creates. Task 3 can only run while task 0
+    is still running if the free worker is replaced and takes the next
+    tasks without waiting for task 0's worker (a pool of both workers
+    replaced whole ran tasks 2 and 3 only after task 0 ended)."""
+    import subprocess
+
+    flag = str(tmp_path / "flag")
+    wait_for = (
+        f"for i in $(seq 1200); do [ -e {flag} ] && exit 0; sleep 0.1; done; exit 1"
+    )
+    tasks = {
+        0: (["sh", "-c", wait_for],),
+        1: (["true"],),
+        2: (["true"],),
+        3: (["touch", flag],),
+    }
+    done = list(
+        runner.restarting_pool(subprocess.run, tasks, 2, None, tasks_per_worker=1)
+    )
+    by_args = {tuple(r.args): r.returncode for r in done}
+    assert by_args[tuple(tasks[0][0])] == 0, "task 0 never saw task 3's file"
+    # Completion order: task 0 last.
+    assert tuple(done[-1].args) == tuple(tasks[0][0])
 
 
 @pytest.fixture(scope="module")

@@ -98,7 +98,8 @@ def memory_profile(samples: list[dict], window: int) -> dict:
 
     `samples`: one per task in completion order, {"pid", "task", "rss_mb"}
     (`count_task` after the task). `window`: tasks per window (a pool's
-    generation: workers x `TASKS_PER_WORKER`). Returns {"tasks",
+    generation: workers x `TASKS_PER_WORKER`; the workers are replaced one
+    by one, so a window holds about one generation). Returns {"tasks",
     "processes", "peak_mb", "window_peaks_mb" (the largest resident set of
     each window of `window` tasks), "slope_mb_per_1000_tasks" (least squares
     of the window peaks against the window's middle task: ~0 when memory is

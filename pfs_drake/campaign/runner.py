@@ -22,6 +22,7 @@ resumed file keeps its earlier rows byte for byte. The wall-time columns
 
 from __future__ import annotations
 
+import collections
 import csv
 import dataclasses
 import json
@@ -30,7 +31,7 @@ import os
 import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
@@ -361,72 +362,110 @@ def _local_pool(spec, tasks, workers, runs_dir, in_process=False):
 def restarting_pool(
     fn, tasks: dict, workers: int, on_error, tasks_per_worker: int | None = None
 ):
-    """Yield fn(*args) for each {key: args} of `tasks` from a spawn-context
-    process pool of `workers` processes, in completion order; a task's own
+    """Yield fn(*args) for each {key: args} of `tasks` from `workers`
+    spawn-context worker processes, in completion order; a task's own
     exception yields on_error(key, exception) instead.
 
-    A worker process that dies (killed, out of memory, a crash in native
-    code) breaks the whole pool: every unfinished task then fails with
-    BrokenProcessPool, whatever its own work. Those tasks are not errors: a
-    new pool runs them again, up to MAX_POOL_RESTARTS times, then
-    WorkerPoolError (the caller keeps what was yielded; a resume runs the
-    rest). On Ctrl-C (or the consumer closing the generator) the running
-    tasks are stopped, not waited for.
+    Each worker is a one-process pool of its own that runs one task at a
+    time, taken in submission order as soon as it is free, and is replaced
+    by a fresh process after `tasks_per_worker` tasks (default
+    `TASKS_PER_WORKER`) without waiting for the other workers: pydrake pins
+    every diagram of Python systems (builder and diagram are ref-cycle peers
+    held by a pybind11 keep-alive), ~29 MB per scenario of the shipped
+    campaign (VmRSS), so recycled workers bound the memory
+    (docs/campaigns.md; Python 3.11's `max_tasks_per_child` deadlocked).
+    (One pool of all the workers, replaced whole, left all but one worker
+    idle at the tail of every generation and while the new pool imported.)
 
-    A pool takes at most `workers x tasks_per_worker` tasks (default
-    `TASKS_PER_WORKER`), then a new pool of fresh processes the next ones:
-    pydrake pins every diagram of Python systems (builder and diagram are
-    ref-cycle peers held by a pybind11 keep-alive), ~29 MB per scenario
-    of the shipped campaign (VmRSS), so recycled workers bound the memory
-    (docs/campaigns.md; Python 3.11's `max_tasks_per_child` deadlocked)."""
+    A worker process that dies (killed, out of memory, a crash in native
+    code) breaks its pool: its task then fails with BrokenProcessPool,
+    whatever its own work. That is not the task's error: a fresh worker runs
+    it again, up to MAX_POOL_RESTARTS deaths in all, then WorkerPoolError
+    (the caller keeps what was yielded; a resume runs the rest). On Ctrl-C
+    (or the consumer closing the generator) the running tasks are stopped,
+    not waited for."""
     ctx = multiprocessing.get_context("spawn")
     per_worker = TASKS_PER_WORKER if tasks_per_worker is None else tasks_per_worker
     if per_worker < 1:
         raise ValueError(f"tasks_per_worker must be >= 1, got {per_worker}")
-    pending = dict(tasks)  # in submission order
+    queue = collections.deque(tasks)  # keys not yet submitted, in order
+    unfinished = len(queue)
+    slots = [_Worker() for _ in range(max(1, workers))]
     restarts = 0
-    while pending:
-        pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
-        )
-        batch = list(pending.items())[: workers * per_worker]
-        broken = None
-        try:
-            futures = {pool.submit(fn, *args): key for key, args in batch}
-            for fut in as_completed(futures):
-                key = futures[fut]
+
+    def feed():
+        for w in slots:
+            if w.future is None and queue:
+                if w.pool is None or w.used >= per_worker:
+                    _stop(w.pool)
+                    w.pool, w.used = _one_process_pool(ctx), 0
+                w.key = queue.popleft()
+                w.future = w.pool.submit(fn, *tasks[w.key])
+                w.used += 1
+
+    try:
+        feed()
+        while unfinished:
+            running = [w.future for w in slots if w.future is not None]
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            results, retry = [], []
+            for w in slots:
+                if w.future is None or w.future not in done:
+                    continue
+                fut, key, w.future = w.future, w.key, None
                 try:
-                    res = fut.result()
+                    results.append(fut.result())
                 except BrokenProcessPool as e:
-                    broken = e
-                    break
+                    _stop(w.pool)
+                    w.pool = None
+                    restarts += 1
+                    if restarts > MAX_POOL_RESTARTS:
+                        raise WorkerPoolError(
+                            f"worker processes died {restarts} times (last: "
+                            f"{_error_text(e)}); {unfinished - len(results)} "
+                            "tasks were not run and have no rows; rerun with "
+                            "--resume (with --workers 1 --in-process a task "
+                            "that kills its process shows its traceback)"
+                        ) from e
+                    retry.append(key)
                 except Exception as e:  # pickling and the like: this task's
-                    res = on_error(key, e)
-                del pending[key]
+                    results.append(on_error(key, e))
+            queue.extendleft(reversed(retry))  # first again, in their order
+            # The free workers take their next tasks before the consumer
+            # handles these results.
+            feed()
+            for res in results:
+                unfinished -= 1
                 yield res
-            if broken is not None:
-                # Tasks that finished before the pool broke keep their results.
-                for fut, key in futures.items():
-                    if key in pending and fut.done() and fut.exception() is None:
-                        del pending[key]
-                        yield fut.result()
-        finally:
-            # Our own workers: a running task is not waited for (Ctrl-C). The
-            # process list is taken first: shutdown() forgets it.
-            procs = list((getattr(pool, "_processes", None) or {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:
-                p.terminate()
-        if broken is not None:
-            restarts += 1
-            if restarts > MAX_POOL_RESTARTS:
-                raise WorkerPoolError(
-                    f"worker processes died {restarts} times (last: "
-                    f"{_error_text(broken)}); {len(pending)} tasks were not run "
-                    "and have no rows; rerun with --resume (with --workers 1 "
-                    "--in-process a task that kills its process shows its "
-                    "traceback)"
-                )
+    finally:
+        for w in slots:
+            _stop(w.pool)
+
+
+class _Worker:
+    """One worker of `restarting_pool`: its one-process pool, the tasks
+    that process has taken, and the task it is running."""
+
+    def __init__(self):
+        self.pool, self.used, self.future, self.key = None, 0, None, None
+
+
+def _one_process_pool(ctx):
+    return ProcessPoolExecutor(
+        max_workers=1, mp_context=ctx, initializer=_ignore_sigint
+    )
+
+
+def _stop(pool) -> None:
+    """Shut `pool` down without waiting for a running task (Ctrl-C): our
+    own worker, terminated. The process list is taken first: shutdown()
+    forgets it."""
+    if pool is None:
+        return
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
 
 
 def _crash(spec, index, controllers, e) -> dict:
