@@ -80,14 +80,23 @@ def scaled_spec(scenarios: int | None, per_family: int | None, allocation: bool)
     return spec
 
 
-def measure(spec_file: str, workers: int, report: bool) -> dict:
+def measure(
+    spec_file: str, workers: int, report: bool, tasks_per_worker: int | None = None
+) -> dict:
     """Run the campaign of `spec_file` with this interpreter's pfs_drake (the
-    tree first on sys.path); its timers as JSON-able lists."""
+    tree first on sys.path); its timers as JSON-able lists. `tasks_per_worker`:
+    the tasks a worker process runs before a fresh one replaces it (the
+    tree's `runner.TASKS_PER_WORKER` replaced; None keeps it): a few
+    scenarios then cross as many worker generations as the 200 of the shipped
+    campaign do."""
     start = time.perf_counter()
     from pfs_drake.campaign import report as campaign_report
     from pfs_drake.campaign import runner
     from pfs_drake.campaign.families import scenario_list
     from pfs_drake.campaign.spec import load_campaign
+
+    if tasks_per_worker is not None:
+        runner.TASKS_PER_WORKER = tasks_per_worker
 
     spec = load_campaign(spec_file)
     imports = time.perf_counter() - start
@@ -271,13 +280,30 @@ def main(argv=None) -> int:
         default=1,
         help="scenarios per family for the shipped campaign's projection (0 skips)",
     )
+    parser.add_argument(
+        "--tasks-per-worker",
+        type=_baseline.positive_int,
+        default=None,
+        help="scenarios a worker runs before it is replaced, in both trees "
+        "(default: each tree's TASKS_PER_WORKER; e.g. 2 with 14 scenarios: "
+        "about as many worker generations as the shipped campaign's 200)",
+    )
     parser.add_argument("--spec-file", help=argparse.SUPPRESS)
     parser.add_argument("--no-report", action="store_true", help=argparse.SUPPRESS)
     _baseline.add_arguments(parser)
     parser.set_defaults(rounds=1, before=BASELINE)
     args = _baseline.parse(parser, argv, QUICK)
     if args.measure:
-        print(json.dumps(measure(args.spec_file, args.workers, not args.no_report)))
+        print(
+            json.dumps(
+                measure(
+                    args.spec_file,
+                    args.workers,
+                    not args.no_report,
+                    args.tasks_per_worker,
+                )
+            )
+        )
         return 0
     with _baseline.report(args, "bench_campaign", TITLE):
         return _report(args)
@@ -302,6 +328,8 @@ def _report(args) -> int:
                     continue  # one sample of the shipped spec per tree (0: none)
                 for name, tree in trees.items():
                     extra = ["--workers", str(args.workers), "--spec-file", specs[kind]]
+                    if args.tasks_per_worker is not None:
+                        extra += ["--tasks-per-worker", str(args.tasks_per_worker)]
                     try:
                         results[name][kind].append(
                             _baseline.measure(tree, script, extra)
@@ -328,7 +356,13 @@ def _report(args) -> int:
     n_scen = sum(f["count"] for f in throughput_spec["families"])
     print(
         f"campaign benchmark: {n_scen} scenarios x {n_ctrl} controllers "
-        f"(allocation none), {args.workers} workers, {args.rounds} round(s); "
+        f"(allocation none), {args.workers} workers, {args.rounds} round(s)"
+        + (
+            f", {args.tasks_per_worker} tasks per worker process"
+            if args.tasks_per_worker is not None
+            else ""
+        )
+        + "; "
         f"{_baseline.sides(args)}; {load}"
     )
 

@@ -391,3 +391,31 @@ def test_bench_simulate_cpu_clock_times_the_simulators_spans(
     err = capsys.readouterr().err.strip()
     assert exit_.value.code == 2 and len(err.splitlines()) == 1
     assert "--clock" in err and "sundial" in err
+
+
+def test_schedule_replay_against_hand_worked_schedules(tmp_path):
+    """Tasks of 5, 1, 1, 1 s on 2 workers, 1 task per process, 1 s start-up,
+    worked by hand. Generations: pool 1 runs 5 and 1 (ends at 1 + 5 = 6),
+    pool 2 starts at 6 and ends at 6 + 1 + 1 = 8. Per worker: worker A runs
+    the 5 s task (1 to 6) while worker B runs 1 s tasks at 1-2, (restart)
+    3-4, (restart) 5-6: 6 s. Idle = workers x makespan - the tasks' 8 s."""
+    dut = load("schedule_replay")
+    times = [5.0, 1.0, 1.0, 1.0]
+    assert dut.makespan_generations(times, 2, 1, 1.0) == (8.0, 8.0)
+    assert dut.makespan_per_worker(times, 2, 1, 1.0) == (6.0, 4.0)
+    # One worker: both schedules are the same sequence.
+    assert dut.makespan_generations(times, 1, 2, 1.0) == (10.0, 2.0)
+    assert dut.makespan_per_worker(times, 1, 2, 1.0) == (10.0, 2.0)
+    with pytest.raises(ValueError, match="must be >= 1, got 0, 1"):
+        dut.makespan_per_worker(times, 0, 1, 1.0)
+    # From a results.csv: plan + reference once per scenario, the runs summed.
+    results = tmp_path / "results.csv"
+    with open(results, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(
+            ["index", "plan_wall_time_s", "reference_wall_time_s", "sim_wall_time_s"]
+        )
+        w.writerows([[1, 0.5, 1.5, 1.0], [1, 0.5, 1.5, 2.0], [0, 1, 1, ""]])
+    assert dut.task_times(str(results)) == [2.0, 5.0]
+    out = dut.run(results=str(results), workers=2, tasks_per_worker=1, startup=0.0)
+    assert out["generations"] == (5.0, 3.0) and out["per_worker"] == (5.0, 3.0)
