@@ -29,7 +29,7 @@ from shapely.affinity import rotate, translate
 
 from pfs_drake.app import plots
 from pfs_drake.app.cli import CONTROLLER_NAMES, main
-from pfs_drake.campaign import families, report, runner
+from pfs_drake.campaign import families, pool, report, runner
 from pfs_drake.campaign.families import CONFLICT_FAMILIES, generate, scenario_list
 from pfs_drake.campaign.reference import _cell_leaders, _Dynamics, optimal_reference
 from pfs_drake.campaign.report import (
@@ -789,7 +789,7 @@ class _FakePool:
         self.submitted += 1
         if len(args) > 1 and args[1] == _FakePool.dies and _FakePool.deaths_left:
             _FakePool.deaths_left -= 1
-            fut.set_exception(runner.BrokenProcessPool("a worker died"))
+            fut.set_exception(pool.BrokenProcessPool("a worker died"))
         else:
             fut.set_result(fn(*args))
         return fut
@@ -803,7 +803,7 @@ def test_a_dead_worker_is_replaced_and_its_task_not_turned_into_an_error_row(
     monkeypatch, deaths
 ):
     _FakePool.made, _FakePool.dies, _FakePool.deaths_left = 0, 2, deaths
-    monkeypatch.setattr(runner, "ProcessPoolExecutor", _FakePool)
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", _FakePool)
 
     def fake_run(spec, index, controllers, runs_dir):
         return {"index": index, "rows": [{"index": str(index)}]}
@@ -835,7 +835,7 @@ def test_workers_are_recycled_one_by_one_after_tasks_per_worker_tasks(monkeypatc
         pools.append(_FakePool(**kw))
         return pools[-1]
 
-    monkeypatch.setattr(runner, "ProcessPoolExecutor", make)
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", make)
     got = list(
         runner.restarting_pool(
             lambda i: i, {i: (i,) for i in range(9)}, 2, None, tasks_per_worker=2
@@ -937,3 +937,27 @@ def test_spec_envelopes_compare_integers_exactly_and_bound_lists(changes, messag
         changes = {"faults": [FaultConfig(name=f"f{i}") for i in range(150)]}
     with pytest.raises(ValueError, match=message):
         check_campaign(replace(spec, **changes))
+
+
+def _imported(names):
+    import sys
+
+    return [name in sys.modules for name in names]
+
+
+def test_a_fresh_worker_has_the_campaign_modules_imported():
+    """The workers are forked from a server that imported `WORKER_PRELOAD`
+    (where the platform has forkserver): a task's first call finds them
+    loaded, in a new process each time."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no forkserver on this platform: the workers are spawned")
+    names = list(pool.WORKER_PRELOAD)
+    got = list(
+        pool.restarting_pool(
+            _imported, {0: (names,), 1: (names,)}, 1, None, tasks_per_worker=1
+        )
+    )
+    assert got == [[True] * len(names)] * 2
+    assert pool.worker_context().get_start_method() == "forkserver"

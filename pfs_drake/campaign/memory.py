@@ -32,8 +32,9 @@ import os
 # the shipped campaign (six controllers and the reference per scenario) a
 # worker grew from ~370 MB to 1.10 GB over 25 scenarios before
 # `release_systems` (~29 MB retained per scenario): 15 keep it near 0.8 GB,
-# under the 1 GB target; a new process costs ~3 s of imports and its tail,
-# ~5 % of 15 tasks.
+# under the 1 GB target; a new process (a fork of the preloaded server,
+# `pool.worker_context`) starts in ~0.1 s, where a spawned one imported for
+# ~3 s (~5 % of 15 tasks).
 TASKS_PER_WORKER = 15
 
 _tasks_run = 0  # tasks this process has run (`count_task`)

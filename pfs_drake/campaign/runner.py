@@ -22,23 +22,26 @@ resumed file keeps its earlier rows byte for byte. The wall-time columns
 
 from __future__ import annotations
 
-import collections
 import csv
 import dataclasses
 import json
-import multiprocessing
 import os
-import signal
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
 from pfs_drake.campaign.dask_pool import CampaignSetupError, dask_results
 from pfs_drake.campaign.dask_pool import dask_client as _dask_client
-from pfs_drake.campaign.memory import TASKS_PER_WORKER, release_systems
+from pfs_drake.campaign.memory import release_systems
+from pfs_drake.campaign.pool import (  # noqa: F401 (the runner's public names)
+    MAX_POOL_RESTARTS,
+    WORKER_PRELOAD,
+    WorkerPoolError,
+    restarting_pool,
+    worker_context,
+)
+from pfs_drake.campaign.pool import error_text as _error_text
 from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
 from pfs_drake.sim.approach import APPROACH_COLUMNS
 from pfs_drake.sim.metrics import METRIC_COLUMNS
@@ -100,10 +103,6 @@ def fmt(value) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value)) if np.isfinite(value) else ""
     return str(value).replace("\n", " ")
-
-
-def _error_text(e: BaseException) -> str:
-    return f"{type(e).__name__}: {e}".replace("\n", " ")[:500]
 
 
 def run_scenario(
@@ -331,19 +330,9 @@ class Progress:
             self.bar.close()
 
 
-def _ignore_sigint():
-    # Ctrl-C is the main process's to handle (it writes the partial results).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class WorkerPoolError(RuntimeError):
-    """Worker processes kept dying (`MAX_POOL_RESTARTS` pools broken): the
-    finished scenarios' rows are in results.csv, the others are not run."""
-
-
 def _local_pool(spec, tasks, workers, runs_dir, in_process=False):
-    """Yield task results from a spawn-context process pool of `workers`
-    processes (also for one: a child process replaced every
+    """Yield task results from `workers` worker processes
+    (`pool.restarting_pool`; also for one: a child process replaced every
     `TASKS_PER_WORKER` tasks bounds pydrake's leak), or in this process
     with `in_process` (to debug: a task's traceback, pdb, monkeypatches)."""
     if in_process:
@@ -357,115 +346,6 @@ def _local_pool(spec, tasks, workers, runs_dir, in_process=False):
         max(1, workers),
         lambda index, e: _crash(spec, index, by_index[index], e),
     )
-
-
-def restarting_pool(
-    fn, tasks: dict, workers: int, on_error, tasks_per_worker: int | None = None
-):
-    """Yield fn(*args) for each {key: args} of `tasks` from `workers`
-    spawn-context worker processes, in completion order; a task's own
-    exception yields on_error(key, exception) instead.
-
-    Each worker is a one-process pool of its own that runs one task at a
-    time, taken in submission order as soon as it is free, and is replaced
-    by a fresh process after `tasks_per_worker` tasks (default
-    `TASKS_PER_WORKER`) without waiting for the other workers: pydrake pins
-    every diagram of Python systems (builder and diagram are ref-cycle peers
-    held by a pybind11 keep-alive), ~29 MB per scenario of the shipped
-    campaign (VmRSS), so recycled workers bound the memory
-    (docs/campaigns.md; Python 3.11's `max_tasks_per_child` deadlocked).
-    (One pool of all the workers, replaced whole, left all but one worker
-    idle at the tail of every generation and while the new pool imported.)
-
-    A worker process that dies (killed, out of memory, a crash in native
-    code) breaks its pool: its task then fails with BrokenProcessPool,
-    whatever its own work. That is not the task's error: a fresh worker runs
-    it again, up to MAX_POOL_RESTARTS deaths in all, then WorkerPoolError
-    (the caller keeps what was yielded; a resume runs the rest). On Ctrl-C
-    (or the consumer closing the generator) the running tasks are stopped,
-    not waited for."""
-    ctx = multiprocessing.get_context("spawn")
-    per_worker = TASKS_PER_WORKER if tasks_per_worker is None else tasks_per_worker
-    if per_worker < 1:
-        raise ValueError(f"tasks_per_worker must be >= 1, got {per_worker}")
-    queue = collections.deque(tasks)  # keys not yet submitted, in order
-    unfinished = len(queue)
-    slots = [_Worker() for _ in range(max(1, workers))]
-    restarts = 0
-
-    def feed():
-        for w in slots:
-            if w.future is None and queue:
-                if w.pool is None or w.used >= per_worker:
-                    _stop(w.pool)
-                    w.pool, w.used = _one_process_pool(ctx), 0
-                w.key = queue.popleft()
-                w.future = w.pool.submit(fn, *tasks[w.key])
-                w.used += 1
-
-    try:
-        feed()
-        while unfinished:
-            running = [w.future for w in slots if w.future is not None]
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
-            results, retry = [], []
-            for w in slots:
-                if w.future is None or w.future not in done:
-                    continue
-                fut, key, w.future = w.future, w.key, None
-                try:
-                    results.append(fut.result())
-                except BrokenProcessPool as e:
-                    _stop(w.pool)
-                    w.pool = None
-                    restarts += 1
-                    if restarts > MAX_POOL_RESTARTS:
-                        raise WorkerPoolError(
-                            f"worker processes died {restarts} times (last: "
-                            f"{_error_text(e)}); {unfinished - len(results)} "
-                            "tasks were not run and have no rows; rerun with "
-                            "--resume (with --workers 1 --in-process a task "
-                            "that kills its process shows its traceback)"
-                        ) from e
-                    retry.append(key)
-                except Exception as e:  # pickling and the like: this task's
-                    results.append(on_error(key, e))
-            queue.extendleft(reversed(retry))  # first again, in their order
-            # The free workers take their next tasks before the consumer
-            # handles these results.
-            feed()
-            for res in results:
-                unfinished -= 1
-                yield res
-    finally:
-        for w in slots:
-            _stop(w.pool)
-
-
-class _Worker:
-    """One worker of `restarting_pool`: its one-process pool, the tasks
-    that process has taken, and the task it is running."""
-
-    def __init__(self):
-        self.pool, self.used, self.future, self.key = None, 0, None, None
-
-
-def _one_process_pool(ctx):
-    return ProcessPoolExecutor(
-        max_workers=1, mp_context=ctx, initializer=_ignore_sigint
-    )
-
-
-def _stop(pool) -> None:
-    """Shut `pool` down without waiting for a running task (Ctrl-C): our
-    own worker, terminated. The process list is taken first: shutdown()
-    forgets it."""
-    if pool is None:
-        return
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        p.terminate()
 
 
 def _crash(spec, index, controllers, e) -> dict:
@@ -593,7 +473,6 @@ def run_campaign(
     }
 
 
-MAX_POOL_RESTARTS = 3
 # What a campaign writes into its folder (besides runs/ with --keep-runs).
 OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")
 
