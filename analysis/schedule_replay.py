@@ -1,7 +1,8 @@
 """Replay a campaign's task times on N workers under two ways of recycling them.
 
     python analysis/schedule_replay.py RESULTS.csv [--workers 2]
-        [--tasks-per-worker 15] [--startup 3.0] [--scenarios 200] [--seed 0]
+        [--tasks-per-worker 15] [--startup 3.0] [--startup-forked 0.1]
+        [--scenarios 200] [--task-seconds S] [--seed 0]
 
 A campaign task is one scenario (its off-line plan, reference search and
 every controller's run); its time here is the sum of its rows'
@@ -15,14 +16,19 @@ replacement, seeded) by the two schedules `runner.restarting_pool` has had:
   most workers x tasks-per-worker tasks; its workers start together (each
   pays `--startup` seconds of imports), the next pool starts when the last
   task of this one has ended, so the other workers idle at every pool's tail;
-* "per worker" (now): each worker takes the next task as soon as it is free
+* "per worker": each worker takes the next task as soon as it is free
   and, after tasks-per-worker tasks, is replaced alone (it pays the start-up,
-  the others go on).
+  the others go on);
+* "per worker, forked" (now): the same with each worker forked from a server
+  that imported the modules once: `--startup-forked` per worker start, and
+  `--startup` once for the server before the first.
 
-A free worker takes the next task in both (a process pool's queue). Prints
-each schedule's makespan [s] and the workers' idle time; the start-up cost
-is an input (measured: ~2.5-3 s of imports for a fresh worker of this
-package, `python -X importtime`), not a result.
+A free worker takes the next task in all three (a process pool's queue).
+`--task-seconds` scales the task times to that sum (e.g. the worker time
+of a campaign measured near idle, where these times come from a loaded
+run). Prints each schedule's makespan [s] and the workers' idle time; the
+start-up costs are inputs (measured: ~3 s of imports for a spawned worker
+of this package near idle, ~0.1-0.2 s for a forked one), not results.
 """
 
 from __future__ import annotations
@@ -82,14 +88,21 @@ def makespan_generations(
 
 
 def makespan_per_worker(
-    times: list[float], workers: int, per_worker: int, startup: float
+    times: list[float],
+    workers: int,
+    per_worker: int,
+    startup: float,
+    first_at: float = 0.0,
 ) -> tuple[float, float]:
     """(makespan [s], idle worker time [s], start-ups included) of `times`
     [s] run by `workers` processes, each replaced alone after `per_worker`
-    tasks (paying `startup` [s] at its start and at every replacement)."""
+    tasks (paying `startup` [s] at its start and at every replacement); no
+    worker starts before `first_at` [s] (a fork server's own start)."""
     _check(times, workers, per_worker, startup)
+    if not first_at >= 0.0:
+        raise ValueError(f"first_at must be >= 0 s, got {first_at}")
     # (time the worker is free, worker number, tasks its process has run)
-    free = [(startup, w, 0) for w in range(workers)]
+    free = [(first_at + startup, w, 0) for w in range(workers)]
     heapq.heapify(free)
     end = 0.0
     for x in times:
@@ -119,23 +132,33 @@ def run(
     workers: int = 2,
     tasks_per_worker: int = 15,
     startup: float = 3.0,
+    startup_forked: float = 0.1,
     scenarios: int | None = None,
+    task_seconds: float | None = None,
     seed: int = 0,
 ) -> dict:
-    """Both schedules' (makespan, idle) [s] for the tasks of `results`
-    (resampled with replacement to `scenarios` tasks, seeded, when given)."""
+    """The three schedules' (makespan, idle) [s] for the tasks of `results`
+    (resampled with replacement to `scenarios` tasks, seeded, when given;
+    scaled to sum to `task_seconds` [s] when given)."""
     times = task_times(results)
     measured = len(times)
     if scenarios is not None:
         rng = np.random.default_rng(seed)
         times = [times[i] for i in rng.integers(0, measured, size=scenarios)]
-    args = (times, workers, tasks_per_worker, startup)
+    if task_seconds is not None:
+        if not task_seconds > 0.0 or sum(times) <= 0.0:
+            raise ValueError(f"task_seconds must be > 0 s, got {task_seconds}")
+        times = [x * task_seconds / sum(times) for x in times]
+    args = (times, workers, tasks_per_worker)
     return {
         "measured_tasks": measured,
         "tasks": len(times),
         "task_seconds": sum(times),
-        "generations": makespan_generations(*args),
-        "per_worker": makespan_per_worker(*args),
+        "generations": makespan_generations(*args, startup),
+        "per_worker": makespan_per_worker(*args, startup),
+        "per_worker_forked": makespan_per_worker(
+            *args, startup_forked, first_at=startup
+        ),
     }
 
 
@@ -145,7 +168,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--tasks-per-worker", type=int, default=15)
     parser.add_argument("--startup", type=float, default=3.0, help="[s]")
+    parser.add_argument("--startup-forked", type=float, default=0.1, help="[s]")
     parser.add_argument("--scenarios", type=int, default=None)
+    parser.add_argument("--task-seconds", type=float, default=None, help="[s]")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     try:
@@ -154,7 +179,9 @@ def main(argv=None) -> int:
             workers=args.workers,
             tasks_per_worker=args.tasks_per_worker,
             startup=args.startup,
+            startup_forked=args.startup_forked,
             scenarios=args.scenarios,
+            task_seconds=args.task_seconds,
             seed=args.seed,
         )
     except (OSError, ValueError) as e:
@@ -162,14 +189,16 @@ def main(argv=None) -> int:
     print(
         f"{out['tasks']} tasks ({out['measured_tasks']} measured), "
         f"{out['task_seconds']:.1f} s of tasks, {args.workers} workers, "
-        f"{args.tasks_per_worker} tasks per worker process, start-up {args.startup} s"
+        f"{args.tasks_per_worker} tasks per worker process, start-up "
+        f"{args.startup} s spawned, {args.startup_forked} s forked"
     )
-    for name in ("generations", "per_worker"):
+    base = out["generations"][0]
+    for name in ("generations", "per_worker", "per_worker_forked"):
         span, idle = out[name]
-        print(f"{name:12s} makespan {span:8.1f} s  idle worker time {idle:7.1f} s")
-    saved = out["generations"][0] - out["per_worker"][0]
-    share = 100.0 * saved / out["generations"][0]
-    print(f"per worker saves {saved:.1f} s ({share:.1f} %)")
+        print(
+            f"{name:18s} makespan {span:8.1f} s ({100.0 * (span / base - 1):+.1f} %)"
+            f"  idle worker time {idle:7.1f} s"
+        )
     return 0
 
 

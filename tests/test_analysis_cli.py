@@ -419,3 +419,16 @@ def test_schedule_replay_against_hand_worked_schedules(tmp_path):
     assert dut.task_times(str(results)) == [2.0, 5.0]
     out = dut.run(results=str(results), workers=2, tasks_per_worker=1, startup=0.0)
     assert out["generations"] == (5.0, 3.0) and out["per_worker"] == (5.0, 3.0)
+    # Scaled to 14 s the tasks take 4 and 10 s. Forked workers: the server's
+    # start (1 s, once) delays the first tasks, then 0.5 s per worker start:
+    # the 10 s task ends at 1 + 0.5 + 10 = 11.5 s.
+    out = dut.run(
+        results=str(results),
+        workers=2,
+        tasks_per_worker=1,
+        startup=1.0,
+        startup_forked=0.5,
+        task_seconds=14.0,
+    )
+    assert out["task_seconds"] == 14.0
+    assert out["per_worker_forked"] == (1.5 + 10.0, 2 * 11.5 - 14.0)
