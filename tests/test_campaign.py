@@ -809,20 +809,21 @@ def test_a_dead_worker_is_replaced_and_its_task_not_turned_into_an_error_row(
         return {"index": index, "rows": [{"index": str(index)}]}
 
     monkeypatch.setattr(runner, "run_scenario", fake_run)
-    tasks = [(i, ["nominal"]) for i in range(5)]
+    tasks = [(i, ["nominal"]) for i in range(7)]
     got = []
     source = runner._local_pool(None, tasks, 2, None)
     if deaths <= runner.MAX_POOL_RESTARTS:
         got = [r["index"] for r in source]
         # Task 2 runs again on a fresh worker after each death; every task
         # exactly once, no error rows. Two workers, one new per death.
-        assert sorted(got) == list(range(5)) and _FakePool.made == 2 + deaths
+        assert sorted(got) == list(range(7)) and _FakePool.made == 2 + deaths
     else:
         with pytest.raises(runner.WorkerPoolError, match="; 1 tasks were not run"):
             for r in source:
                 got.append(r["index"])
-        # The other worker's tasks kept their results.
-        assert sorted(got) == [0, 1, 3, 4]
+        # The other worker's tasks kept their results, task 6 included,
+        # which finished together with the death one too many.
+        assert sorted(got) == [0, 1, 3, 4, 5, 6]
 
 
 def test_workers_are_recycled_one_by_one_after_tasks_per_worker_tasks(monkeypatch):

@@ -28,8 +28,8 @@ def _ignore_sigint():
 
 
 class WorkerPoolError(RuntimeError):
-    """Worker processes kept dying (`MAX_POOL_RESTARTS` pools broken): the
-    finished scenarios' rows are in results.csv, the others are not run."""
+    """Worker processes kept dying (more than `MAX_POOL_RESTARTS` deaths):
+    the finished scenarios' rows are in results.csv, the others are not run."""
 
 
 def restarting_pool(
@@ -81,7 +81,7 @@ def restarting_pool(
         while unfinished:
             running = [w.future for w in slots if w.future is not None]
             done, _ = wait(running, return_when=FIRST_COMPLETED)
-            results, retry = [], []
+            results, retry, died = [], [], None
             for w in slots:
                 if w.future is None or w.future not in done:
                     continue
@@ -90,26 +90,27 @@ def restarting_pool(
                     results.append(fut.result())
                 except BrokenProcessPool as e:
                     _stop(w.pool)
-                    w.pool = None
+                    w.pool, died = None, e
                     restarts += 1
-                    if restarts > MAX_POOL_RESTARTS:
-                        raise WorkerPoolError(
-                            f"worker processes died {restarts} times (last: "
-                            f"{error_text(e)}); {unfinished - len(results)} "
-                            "tasks were not run and have no rows; rerun with "
-                            "--resume (with --workers 1 --in-process a task "
-                            "that kills its process shows its traceback)"
-                        ) from e
                     retry.append(key)
                 except Exception as e:  # pickling and the like: this task's
                     results.append(on_error(key, e))
             queue.extendleft(reversed(retry))  # first again, in their order
-            # The free workers take their next tasks before the consumer
-            # handles these results.
-            feed()
+            if restarts <= MAX_POOL_RESTARTS:
+                # The free workers take their next tasks before the consumer
+                # handles these results.
+                feed()
             for res in results:
                 unfinished -= 1
                 yield res
+            if restarts > MAX_POOL_RESTARTS:  # the finished ones yielded first
+                raise WorkerPoolError(
+                    f"worker processes died {restarts} times (last: "
+                    f"{error_text(died)}); {unfinished} tasks were not run and "
+                    "have no rows; rerun with --resume (with --workers 1 "
+                    "--in-process a task that kills its process shows its "
+                    "traceback)"
+                ) from died
     finally:
         for w in slots:
             _stop(w.pool)
