@@ -5,9 +5,9 @@ issues 22515 and 23161; `pfs_drake.campaign.memory`), so a process that runs
 many scenarios grows; the campaign empties the leaked systems' Python
 attributes after each run (`release_systems`) and replaces its worker
 processes every `TASKS_PER_WORKER` scenarios. The test runs scenarios in one
-spawned worker exactly as `--workers 1` does (`runner.restarting_pool` of
-`runner.run_scenario`) and reads the worker's own VmRSS (/proc/self/status)
-after each.
+worker process (forked from the preloaded server) exactly as `--workers 1`
+does (`runner.restarting_pool` of `runner.run_scenario`) and reads the
+worker's own VmRSS (/proc/self/status) after each.
 """
 
 from __future__ import annotations
@@ -88,7 +88,7 @@ def released():
 
 def test_a_worker_keeps_little_per_scenario(released):
     rss, pids = released
-    assert len(pids) == 1 and os.getpid() not in pids  # one spawned worker
+    assert len(pids) == 1 and os.getpid() not in pids  # one worker process
     growth = rss[-1] - rss[FIRST - 1]
     assert growth < BOUND_MB, f"VmRSS after each run [MB]: {rss}"
 
