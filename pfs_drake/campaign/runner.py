@@ -25,19 +25,23 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import multiprocessing
 import os
-import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
 from pfs_drake.campaign.dask_pool import CampaignSetupError, dask_results
 from pfs_drake.campaign.dask_pool import dask_client as _dask_client
-from pfs_drake.campaign.memory import TASKS_PER_WORKER, release_systems
+from pfs_drake.campaign.memory import release_systems
+from pfs_drake.campaign.pool import (  # noqa: F401 (the runner's public names)
+    MAX_POOL_RESTARTS,
+    WORKER_PRELOAD,
+    WorkerPoolError,
+    restarting_pool,
+    worker_context,
+)
+from pfs_drake.campaign.pool import error_text as _error_text
 from pfs_drake.campaign.spec import CampaignSpec, dump_scenario, spec_digest
 from pfs_drake.sim.approach import APPROACH_COLUMNS
 from pfs_drake.sim.metrics import METRIC_COLUMNS
@@ -99,10 +103,6 @@ def fmt(value) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value)) if np.isfinite(value) else ""
     return str(value).replace("\n", " ")
-
-
-def _error_text(e: BaseException) -> str:
-    return f"{type(e).__name__}: {e}".replace("\n", " ")[:500]
 
 
 def run_scenario(
@@ -330,19 +330,9 @@ class Progress:
             self.bar.close()
 
 
-def _ignore_sigint():
-    # Ctrl-C is the main process's to handle (it writes the partial results).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class WorkerPoolError(RuntimeError):
-    """Worker processes kept dying (`MAX_POOL_RESTARTS` pools broken): the
-    finished scenarios' rows are in results.csv, the others are not run."""
-
-
 def _local_pool(spec, tasks, workers, runs_dir, in_process=False):
-    """Yield task results from a spawn-context process pool of `workers`
-    processes (also for one: a child process replaced every
+    """Yield task results from `workers` worker processes
+    (`pool.restarting_pool`; also for one: a child process replaced every
     `TASKS_PER_WORKER` tasks bounds pydrake's leak), or in this process
     with `in_process` (to debug: a task's traceback, pdb, monkeypatches)."""
     if in_process:
@@ -356,77 +346,6 @@ def _local_pool(spec, tasks, workers, runs_dir, in_process=False):
         max(1, workers),
         lambda index, e: _crash(spec, index, by_index[index], e),
     )
-
-
-def restarting_pool(
-    fn, tasks: dict, workers: int, on_error, tasks_per_worker: int | None = None
-):
-    """Yield fn(*args) for each {key: args} of `tasks` from a spawn-context
-    process pool of `workers` processes, in completion order; a task's own
-    exception yields on_error(key, exception) instead.
-
-    A worker process that dies (killed, out of memory, a crash in native
-    code) breaks the whole pool: every unfinished task then fails with
-    BrokenProcessPool, whatever its own work. Those tasks are not errors: a
-    new pool runs them again, up to MAX_POOL_RESTARTS times, then
-    WorkerPoolError (the caller keeps what was yielded; a resume runs the
-    rest). On Ctrl-C (or the consumer closing the generator) the running
-    tasks are stopped, not waited for.
-
-    A pool takes at most `workers x tasks_per_worker` tasks (default
-    `TASKS_PER_WORKER`), then a new pool of fresh processes the next ones:
-    pydrake pins every diagram of Python systems (builder and diagram are
-    ref-cycle peers held by a pybind11 keep-alive), ~29 MB per scenario
-    of the shipped campaign (VmRSS), so recycled workers bound the memory
-    (docs/campaigns.md; Python 3.11's `max_tasks_per_child` deadlocked)."""
-    ctx = multiprocessing.get_context("spawn")
-    per_worker = TASKS_PER_WORKER if tasks_per_worker is None else tasks_per_worker
-    if per_worker < 1:
-        raise ValueError(f"tasks_per_worker must be >= 1, got {per_worker}")
-    pending = dict(tasks)  # in submission order
-    restarts = 0
-    while pending:
-        pool = ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_ignore_sigint
-        )
-        batch = list(pending.items())[: workers * per_worker]
-        broken = None
-        try:
-            futures = {pool.submit(fn, *args): key for key, args in batch}
-            for fut in as_completed(futures):
-                key = futures[fut]
-                try:
-                    res = fut.result()
-                except BrokenProcessPool as e:
-                    broken = e
-                    break
-                except Exception as e:  # pickling and the like: this task's
-                    res = on_error(key, e)
-                del pending[key]
-                yield res
-            if broken is not None:
-                # Tasks that finished before the pool broke keep their results.
-                for fut, key in futures.items():
-                    if key in pending and fut.done() and fut.exception() is None:
-                        del pending[key]
-                        yield fut.result()
-        finally:
-            # Our own workers: a running task is not waited for (Ctrl-C). The
-            # process list is taken first: shutdown() forgets it.
-            procs = list((getattr(pool, "_processes", None) or {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:
-                p.terminate()
-        if broken is not None:
-            restarts += 1
-            if restarts > MAX_POOL_RESTARTS:
-                raise WorkerPoolError(
-                    f"worker processes died {restarts} times (last: "
-                    f"{_error_text(broken)}); {len(pending)} tasks were not run "
-                    "and have no rows; rerun with --resume (with --workers 1 "
-                    "--in-process a task that kills its process shows its "
-                    "traceback)"
-                )
 
 
 def _crash(spec, index, controllers, e) -> dict:
@@ -554,7 +473,6 @@ def run_campaign(
     }
 
 
-MAX_POOL_RESTARTS = 3
 # What a campaign writes into its folder (besides runs/ with --keep-runs).
 OUTPUT_FILES = ("results.csv", "summary.json", "summary.md", "campaign.json")
 
