@@ -54,8 +54,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from pfs_drake.control.st_planner.near import near_pairs
+from pfs_drake.control.st_planner.occupancy import (
+    _BLOCK,
+    _BROAD_MARGIN,
+    _block_cells,
+)
 from pfs_drake.prediction.covering import block_sigma
-from pfs_drake.prediction.occupancy import occupancy_levels_from_posed, pose_footprints
+from pfs_drake.prediction.occupancy import pose_footprints
 
 
 def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
@@ -67,7 +73,7 @@ def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
 
 
 def reachable_mask(
-    robot_grid, footprints, predicted, radius: np.ndarray, i_lo: int
+    robot_grid, footprints, predicted, radius: np.ndarray, i_lo: int, blocks=None
 ) -> np.ndarray:
     """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
     (`robot_grid`, n_s posed footprints) is closer than radius[k] [m] to some
@@ -76,28 +82,57 @@ def reachable_mask(
     or (poses (n_t, 3) [x, y, yaw], ...) as `_StOccupancy._predict_all`.
     Only the knots with radius > 0 are evaluated (the others, t = 0 and
     those past the guard's horizon, are False: the contact set covers
-    t = 0)."""
-    n_s = len(robot_grid)
+    t = 0). `blocks`: the grid's block discs (`_StOccupancy._robot_blocks`)
+    for the broad phase (`_guard_cells`), or None: every pair evaluated
+    (the same cells either way)."""
     radius = np.asarray(radius, dtype=float)
-    out = np.zeros((len(radius), n_s), dtype=bool)
+    out = np.zeros((len(radius), len(robot_grid)), dtype=bool)
+    for footprint, pred in zip(footprints, predicted):
+        if pred is not None:
+            _or_track(out, robot_grid, footprint, pred[0], radius, i_lo, blocks)
+    return out
+
+
+def _or_track(out, robot_grid, footprint, poses, radius, i_lo: int, blocks) -> bool:
+    """out |= one track's `reachable_mask` (poses (n_t, 3), radius (n_t,)
+    [m]); whether it has any cell."""
+    n_s = len(robot_grid)
     rows = np.flatnonzero(radius > 0)
     if len(rows) == 0 or i_lo >= n_s:
-        return out
-    # Every (knot, cell) pair from i_lo on: the disc culling inside
-    # `occupancy_levels_from_posed` drops the far ones before any polygon
-    # distance is computed.
-    t_idx = np.repeat(np.arange(len(rows)), n_s - i_lo)
-    s_idx = np.tile(np.arange(i_lo, n_s), len(rows))
-    for footprint, pred in zip(footprints, predicted):
-        if pred is None:
-            continue
-        poses = np.asarray(pred[0], dtype=float)[rows]
-        posed = pose_footprints(footprint, poses[:, 0], poses[:, 1], poses[:, 2])
-        _, near = occupancy_levels_from_posed(
-            robot_grid, posed, 0.0, radius[rows], cells=(t_idx, s_idx)
-        )
-        out[rows] |= near
-    return out
+        return False
+    poses = np.asarray(poses, dtype=float)[rows]
+    cells = _guard_cells(poses, radius[rows], footprint, i_lo, n_s, blocks)
+    if cells is None:
+        return False
+    posed = pose_footprints(footprint, poses[:, 0], poses[:, 1], poses[:, 2])
+    t, s = near_pairs(robot_grid, posed, radius[rows], *cells)
+    out[rows[t], s] = True
+    return len(t) > 0
+
+
+def _guard_cells(poses, radius, footprint, i_lo: int, n_s: int, blocks):
+    """(knot, cell) pairs to evaluate for one track, poses (n, 3) and radius
+    (n,) [m] at its guarded knots, or None when none can be within radius:
+    with `blocks` (first cells, disc centres, disc radii) only the cells of
+    the blocks whose disc comes within radius[k] of the footprint's
+    enclosing disc at knot k (a cell's own disc gap in `near_pairs` is at
+    least its block's, by the triangle inequality; `_BROAD_MARGIN` covers
+    the rounding, and a non-finite pose keeps its blocks), else all cells
+    from i_lo on."""
+    n = len(radius)
+    if blocks is None:
+        return np.repeat(np.arange(n), n_s - i_lo), np.tile(np.arange(i_lo, n_s), n)
+    first, centres, radii = blocks
+    keep = first + _BLOCK > i_lo
+    first, centres, radii = first[keep], centres[keep], radii[keep]
+    r_obs = float(np.sqrt((footprint.vertices**2).sum(axis=1)).max())
+    dx = poses[:, 0:1] - centres[None, :, 0]
+    dy = poses[:, 1:2] - centres[None, :, 1]
+    gap = np.sqrt(dx * dx + dy * dy) - radii - r_obs - _BROAD_MARGIN
+    k, b = np.nonzero(~(gap >= radius[:, None]))
+    if len(k) == 0:
+        return None
+    return _block_cells(k, first[b], i_lo, n_s)
 
 
 def guard_mask(
@@ -109,7 +144,9 @@ def guard_mask(
     With `reach_bound: estimate` each track's a_max is `track_bound`, and
     with keep_out_of (a profile's s [m] at the knots) a track whose cells
     that profile touches is left out: one fast track's large ring does not
-    drop the others' guard (`held_guard`)."""
+    drop the others' guard (`held_guard`). The tracks whose ring cannot
+    reach the path's blocks are skipped by the broad phase
+    (`_guard_cells`): the same cells as evaluating every pair."""
     p = planner.params
     if not p.guard_on or all(e is None for e in estimates):
         return None
@@ -117,22 +154,37 @@ def guard_mask(
     # Only the guarded knots are predicted (the rest are never evaluated).
     rows = np.flatnonzero(planner.tau <= p.reach_held + 1e-9)
     predicted = planner._predict_all(estimates, covariances, planner.tau[rows])
-    full = [
-        None if x is None else (_spread(x[0], rows, len(radius)),) for x in predicted
-    ]
     i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
-    if p.reach_bound == "fixed":
-        return reachable_mask(planner.robot_grid, planner.obstacles, full, radius, i_lo)
-    out = None
-    for j, pred in enumerate(full):
+    blocks = planner._robot_blocks()
+    shape = (len(radius), len(planner.s_grid))
+    out = np.zeros(shape, dtype=bool) if p.reach_bound == "fixed" else None
+    for j, pred in enumerate(predicted):
         if pred is None:
+            continue
+        poses = _spread(pred[0], rows, len(radius))
+        if p.reach_bound == "fixed":
+            _or_track(
+                out,
+                planner.robot_grid,
+                planner.obstacles[j],
+                poses,
+                radius,
+                i_lo,
+                blocks,
+            )
             continue
         a = max(p.reach_acceleration, track_bound(estimates[j], covariances[j]))
         r = reach_radius(planner.tau, a, p.reach_held)
-        m = reachable_mask(planner.robot_grid, [planner.obstacles[j]], [pred], r, i_lo)
-        if keep_out_of is not None and planner.profile_blocked(m, keep_out_of):
-            continue
-        out = m if out is None else out | m
+        m = np.zeros(shape, dtype=bool)
+        # A track without a cell is held and adds nothing.
+        if _or_track(
+            m, planner.robot_grid, planner.obstacles[j], poses, r, i_lo, blocks
+        ):
+            if keep_out_of is not None and planner.profile_blocked(m, keep_out_of):
+                continue
+            out = m if out is None else out | m
+        elif out is None:
+            out = m
     return out
 
 

@@ -56,12 +56,9 @@ import math
 
 import numpy as np
 
+from pfs_drake.control.st_planner.near import near_pairs
 from pfs_drake.prediction.covering import block_sigma
-from pfs_drake.prediction.occupancy import (
-    PosedFootprints,
-    occupancy_levels_from_posed,
-    pose_footprints,
-)
+from pfs_drake.prediction.occupancy import pose_footprints
 
 # The spacing [m] of the footprint copies along the heading (the set's
 # excess over the exact swept footprint is at most half of it: 2.5 cm,
@@ -163,13 +160,6 @@ def return_mask(
     )
     threshold = clearance + 0.5 * step
     g = robot_grid
-    sub = PosedFootprints(
-        g.vertices[i_lo:],
-        g.normals[i_lo:],
-        g.offsets[i_lo:],
-        g.centres[i_lo:],
-        g.radius,
-    )
     # Only the (copy, cell) pairs of the close cells whose centres lie
     # within `reach` along e: every other pair's centres are farther apart
     # than both discs and the threshold (a road car's interval spans
@@ -182,34 +172,59 @@ def return_mask(
     n = np.maximum(last - first + 1, 0)
     starts = np.repeat(np.cumsum(n) - n, n)
     t_idx = np.arange(int(n.sum())) - starts + np.repeat(first, n)
-    s_idx = np.repeat(rows, n)
-    near = occupancy_levels_from_posed(
-        sub, copies, threshold, threshold, cells=(t_idx, s_idx)
-    )[0]
+    # Cells as the grid's own indices (the grid's columns are computed
+    # once; the same values as a slice's).
+    s_idx = np.repeat(rows, n) + i_lo
+    j_near, s_near = near_pairs(g, copies, threshold, t_idx, s_idx)
     # The interval's own ends, at every knot: with the grid's copies
     # inside it no point of it is farther than step / 2 from a copy.
-    knots = (np.repeat(np.arange(len(lo)), len(rows)), np.tile(rows, len(lo)))
+    n_t = len(lo)
+    knots = (np.repeat(np.arange(n_t), len(rows)), np.tile(rows + i_lo, n_t))
     for end in (lo, hi):
         at = pose_footprints(
-            footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(len(end), yaw)
+            footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(n_t, yaw)
         )
-        out[:, i_lo:] |= occupancy_levels_from_posed(
-            sub, at, threshold, threshold, cells=knots
-        )[0]
-    # Prefix counts over the copies: knot k holds cell s when a copy with
-    # x_j in [lo_k, hi_k] is near it.
-    count = np.vstack([np.zeros((1, near.shape[1]), int), np.cumsum(near, axis=0)])
-    j_lo = np.clip(np.ceil(lo / step - 1e-9).astype(int) - j0, 0, None)
-    j_hi = np.minimum(np.floor(hi / step + 1e-9).astype(int) - j0, len(xs) - 1)
-    for k in np.flatnonzero(j_hi >= j_lo):
-        out[k, i_lo:] |= count[j_hi[k] + 1] > count[j_lo[k]]
+        out[near_pairs(g, at, threshold, *knots)] = True
+    _hold_intervals(out, j_near, s_near, lo, hi, j0, len(xs), step)
     return out
+
+
+def _hold_intervals(out, j_near, s_near, lo, hi, j0: int, n_x: int, step: float):
+    """out[k, s] = True where a near pair (copy j_near[i], cell s_near[i])
+    has its copy x_j = (j0 + j) step [m] inside knot k's interval [lo_k,
+    hi_k]: the copies' index range per knot (j_lo..j_hi, as rounded by the
+    set's definition) against each cell's near copies, sorted, by one
+    binary search per (knot, cell) (the prefix counts over the dense
+    (copies, cells) table, without the table)."""
+    if len(j_near) == 0:
+        return
+    j_lo = np.clip(np.ceil(lo / step - 1e-9).astype(int) - j0, 0, None)
+    j_hi = np.minimum(np.floor(hi / step + 1e-9).astype(int) - j0, n_x - 1)
+    ks = np.flatnonzero(j_hi >= j_lo)
+    if len(ks) == 0:
+        return
+    # One sorted key per near pair: cell-major, copy-minor (n_x + 1 keeps
+    # every cell's keys apart).
+    width = n_x + 1
+    keys = np.sort(s_near.astype(np.int64) * width + j_near)
+    cells = np.unique(s_near).astype(np.int64)
+    base = cells[None, :] * width
+    lo_keys = base + j_lo[ks][:, None]
+    pos = np.searchsorted(keys, lo_keys.ravel()).reshape(lo_keys.shape)
+    found = keys[np.minimum(pos, len(keys) - 1)]
+    hit = (pos < len(keys)) & (found <= base + j_hi[ks][:, None])
+    k_hit, c_hit = np.nonzero(hit)
+    out[ks[k_hit], cells[c_hit]] = True
 
 
 class ReturnSets:
     """The per-track memory of the "may return" set over a run's replans
     (where each track was first estimated, whether it has moved) and the
     set of a replan (`mask`)."""
+
+    # The per-track set (a class attribute: the 80db26f oracle,
+    # analysis/_safety_reference.py, swaps in its own).
+    _return_mask = staticmethod(return_mask)
 
     def __init__(self):
         self._origin: dict[int, np.ndarray] = {}
@@ -246,7 +261,7 @@ class ReturnSets:
             flagged, a_m = returning(est, cov, j in self._moved, p.k_sigma, p.horizon)
             if not flagged:
                 continue
-            m = return_mask(
+            m = self._return_mask(
                 planner.robot_grid,
                 planner.obstacles[j],
                 est,
