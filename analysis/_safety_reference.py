@@ -37,13 +37,14 @@ def return_mask(
     clearance: float,
     i_lo: int = 0,
     step: float = STEP,
+    bounds=None,
 ) -> np.ndarray:
     """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
     (`robot_grid`, n_s posed footprints) is closer than clearance [m] (up
     to step / 2 more, module docstring) to the obstacle's `footprint`
     (`ConvexPolygon`, body frame) at the estimate's position and yaw,
     swept along its heading over `return_interval` at each of `times`
-    [s]."""
+    [s]. `bounds` is ignored (the package's narrow phase takes it)."""
     if not step > 0:
         raise ValueError(f"step must be positive [m], got {step}")
     e, u, _, _, _ = heading_state(estimate, covariance)

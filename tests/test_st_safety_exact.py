@@ -21,6 +21,7 @@ from test_st_planner import (
 )
 
 from pfs_drake.control.st_planner.reach import (
+    _touched,
     guard_mask,
     held_guard,
     reach_radius,
@@ -88,6 +89,7 @@ def test_the_guard_cells_are_the_80db26f_ones(straight):  # noqa: F811
     _, offline = straight
     rng = np.random.default_rng(23)
     n = 30
+    guarded = dropped = 0
     for reach_bound, a in (("estimate", 0.0), ("estimate", 0.1), ("fixed", 0.3)):
         params = dataclasses.replace(
             PARAMS, reach_bound=reach_bound, reach_acceleration=a
@@ -108,12 +110,17 @@ def test_the_guard_cells_are_the_80db26f_ones(straight):  # noqa: F811
                 assert (got is None) == (want is None), msg
                 if want is not None:
                     np.testing.assert_array_equal(got, want, err_msg=msg)
+                    guarded += int(want.any())
             brake = planner.brake_profile(s0, v0)[0]
-            np.testing.assert_array_equal(
-                guard_mask(planner, estimates, covariances, s0, keep_out_of=brake),
-                ref.guard_mask(planner, estimates, covariances, s0, keep_out_of=brake),
-                err_msg=msg,
+            got = guard_mask(planner, estimates, covariances, s0, keep_out_of=brake)
+            want = ref.guard_mask(
+                planner, estimates, covariances, s0, keep_out_of=brake
             )
+            assert (got is None) == (want is None), msg
+            if want is not None:
+                np.testing.assert_array_equal(got, want, err_msg=msg)
+            full = guard_mask(planner, estimates, covariances, s0)
+            dropped += int(want is None or (full is not None and (full & ~want).any()))
         radius = reach_radius(planner.tau, 0.4, 3.0)
         predicted = planner._predict_all(estimates, covariances, planner.tau)
         blocks = planner._robot_blocks()
@@ -125,6 +132,27 @@ def test_the_guard_cells_are_the_80db26f_ones(straight):  # noqa: F811
                 planner.robot_grid, planner.obstacles, predicted, radius, 3
             ),
         )
+    # The comparison saw guards, and tracks dropped for the braking profile.
+    assert guarded > 10 and dropped > 2, (guarded, dropped)
+
+
+def test_the_touched_cells_are_the_ones_profile_blocked_reads(straight):  # noqa: F811
+    """`reach._touched`: a random sparse mask blocks a profile exactly when
+    it holds one of its cells (against `profile_blocked` itself)."""
+    _, offline = straight
+    planner = make_planner(offline, PARAMS)
+    rng = np.random.default_rng(24)
+    shape = (len(planner.tau), len(planner.s_grid))
+    seen = set()
+    for _ in range(300):
+        s0, v0 = rng.uniform(0.0, 11.5), rng.uniform(0.0, 1.5)
+        profile = planner.brake_profile(s0, v0)[0]
+        touched = _touched(planner, profile)
+        mask = rng.random(shape) < rng.choice([1e-4, 1e-3, 1e-2])
+        want = planner.profile_blocked(mask, profile)
+        assert bool((mask & touched).any()) == want
+        seen.add(want)
+    assert seen == {True, False}
 
 
 @pytest.mark.parametrize(

@@ -17,20 +17,27 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfs_drake.prediction.occupancy import (
-    PosedFootprints,
-    _gap_cells,
-    _vertex_edge_d2_cells,
-)
+from pfs_drake.prediction.narrow_phase import _distance, _gap, classification_margin
+from pfs_drake.prediction.occupancy import PosedFootprints
 
 
 def near_pairs(
-    robot: PosedFootprints, obstacle: PosedFootprints, outer, t_idx, s_idx
+    robot: PosedFootprints,
+    obstacle: PosedFootprints,
+    outer,
+    t_idx,
+    s_idx,
+    bounds=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(t, s) of the pairs (obstacle pose t_idx[i], robot pose s_idx[i])
     whose signed distance is below outer[t] [m] (an (n_t,) array or a
     scalar), in the order given; each pair's verdict is the one of
-    `occupancy_levels_from_posed` with `cells` (module docstring)."""
+    `occupancy_levels_from_posed` with `cells` (module docstring). With
+    `bounds` (rho_robot, rho_obstacle [m], kappa: `inner_radius` of the two
+    footprints, rho_obstacle a scalar or one per obstacle pose, and a lower
+    bound on the `vertex_angle_factor` of both), the pairs the
+    disc bounds or the gap decide take no further work
+    (`narrow_phase.levels_by_bounds` for one level: the same verdicts)."""
     t_idx = np.asarray(t_idx, dtype=np.intp)
     s_idx = np.asarray(s_idx, dtype=np.intp)
     outer = np.broadcast_to(np.asarray(outer, dtype=float), (len(obstacle),))
@@ -38,30 +45,42 @@ def near_pairs(
     oc, rc = obstacle.centres, robot.centres
     dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
     dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
-    keep = np.sqrt(dx * dx + dy * dy) - (
-        radii if radii.ndim == 0 else radii.take(t_idx)
-    ) < outer.take(t_idx)
-    t_idx, s_idx = t_idx[keep], s_idx[keep]
-    if len(t_idx) == 0:
-        return t_idx, s_idx
-    gap = np.maximum(
-        _gap_cells(robot, obstacle, s_idx, t_idx),
-        _gap_cells(obstacle, robot, t_idx, s_idx),
+    centre = np.sqrt(dx * dx + dy * dy)
+    keep = centre - (radii if radii.ndim == 0 else radii.take(t_idx)) < outer.take(
+        t_idx
     )
+    t_idx, s_idx = t_idx[keep], s_idx[keep]
     outer_c = outer.take(t_idx)
+    hit = np.zeros(len(t_idx), dtype=bool)
+    todo = np.arange(len(t_idx))
+    margin = kappa = None
+    if bounds is not None and len(t_idx):
+        rho_robot, rho_obstacle, kappa = bounds
+        margin = classification_margin(robot, obstacle, kappa)
+        rho = rho_robot + np.asarray(rho_obstacle, dtype=float)
+        with np.errstate(invalid="ignore", over="ignore"):
+            upper = centre[keep] - (rho if rho.ndim == 0 else rho.take(t_idx))
+            upper += margin
+        inside = upper < outer_c
+        hit[inside] = True
+        todo = np.flatnonzero(~inside)
+    if len(todo) == 0:
+        return t_idx[hit], s_idx[hit]
+    ts, ss, o = t_idx[todo], s_idx[todo], outer_c[todo]
+    gap = _gap(robot, obstacle, ts, ss)
     # Apart (gap > 0) yet below the threshold: only those need the
-    # vertex-edge distance (the gap is a lower bound on it).
-    near = (gap > 0.0) & (gap < outer_c)
-    d = gap.copy()
-    if np.any(near):
-        ts, ss = t_idx[near], s_idx[near]
-        d[near] = np.sqrt(
-            np.minimum(
-                _vertex_edge_d2_cells(robot, obstacle, ss, ts),
-                _vertex_edge_d2_cells(obstacle, robot, ts, ss),
-            )
-        )
-    hit = d < outer_c
+    # vertex-edge distance (the gap is a lower bound on it); with bounds,
+    # not those the gap's upper bound gap / kappa already puts below it.
+    apart = (gap > 0.0) & (gap < o)
+    hit[todo] = ~apart & (gap < o)
+    if margin is not None:
+        with np.errstate(invalid="ignore", over="ignore"):
+            sure = apart & (gap / kappa + margin < o)
+        hit[todo[sure]] = True
+        apart &= ~sure
+    if np.any(apart):
+        d = _distance(robot, obstacle, ts[apart], ss[apart])
+        hit[todo[apart]] = d < o[apart]
     return t_idx[hit], s_idx[hit]
 
 

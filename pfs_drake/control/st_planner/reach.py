@@ -61,7 +61,7 @@ from pfs_drake.control.st_planner.occupancy import (
     _block_cells,
 )
 from pfs_drake.prediction.covering import block_sigma
-from pfs_drake.prediction.occupancy import pose_footprints
+from pfs_drake.prediction.occupancy import pose_footprints, pose_footprints_stack
 
 
 def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
@@ -73,7 +73,13 @@ def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
 
 
 def reachable_mask(
-    robot_grid, footprints, predicted, radius: np.ndarray, i_lo: int, blocks=None
+    robot_grid,
+    footprints,
+    predicted,
+    radius: np.ndarray,
+    i_lo: int,
+    blocks=None,
+    bounds=None,
 ) -> np.ndarray:
     """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
     (`robot_grid`, n_s posed footprints) is closer than radius[k] [m] to some
@@ -84,52 +90,60 @@ def reachable_mask(
     those past the guard's horizon, are False: the contact set covers
     t = 0). `blocks`: the grid's block discs (`_StOccupancy._robot_blocks`)
     for the broad phase (`_guard_cells`), or None: every pair evaluated
-    (the same cells either way)."""
+    (the same cells either way); `bounds`: per footprint the narrow
+    phase's (rho_robot, rho_obstacle, kappa) (`near_pairs`), or None."""
     radius = np.asarray(radius, dtype=float)
     out = np.zeros((len(radius), len(robot_grid)), dtype=bool)
-    for footprint, pred in zip(footprints, predicted):
+    if bounds is None:
+        bounds = [None] * len(footprints)
+    for footprint, pred, b in zip(footprints, predicted, bounds):
         if pred is not None:
-            _or_track(out, robot_grid, footprint, pred[0], radius, i_lo, blocks)
+            _or_track(out, robot_grid, footprint, pred[0], radius, i_lo, blocks, b)
     return out
 
 
-def _or_track(out, robot_grid, footprint, poses, radius, i_lo: int, blocks) -> bool:
+def _or_track(
+    out, robot_grid, footprint, poses, radius, i_lo: int, blocks, bounds
+) -> bool:
     """out |= one track's `reachable_mask` (poses (n_t, 3), radius (n_t,)
-    [m]); whether it has any cell."""
+    [m]; `bounds` as `near_pairs`'); whether it has any cell."""
     n_s = len(robot_grid)
     rows = np.flatnonzero(radius > 0)
     if len(rows) == 0 or i_lo >= n_s:
         return False
     poses = np.asarray(poses, dtype=float)[rows]
-    cells = _guard_cells(poses, radius[rows], footprint, i_lo, n_s, blocks)
+    r_obs = float(np.sqrt((footprint.vertices**2).sum(axis=1)).max())
+    cells = _guard_cells(poses, radius[rows], r_obs, i_lo, n_s, blocks)
     if cells is None:
         return False
     posed = pose_footprints(footprint, poses[:, 0], poses[:, 1], poses[:, 2])
-    t, s = near_pairs(robot_grid, posed, radius[rows], *cells)
+    t, s = near_pairs(robot_grid, posed, radius[rows], *cells, bounds=bounds)
     out[rows[t], s] = True
     return len(t) > 0
 
 
-def _guard_cells(poses, radius, footprint, i_lo: int, n_s: int, blocks):
-    """(knot, cell) pairs to evaluate for one track, poses (n, 3) and radius
-    (n,) [m] at its guarded knots, or None when none can be within radius:
-    with `blocks` (first cells, disc centres, disc radii) only the cells of
-    the blocks whose disc comes within radius[k] of the footprint's
-    enclosing disc at knot k (a cell's own disc gap in `near_pairs` is at
-    least its block's, by the triangle inequality; `_BROAD_MARGIN` covers
-    the rounding, and a non-finite pose keeps its blocks), else all cells
-    from i_lo on."""
+def _guard_cells(poses, radius, r_obs, i_lo: int, n_s: int, blocks):
+    """(row, cell) pairs to evaluate, poses (n, 3) and radius (n,) [m] per
+    row (a track's guarded knots, or several tracks' stacked), r_obs [m]
+    the footprints' enclosing radii (a scalar or (n,)), or None when none
+    can be within radius: with `blocks` (first cells, disc centres, disc
+    radii) only the cells of the blocks whose disc comes within radius[k]
+    of the footprint's enclosing disc at row k (a cell's own disc gap in
+    `near_pairs` is at least its block's, by the triangle inequality;
+    `_BROAD_MARGIN` covers the rounding, and a non-finite pose keeps its
+    blocks), else all cells from i_lo on."""
     n = len(radius)
     if blocks is None:
         return np.repeat(np.arange(n), n_s - i_lo), np.tile(np.arange(i_lo, n_s), n)
     first, centres, radii = blocks
     keep = first + _BLOCK > i_lo
     first, centres, radii = first[keep], centres[keep], radii[keep]
-    r_obs = float(np.sqrt((footprint.vertices**2).sum(axis=1)).max())
     dx = poses[:, 0:1] - centres[None, :, 0]
     dy = poses[:, 1:2] - centres[None, :, 1]
+    r_obs = np.reshape(r_obs, (-1, 1))
     gap = np.sqrt(dx * dx + dy * dy) - radii - r_obs - _BROAD_MARGIN
-    k, b = np.nonzero(~(gap >= radius[:, None]))
+    # Rows whose radius is not positive guard nothing (as `reachable_mask`).
+    k, b = np.nonzero(~(gap >= radius[:, None]) & (radius[:, None] > 0))
     if len(k) == 0:
         return None
     return _block_cells(k, first[b], i_lo, n_s)
@@ -144,47 +158,102 @@ def guard_mask(
     With `reach_bound: estimate` each track's a_max is `track_bound`, and
     with keep_out_of (a profile's s [m] at the knots) a track whose cells
     that profile touches is left out: one fast track's large ring does not
-    drop the others' guard (`held_guard`). The tracks whose ring cannot
-    reach the path's blocks are skipped by the broad phase
-    (`_guard_cells`): the same cells as evaluating every pair."""
+    drop the others' guard (`held_guard`). All tracks at once: the block
+    broad phase (`_guard_cells`) over every track and knot, then one
+    sparse narrow phase (`near_pairs`) over the stacked footprints of the
+    tracks it keeps: per track the same cells as `reachable_mask`."""
     p = planner.params
     if not p.guard_on or all(e is None for e in estimates):
         return None
-    radius = reach_radius(planner.tau, p.reach_acceleration, p.reach_held)
+    tau = planner.tau
     # Only the guarded knots are predicted (the rest are never evaluated).
-    rows = np.flatnonzero(planner.tau <= p.reach_held + 1e-9)
-    predicted = planner._predict_all(estimates, covariances, planner.tau[rows])
+    rows = np.flatnonzero(tau <= p.reach_held + 1e-9)
+    predicted = planner._predict_all(estimates, covariances, tau[rows])
     i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
-    blocks = planner._robot_blocks()
-    shape = (len(radius), len(planner.s_grid))
-    out = np.zeros(shape, dtype=bool) if p.reach_bound == "fixed" else None
-    for j, pred in enumerate(predicted):
-        if pred is None:
-            continue
-        poses = _spread(pred[0], rows, len(radius))
-        if p.reach_bound == "fixed":
-            _or_track(
-                out,
-                planner.robot_grid,
-                planner.obstacles[j],
-                poses,
-                radius,
-                i_lo,
-                blocks,
-            )
-            continue
-        a = max(p.reach_acceleration, track_bound(estimates[j], covariances[j]))
-        r = reach_radius(planner.tau, a, p.reach_held)
-        m = np.zeros(shape, dtype=bool)
-        # A track without a cell is held and adds nothing.
-        if _or_track(
-            m, planner.robot_grid, planner.obstacles[j], poses, r, i_lo, blocks
-        ):
-            if keep_out_of is not None and planner.profile_blocked(m, keep_out_of):
-                continue
-            out = m if out is None else out | m
-        elif out is None:
-            out = m
+    fixed = p.reach_bound == "fixed"
+    known = [j for j, x in enumerate(predicted) if x is not None]
+    out = np.zeros((len(tau), len(planner.s_grid)), dtype=bool)
+    if not known:
+        return out if fixed else None
+    a = [
+        p.reach_acceleration
+        if fixed
+        else max(p.reach_acceleration, track_bound(estimates[j], covariances[j]))
+        for j in known
+    ]
+    # (k, n_rows): each known track's radius and poses at the guarded knots.
+    radius = np.stack([reach_radius(tau, a_j, p.reach_held)[rows] for a_j in a])
+    poses = np.stack([np.asarray(predicted[j][0], dtype=float) for j in known])
+    hits = _stacked_hits(planner, known, poses, radius, i_lo)
+    blocked = np.zeros(len(known), dtype=bool)
+    if keep_out_of is not None and not fixed and len(hits[0]):
+        touched = _touched(planner, keep_out_of)[rows[hits[1]], hits[2]]
+        blocked[np.unique(hits[0][touched])] = True
+        if blocked.all():
+            return None
+    track, knot, cell = hits
+    ok = ~blocked[track]
+    out[rows[knot[ok]], cell[ok]] = True
+    return out
+
+
+def _stacked_hits(planner, known, poses, radius, i_lo: int):
+    """(track, knot, cell) of every guard cell of the `known` tracks (track
+    the index into known, knot into the guarded knots): poses (k, n_rows,
+    3), radius (k, n_rows) [m]. The tracks the block broad phase keeps, by
+    vertex count (`pose_footprints_stack` stacks equal counts: the same
+    poses as `pose_footprints`), through one `near_pairs` per count."""
+    n_s = len(planner.s_grid)
+    k, n_rows = radius.shape
+    cand = _guard_cells(
+        poses.reshape(-1, 3),
+        radius.ravel(),
+        np.repeat(planner._obstacle_radii[known], n_rows),
+        i_lo,
+        n_s,
+        planner._robot_blocks(),
+    )
+    empty = np.zeros(0, dtype=np.intp)
+    if cand is None:
+        return empty, empty, empty
+    t_idx, s_idx = cand
+    rho_robot, rho, kappa = planner._narrow_constants()
+    footprints = [planner.obstacles[j] for j in known]
+    counts = np.array([len(f.vertices) for f in footprints])
+    out = []
+    for count in np.unique(counts[np.unique(t_idx // n_rows)]):
+        group = np.flatnonzero(counts == count)
+        local = np.full(k, -1)
+        local[group] = np.arange(len(group))
+        sel = local[t_idx // n_rows] >= 0
+        t, s = local[t_idx[sel] // n_rows] * n_rows + t_idx[sel] % n_rows, s_idx[sel]
+        g = poses[group]
+        posed = pose_footprints_stack(
+            [footprints[r] for r in group], g[:, :, 0], g[:, :, 1], g[:, :, 2]
+        )
+        kj = [known[r] for r in group]
+        bounds = (rho_robot, np.repeat(rho[kj], n_rows), min(kappa[j] for j in kj))
+        t, s = near_pairs(
+            planner.robot_grid, posed, radius[group].ravel(), t, s, bounds=bounds
+        )
+        out.append((group[t // n_rows], t % n_rows, s))
+    if not out:
+        return empty, empty, empty
+    return tuple(np.concatenate(parts) for parts in zip(*out))
+
+
+def _touched(planner, s_prof) -> np.ndarray:
+    """(N+1, n_s) bool: the cells `profile_blocked` reads for the profile
+    s_prof [m] at the knots (the cells bracketing s_k at knots k >= 1 and
+    k+1, and s_{k+1} at knot k): a mask blocks the profile exactly when it
+    holds one of them."""
+    fi = np.clip(s_prof / planner._ds, 0.0, len(planner.s_grid) - 1.000001)
+    i0 = fi.astype(int)
+    k = np.arange(len(s_prof))
+    out = np.zeros((len(planner.tau), len(planner.s_grid)), dtype=bool)
+    for knots, cells in ((k[1:], i0[1:]), (k[1:], i0[:-1]), (k[:-1], i0[1:])):
+        out[knots, cells] = True
+        out[knots, cells + 1] = True
     return out
 
 

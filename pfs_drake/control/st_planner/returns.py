@@ -121,13 +121,15 @@ def return_mask(
     clearance: float,
     i_lo: int = 0,
     step: float = STEP,
+    bounds=None,
 ) -> np.ndarray:
     """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
     (`robot_grid`, n_s posed footprints) is closer than clearance [m] (up
     to step / 2 more, module docstring) to the obstacle's `footprint`
     (`ConvexPolygon`, body frame) at the estimate's position and yaw,
     swept along its heading over `return_interval` at each of `times`
-    [s]."""
+    [s]. `bounds`: the narrow phase's (rho_robot, rho_obstacle, kappa)
+    (`near_pairs`: the same cells with less work), or None."""
     if not step > 0:
         raise ValueError(f"step must be positive [m], got {step}")
     e, u, _, _, _ = heading_state(estimate, covariance)
@@ -175,7 +177,7 @@ def return_mask(
     # Cells as the grid's own indices (the grid's columns are computed
     # once; the same values as a slice's).
     s_idx = np.repeat(rows, n) + i_lo
-    j_near, s_near = near_pairs(g, copies, threshold, t_idx, s_idx)
+    j_near, s_near = near_pairs(g, copies, threshold, t_idx, s_idx, bounds)
     # The interval's own ends, at every knot: with the grid's copies
     # inside it no point of it is farther than step / 2 from a copy.
     n_t = len(lo)
@@ -184,7 +186,7 @@ def return_mask(
         at = pose_footprints(
             footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(n_t, yaw)
         )
-        out[near_pairs(g, at, threshold, *knots)] = True
+        out[near_pairs(g, at, threshold, *knots, bounds)] = True
     _hold_intervals(out, j_near, s_near, lo, hi, j0, len(xs), step)
     return out
 
@@ -255,6 +257,7 @@ class ReturnSets:
         if not p.return_set:
             return None
         i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
+        rho_robot, rho, kappa = planner._narrow_constants()
         for j, (est, cov) in enumerate(zip(estimates, covariances)):
             radius = float(planner._obstacle_radii[j])
             self.observe(j, est, cov, radius, p.k_sigma)
@@ -270,6 +273,7 @@ class ReturnSets:
                 planner.tau,
                 planner.clearance,
                 i_lo,
+                bounds=(rho_robot, float(rho[j]), kappa[j]),
             )
             out = m if out is None else out | m
         return out
