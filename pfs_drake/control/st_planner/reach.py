@@ -61,6 +61,7 @@ from pfs_drake.control.st_planner.occupancy import (
     _block_cells,
 )
 from pfs_drake.prediction.covering import block_sigma
+from pfs_drake.prediction.narrow_phase import classification_margin
 from pfs_drake.prediction.occupancy import pose_footprints, pose_footprints_stack
 
 
@@ -126,27 +127,38 @@ def _guard_cells(poses, radius, r_obs, i_lo: int, n_s: int, blocks):
     """(row, cell) pairs to evaluate, poses (n, 3) and radius (n,) [m] per
     row (a track's guarded knots, or several tracks' stacked), r_obs [m]
     the footprints' enclosing radii (a scalar or (n,)), or None when none
-    can be within radius: with `blocks` (first cells, disc centres, disc
-    radii) only the cells of the blocks whose disc comes within radius[k]
-    of the footprint's enclosing disc at row k (a cell's own disc gap in
-    `near_pairs` is at least its block's, by the triangle inequality;
-    `_BROAD_MARGIN` covers the rounding, and a non-finite pose keeps its
-    blocks), else all cells from i_lo on."""
+    can be within radius: with `blocks` the cells of `_guard_blocks`, else
+    all cells from i_lo on."""
     n = len(radius)
     if blocks is None:
         return np.repeat(np.arange(n), n_s - i_lo), np.tile(np.arange(i_lo, n_s), n)
+    k, first, _, _ = _guard_blocks(poses, radius, r_obs, i_lo, blocks)
+    if len(k) == 0:
+        return None
+    return _block_cells(k, first, i_lo, n_s)
+
+
+def _guard_blocks(poses, radius, r_obs, i_lo: int, blocks):
+    """The block broad phase: (rows, first cells, centre distances [m],
+    spreads [m]) of the (row, block) pairs whose block disc (`blocks`:
+    first cells, disc centres, disc radii) comes within radius[k] of the
+    footprint's enclosing disc at row k (a cell's own disc gap in
+    `near_pairs` is at least its block's, by the triangle inequality;
+    `_BROAD_MARGIN` covers the rounding, and a non-finite pose keeps its
+    blocks; rows whose radius is not positive guard nothing), with the
+    distance of the footprint's origin to the block disc's centre and the
+    largest distance of the block's cell centres from it (its disc radius
+    less the robot footprint's)."""
     first, centres, radii = blocks
     keep = first + _BLOCK > i_lo
     first, centres, radii = first[keep], centres[keep], radii[keep]
     dx = poses[:, 0:1] - centres[None, :, 0]
     dy = poses[:, 1:2] - centres[None, :, 1]
     r_obs = np.reshape(r_obs, (-1, 1))
-    gap = np.sqrt(dx * dx + dy * dy) - radii - r_obs - _BROAD_MARGIN
-    # Rows whose radius is not positive guard nothing (as `reachable_mask`).
+    centre = np.sqrt(dx * dx + dy * dy)
+    gap = centre - radii - r_obs - _BROAD_MARGIN
     k, b = np.nonzero(~(gap >= radius[:, None]) & (radius[:, None] > 0))
-    if len(k) == 0:
-        return None
-    return _block_cells(k, first[b], i_lo, n_s)
+    return k, first[b], centre[k, b], radii[b]
 
 
 def guard_mask(
@@ -200,42 +212,54 @@ def guard_mask(
 def _stacked_hits(planner, known, poses, radius, i_lo: int):
     """(track, knot, cell) of every guard cell of the `known` tracks (track
     the index into known, knot into the guarded knots): poses (k, n_rows,
-    3), radius (k, n_rows) [m]. The tracks the block broad phase keeps, by
-    vertex count (`pose_footprints_stack` stacks equal counts: the same
-    poses as `pose_footprints`), through one `near_pairs` per count."""
+    3), radius (k, n_rows) [m]. The (knot, block) pairs the block broad
+    phase keeps (`_guard_blocks`), by vertex count (`pose_footprints_stack`
+    stacks equal counts: the same poses as `pose_footprints`): a block
+    whose every cell's centre is within radius - margin of the footprint's
+    inner discs (the upper bound of `narrow_phase`'s classification: centre
+    distance less both inradii) is guarded whole, the others' cells go
+    through one `near_pairs` per count (the same cells as evaluating every
+    pair)."""
     n_s = len(planner.s_grid)
     k, n_rows = radius.shape
-    cand = _guard_cells(
+    grid = planner.robot_grid
+    row, first, centre, disc = _guard_blocks(
         poses.reshape(-1, 3),
         radius.ravel(),
         np.repeat(planner._obstacle_radii[known], n_rows),
         i_lo,
-        n_s,
         planner._robot_blocks(),
     )
     empty = np.zeros(0, dtype=np.intp)
-    if cand is None:
+    if len(row) == 0:
         return empty, empty, empty
-    t_idx, s_idx = cand
     rho_robot, rho, kappa = planner._narrow_constants()
     footprints = [planner.obstacles[j] for j in known]
     counts = np.array([len(f.vertices) for f in footprints])
     out = []
-    for count in np.unique(counts[np.unique(t_idx // n_rows)]):
+    for count in np.unique(counts[np.unique(row // n_rows)]):
         group = np.flatnonzero(counts == count)
         local = np.full(k, -1)
         local[group] = np.arange(len(group))
-        sel = local[t_idx // n_rows] >= 0
-        t, s = local[t_idx[sel] // n_rows] * n_rows + t_idx[sel] % n_rows, s_idx[sel]
+        sel = local[row // n_rows] >= 0
+        t = local[row[sel] // n_rows] * n_rows + row[sel] % n_rows
         g = poses[group]
         posed = pose_footprints_stack(
             [footprints[r] for r in group], g[:, :, 0], g[:, :, 1], g[:, :, 2]
         )
         kj = [known[r] for r in group]
-        bounds = (rho_robot, np.repeat(rho[kj], n_rows), min(kappa[j] for j in kj))
-        t, s = near_pairs(
-            planner.robot_grid, posed, radius[group].ravel(), t, s, bounds=bounds
-        )
+        rho_rows = np.repeat(rho[kj], n_rows)
+        kappa_g = min(kappa[j] for j in kj)
+        outer = radius[group].ravel()
+        margin = classification_margin(grid, posed, kappa_g) + _BROAD_MARGIN
+        with np.errstate(invalid="ignore", over="ignore"):
+            upper = centre[sel] + (disc[sel] - grid.radius) - (rho_robot + rho_rows[t])
+            whole = upper + margin < outer[t]
+        t_in, s_in = _block_cells(t[whole], first[sel][whole], i_lo, n_s)
+        t_c, s_c = _block_cells(t[~whole], first[sel][~whole], i_lo, n_s)
+        bounds = (rho_robot, rho_rows, kappa_g)
+        t_c, s_c = near_pairs(grid, posed, outer, t_c, s_c, bounds=bounds)
+        t, s = np.concatenate([t_in, t_c]), np.concatenate([s_in, s_c])
         out.append((group[t // n_rows], t % n_rows, s))
     if not out:
         return empty, empty, empty

@@ -143,8 +143,8 @@ def return_mask(
     # Only the copies whose disc can come within the threshold of a cell's
     # disc: along e, the cells' centres' span grown by both discs and the
     # threshold; across e, cells farther than that are never near.
-    reach = robot_grid.radius + float(np.sqrt((footprint.vertices**2).sum(1)).max())
-    reach += clearance + step
+    radii = robot_grid.radius + float(np.sqrt((footprint.vertices**2).sum(1)).max())
+    reach = radii + clearance + step
     rel = robot_grid.centres[i_lo:] - p
     along = rel @ e
     across = rel @ np.array([-e[1], e[0]])
@@ -162,59 +162,119 @@ def return_mask(
     )
     threshold = clearance + 0.5 * step
     g = robot_grid
-    # Only the (copy, cell) pairs of the close cells whose centres lie
-    # within `reach` along e: every other pair's centres are farther apart
-    # than both discs and the threshold (a road car's interval spans
-    # hundreds of copies, the path hundreds of cells).
+    n_t = len(lo)
     rows = np.flatnonzero(close)
-    first = np.maximum(np.floor((along[rows] - reach) / step).astype(int) - j0, 0)
-    last = np.minimum(
-        np.ceil((along[rows] + reach) / step).astype(int) - j0, len(xs) - 1
-    )
-    n = np.maximum(last - first + 1, 0)
-    starts = np.repeat(np.cumsum(n) - n, n)
-    t_idx = np.arange(int(n.sum())) - starts + np.repeat(first, n)
-    # Cells as the grid's own indices (the grid's columns are computed
-    # once; the same values as a slice's).
-    s_idx = np.repeat(rows, n) + i_lo
-    j_near, s_near = near_pairs(g, copies, threshold, t_idx, s_idx, bounds)
+    cells = rows + i_lo  # the grid's own indices (its columns computed once)
+    # Separating axes across and along e (a projected gap is a lower bound
+    # on the polygons' distance; 1e-6 m over the threshold covers the
+    # rounding): the copies are translates of one footprint along e, so
+    # across e all project onto one interval, and a cell whose gap to it is
+    # at least the threshold is never near; along e copy x projects onto
+    # the body's interval shifted by x, so only the x in (x_lo, x_hi) can
+    # be near a cell. And the discs: along e within sqrt(R^2 - across^2) of
+    # the cell's centre, R both discs and the threshold (every other pair
+    # fails the disc test of `near_pairs`).
+    body = pose_footprints(footprint, p[0:1], p[1:2], [yaw]).vertices[0] - p
+    nrm = np.array([-e[1], e[0]])
+    rv = g.vertices[cells] - p
+    r_n, r_e = rv @ nrm, rv @ e
+    b_n, b_e = body @ nrm, body @ e
+    sep = np.maximum(r_n.min(axis=1) - b_n.max(), b_n.min() - r_n.max(axis=1))
+    keep = sep < threshold + 1e-6
+    if not np.any(keep):
+        return out
+    rows, cells, r_e = rows[keep], cells[keep], r_e[keep]
+    disc = radii + threshold
+    half = np.sqrt(np.maximum(disc * disc - across[rows] ** 2, 0.0)) + 1e-6
+    x_lo = np.maximum(along[rows] - half, r_e.min(axis=1) - b_e.max() - threshold)
+    x_hi = np.minimum(along[rows] + half, r_e.max(axis=1) - b_e.min() + threshold)
+    x_lo -= 1e-6
+    x_hi += 1e-6
     # The interval's own ends, at every knot: with the grid's copies
     # inside it no point of it is farther than step / 2 from a copy.
-    n_t = len(lo)
-    knots = (np.repeat(np.arange(n_t), len(rows)), np.tile(rows + i_lo, n_t))
     for end in (lo, hi):
         at = pose_footprints(
             footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(n_t, yaw)
         )
-        out[near_pairs(g, at, threshold, *knots, bounds)] = True
-    _hold_intervals(out, j_near, s_near, lo, hi, j0, len(xs), step)
+        k, r = np.nonzero((end[:, None] >= x_lo) & (end[:, None] <= x_hi))
+        out[near_pairs(g, at, threshold, k, cells[r], bounds)] = True
+    ranges = _knot_ranges(lo, hi, j0, len(xs), step)
+    if len(ranges[0]) == 0:
+        return out
+    # The copies of those cells inside some knot's range.
+    first = np.floor(x_lo / step).astype(int) - j0
+    last = np.ceil(x_hi / step).astype(int) - j0
+    first = np.maximum(first, int(ranges[1].min()))
+    last = np.minimum(last, int(ranges[2].max()))
+    # Two passes: every _SAMPLE-th copy first, then, per cell, only the
+    # copies inside the hull of the ranges of the knots still open there
+    # (out[k, s] False): no other copy can set a cell.
+    for stage in (0, 1):
+        if stage:
+            lo_hull, hi_hull = _open_hull(out, ranges, cells)
+            first, last = np.maximum(first, lo_hull), np.minimum(last, hi_hull)
+        j, r = _range_pairs(first, last)
+        sampled = (j + j0) % _SAMPLE == 0
+        keep = ~sampled if stage else sampled
+        j_near, s_near = near_pairs(
+            g, copies, threshold, j[keep], cells[r[keep]], bounds
+        )
+        _hold_intervals(out, j_near, s_near, ranges)
     return out
 
 
-def _hold_intervals(out, j_near, s_near, lo, hi, j0: int, n_x: int, step: float):
-    """out[k, s] = True where a near pair (copy j_near[i], cell s_near[i])
-    has its copy x_j = (j0 + j) step [m] inside knot k's interval [lo_k,
-    hi_k]: the copies' index range per knot (j_lo..j_hi, as rounded by the
-    set's definition) against each cell's near copies, sorted, by one
-    binary search per (knot, cell) (the prefix counts over the dense
-    (copies, cells) table, without the table)."""
-    if len(j_near) == 0:
-        return
+# Every _SAMPLE-th copy is evaluated in `return_mask`'s first pass.
+_SAMPLE = 8
+
+
+def _knot_ranges(lo, hi, j0: int, n_x: int, step: float):
+    """(knots, j_lo, j_hi): the knots whose interval [lo_k, hi_k] [m] holds
+    a copy x_j = (j0 + j) step [m], j in 0..n_x - 1, and the copies' index
+    range at each of them (rounded as the set's definition)."""
     j_lo = np.clip(np.ceil(lo / step - 1e-9).astype(int) - j0, 0, None)
     j_hi = np.minimum(np.floor(hi / step + 1e-9).astype(int) - j0, n_x - 1)
     ks = np.flatnonzero(j_hi >= j_lo)
-    if len(ks) == 0:
+    return ks, j_lo[ks], j_hi[ks]
+
+
+def _open_hull(out, ranges, cells):
+    """Per cell of `cells` the hull (lo, hi) of the copy ranges of the
+    knots still open there (out[k, s] False), (1, 0) where none is."""
+    ks, j_lo, j_hi = ranges
+    open_ = ~out[np.ix_(ks, cells)]
+    lo_hull = np.where(open_, j_lo[:, None], np.iinfo(np.int64).max).min(axis=0)
+    hi_hull = np.where(open_, j_hi[:, None], -1).max(axis=0)
+    return lo_hull, hi_hull
+
+
+def _range_pairs(first, last):
+    """(j, r): every j in first[r]..last[r] for each r, r-major (empty
+    ranges give nothing)."""
+    n = np.maximum(last - first + 1, 0)
+    starts = np.repeat(np.cumsum(n) - n, n)
+    r = np.repeat(np.arange(len(n)), n)
+    return np.arange(int(n.sum())) - starts + first[r], r
+
+
+def _hold_intervals(out, j_near, s_near, ranges):
+    """out[k, s] = True where a near pair (copy j_near[i], cell s_near[i])
+    has its copy inside knot k's range (`_knot_ranges`): each cell's near
+    copies, sorted, against each knot's range by one binary search per
+    (knot, cell) (the prefix counts over the dense (copies, cells) table,
+    without the table)."""
+    ks, j_lo, j_hi = ranges
+    if len(j_near) == 0 or len(ks) == 0:
         return
-    # One sorted key per near pair: cell-major, copy-minor (n_x + 1 keeps
-    # every cell's keys apart).
-    width = n_x + 1
+    # One sorted key per near pair: cell-major, copy-minor (a width above
+    # every copy index keeps every cell's keys apart).
+    width = int(j_hi.max()) + 2 + int(j_near.max())
     keys = np.sort(s_near.astype(np.int64) * width + j_near)
     cells = np.unique(s_near).astype(np.int64)
     base = cells[None, :] * width
-    lo_keys = base + j_lo[ks][:, None]
+    lo_keys = base + j_lo[:, None]
     pos = np.searchsorted(keys, lo_keys.ravel()).reshape(lo_keys.shape)
     found = keys[np.minimum(pos, len(keys) - 1)]
-    hit = (pos < len(keys)) & (found <= base + j_hi[ks][:, None])
+    hit = (pos < len(keys)) & (found <= base + j_hi[:, None])
     k_hit, c_hit = np.nonzero(hit)
     out[ks[k_hit], cells[c_hit]] = True
 
