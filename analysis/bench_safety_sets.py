@@ -164,19 +164,43 @@ def _scenes(args) -> dict:
     return out
 
 
+TITLE = "Benchmark: st_planner's safety sets against their 80db26f code"
+QUICK = {"boxes": 11, "rounds": 1}
+
+
 def main(argv=None) -> int:
     parser = _baseline.OneLineParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenario", action="append", help="a scenario file")
-    parser.add_argument("--boxes", type=_baseline.positive_int, default=0)
-    parser.add_argument("--rounds", type=_baseline.positive_int, default=1)
-    parser.add_argument("--no-compare", action="store_true")
+    parser.add_argument(
+        "--scenario", action="append", help="a scenario file (repeatable)"
+    )
+    parser.add_argument(
+        "--boxes",
+        type=_baseline.positive_int,
+        default=0,
+        help="also bench_scaling's case study with this many obstacles",
+    )
+    parser.add_argument(
+        "--rounds",
+        type=_baseline.positive_int,
+        default=1,
+        help="rounds of the sides, alternating",
+    )
+    parser.add_argument(
+        "--no-compare", action="store_true", help="skip the per-replan comparison"
+    )
     parser.add_argument(
         "--sides", default="reference,defaults,off", help="of reference,defaults,off"
     )
     parser.add_argument(
         "--out", default=os.path.join(_baseline.OUT, "safety_sets.json")
     )
-    args = parser.parse_args(argv)
+    _baseline.add_report_arguments(parser)
+    args = _baseline.parse(parser, argv, QUICK)
+    with _baseline.report(args, "bench_safety_sets", TITLE):
+        return _run(args)
+
+
+def _run(args) -> int:
     sides = [s.strip() for s in args.sides.split(",")]
     if any(s not in ("reference", "defaults", "off") for s in sides):
         _baseline.fail(f"--sides: expected reference, defaults, off; got {args.sides}")
@@ -204,6 +228,19 @@ def main(argv=None) -> int:
                 f"{[round(r['plan_mean_ms'], 1) for r in rs]} ms, "
                 f"{rs[0]['replans']} replans, progress {rs[0]['progress_m']:.2f} m"
             )
+        for side in ("reference", "defaults"):
+            if side in runs and "off" in runs:
+                ratio = {
+                    key: statistics.median(r[key] for r in runs[side])
+                    / statistics.median(r[key] for r in runs["off"])
+                    for key in ("wall_s", "cpu_s", "plan_mean_ms")
+                }
+                row[f"{side}_over_off"] = ratio
+                print(
+                    f"{name} {side} / off: sim wall {ratio['wall_s']:.2f}x, "
+                    f"CPU {ratio['cpu_s']:.2f}x, mean replan CPU "
+                    f"{ratio['plan_mean_ms']:.2f}x"
+                )
         if "reference" in runs and "defaults" in runs:
             same = all(
                 r["digests"] == d["digests"]

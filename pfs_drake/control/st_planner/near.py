@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfs_drake.prediction.narrow_phase import _distance, _gap, classification_margin
-from pfs_drake.prediction.occupancy import PosedFootprints
+from pfs_drake.prediction.narrow_phase import _gap, classification_margin
+from pfs_drake.prediction.occupancy import PosedFootprints, _vertex_edge_d2_cells
 
 
 def near_pairs(
@@ -79,9 +79,23 @@ def near_pairs(
         hit[todo[sure]] = True
         apart &= ~sure
     if np.any(apart):
-        d = _distance(robot, obstacle, ts[apart], ss[apart])
-        hit[todo[apart]] = d < o[apart]
+        hit[todo[apart]] = _below(robot, obstacle, ts[apart], ss[apart], o[apart])
     return t_idx[hit], s_idx[hit]
+
+
+def _below(robot, obstacle, t_idx, s_idx, outer) -> np.ndarray:
+    """sqrt(min(d2_a, d2_b)) < outer, d2_a and d2_b the two directions'
+    squared vertex-edge distances (`narrow_phase._distance`), evaluating
+    d2_b only where sqrt(d2_a) is not already below: sqrt is monotone in
+    floating point, so sqrt(min(a, b)) <= sqrt(a), the same verdicts."""
+    a = _vertex_edge_d2_cells(robot, obstacle, s_idx, t_idx)
+    out = np.sqrt(a) < outer
+    rest = np.flatnonzero(~out)
+    if len(rest):
+        ts, ss = t_idx[rest], s_idx[rest]
+        b = _vertex_edge_d2_cells(obstacle, robot, ts, ss)
+        out[rest] = np.sqrt(np.minimum(a[rest], b)) < outer[rest]
+    return out
 
 
 __all__ = ["near_pairs"]

@@ -157,12 +157,9 @@ def return_mask(
         return out
     j0 = math.floor(x_min / step)
     xs = (j0 + np.arange(math.ceil(x_max / step) - j0 + 1)) * step
-    copies = pose_footprints(
-        footprint, p[0] + xs * e[0], p[1] + xs * e[1], np.full(len(xs), yaw)
-    )
+    n_t, n_x = len(lo), len(xs)
     threshold = clearance + 0.5 * step
     g = robot_grid
-    n_t = len(lo)
     rows = np.flatnonzero(close)
     cells = rows + i_lo  # the grid's own indices (its columns computed once)
     # Separating axes across and along e (a projected gap is a lower bound
@@ -190,36 +187,52 @@ def return_mask(
     x_hi = np.minimum(along[rows] + half, r_e.max(axis=1) - b_e.min() + threshold)
     x_lo -= 1e-6
     x_hi += 1e-6
+    # The copies of those cells inside some knot's range.
+    ranges = _knot_ranges(lo, hi, j0, n_x, step)
+    if len(ranges[0]):
+        first = np.floor(x_lo / step).astype(int) - j0
+        last = np.ceil(x_hi / step).astype(int) - j0
+        first = np.maximum(first, int(ranges[1].min()))
+        last = np.minimum(last, int(ranges[2].max()))
+    j_min = int(first.min()) if len(ranges[0]) else 0
+    j_max = int(last.max()) if len(ranges[0]) else -1
+    # One posing (per pose the same values as apart): the copies that can
+    # be near (j_min..j_max), then the interval's ends at each knot (lo,
+    # then hi).
+    x_all = np.concatenate([xs[j_min : j_max + 1], lo, hi])
+    copies = pose_footprints(
+        footprint, p[0] + x_all * e[0], p[1] + x_all * e[1], np.full(len(x_all), yaw)
+    )
+    n_c = max(j_max + 1 - j_min, 0)
     # The interval's own ends, at every knot: with the grid's copies
     # inside it no point of it is farther than step / 2 from a copy.
-    for end in (lo, hi):
-        at = pose_footprints(
-            footprint, p[0] + end * e[0], p[1] + end * e[1], np.full(n_t, yaw)
-        )
-        k, r = np.nonzero((end[:, None] >= x_lo) & (end[:, None] <= x_hi))
-        out[near_pairs(g, at, threshold, k, cells[r], bounds)] = True
-    ranges = _knot_ranges(lo, hi, j0, len(xs), step)
-    if len(ranges[0]) == 0:
-        return out
-    # The copies of those cells inside some knot's range.
-    first = np.floor(x_lo / step).astype(int) - j0
-    last = np.ceil(x_hi / step).astype(int) - j0
-    first = np.maximum(first, int(ranges[1].min()))
-    last = np.minimum(last, int(ranges[2].max()))
-    # Two passes: every _SAMPLE-th copy first, then, per cell, only the
-    # copies inside the hull of the ranges of the knots still open there
-    # (out[k, s] False): no other copy can set a cell.
+    ends = np.concatenate([lo, hi])
+    k_end, r_end = np.nonzero((ends[:, None] >= x_lo) & (ends[:, None] <= x_hi))
+    # Two passes: the ends and every _SAMPLE-th copy first, then, per cell,
+    # only the copies inside the hull of the ranges of the knots still open
+    # there (out[k, s] False): no other copy can set a cell.
     for stage in (0, 1):
-        if stage:
+        if n_c == 0:
+            j = r = np.zeros(0, dtype=int)
+        elif stage:
             lo_hull, hi_hull = _open_hull(out, ranges, cells)
             first, last = np.maximum(first, lo_hull), np.minimum(last, hi_hull)
-        j, r = _range_pairs(first, last)
-        sampled = (j + j0) % _SAMPLE == 0
-        keep = ~sampled if stage else sampled
-        j_near, s_near = near_pairs(
-            g, copies, threshold, j[keep], cells[r[keep]], bounds
-        )
-        _hold_intervals(out, j_near, s_near, ranges)
+            j, r = _range_pairs(first, last)
+            keep = (j + j0) % _SAMPLE != 0
+            j, r = j[keep], r[keep]
+        else:
+            j, r = _range_pairs(first, last)
+            keep = (j + j0) % _SAMPLE == 0
+            j, r = j[keep], r[keep]
+        t = j - j_min
+        if stage == 0:
+            t, r = np.concatenate([t, n_c + k_end]), np.concatenate([r, r_end])
+        t, c = near_pairs(g, copies, threshold, t, cells[r], bounds)
+        end = t >= n_c
+        out[(t[end] - n_c) % n_t, c[end]] = True
+        _hold_intervals(out, t[~end] + j_min, c[~end], ranges)
+        if n_c == 0:
+            break
     return out
 
 
