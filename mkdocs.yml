@@ -70,4 +70,5 @@ nav:
           - Estimator: results/bench_estimator.md
           - Scaling with obstacles: results/bench_scaling.md
           - Campaign memory: results/bench_memory.md
+          - st_planner's safety sets: results/bench_safety_sets.md
       - The case study on the multibody robot: results/multibody_case_study.md

@@ -217,7 +217,16 @@ def _spread(poses, rows, n_t: int) -> np.ndarray:
     return out
 
 
+def return_masks(robot_grid, tracks, times, clearance, i_lo=0, step=STEP):
+    """The 80db26f `return_mask` of each track (footprint, estimate,
+    covariance, a_m, bounds), one by one (as `ReturnSets.mask` then)."""
+    return [
+        return_mask(robot_grid, f, est, cov, a_m, times, clearance, i_lo, step)
+        for f, est, cov, a_m, _ in tracks
+    ]
+
+
 class ReferenceReturnSets(ReturnSets):
     """`ReturnSets` whose per-track set is the 80db26f `return_mask`."""
 
-    _return_mask = staticmethod(return_mask)
+    _return_masks = staticmethod(return_masks)

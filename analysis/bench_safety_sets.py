@@ -113,7 +113,7 @@ def simulate_side(scenario, side: str) -> dict:
     plan_cpu, digests = [], []
     package_plan = StPlanner.plan
     package_guard = planner_module.held_guard
-    package_sets = returns.ReturnSets._return_mask
+    package_sets = returns.ReturnSets._return_masks
 
     def plan(self, *args, **kwargs):
         t0 = time.process_time()
@@ -125,7 +125,7 @@ def simulate_side(scenario, side: str) -> dict:
     StPlanner.plan = plan
     if side == "reference":
         planner_module.held_guard = ref.held_guard
-        returns.ReturnSets._return_mask = staticmethod(ref.return_mask)
+        returns.ReturnSets._return_masks = staticmethod(ref.return_masks)
     try:
         wall, cpu = time.perf_counter(), time.process_time()
         result = simulate(scenario, controller="st_planner")
@@ -133,7 +133,7 @@ def simulate_side(scenario, side: str) -> dict:
     finally:
         StPlanner.plan = package_plan
         planner_module.held_guard = package_guard
-        returns.ReturnSets._return_mask = staticmethod(package_sets)
+        returns.ReturnSets._return_masks = staticmethod(package_sets)
     summary = result.summary
     return {
         "wall_s": wall,

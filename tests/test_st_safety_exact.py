@@ -27,7 +27,7 @@ from pfs_drake.control.st_planner.reach import (
     reach_radius,
     reachable_mask,
 )
-from pfs_drake.control.st_planner.returns import return_mask
+from pfs_drake.control.st_planner.returns import return_mask, return_masks
 from pfs_drake.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,6 +67,7 @@ def test_the_return_set_is_the_80db26f_one(straight):  # noqa: F811
     rng = np.random.default_rng(22)
     grid, tau, clearance = planner.robot_grid, planner.tau, planner.clearance
     held = 0
+    batch = []
     for trial in range(60):
         estimates, covariances = _tracks(rng, 1)
         if estimates[0] is None:
@@ -79,7 +80,23 @@ def test_the_return_set_is_the_80db26f_one(straight):  # noqa: F811
         oracle = ref.return_mask(*args, step=step)
         np.testing.assert_array_equal(dut, oracle, err_msg=f"trial {trial}")
         held += int(dut.any())
+        if step == 0.05:
+            batch.append(((BOX, estimates[0], covariances[0], a_m, None), oracle))
     assert held > 10  # the comparison saw sets, not only empty ones
+    # Many tracks evaluated together (`return_masks`, as a replan does),
+    # with the narrow phase's bounds: each its own set, from one start cell.
+    bounds = (
+        planner._narrow_constants()[0],
+        float(planner._narrow_constants()[1][0]),
+        planner._narrow_constants()[2][0],
+    )
+    tracks = [(*track[:4], bounds) for track, _ in batch]
+    i_lo = 5
+    masks = return_masks(grid, tracks, tau, clearance, i_lo)
+    for track, m in zip(tracks, masks):
+        args = (grid, *track[:4], tau, clearance, i_lo)
+        np.testing.assert_array_equal(m, ref.return_mask(*args))
+    assert len(tracks) > 20 and sum(m.any() for m in masks) > 5
 
 
 def test_the_guard_cells_are_the_80db26f_ones(straight):  # noqa: F811
@@ -157,7 +174,11 @@ def test_the_touched_cells_are_the_ones_profile_blocked_reads(straight):  # noqa
 
 @pytest.mark.parametrize(
     "path, time_limit",
-    [("diagrams/scenarios/decel_return.yaml", 12.0)],
+    [
+        ("diagrams/scenarios/decel_return.yaml", 12.0),
+        ("diagrams/scenarios/decel_return_500.yaml", 13.0),
+        ("diagrams/scenarios/head_on_graze.yaml", 12.0),
+    ],
 )
 def test_every_replan_of_a_falsified_crossing_has_the_80db26f_sets(path, time_limit):
     """The falsifier's crossing replayed closed loop with the defaults

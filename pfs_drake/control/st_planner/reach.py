@@ -47,6 +47,14 @@ robot, U2 / m = 1 m/s^2). No finite horizon makes a robot that never
 reverses safe against an obstacle that may come back at any later time:
 the guard keeps it back from where one can within reach_horizon.
 
+What is evaluated (issue 22's sixth round; the same cells as evaluating
+every pair, tests/test_st_safety_exact.py against the code of 80db26f):
+all tracks at once, a block broad phase over the grid's 16-cell blocks
+(blocks whose disc cannot come within the ring are skipped, blocks wholly
+inside it by the footprints' inner discs are guarded whole), the rest
+through one sparse narrow phase over the stacked footprints
+(`near.near_pairs`).
+
 Units: m, s.
 """
 

@@ -47,6 +47,16 @@ footprint is closer than clearance + step / 2 to a copy inside [x_lo,
 x_hi]): every point of the swept footprint is within step / 2 of such a
 copy, so the set covers the exact one, and exceeds it by at most step / 2.
 
+What is evaluated (issue 22's sixth round; the same cells as evaluating
+every copy against every cell, tests/test_st_safety_exact.py against the
+code of 80db26f): only the cells whose robot footprint comes within the
+threshold of the copies' common projection across e, and per cell only
+the copies within it along e and within both discs (separating axes and
+discs: lower bounds on the distance); the (copy, cell) pairs sparse
+(`near.near_pairs`, its verdicts those of the dense occupancy); every
+eighth copy first, then per cell only the copies in the ranges of the
+knots that pass left open there.
+
 Units: m, s.
 """
 
@@ -58,7 +68,7 @@ import numpy as np
 
 from pfs_drake.control.st_planner.near import near_pairs
 from pfs_drake.prediction.covering import block_sigma
-from pfs_drake.prediction.occupancy import pose_footprints
+from pfs_drake.prediction.occupancy import PosedFootprints, pose_footprints
 
 # The spacing [m] of the footprint copies along the heading (the set's
 # excess over the exact swept footprint is at most half of it: 2.5 cm,
@@ -132,6 +142,136 @@ def return_mask(
     (`near_pairs`: the same cells with less work), or None."""
     if not step > 0:
         raise ValueError(f"step must be positive [m], got {step}")
+    track = (footprint, estimate, covariance, a_m, bounds)
+    return return_masks(robot_grid, [track], times, clearance, i_lo, step)[0]
+
+
+def return_masks(
+    robot_grid, tracks, times, clearance: float, i_lo: int = 0, step: float = STEP
+) -> list:
+    """`return_mask` of several tracks, each (footprint, estimate,
+    covariance, a_m [m/s^2], bounds), with their pairs evaluated together:
+    one `near_pairs` per pass and footprint vertex count for all of them
+    (per pair the same verdict as alone), so a replan with many stopping
+    tracks pays the narrow phase's fixed cost once per pass, not per track."""
+    if not step > 0:
+        raise ValueError(f"step must be positive [m], got {step}")
+    threshold = clearance + 0.5 * step
+    prepared = [
+        _prepare(robot_grid, *track[:4], times, clearance, i_lo, step, track[4])
+        for track in tracks
+    ]
+    live = [sweep for _, sweep in prepared if sweep is not None]
+    # Two passes: the ends and every _SAMPLE-th copy first, then, per cell,
+    # only the copies inside the hull of the ranges of the knots still open
+    # there (out[k, s] False): no other copy can set a cell.
+    for stage in (0, 1):
+        pairs = [sweep.pairs(stage) for sweep in live]
+        for sweep, (t, c) in zip(
+            live, _near_batched(robot_grid, live, pairs, threshold)
+        ):
+            sweep.hold(t, c)
+        live = [sweep for sweep in live if sweep.n_c > 0]
+    return [out for out, _ in prepared]
+
+
+class _Sweep:
+    """One track's prepared set (`_prepare`): its mask `out`, its posed
+    copies (n_c copies j_min.., then the ends at each knot, lo then hi), the
+    close cells and per cell the copy window first..last, the knots'
+    ranges, the ends' (knot, cell row) pairs, and the narrow phase's
+    bounds."""
+
+    def __init__(
+        self, out, copies, n_c, j0, j_min, ranges, cells, window, ends, bounds
+    ):
+        self.out, self.copies, self.n_c, self.j0, self.j_min = (
+            out,
+            copies,
+            n_c,
+            j0,
+            j_min,
+        )
+        self.ranges, self.cells, self.window, self.ends = ranges, cells, window, ends
+        self.bounds = bounds
+
+    def pairs(self, stage: int):
+        """(pose, cell) pairs of a pass (pose indices into `copies`)."""
+        if self.n_c == 0:
+            t = r = np.zeros(0, dtype=int)
+        else:
+            first, last = self.window
+            if stage:
+                lo_hull, hi_hull = _open_hull(self.out, self.ranges, self.cells)
+                first, last = np.maximum(first, lo_hull), np.minimum(last, hi_hull)
+            j, r = _range_pairs(first, last)
+            keep = ((j + self.j0) % _SAMPLE == 0) != bool(stage)
+            t, r = j[keep] - self.j_min, r[keep]
+        if stage == 0:
+            k_end, r_end = self.ends
+            t = np.concatenate([t, self.n_c + k_end])
+            r = np.concatenate([r, r_end])
+        return t, self.cells[r]
+
+    def hold(self, t, c):
+        """The near pairs (pose t, cell c) into `out`: an end sets its knot,
+        a copy every knot whose range holds it (`_hold_intervals`)."""
+        n_t = self.out.shape[0]
+        end = t >= self.n_c
+        self.out[(t[end] - self.n_c) % n_t, c[end]] = True
+        _hold_intervals(self.out, t[~end] + self.j_min, c[~end], self.ranges)
+
+
+def _near_batched(robot_grid, sweeps, pairs, threshold: float) -> list:
+    """Per sweep the near pairs (pose, cell) of its `pairs`, through one
+    `near_pairs` per footprint vertex count over the sweeps' copies
+    stacked (each pose's arrays as posed; per pose its own footprint's
+    radius and inner radius; kappa the least of the group's: a lower bound
+    for each, so the same verdicts)."""
+    out = [None] * len(sweeps)
+    counts = [sw.copies.vertices.shape[1] for sw in sweeps]
+    for count in sorted(set(counts)):
+        group = [i for i, c in enumerate(counts) if c == count]
+        sizes = np.array([len(sweeps[i].copies) for i in group])
+        offset = np.concatenate([[0], np.cumsum(sizes)])
+        cat = [sweeps[i].copies for i in group]
+        stacked = PosedFootprints(
+            np.concatenate([c.vertices for c in cat]),
+            np.concatenate([c.normals for c in cat]),
+            np.concatenate([c.offsets for c in cat]),
+            np.concatenate([c.centres for c in cat]),
+            np.repeat([c.radius for c in cat], sizes),
+        )
+        t = np.concatenate([pairs[i][0] + offset[n] for n, i in enumerate(group)])
+        s = np.concatenate([pairs[i][1] for i in group])
+        bounds = [sweeps[i].bounds for i in group]
+        if any(b is None for b in bounds):
+            bounds = None
+        else:
+            rho = np.repeat([b[1] for b in bounds], sizes)
+            bounds = (bounds[0][0], rho, min(b[2] for b in bounds))
+        t, s = near_pairs(robot_grid, stacked, threshold, t, s, bounds)
+        which = np.searchsorted(offset, t, side="right") - 1
+        for n, i in enumerate(group):
+            mine = which == n
+            out[i] = (t[mine] - offset[n], s[mine])
+    return out
+
+
+def _prepare(
+    robot_grid,
+    footprint,
+    estimate,
+    covariance,
+    a_m: float,
+    times,
+    clearance: float,
+    i_lo: int,
+    step: float,
+    bounds,
+):
+    """(out, sweep): a track's empty mask and its `_Sweep`, or None when no
+    cell can be in its set (`return_mask`'s geometry)."""
     e, u, _, _, _ = heading_state(estimate, covariance)
     x = np.asarray(estimate, dtype=float)
     p, yaw = x[0:2], float(x[6])
@@ -139,7 +279,7 @@ def return_mask(
     lo, hi = return_interval(u, a_m, times)
     out = np.zeros((len(lo), n_s), dtype=bool)
     if i_lo >= n_s:
-        return out
+        return out, None
     # Only the copies whose disc can come within the threshold of a cell's
     # disc: along e, the cells' centres' span grown by both discs and the
     # threshold; across e, cells farther than that are never near.
@@ -150,14 +290,14 @@ def return_mask(
     across = rel @ np.array([-e[1], e[0]])
     close = np.abs(across) <= reach
     if not np.any(close):
-        return out
+        return out, None
     x_min = max(float(lo.min()), float(along[close].min()) - reach)
     x_max = min(float(hi.max()), float(along[close].max()) + reach)
     if x_min > x_max + step:
-        return out
+        return out, None
     j0 = math.floor(x_min / step)
     xs = (j0 + np.arange(math.ceil(x_max / step) - j0 + 1)) * step
-    n_t, n_x = len(lo), len(xs)
+    n_x = len(xs)
     threshold = clearance + 0.5 * step
     g = robot_grid
     rows = np.flatnonzero(close)
@@ -179,7 +319,7 @@ def return_mask(
     sep = np.maximum(r_n.min(axis=1) - b_n.max(), b_n.min() - r_n.max(axis=1))
     keep = sep < threshold + 1e-6
     if not np.any(keep):
-        return out
+        return out, None
     rows, cells, r_e = rows[keep], cells[keep], r_e[keep]
     disc = radii + threshold
     half = np.sqrt(np.maximum(disc * disc - across[rows] ** 2, 0.0)) + 1e-6
@@ -189,6 +329,7 @@ def return_mask(
     x_hi += 1e-6
     # The copies of those cells inside some knot's range.
     ranges = _knot_ranges(lo, hi, j0, n_x, step)
+    first = last = None
     if len(ranges[0]):
         first = np.floor(x_lo / step).astype(int) - j0
         last = np.ceil(x_hi / step).astype(int) - j0
@@ -208,32 +349,19 @@ def return_mask(
     # inside it no point of it is farther than step / 2 from a copy.
     ends = np.concatenate([lo, hi])
     k_end, r_end = np.nonzero((ends[:, None] >= x_lo) & (ends[:, None] <= x_hi))
-    # Two passes: the ends and every _SAMPLE-th copy first, then, per cell,
-    # only the copies inside the hull of the ranges of the knots still open
-    # there (out[k, s] False): no other copy can set a cell.
-    for stage in (0, 1):
-        if n_c == 0:
-            j = r = np.zeros(0, dtype=int)
-        elif stage:
-            lo_hull, hi_hull = _open_hull(out, ranges, cells)
-            first, last = np.maximum(first, lo_hull), np.minimum(last, hi_hull)
-            j, r = _range_pairs(first, last)
-            keep = (j + j0) % _SAMPLE != 0
-            j, r = j[keep], r[keep]
-        else:
-            j, r = _range_pairs(first, last)
-            keep = (j + j0) % _SAMPLE == 0
-            j, r = j[keep], r[keep]
-        t = j - j_min
-        if stage == 0:
-            t, r = np.concatenate([t, n_c + k_end]), np.concatenate([r, r_end])
-        t, c = near_pairs(g, copies, threshold, t, cells[r], bounds)
-        end = t >= n_c
-        out[(t[end] - n_c) % n_t, c[end]] = True
-        _hold_intervals(out, t[~end] + j_min, c[~end], ranges)
-        if n_c == 0:
-            break
-    return out
+    sweep = _Sweep(
+        out,
+        copies,
+        n_c,
+        j0,
+        j_min,
+        ranges,
+        cells,
+        (first, last),
+        (k_end, r_end),
+        bounds,
+    )
+    return out, sweep
 
 
 # Every _SAMPLE-th copy is evaluated in `return_mask`'s first pass.
@@ -297,9 +425,9 @@ class ReturnSets:
     (where each track was first estimated, whether it has moved) and the
     set of a replan (`mask`)."""
 
-    # The per-track set (a class attribute: the 80db26f oracle,
+    # The tracks' sets (a class attribute: the 80db26f oracle,
     # analysis/_safety_reference.py, swaps in its own).
-    _return_mask = staticmethod(return_mask)
+    _return_masks = staticmethod(return_masks)
 
     def __init__(self):
         self._origin: dict[int, np.ndarray] = {}
@@ -331,24 +459,22 @@ class ReturnSets:
             return None
         i_lo = min(max(int(s0 / planner._ds), 0), len(planner.s_grid) - 1)
         rho_robot, rho, kappa = planner._narrow_constants()
+        tracks = []
         for j, (est, cov) in enumerate(zip(estimates, covariances)):
             radius = float(planner._obstacle_radii[j])
             self.observe(j, est, cov, radius, p.k_sigma)
             flagged, a_m = returning(est, cov, j in self._moved, p.k_sigma, p.horizon)
-            if not flagged:
-                continue
-            m = self._return_mask(
-                planner.robot_grid,
-                planner.obstacles[j],
-                est,
-                cov,
-                a_m,
-                planner.tau,
-                planner.clearance,
-                i_lo,
-                bounds=(rho_robot, float(rho[j]), kappa[j]),
-            )
-            out = m if out is None else out | m
+            if flagged:
+                bounds = (rho_robot, float(rho[j]), kappa[j])
+                tracks.append((planner.obstacles[j], est, cov, a_m, bounds))
+        if not tracks:
+            return None
+        masks = self._return_masks(
+            planner.robot_grid, tracks, planner.tau, planner.clearance, i_lo
+        )
+        out = masks[0]
+        for m in masks[1:]:
+            out = out | m
         return out
 
 
@@ -358,5 +484,6 @@ __all__ = [
     "heading_state",
     "return_interval",
     "return_mask",
+    "return_masks",
     "returning",
 ]
