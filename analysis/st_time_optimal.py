@@ -1,28 +1,30 @@
-"""`st_planner` on the time-optimal nominals of a campaign, options against a
-kept campaign run (issue 23, docs/results/st_planner_sticky.md, "T/T* and the
-sign changes on the time-optimal nominals").
+"""`st_planner` on the time-optimal nominals of a campaign, with options,
+against another run of the same scenarios (issue 23,
+docs/results/st_planner_sticky.md, "T/T* and the sign changes on the
+time-optimal nominals").
 
-    python analysis/st_time_optimal.py SPEC BASE [--per-family N]
-        [--families F ...] [--set KEY=VALUE ...] [--controller-set KEY=VALUE ...]
-        [--csv FILE]
+    python analysis/st_time_optimal.py SPEC [--per-family N] [--families F ...]
+        [--set KEY=VALUE ...] [--controller-set KEY=VALUE ...]
+        [--csv FILE] [--against CSV]
 
 The time-optimal nominals are the scenarios whose family's `nominal_stretch`
 cycle gives them 1.0 (`crossings.yaml`: the even-numbered ones), the half of
 the shipped campaign that issue 23's T/T* target is about. The first N of
 them per family are generated again (`families.generate`: the seeds of the
-spec) and simulated with `st_planner` in this process, with `--set` overriding
-options of the base scenario's `st_planner:` section and `--controller-set`
-of its `controller:` section. BASE is a `pfs-drake campaign SPEC` folder run
-with the same code (its results.csv: the optimal reference's T* and each
-scenario's run without the overrides, the same seeds).
+spec), their optimal reference searched (`campaign.reference.
+scenario_reference`: the campaign's T* and `unavoidable`) and `st_planner`
+simulated in this process, with `--set` overriding options of the base
+scenario's `st_planner:` section and `--controller-set` of its `controller:`
+section. `--csv` writes one row per run (`FIELDS`); `--against` reads such a
+file, or a campaign's results.csv (its `st_planner` rows), of a run of the
+same scenarios without the overrides.
 
-Prints per run the final time T [s], T/T*, the run's u sign changes (the
-metric, `pfs_drake.sim.metrics`) and its brake ticks next to BASE's, and over
-the runs: the median T/T* of those that arrived without a collision both
-times (and BASE's over the same runs), the median and range of T / T_BASE,
-the median and the sum of u sign changes (and BASE's), the brake fallback's
-share of ticks, and every collision with BASE's `unavoidable` flag.
-`--csv` writes the per-run rows.
+Prints per run the final time T [s], T/T*, the u sign changes (the metric,
+`pfs_drake.sim.metrics`) and the brake ticks, and over the runs: the median
+T/T* of those that arrived without a collision, the median and the sum of
+the u sign changes, the brake fallback's share of ticks and every collision
+with its `unavoidable` flag; with `--against`, the same of the other run over
+the same scenarios and the median and range of T / T_against.
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ FIELDS = (
     "brake_ticks",
     "ticks",
     "min_distance",
+    "T_star",
+    "unavoidable",
 )
 
 
@@ -89,46 +93,78 @@ def time_optimal_entries(spec, per_family: int, families=None):
     return out
 
 
-def summarize(rows: list[dict], base: dict) -> dict:
-    """The summary of the module docstring for run rows (`FIELDS`, strings
-    as in a CSV) against BASE's results rows by scenario id."""
+def summarize(rows: list[dict], against: dict | None = None) -> dict:
+    """The summary of the module docstring for run rows (`FIELDS`, strings as
+    in a CSV; T* their own) and, if given, the other run's rows by scenario
+    id (over the scenarios of `rows` it has; T/T* with the rows' T*)."""
 
     def clean(r):
         return r["arrived"] == "True" and r["collided"] == "False"
 
-    ratio, ratio_base, change = [], [], []
-    for r in rows:
-        b = base[r["scenario_id"]]
-        if clean(r) and clean(b) and b["T_star"] not in ("", "nan"):
-            t_star = float(b["T_star"])
-            ratio.append(float(r["final_time"]) / t_star)
-            ratio_base.append(float(b["final_time"]) / t_star)
-            change.append(float(r["final_time"]) / float(b["final_time"]))
-    usc = [int(r["u_sign_changes"]) for r in rows]
-    usc_base = [int(base[r["scenario_id"]]["u_sign_changes"]) for r in rows]
+    def has_star(r):
+        return r["T_star"] not in ("", "nan")
+
     median = statistics.median
-    return {
+    rows_a = [r for r in rows if against is None or r["scenario_id"] in against]
+    ratio = [
+        float(r["final_time"]) / float(r["T_star"])
+        for r in rows
+        if clean(r) and has_star(r)
+    ]
+    usc = [int(r["u_sign_changes"]) for r in rows]
+    out = {
         "runs": len(rows),
         "clean": len(ratio),
         "ratio": median(ratio) if ratio else None,
-        "ratio_base": median(ratio_base) if ratio else None,
-        "change": (median(change), min(change), max(change)) if change else None,
         "usc": (median(usc), sum(usc)) if usc else None,
-        "usc_base": (median(usc_base), sum(usc_base)) if usc else None,
         "brake": sum(int(r["brake_ticks"]) for r in rows)
         / max(sum(int(r["ticks"]) for r in rows), 1),
         "collisions": [
-            (r["scenario_id"], base[r["scenario_id"]]["unavoidable"])
+            (r["scenario_id"], r["unavoidable"])
             for r in rows
             if r["collided"] == "True"
         ],
     }
+    if against is None:
+        return out
+    both, ratio_a, change = [], [], []
+    for r in rows_a:
+        a = against[r["scenario_id"]]
+        if clean(r) and clean(a) and has_star(r):
+            t_star = float(r["T_star"])
+            both.append(float(r["final_time"]) / t_star)
+            ratio_a.append(float(a["final_time"]) / t_star)
+            change.append(float(r["final_time"]) / float(a["final_time"]))
+    usc_r = [int(r["u_sign_changes"]) for r in rows_a]
+    usc_a = [int(against[r["scenario_id"]]["u_sign_changes"]) for r in rows_a]
+    out.update(
+        shared=len(rows_a),
+        both=len(both),
+        ratio_both=median(both) if both else None,
+        ratio_against=median(ratio_a) if both else None,
+        change=(median(change), min(change), max(change)) if change else None,
+        usc_shared=(median(usc_r), sum(usc_r)) if usc_r else None,
+        usc_against=(median(usc_a), sum(usc_a)) if usc_a else None,
+        brake_against=sum(int(against[r["scenario_id"]]["brake_ticks"]) for r in rows_a)
+        / max(sum(int(against[r["scenario_id"]]["ticks"]) for r in rows_a), 1),
+    )
+    return out
+
+
+def read_runs(path: str) -> dict:
+    """{scenario id: row} of a CSV of this script or a campaign's results.csv
+    (its `st_planner` rows without an error)."""
+    with open(path, newline="", encoding="utf-8") as f:
+        return {
+            r["scenario_id"]: r
+            for r in csv.DictReader(f)
+            if r.get("controller", "st_planner") == "st_planner" and not r.get("error")
+        }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("spec")
-    ap.add_argument("base", help="a campaign folder of SPEC (its results.csv)")
     ap.add_argument("--per-family", type=int, default=1000)
     ap.add_argument("--families", nargs="*", default=None)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -136,6 +172,7 @@ def main(argv=None) -> int:
         "--controller-set", action="append", default=[], metavar="KEY=VALUE"
     )
     ap.add_argument("--csv", default=None, help="write the per-run rows here")
+    ap.add_argument("--against", default=None, help="a CSV of the same scenarios")
     args = ap.parse_args(argv)
     try:
         planner = overrides(args.set, "--set")
@@ -144,23 +181,19 @@ def main(argv=None) -> int:
         ap.error(str(e))
     if args.per_family < 1:
         ap.error(f"argument --per-family: must be >= 1, got {args.per_family}")
-    results = Path(args.base) / "results.csv"
-    if not results.is_file():
-        ap.error(f"base: no results.csv in {args.base}")
+    if args.against is not None and not Path(args.against).is_file():
+        ap.error(f"argument --against: no such file: {args.against}")
     spec = load_campaign(args.spec)
-    with open(results, newline="", encoding="utf-8") as f:
-        base = {
-            r["scenario_id"]: r
-            for r in csv.DictReader(f)
-            if r["controller"] == "st_planner" and not r["error"]
-        }
+    against = read_runs(args.against) if args.against else None
+    from pfs_drake.campaign.reference import scenario_reference
     from pfs_drake.sim.simulate import simulate
 
-    rows = []
+    rows, out_file, writer = [], None, None
+    if args.csv:
+        out_file = open(args.csv, "w", newline="", encoding="utf-8")  # noqa: SIM115
+        writer = csv.DictWriter(out_file, fieldnames=FIELDS)
+        writer.writeheader()
     for index, fi, k, sid in time_optimal_entries(spec, args.per_family, args.families):
-        if sid not in base:
-            print(f"{sid}: not in {results}, skipped", file=sys.stderr)
-            continue
         g = generate(spec, fi, k, index, sid)
         scenario = g.scenario
         if planner:
@@ -172,46 +205,61 @@ def main(argv=None) -> int:
                 scenario,
                 controller=dataclasses.replace(scenario.controller, **controller),
             )
+        ref = scenario_reference(scenario, g.offline, spec.reference)
         s = simulate(scenario, controller="st_planner", offline=g.offline).summary
         row = {name: str(s.get(name, "")) for name in FIELDS}
         row["scenario_id"], row["family"] = sid, entry_family(spec, fi)
+        row["T_star"] = str(ref.T_star) if ref.T_star is not None else ""
+        row["unavoidable"] = str(bool(ref.unavoidable))
         rows.append(row)
-        b = base[sid]
-        t_star = float(b["T_star"]) if b["T_star"] not in ("", "nan") else float("nan")
+        if writer is not None:
+            writer.writerow(row)
+            out_file.flush()
+        t_star = float(row["T_star"]) if row["T_star"] else float("nan")
         print(
-            f"{sid:18s} T {s['final_time']:6.2f} (base {float(b['final_time']):6.2f}) "
+            f"{sid:18s} T {s['final_time']:6.2f} T* {t_star:6.2f} "
             f"T/T* {s['final_time'] / t_star:.4f} usc {s['u_sign_changes']} "
-            f"(base {b['u_sign_changes']}) brake {s['brake_ticks']} "
-            f"(base {b['brake_ticks']}) arrived {s['arrived']} "
+            f"brake {s['brake_ticks']} arrived {s['arrived']} "
             f"collided {s['collided']}",
             flush=True,
         )
-    if args.csv:
-        with open(args.csv, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=FIELDS)
-            w.writeheader()
-            w.writerows(rows)
+    if out_file is not None:
+        out_file.close()
     if not rows:
         print("no runs")
         return 0
-    out = summarize(rows, base)
+    report(summarize(rows, against), planner, controller)
+    return 0
+
+
+def report(out: dict, planner: dict, controller: dict) -> None:
+    """Print `summarize`'s result."""
     print(
         f"== {out['runs']} runs, --set {planner or 'none'}, --controller-set "
         f"{controller or 'none'}"
     )
     if out["ratio"] is not None:
-        lo_hi = f"{out['change'][1]:.3f}-{out['change'][2]:.3f}"
+        print(f"median T/T* {out['ratio']:.4f} ({out['clean']} arrived clean)")
+    print(
+        f"u sign changes median {out['usc'][0]:g}, sum {out['usc'][1]}; brake "
+        f"fallback {100 * out['brake']:.2f} % of ticks; collisions "
+        f"{out['collisions'] or 'none'}"
+    )
+    if "shared" not in out or not out["shared"]:
+        return
+    if out["change"] is not None:
+        lo, hi = out["change"][1], out["change"][2]
         print(
-            f"median T/T* {out['ratio']:.4f} (base {out['ratio_base']:.4f}; "
-            f"{out['clean']} arrived clean both times); T / T_base median "
-            f"{out['change'][0]:.4f} ({lo_hi})"
+            f"against ({out['shared']} shared, {out['both']} clean both): median "
+            f"T/T* {out['ratio_both']:.4f} vs {out['ratio_against']:.4f}; T / "
+            f"T_against median {out['change'][0]:.4f} ({lo:.3f}-{hi:.3f})"
         )
     print(
-        f"u sign changes median {out['usc'][0]:g}, sum {out['usc'][1]} (base "
-        f"{out['usc_base'][0]:g}, {out['usc_base'][1]}); brake fallback "
-        f"{100 * out['brake']:.2f} % of ticks; collisions {out['collisions'] or 'none'}"
+        f"against: u sign changes median {out['usc_shared'][0]:g} vs "
+        f"{out['usc_against'][0]:g}, sum {out['usc_shared'][1]} vs "
+        f"{out['usc_against'][1]}; brake {100 * out['brake_against']:.2f} % of "
+        "ticks against"
     )
-    return 0
 
 
 if __name__ == "__main__":

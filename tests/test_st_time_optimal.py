@@ -41,36 +41,57 @@ def test_time_optimal_entries_follow_the_stretch_cycle():
     )
 
 
-def test_summary_against_the_base_rows():
+def test_summary_and_the_comparison_with_another_run():
     dut = load("st_time_optimal")
 
-    def row(sid, T, usc, brake, arrived="True", collided="False"):
+    def row(sid, T, usc, brake, star, collided="False", unavoidable="False"):
         return {
             "scenario_id": sid,
-            "arrived": arrived,
+            "arrived": "True",
             "collided": collided,
             "final_time": str(T),
             "u_sign_changes": str(usc),
             "brake_ticks": str(brake),
             "ticks": "1000",
+            "T_star": star,
+            "unavoidable": unavoidable,
         }
 
-    base = {
-        "a": {**row("a", 11.0, 7, 0), "T_star": "10.0", "unavoidable": "False"},
-        "b": {**row("b", 22.0, 5, 10), "T_star": "20.0", "unavoidable": "False"},
-        "c": {**row("c", 9.0, 9, 0), "T_star": "nan", "unavoidable": "True"},
-    }
     rows = [
-        row("a", 10.5, 3, 0),
-        row("b", 22.0, 5, 20),
-        row("c", 9.0, 1, 0, collided="True"),
+        row("a", 10.5, 3, 0, "10.0"),
+        row("b", 22.0, 5, 20, "20.0"),
+        row("c", 9.0, 1, 0, "nan", collided="True", unavoidable="True"),
+        row("d", 12.0, 4, 0, "10.0"),
     ]
-    out = dut.summarize(rows, base)
-    # a: 1.05 (base 1.10), b: 1.10 (base 1.10); c has no T* and collided.
-    assert out["clean"] == 2
-    assert out["ratio"] == pytest.approx(1.075, rel=1e-12)
-    assert out["ratio_base"] == pytest.approx(1.10, rel=1e-12)
+    # "d" is not in the other run; "c" has no T* and collided.
+    against = {
+        "a": row("a", 11.0, 7, 0, ""),
+        "b": row("b", 22.0, 5, 10, ""),
+        "c": row("c", 9.0, 9, 0, ""),
+    }
+    alone = dut.summarize(rows)
+    # T/T*: a 1.05, b 1.10, d 1.20 -> median 1.10.
+    assert alone["clean"] == 3 and alone["ratio"] == pytest.approx(1.10, rel=1e-12)
+    assert alone["usc"] == (3.5, 13)
+    assert alone["brake"] == pytest.approx(20 / 4000, rel=1e-12)
+    assert alone["collisions"] == [("c", "True")] and "shared" not in alone
+    out = dut.summarize(rows, against)
+    assert out["shared"] == 3 and out["both"] == 2
+    # With the rows' T*: a 1.05 against 1.10, b 1.10 against 1.10.
+    assert out["ratio_both"] == pytest.approx(1.075, rel=1e-12)
+    assert out["ratio_against"] == pytest.approx(1.10, rel=1e-12)
     assert out["change"] == pytest.approx((0.5 * (10.5 / 11.0 + 1.0), 10.5 / 11.0, 1.0))
-    assert out["usc"] == (3, 9) and out["usc_base"] == (7, 21)
-    assert out["brake"] == pytest.approx(20 / 3000, rel=1e-12)
-    assert out["collisions"] == [("c", "True")]
+    assert out["usc_shared"] == (3, 9) and out["usc_against"] == (7, 21)
+    assert out["brake_against"] == pytest.approx(10 / 3000, rel=1e-12)
+
+
+def test_read_runs_takes_the_planner_rows_of_a_campaign(tmp_path):
+    dut = load("st_time_optimal")
+    path = tmp_path / "results.csv"
+    path.write_text(
+        "scenario_id,controller,error,final_time\n"
+        "a,pfs,,9.0\na,st_planner,,8.0\nb,st_planner,boom,\n"
+    )
+    assert {k: r["final_time"] for k, r in dut.read_runs(str(path)).items()} == {
+        "a": "8.0"
+    }
