@@ -17,7 +17,7 @@ simulated in this process, with `--set` overriding options of the base
 scenario's `st_planner:` section and `--controller-set` of its `controller:`
 section. `--csv` writes one row per run (`FIELDS`); `--against` reads such a
 file, or a campaign's results.csv (its `st_planner` rows), of a run of the
-same scenarios without the overrides.
+same scenarios without the overrides (repeated: the files merged).
 
 Prints per run the final time T [s], T/T*, the u sign changes (the metric,
 `pfs_drake.sim.metrics`) and the brake ticks, and over the runs: the median
@@ -172,7 +172,13 @@ def main(argv=None) -> int:
         "--controller-set", action="append", default=[], metavar="KEY=VALUE"
     )
     ap.add_argument("--csv", default=None, help="write the per-run rows here")
-    ap.add_argument("--against", default=None, help="a CSV of the same scenarios")
+    ap.add_argument(
+        "--against",
+        action="append",
+        default=[],
+        help="a CSV of the same scenarios (repeatable: the files' rows merged, "
+        "a later file's row of a scenario replacing an earlier one's)",
+    )
     args = ap.parse_args(argv)
     try:
         planner = overrides(args.set, "--set")
@@ -181,10 +187,13 @@ def main(argv=None) -> int:
         ap.error(str(e))
     if args.per_family < 1:
         ap.error(f"argument --per-family: must be >= 1, got {args.per_family}")
-    if args.against is not None and not Path(args.against).is_file():
-        ap.error(f"argument --against: no such file: {args.against}")
+    for path in args.against:
+        if not Path(path).is_file():
+            ap.error(f"argument --against: no such file: {path}")
     spec = load_campaign(args.spec)
-    against = read_runs(args.against) if args.against else None
+    against = None
+    for path in args.against:
+        against = {**(against or {}), **read_runs(path)}
     from pfs_drake.campaign.reference import scenario_reference
     from pfs_drake.sim.simulate import simulate
 
