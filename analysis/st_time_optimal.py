@@ -22,8 +22,9 @@ same scenarios without the overrides (repeated: the files merged).
 Prints per run the final time T [s], T/T*, the u sign changes (the metric,
 `pfs_drake.sim.metrics`) and the brake ticks, and over the runs: the median
 T/T* of those that arrived without a collision, the median and the sum of
-the u sign changes, the brake fallback's share of ticks and every collision
-with its `unavoidable` flag; with `--against`, the same of the other run over
+the u sign changes, the brake fallback's share of ticks, the ticks outside
+the band (`band_violation_ticks`) and every collision with its `unavoidable`
+flag; with `--against`, the same of the other run over
 the same scenarios and the median and range of T / T_against.
 """
 
@@ -56,6 +57,7 @@ FIELDS = (
     "brake_ticks",
     "ticks",
     "min_distance",
+    "band_violation_ticks",
     "T_star",
     "unavoidable",
 )
@@ -119,6 +121,7 @@ def summarize(rows: list[dict], against: dict | None = None) -> dict:
         "usc": (median(usc), sum(usc)) if usc else None,
         "brake": sum(int(r["brake_ticks"]) for r in rows)
         / max(sum(int(r["ticks"]) for r in rows), 1),
+        "band_violations": sum(int(r.get("band_violation_ticks") or 0) for r in rows),
         "collisions": [
             (r["scenario_id"], r["unavoidable"])
             for r in rows
@@ -251,7 +254,8 @@ def report(out: dict, planner: dict, controller: dict) -> None:
         print(f"median T/T* {out['ratio']:.4f} ({out['clean']} arrived clean)")
     print(
         f"u sign changes median {out['usc'][0]:g}, sum {out['usc'][1]}; brake "
-        f"fallback {100 * out['brake']:.2f} % of ticks; collisions "
+        f"fallback {100 * out['brake']:.2f} % of ticks; band violations "
+        f"{out['band_violations']} ticks; collisions "
         f"{out['collisions'] or 'none'}"
     )
     if "shared" not in out or not out["shared"]:

@@ -58,7 +58,7 @@ def test_summary_and_the_comparison_with_another_run():
         }
 
     rows = [
-        row("a", 10.5, 3, 0, "10.0"),
+        {**row("a", 10.5, 3, 0, "10.0"), "band_violation_ticks": "2"},
         row("b", 22.0, 5, 20, "20.0"),
         row("c", 9.0, 1, 0, "nan", collided="True", unavoidable="True"),
         row("d", 12.0, 4, 0, "10.0"),
@@ -75,6 +75,8 @@ def test_summary_and_the_comparison_with_another_run():
     assert alone["usc"] == (3.5, 13)
     assert alone["brake"] == pytest.approx(20 / 4000, rel=1e-12)
     assert alone["collisions"] == [("c", "True")] and "shared" not in alone
+    # Rows without the column (an older CSV) count none.
+    assert alone["band_violations"] == 2
     out = dut.summarize(rows, against)
     assert out["shared"] == 3 and out["both"] == 2
     # With the rows' T*: a 1.05 against 1.10, b 1.10 against 1.10.
