@@ -24,7 +24,7 @@ from test_st_planner import (
 
 from pfs_drake.control.st_planner import StPlannerParams
 from pfs_drake.control.st_planner.params import _REACH, PLAN_BRAKE
-from pfs_drake.control.st_planner.reach import guard_mask, reach_radius, reachable_mask
+from pfs_drake.control.st_planner.reach import guard_mask, reach_radius
 from pfs_drake.model.obstacle import ObstacleMotion
 
 A_MAX, T_G = 0.1, 4.0
@@ -62,39 +62,64 @@ def test_reach_radius_is_the_bounded_acceleration_displacement():
 
 
 def test_the_guard_cells_are_the_shapely_distance_below_the_radius(straight):  # noqa: F811
-    """Each cell of `reachable_mask` against shapely's distance between the
-    robot's footprint at the cell and the obstacle's at the knot."""
+    """Each cell of `guard_mask` (the planner's own path: block broad phase,
+    stacked narrow phase) against shapely's distance between the robot's
+    footprint at the cell and each track's predicted footprint at the knot:
+    guarded exactly when some track is closer than r(t) = a_max t^2 / 2."""
     _, offline = straight
-    planner = make_planner(offline, PLAIN)
-    rng = np.random.default_rng(5)
-    n_t = 12
-    poses = np.column_stack(
-        [
-            rng.uniform(1.0, 6.0, n_t),
-            rng.uniform(-1.2, 1.2, n_t),
-            rng.uniform(-np.pi, np.pi, n_t),
-        ]
+    a_max = 0.2
+    planner = make_planner(
+        offline, dataclasses.replace(PLAIN, reach_acceleration=a_max), n_obstacles=3
     )
-    radius = np.linspace(0.0, 1.0, n_t)
-    radius[-1] = -np.inf  # past the guard's horizon
+    rng = np.random.default_rng(5)
+    estimates, covariances = [], []
+    for _ in range(3):
+        yaw = rng.uniform(-np.pi, np.pi)
+        speed = rng.uniform(0.0, 0.5)
+        x = np.array(
+            [
+                rng.uniform(1.0, 6.0),
+                rng.uniform(-1.2, 1.2),
+                speed * np.cos(yaw),
+                speed * np.sin(yaw),
+                0.0,
+                0.0,
+                yaw,
+                0.0,
+            ]
+        )
+        estimates.append(x)
+        covariances.append(1e-4 * np.eye(8))
     i_lo = 4
-    dut = reachable_mask(planner.robot_grid, [BOX], [(poses,)], radius, i_lo)
+    s0 = (i_lo + 0.5) * planner._ds
+    dut = guard_mask(planner, estimates, covariances, s0)
+    tau = planner.tau
+    radius = reach_radius(tau, a_max, planner.params.reach_held)
+    predicted = planner._predict_all(estimates, covariances, tau)
     x, y, th = offline.path.pose_2d(planner.s_grid)
     robot = offline.robot.footprint_polygon
+    bodies = [
+        shapely.Polygon(robot.posed(th[i], (x[i], y[i])).vertices)
+        for i in range(len(planner.s_grid))
+    ]
     checked = 0
-    for k in range(n_t):
-        obstacle = shapely.Polygon(BOX.posed(poses[k, 2], poses[k, :2]).vertices)
-        for i in range(len(planner.s_grid)):
+    for k in range(len(tau)):
+        obstacles = [
+            shapely.Polygon(BOX.posed(pred[0][k, 2], pred[0][k, :2]).vertices)
+            for pred in predicted
+        ]
+        for i, body in enumerate(bodies):
             if i < i_lo or not radius[k] > 0:
                 assert not dut[k, i]
                 continue
-            body = shapely.Polygon(robot.posed(th[i], (x[i], y[i])).vertices)
-            d = body.distance(obstacle)  # 0 when they overlap
-            if abs(d - radius[k]) < 1e-9:
-                continue  # on the boundary: either answer is right
-            assert dut[k, i] == (d < radius[k]), (k, i, d, radius[k])
+            d = np.array([body.distance(o) for o in obstacles])  # 0 on overlap
+            # 1e-9 m: on the boundary (rounding of the poses and of the
+            # distance), either answer is right.
+            if np.any(np.abs(d - radius[k]) < 1e-9):
+                continue
+            assert dut[k, i] == bool(np.any(d < radius[k])), (k, i, d, radius[k])
             checked += 1
-    assert checked > 1000 and dut.any() and not dut.all()
+    assert checked > 1000 and dut.any() and not dut[:, i_lo:].all()
 
 
 def _gap(offline, s, x_obstacle):

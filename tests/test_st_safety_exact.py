@@ -1,5 +1,5 @@
 """The safety sets made cheap (issue 22's sixth round) are the same cells as
-before: `return_mask`, `reachable_mask`, `guard_mask` and `held_guard`
+before: `return_mask`, `return_masks`, `guard_mask` and `held_guard`
 against their code of 80db26f (analysis/_safety_reference.py, the oracle),
 on random tracks and replayed closed loop (every replan of a falsified
 crossing), compared cell for cell. Equal masks are equal plans (the planner
@@ -20,13 +20,7 @@ from test_st_planner import (
     straight,  # noqa: F401  (the module-scoped fixture)
 )
 
-from pfs_drake.control.st_planner.reach import (
-    _touched,
-    guard_mask,
-    held_guard,
-    reach_radius,
-    reachable_mask,
-)
+from pfs_drake.control.st_planner.reach import _touched, guard_mask, held_guard
 from pfs_drake.control.st_planner.returns import return_mask, return_masks
 from pfs_drake.scenario import load_scenario
 
@@ -100,9 +94,10 @@ def test_the_return_set_is_the_80db26f_one(straight):  # noqa: F811
 
 
 def test_the_guard_cells_are_the_80db26f_ones(straight):  # noqa: F811
-    """`reachable_mask` with the broad phase against the every-pair
-    reference; `guard_mask` and `held_guard` of 30 random tracks (some far,
-    some unknown), both bounds, with and without a braking profile."""
+    """`guard_mask` (the block broad phase and the stacked narrow phase)
+    and `held_guard` of 30 random tracks (some far, some unknown), both
+    bounds, with and without a braking profile, against the reference's
+    every-pair `reachable_mask` underneath its `guard_mask`."""
     _, offline = straight
     rng = np.random.default_rng(23)
     n = 30
@@ -138,17 +133,6 @@ def test_the_guard_cells_are_the_80db26f_ones(straight):  # noqa: F811
                 np.testing.assert_array_equal(got, want, err_msg=msg)
             full = guard_mask(planner, estimates, covariances, s0)
             dropped += int(want is None or (full is not None and (full & ~want).any()))
-        radius = reach_radius(planner.tau, 0.4, 3.0)
-        predicted = planner._predict_all(estimates, covariances, planner.tau)
-        blocks = planner._robot_blocks()
-        np.testing.assert_array_equal(
-            reachable_mask(
-                planner.robot_grid, planner.obstacles, predicted, radius, 3, blocks
-            ),
-            ref.reachable_mask(
-                planner.robot_grid, planner.obstacles, predicted, radius, 3
-            ),
-        )
     # The comparison saw guards, and tracks dropped for the braking profile.
     assert guarded > 10 and dropped > 2, (guarded, dropped)
 

@@ -246,7 +246,7 @@ class StPlannerParams:
             the obstacles' acceleration: at the knots t <= reach_horizon a
             cell whose robot footprint is closer than a_max t^2 / 2 to an
             obstacle's predicted footprint is a clearance cell priced
-            `_REACH` (`reach.reachable_mask`; 0: off).
+            `_REACH` (`reach.guard_mask`; 0: off).
         side_clearance: [cells] with decision_rule "first", a knot takes a
             side of an obstacle only where the profile clears its occupied
             cells by at least this many cells of ds; a profile with no such

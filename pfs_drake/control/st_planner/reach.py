@@ -24,7 +24,7 @@ the inflated set by the same r(t), but the inflated set is a price the
 plans may pay, so the robot parked in it. The guard makes the reachable
 set a *hard* level near the robot in time: a cell of knot t <=
 `reach_horizon` whose robot footprint is closer than r(t) to an obstacle's
-predicted footprint (`reachable_mask`) counts as a clearance cell (the
+predicted footprint (`guard_mask`) counts as a clearance cell (the
 plans keep out of it as they keep the clearance), and the DP prices
 crossing it at `_REACH` (ten clearance transitions; the sum over the guard
 stays below the price that makes a replan brake, `params._REACH`).
@@ -70,7 +70,7 @@ from pfs_drake.control.st_planner.occupancy import (
 )
 from pfs_drake.prediction.covering import block_sigma
 from pfs_drake.prediction.narrow_phase import classification_margin
-from pfs_drake.prediction.occupancy import pose_footprints, pose_footprints_stack
+from pfs_drake.prediction.occupancy import pose_footprints_stack
 
 
 def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
@@ -79,71 +79,6 @@ def reach_radius(times, a_max: float, horizon: float) -> np.ndarray:
     t = np.asarray(times, dtype=float)
     r = 0.5 * float(a_max) * t * t
     return np.where(t <= horizon + 1e-9, r, -np.inf)
-
-
-def reachable_mask(
-    robot_grid,
-    footprints,
-    predicted,
-    radius: np.ndarray,
-    i_lo: int,
-    blocks=None,
-    bounds=None,
-) -> np.ndarray:
-    """(n_t, n_s) bool: the cells (from cell i_lo on) whose robot footprint
-    (`robot_grid`, n_s posed footprints) is closer than radius[k] [m] to some
-    obstacle's predicted footprint at knot k: `footprints` the obstacles'
-    `ConvexPolygon`s (body frame), `predicted` per obstacle None (unknown)
-    or (poses (n_t, 3) [x, y, yaw], ...) as `_StOccupancy._predict_all`.
-    Only the knots with radius > 0 are evaluated (the others, t = 0 and
-    those past the guard's horizon, are False: the contact set covers
-    t = 0). `blocks`: the grid's block discs (`_StOccupancy._robot_blocks`)
-    for the broad phase (`_guard_cells`), or None: every pair evaluated
-    (the same cells either way); `bounds`: per footprint the narrow
-    phase's (rho_robot, rho_obstacle, kappa) (`near_pairs`), or None."""
-    radius = np.asarray(radius, dtype=float)
-    out = np.zeros((len(radius), len(robot_grid)), dtype=bool)
-    if bounds is None:
-        bounds = [None] * len(footprints)
-    for footprint, pred, b in zip(footprints, predicted, bounds):
-        if pred is not None:
-            _or_track(out, robot_grid, footprint, pred[0], radius, i_lo, blocks, b)
-    return out
-
-
-def _or_track(
-    out, robot_grid, footprint, poses, radius, i_lo: int, blocks, bounds
-) -> bool:
-    """out |= one track's `reachable_mask` (poses (n_t, 3), radius (n_t,)
-    [m]; `bounds` as `near_pairs`'); whether it has any cell."""
-    n_s = len(robot_grid)
-    rows = np.flatnonzero(radius > 0)
-    if len(rows) == 0 or i_lo >= n_s:
-        return False
-    poses = np.asarray(poses, dtype=float)[rows]
-    r_obs = float(np.sqrt((footprint.vertices**2).sum(axis=1)).max())
-    cells = _guard_cells(poses, radius[rows], r_obs, i_lo, n_s, blocks)
-    if cells is None:
-        return False
-    posed = pose_footprints(footprint, poses[:, 0], poses[:, 1], poses[:, 2])
-    t, s = near_pairs(robot_grid, posed, radius[rows], *cells, bounds=bounds)
-    out[rows[t], s] = True
-    return len(t) > 0
-
-
-def _guard_cells(poses, radius, r_obs, i_lo: int, n_s: int, blocks):
-    """(row, cell) pairs to evaluate, poses (n, 3) and radius (n,) [m] per
-    row (a track's guarded knots, or several tracks' stacked), r_obs [m]
-    the footprints' enclosing radii (a scalar or (n,)), or None when none
-    can be within radius: with `blocks` the cells of `_guard_blocks`, else
-    all cells from i_lo on."""
-    n = len(radius)
-    if blocks is None:
-        return np.repeat(np.arange(n), n_s - i_lo), np.tile(np.arange(i_lo, n_s), n)
-    k, first, _, _ = _guard_blocks(poses, radius, r_obs, i_lo, blocks)
-    if len(k) == 0:
-        return None
-    return _block_cells(k, first, i_lo, n_s)
 
 
 def _guard_blocks(poses, radius, r_obs, i_lo: int, blocks):
@@ -173,15 +108,16 @@ def guard_mask(
     planner, estimates, covariances, s0: float, keep_out_of=None
 ) -> np.ndarray | None:
     """The guard's cells (N+1, n_s) of a `StPlanner` replan from s0 [m]
-    (`reachable_mask` about its own prediction at its knots, from the
+    (the cells within r(t) of its own prediction at its knots, from the
     robot's cell on), or None with the guard off or no known obstacle.
     With `reach_bound: estimate` each track's a_max is `track_bound`, and
     with keep_out_of (a profile's s [m] at the knots) a track whose cells
     that profile touches is left out: one fast track's large ring does not
     drop the others' guard (`held_guard`). All tracks at once: the block
-    broad phase (`_guard_cells`) over every track and knot, then one
+    broad phase (`_guard_blocks`) over every track and knot, then one
     sparse narrow phase (`near_pairs`) over the stacked footprints of the
-    tracks it keeps: per track the same cells as `reachable_mask`."""
+    tracks it keeps: per track the cells closer than its r(t) to its
+    predicted footprint (the same cells as evaluating every pair)."""
     p = planner.params
     if not p.guard_on or all(e is None for e in estimates):
         return None
@@ -318,18 +254,9 @@ def held_guard(planner, estimates, covariances, s0: float, v0: float):
     return reach
 
 
-def _spread(poses, rows, n_t: int) -> np.ndarray:
-    """poses (len(rows), 3) at the knots `rows` of n_t, as (n_t, 3) (the
-    other knots' rows zero: never read, their radius is not positive)."""
-    out = np.zeros((n_t, 3))
-    out[rows] = poses
-    return out
-
-
 __all__ = [
     "guard_mask",
     "held_guard",
     "reach_radius",
-    "reachable_mask",
     "track_bound",
 ]
