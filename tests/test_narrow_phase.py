@@ -122,7 +122,7 @@ def _bound_thresholds(robot, posed, rho, kappa, rng):
     centre = np.sqrt((diff**2).sum(axis=-1))
     lower = centre - (robot.radius + posed.radius[:, None])
     upper = centre - (inner_radius(ROBOT) + rho[:, None])
-    gap = narrow._gap(robot, posed, t_all, s_all).reshape(n_t, n_s)
+    gap = narrow.separating_gap(robot, posed, t_all, s_all).reshape(n_t, n_s)
     kinds = np.stack([d, lower, upper, gap / kappa, gap])
     cell = rng.integers(n_s, size=n_t)
     kind = rng.integers(len(kinds), size=n_t)
@@ -250,13 +250,13 @@ def test_many_obstacles_far_coordinates_spikes_and_outside_origins(monkeypatch):
     triangles = [spike] + [_random_polygon(rng, 3, 0.5) for _ in range(19)]
     quads = [outside] + [_random_polygon(rng, 4, 0.8) for _ in range(19)]
     counts = {"gap": 0, "cells": 0}
-    gap = narrow._gap
+    gap = narrow.separating_gap
 
     def counting_gap(robot, obstacle, t_idx, s_idx):
         counts["gap"] += len(t_idx)
         return gap(robot, obstacle, t_idx, s_idx)
 
-    monkeypatch.setattr(narrow, "_gap", counting_gap)
+    monkeypatch.setattr(narrow, "separating_gap", counting_gap)
     for group in (triangles, quads):
         posed, rho, kappa = _stack(rng, group, 15, robot, 0.8, 0.3)
         n = len(posed)
@@ -284,7 +284,7 @@ def test_bounds_hold_against_shapely(seed):
         b = pose_footprints(q, *rng.uniform(-2.0, 2.0, 2), [rng.uniform(-3, 3)])
         zero = np.zeros(1, int)
         sd = float(signed_distance_pairs(a, b, zero, zero)[0])
-        gap = float(narrow._gap(a, b, zero, zero)[0])
+        gap = float(narrow.separating_gap(a, b, zero, zero)[0])
         centre = float(np.linalg.norm(a.centres[0] - b.centres[0]))
         # Rounding of metre-sized coordinates: ~1e-15 m; 1e-12 of slack.
         assert centre - a.radius - b.radius <= sd + 1e-12
@@ -428,7 +428,7 @@ def test_closed_loop_log_unchanged(scene, monkeypatch):
 
     sc, offline = scene
     counts = {"bounds": 0, "gap": 0}
-    levels, gap = narrow.levels_by_bounds, narrow._gap
+    levels, gap = narrow.levels_by_bounds, narrow.separating_gap
 
     def counting_levels(robot, obstacle, cells, *args):
         counts["bounds"] += len(cells[0])
@@ -441,7 +441,7 @@ def test_closed_loop_log_unchanged(scene, monkeypatch):
     import pfs_drake.control.st_planner.occupancy as st_occupancy
 
     monkeypatch.setattr(st_occupancy, "levels_by_bounds", counting_levels)
-    monkeypatch.setattr(narrow, "_gap", counting_gap)
+    monkeypatch.setattr(narrow, "separating_gap", counting_gap)
     fast = simulate(sc, controller="st_planner", offline=offline)
     monkeypatch.setattr(_StOccupancy, "narrow_phase", "cells")
     plain = simulate(sc, controller="st_planner", offline=offline)
@@ -497,13 +497,13 @@ def test_known_unions_equal_the_plain_unions(seed, monkeypatch):
     ]
     known = [None if b is None else b.copy() for b in before]
     counts = {"gap": 0}
-    gap = narrow._gap
+    gap = narrow.separating_gap
 
     def counting_gap(robot, obstacle, t_idx, s_idx):
         counts["gap"] += len(t_idx)
         return gap(robot, obstacle, t_idx, s_idx)
 
-    monkeypatch.setattr(narrow, "_gap", counting_gap)
+    monkeypatch.setattr(narrow, "separating_gap", counting_gap)
     n_s = len(robot)
     cells = (np.repeat(np.arange(len(posed)), n_s), np.tile(np.arange(n_s), len(posed)))
     args = (

@@ -59,6 +59,7 @@ from pfs_drake.prediction.occupancy import (
     PosedFootprints,
     _gap_cells,
     _vertex_edge_d2_cells,
+    disc_cull,
 )
 
 __all__ = [
@@ -67,6 +68,8 @@ __all__ = [
     "classification_margin",
     "classify_blocks",
     "levels_by_bounds",
+    "separating_gap",
+    "vertex_edge_distance",
 ]
 
 # The classification's margin [m] over the plain computation's rounding:
@@ -161,22 +164,35 @@ def gather(values, index) -> list:
     return out
 
 
-def _gap(robot, obstacle, t_idx, s_idx):
-    """The separating-axis gap of `occupancy_levels_from_posed`."""
+def separating_gap(robot, obstacle, t_idx, s_idx):
+    """The separating-axis gap [m] of `occupancy_levels_from_posed` at the
+    pairs (obstacle pose t_idx[i], robot pose s_idx[i]): a lower bound on
+    their distance, and their signed distance where it is <= 0."""
     return np.maximum(
         _gap_cells(robot, obstacle, s_idx, t_idx),
         _gap_cells(obstacle, robot, t_idx, s_idx),
     )
 
 
-def _distance(robot, obstacle, t_idx, s_idx):
-    """The vertex-edge distance of `occupancy_levels_from_posed` [m]."""
-    return np.sqrt(
-        np.minimum(
-            _vertex_edge_d2_cells(robot, obstacle, s_idx, t_idx),
-            _vertex_edge_d2_cells(obstacle, robot, t_idx, s_idx),
-        )
-    )
+def vertex_edge_distance(robot, obstacle, t_idx, s_idx, below=None):
+    """The vertex-edge distance [m] of `occupancy_levels_from_posed` at the
+    pairs (obstacle pose t_idx[i], robot pose s_idx[i]): sqrt(min(d2_a,
+    d2_b)), d2_a and d2_b the two directions' squared vertex-edge
+    distances. With `below` (per pair thresholds [m]) the verdicts
+    distance < below instead, d2_b evaluated only where sqrt(d2_a) is not
+    already below: sqrt is monotone in floating point, so sqrt(min(a, b))
+    <= sqrt(a), the same verdicts."""
+    a = _vertex_edge_d2_cells(robot, obstacle, s_idx, t_idx)
+    if below is None:
+        b = _vertex_edge_d2_cells(obstacle, robot, t_idx, s_idx)
+        return np.sqrt(np.minimum(a, b))
+    out = np.sqrt(a) < below
+    rest = np.flatnonzero(~out)
+    if len(rest):
+        ts, ss = t_idx[rest], s_idx[rest]
+        b = _vertex_edge_d2_cells(obstacle, robot, ts, ss)
+        out[rest] = np.sqrt(np.minimum(a[rest], b)) < below[rest]
+    return out
 
 
 def levels_by_bounds(
@@ -235,15 +251,9 @@ def levels_by_bounds(
     n_t, n_s = len(obstacle), len(robot)
     masks = [np.zeros((n_t, n_s), dtype=bool) for _ in thresholds]
     t_idx, s_idx = (np.asarray(a, dtype=np.intp) for a in cells)
-    radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
-    oc, rc = obstacle.centres, robot.centres
-    # The centre distance and disc gap with the arithmetic of
-    # `occupancy_levels_from_posed`, and its cull.
-    dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
-    dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
-    centre = np.sqrt(dx * dx + dy * dy)
-    disc = centre - (radii if radii.ndim == 0 else radii.take(t_idx))
-    keep = disc < outer.take(t_idx)
+    # The centre distance and disc gap of `occupancy_levels_from_posed`'s
+    # cull (the same function).
+    keep, centre, disc = disc_cull(robot, obstacle, t_idx, s_idx, outer)
     t_idx, s_idx, centre, disc = t_idx[keep], s_idx[keep], centre[keep], disc[keep]
     if len(t_idx) == 0:
         return masks
@@ -275,7 +285,7 @@ def levels_by_bounds(
     todo = np.flatnonzero(np.logical_or.reduce(pending))
     if len(todo) == 0:
         return masks
-    gap = _gap(robot, obstacle, t_idx[todo], s_idx[todo])
+    gap = separating_gap(robot, obstacle, t_idx[todo], s_idx[todo])
     with np.errstate(invalid="ignore", over="ignore"):
         upper_gap = gap / kappa + margin
     apart = gap > 0.0
@@ -297,7 +307,7 @@ def levels_by_bounds(
     if len(cells_ve) == 0:
         return masks
     index = todo[cells_ve]
-    d = _distance(robot, obstacle, t_idx[index], s_idx[index])
+    d = vertex_edge_distance(robot, obstacle, t_idx[index], s_idx[index])
     for mask, n, t in zip(masks, need, gather(thr_todo, cells_ve)):
         n = n[cells_ve]
         if np.any(n):

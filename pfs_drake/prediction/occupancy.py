@@ -50,6 +50,7 @@ __all__ = [
     "predict_poses_stack",
     "STACKED_MODELS",
     "signed_distance_pairs",
+    "disc_cull",
 ]
 
 
@@ -419,6 +420,27 @@ def occupancy_from_posed(
     return result
 
 
+def disc_cull(robot: PosedFootprints, obstacle: PosedFootprints, t_idx, s_idx, outer):
+    """The disc culling of the pairs (obstacle pose t_idx[i], robot pose
+    s_idx[i]) (1-D integer arrays) against outer (n_t,) [m], shared by
+    `occupancy_levels_from_posed` with `cells`, `narrow_phase` and the
+    safety sets' `near_pairs` (one arithmetic, so the same pairs kept bit
+    for bit): (keep, centre, disc), per pair the distance of the body
+    origins [m] (from the coordinates' columns: the same squares and sum
+    as (diff**2).sum(axis=-1), without the (n, 2) gathers and the
+    reduction over the short axis), the disc gap centre - (R + O) [m] (the
+    two enclosing radii: one footprint's, or one per pose for
+    `pose_footprints_stack`) and keep = disc < outer[t] (a lower bound on
+    the distance: the pairs dropped are at least outer apart)."""
+    radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
+    oc, rc = obstacle.centres, robot.centres
+    dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
+    dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
+    centre = np.sqrt(dx * dx + dy * dy)
+    disc = centre - (radii if radii.ndim == 0 else radii.take(t_idx))
+    return disc < outer.take(t_idx), centre, disc
+
+
 def occupancy_levels_from_posed(
     robot: PosedFootprints,
     obstacle: PosedFootprints,
@@ -440,10 +462,10 @@ def occupancy_levels_from_posed(
     outer = np.broadcast_to(np.asarray(outer, dtype=float), (n_t,))
     if np.any(inner > outer):
         raise ValueError("inner thresholds must not exceed the outer ones")
-    # One footprint's disc radius, or one per pose (`pose_footprints_stack`):
-    # the same sum per pose either way.
-    radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
     if cells is None:
+        # One footprint's disc radius, or one per pose
+        # (`pose_footprints_stack`): the same sum per pose either way.
+        radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
         diff = obstacle.centres[:, None, :] - robot.centres[None, :, :]
         centre_gap = np.sqrt((diff**2).sum(axis=-1)) - (
             radii if radii.ndim == 0 else radii[:, None]
@@ -451,15 +473,7 @@ def occupancy_levels_from_posed(
         t_idx, s_idx = np.nonzero(centre_gap < outer[:, None])
     else:
         t_idx, s_idx = cells
-        # The centre distance from the coordinates' columns: the same
-        # squares and sum as (diff**2).sum(axis=-1), without the (n, 2)
-        # gathers and the reduction over the short axis.
-        oc, rc = obstacle.centres, robot.centres
-        dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
-        dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
-        keep = np.sqrt(dx * dx + dy * dy) - (
-            radii if radii.ndim == 0 else radii.take(t_idx)
-        ) < outer.take(t_idx)
+        keep = disc_cull(robot, obstacle, t_idx, s_idx, outer)[0]
         t_idx, s_idx = t_idx[keep], s_idx[keep]
     hard = np.zeros((n_t, n_s), dtype=bool)
     soft = np.zeros((n_t, n_s), dtype=bool)

@@ -3,12 +3,13 @@ sixth round): which (pose, cell) pairs of a list are closer than a
 threshold, returned as the pairs themselves.
 
 `near_pairs` is `occupancy_levels_from_posed(robot, obstacle, outer, outer,
-cells=(t, s))[1]` read at the given pairs: the same disc culling, the same
-separating-axis gaps and vertex-edge distances element by element (the
-`_cells` kernels of `prediction.occupancy`), so the same booleans bit for
-bit, without the dense (n_t, n_s) arrays: the "may return" set's pairs
-index hundreds of footprint copies against thousands of cells, and its
-dense arrays and their prefix sums cost more than the distances.
+cells=(t, s))[1]` read at the given pairs: the same disc culling
+(`occupancy.disc_cull`), the same separating-axis gaps and vertex-edge
+distances element by element (`narrow_phase.separating_gap`,
+`vertex_edge_distance`), so the same booleans bit for bit, without the
+dense (n_t, n_s) arrays: the "may return" set's pairs index hundreds of
+footprint copies against thousands of cells, and its dense arrays and
+their prefix sums cost more than the distances.
 
 Units: m.
 """
@@ -17,8 +18,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfs_drake.prediction.narrow_phase import _gap, classification_margin
-from pfs_drake.prediction.occupancy import PosedFootprints, _vertex_edge_d2_cells
+from pfs_drake.prediction.narrow_phase import (
+    classification_margin,
+    separating_gap,
+    vertex_edge_distance,
+)
+from pfs_drake.prediction.occupancy import PosedFootprints, disc_cull
 
 
 def near_pairs(
@@ -41,14 +46,7 @@ def near_pairs(
     t_idx = np.asarray(t_idx, dtype=np.intp)
     s_idx = np.asarray(s_idx, dtype=np.intp)
     outer = np.broadcast_to(np.asarray(outer, dtype=float), (len(obstacle),))
-    radii = robot.radius + np.asarray(obstacle.radius, dtype=float)
-    oc, rc = obstacle.centres, robot.centres
-    dx = oc[:, 0].take(t_idx) - rc[:, 0].take(s_idx)
-    dy = oc[:, 1].take(t_idx) - rc[:, 1].take(s_idx)
-    centre = np.sqrt(dx * dx + dy * dy)
-    keep = centre - (radii if radii.ndim == 0 else radii.take(t_idx)) < outer.take(
-        t_idx
-    )
+    keep, centre, _ = disc_cull(robot, obstacle, t_idx, s_idx, outer)
     t_idx, s_idx = t_idx[keep], s_idx[keep]
     outer_c = outer.take(t_idx)
     hit = np.zeros(len(t_idx), dtype=bool)
@@ -67,7 +65,7 @@ def near_pairs(
     if len(todo) == 0:
         return t_idx[hit], s_idx[hit]
     ts, ss, o = t_idx[todo], s_idx[todo], outer_c[todo]
-    gap = _gap(robot, obstacle, ts, ss)
+    gap = separating_gap(robot, obstacle, ts, ss)
     # Apart (gap > 0) yet below the threshold: only those need the
     # vertex-edge distance (the gap is a lower bound on it); with bounds,
     # not those the gap's upper bound gap / kappa already puts below it.
@@ -79,23 +77,10 @@ def near_pairs(
         hit[todo[sure]] = True
         apart &= ~sure
     if np.any(apart):
-        hit[todo[apart]] = _below(robot, obstacle, ts[apart], ss[apart], o[apart])
+        hit[todo[apart]] = vertex_edge_distance(
+            robot, obstacle, ts[apart], ss[apart], below=o[apart]
+        )
     return t_idx[hit], s_idx[hit]
-
-
-def _below(robot, obstacle, t_idx, s_idx, outer) -> np.ndarray:
-    """sqrt(min(d2_a, d2_b)) < outer, d2_a and d2_b the two directions'
-    squared vertex-edge distances (`narrow_phase._distance`), evaluating
-    d2_b only where sqrt(d2_a) is not already below: sqrt is monotone in
-    floating point, so sqrt(min(a, b)) <= sqrt(a), the same verdicts."""
-    a = _vertex_edge_d2_cells(robot, obstacle, s_idx, t_idx)
-    out = np.sqrt(a) < outer
-    rest = np.flatnonzero(~out)
-    if len(rest):
-        ts, ss = t_idx[rest], s_idx[rest]
-        b = _vertex_edge_d2_cells(obstacle, robot, ts, ss)
-        out[rest] = np.sqrt(np.minimum(a[rest], b)) < outer[rest]
-    return out
 
 
 __all__ = ["near_pairs"]
