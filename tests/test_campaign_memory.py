@@ -36,9 +36,17 @@ FIRST = 4  # growth is measured from after run FIRST (imports and first-use
 # ~12.8 MB per run), which `test_the_bound_sees_the_leak` checks.
 BOUND_MB = (N - FIRST) * 5.0 + 10.0
 
-pytestmark = pytest.mark.skipif(
-    not os.path.isfile("/proc/self/status"), reason="reads VmRSS from /proc (Linux)"
-)
+# One xdist worker runs the whole file (the addopts' --dist loadgroup): the
+# module fixture would otherwise run once per worker, two pydrake campaigns
+# and a Dask cluster at once on a small machine. (pytest-timeout is not a
+# dependency: the Dask waits are bounded by `dask_results` itself.)
+pytestmark = [
+    pytest.mark.skipif(
+        not os.path.isfile("/proc/self/status"),
+        reason="reads VmRSS from /proc (Linux)",
+    ),
+    pytest.mark.xdist_group("campaign_memory"),
+]
 
 
 def memory_spec():
@@ -150,6 +158,46 @@ def test_dask_workers_are_restarted_after_their_tasks():
         cluster.close()
     assert len(pids) == 3 and len(set(pids)) == 3
     assert os.getpid() not in pids
+
+
+def test_dask_tasks_run_once_across_worker_restarts(tmp_path, monkeypatch):
+    # Each task appends its key to a file: 4 tasks on one worker restarted
+    # every 2 tasks run 4 times in all. (Restarting a worker while the client
+    # still held a finished task's future made the scheduler recompute that
+    # task on the fresh worker: 7 runs.)
+    pytest.importorskip("dask.distributed")
+    import subprocess
+
+    from pfs_drake.campaign.dask_pool import DaskWorkerError, dask_client, dask_results
+
+    log = tmp_path / "runs.txt"
+    tasks = {k: (["sh", "-c", f"echo {k} >> {log}"],) for k in range(4)}
+
+    def failed(key, e):
+        raise AssertionError(f"task {key}: {e}")
+
+    client, cluster = dask_client(local_workers=1)
+    try:
+        dut = dask_results(client, subprocess.run, tasks, failed, tasks_per_worker=2)
+        done = list(dut)
+        assert sorted(r.returncode for r in done) == [0] * 4
+        assert sorted(log.read_text().split()) == ["0", "1", "2", "3"]
+        # Every wait is bounded: a restart that is not "OK" names the worker,
+        worker = next(iter(client.nthreads()))
+        monkeypatch.setattr(
+            client, "restart_workers", lambda ws, **kw: {ws[0]: "timed out"}
+        )
+        dut = dask_results(client, subprocess.run, tasks, failed, tasks_per_worker=1)
+        with pytest.raises(DaskWorkerError, match=f"restarting worker {worker} "):
+            list(dut)
+        # and a task that does not finish in time is an error, not a hang.
+        slow = {0: (["sleep", "5"],)}
+        dut = dask_results(client, subprocess.run, slow, failed, result_timeout=0.5)
+        with pytest.raises(DaskWorkerError, match="no task finished in 0.5 s"):
+            list(dut)
+    finally:
+        client.close()
+        cluster.close()
 
 
 def test_memory_profile_of_recycled_and_of_growing_processes():
