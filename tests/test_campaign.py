@@ -880,9 +880,12 @@ def test_a_worker_does_not_wait_for_the_others_to_be_recycled(tmp_path):
         runner.restarting_pool(subprocess.run, tasks, 2, None, tasks_per_worker=1)
     )
     by_args = {tuple(r.args): r.returncode for r in done}
+    # Task 0's exit 0 is the proof: it saw task 3's file while it was still
+    # running. (Its completion order is not asserted: task 0 ends within
+    # 0.1 s of task 3, and two futures in one wait() set come back in slot
+    # order, so "task 0 last" depended on the load.)
     assert by_args[tuple(tasks[0][0])] == 0, "task 0 never saw task 3's file"
-    # Completion order: task 0 last.
-    assert tuple(done[-1].args) == tuple(tasks[0][0])
+    assert len(done) == 4 and set(by_args.values()) == {0}
 
 
 @pytest.fixture(scope="module")
@@ -950,10 +953,8 @@ def test_a_fresh_worker_has_the_campaign_modules_imported():
     """The workers are forked from a server that imported `WORKER_PRELOAD`
     (where the platform has forkserver): a task's first call finds them
     loaded, in a new process each time."""
-    import multiprocessing
-
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        pytest.skip("no forkserver on this platform: the workers are spawned")
+    if pool.worker_start_method() != "forkserver":
+        pytest.skip("no forkserver here (or not Linux): the workers are spawned")
     names = list(pool.WORKER_PRELOAD)
     got = list(
         pool.restarting_pool(
@@ -962,3 +963,61 @@ def test_a_fresh_worker_has_the_campaign_modules_imported():
     )
     assert got == [[True] * len(names)] * 2
     assert pool.worker_context().get_start_method() == "forkserver"
+
+
+def test_the_forkserver_is_used_on_linux_only(monkeypatch):
+    """Forking from a server that imported pydrake and numpy is not
+    fork-safe on macOS (CPython's reason for spawn there): forkserver on
+    Linux only, where the platform lists it."""
+    import multiprocessing
+    import sys
+
+    methods = ["fork", "spawn", "forkserver"]
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: methods)
+    for platform, expected in [
+        ("linux", "forkserver"),
+        ("darwin", "spawn"),
+        ("win32", "spawn"),
+    ]:
+        with monkeypatch.context() as m:
+            m.setattr(sys, "platform", platform)
+            assert pool.worker_start_method() == expected, platform
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    assert pool.worker_start_method() == "spawn"  # a Linux without forkserver
+
+
+def test_restarting_pool_with_spawned_workers(monkeypatch):
+    """Where the workers are spawned (not Linux), `restarting_pool` works
+    end to end: real spawned processes, 3 tasks on 2 workers recycled after
+    each task, each task in a new process of a spawn context."""
+    methods = []
+    real = pool.ProcessPoolExecutor
+
+    def recording(**kw):
+        methods.append(kw["mp_context"].get_start_method())
+        return real(**kw)
+
+    monkeypatch.setattr(pool, "worker_start_method", lambda: "spawn")
+    monkeypatch.setattr(pool, "ProcessPoolExecutor", recording)
+    pids = list(pool.restarting_pool(os.getpid, {k: () for k in range(3)}, 2, None, 1))
+    assert methods == ["spawn"] * 3
+    assert len(set(pids)) == 3 and os.getpid() not in pids
+
+
+def test_the_forkserver_preload_is_set_once_per_process(monkeypatch):
+    """The forkserver is process-wide: `worker_context` sets its preload
+    list once, so that later calls do not overwrite a list that another
+    user of the forkserver (Dask) has set since."""
+    import multiprocessing.context
+
+    calls = []
+    monkeypatch.setattr(pool, "_preload_set", False)
+    monkeypatch.setattr(pool, "worker_start_method", lambda: "forkserver")
+    monkeypatch.setattr(
+        multiprocessing.context.ForkServerContext,
+        "set_forkserver_preload",
+        lambda self, names: calls.append(names),
+    )
+    for _ in range(3):
+        assert pool.worker_context().get_start_method() == "forkserver"
+    assert calls == [list(pool.WORKER_PRELOAD)]

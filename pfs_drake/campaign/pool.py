@@ -2,13 +2,14 @@
 own, replaced by a fresh process after `TASKS_PER_WORKER` tasks (pydrake's
 retained diagrams, `memory`), a dead worker's task run again
 (`restarting_pool`), the workers forked from a server that has imported
-the campaign's modules (`worker_context`)."""
+the campaign's modules on Linux, spawned elsewhere (`worker_context`)."""
 
 from __future__ import annotations
 
 import collections
 import multiprocessing
 import signal
+import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
@@ -131,18 +132,42 @@ WORKER_PRELOAD = (
 )
 
 
+def worker_start_method() -> str:
+    """The workers' start method: "forkserver" on Linux (where the platform
+    has it), "spawn" elsewhere. On macOS a fork of a server that has
+    imported pydrake and numpy (Accelerate, libdispatch) is the fork-safety
+    hazard for which CPython made spawn the default there; on Linux the
+    server's only other threads are numpy's and scipy's idle OpenBLAS pools,
+    which OpenBLAS's fork handlers take care of."""
+    if sys.platform.startswith("linux") and (
+        "forkserver" in multiprocessing.get_all_start_methods()
+    ):
+        return "forkserver"
+    return "spawn"
+
+
 def worker_context():
-    """The multiprocessing context of the campaign's workers: "forkserver"
-    with `WORKER_PRELOAD` imported by the server where the platform has it
-    (each worker a fork of that server: a new process with the modules
-    loaded and nothing of the caller's state; the server's only other
-    threads are numpy's and scipy's idle OpenBLAS pools, which OpenBLAS's
-    fork handlers take care of), else "spawn"."""
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    """The multiprocessing context of the campaign's workers
+    (`worker_start_method`): with "forkserver", each worker is a fork of a
+    server that has imported `WORKER_PRELOAD` (a new process with the
+    modules loaded and nothing of the caller's state), else spawned.
+
+    The forkserver is process-wide, shared with every other user of the
+    "forkserver" context in this process (Dask's workers with its
+    multiprocessing-method set to forkserver, say), and starts with the
+    preload list set last before its first use. The list is set here once
+    per process, so that repeated calls do not overwrite another user's list
+    set since; either list is only a speed-up: a worker imports what its
+    task needs whatever the server preloaded."""
+    global _preload_set
+    ctx = multiprocessing.get_context(worker_start_method())
+    if ctx.get_start_method() == "forkserver" and not _preload_set:
+        ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+        _preload_set = True
     return ctx
+
+
+_preload_set = False  # `worker_context` has set the forkserver's preload
 
 
 class _Worker:
