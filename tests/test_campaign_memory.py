@@ -200,6 +200,52 @@ def test_dask_tasks_run_once_across_worker_restarts(tmp_path, monkeypatch):
         cluster.close()
 
 
+def test_a_dask_worker_of_two_threads_is_restarted_between_its_tasks(tmp_path):
+    # One worker of 2 threads, restarted every 2 tasks: it is never
+    # restarted while it runs a task (that task would run again), and it
+    # is restarted between the tasks (it takes no new task while it is due;
+    # it ran at most 3 tasks per process, so at least 2 restarts). Each of
+    # the 6 tasks (of 0.2 s and 0.5 s in turn, so that they overlap) runs
+    # once.
+    pytest.importorskip("dask.distributed")
+    import subprocess
+
+    from dask.distributed import Client, LocalCluster
+
+    from pfs_drake.campaign.dask_pool import dask_results
+
+    log = tmp_path / "runs.txt"
+    cmd = "sleep {t}; echo {k} >> {log}"
+    tasks = {
+        k: (["sh", "-c", cmd.format(t=(0.2, 0.5)[k % 2], k=k, log=log)],)
+        for k in range(6)
+    }
+
+    def failed(key, e):
+        raise AssertionError(f"task {key}: {e}")
+
+    cluster = LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None
+    )
+    client = Client(cluster)
+    restarts = []
+    real = client.restart_workers
+
+    def restart_workers(workers, **kw):
+        restarts.append(workers)
+        return real(workers, **kw)
+
+    client.restart_workers = restart_workers
+    try:
+        done = list(dask_results(client, subprocess.run, tasks, failed, 2))
+    finally:
+        client.close()
+        cluster.close()
+    assert sorted(r.returncode for r in done) == [0] * 6
+    assert sorted(log.read_text().split()) == [str(k) for k in range(6)]
+    assert len(restarts) >= 2, restarts  # the worker's memory stays bounded
+
+
 def test_memory_profile_of_recycled_and_of_growing_processes():
     # Recycled: a fresh process every 5 tasks, 100 MB + 2 MB per task of its
     # own: window peaks constant (slope 0), 2 MB per task within a process.

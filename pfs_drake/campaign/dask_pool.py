@@ -85,13 +85,13 @@ def dask_results(
     on_error(key, exception) instead. The caller, who connected the client,
     closes it.
 
-    At most as many tasks are in flight as the cluster has threads, so that
-    a worker whose task has just finished has no other: a worker with a
-    nanny that has run `tasks_per_worker` tasks (default `TASKS_PER_WORKER`)
-    is then restarted by its nanny, a fresh process, once the scheduler has
-    forgotten the finished tasks' results (a result still wanted when its
-    worker leaves is computed again elsewhere) and the worker holds none of
-    the other tasks (else it is restarted after a later task). A worker
+    At most as many tasks are in flight as the cluster has threads. A
+    worker with a nanny that has run `tasks_per_worker` tasks (default
+    `TASKS_PER_WORKER`) is then restarted by its nanny, a fresh process,
+    once the scheduler has forgotten the finished tasks' results (a result
+    still wanted when its worker leaves is computed again elsewhere) and
+    the worker runs none of the other tasks (a worker of several threads:
+    it takes no new task until its last one has finished). A worker
     without a nanny is never restarted (restarting it would only close it):
     its memory is then bounded by whoever deploys it.
 
@@ -106,12 +106,23 @@ def dask_results(
         raise ValueError(f"tasks_per_worker must be >= 1, got {per_worker}")
     pending = list(tasks.items())
     in_flight = {}  # future -> task key: the only references to the futures
+    # worker -> its task count: due for a restart, but running another of
+    # our tasks when it was due (tried again whenever a task finishes)
+    draining = {}
 
     def fill():
-        slots = max(1, sum(client.nthreads().values()))
-        while pending and len(in_flight) < slots:
+        threads = client.nthreads()
+        for w in set(draining) - set(threads):  # a worker that left is gone
+            del draining[w]
+        free = [w for w in threads if w not in draining]
+        slots = max(1, sum(threads.values()))
+        # A due worker gets no new task (it would never be free to restart);
+        # loosely: should the free ones leave, a task may go anywhere.
+        where = dict(workers=free, allow_other_workers=True) if draining else {}
+        while pending and len(in_flight) < slots and (free or not draining):
             key, args = pending.pop(0)
-            in_flight[client.submit(counted_task, fn, *args, pure=False)] = key
+            fut = client.submit(counted_task, fn, *args, pure=False, **where)
+            in_flight[fut] = key
 
     fill()
     try:
@@ -129,7 +140,7 @@ def dask_results(
                     f"(workers: {sorted(client.nthreads())}); the finished "
                     "scenarios' rows are in results.csv, rerun with --resume"
                 ) from None
-            results, to_restart = [], {}
+            results, to_restart = [], dict(draining)
             released = {fut.key for fut in done}
             for fut in done:
                 key = in_flight.pop(fut)
@@ -143,7 +154,12 @@ def dask_results(
                 if info and info["nanny"] and info["task"] >= per_worker:
                     to_restart[info["worker"]] = info["task"]
             for worker, count in to_restart.items():
-                _restart(client, worker, count, released, in_flight, restart_timeout)
+                if _restart(
+                    client, worker, count, released, in_flight, restart_timeout
+                ):
+                    draining.pop(worker, None)
+                else:
+                    draining[worker] = count
             fill()
             yield from results
     finally:
@@ -151,10 +167,11 @@ def dask_results(
             fut.cancel()
 
 
-def _restart(client, worker, count, released, in_flight, timeout) -> None:
+def _restart(client, worker, count, released, in_flight, timeout) -> bool:
     """Restart `worker` (its nanny starts a fresh process) after its `count`
     tasks, once the scheduler has forgotten the `released` results (keys);
-    not while it holds a task of `in_flight` (that would run again).
+    False, not restarted, while it holds a task of `in_flight` (that would
+    run again).
     DaskWorkerError if the scheduler keeps a released result, the restart
     is not "OK" or the worker is not back within `timeout` s."""
     ours = {fut.key for fut in in_flight}
@@ -163,7 +180,7 @@ def _restart(client, worker, count, released, in_flight, timeout) -> None:
         held = set(client.has_what([worker]).get(worker, ()))
         held |= set(client.processing([worker]).get(worker, ()))
         if held & ours:
-            return  # it holds another task: restarted after a later one
+            return False  # restarted after its last task of ours
         if not held & released:
             break
         if time.monotonic() > deadline:
@@ -189,3 +206,4 @@ def _restart(client, worker, count, released, in_flight, timeout) -> None:
             f"workers within {timeout:g} s ({len(client.nthreads())} now); "
             "rerun with --resume"
         ) from None
+    return True
